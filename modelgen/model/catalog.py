@@ -1,0 +1,184 @@
+"""The thesis' AUV models, derived from Fossen's equations by the reductions, registered by name."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
+
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+from modelgen.model.fossen import P, fossen_equations
+from modelgen.model.model import Model
+from modelgen.model.reduce import (
+    THESIS_ASSUMPTIONS,
+    actuate,
+    apply,
+    body_frame_model,
+    disturb,
+    earth_frame_model,
+    position_velocity_model,
+    rename,
+    select_dofs,
+    unit_inertia_without_damping,
+    with_outputs,
+)
+
+_BUILDERS: dict[str, Callable[[], Model]] = {}
+
+
+def _register(fn: Callable[[], Model]) -> Callable[[], Model]:
+    _BUILDERS[fn.__name__] = fn
+    return fn
+
+
+@_register
+def fossen_6dof() -> Model:
+    """Fossen's 6-DOF model (eq. 2.5): states [eta, nu], all six forces and disturbances."""
+    return position_velocity_model(
+        fossen_equations(),
+        "fossen_6dof",
+        description="Fossen's 6-DOF marine-vehicle model, linear diagonal damping",
+        reference="thesis eq. 2.5; Fossen (2002)",
+    )
+
+
+@_register
+def auv_body_3dof() -> Model:
+    """Section 2.1, eq. 2.1: surge, sway, yaw in the body frame with M = I and no damping."""
+    eq = apply(
+        fossen_equations(),
+        *THESIS_ASSUMPTIONS,
+        select_dofs(("u", "v", "r")),
+        actuate(("X", "N")),
+        disturb(("tau_E1",)),
+    )
+    model = unit_inertia_without_damping(body_frame_model(eq, "auv_body_3dof"))
+    return rename(
+        model,
+        {"u": "p", "v": "q", "r": "w", "X": "tau_p", "N": "tau_w", "tau_E1": "xi"},
+        description="Body-frame 3-DOF AUV (p surge, q sway, w yaw rate), M = I, no damping",
+        reference="thesis eq. 2.1",
+    )
+
+
+@_register
+def auv_body_3dof_output() -> Model:
+    """Section 2.2, eq. 2.3: the body-frame 3-DOF model measuring y = [q, w]."""
+    model = with_outputs(auv_body_3dof(), ("q", "w"))
+    return model.replace(
+        name="auv_body_3dof_output",
+        description="Body-frame 3-DOF AUV with output y = [q, w]",
+        reference="thesis eq. 2.3",
+    )
+
+
+def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference: str) -> Model:
+    eq = apply(
+        fossen_equations(),
+        *THESIS_ASSUMPTIONS,
+        actuate(inputs),
+        disturb(("tau_E1", "tau_E2", "tau_E3", "tau_E6")),
+    )
+    return earth_frame_model(
+        eq,
+        name,
+        description=description,
+        reference=reference,
+        default_parameter_set="thesis-5.7",
+    )
+
+
+@_register
+def auv_earth_4dof() -> Model:
+    """Section 2.3, eqs. 2.6-2.9: earth-frame x, y, z, psi, under-actuated (no sway thrust)."""
+    return _earth_4dof(
+        ("X", "Z", "N"),
+        "auv_earth_4dof",
+        "Earth-frame 4-DOF AUV (x, y, z, psi), under-actuated: inputs X, Z, N",
+        "thesis eqs. 2.6-2.9",
+    )
+
+
+@_register
+def auv_earth_4dof_full() -> Model:
+    """Section 2.4, eqs. 2.10-2.11 with 2.8-2.9: the fully-actuated earth-frame 4-DOF model."""
+    return _earth_4dof(
+        ("X", "Y", "Z", "N"),
+        "auv_earth_4dof_full",
+        "Earth-frame 4-DOF AUV (x, y, z, psi), fully actuated: inputs X, Y, Z, N",
+        "thesis eqs. 2.8-2.11",
+    )
+
+
+@_register
+def auv_lateral_2dof() -> Model:
+    """Section 2.5, eqs. 2.12-2.13: x-z motion at zero heading, inputs X and Z."""
+    eq = apply(
+        fossen_equations(),
+        *THESIS_ASSUMPTIONS,
+        select_dofs(("u", "w"), "lateral motion: v = r = 0, psi = 0"),
+        actuate(("X", "Z")),
+        disturb(("tau_E1", "tau_E3")),
+    )
+    return earth_frame_model(
+        eq,
+        "auv_lateral_2dof",
+        description="Earth-frame 2-DOF lateral AUV model (x, z), inputs X, Z",
+        reference="thesis eqs. 2.12-2.13",
+        default_parameter_set="thesis-5.7",
+    )
+
+
+def model_names() -> tuple[str, ...]:
+    """The catalog's model names, in registration order."""
+    return tuple(_BUILDERS)
+
+
+@lru_cache(maxsize=None)
+def get_model(name: str) -> Model:
+    """A catalog model by name (derived once per process, then cached)."""
+    try:
+        builder = _BUILDERS[name]
+    except KeyError:
+        raise ModelgenError(
+            f"unknown model {name!r}; known models: {', '.join(_BUILDERS)}"
+        ) from None
+    return builder()
+
+
+def load_model(name_or_spec: str | Path) -> Model:
+    """A catalog model by name, or a user model from a TOML spec file (a path ending in .toml)."""
+    text = str(name_or_spec)
+    if text.endswith(".toml") or Path(text).suffix == ".toml":
+        from modelgen.model.spec import load_spec
+
+        return load_spec(Path(text))
+    return get_model(text)
+
+
+def thesis_coefficients() -> dict[str, sp.Expr]:
+    """The thesis' c1..c13 (section 2.3) in terms of the SNAME parameters.
+
+    The thesis' damping elements tau_Dx, tau_Dy, tau_Dz, tau_Dpsi are X_u, Y_v, Z_w, N_r, and
+    F_WB = W - B.
+    """
+    m, Xud, Yvd, Zwd, Iz, Nrd = (P[n] for n in ("m", "X_udot", "Y_vdot", "Z_wdot", "Iz", "N_rdot"))
+    Xu, Yv, Zw, Nr, W, B = (P[n] for n in ("X_u", "Y_v", "Z_w", "N_r", "W", "B"))
+    m11, m22, m33, m66 = m - Xud, m - Yvd, m - Zwd, Iz - Nrd
+    return {
+        "c1": Xu / m11,
+        "c2": Yv / m22,
+        "c3": (Yvd - m) / m11,
+        "c4": m11 / m22,
+        "c5": 1 / m11,
+        "c6": 1 / m22,
+        "c7": Zw / m33,
+        "c8": (W - B) / m33,
+        "c9": 1 / m33,
+        "c10": m22 / m66,
+        "c11": (Xud - m) / m66,
+        "c12": Nr / m66,
+        "c13": 1 / m66,
+    }

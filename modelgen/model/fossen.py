@@ -1,0 +1,250 @@
+"""Fossen's 6-DOF marine-vehicle model, symbolic: M, C(nu), D(nu), g(eta) and J(eta) (thesis eq. 2.5).
+
+The equations of motion are
+
+    M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau + tau_E,    eta_dot = J(eta) nu,
+
+with M = M_RB + M_A and C = C_RB + C_A.  Parameters use SNAME names.  Added-mass and damping
+derivatives are diagonal here (X_udot, ..., N_rdot and X_u, ..., N_r): the cross terms a real hull
+has (Y_rdot, N_v, ...) are not modelled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import sympy as sp
+
+# -- symbols (ordering is part of the public contract) ---------------------------------------
+POSITION_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+VELOCITY_NAMES = ("u", "v", "w", "p", "q", "r")
+FORCE_NAMES = ("X", "Y", "Z", "K", "M", "N")
+ENVIRONMENT_NAMES = tuple(f"tau_E{i}" for i in range(1, 7))
+
+SNAME_PARAMETER_NAMES = (
+    "m", "xg", "yg", "zg", "Ix", "Iy", "Iz", "Ixy", "Ixz", "Iyz",
+    "X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot",
+    "X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r",
+    "W", "B", "xb", "yb", "zb",
+)  # fmt: skip
+#: Quadratic damping coefficients: X_uu multiplies u|u| (SNAME X_{u|u|}), and so on.
+QUADRATIC_DAMPING_NAMES = ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr")
+
+UNITS: dict[str, str] = {
+    **{n: "m" for n in ("x", "y", "z")},
+    **{n: "rad" for n in ("phi", "theta", "psi")},
+    **{n: "m/s" for n in ("u", "v", "w")},
+    **{n: "rad/s" for n in ("p", "q", "r")},
+    **{n: "N" for n in ("X", "Y", "Z", "tau_E1", "tau_E2", "tau_E3")},
+    **{n: "N m" for n in ("K", "M", "N", "tau_E4", "tau_E5", "tau_E6")},
+    "m": "kg",
+    **{n: "m" for n in ("xg", "yg", "zg", "xb", "yb", "zb")},
+    **{n: "kg m^2" for n in ("Ix", "Iy", "Iz", "Ixy", "Ixz", "Iyz")},
+    **{n: "kg" for n in ("X_udot", "Y_vdot", "Z_wdot")},
+    **{n: "kg m^2" for n in ("K_pdot", "M_qdot", "N_rdot")},
+    **{n: "kg/s" for n in ("X_u", "Y_v", "Z_w")},
+    **{n: "kg m^2/s" for n in ("K_p", "M_q", "N_r")},
+    **{n: "kg/m" for n in ("X_uu", "Y_vv", "Z_ww")},
+    **{n: "kg m^2" for n in ("K_pp", "M_qq", "N_rr")},
+    "W": "N",
+    "B": "N",
+}
+
+
+def _symbols(names: tuple[str, ...]) -> tuple[sp.Symbol, ...]:
+    return tuple(sp.Symbol(n, real=True) for n in names)
+
+
+def symbol(name: str) -> sp.Symbol:
+    """The real symbol modelgen uses for ``name`` (all model symbols are real)."""
+    return sp.Symbol(name, real=True)
+
+
+ETA = _symbols(POSITION_NAMES)
+NU = _symbols(VELOCITY_NAMES)
+TAU = _symbols(FORCE_NAMES)
+TAU_E = _symbols(ENVIRONMENT_NAMES)
+SNAME = _symbols(SNAME_PARAMETER_NAMES)
+QUADRATIC = _symbols(QUADRATIC_DAMPING_NAMES)
+P = {s.name: s for s in (*SNAME, *QUADRATIC)}
+
+
+# -- kinematics (thesis section 2.3) -----------------------------------------------------------
+def skew(a) -> sp.Matrix:
+    """The cross-product matrix S(a), with S(a) b = a x b."""
+    a1, a2, a3 = list(a)
+    return sp.Matrix([[0, -a3, a2], [a3, 0, -a1], [-a2, a1, 0]])
+
+
+def rotation_zyx(phi, theta, psi) -> sp.Matrix:
+    """R_zyx = R_z(psi) R_y(theta) R_x(phi), body to earth (the matrix printed in section 2.3)."""
+    cf, sf, ct, st, cp, spsi = (
+        sp.cos(phi), sp.sin(phi), sp.cos(theta), sp.sin(theta), sp.cos(psi), sp.sin(psi),
+    )  # fmt: skip
+    return sp.Matrix(
+        [
+            [ct * cp, sf * st * cp - cf * spsi, cf * st * cp + sf * spsi],
+            [ct * spsi, cf * cp + sf * st * spsi, cf * st * spsi - sf * cp],
+            [-st, ct * sf, cf * ct],
+        ]
+    )
+
+
+def attitude_transform_zyx(phi, theta) -> sp.Matrix:
+    """T_zyx, mapping body angular rates [p, q, r] to Euler-angle rates (section 2.3)."""
+    cf, sf, ct, tt = sp.cos(phi), sp.sin(phi), sp.cos(theta), sp.tan(theta)
+    return sp.Matrix([[1, sf * tt, cf * tt], [0, cf, -sf], [0, sf / ct, cf / ct]])
+
+
+def velocity_transform(eta=ETA) -> sp.Matrix:
+    """J(eta) = diag(R_zyx, T_zyx), so that eta_dot = J(eta) nu."""
+    _, _, _, phi, theta, psi = eta
+    return sp.diag(rotation_zyx(phi, theta, psi), attitude_transform_zyx(phi, theta))
+
+
+# -- kinetics -----------------------------------------------------------------------------------
+def inertia_tensor() -> sp.Matrix:
+    """I_o about the body origin, with Fossen's sign convention for the products of inertia."""
+    Ix, Iy, Iz, Ixy, Ixz, Iyz = (P[n] for n in ("Ix", "Iy", "Iz", "Ixy", "Ixz", "Iyz"))
+    return sp.Matrix([[Ix, -Ixy, -Ixz], [-Ixy, Iy, -Iyz], [-Ixz, -Iyz, Iz]])
+
+
+def rigid_body_mass() -> sp.Matrix:
+    """M_RB = [[m I, -m S(r_G)], [m S(r_G), I_o]]."""
+    m = P["m"]
+    S = skew((P["xg"], P["yg"], P["zg"]))
+    return sp.Matrix(sp.BlockMatrix([[m * sp.eye(3), -m * S], [m * S, inertia_tensor()]]))
+
+
+def added_mass() -> sp.Matrix:
+    """M_A = -diag(X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot) (diagonal added mass)."""
+    names = ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")
+    return -sp.diag(*(P[n] for n in names))
+
+
+def coriolis_from_mass(M: sp.Matrix, nu=NU) -> sp.Matrix:
+    """Fossen's skew-symmetric C(nu) for a mass matrix M (the parametrisation of gnc.m2c)."""
+    Ms = (M + M.T) / 2
+    nu1, nu2 = sp.Matrix(nu[:3]), sp.Matrix(nu[3:])
+    dt_dnu1 = Ms[:3, :3] * nu1 + Ms[:3, 3:] * nu2
+    dt_dnu2 = Ms[3:, :3] * nu1 + Ms[3:, 3:] * nu2
+    Z = sp.zeros(3, 3)
+    return sp.Matrix(sp.BlockMatrix([[Z, -skew(dt_dnu1)], [-skew(dt_dnu1), -skew(dt_dnu2)]]))
+
+
+def damping(nu=NU, quadratic: bool = False) -> sp.Matrix:
+    """D(nu) = -diag(X_u, ..., N_r) - diag(X_uu |u|, ..., N_rr |r|); linear unless ``quadratic``."""
+    linear = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
+    D = -sp.diag(*(P[n] for n in linear))
+    if quadratic:
+        D = D - sp.diag(*(P[n] * sp.Abs(v) for n, v in zip(QUADRATIC_DAMPING_NAMES, nu, strict=True)))
+    return D
+
+
+def restoring_forces(eta=ETA) -> sp.Matrix:
+    """g(eta) from weight W at r_G and buoyancy B at r_B (Fossen 2002, eq. 4.6)."""
+    _, _, _, phi, theta, _ = eta
+    W, B = P["W"], P["B"]
+    xg, yg, zg, xb, yb, zb = (P[n] for n in ("xg", "yg", "zg", "xb", "yb", "zb"))
+    cf, sf, ct, st = sp.cos(phi), sp.sin(phi), sp.cos(theta), sp.sin(theta)
+    return sp.Matrix(
+        [
+            (W - B) * st,
+            -(W - B) * ct * sf,
+            -(W - B) * ct * cf,
+            -(yg * W - yb * B) * ct * cf + (zg * W - zb * B) * ct * sf,
+            (zg * W - zb * B) * st + (xg * W - xb * B) * ct * cf,
+            -(xg * W - xb * B) * ct * sf - (yg * W - yb * B) * st,
+        ]
+    )
+
+
+# -- the equations as data, so that reductions can act on them ---------------------------------
+@dataclass(frozen=True)
+class VehicleEquations:
+    """Fossen's equations for a selection of degrees of freedom, before they become a Model.
+
+    ``dofs`` indexes the kept degrees of freedom (0..5 = surge, sway, heave, roll, pitch, yaw);
+    M, C, D, g are restricted to them, ``J`` maps the kept velocities to the kept position rates.
+    ``inputs`` and ``disturbances`` say which components of tau and tau_E act.
+    ``assumptions`` records the reductions applied, in order.
+    """
+
+    dofs: tuple[int, ...]
+    M: sp.ImmutableMatrix
+    C: sp.ImmutableMatrix
+    D: sp.ImmutableMatrix
+    g: sp.ImmutableMatrix
+    J: sp.ImmutableMatrix
+    inputs: tuple[int, ...]
+    disturbances: tuple[int, ...]
+    assumptions: tuple[str, ...] = ()
+
+    @property
+    def eta(self) -> tuple[sp.Symbol, ...]:
+        return tuple(ETA[i] for i in self.dofs)
+
+    @property
+    def nu(self) -> tuple[sp.Symbol, ...]:
+        return tuple(NU[i] for i in self.dofs)
+
+    @property
+    def tau(self) -> sp.Matrix:
+        """Generalised forces on the kept DOFs: actuated components are symbols, others zero."""
+        return sp.Matrix([TAU[i] if i in self.inputs else 0 for i in self.dofs])
+
+    @property
+    def tau_env(self) -> sp.Matrix:
+        return sp.Matrix([TAU_E[i] if i in self.disturbances else 0 for i in self.dofs])
+
+    def substitute(self, subs: dict, assumption: str | None = None) -> VehicleEquations:
+        """All matrices with ``subs`` applied (symbols set to values or expressions)."""
+        def s(mat):
+            return sp.ImmutableMatrix(mat.xreplace(subs))
+
+        return replace(
+            self,
+            M=s(self.M), C=s(self.C), D=s(self.D), g=s(self.g), J=s(self.J),
+            assumptions=self.assumptions + ((assumption,) if assumption else ()),
+        )  # fmt: skip
+
+    def nu_dot(self) -> sp.Matrix:
+        """Body-frame accelerations M^-1 (tau + tau_E - C(nu) nu - D(nu) nu - g(eta))."""
+        nu = sp.Matrix(self.nu)
+        forcing = self.tau + self.tau_env - self.C * nu - self.D * nu - self.g
+        return _solve_mass(sp.Matrix(self.M), forcing)
+
+
+def _solve_mass(M: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
+    """M^-1 b, exploiting a diagonal M (every reduced model) and falling back to blocks."""
+    if M.is_diagonal():
+        return sp.Matrix([b[i] / M[i, i] for i in range(M.rows)])
+    if M.rows == 6:
+        # Fossen's M has a diagonal translational block (the added mass is diagonal here), so
+        # the Schur complement of that block is a 3x3 inverse instead of a 6x6 one.
+        A, Bm, Cm, Dm = M[:3, :3], M[:3, 3:], M[3:, :3], M[3:, 3:]
+        if A.is_diagonal():
+            Ainv = sp.diag(*(1 / A[i, i] for i in range(3)))
+            S = Dm - Cm * Ainv * Bm
+            Sinv = S.adjugate() / S.det()
+            top = Ainv * b[:3, :] - Ainv * Bm * (Sinv * (b[3:, :] - Cm * (Ainv * b[:3, :])))
+            bottom = Sinv * (b[3:, :] - Cm * (Ainv * b[:3, :]))
+            return sp.Matrix.vstack(top, bottom)
+    return M.LUsolve(b)
+
+
+def fossen_equations(quadratic_damping: bool = False) -> VehicleEquations:
+    """The full 6-DOF equations (2.5) with every input and environmental force acting."""
+    M = rigid_body_mass() + added_mass()
+    C = coriolis_from_mass(rigid_body_mass()) + coriolis_from_mass(added_mass())
+    return VehicleEquations(
+        dofs=tuple(range(6)),
+        M=sp.ImmutableMatrix(M),
+        C=sp.ImmutableMatrix(C),
+        D=sp.ImmutableMatrix(damping(quadratic=quadratic_damping)),
+        g=sp.ImmutableMatrix(restoring_forces()),
+        J=sp.ImmutableMatrix(velocity_transform()),
+        inputs=tuple(range(6)),
+        disturbances=tuple(range(6)),
+        assumptions=("quadratic damping",) if quadratic_damping else (),
+    )

@@ -1,0 +1,178 @@
+"""The Model: an immutable, hashable control-affine system rhs = f(x) + G(x) u + E(x) d, y = h(x)."""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+
+
+def _matrix(rows: Iterable, n_rows: int, n_cols: int) -> sp.ImmutableMatrix:
+    m = sp.ImmutableMatrix(rows) if not isinstance(rows, sp.MatrixBase) else sp.ImmutableMatrix(rows)
+    if m.shape == (0, 0):
+        m = sp.ImmutableMatrix.zeros(n_rows, n_cols)
+    return m
+
+
+@dataclass(frozen=True)
+class Model:
+    """A control-affine vehicle model with ordered symbols.
+
+    ``rhs = f + G u + E d`` gives the state derivative, ``h`` the measured outputs.
+    ``parameters`` is the ordered parameter vector (the order generated code expects);
+    ``units`` maps symbol names to SI units, ``reference`` names the thesis equations.
+    Instances are immutable and hashable; ``content_hash`` identifies the mathematics.
+    """
+
+    name: str
+    states: tuple[sp.Symbol, ...]
+    inputs: tuple[sp.Symbol, ...]
+    disturbances: tuple[sp.Symbol, ...]
+    parameters: tuple[sp.Symbol, ...]
+    f: sp.ImmutableMatrix
+    G: sp.ImmutableMatrix
+    E: sp.ImmutableMatrix
+    h: sp.ImmutableMatrix
+    outputs: tuple[str, ...]
+    description: str = ""
+    reference: str = ""
+    default_parameter_set: str | None = None
+    units: tuple[tuple[str, str], ...] = field(default=())
+
+    def __post_init__(self) -> None:
+        n, m, q = len(self.states), len(self.inputs), len(self.disturbances)
+        object.__setattr__(self, "f", _matrix(self.f, n, 1))
+        object.__setattr__(self, "G", _matrix(self.G, n, m))
+        object.__setattr__(self, "E", _matrix(self.E, n, q))
+        object.__setattr__(self, "h", _matrix(self.h, len(self.outputs), 1))
+        checks = [
+            ("f", self.f.shape, (n, 1)),
+            ("G", self.G.shape, (n, m)),
+            ("E", self.E.shape, (n, q)),
+            ("h", self.h.shape, (len(self.outputs), 1)),
+        ]
+        for label, got, want in checks:
+            if got != want:
+                raise ModelgenError(
+                    f"model {self.name!r}: {label} has shape {got}, expected {want} "
+                    f"({n} states, {m} inputs, {q} disturbances, {len(self.outputs)} outputs)"
+                )
+        names = [s.name for s in (*self.states, *self.inputs, *self.disturbances, *self.parameters)]
+        seen: set[str] = set()
+        for nm in names:
+            if nm in seen:
+                raise ModelgenError(f"model {self.name!r}: symbol {nm!r} is declared twice")
+            seen.add(nm)
+        declared = set(self.states) | set(self.parameters)
+        for label, mat in (("f", self.f), ("G", self.G), ("E", self.E), ("h", self.h)):
+            stray = mat.free_symbols - declared
+            if stray:
+                names = ", ".join(sorted(s.name for s in stray))
+                raise ModelgenError(
+                    f"model {self.name!r}: {label} uses undeclared or forbidden symbols: {names}"
+                )
+
+    # -- sizes -----------------------------------------------------------------------------
+    @property
+    def n_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_inputs(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def n_disturbances(self) -> int:
+        return len(self.disturbances)
+
+    @property
+    def n_outputs(self) -> int:
+        return len(self.outputs)
+
+    # -- vectors -----------------------------------------------------------------------------
+    @property
+    def x(self) -> sp.ImmutableMatrix:
+        """The state vector as a column."""
+        return sp.ImmutableMatrix(self.states)
+
+    @property
+    def u(self) -> sp.ImmutableMatrix:
+        """The input vector as a column (n_inputs x 1; 0 x 1 when the model has none)."""
+        return sp.ImmutableMatrix(len(self.inputs), 1, list(self.inputs))
+
+    @property
+    def d(self) -> sp.ImmutableMatrix:
+        """The disturbance vector as a column."""
+        return sp.ImmutableMatrix(len(self.disturbances), 1, list(self.disturbances))
+
+    @property
+    def p(self) -> sp.ImmutableMatrix:
+        """The parameter vector as a column, in the order generated code expects."""
+        return sp.ImmutableMatrix(len(self.parameters), 1, list(self.parameters))
+
+    @cached_property
+    def rhs(self) -> sp.ImmutableMatrix:
+        """The state derivative f + G u + E d."""
+        out = sp.Matrix(self.f)
+        if self.inputs:
+            out += self.G * self.u
+        if self.disturbances:
+            out += self.E * self.d
+        return sp.ImmutableMatrix(out)
+
+    @property
+    def symbols_by_name(self) -> dict[str, sp.Symbol]:
+        """Every declared symbol by name."""
+        return {
+            s.name: s
+            for s in (*self.states, *self.inputs, *self.disturbances, *self.parameters)
+        }
+
+    @property
+    def unit_map(self) -> dict[str, str]:
+        return dict(self.units)
+
+    @cached_property
+    def content_hash(self) -> str:
+        """A SHA-256 of the model's mathematics and ordering (stable across runs and machines)."""
+        parts = [
+            self.name,
+            repr([s.name for s in self.states]),
+            repr([s.name for s in self.inputs]),
+            repr([s.name for s in self.disturbances]),
+            repr([s.name for s in self.parameters]),
+            repr(list(self.outputs)),
+            sp.srepr(self.f),
+            sp.srepr(self.G),
+            sp.srepr(self.E),
+            sp.srepr(self.h),
+        ]
+        return hashlib.sha256("\n".join(parts).encode()).hexdigest()
+
+    def substitute_parameters(self, values: Mapping[sp.Symbol | str, float]) -> Model:
+        """A copy with some parameters replaced by numbers (removed from the parameter vector)."""
+        by_name = {s.name: s for s in self.parameters}
+        subs: dict[sp.Symbol, sp.Expr] = {}
+        for key, value in values.items():
+            name = key if isinstance(key, str) else key.name
+            if name not in by_name:
+                raise ModelgenError(f"model {self.name!r} has no parameter {name!r}")
+            subs[by_name[name]] = sp.nsimplify(value) if isinstance(value, int) else sp.Float(value)
+        return self.replace(
+            parameters=tuple(s for s in self.parameters if s not in subs),
+            f=self.f.subs(subs),
+            G=self.G.subs(subs),
+            E=self.E.subs(subs),
+            h=self.h.subs(subs),
+        )
+
+    def replace(self, **changes) -> Model:
+        """A copy with some fields changed (validated like a new Model)."""
+        fields = {k: getattr(self, k) for k in self.__dataclass_fields__}
+        fields.update(changes)
+        return Model(**fields)
