@@ -1,0 +1,572 @@
+"""LMI baselines for Takagi-Sugeno systems: parallel distributed compensation (PDC).
+
+Convention (used everywhere in modelgen): the PDC state feedback is
+
+    u = - sum_i alpha_i(z) K_i x            (tracking: x is the error Delta)
+
+The thesis (section 3.5) prints ``tau = + K_LMI Delta``; its printed gains only stabilise the local
+models with the minus sign (see docs/errata.md).
+
+Closed loop: x' = sum_i sum_j alpha_i alpha_j (A_i - B_i K_j) x. With X = P^-1 and M_i = K_i X the
+Lyapunov conditions become linear in (X, M_i). Writing
+
+    Gamma_ij = He(A_i X - B_i M_j) + 2 a X,      He(S) = S + S^T,
+
+the conditions implemented here are
+
+* Tanaka & Wang (2001, Thm 9.2 style, common Lyapunov matrix):
+  ``Gamma_ii < 0`` for every i and ``Gamma_ij + Gamma_ji <= 0`` for every pair i < j;
+* Tuan, Apkarian, Narikiyo & Yamamoto (2001), relaxed:
+  ``Gamma_ii < 0`` and ``2/(r-1) Gamma_ii + Gamma_ij + Gamma_ji < 0`` for every i != j
+  (r the number of local models);
+
+and, dually, for the observer ``xhat' = sum_i alpha_i (A_i xhat + B_i u + L_i (y - C_i xhat))``
+with N_i = P L_i: ``He(P A_i - N_i C_j) + 2 a P`` in place of Gamma_ij.
+
+``a >= 0`` is a decay rate: V = x^T P x then satisfies V' <= -2 a V. cvxpy has no strict
+inequalities, so every ``< 0`` is imposed as ``<= -margin I`` and ``P > 0`` as ``X >= I`` (the
+conditions are homogeneous in (X, M), so this normalisation loses nothing). Gains are bounded by
+``||M_i||_2 <= gain_bound``, which with ``X >= I`` gives ``||K_i||_2 <= gain_bound``; without a
+bound the decay rate of a controllable family is unbounded.
+
+Every LMI block is built explicitly symmetric. Every solve is re-checked in numpy (eigenvalues of
+the very same blocks, evaluated at the solution) before it is called feasible, and an infeasible
+problem is a reported result (``status="infeasible"``), never an exception.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from modelgen.errors import ModelgenError
+
+__all__ = [
+    "LMIResult",
+    "pdc_blocks",
+    "observer_blocks",
+    "solve_pdc",
+    "max_decay_pdc",
+    "solve_observer",
+    "certify_gains",
+    "certified_decay_rate",
+    "check_pdc_conditions",
+]
+
+_RELAXATIONS = ("tanaka-wang", "tuan2001")
+DEFAULT_MARGIN = 1e-6
+
+
+@dataclass
+class LMIResult:
+    """The outcome of one LMI design or certification, feasible or not.
+
+    ``gains`` are K_i (state feedback, u = -sum alpha_i K_i x) or L_i (observer); ``lyapunov`` is
+    P (= X^-1 for state feedback). ``decay_rate`` is the decay rate certified for the returned
+    (P, gains) by an independent numpy check (None when infeasible). ``max_eigenvalue`` is the
+    largest eigenvalue over all LMI blocks at the solution (must be < 0).
+    """
+
+    method: str
+    relaxation: str
+    status: str
+    feasible: bool
+    solver: str
+    solve_time_s: float
+    gains: list[np.ndarray] | None = None
+    lyapunov: np.ndarray | None = None
+    decay_rate: float | None = None
+    requested_decay_rate: float = 0.0
+    gain_bound: float | None = None
+    margin: float = DEFAULT_MARGIN
+    max_eigenvalue: float | None = None
+    solves: int = 1
+    message: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dictionary (matrices as nested lists)."""
+
+        def mat(a: np.ndarray | None) -> list | None:
+            return None if a is None else np.asarray(a, dtype=float).tolist()
+
+        return {
+            "method": self.method,
+            "relaxation": self.relaxation,
+            "status": self.status,
+            "feasible": self.feasible,
+            "solver": self.solver,
+            "solve_time_s": self.solve_time_s,
+            "gains": None if self.gains is None else [mat(k) for k in self.gains],
+            "lyapunov": mat(self.lyapunov),
+            "decay_rate": self.decay_rate,
+            "requested_decay_rate": self.requested_decay_rate,
+            "gain_bound": self.gain_bound,
+            "margin": self.margin,
+            "max_eigenvalue": self.max_eigenvalue,
+            "solves": self.solves,
+            "message": self.message,
+            **self.extra,
+        }
+
+
+# ----------------------------------------------------------------------------- LMI blocks
+
+
+def _sym(S):
+    """The symmetric part, written so it works for numpy arrays and cvxpy expressions."""
+    return 0.5 * (S + S.T)
+
+
+def _he(S):
+    return S + S.T
+
+
+def pdc_blocks(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    X,
+    M: Sequence,
+    decay_rate: float = 0.0,
+    relaxation: str = "tanaka-wang",
+) -> list[tuple[str, Any]]:
+    """The PDC stability LMI blocks (each must be negative definite), named, explicitly symmetric.
+
+    Works on numpy arrays (checking) and cvxpy expressions (solving) alike.
+    """
+    r = len(A)
+    a = float(decay_rate)
+
+    def gamma(i: int, j: int):
+        return _he(A[i] @ X - B[i] @ M[j]) + 2.0 * a * X
+
+    blocks: list[tuple[str, Any]] = []
+    for i in range(r):
+        blocks.append((f"Gamma_{i + 1}{i + 1}", _sym(gamma(i, i))))
+    if relaxation == "tanaka-wang":
+        for i in range(r):
+            for j in range(i + 1, r):
+                blocks.append((f"Gamma_{i + 1}{j + 1}+Gamma_{j + 1}{i + 1}",
+                               _sym(gamma(i, j) + gamma(j, i))))
+    elif relaxation == "tuan2001":
+        if r > 1:
+            c = 2.0 / (r - 1)
+            for i in range(r):
+                for j in range(r):
+                    if i != j:
+                        blocks.append((f"2/(r-1)Gamma_{i + 1}{i + 1}+Gamma_{i + 1}{j + 1}"
+                                       f"+Gamma_{j + 1}{i + 1}",
+                                       _sym(c * gamma(i, i) + gamma(i, j) + gamma(j, i))))
+    else:
+        raise _unknown_relaxation(relaxation)
+    return blocks
+
+
+def observer_blocks(
+    A: Sequence[np.ndarray],
+    C: Sequence[np.ndarray],
+    P,
+    N: Sequence,
+    decay_rate: float = 0.0,
+    relaxation: str = "tanaka-wang",
+) -> list[tuple[str, Any]]:
+    """The dual (observer) LMI blocks: ``He(P A_i - N_i C_j) + 2 a P`` combined as in pdc_blocks."""
+    r = len(A)
+    a = float(decay_rate)
+
+    def gamma(i: int, j: int):
+        return _he(P @ A[i] - N[i] @ C[j]) + 2.0 * a * P
+
+    blocks: list[tuple[str, Any]] = []
+    for i in range(r):
+        blocks.append((f"Omega_{i + 1}{i + 1}", _sym(gamma(i, i))))
+    if relaxation == "tanaka-wang":
+        for i in range(r):
+            for j in range(i + 1, r):
+                blocks.append((f"Omega_{i + 1}{j + 1}+Omega_{j + 1}{i + 1}",
+                               _sym(gamma(i, j) + gamma(j, i))))
+    elif relaxation == "tuan2001":
+        if r > 1:
+            c = 2.0 / (r - 1)
+            for i in range(r):
+                for j in range(r):
+                    if i != j:
+                        blocks.append((f"2/(r-1)Omega_{i + 1}{i + 1}+Omega_{i + 1}{j + 1}"
+                                       f"+Omega_{j + 1}{i + 1}",
+                                       _sym(c * gamma(i, i) + gamma(i, j) + gamma(j, i))))
+    else:
+        raise _unknown_relaxation(relaxation)
+    return blocks
+
+
+# ----------------------------------------------------------------------------- validation
+
+
+def _unknown_relaxation(relaxation: str) -> ModelgenError:
+    return ModelgenError(
+        f"unknown LMI relaxation {relaxation!r} (known: {', '.join(_RELAXATIONS)})"
+    )
+
+
+def _as_family(mats: Sequence, name: str, rows: int | None = None, cols: int | None = None):
+    out = []
+    for k, m in enumerate(mats):
+        a = np.asarray(m, dtype=float)
+        if a.ndim != 2:
+            raise ModelgenError(f"{name}[{k + 1}] must be a matrix, got shape {a.shape}")
+        if rows is not None and a.shape[0] != rows:
+            raise ModelgenError(f"{name}[{k + 1}] has {a.shape[0]} rows, expected {rows}")
+        if cols is not None and a.shape[1] != cols:
+            raise ModelgenError(f"{name}[{k + 1}] has {a.shape[1]} columns, expected {cols}")
+        if not np.all(np.isfinite(a)):
+            raise ModelgenError(f"{name}[{k + 1}] has non-finite entries")
+        out.append(a)
+    if not out:
+        raise ModelgenError(f"{name}: at least one local model is needed")
+    return out
+
+
+def _check_family(A, B):
+    A = _as_family(A, "A")
+    n = A[0].shape[0]
+    A = _as_family(A, "A", n, n)
+    if len(B) == 1 and len(A) > 1:
+        B = list(B) * len(A)
+    B = _as_family(B, "B", n)
+    if len(B) != len(A):
+        raise ModelgenError(f"{len(A)} A matrices but {len(B)} B matrices")
+    m = B[0].shape[1]
+    B = _as_family(B, "B", n, m)
+    return A, B, n, m
+
+
+def _max_eig(blocks) -> tuple[float, str]:
+    worst, name = -np.inf, ""
+    for nm, L in blocks:
+        L = np.asarray(L, dtype=float)
+        e = float(np.linalg.eigvalsh(0.5 * (L + L.T)).max())
+        if e > worst:
+            worst, name = e, nm
+    return worst, name
+
+
+# ----------------------------------------------------------------------------- solving
+
+
+def _solve(problem, solver: str | None) -> tuple[str, str, float]:
+    """Solve with Clarabel, falling back to SCS; returns (status, solver, seconds)."""
+    import cvxpy as cp
+
+    order = [solver] if solver else ["CLARABEL", "SCS"]
+    last_err = ""
+    t0 = time.perf_counter()
+    for name in order:
+        if name not in cp.installed_solvers():
+            last_err = f"solver {name} not installed"
+            continue
+        try:
+            problem.solve(solver=name)
+        except cp.error.SolverError as err:
+            last_err = f"{name}: {err}"
+            continue
+        status = problem.status
+        if status in ("optimal", "optimal_inaccurate", "infeasible", "infeasible_inaccurate"):
+            return status, name, time.perf_counter() - t0
+        last_err = f"{name}: status {status}"
+    return f"solver_error ({last_err})", order[-1], time.perf_counter() - t0
+
+
+def _pdc_problem(A, B, decay_rate, relaxation, margin, gain_bound, fixed_gains=None):
+    import cvxpy as cp
+
+    n, m, r = A[0].shape[0], B[0].shape[1], len(A)
+    X = cp.Variable((n, n), symmetric=True)
+    cons = [X >> np.eye(n)]
+    if fixed_gains is None:
+        M = [cp.Variable((m, n)) for _ in range(r)]
+    else:
+        M = [K @ X for K in fixed_gains]
+    for _, L in pdc_blocks(A, B, X, M, decay_rate, relaxation):
+        cons.append(L << -margin * np.eye(n))
+    t = None
+    objective = cp.Minimize(0)
+    if fixed_gains is None:
+        t = cp.Variable()
+        for Mi in M:
+            # [[t I_n, M^T], [M, t I_m]] >= 0  <=>  ||M||_2 <= t   (explicitly symmetric block)
+            cons.append(cp.bmat([[t * np.eye(n), Mi.T], [Mi, t * np.eye(m)]]) >> 0)
+        if gain_bound is not None:
+            cons.append(t <= gain_bound)
+        objective = cp.Minimize(t)
+    return cp.Problem(objective, cons), X, M
+
+
+def _pdc_once(A, B, decay_rate, relaxation, margin, gain_bound, solver, fixed_gains=None):
+    prob, X, M = _pdc_problem(A, B, decay_rate, relaxation, margin, gain_bound, fixed_gains)
+    status, used, secs = _solve(prob, solver)
+    if not status.startswith("optimal") or X.value is None:
+        return status, used, secs, None, None
+    Xv = 0.5 * (X.value + X.value.T)
+    if fixed_gains is None:
+        Kv = [Mi.value @ np.linalg.inv(Xv) for Mi in M]
+    else:
+        Kv = [np.array(K, dtype=float) for K in fixed_gains]
+    return status, used, secs, Xv, Kv
+
+
+def check_pdc_conditions(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    K: Sequence[np.ndarray],
+    P: np.ndarray,
+    decay_rate: float = 0.0,
+    relaxation: str = "tanaka-wang",
+) -> float:
+    """Largest eigenvalue over all PDC LMI blocks for given gains K_i and Lyapunov matrix P (numpy).
+
+    Negative means (P, K) satisfies the conditions with the given decay rate.
+    """
+    X = np.linalg.inv(P)
+    X = 0.5 * (X + X.T)
+    M = [np.asarray(k) @ X for k in K]
+    return _max_eig(pdc_blocks(A, B, X, M, decay_rate, relaxation))[0]
+
+
+def certified_decay_rate(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    K: Sequence[np.ndarray],
+    P: np.ndarray,
+    relaxation: str = "tanaka-wang",
+) -> float:
+    """The largest decay rate a for which (P, K) satisfies the PDC conditions (closed form).
+
+    Each block is ``L0 + 2 a c X`` with c = 1 (i-i), 2 (pair) or 2/(r-1)+2 (Tuan); congruence by
+    P gives ``a <= -lambda_max(P L0 P) / (2 c)`` in the P-metric, i.e. the generalised eigenvalue
+    of (L0, X). Returns the minimum over blocks (negative when the conditions fail at a = 0).
+    """
+    A, B, _, _ = _check_family(A, B)
+    X = np.linalg.inv(P)
+    X = 0.5 * (X + X.T)
+    M = [np.asarray(k, dtype=float) @ X for k in K]
+    base = pdc_blocks(A, B, X, M, 0.0, relaxation)
+    r = len(A)
+    Lx = np.linalg.cholesky(X)
+    Li = np.linalg.inv(Lx)
+    best = np.inf
+    for name, L0 in base:
+        if name.startswith("Gamma_") and "+" not in name:
+            c = 1.0
+        elif relaxation == "tuan2001":
+            c = 2.0 / (r - 1) + 2.0
+        else:
+            c = 2.0
+        S = Li @ L0 @ Li.T
+        lam = float(np.linalg.eigvalsh(0.5 * (S + S.T)).max())
+        best = min(best, -lam / (2.0 * c))
+    return best
+
+
+def solve_pdc(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    decay_rate: float = 0.0,
+    relaxation: str = "tanaka-wang",
+    gain_bound: float | None = None,
+    margin: float = DEFAULT_MARGIN,
+    solver: str | None = None,
+) -> LMIResult:
+    """PDC gains K_i with a common Lyapunov matrix, minimising the gain bound max_i ||M_i||.
+
+    ``decay_rate`` is the requested a (V' <= -2 a V); ``relaxation`` selects Tanaka-Wang or
+    Tuan et al. (2001) conditions; ``gain_bound`` optionally caps ||K_i||_2. Infeasibility is a
+    result. The returned decay rate is the one certified by :func:`certified_decay_rate`.
+    """
+    A, B, n, m = _check_family(A, B)
+    if decay_rate < 0:
+        raise ModelgenError(f"decay rate must be >= 0, got {decay_rate}")
+    if relaxation not in _RELAXATIONS:
+        raise _unknown_relaxation(relaxation)
+    status, used, secs, X, K = _pdc_once(A, B, decay_rate, relaxation, margin, gain_bound, solver)
+    return _finish("pdc", relaxation, status, used, secs, X, K, A, B, decay_rate, gain_bound,
+                   margin, 1)
+
+
+def _finish(method, relaxation, status, used, secs, X, K, A, B, decay_rate, gain_bound, margin,
+            solves, extra=None) -> LMIResult:
+    if X is None:
+        infeasible = status.startswith("infeasible")
+        return LMIResult(method, relaxation, "infeasible" if infeasible else status, False, used,
+                         secs, requested_decay_rate=decay_rate, gain_bound=gain_bound,
+                         margin=margin, solves=solves,
+                         message="the LMIs are infeasible" if infeasible else status,
+                         extra=extra or {})
+    P = np.linalg.inv(X)
+    P = 0.5 * (P + P.T)
+    worst, name = _max_eig(pdc_blocks(A, B, X, [k @ X for k in K], decay_rate, relaxation))
+    ok = worst < 0 and np.linalg.eigvalsh(P).min() > 0
+    achieved = certified_decay_rate(A, B, K, P, relaxation)
+    return LMIResult(
+        method, relaxation, "feasible" if ok else "numerically_infeasible", bool(ok), used, secs,
+        gains=K, lyapunov=P, decay_rate=achieved if ok else None, requested_decay_rate=decay_rate,
+        gain_bound=gain_bound, margin=margin, max_eigenvalue=worst, solves=solves,
+        message="" if ok else f"solver said {status} but block {name} has eigenvalue {worst:.3g}",
+        extra=extra or {},
+    )
+
+
+def _bisect(feasible, lo: float, hi_start: float, hi_max: float, tol: float, max_iter: int = 40):
+    """Largest a in [lo, hi_max] with feasible(a), assuming monotonicity. Returns (a, calls)."""
+    calls = 0
+    hi = hi_start
+    while hi < hi_max:
+        calls += 1
+        if not feasible(hi):
+            break
+        lo, hi = hi, 2 * hi
+    else:
+        calls += 1
+        if feasible(hi_max):
+            return hi_max, calls
+        hi = hi_max
+    for _ in range(max_iter):
+        if hi - lo <= tol * max(1.0, lo):
+            break
+        mid = 0.5 * (lo + hi)
+        calls += 1
+        if feasible(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, calls
+
+
+def max_decay_pdc(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    gain_bound: float,
+    relaxation: str = "tanaka-wang",
+    margin: float = DEFAULT_MARGIN,
+    tol: float = 1e-3,
+    decay_max: float = 1e3,
+    solver: str | None = None,
+) -> LMIResult:
+    """PDC gains with the largest decay rate (bisection) under ``||K_i||_2 <= gain_bound``."""
+    A, B, n, m = _check_family(A, B)
+    if not gain_bound or gain_bound <= 0:
+        raise ModelgenError("max_decay_pdc needs a positive gain_bound (the decay is unbounded "
+                            "without one)")
+    t0 = time.perf_counter()
+    base = _pdc_once(A, B, 0.0, relaxation, margin, gain_bound, solver)
+    if base[3] is None:
+        return _finish("pdc-max-decay", relaxation, base[0], base[1], time.perf_counter() - t0,
+                       None, None, A, B, 0.0, gain_bound, margin, 1)
+
+    def feas(a: float) -> bool:
+        return _pdc_once(A, B, a, relaxation, margin, gain_bound, solver)[3] is not None
+
+    a, calls = _bisect(feas, 0.0, 0.5, decay_max, tol)
+    status, used, _, X, K = _pdc_once(A, B, a, relaxation, margin, gain_bound, solver)
+    if X is None:  # the last bisection point is feasible by construction; be defensive anyway
+        status, used, _, X, K = base
+        a = 0.0
+    return _finish("pdc-max-decay", relaxation, status, used, time.perf_counter() - t0, X, K, A, B,
+                   a, gain_bound, margin, calls + 2)
+
+
+def certify_gains(
+    A: Sequence[np.ndarray],
+    B: Sequence[np.ndarray],
+    K: Sequence[np.ndarray],
+    relaxation: str = "tanaka-wang",
+    margin: float = DEFAULT_MARGIN,
+    maximise_decay: bool = True,
+    tol: float = 1e-3,
+    solver: str | None = None,
+) -> LMIResult:
+    """Is there a common P certifying given gains K_i (u = -sum alpha_i K_i x)?
+
+    With ``maximise_decay`` the certified decay rate is maximised by bisection (a generalised
+    eigenvalue problem); otherwise plain feasibility at decay 0.
+    """
+    A, B, n, m = _check_family(A, B)
+    K = _as_family(K, "K", m, n)
+    if len(K) != len(A):
+        raise ModelgenError(f"{len(A)} local models but {len(K)} gains")
+    t0 = time.perf_counter()
+    base = _pdc_once(A, B, 0.0, relaxation, margin, None, solver, fixed_gains=K)
+    if base[3] is None or not maximise_decay:
+        return _finish("certify", relaxation, base[0], base[1], time.perf_counter() - t0, base[3],
+                       base[4], A, B, 0.0, None, margin, 1)
+
+    def feas(a: float) -> bool:
+        return _pdc_once(A, B, a, relaxation, margin, None, solver, fixed_gains=K)[3] is not None
+
+    a, calls = _bisect(feas, 0.0, 0.5, 1e3, tol)
+    status, used, _, X, Kv = _pdc_once(A, B, a, relaxation, margin, None, solver, fixed_gains=K)
+    if X is None:
+        status, used, _, X, Kv = base
+        a = 0.0
+    return _finish("certify", relaxation, status, used, time.perf_counter() - t0, X, Kv, A, B, a,
+                   None, margin, calls + 2)
+
+
+def solve_observer(
+    A: Sequence[np.ndarray],
+    C: Sequence[np.ndarray],
+    decay_rate: float = 0.0,
+    relaxation: str = "tanaka-wang",
+    gain_bound: float | None = None,
+    margin: float = DEFAULT_MARGIN,
+    solver: str | None = None,
+) -> LMIResult:
+    """Observer gains L_i = P^-1 N_i from the dual conditions (common P, decay rate a).
+
+    The estimation error obeys e' = sum_ij alpha_i alpha_j (A_i - L_i C_j) e; V = e^T P e.
+    ``||N_i||`` is minimised (and capped by ``gain_bound``, giving ||L_i|| <= gain_bound with
+    P >= I).
+    """
+    import cvxpy as cp
+
+    A = _as_family(A, "A")
+    n = A[0].shape[0]
+    A = _as_family(A, "A", n, n)
+    if len(C) == 1 and len(A) > 1:
+        C = list(C) * len(A)
+    C = _as_family(C, "C", None, n)
+    if len(C) != len(A):
+        raise ModelgenError(f"{len(A)} A matrices but {len(C)} C matrices")
+    p = C[0].shape[0]
+    if relaxation not in _RELAXATIONS:
+        raise _unknown_relaxation(relaxation)
+    P = cp.Variable((n, n), symmetric=True)
+    N = [cp.Variable((n, p)) for _ in A]
+    t = cp.Variable()
+    cons = [P >> np.eye(n)]
+    for _, L in observer_blocks(A, C, P, N, decay_rate, relaxation):
+        cons.append(L << -margin * np.eye(n))
+    for Ni in N:
+        cons.append(cp.bmat([[t * np.eye(p), Ni.T], [Ni, t * np.eye(n)]]) >> 0)
+    if gain_bound is not None:
+        cons.append(t <= gain_bound)
+    prob = cp.Problem(cp.Minimize(t), cons)
+    status, used, secs = _solve(prob, solver)
+    if not status.startswith("optimal") or P.value is None:
+        infeasible = status.startswith("infeasible")
+        return LMIResult("observer", relaxation, "infeasible" if infeasible else status, False,
+                         used, secs, requested_decay_rate=decay_rate, gain_bound=gain_bound,
+                         margin=margin, message="the LMIs are infeasible" if infeasible else status)
+    Pv = 0.5 * (P.value + P.value.T)
+    Nv = [Ni.value for Ni in N]
+    Lg = [np.linalg.solve(Pv, Ni) for Ni in Nv]
+    worst, name = _max_eig(observer_blocks(A, C, Pv, [Pv @ L for L in Lg], decay_rate, relaxation))
+    ok = worst < 0 and np.linalg.eigvalsh(Pv).min() > 0
+    return LMIResult("observer", relaxation, "feasible" if ok else "numerically_infeasible",
+                     bool(ok), used, secs, gains=Lg, lyapunov=Pv,
+                     decay_rate=decay_rate if ok else None, requested_decay_rate=decay_rate,
+                     gain_bound=gain_bound, margin=margin, max_eigenvalue=worst,
+                     message="" if ok else f"block {name} has eigenvalue {worst:.3g}")
