@@ -1,0 +1,686 @@
+"""User models from a TOML spec file; expressions are parsed by a whitelisted grammar, never eval'd.
+
+A spec declares a model's ordered states, inputs, disturbances and parameters (with values and
+units), one right-hand-side expression per state, and optionally named output expressions; the
+format is documented in ``docs/spec.md``.  :func:`load_spec` turns it into a :class:`Model` with
+``rhs = f(x) + G(x) u + E(x) d`` (the control-affine form every thesis model has), and
+:func:`load_spec_with_values` also returns the parameter values and units, the model's default
+parameter set.
+
+Expressions are parsed with :func:`ast.parse` in ``eval`` mode and the resulting tree is walked
+node by node: only declared names, ``int``/``float`` literals, ``+ - * / **``, unary ``+``/``-``
+and calls (positional arguments only) to the functions in :data:`FUNCTIONS` are accepted, and
+each accepted node is turned into a SymPy object directly.  Nothing in a spec is ever passed to
+``eval``, ``exec``, ``sympify`` or ``parse_expr``, so a hostile spec can at most be rejected.
+"""
+
+from __future__ import annotations
+
+import ast
+import difflib
+import keyword
+import math
+import re
+import sys
+import tomllib
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+from modelgen.model.fossen import symbol
+from modelgen.model.model import Model
+
+#: The functions an expression may call: name -> (SymPy function, number of arguments).
+FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
+    "sin": (sp.sin, 1),
+    "cos": (sp.cos, 1),
+    "tan": (sp.tan, 1),
+    "asin": (sp.asin, 1),
+    "acos": (sp.acos, 1),
+    "atan": (sp.atan, 1),
+    "atan2": (sp.atan2, 2),
+    "sinh": (sp.sinh, 1),
+    "cosh": (sp.cosh, 1),
+    "tanh": (sp.tanh, 1),
+    "exp": (sp.exp, 1),
+    "log": (sp.log, 1),
+    "sqrt": (sp.sqrt, 1),
+    "abs": (sp.Abs, 1),
+    "sign": (sp.sign, 1),
+}
+
+#: Named constants an expression may use.
+CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi}
+
+#: The top-level keys a spec may have; the first three are required.
+TOP_LEVEL_KEYS = (
+    "name", "states", "equations",
+    "description", "reference", "inputs", "disturbances", "parameters", "outputs",
+)  # fmt: skip
+_REQUIRED_KEYS = ("name", "states", "equations")
+
+#: Words that may not be symbol names: they would break the generated C or Python code.
+RESERVED_NAMES = frozenset(
+    {
+        *keyword.kwlist,
+        *keyword.softkwlist,
+        # C99 keywords and the names generated code relies on
+        "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
+        "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
+        "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch",
+        "typedef", "union", "unsigned", "void", "volatile", "while", "real_t", "np", "numpy",
+    }
+)  # fmt: skip
+
+_NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_MAX_EXPRESSION_CHARS = 100_000
+_RECURSION_LIMIT = 10_000
+_MAX_POWER_BITS = 4096  # bound on exact integer powers of numbers (9**9**9 would never finish)
+
+_OPERATORS: dict[type, tuple[str, Callable[[sp.Expr, sp.Expr], sp.Expr]]] = {
+    ast.Add: ("+", lambda a, b: a + b),
+    ast.Sub: ("-", lambda a, b: a - b),
+    ast.Mult: ("*", lambda a, b: a * b),
+    ast.Div: ("/", lambda a, b: a / b),
+    ast.Pow: ("**", lambda a, b: a**b),
+}
+_CHAIN_OPS = (ast.Add, ast.Sub, ast.Mult, ast.Div)
+_OPERATOR_HINTS = {ast.BitXor: " (use ** for powers)"}
+
+#: What each rejected node kind is called in an error message.
+_NODE_NAMES: dict[type, str] = {
+    ast.Attribute: "attribute access",
+    ast.Subscript: "a subscript",
+    ast.Lambda: "a lambda",
+    ast.ListComp: "a comprehension",
+    ast.SetComp: "a comprehension",
+    ast.DictComp: "a comprehension",
+    ast.GeneratorExp: "a comprehension",
+    ast.Compare: "a comparison",
+    ast.BoolOp: "a boolean operator",
+    ast.IfExp: "a conditional expression",
+    ast.JoinedStr: "an f-string",
+    ast.NamedExpr: "an assignment expression",
+    ast.Starred: "a starred argument",
+    ast.List: "a list",
+    ast.Tuple: "a tuple",
+    ast.Set: "a set",
+    ast.Dict: "a dict",
+    ast.Await: "await",
+    ast.Yield: "yield",
+    ast.YieldFrom: "yield",
+    ast.Slice: "a slice",
+}
+
+
+@dataclass(frozen=True)
+class _Where:
+    """Where a value sits: the file, the dotted TOML key, and its line (0 when unknown)."""
+
+    path: Path
+    key: str
+    line: int
+
+    def error(self, message: str) -> ModelgenError:
+        loc = f"{self.path}:{self.line}" if self.line else str(self.path)
+        return ModelgenError(f"{loc}: {self.key}: {message}")
+
+
+# -- public API -----------------------------------------------------------------------------------
+def load_spec(path: Path) -> Model:
+    """The user model described by the TOML spec at ``path`` (format: ``docs/spec.md``).
+
+    Raises :class:`ModelgenError` naming the file, line, key and offending text for any mistake.
+    """
+    return load_spec_with_values(path)[0]
+
+
+def load_spec_with_values(path: Path) -> tuple[Model, dict[str, float], dict[str, str]]:
+    """The model of a spec, its parameter values and its parameter units.
+
+    The values (name -> float, in the order of ``model.parameters``) are the model's default
+    parameter set; the units map parameter names to the unit strings the spec gives ("" where it
+    gives none).  ``model.units`` additionally holds the units given for states, inputs and
+    disturbances, and ``model.default_parameter_set`` is the spec's own path.
+    """
+    path = Path(path)
+    text = _read(path)
+    data = _parse_toml(path, text)
+    lines = _key_lines(text)
+    return _build(path, data, lines)
+
+
+def spec_parameter_values(path: Path) -> dict[str, float]:
+    """The parameter values a spec declares (name -> value, in declared order)."""
+    return load_spec_with_values(path)[1]
+
+
+def parse_expression(text: str, names: Mapping[str, sp.Symbol]) -> sp.Expr:
+    """A SymPy expression from ``text`` in the spec grammar, over the symbols ``names``.
+
+    Raises :class:`ModelgenError` (without file context) for anything outside the grammar.
+    """
+    where = _Where(Path("<expression>"), "expression", 0)
+    return _expression(text, names, where)
+
+
+# -- reading -------------------------------------------------------------------------------------
+def _read(path: Path) -> str:
+    if not path.is_file():
+        raise ModelgenError(f"spec file {str(path)!r} does not exist")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise ModelgenError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    except OSError as err:
+        raise ModelgenError(f"{path}: cannot read spec file: {err.strerror}") from None
+
+
+def _parse_toml(path: Path, text: str) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ModelgenError(f"{path}: invalid TOML: {err}") from None
+
+
+_BARE_OR_QUOTED = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
+_DOTTED = rf"{_BARE_OR_QUOTED}(?:\s*\.\s*{_BARE_OR_QUOTED})*"
+_HEADER_RE = re.compile(rf"\s*\[\s*({_DOTTED})\s*\]")
+_KEY_RE = re.compile(rf"\s*({_DOTTED})\s*=")
+_PART_RE = re.compile(_BARE_OR_QUOTED)
+
+
+def _split_key(dotted: str) -> tuple[str, ...]:
+    parts = []
+    for raw in _PART_RE.findall(dotted):
+        if raw[0] in "\"'":
+            raw = raw[1:-1]
+        parts.append(raw)
+    return tuple(parts)
+
+
+def _key_lines(text: str) -> dict[tuple[str, ...], int]:
+    """The 1-based line of each key and table header in a TOML text (first occurrence).
+
+    A small scanner, not a TOML parser: it follows ``[table]`` headers and ``key = value`` lines
+    and skips the insides of multi-line strings; tomllib has already checked the syntax.
+    """
+    found: dict[tuple[str, ...], int] = {}
+    table: tuple[str, ...] = ()
+    in_string: str | None = None
+    for number, line in enumerate(text.splitlines(), start=1):
+        if in_string is not None:
+            if line.count(in_string) % 2 == 1:
+                in_string = None
+            continue
+        if line.lstrip().startswith("[["):
+            continue  # arrays of tables are not part of the format
+        header = _HEADER_RE.match(line)
+        if header:
+            table = _split_key(header.group(1))
+            found.setdefault(table, number)
+            continue
+        key = _KEY_RE.match(line)
+        if key:
+            found.setdefault(table + _split_key(key.group(1)), number)
+            rest = line[key.end() :]
+            for quote in ('"""', "'''"):
+                if rest.count(quote) % 2 == 1:
+                    in_string = quote
+                    break
+    return found
+
+
+# -- building the model -------------------------------------------------------------------------
+def _build(
+    path: Path, data: dict[str, Any], lines: dict[tuple[str, ...], int]
+) -> tuple[Model, dict[str, float], dict[str, str]]:
+    def where(*key: str) -> _Where:
+        line = 0
+        for depth in range(len(key), 0, -1):  # the key itself, else its nearest parent
+            line = lines.get(tuple(key[:depth]), 0)
+            if line:
+                break
+        label = key[0] if len(key) == 1 else f"[{key[0]}] {'.'.join(key[1:])}"
+        return _Where(path, label, line)
+
+    unknown = [k for k in data if k not in TOP_LEVEL_KEYS]
+    if unknown:
+        raise where(unknown[0]).error(
+            f"unknown top-level key; allowed keys are {', '.join(TOP_LEVEL_KEYS)}"
+        )
+    for key in _REQUIRED_KEYS:
+        if key not in data:
+            raise ModelgenError(f"{path}: missing required key {key!r}")
+
+    name = _string(data["name"], where("name"))
+    if not _NAME_RE.match(name):
+        raise where("name").error(
+            f"model name {name!r} must be a letter followed by letters, digits or underscores"
+        )
+    from modelgen.model.catalog import model_names
+
+    if name in model_names():
+        raise where("name").error(
+            f"model name {name!r} is a catalog model's name; choose another"
+        )
+    description = _string(data.get("description", ""), where("description"))
+    reference = _string(data.get("reference", ""), where("reference"))
+
+    declared: dict[str, str] = {}  # name -> what it is, to report clashes
+    units: dict[str, str] = {}
+
+    def declare(kind: str, entry_name: str, at: _Where) -> sp.Symbol:
+        _check_name(entry_name, at)
+        if entry_name in declared:
+            raise at.error(
+                f"{entry_name!r} is declared twice (as {declared[entry_name]} and {kind})"
+            )
+        declared[entry_name] = kind
+        return symbol(entry_name)
+
+    def symbol_list(key: str, kind: str) -> tuple[sp.Symbol, ...]:
+        at = where(key)
+        raw = data.get(key, [])
+        if not isinstance(raw, list):
+            raise at.error(f"must be a list of names, got {_type_name(raw)}")
+        out = []
+        for i, entry in enumerate(raw):
+            entry_name, unit = _list_entry(entry, i, at)
+            out.append(declare(kind, entry_name, at))
+            if unit is not None:
+                units[entry_name] = unit
+        return tuple(out)
+
+    states = symbol_list("states", "a state")
+    if not states:
+        raise where("states").error("a model needs at least one state")
+    inputs = symbol_list("inputs", "an input")
+    disturbances = symbol_list("disturbances", "a disturbance")
+
+    raw_params = _table(data.get("parameters", {}), where("parameters"))
+    parameters: list[sp.Symbol] = []
+    values: dict[str, float] = {}
+    parameter_units: dict[str, str] = {}
+    for pname, entry in raw_params.items():
+        at = where("parameters", pname)
+        parameters.append(declare("a parameter", pname, at))
+        value, unit = _parameter_entry(entry, at)
+        values[pname] = value
+        parameter_units[pname] = unit
+        if unit:
+            units[pname] = unit
+
+    by_name = {s.name: s for s in (*states, *inputs, *disturbances, *parameters)}
+    state_names = [s.name for s in states]
+
+    equations = _table(data["equations"], where("equations"))
+    for key in equations:
+        if key not in state_names:
+            raise where("equations", key).error(
+                f"equation for {key!r}, which is not a state{_suggest(key, state_names)}; "
+                f"states are {', '.join(state_names)}"
+            )
+    rhs = []
+    for s in states:
+        if s.name not in equations:
+            raise where("equations").error(f"state {s.name!r} has no equation")
+        at = where("equations", s.name)
+        rhs.append(_expression(_string(equations[s.name], at), by_name, at))
+
+    rhs_matrix = sp.Matrix(rhs)
+    f, G, E = _affine_split(rhs_matrix, states, inputs, disturbances, where)
+
+    raw_outputs = _table(data.get("outputs", {}), where("outputs"))
+    if raw_outputs:
+        output_names, h_rows = [], []
+        forbidden = set(inputs) | set(disturbances)
+        for oname, text in raw_outputs.items():
+            at = where("outputs", oname)
+            _check_name(oname, at)
+            if oname in declared:
+                raise at.error(f"output name {oname!r} is already {declared[oname]}")
+            expr = _expression(_string(text, at), by_name, at)
+            direct = sorted(s.name for s in expr.free_symbols & forbidden)
+            if direct:
+                raise at.error(
+                    f"outputs may depend only on states and parameters, not on "
+                    f"{', '.join(direct)} (no direct feedthrough)"
+                )
+            output_names.append(oname)
+            h_rows.append(expr)
+        outputs, h = tuple(output_names), sp.ImmutableMatrix(h_rows)
+    else:
+        outputs, h = tuple(f"y_{s.name}" for s in states), sp.ImmutableMatrix(states)
+
+    model = Model(
+        name=name,
+        states=states,
+        inputs=inputs,
+        disturbances=disturbances,
+        parameters=tuple(parameters),
+        f=f,
+        G=G,
+        E=E,
+        h=h,
+        outputs=outputs,
+        description=description,
+        reference=reference or f"user spec {path.name}",
+        default_parameter_set=str(path),
+        units=tuple(units.items()),
+    )
+    return model, values, parameter_units
+
+
+def _affine_split(
+    rhs: sp.Matrix,
+    states: Sequence[sp.Symbol],
+    inputs: Sequence[sp.Symbol],
+    disturbances: Sequence[sp.Symbol],
+    where: Callable[..., _Where],
+) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix, sp.ImmutableMatrix]:
+    """f, G, E with rhs = f + G u + E d; an error naming the state if rhs is not affine."""
+    n = len(states)
+    acting = set(inputs) | set(disturbances)
+
+    def jacobian(variables: Sequence[sp.Symbol], label: str) -> sp.ImmutableMatrix:
+        if not variables:
+            return sp.ImmutableMatrix.zeros(n, 0)
+        J = sp.Matrix(rhs.jacobian(list(variables)))
+        for i in range(n):
+            for j, var in enumerate(variables):
+                entry = J[i, j]
+                if entry.free_symbols & acting:
+                    entry = sp.simplify(entry)
+                    J[i, j] = entry
+                if entry.free_symbols & acting:
+                    others = ", ".join(sorted(s.name for s in entry.free_symbols & acting))
+                    raise where("equations", states[i].name).error(
+                        f"the equation of state {states[i].name!r} is not affine in the "
+                        f"{label}: its derivative with respect to {var.name} depends on {others}"
+                    )
+        return sp.ImmutableMatrix(J)
+
+    G = jacobian(inputs, "inputs")
+    E = jacobian(disturbances, "disturbances")
+    zero = {s: sp.Integer(0) for s in acting}
+    f = rhs.xreplace(zero)
+    for i in range(n):
+        if f[i].has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+            raise where("equations", states[i].name).error(
+                f"the equation of state {states[i].name!r} is undefined at zero inputs and "
+                "disturbances"
+            )
+    return sp.ImmutableMatrix(f), G, E
+
+
+# -- value checks --------------------------------------------------------------------------------
+def _type_name(value: object) -> str:
+    return {
+        bool: "a boolean", int: "an integer", float: "a number", str: "a string",
+        list: "a list", dict: "a table",
+    }.get(type(value), type(value).__name__)  # fmt: skip
+
+
+def _string(value: object, at: _Where) -> str:
+    if not isinstance(value, str):
+        raise at.error(f"must be a string, got {_type_name(value)}")
+    return value
+
+
+def _table(value: object, at: _Where) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise at.error(f"must be a table, got {_type_name(value)}")
+    return value
+
+
+def _check_name(name: str, at: _Where) -> None:
+    if not _NAME_RE.match(name):
+        raise at.error(
+            f"{name!r} is not a valid name: use a letter followed by letters, digits or "
+            "underscores"
+        )
+    if name in FUNCTIONS or name in CONSTANTS:
+        raise at.error(f"{name!r} is the name of a built-in function or constant")
+    if name in RESERVED_NAMES:
+        raise at.error(f"{name!r} is a reserved word in Python or C")
+
+
+def _list_entry(entry: object, index: int, at: _Where) -> tuple[str, str | None]:
+    """A states/inputs/disturbances entry: "name" or { name = "...", unit = "..." }."""
+    if isinstance(entry, str):
+        return entry, None
+    if isinstance(entry, dict):
+        extra = set(entry) - {"name", "unit"}
+        if extra or "name" not in entry:
+            raise at.error(
+                f"entry {index + 1} must be a name or {{ name = ..., unit = ... }}, "
+                f"got keys {sorted(entry)}"
+            )
+        name = entry["name"]
+        unit = entry.get("unit", "")
+        if not isinstance(name, str) or not isinstance(unit, str):
+            raise at.error(f"entry {index + 1}: name and unit must be strings")
+        return name, unit
+    raise at.error(f"entry {index + 1} must be a name (a string), got {_type_name(entry)}")
+
+
+def _number(value: object, at: _Where) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise at.error(f"value must be a number, got {_type_name(value)}")
+    out = float(value)
+    if not math.isfinite(out):
+        raise at.error(f"value must be finite, got {value}")
+    return out
+
+
+def _parameter_entry(entry: object, at: _Where) -> tuple[float, str]:
+    """A parameter: a number, or { value = number, unit = "..." }."""
+    if isinstance(entry, dict):
+        extra = set(entry) - {"value", "unit"}
+        if extra:
+            raise at.error(f"unknown key(s) {sorted(extra)}; a parameter has value and unit")
+        if "value" not in entry:
+            raise at.error("a parameter needs a value")
+        unit = entry.get("unit", "")
+        if not isinstance(unit, str):
+            raise at.error(f"unit must be a string, got {_type_name(unit)}")
+        return _number(entry["value"], at), unit
+    return _number(entry, at), ""
+
+
+def _suggest(name: str, candidates: Sequence[str]) -> str:
+    close = difflib.get_close_matches(name, list(candidates), n=1)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+# -- expressions ----------------------------------------------------------------------------------
+def _expression(text: str, names: Mapping[str, sp.Symbol], at: _Where) -> sp.Expr:
+    """Parse ``text`` with the whitelisted grammar into a real SymPy expression."""
+    if len(text) > _MAX_EXPRESSION_CHARS:
+        raise at.error(f"expression longer than {_MAX_EXPRESSION_CHARS} characters")
+    if "#" in text:
+        raise at.error("comments ('#') are not allowed inside an expression")
+    source = text.replace("\r", " ").replace("\n", " ").strip()
+    if not source:
+        raise at.error("empty expression")
+    with _recursion_limit(_RECURSION_LIMIT):
+        return _parse_and_build(text, source, names, at)
+
+
+@contextmanager
+def _recursion_limit(limit: int) -> Iterator[None]:
+    """Raise the interpreter's recursion limit (never lower it) for the duration of a block.
+
+    ``ast.parse`` builds its tree recursively, so a sum of a few thousand terms exceeds the default
+    limit of 1000; the parser itself caps nesting depth and the expression length is capped.
+    """
+    old = sys.getrecursionlimit()
+    sys.setrecursionlimit(max(old, limit))
+    try:
+        yield
+    finally:
+        sys.setrecursionlimit(old)
+
+
+def _short(text: str, limit: int = 80) -> str:
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
+
+
+def _parse_and_build(text: str, source: str, names: Mapping[str, sp.Symbol], at: _Where) -> sp.Expr:
+    try:
+        tree = ast.parse(source, mode="eval")
+    except SyntaxError as err:
+        col = err.offset or 0
+        bad = source[max(col - 1, 0) : col + 19] if col else source[:20]
+        raise at.error(f"syntax error in expression {_short(text)!r} near {bad!r}") from None
+    except (ValueError, RecursionError, MemoryError):
+        raise at.error(
+            f"cannot parse expression {_short(text)!r} (too long or nested too deeply?)"
+        ) from None
+    try:
+        expr = _Builder(source, names, at).build(tree.body)
+    except RecursionError:
+        raise at.error("expression is nested too deeply") from None
+    if expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+        raise at.error(f"expression {_short(text)!r} is undefined (division by zero?)")
+    if expr.has(sp.I):
+        raise at.error(f"expression {_short(text)!r} is not real")
+    return expr
+
+
+class _Builder:
+    """Walks an expression's syntax tree, building SymPy objects for whitelisted nodes only."""
+
+    def __init__(self, source: str, names: Mapping[str, sp.Symbol], at: _Where) -> None:
+        self.source = source
+        self.names = names
+        self.at = at
+
+    def reject(self, node: ast.AST, what: str) -> ModelgenError:
+        segment = ast.get_source_segment(self.source, node) or self.source
+        return self.at.error(f"{what}: {_short(segment, 120)!r}")
+
+    def build(self, node: ast.AST) -> sp.Expr:
+        if isinstance(node, ast.BinOp):
+            op = _OPERATORS.get(type(node.op))
+            if op is None:
+                hint = _OPERATOR_HINTS.get(type(node.op), "")
+                raise self.reject(node, f"operator not allowed{hint}")
+            if not isinstance(node.op, ast.Pow):
+                return self.chain(node)
+            left, right = self.build(node.left), self.build(node.right)
+            self.check_power(node, left, right)
+            return op[1](left, right)
+        if isinstance(node, ast.UnaryOp):
+            if isinstance(node.op, ast.USub):
+                return -self.build(node.operand)
+            if isinstance(node.op, ast.UAdd):
+                return self.build(node.operand)
+            raise self.reject(node, "operator not allowed")
+        if isinstance(node, ast.Constant):
+            return self.constant(node)
+        if isinstance(node, ast.Name):
+            return self.name(node)
+        if isinstance(node, ast.Call):
+            return self.call(node)
+        what = _NODE_NAMES.get(type(node), f"a {type(node).__name__} node")
+        raise self.reject(node, f"{what} is not allowed")
+
+    def chain(self, node: ast.BinOp) -> sp.Expr:
+        """A left-nested run of + - * / (a long sum is a deep tree), built without recursion.
+
+        Consecutive + and - become one ``Add``, consecutive * and / one ``Mul``: the same
+        canonical objects as applying the operators one by one, in linear rather than
+        quadratic time.
+        """
+        spine: list[tuple[type, ast.AST]] = []
+        left: ast.AST = node
+        while isinstance(left, ast.BinOp) and type(left.op) in _CHAIN_OPS:
+            spine.append((type(left.op), left.right))
+            left = left.left
+        spine.reverse()
+        value = self.build(left)
+        group: list[sp.Expr] = []
+        kind = None
+        for op, right in spine:
+            operand = self.build(right)
+            op_kind = "add" if op in (ast.Add, ast.Sub) else "mul"
+            if op_kind != kind:
+                if kind is not None:
+                    value = sp.Add(*group) if kind == "add" else sp.Mul(*group)
+                group, kind = [value], op_kind
+            if op is ast.Sub:
+                operand = -operand
+            elif op is ast.Div:
+                operand = sp.Pow(operand, -1)
+            group.append(operand)
+        if kind is not None:
+            value = sp.Add(*group) if kind == "add" else sp.Mul(*group)
+        return value
+
+    def constant(self, node: ast.Constant) -> sp.Expr:
+        value = node.value
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            kind = {str: "a string", bytes: "bytes", complex: "a complex number"}.get(
+                type(value), "a boolean" if isinstance(value, bool) else repr(value)
+            )
+            raise self.reject(node, f"{kind} is not allowed")
+        if isinstance(value, int):
+            return sp.Integer(value)
+        if not math.isfinite(value):
+            raise self.reject(node, "number out of range")
+        # The decimal the user wrote, exactly (0.1 is 1/10, not the nearest double).
+        text = (ast.get_source_segment(self.source, node) or repr(value)).replace("_", "")
+        return sp.Rational(text)
+
+    def name(self, node: ast.Name) -> sp.Expr:
+        if node.id.startswith("__") or node.id.endswith("__"):
+            raise self.reject(node, "a dunder name is not allowed")
+        if node.id in self.names:
+            return self.names[node.id]
+        if node.id in CONSTANTS:
+            return CONSTANTS[node.id]
+        if node.id in FUNCTIONS:
+            raise self.reject(node, f"function {node.id!r} must be called")
+        candidates = [*self.names, *CONSTANTS]
+        raise self.reject(node, f"undeclared name {node.id!r}{_suggest(node.id, candidates)}")
+
+    def call(self, node: ast.Call) -> sp.Expr:
+        if not isinstance(node.func, ast.Name):
+            raise self.reject(node, "only calls of the listed functions are allowed")
+        fname = node.func.id
+        if fname not in FUNCTIONS:
+            raise self.reject(
+                node,
+                f"unknown function {fname!r}; allowed functions are {', '.join(FUNCTIONS)}",
+            )
+        if node.keywords:
+            raise self.reject(node, "keyword arguments are not allowed")
+        if any(isinstance(a, ast.Starred) for a in node.args):
+            raise self.reject(node, "starred arguments are not allowed")
+        fn, arity = FUNCTIONS[fname]
+        if len(node.args) != arity:
+            raise self.reject(
+                node, f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, "
+                f"got {len(node.args)}"
+            )
+        return fn(*(self.build(a) for a in node.args))
+
+    def check_power(self, node: ast.BinOp, base: sp.Expr, exponent: sp.Expr) -> None:
+        """Refuse exact powers of numbers too large to compute (e.g. 9**9**9)."""
+        if not (base.is_Number and exponent.is_Number):
+            if exponent.is_Integer and abs(int(exponent)) > 1000:
+                raise self.reject(node, "exponent too large")
+            return
+        if base.is_Rational and exponent.is_Rational and base not in (0, 1, -1):
+            p, q = base.as_numer_denom()
+            bits = max(abs(int(p)).bit_length(), abs(int(q)).bit_length())
+            if bits * abs(float(exponent)) > _MAX_POWER_BITS:
+                raise self.reject(node, "number too large")
