@@ -1,0 +1,5 @@
+"""`python -m modelgen` runs the command line."""
+
+from modelgen.cli import main
+
+main()
