@@ -1,0 +1,120 @@
+"""PDC LMI baselines: designed gains are certified independently of cvxpy and stabilise."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from modelgen.controllers import pdc
+from modelgen.errors import ModelgenError
+
+# Section 3.5 local models and printed gains (thesis numbers are the thing being checked).
+A35 = [
+    np.array([[0, 1, 1], [-1, 0, -2], [0, 0, 0.0]]),
+    np.array([[0, 1, 0.5], [-1, 0, -1], [0, 0, 0.0]]),
+    np.array([[0, 2, 0.8], [-2, 0, -0.5], [0, 0, 0.0]]),
+    np.array([[0, 5.3, 1.2], [-5.3, 0, -3.5], [0, 0, 0.0]]),
+]
+B35 = np.array([[1, 0], [0, 0], [0, 1.0]])
+K_PRINTED = [
+    np.array([[14.6662, -2.5125, 7.6231], [6.5240, -5.3162, 9.3338]]),
+    np.array([[9.9085, 3.6972, 6.7541], [5.8949, -1.3966, 6.0915]]),
+    np.array([[20.8259, -11.8471, 9.7919], [7.4068, -8.2994, 11.1741]]),
+    np.array([[18.3649, -9.4606, 7.8695], [5.7556, -7.8510, 11.6351]]),
+]
+
+
+def lyapunov_blocks_P_form(A, B, K, P, a):
+    """Independent restatement in P-form: (G^T P + P G) + 2 a P for G = A_i - B_i K_j.
+
+    Congruent (by P) to the X-form the solver uses, written here without touching pdc.py.
+    """
+    r = len(A)
+    G = [[A[i] - B @ K[j] for j in range(r)] for i in range(r)]
+    out = []
+    for i in range(r):
+        out.append(G[i][i].T @ P + P @ G[i][i] + 2 * a * P)
+        for j in range(i + 1, r):
+            H = 0.5 * (G[i][j] + G[j][i])
+            out.append(H.T @ P + P @ H + 2 * a * P)
+    return out
+
+
+def test_tanaka_wang_gains_satisfy_the_lmis_by_numpy_eigenvalues():
+    res = pdc.solve_pdc(A35, [B35], decay_rate=0.5)
+    assert res.feasible and res.status == "feasible" and res.solver in ("CLARABEL", "SCS")
+    P = res.lyapunov
+    assert np.allclose(P, P.T) and np.linalg.eigvalsh(P).min() > 0
+    for L in lyapunov_blocks_P_form(A35, B35, res.gains, P, 0.5):
+        assert np.linalg.eigvalsh(0.5 * (L + L.T)).max() < 0
+    assert res.decay_rate >= 0.5 - 1e-6
+
+
+def test_designed_gains_stabilise_every_local_model():
+    res = pdc.max_decay_pdc(A35, [B35], gain_bound=30.0)
+    assert res.feasible and res.decay_rate > 0.5
+    for A, K in zip(A35, res.gains, strict=True):
+        assert np.linalg.eigvals(A - B35 @ K).real.max() < -res.decay_rate + 1e-6
+    assert max(np.linalg.norm(K, 2) for K in res.gains) <= 30.0 + 1e-4
+
+
+def test_tuan_relaxation_is_at_least_as_feasible_and_certified():
+    res = pdc.solve_pdc(A35, [B35], decay_rate=1.0, relaxation="tuan2001", gain_bound=30.0)
+    assert res.feasible
+    r = len(A35)
+    X = np.linalg.inv(res.lyapunov)
+    M = [K @ X for K in res.gains]
+
+    def gam(i, j):
+        S = A35[i] @ X - B35 @ M[j]
+        return S + S.T + 2.0 * X
+
+    for i in range(r):
+        assert np.linalg.eigvalsh(gam(i, i)).max() < 0
+        for j in range(r):
+            if i != j:
+                L = 2 / (r - 1) * gam(i, i) + gam(i, j) + gam(j, i)
+                assert np.linalg.eigvalsh(0.5 * (L + L.T)).max() < 0
+
+
+def test_printed_gains_certified_only_with_the_minus_sign():
+    plus = pdc.certify_gains(A35, [B35], [-K for K in K_PRINTED], maximise_decay=False)
+    assert not plus.feasible and plus.status == "infeasible"  # tau = +K Delta as printed
+    minus = pdc.certify_gains(A35, [B35], K_PRINTED)
+    assert minus.feasible and minus.decay_rate > 0
+    for L in lyapunov_blocks_P_form(A35, B35, K_PRINTED, minus.lyapunov, minus.decay_rate):
+        assert np.linalg.eigvalsh(0.5 * (L + L.T)).max() < 1e-9
+    # the closed form agrees with the bisection up to its tolerance
+    closed = pdc.certified_decay_rate(A35, [B35], K_PRINTED, minus.lyapunov)
+    assert closed == pytest.approx(minus.decay_rate, rel=1e-9)
+
+
+def test_infeasible_problem_is_a_reported_result():
+    # an unstable mode the input cannot reach: no gain can stabilise it
+    A = [np.array([[1.0, 0.0], [0.0, -1.0]])]
+    B = [np.array([[0.0], [1.0]])]
+    res = pdc.solve_pdc(A, B)
+    assert not res.feasible and res.status == "infeasible" and res.gains is None
+    assert res.to_dict()["status"] == "infeasible"
+
+
+def test_observer_gains_from_the_dual_conditions():
+    C = np.array([[0, 1, 0], [0, 0, 1.0]])  # outputs q, w (auv_body_3dof_output)
+    res = pdc.solve_observer(A35, [C], decay_rate=0.3)
+    assert res.feasible
+    P = res.lyapunov
+    for i, A in enumerate(A35):
+        for j in range(len(A35)):
+            G = A - res.gains[i] @ C
+            if i == j:
+                assert np.linalg.eigvalsh(G.T @ P + P @ G + 0.6 * P).max() < 0
+        assert np.linalg.eigvals(A - res.gains[i] @ C).real.max() < 0
+
+
+def test_bad_input_names_the_item():
+    with pytest.raises(ModelgenError, match="relaxation"):
+        pdc.solve_pdc(A35, [B35], relaxation="nope")
+    with pytest.raises(ModelgenError, match=r"B\[1\]"):
+        pdc.solve_pdc(A35, [np.ones((2, 2))])
+    with pytest.raises(ModelgenError, match="gains"):
+        pdc.certify_gains(A35, [B35], K_PRINTED[:2])

@@ -1,0 +1,60 @@
+"""The scenario format: the shipped suite loads; every malformed file names file and field."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from modelgen.errors import ModelgenError
+from modelgen.resources import scenarios_dir
+from modelgen.verify.scenario import load_scenario, scenario_names
+
+
+def test_shipped_thesis_scenario_loads_with_printed_numbers():
+    assert "thesis-3.5" in scenario_names()
+    s = load_scenario("thesis-3.5")
+    assert s.model_name == "auv_body_3dof" and s.horizon == 10.0
+    assert len(s.local_A) == 4 and len(s.local_B) == 4
+    assert s.local_A[3][0, 1] == 5.3 and s.section("plant")["x0"] == [2.0, -2.0, 4.0]
+    assert s.controllers == ("rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc")
+
+
+def _variant(tmp_path: Path, old: str, new: str) -> Path:
+    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
+    assert old in text
+    path = tmp_path / "thesis-3.5.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("horizon = 10.0", "horizon = 10.0\nhorizn = 3", r"\[scenario\] horizn: unknown key"),
+        ("horizon = 10.0", "", r"\[scenario\] horizon: missing field"),
+        ("[plant]", "[plantt]", r"\[plantt\]: unknown section"),
+        ("x0 = [2.0, -2.0, 4.0]", "x0 = [2.0, -2.0]", r"\[plant\] x0: has 2 entries"),
+        ('model = "auv_body_3dof"', 'model = "nope"', r"\[scenario\] model: unknown model"),
+        ('"thesis_pdc"]', '"thesis_pdc", "magic"]', r"controllers: unknown controller 'magic'"),
+        ("rtol = 1e-8", 'rtol = "tight"', r"\[simulation\] rtol: expected a number"),
+        ("[0.0, 5.3, 1.2]", "[0.0, 5.3]", r"\[local_models\] A\[4\]: matrix rows"),
+        ('relaxation = "tanaka-wang"', 'relaxation = "x"', r"\[lmi\] relaxation"),
+    ],
+)
+def test_malformed_scenarios_name_file_and_field(tmp_path, old, new, message):
+    path = _variant(tmp_path, old, new)
+    with pytest.raises(ModelgenError, match="thesis-3.5.toml: " + message):
+        load_scenario(path)
+
+
+def test_unknown_scenario_name_lists_the_known_ones():
+    with pytest.raises(ModelgenError, match="unknown scenario 'nope'.*thesis-3.5"):
+        load_scenario("nope")
+
+
+def test_invalid_toml_is_reported(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text("[scenario\nname=")
+    with pytest.raises(ModelgenError, match="bad.toml: invalid TOML"):
+        load_scenario(path)
