@@ -91,6 +91,10 @@ _OPERATORS: dict[type, tuple[str, Callable[[sp.Expr, sp.Expr], sp.Expr]]] = {
 }
 _CHAIN_OPS = (ast.Add, ast.Sub, ast.Mult, ast.Div)
 _OPERATOR_HINTS = {ast.BitXor: " (use ** for powers)"}
+_OPERATOR_SYMBOLS = {
+    ast.FloorDiv: "//", ast.Mod: "%", ast.MatMult: "@", ast.BitXor: "^", ast.BitAnd: "&",
+    ast.BitOr: "|", ast.LShift: "<<", ast.RShift: ">>", ast.Invert: "~", ast.Not: "not",
+}  # fmt: skip
 
 #: What each rejected node kind is called in an error message.
 _NODE_NAMES: dict[type, str] = {
@@ -266,9 +270,7 @@ def _build(
     from modelgen.model.catalog import model_names
 
     if name in model_names():
-        raise where("name").error(
-            f"model name {name!r} is a catalog model's name; choose another"
-        )
+        raise where("name").error(f"model name {name!r} is a catalog model's name; choose another")
     description = _string(data.get("description", ""), where("description"))
     reference = _string(data.get("reference", ""), where("reference"))
 
@@ -442,8 +444,7 @@ def _table(value: object, at: _Where) -> dict[str, Any]:
 def _check_name(name: str, at: _Where) -> None:
     if not _NAME_RE.match(name):
         raise at.error(
-            f"{name!r} is not a valid name: use a letter followed by letters, digits or "
-            "underscores"
+            f"{name!r} is not a valid name: use a letter followed by letters, digits or underscores"
         )
     if name in FUNCTIONS or name in CONSTANTS:
         raise at.error(f"{name!r} is the name of a built-in function or constant")
@@ -572,7 +573,8 @@ class _Builder:
             op = _OPERATORS.get(type(node.op))
             if op is None:
                 hint = _OPERATOR_HINTS.get(type(node.op), "")
-                raise self.reject(node, f"operator not allowed{hint}")
+                symbol_ = _OPERATOR_SYMBOLS.get(type(node.op), type(node.op).__name__)
+                raise self.reject(node, f"operator {symbol_} is not allowed{hint}")
             if not isinstance(node.op, ast.Pow):
                 return self.chain(node)
             left, right = self.build(node.left), self.build(node.right)
@@ -583,7 +585,8 @@ class _Builder:
                 return -self.build(node.operand)
             if isinstance(node.op, ast.UAdd):
                 return self.build(node.operand)
-            raise self.reject(node, "operator not allowed")
+            symbol_ = _OPERATOR_SYMBOLS.get(type(node.op), type(node.op).__name__)
+            raise self.reject(node, f"operator {symbol_} is not allowed")
         if isinstance(node, ast.Constant):
             return self.constant(node)
         if isinstance(node, ast.Name):
@@ -668,8 +671,8 @@ class _Builder:
         fn, arity = FUNCTIONS[fname]
         if len(node.args) != arity:
             raise self.reject(
-                node, f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, "
-                f"got {len(node.args)}"
+                node,
+                f"{fname} takes {arity} argument{'s' if arity > 1 else ''}, got {len(node.args)}",
             )
         return fn(*(self.build(a) for a in node.args))
 
