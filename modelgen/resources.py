@@ -15,7 +15,9 @@ def _find(installed: str, checkout: str) -> Path:
     for candidate in (_DATA / installed, _REPO / checkout):
         if candidate.is_dir():
             return candidate
-    raise FileNotFoundError(f"modelgen data folder {checkout!r} not found (looked in {_DATA}, {_REPO})")
+    raise FileNotFoundError(
+        f"modelgen data folder {checkout!r} not found (looked in {_DATA}, {_REPO})"
+    )
 
 
 def templates_dir() -> Path:

@@ -1,4 +1,4 @@
-"""A non-editable install carries everything the tool needs: templates, parameter sets, scenarios."""
+"""A non-editable install carries what the tool needs: templates, parameter sets, scenarios."""
 
 import os
 import subprocess
@@ -65,6 +65,8 @@ def test_installed_package_runs_outside_the_checkout(installed, tmp_path):
 
 def test_installed_build_finds_its_templates(installed, tmp_path):
     out = tmp_path / "gen"
-    built = run_installed(installed, tmp_path, "build", "--out", str(out), "--model", "auv_body_3dof")
+    built = run_installed(
+        installed, tmp_path, "build", "--out", str(out), "--model", "auv_body_3dof"
+    )
     assert built.returncode == 0, built.stderr
     assert list(out.rglob("*.c")) and list(out.rglob("*.py"))

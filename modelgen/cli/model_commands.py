@@ -89,7 +89,9 @@ def _text(model: Model, values: dict[str, float | None]) -> str:
     units = model.unit_map
 
     def listing(symbols) -> str:
-        return ", ".join(f"{s.name} [{units[s.name]}]" if s.name in units else s.name for s in symbols)
+        return ", ".join(
+            f"{s.name} [{units[s.name]}]" if s.name in units else s.name for s in symbols
+        )
 
     lines = [f"{model.name}: {model.description}", f"  reference:    {model.reference or '-'}"]
     lines += [
@@ -97,11 +99,13 @@ def _text(model: Model, values: dict[str, float | None]) -> str:
         f"  inputs:       {listing(model.inputs) or '-'}",
         f"  disturbances: {listing(model.disturbances) or '-'}",
         f"  outputs:      {', '.join(model.outputs)}",
-        "  parameters:   " + (
+        "  parameters:   "
+        + (
             ", ".join(
                 f"{k} = {'?' if v is None else f'{v:g}'}" + (f" {units[k]}" if k in units else "")
                 for k, v in values.items()
-            ) or "-"
+            )
+            or "-"
         ),
         "  equations:",
     ]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import sympy as sp
@@ -136,7 +136,7 @@ def model_names() -> tuple[str, ...]:
     return tuple(_BUILDERS)
 
 
-@lru_cache(maxsize=None)
+@cache
 def get_model(name: str) -> Model:
     """A catalog model by name (derived once per process, then cached)."""
     try:

@@ -1,4 +1,4 @@
-"""Fossen's 6-DOF marine-vehicle model, symbolic: M, C(nu), D(nu), g(eta) and J(eta) (thesis eq. 2.5).
+"""Fossen's 6-DOF marine-vehicle model, symbolic: M, C(nu), D(nu), g(eta), J(eta) (thesis eq. 2.5).
 
 The equations of motion are
 
@@ -137,7 +137,9 @@ def damping(nu=NU, quadratic: bool = False) -> sp.Matrix:
     linear = ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")
     D = -sp.diag(*(P[n] for n in linear))
     if quadratic:
-        D = D - sp.diag(*(P[n] * sp.Abs(v) for n, v in zip(QUADRATIC_DAMPING_NAMES, nu, strict=True)))
+        D = D - sp.diag(
+            *(P[n] * sp.Abs(v) for n, v in zip(QUADRATIC_DAMPING_NAMES, nu, strict=True))
+        )
     return D
 
 
@@ -199,6 +201,7 @@ class VehicleEquations:
 
     def substitute(self, subs: dict, assumption: str | None = None) -> VehicleEquations:
         """All matrices with ``subs`` applied (symbols set to values or expressions)."""
+
         def s(mat):
             return sp.ImmutableMatrix(mat.xreplace(subs))
 

@@ -1,4 +1,4 @@
-"""The Model: an immutable, hashable control-affine system rhs = f(x) + G(x) u + E(x) d, y = h(x)."""
+"""The Model: an immutable, hashable control-affine system rhs = f + G(x) u + E(x) d, y = h(x)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,11 @@ from modelgen.errors import ModelgenError
 
 
 def _matrix(rows: Iterable, n_rows: int, n_cols: int) -> sp.ImmutableMatrix:
-    m = sp.ImmutableMatrix(rows) if not isinstance(rows, sp.MatrixBase) else sp.ImmutableMatrix(rows)
+    m = (
+        sp.ImmutableMatrix(rows)
+        if not isinstance(rows, sp.MatrixBase)
+        else sp.ImmutableMatrix(rows)
+    )
     if m.shape == (0, 0):
         m = sp.ImmutableMatrix.zeros(n_rows, n_cols)
     return m
@@ -129,8 +133,7 @@ class Model:
     def symbols_by_name(self) -> dict[str, sp.Symbol]:
         """Every declared symbol by name."""
         return {
-            s.name: s
-            for s in (*self.states, *self.inputs, *self.disturbances, *self.parameters)
+            s.name: s for s in (*self.states, *self.inputs, *self.disturbances, *self.parameters)
         }
 
     @property

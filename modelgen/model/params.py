@@ -73,7 +73,10 @@ def physical_violations(values: dict[str, float]) -> dict[str, str]:
         out["m"] = f"mass m = {values['m']:g} must be > 0"
     for name in DAMPING_DERIVATIVES:
         if values.get(name, 0.0) > 0:
-            out[name] = f"damping derivative {name} = {values[name]:g} must be <= 0 (it would inject energy)"
+            out[name] = (
+                f"damping derivative {name} = {values[name]:g} must be <= 0 "
+                "(it would inject energy)"
+            )
     for name in ("W", "B"):
         if values.get(name, 0.0) < 0:
             out[name] = f"{name} = {values[name]:g} must be >= 0"
@@ -101,7 +104,9 @@ def _parse(path: Path) -> ParameterSet:
             raise ModelgenError(f"{path}: parameters.{name} needs a numeric 'value'")
         bad = set(entry) - _ALLOWED_ENTRY
         if bad:
-            raise ModelgenError(f"{path}: parameters.{name}: unknown key(s) {', '.join(sorted(bad))}")
+            raise ModelgenError(
+                f"{path}: parameters.{name}: unknown key(s) {', '.join(sorted(bad))}"
+            )
         value = entry["value"]
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ModelgenError(f"{path}: parameters.{name}.value must be a number, got {value!r}")

@@ -19,14 +19,13 @@ from modelgen.model.fossen import (
     ETA,
     FORCE_NAMES,
     NU,
-    P,
-    POSITION_NAMES,
     QUADRATIC,
     SNAME,
     TAU,
     TAU_E,
     UNITS,
     VELOCITY_NAMES,
+    P,
     VehicleEquations,
     symbol,
 )
@@ -100,7 +99,12 @@ no_roll_pitch: Reduction = select_dofs(
 )
 
 #: The thesis' four assumptions of section 2.3, in order.
-THESIS_ASSUMPTIONS: tuple[Reduction, ...] = (low_speed, three_plane_symmetry, no_roll_pitch, origin_at_cg)
+THESIS_ASSUMPTIONS: tuple[Reduction, ...] = (
+    low_speed,
+    three_plane_symmetry,
+    no_roll_pitch,
+    origin_at_cg,
+)
 
 
 def actuate(names: Iterable[str]) -> Reduction:
@@ -149,7 +153,7 @@ def _units(*names: str) -> tuple[tuple[str, str], ...]:
 
 
 def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
-    """The body-frame model: states are the kept velocities, rhs = M^-1 (tau + tau_E - C nu - D nu - g)."""
+    """Body-frame model in the kept velocities: nu_dot = M^-1 (tau + tau_E - C nu - D nu - g)."""
     rhs = eq.nu_dot()
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
@@ -173,7 +177,7 @@ def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
 
 
 def position_velocity_model(eq: VehicleEquations, name: str, **meta) -> Model:
-    """States [eta; nu]: eta_dot = J(eta) nu and the body-frame kinetics (the 6-DOF form of eq. 2.5)."""
+    """States [eta; nu]: eta_dot = J(eta) nu plus the body-frame kinetics (eq. 2.5)."""
     rhs = sp.Matrix.vstack(sp.Matrix(eq.J) * sp.Matrix(eq.nu), eq.nu_dot())
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
@@ -215,9 +219,7 @@ def earth_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
     Jinv = J.inv().applyfunc(sp.trigsimp)
     nu_of_rates = dict(zip(eq.nu, list(Jinv * sp.Matrix(rates)), strict=True))
     nu_dot = eq.nu_dot().xreplace(nu_of_rates)
-    J_dot = sum(
-        (J.diff(s) * r for s, r in zip(eta, rates, strict=True)), sp.zeros(*J.shape)
-    )
+    J_dot = sum((J.diff(s) * r for s, r in zip(eta, rates, strict=True)), sp.zeros(*J.shape))
     # The transport term (d/dt J) J^-1 eta_dot collapses under sin^2 + cos^2 = 1 (to -psidot ydot
     # and psidot xdot); the kinetic term is kept expanded, in the printed equations' sin/cos form.
     transport = (J_dot * sp.Matrix(list(nu_of_rates.values()))).applyfunc(
@@ -274,7 +276,9 @@ def unit_inertia_without_damping(model: Model) -> Model:
 
 def rename(model: Model, mapping: dict[str, str], **changes) -> Model:
     """A copy with symbols renamed simultaneously (e.g. the thesis' p, q, w for u, v, r)."""
-    table = {s: symbol(mapping[s.name]) for s in model.symbols_by_name.values() if s.name in mapping}
+    table = {
+        s: symbol(mapping[s.name]) for s in model.symbols_by_name.values() if s.name in mapping
+    }
 
     def r(seq):
         return tuple(table.get(s, s) for s in seq)

@@ -45,9 +45,10 @@ def test_show_json_contract():
 
 
 def test_show_json_shorthand_equals_format_json():
-    assert run("show", "auv_lateral_2dof", "--json").stdout == run(
-        "show", "auv_lateral_2dof", "--format", "json"
-    ).stdout
+    assert (
+        run("show", "auv_lateral_2dof", "--json").stdout
+        == run("show", "auv_lateral_2dof", "--format", "json").stdout
+    )
 
 
 def test_show_text_and_latex():

@@ -29,19 +29,25 @@ EQ_2_6 = (
     (c["c1"] * co**2 + c["c2"] * s**2) * xd
     + (c["c1"] * co * s - c["c2"] * s * co - psid) * yd
     + (c["c3"] * (xd * s * co - yd * co**2) + c["c4"] * (xd * s * co + yd * s**2)) * psid
-    + c["c5"] * X * co + c["c5"] * tE1 * co - c["c6"] * tE2 * s
+    + c["c5"] * X * co
+    + c["c5"] * tE1 * co
+    - c["c6"] * tE2 * s
 )
 EQ_2_7 = (
     (psid + c["c1"] * s * co - c["c2"] * co * s) * xd
     + (c["c1"] * s**2 + c["c2"] * co**2) * yd
     + (c["c3"] * (xd * s**2 - yd * s * co) - c["c4"] * (yd * s * co + xd * co**2)) * psid
-    + c["c5"] * X * s + c["c5"] * tE1 * s + c["c6"] * tE2 * co
+    + c["c5"] * X * s
+    + c["c5"] * tE1 * s
+    + c["c6"] * tE2 * co
 )
 EQ_2_8 = c["c7"] * zd + c["c8"] + c["c9"] * Z + c["c9"] * tE3
 EQ_2_9 = (
     (c["c10"] * (xd * s * co - yd * co**2) + c["c11"] * (xd * s * co + yd * s**2)) * xd
     + (c["c10"] * (xd * s**2 - yd * s * co) - c["c11"] * (yd * s * co + xd * co**2)) * yd
-    + c["c12"] * psid + c["c13"] * N + c["c13"] * tE6
+    + c["c12"] * psid
+    + c["c13"] * N
+    + c["c13"] * tE6
 )
 EQ_2_10 = EQ_2_6 - c["c6"] * Y * s
 EQ_2_11 = EQ_2_7 + c["c6"] * Y * co
@@ -63,7 +69,8 @@ def test_catalog_names_are_the_public_contract():
          "tau_E1 tau_E2 tau_E3 tau_E4 tau_E5 tau_E6"),
         ("auv_body_3dof", "p q w", "tau_p tau_w", "xi"),
         ("auv_body_3dof_output", "p q w", "tau_p tau_w", "xi"),
-        ("auv_earth_4dof", "x y z psi xdot ydot zdot psidot", "X Z N", "tau_E1 tau_E2 tau_E3 tau_E6"),
+        ("auv_earth_4dof", "x y z psi xdot ydot zdot psidot", "X Z N",
+         "tau_E1 tau_E2 tau_E3 tau_E6"),
         ("auv_earth_4dof_full", "x y z psi xdot ydot zdot psidot", "X Y Z N",
          "tau_E1 tau_E2 tau_E3 tau_E6"),
         ("auv_lateral_2dof", "x z xdot zdot", "X Z", "tau_E1 tau_E3"),
@@ -117,7 +124,7 @@ def test_eq_2_12_2_13_lateral_model():
 
 
 def test_erratum_e1_eq_5_33_f4_has_a_spurious_zdot_term():
-    """Eq. 5.33 prints f4 with '+ x7' inside the c10 bracket; eq. 2.9 and the derivation have none."""
+    """Eq. 5.33 prints f4 with '+ x7' inside the c10 bracket; eq. 2.9 and the derivation don't."""
     m = get_model("auv_earth_4dof_full")
     x5, x6, x7, x8 = xd, yd, zd, psid
     printed_5_33_f4 = (

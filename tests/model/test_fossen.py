@@ -98,7 +98,9 @@ def test_fossen_6dof_matches_independent_construction(fossen_rhs):
     worst = 0.0
     for _ in range(25):
         P = random_parameters()
-        state = np.concatenate([rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)])
+        state = np.concatenate(
+            [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
+        )
         tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
         got = np.array(rhs(*state, *tau, *tau_e, *(P[s.name] for s in model.parameters)), float)
         want = numeric_rhs(state, tau, tau_e, P)

@@ -1,7 +1,5 @@
 """Dimensional homogeneity: every term of every derived equation has the unit of its state rate."""
 
-import re
-
 import numpy as np
 import pytest
 import sympy as sp
