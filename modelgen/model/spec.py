@@ -34,6 +34,7 @@ import sympy as sp
 from modelgen.errors import ModelgenError
 from modelgen.model.fossen import symbol
 from modelgen.model.model import Model
+from modelgen.model.params import ParameterSet
 
 #: The functions an expression may call: name -> (SymPy function, number of arguments).
 FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
@@ -164,6 +165,18 @@ def spec_parameter_values(path: Path) -> dict[str, float]:
     return load_spec_with_values(path)[1]
 
 
+def spec_parameter_set(path: Path) -> ParameterSet:
+    """The spec's parameter values as a :class:`ParameterSet` named after the model.
+
+    This is what ``params.load_parameter_set`` can return for a model spec file, so that a spec
+    model's ``default_parameter_set`` (its own path) works wherever a set is looked up.
+    """
+    model, values, units = load_spec_with_values(path)
+    return ParameterSet(
+        name=model.name, source=str(path), values=values, units=units, path=Path(path)
+    )
+
+
 def parse_expression(text: str, names: Mapping[str, sp.Symbol]) -> sp.Expr:
     """A SymPy expression from ``text`` in the spec grammar, over the symbols ``names``.
 
@@ -211,33 +224,67 @@ def _split_key(dotted: str) -> tuple[str, ...]:
 def _key_lines(text: str) -> dict[tuple[str, ...], int]:
     """The 1-based line of each key and table header in a TOML text (first occurrence).
 
-    A small scanner, not a TOML parser: it follows ``[table]`` headers and ``key = value`` lines
-    and skips the insides of multi-line strings; tomllib has already checked the syntax.
+    A small scanner, not a TOML parser (tomllib has already checked the syntax): it follows
+    ``[table]`` headers and ``key = value`` lines, and skips over the rest of each value,
+    including strings, comments and arrays or inline tables that continue on later lines.
     """
     found: dict[tuple[str, ...], int] = {}
     table: tuple[str, ...] = ()
-    in_string: str | None = None
+    depth, delim = 0, None
     for number, line in enumerate(text.splitlines(), start=1):
-        if in_string is not None:
-            if line.count(in_string) % 2 == 1:
-                in_string = None
-            continue
-        if line.lstrip().startswith("[["):
-            continue  # arrays of tables are not part of the format
-        header = _HEADER_RE.match(line)
-        if header:
-            table = _split_key(header.group(1))
-            found.setdefault(table, number)
-            continue
-        key = _KEY_RE.match(line)
-        if key:
+        start = 0
+        if depth == 0 and delim is None:
+            if line.lstrip().startswith("[["):
+                table = ("[[array of tables]]",)  # not part of the format: keys go nowhere
+                continue
+            header = _HEADER_RE.match(line)
+            if header:
+                table = _split_key(header.group(1))
+                found.setdefault(table, number)
+                continue
+            key = _KEY_RE.match(line)
+            if not key:
+                continue
             found.setdefault(table + _split_key(key.group(1)), number)
-            rest = line[key.end() :]
-            for quote in ('"""', "'''"):
-                if rest.count(quote) % 2 == 1:
-                    in_string = quote
-                    break
+            start = key.end()
+        depth, delim = _skip_value(line, start, depth, delim)
     return found
+
+
+def _skip_value(line: str, i: int, depth: int, delim: str | None) -> tuple[int, str | None]:
+    """Scan a TOML value's text on one line; return the bracket depth and open multi-line string
+    delimiter at its end."""
+    while i < len(line):
+        c = line[i]
+        if delim is not None:
+            if c == "\\" and delim in ('"', '"""'):
+                i += 2
+                continue
+            if line.startswith(delim, i):
+                i += len(delim)
+                if len(delim) == 3:  # up to two quotes may end the content: """a""""
+                    while i < len(line) and line[i] == delim[0]:
+                        i += 1
+                delim = None
+                continue
+            i += 1
+            continue
+        if c == "#":
+            break
+        if line.startswith('"""', i) or line.startswith("'''", i):
+            delim = line[i : i + 3]
+            i += 3
+            continue
+        if c in "\"'":
+            delim = c
+        elif c in "[{":
+            depth += 1
+        elif c in "]}":
+            depth -= 1
+        i += 1
+    if delim in ('"', "'"):
+        delim = None  # a one-line string cannot continue on the next line
+    return depth, delim
 
 
 # -- building the model -------------------------------------------------------------------------

@@ -21,6 +21,7 @@ from modelgen.model.spec import (
     load_spec,
     load_spec_with_values,
     parse_expression,
+    spec_parameter_set,
     spec_parameter_values,
 )
 from modelgen.resources import repository_root
@@ -145,6 +146,14 @@ class TestPlanarVessel:
         assert spec_parameter_values(path) == values
         assert spec_parameter_values(str(path)) == values  # the CLI passes a string
         assert model.default_parameter_set == str(path)
+
+    def test_parameter_set_view_orders_values_like_the_parameter_vector(self, tmp_path):
+        path = write(tmp_path, PLANAR)
+        model, values, units = load_spec_with_values(path)
+        pset = spec_parameter_set(path)
+        assert pset.name == "planar_vessel" and pset.path == path
+        assert pset.values == values and pset.units == units
+        assert pset.vector_for(model) == list(values.values())
 
     def test_catalog_load_model_routes_toml_paths_here(self, tmp_path):
         path = write(tmp_path, PLANAR)
@@ -380,6 +389,29 @@ def test_error_line_points_at_quoted_and_dotted_keys(tmp_path):
     text = 'equations.x = "v"\nequations . v = "open(x)"\n' + body
     path = write(tmp_path, text, "dotted.toml")
     assert_rejected(path, "[equations] v", "unknown function 'open'", line=2)
+
+
+def test_error_line_is_not_fooled_by_strings_comments_and_multiline_arrays(tmp_path):
+    text = textwrap.dedent('''\
+        name = "toy"
+        description = """
+        [equations]
+        v = "a decoy line inside a string"
+        """
+        states = [
+            "x",  # a comment with a [ bracket and v = "decoy"
+            "v",
+        ]
+        inputs = ["F"]  # ]
+        disturbances = ['w']
+        [parameters]
+        k = { value = 2.0, unit = "N/m [SI]" }
+        [equations]
+        x = "v"
+        v = "-k*x + F + w + bad"
+        ''')
+    path = write(tmp_path, text)
+    assert_rejected(path, "[equations] v", "undeclared name 'bad'", line=16)
 
 
 # -- hostile specs ------------------------------------------------------------------------------
