@@ -1,0 +1,525 @@
+"""The chapter 3 controller: T-S fuzzy tracking with a Riccati differential equation (Theorem 2).
+
+Symbols (thesis eqs. 3.5, 3.10-3.12, 3.17-3.19, 3.27):
+
+* the T-S model x' = A(x) x + B(x) u with A(x) = sum_i alpha_i(x) A^i, B(x) likewise (the
+  blending comes from :class:`modelgen.analysis.takagi_sugeno.TSModel`, never rebuilt here);
+* B+ = (B^T B)^-1 B^T, B_perp = I - B B+ (eq. 3.12);
+* S1 = B_perp [(B_perp)^T B_perp]^-1 (B_perp)^T (eq. 3.18). As printed the inverse does not exist
+  (B_perp is a singular projector). With the Moore-Penrose pseudo-inverse, and B_perp symmetric
+  and idempotent, (B_perp^T B_perp)^+ = B_perp, so S1 = B_perp: the orthogonal projector onto
+  the complement of Im B (docs/errata.md);
+* Abar1 = A + (alpha/2) I, R1 = 3 (A L1 A^T + S1 L4 S1^T + L2 + L3), Q1 = 2 lmax(L2^-1) f1 I;
+* the internal state P (symmetric, stored packed upper triangle, n(n+1)/2 values);
+* K = 2 B+ R1 P (eq. 3.19), v = B+ s(x_ref) (eq. 3.11), u = -K (x - x_ref) + v.
+
+Two modes of the P dynamics:
+
+``as-printed``
+    eq. 3.27 exactly, dP/dt = P R1 P - P Abar1 - Abar1^T P - Q1, integrated forward from
+    P(0) = p0_factor * P2 where P2 solves the ARE of eq. 3.26 (A2^T P2 + P2 A2 - P2 R2 P2 + Q2 = 0,
+    stabilising solution), so P(0) > P2 as Lemma 4 asks. Eq. 3.17 is a *backward* Riccati
+    equation (its natural direction is from a terminal condition); integrated forward its
+    quadratic term P R1 P > 0 drives large P to a finite escape time, and for small P the
+    constant -Q1 drives it out of the positive definite cone. Both are monitored and reported.
+
+``forward-flow`` (modelgen's well-posed mode)
+    dP/dt = P Abar1 + Abar1^T P - P R1 P + Q1, the sign-flipped (time-reversed) equation, from
+    the same P(0). Why it is well posed: with bounded Abar1(t), R1(t) >= r I > 0 and Q1 = q I > 0,
+    (i) the positive definite cone is forward invariant: if v^T P v = 0 with P >= 0 then
+    v^T P' v = v^T Q1 v > 0; (ii) P stays bounded: for the unit eigenvector v of lmax(P),
+    d lmax/dt <= 2 a lmax - r lmax^2 + q with a = sup ||sym(Abar1)||, so
+    lmax(P(t)) <= max(lmax(P(0)), (a + sqrt(a^2 + r q)) / r) for all t >= 0 (no finite escape);
+    (iii) with frozen coefficients it converges to the stabilising solution of the ARE
+    Abar1^T P + P Abar1 - P R1 P + Q1 = 0 (the Riccati flow), so P(t) tracks the pointwise ARE
+    solution along the trajectory. :meth:`RDETrackingController.forward_flow_bound` returns the
+    bound of (ii) for the monitor.
+
+The constants the thesis leaves open are chosen by documented rules (:func:`design_constants`):
+
+* alpha: Theorem 2 asks |min_t lambda_min(A(t))| > alpha. The local A^i of section 3.5 have
+  purely imaginary and zero eigenvalues, so read literally no alpha > 0 exists; modelgen reads
+  lambda_min as that of the symmetric part and takes alpha = 0.5 min_i |lambda_min(sym A^i)|
+  (half the smallest vertex value, so the inequality holds with margin at every vertex);
+* f1: the sector bound of eq. 3.15 for the integrated modelling error eta(x) = f(x) - A(x) x
+  over the box of the T-S partitions' ranges, from the analysis layer's ``error_bound``
+  (the integrated bound is the one assumption A4 states; eq. 3.15's sum of per-model bounds is
+  looser and is reported beside it);
+* P(0) = p0_factor * P2 (default 2 P2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from modelgen.analysis.riccati import pack, riccati_rhs, unpack
+from modelgen.errors import ModelgenError
+
+__all__ = [
+    "MODES",
+    "RDEDesign",
+    "RDETrackingController",
+    "design_constants",
+    "are_solution",
+    "sector_f1",
+]
+
+MODES = ("as-printed", "forward-flow")
+
+
+def are_solution(A2: np.ndarray, Q2: np.ndarray, R2: np.ndarray) -> np.ndarray:
+    """The stabilising solution P2 of A2^T P2 + P2 A2 - P2 R2 P2 + Q2 = 0 (eq. 3.26)."""
+    from scipy.linalg import solve_continuous_are
+
+    n = A2.shape[0]
+    # scipy: A^T X + X A - X B R^-1 B^T X + Q = 0  with B = I, R = R2^-1.
+    try:
+        P2 = solve_continuous_are(A2, np.eye(n), Q2, np.linalg.inv(R2))
+    except (np.linalg.LinAlgError, ValueError) as err:
+        raise ModelgenError(f"the ARE of eq. 3.26 has no stabilising solution: {err}") from None
+    return 0.5 * (P2 + P2.T)
+
+
+def sector_f1(ts_model, samples: int = 20000, seed: int = 0) -> dict[str, Any]:
+    """Sector bound ||eta||^2 <= f0 + f1 ||x||^2 (eq. 3.15) for the integrated modelling error.
+
+    eta(x, u) = f(x) + g(x) u - A(x) x - B(x) u (disturbances 0) over the box of the T-S
+    partitions' ranges, computed by :func:`modelgen.analysis.takagi_sugeno.error_bound`
+    (sampling, an LP for f1, local polishing of f0). Returns {"f0", "f1", "method", "samples",
+    "worst_point", "box"}.
+    """
+    from modelgen.analysis.takagi_sugeno import error_bound
+
+    m = ts_model.model
+    region = {p.variable: (float(p.lo), float(p.hi)) for p in ts_model.rule_base.partitions}
+    missing = [s.name for s in m.states if s.name not in region]
+    if missing:
+        raise ModelgenError("sector_f1: the T-S partitions do not bound the states "
+                            + ", ".join(missing) + "; give f1 explicitly")
+    zero_d = {s: 0 for s in m.disturbances}
+    eta = sp.Matrix(m.rhs.xreplace(zero_d)) - sp.Matrix(ts_model.rhs().xreplace(zero_d))
+    # The u-terms of eta are (g(x) - sum_i alpha_i B^i) u; error_bound holds u at 0, which is
+    # exact when every B^i equals g (section 3.5) because the alpha_i sum to one.
+    eta = eta.xreplace({s: 0 for s in m.inputs})
+    bound = error_bound(m, eta, region, label="eta", samples=samples, seed=seed)
+    return {
+        "f0": float(bound.f0),
+        "f1": float(bound.f1),
+        "method": "integrated eta = f(x) - A(x) x on the partitions' box, "
+                  "modelgen.analysis.takagi_sugeno.error_bound: " + bound.method,
+        "samples": int(bound.samples),
+        "worst_point": dict(bound.worst_point),
+        "box": {k: list(v) for k, v in region.items()},
+    }
+
+
+@dataclass(frozen=True)
+class RDEDesign:
+    """The constants of Theorem 2 / Lemma 4 and how each was chosen."""
+
+    alpha: float
+    alpha_rule: str
+    f0: float
+    f1: float
+    f1_rule: str
+    lambdas: tuple[float, float, float, float]
+    A2: np.ndarray
+    Q2: np.ndarray
+    R2: np.ndarray
+    P2: np.ndarray
+    P0: np.ndarray
+    p0_rule: str
+    notes: tuple[str, ...] = ()
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary of the constants and their rules."""
+        return {
+            "alpha": self.alpha,
+            "alpha_rule": self.alpha_rule,
+            "f0": self.f0,
+            "f1": self.f1,
+            "f1_rule": self.f1_rule,
+            "lambda": list(self.lambdas),
+            "A2": self.A2.tolist(),
+            "Q2": self.Q2.tolist(),
+            "R2": self.R2.tolist(),
+            "P2": self.P2.tolist(),
+            "P0": self.P0.tolist(),
+            "p0_rule": self.p0_rule,
+            "notes": list(self.notes),
+            **self.extra,
+        }
+
+
+def design_constants(
+    ts_model,
+    A2: Sequence[float],
+    Q2: Sequence[float],
+    R2: Sequence[float],
+    lambdas: Sequence[float] = (1.0, 1.0, 1.0, 1.0),
+    alpha: float | str = "rule",
+    f1: float | str = "rule",
+    p0_factor: float = 2.0,
+) -> RDEDesign:
+    """Choose alpha, f1 and P(0) by the rules of the module docstring (or take given numbers).
+
+    ``A2``, ``Q2``, ``R2`` are the diagonals of the constant matrices of eq. 3.26.
+    """
+    loc = ts_model.numeric_locals()["A"]
+    notes = []
+    lam_min = [float(np.linalg.eigvalsh(0.5 * (a + a.T)).min()) for a in loc]
+    eig_re = [float(np.linalg.eigvals(a).real.min()) for a in loc]
+    if alpha == "rule":
+        alpha_v = 0.5 * min(abs(v) for v in lam_min)
+        alpha_rule = "alpha = 0.5 * min_i |lambda_min(sym A^i)|"
+        if max(abs(v) for v in eig_re) < 1e-12:
+            notes.append("every A^i has eigenvalues with zero real part: Theorem 2's condition "
+                         "|min lambda_min(A(t))| > alpha read on eigenvalues admits no alpha > 0; "
+                         "read on the symmetric part instead")
+    else:
+        alpha_v, alpha_rule = float(alpha), "given"
+    if alpha_v <= 0:
+        raise ModelgenError(f"alpha must be positive, got {alpha_v}")
+    extra: dict[str, Any] = {"lambda_min_sym_A": lam_min, "min_real_eig_A": eig_re}
+    if f1 == "rule":
+        bound = sector_f1(ts_model)
+        f0_v, f1_v, f1_rule = bound["f0"], bound["f1"], bound["method"]
+        extra["f1_worst_point"] = bound["worst_point"]
+        extra["f1_box"] = bound["box"]
+    else:
+        f0_v, f1_v, f1_rule = 0.0, float(f1), "given"
+    n = loc.shape[1]
+    A2m, Q2m, R2m = (np.diag(np.asarray(v, dtype=float)) for v in (A2, Q2, R2))
+    for label, M in (("A2", A2m), ("Q2", Q2m), ("R2", R2m)):
+        if M.shape != (n, n):
+            raise ModelgenError(f"[rde] {label}: expected {n} diagonal entries")
+    P2 = are_solution(A2m, Q2m, R2m)
+    if p0_factor <= 1:
+        raise ModelgenError(f"p0_factor must exceed 1 so that P(0) > P2 (Lemma 4), got {p0_factor}")
+    P0 = p0_factor * P2
+    frequency = A2m.T @ np.linalg.inv(R2m) @ A2m - Q2m  # eq. 3.25
+    extra["frequency_condition_3_25_min_eig"] = float(np.linalg.eigvalsh(frequency).min())
+    return RDEDesign(
+        alpha_v, alpha_rule, f0_v, f1_v, f1_rule, tuple(float(v) for v in lambdas), A2m, Q2m,
+        R2m, P2, P0, f"P(0) = {p0_factor:g} * P2 (P2: stabilising solution of eq. 3.26)",
+        tuple(notes), extra,
+    )
+
+
+def _symmetric_from_upper(M: sp.MatrixBase) -> sp.ImmutableMatrix:
+    """The symmetric matrix built from M's upper triangle (expanded), exactly symmetric."""
+    M = sp.Matrix(M)
+    n = M.rows
+    up = {(i, j): sp.expand(M[i, j]) for i in range(n) for j in range(i, n)}
+    return sp.ImmutableMatrix(n, n, lambda i, j: up[(min(i, j), max(i, j))])
+
+
+class RDETrackingController:
+    """Theorem 2's controller on a T-S model, symbolic, in one of :data:`MODES`.
+
+    ``reference_states`` / ``reference_rhs`` define the reference model x_ref' = s(x_ref)
+    (eq. 3.8). Everything is a SymPy expression over the plant state x (the model's state
+    symbols), x_ref and the packed P; :meth:`functions` hands them to code generation.
+    """
+
+    def __init__(
+        self,
+        ts_model,
+        design: RDEDesign,
+        reference_states: Sequence[sp.Symbol],
+        reference_rhs: Sequence[sp.Expr],
+        mode: str = "forward-flow",
+        name: str | None = None,
+    ) -> None:
+        if mode not in MODES:
+            raise ModelgenError(f"unknown RDE mode {mode!r} (known: {', '.join(MODES)})")
+        self.ts = ts_model
+        self.design = design
+        self.mode = mode
+        self.model = ts_model.model
+        self.name = name or ("rde_as_printed" if mode == "as-printed" else "rde_stable")
+        self.x = sp.ImmutableMatrix(self.model.states)
+        self.xr = sp.ImmutableMatrix(list(reference_states))
+        self.s = sp.ImmutableMatrix(list(reference_rhs))
+        n = self.model.n_states
+        if self.xr.rows != n or self.s.rows != n:
+            raise ModelgenError(f"the reference model needs {n} states and {n} right-hand sides")
+        stray = self.s.free_symbols - set(self.xr)
+        if stray:
+            raise ModelgenError("reference rhs uses unknown symbols: "
+                                + ", ".join(sorted(s.name for s in stray)))
+        self.n, self.m = n, self.model.n_inputs
+        self.P = sp.ImmutableMatrix(n, n, lambda i, j: sp.Symbol(
+            f"P_{min(i, j)}_{max(i, j)}", real=True))
+
+    # ------------------------------------------------------------------ symbolic pieces
+    @cached_property
+    def alpha_symbols(self) -> tuple[sp.Symbol, ...]:
+        """One intermediate symbol per local-model weight alpha_i (defined by alpha_exprs)."""
+        from modelgen.codegen.function import INTERMEDIATE_PREFIX
+
+        return tuple(sp.Symbol(f"{INTERMEDIATE_PREFIX}_alpha_{lm.name}", real=True)
+                     for lm in self.ts.local_models)
+
+    @property
+    def intermediates(self) -> tuple[tuple[sp.Symbol, sp.Expr], ...]:
+        """(alpha_i symbol, alpha_i(x)) pairs: every expression below uses the symbols."""
+        return tuple(zip(self.alpha_symbols, self.alpha_exprs, strict=True))
+
+    @cached_property
+    def A(self) -> sp.ImmutableMatrix:
+        """Blended A(x) = sum_i alpha_i A^i (eq. 3.5), in the alpha_i intermediate symbols."""
+        loc = self.ts.numeric_locals()["A"]
+        out = sp.zeros(self.n, self.n)
+        for a, Ai in zip(self.alpha_symbols, loc, strict=True):
+            out += a * sp.Matrix(Ai.tolist()).applyfunc(sp.nsimplify)
+        return sp.ImmutableMatrix(out)
+
+    @cached_property
+    def B(self) -> sp.ImmutableMatrix:
+        """Blended B(x) (eq. 3.5); when every local B^i is the same matrix, that matrix (the
+        alpha_i sum to one), so B+ and B_perp stay constant and small."""
+        mats = [sp.ImmutableMatrix(lm.B) for lm in self.ts.local_models]
+        if all(M == mats[0] for M in mats):
+            return sp.ImmutableMatrix(mats[0].applyfunc(sp.nsimplify))
+        loc = self.ts.numeric_locals()["B"]
+        out = sp.zeros(self.n, self.m)
+        for a, Bi in zip(self.alpha_symbols, loc, strict=True):
+            out += a * sp.Matrix(Bi.tolist()).applyfunc(sp.nsimplify)
+        return sp.ImmutableMatrix(out)
+
+    @cached_property
+    def B_plus(self) -> sp.ImmutableMatrix:
+        """B+ = (B^T B)^-1 B^T (eq. 3.12); a singular B^T B is a ModelgenError."""
+        B = sp.Matrix(self.B)
+        BtB = B.T * B
+        det = sp.simplify(BtB.det())
+        if det == 0:
+            raise ModelgenError("B(x)^T B(x) is singular: B+ (eq. 3.12) does not exist")
+        return sp.ImmutableMatrix(BtB.inv() * B.T)
+
+    @cached_property
+    def B_perp(self) -> sp.ImmutableMatrix:
+        """B_perp = I - B B+ (eq. 3.12): the projector onto the complement of Im B."""
+        return sp.ImmutableMatrix(sp.eye(self.n) - sp.Matrix(self.B) * self.B_plus)
+
+    @cached_property
+    def S1(self) -> sp.ImmutableMatrix:
+        """S1 of eq. 3.18 with the pseudo-inverse: equals B_perp (see the module docstring)."""
+        return self.B_perp
+
+    @cached_property
+    def Abar(self) -> sp.ImmutableMatrix:
+        """Abar1 = A + alpha/2 I (eq. 3.18)."""
+        return sp.ImmutableMatrix(sp.Matrix(self.A) + sp.Float(self.design.alpha / 2) *
+                                  sp.eye(self.n))
+
+    @cached_property
+    def R1(self) -> sp.ImmutableMatrix:
+        """R1 = 3 (A L1 A^T + S1 L4 S1^T + L2 + L3) (eq. 3.18), Lambda_i = lambda_i I."""
+        l1, l2, l3, l4 = (sp.Float(v) for v in self.design.lambdas)
+        A, S1 = sp.Matrix(self.A), sp.Matrix(self.S1)
+        R = 3 * (l1 * A * A.T + l4 * S1 * S1.T + (l2 + l3) * sp.eye(self.n))
+        return _symmetric_from_upper(R)
+
+    @cached_property
+    def Q1(self) -> sp.ImmutableMatrix:
+        """Q1 = 2 lambda_max(Lambda_2^-1) f1 I (eq. 3.18)."""
+        l2 = self.design.lambdas[1]
+        return sp.ImmutableMatrix(sp.Float(2.0 / l2 * self.design.f1) * sp.eye(self.n))
+
+    @cached_property
+    def dP_packed(self) -> sp.ImmutableMatrix:
+        """The packed right-hand side of the P dynamics (mode-dependent, see module doc)."""
+        return riccati_rhs(self.P, self.Abar, self.R1, self.Q1, forward=self.mode != "as-printed")
+
+    @cached_property
+    def K(self) -> sp.ImmutableMatrix:
+        """K(x, P) = 2 B+ R1 P (eq. 3.19), m x n."""
+        return sp.ImmutableMatrix(2 * sp.Matrix(self.B_plus) * sp.Matrix(self.R1) *
+                                  sp.Matrix(self.P))
+
+    @cached_property
+    def v(self) -> sp.ImmutableMatrix:
+        """Feed-forward v = B+ s(x_ref) (eq. 3.11)."""
+        return sp.ImmutableMatrix(sp.Matrix(self.B_plus) * sp.Matrix(self.s))
+
+    @cached_property
+    def u(self) -> sp.ImmutableMatrix:
+        """u = -K (x - x_ref) + v (eq. 3.19)."""
+        delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
+        return sp.ImmutableMatrix(-sp.Matrix(self.K) * delta + sp.Matrix(self.v))
+
+    @property
+    def alpha_exprs(self) -> tuple[sp.Expr, ...]:
+        """The normalised rule weights alpha_i(x) per local model."""
+        return tuple(self.ts.alpha_exprs)
+
+    @property
+    def p_symbols(self) -> tuple[sp.Symbol, ...]:
+        """The packed P symbols in storage order."""
+        return tuple(pack(self.P))
+
+    # ------------------------------------------------------------------ numbers
+    def packed_initial(self) -> np.ndarray:
+        """P(0) in packed storage."""
+        P0 = self.design.P0
+        return np.array([P0[i, j] for i in range(self.n) for j in range(i, self.n)])
+
+    def unpack_numeric(self, packed: np.ndarray) -> np.ndarray:
+        """A full symmetric matrix from packed values (last axis)."""
+        n = self.n
+        idx = np.array([[self._pidx(i, j) for j in range(n)] for i in range(n)])
+        return np.asarray(packed)[..., idx]
+
+    def _pidx(self, i: int, j: int) -> int:
+        if i > j:
+            i, j = j, i
+        return i * self.n - i * (i - 1) // 2 + (j - i)
+
+    def forward_flow_bound(self, box_samples: np.ndarray | None = None) -> float:
+        """The a-priori bound on lambda_max(P) of the forward-flow mode (module docstring, (ii)).
+
+        a = max ||sym(Abar1)||, r = min lambda_min(R1) over the local-model vertices and the
+        given sample states; q = Q1's eigenvalue.
+        """
+        loc = self.ts.numeric_locals()["A"]
+        l1, l2, l3, l4 = self.design.lambdas
+        S1 = np.array(self.S1.tolist(), dtype=float) if not self.S1.free_symbols else None
+        a_max, r_min = 0.0, np.inf
+        for Ai in loc:
+            Ab = Ai + self.design.alpha / 2 * np.eye(self.n)
+            a_max = max(a_max, float(np.linalg.norm(0.5 * (Ab + Ab.T), 2)))
+            if S1 is not None:
+                R = 3 * (l1 * Ai @ Ai.T + l4 * S1 @ S1.T + (l2 + l3) * np.eye(self.n))
+                r_min = min(r_min, float(np.linalg.eigvalsh(R).min()))
+        if not np.isfinite(r_min):
+            r_min = 3 * (l2 + l3)  # R1 >= 3 (L2 + L3) always
+        r_min = max(r_min, 3 * (l2 + l3))
+        q = 2.0 / l2 * self.design.f1
+        lam0 = float(np.linalg.eigvalsh(self.design.P0).max())
+        return max(lam0, (a_max + np.sqrt(a_max ** 2 + r_min * q)) / r_min)
+
+    def lemma4_diagnostics(self, x_samples: np.ndarray) -> dict[str, Any]:
+        """Check eq. 3.23 H2 >= H(t) >= 0 at sample states (columns of ``x_samples``).
+
+        H(t) = [[Q1, Abar1^T], [Abar1, -R1]], H2 = [[Q2, A2^T], [A2, -R2]]. With R1 > 0 the
+        lower-right block of H(t) is negative definite, so H(t) >= 0 cannot hold; reported as
+        min eigenvalues.
+        """
+        fA = self.lambdify([], self.Abar)
+        fR = self.lambdify([], self.R1)
+        Q1 = np.array(self.Q1.tolist(), dtype=float)
+        d = self.design
+        H2 = np.block([[d.Q2, d.A2.T], [d.A2, -d.R2]])
+        min_h, min_gap = np.inf, np.inf
+        for k in range(x_samples.shape[1]):
+            xs = x_samples[:, k]
+            Ab = np.asarray(fA(xs), dtype=float)
+            R = np.asarray(fR(xs), dtype=float)
+            H = np.block([[Q1, Ab.T], [Ab, -R]])
+            min_h = min(min_h, float(np.linalg.eigvalsh(H).min()))
+            min_gap = min(min_gap, float(np.linalg.eigvalsh(H2 - H).min()))
+        return {
+            "min_eig_H": min_h,
+            "min_eig_H2_minus_H": min_gap,
+            "H_nonnegative": bool(min_h >= 0),
+            "H2_dominates": bool(min_gap >= 0),
+            "samples": int(x_samples.shape[1]),
+        }
+
+    def lambdify(self, extra_args: Sequence[Sequence[sp.Symbol]], expr, modules: str = "numpy"):
+        """A numeric function ``f(x, *extra)`` of ``expr`` (which may use the alpha symbols):
+        alpha_i(x) is evaluated first, then ``expr`` (sympy.lambdify with CSE; the symbolic
+        reference the verifier compares generated code with)."""
+        fa = sp.lambdify([list(self.x)], list(self.alpha_exprs), modules=modules, cse=True)
+        fe = sp.lambdify([list(self.x), list(self.alpha_symbols), *[list(a) for a in extra_args]],
+                         sp.Matrix(expr), modules=modules, cse=True)
+
+        def f(x, *extra):
+            a = fa(x)
+            return fe(x, a, *extra)
+
+        return f
+
+    def numeric(self) -> dict[str, Any]:
+        """Reference numeric callables: alpha(x), dP(x, Ppacked), K(x, Ppacked),
+        u(x, xr, Ppacked), s(xr) (all sympy.lambdify, float64)."""
+        Pp = self.p_symbols
+        fa = sp.lambdify([list(self.x)], list(self.alpha_exprs), modules="numpy", cse=True)
+        fs = sp.lambdify([list(self.xr)], list(self.s), modules="numpy", cse=True)
+        return {
+            "alpha": lambda x: np.asarray(fa(x), dtype=float),
+            "dP": self._flat(self.lambdify([Pp], self.dP_packed)),
+            "K": self._mat(self.lambdify([Pp], self.K)),
+            "u": self._flat(self.lambdify([list(self.xr), Pp], self.u)),
+            "s": lambda xr: np.asarray(fs(xr), dtype=float).ravel(),
+        }
+
+    @staticmethod
+    def _flat(f):
+        return lambda *a: np.asarray(f(*a), dtype=float).ravel()
+
+    @staticmethod
+    def _mat(f):
+        return lambda *a: np.asarray(f(*a), dtype=float)
+
+    # ------------------------------------------------------------------ code generation
+    def functions(self) -> tuple:
+        """The controller as SymbolicFunctions for the codegen backends.
+
+        ``alpha(x) -> alpha`` (T-S weights), ``p_rhs(x, P) -> dP`` (packed),
+        ``gain(x, P) -> K`` (m x n row-major), ``control(x, xr, P) -> u``,
+        ``reference_rhs(xr) -> xrdot``.
+        """
+        from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+
+        n, m = self.n, self.m
+        names = [s.name for s in self.model.states]
+        x_arg = Argument.vector("x", list(self.x), "plant state: " + ", ".join(names))
+        xr_arg = Argument.vector("xr", list(self.xr), "reference state: " +
+                                 ", ".join(s.name for s in self.xr))
+        P_arg = Argument(
+            "P", self.P, Layout.SYMMETRIC, f"Riccati state P, {n} x {n} symmetric, packed")
+        mode_doc = ("eq. 3.27 as printed: dP/dt = P R1 P - P Abar1 - Abar1^T P - Q1"
+                    if self.mode == "as-printed" else
+                    "forward Riccati flow: dP/dt = P Abar1 + Abar1^T P - P R1 P + Q1")
+        d = self.design
+        consts = (f"alpha = {d.alpha:.17g}, f1 = {d.f1:.17g}, Lambda_i = "
+                  + ", ".join(f"{v:g} I" for v in d.lambdas))
+        a = self.alpha_exprs
+        alpha_fn = SymbolicFunction(
+            "alpha", (x_arg,),
+            (Output("alpha", sp.ImmutableMatrix(len(a), 1, list(a)), Layout.VECTOR,
+                    "normalised T-S weights alpha_i(x) per local model"),),
+            "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average).")
+        inter = self.intermediates
+        dP_full = unpack(list(self.dP_packed), n)
+        p_rhs = SymbolicFunction(
+            "p_rhs", (x_arg, P_arg),
+            (Output("dP", dP_full, Layout.SYMMETRIC, f"dP/dt, {n} x {n} symmetric, packed"),),
+            f"Right-hand side of the controller's Riccati state ({mode_doc}); {consts}.",
+            inter)
+        gain = SymbolicFunction(
+            "gain", (x_arg, P_arg),
+            (Output("K", self.K, Layout.MATRIX, f"K = 2 B+ R1 P, {m} x {n} row-major"),),
+            f"Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); {consts}.",
+            inter)
+        control = SymbolicFunction(
+            "control", (x_arg, xr_arg, P_arg),
+            (Output("u", self.u, Layout.VECTOR, "control input: " +
+                    ", ".join(s.name for s in self.model.inputs)),),
+            f"Tracking control u = -K (x - xr) + v, v = B+ s(xr) (eqs. 3.11, 3.19); {consts}.",
+            inter)
+        ref = SymbolicFunction(
+            "reference_rhs", (xr_arg,),
+            (Output("xrdot", self.s, Layout.VECTOR, "reference state derivative s(xr)"),),
+            "Reference model xr' = s(xr) (eq. 3.8).")
+        return (alpha_fn, p_rhs, gain, control, ref)
