@@ -81,6 +81,7 @@ RESERVED_NAMES = frozenset(
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _MAX_EXPRESSION_CHARS = 100_000
 _RECURSION_LIMIT = 10_000
+_MAX_SIMPLIFY_OPS = 200  # larger non-affine-looking entries are rejected without simplify
 _MAX_POWER_BITS = 4096  # bound on exact integer powers of numbers (9**9**9 would never finish)
 
 _OPERATORS: dict[type, tuple[str, Callable[[sp.Expr, sp.Expr], sp.Expr]]] = {
@@ -444,8 +445,8 @@ def _affine_split(
         for i in range(n):
             for j, var in enumerate(variables):
                 entry = J[i, j]
-                if entry.free_symbols & acting:
-                    entry = sp.simplify(entry)
+                if entry.free_symbols & acting and sp.count_ops(entry) <= _MAX_SIMPLIFY_OPS:
+                    entry = sp.simplify(entry)  # e.g. d/du (sin(u)**2 + cos(u)**2) = 0
                     J[i, j] = entry
                 if entry.free_symbols & acting:
                     others = ", ".join(sorted(s.name for s in entry.free_symbols & acting))
@@ -598,9 +599,20 @@ def _parse_and_build(text: str, source: str, names: Mapping[str, sp.Symbol], at:
         raise at.error("expression is nested too deeply") from None
     if expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
         raise at.error(f"expression {_short(text)!r} is undefined (division by zero?)")
-    if expr.has(sp.I):
+    if expr.has(sp.I) or _has_non_real_constant(expr):
         raise at.error(f"expression {_short(text)!r} is not real")
     return expr
+
+
+def _has_non_real_constant(expr: sp.Expr) -> bool:
+    """Whether a constant part of ``expr`` is known to be non-real, e.g. acos(2), (-8)**(1/3)."""
+    walk = sp.preorder_traversal(expr)
+    for sub in walk:
+        if not sub.free_symbols:
+            if not sub.is_Number and sub.is_real is False:
+                return True
+            walk.skip()
+    return False
 
 
 class _Builder:
@@ -731,6 +743,6 @@ class _Builder:
             return
         if base.is_Rational and exponent.is_Rational and base not in (0, 1, -1):
             p, q = base.as_numer_denom()
-            bits = max(abs(int(p)).bit_length(), abs(int(q)).bit_length())
+            bits = max(math.log2(abs(int(p))), math.log2(int(q)))
             if bits * abs(float(exponent)) > _MAX_POWER_BITS:
                 raise self.reject(node, "number too large")

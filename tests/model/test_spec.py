@@ -233,8 +233,9 @@ class TestGrammar:
 
     def test_a_long_sum_is_parsed(self):
         x, u = self.names["x"], self.names["u"]
-        text = " + ".join(f"{i}*x**{i % 5}*u" for i in range(3000))
-        want = sp.Add(*(i * x ** (i % 5) * u for i in range(3000)))
+        # 3000 terms: deeper than Python's default recursion limit lets ast.parse go
+        text = " + ".join(f"x*u/{1 + i % 3} - u" for i in range(3000))
+        want = (1000 + sp.Rational(1000, 2) + sp.Rational(1000, 3)) * x * u - 3000 * u
         assert parse_expression(text, self.names) == want
 
 
@@ -310,7 +311,10 @@ def test_the_base_spec_is_valid(tmp_path):
         ('v = "', 'v = "x ^ 2"', ["use ** for powers"]),
         ('v = "', 'v = "1/(x - x)"', ["undefined"]),
         ('v = "', 'v = "sqrt(-1)*x"', ["not real"]),
+        ('v = "', 'v = "acos(2)*x"', ["not real"]),
+        ('v = "', 'v = "(-8)**(1/3)"', ["not real"]),
         ('v = "', 'v = "9**9**9"', ["number too large"]),
+        ('v = "', 'v = "x**5000"', ["exponent too large"]),
         ('v = "', 'v = "x # comment"', ["comments"]),
         ('v = "', 'v = "sin(x, v)"', ["sin takes 1 argument, got 2"]),
         ('v = "', 'v = "sin"', ["function 'sin' must be called"]),
@@ -341,6 +345,13 @@ def test_the_base_spec_is_valid(tmp_path):
 def test_mistakes_are_reported_with_file_line_and_item(tmp_path, prefix, new, fragments):
     text, line = replace_line(BASE, prefix, new)
     assert_rejected(write(tmp_path, text), *fragments, line=line)
+
+
+def test_affinity_is_judged_after_simplification(tmp_path):
+    text = BASE.replace('v = "-k*x + F + w"', 'v = "F*sin(F)**2 + F*cos(F)**2 + w"')
+    model = load_spec(write(tmp_path, text))
+    assert model.G == sp.ImmutableMatrix([[0], [1]])
+    assert model.f == sp.ImmutableMatrix([sp.Symbol("v", real=True), 0])
 
 
 def test_a_state_without_an_equation_names_the_state(tmp_path):
