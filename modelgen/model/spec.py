@@ -79,6 +79,7 @@ RESERVED_NAMES = frozenset(
 )  # fmt: skip
 
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+_MAX_FILE_BYTES = 10_000_000
 _MAX_EXPRESSION_CHARS = 100_000
 _RECURSION_LIMIT = 10_000
 _MAX_SIMPLIFY_OPS = 200  # larger non-affine-looking entries are rejected without simplify
@@ -191,6 +192,8 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol]) -> sp.Expr:
 def _read(path: Path) -> str:
     if not path.is_file():
         raise ModelgenError(f"spec file {str(path)!r} does not exist")
+    if path.stat().st_size > _MAX_FILE_BYTES:
+        raise ModelgenError(f"{path}: spec file larger than {_MAX_FILE_BYTES // 10**6} MB")
     try:
         return path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as err:

@@ -7,6 +7,8 @@ import builtins
 import json
 import os
 import re
+import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -476,8 +478,6 @@ def hostile_spec(tmp_path: Path, payload: str, where: str) -> tuple[Path, int]:
 @pytest.fixture
 def nothing_may_execute(monkeypatch, tmp_path):
     """Make every door to code execution raise, and run in an empty directory."""
-    import subprocess
-
     import sympy.parsing.sympy_parser as sympy_parser
 
     class Executed(BaseException):  # not an Exception: nothing may swallow it
@@ -578,16 +578,19 @@ def test_show_json_of_a_spec(tmp_path, form):
     assert_same(h, want["h"])
 
 
-def test_show_rejects_a_hostile_spec_with_one_line_and_no_traceback(tmp_path, monkeypatch):
-    monkey_dir = tmp_path / "run"
-    monkey_dir.mkdir()
+def test_show_rejects_a_hostile_spec_with_one_line_and_no_traceback(tmp_path):
+    _cli()
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
     path, line = hostile_spec(tmp_path, f"__import__('os').system('touch {SENTINEL}')", "equation")
-    monkeypatch.chdir(monkey_dir)
-    result = run_cli("show", str(path), "--json")
-    assert result.exit_code == 1
-    assert result.stdout == ""
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("modelgen: error: "), result.stderr
-    assert f"{path}:{line}:" in lines[0] and "__import__" in lines[0]
-    assert "Traceback" not in result.stderr
-    assert not (monkey_dir / SENTINEL).exists() and not (tmp_path / SENTINEL).exists()
+    proc = subprocess.run(
+        [sys.executable, "-m", "modelgen", "show", str(path), "--json"],
+        capture_output=True, text=True, cwd=run_dir, timeout=120,
+    )  # fmt: skip
+    assert proc.returncode == 1
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("modelgen: error: "), proc.stderr
+    assert f"{path}:{line}: [equations] v:" in lines[0] and "__import__" in lines[0]
+    assert list(run_dir.iterdir()) == []  # nothing written, nothing touched
+    assert not (tmp_path / SENTINEL).exists()
