@@ -26,10 +26,11 @@ from modelgen.model.spec import (
     spec_parameter_set,
     spec_parameter_values,
 )
-from modelgen.resources import repository_root
 
 DATA = Path(__file__).parent / "data"
-EXAMPLE = repository_root() / "examples" / "planar_vehicle.toml"
+REPO = Path(__file__).resolve().parents[2]  # the checkout these tests live in
+EXAMPLE = REPO / "examples" / "planar_vehicle.toml"
+DOCS = REPO / "docs" / "spec.md"
 
 # A 3-DOF planar surface vessel, written the way a user would (kinematics spelt out
 # differently from examples/planar_vehicle.toml, so the two are independent inputs).
@@ -172,7 +173,7 @@ class TestPlanarVessel:
 
 
 def test_the_documented_example_is_the_shipped_example(tmp_path):
-    doc = (repository_root() / "docs" / "spec.md").read_text()
+    doc = DOCS.read_text()
     block = re.search(r"```toml\n(.*?)```", doc, re.S)
     assert block, "docs/spec.md has no toml example"
     documented = load_spec_with_values(write(tmp_path, block.group(1), "doc.toml"))
@@ -208,7 +209,7 @@ class TestGrammar:
         assert got == fn(*(self.names[a] for a in args))
 
     def test_the_functions_are_the_documented_list(self):
-        documented = (repository_root() / "docs" / "spec.md").read_text()
+        documented = DOCS.read_text()
         for fname in FUNCTIONS:
             assert f"`{fname}" in documented, fname
 
