@@ -179,6 +179,16 @@ def spec_parameter_set(path: Path) -> ParameterSet:
     )
 
 
+def is_model_spec(path: str | Path) -> bool:
+    """Whether ``path`` is a TOML file that reads as a model spec (it has states and equations),
+    as opposed to a plain parameter-set file; False for anything unreadable."""
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    return "states" in data and "equations" in data
+
+
 def parse_expression(text: str, names: Mapping[str, sp.Symbol]) -> sp.Expr:
     """A SymPy expression from ``text`` in the spec grammar, over the symbols ``names``.
 

@@ -20,6 +20,7 @@ from modelgen.model import spec as spec_module
 from modelgen.model.catalog import load_model
 from modelgen.model.spec import (
     FUNCTIONS,
+    is_model_spec,
     load_spec,
     load_spec_with_values,
     parse_expression,
@@ -157,6 +158,12 @@ class TestPlanarVessel:
         assert pset.name == "planar_vessel" and pset.path == path
         assert pset.values == values and pset.units == units
         assert pset.vector_for(model) == list(values.values())
+
+    def test_a_spec_is_told_apart_from_a_parameter_set_file(self, tmp_path):
+        assert is_model_spec(write(tmp_path, PLANAR))
+        assert not is_model_spec(write(tmp_path, "[parameters]\nm = 1.0\n", "set.toml"))
+        assert not is_model_spec(write(tmp_path, "states = [", "broken.toml"))
+        assert not is_model_spec(tmp_path / "missing.toml")
 
     def test_catalog_load_model_routes_toml_paths_here(self, tmp_path):
         path = write(tmp_path, PLANAR)
