@@ -47,6 +47,7 @@ from modelgen.errors import ModelgenError
 
 __all__ = [
     "LMIResult",
+    "PDCController",
     "pdc_blocks",
     "observer_blocks",
     "solve_pdc",
@@ -570,3 +571,88 @@ def solve_observer(
                      decay_rate=decay_rate if ok else None, requested_decay_rate=decay_rate,
                      gain_bound=gain_bound, margin=margin, max_eigenvalue=worst,
                      message="" if ok else f"block {name} has eigenvalue {worst:.3g}")
+
+
+# ----------------------------------------------------------------------------- the PDC law
+
+
+class PDCController:
+    """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) + v, symbolic, for codegen.
+
+    ``v = B+ s(x_ref)`` (eq. 3.11) when ``feedforward`` (the same feed-forward the RDE controller
+    uses, so the comparison is between feedback designs); without it u = -K(x) Delta, the
+    thesis' printed form up to the sign convention. ``gains`` follow u = -K x.
+    """
+
+    def __init__(self, ts_model, gains: Sequence[np.ndarray], reference_states, reference_rhs,
+                 name: str = "pdc", feedforward: bool = True) -> None:
+        import sympy as sp
+
+        self.ts = ts_model
+        self.model = ts_model.model
+        self.name = name
+        self.feedforward = feedforward
+        n, m = self.model.n_states, self.model.n_inputs
+        self.gains = [_as_family([k], "K", m, n)[0] for k in gains]
+        if len(self.gains) != len(ts_model.local_models):
+            raise ModelgenError(f"{len(self.gains)} gains for {len(ts_model.local_models)} "
+                                "local models")
+        self.x = sp.ImmutableMatrix(self.model.states)
+        self.xr = sp.ImmutableMatrix(list(reference_states))
+        self.s = sp.ImmutableMatrix(list(reference_rhs))
+        from modelgen.codegen.function import INTERMEDIATE_PREFIX
+
+        self.alpha_symbols = tuple(sp.Symbol(f"{INTERMEDIATE_PREFIX}_alpha_{lm.name}", real=True)
+                                   for lm in ts_model.local_models)
+        Kx = sp.zeros(m, n)
+        for a, K in zip(self.alpha_symbols, self.gains, strict=True):
+            Kx += a * sp.Matrix(K.tolist()).applyfunc(sp.Float)
+        self.K = sp.ImmutableMatrix(Kx)
+        Bs = [np.asarray(b, dtype=float) for b in ts_model.numeric_locals()["B"]]
+        if not all(np.array_equal(b, Bs[0]) for b in Bs):
+            raise ModelgenError("PDC feed-forward needs a common B (the local B^i differ)")
+        B = sp.Matrix(Bs[0].tolist()).applyfunc(sp.nsimplify)
+        if (B.T * B).det() == 0:
+            raise ModelgenError("B^T B is singular: the feed-forward B+ s (eq. 3.11) is undefined")
+        self.B_plus = sp.ImmutableMatrix((B.T * B).inv() * B.T)
+        delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
+        u = -sp.Matrix(self.K) * delta
+        if feedforward:
+            u += sp.Matrix(self.B_plus) * sp.Matrix(self.s)
+        self.u = sp.ImmutableMatrix(u)
+
+    @property
+    def intermediates(self):
+        """(alpha_i symbol, alpha_i(x)) pairs."""
+        return tuple(zip(self.alpha_symbols, self.ts.alpha_exprs, strict=True))
+
+    def functions(self) -> tuple:
+        """``alpha(x)``, ``gain(x) -> K(x)``, ``control(x, xr) -> u``, ``reference_rhs(xr)``."""
+        import sympy as sp
+
+        from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+
+        names = [s.name for s in self.model.states]
+        x_arg = Argument.vector("x", list(self.x), "plant state: " + ", ".join(names))
+        xr_arg = Argument.vector("xr", list(self.xr), "reference state: "
+                                 + ", ".join(s.name for s in self.xr))
+        m, n = self.K.shape
+        a = list(self.ts.alpha_exprs)
+        ff = "u = -K(x) (x - xr) + B+ s(xr)" if self.feedforward else "u = -K(x) (x - xr)"
+        return (
+            SymbolicFunction("alpha", (x_arg,), (Output(
+                "alpha", sp.ImmutableMatrix(len(a), 1, a), Layout.VECTOR,
+                "normalised T-S weights alpha_i(x) per local model"),),
+                "Takagi-Sugeno weights alpha_i(x) (eq. 3.4)."),
+            SymbolicFunction("gain", (x_arg,), (Output(
+                "K", self.K, Layout.MATRIX, f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
+                "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",
+                self.intermediates),
+            SymbolicFunction("control", (x_arg, xr_arg), (Output(
+                "u", self.u, Layout.VECTOR, "control input: "
+                + ", ".join(s.name for s in self.model.inputs)),),
+                f"PDC tracking control {ff}.", self.intermediates),
+            SymbolicFunction("reference_rhs", (xr_arg,), (Output(
+                "xrdot", self.s, Layout.VECTOR, "reference state derivative s(xr)"),),
+                "Reference model xr' = s(xr) (eq. 3.8)."),
+        )

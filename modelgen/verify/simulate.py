@@ -1,0 +1,230 @@
+"""Closed-loop simulation: stiff-capable solve_ivp, fixed-step RK4, P monitoring, metrics.
+
+Both integrators take ``f(t, z) -> dz`` on a flat state and an optional *monitor* on the packed
+Riccati state inside ``z``: the loss of positive definiteness (lambda_min(P) crossing 0) and a
+finite escape (||P||_2 crossing :data:`ESCAPE_NORM`) stop the integration and are returned as
+findings (``status``, ``t_event``, the values at the event), never raised.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+__all__ = [
+    "ESCAPE_NORM",
+    "PMonitor",
+    "Trajectory",
+    "integrate_ivp",
+    "integrate_rk4",
+    "tracking_metrics",
+    "settling_time",
+]
+
+#: ||P||_2 above which the Riccati state is declared to have escaped (finite escape time).
+ESCAPE_NORM = 1e6
+
+
+@dataclass(frozen=True)
+class PMonitor:
+    """Where the packed P sits in z (``start``) and its size n."""
+
+    start: int
+    n: int
+
+    @property
+    def size(self) -> int:
+        return self.n * (self.n + 1) // 2
+
+    def matrix(self, z: np.ndarray) -> np.ndarray:
+        """The full symmetric P from the state vector(s) (last axis)."""
+        packed = z[..., self.start:self.start + self.size]
+        idx = np.empty((self.n, self.n), dtype=int)
+        k = 0
+        for i in range(self.n):
+            for j in range(i, self.n):
+                idx[i, j] = idx[j, i] = k
+                k += 1
+        return packed[..., idx]
+
+    def eig(self, z: np.ndarray) -> np.ndarray:
+        """Eigenvalues of P (ascending), for one state or a batch."""
+        P = self.matrix(z)
+        if not np.all(np.isfinite(P)):
+            return np.full(P.shape[:-1], np.nan)
+        return np.linalg.eigvalsh(P)
+
+    def classify(self, z: np.ndarray) -> str | None:
+        """'lost_positive_definiteness', 'finite_escape' or None for one state."""
+        e = self.eig(z)
+        if not np.all(np.isfinite(e)):
+            return "finite_escape"
+        if e[-1] > ESCAPE_NORM:
+            return "finite_escape"
+        if e[0] <= 0.0:
+            return "lost_positive_definiteness"
+        return None
+
+
+@dataclass
+class Trajectory:
+    """Samples of a simulation and how it ended."""
+
+    t: np.ndarray
+    z: np.ndarray
+    status: str = "ok"
+    t_event: float | None = None
+    event: dict[str, Any] = field(default_factory=dict)
+    method: str = ""
+    nfev: int = 0
+    message: str = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        """Status summary (no samples)."""
+        return {"status": self.status, "t_event": self.t_event, "event": self.event,
+                "method": self.method, "nfev": self.nfev, "message": self.message,
+                "t_end": float(self.t[-1]) if len(self.t) else None}
+
+
+def _event_detail(monitor: PMonitor, t: float, z: np.ndarray) -> dict[str, Any]:
+    e = monitor.eig(z)
+    return {"t": float(t), "eig_P": [float(v) for v in e],
+            "P": monitor.matrix(z).tolist() if np.all(np.isfinite(e)) else None}
+
+
+def integrate_ivp(
+    f: Callable[[float, np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    horizon: float,
+    *,
+    method: str = "LSODA",
+    rtol: float = 1e-8,
+    atol: float = 1e-10,
+    samples: int = 2001,
+    monitor: PMonitor | None = None,
+) -> Trajectory:
+    """solve_ivp (LSODA/Radau/BDF are stiff-capable) with terminal P events and dense samples."""
+    from scipy.integrate import solve_ivp
+
+    t_eval = np.linspace(0.0, horizon, samples)
+    events = []
+    if monitor is not None:
+        def lost_pd(t, z):
+            e = monitor.eig(z)
+            return float(e[0]) if np.isfinite(e[0]) else -1.0
+
+        def escape(t, z):
+            e = monitor.eig(z)
+            return float(ESCAPE_NORM - e[-1]) if np.isfinite(e[-1]) else -1.0
+
+        for ev in (lost_pd, escape):
+            ev.terminal = True
+            ev.direction = -1
+            events.append(ev)
+    with np.errstate(over="ignore", invalid="ignore"):
+        sol = solve_ivp(f, (0.0, horizon), np.asarray(z0, dtype=float), method=method,
+                        t_eval=t_eval, rtol=rtol, atol=atol, events=events or None)
+    traj = Trajectory(sol.t, sol.y.T, method=method, nfev=int(sol.nfev), message=sol.message)
+    if monitor is not None and sol.status == 1:
+        for k, name in enumerate(("lost_positive_definiteness", "finite_escape")):
+            if len(sol.t_events[k]):
+                te, ze = float(sol.t_events[k][0]), sol.y_events[k][0]
+                traj.status, traj.t_event = name, te
+                traj.event = _event_detail(monitor, te, ze)
+                # keep the samples up to the event and append the event state
+                traj.t = np.append(traj.t[traj.t < te], te)
+                traj.z = np.vstack([sol.y.T[sol.t < te], ze[None, :]])
+                break
+    elif sol.status < 0:
+        traj.status = "integration_failed"
+        traj.t_event = float(sol.t[-1]) if len(sol.t) else 0.0
+        if monitor is not None and len(sol.t):
+            traj.event = _event_detail(monitor, sol.t[-1], sol.y.T[-1])
+    return traj
+
+
+def integrate_rk4(
+    f: Callable[[float, np.ndarray], np.ndarray],
+    z0: np.ndarray,
+    horizon: float,
+    dt: float,
+    *,
+    monitor: PMonitor | None = None,
+    sample_every: int = 1,
+) -> Trajectory:
+    """Classical fixed-step RK4 (for code-level comparisons: identical steps on both sides)."""
+    steps = int(round(horizon / dt))
+    z = np.asarray(z0, dtype=float).copy()
+    ts, zs = [0.0], [z.copy()]
+    status, t_event, event = "ok", None, {}
+    with np.errstate(over="ignore", invalid="ignore"):
+        for k in range(steps):
+            t = k * dt
+            k1 = f(t, z)
+            k2 = f(t + dt / 2, z + dt / 2 * k1)
+            k3 = f(t + dt / 2, z + dt / 2 * k2)
+            k4 = f(t + dt, z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            tn = (k + 1) * dt
+            bad = monitor.classify(z) if monitor is not None else None
+            if bad is None and not np.all(np.isfinite(z)):
+                bad = "integration_failed"
+            if bad is not None:
+                status, t_event = bad, tn
+                event = _event_detail(monitor, tn, z) if monitor is not None else {}
+                ts.append(tn)
+                zs.append(z.copy())
+                break
+            if (k + 1) % sample_every == 0 or k + 1 == steps:
+                ts.append(tn)
+                zs.append(z.copy())
+    return Trajectory(np.array(ts), np.array(zs), status, t_event, event, method=f"RK4 dt={dt:g}",
+                      nfev=4 * len(ts))
+
+
+def settling_time(t: np.ndarray, err_norm: np.ndarray, band: float) -> float | None:
+    """First time after which err_norm stays <= band until the end; None if it never does."""
+    outside = np.nonzero(err_norm > band)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    last = outside[-1]
+    if last == len(t) - 1:
+        return None
+    return float(t[last + 1])
+
+
+def _trapz(y: np.ndarray, t: np.ndarray) -> float:
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
+
+
+def tracking_metrics(
+    t: np.ndarray,
+    err: np.ndarray,
+    u: np.ndarray,
+    gain_norm: np.ndarray,
+    band_fraction: float,
+    claim_index: list[int] | None = None,
+) -> dict[str, Any]:
+    """Settling time (2 % band of ||e(0)||), IAE = int ||e||_2 dt, final error norm,
+    control energy int ||u||^2 dt, max ||K(t)||_2; settling also on the claim's states."""
+    en = np.linalg.norm(err, axis=1)
+    band = band_fraction * float(en[0]) if en[0] > 0 else band_fraction
+    out: dict[str, Any] = {
+        "settling_time_s": settling_time(t, en, band),
+        "settling_band": band,
+        "iae": _trapz(en, t),
+        "final_error": float(en[-1]),
+        "final_error_vector": [float(v) for v in err[-1]],
+        "control_energy": _trapz((u ** 2).sum(axis=1), t),
+        "max_gain_norm": float(np.max(gain_norm)) if len(gain_norm) else None,
+        "t_end": float(t[-1]),
+    }
+    if claim_index:
+        ec = np.linalg.norm(err[:, claim_index], axis=1)
+        bc = band_fraction * float(ec[0]) if ec[0] > 0 else band_fraction
+        out["settling_time_claim_states_s"] = settling_time(t, ec, bc)
+        out["settling_band_claim_states"] = bc
+    return out
