@@ -145,8 +145,6 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     MODEL is a catalog name (see `modelgen list`) or a spec file ending in .toml; --spec FILE
     names a spec explicitly.
     """
-    from modelgen.model.params import parameters_for
-
     if (model is None) == (spec is None):
         raise ModelgenError("give exactly one of MODEL or --spec FILE")
     target = spec if spec is not None else model
@@ -161,18 +159,12 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
         click.echo(_latex(m, values))
     else:
         click.echo(_text(m, values))
-    del parameters_for
 
 
 def model_parameter_values(model: Model, target: str, params, allow_unphysical: bool):
-    """Parameter values for a model loaded from ``target``: a chosen set, a spec's own values,
-    or the catalog model's default set."""
+    """Parameter values for a model: a chosen set, or the model's own default set (for a spec
+    model, the values in its file), checked for physical sense."""
     from modelgen.model.params import parameters_for
 
-    if params is None and str(target).endswith(".toml"):
-        from modelgen.model import spec as spec_module
-
-        loader = getattr(spec_module, "spec_parameter_values", None)
-        if loader is not None:
-            return loader(target)
+    del target
     return parameters_for(model, params, allow_unphysical)

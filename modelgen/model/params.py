@@ -148,7 +148,9 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
             f"unknown parameter set {text!r}; known sets: {', '.join(parameter_set_names())} "
             "(or give a path to a .toml file)"
         )
-    pset = _parse(path)
+    from modelgen.model.spec import is_model_spec, spec_parameter_set  # spec imports params
+
+    pset = spec_parameter_set(path) if is_model_spec(path) else _parse(path)
     is_shipped = path.parent == PARAMS_DIR
     if is_shipped and pset.documented_unphysical:
         listed = "; ".join(f"{k}: {v}" for k, v in pset.documented_unphysical.items())
