@@ -608,10 +608,19 @@ class TSModel:
         return tuple(self.rule_base.alpha_exprs(self.premise_symbols))
 
     def _blend(self, attr: str) -> sp.ImmutableMatrix:
+        """sum_i alpha_i M^i, entry by entry; an entry equal in every local model is kept as is
+        (exact, because the centre-average weights sum to one identically)."""
         mats = [getattr(lm, attr) for lm in self.local_models]
-        out = sp.zeros(*mats[0].shape)
-        for a, m in zip(self.alpha_exprs, mats, strict=True):
-            out += a * sp.Matrix(m)
+        rows, cols = mats[0].shape
+        out = sp.zeros(rows, cols)
+        for r in range(rows):
+            for c in range(cols):
+                entries = [m[r, c] for m in mats]
+                if all(e == entries[0] for e in entries):
+                    out[r, c] = entries[0]
+                else:
+                    out[r, c] = sp.Add(*(a * e for a, e in zip(self.alpha_exprs, entries,
+                                                                strict=True) if e != 0))
         return sp.ImmutableMatrix(out)
 
     @cached_property
