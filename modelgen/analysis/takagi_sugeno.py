@@ -101,12 +101,16 @@ class MembershipFunction:
         """The membership function as a SymPy expression in ``z`` (Max/Min for the linear ones)."""
         if self.kind in ("triangular", "trapezoidal"):
             a, b, c, d = (sp.nsimplify(v) for v in self._trapezoid)
-            parts: list[sp.Expr] = [sp.Integer(1)]
+            parts: list[sp.Expr] = []
             if b > a:
                 parts.append((z - a) / (b - a))
             if d > c:
                 parts.append((d - z) / (d - c))
-            return sp.Max(0, sp.Min(*parts)) if len(parts) > 1 else sp.Integer(1)
+            if not parts:
+                return sp.Integer(1)
+            if len(parts) == 1 or c > b:  # a shoulder or a plateau: cap at 1
+                parts.append(sp.Integer(1))
+            return sp.Max(0, sp.Min(*parts))
         if self.kind == "sigmoid":
             slope, centre = (sp.nsimplify(v) for v in self.params)
             return 1 / (1 + sp.exp(-slope * (z - centre)))
