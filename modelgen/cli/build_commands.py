@@ -1,0 +1,92 @@
+"""CLI commands for the build layer: `modelgen build`."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from modelgen.cli.app import main
+
+
+@main.command("build")
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="output folder (default: generated/ at the repository root; ./generated when installed)",
+)
+@click.option(
+    "--model",
+    "models",
+    multiple=True,
+    metavar="NAME",
+    help="build only this model (a catalog name or a .toml spec); repeatable; default: all",
+)
+@click.option(
+    "--precision",
+    type=click.Choice(["double", "float"]),
+    default="double",
+    show_default=True,
+    help="the generated C real type",
+)
+@click.option(
+    "--templates",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="a folder of templates overriding the shipped ones (c/..., numpy/...)",
+)
+@click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
+@click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
+def build(out_dir, models, precision, templates, check, no_cache) -> None:
+    """Generate C and numpy code for the catalog models into generated/.
+
+    \b
+    Examples:
+      modelgen build                      # whole catalog into generated/
+      modelgen build --model auv_earth_4dof --precision float --out /tmp/gen
+      modelgen build --check              # CI: fail if generated/ is stale
+    """
+    from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
+
+    console = Console(stderr=True)
+    options = BuildOptions(
+        out_dir=out_dir or default_out_dir(),
+        models=tuple(models),
+        precision=precision,
+        templates=templates,
+        use_cache=not no_cache,
+    )
+    t0 = time.perf_counter()
+    with console.status("modelgen build", spinner="dots") as status:
+
+        def progress(model: str, stage: str) -> None:
+            if stage != "done":
+                status.update(f"{model}: {stage}")
+            else:
+                console.log(f"{model}: done")
+
+        if check:
+            stale = check_build(options, progress)
+        else:
+            result = run_build(options, progress)
+    elapsed = time.perf_counter() - t0
+    if check:
+        if stale:
+            click.echo(f"modelgen: {len(stale)} stale file(s) in {options.out_dir}:", err=True)
+            for rel in stale:
+                click.echo(f"  {rel}", err=True)
+            click.echo("run `modelgen build` to regenerate", err=True)
+            sys.exit(1)
+        click.echo(f"{options.out_dir} is up to date ({elapsed:.1f} s)", err=True)
+        return
+    click.echo(
+        f"{options.out_dir}: {len(result.written)} written, {len(result.unchanged)} unchanged, "
+        f"{len(result.removed)} removed, {len(result.cached)} model(s) from cache "
+        f"({elapsed:.1f} s)",
+        err=True,
+    )

@@ -1,0 +1,530 @@
+"""`modelgen build`: the build plan, the content-hash cache, atomic writes, the manifest, --check.
+
+The output folder (``generated/`` by default) holds, per model ``M``::
+
+    M/M.h  M/M.c      C99 header and source (the standard functions, see codegen.standard)
+    M/M.py            the numpy module
+    M/main.c          an example calling every function
+
+and at the top ``modelgen.cmake`` and ``modelgen.mk`` (build fragments listing the sources) and
+``manifest.json`` (tool and library versions, input hashes, per-file SHA-256, op counts). No
+generated file except the manifest contains a version or a timestamp, so equal inputs give
+byte-identical files.
+
+The build is computed in memory first. If nothing differs from the folder on disk, nothing is
+written. Otherwise the new tree is written into a temporary sibling folder (unchanged files are
+hard-linked, so they keep their inode and time stamp) and swapped in with two renames; a failure
+before the swap leaves the previous folder untouched.
+
+Caching (``.modelgen-cache/`` at the repository root, or ``~/.cache/modelgen`` when installed):
+a *recipe key* (model name or spec file contents, the model layer's source, sympy and modelgen
+versions) maps to the model's ``content_hash`` without deriving it; an *output key*
+(``content_hash``, the code generator's source, the templates, the precision) maps to the rendered
+files. So a rebuild with unchanged inputs neither derives nor renders anything.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import shutil
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+from modelgen import __version__
+from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
+from modelgen.codegen.numpy import generate_numpy
+from modelgen.codegen.program import build_program
+from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
+from modelgen.codegen.templating import render, templates_hash
+from modelgen.errors import ModelgenError
+from modelgen.resources import repository_root
+
+__all__ = [
+    "BuildOptions",
+    "BuildResult",
+    "ModelOutput",
+    "render_model",
+    "plan_build",
+    "run_build",
+    "check_build",
+    "default_out_dir",
+    "default_cache_dir",
+    "model_content_hash",
+]
+
+MANIFEST = "manifest.json"
+CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
+MAKE_TEMPLATE = "c/modelgen.mk.jinja"
+_PACKAGE = Path(__file__).resolve().parents[1]
+
+Progress = Callable[[str, str], None]  # (model, stage) -> None
+
+
+def default_out_dir() -> Path:
+    """``generated/`` at the repository root, or ``./generated`` when installed from a wheel."""
+    root = repository_root()
+    return (root / "generated") if root is not None else Path.cwd() / "generated"
+
+
+def default_cache_dir() -> Path:
+    """``.modelgen-cache/`` at the repository root, else ``$XDG_CACHE_HOME/modelgen``."""
+    root = repository_root()
+    if root is not None:
+        return root / ".modelgen-cache"
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "modelgen"
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """What to build. ``models`` holds catalog names or spec paths (empty: the whole catalog)."""
+
+    out_dir: Path
+    models: tuple[str, ...] = ()
+    precision: str = "double"
+    templates: Path | None = None
+    use_cache: bool = True
+    cache_dir: Path | None = None
+
+
+@dataclass
+class ModelOutput:
+    """The rendered files of one model (paths relative to the output folder) and its metadata."""
+
+    name: str
+    input_hash: str
+    files: dict[str, str]
+    functions: dict[str, dict]
+    from_cache: bool = False
+
+
+@dataclass
+class BuildResult:
+    """What a build did: files written, files unchanged, files removed, per-model seconds."""
+
+    out_dir: Path
+    written: list[str] = field(default_factory=list)
+    unchanged: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+    cached: list[str] = field(default_factory=list)
+
+
+# -- hashing ---------------------------------------------------------------------------------
+def _sha(data: bytes | str) -> str:
+    return hashlib.sha256(data.encode() if isinstance(data, str) else data).hexdigest()
+
+
+def _tree_hash(*roots: Path, suffixes: tuple[str, ...] = ()) -> str:
+    h = hashlib.sha256()
+    for root in roots:
+        files = [root] if root.is_file() else sorted(p for p in root.rglob("*") if p.is_file())
+        for f in files:
+            if "__pycache__" in f.parts or (suffixes and f.suffix not in suffixes):
+                continue
+            h.update(f.as_posix().split("modelgen/")[-1].encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()
+
+
+def _versions() -> dict[str, str]:
+    out = {"modelgen": __version__, "python": platform.python_version()}
+    for dist in ("sympy", "numpy", "jinja2", "casadi"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "absent"
+    return out
+
+
+def _generator_hash() -> str:
+    """The code generator's own source: a change to it invalidates every cached output."""
+    return _tree_hash(_PACKAGE / "codegen", _PACKAGE / "analysis" / "riccati.py", suffixes=(".py",))
+
+
+def _model_layer_hash() -> str:
+    return _tree_hash(_PACKAGE / "model", _PACKAGE / "errors.py")
+
+
+def model_content_hash(model) -> str:
+    """Exactly ``model.content_hash``, computed in time linear in the expression DAG.
+
+    ``Model.content_hash`` runs ``sympy.srepr`` on each matrix, which walks the expression *tree*
+    (seconds for fossen_6dof, whose tree repeats large shared subexpressions). The same string is
+    built here with a printer that memoises each distinct subexpression (the tests check the two
+    agree for every catalog model).
+    """
+    from sympy.printing.repr import ReprPrinter
+
+    class _MemoRepr(ReprPrinter):
+        def __init__(self) -> None:
+            super().__init__()
+            self._memo: dict = {}
+
+        def _print(self, expr, **kwargs):
+            import sympy as sp
+
+            if isinstance(expr, sp.Basic):
+                try:
+                    return self._memo[expr]
+                except KeyError:
+                    text = super()._print(expr, **kwargs)
+                    self._memo[expr] = text
+                    return text
+            return super()._print(expr, **kwargs)
+
+    pr = _MemoRepr()
+    parts = [
+        model.name,
+        repr([s.name for s in model.states]),
+        repr([s.name for s in model.inputs]),
+        repr([s.name for s in model.disturbances]),
+        repr([s.name for s in model.parameters]),
+        repr(list(model.outputs)),
+        pr.doprint(model.f),
+        pr.doprint(model.G),
+        pr.doprint(model.E),
+        pr.doprint(model.h),
+    ]
+    return _sha("\n".join(parts))
+
+
+# -- cache -----------------------------------------------------------------------------------
+class _Cache:
+    def __init__(self, root: Path | None) -> None:
+        self.root = root
+
+    def get(self, kind: str, key: str) -> dict | None:
+        if self.root is None:
+            return None
+        path = self.root / f"{kind}-{key}.json"
+        try:
+            return json.loads(path.read_text())
+        except (OSError, ValueError):
+            return None
+
+    def put(self, kind: str, key: str, value: dict) -> None:
+        if self.root is None:
+            return
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            tmp = self.root / f".{kind}-{key}.{os.getpid()}.tmp"
+            tmp.write_text(json.dumps(value, sort_keys=True))
+            os.replace(tmp, self.root / f"{kind}-{key}.json")
+        except OSError:
+            pass  # a cache that cannot be written is only slower
+
+
+# -- rendering one model ---------------------------------------------------------------------
+def _example_values(n: int, start: float, step: float) -> list[str]:
+    return [repr(round(start + step * k, 6)) for k in range(n)]
+
+
+def render_model(model, precision: str = "double", templates: Path | None = None) -> ModelOutput:
+    """Generate every file of one model in memory. Errors name the model and the function."""
+    name = model.name
+    origin = f"model {name}"
+    content_hash = model_content_hash(model)
+    functions = []
+    programs = []
+    names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
+    for fn_name in names:
+        try:
+            (fn,) = model_functions(model, (fn_name,))
+            programs.append(build_program(fn))
+            functions.append(fn)
+        except ModelgenError as err:
+            raise ModelgenError(f"model {name!r}, function {fn_name!r}: {err}") from None
+        except Exception as err:  # a sympy failure deep inside: still name the culprit
+            raise ModelgenError(
+                f"model {name!r}, function {fn_name!r}: {type(err).__name__}: {err}"
+            ) from None
+    try:
+        defines = [
+            ("N_STATES", model.n_states),
+            ("N_INPUTS", model.n_inputs),
+            ("N_DISTURBANCES", model.n_disturbances),
+            ("N_PARAMETERS", len(model.parameters)),
+            ("N_OUTPUTS", model.n_outputs),
+        ]
+        c_files = generate_c(
+            name, programs, precision=precision, origin=origin, input_hash=content_hash,
+            templates=templates, defines=defines,
+        )  # fmt: skip
+        py_files = generate_numpy(
+            name, programs, origin=origin, input_hash=content_hash, templates=templates
+        )
+    except ModelgenError as err:
+        raise ModelgenError(f"model {name!r}, {err}") from None
+    real = f"{name}_real"
+    inputs_ctx = []
+    for a in functions[0].inputs:
+        start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
+        values = _example_values(a.size, start, step)
+        if precision == "float":
+            values = [v + "f" for v in values]
+        inputs_ctx.append({"name": a.name, "size": a.size, "init": values})
+    fn_ctx, outs = [], []
+    for fn in functions:
+        (o,) = fn.outputs
+        var = f"{fn.name}_out"
+        outs.append({"var": var, "size": o.size})
+        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}", "inputs": inputs_ctx,
+                       "out_var": var, "out_size": o.size})  # fmt: skip
+    main_c = render(
+        MAIN_TEMPLATE,
+        {
+            "module": name, "banner": {"origin": origin, "input_hash": content_hash},
+            "template": MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs, "functions": fn_ctx,
+            "real": real, "has_p": bool(model.parameters),
+        },
+        templates,
+    )  # fmt: skip
+    files = {f"{name}/{k}": v for k, v in {**c_files, **py_files, "main.c": main_c}.items()}
+    meta = {
+        p.name: {
+            "ops": p.op_count.as_dict(),
+            "temporaries": len(p.assignments),
+            "structural_zeros": p.structural_zeros,
+        }
+        for p in programs
+    }
+    return ModelOutput(name, content_hash, files, meta)
+
+
+# -- the plan ----------------------------------------------------------------------------------
+def _resolve_models(models: Sequence[str]) -> list[str]:
+    from modelgen.model.catalog import model_names
+
+    if not models:
+        return list(model_names())
+    known = set(model_names())
+    for m in models:
+        if not m.endswith(".toml") and m not in known:
+            raise ModelgenError(f"unknown model {m!r}; known models: {', '.join(model_names())}")
+        if m.endswith(".toml") and not Path(m).is_file():
+            raise ModelgenError(f"spec file {m!r} does not exist")
+    return list(dict.fromkeys(models))
+
+
+def _model_output(
+    spec: str, options: BuildOptions, cache: _Cache, tmpl_hash: str, gen_hash: str,
+    model_hash: str, progress: Progress | None,
+) -> ModelOutput:  # fmt: skip
+    from modelgen.model.catalog import load_model
+
+    versions = _versions()
+    source = _sha(Path(spec).read_bytes()) if spec.endswith(".toml") else spec
+    recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__]))
+
+    def output_key(content_hash: str) -> str:
+        return _sha(json.dumps([content_hash, gen_hash, tmpl_hash, options.precision,
+                                versions["sympy"], __version__]))  # fmt: skip
+
+    recipe = cache.get("recipe", recipe_key)
+    if recipe is not None:
+        hit = cache.get("output", output_key(recipe["input_hash"]))
+        if hit is not None:
+            return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
+    if progress:
+        progress(spec, "deriving")
+    model = load_model(spec)
+    content_hash = model_content_hash(model)
+    cache.put("recipe", recipe_key, {"input_hash": content_hash})
+    key = output_key(content_hash)
+    hit = cache.get("output", key)
+    if hit is not None:
+        return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
+    if progress:
+        progress(spec, "generating")
+    out = render_model(model, options.precision, options.templates)
+    cache.put("output", key, {"name": out.name, "input_hash": out.input_hash,
+                              "files": out.files, "functions": out.functions})  # fmt: skip
+    return out
+
+
+def _read_manifest(out_dir: Path) -> dict | None:
+    try:
+        return json.loads((out_dir / MANIFEST).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def plan_build(
+    options: BuildOptions, progress: Progress | None = None, seconds: dict | None = None
+) -> tuple[dict[str, bytes], list[str]]:
+    """The complete output tree in memory, ``{relative path: bytes}``, and the cached models."""
+    import time
+
+    if options.precision not in ("double", "float"):
+        raise ModelgenError(f"precision must be 'double' or 'float', got {options.precision!r}")
+    specs = _resolve_models(options.models)
+    cache = _Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
+    tmpl_hash = templates_hash(options.templates)
+    gen_hash, model_hash = _generator_hash(), _model_layer_hash()
+    outputs: dict[str, ModelOutput] = {}
+    cached = []
+    for spec in specs:
+        t0 = time.perf_counter()
+        out = _model_output(spec, options, cache, tmpl_hash, gen_hash, model_hash, progress)
+        if seconds is not None:
+            seconds[out.name] = time.perf_counter() - t0
+        if out.name in outputs:
+            raise ModelgenError(f"two of the requested models are named {out.name!r}")
+        outputs[out.name] = out
+        if out.from_cache:
+            cached.append(out.name)
+        if progress:
+            progress(spec, "done")
+
+    tree: dict[str, bytes] = {}
+    manifest_models: dict[str, dict] = {}
+    # A partial build (--model) keeps the other models already in the folder.
+    previous = _read_manifest(options.out_dir) if options.models else None
+    if previous:
+        for name, entry in previous.get("models", {}).items():
+            if name in outputs:
+                continue
+            for rel in entry.get("files", {}):
+                path = options.out_dir / rel
+                if path.is_file():
+                    tree[rel] = path.read_bytes()
+            manifest_models[name] = entry
+    for name, out in outputs.items():
+        files = {rel: text.encode() for rel, text in out.files.items()}
+        tree.update(files)
+        manifest_models[name] = {
+            "input_hash": out.input_hash,
+            "precision": options.precision,
+            "templates_hash": tmpl_hash,
+            "functions": out.functions,
+            "files": {rel: _sha(data) for rel, data in sorted(files.items())},
+        }
+    models = sorted(manifest_models)
+    top = {
+        "modelgen.cmake": render(CMAKE_TEMPLATE, {"models": models, "template": CMAKE_TEMPLATE},
+                                 options.templates),  # fmt: skip
+        "modelgen.mk": render(MAKE_TEMPLATE, {"models": models, "template": MAKE_TEMPLATE},
+                              options.templates),  # fmt: skip
+    }
+    for rel, text in top.items():
+        tree[rel] = text.encode()
+    manifest = {
+        "generator": "modelgen build",
+        "tools": _versions(),
+        "models": {m: manifest_models[m] for m in models},
+        "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
+    }
+    tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
+    return tree, cached
+
+
+def _disk_files(out_dir: Path) -> set[str]:
+    if not out_dir.is_dir():
+        return set()
+    return {
+        p.relative_to(out_dir).as_posix()
+        for p in out_dir.rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    }
+
+
+def _comparable_manifest(data: bytes) -> dict | None:
+    try:
+        m = json.loads(data)
+    except ValueError:
+        return None
+    m.pop("tools", None)  # versions may legitimately differ between machines
+    return m
+
+
+def stale_files(tree: dict[str, bytes], out_dir: Path) -> list[str]:
+    """Paths whose content on disk differs from ``tree``, is missing, or is not in ``tree``."""
+    stale = []
+    for rel, data in sorted(tree.items()):
+        path = out_dir / rel
+        try:
+            disk = path.read_bytes()
+        except OSError:
+            stale.append(f"{rel} (missing)")
+            continue
+        if rel == MANIFEST:
+            if _comparable_manifest(disk) != _comparable_manifest(data):
+                stale.append(rel)
+        elif disk != data:
+            stale.append(rel)
+    for rel in sorted(_disk_files(out_dir) - set(tree)):
+        stale.append(f"{rel} (not generated)")
+    return stale
+
+
+def check_build(options: BuildOptions, progress: Progress | None = None) -> list[str]:
+    """Regenerate in memory and list the stale files in ``options.out_dir`` (empty: up to date)."""
+    tree, _ = plan_build(options, progress)
+    return stale_files(tree, options.out_dir)
+
+
+def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildResult:
+    """Build into ``options.out_dir`` atomically (see the module docstring)."""
+    out_dir = Path(options.out_dir)
+    result = BuildResult(out_dir)
+    tree, result.cached = plan_build(options, progress, result.seconds)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ModelgenError(f"output path {str(out_dir)!r} exists and is not a folder")
+    existing = _disk_files(out_dir)
+    if existing and not (out_dir / MANIFEST).is_file():
+        raise ModelgenError(
+            f"refusing to replace {str(out_dir)!r}: it is not empty and has no {MANIFEST} "
+            "(it was not written by modelgen build)"
+        )
+    changed = []
+    for rel, data in tree.items():
+        path = out_dir / rel
+        try:
+            same = path.read_bytes() == data
+        except OSError:
+            same = False
+        (result.unchanged if same else changed).append(rel)
+    result.removed = sorted(existing - set(tree))
+    result.written = sorted(changed)
+    if not changed and not result.removed:
+        return result
+    parent = out_dir.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+    except OSError as err:
+        raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
+    try:
+        for rel, data in tree.items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if rel in result.unchanged:
+                try:
+                    os.link(out_dir / rel, target)
+                    continue
+                except OSError:
+                    pass
+            target.write_bytes(data)
+        old = None
+        if out_dir.exists():
+            old = parent / f".{out_dir.name}.old-{os.getpid()}"
+            os.rename(out_dir, old)
+        try:
+            os.rename(tmp, out_dir)
+        except OSError:
+            if old is not None:
+                os.rename(old, out_dir)
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
+    return result
+

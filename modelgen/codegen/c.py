@@ -1,0 +1,171 @@
+"""The C99 backend: a header and a source file for a set of SymbolicFunctions.
+
+Each function ``f`` of a module ``name`` becomes ::
+
+    int name_f(const name_real *MODELGEN_RESTRICT in1, ..., name_real *MODELGEN_RESTRICT out1, ...);
+
+inputs first (``const``), outputs last, every pointer ``restrict``; ``name_real`` is the module's
+one real type (``double`` or ``float``, fixed at generation time). The functions use no heap, no
+globals and no statics (re-entrant). They return 0, or 1 when a function that divides (or calls a
+function with a restricted domain) produced a non-finite output entry, i.e. hit a singularity;
+define ``MODELGEN_NO_STATUS_CHECK`` to compile that check out.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+
+import sympy as sp
+
+from modelgen.codegen.function import Layout, SymbolicFunction
+from modelgen.codegen.printers import CPrinter
+from modelgen.codegen.program import Program, build_program
+from modelgen.codegen.templating import render
+from modelgen.errors import ModelgenError
+
+__all__ = ["generate_c", "c_function_context", "HEADER_TEMPLATE", "SOURCE_TEMPLATE",
+           "MAIN_TEMPLATE"]  # fmt: skip
+
+HEADER_TEMPLATE = "c/header.h.jinja"
+SOURCE_TEMPLATE = "c/source.c.jinja"
+MAIN_TEMPLATE = "c/main.c.jinja"
+
+
+def _wrap(text: str, width: int = 92) -> list[str]:
+    words, lines, cur = text.split(), [], ""
+    for w in words:
+        if cur and len(cur) + 1 + len(w) > width:
+            lines.append(cur)
+            cur = w
+        else:
+            cur = f"{cur} {w}" if cur else w
+    if cur:
+        lines.append(cur)
+    return lines
+
+
+def _element_docs(names: Sequence[str], arg: str) -> list[str]:
+    items = [f"{arg}[{k}] = {n}" for k, n in enumerate(names)]
+    return _wrap(", ".join(items))
+
+
+def c_function_context(
+    module: str, program: Program, precision: str = "double"
+) -> dict:
+    """The template context for one function (names, declarations, documented body lines)."""
+    fn = program.function
+    real = f"{module}_real"
+    c_name = f"{module}_{fn.name}"
+    names: dict[sp.Symbol, str] = {}
+    for a in fn.inputs:
+        for k, s in enumerate(a.flat):
+            names[s] = f"{a.name}[{k}]"
+    for asg in program.assignments:
+        names[asg.symbol] = asg.symbol.name
+    printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
+    body: list[str] = []
+    for asg in program.assignments:
+        body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
+    for st in program.stores:
+        body.append(f"{st.output}[{st.index}] = {printer.doprint(st.expr)};")
+    args = []
+    for a in fn.inputs:
+        doc = [f"{a.name}: {a.layout_description}" + (f"; {a.doc}" if a.doc else "")]
+        if a.layout is Layout.VECTOR:
+            doc += _element_docs([s.name for s in a.flat], a.name)
+        args.append(
+            {
+                "name": a.name,
+                "decl": f"const {real} *MODELGEN_RESTRICT {a.name}",
+                "size": a.size,
+                "doc": doc,
+                "used": bool(program.used_inputs.get(a.name)),
+            }
+        )
+    for o in fn.outputs:
+        doc = [f"{o.name} (output): {o.layout_description}" + (f"; {o.doc}" if o.doc else "")]
+        if o.element_names:
+            doc += _element_docs(list(o.element_names), o.name)
+        args.append(
+            {
+                "name": o.name,
+                "decl": f"{real} *MODELGEN_RESTRICT {o.name}",
+                "size": o.size,
+                "doc": doc,
+                "used": True,
+            }
+        )
+    ops = program.op_count
+    return {
+        "name": fn.name,
+        "c_name": c_name,
+        "doc": _wrap(fn.doc or fn.name),
+        "args": args,
+        "inputs": [a for a in args if a["decl"].startswith("const")],
+        "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs],
+        "signature": f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")",
+        "body": body,
+        "check_finite": program.has_division,
+        "ops": ops.as_dict(),
+        "ops_text": (
+            f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "
+            f"{ops.call} calls); {len(program.assignments)} temporaries; "
+            f"{program.structural_zeros} structural zeros written as constants"
+        ),
+    }
+
+
+def _guard(module: str) -> str:
+    return re.sub(r"[^A-Z0-9_]", "_", module.upper()) + "_H"
+
+
+def generate_c(
+    module: str,
+    functions: Sequence[SymbolicFunction] | Sequence[Program],
+    *,
+    precision: str = "double",
+    origin: str = "",
+    input_hash: str = "",
+    templates: str | Path | None = None,
+    defines: Sequence[tuple[str, int | str]] = (),
+) -> dict[str, str]:
+    """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
+
+    ``origin`` (e.g. ``"model auv_earth_4dof"``) and ``input_hash`` go into the banner;
+    ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. Returns
+    ``{filename: text}``. Errors name the function being generated.
+    """
+    if precision not in ("double", "float"):
+        raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
+    from modelgen.codegen.function import check_identifier
+
+    check_identifier(module, "module name")
+    contexts = []
+    for f in functions:
+        program = f if isinstance(f, Program) else None
+        name = f.name
+        try:
+            if program is None:
+                program = build_program(f)
+            contexts.append(c_function_context(module, program, precision))
+        except ModelgenError as err:
+            raise ModelgenError(f"function {name!r}: {err}") from None
+    banner = {
+        "origin": origin or f"module {module}",
+        "input_hash": input_hash,
+        "precision": precision,
+    }
+    ctx = {
+        "module": module,
+        "guard": _guard(module),
+        "real": f"{module}_real",
+        "real_type": precision,
+        "functions": contexts,
+        "banner": banner,
+        "defines": [(f"{module.upper()}_{k}", v) for k, v in defines],
+    }
+    header = render(HEADER_TEMPLATE, {**ctx, "template": HEADER_TEMPLATE}, templates)
+    source = render(SOURCE_TEMPLATE, {**ctx, "template": SOURCE_TEMPLATE}, templates)
+    return {f"{module}.h": header, f"{module}.c": source}

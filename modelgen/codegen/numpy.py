@@ -1,0 +1,113 @@
+"""The numpy backend: one Python module per set of SymbolicFunctions, importing only numpy.
+
+Every generated function takes its inputs as arrays whose *last* axis holds the stored entries
+(``x.shape == (..., n)``); leading axes are batch axes and broadcast against each other (a
+parameter vector of shape ``(k,)`` serves a whole batch of states). Each output comes back with
+shape ``batch + (n,)`` for a vector, ``batch + (r, c)`` for a matrix and ``batch + (n(n+1)/2,)``
+for a packed symmetric matrix. A function with several outputs returns a tuple.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+import types
+from collections.abc import Sequence
+from pathlib import Path
+
+import sympy as sp
+
+from modelgen.codegen.function import Layout, SymbolicFunction
+from modelgen.codegen.printers import NumpyPrinter
+from modelgen.codegen.program import Program, build_program
+from modelgen.codegen.templating import render
+from modelgen.errors import ModelgenError
+
+__all__ = ["generate_numpy", "load_numpy_module", "MODULE_TEMPLATE"]
+
+MODULE_TEMPLATE = "numpy/module.py.jinja"
+
+
+def _function_context(program: Program) -> dict:
+    fn = program.function
+    names: dict[sp.Symbol, str] = {}
+    loads = []
+    for a in fn.inputs:
+        for k, s in enumerate(a.flat):
+            local = f"{a.name}_{k}"
+            names[s] = local
+            if k in program.used_inputs.get(a.name, ()):
+                loads.append(f"{local} = {a.name}[..., {k}]")
+    for asg in program.assignments:
+        names[asg.symbol] = asg.symbol.name
+    clash = {n for n in names.values()} & ({a.name for a in fn.inputs} | {fn.name})
+    if clash:
+        raise ModelgenError(f"function {fn.name!r}: local name {sorted(clash)[0]!r} clashes")
+    printer = NumpyPrinter(names, context=f"function {fn.name!r}")
+    body = [f"{a.symbol.name} = {printer.doprint(a.expr)}" for a in program.assignments]
+    stores = []
+    outputs = []
+    for o in fn.outputs:
+        if o.layout is Layout.MATRIX:
+            shape = f"({o.shape[0]}, {o.shape[1]})"
+            index = [f"{k // o.shape[1]}, {k % o.shape[1]}" for k in range(o.size)]
+        else:
+            shape = f"({o.size},)"
+            index = [str(k) for k in range(o.size)]
+        outputs.append({"name": o.name, "shape": shape, "doc": o.layout_description,
+                        "what": o.doc})  # fmt: skip
+        for st in program.stores:
+            if st.output == o.name:
+                stores.append(f"{o.name}[..., {index[st.index]}] = {printer.doprint(st.expr)}")
+    ops = program.op_count
+    return {
+        "name": fn.name,
+        "doc": fn.doc or fn.name,
+        "inputs": [
+            {"name": a.name, "size": a.size, "doc": a.layout_description, "what": a.doc}
+            for a in fn.inputs
+        ],
+        "loads": loads,
+        "body": body,
+        "stores": stores,
+        "outputs": outputs,
+        "ops_text": f"{ops.total} operations after CSE",
+    }
+
+
+def generate_numpy(
+    module: str,
+    functions: Sequence[SymbolicFunction] | Sequence[Program],
+    *,
+    origin: str = "",
+    input_hash: str = "",
+    templates: str | Path | None = None,
+) -> dict[str, str]:
+    """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``."""
+    contexts = []
+    for f in functions:
+        try:
+            program = f if isinstance(f, Program) else build_program(f)
+            contexts.append(_function_context(program))
+        except ModelgenError as err:
+            raise ModelgenError(f"function {f.name!r}: {err}") from None
+    ctx = {
+        "module": module,
+        "functions": contexts,
+        "banner": {"origin": origin or f"module {module}", "input_hash": input_hash},
+        "template": MODULE_TEMPLATE,
+    }
+    return {f"{module}.py": render(MODULE_TEMPLATE, ctx, templates)}
+
+
+def load_numpy_module(path: str | Path, name: str | None = None) -> types.ModuleType:
+    """Import a generated numpy module from its file (without touching ``sys.path``)."""
+    path = Path(path)
+    mod_name = name or f"modelgen_generated_{path.stem}_{abs(hash(str(path.resolve())))}"
+    spec = importlib.util.spec_from_file_location(mod_name, path)
+    if spec is None or spec.loader is None:
+        raise ModelgenError(f"cannot import generated module {str(path)!r}")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[mod_name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -1,0 +1,234 @@
+"""Expression printers for the C99 and numpy backends.
+
+Both subclass SymPy's printers for the operator precedence logic only; every leaf (symbols,
+numbers), power and function call is printed by us:
+
+* integer powers become multiplications (``x**3`` -> ``(x*x*x)``, ``x**-2`` -> ``(1.0/(x*x))``),
+  ``x**(1/2)`` becomes ``sqrt(x)``; never ``pow(x, 2)``;
+* in C, every number is a literal of the real type (``2.0`` or ``2.0f``; rationals as a quotient
+  of two literals), so a float build has no silent promotion to double; math functions carry the
+  ``f`` suffix for float (``sinf``, ``cosf``, ``sqrtf``, ...);
+* an unsupported function raises :class:`ModelgenError` naming it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.numpy import NumPyPrinter
+
+from modelgen.errors import ModelgenError
+
+__all__ = ["CPrinter", "NumpyPrinter", "C_FUNCTIONS", "NUMPY_FUNCTIONS"]
+
+#: sympy function -> C99 libm name (the float variant appends "f").
+C_FUNCTIONS: dict[type, str] = {
+    sp.sin: "sin", sp.cos: "cos", sp.tan: "tan", sp.asin: "asin", sp.acos: "acos",
+    sp.atan: "atan", sp.atan2: "atan2", sp.sinh: "sinh", sp.cosh: "cosh", sp.tanh: "tanh",
+    sp.exp: "exp", sp.log: "log", sp.Abs: "fabs", sp.floor: "floor", sp.ceiling: "ceil",
+    sp.Min: "fmin", sp.Max: "fmax",
+}  # fmt: skip
+
+NUMPY_FUNCTIONS: dict[type, str] = {
+    sp.sin: "np.sin", sp.cos: "np.cos", sp.tan: "np.tan", sp.asin: "np.arcsin",
+    sp.acos: "np.arccos", sp.atan: "np.arctan", sp.atan2: "np.arctan2", sp.sinh: "np.sinh",
+    sp.cosh: "np.cosh", sp.tanh: "np.tanh", sp.exp: "np.exp", sp.log: "np.log",
+    sp.Abs: "np.abs", sp.floor: "np.floor", sp.ceiling: "np.ceil", sp.sign: "np.sign",
+    sp.Min: "np.minimum", sp.Max: "np.maximum",
+}  # fmt: skip
+
+
+def _float_literal(value: float) -> str:
+    text = repr(float(value))
+    if text in ("inf", "-inf", "nan"):
+        raise ModelgenError(f"cannot print the non-finite constant {text}")
+    if "." not in text and "e" not in text:
+        text += ".0"
+    return text
+
+
+class _Common:
+    """Shared leaf printing: symbols come from a name table."""
+
+    def _init_names(self, names: Mapping[sp.Symbol, str], context: str) -> None:
+        self._names = dict(names)
+        self._context = context
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:  # noqa: N802 (sympy dispatch name)
+        try:
+            return self._names[expr]
+        except KeyError:
+            raise ModelgenError(f"{self._context}: symbol {expr.name!r} is not defined") from None
+
+    def _unsupported(self, expr: sp.Basic) -> str:
+        name = getattr(expr.func, "__name__", str(expr.func))
+        raise ModelgenError(f"{self._context}: the {self.backend} backend cannot print {name!r}")
+
+    def _int_power(self, base: sp.Expr, k: int) -> str:
+        b = self.parenthesize(base, 50)  # at multiplication precedence
+        return "(" + "*".join([b] * k) + ")"
+
+
+class CPrinter(_Common, C99CodePrinter):
+    """C99 expressions for one real type: ``"double"`` or ``"float"``."""
+
+    backend = "C"
+
+    def __init__(self, names: Mapping[sp.Symbol, str], *, precision: str = "double",
+                 context: str = "expression") -> None:  # fmt: skip
+        if precision not in ("double", "float"):
+            raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
+        super().__init__({"strict": False, "order": "none"})
+        self._init_names(names, context)
+        self.precision = precision
+        self._suffix = "f" if precision == "float" else ""
+
+    # -- numbers ---------------------------------------------------------------------------
+    def literal(self, value: float) -> str:
+        return _float_literal(value) + self._suffix
+
+    def _print_Float(self, expr):  # noqa: N802
+        return self.literal(float(expr))
+
+    def _print_Integer(self, expr):  # noqa: N802
+        return self.literal(int(expr))
+
+    _print_Zero = _print_One = _print_NegativeOne = _print_Integer  # noqa: N815
+
+    def _print_Rational(self, expr):  # noqa: N802
+        return f"({self.literal(expr.p)}/{self.literal(expr.q)})"
+
+    _print_Half = _print_Rational  # noqa: N815
+
+    def _print_Pi(self, expr):  # noqa: N802
+        return self.literal(float(sp.pi))
+
+    def _print_Exp1(self, expr):  # noqa: N802
+        return self.literal(float(sp.E))
+
+    # -- powers and calls --------------------------------------------------------------------
+    def _call(self, name: str, args) -> str:
+        return f"{name}{self._suffix}(" + ", ".join(self._print(a) for a in args) + ")"
+
+    def _print_Pow(self, expr):  # noqa: N802
+        base, e = expr.args
+        if e.is_Integer:
+            k = int(e)
+            if k > 0:
+                return self._int_power(base, k) if k > 1 else self._print(base)
+            if k == 0:
+                return self.literal(1)
+            inner = self._int_power(base, -k) if k < -1 else self.parenthesize(base, 50)
+            return f"({self.literal(1)}/{inner})"
+        if e == sp.S.Half:
+            return self._call("sqrt", [base])
+        if e == -sp.S.Half:
+            return f"({self.literal(1)}/{self._call('sqrt', [base])})"
+        return self._call("pow", [base, e])
+
+    def _print_Function(self, expr):  # noqa: N802
+        name = C_FUNCTIONS.get(expr.func)
+        if name is None:
+            return self._unsupported(expr)
+        if expr.func in (sp.Min, sp.Max) and len(expr.args) > 2:
+            head, *rest = expr.args
+            return self._call(name, [head, expr.func(*rest)])
+        return self._call(name, expr.args)
+
+    def _print_sign(self, expr):  # noqa: N802
+        a = self._print(expr.args[0])
+        one, zero = self.literal(1), self.literal(0)
+        return f"(({a}) > {zero} ? {one} : (({a}) < {zero} ? -{one} : {zero}))"
+
+    def _print_Piecewise(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def _print_Relational(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def _print_ImaginaryUnit(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def emptyPrinter(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+
+for _fn in C_FUNCTIONS:
+    setattr(CPrinter, f"_print_{_fn.__name__}", CPrinter._print_Function)
+for _name in ("AppliedUndef", "Derivative", "Integral", "Indexed", "MatrixBase", "Mod", "re",
+              "im", "conjugate"):  # fmt: skip
+    setattr(CPrinter, f"_print_{_name}", CPrinter._unsupported)
+
+class NumpyPrinter(_Common, NumPyPrinter):
+    """numpy expressions (elementwise, so they broadcast over leading batch axes)."""
+
+    backend = "numpy"
+
+    def __init__(self, names: Mapping[sp.Symbol, str], *, context: str = "expression") -> None:
+        super().__init__({"fully_qualified_modules": False, "strict": False, "order": "none"})
+        self._init_names(names, context)
+
+    def _print_Float(self, expr):  # noqa: N802
+        return _float_literal(float(expr))
+
+    def _print_Integer(self, expr):  # noqa: N802
+        return _float_literal(int(expr))
+
+    _print_Zero = _print_One = _print_NegativeOne = _print_Integer  # noqa: N815
+
+    def _print_Rational(self, expr):  # noqa: N802
+        return f"({_float_literal(expr.p)}/{_float_literal(expr.q)})"
+
+    _print_Half = _print_Rational  # noqa: N815
+
+    def _print_Pi(self, expr):  # noqa: N802
+        return _float_literal(float(sp.pi))
+
+    def _print_Exp1(self, expr):  # noqa: N802
+        return _float_literal(float(sp.E))
+
+    def _call(self, name: str, args) -> str:
+        return f"{name}(" + ", ".join(self._print(a) for a in args) + ")"
+
+    def _print_Pow(self, expr):  # noqa: N802
+        base, e = expr.args
+        if e.is_Integer:
+            k = int(e)
+            if k > 0:
+                return self._int_power(base, k) if k > 1 else self._print(base)
+            if k == 0:
+                return "1.0"
+            inner = self._int_power(base, -k) if k < -1 else self.parenthesize(base, 50)
+            return f"(1.0/{inner})"
+        if e == sp.S.Half:
+            return self._call("np.sqrt", [base])
+        if e == -sp.S.Half:
+            return f"(1.0/{self._call('np.sqrt', [base])})"
+        return self._call("np.power", [base, e])
+
+    def _print_Function(self, expr):  # noqa: N802
+        name = NUMPY_FUNCTIONS.get(expr.func)
+        if name is None:
+            return self._unsupported(expr)
+        if expr.func in (sp.Min, sp.Max) and len(expr.args) > 2:
+            head, *rest = expr.args
+            return self._call(name, [head, expr.func(*rest)])
+        return self._call(name, expr.args)
+
+    def _print_Piecewise(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def _print_Relational(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def _print_ImaginaryUnit(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+    def emptyPrinter(self, expr):  # noqa: N802
+        return self._unsupported(expr)
+
+
+for _fn in NUMPY_FUNCTIONS:
+    setattr(NumpyPrinter, f"_print_{_fn.__name__}", NumpyPrinter._print_Function)

@@ -1,0 +1,297 @@
+"""From a SymbolicFunction to a deterministic straight-line program.
+
+:func:`build_program` runs ``sympy.cse`` (canonical order) over every computed output entry and
+intermediate of a function at once, then emits, in a fixed depth-first order from the outputs:
+
+* temporaries ``t0, t1, ...`` numbered in emission order (stable across runs; a clash with an
+  argument or reserved name raises :class:`ModelgenError`, never a silent shadowing);
+* one store per stored output entry: structural zeros and constants as literal stores, the
+  upper triangle only for symmetric outputs;
+* an operation count (:class:`OpCount`) in which small integer powers are counted as the
+  multiplications the printers emit (``x**3`` -> ``x*x*x``) and a shared ``sin``/``cos`` of one
+  angle is counted once (CSE gives it one temporary).
+
+The program is backend-neutral: the C and numpy printers only decide how a symbol, a number and
+a function call are spelled.
+"""
+
+from __future__ import annotations
+
+import keyword
+from dataclasses import dataclass
+
+import sympy as sp
+
+from modelgen.codegen.function import INTERMEDIATE_PREFIX, Layout, SymbolicFunction
+from modelgen.errors import ModelgenError
+
+__all__ = ["OpCount", "Assignment", "Store", "Program", "build_program", "count_ops", "RESERVED"]
+
+#: Names that may never be used for temporaries or arguments (C keywords, libm, Python keywords).
+RESERVED: frozenset[str] = frozenset(
+    """auto break case char const continue default do double else enum extern float for goto if
+    inline int long register restrict return short signed sizeof static struct switch typedef union
+    unsigned void volatile while _Bool _Complex _Imaginary sin cos tan asin acos atan atan2 sinh
+    cosh
+    tanh exp log sqrt pow fabs floor ceil fmin fmax sinf cosf tanf asinf acosf atanf atan2f sinhf
+    coshf tanhf expf logf sqrtf powf fabsf floorf ceilf fminf fmaxf isfinite np numpy math i_
+    batch_ dtype_ out_
+    """.split()
+) | frozenset(keyword.kwlist)
+
+TEMP_PREFIX = "t"
+
+
+@dataclass(frozen=True)
+class OpCount:
+    """Arithmetic operations of a program: additions/subtractions, multiplications, divisions and
+    calls of elementary functions (sin, cos, sqrt, ...)."""
+
+    add: int = 0
+    mul: int = 0
+    div: int = 0
+    call: int = 0
+
+    @property
+    def total(self) -> int:
+        return self.add + self.mul + self.div + self.call
+
+    def __add__(self, other: OpCount) -> OpCount:
+        return OpCount(
+            self.add + other.add, self.mul + other.mul, self.div + other.div, self.call + other.call
+        )
+
+    def as_dict(self) -> dict[str, int]:
+        return {"add": self.add, "mul": self.mul, "div": self.div, "call": self.call,
+                "total": self.total}  # fmt: skip
+
+
+def count_ops(expr: sp.Expr) -> OpCount:
+    """Operations the printers emit for ``expr`` (without looking into symbols/temporaries)."""
+    if expr.is_Atom:
+        return OpCount()
+    if isinstance(expr, sp.Add):
+        base = OpCount(add=len(expr.args) - 1)
+        return sum((count_ops(a) for a in expr.args), base)
+    if isinstance(expr, sp.Mul):
+        coeff, factors = expr.as_coeff_mul()
+        n = len(factors) - 1 + (0 if abs(coeff) == 1 else 1)
+        total = OpCount(mul=max(n, 0))
+        for f in factors:
+            if isinstance(f, sp.Pow) and f.exp.is_Integer and f.exp < 0:
+                # a / b**k prints as a division, not a multiplication by 1/b**k
+                total = total + OpCount(mul=-1 if n > 0 else 0)
+            total = total + count_ops(f)
+        return total
+    if isinstance(expr, sp.Pow):
+        b, e = expr.args
+        inner = count_ops(b)
+        if e.is_Integer:
+            k = int(e)
+            if k > 0:
+                return inner + OpCount(mul=k - 1)
+            return inner + OpCount(mul=-k - 1, div=1)
+        if e == sp.S.Half:
+            return inner + OpCount(call=1)
+        if e == -sp.S.Half:
+            return inner + OpCount(call=1, div=1)
+        return inner + count_ops(e) + OpCount(call=1)
+    if isinstance(expr, sp.Function):
+        return sum((count_ops(a) for a in expr.args), OpCount(call=1))
+    return sum((count_ops(a) for a in expr.args), OpCount())
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """``symbol = expr``; ``symbol`` is a real Symbol named ``t<k>``."""
+
+    symbol: sp.Symbol
+    expr: sp.Expr
+
+
+@dataclass(frozen=True)
+class Store:
+    """``output[index] = expr`` (``expr`` is a number for constants and structural zeros)."""
+
+    output: str
+    index: int
+    expr: sp.Expr
+
+    @property
+    def is_constant(self) -> bool:
+        return bool(self.expr.is_Number)
+
+
+@dataclass(frozen=True)
+class Program:
+    """A straight-line program computing a SymbolicFunction.
+
+    ``used_inputs`` maps each input name to the sorted storage indices the program reads;
+    ``stores`` covers every stored entry of every output (outputs are fully written).
+    """
+
+    function: SymbolicFunction
+    assignments: tuple[Assignment, ...]
+    stores: tuple[Store, ...]
+    used_inputs: dict[str, tuple[int, ...]]
+    op_count: OpCount
+    structural_zeros: int
+
+    @property
+    def name(self) -> str:
+        return self.function.name
+
+    @property
+    def input_index(self) -> dict[sp.Symbol, tuple[str, int]]:
+        """Each input symbol's (argument name, storage index)."""
+        return {s: (a.name, k) for a in self.function.inputs for k, s in enumerate(a.flat)}
+
+    @property
+    def has_division(self) -> bool:
+        """True if the program divides or calls a function with a restricted domain."""
+        def risky(e: sp.Expr) -> bool:
+            for node in sp.preorder_traversal(e):
+                if isinstance(node, sp.Pow) and not (node.exp.is_Integer and node.exp > 0):
+                    return True
+                if isinstance(node, (sp.log, sp.tan, sp.asin, sp.acos, sp.sec, sp.csc, sp.cot)):
+                    return True
+            return False
+
+        return any(risky(a.expr) for a in self.assignments) or any(
+            risky(s.expr) for s in self.stores
+        )
+
+
+def _emission_order(
+    roots: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
+) -> list[sp.Symbol]:
+    """Defined symbols needed by ``roots``, dependencies first, in deterministic DFS order."""
+    order: list[sp.Symbol] = []
+    done: set[sp.Symbol] = set()
+
+    def deps(e: sp.Expr) -> list[sp.Symbol]:
+        # free_symbols is a set: sort by name for determinism.
+        return sorted((s for s in e.free_symbols if s in defs), key=_symbol_sort_key)
+
+    for root in roots:
+        stack: list[tuple[sp.Symbol, bool]] = [(s, False) for s in reversed(deps(root))]
+        while stack:
+            sym, expanded = stack.pop()
+            if sym in done:
+                continue
+            if expanded:
+                done.add(sym)
+                order.append(sym)
+                continue
+            stack.append((sym, True))
+            for d in reversed(deps(defs[sym])):
+                if d not in done:
+                    stack.append((d, False))
+    return order
+
+
+def _symbol_sort_key(s: sp.Symbol) -> tuple[str, int]:
+    # "_mgc12" sorts numerically by its suffix, so the order follows creation order.
+    name = s.name
+    digits = len(name) - len(name.rstrip("0123456789"))
+    if digits:
+        return (name[:-digits], int(name[-digits:]))
+    return (name, -1)
+
+
+def build_program(fn: SymbolicFunction, *, reserved: frozenset[str] = RESERVED) -> Program:
+    """CSE ``fn`` into a :class:`Program` (see the module docstring).
+
+    Raises ModelgenError when an argument or the function is named like a reserved word or a
+    generated temporary.
+    """
+    arg_names = {a.name for a in fn.inputs} | {o.name for o in fn.outputs}
+    for nm in sorted(arg_names | {fn.name}):
+        if nm in reserved:
+            raise ModelgenError(f"function {fn.name!r}: name {nm!r} is reserved in generated code")
+
+    # The entries that need computing, in storage order per output.
+    computed: list[tuple[str, int, sp.Expr]] = []
+    stores_const: dict[tuple[str, int], sp.Expr] = {}
+    zeros = 0
+    for out in fn.outputs:
+        for k, e in enumerate(out.flat):
+            if e.is_Number:
+                stores_const[(out.name, k)] = e
+                zeros += int(e == 0)
+            else:
+                computed.append((out.name, k, e))
+
+    inter_syms = [s for s, _ in fn.intermediates]
+    exprs = [e for _, e in fn.intermediates] + [e for _, _, e in computed]
+    cse_syms = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}c", real=True)
+    replacements, reduced = sp.cse(exprs, symbols=cse_syms, order="canonical")
+    defs: dict[sp.Symbol, sp.Expr] = dict(replacements)
+    for s, e in zip(inter_syms, reduced[: len(inter_syms)], strict=True):
+        defs[s] = e
+    out_exprs = list(reduced[len(inter_syms):])
+
+    # Inline definitions that are a bare symbol or number: no `t5 = t3;` copies.
+    trivial: dict[sp.Symbol, sp.Expr] = {}
+    for s in _emission_order(out_exprs, defs):
+        e = defs[s].xreplace(trivial) if trivial else defs[s]
+        defs[s] = e
+        if e.is_Atom:
+            trivial[s] = e
+    if trivial:
+        out_exprs = [e.xreplace(trivial) for e in out_exprs]
+        for s in trivial:
+            del defs[s]
+
+    order = _emission_order(out_exprs, defs)
+    rename: dict[sp.Symbol, sp.Symbol] = {}
+    for k, s in enumerate(order):
+        rename[s] = sp.Symbol(f"{TEMP_PREFIX}{k}", real=True)
+    temp_names = {r.name for r in rename.values()}
+    clash = sorted(temp_names & (arg_names | {fn.name}))
+    if clash:
+        raise ModelgenError(
+            f"function {fn.name!r}: argument name {clash[0]!r} clashes with a generated temporary"
+        )
+    assignments = tuple(Assignment(rename[s], defs[s].xreplace(rename)) for s in order)
+
+    stores: list[Store] = []
+    computed_map = {(o, k): e.xreplace(rename) for (o, k, _), e in zip(computed, out_exprs,
+                                                                     strict=True)}
+    for out in fn.outputs:
+        for k in range(out.size):
+            key = (out.name, k)
+            if key in stores_const:
+                stores.append(Store(out.name, k, stores_const[key]))
+            else:
+                e = computed_map[key]
+                if e.is_Number:
+                    zeros += int(e == 0)
+                stores.append(Store(out.name, k, e))
+
+    index = {s: (a.name, k) for a in fn.inputs for k, s in enumerate(a.flat)}
+    used: dict[str, set[int]] = {a.name: set() for a in fn.inputs}
+    for e in [a.expr for a in assignments] + [s.expr for s in stores]:
+        for sym in e.free_symbols:
+            if sym in index:
+                name, k = index[sym]
+                used[name].add(k)
+            elif sym.name not in temp_names:
+                raise ModelgenError(
+                    f"function {fn.name!r}: symbol {sym.name!r} has no definition after CSE"
+                )
+    ops = sum((count_ops(a.expr) for a in assignments), OpCount())
+    ops = sum((count_ops(s.expr) for s in stores), ops)
+    return Program(
+        function=fn,
+        assignments=assignments,
+        stores=tuple(stores),
+        used_inputs={k: tuple(sorted(v)) for k, v in used.items()},
+        op_count=ops,
+        structural_zeros=zeros,
+    )
+
+
+def dense_layout(layout: Layout) -> bool:
+    """True for layouts whose stored entries are all independent (vector, matrix)."""
+    return layout is not Layout.SYMMETRIC

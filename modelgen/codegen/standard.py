@@ -1,0 +1,163 @@
+"""The standard functions generated for every model, and other ready-made SymbolicFunctions.
+
+For a model with states x (n), inputs u (m), disturbances d (q) and parameters p, every
+standard function takes the same inputs, in this order: ``x, u, d, p`` (an argument of size
+zero is left out; in particular ``p`` is present only when the model has parameters):
+
+========================  ======================  ==========================================
+name                      output                  meaning
+========================  ======================  ==========================================
+``rhs``                   ``xdot`` (n)            f(x) + G(x) u + E(x) d
+``rhs_jac_x``             ``jac`` (n x n)         d rhs / d x, row-major
+``rhs_jac_u``             ``jac`` (n x m)         d rhs / d u = G(x), row-major
+``output``                ``y`` (p)               h(x)
+========================  ======================  ==========================================
+
+The C backend prefixes each name with ``<model>_``; the numpy backend does not.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import sympy as sp
+
+from modelgen.analysis.riccati import riccati_rhs
+from modelgen.codegen.derivatives import dag_jacobian
+from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+from modelgen.errors import ModelgenError
+from modelgen.model.model import Model
+
+__all__ = ["STANDARD_FUNCTIONS", "model_inputs", "model_functions", "riccati_function"]
+
+STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
+
+
+def model_inputs(model: Model) -> tuple[Argument, ...]:
+    """The input arguments ``x, u, d, p`` of a model's functions (size-zero ones left out)."""
+    args = [
+        Argument.vector("x", model.states, "state: " + ", ".join(s.name for s in model.states)),
+    ]
+    if model.inputs:
+        args.append(
+            Argument.vector("u", model.inputs, "input: " + ", ".join(s.name for s in model.inputs))
+        )
+    if model.disturbances:
+        args.append(
+            Argument.vector(
+                "d",
+                model.disturbances,
+                "disturbance: " + ", ".join(s.name for s in model.disturbances),
+            )
+        )
+    if model.parameters:
+        args.append(
+            Argument.vector(
+                "p",
+                model.parameters,
+                "parameters: " + ", ".join(s.name for s in model.parameters),
+            )
+        )
+    return tuple(args)
+
+
+def _names(symbols: Sequence[sp.Symbol]) -> list[str]:
+    return [s.name for s in symbols]
+
+
+def model_functions(model: Model, names: Sequence[str] = STANDARD_FUNCTIONS) -> tuple[
+    SymbolicFunction, ...
+]:
+    """The model's standard functions (see the module docstring), in the order of ``names``."""
+    inputs = model_inputs(model)
+    where = f"model {model.name}" + (f" ({model.reference})" if model.reference else "")
+    n = model.n_states
+    result = []
+    for name in names:
+        if name == "rhs":
+            out = Output(
+                "xdot",
+                model.rhs,
+                Layout.VECTOR,
+                "state derivative dx/dt",
+                tuple(f"d{s}/dt" for s in _names(model.states)),
+            )
+            fn = SymbolicFunction(
+                "rhs", inputs, (out,), f"State derivative xdot = f(x) + G(x) u + E(x) d of {where}."
+            )
+        elif name == "rhs_jac_x":
+            inter, J = dag_jacobian(list(model.rhs), model.states, tag="jx")
+            out = Output(
+                "jac",
+                J,
+                Layout.MATRIX,
+                f"d xdot / d x, {n} x {n}: row i = state derivative i, column j = state j",
+            )
+            fn = SymbolicFunction(
+                "rhs_jac_x",
+                inputs,
+                (out,),
+                f"Jacobian of the state derivative with respect to the state x, {where}.",
+                tuple(inter),
+            )
+        elif name == "rhs_jac_u":
+            if not model.inputs:
+                raise ModelgenError(f"model {model.name!r} has no inputs: no rhs_jac_u")
+            out = Output(
+                "jac",
+                model.G,
+                Layout.MATRIX,
+                f"d xdot / d u = G(x), {n} x {model.n_inputs}: row i = state derivative i, "
+                "column j = input j",
+            )
+            fn = SymbolicFunction(
+                "rhs_jac_u",
+                inputs,
+                (out,),
+                f"Jacobian of the state derivative with respect to the input u, {where}.",
+            )
+        elif name == "output":
+            out = Output(
+                "y", model.h, Layout.VECTOR, "measured output: " + ", ".join(model.outputs),
+                tuple(model.outputs),
+            )
+            fn = SymbolicFunction("output", inputs, (out,), f"Measured output y = h(x) of {where}.")
+        else:
+            raise ModelgenError(
+                f"unknown standard function {name!r}; known: {', '.join(STANDARD_FUNCTIONS)}"
+            )
+        result.append(fn)
+    return tuple(result)
+
+
+def riccati_function(
+    name: str,
+    A: sp.MatrixBase,
+    R: sp.MatrixBase,
+    Q: sp.MatrixBase,
+    inputs: Sequence[Argument],
+    *,
+    forward: bool = False,
+    p_name: str = "P",
+    out_name: str = "dP",
+    doc: str = "",
+) -> SymbolicFunction:
+    """A packed symmetric Riccati right-hand side as a SymbolicFunction.
+
+    The function's inputs are ``P`` (packed symmetric n x n, first) followed by ``inputs`` (the
+    arguments A, R and Q depend on); its output ``dP`` is packed symmetric:
+    ``P R P - P A - A^T P - Q`` (``forward=False``) or ``P A + A^T P - P R P + Q``.
+    """
+    n = sp.Matrix(A).rows
+    P = Argument.symmetric(p_name, n, f"Riccati matrix P, {n} x {n} symmetric")
+    dP = riccati_rhs(P.symbols, A, R, Q, forward=forward)
+    form = "P A + A^T P - P R P + Q" if forward else "P R P - P A - A^T P - Q"
+    sym = sp.ImmutableMatrix(n, n, lambda i, j: dP[_packed(min(i, j), max(i, j), n)])
+    out = Output(out_name, sym, Layout.SYMMETRIC, f"dP/dt = {form}, {n} x {n} symmetric")
+    return SymbolicFunction(
+        name, (P, *inputs), (out,), doc or f"Riccati right-hand side dP/dt = {form}."
+    )
+
+
+def _packed(i: int, j: int, n: int) -> int:
+    return i * n - i * (i - 1) // 2 + (j - i)
