@@ -24,7 +24,7 @@ from __future__ import annotations
 import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 import sympy as sp
@@ -37,8 +37,10 @@ ArrayLike = float | np.ndarray | Sequence[float]
 
 #: Number of grid points used by :meth:`Partition.check` (plus every breakpoint of the sets).
 PARTITION_CHECK_POINTS = 2001
-#: Tolerance on "sums to one" and "covers the range" in :meth:`Partition.check`.
+#: A partition "covers" its range when the sum of its sets stays above this everywhere.
 PARTITION_TOLERANCE = 1e-9
+#: Largest allowed |sum of sets - 1| on the check grid (un-normalised partitions).
+PARTITION_SUM_TOLERANCE = 1e-6
 
 
 # ---------------------------------------------------------------------------------------------
@@ -226,7 +228,7 @@ class Partition:
             )
         if not self.normalize:
             worst = int(np.argmax(np.abs(total - 1.0)))
-            if abs(total[worst] - 1.0) > 1e-6:
+            if abs(total[worst] - 1.0) > PARTITION_SUM_TOLERANCE:
                 raise ModelgenError(
                     f"partition of {self.variable!r}: memberships sum to {total[worst]:.6g} "
                     f"at {self.variable}={grid[worst]:g}, not 1 (use normalize=True)"
@@ -1187,13 +1189,15 @@ def _thesis_model(model_name: str, variables, points, mapping, description) -> T
     return jacobian_ts_model(model, parts, points, seq, description=description)
 
 
+@lru_cache(maxsize=1)
 def thesis_3_5_fuzzy_model() -> TSModel:
     """The section 3.5 T-S model of eq. 2.1: 27 rules over the signs of p, q, w (N/Z/P,
     triangular on [-6, 6]) and four Jacobian local models A^1..A^4 with B^i = B (eq. 3.28).
 
     Rule base: ``.rule_base`` (``.mapping_table()`` lists it), partitions
     ``.rule_base.partitions``, local models ``.local_models``; blended ``.A``, ``.B``, weights
-    ``.alpha_exprs``. Used by the verifier's "thesis-3.5" scenario.
+    ``.alpha_exprs``. Used by the verifier's "thesis-3.5" scenario. Cached: the same immutable
+    object is returned on every call.
     """
     return _thesis_model(
         "auv_body_3dof", ("p", "q", "w"), THESIS_3_5_OPERATING_POINTS, THESIS_3_5_MAPPING,
@@ -1201,6 +1205,7 @@ def thesis_3_5_fuzzy_model() -> TSModel:
     )
 
 
+@lru_cache(maxsize=1)
 def thesis_4_5_fuzzy_model() -> TSModel:
     """The section 4.5 T-S model of eq. 2.3: 9 rules over the signs of the measured q, w
     (N/Z/P, triangular on [-6, 6]) and six Jacobian local models with B^i = B, C^i = C (eq. 4.31).
