@@ -783,6 +783,18 @@ def _box_extrema(
     return best_lo, best_hi
 
 
+def _vanishes_on_box(expr: sp.MatrixBase, states, box, samples: int, seed: int) -> bool:
+    """True if ``expr`` is numerically zero (|.| <= 1e-9 (1 + scale)) at random box points;
+    the fallback when SymPy cannot simplify an identity such as x sinc(x) = sin(x)."""
+    fn = sp.lambdify(list(states), list(expr), "numpy")
+    rng = np.random.default_rng(seed)
+    n = max(200, min(samples, 2000))
+    pts = [rng.uniform(*box[s.name], n) for s in states]
+    vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in fn(*pts)])
+    scale = 1.0 + max(abs(v) for lo_hi in box.values() for v in lo_hi)
+    return bool(np.all(np.isfinite(vals)) and np.max(np.abs(vals)) <= 1e-9 * scale)
+
+
 def default_state_matrix(model: Model) -> sp.ImmutableMatrix:
     """A(x) with f(x) - f(0) = A(x) x, from A(x) = integral_0^1 J_f(s x) ds (exact identity)."""
     s = sp.Dummy("s", real=True)
@@ -876,10 +888,11 @@ def sector_nonlinearity_model(
     """Build the exact sector-nonlinearity T-S model of ``model`` on the box ``region``.
 
     ``region`` bounds every state (name -> (lo, hi)). ``state_matrix`` is a factorisation A(x)
-    with f(x) - f(0) = A(x) x (checked); by default :func:`default_state_matrix`. Term bounds
-    come from the region's corners, random samples and L-BFGS-B polishing, then widened by a
-    relative 1e-9 so that the memberships stay in [0, 1]. The model must have numeric
-    parameters (substitute them first).
+    with f(x) - f(0) = A(x) x (checked symbolically, or numerically on random points of the
+    region when SymPy cannot simplify the identity); by default :func:`default_state_matrix`.
+    Term bounds come from the region's corners, random samples and L-BFGS-B polishing, then
+    widened by a relative 1e-9 so that the memberships stay in [0, 1]. The model must have
+    numeric parameters (substitute them first).
     """
     if model.parameters:
         names = ", ".join(s.name for s in model.parameters)
@@ -895,7 +908,9 @@ def sector_nonlinearity_model(
     residual = (sp.Matrix(a_x) * model.x + sp.Matrix(f0) - sp.Matrix(model.f)).applyfunc(
         sp.simplify
     )
-    if residual != sp.zeros(model.n_states, 1):
+    if residual != sp.zeros(model.n_states, 1) and not _vanishes_on_box(
+        residual, model.states, box, samples, seed
+    ):
         raise ModelgenError(
             f"state_matrix does not factor f: A(x) x + f(0) - f(x) = {list(residual)}"
         )
