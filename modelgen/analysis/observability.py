@@ -114,44 +114,65 @@ def ts_rank_tests(ts) -> list[dict]:
 
 
 def lie_derivatives(
-    model: Model, order: int, inputs: Mapping[str, float] | None = None
+    model: Model,
+    order: int,
+    inputs: Mapping[str, float] | None = None,
+    input_fields: bool = False,
 ) -> list[sp.ImmutableMatrix]:
-    """[h, L_f h, ..., L_f^order h] along the drift at constant inputs/disturbances (default 0)."""
+    """Lie derivatives of h, grouped by order: [h, (L_X h), (L_Y L_X h), ...] up to ``order``.
+
+    The drift is f + G u0 + E d0 at constant inputs/disturbances (default 0). Without
+    ``input_fields`` the only field is that drift, giving [h, L_f h, ..., L_f^order h]. With
+    ``input_fields`` every word over {drift, g_1, ..., g_m} (the columns of G) is used, in the
+    order drift, g_1, ..., g_m at each level: Hermann & Krener's observation space.
+    """
     if not isinstance(order, int | np.integer) or order < 1:
         raise ModelgenError(f"observability order must be an integer >= 1, got {order!r}")
     if model.n_outputs == 0:
         raise ModelgenError(f"model {model.name!r} has no outputs h: nothing to observe")
     pt = operating_point(model, inputs or {})
     const = {s: sp.nsimplify(pt[s.name]) for s in (*model.inputs, *model.disturbances)}
-    drift = sp.Matrix(model.rhs).xreplace(const)
+    fields = [sp.Matrix(model.rhs).xreplace(const)]
+    if input_fields:
+        fields += [sp.Matrix(model.G[:, j]) for j in range(model.n_inputs)]
     x = sp.Matrix(model.states)
-    cur = sp.Matrix(model.h)
-    out = [sp.ImmutableMatrix(cur)]
+    level = [sp.Matrix(model.h)]
+    out = [sp.ImmutableMatrix(level[0])]
     for k in range(order):
-        cur = (cur.jacobian(x) * drift).applyfunc(sp.expand)
-        size = sum(sp.count_ops(e) for e in cur)
+        nxt = []
+        for cur in level:
+            jac = cur.jacobian(x)
+            for field in fields:
+                nxt.append((jac * field).applyfunc(sp.expand))
+        size = sum(sp.count_ops(e) for m in nxt for e in m)
         if size > MAX_LIE_OPS:
             raise ModelgenError(
                 f"model {model.name!r}: the Lie derivatives of order {k + 1} have {size} "
                 f"operations (limit {MAX_LIE_OPS}); pass a smaller --order (at most {k})"
             )
-        out.append(sp.ImmutableMatrix(cur))
+        level = nxt
+        out.append(sp.ImmutableMatrix(sp.Matrix.vstack(*level)))
     return out
 
 
 def observability_matrix(
-    model: Model, order: int | None = None, inputs: Mapping[str, float] | None = None
+    model: Model,
+    order: int | None = None,
+    inputs: Mapping[str, float] | None = None,
+    input_fields: bool = False,
 ) -> sp.ImmutableMatrix:
     """The Hermann-Krener matrix d/dx [h; L_f h; ...; L_f^K h], ((K+1) p) x n; K = n - 1 default.
 
-    Rows are grouped by derivative order, outputs in model order inside each group.
+    Rows are grouped by derivative order, outputs in model order inside each group. With
+    ``input_fields`` the Lie derivatives along the input vector fields are included too (see
+    :func:`lie_derivatives`); the drift-only matrix has full rank only where the larger one does.
     """
     k = model.n_states - 1 if order is None else order
     if k < 1:
         k_text = "n - 1 = 0" if order is None else repr(order)
         raise ModelgenError(f"observability order must be >= 1, got {k_text}")
     x = sp.Matrix(model.states)
-    rows = [sp.Matrix(l).jacobian(x) for l in lie_derivatives(model, k, inputs)]
+    rows = [sp.Matrix(l).jacobian(x) for l in lie_derivatives(model, k, inputs, input_fields)]
     return sp.ImmutableMatrix(sp.Matrix.vstack(*rows).applyfunc(sp.expand))
 
 
@@ -279,19 +300,21 @@ def observability(
     tol: float | None = None,
     generic_points: int = 5,
     seed: int = 0,
+    input_fields: bool = False,
 ) -> ObservabilityReport:
     """Observability analysis of ``model``.
 
     With ``at`` the rank is evaluated there (inputs/disturbances named in ``at`` are the constant
     inputs of the drift; others are 0); without it, the generic rank is the largest rank over
     ``generic_points`` random states uniform in [-1, 1] (seeded), and ``point`` is None.
-    ``parameters`` substitutes parameter values before anything else.
+    ``parameters`` substitutes parameter values before anything else. ``input_fields`` adds the
+    Lie derivatives along the input vector fields (:func:`lie_derivatives`).
     """
     if parameters:
         model = model.substitute_parameters(parameters)
     full = operating_point(model, at or {})
     inputs = {s.name: full[s.name] for s in (*model.inputs, *model.disturbances)}
-    mat = observability_matrix(model, order, inputs)
+    mat = observability_matrix(model, order, inputs, input_fields)
     k = model.n_states - 1 if order is None else order
     sing = tuple(singular_set(mat, model.states))
     if at is not None:

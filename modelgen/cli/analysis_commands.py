@@ -63,10 +63,12 @@ def linearize(model, at, params, allow_unphysical, as_json) -> None:
               help=AT_HELP + "; without it the generic rank at random points")
 @click.option("--tol", type=float, default=None,
               help="singular-value threshold (default max(rows, cols) * eps * sigma_max)")
+@click.option("--input-fields", is_flag=True,
+              help="also differentiate along the input vector fields (columns of G)")
 @params_options
 @click.option("--json", "as_json", is_flag=True,
               help='print {"matrix", "rank", "n", "point", "singular_set"} as JSON')
-def observability(model, order, at, tol, params, allow_unphysical, as_json) -> None:
+def observability(model, order, at, tol, input_fields, params, allow_unphysical, as_json) -> None:
     """Nonlinear (Hermann-Krener) observability matrix of MODEL, its rank and singular set."""
     from modelgen.analysis.linearize import parse_assignments, resolve_parameter_values
     from modelgen.analysis.observability import observability as do_observability
@@ -75,7 +77,8 @@ def observability(model, order, at, tol, params, allow_unphysical, as_json) -> N
     values = resolve_parameter_values(m, params, allow_unphysical)
     known = {k: v for k, v in values.items() if v is not None}
     point = parse_assignments(at) if at is not None else None
-    report = do_observability(m, order=order, at=point, parameters=known or None, tol=tol)
+    report = do_observability(m, order=order, at=point, parameters=known or None, tol=tol,
+                              input_fields=input_fields)
     data = report.to_json()
     if as_json:
         click.echo(json.dumps(data))

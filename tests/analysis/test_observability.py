@@ -129,3 +129,16 @@ def test_cli_observability_generic_rank_and_errors():
     assert result.exit_code == 1 and "order" in result.output
     result = run("observability", "auv_body_3dof_output", "--at", "v=1")
     assert result.exit_code == 1 and "'v'" in result.output
+
+
+def test_input_fields_make_eq_2_3_observable_even_at_w_zero():
+    # Hermann-Krener's observation space also differentiates along g_1 = e_p, g_2 = e_w:
+    # L_g2 L_f q = -p and L_g1 L_f q = -w add dp and dw, so the rank is 3 everywhere.
+    o = observability_matrix(MODEL, input_fields=True)
+    assert o.shape == (2 * (1 + 3 + 9), 3)
+    assert sp.Matrix([[-1, 0, 0]]) in [o.row(i) for i in range(o.rows)]
+    assert observability(MODEL, at={"w": 0}, input_fields=True).rank == 3
+    assert singular_set(o, MODEL.states) == []
+    result = run("observability", "auv_body_3dof_output", "--at", "w=0", "--input-fields",
+                 "--json")
+    assert json.loads(result.stdout)["rank"] == 3
