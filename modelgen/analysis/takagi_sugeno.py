@@ -724,7 +724,9 @@ def jacobian_ts_model(
         for v, part in by_var.items():
             if v in full:
                 part.require_in_range(full[v])
-        locals_.append(linearize(model, full, parameters, name=nm))
+        local = linearize(model, full, parameters, name=nm)
+        local.numeric()  # parameters without values: a clear error before anything else
+        locals_.append(local)
     if mapping is None:
         mapping = assign_rules_by_jacobian_fit(model, partitions, locals_)
     rb = product_rule_base(partitions, mapping, [nm for nm, _ in named])
