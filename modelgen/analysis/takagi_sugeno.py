@@ -1112,20 +1112,34 @@ def error_bound(
 @dataclass(frozen=True)
 class TSErrorBounds:
     """Per-local-model bounds (eq. 3.3) and their sums f0 = sum f0^i, f1 = sum f1^i (eq. 3.15),
-    plus a direct bound on the integrated error eta = rhs - A(z) x - B(z) u (tighter)."""
+    plus a direct bound on the integrated error eta = rhs - A(z) x - B(z) u (tighter). For
+    models with outputs also the output errors h~^i = h - C^i x (eq. 4.9), their sums
+    delta0, delta1 (eq. 4.13) and the integrated delta = h - C(z) x."""
 
     local: tuple[ErrorBound, ...]
     f0: float
     f1: float
     integrated: ErrorBound
+    output_local: tuple[ErrorBound, ...] = ()
+    delta0: float = 0.0
+    delta1: float = 0.0
+    output_integrated: ErrorBound | None = None
 
     def to_json(self) -> dict:
-        return {
+        out = {
             "local": [b.to_json() for b in self.local],
             "f0": self.f0,
             "f1": self.f1,
             "integrated": self.integrated.to_json(),
         }
+        if self.output_integrated is not None:
+            out.update({
+                "output_local": [b.to_json() for b in self.output_local],
+                "delta0": self.delta0,
+                "delta1": self.delta1,
+                "output_integrated": self.output_integrated.to_json(),
+            })
+        return out
 
 
 def ts_error_bounds(
@@ -1135,23 +1149,37 @@ def ts_error_bounds(
     seed: int = 0,
     safety_margin: float = 0.0,
 ) -> TSErrorBounds:
-    """Sector bounds for every local modelling error f~^i and for the integrated eta (d = 0)."""
+    """Sector bounds for every local modelling error f~^i and for the integrated eta (d = 0);
+    for a model with outputs also for h~^i = h - C^i x and the integrated delta."""
+    kw = {"samples": samples, "seed": seed, "safety_margin": safety_margin}
     locals_ = tuple(
-        error_bound(ts.model, e, region, label=f"f~^{lm.name}", samples=samples, seed=seed,
-                    safety_margin=safety_margin)
+        error_bound(ts.model, e, region, label=f"f~^{lm.name}", **kw)
         for lm, e in zip(ts.local_models, ts.local_error_exprs(), strict=True)
     )
     m = ts.model
     eta = sp.Matrix(m.rhs.xreplace({s: 0 for s in m.disturbances})) - sp.Matrix(
         ts.rhs().xreplace({s: 0 for s in m.disturbances})
     )
-    integrated = error_bound(m, eta, region, label="eta", samples=samples, seed=seed,
-                             safety_margin=safety_margin)
+    integrated = error_bound(m, eta, region, label="eta", **kw)
+    out_local: tuple[ErrorBound, ...] = ()
+    out_int = None
+    if m.n_outputs:
+        out_local = tuple(
+            error_bound(m, sp.Matrix(m.h) - sp.Matrix(lm.C) * m.x, region,
+                        label=f"h~^{lm.name}", **kw)
+            for lm in ts.local_models
+        )
+        out_int = error_bound(m, sp.Matrix(m.h) - sp.Matrix(ts.C) * m.x, region,
+                              label="delta", **kw)
     return TSErrorBounds(
         local=locals_,
         f0=float(sum(b.f0 for b in locals_)),
         f1=float(sum(b.f1 for b in locals_)),
         integrated=integrated,
+        output_local=out_local,
+        delta0=float(sum(b.f0 for b in out_local)),
+        delta1=float(sum(b.f1 for b in out_local)),
+        output_integrated=out_int,
     )
 
 

@@ -284,3 +284,18 @@ def test_error_bound_with_fixed_f1_and_margin():
     assert b1.f0 == pytest.approx(2.2, rel=1e-9) and b1.safety_margin == 0.1
     with pytest.raises(ModelgenError, match="region must bound"):
         error_bound(m, err, {"p": (-1, 1)})
+
+
+def test_output_error_bounds_vanish_for_the_linear_output_of_section_4_5():
+    ts = thesis_4_5_fuzzy_model()
+    region = {"p": (-2, 2), "q": (-2, 2), "w": (-2, 2)}
+    bounds = ts_error_bounds(ts, region, samples=500)
+    assert len(bounds.output_local) == 6
+    assert bounds.delta0 == 0.0 and bounds.delta1 == 0.0  # h = C x exactly (eq. 4.9)
+    assert bounds.output_integrated.f0 == 0.0
+    assert "delta0" in bounds.to_json()
+    m = get_model("auv_body_3dof_output")
+    p, q, w = m.states
+    # a nonlinear output: h~ = [q w - 0] against C = [[0, 1, 0]] has a non-zero bound
+    b = error_bound(m, sp.Matrix([q * w]), region, f1=0.0, samples=500)
+    assert b.f0 == pytest.approx(16.0)
