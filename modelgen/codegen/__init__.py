@@ -1,0 +1,83 @@
+"""Code generation: one IR (SymbolicFunction), one program builder, C99/numpy/CasADi backends.
+
+Public API (see docs/codegen.md)::
+
+    from modelgen.codegen import (
+        Argument, Output, Layout, SymbolicFunction,     # the IR
+        build_program, Program,                         # CSE into a straight-line program
+        model_functions, riccati_function,              # ready-made functions
+        dag_jacobian,                                   # Jacobians on the CSE DAG
+        generate_c, generate_numpy, write_module,       # backends (text / files)
+        to_casadi,                                      # casadi.Function export (lazy import)
+        compile_c_module, load_numpy_module,            # compile + load for tests/verifier
+    )
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from modelgen.codegen.c import generate_c
+from modelgen.codegen.compile import CModule, compile_c_module, compile_shared
+from modelgen.codegen.derivatives import dag_jacobian
+from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+from modelgen.codegen.numpy import generate_numpy, load_numpy_module
+from modelgen.codegen.program import OpCount, Program, build_program
+from modelgen.codegen.standard import (
+    STANDARD_FUNCTIONS,
+    model_functions,
+    model_inputs,
+    riccati_function,
+)
+
+__all__ = [
+    "Argument", "Output", "Layout", "SymbolicFunction", "Program", "OpCount", "build_program",
+    "model_functions", "model_inputs", "riccati_function", "STANDARD_FUNCTIONS", "dag_jacobian",
+    "generate_c", "generate_numpy", "write_module", "to_casadi", "compile_c_module",
+    "compile_shared", "CModule", "load_numpy_module",
+]  # fmt: skip
+
+
+def to_casadi(fn: SymbolicFunction, name: str | None = None, **options):
+    """``fn`` as a ``casadi.Function`` (imports casadi on first use)."""
+    from modelgen.codegen.casadi import to_casadi as _to_casadi
+
+    return _to_casadi(fn, name, **options)
+
+
+def write_module(
+    module: str,
+    functions: Sequence[SymbolicFunction],
+    out_dir: str | Path,
+    *,
+    precision: str = "double",
+    origin: str = "",
+    input_hash: str = "",
+    templates: str | Path | None = None,
+    backends: Sequence[str] = ("c", "numpy"),
+) -> dict[str, Path]:
+    """Generate ``module.h``/``module.c`` and/or ``module.py`` for ``functions`` into ``out_dir``.
+
+    Each program is built once and shared by the backends. Returns ``{filename: path}``. This is
+    the entry point for extra functions (controllers, verifier harnesses) outside ``modelgen
+    build``; C names are ``{module}_{function}``.
+    """
+    programs = []
+    for f in functions:
+        programs.append(build_program(f))
+    files: dict[str, str] = {}
+    if "c" in backends:
+        files.update(generate_c(module, programs, precision=precision, origin=origin,
+                                input_hash=input_hash, templates=templates))  # fmt: skip
+    if "numpy" in backends:
+        files.update(generate_numpy(module, programs, origin=origin, input_hash=input_hash,
+                                    templates=templates))  # fmt: skip
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {}
+    for name, text in files.items():
+        path = out / name
+        path.write_text(text)
+        paths[name] = path
+    return paths

@@ -323,36 +323,34 @@ class SymbolicFunction:
 
     # -- a reference evaluator, independent of the code generators --------------------------
     def evaluate(
-        self, values: Mapping[str, Iterable[float]], *, modules: str = "mpmath"
-    ) -> dict[str, list[complex | float]]:
-        """Evaluate the symbolic definition at one point (no CSE, no printers of ours).
+        self, values: Mapping[str, Iterable[float | complex]], *, dps: int = 40
+    ) -> dict[str, list]:
+        """Evaluate the symbolic definition at one point with mpmath (``dps`` digits).
 
-        ``values`` maps each input name to its stored entries (storage order). The result maps
-        each output name to its stored entries. ``modules`` is passed to ``sympy.lambdify``
-        (``"mpmath"`` evaluates with 50 significant digits); intermediates are evaluated one by
-        one, in definition order.
+        ``values`` maps each input name to its stored entries (storage order; complex values
+        allowed, e.g. for complex-step differentiation). The result maps each output name to
+        its stored entries as mpmath numbers. The evaluator walks the expression DAG directly
+        (no CSE, no printers of ours), memoising shared subexpressions, so it is an independent
+        reference for the generated code.
         """
         import mpmath
 
-        env: dict[sp.Symbol, object] = {}
-        for a in self.inputs:
-            if a.name not in values:
-                raise ModelgenError(f"function {self.name!r}: no value for input {a.name!r}")
-            vals = list(values[a.name])
-            if len(vals) != a.size:
-                raise ModelgenError(
-                    f"function {self.name!r}: input {a.name!r} needs {a.size} values, "
-                    f"got {len(vals)}"
-                )
-            for s, v in zip(a.flat, vals, strict=True):
-                env[s] = mpmath.mpf(v) if modules == "mpmath" and not isinstance(v, complex) else v
-        with mpmath.workdps(50):
-            for s, e in self.intermediates:
-                env[s] = _evaluate_expr(e, env, modules)
-            result = {}
-            for o in self.outputs:
-                result[o.name] = [_evaluate_expr(e, env, modules) for e in o.flat]
-        return result
+        env: dict[sp.Basic, object] = {}
+        with mpmath.workdps(dps):
+            for a in self.inputs:
+                if a.name not in values:
+                    raise ModelgenError(f"function {self.name!r}: no value for input {a.name!r}")
+                vals = list(values[a.name])
+                if len(vals) != a.size:
+                    raise ModelgenError(
+                        f"function {self.name!r}: input {a.name!r} needs {a.size} values, "
+                        f"got {len(vals)}"
+                    )
+                for sym, v in zip(a.flat, vals, strict=True):
+                    env[sym] = mpmath.mpmathify(v)
+            for sym, e in self.intermediates:
+                env[sym] = numeric_value(e, env)
+            return {o.name: [numeric_value(e, env) for e in o.flat] for o in self.outputs}
 
     def check_numerically(self, *, seed: int = 0) -> None:
         """Raise ModelgenError if a symmetric output is not symmetric at a random point."""
@@ -381,9 +379,48 @@ class SymbolicFunction:
                         )
 
 
-def _evaluate_expr(expr: sp.Expr, env: Mapping[sp.Symbol, object], modules: str):
-    if expr.is_Number:
-        return complex(expr) if not expr.is_real else float(expr)
-    syms = sorted(expr.free_symbols, key=lambda s: s.name)
-    fn = sp.lambdify(syms, expr, modules=modules)
-    return fn(*(env[s] for s in syms))
+_MPMATH_FUNCTIONS = {
+    "sin": "sin", "cos": "cos", "tan": "tan", "asin": "asin", "acos": "acos", "atan": "atan",
+    "sinh": "sinh", "cosh": "cosh", "tanh": "tanh", "exp": "exp", "log": "log", "Abs": "fabs",
+    "sec": "sec", "csc": "csc", "cot": "cot",
+}  # fmt: skip
+
+
+def numeric_value(expr: sp.Basic, memo: dict) -> object:
+    """mpmath value of ``expr``; ``memo`` maps symbols (and, as a cache, subexpressions) to
+    values. Runs at the caller's mpmath precision."""
+    import mpmath
+
+    if expr in memo:
+        return memo[expr]
+    if expr.is_Symbol:
+        raise ModelgenError(f"no value for symbol {expr.name!r}")
+    if expr.is_Integer:
+        value = mpmath.mpf(int(expr))
+    elif expr.is_Rational:
+        value = mpmath.mpf(int(expr.p)) / int(expr.q)
+    elif expr.is_Float:
+        value = mpmath.mpf(expr._mpf_)
+    elif expr is sp.pi:
+        value = mpmath.pi
+    elif expr is sp.E:
+        value = mpmath.e
+    else:
+        args = [numeric_value(a, memo) for a in expr.args]
+        if isinstance(expr, sp.Add):
+            value = mpmath.fsum(args)
+        elif isinstance(expr, sp.Mul):
+            value = mpmath.fprod(args)
+        elif isinstance(expr, sp.Pow):
+            b, e = args
+            value = b ** int(expr.exp) if expr.exp.is_Integer else mpmath.power(b, e)
+        elif isinstance(expr, sp.atan2):
+            value = mpmath.atan2(*args)
+        elif isinstance(expr, sp.sign):
+            value = mpmath.sign(args[0])
+        elif type(expr).__name__ in _MPMATH_FUNCTIONS:
+            value = getattr(mpmath, _MPMATH_FUNCTIONS[type(expr).__name__])(*args)
+        else:
+            raise ModelgenError(f"the reference evaluator cannot evaluate {type(expr).__name__!r}")
+    memo[expr] = value
+    return value
