@@ -152,14 +152,21 @@ def _units(*names: str) -> tuple[tuple[str, str], ...]:
     return tuple((n, UNITS[n]) for n in names if n in UNITS)
 
 
-def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
-    """Body-frame model in the kept velocities: nu_dot = M^-1 (tau + tau_E - C nu - D nu - g)."""
-    rhs = eq.nu_dot()
+def _model_from_rhs(
+    eq: VehicleEquations,
+    name: str,
+    states: tuple[sp.Symbol, ...],
+    rhs: sp.Matrix,
+    extra_units: dict[str, str] | None = None,
+    **meta,
+) -> Model:
+    """The Model for ``rhs`` over ``states``, with eq's acting inputs and disturbances."""
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
     f, G, E = _affine_split(rhs, inputs, dist)
-    states = eq.nu
     params = _ordered_parameters(f, G, E)
+    units = dict(_units(*(s.name for s in (*states, *inputs, *dist, *params))))
+    units.update(extra_units or {})
     return Model(
         name=name,
         states=states,
@@ -171,33 +178,20 @@ def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
         E=E,
         h=sp.Matrix(states),
         outputs=tuple(f"y_{s.name}" for s in states),
-        units=_units(*(s.name for s in (*states, *inputs, *dist, *params))),
+        units=tuple(units.items()),
         **meta,
     )
+
+
+def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
+    """Body-frame model in the kept velocities: nu_dot = M^-1 (tau + tau_E - C nu - D nu - g)."""
+    return _model_from_rhs(eq, name, eq.nu, eq.nu_dot(), **meta)
 
 
 def position_velocity_model(eq: VehicleEquations, name: str, **meta) -> Model:
     """States [eta; nu]: eta_dot = J(eta) nu plus the body-frame kinetics (eq. 2.5)."""
     rhs = sp.Matrix.vstack(sp.Matrix(eq.J) * sp.Matrix(eq.nu), eq.nu_dot())
-    inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
-    dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
-    f, G, E = _affine_split(rhs, inputs, dist)
-    states = (*eq.eta, *eq.nu)
-    params = _ordered_parameters(f, G, E)
-    return Model(
-        name=name,
-        states=states,
-        inputs=inputs,
-        disturbances=dist,
-        parameters=params,
-        f=f,
-        G=G,
-        E=E,
-        h=sp.Matrix(states),
-        outputs=tuple(f"y_{s.name}" for s in states),
-        units=_units(*(s.name for s in (*states, *inputs, *dist, *params))),
-        **meta,
-    )
+    return _model_from_rhs(eq, name, (*eq.eta, *eq.nu), rhs, **meta)
 
 
 def rate_symbol(position: sp.Symbol) -> sp.Symbol:
@@ -229,28 +223,8 @@ def earth_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
     grouping = [*rates, *(TAU[i] for i in eq.inputs), *(TAU_E[i] for i in eq.disturbances)]
     eta_ddot = eta_ddot.applyfunc(lambda e: sp.collect(sp.expand(e), grouping))
     rhs = sp.Matrix.vstack(sp.Matrix(rates), eta_ddot)
-    inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
-    dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
-    f, G, E = _affine_split(rhs, inputs, dist)
-    states = (*eta, *rates)
-    params = _ordered_parameters(f, G, E)
-    units = dict(_units(*(s.name for s in (*eta, *inputs, *dist, *params))))
-    for pos, rate in zip(eta, rates, strict=True):
-        units[rate.name] = UNITS[pos.name] + "/s"
-    return Model(
-        name=name,
-        states=states,
-        inputs=inputs,
-        disturbances=dist,
-        parameters=params,
-        f=f,
-        G=G,
-        E=E,
-        h=sp.Matrix(states),
-        outputs=tuple(f"y_{s.name}" for s in states),
-        units=tuple(units.items()),
-        **meta,
-    )
+    rate_units = {r.name: UNITS[p.name] + "/s" for p, r in zip(eta, rates, strict=True)}
+    return _model_from_rhs(eq, name, (*eta, *rates), rhs, rate_units, **meta)
 
 
 def unit_inertia_without_damping(model: Model) -> Model:
