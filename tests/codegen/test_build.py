@@ -1,0 +1,269 @@
+"""`modelgen build`: determinism, --check, the cache, atomic failure, bad input, C integration."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from modelgen.codegen.build import (
+    BuildOptions,
+    check_build,
+    model_content_hash,
+    render_model,
+    run_build,
+)
+from modelgen.errors import ModelgenError
+from modelgen.model.catalog import get_model, model_names
+from modelgen.model.model import Model
+from tests.codegen.conftest import require_compiler
+
+SMALL = ("auv_body_3dof", "auv_earth_4dof")
+
+
+def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    code = "import sys; from modelgen.cli import main; sys.exit(main())"
+    return subprocess.run(
+        [sys.executable, "-c", code, *args],
+        capture_output=True,
+        text=True,
+        env={**os.environ, **(env or {})},
+        cwd=Path(__file__).resolve().parents[2],
+    )
+
+
+def _files(root: Path, prefix: str = "") -> dict[str, bytes]:
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and p.relative_to(root).as_posix().startswith(prefix)
+    }
+
+
+def test_builds_are_byte_identical_across_processes_and_hash_seeds(builds, tmp_path):
+    """Two fresh builds in separate processes with different hash seeds give the same bytes as
+    the session build, for every generated model file."""
+    outs = []
+    for seed in ("1", "2"):
+        out = tmp_path / f"seed{seed}"
+        args = ["build", "--no-cache", "--out", str(out)]
+        for m in SMALL:
+            args += ["--model", m]
+        proc = _cli(*args, env={"PYTHONHASHSEED": seed})
+        assert proc.returncode == 0, proc.stderr
+        outs.append(out)
+    for m in SMALL:
+        a, b, ref = (_files(o / m) for o in (*outs, builds["double"]))
+        assert a == b == ref and len(a) == 4
+
+
+def test_fossen_render_is_deterministic_in_process(builds):
+    again = render_model(get_model("fossen_6dof"))
+    for rel, text in again.files.items():
+        assert (builds["double"] / rel).read_text() == text, rel
+
+
+def test_check_passes_on_fresh_output_and_names_a_hand_edited_file(builds, tmp_path):
+    out = tmp_path / "gen"
+    shutil.copytree(builds["double"], out)
+    ok = _cli("build", "--check", "--out", str(out), "--model", "auv_body_3dof")
+    assert ok.returncode == 0, ok.stderr
+    edited = out / "auv_body_3dof" / "auv_body_3dof.c"
+    edited.write_text(edited.read_text().replace("return 0;", "return 2;", 1))
+    bad = _cli("build", "--check", "--out", str(out), "--model", "auv_body_3dof")
+    assert bad.returncode == 1
+    assert "auv_body_3dof/auv_body_3dof.c" in bad.stderr
+    assert "auv_body_3dof/auv_body_3dof.h" not in bad.stderr
+    assert "Traceback" not in bad.stderr
+
+
+def test_check_reports_missing_and_unexpected_files(builds, tmp_path):
+    out = tmp_path / "gen"
+    shutil.copytree(builds["double"], out)
+    (out / "auv_lateral_2dof" / "main.c").unlink()
+    (out / "stray.txt").write_text("x")
+    cache = tmp_path / "cache"
+    stale = check_build(BuildOptions(out_dir=out, cache_dir=cache, use_cache=False))
+    assert "auv_lateral_2dof/main.c (missing)" in stale
+    assert "stray.txt (not generated)" in stale
+    assert len(stale) == 2
+
+
+def test_no_change_rebuild_uses_the_cache_and_rewrites_nothing(tmp_path):
+    opts = BuildOptions(out_dir=tmp_path / "gen", models=SMALL, cache_dir=tmp_path / "cache")
+    first = run_build(opts)
+    assert first.cached == [] and first.written
+    stamps = {p: p.stat().st_mtime_ns for p in (tmp_path / "gen").rglob("*") if p.is_file()}
+    second = run_build(opts)
+    assert second.written == [] and sorted(second.cached) == sorted(SMALL)
+    assert stamps == {p: p.stat().st_mtime_ns for p in stamps}
+    # the cache never changes what is generated
+    third = run_build(BuildOptions(out_dir=tmp_path / "gen", models=SMALL, use_cache=False))
+    assert third.written == []
+
+
+def test_partial_build_keeps_other_models(tmp_path):
+    out = tmp_path / "gen"
+    run_build(BuildOptions(out_dir=out, models=SMALL, use_cache=False))
+    before = _files(out, "auv_earth_4dof/")
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), precision="float",
+                           use_cache=False))  # fmt: skip
+    assert _files(out, "auv_earth_4dof/") == before
+    assert "typedef float" in (out / "auv_body_3dof" / "auv_body_3dof.h").read_text()
+    assert "auv_earth_4dof" in (out / "modelgen.mk").read_text()
+
+
+def test_failed_build_leaves_previous_output_untouched(tmp_path):
+    out = tmp_path / "gen"
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), use_cache=False))
+    before = _files(out)
+    broken = tmp_path / "tmpl" / "c"
+    broken.mkdir(parents=True)
+    (broken / "source.c.jinja").write_text("{{ no_such_variable }}")
+    with pytest.raises(ModelgenError, match="auv_body_3dof.*no_such_variable"):
+        run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",),
+                               templates=tmp_path / "tmpl", use_cache=False))  # fmt: skip
+    assert _files(out) == before
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+
+
+def test_user_templates_override_the_shipped_ones(tmp_path):
+    tmpl = tmp_path / "tmpl" / "c"
+    tmpl.mkdir(parents=True)
+    from modelgen.resources import templates_dir
+
+    text = (templates_dir() / "c" / "main.c.jinja").read_text()
+    (tmpl / "main.c.jinja").write_text("/* my firmware example */\n" + text)
+    proc = _cli("build", "--out", str(tmp_path / "gen"), "--model", "auv_body_3dof",
+                "--templates", str(tmp_path / "tmpl"), "--no-cache")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    main_c = (tmp_path / "gen" / "auv_body_3dof" / "main.c").read_text()
+    assert main_c.startswith("/* my firmware example */")
+
+
+def test_unprintable_function_names_model_and_function():
+    x, u = sp.Symbol("x", real=True), sp.Symbol("u", real=True)
+    model = Model(name="bad", states=(x,), inputs=(u,), disturbances=(), parameters=(),
+                  f=[sp.besselj(0, x)], G=[[1]], E=sp.zeros(1, 0), h=[x], outputs=("y",))
+    with pytest.raises(ModelgenError, match="model 'bad', function 'rhs'.*'besselj'"):
+        render_model(model)
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--model", "no_such_model"], "unknown model 'no_such_model'"),
+        (["--model", "missing.toml"], "spec file 'missing.toml' does not exist"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_1(args, message, tmp_path):
+    proc = _cli("build", "--out", str(tmp_path / "gen"), *args)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"modelgen: error: {message}")
+    assert not (tmp_path / "gen").exists()
+
+
+def test_unwritable_or_foreign_output_folder(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    proc = _cli("build", "--out", str(blocker / "gen"), "--model", "auv_body_3dof")
+    assert proc.returncode == 1 and "cannot write the output folder" in proc.stderr
+    foreign = tmp_path / "mine"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("keep me")
+    proc = _cli("build", "--out", str(foreign), "--model", "auv_body_3dof")
+    assert proc.returncode == 1 and "refusing to replace" in proc.stderr
+    assert (foreign / "notes.txt").read_text() == "keep me"
+
+
+@pytest.mark.parametrize("model", model_names())
+def test_fast_content_hash_equals_model_content_hash(model):
+    m = get_model(model)
+    assert model_content_hash(m) == m.content_hash
+
+
+def test_manifest_records_hashes_versions_and_op_counts(builds):
+    import hashlib
+    import json
+
+    manifest = json.loads((builds["double"] / "manifest.json").read_text())
+    assert set(manifest["tools"]) >= {"modelgen", "python", "sympy", "numpy", "jinja2"}
+    assert sorted(manifest["models"]) == sorted(model_names())
+    for name, entry in manifest["models"].items():
+        assert entry["input_hash"] == model_content_hash(get_model(name))
+        for rel, digest in entry["files"].items():
+            assert hashlib.sha256((builds["double"] / rel).read_bytes()).hexdigest() == digest
+        header = (builds["double"] / name / f"{name}.h").read_text()
+        assert f"Input hash: {entry['input_hash']}" in header
+        for fn, meta in entry["functions"].items():
+            assert f"Cost: {meta['ops']['total']} operations after CSE" in header, (name, fn)
+
+
+# -- C integration: example programs and build fragments ------------------------------------
+def _example_inputs(main_c: str) -> dict[str, np.ndarray]:
+    found = re.findall(r"const \w+ (\w+)\[\d+\] = \{ (.*?) \};", main_c)
+    return {n: np.array([float(v.rstrip("f")) for v in vals.split(", ")]) for n, vals in found}
+
+
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+@pytest.mark.parametrize("model", model_names())
+def test_example_main_compiles_runs_and_agrees_with_numpy(model, compiler, builds, numpy_modules,
+                                                         tmp_path):  # fmt: skip
+    require_compiler(compiler)
+    src = builds["double"] / model
+    exe = tmp_path / "example"
+    cmd = [compiler, "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
+           f"-I{src}", str(src / "main.c"), str(src / f"{model}.c"), "-o", str(exe), "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True)
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout
+    printed: dict[str, list[float]] = {}
+    for line in run.stdout.splitlines():
+        name, value = re.match(r"(\w+)\[\d+\] = (\S+)", line).groups()
+        printed.setdefault(name, []).append(float(value))
+    inputs = _example_inputs((src / "main.c").read_text())
+    mod = numpy_modules(model)
+    for name, values in printed.items():
+        np.testing.assert_allclose(values, getattr(mod, name)(**inputs).reshape(-1), rtol=1e-12,
+                                   atol=1e-12)  # fmt: skip
+
+
+def test_makefile_fragment_builds_every_model(builds, tmp_path):
+    gen = builds["double"]
+    (tmp_path / "app.c").write_text(
+        "#include \"auv_earth_4dof.h\"\n#include \"fossen_6dof.h\"\n"
+        "int main(void) { double x[8] = {0}, u[3] = {0}, d[4] = {0}, p[12], out[8]; int i;\n"
+        "for (i = 0; i < 12; ++i) p[i] = 2.0 + i;\n"
+        "return auv_earth_4dof_rhs(x, u, d, p, out); }\n"
+    )
+    (tmp_path / "Makefile").write_text(
+        f"include {gen}/modelgen.mk\n"
+        "app: app.c $(MODELGEN_SOURCES)\n"
+        "\t$(CC) -Wall -Wextra -Werror $(MODELGEN_CFLAGS) -o $@ $^ $(MODELGEN_LDLIBS)\n"
+    )
+    subprocess.run(["make", "-s", "app"], cwd=tmp_path, check=True, capture_output=True)
+    assert subprocess.run([str(tmp_path / "app")]).returncode == 0
+
+
+def test_cmake_fragment_builds_a_library(builds, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake is not installed")
+    (tmp_path / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.10)\nproject(demo C)\n"
+        f"include({builds['double']}/modelgen.cmake)\n"
+        "add_executable(demo main.c)\ntarget_link_libraries(demo modelgen_generated)\n"
+    )
+    shutil.copy(builds["double"] / "auv_body_3dof" / "main.c", tmp_path / "main.c")
+    build = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(tmp_path), "-B", str(build)], check=True,
+                   capture_output=True)  # fmt: skip
+    subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
+    assert subprocess.run([str(build / "demo")], capture_output=True).returncode == 0

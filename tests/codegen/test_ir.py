@@ -1,0 +1,168 @@
+"""The SymbolicFunction IR and program construction: validation, CSE, layouts, op counts."""
+
+from __future__ import annotations
+
+import random
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from modelgen.analysis.riccati import packed_index
+from modelgen.codegen import (
+    Argument,
+    Layout,
+    Output,
+    SymbolicFunction,
+    build_program,
+    compile_c_module,
+    generate_c,
+    load_numpy_module,
+    riccati_function,
+    to_casadi,
+    write_module,
+)
+from modelgen.codegen.program import count_ops
+from modelgen.errors import ModelgenError
+from modelgen.model.catalog import get_model
+from tests.codegen.conftest import MODELS, random_inputs, require_compiler
+
+a, b, c = sp.symbols("a b c", real=True)
+
+
+def _fn(expr, name="f", arg="v", symbols=(a, b, c)):
+    return SymbolicFunction(
+        name, (Argument.vector(arg, symbols),), (Output("out", sp.Matrix([expr])),)
+    )
+
+
+def test_argument_validation_names_the_offender():
+    with pytest.raises(ModelgenError, match="'2x' is not a valid"):
+        Argument.vector("2x", (a,))
+    with pytest.raises(ModelgenError, match="symbol 'a' appears in inputs 'v' and 'w'"):
+        SymbolicFunction("f", (Argument.vector("v", (a,)), Argument.vector("w", (a, b))),
+                         (Output("o", sp.Matrix([a])),))  # fmt: skip
+    with pytest.raises(ModelgenError, match="output 'o' uses symbols that are not inputs: c"):
+        SymbolicFunction("f", (Argument.vector("v", (a,)),), (Output("o", sp.Matrix([c])),))
+    with pytest.raises(ModelgenError, match="argument name 'v' is used twice"):
+        SymbolicFunction("f", (Argument.vector("v", (a,)),), (Output("v", sp.Matrix([a])),))
+
+
+def test_temporary_name_clash_is_an_error_not_a_shadowing():
+    # An argument named like a generated temporary must never be let through.
+    fn = _fn(sp.sin(a) * sp.sin(a + b) + sp.sin(a + b) ** 2, arg="t0")
+    with pytest.raises(ModelgenError, match="'t0' clashes with a generated temporary"):
+        build_program(fn)
+    with pytest.raises(ModelgenError, match="name 'sin' is reserved"):
+        build_program(_fn(a + b, arg="sin"))
+
+
+def test_shared_sin_cos_and_integer_powers():
+    fn = _fn(sp.sin(a) ** 2 * sp.cos(a) + sp.sin(a) * sp.cos(a) ** 3 + 1 / sp.cos(a) ** 2)
+    prog = build_program(fn)
+    calls = [x for asg in prog.assignments for x in sp.preorder_traversal(asg.expr)
+             if isinstance(x, (sp.sin, sp.cos))]  # fmt: skip
+    assert sorted(type(x).__name__ for x in calls) == ["cos", "sin"]  # each computed once
+    src = generate_c("m", [prog])["m.c"]
+    assert "pow(" not in src and src.count("sin(") == 1 and src.count("cos(") == 1
+    assert "(t0*t0*t0)" in src or "*t" in src
+
+
+def test_count_ops_counts_what_the_printer_emits():
+    assert count_ops(a * b + c).as_dict() == {"add": 1, "mul": 1, "div": 0, "call": 0, "total": 2}
+    assert count_ops(a**3).mul == 2
+    assert count_ops(a / b).as_dict()["div"] == 1 and count_ops(a / b).mul == 0
+    assert count_ops(-a * b).mul == 1
+    assert count_ops(sp.sin(a) + sp.sqrt(b)).call == 2
+
+
+def test_symmetric_outputs_are_computed_once_and_structural_zeros_written():
+    M = sp.Matrix([[a * b, a + c, 0], [a + c, b, 0], [0, 0, c]])
+    fn = SymbolicFunction("s", (Argument.vector("v", (a, b, c)),),
+                          (Output("S", M, Layout.SYMMETRIC),))  # fmt: skip
+    prog = build_program(fn)
+    assert [s.index for s in prog.stores] == list(range(6))
+    assert prog.structural_zeros == 2
+    assert prog.op_count.total == 2  # a*b and a + c, nothing twice
+    with pytest.raises(ModelgenError, match="symmetric output 'S' differs"):
+        SymbolicFunction("s", (Argument.vector("v", (a, b, c)),),
+                         (Output("S", sp.Matrix([[a, b], [c, a]]), Layout.SYMMETRIC),)
+                         ).check_numerically()  # fmt: skip
+
+
+def test_layouts_round_trip_through_c_and_numpy(tmp_path):
+    """Matrix (row-major) and packed symmetric inputs and outputs, several outputs at once."""
+    require_compiler("gcc")
+    A = Argument.matrix("A", 2, 3)
+    S = Argument.symmetric("S", 3)
+    prod = sp.Matrix(A.symbols) * sp.Matrix(S.symbols)  # 2 x 3
+    gram = sp.Matrix(A.symbols) * sp.Matrix(A.symbols).T  # 2 x 2 symmetric
+    fn = SymbolicFunction(
+        "mix", (A, S),
+        (Output("AS", prod, Layout.MATRIX), Output("G", gram, Layout.SYMMETRIC)),
+        "A S and A A^T",
+    )  # fmt: skip
+    paths = write_module("layouts", [fn], tmp_path)
+    lib = compile_c_module(tmp_path, "layouts", [fn], tmp_path)
+    mod = load_numpy_module(paths["layouts.py"])
+    rng = np.random.default_rng(0)
+    Am = rng.normal(size=(2, 3))
+    Sm = rng.normal(size=(3, 3))
+    Sm = Sm + Sm.T
+    s_packed = [Sm[i, j] for i in range(3) for j in range(i, 3)]
+    status, (as_c, g_c) = lib["mix"](Am.reshape(-1), s_packed)
+    assert status == 0
+    np.testing.assert_allclose(as_c.reshape(2, 3), Am @ Sm, rtol=1e-14)
+    G = Am @ Am.T
+    np.testing.assert_allclose(g_c, [G[0, 0], G[0, 1], G[1, 1]], rtol=1e-14)
+    as_np, g_np = mod.mix(Am.reshape(-1), s_packed)
+    np.testing.assert_allclose(as_np, Am @ Sm, rtol=1e-14)
+    np.testing.assert_allclose(g_np, g_c, rtol=1e-14)
+
+
+def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
+    """The benchmark's packed 8x8 Riccati RHS: C and numpy equal the dense numpy formula."""
+    require_compiler("gcc")
+    model = get_model("auv_earth_4dof_full")
+    n = model.n_states
+    from modelgen.codegen.standard import model_inputs
+
+    inputs = tuple(arg for arg in model_inputs(model) if arg.name in ("x", "u", "p"))
+    A = model.rhs.jacobian(model.x).xreplace({s: 0 for s in model.disturbances})
+    A = A + sp.Rational(1, 4) * sp.eye(n)
+    B = model.G
+    R = B * B.T + sp.eye(n)
+    Q = sp.eye(n) / 10
+    fn = riccati_function("riccati", A, R, Q, inputs)
+    fn.check_numerically()
+    write_module("ric", [fn], tmp_path)
+    lib = compile_c_module(tmp_path, "ric", [fn], tmp_path)
+    mod = load_numpy_module(tmp_path / "ric.py")
+    point = random_inputs("auv_earth_4dof_full", random.Random(5))
+    rng = np.random.default_rng(1)
+    Pm = rng.normal(size=(n, n))
+    Pm = Pm @ Pm.T
+    packed = [Pm[i, j] for i in range(n) for j in range(i, n)]
+    subs = {s: v for arg in inputs for s, v in zip(arg.flat, point[arg.name], strict=True)}
+    An = np.array(A.xreplace(subs).evalf(), dtype=float)
+    Rn = np.array(R.xreplace(subs).evalf(), dtype=float)
+    dense = Pm @ Rn @ Pm - Pm @ An - An.T @ Pm - 0.1 * np.eye(n)
+    want = [dense[i, j] for i in range(n) for j in range(i, n)]
+    status, (got,) = lib["riccati"](packed, point["x"], point["u"], point["p"])
+    assert status == 0
+    np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-11 * np.abs(want).max())
+    np.testing.assert_allclose(mod.riccati(packed, point["x"], point["u"], point["p"]), got,
+                               rtol=1e-12, atol=1e-12 * np.abs(want).max())  # fmt: skip
+    assert len(got) == 36 and packed_index(7, 7, n) == 35
+
+
+@pytest.mark.parametrize("model", [m for m in MODELS if m != "fossen_6dof"] + ["fossen_6dof"])
+def test_casadi_export_matches_numpy(model, functions, numpy_modules):
+    mod = numpy_modules(model)
+    point = random_inputs(model, random.Random(2))
+    for name, fn in functions[model].items():
+        cfun = to_casadi(fn)
+        args = [np.array(point[arg.name]) for arg in fn.inputs]
+        got = np.array(cfun(*args)).reshape(-1)
+        np.testing.assert_allclose(got, getattr(mod, name)(**point).reshape(-1), rtol=1e-12,
+                                   atol=1e-13)  # fmt: skip
