@@ -18,7 +18,8 @@ Sections (``*`` = required):
     decay_rate ("max" or a number).
 ``[thesis_pdc]``  K (list of m x n matrices as printed), printed_sign ("+" or "-").
 ``[simulation]``  method (solve_ivp method), rtol, atol, rk4_dt, samples.
-``[checks]``  settling_band, final_error_tol, codegen_deviation_tol.
+``[checks]``  settling_band and final_error_tol (fractions of the initial error norm),
+    codegen_deviation_tol (generated vs symbolic closed loop, relative).
 ``[claims]``  rde_settling_s, lmi_settling_s, states (names the claim is read on).
 ``controllers``  list of controller names to run (top-level key).
 """

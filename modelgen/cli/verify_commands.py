@@ -1,0 +1,169 @@
+"""CLI commands for the verify layer: `modelgen verify` and `modelgen lmi pdc`."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from modelgen.cli.app import main
+
+
+def _write_json(data, path: str) -> None:
+    from modelgen.verify.report import _clean
+
+    text = json.dumps(_clean(data), indent=2) + "\n"
+    if path == "-":
+        click.echo(text, nl=False)
+    else:
+        Path(path).write_text(text)
+
+
+@main.command("verify")
+@click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
+              help="run only this scenario (name in verify/scenarios/ or a .toml); repeatable")
+@click.option("--json", "json_file", metavar="FILE", default=None,
+              help="write the JSON report to FILE ('-' for stdout)")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="write report.json, report.md and PNG plots into this folder")
+@click.option("--generated", "generated_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="the generated code to verify (default: generated/)")
+@click.option("--compiler", "compilers", multiple=True, metavar="CC",
+              help="C compiler(s) to check with (default: gcc and clang)")
+@click.option("--no-float", is_flag=True, help="skip the float-precision builds")
+@click.option("--equivalence-only", is_flag=True, help="skip the scenarios")
+@click.option("--scenarios-only", is_flag=True, help="skip the generated/ equivalence")
+def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
+           equivalence_only, scenarios_only) -> None:
+    """Verify generated code against the symbolic reference, then run the scenarios.
+
+    Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
+    equation leaving the positive definite cone) is the expected outcome of its check.
+
+    \b
+    Examples:
+      modelgen verify
+      modelgen verify --scenario thesis-3.5 --report out/ --json out/report.json
+      modelgen verify --generated /tmp/gen --equivalence-only
+    """
+    from modelgen.verify.runner import DEFAULT_COMPILERS, VerifyOptions, run_verify
+
+    console = Console(stderr=True)
+    options = VerifyOptions(
+        scenarios=tuple(scenarios) if scenarios else None,
+        generated_dir=generated_dir,
+        report_dir=report_dir,
+        compilers=tuple(compilers) if compilers else DEFAULT_COMPILERS,
+        float_builds=not no_float,
+        skip_equivalence=scenarios_only,
+        skip_scenarios=equivalence_only,
+    )
+    t0 = time.perf_counter()
+    with console.status("modelgen verify", spinner="dots") as status:
+        report = run_verify(options, progress=lambda m: status.update(f"verify: {m}"))
+    elapsed = time.perf_counter() - t0
+    checks = report["checks"]
+    failed = [c for c in checks if not c["passed"]]
+    table = Table(title="modelgen verify", show_lines=False)
+    table.add_column("check")
+    table.add_column("result")
+    shown = [c for c in checks if not c["name"].startswith("equivalence")] + failed
+    seen = set()
+    for c in shown:
+        if c["name"] in seen:
+            continue
+        seen.add(c["name"])
+        table.add_row(c["name"], ("[green]pass[/]" if c["passed"] else "[red]FAIL[/]") + " "
+                      + c["detail"][:160])
+    eq = [c for c in checks if c["name"].startswith("equivalence")]
+    table.add_row(f"function equivalence ({len(eq)} function x implementation checks)",
+                  f"{sum(c['passed'] for c in eq)} passed, {sum(not c['passed'] for c in eq)} "
+                  "failed")
+    console.print(table)
+    for name, sc in report.get("scenarios", {}).items():
+        if "claim" in sc:
+            console.print(f"[bold]{name} claim:[/] {sc['claim']['verdict']}")
+    if json_file:
+        _write_json(report, json_file)
+    verdict = "PASSED" if report["passed"] else "FAILED"
+    console.print(f"modelgen verify: {verdict}: {len(checks) - len(failed)}/{len(checks)} checks "
+                  f"in {elapsed:.1f} s" + (f"; report in {report_dir}" if report_dir else ""))
+    for c in failed:
+        click.echo(f"modelgen: verify: FAILED: {c['name']}: {c['detail']}", err=True)
+    sys.exit(0 if report["passed"] else 1)
+
+
+@main.group("lmi")
+def lmi() -> None:
+    """LMI designs (the baselines of the verification scenarios)."""
+
+
+@lmi.command("pdc")
+@click.option("--scenario", "scenario", metavar="NAME", required=True,
+              help="the scenario whose local models to use (e.g. thesis-3.5)")
+@click.option("--decay-rate", "decay_rate", type=float, default=None,
+              help="required decay rate a (V' <= -2 a V); default: the scenario's [lmi] setting")
+@click.option("--relaxation", type=click.Choice(["tanaka-wang", "tuan2001"]), default=None,
+              help="LMI conditions (default: the scenario's)")
+@click.option("--gain-bound", type=float, default=None,
+              help="||K_i||_2 bound (default: the scenario's)")
+@click.option("--json", "as_json", is_flag=True, help="print the result as JSON on stdout")
+def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
+    """PDC state-feedback gains from the Tanaka-Wang / Tuan et al. LMIs (u = -sum alpha_i K_i x).
+
+    \b
+    Examples:
+      modelgen lmi pdc --scenario thesis-3.5
+      modelgen lmi pdc --scenario thesis-3.5 --decay-rate 0.5 --json
+    """
+    import numpy as np
+
+    from modelgen.controllers import pdc
+    from modelgen.errors import ModelgenError
+    from modelgen.verify.closed_loop import fuzzy_model
+    from modelgen.verify.scenario import load_scenario
+
+    sc = load_scenario(scenario)
+    ts = fuzzy_model(sc.section("scenario")["fuzzy_model"])
+    loc = ts.numeric_locals()
+    A, B = list(loc["A"]), list(loc["B"])
+    lm = sc.section("lmi")
+    rel = relaxation or lm["relaxation"]
+    bound = gain_bound
+    if bound is None:
+        bound = lm["gain_bound"]
+        if bound == "thesis":
+            K = sc.section("thesis_pdc").get("K")
+            if K is None:
+                raise ModelgenError(f"{sc.path.name}: [lmi] gain_bound = 'thesis' needs "
+                                    "[thesis_pdc] K")
+            bound = max(float(np.linalg.norm(k, 2)) for k in K)
+    if decay_rate is None and lm["decay_rate"] == "max":
+        res = pdc.max_decay_pdc(A, B, gain_bound=bound, relaxation=rel)
+    else:
+        a = decay_rate if decay_rate is not None else lm["decay_rate"]
+        if a < 0:
+            raise ModelgenError(f"--decay-rate must be >= 0, got {a}")
+        res = pdc.solve_pdc(A, B, decay_rate=a, relaxation=rel, gain_bound=bound)
+    if as_json:
+        _write_json(res.to_dict(), "-")
+    else:
+        console = Console()
+        console.print(f"[bold]{scenario}[/]: {res.method} ({res.relaxation}) -> "
+                      f"[{'green' if res.feasible else 'red'}]{res.status}[/] with {res.solver} "
+                      f"in {res.solve_time_s:.3f} s ({res.solves} solve(s))")
+        if res.feasible:
+            console.print(f"decay rate {res.decay_rate:.4g} (requested "
+                          f"{res.requested_decay_rate:.4g}), ||K_i|| <= {bound:.4g}, worst LMI "
+                          f"eigenvalue {res.max_eigenvalue:.3g}")
+            for i, K in enumerate(res.gains):
+                console.print(f"K_{i + 1} = {np.array2string(K, precision=4)}")
+            console.print(f"P = {np.array2string(res.lyapunov, precision=4)}")
+        else:
+            console.print(res.message)
+    sys.exit(0 if res.feasible else 1)

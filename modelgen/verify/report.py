@@ -1,0 +1,167 @@
+"""The verification report: ``report.json``, ``report.md`` and PNG plots (figures 3.3-3.5 style)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+__all__ = ["write_report", "markdown", "scenario_plots"]
+
+
+def _clean(obj: Any) -> Any:
+    """JSON-safe copy: numpy -> lists/floats, inf/nan -> strings."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        v = float(obj)
+        return v if math.isfinite(v) else str(v)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    return obj
+
+
+def write_report(report: dict[str, Any], out_dir: Path) -> None:
+    """Write report.json and report.md into ``out_dir``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "report.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
+    (out_dir / "report.md").write_text(markdown(report))
+
+
+def _f(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "never"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def markdown(report: dict[str, Any]) -> str:
+    """A readable summary: verdict, failed checks, per-scenario tables, every check."""
+    checks = report.get("checks", [])
+    failed = [c for c in checks if not c["passed"]]
+    lines = ["# modelgen verify report", ""]
+    lines.append(f"**{'PASSED' if report.get('passed') else 'FAILED'}**: "
+                 f"{len(checks) - len(failed)} of {len(checks)} checks passed "
+                 f"({_f(report.get('timing', {}).get('total_s'), 3)} s).")
+    lines.append("")
+    if failed:
+        lines += ["## Failed checks", ""]
+        lines += [f"- **{c['name']}**: {c['detail']}" for c in failed]
+        lines.append("")
+    for name, sc in report.get("scenarios", {}).items():
+        lines += [f"## Scenario {name}", ""]
+        if "claim" in sc:
+            lines += [f"**Thesis claim verdict:** {sc['claim']['verdict']}", ""]
+        if "rde_as_printed" in sc:
+            r = sc["rde_as_printed"]
+            lines += [f"**As-printed RDE (eq. 3.27):** status `{r['status']}`"
+                      + (f" at t = {_f(r['t_event'])} s" if r.get("t_event") is not None else "")
+                      + ".", ""]
+        ctrl = sc.get("controllers", {})
+        if ctrl:
+            lines += ["| controller | status | settling (2 %) s | settling p,q s | IAE | "
+                      "final error | control energy | max ||K|| | codegen deviation |",
+                      "|---|---|---|---|---|---|---|---|---|"]
+            for cn, m in ctrl.items():
+                dev = ", ".join(f"{k} {v:.1e}" for k, v in m.get("codegen_deviation", {}).items())
+                lines.append(
+                    f"| {cn} | {m['status']} | {_f(m['settling_time_s'])} | "
+                    f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m['iae'])} | "
+                    f"{_f(m['final_error'])} | {_f(m['control_energy'])} | "
+                    f"{_f(m['max_gain_norm'])} | {dev} |")
+            lines.append("")
+        if "lmi_pdc" in sc:
+            r = sc["lmi_pdc"]
+            lines += [f"**LMI PDC:** {r['status']} ({r['solver']}, {r['relaxation']}), decay "
+                      f"rate {_f(r['decay_rate'])}, {_f(r['solve_time_s'], 3)} s.", ""]
+            if r.get("gains"):
+                for i, k in enumerate(r["gains"]):
+                    lines.append(f"- K_{i + 1} = {np.round(np.array(k), 4).tolist()}")
+                lines.append("")
+        if "rde_design" in sc:
+            d = sc["rde_design"]
+            lines += [f"**RDE constants:** alpha = {_f(d['alpha'])} ({d['alpha_rule']}); "
+                      f"f1 = {_f(d['f1'])} ({d['f1_rule']}); P(0) = {d['p0_rule']}, "
+                      f"P2 = {_f(d['P2'][0][0])} I.", ""]
+        for note in sc.get("notes", []):
+            lines.append(f"- note: {note}")
+        if sc.get("plots"):
+            lines.append("")
+            lines += [f"![{Path(p).stem}]({p})" for p in sc["plots"]]
+        lines.append("")
+    lines += ["## All checks", ""]
+    lines += [f"- [{'x' if c['passed'] else ' '}] {c['name']}: {c['detail']}" for c in checks]
+    timing = report.get("timing", {})
+    if timing:
+        lines += ["", "## Timing", ""]
+        lines += [f"- {k}: {v:.2f}" for k, v in timing.items()]
+    return "\n".join(lines) + "\n"
+
+
+def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> list[str]:
+    """States vs reference per controller, ||K(t)||, eig P(t); returns relative PNG paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    names = [s.name for s in setup.model.states]
+    paths = []
+    fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.6 * len(names)), sharex=True)
+    ref_done = False
+    for cn, sig in signals.items():
+        for k, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(sig["t"], sig["x"][:, k], label=cn)
+            if not ref_done and len(sig["t"]) > 10:
+                ax.plot(sig["t"], sig["xr"][:, k], "k--", label="reference")
+            ax.set_ylabel(names[k])
+        if len(sig["t"]) > 10:
+            ref_done = True
+    np.atleast_1d(axes)[0].legend(fontsize=8, loc="upper right")
+    np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+    fig.suptitle(f"{name}: states against the reference (figs. 3.4, 3.5)")
+    fig.tight_layout()
+    p = f"{name}-states.png"
+    fig.savefig(out_dir / p, dpi=90)
+    plt.close(fig)
+    paths.append(p)
+
+    fig, ax = plt.subplots(figsize=(8, 3))
+    for cn, sig in signals.items():
+        ax.plot(sig["t"], sig["gain_norm"], label=cn)
+    ax.set_yscale("log")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("||K(t)||_2")
+    ax.legend(fontsize=8)
+    ax.set_title(f"{name}: gain norm (fig. 3.3)")
+    fig.tight_layout()
+    p = f"{name}-gain.png"
+    fig.savefig(out_dir / p, dpi=90)
+    plt.close(fig)
+    paths.append(p)
+
+    rde = {cn: s for cn, s in signals.items() if "eig_P" in s}
+    if rde:
+        fig, axes = plt.subplots(len(rde), 1, figsize=(8, 3 * len(rde)))
+        for ax, (cn, sig) in zip(np.atleast_1d(axes), rde.items(), strict=True):
+            ax.plot(sig["t"], sig["eig_P"])
+            ax.axhline(0.0, color="k", lw=0.5)
+            ax.set_title(f"{cn}: eigenvalues of P(t)")
+            ax.set_xlabel("t [s]")
+        fig.tight_layout()
+        p = f"{name}-eigP.png"
+        fig.savefig(out_dir / p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths
