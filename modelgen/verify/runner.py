@@ -209,6 +209,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
 
     t0 = time.perf_counter()
     sc = load_scenario(name)
+    name = sc.name
     say(f"{name}: design")
     setup = cl.build_setup(sc, progress=lambda m: say(f"{name}: {m}"))
     model = setup.model
@@ -476,6 +477,13 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
                                   report, say, options.report_dir)
                 except ModelgenError as err:
                     checks.append(Check(f"{n}: scenario", False, str(err)))
+                except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
+                    import traceback
+
+                    where = traceback.extract_tb(err.__traceback__)[-1]
+                    checks.append(Check(f"{n}: scenario", False,
+                                        f"could not run: {type(err).__name__}: {err} "
+                                        f"({Path(where.filename).name}:{where.lineno})"))
                 timing[f"scenario {n}_s"] = time.perf_counter() - t
     timing["total_s"] = time.perf_counter() - t0
     report["checks"] = [c.to_dict() for c in checks]
