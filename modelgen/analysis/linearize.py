@@ -62,7 +62,11 @@ def point_symbols(model: Model) -> dict[str, sp.Symbol]:
 
 
 def parse_assignments(text: str | None, what: str = "--at") -> dict[str, float]:
-    """Parse ``"name=value,name=value"`` into a dict (empty or None gives {})."""
+    """Parse ``"name=value,name=value"`` into a dict (empty or None gives {}).
+
+    A malformed item, an empty or repeated name, or a value that is not a finite number is a
+    ModelgenError naming the item.
+    """
     out: dict[str, float] = {}
     if not text:
         return out
@@ -70,10 +74,12 @@ def parse_assignments(text: str | None, what: str = "--at") -> dict[str, float]:
         item = item.strip()
         if not item:
             continue
-        if "=" not in item:
-            raise ModelgenError(f"{what}: expected name=value, got {item!r}")
-        name, _, value = item.partition("=")
+        name, eq, value = item.partition("=")
         name = name.strip()
+        if not eq or not name:
+            raise ModelgenError(f"{what}: expected name=value, got {item!r}")
+        if name in out:
+            raise ModelgenError(f"{what}: {name!r} is given twice")
         try:
             out[name] = float(value)
         except ValueError:
@@ -87,17 +93,20 @@ def operating_point(model: Model, values: Mapping[str, float] | None = None) -> 
     """A complete operating point: every state, input and disturbance name with a value.
 
     Names not given default to 0; a name that is not a state, input or disturbance of the model
-    is a ModelgenError naming it (parameters are set through a parameter set, not here).
+    (parameters are set through a parameter set, not here) or a value that is not a finite number
+    is a ModelgenError naming it.
     """
     known = point_symbols(model)
     values = dict(values or {})
-    for name in values:
+    for name, value in values.items():
         if name not in known:
             hint = " (it is a parameter: use --params)" if name in model.symbols_by_name else ""
             raise ModelgenError(
                 f"model {model.name!r} has no state, input or disturbance named {name!r}{hint}; "
                 f"known: {', '.join(known)}"
             )
+        if not np.isfinite(float(value)):
+            raise ModelgenError(f"operating point: {name} = {value} is not a finite number")
     return {name: float(values.get(name, 0.0)) for name in known}
 
 

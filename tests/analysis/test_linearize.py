@@ -96,6 +96,17 @@ def test_parse_assignments_rejects_malformed_items():
         parse_assignments("p1")
     with pytest.raises(ModelgenError, match="'q'"):
         parse_assignments("q=abc")
+    with pytest.raises(ModelgenError, match="'p' is given twice"):
+        parse_assignments("p=1,p=2")
+    with pytest.raises(ModelgenError, match="'=1'"):
+        parse_assignments("=1")
+    with pytest.raises(ModelgenError, match="'w'.*not finite"):
+        parse_assignments("w=nan")
+
+
+def test_non_finite_operating_point_is_an_error_naming_the_variable():
+    with pytest.raises(ModelgenError, match="w = inf"):
+        linearize(get_model("auv_body_3dof"), {"w": float("inf")})
 
 
 def test_parameters_without_values_stay_symbolic_and_are_reported():
