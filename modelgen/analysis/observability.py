@@ -43,11 +43,18 @@ class RankTest:
 
     @property
     def full(self) -> bool:
+        """True for full column rank (rank == n)."""
         return self.rank == self.n
 
 
 def numeric_rank(matrix: np.ndarray | sp.MatrixBase, tol: float | None = None) -> RankTest:
-    """Rank by SVD: singular values > tol, tol = max(rows, cols) * eps * sigma_max by default."""
+    """Rank by SVD: singular values > tol, tol = max(rows, cols) * eps * sigma_max by default.
+
+    A given ``tol`` must be finite and >= 0 (a negative or NaN one would count every or no
+    singular value): anything else is a ModelgenError.
+    """
+    if tol is not None and not (np.isfinite(tol) and tol >= 0):
+        raise ModelgenError(f"rank tolerance must be a finite number >= 0, got {tol!r}")
     a = np.array(sp.Matrix(matrix).tolist() if isinstance(matrix, sp.MatrixBase) else matrix,
                  dtype=float)
     if a.ndim != 2:
@@ -72,24 +79,16 @@ def controllability_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def kalman_observability_matrix(c: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """[C; CA; ...; C A^(n-1)]."""
-    a, c = np.asarray(a, dtype=float), np.asarray(c, dtype=float)
-    n = a.shape[0]
-    blocks, cur = [], c
-    for _ in range(n):
-        blocks.append(cur)
-        cur = cur @ a
-    return np.vstack(blocks)
+    """[C; CA; ...; C A^(n-1)], the transpose of the controllability matrix of (A^T, C^T)."""
+    return controllability_matrix(np.asarray(a, dtype=float).T, np.asarray(c, dtype=float).T).T
 
 
 def controllability_test(a, b, tol: float | None = None) -> RankTest:
     """Kalman controllability rank test of (A, B); ``.full`` means controllable.
 
-    The rank is of the n x (n m) matrix's row space: the test is reported against n.
+    The SVD runs on the transpose, (n m) x n, so that ``n`` of the result is the state dimension.
     """
-    m = controllability_matrix(a, b)
-    r = numeric_rank(m.T, tol)
-    return RankTest(r.rank, np.asarray(a).shape[0], r.singular_values, r.tol)
+    return numeric_rank(controllability_matrix(a, b).T, tol)
 
 
 def observability_test(c, a, tol: float | None = None) -> RankTest:
@@ -146,13 +145,23 @@ def lie_derivatives(
                 nxt.append((jac * field).applyfunc(sp.expand))
         size = sum(sp.count_ops(e) for m in nxt for e in m)
         if size > MAX_LIE_OPS:
+            advice = f"pass a smaller --order (at most {k})" if k else "no order is small enough"
             raise ModelgenError(
                 f"model {model.name!r}: the Lie derivatives of order {k + 1} have {size} "
-                f"operations (limit {MAX_LIE_OPS}); pass a smaller --order (at most {k})"
+                f"operations (limit {MAX_LIE_OPS}); {advice}"
             )
         level = nxt
         out.append(sp.ImmutableMatrix(sp.Matrix.vstack(*level)))
     return out
+
+
+def _resolve_order(model: Model, order: int | None) -> int:
+    """The Lie-derivative order K: ``order``, or n - 1 when None; K < 1 is a ModelgenError."""
+    k = model.n_states - 1 if order is None else order
+    if k < 1:
+        k_text = "n - 1 = 0" if order is None else repr(order)
+        raise ModelgenError(f"observability order must be >= 1, got {k_text}")
+    return k
 
 
 def observability_matrix(
@@ -167,10 +176,7 @@ def observability_matrix(
     ``input_fields`` the Lie derivatives along the input vector fields are included too (see
     :func:`lie_derivatives`); the drift-only matrix has full rank only where the larger one does.
     """
-    k = model.n_states - 1 if order is None else order
-    if k < 1:
-        k_text = "n - 1 = 0" if order is None else repr(order)
-        raise ModelgenError(f"observability order must be >= 1, got {k_text}")
+    k = _resolve_order(model, order)
     x = sp.Matrix(model.states)
     rows = [sp.Matrix(l).jacobian(x) for l in lie_derivatives(model, k, inputs, input_fields)]
     return sp.ImmutableMatrix(sp.Matrix.vstack(*rows).applyfunc(sp.expand))
@@ -314,8 +320,8 @@ def observability(
         model = model.substitute_parameters(parameters)
     full = operating_point(model, at or {})
     inputs = {s.name: full[s.name] for s in (*model.inputs, *model.disturbances)}
-    mat = observability_matrix(model, order, inputs, input_fields)
-    k = model.n_states - 1 if order is None else order
+    k = _resolve_order(model, order)
+    mat = observability_matrix(model, k, inputs, input_fields)
     sing = tuple(singular_set(mat, model.states))
     if at is not None:
         subs = {s: full[s.name] for s in model.states}

@@ -8,7 +8,9 @@ import sympy as sp
 from click.testing import CliRunner
 
 from modelgen.analysis.observability import (
+    controllability_matrix,
     controllability_test,
+    kalman_observability_matrix,
     lie_derivatives,
     numeric_rank,
     observability,
@@ -88,6 +90,18 @@ def test_numeric_rank_reports_its_tolerance():
     test = numeric_rank(np.diag([1.0, 1e-20, 2.0]))
     assert test.rank == 2 and test.tol == pytest.approx(3 * np.finfo(float).eps * 2.0)
     assert numeric_rank(np.diag([1.0, 1e-6]), tol=1e-3).rank == 1
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ModelgenError, match="tolerance"):
+            numeric_rank(np.eye(2), tol=bad)
+
+
+def test_kalman_matrices_are_the_printed_block_forms():
+    a = np.array([[0.0, 1.0], [-2.0, -3.0]])
+    b = np.array([[0.0], [1.0]])
+    c = np.array([[1.0, 0.0]])
+    np.testing.assert_array_equal(controllability_matrix(a, b), np.hstack([b, a @ b]))
+    np.testing.assert_array_equal(kalman_observability_matrix(c, a), np.vstack([c, c @ a]))
+    assert controllability_test(a, b).n == 2 and observability_test(c, a).n == 2
 
 
 def test_kalman_tests_of_every_thesis_local_model():
@@ -129,6 +143,8 @@ def test_cli_observability_generic_rank_and_errors():
     assert result.exit_code == 1 and "order" in result.output
     result = run("observability", "auv_body_3dof_output", "--at", "v=1")
     assert result.exit_code == 1 and "'v'" in result.output
+    result = run("observability", "auv_body_3dof_output", "--at", "w=0", "--tol", "-1")
+    assert result.exit_code == 1 and "tolerance" in result.output
 
 
 def test_input_fields_make_eq_2_3_observable_even_at_w_zero():
