@@ -17,7 +17,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import lru_cache
-from pathlib import Path
 
 import numpy as np
 import sympy as sp
@@ -119,8 +118,9 @@ def resolve_parameter_values(
 
     ``params`` is a parameter-set name or TOML path (through
     ``modelgen.model.params.parameters_for``), a mapping, or None for the model's
-    ``default_parameter_set``. Without a set the values are None and the parameters stay
-    symbolic in the Jacobians. A model without parameters gives {}.
+    ``default_parameter_set`` (for a user spec: the spec's own values, physically checked like
+    any set). Without a set the values are None and the parameters stay symbolic in the
+    Jacobians. A model without parameters gives {}.
     """
     if not model.parameters:
         return {}
@@ -129,15 +129,6 @@ def resolve_parameter_values(
         return {s.name: values.get(s.name) for s in model.parameters}
     from modelgen.model.params import parameters_for
 
-    default = model.default_parameter_set
-    if params is None and default is not None and str(default).endswith(".toml"):
-        # a user spec's own values: its default set is the spec file itself
-        from modelgen.model import spec as spec_module
-
-        loader = getattr(spec_module, "spec_parameter_set", None)
-        if loader is not None:
-            values = loader(Path(default)).values
-            return {s.name: values.get(s.name) for s in model.parameters}
     return dict(parameters_for(model, params, allow_unphysical))
 
 
