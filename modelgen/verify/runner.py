@@ -22,7 +22,7 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["Check", "VerifyOptions", "run_verify", "DEFAULT_COMPILERS"]
+__all__ = ["Check", "VerifyOptions", "run_verify", "claim_verdict", "DEFAULT_COMPILERS"]
 
 DEFAULT_COMPILERS = ("gcc", "clang")
 
@@ -392,7 +392,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     # -- the thesis' claim
     claims = sc.section("claims")
     if claims.get("rde_settling_s") or claims.get("lmi_settling_s"):
-        out["claim"] = _claim_verdict(claims, controllers_out)
+        out["claim"] = claim_verdict(claims, controllers_out)
         checks.append(Check(f"{pref} claim 'RDE ~{claims.get('rde_settling_s')} s vs LMI > "
                             f"{claims.get('lmi_settling_s')} s' verdict recorded",
                             out["claim"]["established"], out["claim"]["verdict"]))
@@ -404,7 +404,13 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
         out["plots"] = scenario_plots(name, setup, signals, report_dir)
 
 
-def _claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
+def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
+    """The verdict on a scenario's settling-time claim from the controllers' metrics.
+
+    The RDE half holds when the well-posed RDE settles (2 % band, on the claim's states) within
+    1.25 x the claimed time; the LMI half when every PDC controller needs more than the claimed
+    time (or never settles).
+    """
     key = "settling_time_claim_states_s" if claims.get("states") else "settling_time_s"
     states = ", ".join(claims.get("states") or ["all states"])
     rde = ctrl.get("rde_stable", {}).get(key) if "rde_stable" in ctrl else None
@@ -428,6 +434,16 @@ def _claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
         parts.append("; ".join(f"{k} settles at {_fmt(v)} s" for k, v in lmis.items())
                      + (": consistent with" if lmi_ok else ": contradicts")
                      + f" 'more than {lim:g} s'")
+    bands = {k: ctrl[k].get("settling_claim_states_by_band_s") for k in ctrl
+             if k != "rde_as_printed" and ctrl[k].get("settling_claim_states_by_band_s")}
+    if bands:
+        parts.append("looser bands (settling time in s per band): " + "; ".join(
+            f"{k} " + ", ".join(f"{b} {_fmt(v)}" for b, v in bb.items())
+            for k, bb in bands.items()))
+    finals = {k: ctrl[k].get("final_error") for k in ctrl if k != "rde_as_printed"}
+    if finals:
+        parts.append("final ||Delta||: " + ", ".join(f"{k} {_fmt(v)}" for k, v in
+                                                      finals.items()))
     if rde_ok and lmi_ok:
         overall = "CONFIRMED"
     elif rde_ok is False and lmi_ok:
@@ -438,7 +454,7 @@ def _claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
         overall = "REFUTED"
     return {"verdict": f"{overall}: " + "; ".join(parts), "overall": overall,
             "rde_settling_s": rde, "lmi_settling_s": lmis, "states": claims.get("states"),
-            "established": True}
+            "settling_by_band_s": bands, "final_error": finals, "established": True}
 
 
 # ----------------------------------------------------------------------------- entry point

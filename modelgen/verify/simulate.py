@@ -227,4 +227,8 @@ def tracking_metrics(
         bc = band_fraction * float(ec[0]) if ec[0] > 0 else band_fraction
         out["settling_time_claim_states_s"] = settling_time(t, ec, bc)
         out["settling_band_claim_states"] = bc
+        # looser bands, reported beside the 2 % figure (never used to pass a check)
+        out["settling_claim_states_by_band_s"] = {
+            f"{int(round(100 * f))}%": settling_time(t, ec, f * float(ec[0]))
+            for f in (0.02, 0.05, 0.10, 0.20)} if ec[0] > 0 else {}
     return out
