@@ -153,6 +153,7 @@ class LocalModel:
 
     @property
     def free_symbols(self) -> set[sp.Symbol]:
+        """Symbols left in A, B, E, C or the offset (parameters without values)."""
         out: set[sp.Symbol] = set()
         for m in (self.A, self.B, self.E, self.C, self.offset):
             out |= m.free_symbols
@@ -197,6 +198,8 @@ def linearize(
     for pname in parameters or {}:
         if pname not in known:
             raise ModelgenError(f"model {model.name!r} has no parameter {pname!r}")
+    # Integer-valued coordinates go in as SymPy Integers: Float(0.0) != 0 and Float(1.0) != 1 in
+    # SymPy, and exact entries let TSModel blending recognise entries shared by all local models.
     subs: dict[sp.Symbol, sp.Expr] = {
         sym: sp.Float(full[nm]) if full[nm] != int(full[nm]) else sp.Integer(int(full[nm]))
         for nm, sym in point_symbols(model).items()
