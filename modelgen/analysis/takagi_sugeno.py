@@ -29,7 +29,7 @@ from functools import cached_property, lru_cache
 import numpy as np
 import sympy as sp
 
-from modelgen.analysis.linearize import LocalModel, linearize, operating_point
+from modelgen.analysis.linearize import LocalModel, linearize, operating_point, point_symbols
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -39,8 +39,9 @@ ArrayLike = float | np.ndarray | Sequence[float]
 PARTITION_CHECK_POINTS = 2001
 #: A partition "covers" its range when the sum of its sets stays above this everywhere.
 PARTITION_TOLERANCE = 1e-9
-#: Largest allowed |sum of sets - 1| on the check grid (un-normalised partitions).
-PARTITION_SUM_TOLERANCE = 1e-6
+#: Largest allowed |sum of sets - 1| on the check grid (un-normalised partitions). Rounding in the
+#: set evaluations is ~1e-15; 1e-9 still admits breakpoints typed to about nine digits.
+PARTITION_SUM_TOLERANCE = 1e-9
 
 
 # ---------------------------------------------------------------------------------------------
@@ -236,9 +237,11 @@ class Partition:
 
     @property
     def size(self) -> int:
+        """The number of fuzzy sets."""
         return len(self.labels)
 
     def index(self, label: str) -> int:
+        """Position of set ``label``; ModelgenError naming it if the partition has no such set."""
         try:
             return self.labels.index(label)
         except ValueError:
@@ -271,12 +274,13 @@ class Partition:
 
     def modal_value(self, label: str) -> float:
         """Where set ``label`` is largest (the plateau's midpoint, clipped to the range)."""
-        f = self.functions[self.index(label)]
-        grid = np.linspace(self.lo, self.hi, PARTITION_CHECK_POINTS)
-        vals = self.evaluate(grid)[self.index(label)]
-        top = grid[vals >= vals.max() - 1e-12]
-        if f.kind == "sigmoid":
+        i = self.index(label)
+        f = self.functions[i]
+        if f.kind == "sigmoid":  # monotone: largest at the end it rises towards
             return float(self.hi if f.params[0] > 0 else self.lo)
+        grid = np.linspace(self.lo, self.hi, PARTITION_CHECK_POINTS)
+        vals = self.evaluate(grid)[i]
+        top = grid[vals >= vals.max() - 1e-12]  # the plateau, up to rounding
         return float(0.5 * (top[0] + top[-1]))
 
 
@@ -404,18 +408,22 @@ class RuleBase:
 
     @property
     def premise_variables(self) -> tuple[str, ...]:
+        """The premise variable of each partition, in rule-label order."""
         return tuple(p.variable for p in self.partitions)
 
     @property
     def n_rules(self) -> int:
+        """Number of rules (the product of the partition sizes)."""
         return len(self.rules)
 
     @property
     def n_local(self) -> int:
+        """Number of local models the mapping may name."""
         return len(self.local_names)
 
     @property
     def unused_local_models(self) -> tuple[str, ...]:
+        """Names of local models no rule maps to."""
         used = set(self.mapping)
         return tuple(nm for i, nm in enumerate(self.local_names) if i not in used)
 
@@ -472,7 +480,12 @@ class RuleBase:
         w = self.firing(values)
         total = w.sum(axis=0)
         if np.any(total <= 0):
-            raise ModelgenError("no rule fires at some premise values (partitions do not cover)")
+            k = np.unravel_index(int(np.argmin(total)), total.shape)
+            where = ", ".join(
+                f"{v}={float(np.broadcast_to(values[v], total.shape)[k]):g}"
+                for v in self.premise_variables
+            )
+            raise ModelgenError(f"no rule fires at {where} (the partitions do not cover it)")
         grouped = np.zeros((self.n_local, *w.shape[1:]))
         for k, i in enumerate(self.mapping):
             grouped[i] += w[k]
@@ -605,6 +618,7 @@ class TSModel:
 
     @property
     def premise_symbols(self) -> dict[str, sp.Symbol]:
+        """The model's state symbol of each premise variable, by name."""
         by = {s.name: s for s in self.model.states}
         return {v: by[v] for v in self.rule_base.premise_variables}
 
@@ -646,6 +660,7 @@ class TSModel:
 
     @cached_property
     def E(self) -> sp.ImmutableMatrix:
+        """Blended disturbance matrix E(z) = sum_i alpha_i(z) E^i, symbolic."""
         return self._blend("E")
 
     @cached_property
@@ -694,6 +709,7 @@ class TSModel:
                 for k in ("A", "B", "C", "E", "offset")}
 
     def mapping_table(self) -> list[dict]:
+        """The rule -> local-model mapping as data (:meth:`RuleBase.mapping_table`)."""
         return self.rule_base.mapping_table()
 
 
@@ -742,7 +758,7 @@ Region = Mapping[str, tuple[float, float]]
 def _check_region(
     model: Model, region: Region, need: Sequence[str]
 ) -> dict[str, tuple[float, float]]:
-    known = point_symbols_all(model)
+    known = point_symbols(model)
     out: dict[str, tuple[float, float]] = {}
     for name, bounds in region.items():
         if name not in known:
@@ -755,11 +771,6 @@ def _check_region(
     if missing:
         raise ModelgenError(f"region must bound {', '.join(missing)}")
     return out
-
-
-def point_symbols_all(model: Model) -> dict[str, sp.Symbol]:
-    """States, inputs and disturbances by name."""
-    return {s.name: s for s in (*model.states, *model.inputs, *model.disturbances)}
 
 
 def _box_extrema(
@@ -834,6 +845,7 @@ class SectorTSModel:
 
     @property
     def n_rules(self) -> int:
+        """2^p for p nonlinear terms."""
         return len(self.vertices)
 
     @cached_property
@@ -916,7 +928,8 @@ def sector_nonlinearity_model(
         raise ModelgenError(
             f"state_matrix does not factor f: A(x) x + f(0) - f(x) = {list(residual)}"
         )
-    # the distinct non-constant entries, up to a numeric factor
+    # One membership pair per distinct term up to a numeric factor: 2 w and -w share the term w,
+    # so scaled copies of a nonlinearity do not double the rule count.
     terms: list[sp.Expr] = []
     for mat in (a_x, model.G):
         for e in mat:
@@ -996,6 +1009,7 @@ class ErrorBound:
         return np.asarray(err_sq) <= self.f0 + self.f1 * np.asarray(x_sq)
 
     def to_json(self) -> dict:
+        """All fields as a JSON-ready dict."""
         return {
             "label": self.label, "f0": self.f0, "f1": self.f1, "method": self.method,
             "samples": self.samples, "worst_point": self.worst_point,
@@ -1031,7 +1045,7 @@ def error_bound(
         raise ModelgenError(f"safety_margin must be >= 0, got {safety_margin}")
     state_names = [s.name for s in model.states]
     box = _check_region(model, region, state_names)
-    syms = point_symbols_all(model)
+    syms = point_symbols(model)
     free = [nm for nm in box if box[nm][0] < box[nm][1]]
     fixed = {nm: box[nm][0] for nm in box if nm not in free}
     expr = sp.Matrix(error).xreplace(
@@ -1088,8 +1102,8 @@ def error_bound(
         v = np.clip(v, lo, hi)[None, :]
         return -float(err_sq(v)[0] - f1_val * x_sq(v)[0])
 
+    box_bounds = list(zip(lo, hi, strict=True))
     for idx in order:
-        box_bounds = list(zip(lo, hi, strict=True))
         res = minimize(neg_excess, pts[idx], method="L-BFGS-B", bounds=box_bounds)
         if -res.fun > best_val:
             best_val, best_pt = float(-res.fun), np.clip(res.x, lo, hi)
@@ -1126,6 +1140,7 @@ class TSErrorBounds:
     output_integrated: ErrorBound | None = None
 
     def to_json(self) -> dict:
+        """The bounds as a JSON-ready dict (output-error entries only for models with outputs)."""
         out = {
             "local": [b.to_json() for b in self.local],
             "f0": self.f0,

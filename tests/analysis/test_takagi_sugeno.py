@@ -97,6 +97,15 @@ def test_partition_checks_cover_and_sum_naming_the_variable():
     np.testing.assert_allclose(part.evaluate(np.linspace(-2, 2, 9)).sum(axis=0), 1.0)
 
 
+def test_premise_values_where_no_rule_fires_are_an_error_naming_them():
+    # two sets that cover [-1, 1] but are both 0 beyond 1.5
+    part = Partition("q", ("A", "B"), (triangular(-1.5, -1, 1), triangular(-1, 1, 1.5)), -1, 1)
+    rb = product_rule_base([part], [0, 1], ["a", "b"])
+    np.testing.assert_allclose(rb.alpha({"q": np.array([-1.0, 0.0, 1.0])}).sum(axis=0), 1.0)
+    with pytest.raises(ModelgenError, match="no rule fires at q=2"):
+        rb.alpha({"q": np.array([0.0, 2.0])})
+
+
 def test_operating_point_outside_a_partition_is_an_error():
     ts = thesis_3_5_fuzzy_model()
     with pytest.raises(ModelgenError, match="w=7.*range"):
