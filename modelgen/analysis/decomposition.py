@@ -29,8 +29,13 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 
+#: Largest condition number of a numeric B^T B accepted. Inverting it loses about log10(cond)
+#: of the ~16 digits of a double; past 1e12 (cond(B) > 1e6) B+ would keep fewer than 4 digits.
+MAX_GRAM_CONDITION = 1e12
+
 
 def _gram_inverse(b: sp.Matrix, name: str) -> sp.Matrix:
+    """(b^T b)^-1; ModelgenError naming ``name`` if b^T b is (numerically) singular."""
     gram = b.T * b
     det = sp.simplify(gram.det())
     if det == 0:
@@ -39,11 +44,11 @@ def _gram_inverse(b: sp.Matrix, name: str) -> sp.Matrix:
             f"B+ = ({name}^T {name})^-1 {name}^T does not exist"
         )
     if not det.free_symbols:
-        num = np.array(gram.tolist(), dtype=float)
-        if np.linalg.cond(num) > 1e12:
+        cond = np.linalg.cond(np.array(gram.tolist(), dtype=float))
+        if cond > MAX_GRAM_CONDITION:
             raise ModelgenError(
-                f"{name}^T {name} is numerically singular (condition number "
-                f"{np.linalg.cond(num):.3g})"
+                f"{name}^T {name} is numerically singular (condition number {cond:.3g} > "
+                f"{MAX_GRAM_CONDITION:g})"
             )
     return gram.inv()
 

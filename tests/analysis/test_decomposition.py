@@ -39,16 +39,16 @@ def test_projector_identities_for_random_input_matrices(seed):
     dec = orthogonal_decomposition(b)
     bp = np.array(dec.B_perp, dtype=float)
     sr = np.array(dec.S_range, dtype=float)
-    np.testing.assert_allclose(bp @ bp, bp, atol=1e-9)  # idempotent
-    np.testing.assert_allclose(bp, bp.T, atol=1e-9)  # symmetric
-    np.testing.assert_allclose(bp @ np.array(b, dtype=float), 0, atol=1e-9)
-    np.testing.assert_allclose(sr + bp, np.eye(5), atol=1e-9)
+    np.testing.assert_allclose(bp @ bp, bp, atol=1e-12)  # idempotent
+    np.testing.assert_allclose(bp, bp.T, atol=1e-12)  # symmetric
+    np.testing.assert_allclose(bp @ np.array(b, dtype=float), 0, atol=1e-12)
+    np.testing.assert_allclose(sr + bp, np.eye(5), atol=1e-12)
     n = complement_basis(b)
     assert n.shape == (5, 3)
-    np.testing.assert_allclose(n.T @ n, np.eye(3), atol=1e-9)
-    np.testing.assert_allclose(n @ n.T, bp, atol=1e-9)
+    np.testing.assert_allclose(n.T @ n, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(n @ n.T, bp, atol=1e-12)
     s = sp.Matrix(rng.normal(size=(5, 1)))
-    np.testing.assert_allclose(np.array(dec.reconstruct(s) - s, dtype=float), 0, atol=1e-9)
+    np.testing.assert_allclose(np.array(dec.reconstruct(s) - s, dtype=float), 0, atol=1e-12)
 
 
 def test_printed_inverse_of_bperp_gram_does_not_exist():
@@ -64,12 +64,18 @@ def test_singular_b_transpose_b_is_an_error_naming_the_matrix():
     z = sp.Symbol("z", real=True)
     with pytest.raises(ModelgenError, match="singular"):
         orthogonal_decomposition(sp.Matrix([[z, z], [1, 1]]))
+    # columns independent on paper, but B^T B has condition number ~4e14
+    with pytest.raises(ModelgenError, match="numerically singular"):
+        orthogonal_decomposition(sp.Matrix([[1, 1], [0, 1e-7], [0, 0]]))
 
 
-def test_decomposition_of_a_blended_input_matrix_is_symbolic():
-    ts = thesis_3_5_fuzzy_model()
-    dec = orthogonal_decomposition(ts.B)
+def test_decomposition_is_symbolic_in_a_state_dependent_b():
+    # the thesis' blended B(z) is the constant B (every B^i = B), so its B_perp is constant too
+    dec = orthogonal_decomposition(thesis_3_5_fuzzy_model().B)
     assert dec.B_perp == sp.diag(0, 1, 0)
+    # a genuinely state-dependent B(z): B+ = (1 + z^2)^-1 [1, z], B_perp = I - B B+
     zz = sp.Symbol("zz", real=True)
     dec2 = orthogonal_decomposition(sp.Matrix([[1], [zz]]))
     assert sp.simplify(dec2.B_plus - sp.Matrix([[1, zz]]) / (1 + zz**2)) == sp.zeros(1, 2)
+    expected_perp = sp.Matrix([[zz**2, -zz], [-zz, 1]]) / (1 + zz**2)
+    assert sp.simplify(dec2.B_perp - expected_perp) == sp.zeros(2, 2)
