@@ -13,6 +13,7 @@ AT_HELP = "operating point as name=value,... (states, inputs, disturbances; othe
 
 
 def _fmt_matrix(label: str, rows: list[list]) -> str:
+    """``label =`` and the rows right-aligned to one column width (floats in %g)."""
     if not rows or not rows[0]:
         return f"{label} = [] (empty)"
     cells = [[f"{v:g}" if isinstance(v, float) else str(v) for v in r] for r in rows]
@@ -21,25 +22,21 @@ def _fmt_matrix(label: str, rows: list[list]) -> str:
     return f"{label} =\n{body}"
 
 
-@main.command()
+# The command functions carry a _command suffix so that they do not shadow the analysis functions
+# of the same name they call.
+@main.command("linearize")
 @model_argument
 @click.option("--at", "at", metavar="POINT", default=None, help=AT_HELP)
 @params_options
 @click.option("--json", "as_json", is_flag=True, help='print {"point", "A", "B", "E", "C"} as JSON')
-def linearize(model, at, params, allow_unphysical, as_json) -> None:
+def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point."""
-    from modelgen.analysis.linearize import (
-        linearize as do_linearize,
-    )
-    from modelgen.analysis.linearize import (
-        parse_assignments,
-        resolve_parameter_values,
-    )
+    from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
 
     m = resolve_model(model)
     point = parse_assignments(at)
     values = resolve_parameter_values(m, params, allow_unphysical)
-    local = do_linearize(m, point, values)
+    local = linearize(m, point, values)
     if not local.is_numeric:
         names = ", ".join(sorted(s.name for s in local.free_symbols))
         raise ModelgenError(
@@ -55,7 +52,7 @@ def linearize(model, at, params, allow_unphysical, as_json) -> None:
         click.echo(_fmt_matrix(key, data[key]))
 
 
-@main.command()
+@main.command("observability")
 @model_argument
 @click.option("--order", type=int, default=None,
               help="highest Lie-derivative order K (rows h, L_f h, ..., L_f^K h); default n - 1")
@@ -68,16 +65,18 @@ def linearize(model, at, params, allow_unphysical, as_json) -> None:
 @params_options
 @click.option("--json", "as_json", is_flag=True,
               help='print {"matrix", "rank", "n", "point", "singular_set"} as JSON')
-def observability(model, order, at, tol, input_fields, params, allow_unphysical, as_json) -> None:
+def observability_command(
+    model, order, at, tol, input_fields, params, allow_unphysical, as_json
+) -> None:
     """Nonlinear (Hermann-Krener) observability matrix of MODEL, its rank and singular set."""
     from modelgen.analysis.linearize import parse_assignments, resolve_parameter_values
-    from modelgen.analysis.observability import observability as do_observability
+    from modelgen.analysis.observability import observability
 
     m = resolve_model(model)
     values = resolve_parameter_values(m, params, allow_unphysical)
     known = {k: v for k, v in values.items() if v is not None}
     point = parse_assignments(at) if at is not None else None
-    report = do_observability(m, order=order, at=point, parameters=known or None, tol=tol,
+    report = observability(m, order=order, at=point, parameters=known or None, tol=tol,
                               input_fields=input_fields)
     data = report.to_json()
     if as_json:
