@@ -611,10 +611,10 @@ class PDCController:
         Bs = [np.asarray(b, dtype=float) for b in ts_model.numeric_locals()["B"]]
         if not all(np.array_equal(b, Bs[0]) for b in Bs):
             raise ModelgenError("PDC feed-forward needs a common B (the local B^i differ)")
+        from modelgen.analysis.decomposition import orthogonal_decomposition
+
         B = sp.Matrix(Bs[0].tolist()).applyfunc(sp.nsimplify)
-        if (B.T * B).det() == 0:
-            raise ModelgenError("B^T B is singular: the feed-forward B+ s (eq. 3.11) is undefined")
-        self.B_plus = sp.ImmutableMatrix((B.T * B).inv() * B.T)
+        self.B_plus = orthogonal_decomposition(B, "B").B_plus  # eq. 3.12
         delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
         u = -sp.Matrix(self.K) * delta
         if feedforward:

@@ -296,24 +296,26 @@ class RDETrackingController:
         return sp.ImmutableMatrix(out)
 
     @cached_property
+    def decomposition(self):
+        """B+, B_perp and the projectors of B(x) from the analysis layer (eqs. 3.12, 3.18)."""
+        from modelgen.analysis.decomposition import orthogonal_decomposition
+
+        return orthogonal_decomposition(self.B, "B(x)")
+
+    @cached_property
     def B_plus(self) -> sp.ImmutableMatrix:
         """B+ = (B^T B)^-1 B^T (eq. 3.12); a singular B^T B is a ModelgenError."""
-        B = sp.Matrix(self.B)
-        BtB = B.T * B
-        det = sp.simplify(BtB.det())
-        if det == 0:
-            raise ModelgenError("B(x)^T B(x) is singular: B+ (eq. 3.12) does not exist")
-        return sp.ImmutableMatrix(BtB.inv() * B.T)
+        return self.decomposition.B_plus
 
     @cached_property
     def B_perp(self) -> sp.ImmutableMatrix:
         """B_perp = I - B B+ (eq. 3.12): the projector onto the complement of Im B."""
-        return sp.ImmutableMatrix(sp.eye(self.n) - sp.Matrix(self.B) * self.B_plus)
+        return self.decomposition.B_perp
 
     @cached_property
     def S1(self) -> sp.ImmutableMatrix:
-        """S1 of eq. 3.18 with the pseudo-inverse: equals B_perp (see the module docstring)."""
-        return self.B_perp
+        """S1 of eq. 3.18 with the pseudo-inverse: equals B_perp (errata E7)."""
+        return self.decomposition.S_perp
 
     @cached_property
     def Abar(self) -> sp.ImmutableMatrix:

@@ -122,3 +122,24 @@ def test_bad_input(ts, design):
         _ctrl(ts, design, "backwards")
     with pytest.raises(ModelgenError, match="p0_factor"):
         design_constants(ts, [-1.0] * 3, [0.2] * 3, [1.5] * 3, f1=1.0, p0_factor=1.0)
+
+
+def test_as_printed_rde_leaves_the_positive_definite_cone_at_once(ts):
+    # eq. 3.27 integrated forward from P(0) = 2 P2 with Q1 = 2 f1 I (f1 by the rule): the
+    # constant -Q1 dominates the small P(0), so lambda_min(P) reaches 0 within milliseconds
+    from modelgen.verify.simulate import PMonitor, integrate_ivp
+
+    d = design_constants(ts, [-1.0] * 3, [0.2] * 3, [1.5] * 3)
+    c = _ctrl(ts, d, "as-printed")
+    num = c.numeric()
+    x = np.array([2.0, -2.0, 4.0])  # frozen plant state: P's own dynamics only
+    tr = integrate_ivp(lambda t, z: num["dP"](x, z), c.packed_initial(), 1.0,
+                       monitor=PMonitor(0, 3))
+    assert tr.status == "lost_positive_definiteness" and tr.t_event < 0.01
+    ff = _ctrl(ts, d, "forward-flow")
+    numf = ff.numeric()
+    tr = integrate_ivp(lambda t, z: numf["dP"](x, z), ff.packed_initial(), 5.0,
+                       monitor=PMonitor(0, 3))
+    assert tr.status == "ok"
+    eig = np.linalg.eigvalsh(ff.unpack_numeric(tr.z[-1]))
+    assert eig.min() > 0 and eig.max() <= ff.forward_flow_bound()

@@ -58,3 +58,20 @@ def test_invalid_toml_is_reported(tmp_path):
     path.write_text("[scenario\nname=")
     with pytest.raises(ModelgenError, match="bad.toml: invalid TOML"):
         load_scenario(path)
+
+
+def test_erratum_printed_reference_initial_condition_is_impossible():
+    # s(x_ref) = [2 + q w, -p w, 2]: the third component is the constant 2, so no x_ref has
+    # s(x_ref(0)) = [0, 0, 0] as printed; the scenario reads it as x_ref(0) = 0 (errata)
+    s = load_scenario("thesis-3.5")
+    ref = s.section("reference_model")
+    assert ref["rhs"][2] == "2" and ref["x0"] == [0.0, 0.0, 0.0]
+
+
+def test_erratum_reference_is_unbounded_and_leaves_the_premise_range():
+    # w_ref' = 2 from w_ref(0) = 0: w_ref = 2 t, against assumption A2 (eq. 3.13); it leaves the
+    # T-S premise range [-6, 6] at t = 3 s and reaches 20 rad/s at the 10 s horizon
+    from modelgen.analysis.takagi_sugeno import THESIS_PREMISE_RANGE
+
+    s = load_scenario("thesis-3.5")
+    assert THESIS_PREMISE_RANGE / 2.0 == 3.0 and 2.0 * s.horizon == 20.0
