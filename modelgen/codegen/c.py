@@ -7,8 +7,10 @@ Each function ``f`` of a module ``name`` becomes ::
 inputs first (``const``), outputs last, every pointer ``restrict``; ``name_real`` is the module's
 one real type (``double`` or ``float``, fixed at generation time). The functions use no heap, no
 globals and no statics (re-entrant). They return 0, or 1 when a function that divides (or calls a
-function with a restricted domain) produced a non-finite output entry, i.e. hit a singularity;
-define ``MODELGEN_NO_STATUS_CHECK`` to compile that check out.
+function with a restricted domain) hit a singularity: the sum of its computed (non-constant)
+output entries is not finite, i.e. an entry is NaN or infinite (or the entries are so large that
+their sum overflows). One addition per entry and one test: cheaper than testing every entry.
+Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out.
 """
 
 from __future__ import annotations
@@ -70,6 +72,8 @@ def c_function_context(
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
     for st in program.stores:
         body.append(f"{st.output}[{st.index}] = {printer.doprint(st.expr)};")
+    # Constants (structural zeros included) cannot be non-finite: check computed entries only.
+    checked = [f"{st.output}[{st.index}]" for st in program.stores if not st.is_constant]
     args = []
     for a in fn.inputs:
         doc = [f"{a.name}: {a.layout_description}" + (f"; {a.doc}" if a.doc else "")]
@@ -107,7 +111,8 @@ def c_function_context(
         "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs],
         "signature": f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")",
         "body": body,
-        "check_finite": program.has_division,
+        "check_finite": program.has_division and bool(checked),
+        "check_lines": _wrap(" + ".join(checked), 84),
         "ops": ops.as_dict(),
         "ops_text": (
             f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "

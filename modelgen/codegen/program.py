@@ -199,12 +199,84 @@ def _symbol_sort_key(s: sp.Symbol) -> tuple[str, int]:
     return (name, -1)
 
 
-def build_program(fn: SymbolicFunction, *, reserved: frozenset[str] = RESERVED) -> Program:
+def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
+    """Number of nodes of ``expr`` as a tree, computed on its DAG (linear time)."""
+    memo = {} if _memo is None else _memo
+    stack = [expr]
+    while stack:
+        e = stack[-1]
+        if e in memo:
+            stack.pop()
+            continue
+        pending = [a for a in e.args if a not in memo]
+        if pending:
+            stack.extend(pending)
+            continue
+        memo[e] = 1 + sum(memo[a] for a in e.args)
+        stack.pop()
+    return memo[expr]
+
+
+#: Outputs whose trees together exceed this many nodes are not rewritten before CSE.
+REWRITE_LIMIT = 20_000
+
+
+def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
+    """Exact algebraic rewrites of the outputs worth trying before CSE: factoring out common
+    terms (``sympy.factor_terms``) after collecting on the inputs' symbols, either all of them or
+    all but the last argument's (typically a parameter vector)."""
+    from dataclasses import replace
+
+    from modelgen.codegen.function import Output
+
+    args = [list(a.flat) for a in fn.inputs]
+    orders = [[s for a in args for s in a]]
+    if len(args) > 1:
+        orders.append([s for a in args[:-1] for s in a])
+    candidates = []
+
+    def rewrite(transform) -> SymbolicFunction:
+        outs = tuple(
+            Output(o.name, o.exprs.applyfunc(transform), o.layout, o.doc, o.element_names)
+            for o in fn.outputs
+        )
+        return replace(fn, outputs=outs)
+
+    candidates.append(rewrite(sp.factor_terms))
+    for order in orders:
+        candidates.append(rewrite(lambda e, order=order: sp.factor_terms(sp.collect(e, order))))
+    return candidates
+
+
+def build_program(
+    fn: SymbolicFunction, *, reserved: frozenset[str] = RESERVED, rewrite: bool = True
+) -> Program:
     """CSE ``fn`` into a :class:`Program` (see the module docstring).
+
+    With ``rewrite`` (for functions without intermediates whose outputs are of moderate size,
+    see :data:`REWRITE_LIMIT`) a few exact
+    rewrites of the outputs (:func:`_rewrites`) are also compiled and the program with the fewest
+    operations is kept (ties: the unrewritten one), deterministically.
 
     Raises ModelgenError when an argument or the function is named like a reserved word or a
     generated temporary.
     """
+    best = _build_program(fn, reserved)
+    if not rewrite or fn.intermediates:  # program-shaped definitions are left as they are
+        return best
+    memo: dict = {}
+    size = sum(tree_size(e, memo) for o in fn.outputs for e in o.flat)
+    if size > REWRITE_LIMIT:
+        return best
+    for candidate in _rewrites(fn):
+        prog = _build_program(candidate, reserved)
+        if prog.op_count.total < best.op_count.total:
+            best = Program(fn, prog.assignments, prog.stores, prog.used_inputs, prog.op_count,
+                           prog.structural_zeros)  # fmt: skip
+    return best
+
+
+def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
     arg_names = {a.name for a in fn.inputs} | {o.name for o in fn.outputs}
     for nm in sorted(arg_names | {fn.name}):
         if nm in reserved:

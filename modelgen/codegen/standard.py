@@ -25,6 +25,7 @@ import sympy as sp
 from modelgen.analysis.riccati import riccati_rhs
 from modelgen.codegen.derivatives import dag_jacobian
 from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+from modelgen.codegen.program import REWRITE_LIMIT, tree_size
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -86,7 +87,13 @@ def model_functions(model: Model, names: Sequence[str] = STANDARD_FUNCTIONS) -> 
                 "rhs", inputs, (out,), f"State derivative xdot = f(x) + G(x) u + E(x) d of {where}."
             )
         elif name == "rhs_jac_x":
-            inter, J = dag_jacobian(list(model.rhs), model.states, tag="jx")
+            # Small trees: sympy's Jacobian (CSE then shares it well). Large trees (fossen_6dof):
+            # differentiate the CSE DAG instead of multiplying the tree. Both are exact.
+            memo: dict = {}
+            if sum(tree_size(e, memo) for e in model.rhs) <= REWRITE_LIMIT:
+                inter, J = [], model.rhs.jacobian(model.x)
+            else:
+                inter, J = dag_jacobian(list(model.rhs), model.states, tag="jx")
             out = Output(
                 "jac",
                 J,

@@ -1,0 +1,415 @@
+"""Benchmark: modelgen's generated C and numpy against CasADi's C generator and sympy.lambdify.
+
+    python bench/codegen.py [--json FILE] [--models NAME ...] [--no-callgrind]
+
+For every catalog model: rhs, rhs_jac_x, rhs_jac_u; plus the packed 8x8 Riccati RHS
+``dP = P R P - P Abar - Abar^T P - Q`` with ``Abar = A(x, u) + 0.25 I`` (A = d rhs/dx at d = 0),
+``R = B B^T + I`` (B = G(x)), ``Q = 0.1 I`` for auv_earth_4dof_full.
+
+C timing: each function in its own translation unit, a harness in another, both ``-O2``; the
+harness perturbs an input before every call and reports the median over 5 repetitions of the
+mean ns per call. CasADi's baseline is an SX Function of the same expressions (CasADi computes
+its own Jacobians with ``casadi.jacobian``; the Riccati RHS is written with CasADi matrix
+operations on a symmetric P) generated with ``cse=True``. Instruction counts per call come from
+``valgrind --tool=callgrind --toggle-collect=<function>``.
+
+numpy: the generated module against ``sympy.lambdify(..., "numpy")`` of the same outputs, per
+call (one state) and over a batch of 10,000 states. build_s: per-model seconds of a cold build
+(derivation included), the whole catalog cold (one process, no cache) and a no-change rebuild
+(a fresh process, ``modelgen build`` with its cache).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modelgen.codegen import Argument, build_program, to_casadi, write_module  # noqa: E402
+from modelgen.codegen.build import render_model  # noqa: E402
+from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
+from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
+from modelgen.codegen.standard import model_functions, model_inputs, riccati_function  # noqa: E402
+from modelgen.model.catalog import get_model, model_names  # noqa: E402
+
+CFLAGS = ["-O2", "-std=c99"]
+REPS = 5
+BATCH = 10_000
+
+HARNESS = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+{decls}
+static double now_ns(void) {{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec * 1e9 + (double)t.tv_nsec;
+}}
+static int cmp(const void *a, const void *b) {{
+    double d = *(const double *)a - *(const double *)b;
+    return (d > 0) - (d < 0);
+}}
+int main(int argc, char **argv) {{
+    long n = argc > 1 ? atol(argv[1]) : 1000, i;
+    int reps = argc > 2 ? atoi(argv[2]) : 5, r;
+    double times[16], sink = 0.0;
+{setup}
+    for (r = 0; r < reps; ++r) {{
+        double t0 = now_ns();
+        for (i = 0; i < n; ++i) {{
+            {perturb} += 1e-9;
+            {call};
+            sink += out0[0];
+        }}
+        times[r] = (now_ns() - t0) / (double)n;
+    }}
+    qsort(times, (size_t)reps, sizeof(double), cmp);
+    printf("%.4f\n", times[reps / 2]);
+    fprintf(stderr, "%g\n", sink);
+    return 0;
+}}
+"""
+
+
+def _values(n: int, start: float) -> str:
+    return ", ".join(repr(start + 0.01 * k) for k in range(max(n, 1)))
+
+
+def _param_values(names) -> list[float]:
+    out = []
+    for n in names:
+        if n.endswith("dot") or n in ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r"):
+            out.append(-1.0 - 0.1 * (len(out) % 3))
+        elif n in ("m", "Ix", "Iy", "Iz", "W", "B"):
+            out.append(10.0 + 0.5 * (len(out) % 3))
+        elif n in ("Ixy", "Ixz", "Iyz", "xg", "yg", "zg", "xb", "yb", "zb"):
+            out.append(0.05)
+        else:
+            out.append(1.0)
+    return out
+
+
+def _setup(inputs: list[tuple[str, list[float]]], out_size: int) -> str:
+    lines = []
+    for name, vals in inputs:
+        init = ", ".join(map(repr, vals)) or "0.0"
+        lines.append(f"    double {name}[{max(len(vals), 1)}] = {{{init}}};")
+    lines.append(f"    double out0[{max(out_size, 1)}];")
+    return "\n".join(lines)
+
+
+def _compile_run(
+    workdir: Path, tag: str, harness: str, impl: Path, include: Path | None,
+    callgrind_fn: str | None, use_callgrind: bool,
+) -> tuple[float, float | None]:  # fmt: skip
+    hfile = workdir / f"harness_{tag}.c"
+    hfile.write_text(harness)
+    exe = workdir / f"bench_{tag}"
+    inc = [f"-I{include}"] if include else []
+    objs = []
+    for src in (impl, hfile):
+        obj = workdir / f"{src.stem}_{tag}.o"
+        subprocess.run(["gcc", *CFLAGS, *inc, "-c", str(src), "-o", str(obj)], check=True,
+                       capture_output=True)  # fmt: skip
+        objs.append(str(obj))
+    subprocess.run(["gcc", *objs, "-o", str(exe), "-lm"], check=True, capture_output=True)
+    # calibrate to ~20 ms per repetition
+    probe = float(subprocess.run([str(exe), "2000", "1"], capture_output=True, text=True,
+                                 check=True).stdout)  # fmt: skip
+    n = int(max(2000, min(5_000_000, 2e7 / max(probe, 1.0))))
+    ns = float(subprocess.run([str(exe), str(n), str(REPS)], capture_output=True, text=True,
+                              check=True).stdout)  # fmt: skip
+    ir = None
+    if use_callgrind and callgrind_fn and shutil.which("valgrind"):
+        out = workdir / f"callgrind_{tag}.out"
+        calls = 1000
+        subprocess.run(["valgrind", "--tool=callgrind", f"--callgrind-out-file={out}",
+                        f"--toggle-collect={callgrind_fn}", str(exe), str(calls), "1"],
+                       check=True, capture_output=True)  # fmt: skip
+        text = out.read_text()
+        m = re.search(r"^(?:summary|totals):\s+(\d+)", text, re.M)
+        if m:
+            ir = int(m.group(1)) / calls
+    return ns, ir
+
+
+def _modelgen_case(workdir: Path, module: str, fn_name: str, inputs, out_size: int,
+                   use_callgrind: bool) -> tuple[float, float | None]:  # fmt: skip
+    c_name = f"{module}_{fn_name}"
+    decls = f'#include "{module}.h"'
+    args = ", ".join(name for name, _ in inputs) + ", out0"
+    harness = HARNESS.format(decls=decls, setup=_setup(inputs, out_size),
+                             perturb=f"{inputs[0][0]}[0]", call=f"{c_name}({args})")  # fmt: skip
+    return _compile_run(workdir, f"mg_{c_name}", harness, workdir / f"{module}.c", workdir,
+                        c_name, use_callgrind)  # fmt: skip
+
+
+def _casadi_case(workdir: Path, fun: ca.Function, inputs, out_size: int,
+                 use_callgrind: bool) -> tuple[float, float | None]:  # fmt: skip
+    name = fun.name()
+    cg = ca.CodeGenerator(f"cas_{name}.c", {"with_header": False})
+    cg.add(fun)
+    cg.generate(str(workdir) + os.sep)
+    sz_w, sz_iw = max(fun.sz_w(), 1), max(fun.sz_iw(), 1)
+    decls = (
+        f"int {name}(const double** arg, double** res, long long int* iw, double* w, int mem);\n"
+        f"static double w_[{sz_w}]; static long long int iw_[{sz_iw}];"
+    )
+    setup = _setup(inputs, out_size)
+    setup += "\n    const double *arg_[" + str(max(fun.sz_arg(), 1)) + "] = {" + ", ".join(
+        n for n, _ in inputs) + "};\n    double *res_[" + str(max(fun.sz_res(), 1)) + "] = {out0};"
+    harness = HARNESS.format(decls=decls, setup=setup, perturb=f"{inputs[0][0]}[0]",
+                             call=f"{name}(arg_, res_, iw_, w_, 0)")  # fmt: skip
+    return _compile_run(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None, name,
+                        use_callgrind)  # fmt: skip
+
+
+def _casadi_model_functions(model, fns: dict) -> dict[str, ca.Function]:
+    """CasADi's natural baseline: rhs as SX, Jacobians by casadi.jacobian, cse on."""
+    rhs = to_casadi(fns["rhs"])
+    syms = [ca.SX.sym(a.name, a.size) for a in fns["rhs"].inputs]
+    xdot = rhs(*syms)
+    out = {"rhs": ca.Function(f"cas_{model.name}_rhs", syms, [xdot], {"cse": True})}
+    out["rhs_jac_x"] = ca.Function(f"cas_{model.name}_rhs_jac_x", syms,
+                                   [ca.jacobian(xdot, syms[0])], {"cse": True})  # fmt: skip
+    if model.inputs:
+        out["rhs_jac_u"] = ca.Function(f"cas_{model.name}_rhs_jac_u", syms,
+                                       [ca.jacobian(xdot, syms[1])], {"cse": True})  # fmt: skip
+    return out
+
+
+def _riccati(model):
+    """The issue's packed 8x8 Riccati RHS, as a SymbolicFunction and as CasADi SX."""
+    n = model.n_states
+    inputs = tuple(a for a in model_inputs(model) if a.name in ("x", "u", "p"))
+    no_d = {s: 0 for s in model.disturbances}
+    A = model.rhs.jacobian(model.x).xreplace(no_d) + sp.Rational(1, 4) * sp.eye(n)
+    R = model.G * model.G.T + sp.eye(n)
+    Q = sp.eye(n) / 10
+    fn = riccati_function("riccati", A, R, Q, inputs)
+    # CasADi: the same mathematics written the CasADi way, dense matrix products.
+    Pp = ca.SX.sym("P", n * (n + 1) // 2)
+    P = ca.SX(n, n)
+    k = 0
+    for i in range(n):
+        for j in range(i, n):
+            P[i, j] = Pp[k]
+            P[j, i] = Pp[k]
+            k += 1
+    xs, us, ps = (ca.SX.sym(a.name, a.size) for a in inputs)
+    memo = {}
+    for arg, sx in zip(inputs, (xs, us, ps), strict=True):
+        for idx, s in enumerate(arg.flat):
+            memo[s] = sx[idx]
+    d0 = {s: 0 for s in model.disturbances}
+    xdot = ca.vertcat(*[sympy_to_sx(e.xreplace(d0), memo) for e in model.rhs])
+    Acas = ca.jacobian(xdot, xs) + 0.25 * ca.SX.eye(n)
+    Bcas = ca.vertcat(*[ca.horzcat(*[sympy_to_sx(model.G[i, j], memo) for j in
+                                     range(model.n_inputs)]) for i in range(n)])  # fmt: skip
+    Rcas = ca.mtimes(Bcas, Bcas.T) + ca.SX.eye(n)
+    dP = ca.mtimes([P, Rcas, P]) - ca.mtimes(P, Acas) - ca.mtimes(Acas.T, P) - 0.1 * ca.SX.eye(n)
+    cfun = ca.Function(f"cas_{model.name}_riccati", [Pp, xs, us, ps], [dP], {"cse": True})
+    return fn, cfun
+
+
+def bench_c(models, use_callgrind: bool) -> dict:
+    results = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        for name in models:
+            model = get_model(name)
+            out = render_model(model)
+            for rel, text in out.files.items():
+                if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
+                    (work / Path(rel).name).write_text(text)
+            fns = {f.name: f for f in model_functions(
+                model, [f for f in ("rhs", "rhs_jac_x", "rhs_jac_u") if f != "rhs_jac_u"
+                        or model.inputs])}  # fmt: skip
+            inputs = [("x", [0.1 + 0.01 * k for k in range(model.n_states)])]
+            if model.inputs:
+                inputs.append(("u", [1.0 + 0.1 * k for k in range(model.n_inputs)]))
+            if model.disturbances:
+                inputs.append(("d", [0.01 * k for k in range(model.n_disturbances)]))
+            if model.parameters:
+                inputs.append(("p", _param_values([s.name for s in model.parameters])))
+            cas = _casadi_model_functions(model, fns)
+            for fn_name, fn in fns.items():
+                size = fn.outputs[0].size
+                mg_ns, mg_ir = _modelgen_case(work, name, fn_name, inputs, size, use_callgrind)
+                cs_ns, cs_ir = _casadi_case(work, cas[fn_name], inputs, size, use_callgrind)
+                results[f"{name}_{fn_name}"] = _row(mg_ns, cs_ns, mg_ir, cs_ir,
+                                                    build_program(fn).op_count.total)  # fmt: skip
+                print(f"  {name}_{fn_name}: {mg_ns:.1f} ns vs {cs_ns:.1f} ns", file=sys.stderr)
+        model = get_model("auv_earth_4dof_full")
+        fn, cfun = _riccati(model)
+        module = "ric_auv_earth_4dof_full"
+        write_module(module, [fn], work, backends=("c",))
+        n = model.n_states
+        Pm = np.eye(n) + 0.1 * np.ones((n, n))
+        packed = [float(Pm[i, j]) for i in range(n) for j in range(i, n)]
+        inputs = [("P", packed), ("x", [0.1 + 0.01 * k for k in range(n)]),
+                  ("u", [1.0 + 0.1 * k for k in range(model.n_inputs)]),
+                  ("p", _param_values([s.name for s in model.parameters]))]  # fmt: skip
+        mg_ns, mg_ir = _modelgen_case(work, module, "riccati", inputs, len(packed), use_callgrind)
+        cs_ns, cs_ir = _casadi_case(work, cfun, inputs, n * n, use_callgrind)
+        results["auv_earth_4dof_full_riccati"] = _row(mg_ns, cs_ns, mg_ir, cs_ir,
+                                                      build_program(fn).op_count.total)  # fmt: skip
+    return results
+
+
+def _row(mg_ns, cs_ns, mg_ir, cs_ir, ops) -> dict:
+    return {
+        "modelgen_ns": round(mg_ns, 2),
+        "casadi_ns": round(cs_ns, 2),
+        "ratio": round(mg_ns / cs_ns, 3),
+        "modelgen_ir": mg_ir,
+        "casadi_ir": cs_ir,
+        "ir_ratio": round(mg_ir / cs_ir, 3) if mg_ir and cs_ir else None,
+        "modelgen_ops": ops,
+    }
+
+
+def _best(fn, repeat: int = 5) -> float:
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
+    model = get_model(name)
+    out = render_model(model)
+    path = tmp / f"{name}.py"
+    path.write_text(out.files[f"{name}/{name}.py"])
+    mod = load_numpy_module(path)
+    (fn,) = model_functions(model, ("rhs",))
+    args: list[Argument] = list(fn.inputs)
+    point = {a.name: rng.uniform(0.5, 1.0, a.size) for a in args}
+    if "p" in point:
+        point["p"] = np.array(_param_values([s.name for s in model.parameters]))
+    batch = {k: (np.tile(v, (BATCH, 1)) + rng.normal(0, 0.01, (BATCH, v.size)))
+             if k != "p" else v for k, v in point.items()}  # fmt: skip
+    syms = [s for a in args for s in a.flat]
+    t0 = time.perf_counter()
+    # lambdify as a sympy user would vectorise it: one array per symbol, a list of output
+    # arrays; sympy's own cse=True is used (without it fossen_6dof's tree of ~500k operations
+    # takes minutes to print and evaluate), which only makes the baseline faster.
+    lam = sp.lambdify(syms, list(fn.outputs[0].flat), "numpy", cse=True)
+    lam_setup = time.perf_counter() - t0
+
+    def lam_call(vals):
+        return lam(*[vals[a.name][..., k] for a in args for k in range(a.size)])
+
+    gen_call = mod.rhs
+    ref = np.array(np.broadcast_arrays(*lam_call(batch)))
+    assert np.allclose(gen_call(**batch).T, ref, rtol=1e-10, atol=1e-12), name
+    n_single = 200
+    single_gen = _best(lambda: [gen_call(**point) for _ in range(n_single)]) / n_single
+    single_lam = _best(lambda: [lam_call(point) for _ in range(n_single)]) / n_single
+    batch_gen = _best(lambda: gen_call(**batch))
+    batch_lam = _best(lambda: lam_call(batch))
+    print(f"  numpy {name}: batch {batch_gen*1e3:.2f} ms vs {batch_lam*1e3:.2f} ms",
+          file=sys.stderr)  # fmt: skip
+    return {
+        "generated_call_us": round(single_gen * 1e6, 2),
+        "lambdify_call_us": round(single_lam * 1e6, 2),
+        "generated_batch_ms": round(batch_gen * 1e3, 3),
+        "lambdify_batch_ms": round(batch_lam * 1e3, 3),
+        "batch_ratio": round(batch_gen / batch_lam, 3),
+        "lambdify_setup_s": round(lam_setup, 3),
+    }
+
+
+def bench_numpy(models) -> dict:
+    rng = np.random.default_rng(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        return {f"{name}_rhs": _numpy_case(name, Path(tmp), rng) for name in models}
+
+
+def bench_build() -> dict:
+    results: dict[str, float] = {}
+    env = {**os.environ, "PYTHONHASHSEED": "0"}
+    code = "import sys; from modelgen.cli import main; sys.exit(main())"
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "gen"
+        cache = Path(tmp) / "cache"
+        # per model, cold (derivation + generation), each in its own process
+        for name in model_names():
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, "build", "--no-cache", "--out",
+                            str(Path(tmp) / f"m_{name}"), "--model", name], check=True,
+                           capture_output=True, env=env)  # fmt: skip
+            results[name] = round(time.perf_counter() - t0, 2)
+        prog = (
+            "import sys, time; from pathlib import Path;"
+            "from modelgen.codegen.build import BuildOptions, run_build;"
+            f"t0 = time.perf_counter(); run_build(BuildOptions(out_dir=Path({str(out)!r}),"
+            f" cache_dir=Path({str(cache)!r}))); print(time.perf_counter() - t0)"
+        )
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", prog], check=True, capture_output=True, env=env)
+        results["catalog_cold_total"] = round(time.perf_counter() - t0, 2)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", prog], check=True, capture_output=True, env=env)
+        results["catalog_no_change_rebuild"] = round(time.perf_counter() - t0, 2)
+    return results
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
+    ap.add_argument("--models", nargs="*", default=None, help="models (default: the catalog)")
+    ap.add_argument("--no-callgrind", action="store_true", help="skip the valgrind counts")
+    ap.add_argument("--no-build", action="store_true", help="skip the build timings")
+    args = ap.parse_args()
+    models = args.models or list(model_names())
+    print("C functions ...", file=sys.stderr)
+    functions = bench_c(models, not args.no_callgrind)
+    print("numpy ...", file=sys.stderr)
+    numpy_results = bench_numpy(models)
+    build = {} if args.no_build else bench_build()
+    result = {"functions": functions, "numpy": numpy_results, "build_s": build}
+    print(f"{'function':40s} {'modelgen ns':>11s} {'casadi ns':>10s} {'ratio':>6s} "
+          f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s}")  # fmt: skip
+    for name, r in functions.items():
+        mir = f"{r['modelgen_ir']:.0f}" if r["modelgen_ir"] else "-"
+        cir = f"{r['casadi_ir']:.0f}" if r["casadi_ir"] else "-"
+        irr = f"{r['ir_ratio']:.3f}" if r["ir_ratio"] else "-"
+        print(f"{name:40s} {r['modelgen_ns']:11.1f} {r['casadi_ns']:10.1f} {r['ratio']:6.3f} "
+              f"{mir:>11s} {cir:>10s} {irr:>8s} {r['modelgen_ops']:6d}")  # fmt: skip
+    print()
+    print(f"{'numpy rhs':40s} {'gen us':>8s} {'lamb us':>8s} {'gen 10k ms':>10s} "
+          f"{'lamb 10k ms':>11s} {'ratio':>6s}")  # fmt: skip
+    for name, r in numpy_results.items():
+        print(f"{name:40s} {r['generated_call_us']:8.1f} {r['lambdify_call_us']:8.1f} "
+              f"{r['generated_batch_ms']:10.3f} {r['lambdify_batch_ms']:11.3f} "
+              f"{r['batch_ratio']:6.3f}")  # fmt: skip
+    if build:
+        print()
+        for name, s in build.items():
+            print(f"build {name:34s} {s:8.2f} s")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
