@@ -21,6 +21,7 @@ from modelgen.analysis.takagi_sugeno import (
 from modelgen.cli import main
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
+from modelgen.model.params import load_parameter_set
 
 # Typed from the thesis, section 3.5 (after eq. 3.28).
 PRINTED_3_5 = {
@@ -134,6 +135,8 @@ def test_cli_linearize_json_contract():
     assert data["point"]["p"] == 3.5 and data["point"]["tau_p"] == 0.0
     np.testing.assert_allclose(data["A"], PRINTED_3_5["4"])
     assert data["B"] == PRINTED_B
+    assert data["E"] == [[1.0], [0.0], [0.0]]  # xi enters the p equation (eq. 2.2)
+    assert data["C"] == np.eye(3).tolist()  # auv_body_3dof measures the full state
 
 
 def test_cli_linearize_unknown_name_is_one_line_error():
@@ -142,11 +145,20 @@ def test_cli_linearize_unknown_name_is_one_line_error():
     assert "'r'" in result.output and "Traceback" not in result.output
 
 
-def test_cli_linearize_uses_the_default_parameter_set():
-    result = run("linearize", "auv_lateral_2dof", "--json")
+@pytest.mark.parametrize("args", [(), ("--params", "thesis-5.7")])
+def test_cli_linearize_uses_the_default_or_given_parameter_set(args):
+    # eq. 2.12 of the lateral model: xdot' = (X + X_u xdot + tau_E1) / (m - X_udot), likewise z
+    values = load_parameter_set("thesis-5.7", allow_unphysical=True).values
+    result = run("linearize", "auv_lateral_2dof", *args, "--json")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert data["A"][0][2] == 1.0 and data["A"][2][2] < 0
+    mx, mz = values["m"] - values["X_udot"], values["m"] - values["Z_wdot"]
+    np.testing.assert_allclose(
+        data["A"],
+        [[0, 0, 1, 0], [0, 0, 0, 1], [0, 0, values["X_u"] / mx, 0], [0, 0, 0, values["Z_w"] / mz]],
+        rtol=1e-15,
+    )
+    np.testing.assert_allclose(data["B"], [[0, 0], [0, 0], [1 / mx, 0], [0, 1 / mz]], rtol=1e-15)
 
 
 def test_cli_linearize_text_output_lists_matrices():

@@ -127,7 +127,9 @@ def test_cli_observability_json_contract():
     result = run("observability", "auv_body_3dof_output", "--at", "p=0.7,q=-0.4,w=0", "--json")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert {"matrix", "rank", "n", "point", "singular_set"} <= set(data)
+    # the shape, plus the order and SVD tolerance the text output also prints
+    assert list(data) == ["matrix", "rank", "n", "point", "singular_set", "order", "tol"]
+    assert data["order"] == 2 and 0 < data["tol"] < 1e-12
     assert data["rank"] == 2 and data["n"] == 3
     assert data["singular_set"] == ["w = 0"]
     assert data["point"]["p"] == 0.7

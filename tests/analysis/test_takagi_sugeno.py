@@ -133,7 +133,9 @@ def test_thesis_3_5_rule_base_shape():
     assert ts.rule_base.premise_variables == ("p", "q", "w")
     assert not ts.rule_base.unused_local_models
     table = ts.mapping_table()
-    assert table[0] == {"rule": 1, "p": "N", "q": "N", "w": "N", "local_model": "2"}
+    assert table[0] == {"rule": 1, "p": "N", "q": "N", "w": "N",
+                        "local_model": THESIS_3_5_MAPPING[0]}
+    assert {k: table[13][k] for k in "pqw"} == {"p": "Z", "q": "Z", "w": "Z"}  # p slowest
     assert [row["local_model"] for row in table] == list(THESIS_3_5_MAPPING)
 
 
@@ -238,7 +240,7 @@ def test_sector_nonlinearity_model_is_exact_on_its_region(state_matrix):
     np.testing.assert_allclose(
         np.array([np.broadcast_to(v, (n,)) for v in ts_fn(*x, *extra)]),
         np.array([np.broadcast_to(v, (n,)) for v in model_fn(*x, *extra)]),
-        atol=1e-10,
+        atol=1e-12,
     )
     h = np.array([np.broadcast_to(v, (n,)) for v in h_fn(*x)])
     assert np.all(h >= 0) and np.all(h <= 1)
@@ -305,6 +307,6 @@ def test_output_error_bounds_vanish_for_the_linear_output_of_section_4_5():
     assert "delta0" in bounds.to_json()
     m = get_model("auv_body_3dof_output")
     p, q, w = m.states
-    # a nonlinear output: h~ = [q w - 0] against C = [[0, 1, 0]] has a non-zero bound
+    # a nonlinear output error q w: with f1 = 0, f0 = max (q w)^2 = 2^2 * 2^2 at a corner
     b = error_bound(m, sp.Matrix([q * w]), region, f1=0.0, samples=500)
-    assert b.f0 == pytest.approx(16.0)
+    assert b.f0 == pytest.approx(16.0, rel=1e-12)

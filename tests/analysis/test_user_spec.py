@@ -81,9 +81,9 @@ def test_ts_and_sector_models_of_a_spec(spec_path):
     fn = sp.lambdify([th, om, *num.inputs], list(sec.rhs() - num.rhs), "numpy")
     rng = np.random.default_rng(3)
     pts = [rng.uniform(-1.5, 1.5, 500), rng.uniform(-2, 2, 500), rng.uniform(-1, 1, 500)]
-    assert max(np.max(np.abs(np.broadcast_to(v, (500,)))) for v in fn(*pts)) < 1e-9
+    assert max(np.max(np.abs(np.broadcast_to(v, (500,)))) for v in fn(*pts)) < 1e-12
     assert observability(num).rank == 2
     # the default factorisation integral_0^1 J(s x) ds gives A_21 = -2 sin(th)/th: also exact
     sec_default = sector_nonlinearity_model(num, {"th": (-1.5, 1.5), "om": (-2, 2)})
     fn = sp.lambdify([th, om, *num.inputs], list(sec_default.rhs() - num.rhs), "numpy")
-    assert max(np.max(np.abs(np.broadcast_to(v, (500,)))) for v in fn(*pts)) < 1e-9
+    assert max(np.max(np.abs(np.broadcast_to(v, (500,)))) for v in fn(*pts)) < 1e-12
