@@ -16,7 +16,8 @@ written. Otherwise the new tree is written into a temporary sibling folder (unch
 hard-linked, so they keep their inode and time stamp) and swapped in with two renames; a failure
 before the swap leaves the previous folder untouched.
 
-Caching (``.modelgen-cache/`` at the repository root, or ``~/.cache/modelgen`` when installed):
+Caching (``$MODELGEN_CACHE_DIR``, else ``.modelgen-cache/`` at the repository root, else
+``~/.cache/modelgen`` when installed):
 a *recipe key* (model name or spec file contents, the model layer's source, sympy and modelgen
 versions) maps to the model's ``content_hash`` without deriving it; an *output key*
 (``content_hash``, the code generator's source, the templates, the precision) maps to the rendered
@@ -73,7 +74,10 @@ def default_out_dir() -> Path:
 
 
 def default_cache_dir() -> Path:
-    """``.modelgen-cache/`` at the repository root, else ``$XDG_CACHE_HOME/modelgen``."""
+    """``$MODELGEN_CACHE_DIR`` if set, else ``.modelgen-cache/`` at the repository root, else
+    ``$XDG_CACHE_HOME/modelgen`` (``~/.cache/modelgen``)."""
+    if os.environ.get("MODELGEN_CACHE_DIR"):
+        return Path(os.environ["MODELGEN_CACHE_DIR"])
     root = repository_root()
     if root is not None:
         return root / ".modelgen-cache"

@@ -28,6 +28,12 @@ from tests.codegen.conftest import require_compiler
 SMALL = ("auv_body_3dof", "auv_earth_4dof")
 
 
+@pytest.fixture(autouse=True)
+def _private_cache(tmp_path, monkeypatch):
+    """Builds in these tests never touch the repository's .modelgen-cache/."""
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "modelgen-cache"))
+
+
 def _cli(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
     code = "import sys; from modelgen.cli import main; sys.exit(main())"
     return subprocess.run(
