@@ -65,10 +65,7 @@ def build(out_dir, models, precision, templates, check, no_cache) -> None:
     with console.status("modelgen build", spinner="dots") as status:
 
         def progress(model: str, stage: str) -> None:
-            if stage != "done":
-                status.update(f"{model}: {stage}")
-            else:
-                console.log(f"{model}: done")
+            status.update(f"modelgen build: {model}: {stage}")
 
         if check:
             stale = check_build(options, progress)
