@@ -174,6 +174,25 @@ def test_alphas_sum_to_one_everywhere_on_the_domain(build):
     np.testing.assert_allclose(got, al, atol=1e-12)
 
 
+def test_alpha_is_product_inference_grouped_by_consequent():
+    # Erratum E9: alpha_i = sum over the rules k mapped to model i of w_k / sum_k w_k, with
+    # w_k the product of the premise memberships. Triangular N/Z/P on [-6, 6], by hand:
+    def nzp(z):
+        return {"N": np.clip(-z / 6, 0, 1), "Z": np.maximum(0, 1 - np.abs(z) / 6),
+                "P": np.clip(z / 6, 0, 1)}
+
+    ts = thesis_3_5_fuzzy_model()
+    pts = {v: RNG.uniform(-6, 6, 300) for v in "pqw"}
+    mu = {v: nzp(z) for v, z in pts.items()}
+    rules = list(itertools.product("NZP", repeat=3))  # p slowest
+    w = np.array([mu["p"][a] * mu["q"][b] * mu["w"][c] for a, b, c in rules])
+    names = [lm.name for lm in ts.local_models]
+    expected = np.zeros((len(names), 300))
+    for k, target in enumerate(THESIS_3_5_MAPPING):
+        expected[names.index(target)] += w[k]
+    np.testing.assert_allclose(ts.alpha(pts), expected / w.sum(axis=0), atol=1e-14)
+
+
 def test_blended_matrices_are_symbolic_and_match_numeric_blending():
     ts = thesis_4_5_fuzzy_model()
     assert ts.A.free_symbols <= {ts.premise_symbols["q"], ts.premise_symbols["w"]}
