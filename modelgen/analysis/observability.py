@@ -51,10 +51,14 @@ def numeric_rank(matrix: np.ndarray | sp.MatrixBase, tol: float | None = None) -
     """Rank by SVD: singular values > tol, tol = max(rows, cols) * eps * sigma_max by default.
 
     A given ``tol`` must be finite and >= 0 (a negative or NaN one would count every or no
-    singular value): anything else is a ModelgenError.
+    singular value), and a SymPy matrix must be free of symbols: anything else is a
+    ModelgenError.
     """
     if tol is not None and not (np.isfinite(tol) and tol >= 0):
         raise ModelgenError(f"rank tolerance must be a finite number >= 0, got {tol!r}")
+    if isinstance(matrix, sp.MatrixBase) and matrix.free_symbols:
+        names = ", ".join(sorted(s.name for s in matrix.free_symbols))
+        raise ModelgenError(f"numeric rank needs values for {names}")
     a = np.array(sp.Matrix(matrix).tolist() if isinstance(matrix, sp.MatrixBase) else matrix,
                  dtype=float)
     if a.ndim != 2:

@@ -90,6 +90,8 @@ def test_numeric_rank_reports_its_tolerance():
     test = numeric_rank(np.diag([1.0, 1e-20, 2.0]))
     assert test.rank == 2 and test.tol == pytest.approx(3 * np.finfo(float).eps * 2.0)
     assert numeric_rank(np.diag([1.0, 1e-6]), tol=1e-3).rank == 1
+    with pytest.raises(ModelgenError, match="needs values for w"):
+        numeric_rank(sp.Matrix([[1, W]]))
     for bad in (-1.0, float("nan")):
         with pytest.raises(ModelgenError, match="tolerance"):
             numeric_rank(np.eye(2), tol=bad)
