@@ -796,16 +796,25 @@ def _box_extrema(
     return best_lo, best_hi
 
 
-def _vanishes_on_box(expr: sp.MatrixBase, states, box, samples: int, seed: int) -> bool:
-    """True if ``expr`` is numerically zero (|.| <= 1e-9 (1 + scale)) at random box points;
-    the fallback when SymPy cannot simplify an identity such as x sinc(x) = sin(x)."""
-    fn = sp.lambdify(list(states), list(expr), "numpy")
+def _vanishes_on_box(
+    expr: sp.MatrixBase, reference: sp.MatrixBase, states, box, samples: int, seed: int
+) -> bool:
+    """True if ``expr`` is numerically zero at random box points, relative to ``reference``.
+
+    The fallback when SymPy cannot simplify an identity such as x sinc(x) = sin(x). Zero means
+    |expr| <= 1e-12 (1 + max |reference|): an exact identity leaves only rounding, a few eps
+    times the size of the terms that cancel (``reference`` is f), so 1e-12 is ~1e4 eps of slack
+    while a factorisation that is wrong by a coefficient fails by orders of magnitude.
+    """
+    fn = sp.lambdify(list(states), [*expr, *reference], "numpy")
     rng = np.random.default_rng(seed)
     n = max(200, min(samples, 2000))
     pts = [rng.uniform(*box[s.name], n) for s in states]
     vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in fn(*pts)])
-    scale = 1.0 + max(abs(v) for lo_hi in box.values() for v in lo_hi)
-    return bool(np.all(np.isfinite(vals)) and np.max(np.abs(vals)) <= 1e-9 * scale)
+    res, ref = vals[: len(expr)], vals[len(expr):]
+    if not np.all(np.isfinite(vals)):
+        return False
+    return bool(np.max(np.abs(res)) <= 1e-12 * (1.0 + np.max(np.abs(ref))))
 
 
 def default_state_matrix(model: Model) -> sp.ImmutableMatrix:
@@ -923,7 +932,7 @@ def sector_nonlinearity_model(
         sp.simplify
     )
     if residual != sp.zeros(model.n_states, 1) and not _vanishes_on_box(
-        residual, model.states, box, samples, seed
+        residual, model.f, model.states, box, samples, seed
     ):
         raise ModelgenError(
             f"state_matrix does not factor f: A(x) x + f(0) - f(x) = {list(residual)}"

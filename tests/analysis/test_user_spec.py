@@ -16,6 +16,7 @@ from modelgen.analysis import (
     sector_nonlinearity_model,
 )
 from modelgen.cli import main
+from modelgen.errors import ModelgenError
 from modelgen.model.catalog import load_model
 
 SPEC = '''
@@ -83,6 +84,13 @@ def test_ts_and_sector_models_of_a_spec(spec_path):
     pts = [rng.uniform(-1.5, 1.5, 500), rng.uniform(-2, 2, 500), rng.uniform(-1, 1, 500)]
     assert max(np.max(np.abs(np.broadcast_to(v, (500,)))) for v in fn(*pts)) < 1e-12
     assert observability(num).rank == 2
+    # SymPy cannot simplify sinc(th) th = sin(th), so the check falls back to sampling; it must
+    # still see a coefficient that is off by 1e-10 relative (the terms are of size 2)
+    with pytest.raises(ModelgenError, match="does not factor"):
+        sector_nonlinearity_model(
+            num, {"th": (-1.5, 1.5), "om": (-2, 2)},
+            state_matrix=sp.Matrix([[0, 1], [-2.0 * (1 + 1e-10) * sp.sinc(th), -0.5]]),
+        )
     # the default factorisation integral_0^1 J(s x) ds gives A_21 = -2 sin(th)/th: also exact
     sec_default = sector_nonlinearity_model(num, {"th": (-1.5, 1.5), "om": (-2, 2)})
     fn = sp.lambdify([th, om, *num.inputs], list(sec_default.rhs() - num.rhs), "numpy")
