@@ -101,7 +101,12 @@ def observability_test(c, a, tol: float | None = None) -> RankTest:
 
 
 def ts_rank_tests(ts) -> list[dict]:
-    """Controllability of (A_i, B_i) and observability of (C_i, A_i) for each local model."""
+    """Controllability of (A_i, B_i) and observability of (C_i, A_i) for each local model of a
+    T-S model (assumption A1 of ch. 3, A3 and A4 of ch. 4).
+
+    One dict per local model: ``local_model`` (its name), ``controllable``,
+    ``controllability_rank``, ``observable``, ``observability_rank`` and ``n``.
+    """
     out = []
     for lm in ts.local_models:
         num = lm.numeric()
