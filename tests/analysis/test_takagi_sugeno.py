@@ -1,5 +1,6 @@
 """Takagi-Sugeno modelling: memberships, partitions, rule bases, blending, sector models, bounds."""
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -299,6 +300,10 @@ def test_error_bounds_hold_on_fresh_random_samples():
         assert np.all(_fresh_check(ts.model, err, region, b))
     eta = sp.Matrix(ts.model.rhs) - sp.Matrix(ts.rhs())
     assert np.all(_fresh_check(ts.model, eta, region, bounds.integrated))
+    # eq. 3.15: the summed local bounds also bound eta, since ||sum a_i e_i||^2 <= sum ||e_i||^2
+    # for weights 0 <= a_i, sum a_i = 1 (Jensen)
+    summed = dataclasses.replace(bounds.integrated, f0=bounds.f0, f1=bounds.f1)
+    assert np.all(_fresh_check(ts.model, eta, region, summed))
 
 
 def test_error_bound_with_fixed_f1_and_margin():
