@@ -579,13 +579,13 @@ def solve_observer(
 class PDCController:
     """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) + v, symbolic, for codegen.
 
-    ``v = B+ s(x_ref)`` (eq. 3.11) when ``feedforward`` (the same feed-forward the RDE controller
-    uses, so the comparison is between feedback designs); without it u = -K(x) Delta, the
-    thesis' printed form up to the sign convention. ``gains`` follow u = -K x.
+    ``v = B+ s(x_ref)`` (eq. 3.11) only when ``feedforward`` (the RDE controller's feed-forward);
+    without it (the default) u = -K(x) Delta, the thesis' printed PDC form up to the sign
+    convention. ``gains`` follow u = -K x.
     """
 
     def __init__(self, ts_model, gains: Sequence[np.ndarray], reference_states, reference_rhs,
-                 name: str = "pdc", feedforward: bool = True) -> None:
+                 name: str = "pdc", feedforward: bool = False) -> None:
         import sympy as sp
 
         self.ts = ts_model

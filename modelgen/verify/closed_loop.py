@@ -162,12 +162,15 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                 A_loc, B_loc, minus_printed, sc["lmi"]["relaxation"], maximise_decay=False)
             lmi["thesis_gain_norms"] = [float(np.linalg.norm(k, 2)) for k in thesis_K]
         if "thesis_pdc" in wanted:
-            ctrl = pdc.PDCController(ts, thesis_K, ref_states, ref_rhs, name="thesis_pdc")
+            ctrl = pdc.PDCController(ts, thesis_K, ref_states, ref_rhs, name="thesis_pdc",
+                                     feedforward=tp["feedforward"])
             cases.append(ControllerCase("thesis_pdc", "pdc", _module_name(scenario, "thesis_pdc"),
                                         ctrl.functions(), controller=ctrl,
                                         info={"gains": [k.tolist() for k in thesis_K],
-                                              "convention": "u = -sum alpha_i K_i Delta + v "
-                                              "with K_i the printed numbers"}))
+                                              "feedforward": tp["feedforward"],
+                                              "convention": "u = -sum alpha_i K_i Delta "
+                                              "(+ v if feedforward) with K_i the printed "
+                                              "numbers"}))
         if "lmi_pdc" in wanted:
             lm = sc["lmi"]
             bound = lm["gain_bound"]
@@ -185,10 +188,12 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                                     relaxation=lm["relaxation"], gain_bound=bound)
             lmi["lmi_pdc"] = res
             if res.feasible:
-                ctrl = pdc.PDCController(ts, res.gains, ref_states, ref_rhs, name="lmi_pdc")
+                ctrl = pdc.PDCController(ts, res.gains, ref_states, ref_rhs, name="lmi_pdc",
+                                         feedforward=lm["feedforward"])
                 cases.append(ControllerCase("lmi_pdc", "pdc", _module_name(scenario, "lmi_pdc"),
                                             ctrl.functions(), controller=ctrl,
-                                            info={"gains": [k.tolist() for k in res.gains]}))
+                                            info={"gains": [k.tolist() for k in res.gains],
+                                                  "feedforward": lm["feedforward"]}))
             else:
                 setup.notes.append(f"lmi_pdc not simulated: LMIs {res.status}")
 

@@ -91,7 +91,7 @@ def markdown(report: dict[str, Any]) -> str:
         if "rde_design" in sc:
             d = sc["rde_design"]
             lines += [f"**RDE constants:** alpha = {_f(d['alpha'])} ({d['alpha_rule']}); "
-                      f"f1 = {_f(d['f1'])} ({d['f1_rule']}); P(0) = {d['p0_rule']}, "
+                      f"f1 = {_f(d['f1'])} ({d['f1_rule']}); {d['p0_rule']}, "
                       f"P2 = {_f(d['P2'][0][0])} I.", ""]
         for note in sc.get("notes", []):
             lines.append(f"- note: {note}")

@@ -360,7 +360,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                                  "event": m["integrator"]["event"]}
         established = m["status"] in ("ok", "finite_escape", "lost_positive_definiteness")
         ev = m["integrator"]["event"]
-        detail = (f"eq. 3.27 as printed from P(0) = {setup.design.p0_rule}: "
+        detail = (f"eq. 3.27 as printed from {setup.design.p0_rule}: "
                   + ("P stays positive definite and bounded over the horizon"
                      if m["status"] == "ok" else
                      f"{m['status'].replace('_', ' ')} at t = {m['t_event']:.4g} s "

@@ -15,8 +15,10 @@ Sections (``*`` = required):
 ``[rde]``  lambda (Lambda_i = lambda_i I, four values), A2, Q2, R2 (diagonals, eq. 3.26),
     alpha ("rule" or a number), f1 ("rule" or a number), p0_factor (P(0) = p0_factor * P2).
 ``[lmi]``  relaxation ("tanaka-wang" | "tuan2001"), gain_bound ("thesis" or a number),
-    decay_rate ("max" or a number).
-``[thesis_pdc]``  K (list of m x n matrices as printed), printed_sign ("+" or "-").
+    decay_rate ("max" or a number), feedforward (add v = B+ s(x_ref) to the PDC law; default
+    false, the thesis' printed PDC form).
+``[thesis_pdc]``  K (list of m x n matrices as printed), printed_sign ("+" or "-"),
+    feedforward (as in ``[lmi]``).
 ``[simulation]``  method (solve_ivp method), rtol, atol, rk4_dt, samples.
 ``[checks]``  settling_band and final_error_tol (fractions of the initial error norm),
     codegen_deviation_tol (generated vs symbolic closed loop, relative).
@@ -84,10 +86,12 @@ _SCHEMA: dict[str, dict[str, tuple[str, bool, Any]]] = {
         "relaxation": ("str", False, "tanaka-wang"),
         "gain_bound": ("thesis_or_num", False, "thesis"),
         "decay_rate": ("max_or_num", False, "max"),
+        "feedforward": ("bool", False, False),
     },
     "thesis_pdc": {
         "K": ("mats", True, None),
         "printed_sign": ("str", False, "+"),
+        "feedforward": ("bool", False, False),
     },
     "simulation": {
         "method": ("str", False, "LSODA"),
@@ -185,6 +189,10 @@ def _value(kind: str, value: Any, path: Path, where: str) -> Any:
         if kind == "pos" and not value > 0:
             raise _err(path, where, f"expected a positive number, got {value!r}")
         return float(value)
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise _err(path, where, f"expected true or false, got {value!r}")
+        return value
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int) or value < 2:
             raise _err(path, where, f"expected an integer >= 2, got {value!r}")

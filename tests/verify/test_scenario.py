@@ -40,6 +40,8 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("rtol = 1e-8", 'rtol = "tight"', r"\[simulation\] rtol: expected a number"),
         ("[0.0, 5.3, 1.2]", "[0.0, 5.3]", r"\[local_models\] A\[4\]: matrix rows"),
         ('relaxation = "tanaka-wang"', 'relaxation = "x"', r"\[lmi\] relaxation"),
+        ("feedforward = false             # the", "feedforward = 1 # the",
+         r"\[lmi\] feedforward: expected true or false"),
     ],
 )
 def test_malformed_scenarios_name_file_and_field(tmp_path, old, new, message):

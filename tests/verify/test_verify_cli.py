@@ -130,3 +130,12 @@ def test_scenario_report_follows_the_json_contract(tmp_path):
     assert (rep_dir / "report.json").is_file() and (rep_dir / "report.md").is_file()
     assert (rep_dir / "thesis-3.5-states.png").is_file()
     assert (rep_dir / "thesis-3.5-gain.png").is_file()
+
+
+def test_lmi_pdc_command_prints_certified_gains_as_json():
+    proc = _run("lmi", "pdc", "--scenario", "thesis-3.5", "--decay-rate", "0.5", "--json")
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout)
+    assert res["status"] == "feasible" and res["decay_rate"] >= 0.5 - 1e-6
+    assert len(res["gains"]) == 4 and res["max_eigenvalue"] < 0
+    assert {"solver", "solve_time_s", "lyapunov"} <= set(res)
