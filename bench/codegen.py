@@ -13,8 +13,10 @@ its own Jacobians with ``casadi.jacobian``; the Riccati RHS is written with CasA
 operations on a symmetric P) generated with ``cse=True``. Instruction counts per call come from
 ``valgrind --tool=callgrind --toggle-collect=<function>``.
 
-numpy: the generated module against ``sympy.lambdify(..., "numpy")`` of the same outputs, per
-call (one state) and over a batch of 10,000 states. build_s: per-model seconds of a cold build
+numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` of the same
+outputs, per call (one state) and over a batch of 10,000 states (best of 9); the baseline returns
+the same thing as the generated function, one array of shape batch + (n,) (``np.stack`` of
+lambdify's list; the unstacked time is recorded too). build_s: per-model seconds of a cold build
 (derivation included), the whole catalog cold (one process, no cache) and a no-change rebuild
 (a fresh process, ``modelgen build`` with its cache).
 """
@@ -285,7 +287,7 @@ def _row(mg_ns, cs_ns, mg_ir, cs_ir, ops) -> dict:
     }
 
 
-def _best(fn, repeat: int = 5) -> float:
+def _best(fn, repeat: int = 9) -> float:
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
@@ -315,17 +317,21 @@ def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
     lam = sp.lambdify(syms, list(fn.outputs[0].flat), "numpy", cse=True)
     lam_setup = time.perf_counter() - t0
 
-    def lam_call(vals):
+    def lam_raw(vals):
         return lam(*[vals[a.name][..., k] for a in args for k in range(a.size)])
 
+    def lam_call(vals):
+        # the same contract as the generated function: one array of shape batch + (n,)
+        return np.stack(np.broadcast_arrays(*lam_raw(vals)), axis=-1)
+
     gen_call = mod.rhs
-    ref = np.array(np.broadcast_arrays(*lam_call(batch)))
-    assert np.allclose(gen_call(**batch).T, ref, rtol=1e-10, atol=1e-12), name
+    assert np.allclose(gen_call(**batch), lam_call(batch), rtol=1e-10, atol=1e-12), name
     n_single = 200
     single_gen = _best(lambda: [gen_call(**point) for _ in range(n_single)]) / n_single
     single_lam = _best(lambda: [lam_call(point) for _ in range(n_single)]) / n_single
     batch_gen = _best(lambda: gen_call(**batch))
     batch_lam = _best(lambda: lam_call(batch))
+    batch_raw = _best(lambda: lam_raw(batch))
     print(f"  numpy {name}: batch {batch_gen*1e3:.2f} ms vs {batch_lam*1e3:.2f} ms",
           file=sys.stderr)  # fmt: skip
     return {
@@ -334,6 +340,7 @@ def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
         "generated_batch_ms": round(batch_gen * 1e3, 3),
         "lambdify_batch_ms": round(batch_lam * 1e3, 3),
         "batch_ratio": round(batch_gen / batch_lam, 3),
+        "lambdify_unstacked_batch_ms": round(batch_raw * 1e3, 3),
         "lambdify_setup_s": round(lam_setup, 3),
     }
 
@@ -397,11 +404,11 @@ def main() -> int:
               f"{mir:>11s} {cir:>10s} {irr:>8s} {r['modelgen_ops']:6d}")  # fmt: skip
     print()
     print(f"{'numpy rhs':40s} {'gen us':>8s} {'lamb us':>8s} {'gen 10k ms':>10s} "
-          f"{'lamb 10k ms':>11s} {'ratio':>6s}")  # fmt: skip
+          f"{'lamb 10k ms':>11s} {'ratio':>6s} {'unstacked ms':>12s}")  # fmt: skip
     for name, r in numpy_results.items():
         print(f"{name:40s} {r['generated_call_us']:8.1f} {r['lambdify_call_us']:8.1f} "
               f"{r['generated_batch_ms']:10.3f} {r['lambdify_batch_ms']:11.3f} "
-              f"{r['batch_ratio']:6.3f}")  # fmt: skip
+              f"{r['batch_ratio']:6.3f} {r['lambdify_unstacked_batch_ms']:12.3f}")  # fmt: skip
     if build:
         print()
         for name, s in build.items():

@@ -222,30 +222,36 @@ REWRITE_LIMIT = 20_000
 
 
 def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
-    """Exact algebraic rewrites of the outputs worth trying before CSE: factoring out common
-    terms (``sympy.factor_terms``) after collecting on the inputs' symbols, either all of them or
-    all but the last argument's (typically a parameter vector)."""
+    """Exact algebraic rewrites of the outputs worth trying before CSE: common factors pulled
+    out (``sympy.factor_terms``), alone and after collecting on the symbols of every input but
+    the last (typically the parameter vector; all inputs when there is only one). Only stored
+    entries are rewritten (the upper triangle of a symmetric output)."""
     from dataclasses import replace
 
-    from modelgen.codegen.function import Output
+    from modelgen.codegen.function import Output, storage_positions
 
     args = [list(a.flat) for a in fn.inputs]
-    orders = [[s for a in args for s in a]]
-    if len(args) > 1:
-        orders.append([s for a in args[:-1] for s in a])
-    candidates = []
+    order = [s for a in (args[:-1] if len(args) > 1 else args) for s in a]
+
+    def collect_factor(e: sp.Expr) -> sp.Expr:
+        return sp.factor_terms(sp.collect(e, order))
 
     def rewrite(transform) -> SymbolicFunction:
-        outs = tuple(
-            Output(o.name, o.exprs.applyfunc(transform), o.layout, o.doc, o.element_names)
-            for o in fn.outputs
-        )
-        return replace(fn, outputs=outs)
+        memo: dict[sp.Expr, sp.Expr] = {}
+        outs = []
+        for o in fn.outputs:
+            M = sp.Matrix(o.exprs)
+            for i, j in storage_positions(o.shape, o.layout):
+                e = M[i, j]
+                if e not in memo:
+                    memo[e] = transform(e)
+                M[i, j] = memo[e]
+                if o.layout is Layout.SYMMETRIC:
+                    M[j, i] = M[i, j]
+            outs.append(Output(o.name, M, o.layout, o.doc, o.element_names))
+        return replace(fn, outputs=tuple(outs))
 
-    candidates.append(rewrite(sp.factor_terms))
-    for order in orders:
-        candidates.append(rewrite(lambda e, order=order: sp.factor_terms(sp.collect(e, order))))
-    return candidates
+    return [rewrite(sp.factor_terms), rewrite(collect_factor)]
 
 
 def build_program(
