@@ -137,6 +137,21 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
     plt.close(fig)
     paths.append(p)
 
+    for cn, sig in signals.items():  # one figure per controller: each state vs its reference
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names)), sharex=True)
+        for k, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(sig["t"], sig["xr"][:, k], "k--", label="reference")
+            ax.plot(sig["t"], sig["x"][:, k], label=cn)
+            ax.set_ylabel(names[k])
+        np.atleast_1d(axes)[0].legend(fontsize=8, loc="upper right")
+        np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+        fig.suptitle(f"{name}: {cn}")
+        fig.tight_layout()
+        p = f"{name}-states-{cn}.png"
+        fig.savefig(out_dir / p, dpi=80)
+        plt.close(fig)
+        paths.append(p)
+
     fig, ax = plt.subplots(figsize=(8, 3))
     for cn, sig in signals.items():
         ax.plot(sig["t"], sig["gain_norm"], label=cn)
