@@ -386,28 +386,23 @@ class RDETrackingController:
             i, j = j, i
         return i * self.n - i * (i - 1) // 2 + (j - i)
 
-    def forward_flow_bound(self, box_samples: np.ndarray | None = None) -> float:
+    def forward_flow_bound(self) -> float:
         """The a-priori bound on lambda_max(P) of the forward-flow mode (module docstring, (ii)).
 
-        a = max ||sym(Abar1)||, r = min lambda_min(R1) over the local-model vertices and the
-        given sample states; q = Q1's eigenvalue.
+        a = max_i ||sym(Abar1^i)||_2 over the local models (||sym(.)|| is convex, so the vertex
+        maximum bounds every blend A(x)); r = 3 (lambda_2 + lambda_3), a lower bound of
+        lambda_min(R1(x)) for every x (A L1 A^T and S1 L4 S1^T are >= 0); q = Q1's eigenvalue.
         """
         loc = self.ts.numeric_locals()["A"]
         l1, l2, l3, l4 = self.design.lambdas
-        S1 = np.array(self.S1.tolist(), dtype=float) if not self.S1.free_symbols else None
-        a_max, r_min = 0.0, np.inf
+        a_max = 0.0
         for Ai in loc:
             Ab = Ai + self.design.alpha / 2 * np.eye(self.n)
             a_max = max(a_max, float(np.linalg.norm(0.5 * (Ab + Ab.T), 2)))
-            if S1 is not None:
-                R = 3 * (l1 * Ai @ Ai.T + l4 * S1 @ S1.T + (l2 + l3) * np.eye(self.n))
-                r_min = min(r_min, float(np.linalg.eigvalsh(R).min()))
-        if not np.isfinite(r_min):
-            r_min = 3 * (l2 + l3)  # R1 >= 3 (L2 + L3) always
-        r_min = max(r_min, 3 * (l2 + l3))
+        r = 3.0 * (l2 + l3)
         q = 2.0 / l2 * self.design.f1
         lam0 = float(np.linalg.eigvalsh(self.design.P0).max())
-        return max(lam0, (a_max + np.sqrt(a_max ** 2 + r_min * q)) / r_min)
+        return max(lam0, (a_max + np.sqrt(a_max ** 2 + r * q)) / r)
 
     def lemma4_diagnostics(self, x_samples: np.ndarray) -> dict[str, Any]:
         """Check eq. 3.23 H2 >= H(t) >= 0 at sample states (columns of ``x_samples``).

@@ -187,6 +187,11 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                 res = pdc.solve_pdc(A_loc, B_loc, decay_rate=lm["decay_rate"],
                                     relaxation=lm["relaxation"], gain_bound=bound)
             lmi["lmi_pdc"] = res
+            other = "tuan2001" if lm["relaxation"] == "tanaka-wang" else "tanaka-wang"
+            if lm["decay_rate"] == "max":
+                say(f"LMI PDC design ({other}, for comparison)")
+                lmi[f"lmi_pdc_{other}"] = pdc.max_decay_pdc(A_loc, B_loc, gain_bound=bound,
+                                                            relaxation=other)
             if res.feasible:
                 ctrl = pdc.PDCController(ts, res.gains, ref_states, ref_rhs, name="lmi_pdc",
                                          feedforward=lm["feedforward"])

@@ -251,6 +251,19 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
             f"({res.solves} solves); decay rate {_fmt(res.decay_rate)} under ||K_i|| <= "
             f"{_fmt(res.gain_bound)}; worst LMI eigenvalue {_fmt(res.max_eigenvalue)} (numpy); "
             f"max Re eig(A_i - B_i K_i) = {_fmt(stab)}"))
+    for other in ("lmi_pdc_tuan2001", "lmi_pdc_tanaka-wang"):
+        if other in lmi and "lmi_pdc" in lmi:
+            o, base = lmi[other], lmi["lmi_pdc"]
+            out[other.replace("-", "_")] = {"status": o.status, "decay_rate": o.decay_rate,
+                                            "solve_time_s": o.solve_time_s,
+                                            "relaxation": o.relaxation}
+            tw, tu = (base, o) if base.relaxation == "tanaka-wang" else (o, base)
+            ok = tw.feasible and tu.feasible and tu.decay_rate >= tw.decay_rate * (1 - 2e-3)
+            checks.append(Check(
+                f"{pref} Tuan et al. (2001) relaxation at least as good as Tanaka-Wang", ok,
+                f"max decay rate under the same gain bound: Tuan {_fmt(tu.decay_rate, 4)}, "
+                f"Tanaka-Wang {_fmt(tw.decay_rate, 4)} (Tanaka-Wang's conditions imply Tuan's, "
+                "so Tuan's optimum cannot be lower, up to the bisection tolerance 1e-3)"))
     if "thesis_gains_certified" in lmi:
         c, p = lmi["thesis_gains_certified"], lmi["thesis_gains_as_printed_sign"]
         out["thesis_gains"] = {"minus_convention": c.to_dict(), "plus_as_printed": p.to_dict()}

@@ -58,7 +58,7 @@ def test_designed_gains_stabilise_every_local_model():
     assert max(np.linalg.norm(K, 2) for K in res.gains) <= 30.0 + 1e-4
 
 
-def test_tuan_relaxation_is_at_least_as_feasible_and_certified():
+def test_tuan_relaxation_gains_satisfy_the_relaxed_lmis():
     res = pdc.solve_pdc(A35, [B35], decay_rate=1.0, relaxation="tuan2001", gain_bound=30.0)
     assert res.feasible
     r = len(A35)
