@@ -600,9 +600,7 @@ class PDCController:
         self.x = sp.ImmutableMatrix(self.model.states)
         self.xr = sp.ImmutableMatrix(list(reference_states))
         self.s = sp.ImmutableMatrix(list(reference_rhs))
-        from modelgen.codegen.function import INTERMEDIATE_PREFIX
-
-        self.alpha_symbols = tuple(sp.Symbol(f"{INTERMEDIATE_PREFIX}_alpha_{lm.name}", real=True)
+        self.alpha_symbols = tuple(sp.Symbol(f"alpha_{lm.name}", real=True)
                                    for lm in ts_model.local_models)
         Kx = sp.zeros(m, n)
         for a, K in zip(self.alpha_symbols, self.gains, strict=True):
@@ -627,32 +625,33 @@ class PDCController:
         return tuple(zip(self.alpha_symbols, self.ts.alpha_exprs, strict=True))
 
     def functions(self) -> tuple:
-        """``alpha(x)``, ``gain(x) -> K(x)``, ``control(x, xr) -> u``, ``reference_rhs(xr)``."""
+        """``alpha(x)``, ``gain(x) -> K(x)``, ``control(x, xr) -> u``, ``reference_rhs(xr)``
+        as plain :class:`modelgen.controllers.FunctionSpec` data."""
         import sympy as sp
 
-        from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+        from modelgen.controllers import ArgSpec, FunctionSpec
 
         names = [s.name for s in self.model.states]
-        x_arg = Argument.vector("x", list(self.x), "plant state: " + ", ".join(names))
-        xr_arg = Argument.vector("xr", list(self.xr), "reference state: "
-                                 + ", ".join(s.name for s in self.xr))
+        x_arg = ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names))
+        xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
+                         + ", ".join(s.name for s in self.xr))
         m, n = self.K.shape
         a = list(self.ts.alpha_exprs)
         ff = "u = -K(x) (x - xr) + B+ s(xr)" if self.feedforward else "u = -K(x) (x - xr)"
         return (
-            SymbolicFunction("alpha", (x_arg,), (Output(
-                "alpha", sp.ImmutableMatrix(len(a), 1, a), Layout.VECTOR,
+            FunctionSpec("alpha", (x_arg,), (ArgSpec(
+                "alpha", sp.ImmutableMatrix(len(a), 1, a), "vector",
                 "normalised T-S weights alpha_i(x) per local model"),),
                 "Takagi-Sugeno weights alpha_i(x) (eq. 3.4)."),
-            SymbolicFunction("gain", (x_arg,), (Output(
-                "K", self.K, Layout.MATRIX, f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
+            FunctionSpec("gain", (x_arg,), (ArgSpec(
+                "K", self.K, "matrix", f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
                 "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",
                 self.intermediates),
-            SymbolicFunction("control", (x_arg, xr_arg), (Output(
-                "u", self.u, Layout.VECTOR, "control input: "
+            FunctionSpec("control", (x_arg, xr_arg), (ArgSpec(
+                "u", self.u, "vector", "control input: "
                 + ", ".join(s.name for s in self.model.inputs)),),
                 f"PDC tracking control {ff}.", self.intermediates),
-            SymbolicFunction("reference_rhs", (xr_arg,), (Output(
-                "xrdot", self.s, Layout.VECTOR, "reference state derivative s(xr)"),),
+            FunctionSpec("reference_rhs", (xr_arg,), (ArgSpec(
+                "xrdot", self.s, "vector", "reference state derivative s(xr)"),),
                 "Reference model xr' = s(xr) (eq. 3.8)."),
         )

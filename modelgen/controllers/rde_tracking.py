@@ -59,6 +59,7 @@ import numpy as np
 import sympy as sp
 
 from modelgen.analysis.riccati import pack, riccati_rhs, unpack
+from modelgen.controllers import ArgSpec, FunctionSpec
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -263,10 +264,7 @@ class RDETrackingController:
     @cached_property
     def alpha_symbols(self) -> tuple[sp.Symbol, ...]:
         """One intermediate symbol per local-model weight alpha_i (defined by alpha_exprs)."""
-        from modelgen.codegen.function import INTERMEDIATE_PREFIX
-
-        return tuple(sp.Symbol(f"{INTERMEDIATE_PREFIX}_alpha_{lm.name}", real=True)
-                     for lm in self.ts.local_models)
+        return tuple(sp.Symbol(f"alpha_{lm.name}", real=True) for lm in self.ts.local_models)
 
     @property
     def intermediates(self) -> tuple[tuple[sp.Symbol, sp.Expr], ...]:
@@ -469,22 +467,19 @@ class RDETrackingController:
         return lambda *a: np.asarray(f(*a), dtype=float)
 
     # ------------------------------------------------------------------ code generation
-    def functions(self) -> tuple:
-        """The controller as SymbolicFunctions for the codegen backends.
+    def functions(self) -> tuple[FunctionSpec, ...]:
+        """The controller's functions for code generation (plain :class:`FunctionSpec` data).
 
         ``alpha(x) -> alpha`` (T-S weights), ``p_rhs(x, P) -> dP`` (packed),
         ``gain(x, P) -> K`` (m x n row-major), ``control(x, xr, P) -> u``,
         ``reference_rhs(xr) -> xrdot``.
         """
-        from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
-
         n, m = self.n, self.m
         names = [s.name for s in self.model.states]
-        x_arg = Argument.vector("x", list(self.x), "plant state: " + ", ".join(names))
-        xr_arg = Argument.vector("xr", list(self.xr), "reference state: " +
-                                 ", ".join(s.name for s in self.xr))
-        P_arg = Argument(
-            "P", self.P, Layout.SYMMETRIC, f"Riccati state P, {n} x {n} symmetric, packed")
+        x_arg = ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names))
+        xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
+                         + ", ".join(s.name for s in self.xr))
+        P_arg = ArgSpec("P", self.P, "symmetric", f"Riccati state P, {n} x {n} symmetric, packed")
         mode_doc = ("eq. 3.27 as printed: dP/dt = P R1 P - P Abar1 - Abar1^T P - Q1"
                     if self.mode == "as-printed" else
                     "forward Riccati flow: dP/dt = P Abar1 + Abar1^T P - P R1 P + Q1")
@@ -492,31 +487,26 @@ class RDETrackingController:
         consts = (f"alpha = {d.alpha:.17g}, f1 = {d.f1:.17g}, Lambda_i = "
                   + ", ".join(f"{v:g} I" for v in d.lambdas))
         a = self.alpha_exprs
-        alpha_fn = SymbolicFunction(
-            "alpha", (x_arg,),
-            (Output("alpha", sp.ImmutableMatrix(len(a), 1, list(a)), Layout.VECTOR,
-                    "normalised T-S weights alpha_i(x) per local model"),),
-            "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average).")
         inter = self.intermediates
-        dP_full = unpack(list(self.dP_packed), n)
-        p_rhs = SymbolicFunction(
-            "p_rhs", (x_arg, P_arg),
-            (Output("dP", dP_full, Layout.SYMMETRIC, f"dP/dt, {n} x {n} symmetric, packed"),),
-            f"Right-hand side of the controller's Riccati state ({mode_doc}); {consts}.",
-            inter)
-        gain = SymbolicFunction(
-            "gain", (x_arg, P_arg),
-            (Output("K", self.K, Layout.MATRIX, f"K = 2 B+ R1 P, {m} x {n} row-major"),),
-            f"Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); {consts}.",
-            inter)
-        control = SymbolicFunction(
-            "control", (x_arg, xr_arg, P_arg),
-            (Output("u", self.u, Layout.VECTOR, "control input: " +
-                    ", ".join(s.name for s in self.model.inputs)),),
-            f"Tracking control u = -K (x - xr) + v, v = B+ s(xr) (eqs. 3.11, 3.19); {consts}.",
-            inter)
-        ref = SymbolicFunction(
-            "reference_rhs", (xr_arg,),
-            (Output("xrdot", self.s, Layout.VECTOR, "reference state derivative s(xr)"),),
-            "Reference model xr' = s(xr) (eq. 3.8).")
-        return (alpha_fn, p_rhs, gain, control, ref)
+        return (
+            FunctionSpec("alpha", (x_arg,), (ArgSpec(
+                "alpha", sp.ImmutableMatrix(len(a), 1, list(a)), "vector",
+                "normalised T-S weights alpha_i(x) per local model"),),
+                "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average)."),
+            FunctionSpec("p_rhs", (x_arg, P_arg), (ArgSpec(
+                "dP", unpack(list(self.dP_packed), n), "symmetric",
+                f"dP/dt, {n} x {n} symmetric, packed"),),
+                f"Right-hand side of the controller's Riccati state ({mode_doc}); {consts}.",
+                inter),
+            FunctionSpec("gain", (x_arg, P_arg), (ArgSpec(
+                "K", self.K, "matrix", f"K = 2 B+ R1 P, {m} x {n} row-major"),),
+                f"Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); {consts}.", inter),
+            FunctionSpec("control", (x_arg, xr_arg, P_arg), (ArgSpec(
+                "u", self.u, "vector", "control input: "
+                + ", ".join(s.name for s in self.model.inputs)),),
+                f"Tracking control u = -K (x - xr) + v, v = B+ s(xr) (eqs. 3.11, 3.19); "
+                f"{consts}.", inter),
+            FunctionSpec("reference_rhs", (xr_arg,), (ArgSpec(
+                "xrdot", self.s, "vector", "reference state derivative s(xr)"),),
+                "Reference model xr' = s(xr) (eq. 3.8)."),
+        )

@@ -31,6 +31,7 @@ from modelgen.verify.simulate import (
 __all__ = [
     "FUZZY_MODELS",
     "fuzzy_model",
+    "symbolic_functions",
     "ControllerCase",
     "ScenarioSetup",
     "build_setup",
@@ -95,6 +96,31 @@ class ScenarioSetup:
     lmi: dict[str, Any]
     design: Any = None
     notes: list[str] = field(default_factory=list)
+
+
+def symbolic_functions(specs) -> tuple:
+    """SymbolicFunctions (the codegen IR) from a controller's FunctionSpecs.
+
+    Intermediate symbols are renamed with the code generator's reserved prefix.
+    """
+    from modelgen.codegen.function import (
+        INTERMEDIATE_PREFIX,
+        Argument,
+        Layout,
+        Output,
+        SymbolicFunction,
+    )
+
+    out = []
+    for spec in specs:
+        ren = {s: sp.Symbol(f"{INTERMEDIATE_PREFIX}_{s.name}", real=True)
+               for s, _ in spec.intermediates}
+        inter = tuple((ren[s], e.xreplace(ren)) for s, e in spec.intermediates)
+        ins = tuple(Argument(a.name, a.matrix, Layout(a.layout), a.doc) for a in spec.inputs)
+        outs = tuple(Output(o.name, sp.ImmutableMatrix(o.matrix).xreplace(ren), Layout(o.layout),
+                            o.doc) for o in spec.outputs)
+        out.append(SymbolicFunction(spec.name, ins, outs, spec.doc, inter))
+    return tuple(out)
 
 
 def _module_name(scenario: Scenario, controller: str) -> str:
@@ -165,7 +191,7 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
             ctrl = pdc.PDCController(ts, thesis_K, ref_states, ref_rhs, name="thesis_pdc",
                                      feedforward=tp["feedforward"])
             cases.append(ControllerCase("thesis_pdc", "pdc", _module_name(scenario, "thesis_pdc"),
-                                        ctrl.functions(), controller=ctrl,
+                                        symbolic_functions(ctrl.functions()), controller=ctrl,
                                         info={"gains": [k.tolist() for k in thesis_K],
                                               "feedforward": tp["feedforward"],
                                               "convention": "u = -sum alpha_i K_i Delta "
@@ -196,7 +222,7 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                 ctrl = pdc.PDCController(ts, res.gains, ref_states, ref_rhs, name="lmi_pdc",
                                          feedforward=lm["feedforward"])
                 cases.append(ControllerCase("lmi_pdc", "pdc", _module_name(scenario, "lmi_pdc"),
-                                            ctrl.functions(), controller=ctrl,
+                                            symbolic_functions(ctrl.functions()), controller=ctrl,
                                             info={"gains": [k.tolist() for k in res.gains],
                                                   "feedforward": lm["feedforward"]}))
             else:
@@ -218,7 +244,7 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
             ctrl = RDETrackingController(ts, design, ref_states, ref_rhs, mode=mode, name=name)
             n = model.n_states
             cases.append(ControllerCase(
-                name, "rde", _module_name(scenario, name), ctrl.functions(),
+                name, "rde", _module_name(scenario, name), symbolic_functions(ctrl.functions()),
                 p0=ctrl.packed_initial(), monitor=PMonitor(2 * n, n), controller=ctrl,
                 info={"mode": mode}))
     order = {c: k for k, c in enumerate(wanted)}

@@ -111,9 +111,14 @@ def test_generated_functions_are_well_formed(ts, design):
     c = _ctrl(ts, design, "forward-flow")
     fns = {f.name: f for f in c.functions()}
     assert set(fns) == {"alpha", "p_rhs", "gain", "control", "reference_rhs"}
-    assert fns["p_rhs"].outputs[0].layout is Layout.SYMMETRIC
+    assert fns["p_rhs"].outputs[0].layout == "symmetric"
     assert [a.name for a in fns["control"].inputs] == ["x", "xr", "P"]
-    fns["p_rhs"].check_numerically()
+    # the specs become valid codegen IR (symmetric output checked at a random point)
+    from modelgen.verify.closed_loop import symbolic_functions
+
+    ir = {f.name: f for f in symbolic_functions(c.functions())}
+    assert ir["p_rhs"].outputs[0].layout is Layout.SYMMETRIC
+    ir["p_rhs"].check_numerically()
     assert sum(c.numeric()["alpha"]([0.3, -0.2, 0.1])) == pytest.approx(1.0)
 
 
