@@ -278,6 +278,10 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     # -- RDE design
     if setup.design is not None:
         out["rde_design"] = setup.design.to_dict()
+        rde_case = next((c for c in setup.cases if c.kind == "rde"), None)
+        if rde_case is not None:  # Lemma 4's eq. 3.23 at the initial state (a finding)
+            x_pts = np.column_stack([setup.x0, setup.xr0])
+            out["rde_design"]["lemma4_eq_3_23"] = rde_case.controller.lemma4_diagnostics(x_pts)
 
     # -- code generation of every controller, and of the plant
     say(f"{name}: generating controller code")
