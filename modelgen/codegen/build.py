@@ -56,7 +56,6 @@ __all__ = [
     "check_build",
     "default_out_dir",
     "default_cache_dir",
-    "model_content_hash",
 ]
 
 MANIFEST = "manifest.json"
@@ -155,47 +154,6 @@ def _model_layer_hash() -> str:
     return _tree_hash(_PACKAGE / "model", _PACKAGE / "errors.py")
 
 
-def model_content_hash(model) -> str:
-    """Exactly ``model.content_hash``, computed in time linear in the expression DAG.
-
-    ``Model.content_hash`` runs ``sympy.srepr`` on each matrix, which walks the expression *tree*
-    (seconds for fossen_6dof, whose tree repeats large shared subexpressions). The same string is
-    built here with a printer that memoises each distinct subexpression (the tests check the two
-    agree for every catalog model).
-    """
-    from sympy.printing.repr import ReprPrinter
-
-    class _MemoRepr(ReprPrinter):
-        def __init__(self) -> None:
-            super().__init__()
-            self._memo: dict = {}
-
-        def _print(self, expr, **kwargs):
-            import sympy as sp
-
-            if isinstance(expr, sp.Basic):
-                try:
-                    return self._memo[expr]
-                except KeyError:
-                    text = super()._print(expr, **kwargs)
-                    self._memo[expr] = text
-                    return text
-            return super()._print(expr, **kwargs)
-
-    pr = _MemoRepr()
-    parts = [
-        model.name,
-        repr([s.name for s in model.states]),
-        repr([s.name for s in model.inputs]),
-        repr([s.name for s in model.disturbances]),
-        repr([s.name for s in model.parameters]),
-        repr(list(model.outputs)),
-        pr.doprint(model.f),
-        pr.doprint(model.G),
-        pr.doprint(model.E),
-        pr.doprint(model.h),
-    ]
-    return _sha("\n".join(parts))
 
 
 # -- cache -----------------------------------------------------------------------------------
@@ -233,7 +191,7 @@ def render_model(model, precision: str = "double", templates: Path | None = None
     """Generate every file of one model in memory. Errors name the model and the function."""
     name = model.name
     origin = f"model {name}"
-    content_hash = model_content_hash(model)
+    content_hash = model.content_hash
     functions = []
     programs = []
     names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
@@ -338,7 +296,7 @@ def _model_output(
     if progress:
         progress(spec, "deriving")
     model = load_model(spec)
-    content_hash = model_content_hash(model)
+    content_hash = model.content_hash
     cache.put("recipe", recipe_key, {"input_hash": content_hash})
     key = output_key(content_hash)
     hit = cache.get("output", key)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import sympy as sp
+from sympy.printing.repr import ReprPrinter
 
 from modelgen.errors import ModelgenError
 
@@ -21,6 +22,24 @@ def _matrix(rows: Iterable, n_rows: int, n_cols: int) -> sp.ImmutableMatrix:
     if m.shape == (0, 0):
         m = sp.ImmutableMatrix.zeros(n_rows, n_cols)
     return m
+
+
+class _MemoisedRepr(ReprPrinter):
+    """``sympy.srepr`` in time linear in the expression DAG rather than the tree.
+
+    fossen_6dof's tree repeats large shared subexpressions: plain srepr takes seconds there.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._memo: dict[sp.Basic, str] = {}
+
+    def _print(self, expr, **kwargs):
+        if not isinstance(expr, sp.Basic):
+            return super()._print(expr, **kwargs)
+        if expr not in self._memo:
+            self._memo[expr] = super()._print(expr, **kwargs)
+        return self._memo[expr]
 
 
 @dataclass(frozen=True)
@@ -143,6 +162,7 @@ class Model:
     @cached_property
     def content_hash(self) -> str:
         """A SHA-256 of the model's mathematics and ordering (stable across runs and machines)."""
+        printer = _MemoisedRepr()
         parts = [
             self.name,
             repr([s.name for s in self.states]),
@@ -150,10 +170,7 @@ class Model:
             repr([s.name for s in self.disturbances]),
             repr([s.name for s in self.parameters]),
             repr(list(self.outputs)),
-            sp.srepr(self.f),
-            sp.srepr(self.G),
-            sp.srepr(self.E),
-            sp.srepr(self.h),
+            *(printer.doprint(mat) for mat in (self.f, self.G, self.E, self.h)),
         ]
         return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 

@@ -16,7 +16,6 @@ import sympy as sp
 from modelgen.codegen.build import (
     BuildOptions,
     check_build,
-    model_content_hash,
     render_model,
     run_build,
 )
@@ -190,12 +189,6 @@ def test_unwritable_or_foreign_output_folder(tmp_path):
     assert (foreign / "notes.txt").read_text() == "keep me"
 
 
-@pytest.mark.parametrize("model", model_names())
-def test_fast_content_hash_equals_model_content_hash(model):
-    m = get_model(model)
-    assert model_content_hash(m) == m.content_hash
-
-
 def test_manifest_records_hashes_versions_and_op_counts(builds):
     import hashlib
     import json
@@ -204,7 +197,7 @@ def test_manifest_records_hashes_versions_and_op_counts(builds):
     assert set(manifest["tools"]) >= {"modelgen", "python", "sympy", "numpy", "jinja2"}
     assert sorted(manifest["models"]) == sorted(model_names())
     for name, entry in manifest["models"].items():
-        assert entry["input_hash"] == model_content_hash(get_model(name))
+        assert entry["input_hash"] == get_model(name).content_hash
         for rel, digest in entry["files"].items():
             assert hashlib.sha256((builds["double"] / rel).read_bytes()).hexdigest() == digest
         header = (builds["double"] / name / f"{name}.h").read_text()
