@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from modelgen.codegen.build import BuildOptions, run_build
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -63,10 +65,17 @@ def test_installed_package_runs_outside_the_checkout(installed, tmp_path):
     assert shown.returncode == 0, shown.stderr
 
 
-def test_installed_build_finds_its_templates(installed, tmp_path):
+def test_installed_build_finds_its_templates(installed, tmp_path, monkeypatch):
+    """The installed copy's output equals the checkout's, byte for byte."""
+    monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "cache"))
     out = tmp_path / "gen"
     built = run_installed(
         installed, tmp_path, "build", "--out", str(out), "--model", "auv_body_3dof"
     )
     assert built.returncode == 0, built.stderr
-    assert list(out.rglob("*.c")) and list(out.rglob("*.py"))
+    ref = tmp_path / "ref"
+    run_build(BuildOptions(out_dir=ref, models=("auv_body_3dof",), use_cache=False))
+    files = sorted(p.relative_to(out) for p in (out / "auv_body_3dof").rglob("*") if p.is_file())
+    assert files, "the build wrote nothing"
+    for rel in files:
+        assert (out / rel).read_bytes() == (ref / rel).read_bytes(), rel

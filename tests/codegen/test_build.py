@@ -266,35 +266,3 @@ def test_cmake_fragment_builds_a_library(builds, tmp_path):
                    capture_output=True)  # fmt: skip
     subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
     assert subprocess.run([str(build / "demo")], capture_output=True).returncode == 0
-
-
-@pytest.mark.slow
-def test_wheel_install_builds_with_shipped_templates(tmp_path):
-    """`pip install` of the wheel (no checkout on the path), then `modelgen build --out DIR`:
-    the templates are found inside the package and the output equals the checkout's."""
-    import site
-
-    root = Path(__file__).resolve().parents[2]
-    wheels = tmp_path / "wheels"
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "-q", str(root), "-w", str(wheels)], check=True, capture_output=True)
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    py = venv / "bin" / "python"
-    purelib = subprocess.run([str(py), "-c", "import sysconfig; print(sysconfig.get_paths()"
-                              "['purelib'])"], check=True, capture_output=True,
-                             text=True).stdout.strip()  # fmt: skip
-    # dependencies from this environment, without its editable modelgen
-    (Path(purelib) / "deps.pth").write_text("\n".join(site.getsitepackages()) + "\n")
-    wheel = next(wheels.glob("modelgen-*.whl"))
-    subprocess.run([str(py), "-m", "pip", "install", "-q", "--no-deps", str(wheel)], check=True,
-                   capture_output=True)  # fmt: skip
-    out = tmp_path / "gen"
-    env = {**os.environ, "MODELGEN_CACHE_DIR": str(tmp_path / "c")}
-    proc = subprocess.run([str(venv / "bin" / "modelgen"), "build", "--out", str(out), "--model",
-                           "auv_body_3dof"], capture_output=True, text=True, cwd=tmp_path,
-                          env=env)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    ref = tmp_path / "ref"
-    run_build(BuildOptions(out_dir=ref, models=("auv_body_3dof",), use_cache=False))
-    assert _files(out / "auv_body_3dof") == _files(ref / "auv_body_3dof")
