@@ -22,10 +22,16 @@ from collections.abc import Sequence
 
 import sympy as sp
 
-from modelgen.analysis.riccati import riccati_rhs
+from modelgen.analysis.riccati import riccati_program
 from modelgen.codegen.derivatives import dag_jacobian
-from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
-from modelgen.codegen.program import REWRITE_LIMIT, tree_size
+from modelgen.codegen.function import (
+    INTERMEDIATE_PREFIX,
+    Argument,
+    Layout,
+    Output,
+    SymbolicFunction,
+)
+from modelgen.codegen.program import REWRITE_LIMIT, build_program, tree_size
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -154,16 +160,51 @@ def riccati_function(
     The function's inputs are ``P`` (packed symmetric n x n, first) followed by ``inputs`` (the
     arguments A, R and Q depend on); its output ``dP`` is packed symmetric:
     ``P R P - P A - A^T P - Q`` (``forward=False``) or ``P A + A^T P - P R P + Q``.
+
+    The definition is program-shaped (:func:`modelgen.analysis.riccati.riccati_program`): the
+    entries of ``A'`` (``A`` without its common diagonal shift) and ``R`` and the rows of
+    ``N = P R - A'^T - 2 c I`` are intermediates, each packed entry one inner product of a row
+    of N with a column of P minus the part of ``P A'`` it needs. The ``A'``/``R`` entries are
+    first given the cheapest of a few exact rewrites (by the operation count of their CSE).
     """
     n = sp.Matrix(A).rows
     P = Argument.symmetric(p_name, n, f"Riccati matrix P, {n} x {n} symmetric")
-    dP = riccati_rhs(P.symbols, A, R, Q, forward=forward)
+    args = (P, *inputs)
+    names = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}ric", real=True)
+    prog = riccati_program(
+        P.symbols, A, R, Q, forward=forward, symbols=names,
+        rewrite=lambda exprs: _cheapest_form(exprs, args),
+    )  # fmt: skip
     form = "P A + A^T P - P R P + Q" if forward else "P R P - P A - A^T P - Q"
-    sym = sp.ImmutableMatrix(n, n, lambda i, j: dP[_packed(min(i, j), max(i, j), n)])
+    sym = sp.ImmutableMatrix(n, n, lambda i, j: prog.packed[_packed(min(i, j), max(i, j), n)])
     out = Output(out_name, sym, Layout.SYMMETRIC, f"dP/dt = {form}, {n} x {n} symmetric")
     return SymbolicFunction(
-        name, (P, *inputs), (out,), doc or f"Riccati right-hand side dP/dt = {form}."
+        name, args, (out,), doc or f"Riccati right-hand side dP/dt = {form}.", prog.intermediates
     )
+
+
+def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:
+    """``exprs`` as given, with common factors pulled out, or collected on the symbols of every
+    argument but the last (the parameters) first: whichever CSEs to the fewest operations
+    (ties: the earlier). Every candidate is an exact rewrite."""
+    exprs = list(exprs)
+    memo: dict = {}
+    if sum(tree_size(e, memo) for e in exprs) > REWRITE_LIMIT:
+        return exprs
+    order = [s for a in (args[:-1] if len(args) > 1 else args) for s in a.flat]
+    candidates = [
+        exprs,
+        [sp.factor_terms(e) for e in exprs],
+        [sp.factor_terms(sp.collect(e, order)) for e in exprs],
+    ]
+    best, best_ops = exprs, None
+    for cand in candidates:
+        fn = SymbolicFunction("riccati_entries", tuple(args),
+                              (Output("y", sp.Matrix(cand), Layout.VECTOR),))  # fmt: skip
+        ops = build_program(fn, rewrite=False).op_count.total
+        if best_ops is None or ops < best_ops:
+            best, best_ops = cand, ops
+    return best
 
 
 def _packed(i: int, j: int, n: int) -> int:
