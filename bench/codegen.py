@@ -1,10 +1,12 @@
 """Benchmark: modelgen's generated C and numpy against CasADi's C generator and sympy.lambdify.
 
-    python bench/codegen.py [--json FILE] [--models NAME ...] [--no-callgrind]
+    python bench/codegen.py [--json FILE] [--models NAME ...] [--no-callgrind] [--no-build]
+                            [--riccati-only]
 
 For every catalog model: rhs, rhs_jac_x, rhs_jac_u; plus the packed 8x8 Riccati RHS
 ``dP = P R P - P Abar - Abar^T P - Q`` with ``Abar = A(x, u) + 0.25 I`` (A = d rhs/dx at d = 0),
-``R = B B^T + I`` (B = G(x)), ``Q = 0.1 I`` for auv_earth_4dof_full.
+``R = B B^T + I`` (B = G(x)), ``Q = 0.1 I`` for auv_earth_4dof_full (``--riccati-only``: just
+that row, no numpy or build timings).
 
 C timing: each function in its own translation unit, a harness in another, both ``-O2``; the
 harness perturbs an input before every call and reports the median over 5 repetitions of the
@@ -234,7 +236,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        for name in models:
+        for name in models:  # an empty list: the Riccati RHS only
             model = get_model(name)
             out = render_model(model)
             for rel, text in out.files.items():
@@ -386,13 +388,15 @@ def main() -> int:
     ap.add_argument("--models", nargs="*", default=None, help="models (default: the catalog)")
     ap.add_argument("--no-callgrind", action="store_true", help="skip the valgrind counts")
     ap.add_argument("--no-build", action="store_true", help="skip the build timings")
+    ap.add_argument("--riccati-only", action="store_true",
+                    help="only the packed 8x8 Riccati RHS (no model functions, numpy or build)")
     args = ap.parse_args()
-    models = args.models or list(model_names())
+    models = [] if args.riccati_only else (args.models or list(model_names()))
     print("C functions ...", file=sys.stderr)
     functions = bench_c(models, not args.no_callgrind)
     print("numpy ...", file=sys.stderr)
     numpy_results = bench_numpy(models)
-    build = {} if args.no_build else bench_build()
+    build = {} if args.no_build or args.riccati_only else bench_build()
     result = {"functions": functions, "numpy": numpy_results, "build_s": build}
     print(f"{'function':40s} {'modelgen ns':>11s} {'casadi ns':>10s} {'ratio':>6s} "
           f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s}")  # fmt: skip
