@@ -31,7 +31,7 @@ from modelgen.codegen.function import (
     Output,
     SymbolicFunction,
 )
-from modelgen.codegen.program import REWRITE_LIMIT, build_program, tree_size
+from modelgen.codegen.program import REWRITE_LIMIT, build_program, count_ops, tree_size
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -184,19 +184,32 @@ def riccati_function(
 
 
 def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:
-    """``exprs`` as given, with common factors pulled out, or collected on the symbols of every
-    argument but the last (the parameters) first: whichever CSEs to the fewest operations
-    (ties: the earlier). Every candidate is an exact rewrite."""
+    """``exprs`` as given, with common factors pulled out, collected on the symbols of every
+    argument but the last (the parameters) first, or each entry in the shortest of these forms
+    and of its expansion collected on those symbols with coefficients collected on its function
+    calls (sin, cos, ...): whichever CSEs to the fewest operations (ties: the earlier). Every
+    candidate is an exact rewrite."""
     exprs = list(exprs)
     memo: dict = {}
     if sum(tree_size(e, memo) for e in exprs) > REWRITE_LIMIT:
         return exprs
     order = [s for a in (args[:-1] if len(args) > 1 else args) for s in a.flat]
+
+    def by_calls(e: sp.Expr) -> sp.Expr:
+        calls = sorted(e.atoms(sp.Function), key=sp.default_sort_key)
+        inner = lambda t: sp.factor_terms(sp.collect(t, calls))  # noqa: E731
+        return sp.factor_terms(sp.collect(sp.expand(e), order, inner))
+
     candidates = [
         exprs,
         [sp.factor_terms(e) for e in exprs],
         [sp.factor_terms(sp.collect(e, order)) for e in exprs],
     ]
+    per_entry = []
+    for k, e in enumerate(exprs):
+        forms = [c[k] for c in candidates] + [by_calls(e)]
+        per_entry.append(min(forms, key=lambda f: count_ops(f).total))
+    candidates.append(per_entry)
     best, best_ops = exprs, None
     for cand in candidates:
         fn = SymbolicFunction("riccati_entries", tuple(args),
