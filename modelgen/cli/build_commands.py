@@ -28,6 +28,14 @@ from modelgen.cli.app import main
     help="build only this model (a catalog name or a .toml spec); repeatable; default: all",
 )
 @click.option(
+    "--controller",
+    "controllers",
+    multiple=True,
+    metavar="NAME",
+    help="build this controller module (e.g. thesis_3_5_rde_stable); repeatable; default: all "
+    "in a whole build, none with --model",
+)
+@click.option(
     "--precision",
     type=click.Choice(["double", "float"]),
     default="double",
@@ -42,13 +50,14 @@ from modelgen.cli.app import main
 )
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-def build(out_dir, models, precision, templates, check, no_cache) -> None:
-    """Generate C and numpy code for the catalog models into generated/.
+def build(out_dir, models, controllers, precision, templates, check, no_cache) -> None:
+    """Generate C and numpy code for the catalog models and controllers into generated/.
 
     \b
     Examples:
       modelgen build                      # whole catalog into generated/
       modelgen build --model auv_earth_4dof --precision float --out /tmp/gen
+      modelgen build --model auv_body_3dof --controller thesis_3_5_pdc --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
@@ -57,6 +66,7 @@ def build(out_dir, models, precision, templates, check, no_cache) -> None:
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),
         models=tuple(models),
+        controllers=tuple(controllers) or None,
         precision=precision,
         templates=templates,
         use_cache=not no_cache,

@@ -6,6 +6,11 @@ The output folder (``generated/`` by default) holds, per model ``M``::
     M/M.py            the numpy module
     M/main.c          an example calling every function
 
+per controller module ``C`` of :data:`modelgen.codegen.controllers.CONTROLLER_MODULES`
+(only in a whole build; a ``--model`` build keeps the controllers already in the folder)::
+
+    controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
+
 and at the top ``modelgen.cmake`` and ``modelgen.mk`` (build fragments listing the sources) and
 ``manifest.json`` (tool and library versions, input hashes, per-file SHA-256, op counts). No
 generated file except the manifest contains a version or a timestamp, so equal inputs give
@@ -21,7 +26,9 @@ Caching (``$MODELGEN_CACHE_DIR``, else ``.modelgen-cache/`` at the repository ro
 a *recipe key* (model name or spec file contents, the model layer's source, sympy and modelgen
 versions) maps to the model's ``content_hash`` without deriving it; an *output key*
 (``content_hash``, the code generator's source, the templates, the precision) maps to the rendered
-files. So a rebuild with unchanged inputs neither derives nor renders anything.
+files. So a rebuild with unchanged inputs neither derives nor renders anything. A controller's
+output key covers the controllers, analysis and model layers' sources, the code generator, the
+templates and the precision.
 """
 
 from __future__ import annotations
@@ -39,6 +46,13 @@ from pathlib import Path
 
 from modelgen import __version__
 from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
+from modelgen.codegen.controllers import (
+    CONTROLLER_MODULES,
+    CONTROLLERS_DIR,
+    ControllerRecipe,
+    controller_functions,
+    functions_hash,
+)
 from modelgen.codegen.numpy import generate_numpy
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
@@ -51,6 +65,7 @@ __all__ = [
     "BuildResult",
     "ModelOutput",
     "render_model",
+    "render_controller",
     "plan_build",
     "run_build",
     "check_build",
@@ -61,6 +76,7 @@ __all__ = [
 MANIFEST = "manifest.json"
 CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
 MAKE_TEMPLATE = "c/modelgen.mk.jinja"
+CONTROLLER_MAIN_TEMPLATE = "c/controller_main.c.jinja"
 _PACKAGE = Path(__file__).resolve().parents[1]
 
 Progress = Callable[[str, str], None]  # (model, stage) -> None
@@ -86,10 +102,16 @@ def default_cache_dir() -> Path:
 
 @dataclass(frozen=True)
 class BuildOptions:
-    """What to build. ``models`` holds catalog names or spec paths (empty: the whole catalog)."""
+    """What to build. ``models`` holds catalog names or spec paths (empty: the whole catalog).
+
+    ``controllers`` holds controller module names of
+    :data:`~modelgen.codegen.controllers.CONTROLLER_MODULES`; None means all of them in a whole
+    build (no ``models``) and none in a partial one (which keeps those already in the folder).
+    """
 
     out_dir: Path
     models: tuple[str, ...] = ()
+    controllers: tuple[str, ...] | None = None
     precision: str = "double"
     templates: Path | None = None
     use_cache: bool = True
@@ -152,6 +174,12 @@ def _generator_hash() -> str:
 
 def _model_layer_hash() -> str:
     return _tree_hash(_PACKAGE / "model", _PACKAGE / "errors.py")
+
+
+def _controller_layer_hash() -> str:
+    """The sources a controller module is derived from (controllers, analysis, model)."""
+    return _tree_hash(_PACKAGE / "controllers", _PACKAGE / "analysis", _PACKAGE / "model",
+                      suffixes=(".py",))
 
 
 
@@ -259,6 +287,85 @@ def render_model(model, precision: str = "double", templates: Path | None = None
     return ModelOutput(name, content_hash, files, meta)
 
 
+#: Illustrative example inputs of a controller's main.c by argument name: (start, step).
+_CONTROLLER_EXAMPLE = {"x": (0.1, 0.05), "xr": (0.0, 0.0), "xrdot": (2.0, -1.0),
+                       "gains": (1.5, 0.25)}
+_CONTROLLER_CONSTANTS = ["0.25", "1.0", "1.0", "1.0", "1.0", "1.0"]  # alpha, lambda_1..4, f1
+
+
+def _controller_example(a) -> list[str]:
+    if a.name == "P":  # the identity, packed: a valid (positive definite) Riccati state
+        n = a.shape[0]
+        return ["1.0" if i == j else "0.0" for i in range(n) for j in range(i, n)]
+    if a.name == "c" and a.size == len(_CONTROLLER_CONSTANTS):
+        return list(_CONTROLLER_CONSTANTS)
+    return _example_values(a.size, *_CONTROLLER_EXAMPLE.get(a.name, (0.5, 0.25)))
+
+
+def render_controller(recipe: ControllerRecipe, precision: str = "double",
+                      templates: Path | None = None) -> ModelOutput:
+    """Generate every file of one controller module in memory (paths under
+    ``controllers/<module>/``). Errors name the module and the function."""
+    name = recipe.module
+    try:
+        functions = controller_functions(recipe)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}: {err}") from None
+    programs = []
+    for fn in functions:
+        try:
+            programs.append(build_program(fn))
+        except ModelgenError as err:
+            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: {err}") from None
+        except Exception as err:  # a sympy failure deep inside: still name the culprit
+            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: "
+                                f"{type(err).__name__}: {err}") from None
+    input_hash = functions_hash(functions)
+    args: dict[str, object] = {}
+    for fn in functions:
+        for a in fn.inputs:
+            args.setdefault(a.name, a)
+    by_name = {f.name: f for f in functions}
+    control = by_name["control"]
+    defines = [("N_STATES", args["x"].size), ("N_INPUTS", control.outputs[0].size),
+               ("N_LOCAL_MODELS", by_name["alpha"].outputs[0].size)]
+    defines += [(f"{a.name.upper()}_SIZE", a.size) for a in args.values()]
+    origin = recipe.origin
+    try:
+        c_files = generate_c(name, programs, precision=precision, origin=origin,
+                             input_hash=input_hash, templates=templates, defines=defines)
+        py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
+                                  templates=templates)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}, {err}") from None
+    suffix = "f" if precision == "float" else ""
+    inputs_ctx = [{"name": a.name, "size": a.size,
+                   "init": [v + suffix for v in _controller_example(a)]} for a in args.values()]
+    fn_ctx, outs = [], []
+    for fn in functions:
+        (o,) = fn.outputs
+        var = f"{fn.name}_out"
+        outs.append({"var": var, "size": o.size})
+        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}",
+                       "inputs": [a.name for a in fn.inputs], "out_var": var,
+                       "out_size": o.size})
+    has_p_rhs = "p_rhs" in by_name
+    main_c = render(CONTROLLER_MAIN_TEMPLATE, {
+        "module": name, "banner": {"origin": origin, "input_hash": input_hash},
+        "template": CONTROLLER_MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs,
+        "functions": fn_ctx, "real": f"{name}_real", "has_p_rhs": has_p_rhs,
+        "has_xrdot": "xrdot" in args, "dt": "0.001" + suffix,
+        "p_size": args["P"].size if has_p_rhs else 0, "u_size": control.outputs[0].size,
+        "control_inputs": [a.name for a in control.inputs],
+        "design_args": [a for a in ("c", "gains") if a in args],
+    }, templates)
+    files = {f"{CONTROLLERS_DIR}/{name}/{k}": v
+             for k, v in {**c_files, **py_files, "main.c": main_c}.items()}
+    meta = {p.name: {"ops": p.op_count.as_dict(), "temporaries": len(p.assignments),
+                     "structural_zeros": p.structural_zeros} for p in programs}
+    return ModelOutput(name, input_hash, files, meta)
+
+
 # -- the plan ----------------------------------------------------------------------------------
 def _resolve_models(models: Sequence[str]) -> list[str]:
     from modelgen.model.catalog import model_names
@@ -310,6 +417,24 @@ def _model_output(
     return out
 
 
+def _controller_output(
+    recipe: ControllerRecipe, options: BuildOptions, cache: _Cache, tmpl_hash: str,
+    gen_hash: str, layer_hash: str, progress: Progress | None,
+) -> ModelOutput:  # fmt: skip
+    versions = _versions()
+    key = _sha(json.dumps([recipe.module, recipe.to_dict(), layer_hash, gen_hash, tmpl_hash,
+                           options.precision, versions["sympy"], __version__]))  # fmt: skip
+    hit = cache.get("controller", key)
+    if hit is not None:
+        return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
+    if progress:
+        progress(recipe.module, "generating")
+    out = render_controller(recipe, options.precision, options.templates)
+    cache.put("controller", key, {"name": out.name, "input_hash": out.input_hash,
+                                  "files": out.files, "functions": out.functions})  # fmt: skip
+    return out
+
+
 def _read_manifest(out_dir: Path) -> dict | None:
     try:
         return json.loads((out_dir / MANIFEST).read_text())
@@ -344,34 +469,69 @@ def plan_build(
         if progress:
             progress(spec, "done")
 
+    # Controllers are part of a whole build; a partial build (--model) keeps the ones on disk.
+    ctrl_outputs: dict[str, ModelOutput] = {}
+    wanted = options.controllers
+    if wanted is None:
+        wanted = () if options.models else tuple(CONTROLLER_MODULES)
+    for module in wanted:
+        if module not in CONTROLLER_MODULES:
+            raise ModelgenError(f"unknown controller {module!r}; known controllers: "
+                                + ", ".join(CONTROLLER_MODULES))
+    if wanted:
+        layer_hash = _controller_layer_hash()
+        for module in dict.fromkeys(wanted):
+            recipe = CONTROLLER_MODULES[module]
+            t0 = time.perf_counter()
+            out = _controller_output(recipe, options, cache, tmpl_hash, gen_hash, layer_hash,
+                                     progress)
+            if seconds is not None:
+                seconds[f"{CONTROLLERS_DIR}/{module}"] = time.perf_counter() - t0
+            ctrl_outputs[module] = out
+            if out.from_cache:
+                cached.append(f"{CONTROLLERS_DIR}/{module}")
+            if progress:
+                progress(module, "done")
+
     tree: dict[str, bytes] = {}
     manifest_models: dict[str, dict] = {}
-    # A partial build (--model) keeps the other models already in the folder.
-    previous = _read_manifest(options.out_dir) if options.models else None
+    manifest_ctrls: dict[str, dict] = {}
+    # A partial build (--model) keeps the other models (and the controllers) in the folder.
+    previous = (_read_manifest(options.out_dir)
+                if options.models or options.controllers is not None else None)
     if previous:
-        for name, entry in previous.get("models", {}).items():
-            if name in outputs:
-                continue
-            for rel in entry.get("files", {}):
-                path = options.out_dir / rel
-                if path.is_file():
-                    tree[rel] = path.read_bytes()
-            manifest_models[name] = entry
-    for name, out in outputs.items():
-        files = {rel: text.encode() for rel, text in out.files.items()}
-        tree.update(files)
-        manifest_models[name] = {
-            "input_hash": out.input_hash,
-            "precision": options.precision,
-            "templates_hash": tmpl_hash,
-            "functions": out.functions,
-            "files": {rel: _sha(data) for rel, data in sorted(files.items())},
-        }
+        for section, done, target in (("models", outputs, manifest_models),
+                                      ("controllers", ctrl_outputs, manifest_ctrls)):
+            for name, entry in previous.get(section, {}).items():
+                if name in done:
+                    continue
+                for rel in entry.get("files", {}):
+                    path = options.out_dir / rel
+                    if path.is_file():
+                        tree[rel] = path.read_bytes()
+                target[name] = entry
+    for done, target in ((outputs, manifest_models), (ctrl_outputs, manifest_ctrls)):
+        for name, out in done.items():
+            files = {rel: text.encode() for rel, text in out.files.items()}
+            tree.update(files)
+            target[name] = {
+                "input_hash": out.input_hash,
+                "precision": options.precision,
+                "templates_hash": tmpl_hash,
+                "functions": out.functions,
+                "files": {rel: _sha(data) for rel, data in sorted(files.items())},
+            }
+            if target is manifest_ctrls:
+                target[name]["recipe"] = CONTROLLER_MODULES[name].to_dict()
     models = sorted(manifest_models)
+    ctrls = sorted(manifest_ctrls)
+    modules = ([{"dir": m, "name": m} for m in models]
+               + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])
+    ctx = {"models": models, "controllers": ctrls, "modules": modules}
     top = {
-        "modelgen.cmake": render(CMAKE_TEMPLATE, {"models": models, "template": CMAKE_TEMPLATE},
+        "modelgen.cmake": render(CMAKE_TEMPLATE, {**ctx, "template": CMAKE_TEMPLATE},
                                  options.templates),  # fmt: skip
-        "modelgen.mk": render(MAKE_TEMPLATE, {"models": models, "template": MAKE_TEMPLATE},
+        "modelgen.mk": render(MAKE_TEMPLATE, {**ctx, "template": MAKE_TEMPLATE},
                               options.templates),  # fmt: skip
     }
     for rel, text in top.items():
@@ -380,6 +540,7 @@ def plan_build(
         "generator": "modelgen build",
         "tools": _versions(),
         "models": {m: manifest_models[m] for m in models},
+        "controllers": {c: manifest_ctrls[c] for c in ctrls},
         "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
     }
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()

@@ -2,8 +2,11 @@
 
 Controllers come before code generation in the layering, so they describe the functions to
 generate as plain data (:class:`FunctionSpec`, :class:`ArgSpec`: names, SymPy matrices, a layout
-word, docs); the verifier (or any later layer) turns them into
-``modelgen.codegen.function.SymbolicFunction`` objects.
+word, docs); the code generator turns them into ``SymbolicFunction`` objects
+(``modelgen.codegen.controllers.symbolic_functions``).
+
+:data:`FUZZY_MODELS` names the T-S models controllers are designed on (scenario files and the
+build refer to them by these names).
 """
 
 from __future__ import annotations
@@ -12,7 +15,23 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-__all__ = ["ArgSpec", "FunctionSpec"]
+__all__ = ["ArgSpec", "FunctionSpec", "FUZZY_MODELS", "fuzzy_model"]
+
+#: T-S model names (scenario ``fuzzy_model``) -> builders in modelgen.analysis.takagi_sugeno.
+FUZZY_MODELS = {
+    "thesis-3.5": "thesis_3_5_fuzzy_model",
+    "thesis-4.5": "thesis_4_5_fuzzy_model",
+}
+
+
+def fuzzy_model(name: str):
+    """The analysis layer's T-S model registered under ``name`` (see :data:`FUZZY_MODELS`)."""
+    from modelgen.analysis import takagi_sugeno
+    from modelgen.errors import ModelgenError
+
+    if name not in FUZZY_MODELS:
+        raise ModelgenError(f"unknown fuzzy model {name!r} (known: {', '.join(FUZZY_MODELS)})")
+    return getattr(takagi_sugeno, FUZZY_MODELS[name])()
 
 
 @dataclass(frozen=True)

@@ -577,15 +577,22 @@ def solve_observer(
 
 
 class PDCController:
-    """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) + v, symbolic, for codegen.
+    """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) [+ v], symbolic, for codegen.
 
-    ``v = B+ s(x_ref)`` (eq. 3.11) only when ``feedforward`` (the RDE controller's feed-forward);
-    without it (the default) u = -K(x) Delta, the thesis' printed PDC form up to the sign
-    convention. ``gains`` follow u = -K x.
+    The gains are a run-time input of the generated functions: the ``gains`` argument stacks
+    K_1..K_r (each m x n, u = -K x convention) into an (r m) x n row-major matrix, so K_i
+    occupies the entries [i m n, (i + 1) m n). One generated PDC module therefore serves any
+    gain family (LMI-designed or printed). ``gains`` given here are only the numbers
+    :meth:`gain_values` returns for simulation; None is allowed when only :meth:`functions` is
+    needed.
+
+    ``v = B+ xrdot`` (eq. 3.11, xrdot = s(x_ref) supplied by the caller) only when
+    ``feedforward`` (the RDE controller's feed-forward); without it (the default)
+    u = -K(x) Delta, the thesis' printed PDC form up to the sign convention.
     """
 
-    def __init__(self, ts_model, gains: Sequence[np.ndarray], reference_states, reference_rhs,
-                 name: str = "pdc", feedforward: bool = False) -> None:
+    def __init__(self, ts_model, gains: Sequence[np.ndarray] | None = None,
+                 reference_states=None, name: str = "pdc", feedforward: bool = False) -> None:
         import sympy as sp
 
         self.ts = ts_model
@@ -593,30 +600,36 @@ class PDCController:
         self.name = name
         self.feedforward = feedforward
         n, m = self.model.n_states, self.model.n_inputs
-        self.gains = [_as_family([k], "K", m, n)[0] for k in gains]
-        if len(self.gains) != len(ts_model.local_models):
-            raise ModelgenError(f"{len(self.gains)} gains for {len(ts_model.local_models)} "
-                                "local models")
+        r = len(ts_model.local_models)
+        self.gains = None
+        if gains is not None:
+            self.gains = [_as_family([k], "K", m, n)[0] for k in gains]
+            if len(self.gains) != r:
+                raise ModelgenError(f"{len(self.gains)} gains for {r} local models")
         self.x = sp.ImmutableMatrix(self.model.states)
+        if reference_states is None:
+            reference_states = [sp.Symbol(f"{s.name}_ref", real=True) for s in self.model.states]
         self.xr = sp.ImmutableMatrix(list(reference_states))
-        self.s = sp.ImmutableMatrix(list(reference_rhs))
+        self.xrdot = sp.ImmutableMatrix([sp.Symbol(f"{s.name}_dot", real=True) for s in self.xr])
         self.alpha_symbols = tuple(sp.Symbol(f"alpha_{lm.name}", real=True)
                                    for lm in ts_model.local_models)
+        self.G = sp.ImmutableMatrix(r * m, n, lambda i, j: sp.Symbol(
+            f"K{i // m + 1}_{i % m}_{j}", real=True))
         Kx = sp.zeros(m, n)
-        for a, K in zip(self.alpha_symbols, self.gains, strict=True):
-            Kx += a * sp.Matrix(K.tolist()).applyfunc(sp.Float)
+        for k, a in enumerate(self.alpha_symbols):
+            Kx += a * sp.Matrix(self.G[k * m:(k + 1) * m, :])
         self.K = sp.ImmutableMatrix(Kx)
-        Bs = [np.asarray(b, dtype=float) for b in ts_model.numeric_locals()["B"]]
-        if not all(np.array_equal(b, Bs[0]) for b in Bs):
-            raise ModelgenError("PDC feed-forward needs a common B (the local B^i differ)")
-        from modelgen.analysis.decomposition import orthogonal_decomposition
-
-        B = sp.Matrix(Bs[0].tolist()).applyfunc(sp.nsimplify)
-        self.B_plus = orthogonal_decomposition(B, "B").B_plus  # eq. 3.12
         delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
         u = -sp.Matrix(self.K) * delta
         if feedforward:
-            u += sp.Matrix(self.B_plus) * sp.Matrix(self.s)
+            Bs = [np.asarray(b, dtype=float) for b in ts_model.numeric_locals()["B"]]
+            if not all(np.array_equal(b, Bs[0]) for b in Bs):
+                raise ModelgenError("PDC feed-forward needs a common B (the local B^i differ)")
+            from modelgen.analysis.decomposition import orthogonal_decomposition
+
+            B = sp.Matrix(Bs[0].tolist()).applyfunc(sp.nsimplify)
+            self.B_plus = orthogonal_decomposition(B, "B").B_plus  # eq. 3.12
+            u += sp.Matrix(self.B_plus) * sp.Matrix(self.xrdot)
         self.u = sp.ImmutableMatrix(u)
 
     @property
@@ -624,8 +637,14 @@ class PDCController:
         """(alpha_i symbol, alpha_i(x)) pairs."""
         return tuple(zip(self.alpha_symbols, self.ts.alpha_exprs, strict=True))
 
+    def gain_values(self) -> np.ndarray:
+        """The gains given at construction stacked as the ``gains`` argument ((r m) x n)."""
+        if self.gains is None:
+            raise ModelgenError(f"controller {self.name}: no gains given")
+        return np.vstack(self.gains)
+
     def functions(self) -> tuple:
-        """``alpha(x)``, ``gain(x) -> K(x)``, ``control(x, xr) -> u``, ``reference_rhs(xr)``
+        """``alpha(x)``, ``gain(x, gains) -> K(x)``, ``control(x, xr[, xrdot], gains) -> u``
         as plain :class:`modelgen.controllers.FunctionSpec` data."""
         import sympy as sp
 
@@ -636,22 +655,27 @@ class PDCController:
         xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
                          + ", ".join(s.name for s in self.xr))
         m, n = self.K.shape
+        r = len(self.alpha_symbols)
+        g_arg = ArgSpec("gains", self.G, "matrix", f"K_1..K_{r} stacked ({m} x {n} each, "
+                        f"u = -K x convention): K_i at [(i-1)*{m * n}, i*{m * n})")
+        ins = (x_arg, xr_arg)
+        if self.feedforward:
+            ins += (ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
+                            "(eq. 3.8), from the reference generator"),)
         a = list(self.ts.alpha_exprs)
-        ff = "u = -K(x) (x - xr) + B+ s(xr)" if self.feedforward else "u = -K(x) (x - xr)"
+        ff = "u = -K(x) (x - xr) + B+ xrdot" if self.feedforward else "u = -K(x) (x - xr)"
         return (
             FunctionSpec("alpha", (x_arg,), (ArgSpec(
                 "alpha", sp.ImmutableMatrix(len(a), 1, a), "vector",
                 "normalised T-S weights alpha_i(x) per local model"),),
                 "Takagi-Sugeno weights alpha_i(x) (eq. 3.4)."),
-            FunctionSpec("gain", (x_arg,), (ArgSpec(
+            FunctionSpec("gain", (x_arg, g_arg), (ArgSpec(
                 "K", self.K, "matrix", f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
                 "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",
                 self.intermediates),
-            FunctionSpec("control", (x_arg, xr_arg), (ArgSpec(
+            FunctionSpec("control", (*ins, g_arg), (ArgSpec(
                 "u", self.u, "vector", "control input: "
                 + ", ".join(s.name for s in self.model.inputs)),),
-                f"PDC tracking control {ff}.", self.intermediates),
-            FunctionSpec("reference_rhs", (xr_arg,), (ArgSpec(
-                "xrdot", self.s, "vector", "reference state derivative s(xr)"),),
-                "Reference model xr' = s(xr) (eq. 3.8)."),
+                f"PDC tracking control {ff} (parallel distributed compensation).",
+                self.intermediates),
         )

@@ -63,6 +63,7 @@ from modelgen.controllers import ArgSpec, FunctionSpec
 from modelgen.errors import ModelgenError
 
 __all__ = [
+    "CONSTANT_NAMES",
     "MODES",
     "RDEDesign",
     "RDETrackingController",
@@ -222,20 +223,34 @@ def _symmetric_from_upper(M: sp.MatrixBase) -> sp.ImmutableMatrix:
     return sp.ImmutableMatrix(n, n, lambda i, j: up[(min(i, j), max(i, j))])
 
 
+#: The design constants a generated RDE controller takes at run time, in the order of its ``c``
+#: argument: alpha of eq. 3.18, Lambda_i = lambda_i I (i = 1..4) and f1 of eq. 3.15.
+CONSTANT_NAMES = ("alpha", "lambda_1", "lambda_2", "lambda_3", "lambda_4", "f1")
+
+
 class RDETrackingController:
     """Theorem 2's controller on a T-S model, symbolic, in one of :data:`MODES`.
 
     ``reference_states`` / ``reference_rhs`` define the reference model x_ref' = s(x_ref)
     (eq. 3.8). Everything is a SymPy expression over the plant state x (the model's state
-    symbols), x_ref and the packed P; :meth:`functions` hands them to code generation.
+    symbols), x_ref and the packed P.
+
+    Two forms of every expression: the *parametric* one (``*_c`` attributes), in which the
+    design constants of :data:`CONSTANT_NAMES` are symbols (the vector :attr:`c`) and the
+    feed-forward uses the reference derivative as a symbol vector :attr:`xrdot`; and the
+    *numeric* one (``Abar``, ``R1``, ``Q1``, ``dP_packed``, ``K``, ``v``, ``u``), with the
+    constants of ``design`` and xrdot = s(x_ref) substituted. :meth:`functions` hands the
+    parametric form to code generation, so the generated controller needs no design numbers
+    at generation time (they are run-time inputs: :meth:`constant_values`). ``design`` and
+    ``reference_rhs`` may be None when only :meth:`functions` is needed.
     """
 
     def __init__(
         self,
         ts_model,
-        design: RDEDesign,
-        reference_states: Sequence[sp.Symbol],
-        reference_rhs: Sequence[sp.Expr],
+        design: RDEDesign | None,
+        reference_states: Sequence[sp.Symbol] | None = None,
+        reference_rhs: Sequence[sp.Expr] | None = None,
         mode: str = "forward-flow",
         name: str | None = None,
     ) -> None:
@@ -247,18 +262,26 @@ class RDETrackingController:
         self.model = ts_model.model
         self.name = name or ("rde_as_printed" if mode == "as-printed" else "rde_stable")
         self.x = sp.ImmutableMatrix(self.model.states)
-        self.xr = sp.ImmutableMatrix(list(reference_states))
-        self.s = sp.ImmutableMatrix(list(reference_rhs))
         n = self.model.n_states
-        if self.xr.rows != n or self.s.rows != n:
-            raise ModelgenError(f"the reference model needs {n} states and {n} right-hand sides")
-        stray = self.s.free_symbols - set(self.xr)
-        if stray:
-            raise ModelgenError("reference rhs uses unknown symbols: "
-                                + ", ".join(sorted(s.name for s in stray)))
+        if reference_states is None:
+            reference_states = [sp.Symbol(f"{s.name}_ref", real=True) for s in self.model.states]
+        self.xr = sp.ImmutableMatrix(list(reference_states))
+        if self.xr.rows != n:
+            raise ModelgenError(f"the reference model needs {n} states")
+        self.xrdot = sp.ImmutableMatrix([sp.Symbol(f"{s.name}_dot", real=True) for s in self.xr])
+        self.s: sp.ImmutableMatrix | None = None
+        if reference_rhs is not None:
+            self.s = sp.ImmutableMatrix(list(reference_rhs))
+            if self.s.rows != n:
+                raise ModelgenError(f"the reference model needs {n} right-hand sides")
+            stray = self.s.free_symbols - set(self.xr)
+            if stray:
+                raise ModelgenError("reference rhs uses unknown symbols: "
+                                    + ", ".join(sorted(s.name for s in stray)))
         self.n, self.m = n, self.model.n_inputs
         self.P = sp.ImmutableMatrix(n, n, lambda i, j: sp.Symbol(
             f"P_{min(i, j)}_{max(i, j)}", real=True))
+        self.c = sp.ImmutableMatrix([sp.Symbol(nm, real=True) for nm in CONSTANT_NAMES])
 
     # ------------------------------------------------------------------ symbolic pieces
     @cached_property
@@ -315,47 +338,99 @@ class RDETrackingController:
         """S1 of eq. 3.18 with the pseudo-inverse: equals B_perp (errata E7)."""
         return self.decomposition.S_perp
 
+    # -- parametric form (constants c and the reference derivative xrdot are symbols)
     @cached_property
-    def Abar(self) -> sp.ImmutableMatrix:
-        """Abar1 = A + alpha/2 I (eq. 3.18)."""
-        return sp.ImmutableMatrix(sp.Matrix(self.A) + sp.Float(self.design.alpha / 2) *
-                                  sp.eye(self.n))
+    def Abar_c(self) -> sp.ImmutableMatrix:
+        """Abar1 = A + alpha/2 I (eq. 3.18), alpha a symbol of :attr:`c`."""
+        return sp.ImmutableMatrix(sp.Matrix(self.A) + self.c[0] / 2 * sp.eye(self.n))
 
     @cached_property
-    def R1(self) -> sp.ImmutableMatrix:
-        """R1 = 3 (A L1 A^T + S1 L4 S1^T + L2 + L3) (eq. 3.18), Lambda_i = lambda_i I."""
-        l1, l2, l3, l4 = (sp.Float(v) for v in self.design.lambdas)
+    def R1_c(self) -> sp.ImmutableMatrix:
+        """R1 = 3 (A L1 A^T + S1 L4 S1^T + L2 + L3) (eq. 3.18), Lambda_i = lambda_i I symbols."""
+        l1, l2, l3, l4 = self.c[1:5]
         A, S1 = sp.Matrix(self.A), sp.Matrix(self.S1)
         R = 3 * (l1 * A * A.T + l4 * S1 * S1.T + (l2 + l3) * sp.eye(self.n))
         return _symmetric_from_upper(R)
 
     @cached_property
+    def Q1_c(self) -> sp.ImmutableMatrix:
+        """Q1 = 2 lambda_max(Lambda_2^-1) f1 I = (2 f1 / lambda_2) I (eq. 3.18)."""
+        return sp.ImmutableMatrix(2 * self.c[5] / self.c[2] * sp.eye(self.n))
+
+    @cached_property
+    def dP_c(self) -> sp.ImmutableMatrix:
+        """The packed right-hand side of the P dynamics (mode-dependent, see module doc)."""
+        return riccati_rhs(self.P, self.Abar_c, self.R1_c, self.Q1_c,
+                           forward=self.mode != "as-printed")
+
+    @cached_property
+    def K_c(self) -> sp.ImmutableMatrix:
+        """K(x, P) = 2 B+ R1 P (eq. 3.19), m x n."""
+        return sp.ImmutableMatrix(2 * sp.Matrix(self.B_plus) * sp.Matrix(self.R1_c) *
+                                  sp.Matrix(self.P))
+
+    @cached_property
+    def u_c(self) -> sp.ImmutableMatrix:
+        """u = -K (x - x_ref) + B+ xrdot (eqs. 3.11, 3.19), xrdot = s(x_ref) given as input."""
+        delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
+        return sp.ImmutableMatrix(-sp.Matrix(self.K_c) * delta
+                                  + sp.Matrix(self.B_plus) * sp.Matrix(self.xrdot))
+
+    # -- numeric form (the design's constants, xrdot = s(x_ref))
+    def constant_values(self) -> np.ndarray:
+        """The run-time design constants :data:`CONSTANT_NAMES` of ``design``, in order."""
+        d = self._need_design()
+        return np.array([d.alpha, *d.lambdas, d.f1], dtype=float)
+
+    def _need_design(self) -> RDEDesign:
+        if self.design is None:
+            raise ModelgenError(f"controller {self.name}: no design constants given")
+        return self.design
+
+    def _numeric(self, M: sp.MatrixBase) -> sp.ImmutableMatrix:
+        values = dict(zip(self.c, (sp.Float(v) for v in self.constant_values()), strict=True))
+        if self.s is not None:
+            values.update(zip(self.xrdot, self.s, strict=True))
+        return sp.ImmutableMatrix(sp.Matrix(M).xreplace(values))
+
+    @cached_property
+    def Abar(self) -> sp.ImmutableMatrix:
+        """Abar1 with the design's alpha."""
+        return self._numeric(self.Abar_c)
+
+    @cached_property
+    def R1(self) -> sp.ImmutableMatrix:
+        """R1 with the design's Lambda_i."""
+        return self._numeric(self.R1_c)
+
+    @cached_property
     def Q1(self) -> sp.ImmutableMatrix:
-        """Q1 = 2 lambda_max(Lambda_2^-1) f1 I (eq. 3.18)."""
-        l2 = self.design.lambdas[1]
-        return sp.ImmutableMatrix(sp.Float(2.0 / l2 * self.design.f1) * sp.eye(self.n))
+        """Q1 with the design's f1 and lambda_2."""
+        return self._numeric(self.Q1_c)
 
     @cached_property
     def dP_packed(self) -> sp.ImmutableMatrix:
-        """The packed right-hand side of the P dynamics (mode-dependent, see module doc)."""
-        return riccati_rhs(self.P, self.Abar, self.R1, self.Q1, forward=self.mode != "as-printed")
+        """The packed P dynamics with the design's constants."""
+        return self._numeric(self.dP_c)
 
     @cached_property
     def K(self) -> sp.ImmutableMatrix:
-        """K(x, P) = 2 B+ R1 P (eq. 3.19), m x n."""
-        return sp.ImmutableMatrix(2 * sp.Matrix(self.B_plus) * sp.Matrix(self.R1) *
-                                  sp.Matrix(self.P))
+        """K(x, P) = 2 B+ R1 P with the design's constants."""
+        return self._numeric(self.K_c)
 
     @cached_property
     def v(self) -> sp.ImmutableMatrix:
         """Feed-forward v = B+ s(x_ref) (eq. 3.11)."""
+        if self.s is None:
+            raise ModelgenError(f"controller {self.name}: no reference model given")
         return sp.ImmutableMatrix(sp.Matrix(self.B_plus) * sp.Matrix(self.s))
 
     @cached_property
     def u(self) -> sp.ImmutableMatrix:
-        """u = -K (x - x_ref) + v (eq. 3.19)."""
-        delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
-        return sp.ImmutableMatrix(-sp.Matrix(self.K) * delta + sp.Matrix(self.v))
+        """u = -K (x - x_ref) + v (eq. 3.19) with the design's constants and v = B+ s(x_ref)."""
+        if self.s is None:
+            raise ModelgenError(f"controller {self.name}: no reference model given")
+        return self._numeric(self.u_c)
 
     @property
     def alpha_exprs(self) -> tuple[sp.Expr, ...]:
@@ -370,7 +445,7 @@ class RDETrackingController:
     # ------------------------------------------------------------------ numbers
     def packed_initial(self) -> np.ndarray:
         """P(0) in packed storage."""
-        P0 = self.design.P0
+        P0 = self._need_design().P0
         return np.array([P0[i, j] for i in range(self.n) for j in range(i, self.n)])
 
     def unpack_numeric(self, packed: np.ndarray) -> np.ndarray:
@@ -392,6 +467,7 @@ class RDETrackingController:
         lambda_min(R1(x)) for every x (A L1 A^T and S1 L4 S1^T are >= 0); q = Q1's eigenvalue.
         """
         loc = self.ts.numeric_locals()["A"]
+        self._need_design()
         l1, l2, l3, l4 = self.design.lambdas
         a_max = 0.0
         for Ai in loc:
@@ -470,22 +546,28 @@ class RDETrackingController:
     def functions(self) -> tuple[FunctionSpec, ...]:
         """The controller's functions for code generation (plain :class:`FunctionSpec` data).
 
-        ``alpha(x) -> alpha`` (T-S weights), ``p_rhs(x, P) -> dP`` (packed),
-        ``gain(x, P) -> K`` (m x n row-major), ``control(x, xr, P) -> u``,
-        ``reference_rhs(xr) -> xrdot``.
+        All in the parametric form (module docstring of the class): ``alpha(x) -> alpha``
+        (T-S weights), ``p_rhs(x, P, c) -> dP`` (packed), ``gain(x, P, c) -> K`` (m x n
+        row-major), ``control(x, xr, xrdot, P, c) -> u``. ``c`` holds the design constants
+        :data:`CONSTANT_NAMES`; ``xrdot`` is the reference derivative s(xr) supplied by the
+        caller's reference generator (eq. 3.8), so the functions do not depend on a reference
+        model or on design numbers.
         """
         n, m = self.n, self.m
         names = [s.name for s in self.model.states]
         x_arg = ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names))
         xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
                          + ", ".join(s.name for s in self.xr))
+        xrdot_arg = ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
+                            "(eq. 3.8), from the reference generator")
         P_arg = ArgSpec("P", self.P, "symmetric", f"Riccati state P, {n} x {n} symmetric, packed")
+        c_arg = ArgSpec("c", self.c, "vector", "design constants: alpha (eq. 3.18), "
+                        "Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)")
         mode_doc = ("eq. 3.27 as printed: dP/dt = P R1 P - P Abar1 - Abar1^T P - Q1"
                     if self.mode == "as-printed" else
                     "forward Riccati flow: dP/dt = P Abar1 + Abar1^T P - P R1 P + Q1")
-        d = self.design
-        consts = (f"alpha = {d.alpha:.17g}, f1 = {d.f1:.17g}, Lambda_i = "
-                  + ", ".join(f"{v:g} I" for v in d.lambdas))
+        consts = ("Abar1 = A(x) + alpha/2 I, R1 = 3 (lambda_1 A A^T + lambda_4 S1 S1^T "
+                  "+ (lambda_2 + lambda_3) I), Q1 = 2 f1 / lambda_2 I (eq. 3.18)")
         a = self.alpha_exprs
         inter = self.intermediates
         return (
@@ -493,20 +575,17 @@ class RDETrackingController:
                 "alpha", sp.ImmutableMatrix(len(a), 1, list(a)), "vector",
                 "normalised T-S weights alpha_i(x) per local model"),),
                 "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average)."),
-            FunctionSpec("p_rhs", (x_arg, P_arg), (ArgSpec(
-                "dP", unpack(list(self.dP_packed), n), "symmetric",
+            FunctionSpec("p_rhs", (x_arg, P_arg, c_arg), (ArgSpec(
+                "dP", unpack(list(self.dP_c), n), "symmetric",
                 f"dP/dt, {n} x {n} symmetric, packed"),),
                 f"Right-hand side of the controller's Riccati state ({mode_doc}); {consts}.",
                 inter),
-            FunctionSpec("gain", (x_arg, P_arg), (ArgSpec(
-                "K", self.K, "matrix", f"K = 2 B+ R1 P, {m} x {n} row-major"),),
+            FunctionSpec("gain", (x_arg, P_arg, c_arg), (ArgSpec(
+                "K", self.K_c, "matrix", f"K = 2 B+ R1 P, {m} x {n} row-major"),),
                 f"Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); {consts}.", inter),
-            FunctionSpec("control", (x_arg, xr_arg, P_arg), (ArgSpec(
-                "u", self.u, "vector", "control input: "
+            FunctionSpec("control", (x_arg, xr_arg, xrdot_arg, P_arg, c_arg), (ArgSpec(
+                "u", self.u_c, "vector", "control input: "
                 + ", ".join(s.name for s in self.model.inputs)),),
-                f"Tracking control u = -K (x - xr) + v, v = B+ s(xr) (eqs. 3.11, 3.19); "
+                "Tracking control u = -K (x - xr) + v, v = B+ xrdot (eqs. 3.11, 3.19); "
                 f"{consts}.", inter),
-            FunctionSpec("reference_rhs", (xr_arg,), (ArgSpec(
-                "xrdot", self.s, "vector", "reference state derivative s(xr)"),),
-                "Reference model xr' = s(xr) (eq. 3.8)."),
         )

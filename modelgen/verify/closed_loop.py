@@ -1,7 +1,12 @@
 """Scenario closed loops: controllers from a scenario, three evaluation backends, simulation.
 
-A *case* is one controller of a scenario as SymbolicFunctions (``alpha``, ``gain``, ``control``,
-``reference_rhs`` and, for the RDE controllers, ``p_rhs``). A *backend* evaluates those
+A *case* is one controller of a scenario as the SymbolicFunctions of its generated module
+(``alpha``, ``gain``, ``control`` and, for the RDE controllers, ``p_rhs``; from
+``modelgen.codegen.controllers.controller_functions``, exactly what ``modelgen build`` generates)
+plus the run-time design inputs the scenario's design supplies (``c`` for the RDE constants,
+``gains`` for PDC). The reference model x_ref' = s(x_ref) is the scenario's own function
+``reference_rhs`` (always evaluated from its symbolic definition: it is the test signal, not
+generated code); the controllers receive ``xrdot = s(x_ref)``. A *backend* evaluates the
 functions: ``ReferenceBackend`` (sympy.lambdify of the symbolic definition, no code generator
 involved), ``NumpyBackend`` (the generated numpy module) or ``CBackend`` (the generated C,
 compiled and loaded with ctypes). The plant is the model's ``rhs`` in the same three forms.
@@ -18,6 +23,13 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from modelgen.codegen.controllers import (
+    ControllerRecipe,
+    controller_functions,
+    recipe_for,
+)
+from modelgen.codegen.function import Argument, Output, SymbolicFunction
+from modelgen.controllers import FUZZY_MODELS, fuzzy_model
 from modelgen.errors import ModelgenError
 from modelgen.verify.scenario import Scenario
 from modelgen.verify.simulate import (
@@ -31,8 +43,8 @@ from modelgen.verify.simulate import (
 __all__ = [
     "FUZZY_MODELS",
     "fuzzy_model",
-    "symbolic_functions",
     "ControllerCase",
+    "call",
     "ScenarioSetup",
     "build_setup",
     "ReferenceBackend",
@@ -43,34 +55,25 @@ __all__ = [
     "evaluate_signals",
 ]
 
-#: Scenario ``fuzzy_model`` names -> builders in modelgen.analysis.takagi_sugeno.
-FUZZY_MODELS = {
-    "thesis-3.5": "thesis_3_5_fuzzy_model",
-    "thesis-4.5": "thesis_4_5_fuzzy_model",
-}
-
-
-def fuzzy_model(name: str):
-    """The analysis layer's T-S model registered under ``name``."""
-    from modelgen.analysis import takagi_sugeno
-
-    if name not in FUZZY_MODELS:
-        raise ModelgenError(f"unknown fuzzy model {name!r} (known: {', '.join(FUZZY_MODELS)})")
-    return getattr(takagi_sugeno, FUZZY_MODELS[name])()
-
-
 @dataclass
 class ControllerCase:
-    """One controller of a scenario, symbolic, ready for codegen and simulation."""
+    """One controller of a scenario: its generated module's recipe and functions, the run-time
+    design inputs (``constants``: argument name -> values) and the numeric controller object."""
 
     name: str
     kind: str  # "rde" or "pdc"
-    module: str
+    recipe: ControllerRecipe
     functions: tuple
+    constants: dict[str, np.ndarray] = field(default_factory=dict)
     p0: np.ndarray | None = None
     monitor: PMonitor | None = None
     info: dict[str, Any] = field(default_factory=dict)
     controller: Any = None
+
+    @property
+    def module(self) -> str:
+        """The generated module's name (``generated/controllers/<module>/`` when committed)."""
+        return self.recipe.module
 
     def function(self, name: str):
         """The SymbolicFunction called ``name``."""
@@ -96,36 +99,21 @@ class ScenarioSetup:
     lmi: dict[str, Any]
     design: Any = None
     notes: list[str] = field(default_factory=list)
+    reference_fn: SymbolicFunction | None = None
 
 
-def symbolic_functions(specs) -> tuple:
-    """SymbolicFunctions (the codegen IR) from a controller's FunctionSpecs.
-
-    Intermediate symbols are renamed with the code generator's reserved prefix.
-    """
-    from modelgen.codegen.function import (
-        INTERMEDIATE_PREFIX,
-        Argument,
-        Layout,
-        Output,
-        SymbolicFunction,
-    )
-
-    out = []
-    for spec in specs:
-        ren = {s: sp.Symbol(f"{INTERMEDIATE_PREFIX}_{s.name}", real=True)
-               for s, _ in spec.intermediates}
-        inter = tuple((ren[s], e.xreplace(ren)) for s, e in spec.intermediates)
-        ins = tuple(Argument(a.name, a.matrix, Layout(a.layout), a.doc) for a in spec.inputs)
-        outs = tuple(Output(o.name, sp.ImmutableMatrix(o.matrix).xreplace(ren), Layout(o.layout),
-                            o.doc) for o in spec.outputs)
-        out.append(SymbolicFunction(spec.name, ins, outs, spec.doc, inter))
-    return tuple(out)
+def call(ctrl, case: ControllerCase, name: str, **values) -> np.ndarray:
+    """Call function ``name`` of a case through backend ``ctrl``, its arguments taken by name
+    from ``values`` and the case's run-time ``constants``."""
+    fn = case.function(name)
+    return ctrl(name, *[values[a.name] if a.name in values else case.constants[a.name]
+                        for a in fn.inputs])
 
 
-def _module_name(scenario: Scenario, controller: str) -> str:
-    base = "".join(c if c.isalnum() else "_" for c in scenario.name)
-    return f"{base}_{controller}"
+def _reference_function(states, rhs) -> SymbolicFunction:
+    return SymbolicFunction("reference_rhs", (Argument.vector("xr", states, "reference state"),),
+                            (Output("xrdot", sp.ImmutableMatrix(list(rhs)), doc="s(xr)"),),
+                            "Reference model xr' = s(xr) (eq. 3.8).")
 
 
 def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None) -> ScenarioSetup:
@@ -142,7 +130,12 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
         raise ModelgenError(f"{scenario.path.name}: model {model.name} has parameters; scenarios "
                             "support parameter-free models only")
     say("T-S model")
-    ts = fuzzy_model(sc["scenario"]["fuzzy_model"])
+    fuzzy = sc["scenario"]["fuzzy_model"]
+    ts = fuzzy_model(fuzzy)
+
+    def pdc_recipe(feedforward: bool) -> ControllerRecipe:
+        return recipe_for(fuzzy, "pdc", "feedforward" if feedforward else "plain")
+
     if ts.model.name != model.name:
         raise ModelgenError(f"{scenario.path.name}: [scenario] fuzzy_model {ts.model.name!r} "
                             f"models {ts.model.name}, not {model.name}")
@@ -188,15 +181,14 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                 A_loc, B_loc, minus_printed, sc["lmi"]["relaxation"], maximise_decay=False)
             lmi["thesis_gain_norms"] = [float(np.linalg.norm(k, 2)) for k in thesis_K]
         if "thesis_pdc" in wanted:
-            ctrl = pdc.PDCController(ts, thesis_K, ref_states, ref_rhs, name="thesis_pdc",
+            ctrl = pdc.PDCController(ts, thesis_K, ref_states, name="thesis_pdc",
                                      feedforward=tp["feedforward"])
-            cases.append(ControllerCase("thesis_pdc", "pdc", _module_name(scenario, "thesis_pdc"),
-                                        symbolic_functions(ctrl.functions()), controller=ctrl,
-                                        info={"gains": [k.tolist() for k in thesis_K],
-                                              "feedforward": tp["feedforward"],
-                                              "convention": "u = -sum alpha_i K_i Delta "
-                                              "(+ v if feedforward) with K_i the printed "
-                                              "numbers"}))
+            cases.append(ControllerCase(
+                "thesis_pdc", "pdc", pdc_recipe(tp["feedforward"]),
+                (), {"gains": ctrl.gain_values().reshape(-1)}, controller=ctrl,
+                info={"gains": [k.tolist() for k in thesis_K], "feedforward": tp["feedforward"],
+                      "convention": "u = -sum alpha_i K_i Delta (+ v if feedforward) with K_i "
+                      "the printed numbers"}))
         if "lmi_pdc" in wanted:
             lm = sc["lmi"]
             bound = lm["gain_bound"]
@@ -219,12 +211,13 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
                 lmi[f"lmi_pdc_{other}"] = pdc.max_decay_pdc(A_loc, B_loc, gain_bound=bound,
                                                             relaxation=other)
             if res.feasible:
-                ctrl = pdc.PDCController(ts, res.gains, ref_states, ref_rhs, name="lmi_pdc",
+                ctrl = pdc.PDCController(ts, res.gains, ref_states, name="lmi_pdc",
                                          feedforward=lm["feedforward"])
-                cases.append(ControllerCase("lmi_pdc", "pdc", _module_name(scenario, "lmi_pdc"),
-                                            symbolic_functions(ctrl.functions()), controller=ctrl,
-                                            info={"gains": [k.tolist() for k in res.gains],
-                                                  "feedforward": lm["feedforward"]}))
+                cases.append(ControllerCase(
+                    "lmi_pdc", "pdc", pdc_recipe(lm["feedforward"]), (),
+                    {"gains": ctrl.gain_values().reshape(-1)}, controller=ctrl,
+                    info={"gains": [k.tolist() for k in res.gains],
+                          "feedforward": lm["feedforward"]}))
             else:
                 setup.notes.append(f"lmi_pdc not simulated: LMIs {res.status}")
 
@@ -244,11 +237,14 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
             ctrl = RDETrackingController(ts, design, ref_states, ref_rhs, mode=mode, name=name)
             n = model.n_states
             cases.append(ControllerCase(
-                name, "rde", _module_name(scenario, name), symbolic_functions(ctrl.functions()),
+                name, "rde", recipe_for(fuzzy, "rde", mode), (), {"c": ctrl.constant_values()},
                 p0=ctrl.packed_initial(), monitor=PMonitor(2 * n, n), controller=ctrl,
                 info={"mode": mode}))
     order = {c: k for k, c in enumerate(wanted)}
     cases.sort(key=lambda c: order[c.name])
+    for case in cases:  # the generated module's functions: what `modelgen build` generates
+        case.functions = controller_functions(case.recipe)
+    setup.reference_fn = _reference_function(ref_states, ref_rhs)
     return setup
 
 
@@ -307,23 +303,30 @@ class CBackend:
 
 
 def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
-    """``f(t, z)`` of the closed loop, plus z0 and the P monitor."""
+    """``f(t, z)`` of the closed loop, plus z0 and the P monitor.
+
+    The reference model is evaluated from its symbolic definition; the controller receives
+    ``xrdot = s(x_ref)``.
+    """
     n = setup.model.n_states
     d = setup.d
     has_p = case.kind == "rde"
+    reference = ReferenceBackend([setup.reference_fn])
 
     if has_p:
         def f(t, z):
             x, xr, P = z[:n], z[n:2 * n], z[2 * n:]
-            u = ctrl("control", x, xr, P)
-            return np.concatenate([plant("rhs", x, u, d), ctrl("reference_rhs", xr),
-                                   ctrl("p_rhs", x, P)])
+            xrdot = reference("reference_rhs", xr)
+            u = call(ctrl, case, "control", x=x, xr=xr, xrdot=xrdot, P=P)
+            return np.concatenate([plant("rhs", x, u, d), xrdot,
+                                   call(ctrl, case, "p_rhs", x=x, P=P)])
         z0 = np.concatenate([setup.x0, setup.xr0, case.p0])
     else:
         def f(t, z):
             x, xr = z[:n], z[n:2 * n]
-            u = ctrl("control", x, xr)
-            return np.concatenate([plant("rhs", x, u, d), ctrl("reference_rhs", xr)])
+            xrdot = reference("reference_rhs", xr)
+            u = call(ctrl, case, "control", x=x, xr=xr, xrdot=xrdot)
+            return np.concatenate([plant("rhs", x, u, d), xrdot])
         z0 = np.concatenate([setup.x0, setup.xr0])
     return f, z0, case.monitor
 
@@ -349,14 +352,12 @@ def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajector
     t, z = traj.t, traj.z
     x, xr = z[:, :n], z[:, n:2 * n]
     us, kn = [], []
+    reference = ReferenceBackend([setup.reference_fn])
     for k in range(len(t)):
-        if case.kind == "rde":
-            P = z[k, 2 * n:]
-            us.append(ctrl("control", x[k], xr[k], P))
-            K = ctrl("gain", x[k], P).reshape(m, n)
-        else:
-            us.append(ctrl("control", x[k], xr[k]))
-            K = ctrl("gain", x[k]).reshape(m, n)
+        P = z[k, 2 * n:] if case.kind == "rde" else None
+        xrdot = reference("reference_rhs", xr[k])
+        us.append(call(ctrl, case, "control", x=x[k], xr=xr[k], xrdot=xrdot, P=P))
+        K = call(ctrl, case, "gain", x=x[k], P=P).reshape(m, n)
         kn.append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
     u = np.array(us)
     sc = setup.scenario

@@ -118,21 +118,11 @@ def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_
     models = manifest.get("models", {})
     checks.append(Check("generated code present", bool(models),
                         f"{len(models)} model(s) in {manifest_path}"))
-    import hashlib
-
     results_json = report.setdefault("equivalence", [])
     for name, entry in sorted(models.items()):
         say(f"equivalence: {name}")
         # 1. the files are those the manifest lists (a hand edit changes the hash)
-        bad = []
-        for rel, sha in entry.get("files", {}).items():
-            path = gen_dir / rel
-            if not path.is_file():
-                bad.append(f"{rel} missing")
-            elif hashlib.sha256(path.read_bytes()).hexdigest() != sha:
-                bad.append(f"{rel} differs from the manifest hash (edited by hand?)")
-        checks.append(Check(f"generated {name}: files match manifest", not bad,
-                            "; ".join(bad) or f"{len(entry.get('files', {}))} files"))
+        checks.append(_manifest_check(gen_dir, name, entry))
         if name not in model_names():
             checks.append(Check(f"generated {name}: symbolic reference", False,
                                 f"model {name!r} is not in the catalog: its generated code "
@@ -163,6 +153,84 @@ def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_
                                precision="float", compilers=compilers[:1],
                                parameter_values=pvals)
             _summarise(res, "float build", checks)
+            results_json += [r.to_dict() for r in res]
+
+
+def _manifest_check(gen_dir: Path, name: str, entry: dict) -> Check:
+    """The files of one manifest entry exist and carry the manifest's SHA-256."""
+    import hashlib
+
+    bad = []
+    for rel, sha in entry.get("files", {}).items():
+        path = gen_dir / rel
+        if not path.is_file():
+            bad.append(f"{rel} missing")
+        elif hashlib.sha256(path.read_bytes()).hexdigest() != sha:
+            bad.append(f"{rel} differs from the manifest hash (edited by hand?)")
+    return Check(f"generated {name}: files match manifest", not bad,
+                 "; ".join(bad) or f"{len(entry.get('files', {}))} files")
+
+
+def committed_controllers(gen_dir: Path) -> dict[str, dict]:
+    """The ``controllers`` section of ``gen_dir/manifest.json`` (empty when absent)."""
+    from modelgen.codegen.build import MANIFEST
+
+    try:
+        return dict(json.loads((gen_dir / MANIFEST).read_text()).get("controllers", {}))
+    except (OSError, ValueError, AttributeError):
+        return {}
+
+
+def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], float_builds: bool,
+                        checks: list[Check], report: dict, say: Progress) -> None:
+    """The committed controller modules: manifest hashes, up to date, C and numpy against the
+    symbolic reference (double, and a float build rendered in memory)."""
+    from modelgen.codegen.build import render_controller
+    from modelgen.codegen.controllers import (
+        CONTROLLERS_DIR,
+        controller_functions,
+        functions_hash,
+        recipe_for,
+    )
+    from modelgen.verify.equivalence import check_module
+
+    results_json = report.setdefault("equivalence", [])
+    for name, entry in sorted(committed_controllers(gen_dir).items()):
+        say(f"equivalence: controller {name}")
+        label = f"{CONTROLLERS_DIR}/{name}"
+        checks.append(_manifest_check(gen_dir, label, entry))
+        try:
+            recipe = recipe_for(**entry.get("recipe", {}))
+        except (ModelgenError, TypeError) as err:
+            checks.append(Check(f"generated {label}: symbolic reference", False,
+                                f"manifest recipe {entry.get('recipe')!r} unusable: {err}"))
+            continue
+        if recipe.module != name:
+            checks.append(Check(f"generated {label}: symbolic reference", False,
+                                f"manifest recipe names module {recipe.module!r}"))
+            continue
+        fns = controller_functions(recipe)
+        fresh = entry.get("input_hash") == functions_hash(fns)
+        checks.append(Check(f"generated {label}: up to date", fresh,
+                            "input hash matches the controller's functions" if fresh else
+                            "input hash in the manifest differs from the controller's functions:"
+                            " generated/ is stale (run `modelgen build`)"))
+        precision = entry.get("precision", "double")
+        src = gen_dir / CONTROLLERS_DIR / name
+        res = check_module(src, name, fns, workdir / "generated" / CONTROLLERS_DIR / name,
+                           precision=precision, compilers=compilers,
+                           numpy_module=src / f"{name}.py")
+        _summarise(res, "generated controller", checks)
+        results_json += [r.to_dict() for r in res]
+        if float_builds and precision == "double" and compilers:
+            fdir = workdir / "float" / CONTROLLERS_DIR / name
+            fdir.mkdir(parents=True, exist_ok=True)
+            for rel, text in render_controller(recipe, "float").files.items():
+                if rel.endswith((".c", ".h")):
+                    (fdir / Path(rel).name).write_text(text)
+            res = check_module(fdir, name, fns, workdir / "float-build" / CONTROLLERS_DIR /
+                               name, precision="float", compilers=compilers[:1])
+            _summarise(res, "controller float build", checks)
             results_json += [r.to_dict() for r in res]
 
 
@@ -198,10 +266,10 @@ def _deviation(a, b) -> tuple[float, str]:
 def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                   float_builds: bool, checks: list[Check], report: dict, say: Progress,
                   report_dir: Path | None) -> None:
-    from modelgen.codegen.build import render_model
-    from modelgen.codegen.c import generate_c
+    from modelgen.codegen.build import render_controller, render_model
     from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.numpy import generate_numpy, load_numpy_module
+    from modelgen.codegen.controllers import CONTROLLERS_DIR
+    from modelgen.codegen.numpy import load_numpy_module
     from modelgen.codegen.standard import model_functions
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.equivalence import check_module
@@ -301,35 +369,55 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     if compilers:
         plants["c"] = cl.CBackend(compile_c_module(plant_dir, model.name, plant_fns,
                                                    workdir / "plant", compiler=compilers[0]))
+    committed = committed_controllers(gen_dir)
+    loaded: dict[str, tuple[Any, Any]] = {}  # module -> (numpy backend, C backend or None)
     for case in setup.cases:
-        files = {**generate_c(case.module, case.functions, origin=f"scenario {name}, "
-                              f"controller {case.name}"),
-                 **generate_numpy(case.module, case.functions, origin=f"scenario {name}, "
-                                  f"controller {case.name}")}
-        for fname, text in files.items():
-            (srcdir / fname).write_text(text)
-        res = check_module(srcdir, case.module, case.functions, workdir / case.module,
-                           compilers=compilers, numpy_module=srcdir / f"{case.module}.py")
-        _summarise(res, "controller", checks)
-        report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
-        if float_builds and compilers:
-            fdir = workdir / "float-src" / case.module
-            fdir.mkdir(parents=True, exist_ok=True)
-            for fname, text in generate_c(case.module, case.functions, precision="float",
-                                          origin=f"scenario {name}, controller {case.name}"
-                                          ).items():
-                (fdir / fname).write_text(text)
-            res = check_module(fdir, case.module, case.functions, workdir / "float" /
-                               case.module, precision="float", compilers=compilers[:1])
-            _summarise(res, "controller float build", checks)
-            report["equivalence"].extend(r.to_dict() for r in res)
+        module = case.module
+        if module not in loaded:
+            if module in committed:
+                # the committed files themselves (their equivalence is checked with generated/)
+                src = gen_dir / CONTROLLERS_DIR / module
+                bad = _manifest_check(gen_dir, f"{CONTROLLERS_DIR}/{module}", committed[module])
+                if not bad.passed:
+                    checks.append(Check(f"{pref} {bad.name}", False, bad.detail))
+            else:
+                # not part of the build (e.g. the as-printed RDE): generated here, and checked
+                src = srcdir / module
+                src.mkdir(parents=True, exist_ok=True)
+                for rel, text in render_controller(case.recipe).files.items():
+                    (src / Path(rel).name).write_text(text)
+                setup.notes.append(f"{case.name}: module {module} is not in the committed "
+                                   f"build; generated into {src} and checked there")
+                res = check_module(src, module, case.functions, workdir / module,
+                                   compilers=compilers, numpy_module=src / f"{module}.py")
+                _summarise(res, "controller", checks)
+                report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
+                if float_builds and compilers:
+                    fdir = workdir / "float-src" / module
+                    fdir.mkdir(parents=True, exist_ok=True)
+                    for rel, text in render_controller(case.recipe, "float").files.items():
+                        if rel.endswith((".c", ".h")):
+                            (fdir / Path(rel).name).write_text(text)
+                    res = check_module(fdir, module, case.functions, workdir / "float" / module,
+                                       precision="float", compilers=compilers[:1])
+                    _summarise(res, "controller float build", checks)
+                    report["equivalence"].extend(r.to_dict() for r in res)
+            npb = cl.NumpyBackend(load_numpy_module(src / f"{module}.py"))
+            cb = None
+            if compilers:
+                cb = cl.CBackend(compile_c_module(src, module, case.functions,
+                                                  workdir / "sim" / module,
+                                                  compiler=compilers[0]))
+            loaded[module] = (npb, cb)
+        npb, cb = loaded[module]
+        out.setdefault("controller_sources", {})[case.name] = {
+            "module": module, "committed": module in committed,
+            "path": str(gen_dir / CONTROLLERS_DIR / module if module in committed
+                        else srcdir / module)}
         backends["reference"][case.name] = cl.ReferenceBackend(case.functions)
-        backends["numpy"][case.name] = cl.NumpyBackend(
-            load_numpy_module(srcdir / f"{case.module}.py"))
-        if compilers:
-            backends["c"][case.name] = cl.CBackend(compile_c_module(
-                srcdir, case.module, case.functions, workdir / "sim" / case.module,
-                compiler=compilers[0]))
+        backends["numpy"][case.name] = npb
+        if cb is not None:
+            backends["c"][case.name] = cb
 
     # -- simulations: the reference (solve_ivp) for metrics, RK4 for code-level deviation
     tol = sc.section("checks")["codegen_deviation_tol"]
@@ -501,6 +589,8 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
         if not options.skip_equivalence:
             t = time.perf_counter()
             _verify_generated(gen_dir, work, compilers, options.float_builds, checks, report, say)
+            _verify_controllers(gen_dir, work, compilers, options.float_builds, checks, report,
+                                say)
             timing["equivalence_s"] = time.perf_counter() - t
         if not options.skip_scenarios:
             for n in names:

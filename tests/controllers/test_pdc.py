@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import sympy as sp
 
 from modelgen.controllers import pdc
 from modelgen.errors import ModelgenError
@@ -118,3 +119,39 @@ def test_bad_input_names_the_item():
         pdc.solve_pdc(A35, [np.ones((2, 2))])
     with pytest.raises(ModelgenError, match="gains"):
         pdc.certify_gains(A35, [B35], K_PRINTED[:2])
+
+
+def test_pdc_law_takes_the_gains_at_run_time():
+    """gain(x, gains) = sum_i alpha_i(x) K_i and control(x, xr, gains) = -K(x) (x - xr), with
+    the gains stacked K_1..K_r as an (r m) x n row-major run-time input; feed-forward adds
+    B+ xrdot."""
+    from modelgen.analysis.takagi_sugeno import thesis_3_5_fuzzy_model
+    from modelgen.codegen.controllers import symbolic_functions
+
+    ts = thesis_3_5_fuzzy_model()
+    ctrl = pdc.PDCController(ts, K_PRINTED)
+    stacked = ctrl.gain_values().reshape(-1)
+    assert np.array_equal(stacked, np.concatenate([k.reshape(-1) for k in K_PRINTED]))
+    fns = {f.name: f for f in symbolic_functions(ctrl.functions())}
+    assert [a.name for a in fns["control"].inputs] == ["x", "xr", "gains"]
+    ff = {f.name: f for f in symbolic_functions(
+        pdc.PDCController(ts, feedforward=True).functions())}
+    assert [a.name for a in ff["control"].inputs] == ["x", "xr", "xrdot", "gains"]
+    f_alpha = sp.lambdify([list(ctrl.x)], list(ts.alpha_exprs))
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x, xr, xrdot = rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3)
+        K = sum(a * k for a, k in zip(f_alpha(x), K_PRINTED, strict=True))
+        got = _lam(fns["gain"])(x, stacked)
+        assert np.allclose(got.reshape(2, 3), K, rtol=1e-12)
+        assert np.allclose(_lam(fns["control"])(x, xr, stacked), -K @ (x - xr), rtol=1e-12)
+        v = np.linalg.lstsq(B35, xrdot, rcond=None)[0]  # B+ xrdot (eq. 3.11)
+        assert np.allclose(_lam(ff["control"])(x, xr, xrdot, stacked), -K @ (x - xr) + v,
+                           rtol=1e-12)
+
+
+def _lam(fn):
+    """sympy.lambdify of a SymbolicFunction's single output, intermediates substituted."""
+    (full,) = fn.expanded_outputs()
+    f = sp.lambdify([list(a.flat) for a in fn.inputs], list(full))
+    return lambda *args: np.asarray(f(*args), dtype=float)

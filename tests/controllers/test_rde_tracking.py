@@ -110,16 +110,54 @@ def test_lemma_4_hamiltonian_condition_cannot_hold(ts, design):
 def test_generated_functions_are_well_formed(ts, design):
     c = _ctrl(ts, design, "forward-flow")
     fns = {f.name: f for f in c.functions()}
-    assert set(fns) == {"alpha", "p_rhs", "gain", "control", "reference_rhs"}
+    assert set(fns) == {"alpha", "p_rhs", "gain", "control"}
     assert fns["p_rhs"].outputs[0].layout == "symmetric"
-    assert [a.name for a in fns["control"].inputs] == ["x", "xr", "P"]
+    assert [a.name for a in fns["control"].inputs] == ["x", "xr", "xrdot", "P", "c"]
+    assert [a.name for a in fns["p_rhs"].inputs] == ["x", "P", "c"]
+    # no design number is baked in: the functions do not depend on the design at all
+    other = design_constants(ts, [-1.0] * 3, [0.2] * 3, [1.5] * 3, f1=1.0, alpha=0.1)
+    again = {f.name: f for f in _ctrl(ts, other, "forward-flow").functions()}
+    assert all(again[k].outputs[0].matrix == fns[k].outputs[0].matrix for k in fns)
     # the specs become valid codegen IR (symmetric output checked at a random point)
-    from modelgen.verify.closed_loop import symbolic_functions
+    from modelgen.codegen.controllers import symbolic_functions
 
     ir = {f.name: f for f in symbolic_functions(c.functions())}
     assert ir["p_rhs"].outputs[0].layout is Layout.SYMMETRIC
     ir["p_rhs"].check_numerically()
     assert sum(c.numeric()["alpha"]([0.3, -0.2, 0.1])) == pytest.approx(1.0)
+
+
+def test_generated_functions_with_the_design_inputs_equal_the_numeric_controller(ts, design):
+    """control(x, xr, xrdot = s(xr), P, c = constant_values()) is eq. 3.19 with the design's
+    constants; p_rhs likewise (the run-time inputs reproduce the baked-in form exactly)."""
+    from modelgen.codegen.controllers import symbolic_functions
+
+    for mode in ("forward-flow", "as-printed"):
+        c = _ctrl(ts, design, mode)
+        ir = {f.name: f for f in symbolic_functions(c.functions())}
+        num = c.numeric()
+        rng = np.random.default_rng(3)
+        consts = c.constant_values()
+        assert list(consts) == [design.alpha, *design.lambdas, design.f1]
+        for _ in range(3):
+            x, xr = rng.uniform(-2, 2, 3), rng.uniform(-2, 2, 3)
+            P = _packed(_spd(rng))
+            xrdot = np.array([2 + xr[1] * xr[2], -xr[0] * xr[2], 2.0])
+            u = _lam(ir["control"])(x, xr, xrdot, P, consts)
+            assert np.allclose(u, num["u"](x, xr, P), rtol=1e-12)
+            assert np.allclose(_lam(ir["p_rhs"])(x, P, consts), num["dP"](x, P), rtol=1e-12)
+
+
+def _lam(fn):
+    """sympy.lambdify of a SymbolicFunction's single output (storage order), intermediates
+    substituted."""
+    from modelgen.codegen.function import storage_positions
+
+    (full,) = fn.expanded_outputs()
+    o = fn.outputs[0]
+    f = sp.lambdify([list(a.flat) for a in fn.inputs],
+                    [full[i, j] for i, j in storage_positions(o.shape, o.layout)])
+    return lambda *args: np.asarray(f(*args), dtype=float)
 
 
 def test_bad_input(ts, design):

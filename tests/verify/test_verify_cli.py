@@ -86,6 +86,80 @@ def test_verify_fails_on_a_hand_edited_numpy_module(built, tmp_path):
     assert "equivalence generated auv_body_3dof.rhs [numpy, double]" in failed
 
 
+CONTROLLERS = ("thesis_3_5_rde_stable", "thesis_3_5_pdc")
+
+
+@pytest.fixture(scope="module")
+def built_with_controllers(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("genc") / "generated"
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), controllers=CONTROLLERS,
+                           use_cache=False))
+    return out
+
+
+def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old: str,
+                        new: str) -> Path:
+    import shutil
+
+    gen = tmp / "generated"
+    shutil.copytree(built, gen)
+    path = gen / "controllers" / module / filename
+    text = path.read_text()
+    assert old in text
+    path.write_text(text.replace(old, new, 1))
+    return gen
+
+
+def test_verify_checks_the_committed_controllers(built_with_controllers, tmp_path):
+    proc, rep = _verify_equivalence(built_with_controllers, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    names = {c["name"] for c in rep["checks"]}
+    for module in CONTROLLERS:
+        assert f"generated controllers/{module}: files match manifest" in names
+        assert f"generated controllers/{module}: up to date" in names
+        for impl in ("c:gcc", "numpy"):
+            assert f"equivalence generated controller {module}.control [{impl}, double]" in names
+
+
+def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controllers, tmp_path):
+    gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_rde_stable",
+                              "thesis_3_5_rde_stable.c", "u[1] = xrdot[2] - ",
+                              "u[1] = xrdot[1] - ")
+    proc, rep = _verify_equivalence(gen, tmp_path)
+    assert proc.returncode == 1
+    failed = {c["name"] for c in rep["checks"] if not c["passed"]}
+    assert "generated controllers/thesis_3_5_rde_stable: files match manifest" in failed
+    assert ("equivalence generated controller thesis_3_5_rde_stable.control [c:gcc, double]"
+            in failed)
+    assert ("equivalence generated controller thesis_3_5_rde_stable.control [numpy, double]"
+            not in failed)
+
+
+def test_scenario_closed_loop_runs_the_committed_controller(built_with_controllers, tmp_path):
+    """The scenario simulates with the committed files: a hand edit of the committed numpy PDC
+    module shows up as a failed closed-loop check (and a manifest mismatch)."""
+    gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_pdc",
+                              "thesis_3_5_pdc.py", "u[..., 1] = ", "u[..., 1] = 1.001*")
+    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
+    text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
+                        'controllers = ["thesis_pdc"]')
+    text = text.replace("horizon = 10.0", "horizon = 1.0")
+    sc = tmp_path / "thesis-3.5.toml"
+    sc.write_text(text)
+    proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
+                "gcc", "--generated", str(gen), "--json", "-")
+    rep = json.loads(proc.stdout)
+    assert proc.returncode == 1
+    src = rep["scenarios"]["thesis-3.5"]["controller_sources"]["thesis_pdc"]
+    assert src["committed"] and src["path"] == str(gen / "controllers" / "thesis_3_5_pdc")
+    checks = {c["name"]: c["passed"] for c in rep["checks"]}
+    assert checks["thesis-3.5: thesis_pdc closed loop, generated numpy vs symbolic reference"] \
+        is False
+    assert checks["thesis-3.5: thesis_pdc closed loop, generated c vs symbolic reference"] is True
+    assert checks["thesis-3.5: generated controllers/thesis_3_5_pdc: files match manifest"] \
+        is False
+
+
 def test_missing_compiler_is_reported_not_passed(built, tmp_path):
     proc = _run("verify", "--generated", str(built), "--equivalence-only", "--no-float",
                 "--compiler", "no-such-cc")
