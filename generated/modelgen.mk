@@ -5,7 +5,9 @@
 #   CFLAGS += $(MODELGEN_CFLAGS)
 MODELGEN_DIR := $(patsubst %/,%,$(dir $(lastword $(MAKEFILE_LIST))))
 MODELGEN_MODELS := auv_body_3dof auv_body_3dof_output auv_earth_4dof auv_earth_4dof_full auv_lateral_2dof fossen_6dof
-MODELGEN_SOURCES := $(foreach m,$(MODELGEN_MODELS),$(MODELGEN_DIR)/$(m)/$(m).c)
-MODELGEN_HEADERS := $(foreach m,$(MODELGEN_MODELS),$(MODELGEN_DIR)/$(m)/$(m).h)
-MODELGEN_CFLAGS := -std=c99 $(foreach m,$(MODELGEN_MODELS),-I$(MODELGEN_DIR)/$(m))
+MODELGEN_CONTROLLERS := thesis_3_5_pdc thesis_3_5_rde_stable
+MODELGEN_MODULE_DIRS := auv_body_3dof auv_body_3dof_output auv_earth_4dof auv_earth_4dof_full auv_lateral_2dof fossen_6dof controllers/thesis_3_5_pdc controllers/thesis_3_5_rde_stable
+MODELGEN_SOURCES := $(MODELGEN_DIR)/auv_body_3dof/auv_body_3dof.c $(MODELGEN_DIR)/auv_body_3dof_output/auv_body_3dof_output.c $(MODELGEN_DIR)/auv_earth_4dof/auv_earth_4dof.c $(MODELGEN_DIR)/auv_earth_4dof_full/auv_earth_4dof_full.c $(MODELGEN_DIR)/auv_lateral_2dof/auv_lateral_2dof.c $(MODELGEN_DIR)/fossen_6dof/fossen_6dof.c $(MODELGEN_DIR)/controllers/thesis_3_5_pdc/thesis_3_5_pdc.c $(MODELGEN_DIR)/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.c
+MODELGEN_HEADERS := $(MODELGEN_DIR)/auv_body_3dof/auv_body_3dof.h $(MODELGEN_DIR)/auv_body_3dof_output/auv_body_3dof_output.h $(MODELGEN_DIR)/auv_earth_4dof/auv_earth_4dof.h $(MODELGEN_DIR)/auv_earth_4dof_full/auv_earth_4dof_full.h $(MODELGEN_DIR)/auv_lateral_2dof/auv_lateral_2dof.h $(MODELGEN_DIR)/fossen_6dof/fossen_6dof.h $(MODELGEN_DIR)/controllers/thesis_3_5_pdc/thesis_3_5_pdc.h $(MODELGEN_DIR)/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.h
+MODELGEN_CFLAGS := -std=c99 $(foreach d,$(MODELGEN_MODULE_DIRS),-I$(MODELGEN_DIR)/$(d))
 MODELGEN_LDLIBS := -lm
