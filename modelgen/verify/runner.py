@@ -268,7 +268,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                   report_dir: Path | None) -> None:
     from modelgen.codegen.build import render_controller, render_model
     from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.controllers import CONTROLLERS_DIR
+    from modelgen.codegen.controllers import CONTROLLER_MODULES, CONTROLLERS_DIR
     from modelgen.codegen.numpy import load_numpy_module
     from modelgen.codegen.standard import model_functions
     from modelgen.verify import closed_loop as cl
@@ -382,6 +382,12 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                     checks.append(Check(f"{pref} {bad.name}", False, bad.detail))
             else:
                 # not part of the build (e.g. the as-printed RDE): generated here, and checked
+                if module in CONTROLLER_MODULES:  # ... but the build ships this one
+                    checks.append(Check(
+                        f"{pref} committed {CONTROLLERS_DIR}/{module} present", False,
+                        f"{gen_dir} has no {CONTROLLERS_DIR}/{module} in its manifest although "
+                        "`modelgen build` generates it: the closed loops ran a copy rendered on "
+                        "the fly (run `modelgen build`)"))
                 src = srcdir / module
                 src.mkdir(parents=True, exist_ok=True)
                 for rel, text in render_controller(case.recipe).files.items():

@@ -140,12 +140,7 @@ def test_scenario_closed_loop_runs_the_committed_controller(built_with_controlle
     module shows up as a failed closed-loop check (and a manifest mismatch)."""
     gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_pdc",
                               "thesis_3_5_pdc.py", "u[..., 1] = ", "u[..., 1] = 1.001*")
-    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
-    text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
-                        'controllers = ["thesis_pdc"]')
-    text = text.replace("horizon = 10.0", "horizon = 1.0")
-    sc = tmp_path / "thesis-3.5.toml"
-    sc.write_text(text)
+    sc = _short_scenario(tmp_path, ["thesis_pdc"])
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
                 "gcc", "--generated", str(gen), "--json", "-")
     rep = json.loads(proc.stdout)
@@ -158,6 +153,29 @@ def test_scenario_closed_loop_runs_the_committed_controller(built_with_controlle
     assert checks["thesis-3.5: thesis_pdc closed loop, generated c vs symbolic reference"] is True
     assert checks["thesis-3.5: generated controllers/thesis_3_5_pdc: files match manifest"] \
         is False
+
+
+def test_a_shipped_controller_missing_from_generated_is_a_failure(built, tmp_path):
+    # `built` holds one model and no controllers: the scenario still runs (on a copy rendered
+    # on the fly) but verify fails, naming the missing committed module
+    sc = _short_scenario(tmp_path, ["thesis_pdc"])
+    proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
+                "gcc", "--generated", str(built), "--json", "-")
+    rep = json.loads(proc.stdout)
+    assert proc.returncode == 1
+    checks = {c["name"]: c["passed"] for c in rep["checks"]}
+    assert checks["thesis-3.5: committed controllers/thesis_3_5_pdc present"] is False
+    assert rep["scenarios"]["thesis-3.5"]["controller_sources"]["thesis_pdc"]["committed"] is False
+
+
+def _short_scenario(tmp_path: Path, controllers: list[str]) -> Path:
+    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
+    text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
+                        f"controllers = {json.dumps(controllers)}")
+    text = text.replace("horizon = 10.0", "horizon = 1.0")
+    sc = tmp_path / "thesis-3.5.toml"
+    sc.write_text(text)
+    return sc
 
 
 def test_missing_compiler_is_reported_not_passed(built, tmp_path):
