@@ -302,6 +302,59 @@ def _controller_example(a) -> list[str]:
     return _example_values(a.size, *_CONTROLLER_EXAMPLE.get(a.name, (0.5, 0.25)))
 
 
+def _stateful_context(name: str, fns: dict) -> dict:
+    """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` wrapper of a controller
+    whose internal state is the (symmetric) input of ``p_rhs`` that ``control`` also takes:
+    the state holds it, the parameters hold the other non-signal inputs of ``p_rhs`` (the
+    design constants) and its initial value; the signals are ``control``'s remaining inputs."""
+    from modelgen.codegen.function import Layout
+
+    rhs, control = fns["p_rhs"], fns["control"]
+    (state,) = [a for a in rhs.inputs if a.layout is Layout.SYMMETRIC]
+    params = [a for a in rhs.inputs if a.name != state.name and a.name != "x"]
+    param_names = {a.name for a in params}
+    signals = [a for a in control.inputs if a.name not in param_names | {state.name}]
+    real = f"{name}_real"
+    state_t, params_t = f"{name}_state_t", f"{name}_params_t"
+    initial = f"{state.name}0"
+
+    def ref(a) -> str:
+        if a.name == state.name:
+            return f"state->{a.name}"
+        return f"params->{a.name}" if a.name in param_names else a.name
+
+    (u,) = control.outputs
+    decl = [f"{state_t} *state", f"const {params_t} *params"]
+    decl += [f"const {real} *MODELGEN_RESTRICT {a.name}" for a in signals]
+    decl += [f"{real} dt", f"{real} *MODELGEN_RESTRICT {u.name}"]
+    return {
+        "state_t": state_t, "params_t": params_t, "init": f"{name}_init",
+        "step": f"{name}_step", "state": state.name, "initial": initial,
+        "state_size": state.size,
+        "state_fields": [{"name": state.name, "size": state.size,
+                          "doc": state.doc}],
+        "param_fields": [{"name": a.name, "size": a.size, "doc": a.doc} for a in params]
+        + [{"name": initial, "size": state.size,
+            "doc": f"initial value of {state.name} for {name}_init, same layout"}],
+        "step_signature": f"int {name}_step(\n    " + ",\n    ".join(decl) + ")",
+        "step_doc": [
+            f"One sample: {u.name} = {name}_control("
+            + ", ".join(ref(a) for a in control.inputs) + "),",
+            f"then {state.name} <- {state.name} + dt * d{state.name}/dt with d{state.name}/dt = "
+            f"{name}_{rhs.name}(" + ", ".join(ref(a) for a in rhs.inputs) + ")",
+            "(explicit Euler at the sample's x; pick dt small against the Riccati dynamics, or",
+            f"integrate {state.name} yourself with {name}_{rhs.name}). Returns the OR of the two "
+            "statuses.",
+            "Signals: " + ", ".join(f"{a.name} ({a.size})" for a in signals)
+            + f"; {u.name} (output, {u.size}).",
+        ],
+        "control_call": f"{name}_control(" + ", ".join(ref(a) for a in control.inputs)
+        + f", {u.name})",
+        "rhs_call": f"{name}_{rhs.name}(" + ", ".join(ref(a) for a in rhs.inputs)
+        + f", d{state.name})",
+    }
+
+
 def render_controller(recipe: ControllerRecipe, precision: str = "double",
                       templates: Path | None = None) -> ModelOutput:
     """Generate every file of one controller module in memory (paths under
@@ -331,9 +384,11 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
                ("N_LOCAL_MODELS", by_name["alpha"].outputs[0].size)]
     defines += [(f"{a.name.upper()}_SIZE", a.size) for a in args.values()]
     origin = recipe.origin
+    stateful = _stateful_context(name, by_name) if "p_rhs" in by_name else None
     try:
         c_files = generate_c(name, programs, precision=precision, origin=origin,
-                             input_hash=input_hash, templates=templates, defines=defines)
+                             input_hash=input_hash, templates=templates, defines=defines,
+                             stateful=stateful)
         py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
                                   templates=templates)
     except ModelgenError as err:
@@ -356,7 +411,8 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
         "functions": fn_ctx, "real": f"{name}_real", "has_p_rhs": has_p_rhs,
         "has_xrdot": "xrdot" in args, "dt": "0.001" + suffix,
         "p_size": args["P"].size if has_p_rhs else 0, "u_size": control.outputs[0].size,
-        "control_inputs": [a.name for a in control.inputs],
+        "step_inputs": [a.name for a in control.inputs if a.name not in ("P", "c")],
+        "c_size": args["c"].size if has_p_rhs else 0,
         "design_args": [a for a in ("c", "gains") if a in args],
     }, templates)
     files = {f"{CONTROLLERS_DIR}/{name}/{k}": v

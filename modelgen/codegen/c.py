@@ -135,11 +135,15 @@ def generate_c(
     input_hash: str = "",
     templates: str | Path | None = None,
     defines: Sequence[tuple[str, int | str]] = (),
+    stateful: dict | None = None,
 ) -> dict[str, str]:
     """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
 
     ``origin`` (e.g. ``"model auv_earth_4dof"``) and ``input_hash`` go into the banner;
-    ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. Returns
+    ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. ``stateful``
+    (a controller with internal state; see :func:`modelgen.codegen.build.render_controller`)
+    adds ``{module}_state_t`` / ``{module}_params_t`` structs and ``{module}_init`` /
+    ``{module}_step`` functions that call the generated functions. Returns
     ``{filename: text}``. Errors name the function being generated.
     """
     if precision not in ("double", "float"):
@@ -170,6 +174,7 @@ def generate_c(
         "functions": contexts,
         "banner": banner,
         "defines": [(f"{module.upper()}_{k}", v) for k, v in defines],
+        "stateful": stateful,
     }
     header = render(HEADER_TEMPLATE, {**ctx, "template": HEADER_TEMPLATE}, templates)
     source = render(SOURCE_TEMPLATE, {**ctx, "template": SOURCE_TEMPLATE}, templates)

@@ -21,7 +21,9 @@ Design numbers are never baked into the code: the RDE constants (alpha, Lambda_i
 the PDC gains are run-time inputs (``c``, ``gains``). So the build needs neither cvxpy nor the
 sector-bound computation, stays deterministic across machines, and a re-design needs no
 regeneration. The reference derivative ``xrdot`` is an input too (the feed-forward
-v = B+ xrdot): the generated controller works with any reference generator.
+v = B+ xrdot): the generated controller works with any reference generator. A controller with
+internal state (``p_rhs``) also gets C ``*_state_t`` / ``*_params_t`` structs with ``*_init`` /
+``*_step`` (see ``modelgen.codegen.build.render_controller``).
 """
 
 from __future__ import annotations

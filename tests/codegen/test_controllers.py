@@ -196,8 +196,9 @@ def test_example_main_compiles_runs_and_agrees_with_numpy(built, module, compile
     for name, fn in fns.items():
         want = getattr(mod, name)(*[inputs[a.name] for a in fn.inputs]).reshape(-1)
         np.testing.assert_allclose(printed[name], want, rtol=1e-12, atol=1e-12)
-    if "p_rhs" in fns:  # one Euler step of P, then the control at the new P
+    if "p_rhs" in fns:  # the state machine: init (P = P0), step (u at P0, then Euler on P)
+        assert f"{module}_state_t" in (src / f"{module}.h").read_text()
         dt = float(re.search(r"dt = ([0-9.e-]+)", main_c).group(1))
-        nxt = {**inputs, "P": inputs["P"] + dt * np.array(printed["p_rhs"])}
-        want = mod.control(*[nxt[a.name] for a in fns["control"].inputs])
-        np.testing.assert_allclose(printed["control_next"], want, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(printed["step"], printed["control"], rtol=0, atol=0)
+        want = inputs["P"] + dt * mod.p_rhs(inputs["x"], inputs["P"], inputs["c"])
+        np.testing.assert_allclose(printed["state_P"], want, rtol=1e-15, atol=1e-15)
