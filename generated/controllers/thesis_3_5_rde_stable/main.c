@@ -5,8 +5,8 @@
  * An example of calling every function of thesis_3_5_rde_stable.h. The numbers below are illustrative,
  * not a design: fill c from your design (run-time inputs, see the
  * header) and x, xr, xrdot from your vehicle and reference generator.
- * The controller's state P is integrated by the caller; the end shows one explicit Euler step
- * P <- P + dt * dP followed by the control at the new P (a firmware loop does this every sample).
+ * The end shows the state-machine form a firmware loop uses: thesis_3_5_rde_stable_init once, then
+ * thesis_3_5_rde_stable_step every sample (u at the current P, then one explicit Euler step of P).
  * Build: cc -std=c99 -I. main.c thesis_3_5_rde_stable.c -lm
  */
 #include <stdio.h>
@@ -25,8 +25,9 @@ int main(void)
     thesis_3_5_rde_stable_real gain_out[6];
     thesis_3_5_rde_stable_real control_out[2];
     const thesis_3_5_rde_stable_real dt = 0.001;
-    thesis_3_5_rde_stable_real P_next[6];
-    thesis_3_5_rde_stable_real control_next_out[2];
+    thesis_3_5_rde_stable_params_t params;
+    thesis_3_5_rde_stable_state_t state;
+    thesis_3_5_rde_stable_real step_out[2];
     int status = 0;
     int i;
 
@@ -51,11 +52,18 @@ int main(void)
     }
 
     for (i = 0; i < 6; ++i) {
-        P_next[i] = P[i] + dt * p_rhs_out[i];
+        params.c[i] = c[i];
     }
-    status |= thesis_3_5_rde_stable_control(x, xr, xrdot, P_next, c, control_next_out);
+    for (i = 0; i < 6; ++i) {
+        params.P0[i] = P[i];
+    }
+    thesis_3_5_rde_stable_init(&state, &params);
+    status |= thesis_3_5_rde_stable_step(&state, &params, x, xr, xrdot, dt, step_out);
     for (i = 0; i < 2; ++i) {
-        printf("control_next[%d] = %.17g\n", i, (double)control_next_out[i]);
+        printf("step[%d] = %.17g\n", i, (double)step_out[i]);
+    }
+    for (i = 0; i < 6; ++i) {
+        printf("state_P[%d] = %.17g\n", i, (double)state.P[i]);
     }
     return status;
 }

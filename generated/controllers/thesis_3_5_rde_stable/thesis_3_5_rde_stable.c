@@ -290,3 +290,30 @@ int thesis_3_5_rde_stable_control(
 #endif
     return 0;
 }
+
+void thesis_3_5_rde_stable_init(thesis_3_5_rde_stable_state_t *state, const thesis_3_5_rde_stable_params_t *params)
+{
+    int i;
+    for (i = 0; i < 6; ++i) {
+        state->P[i] = params->P0[i];
+    }
+}
+
+int thesis_3_5_rde_stable_step(
+    thesis_3_5_rde_stable_state_t *state,
+    const thesis_3_5_rde_stable_params_t *params,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xrdot,
+    thesis_3_5_rde_stable_real dt,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT u)
+{
+    thesis_3_5_rde_stable_real dP[6];
+    int i;
+    int status = thesis_3_5_rde_stable_control(x, xr, xrdot, state->P, params->c, u);
+    status |= thesis_3_5_rde_stable_p_rhs(x, state->P, params->c, dP);
+    for (i = 0; i < 6; ++i) {
+        state->P[i] += dt * dP[i];
+    }
+    return status;
+}

@@ -115,6 +115,39 @@ int thesis_3_5_rde_stable_control(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT u);
 
+/*
+ * The controller as a state machine: the caller owns a thesis_3_5_rde_stable_state_t and a
+ * thesis_3_5_rde_stable_params_t (no heap, no globals), calls thesis_3_5_rde_stable_init once and
+ * thesis_3_5_rde_stable_step every sample.
+ */
+typedef struct {
+    thesis_3_5_rde_stable_real P[6]; /* Riccati state P, 3 x 3 symmetric, packed */
+} thesis_3_5_rde_stable_state_t;
+
+typedef struct {
+    thesis_3_5_rde_stable_real c[6]; /* design constants: alpha (eq. 3.18), Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15) */
+    thesis_3_5_rde_stable_real P0[6]; /* initial value of P for thesis_3_5_rde_stable_init, same layout */
+} thesis_3_5_rde_stable_params_t;
+
+/* state->P = params->P0. */
+void thesis_3_5_rde_stable_init(thesis_3_5_rde_stable_state_t *state, const thesis_3_5_rde_stable_params_t *params);
+
+/*
+ * One sample: u = thesis_3_5_rde_stable_control(x, xr, xrdot, state->P, params->c),
+ * then P <- P + dt * dP/dt with dP/dt = thesis_3_5_rde_stable_p_rhs(x, state->P, params->c)
+ * (explicit Euler at the sample's x; pick dt small against the Riccati dynamics, or
+ * integrate P yourself with thesis_3_5_rde_stable_p_rhs). Returns the OR of the two statuses.
+ * Signals: x (3), xr (3), xrdot (3); u (output, 2).
+ */
+int thesis_3_5_rde_stable_step(
+    thesis_3_5_rde_stable_state_t *state,
+    const thesis_3_5_rde_stable_params_t *params,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xrdot,
+    thesis_3_5_rde_stable_real dt,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT u);
+
 #ifdef __cplusplus
 }
 #endif
