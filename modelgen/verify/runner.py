@@ -55,6 +55,10 @@ class VerifyOptions:
 Progress = Callable[[str], None]
 
 
+def _settles(v: float | None) -> str:
+    return "never settles within the horizon" if v is None else f"settles at {v:.3g} s"
+
+
 def _fmt(v: float | None, digits: int = 3) -> str:
     if v is None:
         return "never"
@@ -532,7 +536,7 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
     if claims.get("rde_settling_s") and "rde_stable" in ctrl:
         lim = claims["rde_settling_s"]
         rde_ok = rde is not None and rde <= lim * 1.25
-        parts.append(f"well-posed RDE settles ({states}, 2 % band) at {_fmt(rde)} s: "
+        parts.append(f"well-posed RDE ({states}, 2 % band) {_settles(rde)}: "
                      + ("consistent with" if rde_ok else "does not support")
                      + f" 'about {lim:g} s'")
         if rde_printed:
@@ -542,7 +546,7 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
     if claims.get("lmi_settling_s") and lmis:
         lim = claims["lmi_settling_s"]
         lmi_ok = all(v is None or v > lim for v in lmis.values())
-        parts.append("; ".join(f"{k} settles at {_fmt(v)} s" for k, v in lmis.items())
+        parts.append("; ".join(f"{k} {_settles(v)}" for k, v in lmis.items())
                      + (": consistent with" if lmi_ok else ": contradicts")
                      + f" 'more than {lim:g} s'")
     bands = {k: ctrl[k].get("settling_claim_states_by_band_s") for k in ctrl
