@@ -50,7 +50,13 @@ def _float_literal(value: float) -> str:
 
 
 class _Common:
-    """Shared leaf printing: symbols come from a name table."""
+    """What both backends print alike: symbols from a name table, numbers as real literals,
+    small integer powers as products, whitelisted functions; everything else is refused."""
+
+    backend: str
+    functions: Mapping
+    sqrt_name: str
+    pow_name: str
 
     def _init_names(self, names: Mapping[sp.Symbol, str], context: str) -> None:
         self._names = dict(names)
@@ -70,24 +76,9 @@ class _Common:
         b = self.parenthesize(base, 50)  # at multiplication precedence
         return "(" + "*".join([b] * k) + ")"
 
-
-class CPrinter(_Common, C99CodePrinter):
-    """C99 expressions for one real type: ``"double"`` or ``"float"``."""
-
-    backend = "C"
-
-    def __init__(self, names: Mapping[sp.Symbol, str], *, precision: str = "double",
-                 context: str = "expression") -> None:  # fmt: skip
-        if precision not in ("double", "float"):
-            raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
-        super().__init__({"strict": False, "order": "none"})
-        self._init_names(names, context)
-        self.precision = precision
-        self._suffix = "f" if precision == "float" else ""
-
     # -- numbers ---------------------------------------------------------------------------
     def literal(self, value: float) -> str:
-        return _float_literal(value) + self._suffix
+        return _float_literal(value)
 
     def _print_Float(self, expr):  # noqa: N802
         return self.literal(float(expr))
@@ -110,7 +101,7 @@ class CPrinter(_Common, C99CodePrinter):
 
     # -- powers and calls --------------------------------------------------------------------
     def _call(self, name: str, args) -> str:
-        return f"{name}{self._suffix}(" + ", ".join(self._print(a) for a in args) + ")"
+        return f"{name}(" + ", ".join(self._print(a) for a in args) + ")"
 
     def _print_Pow(self, expr):  # noqa: N802
         base, e = expr.args
@@ -123,24 +114,19 @@ class CPrinter(_Common, C99CodePrinter):
             inner = self._int_power(base, -k) if k < -1 else self.parenthesize(base, 50)
             return f"({self.literal(1)}/{inner})"
         if e == sp.S.Half:
-            return self._call("sqrt", [base])
+            return self._call(self.sqrt_name, [base])
         if e == -sp.S.Half:
-            return f"({self.literal(1)}/{self._call('sqrt', [base])})"
-        return self._call("pow", [base, e])
+            return f"({self.literal(1)}/{self._call(self.sqrt_name, [base])})"
+        return self._call(self.pow_name, [base, e])
 
     def _print_Function(self, expr):  # noqa: N802
-        name = C_FUNCTIONS.get(expr.func)
+        name = self.functions.get(expr.func)
         if name is None:
             return self._unsupported(expr)
         if expr.func in (sp.Min, sp.Max) and len(expr.args) > 2:
             head, *rest = expr.args
             return self._call(name, [head, expr.func(*rest)])
         return self._call(name, expr.args)
-
-    def _print_sign(self, expr):  # noqa: N802
-        a = self._print(expr.args[0])
-        one, zero = self.literal(1), self.literal(0)
-        return f"(({a}) > {zero} ? {one} : (({a}) < {zero} ? -{one} : {zero}))"
 
     def _print_Piecewise(self, expr):  # noqa: N802
         return self._unsupported(expr)
@@ -153,6 +139,35 @@ class CPrinter(_Common, C99CodePrinter):
 
     def emptyPrinter(self, expr):  # noqa: N802
         return self._unsupported(expr)
+
+
+class CPrinter(_Common, C99CodePrinter):
+    """C99 expressions for one real type: ``"double"`` or ``"float"``."""
+
+    backend = "C"
+    functions = C_FUNCTIONS
+    sqrt_name, pow_name = "sqrt", "pow"
+
+    def __init__(self, names: Mapping[sp.Symbol, str], *, precision: str = "double",
+                 context: str = "expression") -> None:  # fmt: skip
+        if precision not in ("double", "float"):
+            raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
+        super().__init__({"strict": False, "order": "none"})
+        self._init_names(names, context)
+        self.precision = precision
+        self._suffix = "f" if precision == "float" else ""
+
+    def literal(self, value: float) -> str:
+        return _float_literal(value) + self._suffix
+
+    def _call(self, name: str, args) -> str:
+        # sinf, cosf, sqrtf, ... in the float build: no silent promotion to double
+        return f"{name}{self._suffix}(" + ", ".join(self._print(a) for a in args) + ")"
+
+    def _print_sign(self, expr):  # noqa: N802
+        a = self._print(expr.args[0])
+        one, zero = self.literal(1), self.literal(0)
+        return f"(({a}) > {zero} ? {one} : (({a}) < {zero} ? -{one} : {zero}))"
 
 
 for _fn in C_FUNCTIONS:
@@ -165,69 +180,12 @@ class NumpyPrinter(_Common, NumPyPrinter):
     """numpy expressions (elementwise, so they broadcast over leading batch axes)."""
 
     backend = "numpy"
+    functions = NUMPY_FUNCTIONS
+    sqrt_name, pow_name = "np.sqrt", "np.power"
 
     def __init__(self, names: Mapping[sp.Symbol, str], *, context: str = "expression") -> None:
         super().__init__({"fully_qualified_modules": False, "strict": False, "order": "none"})
         self._init_names(names, context)
-
-    def _print_Float(self, expr):  # noqa: N802
-        return _float_literal(float(expr))
-
-    def _print_Integer(self, expr):  # noqa: N802
-        return _float_literal(int(expr))
-
-    _print_Zero = _print_One = _print_NegativeOne = _print_Integer  # noqa: N815
-
-    def _print_Rational(self, expr):  # noqa: N802
-        return f"({_float_literal(expr.p)}/{_float_literal(expr.q)})"
-
-    _print_Half = _print_Rational  # noqa: N815
-
-    def _print_Pi(self, expr):  # noqa: N802
-        return _float_literal(float(sp.pi))
-
-    def _print_Exp1(self, expr):  # noqa: N802
-        return _float_literal(float(sp.E))
-
-    def _call(self, name: str, args) -> str:
-        return f"{name}(" + ", ".join(self._print(a) for a in args) + ")"
-
-    def _print_Pow(self, expr):  # noqa: N802
-        base, e = expr.args
-        if e.is_Integer:
-            k = int(e)
-            if k > 0:
-                return self._int_power(base, k) if k > 1 else self._print(base)
-            if k == 0:
-                return "1.0"
-            inner = self._int_power(base, -k) if k < -1 else self.parenthesize(base, 50)
-            return f"(1.0/{inner})"
-        if e == sp.S.Half:
-            return self._call("np.sqrt", [base])
-        if e == -sp.S.Half:
-            return f"(1.0/{self._call('np.sqrt', [base])})"
-        return self._call("np.power", [base, e])
-
-    def _print_Function(self, expr):  # noqa: N802
-        name = NUMPY_FUNCTIONS.get(expr.func)
-        if name is None:
-            return self._unsupported(expr)
-        if expr.func in (sp.Min, sp.Max) and len(expr.args) > 2:
-            head, *rest = expr.args
-            return self._call(name, [head, expr.func(*rest)])
-        return self._call(name, expr.args)
-
-    def _print_Piecewise(self, expr):  # noqa: N802
-        return self._unsupported(expr)
-
-    def _print_Relational(self, expr):  # noqa: N802
-        return self._unsupported(expr)
-
-    def _print_ImaginaryUnit(self, expr):  # noqa: N802
-        return self._unsupported(expr)
-
-    def emptyPrinter(self, expr):  # noqa: N802
-        return self._unsupported(expr)
 
 
 for _fn in NUMPY_FUNCTIONS:
