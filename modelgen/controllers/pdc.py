@@ -145,26 +145,7 @@ def pdc_blocks(
     def gamma(i: int, j: int):
         return _he(A[i] @ X - B[i] @ M[j]) + 2.0 * a * X
 
-    blocks: list[tuple[str, Any]] = []
-    for i in range(r):
-        blocks.append((f"Gamma_{i + 1}{i + 1}", _sym(gamma(i, i))))
-    if relaxation == "tanaka-wang":
-        for i in range(r):
-            for j in range(i + 1, r):
-                blocks.append((f"Gamma_{i + 1}{j + 1}+Gamma_{j + 1}{i + 1}",
-                               _sym(gamma(i, j) + gamma(j, i))))
-    elif relaxation == "tuan2001":
-        if r > 1:
-            c = 2.0 / (r - 1)
-            for i in range(r):
-                for j in range(r):
-                    if i != j:
-                        blocks.append((f"2/(r-1)Gamma_{i + 1}{i + 1}+Gamma_{i + 1}{j + 1}"
-                                       f"+Gamma_{j + 1}{i + 1}",
-                                       _sym(c * gamma(i, i) + gamma(i, j) + gamma(j, i))))
-    else:
-        raise _unknown_relaxation(relaxation)
-    return blocks
+    return _combined_blocks(r, gamma, "Gamma", relaxation)
 
 
 def observer_blocks(
@@ -182,13 +163,18 @@ def observer_blocks(
     def gamma(i: int, j: int):
         return _he(P @ A[i] - N[i] @ C[j]) + 2.0 * a * P
 
+    return _combined_blocks(r, gamma, "Omega", relaxation)
+
+
+def _combined_blocks(r: int, gamma, label: str, relaxation: str) -> list[tuple[str, Any]]:
+    """The i-i blocks and the pair blocks of a relaxation, each made explicitly symmetric."""
     blocks: list[tuple[str, Any]] = []
     for i in range(r):
-        blocks.append((f"Omega_{i + 1}{i + 1}", _sym(gamma(i, i))))
+        blocks.append((f"{label}_{i + 1}{i + 1}", _sym(gamma(i, i))))
     if relaxation == "tanaka-wang":
         for i in range(r):
             for j in range(i + 1, r):
-                blocks.append((f"Omega_{i + 1}{j + 1}+Omega_{j + 1}{i + 1}",
+                blocks.append((f"{label}_{i + 1}{j + 1}+{label}_{j + 1}{i + 1}",
                                _sym(gamma(i, j) + gamma(j, i))))
     elif relaxation == "tuan2001":
         if r > 1:
@@ -196,8 +182,8 @@ def observer_blocks(
             for i in range(r):
                 for j in range(r):
                     if i != j:
-                        blocks.append((f"2/(r-1)Omega_{i + 1}{i + 1}+Omega_{i + 1}{j + 1}"
-                                       f"+Omega_{j + 1}{i + 1}",
+                        blocks.append((f"2/(r-1){label}_{i + 1}{i + 1}+{label}_{i + 1}{j + 1}"
+                                       f"+{label}_{j + 1}{i + 1}",
                                        _sym(c * gamma(i, i) + gamma(i, j) + gamma(j, i))))
     else:
         raise _unknown_relaxation(relaxation)
