@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -22,6 +22,55 @@ def _matrix(rows: Iterable, n_rows: int, n_cols: int) -> sp.ImmutableMatrix:
     if m.shape == (0, 0):
         m = sp.ImmutableMatrix.zeros(n_rows, n_cols)
     return m
+
+
+#: Jacobian entries up to this size are simplified before an input is declared non-affine
+#: (d/du (sin(u)**2 + cos(u)**2) = 0); larger ones are judged as they are.
+MAX_SIMPLIFY_OPS = 200
+
+
+def affine_split(
+    rhs: sp.MatrixBase,
+    states: Sequence[sp.Symbol],
+    inputs: Sequence[sp.Symbol],
+    disturbances: Sequence[sp.Symbol],
+    fail: Callable[[int, str], Exception] | None = None,
+) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix, sp.ImmutableMatrix]:
+    """f, G, E with rhs = f + G u + E d, checking that rhs is affine in u and d.
+
+    ``fail(i, reason)`` builds the exception for state ``i`` (default: a ModelgenError naming
+    the state).
+    """
+    n = len(states)
+    acting = set(inputs) | set(disturbances)
+
+    def error(i: int, reason: str) -> Exception:
+        if fail is not None:
+            return fail(i, reason)
+        return ModelgenError(f"the equation of state {states[i].name!r} {reason}")
+
+    def jacobian(variables: Sequence[sp.Symbol], label: str) -> sp.ImmutableMatrix:
+        if not variables:
+            return sp.ImmutableMatrix.zeros(n, 0)
+        J = sp.Matrix(rhs.jacobian(list(variables)))
+        for i in range(n):
+            for j, var in enumerate(variables):
+                entry = J[i, j]
+                if entry.free_symbols & acting and sp.count_ops(entry) <= MAX_SIMPLIFY_OPS:
+                    entry = J[i, j] = sp.simplify(entry)
+                if entry.free_symbols & acting:
+                    others = ", ".join(sorted(s.name for s in entry.free_symbols & acting))
+                    raise error(i, f"is not affine in the {label}: its derivative with respect "
+                                   f"to {var.name} depends on {others}")  # fmt: skip
+        return sp.ImmutableMatrix(J)
+
+    G = jacobian(inputs, "inputs")
+    E = jacobian(disturbances, "disturbances")
+    f = rhs.xreplace({s: sp.Integer(0) for s in acting})
+    for i in range(n):
+        if f[i].has(sp.nan, sp.zoo, sp.oo, -sp.oo):
+            raise error(i, "is undefined at zero inputs and disturbances")
+    return sp.ImmutableMatrix(f), G, E
 
 
 class _MemoisedRepr(ReprPrinter):

@@ -29,7 +29,7 @@ from modelgen.model.fossen import (
     VehicleEquations,
     symbol,
 )
-from modelgen.model.model import Model
+from modelgen.model.model import Model, affine_split
 
 Reduction = Callable[[VehicleEquations], VehicleEquations]
 
@@ -136,18 +136,6 @@ def _ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
     return tuple(s for s in (*SNAME, *QUADRATIC) if s in used)
 
 
-def _affine_split(rhs: sp.Matrix, inputs, disturbances):
-    """Split rhs into f, G, E and check that it is affine in the inputs and disturbances."""
-    G = rhs.jacobian(sp.Matrix(inputs)) if inputs else sp.zeros(rhs.rows, 0)
-    E = rhs.jacobian(sp.Matrix(disturbances)) if disturbances else sp.zeros(rhs.rows, 0)
-    zero = {s: 0 for s in (*inputs, *disturbances)}
-    f = rhs.xreplace(zero)
-    for label, mat in (("G", G), ("E", E)):
-        if mat.free_symbols & set((*inputs, *disturbances)):
-            raise ModelgenError(f"the derived rhs is not affine in its inputs ({label})")
-    return f, G, E
-
-
 def _units(*names: str) -> tuple[tuple[str, str], ...]:
     return tuple((n, UNITS[n]) for n in names if n in UNITS)
 
@@ -163,7 +151,7 @@ def _model_from_rhs(
     """The Model for ``rhs`` over ``states``, with eq's acting inputs and disturbances."""
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
-    f, G, E = _affine_split(rhs, inputs, dist)
+    f, G, E = affine_split(rhs, states, inputs, dist)
     params = _ordered_parameters(f, G, E)
     units = dict(_units(*(s.name for s in (*states, *inputs, *dist, *params))))
     units.update(extra_units or {})

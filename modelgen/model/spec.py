@@ -33,7 +33,7 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 from modelgen.model.fossen import symbol
-from modelgen.model.model import Model
+from modelgen.model.model import Model, affine_split
 from modelgen.model.params import ParameterSet
 
 #: The functions an expression may call: name -> (SymPy function, number of arguments).
@@ -82,7 +82,6 @@ _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 _MAX_FILE_BYTES = 10_000_000
 _MAX_EXPRESSION_CHARS = 100_000
 _RECURSION_LIMIT = 10_000
-_MAX_SIMPLIFY_OPS = 200  # larger non-affine-looking entries are rejected without simplify
 _MAX_POWER_BITS = 4096  # bound on exact integer powers of numbers (9**9**9 would never finish)
 
 _OPERATORS: dict[type, tuple[str, Callable[[sp.Expr, sp.Expr], sp.Expr]]] = {
@@ -397,7 +396,12 @@ def _build(
         rhs.append(_expression(_string(equations[s.name], at), by_name, at))
 
     rhs_matrix = sp.Matrix(rhs)
-    f, G, E = _affine_split(rhs_matrix, states, inputs, disturbances, where)
+    f, G, E = affine_split(
+        rhs_matrix, states, inputs, disturbances,
+        lambda i, reason: where("equations", states[i].name).error(
+            f"the equation of state {states[i].name!r} {reason}"
+        ),
+    )  # fmt: skip
 
     raw_outputs = _table(data.get("outputs", {}), where("outputs"))
     if raw_outputs:
@@ -438,48 +442,6 @@ def _build(
         units=tuple(units.items()),
     )
     return model, values, parameter_units
-
-
-def _affine_split(
-    rhs: sp.Matrix,
-    states: Sequence[sp.Symbol],
-    inputs: Sequence[sp.Symbol],
-    disturbances: Sequence[sp.Symbol],
-    where: Callable[..., _Where],
-) -> tuple[sp.ImmutableMatrix, sp.ImmutableMatrix, sp.ImmutableMatrix]:
-    """f, G, E with rhs = f + G u + E d; an error naming the state if rhs is not affine."""
-    n = len(states)
-    acting = set(inputs) | set(disturbances)
-
-    def jacobian(variables: Sequence[sp.Symbol], label: str) -> sp.ImmutableMatrix:
-        if not variables:
-            return sp.ImmutableMatrix.zeros(n, 0)
-        J = sp.Matrix(rhs.jacobian(list(variables)))
-        for i in range(n):
-            for j, var in enumerate(variables):
-                entry = J[i, j]
-                if entry.free_symbols & acting and sp.count_ops(entry) <= _MAX_SIMPLIFY_OPS:
-                    entry = sp.simplify(entry)  # e.g. d/du (sin(u)**2 + cos(u)**2) = 0
-                    J[i, j] = entry
-                if entry.free_symbols & acting:
-                    others = ", ".join(sorted(s.name for s in entry.free_symbols & acting))
-                    raise where("equations", states[i].name).error(
-                        f"the equation of state {states[i].name!r} is not affine in the "
-                        f"{label}: its derivative with respect to {var.name} depends on {others}"
-                    )
-        return sp.ImmutableMatrix(J)
-
-    G = jacobian(inputs, "inputs")
-    E = jacobian(disturbances, "disturbances")
-    zero = {s: sp.Integer(0) for s in acting}
-    f = rhs.xreplace(zero)
-    for i in range(n):
-        if f[i].has(sp.nan, sp.zoo, sp.oo, -sp.oo):
-            raise where("equations", states[i].name).error(
-                f"the equation of state {states[i].name!r} is undefined at zero inputs and "
-                "disturbances"
-            )
-    return sp.ImmutableMatrix(f), G, E
 
 
 # -- value checks --------------------------------------------------------------------------------
