@@ -21,7 +21,7 @@ from modelgen.analysis.takagi_sugeno import (
 from modelgen.cli import main
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
-from modelgen.model.params import load_parameter_set
+from modelgen.model.params import PhysicalityWarning, load_parameter_set
 
 # Typed from the thesis, section 3.5 (after eq. 3.28).
 PRINTED_3_5 = {
@@ -117,7 +117,8 @@ def test_parameters_without_values_stay_symbolic_and_are_reported():
     assert {s.name for s in local.free_symbols} >= {"m", "X_u"}
     with pytest.raises(ModelgenError, match="X_u"):
         local.numeric()
-    values = resolve_parameter_values(m, "thesis-5.7")
+    with pytest.warns(PhysicalityWarning, match="E2"):
+        values = resolve_parameter_values(m, "thesis-5.7")
     num = linearize(m, {}, values).numeric()
     expected = values["X_u"] / (values["m"] - values["X_udot"])
     assert num["A"][2, 2] == pytest.approx(expected)
@@ -148,7 +149,8 @@ def test_cli_linearize_unknown_name_is_one_line_error():
 @pytest.mark.parametrize("args", [(), ("--params", "thesis-5.7")])
 def test_cli_linearize_uses_the_default_or_given_parameter_set(args):
     # eq. 2.12 of the lateral model: xdot' = (X + X_u xdot + tau_E1) / (m - X_udot), likewise z
-    values = load_parameter_set("thesis-5.7", allow_unphysical=True).values
+    with pytest.warns(PhysicalityWarning, match="E2"):
+        values = load_parameter_set("thesis-5.7").values
     result = run("linearize", "auv_lateral_2dof", *args, "--json")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
