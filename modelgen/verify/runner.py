@@ -22,9 +22,15 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["Check", "VerifyOptions", "run_verify", "claim_verdict", "DEFAULT_COMPILERS"]
+__all__ = ["Check", "VerifyOptions", "run_verify", "claim_verdict", "DEFAULT_COMPILERS",
+           "ABOUT_FACTOR"]
 
 DEFAULT_COMPILERS = ("gcc", "clang")
+
+#: "about T s" in a settling-time claim is read as "within ABOUT_FACTOR * T". A modelgen reading
+#: of the word, not derived from the thesis; on thesis-3.5 the verdict does not depend on it (the
+#: well-posed RDE never enters the 2 % band within the horizon).
+ABOUT_FACTOR = 1.25
 
 
 @dataclass
@@ -36,6 +42,7 @@ class Check:
     detail: str
 
     def to_dict(self) -> dict[str, Any]:
+        """The JSON form ``{"name", "passed", "detail"}`` of the report's ``checks`` list."""
         return {"name": self.name, "passed": bool(self.passed), "detail": self.detail}
 
 
@@ -523,8 +530,10 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
     """The verdict on a scenario's settling-time claim from the controllers' metrics.
 
     The RDE half holds when the well-posed RDE settles (2 % band, on the claim's states) within
-    1.25 x the claimed time; the LMI half when every PDC controller needs more than the claimed
-    time (or never settles).
+    :data:`ABOUT_FACTOR` x the claimed time (modelgen's reading of "about"); the LMI half when
+    every PDC controller needs more than the claimed time (or never settles). ``established`` is
+    False, and the verdict says ``NOT CHECKED``, when a claimed half has no simulated controller
+    to be read on: verification reports what it could not check instead of passing it.
     """
     key = "settling_time_claim_states_s" if claims.get("states") else "settling_time_s"
     states = ", ".join(claims.get("states") or ["all states"])
@@ -535,10 +544,10 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
     rde_ok = None
     if claims.get("rde_settling_s") and "rde_stable" in ctrl:
         lim = claims["rde_settling_s"]
-        rde_ok = rde is not None and rde <= lim * 1.25
+        rde_ok = rde is not None and rde <= lim * ABOUT_FACTOR
         parts.append(f"well-posed RDE ({states}, 2 % band) {_settles(rde)}: "
                      + ("consistent with" if rde_ok else "does not support")
-                     + f" 'about {lim:g} s'")
+                     + f" 'about {lim:g} s' (read as <= {ABOUT_FACTOR:g} x {lim:g} s)")
         if rde_printed:
             parts.append(f"the as-printed RDE cannot be run past t = "
                          f"{_fmt(rde_printed.get('t_event'))} s ({rde_printed.get('status')})")
@@ -559,7 +568,13 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
     if finals:
         parts.append("final ||Delta||: " + ", ".join(f"{k} {_fmt(v)}" for k, v in
                                                       finals.items()))
-    if rde_ok and lmi_ok:
+    unchecked = [half for half, key, ok in (("RDE", "rde_settling_s", rde_ok),
+                                            ("LMI", "lmi_settling_s", lmi_ok))
+                 if claims.get(key) and ok is None]
+    if unchecked:
+        overall = (f"NOT CHECKED (no simulated controller for the {' and '.join(unchecked)} "
+                   "half of the claim)")
+    elif rde_ok is not False and lmi_ok is not False:
         overall = "CONFIRMED"
     elif rde_ok is False and lmi_ok:
         overall = "NOT CONFIRMED (the LMI half holds, the RDE half does not)"
@@ -569,7 +584,8 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
         overall = "REFUTED"
     return {"verdict": f"{overall}: " + "; ".join(parts), "overall": overall,
             "rde_settling_s": rde, "lmi_settling_s": lmis, "states": claims.get("states"),
-            "settling_by_band_s": bands, "final_error": finals, "established": True}
+            "settling_by_band_s": bands, "final_error": finals,
+            "established": not unchecked}
 
 
 # ----------------------------------------------------------------------------- entry point
