@@ -85,9 +85,16 @@ def test_printed_gains_certified_only_with_the_minus_sign():
     assert minus.feasible and minus.decay_rate > 0
     for L in lyapunov_blocks_P_form(A35, B35, K_PRINTED, minus.lyapunov, minus.decay_rate):
         assert np.linalg.eigvalsh(0.5 * (L + L.T)).max() < 1e-9
-    # the closed form agrees with the bisection up to its tolerance
+    # The reported decay rate is the closed form at the returned P; the bisection (tol 1e-3)
+    # found a = requested_decay_rate feasible with margin, and 2 a-steps above it infeasible
+    # for every P, so the closed form at this P lies in [a, a + tol * max(1, a)].
+    a = minus.requested_decay_rate
     closed = pdc.certified_decay_rate(A35, [B35], K_PRINTED, minus.lyapunov)
-    assert closed == pytest.approx(minus.decay_rate, rel=1e-9)
+    assert a > 0 and a <= closed <= a + 1e-3 * max(1.0, a)
+    # and it is the largest a for which the P-form blocks (independent of pdc.py) stay < 0
+    worst = [np.linalg.eigvalsh(L).max()
+             for L in lyapunov_blocks_P_form(A35, B35, K_PRINTED, minus.lyapunov, closed * 1.001)]
+    assert max(worst) > 0
 
 
 def test_infeasible_problem_is_a_reported_result():
