@@ -15,7 +15,9 @@ Lyapunov conditions become linear in (X, M_i). Writing
 the conditions implemented here are
 
 * Tanaka & Wang (2001, Thm 9.2 style, common Lyapunov matrix):
-  ``Gamma_ii < 0`` for every i and ``Gamma_ij + Gamma_ji <= 0`` for every pair i < j;
+  ``Gamma_ii < 0`` for every i and ``Gamma_ij + Gamma_ji <= 0`` for every pair i < j (imposed
+  with the same margin as the strict ones, slightly conservative, and over every pair, i.e.
+  without using which rules can fire together);
 * Tuan, Apkarian, Narikiyo & Yamamoto (2001), relaxed:
   ``Gamma_ii < 0`` and ``2/(r-1) Gamma_ii + Gamma_ij + Gamma_ji < 0`` for every i != j
   (r the number of local models);
@@ -60,6 +62,9 @@ __all__ = [
 
 _RELAXATIONS = ("tanaka-wang", "tuan2001")
 DEFAULT_MARGIN = 1e-6
+#: Stopping rule of the decay-rate bisections: the bracket [a, hi] (a feasible, hi infeasible)
+#: is narrower than DEFAULT_BISECTION_TOL * max(1, a).
+DEFAULT_BISECTION_TOL = 1e-3
 
 
 @dataclass
@@ -332,9 +337,11 @@ def certified_decay_rate(
 ) -> float:
     """The largest decay rate a for which (P, K) satisfies the PDC conditions (closed form).
 
-    Each block is ``L0 + 2 a c X`` with c = 1 (i-i), 2 (pair) or 2/(r-1)+2 (Tuan); congruence by
-    P gives ``a <= -lambda_max(P L0 P) / (2 c)`` in the P-metric, i.e. the generalised eigenvalue
-    of (L0, X). Returns the minimum over blocks (negative when the conditions fail at a = 0).
+    Each block is ``L0 + 2 a c X`` with c = 1 (i-i), 2 (Tanaka-Wang pair) or 2/(r-1) + 2 (Tuan
+    pair). With the Cholesky factor X = Lx Lx^T, congruence by Lx^-1 turns the block into
+    ``Lx^-1 L0 Lx^-T + 2 a c I``, so it is negative definite iff
+    ``a < -lambda_max(Lx^-1 L0 Lx^-T) / (2 c)`` (the generalised eigenvalue of (L0, X)).
+    Returns the minimum over blocks (negative when the conditions fail at a = 0).
     """
     A, B, _, _ = _check_family(A, B)
     X = np.linalg.inv(P)
@@ -438,7 +445,7 @@ def max_decay_pdc(
     gain_bound: float,
     relaxation: str = "tanaka-wang",
     margin: float = DEFAULT_MARGIN,
-    tol: float = 1e-3,
+    tol: float = DEFAULT_BISECTION_TOL,
     decay_max: float = 1e3,
     solver: str | None = None,
 ) -> LMIResult:
@@ -472,7 +479,7 @@ def certify_gains(
     relaxation: str = "tanaka-wang",
     margin: float = DEFAULT_MARGIN,
     maximise_decay: bool = True,
-    tol: float = 1e-3,
+    tol: float = DEFAULT_BISECTION_TOL,
     solver: str | None = None,
 ) -> LMIResult:
     """Is there a common P certifying given gains K_i (u = -sum alpha_i K_i x)?

@@ -282,6 +282,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     from modelgen.codegen.controllers import CONTROLLER_MODULES, CONTROLLERS_DIR
     from modelgen.codegen.numpy import load_numpy_module
     from modelgen.codegen.standard import model_functions
+    from modelgen.controllers import pdc
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.equivalence import check_module
     from modelgen.verify.scenario import load_scenario
@@ -337,12 +338,16 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                                             "solve_time_s": o.solve_time_s,
                                             "relaxation": o.relaxation}
             tw, tu = (base, o) if base.relaxation == "tanaka-wang" else (o, base)
-            ok = tw.feasible and tu.feasible and tu.decay_rate >= tw.decay_rate * (1 - 2e-3)
+            # Certified rates lie in [a, a*] per relaxation, a* the true optimum, and the
+            # bisection stops with a* < a + tol max(1, a); a*_TW <= a*_Tuan (Tanaka-Wang's
+            # conditions imply Tuan's) so tu >= tw - tol max(1, a) is the allowance.
+            slack = pdc.DEFAULT_BISECTION_TOL * max(1.0, tu.decay_rate or 0.0)
+            ok = tw.feasible and tu.feasible and tu.decay_rate >= tw.decay_rate - slack
             checks.append(Check(
                 f"{pref} Tuan et al. (2001) relaxation at least as good as Tanaka-Wang", ok,
                 f"max decay rate under the same gain bound: Tuan {_fmt(tu.decay_rate, 4)}, "
                 f"Tanaka-Wang {_fmt(tw.decay_rate, 4)} (Tanaka-Wang's conditions imply Tuan's, "
-                "so Tuan's optimum cannot be lower, up to the bisection tolerance 1e-3)"))
+                f"so Tuan's optimum cannot be lower, up to the bisection bracket {slack:.1e})"))
     if "thesis_gains_certified" in lmi:
         c, p = lmi["thesis_gains_certified"], lmi["thesis_gains_as_printed_sign"]
         out["thesis_gains"] = {"minus_convention": c.to_dict(), "plus_as_printed": p.to_dict()}
