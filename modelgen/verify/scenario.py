@@ -7,7 +7,7 @@ raises :class:`ModelgenError` naming the file and the field (``thesis-3.5.toml: 
 Sections (``*`` = required):
 
 ``[scenario]``\\*  name\\*, description\\*, model\\* (catalog name), fuzzy_model\\* (a T-S model
-    name known to :mod:`modelgen.verify.fuzzy`), horizon\\* (s), source (free text).
+    name of :data:`modelgen.controllers.FUZZY_MODELS`), horizon\\* (s), source (free text).
 ``[plant]``\\*  x0\\* (one value per model state), disturbance (constant, default zeros).
 ``[reference_model]``\\*  states\\* (names), rhs\\* (expressions over those names), x0\\*.
 ``[local_models]``\\*  A\\* (list of n x n matrices), B\\* (one n x m matrix or a list): the
@@ -111,6 +111,9 @@ _SCHEMA: dict[str, dict[str, tuple[str, bool, Any]]] = {
         "states": ("strlist", False, None),
     },
 }
+# solve_ivp's method names (scipy keeps its table private); checked at load time so a typo names
+# the file and field instead of failing the simulation later.
+_IVP_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
 _REQUIRED_SECTIONS = ("scenario", "plant", "reference_model", "local_models")
 _TOP_LEVEL = {"controllers"}
 
@@ -297,6 +300,12 @@ def _check_shapes(path: Path, data: dict[str, dict[str, Any]]) -> None:
     if model_name not in model_names():
         raise _err(path, "[scenario] model", f"unknown model {model_name!r} (known: "
                                              f"{', '.join(model_names())})")
+    from modelgen.controllers import FUZZY_MODELS
+
+    fuzzy = data["scenario"]["fuzzy_model"]
+    if fuzzy not in FUZZY_MODELS:
+        raise _err(path, "[scenario] fuzzy_model", f"unknown fuzzy model {fuzzy!r} (known: "
+                                                   f"{', '.join(FUZZY_MODELS)})")
     model = get_model(model_name)
     n, m = model.n_states, model.n_inputs
     plant = data["plant"]
@@ -336,6 +345,10 @@ def _check_shapes(path: Path, data: dict[str, dict[str, Any]]) -> None:
     for key in ("A2", "Q2", "R2"):
         if rde.get(key) is not None and len(rde[key]) != n:
             raise _err(path, f"[rde] {key}", f"expected {n} diagonal entries")
+    if data["simulation"]["method"] not in _IVP_METHODS:
+        raise _err(path, "[simulation] method", f"unknown solve_ivp method "
+                                                f"{data['simulation']['method']!r} (known: "
+                                                f"{', '.join(_IVP_METHODS)})")
     if data["lmi"]["relaxation"] not in ("tanaka-wang", "tuan2001"):
         raise _err(path, "[lmi] relaxation", "expected 'tanaka-wang' or 'tuan2001'")
     claims = data["claims"]
