@@ -507,7 +507,9 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
         checks.append(Check(
             f"{pref} well-posed RDE tracks the reference", m["final_error"] <= frac * e0,
             f"final ||Delta|| = {m['final_error']:.4g} vs {frac:g} * ||Delta(0)|| = "
-            f"{frac * e0:.4g}; IAE {m['iae']:.4g}; settling (2 % band) "
+            f"{frac * e0:.4g} ([checks] final_error_tol: a threshold chosen after seeing the "
+            f"first simulation, not derived from Theorem 2, whose eq. 3.20 only bounds the "
+            f"limsup); IAE {m['iae']:.4g}; settling (2 % band) "
             f"{_fmt(m['settling_time_s'])} s"))
     for nm in ("lmi_pdc", "thesis_pdc"):
         if nm in controllers_out:
