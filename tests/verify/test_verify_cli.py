@@ -198,10 +198,11 @@ def test_unknown_scenario_is_one_line_error():
 
 
 def test_scenario_report_follows_the_json_contract(tmp_path):
-    # a short variant of thesis-3.5 (2 s, two controllers) keeps this test fast
+    # a short variant of thesis-3.5 (2 s, without rde_stable) keeps this test fast; without the
+    # well-posed RDE the claim's RDE half cannot be read, which must fail as "not checked"
     text = (scenarios_dir() / "thesis-3.5.toml").read_text()
     text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
-                        'controllers = ["rde_as_printed", "thesis_pdc"]')
+                        'controllers = ["rde_as_printed", "lmi_pdc", "thesis_pdc"]')
     text = text.replace("horizon = 10.0", "horizon = 2.0")
     sc = tmp_path / "thesis-3.5.toml"
     sc.write_text(text)
@@ -209,16 +210,25 @@ def test_scenario_report_follows_the_json_contract(tmp_path):
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
                 "gcc", "--report", str(rep_dir), "--json", "-")
     rep = json.loads(proc.stdout)
-    assert proc.returncode == (0 if rep["passed"] else 1)
     assert {"passed", "checks", "scenarios"} <= set(rep)
     assert all({"name", "passed", "detail"} <= set(c) for c in rep["checks"])
+    failed = [c for c in rep["checks"] if not c["passed"]]
+    assert [c["name"] for c in failed] == ["thesis-3.5: claim 'RDE ~2.0 s vs LMI > 7.0 s' "
+                                           "verdict recorded"]
+    assert failed[0]["detail"].startswith("NOT CHECKED")
+    assert rep["passed"] is False and proc.returncode == 1
     s = rep["scenarios"]["thesis-3.5"]
     assert len(s["local_models"]["A"]) == 4 and len(s["local_models"]["B"]) == 4
+    lmi = s["lmi_pdc"]
+    assert {"status", "gains", "lyapunov", "decay_rate", "solve_time_s"} <= set(lmi)
+    assert lmi["status"] == "feasible" and len(lmi["gains"]) == 4 and lmi["decay_rate"] > 0
+    assert {"status", "t_event"} <= set(s["rde_as_printed"])
     assert s["rde_as_printed"]["status"] in ("ok", "finite_escape", "lost_positive_definiteness")
-    m = s["controllers"]["thesis_pdc"]
-    for key in ("settling_time_s", "iae", "final_error", "control_energy", "max_gain_norm"):
-        assert key in m
-    assert m["codegen_deviation"]["c"] <= 1e-6 and m["codegen_deviation"]["numpy"] <= 1e-6
+    for name in ("lmi_pdc", "thesis_pdc"):
+        m = s["controllers"][name]
+        for key in ("settling_time_s", "iae", "final_error", "control_energy", "max_gain_norm"):
+            assert key in m
+        assert m["codegen_deviation"]["c"] <= 1e-6 and m["codegen_deviation"]["numpy"] <= 1e-6
     assert (rep_dir / "report.json").is_file() and (rep_dir / "report.md").is_file()
     assert (rep_dir / "thesis-3.5-states.png").is_file()
     assert (rep_dir / "thesis-3.5-gain.png").is_file()
@@ -233,3 +243,12 @@ def test_lmi_pdc_command_prints_certified_gains_as_json():
     assert res["status"] == "feasible" and res["decay_rate"] >= 0.5 - 1e-6
     assert len(res["gains"]) == 4 and res["max_eigenvalue"] < 0
     assert {"solver", "solve_time_s", "lyapunov"} <= set(res)
+
+
+def test_malformed_scenario_fails_naming_file_and_field(tmp_path):
+    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
+    sc = tmp_path / "thesis-3.5.toml"
+    sc.write_text(text.replace("horizon = 10.0", "horizn = 10.0", 1))
+    proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--compiler", "gcc")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "thesis-3.5.toml: [scenario] horizn: unknown key" in proc.stderr
