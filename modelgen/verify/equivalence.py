@@ -2,7 +2,8 @@
 
 For every function of a generated module the reference outputs are evaluated with mpmath at
 :data:`REFERENCE_DPS` significant digits, from the *model* wherever possible (``rhs`` from
-``model.rhs``, ``rhs_jac_x`` from sympy's own Jacobian of it, ``rhs_jac_u`` from ``model.G``,
+``model.rhs``, ``rhs_jac_x`` by central differences of it at that precision (no symbolic
+differentiation involved), ``rhs_jac_u`` from ``model.G``,
 ``output`` from ``model.h``), otherwise from the SymbolicFunction's definition with its
 intermediates substituted back. The C source is compiled with the system compiler(s) at the
 strict flags (``modelgen.codegen.compile``), loaded with ctypes and called; the numpy module is
@@ -68,9 +69,11 @@ class FunctionResult:
 
     @property
     def passed(self) -> bool:
-        return not self.message and self.worst_error <= self.tolerance
+        """No failure message, at least one point compared, worst scaled error within tolerance."""
+        return not self.message and self.points > 0 and self.worst_error <= self.tolerance
 
     def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (``passed`` included)."""
         return {
             "module": self.module, "function": self.function,
             "implementation": self.implementation, "precision": self.precision,
@@ -340,7 +343,11 @@ def check_module(
                 except Exception as err:  # noqa: BLE001 - reported, not raised
                     res.message = f"call failed: {type(err).__name__}: {err}"
                     break
-                for out, got_o in zip(fn.outputs, outs, strict=False):
+                if len(outs) != len(fn.outputs):
+                    res.message = (f"returned {len(outs)} output(s), expected "
+                                   f"{len(fn.outputs)}: the missing ones cannot be checked")
+                    break
+                for out, got_o in zip(fn.outputs, outs, strict=True):
                     dev, counted = _deviation(np.asarray(got_o), rv[out.name])
                     if counted:
                         res.points += 1
@@ -353,5 +360,8 @@ def check_module(
                         res.worst_condition = kappa
                         res.worst_input = {k: list(v) for k, v in pt.items()}
                         res.worst_output = out.name
+            if not res.message and res.points == 0:
+                res.message = (f"the reference is undefined at all {len(pts)} test points: "
+                               "nothing was compared")
             results.append(res)
     return results
