@@ -18,4 +18,7 @@ def test_notebook_03_runs_and_writes_figures(tmp_path):
         assert (out / name).stat().st_size > 0
     assert "local models reproduce the printed A^i: True" in proc.stdout
     assert "printed K_i with tau = +K Delta (as printed): infeasible" in proc.stdout
-    assert "verdict:" in proc.stdout
+    # the verdict recorded in docs/verification.md section 6 and errata E16: if the simulation
+    # changes it, the docs are stale and this must fail
+    assert "verdict: NOT CONFIRMED (the LMI half holds, the RDE half does not)" in proc.stdout
+    assert "rde_as_printed  lost_positive_definiteness" in proc.stdout
