@@ -14,35 +14,34 @@ int auv_earth_4dof_rhs(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
 {
-    /* 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 20 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = -p[0];
-    const auv_earth_4dof_real t1 = (1.0/(-p[2] - t0));
-    const auv_earth_4dof_real t2 = cos(x[3]);
-    const auv_earth_4dof_real t3 = t1*t2;
-    const auv_earth_4dof_real t4 = sin(x[3]);
-    const auv_earth_4dof_real t5 = (1.0/(-p[3] - t0));
-    const auv_earth_4dof_real t6 = t5*d[1];
-    const auv_earth_4dof_real t7 = (t2*t2);
-    const auv_earth_4dof_real t8 = p[6]*t1;
-    const auv_earth_4dof_real t9 = (t4*t4);
-    const auv_earth_4dof_real t10 = p[7]*t5;
-    const auv_earth_4dof_real t11 = p[2]*t5;
-    const auv_earth_4dof_real t12 = p[0]*t1;
-    const auv_earth_4dof_real t13 = t11 + t12 - p[3]*t1 - p[0]*t5;
-    const auv_earth_4dof_real t14 = t2*t4;
-    const auv_earth_4dof_real t15 = x[7]*t14;
-    const auv_earth_4dof_real t16 = p[3]*t1;
-    const auv_earth_4dof_real t17 = t14*t8 - t10*t14;
-    const auv_earth_4dof_real t18 = t1*t4;
-    const auv_earth_4dof_real t19 = p[2] - p[3];
+    /* 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 19 temporaries; 0 structural zeros written as constants */
+    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_real t1 = cos(x[3]);
+    const auv_earth_4dof_real t2 = t0*t1;
+    const auv_earth_4dof_real t3 = sin(x[3]);
+    const auv_earth_4dof_real t4 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_real t5 = t4*d[1];
+    const auv_earth_4dof_real t6 = (t1*t1);
+    const auv_earth_4dof_real t7 = p[6]*t0;
+    const auv_earth_4dof_real t8 = (t3*t3);
+    const auv_earth_4dof_real t9 = p[7]*t4;
+    const auv_earth_4dof_real t10 = p[2]*t4;
+    const auv_earth_4dof_real t11 = p[0]*t0;
+    const auv_earth_4dof_real t12 = t10 + t11 - p[3]*t0 - p[0]*t4;
+    const auv_earth_4dof_real t13 = t1*t3;
+    const auv_earth_4dof_real t14 = x[7]*t13;
+    const auv_earth_4dof_real t15 = p[3]*t0;
+    const auv_earth_4dof_real t16 = t13*t7 - t13*t9;
+    const auv_earth_4dof_real t17 = t0*t3;
+    const auv_earth_4dof_real t18 = p[2] - p[3];
     xdot[0] = x[4];
     xdot[1] = x[5];
     xdot[2] = x[6];
     xdot[3] = x[7];
-    xdot[4] = u[0]*t3 + t3*d[0] + x[4]*(t10*t9 + t7*t8 - t13*t15) + x[5]*(t17 + x[7]*(-1.0 - t11*t9 - t16*t7 + p[0]*t1*t7 + p[0]*t5*t9)) - t4*t6;
-    xdot[5] = u[0]*t18 + t18*d[0] + t2*t6 + x[4]*(t17 + x[7]*(1.0 + t11*t7 + t16*t9 - t12*t9 - p[0]*t5*t7)) + x[5]*(t10*t7 + t13*t15 + t8*t9);
-    xdot[6] = (p[10] + u[1] + d[2] - p[11] + p[8]*x[6])/(-p[4] - t0);
-    xdot[7] = (u[2] + d[3] + p[9]*x[7] + t14*t19*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t9 + p[3]*t7 - p[2]*t7 - p[3]*t9) - t14*t19*(x[5]*x[5]))/(p[1] - p[5]);
+    xdot[4] = u[0]*t2 + t2*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t0*t6 + p[0]*t4*t8)) - t3*t5;
+    xdot[5] = u[0]*t17 + t1*t5 + t17*d[0] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t4*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    xdot[6] = (p[10] + u[1] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
+    xdot[7] = (u[2] + d[3] + p[9]*x[7] + t13*t18*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t8 + p[3]*t6 - p[2]*t6 - p[3]*t8) - t13*t18*(x[5]*x[5]))/(p[1] - p[5]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -60,50 +59,49 @@ int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 43 temporaries; 47 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = -p[0];
-    const auv_earth_4dof_real t1 = (1.0/(-p[2] - t0));
-    const auv_earth_4dof_real t2 = sin(x[3]);
-    const auv_earth_4dof_real t3 = t1*t2;
-    const auv_earth_4dof_real t4 = cos(x[3]);
-    const auv_earth_4dof_real t5 = (1.0/(-p[3] - t0));
-    const auv_earth_4dof_real t6 = t5*d[1];
-    const auv_earth_4dof_real t7 = (t2*t2);
-    const auv_earth_4dof_real t8 = p[6]*t1;
-    const auv_earth_4dof_real t9 = t7*t8;
-    const auv_earth_4dof_real t10 = (t4*t4);
-    const auv_earth_4dof_real t11 = p[7]*t5;
-    const auv_earth_4dof_real t12 = t10*t11;
-    const auv_earth_4dof_real t13 = p[2]*t5;
-    const auv_earth_4dof_real t14 = p[0]*t1;
-    const auv_earth_4dof_real t15 = t13 + t14 - p[3]*t1 - p[0]*t5;
-    const auv_earth_4dof_real t16 = t2*t4;
-    const auv_earth_4dof_real t17 = -t15*t16;
-    const auv_earth_4dof_real t18 = x[7]*t17;
-    const auv_earth_4dof_real t19 = t10*t8 + t11*t7;
-    const auv_earth_4dof_real t20 = t19 - t12 - t9 + 2.0*t18;
-    const auv_earth_4dof_real t21 = t16*t8;
-    const auv_earth_4dof_real t22 = 2.0*t21;
-    const auv_earth_4dof_real t23 = t11*t16;
-    const auv_earth_4dof_real t24 = 2.0*t23;
-    const auv_earth_4dof_real t25 = t14*t7;
-    const auv_earth_4dof_real t26 = p[0]*t5;
-    const auv_earth_4dof_real t27 = t10*t26;
-    const auv_earth_4dof_real t28 = t10*t13;
-    const auv_earth_4dof_real t29 = p[3]*t1;
-    const auv_earth_4dof_real t30 = t29*t7;
-    const auv_earth_4dof_real t31 = t10*t29 + t13*t7 - t10*t14 - t26*t7;
-    const auv_earth_4dof_real t32 = t25 + t27 + t31 - t28 - t30;
-    const auv_earth_4dof_real t33 = -1.0 - t31;
-    const auv_earth_4dof_real t34 = t21 - t23;
-    const auv_earth_4dof_real t35 = t1*t4;
-    const auv_earth_4dof_real t36 = 1.0 + t28 + t30 - t25 - t27;
-    const auv_earth_4dof_real t37 = t15*t16;
-    const auv_earth_4dof_real t38 = (1.0/(p[1] - p[5]));
-    const auv_earth_4dof_real t39 = p[2] - p[3];
-    const auv_earth_4dof_real t40 = t39*x[4];
-    const auv_earth_4dof_real t41 = p[2]*t7 + p[3]*t10 - p[2]*t10 - p[3]*t7;
-    const auv_earth_4dof_real t42 = 2.0*t16;
+    /* 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 42 temporaries; 47 structural zeros written as constants */
+    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_real t1 = sin(x[3]);
+    const auv_earth_4dof_real t2 = t0*t1;
+    const auv_earth_4dof_real t3 = cos(x[3]);
+    const auv_earth_4dof_real t4 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_real t5 = t4*d[1];
+    const auv_earth_4dof_real t6 = (t1*t1);
+    const auv_earth_4dof_real t7 = p[6]*t0;
+    const auv_earth_4dof_real t8 = t6*t7;
+    const auv_earth_4dof_real t9 = (t3*t3);
+    const auv_earth_4dof_real t10 = p[7]*t4;
+    const auv_earth_4dof_real t11 = t10*t9;
+    const auv_earth_4dof_real t12 = p[2]*t4;
+    const auv_earth_4dof_real t13 = p[0]*t0;
+    const auv_earth_4dof_real t14 = t12 + t13 - p[3]*t0 - p[0]*t4;
+    const auv_earth_4dof_real t15 = t1*t3;
+    const auv_earth_4dof_real t16 = -t14*t15;
+    const auv_earth_4dof_real t17 = x[7]*t16;
+    const auv_earth_4dof_real t18 = t10*t6 + t7*t9;
+    const auv_earth_4dof_real t19 = t18 - t11 - t8 + 2.0*t17;
+    const auv_earth_4dof_real t20 = t15*t7;
+    const auv_earth_4dof_real t21 = 2.0*t20;
+    const auv_earth_4dof_real t22 = t10*t15;
+    const auv_earth_4dof_real t23 = 2.0*t22;
+    const auv_earth_4dof_real t24 = t13*t6;
+    const auv_earth_4dof_real t25 = p[0]*t4;
+    const auv_earth_4dof_real t26 = t25*t9;
+    const auv_earth_4dof_real t27 = t12*t9;
+    const auv_earth_4dof_real t28 = p[3]*t0;
+    const auv_earth_4dof_real t29 = t28*t6;
+    const auv_earth_4dof_real t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6;
+    const auv_earth_4dof_real t31 = t24 + t26 + t30 - t27 - t29;
+    const auv_earth_4dof_real t32 = -1.0 - t30;
+    const auv_earth_4dof_real t33 = t20 - t22;
+    const auv_earth_4dof_real t34 = t0*t3;
+    const auv_earth_4dof_real t35 = 1.0 + t27 + t29 - t24 - t26;
+    const auv_earth_4dof_real t36 = t14*t15;
+    const auv_earth_4dof_real t37 = (1.0/(p[1] - p[5]));
+    const auv_earth_4dof_real t38 = p[2] - p[3];
+    const auv_earth_4dof_real t39 = t38*x[4];
+    const auv_earth_4dof_real t40 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
+    const auv_earth_4dof_real t41 = 2.0*t15;
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -139,35 +137,35 @@ int auv_earth_4dof_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t20*x[5] + x[4]*(t24 - t22 + x[7]*t32) - u[0]*t3 - t3*d[0] - t4*t6;
-    jac[36] = t18 + t19;
-    jac[37] = t34 + x[7]*t33;
+    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t2 - t2*d[0] - t3*t5;
+    jac[36] = t17 + t18;
+    jac[37] = t33 + x[7]*t32;
     jac[38] = 0.0;
-    jac[39] = t17*x[4] + t33*x[5];
+    jac[39] = t16*x[4] + t32*x[5];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = u[0]*t35 + t20*x[4] + t35*d[0] + x[5]*(t22 - t24 - x[7]*t32) - t2*t6;
-    jac[44] = t34 + x[7]*t36;
-    jac[45] = t12 + t9 + x[7]*t37;
+    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - t1*t5;
+    jac[44] = t33 + x[7]*t35;
+    jac[45] = t11 + t8 + x[7]*t36;
     jac[46] = 0.0;
-    jac[47] = t36*x[4] + t37*x[5];
+    jac[47] = t35*x[4] + t36*x[5];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
     jac[51] = 0.0;
     jac[52] = 0.0;
     jac[53] = 0.0;
-    jac[54] = p[8]/(-p[4] - t0);
+    jac[54] = p[8]/(p[0] - p[4]);
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t38*(t41*(x[5]*x[5]) - t41*(x[4]*x[4]) + 4.0*t16*t40*x[5]);
-    jac[60] = t38*(t40*t42 + t41*x[5]);
-    jac[61] = t38*(t41*x[4] - t39*t42*x[5]);
+    jac[59] = t37*(t40*(x[5]*x[5]) - t40*(x[4]*x[4]) + 4.0*t15*t39*x[5]);
+    jac[60] = t37*(t39*t41 + t40*x[5]);
+    jac[61] = t37*(t40*x[4] - t38*t41*x[5]);
     jac[62] = 0.0;
-    jac[63] = p[9]*t38;
+    jac[63] = p[9]*t37;
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -186,11 +184,10 @@ int auv_earth_4dof_rhs_jac_u(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 2 temporaries; 20 structural zeros written as constants */
+    /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 1 temporaries; 20 structural zeros written as constants */
     (void)u;
     (void)d;
-    const auv_earth_4dof_real t0 = -p[0];
-    const auv_earth_4dof_real t1 = (1.0/(-p[2] - t0));
+    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -203,14 +200,14 @@ int auv_earth_4dof_rhs_jac_u(
     jac[9] = 0.0;
     jac[10] = 0.0;
     jac[11] = 0.0;
-    jac[12] = t1*cos(x[3]);
+    jac[12] = t0*cos(x[3]);
     jac[13] = 0.0;
     jac[14] = 0.0;
-    jac[15] = t1*sin(x[3]);
+    jac[15] = t0*sin(x[3]);
     jac[16] = 0.0;
     jac[17] = 0.0;
     jac[18] = 0.0;
-    jac[19] = (1.0/(-p[4] - t0));
+    jac[19] = (1.0/(p[0] - p[4]));
     jac[20] = 0.0;
     jac[21] = 0.0;
     jac[22] = 0.0;

@@ -14,36 +14,35 @@ int auv_earth_4dof_full_rhs(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot)
 {
-    /* 113 operations after CSE (45 add, 62 mul, 4 div, 2 calls); 21 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_full_real t0 = -p[0];
-    const auv_earth_4dof_full_real t1 = (1.0/(-p[2] - t0));
-    const auv_earth_4dof_full_real t2 = cos(x[3]);
-    const auv_earth_4dof_full_real t3 = t1*t2;
-    const auv_earth_4dof_full_real t4 = (1.0/(-p[3] - t0));
-    const auv_earth_4dof_full_real t5 = sin(x[3]);
-    const auv_earth_4dof_full_real t6 = t4*t5;
-    const auv_earth_4dof_full_real t7 = (t2*t2);
-    const auv_earth_4dof_full_real t8 = p[6]*t1;
-    const auv_earth_4dof_full_real t9 = (t5*t5);
-    const auv_earth_4dof_full_real t10 = p[7]*t4;
-    const auv_earth_4dof_full_real t11 = p[2]*t4;
-    const auv_earth_4dof_full_real t12 = p[0]*t1;
-    const auv_earth_4dof_full_real t13 = t11 + t12 - p[3]*t1 - p[0]*t4;
-    const auv_earth_4dof_full_real t14 = t2*t5;
-    const auv_earth_4dof_full_real t15 = x[7]*t14;
-    const auv_earth_4dof_full_real t16 = p[3]*t1;
-    const auv_earth_4dof_full_real t17 = t14*t8 - t10*t14;
-    const auv_earth_4dof_full_real t18 = t1*t5;
-    const auv_earth_4dof_full_real t19 = t2*t4;
-    const auv_earth_4dof_full_real t20 = p[2] - p[3];
+    /* 113 operations after CSE (45 add, 62 mul, 4 div, 2 calls); 20 temporaries; 0 structural zeros written as constants */
+    const auv_earth_4dof_full_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t1 = cos(x[3]);
+    const auv_earth_4dof_full_real t2 = t0*t1;
+    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_full_real t4 = sin(x[3]);
+    const auv_earth_4dof_full_real t5 = t3*t4;
+    const auv_earth_4dof_full_real t6 = (t1*t1);
+    const auv_earth_4dof_full_real t7 = p[6]*t0;
+    const auv_earth_4dof_full_real t8 = (t4*t4);
+    const auv_earth_4dof_full_real t9 = p[7]*t3;
+    const auv_earth_4dof_full_real t10 = p[2]*t3;
+    const auv_earth_4dof_full_real t11 = p[0]*t0;
+    const auv_earth_4dof_full_real t12 = t10 + t11 - p[3]*t0 - p[0]*t3;
+    const auv_earth_4dof_full_real t13 = t1*t4;
+    const auv_earth_4dof_full_real t14 = x[7]*t13;
+    const auv_earth_4dof_full_real t15 = p[3]*t0;
+    const auv_earth_4dof_full_real t16 = t13*t7 - t13*t9;
+    const auv_earth_4dof_full_real t17 = t0*t4;
+    const auv_earth_4dof_full_real t18 = t1*t3;
+    const auv_earth_4dof_full_real t19 = p[2] - p[3];
     xdot[0] = x[4];
     xdot[1] = x[5];
     xdot[2] = x[6];
     xdot[3] = x[7];
-    xdot[4] = u[0]*t3 + t3*d[0] + x[4]*(t10*t9 + t7*t8 - t13*t15) + x[5]*(t17 + x[7]*(-1.0 - t11*t9 - t16*t7 + p[0]*t1*t7 + p[0]*t4*t9)) - u[1]*t6 - t6*d[1];
-    xdot[5] = u[0]*t18 + u[1]*t19 + t18*d[0] + t19*d[1] + x[4]*(t17 + x[7]*(1.0 + t11*t7 + t16*t9 - t12*t9 - p[0]*t4*t7)) + x[5]*(t10*t7 + t13*t15 + t8*t9);
-    xdot[6] = (p[10] + u[2] + d[2] - p[11] + p[8]*x[6])/(-p[4] - t0);
-    xdot[7] = (u[3] + d[3] + p[9]*x[7] + t14*t20*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t9 + p[3]*t7 - p[2]*t7 - p[3]*t9) - t14*t20*(x[5]*x[5]))/(p[1] - p[5]);
+    xdot[4] = u[0]*t2 + t2*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t0*t6 + p[0]*t3*t8)) - u[1]*t5 - t5*d[1];
+    xdot[5] = u[0]*t17 + u[1]*t18 + t17*d[0] + t18*d[1] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t3*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    xdot[6] = (p[10] + u[2] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
+    xdot[7] = (u[3] + d[3] + p[9]*x[7] + t13*t19*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t8 + p[3]*t6 - p[2]*t6 - p[3]*t8) - t13*t19*(x[5]*x[5]))/(p[1] - p[5]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -61,51 +60,50 @@ int auv_earth_4dof_full_rhs_jac_x(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
-    /* 137 operations after CSE (53 add, 78 mul, 4 div, 2 calls); 44 temporaries; 47 structural zeros written as constants */
-    const auv_earth_4dof_full_real t0 = -p[0];
-    const auv_earth_4dof_full_real t1 = (1.0/(-p[2] - t0));
-    const auv_earth_4dof_full_real t2 = sin(x[3]);
-    const auv_earth_4dof_full_real t3 = t1*t2;
-    const auv_earth_4dof_full_real t4 = (1.0/(-p[3] - t0));
-    const auv_earth_4dof_full_real t5 = cos(x[3]);
-    const auv_earth_4dof_full_real t6 = t4*t5;
-    const auv_earth_4dof_full_real t7 = (t2*t2);
-    const auv_earth_4dof_full_real t8 = p[6]*t1;
-    const auv_earth_4dof_full_real t9 = t7*t8;
-    const auv_earth_4dof_full_real t10 = (t5*t5);
-    const auv_earth_4dof_full_real t11 = p[7]*t4;
-    const auv_earth_4dof_full_real t12 = t10*t11;
-    const auv_earth_4dof_full_real t13 = p[2]*t4;
-    const auv_earth_4dof_full_real t14 = p[0]*t1;
-    const auv_earth_4dof_full_real t15 = t13 + t14 - p[3]*t1 - p[0]*t4;
-    const auv_earth_4dof_full_real t16 = t2*t5;
-    const auv_earth_4dof_full_real t17 = -t15*t16;
-    const auv_earth_4dof_full_real t18 = x[7]*t17;
-    const auv_earth_4dof_full_real t19 = t10*t8 + t11*t7;
-    const auv_earth_4dof_full_real t20 = t19 - t12 - t9 + 2.0*t18;
-    const auv_earth_4dof_full_real t21 = t16*t8;
-    const auv_earth_4dof_full_real t22 = 2.0*t21;
-    const auv_earth_4dof_full_real t23 = t11*t16;
-    const auv_earth_4dof_full_real t24 = 2.0*t23;
-    const auv_earth_4dof_full_real t25 = t14*t7;
-    const auv_earth_4dof_full_real t26 = p[0]*t4;
-    const auv_earth_4dof_full_real t27 = t10*t26;
-    const auv_earth_4dof_full_real t28 = t10*t13;
-    const auv_earth_4dof_full_real t29 = p[3]*t1;
-    const auv_earth_4dof_full_real t30 = t29*t7;
-    const auv_earth_4dof_full_real t31 = t10*t29 + t13*t7 - t10*t14 - t26*t7;
-    const auv_earth_4dof_full_real t32 = t25 + t27 + t31 - t28 - t30;
-    const auv_earth_4dof_full_real t33 = -1.0 - t31;
-    const auv_earth_4dof_full_real t34 = t21 - t23;
-    const auv_earth_4dof_full_real t35 = t1*t5;
-    const auv_earth_4dof_full_real t36 = t2*t4;
-    const auv_earth_4dof_full_real t37 = 1.0 + t28 + t30 - t25 - t27;
-    const auv_earth_4dof_full_real t38 = t15*t16;
-    const auv_earth_4dof_full_real t39 = (1.0/(p[1] - p[5]));
-    const auv_earth_4dof_full_real t40 = p[2] - p[3];
-    const auv_earth_4dof_full_real t41 = t40*x[4];
-    const auv_earth_4dof_full_real t42 = p[2]*t7 + p[3]*t10 - p[2]*t10 - p[3]*t7;
-    const auv_earth_4dof_full_real t43 = 2.0*t16;
+    /* 137 operations after CSE (53 add, 78 mul, 4 div, 2 calls); 43 temporaries; 47 structural zeros written as constants */
+    const auv_earth_4dof_full_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t1 = sin(x[3]);
+    const auv_earth_4dof_full_real t2 = t0*t1;
+    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_full_real t4 = cos(x[3]);
+    const auv_earth_4dof_full_real t5 = t3*t4;
+    const auv_earth_4dof_full_real t6 = (t1*t1);
+    const auv_earth_4dof_full_real t7 = p[6]*t0;
+    const auv_earth_4dof_full_real t8 = t6*t7;
+    const auv_earth_4dof_full_real t9 = (t4*t4);
+    const auv_earth_4dof_full_real t10 = p[7]*t3;
+    const auv_earth_4dof_full_real t11 = t10*t9;
+    const auv_earth_4dof_full_real t12 = p[2]*t3;
+    const auv_earth_4dof_full_real t13 = p[0]*t0;
+    const auv_earth_4dof_full_real t14 = t12 + t13 - p[3]*t0 - p[0]*t3;
+    const auv_earth_4dof_full_real t15 = t1*t4;
+    const auv_earth_4dof_full_real t16 = -t14*t15;
+    const auv_earth_4dof_full_real t17 = x[7]*t16;
+    const auv_earth_4dof_full_real t18 = t10*t6 + t7*t9;
+    const auv_earth_4dof_full_real t19 = t18 - t11 - t8 + 2.0*t17;
+    const auv_earth_4dof_full_real t20 = t15*t7;
+    const auv_earth_4dof_full_real t21 = 2.0*t20;
+    const auv_earth_4dof_full_real t22 = t10*t15;
+    const auv_earth_4dof_full_real t23 = 2.0*t22;
+    const auv_earth_4dof_full_real t24 = t13*t6;
+    const auv_earth_4dof_full_real t25 = p[0]*t3;
+    const auv_earth_4dof_full_real t26 = t25*t9;
+    const auv_earth_4dof_full_real t27 = t12*t9;
+    const auv_earth_4dof_full_real t28 = p[3]*t0;
+    const auv_earth_4dof_full_real t29 = t28*t6;
+    const auv_earth_4dof_full_real t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6;
+    const auv_earth_4dof_full_real t31 = t24 + t26 + t30 - t27 - t29;
+    const auv_earth_4dof_full_real t32 = -1.0 - t30;
+    const auv_earth_4dof_full_real t33 = t20 - t22;
+    const auv_earth_4dof_full_real t34 = t0*t4;
+    const auv_earth_4dof_full_real t35 = t1*t3;
+    const auv_earth_4dof_full_real t36 = 1.0 + t27 + t29 - t24 - t26;
+    const auv_earth_4dof_full_real t37 = t14*t15;
+    const auv_earth_4dof_full_real t38 = (1.0/(p[1] - p[5]));
+    const auv_earth_4dof_full_real t39 = p[2] - p[3];
+    const auv_earth_4dof_full_real t40 = t39*x[4];
+    const auv_earth_4dof_full_real t41 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
+    const auv_earth_4dof_full_real t42 = 2.0*t15;
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -141,35 +139,35 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t20*x[5] + x[4]*(t24 - t22 + x[7]*t32) - u[0]*t3 - u[1]*t6 - t3*d[0] - t6*d[1];
-    jac[36] = t18 + t19;
-    jac[37] = t34 + x[7]*t33;
+    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t2 - u[1]*t5 - t2*d[0] - t5*d[1];
+    jac[36] = t17 + t18;
+    jac[37] = t33 + x[7]*t32;
     jac[38] = 0.0;
-    jac[39] = t17*x[4] + t33*x[5];
+    jac[39] = t16*x[4] + t32*x[5];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = u[0]*t35 + t20*x[4] + t35*d[0] + x[5]*(t22 - t24 - x[7]*t32) - u[1]*t36 - t36*d[1];
-    jac[44] = t34 + x[7]*t37;
-    jac[45] = t12 + t9 + x[7]*t38;
+    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - u[1]*t35 - t35*d[1];
+    jac[44] = t33 + x[7]*t36;
+    jac[45] = t11 + t8 + x[7]*t37;
     jac[46] = 0.0;
-    jac[47] = t37*x[4] + t38*x[5];
+    jac[47] = t36*x[4] + t37*x[5];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
     jac[51] = 0.0;
     jac[52] = 0.0;
     jac[53] = 0.0;
-    jac[54] = p[8]/(-p[4] - t0);
+    jac[54] = p[8]/(p[0] - p[4]);
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t39*(t42*(x[5]*x[5]) - t42*(x[4]*x[4]) + 4.0*t16*t41*x[5]);
-    jac[60] = t39*(t41*t43 + t42*x[5]);
-    jac[61] = t39*(t42*x[4] - t40*t43*x[5]);
+    jac[59] = t38*(t41*(x[5]*x[5]) - t41*(x[4]*x[4]) + 4.0*t15*t40*x[5]);
+    jac[60] = t38*(t40*t42 + t41*x[5]);
+    jac[61] = t38*(t41*x[4] - t39*t42*x[5]);
     jac[62] = 0.0;
-    jac[63] = p[9]*t39;
+    jac[63] = p[9]*t38;
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -188,14 +186,13 @@ int auv_earth_4dof_full_rhs_jac_u(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
-    /* 14 operations after CSE (4 add, 4 mul, 4 div, 2 calls); 5 temporaries; 26 structural zeros written as constants */
+    /* 14 operations after CSE (4 add, 4 mul, 4 div, 2 calls); 4 temporaries; 26 structural zeros written as constants */
     (void)u;
     (void)d;
     const auv_earth_4dof_full_real t0 = cos(x[3]);
-    const auv_earth_4dof_full_real t1 = -p[0];
-    const auv_earth_4dof_full_real t2 = (1.0/(-p[2] - t1));
-    const auv_earth_4dof_full_real t3 = sin(x[3]);
-    const auv_earth_4dof_full_real t4 = (1.0/(-p[3] - t1));
+    const auv_earth_4dof_full_real t1 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t2 = sin(x[3]);
+    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -212,17 +209,17 @@ int auv_earth_4dof_full_rhs_jac_u(
     jac[13] = 0.0;
     jac[14] = 0.0;
     jac[15] = 0.0;
-    jac[16] = t0*t2;
-    jac[17] = -t3*t4;
+    jac[16] = t0*t1;
+    jac[17] = -t2*t3;
     jac[18] = 0.0;
     jac[19] = 0.0;
-    jac[20] = t2*t3;
-    jac[21] = t0*t4;
+    jac[20] = t1*t2;
+    jac[21] = t0*t3;
     jac[22] = 0.0;
     jac[23] = 0.0;
     jac[24] = 0.0;
     jac[25] = 0.0;
-    jac[26] = (1.0/(-p[4] - t1));
+    jac[26] = (1.0/(p[0] - p[4]));
     jac[27] = 0.0;
     jac[28] = 0.0;
     jac[29] = 0.0;

@@ -14,12 +14,11 @@ int auv_lateral_2dof_rhs(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
     auv_lateral_2dof_real *MODELGEN_RESTRICT xdot)
 {
-    /* 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 1 temporaries; 0 structural zeros written as constants */
-    const auv_lateral_2dof_real t0 = -p[0];
+    /* 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     xdot[0] = x[2];
     xdot[1] = x[3];
-    xdot[2] = (u[0] + d[0] + p[3]*x[2])/(-p[1] - t0);
-    xdot[3] = (p[5] + u[1] + d[1] - p[6] + p[4]*x[3])/(-p[2] - t0);
+    xdot[2] = (u[0] + d[0] + p[3]*x[2])/(p[0] - p[1]);
+    xdot[3] = (p[5] + u[1] + d[1] - p[6] + p[4]*x[3])/(p[0] - p[2]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -37,11 +36,10 @@ int auv_lateral_2dof_rhs_jac_x(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 1 temporaries; 12 structural zeros written as constants */
+    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 12 structural zeros written as constants */
     (void)x;
     (void)u;
     (void)d;
-    const auv_lateral_2dof_real t0 = -p[0];
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 1.0;
@@ -52,12 +50,12 @@ int auv_lateral_2dof_rhs_jac_x(
     jac[7] = 1.0;
     jac[8] = 0.0;
     jac[9] = 0.0;
-    jac[10] = p[3]/(-p[1] - t0);
+    jac[10] = p[3]/(p[0] - p[1]);
     jac[11] = 0.0;
     jac[12] = 0.0;
     jac[13] = 0.0;
     jac[14] = 0.0;
-    jac[15] = p[4]/(-p[2] - t0);
+    jac[15] = p[4]/(p[0] - p[2]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(
@@ -75,19 +73,18 @@ int auv_lateral_2dof_rhs_jac_u(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 1 temporaries; 6 structural zeros written as constants */
+    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 6 structural zeros written as constants */
     (void)x;
     (void)u;
     (void)d;
-    const auv_lateral_2dof_real t0 = -p[0];
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
     jac[3] = 0.0;
-    jac[4] = (1.0/(-p[1] - t0));
+    jac[4] = (1.0/(p[0] - p[1]));
     jac[5] = 0.0;
     jac[6] = 0.0;
-    jac[7] = (1.0/(-p[2] - t0));
+    jac[7] = (1.0/(p[0] - p[2]));
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(

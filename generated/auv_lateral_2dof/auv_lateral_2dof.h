@@ -48,7 +48,7 @@ typedef double auv_lateral_2dof_real;
  * xdot (output): vector of 4; state derivative dx/dt
  *   xdot[0] = dx/dt, xdot[1] = dz/dt, xdot[2] = dxdot/dt, xdot[3] = dzdot/dt
  *
- * Cost: 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 1 temporaries; 0 structural zeros written as constants.
+ * Cost: 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 0 temporaries; 0 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
@@ -71,7 +71,7 @@ int auv_lateral_2dof_rhs(
  *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
  * jac (output): 4 x 4 matrix, row-major (16 values, element (i, j) at [i*4 + j]); d xdot / d x, 4 x 4: row i = state derivative i, column j = state j
  *
- * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 1 temporaries; 12 structural zeros written as constants.
+ * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 12 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs_jac_x(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
@@ -94,7 +94,7 @@ int auv_lateral_2dof_rhs_jac_x(
  *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
  * jac (output): 4 x 2 matrix, row-major (8 values, element (i, j) at [i*2 + j]); d xdot / d u = G(x), 4 x 2: row i = state derivative i, column j = input j
  *
- * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 1 temporaries; 6 structural zeros written as constants.
+ * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 6 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs_jac_u(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,

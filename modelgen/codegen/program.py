@@ -190,6 +190,11 @@ def _emission_order(
     return order
 
 
+def _is_negated_atom(e: sp.Expr) -> bool:
+    """True for ``-a`` with ``a`` a symbol or number (``Mul(-1, a)``)."""
+    return isinstance(e, sp.Mul) and len(e.args) == 2 and e.args[0] == -1 and e.args[1].is_Atom
+
+
 def _symbol_sort_key(s: sp.Symbol) -> tuple[str, int]:
     # "_mgc12" sorts numerically by its suffix, so the order follows creation order.
     name = s.name
@@ -309,12 +314,14 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
         defs[s] = e
     out_exprs = list(reduced[len(inter_syms):])
 
-    # Inline definitions that are a bare symbol or number: no `t5 = t3;` copies.
+    # Inline definitions that are a bare symbol or number, or only the negation of a symbol:
+    # no `t5 = t3;` copies and no `t0 = -p[0]; t1 = 1.0/(-p[2] - t0);` (it reads
+    # `1.0/(p[0] - p[2])`; a negation costs no counted operation either way).
     trivial: dict[sp.Symbol, sp.Expr] = {}
     for s in _emission_order(out_exprs, defs):
         e = defs[s].xreplace(trivial) if trivial else defs[s]
         defs[s] = e
-        if e.is_Atom:
+        if e.is_Atom or _is_negated_atom(e):
             trivial[s] = e
     if trivial:
         out_exprs = [e.xreplace(trivial) for e in out_exprs]

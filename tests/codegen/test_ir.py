@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import re
 
 import numpy as np
 import pytest
@@ -65,7 +66,23 @@ def test_shared_sin_cos_and_integer_powers():
     assert sorted(type(x).__name__ for x in calls) == ["cos", "sin"]  # each computed once
     src = generate_c("m", [prog])["m.c"]
     assert "pow(" not in src and src.count("sin(") == 1 and src.count("cos(") == 1
-    assert "(t0*t0*t0)" in src or "*t" in src
+    cos_t = re.search(r"(t\d+) = cos\(", src).group(1)
+    sin_t = re.search(r"(t\d+) = sin\(", src).group(1)
+    # cos^3, cos^2 and sin^2 as multiplications of the shared temporaries
+    assert f"({cos_t}*{cos_t}*{cos_t})" in src and f"({sin_t}*{sin_t})" in src
+    assert f"(1.0/({cos_t}*{cos_t}))" in src
+
+
+def test_negated_symbols_are_not_given_temporaries(functions):
+    # sympy.cse makes -p[0] a common subexpression of auv_earth_4dof's rhs; the program inlines
+    # it, printing `1.0/(p[0] - p[2])` instead of `t0 = -p[0]; t1 = 1.0/(-p[2] - t0)`.
+    prog = build_program(functions["auv_earth_4dof"]["rhs"])
+    negations = [asg for asg in prog.assignments
+                 if isinstance(asg.expr, sp.Mul) and asg.expr.args[0] == -1
+                 and len(asg.expr.args) == 2 and asg.expr.args[1].is_Atom]  # fmt: skip
+    assert negations == []
+    src = generate_c("m", [prog])["m.c"]
+    assert "= -p[" not in src and "(1.0/(p[0] - p[2]))" in src
 
 
 def test_count_ops_counts_what_the_printer_emits():

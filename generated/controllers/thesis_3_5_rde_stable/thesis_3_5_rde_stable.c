@@ -62,7 +62,7 @@ int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT dP)
 {
-    /* 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 67 temporaries; 0 structural zeros written as constants */
+    /* 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 65 temporaries; 0 structural zeros written as constants */
     const thesis_3_5_rde_stable_real t0 = (1.0/c[2]);
     const thesis_3_5_rde_stable_real t1 = -2.0*c[5]*t0;
     const thesis_3_5_rde_stable_real t2 = 3.0*c[2] + 3.0*c[3];
@@ -101,41 +101,39 @@ int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real t35 = t26*t32;
     const thesis_3_5_rde_stable_real t36 = t29*t32;
     const thesis_3_5_rde_stable_real t37 = t33 + t34 + 2.0*t35 + ((53.0/10.0))*t36;
-    const thesis_3_5_rde_stable_real t38 = -t37;
-    const thesis_3_5_rde_stable_real t39 = (t33*t33);
-    const thesis_3_5_rde_stable_real t40 = 6.0*c[1];
-    const thesis_3_5_rde_stable_real t41 = t39*t40;
-    const thesis_3_5_rde_stable_real t42 = (t34*t34);
-    const thesis_3_5_rde_stable_real t43 = c[1]*t42;
-    const thesis_3_5_rde_stable_real t44 = c[1]*(t35*t35);
-    const thesis_3_5_rde_stable_real t45 = c[1]*(t36*t36);
-    const thesis_3_5_rde_stable_real t46 = c[1]*t33;
-    const thesis_3_5_rde_stable_real t47 = t34*t46;
-    const thesis_3_5_rde_stable_real t48 = t36*t46;
-    const thesis_3_5_rde_stable_real t49 = c[1]*t34;
-    const thesis_3_5_rde_stable_real t50 = t35*t49;
-    const thesis_3_5_rde_stable_real t51 = t35*t46;
-    const thesis_3_5_rde_stable_real t52 = t36*t49;
-    const thesis_3_5_rde_stable_real t53 = c[1]*t35*t36;
-    const thesis_3_5_rde_stable_real t54 = t2 + t41 + 9.0*t47 + 39.0*t48 + ((15.0/4.0))*t43 + ((72.0/5.0))*t50 + ((84.0/5.0))*t51 + ((177.0/5.0))*t52 + ((348.0/25.0))*t44 + ((1734.0/25.0))*t53 + ((8859.0/100.0))*t45;
-    const thesis_3_5_rde_stable_real t55 = -c[0];
-    const thesis_3_5_rde_stable_real t56 = -t41 - (177.0/10.0)*t48 - (177.0/20.0)*t52 - (63.0/5.0)*t45 - (63.0/10.0)*t51 - (63.0/20.0)*t50 - (51.0/5.0)*t53 - (6.0/5.0)*t44 - (3.0/2.0)*t43 - t33*t34*t40;
-    const thesis_3_5_rde_stable_real t57 = t55 + P[1]*t56;
-    const thesis_3_5_rde_stable_real t58 = t57 + P[0]*t54;
-    const thesis_3_5_rde_stable_real t59 = 15.0*c[1];
-    const thesis_3_5_rde_stable_real t60 = t2 + 3.0*c[4] + 18.0*t47 + 18.0*t51 + ((51.0/4.0))*t44 + ((264.0/5.0))*t52 + ((369.0/5.0))*t48 + ((741.0/10.0))*t53 + ((6051.0/50.0))*t45 + t39*t59 + t40*t42 + t34*t35*t59;
-    const thesis_3_5_rde_stable_real t61 = t37 + P[0]*t56 + P[1]*t60;
-    const thesis_3_5_rde_stable_real t62 = t55 + P[5]*t2;
-    const thesis_3_5_rde_stable_real t63 = t33 + ((1.0/2.0))*t34 + ((4.0/5.0))*t35 + ((6.0/5.0))*t36;
-    const thesis_3_5_rde_stable_real t64 = -t63 + P[2]*t54 + P[4]*t56;
-    const thesis_3_5_rde_stable_real t65 = t34 + ((1.0/2.0))*t35 + 2.0*t33 + ((7.0/2.0))*t36;
-    const thesis_3_5_rde_stable_real t66 = t65 + P[2]*t56 + P[4]*t60;
-    dP[0] = -t1 + P[1]*t38 - P[0]*t58 - P[1]*t61 - t2*(P[2]*P[2]);
-    dP[1] = P[0]*t37 - P[1]*t58 - P[3]*t61 - P[2]*P[4]*t2;
-    dP[2] = P[4]*t38 - P[0]*t64 - P[1]*t66 - P[2]*t62;
-    dP[3] = -t1 + P[1]*t37 - P[1]*(-t37 + P[1]*t54 + P[3]*t56) - P[3]*(t57 + P[3]*t60) - t2*(P[4]*P[4]);
-    dP[4] = P[2]*t37 - P[1]*t64 - P[3]*t66 - P[4]*t62;
-    dP[5] = P[2]*t63 - P[2]*t64 - P[4]*t65 - P[4]*t66 - P[5]*t62 + 2.0*c[5]*t0;
+    const thesis_3_5_rde_stable_real t38 = (t33*t33);
+    const thesis_3_5_rde_stable_real t39 = 6.0*c[1];
+    const thesis_3_5_rde_stable_real t40 = t38*t39;
+    const thesis_3_5_rde_stable_real t41 = (t34*t34);
+    const thesis_3_5_rde_stable_real t42 = c[1]*t41;
+    const thesis_3_5_rde_stable_real t43 = c[1]*(t35*t35);
+    const thesis_3_5_rde_stable_real t44 = c[1]*(t36*t36);
+    const thesis_3_5_rde_stable_real t45 = c[1]*t33;
+    const thesis_3_5_rde_stable_real t46 = t34*t45;
+    const thesis_3_5_rde_stable_real t47 = t36*t45;
+    const thesis_3_5_rde_stable_real t48 = c[1]*t34;
+    const thesis_3_5_rde_stable_real t49 = t35*t48;
+    const thesis_3_5_rde_stable_real t50 = t35*t45;
+    const thesis_3_5_rde_stable_real t51 = t36*t48;
+    const thesis_3_5_rde_stable_real t52 = c[1]*t35*t36;
+    const thesis_3_5_rde_stable_real t53 = t2 + t40 + 9.0*t46 + 39.0*t47 + ((15.0/4.0))*t42 + ((72.0/5.0))*t49 + ((84.0/5.0))*t50 + ((177.0/5.0))*t51 + ((348.0/25.0))*t43 + ((1734.0/25.0))*t52 + ((8859.0/100.0))*t44;
+    const thesis_3_5_rde_stable_real t54 = -t40 - (177.0/10.0)*t47 - (177.0/20.0)*t51 - (63.0/5.0)*t44 - (63.0/10.0)*t50 - (63.0/20.0)*t49 - (51.0/5.0)*t52 - (6.0/5.0)*t43 - (3.0/2.0)*t42 - t33*t34*t39;
+    const thesis_3_5_rde_stable_real t55 = -c[0] + P[1]*t54;
+    const thesis_3_5_rde_stable_real t56 = t55 + P[0]*t53;
+    const thesis_3_5_rde_stable_real t57 = 15.0*c[1];
+    const thesis_3_5_rde_stable_real t58 = t2 + 3.0*c[4] + 18.0*t46 + 18.0*t50 + ((51.0/4.0))*t43 + ((264.0/5.0))*t51 + ((369.0/5.0))*t47 + ((741.0/10.0))*t52 + ((6051.0/50.0))*t44 + t38*t57 + t39*t41 + t34*t35*t57;
+    const thesis_3_5_rde_stable_real t59 = t37 + P[0]*t54 + P[1]*t58;
+    const thesis_3_5_rde_stable_real t60 = -c[0] + P[5]*t2;
+    const thesis_3_5_rde_stable_real t61 = t33 + ((1.0/2.0))*t34 + ((4.0/5.0))*t35 + ((6.0/5.0))*t36;
+    const thesis_3_5_rde_stable_real t62 = -t61 + P[2]*t53 + P[4]*t54;
+    const thesis_3_5_rde_stable_real t63 = t34 + ((1.0/2.0))*t35 + 2.0*t33 + ((7.0/2.0))*t36;
+    const thesis_3_5_rde_stable_real t64 = t63 + P[2]*t54 + P[4]*t58;
+    dP[0] = -t1 - P[0]*t56 - P[1]*t37 - P[1]*t59 - t2*(P[2]*P[2]);
+    dP[1] = P[0]*t37 - P[1]*t56 - P[3]*t59 - P[2]*P[4]*t2;
+    dP[2] = -P[0]*t62 - P[1]*t64 - P[2]*t60 - P[4]*t37;
+    dP[3] = -t1 + P[1]*t37 - P[1]*(-t37 + P[1]*t53 + P[3]*t54) - P[3]*(t55 + P[3]*t58) - t2*(P[4]*P[4]);
+    dP[4] = P[2]*t37 - P[1]*t62 - P[3]*t64 - P[4]*t60;
+    dP[5] = P[2]*t61 - P[2]*t62 - P[4]*t63 - P[4]*t64 - P[5]*t60 + 2.0*c[5]*t0;
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(

@@ -61,7 +61,7 @@ int thesis_3_5_rde_stable_alpha(
  *   c[0] = alpha, c[1] = lambda_1, c[2] = lambda_2, c[3] = lambda_3, c[4] = lambda_4, c[5] = f1
  * dP (output): 3 x 3 symmetric matrix, packed upper triangle row by row (6 values, (i, j) with i <= j at [i*3 - i*(i-1)/2 + j - i]); dP/dt, 3 x 3 symmetric, packed
  *
- * Cost: 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 67 temporaries; 0 structural zeros written as constants.
+ * Cost: 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 65 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
