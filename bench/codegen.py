@@ -21,6 +21,9 @@ the same thing as the generated function, one array of shape batch + (n,) (``np.
 lambdify's list; the unstacked time is recorded too). build_s: per-model seconds of a cold build
 (derivation included), the whole catalog cold (one process, no cache) and a no-change rebuild
 (a fresh process, ``modelgen build`` with its cache).
+
+The run ends with the issue's speed targets, each marked met or NOT MET from this run's
+numbers (:func:`targets`; also under ``"targets"`` in the JSON).
 """
 
 from __future__ import annotations
@@ -272,7 +275,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
                   ("p", _param_values([s.name for s in model.parameters]))]  # fmt: skip
         mg_ns, mg_ir = _modelgen_case(work, module, "riccati", inputs, len(packed), use_callgrind)
         cs_ns, cs_ir = _casadi_case(work, cfun, inputs, n * n, use_callgrind)
-        results["auv_earth_4dof_full_riccati"] = _row(mg_ns, cs_ns, mg_ir, cs_ir,
+        results[RICCATI] = _row(mg_ns, cs_ns, mg_ir, cs_ir,
                                                       build_program(fn).op_count.total)  # fmt: skip
     return results
 
@@ -382,6 +385,43 @@ def bench_build() -> dict:
     return results
 
 
+RICCATI = "auv_earth_4dof_full_riccati"
+
+
+def targets(result: dict) -> dict[str, dict]:
+    """The issue's speed targets, each ``{"met": bool | None, "detail": str}`` computed from
+    this run's numbers (``None``: not measured in this run). C functions are judged by time
+    and, when callgrind ran, by instruction count (the steadier of the two on a shared
+    machine)."""
+    out: dict[str, dict] = {}
+    fns = {k: v for k, v in result["functions"].items() if k != RICCATI}
+    if fns:
+        slow_ns = sorted(k for k, v in fns.items() if v["ratio"] > 1.0)
+        slow_ir = sorted(k for k, v in fns.items() if v["ir_ratio"] and v["ir_ratio"] > 1.0)
+        out["c_time_vs_casadi<=1"] = {"met": not slow_ns,
+                                      "detail": "slower: " + (", ".join(slow_ns) or "none")}
+        if any(v["ir_ratio"] for v in fns.values()):
+            out["c_ir_vs_casadi<=1"] = {"met": not slow_ir,
+                                        "detail": "more Ir: " + (", ".join(slow_ir) or "none")}
+    ric = result["functions"].get(RICCATI)
+    if ric:
+        out["riccati_time_vs_casadi<=0.5"] = {"met": ric["ratio"] <= 0.5,
+                                              "detail": f"ratio {ric['ratio']}"}
+        if ric["ir_ratio"]:
+            out["riccati_ir_vs_casadi<=0.5"] = {"met": ric["ir_ratio"] <= 0.5,
+                                                "detail": f"Ir ratio {ric['ir_ratio']}"}
+    if result["numpy"]:
+        slow = sorted(k for k, v in result["numpy"].items() if v["batch_ratio"] > 1.0)
+        out["numpy_10k_vs_lambdify<=1"] = {"met": not slow,
+                                           "detail": "slower: " + (", ".join(slow) or "none")}
+    build = result["build_s"]
+    if build:
+        cold, warm = build["catalog_cold_total"], build["catalog_no_change_rebuild"]
+        out["catalog_build<30s"] = {"met": cold < 30, "detail": f"{cold} s"}
+        out["no_change_rebuild<3s"] = {"met": warm < 3, "detail": f"{warm} s"}
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
@@ -398,6 +438,7 @@ def main() -> int:
     numpy_results = bench_numpy(models)
     build = {} if args.no_build or args.riccati_only else bench_build()
     result = {"functions": functions, "numpy": numpy_results, "build_s": build}
+    result["targets"] = targets(result)
     print(f"{'function':40s} {'modelgen ns':>11s} {'casadi ns':>10s} {'ratio':>6s} "
           f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s}")  # fmt: skip
     for name, r in functions.items():
@@ -417,6 +458,9 @@ def main() -> int:
         print()
         for name, s in build.items():
             print(f"build {name:34s} {s:8.2f} s")
+    print()
+    for name, t in result["targets"].items():
+        print(f"target {name:34s} {'met' if t['met'] else 'NOT MET':8s} {t['detail']}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     return 0
