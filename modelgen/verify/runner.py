@@ -154,17 +154,27 @@ def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_
         _summarise(res, "generated", checks)
         results_json += [r.to_dict() for r in res]
         if float_builds and precision == "double" and compilers:
-            out = render_model(model, "float")
-            fdir = workdir / "float" / name
-            fdir.mkdir(parents=True, exist_ok=True)
-            for rel, text in out.files.items():
-                if rel.endswith((".c", ".h")):
-                    (fdir / Path(rel).name).write_text(text)
-            res = check_module(fdir, name, fns, workdir / "float-build" / name, model=model,
-                               precision="float", compilers=compilers[:1],
+            _float_build_check(render_model(model, "float").files, workdir / "float" / name,
+                               name, fns, workdir / "float-build" / name, compilers,
+                               "float build", checks, results_json, model=model,
                                parameter_values=pvals)
-            _summarise(res, "float build", checks)
-            results_json += [r.to_dict() for r in res]
+
+
+def _float_build_check(files: dict[str, str], fdir: Path, module: str, fns, workdir: Path,
+                       compilers: list[str], label: str, checks: list[Check],
+                       results_json: list, **reference) -> None:
+    """Write the C files of a float rendering into ``fdir`` and check them with the first
+    compiler (float builds exist only as C; their numpy twin is the double module)."""
+    from modelgen.verify.equivalence import check_module
+
+    fdir.mkdir(parents=True, exist_ok=True)
+    for rel, text in files.items():
+        if rel.endswith((".c", ".h")):
+            (fdir / Path(rel).name).write_text(text)
+    res = check_module(fdir, module, fns, workdir, precision="float", compilers=compilers[:1],
+                       **reference)
+    _summarise(res, label, checks)
+    results_json += [r.to_dict() for r in res]
 
 
 def _manifest_check(gen_dir: Path, name: str, entry: dict) -> Check:
@@ -234,15 +244,10 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
         _summarise(res, "generated controller", checks)
         results_json += [r.to_dict() for r in res]
         if float_builds and precision == "double" and compilers:
-            fdir = workdir / "float" / CONTROLLERS_DIR / name
-            fdir.mkdir(parents=True, exist_ok=True)
-            for rel, text in render_controller(recipe, "float").files.items():
-                if rel.endswith((".c", ".h")):
-                    (fdir / Path(rel).name).write_text(text)
-            res = check_module(fdir, name, fns, workdir / "float-build" / CONTROLLERS_DIR /
-                               name, precision="float", compilers=compilers[:1])
-            _summarise(res, "controller float build", checks)
-            results_json += [r.to_dict() for r in res]
+            _float_build_check(render_controller(recipe, "float").files,
+                               workdir / "float" / CONTROLLERS_DIR / name, name, fns,
+                               workdir / "float-build" / CONTROLLERS_DIR / name, compilers,
+                               "controller float build", checks, results_json)
 
 
 def _parameter_values(model) -> dict[str, float] | None:
@@ -415,15 +420,10 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                 _summarise(res, "controller", checks)
                 report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
                 if float_builds and compilers:
-                    fdir = workdir / "float-src" / module
-                    fdir.mkdir(parents=True, exist_ok=True)
-                    for rel, text in render_controller(case.recipe, "float").files.items():
-                        if rel.endswith((".c", ".h")):
-                            (fdir / Path(rel).name).write_text(text)
-                    res = check_module(fdir, module, case.functions, workdir / "float" / module,
-                                       precision="float", compilers=compilers[:1])
-                    _summarise(res, "controller float build", checks)
-                    report["equivalence"].extend(r.to_dict() for r in res)
+                    _float_build_check(render_controller(case.recipe, "float").files,
+                                       workdir / "float-src" / module, module, case.functions,
+                                       workdir / "float" / module, compilers,
+                                       "controller float build", checks, report["equivalence"])
             npb = cl.NumpyBackend(load_numpy_module(src / f"{module}.py"))
             cb = None
             if compilers:
@@ -598,6 +598,14 @@ def claim_verdict(claims: dict, ctrl: dict) -> dict[str, Any]:
 # ----------------------------------------------------------------------------- entry point
 
 
+def _crash(err: Exception) -> str:
+    """``Type: message (file:line)`` of an unexpected exception, for a failed check."""
+    import traceback
+
+    where = traceback.extract_tb(err.__traceback__)[-1]
+    return f"{type(err).__name__}: {err} ({Path(where.filename).name}:{where.lineno})"
+
+
 def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict[str, Any]:
     """Run the verification and return the JSON report (also written when report_dir is set)."""
     from modelgen.codegen.build import default_out_dir
@@ -621,9 +629,12 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
         compilers = _available_compilers(options.compilers, checks)
         if not options.skip_equivalence:
             t = time.perf_counter()
-            _verify_generated(gen_dir, work, compilers, options.float_builds, checks, report, say)
-            _verify_controllers(gen_dir, work, compilers, options.float_builds, checks, report,
-                                say)
+            for phase in (_verify_generated, _verify_controllers):
+                try:
+                    phase(gen_dir, work, compilers, options.float_builds, checks, report, say)
+                except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
+                    checks.append(Check(f"{phase.__name__.lstrip('_')}", False,
+                                        f"could not run: {_crash(err)}"))
             timing["equivalence_s"] = time.perf_counter() - t
         if not options.skip_scenarios:
             for n in names:
@@ -634,12 +645,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
                 except ModelgenError as err:
                     checks.append(Check(f"{n}: scenario", False, str(err)))
                 except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
-                    import traceback
-
-                    where = traceback.extract_tb(err.__traceback__)[-1]
-                    checks.append(Check(f"{n}: scenario", False,
-                                        f"could not run: {type(err).__name__}: {err} "
-                                        f"({Path(where.filename).name}:{where.lineno})"))
+                    checks.append(Check(f"{n}: scenario", False, f"could not run: {_crash(err)}"))
                 timing[f"scenario {n}_s"] = time.perf_counter() - t
     timing["total_s"] = time.perf_counter() - t0
     report["checks"] = [c.to_dict() for c in checks]
