@@ -236,6 +236,7 @@ def _riccati(model):
 
 
 def bench_c(models, use_callgrind: bool) -> dict:
+    """Rows ``{function: _row(...)}``: each model's rhs and Jacobians and the Riccati RHS."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -351,12 +352,14 @@ def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
 
 
 def bench_numpy(models) -> dict:
+    """Generated numpy rhs against vectorised ``sympy.lambdify``, per model."""
     rng = np.random.default_rng(0)
     with tempfile.TemporaryDirectory() as tmp:
         return {f"{name}_rhs": _numpy_case(name, Path(tmp), rng) for name in models}
 
 
 def bench_build() -> dict:
+    """Seconds: each model cold, the whole catalog cold, and a no-change rebuild."""
     results: dict[str, float] = {}
     env = {**os.environ, "PYTHONHASHSEED": "0"}
     code = "import sys; from modelgen.cli import main; sys.exit(main())"
@@ -423,6 +426,7 @@ def targets(result: dict) -> dict[str, dict]:
 
 
 def main() -> int:
+    """Run the benchmark, print the tables and the targets, optionally write --json."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path, default=None, help="write the results as JSON here")
     ap.add_argument("--models", nargs="*", default=None, help="models (default: the catalog)")

@@ -104,6 +104,7 @@ class ControllerRecipe:
         return f"controller {what}, {self.variant}, on T-S model {self.fuzzy_model}"
 
     def to_dict(self) -> dict[str, str]:
+        """The recipe as written into the manifest."""
         return {"fuzzy_model": self.fuzzy_model, "kind": self.kind, "variant": self.variant}
 
 

@@ -148,6 +148,7 @@ class Argument:
     # -- views -------------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the argument as a matrix; (n, 1) for a vector."""
         return tuple(self.symbols.shape)  # type: ignore[return-value]
 
     @property
@@ -162,6 +163,7 @@ class Argument:
 
     @property
     def layout_description(self) -> str:
+        """The shape and storage layout in words, as the generated headers document it."""
         return _layout_description(self.shape, self.layout)
 
 
@@ -192,10 +194,12 @@ class Output:
 
     @property
     def shape(self) -> tuple[int, int]:
+        """(rows, columns) of the output as a matrix; (n, 1) for a vector."""
         return tuple(self.exprs.shape)  # type: ignore[return-value]
 
     @property
     def size(self) -> int:
+        """Number of stored reals (n(n+1)/2 for a symmetric n x n output)."""
         return len(storage_positions(self.shape, self.layout))
 
     @property
@@ -210,6 +214,7 @@ class Output:
 
     @property
     def layout_description(self) -> str:
+        """The shape and storage layout in words, as the generated headers document it."""
         return _layout_description(self.shape, self.layout)
 
 
@@ -287,15 +292,18 @@ class SymbolicFunction:
     # -- views -------------------------------------------------------------------------------
     @property
     def input_symbols(self) -> tuple[sp.Symbol, ...]:
+        """Every input symbol, argument by argument, each in storage order."""
         return tuple(s for a in self.inputs for s in a.flat)
 
     def input(self, name: str) -> Argument:
+        """The input argument called ``name`` (ModelgenError if there is none)."""
         for a in self.inputs:
             if a.name == name:
                 return a
         raise ModelgenError(f"function {self.name!r} has no input {name!r}")
 
     def output(self, name: str) -> Output:
+        """The output called ``name`` (ModelgenError if there is none)."""
         for o in self.outputs:
             if o.name == name:
                 return o

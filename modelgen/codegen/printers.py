@@ -78,6 +78,7 @@ class _Common:
 
     # -- numbers ---------------------------------------------------------------------------
     def literal(self, value: float) -> str:
+        """A number as a real literal of the backend (shortest round-trip decimal)."""
         return _float_literal(value)
 
     def _print_Float(self, expr):  # noqa: N802
@@ -158,6 +159,7 @@ class CPrinter(_Common, C99CodePrinter):
         self._suffix = "f" if precision == "float" else ""
 
     def literal(self, value: float) -> str:
+        """A C real literal, ``f``-suffixed in the float build."""
         return _float_literal(value) + self._suffix
 
     def _call(self, name: str, args) -> str:

@@ -54,6 +54,7 @@ class OpCount:
 
     @property
     def total(self) -> int:
+        """All operations together."""
         return self.add + self.mul + self.div + self.call
 
     def __add__(self, other: OpCount) -> OpCount:
@@ -62,6 +63,7 @@ class OpCount:
         )
 
     def as_dict(self) -> dict[str, int]:
+        """The counts and their total, as written into the manifest."""
         return {"add": self.add, "mul": self.mul, "div": self.div, "call": self.call,
                 "total": self.total}  # fmt: skip
 
@@ -119,6 +121,7 @@ class Store:
 
     @property
     def is_constant(self) -> bool:
+        """True for a literal store (a structural zero or another constant)."""
         return bool(self.expr.is_Number)
 
 
@@ -139,6 +142,7 @@ class Program:
 
     @property
     def name(self) -> str:
+        """The function's name (without a module prefix)."""
         return self.function.name
 
     @property
