@@ -537,6 +537,8 @@ def solve_observer(
     p = C[0].shape[0]
     if relaxation not in _RELAXATIONS:
         raise _unknown_relaxation(relaxation)
+    if decay_rate < 0:
+        raise ModelgenError(f"decay rate must be >= 0, got {decay_rate}")
     P = cp.Variable((n, n), symmetric=True)
     N = [cp.Variable((n, p)) for _ in A]
     t = cp.Variable()

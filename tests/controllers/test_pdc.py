@@ -111,12 +111,13 @@ def test_observer_gains_from_the_dual_conditions():
     res = pdc.solve_observer(A35, [C], decay_rate=0.3)
     assert res.feasible
     P = res.lyapunov
-    for i, A in enumerate(A35):
-        for j in range(len(A35)):
-            G = A - res.gains[i] @ C
-            if i == j:
-                assert np.linalg.eigvalsh(G.T @ P + P @ G + 0.6 * P).max() < 0
-        assert np.linalg.eigvals(A - res.gains[i] @ C).real.max() < 0
+    G = [A - L @ C for A, L in zip(A35, res.gains, strict=True)]  # error dynamics per rule
+    for i in range(len(A35)):
+        assert np.linalg.eigvalsh(G[i].T @ P + P @ G[i] + 0.6 * P).max() < 0
+        for j in range(i + 1, len(A35)):  # the pair conditions, restated in P-form
+            H = G[i] + G[j]
+            assert np.linalg.eigvalsh(H.T @ P + P @ H + 1.2 * P).max() < 0
+        assert np.linalg.eigvals(G[i]).real.max() < 0
 
 
 def test_bad_input_names_the_item():
@@ -126,6 +127,10 @@ def test_bad_input_names_the_item():
         pdc.solve_pdc(A35, [np.ones((2, 2))])
     with pytest.raises(ModelgenError, match="gains"):
         pdc.certify_gains(A35, [B35], K_PRINTED[:2])
+    with pytest.raises(ModelgenError, match="decay rate"):
+        pdc.solve_pdc(A35, [B35], decay_rate=-1.0)
+    with pytest.raises(ModelgenError, match="decay rate"):
+        pdc.solve_observer(A35, [np.eye(3)], decay_rate=-1.0)
 
 
 def test_pdc_law_takes_the_gains_at_run_time():
