@@ -116,6 +116,9 @@ def lmi() -> None:
 def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     """PDC state-feedback gains from the Tanaka-Wang / Tuan et al. LMIs (u = -sum alpha_i K_i x).
 
+    An infeasible problem or a solver failure is a reported result (status and message, also in
+    the JSON) with exit code 1; a bad scenario or option is a one-line error.
+
     \b
     Examples:
       modelgen lmi pdc --scenario thesis-3.5
