@@ -31,7 +31,7 @@ def test_c_matches_symbolic_reference(model, compiler, precision, c_modules, fun
     lib = c_modules(model, compiler, precision)
     rtol = 1e-12 if precision == "double" else 1e-5
     dtype = np.float64 if precision == "double" else np.float32
-    rng = random.Random(hash((model, compiler, precision)) & 0xFFFF)
+    rng = random.Random(f"{model}-{compiler}-{precision}")  # the same points in every run
     for _ in range(POINTS):
         point = random_inputs(model, rng)
         # the reference sees exactly the (rounded) inputs the C code sees
