@@ -15,9 +15,9 @@ from modelgen.cli.app import main
 
 
 def _write_json(data, path: str) -> None:
-    from modelgen.verify.report import _clean
+    from modelgen.verify.report import json_safe
 
-    text = json.dumps(_clean(data), indent=2) + "\n"
+    text = json.dumps(json_safe(data), indent=2) + "\n"
     if path == "-":
         click.echo(text, nl=False)
     else:

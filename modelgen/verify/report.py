@@ -9,17 +9,17 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["write_report", "markdown", "scenario_plots"]
+__all__ = ["write_report", "markdown", "scenario_plots", "json_safe"]
 
 
-def _clean(obj: Any) -> Any:
+def json_safe(obj: Any) -> Any:
     """JSON-safe copy: numpy -> lists/floats, inf/nan -> strings."""
     if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
+        return {str(k): json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
+        return json_safe(obj.tolist())
     if isinstance(obj, (np.floating, float)):
         v = float(obj)
         return v if math.isfinite(v) else str(v)
@@ -33,7 +33,7 @@ def _clean(obj: Any) -> Any:
 def write_report(report: dict[str, Any], out_dir: Path) -> None:
     """Write report.json and report.md into ``out_dir``."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "report.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
+    (out_dir / "report.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
     (out_dir / "report.md").write_text(markdown(report))
 
 
