@@ -65,18 +65,42 @@ def test_invalid_toml_is_reported(tmp_path):
         load_scenario(path)
 
 
-def test_erratum_printed_reference_initial_condition_is_impossible():
-    # s(x_ref) = [2 + q w, -p w, 2]: the third component is the constant 2, so no x_ref has
-    # s(x_ref(0)) = [0, 0, 0] as printed; the scenario reads it as x_ref(0) = 0 (errata)
-    s = load_scenario("thesis-3.5")
+def _reference_model(s):
+    import sympy as sp
+
+    from modelgen.model.spec import parse_expression
+
     ref = s.section("reference_model")
-    assert ref["rhs"][2] == "2" and ref["x0"] == [0.0, 0.0, 0.0]
+    names = {nm: sp.Symbol(nm, real=True) for nm in ref["states"]}
+    return [names[nm] for nm in ref["states"]], [parse_expression(e, names) for e in ref["rhs"]]
+
+
+def test_erratum_printed_reference_initial_condition_is_impossible():
+    # s(x_ref) = [2 + q w, -p w, 2]: the third component is a nonzero constant, so no x_ref has
+    # s(x_ref(0)) = [0, 0, 0] as printed; the scenario reads it as x_ref(0) = 0 (errata E11)
+    s = load_scenario("thesis-3.5")
+    _, rhs = _reference_model(s)
+    assert rhs[2].is_number and rhs[2] != 0
+    assert s.section("reference_model")["x0"] == [0.0, 0.0, 0.0]
 
 
 def test_erratum_reference_is_unbounded_and_leaves_the_premise_range():
-    # w_ref' = 2 from w_ref(0) = 0: w_ref = 2 t, against assumption A2 (eq. 3.13); it leaves the
-    # T-S premise range [-6, 6] at t = 3 s and reaches 20 rad/s at the 10 s horizon
+    # the scenario's own reference model integrated from its x_ref(0): w_ref grows without bound
+    # (against assumption A2, eq. 3.13) and leaves the T-S premise range [-6, 6] at t = 3 s,
+    # reaching 20 rad/s at the 10 s horizon (errata E12)
+    import numpy as np
+    import sympy as sp
+    from scipy.integrate import solve_ivp
+
     from modelgen.analysis.takagi_sugeno import THESIS_PREMISE_RANGE
 
     s = load_scenario("thesis-3.5")
-    assert THESIS_PREMISE_RANGE / 2.0 == 3.0 and 2.0 * s.horizon == 20.0
+    states, rhs = _reference_model(s)
+    f = sp.lambdify([states], rhs)
+    t = np.linspace(0.0, s.horizon, 10001)
+    sol = solve_ivp(lambda _t, z: np.asarray(f(z), dtype=float), (0.0, s.horizon),
+                    s.section("reference_model")["x0"], t_eval=t, rtol=1e-10, atol=1e-12)
+    w = sol.y[2]
+    leave = t[np.argmax(np.abs(w) > THESIS_PREMISE_RANGE)]
+    assert leave == pytest.approx(3.0, abs=2e-3)
+    assert w[-1] == pytest.approx(20.0, rel=1e-9)
