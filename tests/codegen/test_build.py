@@ -235,6 +235,29 @@ def test_example_main_compiles_runs_and_agrees_with_numpy(model, compiler, build
                                    atol=1e-12)  # fmt: skip
 
 
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+def test_float_example_mains_compile_at_the_float_flags_and_run(compiler, builds, tmp_path):
+    """The float build's examples compile with -Wdouble-promotion -Wconversion -Werror too, run
+    successfully and print every entry the double example prints, close to it."""
+    require_compiler(compiler)
+    for model in model_names():
+        runs = {}
+        for precision in ("double", "float"):
+            src = builds[precision] / model
+            exe = tmp_path / f"{model}_{precision}"
+            cmd = [compiler, "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
+                   "-Wdouble-promotion", "-Wconversion", "-O1", f"-I{src}", str(src / "main.c"),
+                   str(src / f"{model}.c"), "-o", str(exe), "-lm"]  # fmt: skip
+            subprocess.run(cmd, check=True, capture_output=True)
+            run = subprocess.run([str(exe)], capture_output=True, text=True)
+            assert run.returncode == 0, (model, precision, run.stdout)
+            runs[precision] = [line.split(" = ") for line in run.stdout.splitlines()]
+        assert [n for n, _ in runs["float"]] == [n for n, _ in runs["double"]], model
+        got = np.array([float(v) for _, v in runs["float"]])
+        want = np.array([float(v) for _, v in runs["double"]])
+        assert np.max(np.abs(got - want)) <= 1e-4 * max(np.max(np.abs(want)), 1.0), model
+
+
 def test_makefile_fragment_builds_every_model(builds, tmp_path):
     gen = builds["double"]
     (tmp_path / "app.c").write_text(
