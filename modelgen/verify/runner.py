@@ -509,14 +509,14 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
             f"final ||Delta|| = {m['final_error']:.4g} vs {frac:g} * ||Delta(0)|| = "
             f"{frac * e0:.4g} ([checks] final_error_tol: a threshold chosen after seeing the "
             f"first simulation, not derived from Theorem 2, whose eq. 3.20 only bounds the "
-            f"limsup); IAE {m['iae']:.4g}; settling (2 % band) "
-            f"{_fmt(m['settling_time_s'])} s"))
+            f"limsup); IAE {m['iae']:.4g}; all states, 2 % band: "
+            f"{_settles(m['settling_time_s'])}"))
     for nm in ("lmi_pdc", "thesis_pdc"):
         if nm in controllers_out:
             m = controllers_out[nm]
             checks.append(Check(f"{pref} {nm} simulated", m["status"] == "ok",
                                 f"final ||Delta|| = {m['final_error']:.4g}, IAE {m['iae']:.4g},"
-                                f" settling {_fmt(m['settling_time_s'])} s"))
+                                f" all states, 2 % band: {_settles(m['settling_time_s'])}"))
 
     # -- the thesis' claim
     claims = sc.section("claims")
