@@ -15,15 +15,15 @@ int auv_earth_4dof_rhs(
     auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
 {
     /* 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 19 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_real t1 = cos(x[3]);
     const auv_earth_4dof_real t2 = t0*t1;
     const auv_earth_4dof_real t3 = sin(x[3]);
-    const auv_earth_4dof_real t4 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = (t1*t1);
+    const auv_earth_4dof_real t6 = t1*t1;
     const auv_earth_4dof_real t7 = p[6]*t0;
-    const auv_earth_4dof_real t8 = (t3*t3);
+    const auv_earth_4dof_real t8 = t3*t3;
     const auv_earth_4dof_real t9 = p[7]*t4;
     const auv_earth_4dof_real t10 = p[2]*t4;
     const auv_earth_4dof_real t11 = p[0]*t0;
@@ -60,16 +60,16 @@ int auv_earth_4dof_rhs_jac_x(
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
     /* 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 42 temporaries; 47 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_real t1 = sin(x[3]);
     const auv_earth_4dof_real t2 = t0*t1;
     const auv_earth_4dof_real t3 = cos(x[3]);
-    const auv_earth_4dof_real t4 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = (t1*t1);
+    const auv_earth_4dof_real t6 = t1*t1;
     const auv_earth_4dof_real t7 = p[6]*t0;
     const auv_earth_4dof_real t8 = t6*t7;
-    const auv_earth_4dof_real t9 = (t3*t3);
+    const auv_earth_4dof_real t9 = t3*t3;
     const auv_earth_4dof_real t10 = p[7]*t4;
     const auv_earth_4dof_real t11 = t10*t9;
     const auv_earth_4dof_real t12 = p[2]*t4;
@@ -97,7 +97,7 @@ int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real t34 = t0*t3;
     const auv_earth_4dof_real t35 = 1.0 + t27 + t29 - t24 - t26;
     const auv_earth_4dof_real t36 = t14*t15;
-    const auv_earth_4dof_real t37 = (1.0/(p[1] - p[5]));
+    const auv_earth_4dof_real t37 = 1.0/(p[1] - p[5]);
     const auv_earth_4dof_real t38 = p[2] - p[3];
     const auv_earth_4dof_real t39 = t38*x[4];
     const auv_earth_4dof_real t40 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
@@ -187,7 +187,7 @@ int auv_earth_4dof_rhs_jac_u(
     /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 1 temporaries; 20 structural zeros written as constants */
     (void)u;
     (void)d;
-    const auv_earth_4dof_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -207,11 +207,11 @@ int auv_earth_4dof_rhs_jac_u(
     jac[16] = 0.0;
     jac[17] = 0.0;
     jac[18] = 0.0;
-    jac[19] = (1.0/(p[0] - p[4]));
+    jac[19] = 1.0/(p[0] - p[4]);
     jac[20] = 0.0;
     jac[21] = 0.0;
     jac[22] = 0.0;
-    jac[23] = (1.0/(p[1] - p[5]));
+    jac[23] = 1.0/(p[1] - p[5]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(

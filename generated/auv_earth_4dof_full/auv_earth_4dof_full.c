@@ -15,15 +15,15 @@ int auv_earth_4dof_full_rhs(
     auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot)
 {
     /* 113 operations after CSE (45 add, 62 mul, 4 div, 2 calls); 20 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_full_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t0 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_full_real t1 = cos(x[3]);
     const auv_earth_4dof_full_real t2 = t0*t1;
-    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_full_real t3 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_full_real t4 = sin(x[3]);
     const auv_earth_4dof_full_real t5 = t3*t4;
-    const auv_earth_4dof_full_real t6 = (t1*t1);
+    const auv_earth_4dof_full_real t6 = t1*t1;
     const auv_earth_4dof_full_real t7 = p[6]*t0;
-    const auv_earth_4dof_full_real t8 = (t4*t4);
+    const auv_earth_4dof_full_real t8 = t4*t4;
     const auv_earth_4dof_full_real t9 = p[7]*t3;
     const auv_earth_4dof_full_real t10 = p[2]*t3;
     const auv_earth_4dof_full_real t11 = p[0]*t0;
@@ -61,16 +61,16 @@ int auv_earth_4dof_full_rhs_jac_x(
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
     /* 137 operations after CSE (53 add, 78 mul, 4 div, 2 calls); 43 temporaries; 47 structural zeros written as constants */
-    const auv_earth_4dof_full_real t0 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t0 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_full_real t1 = sin(x[3]);
     const auv_earth_4dof_full_real t2 = t0*t1;
-    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_full_real t3 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_full_real t4 = cos(x[3]);
     const auv_earth_4dof_full_real t5 = t3*t4;
-    const auv_earth_4dof_full_real t6 = (t1*t1);
+    const auv_earth_4dof_full_real t6 = t1*t1;
     const auv_earth_4dof_full_real t7 = p[6]*t0;
     const auv_earth_4dof_full_real t8 = t6*t7;
-    const auv_earth_4dof_full_real t9 = (t4*t4);
+    const auv_earth_4dof_full_real t9 = t4*t4;
     const auv_earth_4dof_full_real t10 = p[7]*t3;
     const auv_earth_4dof_full_real t11 = t10*t9;
     const auv_earth_4dof_full_real t12 = p[2]*t3;
@@ -99,7 +99,7 @@ int auv_earth_4dof_full_rhs_jac_x(
     const auv_earth_4dof_full_real t35 = t1*t3;
     const auv_earth_4dof_full_real t36 = 1.0 + t27 + t29 - t24 - t26;
     const auv_earth_4dof_full_real t37 = t14*t15;
-    const auv_earth_4dof_full_real t38 = (1.0/(p[1] - p[5]));
+    const auv_earth_4dof_full_real t38 = 1.0/(p[1] - p[5]);
     const auv_earth_4dof_full_real t39 = p[2] - p[3];
     const auv_earth_4dof_full_real t40 = t39*x[4];
     const auv_earth_4dof_full_real t41 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
@@ -190,9 +190,9 @@ int auv_earth_4dof_full_rhs_jac_u(
     (void)u;
     (void)d;
     const auv_earth_4dof_full_real t0 = cos(x[3]);
-    const auv_earth_4dof_full_real t1 = (1.0/(p[0] - p[2]));
+    const auv_earth_4dof_full_real t1 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_full_real t2 = sin(x[3]);
-    const auv_earth_4dof_full_real t3 = (1.0/(p[0] - p[3]));
+    const auv_earth_4dof_full_real t3 = 1.0/(p[0] - p[3]);
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -219,12 +219,12 @@ int auv_earth_4dof_full_rhs_jac_u(
     jac[23] = 0.0;
     jac[24] = 0.0;
     jac[25] = 0.0;
-    jac[26] = (1.0/(p[0] - p[4]));
+    jac[26] = 1.0/(p[0] - p[4]);
     jac[27] = 0.0;
     jac[28] = 0.0;
     jac[29] = 0.0;
     jac[30] = 0.0;
-    jac[31] = (1.0/(p[1] - p[5]));
+    jac[31] = 1.0/(p[1] - p[5]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(

@@ -81,10 +81,10 @@ int auv_lateral_2dof_rhs_jac_u(
     jac[1] = 0.0;
     jac[2] = 0.0;
     jac[3] = 0.0;
-    jac[4] = (1.0/(p[0] - p[1]));
+    jac[4] = 1.0/(p[0] - p[1]);
     jac[5] = 0.0;
     jac[6] = 0.0;
-    jac[7] = (1.0/(p[0] - p[2]));
+    jac[7] = 1.0/(p[0] - p[2]);
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
     if (!isfinite(

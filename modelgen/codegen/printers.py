@@ -49,14 +49,41 @@ def _float_literal(value: float) -> str:
     return text
 
 
+def _wrapped(text: str) -> bool:
+    """True if ``text`` is one parenthesised group: ``(a + b)``, not ``(a)*(b)``."""
+    if not (text.startswith("(") and text.endswith(")")):
+        return False
+    depth = 0
+    for k, ch in enumerate(text):
+        depth += (ch == "(") - (ch == ")")
+        if depth == 0 and k < len(text) - 1:
+            return False
+    return True
+
+
 class _Common:
     """What both backends print alike: symbols from a name table, numbers as real literals,
-    small integer powers as products, whitelisted functions; everything else is refused."""
+    small integer powers as products, whitelisted functions; everything else is refused.
+
+    Redundant parentheses are left out (a readability rule, the expression tree is unchanged):
+    a group that already prints parenthesised (a rational ``(53.0/10.0)``, a reciprocal
+    ``(1.0/x)``, a power ``(t0*t0)``) is not wrapped again, and a whole right-hand side is not
+    parenthesised (``t0 = 1.0/(p[0] - p[2]);``)."""
 
     backend: str
     functions: Mapping
     sqrt_name: str
     pow_name: str
+
+    def doprint(self, expr, *args, **kwargs) -> str:
+        """``expr`` as code, without a redundant outermost pair of parentheses."""
+        text = super().doprint(expr, *args, **kwargs)  # type: ignore[misc]
+        return text[1:-1] if "\n" not in text and _wrapped(text) else text
+
+    def parenthesize(self, item, level, strict=False) -> str:
+        """sympy's precedence rule, but never ``((...))``."""
+        text = super().parenthesize(item, level, strict)  # type: ignore[misc]
+        return text[1:-1] if _wrapped(text) and _wrapped(text[1:-1]) else text
 
     def _init_names(self, names: Mapping[sp.Symbol, str], context: str) -> None:
         self._names = dict(names)

@@ -75,14 +75,14 @@ def test_shared_sin_cos_and_integer_powers():
 
 def test_negated_symbols_are_not_given_temporaries(functions):
     # sympy.cse makes -p[0] a common subexpression of auv_earth_4dof's rhs; the program inlines
-    # it, printing `1.0/(p[0] - p[2])` instead of `t0 = -p[0]; t1 = 1.0/(-p[2] - t0)`.
+    # it, printing `t0 = 1.0/(p[0] - p[2]);` instead of `t0 = -p[0]; t1 = 1.0/(-p[2] - t0)`.
     prog = build_program(functions["auv_earth_4dof"]["rhs"])
     negations = [asg for asg in prog.assignments
                  if isinstance(asg.expr, sp.Mul) and asg.expr.args[0] == -1
                  and len(asg.expr.args) == 2 and asg.expr.args[1].is_Atom]  # fmt: skip
     assert negations == []
     src = generate_c("m", [prog])["m.c"]
-    assert "= -p[" not in src and "(1.0/(p[0] - p[2]))" in src
+    assert "= -p[" not in src and "= 1.0/(p[0] - p[2]);" in src
 
 
 def test_count_ops_counts_what_the_printer_emits():

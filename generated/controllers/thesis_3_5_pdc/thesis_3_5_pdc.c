@@ -12,11 +12,11 @@ int thesis_3_5_pdc_alpha(
     thesis_3_5_pdc_real *MODELGEN_RESTRICT alpha)
 {
     /* 80 operations after CSE (32 add, 47 mul, 1 div, 0 calls); 30 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_pdc_real t0 = ((1.0/6.0))*x[0];
+    const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
-    const thesis_3_5_pdc_real t2 = ((1.0/6.0))*x[1];
+    const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
     const thesis_3_5_pdc_real t3 = fmax(0.0, fmin(1.0, -t2));
-    const thesis_3_5_pdc_real t4 = ((1.0/6.0))*x[2];
+    const thesis_3_5_pdc_real t4 = (1.0/6.0)*x[2];
     const thesis_3_5_pdc_real t5 = fmax(0.0, fmin(1.0, -t4));
     const thesis_3_5_pdc_real t6 = t3*t5;
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
@@ -41,7 +41,7 @@ int thesis_3_5_pdc_alpha(
     const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
     const thesis_3_5_pdc_real t27 = t19*t5;
     const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = (1.0/(t17 + t23 + t26 + t28));
+    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
     alpha[0] = t17*t29;
     alpha[1] = t28*t29;
     alpha[2] = t23*t29;
@@ -62,11 +62,11 @@ int thesis_3_5_pdc_gain(
     thesis_3_5_pdc_real *MODELGEN_RESTRICT K)
 {
     /* 122 operations after CSE (50 add, 71 mul, 1 div, 0 calls); 34 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_pdc_real t0 = ((1.0/6.0))*x[0];
+    const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
-    const thesis_3_5_pdc_real t2 = ((1.0/6.0))*x[1];
+    const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
     const thesis_3_5_pdc_real t3 = fmax(0.0, fmin(1.0, -t2));
-    const thesis_3_5_pdc_real t4 = ((1.0/6.0))*x[2];
+    const thesis_3_5_pdc_real t4 = (1.0/6.0)*x[2];
     const thesis_3_5_pdc_real t5 = fmax(0.0, fmin(1.0, -t4));
     const thesis_3_5_pdc_real t6 = t3*t5;
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
@@ -91,7 +91,7 @@ int thesis_3_5_pdc_gain(
     const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
     const thesis_3_5_pdc_real t27 = t19*t5;
     const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = (1.0/(t17 + t23 + t26 + t28));
+    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
     const thesis_3_5_pdc_real t30 = t17*t29;
     const thesis_3_5_pdc_real t31 = t28*t29;
     const thesis_3_5_pdc_real t32 = t23*t29;
@@ -119,11 +119,11 @@ int thesis_3_5_pdc_control(
     thesis_3_5_pdc_real *MODELGEN_RESTRICT u)
 {
     /* 135 operations after CSE (57 add, 77 mul, 1 div, 0 calls); 37 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_pdc_real t0 = ((1.0/6.0))*x[0];
+    const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
-    const thesis_3_5_pdc_real t2 = ((1.0/6.0))*x[1];
+    const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
     const thesis_3_5_pdc_real t3 = fmax(0.0, fmin(1.0, -t2));
-    const thesis_3_5_pdc_real t4 = ((1.0/6.0))*x[2];
+    const thesis_3_5_pdc_real t4 = (1.0/6.0)*x[2];
     const thesis_3_5_pdc_real t5 = fmax(0.0, fmin(1.0, -t4));
     const thesis_3_5_pdc_real t6 = t3*t5;
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
@@ -148,7 +148,7 @@ int thesis_3_5_pdc_control(
     const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
     const thesis_3_5_pdc_real t27 = t19*t5;
     const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = (1.0/(t17 + t23 + t26 + t28));
+    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
     const thesis_3_5_pdc_real t30 = t17*t29;
     const thesis_3_5_pdc_real t31 = t28*t29;
     const thesis_3_5_pdc_real t32 = t23*t29;

@@ -32,11 +32,11 @@ def alpha(x):
     x_0 = x[..., 0]
     x_1 = x[..., 1]
     x_2 = x[..., 2]
-    t0 = ((1.0/6.0))*x_0
+    t0 = (1.0/6.0)*x_0
     t1 = np.maximum(0.0, np.minimum(1.0, t0))
-    t2 = ((1.0/6.0))*x_1
+    t2 = (1.0/6.0)*x_1
     t3 = np.maximum(0.0, np.minimum(1.0, -t2))
-    t4 = ((1.0/6.0))*x_2
+    t4 = (1.0/6.0)*x_2
     t5 = np.maximum(0.0, np.minimum(1.0, -t4))
     t6 = t3*t5
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
@@ -61,7 +61,7 @@ def alpha(x):
     t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
     t27 = t19*t5
     t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = (1.0/(t17 + t23 + t26 + t28))
+    t29 = 1.0/(t17 + t23 + t26 + t28)
     alpha = np.empty(batch_ + (4,), dtype=dtype_)
     alpha[..., 0] = t17*t29
     alpha[..., 1] = t28*t29
@@ -110,11 +110,11 @@ def gain(x, gains):
     gains_21 = gains[..., 21]
     gains_22 = gains[..., 22]
     gains_23 = gains[..., 23]
-    t0 = ((1.0/6.0))*x_0
+    t0 = (1.0/6.0)*x_0
     t1 = np.maximum(0.0, np.minimum(1.0, t0))
-    t2 = ((1.0/6.0))*x_1
+    t2 = (1.0/6.0)*x_1
     t3 = np.maximum(0.0, np.minimum(1.0, -t2))
-    t4 = ((1.0/6.0))*x_2
+    t4 = (1.0/6.0)*x_2
     t5 = np.maximum(0.0, np.minimum(1.0, -t4))
     t6 = t3*t5
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
@@ -139,7 +139,7 @@ def gain(x, gains):
     t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
     t27 = t19*t5
     t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = (1.0/(t17 + t23 + t26 + t28))
+    t29 = 1.0/(t17 + t23 + t26 + t28)
     t30 = t17*t29
     t31 = t28*t29
     t32 = t23*t29
@@ -199,11 +199,11 @@ def control(x, xr, gains):
     gains_21 = gains[..., 21]
     gains_22 = gains[..., 22]
     gains_23 = gains[..., 23]
-    t0 = ((1.0/6.0))*x_0
+    t0 = (1.0/6.0)*x_0
     t1 = np.maximum(0.0, np.minimum(1.0, t0))
-    t2 = ((1.0/6.0))*x_1
+    t2 = (1.0/6.0)*x_1
     t3 = np.maximum(0.0, np.minimum(1.0, -t2))
-    t4 = ((1.0/6.0))*x_2
+    t4 = (1.0/6.0)*x_2
     t5 = np.maximum(0.0, np.minimum(1.0, -t4))
     t6 = t3*t5
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
@@ -228,7 +228,7 @@ def control(x, xr, gains):
     t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
     t27 = t19*t5
     t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = (1.0/(t17 + t23 + t26 + t28))
+    t29 = 1.0/(t17 + t23 + t26 + t28)
     t30 = t17*t29
     t31 = t28*t29
     t32 = t23*t29

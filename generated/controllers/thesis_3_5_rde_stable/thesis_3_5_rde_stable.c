@@ -12,11 +12,11 @@ int thesis_3_5_rde_stable_alpha(
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT alpha)
 {
     /* 80 operations after CSE (32 add, 47 mul, 1 div, 0 calls); 30 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_rde_stable_real t0 = ((1.0/6.0))*x[0];
+    const thesis_3_5_rde_stable_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_rde_stable_real t1 = fmax(0.0, fmin(1.0, t0));
-    const thesis_3_5_rde_stable_real t2 = ((1.0/6.0))*x[1];
+    const thesis_3_5_rde_stable_real t2 = (1.0/6.0)*x[1];
     const thesis_3_5_rde_stable_real t3 = fmax(0.0, fmin(1.0, -t2));
-    const thesis_3_5_rde_stable_real t4 = ((1.0/6.0))*x[2];
+    const thesis_3_5_rde_stable_real t4 = (1.0/6.0)*x[2];
     const thesis_3_5_rde_stable_real t5 = fmax(0.0, fmin(1.0, -t4));
     const thesis_3_5_rde_stable_real t6 = t3*t5;
     const thesis_3_5_rde_stable_real t7 = fmax(0.0, fmin(1.0, t2));
@@ -41,7 +41,7 @@ int thesis_3_5_rde_stable_alpha(
     const thesis_3_5_rde_stable_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
     const thesis_3_5_rde_stable_real t27 = t19*t5;
     const thesis_3_5_rde_stable_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_rde_stable_real t29 = (1.0/(t17 + t23 + t26 + t28));
+    const thesis_3_5_rde_stable_real t29 = 1.0/(t17 + t23 + t26 + t28);
     alpha[0] = t17*t29;
     alpha[1] = t28*t29;
     alpha[2] = t23*t29;
@@ -63,14 +63,14 @@ int thesis_3_5_rde_stable_p_rhs(
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT dP)
 {
     /* 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 65 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_rde_stable_real t0 = (1.0/c[2]);
+    const thesis_3_5_rde_stable_real t0 = 1.0/c[2];
     const thesis_3_5_rde_stable_real t1 = -2.0*c[5]*t0;
     const thesis_3_5_rde_stable_real t2 = 3.0*c[2] + 3.0*c[3];
-    const thesis_3_5_rde_stable_real t3 = ((1.0/6.0))*x[0];
+    const thesis_3_5_rde_stable_real t3 = (1.0/6.0)*x[0];
     const thesis_3_5_rde_stable_real t4 = fmax(0.0, fmin(1.0, t3));
-    const thesis_3_5_rde_stable_real t5 = ((1.0/6.0))*x[1];
+    const thesis_3_5_rde_stable_real t5 = (1.0/6.0)*x[1];
     const thesis_3_5_rde_stable_real t6 = fmax(0.0, fmin(1.0, -t5));
-    const thesis_3_5_rde_stable_real t7 = ((1.0/6.0))*x[2];
+    const thesis_3_5_rde_stable_real t7 = (1.0/6.0)*x[2];
     const thesis_3_5_rde_stable_real t8 = fmax(0.0, fmin(1.0, -t7));
     const thesis_3_5_rde_stable_real t9 = t6*t8;
     const thesis_3_5_rde_stable_real t10 = fmax(0.0, fmin(1.0, t5));
@@ -95,16 +95,16 @@ int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real t29 = t13*t21 + t14*t21 + t18*t21 + t19*t21 + t21*t27 + t21*t28;
     const thesis_3_5_rde_stable_real t30 = t22*t8;
     const thesis_3_5_rde_stable_real t31 = t10*t30 + t12*t23 + t12*t27 + t12*t28 + t15*t17 + t15*t30 + t16*t9 + t23*t8;
-    const thesis_3_5_rde_stable_real t32 = (1.0/(t20 + t26 + t29 + t31));
+    const thesis_3_5_rde_stable_real t32 = 1.0/(t20 + t26 + t29 + t31);
     const thesis_3_5_rde_stable_real t33 = t20*t32;
     const thesis_3_5_rde_stable_real t34 = t31*t32;
     const thesis_3_5_rde_stable_real t35 = t26*t32;
     const thesis_3_5_rde_stable_real t36 = t29*t32;
-    const thesis_3_5_rde_stable_real t37 = t33 + t34 + 2.0*t35 + ((53.0/10.0))*t36;
-    const thesis_3_5_rde_stable_real t38 = (t33*t33);
+    const thesis_3_5_rde_stable_real t37 = t33 + t34 + 2.0*t35 + (53.0/10.0)*t36;
+    const thesis_3_5_rde_stable_real t38 = t33*t33;
     const thesis_3_5_rde_stable_real t39 = 6.0*c[1];
     const thesis_3_5_rde_stable_real t40 = t38*t39;
-    const thesis_3_5_rde_stable_real t41 = (t34*t34);
+    const thesis_3_5_rde_stable_real t41 = t34*t34;
     const thesis_3_5_rde_stable_real t42 = c[1]*t41;
     const thesis_3_5_rde_stable_real t43 = c[1]*(t35*t35);
     const thesis_3_5_rde_stable_real t44 = c[1]*(t36*t36);
@@ -116,17 +116,17 @@ int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real t50 = t35*t45;
     const thesis_3_5_rde_stable_real t51 = t36*t48;
     const thesis_3_5_rde_stable_real t52 = c[1]*t35*t36;
-    const thesis_3_5_rde_stable_real t53 = t2 + t40 + 9.0*t46 + 39.0*t47 + ((15.0/4.0))*t42 + ((72.0/5.0))*t49 + ((84.0/5.0))*t50 + ((177.0/5.0))*t51 + ((348.0/25.0))*t43 + ((1734.0/25.0))*t52 + ((8859.0/100.0))*t44;
+    const thesis_3_5_rde_stable_real t53 = t2 + t40 + 9.0*t46 + 39.0*t47 + (15.0/4.0)*t42 + (72.0/5.0)*t49 + (84.0/5.0)*t50 + (177.0/5.0)*t51 + (348.0/25.0)*t43 + (1734.0/25.0)*t52 + (8859.0/100.0)*t44;
     const thesis_3_5_rde_stable_real t54 = -t40 - (177.0/10.0)*t47 - (177.0/20.0)*t51 - (63.0/5.0)*t44 - (63.0/10.0)*t50 - (63.0/20.0)*t49 - (51.0/5.0)*t52 - (6.0/5.0)*t43 - (3.0/2.0)*t42 - t33*t34*t39;
     const thesis_3_5_rde_stable_real t55 = -c[0] + P[1]*t54;
     const thesis_3_5_rde_stable_real t56 = t55 + P[0]*t53;
     const thesis_3_5_rde_stable_real t57 = 15.0*c[1];
-    const thesis_3_5_rde_stable_real t58 = t2 + 3.0*c[4] + 18.0*t46 + 18.0*t50 + ((51.0/4.0))*t43 + ((264.0/5.0))*t51 + ((369.0/5.0))*t47 + ((741.0/10.0))*t52 + ((6051.0/50.0))*t44 + t38*t57 + t39*t41 + t34*t35*t57;
+    const thesis_3_5_rde_stable_real t58 = t2 + 3.0*c[4] + 18.0*t46 + 18.0*t50 + (51.0/4.0)*t43 + (264.0/5.0)*t51 + (369.0/5.0)*t47 + (741.0/10.0)*t52 + (6051.0/50.0)*t44 + t38*t57 + t39*t41 + t34*t35*t57;
     const thesis_3_5_rde_stable_real t59 = t37 + P[0]*t54 + P[1]*t58;
     const thesis_3_5_rde_stable_real t60 = -c[0] + P[5]*t2;
-    const thesis_3_5_rde_stable_real t61 = t33 + ((1.0/2.0))*t34 + ((4.0/5.0))*t35 + ((6.0/5.0))*t36;
+    const thesis_3_5_rde_stable_real t61 = t33 + (1.0/2.0)*t34 + (4.0/5.0)*t35 + (6.0/5.0)*t36;
     const thesis_3_5_rde_stable_real t62 = -t61 + P[2]*t53 + P[4]*t54;
-    const thesis_3_5_rde_stable_real t63 = t34 + ((1.0/2.0))*t35 + 2.0*t33 + ((7.0/2.0))*t36;
+    const thesis_3_5_rde_stable_real t63 = t34 + (1.0/2.0)*t35 + 2.0*t33 + (7.0/2.0)*t36;
     const thesis_3_5_rde_stable_real t64 = t63 + P[2]*t54 + P[4]*t58;
     dP[0] = -t1 - P[0]*t56 - P[1]*t37 - P[1]*t59 - t2*(P[2]*P[2]);
     dP[1] = P[0]*t37 - P[1]*t56 - P[3]*t59 - P[2]*P[4]*t2;
@@ -151,11 +151,11 @@ int thesis_3_5_rde_stable_gain(
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT K)
 {
     /* 151 operations after CSE (55 add, 95 mul, 1 div, 0 calls); 49 temporaries; 0 structural zeros written as constants */
-    const thesis_3_5_rde_stable_real t0 = ((1.0/6.0))*x[0];
+    const thesis_3_5_rde_stable_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_rde_stable_real t1 = fmax(0.0, fmin(1.0, t0));
-    const thesis_3_5_rde_stable_real t2 = ((1.0/6.0))*x[1];
+    const thesis_3_5_rde_stable_real t2 = (1.0/6.0)*x[1];
     const thesis_3_5_rde_stable_real t3 = fmax(0.0, fmin(1.0, -t2));
-    const thesis_3_5_rde_stable_real t4 = ((1.0/6.0))*x[2];
+    const thesis_3_5_rde_stable_real t4 = (1.0/6.0)*x[2];
     const thesis_3_5_rde_stable_real t5 = fmax(0.0, fmin(1.0, -t4));
     const thesis_3_5_rde_stable_real t6 = t3*t5;
     const thesis_3_5_rde_stable_real t7 = fmax(0.0, fmin(1.0, t2));
@@ -180,7 +180,7 @@ int thesis_3_5_rde_stable_gain(
     const thesis_3_5_rde_stable_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
     const thesis_3_5_rde_stable_real t27 = t19*t5;
     const thesis_3_5_rde_stable_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_rde_stable_real t29 = (1.0/(t17 + t23 + t26 + t28));
+    const thesis_3_5_rde_stable_real t29 = 1.0/(t17 + t23 + t26 + t28);
     const thesis_3_5_rde_stable_real t30 = t17*t29;
     const thesis_3_5_rde_stable_real t31 = t28*t29;
     const thesis_3_5_rde_stable_real t32 = 12.0*c[1];
@@ -199,7 +199,7 @@ int thesis_3_5_rde_stable_gain(
     const thesis_3_5_rde_stable_real t45 = c[1]*(t36*t36);
     const thesis_3_5_rde_stable_real t46 = -t42 - 3.0*t43 - (177.0/5.0)*t37 - (177.0/10.0)*t40 - (126.0/5.0)*t45 - (102.0/5.0)*t41 - (63.0/5.0)*t35 - (63.0/10.0)*t39 - (12.0/5.0)*t44 - t30*t31*t32;
     const thesis_3_5_rde_stable_real t47 = 6.0*c[2] + 6.0*c[3];
-    const thesis_3_5_rde_stable_real t48 = t42 + t47 + 78.0*t37 + ((15.0/2.0))*t43 + ((144.0/5.0))*t39 + ((168.0/5.0))*t35 + ((354.0/5.0))*t40 + ((696.0/25.0))*t44 + ((3468.0/25.0))*t41 + ((8859.0/50.0))*t45 + 18.0*t31*t34;
+    const thesis_3_5_rde_stable_real t48 = t42 + t47 + 78.0*t37 + (15.0/2.0)*t43 + (144.0/5.0)*t39 + (168.0/5.0)*t35 + (354.0/5.0)*t40 + (696.0/25.0)*t44 + (3468.0/25.0)*t41 + (8859.0/50.0)*t45 + 18.0*t31*t34;
     K[0] = P[0]*t48 + P[1]*t46;
     K[1] = P[1]*t48 + P[3]*t46;
     K[2] = P[2]*t48 + P[4]*t46;
@@ -226,11 +226,11 @@ int thesis_3_5_rde_stable_control(
 {
     /* 166 operations after CSE (64 add, 101 mul, 1 div, 0 calls); 52 temporaries; 0 structural zeros written as constants */
     const thesis_3_5_rde_stable_real t0 = x[0] - xr[0];
-    const thesis_3_5_rde_stable_real t1 = ((1.0/6.0))*x[0];
+    const thesis_3_5_rde_stable_real t1 = (1.0/6.0)*x[0];
     const thesis_3_5_rde_stable_real t2 = fmax(0.0, fmin(1.0, t1));
-    const thesis_3_5_rde_stable_real t3 = ((1.0/6.0))*x[1];
+    const thesis_3_5_rde_stable_real t3 = (1.0/6.0)*x[1];
     const thesis_3_5_rde_stable_real t4 = fmax(0.0, fmin(1.0, -t3));
-    const thesis_3_5_rde_stable_real t5 = ((1.0/6.0))*x[2];
+    const thesis_3_5_rde_stable_real t5 = (1.0/6.0)*x[2];
     const thesis_3_5_rde_stable_real t6 = fmax(0.0, fmin(1.0, -t5));
     const thesis_3_5_rde_stable_real t7 = t4*t6;
     const thesis_3_5_rde_stable_real t8 = fmax(0.0, fmin(1.0, t3));
@@ -255,7 +255,7 @@ int thesis_3_5_rde_stable_control(
     const thesis_3_5_rde_stable_real t27 = t11*t19 + t12*t19 + t16*t19 + t17*t19 + t19*t25 + t19*t26;
     const thesis_3_5_rde_stable_real t28 = t20*t6;
     const thesis_3_5_rde_stable_real t29 = t10*t21 + t10*t25 + t10*t26 + t13*t15 + t13*t28 + t14*t7 + t21*t6 + t28*t8;
-    const thesis_3_5_rde_stable_real t30 = (1.0/(t18 + t24 + t27 + t29));
+    const thesis_3_5_rde_stable_real t30 = 1.0/(t18 + t24 + t27 + t29);
     const thesis_3_5_rde_stable_real t31 = t18*t30;
     const thesis_3_5_rde_stable_real t32 = t29*t30;
     const thesis_3_5_rde_stable_real t33 = 12.0*c[1];
@@ -274,7 +274,7 @@ int thesis_3_5_rde_stable_control(
     const thesis_3_5_rde_stable_real t46 = c[1]*(t37*t37);
     const thesis_3_5_rde_stable_real t47 = -t43 - 3.0*t44 - (177.0/5.0)*t38 - (177.0/10.0)*t41 - (126.0/5.0)*t46 - (102.0/5.0)*t42 - (63.0/5.0)*t36 - (63.0/10.0)*t40 - (12.0/5.0)*t45 - t31*t32*t33;
     const thesis_3_5_rde_stable_real t48 = 6.0*c[2] + 6.0*c[3];
-    const thesis_3_5_rde_stable_real t49 = t43 + t48 + 78.0*t38 + ((15.0/2.0))*t44 + ((144.0/5.0))*t40 + ((168.0/5.0))*t36 + ((354.0/5.0))*t41 + ((696.0/25.0))*t45 + ((3468.0/25.0))*t42 + ((8859.0/50.0))*t46 + 18.0*t32*t35;
+    const thesis_3_5_rde_stable_real t49 = t43 + t48 + 78.0*t38 + (15.0/2.0)*t44 + (144.0/5.0)*t40 + (168.0/5.0)*t36 + (354.0/5.0)*t41 + (696.0/25.0)*t45 + (3468.0/25.0)*t42 + (8859.0/50.0)*t46 + 18.0*t32*t35;
     const thesis_3_5_rde_stable_real t50 = x[1] - xr[1];
     const thesis_3_5_rde_stable_real t51 = x[2] - xr[2];
     u[0] = xrdot[0] + t0*(-P[0]*t49 - P[1]*t47) + t50*(-P[1]*t49 - P[3]*t47) + t51*(-P[2]*t49 - P[4]*t47);
