@@ -52,12 +52,6 @@ class Layout(StrEnum):
     SYMMETRIC = "symmetric"
 
 
-def _packed_index(i: int, j: int, n: int) -> int:
-    if i > j:
-        i, j = j, i
-    return i * n - i * (i - 1) // 2 + (j - i)
-
-
 def storage_positions(shape: tuple[int, int], layout: Layout) -> list[tuple[int, int]]:
     """The matrix position (i, j) stored at each flat index, in storage order."""
     r, c = shape

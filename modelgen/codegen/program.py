@@ -146,11 +146,6 @@ class Program:
         return self.function.name
 
     @property
-    def input_index(self) -> dict[sp.Symbol, tuple[str, int]]:
-        """Each input symbol's (argument name, storage index)."""
-        return {s: (a.name, k) for a in self.function.inputs for k, s in enumerate(a.flat)}
-
-    @property
     def has_division(self) -> bool:
         """True if the program divides or calls a function with a restricted domain."""
         def risky(e: sp.Expr) -> bool:
@@ -379,8 +374,3 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
         op_count=ops,
         structural_zeros=zeros,
     )
-
-
-def dense_layout(layout: Layout) -> bool:
-    """True for layouts whose stored entries are all independent (vector, matrix)."""
-    return layout is not Layout.SYMMETRIC

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import sympy as sp
 
-from modelgen.analysis.riccati import riccati_program
+from modelgen.analysis.riccati import packed_index, riccati_program
 from modelgen.codegen.derivatives import dag_jacobian
 from modelgen.codegen.function import (
     INTERMEDIATE_PREFIX,
@@ -176,7 +176,7 @@ def riccati_function(
         rewrite=lambda exprs: _cheapest_form(exprs, args),
     )  # fmt: skip
     form = "P A + A^T P - P R P + Q" if forward else "P R P - P A - A^T P - Q"
-    sym = sp.ImmutableMatrix(n, n, lambda i, j: prog.packed[_packed(min(i, j), max(i, j), n)])
+    sym = sp.ImmutableMatrix(n, n, lambda i, j: prog.packed[packed_index(i, j, n)])
     out = Output(out_name, sym, Layout.SYMMETRIC, f"dP/dt = {form}, {n} x {n} symmetric")
     return SymbolicFunction(
         name, args, (out,), doc or f"Riccati right-hand side dP/dt = {form}.", prog.intermediates
@@ -219,6 +219,3 @@ def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[s
             best, best_ops = cand, ops
     return best
 
-
-def _packed(i: int, j: int, n: int) -> int:
-    return i * n - i * (i - 1) // 2 + (j - i)
