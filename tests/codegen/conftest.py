@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import random
+import re
 import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -114,3 +116,28 @@ def assert_close(got, ref, rtol: float, what: str) -> None:
     scale = max(float(np.max(np.abs(ref))) if ref.size else 0.0, 1e-300)
     err = float(np.max(np.abs(got - ref))) if ref.size else 0.0
     assert err <= rtol * scale, f"{what}: max error {err:.3e} > {rtol:g} * {scale:.3e}"
+
+
+STRICT_FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
+
+
+def example_inputs(main_c: str) -> dict[str, np.ndarray]:
+    """The input arrays an example main.c declares (``const real x[8] = { ... };``)."""
+    found = re.findall(r"const \w+ (\w+)\[\d+\] = \{ (.*?) \};", main_c)
+    return {n: np.array([float(v.rstrip("f")) for v in vals.split(", ")]) for n, vals in found}
+
+
+def run_example(compiler: str, src: Path, module: str, exe: Path,
+                extra_flags: tuple[str, ...] = ()) -> dict[str, list[float]]:
+    """Compile ``src/main.c`` with ``src/<module>.c`` at the strict flags (plus ``extra_flags``),
+    run it, require exit status 0 and return what it printed, ``{name: [values...]}``."""
+    cmd = [compiler, *STRICT_FLAGS, *extra_flags, "-O1", f"-I{src}", str(src / "main.c"),
+           str(src / f"{module}.c"), "-o", str(exe), "-lm"]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True)
+    run = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout
+    printed: dict[str, list[float]] = {}
+    for line in run.stdout.splitlines():
+        name, value = re.match(r"(\w+)\[\d+\] = (\S+)", line).groups()
+        printed.setdefault(name, []).append(float(value))
+    return printed

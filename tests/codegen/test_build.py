@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import re
 import shutil
 import subprocess
 import sys
@@ -19,10 +18,11 @@ from modelgen.codegen.build import (
     render_model,
     run_build,
 )
+from modelgen.codegen.compile import FLOAT_FLAGS
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model, model_names
 from modelgen.model.model import Model
-from tests.codegen.conftest import require_compiler
+from tests.codegen.conftest import example_inputs, require_compiler, run_example
 
 SMALL = ("auv_body_3dof", "auv_earth_4dof")
 
@@ -207,28 +207,14 @@ def test_manifest_records_hashes_versions_and_op_counts(builds):
 
 
 # -- C integration: example programs and build fragments ------------------------------------
-def _example_inputs(main_c: str) -> dict[str, np.ndarray]:
-    found = re.findall(r"const \w+ (\w+)\[\d+\] = \{ (.*?) \};", main_c)
-    return {n: np.array([float(v.rstrip("f")) for v in vals.split(", ")]) for n, vals in found}
-
-
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 @pytest.mark.parametrize("model", model_names())
 def test_example_main_compiles_runs_and_agrees_with_numpy(model, compiler, builds, numpy_modules,
                                                          tmp_path):  # fmt: skip
     require_compiler(compiler)
     src = builds["double"] / model
-    exe = tmp_path / "example"
-    cmd = [compiler, "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror", "-O1",
-           f"-I{src}", str(src / "main.c"), str(src / f"{model}.c"), "-o", str(exe), "-lm"]
-    subprocess.run(cmd, check=True, capture_output=True)
-    run = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout
-    printed: dict[str, list[float]] = {}
-    for line in run.stdout.splitlines():
-        name, value = re.match(r"(\w+)\[\d+\] = (\S+)", line).groups()
-        printed.setdefault(name, []).append(float(value))
-    inputs = _example_inputs((src / "main.c").read_text())
+    printed = run_example(compiler, src, model, tmp_path / "example")
+    inputs = example_inputs((src / "main.c").read_text())
     mod = numpy_modules(model)
     for name, values in printed.items():
         np.testing.assert_allclose(values, getattr(mod, name)(**inputs).reshape(-1), rtol=1e-12,
@@ -241,20 +227,15 @@ def test_float_example_mains_compile_at_the_float_flags_and_run(compiler, builds
     successfully and print every entry the double example prints, close to it."""
     require_compiler(compiler)
     for model in model_names():
-        runs = {}
-        for precision in ("double", "float"):
-            src = builds[precision] / model
-            exe = tmp_path / f"{model}_{precision}"
-            cmd = [compiler, "-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror",
-                   "-Wdouble-promotion", "-Wconversion", "-O1", f"-I{src}", str(src / "main.c"),
-                   str(src / f"{model}.c"), "-o", str(exe), "-lm"]  # fmt: skip
-            subprocess.run(cmd, check=True, capture_output=True)
-            run = subprocess.run([str(exe)], capture_output=True, text=True)
-            assert run.returncode == 0, (model, precision, run.stdout)
-            runs[precision] = [line.split(" = ") for line in run.stdout.splitlines()]
-        assert [n for n, _ in runs["float"]] == [n for n, _ in runs["double"]], model
-        got = np.array([float(v) for _, v in runs["float"]])
-        want = np.array([float(v) for _, v in runs["double"]])
+        runs = {
+            precision: run_example(compiler, builds[precision] / model, model,
+                                   tmp_path / f"{model}_{precision}", FLOAT_FLAGS)
+            for precision in ("double", "float")
+        }  # fmt: skip
+        assert {k: len(v) for k, v in runs["float"].items()} == {
+            k: len(v) for k, v in runs["double"].items()}, model
+        got = np.concatenate([runs["float"][k] for k in sorted(runs["double"])])
+        want = np.concatenate([runs["double"][k] for k in sorted(runs["double"])])
         assert np.max(np.abs(got - want)) <= 1e-4 * max(np.max(np.abs(want)), 1.0), model
 
 

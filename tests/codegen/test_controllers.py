@@ -9,7 +9,6 @@ import hashlib
 import json
 import re
 import shutil
-import subprocess
 
 import numpy as np
 import pytest
@@ -24,10 +23,9 @@ from modelgen.codegen.controllers import (
 )
 from modelgen.codegen.numpy import load_numpy_module
 from modelgen.errors import ModelgenError
-from tests.codegen.conftest import require_compiler
+from tests.codegen.conftest import example_inputs, require_compiler, run_example
 
 MODULES = tuple(CONTROLLER_MODULES)
-STRICT = ["-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror"]
 
 
 @pytest.fixture(autouse=True)
@@ -168,28 +166,14 @@ def _reference(fn):
     return lambda *args: np.asarray(f(*args), dtype=float)
 
 
-def _example_inputs(main_c: str) -> dict[str, np.ndarray]:
-    found = re.findall(r"const \w+ (\w+)\[\d+\] = \{ (.*?) \};", main_c)
-    return {n: np.array([float(v.rstrip("f")) for v in vals.split(", ")]) for n, vals in found}
-
-
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 @pytest.mark.parametrize("module", MODULES)
 def test_example_main_compiles_runs_and_agrees_with_numpy(built, module, compiler, tmp_path):
     require_compiler(compiler)
     src = built / "controllers" / module
-    exe = tmp_path / "example"
-    subprocess.run([compiler, *STRICT, "-O1", f"-I{src}", str(src / "main.c"),
-                    str(src / f"{module}.c"), "-o", str(exe), "-lm"], check=True,
-                   capture_output=True)
-    run = subprocess.run([str(exe)], capture_output=True, text=True)
-    assert run.returncode == 0, run.stdout
-    printed: dict[str, list[float]] = {}
-    for line in run.stdout.splitlines():
-        name, value = re.match(r"(\w+)\[\d+\] = (\S+)", line).groups()
-        printed.setdefault(name, []).append(float(value))
+    printed = run_example(compiler, src, module, tmp_path / "example")
     main_c = (src / "main.c").read_text()
-    inputs = _example_inputs(main_c)
+    inputs = example_inputs(main_c)
     mod = load_numpy_module(src / f"{module}.py")
     fns = {f.name: f for f in controller_functions(CONTROLLER_MODULES[module])}
     assert set(fns) <= set(printed)
