@@ -18,7 +18,9 @@ byte-identical files.
 
 The build is computed in memory first. If nothing differs from the folder on disk, nothing is
 written. Otherwise the new tree is written into a temporary sibling folder (unchanged files are
-hard-linked, so they keep their inode and time stamp) and swapped in with two renames; a failure
+hard-linked, so they keep their inode and time stamp) and swapped in: one atomic exchange of
+the two folders on Linux (``renameat2`` with ``RENAME_EXCHANGE``), elsewhere (or on a file
+system without it) two renames with a short window in which the folder is absent. A failure
 before the swap leaves the previous folder untouched.
 
 Caching (``$MODELGEN_CACHE_DIR``, else ``.modelgen-cache/`` at the repository root, else
@@ -38,6 +40,7 @@ import json
 import os
 import platform
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -648,6 +651,25 @@ def check_build(options: BuildOptions, progress: Progress | None = None) -> list
     return stale_files(tree, options.out_dir)
 
 
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two existing paths (Linux ``renameat2(RENAME_EXCHANGE)``); False when
+    the platform, libc or file system does not offer it (nothing was changed then)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]  # fmt: skip
+    renameat2.restype = ctypes.c_int
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
 def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildResult:
     """Build into ``options.out_dir`` atomically (see the module docstring)."""
     out_dir = Path(options.out_dir)
@@ -690,6 +712,9 @@ def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildR
                 except OSError:
                     pass
             target.write_bytes(data)
+        if out_dir.exists() and _exchange(tmp, out_dir):
+            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous output
+            return result
         old = None
         if out_dir.exists():
             old = parent / f".{out_dir.name}.old-{os.getpid()}"

@@ -139,6 +139,24 @@ def test_failed_build_leaves_previous_output_untouched(tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
 
 
+def test_rebuild_swaps_the_folder_in_and_leaves_no_temporaries(tmp_path):
+    """A changed rebuild replaces the folder (an atomic exchange where Linux offers it) and
+    leaves no temporary or old sibling behind."""
+    from modelgen.codegen.build import _exchange
+
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    (a / "f").write_text("A"), (b / "f").write_text("B")
+    if _exchange(a, b):
+        assert ((a / "f").read_text(), (b / "f").read_text()) == ("B", "A")
+    out = tmp_path / "gen"
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), use_cache=False))
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), precision="float",
+                           use_cache=False))  # fmt: skip
+    assert "typedef float" in (out / "auv_body_3dof" / "auv_body_3dof.h").read_text()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "gen"]
+
+
 def test_user_templates_override_the_shipped_ones(tmp_path):
     tmpl = tmp_path / "tmpl" / "c"
     tmpl.mkdir(parents=True)
