@@ -42,30 +42,17 @@ STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
 
 def model_inputs(model: Model) -> tuple[Argument, ...]:
     """The input arguments ``x, u, d, p`` of a model's functions (size-zero ones left out)."""
-    args = [
-        Argument.vector("x", model.states, "state: " + ", ".join(s.name for s in model.states)),
-    ]
-    if model.inputs:
-        args.append(
-            Argument.vector("u", model.inputs, "input: " + ", ".join(s.name for s in model.inputs))
-        )
-    if model.disturbances:
-        args.append(
-            Argument.vector(
-                "d",
-                model.disturbances,
-                "disturbance: " + ", ".join(s.name for s in model.disturbances),
-            )
-        )
-    if model.parameters:
-        args.append(
-            Argument.vector(
-                "p",
-                model.parameters,
-                "parameters: " + ", ".join(s.name for s in model.parameters),
-            )
-        )
-    return tuple(args)
+    groups = (
+        ("x", model.states, "state"),
+        ("u", model.inputs, "input"),
+        ("d", model.disturbances, "disturbance"),
+        ("p", model.parameters, "parameters"),
+    )
+    return tuple(
+        Argument.vector(name, symbols, f"{label}: " + ", ".join(s.name for s in symbols))
+        for name, symbols, label in groups
+        if symbols
+    )
 
 
 def _names(symbols: Sequence[sp.Symbol]) -> list[str]:
