@@ -145,13 +145,15 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     MODEL is a catalog name (see `modelgen list`) or a spec file ending in .toml; --spec FILE
     names a spec explicitly.
     """
+    from modelgen.model.params import parameters_for
+
     if (model is None) == (spec is None):
         raise ModelgenError("give exactly one of MODEL or --spec FILE")
     target = spec if spec is not None else model
     if spec is not None and not str(spec).endswith(".toml"):
         raise ModelgenError(f"spec file {spec!r} must end in .toml")
     m = resolve_model(target)
-    values = model_parameter_values(m, target, params, allow_unphysical)
+    values = parameters_for(m, params, allow_unphysical)
     fmt = "json" if as_json else fmt
     if fmt == "json":
         click.echo(json.dumps(model_json(m, values), indent=2))
@@ -159,12 +161,3 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
         click.echo(_latex(m, values))
     else:
         click.echo(_text(m, values))
-
-
-def model_parameter_values(model: Model, target: str, params, allow_unphysical: bool):
-    """Parameter values for a model: a chosen set, or the model's own default set (for a spec
-    model, the values in its file), checked for physical sense."""
-    from modelgen.model.params import parameters_for
-
-    del target
-    return parameters_for(model, params, allow_unphysical)
