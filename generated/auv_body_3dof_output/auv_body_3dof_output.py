@@ -18,6 +18,11 @@ def _input(a, n, name):
     return a
 
 
+def _entries(a):
+    # the last axis first, copied contiguous: entry k is then a[k]
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
 def rhs(x, u, d):
     """State derivative xdot = f(x) + G(x) u + E(x) d of model auv_body_3dof_output (thesis eq. 2.3).
 
@@ -33,12 +38,15 @@ def rhs(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    u_0 = u[..., 0]
-    u_1 = u[..., 1]
-    d_0 = d[..., 0]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    u_ = _entries(u)
+    u_0 = u_[0]
+    u_1 = u_[1]
+    d_ = _entries(d)
+    d_0 = d_[0]
     xdot = np.empty(batch_ + (3,), dtype=dtype_)
     xdot[..., 0] = u_0 + d_0 + x_1*x_2
     xdot[..., 1] = -x_0*x_2
@@ -61,9 +69,10 @@ def rhs_jac_x(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
     jac = np.empty(batch_ + (3, 3), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = x_2
@@ -117,8 +126,9 @@ def output(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
+    x_ = _entries(x)
+    x_1 = x_[1]
+    x_2 = x_[2]
     y = np.empty(batch_ + (2,), dtype=dtype_)
     y[..., 0] = x_1
     y[..., 1] = x_2

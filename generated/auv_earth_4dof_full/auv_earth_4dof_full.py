@@ -18,6 +18,11 @@ def _input(a, n, name):
     return a
 
 
+def _entries(a):
+    # the last axis first, copied contiguous: entry k is then a[k]
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
 def rhs(x, u, d, p):
     """State derivative xdot = f(x) + G(x) u + E(x) d of model auv_earth_4dof_full (thesis eqs. 2.8-2.11).
 
@@ -35,31 +40,35 @@ def rhs(x, u, d, p):
     p = _input(p, 12, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_3 = x[..., 3]
-    x_4 = x[..., 4]
-    x_5 = x[..., 5]
-    x_6 = x[..., 6]
-    x_7 = x[..., 7]
-    u_0 = u[..., 0]
-    u_1 = u[..., 1]
-    u_2 = u[..., 2]
-    u_3 = u[..., 3]
-    d_0 = d[..., 0]
-    d_1 = d[..., 1]
-    d_2 = d[..., 2]
-    d_3 = d[..., 3]
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
-    p_3 = p[..., 3]
-    p_4 = p[..., 4]
-    p_5 = p[..., 5]
-    p_6 = p[..., 6]
-    p_7 = p[..., 7]
-    p_8 = p[..., 8]
-    p_9 = p[..., 9]
-    p_10 = p[..., 10]
-    p_11 = p[..., 11]
+    x_ = _entries(x)
+    x_3 = x_[3]
+    x_4 = x_[4]
+    x_5 = x_[5]
+    x_6 = x_[6]
+    x_7 = x_[7]
+    u_ = _entries(u)
+    u_0 = u_[0]
+    u_1 = u_[1]
+    u_2 = u_[2]
+    u_3 = u_[3]
+    d_ = _entries(d)
+    d_0 = d_[0]
+    d_1 = d_[1]
+    d_2 = d_[2]
+    d_3 = d_[3]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
+    p_6 = p_[6]
+    p_7 = p_[7]
+    p_8 = p_[8]
+    p_9 = p_[9]
+    p_10 = p_[10]
+    p_11 = p_[11]
     t0 = 1.0/(p_0 - p_2)
     t1 = np.cos(x_3)
     t2 = t0*t1
@@ -109,24 +118,28 @@ def rhs_jac_x(x, u, d, p):
     p = _input(p, 12, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_3 = x[..., 3]
-    x_4 = x[..., 4]
-    x_5 = x[..., 5]
-    x_7 = x[..., 7]
-    u_0 = u[..., 0]
-    u_1 = u[..., 1]
-    d_0 = d[..., 0]
-    d_1 = d[..., 1]
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
-    p_3 = p[..., 3]
-    p_4 = p[..., 4]
-    p_5 = p[..., 5]
-    p_6 = p[..., 6]
-    p_7 = p[..., 7]
-    p_8 = p[..., 8]
-    p_9 = p[..., 9]
+    x_ = _entries(x)
+    x_3 = x_[3]
+    x_4 = x_[4]
+    x_5 = x_[5]
+    x_7 = x_[7]
+    u_ = _entries(u)
+    u_0 = u_[0]
+    u_1 = u_[1]
+    d_ = _entries(d)
+    d_0 = d_[0]
+    d_1 = d_[1]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
+    p_6 = p_[6]
+    p_7 = p_[7]
+    p_8 = p_[8]
+    p_9 = p_[9]
     t0 = 1.0/(p_0 - p_2)
     t1 = np.sin(x_3)
     t2 = t0*t1
@@ -255,13 +268,15 @@ def rhs_jac_u(x, u, d, p):
     p = _input(p, 12, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_3 = x[..., 3]
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
-    p_3 = p[..., 3]
-    p_4 = p[..., 4]
-    p_5 = p[..., 5]
+    x_ = _entries(x)
+    x_3 = x_[3]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
     t0 = np.cos(x_3)
     t1 = 1.0/(p_0 - p_2)
     t2 = np.sin(x_3)
@@ -319,14 +334,15 @@ def output(x, u, d, p):
     p = _input(p, 12, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    x_3 = x[..., 3]
-    x_4 = x[..., 4]
-    x_5 = x[..., 5]
-    x_6 = x[..., 6]
-    x_7 = x[..., 7]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    x_3 = x_[3]
+    x_4 = x_[4]
+    x_5 = x_[5]
+    x_6 = x_[6]
+    x_7 = x_[7]
     y = np.empty(batch_ + (8,), dtype=dtype_)
     y[..., 0] = x_0
     y[..., 1] = x_1

@@ -18,6 +18,11 @@ def _input(a, n, name):
     return a
 
 
+def _entries(a):
+    # the last axis first, copied contiguous: entry k is then a[k]
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
 def rhs(x, u, d, p):
     """State derivative xdot = f(x) + G(x) u + E(x) d of model auv_lateral_2dof (thesis eqs. 2.12-2.13).
 
@@ -35,19 +40,23 @@ def rhs(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_2 = x[..., 2]
-    x_3 = x[..., 3]
-    u_0 = u[..., 0]
-    u_1 = u[..., 1]
-    d_0 = d[..., 0]
-    d_1 = d[..., 1]
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
-    p_3 = p[..., 3]
-    p_4 = p[..., 4]
-    p_5 = p[..., 5]
-    p_6 = p[..., 6]
+    x_ = _entries(x)
+    x_2 = x_[2]
+    x_3 = x_[3]
+    u_ = _entries(u)
+    u_0 = u_[0]
+    u_1 = u_[1]
+    d_ = _entries(d)
+    d_0 = d_[0]
+    d_1 = d_[1]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
+    p_6 = p_[6]
     xdot = np.empty(batch_ + (4,), dtype=dtype_)
     xdot[..., 0] = x_2
     xdot[..., 1] = x_3
@@ -73,11 +82,12 @@ def rhs_jac_x(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
-    p_3 = p[..., 3]
-    p_4 = p[..., 4]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
     jac = np.empty(batch_ + (4, 4), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -115,9 +125,10 @@ def rhs_jac_u(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    p_0 = p[..., 0]
-    p_1 = p[..., 1]
-    p_2 = p[..., 2]
+    p_ = _entries(p)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
     jac = np.empty(batch_ + (4, 2), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -147,10 +158,11 @@ def output(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    x_3 = x[..., 3]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    x_3 = x_[3]
     y = np.empty(batch_ + (4,), dtype=dtype_)
     y[..., 0] = x_0
     y[..., 1] = x_1

@@ -33,14 +33,21 @@ def _function_context(program: Program) -> dict:
     names: dict[sp.Symbol, str] = {}
     loads = []
     for a in fn.inputs:
+        used = program.used_inputs.get(a.name, ())
+        if used:
+            # Entry k of a batch is read as a contiguous array (or, unbatched, a numpy scalar)
+            # rather than the strided view a[..., k] (a 0-d array when unbatched): arithmetic
+            # on either is several times faster (bench/codegen.py).
+            loads.append(f"{a.name}_ = _entries({a.name})")
         for k, s in enumerate(a.flat):
             local = f"{a.name}_{k}"
             names[s] = local
-            if k in program.used_inputs.get(a.name, ()):
-                loads.append(f"{local} = {a.name}[..., {k}]")
+            if k in used:
+                loads.append(f"{local} = {a.name}_[{k}]")
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
-    clash = {n for n in names.values()} & ({a.name for a in fn.inputs} | {fn.name})
+    locals_ = set(names.values()) | {f"{a.name}_" for a in fn.inputs}
+    clash = locals_ & ({a.name for a in fn.inputs} | {fn.name})
     if clash:
         raise ModelgenError(f"function {fn.name!r}: local name {sorted(clash)[0]!r} clashes")
     printer = NumpyPrinter(names, context=f"function {fn.name!r}")

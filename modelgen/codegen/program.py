@@ -35,7 +35,7 @@ RESERVED: frozenset[str] = frozenset(
     cosh
     tanh exp log sqrt pow fabs floor ceil fmin fmax sinf cosf tanf asinf acosf atanf atan2f sinhf
     coshf tanhf expf logf sqrtf powf fabsf floorf ceilf fminf fmaxf isfinite np numpy math i_
-    batch_ dtype_ out_
+    batch_ dtype_ out_ _input _entries
     """.split()
 ) | frozenset(keyword.kwlist)
 

@@ -66,7 +66,14 @@ def test_numpy_matches_reference_and_broadcasts(model, numpy_modules, functions)
         assert stacked.shape == (POINTS, *singles[0].shape)
         np.testing.assert_array_equal(stacked, np.stack(singles))
         grid = {k: v.reshape(2, 2, -1) if k != "p" else v for k, v in batch.items()}
-        assert f(**grid).shape == (2, 2, *singles[0].shape)
+        gridded = f(**grid)
+        assert gridded.shape == (2, 2, *singles[0].shape)
+        np.testing.assert_array_equal(gridded.reshape(stacked.shape), stacked)
+        # the values do not depend on the memory layout of the inputs
+        views = {k: np.asfortranarray(v) if v.ndim > 1 else v for k, v in batch.items()}
+        np.testing.assert_array_equal(f(**views), stacked)
+        flipped = {k: v[::-1] if v.ndim > 1 else v for k, v in batch.items()}
+        np.testing.assert_array_equal(f(**flipped)[::-1], stacked)
 
 
 def test_numpy_rejects_wrong_shapes(numpy_modules):

@@ -18,6 +18,11 @@ def _input(a, n, name):
     return a
 
 
+def _entries(a):
+    # the last axis first, copied contiguous: entry k is then a[k]
+    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+
+
 def alpha(x):
     """Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average).
 
@@ -29,9 +34,10 @@ def alpha(x):
     x = _input(x, 3, "x")
     batch_ = np.broadcast_shapes(x.shape[:-1])
     dtype_ = np.result_type(x, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
     t0 = (1.0/6.0)*x_0
     t1 = np.maximum(0.0, np.minimum(1.0, t0))
     t2 = (1.0/6.0)*x_1
@@ -85,21 +91,24 @@ def p_rhs(x, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, P, c, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    P_0 = P[..., 0]
-    P_1 = P[..., 1]
-    P_2 = P[..., 2]
-    P_3 = P[..., 3]
-    P_4 = P[..., 4]
-    P_5 = P[..., 5]
-    c_0 = c[..., 0]
-    c_1 = c[..., 1]
-    c_2 = c[..., 2]
-    c_3 = c[..., 3]
-    c_4 = c[..., 4]
-    c_5 = c[..., 5]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    P_ = _entries(P)
+    P_0 = P_[0]
+    P_1 = P_[1]
+    P_2 = P_[2]
+    P_3 = P_[3]
+    P_4 = P_[4]
+    P_5 = P_[5]
+    c_ = _entries(c)
+    c_0 = c_[0]
+    c_1 = c_[1]
+    c_2 = c_[2]
+    c_3 = c_[3]
+    c_4 = c_[4]
+    c_5 = c_[5]
     t0 = 1.0/c_2
     t1 = -2.0*c_5*t0
     t2 = 3.0*c_2 + 3.0*c_3
@@ -190,18 +199,21 @@ def gain(x, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, P, c, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    P_0 = P[..., 0]
-    P_1 = P[..., 1]
-    P_2 = P[..., 2]
-    P_3 = P[..., 3]
-    P_4 = P[..., 4]
-    P_5 = P[..., 5]
-    c_1 = c[..., 1]
-    c_2 = c[..., 2]
-    c_3 = c[..., 3]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    P_ = _entries(P)
+    P_0 = P_[0]
+    P_1 = P_[1]
+    P_2 = P_[2]
+    P_3 = P_[3]
+    P_4 = P_[4]
+    P_5 = P_[5]
+    c_ = _entries(c)
+    c_1 = c_[1]
+    c_2 = c_[2]
+    c_3 = c_[3]
     t0 = (1.0/6.0)*x_0
     t1 = np.maximum(0.0, np.minimum(1.0, t0))
     t2 = (1.0/6.0)*x_1
@@ -280,23 +292,28 @@ def control(x, xr, xrdot, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], xr.shape[:-1], xrdot.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, xr, xrdot, P, c, 1.0)
-    x_0 = x[..., 0]
-    x_1 = x[..., 1]
-    x_2 = x[..., 2]
-    xr_0 = xr[..., 0]
-    xr_1 = xr[..., 1]
-    xr_2 = xr[..., 2]
-    xrdot_0 = xrdot[..., 0]
-    xrdot_2 = xrdot[..., 2]
-    P_0 = P[..., 0]
-    P_1 = P[..., 1]
-    P_2 = P[..., 2]
-    P_3 = P[..., 3]
-    P_4 = P[..., 4]
-    P_5 = P[..., 5]
-    c_1 = c[..., 1]
-    c_2 = c[..., 2]
-    c_3 = c[..., 3]
+    x_ = _entries(x)
+    x_0 = x_[0]
+    x_1 = x_[1]
+    x_2 = x_[2]
+    xr_ = _entries(xr)
+    xr_0 = xr_[0]
+    xr_1 = xr_[1]
+    xr_2 = xr_[2]
+    xrdot_ = _entries(xrdot)
+    xrdot_0 = xrdot_[0]
+    xrdot_2 = xrdot_[2]
+    P_ = _entries(P)
+    P_0 = P_[0]
+    P_1 = P_[1]
+    P_2 = P_[2]
+    P_3 = P_[3]
+    P_4 = P_[4]
+    P_5 = P_[5]
+    c_ = _entries(c)
+    c_1 = c_[1]
+    c_2 = c_[2]
+    c_3 = c_[3]
     t0 = x_0 - xr_0
     t1 = (1.0/6.0)*x_0
     t2 = np.maximum(0.0, np.minimum(1.0, t1))
