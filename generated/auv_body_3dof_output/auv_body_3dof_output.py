@@ -18,9 +18,13 @@ def _input(a, n, name):
     return a
 
 
-def _entries(a):
-    # the last axis first, copied contiguous: entry k is then a[k]
-    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+def _entries(a, contiguous):
+    # entry k is e[k]: a numpy scalar for one point, else the batch of entry k (a contiguous
+    # copy when the function reads the entries often: arithmetic on strided views is slower)
+    if a.ndim == 1:
+        return a
+    e = a.T if a.ndim == 2 else a.transpose(a.ndim - 1, *range(a.ndim - 1))  # not np.moveaxis: 4 us
+    return np.ascontiguousarray(e) if contiguous else e
 
 
 def rhs(x, u, d):
@@ -38,14 +42,14 @@ def rhs(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    u_ = _entries(u)
+    u_ = _entries(u, False)
     u_0 = u_[0]
     u_1 = u_[1]
-    d_ = _entries(d)
+    d_ = _entries(d, False)
     d_0 = d_[0]
     xdot = np.empty(batch_ + (3,), dtype=dtype_)
     xdot[..., 0] = u_0 + d_0 + x_1*x_2
@@ -69,7 +73,7 @@ def rhs_jac_x(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
@@ -126,7 +130,7 @@ def output(x, u, d):
     d = _input(d, 1, "d")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1])
     dtype_ = np.result_type(x, u, d, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_1 = x_[1]
     x_2 = x_[2]
     y = np.empty(batch_ + (2,), dtype=dtype_)

@@ -18,9 +18,13 @@ def _input(a, n, name):
     return a
 
 
-def _entries(a):
-    # the last axis first, copied contiguous: entry k is then a[k]
-    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+def _entries(a, contiguous):
+    # entry k is e[k]: a numpy scalar for one point, else the batch of entry k (a contiguous
+    # copy when the function reads the entries often: arithmetic on strided views is slower)
+    if a.ndim == 1:
+        return a
+    e = a.T if a.ndim == 2 else a.transpose(a.ndim - 1, *range(a.ndim - 1))  # not np.moveaxis: 4 us
+    return np.ascontiguousarray(e) if contiguous else e
 
 
 def rhs(x, u, d, p):
@@ -40,7 +44,7 @@ def rhs(x, u, d, p):
     p = _input(p, 27, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, True)
     x_3 = x_[3]
     x_4 = x_[4]
     x_5 = x_[5]
@@ -50,21 +54,21 @@ def rhs(x, u, d, p):
     x_9 = x_[9]
     x_10 = x_[10]
     x_11 = x_[11]
-    u_ = _entries(u)
+    u_ = _entries(u, True)
     u_0 = u_[0]
     u_1 = u_[1]
     u_2 = u_[2]
     u_3 = u_[3]
     u_4 = u_[4]
     u_5 = u_[5]
-    d_ = _entries(d)
+    d_ = _entries(d, True)
     d_0 = d_[0]
     d_1 = d_[1]
     d_2 = d_[2]
     d_3 = d_[3]
     d_4 = d_[4]
     d_5 = d_[5]
-    p_ = _entries(p)
+    p_ = _entries(p, True)
     p_0 = p_[0]
     p_1 = p_[1]
     p_2 = p_[2]
@@ -443,7 +447,7 @@ def rhs_jac_x(x, u, d, p):
     p = _input(p, 27, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, True)
     x_3 = x_[3]
     x_4 = x_[4]
     x_5 = x_[5]
@@ -453,7 +457,7 @@ def rhs_jac_x(x, u, d, p):
     x_9 = x_[9]
     x_10 = x_[10]
     x_11 = x_[11]
-    p_ = _entries(p)
+    p_ = _entries(p, True)
     p_0 = p_[0]
     p_1 = p_[1]
     p_2 = p_[2]
@@ -1179,7 +1183,7 @@ def rhs_jac_u(x, u, d, p):
     p = _input(p, 27, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    p_ = _entries(p)
+    p_ = _entries(p, True)
     p_0 = p_[0]
     p_1 = p_[1]
     p_2 = p_[2]
@@ -1550,7 +1554,7 @@ def output(x, u, d, p):
     p = _input(p, 27, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]

@@ -32,13 +32,16 @@ def _function_context(program: Program) -> dict:
     fn = program.function
     names: dict[sp.Symbol, str] = {}
     loads = []
+    uses = _symbol_uses(program)
     for a in fn.inputs:
         used = program.used_inputs.get(a.name, ())
         if used:
-            # Entry k of a batch is read as a contiguous array (or, unbatched, a numpy scalar)
-            # rather than the strided view a[..., k] (a 0-d array when unbatched): arithmetic
-            # on either is several times faster (bench/codegen.py).
-            loads.append(f"{a.name}_ = _entries({a.name})")
+            # Entry k is read as e[k] of _entries(a): a numpy scalar for an unbatched input (not
+            # the 0-d array a[..., k] is), and for a batch a contiguous copy when its entries are
+            # used at least twice as often as the input has entries (a copy is one pass over it;
+            # arithmetic on strided views is slower); see docs/codegen.md.
+            contiguous = sum(uses.get(s, 0) for s in a.flat) >= 2 * a.size
+            loads.append(f"{a.name}_ = _entries({a.name}, {contiguous})")
         for k, s in enumerate(a.flat):
             local = f"{a.name}_{k}"
             names[s] = local
@@ -80,6 +83,16 @@ def _function_context(program: Program) -> dict:
         "outputs": outputs,
         "ops_text": f"{ops.total} operations after CSE",
     }
+
+
+def _symbol_uses(program: Program) -> dict[sp.Symbol, int]:
+    """How many times each symbol occurs in the program's expressions (as tree leaves)."""
+    uses: dict[sp.Symbol, int] = {}
+    for e in [a.expr for a in program.assignments] + [s.expr for s in program.stores]:
+        for node in sp.preorder_traversal(e):
+            if isinstance(node, sp.Symbol):
+                uses[node] = uses.get(node, 0) + 1
+    return uses
 
 
 def generate_numpy(

@@ -18,9 +18,13 @@ def _input(a, n, name):
     return a
 
 
-def _entries(a):
-    # the last axis first, copied contiguous: entry k is then a[k]
-    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+def _entries(a, contiguous):
+    # entry k is e[k]: a numpy scalar for one point, else the batch of entry k (a contiguous
+    # copy when the function reads the entries often: arithmetic on strided views is slower)
+    if a.ndim == 1:
+        return a
+    e = a.T if a.ndim == 2 else a.transpose(a.ndim - 1, *range(a.ndim - 1))  # not np.moveaxis: 4 us
+    return np.ascontiguousarray(e) if contiguous else e
 
 
 def alpha(x):
@@ -34,7 +38,7 @@ def alpha(x):
     x = _input(x, 3, "x")
     batch_ = np.broadcast_shapes(x.shape[:-1])
     dtype_ = np.result_type(x, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
@@ -89,11 +93,11 @@ def gain(x, gains):
     gains = _input(gains, 24, "gains")
     batch_ = np.broadcast_shapes(x.shape[:-1], gains.shape[:-1])
     dtype_ = np.result_type(x, gains, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    gains_ = _entries(gains)
+    gains_ = _entries(gains, False)
     gains_0 = gains_[0]
     gains_1 = gains_[1]
     gains_2 = gains_[2]
@@ -177,15 +181,15 @@ def control(x, xr, gains):
     gains = _input(gains, 24, "gains")
     batch_ = np.broadcast_shapes(x.shape[:-1], xr.shape[:-1], gains.shape[:-1])
     dtype_ = np.result_type(x, xr, gains, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, True)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    xr_ = _entries(xr)
+    xr_ = _entries(xr, False)
     xr_0 = xr_[0]
     xr_1 = xr_[1]
     xr_2 = xr_[2]
-    gains_ = _entries(gains)
+    gains_ = _entries(gains, False)
     gains_0 = gains_[0]
     gains_1 = gains_[1]
     gains_2 = gains_[2]

@@ -18,9 +18,13 @@ def _input(a, n, name):
     return a
 
 
-def _entries(a):
-    # the last axis first, copied contiguous: entry k is then a[k]
-    return np.ascontiguousarray(np.moveaxis(a, -1, 0))
+def _entries(a, contiguous):
+    # entry k is e[k]: a numpy scalar for one point, else the batch of entry k (a contiguous
+    # copy when the function reads the entries often: arithmetic on strided views is slower)
+    if a.ndim == 1:
+        return a
+    e = a.T if a.ndim == 2 else a.transpose(a.ndim - 1, *range(a.ndim - 1))  # not np.moveaxis: 4 us
+    return np.ascontiguousarray(e) if contiguous else e
 
 
 def alpha(x):
@@ -34,7 +38,7 @@ def alpha(x):
     x = _input(x, 3, "x")
     batch_ = np.broadcast_shapes(x.shape[:-1])
     dtype_ = np.result_type(x, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
@@ -91,18 +95,18 @@ def p_rhs(x, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, P, c, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    P_ = _entries(P)
+    P_ = _entries(P, True)
     P_0 = P_[0]
     P_1 = P_[1]
     P_2 = P_[2]
     P_3 = P_[3]
     P_4 = P_[4]
     P_5 = P_[5]
-    c_ = _entries(c)
+    c_ = _entries(c, True)
     c_0 = c_[0]
     c_1 = c_[1]
     c_2 = c_[2]
@@ -199,18 +203,18 @@ def gain(x, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, P, c, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, False)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    P_ = _entries(P)
+    P_ = _entries(P, False)
     P_0 = P_[0]
     P_1 = P_[1]
     P_2 = P_[2]
     P_3 = P_[3]
     P_4 = P_[4]
     P_5 = P_[5]
-    c_ = _entries(c)
+    c_ = _entries(c, False)
     c_1 = c_[1]
     c_2 = c_[2]
     c_3 = c_[3]
@@ -292,25 +296,25 @@ def control(x, xr, xrdot, P, c):
     c = _input(c, 6, "c")
     batch_ = np.broadcast_shapes(x.shape[:-1], xr.shape[:-1], xrdot.shape[:-1], P.shape[:-1], c.shape[:-1])
     dtype_ = np.result_type(x, xr, xrdot, P, c, 1.0)
-    x_ = _entries(x)
+    x_ = _entries(x, True)
     x_0 = x_[0]
     x_1 = x_[1]
     x_2 = x_[2]
-    xr_ = _entries(xr)
+    xr_ = _entries(xr, False)
     xr_0 = xr_[0]
     xr_1 = xr_[1]
     xr_2 = xr_[2]
-    xrdot_ = _entries(xrdot)
+    xrdot_ = _entries(xrdot, False)
     xrdot_0 = xrdot_[0]
     xrdot_2 = xrdot_[2]
-    P_ = _entries(P)
+    P_ = _entries(P, False)
     P_0 = P_[0]
     P_1 = P_[1]
     P_2 = P_[2]
     P_3 = P_[3]
     P_4 = P_[4]
     P_5 = P_[5]
-    c_ = _entries(c)
+    c_ = _entries(c, False)
     c_1 = c_[1]
     c_2 = c_[2]
     c_3 = c_[3]
