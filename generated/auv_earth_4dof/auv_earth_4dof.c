@@ -15,39 +15,48 @@ int auv_earth_4dof_rhs(
     auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
 {
     /* 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 19 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_real t1 = cos(x[3]);
-    const auv_earth_4dof_real t2 = t0*t1;
-    const auv_earth_4dof_real t3 = sin(x[3]);
+    const auv_earth_4dof_real t0 = cos(x[3]);
+    const auv_earth_4dof_real t1 = sin(x[3]);
+    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
+    const auv_earth_4dof_real t3 = t0*t2;
     const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = t1*t1;
-    const auv_earth_4dof_real t7 = p[6]*t0;
-    const auv_earth_4dof_real t8 = t3*t3;
+    const auv_earth_4dof_real t6 = t0*t0;
+    const auv_earth_4dof_real t7 = p[6]*t2;
+    const auv_earth_4dof_real t8 = t1*t1;
     const auv_earth_4dof_real t9 = p[7]*t4;
     const auv_earth_4dof_real t10 = p[2]*t4;
-    const auv_earth_4dof_real t11 = p[0]*t0;
-    const auv_earth_4dof_real t12 = t10 + t11 - p[3]*t0 - p[0]*t4;
-    const auv_earth_4dof_real t13 = t1*t3;
+    const auv_earth_4dof_real t11 = p[0]*t2;
+    const auv_earth_4dof_real t12 = t10 + t11 - p[3]*t2 - p[0]*t4;
+    const auv_earth_4dof_real t13 = t0*t1;
     const auv_earth_4dof_real t14 = x[7]*t13;
-    const auv_earth_4dof_real t15 = p[3]*t0;
+    const auv_earth_4dof_real t15 = p[3]*t2;
     const auv_earth_4dof_real t16 = t13*t7 - t13*t9;
-    const auv_earth_4dof_real t17 = t0*t3;
+    const auv_earth_4dof_real t17 = t1*t2;
     const auv_earth_4dof_real t18 = p[2] - p[3];
     xdot[0] = x[4];
+    auv_earth_4dof_real check_sum_ = xdot[0];
     xdot[1] = x[5];
+    check_sum_ += xdot[1];
     xdot[2] = x[6];
+    check_sum_ += xdot[2];
     xdot[3] = x[7];
-    xdot[4] = u[0]*t2 + t2*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t0*t6 + p[0]*t4*t8)) - t3*t5;
-    xdot[5] = u[0]*t17 + t1*t5 + t17*d[0] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t4*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    check_sum_ += xdot[3];
+    xdot[4] = u[0]*t3 + t3*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t2*t6 + p[0]*t4*t8)) - t1*t5;
+    check_sum_ += xdot[4];
+    xdot[5] = u[0]*t17 + t0*t5 + t17*d[0] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t4*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    check_sum_ += xdot[5];
     xdot[6] = (p[10] + u[1] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
+    check_sum_ += xdot[6];
     xdot[7] = (u[2] + d[3] + p[9]*x[7] + t13*t18*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t8 + p[3]*t6 - p[2]*t6 - p[3]*t8) - t13*t18*(x[5]*x[5]))/(p[1] - p[5]);
+    check_sum_ += xdot[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            xdot[0] + xdot[1] + xdot[2] + xdot[3] + xdot[4] + xdot[5] + xdot[6] + xdot[7])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -60,22 +69,22 @@ int auv_earth_4dof_rhs_jac_x(
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
     /* 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 42 temporaries; 47 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_real t1 = sin(x[3]);
-    const auv_earth_4dof_real t2 = t0*t1;
-    const auv_earth_4dof_real t3 = cos(x[3]);
+    const auv_earth_4dof_real t0 = sin(x[3]);
+    const auv_earth_4dof_real t1 = cos(x[3]);
+    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
+    const auv_earth_4dof_real t3 = t0*t2;
     const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = t1*t1;
-    const auv_earth_4dof_real t7 = p[6]*t0;
+    const auv_earth_4dof_real t6 = t0*t0;
+    const auv_earth_4dof_real t7 = p[6]*t2;
     const auv_earth_4dof_real t8 = t6*t7;
-    const auv_earth_4dof_real t9 = t3*t3;
+    const auv_earth_4dof_real t9 = t1*t1;
     const auv_earth_4dof_real t10 = p[7]*t4;
     const auv_earth_4dof_real t11 = t10*t9;
     const auv_earth_4dof_real t12 = p[2]*t4;
-    const auv_earth_4dof_real t13 = p[0]*t0;
-    const auv_earth_4dof_real t14 = t12 + t13 - p[3]*t0 - p[0]*t4;
-    const auv_earth_4dof_real t15 = t1*t3;
+    const auv_earth_4dof_real t13 = p[0]*t2;
+    const auv_earth_4dof_real t14 = t12 + t13 - p[3]*t2 - p[0]*t4;
+    const auv_earth_4dof_real t15 = t0*t1;
     const auv_earth_4dof_real t16 = -t14*t15;
     const auv_earth_4dof_real t17 = x[7]*t16;
     const auv_earth_4dof_real t18 = t10*t6 + t7*t9;
@@ -88,13 +97,13 @@ int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real t25 = p[0]*t4;
     const auv_earth_4dof_real t26 = t25*t9;
     const auv_earth_4dof_real t27 = t12*t9;
-    const auv_earth_4dof_real t28 = p[3]*t0;
+    const auv_earth_4dof_real t28 = p[3]*t2;
     const auv_earth_4dof_real t29 = t28*t6;
     const auv_earth_4dof_real t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6;
     const auv_earth_4dof_real t31 = t24 + t26 + t30 - t27 - t29;
     const auv_earth_4dof_real t32 = -1.0 - t30;
     const auv_earth_4dof_real t33 = t20 - t22;
-    const auv_earth_4dof_real t34 = t0*t3;
+    const auv_earth_4dof_real t34 = t1*t2;
     const auv_earth_4dof_real t35 = 1.0 + t27 + t29 - t24 - t26;
     const auv_earth_4dof_real t36 = t14*t15;
     const auv_earth_4dof_real t37 = 1.0/(p[1] - p[5]);
@@ -137,19 +146,27 @@ int auv_earth_4dof_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t2 - t2*d[0] - t3*t5;
+    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t3 - t1*t5 - t3*d[0];
+    auv_earth_4dof_real check_sum_ = jac[35];
     jac[36] = t17 + t18;
+    check_sum_ += jac[36];
     jac[37] = t33 + x[7]*t32;
+    check_sum_ += jac[37];
     jac[38] = 0.0;
     jac[39] = t16*x[4] + t32*x[5];
+    check_sum_ += jac[39];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - t1*t5;
+    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - t0*t5;
+    check_sum_ += jac[43];
     jac[44] = t33 + x[7]*t35;
+    check_sum_ += jac[44];
     jac[45] = t11 + t8 + x[7]*t36;
+    check_sum_ += jac[45];
     jac[46] = 0.0;
     jac[47] = t35*x[4] + t36*x[5];
+    check_sum_ += jac[47];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
@@ -157,22 +174,27 @@ int auv_earth_4dof_rhs_jac_x(
     jac[52] = 0.0;
     jac[53] = 0.0;
     jac[54] = p[8]/(p[0] - p[4]);
+    check_sum_ += jac[54];
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
     jac[59] = t37*(t40*(x[5]*x[5]) - t40*(x[4]*x[4]) + 4.0*t15*t39*x[5]);
+    check_sum_ += jac[59];
     jac[60] = t37*(t39*t41 + t40*x[5]);
+    check_sum_ += jac[60];
     jac[61] = t37*(t40*x[4] - t38*t41*x[5]);
+    check_sum_ += jac[61];
     jac[62] = 0.0;
     jac[63] = p[9]*t37;
+    check_sum_ += jac[63];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            jac[35] + jac[36] + jac[37] + jac[39] + jac[43] + jac[44] + jac[45] + jac[47] +
-            jac[54] + jac[59] + jac[60] + jac[61] + jac[63])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -184,10 +206,12 @@ int auv_earth_4dof_rhs_jac_u(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 1 temporaries; 20 structural zeros written as constants */
+    /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 3 temporaries; 20 structural zeros written as constants */
     (void)u;
     (void)d;
-    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
+    const auv_earth_4dof_real t0 = cos(x[3]);
+    const auv_earth_4dof_real t1 = sin(x[3]);
+    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -200,24 +224,29 @@ int auv_earth_4dof_rhs_jac_u(
     jac[9] = 0.0;
     jac[10] = 0.0;
     jac[11] = 0.0;
-    jac[12] = t0*cos(x[3]);
+    jac[12] = t0*t2;
+    auv_earth_4dof_real check_sum_ = jac[12];
     jac[13] = 0.0;
     jac[14] = 0.0;
-    jac[15] = t0*sin(x[3]);
+    jac[15] = t1*t2;
+    check_sum_ += jac[15];
     jac[16] = 0.0;
     jac[17] = 0.0;
     jac[18] = 0.0;
     jac[19] = 1.0/(p[0] - p[4]);
+    check_sum_ += jac[19];
     jac[20] = 0.0;
     jac[21] = 0.0;
     jac[22] = 0.0;
     jac[23] = 1.0/(p[1] - p[5]);
+    check_sum_ += jac[23];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            jac[12] + jac[15] + jac[19] + jac[23])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }

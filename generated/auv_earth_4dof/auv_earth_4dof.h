@@ -101,7 +101,7 @@ int auv_earth_4dof_rhs_jac_x(
  *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
  * jac (output): 8 x 3 matrix, row-major (24 values, element (i, j) at [i*3 + j]); d xdot / d u = G(x), 8 x 3: row i = state derivative i, column j = input j
  *
- * Cost: 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 1 temporaries; 20 structural zeros written as constants.
+ * Cost: 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 3 temporaries; 20 structural zeros written as constants.
  */
 int auv_earth_4dof_rhs_jac_u(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,

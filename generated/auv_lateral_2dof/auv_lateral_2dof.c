@@ -16,15 +16,20 @@ int auv_lateral_2dof_rhs(
 {
     /* 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     xdot[0] = x[2];
+    auv_lateral_2dof_real check_sum_ = xdot[0];
     xdot[1] = x[3];
+    check_sum_ += xdot[1];
     xdot[2] = (u[0] + d[0] + p[3]*x[2])/(p[0] - p[1]);
+    check_sum_ += xdot[2];
     xdot[3] = (p[5] + u[1] + d[1] - p[6] + p[4]*x[3])/(p[0] - p[2]);
+    check_sum_ += xdot[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            xdot[0] + xdot[1] + xdot[2] + xdot[3])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -51,17 +56,20 @@ int auv_lateral_2dof_rhs_jac_x(
     jac[8] = 0.0;
     jac[9] = 0.0;
     jac[10] = p[3]/(p[0] - p[1]);
+    auv_lateral_2dof_real check_sum_ = jac[10];
     jac[11] = 0.0;
     jac[12] = 0.0;
     jac[13] = 0.0;
     jac[14] = 0.0;
     jac[15] = p[4]/(p[0] - p[2]);
+    check_sum_ += jac[15];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            jac[10] + jac[15])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -82,15 +90,18 @@ int auv_lateral_2dof_rhs_jac_u(
     jac[2] = 0.0;
     jac[3] = 0.0;
     jac[4] = 1.0/(p[0] - p[1]);
+    auv_lateral_2dof_real check_sum_ = jac[4];
     jac[5] = 0.0;
     jac[6] = 0.0;
     jac[7] = 1.0/(p[0] - p[2]);
+    check_sum_ += jac[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            jac[4] + jac[7])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }

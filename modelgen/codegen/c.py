@@ -35,6 +35,10 @@ SOURCE_TEMPLATE = "c/source.c.jinja"
 MAIN_TEMPLATE = "c/main.c.jinja"
 
 
+#: The running sum of the computed entries that the status check tests (reserved name).
+CHECK_SUM = "check_sum_"
+
+
 def _wrap(text: str, width: int = 92) -> list[str]:
     words, lines, cur = text.split(), [], ""
     for w in words:
@@ -70,10 +74,20 @@ def c_function_context(
     body: list[str] = []
     for asg in program.assignments:
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
-    for st in program.stores:
-        body.append(f"{st.output}[{st.index}] = {printer.doprint(st.expr)};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
     checked = [f"{st.output}[{st.index}]" for st in program.stores if not st.is_constant]
+    check = program.has_division and bool(checked)
+    for st in program.stores:
+        entry = f"{st.output}[{st.index}]"
+        body.append(f"{entry} = {printer.doprint(st.expr)};")
+        # The check's sum is accumulated as the entries are stored, so that no entry stays
+        # live in a register until the end (a sum after the last store made GCC keep them all
+        # and spill: 285 instead of 198 instructions for auv_earth_4dof_rhs).
+        if check and not st.is_constant:
+            if entry == checked[0]:
+                body.append(f"{real} {CHECK_SUM} = {entry};")
+            else:
+                body.append(f"{CHECK_SUM} += {entry};")
     args = []
     for a in fn.inputs:
         doc = [f"{a.name}: {a.layout_description}" + (f"; {a.doc}" if a.doc else "")]
@@ -111,8 +125,8 @@ def c_function_context(
         "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs],
         "signature": f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")",
         "body": body,
-        "check_finite": program.has_division and bool(checked),
-        "check_lines": _wrap(" + ".join(checked), 84),
+        "check_finite": check,
+        "check_sum": CHECK_SUM,
         "ops": ops.as_dict(),
         "ops_text": (
             f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "

@@ -5,6 +5,9 @@ intermediate of a function at once, then emits, in a fixed depth-first order fro
 
 * temporaries ``t0, t1, ...`` numbered in emission order (stable across runs; a clash with an
   argument or reserved name raises :class:`ModelgenError`, never a silent shadowing);
+* every libm call (sin, cos, exp, ...) as its own temporary, the calls and what they need
+  first: a call clobbers every floating-point register, so a value computed before it is
+  spilled to the stack and reloaded after it;
 * one store per stored output entry: structural zeros and constants as literal stores, the
   upper triangle only for symmetric outputs;
 * an operation count (:class:`OpCount`) in which small integer powers are counted as the
@@ -35,7 +38,7 @@ RESERVED: frozenset[str] = frozenset(
     cosh
     tanh exp log sqrt pow fabs floor ceil fmin fmax sinf cosf tanf asinf acosf atanf atan2f sinhf
     coshf tanhf expf logf sqrtf powf fabsf floorf ceilf fminf fmaxf isfinite np numpy math i_
-    batch_ dtype_ out_ _input _entries
+    batch_ dtype_ out_ _input _entries check_sum_
     """.split()
 ) | frozenset(keyword.kwlist)
 
@@ -203,6 +206,60 @@ def _symbol_sort_key(s: sp.Symbol) -> tuple[str, int]:
     return (name, -1)
 
 
+#: Elementary functions that compile to a call into libm (fabs, fmin, floor, ... and sqrt are
+#: inlined by the compiler): their arguments and results do not survive a call in registers.
+LIBM_CALLS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2, sp.sinh, sp.cosh,
+              sp.tanh, sp.exp, sp.log)  # fmt: skip
+
+
+def _is_call(e: sp.Expr) -> bool:
+    return isinstance(e, LIBM_CALLS)
+
+
+def _calls_as_temporaries(
+    out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
+) -> list[sp.Expr]:
+    """Give every libm call inside a larger expression its own temporary (``defs`` is updated;
+    returns the output expressions in terms of them), so that :func:`_calls_first` can move it
+    to the top of the program."""
+    calls: dict[sp.Expr, sp.Symbol] = {}
+    names = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}f", real=True)
+    already = {e for e in defs.values() if _is_call(e)}
+
+    def visit(e: sp.Expr) -> None:
+        for node in sp.postorder_traversal(e):
+            if _is_call(node) and node not in calls and node not in already:
+                calls[node] = next(names)
+
+    for s in _emission_order(out_exprs, defs):
+        visit(defs[s])
+    for e in out_exprs:
+        visit(e)
+    if not calls:
+        return out_exprs
+    # the calls themselves, with calls in their arguments replaced (postorder: inner first)
+    for node, sym in calls.items():
+        defs[sym] = node.func(*[a.xreplace(calls) for a in node.args])
+    for s, e in list(defs.items()):
+        if s not in calls.values() and not _is_call(e):
+            defs[s] = e.xreplace(calls)
+        elif s not in calls.values():
+            defs[s] = e.func(*[a.xreplace(calls) for a in e.args])
+    return [e.xreplace(calls) for e in out_exprs]
+
+
+def _calls_first(order: list[sp.Symbol], defs: dict[sp.Symbol, sp.Expr]) -> list[sp.Symbol]:
+    """``order`` with the libm calls and what they depend on moved to the front (a stable
+    partition, so still dependencies first): every call clobbers the floating-point registers,
+    so a value computed before a call must be spilled to the stack and reloaded."""
+    front: set[sp.Symbol] = set()
+    for s in reversed(order):
+        if _is_call(defs[s]) or s in front:
+            front.add(s)
+            front.update(d for d in defs[s].free_symbols if d in defs)
+    return [s for s in order if s in front] + [s for s in order if s not in front]
+
+
 def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
     """Number of nodes of ``expr`` as a tree, computed on its DAG (linear time)."""
     memo = {} if _memo is None else _memo
@@ -327,7 +384,8 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
         for s in trivial:
             del defs[s]
 
-    order = _emission_order(out_exprs, defs)
+    out_exprs = _calls_as_temporaries(out_exprs, defs)
+    order = _calls_first(_emission_order(out_exprs, defs), defs)
     rename: dict[sp.Symbol, sp.Symbol] = {}
     for k, s in enumerate(order):
         rename[s] = sp.Symbol(f"{TEMP_PREFIX}{k}", real=True)

@@ -10,12 +10,14 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from modelgen.codegen.compile import compile_c_module
 from modelgen.model.catalog import get_model
 from tests.codegen.conftest import (
     COMPILERS,
     MODELS,
     assert_close,
     random_inputs,
+    require_compiler,
 )
 
 POINTS = 4
@@ -180,3 +182,28 @@ def test_generated_files_carry_no_versions_or_timestamps(builds):
             assert __version__ not in text, path
             assert not re.search(r"20\d\d-\d\d-\d\d|\d\d:\d\d:\d\d", text), path
             assert "Input hash:" in text or path.suffix in (".cmake", ".mk"), path
+
+
+@pytest.mark.parametrize("compiler", COMPILERS)
+def test_status_reports_nonfinite_entries_unless_compiled_out(builds, functions, compiler,
+                                                              tmp_path):  # fmt: skip
+    """Every C function returns 1 when a computed entry is NaN or infinite (a zero divisor, a
+    NaN input) and 0 otherwise; -DMODELGEN_NO_STATUS_CHECK compiles the check out, warning-free
+    under the strict flags."""
+    require_compiler(compiler)
+    model = "auv_lateral_2dof"  # divides by the masses m - X_udot and m - Z_wdot
+    fns = list(functions[model].values())
+    checked = compile_c_module(builds["double"] / model, model, fns, tmp_path / "on",
+                               compiler=compiler)  # fmt: skip
+    unchecked = compile_c_module(builds["double"] / model, model, fns, tmp_path / "off",
+                                 compiler=compiler,
+                                 extra_flags=("-O2", "-DMODELGEN_NO_STATUS_CHECK"))  # fmt: skip
+    point = random_inputs(model, random.Random(3))
+    singular = {**point, "p": [1.0] * len(point["p"])}  # every mass difference is zero
+    with_nan = {**point, "x": [float("nan")] * len(point["x"])}
+    for name in ("rhs", "rhs_jac_x", "rhs_jac_u"):
+        assert checked[name](**point)[0] == 0
+        assert checked[name](**singular)[0] == 1, name
+        assert checked[name](**with_nan)[0] == (1 if name == "rhs" else 0), name  # jac: no x
+        status, (got,) = unchecked[name](**singular)
+        assert status == 0 and not np.all(np.isfinite(got)), name

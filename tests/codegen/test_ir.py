@@ -23,7 +23,7 @@ from modelgen.codegen import (
     to_casadi,
     write_module,
 )
-from modelgen.codegen.program import count_ops
+from modelgen.codegen.program import LIBM_CALLS, count_ops
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
 from tests.codegen.conftest import MODELS, random_inputs, require_compiler
@@ -83,6 +83,24 @@ def test_negated_symbols_are_not_given_temporaries(functions):
     assert negations == []
     src = generate_c("m", [prog])["m.c"]
     assert "= -p[" not in src and "= 1.0/(p[0] - p[2]);" in src
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_libm_calls_are_temporaries_computed_first(model, functions):
+    """Each sin/cos/... call is its own temporary, and the calls (with what they need) come
+    before every other temporary: a call clobbers the floating-point registers, so whatever
+    was computed before it would be spilled to the stack."""
+    for fn in functions[model].values():
+        prog = build_program(fn)
+        is_call = [isinstance(a.expr, LIBM_CALLS) for a in prog.assignments]
+        for e in [a.expr for a, c in zip(prog.assignments, is_call, strict=True) if not c] + [
+                st.expr for st in prog.stores]:  # fmt: skip
+            assert not e.atoms(*LIBM_CALLS), f"{model}.{fn.name}: call inside {e}"
+        if any(is_call):
+            last_call = max(k for k, c in enumerate(is_call) if c)
+            needed = set().union(*(a.expr.free_symbols for a in prog.assignments[:last_call]))
+            for a in prog.assignments[:last_call]:
+                assert isinstance(a.expr, LIBM_CALLS) or a.symbol in needed, (model, fn.name)
 
 
 def test_count_ops_counts_what_the_printer_emits():

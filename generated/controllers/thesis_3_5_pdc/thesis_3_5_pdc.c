@@ -43,15 +43,20 @@ int thesis_3_5_pdc_alpha(
     const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
     const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
     alpha[0] = t17*t29;
+    thesis_3_5_pdc_real check_sum_ = alpha[0];
     alpha[1] = t28*t29;
+    check_sum_ += alpha[1];
     alpha[2] = t23*t29;
+    check_sum_ += alpha[2];
     alpha[3] = t26*t29;
+    check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            alpha[0] + alpha[1] + alpha[2] + alpha[3])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -97,17 +102,24 @@ int thesis_3_5_pdc_gain(
     const thesis_3_5_pdc_real t32 = t23*t29;
     const thesis_3_5_pdc_real t33 = t26*t29;
     K[0] = gains[0]*t30 + gains[6]*t31 + gains[12]*t32 + gains[18]*t33;
+    thesis_3_5_pdc_real check_sum_ = K[0];
     K[1] = gains[1]*t30 + gains[7]*t31 + gains[13]*t32 + gains[19]*t33;
+    check_sum_ += K[1];
     K[2] = gains[2]*t30 + gains[8]*t31 + gains[14]*t32 + gains[20]*t33;
+    check_sum_ += K[2];
     K[3] = gains[3]*t30 + gains[9]*t31 + gains[15]*t32 + gains[21]*t33;
+    check_sum_ += K[3];
     K[4] = gains[4]*t30 + gains[10]*t31 + gains[16]*t32 + gains[22]*t33;
+    check_sum_ += K[4];
     K[5] = gains[5]*t30 + gains[11]*t31 + gains[17]*t32 + gains[23]*t33;
+    check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            K[0] + K[1] + K[2] + K[3] + K[4] + K[5])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -157,13 +169,16 @@ int thesis_3_5_pdc_control(
     const thesis_3_5_pdc_real t35 = x[1] - xr[1];
     const thesis_3_5_pdc_real t36 = x[2] - xr[2];
     u[0] = t34*(-gains[0]*t30 - gains[6]*t31 - gains[12]*t32 - gains[18]*t33) + t35*(-gains[1]*t30 - gains[7]*t31 - gains[13]*t32 - gains[19]*t33) + t36*(-gains[2]*t30 - gains[8]*t31 - gains[14]*t32 - gains[20]*t33);
+    thesis_3_5_pdc_real check_sum_ = u[0];
     u[1] = t34*(-gains[3]*t30 - gains[9]*t31 - gains[15]*t32 - gains[21]*t33) + t35*(-gains[4]*t30 - gains[10]*t31 - gains[16]*t32 - gains[22]*t33) + t36*(-gains[5]*t30 - gains[11]*t31 - gains[17]*t32 - gains[23]*t33);
+    check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            u[0] + u[1])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }

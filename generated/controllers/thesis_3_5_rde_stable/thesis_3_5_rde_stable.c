@@ -43,15 +43,20 @@ int thesis_3_5_rde_stable_alpha(
     const thesis_3_5_rde_stable_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
     const thesis_3_5_rde_stable_real t29 = 1.0/(t17 + t23 + t26 + t28);
     alpha[0] = t17*t29;
+    thesis_3_5_rde_stable_real check_sum_ = alpha[0];
     alpha[1] = t28*t29;
+    check_sum_ += alpha[1];
     alpha[2] = t23*t29;
+    check_sum_ += alpha[2];
     alpha[3] = t26*t29;
+    check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            alpha[0] + alpha[1] + alpha[2] + alpha[3])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -129,17 +134,24 @@ int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real t63 = t34 + (1.0/2.0)*t35 + 2.0*t33 + (7.0/2.0)*t36;
     const thesis_3_5_rde_stable_real t64 = t63 + P[2]*t54 + P[4]*t58;
     dP[0] = -t1 - P[0]*t56 - P[1]*t37 - P[1]*t59 - t2*(P[2]*P[2]);
+    thesis_3_5_rde_stable_real check_sum_ = dP[0];
     dP[1] = P[0]*t37 - P[1]*t56 - P[3]*t59 - P[2]*P[4]*t2;
+    check_sum_ += dP[1];
     dP[2] = -P[0]*t62 - P[1]*t64 - P[2]*t60 - P[4]*t37;
+    check_sum_ += dP[2];
     dP[3] = -t1 + P[1]*t37 - P[1]*(-t37 + P[1]*t53 + P[3]*t54) - P[3]*(t55 + P[3]*t58) - t2*(P[4]*P[4]);
+    check_sum_ += dP[3];
     dP[4] = P[2]*t37 - P[1]*t62 - P[3]*t64 - P[4]*t60;
+    check_sum_ += dP[4];
     dP[5] = P[2]*t61 - P[2]*t62 - P[4]*t63 - P[4]*t64 - P[5]*t60 + 2.0*c[5]*t0;
+    check_sum_ += dP[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            dP[0] + dP[1] + dP[2] + dP[3] + dP[4] + dP[5])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -201,17 +213,24 @@ int thesis_3_5_rde_stable_gain(
     const thesis_3_5_rde_stable_real t47 = 6.0*c[2] + 6.0*c[3];
     const thesis_3_5_rde_stable_real t48 = t42 + t47 + 78.0*t37 + (15.0/2.0)*t43 + (144.0/5.0)*t39 + (168.0/5.0)*t35 + (354.0/5.0)*t40 + (696.0/25.0)*t44 + (3468.0/25.0)*t41 + (8859.0/50.0)*t45 + 18.0*t31*t34;
     K[0] = P[0]*t48 + P[1]*t46;
+    thesis_3_5_rde_stable_real check_sum_ = K[0];
     K[1] = P[1]*t48 + P[3]*t46;
+    check_sum_ += K[1];
     K[2] = P[2]*t48 + P[4]*t46;
+    check_sum_ += K[2];
     K[3] = P[2]*t47;
+    check_sum_ += K[3];
     K[4] = P[4]*t47;
+    check_sum_ += K[4];
     K[5] = P[5]*t47;
+    check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            K[0] + K[1] + K[2] + K[3] + K[4] + K[5])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
@@ -278,13 +297,16 @@ int thesis_3_5_rde_stable_control(
     const thesis_3_5_rde_stable_real t50 = x[1] - xr[1];
     const thesis_3_5_rde_stable_real t51 = x[2] - xr[2];
     u[0] = xrdot[0] + t0*(-P[0]*t49 - P[1]*t47) + t50*(-P[1]*t49 - P[3]*t47) + t51*(-P[2]*t49 - P[4]*t47);
+    thesis_3_5_rde_stable_real check_sum_ = u[0];
     u[1] = xrdot[2] - P[2]*t0*t48 - P[4]*t48*t50 - P[5]*t48*t51;
+    check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes the sum non-finite */
-    if (!isfinite(
-            u[0] + u[1])) {
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
         return 1;
     }
+#else
+    (void)check_sum_;
 #endif
     return 0;
 }
