@@ -21,9 +21,10 @@ from pathlib import Path
 
 import sympy as sp
 
-from modelgen.codegen.function import Layout, SymbolicFunction
+from modelgen.codegen.function import Layout, Output, SymbolicFunction
 from modelgen.codegen.printers import CPrinter
-from modelgen.codegen.program import Program, build_program
+from modelgen.codegen.program import OpCount, Program, build_program
+from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
 from modelgen.codegen.templating import render
 from modelgen.errors import ModelgenError
 
@@ -71,6 +72,8 @@ def c_function_context(
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
     printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
+    if isinstance(fn.c_kernel, RiccatiKernel):
+        return _kernel_context(module, program, fn.c_kernel, precision)
     body: list[str] = []
     for asg in program.assignments:
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
@@ -88,6 +91,20 @@ def c_function_context(
                 body.append(f"{real} {CHECK_SUM} = {entry};")
             else:
                 body.append(f"{CHECK_SUM} += {entry};")
+    ops = program.op_count
+    ops_text = (
+        f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "
+        f"{ops.call} calls); {len(program.assignments)} temporaries; "
+        f"{program.structural_zeros} structural zeros written as constants"
+    )
+    used = {a.name for a in fn.inputs if program.used_inputs.get(a.name)}
+    return _context(module, fn, body, check, used, ops, ops_text)
+
+
+def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, used: set[str],
+             ops: OpCount, ops_text: str, uses_memcpy: bool = False) -> dict:  # fmt: skip
+    real = f"{module}_real"
+    c_name = f"{module}_{fn.name}"
     args = []
     for a in fn.inputs:
         doc = [f"{a.name}: {a.layout_description}" + (f"; {a.doc}" if a.doc else "")]
@@ -99,7 +116,7 @@ def c_function_context(
                 "decl": f"const {real} *MODELGEN_RESTRICT {a.name}",
                 "size": a.size,
                 "doc": doc,
-                "used": bool(program.used_inputs.get(a.name)),
+                "used": a.name in used,
             }
         )
     for o in fn.outputs:
@@ -115,7 +132,6 @@ def c_function_context(
                 "used": True,
             }
         )
-    ops = program.op_count
     return {
         "name": fn.name,
         "c_name": c_name,
@@ -128,12 +144,61 @@ def c_function_context(
         "check_finite": check,
         "check_sum": CHECK_SUM,
         "ops": ops.as_dict(),
-        "ops_text": (
-            f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "
-            f"{ops.call} calls); {len(program.assignments)} temporaries; "
-            f"{program.structural_zeros} structural zeros written as constants"
-        ),
+        "ops_text": ops_text,
+        "uses_memcpy": uses_memcpy,
     }
+
+
+def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
+                    precision: str) -> dict:  # fmt: skip
+    """A packed Riccati right-hand side as the loop-shaped kernel of
+    :mod:`modelgen.codegen.riccati_kernel`: the P-independent coefficients as one CSE'd block
+    (the usual straight-line program, calls first), then the kernel's statements."""
+    fn = program.function
+    real = f"{module}_real"
+    P, rest = fn.inputs[0], fn.inputs[1:]
+    (out,) = fn.outputs
+    clash = kernel.local_names & ({a.name for a in fn.inputs} | {out.name, CHECK_SUM})
+    if clash:
+        raise ModelgenError(f"argument name {sorted(clash)[0]!r} clashes with a kernel local")
+    body: list[str] = []
+    ops = OpCount()
+    n_temps = 0
+    used = {P.name}
+    if kernel.coefficients:
+        coef_fn = SymbolicFunction(
+            f"{fn.name}_coefficients", rest,
+            (Output("c", sp.Matrix([e for _, e in kernel.coefficients]), Layout.VECTOR),),
+        )  # fmt: skip
+        coef = build_program(coef_fn, rewrite=False)
+        names = {s: f"{a.name}[{k}]" for a in rest for k, s in enumerate(a.flat)}
+        names.update({asg.symbol: asg.symbol.name for asg in coef.assignments})
+        temps = {asg.symbol.name for asg in coef.assignments}
+        clash = temps & kernel.local_names
+        if clash:
+            raise ModelgenError(f"kernel local {sorted(clash)[0]!r} clashes with a temporary")
+        printer = CPrinter(names, precision=precision, context=f"function {fn.name!r}")
+        body += [f"const {real} {a.symbol.name} = {printer.doprint(a.expr)};"
+                 for a in coef.assignments]  # fmt: skip
+        body += [f"const {real} {kernel.coefficients[st.index][0]} = {printer.doprint(st.expr)};"
+                 for st in coef.stores]  # fmt: skip
+        ops, n_temps = coef.op_count, len(coef.assignments)
+        used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
+    literal = CPrinter({}, precision=precision).doprint
+    lines, kops = kernel_c_lines(kernel, P.name, out.name, real, literal)
+    body += lines
+    entries = [f"{out.name}[{k}]" for k in range(out.size)]
+    check = program.has_division
+    if check:
+        first, *more = _wrap(f"{real} {CHECK_SUM} = " + " + ".join(entries) + ";", 88)
+        body += [first] + [f"        {line}" for line in more]
+    total = OpCount(ops.add + kops.add, ops.mul + kops.mul, ops.div, ops.call)
+    ops_text = (
+        f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
+        f"({n_temps} temporaries), {kops.add + kops.mul} in the loop-shaped P-dependent part "
+        f"(modelgen.codegen.riccati_kernel)"
+    )
+    return _context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)
 
 
 def _guard(module: str) -> str:
@@ -186,6 +251,7 @@ def generate_c(
         "real": f"{module}_real",
         "real_type": precision,
         "functions": contexts,
+        "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
         "banner": banner,
         "defines": [(f"{module.upper()}_{k}", v) for k, v in defines],
         "stateful": stateful,

@@ -220,6 +220,10 @@ class SymbolicFunction:
     use inputs and earlier intermediates, and outputs may use any of them. Intermediate symbols
     must be named with :data:`INTERMEDIATE_PREFIX` (they never appear in generated code: every
     backend renames them to its own temporaries).
+
+    ``c_kernel`` (optional) is a structured evaluation the C backend emits instead of the
+    straight-line program (:class:`modelgen.codegen.riccati_kernel.RiccatiKernel`); the
+    outputs stay the definition (numpy, the reference evaluation, the verifier).
     """
 
     name: str
@@ -227,6 +231,7 @@ class SymbolicFunction:
     outputs: tuple[Output, ...]
     doc: str = ""
     intermediates: tuple[tuple[sp.Symbol, sp.Expr], ...] = field(default=())
+    c_kernel: object | None = None
 
     def __post_init__(self) -> None:
         check_identifier(self.name, "function name")

@@ -32,10 +32,12 @@ from modelgen.codegen.function import (
     SymbolicFunction,
 )
 from modelgen.codegen.program import REWRITE_LIMIT, build_program, count_ops, tree_size
+from modelgen.codegen.riccati_kernel import KERNEL_MIN_N, RiccatiKernel, riccati_kernel
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
-__all__ = ["STANDARD_FUNCTIONS", "model_inputs", "model_functions", "riccati_function"]
+__all__ = ["STANDARD_FUNCTIONS", "model_inputs", "model_functions", "riccati_function",
+           "riccati_c_kernel"]
 
 STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
 
@@ -165,9 +167,19 @@ def riccati_function(
     form = "P A + A^T P - P R P + Q" if forward else "P R P - P A - A^T P - Q"
     sym = sp.ImmutableMatrix(n, n, lambda i, j: prog.packed[packed_index(i, j, n)])
     out = Output(out_name, sym, Layout.SYMMETRIC, f"dP/dt = {form}, {n} x {n} symmetric")
+    kernel = riccati_c_kernel(A, R, Q, inputs, forward=forward) if n >= KERNEL_MIN_N else None
     return SymbolicFunction(
-        name, args, (out,), doc or f"Riccati right-hand side dP/dt = {form}.", prog.intermediates
-    )
+        name, args, (out,), doc or f"Riccati right-hand side dP/dt = {form}.", prog.intermediates,
+        c_kernel=kernel,
+    )  # fmt: skip
+
+
+def riccati_c_kernel(A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
+                     inputs: Sequence[Argument], *, forward: bool = False) -> RiccatiKernel:
+    """The loop-shaped C kernel of a packed Riccati right-hand side
+    (:mod:`modelgen.codegen.riccati_kernel`), its coefficients in the cheapest exact form."""
+    return riccati_kernel(A, R, Q, forward=forward,
+                          rewrite=lambda exprs: _cheapest_form(exprs, inputs))  # fmt: skip
 
 
 def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:

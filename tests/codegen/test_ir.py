@@ -191,27 +191,33 @@ def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
     assert len(got) == 36 and packed_index(7, 7, n) == 35
 
 
+@pytest.mark.parametrize("n", [4, 7, 8])
 @pytest.mark.parametrize("forward", [False, True])
-def test_riccati_function_dense_system_c_and_numpy_equal_the_dense_formula(tmp_path, forward):
-    """A dense A(x) with a symbolic diagonal shift, R(x) with a zero row: the generated C and
-    numpy equal P R P - P A - A^T P - Q (or its negation) evaluated densely in numpy."""
-    require_compiler("gcc")
-    n = 4
+def test_riccati_function_dense_system_c_and_numpy_equal_the_dense_formula(tmp_path, forward, n):
+    """A dense A(x) with a symbolic diagonal shift, R(x) with a zero row, a Q with a symbolic
+    off-diagonal entry: the generated C and numpy equal P R P - P A - A^T P - Q (or its
+    negation) evaluated densely in numpy. n = 4 is the straight-line program; n = 7 and 8 (odd
+    and even packed rows) the loop-shaped kernel, compiled with gcc and clang, double and
+    float."""
+    from modelgen.codegen.riccati_kernel import KERNEL_MIN_N
+
     xs = sp.symbols("x0:3", real=True)
     alpha = sp.Symbol("alpha", real=True)
     x = Argument.vector("x", xs)
     q = Argument.vector("q", (alpha,))
     A = sp.Matrix(n, n, lambda i, j: sp.sin(xs[(i + j) % 3]) * (i + 1) - j * xs[i % 3])
     A = A + alpha / 2 * sp.eye(n)
-    B = sp.Matrix([[0, 0], [xs[0], 1], [sp.cos(xs[1]), xs[2]], [1, xs[0] * xs[1]]])
-    R = B * B.T + sp.diag(0, 1, 2, 3)
-    Q = sp.diag(1, 2, 3, 4) / 10
+    B = sp.Matrix(n, 2, lambda i, j: 0 if i == 0 else
+                  [xs[0], 1, sp.cos(xs[1]), xs[2], 1, xs[0] * xs[1]][(2 * i + j) % 6])  # fmt: skip
+    R = B * B.T + sp.diag(*range(n))
+    Q = sp.diag(*range(1, n + 1)) / 10
+    Q[0, 1] = Q[1, 0] = alpha / 7
     fn = riccati_function("ric", A, R, Q, (x, q), forward=forward)
+    assert (fn.c_kernel is not None) == (n >= KERNEL_MIN_N)
     fn.check_numerically()
-    write_module("ricd", [fn], tmp_path)
-    lib = compile_c_module(tmp_path, "ricd", [fn], tmp_path)
-    mod = load_numpy_module(tmp_path / "ricd.py")
+    mod = load_numpy_module(write_module("ricd", [fn], tmp_path)["ricd.py"])
     rng = np.random.default_rng(7)
+    points = []
     for _ in range(3):
         xv, av = rng.uniform(-1, 1, 3), rng.uniform(0, 1, 1)
         Pm = rng.normal(size=(n, n))
@@ -220,14 +226,25 @@ def test_riccati_function_dense_system_c_and_numpy_equal_the_dense_formula(tmp_p
         subs = {**dict(zip(xs, xv, strict=True)), alpha: av[0]}
         An = np.array(A.xreplace(subs).evalf(), dtype=float)
         Rn = np.array(R.xreplace(subs).evalf(), dtype=float)
-        dense = Pm @ Rn @ Pm - Pm @ An - An.T @ Pm - np.array(Q.evalf(), dtype=float)
+        Qn = np.array(Q.xreplace(subs).evalf(), dtype=float)
+        dense = Pm @ Rn @ Pm - Pm @ An - An.T @ Pm - Qn
         want = np.array([dense[i, j] for i in range(n) for j in range(i, n)])
-        want = -want if forward else want
-        status, (got,) = lib["ric"](packed, xv, av)
-        assert status == 0
+        points.append((packed, xv, av, -want if forward else want))
+    for packed, xv, av, want in points:
         tol = 1e-12 * np.abs(want).max()
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=tol)
         np.testing.assert_allclose(mod.ric(packed, xv, av), want, rtol=1e-12, atol=tol)
+    for compiler in ("gcc", "clang"):
+        require_compiler(compiler)
+        for precision, rtol in (("double", 1e-12), ("float", 1e-5)):
+            src = tmp_path / f"{compiler}_{precision}"
+            write_module("ricd", [fn], src, precision=precision, backends=("c",))
+            lib = compile_c_module(src, "ricd", [fn], src, compiler=compiler,
+                                   precision=precision)  # fmt: skip
+            for packed, xv, av, want in points:
+                status, (got,) = lib["ric"](packed, xv, av)
+                assert status == 0
+                np.testing.assert_allclose(got, want, rtol=rtol, atol=rtol * np.abs(want).max(),
+                                           err_msg=f"{compiler} {precision}")  # fmt: skip
 
 
 @pytest.mark.parametrize("model", [m for m in MODELS if m != "fossen_6dof"] + ["fossen_6dof"])
