@@ -11,16 +11,16 @@ that row, no numpy or build timings).
 C timing: each function in its own translation unit, a harness in another, both ``-O2``; the
 harness perturbs an input before every call and reports the mean ns per call over ~20 ms. The
 modelgen and CasADi executables of one function are run in turns, REPS rounds, and compared by
-their medians; a function counts as slower only when its median is and a one-sided Mann-Whitney
-U test over the rounds gives p < ALPHA (functions of a few nanoseconds sit at the harness's
-floor, where the medians differ by noise). CasADi's baseline is an SX Function of the same
-expressions generated with ``cse=True`` and writing the same output as modelgen's function
-(checked numerically): CasADi computes its own Jacobians with ``casadi.jacobian`` and
-``casadi.densify`` makes them the dense row-major matrix of modelgen's contract (CasADi's
-sparse output, which writes only the nonzeros, is timed too and kept under ``casadi_sparse_*``);
-the Riccati RHS is written with CasADi matrix operations on a symmetric P and returns the full
-8 x 8 dP. Instruction counts per call come from
-``valgrind --tool=callgrind --toggle-collect=<function>``.
+the median of the per-round ratios; a function counts as slower only when that is above 1 and a
+one-sided Wilcoxon signed-rank test on the paired rounds gives p < ALPHA (functions of a few
+nanoseconds sit at the harness's floor, where the ratios scatter around 1 by noise). CasADi's
+baseline is an SX Function of the same expressions generated with ``cse=True`` and writing the
+same output as modelgen's function (checked numerically): CasADi computes its own Jacobians
+with ``casadi.jacobian`` and ``casadi.densify`` makes them the dense row-major matrix of
+modelgen's contract (CasADi's sparse output, which writes only the nonzeros, is timed too and
+kept under ``casadi_sparse_*``); the Riccati RHS is written with CasADi matrix operations on a
+symmetric P and returns the full 8 x 8 dP. Instruction counts per call come from ``valgrind
+--tool=callgrind --toggle-collect=<function>``.
 
 numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` of the same
 outputs, per call (one state) and over a batch of 10,000 states (best of 9); the baseline returns
@@ -62,8 +62,8 @@ from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
 CFLAGS = ["-O2", "-std=c99"]
 REPS = 7
-#: A C function counts as slower than CasADi's when its median is and the one-sided
-#: Mann-Whitney U test over the interleaved rounds gives p below this (the usual 5 %).
+#: A C function counts as slower than CasADi's when its median ratio is above 1 and the
+#: one-sided Wilcoxon signed-rank test over the paired rounds gives p below this (the usual 5 %).
 ALPHA = 0.05
 BATCH = 10_000
 
@@ -186,10 +186,15 @@ def _measure(workdir: Path, cases: list[tuple[Path, str]], use_callgrind: bool,
 
 
 def _slower(a: list[float], b: list[float]) -> float:
-    """p-value of "a is slower than b" (one-sided Mann-Whitney U over the rounds)."""
-    from scipy.stats import mannwhitneyu
+    """p-value of "a is slower than b": one-sided Wilcoxon signed-rank test on the per-round
+    log ratios (round r of a and of b ran back to back, so their ratio cancels the load that
+    drifts from round to round)."""
+    from scipy.stats import wilcoxon
 
-    return float(mannwhitneyu(a, b, alternative="greater").pvalue)
+    d = np.log(np.asarray(a)) - np.log(np.asarray(b))
+    if not np.any(d):
+        return 1.0
+    return float(wilcoxon(d, alternative="greater").pvalue)
 
 
 def _modelgen_exe(workdir: Path, module: str, fn_name: str, inputs, out_size: int,
@@ -348,13 +353,14 @@ def bench_c(models, use_callgrind: bool) -> dict:
 
 
 def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
-    """One function's results: medians of the rounds, their ratio, the p-value of modelgen
-    being slower, instruction counts and their ratio, the operation count."""
+    """One function's results: medians of the rounds, the median of the per-round ratios, the
+    p-value of modelgen being slower, instruction counts and their ratio, the operation
+    count."""
     mg_ns, cs_ns = float(np.median(mg)), float(np.median(cs))
     return {
         "modelgen_ns": round(mg_ns, 2),
         "casadi_ns": round(cs_ns, 2),
-        "ratio": round(mg_ns / cs_ns, 3),
+        "ratio": round(float(np.median(np.asarray(mg) / np.asarray(cs))), 3),
         "modelgen_rounds_ns": [round(t, 2) for t in mg],
         "casadi_rounds_ns": [round(t, 2) for t in cs],
         "p_slower": round(_slower(mg, cs), 4),

@@ -53,6 +53,18 @@ def _wrap(text: str, width: int = 92) -> list[str]:
     return lines
 
 
+def _pairwise_sum(terms: Sequence[str]) -> str:
+    """``a + b + c + d`` as the balanced ``(a + b) + (c + d)``: C adds left to right and the
+    compiler may not reassociate, so a flat sum of the kernel's outputs is a chain of
+    len(terms) - 1 dependent additions after the last store (about 140 cycles for 36 entries);
+    balanced, its depth is log2(len(terms))."""
+    if len(terms) <= 2:
+        return " + ".join(terms)
+    half = (len(terms) + 1) // 2
+    parts = [terms[:half], terms[half:]]
+    return " + ".join(t[0] if len(t) == 1 else f"({_pairwise_sum(t)})" for t in parts)
+
+
 def _element_docs(names: Sequence[str], arg: str) -> list[str]:
     items = [f"{arg}[{k}] = {n}" for k, n in enumerate(names)]
     return _wrap(", ".join(items))
@@ -190,7 +202,7 @@ def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
     entries = [f"{out.name}[{k}]" for k in range(out.size)]
     check = program.has_division
     if check:
-        first, *more = _wrap(f"{real} {CHECK_SUM} = " + " + ".join(entries) + ";", 88)
+        first, *more = _wrap(f"{real} {CHECK_SUM} = {_pairwise_sum(entries)};", 88)
         body += [first] + [f"        {line}" for line in more]
     total = OpCount(ops.add + kops.add, ops.mul + kops.mul, ops.div, ops.call)
     ops_text = (

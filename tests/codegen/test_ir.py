@@ -189,6 +189,16 @@ def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
     np.testing.assert_allclose(mod.riccati(packed, point["x"], point["u"], point["p"]), got,
                                rtol=1e-12, atol=1e-12 * np.abs(want).max())  # fmt: skip
     assert len(got) == 36 and packed_index(7, 7, n) == 35
+    assert fn.c_kernel is not None  # n = 8: the loop-shaped kernel
+    # the status check: a NaN anywhere in P reaches some entry; compiled out, status is 0
+    for k in (0, 17, 35):
+        bad = list(packed)
+        bad[k] = float("nan")
+        assert lib["riccati"](bad, point["x"], point["u"], point["p"])[0] == 1, k
+    off = compile_c_module(tmp_path, "ric", [fn], tmp_path / "off",
+                           extra_flags=("-O2", "-DMODELGEN_NO_STATUS_CHECK"))  # fmt: skip
+    status, (same,) = off["riccati"](packed, point["x"], point["u"], point["p"])
+    assert status == 0 and np.array_equal(same, got)
 
 
 @pytest.mark.parametrize("n", [4, 7, 8])
