@@ -55,6 +55,7 @@ sys.path.insert(0, str(ROOT))
 
 from modelgen.codegen import Argument, build_program, to_casadi, write_module  # noqa: E402
 from modelgen.codegen.build import render_model  # noqa: E402
+from modelgen.codegen.c import c_function_context  # noqa: E402
 from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
 from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
 from modelgen.codegen.standard import model_functions, model_inputs, riccati_function  # noqa: E402
@@ -285,6 +286,11 @@ def _riccati(model):
     return fn, cfun
 
 
+def _c_ops(fn) -> int:
+    """The operation count the generated C states in its comment (the Riccati kernel's own)."""
+    return c_function_context("m", build_program(fn))["ops"]["total"]
+
+
 def _check_same_output(fn, cas_fn: ca.Function, inputs) -> None:
     """The CasADi baseline computes what modelgen's function stores, in the same order."""
     point = dict(inputs)
@@ -325,7 +331,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
                     cases.append(_casadi_exe(work, cas_sparse[fn_name], inputs, size))
                 timed = _measure(work, cases, use_callgrind)
                 (mg, mg_ir), (cs, cs_ir) = timed[:2]
-                row = _row(mg, cs, mg_ir, cs_ir, build_program(fn).op_count.total)
+                row = _row(mg, cs, mg_ir, cs_ir, _c_ops(fn))
                 if len(timed) > 2:
                     sp_rounds, sp_ir = timed[2]
                     sp_ns = float(np.median(sp_rounds))
@@ -348,7 +354,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
         (mg, mg_ir), (cs, cs_ir) = _measure(
             work, [_modelgen_exe(work, module, "riccati", inputs, len(packed)),
                    _casadi_exe(work, cfun, inputs, n * n)], use_callgrind)  # fmt: skip
-        results[RICCATI] = _row(mg, cs, mg_ir, cs_ir, build_program(fn).op_count.total)
+        results[RICCATI] = _row(mg, cs, mg_ir, cs_ir, _c_ops(fn))
     return results
 
 
