@@ -1,0 +1,89 @@
+"""The benchmarks run end to end and judge their targets by the rules they document.
+
+Nothing here checks a speed (the machines are shared): the benchmark's own run does that.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _bench_module():
+    spec = importlib.util.spec_from_file_location("bench_codegen", ROOT / "bench" / "codegen.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _row(bench, mg, cs, mg_ir=None, cs_ir=None):
+    return bench._row(mg, cs, mg_ir, cs_ir, 10)
+
+
+def test_targets_follow_the_documented_rules():
+    bench = _bench_module()
+    steady = [10.0, 10.1, 9.9, 10.0, 10.2, 10.0, 9.8]
+    slower = [t * 1.2 for t in steady]  # slower in every round: significant
+    noisy = [10.3, 9.6, 10.4, 9.9, 10.2, 9.7, 10.1]  # median ratio above 1, rounds disagree
+    result = {
+        "functions": {
+            "a_rhs": _row(bench, slower, steady, 120, 100),
+            "b_rhs": _row(bench, noisy, steady, 90, 100),
+            "c_rhs": _row(bench, steady, slower, 80, 100),
+            bench.RICCATI: _row(bench, [t * 0.45 for t in steady], steady, 45, 100),
+        },
+        "numpy": {"a_rhs": {"batch_ratio": 0.9}, "b_rhs": {"batch_ratio": 1.1}},
+        "build_s": {"catalog_cold_total": 31.0, "catalog_no_change_rebuild": 1.0},
+    }
+    t = bench.targets(result)
+    assert result["functions"]["a_rhs"]["p_slower"] < bench.ALPHA
+    assert t["c_time_vs_casadi<=1"]["met"] is False
+    assert "a_rhs" in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
+    assert "b_rhs" not in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
+    assert t["c_ir_vs_casadi<=1"]["met"] is False and "a_rhs" in t["c_ir_vs_casadi<=1"]["detail"]
+    assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
+    assert t["riccati_ir_vs_casadi<=0.5"]["met"] is True
+    assert t["numpy_10k_vs_lambdify<=1"]["met"] is False
+    assert t["catalog_build<30s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
+    result["functions"][bench.RICCATI] = _row(bench, [t * 0.55 for t in steady], steady, 55, 100)
+    t = bench.targets(result)
+    assert t["riccati_time_vs_casadi<=0.5"]["met"] is False
+    assert t["riccati_ir_vs_casadi<=0.5"]["met"] is False
+
+
+def test_codegen_bench_runs_and_writes_its_json(tmp_path):
+    """A small run (one tiny model, no callgrind, no build timings) produces every section."""
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    out = tmp_path / "bench.json"
+    subprocess.run([sys.executable, str(ROOT / "bench" / "codegen.py"), "--models",
+                    "auv_body_3dof", "--no-callgrind", "--no-build", "--json", str(out)],
+                   check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    result = json.loads(out.read_text())
+    fns = result["functions"]
+    assert {"auv_body_3dof_rhs", "auv_body_3dof_rhs_jac_x", "auv_body_3dof_rhs_jac_u",
+            "auv_earth_4dof_full_riccati"} <= set(fns)  # fmt: skip
+    for row in fns.values():
+        assert len(row["modelgen_rounds_ns"]) == len(row["casadi_rounds_ns"]) > 1
+        assert row["modelgen_ns"] > 0 and row["casadi_ns"] > 0 and row["modelgen_ops"] >= 0
+    assert "casadi_sparse_ns" in fns["auv_body_3dof_rhs_jac_u"]  # G has structural zeros
+    assert result["numpy"]["auv_body_3dof_rhs"]["batch_ratio"] > 0
+    assert set(result["targets"]) >= {"c_time_vs_casadi<=1", "riccati_time_vs_casadi<=0.5",
+                                      "numpy_10k_vs_lambdify<=1"}  # fmt: skip
+
+
+def test_riccati_kernel_bench_runs(tmp_path):
+    if shutil.which("valgrind") is None or shutil.which("gcc") is None:
+        pytest.skip("needs gcc and valgrind")
+    proc = subprocess.run([sys.executable, str(ROOT / "bench" / "riccati_kernel.py"), "3", "6"],
+                          check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
+    lines = proc.stdout.strip().splitlines()
+    assert lines[1].split()[-1] == "straight-line" and lines[2].split()[-1] == "kernel"
