@@ -208,7 +208,8 @@ def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
     ops_text = (
         f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
         f"({n_temps} temporaries), {kops.add + kops.mul} in the loop-shaped P-dependent part "
-        f"(modelgen.codegen.riccati_kernel)"
+        f"(modelgen.codegen.riccati_kernel); {kops.stack_reals} reals of local arrays on the "
+        f"stack"
     )
     return _context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)
 

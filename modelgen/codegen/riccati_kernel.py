@@ -132,6 +132,7 @@ class KernelOps:
 
     add: int = 0
     mul: int = 0
+    stack_reals: int = 0  #: size of the local arrays (Nc, and Pf when needed)
 
 
 class _Sum:
@@ -196,6 +197,7 @@ def kernel_c_lines(
     need = {l for col in mixed for l in range(n) if k.R[l][col] is not None}
     for s, rows in groups.items():
         need |= {m for i in rows for m in range(n) if k.A[m][i] is not None and m > s}
+    ops.stack_reals = n * n * (2 if need else 1)
     if need:
         lines.append(f"{real} Pf[{n * n}];  /* rows {sorted(need)} of the full P: "
                      f"Pf[m*{n} + j] = P(m, j) */")  # fmt: skip
