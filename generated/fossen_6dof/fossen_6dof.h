@@ -81,7 +81,7 @@ int fossen_6dof_rhs(
  *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
  * jac (output): 12 x 12 matrix, row-major (144 values, element (i, j) at [i*12 + j]); d xdot / d x, 12 x 12: row i = state derivative i, column j = state j
  *
- * Cost: 2777 operations after CSE (993 add, 1771 mul, 6 div, 7 calls); 533 temporaries; 67 structural zeros written as constants.
+ * Cost: 2774 operations after CSE (990 add, 1771 mul, 6 div, 7 calls); 533 temporaries; 67 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_x(
     const fossen_6dof_real *MODELGEN_RESTRICT x,

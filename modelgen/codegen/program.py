@@ -5,6 +5,8 @@ intermediate of a function at once, then emits, in a fixed depth-first order fro
 
 * temporaries ``t0, t1, ...`` numbered in emission order (stable across runs; a clash with an
   argument or reserved name raises :class:`ModelgenError`, never a silent shadowing);
+* a sum that is a temporary and also occurs negated is reused as ``-t`` (cse compares
+  subtrees, and sympy writes ``-(a - b)`` as ``b - a``);
 * every libm call (sin, cos, exp, ...) as its own temporary, the calls and what they need
   first: a call clobbers every floating-point register, so a value computed before it is
   spilled to the stack and reloaded after it;
@@ -216,6 +218,19 @@ def _is_call(e: sp.Expr) -> bool:
     return isinstance(e, LIBM_CALLS)
 
 
+def _reuse_negations(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -> list[sp.Expr]:
+    """Where a sum that is a temporary also occurs negated (``t = a*b - c*d`` and, elsewhere,
+    ``c*d - a*b``), use ``-t``: sympy.cse compares subtrees, and sympy writes ``-(a - b)`` as
+    ``b - a``, so it never sees the two as one. ``defs`` is updated; returns the outputs."""
+    negated = {(-e): s for s, e in defs.items() if isinstance(e, sp.Add)}
+    if not negated:
+        return out_exprs
+    for s, e in list(defs.items()):
+        table = {k: -v for k, v in negated.items() if v != s}
+        defs[s] = e.xreplace(table)
+    return [e.xreplace({k: -v for k, v in negated.items()}) for e in out_exprs]
+
+
 def _calls_as_temporaries(
     out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
 ) -> list[sp.Expr]:
@@ -384,6 +399,7 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
         for s in trivial:
             del defs[s]
 
+    out_exprs = _reuse_negations(out_exprs, defs)
     out_exprs = _calls_as_temporaries(out_exprs, defs)
     order = _calls_first(_emission_order(out_exprs, defs), defs)
     rename: dict[sp.Symbol, sp.Symbol] = {}

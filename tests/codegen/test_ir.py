@@ -103,6 +103,17 @@ def test_libm_calls_are_temporaries_computed_first(model, functions):
                 assert isinstance(a.expr, LIBM_CALLS) or a.symbol in needed, (model, fn.name)
 
 
+def test_a_sum_that_occurs_negated_reuses_its_temporary():
+    """sympy writes -(a*b - c*d) as c*d - a*b, and negated symbols are inlined after cse (so
+    cse never saw the pair): the program uses -t for the negated sum of a temporary t."""
+    from modelgen.codegen.program import _reuse_negations
+
+    a, b, c, d, z, t, u = sp.symbols("a b c d z t u", real=True)
+    defs = {t: a * b - c * d, u: z * (c * d - a * b) + 1}
+    (out,) = _reuse_negations([(c * d - a * b) * a], defs)
+    assert out == -t * a and defs[u] == 1 - z * t and defs[t] == a * b - c * d
+
+
 def test_count_ops_counts_what_the_printer_emits():
     assert count_ops(a * b + c).as_dict() == {"add": 1, "mul": 1, "div": 0, "call": 0, "total": 2}
     assert count_ops(a**3).mul == 2
