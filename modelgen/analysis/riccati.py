@@ -53,6 +53,7 @@ __all__ = [
     "riccati_program",
     "RiccatiProgram",
     "split_shift",
+    "checked_riccati_matrices",
 ]
 
 
@@ -190,7 +191,7 @@ def riccati_program(
     ``(i, j)`` or ``(j, i)``, whichever uses the column of ``A'`` with fewer nonzeros (negated
     for ``forward=True``). Shapes and symmetry are checked as in :func:`riccati_rhs`.
     """
-    P, A, R, Q = _checked(P, A, R, Q)
+    P, A, R, Q = checked_riccati_matrices(P, A, R, Q)
     n = P.rows
     c, Ap = split_shift(A)
     R = sp.Matrix(R)
@@ -249,7 +250,8 @@ def _placeholders() -> Iterator[sp.Symbol]:
         yield sp.Dummy("ric", real=True)
 
 
-def _checked(P, A, R, Q) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix, sp.Matrix]:
+def checked_riccati_matrices(P, A, R, Q) -> tuple[sp.Matrix, sp.Matrix, sp.Matrix, sp.Matrix]:
+    """P, A, R, Q as matrices, after checking that they are n x n and P, R, Q symmetric."""
     P = sp.Matrix(P)
     if P.rows != P.cols:
         raise ModelgenError(f"Riccati matrix P has shape {P.shape}, expected a square matrix")

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from modelgen.analysis.riccati import packed_index, split_shift
+from modelgen.analysis.riccati import checked_riccati_matrices, packed_index, split_shift
 from modelgen.errors import ModelgenError
 
 __all__ = ["RiccatiKernel", "riccati_kernel", "kernel_c_lines", "KERNEL_MIN_N"]
@@ -86,6 +86,8 @@ def riccati_kernel(
     e.g. a cheaper form for CSE."""
     A, R, Q = sp.Matrix(A), sp.Matrix(R), sp.Matrix(Q)
     n = A.rows
+    # the same checks as the symbolic definition's (riccati_program)
+    _, A, R, Q = checked_riccati_matrices(sp.eye(n), A, R, Q)
     c, Ap = split_shift(A)
     named: dict[str, sp.Expr] = {}
 

@@ -278,3 +278,13 @@ def test_casadi_export_matches_numpy(model, functions, numpy_modules):
         got = np.array(cfun(*args)).reshape(-1)
         np.testing.assert_allclose(got, getattr(mod, name)(**point).reshape(-1), rtol=1e-12,
                                    atol=1e-13)  # fmt: skip
+
+
+def test_riccati_kernel_rejects_what_the_definition_rejects():
+    from modelgen.codegen.riccati_kernel import riccati_kernel
+
+    asym = sp.eye(6) + sp.Matrix(6, 6, lambda i, j: i)
+    with pytest.raises(ModelgenError, match="R is not symmetric"):
+        riccati_kernel(sp.eye(6), asym, sp.eye(6))
+    with pytest.raises(ModelgenError, match=r"Q has shape \(5, 5\)"):
+        riccati_kernel(sp.eye(6), sp.eye(6), sp.eye(5))
