@@ -495,8 +495,9 @@ def targets(result: dict) -> dict[str, dict]:
         more_ir = sorted(f"{k} {v['ir_ratio']}" for k, v in fns.items()
                          if v["ir_ratio"] and v["ir_ratio"] > 1.0)  # fmt: skip
         if any(v["ir_ratio"] for v in fns.values()):
-            out["c_ir_vs_casadi<=1"] = {"met": not more_ir,
-                                        "detail": "more Ir: " + (", ".join(more_ir) or "none")}
+            # not one of the targets: our own stricter check (Ir is steady, time is not)
+            out["ours:c_ir_vs_casadi<=1"] = {
+                "met": not more_ir, "detail": "more Ir: " + (", ".join(more_ir) or "none")}
     ric = result["functions"].get(RICCATI)
     if ric:
         # judged like the other functions: above half CasADi's time only if significantly

@@ -48,7 +48,8 @@ def test_targets_follow_the_documented_rules():
     assert t["c_time_vs_casadi<=1"]["met"] is False
     assert "a_rhs" in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
     assert "b_rhs" not in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
-    assert t["c_ir_vs_casadi<=1"]["met"] is False and "a_rhs" in t["c_ir_vs_casadi<=1"]["detail"]
+    ir = t["ours:c_ir_vs_casadi<=1"]
+    assert ir["met"] is False and "a_rhs" in ir["detail"]
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
     assert t["riccati_ir_vs_casadi<=0.5"]["met"] is True
     assert t["numpy_10k_vs_lambdify<=1"]["met"] is False
