@@ -132,7 +132,7 @@ def _setup(inputs: list[tuple[str, list[float]]], out_size: int) -> str:
     return "\n".join(lines)
 
 
-def _compile(workdir: Path, tag: str, harness: str, impl: Path, include: Path | None) -> Path:
+def compile_case(workdir: Path, tag: str, harness: str, impl: Path, include: Path | None) -> Path:
     """The harness and ``impl`` in separate translation units, ``-O2``; returns the executable."""
     hfile = workdir / f"harness_{tag}.c"
     hfile.write_text(harness)
@@ -154,7 +154,7 @@ def _ns_per_call(exe: Path, n: int, reps: int) -> float:
     return float(out)
 
 
-def _instructions(workdir: Path, exe: Path, function: str) -> float | None:
+def instructions_per_call(workdir: Path, exe: Path, function: str) -> float | None:
     """callgrind's instruction count per call of ``function`` (None without valgrind)."""
     if not shutil.which("valgrind"):
         return None
@@ -181,7 +181,7 @@ def _measure(workdir: Path, cases: list[tuple[Path, str]], use_callgrind: bool,
             rounds[k].append(_ns_per_call(exe, n, 1))
     out = []
     for (exe, fn), times in zip(cases, rounds, strict=True):
-        ir = _instructions(workdir, exe, fn) if use_callgrind else None
+        ir = instructions_per_call(workdir, exe, fn) if use_callgrind else None
         out.append((times, ir))
     return out
 
@@ -205,7 +205,7 @@ def _modelgen_exe(workdir: Path, module: str, fn_name: str, inputs, out_size: in
     args = ", ".join(name for name, _ in inputs) + ", out0"
     harness = HARNESS.format(decls=decls, setup=_setup(inputs, out_size),
                              perturb=f"{inputs[0][0]}[0]", call=f"{c_name}({args})")  # fmt: skip
-    exe = _compile(workdir, f"mg_{c_name}", harness, workdir / f"{module}.c", workdir)
+    exe = compile_case(workdir, f"mg_{c_name}", harness, workdir / f"{module}.c", workdir)
     return exe, c_name
 
 
@@ -224,7 +224,7 @@ def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int) -> tuple
         n for n, _ in inputs) + "};\n    double *res_[" + str(max(fun.sz_res(), 1)) + "] = {out0};"
     harness = HARNESS.format(decls=decls, setup=setup, perturb=f"{inputs[0][0]}[0]",
                              call=f"{name}(arg_, res_, iw_, w_, 0)")  # fmt: skip
-    return _compile(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None), name
+    return compile_case(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None), name
 
 
 def _casadi_model_functions(model, fns: dict) -> tuple[dict, dict]:

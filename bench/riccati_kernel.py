@@ -12,9 +12,7 @@ the kernel from n = KERNEL_MIN_N (modelgen/codegen/riccati_kernel.py) on; this r
 from __future__ import annotations
 
 import argparse
-import re
 import shutil
-import subprocess
 import sys
 import tempfile
 from dataclasses import replace
@@ -24,6 +22,9 @@ import sympy as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from codegen import compile_case, instructions_per_call  # noqa: E402  (bench/codegen.py)
 
 from modelgen.codegen import Argument, write_module  # noqa: E402
 from modelgen.codegen.riccati_kernel import KERNEL_MIN_N  # noqa: E402
@@ -71,15 +72,8 @@ def system(n: int, kernel: bool):
 def instructions(fn, n: int, work: Path) -> float:
     """callgrind instructions per call of the generated ric_ric."""
     write_module("ric", [fn], work, backends=("c",))
-    (work / "h.c").write_text(HARNESS.format(m=n * (n + 1) // 2))
-    for src in ("ric.c", "h.c"):
-        subprocess.run(["gcc", "-O2", "-std=c99", "-c", src], cwd=work, check=True)
-    subprocess.run(["gcc", "ric.o", "h.o", "-o", "h", "-lm"], cwd=work, check=True)
-    calls = 1000
-    out = subprocess.run(["valgrind", "--tool=callgrind", "--callgrind-out-file=cg.out",
-                          "--toggle-collect=ric_ric", "./h", str(calls)], cwd=work,
-                         capture_output=True, text=True, check=True)  # fmt: skip
-    return int(re.search(r"refs:\s+([\d,]+)", out.stderr).group(1).replace(",", "")) / calls
+    exe = compile_case(work, "ric", HARNESS.format(m=n * (n + 1) // 2), work / "ric.c", work)
+    return instructions_per_call(work, exe, "ric_ric")
 
 
 def main() -> int:

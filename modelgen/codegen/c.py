@@ -75,6 +75,8 @@ def c_function_context(
 ) -> dict:
     """The template context for one function (names, declarations, documented body lines)."""
     fn = program.function
+    if isinstance(fn.c_kernel, RiccatiKernel):
+        return _kernel_context(module, program, fn.c_kernel, precision)
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     names: dict[sp.Symbol, str] = {}
@@ -84,8 +86,6 @@ def c_function_context(
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
     printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
-    if isinstance(fn.c_kernel, RiccatiKernel):
-        return _kernel_context(module, program, fn.c_kernel, precision)
     body: list[str] = []
     for asg in program.assignments:
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
@@ -197,18 +197,18 @@ def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
         ops, n_temps = coef.op_count, len(coef.assignments)
         used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
     literal = CPrinter({}, precision=precision).doprint
-    lines, kops = kernel_c_lines(kernel, P.name, out.name, real, literal)
+    lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
     body += lines
     entries = [f"{out.name}[{k}]" for k in range(out.size)]
     check = program.has_division
     if check:
         first, *more = _wrap(f"{real} {CHECK_SUM} = {_pairwise_sum(entries)};", 88)
         body += [first] + [f"        {line}" for line in more]
-    total = OpCount(ops.add + kops.add, ops.mul + kops.mul, ops.div, ops.call)
+    total = ops + kops
     ops_text = (
         f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
-        f"({n_temps} temporaries), {kops.add + kops.mul} in the loop-shaped P-dependent part "
-        f"(modelgen.codegen.riccati_kernel); {kops.stack_reals} reals of local arrays on the "
+        f"({n_temps} temporaries), {kops.total} in the loop-shaped P-dependent part "
+        f"(modelgen.codegen.riccati_kernel); {stack_reals} reals of local arrays on the "
         f"stack"
     )
     return _context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)

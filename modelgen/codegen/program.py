@@ -225,10 +225,11 @@ def _reuse_negations(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -
     negated = {(-e): s for s, e in defs.items() if isinstance(e, sp.Add)}
     if not negated:
         return out_exprs
+    # a definition is never its own negation, so one table serves every definition
+    table = {k: -v for k, v in negated.items()}
     for s, e in list(defs.items()):
-        table = {k: -v for k, v in negated.items() if v != s}
         defs[s] = e.xreplace(table)
-    return [e.xreplace({k: -v for k, v in negated.items()}) for e in out_exprs]
+    return [e.xreplace(table) for e in out_exprs]
 
 
 def _calls_as_temporaries(
@@ -255,11 +256,10 @@ def _calls_as_temporaries(
     # the calls themselves, with calls in their arguments replaced (postorder: inner first)
     for node, sym in calls.items():
         defs[sym] = node.func(*[a.xreplace(calls) for a in node.args])
+    new = set(calls.values())
     for s, e in list(defs.items()):
-        if s not in calls.values() and not _is_call(e):
+        if s not in new:  # an existing call definition keeps its own node (it is not in calls)
             defs[s] = e.xreplace(calls)
-        elif s not in calls.values():
-            defs[s] = e.func(*[a.xreplace(calls) for a in e.args])
     return [e.xreplace(calls) for e in out_exprs]
 
 

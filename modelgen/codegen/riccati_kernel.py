@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from modelgen.analysis.riccati import checked_riccati_matrices, packed_index, split_shift
+from modelgen.codegen.program import OpCount
 from modelgen.errors import ModelgenError
 
 __all__ = ["RiccatiKernel", "riccati_kernel", "kernel_c_lines", "KERNEL_MIN_N"]
@@ -128,15 +129,6 @@ def riccati_kernel(
     )  # fmt: skip
 
 
-@dataclass
-class KernelOps:
-    """Operations of the kernel's P-dependent part (loop bodies counted once per lane)."""
-
-    add: int = 0
-    mul: int = 0
-    stack_reals: int = 0  #: size of the local arrays (Nc, and Pf when needed)
-
-
 class _Sum:
     """A sum of terms being printed, with its operation count."""
 
@@ -158,12 +150,13 @@ class _Sum:
 
 def kernel_c_lines(
     k: RiccatiKernel, p_name: str, out_name: str, real: str, literal: Callable[[sp.Expr], str]
-) -> tuple[list[str], KernelOps]:
-    """The P-dependent C statements of the kernel (after the coefficient block) and their
-    operation count. ``literal`` prints a number as a real literal of the build."""
+) -> tuple[list[str], OpCount, int]:
+    """The P-dependent C statements of the kernel (after the coefficient block), their
+    operation count (loop bodies counted once per lane) and the number of reals its local
+    arrays take on the stack. ``literal`` prints a number as a real literal of the build."""
     n = k.n
     P, dP = p_name, out_name
-    ops = KernelOps()
+    ops = OpCount()
 
     def idx(i: int, j: int) -> int:
         return packed_index(min(i, j), max(i, j), n)
@@ -175,8 +168,8 @@ def kernel_c_lines(
         return e if isinstance(e, str) else literal(e)
 
     def count(s: _Sum, times: int = 1) -> str:
-        ops.add += s.add * times
-        ops.mul += s.mul * times
+        nonlocal ops
+        ops = ops + OpCount(add=s.add * times, mul=s.mul * times)
         return s.text
 
     identity = [col for col in range(n)
@@ -199,7 +192,7 @@ def kernel_c_lines(
     need = {l for col in mixed for l in range(n) if k.R[l][col] is not None}
     for s, rows in groups.items():
         need |= {m for i in rows for m in range(n) if k.A[m][i] is not None and m > s}
-    ops.stack_reals = n * n * (2 if need else 1)
+    stack_reals = n * n * (2 if need else 1)
     if need:
         lines.append(f"{real} Pf[{n * n}];  /* rows {sorted(need)} of the full P: "
                      f"Pf[m*{n} + j] = P(m, j) */")  # fmt: skip
@@ -225,7 +218,7 @@ def kernel_c_lines(
     for col in range(n):
         for j in range(n):
             if k.E[col][j] is not None:
-                ops.add += 1
+                ops = ops + OpCount(add=1)
                 lines.append(f"Nc[{col * n + j}] -= {text_of(k.E[col][j])};")
 
     def entry(i: int, lane: Callable[[int], str], bcast: Callable[[int], str],
@@ -249,7 +242,7 @@ def kernel_c_lines(
                      lambda m, i=i: f"{P}[{idx(i, m)}]", 1)  # fmt: skip
         q = k.Q[i][i]  # Q(i, i) joins the straight-line entry (no second pass over it)
         if q is not None:
-            ops.add += 1
+            ops = ops + OpCount(add=1)
             text += f" {'+' if k.forward else '-'} {text_of(q)}"
         lines.append(f"{dP}[{idx(i, i)}] = {text};")
     for s, rows in sorted(groups.items(), reverse=True):
@@ -267,7 +260,7 @@ def kernel_c_lines(
     for i in range(n):
         for j in range(i, n):
             if k.Q[i][j] is not None and not (i == j and i in scalar_diagonal):
-                ops.add += 1
+                ops = ops + OpCount(add=1)
                 lines.append(f"{dP}[{idx(i, j)}] {'+=' if k.forward else '-='} "
                              f"{text_of(k.Q[i][j])};")  # fmt: skip
-    return lines, ops
+    return lines, ops, stack_reals
