@@ -53,16 +53,17 @@ def _wrap(text: str, width: int = 92) -> list[str]:
     return lines
 
 
-def _pairwise_sum(terms: Sequence[str]) -> str:
-    """``a + b + c + d`` as the balanced ``(a + b) + (c + d)``: C adds left to right and the
+def _two_chain_sum(terms: Sequence[str]) -> str:
+    """``a + b + c + d`` as ``(a + b) + (c + d)``: two flat halves. C adds left to right and the
     compiler may not reassociate, so a flat sum of the kernel's outputs is a chain of
     len(terms) - 1 dependent additions after the last store (about 140 cycles for 36 entries);
-    balanced, its depth is log2(len(terms))."""
+    two independent chains halve that, and, unlike a balanced tree, each term is added straight
+    from memory (one instruction, no register to hold it: 11 fewer instructions for 36
+    entries)."""
     if len(terms) <= 2:
         return " + ".join(terms)
     half = (len(terms) + 1) // 2
-    parts = [terms[:half], terms[half:]]
-    return " + ".join(t[0] if len(t) == 1 else f"({_pairwise_sum(t)})" for t in parts)
+    return f"({' + '.join(terms[:half])}) + ({' + '.join(terms[half:])})"
 
 
 def _element_docs(names: Sequence[str], arg: str) -> list[str]:
@@ -202,7 +203,7 @@ def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
     entries = [f"{out.name}[{k}]" for k in range(out.size)]
     check = program.has_division
     if check:
-        first, *more = _wrap(f"{real} {CHECK_SUM} = {_pairwise_sum(entries)};", 88)
+        first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
         body += [first] + [f"        {line}" for line in more]
     total = ops + kops
     ops_text = (

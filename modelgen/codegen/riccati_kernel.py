@@ -7,16 +7,20 @@ about 2 instructions per operation. This kernel computes the same entries,
     dP = N P - P A' - Q,   N = P R - E^T,   E = A' + 2 c I      (backward form; forward: -dP)
 
 with the P-independent coefficients (the nonzero entries of A', E, R and Q) first, as one
-CSE'd block, and the P-dependent part in a shape that GCC's and clang's -O2 loop vectorisers
+CSE'd block, and the P-dependent part in a shape that GCC's and clang's -O2 vectorisers
 turn into two-lane SSE2 arithmetic:
 
 * ``Nc[k*n + j] = N(j, k)``: N stored column by column (row k of ``R P - E``), so that the
   lanes j, j+1 of one packed row read adjacent entries;
 * packed entry (i, j), j >= i, is formed as element (j, i) of the formula (dP is symmetric):
   the entries of packed row i are then one contiguous run ``dP[idx(i, i) - i + j]``, j in
-  [s, n), computed by one loop ``for (j = s; j < n; ++j)`` with the broadcasts P(k, i) hoisted;
-  rows whose packed length is odd get their diagonal entry as straight-line code, so that every
-  loop has an even trip count (no scalar epilogue); two rows with the same start share a loop;
+  [s, n), computed by one loop ``for (j = s; j < n; j += 2)`` with two statements, lanes j and
+  j + 1 (the compiler makes one two-lane SSE2 operation of each pair, and the loop control runs
+  half as often as with one lane per iteration), and the broadcasts P(k, i) hoisted;
+  a row whose packed length is odd starts one lane early (s = i - 1), so that every loop has an
+  even trip count (no scalar epilogue): the extra lane's store is overwritten by the row before,
+  which has the same start and shares the loop; two rows with the same start share a loop
+  (for odd n, row 0's diagonal is straight-line code instead);
 * rows of the full P that a loop needs beyond what the packed storage holds contiguously are
   unpacked into ``Pf`` (``memcpy`` of the stored part, scalar copies of the rest).
 
@@ -175,18 +179,21 @@ def kernel_c_lines(
     identity = [col for col in range(n)
                 if all(k.R[l][col] == (1 if l == col else None) for l in range(n))]  # fmt: skip
     mixed = [col for col in range(n) if col not in identity]
-    # Packed row i holds n - i entries; an odd count puts its diagonal aside, so that every
-    # loop has an even trip count. Rows with the same start share one loop.
-    start = [i if (n - i) % 2 == 0 else i + 1 for i in range(n)]
-    scalar_diagonal = [i for i in range(n) if (n - i) % 2 == 1]
+    # Packed row i holds n - i entries. An odd count gets one extra lane in front, j = i - 1, so
+    # that every loop has an even trip count: that lane's store lands on the last entry of
+    # packed row i - 1, which has the same start, so shares the loop and is stored after it
+    # (row i's statement comes first: the dependence runs forward and the loop still
+    # vectorises). Row 0 has no row before it: for odd n its diagonal is straight-line code.
+    start = [i if (n - i) % 2 == 0 else (i - 1 if i > 0 else 1) for i in range(n)]
+    scalar_diagonal = [i for i in range(n) if start[i] > i]
     groups: dict[int, list[int]] = {}
-    for i in range(n):
+    for i in reversed(range(n)):
         if start[i] < n:
             groups.setdefault(start[i], []).append(i)
 
-    def column(m: int, s: int) -> str:
+    def column(m: int, s: int, lane: str) -> str:
         """P(j, m) for the lane j >= s: packed row m when m <= s (contiguous there), else Pf."""
-        return f"{P}[{idx(m, m) - m} + j]" if m <= s else f"Pf[{m * n} + j]"
+        return f"{P}[{idx(m, m) - m} + {lane}]" if m <= s else f"Pf[{m * n} + {lane}]"
 
     lines: list[str] = ["int j;"]
     need = {l for col in mixed for l in range(n) if k.R[l][col] is not None}
@@ -246,15 +253,23 @@ def kernel_c_lines(
             text += f" {'+' if k.forward else '-'} {text_of(q)}"
         lines.append(f"{dP}[{idx(i, i)}] = {text};")
     for s, rows in sorted(groups.items(), reverse=True):
+        early = [i for i in rows if i > s]
+        note = (f"; row {early[0]}'s extra lane j = {s} lands on entry ({s}, {n - 1}), which "
+                f"row {s} stores after it" if early else "")  # fmt: skip
         lines.append(f"{{  /* packed rows {rows}: entries (i, j), j in [{s}, {n}), "
-                     f"formed as (j, i) */")  # fmt: skip
+                     f"formed as (j, i){note} */")  # fmt: skip
         body = []
         for i in rows:
             lines += [f"    const {real} b{i}_{kk} = {P}[{idx(kk, i)}];" for kk in range(n)]
-            text = entry(i, lambda kk: f"Nc[{kk * n} + j]", lambda kk, i=i: f"b{i}_{kk}",
-                         lambda m, s=s: column(m, s), n - s)  # fmt: skip
-            body.append(f"        {dP}[{idx(i, i) - i} + j] = {text};")
-        lines.append(f"    for (j = {s}; j < {n}; ++j) {{")
+            for lane in ("j", "j + 1"):
+                text = entry(i, lambda kk, lane=lane: f"Nc[{kk * n} + {lane}]",
+                             lambda kk, i=i: f"b{i}_{kk}",
+                             lambda m, s=s, lane=lane: column(m, s, lane),
+                             (n - s) // 2)  # fmt: skip
+                body.append(f"        {dP}[{idx(i, i) - i} + {lane}] = {text};")
+        # two lanes per iteration: the compiler makes one SSE2 operation of each pair and the
+        # loop control runs half as often
+        lines.append(f"    for (j = {s}; j < {n}; j += 2) {{")
         lines += body
         lines += ["    }", "}"]
     for i in range(n):

@@ -288,3 +288,66 @@ def test_riccati_kernel_rejects_what_the_definition_rejects():
         riccati_kernel(sp.eye(6), asym, sp.eye(6))
     with pytest.raises(ModelgenError, match=r"Q has shape \(5, 5\)"):
         riccati_kernel(sp.eye(6), sp.eye(6), sp.eye(5))
+
+
+def test_kernel_check_sum_is_two_chains_of_stored_entries():
+    from modelgen.codegen.c import _two_chain_sum
+
+    assert _two_chain_sum(["a", "b", "c", "d", "e"]) == "(a + b + c) + (d + e)"
+    assert _two_chain_sum(["a", "b"]) == "a + b"
+
+
+@pytest.mark.parametrize("n", [7, 8])
+def test_riccati_kernel_loops_have_two_lanes_per_iteration_and_store_every_entry(n):
+    """Every loop runs an even number of lanes two at a time; a row of odd packed length starts
+    one lane early and the row before it (same loop, later statement) stores over that lane;
+    only for odd n is row 0's diagonal straight-line code."""
+    from modelgen.codegen.riccati_kernel import kernel_c_lines, riccati_kernel
+
+    xs = sp.symbols("x0:2", real=True)
+    A = sp.Matrix(n, n, lambda i, j: xs[(i + j) % 2] if (i + j) % 3 else 0)
+    k = riccati_kernel(A, sp.eye(n) + sp.diag(*xs, *([0] * (n - 2))), sp.eye(n))
+    lines, _, _ = kernel_c_lines(k, "P", "dP", "double", lambda e: f"{float(e)!r}")
+    loops = [ln for ln in lines if ln.lstrip().startswith("for (j = ")]
+    body_loops = [ln for ln in loops if "j += 2" in ln]
+    assert len(body_loops) == n // 2
+    for ln in body_loops:
+        lo, hi = map(int, re.search(r"j = (\d+); j < (\d+)", ln).groups())
+        assert (hi - lo) % 2 == 0
+    stored = set()
+    for ln in lines:
+        m = re.match(r"\s*dP\[(\d+)(?: \+ (j(?: \+ 1)?))?\] = ", ln)
+        if not m:
+            continue
+        if m.group(2) is None:
+            stored.add(int(m.group(1)))
+    scalar = [ln for ln in lines if re.match(r"dP\[\d+\] = ", ln)]
+    assert len(scalar) == n % 2  # odd n: dP(0, 0)
+    # simulate the loops' stores in program order: the last write of every entry is the one
+    # of its own packed row
+    n_packed = n * (n + 1) // 2
+    owner: dict[int, int] = {}
+    row_start = [sum(n - r for r in range(i)) for i in range(n + 1)]
+    block = None
+    for ln in lines:
+        m = re.search(r"j = (\d+); j < (\d+); j \+= 2", ln)
+        if m:
+            block = (int(m.group(1)), int(m.group(2)), [])
+            continue
+        m = re.match(r"\s+dP\[(\d+) \+ j\] = ", ln)
+        if m and block is not None:
+            block[2].append(int(m.group(1)))
+            continue
+        if ln.strip() == "}" and block is not None and block[2]:
+            lo, hi, offsets = block
+            for j in range(lo, hi, 2):
+                for off in offsets:
+                    for lane in (j, j + 1):
+                        owner[off + lane] = off
+            block = None
+    for i in range(n):
+        for idx in range(row_start[i], row_start[i + 1]):
+            if idx in stored:
+                continue
+            assert owner[idx] == row_start[i] - i, (i, idx)
+    assert set(owner) | stored == set(range(n_packed))
