@@ -14,7 +14,7 @@ int auv_earth_4dof_rhs(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
 {
-    /* 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 19 temporaries; 0 structural zeros written as constants */
+    /* 89 operations after CSE (40 add, 43 mul, 4 div, 2 calls); 24 temporaries; 0 structural zeros written as constants */
     const auv_earth_4dof_real t0 = cos(x[3]);
     const auv_earth_4dof_real t1 = sin(x[3]);
     const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
@@ -25,15 +25,20 @@ int auv_earth_4dof_rhs(
     const auv_earth_4dof_real t7 = p[6]*t2;
     const auv_earth_4dof_real t8 = t1*t1;
     const auv_earth_4dof_real t9 = p[7]*t4;
-    const auv_earth_4dof_real t10 = p[2]*t4;
-    const auv_earth_4dof_real t11 = p[0]*t2;
-    const auv_earth_4dof_real t12 = t10 + t11 - p[3]*t2 - p[0]*t4;
-    const auv_earth_4dof_real t13 = t0*t1;
-    const auv_earth_4dof_real t14 = x[7]*t13;
-    const auv_earth_4dof_real t15 = p[3]*t2;
-    const auv_earth_4dof_real t16 = t13*t7 - t13*t9;
-    const auv_earth_4dof_real t17 = t1*t2;
-    const auv_earth_4dof_real t18 = p[2] - p[3];
+    const auv_earth_4dof_real t10 = t0*t1;
+    const auv_earth_4dof_real t11 = t10*(t7 - t9);
+    const auv_earth_4dof_real t12 = p[0]*t2;
+    const auv_earth_4dof_real t13 = p[3]*t2;
+    const auv_earth_4dof_real t14 = u[0] + d[0];
+    const auv_earth_4dof_real t15 = p[2]*t4;
+    const auv_earth_4dof_real t16 = p[0]*t4;
+    const auv_earth_4dof_real t17 = t12 + t15 - t13 - t16;
+    const auv_earth_4dof_real t18 = x[7]*t10;
+    const auv_earth_4dof_real t19 = t17*t18;
+    const auv_earth_4dof_real t20 = t15 - t16;
+    const auv_earth_4dof_real t21 = t1*t2;
+    const auv_earth_4dof_real t22 = p[2] - p[3];
+    const auv_earth_4dof_real t23 = t6 - t8;
     xdot[0] = x[4];
     auv_earth_4dof_real check_sum_ = xdot[0];
     xdot[1] = x[5];
@@ -42,13 +47,13 @@ int auv_earth_4dof_rhs(
     check_sum_ += xdot[2];
     xdot[3] = x[7];
     check_sum_ += xdot[3];
-    xdot[4] = u[0]*t3 + t3*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t2*t6 + p[0]*t4*t8)) - t1*t5;
+    xdot[4] = t14*t3 + x[4]*(-t19 + t6*t7 + t8*t9) + x[5]*(t11 + x[7]*(-1.0 + t6*(t12 - t13) - t20*t8)) - t1*t5;
     check_sum_ += xdot[4];
-    xdot[5] = u[0]*t17 + t0*t5 + t17*d[0] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t4*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    xdot[5] = t0*t5 + t14*t21 + x[4]*(t11 + x[7]*(1.0 + t20*t6 + t8*(t13 - t12))) + x[5]*(t19 + t6*t9 + t7*t8);
     check_sum_ += xdot[5];
     xdot[6] = (p[10] + u[1] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
     check_sum_ += xdot[6];
-    xdot[7] = (u[2] + d[3] + p[9]*x[7] + t13*t18*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t8 + p[3]*t6 - p[2]*t6 - p[3]*t8) - t13*t18*(x[5]*x[5]))/(p[1] - p[5]);
+    xdot[7] = (u[2] + d[3] + p[9]*x[7] + t10*t22*((x[4]*x[4]) - (x[5]*x[5])) + x[4]*x[5]*(p[3]*t23 - p[2]*t23))/(p[1] - p[5]);
     check_sum_ += xdot[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -68,49 +73,52 @@ int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 42 temporaries; 47 structural zeros written as constants */
+    /* 115 operations after CSE (46 add, 63 mul, 4 div, 2 calls); 45 temporaries; 47 structural zeros written as constants */
     const auv_earth_4dof_real t0 = sin(x[3]);
     const auv_earth_4dof_real t1 = cos(x[3]);
     const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_real t3 = t0*t2;
     const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = t0*t0;
-    const auv_earth_4dof_real t7 = p[6]*t2;
-    const auv_earth_4dof_real t8 = t6*t7;
-    const auv_earth_4dof_real t9 = t1*t1;
-    const auv_earth_4dof_real t10 = p[7]*t4;
-    const auv_earth_4dof_real t11 = t10*t9;
-    const auv_earth_4dof_real t12 = p[2]*t4;
-    const auv_earth_4dof_real t13 = p[0]*t2;
-    const auv_earth_4dof_real t14 = t12 + t13 - p[3]*t2 - p[0]*t4;
-    const auv_earth_4dof_real t15 = t0*t1;
-    const auv_earth_4dof_real t16 = -t14*t15;
-    const auv_earth_4dof_real t17 = x[7]*t16;
-    const auv_earth_4dof_real t18 = t10*t6 + t7*t9;
-    const auv_earth_4dof_real t19 = t18 - t11 - t8 + 2.0*t17;
-    const auv_earth_4dof_real t20 = t15*t7;
-    const auv_earth_4dof_real t21 = 2.0*t20;
-    const auv_earth_4dof_real t22 = t10*t15;
-    const auv_earth_4dof_real t23 = 2.0*t22;
-    const auv_earth_4dof_real t24 = t13*t6;
-    const auv_earth_4dof_real t25 = p[0]*t4;
-    const auv_earth_4dof_real t26 = t25*t9;
-    const auv_earth_4dof_real t27 = t12*t9;
-    const auv_earth_4dof_real t28 = p[3]*t2;
-    const auv_earth_4dof_real t29 = t28*t6;
-    const auv_earth_4dof_real t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6;
-    const auv_earth_4dof_real t31 = t24 + t26 + t30 - t27 - t29;
-    const auv_earth_4dof_real t32 = -1.0 - t30;
-    const auv_earth_4dof_real t33 = t20 - t22;
-    const auv_earth_4dof_real t34 = t1*t2;
-    const auv_earth_4dof_real t35 = 1.0 + t27 + t29 - t24 - t26;
-    const auv_earth_4dof_real t36 = t14*t15;
-    const auv_earth_4dof_real t37 = 1.0/(p[1] - p[5]);
-    const auv_earth_4dof_real t38 = p[2] - p[3];
-    const auv_earth_4dof_real t39 = t38*x[4];
-    const auv_earth_4dof_real t40 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
-    const auv_earth_4dof_real t41 = 2.0*t15;
+    const auv_earth_4dof_real t6 = p[2]*t4;
+    const auv_earth_4dof_real t7 = p[0]*t2;
+    const auv_earth_4dof_real t8 = p[3]*t2;
+    const auv_earth_4dof_real t9 = p[0]*t4;
+    const auv_earth_4dof_real t10 = t6 + t7 - t8 - t9;
+    const auv_earth_4dof_real t11 = t0*t1;
+    const auv_earth_4dof_real t12 = t10*t11;
+    const auv_earth_4dof_real t13 = -x[7]*t12;
+    const auv_earth_4dof_real t14 = t0*t0;
+    const auv_earth_4dof_real t15 = p[6]*t2;
+    const auv_earth_4dof_real t16 = t1*t1;
+    const auv_earth_4dof_real t17 = p[7]*t4;
+    const auv_earth_4dof_real t18 = t14*t17 + t15*t16;
+    const auv_earth_4dof_real t19 = t14*t15;
+    const auv_earth_4dof_real t20 = t16*t17;
+    const auv_earth_4dof_real t21 = t19 + t20;
+    const auv_earth_4dof_real t22 = t18 - t21 + 2.0*t13;
+    const auv_earth_4dof_real t23 = u[0] + d[0];
+    const auv_earth_4dof_real t24 = t11*t15;
+    const auv_earth_4dof_real t25 = 2.0*t24;
+    const auv_earth_4dof_real t26 = t11*t17;
+    const auv_earth_4dof_real t27 = 2.0*t26;
+    const auv_earth_4dof_real t28 = t14*t7;
+    const auv_earth_4dof_real t29 = t16*t9;
+    const auv_earth_4dof_real t30 = t16*t6;
+    const auv_earth_4dof_real t31 = t14*t8;
+    const auv_earth_4dof_real t32 = t14*(t6 - t9) + t16*(t8 - t7);
+    const auv_earth_4dof_real t33 = t28 + t29 + t32 - t30 - t31;
+    const auv_earth_4dof_real t34 = t27 - t25 + x[7]*t33;
+    const auv_earth_4dof_real t35 = -1.0 - t32;
+    const auv_earth_4dof_real t36 = t24 - t26;
+    const auv_earth_4dof_real t37 = t1*t2;
+    const auv_earth_4dof_real t38 = 1.0 + t30 + t31 - t28 - t29;
+    const auv_earth_4dof_real t39 = 1.0/(p[1] - p[5]);
+    const auv_earth_4dof_real t40 = p[2] - p[3];
+    const auv_earth_4dof_real t41 = t40*x[4];
+    const auv_earth_4dof_real t42 = t16 - t14;
+    const auv_earth_4dof_real t43 = p[3]*t42 - p[2]*t42;
+    const auv_earth_4dof_real t44 = 2.0*t11;
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -146,26 +154,26 @@ int auv_earth_4dof_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t3 - t1*t5 - t3*d[0];
+    jac[35] = t22*x[5] + t34*x[4] - t1*t5 - t23*t3;
     auv_earth_4dof_real check_sum_ = jac[35];
-    jac[36] = t17 + t18;
+    jac[36] = t13 + t18;
     check_sum_ += jac[36];
-    jac[37] = t33 + x[7]*t32;
+    jac[37] = t36 + x[7]*t35;
     check_sum_ += jac[37];
     jac[38] = 0.0;
-    jac[39] = t16*x[4] + t32*x[5];
+    jac[39] = t35*x[5] - t12*x[4];
     check_sum_ += jac[39];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - t0*t5;
+    jac[43] = t22*x[4] + t23*t37 - t0*t5 - t34*x[5];
     check_sum_ += jac[43];
-    jac[44] = t33 + x[7]*t35;
+    jac[44] = t36 + x[7]*t38;
     check_sum_ += jac[44];
-    jac[45] = t11 + t8 + x[7]*t36;
+    jac[45] = t21 - t13;
     check_sum_ += jac[45];
     jac[46] = 0.0;
-    jac[47] = t35*x[4] + t36*x[5];
+    jac[47] = t12*x[5] + t38*x[4];
     check_sum_ += jac[47];
     jac[48] = 0.0;
     jac[49] = 0.0;
@@ -179,14 +187,14 @@ int auv_earth_4dof_rhs_jac_x(
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t37*(t40*(x[5]*x[5]) - t40*(x[4]*x[4]) + 4.0*t15*t39*x[5]);
+    jac[59] = t39*(t43*((x[5]*x[5]) - (x[4]*x[4])) + 4.0*t11*t41*x[5]);
     check_sum_ += jac[59];
-    jac[60] = t37*(t39*t41 + t40*x[5]);
+    jac[60] = t39*(t41*t44 + t43*x[5]);
     check_sum_ += jac[60];
-    jac[61] = t37*(t40*x[4] - t38*t41*x[5]);
+    jac[61] = t39*(t43*x[4] - t40*t44*x[5]);
     check_sum_ += jac[61];
     jac[62] = 0.0;
-    jac[63] = p[9]*t37;
+    jac[63] = p[9]*t39;
     check_sum_ += jac[63];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */

@@ -51,7 +51,7 @@ typedef double auv_earth_4dof_real;
  *   xdot[0] = dx/dt, xdot[1] = dy/dt, xdot[2] = dz/dt, xdot[3] = dpsi/dt, xdot[4] = dxdot/dt,
  *   xdot[5] = dydot/dt, xdot[6] = dzdot/dt, xdot[7] = dpsidot/dt
  *
- * Cost: 108 operations after CSE (43 add, 59 mul, 4 div, 2 calls); 19 temporaries; 0 structural zeros written as constants.
+ * Cost: 89 operations after CSE (40 add, 43 mul, 4 div, 2 calls); 24 temporaries; 0 structural zeros written as constants.
  */
 int auv_earth_4dof_rhs(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,
@@ -76,7 +76,7 @@ int auv_earth_4dof_rhs(
  *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
  * jac (output): 8 x 8 matrix, row-major (64 values, element (i, j) at [i*8 + j]); d xdot / d x, 8 x 8: row i = state derivative i, column j = state j
  *
- * Cost: 132 operations after CSE (51 add, 75 mul, 4 div, 2 calls); 42 temporaries; 47 structural zeros written as constants.
+ * Cost: 115 operations after CSE (46 add, 63 mul, 4 div, 2 calls); 45 temporaries; 47 structural zeros written as constants.
  */
 int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,

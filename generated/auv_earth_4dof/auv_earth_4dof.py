@@ -36,7 +36,7 @@ def rhs(x, u, d, p):
     p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
     returns xdot: batch + (8,) vector of 8; state derivative dx/dt
 
-    108 operations after CSE.
+    89 operations after CSE.
     """
     x = _input(x, 8, "x")
     u = _input(u, 3, "u")
@@ -59,7 +59,7 @@ def rhs(x, u, d, p):
     d_1 = d_[1]
     d_2 = d_[2]
     d_3 = d_[3]
-    p_ = _entries(p, True)
+    p_ = _entries(p, False)
     p_0 = p_[0]
     p_1 = p_[1]
     p_2 = p_[2]
@@ -82,24 +82,29 @@ def rhs(x, u, d, p):
     t7 = p_6*t2
     t8 = t1*t1
     t9 = p_7*t4
-    t10 = p_2*t4
-    t11 = p_0*t2
-    t12 = t10 + t11 - p_3*t2 - p_0*t4
-    t13 = t0*t1
-    t14 = x_7*t13
-    t15 = p_3*t2
-    t16 = t13*t7 - t13*t9
-    t17 = t1*t2
-    t18 = p_2 - p_3
+    t10 = t0*t1
+    t11 = t10*(t7 - t9)
+    t12 = p_0*t2
+    t13 = p_3*t2
+    t14 = u_0 + d_0
+    t15 = p_2*t4
+    t16 = p_0*t4
+    t17 = t12 + t15 - t13 - t16
+    t18 = x_7*t10
+    t19 = t17*t18
+    t20 = t15 - t16
+    t21 = t1*t2
+    t22 = p_2 - p_3
+    t23 = t6 - t8
     xdot = np.empty(batch_ + (8,), dtype=dtype_)
     xdot[..., 0] = x_4
     xdot[..., 1] = x_5
     xdot[..., 2] = x_6
     xdot[..., 3] = x_7
-    xdot[..., 4] = u_0*t3 + t3*d_0 + x_4*(t6*t7 + t8*t9 - t12*t14) + x_5*(t16 + x_7*(-1.0 - t10*t8 - t15*t6 + p_0*t2*t6 + p_0*t4*t8)) - t1*t5
-    xdot[..., 5] = u_0*t17 + t0*t5 + t17*d_0 + x_4*(t16 + x_7*(1.0 + t10*t6 + t15*t8 - t11*t8 - p_0*t4*t6)) + x_5*(t12*t14 + t6*t9 + t7*t8)
+    xdot[..., 4] = t14*t3 + x_4*(-t19 + t6*t7 + t8*t9) + x_5*(t11 + x_7*(-1.0 + t6*(t12 - t13) - t20*t8)) - t1*t5
+    xdot[..., 5] = t0*t5 + t14*t21 + x_4*(t11 + x_7*(1.0 + t20*t6 + t8*(t13 - t12))) + x_5*(t19 + t6*t9 + t7*t8)
     xdot[..., 6] = (p_10 + u_1 + d_2 - p_11 + p_8*x_6)/(p_0 - p_4)
-    xdot[..., 7] = (u_2 + d_3 + p_9*x_7 + t13*t18*(x_4*x_4) + x_4*x_5*(p_2*t8 + p_3*t6 - p_2*t6 - p_3*t8) - t13*t18*(x_5*x_5))/(p_1 - p_5)
+    xdot[..., 7] = (u_2 + d_3 + p_9*x_7 + t10*t22*((x_4*x_4) - (x_5*x_5)) + x_4*x_5*(p_3*t23 - p_2*t23))/(p_1 - p_5)
     return xdot
 
 
@@ -112,7 +117,7 @@ def rhs_jac_x(x, u, d, p):
     p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
     returns jac: batch + (8, 8) 8 x 8 matrix, row-major (64 values, element (i, j) at [i*8 + j]); d xdot / d x, 8 x 8: row i = state derivative i, column j = state j
 
-    132 operations after CSE.
+    115 operations after CSE.
     """
     x = _input(x, 8, "x")
     u = _input(u, 3, "u")
@@ -130,7 +135,7 @@ def rhs_jac_x(x, u, d, p):
     d_ = _entries(d, False)
     d_0 = d_[0]
     d_1 = d_[1]
-    p_ = _entries(p, True)
+    p_ = _entries(p, False)
     p_0 = p_[0]
     p_1 = p_[1]
     p_2 = p_[2]
@@ -147,42 +152,45 @@ def rhs_jac_x(x, u, d, p):
     t3 = t0*t2
     t4 = 1.0/(p_0 - p_3)
     t5 = t4*d_1
-    t6 = t0*t0
-    t7 = p_6*t2
-    t8 = t6*t7
-    t9 = t1*t1
-    t10 = p_7*t4
-    t11 = t10*t9
-    t12 = p_2*t4
-    t13 = p_0*t2
-    t14 = t12 + t13 - p_3*t2 - p_0*t4
-    t15 = t0*t1
-    t16 = -t14*t15
-    t17 = x_7*t16
-    t18 = t10*t6 + t7*t9
-    t19 = t18 - t11 - t8 + 2.0*t17
-    t20 = t15*t7
-    t21 = 2.0*t20
-    t22 = t10*t15
-    t23 = 2.0*t22
-    t24 = t13*t6
-    t25 = p_0*t4
-    t26 = t25*t9
-    t27 = t12*t9
-    t28 = p_3*t2
-    t29 = t28*t6
-    t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6
-    t31 = t24 + t26 + t30 - t27 - t29
-    t32 = -1.0 - t30
-    t33 = t20 - t22
-    t34 = t1*t2
-    t35 = 1.0 + t27 + t29 - t24 - t26
-    t36 = t14*t15
-    t37 = 1.0/(p_1 - p_5)
-    t38 = p_2 - p_3
-    t39 = t38*x_4
-    t40 = p_2*t6 + p_3*t9 - p_2*t9 - p_3*t6
-    t41 = 2.0*t15
+    t6 = p_2*t4
+    t7 = p_0*t2
+    t8 = p_3*t2
+    t9 = p_0*t4
+    t10 = t6 + t7 - t8 - t9
+    t11 = t0*t1
+    t12 = t10*t11
+    t13 = -x_7*t12
+    t14 = t0*t0
+    t15 = p_6*t2
+    t16 = t1*t1
+    t17 = p_7*t4
+    t18 = t14*t17 + t15*t16
+    t19 = t14*t15
+    t20 = t16*t17
+    t21 = t19 + t20
+    t22 = t18 - t21 + 2.0*t13
+    t23 = u_0 + d_0
+    t24 = t11*t15
+    t25 = 2.0*t24
+    t26 = t11*t17
+    t27 = 2.0*t26
+    t28 = t14*t7
+    t29 = t16*t9
+    t30 = t16*t6
+    t31 = t14*t8
+    t32 = t14*(t6 - t9) + t16*(t8 - t7)
+    t33 = t28 + t29 + t32 - t30 - t31
+    t34 = t27 - t25 + x_7*t33
+    t35 = -1.0 - t32
+    t36 = t24 - t26
+    t37 = t1*t2
+    t38 = 1.0 + t30 + t31 - t28 - t29
+    t39 = 1.0/(p_1 - p_5)
+    t40 = p_2 - p_3
+    t41 = t40*x_4
+    t42 = t16 - t14
+    t43 = p_3*t42 - p_2*t42
+    t44 = 2.0*t11
     jac = np.empty(batch_ + (8, 8), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -219,19 +227,19 @@ def rhs_jac_x(x, u, d, p):
     jac[..., 4, 0] = 0.0
     jac[..., 4, 1] = 0.0
     jac[..., 4, 2] = 0.0
-    jac[..., 4, 3] = t19*x_5 + x_4*(t23 - t21 + x_7*t31) - u_0*t3 - t1*t5 - t3*d_0
-    jac[..., 4, 4] = t17 + t18
-    jac[..., 4, 5] = t33 + x_7*t32
+    jac[..., 4, 3] = t22*x_5 + t34*x_4 - t1*t5 - t23*t3
+    jac[..., 4, 4] = t13 + t18
+    jac[..., 4, 5] = t36 + x_7*t35
     jac[..., 4, 6] = 0.0
-    jac[..., 4, 7] = t16*x_4 + t32*x_5
+    jac[..., 4, 7] = t35*x_5 - t12*x_4
     jac[..., 5, 0] = 0.0
     jac[..., 5, 1] = 0.0
     jac[..., 5, 2] = 0.0
-    jac[..., 5, 3] = u_0*t34 + t19*x_4 + t34*d_0 + x_5*(t21 - t23 - x_7*t31) - t0*t5
-    jac[..., 5, 4] = t33 + x_7*t35
-    jac[..., 5, 5] = t11 + t8 + x_7*t36
+    jac[..., 5, 3] = t22*x_4 + t23*t37 - t0*t5 - t34*x_5
+    jac[..., 5, 4] = t36 + x_7*t38
+    jac[..., 5, 5] = t21 - t13
     jac[..., 5, 6] = 0.0
-    jac[..., 5, 7] = t35*x_4 + t36*x_5
+    jac[..., 5, 7] = t12*x_5 + t38*x_4
     jac[..., 6, 0] = 0.0
     jac[..., 6, 1] = 0.0
     jac[..., 6, 2] = 0.0
@@ -243,11 +251,11 @@ def rhs_jac_x(x, u, d, p):
     jac[..., 7, 0] = 0.0
     jac[..., 7, 1] = 0.0
     jac[..., 7, 2] = 0.0
-    jac[..., 7, 3] = t37*(t40*(x_5*x_5) - t40*(x_4*x_4) + 4.0*t15*t39*x_5)
-    jac[..., 7, 4] = t37*(t39*t41 + t40*x_5)
-    jac[..., 7, 5] = t37*(t40*x_4 - t38*t41*x_5)
+    jac[..., 7, 3] = t39*(t43*((x_5*x_5) - (x_4*x_4)) + 4.0*t11*t41*x_5)
+    jac[..., 7, 4] = t39*(t41*t44 + t43*x_5)
+    jac[..., 7, 5] = t39*(t43*x_4 - t40*t44*x_5)
     jac[..., 7, 6] = 0.0
-    jac[..., 7, 7] = p_9*t37
+    jac[..., 7, 7] = p_9*t39
     return jac
 
 

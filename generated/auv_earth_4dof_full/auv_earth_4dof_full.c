@@ -14,7 +14,7 @@ int auv_earth_4dof_full_rhs(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot)
 {
-    /* 113 operations after CSE (45 add, 62 mul, 4 div, 2 calls); 20 temporaries; 0 structural zeros written as constants */
+    /* 91 operations after CSE (41 add, 44 mul, 4 div, 2 calls); 26 temporaries; 0 structural zeros written as constants */
     const auv_earth_4dof_full_real t0 = cos(x[3]);
     const auv_earth_4dof_full_real t1 = sin(x[3]);
     const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[2]);
@@ -25,16 +25,22 @@ int auv_earth_4dof_full_rhs(
     const auv_earth_4dof_full_real t7 = p[6]*t2;
     const auv_earth_4dof_full_real t8 = t1*t1;
     const auv_earth_4dof_full_real t9 = p[7]*t4;
-    const auv_earth_4dof_full_real t10 = p[2]*t4;
-    const auv_earth_4dof_full_real t11 = p[0]*t2;
-    const auv_earth_4dof_full_real t12 = t10 + t11 - p[3]*t2 - p[0]*t4;
-    const auv_earth_4dof_full_real t13 = t0*t1;
-    const auv_earth_4dof_full_real t14 = x[7]*t13;
-    const auv_earth_4dof_full_real t15 = p[3]*t2;
-    const auv_earth_4dof_full_real t16 = t13*t7 - t13*t9;
-    const auv_earth_4dof_full_real t17 = t1*t2;
-    const auv_earth_4dof_full_real t18 = t0*t4;
-    const auv_earth_4dof_full_real t19 = p[2] - p[3];
+    const auv_earth_4dof_full_real t10 = t0*t1;
+    const auv_earth_4dof_full_real t11 = t10*(t7 - t9);
+    const auv_earth_4dof_full_real t12 = p[0]*t2;
+    const auv_earth_4dof_full_real t13 = p[3]*t2;
+    const auv_earth_4dof_full_real t14 = u[0] + d[0];
+    const auv_earth_4dof_full_real t15 = u[1] + d[1];
+    const auv_earth_4dof_full_real t16 = p[2]*t4;
+    const auv_earth_4dof_full_real t17 = p[0]*t4;
+    const auv_earth_4dof_full_real t18 = t12 + t16 - t13 - t17;
+    const auv_earth_4dof_full_real t19 = x[7]*t10;
+    const auv_earth_4dof_full_real t20 = t18*t19;
+    const auv_earth_4dof_full_real t21 = t16 - t17;
+    const auv_earth_4dof_full_real t22 = t1*t2;
+    const auv_earth_4dof_full_real t23 = t0*t4;
+    const auv_earth_4dof_full_real t24 = p[2] - p[3];
+    const auv_earth_4dof_full_real t25 = t6 - t8;
     xdot[0] = x[4];
     auv_earth_4dof_full_real check_sum_ = xdot[0];
     xdot[1] = x[5];
@@ -43,13 +49,13 @@ int auv_earth_4dof_full_rhs(
     check_sum_ += xdot[2];
     xdot[3] = x[7];
     check_sum_ += xdot[3];
-    xdot[4] = u[0]*t3 + t3*d[0] + x[4]*(t6*t7 + t8*t9 - t12*t14) + x[5]*(t16 + x[7]*(-1.0 - t10*t8 - t15*t6 + p[0]*t2*t6 + p[0]*t4*t8)) - u[1]*t5 - t5*d[1];
+    xdot[4] = t14*t3 + x[4]*(-t20 + t6*t7 + t8*t9) + x[5]*(t11 + x[7]*(-1.0 + t6*(t12 - t13) - t21*t8)) - t15*t5;
     check_sum_ += xdot[4];
-    xdot[5] = u[0]*t17 + u[1]*t18 + t17*d[0] + t18*d[1] + x[4]*(t16 + x[7]*(1.0 + t10*t6 + t15*t8 - t11*t8 - p[0]*t4*t6)) + x[5]*(t12*t14 + t6*t9 + t7*t8);
+    xdot[5] = t14*t22 + t15*t23 + x[4]*(t11 + x[7]*(1.0 + t21*t6 + t8*(t13 - t12))) + x[5]*(t20 + t6*t9 + t7*t8);
     check_sum_ += xdot[5];
     xdot[6] = (p[10] + u[2] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
     check_sum_ += xdot[6];
-    xdot[7] = (u[3] + d[3] + p[9]*x[7] + t13*t19*(x[4]*x[4]) + x[4]*x[5]*(p[2]*t8 + p[3]*t6 - p[2]*t6 - p[3]*t8) - t13*t19*(x[5]*x[5]))/(p[1] - p[5]);
+    xdot[7] = (u[3] + d[3] + p[9]*x[7] + t10*t24*((x[4]*x[4]) - (x[5]*x[5])) + x[4]*x[5]*(p[3]*t25 - p[2]*t25))/(p[1] - p[5]);
     check_sum_ += xdot[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -69,50 +75,54 @@ int auv_earth_4dof_full_rhs_jac_x(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
-    /* 137 operations after CSE (53 add, 78 mul, 4 div, 2 calls); 43 temporaries; 47 structural zeros written as constants */
+    /* 117 operations after CSE (47 add, 64 mul, 4 div, 2 calls); 47 temporaries; 47 structural zeros written as constants */
     const auv_earth_4dof_full_real t0 = sin(x[3]);
     const auv_earth_4dof_full_real t1 = cos(x[3]);
     const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[2]);
     const auv_earth_4dof_full_real t3 = t0*t2;
     const auv_earth_4dof_full_real t4 = 1.0/(p[0] - p[3]);
     const auv_earth_4dof_full_real t5 = t1*t4;
-    const auv_earth_4dof_full_real t6 = t0*t0;
-    const auv_earth_4dof_full_real t7 = p[6]*t2;
-    const auv_earth_4dof_full_real t8 = t6*t7;
-    const auv_earth_4dof_full_real t9 = t1*t1;
-    const auv_earth_4dof_full_real t10 = p[7]*t4;
-    const auv_earth_4dof_full_real t11 = t10*t9;
-    const auv_earth_4dof_full_real t12 = p[2]*t4;
-    const auv_earth_4dof_full_real t13 = p[0]*t2;
-    const auv_earth_4dof_full_real t14 = t12 + t13 - p[3]*t2 - p[0]*t4;
-    const auv_earth_4dof_full_real t15 = t0*t1;
-    const auv_earth_4dof_full_real t16 = -t14*t15;
-    const auv_earth_4dof_full_real t17 = x[7]*t16;
-    const auv_earth_4dof_full_real t18 = t10*t6 + t7*t9;
-    const auv_earth_4dof_full_real t19 = t18 - t11 - t8 + 2.0*t17;
-    const auv_earth_4dof_full_real t20 = t15*t7;
-    const auv_earth_4dof_full_real t21 = 2.0*t20;
-    const auv_earth_4dof_full_real t22 = t10*t15;
-    const auv_earth_4dof_full_real t23 = 2.0*t22;
-    const auv_earth_4dof_full_real t24 = t13*t6;
-    const auv_earth_4dof_full_real t25 = p[0]*t4;
-    const auv_earth_4dof_full_real t26 = t25*t9;
-    const auv_earth_4dof_full_real t27 = t12*t9;
-    const auv_earth_4dof_full_real t28 = p[3]*t2;
-    const auv_earth_4dof_full_real t29 = t28*t6;
-    const auv_earth_4dof_full_real t30 = t12*t6 + t28*t9 - t13*t9 - t25*t6;
-    const auv_earth_4dof_full_real t31 = t24 + t26 + t30 - t27 - t29;
-    const auv_earth_4dof_full_real t32 = -1.0 - t30;
-    const auv_earth_4dof_full_real t33 = t20 - t22;
-    const auv_earth_4dof_full_real t34 = t1*t2;
-    const auv_earth_4dof_full_real t35 = t0*t4;
-    const auv_earth_4dof_full_real t36 = 1.0 + t27 + t29 - t24 - t26;
-    const auv_earth_4dof_full_real t37 = t14*t15;
-    const auv_earth_4dof_full_real t38 = 1.0/(p[1] - p[5]);
-    const auv_earth_4dof_full_real t39 = p[2] - p[3];
-    const auv_earth_4dof_full_real t40 = t39*x[4];
-    const auv_earth_4dof_full_real t41 = p[2]*t6 + p[3]*t9 - p[2]*t9 - p[3]*t6;
-    const auv_earth_4dof_full_real t42 = 2.0*t15;
+    const auv_earth_4dof_full_real t6 = p[2]*t4;
+    const auv_earth_4dof_full_real t7 = p[0]*t2;
+    const auv_earth_4dof_full_real t8 = p[3]*t2;
+    const auv_earth_4dof_full_real t9 = p[0]*t4;
+    const auv_earth_4dof_full_real t10 = t6 + t7 - t8 - t9;
+    const auv_earth_4dof_full_real t11 = t0*t1;
+    const auv_earth_4dof_full_real t12 = t10*t11;
+    const auv_earth_4dof_full_real t13 = -x[7]*t12;
+    const auv_earth_4dof_full_real t14 = t0*t0;
+    const auv_earth_4dof_full_real t15 = p[6]*t2;
+    const auv_earth_4dof_full_real t16 = t1*t1;
+    const auv_earth_4dof_full_real t17 = p[7]*t4;
+    const auv_earth_4dof_full_real t18 = t14*t17 + t15*t16;
+    const auv_earth_4dof_full_real t19 = t14*t15;
+    const auv_earth_4dof_full_real t20 = t16*t17;
+    const auv_earth_4dof_full_real t21 = t19 + t20;
+    const auv_earth_4dof_full_real t22 = t18 - t21 + 2.0*t13;
+    const auv_earth_4dof_full_real t23 = u[0] + d[0];
+    const auv_earth_4dof_full_real t24 = -u[1] - d[1];
+    const auv_earth_4dof_full_real t25 = t11*t15;
+    const auv_earth_4dof_full_real t26 = 2.0*t25;
+    const auv_earth_4dof_full_real t27 = t11*t17;
+    const auv_earth_4dof_full_real t28 = 2.0*t27;
+    const auv_earth_4dof_full_real t29 = t14*t7;
+    const auv_earth_4dof_full_real t30 = t16*t9;
+    const auv_earth_4dof_full_real t31 = t16*t6;
+    const auv_earth_4dof_full_real t32 = t14*t8;
+    const auv_earth_4dof_full_real t33 = t14*(t6 - t9) + t16*(t8 - t7);
+    const auv_earth_4dof_full_real t34 = t29 + t30 + t33 - t31 - t32;
+    const auv_earth_4dof_full_real t35 = t28 - t26 + x[7]*t34;
+    const auv_earth_4dof_full_real t36 = -1.0 - t33;
+    const auv_earth_4dof_full_real t37 = t25 - t27;
+    const auv_earth_4dof_full_real t38 = t1*t2;
+    const auv_earth_4dof_full_real t39 = t0*t4;
+    const auv_earth_4dof_full_real t40 = 1.0 + t31 + t32 - t29 - t30;
+    const auv_earth_4dof_full_real t41 = 1.0/(p[1] - p[5]);
+    const auv_earth_4dof_full_real t42 = p[2] - p[3];
+    const auv_earth_4dof_full_real t43 = t42*x[4];
+    const auv_earth_4dof_full_real t44 = t16 - t14;
+    const auv_earth_4dof_full_real t45 = p[3]*t44 - p[2]*t44;
+    const auv_earth_4dof_full_real t46 = 2.0*t11;
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -148,26 +158,26 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t19*x[5] + x[4]*(t23 - t21 + x[7]*t31) - u[0]*t3 - u[1]*t5 - t3*d[0] - t5*d[1];
+    jac[35] = t22*x[5] + t24*t5 + t35*x[4] - t23*t3;
     auv_earth_4dof_full_real check_sum_ = jac[35];
-    jac[36] = t17 + t18;
+    jac[36] = t13 + t18;
     check_sum_ += jac[36];
-    jac[37] = t33 + x[7]*t32;
+    jac[37] = t37 + x[7]*t36;
     check_sum_ += jac[37];
     jac[38] = 0.0;
-    jac[39] = t16*x[4] + t32*x[5];
+    jac[39] = t36*x[5] - t12*x[4];
     check_sum_ += jac[39];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = u[0]*t34 + t19*x[4] + t34*d[0] + x[5]*(t21 - t23 - x[7]*t31) - u[1]*t35 - t35*d[1];
+    jac[43] = t22*x[4] + t23*t38 + t24*t39 - t35*x[5];
     check_sum_ += jac[43];
-    jac[44] = t33 + x[7]*t36;
+    jac[44] = t37 + x[7]*t40;
     check_sum_ += jac[44];
-    jac[45] = t11 + t8 + x[7]*t37;
+    jac[45] = t21 - t13;
     check_sum_ += jac[45];
     jac[46] = 0.0;
-    jac[47] = t36*x[4] + t37*x[5];
+    jac[47] = t12*x[5] + t40*x[4];
     check_sum_ += jac[47];
     jac[48] = 0.0;
     jac[49] = 0.0;
@@ -181,14 +191,14 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t38*(t41*(x[5]*x[5]) - t41*(x[4]*x[4]) + 4.0*t15*t40*x[5]);
+    jac[59] = t41*(t45*((x[5]*x[5]) - (x[4]*x[4])) + 4.0*t11*t43*x[5]);
     check_sum_ += jac[59];
-    jac[60] = t38*(t40*t42 + t41*x[5]);
+    jac[60] = t41*(t43*t46 + t45*x[5]);
     check_sum_ += jac[60];
-    jac[61] = t38*(t41*x[4] - t39*t42*x[5]);
+    jac[61] = t41*(t45*x[4] - t42*t46*x[5]);
     check_sum_ += jac[61];
     jac[62] = 0.0;
-    jac[63] = p[9]*t38;
+    jac[63] = p[9]*t41;
     check_sum_ += jac[63];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */

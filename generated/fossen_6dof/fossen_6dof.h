@@ -54,7 +54,7 @@ typedef double fossen_6dof_real;
  *   xdot[5] = dpsi/dt, xdot[6] = du/dt, xdot[7] = dv/dt, xdot[8] = dw/dt, xdot[9] = dp/dt,
  *   xdot[10] = dq/dt, xdot[11] = dr/dt
  *
- * Cost: 2990 operations after CSE (904 add, 2074 mul, 5 div, 7 calls); 318 temporaries; 0 structural zeros written as constants.
+ * Cost: 1623 operations after CSE (730 add, 881 mul, 5 div, 7 calls); 422 temporaries; 0 structural zeros written as constants.
  */
 int fossen_6dof_rhs(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
@@ -81,7 +81,7 @@ int fossen_6dof_rhs(
  *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
  * jac (output): 12 x 12 matrix, row-major (144 values, element (i, j) at [i*12 + j]); d xdot / d x, 12 x 12: row i = state derivative i, column j = state j
  *
- * Cost: 2774 operations after CSE (990 add, 1771 mul, 6 div, 7 calls); 533 temporaries; 67 structural zeros written as constants.
+ * Cost: 1865 operations after CSE (831 add, 1021 mul, 6 div, 7 calls); 599 temporaries; 67 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_x(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
@@ -108,7 +108,7 @@ int fossen_6dof_rhs_jac_x(
  *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
  * jac (output): 12 x 6 matrix, row-major (72 values, element (i, j) at [i*6 + j]); d xdot / d u = G(x), 12 x 6: row i = state derivative i, column j = input j
  *
- * Cost: 2601 operations after CSE (743 add, 1854 mul, 4 div, 0 calls); 261 temporaries; 36 structural zeros written as constants.
+ * Cost: 1325 operations after CSE (593 add, 728 mul, 4 div, 0 calls); 360 temporaries; 36 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_u(
     const fossen_6dof_real *MODELGEN_RESTRICT x,

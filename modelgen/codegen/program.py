@@ -219,17 +219,128 @@ def _is_call(e: sp.Expr) -> bool:
 
 
 def _reuse_negations(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -> list[sp.Expr]:
-    """Where a sum that is a temporary also occurs negated (``t = a*b - c*d`` and, elsewhere,
-    ``c*d - a*b``), use ``-t``: sympy.cse compares subtrees, and sympy writes ``-(a - b)`` as
-    ``b - a``, so it never sees the two as one. ``defs`` is updated; returns the outputs."""
-    negated = {(-e): s for s, e in defs.items() if isinstance(e, sp.Add)}
+    """Where a temporary's sum or product also occurs negated (``t = a*b - c*d`` and, elsewhere,
+    ``c*d - a*b``; ``t = a*b`` and ``-a*b``), use ``-t``: sympy.cse compares subtrees, and sympy
+    writes ``-(a - b)`` as ``b - a`` and ``-(a*b)`` as ``Mul(-1, a, b)``, so it never sees the
+    two as one. A temporary that becomes the negation of an earlier one is inlined as ``-t``.
+    Definitions are visited in emission order, so that of two mutual negations the later one
+    is rewritten. ``defs`` is updated; returns the outputs."""
+    order = _emission_order([*out_exprs, *sorted(defs, key=_symbol_sort_key)], defs)
+    negated: dict[sp.Expr, sp.Expr] = {}
+    for s in order:
+        e = defs[s]
+        if isinstance(e, (sp.Add, sp.Mul)) and e not in negated:  # not the later of a pair
+            negated.setdefault(-e, -s)
     if not negated:
         return out_exprs
-    # a definition is never its own negation, so one table serves every definition
-    table = {k: -v for k, v in negated.items()}
-    for s, e in list(defs.items()):
-        defs[s] = e.xreplace(table)
-    return [e.xreplace(table) for e in out_exprs]
+    aliases: dict[sp.Symbol, sp.Expr] = {}
+    for s in order:
+        # -1/x holds its own negation 1/x: a definition never uses its own entry
+        own = negated.pop(-defs[s], None) if isinstance(defs[s], (sp.Add, sp.Mul)) else None
+        e = defs[s].xreplace(aliases) if aliases else defs[s]
+        e = e.xreplace(negated)
+        if own is not None:
+            negated[-defs[s]] = own
+        if _is_negated_atom(e):
+            aliases[s] = e
+            del defs[s]
+        else:
+            defs[s] = e
+    outs = [e.xreplace(aliases) for e in out_exprs] if aliases else out_exprs
+    return [e.xreplace(negated) for e in outs]
+
+
+def _factor_out_common(e: sp.Expr, memo: dict[sp.Expr, sp.Expr]) -> sp.Expr:
+    """``e`` with every sum's shared factors pulled out greedily: ``a*b + a*c + d`` becomes
+    ``a*(b + c) + d`` (the factor in most terms first, ties in sympy's sort order). On a CSE'd
+    program the factors are temporaries and inputs, so this is the partial factoring that
+    sympy.cse (which only matches whole subtrees) and factor_terms (which only pulls out what
+    every term shares) leave undone."""
+    if e.is_Atom:
+        return e
+    if e in memo:
+        return memo[e]
+    args = [_factor_out_common(a, memo) for a in e.args]
+    if not isinstance(e, sp.Add):
+        out = e.func(*args) if args != list(e.args) else e
+    else:
+        terms = []
+        for t in args:
+            coeff, rest = t.as_coeff_Mul()
+            factors: list[sp.Expr] = []
+            for f in sp.Mul.make_args(rest):
+                base, k = f.as_base_exp()
+                if k.is_Integer and k > 1:
+                    factors += [base] * int(k)
+                elif f != 1:
+                    factors.append(f)
+            terms.append((coeff, factors))
+        out = _grouped_sum(terms)
+    memo[e] = out
+    return out
+
+
+def _grouped_sum(terms: list[tuple[sp.Expr, list[sp.Expr]]]) -> sp.Expr:
+    counts: dict[sp.Expr, int] = {}
+    for _, factors in terms:
+        for f in set(factors):
+            counts[f] = counts.get(f, 0) + 1
+    shared = [f for f, k in counts.items() if k >= 2]
+    if not shared:
+        return sp.Add(*[c * sp.Mul(*fs) for c, fs in terms])
+    best = min(shared, key=lambda f: (-counts[f], sp.default_sort_key(f)))
+    inside, outside = [], []
+    for c, fs in terms:
+        if best in fs:
+            rest = list(fs)
+            rest.remove(best)
+            inside.append((c, rest))
+        else:
+            outside.append((c, fs))
+    return best * _grouped_sum(inside) + (_grouped_sum(outside) if outside else sp.S.Zero)
+
+
+def _factored(
+    out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
+) -> tuple[list[sp.Expr], dict[sp.Symbol, sp.Expr]]:
+    """The program with shared factors pulled out of its sums (:func:`_factor_out_common`)
+    and a second CSE over the result (the new inner sums may repeat, e.g. ``b + c``)."""
+    memo: dict[sp.Expr, sp.Expr] = {}
+    order = _emission_order(out_exprs, defs)
+    exprs = [_factor_out_common(defs[s], memo) for s in order]
+    exprs += [_factor_out_common(e, memo) for e in out_exprs]
+    names = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}d", real=True)
+    replacements, reduced = sp.cse(exprs, symbols=names, order="canonical")
+    new_defs = dict(replacements)
+    new_defs.update(zip(order, reduced[: len(order)], strict=True))
+    outs = list(reduced[len(order):])
+    return _inline_trivial(outs, new_defs)
+
+
+def _inline_trivial(
+    out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
+) -> tuple[list[sp.Expr], dict[sp.Symbol, sp.Expr]]:
+    """Inline definitions that are a bare symbol or number, or only the negation of a symbol:
+    no ``t5 = t3;`` copies and no ``t0 = -p[0]; t1 = 1.0/(-p[2] - t0);`` (it reads
+    ``1.0/(p[0] - p[2])``; a negation costs no counted operation either way)."""
+    defs = dict(defs)
+    trivial: dict[sp.Symbol, sp.Expr] = {}
+    for s in _emission_order(out_exprs, defs):
+        e = defs[s].xreplace(trivial) if trivial else defs[s]
+        defs[s] = e
+        if e.is_Atom or _is_negated_atom(e):
+            trivial[s] = e
+    if trivial:
+        out_exprs = [e.xreplace(trivial) for e in out_exprs]
+        for s in trivial:
+            del defs[s]
+    return out_exprs, defs
+
+
+def _program_ops(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -> int:
+    needed = _emission_order(out_exprs, defs)
+    ops = sum((count_ops(defs[s]) for s in needed), OpCount())
+    return sum((count_ops(e) for e in out_exprs), ops).total
 
 
 def _calls_as_temporaries(
@@ -385,19 +496,10 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
         defs[s] = e
     out_exprs = list(reduced[len(inter_syms):])
 
-    # Inline definitions that are a bare symbol or number, or only the negation of a symbol:
-    # no `t5 = t3;` copies and no `t0 = -p[0]; t1 = 1.0/(-p[2] - t0);` (it reads
-    # `1.0/(p[0] - p[2])`; a negation costs no counted operation either way).
-    trivial: dict[sp.Symbol, sp.Expr] = {}
-    for s in _emission_order(out_exprs, defs):
-        e = defs[s].xreplace(trivial) if trivial else defs[s]
-        defs[s] = e
-        if e.is_Atom or _is_negated_atom(e):
-            trivial[s] = e
-    if trivial:
-        out_exprs = [e.xreplace(trivial) for e in out_exprs]
-        for s in trivial:
-            del defs[s]
+    out_exprs, defs = _inline_trivial(out_exprs, defs)
+    f_outs, f_defs = _factored(out_exprs, defs)
+    if _program_ops(f_outs, f_defs) < _program_ops(out_exprs, defs):
+        out_exprs, defs = f_outs, f_defs
 
     out_exprs = _reuse_negations(out_exprs, defs)
     out_exprs = _calls_as_temporaries(out_exprs, defs)

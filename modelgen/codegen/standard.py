@@ -182,6 +182,15 @@ def riccati_c_kernel(A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
                           rewrite=lambda exprs: _cheapest_form(exprs, inputs))  # fmt: skip
 
 
+def _sin_squared_as_cos(e: sp.Expr) -> sp.Expr | None:
+    """``e`` expanded with every ``sin(a)**2`` written ``1 - cos(a)**2`` (None without one)."""
+    e = sp.expand(e)
+    squares = {s**2: 1 - sp.cos(s.args[0]) ** 2 for s in e.atoms(sp.sin)}
+    if not any(e.has(k) for k in squares):
+        return None
+    return sp.expand(e.xreplace(squares))
+
+
 def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:
     """``exprs`` as given, with common factors pulled out, collected on the symbols of every
     argument but the last (the parameters) first, or each entry in the shortest of these forms
@@ -194,9 +203,11 @@ def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[s
         return exprs
     order = [s for a in (args[:-1] if len(args) > 1 else args) for s in a.flat]
 
-    def by_calls(e: sp.Expr) -> sp.Expr:
+    def by_calls(e: sp.Expr, then_denominators: bool = False) -> sp.Expr:
         calls = sorted(e.atoms(sp.Function), key=sp.default_sort_key)
-        inner = lambda t: sp.factor_terms(sp.collect(t, calls))  # noqa: E731
+        dens = sorted({a for a in e.atoms(sp.Pow) if a.exp.is_negative}, key=sp.default_sort_key)
+        last = (lambda t: sp.factor_terms(sp.collect(t, dens))) if then_denominators else None
+        inner = lambda t: sp.factor_terms(sp.collect(t, calls, last))  # noqa: E731
         return sp.factor_terms(sp.collect(sp.expand(e), order, inner))
 
     candidates = [
@@ -206,7 +217,10 @@ def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[s
     ]
     per_entry = []
     for k, e in enumerate(exprs):
-        forms = [c[k] for c in candidates] + [by_calls(e)]
+        forms = [c[k] for c in candidates] + [by_calls(e), by_calls(e, True)]
+        squared_sines = _sin_squared_as_cos(e)
+        if squared_sines is not None:
+            forms += [by_calls(squared_sines), by_calls(squared_sines, True)]
         per_entry.append(min(forms, key=lambda f: count_ops(f).total))
     candidates.append(per_entry)
     best, best_ops = exprs, None

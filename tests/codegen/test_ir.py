@@ -59,7 +59,7 @@ def test_temporary_name_clash_is_an_error_not_a_shadowing():
 
 
 def test_shared_sin_cos_and_integer_powers():
-    fn = _fn(sp.sin(a) ** 2 * sp.cos(a) + sp.sin(a) * sp.cos(a) ** 3 + 1 / sp.cos(a) ** 2)
+    fn = _fn(sp.sin(a) ** 2 + sp.cos(a) ** 3 * b + 1 / sp.cos(a) ** 2)
     prog = build_program(fn)
     calls = [x for asg in prog.assignments for x in sp.preorder_traversal(asg.expr)
              if isinstance(x, (sp.sin, sp.cos))]  # fmt: skip
@@ -110,8 +110,22 @@ def test_a_sum_that_occurs_negated_reuses_its_temporary():
 
     a, b, c, d, z, t, u = sp.symbols("a b c d z t u", real=True)
     defs = {t: a * b - c * d, u: z * (c * d - a * b) + 1}
-    (out,) = _reuse_negations([(c * d - a * b) * a], defs)
-    assert out == -t * a and defs[u] == 1 - z * t and defs[t] == a * b - c * d
+    (out,) = _reuse_negations([(c * d - a * b) * a + u], defs)
+    assert out == -t * a + u and defs[u] == 1 - z * t and defs[t] == a * b - c * d
+
+
+def test_a_product_that_occurs_negated_and_mutual_negations():
+    """-a*b is Mul(-1, a, b), which cse does not match with a*b; of two temporaries that are
+    each other's negation the later becomes -(the earlier), inlined, never a cycle."""
+    from modelgen.codegen.program import _reuse_negations
+
+    a, b, c, t, u = sp.symbols("a b c t u", real=True)
+    defs = {t: a * b, u: c - a * b}
+    (out,) = _reuse_negations([u - a * b], defs)
+    assert out == u - t and defs == {t: a * b, u: c - t}
+    defs = {t: a - b, u: b - a}
+    (out,) = _reuse_negations([t * u + c], defs)
+    assert out == c - t**2 and defs == {t: a - b}
 
 
 def test_count_ops_counts_what_the_printer_emits():
@@ -288,6 +302,32 @@ def test_riccati_kernel_rejects_what_the_definition_rejects():
         riccati_kernel(sp.eye(6), asym, sp.eye(6))
     with pytest.raises(ModelgenError, match=r"Q has shape \(5, 5\)"):
         riccati_kernel(sp.eye(6), sp.eye(6), sp.eye(5))
+
+
+def test_a_definition_holding_its_own_negation_is_not_rewritten_into_a_cycle():
+    """t = -1/a contains 1/a, the negation it is looked up by: t must not become -(-t)."""
+    from modelgen.codegen.program import _reuse_negations
+
+    a, b, t = sp.symbols("a b t", real=True)
+    defs = {t: -1 / a}
+    (out,) = _reuse_negations([t + b / a], defs)
+    assert defs == {t: -1 / a} and out == t - b * t
+
+
+def test_shared_factors_are_pulled_out_of_sums():
+    """a*b + a*c + d is a*(b + c) + d (cse only matches whole subtrees), the most shared factor
+    first; the program keeps the factored form only when it has fewer operations."""
+    from modelgen.codegen.program import _factor_out_common
+
+    d, e = sp.symbols("d e", real=True)
+    assert _factor_out_common(a * b + a * c + d, {}) == a * (b + c) + d
+    assert _factor_out_common(a * b * c + a * b * d + a * e, {}) == a * (b * (c + d) + e)
+    assert _factor_out_common(a**2 * b + a * c, {}) == a * (a * b + c)
+    assert _factor_out_common(a * b + c * d, {}) == a * b + c * d  # nothing shared
+    assert build_program(_fn(a * b + a * c)).op_count.total == 2
+    # the new inner sums go through cse again: (b + c) is computed once
+    prog = build_program(_fn(sp.sin(a * b + a * c) + sp.cos(b * c + c**2)))
+    assert prog.op_count.add == 2 and prog.op_count.mul == 2
 
 
 def test_kernel_check_sum_is_two_chains_of_stored_entries():

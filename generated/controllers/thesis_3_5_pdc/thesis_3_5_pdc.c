@@ -11,7 +11,7 @@ int thesis_3_5_pdc_alpha(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT x,
     thesis_3_5_pdc_real *MODELGEN_RESTRICT alpha)
 {
-    /* 80 operations after CSE (32 add, 47 mul, 1 div, 0 calls); 30 temporaries; 0 structural zeros written as constants */
+    /* 60 operations after CSE (27 add, 32 mul, 1 div, 0 calls); 33 temporaries; 0 structural zeros written as constants */
     const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
     const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
@@ -22,33 +22,36 @@ int thesis_3_5_pdc_alpha(
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
     const thesis_3_5_pdc_real t8 = t1*t5;
     const thesis_3_5_pdc_real t9 = fmax(0.0, fmin(1.0 + t4, 1.0 - t4));
-    const thesis_3_5_pdc_real t10 = t1*t3;
-    const thesis_3_5_pdc_real t11 = t1*t7;
-    const thesis_3_5_pdc_real t12 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
-    const thesis_3_5_pdc_real t13 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
-    const thesis_3_5_pdc_real t14 = t13*t5;
-    const thesis_3_5_pdc_real t15 = t1*t12;
-    const thesis_3_5_pdc_real t16 = t13*t7;
-    const thesis_3_5_pdc_real t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8;
-    const thesis_3_5_pdc_real t18 = fmax(0.0, fmin(1.0, t4));
-    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, -t0));
-    const thesis_3_5_pdc_real t20 = t19*t3;
-    const thesis_3_5_pdc_real t21 = t19*t7;
-    const thesis_3_5_pdc_real t22 = t12*t19;
-    const thesis_3_5_pdc_real t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9;
-    const thesis_3_5_pdc_real t24 = t13*t3;
-    const thesis_3_5_pdc_real t25 = t12*t13;
-    const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
-    const thesis_3_5_pdc_real t27 = t19*t5;
-    const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
-    alpha[0] = t17*t29;
+    const thesis_3_5_pdc_real t10 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
+    const thesis_3_5_pdc_real t11 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
+    const thesis_3_5_pdc_real t12 = t11*t5;
+    const thesis_3_5_pdc_real t13 = t1*t3;
+    const thesis_3_5_pdc_real t14 = t1*t7;
+    const thesis_3_5_pdc_real t15 = t1*t10;
+    const thesis_3_5_pdc_real t16 = t11*t7;
+    const thesis_3_5_pdc_real t17 = t13 + t14 + t15 + t16;
+    const thesis_3_5_pdc_real t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8);
+    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, t4));
+    const thesis_3_5_pdc_real t20 = fmax(0.0, fmin(1.0, -t0));
+    const thesis_3_5_pdc_real t21 = t20*t3;
+    const thesis_3_5_pdc_real t22 = t20*t7;
+    const thesis_3_5_pdc_real t23 = t10*t20;
+    const thesis_3_5_pdc_real t24 = t22 + t23;
+    const thesis_3_5_pdc_real t25 = t19*(t21 + t24) + t24*t9;
+    const thesis_3_5_pdc_real t26 = t11*t3;
+    const thesis_3_5_pdc_real t27 = t10*t11;
+    const thesis_3_5_pdc_real t28 = t26 + t27;
+    const thesis_3_5_pdc_real t29 = t19*(t17 + t28);
+    const thesis_3_5_pdc_real t30 = t20*t5;
+    const thesis_3_5_pdc_real t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28);
+    const thesis_3_5_pdc_real t32 = 1.0/(t18 + t25 + t29 + t31);
+    alpha[0] = t18*t32;
     thesis_3_5_pdc_real check_sum_ = alpha[0];
-    alpha[1] = t28*t29;
+    alpha[1] = t31*t32;
     check_sum_ += alpha[1];
-    alpha[2] = t23*t29;
+    alpha[2] = t25*t32;
     check_sum_ += alpha[2];
-    alpha[3] = t26*t29;
+    alpha[3] = t29*t32;
     check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -66,7 +69,7 @@ int thesis_3_5_pdc_gain(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT gains,
     thesis_3_5_pdc_real *MODELGEN_RESTRICT K)
 {
-    /* 122 operations after CSE (50 add, 71 mul, 1 div, 0 calls); 34 temporaries; 0 structural zeros written as constants */
+    /* 102 operations after CSE (45 add, 56 mul, 1 div, 0 calls); 37 temporaries; 0 structural zeros written as constants */
     const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
     const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
@@ -77,41 +80,44 @@ int thesis_3_5_pdc_gain(
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
     const thesis_3_5_pdc_real t8 = t1*t5;
     const thesis_3_5_pdc_real t9 = fmax(0.0, fmin(1.0 + t4, 1.0 - t4));
-    const thesis_3_5_pdc_real t10 = t1*t3;
-    const thesis_3_5_pdc_real t11 = t1*t7;
-    const thesis_3_5_pdc_real t12 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
-    const thesis_3_5_pdc_real t13 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
-    const thesis_3_5_pdc_real t14 = t13*t5;
-    const thesis_3_5_pdc_real t15 = t1*t12;
-    const thesis_3_5_pdc_real t16 = t13*t7;
-    const thesis_3_5_pdc_real t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8;
-    const thesis_3_5_pdc_real t18 = fmax(0.0, fmin(1.0, t4));
-    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, -t0));
-    const thesis_3_5_pdc_real t20 = t19*t3;
-    const thesis_3_5_pdc_real t21 = t19*t7;
-    const thesis_3_5_pdc_real t22 = t12*t19;
-    const thesis_3_5_pdc_real t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9;
-    const thesis_3_5_pdc_real t24 = t13*t3;
-    const thesis_3_5_pdc_real t25 = t12*t13;
-    const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
-    const thesis_3_5_pdc_real t27 = t19*t5;
-    const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
-    const thesis_3_5_pdc_real t30 = t17*t29;
-    const thesis_3_5_pdc_real t31 = t28*t29;
-    const thesis_3_5_pdc_real t32 = t23*t29;
-    const thesis_3_5_pdc_real t33 = t26*t29;
-    K[0] = gains[0]*t30 + gains[6]*t31 + gains[12]*t32 + gains[18]*t33;
+    const thesis_3_5_pdc_real t10 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
+    const thesis_3_5_pdc_real t11 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
+    const thesis_3_5_pdc_real t12 = t11*t5;
+    const thesis_3_5_pdc_real t13 = t1*t3;
+    const thesis_3_5_pdc_real t14 = t1*t7;
+    const thesis_3_5_pdc_real t15 = t1*t10;
+    const thesis_3_5_pdc_real t16 = t11*t7;
+    const thesis_3_5_pdc_real t17 = t13 + t14 + t15 + t16;
+    const thesis_3_5_pdc_real t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8);
+    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, t4));
+    const thesis_3_5_pdc_real t20 = fmax(0.0, fmin(1.0, -t0));
+    const thesis_3_5_pdc_real t21 = t20*t3;
+    const thesis_3_5_pdc_real t22 = t20*t7;
+    const thesis_3_5_pdc_real t23 = t10*t20;
+    const thesis_3_5_pdc_real t24 = t22 + t23;
+    const thesis_3_5_pdc_real t25 = t19*(t21 + t24) + t24*t9;
+    const thesis_3_5_pdc_real t26 = t11*t3;
+    const thesis_3_5_pdc_real t27 = t10*t11;
+    const thesis_3_5_pdc_real t28 = t26 + t27;
+    const thesis_3_5_pdc_real t29 = t19*(t17 + t28);
+    const thesis_3_5_pdc_real t30 = t20*t5;
+    const thesis_3_5_pdc_real t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28);
+    const thesis_3_5_pdc_real t32 = 1.0/(t18 + t25 + t29 + t31);
+    const thesis_3_5_pdc_real t33 = t18*t32;
+    const thesis_3_5_pdc_real t34 = t31*t32;
+    const thesis_3_5_pdc_real t35 = t25*t32;
+    const thesis_3_5_pdc_real t36 = t29*t32;
+    K[0] = gains[0]*t33 + gains[6]*t34 + gains[12]*t35 + gains[18]*t36;
     thesis_3_5_pdc_real check_sum_ = K[0];
-    K[1] = gains[1]*t30 + gains[7]*t31 + gains[13]*t32 + gains[19]*t33;
+    K[1] = gains[1]*t33 + gains[7]*t34 + gains[13]*t35 + gains[19]*t36;
     check_sum_ += K[1];
-    K[2] = gains[2]*t30 + gains[8]*t31 + gains[14]*t32 + gains[20]*t33;
+    K[2] = gains[2]*t33 + gains[8]*t34 + gains[14]*t35 + gains[20]*t36;
     check_sum_ += K[2];
-    K[3] = gains[3]*t30 + gains[9]*t31 + gains[15]*t32 + gains[21]*t33;
+    K[3] = gains[3]*t33 + gains[9]*t34 + gains[15]*t35 + gains[21]*t36;
     check_sum_ += K[3];
-    K[4] = gains[4]*t30 + gains[10]*t31 + gains[16]*t32 + gains[22]*t33;
+    K[4] = gains[4]*t33 + gains[10]*t34 + gains[16]*t35 + gains[22]*t36;
     check_sum_ += K[4];
-    K[5] = gains[5]*t30 + gains[11]*t31 + gains[17]*t32 + gains[23]*t33;
+    K[5] = gains[5]*t33 + gains[11]*t34 + gains[17]*t35 + gains[23]*t36;
     check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -130,7 +136,7 @@ int thesis_3_5_pdc_control(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT gains,
     thesis_3_5_pdc_real *MODELGEN_RESTRICT u)
 {
-    /* 135 operations after CSE (57 add, 77 mul, 1 div, 0 calls); 37 temporaries; 0 structural zeros written as constants */
+    /* 115 operations after CSE (52 add, 62 mul, 1 div, 0 calls); 40 temporaries; 0 structural zeros written as constants */
     const thesis_3_5_pdc_real t0 = (1.0/6.0)*x[0];
     const thesis_3_5_pdc_real t1 = fmax(0.0, fmin(1.0, t0));
     const thesis_3_5_pdc_real t2 = (1.0/6.0)*x[1];
@@ -141,36 +147,39 @@ int thesis_3_5_pdc_control(
     const thesis_3_5_pdc_real t7 = fmax(0.0, fmin(1.0, t2));
     const thesis_3_5_pdc_real t8 = t1*t5;
     const thesis_3_5_pdc_real t9 = fmax(0.0, fmin(1.0 + t4, 1.0 - t4));
-    const thesis_3_5_pdc_real t10 = t1*t3;
-    const thesis_3_5_pdc_real t11 = t1*t7;
-    const thesis_3_5_pdc_real t12 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
-    const thesis_3_5_pdc_real t13 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
-    const thesis_3_5_pdc_real t14 = t13*t5;
-    const thesis_3_5_pdc_real t15 = t1*t12;
-    const thesis_3_5_pdc_real t16 = t13*t7;
-    const thesis_3_5_pdc_real t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8;
-    const thesis_3_5_pdc_real t18 = fmax(0.0, fmin(1.0, t4));
-    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, -t0));
-    const thesis_3_5_pdc_real t20 = t19*t3;
-    const thesis_3_5_pdc_real t21 = t19*t7;
-    const thesis_3_5_pdc_real t22 = t12*t19;
-    const thesis_3_5_pdc_real t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9;
-    const thesis_3_5_pdc_real t24 = t13*t3;
-    const thesis_3_5_pdc_real t25 = t12*t13;
-    const thesis_3_5_pdc_real t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25;
-    const thesis_3_5_pdc_real t27 = t19*t5;
-    const thesis_3_5_pdc_real t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7;
-    const thesis_3_5_pdc_real t29 = 1.0/(t17 + t23 + t26 + t28);
-    const thesis_3_5_pdc_real t30 = t17*t29;
-    const thesis_3_5_pdc_real t31 = t28*t29;
-    const thesis_3_5_pdc_real t32 = t23*t29;
-    const thesis_3_5_pdc_real t33 = t26*t29;
-    const thesis_3_5_pdc_real t34 = x[0] - xr[0];
-    const thesis_3_5_pdc_real t35 = x[1] - xr[1];
-    const thesis_3_5_pdc_real t36 = x[2] - xr[2];
-    u[0] = t34*(-gains[0]*t30 - gains[6]*t31 - gains[12]*t32 - gains[18]*t33) + t35*(-gains[1]*t30 - gains[7]*t31 - gains[13]*t32 - gains[19]*t33) + t36*(-gains[2]*t30 - gains[8]*t31 - gains[14]*t32 - gains[20]*t33);
+    const thesis_3_5_pdc_real t10 = fmax(0.0, fmin(1.0 + t2, 1.0 - t2));
+    const thesis_3_5_pdc_real t11 = fmax(0.0, fmin(1.0 + t0, 1.0 - t0));
+    const thesis_3_5_pdc_real t12 = t11*t5;
+    const thesis_3_5_pdc_real t13 = t1*t3;
+    const thesis_3_5_pdc_real t14 = t1*t7;
+    const thesis_3_5_pdc_real t15 = t1*t10;
+    const thesis_3_5_pdc_real t16 = t11*t7;
+    const thesis_3_5_pdc_real t17 = t13 + t14 + t15 + t16;
+    const thesis_3_5_pdc_real t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8);
+    const thesis_3_5_pdc_real t19 = fmax(0.0, fmin(1.0, t4));
+    const thesis_3_5_pdc_real t20 = fmax(0.0, fmin(1.0, -t0));
+    const thesis_3_5_pdc_real t21 = t20*t3;
+    const thesis_3_5_pdc_real t22 = t20*t7;
+    const thesis_3_5_pdc_real t23 = t10*t20;
+    const thesis_3_5_pdc_real t24 = t22 + t23;
+    const thesis_3_5_pdc_real t25 = t19*(t21 + t24) + t24*t9;
+    const thesis_3_5_pdc_real t26 = t11*t3;
+    const thesis_3_5_pdc_real t27 = t10*t11;
+    const thesis_3_5_pdc_real t28 = t26 + t27;
+    const thesis_3_5_pdc_real t29 = t19*(t17 + t28);
+    const thesis_3_5_pdc_real t30 = t20*t5;
+    const thesis_3_5_pdc_real t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28);
+    const thesis_3_5_pdc_real t32 = 1.0/(t18 + t25 + t29 + t31);
+    const thesis_3_5_pdc_real t33 = t18*t32;
+    const thesis_3_5_pdc_real t34 = t31*t32;
+    const thesis_3_5_pdc_real t35 = t25*t32;
+    const thesis_3_5_pdc_real t36 = t29*t32;
+    const thesis_3_5_pdc_real t37 = x[0] - xr[0];
+    const thesis_3_5_pdc_real t38 = x[1] - xr[1];
+    const thesis_3_5_pdc_real t39 = x[2] - xr[2];
+    u[0] = t37*(-gains[0]*t33 - gains[6]*t34 - gains[12]*t35 - gains[18]*t36) + t38*(-gains[1]*t33 - gains[7]*t34 - gains[13]*t35 - gains[19]*t36) + t39*(-gains[2]*t33 - gains[8]*t34 - gains[14]*t35 - gains[20]*t36);
     thesis_3_5_pdc_real check_sum_ = u[0];
-    u[1] = t34*(-gains[3]*t30 - gains[9]*t31 - gains[15]*t32 - gains[21]*t33) + t35*(-gains[4]*t30 - gains[10]*t31 - gains[16]*t32 - gains[22]*t33) + t36*(-gains[5]*t30 - gains[11]*t31 - gains[17]*t32 - gains[23]*t33);
+    u[1] = t37*(-gains[3]*t33 - gains[9]*t34 - gains[15]*t35 - gains[21]*t36) + t38*(-gains[4]*t33 - gains[10]*t34 - gains[16]*t35 - gains[22]*t36) + t39*(-gains[5]*t33 - gains[11]*t34 - gains[17]*t35 - gains[23]*t36);
     check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */

@@ -41,7 +41,7 @@ typedef double thesis_3_5_pdc_real;
  *   x[0] = p, x[1] = q, x[2] = w
  * alpha (output): vector of 4; normalised T-S weights alpha_i(x) per local model
  *
- * Cost: 80 operations after CSE (32 add, 47 mul, 1 div, 0 calls); 30 temporaries; 0 structural zeros written as constants.
+ * Cost: 60 operations after CSE (27 add, 32 mul, 1 div, 0 calls); 33 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_pdc_alpha(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT x,
@@ -55,7 +55,7 @@ int thesis_3_5_pdc_alpha(
  * gains: 8 x 3 matrix, row-major (24 values, element (i, j) at [i*3 + j]); K_1..K_4 stacked (2 x 3 each, u = -K x convention): K_i at [(i-1)*6, i*6)
  * K (output): 2 x 3 matrix, row-major (6 values, element (i, j) at [i*3 + j]); K(x) = sum_i alpha_i K_i, 2 x 3 row-major
  *
- * Cost: 122 operations after CSE (50 add, 71 mul, 1 div, 0 calls); 34 temporaries; 0 structural zeros written as constants.
+ * Cost: 102 operations after CSE (45 add, 56 mul, 1 div, 0 calls); 37 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_pdc_gain(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT x,
@@ -72,7 +72,7 @@ int thesis_3_5_pdc_gain(
  * gains: 8 x 3 matrix, row-major (24 values, element (i, j) at [i*3 + j]); K_1..K_4 stacked (2 x 3 each, u = -K x convention): K_i at [(i-1)*6, i*6)
  * u (output): vector of 2; control input: tau_p, tau_w
  *
- * Cost: 135 operations after CSE (57 add, 77 mul, 1 div, 0 calls); 37 temporaries; 0 structural zeros written as constants.
+ * Cost: 115 operations after CSE (52 add, 62 mul, 1 div, 0 calls); 40 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_pdc_control(
     const thesis_3_5_pdc_real *MODELGEN_RESTRICT x,

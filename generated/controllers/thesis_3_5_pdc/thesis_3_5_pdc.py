@@ -33,7 +33,7 @@ def alpha(x):
     x: (..., 3) vector of 3; plant state: p, q, w
     returns alpha: batch + (4,) vector of 4; normalised T-S weights alpha_i(x) per local model
 
-    80 operations after CSE.
+    60 operations after CSE.
     """
     x = _input(x, 3, "x")
     batch_ = np.broadcast_shapes(x.shape[:-1])
@@ -52,31 +52,34 @@ def alpha(x):
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
     t8 = t1*t5
     t9 = np.maximum(0.0, np.minimum(1.0 + t4, 1.0 - t4))
-    t10 = t1*t3
-    t11 = t1*t7
-    t12 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
-    t13 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
-    t14 = t13*t5
-    t15 = t1*t12
-    t16 = t13*t7
-    t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8
-    t18 = np.maximum(0.0, np.minimum(1.0, t4))
-    t19 = np.maximum(0.0, np.minimum(1.0, -t0))
-    t20 = t19*t3
-    t21 = t19*t7
-    t22 = t12*t19
-    t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9
-    t24 = t13*t3
-    t25 = t12*t13
-    t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
-    t27 = t19*t5
-    t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = 1.0/(t17 + t23 + t26 + t28)
+    t10 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
+    t12 = t11*t5
+    t13 = t1*t3
+    t14 = t1*t7
+    t15 = t1*t10
+    t16 = t11*t7
+    t17 = t13 + t14 + t15 + t16
+    t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8)
+    t19 = np.maximum(0.0, np.minimum(1.0, t4))
+    t20 = np.maximum(0.0, np.minimum(1.0, -t0))
+    t21 = t20*t3
+    t22 = t20*t7
+    t23 = t10*t20
+    t24 = t22 + t23
+    t25 = t19*(t21 + t24) + t24*t9
+    t26 = t11*t3
+    t27 = t10*t11
+    t28 = t26 + t27
+    t29 = t19*(t17 + t28)
+    t30 = t20*t5
+    t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28)
+    t32 = 1.0/(t18 + t25 + t29 + t31)
     alpha = np.empty(batch_ + (4,), dtype=dtype_)
-    alpha[..., 0] = t17*t29
-    alpha[..., 1] = t28*t29
-    alpha[..., 2] = t23*t29
-    alpha[..., 3] = t26*t29
+    alpha[..., 0] = t18*t32
+    alpha[..., 1] = t31*t32
+    alpha[..., 2] = t25*t32
+    alpha[..., 3] = t29*t32
     return alpha
 
 
@@ -87,7 +90,7 @@ def gain(x, gains):
     gains: (..., 24) 8 x 3 matrix, row-major (24 values, element (i, j) at [i*3 + j]); K_1..K_4 stacked (2 x 3 each, u = -K x convention): K_i at [(i-1)*6, i*6)
     returns K: batch + (2, 3) 2 x 3 matrix, row-major (6 values, element (i, j) at [i*3 + j]); K(x) = sum_i alpha_i K_i, 2 x 3 row-major
 
-    122 operations after CSE.
+    102 operations after CSE.
     """
     x = _input(x, 3, "x")
     gains = _input(gains, 24, "gains")
@@ -132,37 +135,40 @@ def gain(x, gains):
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
     t8 = t1*t5
     t9 = np.maximum(0.0, np.minimum(1.0 + t4, 1.0 - t4))
-    t10 = t1*t3
-    t11 = t1*t7
-    t12 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
-    t13 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
-    t14 = t13*t5
-    t15 = t1*t12
-    t16 = t13*t7
-    t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8
-    t18 = np.maximum(0.0, np.minimum(1.0, t4))
-    t19 = np.maximum(0.0, np.minimum(1.0, -t0))
-    t20 = t19*t3
-    t21 = t19*t7
-    t22 = t12*t19
-    t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9
-    t24 = t13*t3
-    t25 = t12*t13
-    t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
-    t27 = t19*t5
-    t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = 1.0/(t17 + t23 + t26 + t28)
-    t30 = t17*t29
-    t31 = t28*t29
-    t32 = t23*t29
-    t33 = t26*t29
+    t10 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
+    t12 = t11*t5
+    t13 = t1*t3
+    t14 = t1*t7
+    t15 = t1*t10
+    t16 = t11*t7
+    t17 = t13 + t14 + t15 + t16
+    t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8)
+    t19 = np.maximum(0.0, np.minimum(1.0, t4))
+    t20 = np.maximum(0.0, np.minimum(1.0, -t0))
+    t21 = t20*t3
+    t22 = t20*t7
+    t23 = t10*t20
+    t24 = t22 + t23
+    t25 = t19*(t21 + t24) + t24*t9
+    t26 = t11*t3
+    t27 = t10*t11
+    t28 = t26 + t27
+    t29 = t19*(t17 + t28)
+    t30 = t20*t5
+    t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28)
+    t32 = 1.0/(t18 + t25 + t29 + t31)
+    t33 = t18*t32
+    t34 = t31*t32
+    t35 = t25*t32
+    t36 = t29*t32
     K = np.empty(batch_ + (2, 3), dtype=dtype_)
-    K[..., 0, 0] = gains_0*t30 + gains_6*t31 + gains_12*t32 + gains_18*t33
-    K[..., 0, 1] = gains_1*t30 + gains_7*t31 + gains_13*t32 + gains_19*t33
-    K[..., 0, 2] = gains_2*t30 + gains_8*t31 + gains_14*t32 + gains_20*t33
-    K[..., 1, 0] = gains_3*t30 + gains_9*t31 + gains_15*t32 + gains_21*t33
-    K[..., 1, 1] = gains_4*t30 + gains_10*t31 + gains_16*t32 + gains_22*t33
-    K[..., 1, 2] = gains_5*t30 + gains_11*t31 + gains_17*t32 + gains_23*t33
+    K[..., 0, 0] = gains_0*t33 + gains_6*t34 + gains_12*t35 + gains_18*t36
+    K[..., 0, 1] = gains_1*t33 + gains_7*t34 + gains_13*t35 + gains_19*t36
+    K[..., 0, 2] = gains_2*t33 + gains_8*t34 + gains_14*t35 + gains_20*t36
+    K[..., 1, 0] = gains_3*t33 + gains_9*t34 + gains_15*t35 + gains_21*t36
+    K[..., 1, 1] = gains_4*t33 + gains_10*t34 + gains_16*t35 + gains_22*t36
+    K[..., 1, 2] = gains_5*t33 + gains_11*t34 + gains_17*t35 + gains_23*t36
     return K
 
 
@@ -174,7 +180,7 @@ def control(x, xr, gains):
     gains: (..., 24) 8 x 3 matrix, row-major (24 values, element (i, j) at [i*3 + j]); K_1..K_4 stacked (2 x 3 each, u = -K x convention): K_i at [(i-1)*6, i*6)
     returns u: batch + (2,) vector of 2; control input: tau_p, tau_w
 
-    135 operations after CSE.
+    115 operations after CSE.
     """
     x = _input(x, 3, "x")
     xr = _input(xr, 3, "xr")
@@ -224,34 +230,37 @@ def control(x, xr, gains):
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
     t8 = t1*t5
     t9 = np.maximum(0.0, np.minimum(1.0 + t4, 1.0 - t4))
-    t10 = t1*t3
-    t11 = t1*t7
-    t12 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
-    t13 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
-    t14 = t13*t5
-    t15 = t1*t12
-    t16 = t13*t7
-    t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8
-    t18 = np.maximum(0.0, np.minimum(1.0, t4))
-    t19 = np.maximum(0.0, np.minimum(1.0, -t0))
-    t20 = t19*t3
-    t21 = t19*t7
-    t22 = t12*t19
-    t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9
-    t24 = t13*t3
-    t25 = t12*t13
-    t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
-    t27 = t19*t5
-    t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = 1.0/(t17 + t23 + t26 + t28)
-    t30 = t17*t29
-    t31 = t28*t29
-    t32 = t23*t29
-    t33 = t26*t29
-    t34 = x_0 - xr_0
-    t35 = x_1 - xr_1
-    t36 = x_2 - xr_2
+    t10 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
+    t12 = t11*t5
+    t13 = t1*t3
+    t14 = t1*t7
+    t15 = t1*t10
+    t16 = t11*t7
+    t17 = t13 + t14 + t15 + t16
+    t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8)
+    t19 = np.maximum(0.0, np.minimum(1.0, t4))
+    t20 = np.maximum(0.0, np.minimum(1.0, -t0))
+    t21 = t20*t3
+    t22 = t20*t7
+    t23 = t10*t20
+    t24 = t22 + t23
+    t25 = t19*(t21 + t24) + t24*t9
+    t26 = t11*t3
+    t27 = t10*t11
+    t28 = t26 + t27
+    t29 = t19*(t17 + t28)
+    t30 = t20*t5
+    t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28)
+    t32 = 1.0/(t18 + t25 + t29 + t31)
+    t33 = t18*t32
+    t34 = t31*t32
+    t35 = t25*t32
+    t36 = t29*t32
+    t37 = x_0 - xr_0
+    t38 = x_1 - xr_1
+    t39 = x_2 - xr_2
     u = np.empty(batch_ + (2,), dtype=dtype_)
-    u[..., 0] = t34*(-gains_0*t30 - gains_6*t31 - gains_12*t32 - gains_18*t33) + t35*(-gains_1*t30 - gains_7*t31 - gains_13*t32 - gains_19*t33) + t36*(-gains_2*t30 - gains_8*t31 - gains_14*t32 - gains_20*t33)
-    u[..., 1] = t34*(-gains_3*t30 - gains_9*t31 - gains_15*t32 - gains_21*t33) + t35*(-gains_4*t30 - gains_10*t31 - gains_16*t32 - gains_22*t33) + t36*(-gains_5*t30 - gains_11*t31 - gains_17*t32 - gains_23*t33)
+    u[..., 0] = t37*(-gains_0*t33 - gains_6*t34 - gains_12*t35 - gains_18*t36) + t38*(-gains_1*t33 - gains_7*t34 - gains_13*t35 - gains_19*t36) + t39*(-gains_2*t33 - gains_8*t34 - gains_14*t35 - gains_20*t36)
+    u[..., 1] = t37*(-gains_3*t33 - gains_9*t34 - gains_15*t35 - gains_21*t36) + t38*(-gains_4*t33 - gains_10*t34 - gains_16*t35 - gains_22*t36) + t39*(-gains_5*t33 - gains_11*t34 - gains_17*t35 - gains_23*t36)
     return u

@@ -43,7 +43,7 @@ typedef double thesis_3_5_rde_stable_real;
  *   x[0] = p, x[1] = q, x[2] = w
  * alpha (output): vector of 4; normalised T-S weights alpha_i(x) per local model
  *
- * Cost: 80 operations after CSE (32 add, 47 mul, 1 div, 0 calls); 30 temporaries; 0 structural zeros written as constants.
+ * Cost: 60 operations after CSE (27 add, 32 mul, 1 div, 0 calls); 33 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_rde_stable_alpha(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
@@ -61,7 +61,7 @@ int thesis_3_5_rde_stable_alpha(
  *   c[0] = alpha, c[1] = lambda_1, c[2] = lambda_2, c[3] = lambda_3, c[4] = lambda_4, c[5] = f1
  * dP (output): 3 x 3 symmetric matrix, packed upper triangle row by row (6 values, (i, j) with i <= j at [i*3 - i*(i-1)/2 + j - i]); dP/dt, 3 x 3 symmetric, packed
  *
- * Cost: 259 operations after CSE (106 add, 151 mul, 2 div, 0 calls); 65 temporaries; 0 structural zeros written as constants.
+ * Cost: 232 operations after CSE (100 add, 130 mul, 2 div, 0 calls); 68 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_rde_stable_p_rhs(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
@@ -81,7 +81,7 @@ int thesis_3_5_rde_stable_p_rhs(
  *   c[0] = alpha, c[1] = lambda_1, c[2] = lambda_2, c[3] = lambda_3, c[4] = lambda_4, c[5] = f1
  * K (output): 2 x 3 matrix, row-major (6 values, element (i, j) at [i*3 + j]); K = 2 B+ R1 P, 2 x 3 row-major
  *
- * Cost: 151 operations after CSE (55 add, 95 mul, 1 div, 0 calls); 49 temporaries; 0 structural zeros written as constants.
+ * Cost: 131 operations after CSE (50 add, 80 mul, 1 div, 0 calls); 52 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_rde_stable_gain(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
@@ -105,7 +105,7 @@ int thesis_3_5_rde_stable_gain(
  *   c[0] = alpha, c[1] = lambda_1, c[2] = lambda_2, c[3] = lambda_3, c[4] = lambda_4, c[5] = f1
  * u (output): vector of 2; control input: tau_p, tau_w
  *
- * Cost: 166 operations after CSE (64 add, 101 mul, 1 div, 0 calls); 52 temporaries; 0 structural zeros written as constants.
+ * Cost: 144 operations after CSE (59 add, 84 mul, 1 div, 0 calls); 55 temporaries; 0 structural zeros written as constants.
  */
 int thesis_3_5_rde_stable_control(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,

@@ -33,7 +33,7 @@ def alpha(x):
     x: (..., 3) vector of 3; plant state: p, q, w
     returns alpha: batch + (4,) vector of 4; normalised T-S weights alpha_i(x) per local model
 
-    80 operations after CSE.
+    60 operations after CSE.
     """
     x = _input(x, 3, "x")
     batch_ = np.broadcast_shapes(x.shape[:-1])
@@ -52,31 +52,34 @@ def alpha(x):
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
     t8 = t1*t5
     t9 = np.maximum(0.0, np.minimum(1.0 + t4, 1.0 - t4))
-    t10 = t1*t3
-    t11 = t1*t7
-    t12 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
-    t13 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
-    t14 = t13*t5
-    t15 = t1*t12
-    t16 = t13*t7
-    t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8
-    t18 = np.maximum(0.0, np.minimum(1.0, t4))
-    t19 = np.maximum(0.0, np.minimum(1.0, -t0))
-    t20 = t19*t3
-    t21 = t19*t7
-    t22 = t12*t19
-    t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9
-    t24 = t13*t3
-    t25 = t12*t13
-    t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
-    t27 = t19*t5
-    t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = 1.0/(t17 + t23 + t26 + t28)
+    t10 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
+    t12 = t11*t5
+    t13 = t1*t3
+    t14 = t1*t7
+    t15 = t1*t10
+    t16 = t11*t7
+    t17 = t13 + t14 + t15 + t16
+    t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8)
+    t19 = np.maximum(0.0, np.minimum(1.0, t4))
+    t20 = np.maximum(0.0, np.minimum(1.0, -t0))
+    t21 = t20*t3
+    t22 = t20*t7
+    t23 = t10*t20
+    t24 = t22 + t23
+    t25 = t19*(t21 + t24) + t24*t9
+    t26 = t11*t3
+    t27 = t10*t11
+    t28 = t26 + t27
+    t29 = t19*(t17 + t28)
+    t30 = t20*t5
+    t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28)
+    t32 = 1.0/(t18 + t25 + t29 + t31)
     alpha = np.empty(batch_ + (4,), dtype=dtype_)
-    alpha[..., 0] = t17*t29
-    alpha[..., 1] = t28*t29
-    alpha[..., 2] = t23*t29
-    alpha[..., 3] = t26*t29
+    alpha[..., 0] = t18*t32
+    alpha[..., 1] = t31*t32
+    alpha[..., 2] = t25*t32
+    alpha[..., 3] = t29*t32
     return alpha
 
 
@@ -88,7 +91,7 @@ def p_rhs(x, P, c):
     c: (..., 6) vector of 6; design constants: alpha (eq. 3.18), Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)
     returns dP: batch + (6,) 3 x 3 symmetric matrix, packed upper triangle row by row (6 values, (i, j) with i <= j at [i*3 - i*(i-1)/2 + j - i]); dP/dt, 3 x 3 symmetric, packed
 
-    259 operations after CSE.
+    232 operations after CSE.
     """
     x = _input(x, 3, "x")
     P = _input(P, 6, "P")
@@ -113,78 +116,81 @@ def p_rhs(x, P, c):
     c_3 = c_[3]
     c_4 = c_[4]
     c_5 = c_[5]
-    t0 = 1.0/c_2
-    t1 = -2.0*c_5*t0
-    t2 = 3.0*c_2 + 3.0*c_3
-    t3 = (1.0/6.0)*x_0
-    t4 = np.maximum(0.0, np.minimum(1.0, t3))
-    t5 = (1.0/6.0)*x_1
+    t0 = 3.0*c_2 + 3.0*c_3
+    t1 = (1.0/6.0)*x_0
+    t2 = np.maximum(0.0, np.minimum(1.0, t1))
+    t3 = (1.0/6.0)*x_1
+    t4 = np.maximum(0.0, np.minimum(1.0, -t3))
+    t5 = (1.0/6.0)*x_2
     t6 = np.maximum(0.0, np.minimum(1.0, -t5))
-    t7 = (1.0/6.0)*x_2
-    t8 = np.maximum(0.0, np.minimum(1.0, -t7))
-    t9 = t6*t8
-    t10 = np.maximum(0.0, np.minimum(1.0, t5))
-    t11 = t4*t8
-    t12 = np.maximum(0.0, np.minimum(1.0 + t7, 1.0 - t7))
-    t13 = t4*t6
-    t14 = t10*t4
-    t15 = np.maximum(0.0, np.minimum(1.0 + t5, 1.0 - t5))
-    t16 = np.maximum(0.0, np.minimum(1.0 + t3, 1.0 - t3))
-    t17 = t16*t8
-    t18 = t15*t4
-    t19 = t10*t16
-    t20 = t10*t11 + t10*t17 + t11*t15 + t12*t13 + t12*t14 + t12*t18 + t12*t19 + t4*t9
-    t21 = np.maximum(0.0, np.minimum(1.0, t7))
-    t22 = np.maximum(0.0, np.minimum(1.0, -t3))
-    t23 = t22*t6
-    t24 = t10*t22
-    t25 = t15*t22
-    t26 = t12*t24 + t12*t25 + t21*t23 + t21*t24 + t21*t25
-    t27 = t16*t6
-    t28 = t15*t16
-    t29 = t13*t21 + t14*t21 + t18*t21 + t19*t21 + t21*t27 + t21*t28
-    t30 = t22*t8
-    t31 = t10*t30 + t12*t23 + t12*t27 + t12*t28 + t15*t17 + t15*t30 + t16*t9 + t23*t8
-    t32 = 1.0/(t20 + t26 + t29 + t31)
-    t33 = t20*t32
-    t34 = t31*t32
-    t35 = t26*t32
-    t36 = t29*t32
-    t37 = t33 + t34 + 2.0*t35 + (53.0/10.0)*t36
-    t38 = t33*t33
-    t39 = 6.0*c_1
-    t40 = t38*t39
-    t41 = t34*t34
-    t42 = c_1*t41
-    t43 = c_1*(t35*t35)
+    t7 = t4*t6
+    t8 = np.maximum(0.0, np.minimum(1.0, t3))
+    t9 = t2*t6
+    t10 = np.maximum(0.0, np.minimum(1.0 + t5, 1.0 - t5))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t3, 1.0 - t3))
+    t12 = np.maximum(0.0, np.minimum(1.0 + t1, 1.0 - t1))
+    t13 = t12*t6
+    t14 = t2*t4
+    t15 = t2*t8
+    t16 = t11*t2
+    t17 = t12*t8
+    t18 = t14 + t15 + t16 + t17
+    t19 = t10*t18 + t11*t9 + t2*t7 + t8*(t13 + t9)
+    t20 = np.maximum(0.0, np.minimum(1.0, t5))
+    t21 = np.maximum(0.0, np.minimum(1.0, -t1))
+    t22 = t21*t4
+    t23 = t21*t8
+    t24 = t11*t21
+    t25 = t23 + t24
+    t26 = t10*t25 + t20*(t22 + t25)
+    t27 = t12*t4
+    t28 = t11*t12
+    t29 = t27 + t28
+    t30 = t20*(t18 + t29)
+    t31 = t21*t6
+    t32 = t10*(t22 + t29) + t11*(t13 + t31) + t12*t7 + t22*t6 + t31*t8
+    t33 = 1.0/(t19 + t26 + t30 + t32)
+    t34 = t19*t33
+    t35 = t32*t33
+    t36 = t26*t33
+    t37 = t30*t33
+    t38 = t34 + t35 + 2.0*t36 + (53.0/10.0)*t37
+    t39 = t34*t34
+    t40 = 6.0*c_1
+    t41 = t39*t40
+    t42 = t35*t35
+    t43 = c_1*t42
     t44 = c_1*(t36*t36)
-    t45 = c_1*t33
-    t46 = t34*t45
-    t47 = t36*t45
-    t48 = c_1*t34
-    t49 = t35*t48
-    t50 = t35*t45
-    t51 = t36*t48
-    t52 = c_1*t35*t36
-    t53 = t2 + t40 + 9.0*t46 + 39.0*t47 + (15.0/4.0)*t42 + (72.0/5.0)*t49 + (84.0/5.0)*t50 + (177.0/5.0)*t51 + (348.0/25.0)*t43 + (1734.0/25.0)*t52 + (8859.0/100.0)*t44
-    t54 = -t40 - (177.0/10.0)*t47 - (177.0/20.0)*t51 - (63.0/5.0)*t44 - (63.0/10.0)*t50 - (63.0/20.0)*t49 - (51.0/5.0)*t52 - (6.0/5.0)*t43 - (3.0/2.0)*t42 - t33*t34*t39
-    t55 = -c_0 + P_1*t54
-    t56 = t55 + P_0*t53
-    t57 = 15.0*c_1
-    t58 = t2 + 3.0*c_4 + 18.0*t46 + 18.0*t50 + (51.0/4.0)*t43 + (264.0/5.0)*t51 + (369.0/5.0)*t47 + (741.0/10.0)*t52 + (6051.0/50.0)*t44 + t38*t57 + t39*t41 + t34*t35*t57
-    t59 = t37 + P_0*t54 + P_1*t58
-    t60 = -c_0 + P_5*t2
-    t61 = t33 + (1.0/2.0)*t34 + (4.0/5.0)*t35 + (6.0/5.0)*t36
-    t62 = -t61 + P_2*t53 + P_4*t54
-    t63 = t34 + (1.0/2.0)*t35 + 2.0*t33 + (7.0/2.0)*t36
-    t64 = t63 + P_2*t54 + P_4*t58
+    t45 = c_1*(t37*t37)
+    t46 = c_1*t34
+    t47 = t35*t46
+    t48 = t37*t46
+    t49 = c_1*t35
+    t50 = t36*t49
+    t51 = t36*t46
+    t52 = t37*t49
+    t53 = c_1*t36*t37
+    t54 = t0 + t41 + 9.0*t47 + 39.0*t48 + (15.0/4.0)*t43 + (72.0/5.0)*t50 + (84.0/5.0)*t51 + (177.0/5.0)*t52 + (348.0/25.0)*t44 + (1734.0/25.0)*t53 + (8859.0/100.0)*t45
+    t55 = -t41 - (177.0/10.0)*t48 - (177.0/20.0)*t52 - (63.0/5.0)*t45 - (63.0/10.0)*t51 - (63.0/20.0)*t50 - (51.0/5.0)*t53 - (6.0/5.0)*t44 - (3.0/2.0)*t43 - t34*t35*t40
+    t56 = -c_0 + P_1*t55
+    t57 = t56 + P_0*t54
+    t58 = 15.0*c_1
+    t59 = t0 + 3.0*c_4 + 18.0*t47 + 18.0*t51 + (51.0/4.0)*t44 + (264.0/5.0)*t52 + (369.0/5.0)*t48 + (741.0/10.0)*t53 + (6051.0/50.0)*t45 + t40*t42 + t58*(t39 + t35*t36)
+    t60 = t38 + P_0*t55 + P_1*t59
+    t61 = 1.0/c_2
+    t62 = 2.0*c_5*t61
+    t63 = -c_0 + P_5*t0
+    t64 = t34 + (1.0/2.0)*t35 + (4.0/5.0)*t36 + (6.0/5.0)*t37
+    t65 = -t64 + P_2*t54 + P_4*t55
+    t66 = t35 + (1.0/2.0)*t36 + 2.0*t34 + (7.0/2.0)*t37
+    t67 = t66 + P_2*t55 + P_4*t59
     dP = np.empty(batch_ + (6,), dtype=dtype_)
-    dP[..., 0] = -t1 - P_0*t56 - P_1*t37 - P_1*t59 - t2*(P_2*P_2)
-    dP[..., 1] = P_0*t37 - P_1*t56 - P_3*t59 - P_2*P_4*t2
-    dP[..., 2] = -P_0*t62 - P_1*t64 - P_2*t60 - P_4*t37
-    dP[..., 3] = -t1 + P_1*t37 - P_1*(-t37 + P_1*t53 + P_3*t54) - P_3*(t55 + P_3*t58) - t2*(P_4*P_4)
-    dP[..., 4] = P_2*t37 - P_1*t62 - P_3*t64 - P_4*t60
-    dP[..., 5] = P_2*t61 - P_2*t62 - P_4*t63 - P_4*t64 - P_5*t60 + 2.0*c_5*t0
+    dP[..., 0] = t62 + P_1*(-t38 - t60) - P_0*t57 - t0*(P_2*P_2)
+    dP[..., 1] = P_0*t38 - P_1*t57 - P_3*t60 - P_2*P_4*t0
+    dP[..., 2] = -P_0*t65 - P_1*t67 - P_2*t63 - P_4*t38
+    dP[..., 3] = t62 + P_1*(2.0*t38 - P_1*t54 - P_3*t55) - P_3*(t56 + P_3*t59) - t0*(P_4*P_4)
+    dP[..., 4] = P_2*t38 - P_1*t65 - P_3*t67 - P_4*t63
+    dP[..., 5] = t62 + P_2*(t64 - t65) + P_4*(-t66 - t67) - P_5*t63
     return dP
 
 
@@ -196,7 +202,7 @@ def gain(x, P, c):
     c: (..., 6) vector of 6; design constants: alpha (eq. 3.18), Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)
     returns K: batch + (2, 3) 2 x 3 matrix, row-major (6 values, element (i, j) at [i*3 + j]); K = 2 B+ R1 P, 2 x 3 row-major
 
-    151 operations after CSE.
+    131 operations after CSE.
     """
     x = _input(x, 3, "x")
     P = _input(P, 6, "P")
@@ -228,52 +234,55 @@ def gain(x, P, c):
     t7 = np.maximum(0.0, np.minimum(1.0, t2))
     t8 = t1*t5
     t9 = np.maximum(0.0, np.minimum(1.0 + t4, 1.0 - t4))
-    t10 = t1*t3
-    t11 = t1*t7
-    t12 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
-    t13 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
-    t14 = t13*t5
-    t15 = t1*t12
-    t16 = t13*t7
-    t17 = t1*t6 + t10*t9 + t11*t9 + t12*t8 + t14*t7 + t15*t9 + t16*t9 + t7*t8
-    t18 = np.maximum(0.0, np.minimum(1.0, t4))
-    t19 = np.maximum(0.0, np.minimum(1.0, -t0))
-    t20 = t19*t3
-    t21 = t19*t7
-    t22 = t12*t19
-    t23 = t18*t20 + t18*t21 + t18*t22 + t21*t9 + t22*t9
-    t24 = t13*t3
-    t25 = t12*t13
-    t26 = t10*t18 + t11*t18 + t15*t18 + t16*t18 + t18*t24 + t18*t25
-    t27 = t19*t5
-    t28 = t12*t14 + t12*t27 + t13*t6 + t20*t5 + t20*t9 + t24*t9 + t25*t9 + t27*t7
-    t29 = 1.0/(t17 + t23 + t26 + t28)
-    t30 = t17*t29
-    t31 = t28*t29
-    t32 = 12.0*c_1
-    t33 = t23*t29
-    t34 = c_1*t30
-    t35 = t33*t34
-    t36 = t26*t29
-    t37 = t34*t36
-    t38 = c_1*t31
-    t39 = t33*t38
-    t40 = t36*t38
-    t41 = c_1*t33*t36
-    t42 = t32*(t30*t30)
-    t43 = c_1*(t31*t31)
-    t44 = c_1*(t33*t33)
-    t45 = c_1*(t36*t36)
-    t46 = -t42 - 3.0*t43 - (177.0/5.0)*t37 - (177.0/10.0)*t40 - (126.0/5.0)*t45 - (102.0/5.0)*t41 - (63.0/5.0)*t35 - (63.0/10.0)*t39 - (12.0/5.0)*t44 - t30*t31*t32
-    t47 = 6.0*c_2 + 6.0*c_3
-    t48 = t42 + t47 + 78.0*t37 + (15.0/2.0)*t43 + (144.0/5.0)*t39 + (168.0/5.0)*t35 + (354.0/5.0)*t40 + (696.0/25.0)*t44 + (3468.0/25.0)*t41 + (8859.0/50.0)*t45 + 18.0*t31*t34
+    t10 = np.maximum(0.0, np.minimum(1.0 + t2, 1.0 - t2))
+    t11 = np.maximum(0.0, np.minimum(1.0 + t0, 1.0 - t0))
+    t12 = t11*t5
+    t13 = t1*t3
+    t14 = t1*t7
+    t15 = t1*t10
+    t16 = t11*t7
+    t17 = t13 + t14 + t15 + t16
+    t18 = t1*t6 + t10*t8 + t17*t9 + t7*(t12 + t8)
+    t19 = np.maximum(0.0, np.minimum(1.0, t4))
+    t20 = np.maximum(0.0, np.minimum(1.0, -t0))
+    t21 = t20*t3
+    t22 = t20*t7
+    t23 = t10*t20
+    t24 = t22 + t23
+    t25 = t19*(t21 + t24) + t24*t9
+    t26 = t11*t3
+    t27 = t10*t11
+    t28 = t26 + t27
+    t29 = t19*(t17 + t28)
+    t30 = t20*t5
+    t31 = t10*(t12 + t30) + t11*t6 + t21*t5 + t30*t7 + t9*(t21 + t28)
+    t32 = 1.0/(t18 + t25 + t29 + t31)
+    t33 = t18*t32
+    t34 = t31*t32
+    t35 = 12.0*c_1
+    t36 = t25*t32
+    t37 = c_1*t33
+    t38 = t36*t37
+    t39 = t29*t32
+    t40 = t37*t39
+    t41 = c_1*t34
+    t42 = t36*t41
+    t43 = t39*t41
+    t44 = c_1*t36*t39
+    t45 = t35*(t33*t33)
+    t46 = c_1*(t34*t34)
+    t47 = c_1*(t36*t36)
+    t48 = c_1*(t39*t39)
+    t49 = -t45 - 3.0*t46 - (177.0/5.0)*t40 - (177.0/10.0)*t43 - (126.0/5.0)*t48 - (102.0/5.0)*t44 - (63.0/5.0)*t38 - (63.0/10.0)*t42 - (12.0/5.0)*t47 - t33*t34*t35
+    t50 = 6.0*c_2 + 6.0*c_3
+    t51 = t45 + t50 + 78.0*t40 + (15.0/2.0)*t46 + (144.0/5.0)*t42 + (168.0/5.0)*t38 + (354.0/5.0)*t43 + (696.0/25.0)*t47 + (3468.0/25.0)*t44 + (8859.0/50.0)*t48 + 18.0*t34*t37
     K = np.empty(batch_ + (2, 3), dtype=dtype_)
-    K[..., 0, 0] = P_0*t48 + P_1*t46
-    K[..., 0, 1] = P_1*t48 + P_3*t46
-    K[..., 0, 2] = P_2*t48 + P_4*t46
-    K[..., 1, 0] = P_2*t47
-    K[..., 1, 1] = P_4*t47
-    K[..., 1, 2] = P_5*t47
+    K[..., 0, 0] = P_0*t51 + P_1*t49
+    K[..., 0, 1] = P_1*t51 + P_3*t49
+    K[..., 0, 2] = P_2*t51 + P_4*t49
+    K[..., 1, 0] = P_2*t50
+    K[..., 1, 1] = P_4*t50
+    K[..., 1, 2] = P_5*t50
     return K
 
 
@@ -287,7 +296,7 @@ def control(x, xr, xrdot, P, c):
     c: (..., 6) vector of 6; design constants: alpha (eq. 3.18), Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)
     returns u: batch + (2,) vector of 2; control input: tau_p, tau_w
 
-    166 operations after CSE.
+    144 operations after CSE.
     """
     x = _input(x, 3, "x")
     xr = _input(xr, 3, "xr")
@@ -329,48 +338,51 @@ def control(x, xr, xrdot, P, c):
     t8 = np.maximum(0.0, np.minimum(1.0, t3))
     t9 = t2*t6
     t10 = np.maximum(0.0, np.minimum(1.0 + t5, 1.0 - t5))
-    t11 = t2*t4
-    t12 = t2*t8
-    t13 = np.maximum(0.0, np.minimum(1.0 + t3, 1.0 - t3))
-    t14 = np.maximum(0.0, np.minimum(1.0 + t1, 1.0 - t1))
-    t15 = t14*t6
-    t16 = t13*t2
-    t17 = t14*t8
-    t18 = t10*t11 + t10*t12 + t10*t16 + t10*t17 + t13*t9 + t15*t8 + t2*t7 + t8*t9
-    t19 = np.maximum(0.0, np.minimum(1.0, t5))
-    t20 = np.maximum(0.0, np.minimum(1.0, -t1))
-    t21 = t20*t4
-    t22 = t20*t8
-    t23 = t13*t20
-    t24 = t10*t22 + t10*t23 + t19*t21 + t19*t22 + t19*t23
-    t25 = t14*t4
-    t26 = t13*t14
-    t27 = t11*t19 + t12*t19 + t16*t19 + t17*t19 + t19*t25 + t19*t26
-    t28 = t20*t6
-    t29 = t10*t21 + t10*t25 + t10*t26 + t13*t15 + t13*t28 + t14*t7 + t21*t6 + t28*t8
-    t30 = 1.0/(t18 + t24 + t27 + t29)
-    t31 = t18*t30
-    t32 = t29*t30
-    t33 = 12.0*c_1
-    t34 = t24*t30
-    t35 = c_1*t31
-    t36 = t34*t35
-    t37 = t27*t30
-    t38 = t35*t37
-    t39 = c_1*t32
-    t40 = t34*t39
-    t41 = t37*t39
-    t42 = c_1*t34*t37
-    t43 = t33*(t31*t31)
-    t44 = c_1*(t32*t32)
-    t45 = c_1*(t34*t34)
-    t46 = c_1*(t37*t37)
-    t47 = -t43 - 3.0*t44 - (177.0/5.0)*t38 - (177.0/10.0)*t41 - (126.0/5.0)*t46 - (102.0/5.0)*t42 - (63.0/5.0)*t36 - (63.0/10.0)*t40 - (12.0/5.0)*t45 - t31*t32*t33
-    t48 = 6.0*c_2 + 6.0*c_3
-    t49 = t43 + t48 + 78.0*t38 + (15.0/2.0)*t44 + (144.0/5.0)*t40 + (168.0/5.0)*t36 + (354.0/5.0)*t41 + (696.0/25.0)*t45 + (3468.0/25.0)*t42 + (8859.0/50.0)*t46 + 18.0*t32*t35
-    t50 = x_1 - xr_1
-    t51 = x_2 - xr_2
+    t11 = np.maximum(0.0, np.minimum(1.0 + t3, 1.0 - t3))
+    t12 = np.maximum(0.0, np.minimum(1.0 + t1, 1.0 - t1))
+    t13 = t12*t6
+    t14 = t2*t4
+    t15 = t2*t8
+    t16 = t11*t2
+    t17 = t12*t8
+    t18 = t14 + t15 + t16 + t17
+    t19 = t10*t18 + t11*t9 + t2*t7 + t8*(t13 + t9)
+    t20 = np.maximum(0.0, np.minimum(1.0, t5))
+    t21 = np.maximum(0.0, np.minimum(1.0, -t1))
+    t22 = t21*t4
+    t23 = t21*t8
+    t24 = t11*t21
+    t25 = t23 + t24
+    t26 = t10*t25 + t20*(t22 + t25)
+    t27 = t12*t4
+    t28 = t11*t12
+    t29 = t27 + t28
+    t30 = t20*(t18 + t29)
+    t31 = t21*t6
+    t32 = t10*(t22 + t29) + t11*(t13 + t31) + t12*t7 + t22*t6 + t31*t8
+    t33 = 1.0/(t19 + t26 + t30 + t32)
+    t34 = t19*t33
+    t35 = t32*t33
+    t36 = 12.0*c_1
+    t37 = t26*t33
+    t38 = c_1*t34
+    t39 = t37*t38
+    t40 = t30*t33
+    t41 = t38*t40
+    t42 = c_1*t35
+    t43 = t37*t42
+    t44 = t40*t42
+    t45 = c_1*t37*t40
+    t46 = t36*(t34*t34)
+    t47 = c_1*(t35*t35)
+    t48 = c_1*(t37*t37)
+    t49 = c_1*(t40*t40)
+    t50 = -t46 - 3.0*t47 - (177.0/5.0)*t41 - (177.0/10.0)*t44 - (126.0/5.0)*t49 - (102.0/5.0)*t45 - (63.0/5.0)*t39 - (63.0/10.0)*t43 - (12.0/5.0)*t48 - t34*t35*t36
+    t51 = 6.0*c_2 + 6.0*c_3
+    t52 = t46 + t51 + 78.0*t41 + (15.0/2.0)*t47 + (144.0/5.0)*t43 + (168.0/5.0)*t39 + (354.0/5.0)*t44 + (696.0/25.0)*t48 + (3468.0/25.0)*t45 + (8859.0/50.0)*t49 + 18.0*t35*t38
+    t53 = x_1 - xr_1
+    t54 = x_2 - xr_2
     u = np.empty(batch_ + (2,), dtype=dtype_)
-    u[..., 0] = xrdot_0 + t0*(-P_0*t49 - P_1*t47) + t50*(-P_1*t49 - P_3*t47) + t51*(-P_2*t49 - P_4*t47)
-    u[..., 1] = xrdot_2 - P_2*t0*t48 - P_4*t48*t50 - P_5*t48*t51
+    u[..., 0] = xrdot_0 + t0*(-P_0*t52 - P_1*t50) + t53*(-P_1*t52 - P_3*t50) + t54*(-P_2*t52 - P_4*t50)
+    u[..., 1] = xrdot_2 + t51*(-P_2*t0 - P_4*t53 - P_5*t54)
     return u
