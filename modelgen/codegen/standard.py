@@ -195,8 +195,9 @@ def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[s
     """``exprs`` as given, with common factors pulled out, collected on the symbols of every
     argument but the last (the parameters) first, or each entry in the shortest of these forms
     and of its expansion collected on those symbols with coefficients collected on its function
-    calls (sin, cos, ...): whichever CSEs to the fewest operations (ties: the earlier). Every
-    candidate is an exact rewrite."""
+    calls (sin, cos, ...), then optionally on its denominators, also after writing sin(a)**2 as
+    1 - cos(a)**2: whichever CSEs to the fewest operations (ties: the earlier). Every candidate
+    is an exact rewrite."""
     exprs = list(exprs)
     memo: dict = {}
     if sum(tree_size(e, memo) for e in exprs) > REWRITE_LIMIT:
