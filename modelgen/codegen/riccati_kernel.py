@@ -44,7 +44,7 @@ from modelgen.errors import ModelgenError
 __all__ = ["RiccatiKernel", "riccati_kernel", "kernel_c_lines", "KERNEL_MIN_N"]
 
 #: The smallest n for which riccati_function attaches the kernel: bench/riccati_kernel.py measures
-#: 5-25 % fewer instructions from n = 6 on, a loss at n = 5 and under 5 % gain below.
+#: 8-19 % fewer instructions from n = 6 on (n = 6, 8, 10) and 3-7 % more below (n = 3, 4, 5).
 KERNEL_MIN_N = 6
 
 Entry = sp.Expr | str | None  # a number, the C name of a coefficient, or None for zero
