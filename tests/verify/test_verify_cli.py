@@ -123,8 +123,8 @@ def test_verify_checks_the_committed_controllers(built_with_controllers, tmp_pat
 
 def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controllers, tmp_path):
     gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_rde_stable",
-                              "thesis_3_5_rde_stable.c", "u[1] = xrdot[2] - ",
-                              "u[1] = xrdot[1] - ")
+                              "thesis_3_5_rde_stable.c", "u[1] = xrdot[2]",
+                              "u[1] = xrdot[1]")
     proc, rep = _verify_equivalence(gen, tmp_path)
     assert proc.returncode == 1
     failed = {c["name"] for c in rep["checks"] if not c["passed"]}
