@@ -5,8 +5,10 @@ intermediate of a function at once, then emits, in a fixed depth-first order fro
 
 * temporaries ``t0, t1, ...`` numbered in emission order (stable across runs; a clash with an
   argument or reserved name raises :class:`ModelgenError`, never a silent shadowing);
-* a sum that is a temporary and also occurs negated is reused as ``-t`` (cse compares
-  subtrees, and sympy writes ``-(a - b)`` as ``b - a``);
+* shared factors pulled out of sums (``a*b + a*c`` -> ``a*(b + c)``), then cse once more, kept
+  when it saves operations (cse only matches whole subtrees);
+* a sum or product that is a temporary and also occurs negated is reused as ``-t`` (sympy
+  writes ``-(a - b)`` as ``b - a`` and ``-(a*b)`` as ``Mul(-1, a, b)``);
 * every libm call (sin, cos, exp, ...) as its own temporary, the calls and what they need
   first: a call clobbers every floating-point register, so a value computed before it is
   spilled to the stack and reloaded after it;
