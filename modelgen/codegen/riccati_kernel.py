@@ -18,9 +18,9 @@ turn into two-lane SSE2 arithmetic:
   j + 1 (the compiler makes one two-lane SSE2 operation of each pair, and the loop control runs
   half as often as with one lane per iteration), and the broadcasts P(k, i) hoisted;
   a row whose packed length is odd starts one lane early (s = i - 1), so that every loop has an
-  even trip count (no scalar epilogue): the extra lane's store is overwritten by the row before,
-  which has the same start and shares the loop; two rows with the same start share a loop
-  (for odd n, row 0's diagonal is straight-line code instead);
+  even number of lanes (no scalar epilogue): the extra lane's store is overwritten by the row
+  before, which has the same start and shares the loop; two rows with the same start share a
+  loop (for odd n, row 0's diagonal is straight-line code instead);
 * rows of the full P that a loop needs beyond what the packed storage holds contiguously are
   unpacked into ``Pf`` (``memcpy`` of the stored part, scalar copies of the rest).
 
@@ -180,7 +180,7 @@ def kernel_c_lines(
                 if all(k.R[l][col] == (1 if l == col else None) for l in range(n))]  # fmt: skip
     mixed = [col for col in range(n) if col not in identity]
     # Packed row i holds n - i entries. An odd count gets one extra lane in front, j = i - 1, so
-    # that every loop has an even trip count: that lane's store lands on the last entry of
+    # that every loop has an even number of lanes: that lane's store lands on the last entry of
     # packed row i - 1, which has the same start, so shares the loop and is stored after it
     # (row i's statement comes first: the dependence runs forward and the loop still
     # vectorises). Row 0 has no row before it: for odd n its diagonal is straight-line code.
