@@ -9,9 +9,11 @@ For every catalog model: rhs, rhs_jac_x, rhs_jac_u; plus the packed 8x8 Riccati 
 that row, no numpy or build timings).
 
 C timing: each function in its own translation unit, a harness in another, both ``-O2``; the
-harness perturbs an input before every call and reports the mean ns per call over ~20 ms. The
-modelgen and CasADi executables of one function are run in turns, REPS rounds, and compared by
-the median of the per-round ratios; a function counts as slower only when that is above 1 and a
+harness perturbs an input before every call and reports the mean ns per call over ~20 ms. Each
+executable is linked in three code layouts (LAYOUT_PADS bytes of padding code in front), since
+where straight-line code lands can change its time by half; a round's time is the median over
+the layouts. The modelgen and CasADi executables of one function are run in turns, REPS
+rounds, and compared by the median of the per-round ratios; a function counts as slower only when that is above 1 and a
 one-sided Wilcoxon signed-rank test on the paired rounds gives p < ALPHA (functions of a few
 nanoseconds sit at the harness's floor, where the ratios scatter around 1 by noise). CasADi's
 baseline is an SX Function of the same expressions generated with ``cse=True`` and writing the
@@ -20,7 +22,9 @@ with ``casadi.jacobian`` and ``casadi.densify`` makes them the dense row-major m
 modelgen's contract (CasADi's sparse output, which writes only the nonzeros, is timed too and
 kept under ``casadi_sparse_*``); the Riccati RHS is written with CasADi matrix operations on a
 symmetric P and returns the full 8 x 8 dP. Instruction counts per call come from ``valgrind
---tool=callgrind --toggle-collect=<function>``.
+--tool=callgrind --toggle-collect=<function>``. A modelgen function that carries the NaN/inf
+status check (CasADi's have none) is also timed in the same rounds compiled with
+``-DMODELGEN_NO_STATUS_CHECK`` (``nocheck_*``), so the table shows what the check costs.
 
 numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` of the same
 outputs, per call (one state) and over a batch of 10,000 states (best of 9); the baseline returns
@@ -63,6 +67,10 @@ from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
 CFLAGS = ["-O2", "-std=c99"]
 REPS = 7
+#: Bytes of padding code linked before each benchmark's code: every executable is timed in
+#: these layouts. Where a function's code lands can change its time by half with the same
+#: instructions (fossen_6dof's rhs_jac_x: 240 ns in one layout, 390 ns in another).
+LAYOUT_PADS = (0, 1344, 2752)
 #: A C function counts as slower than CasADi's when its median ratio is above 1 and the
 #: one-sided Wilcoxon signed-rank test over the paired rounds gives p below this (the usual 5 %).
 ALPHA = 0.05
@@ -132,20 +140,41 @@ def _setup(inputs: list[tuple[str, list[float]]], out_size: int) -> str:
     return "\n".join(lines)
 
 
-def compile_case(workdir: Path, tag: str, harness: str, impl: Path, include: Path | None) -> Path:
-    """The harness and ``impl`` in separate translation units, ``-O2``; returns the executable."""
+def compile_case(workdir: Path, tag: str, harness: str, impl: Path, include: Path | None,
+                 impl_flags: tuple[str, ...] = (), pads: tuple[int, ...] = (0,),
+                 ) -> list[Path]:  # fmt: skip
+    """The harness and ``impl`` in separate translation units, ``-O2`` (``impl_flags`` added
+    for ``impl`` only), linked once per entry of ``pads`` behind that many bytes of padding
+    code; returns the executables in the order of ``pads``."""
     hfile = workdir / f"harness_{tag}.c"
     hfile.write_text(harness)
-    exe = workdir / f"bench_{tag}"
     inc = [f"-I{include}"] if include else []
     objs = []
-    for src in (impl, hfile):
+    for src, extra in ((impl, impl_flags), (hfile, ())):
         obj = workdir / f"{src.stem}_{tag}.o"
-        subprocess.run(["gcc", *CFLAGS, *inc, "-c", str(src), "-o", str(obj)], check=True,
-                       capture_output=True)  # fmt: skip
+        subprocess.run(["gcc", *CFLAGS, *extra, *inc, "-c", str(src), "-o", str(obj)],
+                       check=True, capture_output=True)  # fmt: skip
         objs.append(str(obj))
-    subprocess.run(["gcc", *objs, "-o", str(exe), "-lm"], check=True, capture_output=True)
-    return exe
+    exes = []
+    for pad in pads:
+        exe = workdir / (f"bench_{tag}" + (f"_pad{pad}" if pad else ""))
+        first = [str(_padding_object(workdir, pad))] if pad else []
+        subprocess.run(["gcc", *first, *objs, "-o", str(exe), "-lm"], check=True,
+                       capture_output=True)  # fmt: skip
+        exes.append(exe)
+    return exes
+
+
+def _padding_object(workdir: Path, pad: int) -> Path:
+    """An object holding ``pad`` bytes of code; linked first, it moves everything after it."""
+    obj = workdir / f"layout_pad_{pad}.o"
+    if not obj.exists():
+        src = workdir / f"layout_pad_{pad}.c"
+        src.write_text(f'void bench_layout_pad_{pad}(void) {{ __asm__ volatile (".skip {pad}, '
+                       f'0x90"); }}\n')  # fmt: skip
+        subprocess.run(["gcc", *CFLAGS, "-c", str(src), "-o", str(obj)], check=True,
+                       capture_output=True)  # fmt: skip
+    return obj
 
 
 def _ns_per_call(exe: Path, n: int, reps: int) -> float:
@@ -167,21 +196,23 @@ def instructions_per_call(workdir: Path, exe: Path, function: str) -> float | No
     return int(m.group(1)) / calls if m else None
 
 
-def _measure(workdir: Path, cases: list[tuple[Path, str]], use_callgrind: bool,
+def _measure(workdir: Path, cases: list[tuple[list[Path], str]], use_callgrind: bool,
              ) -> list[tuple[list[float], float | None]]:  # fmt: skip
-    """``(ns per call in each round, Ir per call)`` for each ``(executable, function)``. The
-    executables are timed in turns (one repetition each, REPS rounds), so that load from other
-    users of the machine falls on all of them alike."""
+    """``(ns per call in each round, Ir per call)`` for each ``(executables, function)``, the
+    executables being one function's code layouts (:data:`LAYOUT_PADS`). Every layout of every
+    case is timed in turns (one repetition each, REPS rounds), so that load from other users
+    of the machine falls on all of them alike; a round's time is the median over the layouts.
+    Ir is the first layout's (it does not depend on the layout)."""
     # calibrate each to ~20 ms per repetition
-    ns = [(exe, int(max(2000, min(5_000_000, 2e7 / max(_ns_per_call(exe, 2000, 1), 1.0)))))
-          for exe, _ in cases]  # fmt: skip
+    calls = [int(max(2000, min(5_000_000, 2e7 / max(_ns_per_call(exes[0], 2000, 1), 1.0))))
+             for exes, _ in cases]  # fmt: skip
     rounds: list[list[float]] = [[] for _ in cases]
     for _ in range(REPS):
-        for k, (exe, n) in enumerate(ns):
-            rounds[k].append(_ns_per_call(exe, n, 1))
+        for k, ((exes, _), n) in enumerate(zip(cases, calls, strict=True)):
+            rounds[k].append(float(np.median([_ns_per_call(exe, n, 1) for exe in exes])))
     out = []
-    for (exe, fn), times in zip(cases, rounds, strict=True):
-        ir = instructions_per_call(workdir, exe, fn) if use_callgrind else None
+    for (exes, fn), times in zip(cases, rounds, strict=True):
+        ir = instructions_per_call(workdir, exes[0], fn) if use_callgrind else None
         out.append((times, ir))
     return out
 
@@ -199,17 +230,23 @@ def _slower(a: list[float], b: list[float]) -> float:
 
 
 def _modelgen_exe(workdir: Path, module: str, fn_name: str, inputs, out_size: int,
-                  ) -> tuple[Path, str]:  # fmt: skip
+                  status_check: bool = True) -> tuple[list[Path], str]:  # fmt: skip
+    """The harness around ``{module}_{fn_name}``; ``status_check=False`` compiles the module
+    with ``-DMODELGEN_NO_STATUS_CHECK``."""
     c_name = f"{module}_{fn_name}"
     decls = f'#include "{module}.h"'
     args = ", ".join(name for name, _ in inputs) + ", out0"
     harness = HARNESS.format(decls=decls, setup=_setup(inputs, out_size),
                              perturb=f"{inputs[0][0]}[0]", call=f"{c_name}({args})")  # fmt: skip
-    exe = compile_case(workdir, f"mg_{c_name}", harness, workdir / f"{module}.c", workdir)
-    return exe, c_name
+    tag, flags = (f"mg_{c_name}", ()) if status_check else (
+        f"mgnc_{c_name}", ("-DMODELGEN_NO_STATUS_CHECK",))  # fmt: skip
+    exes = compile_case(workdir, tag, harness, workdir / f"{module}.c", workdir, flags,
+                        LAYOUT_PADS)  # fmt: skip
+    return exes, c_name
 
 
-def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int) -> tuple[Path, str]:
+def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int,
+                ) -> tuple[list[Path], str]:  # fmt: skip
     name = fun.name()
     cg = ca.CodeGenerator(f"cas_{name}.c", {"with_header": False})
     cg.add(fun)
@@ -224,7 +261,9 @@ def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int) -> tuple
         n for n, _ in inputs) + "};\n    double *res_[" + str(max(fun.sz_res(), 1)) + "] = {out0};"
     harness = HARNESS.format(decls=decls, setup=setup, perturb=f"{inputs[0][0]}[0]",
                              call=f"{name}(arg_, res_, iw_, w_, 0)")  # fmt: skip
-    return compile_case(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None), name
+    exes = compile_case(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None, (),
+                        LAYOUT_PADS)  # fmt: skip
+    return exes, name
 
 
 def _casadi_model_functions(model, fns: dict) -> tuple[dict, dict]:
@@ -286,9 +325,10 @@ def _riccati(model):
     return fn, cfun
 
 
-def _c_ops(fn) -> int:
-    """The operation count the generated C states in its comment (the Riccati kernel's own)."""
-    return c_function_context("m", build_program(fn))["ops"]["total"]
+def _c_context(fn) -> dict:
+    """The generated C's template context: its operation count (the Riccati kernel's own) and
+    whether it carries the status check."""
+    return c_function_context("m", build_program(fn))
 
 
 def _check_same_output(fn, cas_fn: ca.Function, inputs) -> None:
@@ -325,18 +365,20 @@ def bench_c(models, use_callgrind: bool) -> dict:
             for fn_name, fn in fns.items():
                 size = fn.outputs[0].size
                 _check_same_output(fn, cas[fn_name], inputs)
-                cases = [_modelgen_exe(work, name, fn_name, inputs, size),
-                         _casadi_exe(work, cas[fn_name], inputs, size)]  # fmt: skip
+                cases = {"modelgen": _modelgen_exe(work, name, fn_name, inputs, size),
+                         "casadi": _casadi_exe(work, cas[fn_name], inputs, size)}  # fmt: skip
                 if fn_name in cas_sparse:
-                    cases.append(_casadi_exe(work, cas_sparse[fn_name], inputs, size))
-                timed = _measure(work, cases, use_callgrind)
-                (mg, mg_ir), (cs, cs_ir) = timed[:2]
-                row = _row(mg, cs, mg_ir, cs_ir, _c_ops(fn))
-                if len(timed) > 2:
-                    sp_rounds, sp_ir = timed[2]
+                    cases["sparse"] = _casadi_exe(work, cas_sparse[fn_name], inputs, size)
+                context = _c_context(fn)
+                if context["check_finite"]:
+                    cases["nocheck"] = _modelgen_exe(work, name, fn_name, inputs, size, False)
+                row = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
+                if "sparse" in row:
+                    sp_rounds, sp_ir = row.pop("sparse")
                     sp_ns = float(np.median(sp_rounds))
                     row["casadi_sparse_ns"], row["casadi_sparse_ir"] = round(sp_ns, 2), sp_ir
                     row["sparse_ratio"] = round(row["modelgen_ns"] / sp_ns, 3)
+                    mg_ir = row["modelgen_ir"]
                     row["sparse_ir_ratio"] = round(mg_ir / sp_ir, 3) if mg_ir and sp_ir else None
                 results[f"{name}_{fn_name}"] = row
                 print(f"  {name}_{fn_name}: {row['modelgen_ns']:.1f} ns vs "
@@ -351,11 +393,30 @@ def bench_c(models, use_callgrind: bool) -> dict:
         inputs = [("P", packed), ("x", [0.1 + 0.01 * k for k in range(n)]),
                   ("u", [1.0 + 0.1 * k for k in range(model.n_inputs)]),
                   ("p", _param_values([s.name for s in model.parameters]))]  # fmt: skip
-        (mg, mg_ir), (cs, cs_ir) = _measure(
-            work, [_modelgen_exe(work, module, "riccati", inputs, len(packed)),
-                   _casadi_exe(work, cfun, inputs, n * n)], use_callgrind)  # fmt: skip
-        results[RICCATI] = _row(mg, cs, mg_ir, cs_ir, _c_ops(fn))
+        cases = {"modelgen": _modelgen_exe(work, module, "riccati", inputs, len(packed)),
+                 "casadi": _casadi_exe(work, cfun, inputs, n * n)}  # fmt: skip
+        context = _c_context(fn)
+        if context["check_finite"]:
+            cases["nocheck"] = _modelgen_exe(work, module, "riccati", inputs, len(packed), False)
+        results[RICCATI] = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
     return results
+
+
+def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_callgrind: bool,
+               ops: int) -> dict:  # fmt: skip
+    """Time ``cases`` (``modelgen``, ``casadi``, optionally ``nocheck`` and ``sparse``) in
+    turns and make the row: :func:`_row`, plus the ``nocheck_*`` entries when modelgen's
+    function was also timed compiled without its status check; a ``sparse`` case is left as
+    ``(rounds, Ir)`` under its key for the caller."""
+    timed = dict(zip(cases, _measure(workdir, list(cases.values()), use_callgrind),
+                     strict=True))  # fmt: skip
+    (mg, mg_ir), (cs, cs_ir) = timed["modelgen"], timed["casadi"]
+    row = _row(mg, cs, mg_ir, cs_ir, ops)
+    if "nocheck" in timed:
+        row.update(_nocheck_fields(*timed["nocheck"], cs))
+    if "sparse" in timed:
+        row["sparse"] = timed["sparse"]
+    return row
 
 
 def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
@@ -374,6 +435,18 @@ def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
         "casadi_ir": cs_ir,
         "ir_ratio": round(mg_ir / cs_ir, 3) if mg_ir and cs_ir else None,
         "modelgen_ops": ops,
+    }
+
+
+def _nocheck_fields(nc: list[float], nc_ir, cs: list[float]) -> dict:
+    """The ``nocheck_*`` entries of a row: modelgen's function compiled without its status
+    check, against the same rounds of CasADi's (``cs``)."""
+    return {
+        "nocheck_ns": round(float(np.median(nc)), 2),
+        "nocheck_rounds_ns": [round(t, 2) for t in nc],
+        "nocheck_ratio": round(float(np.median(np.asarray(nc) / np.asarray(cs))), 3),
+        "nocheck_p_slower": round(_slower(nc, cs), 4),
+        "nocheck_ir": nc_ir,
     }
 
 
@@ -492,6 +565,13 @@ def targets(result: dict) -> dict[str, dict]:
             + (f"; median above 1 but not significantly (p >= {ALPHA}): " + ", ".join(above)
                if above else ""),
         }  # fmt: skip
+        # Not one of the issue's targets: the same rule for the functions compiled without their
+        # status check (CasADi's functions have none), which shows what the check costs.
+        nc = {k: (v["nocheck_ratio"], v["nocheck_p_slower"]) if "nocheck_ratio" in v
+              else (v["ratio"], v["p_slower"]) for k, v in fns.items()}  # fmt: skip
+        nc_slow = sorted(k for k, (r, p) in nc.items() if r > 1.0 and p < ALPHA)
+        out["ours:c_time_vs_casadi<=1_without_status_check"] = {
+            "met": not nc_slow, "detail": "slower: " + (", ".join(nc_slow) or "none")}
         more_ir = sorted(f"{k} {v['ir_ratio']}" for k, v in fns.items()
                          if v["ir_ratio"] and v["ir_ratio"] > 1.0)  # fmt: skip
         if any(v["ir_ratio"] for v in fns.values()):
@@ -540,13 +620,18 @@ def main() -> int:
     result = {"functions": functions, "numpy": numpy_results, "build_s": build}
     result["targets"] = targets(result)
     print(f"{'function':40s} {'modelgen ns':>11s} {'casadi ns':>10s} {'ratio':>6s} "
-          f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s}")  # fmt: skip
+          f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s} "
+          f"{'no-check ns':>11s} {'ratio':>6s} {'Ir':>6s}")  # fmt: skip
     for name, r in functions.items():
         mir = f"{r['modelgen_ir']:.0f}" if r["modelgen_ir"] else "-"
         cir = f"{r['casadi_ir']:.0f}" if r["casadi_ir"] else "-"
         irr = f"{r['ir_ratio']:.3f}" if r["ir_ratio"] else "-"
+        ncn = f"{r['nocheck_ns']:.1f}" if "nocheck_ns" in r else "-"
+        ncr = f"{r['nocheck_ratio']:.3f}" if "nocheck_ratio" in r else "-"
+        nci = f"{r['nocheck_ir']:.0f}" if r.get("nocheck_ir") else "-"
         print(f"{name:40s} {r['modelgen_ns']:11.1f} {r['casadi_ns']:10.1f} {r['ratio']:6.3f} "
-              f"{mir:>11s} {cir:>10s} {irr:>8s} {r['modelgen_ops']:6d}")  # fmt: skip
+              f"{mir:>11s} {cir:>10s} {irr:>8s} {r['modelgen_ops']:6d} "
+              f"{ncn:>11s} {ncr:>6s} {nci:>6s}")  # fmt: skip
     print()
     print(f"{'numpy rhs':40s} {'gen us':>8s} {'lamb us':>8s} {'gen 10k ms':>10s} "
           f"{'lamb 10k ms':>11s} {'ratio':>6s} {'unstacked ms':>12s}")  # fmt: skip

@@ -72,7 +72,7 @@ def system(n: int, kernel: bool):
 def instructions(fn, n: int, work: Path) -> float:
     """callgrind instructions per call of the generated ric_ric."""
     write_module("ric", [fn], work, backends=("c",))
-    exe = compile_case(work, "ric", HARNESS.format(m=n * (n + 1) // 2), work / "ric.c", work)
+    (exe,) = compile_case(work, "ric", HARNESS.format(m=n * (n + 1) // 2), work / "ric.c", work)
     return instructions_per_call(work, exe, "ric_ric")
 
 

@@ -48,6 +48,12 @@ def test_targets_follow_the_documented_rules():
     assert t["c_time_vs_casadi<=1"]["met"] is False
     assert "a_rhs" in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
     assert "b_rhs" not in t["c_time_vs_casadi<=1"]["detail"].split(";")[0]
+    # without its status check a_rhs is as fast as CasADi's: the check's own verdict says so
+    nocheck = "ours:c_time_vs_casadi<=1_without_status_check"
+    assert t[nocheck]["met"] is False and "a_rhs" in t[nocheck]["detail"]
+    result["functions"]["a_rhs"].update(bench._nocheck_fields(steady, 95, steady))
+    t = bench.targets(result)
+    assert t["c_time_vs_casadi<=1"]["met"] is False and t[nocheck]["met"] is True
     ir = t["ours:c_ir_vs_casadi<=1"]
     assert ir["met"] is False and "a_rhs" in ir["detail"]
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
@@ -76,6 +82,9 @@ def test_codegen_bench_runs_and_writes_its_json(tmp_path):
         assert len(row["modelgen_rounds_ns"]) == len(row["casadi_rounds_ns"]) > 1
         assert row["modelgen_ns"] > 0 and row["casadi_ns"] > 0 and row["modelgen_ops"] >= 0
     assert "casadi_sparse_ns" in fns["auv_body_3dof_rhs_jac_u"]  # G has structural zeros
+    # the Riccati RHS divides, so it carries the status check and is timed without it too
+    ric = fns["auv_earth_4dof_full_riccati"]
+    assert len(ric["nocheck_rounds_ns"]) == len(ric["casadi_rounds_ns"]) and ric["nocheck_ns"] > 0
     assert result["numpy"]["auv_body_3dof_rhs"]["batch_ratio"] > 0
     assert set(result["targets"]) >= {"c_time_vs_casadi<=1", "riccati_time_vs_casadi<=0.5",
                                       "numpy_10k_vs_lambdify<=1"}  # fmt: skip
