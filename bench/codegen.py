@@ -12,18 +12,18 @@ C timing: each function in its own translation unit, a harness in another, both 
 harness perturbs an input before every call and reports the mean ns per call over ~20 ms. Each
 executable is linked in three code layouts (LAYOUT_PADS bytes of padding code in front), since
 where straight-line code lands can change its time by half; a round's time is the median over
-the layouts. The modelgen and CasADi executables of one function are run in turns, REPS
-rounds, and compared by the median of the per-round ratios; a function counts as slower only when that is above 1 and a
-one-sided Wilcoxon signed-rank test on the paired rounds gives p < ALPHA (functions of a few
-nanoseconds sit at the harness's floor, where the ratios scatter around 1 by noise). CasADi's
-baseline is an SX Function of the same expressions generated with ``cse=True`` and writing the
-same output as modelgen's function (checked numerically): CasADi computes its own Jacobians
-with ``casadi.jacobian`` and ``casadi.densify`` makes them the dense row-major matrix of
-modelgen's contract (CasADi's sparse output, which writes only the nonzeros, is timed too and
-kept under ``casadi_sparse_*``); the Riccati RHS is written with CasADi matrix operations on a
-symmetric P and returns the full 8 x 8 dP. Instruction counts per call come from ``valgrind
---tool=callgrind --toggle-collect=<function>``. A modelgen function that carries the NaN/inf
-status check (CasADi's have none) is also timed in the same rounds compiled with
+the layouts. The modelgen and CasADi executables of one function are run in turns, REPS rounds,
+and compared by the median of the per-round ratios; a function counts as slower only when that
+is above 1 and a one-sided Wilcoxon signed-rank test on the paired rounds gives p < ALPHA
+(functions of a few nanoseconds sit at the harness's floor, where the ratios scatter around 1 by
+noise). CasADi's baseline is an SX Function of the same expressions generated with ``cse=True``
+and writing the same output as modelgen's function (checked numerically): CasADi computes its
+own Jacobians with ``casadi.jacobian`` and ``casadi.densify`` makes them the dense row-major
+matrix of modelgen's contract (CasADi's sparse output, which writes only the nonzeros, is timed
+too and kept under ``casadi_sparse_*``); the Riccati RHS is written with CasADi matrix
+operations on a symmetric P and returns the full 8 x 8 dP. Instruction counts per call come from
+``valgrind --tool=callgrind --toggle-collect=<function>``. A modelgen function that carries the
+NaN/inf status check (CasADi's have none) is also timed in the same rounds compiled with
 ``-DMODELGEN_NO_STATUS_CHECK`` (``nocheck_*``), so the table shows what the check costs.
 
 numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` of the same
