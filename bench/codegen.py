@@ -373,13 +373,6 @@ def bench_c(models, use_callgrind: bool) -> dict:
                 if context["check_finite"]:
                     cases["nocheck"] = _modelgen_exe(work, name, fn_name, inputs, size, False)
                 row = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
-                if "sparse" in row:
-                    sp_rounds, sp_ir = row.pop("sparse")
-                    sp_ns = float(np.median(sp_rounds))
-                    row["casadi_sparse_ns"], row["casadi_sparse_ir"] = round(sp_ns, 2), sp_ir
-                    row["sparse_ratio"] = round(row["modelgen_ns"] / sp_ns, 3)
-                    mg_ir = row["modelgen_ir"]
-                    row["sparse_ir_ratio"] = round(mg_ir / sp_ir, 3) if mg_ir and sp_ir else None
                 results[f"{name}_{fn_name}"] = row
                 print(f"  {name}_{fn_name}: {row['modelgen_ns']:.1f} ns vs "
                       f"{row['casadi_ns']:.1f} ns", file=sys.stderr)  # fmt: skip
@@ -406,8 +399,8 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
                ops: int) -> dict:  # fmt: skip
     """Time ``cases`` (``modelgen``, ``casadi``, optionally ``nocheck`` and ``sparse``) in
     turns and make the row: :func:`_row`, plus the ``nocheck_*`` entries when modelgen's
-    function was also timed compiled without its status check; a ``sparse`` case is left as
-    ``(rounds, Ir)`` under its key for the caller."""
+    function was also timed compiled without its status check and the ``casadi_sparse_*``
+    ones when CasADi's sparse output was timed too."""
     timed = dict(zip(cases, _measure(workdir, list(cases.values()), use_callgrind),
                      strict=True))  # fmt: skip
     (mg, mg_ir), (cs, cs_ir) = timed["modelgen"], timed["casadi"]
@@ -415,7 +408,11 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
     if "nocheck" in timed:
         row.update(_nocheck_fields(*timed["nocheck"], cs))
     if "sparse" in timed:
-        row["sparse"] = timed["sparse"]
+        sp_rounds, sp_ir = timed["sparse"]
+        sp_ns = float(np.median(sp_rounds))
+        row["casadi_sparse_ns"], row["casadi_sparse_ir"] = round(sp_ns, 2), sp_ir
+        row["sparse_ratio"] = round(row["modelgen_ns"] / sp_ns, 3)
+        row["sparse_ir_ratio"] = round(mg_ir / sp_ir, 3) if mg_ir and sp_ir else None
     return row
 
 
@@ -427,7 +424,7 @@ def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
     return {
         "modelgen_ns": round(mg_ns, 2),
         "casadi_ns": round(cs_ns, 2),
-        "ratio": round(float(np.median(np.asarray(mg) / np.asarray(cs))), 3),
+        "ratio": _median_ratio(mg, cs),
         "modelgen_rounds_ns": [round(t, 2) for t in mg],
         "casadi_rounds_ns": [round(t, 2) for t in cs],
         "p_slower": round(_slower(mg, cs), 4),
@@ -438,13 +435,18 @@ def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
     }
 
 
+def _median_ratio(a: list[float], b: list[float]) -> float:
+    """The median of the per-round ratios a / b (rounds paired: they ran back to back)."""
+    return round(float(np.median(np.asarray(a) / np.asarray(b))), 3)
+
+
 def _nocheck_fields(nc: list[float], nc_ir, cs: list[float]) -> dict:
     """The ``nocheck_*`` entries of a row: modelgen's function compiled without its status
     check, against the same rounds of CasADi's (``cs``)."""
     return {
         "nocheck_ns": round(float(np.median(nc)), 2),
         "nocheck_rounds_ns": [round(t, 2) for t in nc],
-        "nocheck_ratio": round(float(np.median(np.asarray(nc) / np.asarray(cs))), 3),
+        "nocheck_ratio": _median_ratio(nc, cs),
         "nocheck_p_slower": round(_slower(nc, cs), 4),
         "nocheck_ir": nc_ir,
     }

@@ -173,7 +173,7 @@ def kernel_c_lines(
 
     def count(s: _Sum, times: int = 1) -> str:
         nonlocal ops
-        ops = ops + OpCount(add=s.add * times, mul=s.mul * times)
+        ops += OpCount(add=s.add * times, mul=s.mul * times)
         return s.text
 
     identity = [col for col in range(n)
@@ -225,7 +225,7 @@ def kernel_c_lines(
     for col in range(n):
         for j in range(n):
             if k.E[col][j] is not None:
-                ops = ops + OpCount(add=1)
+                ops += OpCount(add=1)
                 lines.append(f"Nc[{col * n + j}] -= {text_of(k.E[col][j])};")
 
     def entry(i: int, lane: Callable[[int], str], bcast: Callable[[int], str],
@@ -249,7 +249,7 @@ def kernel_c_lines(
                      lambda m, i=i: f"{P}[{idx(i, m)}]", 1)  # fmt: skip
         q = k.Q[i][i]  # Q(i, i) joins the straight-line entry (no second pass over it)
         if q is not None:
-            ops = ops + OpCount(add=1)
+            ops += OpCount(add=1)
             text += f" {'+' if k.forward else '-'} {text_of(q)}"
         lines.append(f"{dP}[{idx(i, i)}] = {text};")
     for s, rows in sorted(groups.items(), reverse=True):
@@ -275,7 +275,7 @@ def kernel_c_lines(
     for i in range(n):
         for j in range(i, n):
             if k.Q[i][j] is not None and not (i == j and i in scalar_diagonal):
-                ops = ops + OpCount(add=1)
+                ops += OpCount(add=1)
                 lines.append(f"{dP}[{idx(i, j)}] {'+=' if k.forward else '-='} "
                              f"{text_of(k.Q[i][j])};")  # fmt: skip
     return lines, ops, stack_reals

@@ -354,15 +354,9 @@ def test_riccati_kernel_loops_have_two_lanes_per_iteration_and_store_every_entry
     for ln in body_loops:
         lo, hi = map(int, re.search(r"j = (\d+); j < (\d+)", ln).groups())
         assert (hi - lo) % 2 == 0
-    stored = set()
-    for ln in lines:
-        m = re.match(r"\s*dP\[(\d+)(?: \+ (j(?: \+ 1)?))?\] = ", ln)
-        if not m:
-            continue
-        if m.group(2) is None:
-            stored.add(int(m.group(1)))
-    scalar = [ln for ln in lines if re.match(r"dP\[\d+\] = ", ln)]
-    assert len(scalar) == n % 2  # odd n: dP(0, 0)
+    # straight-line stores (not the Q corrections, which are "-=" or "+=")
+    stored = {int(m.group(1)) for ln in lines if (m := re.match(r"dP\[(\d+)\] = ", ln))}
+    assert len(stored) == n % 2  # odd n: dP(0, 0)
     # simulate the loops' stores in program order: the last write of every entry is the one
     # of its own packed row
     n_packed = n * (n + 1) // 2
