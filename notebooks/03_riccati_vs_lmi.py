@@ -47,9 +47,11 @@ OUT.mkdir(parents=True, exist_ok=True)
 
 # %% [markdown]
 # ## 1. The scenario, the T-S model and the designs
-# `build_setup` builds the 27-rule / 4-local-model T-S model (analysis layer), certifies the
-# printed PDC gains, designs modelgen's own LMI gains (Tanaka-Wang, maximal decay rate under the
-# printed gains' norm bound) and chooses the RDE constants by the documented rules.
+# `build_setup` designs every `[[case]]` of the scenario through its case kind: the RDE cases
+# (kind `rde_tracking`) choose their constants by the documented rules on the 27-rule /
+# 4-local-model T-S model of the analysis layer; the PDC cases (kind `pdc`) certify the printed
+# gains and design modelgen's own LMI gains (Tanaka-Wang, maximal decay rate under the printed
+# gains' norm bound).
 
 # %%
 scenario = load_scenario("thesis-3.5")
@@ -57,14 +59,16 @@ setup = cl.build_setup(scenario)
 loc = setup.ts.numeric_locals()
 print("local models reproduce the printed A^i:",
       all(np.allclose(a, p) for a, p in zip(loc["A"], scenario.local_A)))
-lmi = setup.lmi["lmi_pdc"]
-print(f"LMI PDC: {lmi.status} ({lmi.solver}), decay rate {lmi.decay_rate:.4f}, "
-      f"{lmi.solve_time_s:.2f} s")
-cert = setup.lmi["thesis_gains_certified"]
-plus = setup.lmi["thesis_gains_as_printed_sign"]
-print(f"printed K_i with u = -K Delta: {cert.status}, certified decay rate {cert.decay_rate:.4f}")
-print(f"printed K_i with tau = +K Delta (as printed): {plus.status}")
-d = setup.design
+cases = {case.name: case for case in setup.cases}
+lmi = cases["lmi_pdc"].controller.report()
+print(f"LMI PDC: {lmi['status']} ({lmi['solver']}), decay rate {lmi['decay_rate']:.4f}, "
+      f"{lmi['solve_time_s']:.2f} s")
+printed = cases["thesis_pdc"].controller.report()
+cert, plus = printed["certified"], printed["as_printed_sign"]
+print(f"printed K_i with u = -K Delta: {cert['status']}, certified decay rate "
+      f"{cert['decay_rate']:.4f}")
+print(f"printed K_i with tau = +K Delta (as printed): {plus['status']}")
+d = cases["rde_stable"].controller.design
 print(f"alpha = {d.alpha:.4f} ({d.alpha_rule}); f1 = {d.f1:.3f}; P2 = {d.P2[0, 0]:.5f} I; "
       f"P(0) = {d.P0[0, 0]:.5f} I")
 

@@ -10,6 +10,7 @@ import click
 from rich.console import Console
 
 from modelgen.cli.app import main
+from modelgen.codegen.integrators import INTEGRATORS
 
 
 @main.command("build")
@@ -48,9 +49,17 @@ from modelgen.cli.app import main
     default=None,
     help="a folder of templates overriding the shipped ones (c/..., numpy/...)",
 )
+@click.option(
+    "--integrator",
+    type=click.Choice(sorted(INTEGRATORS)),
+    default="rk4",
+    show_default=True,
+    help="the fixed-step method of every controller's *_step (explicit Euler, Heun, classic RK4)",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-def build(out_dir, models, controllers, precision, templates, check, no_cache) -> None:
+def build(out_dir, models, controllers, precision, templates, integrator, check,
+          no_cache) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
     \b
@@ -58,6 +67,7 @@ def build(out_dir, models, controllers, precision, templates, check, no_cache) -
       modelgen build                      # whole catalog into generated/
       modelgen build --model auv_earth_4dof --precision float --out /tmp/gen
       modelgen build --model auv_body_3dof --controller thesis_3_5_pdc --out /tmp/gen
+      modelgen build --integrator heun --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
@@ -70,6 +80,7 @@ def build(out_dir, models, controllers, precision, templates, check, no_cache) -
         precision=precision,
         templates=templates,
         use_cache=not no_cache,
+        integrator=integrator,
     )
     t0 = time.perf_counter()
     with console.status("modelgen build", spinner="dots") as status:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import click
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from modelgen.cli.app import main
@@ -34,12 +35,17 @@ def _write_json(data, path: str) -> None:
 @click.option("--generated", "generated_dir", type=click.Path(file_okay=False, path_type=Path),
               default=None, help="the generated code to verify (default: generated/)")
 @click.option("--compiler", "compilers", multiple=True, metavar="CC",
-              help="C compiler(s) to check with (default: gcc and clang)")
+              help="C compiler(s) to check with; a named one that is missing fails the run "
+                   "(default: gcc and clang, each if found; a missing one is listed as not "
+                   "checked)")
 @click.option("--no-float", is_flag=True, help="skip the float-precision builds")
 @click.option("--equivalence-only", is_flag=True, help="skip the scenarios")
 @click.option("--scenarios-only", is_flag=True, help="skip the generated/ equivalence")
+@click.option("--plugin", "plugins", multiple=True, metavar="FILE.py",
+              help="a Python file registering controller case kinds (trusted code, see "
+                   "docs/controllers.md); repeatable")
 def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
-           equivalence_only, scenarios_only) -> None:
+           equivalence_only, scenarios_only, plugins) -> None:
     """Verify generated code against the symbolic reference, then run the scenarios.
 
     Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
@@ -50,15 +56,20 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify
       modelgen verify --scenario thesis-3.5 --report out/ --json out/report.json
       modelgen verify --generated /tmp/gen --equivalence-only
+      modelgen verify --plugin my_controller.py --scenario my-scenario.toml
     """
-    from modelgen.verify.runner import DEFAULT_COMPILERS, VerifyOptions, run_verify
+    from modelgen.controllers.registry import load_plugin
+    from modelgen.verify.runner import VerifyOptions, run_verify
+
+    for plugin in plugins:
+        load_plugin(plugin)
 
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,
         generated_dir=generated_dir,
         report_dir=report_dir,
-        compilers=tuple(compilers) if compilers else DEFAULT_COMPILERS,
+        compilers=tuple(compilers) if compilers else None,
         float_builds=not no_float,
         skip_equivalence=scenarios_only,
         skip_scenarios=equivalence_only,
@@ -78,8 +89,8 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         if c["name"] in seen:
             continue
         seen.add(c["name"])
-        table.add_row(c["name"], ("[green]pass[/]" if c["passed"] else "[red]FAIL[/]") + " "
-                      + c["detail"][:160])
+        table.add_row(escape(c["name"]), ("[green]pass[/]" if c["passed"] else "[red]FAIL[/]")
+                      + " " + escape(c["detail"][:160]))
     eq = [c for c in checks if c["name"].startswith("equivalence")]
     table.add_row(f"function equivalence ({len(eq)} function x implementation checks)",
                   f"{sum(c['passed'] for c in eq)} passed, {sum(not c['passed'] for c in eq)} "
@@ -87,12 +98,14 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     console.print(table)
     for name, sc in report.get("scenarios", {}).items():
         if "claim" in sc:
-            console.print(f"[bold]{name} claim:[/] {sc['claim']['verdict']}")
+            console.print(f"[bold]{name} claim:[/] {escape(sc['claim']['verdict'])}")
     if json_file:
         _write_json(report, json_file)
     verdict = "PASSED" if report["passed"] else "FAILED"
     console.print(f"modelgen verify: {verdict}: {len(checks) - len(failed)}/{len(checks)} checks "
                   f"in {elapsed:.1f} s" + (f"; report in {report_dir}" if report_dir else ""))
+    for what in report.get("not_checked", []):
+        click.echo(f"modelgen: verify: not checked: {what}", err=True)
     for c in failed:
         click.echo(f"modelgen: verify: FAILED: {c['name']}: {c['detail']}", err=True)
     sys.exit(0 if report["passed"] else 1)
@@ -107,7 +120,7 @@ def lmi() -> None:
 @click.option("--scenario", "scenario", metavar="NAME", required=True,
               help="the scenario whose local models to use (e.g. thesis-3.5)")
 @click.option("--decay-rate", "decay_rate", type=float, default=None,
-              help="required decay rate a (V' <= -2 a V); default: the scenario's [lmi] setting")
+              help="required decay rate a (V' <= -2 a V); default: the scenario's LMI case")
 @click.option("--relaxation", type=click.Choice(["tanaka-wang", "tuan2001"]), default=None,
               help="LMI conditions (default: the scenario's)")
 @click.option("--gain-bound", type=float, default=None,
@@ -127,29 +140,23 @@ def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     import numpy as np
 
     from modelgen.controllers import pdc
+    from modelgen.controllers.scenario import load_scenario
     from modelgen.errors import ModelgenError
-    from modelgen.verify.closed_loop import fuzzy_model
-    from modelgen.verify.scenario import load_scenario
 
     sc = load_scenario(scenario)
-    ts = fuzzy_model(sc.section("scenario")["fuzzy_model"])
-    loc = ts.numeric_locals()
+    spec = next((c for c in sc.cases if c.kind == "pdc" and c.fields["gains"] == "lmi"), None)
+    if spec is None:
+        raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' with gains = 'lmi'")
+    context = sc.design_context()
+    loc = context.ts_model.numeric_locals()
     A, B = list(loc["A"]), list(loc["B"])
-    lm = sc.section("lmi")
-    rel = relaxation or lm["relaxation"]
-    bound = gain_bound
-    if bound is None:
-        bound = lm["gain_bound"]
-        if bound == "thesis":
-            K = sc.section("thesis_pdc").get("K")
-            if K is None:
-                raise ModelgenError(f"{sc.path.name}: [lmi] gain_bound = 'thesis' needs "
-                                    "[thesis_pdc] K")
-            bound = max(float(np.linalg.norm(k, 2)) for k in K)
-    if decay_rate is None and lm["decay_rate"] == "max":
+    rel = relaxation or spec.fields["relaxation"]
+    bound = gain_bound if gain_bound is not None else pdc.case_gain_bound(
+        spec.name, spec.fields, context)
+    if decay_rate is None and spec.fields["decay_rate"] == "max":
         res = pdc.max_decay_pdc(A, B, gain_bound=bound, relaxation=rel)
     else:
-        a = decay_rate if decay_rate is not None else lm["decay_rate"]
+        a = decay_rate if decay_rate is not None else spec.fields["decay_rate"]
         if a < 0:
             raise ModelgenError(f"--decay-rate must be >= 0, got {a}")
         res = pdc.solve_pdc(A, B, decay_rate=a, relaxation=rel, gain_bound=bound)

@@ -6,7 +6,7 @@ The output folder (``generated/`` by default) holds, per model ``M``::
     M/M.py            the numpy module
     M/main.c          an example calling every function
 
-per controller module ``C`` of :data:`modelgen.codegen.controllers.CONTROLLER_MODULES`
+per controller module ``C`` of :func:`modelgen.codegen.controllers.build_targets`
 (only in a whole build; a ``--model`` build keeps the controllers already in the folder)::
 
     controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
@@ -50,12 +50,14 @@ from pathlib import Path
 from modelgen import __version__
 from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
 from modelgen.codegen.controllers import (
-    CONTROLLER_MODULES,
     CONTROLLERS_DIR,
     ControllerRecipe,
+    build_targets,
     controller_functions,
+    controller_structure,
     functions_hash,
 )
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
 from modelgen.codegen.numpy import generate_numpy
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
@@ -108,8 +110,10 @@ class BuildOptions:
     """What to build. ``models`` holds catalog names or spec paths (empty: the whole catalog).
 
     ``controllers`` holds controller module names of
-    :data:`~modelgen.codegen.controllers.CONTROLLER_MODULES`; None means all of them in a whole
+    :func:`~modelgen.codegen.controllers.build_targets`; None means all of them in a whole
     build (no ``models``) and none in a partial one (which keeps those already in the folder).
+    ``integrator`` is the fixed-step method of every controller's ``*_step``
+    (:mod:`modelgen.codegen.integrators`).
     """
 
     out_dir: Path
@@ -119,6 +123,7 @@ class BuildOptions:
     templates: Path | None = None
     use_cache: bool = True
     cache_dir: Path | None = None
+    integrator: str = DEFAULT_INTEGRATOR
 
 
 @dataclass
@@ -290,83 +295,47 @@ def render_model(model, precision: str = "double", templates: Path | None = None
     return ModelOutput(name, content_hash, files, meta)
 
 
-#: Illustrative example inputs of a controller's main.c by argument name: (start, step).
-_CONTROLLER_EXAMPLE = {"x": (0.1, 0.05), "xr": (0.0, 0.0), "xrdot": (2.0, -1.0),
-                       "gains": (1.5, 0.25)}
-_CONTROLLER_CONSTANTS = ["0.25", "1.0", "1.0", "1.0", "1.0", "1.0"]  # alpha, lambda_1..4, f1
+def _coefficient(value: float, suffix: str) -> str:
+    return f"{value!r}{suffix}"
 
 
-def _controller_example(a) -> list[str]:
-    if a.name == "P":  # the identity, packed: a valid (positive definite) Riccati state
-        n = a.shape[0]
-        return ["1.0" if i == j else "0.0" for i in range(n) for j in range(i, n)]
-    if a.name == "c" and a.size == len(_CONTROLLER_CONSTANTS):
-        return list(_CONTROLLER_CONSTANTS)
-    return _example_values(a.size, *_CONTROLLER_EXAMPLE.get(a.name, (0.5, 0.25)))
+def _stateful_context(ctrl, method, suffix: str) -> dict | None:
+    """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` of a controller with state
+    blocks, as data for the templates (which hold the C and Python syntax): its signals,
+    blocks, parameters, the argument sources of the output law and of every block's
+    right-hand side, and the integrator's stages."""
+    from modelgen.controllers.base import CONTROL_FUNCTION, derivative_function
 
-
-def _stateful_context(name: str, fns: dict) -> dict:
-    """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` wrapper of a controller
-    whose internal state is the (symmetric) input of ``p_rhs`` that ``control`` also takes:
-    the state holds it, the parameters hold the other non-signal inputs of ``p_rhs`` (the
-    design constants) and its initial value; the signals are ``control``'s remaining inputs."""
-    from modelgen.codegen.function import Layout
-
-    rhs, control = fns["p_rhs"], fns["control"]
-    (state,) = [a for a in rhs.inputs if a.layout is Layout.SYMMETRIC]
-    params = [a for a in rhs.inputs if a.name != state.name and a.name != "x"]
-    param_names = {a.name for a in params}
-    signals = [a for a in control.inputs if a.name not in param_names | {state.name}]
-    real = f"{name}_real"
-    state_t, params_t = f"{name}_state_t", f"{name}_params_t"
-    initial = f"{state.name}0"
-
-    def ref(a) -> str:
-        if a.name == state.name:
-            return f"state->{a.name}"
-        return f"params->{a.name}" if a.name in param_names else a.name
-
-    (u,) = control.outputs
-    decl = [f"{state_t} *state", f"const {params_t} *params"]
-    decl += [f"const {real} *MODELGEN_RESTRICT {a.name}" for a in signals]
-    decl += [f"{real} dt", f"{real} *MODELGEN_RESTRICT {u.name}"]
+    blocks = ctrl.state_blocks
+    if not blocks:
+        return None
+    kinds = {s.arg.name: "signal" for s in ctrl.signals}
+    kinds.update({b.name: "state" for b in blocks})
+    kinds.update({a.name: "param" for a in ctrl.parameters})
+    args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
+    stages = [{"index": k + 1, "index0": k,
+               "terms": [{"k": j + 1, "coef": _coefficient(c, suffix)}
+                         for j, c in enumerate(row) if c]}
+              for k, row in enumerate(method.a)]
     return {
-        "state_t": state_t, "params_t": params_t, "init": f"{name}_init",
-        "step": f"{name}_step", "state": state.name, "initial": initial,
-        "state_size": state.size,
-        "state_fields": [{"name": state.name, "size": state.size,
-                          "doc": state.doc}],
-        "param_fields": [{"name": a.name, "size": a.size, "doc": a.doc} for a in params]
-        + [{"name": initial, "size": state.size,
-            "doc": f"initial value of {state.name} for {name}_init, same layout"}],
-        "step_signature": f"int {name}_step(\n    " + ",\n    ".join(decl) + ")",
-        "step_doc": [
-            f"One sample: {u.name} = {name}_control("
-            + ", ".join(ref(a) for a in control.inputs) + "),",
-            f"then {state.name} <- {state.name} + dt * d{state.name}/dt with d{state.name}/dt = "
-            f"{name}_{rhs.name}(" + ", ".join(ref(a) for a in rhs.inputs) + ")",
-            "(explicit Euler at the sample's x; pick dt small against the Riccati dynamics, or",
-            f"integrate {state.name} yourself with {name}_{rhs.name}). Returns the OR of the two "
-            "statuses.",
-            "Signals: " + ", ".join(f"{a.name} ({a.size})" for a in signals)
-            + f"; {u.name} (output, {u.size}).",
-        ],
-        "control_call": f"{name}_control(" + ", ".join(ref(a) for a in control.inputs)
-        + f", {u.name})",
-        "rhs_call": f"{name}_{rhs.name}(" + ", ".join(ref(a) for a in rhs.inputs)
-        + f", d{state.name})",
+        "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
+        "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc, "initial": f"{b.name}0"}
+                   for b in blocks],
+        "params": [{"name": a.name, "size": a.size, "doc": a.doc} for a in ctrl.parameters],
+        "output": {"name": ctrl.output.name, "size": ctrl.output.size},
+        "control": CONTROL_FUNCTION,
+        "control_args": args,
+        "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args}
+                for b in blocks],
+        "stages": stages,
+        "final": [{"k": j + 1, "coef": _coefficient(c, suffix)}
+                  for j, c in enumerate(method.b) if c],
+        "integrator": {"name": method.name, "title": method.title, "order": method.order,
+                       "stages": method.stages},
     }
 
 
-def render_controller(recipe: ControllerRecipe, precision: str = "double",
-                      templates: Path | None = None) -> ModelOutput:
-    """Generate every file of one controller module in memory (paths under
-    ``controllers/<module>/``). Errors name the module and the function."""
-    name = recipe.module
-    try:
-        functions = controller_functions(recipe)
-    except ModelgenError as err:
-        raise ModelgenError(f"controller {name!r}: {err}") from None
+def _controller_programs(name: str, functions) -> list:
     programs = []
     for fn in functions:
         try:
@@ -376,48 +345,71 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
         except Exception as err:  # a sympy failure deep inside: still name the culprit
             raise ModelgenError(f"controller {name!r}, function {fn.name!r}: "
                                 f"{type(err).__name__}: {err}") from None
-    input_hash = functions_hash(functions)
-    args: dict[str, object] = {}
+    return programs
+
+
+def _controller_defines(ctrl, functions) -> list[tuple[str, int]]:
+    from modelgen.controllers.base import Role
+
+    defines = []
+    plant = [s for s in ctrl.signals if s.role is Role.PLANT_STATE]
+    if plant:
+        defines.append(("N_STATES", plant[0].arg.size))
+    defines.append(("N_INPUTS", ctrl.output.size))
+    sizes: dict[str, int] = {}
     for fn in functions:
         for a in fn.inputs:
-            args.setdefault(a.name, a)
-    by_name = {f.name: f for f in functions}
-    control = by_name["control"]
-    defines = [("N_STATES", args["x"].size), ("N_INPUTS", control.outputs[0].size),
-               ("N_LOCAL_MODELS", by_name["alpha"].outputs[0].size)]
-    defines += [(f"{a.name.upper()}_SIZE", a.size) for a in args.values()]
-    origin = recipe.origin
-    stateful = _stateful_context(name, by_name) if "p_rhs" in by_name else None
+            sizes.setdefault(a.name, a.size)
+    return defines + [(f"{nm.upper()}_SIZE", size) for nm, size in sizes.items()]
+
+
+def _controller_main(name: str, ctrl, functions, stateful: dict | None, origin: str,
+                     input_hash: str, suffix: str, templates: Path | None) -> str:
+    examples = ctrl.example_inputs()
+    inputs: dict[str, dict] = {}
+    for fn in functions:
+        for a in fn.inputs:
+            inputs.setdefault(a.name, {"name": a.name, "size": a.size,
+                                       "init": [f"{v!r}{suffix}" for v in examples[a.name]]})
+    fn_ctx = [{"name": fn.name, "c_name": f"{name}_{fn.name}",
+               "inputs": [a.name for a in fn.inputs], "out_var": f"{fn.name}_out",
+               "out_size": fn.outputs[0].size} for fn in functions]
+    return render(CONTROLLER_MAIN_TEMPLATE, {
+        "module": name, "banner": {"origin": origin, "input_hash": input_hash},
+        "template": CONTROLLER_MAIN_TEMPLATE, "inputs": list(inputs.values()),
+        "functions": fn_ctx, "real": f"{name}_real", "stateful": stateful,
+        "dt": "0.001" + suffix, "signals": [s.arg.name for s in ctrl.signals],
+        "parameters": [a.name for a in ctrl.parameters],
+    }, templates)
+
+
+def render_controller(recipe: ControllerRecipe, precision: str = "double",
+                      templates: Path | None = None,
+                      integrator: str = DEFAULT_INTEGRATOR) -> ModelOutput:
+    """Generate every file of one controller module in memory (paths under
+    ``controllers/<module>/``). Errors name the module and the function."""
+    name = recipe.module
+    method = tableau(integrator)
+    try:
+        ctrl = controller_structure(recipe)
+        functions = controller_functions(recipe)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}: {err}") from None
+    programs = _controller_programs(name, functions)
+    suffix = "f" if precision == "float" else ""
+    stateful = _stateful_context(ctrl, method, suffix)
+    input_hash = functions_hash(functions, method.name if stateful else "")
+    origin = recipe.origin + (f"; *_step: {method.title}" if stateful else "")
     try:
         c_files = generate_c(name, programs, precision=precision, origin=origin,
-                             input_hash=input_hash, templates=templates, defines=defines,
-                             stateful=stateful)
+                             input_hash=input_hash, templates=templates,
+                             defines=_controller_defines(ctrl, functions), stateful=stateful)
         py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
-                                  templates=templates)
+                                  templates=templates, stateful=stateful)
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}, {err}") from None
-    suffix = "f" if precision == "float" else ""
-    inputs_ctx = [{"name": a.name, "size": a.size,
-                   "init": [v + suffix for v in _controller_example(a)]} for a in args.values()]
-    fn_ctx, outs = [], []
-    for fn in functions:
-        (o,) = fn.outputs
-        var = f"{fn.name}_out"
-        outs.append({"var": var, "size": o.size})
-        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}",
-                       "inputs": [a.name for a in fn.inputs], "out_var": var,
-                       "out_size": o.size})
-    has_p_rhs = "p_rhs" in by_name
-    main_c = render(CONTROLLER_MAIN_TEMPLATE, {
-        "module": name, "banner": {"origin": origin, "input_hash": input_hash},
-        "template": CONTROLLER_MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs,
-        "functions": fn_ctx, "real": f"{name}_real", "has_p_rhs": has_p_rhs,
-        "has_xrdot": "xrdot" in args, "dt": "0.001" + suffix,
-        "p_size": args["P"].size if has_p_rhs else 0, "u_size": control.outputs[0].size,
-        "step_inputs": [a.name for a in control.inputs if a.name not in ("P", "c")],
-        "c_size": args["c"].size if has_p_rhs else 0,
-        "design_args": [a for a in ("c", "gains") if a in args],
-    }, templates)
+    main_c = _controller_main(name, ctrl, functions, stateful, origin, input_hash, suffix,
+                              templates)
     files = {f"{CONTROLLERS_DIR}/{name}/{k}": v
              for k, v in {**c_files, **py_files, "main.c": main_c}.items()}
     meta = {p.name: {"ops": p.op_count.as_dict(), "temporaries": len(p.assignments),
@@ -481,14 +473,15 @@ def _controller_output(
     gen_hash: str, layer_hash: str, progress: Progress | None,
 ) -> ModelOutput:  # fmt: skip
     versions = _versions()
-    key = _sha(json.dumps([recipe.module, recipe.to_dict(), layer_hash, gen_hash, tmpl_hash,
-                           options.precision, versions["sympy"], __version__]))  # fmt: skip
+    key = _sha(json.dumps([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
+                           gen_hash, tmpl_hash, options.precision, options.integrator,
+                           versions["sympy"], __version__]))  # fmt: skip
     hit = cache.get("controller", key)
     if hit is not None:
         return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
     if progress:
         progress(recipe.module, "generating")
-    out = render_controller(recipe, options.precision, options.templates)
+    out = render_controller(recipe, options.precision, options.templates, options.integrator)
     cache.put("controller", key, {"name": out.name, "input_hash": out.input_hash,
                                   "files": out.files, "functions": out.functions})  # fmt: skip
     return out
@@ -509,6 +502,7 @@ def plan_build(
 
     if options.precision not in ("double", "float"):
         raise ModelgenError(f"precision must be 'double' or 'float', got {options.precision!r}")
+    tableau(options.integrator)
     specs = _resolve_models(options.models)
     cache = _Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
     tmpl_hash = templates_hash(options.templates)
@@ -531,16 +525,17 @@ def plan_build(
     # Controllers are part of a whole build; a partial build (--model) keeps the ones on disk.
     ctrl_outputs: dict[str, ModelOutput] = {}
     wanted = options.controllers
+    targets = build_targets()
     if wanted is None:
-        wanted = () if options.models else tuple(CONTROLLER_MODULES)
+        wanted = () if options.models else tuple(targets)
     for module in wanted:
-        if module not in CONTROLLER_MODULES:
+        if module not in targets:
             raise ModelgenError(f"unknown controller {module!r}; known controllers: "
-                                + ", ".join(CONTROLLER_MODULES))
+                                + ", ".join(targets))
     if wanted:
         layer_hash = _controller_layer_hash()
         for module in dict.fromkeys(wanted):
-            recipe = CONTROLLER_MODULES[module]
+            recipe = targets[module]
             t0 = time.perf_counter()
             out = _controller_output(recipe, options, cache, tmpl_hash, gen_hash, layer_hash,
                                      progress)
@@ -581,7 +576,8 @@ def plan_build(
                 "files": {rel: _sha(data) for rel, data in sorted(files.items())},
             }
             if target is manifest_ctrls:
-                target[name]["recipe"] = CONTROLLER_MODULES[name].to_dict()
+                target[name]["recipe"] = targets[name].to_dict()
+                target[name]["integrator"] = options.integrator
     models = sorted(manifest_models)
     ctrls = sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]

@@ -1,29 +1,18 @@
-"""Controllers as generated code: FunctionSpec -> SymbolicFunction, the controller build list.
+"""Controllers as generated code: the Controller protocol -> SymbolicFunctions, the build list.
 
-The controllers layer describes the functions of a controller as plain data
-(:class:`modelgen.controllers.FunctionSpec`); :func:`symbolic_functions` is the one place that
-turns it into the codegen IR. :data:`CONTROLLER_MODULES` lists the controllers ``modelgen
-build`` writes into ``generated/controllers/<module>/`` (header, source, numpy module, example
-``main.c``), the firmware-relevant controllers of the default scenario suite:
+A controller (:class:`modelgen.controllers.base.Controller`) describes its functions as plain
+data; :func:`symbolic_functions` is the one place that turns them into the codegen IR. A
+*recipe* names one case of one scenario; :func:`build_targets` lists the controller modules
+``modelgen build`` writes into ``generated/controllers/<module>/`` (header, source, numpy
+module, example ``main.c``): the cases marked ``build = true`` in the shipped scenarios. Cases
+that share a ``module`` must generate identical functions (e.g. one PDC module serves the LMI
+gains and the printed ones: the gains are a run-time parameter).
 
-``thesis_3_5_rde_stable``
-    Theorem 2's RDE tracking controller in modelgen's well-posed forward-flow mode, with the
-    T-S blending of section 3.5 (27 rules, 4 local models). The as-printed mode is *not*
-    shipped: eq. 3.27 run forward leaves the positive definite cone within milliseconds
-    (docs/verification.md), so no firmware should run it; the verifier still generates it
-    for its finding (:func:`recipe_for`).
-``thesis_3_5_pdc``
-    The PDC law u = -sum_i alpha_i(x) K_i (x - x_ref) (the thesis' printed form, without
-    feed-forward) on the same T-S model. The gains are a run-time argument, so one module
-    serves the LMI-designed gains and the printed ones.
-
-Design numbers are never baked into the code: the RDE constants (alpha, Lambda_i, f1) and
-the PDC gains are run-time inputs (``c``, ``gains``). So the build needs neither cvxpy nor the
-sector-bound computation, stays deterministic across machines, and a re-design needs no
-regeneration. The reference derivative ``xrdot`` is an input too (the feed-forward
-v = B+ xrdot): the generated controller works with any reference generator. A controller with
-internal state (``p_rhs``) also gets C ``*_state_t`` / ``*_params_t`` structs with ``*_init`` /
-``*_step`` (see ``modelgen.codegen.build.render_controller``).
+Design numbers are never baked into the code: they are the controller's run-time parameters
+(``*_params_t``), so the build needs neither cvxpy nor any design computation, stays
+deterministic across machines, and a re-design needs no regeneration. A controller's state
+blocks become ``*_state_t``; ``*_init`` / ``*_step`` integrate them with the build's
+fixed-step integrator (:mod:`modelgen.codegen.integrators`).
 """
 
 from __future__ import annotations
@@ -32,6 +21,7 @@ import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import sympy as sp
 
@@ -46,10 +36,11 @@ from modelgen.errors import ModelgenError
 
 __all__ = [
     "ControllerRecipe",
-    "CONTROLLER_MODULES",
     "CONTROLLERS_DIR",
     "symbolic_functions",
     "recipe_for",
+    "build_targets",
+    "controller_structure",
     "controller_functions",
     "functions_hash",
 ]
@@ -77,80 +68,96 @@ def symbolic_functions(specs) -> tuple[SymbolicFunction, ...]:
 
 @dataclass(frozen=True)
 class ControllerRecipe:
-    """What one controller module is: a T-S model name, a kind and its variant.
+    """One controller module: a case of a scenario (a shipped name or a ``.toml`` path)."""
 
-    ``kind`` is ``"rde"`` (variant: an RDE mode, ``"forward-flow"`` or ``"as-printed"``) or
-    ``"pdc"`` (variant: ``"plain"`` or ``"feedforward"``).
-    """
+    scenario: str
+    case: str
 
-    fuzzy_model: str
-    kind: str
-    variant: str
+    def spec(self):
+        """The scenario's :class:`~modelgen.controllers.scenario.CaseSpec` of this case."""
+        return _scenario(self.scenario).case(self.case)
 
     @property
     def module(self) -> str:
-        """The module name: ``<fuzzy model>_<kind>_<variant>`` in C identifier form."""
-        base = "".join(c if c.isalnum() else "_" for c in self.fuzzy_model)
-        if self.kind == "rde":
-            tail = "rde_stable" if self.variant == "forward-flow" else "rde_as_printed"
-        else:
-            tail = "pdc" if self.variant == "plain" else "pdc_feedforward"
-        return f"{base}_{tail}"
+        """The module name: ``<scenario>_<case module or name>`` in C identifier form."""
+        from modelgen.controllers.scenario import module_name
+
+        sc = _scenario(self.scenario)
+        spec = sc.case(self.case)
+        return module_name(sc.name, spec.module or spec.name)
 
     @property
     def origin(self) -> str:
         """The banner's provenance text."""
-        what = {"rde": "RDE tracking controller (Theorem 2)", "pdc": "PDC law"}[self.kind]
-        return f"controller {what}, {self.variant}, on T-S model {self.fuzzy_model}"
+        spec = self.spec()
+        sc = _scenario(self.scenario)
+        return f"case {spec.name} (kind {spec.kind}) of scenario {sc.name} ({sc.path.name})"
 
     def to_dict(self) -> dict[str, str]:
         """The recipe as written into the manifest."""
-        return {"fuzzy_model": self.fuzzy_model, "kind": self.kind, "variant": self.variant}
+        return {"scenario": self.scenario, "case": self.case}
+
+    def scenario_hash(self) -> str:
+        """SHA-256 of the scenario file (part of a build's cache key)."""
+        return hashlib.sha256(_scenario(self.scenario).path.read_bytes()).hexdigest()
 
 
-def recipe_for(fuzzy_model: str, kind: str, variant: str) -> ControllerRecipe:
-    """A validated recipe (any T-S model, kind and variant; not only the built ones)."""
-    from modelgen.controllers import FUZZY_MODELS
-    from modelgen.controllers.rde_tracking import MODES
+@lru_cache(maxsize=32)
+def _scenario(name: str):
+    from modelgen.controllers.scenario import load_scenario
 
-    if fuzzy_model not in FUZZY_MODELS:
-        raise ModelgenError(f"unknown fuzzy model {fuzzy_model!r} "
-                            f"(known: {', '.join(FUZZY_MODELS)})")
-    variants = {"rde": MODES, "pdc": ("plain", "feedforward")}
-    if kind not in variants:
-        raise ModelgenError(f"unknown controller kind {kind!r} (known: rde, pdc)")
-    if variant not in variants[kind]:
-        raise ModelgenError(f"unknown {kind} variant {variant!r} "
-                            f"(known: {', '.join(variants[kind])})")
-    return ControllerRecipe(fuzzy_model, kind, variant)
+    return load_scenario(name)
 
 
-#: The controllers `modelgen build` generates (module name -> recipe); see the module docstring.
-CONTROLLER_MODULES: dict[str, ControllerRecipe] = {
-    r.module: r for r in (
-        ControllerRecipe("thesis-3.5", "rde", "forward-flow"),
-        ControllerRecipe("thesis-3.5", "pdc", "plain"),
-    )
-}
+def recipe_for(scenario: str, case: str) -> ControllerRecipe:
+    """A validated recipe: the scenario loads and has the case."""
+    recipe = ControllerRecipe(str(scenario), str(case))
+    recipe.spec()
+    return recipe
 
 
-@lru_cache(maxsize=16)
+def build_targets() -> dict[str, ControllerRecipe]:
+    """The controller modules ``modelgen build`` generates: module name -> recipe of the first
+    ``build = true`` case that uses it, over the shipped scenarios."""
+    from modelgen.controllers.scenario import scenario_names
+
+    out: dict[str, ControllerRecipe] = {}
+    for name in scenario_names():
+        for spec in _scenario(name).cases:
+            if spec.build:
+                recipe = ControllerRecipe(name, spec.name)
+                out.setdefault(recipe.module, recipe)
+    return dict(sorted(out.items()))
+
+
+@lru_cache(maxsize=32)
+def controller_structure(recipe: ControllerRecipe):
+    """The case's Controller, structure only (no design numbers)."""
+    from modelgen.controllers.registry import case_kind
+
+    sc = _scenario(recipe.scenario)
+    spec = sc.case(recipe.case)
+    context = sc.design_context()
+    try:
+        return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=False)
+    except ModelgenError as err:
+        raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name}: {err}") from None
+
+
+@lru_cache(maxsize=32)
 def controller_functions(recipe: ControllerRecipe) -> tuple[SymbolicFunction, ...]:
-    """The SymbolicFunctions of a recipe's controller (parametric: no design numbers).
-
-    Memoised per recipe (the functions are immutable)."""
-    from modelgen.controllers import fuzzy_model
-    from modelgen.controllers.pdc import PDCController
-    from modelgen.controllers.rde_tracking import RDETrackingController
-
-    ts = fuzzy_model(recipe.fuzzy_model)
-    if recipe.kind == "rde":
-        specs = RDETrackingController(ts, None, mode=recipe.variant).functions()
-    else:
-        specs = PDCController(ts, feedforward=recipe.variant == "feedforward").functions()
-    return symbolic_functions(specs)
+    """The SymbolicFunctions of a recipe's controller (parametric: no design numbers)."""
+    return symbolic_functions(controller_structure(recipe).functions())
 
 
-def functions_hash(functions: Sequence[SymbolicFunction]) -> str:
-    """The input hash of a generated controller module: SHA-256 over its functions' hashes."""
-    return hashlib.sha256("\n".join(f.content_hash for f in functions).encode()).hexdigest()
+def functions_hash(functions: Sequence[SymbolicFunction], integrator: str = "") -> str:
+    """The input hash of a generated controller module: SHA-256 over its functions' hashes
+    (and the integrator of its ``*_step``, when it has state)."""
+    text = "\n".join(f.content_hash for f in functions) + (f"\n{integrator}" if integrator
+                                                            else "")
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def scenario_file(recipe: ControllerRecipe) -> Path:
+    """The scenario file a recipe comes from."""
+    return _scenario(recipe.scenario).path

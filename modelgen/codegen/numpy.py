@@ -102,8 +102,11 @@ def generate_numpy(
     origin: str = "",
     input_hash: str = "",
     templates: str | Path | None = None,
+    stateful: dict | None = None,
 ) -> dict[str, str]:
-    """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``."""
+    """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``. ``stateful`` (a
+    controller with state blocks, see :func:`modelgen.codegen.build.render_controller`) adds
+    ``init(params)`` and ``step(state, params, *signals, dt)``."""
     contexts = []
     for f in functions:
         try:
@@ -116,6 +119,7 @@ def generate_numpy(
         "functions": contexts,
         "banner": {"origin": origin or f"module {module}", "input_hash": input_hash},
         "template": MODULE_TEMPLATE,
+        "stateful": stateful,
     }
     return {f"{module}.py": render(MODULE_TEMPLATE, ctx, templates)}
 

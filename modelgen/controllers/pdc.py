@@ -45,11 +45,33 @@ from typing import Any
 
 import numpy as np
 
+from modelgen.controllers.base import (
+    ArgSpec,
+    CaseCheck,
+    Controller,
+    DesignContext,
+    FunctionSpec,
+    Role,
+    Signal,
+)
+from modelgen.controllers.registry import register_kind
+from modelgen.controllers.schema import (
+    Choice,
+    Field,
+    Flag,
+    Matrices,
+    Number,
+    SchemaError,
+    Text,
+    WordOrNumber,
+)
 from modelgen.errors import ModelgenError
 
 __all__ = [
     "LMIResult",
     "PDCController",
+    "printed_gain_norms",
+    "case_gain_bound",
     "pdc_blocks",
     "observer_blocks",
     "solve_pdc",
@@ -571,20 +593,60 @@ def solve_observer(
 # ----------------------------------------------------------------------------- the PDC law
 
 
-class PDCController:
-    """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) [+ v], symbolic, for codegen.
+@dataclass(frozen=True)
+class GainFamily(Field):
+    """``"lmi"`` (design the gains by LMIs) or a list of printed gain matrices K_i."""
 
-    The gains are a run-time input of the generated functions: the ``gains`` argument stacks
-    K_1..K_r (each m x n, u = -K x convention) into an (r m) x n row-major matrix, so K_i
+    def parse(self, value: Any, where: str) -> str | list[np.ndarray]:
+        if value == "lmi":
+            return value
+        if not isinstance(value, list):
+            raise SchemaError(where, f"expected 'lmi' or a list of gain matrices, got {value!r}")
+        return Matrices().parse(value, where)
+
+
+#: The fields of a ``pdc`` case.
+CASE_FIELDS = {
+    "gains": GainFamily(required=True, doc="'lmi' (designed) or the printed K_i"),
+    "relaxation": Choice(default="tanaka-wang", choices=_RELAXATIONS,
+                         doc="LMI conditions for the design or the certificate"),
+    "decay_rate": WordOrNumber(default="max", word="max",
+                               doc="'max' (bisection) or a required decay rate"),
+    "gain_bound": Number(positive=True, doc="||K_i||_2 bound of the design"),
+    "gain_bound_from": Text(max_len=60, doc="a printed-gains case: bound = their largest norm"),
+    "compare_relaxation": Flag(default=False, doc="also design with the other relaxation"),
+    "printed_sign": Choice(default="-", choices=("+", "-"),
+                           doc="the sign of the printed law tau = +/- K Delta"),
+    "feedforward": Flag(default=False, doc="add v = B+ xrdot (eq. 3.11)"),
+}
+
+
+def _local_family(ts_model) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    loc = ts_model.numeric_locals()
+    return ([np.asarray(a, dtype=float) for a in loc["A"]],
+            [np.asarray(b, dtype=float) for b in loc["B"]])
+
+
+@register_kind
+class PDCController(Controller):
+    """The PDC tracking law u = -sum_i alpha_i(x) K_i (x - x_ref) [+ v]; case kind ``pdc``.
+
+    The gains are a run-time parameter of the generated functions: the ``gains`` argument
+    stacks K_1..K_r (each m x n, u = -K x convention) into an (r m) x n row-major matrix, so K_i
     occupies the entries [i m n, (i + 1) m n). One generated PDC module therefore serves any
     gain family (LMI-designed or printed). ``gains`` given here are only the numbers
-    :meth:`gain_values` returns for simulation; None is allowed when only :meth:`functions` is
+    :meth:`gain_values` returns for simulation; None is allowed when only the structure is
     needed.
 
     ``v = B+ xrdot`` (eq. 3.11, xrdot = s(x_ref) supplied by the caller) only when
     ``feedforward`` (the RDE controller's feed-forward); without it (the default)
     u = -K(x) Delta, the thesis' printed PDC form up to the sign convention.
     """
+
+    kind = "pdc"
+    fields = CASE_FIELDS
+    structural = ("feedforward",)
+    needs_fuzzy_model = True
 
     def __init__(self, ts_model, gains: Sequence[np.ndarray] | None = None,
                  reference_states=None, name: str = "pdc", feedforward: bool = False) -> None:
@@ -593,7 +655,11 @@ class PDCController:
         self.ts = ts_model
         self.model = ts_model.model
         self.name = name
+        self.description = "PDC law" + (" with feed-forward" if feedforward else "")
         self.feedforward = feedforward
+        self.design_result: dict[str, Any] = {}
+        self._design_checks: list[CaseCheck] = []
+        self.skip_reason: str | None = None
         n, m = self.model.n_states, self.model.n_inputs
         r = len(ts_model.local_models)
         self.gains = None
@@ -617,7 +683,7 @@ class PDCController:
         delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
         u = -sp.Matrix(self.K) * delta
         if feedforward:
-            Bs = [np.asarray(b, dtype=float) for b in ts_model.numeric_locals()["B"]]
+            Bs = _local_family(ts_model)[1]
             if not all(np.array_equal(b, Bs[0]) for b in Bs):
                 raise ModelgenError("PDC feed-forward needs a common B (the local B^i differ)")
             from modelgen.analysis.decomposition import orthogonal_decomposition
@@ -627,6 +693,104 @@ class PDCController:
             u += sp.Matrix(self.B_plus) * sp.Matrix(self.xrdot)
         self.u = sp.ImmutableMatrix(u)
 
+    # -- design -------------------------------------------------------------------------------
+    @classmethod
+    def from_case(cls, name: str, fields: dict[str, Any], context: DesignContext,
+                  design: bool = True) -> PDCController:
+        """The controller of a ``pdc`` case: printed gains (certified by a common P, a
+        finding) or LMI-designed ones (certified and stabilising, a check)."""
+        ts = context.ts_model
+        ctrl = cls(ts, None, context.reference_states, name=name,
+                   feedforward=fields["feedforward"])
+        if not design:
+            return ctrl
+        if isinstance(fields["gains"], str):
+            ctrl._design_lmi(fields, context)
+        else:
+            ctrl._certify_printed(fields, context)
+        return ctrl
+
+    def _certify_printed(self, fields: dict[str, Any], context: DesignContext) -> None:
+        # modelgen's convention is u = -K Delta. Printed numbers of a law tau = +K Delta that
+        # stabilise only under the minus sign are used as K_i directly; K_i = -(printed) is
+        # certified too, to record that the printed sign fails (docs/errata.md).
+        A, B = _local_family(self.ts)
+        K = [np.asarray(k, dtype=float) for k in fields["gains"]]
+        self.gains = [_as_family([k], "K", self.model.n_inputs, self.model.n_states)[0]
+                      for k in K]
+        context.say(f"{self.name}: certify the printed gains")
+        rel = fields["relaxation"]
+        cert = certify_gains(A, B, K, rel)
+        out = {"gains": [k.tolist() for k in K], "gain_norms": printed_gain_norms(K),
+               "convention": "u = -sum alpha_i K_i Delta (+ v if feedforward) with K_i the "
+                             "printed numbers", "certified": cert.to_dict()}
+        detail = f"with u = -K Delta: {cert.status}" + (
+            f", certified decay rate {cert.decay_rate:.4g}" if cert.feasible else "")
+        answered = cert.status in ("feasible", "infeasible")
+        if fields["printed_sign"] == "+":
+            printed = certify_gains(A, B, [-k for k in K], rel, maximise_decay=False)
+            out["as_printed_sign"] = printed.to_dict()
+            detail += f"; with the printed tau = +K Delta: {printed.status}"
+            answered = answered and printed.status in ("feasible", "infeasible")
+        self.design_result = out
+        self._design_checks = [CaseCheck("printed_gains_certified", answered, detail,
+                                         "printed K_i certified by a common P (finding)")]
+
+    def _design_lmi(self, fields: dict[str, Any], context: DesignContext) -> None:
+        A, B = _local_family(self.ts)
+        bound = case_gain_bound(self.name, fields, context)
+        rel, rate = fields["relaxation"], fields["decay_rate"]
+        context.say(f"{self.name}: LMI PDC design ({rel})")
+        res = (max_decay_pdc(A, B, gain_bound=bound, relaxation=rel) if rate == "max" else
+               solve_pdc(A, B, decay_rate=rate, relaxation=rel, gain_bound=bound))
+        self.design_result = res.to_dict()
+        stab = None
+        if res.feasible:
+            self.gains = res.gains
+            stab = max(float(np.linalg.eigvals(a - b @ k).real.max())
+                       for a, b, k in zip(A, B, res.gains, strict=True))
+        else:
+            self.skip_reason = f"LMIs {res.status}"
+        self._design_checks = [CaseCheck(
+            "lmi_certified", bool(res.feasible and stab < 0),
+            f"{res.relaxation} conditions, {res.solver} {res.status} in {res.solve_time_s:.2f} s "
+            f"({res.solves} solves); decay rate {_fmt(res.decay_rate)} under ||K_i|| <= "
+            f"{_fmt(res.gain_bound)}; worst LMI eigenvalue {_fmt(res.max_eigenvalue)} (numpy); "
+            f"max Re eig(A_i - B_i K_i) = {_fmt(stab)}",
+            "LMI PDC gains certified and stabilising")]
+        if fields["compare_relaxation"] and rate == "max":
+            self._compare_relaxations(res, A, B, bound, context)
+
+    def _compare_relaxations(self, res: LMIResult, A, B, bound, context: DesignContext) -> None:
+        other_rel = "tuan2001" if res.relaxation == "tanaka-wang" else "tanaka-wang"
+        context.say(f"{self.name}: LMI PDC design ({other_rel}, for comparison)")
+        other = max_decay_pdc(A, B, gain_bound=bound, relaxation=other_rel)
+        self.design_result["comparison"] = {
+            "relaxation": other.relaxation, "status": other.status,
+            "decay_rate": other.decay_rate, "solve_time_s": other.solve_time_s}
+        tw, tu = (res, other) if res.relaxation == "tanaka-wang" else (other, res)
+        # Certified rates lie in [a, a*] per relaxation, a* the true optimum, and the
+        # bisection stops with a* < a + tol max(1, a); a*_TW <= a*_Tuan (Tanaka-Wang's
+        # conditions imply Tuan's) so tu >= tw - tol max(1, a) is the allowance.
+        slack = DEFAULT_BISECTION_TOL * max(1.0, tu.decay_rate or 0.0)
+        ok = tw.feasible and tu.feasible and tu.decay_rate >= tw.decay_rate - slack
+        self._design_checks.append(CaseCheck(
+            "relaxations_ordered", ok,
+            f"max decay rate under the same gain bound: Tuan {_fmt(tu.decay_rate, 4)}, "
+            f"Tanaka-Wang {_fmt(tw.decay_rate, 4)} (Tanaka-Wang's conditions imply Tuan's, "
+            f"so Tuan's optimum cannot be lower, up to the bisection bracket {slack:.1e})",
+            "Tuan et al. (2001) relaxation at least as good as Tanaka-Wang"))
+
+    def design_checks(self) -> list[CaseCheck]:
+        return list(self._design_checks)
+
+    def report(self) -> dict[str, Any]:
+        return dict(self.design_result)
+
+    def not_runnable(self) -> str | None:
+        return self.skip_reason
+
+    # -- the Controller protocol -------------------------------------------------------------
     @property
     def intermediates(self):
         """(alpha_i symbol, alpha_i(x)) pairs."""
@@ -638,27 +802,45 @@ class PDCController:
             raise ModelgenError(f"controller {self.name}: no gains given")
         return np.vstack(self.gains)
 
-    def functions(self) -> tuple:
-        """``alpha(x)``, ``gain(x, gains) -> K(x)``, ``control(x, xr[, xrdot], gains) -> u``
-        as plain :class:`modelgen.controllers.FunctionSpec` data."""
-        import sympy as sp
-
-        from modelgen.controllers import ArgSpec, FunctionSpec
-
+    @property
+    def signals(self) -> tuple[Signal, ...]:
+        """x, xr and, with feed-forward, xrdot."""
         names = [s.name for s in self.model.states]
-        x_arg = ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names))
-        xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
-                         + ", ".join(s.name for s in self.xr))
+        out = [Signal(ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names)),
+                      Role.PLANT_STATE),
+               Signal(ArgSpec("xr", self.xr, "vector", "reference state: "
+                              + ", ".join(s.name for s in self.xr)), Role.REFERENCE)]
+        if self.feedforward:
+            out.append(Signal(ArgSpec("xrdot", self.xrdot, "vector", "reference derivative "
+                                      "s(xr) (eq. 3.8), from the reference generator"),
+                              Role.REFERENCE_DOT))
+        return tuple(out)
+
+    @property
+    def parameters(self) -> tuple[ArgSpec, ...]:
+        """gains: K_1..K_r stacked."""
         m, n = self.K.shape
         r = len(self.alpha_symbols)
-        g_arg = ArgSpec("gains", self.G, "matrix", f"K_1..K_{r} stacked ({m} x {n} each, "
-                        f"u = -K x convention): K_i at [(i-1)*{m * n}, i*{m * n})")
-        ins = (x_arg, xr_arg)
-        if self.feedforward:
-            ins += (ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
-                            "(eq. 3.8), from the reference generator"),)
-        a = list(self.ts.alpha_exprs)
+        return (ArgSpec("gains", self.G, "matrix", f"K_1..K_{r} stacked ({m} x {n} each, "
+                        f"u = -K x convention): K_i at [(i-1)*{m * n}, i*{m * n})"),)
+
+    @property
+    def output(self) -> ArgSpec:
+        return ArgSpec("u", self.u, "vector", "control input: "
+                       + ", ".join(s.name for s in self.model.inputs))
+
+    @property
+    def output_doc(self) -> str:
         ff = "u = -K(x) (x - xr) + B+ xrdot" if self.feedforward else "u = -K(x) (x - xr)"
+        return f"PDC tracking control {ff} (parallel distributed compensation)."
+
+    def extra_functions(self) -> tuple[FunctionSpec, ...]:
+        """``alpha(x)`` and ``gain(x, gains) -> K(x)`` (role ``gain``)."""
+        import sympy as sp
+
+        x_arg, g_arg = self.signals[0].arg, self.parameters[0]
+        m, n = self.K.shape
+        a = list(self.ts.alpha_exprs)
         return (
             FunctionSpec("alpha", (x_arg,), (ArgSpec(
                 "alpha", sp.ImmutableMatrix(len(a), 1, a), "vector",
@@ -667,10 +849,38 @@ class PDCController:
             FunctionSpec("gain", (x_arg, g_arg), (ArgSpec(
                 "K", self.K, "matrix", f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
                 "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",
-                self.intermediates),
-            FunctionSpec("control", (*ins, g_arg), (ArgSpec(
-                "u", self.u, "vector", "control input: "
-                + ", ".join(s.name for s in self.model.inputs)),),
-                f"PDC tracking control {ff} (parallel distributed compensation).",
-                self.intermediates),
+                self.intermediates, role="gain"),
         )
+
+    def parameter_values(self) -> dict[str, np.ndarray]:
+        return {"gains": self.gain_values().reshape(-1)}
+
+    def example_inputs(self) -> dict[str, list[float]]:
+        size = self.parameters[0].size
+        return {**super().example_inputs(), "gains": [1.5 + 0.25 * k for k in range(size)]}
+
+    def structure(self) -> dict[str, Any]:
+        return {"feedforward": self.feedforward}
+
+
+def case_gain_bound(name: str, fields: dict[str, Any], context: DesignContext) -> float | None:
+    """The ||K_i||_2 bound of a ``pdc`` case: ``gain_bound``, or the largest printed gain norm
+    of the case ``gain_bound_from`` names."""
+    if fields["gain_bound_from"] is None:
+        return fields["gain_bound"]
+    if fields["gain_bound"] is not None:
+        raise ModelgenError(f"case {name}: give gain_bound or gain_bound_from, not both")
+    other = context.case_fields(fields["gain_bound_from"])
+    if isinstance(other.get("gains"), str) or "gains" not in other:
+        raise ModelgenError(f"case {name}: gain_bound_from names "
+                            f"{fields['gain_bound_from']!r}, which has no printed gains")
+    return max(printed_gain_norms(other["gains"]))
+
+
+def printed_gain_norms(gains: Sequence[np.ndarray]) -> list[float]:
+    """||K_i||_2 of a gain family."""
+    return [float(np.linalg.norm(np.asarray(k, dtype=float), 2)) for k in gains]
+
+
+def _fmt(v: float | None, digits: int = 3) -> str:
+    return "never" if v is None else f"{v:.{digits}g}"

@@ -59,7 +59,19 @@ import numpy as np
 import sympy as sp
 
 from modelgen.analysis.riccati import pack, riccati_rhs, unpack
-from modelgen.controllers import ArgSpec, FunctionSpec
+from modelgen.controllers.base import (
+    ArgSpec,
+    CaseCheck,
+    CaseRun,
+    Controller,
+    DesignContext,
+    FunctionSpec,
+    Role,
+    Signal,
+    StateBlock,
+)
+from modelgen.controllers.registry import register_kind
+from modelgen.controllers.schema import Choice, Number, Vector, WordOrNumber
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -228,8 +240,26 @@ def _symmetric_from_upper(M: sp.MatrixBase) -> sp.ImmutableMatrix:
 CONSTANT_NAMES = ("alpha", "lambda_1", "lambda_2", "lambda_3", "lambda_4", "f1")
 
 
-class RDETrackingController:
-    """Theorem 2's controller on a T-S model, symbolic, in one of :data:`MODES`.
+#: The fields of an ``rde_tracking`` case (``[[case]]`` table of a scenario).
+CASE_FIELDS = {
+    "mode": Choice(required=True, choices=MODES,
+                   doc="as-printed (eq. 3.27) or forward-flow (modelgen's well-posed mode)"),
+    "lambda": Vector(default=[1.0, 1.0, 1.0, 1.0], length=4, doc="Lambda_i = lambda_i I"),
+    "A2": Vector(required=True, doc="diagonal of A2 (eq. 3.26)"),
+    "Q2": Vector(required=True, doc="diagonal of Q2 (eq. 3.26)"),
+    "R2": Vector(required=True, doc="diagonal of R2 (eq. 3.26)"),
+    "alpha": WordOrNumber(default="rule", doc="alpha of Theorem 2, or 'rule'"),
+    "f1": WordOrNumber(default="rule", doc="sector bound of eq. 3.15, or 'rule'"),
+    "p0_factor": Number(default=2.0, positive=True, doc="P(0) = p0_factor * P2 (Lemma 4)"),
+    "final_error_tol": Number(positive=True, doc="forward-flow: pass when ||Delta(T)|| <= "
+                                                  "final_error_tol * ||Delta(0)||"),
+}
+
+
+@register_kind
+class RDETrackingController(Controller):
+    """Theorem 2's controller on a T-S model, symbolic, in one of :data:`MODES`; the scenario
+    case kind ``rde_tracking``.
 
     ``reference_states`` / ``reference_rhs`` define the reference model x_ref' = s(x_ref)
     (eq. 3.8). Everything is a SymPy expression over the plant state x (the model's state
@@ -239,11 +269,17 @@ class RDETrackingController:
     design constants of :data:`CONSTANT_NAMES` are symbols (the vector :attr:`c`) and the
     feed-forward uses the reference derivative as a symbol vector :attr:`xrdot`; and the
     *numeric* one (``Abar``, ``R1``, ``Q1``, ``dP_packed``, ``K``, ``v``, ``u``), with the
-    constants of ``design`` and xrdot = s(x_ref) substituted. :meth:`functions` hands the
-    parametric form to code generation, so the generated controller needs no design numbers
-    at generation time (they are run-time inputs: :meth:`constant_values`). ``design`` and
-    ``reference_rhs`` may be None when only :meth:`functions` is needed.
+    constants of ``design`` and xrdot = s(x_ref) substituted. The Controller protocol hands the
+    parametric form to code generation (signals x, xr, xrdot; state block P; parameter c;
+    extra functions ``alpha`` and ``gain``), so the generated controller needs no design
+    numbers at generation time. ``design`` and ``reference_rhs`` may be None when only the
+    structure is needed.
     """
+
+    kind = "rde_tracking"
+    fields = CASE_FIELDS
+    structural = ("mode",)
+    needs_fuzzy_model = True
 
     def __init__(
         self,
@@ -253,14 +289,17 @@ class RDETrackingController:
         reference_rhs: Sequence[sp.Expr] | None = None,
         mode: str = "forward-flow",
         name: str | None = None,
+        final_error_tol: float | None = None,
     ) -> None:
         if mode not in MODES:
             raise ModelgenError(f"unknown RDE mode {mode!r} (known: {', '.join(MODES)})")
         self.ts = ts_model
         self.design = design
         self.mode = mode
+        self.final_error_tol = final_error_tol
         self.model = ts_model.model
         self.name = name or ("rde_as_printed" if mode == "as-printed" else "rde_stable")
+        self.description = f"RDE tracking controller (Theorem 2), {mode}"
         self.x = sp.ImmutableMatrix(self.model.states)
         n = self.model.n_states
         if reference_states is None:
@@ -282,6 +321,26 @@ class RDETrackingController:
         self.P = sp.ImmutableMatrix(n, n, lambda i, j: sp.Symbol(
             f"P_{min(i, j)}_{max(i, j)}", real=True))
         self.c = sp.ImmutableMatrix([sp.Symbol(nm, real=True) for nm in CONSTANT_NAMES])
+        self.initial_points: tuple[np.ndarray | None, np.ndarray | None] = (None, None)
+
+    @classmethod
+    def from_case(cls, name: str, fields: dict[str, Any], context: DesignContext,
+                  design: bool = True) -> RDETrackingController:
+        """The controller of an ``rde_tracking`` case; the design constants are shared by
+        every RDE case of a scenario with the same design fields (computed once)."""
+        ts = context.ts_model
+        constants = None
+        if design:
+            keys = ("lambda", "A2", "Q2", "R2", "alpha", "f1", "p0_factor")
+            key = ("rde_design", *(repr(fields[k]) for k in keys))
+            context.say(f"{name}: RDE design constants")
+            constants = context.cached(key, lambda: design_constants(
+                ts, fields["A2"], fields["Q2"], fields["R2"], fields["lambda"], fields["alpha"],
+                fields["f1"], fields["p0_factor"]))
+        ctrl = cls(ts, constants, context.reference_states, context.reference_rhs,
+                   mode=fields["mode"], name=name, final_error_tol=fields["final_error_tol"])
+        ctrl.initial_points = (context.x0, context.xr0)
+        return ctrl
 
     # ------------------------------------------------------------------ symbolic pieces
     @cached_property
@@ -542,50 +601,120 @@ class RDETrackingController:
     def _mat(f):
         return lambda *a: np.asarray(f(*a), dtype=float)
 
-    # ------------------------------------------------------------------ code generation
-    def functions(self) -> tuple[FunctionSpec, ...]:
-        """The controller's functions for code generation (plain :class:`FunctionSpec` data).
-
-        All in the parametric form (module docstring of the class): ``alpha(x) -> alpha``
-        (T-S weights), ``p_rhs(x, P, c) -> dP`` (packed), ``gain(x, P, c) -> K`` (m x n
-        row-major), ``control(x, xr, xrdot, P, c) -> u``. ``c`` holds the design constants
-        :data:`CONSTANT_NAMES`; ``xrdot`` is the reference derivative s(xr) supplied by the
-        caller's reference generator (eq. 3.8), so the functions do not depend on a reference
-        model or on design numbers.
-        """
-        n, m = self.n, self.m
+    # ------------------------------------------------------------------ the Controller protocol
+    @property
+    def signals(self) -> tuple[Signal, ...]:
+        """x (plant state), xr (reference), xrdot = s(xr) (its derivative, eq. 3.8)."""
         names = [s.name for s in self.model.states]
-        x_arg = ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names))
-        xr_arg = ArgSpec("xr", self.xr, "vector", "reference state: "
-                         + ", ".join(s.name for s in self.xr))
-        xrdot_arg = ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
-                            "(eq. 3.8), from the reference generator")
-        P_arg = ArgSpec("P", self.P, "symmetric", f"Riccati state P, {n} x {n} symmetric, packed")
-        c_arg = ArgSpec("c", self.c, "vector", "design constants: alpha (eq. 3.18), "
-                        "Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)")
+        return (
+            Signal(ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names)),
+                   Role.PLANT_STATE),
+            Signal(ArgSpec("xr", self.xr, "vector", "reference state: "
+                           + ", ".join(s.name for s in self.xr)), Role.REFERENCE),
+            Signal(ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
+                           "(eq. 3.8), from the reference generator"), Role.REFERENCE_DOT),
+        )
+
+    @property
+    def parameters(self) -> tuple[ArgSpec, ...]:
+        """c: the design constants :data:`CONSTANT_NAMES`."""
+        return (ArgSpec("c", self.c, "vector", "design constants: alpha (eq. 3.18), "
+                        "Lambda_i = lambda_i I (i = 1..4), f1 (eq. 3.15)"),)
+
+    @property
+    def _constants_doc(self) -> str:
+        return ("Abar1 = A(x) + alpha/2 I, R1 = 3 (lambda_1 A A^T + lambda_4 S1 S1^T "
+                "+ (lambda_2 + lambda_3) I), Q1 = 2 f1 / lambda_2 I (eq. 3.18)")
+
+    @property
+    def state_blocks(self) -> tuple[StateBlock, ...]:
+        """P: the Riccati state (symmetric, packed), with the mode's dynamics."""
+        n = self.n
         mode_doc = ("eq. 3.27 as printed: dP/dt = P R1 P - P Abar1 - Abar1^T P - Q1"
                     if self.mode == "as-printed" else
                     "forward Riccati flow: dP/dt = P Abar1 + Abar1^T P - P R1 P + Q1")
-        consts = ("Abar1 = A(x) + alpha/2 I, R1 = 3 (lambda_1 A A^T + lambda_4 S1 S1^T "
-                  "+ (lambda_2 + lambda_3) I), Q1 = 2 f1 / lambda_2 I (eq. 3.18)")
+        return (StateBlock(
+            ArgSpec("P", self.P, "symmetric", f"Riccati state P, {n} x {n} symmetric, packed"),
+            unpack(list(self.dP_c), n), positive_definite=True,
+            derivative_doc=f"Right-hand side of the controller's Riccati state ({mode_doc}); "
+                           f"{self._constants_doc}."),)
+
+    @property
+    def output(self) -> ArgSpec:
+        """u = -K (x - xr) + B+ xrdot (eqs. 3.11, 3.19)."""
+        return ArgSpec("u", self.u_c, "vector", "control input: "
+                       + ", ".join(s.name for s in self.model.inputs))
+
+    @property
+    def output_doc(self) -> str:
+        return ("Tracking control u = -K (x - xr) + v, v = B+ xrdot (eqs. 3.11, 3.19); "
+                f"{self._constants_doc}.")
+
+    def extra_functions(self) -> tuple[FunctionSpec, ...]:
+        """``alpha(x)`` (the T-S weights) and ``gain(x, P, c) -> K`` (role ``gain``)."""
+        x_arg, P_arg, c_arg = self.signals[0].arg, self.state_blocks[0].arg, self.parameters[0]
         a = self.alpha_exprs
-        inter = self.intermediates
         return (
             FunctionSpec("alpha", (x_arg,), (ArgSpec(
                 "alpha", sp.ImmutableMatrix(len(a), 1, list(a)), "vector",
                 "normalised T-S weights alpha_i(x) per local model"),),
                 "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average)."),
-            FunctionSpec("p_rhs", (x_arg, P_arg, c_arg), (ArgSpec(
-                "dP", unpack(list(self.dP_c), n), "symmetric",
-                f"dP/dt, {n} x {n} symmetric, packed"),),
-                f"Right-hand side of the controller's Riccati state ({mode_doc}); {consts}.",
-                inter),
             FunctionSpec("gain", (x_arg, P_arg, c_arg), (ArgSpec(
-                "K", self.K_c, "matrix", f"K = 2 B+ R1 P, {m} x {n} row-major"),),
-                f"Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); {consts}.", inter),
-            FunctionSpec("control", (x_arg, xr_arg, xrdot_arg, P_arg, c_arg), (ArgSpec(
-                "u", self.u_c, "vector", "control input: "
-                + ", ".join(s.name for s in self.model.inputs)),),
-                "Tracking control u = -K (x - xr) + v, v = B+ xrdot (eqs. 3.11, 3.19); "
-                f"{consts}.", inter),
+                "K", self.K_c, "matrix", f"K = 2 B+ R1 P, {self.m} x {self.n} row-major"),),
+                "Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); "
+                f"{self._constants_doc}.", self.intermediates, role="gain"),
         )
+
+    def parameter_values(self) -> dict[str, np.ndarray]:
+        return {"c": self.constant_values()}
+
+    def example_inputs(self) -> dict[str, list[float]]:
+        # alpha = 0.25 and every other constant 1: a valid (if arbitrary) set of constants
+        return {**super().example_inputs(), "c": [0.25, 1.0, 1.0, 1.0, 1.0, 1.0]}
+
+    def initial_state(self) -> dict[str, np.ndarray]:
+        return {"P": self.packed_initial()}
+
+    def structure(self) -> dict[str, Any]:
+        return {"mode": self.mode}
+
+    def checks(self, run: CaseRun) -> list[CaseCheck]:
+        """As printed: the behaviour of eq. 3.27 is established and reported (a finding).
+        Forward flow: P stays positive definite under the a-priori bound, and the error ends
+        below ``final_error_tol`` * ||Delta(0)||."""
+        m = run.metrics
+        if self.mode == "as-printed":
+            established = m["status"] in ("ok", "finite_escape", "lost_positive_definiteness")
+            detail = (f"eq. 3.27 as printed from {self._need_design().p0_rule}: "
+                      + ("P stays positive definite and bounded over the horizon"
+                         if m["status"] == "ok" else
+                         f"{m['status'].replace('_', ' ')} at t = {m['t_event']:.4g} s (eig P = "
+                         f"{[round(v, 6) for v in run.event.get('eig_P', [])]})"))
+            return [CaseCheck("behaviour_reported", established, detail,
+                              "as-printed RDE behaviour reported (finding)")]
+        bound = self.forward_flow_bound()
+        ok = m["status"] == "ok" and m["min_eig_P"] > 0 and m["max_eig_P"] <= bound * (1 + 1e-9)
+        out = [CaseCheck("positive_definite_bounded", ok,
+                         f"status {m['status']}; eig P in [{m['min_eig_P']:.4g}, "
+                         f"{m['max_eig_P']:.4g}], a-priori bound {bound:.4g}",
+                         "well-posed RDE keeps P positive definite and bounded")]
+        if self.final_error_tol is not None:
+            lim = self.final_error_tol * run.initial_error
+            settles = ("never settles within the horizon" if m["settling_time_s"] is None
+                       else f"settles at {m['settling_time_s']:.3g} s")
+            out.append(CaseCheck(
+                "tracks", m["final_error"] <= lim,
+                f"final ||Delta|| = {m['final_error']:.4g} vs {self.final_error_tol:g} * "
+                f"||Delta(0)|| = {lim:.4g} (final_error_tol: a threshold chosen after seeing the "
+                f"first simulation, not derived from Theorem 2, whose eq. 3.20 only bounds the "
+                f"limsup); IAE {m['iae']:.4g}; all states: {settles}",
+                "well-posed RDE tracks the reference"))
+        return out
+
+    def report(self) -> dict[str, Any]:
+        """The design constants and their rules; Lemma 4's eq. 3.23 at the initial state."""
+        out = self._need_design().to_dict()
+        x0, xr0 = self.initial_points
+        if x0 is not None and xr0 is not None:
+            out["lemma4_eq_3_23"] = self.lemma4_diagnostics(np.column_stack([x0, xr0]))
+        return out

@@ -1,17 +1,18 @@
-"""Scenario closed loops: controllers from a scenario, three evaluation backends, simulation.
+"""Scenario closed loops: cases from a scenario, three evaluation backends, simulation.
 
-A *case* is one controller of a scenario as the SymbolicFunctions of its generated module
-(``alpha``, ``gain``, ``control`` and, for the RDE controllers, ``p_rhs``; from
-``modelgen.codegen.controllers.controller_functions``, exactly what ``modelgen build`` generates)
-plus the run-time design inputs the scenario's design supplies (``c`` for the RDE constants,
-``gains`` for PDC). The reference model x_ref' = s(x_ref) is the scenario's own function
-``reference_rhs`` (always evaluated from its symbolic definition: it is the test signal, not
-generated code); the controllers receive ``xrdot = s(x_ref)``. A *backend* evaluates the
+A *case* is one ``[[case]]`` of a scenario: its Controller (designed, from the case kind's
+registry entry), the SymbolicFunctions of its generated module (exactly what ``modelgen build``
+generates) and the design's run-time parameters and initial state. A *backend* evaluates the
 functions: ``ReferenceBackend`` (sympy.lambdify of the symbolic definition, no code generator
 involved), ``NumpyBackend`` (the generated numpy module) or ``CBackend`` (the generated C,
 compiled and loaded with ctypes). The plant is the model's ``rhs`` in the same three forms.
 
-The closed-loop state is ``z = [x, x_ref, P_packed]`` (P only for the RDE controllers).
+The closed-loop state is ``z = [x, x_ref (reference ODE only), block_1, block_2, ...]``: the
+controller's state blocks in declaration order, in storage layout. The controller is fed by
+the *roles* of its signals (plant state, reference and its derivatives), never by argument
+names. A reference ODE x_ref' = s(x_ref) is evaluated from its symbolic definition (it is the
+test signal, not generated code), its derivatives too (s(x_ref), J_s s); a reference given as
+functions of t is evaluated with its symbolic derivatives.
 """
 
 from __future__ import annotations
@@ -23,16 +24,15 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from modelgen.codegen.controllers import (
-    ControllerRecipe,
-    controller_functions,
-    recipe_for,
-)
-from modelgen.codegen.function import Argument, Output, SymbolicFunction
-from modelgen.controllers import FUZZY_MODELS, fuzzy_model
+from modelgen.codegen.controllers import ControllerRecipe, controller_functions
+from modelgen.codegen.function import Argument, Output, SymbolicFunction, storage_positions
+from modelgen.controllers.base import CONTROL_FUNCTION, Controller, Role, derivative_function
+from modelgen.controllers.registry import case_kind
+from modelgen.controllers.scenario import CaseSpec, Scenario
+from modelgen.controllers.signals import TIME
 from modelgen.errors import ModelgenError
-from modelgen.verify.scenario import Scenario
 from modelgen.verify.simulate import (
+    MonitorSet,
     PMonitor,
     Trajectory,
     integrate_ivp,
@@ -41,12 +41,11 @@ from modelgen.verify.simulate import (
 )
 
 __all__ = [
-    "FUZZY_MODELS",
-    "fuzzy_model",
     "ControllerCase",
-    "call",
     "ScenarioSetup",
+    "ReferenceSignals",
     "build_setup",
+    "design_case",
     "ReferenceBackend",
     "NumpyBackend",
     "CBackend",
@@ -55,20 +54,30 @@ __all__ = [
     "evaluate_signals",
 ]
 
+
 @dataclass
 class ControllerCase:
-    """One controller of a scenario: its generated module's recipe and functions, the run-time
-    design inputs (``constants``: argument name -> values) and the numeric controller object."""
+    """One case of a scenario: its spec, designed Controller, generated module's recipe and
+    functions, run-time parameters, initial state and where each state block sits in z."""
 
-    name: str
-    kind: str  # "rde" or "pdc"
+    spec: CaseSpec
+    controller: Controller
     recipe: ControllerRecipe
     functions: tuple
-    constants: dict[str, np.ndarray] = field(default_factory=dict)
-    p0: np.ndarray | None = None
-    monitor: PMonitor | None = None
-    info: dict[str, Any] = field(default_factory=dict)
-    controller: Any = None
+    params: dict[str, np.ndarray] = field(default_factory=dict)
+    init: dict[str, np.ndarray] = field(default_factory=dict)
+    offsets: dict[str, int] = field(default_factory=dict)
+    monitor: MonitorSet | None = None
+
+    @property
+    def name(self) -> str:
+        """The case name."""
+        return self.spec.name
+
+    @property
+    def kind(self) -> str:
+        """The case kind."""
+        return self.spec.kind
 
     @property
     def module(self) -> str:
@@ -82,176 +91,147 @@ class ControllerCase:
                 return f
         raise KeyError(name)
 
+    @property
+    def gain_function(self) -> str | None:
+        """The extra function with role ``gain`` (its norm is a metric), if any."""
+        return next((f.name for f in self.controller.extra_functions() if f.role == "gain"),
+                    None)
+
+
+class ReferenceSignals:
+    """The reference and its derivatives by :class:`Role`, at (t, z).
+
+    For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
+    J_s(x_ref) s(x_ref); for functions of t: r(t), r'(t), r''(t). All from the symbolic
+    definitions (lambdified through :class:`ReferenceBackend`)."""
+
+    def __init__(self, scenario: Scenario, n: int) -> None:
+        self.n = n
+        self.is_ode = scenario.reference_t is None
+        if self.is_ode:
+            states = scenario.reference_states
+            s = sp.ImmutableMatrix(list(scenario.reference_rhs))
+            ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
+            xr = Argument.vector("xr", states, "reference state")
+            self.functions = (
+                SymbolicFunction("reference_rhs", (xr,), (Output("xrdot", s, doc="s(xr)"),),
+                                 "Reference model xr' = s(xr) (eq. 3.8)."),
+                SymbolicFunction("reference_ddot", (xr,), (Output("xrddot", ddot),),
+                                 "Second derivative J_s(xr) s(xr)."))
+        else:
+            sig = scenario.reference_t
+            targ = Argument.vector("t", [TIME], "time")
+            self.functions = tuple(
+                SymbolicFunction(f"reference_{k}", (targ,), (Output(
+                    "r", sp.ImmutableMatrix(list(sig.derivative(k)))),), f"d^{k}/dt^{k} r(t)")
+                for k in range(3))
+        self._eval = ReferenceBackend(self.functions)
+
+    @property
+    def size(self) -> int:
+        """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
+        return self.n if self.is_ode else 0
+
+    def at(self, t: float, z: np.ndarray, need_ddot: bool = False) -> dict[Role, np.ndarray]:
+        """The reference signals at time t and closed-loop state z (one sample)."""
+        if self.is_ode:
+            xr = z[self.n:2 * self.n]
+            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: self._eval("reference_rhs", xr)}
+            if need_ddot:
+                out[Role.REFERENCE_DDOT] = self._eval("reference_ddot", xr)
+            return out
+        tt = np.array([t], dtype=float)
+        out = {Role.REFERENCE: self._eval("reference_0", tt),
+               Role.REFERENCE_DOT: self._eval("reference_1", tt)}
+        if need_ddot:
+            out[Role.REFERENCE_DDOT] = self._eval("reference_2", tt)
+        return out
+
 
 @dataclass
 class ScenarioSetup:
-    """Everything a scenario needs before simulating: T-S model, designs, LMI results, cases."""
+    """Everything a scenario needs before simulating: the plant, the reference, the cases."""
 
     scenario: Scenario
     model: Any
-    ts: Any
-    ref_states: tuple[sp.Symbol, ...]
-    ref_rhs: tuple[sp.Expr, ...]
     x0: np.ndarray
     xr0: np.ndarray
-    d: np.ndarray
+    p: np.ndarray | None
+    reference: ReferenceSignals
+    disturbance: Callable[[float], np.ndarray]
     cases: list[ControllerCase]
-    lmi: dict[str, Any]
-    design: Any = None
+    skipped: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
-    reference_fn: SymbolicFunction | None = None
+    context: Any = None
+
+    @property
+    def ts(self):
+        """The scenario's T-S model (a ModelgenError when it names none)."""
+        return self.context.ts_model
 
 
-def call(ctrl, case: ControllerCase, name: str, **values) -> np.ndarray:
-    """Call function ``name`` of a case through backend ``ctrl``, its arguments taken by name
-    from ``values`` and the case's run-time ``constants``."""
-    fn = case.function(name)
-    return ctrl(name, *[values[a.name] if a.name in values else case.constants[a.name]
-                        for a in fn.inputs])
+def _disturbance(scenario: Scenario, model) -> Callable[[float], np.ndarray]:
+    sig = scenario.disturbance
+    if sig is None or not len(sig):
+        zero = np.zeros(model.n_disturbances)
+        return lambda t: zero
+    exprs = list(sig.exprs)
+    if not any(sp.sympify(e).free_symbols for e in exprs):
+        d = np.array([float(e) for e in exprs], dtype=float)
+        return lambda t: d
+    f = sp.lambdify([TIME], exprs, modules="numpy")
+    return lambda t: np.asarray(f(t), dtype=float).ravel()
 
 
-def _reference_function(states, rhs) -> SymbolicFunction:
-    return SymbolicFunction("reference_rhs", (Argument.vector("xr", states, "reference state"),),
-                            (Output("xrdot", sp.ImmutableMatrix(list(rhs)), doc="s(xr)"),),
-                            "Reference model xr' = s(xr) (eq. 3.8).")
+def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
+                ) -> tuple[ControllerCase | None, str | None]:
+    """Design one case; (None, reason) when the design says it cannot be simulated."""
+    cls = case_kind(spec.kind)
+    try:
+        ctrl = cls.from_case(spec.name, spec.fields, context, design=True)
+    except ModelgenError as err:
+        raise ModelgenError(f"{scenario.path.name}: [[case]] {spec.name}: {err}") from None
+    recipe = ControllerRecipe(str(scenario.path), spec.name)
+    case = ControllerCase(spec, ctrl, recipe, controller_functions(recipe))
+    reason = ctrl.not_runnable()
+    if reason is not None:
+        return case, reason
+    case.params = {k: np.asarray(v, dtype=float).reshape(-1)
+                   for k, v in ctrl.parameter_values().items()}
+    case.init = {k: np.asarray(v, dtype=float).reshape(-1)
+                 for k, v in ctrl.initial_state().items()}
+    monitors = []
+    for b in ctrl.state_blocks:
+        case.offsets[b.name] = offset
+        if b.positive_definite:
+            monitors.append((b.name, PMonitor(offset, b.arg.matrix.rows)))
+        offset += b.size
+    case.monitor = MonitorSet(tuple(monitors)) if monitors else None
+    return case, None
 
 
-def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None) -> ScenarioSetup:
-    """Build the T-S model, solve the LMIs, choose the RDE constants and form every controller."""
-    from modelgen.controllers import pdc
-    from modelgen.controllers.rde_tracking import RDETrackingController, design_constants
-    from modelgen.model.catalog import get_model
-    from modelgen.model.spec import parse_expression
-
+def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None
+                ) -> ScenarioSetup:
+    """Design every case of the scenario (through its kind) and prepare the plant signals."""
     say = progress or (lambda _msg: None)
-    sc = scenario.data
-    model = get_model(scenario.model_name)
-    if model.parameters:
-        raise ModelgenError(f"{scenario.path.name}: model {model.name} has parameters; scenarios "
-                            "support parameter-free models only")
-    say("T-S model")
-    fuzzy = sc["scenario"]["fuzzy_model"]
-    ts = fuzzy_model(fuzzy)
-
-    def pdc_recipe(feedforward: bool) -> ControllerRecipe:
-        return recipe_for(fuzzy, "pdc", "feedforward" if feedforward else "plain")
-
-    if ts.model.name != model.name:
-        raise ModelgenError(f"{scenario.path.name}: [scenario] fuzzy_model {ts.model.name!r} "
-                            f"models {ts.model.name}, not {model.name}")
-    ref = sc["reference_model"]
-    names = {nm: sp.Symbol(nm, real=True) for nm in ref["states"]}
-    clash = set(names) & {s.name for s in model.states}
-    if clash:
-        raise ModelgenError(f"{scenario.path.name}: [reference_model] states reuse plant state "
-                            f"names {sorted(clash)}")
-    ref_states = tuple(names[nm] for nm in ref["states"])
-    ref_rhs = []
-    for k, text in enumerate(ref["rhs"]):
-        try:
-            ref_rhs.append(parse_expression(text, names))
-        except ModelgenError as err:
-            raise ModelgenError(f"{scenario.path.name}: [reference_model] rhs[{k + 1}]: "
-                                f"{err}") from None
-    x0 = np.array(sc["plant"]["x0"], dtype=float)
-    xr0 = np.array(ref["x0"], dtype=float)
-    d = np.array(sc["plant"]["disturbance"] or [0.0] * model.n_disturbances, dtype=float)
-    A_loc = [np.asarray(a, dtype=float) for a in ts.numeric_locals()["A"]]
-    B_loc = [np.asarray(b, dtype=float) for b in ts.numeric_locals()["B"]]
-    cases: list[ControllerCase] = []
-    lmi: dict[str, Any] = {}
-    setup = ScenarioSetup(scenario, model, ts, ref_states, tuple(ref_rhs), x0, xr0, d, cases, lmi)
-    wanted = scenario.controllers
-
-    if "thesis_pdc" in wanted or "lmi_pdc" in wanted:
-        tp = sc.get("thesis_pdc", {})
-        printed = tp.get("K")
-        if printed is not None:
-            # modelgen's convention is u = -K Delta. The printed numbers stabilise the local
-            # models only under that convention, so they are used as K_i directly; the printed
-            # formula tau = +K Delta corresponds to K_i = -(printed) and is certified too, to
-            # record that it fails (docs/errata.md).
-            thesis_K = [np.asarray(k, dtype=float) for k in printed]
-            sign = -1.0 if tp["printed_sign"] == "+" else 1.0
-            minus_printed = [sign * k for k in thesis_K]
-            say("certify the printed gains")
-            lmi["thesis_gains_certified"] = pdc.certify_gains(
-                A_loc, B_loc, thesis_K, sc["lmi"]["relaxation"])
-            lmi["thesis_gains_as_printed_sign"] = pdc.certify_gains(
-                A_loc, B_loc, minus_printed, sc["lmi"]["relaxation"], maximise_decay=False)
-            lmi["thesis_gain_norms"] = [float(np.linalg.norm(k, 2)) for k in thesis_K]
-        if "thesis_pdc" in wanted:
-            ctrl = pdc.PDCController(ts, thesis_K, ref_states, name="thesis_pdc",
-                                     feedforward=tp["feedforward"])
-            cases.append(ControllerCase(
-                "thesis_pdc", "pdc", pdc_recipe(tp["feedforward"]),
-                (), {"gains": ctrl.gain_values().reshape(-1)}, controller=ctrl,
-                info={"gains": [k.tolist() for k in thesis_K], "feedforward": tp["feedforward"],
-                      "convention": "u = -sum alpha_i K_i Delta (+ v if feedforward) with K_i "
-                      "the printed numbers"}))
-        if "lmi_pdc" in wanted:
-            lm = sc["lmi"]
-            bound = lm["gain_bound"]
-            if bound == "thesis":
-                if printed is None:
-                    raise ModelgenError(f"{scenario.path.name}: [lmi] gain_bound = 'thesis' "
-                                        "needs [thesis_pdc] K")
-                bound = max(lmi["thesis_gain_norms"])
-            say("LMI PDC design")
-            if lm["decay_rate"] == "max":
-                res = pdc.max_decay_pdc(A_loc, B_loc, gain_bound=bound,
-                                        relaxation=lm["relaxation"])
-            else:
-                res = pdc.solve_pdc(A_loc, B_loc, decay_rate=lm["decay_rate"],
-                                    relaxation=lm["relaxation"], gain_bound=bound)
-            lmi["lmi_pdc"] = res
-            other = "tuan2001" if lm["relaxation"] == "tanaka-wang" else "tanaka-wang"
-            if lm["decay_rate"] == "max":
-                say(f"LMI PDC design ({other}, for comparison)")
-                lmi[f"lmi_pdc_{other}"] = pdc.max_decay_pdc(A_loc, B_loc, gain_bound=bound,
-                                                            relaxation=other)
-            if res.feasible:
-                ctrl = pdc.PDCController(ts, res.gains, ref_states, name="lmi_pdc",
-                                         feedforward=lm["feedforward"])
-                cases.append(ControllerCase(
-                    "lmi_pdc", "pdc", pdc_recipe(lm["feedforward"]), (),
-                    {"gains": ctrl.gain_values().reshape(-1)}, controller=ctrl,
-                    info={"gains": [k.tolist() for k in res.gains],
-                          "feedforward": lm["feedforward"]}))
-            else:
-                setup.notes.append(f"lmi_pdc not simulated: LMIs {res.status}")
-
-    rde_modes = [(c, "as-printed" if c == "rde_as_printed" else "forward-flow")
-                 for c in ("rde_as_printed", "rde_stable") if c in wanted]
-    if rde_modes:
-        rd = sc["rde"]
-        for key in ("A2", "Q2", "R2"):
-            if rd.get(key) is None:
-                raise ModelgenError(f"{scenario.path.name}: [rde] {key}: missing field "
-                                    "(an RDE controller is listed)")
-        say("RDE design constants")
-        design = design_constants(ts, rd["A2"], rd["Q2"], rd["R2"], rd["lambda"], rd["alpha"],
-                                  rd["f1"], rd["p0_factor"])
-        setup.design = design
-        for name, mode in rde_modes:
-            ctrl = RDETrackingController(ts, design, ref_states, ref_rhs, mode=mode, name=name)
-            n = model.n_states
-            cases.append(ControllerCase(
-                name, "rde", recipe_for(fuzzy, "rde", mode), (), {"c": ctrl.constant_values()},
-                p0=ctrl.packed_initial(), monitor=PMonitor(2 * n, n), controller=ctrl,
-                info={"mode": mode}))
-    order = {c: k for k, c in enumerate(wanted)}
-    cases.sort(key=lambda c: order[c.name])
-    for case in cases:  # the generated module's functions: what `modelgen build` generates
-        case.functions = controller_functions(case.recipe)
-    setup.reference_fn = _reference_function(ref_states, ref_rhs)
+    model = scenario.model()
+    context = scenario.design_context(progress=say)
+    reference = ReferenceSignals(scenario, model.n_states)
+    p = scenario.parameter_vector(model) if model.parameters else None
+    setup = ScenarioSetup(scenario, model, scenario.x0, scenario.xr0, p, reference,
+                          _disturbance(scenario, model), [], context=context)
+    setup.notes += list(scenario.notes)
+    base = model.n_states + reference.size
+    for spec in scenario.cases:
+        case, reason = design_case(spec, scenario, context, base)
+        if reason is not None:
+            setup.skipped[spec.name] = reason
+            setup.notes.append(f"{spec.name} not simulated: {reason}")
+        setup.cases.append(case)
     return setup
 
 
 # ----------------------------------------------------------------------------- backends
-
-
-from modelgen.codegen.function import storage_positions  # noqa: E402
 
 
 class ReferenceBackend:
@@ -302,38 +282,60 @@ class CBackend:
 # ----------------------------------------------------------------------------- simulation
 
 
-def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
-    """``f(t, z)`` of the closed loop, plus z0 and the P monitor.
-
-    The reference model is evaluated from its symbolic definition; the controller receives
-    ``xrdot = s(x_ref)``.
-    """
+def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray
+                ) -> dict[str, np.ndarray]:
+    """Every argument of the case's functions by name at (t, z): signals by role, the state
+    blocks from z, the run-time parameters."""
     n = setup.model.n_states
-    d = setup.d
-    has_p = case.kind == "rde"
-    reference = ReferenceBackend([setup.reference_fn])
+    ctrl = case.controller
+    roles = {s.role for s in ctrl.signals}
+    ref = setup.reference.at(t, z, need_ddot=Role.REFERENCE_DDOT in roles)
+    by_role = {Role.PLANT_STATE: z[:n], **ref}
+    if Role.PLANT_OUTPUT in roles:
+        raise ModelgenError(f"case {case.name}: plant_output signals are not simulated yet")
+    values = {s.arg.name: by_role[s.role] for s in ctrl.signals}
+    for b in ctrl.state_blocks:
+        o = case.offsets[b.name]
+        values[b.name] = z[o:o + b.size]
+    values.update(case.params)
+    return values
 
-    if has_p:
-        def f(t, z):
-            x, xr, P = z[:n], z[n:2 * n], z[2 * n:]
-            xrdot = reference("reference_rhs", xr)
-            u = call(ctrl, case, "control", x=x, xr=xr, xrdot=xrdot, P=P)
-            return np.concatenate([plant("rhs", x, u, d), xrdot,
-                                   call(ctrl, case, "p_rhs", x=x, P=P)])
-        z0 = np.concatenate([setup.x0, setup.xr0, case.p0])
-    else:
-        def f(t, z):
-            x, xr = z[:n], z[n:2 * n]
-            xrdot = reference("reference_rhs", xr)
-            u = call(ctrl, case, "control", x=x, xr=xr, xrdot=xrdot)
-            return np.concatenate([plant("rhs", x, u, d), xrdot])
-        z0 = np.concatenate([setup.x0, setup.xr0])
-    return f, z0, case.monitor
+
+def call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
+    """Call function ``name`` of a case through ``backend``, arguments by name from
+    ``values``."""
+    return backend(name, *[values[a.name] for a in case.function(name).inputs])
+
+
+def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
+    """``f(t, z)`` of the closed loop, plus z0 and the block monitor."""
+    n = setup.model.n_states
+    blocks = case.controller.state_blocks
+    rhs_names = [derivative_function(b.name) for b in blocks]
+    p = () if setup.p is None else (setup.p,)
+    ode_ref = setup.reference.is_ode
+
+    def f(t, z):
+        values = case_values(setup, case, t, z)
+        u = call(ctrl, case, CONTROL_FUNCTION, values)
+        parts = [plant("rhs", z[:n], u, setup.disturbance(t), *p)]
+        if ode_ref:
+            parts.append(values_ref_dot(setup, t, z))
+        parts += [call(ctrl, case, r, values) for r in rhs_names]
+        return np.concatenate(parts)
+
+    z0 = [setup.x0] + ([setup.xr0] if ode_ref else []) + [case.init[b.name] for b in blocks]
+    return f, np.concatenate(z0), case.monitor
+
+
+def values_ref_dot(setup: ScenarioSetup, t: float, z: np.ndarray) -> np.ndarray:
+    """d x_ref / dt of a reference ODE at z."""
+    return setup.reference.at(t, z)[Role.REFERENCE_DOT]
 
 
 def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp"
              ) -> Trajectory:
-    """Simulate one controller over the scenario horizon with solve_ivp or RK4."""
+    """Simulate one case over the scenario horizon with solve_ivp or RK4."""
     sim = setup.scenario.section("simulation")
     f, z0, mon = closed_loop(setup, case, plant, ctrl)
     T = setup.scenario.horizon
@@ -347,19 +349,22 @@ def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator
 
 def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl
                      ) -> dict[str, Any]:
-    """u(t), K(t), ||K(t)||, eig P(t) and the tracking metrics along a trajectory."""
+    """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the
+    eigenvalues of every monitored block and the tracking metrics along a trajectory."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
-    x, xr = z[:, :n], z[:, n:2 * n]
-    us, kn = [], []
-    reference = ReferenceBackend([setup.reference_fn])
+    x = z[:, :n]
+    us, kn, xrs = [], [], []
+    gain = case.gain_function
     for k in range(len(t)):
-        P = z[k, 2 * n:] if case.kind == "rde" else None
-        xrdot = reference("reference_rhs", xr[k])
-        us.append(call(ctrl, case, "control", x=x[k], xr=xr[k], xrdot=xrdot, P=P))
-        K = call(ctrl, case, "gain", x=x[k], P=P).reshape(m, n)
-        kn.append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
-    u = np.array(us)
+        values = case_values(setup, case, t[k], z[k])
+        xrs.append(setup.reference.at(t[k], z[k])[Role.REFERENCE])
+        us.append(call(ctrl, case, CONTROL_FUNCTION, values))
+        if gain is not None:
+            K = call(ctrl, case, gain, values)
+            K = K.reshape(m, -1) if K.size % m == 0 else K
+            kn.append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
+    u, xr = np.array(us), np.array(xrs)
     sc = setup.scenario
     claim_states = sc.section("claims").get("states") or []
     names = [s.name for s in setup.model.states]
@@ -368,5 +373,6 @@ def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajector
                                idx or None)
     out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": np.array(kn), "metrics": metrics}
     if case.monitor is not None:
-        out["eig_P"] = case.monitor.eig(z)
+        for name, mon in case.monitor.blocks:
+            out[f"eig_{name}"] = mon.eig(z)
     return out

@@ -59,46 +59,9 @@ def markdown(report: dict[str, Any]) -> str:
         lines += [f"- **{c['name']}**: {c['detail']}" for c in failed]
         lines.append("")
     for name, sc in report.get("scenarios", {}).items():
-        lines += [f"## Scenario {name}", ""]
-        if "claim" in sc:
-            lines += [f"**Thesis claim verdict:** {sc['claim']['verdict']}", ""]
-        if "rde_as_printed" in sc:
-            r = sc["rde_as_printed"]
-            lines += [f"**As-printed RDE (eq. 3.27):** status `{r['status']}`"
-                      + (f" at t = {_f(r['t_event'])} s" if r.get("t_event") is not None else "")
-                      + ".", ""]
-        ctrl = sc.get("controllers", {})
-        if ctrl:
-            lines += ["| controller | status | settling (2 %) s | settling p,q s | IAE | "
-                      "final error | control energy | max ||K|| | codegen deviation |",
-                      "|---|---|---|---|---|---|---|---|---|"]
-            for cn, m in ctrl.items():
-                dev = ", ".join(f"{k} {v:.1e}" for k, v in m.get("codegen_deviation", {}).items())
-                lines.append(
-                    f"| {cn} | {m['status']} | {_f(m['settling_time_s'])} | "
-                    f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m['iae'])} | "
-                    f"{_f(m['final_error'])} | {_f(m['control_energy'])} | "
-                    f"{_f(m['max_gain_norm'])} | {dev} |")
-            lines.append("")
-        if "lmi_pdc" in sc:
-            r = sc["lmi_pdc"]
-            lines += [f"**LMI PDC:** {r['status']} ({r['solver']}, {r['relaxation']}), decay "
-                      f"rate {_f(r['decay_rate'])}, {_f(r['solve_time_s'], 3)} s.", ""]
-            if r.get("gains"):
-                for i, k in enumerate(r["gains"]):
-                    lines.append(f"- K_{i + 1} = {np.round(np.array(k), 4).tolist()}")
-                lines.append("")
-        if "rde_design" in sc:
-            d = sc["rde_design"]
-            lines += [f"**RDE constants:** alpha = {_f(d['alpha'])} ({d['alpha_rule']}); "
-                      f"f1 = {_f(d['f1'])} ({d['f1_rule']}); {d['p0_rule']}, "
-                      f"P2 = {_f(d['P2'][0][0])} I.", ""]
-        for note in sc.get("notes", []):
-            lines.append(f"- note: {note}")
-        if sc.get("plots"):
-            lines.append("")
-            lines += [f"![{Path(p).stem}]({p})" for p in sc["plots"]]
-        lines.append("")
+        lines += _scenario_lines(name, sc)
+    for what in report.get("not_checked", []):
+        lines.append(f"- not checked: {what}")
     lines += ["## All checks", ""]
     lines += [f"- [{'x' if c['passed'] else ' '}] {c['name']}: {c['detail']}" for c in checks]
     timing = report.get("timing", {})
@@ -108,8 +71,45 @@ def markdown(report: dict[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
+    lines = [f"## Scenario {name}", ""]
+    if "claim" in sc:
+        lines += [f"**Thesis claim verdict:** {sc['claim']['verdict']}", ""]
+    cases = sc.get("cases", {})
+    ran = {cn: c["metrics"] for cn, c in cases.items() if "metrics" in c}
+    if ran:
+        lines += ["| case | kind | status | settling (2 %) s | settling (claim states) s | IAE | "
+                  "final error | control energy | max ||K|| | codegen deviation |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for cn, m in ran.items():
+            dev = ", ".join(f"{k} {v:.1e}" for k, v in m.get("codegen_deviation", {}).items())
+            status = m["status"] + (f" at t = {_f(m['t_event'])} s"
+                                    if m.get("t_event") is not None else "")
+            lines.append(
+                f"| {cn} | {cases[cn]['kind']} | {status} | {_f(m['settling_time_s'])} | "
+                f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m['iae'])} | "
+                f"{_f(m['final_error'])} | {_f(m['control_energy'])} | "
+                f"{_f(m['max_gain_norm'])} | {dev} |")
+        lines.append("")
+    for cn, c in cases.items():
+        if "skipped" in c:
+            lines.append(f"- {cn}: not simulated ({c['skipped']})")
+        gains = c.get("design", {}).get("gains")
+        if gains:
+            lines.append(f"- {cn} gains: " + "; ".join(
+                f"K_{i + 1} = {np.round(np.array(k), 4).tolist()}" for i, k in enumerate(gains)))
+    for note in sc.get("notes", []):
+        lines.append(f"- note: {note}")
+    if sc.get("plots"):
+        lines.append("")
+        lines += [f"![{Path(p).stem}]({p})" for p in sc["plots"]]
+    lines.append("")
+    return lines
+
+
 def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> list[str]:
-    """States vs reference per controller, ||K(t)||, eig P(t); returns relative PNG paths."""
+    """States vs reference per case, ||K(t)|| (cases with a gain function), the eigenvalues of
+    every monitored state block; returns relative PNG paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -130,7 +130,7 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
             ref_done = True
     np.atleast_1d(axes)[0].legend(fontsize=8, loc="upper right")
     np.atleast_1d(axes)[-1].set_xlabel("t [s]")
-    fig.suptitle(f"{name}: states against the reference (figs. 3.4, 3.5)")
+    fig.suptitle(f"{name}: states against the reference")
     fig.tight_layout()
     p = f"{name}-states.png"
     fig.savefig(out_dir / p, dpi=90)
@@ -152,30 +152,33 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
         plt.close(fig)
         paths.append(p)
 
-    fig, ax = plt.subplots(figsize=(8, 3))
-    for cn, sig in signals.items():
-        ax.plot(sig["t"], sig["gain_norm"], label=cn)
-    ax.set_yscale("log")
-    ax.set_xlabel("t [s]")
-    ax.set_ylabel("||K(t)||_2")
-    ax.legend(fontsize=8)
-    ax.set_title(f"{name}: gain norm (fig. 3.3)")
-    fig.tight_layout()
-    p = f"{name}-gain.png"
-    fig.savefig(out_dir / p, dpi=90)
-    plt.close(fig)
-    paths.append(p)
+    gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
+    if gains:
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for cn, sig in gains.items():
+            ax.plot(sig["t"], sig["gain_norm"], label=cn)
+        ax.set_yscale("log")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("||K(t)||_2")
+        ax.legend(fontsize=8)
+        ax.set_title(f"{name}: gain norm")
+        fig.tight_layout()
+        p = f"{name}-gain.png"
+        fig.savefig(out_dir / p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
 
-    rde = {cn: s for cn, s in signals.items() if "eig_P" in s}
-    if rde:
-        fig, axes = plt.subplots(len(rde), 1, figsize=(8, 3 * len(rde)))
-        for ax, (cn, sig) in zip(np.atleast_1d(axes), rde.items(), strict=True):
-            ax.plot(sig["t"], sig["eig_P"])
+    blocks = sorted({k[4:] for sig in signals.values() for k in sig if k.startswith("eig_")})
+    for block in blocks:  # one figure per monitored block name, one panel per case
+        have = {cn: sig for cn, sig in signals.items() if f"eig_{block}" in sig}
+        fig, axes = plt.subplots(len(have), 1, figsize=(8, 3 * len(have)))
+        for ax, (cn, sig) in zip(np.atleast_1d(axes), have.items(), strict=True):
+            ax.plot(sig["t"], sig[f"eig_{block}"])
             ax.axhline(0.0, color="k", lw=0.5)
-            ax.set_title(f"{cn}: eigenvalues of P(t)")
+            ax.set_title(f"{cn}: eigenvalues of {block}(t)")
             ax.set_xlabel("t [s]")
         fig.tight_layout()
-        p = f"{name}-eigP.png"
+        p = f"{name}-eig{block}.png"
         fig.savefig(out_dir / p, dpi=90)
         plt.close(fig)
         paths.append(p)

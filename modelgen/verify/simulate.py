@@ -17,6 +17,8 @@ import numpy as np
 __all__ = [
     "ESCAPE_NORM",
     "PMonitor",
+    "MonitorSet",
+    "as_monitor_set",
     "Trajectory",
     "integrate_ivp",
     "integrate_rk4",
@@ -69,6 +71,46 @@ class PMonitor:
         return None
 
 
+@dataclass(frozen=True)
+class MonitorSet:
+    """The positive definite state blocks of a closed loop, each a :class:`PMonitor` by name:
+    the simulation stops when any leaves the cone or escapes (the first one reported)."""
+
+    blocks: tuple[tuple[str, PMonitor], ...]
+
+    def min_eig(self, z: np.ndarray) -> float:
+        """The smallest eigenvalue over the blocks (NaN when one is not finite)."""
+        return min(float(m.eig(z)[0]) for _, m in self.blocks)
+
+    def max_eig(self, z: np.ndarray) -> float:
+        """The largest eigenvalue over the blocks (NaN when one is not finite)."""
+        return max(float(m.eig(z)[-1]) for _, m in self.blocks)
+
+    def classify(self, z: np.ndarray) -> str | None:
+        """'lost_positive_definiteness', 'finite_escape' or None for one state."""
+        for _, m in self.blocks:
+            bad = m.classify(z)
+            if bad is not None:
+                return bad
+        return None
+
+    def detail(self, t: float, z: np.ndarray) -> dict[str, Any]:
+        """The values at an event: per block B, ``eig_B`` and the matrix ``B``."""
+        out: dict[str, Any] = {"t": float(t)}
+        for name, m in self.blocks:
+            e = m.eig(z)
+            out[f"eig_{name}"] = [float(v) for v in e]
+            out[name] = m.matrix(z).tolist() if np.all(np.isfinite(e)) else None
+        return out
+
+
+def as_monitor_set(monitor: PMonitor | MonitorSet | None) -> MonitorSet | None:
+    """A MonitorSet from one PMonitor (named P), a MonitorSet, or None (no blocks: None)."""
+    if isinstance(monitor, PMonitor):
+        return MonitorSet((("P", monitor),))
+    return monitor if monitor is not None and monitor.blocks else None
+
+
 @dataclass
 class Trajectory:
     """Samples of a simulation and how it ended."""
@@ -89,12 +131,6 @@ class Trajectory:
                 "t_end": float(self.t[-1]) if len(self.t) else None}
 
 
-def _event_detail(monitor: PMonitor, t: float, z: np.ndarray) -> dict[str, Any]:
-    e = monitor.eig(z)
-    return {"t": float(t), "eig_P": [float(v) for v in e],
-            "P": monitor.matrix(z).tolist() if np.all(np.isfinite(e)) else None}
-
-
 def integrate_ivp(
     f: Callable[[float, np.ndarray], np.ndarray],
     z0: np.ndarray,
@@ -104,21 +140,22 @@ def integrate_ivp(
     rtol: float = 1e-8,
     atol: float = 1e-10,
     samples: int = 2001,
-    monitor: PMonitor | None = None,
+    monitor: PMonitor | MonitorSet | None = None,
 ) -> Trajectory:
     """solve_ivp (LSODA/Radau/BDF are stiff-capable) with terminal P events and dense samples."""
     from scipy.integrate import solve_ivp
 
+    monitor = as_monitor_set(monitor)
     t_eval = np.linspace(0.0, horizon, samples)
     events = []
     if monitor is not None:
         def lost_pd(t, z):
-            e = monitor.eig(z)
-            return float(e[0]) if np.isfinite(e[0]) else -1.0
+            e = monitor.min_eig(z)
+            return e if np.isfinite(e) else -1.0
 
         def escape(t, z):
-            e = monitor.eig(z)
-            return float(ESCAPE_NORM - e[-1]) if np.isfinite(e[-1]) else -1.0
+            e = monitor.max_eig(z)
+            return float(ESCAPE_NORM - e) if np.isfinite(e) else -1.0
 
         for ev in (lost_pd, escape):
             ev.terminal = True
@@ -133,7 +170,7 @@ def integrate_ivp(
             if len(sol.t_events[k]):
                 te, ze = float(sol.t_events[k][0]), sol.y_events[k][0]
                 traj.status, traj.t_event = name, te
-                traj.event = _event_detail(monitor, te, ze)
+                traj.event = monitor.detail(te, ze)
                 # keep the samples up to the event and append the event state
                 traj.t = np.append(traj.t[traj.t < te], te)
                 traj.z = np.vstack([sol.y.T[sol.t < te], ze[None, :]])
@@ -142,7 +179,7 @@ def integrate_ivp(
         traj.status = "integration_failed"
         traj.t_event = float(sol.t[-1]) if len(sol.t) else 0.0
         if monitor is not None and len(sol.t):
-            traj.event = _event_detail(monitor, sol.t[-1], sol.y.T[-1])
+            traj.event = monitor.detail(sol.t[-1], sol.y.T[-1])
     return traj
 
 
@@ -152,10 +189,11 @@ def integrate_rk4(
     horizon: float,
     dt: float,
     *,
-    monitor: PMonitor | None = None,
+    monitor: PMonitor | MonitorSet | None = None,
     sample_every: int = 1,
 ) -> Trajectory:
     """Classical fixed-step RK4 (for code-level comparisons: identical steps on both sides)."""
+    monitor = as_monitor_set(monitor)
     steps = int(round(horizon / dt))
     z = np.asarray(z0, dtype=float).copy()
     ts, zs = [0.0], [z.copy()]
@@ -174,7 +212,7 @@ def integrate_rk4(
                 bad = "integration_failed"
             if bad is not None:
                 status, t_event = bad, tn
-                event = _event_detail(monitor, tn, z) if monitor is not None else {}
+                event = monitor.detail(tn, z) if monitor is not None else {}
                 ts.append(tn)
                 zs.append(z.copy())
                 break

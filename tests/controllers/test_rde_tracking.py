@@ -110,10 +110,17 @@ def test_lemma_4_hamiltonian_condition_cannot_hold(ts, design):
 def test_generated_functions_are_well_formed(ts, design):
     c = _ctrl(ts, design, "forward-flow")
     fns = {f.name: f for f in c.functions()}
-    assert set(fns) == {"alpha", "p_rhs", "gain", "control"}
-    assert fns["p_rhs"].outputs[0].layout == "symmetric"
+    assert set(fns) == {"alpha", "rhs_P", "gain", "control"}
+    assert fns["rhs_P"].outputs[0].layout == "symmetric"
+    # the output law and the state block's right-hand side take every declared argument:
+    # signals, then state blocks, then parameters
     assert [a.name for a in fns["control"].inputs] == ["x", "xr", "xrdot", "P", "c"]
-    assert [a.name for a in fns["p_rhs"].inputs] == ["x", "P", "c"]
+    assert [a.name for a in fns["rhs_P"].inputs] == ["x", "xr", "xrdot", "P", "c"]
+    assert [a.name for a in fns["gain"].inputs] == ["x", "P", "c"] and fns["gain"].role == "gain"
+    roles = [s.role.value for s in c.signals]
+    assert roles == ["plant_state", "reference", "reference_dot"]
+    (block,) = c.state_blocks
+    assert block.name == "P" and block.positive_definite and block.arg.layout == "symmetric"
     # no design number is baked in: the functions do not depend on the design at all
     other = design_constants(ts, [-1.0] * 3, [0.2] * 3, [1.5] * 3, f1=1.0, alpha=0.1)
     again = {f.name: f for f in _ctrl(ts, other, "forward-flow").functions()}
@@ -122,14 +129,14 @@ def test_generated_functions_are_well_formed(ts, design):
     from modelgen.codegen.controllers import symbolic_functions
 
     ir = {f.name: f for f in symbolic_functions(c.functions())}
-    assert ir["p_rhs"].outputs[0].layout is Layout.SYMMETRIC
-    ir["p_rhs"].check_numerically()
+    assert ir["rhs_P"].outputs[0].layout is Layout.SYMMETRIC
+    ir["rhs_P"].check_numerically()
     assert sum(c.numeric()["alpha"]([0.3, -0.2, 0.1])) == pytest.approx(1.0)
 
 
 def test_generated_functions_with_the_design_inputs_equal_the_numeric_controller(ts, design):
     """control(x, xr, xrdot = s(xr), P, c = constant_values()) is eq. 3.19 with the design's
-    constants; p_rhs likewise (the run-time inputs reproduce the baked-in form exactly)."""
+    constants; rhs_P likewise (the run-time inputs reproduce the baked-in form exactly)."""
     from modelgen.codegen.controllers import symbolic_functions
 
     for mode in ("forward-flow", "as-printed"):
@@ -145,7 +152,8 @@ def test_generated_functions_with_the_design_inputs_equal_the_numeric_controller
             xrdot = np.array([2 + xr[1] * xr[2], -xr[0] * xr[2], 2.0])
             u = _lam(ir["control"])(x, xr, xrdot, P, consts)
             assert np.allclose(u, num["u"](x, xr, P), rtol=1e-12)
-            assert np.allclose(_lam(ir["p_rhs"])(x, P, consts), num["dP"](x, P), rtol=1e-12)
+            assert np.allclose(_lam(ir["rhs_P"])(x, xr, xrdot, P, consts), num["dP"](x, P),
+                               rtol=1e-12)
 
 
 def _lam(fn):

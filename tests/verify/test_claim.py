@@ -5,39 +5,50 @@ from __future__ import annotations
 
 from modelgen.verify.runner import ABOUT_FACTOR, claim_verdict
 
-CLAIMS = {"rde_settling_s": 2.0, "lmi_settling_s": 7.0, "states": ["p", "q"]}
+FAST = {"text": "A needs about 2 s", "cases": ["fast"], "about_s": 2.0, "more_than_s": None}
+SLOW = {"text": "B needs more than 7 s", "cases": ["slow"], "about_s": None, "more_than_s": 7.0}
+CLAIMS = {"states": ["p", "q"], "settling": [FAST, SLOW]}
 KEY = "settling_time_claim_states_s"
 
 
-def _ctrl(rde, lmi):
-    return {"rde_stable": {KEY: rde, "final_error": 0.1},
-            "lmi_pdc": {KEY: lmi, "final_error": 0.2}}
+def _metrics(fast, slow):
+    return {"fast": {KEY: fast, "final_error": 0.1}, "slow": {KEY: slow, "final_error": 0.2}}
 
 
-def test_both_halves_hold():
-    v = claim_verdict(CLAIMS, _ctrl(1.9, 8.0))
-    assert v["overall"] == "CONFIRMED" and v["established"]
+def _holds(v):
+    return [p["holds"] for p in v["parts"]]
+
+
+def test_both_parts_hold():
+    v = claim_verdict(CLAIMS, _metrics(1.9, 8.0))
+    assert v["overall"] == "CONFIRMED" and v["established"] and _holds(v) == [True, True]
 
 
 def test_about_is_read_with_the_documented_factor():
-    assert claim_verdict(CLAIMS, _ctrl(2.0 * ABOUT_FACTOR, None))["overall"] == "CONFIRMED"
-    v = claim_verdict(CLAIMS, _ctrl(2.0 * ABOUT_FACTOR * 1.01, None))
-    assert v["overall"].startswith("NOT CONFIRMED (the LMI half holds")
+    assert claim_verdict(CLAIMS, _metrics(2.0 * ABOUT_FACTOR, None))["overall"] == "CONFIRMED"
+    v = claim_verdict(CLAIMS, _metrics(2.0 * ABOUT_FACTOR * 1.01, None))
+    assert _holds(v) == [False, True] and v["overall"].startswith("NOT CONFIRMED")
 
 
-def test_one_half_fails():
-    assert claim_verdict(CLAIMS, _ctrl(1.0, 3.0))["overall"].startswith(
-        "NOT CONFIRMED (the RDE half holds")
+def test_one_part_fails():
+    v = claim_verdict(CLAIMS, _metrics(1.0, 3.0))
+    assert _holds(v) == [True, False]
+    assert v["overall"].startswith("NOT CONFIRMED (holds: A needs about 2 s; does not hold: B")
 
 
-def test_both_halves_fail():
-    v = claim_verdict(CLAIMS, _ctrl(None, 3.0))
+def test_both_parts_fail():
+    v = claim_verdict(CLAIMS, _metrics(None, 3.0))
     assert v["overall"] == "REFUTED" and v["established"]
 
 
-def test_a_claimed_half_without_a_controller_is_not_checked():
-    v = claim_verdict(CLAIMS, {"lmi_pdc": {KEY: 8.0, "final_error": 0.2}})
+def test_a_part_whose_case_was_not_simulated_is_not_checked():
+    v = claim_verdict(CLAIMS, {"slow": {KEY: 8.0, "final_error": 0.2}},
+                      {"fast": "LMIs infeasible"})
     assert not v["established"] and v["overall"].startswith("NOT CHECKED")
-    assert "RDE" in v["overall"]
-    v = claim_verdict(CLAIMS, {"rde_stable": {KEY: 1.0, "final_error": 0.2}})
-    assert not v["established"] and "LMI" in v["overall"]
+    assert "LMIs infeasible" in v["verdict"] and _holds(v) == [None, True]
+
+
+def test_every_case_of_a_part_must_agree():
+    claims = {"states": None, "settling": [{**SLOW, "cases": ["fast", "slow"]}]}
+    metrics = {"fast": {"settling_time_s": 3.0}, "slow": {"settling_time_s": 9.0}}
+    assert _holds(claim_verdict(claims, metrics)) == [False]

@@ -20,5 +20,6 @@ def test_notebook_03_runs_and_writes_figures(tmp_path):
     assert "printed K_i with tau = +K Delta (as printed): infeasible" in proc.stdout
     # the verdict recorded in docs/verification.md section 6 and errata E16: if the simulation
     # changes it, the docs are stale and this must fail
-    assert "verdict: NOT CONFIRMED (the LMI half holds, the RDE half does not)" in proc.stdout
+    assert ("verdict: NOT CONFIRMED (holds: the LMI based method needs more than 7 seconds; "
+            "does not hold: our RDE based method needs 2 seconds to converge)") in proc.stdout
     assert "rde_as_printed  lost_positive_definiteness" in proc.stdout

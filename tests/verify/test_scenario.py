@@ -18,6 +18,12 @@ def test_shipped_thesis_scenario_loads_with_printed_numbers():
     assert len(s.local_A) == 4 and len(s.local_B) == 4
     assert s.local_A[3][0, 1] == 5.3 and s.section("plant")["x0"] == [2.0, -2.0, 4.0]
     assert s.controllers == ("rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc")
+    assert [c.kind for c in s.cases] == ["rde_tracking", "rde_tracking", "pdc", "pdc"]
+    # `like` copies the earlier case's fields, then overrides
+    stable = s.case("rde_stable")
+    assert stable.fields["mode"] == "forward-flow" and stable.fields["A2"] == [-1.0] * 3
+    assert stable.build and not s.case("rde_as_printed").build
+    assert s.case("thesis_pdc").fields["gains"][3][1, 2] == 11.6351
 
 
 def _variant(tmp_path: Path, old: str, new: str) -> Path:
@@ -36,15 +42,31 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("[plant]", "[plantt]", r"\[plantt\]: unknown section"),
         ("x0 = [2.0, -2.0, 4.0]", "x0 = [2.0, -2.0]", r"\[plant\] x0: has 2 entries"),
         ('model = "auv_body_3dof"', 'model = "nope"', r"\[scenario\] model: unknown model"),
-        ('"thesis_pdc"]', '"thesis_pdc", "magic"]', r"controllers: unknown controller 'magic'"),
+        ('kind = "pdc"', 'kind = "magic"', r"\[\[case\]\] lmi_pdc kind: unknown case kind 'magic' "
+         r"\(known: pdc, rde_tracking\)"),
+        ('mode = "as-printed"', 'mode = "as-printed"\nmdoe = 1',
+         r"\[\[case\]\] rde_as_printed mdoe: unknown key"),
+        ('A2 = [-1.0, -1.0, -1.0]         # eq. 3.26\n', '',
+         r"\[\[case\]\] rde_as_printed A2: missing field"),
+        ('like = "rde_as_printed"', 'like = "nobody"', r"\[\[case\]\] rde_stable like: no earlier"),
+        ('name = "thesis_pdc"', 'name = "lmi_pdc"', r"\[\[case\]\] lmi_pdc name: two cases"),
+        ('model = "auv_body_3dof"', 'model = "auv_body_3dof"\nparams = "no-such-set"',
+         r"\[scenario\] params: .*no-such-set"),
+        ('about_s = 2.0', 'about_s = 2.0, more_than_s = 1.0',
+         r"\[claims\] settling\[1\]: give exactly one"),
+        ('cases = ["rde_stable"]', 'cases = ["rde_stabel"]',
+         r"\[claims\] settling\[1\] cases: no case 'rde_stabel'"),
+        ('rhs = ["2 + q_ref*w_ref"', 'rhs = ["2 + frobnicate(q_ref)"',
+         r"\[reference_model\] rhs\[1\]: .*frobnicate"),
         ("rtol = 1e-8", 'rtol = "tight"', r"\[simulation\] rtol: expected a number"),
         ("[0.0, 5.3, 1.2]", "[0.0, 5.3]", r"\[local_models\] A\[4\]: matrix rows"),
-        ('relaxation = "tanaka-wang"', 'relaxation = "x"', r"\[lmi\] relaxation"),
+        ('relaxation = "tanaka-wang"', 'relaxation = "x"', r"\[\[case\]\] lmi_pdc relaxation"),
         ('fuzzy_model = "thesis-3.5"', 'fuzzy_model = "nope"',
          r"\[scenario\] fuzzy_model: unknown fuzzy model 'nope'"),
-        ('method = "LSODA"', 'method = "RK99"', r"\[simulation\] method: unknown solve_ivp"),
+        ('method = "LSODA"', 'method = "RK99"',
+         r"\[simulation\] method: expected one of .*got .RK99."),
         ("feedforward = false             # the", "feedforward = 1 # the",
-         r"\[lmi\] feedforward: expected true or false"),
+         r"\[\[case\]\] lmi_pdc feedforward: expected true or false"),
     ],
 )
 def test_malformed_scenarios_name_file_and_field(tmp_path, old, new, message):

@@ -15,6 +15,7 @@ import pytest
 
 from modelgen.codegen.build import BuildOptions, run_build
 from modelgen.resources import scenarios_dir
+from tests.verify.conftest import scenario_variant
 
 MODELGEN = [
     str(Path(sys.executable).parent / "modelgen")]
@@ -44,10 +45,10 @@ def test_verify_passes_on_freshly_generated_code(built, tmp_path):
     proc, rep = _verify_equivalence(built, tmp_path)
     assert proc.returncode == 0, proc.stderr
     assert rep["passed"] is True
-    names = [c["name"] for c in rep["checks"]]
+    ids = [c["id"] for c in rep["checks"]]
     for fn in ("rhs", "rhs_jac_x", "rhs_jac_u", "output"):
-        assert f"equivalence generated auv_body_3dof.{fn} [c:gcc, double]" in names
-        assert f"equivalence generated auv_body_3dof.{fn} [numpy, double]" in names
+        assert f"equivalence/generated/auv_body_3dof.{fn}/c:gcc/double" in ids
+        assert f"equivalence/generated/auv_body_3dof.{fn}/numpy/double" in ids
     worst = max(e["worst_error"] for e in rep["equivalence"])
     assert worst <= 1e-12
 
@@ -69,10 +70,10 @@ def test_verify_fails_on_a_hand_edited_c_file(built, tmp_path):
                         "xdot[1] = -x[0]*x[1];")
     proc, rep = _verify_equivalence(gen, tmp_path)
     assert proc.returncode == 1
-    failed = {c["name"] for c in rep["checks"] if not c["passed"]}
-    assert "equivalence generated auv_body_3dof.rhs [c:gcc, double]" in failed
-    assert "generated auv_body_3dof: files match manifest" in failed
-    assert "equivalence generated auv_body_3dof.rhs [numpy, double]" not in failed
+    failed = {c["id"] for c in rep["checks"] if not c["passed"]}
+    assert "equivalence/generated/auv_body_3dof.rhs/c:gcc/double" in failed
+    assert "generated/auv_body_3dof/files" in failed
+    assert "equivalence/generated/auv_body_3dof.rhs/numpy/double" not in failed
     assert "FAILED: equivalence generated auv_body_3dof.rhs [c:gcc, double]" in proc.stderr
     assert "worst scaled error" in proc.stderr
 
@@ -82,8 +83,8 @@ def test_verify_fails_on_a_hand_edited_numpy_module(built, tmp_path):
                         "xdot[..., 2] = 1.000001*u_1")
     proc, rep = _verify_equivalence(gen, tmp_path)
     assert proc.returncode == 1
-    failed = {c["name"] for c in rep["checks"] if not c["passed"]}
-    assert "equivalence generated auv_body_3dof.rhs [numpy, double]" in failed
+    failed = {c["id"] for c in rep["checks"] if not c["passed"]}
+    assert "equivalence/generated/auv_body_3dof.rhs/numpy/double" in failed
 
 
 CONTROLLERS = ("thesis_3_5_rde_stable", "thesis_3_5_pdc")
@@ -113,12 +114,15 @@ def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old:
 def test_verify_checks_the_committed_controllers(built_with_controllers, tmp_path):
     proc, rep = _verify_equivalence(built_with_controllers, tmp_path)
     assert proc.returncode == 0, proc.stderr
-    names = {c["name"] for c in rep["checks"]}
+    ids = {c["id"] for c in rep["checks"]}
     for module in CONTROLLERS:
-        assert f"generated controllers/{module}: files match manifest" in names
-        assert f"generated controllers/{module}: up to date" in names
+        assert f"generated/controllers/{module}/files" in ids
+        assert f"generated/controllers/{module}/up_to_date" in ids
         for impl in ("c:gcc", "numpy"):
-            assert f"equivalence generated controller {module}.control [{impl}, double]" in names
+            assert f"equivalence/generated_controller/{module}.control/{impl}/double" in ids
+    # the state machine of the RDE module: its step against the symbolic RK4 step
+    for impl in ("numpy", "c-gcc"):
+        assert f"generated/controllers/thesis_3_5_rde_stable/step/{impl}" in ids
 
 
 def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controllers, tmp_path):
@@ -127,12 +131,13 @@ def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controlle
                               "u[1] = xrdot[1]")
     proc, rep = _verify_equivalence(gen, tmp_path)
     assert proc.returncode == 1
-    failed = {c["name"] for c in rep["checks"] if not c["passed"]}
-    assert "generated controllers/thesis_3_5_rde_stable: files match manifest" in failed
-    assert ("equivalence generated controller thesis_3_5_rde_stable.control [c:gcc, double]"
-            in failed)
-    assert ("equivalence generated controller thesis_3_5_rde_stable.control [numpy, double]"
+    failed = {c["id"] for c in rep["checks"] if not c["passed"]}
+    assert "generated/controllers/thesis_3_5_rde_stable/files" in failed
+    assert "equivalence/generated_controller/thesis_3_5_rde_stable.control/c:gcc/double" in failed
+    assert "generated/controllers/thesis_3_5_rde_stable/step/c-gcc" in failed
+    assert ("equivalence/generated_controller/thesis_3_5_rde_stable.control/numpy/double"
             not in failed)
+    assert "generated/controllers/thesis_3_5_rde_stable/step/numpy" not in failed
 
 
 def test_scenario_closed_loop_runs_the_committed_controller(built_with_controllers, tmp_path):
@@ -145,44 +150,61 @@ def test_scenario_closed_loop_runs_the_committed_controller(built_with_controlle
                 "gcc", "--generated", str(gen), "--json", "-")
     rep = json.loads(proc.stdout)
     assert proc.returncode == 1
-    src = rep["scenarios"]["thesis-3.5"]["controller_sources"]["thesis_pdc"]
+    src = rep["scenarios"]["thesis-3.5"]["cases"]["thesis_pdc"]["source"]
     assert src["committed"] and src["path"] == str(gen / "controllers" / "thesis_3_5_pdc")
-    checks = {c["name"]: c["passed"] for c in rep["checks"]}
-    assert checks["thesis-3.5: thesis_pdc closed loop, generated numpy vs symbolic reference"] \
-        is False
-    assert checks["thesis-3.5: thesis_pdc closed loop, generated c vs symbolic reference"] is True
-    assert checks["thesis-3.5: generated controllers/thesis_3_5_pdc: files match manifest"] \
-        is False
+    checks = {c["id"]: c["passed"] for c in rep["checks"]}
+    assert checks["thesis-3.5/thesis_pdc/codegen_numpy"] is False
+    assert checks["thesis-3.5/thesis_pdc/codegen_c"] is True
+    assert checks["thesis-3.5/thesis_pdc/module_files"] is False
+    assert checks["thesis-3.5/thesis_pdc/module"] is True
 
 
 def test_a_shipped_controller_missing_from_generated_is_a_failure(built, tmp_path):
     # `built` holds one model and no controllers: the scenario still runs (on a copy rendered
     # on the fly) but verify fails, naming the missing committed module
-    sc = _short_scenario(tmp_path, ["thesis_pdc"])
+    sc = _short_scenario(tmp_path, ["lmi_pdc", "thesis_pdc"])
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
                 "gcc", "--generated", str(built), "--json", "-")
     rep = json.loads(proc.stdout)
     assert proc.returncode == 1
-    checks = {c["name"]: c["passed"] for c in rep["checks"]}
-    assert checks["thesis-3.5: committed controllers/thesis_3_5_pdc present"] is False
-    assert rep["scenarios"]["thesis-3.5"]["controller_sources"]["thesis_pdc"]["committed"] is False
+    checks = {c["id"]: c["passed"] for c in rep["checks"]}
+    assert checks["thesis-3.5/lmi_pdc/module_committed"] is False
+    assert rep["scenarios"]["thesis-3.5"]["cases"]["thesis_pdc"]["source"]["committed"] is False
 
 
-def _short_scenario(tmp_path: Path, controllers: list[str]) -> Path:
-    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
-    text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
-                        f"controllers = {json.dumps(controllers)}")
-    text = text.replace("horizon = 10.0", "horizon = 1.0")
-    sc = tmp_path / "thesis-3.5.toml"
-    sc.write_text(text)
-    return sc
+def _short_scenario(tmp_path: Path, cases: list[str], horizon: float = 1.0) -> Path:
+    return scenario_variant(tmp_path, cases, horizon)
 
 
-def test_missing_compiler_is_reported_not_passed(built, tmp_path):
+def test_a_named_missing_compiler_is_a_failure(built, tmp_path):
     proc = _run("verify", "--generated", str(built), "--equivalence-only", "--no-float",
                 "--compiler", "no-such-cc")
     assert proc.returncode == 1
-    assert "C compiler 'no-such-cc' not found" in proc.stderr
+    assert "C compiler 'no-such-cc' (named with --compiler) not found" in proc.stderr
+
+
+def test_a_missing_default_compiler_is_listed_as_not_checked(built, tmp_path):
+    """Without --compiler, verify checks with the compilers it finds: on a PATH holding only
+    gcc, clang is reported "not checked" and the run still passes; with none, it fails."""
+    import shutil
+
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    (bindir / "gcc").symlink_to(shutil.which("gcc"))
+    env_path = f"{bindir}:{Path(sys.executable).parent}"
+    rep_file = tmp_path / "r.json"
+    proc = subprocess.run([*MODELGEN, "verify", "--generated", str(built), "--equivalence-only",
+                           "--no-float", "--json", str(rep_file)], capture_output=True,
+                          text=True, env={**os.environ, "PATH": env_path}, timeout=600)
+    rep = json.loads(rep_file.read_text())
+    assert proc.returncode == 0, proc.stderr
+    assert rep["not_checked"] == ["generated C with clang (compiler not found)"]
+    assert "not checked: generated C with clang" in proc.stderr
+    (bindir / "gcc").unlink()
+    proc = subprocess.run([*MODELGEN, "verify", "--generated", str(built), "--equivalence-only",
+                           "--no-float"], capture_output=True, text=True,
+                          env={**os.environ, "PATH": env_path}, timeout=600)
+    assert proc.returncode == 1 and "none of gcc, clang found" in proc.stderr
 
 
 def test_missing_generated_code_is_a_failure(tmp_path):
@@ -198,37 +220,33 @@ def test_unknown_scenario_is_one_line_error():
 
 
 def test_scenario_report_follows_the_json_contract(tmp_path):
-    # a short variant of thesis-3.5 (2 s, without rde_stable) keeps this test fast; without the
-    # well-posed RDE the claim's RDE half cannot be read, which must fail as "not checked"
-    text = (scenarios_dir() / "thesis-3.5.toml").read_text()
-    text = text.replace('controllers = ["rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc"]',
-                        'controllers = ["rde_as_printed", "lmi_pdc", "thesis_pdc"]')
-    text = text.replace("horizon = 10.0", "horizon = 2.0")
-    sc = tmp_path / "thesis-3.5.toml"
-    sc.write_text(text)
+    # a short variant of thesis-3.5 (2 s, without rde_stable and the claims) keeps this fast
+    sc = scenario_variant(tmp_path, ["rde_as_printed", "lmi_pdc", "thesis_pdc"], 2.0)
     rep_dir = tmp_path / "report"
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--no-float", "--compiler",
                 "gcc", "--report", str(rep_dir), "--json", "-")
     rep = json.loads(proc.stdout)
-    assert {"passed", "checks", "scenarios"} <= set(rep)
-    assert all({"name", "passed", "detail"} <= set(c) for c in rep["checks"])
-    failed = [c for c in rep["checks"] if not c["passed"]]
-    assert [c["name"] for c in failed] == ["thesis-3.5: claim 'RDE ~2.0 s vs LMI > 7.0 s' "
-                                           "verdict recorded"]
-    assert failed[0]["detail"].startswith("NOT CHECKED")
-    assert rep["passed"] is False and proc.returncode == 1
+    assert {"passed", "checks", "scenarios", "not_checked"} <= set(rep)
+    assert all({"id", "name", "passed", "detail"} <= set(c) for c in rep["checks"])
+    assert len({c["id"] for c in rep["checks"]}) == len(rep["checks"])
+    assert [c["id"] for c in rep["checks"] if not c["passed"]] == []
+    assert rep["passed"] is True and proc.returncode == 0, proc.stderr
     s = rep["scenarios"]["thesis-3.5"]
     assert len(s["local_models"]["A"]) == 4 and len(s["local_models"]["B"]) == 4
-    lmi = s["lmi_pdc"]
+    lmi = s["cases"]["lmi_pdc"]["design"]
     assert {"status", "gains", "lyapunov", "decay_rate", "solve_time_s"} <= set(lmi)
     assert lmi["status"] == "feasible" and len(lmi["gains"]) == 4 and lmi["decay_rate"] > 0
-    assert {"status", "t_event"} <= set(s["rde_as_printed"])
-    assert s["rde_as_printed"]["status"] in ("ok", "finite_escape", "lost_positive_definiteness")
+    printed = s["cases"]["rde_as_printed"]["metrics"]
+    assert printed["status"] in ("ok", "finite_escape", "lost_positive_definiteness")
     for name in ("lmi_pdc", "thesis_pdc"):
-        m = s["controllers"][name]
+        m = s["cases"][name]["metrics"]
         for key in ("settling_time_s", "iae", "final_error", "control_energy", "max_gain_norm"):
             assert key in m
         assert m["codegen_deviation"]["c"] <= 1e-6 and m["codegen_deviation"]["numpy"] <= 1e-6
+    ids = {c["id"] for c in rep["checks"]}
+    assert {"thesis-3.5/rde_as_printed/step/numpy", "thesis-3.5/rde_as_printed/step/c-gcc",
+            "thesis-3.5/rde_as_printed/behaviour_reported", "thesis-3.5/lmi_pdc/lmi_certified",
+            "thesis-3.5/thesis_pdc/printed_gains_certified"} <= ids
     assert (rep_dir / "report.json").is_file() and (rep_dir / "report.md").is_file()
     assert (rep_dir / "thesis-3.5-states.png").is_file()
     assert (rep_dir / "thesis-3.5-gain.png").is_file()

@@ -1,0 +1,101 @@
+"""Registries of the controllers layer: scenario case kinds, T-S models, and controller plug-ins.
+
+A case kind is a :class:`~modelgen.controllers.base.Controller` subclass registered under its
+``kind`` by :func:`register_kind` (the built-in ones are registered when their module is
+imported; :func:`case_kind` imports them on first use). A *plug-in* is a Python file the user
+names on the command line (``--plugin FILE``): it is executed like any Python module (it is
+trusted, as a ``--templates`` folder is) and registers its kinds with :func:`register_kind`.
+Scenario files can never load code.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from modelgen.errors import ModelgenError
+
+__all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MODELS",
+           "fuzzy_model"]
+
+_KINDS: dict[str, type] = {}
+#: Modules whose import registers the built-in case kinds.
+_BUILTIN = ("modelgen.controllers.rde_tracking", "modelgen.controllers.pdc")
+
+
+def _fuzzy_models() -> dict[str, Callable]:
+    from modelgen.analysis import takagi_sugeno as ts
+
+    return {"thesis-3.5": ts.thesis_3_5_fuzzy_model, "thesis-4.5": ts.thesis_4_5_fuzzy_model}
+
+
+#: The T-S model names a scenario's ``fuzzy_model`` can take.
+FUZZY_MODELS = ("thesis-3.5", "thesis-4.5")
+
+
+def fuzzy_model(name: str):
+    """The analysis layer's T-S model registered under ``name``."""
+    models = _fuzzy_models()
+    if name not in models:
+        raise ModelgenError(f"unknown fuzzy model {name!r} (known: {', '.join(models)})")
+    return models[name]()
+
+
+def register_kind(cls: type) -> type:
+    """Class decorator: register a Controller subclass under its ``kind``."""
+    kind = getattr(cls, "kind", None)
+    if not isinstance(kind, str) or not kind.isidentifier():
+        raise ModelgenError(f"controller class {cls.__name__}: 'kind' must be an identifier")
+    other = _KINDS.get(kind)
+    if other is not None and other.__qualname__ != cls.__qualname__:
+        raise ModelgenError(f"case kind {kind!r} is registered twice ({other.__name__} and "
+                            f"{cls.__name__})")
+    _KINDS[kind] = cls
+    return cls
+
+
+def _load_builtins() -> None:
+    for mod in _BUILTIN:
+        importlib.import_module(mod)
+
+
+def case_kinds() -> dict[str, type]:
+    """Every registered case kind (built-in and plug-in), by name."""
+    _load_builtins()
+    return dict(sorted(_KINDS.items()))
+
+
+def case_kind(kind: str) -> type:
+    """The Controller class of case kind ``kind``; a ModelgenError listing the known ones."""
+    kinds = case_kinds()
+    if kind not in kinds:
+        raise ModelgenError(f"unknown case kind {kind!r} (known: {', '.join(kinds)})")
+    return kinds[kind]
+
+
+def load_plugin(path: str | Path) -> list[str]:
+    """Execute the plug-in file ``path`` and return the case kinds it registered."""
+    path = Path(path)
+    if not path.is_file() or path.suffix != ".py":
+        raise ModelgenError(f"plug-in {str(path)!r} is not a Python file")
+    before = set(_KINDS)
+    name = f"modelgen_plugin_{path.stem}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise ModelgenError(f"plug-in {str(path)!r} cannot be loaded")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except ModelgenError:
+        raise
+    except Exception as err:
+        raise ModelgenError(f"plug-in {path.name}: {type(err).__name__}: {err}") from None
+    added = sorted(set(_KINDS) - before)
+    if not added and not any(getattr(c, "__module__", "") == name for c in _KINDS.values()):
+        raise ModelgenError(f"plug-in {path.name} registers no case kind (decorate a "
+                            "Controller subclass with @register_kind)")
+    return added

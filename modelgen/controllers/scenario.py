@@ -1,0 +1,459 @@
+"""Scenario files: a strict TOML format for a closed-loop design problem and its cases.
+
+A scenario (``verify/scenarios/NAME.toml``) names a plant (a catalog model with its
+parameters), a reference, the simulation and check settings, the thesis' claims and a list of
+``[[case]]`` tables, one per controller. Each case has a ``name``, a ``kind`` (a registered
+:class:`~modelgen.controllers.base.Controller`, see :mod:`modelgen.controllers.registry`) and
+that kind's own fields, validated by the kind's schema. Every section and key is checked: an
+unknown key, a missing field or a value of the wrong type or shape is a ModelgenError naming the
+file and the field (``thesis-3.5.toml: [[case]] rde_stable: A2: ...``).
+
+Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers.schema`:
+
+``[scenario]``\\*  name\\* (the file's stem), description\\*, model\\* (catalog name),
+    params (a parameter set name, or a table: ``base`` set plus values by SNAME name),
+    fuzzy_model (a T-S model name, for the cases that need one), horizon\\* (s), source.
+``[plant]``\\*  x0\\* (one value per state), disturbance (numbers or expressions in ``t``).
+``[reference_model]``  states, rhs (expressions over the states), x0: x_ref' = s(x_ref); or
+``[reference]``  x (numbers or expressions in ``t``, one per plant state): x_ref(t), whose
+    derivatives are taken symbolically. Exactly one of the two.
+``[local_models]``  A, B: printed local matrices the T-S model must reproduce.
+``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples.
+``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol.
+``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
+    about_s | more_than_s}`` tables: the named cases settle within about T s, or need more).
+``[[case]]``\\*  name\\*, kind\\*, like (copy the fields of an earlier case, then override),
+    build (``modelgen build`` ships it as firmware), module (the generated module's name
+    inside ``<scenario>_``; cases with the same module must generate the same functions).
+"""
+
+from __future__ import annotations
+
+import tomllib
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from modelgen.controllers.schema import (
+    Choice,
+    Expressions,
+    Field,
+    Flag,
+    Integer,
+    Matrices,
+    Names,
+    Number,
+    SchemaError,
+    Text,
+    Vector,
+    validate_table,
+)
+from modelgen.controllers.signals import TimeSignal, time_signal
+from modelgen.errors import ModelgenError
+from modelgen.resources import scenarios_dir
+
+__all__ = [
+    "Scenario",
+    "CaseSpec",
+    "load_scenario",
+    "scenario_names",
+    "scenario_path",
+    "module_name",
+]
+
+# solve_ivp's method names (scipy keeps its table private).
+_IVP_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
+
+_SECTIONS: dict[str, dict[str, Field]] = {
+    "scenario": {
+        "name": Text(required=True, max_len=100),
+        "description": Text(required=True),
+        "model": Text(required=True, max_len=200),
+        "fuzzy_model": Text(max_len=100),
+        "horizon": Number(required=True, positive=True),
+        "source": Text(default=""),
+    },
+    "plant": {"x0": Vector(required=True), "disturbance": Expressions()},
+    "reference_model": {"states": Names(required=True), "rhs": Names(required=True),
+                        "x0": Vector(required=True)},
+    "reference": {"x": Expressions(required=True)},
+    "local_models": {"A": Matrices(required=True), "B": Matrices(required=True,
+                                                                  one_or_many=True)},
+    "simulation": {"method": Choice(default="LSODA", choices=_IVP_METHODS),
+                   "rtol": Number(default=1e-8, positive=True),
+                   "atol": Number(default=1e-10, positive=True),
+                   "rk4_dt": Number(default=1e-3, positive=True),
+                   "samples": Integer(default=2001, minimum=2)},
+    "checks": {"settling_band": Number(default=0.02, positive=True),
+               "codegen_deviation_tol": Number(default=1e-6, positive=True)},
+}
+_CLAIMS: dict[str, Field] = {"states": Names()}
+_SETTLING_CLAIM: dict[str, Field] = {
+    "text": Text(required=True), "cases": Names(required=True),
+    "about_s": Number(positive=True), "more_than_s": Number(positive=True)}
+_CASE_COMMON: dict[str, Field] = {"build": Flag(default=False), "module": Text(max_len=60)}
+_CASE_KEYS = ("name", "kind", "like")
+
+
+@dataclass(frozen=True)
+class CaseSpec:
+    """One ``[[case]]`` table: its name, kind, validated kind fields and build settings."""
+
+    name: str
+    kind: str
+    fields: dict[str, Any]
+    build: bool = False
+    module: str | None = None
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. ``data`` holds every section with defaults filled in."""
+
+    name: str
+    path: Path
+    data: dict[str, Any]
+    cases: tuple[CaseSpec, ...]
+    local_A: tuple[np.ndarray, ...] = field(repr=False, default=())
+    local_B: tuple[np.ndarray, ...] = field(repr=False, default=())
+    parameter_values: dict[str, float] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
+    reference_states: tuple[sp.Symbol, ...] = ()
+    reference_rhs: tuple[sp.Expr, ...] | None = None
+    reference_t: TimeSignal | None = None
+    disturbance: TimeSignal | None = None
+
+    def section(self, name: str) -> dict[str, Any]:
+        """One section with defaults filled in (empty when an optional section is absent)."""
+        return self.data.get(name) or {}
+
+    @property
+    def model_name(self) -> str:
+        """The catalog model the scenario controls."""
+        return self.data["scenario"]["model"]
+
+    @property
+    def horizon(self) -> float:
+        """The simulation horizon in seconds."""
+        return float(self.data["scenario"]["horizon"])
+
+    @property
+    def controllers(self) -> tuple[str, ...]:
+        """The case names, in file order."""
+        return tuple(c.name for c in self.cases)
+
+    def case(self, name: str) -> CaseSpec:
+        """The case called ``name``."""
+        for c in self.cases:
+            if c.name == name:
+                return c
+        raise ModelgenError(f"{self.path.name}: no case {name!r} (cases: "
+                            f"{', '.join(self.controllers)})")
+
+    def model(self):
+        """The plant model (its parameters stay symbols: see :meth:`parameter_vector`)."""
+        from modelgen.model.catalog import get_model
+
+        return get_model(self.model_name)
+
+    @property
+    def x0(self) -> np.ndarray:
+        """The plant's initial state."""
+        return np.array(self.data["plant"]["x0"], dtype=float)
+
+    @property
+    def xr0(self) -> np.ndarray:
+        """The reference's initial value: the ODE's x0, or x_ref(0) of the functions of t."""
+        if self.reference_t is None:
+            return np.array(self.data["reference_model"]["x0"], dtype=float)
+        from modelgen.controllers.signals import TIME
+
+        return np.array([float(e.subs(TIME, 0)) for e in self.reference_t.exprs], dtype=float)
+
+    def design_context(self, progress=None):
+        """The :class:`~modelgen.controllers.base.DesignContext` its cases are designed in."""
+        from modelgen.controllers.base import DesignContext
+        from modelgen.controllers.registry import fuzzy_model
+
+        fuzzy = self.data["scenario"].get("fuzzy_model")
+        return DesignContext(
+            model=self.model(), parameter_values=self.parameter_values,
+            fuzzy=(lambda: fuzzy_model(fuzzy)) if fuzzy else None, fuzzy_name=fuzzy,
+            source=self.path.name, reference_states=self.reference_states,
+            reference_rhs=self.reference_rhs, x0=self.x0, xr0=self.xr0,
+            case_fields=lambda name: self.case(name).fields, progress=progress)
+
+    def parameter_vector(self, model) -> np.ndarray:
+        """The scenario's parameter values in the order of ``model.parameters``."""
+        return np.array([self.parameter_values[s.name] for s in model.parameters], dtype=float)
+
+
+def module_name(scenario: str, module: str) -> str:
+    """The generated controller module of a case: ``<scenario>_<module>`` as a C identifier."""
+    return "".join(c if c.isalnum() else "_" for c in f"{scenario}_{module}")
+
+
+def scenario_names() -> tuple[str, ...]:
+    """Names of the scenarios shipped in ``verify/scenarios/`` (sorted)."""
+    return tuple(sorted(p.stem for p in scenarios_dir().glob("*.toml")))
+
+
+def scenario_path(name_or_path: str | Path) -> Path:
+    """The file of a shipped scenario name, or the given path when it ends in ``.toml``."""
+    text = str(name_or_path)
+    if text.endswith(".toml"):
+        path = Path(text)
+        if not path.is_file():
+            raise ModelgenError(f"scenario file {text!r} does not exist")
+        return path
+    path = scenarios_dir() / f"{text}.toml"
+    if not path.is_file():
+        known = ", ".join(scenario_names()) or "none"
+        raise ModelgenError(f"unknown scenario {text!r} (known: {known})")
+    return path
+
+
+def _read(path: Path) -> dict[str, Any]:
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as err:
+        raise ModelgenError(f"{path.name}: invalid TOML: {err}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelgenError(f"{path.name}: cannot read: {err}") from None
+
+
+def _sections(raw: dict[str, Any]) -> dict[str, Any]:
+    known = {*_SECTIONS, "claims", "case"}
+    for key in raw:
+        if key not in known:
+            raise SchemaError(f"[{key}]", f"unknown section (known: {', '.join(sorted(known))})")
+    for sec in ("scenario", "plant", "case"):
+        if sec not in raw:
+            raise SchemaError(f"[{sec}]" if sec != "case" else "[[case]]", "missing section")
+    has_ode, has_t = "reference_model" in raw, "reference" in raw
+    if has_ode == has_t:
+        raise SchemaError("[reference_model]", "give exactly one of [reference_model] (an ODE) "
+                                               "and [reference] (functions of t)")
+    data: dict[str, Any] = {}
+    for sec, fields in _SECTIONS.items():
+        if sec in raw:
+            table = dict(raw[sec]) if isinstance(raw[sec], dict) else raw[sec]
+            params = table.pop("params", None) if sec == "scenario" and isinstance(table,
+                                                                                    dict) else None
+            data[sec] = validate_table(table, fields, f"[{sec}]")
+            if sec == "scenario":
+                data[sec]["params"] = params
+        elif sec in ("simulation", "checks"):
+            data[sec] = validate_table({}, fields, f"[{sec}]")
+    data["claims"] = _claims(raw.get("claims", {}))
+    return data
+
+
+def _claims(table: Any) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise SchemaError("[claims]", "expected a table")
+    rest = {k: v for k, v in table.items() if k != "settling"}
+    out = validate_table(rest, _CLAIMS, "[claims]")
+    parts = table.get("settling", [])
+    if not isinstance(parts, list):
+        raise SchemaError("[claims] settling", "expected a list of tables")
+    out["settling"] = []
+    for k, part in enumerate(parts):
+        where = f"[claims] settling[{k + 1}]"
+        claim = validate_table(part, _SETTLING_CLAIM, where)
+        if (claim["about_s"] is None) == (claim["more_than_s"] is None):
+            raise SchemaError(where, "give exactly one of about_s and more_than_s")
+        out["settling"].append(claim)
+    return out
+
+
+def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
+    from modelgen.controllers.registry import case_kind
+
+    if not isinstance(raw_cases, list) or not raw_cases:
+        raise SchemaError("[[case]]", "expected at least one [[case]] table")
+    seen: dict[str, dict[str, Any]] = {}
+    out = []
+    for k, table in enumerate(raw_cases):
+        if not isinstance(table, dict):
+            raise SchemaError(f"[[case]] {k + 1}", "expected a table")
+        name = Text(required=True, max_len=60).parse(table.get("name"), f"[[case]] {k + 1} name")
+        where = f"[[case]] {name}"
+        if not name.isidentifier():
+            raise SchemaError(f"{where} name", "must be an identifier (letters, digits, _)")
+        if name in seen:
+            raise SchemaError(f"{where} name", "two cases have this name")
+        table = dict(table)
+        like = table.get("like")
+        if like is not None:
+            if like not in seen:
+                raise SchemaError(f"{where} like", f"no earlier case {like!r}")
+            table = {**seen[like], **table}
+        if "kind" not in table:
+            raise SchemaError(f"{where} kind", "missing field")
+        try:
+            cls = case_kind(table["kind"])
+        except ModelgenError as err:
+            raise SchemaError(f"{where} kind", str(err)) from None
+        seen[name] = {kk: v for kk, v in table.items() if kk not in ("name", "like")}
+        common = {kk: table[kk] for kk in _CASE_COMMON if kk in table}
+        fields = {kk: v for kk, v in table.items() if kk not in _CASE_COMMON}
+        settings = validate_table(common, _CASE_COMMON, where)
+        values = validate_table(fields, cls.fields, where, ignore=_CASE_KEYS)
+        out.append(CaseSpec(name, cls.kind, values, settings["build"], settings["module"]))
+    return tuple(out)
+
+
+def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
+    """The scenario's parameter values for ``model`` (see ``[scenario] params``)."""
+    from modelgen.model.params import load_parameter_set
+
+    if spec is None:
+        if model.parameters:
+            names = ", ".join(s.name for s in model.parameters)
+            raise SchemaError("[scenario] params", f"model {model.name} has parameters "
+                                                   f"({names}): give a parameter set or a table")
+        return {}, ()
+    if isinstance(spec, str):
+        spec = {"base": spec}
+    if not isinstance(spec, dict):
+        raise SchemaError("[scenario] params", "expected a parameter set name or a table")
+    notes = []
+    values: dict[str, float] = {}
+    base = spec.get("base")
+    if base is not None:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            try:
+                values = dict(load_parameter_set(base).values)
+            except ModelgenError as err:
+                raise SchemaError("[scenario] params", str(err)) from None
+        notes += [str(w.message) for w in caught]
+    names = {s.name for s in model.parameters}
+    for key, value in spec.items():
+        if key == "base":
+            continue
+        if key not in names:
+            raise SchemaError(f"[scenario] params {key}", f"model {model.name} has no parameter "
+                                                          f"{key!r}")
+        values[key] = Number().parse(value, f"[scenario] params {key}")
+    missing = sorted(names - set(values))
+    if missing:
+        raise SchemaError("[scenario] params", "no value for " + ", ".join(missing))
+    return {k: values[k] for k in sorted(names)}, tuple(notes)
+
+
+def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> None:
+    n, m = model.n_states, model.n_inputs
+    if len(data["plant"]["x0"]) != n:
+        raise SchemaError("[plant] x0", f"has {len(data['plant']['x0'])} entries, model "
+                                        f"{model.name} has {n} states")
+    dist = data["plant"].get("disturbance")
+    if dist is not None and len(dist) != model.n_disturbances:
+        raise SchemaError("[plant] disturbance", f"expected {model.n_disturbances} entries")
+    ref_sec = "reference_model" if "reference_model" in data else "reference"
+    for key in ("states", "rhs", "x0") if ref_sec == "reference_model" else ("x",):
+        if len(data[ref_sec][key]) != n:
+            raise SchemaError(f"[{ref_sec}] {key}", f"expected {n} entries (one per state)")
+    lm = data.get("local_models")
+    if lm:
+        if not data["scenario"].get("fuzzy_model"):
+            raise SchemaError("[local_models]", "needs [scenario] fuzzy_model")
+        for k, A in enumerate(lm["A"]):
+            if A.shape != (n, n):
+                raise SchemaError(f"[local_models] A[{k + 1}]", f"shape {A.shape}, expected "
+                                                                 f"{(n, n)}")
+        if len(lm["B"]) not in (1, len(lm["A"])):
+            raise SchemaError("[local_models] B", f"give one B or {len(lm['A'])}")
+        for k, B in enumerate(lm["B"]):
+            if B.shape != (n, m):
+                raise SchemaError(f"[local_models] B[{k + 1}]", f"shape {B.shape}, expected "
+                                                                 f"{(n, m)}")
+    states = [s.name for s in model.states]
+    for s in data["claims"].get("states") or []:
+        if s not in states:
+            raise SchemaError("[claims] states", f"unknown state {s!r} (model states: "
+                                                 f"{', '.join(states)})")
+    names = {c.name for c in cases}
+    for k, part in enumerate(data["claims"]["settling"]):
+        for c in part["cases"]:
+            if c not in names:
+                raise SchemaError(f"[claims] settling[{k + 1}] cases", f"no case {c!r}")
+
+
+def _check_fuzzy(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> None:
+    from modelgen.controllers.registry import FUZZY_MODELS, case_kind
+
+    fuzzy = data["scenario"].get("fuzzy_model")
+    if fuzzy is not None and fuzzy not in FUZZY_MODELS:
+        raise SchemaError("[scenario] fuzzy_model", f"unknown fuzzy model {fuzzy!r} (known: "
+                                                    f"{', '.join(FUZZY_MODELS)})")
+    for c in cases:
+        if case_kind(c.kind).needs_fuzzy_model and fuzzy is None:
+            raise SchemaError(f"[[case]] {c.name} kind", f"kind {c.kind!r} needs a T-S model: "
+                                                         "give [scenario] fuzzy_model")
+
+
+def load_scenario(name_or_path: str | Path) -> Scenario:
+    """Load and strictly validate a scenario by shipped name or path."""
+    from modelgen.model.catalog import get_model, model_names
+
+    path = scenario_path(name_or_path)
+    raw = _read(path)
+    try:
+        data = _sections(raw)
+        name = data["scenario"]["name"]
+        if name != path.stem:
+            raise SchemaError("[scenario] name", f"{name!r} does not match the file name "
+                                                 f"{path.stem!r}")
+        model_name = data["scenario"]["model"]
+        if model_name not in model_names():
+            raise SchemaError("[scenario] model", f"unknown model {model_name!r} (known: "
+                                                  f"{', '.join(model_names())})")
+        model = get_model(model_name)
+        values, notes = _parameters(data["scenario"]["params"], model)
+        cases = _cases(raw["case"])
+        _check_fuzzy(data, model, cases)
+        _check_shapes(data, model, cases)
+        signals = _signals(data, model)
+    except (SchemaError, ModelgenError) as err:
+        raise ModelgenError(f"{path.name}: {err}") from None
+    lm = data.get("local_models") or {}
+    A = tuple(lm.get("A", ()))
+    B = tuple(lm.get("B", ()))
+    if len(B) == 1:
+        B = B * len(A)
+    return Scenario(name, path, data, cases, A, B, values, notes, **signals)
+
+
+def _signals(data: dict[str, Any], model) -> dict[str, Any]:
+    """The reference (an ODE or functions of t) and the disturbance, parsed."""
+    from modelgen.model.spec import parse_expression
+
+    out: dict[str, Any] = {}
+    dist = data["plant"].get("disturbance")
+    out["disturbance"] = time_signal(dist if dist is not None else [0.0] * model.n_disturbances,
+                                     "[plant] disturbance")
+    ref = data.get("reference_model")
+    if ref is None:
+        out["reference_states"] = tuple(sp.Symbol(f"{s.name}_ref", real=True)
+                                        for s in model.states)
+        out["reference_t"] = time_signal(data["reference"]["x"], "[reference] x")
+        return out
+    names = {nm: sp.Symbol(nm, real=True) for nm in ref["states"]}
+    clash = set(names) & {s.name for s in model.states}
+    if clash:
+        raise SchemaError("[reference_model] states", f"reuse plant state names {sorted(clash)}")
+    rhs = []
+    for k, text in enumerate(ref["rhs"]):
+        try:
+            rhs.append(parse_expression(text, names))
+        except ModelgenError as err:
+            raise SchemaError(f"[reference_model] rhs[{k + 1}]", str(err)) from None
+    out["reference_states"] = tuple(names[nm] for nm in ref["states"])
+    out["reference_rhs"] = tuple(rhs)
+    return out

@@ -1,0 +1,66 @@
+"""Signals as symbolic functions of time: references and disturbances, with exact derivatives.
+
+A scenario may give its reference as expressions in ``t`` (sums of sines and cosines, sigmoids,
+polynomials: eqs. 5.35 and 6.2, the wave profile of section 5.7) instead of a reference ODE, and
+its disturbance likewise. They are parsed with the spec grammar (never evaluated as Python),
+and their first and second derivatives are taken symbolically (appendix D's eq. 8.60 needs the
+reference's second derivative).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+
+__all__ = ["TIME", "TimeSignal", "time_signal"]
+
+#: The time symbol of every time signal.
+TIME = sp.Symbol("t", real=True)
+
+
+@dataclass(frozen=True)
+class TimeSignal:
+    """A vector of expressions in :data:`TIME` and its exact time derivatives."""
+
+    exprs: tuple[sp.Expr, ...]
+
+    @cached_property
+    def first(self) -> tuple[sp.Expr, ...]:
+        """d/dt of every entry."""
+        return tuple(sp.diff(e, TIME) for e in self.exprs)
+
+    @cached_property
+    def second(self) -> tuple[sp.Expr, ...]:
+        """d^2/dt^2 of every entry."""
+        return tuple(sp.diff(e, TIME) for e in self.first)
+
+    def derivative(self, order: int) -> tuple[sp.Expr, ...]:
+        """The entries differentiated ``order`` times (0, 1 or 2)."""
+        if order not in (0, 1, 2):
+            raise ModelgenError(f"time signals have derivatives up to order 2, not {order}")
+        return (self.exprs, self.first, self.second)[order]
+
+    def __len__(self) -> int:
+        return len(self.exprs)
+
+
+def time_signal(entries: Sequence[float | str], where: str) -> TimeSignal:
+    """A TimeSignal from numbers and expression strings over ``t`` (``where`` names the field)."""
+    from modelgen.model.spec import parse_expression
+
+    out = []
+    for k, entry in enumerate(entries):
+        if isinstance(entry, str):
+            try:
+                expr = parse_expression(entry, {"t": TIME})
+            except ModelgenError as err:
+                raise ModelgenError(f"{where}[{k + 1}]: {err}") from None
+        else:
+            expr = sp.Float(entry) if entry != int(entry) else sp.Integer(int(entry))
+        out.append(sp.sympify(expr))
+    return TimeSignal(tuple(out))
