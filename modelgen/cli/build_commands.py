@@ -33,7 +33,7 @@ from modelgen.codegen.integrators import INTEGRATORS
     "controllers",
     multiple=True,
     metavar="NAME",
-    help="build this controller module (e.g. thesis_3_5_rde_stable); repeatable; default: all "
+    help="build this controller module (e.g. thesis_3_5_pdc); repeatable; default: all "
     "in a whole build, none with --model",
 )
 @click.option(
@@ -56,9 +56,17 @@ from modelgen.codegen.integrators import INTEGRATORS
     show_default=True,
     help="the fixed-step method of every controller's *_step (explicit Euler, Heun, classic RK4)",
 )
+@click.option(
+    "--plugin",
+    "plugins",
+    multiple=True,
+    metavar="FILE.py",
+    help="a Python file registering controller case kinds that the shipped scenarios use "
+    "(trusted code, see docs/controllers.md); repeatable",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-def build(out_dir, models, controllers, precision, templates, integrator, check,
+def build(out_dir, models, controllers, precision, templates, integrator, plugins, check,
           no_cache) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
@@ -71,6 +79,10 @@ def build(out_dir, models, controllers, precision, templates, integrator, check,
       modelgen build --check              # CI: fail if generated/ is stale
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
+    from modelgen.controllers.registry import load_plugin
+
+    for plugin in plugins:
+        load_plugin(plugin)
 
     console = Console(stderr=True)
     options = BuildOptions(

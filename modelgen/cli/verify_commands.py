@@ -126,7 +126,7 @@ def lmi() -> None:
 @click.option("--gain-bound", type=float, default=None,
               help="||K_i||_2 bound (default: the scenario's)")
 @click.option("--json", "as_json", is_flag=True, help="print the result as JSON on stdout")
-def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
+def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     """PDC state-feedback gains from the Tanaka-Wang / Tuan et al. LMIs (u = -sum alpha_i K_i x).
 
     An infeasible problem or a solver failure is a reported result (status and message, also in

@@ -2,7 +2,7 @@
 
 A case kind is a :class:`~modelgen.controllers.base.Controller` subclass registered under its
 ``kind`` by :func:`register_kind` (the built-in ones are registered when their module is
-imported; :func:`case_kind` imports them on first use). A *plug-in* is a Python file the user
+imported; :func:`case_kind` imports every controller module of the package on first use). A *plug-in* is a Python file the user
 names on the command line (``--plugin FILE``): it is executed like any Python module (it is
 trusted, as a ``--templates`` folder is) and registers its kinds with :func:`register_kind`.
 Scenario files can never load code.
@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import pkgutil
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -22,8 +23,10 @@ __all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MOD
            "fuzzy_model"]
 
 _KINDS: dict[str, type] = {}
-#: Modules whose import registers the built-in case kinds.
-_BUILTIN = ("modelgen.controllers.rde_tracking", "modelgen.controllers.pdc")
+#: Modules of this package that are infrastructure, not controllers: every other module of
+#: ``modelgen.controllers`` is imported on first use, and its ``@register_kind`` classes are the
+#: built-in case kinds (so a new controller is one new module, with no list to edit).
+_INFRASTRUCTURE = frozenset({"base", "registry", "schema", "signals", "scenario"})
 
 
 def _fuzzy_models() -> dict[str, Callable]:
@@ -58,8 +61,11 @@ def register_kind(cls: type) -> type:
 
 
 def _load_builtins() -> None:
-    for mod in _BUILTIN:
-        importlib.import_module(mod)
+    import modelgen.controllers as package
+
+    for info in pkgutil.iter_modules(package.__path__):
+        if info.name not in _INFRASTRUCTURE and not info.name.startswith("_"):
+            importlib.import_module(f"{package.__name__}.{info.name}")
 
 
 def case_kinds() -> dict[str, type]:

@@ -6,7 +6,7 @@ parameters), a reference, the simulation and check settings, the thesis' claims 
 :class:`~modelgen.controllers.base.Controller`, see :mod:`modelgen.controllers.registry`) and
 that kind's own fields, validated by the kind's schema. Every section and key is checked: an
 unknown key, a missing field or a value of the wrong type or shape is a ModelgenError naming the
-file and the field (``thesis-3.5.toml: [[case]] rde_stable: A2: ...``).
+file and the field (``my-scenario.toml: [[case]] my_case A2: missing field``).
 
 Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers.schema`:
 

@@ -10,7 +10,7 @@ __all__ = ["Check"]
 
 @dataclass
 class Check:
-    """One verification result: a stable identifier (``thesis-3.5/rde_stable/tracks``; tests
+    """One verification result: a stable identifier (``<scenario>/<case>/tracks``; tests
     and the JSON report key on it), its prose title, the verdict and the detail."""
 
     id: str
