@@ -1,8 +1,9 @@
 """The analysis layer: pure functions of a Model.
 
 * :mod:`~modelgen.analysis.linearize` -- Jacobians and local models at operating points
-* :mod:`~modelgen.analysis.takagi_sugeno` -- memberships, partitions, rule bases, T-S models,
+* :mod:`~modelgen.analysis.fuzzy` -- memberships, partitions, rule bases, T-S models,
   sector-nonlinearity models, modelling-error bounds, the thesis' section 3.5 / 4.5 models
+  (:mod:`~modelgen.analysis.takagi_sugeno` re-exports it for older imports)
 * :mod:`~modelgen.analysis.observability` -- Kalman rank tests, Lie-derivative observability
 * :mod:`~modelgen.analysis.decomposition` -- orthogonal decomposition B+, B_perp, projectors
 """
@@ -12,27 +13,7 @@ from modelgen.analysis.decomposition import (
     complement_basis,
     orthogonal_decomposition,
 )
-from modelgen.analysis.linearize import (
-    Jacobians,
-    LocalModel,
-    jacobians,
-    linearize,
-    operating_point,
-    parse_assignments,
-    resolve_parameter_values,
-)
-from modelgen.analysis.observability import (
-    ObservabilityReport,
-    RankTest,
-    controllability_test,
-    numeric_rank,
-    observability,
-    observability_matrix,
-    observability_test,
-    singular_set,
-    ts_rank_tests,
-)
-from modelgen.analysis.takagi_sugeno import (
+from modelgen.analysis.fuzzy import (
     ErrorBound,
     MembershipFunction,
     Partition,
@@ -56,7 +37,28 @@ from modelgen.analysis.takagi_sugeno import (
     ts_error_bounds,
     two_set_partition,
 )
+from modelgen.analysis.linearize import (
+    Jacobians,
+    LocalModel,
+    jacobians,
+    linearize,
+    operating_point,
+    parse_assignments,
+    resolve_parameter_values,
+)
+from modelgen.analysis.observability import (
+    ObservabilityReport,
+    RankTest,
+    controllability_test,
+    numeric_rank,
+    observability,
+    observability_matrix,
+    observability_test,
+    singular_set,
+    ts_rank_tests,
+)
 
+# fmt: off
 __all__ = [
     "ErrorBound", "Jacobians", "LocalModel", "MembershipFunction", "ObservabilityReport",
     "OrthogonalDecomposition", "Partition", "RankTest", "RuleBase", "SectorTSModel",
@@ -68,3 +70,4 @@ __all__ = [
     "singular_set", "thesis_3_5_fuzzy_model", "thesis_4_5_fuzzy_model", "trapezoidal",
     "triangular", "ts_error_bounds", "ts_rank_tests", "two_set_partition",
 ]
+# fmt: on
