@@ -10,7 +10,7 @@ from functools import cached_property
 import numpy as np
 import sympy as sp
 
-from modelgen.analysis.fuzzy.box import Box, Region, box_extrema, check_region
+from modelgen.analysis.fuzzy.box import Region, box_extrema, check_region
 from modelgen.analysis.fuzzy.ts_model import default_state_matrix
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
@@ -32,9 +32,11 @@ def _vanishes_on_box(
     while a factorisation that is wrong by a coefficient fails by orders of magnitude.
     """
     fn = sp.lambdify(list(states), [*expr, *reference], "numpy")
+    rng = np.random.default_rng(seed)
     n = max(200, min(samples, 2000))
-    pts = Box.over([s.name for s in states], box).samples(n, seed, corners=False)
-    vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in fn(*pts.T)])
+    # one state after the other (not Box.samples' row order): the draws of takagi_sugeno.py
+    pts = [rng.uniform(*box[s.name], n) for s in states]
+    vals = np.array([np.broadcast_to(np.asarray(v, dtype=float), (n,)) for v in fn(*pts)])
     res, ref = vals[: len(expr)], vals[len(expr) :]
     if not np.all(np.isfinite(vals)):
         return False
