@@ -4,12 +4,13 @@ Every family implements the :class:`MembershipFunction` base: :meth:`~Membership
 gives a SymPy expression (printable as C through ``fmax``/``fmin``/``exp``) and calling the
 object evaluates it vectorised in numpy; the two are implemented independently so that tests can
 check one against the other. A family is a class, so an unknown family cannot be constructed;
-bad parameters are a :class:`~modelgen.errors.ModelgenError` naming the family.
+bad parameters are a :class:`~modelgen.errors.ModelgenError` naming the family. The older call
+``MembershipFunction(kind, params)`` still works: it looks the family class up by its name.
 """
 
 from __future__ import annotations
 
-from abc import ABC, abstractmethod
+from abc import ABCMeta, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, fields
 from typing import ClassVar
@@ -22,8 +23,20 @@ from modelgen.errors import ModelgenError
 ArrayLike = float | np.ndarray | Sequence[float]
 
 
-class MembershipFunction(ABC):
-    """A membership function mu(z) of one family; subclasses are frozen dataclasses of floats."""
+class _FamilyMeta(ABCMeta):
+    """Lets ``MembershipFunction(kind, params)`` build the family named ``kind`` (older API)."""
+
+    def __call__(cls, *args, **kwargs):
+        if cls is MembershipFunction:
+            return MembershipFunction.of(*args, **kwargs)
+        return super().__call__(*args, **kwargs)
+
+
+class MembershipFunction(metaclass=_FamilyMeta):
+    """A membership function mu(z) of one family; subclasses are frozen dataclasses of floats.
+
+    ``MembershipFunction(kind, params)`` is :meth:`of`: the family ``kind`` with ``params``.
+    """
 
     #: The family's name, for messages and displays (never switched on).
     kind: ClassVar[str]
@@ -35,6 +48,19 @@ class MembershipFunction(ABC):
         if not all(np.isfinite(p)):
             raise ModelgenError(f"{self.kind} membership function has non-finite parameters {p}")
         self._validate(p)
+
+    @staticmethod
+    def of(kind: str, params: Sequence[float]) -> MembershipFunction:
+        """The family named ``kind`` (e.g. ``"triangular"``) with the parameters ``params`` in
+        constructor order; ModelgenError for an unknown family or a wrong number of parameters."""
+        if kind not in _FAMILIES:
+            raise ModelgenError(f"unknown membership family {kind!r}; known: {tuple(_FAMILIES)}")
+        family = _FAMILIES[kind]
+        p = tuple(float(v) for v in params)
+        want = len(fields(family))
+        if len(p) != want:
+            raise ModelgenError(f"{kind} membership function needs {want} parameters, got {p}")
+        return family(*p)
 
     @abstractmethod
     def _validate(self, p: tuple[float, ...]) -> None:
@@ -215,6 +241,12 @@ class Bell(MembershipFunction):
         """Vectorised numpy evaluation (any array shape)."""
         z = np.asarray(z, dtype=float)
         return 1.0 / (1.0 + np.abs((z - self.c) / self.a) ** (2.0 * self.b))
+
+
+#: The families by name, for :meth:`MembershipFunction.of` (construction only, never behaviour).
+_FAMILIES: dict[str, type[MembershipFunction]] = {
+    f.kind: f for f in (Triangular, Trapezoidal, Sigmoid, Gaussian, Bell)
+}
 
 
 def triangular(a: float, b: float, c: float) -> Triangular:
