@@ -26,7 +26,7 @@ ArrayLike = float | np.ndarray | Sequence[float]
 class _FamilyMeta(ABCMeta):
     """Lets ``MembershipFunction(kind, params)`` build the family named ``kind`` (older API)."""
 
-    def __call__(cls, *args, **kwargs):
+    def __call__(cls, *args: object, **kwargs: object) -> MembershipFunction:
         if cls is MembershipFunction:
             return MembershipFunction.of(*args, **kwargs)
         return super().__call__(*args, **kwargs)
