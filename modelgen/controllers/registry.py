@@ -2,9 +2,10 @@
 
 A case kind is a :class:`~modelgen.controllers.base.Controller` subclass registered under its
 ``kind`` by :func:`register_kind` (the built-in ones are registered when their module is
-imported; :func:`case_kind` imports every controller module of the package on first use). A *plug-in* is a Python file the user
-names on the command line (``--plugin FILE``): it is executed like any Python module (it is
-trusted, as a ``--templates`` folder is) and registers its kinds with :func:`register_kind`.
+imported; :func:`case_kind` imports every controller module of the package on first use). A
+*plug-in* is a Python file the user names on the command line (``--plugin FILE``): it is
+executed like any Python module (it is trusted, as a ``--templates`` folder is) and registers
+its kinds with :func:`register_kind`.
 Scenario files can never load code.
 """
 
@@ -14,9 +15,9 @@ import importlib
 import importlib.util
 import pkgutil
 import sys
-from collections.abc import Callable
 from pathlib import Path
 
+from modelgen.analysis.fuzzy.thesis import THESIS_FUZZY_MODELS
 from modelgen.errors import ModelgenError
 
 __all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MODELS",
@@ -29,22 +30,15 @@ _KINDS: dict[str, type] = {}
 _INFRASTRUCTURE = frozenset({"base", "registry", "schema", "signals", "scenario"})
 
 
-def _fuzzy_models() -> dict[str, Callable]:
-    from modelgen.analysis import takagi_sugeno as ts
-
-    return {"thesis-3.5": ts.thesis_3_5_fuzzy_model, "thesis-4.5": ts.thesis_4_5_fuzzy_model}
-
-
-#: The T-S model names a scenario's ``fuzzy_model`` can take.
-FUZZY_MODELS = ("thesis-3.5", "thesis-4.5")
+#: The T-S model names a scenario's ``fuzzy_model`` can take (the analysis layer's data).
+FUZZY_MODELS = tuple(THESIS_FUZZY_MODELS)
 
 
 def fuzzy_model(name: str):
     """The analysis layer's T-S model registered under ``name``."""
-    models = _fuzzy_models()
-    if name not in models:
-        raise ModelgenError(f"unknown fuzzy model {name!r} (known: {', '.join(models)})")
-    return models[name]()
+    if name not in THESIS_FUZZY_MODELS:
+        raise ModelgenError(f"unknown fuzzy model {name!r} (known: {', '.join(FUZZY_MODELS)})")
+    return THESIS_FUZZY_MODELS[name]()
 
 
 def register_kind(cls: type) -> type:

@@ -183,6 +183,15 @@ def _disturbance(scenario: Scenario, model) -> Callable[[float], np.ndarray]:
     return lambda t: np.asarray(f(t), dtype=float).ravel()
 
 
+def recipe_source(scenario: Scenario) -> str:
+    """A shipped scenario by name (the build's recipes: one structure, computed once), any
+    other by its path."""
+    from modelgen.resources import scenarios_dir
+
+    shipped = scenario.path.resolve().parent == scenarios_dir().resolve()
+    return scenario.name if shipped else str(scenario.path)
+
+
 def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
                 ) -> tuple[ControllerCase | None, str | None]:
     """Design one case; (None, reason) when the design says it cannot be simulated."""
@@ -191,7 +200,7 @@ def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
         ctrl = cls.from_case(spec.name, spec.fields, context, design=True)
     except ModelgenError as err:
         raise ModelgenError(f"{scenario.path.name}: [[case]] {spec.name}: {err}") from None
-    recipe = ControllerRecipe(str(scenario.path), spec.name)
+    recipe = ControllerRecipe(recipe_source(scenario), spec.name)
     case = ControllerCase(spec, ctrl, recipe, controller_functions(recipe))
     reason = ctrl.not_runnable()
     if reason is not None:

@@ -635,13 +635,14 @@ def _preflight(names: Sequence[str], say: Progress) -> None:
     ModelgenError naming the file and the case."""
     from modelgen.codegen.controllers import ControllerRecipe, controller_functions
     from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.closed_loop import recipe_source
 
     for n in names:
         sc = load_scenario(n)
         for spec in sc.cases:
             say(f"{sc.name}: structure of {spec.name}")
             try:
-                controller_functions(ControllerRecipe(str(sc.path), spec.name))
+                controller_functions(ControllerRecipe(recipe_source(sc), spec.name))
             except ModelgenError as err:
                 text = str(err)
                 raise ModelgenError(text if text.startswith(sc.path.name) else
