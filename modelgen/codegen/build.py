@@ -71,6 +71,7 @@ __all__ = [
     "ModelOutput",
     "render_model",
     "render_controller",
+    "render_functions",
     "plan_build",
     "run_build",
     "check_build",
@@ -335,7 +336,7 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     }
 
 
-def _controller_programs(name: str, functions) -> list:
+def _programs(name: str, functions) -> list:
     programs = []
     for fn in functions:
         try:
@@ -383,6 +384,19 @@ def _controller_main(name: str, ctrl, functions, stateful: dict | None, origin: 
     }, templates)
 
 
+def render_functions(name: str, functions, origin: str, precision: str = "double",
+                     templates: Path | None = None) -> dict[str, str]:
+    """The C header and source and the numpy module of any SymbolicFunctions (e.g. a
+    scenario's reference generator), ``{file name: text}``."""
+    programs = _programs(name, functions)
+    input_hash = functions_hash(functions)
+    c_files = generate_c(name, programs, precision=precision, origin=origin,
+                         input_hash=input_hash, templates=templates)
+    py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
+                              templates=templates)
+    return {**c_files, **py_files}
+
+
 def render_controller(recipe: ControllerRecipe, precision: str = "double",
                       templates: Path | None = None,
                       integrator: str = DEFAULT_INTEGRATOR) -> ModelOutput:
@@ -395,7 +409,7 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
         functions = controller_functions(recipe)
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
-    programs = _controller_programs(name, functions)
+    programs = _programs(name, functions)
     suffix = "f" if precision == "float" else ""
     stateful = _stateful_context(ctrl, method, suffix)
     input_hash = functions_hash(functions, method.name if stateful else "")

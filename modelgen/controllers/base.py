@@ -24,6 +24,7 @@ The layer below code generation describes functions as plain data (:class:`ArgSp
 
 from __future__ import annotations
 
+import re
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -254,8 +255,10 @@ def _ramp(n: int, start: float, step: float) -> list[float]:
     return [start + step * k for k in range(n)]
 
 
-#: Names the generated ``*_step`` uses itself: no argument may take them.
+#: Names the generated ``*_step`` uses itself: no argument may take them (nor the stage
+#: arrays' ``k<n>_*`` and ``y_*``).
 RESERVED_ARGUMENTS = frozenset({"state", "params", "dt", "i", "status"})
+_STAGE_NAME = re.compile(r"(k\d+|y)_")
 
 
 def packed_values(M: np.ndarray, layout: str) -> np.ndarray:
@@ -387,7 +390,7 @@ class Controller(ABC):
         if len(set(names)) != len(names):
             raise ModelgenError(f"controller {self.name}: argument names repeat: {names}")
         bad = [nm for nm in names if nm in RESERVED_ARGUMENTS or not nm.isidentifier()
-               or nm.startswith(("k1_", "k2_", "k3_", "k4_", "y_"))]
+               or _STAGE_NAME.match(nm)]
         if bad:
             raise ModelgenError(f"controller {self.name}: argument name {bad[0]!r} is reserved "
                                 f"or not an identifier (reserved: "

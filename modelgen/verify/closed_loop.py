@@ -132,19 +132,22 @@ class ReferenceSignals:
         """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
         return self.n if self.is_ode else 0
 
-    def at(self, t: float, z: np.ndarray, need_ddot: bool = False) -> dict[Role, np.ndarray]:
-        """The reference signals at time t and closed-loop state z (one sample)."""
+    def at(self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None
+           ) -> dict[Role, np.ndarray]:
+        """The reference signals at time t and closed-loop state z (one sample), evaluated
+        with ``backend`` (default: the symbolic reference; the verifier also passes the
+        generated reference module)."""
+        ev = backend or self._eval
         if self.is_ode:
             xr = z[self.n:2 * self.n]
-            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: self._eval("reference_rhs", xr)}
+            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
             if need_ddot:
-                out[Role.REFERENCE_DDOT] = self._eval("reference_ddot", xr)
+                out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
             return out
         tt = np.array([t], dtype=float)
-        out = {Role.REFERENCE: self._eval("reference_0", tt),
-               Role.REFERENCE_DOT: self._eval("reference_1", tt)}
+        out = {Role.REFERENCE: ev("reference_0", tt), Role.REFERENCE_DOT: ev("reference_1", tt)}
         if need_ddot:
-            out[Role.REFERENCE_DDOT] = self._eval("reference_2", tt)
+            out[Role.REFERENCE_DDOT] = ev("reference_2", tt)
         return out
 
 
@@ -291,23 +294,23 @@ class CBackend:
 # ----------------------------------------------------------------------------- simulation
 
 
-def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray
-                ) -> dict[str, np.ndarray]:
-    """Every argument of the case's functions by name at (t, z): signals by role, the state
-    blocks from z, the run-time parameters."""
+def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray,
+                reference=None) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
+    """The signals by role, and every argument of the case's functions by name, at (t, z):
+    signals by role, the state blocks from z, the run-time parameters."""
     n = setup.model.n_states
     ctrl = case.controller
     roles = {s.role for s in ctrl.signals}
-    ref = setup.reference.at(t, z, need_ddot=Role.REFERENCE_DDOT in roles)
-    by_role = {Role.PLANT_STATE: z[:n], **ref}
     if Role.PLANT_OUTPUT in roles:
         raise ModelgenError(f"case {case.name}: plant_output signals are not simulated yet")
+    by_role = {Role.PLANT_STATE: z[:n],
+               **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference)}
     values = {s.arg.name: by_role[s.role] for s in ctrl.signals}
     for b in ctrl.state_blocks:
         o = case.offsets[b.name]
         values[b.name] = z[o:o + b.size]
     values.update(case.params)
-    return values
+    return by_role, values
 
 
 def call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
@@ -316,8 +319,9 @@ def call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]
     return backend(name, *[values[a.name] for a in case.function(name).inputs])
 
 
-def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
-    """``f(t, z)`` of the closed loop, plus z0 and the block monitor."""
+def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference=None):
+    """``f(t, z)`` of the closed loop, plus z0 and the block monitor; ``reference`` evaluates
+    the reference functions (default: their symbolic definition)."""
     n = setup.model.n_states
     blocks = case.controller.state_blocks
     rhs_names = [derivative_function(b.name) for b in blocks]
@@ -325,11 +329,11 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
     ode_ref = setup.reference.is_ode
 
     def f(t, z):
-        values = case_values(setup, case, t, z)
+        by_role, values = case_values(setup, case, t, z, reference)
         u = call(ctrl, case, CONTROL_FUNCTION, values)
         parts = [plant("rhs", z[:n], u, setup.disturbance(t), *p)]
         if ode_ref:
-            parts.append(values_ref_dot(setup, t, z))
+            parts.append(by_role[Role.REFERENCE_DOT])
         parts += [call(ctrl, case, r, values) for r in rhs_names]
         return np.concatenate(parts)
 
@@ -337,16 +341,11 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl):
     return f, np.concatenate(z0), case.monitor
 
 
-def values_ref_dot(setup: ScenarioSetup, t: float, z: np.ndarray) -> np.ndarray:
-    """d x_ref / dt of a reference ODE at z."""
-    return setup.reference.at(t, z)[Role.REFERENCE_DOT]
-
-
-def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp"
-             ) -> Trajectory:
+def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp",
+             reference=None) -> Trajectory:
     """Simulate one case over the scenario horizon with solve_ivp or RK4."""
     sim = setup.scenario.section("simulation")
-    f, z0, mon = closed_loop(setup, case, plant, ctrl)
+    f, z0, mon = closed_loop(setup, case, plant, ctrl, reference)
     T = setup.scenario.horizon
     if integrator == "ivp":
         return integrate_ivp(f, z0, T, method=sim["method"], rtol=sim["rtol"], atol=sim["atol"],
@@ -366,8 +365,8 @@ def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajector
     us, kn, xrs = [], [], []
     gain = case.gain_function
     for k in range(len(t)):
-        values = case_values(setup, case, t[k], z[k])
-        xrs.append(setup.reference.at(t[k], z[k])[Role.REFERENCE])
+        by_role, values = case_values(setup, case, t[k], z[k])
+        xrs.append(by_role[Role.REFERENCE])
         us.append(call(ctrl, case, CONTROL_FUNCTION, values))
         if gain is not None:
             K = call(ctrl, case, gain, values)

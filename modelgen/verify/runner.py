@@ -366,6 +366,36 @@ def _plant_backends(env: _Env, setup, srcdir: Path) -> dict[str, Any]:
     return plants
 
 
+def _reference_backends(env: _Env, setup, srcdir: Path) -> tuple[dict[str, Any], list[Check]]:
+    """The scenario's reference generator (x_ref' = s(x_ref), or r(t) with its derivatives)
+    generated like everything else, checked against its symbolic definition; the closed loops
+    of generated code run it."""
+    from modelgen.codegen.build import render_functions
+    from modelgen.codegen.compile import compile_c_module
+    from modelgen.codegen.numpy import load_numpy_module
+    from modelgen.controllers.scenario import module_name
+    from modelgen.verify import closed_loop as cl
+    from modelgen.verify.equivalence import check_module
+
+    fns = setup.reference.functions
+    module = module_name(env.name, "reference")
+    src = srcdir / module
+    src.mkdir(parents=True, exist_ok=True)
+    origin = f"the reference of scenario {env.name}"
+    for fname, text in render_functions(module, fns, origin).items():
+        (src / fname).write_text(text)
+    checks: list[Check] = []
+    res = check_module(src, module, fns, env.workdir / module, compilers=env.compilers,
+                       numpy_module=src / f"{module}.py")
+    _summarise(res, "reference", checks)
+    env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
+    out: dict[str, Any] = {"numpy": cl.NumpyBackend(load_numpy_module(src / f"{module}.py"))}
+    if env.compilers:
+        out["c"] = cl.CBackend(compile_c_module(src, module, fns, env.workdir / "sim" / module,
+                                                compiler=env.compilers[0]))
+    return out, checks
+
+
 def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                    ) -> tuple[Path, list[Check]]:
     """Where the case's generated module is: the committed one (its hash must match the
@@ -424,7 +454,8 @@ def _module_matches(env: _Env, case, entry: dict) -> Check:
 
 
 def _phase_backends(env: _Env, setup, out: dict) -> tuple[dict, dict, list[Check]]:
-    """The plant and every case in three forms: reference, generated numpy, generated C."""
+    """The plant, the reference generator and every case in three forms: the symbolic
+    reference, generated numpy, generated C."""
     from modelgen.codegen.compile import compile_c_module
     from modelgen.codegen.numpy import load_numpy_module
     from modelgen.verify import closed_loop as cl
@@ -434,10 +465,11 @@ def _phase_backends(env: _Env, setup, out: dict) -> tuple[dict, dict, list[Check
               env.workdir / "scenario-src") / env.name
     srcdir.mkdir(parents=True, exist_ok=True)
     plants = _plant_backends(env, setup, srcdir)
+    references, checks = _reference_backends(env, setup, srcdir)
+    plants["references"] = references
     committed = committed_controllers(env.gen_dir)
     backends: dict[str, dict[str, Any]] = {"reference": {}, "numpy": {}, "c": {}}
-    loaded: dict[str, tuple[Any, Any]] = {}
-    checks: list[Check] = []
+    loaded: dict[str, tuple[Any, Any, Path]] = {}
     for case in setup.cases:
         if case.name in setup.skipped:
             continue
@@ -496,7 +528,8 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
         for label in ("numpy", "c"):
             if case.name not in backends[label]:
                 continue
-            rk = cl.simulate(setup, case, plants[label], backends[label][case.name], "rk4")
+            rk = cl.simulate(setup, case, plants[label], backends[label][case.name], "rk4",
+                             plants["references"][label])
             dev, how = _deviation(rk, rk_ref)
             devs[label] = dev
             checks.append(env.check(

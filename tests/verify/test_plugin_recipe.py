@@ -34,6 +34,10 @@ def test_a_plugin_controller_passes_verify_with_no_library_edit(tmp_path):
     for cid in ("toy-pd/pd/codegen_numpy", "toy-pd/pd/codegen_c", "toy-pd/pd/simulated",
                 "toy-pd/pd/step/numpy", "toy-pd/pd/step/c-gcc"):
         assert ids[cid] is True, cid
+    # the reference r(t) and its symbolic first and second derivatives, generated and checked
+    for k in range(3):
+        for impl in ("numpy", "c:gcc"):
+            assert ids[f"equivalence/reference/toy_pd_reference.reference_{k}/{impl}/double"]
     case = rep["scenarios"]["toy-pd"]["cases"]["pd"]
     assert case["metrics"]["status"] == "ok" and case["source"]["committed"] is False
     # the module was generated, compiled and checked function by function
