@@ -72,6 +72,7 @@ __all__ = [
     "render_model",
     "render_controller",
     "render_functions",
+    "render_controller_module",
     "plan_build",
     "run_build",
     "check_build",
@@ -296,15 +297,12 @@ def render_model(model, precision: str = "double", templates: Path | None = None
     return ModelOutput(name, content_hash, files, meta)
 
 
-def _coefficient(value: float, suffix: str) -> str:
-    return f"{value!r}{suffix}"
-
-
 def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` of a controller with state
     blocks, as data for the templates (which hold the C and Python syntax): its signals,
     blocks, parameters, the argument sources of the output law and of every block's
-    right-hand side, and the integrator's stages."""
+    right-hand side, and the integrator's stages (coefficients as shortest round-trip
+    decimals; ``suffix`` is the C literal suffix of the real type)."""
     from modelgen.controllers.base import CONTROL_FUNCTION, derivative_function
 
     blocks = ctrl.state_blocks
@@ -315,8 +313,7 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     kinds.update({a.name: "param" for a in ctrl.parameters})
     args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
     stages = [{"index": k + 1, "index0": k,
-               "terms": [{"k": j + 1, "coef": _coefficient(c, suffix)}
-                         for j, c in enumerate(row) if c]}
+               "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
               for k, row in enumerate(method.a)]
     return {
         "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
@@ -326,11 +323,11 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
         "output": {"name": ctrl.output.name, "size": ctrl.output.size},
         "control": CONTROL_FUNCTION,
         "control_args": args,
-        "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args}
-                for b in blocks],
+        "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args,
+                 "size": b.size, "matrix": b.arg.layout == "matrix"} for b in blocks],
         "stages": stages,
-        "final": [{"k": j + 1, "coef": _coefficient(c, suffix)}
-                  for j, c in enumerate(method.b) if c],
+        "final": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(method.b) if c],
+        "suffix": suffix,
         "integrator": {"name": method.name, "title": method.title, "order": method.order,
                        "stages": method.stages},
     }
@@ -403,17 +400,26 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
     """Generate every file of one controller module in memory (paths under
     ``controllers/<module>/``). Errors name the module and the function."""
     name = recipe.module
-    method = tableau(integrator)
     try:
         ctrl = controller_structure(recipe)
         functions = controller_functions(recipe)
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
+    return render_controller_module(name, ctrl, functions, recipe.origin, precision, templates,
+                                    integrator)
+
+
+def render_controller_module(name: str, ctrl, functions, origin: str,
+                             precision: str = "double", templates: Path | None = None,
+                             integrator: str = DEFAULT_INTEGRATOR) -> ModelOutput:
+    """The files of controller module ``name`` from a Controller (its structure) and its
+    SymbolicFunctions: header, source, numpy module, example ``main.c``."""
+    method = tableau(integrator)
     programs = _programs(name, functions)
     suffix = "f" if precision == "float" else ""
     stateful = _stateful_context(ctrl, method, suffix)
     input_hash = functions_hash(functions, method.name if stateful else "")
-    origin = recipe.origin + (f"; *_step: {method.title}" if stateful else "")
+    origin = origin + (f"; *_step: {method.title}" if stateful else "")
     try:
         c_files = generate_c(name, programs, precision=precision, origin=origin,
                              input_hash=input_hash, templates=templates,

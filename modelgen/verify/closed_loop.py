@@ -295,16 +295,22 @@ class CBackend:
 
 
 def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray,
-                reference=None) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
+                reference=None, plant=None) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
     """The signals by role, and every argument of the case's functions by name, at (t, z):
-    signals by role, the state blocks from z, the run-time parameters."""
+    signals by role, the state blocks from z, the run-time parameters. A plant output signal
+    is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
+    u, so the loop has no algebraic part)."""
     n = setup.model.n_states
     ctrl = case.controller
     roles = {s.role for s in ctrl.signals}
-    if Role.PLANT_OUTPUT in roles:
-        raise ModelgenError(f"case {case.name}: plant_output signals are not simulated yet")
     by_role = {Role.PLANT_STATE: z[:n],
                **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference)}
+    if Role.PLANT_OUTPUT in roles:
+        if plant is None:
+            raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
+        p = () if setup.p is None else (setup.p,)
+        by_role[Role.PLANT_OUTPUT] = plant("output", z[:n], np.zeros(setup.model.n_inputs),
+                                           setup.disturbance(t), *p)
     values = {s.arg.name: by_role[s.role] for s in ctrl.signals}
     for b in ctrl.state_blocks:
         o = case.offsets[b.name]
@@ -329,7 +335,7 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, referen
     ode_ref = setup.reference.is_ode
 
     def f(t, z):
-        by_role, values = case_values(setup, case, t, z, reference)
+        by_role, values = case_values(setup, case, t, z, reference, plant)
         u = call(ctrl, case, CONTROL_FUNCTION, values)
         parts = [plant("rhs", z[:n], u, setup.disturbance(t), *p)]
         if ode_ref:
@@ -355,8 +361,8 @@ def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator
     return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
 
 
-def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl
-                     ) -> dict[str, Any]:
+def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl,
+                     plant=None) -> dict[str, Any]:
     """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the
     eigenvalues of every monitored block and the tracking metrics along a trajectory."""
     n, m = setup.model.n_states, setup.model.n_inputs
@@ -365,7 +371,7 @@ def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajector
     us, kn, xrs = [], [], []
     gain = case.gain_function
     for k in range(len(t)):
-        by_role, values = case_values(setup, case, t[k], z[k])
+        by_role, values = case_values(setup, case, t[k], z[k], plant=plant)
         xrs.append(by_role[Role.REFERENCE])
         us.append(call(ctrl, case, CONTROL_FUNCTION, values))
         if gain is not None:

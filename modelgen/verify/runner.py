@@ -349,7 +349,8 @@ def _plant_backends(env: _Env, setup, srcdir: Path) -> dict[str, Any]:
     from modelgen.verify import closed_loop as cl
 
     model = setup.model
-    plant_fns = model_functions(model, ("rhs",))
+    # the output function only where the model measures something (controllers may read y)
+    plant_fns = model_functions(model, ("rhs", "output") if model.outputs else ("rhs",))
     plant_dir = env.gen_dir / model.name
     if not (plant_dir / f"{model.name}.c").is_file():
         plant_dir = srcdir / "plant"
@@ -514,7 +515,7 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
         env.say(f"{env.name}: simulating {case.name}")
         ref = backends["reference"][case.name]
         traj = cl.simulate(setup, case, plants["reference"], ref, "ivp")
-        sig = cl.evaluate_signals(setup, case, traj, ref)
+        sig = cl.evaluate_signals(setup, case, traj, ref, plants["reference"])
         signals[case.name] = sig
         metrics = dict(sig["metrics"], status=traj.status, t_event=traj.t_event,
                        integrator=traj.to_dict())

@@ -40,6 +40,10 @@ def test_a_plugin_controller_passes_verify_with_no_library_edit(tmp_path):
             assert ids[f"equivalence/reference/toy_pd_reference.reference_{k}/{impl}/double"]
     case = rep["scenarios"]["toy-pd"]["cases"]["pd"]
     assert case["metrics"]["status"] == "ok" and case["source"]["committed"] is False
+    # the model measures its whole state (y = x): the case reading the output runs the same loop
+    by_output = rep["scenarios"]["toy-pd"]["cases"]["pd_output"]["metrics"]
+    assert by_output["final_error"] == case["metrics"]["final_error"]
+    assert ids["toy-pd/pd_output/codegen_c"] and ids["toy-pd/pd_output/simulated"]
     # the module was generated, compiled and checked function by function
     generated = report / "generated" / "toy-pd" / "toy_pd_pd"
     assert {p.name for p in generated.iterdir()} >= {"toy_pd_pd.c", "toy_pd_pd.h",

@@ -1,7 +1,8 @@
 """A toy controller, defined only here, that proves the plug-in recipe of docs/controllers.md.
 
-A PD law on the positions of a plant whose state is [positions, velocities] (one input per
-position), with a first-order filter on the velocity error as its internal state:
+A PD law on the positions of a plant whose state (or measured output, ``reads = "output"``) is
+[positions, velocities] (one input per position), with a first-order filter on the velocity
+error as its internal state:
 
     f' = ((v_ref - v) - f) / tau,        u = kp (p_ref - p) + kd f.
 """
@@ -11,7 +12,7 @@ from __future__ import annotations
 import sympy as sp
 
 from modelgen.controllers import ArgSpec, Controller, Role, Signal, StateBlock, register_kind
-from modelgen.controllers.schema import Number
+from modelgen.controllers.schema import Choice, Number
 
 
 @register_kind
@@ -21,10 +22,12 @@ class FilteredPD(Controller):
     kind = "toy_filtered_pd"
     fields = {"kp": Number(required=True, positive=True), "kd": Number(required=True,
                                                                       positive=True),
-              "tau": Number(required=True, positive=True)}
+              "tau": Number(required=True, positive=True),
+              "reads": Choice(default="state", choices=("state", "output"))}
+    structural = ("reads",)
 
-    def __init__(self, name: str, model, values: dict | None) -> None:
-        self.name, self.values = name, values
+    def __init__(self, name: str, model, values: dict | None, reads: str = "state") -> None:
+        self.name, self.values, self.reads = name, values, reads
         n, m = model.n_states, model.n_inputs
         if n != 2 * m:
             raise ValueError("the toy PD needs a [positions, velocities] state, one input each")
@@ -36,11 +39,12 @@ class FilteredPD(Controller):
 
     @classmethod
     def from_case(cls, name, fields, context, design=True):
-        return cls(name, context.model, fields if design else None)
+        return cls(name, context.model, fields if design else None, fields["reads"])
 
     @property
     def signals(self):
-        return (Signal(ArgSpec("x", self.x, "vector", "plant state"), Role.PLANT_STATE),
+        role = Role.PLANT_STATE if self.reads == "state" else Role.PLANT_OUTPUT
+        return (Signal(ArgSpec("x", self.x, "vector", f"plant {self.reads}"), role),
                 Signal(ArgSpec("r", self.r, "vector", "reference state"), Role.REFERENCE))
 
     @property
