@@ -56,12 +56,16 @@ def symbolic_functions(specs) -> tuple[SymbolicFunction, ...]:
     """
     out = []
     for spec in specs:
-        ren = {s: sp.Symbol(f"{INTERMEDIATE_PREFIX}_{s.name}", real=True)
-               for s, _ in spec.intermediates}
+        ren = {
+            s: sp.Symbol(f"{INTERMEDIATE_PREFIX}_{s.name}", real=True)
+            for s, _ in spec.intermediates
+        }
         inter = tuple((ren[s], e.xreplace(ren)) for s, e in spec.intermediates)
         ins = tuple(Argument(a.name, a.matrix, Layout(a.layout), a.doc) for a in spec.inputs)
-        outs = tuple(Output(o.name, sp.ImmutableMatrix(o.matrix).xreplace(ren), Layout(o.layout),
-                            o.doc) for o in spec.outputs)
+        outs = tuple(
+            Output(o.name, sp.ImmutableMatrix(o.matrix).xreplace(ren), Layout(o.layout), o.doc)
+            for o in spec.outputs
+        )
         out.append(SymbolicFunction(spec.name, ins, outs, spec.doc, inter))
     return tuple(out)
 
@@ -153,8 +157,7 @@ def controller_functions(recipe: ControllerRecipe) -> tuple[SymbolicFunction, ..
 def functions_hash(functions: Sequence[SymbolicFunction], integrator: str = "") -> str:
     """The input hash of a generated controller module: SHA-256 over its functions' hashes
     (and the integrator of its ``*_step``, when it has state)."""
-    text = "\n".join(f.content_hash for f in functions) + (f"\n{integrator}" if integrator
-                                                            else "")
+    text = "\n".join(f.content_hash for f in functions) + (f"\n{integrator}" if integrator else "")
     return hashlib.sha256(text.encode()).hexdigest()
 
 

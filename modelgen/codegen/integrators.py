@@ -56,17 +56,27 @@ def tableau(name: str) -> Tableau:
     return INTEGRATORS[name]
 
 
-def reference_step(method: Tableau, rhs: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]],
-                   state: dict[str, np.ndarray], dt: float) -> dict[str, np.ndarray]:
+def reference_step(
+    method: Tableau,
+    rhs: Callable[[dict[str, np.ndarray]], dict[str, np.ndarray]],
+    state: dict[str, np.ndarray],
+    dt: float,
+) -> dict[str, np.ndarray]:
     """One step of ``method`` on named blocks: ``rhs(blocks) -> derivatives`` by block name.
 
     The generated steps compute ``y + dt * (sum of coefficient * k)`` in the same order."""
     ks: list[dict[str, np.ndarray]] = []
     for row in method.a:
-        stage = {name: y + dt * sum((c * k[name] for c, k in zip(row, ks, strict=False) if c),
-                                    np.zeros_like(y)) if any(row) else y
-                 for name, y in state.items()}
+        stage = {
+            name: y
+            + dt * sum((c * k[name] for c, k in zip(row, ks, strict=False) if c), np.zeros_like(y))
+            if any(row)
+            else y
+            for name, y in state.items()
+        }
         ks.append(rhs(stage))
-    return {name: y + dt * sum((c * k[name] for c, k in zip(method.b, ks, strict=True) if c),
-                               np.zeros_like(y))
-            for name, y in state.items()}
+    return {
+        name: y
+        + dt * sum((c * k[name] for c, k in zip(method.b, ks, strict=True) if c), np.zeros_like(y))
+        for name, y in state.items()
+    }

@@ -79,15 +79,18 @@ class ArgSpec:
 
     def __post_init__(self) -> None:
         if self.layout not in LAYOUTS:
-            raise ModelgenError(f"argument {self.name!r}: unknown layout {self.layout!r} "
-                                f"(known: {', '.join(LAYOUTS)})")
+            raise ModelgenError(
+                f"argument {self.name!r}: unknown layout {self.layout!r} "
+                f"(known: {', '.join(LAYOUTS)})"
+            )
 
     @property
     def size(self) -> int:
         """Stored entries (the packed triangle for a symmetric argument)."""
         n = self.matrix.rows
-        return n * (n + 1) // 2 if self.layout == "symmetric" else self.matrix.rows * \
-            self.matrix.cols
+        return (
+            n * (n + 1) // 2 if self.layout == "symmetric" else self.matrix.rows * self.matrix.cols
+        )
 
     def stored(self, M: sp.MatrixBase | None = None) -> list:
         """The entries of ``M`` (default: this argument's matrix) in storage order."""
@@ -145,14 +148,19 @@ class StateBlock:
         d = sp.ImmutableMatrix(self.derivative)
         object.__setattr__(self, "derivative", d)
         if d.shape != self.arg.matrix.shape:
-            raise ModelgenError(f"state block {self.arg.name!r}: derivative has shape {d.shape}, "
-                                f"the block has shape {self.arg.matrix.shape}")
+            raise ModelgenError(
+                f"state block {self.arg.name!r}: derivative has shape {d.shape}, "
+                f"the block has shape {self.arg.matrix.shape}"
+            )
         if self.arg.layout == "symmetric" and d != d.T:
-            raise ModelgenError(f"state block {self.arg.name!r}: a symmetric block needs a "
-                                "symmetric derivative")
+            raise ModelgenError(
+                f"state block {self.arg.name!r}: a symmetric block needs a symmetric derivative"
+            )
         if self.positive_definite and self.arg.layout != "symmetric":
-            raise ModelgenError(f"state block {self.arg.name!r}: only a symmetric block can be "
-                                "monitored for positive definiteness")
+            raise ModelgenError(
+                f"state block {self.arg.name!r}: only a symmetric block can be "
+                "monitored for positive definiteness"
+            )
 
     @property
     def name(self) -> str:
@@ -199,13 +207,21 @@ class DesignContext:
     ``case_fields(name)`` gives another case's validated fields.
     """
 
-    def __init__(self, *, model: Any, parameter_values: Mapping[str, float] | None = None,
-                 fuzzy: Callable[[], Any] | None = None, fuzzy_name: str | None = None,
-                 source: str = "", reference_states: Sequence[sp.Symbol] | None = None,
-                 reference_rhs: Sequence[sp.Expr] | None = None,
-                 x0: np.ndarray | None = None, xr0: np.ndarray | None = None,
-                 case_fields: Callable[[str], dict[str, Any]] | None = None,
-                 progress: Callable[[str], None] | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        model: Any,
+        parameter_values: Mapping[str, float] | None = None,
+        fuzzy: Callable[[], Any] | None = None,
+        fuzzy_name: str | None = None,
+        source: str = "",
+        reference_states: Sequence[sp.Symbol] | None = None,
+        reference_rhs: Sequence[sp.Expr] | None = None,
+        x0: np.ndarray | None = None,
+        xr0: np.ndarray | None = None,
+        case_fields: Callable[[str], dict[str, Any]] | None = None,
+        progress: Callable[[str], None] | None = None,
+    ) -> None:
         self.model = model
         self.parameter_values = dict(parameter_values or {})
         self._fuzzy = fuzzy
@@ -222,8 +238,9 @@ class DesignContext:
     def ts_model(self):
         """The scenario's T-S model; a ModelgenError when the scenario names none."""
         if self._fuzzy is None:
-            raise ModelgenError(f"{self.source}: this case needs a T-S model: give [scenario] "
-                                "fuzzy_model")
+            raise ModelgenError(
+                f"{self.source}: this case needs a T-S model: give [scenario] fuzzy_model"
+            )
         return self.cached(("ts",), self._fuzzy)
 
     def case_fields(self, name: str) -> dict[str, Any]:
@@ -247,8 +264,12 @@ def state_symbols(prefix: str, symbols: Sequence[sp.Symbol]) -> sp.ImmutableMatr
 def signal_vector(name: str, symbols: Sequence[sp.Symbol], role: Role, what: str) -> Signal:
     """A vector signal whose doc lists its entries: ``what: a, b, c``."""
     syms = list(symbols)
-    return Signal(ArgSpec(name, sp.ImmutableMatrix(syms), "vector",
-                          f"{what}: " + ", ".join(s.name for s in syms)), role)
+    return Signal(
+        ArgSpec(
+            name, sp.ImmutableMatrix(syms), "vector", f"{what}: " + ", ".join(s.name for s in syms)
+        ),
+        role,
+    )
 
 
 def _ramp(n: int, start: float, step: float) -> list[float]:
@@ -289,8 +310,9 @@ class Controller(ABC):
 
     @classmethod
     @abstractmethod
-    def from_case(cls, name: str, fields: dict[str, Any], context: DesignContext,
-                  design: bool = True) -> Controller:
+    def from_case(
+        cls, name: str, fields: dict[str, Any], context: DesignContext, design: bool = True
+    ) -> Controller:
         """The controller of one case. With ``design=False`` only the structure is needed (no
         design numbers are computed; :meth:`parameter_values` may then raise)."""
 
@@ -346,14 +368,21 @@ class Controller(ABC):
         """Illustrative values of every argument for the generated example ``main.c`` (not a
         design): signals by role, the identity for a symmetric block, a ramp otherwise.
         Kinds override entries with values that make sense for them."""
-        ramps = {Role.PLANT_STATE: (0.1, 0.05), Role.PLANT_OUTPUT: (0.1, 0.05),
-                 Role.REFERENCE: (0.0, 0.0), Role.REFERENCE_DOT: (2.0, -1.0),
-                 Role.REFERENCE_DDOT: (0.0, 0.0)}
+        ramps = {
+            Role.PLANT_STATE: (0.1, 0.05),
+            Role.PLANT_OUTPUT: (0.1, 0.05),
+            Role.REFERENCE: (0.0, 0.0),
+            Role.REFERENCE_DOT: (2.0, -1.0),
+            Role.REFERENCE_DDOT: (0.0, 0.0),
+        }
         out = {s.arg.name: _ramp(s.arg.size, *ramps[s.role]) for s in self.signals}
         for b in self.state_blocks:
             n = b.arg.matrix.rows
-            out[b.name] = ([1.0 if i == j else 0.0 for i in range(n) for j in range(i, n)]
-                           if b.arg.layout == "symmetric" else [0.0] * b.size)
+            out[b.name] = (
+                [1.0 if i == j else 0.0 for i in range(n) for j in range(i, n)]
+                if b.arg.layout == "symmetric"
+                else [0.0] * b.size
+            )
         out.update({a.name: _ramp(a.size, 0.5, 0.25) for a in self.parameters})
         return out
 
@@ -361,9 +390,15 @@ class Controller(ABC):
     def checks(self, run: CaseRun) -> list[CaseCheck]:
         """Kind-specific verdicts on a simulated run (default: the run finished)."""
         ok = run.metrics["status"] == "ok"
-        return [CaseCheck("simulated", ok, f"status {run.metrics['status']}; final ||Delta|| = "
-                          f"{run.metrics['final_error']:.4g}, IAE {run.metrics['iae']:.4g}",
-                          "simulated over the horizon")]
+        return [
+            CaseCheck(
+                "simulated",
+                ok,
+                f"status {run.metrics['status']}; final ||Delta|| = "
+                f"{run.metrics['final_error']:.4g}, IAE {run.metrics['iae']:.4g}",
+                "simulated over the horizon",
+            )
+        ]
 
     def report(self) -> dict[str, Any]:
         """Kind-specific design facts for the JSON report."""
@@ -380,8 +415,11 @@ class Controller(ABC):
     # -- the generated functions (final) ------------------------------------------------------
     def arguments(self) -> tuple[ArgSpec, ...]:
         """Every input of the generated functions: signals, state blocks, parameters."""
-        return (*(s.arg for s in self.signals), *(b.arg for b in self.state_blocks),
-                *self.parameters)
+        return (
+            *(s.arg for s in self.signals),
+            *(b.arg for b in self.state_blocks),
+            *self.parameters,
+        )
 
     def functions(self) -> tuple[FunctionSpec, ...]:
         """The output law, one right-hand side per state block, and the extra functions."""
@@ -389,18 +427,34 @@ class Controller(ABC):
         names = [a.name for a in ins]
         if len(set(names)) != len(names):
             raise ModelgenError(f"controller {self.name}: argument names repeat: {names}")
-        bad = [nm for nm in names if nm in RESERVED_ARGUMENTS or not nm.isidentifier()
-               or _STAGE_NAME.match(nm)]
+        bad = [
+            nm
+            for nm in names
+            if nm in RESERVED_ARGUMENTS or not nm.isidentifier() or _STAGE_NAME.match(nm)
+        ]
         if bad:
-            raise ModelgenError(f"controller {self.name}: argument name {bad[0]!r} is reserved "
-                                f"or not an identifier (reserved: "
-                                f"{', '.join(sorted(RESERVED_ARGUMENTS))}, k<n>_*, y_*)")
+            raise ModelgenError(
+                f"controller {self.name}: argument name {bad[0]!r} is reserved "
+                f"or not an identifier (reserved: "
+                f"{', '.join(sorted(RESERVED_ARGUMENTS))}, k<n>_*, y_*)"
+            )
         inter = self.intermediates
         fns = [FunctionSpec(CONTROL_FUNCTION, ins, (self.output,), self.output_doc, inter)]
         for b in self.state_blocks:
-            fns.append(FunctionSpec(
-                derivative_function(b.name), ins,
-                (ArgSpec(f"d{b.name}", b.derivative, b.arg.layout,
-                         f"d{b.name}/dt, same layout as {b.name}"),),
-                b.derivative_doc or f"Right-hand side of the internal state {b.name}.", inter))
+            fns.append(
+                FunctionSpec(
+                    derivative_function(b.name),
+                    ins,
+                    (
+                        ArgSpec(
+                            f"d{b.name}",
+                            b.derivative,
+                            b.arg.layout,
+                            f"d{b.name}/dt, same layout as {b.name}",
+                        ),
+                    ),
+                    b.derivative_doc or f"Right-hand side of the internal state {b.name}.",
+                    inter,
+                )
+            )
         return (*fns, *self.extra_functions())

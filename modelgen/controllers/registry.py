@@ -20,8 +20,7 @@ from pathlib import Path
 from modelgen.analysis.fuzzy.thesis import THESIS_FUZZY_MODELS
 from modelgen.errors import ModelgenError
 
-__all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MODELS",
-           "fuzzy_model"]
+__all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MODELS", "fuzzy_model"]
 
 _KINDS: dict[str, type] = {}
 #: Modules of this package that are infrastructure, not controllers: every other module of
@@ -48,8 +47,9 @@ def register_kind(cls: type) -> type:
         raise ModelgenError(f"controller class {cls.__name__}: 'kind' must be an identifier")
     other = _KINDS.get(kind)
     if other is not None and other.__qualname__ != cls.__qualname__:
-        raise ModelgenError(f"case kind {kind!r} is registered twice ({other.__name__} and "
-                            f"{cls.__name__})")
+        raise ModelgenError(
+            f"case kind {kind!r} is registered twice ({other.__name__} and {cls.__name__})"
+        )
     _KINDS[kind] = cls
     return cls
 
@@ -96,6 +96,8 @@ def load_plugin(path: str | Path) -> list[str]:
         raise ModelgenError(f"plug-in {path.name}: {type(err).__name__}: {err}") from None
     added = sorted(set(_KINDS) - before)
     if not added and not any(getattr(c, "__module__", "") == name for c in _KINDS.values()):
-        raise ModelgenError(f"plug-in {path.name} registers no case kind (decorate a "
-                            "Controller subclass with @register_kind)")
+        raise ModelgenError(
+            f"plug-in {path.name} registers no case kind (decorate a "
+            "Controller subclass with @register_kind)"
+        )
     return added

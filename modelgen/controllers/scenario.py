@@ -78,23 +78,32 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "source": Text(default=""),
     },
     "plant": {"x0": Vector(required=True), "disturbance": Expressions()},
-    "reference_model": {"states": Names(required=True), "rhs": Names(required=True),
-                        "x0": Vector(required=True)},
+    "reference_model": {
+        "states": Names(required=True),
+        "rhs": Names(required=True),
+        "x0": Vector(required=True),
+    },
     "reference": {"x": Expressions(required=True)},
-    "local_models": {"A": Matrices(required=True), "B": Matrices(required=True,
-                                                                  one_or_many=True)},
-    "simulation": {"method": Choice(default="LSODA", choices=_IVP_METHODS),
-                   "rtol": Number(default=1e-8, positive=True),
-                   "atol": Number(default=1e-10, positive=True),
-                   "rk4_dt": Number(default=1e-3, positive=True),
-                   "samples": Integer(default=2001, minimum=2)},
-    "checks": {"settling_band": Number(default=0.02, positive=True),
-               "codegen_deviation_tol": Number(default=1e-6, positive=True)},
+    "local_models": {"A": Matrices(required=True), "B": Matrices(required=True, one_or_many=True)},
+    "simulation": {
+        "method": Choice(default="LSODA", choices=_IVP_METHODS),
+        "rtol": Number(default=1e-8, positive=True),
+        "atol": Number(default=1e-10, positive=True),
+        "rk4_dt": Number(default=1e-3, positive=True),
+        "samples": Integer(default=2001, minimum=2),
+    },
+    "checks": {
+        "settling_band": Number(default=0.02, positive=True),
+        "codegen_deviation_tol": Number(default=1e-6, positive=True),
+    },
 }
 _CLAIMS: dict[str, Field] = {"states": Names()}
 _SETTLING_CLAIM: dict[str, Field] = {
-    "text": Text(required=True), "cases": Names(required=True),
-    "about_s": Number(positive=True), "more_than_s": Number(positive=True)}
+    "text": Text(required=True),
+    "cases": Names(required=True),
+    "about_s": Number(positive=True),
+    "more_than_s": Number(positive=True),
+}
 _CASE_COMMON: dict[str, Field] = {"build": Flag(default=False), "module": Text(max_len=60)}
 _CASE_KEYS = ("name", "kind", "like")
 
@@ -151,8 +160,9 @@ class Scenario:
         for c in self.cases:
             if c.name == name:
                 return c
-        raise ModelgenError(f"{self.path.name}: no case {name!r} (cases: "
-                            f"{', '.join(self.controllers)})")
+        raise ModelgenError(
+            f"{self.path.name}: no case {name!r} (cases: {', '.join(self.controllers)})"
+        )
 
     def model(self):
         """The plant model (its parameters stay symbols: see :meth:`parameter_vector`)."""
@@ -181,11 +191,18 @@ class Scenario:
 
         fuzzy = self.data["scenario"].get("fuzzy_model")
         return DesignContext(
-            model=self.model(), parameter_values=self.parameter_values,
-            fuzzy=(lambda: fuzzy_model(fuzzy)) if fuzzy else None, fuzzy_name=fuzzy,
-            source=self.path.name, reference_states=self.reference_states,
-            reference_rhs=self.reference_rhs, x0=self.x0, xr0=self.xr0,
-            case_fields=lambda name: self.case(name).fields, progress=progress)
+            model=self.model(),
+            parameter_values=self.parameter_values,
+            fuzzy=(lambda: fuzzy_model(fuzzy)) if fuzzy else None,
+            fuzzy_name=fuzzy,
+            source=self.path.name,
+            reference_states=self.reference_states,
+            reference_rhs=self.reference_rhs,
+            x0=self.x0,
+            xr0=self.xr0,
+            case_fields=lambda name: self.case(name).fields,
+            progress=progress,
+        )
 
     def parameter_vector(self, model) -> np.ndarray:
         """The scenario's parameter values in the order of ``model.parameters``."""
@@ -236,14 +253,17 @@ def _sections(raw: dict[str, Any]) -> dict[str, Any]:
             raise SchemaError(f"[{sec}]" if sec != "case" else "[[case]]", "missing section")
     has_ode, has_t = "reference_model" in raw, "reference" in raw
     if has_ode == has_t:
-        raise SchemaError("[reference_model]", "give exactly one of [reference_model] (an ODE) "
-                                               "and [reference] (functions of t)")
+        raise SchemaError(
+            "[reference_model]",
+            "give exactly one of [reference_model] (an ODE) and [reference] (functions of t)",
+        )
     data: dict[str, Any] = {}
     for sec, fields in _SECTIONS.items():
         if sec in raw:
             table = dict(raw[sec]) if isinstance(raw[sec], dict) else raw[sec]
-            params = table.pop("params", None) if sec == "scenario" and isinstance(table,
-                                                                                    dict) else None
+            params = (
+                table.pop("params", None) if sec == "scenario" and isinstance(table, dict) else None
+            )
             data[sec] = validate_table(table, fields, f"[{sec}]")
             if sec == "scenario":
                 data[sec]["params"] = params
@@ -315,8 +335,10 @@ def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
     if spec is None:
         if model.parameters:
             names = ", ".join(s.name for s in model.parameters)
-            raise SchemaError("[scenario] params", f"model {model.name} has parameters "
-                                                   f"({names}): give a parameter set or a table")
+            raise SchemaError(
+                "[scenario] params",
+                f"model {model.name} has parameters ({names}): give a parameter set or a table",
+            )
         return {}, ()
     if isinstance(spec, str):
         spec = {"base": spec}
@@ -338,8 +360,9 @@ def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
         if key == "base":
             continue
         if key not in names:
-            raise SchemaError(f"[scenario] params {key}", f"model {model.name} has no parameter "
-                                                          f"{key!r}")
+            raise SchemaError(
+                f"[scenario] params {key}", f"model {model.name} has no parameter {key!r}"
+            )
         values[key] = Number().parse(value, f"[scenario] params {key}")
     missing = sorted(names - set(values))
     if missing:
@@ -350,8 +373,10 @@ def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
 def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> None:
     n, m = model.n_states, model.n_inputs
     if len(data["plant"]["x0"]) != n:
-        raise SchemaError("[plant] x0", f"has {len(data['plant']['x0'])} entries, model "
-                                        f"{model.name} has {n} states")
+        raise SchemaError(
+            "[plant] x0",
+            f"has {len(data['plant']['x0'])} entries, model {model.name} has {n} states",
+        )
     dist = data["plant"].get("disturbance")
     if dist is not None and len(dist) != model.n_disturbances:
         raise SchemaError("[plant] disturbance", f"expected {model.n_disturbances} entries")
@@ -365,19 +390,22 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
             raise SchemaError("[local_models]", "needs [scenario] fuzzy_model")
         for k, A in enumerate(lm["A"]):
             if A.shape != (n, n):
-                raise SchemaError(f"[local_models] A[{k + 1}]", f"shape {A.shape}, expected "
-                                                                 f"{(n, n)}")
+                raise SchemaError(
+                    f"[local_models] A[{k + 1}]", f"shape {A.shape}, expected {(n, n)}"
+                )
         if len(lm["B"]) not in (1, len(lm["A"])):
             raise SchemaError("[local_models] B", f"give one B or {len(lm['A'])}")
         for k, B in enumerate(lm["B"]):
             if B.shape != (n, m):
-                raise SchemaError(f"[local_models] B[{k + 1}]", f"shape {B.shape}, expected "
-                                                                 f"{(n, m)}")
+                raise SchemaError(
+                    f"[local_models] B[{k + 1}]", f"shape {B.shape}, expected {(n, m)}"
+                )
     states = [s.name for s in model.states]
     for s in data["claims"].get("states") or []:
         if s not in states:
-            raise SchemaError("[claims] states", f"unknown state {s!r} (model states: "
-                                                 f"{', '.join(states)})")
+            raise SchemaError(
+                "[claims] states", f"unknown state {s!r} (model states: {', '.join(states)})"
+            )
     names = {c.name for c in cases}
     for k, part in enumerate(data["claims"]["settling"]):
         for c in part["cases"]:
@@ -390,12 +418,16 @@ def _check_fuzzy(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> No
 
     fuzzy = data["scenario"].get("fuzzy_model")
     if fuzzy is not None and fuzzy not in FUZZY_MODELS:
-        raise SchemaError("[scenario] fuzzy_model", f"unknown fuzzy model {fuzzy!r} (known: "
-                                                    f"{', '.join(FUZZY_MODELS)})")
+        raise SchemaError(
+            "[scenario] fuzzy_model",
+            f"unknown fuzzy model {fuzzy!r} (known: {', '.join(FUZZY_MODELS)})",
+        )
     for c in cases:
         if case_kind(c.kind).needs_fuzzy_model and fuzzy is None:
-            raise SchemaError(f"[[case]] {c.name} kind", f"kind {c.kind!r} needs a T-S model: "
-                                                         "give [scenario] fuzzy_model")
+            raise SchemaError(
+                f"[[case]] {c.name} kind",
+                f"kind {c.kind!r} needs a T-S model: give [scenario] fuzzy_model",
+            )
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -408,12 +440,15 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         data = _sections(raw)
         name = data["scenario"]["name"]
         if name != path.stem:
-            raise SchemaError("[scenario] name", f"{name!r} does not match the file name "
-                                                 f"{path.stem!r}")
+            raise SchemaError(
+                "[scenario] name", f"{name!r} does not match the file name {path.stem!r}"
+            )
         model_name = data["scenario"]["model"]
         if model_name not in model_names():
-            raise SchemaError("[scenario] model", f"unknown model {model_name!r} (known: "
-                                                  f"{', '.join(model_names())})")
+            raise SchemaError(
+                "[scenario] model",
+                f"unknown model {model_name!r} (known: {', '.join(model_names())})",
+            )
         model = get_model(model_name)
         values, notes = _parameters(data["scenario"]["params"], model)
         cases = _cases(raw["case"])
@@ -436,12 +471,12 @@ def _signals(data: dict[str, Any], model) -> dict[str, Any]:
 
     out: dict[str, Any] = {}
     dist = data["plant"].get("disturbance")
-    out["disturbance"] = time_signal(dist if dist is not None else [0.0] * model.n_disturbances,
-                                     "[plant] disturbance")
+    out["disturbance"] = time_signal(
+        dist if dist is not None else [0.0] * model.n_disturbances, "[plant] disturbance"
+    )
     ref = data.get("reference_model")
     if ref is None:
-        out["reference_states"] = tuple(sp.Symbol(f"{s.name}_ref", real=True)
-                                        for s in model.states)
+        out["reference_states"] = tuple(sp.Symbol(f"{s.name}_ref", real=True) for s in model.states)
         out["reference_t"] = time_signal(data["reference"]["x"], "[reference] x")
         return out
     names = {nm: sp.Symbol(nm, real=True) for nm in ref["states"]}

@@ -126,8 +126,9 @@ class Choice(Field):
 
     def parse(self, value: Any, where: str) -> str:
         if value not in self.choices:
-            raise SchemaError(where, f"expected one of {', '.join(map(repr, self.choices))}, "
-                                     f"got {value!r}")
+            raise SchemaError(
+                where, f"expected one of {', '.join(map(repr, self.choices))}, got {value!r}"
+            )
         return value
 
 
@@ -180,8 +181,13 @@ class Matrices(Field):
     one_or_many: bool = False
 
     def parse(self, value: Any, where: str) -> list[np.ndarray]:
-        single = (isinstance(value, list) and value and isinstance(value[0], list) and value[0]
-                  and not isinstance(value[0][0], list))
+        single = (
+            isinstance(value, list)
+            and value
+            and isinstance(value[0], list)
+            and value[0]
+            and not isinstance(value[0][0], list)
+        )
         if self.one_or_many and single:
             return [_matrix(value, where)]
         if not isinstance(value, list) or not value:
@@ -198,10 +204,15 @@ class WordOrNumber(Field):
     def parse(self, value: Any, where: str) -> str | float:
         if value == self.word:
             return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-                not math.isfinite(value) or value < 0:
-            raise SchemaError(where, f"expected {self.word!r} or a non-negative number, "
-                                     f"got {value!r}")
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not math.isfinite(value)
+            or value < 0
+        ):
+            raise SchemaError(
+                where, f"expected {self.word!r} or a non-negative number, got {value!r}"
+            )
         return float(value)
 
 
@@ -212,12 +223,15 @@ class Expressions(Field):
     def parse(self, value: Any, where: str) -> list[float | str]:
         if not isinstance(value, list) or not value:
             raise SchemaError(where, "expected a non-empty list of numbers or expressions")
-        return [Text(max_len=2000).parse(v, where) if isinstance(v, str) else _number(v, where)
-                for v in value]
+        return [
+            Text(max_len=2000).parse(v, where) if isinstance(v, str) else _number(v, where)
+            for v in value
+        ]
 
 
-def validate_table(table: Any, fields: Mapping[str, Field], where: str,
-                   ignore: Sequence[str] = ()) -> dict[str, Any]:
+def validate_table(
+    table: Any, fields: Mapping[str, Field], where: str, ignore: Sequence[str] = ()
+) -> dict[str, Any]:
     """``table`` checked against ``fields``: unknown keys rejected, defaults filled in.
 
     Keys in ``ignore`` are left to the caller (e.g. a case's ``name`` and ``kind``).

@@ -20,5 +20,9 @@ class Check:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON form ``{"id", "name", "passed", "detail"}`` of the report's checks."""
-        return {"id": self.id, "name": self.name, "passed": bool(self.passed),
-                "detail": self.detail}
+        return {
+            "id": self.id,
+            "name": self.name,
+            "passed": bool(self.passed),
+            "detail": self.detail,
+        }

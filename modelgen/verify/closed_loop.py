@@ -94,8 +94,7 @@ class ControllerCase:
     @property
     def gain_function(self) -> str | None:
         """The extra function with role ``gain`` (its norm is a metric), if any."""
-        return next((f.name for f in self.controller.extra_functions() if f.role == "gain"),
-                    None)
+        return next((f.name for f in self.controller.extra_functions() if f.role == "gain"), None)
 
 
 class ReferenceSignals:
@@ -114,17 +113,31 @@ class ReferenceSignals:
             ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
             xr = Argument.vector("xr", states, "reference state")
             self.functions = (
-                SymbolicFunction("reference_rhs", (xr,), (Output("xrdot", s, doc="s(xr)"),),
-                                 "Reference model xr' = s(xr) (eq. 3.8)."),
-                SymbolicFunction("reference_ddot", (xr,), (Output("xrddot", ddot),),
-                                 "Second derivative J_s(xr) s(xr)."))
+                SymbolicFunction(
+                    "reference_rhs",
+                    (xr,),
+                    (Output("xrdot", s, doc="s(xr)"),),
+                    "Reference model xr' = s(xr) (eq. 3.8).",
+                ),
+                SymbolicFunction(
+                    "reference_ddot",
+                    (xr,),
+                    (Output("xrddot", ddot),),
+                    "Second derivative J_s(xr) s(xr).",
+                ),
+            )
         else:
             sig = scenario.reference_t
             targ = Argument.vector("t", [TIME], "time")
             self.functions = tuple(
-                SymbolicFunction(f"reference_{k}", (targ,), (Output(
-                    "r", sp.ImmutableMatrix(list(sig.derivative(k)))),), f"d^{k}/dt^{k} r(t)")
-                for k in range(3))
+                SymbolicFunction(
+                    f"reference_{k}",
+                    (targ,),
+                    (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
+                    f"d^{k}/dt^{k} r(t)",
+                )
+                for k in range(3)
+            )
         self._eval = ReferenceBackend(self.functions)
 
     @property
@@ -132,14 +145,15 @@ class ReferenceSignals:
         """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
         return self.n if self.is_ode else 0
 
-    def at(self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None
-           ) -> dict[Role, np.ndarray]:
+    def at(
+        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None
+    ) -> dict[Role, np.ndarray]:
         """The reference signals at time t and closed-loop state z (one sample), evaluated
         with ``backend`` (default: the symbolic reference; the verifier also passes the
         generated reference module)."""
         ev = backend or self._eval
         if self.is_ode:
-            xr = z[self.n:2 * self.n]
+            xr = z[self.n : 2 * self.n]
             out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
             if need_ddot:
                 out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
@@ -195,8 +209,9 @@ def recipe_source(scenario: Scenario) -> str:
     return scenario.name if shipped else str(scenario.path)
 
 
-def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
-                ) -> tuple[ControllerCase | None, str | None]:
+def design_case(
+    spec: CaseSpec, scenario: Scenario, context, offset: int
+) -> tuple[ControllerCase | None, str | None]:
     """Design one case; (None, reason) when the design says it cannot be simulated."""
     cls = case_kind(spec.kind)
     try:
@@ -208,10 +223,10 @@ def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
     reason = ctrl.not_runnable()
     if reason is not None:
         return case, reason
-    case.params = {k: np.asarray(v, dtype=float).reshape(-1)
-                   for k, v in ctrl.parameter_values().items()}
-    case.init = {k: np.asarray(v, dtype=float).reshape(-1)
-                 for k, v in ctrl.initial_state().items()}
+    case.params = {
+        k: np.asarray(v, dtype=float).reshape(-1) for k, v in ctrl.parameter_values().items()
+    }
+    case.init = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in ctrl.initial_state().items()}
     monitors = []
     for b in ctrl.state_blocks:
         case.offsets[b.name] = offset
@@ -222,16 +237,24 @@ def design_case(spec: CaseSpec, scenario: Scenario, context, offset: int
     return case, None
 
 
-def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None
-                ) -> ScenarioSetup:
+def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None) -> ScenarioSetup:
     """Design every case of the scenario (through its kind) and prepare the plant signals."""
     say = progress or (lambda _msg: None)
     model = scenario.model()
     context = scenario.design_context(progress=say)
     reference = ReferenceSignals(scenario, model.n_states)
     p = scenario.parameter_vector(model) if model.parameters else None
-    setup = ScenarioSetup(scenario, model, scenario.x0, scenario.xr0, p, reference,
-                          _disturbance(scenario, model), [], context=context)
+    setup = ScenarioSetup(
+        scenario,
+        model,
+        scenario.x0,
+        scenario.xr0,
+        p,
+        reference,
+        _disturbance(scenario, model),
+        [],
+        context=context,
+    )
     setup.notes += list(scenario.notes)
     base = model.n_states + reference.size
     for spec in scenario.cases:
@@ -261,8 +284,9 @@ class ReferenceBackend:
                 exprs += [full[i, j] for i, j in storage_positions(o.shape, o.layout)]
             args = [list(a.flat) for a in f.inputs]
             lam = sp.lambdify(args, exprs, modules="numpy", cse=True)
-            self._fns[f.name] = (lambda lam_: lambda *a: np.asarray(
-                lam_(*a), dtype=float).ravel())(lam)
+            self._fns[f.name] = (lambda lam_: lambda *a: np.asarray(lam_(*a), dtype=float).ravel())(
+                lam
+            )
 
     def __call__(self, name: str, *args) -> np.ndarray:
         return self._fns[name](*args)
@@ -294,8 +318,9 @@ class CBackend:
 # ----------------------------------------------------------------------------- simulation
 
 
-def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray,
-                reference=None, plant=None) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
+def case_values(
+    setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray, reference=None, plant=None
+) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
     """The signals by role, and every argument of the case's functions by name, at (t, z):
     signals by role, the state blocks from z, the run-time parameters. A plant output signal
     is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
@@ -303,18 +328,21 @@ def case_values(setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndar
     n = setup.model.n_states
     ctrl = case.controller
     roles = {s.role for s in ctrl.signals}
-    by_role = {Role.PLANT_STATE: z[:n],
-               **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference)}
+    by_role = {
+        Role.PLANT_STATE: z[:n],
+        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),
+    }
     if Role.PLANT_OUTPUT in roles:
         if plant is None:
             raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
         p = () if setup.p is None else (setup.p,)
-        by_role[Role.PLANT_OUTPUT] = plant("output", z[:n], np.zeros(setup.model.n_inputs),
-                                           setup.disturbance(t), *p)
+        by_role[Role.PLANT_OUTPUT] = plant(
+            "output", z[:n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
+        )
     values = {s.arg.name: by_role[s.role] for s in ctrl.signals}
     for b in ctrl.state_blocks:
         o = case.offsets[b.name]
-        values[b.name] = z[o:o + b.size]
+        values[b.name] = z[o : o + b.size]
     values.update(case.params)
     return by_role, values
 
@@ -347,22 +375,32 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, referen
     return f, np.concatenate(z0), case.monitor
 
 
-def simulate(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp",
-             reference=None) -> Trajectory:
+def simulate(
+    setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp", reference=None
+) -> Trajectory:
     """Simulate one case over the scenario horizon with solve_ivp or RK4."""
     sim = setup.scenario.section("simulation")
     f, z0, mon = closed_loop(setup, case, plant, ctrl, reference)
     T = setup.scenario.horizon
     if integrator == "ivp":
-        return integrate_ivp(f, z0, T, method=sim["method"], rtol=sim["rtol"], atol=sim["atol"],
-                             samples=sim["samples"], monitor=mon)
+        return integrate_ivp(
+            f,
+            z0,
+            T,
+            method=sim["method"],
+            rtol=sim["rtol"],
+            atol=sim["atol"],
+            samples=sim["samples"],
+            monitor=mon,
+        )
     dt = sim["rk4_dt"]
     every = max(1, int(round(T / dt / (sim["samples"] - 1))))
     return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
 
 
-def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl,
-                     plant=None) -> dict[str, Any]:
+def evaluate_signals(
+    setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
+) -> dict[str, Any]:
     """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the
     eigenvalues of every monitored block and the tracking metrics along a trajectory."""
     n, m = setup.model.n_states, setup.model.n_inputs
@@ -383,8 +421,9 @@ def evaluate_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajector
     claim_states = sc.section("claims").get("states") or []
     names = [s.name for s in setup.model.states]
     idx = [names.index(s) for s in claim_states]
-    metrics = tracking_metrics(t, x - xr, u, np.array(kn), sc.section("checks")["settling_band"],
-                               idx or None)
+    metrics = tracking_metrics(
+        t, x - xr, u, np.array(kn), sc.section("checks")["settling_band"], idx or None
+    )
     out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": np.array(kn), "metrics": metrics}
     if case.monitor is not None:
         for name, mon in case.monitor.blocks:

@@ -10,5 +10,11 @@ from modelgen.controllers.scenario import (
     scenario_path,
 )
 
-__all__ = ["Scenario", "CaseSpec", "load_scenario", "scenario_names", "scenario_path",
-           "module_name"]
+__all__ = [
+    "Scenario",
+    "CaseSpec",
+    "load_scenario",
+    "scenario_names",
+    "scenario_path",
+    "module_name",
+]

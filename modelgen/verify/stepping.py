@@ -40,13 +40,18 @@ def step_points(ctrl, seed: int = 0) -> list[dict[str, Any]]:
     for _ in range(_POINTS):
         state = {}
         for b in ctrl.state_blocks:
-            state[b.name] = (_spd_packed(b.arg.matrix.rows, rng) if b.arg.layout == "symmetric"
-                             else rng.uniform(-1.0, 1.0, b.size))
-        out.append({
-            "signals": {s.arg.name: rng.uniform(-1.0, 1.0, s.arg.size) for s in ctrl.signals},
-            "params": {a.name: rng.uniform(0.5, 1.5, a.size) for a in ctrl.parameters},
-            "state": state,
-        })
+            state[b.name] = (
+                _spd_packed(b.arg.matrix.rows, rng)
+                if b.arg.layout == "symmetric"
+                else rng.uniform(-1.0, 1.0, b.size)
+            )
+        out.append(
+            {
+                "signals": {s.arg.name: rng.uniform(-1.0, 1.0, s.arg.size) for s in ctrl.signals},
+                "params": {a.name: rng.uniform(0.5, 1.5, a.size) for a in ctrl.parameters},
+                "state": state,
+            }
+        )
     return out
 
 
@@ -64,8 +69,12 @@ def _reference(ctrl, fns, method, point) -> tuple[np.ndarray, dict[str, np.ndarr
         return ref(name, *[v[a.name] for a in by_name[name].inputs])
 
     u = call(CONTROL_FUNCTION, point["state"])
-    new = reference_step(method, lambda st: {b.name: call(derivative_function(b.name), st)
-                                             for b in ctrl.state_blocks}, point["state"], _DT)
+    new = reference_step(
+        method,
+        lambda st: {b.name: call(derivative_function(b.name), st) for b in ctrl.state_blocks},
+        point["state"],
+        _DT,
+    )
     return u, new
 
 
@@ -87,14 +96,18 @@ def _struct(name: str, fields: list[tuple[str, int]], real) -> type:
     return type(name, (ctypes.Structure,), {"_fields_": [(f, real * n) for f, n in fields]})
 
 
-def _c_step(lib_path: Path, module: str, ctrl, point, precision: str
-            ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _c_step(
+    lib_path: Path, module: str, ctrl, point, precision: str
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     real = ctypes.c_double if precision == "double" else ctypes.c_float
     dtype = np.float64 if precision == "double" else np.float32
     blocks = [(b.name, b.size) for b in ctrl.state_blocks]
     State = _struct("State", blocks, real)
-    Params = _struct("Params", [(a.name, a.size) for a in ctrl.parameters]
-                     + [(f"{n}0", k) for n, k in blocks], real)
+    Params = _struct(
+        "Params",
+        [(a.name, a.size) for a in ctrl.parameters] + [(f"{n}0", k) for n, k in blocks],
+        real,
+    )
     lib = ctypes.CDLL(str(lib_path))
     params = Params()
     for a in ctrl.parameters:
@@ -108,15 +121,29 @@ def _c_step(lib_path: Path, module: str, ctrl, point, precision: str
     u = np.zeros(ctrl.output.size, dtype=dtype)
     step = lib[f"{module}_step"]
     step.restype = ctypes.c_int
-    status = step(ctypes.byref(state), ctypes.byref(params), *[a.ctypes.data_as(ptr) for a in sig],
-                  real(_DT), u.ctypes.data_as(ptr))
+    status = step(
+        ctypes.byref(state),
+        ctypes.byref(params),
+        *[a.ctypes.data_as(ptr) for a in sig],
+        real(_DT),
+        u.ctypes.data_as(ptr),
+    )
     if status != 0:
         raise ModelgenError(f"{module}_step returned status {status}")
     return u.astype(float), {n: np.array(getattr(state, n)[:], dtype=float) for n, _ in blocks}
 
 
-def check_steps(src: Path, module: str, ctrl, fns, integrator: str, compilers: list[str],
-                workdir: Path, cid: str, precision: str = "double") -> list:
+def check_steps(
+    src: Path,
+    module: str,
+    ctrl,
+    fns,
+    integrator: str,
+    compilers: list[str],
+    workdir: Path,
+    cid: str,
+    precision: str = "double",
+) -> list:
     """One check per implementation (numpy, and C per compiler) of the module's step."""
     from modelgen.codegen.compile import compile_shared
     from modelgen.verify.runner import Check
@@ -124,16 +151,21 @@ def check_steps(src: Path, module: str, ctrl, fns, integrator: str, compilers: l
     method = tableau(integrator)
     points = step_points(ctrl)
     refs = [_reference(ctrl, fns, method, p) for p in points]
-    impls: list[tuple[str, Any]] = [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl,
-                                                                    p))]
+    impls: list[tuple[str, Any]] = [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl, p))]
     for cc in compilers:
         lib = Path(workdir) / f"lib{module}_step_{cc}.so"
         Path(workdir).mkdir(parents=True, exist_ok=True)
 
         def run(p, lib=lib, cc=cc):
             if not lib.is_file():
-                compile_shared([src / f"{module}.c"], lib, compiler=cc, include_dirs=[src],
-                               precision=precision, extra_flags=("-O2",))
+                compile_shared(
+                    [src / f"{module}.c"],
+                    lib,
+                    compiler=cc,
+                    include_dirs=[src],
+                    precision=precision,
+                    extra_flags=("-O2",),
+                )
             return _c_step(lib, module, ctrl, p, precision)
 
         impls.append((f"c-{cc}", run))
@@ -145,13 +177,20 @@ def check_steps(src: Path, module: str, ctrl, fns, integrator: str, compilers: l
             worst = 0.0
             for p, (u_ref, s_ref) in zip(points, refs, strict=True):
                 u, st = run(p)
-                worst = max(worst, _scaled(u, u_ref), *(_scaled(st[k], v)
-                                                        for k, v in s_ref.items()))
+                worst = max(
+                    worst, _scaled(u, u_ref), *(_scaled(st[k], v) for k, v in s_ref.items())
+                )
         except (ModelgenError, OSError, AttributeError, KeyError) as err:
             out.append(Check(f"{cid}/{label}", title, False, f"could not run: {err}"))
             continue
-        out.append(Check(f"{cid}/{label}", title, worst <= tol,
-                         f"worst scaled difference {worst:.2e} (tolerance {tol:.0e}) over "
-                         f"{len(points)} random points, dt = {_DT:g}: output and "
-                         f"{', '.join(b.name for b in ctrl.state_blocks)} after one step"))
+        out.append(
+            Check(
+                f"{cid}/{label}",
+                title,
+                worst <= tol,
+                f"worst scaled difference {worst:.2e} (tolerance {tol:.0e}) over "
+                f"{len(points)} random points, dt = {_DT:g}: output and "
+                f"{', '.join(b.name for b in ctrl.state_blocks)} after one step",
+            )
+        )
     return out

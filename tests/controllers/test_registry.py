@@ -43,8 +43,10 @@ def test_a_plugin_must_be_a_python_file_that_registers_a_kind(tmp_path):
 
 def test_two_classes_cannot_take_one_kind(tmp_path):
     clash = tmp_path / "clash.py"
-    clash.write_text("from modelgen.controllers import register_kind\n"
-                     "from modelgen.controllers.pdc import PDCController\n"
-                     "@register_kind\nclass Other(PDCController):\n    kind = 'pdc'\n")
+    clash.write_text(
+        "from modelgen.controllers import register_kind\n"
+        "from modelgen.controllers.pdc import PDCController\n"
+        "@register_kind\nclass Other(PDCController):\n    kind = 'pdc'\n"
+    )
     with pytest.raises(ModelgenError, match="case kind 'pdc' is registered twice"):
         load_plugin(clash)

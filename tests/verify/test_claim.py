@@ -42,8 +42,7 @@ def test_both_parts_fail():
 
 
 def test_a_part_whose_case_was_not_simulated_is_not_checked():
-    v = claim_verdict(CLAIMS, {"slow": {KEY: 8.0, "final_error": 0.2}},
-                      {"fast": "LMIs infeasible"})
+    v = claim_verdict(CLAIMS, {"slow": {KEY: 8.0, "final_error": 0.2}}, {"fast": "LMIs infeasible"})
     assert not v["established"] and v["overall"].startswith("NOT CHECKED")
     assert "LMIs infeasible" in v["verdict"] and _holds(v) == [None, True]
 

@@ -19,20 +19,35 @@ MODELGEN = [str(Path(sys.executable).parent / "modelgen")]
 
 def _verify(*args: str) -> subprocess.CompletedProcess:
     env = {**os.environ, "MPLBACKEND": "Agg"}
-    return subprocess.run([*MODELGEN, "verify", *args], capture_output=True, text=True,
-                          env=env, timeout=600)
+    return subprocess.run(
+        [*MODELGEN, "verify", *args], capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 def test_a_plugin_controller_passes_verify_with_no_library_edit(tmp_path):
     report = tmp_path / "report"
-    proc = _verify("--plugin", str(TOY / "filtered_pd.py"), "--scenario",
-                   str(TOY / "toy-pd.toml"), "--scenarios-only", "--no-float", "--report",
-                   str(report), "--json", "-")
+    proc = _verify(
+        "--plugin",
+        str(TOY / "filtered_pd.py"),
+        "--scenario",
+        str(TOY / "toy-pd.toml"),
+        "--scenarios-only",
+        "--no-float",
+        "--report",
+        str(report),
+        "--json",
+        "-",
+    )
     assert proc.returncode == 0, proc.stderr
     rep = json.loads(proc.stdout)
     ids = {c["id"]: c["passed"] for c in rep["checks"]}
-    for cid in ("toy-pd/pd/codegen_numpy", "toy-pd/pd/codegen_c", "toy-pd/pd/simulated",
-                "toy-pd/pd/step/numpy", "toy-pd/pd/step/c-gcc"):
+    for cid in (
+        "toy-pd/pd/codegen_numpy",
+        "toy-pd/pd/codegen_c",
+        "toy-pd/pd/simulated",
+        "toy-pd/pd/step/numpy",
+        "toy-pd/pd/step/c-gcc",
+    ):
         assert ids[cid] is True, cid
     # the reference r(t) and its symbolic first and second derivatives, generated and checked
     for k in range(3):
@@ -46,8 +61,12 @@ def test_a_plugin_controller_passes_verify_with_no_library_edit(tmp_path):
     assert ids["toy-pd/pd_output/codegen_c"] and ids["toy-pd/pd_output/simulated"]
     # the module was generated, compiled and checked function by function
     generated = report / "generated" / "toy-pd" / "toy_pd_pd"
-    assert {p.name for p in generated.iterdir()} >= {"toy_pd_pd.c", "toy_pd_pd.h",
-                                                     "toy_pd_pd.py", "main.c"}
+    assert {p.name for p in generated.iterdir()} >= {
+        "toy_pd_pd.c",
+        "toy_pd_pd.h",
+        "toy_pd_pd.py",
+        "main.c",
+    }
     header = (generated / "toy_pd_pd.h").read_text()
     assert "} toy_pd_pd_state_t;" in header and "classic Runge-Kutta 4" in header
 
@@ -63,12 +82,20 @@ def _bad_plugin(tmp_path: Path, old: str, new: str) -> Path:
 def test_a_state_block_derivative_of_the_wrong_shape_is_one_line_and_writes_nothing(tmp_path):
     plugin = _bad_plugin(tmp_path, "(ev - sp.Matrix(self.f)) / tau", "sp.Matrix([1, 2, 3])")
     report = tmp_path / "report"
-    proc = _verify("--plugin", str(plugin), "--scenario", str(TOY / "toy-pd.toml"),
-                   "--scenarios-only", "--report", str(report))
+    proc = _verify(
+        "--plugin",
+        str(plugin),
+        "--scenario",
+        str(TOY / "toy-pd.toml"),
+        "--scenarios-only",
+        "--report",
+        str(report),
+    )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "modelgen: error: toy-pd.toml: [[case]] pd: state block 'f': derivative has shape "
-        "(3, 1), the block has shape (2, 1)"]
+        "(3, 1), the block has shape (2, 1)"
+    ]
     assert not report.exists()
 
 
@@ -80,16 +107,19 @@ def test_an_unknown_case_kind_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "modelgen: error: toy-pd.toml: [[case]] pd kind: unknown case kind 'toy_filtered_pd' "
-        "(known: pdc, rde_tracking)"]
+        "(known: pdc, rde_tracking)"
+    ]
     assert not report.exists()
 
 
 def test_a_reference_with_an_unknown_function_is_one_line(tmp_path):
     scenario = tmp_path / "toy-pd.toml"
-    scenario.write_text((TOY / "toy-pd.toml").read_text().replace('"sin(0.5*t)"',
-                                                                    '"wobble(0.5*t)"'))
-    proc = _verify("--plugin", str(TOY / "filtered_pd.py"), "--scenario", str(scenario),
-                   "--scenarios-only")
+    scenario.write_text(
+        (TOY / "toy-pd.toml").read_text().replace('"sin(0.5*t)"', '"wobble(0.5*t)"')
+    )
+    proc = _verify(
+        "--plugin", str(TOY / "filtered_pd.py"), "--scenario", str(scenario), "--scenarios-only"
+    )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     (line,) = proc.stderr.strip().splitlines()
     assert line.startswith("modelgen: error: toy-pd.toml: [reference] x[1]: ")
@@ -99,8 +129,9 @@ def test_a_reference_with_an_unknown_function_is_one_line(tmp_path):
 def test_a_missing_parameter_set_is_one_line(tmp_path):
     scenario = tmp_path / "toy-pd.toml"
     scenario.write_text((TOY / "toy-pd.toml").read_text().replace('"thesis-5.7"', '"nope"'))
-    proc = _verify("--plugin", str(TOY / "filtered_pd.py"), "--scenario", str(scenario),
-                   "--scenarios-only")
+    proc = _verify(
+        "--plugin", str(TOY / "filtered_pd.py"), "--scenario", str(scenario), "--scenarios-only"
+    )
     assert proc.returncode == 1
     (line,) = proc.stderr.strip().splitlines()
     assert line.startswith("modelgen: error: toy-pd.toml: [scenario] params: ") and "nope" in line

@@ -17,8 +17,9 @@ from tests.codegen.conftest import require_compiler
 
 
 def _sym(name, n):
-    return sp.ImmutableMatrix(n, n, lambda i, j: sp.Symbol(f"{name}_{min(i, j)}{max(i, j)}",
-                                                           real=True))
+    return sp.ImmutableMatrix(
+        n, n, lambda i, j: sp.Symbol(f"{name}_{min(i, j)}{max(i, j)}", real=True)
+    )
 
 
 class ThreeBlocks(Controller):
@@ -41,8 +42,10 @@ class ThreeBlocks(Controller):
 
     @property
     def signals(self):
-        return (Signal(ArgSpec("x", self.x, "vector"), Role.PLANT_STATE),
-                Signal(ArgSpec("r", self.r, "vector"), Role.REFERENCE))
+        return (
+            Signal(ArgSpec("x", self.x, "vector"), Role.PLANT_STATE),
+            Signal(ArgSpec("r", self.r, "vector"), Role.REFERENCE),
+        )
 
     @property
     def parameters(self):
@@ -55,24 +58,24 @@ class ThreeBlocks(Controller):
         dP = -self.k[0] * P + M * M.T + e * e.T - P * P / 10
         return (
             StateBlock(ArgSpec("v", self.v, "vector"), -self.k[1] * v + M * e),
-            StateBlock(ArgSpec("M", self.M, "matrix"), -M + v * e.T + sp.sin(P[0, 1]) *
-                       sp.eye(2)),
-            StateBlock(ArgSpec("P", self.P, "symmetric"), dP.applyfunc(sp.expand),
-                       positive_definite=True),
+            StateBlock(ArgSpec("M", self.M, "matrix"), -M + v * e.T + sp.sin(P[0, 1]) * sp.eye(2)),
+            StateBlock(
+                ArgSpec("P", self.P, "symmetric"), dP.applyfunc(sp.expand), positive_definite=True
+            ),
         )
 
     @property
     def output(self):
         e = sp.Matrix(self.x) - sp.Matrix(self.r)
-        return ArgSpec("u", sp.ImmutableMatrix(-sp.Matrix(self.P) * e + sp.Matrix(self.v)),
-                       "vector")
+        return ArgSpec(
+            "u", sp.ImmutableMatrix(-sp.Matrix(self.P) * e + sp.Matrix(self.v)), "vector"
+        )
 
 
 def _render(tmp_path: Path, integrator: str, precision: str = "double") -> tuple[Path, tuple]:
     ctrl = ThreeBlocks()
     fns = symbolic_functions(ctrl.functions())
-    out = render_controller_module("three", ctrl, fns, "a test", precision,
-                                   integrator=integrator)
+    out = render_controller_module("three", ctrl, fns, "a test", precision, integrator=integrator)
     src = tmp_path / f"{integrator}-{precision}"
     src.mkdir()
     for rel, text in out.files.items():
@@ -88,8 +91,16 @@ def test_every_layout_and_integrator_steps_like_the_symbolic_tableau(tmp_path, i
     header = (src / "three.h").read_text()
     assert "real v[2];" in header and "real M[4];" in header and "real P[3];" in header
     assert "real P0[3];" in header and "real k[2];" in header
-    checks = check_steps(src, "three", ThreeBlocks(), fns, integrator, ["gcc", "clang"],
-                         tmp_path / "work", "test/step")
+    checks = check_steps(
+        src,
+        "three",
+        ThreeBlocks(),
+        fns,
+        integrator,
+        ["gcc", "clang"],
+        tmp_path / "work",
+        "test/step",
+    )
     assert [c.id for c in checks] == ["test/step/numpy", "test/step/c-gcc", "test/step/c-clang"]
     assert all(c.passed for c in checks), [c.detail for c in checks]
 
@@ -97,8 +108,9 @@ def test_every_layout_and_integrator_steps_like_the_symbolic_tableau(tmp_path, i
 def test_a_float_build_steps_within_the_float_tolerance(tmp_path):
     require_compiler("gcc")
     src, fns = _render(tmp_path, "rk4", "float")
-    (check,) = check_steps(src, "three", ThreeBlocks(), fns, "rk4", ["gcc"], tmp_path / "w",
-                           "t", precision="float")[1:]
+    (check,) = check_steps(
+        src, "three", ThreeBlocks(), fns, "rk4", ["gcc"], tmp_path / "w", "t", precision="float"
+    )[1:]
     assert check.passed, check.detail
 
 
@@ -109,7 +121,9 @@ def test_a_wrong_step_is_caught(tmp_path):
     text = c_file.read_text()
     assert "0.5 * k2_M[i]" in text
     c_file.write_text(text.replace("0.5 * k2_M[i]", "0.25 * k2_M[i]"))
-    checks = {c.id: c for c in check_steps(src, "three", ThreeBlocks(), fns, "heun", ["gcc"],
-                                           tmp_path / "w", "t")}
+    checks = {
+        c.id: c
+        for c in check_steps(src, "three", ThreeBlocks(), fns, "heun", ["gcc"], tmp_path / "w", "t")
+    }
     assert checks["t/numpy"].passed and not checks["t/c-gcc"].passed
     assert "worst scaled difference" in checks["t/c-gcc"].detail

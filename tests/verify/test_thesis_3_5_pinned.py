@@ -22,8 +22,11 @@ REL, ABS = 1e-9, 1e-12
 
 @pytest.fixture(scope="module")
 def scenario() -> dict:
-    report = run_verify(VerifyOptions(scenarios=("thesis-3.5",), compilers=("gcc",),
-                                      float_builds=False, skip_equivalence=True))
+    report = run_verify(
+        VerifyOptions(
+            scenarios=("thesis-3.5",), compilers=("gcc",), float_builds=False, skip_equivalence=True
+        )
+    )
     return report["scenarios"]["thesis-3.5"]
 
 
@@ -58,18 +61,19 @@ def test_the_as_printed_escape_is_unchanged(scenario):
 def test_the_lmi_designs_are_unchanged(scenario):
     design = scenario["cases"]["lmi_pdc"]["design"]
     assert design["decay_rate"] == pytest.approx(BASELINE["lmi_decay_rate"], rel=REL)
-    assert design["comparison"]["decay_rate"] == pytest.approx(BASELINE["tuan2001_decay_rate"],
-                                                               rel=REL)
+    assert design["comparison"]["decay_rate"] == pytest.approx(
+        BASELINE["tuan2001_decay_rate"], rel=REL
+    )
     _same(design["gains"], BASELINE["lmi_gains"], "lmi gains")
 
 
 def test_the_printed_gains_certificate_is_unchanged(scenario):
     design = scenario["cases"]["thesis_pdc"]["design"]
     assert design["certified"]["decay_rate"] == pytest.approx(
-        BASELINE["thesis_gains_certified_decay_rate"], rel=REL)
+        BASELINE["thesis_gains_certified_decay_rate"], rel=REL
+    )
     assert design["certified"]["status"] == BASELINE["thesis_gains_status"]["minus_convention"]
-    assert design["as_printed_sign"]["status"] == BASELINE["thesis_gains_status"][
-        "plus_as_printed"]
+    assert design["as_printed_sign"]["status"] == BASELINE["thesis_gains_status"]["plus_as_printed"]
 
 
 def test_the_rde_design_constants_are_unchanged(scenario):

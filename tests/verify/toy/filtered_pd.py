@@ -20,10 +20,12 @@ class FilteredPD(Controller):
     """PD with a filtered derivative: one state block (a vector), one parameter vector."""
 
     kind = "toy_filtered_pd"
-    fields = {"kp": Number(required=True, positive=True), "kd": Number(required=True,
-                                                                      positive=True),
-              "tau": Number(required=True, positive=True),
-              "reads": Choice(default="state", choices=("state", "output"))}
+    fields = {
+        "kp": Number(required=True, positive=True),
+        "kd": Number(required=True, positive=True),
+        "tau": Number(required=True, positive=True),
+        "reads": Choice(default="state", choices=("state", "output")),
+    }
     structural = ("reads",)
 
     def __init__(self, name: str, model, values: dict | None, reads: str = "state") -> None:
@@ -44,8 +46,10 @@ class FilteredPD(Controller):
     @property
     def signals(self):
         role = Role.PLANT_STATE if self.reads == "state" else Role.PLANT_OUTPUT
-        return (Signal(ArgSpec("x", self.x, "vector", f"plant {self.reads}"), role),
-                Signal(ArgSpec("r", self.r, "vector", "reference state"), Role.REFERENCE))
+        return (
+            Signal(ArgSpec("x", self.x, "vector", f"plant {self.reads}"), role),
+            Signal(ArgSpec("r", self.r, "vector", "reference state"), Role.REFERENCE),
+        )
 
     @property
     def parameters(self):
@@ -56,16 +60,21 @@ class FilteredPD(Controller):
         m = self.m
         kp, kd, tau = self.g
         ev = sp.Matrix(self.r[m:, 0]) - sp.Matrix(self.x[m:, 0])
-        return (StateBlock(ArgSpec("f", self.f, "vector", "filtered velocity error"),
-                           (ev - sp.Matrix(self.f)) / tau),)
+        return (
+            StateBlock(
+                ArgSpec("f", self.f, "vector", "filtered velocity error"),
+                (ev - sp.Matrix(self.f)) / tau,
+            ),
+        )
 
     @property
     def output(self):
         m = self.m
         kp, kd, _ = self.g
         e = sp.Matrix(self.r[:m, 0]) - sp.Matrix(self.x[:m, 0])
-        return ArgSpec("u", sp.ImmutableMatrix(kp * e + kd * sp.Matrix(self.f)), "vector",
-                       "control input")
+        return ArgSpec(
+            "u", sp.ImmutableMatrix(kp * e + kd * sp.Matrix(self.f)), "vector", "control input"
+        )
 
     def parameter_values(self):
         v = self.values
