@@ -190,7 +190,8 @@ def test_a_missing_default_compiler_is_listed_as_not_checked(built, tmp_path):
 
     bindir = tmp_path / "bin"
     bindir.mkdir()
-    (bindir / "gcc").symlink_to(shutil.which("gcc"))
+    for tool in ("gcc", "as", "ld"):  # gcc runs the assembler and the linker from PATH
+        (bindir / tool).symlink_to(shutil.which(tool))
     env_path = f"{bindir}:{Path(sys.executable).parent}"
     rep_file = tmp_path / "r.json"
     proc = subprocess.run([*MODELGEN, "verify", "--generated", str(built), "--equivalence-only",
