@@ -50,7 +50,6 @@ __all__ = [
     "DesignContext",
     "Controller",
     "derivative_function",
-    "state_symbols",
     "signal_vector",
     "packed_values",
 ]
@@ -254,11 +253,6 @@ class DesignContext:
         if key not in self._cache:
             self._cache[key] = compute()
         return self._cache[key]
-
-
-def state_symbols(prefix: str, symbols: Sequence[sp.Symbol]) -> sp.ImmutableMatrix:
-    """A column of real symbols ``{prefix}{name}`` per plant symbol (e.g. ``x_ref`` names)."""
-    return sp.ImmutableMatrix([sp.Symbol(f"{s.name}{prefix}", real=True) for s in symbols])
 
 
 def signal_vector(name: str, symbols: Sequence[sp.Symbol], role: Role, what: str) -> Signal:

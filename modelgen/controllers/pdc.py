@@ -51,7 +51,6 @@ from modelgen.controllers.base import (
     Controller,
     DesignContext,
     FunctionSpec,
-    Role,
     Signal,
 )
 from modelgen.controllers.registry import register_kind
@@ -65,6 +64,7 @@ from modelgen.controllers.schema import (
     Text,
     WordOrNumber,
 )
+from modelgen.controllers.tracking import reference_symbols, tracking_signals, weights_function
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -668,10 +668,7 @@ class PDCController(Controller):
             if len(self.gains) != r:
                 raise ModelgenError(f"{len(self.gains)} gains for {r} local models")
         self.x = sp.ImmutableMatrix(self.model.states)
-        if reference_states is None:
-            reference_states = [sp.Symbol(f"{s.name}_ref", real=True) for s in self.model.states]
-        self.xr = sp.ImmutableMatrix(list(reference_states))
-        self.xrdot = sp.ImmutableMatrix([sp.Symbol(f"{s.name}_dot", real=True) for s in self.xr])
+        self.xr, self.xrdot = reference_symbols(self.model.states, reference_states)
         self.alpha_symbols = tuple(sp.Symbol(f"alpha_{lm.name}", real=True)
                                    for lm in ts_model.local_models)
         self.G = sp.ImmutableMatrix(r * m, n, lambda i, j: sp.Symbol(
@@ -805,16 +802,8 @@ class PDCController(Controller):
     @property
     def signals(self) -> tuple[Signal, ...]:
         """x, xr and, with feed-forward, xrdot."""
-        names = [s.name for s in self.model.states]
-        out = [Signal(ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names)),
-                      Role.PLANT_STATE),
-               Signal(ArgSpec("xr", self.xr, "vector", "reference state: "
-                              + ", ".join(s.name for s in self.xr)), Role.REFERENCE)]
-        if self.feedforward:
-            out.append(Signal(ArgSpec("xrdot", self.xrdot, "vector", "reference derivative "
-                                      "s(xr) (eq. 3.8), from the reference generator"),
-                              Role.REFERENCE_DOT))
-        return tuple(out)
+        return tracking_signals(self.model.states, self.xr,
+                                self.xrdot if self.feedforward else None)
 
     @property
     def parameters(self) -> tuple[ArgSpec, ...]:
@@ -836,16 +825,11 @@ class PDCController(Controller):
 
     def extra_functions(self) -> tuple[FunctionSpec, ...]:
         """``alpha(x)`` and ``gain(x, gains) -> K(x)`` (role ``gain``)."""
-        import sympy as sp
 
         x_arg, g_arg = self.signals[0].arg, self.parameters[0]
         m, n = self.K.shape
-        a = list(self.ts.alpha_exprs)
         return (
-            FunctionSpec("alpha", (x_arg,), (ArgSpec(
-                "alpha", sp.ImmutableMatrix(len(a), 1, a), "vector",
-                "normalised T-S weights alpha_i(x) per local model"),),
-                "Takagi-Sugeno weights alpha_i(x) (eq. 3.4)."),
+            weights_function(self.ts, x_arg),
             FunctionSpec("gain", (x_arg, g_arg), (ArgSpec(
                 "K", self.K, "matrix", f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
                 "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",

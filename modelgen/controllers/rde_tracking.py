@@ -66,12 +66,12 @@ from modelgen.controllers.base import (
     Controller,
     DesignContext,
     FunctionSpec,
-    Role,
     Signal,
     StateBlock,
 )
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Number, Vector, WordOrNumber
+from modelgen.controllers.tracking import reference_symbols, tracking_signals, weights_function
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -302,12 +302,9 @@ class RDETrackingController(Controller):
         self.description = f"RDE tracking controller (Theorem 2), {mode}"
         self.x = sp.ImmutableMatrix(self.model.states)
         n = self.model.n_states
-        if reference_states is None:
-            reference_states = [sp.Symbol(f"{s.name}_ref", real=True) for s in self.model.states]
-        self.xr = sp.ImmutableMatrix(list(reference_states))
+        self.xr, self.xrdot = reference_symbols(self.model.states, reference_states)
         if self.xr.rows != n:
             raise ModelgenError(f"the reference model needs {n} states")
-        self.xrdot = sp.ImmutableMatrix([sp.Symbol(f"{s.name}_dot", real=True) for s in self.xr])
         self.s: sp.ImmutableMatrix | None = None
         if reference_rhs is not None:
             self.s = sp.ImmutableMatrix(list(reference_rhs))
@@ -605,15 +602,7 @@ class RDETrackingController(Controller):
     @property
     def signals(self) -> tuple[Signal, ...]:
         """x (plant state), xr (reference), xrdot = s(xr) (its derivative, eq. 3.8)."""
-        names = [s.name for s in self.model.states]
-        return (
-            Signal(ArgSpec("x", self.x, "vector", "plant state: " + ", ".join(names)),
-                   Role.PLANT_STATE),
-            Signal(ArgSpec("xr", self.xr, "vector", "reference state: "
-                           + ", ".join(s.name for s in self.xr)), Role.REFERENCE),
-            Signal(ArgSpec("xrdot", self.xrdot, "vector", "reference derivative s(xr) "
-                           "(eq. 3.8), from the reference generator"), Role.REFERENCE_DOT),
-        )
+        return tracking_signals(self.model.states, self.xr, self.xrdot)
 
     @property
     def parameters(self) -> tuple[ArgSpec, ...]:
@@ -653,12 +642,8 @@ class RDETrackingController(Controller):
     def extra_functions(self) -> tuple[FunctionSpec, ...]:
         """``alpha(x)`` (the T-S weights) and ``gain(x, P, c) -> K`` (role ``gain``)."""
         x_arg, P_arg, c_arg = self.signals[0].arg, self.state_blocks[0].arg, self.parameters[0]
-        a = self.alpha_exprs
         return (
-            FunctionSpec("alpha", (x_arg,), (ArgSpec(
-                "alpha", sp.ImmutableMatrix(len(a), 1, list(a)), "vector",
-                "normalised T-S weights alpha_i(x) per local model"),),
-                "Takagi-Sugeno weights alpha_i(x) (eq. 3.4: product inference, centre average)."),
+            weights_function(self.ts, x_arg),
             FunctionSpec("gain", (x_arg, P_arg, c_arg), (ArgSpec(
                 "K", self.K_c, "matrix", f"K = 2 B+ R1 P, {self.m} x {self.n} row-major"),),
                 "Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); "
