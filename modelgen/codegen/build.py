@@ -303,7 +303,11 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     blocks, parameters, the argument sources of the output law and of every block's
     right-hand side, and the integrator's stages (coefficients as shortest round-trip
     decimals; ``suffix`` is the C literal suffix of the real type)."""
-    from modelgen.controllers.base import CONTROL_FUNCTION, derivative_function
+    from modelgen.controllers.base import (
+        CONTROL_FUNCTION,
+        derivative_function,
+        initial_value_field,
+    )
 
     blocks = ctrl.state_blocks
     if not blocks:
@@ -317,8 +321,8 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
               for k, row in enumerate(method.a)]
     return {
         "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
-        "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc, "initial": f"{b.name}0"}
-                   for b in blocks],
+        "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc,
+                    "initial": initial_value_field(b.name)} for b in blocks],
         "params": [{"name": a.name, "size": a.size, "doc": a.doc} for a in ctrl.parameters],
         "output": {"name": ctrl.output.name, "size": ctrl.output.size},
         "control": CONTROL_FUNCTION,

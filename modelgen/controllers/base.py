@@ -50,6 +50,7 @@ __all__ = [
     "DesignContext",
     "Controller",
     "derivative_function",
+    "initial_value_field",
     "signal_vector",
     "packed_values",
 ]
@@ -64,6 +65,12 @@ CONTROL_FUNCTION = "control"
 def derivative_function(block: str) -> str:
     """The name of the generated right-hand side of state block ``block``."""
     return f"rhs_{block}"
+
+
+def initial_value_field(block: str) -> str:
+    """The field of ``*_params_t`` (and key of the numpy ``params``) holding the initial value
+    of state block ``block``."""
+    return f"{block}0"
 
 
 @dataclass(frozen=True)
@@ -431,6 +438,13 @@ class Controller(ABC):
                 f"controller {self.name}: argument name {bad[0]!r} is reserved "
                 f"or not an identifier (reserved: "
                 f"{', '.join(sorted(RESERVED_ARGUMENTS))}, k<n>_*, y_*)"
+            )
+        initial = {initial_value_field(b.name) for b in self.state_blocks}
+        clash = sorted(initial & {a.name for a in self.parameters})
+        if clash:
+            raise ModelgenError(
+                f"controller {self.name}: parameter {clash[0]!r} takes the name of a state "
+                "block's initial value"
             )
         inter = self.intermediates
         fns = [FunctionSpec(CONTROL_FUNCTION, ins, (self.output,), self.output_doc, inter)]

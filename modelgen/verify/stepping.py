@@ -16,7 +16,11 @@ from typing import Any
 import numpy as np
 
 from modelgen.codegen.integrators import reference_step, tableau
-from modelgen.controllers.base import CONTROL_FUNCTION, derivative_function
+from modelgen.controllers.base import (
+    CONTROL_FUNCTION,
+    derivative_function,
+    initial_value_field,
+)
 from modelgen.errors import ModelgenError
 
 __all__ = ["check_steps", "step_points", "STEP_TOLERANCE"]
@@ -86,7 +90,7 @@ def _numpy_step(path: Path, ctrl, point) -> tuple[np.ndarray, dict[str, np.ndarr
     from modelgen.codegen.numpy import load_numpy_module
 
     mod = load_numpy_module(path)
-    params = {**point["params"], **{f"{k}0": v for k, v in point["state"].items()}}
+    params = {**point["params"], **{initial_value_field(k): v for k, v in point["state"].items()}}
     state = mod.init(params)
     u = mod.step(state, params, *[point["signals"][s.arg.name] for s in ctrl.signals], _DT)
     return np.asarray(u, dtype=float), {k: np.asarray(v, dtype=float) for k, v in state.items()}
@@ -105,7 +109,8 @@ def _c_step(
     State = _struct("State", blocks, real)
     Params = _struct(
         "Params",
-        [(a.name, a.size) for a in ctrl.parameters] + [(f"{n}0", k) for n, k in blocks],
+        [(a.name, a.size) for a in ctrl.parameters]
+        + [(initial_value_field(n), k) for n, k in blocks],
         real,
     )
     lib = ctypes.CDLL(str(lib_path))
@@ -113,7 +118,7 @@ def _c_step(
     for a in ctrl.parameters:
         getattr(params, a.name)[:] = [float(v) for v in point["params"][a.name]]
     for n, _ in blocks:
-        getattr(params, f"{n}0")[:] = [float(v) for v in point["state"][n]]
+        getattr(params, initial_value_field(n))[:] = [float(v) for v in point["state"][n]]
     state = State()
     lib[f"{module}_init"](ctypes.byref(state), ctypes.byref(params))
     ptr = ctypes.POINTER(real)
