@@ -271,3 +271,17 @@ def test_malformed_scenario_fails_naming_file_and_field(tmp_path):
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--compiler", "gcc")
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert "thesis-3.5.toml: [scenario] horizn: unknown key" in proc.stderr
+
+
+def test_a_build_with_another_integrator_is_verified_with_it(tmp_path):
+    out = tmp_path / "generated"
+    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",),
+                           controllers=("thesis_3_5_rde_stable",), use_cache=False,
+                           integrator="heun"))
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["controllers"]["thesis_3_5_rde_stable"]["integrator"] == "heun"
+    proc, rep = _verify_equivalence(out, tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    step = {c["id"]: c for c in rep["checks"]}[
+        "generated/controllers/thesis_3_5_rde_stable/step/c-gcc"]
+    assert step["passed"] and "heun" in step["name"]
