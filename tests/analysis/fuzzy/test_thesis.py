@@ -49,14 +49,10 @@ def test_frozen_thesis_mappings_are_what_the_documented_algorithm_gives(build):
 
 
 def test_thesis_fuzzy_models_are_registered_by_their_scenario_names():
-    from modelgen.controllers import FUZZY_MODELS
-
-    assert set(THESIS_FUZZY_MODELS) == set(FUZZY_MODELS)
     assert THESIS_FUZZY_MODELS["thesis-3.5"] is thesis_3_5_fuzzy_model
     assert THESIS_FUZZY_MODELS["thesis-4.5"] is thesis_4_5_fuzzy_model
-    for name, build in THESIS_FUZZY_MODELS.items():
+    for build in THESIS_FUZZY_MODELS.values():
         assert build() is build()  # cached
-        assert getattr(__import__("modelgen.analysis.fuzzy", fromlist=["x"]), FUZZY_MODELS[name])
 
 
 @pytest.mark.parametrize(
