@@ -68,8 +68,11 @@ def latex_name(name: str) -> str:
 
 
 def _latex(model: Model, values: dict[str, float | None]) -> str:
+    from modelgen.codegen.templating import escape_latex as esc  # free text: escaped, one line
+
     names = {s: latex_name(s.name) for s in model.symbols_by_name.values()}
-    lines = [f"% {model.name}: {model.description} ({model.reference})", "\\begin{aligned}"]
+    head = f"% {esc(model.name)}: {esc(model.description)} ({esc(model.reference)})"
+    lines = [head, "\\begin{aligned}"]
     for state, expr in zip(model.states, model.rhs, strict=True):
         lhs = f"\\frac{{d}}{{dt}} {names[state]}"
         lines.append(f"  {lhs} &= {sp.latex(expr, symbol_names=names)} \\\\")
@@ -81,7 +84,8 @@ def _latex(model: Model, values: dict[str, float | None]) -> str:
         units = model.unit_map
         for name, value in values.items():
             shown = "symbolic" if value is None else f"{value:g}"
-            lines.append(f"%   ${latex_name(name)}$ = {shown} {units.get(name, '')}".rstrip())
+            unit = esc(units.get(name, ""))
+            lines.append(f"%   ${latex_name(name)}$ = {shown} {unit}".rstrip())
     return "\n".join(lines)
 
 

@@ -25,7 +25,7 @@ from modelgen.codegen.function import Layout, Output, SymbolicFunction
 from modelgen.codegen.printers import CPrinter
 from modelgen.codegen.program import OpCount, Program, build_program
 from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
-from modelgen.codegen.templating import render
+from modelgen.codegen.templating import Code, render
 from modelgen.errors import ModelgenError
 
 __all__ = ["generate_c", "c_function_context", "HEADER_TEMPLATE", "SOURCE_TEMPLATE",
@@ -152,8 +152,8 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
         "args": args,
         "inputs": [a for a in args if a["decl"].startswith("const")],
         "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs],
-        "signature": f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")",
-        "body": body,
+        "signature": Code(f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")"),
+        "body": [Code(line) for line in body],
         "check_finite": check,
         "check_sum": CHECK_SUM,
         "ops": ops.as_dict(),
@@ -219,6 +219,18 @@ def _guard(module: str) -> str:
     return re.sub(r"[^A-Z0-9_]", "_", module.upper()) + "_H"
 
 
+#: The entries of a ``stateful`` context that are C code (the rest is documentation text).
+_STATEFUL_CODE = ("step_signature", "control_call", "rhs_call")
+
+
+def _trusted_stateful(stateful: dict | None) -> dict | None:
+    """``stateful`` with its code entries marked :class:`Code` (multi-line signatures would
+    otherwise be escaped as comment text); its documentation stays escaped."""
+    if stateful is None:
+        return None
+    return {k: Code(v) if k in _STATEFUL_CODE else v for k, v in stateful.items()}
+
+
 def generate_c(
     module: str,
     functions: Sequence[SymbolicFunction] | Sequence[Program],
@@ -268,7 +280,7 @@ def generate_c(
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
         "banner": banner,
         "defines": [(f"{module.upper()}_{k}", v) for k, v in defines],
-        "stateful": stateful,
+        "stateful": _trusted_stateful(stateful),
     }
     header = render(HEADER_TEMPLATE, {**ctx, "template": HEADER_TEMPLATE}, templates)
     source = render(SOURCE_TEMPLATE, {**ctx, "template": SOURCE_TEMPLATE}, templates)

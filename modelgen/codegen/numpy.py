@@ -20,7 +20,7 @@ import sympy as sp
 from modelgen.codegen.function import Layout, SymbolicFunction
 from modelgen.codegen.printers import NumpyPrinter
 from modelgen.codegen.program import Program, build_program
-from modelgen.codegen.templating import render
+from modelgen.codegen.templating import Code, render
 from modelgen.errors import ModelgenError
 
 __all__ = ["generate_numpy", "load_numpy_module", "MODULE_TEMPLATE"]
@@ -77,9 +77,9 @@ def _function_context(program: Program) -> dict:
             {"name": a.name, "size": a.size, "doc": a.layout_description, "what": a.doc}
             for a in fn.inputs
         ],
-        "loads": loads,
-        "body": body,
-        "stores": stores,
+        "loads": [Code(line) for line in loads],
+        "body": [Code(line) for line in body],
+        "stores": [Code(line) for line in stores],
         "outputs": outputs,
         "ops_text": f"{ops.total} operations after CSE",
     }

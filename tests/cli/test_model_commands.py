@@ -89,3 +89,14 @@ def test_unphysical_user_parameter_set_needs_the_flag(tmp_path):
     path.write_text('name = "bad"\n[parameters]\nm = 1.0\nX_udot = 2.0\n')
     refused = run("show", "auv_lateral_2dof", "--params", str(path))
     assert refused.exit_code == 1 and "--allow-unphysical" in refused.output
+
+
+def test_latex_keeps_hostile_free_text_inside_its_comment_line():
+    from modelgen.cli.model_commands import _latex
+
+    model = get_model("auv_lateral_2dof").replace(
+        description="x\n\\input{/etc/passwd}\u2028$", reference="}\\end{aligned}"
+    )
+    head, second, *_ = _latex(model, {}).splitlines()
+    assert second == "\\begin{aligned}"
+    assert "\\input{" not in head and "\\end{aligned}" not in head
