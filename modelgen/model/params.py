@@ -2,14 +2,25 @@
 
 from __future__ import annotations
 
+import difflib
 import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.errors import ModelgenError
+from modelgen.model.fossen import QUADRATIC_DAMPING_NAMES, SNAME_PARAMETER_NAMES
 from modelgen.model.model import Model
+from modelgen.model.validate import (
+    MAX_UNIT_CHARS,
+    InvalidValue,
+    check_keys,
+    check_number,
+    check_text,
+)
 
+#: Every parameter name of Fossen's model (SNAME notation): a set may give any of them.
+FOSSEN_PARAMETER_NAMES = (*SNAME_PARAMETER_NAMES, *QUADRATIC_DAMPING_NAMES)
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
 
 _ALLOWED_TOP = {"name", "source", "parameters", "documented_unphysical"}
@@ -46,7 +57,18 @@ class ParameterSet:
     path: Path | None = None
 
     def vector_for(self, model: Model) -> list[float]:
-        """The values in the order of ``model.parameters``; every parameter must be given."""
+        """The values in the order of ``model.parameters``; every parameter must be given, and
+        every name the set gives must be the model's or an SNAME name of Fossen's model (a
+        shipped set serves several catalog models)."""
+        known = {s.name for s in model.parameters} | set(FOSSEN_PARAMETER_NAMES)
+        unknown = [k for k in self.values if k not in known]
+        if unknown:
+            close = difflib.get_close_matches(unknown[0], sorted(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ModelgenError(
+                f"parameter set {self.name!r} gives a value for {unknown[0]!r}{hint}, which is "
+                f"not a parameter of model {model.name!r}"
+            )
         missing = [s.name for s in model.parameters if s.name not in self.values]
         if missing:
             raise ModelgenError(
@@ -83,14 +105,36 @@ def physical_violations(values: dict[str, float]) -> dict[str, str]:
     return out
 
 
-def _parse(path: Path) -> ParameterSet:
+def _read_toml(path: Path) -> dict:
     try:
-        data = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise ModelgenError(f"{path}: invalid TOML: {err}") from None
-    unknown = set(data) - _ALLOWED_TOP
-    if unknown:
-        raise ModelgenError(f"{path}: unknown key(s) {', '.join(sorted(unknown))}")
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelgenError(f"{path}: cannot read parameter file: {err}") from None
+
+
+def _entry(name: str, entry: object) -> tuple[float, str, str | None]:
+    """One ``[parameters]`` entry: (value, unit, note), through the shared checks."""
+    if isinstance(entry, int | float) and not isinstance(entry, bool):
+        entry = {"value": entry}
+    if not isinstance(entry, dict) or "value" not in entry:
+        raise InvalidValue("needs a numeric 'value'")
+    check_keys(entry, sorted(_ALLOWED_ENTRY), "key")
+    for key in ("printed_unit", "printed_as"):
+        if key in entry:
+            check_text(entry[key], MAX_UNIT_CHARS)
+    note = check_text(entry["note"]) if "note" in entry else None
+    return check_number(entry["value"]), check_text(entry.get("unit", ""), MAX_UNIT_CHARS), note
+
+
+def _parse(path: Path) -> ParameterSet:
+    """A parameter-set file: finite numbers, known keys and printable text (:mod:`.validate`)."""
+    data = _read_toml(path)
+    try:
+        check_keys(data, sorted(_ALLOWED_TOP), "top-level key")
+    except InvalidValue as err:
+        raise ModelgenError(f"{path}: {err}") from None
     entries = data.get("parameters")
     if not isinstance(entries, dict) or not entries:
         raise ModelgenError(f"{path}: a [parameters] table with at least one entry is required")
@@ -98,34 +142,23 @@ def _parse(path: Path) -> ParameterSet:
     units: dict[str, str] = {}
     notes: dict[str, str] = {}
     for name, entry in entries.items():
-        if isinstance(entry, int | float) and not isinstance(entry, bool):
-            entry = {"value": entry}
-        if not isinstance(entry, dict) or "value" not in entry:
-            raise ModelgenError(f"{path}: parameters.{name} needs a numeric 'value'")
-        bad = set(entry) - _ALLOWED_ENTRY
-        if bad:
-            raise ModelgenError(
-                f"{path}: parameters.{name}: unknown key(s) {', '.join(sorted(bad))}"
-            )
-        value = entry["value"]
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ModelgenError(f"{path}: parameters.{name}.value must be a number, got {value!r}")
-        values[name] = float(value)
-        units[name] = str(entry.get("unit", ""))
-        if "note" in entry:
-            notes[name] = str(entry["note"])
+        try:
+            values[name], units[name], note = _entry(name, entry)
+        except InvalidValue as err:
+            raise ModelgenError(f"{path}: parameters.{name}: {err}") from None
+        if note is not None:
+            notes[name] = note
     documented = data.get("documented_unphysical", {})
     if not isinstance(documented, dict):
         raise ModelgenError(f"{path}: documented_unphysical must be a table")
-    return ParameterSet(
-        name=str(data.get("name", path.stem)),
-        source=str(data.get("source", str(path))),
-        values=values,
-        units=units,
-        notes=notes,
-        documented_unphysical={str(k): str(v) for k, v in documented.items()},
-        path=path,
-    )
+    try:
+        name = check_text(data.get("name", path.stem))
+        source = check_text(data.get("source", str(path)), 10 * len(str(path)) + 500)
+        documented = {str(k): check_text(v) for k, v in documented.items()}
+    except InvalidValue as err:
+        raise ModelgenError(f"{path}: {err}") from None
+    return ParameterSet(name=name, source=source, values=values, units=units, notes=notes,
+                        documented_unphysical=documented, path=path)  # fmt: skip
 
 
 def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False) -> ParameterSet:

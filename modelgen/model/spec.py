@@ -35,6 +35,7 @@ from modelgen.errors import ModelgenError
 from modelgen.model.fossen import symbol
 from modelgen.model.model import Model, affine_split
 from modelgen.model.params import ParameterSet
+from modelgen.model.validate import MAX_UNIT_CHARS, InvalidValue, check_number, check_text
 
 #: The functions an expression may call: name -> (SymPy function, number of arguments).
 FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
@@ -331,8 +332,8 @@ def _build(
 
     if name in model_names():
         raise where("name").error(f"model name {name!r} is a catalog model's name; choose another")
-    description = _string(data.get("description", ""), where("description"))
-    reference = _string(data.get("reference", ""), where("reference"))
+    description = _text(data.get("description", ""), where("description"))
+    reference = _text(data.get("reference", ""), where("reference"))
 
     declared: dict[str, str] = {}  # name -> what it is, to report clashes
     units: dict[str, str] = {}
@@ -458,6 +459,14 @@ def _string(value: object, at: _Where) -> str:
     return value
 
 
+def _text(value: object, at: _Where, limit: int | None = None) -> str:
+    """Free text (description, reference, unit): the shared rule of :mod:`.validate`."""
+    try:
+        return check_text(value) if limit is None else check_text(value, limit)
+    except InvalidValue as err:
+        raise at.error(str(err)) from None
+
+
 def _table(value: object, at: _Where) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise at.error(f"must be a table, got {_type_name(value)}")
@@ -490,17 +499,15 @@ def _list_entry(entry: object, index: int, at: _Where) -> tuple[str, str | None]
         unit = entry.get("unit", "")
         if not isinstance(name, str) or not isinstance(unit, str):
             raise at.error(f"entry {index + 1}: name and unit must be strings")
-        return name, unit
+        return name, _text(unit, at, MAX_UNIT_CHARS)
     raise at.error(f"entry {index + 1} must be a name (a string), got {_type_name(entry)}")
 
 
 def _number(value: object, at: _Where) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise at.error(f"value must be a number, got {_type_name(value)}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise at.error(f"value must be finite, got {value}")
-    return out
+    try:
+        return check_number(value)
+    except InvalidValue as err:
+        raise at.error(str(err)) from None
 
 
 def _parameter_entry(entry: object, at: _Where) -> tuple[float, str]:
@@ -511,9 +518,7 @@ def _parameter_entry(entry: object, at: _Where) -> tuple[float, str]:
             raise at.error(f"unknown key(s) {sorted(extra)}; a parameter has value and unit")
         if "value" not in entry:
             raise at.error("a parameter needs a value")
-        unit = entry.get("unit", "")
-        if not isinstance(unit, str):
-            raise at.error(f"unit must be a string, got {_type_name(unit)}")
+        unit = _text(entry.get("unit", ""), at, MAX_UNIT_CHARS)
         return _number(entry["value"], at), unit
     return _number(entry, at), ""
 

@@ -86,3 +86,28 @@ def test_values_follow_the_model_parameter_order():
 def test_a_set_missing_a_parameter_names_it():
     with pytest.warns(PhysicalityWarning), pytest.raises(ModelgenError, match="no value for xg"):
         parameters_for(get_model("fossen_6dof"), "thesis-5.7")
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        ("m = nan\n", "must be finite"),
+        ("m = inf\n", "must be finite"),
+        ("m = { value = -inf }\n", "must be finite"),
+        ("m = 1e999\n", "must be finite"),
+        ('m = { value = 1, note = "two\\nlines" }\n', "printable"),
+        ('m = { value = 1, unit = "' + "k" * 65 + '" }\n', "longer than 64"),
+    ],
+)
+def test_a_set_holds_finite_numbers_and_printable_text(tmp_path, body, message):
+    with pytest.raises(ModelgenError, match=message):
+        load_parameter_set(write_set(tmp_path, body), allow_unphysical=True)
+
+
+def test_a_set_naming_a_parameter_the_model_lacks_is_refused_with_a_suggestion(tmp_path):
+    model = get_model("auv_lateral_2dof")
+    with pytest.warns(PhysicalityWarning):
+        values = dict(parameters_for(model))
+    body = "".join(f"{k} = {v}\n" for k, v in values.items()) + "Y_vdott = 1.0\n"
+    with pytest.raises(ModelgenError, match=r"'Y_vdott' \(did you mean 'Y_vdot'\?\)"):
+        parameters_for(model, str(write_set(tmp_path, body)), allow_unphysical=True)

@@ -415,9 +415,9 @@ def test_error_line_points_at_quoted_and_dotted_keys(tmp_path):
 def test_error_line_is_not_fooled_by_strings_comments_and_multiline_arrays(tmp_path):
     text = textwrap.dedent('''\
         name = "toy"
-        description = """
-        [equations]
-        v = "a decoy line inside a string"
+        description = """\\
+        [equations] \\
+        v = "a decoy line inside a string" \\
         """
         states = [
             "x",  # a comment with a [ bracket and v = "decoy"
