@@ -41,13 +41,13 @@ import os
 import platform
 import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
 from modelgen import __version__
+from modelgen.codegen import outdir
 from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
 from modelgen.codegen.controllers import (
     CONTROLLER_MODULES,
@@ -603,6 +603,7 @@ def plan_build(
         "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
     }
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
+    tree[outdir.MARKER] = outdir.marker_bytes()
     return tree, cached
 
 
@@ -647,6 +648,7 @@ def stale_files(tree: dict[str, bytes], out_dir: Path) -> list[str]:
 
 def check_build(options: BuildOptions, progress: Progress | None = None) -> list[str]:
     """Regenerate in memory and list the stale files in ``options.out_dir`` (empty: up to date)."""
+    outdir.check_target(Path(options.out_dir))
     tree, _ = plan_build(options, progress)
     return stale_files(tree, options.out_dir)
 
@@ -671,18 +673,19 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildResult:
-    """Build into ``options.out_dir`` atomically (see the module docstring)."""
+    """Build into ``options.out_dir`` atomically (see the module docstring), only if the folder
+    is modelgen's (:func:`.outdir.claim`), one build at a time (:func:`.outdir.lock`)."""
     out_dir = Path(options.out_dir)
+    outdir.check_target(out_dir)
+    with outdir.lock(out_dir):
+        outdir.claim(out_dir)
+        return _write_build(options, out_dir, progress)
+
+
+def _write_build(options: BuildOptions, out_dir: Path, progress: Progress | None) -> BuildResult:
     result = BuildResult(out_dir)
     tree, result.cached = plan_build(options, progress, result.seconds)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ModelgenError(f"output path {str(out_dir)!r} exists and is not a folder")
     existing = _disk_files(out_dir)
-    if existing and not (out_dir / MANIFEST).is_file():
-        raise ModelgenError(
-            f"refusing to replace {str(out_dir)!r}: it is not empty and has no {MANIFEST} "
-            "(it was not written by modelgen build)"
-        )
     changed = []
     for rel, data in tree.items():
         path = out_dir / rel
@@ -698,7 +701,7 @@ def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildR
     parent = out_dir.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+        tmp = outdir.make_temp_dir(out_dir)
     except OSError as err:
         raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
     try:

@@ -136,7 +136,7 @@ def test_failed_build_leaves_previous_output_untouched(tmp_path):
         run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",),
                                templates=tmp_path / "tmpl", use_cache=False))  # fmt: skip
     assert _files(out) == before
-    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == [".gen.lock"]
 
 
 def test_rebuild_swaps_the_folder_in_and_leaves_no_temporaries(tmp_path):
@@ -154,7 +154,7 @@ def test_rebuild_swaps_the_folder_in_and_leaves_no_temporaries(tmp_path):
     run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), precision="float",
                            use_cache=False))  # fmt: skip
     assert "typedef float" in (out / "auv_body_3dof" / "auv_body_3dof.h").read_text()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "gen"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".gen.lock", "a", "b", "gen"]
 
 
 def test_user_templates_override_the_shipped_ones(tmp_path):
