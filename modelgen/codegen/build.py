@@ -56,6 +56,7 @@ from modelgen.codegen.controllers import (
     controller_functions,
     functions_hash,
 )
+from modelgen.codegen.names import check_module_name
 from modelgen.codegen.numpy import generate_numpy
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
@@ -221,6 +222,7 @@ def _example_values(n: int, start: float, step: float) -> list[str]:
 def render_model(model, precision: str = "double", templates: Path | None = None) -> ModelOutput:
     """Generate every file of one model in memory. Errors name the model and the function."""
     name = model.name
+    check_module_name(name)
     origin = f"model {name}"
     content_hash = model.content_hash
     functions = []
