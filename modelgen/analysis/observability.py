@@ -24,6 +24,7 @@ import sympy as sp
 
 from modelgen.analysis.linearize import operating_point
 from modelgen.errors import ModelgenError
+from modelgen.model.limits import LIMITS, limit
 from modelgen.model.model import Model
 
 #: Largest number of maximal minors examined by :func:`singular_set`.
@@ -170,6 +171,11 @@ def _resolve_order(model: Model, order: int | None) -> int:
     if k < 1:
         k_text = "n - 1 = 0" if order is None else repr(order)
         raise ModelgenError(f"observability order must be >= 1, got {k_text}")
+    if k > limit("order"):
+        raise ModelgenError(
+            f"observability order {k} is over the limit of {limit('order')}; pass a smaller "
+            f"--order, or raise the limit with {LIMITS['order'].env}=N"
+        )
     return k
 
 

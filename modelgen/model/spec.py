@@ -33,6 +33,7 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 from modelgen.model.fossen import symbol
+from modelgen.model.limits import check_expression
 from modelgen.model.model import Model, affine_split
 from modelgen.model.params import ParameterSet
 from modelgen.model.validate import MAX_UNIT_CHARS, InvalidValue, check_number, check_text
@@ -577,6 +578,10 @@ def _parse_and_build(text: str, source: str, names: Mapping[str, sp.Symbol], at:
         expr = _Builder(source, names, at).build(tree.body)
     except RecursionError:
         raise at.error("expression is nested too deeply") from None
+    try:
+        check_expression(expr, f"expression {_short(text, 40)!r}")
+    except ModelgenError as err:
+        raise at.error(str(err)) from None
     if expr.has(sp.nan, sp.zoo, sp.oo, -sp.oo):
         raise at.error(f"expression {_short(text)!r} is undefined (division by zero?)")
     if expr.has(sp.I) or _has_non_real_constant(expr):
