@@ -22,7 +22,7 @@ import numpy as np
 import sympy as sp
 
 from modelgen.errors import ModelgenError
-from modelgen.model.model import Model
+from modelgen.model.model import Model, check_denominators
 
 
 @dataclass(frozen=True)
@@ -207,6 +207,7 @@ def linearize(
     for pname, value in (parameters or {}).items():
         if value is not None:
             subs[known[pname]] = sp.Float(float(value))
+    check_denominators((*model.rhs, *model.h), subs, f"model {model.name!r} at this point")
     jac = jacobians(model)
 
     def ev(m: sp.ImmutableMatrix) -> sp.ImmutableMatrix:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import sympy as sp
 from sympy.printing.repr import ReprPrinter
@@ -27,6 +27,31 @@ def _matrix(rows: Iterable, n_rows: int, n_cols: int) -> sp.ImmutableMatrix:
 #: Jacobian entries up to this size are simplified before an input is declared non-affine
 #: (d/du (sin(u)**2 + cos(u)**2) = 0); larger ones are judged as they are.
 MAX_SIMPLIFY_OPS = 200
+
+
+@lru_cache(maxsize=128)
+def denominators(exprs: tuple[sp.Expr, ...]) -> tuple[sp.Expr, ...]:
+    """The distinct denominators in ``exprs`` (bases of negative powers), in first-seen order;
+    cached, as the T-S layer asks for the same model's at every operating point."""
+    found: dict[sp.Expr, None] = {}
+    for expr in exprs:
+        for node in sp.preorder_traversal(expr):
+            if isinstance(node, sp.Pow) and node.exp.is_negative:
+                found.setdefault(node.base)
+    return tuple(found)
+
+
+def check_denominators(
+    exprs: Iterable[sp.Expr], subs: Mapping[sp.Symbol, sp.Expr], what: str
+) -> None:
+    """Refuse values that make a denominator of ``exprs`` zero, naming it: dividing by it would
+    silently drop or blow up terms (a zero effective inertia, a zero mass)."""
+    for den in denominators(tuple(exprs)):
+        value = den.xreplace(dict(subs))
+        if value.is_number and value.is_zero:
+            used = sorted(den.free_symbols & set(subs), key=str)
+            shown = ", ".join(f"{s} = {float(subs[s]):g}" for s in used)
+            raise ModelgenError(f"{what}: the denominator {den} is zero at {shown}")
 
 
 def affine_split(
@@ -232,6 +257,7 @@ class Model:
             if name not in by_name:
                 raise ModelgenError(f"model {self.name!r} has no parameter {name!r}")
             subs[by_name[name]] = sp.nsimplify(value) if isinstance(value, int) else sp.Float(value)
+        check_denominators((*self.f, *self.G, *self.E, *self.h), subs, f"model {self.name!r}")
         return self.replace(
             parameters=tuple(s for s in self.parameters if s not in subs),
             f=self.f.subs(subs),
