@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
-import json
-
 import click
 
-from modelgen.cli.app import main, model_argument, params_options, resolve_model
+from modelgen.cli.app import (
+    FINITE,
+    main,
+    model_argument,
+    params_options,
+    resolve_model,
+    strict_json,
+)
 from modelgen.errors import ModelgenError
 
 AT_HELP = "operating point as name=value,... (states, inputs, disturbances; others are 0)"
@@ -44,7 +49,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
         )
     data = local.to_json()
     if as_json:
-        click.echo(json.dumps(data))
+        click.echo(strict_json(data))
         return
     shown = ", ".join(f"{k}={v:g}" for k, v in data["point"].items())
     click.echo(f"{m.name} linearised at {shown}")
@@ -58,7 +63,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
               help="highest Lie-derivative order K (rows h, L_f h, ..., L_f^K h); default n - 1")
 @click.option("--at", "at", metavar="POINT", default=None,
               help=AT_HELP + "; without it the generic rank at random points")
-@click.option("--tol", type=float, default=None,
+@click.option("--tol", type=FINITE, default=None,
               help="singular-value threshold (default max(rows, cols) * eps * sigma_max)")
 @click.option("--input-fields", is_flag=True,
               help="also differentiate along the input vector fields (columns of G)")
@@ -80,7 +85,7 @@ def observability_command(
                               input_fields=input_fields)
     data = report.to_json()
     if as_json:
-        click.echo(json.dumps(data))
+        click.echo(strict_json(data))
         return
     where = (
         "at " + ", ".join(f"{k}={v:g}" for k, v in data["point"].items())

@@ -1,7 +1,18 @@
-"""The `modelgen` command group, shared options, and the one place user errors become messages."""
+"""The `modelgen` command group, shared options, and the one place errors become messages.
+
+Every failure ends in one line on stderr and a non-zero exit, never a traceback:
+
+- a user mistake (:class:`~modelgen.errors.ModelgenError`) is ``modelgen: error: ...``, exit 1;
+- a bad command line (unknown option, a value of the wrong type) is one line, exit 2;
+- anything else is an internal error: one line naming the exception and the hint to rerun with
+  ``--debug`` (or ``MODELGEN_DEBUG=1``), which lets the traceback through; exit 70.
+"""
 
 from __future__ import annotations
 
+import json
+import math
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -11,27 +22,121 @@ import click
 from modelgen import __version__
 from modelgen.errors import ModelgenError
 
+#: Exit code of an internal error (BSD's EX_SOFTWARE).
+INTERNAL_ERROR_EXIT = 70
+_DEBUG = {"on": False}
+
+
+def _debugging() -> bool:
+    return _DEBUG["on"] or os.environ.get("MODELGEN_DEBUG", "") not in ("", "0")
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
 
 class _Group(click.Group):
-    """A click group that prints a ModelgenError as one line on stderr and exits 1."""
+    """The top group: every error is one stderr line (see the module docstring)."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        try:
+            code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.ClickException as err:
+            where = f" (see `{err.ctx.command_path} --help`)" if getattr(err, "ctx", None) else ""
+            click.echo(f"modelgen: error: {_one_line(err.format_message())}{where}", err=True)
+            code = err.exit_code
+        except click.Abort:
+            click.echo("modelgen: aborted", err=True)
+            code = 1
+        if not standalone_mode:
+            return code
+        sys.exit(code if isinstance(code, int) else 0)
 
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
         except ModelgenError as err:
-            click.echo(f"modelgen: error: {err}", err=True)
+            click.echo(f"modelgen: error: {_one_line(err)}", err=True)
             sys.exit(1)
+        except (click.ClickException, click.Abort, click.exceptions.Exit):
+            raise
+        except (KeyboardInterrupt, Exception) as err:
+            _internal(err, _KNOWN_FAILURES.get(type(err)) or f"internal error: "
+                      f"{type(err).__name__}: {err}")  # fmt: skip
+
+
+#: Failures that are not bugs but limits of the machine: named plainly.
+_KNOWN_FAILURES = {
+    KeyboardInterrupt: "interrupted",
+    MemoryError: "out of memory (see the work limits in docs/security.md)",
+    RecursionError: "an expression is nested too deeply (see docs/security.md)",
+}
+
+
+def _internal(err: BaseException, message: str) -> None:
+    if _debugging():
+        raise err
+    click.echo(f"modelgen: {_one_line(message)} (rerun with --debug for the traceback)", err=True)
+    sys.exit(INTERNAL_ERROR_EXIT)
+
+
+def _set_debug(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    _DEBUG["on"] = bool(value)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="modelgen")
+@click.option("--debug", is_flag=True, expose_value=False, callback=_set_debug, is_eager=True,
+              help="show the traceback of an internal error")  # fmt: skip
 def main() -> None:
     """modelgen: from Fossen's AUV equations to verified C and numpy controller code."""
     warnings.showwarning = _one_line_warning
 
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
-    click.echo(f"modelgen: warning: {message}", err=True)
+    click.echo(f"modelgen: warning: {_one_line(message)}", err=True)
+
+
+class FiniteFloat(click.ParamType):
+    """A float option that refuses ``nan`` and ``inf`` (click's FLOAT accepts them)."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        try:
+            out = float(value)
+        except (TypeError, ValueError):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(out):
+            self.fail(f"{value!r} is not a finite number", param, ctx)
+        return out
+
+
+FINITE = FiniteFloat()
+
+
+def strict_json(data: object, **kwargs) -> str:
+    """``json.dumps`` with ``allow_nan=False``: a NaN or infinity in a result is a one-line error
+    naming where it is, never the invalid JSON tokens ``NaN``/``Infinity``."""
+    try:
+        return json.dumps(data, allow_nan=False, **kwargs)
+    except ValueError:
+        where = _non_finite_path(data, "result") or "the result"
+        raise ModelgenError(f"{where} is not a finite number (an overflow or a division by zero "
+                            "at these values); no JSON written") from None  # fmt: skip
+
+
+def _non_finite_path(data: object, path: str) -> str | None:
+    if isinstance(data, float) and not math.isfinite(data):
+        return f"{path} = {data}"
+    items = data.items() if isinstance(data, dict) else enumerate(data) \
+        if isinstance(data, list | tuple) else ()  # fmt: skip
+    for key, value in items:
+        found = _non_finite_path(value, f"{path}[{key!r}]" if isinstance(key, str)
+                                 else f"{path}[{key}]")  # fmt: skip
+        if found:
+            return found
+    return None
 
 
 MODEL_HELP = "a catalog model name (see `modelgen list`) or a user spec file ending in .toml"

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import re
 
 import click
 import sympy as sp
 
-from modelgen.cli.app import main, params_options, resolve_model
+from modelgen.cli.app import main, params_options, resolve_model, strict_json
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -39,7 +38,7 @@ def list_models(as_json: bool) -> None:
                 "default_parameter_set": m.default_parameter_set,
             }
         )
-    click.echo(json.dumps(rows, indent=2))
+    click.echo(strict_json(rows, indent=2))
 
 
 _GREEK = {"phi", "theta", "psi", "xi", "tau", "eta", "nu", "alpha", "beta", "zeta"}
@@ -160,7 +159,7 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     values = parameters_for(m, params, allow_unphysical)
     fmt = "json" if as_json else fmt
     if fmt == "json":
-        click.echo(json.dumps(model_json(m, values), indent=2))
+        click.echo(strict_json(model_json(m, values), indent=2))
     elif fmt == "latex":
         click.echo(_latex(m, values))
     else:

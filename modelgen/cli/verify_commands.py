@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -11,13 +10,13 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from modelgen.cli.app import main
+from modelgen.cli.app import FINITE, main, strict_json
 
 
 def _write_json(data, path: str) -> None:
     from modelgen.verify.report import json_safe
 
-    text = json.dumps(json_safe(data), indent=2) + "\n"
+    text = strict_json(json_safe(data), indent=2) + "\n"
     if path == "-":
         click.echo(text, nl=False)
     else:
@@ -106,11 +105,11 @@ def lmi() -> None:
 @lmi.command("pdc")
 @click.option("--scenario", "scenario", metavar="NAME", required=True,
               help="the scenario whose local models to use (e.g. thesis-3.5)")
-@click.option("--decay-rate", "decay_rate", type=float, default=None,
+@click.option("--decay-rate", "decay_rate", type=FINITE, default=None,
               help="required decay rate a (V' <= -2 a V); default: the scenario's [lmi] setting")
 @click.option("--relaxation", type=click.Choice(["tanaka-wang", "tuan2001"]), default=None,
               help="LMI conditions (default: the scenario's)")
-@click.option("--gain-bound", type=float, default=None,
+@click.option("--gain-bound", type=FINITE, default=None,
               help="||K_i||_2 bound (default: the scenario's)")
 @click.option("--json", "as_json", is_flag=True, help="print the result as JSON on stdout")
 def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
@@ -138,6 +137,8 @@ def lmi_pdc(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     lm = sc.section("lmi")
     rel = relaxation or lm["relaxation"]
     bound = gain_bound
+    if bound is not None and bound <= 0:
+        raise ModelgenError(f"--gain-bound must be > 0, got {bound}")
     if bound is None:
         bound = lm["gain_bound"]
         if bound == "thesis":
