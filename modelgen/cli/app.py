@@ -4,6 +4,7 @@ Every failure ends in one line on stderr and a non-zero exit, never a traceback:
 
 - a user mistake (:class:`~modelgen.errors.ModelgenError`) is ``modelgen: error: ...``, exit 1;
 - a bad command line (unknown option, a value of the wrong type) is one line, exit 2;
+- a path the file system refuses (too long, permission denied) is one line, exit 1;
 - anything else is an internal error: one line naming the exception and the hint to rerun with
   ``--debug`` (or ``MODELGEN_DEBUG=1``), which lets the traceback through; exit 70.
 """
@@ -42,7 +43,8 @@ class _Group(click.Group):
         try:
             code = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
         except click.ClickException as err:
-            where = f" (see `{err.ctx.command_path} --help`)" if getattr(err, "ctx", None) else ""
+            ctx = getattr(err, "ctx", None)
+            where = f" (see `{_command(ctx)} --help`)" if ctx is not None else ""
             click.echo(f"modelgen: error: {_one_line(err.format_message())}{where}", err=True)
             code = err.exit_code
         except click.Abort:
@@ -60,6 +62,9 @@ class _Group(click.Group):
             sys.exit(1)
         except (click.ClickException, click.Abort, click.exceptions.Exit):
             raise
+        except OSError as err:  # the file system refused a path the user gave: not a bug
+            click.echo(f"modelgen: error: {_os_error(err)}", err=True)
+            sys.exit(1)
         except (KeyboardInterrupt, Exception) as err:
             _internal(err, _KNOWN_FAILURES.get(type(err)) or f"internal error: "
                       f"{type(err).__name__}: {err}")  # fmt: skip
@@ -71,6 +76,17 @@ _KNOWN_FAILURES = {
     MemoryError: "out of memory (see the work limits in docs/security.md)",
     RecursionError: "an expression is nested too deeply (see docs/security.md)",
 }
+
+
+def _os_error(err: OSError) -> str:
+    name = str(err.filename or "")
+    shown = name if len(name) <= 80 else name[:40] + "..." + name[-20:]
+    return f"{shown!r}: {err.strerror or err}" if name else _one_line(err)
+
+
+def _command(ctx: click.Context) -> str:
+    """The command path as the user types it (``modelgen lmi pdc``), whatever the program name."""
+    return " ".join(["modelgen", *ctx.command_path.split()[1:]])
 
 
 def _internal(err: BaseException, message: str) -> None:
@@ -163,10 +179,30 @@ def params_options(fn):
     )(fn)
 
 
+def _is_file(path: Path) -> bool:
+    try:
+        return path.is_file()
+    except (OSError, ValueError):  # a name the OS refuses (too long, a NUL byte)
+        return False
+
+
+def require_spec_files(names, what: str = "spec file") -> None:
+    """Refuse a ``.toml`` argument that is not a readable file, before any work is done."""
+    for name in names:
+        if name.endswith(".toml") and not _is_file(Path(name)):
+            raise ModelgenError(f"{what} {name!r} does not exist or is not a file")
+
+
+def require_folder(path: Path, option: str) -> None:
+    """Refuse a folder argument that is not an existing folder."""
+    if not path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} is not an existing folder")
+
+
 def resolve_model(name_or_spec: str):
     """Load a catalog model or a spec file, with a clear error for a missing file."""
     from modelgen.model.catalog import load_model
 
-    if name_or_spec.endswith(".toml") and not Path(name_or_spec).is_file():
+    if name_or_spec.endswith(".toml") and not _is_file(Path(name_or_spec)):
         raise ModelgenError(f"spec file {name_or_spec!r} does not exist")
     return load_model(name_or_spec)

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import main
+from modelgen.cli.app import main, require_spec_files
 
 
 @main.command("build")
@@ -62,6 +62,7 @@ def build(out_dir, models, controllers, precision, templates, check, no_cache) -
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
 
+    require_spec_files(models)
     console = Console(stderr=True)
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),

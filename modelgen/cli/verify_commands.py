@@ -10,7 +10,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from modelgen.cli.app import FINITE, main, strict_json
+from modelgen.cli.app import FINITE, main, require_folder, require_spec_files, strict_json
 
 
 def _write_json(data, path: str) -> None:
@@ -52,6 +52,9 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     """
     from modelgen.verify.runner import DEFAULT_COMPILERS, VerifyOptions, run_verify
 
+    require_spec_files(scenarios, "scenario file")
+    if generated_dir is not None:
+        require_folder(generated_dir, "--generated")
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,

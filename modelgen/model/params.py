@@ -161,6 +161,14 @@ def _parse(path: Path) -> ParameterSet:
                         documented_unphysical=documented, path=path)  # fmt: skip
 
 
+def _is_file(path: Path) -> bool:
+    """``path.is_file()``, False also for a name the OS refuses (too long, NUL byte)."""
+    try:
+        return path.is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False) -> ParameterSet:
     """A shipped set by name (``thesis-5.7``, ``thesis-appD``) or a user's TOML file.
 
@@ -169,12 +177,14 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
     physical check is an error unless ``allow_unphysical`` (then it warns).
     """
     text = str(name_or_path)
+    if not text.strip():
+        raise ModelgenError("the parameter set name is empty")
     shipped = PARAMS_DIR / f"{text}.toml"
-    if shipped.is_file():
+    if "/" not in text and _is_file(shipped):
         path = shipped
     elif text.endswith(".toml"):
         path = Path(text)
-        if not path.is_file():
+        if not _is_file(path):
             raise ModelgenError(f"parameter file {text!r} does not exist")
     else:
         raise ModelgenError(
@@ -221,5 +231,6 @@ def parameters_for(
     """
     if params is None and model.default_parameter_set is None:
         return {s.name: None for s in model.parameters}
-    pset = load_parameter_set(params or model.default_parameter_set, allow_unphysical)
+    pset = load_parameter_set(model.default_parameter_set if params is None else params,
+                              allow_unphysical)  # fmt: skip
     return dict(zip((s.name for s in model.parameters), pset.vector_for(model), strict=True))
