@@ -219,6 +219,27 @@ def _example_values(n: int, start: float, step: float) -> list[str]:
     return [repr(round(start + step * k, 6)) for k in range(n)]
 
 
+def _default_parameters(model) -> tuple[str | None, list[str] | None]:
+    """The model's own parameter values for the example main.c (its default set, for a spec
+    the spec's values), with their source's name; (None, None) without a complete set."""
+    import warnings
+
+    from modelgen.model.params import PhysicalityWarning, parameters_for
+
+    if not model.parameters or model.default_parameter_set is None:
+        return None, None
+    with warnings.catch_warnings():  # a thesis set as printed: documented, not news here
+        warnings.simplefilter("ignore", PhysicalityWarning)
+        try:
+            values = parameters_for(model, None, allow_unphysical=True)
+        except ModelgenError:
+            return None, None
+    if any(v is None for v in values.values()):
+        return None, None
+    source = Path(model.default_parameter_set).name
+    return source, [repr(float(v)) for v in values.values()]
+
+
 def render_model(model, precision: str = "double", templates: Path | None = None) -> ModelOutput:
     """Generate every file of one model in memory. Errors name the model and the function."""
     name = model.name
@@ -258,9 +279,12 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         raise ModelgenError(f"model {name!r}, {err}") from None
     real = f"{name}_real"
     inputs_ctx = []
+    p_source, p_values = _default_parameters(model)
     for a in functions[0].inputs:
         start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
         values = _example_values(a.size, start, step)
+        if a.name == "p" and p_values is not None:
+            values = p_values
         if precision == "float":
             values = [v + "f" for v in values]
         inputs_ctx.append({"name": a.name, "size": a.size, "init": values})
@@ -276,7 +300,7 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         {
             "module": name, "banner": {"origin": origin, "input_hash": content_hash},
             "template": MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs, "functions": fn_ctx,
-            "real": real, "has_p": bool(model.parameters),
+            "real": real, "has_p": bool(model.parameters), "p_source": p_source,
         },
         templates,
     )  # fmt: skip
@@ -453,7 +477,8 @@ def _model_output(
     recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__]))
 
     def output_key(content_hash: str) -> str:
-        return _sha(json.dumps([content_hash, gen_hash, tmpl_hash, options.precision,
+        # The recipe key too: the example main.c holds the model's parameter values.
+        return _sha(json.dumps([content_hash, recipe_key, gen_hash, tmpl_hash, options.precision,
                                 versions["sympy"], __version__]))  # fmt: skip
 
     recipe = cache.get("recipe", recipe_key)

@@ -181,7 +181,8 @@ def test_generated_files_carry_no_versions_or_timestamps(builds):
             text = path.read_text()
             assert __version__ not in text, path
             assert not re.search(r"20\d\d-\d\d-\d\d|\d\d:\d\d:\d\d", text), path
-            assert "Input hash:" in text or path.suffix in (".cmake", ".mk"), path
+            banner_free = path.suffix in (".cmake", ".mk") or path.name == ".modelgen-output"
+            assert "Input hash:" in text or banner_free, path
 
 
 @pytest.mark.parametrize("compiler", COMPILERS)

@@ -274,6 +274,21 @@ def test_makefile_fragment_builds_every_model(builds, tmp_path):
     assert subprocess.run([str(tmp_path / "app")]).returncode == 0
 
 
+def test_the_makefile_recipe_builds_objects_outside_the_generated_folder(builds, tmp_path):
+    gen = builds["double"]
+    before = _files(gen)
+    shutil.copy(gen / "auv_body_3dof" / "main.c", tmp_path / "main.c")
+    (tmp_path / "Makefile").write_text(
+        f"include {gen}/modelgen.mk\n"
+        "CFLAGS += -I$(MODELGEN_DIR)/auv_body_3dof -Wall -Wextra -Werror $(MODELGEN_CFLAGS)\n"
+        "app: main.o $(MODELGEN_OBJECTS) ; $(CC) -o $@ $^ $(MODELGEN_LDLIBS)\n"
+    )
+    subprocess.run(["make", "-s", "app"], cwd=tmp_path, check=True, capture_output=True)
+    assert (tmp_path / "build" / "modelgen" / "auv_body_3dof" / "auv_body_3dof.o").is_file()
+    assert _files(gen) == before
+    assert subprocess.run([str(tmp_path / "app")], capture_output=True).returncode == 0
+
+
 def test_cmake_fragment_builds_a_library(builds, tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("cmake is not installed")
@@ -288,3 +303,18 @@ def test_cmake_fragment_builds_a_library(builds, tmp_path):
                    capture_output=True)  # fmt: skip
     subprocess.run(["cmake", "--build", str(build)], check=True, capture_output=True)
     assert subprocess.run([str(build / "demo")], capture_output=True).returncode == 0
+
+
+def test_the_example_main_uses_the_models_own_parameter_values(tmp_path):
+    spec = tmp_path / "toy.toml"
+    spec.write_text(
+        'name = "toy"\nstates = ["x"]\ninputs = ["u"]\n'
+        '[parameters]\nk = 0.75\nm = 30.5\n[equations]\nx = "(-k*x + u)/m"\n'
+    )
+    out = tmp_path / "gen"
+    run_build(BuildOptions(out_dir=out, models=(str(spec),)))
+    main_c = (out / "toy" / "main.c").read_text()
+    assert "p[2] = { 0.75, 30.5 };" in main_c and "(from toy.toml)" in main_c
+    spec.write_text(spec.read_text().replace("30.5", "31.5"))
+    run_build(BuildOptions(out_dir=out, models=(str(spec),)))  # the cache must not hide it
+    assert "p[2] = { 0.75, 31.5 };" in (out / "toy" / "main.c").read_text()
