@@ -9,6 +9,7 @@ from modelgen.cli.app import (
     main,
     model_argument,
     params_options,
+    progress,
     resolve_model,
     strict_json,
 )
@@ -38,10 +39,13 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point."""
     from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
 
-    m = resolve_model(model)
-    point = parse_assignments(at)
-    values = resolve_parameter_values(m, params, allow_unphysical)
-    local = linearize(m, point, values)
+    with progress(f"linearize {model}") as step:
+        step("loading the model")
+        m = resolve_model(model)
+        point = parse_assignments(at)
+        values = resolve_parameter_values(m, params, allow_unphysical)
+        step("Jacobians")
+        local = linearize(m, point, values)
     if not local.is_numeric:
         names = ", ".join(sorted(s.name for s in local.free_symbols))
         raise ModelgenError(
@@ -77,12 +81,15 @@ def observability_command(
     from modelgen.analysis.linearize import parse_assignments, resolve_parameter_values
     from modelgen.analysis.observability import observability
 
-    m = resolve_model(model)
-    values = resolve_parameter_values(m, params, allow_unphysical)
-    known = {k: v for k, v in values.items() if v is not None}
-    point = parse_assignments(at) if at is not None else None
-    report = observability(m, order=order, at=point, parameters=known or None, tol=tol,
-                              input_fields=input_fields)
+    with progress(f"observability {model}") as step:
+        step("loading the model")
+        m = resolve_model(model)
+        values = resolve_parameter_values(m, params, allow_unphysical)
+        known = {k: v for k, v in values.items() if v is not None}
+        point = parse_assignments(at) if at is not None else None
+        step("Lie derivatives, singular set and rank")
+        report = observability(m, order=order, at=point, parameters=known or None, tol=tol,
+                               input_fields=input_fields)  # fmt: skip
     data = report.to_json()
     if as_json:
         click.echo(strict_json(data))

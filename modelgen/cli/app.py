@@ -11,11 +11,13 @@ Every failure ends in one line on stderr and a non-zero exit, never a traceback:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
 import sys
 import warnings
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import click
@@ -111,6 +113,16 @@ def main() -> None:
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
     click.echo(f"modelgen: warning: {_one_line(message)}", err=True)
+
+
+@contextlib.contextmanager
+def progress(task: str) -> Iterator[Callable[[str], None]]:
+    """A spinner on stderr naming the current step of ``task`` (shown on a terminal only), so a
+    slow step shows where it is; yields ``step(name)`` to move it on."""
+    from rich.console import Console
+
+    with Console(stderr=True).status(f"modelgen {task}", spinner="dots") as status:
+        yield lambda name: status.update(f"modelgen {task}: {name}")
 
 
 class FiniteFloat(click.ParamType):
