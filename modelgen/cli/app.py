@@ -206,9 +206,10 @@ def require_spec_files(names, what: str = "spec file") -> None:
 
 
 def require_folder(path: Path, option: str) -> None:
-    """Refuse a folder argument that is not an existing folder."""
-    if not path.is_dir():
-        raise ModelgenError(f"{option} {str(path)!r} is not an existing folder")
+    """Refuse a folder argument that names a file or a device (a missing one is the command's
+    to report)."""
+    if path.exists() and not path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} exists and is not a folder")
 
 
 def resolve_model(name_or_spec: str):
