@@ -100,18 +100,19 @@ def claim(out_dir: Path) -> None:
     check_target(out_dir)
     if not out_dir.exists():
         return
-    present = _present(out_dir)
-    if not present:
-        return
+    with os.scandir(out_dir) as entries:
+        if next(entries, None) is None:
+            return
     where = f"refusing to replace {str(out_dir)!r}"
     manifest = _manifest(out_dir)
+    # Checked before walking the folder: a mistyped --out (a home folder) is refused at once.
     if not _marked(out_dir, manifest):
         raise ModelgenError(
             f"{where}: it is not empty and has no valid {MARKER} marker, so modelgen did not "
             "write it; choose another --out"
         )
     listed = _listed(manifest)
-    foreign = [rel for rel in present if rel not in listed]
+    foreign = [rel for rel in _present(out_dir) if rel not in listed]
     if foreign:
         raise ModelgenError(
             f"{where}: it holds {len(foreign)} file(s) its {_MANIFEST} does not list, "
