@@ -75,7 +75,20 @@ class ParameterSet:
                 f"parameter set {self.name!r} gives no value for {', '.join(missing)} "
                 f"(needed by model {model.name!r})"
             )
+        self._check_units(model)
         return [self.values[s.name] for s in model.parameters]
+
+    def _check_units(self, model: Model) -> None:
+        """Where both the set and the model give a unit, they must agree (as written, spaces
+        collapsed): a value in grams for a model in kilograms is refused, not rescaled."""
+        wanted = model.unit_map
+        for s in model.parameters:
+            given, need = (" ".join(u.get(s.name, "").split()) for u in (self.units, wanted))
+            if given and need and given != need:
+                raise ModelgenError(
+                    f"parameter set {self.name!r} gives {s.name} in {given!r}, but model "
+                    f"{model.name!r} has it in {need!r}; convert the value and its unit"
+                )
 
 
 def parameter_set_names() -> tuple[str, ...]:

@@ -111,3 +111,13 @@ def test_a_set_naming_a_parameter_the_model_lacks_is_refused_with_a_suggestion(t
     body = "".join(f"{k} = {v}\n" for k, v in values.items()) + "Y_vdott = 1.0\n"
     with pytest.raises(ModelgenError, match=r"'Y_vdott' \(did you mean 'Y_vdot'\?\)"):
         parameters_for(model, str(write_set(tmp_path, body)), allow_unphysical=True)
+
+
+def test_a_set_whose_unit_disagrees_with_the_models_is_refused(tmp_path):
+    model = get_model("auv_lateral_2dof")
+    with pytest.warns(PhysicalityWarning):
+        values = dict(parameters_for(model))
+    body = "".join(f"{k} = {v}\n" for k, v in values.items() if k != "m")
+    body += 'm = { value = 4280.0, unit = "g" }\n'
+    with pytest.raises(ModelgenError, match=r"gives m in 'g', but model .* has it in 'kg'"):
+        parameters_for(model, str(write_set(tmp_path, body)), allow_unphysical=True)
