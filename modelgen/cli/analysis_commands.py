@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
-import json
-
 import click
 
-from modelgen.cli.app import main, model_argument, params_options, resolve_model
+from modelgen.cli.app import (
+    FINITE,
+    main,
+    model_argument,
+    params_options,
+    progress,
+    resolve_model,
+    strict_json,
+)
 from modelgen.errors import ModelgenError
 
 AT_HELP = "operating point as name=value,... (states, inputs, disturbances; others are 0)"
@@ -33,10 +39,13 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point."""
     from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
 
-    m = resolve_model(model)
-    point = parse_assignments(at)
-    values = resolve_parameter_values(m, params, allow_unphysical)
-    local = linearize(m, point, values)
+    with progress(f"linearize {model}") as step:
+        step("loading the model")
+        m = resolve_model(model)
+        point = parse_assignments(at)
+        values = resolve_parameter_values(m, params, allow_unphysical)
+        step("Jacobians")
+        local = linearize(m, point, values)
     if not local.is_numeric:
         names = ", ".join(sorted(s.name for s in local.free_symbols))
         raise ModelgenError(
@@ -44,7 +53,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
         )
     data = local.to_json()
     if as_json:
-        click.echo(json.dumps(data))
+        click.echo(strict_json(data))
         return
     shown = ", ".join(f"{k}={v:g}" for k, v in data["point"].items())
     click.echo(f"{m.name} linearised at {shown}")
@@ -58,7 +67,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
               help="highest Lie-derivative order K (rows h, L_f h, ..., L_f^K h); default n - 1")
 @click.option("--at", "at", metavar="POINT", default=None,
               help=AT_HELP + "; without it the generic rank at random points")
-@click.option("--tol", type=float, default=None,
+@click.option("--tol", type=FINITE, default=None,
               help="singular-value threshold (default max(rows, cols) * eps * sigma_max)")
 @click.option("--input-fields", is_flag=True,
               help="also differentiate along the input vector fields (columns of G)")
@@ -72,15 +81,18 @@ def observability_command(
     from modelgen.analysis.linearize import parse_assignments, resolve_parameter_values
     from modelgen.analysis.observability import observability
 
-    m = resolve_model(model)
-    values = resolve_parameter_values(m, params, allow_unphysical)
-    known = {k: v for k, v in values.items() if v is not None}
-    point = parse_assignments(at) if at is not None else None
-    report = observability(m, order=order, at=point, parameters=known or None, tol=tol,
-                              input_fields=input_fields)
+    with progress(f"observability {model}") as step:
+        step("loading the model")
+        m = resolve_model(model)
+        values = resolve_parameter_values(m, params, allow_unphysical)
+        known = {k: v for k, v in values.items() if v is not None}
+        point = parse_assignments(at) if at is not None else None
+        step("Lie derivatives, singular set and rank")
+        report = observability(m, order=order, at=point, parameters=known or None, tol=tol,
+                               input_fields=input_fields)  # fmt: skip
     data = report.to_json()
     if as_json:
-        click.echo(json.dumps(data))
+        click.echo(strict_json(data))
         return
     where = (
         "at " + ", ".join(f"{k}={v:g}" for k, v in data["point"].items())

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import main
+from modelgen.cli.app import main, require_spec_files
 from modelgen.codegen.integrators import INTEGRATORS
 
 
@@ -84,6 +84,7 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
     for plugin in plugins:
         load_plugin(plugin)
 
+    require_spec_files(models)
     console = Console(stderr=True)
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import re
 
 import click
 import sympy as sp
 
-from modelgen.cli.app import main, params_options, resolve_model
+from modelgen.cli.app import main, params_options, resolve_model, strict_json
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -39,7 +38,7 @@ def list_models(as_json: bool) -> None:
                 "default_parameter_set": m.default_parameter_set,
             }
         )
-    click.echo(json.dumps(rows, indent=2))
+    click.echo(strict_json(rows, indent=2))
 
 
 _GREEK = {"phi", "theta", "psi", "xi", "tau", "eta", "nu", "alpha", "beta", "zeta"}
@@ -68,8 +67,11 @@ def latex_name(name: str) -> str:
 
 
 def _latex(model: Model, values: dict[str, float | None]) -> str:
+    from modelgen.codegen.templating import escape_latex as esc  # free text: escaped, one line
+
     names = {s: latex_name(s.name) for s in model.symbols_by_name.values()}
-    lines = [f"% {model.name}: {model.description} ({model.reference})", "\\begin{aligned}"]
+    head = f"% {esc(model.name)}: {esc(model.description)} ({esc(model.reference)})"
+    lines = [head, "\\begin{aligned}"]
     for state, expr in zip(model.states, model.rhs, strict=True):
         lhs = f"\\frac{{d}}{{dt}} {names[state]}"
         lines.append(f"  {lhs} &= {sp.latex(expr, symbol_names=names)} \\\\")
@@ -81,7 +83,8 @@ def _latex(model: Model, values: dict[str, float | None]) -> str:
         units = model.unit_map
         for name, value in values.items():
             shown = "symbolic" if value is None else f"{value:g}"
-            lines.append(f"%   ${latex_name(name)}$ = {shown} {units.get(name, '')}".rstrip())
+            unit = esc(units.get(name, ""))
+            lines.append(f"%   ${latex_name(name)}$ = {shown} {unit}".rstrip())
     return "\n".join(lines)
 
 
@@ -156,7 +159,7 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     values = parameters_for(m, params, allow_unphysical)
     fmt = "json" if as_json else fmt
     if fmt == "json":
-        click.echo(json.dumps(model_json(m, values), indent=2))
+        click.echo(strict_json(model_json(m, values), indent=2))
     elif fmt == "latex":
         click.echo(_latex(m, values))
     else:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -12,13 +11,13 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from modelgen.cli.app import main
+from modelgen.cli.app import FINITE, main, require_folder, require_spec_files, strict_json
 
 
 def _write_json(data, path: str) -> None:
     from modelgen.verify.report import json_safe
 
-    text = json.dumps(json_safe(data), indent=2) + "\n"
+    text = strict_json(json_safe(data), indent=2) + "\n"
     if path == "-":
         click.echo(text, nl=False)
     else:
@@ -64,6 +63,9 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     for plugin in plugins:
         load_plugin(plugin)
 
+    require_spec_files(scenarios, "scenario file")
+    if generated_dir is not None:
+        require_folder(generated_dir, "--generated")
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,
@@ -119,11 +121,11 @@ def lmi() -> None:
 @lmi.command("pdc")
 @click.option("--scenario", "scenario", metavar="NAME", required=True,
               help="the scenario whose local models to use (e.g. thesis-3.5)")
-@click.option("--decay-rate", "decay_rate", type=float, default=None,
+@click.option("--decay-rate", "decay_rate", type=FINITE, default=None,
               help="required decay rate a (V' <= -2 a V); default: the scenario's LMI case")
 @click.option("--relaxation", type=click.Choice(["tanaka-wang", "tuan2001"]), default=None,
               help="LMI conditions (default: the scenario's)")
-@click.option("--gain-bound", type=float, default=None,
+@click.option("--gain-bound", type=FINITE, default=None,
               help="||K_i||_2 bound (default: the scenario's)")
 @click.option("--json", "as_json", is_flag=True, help="print the result as JSON on stdout")
 def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
@@ -151,6 +153,8 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     loc = context.ts_model.numeric_locals()
     A, B = list(loc["A"]), list(loc["B"])
     rel = relaxation or spec.fields["relaxation"]
+    if gain_bound is not None and gain_bound <= 0:
+        raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
     bound = gain_bound if gain_bound is not None else pdc.case_gain_bound(
         spec.name, spec.fields, context)
     if decay_rate is None and spec.fields["decay_rate"] == "max":

@@ -41,13 +41,13 @@ import os
 import platform
 import shutil
 import sys
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
 from modelgen import __version__
+from modelgen.codegen import outdir
 from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
 from modelgen.codegen.controllers import (
     CONTROLLERS_DIR,
@@ -58,6 +58,7 @@ from modelgen.codegen.controllers import (
     functions_hash,
 )
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
+from modelgen.codegen.names import check_module_name
 from modelgen.codegen.numpy import generate_numpy
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
@@ -225,9 +226,31 @@ def _example_values(n: int, start: float, step: float) -> list[str]:
     return [repr(round(start + step * k, 6)) for k in range(n)]
 
 
+def _default_parameters(model) -> tuple[str | None, list[str] | None]:
+    """The model's own parameter values for the example main.c (its default set, for a spec
+    the spec's values), with their source's name; (None, None) without a complete set."""
+    import warnings
+
+    from modelgen.model.params import PhysicalityWarning, parameters_for
+
+    if not model.parameters or model.default_parameter_set is None:
+        return None, None
+    with warnings.catch_warnings():  # a thesis set as printed: documented, not news here
+        warnings.simplefilter("ignore", PhysicalityWarning)
+        try:
+            values = parameters_for(model, None, allow_unphysical=True)
+        except ModelgenError:
+            return None, None
+    if any(v is None for v in values.values()):
+        return None, None
+    source = Path(model.default_parameter_set).name
+    return source, [repr(float(v)) for v in values.values()]
+
+
 def render_model(model, precision: str = "double", templates: Path | None = None) -> ModelOutput:
     """Generate every file of one model in memory. Errors name the model and the function."""
     name = model.name
+    check_module_name(name)
     origin = f"model {name}"
     content_hash = model.content_hash
     functions = []
@@ -263,9 +286,12 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         raise ModelgenError(f"model {name!r}, {err}") from None
     real = f"{name}_real"
     inputs_ctx = []
+    p_source, p_values = _default_parameters(model)
     for a in functions[0].inputs:
         start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
         values = _example_values(a.size, start, step)
+        if a.name == "p" and p_values is not None:
+            values = p_values
         if precision == "float":
             values = [v + "f" for v in values]
         inputs_ctx.append({"name": a.name, "size": a.size, "init": values})
@@ -281,7 +307,7 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         {
             "module": name, "banner": {"origin": origin, "input_hash": content_hash},
             "template": MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs, "functions": fn_ctx,
-            "real": real, "has_p": bool(model.parameters),
+            "real": real, "has_p": bool(model.parameters), "p_source": p_source,
         },
         templates,
     )  # fmt: skip
@@ -316,7 +342,7 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     kinds.update({b.name: "state" for b in blocks})
     kinds.update({a.name: "param" for a in ctrl.parameters})
     args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
-    stages = [{"index": k + 1, "index0": k,
+    stages = [{"index": k + 1,
                "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
               for k, row in enumerate(method.a)]
     return {
@@ -467,7 +493,8 @@ def _model_output(
     recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__]))
 
     def output_key(content_hash: str) -> str:
-        return _sha(json.dumps([content_hash, gen_hash, tmpl_hash, options.precision,
+        # The recipe key too: the example main.c holds the model's parameter values.
+        return _sha(json.dumps([content_hash, recipe_key, gen_hash, tmpl_hash, options.precision,
                                 versions["sympy"], __version__]))  # fmt: skip
 
     recipe = cache.get("recipe", recipe_key)
@@ -623,6 +650,7 @@ def plan_build(
         "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
     }
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
+    tree[outdir.MARKER] = outdir.marker_bytes()
     return tree, cached
 
 
@@ -667,6 +695,7 @@ def stale_files(tree: dict[str, bytes], out_dir: Path) -> list[str]:
 
 def check_build(options: BuildOptions, progress: Progress | None = None) -> list[str]:
     """Regenerate in memory and list the stale files in ``options.out_dir`` (empty: up to date)."""
+    outdir.check_target(Path(options.out_dir))
     tree, _ = plan_build(options, progress)
     return stale_files(tree, options.out_dir)
 
@@ -691,18 +720,19 @@ def _exchange(a: Path, b: Path) -> bool:
 
 
 def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildResult:
-    """Build into ``options.out_dir`` atomically (see the module docstring)."""
+    """Build into ``options.out_dir`` atomically (see the module docstring), only if the folder
+    is modelgen's (:func:`.outdir.claim`), one build at a time (:func:`.outdir.lock`)."""
     out_dir = Path(options.out_dir)
+    outdir.check_target(out_dir)
+    with outdir.lock(out_dir):
+        outdir.claim(out_dir)
+        return _write_build(options, out_dir, progress)
+
+
+def _write_build(options: BuildOptions, out_dir: Path, progress: Progress | None) -> BuildResult:
     result = BuildResult(out_dir)
     tree, result.cached = plan_build(options, progress, result.seconds)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise ModelgenError(f"output path {str(out_dir)!r} exists and is not a folder")
     existing = _disk_files(out_dir)
-    if existing and not (out_dir / MANIFEST).is_file():
-        raise ModelgenError(
-            f"refusing to replace {str(out_dir)!r}: it is not empty and has no {MANIFEST} "
-            "(it was not written by modelgen build)"
-        )
     changed = []
     for rel, data in tree.items():
         path = out_dir / rel
@@ -718,7 +748,7 @@ def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildR
     parent = out_dir.parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=parent))
+        tmp = outdir.make_temp_dir(out_dir)
     except OSError as err:
         raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
     try:
