@@ -330,7 +330,8 @@ def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
 
 def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
     """The scenario's parameter values for ``model`` (see ``[scenario] params``)."""
-    from modelgen.model.params import load_parameter_set
+    from modelgen.model.params import load_parameter_set, physical_violations
+    from modelgen.model.validate import InvalidValue, check_keys
 
     if spec is None:
         if model.parameters:
@@ -356,17 +357,22 @@ def _parameters(spec: Any, model) -> tuple[dict[str, float], tuple[str, ...]]:
                 raise SchemaError("[scenario] params", str(err)) from None
         notes += [str(w.message) for w in caught]
     names = {s.name for s in model.parameters}
-    for key, value in spec.items():
-        if key == "base":
-            continue
-        if key not in names:
-            raise SchemaError(
-                f"[scenario] params {key}", f"model {model.name} has no parameter {key!r}"
-            )
+    given = {k: v for k, v in spec.items() if k != "base"}
+    try:
+        check_keys(given, sorted(names), f"parameter of model {model.name}")
+    except InvalidValue as err:
+        raise SchemaError("[scenario] params", str(err)) from None
+    base_violations = physical_violations(values)
+    for key, value in given.items():
         values[key] = Number().parse(value, f"[scenario] params {key}")
     missing = sorted(names - set(values))
     if missing:
         raise SchemaError("[scenario] params", "no value for " + ", ".join(missing))
+    # an override may not make the set unphysical where its base set was not (the shipped
+    # sets' documented violations stay, with their warning in the notes)
+    new = {k: v for k, v in physical_violations(values).items() if k not in base_violations}
+    if new:
+        raise SchemaError("[scenario] params", "unphysical: " + "; ".join(new.values()))
     return {k: values[k] for k in sorted(names)}, tuple(notes)
 
 

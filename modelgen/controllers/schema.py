@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from modelgen.errors import ModelgenError
+from modelgen.model.validate import InvalidValue, check_number
 
 __all__ = [
     "SchemaError",
@@ -45,11 +46,11 @@ class SchemaError(ModelgenError):
 
 
 def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SchemaError(where, f"expected a number, got {value!r}")
-    if not math.isfinite(value):
-        raise SchemaError(where, f"expected a finite number, got {value!r}")
-    return float(value)
+    # the model layer's one rule for user numbers (finite int or float, not a boolean)
+    try:
+        return check_number(value)
+    except InvalidValue as err:
+        raise SchemaError(where, str(err)) from None
 
 
 @dataclass(frozen=True)
