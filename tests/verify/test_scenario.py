@@ -58,7 +58,7 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
          r"\[claims\] settling\[1\] cases: no case 'rde_stabel'"),
         ('rhs = ["2 + q_ref*w_ref"', 'rhs = ["2 + frobnicate(q_ref)"',
          r"\[reference_model\] rhs\[1\]: .*frobnicate"),
-        ("rtol = 1e-8", 'rtol = "tight"', r"\[simulation\] rtol: expected a number"),
+        ("rtol = 1e-8", 'rtol = "tight"', r"\[simulation\] rtol: value must be a number, got a string"),
         ("[0.0, 5.3, 1.2]", "[0.0, 5.3]", r"\[local_models\] A\[4\]: matrix rows"),
         ('relaxation = "tanaka-wang"', 'relaxation = "x"', r"\[\[case\]\] lmi_pdc relaxation"),
         ('fuzzy_model = "thesis-3.5"', 'fuzzy_model = "nope"',
