@@ -23,10 +23,13 @@ def _with_params(tmp_path: Path, params: str) -> Path:
 
 
 @pytest.fixture(autouse=True)
-def _toy_kind():
-    from modelgen.controllers.registry import load_plugin
+def _toy_kind(monkeypatch):
+    # the toy kind is registered for these tests only (the registry is process-wide)
+    from modelgen.controllers import registry
 
-    load_plugin(TOY.parent / "filtered_pd.py")
+    registry.case_kinds()
+    monkeypatch.setattr(registry, "_KINDS", dict(registry._KINDS))
+    registry.load_plugin(TOY.parent / "filtered_pd.py")
 
 
 def test_a_parameter_set_gives_every_parameter_of_the_model():
