@@ -4,9 +4,11 @@ The equations of motion are
 
     M nu_dot + C(nu) nu + D(nu) nu + g(eta) = tau + tau_E,    eta_dot = J(eta) nu,
 
-with M = M_RB + M_A and C = C_RB + C_A.  Parameters use SNAME names.  Added-mass and damping
-derivatives are diagonal here (X_udot, ..., N_rdot and X_u, ..., N_r): the cross terms a real hull
-has (Y_rdot, N_v, ...) are not modelled.
+with M = M_RB + M_A and C = C_RB + C_A.  Parameters use SNAME names.  The catalog's added-mass
+and damping derivatives are diagonal (X_udot, ..., N_rdot and X_u, ..., N_r);
+:func:`equations_from_matrices` takes full M_RB, M_A and D (the cross terms a real hull has,
+Y_rdot, N_v, ...), which is what vehicle files use.  C_RB(nu) and C_A(nu) come from M_RB and M_A
+by the same skew-symmetric parametrisation in both cases.
 """
 
 from __future__ import annotations
@@ -14,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import sympy as sp
+
+from modelgen.errors import ModelgenError
 
 # -- symbols (ordering is part of the public contract) ---------------------------------------
 POSITION_NAMES = ("x", "y", "z", "phi", "theta", "psi")
@@ -123,7 +127,16 @@ def added_mass() -> sp.Matrix:
 
 
 def coriolis_from_mass(M: sp.Matrix, nu=NU) -> sp.Matrix:
-    """Fossen's skew-symmetric C(nu) for a mass matrix M (the parametrisation of gnc.m2c)."""
+    """Fossen's skew-symmetric C(nu) for a full 6x6 mass matrix M (the parametrisation of gnc.m2c).
+
+    With M = [[M11, M12], [M21, M22]] (symmetrised) and nu = [nu1; nu2],
+
+        C(nu) = [[0, -S(M11 nu1 + M12 nu2)], [-S(M11 nu1 + M12 nu2), -S(M21 nu1 + M22 nu2)]]
+
+    (Fossen 2011, Theorem 3.2; Sagatun and Fossen 1991).  It serves both C_RB(nu) from M_RB and
+    C_A(nu) from M_A, for full or diagonal matrices alike; C(nu) nu is then Kirchhoff's
+    Coriolis-centripetal force of the kinetic energy nu^T M nu / 2.
+    """
     Ms = (M + M.T) / 2
     nu1, nu2 = sp.Matrix(nu[:3]), sp.Matrix(nu[3:])
     dt_dnu1 = Ms[:3, :3] * nu1 + Ms[:3, 3:] * nu2
@@ -219,7 +232,8 @@ class VehicleEquations:
 
 
 def _solve_mass(M: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
-    """M^-1 b, exploiting a diagonal M (every reduced model) and falling back to blocks."""
+    """M^-1 b, exploiting a diagonal M (every reduced model) and falling back to blocks, then LU
+    (a full numeric M, as a vehicle file with cross terms gives)."""
     if M.is_diagonal():
         return sp.Matrix([b[i] / M[i, i] for i in range(M.rows)])
     if M.rows == 6:
@@ -236,18 +250,39 @@ def _solve_mass(M: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
     return M.LUsolve(b)
 
 
-def fossen_equations(quadratic_damping: bool = False) -> VehicleEquations:
-    """The full 6-DOF equations (2.5) with every input and environmental force acting."""
-    M = rigid_body_mass() + added_mass()
-    C = coriolis_from_mass(rigid_body_mass()) + coriolis_from_mass(added_mass())
+def equations_from_matrices(
+    M_RB: sp.MatrixBase,
+    M_A: sp.MatrixBase,
+    D: sp.MatrixBase,
+    g: sp.MatrixBase | None = None,
+    assumptions: tuple[str, ...] = (),
+) -> VehicleEquations:
+    """The 6-DOF equations (thesis eq. 2.5) for full 6x6 M_RB, M_A and D(nu), all forces acting.
+
+    C = C_RB(nu) + C_A(nu) from :func:`coriolis_from_mass`; g defaults to Fossen's g(eta) of
+    :func:`restoring_forces`, J(eta) is :func:`velocity_transform`.
+    """
+    for label, mat in (("M_RB", M_RB), ("M_A", M_A), ("D", D)):
+        if mat.shape != (6, 6):
+            raise ModelgenError(f"{label} must be 6x6, got {mat.shape[0]}x{mat.shape[1]}")
     return VehicleEquations(
         dofs=tuple(range(6)),
-        M=sp.ImmutableMatrix(M),
-        C=sp.ImmutableMatrix(C),
-        D=sp.ImmutableMatrix(damping(quadratic=quadratic_damping)),
-        g=sp.ImmutableMatrix(restoring_forces()),
+        M=sp.ImmutableMatrix(M_RB + M_A),
+        C=sp.ImmutableMatrix(coriolis_from_mass(M_RB) + coriolis_from_mass(M_A)),
+        D=sp.ImmutableMatrix(D),
+        g=sp.ImmutableMatrix(restoring_forces() if g is None else g),
         J=sp.ImmutableMatrix(velocity_transform()),
         inputs=tuple(range(6)),
         disturbances=tuple(range(6)),
+        assumptions=assumptions,
+    )
+
+
+def fossen_equations(quadratic_damping: bool = False) -> VehicleEquations:
+    """The full 6-DOF equations (2.5) in SNAME parameters, diagonal added mass and damping."""
+    return equations_from_matrices(
+        rigid_body_mass(),
+        added_mass(),
+        damping(quadratic=quadratic_damping),
         assumptions=("quadratic damping",) if quadratic_damping else (),
     )

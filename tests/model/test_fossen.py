@@ -4,8 +4,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from modelgen.errors import ModelgenError
 from modelgen.model import fossen
 from modelgen.model.catalog import get_model
+from modelgen.model.reduce import position_velocity_model
 
 rng = np.random.default_rng(20261213)
 
@@ -40,10 +42,8 @@ def Tzyx(phi, theta):
     return np.linalg.inv(E)
 
 
-def numeric_rhs(state, tau, tau_e, P):
-    eta, nu = state[:6], state[6:]
+def rigid_body_mass(P):
     rg = np.array([P["xg"], P["yg"], P["zg"]])
-    rb = np.array([P["xb"], P["yb"], P["zb"]])
     Io = np.array(
         [
             [P["Ix"], -P["Ixy"], -P["Ixz"]],
@@ -52,15 +52,32 @@ def numeric_rhs(state, tau, tau_e, P):
         ]
     )
     m = P["m"]
-    MRB = np.block([[m * np.eye(3), -m * S(rg)], [m * S(rg), Io]])
+    return np.block([[m * np.eye(3), -m * S(rg)], [m * S(rg), Io]])
+
+
+def diagonal_matrices(P):
+    """M_A and D of the catalog's SNAME parameters (diagonal derivatives)."""
     MA = -np.diag([P[n] for n in ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")])
-    M = MRB + MA
+    D = -np.diag([P[n] for n in ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")])
+    return MA, D
+
+
+def numeric_rhs(state, tau, tau_e, P, MA=None, D=None):
+    """[eta_dot; nu_dot] with M nu_dot = tau + tau_E - C(nu) nu - D nu - g(eta), C by Kirchhoff.
+
+    MA and D default to the diagonal SNAME matrices of P; given, they may be full.
+    """
+    eta, nu = state[:6], state[6:]
+    if MA is None:
+        MA, D = diagonal_matrices(P)
+    rg = np.array([P["xg"], P["yg"], P["zg"]])
+    rb = np.array([P["xb"], P["yb"], P["zb"]])
+    M = rigid_body_mass(P) + MA
     # Kirchhoff's equations give the Coriolis-centripetal force of T = nu^T M nu / 2 directly.
     h = M @ nu
     coriolis = np.concatenate(
         [np.cross(nu[3:], h[:3]), np.cross(nu[3:], h[3:]) + np.cross(nu[:3], h[:3])]
     )
-    D = -np.diag([P[n] for n in ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")])
     R = Rzyx(*eta[3:])
     fg = R.T @ np.array([0, 0, P["W"]])
     fb = -R.T @ np.array([0, 0, P["B"]])
@@ -130,3 +147,69 @@ def test_quadratic_damping_is_an_option():
     u = fossen.symbol("u")
     assert D[0, 0] == -fossen.P["X_u"] - fossen.P["X_uu"] * sp.Abs(u)
     assert fossen.damping()[0, 0] == -fossen.P["X_u"]
+
+
+# -- full (non-diagonal) matrices -----------------------------------------------------------------
+def random_full_matrices():
+    """A symmetric positive-definite M_A and a dissipative D (x^T D x > 0), both full 6x6."""
+    A = rng.normal(0, 1, (6, 6))
+    MA = A @ A.T + np.diag(rng.uniform(0.1, 5, 6))
+    B = rng.normal(0, 1, (6, 6))
+    D = B @ B.T + np.diag(rng.uniform(0.1, 10, 6)) + 0.3 * (B - B.T)
+    return MA, D
+
+
+def exact(a):
+    """A numpy matrix as exact SymPy rationals, so that the derivation adds no rounding."""
+    return sp.Matrix(a.shape[0], a.shape[1], [sp.Rational(float(x)) for x in a.flat])
+
+
+def derived_full_rhs(P, MA, D):
+    """The derived 6-DOF model for numeric full M_A and D, lambdified in states and forces."""
+    values = {fossen.P[n]: sp.Rational(float(v)) for n, v in P.items()}
+    eq = fossen.equations_from_matrices(
+        fossen.rigid_body_mass().xreplace(values),
+        exact(MA),
+        exact(D),
+        fossen.restoring_forces().xreplace(values),
+    )
+    model = position_velocity_model(eq, "full")
+    assert model.parameters == ()
+    args = [*model.states, *model.inputs, *model.disturbances]
+    return sp.lambdify(args, list(model.rhs), modules="numpy", cse=True)
+
+
+def test_full_matrix_model_matches_kirchhoff_construction():
+    """Full M_A and D, products of inertia, non-zero r_G and r_B: agreement to 1e-12."""
+    worst = 0.0
+    for _ in range(4):
+        P = random_parameters()
+        MA, D = random_full_matrices()
+        rhs = derived_full_rhs(P, MA, D)
+        for _ in range(5):
+            state = np.concatenate(
+                [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
+            )
+            tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
+            got = np.array(rhs(*state, *tau, *tau_e), float)
+            want = numeric_rhs(state, tau, tau_e, P, MA, D)
+            worst = max(worst, np.max(np.abs(got - want) / (1 + np.abs(want))))
+    assert worst < 1e-12
+
+
+def test_coriolis_of_a_full_symmetric_mass_matrix_is_skew_symmetric():
+    entries = sp.symbols("a0:21", real=True)
+    M = sp.zeros(6, 6)
+    upper = [(i, j) for i in range(6) for j in range(i, 6)]
+    for entry, (i, j) in zip(entries, upper, strict=True):
+        M[i, j] = M[j, i] = entry
+    C = fossen.coriolis_from_mass(M)
+    assert (C + C.T).expand() == sp.zeros(6, 6)
+    nu = sp.Matrix(fossen.NU)
+    # nu^T C(nu) nu = 0: the Coriolis-centripetal forces do no work.
+    assert sp.expand((nu.T * C * nu)[0]) == 0
+
+
+def test_equations_reject_a_matrix_that_is_not_6x6():
+    with pytest.raises(ModelgenError, match="M_A must be 6x6, got 5x5"):
+        fossen.equations_from_matrices(fossen.rigid_body_mass(), sp.eye(5), sp.eye(6))
