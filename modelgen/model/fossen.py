@@ -55,6 +55,34 @@ UNITS: dict[str, str] = {
 }
 
 
+def added_mass_name(i: int, j: int) -> str:
+    """The SNAME name of M_A[i, j] = -(that derivative): X_udot on the diagonal, Y_rdot off it."""
+    return f"{FORCE_NAMES[i]}_{VELOCITY_NAMES[j]}dot"
+
+
+def damping_name(i: int, j: int) -> str:
+    """The SNAME name of D_l[i, j] = -(that derivative): X_u on the diagonal, N_v off it."""
+    return f"{FORCE_NAMES[i]}_{VELOCITY_NAMES[j]}"
+
+
+def _block_unit(i: int, j: int, units: tuple[str, str, str]) -> str:
+    """A 6x6 entry's unit from its block: translation-translation, coupling, rotation-rotation."""
+    return units[(i >= 3) + (j >= 3)]
+
+
+#: Off-diagonal added-mass (upper triangle, M_A is symmetric) and damping derivatives: the cross
+#: terms of a real hull.  The catalog has none; vehicle files add those they give as non-zero.
+CROSS_TERM_NAMES = tuple(
+    added_mass_name(i, j) for i in range(6) for j in range(i + 1, 6)
+) + tuple(damping_name(i, j) for i in range(6) for j in range(6) if i != j)
+ADDED_MASS_UNITS = ("kg", "kg m", "kg m^2")
+DAMPING_UNITS = ("kg/s", "kg m/s", "kg m^2/s")
+UNITS.update({added_mass_name(i, j): _block_unit(i, j, ADDED_MASS_UNITS)
+              for i in range(6) for j in range(6)})  # fmt: skip
+UNITS.update({damping_name(i, j): _block_unit(i, j, DAMPING_UNITS)
+              for i in range(6) for j in range(6)})  # fmt: skip
+
+
 def _symbols(names: tuple[str, ...]) -> tuple[sp.Symbol, ...]:
     return tuple(sp.Symbol(n, real=True) for n in names)
 
@@ -70,7 +98,8 @@ TAU = _symbols(FORCE_NAMES)
 TAU_E = _symbols(ENVIRONMENT_NAMES)
 SNAME = _symbols(SNAME_PARAMETER_NAMES)
 QUADRATIC = _symbols(QUADRATIC_DAMPING_NAMES)
-P = {s.name: s for s in (*SNAME, *QUADRATIC)}
+CROSS_TERMS = _symbols(CROSS_TERM_NAMES)
+P = {s.name: s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS)}
 
 
 # -- kinematics (thesis section 2.3) -----------------------------------------------------------

@@ -15,6 +15,7 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 from modelgen.model.fossen import (
+    CROSS_TERMS,
     ENVIRONMENT_NAMES,
     ETA,
     FORCE_NAMES,
@@ -49,9 +50,11 @@ def low_speed(eq: VehicleEquations) -> VehicleEquations:
 def three_plane_symmetry(eq: VehicleEquations) -> VehicleEquations:
     """A2, symmetry about the three planes: the products of inertia vanish, M and D diagonal.
 
-    (The added-mass and damping derivatives are diagonal in this model already.)
+    The cross added-mass and damping derivatives (Y_rdot, N_v, ...) vanish too; the catalog's
+    model has none, a vehicle file's may.
     """
     subs = {P["Ixy"]: 0, P["Ixz"]: 0, P["Iyz"]: 0}
+    subs.update({s: 0 for s in CROSS_TERMS})
     return eq.substitute(subs, "A2 symmetry about three planes: diagonal M and D")
 
 
@@ -133,7 +136,7 @@ def disturb(names: Iterable[str]) -> Reduction:
 # -- from equations to a Model -----------------------------------------------------------------
 def _ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
     used = set().union(*(m.free_symbols for m in mats))
-    return tuple(s for s in (*SNAME, *QUADRATIC) if s in used)
+    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS) if s in used)
 
 
 def _units(*names: str) -> tuple[tuple[str, str], ...]:

@@ -1,0 +1,495 @@
+"""Fossen-form vehicle files (TOML) -> derived, reduced models (format: ``docs/vehicle.md``).
+
+A vehicle file holds a vehicle's physical data: m, the inertia tensor, r_G, r_B, W, B, a full
+added-mass matrix M_A and a linear damping matrix D_l (optionally diagonal quadratic damping),
+each with its unit.  The model is derived by the catalog's own code, Fossen's equations
+(thesis eq. 2.5) through :func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by
+the assumptions A1-A4 of thesis section 2.3 and the DOF selection of :mod:`reduce`.
+
+Every number in the file becomes a named SNAME parameter with that value, so that the model
+stays symbolic in the vehicle's data exactly as the catalog models are; an off-diagonal added-mass
+or damping entry that is exactly zero is a structural zero instead (no parameter, no code).
+The file is read as data only: nothing in it is evaluated.
+"""
+
+from __future__ import annotations
+
+import tomllib
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+from modelgen.model import reduce
+from modelgen.model.fossen import (
+    ADDED_MASS_UNITS,
+    DAMPING_UNITS,
+    ENVIRONMENT_NAMES,
+    FORCE_NAMES,
+    QUADRATIC_DAMPING_NAMES,
+    VELOCITY_NAMES,
+    VehicleEquations,
+    added_mass_name,
+    damping_name,
+    equations_from_matrices,
+    rigid_body_mass,
+    skew,
+    symbol,
+)
+from modelgen.model.model import Model
+from modelgen.model.params import ParameterSet, PhysicalityWarning
+from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where
+
+_SECTIONS: dict[str, tuple[str, ...]] = {
+    "vehicle": ("name", "description", "reference"),
+    "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
+    "added_mass": ("M_A",),
+    "damping": ("D_l", "quadratic"),
+    "models": (),  # one sub-table per model, any name
+}
+_REQUIRED: dict[str, tuple[str, ...]] = {
+    "vehicle": ("name",),
+    "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
+    "added_mass": ("M_A",),
+    "damping": ("D_l",),
+}
+_QUANTITY_KEYS = ("value", "unit", "note")
+_MODEL_KEYS = (
+    "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
+)  # fmt: skip
+#: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
+#: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
+PARAMETER_MODES = ("symbolic", "numeric")
+
+#: Assumptions by name (thesis section 2.3), applied in this order whatever the file's order.
+ASSUMPTIONS: dict[str, reduce.Reduction] = {
+    "A1": reduce.low_speed,
+    "A2": reduce.three_plane_symmetry,
+    "A3": reduce.no_roll_pitch,
+    "A4": reduce.origin_at_cg,
+}
+#: The DOFs each assumption removes: a reduction may not keep them.
+_REMOVES = {"A3": ("p", "q")}
+FRAMES = ("position-velocity", "body", "earth")
+
+# -- units: (kg, m, s) exponents, so that "N s/m" and "kg/s" are the same unit -------------------
+_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2)}
+
+
+def dimension(unit: str) -> tuple[int, int, int] | None:
+    """The (kg, m, s) exponents of a unit such as 'kg m^2/s' or 'N s/m'; None if unreadable."""
+    total = [0, 0, 0]
+    numerator, *denominators = unit.split("/")
+    for sign, part in [(1, numerator)] + [(-1, d) for d in denominators]:
+        for token in part.split():
+            name, _, power = token.partition("^")
+            if name not in _BASE or (power and not power.lstrip("-").isdigit()):
+                return None
+            for k in range(3):
+                total[k] += sign * (int(power) if power else 1) * _BASE[name][k]
+    return (total[0], total[1], total[2])
+
+
+# -- the vehicle ----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ModelChoice:
+    """One reduction chosen in the file's ``[models.NAME]`` table."""
+
+    name: str
+    description: str = ""
+    dofs: tuple[str, ...] = VELOCITY_NAMES
+    assumptions: tuple[str, ...] = ()
+    frame: str = "position-velocity"
+    inputs: tuple[str, ...] | None = None
+    disturbances: tuple[str, ...] | None = None
+    parameters: str = "symbolic"
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A vehicle file, read and checked: symbolic matrices, parameter values, chosen models."""
+
+    name: str
+    description: str
+    reference: str
+    path: Path
+    M_RB: sp.ImmutableMatrix
+    M_A: sp.ImmutableMatrix
+    D: sp.ImmutableMatrix
+    values: dict[str, float]
+    units: dict[str, str]
+    models: tuple[ModelChoice, ...] = field(default=())
+
+    def equations(self) -> VehicleEquations:
+        """Fossen's 6-DOF equations of this vehicle, in its named parameters."""
+        return equations_from_matrices(self.M_RB, self.M_A, self.D)
+
+    def model(self, name: str | None = None) -> Model:
+        """The chosen model ``name`` (default: the file's first), derived and reduced."""
+        choice = self._choice(name)
+        eq = self.equations()
+        for key in ("A1", "A2", "A3", "A4"):
+            if key in choice.assumptions:
+                eq = ASSUMPTIONS[key](eq)
+        if tuple(VELOCITY_NAMES[i] for i in eq.dofs) != choice.dofs:
+            eq = reduce.select_dofs(choice.dofs)(eq)
+        if choice.parameters == "numeric":
+            # After the assumptions, which act on the symbols (A4 sets r_G = 0 whatever its
+            # value); decimal text -> exact rationals, so that the derivation adds no rounding.
+            exact = {symbol(k): sp.Rational(repr(v)) for k, v in self.values.items()}
+            eq = eq.substitute(exact, "parameters substituted")
+        kept_forces = [FORCE_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs]
+        kept_env = [ENVIRONMENT_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs]
+        eq = reduce.apply(
+            eq,
+            reduce.actuate(choice.inputs if choice.inputs is not None else kept_forces),
+            reduce.disturb(choice.disturbances if choice.disturbances is not None else kept_env),
+        )
+        build = {
+            "position-velocity": reduce.position_velocity_model,
+            "body": reduce.body_frame_model,
+            "earth": reduce.earth_frame_model,
+        }[choice.frame]
+        return build(
+            eq,
+            choice.name,
+            description=choice.description or self.description,
+            reference=self.reference,
+            default_parameter_set=str(self.path),
+        )
+
+    def parameter_set(self) -> ParameterSet:
+        """The file's values as a parameter set (what ``--params FILE`` gives)."""
+        return ParameterSet(
+            name=self.name, source=str(self.path), values=dict(self.values),
+            units=dict(self.units), path=self.path,
+        )  # fmt: skip
+
+    def _choice(self, name: str | None) -> ModelChoice:
+        if name is None:
+            return self.models[0]
+        for choice in self.models:
+            if choice.name == name:
+                return choice
+        known = ", ".join(c.name for c in self.models)
+        raise ModelgenError(f"{self.path}: no model {name!r}; the file defines {known}")
+
+
+# -- public API -----------------------------------------------------------------------------------
+def read_vehicle(path: str | Path, allow_unphysical: bool = False) -> Vehicle:
+    """Read and check a vehicle file; any mistake is a one-line ModelgenError naming file and key.
+
+    ``allow_unphysical`` turns a mass matrix that is not positive definite into a warning.
+    """
+    path = Path(path)
+    text = _read(path)
+    return _Reader(path, _parse_toml(path, text), _key_lines(text)).vehicle(allow_unphysical)
+
+
+def load_vehicle(
+    path: str | Path, model: str | None = None, allow_unphysical: bool = False
+) -> Model:
+    """The model ``model`` (default: the first) of the vehicle file at ``path``."""
+    return read_vehicle(path, allow_unphysical).model(model)
+
+
+def is_vehicle_file(path: str | Path) -> bool:
+    """Whether ``path`` is a TOML file that reads as a vehicle file (it has [rigid_body])."""
+    try:
+        data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    return "rigid_body" in data
+
+
+def split_model_reference(text: str) -> tuple[str, str | None]:
+    """``file.toml#model`` -> (``file.toml``, ``model``); a plain path -> (path, None)."""
+    head, sep, tail = text.rpartition("#")
+    if sep and head.endswith(".toml") and tail:
+        return head, tail
+    return text, None
+
+
+# -- reading --------------------------------------------------------------------------------------
+class _Reader:
+    """Walks the parsed TOML, checking every key, shape, unit and physical property."""
+
+    def __init__(self, path: Path, data: dict[str, Any], lines: dict[tuple[str, ...], int]):
+        self.path, self.data, self.lines = path, data, lines
+
+    def at(self, *key: str) -> _Where:
+        line = 0
+        for depth in range(len(key), 0, -1):  # the key itself, else its nearest parent
+            line = self.lines.get(tuple(key[:depth]), 0)
+            if line:
+                break
+        return _Where(self.path, ".".join(key), line)
+
+    def table(self, *key: str) -> dict[str, Any]:
+        value: Any = self.data
+        for k in key:
+            value = value.get(k, {}) if isinstance(value, dict) else None
+        if not isinstance(value, dict):
+            raise self.at(*key).error("must be a table")
+        return value
+
+    def check_keys(self, key: tuple[str, ...], allowed: Sequence[str], required=()) -> None:
+        table = self.table(*key) if key else self.data
+        for k in table:
+            if k not in allowed:
+                raise self.at(*key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
+        for k in required:
+            if k not in table:
+                where = self.at(*key) if key else _Where(self.path, k, 0)
+                raise where.error(f"missing required key {k!r}")
+
+    def vehicle(self, allow_unphysical: bool) -> Vehicle:
+        self.check_keys((), tuple(_SECTIONS), tuple(_REQUIRED))
+        for section, keys in _SECTIONS.items():
+            if section != "models" and section in self.data:
+                self.check_keys((section,), keys, _REQUIRED.get(section, ()))
+        values: dict[str, float] = {}
+        M_RB = self.rigid_body(values)
+        M_A = self.added_mass(values)
+        D = self.damping(values)
+        self.check_positive_definite(M_RB, M_A, values, allow_unphysical)
+        info = self.table("vehicle")
+        name = self.string(info, "vehicle", "name")
+        from modelgen.model import fossen
+
+        return Vehicle(
+            name=name,
+            description=self.string(info, "vehicle", "description", ""),
+            reference=self.string(info, "vehicle", "reference", ""),
+            path=self.path,
+            M_RB=sp.ImmutableMatrix(M_RB),
+            M_A=sp.ImmutableMatrix(M_A),
+            D=sp.ImmutableMatrix(D),
+            values=values,
+            units={n: fossen.UNITS[n] for n in values},
+            models=self.models(name),
+        )
+
+    def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
+        if key not in table:
+            if default is None:
+                raise self.at(section).error(f"missing required key {key!r}")
+            return default
+        if not isinstance(table[key], str):
+            raise self.at(section, key).error("must be a string")
+        return table[key]
+
+    # -- quantities: { value = ..., unit = "..." } --------------------------------------------
+    def quantity(
+        self, section: str, key: str, shape: tuple[int, ...], units, extra: Sequence[str] = ()
+    ) -> np.ndarray:
+        """The value of ``section.key`` as an array of ``shape``, its unit(s) checked.
+
+        ``units`` is the expected unit, or a tuple of them (one per block or entry); ``extra``
+        names further keys the entry may have.
+        """
+        at = self.at(section, key)
+        entry = self.table(section)[key]
+        if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
+            raise at.error('must be { value = ..., unit = "..." }')
+        allowed = (*_QUANTITY_KEYS, *extra)
+        for k in entry:
+            if k not in allowed:
+                raise self.at(section, key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
+        value = self.array(entry["value"], shape, at)
+        self.check_units(entry["unit"], units, at)
+        return value
+
+    def array(self, raw: object, shape: tuple[int, ...], at: _Where) -> np.ndarray:
+        def bad(what: str) -> ModelgenError:
+            want = "x".join(map(str, shape)) if shape else "a number"
+            return at.error(f"must be {want}{' matrix' if len(shape) == 2 else ''}, got {what}")
+
+        if not shape:
+            if isinstance(raw, bool) or not isinstance(raw, int | float):
+                raise bad(type(raw).__name__)
+            out = np.array(float(raw))
+        else:
+            if not isinstance(raw, list) or len(raw) != shape[0]:
+                raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
+            rows = [self.array(r, shape[1:], at) for r in raw] if len(shape) > 1 else None
+            if rows is None:
+                rows = [self.array(r, (), at) for r in raw]
+            out = np.array(rows, dtype=float)
+        if not np.all(np.isfinite(out)):
+            raise at.error("values must be finite")
+        return out
+
+    def check_units(self, given: object, expected, at: _Where) -> None:
+        expected = (expected,) if isinstance(expected, str) else tuple(expected)
+        if len(expected) == 1 and isinstance(given, str):
+            given = [given]
+        if not isinstance(given, list) or len(given) != len(expected):
+            want = f'"{expected[0]}"' if len(expected) == 1 else f"a list of {len(expected)}"
+            raise at.error(f"unit must be {want}, got {given!r}")
+        for got, want in zip(given, expected, strict=True):
+            if not isinstance(got, str) or dimension(got) is None:
+                raise at.error(f"unreadable unit {got!r} (use kg, m, s, N with ^ and /)")
+            if dimension(got) != dimension(want):
+                raise at.error(f"unit {got!r} does not match the quantity (expected {want!r})")
+
+    # -- the sections -------------------------------------------------------------------------
+    def rigid_body(self, values: dict[str, float]) -> sp.Matrix:
+        """M_RB (Fossen 2011, eq. 3.44) in the parameters m, r_G, I_o; fills ``values``."""
+        q = self.quantity
+        m = float(q("rigid_body", "m", (), "kg"))
+        if m <= 0:
+            raise self.at("rigid_body", "m").error(f"mass must be > 0, got {m:g}")
+        rG = q("rigid_body", "r_G", (3,), "m")
+        rB = q("rigid_body", "r_B", (3,), "m")
+        values.update(m=m, **dict(zip(("xg", "yg", "zg"), map(float, rG), strict=True)))
+        values.update(dict(zip(("xb", "yb", "zb"), map(float, rB), strict=True)))
+        for key in ("W", "B"):
+            values[key] = float(q("rigid_body", key, (), "N"))
+            if values[key] < 0:
+                raise self.at("rigid_body", key).error(f"must be >= 0, got {values[key]:g}")
+        I_o = self.inertia_about_origin(m, rG)
+        values.update(Ix=I_o[0, 0], Iy=I_o[1, 1], Iz=I_o[2, 2])
+        # Fossen's convention: I_o = [[Ix, -Ixy, -Ixz], [-Ixy, Iy, -Iyz], [-Ixz, -Iyz, Iz]].
+        values.update(Ixy=-I_o[0, 1], Ixz=-I_o[0, 2], Iyz=-I_o[1, 2])
+        values.update({k: float(v) + 0.0 for k, v in values.items()})  # + 0.0: no -0.0
+        return rigid_body_mass()
+
+    def inertia_about_origin(self, m: float, rG: np.ndarray) -> np.ndarray:
+        """I_o from the file's tensor, moved from the CG by Huygens-Steiner if ``about = "cg"``
+        (Fossen 2011, eq. 3.37: I_o = I_g - m S(r_G)^2)."""
+        at = self.at("rigid_body", "inertia")
+        inertia = self.quantity("rigid_body", "inertia", (3, 3), "kg m^2", extra=("about",))
+        about = self.table("rigid_body")["inertia"].get("about")
+        if about not in ("origin", "cg"):
+            raise at.error(f'needs about = "origin" or about = "cg", got {about!r}')
+        self.check_symmetric(inertia, at)
+        if about == "cg":
+            S = np.array(skew(rG).tolist(), dtype=float)
+            inertia = inertia - m * S @ S
+        if np.min(np.linalg.eigvalsh(inertia)) <= 0:
+            raise at.error("the inertia tensor must be positive definite")
+        return inertia
+
+    def added_mass(self, values: dict[str, float]) -> sp.Matrix:
+        """M_A: diagonal entries always parameters, off-diagonal ones when non-zero."""
+        at = self.at("added_mass", "M_A")
+        MA = self.quantity("added_mass", "M_A", (6, 6), ADDED_MASS_UNITS)
+        self.check_symmetric(MA, at)
+        out = sp.zeros(6, 6)
+        for i in range(6):
+            for j in range(i, 6):
+                if i == j or MA[i, j] != 0:
+                    name = added_mass_name(i, j)
+                    values[name] = -float(MA[i, j])  # SNAME: M_A[i, j] = -X_udot, ...
+                    out[i, j] = out[j, i] = -symbol(name)
+        return out
+
+    def damping(self, values: dict[str, float]) -> sp.Matrix:
+        """D(nu) = D_l + diag(quadratic) |nu| (Fossen 2011, eq. 6.62 without cross terms)."""
+        DL = self.quantity("damping", "D_l", (6, 6), DAMPING_UNITS)
+        out = sp.zeros(6, 6)
+        for i in range(6):
+            for j in range(6):
+                if i == j or DL[i, j] != 0:
+                    name = damping_name(i, j)
+                    values[name] = -float(DL[i, j])
+                    out[i, j] = -symbol(name)
+        if "quadratic" in self.table("damping"):
+            units = ("kg/m",) * 3 + ("kg m^2",) * 3
+            quad = self.quantity("damping", "quadratic", (6,), units)
+            for k, (name, nu) in enumerate(
+                zip(QUADRATIC_DAMPING_NAMES, VELOCITY_NAMES, strict=True)
+            ):
+                values[name] = -float(quad[k])
+                out[k, k] -= symbol(name) * sp.Abs(symbol(nu))
+        return out
+
+    def check_symmetric(self, A: np.ndarray, at: _Where) -> None:
+        i, j = np.unravel_index(np.argmax(np.abs(A - A.T)), A.shape)
+        if abs(A[i, j] - A[j, i]) > 1e-12 * max(1.0, float(np.max(np.abs(A)))):
+            raise at.error(
+                f"must be symmetric: entry [{i}][{j}] = {A[i, j]:g} but [{j}][{i}] = {A[j, i]:g}"
+            )
+
+    def check_positive_definite(
+        self, M_RB: sp.Matrix, M_A: sp.Matrix, values: dict[str, float], allow: bool
+    ) -> None:
+        """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion)."""
+        subs = {symbol(k): v for k, v in values.items()}
+        M = np.array((M_RB + M_A).xreplace(subs).tolist(), dtype=float)
+        smallest = float(np.min(np.linalg.eigvalsh((M + M.T) / 2)))
+        if smallest > 0:
+            return
+        message = f"M = M_RB + M_A is not positive definite (smallest eigenvalue {smallest:.6g})"
+        if not allow:
+            raise self.at("added_mass", "M_A").error(
+                message + "; pass --allow-unphysical to use it"
+            )
+        loc = self.at("added_mass", "M_A")
+        warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
+
+    # -- the reductions -----------------------------------------------------------------------
+    def models(self, vehicle_name: str) -> tuple[ModelChoice, ...]:
+        tables = self.data.get("models")
+        if tables is None:
+            return (ModelChoice(name=vehicle_name),)
+        if not isinstance(tables, dict) or not tables:
+            raise self.at("models").error("must hold at least one [models.NAME] table")
+        return tuple(self.model_choice(name) for name in tables)
+
+    def model_choice(self, name: str) -> ModelChoice:
+        key = ("models", name)
+        self.check_keys(key, _MODEL_KEYS)
+        table = self.table(*key)
+        if not name.isidentifier():
+            raise self.at(*key).error("a model name must be a letter followed by letters, "
+                                      "digits or underscores")  # fmt: skip
+        assumptions = self.names(key, "assumptions", tuple(ASSUMPTIONS), ())
+        default_dofs = ("u", "v", "w", "r") if "A3" in assumptions else VELOCITY_NAMES
+        dofs = self.names(key, "dofs", VELOCITY_NAMES, default_dofs)
+        for a in assumptions:
+            for dof in _REMOVES.get(a, ()):
+                if dof in dofs:
+                    raise self.at(*key, "dofs").error(
+                        f"keeps {dof}, which assumption {a} sets to zero"
+                    )
+        frame = self.choose(key, "frame", FRAMES)
+        kept_forces = [FORCE_NAMES[VELOCITY_NAMES.index(d)] for d in dofs]
+        kept_env = [ENVIRONMENT_NAMES[VELOCITY_NAMES.index(d)] for d in dofs]
+        return ModelChoice(
+            name=name,
+            description=self.string(table, f"models.{name}", "description", ""),
+            dofs=tuple(d for d in VELOCITY_NAMES if d in dofs),
+            assumptions=assumptions,
+            frame=frame,
+            inputs=self.names(key, "inputs", kept_forces, None),
+            disturbances=self.names(key, "disturbances", kept_env, None),
+            parameters=self.choose(key, "parameters", PARAMETER_MODES),
+        )
+
+    def choose(self, key: tuple[str, ...], item: str, allowed: Sequence[str]) -> str:
+        value = self.table(*key).get(item, allowed[0])
+        if value not in allowed:
+            raise self.at(*key, item).error(f"must be one of {', '.join(allowed)}, got {value!r}")
+        return value
+
+    def names(self, key: tuple[str, ...], item: str, allowed: Sequence[str], default):
+        table = self.table(*key)
+        if item not in table:
+            return default
+        raw = table[item]
+        at = self.at(*key, item)
+        if not isinstance(raw, list) or not all(isinstance(x, str) for x in raw):
+            raise at.error("must be a list of names")
+        for x in raw:
+            if x not in allowed:
+                raise at.error(f"{x!r} is not one of {', '.join(allowed)}")
+        if len(set(raw)) != len(raw):
+            raise at.error("names a value twice")
+        return tuple(raw)

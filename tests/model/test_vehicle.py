@@ -1,0 +1,234 @@
+"""Vehicle files: the thesis AUV reproduces the catalog, full matrices match Kirchhoff, bad input
+is one line naming the file and the key."""
+
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import sympy as sp
+
+from modelgen.errors import ModelgenError
+from modelgen.model.catalog import get_model
+from modelgen.model.params import PhysicalityWarning
+from modelgen.model.vehicle import dimension, load_vehicle, read_vehicle, split_model_reference
+from tests.model.test_fossen import numeric_rhs, random_full_matrices, random_parameters
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
+THESIS_TEXT = EXAMPLE.read_text()
+
+#: The example's models and the catalog models they must reproduce.
+REPRODUCES = {
+    "thesis_6dof": "fossen_6dof",
+    "thesis_earth_4dof": "auv_earth_4dof",
+    "thesis_earth_4dof_full": "auv_earth_4dof_full",
+    "thesis_lateral_2dof": "auv_lateral_2dof",
+}
+MATHEMATICS = ("states", "inputs", "disturbances", "parameters", "f", "G", "E", "h", "units")
+
+
+@pytest.fixture(scope="module")
+def thesis():
+    return read_vehicle(EXAMPLE)
+
+
+@pytest.mark.parametrize("mine", REPRODUCES)
+def test_thesis_auv_file_reproduces_the_catalog_model(thesis, mine):
+    model, catalog = thesis.model(mine), get_model(REPRODUCES[mine])
+    for part in MATHEMATICS:
+        assert getattr(model, part) == getattr(catalog, part), part
+
+
+def test_values_are_minus_the_matrix_entries_in_sname_convention(thesis):
+    data = tomllib.loads(THESIS_TEXT)
+    MA, DL = data["added_mass"]["M_A"]["value"], data["damping"]["D_l"]["value"]
+    assert thesis.values["X_udot"] == -MA[0][0]
+    assert thesis.values["N_rdot"] == -MA[5][5]
+    assert thesis.values["Y_v"] == -DL[1][1]
+    assert thesis.values["zb"] == data["rigid_body"]["r_B"]["value"][2]
+
+
+def test_first_model_is_the_default_and_a_hash_selects_another():
+    assert load_vehicle(EXAMPLE).name == "thesis_6dof"
+    assert split_model_reference(f"{EXAMPLE}#thesis_lateral_2dof") == (
+        str(EXAMPLE),
+        "thesis_lateral_2dof",
+    )
+    assert split_model_reference("fossen_6dof") == ("fossen_6dof", None)
+
+
+def test_units_compare_by_dimension():
+    assert dimension("N s/m") == dimension("kg/s")
+    assert dimension("N m s^2") == dimension("kg m^2")
+    assert dimension("kg") != dimension("kg m^2")
+    assert dimension("furlong") is None
+
+
+# -- full matrices, against the independent construction of test_fossen -------------------------
+def _matrix_text(A: np.ndarray) -> str:
+    return "[" + ", ".join("[" + ", ".join(repr(float(x)) for x in row) + "]" for row in A) + "]"
+
+
+def full_vehicle_text(P: dict, MA: np.ndarray, D: np.ndarray) -> str:
+    I_o = np.array(
+        [
+            [P["Ix"], -P["Ixy"], -P["Ixz"]],
+            [-P["Ixy"], P["Iy"], -P["Iyz"]],
+            [-P["Ixz"], -P["Iyz"], P["Iz"]],
+        ]
+    )
+    return f"""
+[vehicle]
+name = "random_full"
+[rigid_body]
+m = {{ value = {P["m"]!r}, unit = "kg" }}
+inertia = {{ value = {_matrix_text(I_o)}, unit = "kg m^2", about = "origin" }}
+r_G = {{ value = [{P["xg"]!r}, {P["yg"]!r}, {P["zg"]!r}], unit = "m" }}
+r_B = {{ value = [{P["xb"]!r}, {P["yb"]!r}, {P["zb"]!r}], unit = "m" }}
+W = {{ value = {P["W"]!r}, unit = "N" }}
+B = {{ value = {P["B"]!r}, unit = "N" }}
+[added_mass]
+M_A = {{ value = {_matrix_text(MA)}, unit = ["kg", "kg m", "kg m^2"] }}
+[damping]
+D_l = {{ value = {_matrix_text(D)}, unit = ["N s/m", "N s", "N m s"] }}
+[models.full]
+parameters = "numeric"
+"""
+
+
+def test_full_matrix_vehicle_file_matches_kirchhoff_construction(tmp_path):
+    path = tmp_path / "full.toml"
+    worst = 0.0
+    rng = np.random.default_rng(16)
+    for _ in range(3):
+        P = random_parameters()
+        MA, D = random_full_matrices()
+        MA = (MA + MA.T) / 2  # exactly symmetric in floating point
+        path.write_text(full_vehicle_text(P, MA, D))
+        model = load_vehicle(path)
+        args = [*model.states, *model.inputs, *model.disturbances]
+        rhs = sp.lambdify(args, list(model.rhs), modules="numpy", cse=True)
+        for _ in range(5):
+            state = np.concatenate(
+                [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
+            )
+            tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
+            got = np.array(rhs(*state, *tau, *tau_e), float)
+            want = numeric_rhs(state, tau, tau_e, P, MA, D)
+            worst = max(worst, np.max(np.abs(got - want) / (1 + np.abs(want))))
+    assert worst < 1e-12
+
+
+def test_inertia_about_the_cg_is_moved_to_the_origin(tmp_path):
+    text = THESIS_TEXT.replace("r_G = { value = [0.0, 0.0, 0.0]", "r_G = { value = [0.1, 0.0, 0.0]")
+    at_origin = read_vehicle(_write(tmp_path, text))
+    at_cg = read_vehicle(_write(tmp_path, text.replace('about = "origin"', 'about = "cg"')))
+    # Huygens-Steiner: moving r_G = (0.1, 0, 0) off adds m * 0.1^2 to Iy and Iz, nothing to Ix.
+    m = at_cg.values["m"]
+    assert at_cg.values["Ix"] == pytest.approx(at_origin.values["Ix"])
+    assert at_cg.values["Iy"] == pytest.approx(at_origin.values["Iy"] + m * 0.1**2)
+    assert at_cg.values["Iz"] == pytest.approx(at_origin.values["Iz"] + m * 0.1**2)
+
+
+def test_a_zero_cross_term_is_a_structural_zero_and_a_non_zero_one_a_parameter(tmp_path):
+    text = THESIS_TEXT.replace(
+        "[0.0, 0.22, 0.0, 0.0,  0.0,  0.0]", "[0.0, 0.22, 0.0, 0.0,  0.0,  0.03]"
+    ).replace("[0.0, 0.0,  0.0, 0.0,  0.0,  0.4]", "[0.0, 0.03, 0.0, 0.0,  0.0,  0.4]")
+    vehicle = read_vehicle(_write(tmp_path, text))
+    assert vehicle.values["Y_rdot"] == -0.03
+    assert "X_vdot" not in vehicle.values
+    assert vehicle.M_A[1, 5] == vehicle.M_A[5, 1] == -sp.Symbol("Y_rdot", real=True)
+    # A2 (symmetry about three planes) removes the cross term again.
+    assert "Y_rdot" not in {s.name for s in vehicle.model("thesis_earth_4dof").parameters}
+
+
+# -- bad input: one line naming the file and the key ---------------------------------------------
+def _write(tmp_path: Path, text: str) -> Path:
+    path = tmp_path / "vehicle.toml"
+    path.write_text(text)
+    return path
+
+
+BAD = {
+    "non-symmetric M_A": (
+        ("[0.0, 0.22, 0.0, 0.0,  0.0,  0.0]", "[0.0, 0.22, 0.0, 0.0,  0.0,  0.03]"),
+        "added_mass.M_A",
+        "must be symmetric: entry [1][5] = 0.03 but [5][1] = 0",
+    ),
+    "5x5 matrix": (
+        ("    [0.0, 0.0,  0.0, 0.0,  0.0,  0.4],\n", ""),
+        "added_mass.M_A",
+        "must be 6x6 matrix, got 5 rows",
+    ),
+    "kg for an inertia": (
+        ('unit = "kg m^2", about', 'unit = "kg", about'),
+        "rigid_body.inertia",
+        "unit 'kg' does not match the quantity (expected 'kg m^2')",
+    ),
+    "keeps a DOF it assumes zero": (
+        ('dofs = ["u", "w"]', 'dofs = ["u", "w", "p"]'),
+        "models.thesis_lateral_2dof.dofs",
+        "keeps p, which assumption A3 sets to zero",
+    ),
+    "unknown key": (
+        ("[added_mass]\n", "[added_mass]\nM_AA = 1\n"),
+        "added_mass.M_AA",
+        "unknown key",
+    ),
+    "unknown assumption": (
+        ('assumptions = ["A1", "A2", "A3", "A4"]\ndofs = ["u", "w"]',
+         'assumptions = ["A1", "A5"]\ndofs = ["u", "w"]'),
+        "models.thesis_lateral_2dof.assumptions",
+        "'A5' is not one of A1, A2, A3, A4",
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", BAD)
+def test_bad_input_is_one_line_naming_file_and_key(tmp_path, case):
+    (old, new), key, message = BAD[case]
+    assert old in THESIS_TEXT
+    path = _write(tmp_path, THESIS_TEXT.replace(old, new, 1))
+    with pytest.raises(ModelgenError) as err:
+        read_vehicle(path)
+    text = str(err.value)
+    assert "\n" not in text
+    assert text.startswith(f"{path}:")
+    assert f" {key}: " in text
+    assert message in text
+
+
+def unphysical_text() -> tuple[str, float]:
+    """The thesis file with N_rdot printed as +0.4 (erratum E2), and M's smallest eigenvalue."""
+    text = THESIS_TEXT.replace(
+        "[0.0, 0.0,  0.0, 0.0,  0.0,  0.4]", "[0.0, 0.0,  0.0, 0.0,  0.0, -0.4]"
+    )
+    data = tomllib.loads(text)
+    rb = data["rigid_body"]
+    M = np.zeros((6, 6))
+    M[:3, :3] = rb["m"]["value"] * np.eye(3)  # r_G = 0: M_RB is block diagonal
+    M[3:, 3:] = rb["inertia"]["value"]
+    M += np.array(data["added_mass"]["M_A"]["value"])
+    return text, float(np.min(np.linalg.eigvalsh(M)))
+
+
+def test_mass_matrix_not_positive_definite_is_an_error(tmp_path):
+    text, smallest = unphysical_text()
+    path = _write(tmp_path, text)
+    with pytest.raises(ModelgenError) as err:
+        read_vehicle(path)
+    assert str(err.value).startswith(f"{path}:")
+    assert "added_mass.M_A: M = M_RB + M_A is not positive definite" in str(err.value)
+    assert f"smallest eigenvalue {smallest:.6g}" in str(err.value)
+
+
+def test_allow_unphysical_turns_it_into_a_warning_naming_the_matrix(tmp_path):
+    text, smallest = unphysical_text()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        vehicle = read_vehicle(_write(tmp_path, text), allow_unphysical=True)
+    (warning,) = [w for w in caught if issubclass(w.category, PhysicalityWarning)]
+    assert "M = M_RB + M_A" in str(warning.message)
+    assert f"smallest eigenvalue {smallest:.6g}" in str(warning.message)
+    assert vehicle.values["N_rdot"] == 0.4
