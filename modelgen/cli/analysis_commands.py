@@ -33,7 +33,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point."""
     from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
 
-    m = resolve_model(model)
+    m = resolve_model(model, allow_unphysical)
     point = parse_assignments(at)
     values = resolve_parameter_values(m, params, allow_unphysical)
     local = linearize(m, point, values)
@@ -72,7 +72,7 @@ def observability_command(
     from modelgen.analysis.linearize import parse_assignments, resolve_parameter_values
     from modelgen.analysis.observability import observability
 
-    m = resolve_model(model)
+    m = resolve_model(model, allow_unphysical)
     values = resolve_parameter_values(m, params, allow_unphysical)
     known = {k: v for k, v in values.items() if v is not None}
     point = parse_assignments(at) if at is not None else None

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import sys
 import warnings
-from pathlib import Path
 
 import click
 
@@ -34,7 +33,10 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     click.echo(f"modelgen: warning: {message}", err=True)
 
 
-MODEL_HELP = "a catalog model name (see `modelgen list`) or a user spec file ending in .toml"
+MODEL_HELP = (
+    "a catalog model name (see `modelgen list`), a user spec file ending in .toml, or a vehicle "
+    "file (FILE.toml#MODEL picks one of its models)"
+)
 
 
 def model_argument(fn):
@@ -58,10 +60,12 @@ def params_options(fn):
     )(fn)
 
 
-def resolve_model(name_or_spec: str):
-    """Load a catalog model or a spec file, with a clear error for a missing file."""
-    from modelgen.model.catalog import load_model
+def resolve_model(name_or_spec: str, allow_unphysical: bool = False):
+    """Load a catalog model, a spec file or a vehicle file (``FILE.toml#MODEL`` picks one of its
+    models), with a clear error for a missing file."""
+    from modelgen.model.catalog import load_model, model_file
 
-    if name_or_spec.endswith(".toml") and not Path(name_or_spec).is_file():
-        raise ModelgenError(f"spec file {name_or_spec!r} does not exist")
-    return load_model(name_or_spec)
+    path = model_file(name_or_spec)
+    if path is not None and not path.is_file():
+        raise ModelgenError(f"spec file {str(path)!r} does not exist")
+    return load_model(name_or_spec, allow_unphysical)

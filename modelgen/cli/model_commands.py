@@ -152,7 +152,7 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     target = spec if spec is not None else model
     if spec is not None and not str(spec).endswith(".toml"):
         raise ModelgenError(f"spec file {spec!r} must end in .toml")
-    m = resolve_model(target)
+    m = resolve_model(target, allow_unphysical)
     values = parameters_for(m, params, allow_unphysical)
     fmt = "json" if as_json else fmt
     if fmt == "json":

@@ -443,16 +443,17 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
 
 # -- the plan ----------------------------------------------------------------------------------
 def _resolve_models(models: Sequence[str]) -> list[str]:
-    from modelgen.model.catalog import model_names
+    from modelgen.model.catalog import model_file, model_names
 
     if not models:
         return list(model_names())
     known = set(model_names())
     for m in models:
-        if not m.endswith(".toml") and m not in known:
+        path = model_file(m)
+        if path is None and m not in known:
             raise ModelgenError(f"unknown model {m!r}; known models: {', '.join(model_names())}")
-        if m.endswith(".toml") and not Path(m).is_file():
-            raise ModelgenError(f"spec file {m!r} does not exist")
+        if path is not None and not path.is_file():
+            raise ModelgenError(f"spec file {str(path)!r} does not exist")
     return list(dict.fromkeys(models))
 
 
@@ -460,10 +461,14 @@ def _model_output(
     spec: str, options: BuildOptions, cache: _Cache, tmpl_hash: str, gen_hash: str,
     model_hash: str, progress: Progress | None,
 ) -> ModelOutput:  # fmt: skip
-    from modelgen.model.catalog import load_model
+    from modelgen.model.catalog import load_model, model_file
 
     versions = _versions()
-    source = _sha(Path(spec).read_bytes()) if spec.endswith(".toml") else spec
+    path = model_file(spec)
+    # A file's content, not its name, keys the cache; "#model" picks one of a vehicle's models.
+    source = spec if path is None else _sha(path.read_bytes())
+    if path is not None and str(path) != spec:
+        source = json.dumps([source, spec])
     recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__]))
 
     def output_key(content_hash: str) -> str:

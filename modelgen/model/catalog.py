@@ -148,14 +148,34 @@ def get_model(name: str) -> Model:
     return builder()
 
 
-def load_model(name_or_spec: str | Path) -> Model:
-    """A catalog model by name, or a user model from a TOML spec file (a path ending in .toml)."""
-    text = str(name_or_spec)
-    if text.endswith(".toml") or Path(text).suffix == ".toml":
-        from modelgen.model.spec import load_spec
+def model_file(name_or_file: str | Path) -> Path | None:
+    """The file a model reference names (a spec, a vehicle file, ``vehicle.toml#model``), or None
+    for a catalog name."""
+    from modelgen.model.vehicle import split_model_reference
 
-        return load_spec(Path(text))
-    return get_model(text)
+    path, _ = split_model_reference(str(name_or_file))
+    return Path(path) if path.endswith(".toml") else None
+
+
+def load_model(name_or_spec: str | Path, allow_unphysical: bool = False) -> Model:
+    """A catalog model by name, a user model from a TOML spec file, or a vehicle file's model.
+
+    A vehicle file (docs/vehicle.md) gives its first model, ``vehicle.toml#NAME`` the one named
+    NAME; ``allow_unphysical`` lets a vehicle whose M is not positive definite through (warning).
+    """
+    from modelgen.model.vehicle import is_vehicle_file, load_vehicle, split_model_reference
+
+    path = model_file(name_or_spec)
+    if path is None:
+        return get_model(str(name_or_spec))
+    _, choice = split_model_reference(str(name_or_spec))
+    if is_vehicle_file(path):
+        return load_vehicle(path, choice, allow_unphysical)
+    if choice is not None:
+        raise ModelgenError(f"{path}: a spec file defines one model; drop '#{choice}'")
+    from modelgen.model.spec import load_spec
+
+    return load_spec(path)
 
 
 def thesis_coefficients() -> dict[str, sp.Expr]:

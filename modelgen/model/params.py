@@ -149,8 +149,12 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
             "(or give a path to a .toml file)"
         )
     from modelgen.model.spec import is_model_spec, spec_parameter_set  # spec imports params
+    from modelgen.model.vehicle import is_vehicle_file, read_vehicle
 
-    pset = spec_parameter_set(path) if is_model_spec(path) else _parse(path)
+    if is_vehicle_file(path):
+        pset = read_vehicle(path, allow_unphysical).parameter_set()
+    else:
+        pset = spec_parameter_set(path) if is_model_spec(path) else _parse(path)
     is_shipped = path.parent == PARAMS_DIR
     if is_shipped and pset.documented_unphysical:
         listed = "; ".join(f"{k}: {v}" for k, v in pset.documented_unphysical.items())

@@ -1,6 +1,7 @@
 """Vehicle files: the thesis AUV reproduces the catalog, full matrices match Kirchhoff, bad input
 is one line naming the file and the key."""
 
+import re
 import tomllib
 import warnings
 from pathlib import Path
@@ -232,3 +233,10 @@ def test_allow_unphysical_turns_it_into_a_warning_naming_the_matrix(tmp_path):
     assert "M = M_RB + M_A" in str(warning.message)
     assert f"smallest eigenvalue {smallest:.6g}" in str(warning.message)
     assert vehicle.values["N_rdot"] == 0.4
+
+
+def test_the_documented_example_is_the_shipped_example():
+    doc = (EXAMPLE.parents[1] / "docs" / "vehicle.md").read_text()
+    block = re.search(r"```toml\n(.*?)```", doc, re.S)
+    assert block, "docs/vehicle.md has no toml example"
+    assert block.group(1) == THESIS_TEXT

@@ -1,0 +1,91 @@
+"""The CLI takes a vehicle file (or FILE.toml#MODEL) wherever it takes a model name or spec."""
+
+import json
+import subprocess
+import tomllib
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from modelgen.cli import main
+from tests.codegen.conftest import STRICT_FLAGS, require_compiler
+
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
+LATERAL = f"{EXAMPLE}#thesis_lateral_2dof"
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(args))
+
+
+def test_show_gives_the_vehicle_model_with_the_file_values():
+    result = run("show", LATERAL, "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    assert data["name"] == "thesis_lateral_2dof"
+    assert data["inputs"] == ["X", "Z"]
+    M_A = tomllib.loads(EXAMPLE.read_text())["added_mass"]["M_A"]["value"]
+    assert data["parameters"]["X_udot"] == -M_A[0][0]
+
+
+def test_linearize_accepts_a_vehicle_model():
+    result = run("linearize", LATERAL, "--at", "xdot=0.5", "--json")
+    assert result.exit_code == 0, result.output
+    assert len(json.loads(result.stdout)["A"]) == 4
+
+
+def test_an_unknown_model_of_a_vehicle_file_is_one_line():
+    result = run("show", f"{EXAMPLE}#nope")
+    assert result.exit_code != 0
+    assert result.output.strip().count("\n") == 0
+    assert "no model 'nope'" in result.output and "thesis_lateral_2dof" in result.output
+
+
+@pytest.fixture
+def unphysical(tmp_path):
+    path = tmp_path / "auv.toml"
+    text = EXAMPLE.read_text()
+    path.write_text(
+        text.replace("[0.0, 0.0,  0.0, 0.0,  0.0,  0.4]", "[0.0, 0.0,  0.0, 0.0,  0.0, -0.4]")
+    )
+    return f"{path}#thesis_lateral_2dof", path
+
+
+def test_bad_vehicle_file_exits_non_zero_with_one_line_naming_file_and_key(unphysical):
+    ref, path = unphysical
+    result = run("show", ref)
+    assert result.exit_code != 0
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1
+    assert str(path) in lines[0] and "added_mass.M_A" in lines[0]
+    assert "not positive definite" in lines[0]
+
+
+def test_allow_unphysical_warns_and_goes_on(unphysical):
+    ref, _ = unphysical
+    result = run("show", ref, "--allow-unphysical", "--json")
+    assert result.exit_code == 0, result.output
+    assert "warning" in result.stderr and "M = M_RB + M_A" in result.stderr
+
+
+def test_build_writes_strict_c99_for_a_vehicle_model(tmp_path):
+    require_compiler("gcc")
+    result = run("build", "--model", LATERAL, "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    src = tmp_path / "thesis_lateral_2dof"
+    cmd = [
+        "gcc",
+        *STRICT_FLAGS,
+        "-c",
+        str(src / "thesis_lateral_2dof.c"),
+        "-o",
+        str(tmp_path / "m.o"),
+    ]
+    subprocess.run(cmd, check=True, capture_output=True)
+
+
+def test_build_of_a_missing_vehicle_file_names_it():
+    result = run("build", "--model", "missing.toml#thesis_6dof", "--out", "/nonexistent")
+    assert result.exit_code != 0
+    assert "spec file 'missing.toml' does not exist" in result.output
