@@ -32,6 +32,7 @@ from modelgen.model.fossen import (
     ENVIRONMENT_NAMES,
     FORCE_NAMES,
     QUADRATIC_DAMPING_NAMES,
+    UNITS,
     VELOCITY_NAMES,
     VehicleEquations,
     added_mass_name,
@@ -50,8 +51,10 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
     "added_mass": ("M_A",),
     "damping": ("D_l", "quadratic"),
+    "thrusters": (),  # one sub-table per thruster, any name
     "models": (),  # one sub-table per model, any name
 }
+_THRUSTER_KEYS = ("position", "direction", "note")
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "vehicle": ("name",),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
@@ -61,6 +64,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
+    "thrusters",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -108,6 +112,16 @@ class ModelChoice:
     inputs: tuple[str, ...] | None = None
     disturbances: tuple[str, ...] | None = None
     parameters: str = "symbolic"
+    thrusters: bool = False
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """A thruster: its position r in body axes and the unit direction d of its force f."""
+
+    name: str
+    position: tuple[float, float, float]
+    direction: tuple[float, float, float]
 
 
 @dataclass(frozen=True)
@@ -124,6 +138,19 @@ class Vehicle:
     values: dict[str, float]
     units: dict[str, str]
     models: tuple[ModelChoice, ...] = field(default=())
+    thrusters: tuple[Thruster, ...] = field(default=())
+
+    def allocation_matrix(self) -> sp.Matrix:
+        """T (6 x thrusters), tau = T f: column i is [d_i; r_i x d_i] (Fossen 2011, eq. 11.11).
+
+        Exact rationals of the file's decimals, so that the derivation adds no rounding.
+        """
+        columns = []
+        for t in self.thrusters:
+            d = sp.Matrix([sp.Rational(repr(x)) for x in t.direction])
+            r = sp.Matrix([sp.Rational(repr(x)) for x in t.position])
+            columns.append(sp.Matrix.vstack(d, r.cross(d)))
+        return sp.Matrix.hstack(*columns)
 
     def equations(self) -> VehicleEquations:
         """Fossen's 6-DOF equations of this vehicle, in its named parameters."""
@@ -155,12 +182,30 @@ class Vehicle:
             "body": reduce.body_frame_model,
             "earth": reduce.earth_frame_model,
         }[choice.frame]
-        return build(
+        model = build(
             eq,
             choice.name,
             description=choice.description or self.description,
             reference=self.reference,
             default_parameter_set=str(self.path),
+        )
+        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def _thruster_inputs(self, model: Model) -> Model:
+        """The model with the thruster forces f as inputs: G u with u = tau_kept = T_kept f.
+
+        The rows of T for dropped DOFs go with their equations (A3 drops the roll moment too).
+        """
+        T = self.allocation_matrix()
+        rows = [FORCE_NAMES.index(s.name) for s in model.inputs]
+        forces = tuple(symbol(t.name) for t in self.thrusters)
+        force_units = {t.name: "N" for t in self.thrusters}
+        taus = {s.name for s in model.inputs}
+        units = tuple((k, v) for k, v in model.units if k not in taus)
+        return model.replace(
+            inputs=forces,
+            G=sp.ImmutableMatrix(sp.Matrix(model.G) * T.extract(rows, list(range(T.cols)))),
+            units=units + tuple(force_units.items()),
         )
 
     def parameter_set(self) -> ParameterSet:
@@ -251,7 +296,7 @@ class _Reader:
     def vehicle(self, allow_unphysical: bool) -> Vehicle:
         self.check_keys((), tuple(_SECTIONS), tuple(_REQUIRED))
         for section, keys in _SECTIONS.items():
-            if section != "models" and section in self.data:
+            if keys and section in self.data:  # (thrusters and models: one sub-table each)
                 self.check_keys((section,), keys, _REQUIRED.get(section, ()))
         values: dict[str, float] = {}
         M_RB = self.rigid_body(values)
@@ -260,8 +305,6 @@ class _Reader:
         self.check_positive_definite(M_RB, M_A, values, allow_unphysical)
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
-        from modelgen.model import fossen
-
         return Vehicle(
             name=name,
             description=self.string(info, "vehicle", "description", ""),
@@ -271,8 +314,9 @@ class _Reader:
             M_A=sp.ImmutableMatrix(M_A),
             D=sp.ImmutableMatrix(D),
             values=values,
-            units={n: fossen.UNITS[n] for n in values},
+            units={n: UNITS[n] for n in values},
             models=self.models(name),
+            thrusters=self.thrusters(),
         )
 
     def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
@@ -286,21 +330,28 @@ class _Reader:
 
     # -- quantities: { value = ..., unit = "..." } --------------------------------------------
     def quantity(
-        self, section: str, key: str, shape: tuple[int, ...], units, extra: Sequence[str] = ()
+        self,
+        section: str | tuple[str, ...],
+        key: str,
+        shape: tuple[int, ...],
+        units,
+        extra: Sequence[str] = (),
     ) -> np.ndarray:
         """The value of ``section.key`` as an array of ``shape``, its unit(s) checked.
 
-        ``units`` is the expected unit, or a tuple of them (one per block or entry); ``extra``
-        names further keys the entry may have.
+        ``section`` is a table name or a path of them (``("thrusters", "T1")``); ``units`` is
+        the expected unit, or a tuple of them (one per block or entry); ``extra`` names further
+        keys the entry may have.
         """
-        at = self.at(section, key)
-        entry = self.table(section)[key]
+        path = (section,) if isinstance(section, str) else section
+        at = self.at(*path, key)
+        entry = self.table(*path)[key]
         if not isinstance(entry, dict) or "value" not in entry or "unit" not in entry:
             raise at.error('must be { value = ..., unit = "..." }')
         allowed = (*_QUANTITY_KEYS, *extra)
         for k in entry:
             if k not in allowed:
-                raise self.at(section, key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
+                raise self.at(*path, key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
         value = self.array(entry["value"], shape, at)
         self.check_units(entry["unit"], units, at)
         return value
@@ -434,6 +485,26 @@ class _Reader:
         loc = self.at("added_mass", "M_A")
         warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
 
+    def thrusters(self) -> tuple[Thruster, ...]:
+        tables = self.data.get("thrusters", {})
+        if not isinstance(tables, dict):
+            raise self.at("thrusters").error("must hold [thrusters.NAME] tables")
+        return tuple(self.thruster(name) for name in tables)
+
+    def thruster(self, name: str) -> Thruster:
+        key = ("thrusters", name)
+        self.check_keys(key, _THRUSTER_KEYS, ("position", "direction"))
+        if not name.isidentifier():
+            raise self.at(*key).error("a thruster name must be a letter followed by letters, "
+                                      "digits or underscores")  # fmt: skip
+        position = self.quantity(key, "position", (3,), "m")
+        at = self.at(*key, "direction")
+        direction = self.array(self.table(*key)["direction"], (3,), at)
+        norm = float(np.linalg.norm(direction))
+        if abs(norm - 1) > 1e-9:
+            raise at.error(f"must be a unit vector, got length {norm:.6g}")
+        return Thruster(name, tuple(map(float, position)), tuple(map(float, direction)))
+
     # -- the reductions -----------------------------------------------------------------------
     def models(self, vehicle_name: str) -> tuple[ModelChoice, ...]:
         tables = self.data.get("models")
@@ -471,7 +542,20 @@ class _Reader:
             inputs=self.names(key, "inputs", kept_forces, None),
             disturbances=self.names(key, "disturbances", kept_env, None),
             parameters=self.choose(key, "parameters", PARAMETER_MODES),
+            thrusters=self.thruster_flag(key),
         )
+
+    def thruster_flag(self, key: tuple[str, ...]) -> bool:
+        table = self.table(*key)
+        flag = table.get("thrusters", False)
+        if not isinstance(flag, bool):
+            raise self.at(*key, "thrusters").error("must be true or false")
+        if flag and "inputs" in table:
+            raise self.at(*key, "inputs").error("with thrusters = true the inputs are the "
+                                                "thruster forces; drop inputs")  # fmt: skip
+        if flag and not self.data.get("thrusters"):
+            raise self.at(*key, "thrusters").error("the file has no [thrusters.NAME] tables")
+        return flag
 
     def choose(self, key: tuple[str, ...], item: str, allowed: Sequence[str]) -> str:
         value = self.table(*key).get(item, allowed[0])

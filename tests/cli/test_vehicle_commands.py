@@ -89,3 +89,13 @@ def test_build_of_a_missing_vehicle_file_names_it():
     result = run("build", "--model", "missing.toml#thesis_6dof", "--out", "/nonexistent")
     assert result.exit_code != 0
     assert "spec file 'missing.toml' does not exist" in result.output
+
+
+def test_a_thruster_direction_that_is_not_a_unit_vector_exits_non_zero(tmp_path):
+    path = tmp_path / "auv.toml"
+    thruster = '\n[thrusters.aft]\nposition = { value = [-0.3, 0, 0], unit = "m" }\n'
+    path.write_text(EXAMPLE.read_text() + thruster + "direction = [2.0, 0.0, 0.0]\n")
+    result = run("show", str(path))
+    assert result.exit_code != 0
+    (line,) = result.output.strip().splitlines()
+    assert str(path) in line and "thrusters.aft.direction: must be a unit vector" in line

@@ -240,3 +240,70 @@ def test_the_documented_example_is_the_shipped_example():
     block = re.search(r"```toml\n(.*?)```", doc, re.S)
     assert block, "docs/vehicle.md has no toml example"
     assert block.group(1) == THESIS_TEXT
+
+
+# -- thrusters -----------------------------------------------------------------------------------
+THRUSTERS = """
+[thrusters.port]
+position = { value = [-0.3, -0.1, 0.0], unit = "m" }
+direction = [1.0, 0.0, 0.0]
+
+[thrusters.starboard]
+position = { value = [-0.3, 0.1, 0.0], unit = "m" }
+direction = [1.0, 0.0, 0.0]
+
+[thrusters.vertical]
+position = { value = [0.2, 0.0, 0.05], unit = "m" }
+direction = [0.0, 0.6, 0.8]
+
+[models.by_thrusters]
+assumptions = ["A1", "A2", "A3", "A4"]
+frame = "body"
+thrusters = true
+
+[models.by_forces]
+assumptions = ["A1", "A2", "A3", "A4"]
+frame = "body"
+"""
+
+
+def test_thruster_forces_act_through_the_allocation_matrix(tmp_path):
+    vehicle = read_vehicle(_write(tmp_path, THESIS_TEXT + THRUSTERS))
+    data = tomllib.loads(THRUSTERS)["thrusters"]
+    # tau = T f with column [d; r x d], built here with numpy's cross product.
+    T = np.array(
+        [
+            np.concatenate([t["direction"], np.cross(t["position"]["value"], t["direction"])])
+            for t in data.values()
+        ]
+    ).T
+    by_thrusters, by_forces = vehicle.model("by_thrusters"), vehicle.model("by_forces")
+    assert [s.name for s in by_thrusters.inputs] == list(data)
+    assert [s.name for s in by_forces.inputs] == ["X", "Y", "Z", "N"]
+    values = {s: vehicle.values[s.name] for s in by_forces.parameters}
+    G_forces = np.array(by_forces.G.xreplace(values), float)
+    G_thrusters = np.array(by_thrusters.G.xreplace(values), float)
+    kept = [0, 1, 2, 5]  # X, Y, Z, N: A3 drops the roll and pitch moments with their equations
+    np.testing.assert_allclose(G_thrusters, G_forces @ T[kept], rtol=1e-14)
+    assert by_thrusters.unit_map["vertical"] == "N"
+
+
+@pytest.mark.parametrize(
+    "old, new, key, message",
+    [
+        ("direction = [0.0, 0.6, 0.8]", "direction = [0.0, 0.6, 0.7]",
+         "thrusters.vertical.direction", "must be a unit vector, got length 0.921954"),
+        ("thrusters = true", "thrusters = true\ninputs = [\"X\"]",
+         "models.by_thrusters.inputs", "with thrusters = true the inputs are the thruster forces"),
+        ('position = { value = [0.2, 0.0, 0.05], unit = "m" }',
+         'position = { value = [0.2, 0.0, 0.05], unit = "kg" }',
+         "thrusters.vertical.position", "unit 'kg' does not match the quantity (expected 'm')"),
+    ],
+)  # fmt: skip
+def test_bad_thruster_input_is_one_line_naming_file_and_key(tmp_path, old, new, key, message):
+    path = _write(tmp_path, THESIS_TEXT + THRUSTERS.replace(old, new, 1))
+    with pytest.raises(ModelgenError) as err:
+        read_vehicle(path)
+    text = str(err.value)
+    assert "\n" not in text and text.startswith(f"{path}:")
+    assert f" {key}: " in text and message in text
