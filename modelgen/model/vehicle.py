@@ -14,6 +14,7 @@ The file is read as data only: nothing in it is evaluated.
 
 from __future__ import annotations
 
+import re
 import tomllib
 import warnings
 from collections.abc import Sequence
@@ -159,6 +160,22 @@ class Vehicle:
     def model(self, name: str | None = None) -> Model:
         """The chosen model ``name`` (default: the file's first), derived and reduced."""
         choice = self._choice(name)
+        build = {
+            "position-velocity": reduce.position_velocity_model,
+            "body": reduce.body_frame_model,
+            "earth": reduce.earth_frame_model,
+        }[choice.frame]
+        model = build(
+            self.reduced_equations(choice),
+            choice.name,
+            description=choice.description or self.description,
+            reference=self.reference,
+            default_parameter_set=str(self.path),
+        )
+        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def reduced_equations(self, choice: ModelChoice) -> VehicleEquations:
+        """Fossen's equations under the choice's assumptions, DOFs, inputs and disturbances."""
         eq = self.equations()
         for key in ("A1", "A2", "A3", "A4"):
             if key in choice.assumptions:
@@ -172,24 +189,11 @@ class Vehicle:
             eq = eq.substitute(exact, "parameters substituted")
         kept_forces = [FORCE_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs]
         kept_env = [ENVIRONMENT_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs]
-        eq = reduce.apply(
+        return reduce.apply(
             eq,
             reduce.actuate(choice.inputs if choice.inputs is not None else kept_forces),
             reduce.disturb(choice.disturbances if choice.disturbances is not None else kept_env),
         )
-        build = {
-            "position-velocity": reduce.position_velocity_model,
-            "body": reduce.body_frame_model,
-            "earth": reduce.earth_frame_model,
-        }[choice.frame]
-        model = build(
-            eq,
-            choice.name,
-            description=choice.description or self.description,
-            reference=self.reference,
-            default_parameter_set=str(self.path),
-        )
-        return self._thruster_inputs(model) if choice.thrusters else model
 
     def _thruster_inputs(self, model: Model) -> Model:
         """The model with the thruster forces f as inputs: G u with u = tau_kept = T_kept f.
@@ -497,6 +501,11 @@ class _Reader:
         if not name.isidentifier():
             raise self.at(*key).error("a thruster name must be a letter followed by letters, "
                                       "digits or underscores")  # fmt: skip
+        if re.fullmatch(r"t\d+", name):
+            # The code generator names its temporaries t1, t2, ... (codegen/program.py), and an
+            # input of that name would be shadowed in the generated C.
+            raise self.at(*key).error(f"thruster name {name!r} clashes with the generated "
+                                      "code's temporaries t1, t2, ...; choose another")  # fmt: skip
         position = self.quantity(key, "position", (3,), "m")
         at = self.at(*key, "direction")
         direction = self.array(self.table(*key)["direction"], (3,), at)

@@ -298,6 +298,8 @@ def test_thruster_forces_act_through_the_allocation_matrix(tmp_path):
         ('position = { value = [0.2, 0.0, 0.05], unit = "m" }',
          'position = { value = [0.2, 0.0, 0.05], unit = "kg" }',
          "thrusters.vertical.position", "unit 'kg' does not match the quantity (expected 'm')"),
+        ("[thrusters.port]", "[thrusters.t1]", "thrusters.t1",
+         "clashes with the generated code's temporaries"),
     ],
 )  # fmt: skip
 def test_bad_thruster_input_is_one_line_naming_file_and_key(tmp_path, old, new, key, message):
