@@ -309,6 +309,9 @@ class _Reader:
         self.check_positive_definite(M_RB, M_A, values, allow_unphysical)
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
+        if not name.isidentifier():
+            raise self.at("vehicle", "name").error(f"{name!r} must be a letter followed by "
+                                                   "letters, digits or underscores")  # fmt: skip
         return Vehicle(
             name=name,
             description=self.string(info, "vehicle", "description", ""),

@@ -177,6 +177,11 @@ BAD = {
         "added_mass.M_AA",
         "unknown key",
     ),
+    "vehicle name not an identifier": (
+        ('name = "thesis_auv"', 'name = "thesis auv"'),
+        "vehicle.name",
+        "'thesis auv' must be a letter followed by letters, digits or underscores",
+    ),
     "unknown assumption": (
         ('assumptions = ["A1", "A2", "A3", "A4"]\ndofs = ["u", "w"]',
          'assumptions = ["A1", "A5"]\ndofs = ["u", "w"]'),
