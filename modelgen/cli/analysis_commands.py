@@ -41,7 +41,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
 
     with progress(f"linearize {model}") as step:
         step("loading the model")
-        m = resolve_model(model)
+        m = resolve_model(model, allow_unphysical)
         point = parse_assignments(at)
         values = resolve_parameter_values(m, params, allow_unphysical)
         step("Jacobians")
@@ -83,7 +83,7 @@ def observability_command(
 
     with progress(f"observability {model}") as step:
         step("loading the model")
-        m = resolve_model(model)
+        m = resolve_model(model, allow_unphysical)
         values = resolve_parameter_values(m, params, allow_unphysical)
         known = {k: v for k, v in values.items() if v is not None}
         point = parse_assignments(at) if at is not None else None

@@ -167,7 +167,10 @@ def _non_finite_path(data: object, path: str) -> str | None:
     return None
 
 
-MODEL_HELP = "a catalog model name (see `modelgen list`) or a user spec file ending in .toml"
+MODEL_HELP = (
+    "a catalog model name (see `modelgen list`), a user spec file ending in .toml, or a vehicle "
+    "file (FILE.toml#MODEL picks one of its models)"
+)
 
 
 def model_argument(fn):
@@ -198,11 +201,18 @@ def _is_file(path: Path) -> bool:
         return False
 
 
+def _toml_path(name: str) -> Path | None:
+    """The file a ``.toml`` argument names (``FILE.toml#MODEL`` picks a vehicle file's model)."""
+    head = name.split("#", 1)[0]
+    return Path(head) if head.endswith(".toml") else None
+
+
 def require_spec_files(names, what: str = "spec file") -> None:
     """Refuse a ``.toml`` argument that is not a readable file, before any work is done."""
     for name in names:
-        if name.endswith(".toml") and not _is_file(Path(name)):
-            raise ModelgenError(f"{what} {name!r} does not exist or is not a file")
+        path = _toml_path(name)
+        if path is not None and not _is_file(path):
+            raise ModelgenError(f"{what} {str(path)!r} does not exist or is not a file")
 
 
 def require_folder(path: Path, option: str) -> None:
@@ -212,10 +222,12 @@ def require_folder(path: Path, option: str) -> None:
         raise ModelgenError(f"{option} {str(path)!r} exists and is not a folder")
 
 
-def resolve_model(name_or_spec: str):
-    """Load a catalog model or a spec file, with a clear error for a missing file."""
-    from modelgen.model.catalog import load_model
+def resolve_model(name_or_spec: str, allow_unphysical: bool = False):
+    """Load a catalog model, a spec file or a vehicle file (``FILE.toml#MODEL`` picks one of its
+    models), with a clear error for a missing file."""
+    from modelgen.model.catalog import load_model, model_file
 
-    if name_or_spec.endswith(".toml") and not _is_file(Path(name_or_spec)):
-        raise ModelgenError(f"spec file {name_or_spec!r} does not exist")
-    return load_model(name_or_spec)
+    path = model_file(name_or_spec)
+    if path is not None and not _is_file(path):
+        raise ModelgenError(f"spec file {str(path)!r} does not exist")
+    return load_model(name_or_spec, allow_unphysical)
