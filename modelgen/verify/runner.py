@@ -251,7 +251,8 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
         results_json += [r.to_dict() for r in res]
         if ctrl.state_blocks and integrator:
             checks += check_steps(src, name, ctrl, fns, integrator, compilers,
-                                  workdir / "step" / name, f"{cid}/step", precision)
+                                  workdir / "generated" / CONTROLLERS_DIR / name, f"{cid}/step",
+                                  precision)
         if float_builds and precision == "double" and compilers:
             _float_build_check(render_controller(recipe, "float", integrator=integrator
                                                  or "rk4").files,
@@ -431,7 +432,7 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
     if stateful:
         checks += check_steps(src, module, case.controller, case.functions, "rk4",
-                              env.compilers, env.workdir / "step" / module,
+                              env.compilers, env.workdir / module,
                               f"{env.name}/{case.name}/step")
     if env.float_builds and env.compilers:
         _float_build_check(render_controller(case.recipe, "float").files,

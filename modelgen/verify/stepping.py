@@ -149,7 +149,9 @@ def check_steps(
     cid: str,
     precision: str = "double",
 ) -> list:
-    """One check per implementation (numpy, and C per compiler) of the module's step."""
+    """One check per implementation (numpy, and C per compiler) of the module's step;
+    ``workdir`` is the one :func:`modelgen.verify.equivalence.check_module` compiled the
+    module's functions in (its libraries are reused)."""
     from modelgen.codegen.compile import compile_shared
     from modelgen.verify.runner import Check
 
@@ -158,8 +160,10 @@ def check_steps(
     refs = [_reference(ctrl, fns, method, p) for p in points]
     impls: list[tuple[str, Any]] = [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl, p))]
     for cc in compilers:
-        lib = Path(workdir) / f"lib{module}_step_{cc}.so"
-        Path(workdir).mkdir(parents=True, exist_ok=True)
+        # the library check_module builds from the same source and flags (equivalence.py:
+        # ``workdir / cc``), reused when it is there: one compile of a module per compiler
+        lib = Path(workdir) / cc / f"lib{module}_{cc}_{precision}.so"
+        lib.parent.mkdir(parents=True, exist_ok=True)
 
         def run(p, lib=lib, cc=cc):
             if not lib.is_file():
