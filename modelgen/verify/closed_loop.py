@@ -68,6 +68,11 @@ class ControllerCase:
     init: dict[str, np.ndarray] = field(default_factory=dict)
     offsets: dict[str, int] = field(default_factory=dict)
     monitor: MonitorSet | None = None
+    # the declarations the closed loop reads every evaluation, taken once (a controller may
+    # build its properties anew on each access: the RDE's P block checks its symmetry)
+    signal_roles: tuple[tuple[str, Role], ...] = ()
+    block_slices: tuple[tuple[str, int, int], ...] = ()
+    arguments: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
     @property
     def name(self) -> str:
@@ -227,13 +232,17 @@ def design_case(
         k: np.asarray(v, dtype=float).reshape(-1) for k, v in ctrl.parameter_values().items()
     }
     case.init = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in ctrl.initial_state().items()}
-    monitors = []
+    monitors, slices = [], []
     for b in ctrl.state_blocks:
         case.offsets[b.name] = offset
+        slices.append((b.name, offset, b.size))
         if b.positive_definite:
             monitors.append((b.name, PMonitor(offset, b.arg.matrix.rows)))
         offset += b.size
     case.monitor = MonitorSet(tuple(monitors)) if monitors else None
+    case.block_slices = tuple(slices)
+    case.signal_roles = tuple((s.arg.name, s.role) for s in ctrl.signals)
+    case.arguments = {f.name: tuple(a.name for a in f.inputs) for f in case.functions}
     return case, None
 
 
@@ -326,8 +335,7 @@ def case_values(
     is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
     u, so the loop has no algebraic part)."""
     n = setup.model.n_states
-    ctrl = case.controller
-    roles = {s.role for s in ctrl.signals}
+    roles = {role for _, role in case.signal_roles}
     by_role = {
         Role.PLANT_STATE: z[:n],
         **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),
@@ -339,10 +347,9 @@ def case_values(
         by_role[Role.PLANT_OUTPUT] = plant(
             "output", z[:n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
         )
-    values = {s.arg.name: by_role[s.role] for s in ctrl.signals}
-    for b in ctrl.state_blocks:
-        o = case.offsets[b.name]
-        values[b.name] = z[o : o + b.size]
+    values = {name: by_role[role] for name, role in case.signal_roles}
+    for name, o, size in case.block_slices:
+        values[name] = z[o : o + size]
     values.update(case.params)
     return by_role, values
 
@@ -350,15 +357,15 @@ def case_values(
 def call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
     """Call function ``name`` of a case through ``backend``, arguments by name from
     ``values``."""
-    return backend(name, *[values[a.name] for a in case.function(name).inputs])
+    return backend(name, *[values[a] for a in case.arguments[name]])
 
 
 def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference=None):
     """``f(t, z)`` of the closed loop, plus z0 and the block monitor; ``reference`` evaluates
     the reference functions (default: their symbolic definition)."""
     n = setup.model.n_states
-    blocks = case.controller.state_blocks
-    rhs_names = [derivative_function(b.name) for b in blocks]
+    blocks = [name for name, _, _ in case.block_slices]
+    rhs_names = [derivative_function(b) for b in blocks]
     p = () if setup.p is None else (setup.p,)
     ode_ref = setup.reference.is_ode
 
@@ -371,7 +378,7 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, referen
         parts += [call(ctrl, case, r, values) for r in rhs_names]
         return np.concatenate(parts)
 
-    z0 = [setup.x0] + ([setup.xr0] if ode_ref else []) + [case.init[b.name] for b in blocks]
+    z0 = [setup.x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
     return f, np.concatenate(z0), case.monitor
 
 
