@@ -10,7 +10,7 @@ import click
 from rich.console import Console
 
 from modelgen.cli.app import main, require_spec_files
-from modelgen.codegen.integrators import INTEGRATORS
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 
 
 @main.command("build")
@@ -52,7 +52,7 @@ from modelgen.codegen.integrators import INTEGRATORS
 @click.option(
     "--integrator",
     type=click.Choice(sorted(INTEGRATORS)),
-    default="rk4",
+    default=DEFAULT_INTEGRATOR,
     show_default=True,
     help="the fixed-step method of every controller's *_step (explicit Euler, Heun, classic RK4)",
 )

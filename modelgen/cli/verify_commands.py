@@ -146,7 +146,8 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     from modelgen.errors import ModelgenError
 
     sc = load_scenario(scenario)
-    spec = next((c for c in sc.cases if c.kind == "pdc" and c.fields["gains"] == "lmi"), None)
+    kind = pdc.PDCController.kind
+    spec = next((c for c in sc.cases if c.kind == kind and c.fields["gains"] == "lmi"), None)
     if spec is None:
         raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' with gains = 'lmi'")
     context = sc.design_context()

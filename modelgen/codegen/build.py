@@ -56,6 +56,7 @@ from modelgen.codegen.controllers import (
     controller_functions,
     controller_structure,
     functions_hash,
+    module_input_hash,
 )
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
 from modelgen.codegen.names import check_module_name
@@ -448,7 +449,7 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
     programs = _programs(name, functions)
     suffix = "f" if precision == "float" else ""
     stateful = _stateful_context(ctrl, method, suffix)
-    input_hash = functions_hash(functions, method.name if stateful else "")
+    input_hash = module_input_hash(functions, ctrl, method.name)
     origin = origin + (f"; *_step: {method.title}" if stateful else "")
     try:
         c_files = generate_c(name, programs, precision=precision, origin=origin,

@@ -21,7 +21,6 @@ import hashlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
-from pathlib import Path
 
 import sympy as sp
 
@@ -43,6 +42,7 @@ __all__ = [
     "controller_structure",
     "controller_functions",
     "functions_hash",
+    "module_input_hash",
 ]
 
 #: Subfolder of the build output holding one folder per controller module.
@@ -161,6 +161,7 @@ def functions_hash(functions: Sequence[SymbolicFunction], integrator: str = "") 
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def scenario_file(recipe: ControllerRecipe) -> Path:
-    """The scenario file a recipe comes from."""
-    return _scenario(recipe.scenario).path
+def module_input_hash(functions: Sequence[SymbolicFunction], controller, integrator: str) -> str:
+    """The input hash of a controller module: its functions, and the integrator of its
+    ``*_step`` when the controller has state blocks (a stateless one has no step)."""
+    return functions_hash(functions, integrator if controller.state_blocks else "")

@@ -40,6 +40,7 @@ from modelgen.errors import ModelgenError
 __all__ = [
     "LAYOUTS",
     "CONTROL_FUNCTION",
+    "GAIN_ROLE",
     "ArgSpec",
     "FunctionSpec",
     "Role",
@@ -60,6 +61,9 @@ LAYOUTS = ("vector", "matrix", "symmetric")
 
 #: The generated function that computes the controller's output.
 CONTROL_FUNCTION = "control"
+
+#: The role of an extra function whose output is a gain matrix (its norm is a run metric).
+GAIN_ROLE = "gain"
 
 
 def derivative_function(block: str) -> str:
@@ -219,7 +223,6 @@ class DesignContext:
         model: Any,
         parameter_values: Mapping[str, float] | None = None,
         fuzzy: Callable[[], Any] | None = None,
-        fuzzy_name: str | None = None,
         source: str = "",
         reference_states: Sequence[sp.Symbol] | None = None,
         reference_rhs: Sequence[sp.Expr] | None = None,
@@ -231,7 +234,6 @@ class DesignContext:
         self.model = model
         self.parameter_values = dict(parameter_values or {})
         self._fuzzy = fuzzy
-        self.fuzzy_name = fuzzy_name
         self.source = source
         self.reference_states = tuple(reference_states) if reference_states else None
         self.reference_rhs = tuple(reference_rhs) if reference_rhs else None
@@ -465,4 +467,14 @@ class Controller(ABC):
                     inter,
                 )
             )
-        return (*fns, *self.extra_functions())
+        out = (*fns, *self.extra_functions())
+        # a function name becomes a C identifier and is printed inside the example main.c's
+        # string literals: it must be an identifier, and each one once
+        names = [f.name for f in out]
+        bad = [nm for nm in names if not nm.isidentifier() or names.count(nm) > 1]
+        if bad:
+            raise ModelgenError(
+                f"controller {self.name}: function name {bad[0]!r} is not an identifier or "
+                "repeats"
+            )
+        return out

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from modelgen.controllers.base import (
+    GAIN_ROLE,
     ArgSpec,
     CaseCheck,
     Controller,
@@ -833,7 +834,7 @@ class PDCController(Controller):
             FunctionSpec("gain", (x_arg, g_arg), (ArgSpec(
                 "K", self.K, "matrix", f"K(x) = sum_i alpha_i K_i, {m} x {n} row-major"),),
                 "PDC gain K(x) = sum_i alpha_i(x) K_i (u = -K Delta convention).",
-                self.intermediates, role="gain"),
+                self.intermediates, role=GAIN_ROLE),
         )
 
     def parameter_values(self) -> dict[str, np.ndarray]:

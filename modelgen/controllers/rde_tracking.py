@@ -60,6 +60,7 @@ import sympy as sp
 
 from modelgen.analysis.riccati import pack, riccati_rhs, unpack
 from modelgen.controllers.base import (
+    GAIN_ROLE,
     ArgSpec,
     CaseCheck,
     CaseRun,
@@ -647,7 +648,7 @@ class RDETrackingController(Controller):
             FunctionSpec("gain", (x_arg, P_arg, c_arg), (ArgSpec(
                 "K", self.K_c, "matrix", f"K = 2 B+ R1 P, {self.m} x {self.n} row-major"),),
                 "Time-varying gain K = 2 (B^T B)^-1 B^T R1 P (eq. 3.19); "
-                f"{self._constants_doc}.", self.intermediates, role="gain"),
+                f"{self._constants_doc}.", self.intermediates, role=GAIN_ROLE),
         )
 
     def parameter_values(self) -> dict[str, np.ndarray]:

@@ -194,7 +194,6 @@ class Scenario:
             model=self.model(),
             parameter_values=self.parameter_values,
             fuzzy=(lambda: fuzzy_model(fuzzy)) if fuzzy else None,
-            fuzzy_name=fuzzy,
             source=self.path.name,
             reference_states=self.reference_states,
             reference_rhs=self.reference_rhs,

@@ -26,7 +26,13 @@ import sympy as sp
 
 from modelgen.codegen.controllers import ControllerRecipe, controller_functions
 from modelgen.codegen.function import Argument, Output, SymbolicFunction, storage_positions
-from modelgen.controllers.base import CONTROL_FUNCTION, Controller, Role, derivative_function
+from modelgen.controllers.base import (
+    CONTROL_FUNCTION,
+    GAIN_ROLE,
+    Controller,
+    Role,
+    derivative_function,
+)
 from modelgen.controllers.registry import case_kind
 from modelgen.controllers.scenario import CaseSpec, Scenario
 from modelgen.controllers.signals import TIME
@@ -71,6 +77,7 @@ class ControllerCase:
     # the declarations the closed loop reads every evaluation, taken once (a controller may
     # build its properties anew on each access: the RDE's P block checks its symmetry)
     signal_roles: tuple[tuple[str, Role], ...] = ()
+    roles: frozenset[Role] = frozenset()
     block_slices: tuple[tuple[str, int, int], ...] = ()
     arguments: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
@@ -89,17 +96,12 @@ class ControllerCase:
         """The generated module's name (``generated/controllers/<module>/`` when committed)."""
         return self.recipe.module
 
-    def function(self, name: str):
-        """The SymbolicFunction called ``name``."""
-        for f in self.functions:
-            if f.name == name:
-                return f
-        raise KeyError(name)
-
     @property
     def gain_function(self) -> str | None:
         """The extra function with role ``gain`` (its norm is a metric), if any."""
-        return next((f.name for f in self.controller.extra_functions() if f.role == "gain"), None)
+        return next(
+            (f.name for f in self.controller.extra_functions() if f.role == GAIN_ROLE), None
+        )
 
 
 class ReferenceSignals:
@@ -242,6 +244,7 @@ def design_case(
     case.monitor = MonitorSet(tuple(monitors)) if monitors else None
     case.block_slices = tuple(slices)
     case.signal_roles = tuple((s.arg.name, s.role) for s in ctrl.signals)
+    case.roles = frozenset(role for _, role in case.signal_roles)
     case.arguments = {f.name: tuple(a.name for a in f.inputs) for f in case.functions}
     return case, None
 
@@ -335,7 +338,7 @@ def case_values(
     is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
     u, so the loop has no algebraic part)."""
     n = setup.model.n_states
-    roles = {role for _, role in case.signal_roles}
+    roles = case.roles
     by_role = {
         Role.PLANT_STATE: z[:n],
         **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),

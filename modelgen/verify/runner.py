@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
 
@@ -213,7 +214,7 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
         CONTROLLERS_DIR,
         controller_functions,
         controller_structure,
-        functions_hash,
+        module_input_hash,
         recipe_for,
     )
     from modelgen.verify.equivalence import check_module
@@ -234,10 +235,9 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
             checks.append(Check(f"{cid}/reference", f"generated {label}: symbolic reference",
                                 False, f"manifest recipe {entry.get('recipe')!r} unusable: {err}"))
             continue
-        integrator = entry.get("integrator", "")
+        integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
         ctrl = controller_structure(recipe)
-        fresh = entry.get("input_hash") == functions_hash(fns, integrator if
-                                                          ctrl.state_blocks else "")
+        fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator)
         checks.append(Check(f"{cid}/up_to_date", f"generated {label}: up to date", fresh,
                             "input hash matches the controller's functions" if fresh else
                             "input hash in the manifest differs from the controller's functions:"
@@ -249,13 +249,12 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
                            numpy_module=src / f"{name}.py")
         _summarise(res, "generated controller", checks)
         results_json += [r.to_dict() for r in res]
-        if ctrl.state_blocks and integrator:
+        if ctrl.state_blocks:
             checks += check_steps(src, name, ctrl, fns, integrator, compilers,
                                   workdir / "generated" / CONTROLLERS_DIR / name, f"{cid}/step",
                                   precision)
         if float_builds and precision == "double" and compilers:
-            _float_build_check(render_controller(recipe, "float", integrator=integrator
-                                                 or "rk4").files,
+            _float_build_check(render_controller(recipe, "float", integrator=integrator).files,
                                workdir / "float" / CONTROLLERS_DIR / name, name, fns,
                                workdir / "float-build" / CONTROLLERS_DIR / name, compilers,
                                "controller float build", checks, results_json)
@@ -431,7 +430,7 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
     _summarise(res, "controller", checks)
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
     if stateful:
-        checks += check_steps(src, module, case.controller, case.functions, "rk4",
+        checks += check_steps(src, module, case.controller, case.functions, DEFAULT_INTEGRATOR,
                               env.compilers, env.workdir / module,
                               f"{env.name}/{case.name}/step")
     if env.float_builds and env.compilers:
@@ -444,10 +443,11 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
 
 def _module_matches(env: _Env, case, entry: dict) -> Check:
     """A committed module serves a case only if it generates the case's functions."""
-    from modelgen.codegen.controllers import CONTROLLERS_DIR, functions_hash
+    from modelgen.codegen.controllers import CONTROLLERS_DIR, module_input_hash
 
-    integrator = entry.get("integrator", "") if case.controller.state_blocks else ""
-    same = entry.get("input_hash") == functions_hash(case.functions, integrator)
+    integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
+    same = entry.get("input_hash") == module_input_hash(case.functions, case.controller,
+                                                        integrator)
     return env.check(f"{case.name}/module", f"{case.name}: committed module {CONTROLLERS_DIR}/"
                      f"{case.module} generates this case", same,
                      "its input hash matches the case's functions" if same else

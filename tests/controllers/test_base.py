@@ -63,3 +63,19 @@ def test_functions_are_the_output_law_one_rhs_per_block_and_the_extras():
 def test_names_the_generated_step_uses_are_refused(name):
     with pytest.raises(ModelgenError, match="reserved or not an identifier"):
         _Toy(name).functions()
+
+
+def test_extra_functions_need_identifier_names_that_do_not_repeat():
+    from modelgen.controllers.base import FunctionSpec
+
+    class Extra(_Toy):
+        def __init__(self, name):
+            super().__init__()
+            self.extra = name
+
+        def extra_functions(self):
+            return (FunctionSpec(self.extra, (), (ArgSpec("y", x, "vector"),)),)
+
+    for name in ('bad"name', "control"):
+        with pytest.raises(ModelgenError, match="is not an identifier or repeats"):
+            Extra(name).functions()
