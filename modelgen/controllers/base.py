@@ -41,6 +41,7 @@ __all__ = [
     "LAYOUTS",
     "CONTROL_FUNCTION",
     "GAIN_ROLE",
+    "DOMAIN_ROLE",
     "ArgSpec",
     "FunctionSpec",
     "Role",
@@ -64,6 +65,11 @@ CONTROL_FUNCTION = "control"
 
 #: The role of an extra function whose output is a gain matrix (its norm is a run metric).
 GAIN_ROLE = "gain"
+
+#: The role of an extra function whose outputs are margins that must stay positive: where the
+#: controller's definitions exist (e.g. the fixed point of an implicit gain). A simulation stops
+#: when one crosses zero and reports it as a finding (status ``left_domain``).
+DOMAIN_ROLE = "domain"
 
 
 def derivative_function(block: str) -> str:
@@ -133,6 +139,8 @@ class Role(StrEnum):
     REFERENCE = "reference"
     REFERENCE_DOT = "reference_dot"
     REFERENCE_DDOT = "reference_ddot"
+    #: the time t (a 1-vector), for open-loop inputs and time-varying laws; held over a step
+    TIME = "time"
 
 
 @dataclass(frozen=True)
@@ -201,12 +209,14 @@ class CaseRun:
     ``status`` (``ok``, ``finite_escape``, ``lost_positive_definiteness``,
     ``integration_failed``), ``t_event`` and, per monitored block B, ``min_eig_B`` /
     ``max_eig_B``; ``event`` the values at a stopping event; ``initial_error`` is
-    ||x(0) - x_ref(0)||.
+    ||x(0) - x_ref(0)||. ``samples`` holds the sampled run: ``t``, ``x`` (plant state), ``xr``
+    (reference), ``u`` and each state block by name (storage layout), one row per sample.
     """
 
     metrics: dict[str, Any]
     event: dict[str, Any]
     initial_error: float
+    samples: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class DesignContext:
@@ -230,6 +240,7 @@ class DesignContext:
         xr0: np.ndarray | None = None,
         case_fields: Callable[[str], dict[str, Any]] | None = None,
         progress: Callable[[str], None] | None = None,
+        case_x0: Callable[[str], np.ndarray] | None = None,
     ) -> None:
         self.model = model
         self.parameter_values = dict(parameter_values or {})
@@ -239,6 +250,7 @@ class DesignContext:
         self.reference_rhs = tuple(reference_rhs) if reference_rhs else None
         self.x0, self.xr0 = x0, xr0
         self._case_fields = case_fields
+        self._case_x0 = case_x0
         self.say = progress or (lambda _m: None)
         self._cache: dict[Any, Any] = {}
 
@@ -256,6 +268,12 @@ class DesignContext:
         if self._case_fields is None:
             raise ModelgenError(f"{self.source}: no other cases to read {name!r} from")
         return self._case_fields(name)
+
+    def case_x0(self, name: str) -> np.ndarray | None:
+        """The plant initial state of case ``name`` (its own ``x0``, else the scenario's)."""
+        if self._case_x0 is None:
+            return self.x0
+        return self._case_x0(name)
 
     def cached(self, key: Any, compute: Callable[[], Any]) -> Any:
         """``compute()`` once per key per scenario (designs shared between cases)."""
@@ -377,6 +395,7 @@ class Controller(ABC):
             Role.REFERENCE: (0.0, 0.0),
             Role.REFERENCE_DOT: (2.0, -1.0),
             Role.REFERENCE_DDOT: (0.0, 0.0),
+            Role.TIME: (0.5, 0.0),
         }
         out = {s.arg.name: _ramp(s.arg.size, *ramps[s.role]) for s in self.signals}
         for b in self.state_blocks:
@@ -405,6 +424,28 @@ class Controller(ABC):
 
     def report(self) -> dict[str, Any]:
         """Kind-specific design facts for the JSON report."""
+        return {}
+
+    #: False for a case that does not track the reference (an observer run open loop): its
+    #: runs get no tracking metrics and no settling claims.
+    tracks_reference: ClassVar[bool] = True
+
+    @property
+    def step_point_scale(self) -> float:
+        """The scale of the random positive definite blocks the step check starts from (their
+        eigenvalues lie in [n, 2 n] times it): a controller defined only for small blocks
+        (a domain function) lowers it."""
+        return 1.0
+
+    def run_metrics(self, run: CaseRun) -> dict[str, Any]:
+        """Kind-specific metrics of a simulated run (merged into ``run.metrics`` before
+        :meth:`checks`), e.g. an observer's estimation error."""
+        return {}
+
+    def scenario_entries(self, run: CaseRun | None) -> dict[str, Any]:
+        """Entries this case adds at the top level of its scenario's JSON section (a report
+        contract such as ``observer`` or ``printed_gains``); ``run`` is None when the case
+        was not simulated. Two cases may not add the same key."""
         return {}
 
     def not_runnable(self) -> str | None:

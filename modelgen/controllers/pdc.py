@@ -78,6 +78,7 @@ __all__ = [
     "solve_pdc",
     "max_decay_pdc",
     "solve_observer",
+    "max_decay_observer",
     "certify_gains",
     "certified_decay_rate",
     "check_pdc_conditions",
@@ -540,12 +541,14 @@ def solve_observer(
     gain_bound: float | None = None,
     margin: float = DEFAULT_MARGIN,
     solver: str | None = None,
+    fixed_gains: Sequence[np.ndarray] | None = None,
 ) -> LMIResult:
     """Observer gains L_i = P^-1 N_i from the dual conditions (common P, decay rate a).
 
     The estimation error obeys e' = sum_ij alpha_i alpha_j (A_i - L_i C_j) e; V = e^T P e.
     ``||N_i||`` is minimised (and capped by ``gain_bound``, giving ||L_i|| <= gain_bound with
-    P >= I).
+    P >= I). With ``fixed_gains`` the L_i are given (N_i = P L_i) and only a common P is
+    sought: the certificate of printed observer gains.
     """
     import cvxpy as cp
 
@@ -563,16 +566,22 @@ def solve_observer(
     if decay_rate < 0:
         raise ModelgenError(f"decay rate must be >= 0, got {decay_rate}")
     P = cp.Variable((n, n), symmetric=True)
-    N = [cp.Variable((n, p)) for _ in A]
-    t = cp.Variable()
     cons = [P >> np.eye(n)]
+    if fixed_gains is not None:
+        fixed = _as_family(fixed_gains, "L", n, p)
+        N = [P @ Li for Li in fixed]
+        objective = cp.Minimize(0)
+    else:
+        N = [cp.Variable((n, p)) for _ in A]
+        t = cp.Variable()
+        for Ni in N:
+            cons.append(cp.bmat([[t * np.eye(p), Ni.T], [Ni, t * np.eye(n)]]) >> 0)
+        if gain_bound is not None:
+            cons.append(t <= gain_bound)
+        objective = cp.Minimize(t)
     for _, L in observer_blocks(A, C, P, N, decay_rate, relaxation):
         cons.append(L << -margin * np.eye(n))
-    for Ni in N:
-        cons.append(cp.bmat([[t * np.eye(p), Ni.T], [Ni, t * np.eye(n)]]) >> 0)
-    if gain_bound is not None:
-        cons.append(t <= gain_bound)
-    prob = cp.Problem(cp.Minimize(t), cons)
+    prob = cp.Problem(objective, cons)
     status, used, secs = _solve(prob, solver)
     if not status.startswith("optimal") or P.value is None:
         infeasible = status.startswith("infeasible")
@@ -580,8 +589,8 @@ def solve_observer(
                          used, secs, requested_decay_rate=decay_rate, gain_bound=gain_bound,
                          margin=margin, message="the LMIs are infeasible" if infeasible else status)
     Pv = 0.5 * (P.value + P.value.T)
-    Nv = [Ni.value for Ni in N]
-    Lg = [np.linalg.solve(Pv, Ni) for Ni in Nv]
+    Lg = (fixed if fixed_gains is not None else
+          [np.linalg.solve(Pv, Ni.value) for Ni in N])
     worst, name = _max_eig(observer_blocks(A, C, Pv, [Pv @ L for L in Lg], decay_rate, relaxation))
     ok = worst < 0 and np.linalg.eigvalsh(Pv).min() > 0
     return LMIResult("observer", relaxation, "feasible" if ok else "numerically_infeasible",
@@ -589,6 +598,36 @@ def solve_observer(
                      decay_rate=decay_rate if ok else None, requested_decay_rate=decay_rate,
                      gain_bound=gain_bound, margin=margin, max_eigenvalue=worst,
                      message="" if ok else f"block {name} has eigenvalue {worst:.3g}")
+
+
+def max_decay_observer(
+    A: Sequence[np.ndarray],
+    C: Sequence[np.ndarray],
+    gain_bound: float | None = None,
+    relaxation: str = "tanaka-wang",
+    tol: float = DEFAULT_BISECTION_TOL,
+    decay_max: float = 1e3,
+    fixed_gains: Sequence[np.ndarray] | None = None,
+) -> LMIResult:
+    """Observer gains (or a certificate of ``fixed_gains``) with the largest decay rate, by
+    bisection on :func:`solve_observer`; ``gain_bound`` caps ||L_i|| of a design."""
+    if fixed_gains is None and (not gain_bound or gain_bound <= 0):
+        raise ModelgenError("max_decay_observer needs a positive gain_bound for a design")
+    t0 = time.perf_counter()
+
+    def once(a: float) -> LMIResult:
+        return solve_observer(A, C, a, relaxation, gain_bound, fixed_gains=fixed_gains)
+
+    base = once(0.0)
+    if not base.feasible:
+        return base
+    a, calls = _bisect(lambda v: once(v).feasible, 0.0, 0.5, decay_max, tol)
+    res = once(a) if a > 0 else base
+    if not res.feasible:
+        res, a = base, 0.0
+    res.method = "observer-certify" if fixed_gains is not None else "observer-max-decay"
+    res.solves, res.solve_time_s = calls + 2, time.perf_counter() - t0
+    return res
 
 
 # ----------------------------------------------------------------------------- the PDC law

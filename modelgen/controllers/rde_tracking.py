@@ -101,18 +101,20 @@ def are_solution(A2: np.ndarray, Q2: np.ndarray, R2: np.ndarray) -> np.ndarray:
     return 0.5 * (P2 + P2.T)
 
 
-def sector_f1(ts_model, samples: int = 20000, seed: int = 0) -> dict[str, Any]:
+def sector_f1(ts_model, samples: int = 20000, seed: int = 0,
+              region: dict[str, tuple[float, float]] | None = None) -> dict[str, Any]:
     """Sector bound ||eta||^2 <= f0 + f1 ||x||^2 (eq. 3.15) for the integrated modelling error.
 
     eta(x, u) = f(x) + g(x) u - A(x) x - B(x) u (disturbances 0) over the box of the T-S
-    partitions' ranges, computed by :func:`modelgen.analysis.takagi_sugeno.error_bound`
-    (sampling, an LP for f1, local polishing of f0). Returns {"f0", "f1", "method", "samples",
-    "worst_point", "box"}.
+    partitions' ranges (or ``region``, a box per state), computed by
+    :func:`modelgen.analysis.takagi_sugeno.error_bound` (sampling, an LP for f1, local polishing
+    of f0). Returns {"f0", "f1", "method", "samples", "worst_point", "box"}.
     """
     from modelgen.analysis.takagi_sugeno import error_bound
 
     m = ts_model.model
-    region = {p.variable: (float(p.lo), float(p.hi)) for p in ts_model.rule_base.partitions}
+    if region is None:
+        region = {p.variable: (float(p.lo), float(p.hi)) for p in ts_model.rule_base.partitions}
     missing = [s.name for s in m.states if s.name not in region]
     if missing:
         raise ModelgenError("sector_f1: the T-S partitions do not bound the states "
@@ -188,21 +190,7 @@ def design_constants(
     ``A2``, ``Q2``, ``R2`` are the diagonals of the constant matrices of eq. 3.26.
     """
     loc = ts_model.numeric_locals()["A"]
-    notes = []
-    lam_min = [float(np.linalg.eigvalsh(0.5 * (a + a.T)).min()) for a in loc]
-    eig_re = [float(np.linalg.eigvals(a).real.min()) for a in loc]
-    if alpha == "rule":
-        alpha_v = 0.5 * min(abs(v) for v in lam_min)
-        alpha_rule = "alpha = 0.5 * min_i |lambda_min(sym A^i)|"
-        if max(abs(v) for v in eig_re) < 1e-12:
-            notes.append("every A^i has eigenvalues with zero real part: Theorem 2's condition "
-                         "|min lambda_min(A(t))| > alpha read on eigenvalues admits no alpha > 0; "
-                         "read on the symmetric part instead")
-    else:
-        alpha_v, alpha_rule = float(alpha), "given"
-    if alpha_v <= 0:
-        raise ModelgenError(f"alpha must be positive, got {alpha_v}")
-    extra: dict[str, Any] = {"lambda_min_sym_A": lam_min, "min_real_eig_A": eig_re}
+    alpha_v, alpha_rule, notes, extra = alpha_by_rule(loc, alpha, "Theorem 2")
     if f1 == "rule":
         bound = sector_f1(ts_model)
         f0_v, f1_v, f1_rule = bound["f0"], bound["f1"], bound["method"]
@@ -226,6 +214,29 @@ def design_constants(
         R2m, P2, P0, f"P(0) = {p0_factor:g} * P2 (P2: stabilising solution of eq. 3.26)",
         tuple(notes), extra,
     )
+
+
+def alpha_by_rule(
+    local_A: np.ndarray, alpha: float | str, theorem: str
+) -> tuple[float, str, list[str], dict[str, Any]]:
+    """alpha of Theorems 2 and 7 (|min_t lambda_min(A(t))| > alpha): given, or by the rule
+    alpha = 0.5 min_i |lambda_min(sym A^i)| (module docstring); with the notes and the
+    vertex values it was read from."""
+    notes = []
+    lam_min = [float(np.linalg.eigvalsh(0.5 * (a + a.T)).min()) for a in local_A]
+    eig_re = [float(np.linalg.eigvals(a).real.min()) for a in local_A]
+    if alpha == "rule":
+        alpha_v = 0.5 * min(abs(v) for v in lam_min)
+        rule = "alpha = 0.5 * min_i |lambda_min(sym A^i)|"
+        if max(abs(v) for v in eig_re) < 1e-12:
+            notes.append(f"every A^i has eigenvalues with zero real part: {theorem}'s condition "
+                         "|min lambda_min(A(t))| > alpha read on eigenvalues admits no alpha > 0; "
+                         "read on the symmetric part instead")
+    else:
+        alpha_v, rule = float(alpha), "given"
+    if alpha_v <= 0:
+        raise ModelgenError(f"alpha must be positive, got {alpha_v}")
+    return alpha_v, rule, notes, {"lambda_min_sym_A": lam_min, "min_real_eig_A": eig_re}
 
 
 def _symmetric_from_upper(M: sp.MatrixBase) -> sp.ImmutableMatrix:

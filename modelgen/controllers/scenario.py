@@ -104,7 +104,27 @@ _SETTLING_CLAIM: dict[str, Field] = {
     "about_s": Number(positive=True),
     "more_than_s": Number(positive=True),
 }
-_CASE_COMMON: dict[str, Field] = {"build": Flag(default=False), "module": Text(max_len=60)}
+_METRIC_CLAIM: dict[str, Field] = {
+    "text": Text(required=True),
+    "cases": Names(required=True),
+    "metric": Text(required=True, max_len=60),
+    "below": Number(),
+    "above": Number(),
+}
+_COMPARE_CLAIM: dict[str, Field] = {
+    "text": Text(required=True),
+    "better": Text(required=True, max_len=60),
+    "than": Names(required=True),
+    "metric": Text(required=True, max_len=60),
+}
+#: The claim lists of ``[claims]``: settling times, a metric against a threshold, and one case's
+#: metric against others' (lower is better).
+CLAIM_TYPES = ("settling", "metric", "compare")
+_CASE_COMMON: dict[str, Field] = {
+    "build": Flag(default=False),
+    "module": Text(max_len=60),
+    "x0": Vector(doc="this case's plant initial state (default: [plant] x0)"),
+}
 _CASE_KEYS = ("name", "kind", "like")
 
 
@@ -117,6 +137,7 @@ class CaseSpec:
     fields: dict[str, Any]
     build: bool = False
     module: str | None = None
+    x0: tuple[float, ...] | None = None
 
 
 @dataclass(frozen=True)
@@ -201,7 +222,12 @@ class Scenario:
             xr0=self.xr0,
             case_fields=lambda name: self.case(name).fields,
             progress=progress,
+            case_x0=self._case_x0,
         )
+
+    def _case_x0(self, name: str) -> np.ndarray:
+        x0 = self.case(name).x0
+        return self.x0 if x0 is None else np.array(x0, dtype=float)
 
     def parameter_vector(self, model) -> np.ndarray:
         """The scenario's parameter values in the order of ``model.parameters``."""
@@ -275,18 +301,21 @@ def _sections(raw: dict[str, Any]) -> dict[str, Any]:
 def _claims(table: Any) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise SchemaError("[claims]", "expected a table")
-    rest = {k: v for k, v in table.items() if k != "settling"}
+    rest = {k: v for k, v in table.items() if k not in CLAIM_TYPES}
     out = validate_table(rest, _CLAIMS, "[claims]")
-    parts = table.get("settling", [])
-    if not isinstance(parts, list):
-        raise SchemaError("[claims] settling", "expected a list of tables")
-    out["settling"] = []
-    for k, part in enumerate(parts):
-        where = f"[claims] settling[{k + 1}]"
-        claim = validate_table(part, _SETTLING_CLAIM, where)
-        if (claim["about_s"] is None) == (claim["more_than_s"] is None):
-            raise SchemaError(where, "give exactly one of about_s and more_than_s")
-        out["settling"].append(claim)
+    schemas = {"settling": _SETTLING_CLAIM, "metric": _METRIC_CLAIM, "compare": _COMPARE_CLAIM}
+    for kind, schema in schemas.items():
+        parts = table.get(kind, [])
+        if not isinstance(parts, list):
+            raise SchemaError(f"[claims] {kind}", "expected a list of tables")
+        out[kind] = []
+        for k, part in enumerate(parts):
+            where = f"[claims] {kind}[{k + 1}]"
+            claim = validate_table(part, schema, where)
+            pair = {"settling": ("about_s", "more_than_s"), "metric": ("below", "above")}
+            if kind in pair and (claim[pair[kind][0]] is None) == (claim[pair[kind][1]] is None):
+                raise SchemaError(where, f"give exactly one of {' and '.join(pair[kind])}")
+            out[kind].append(claim)
     return out
 
 
@@ -323,7 +352,8 @@ def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
         fields = {kk: v for kk, v in table.items() if kk not in _CASE_COMMON}
         settings = validate_table(common, _CASE_COMMON, where)
         values = validate_table(fields, cls.fields, where, ignore=_CASE_KEYS)
-        out.append(CaseSpec(name, cls.kind, values, settings["build"], settings["module"]))
+        x0 = tuple(settings["x0"]) if settings["x0"] is not None else None
+        out.append(CaseSpec(name, cls.kind, values, settings["build"], settings["module"], x0))
     return tuple(out)
 
 
@@ -405,6 +435,10 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
                 raise SchemaError(
                     f"[local_models] B[{k + 1}]", f"shape {B.shape}, expected {(n, m)}"
                 )
+    for c in cases:
+        if c.x0 is not None and len(c.x0) != n:
+            raise SchemaError(f"[[case]] {c.name} x0", f"has {len(c.x0)} entries, model "
+                              f"{model.name} has {n} states")  # fmt: skip
     states = [s.name for s in model.states]
     for s in data["claims"].get("states") or []:
         if s not in states:
@@ -412,10 +446,13 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
                 "[claims] states", f"unknown state {s!r} (model states: {', '.join(states)})"
             )
     names = {c.name for c in cases}
-    for k, part in enumerate(data["claims"]["settling"]):
-        for c in part["cases"]:
-            if c not in names:
-                raise SchemaError(f"[claims] settling[{k + 1}] cases", f"no case {c!r}")
+    for kind in CLAIM_TYPES:
+        for k, part in enumerate(data["claims"][kind]):
+            field_ = "cases" if "cases" in part else "better/than"
+            named = part.get("cases") or [part["better"], *part["than"]]
+            for c in named:
+                if c not in names:
+                    raise SchemaError(f"[claims] {kind}[{k + 1}] {field_}", f"no case {c!r}")
 
 
 def _check_fuzzy(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> None:

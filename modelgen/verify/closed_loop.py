@@ -28,6 +28,7 @@ from modelgen.codegen.controllers import ControllerRecipe, controller_functions
 from modelgen.codegen.function import Argument, Output, SymbolicFunction, storage_positions
 from modelgen.controllers.base import (
     CONTROL_FUNCTION,
+    DOMAIN_ROLE,
     GAIN_ROLE,
     Controller,
     Role,
@@ -80,6 +81,7 @@ class ControllerCase:
     roles: frozenset[Role] = frozenset()
     block_slices: tuple[tuple[str, int, int], ...] = ()
     arguments: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    x0: np.ndarray | None = None  # the case's own plant initial state ([[case]] x0)
 
     @property
     def name(self) -> str:
@@ -97,10 +99,20 @@ class ControllerCase:
         return self.recipe.module
 
     @property
+    def gain_functions(self) -> tuple[str, ...]:
+        """The extra functions with role ``gain`` (their norms are metrics)."""
+        return tuple(f.name for f in self.controller.extra_functions() if f.role == GAIN_ROLE)
+
+    @property
     def gain_function(self) -> str | None:
-        """The extra function with role ``gain`` (its norm is a metric), if any."""
+        """The first extra function with role ``gain`` (``max_gain_norm``), if any."""
+        return next(iter(self.gain_functions), None)
+
+    @property
+    def domain_function(self) -> str | None:
+        """The extra function with role ``domain`` (margins that must stay positive), if any."""
         return next(
-            (f.name for f in self.controller.extra_functions() if f.role == GAIN_ROLE), None
+            (f.name for f in self.controller.extra_functions() if f.role == DOMAIN_ROLE), None
         )
 
 
@@ -227,6 +239,8 @@ def design_case(
         raise ModelgenError(f"{scenario.path.name}: [[case]] {spec.name}: {err}") from None
     recipe = ControllerRecipe(recipe_source(scenario), spec.name)
     case = ControllerCase(spec, ctrl, recipe, controller_functions(recipe))
+    if spec.x0 is not None:
+        case.x0 = np.asarray(spec.x0, dtype=float)
     reason = ctrl.not_runnable()
     if reason is not None:
         return case, reason
@@ -284,21 +298,36 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
 class ReferenceBackend:
     """Evaluates SymbolicFunctions straight from their sympy definition (lambdify, float64).
 
-    Intermediates are substituted back, so no CSE or printer of the code generator is used.
+    The intermediates are evaluated one after another, each with its own lambdified
+    definition, then the outputs from them: no CSE or printer of the code generator is used,
+    and a function whose outputs would be large with the intermediates substituted back (the
+    chapter 4 observer's implicit gain) stays cheap to evaluate.
     """
 
     def __init__(self, functions: Sequence) -> None:
         self._fns: dict[str, Callable] = {}
         for f in functions:
-            outs = f.expanded_outputs()
-            exprs = []
-            for o, full in zip(f.outputs, outs, strict=True):
-                exprs += [full[i, j] for i, j in storage_positions(o.shape, o.layout)]
-            args = [list(a.flat) for a in f.inputs]
-            lam = sp.lambdify(args, exprs, modules="numpy", cse=True)
-            self._fns[f.name] = (lambda lam_: lambda *a: np.asarray(lam_(*a), dtype=float).ravel())(
-                lam
-            )
+            self._fns[f.name] = self._compile(f)
+
+    @staticmethod
+    def _compile(f) -> Callable:
+        args = [list(a.flat) for a in f.inputs]
+        steps, defined = [], []
+        for sym, expr in f.intermediates:
+            steps.append(sp.lambdify([*args, list(defined)], expr, modules="numpy"))
+            defined.append(sym)
+        exprs = []
+        for o in f.outputs:
+            exprs += [o.exprs[i, j] for i, j in storage_positions(o.shape, o.layout)]
+        out = sp.lambdify([*args, list(defined)], exprs, modules="numpy", cse=True)
+
+        def evaluate(*a):
+            vals: list = []
+            for step in steps:
+                vals.append(step(*a, vals))
+            return np.asarray(out(*a, vals), dtype=float).ravel()
+
+        return evaluate
 
     def __call__(self, name: str, *args) -> np.ndarray:
         return self._fns[name](*args)
@@ -315,16 +344,17 @@ class NumpyBackend:
 
 
 class CBackend:
-    """Evaluates the generated C through ctypes; a non-zero status is a ModelgenError."""
+    """Evaluates the generated C through ctypes. A non-zero status (a non-finite result, e.g.
+    outside the controller's domain) gives NaN outputs, as numpy gives NaN there: a closed
+    loop then stops as ``integration_failed`` or at its monitor, like the reference does."""
 
     def __init__(self, cmodule) -> None:
         self.cmodule = cmodule
 
     def __call__(self, name: str, *args) -> np.ndarray:
         status, outs = self.cmodule[name](*args)
-        if status != 0:
-            raise ModelgenError(f"generated C function {name} returned status {status}")
-        return np.asarray(outs[0], dtype=float)
+        out = np.asarray(outs[0], dtype=float)
+        return out if status == 0 else np.full(out.shape, np.nan)
 
 
 # ----------------------------------------------------------------------------- simulation
@@ -341,6 +371,7 @@ def case_values(
     roles = case.roles
     by_role = {
         Role.PLANT_STATE: z[:n],
+        Role.TIME: np.array([t], dtype=float),
         **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),
     }
     if Role.PLANT_OUTPUT in roles:
@@ -381,8 +412,24 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, referen
         parts += [call(ctrl, case, r, values) for r in rhs_names]
         return np.concatenate(parts)
 
-    z0 = [setup.x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
-    return f, np.concatenate(z0), case.monitor
+    x0 = setup.x0 if case.x0 is None else case.x0
+    z0 = [x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
+    return f, np.concatenate(z0), _with_domain(setup, case, plant, ctrl, reference)
+
+
+def _with_domain(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference):
+    """The case's block monitor, plus its ``domain`` function's smallest margin, if any."""
+    name = case.domain_function
+    if name is None:
+        return case.monitor
+    blocks = case.monitor.blocks if case.monitor is not None else ()
+
+    def margin(t: float, z: np.ndarray) -> float:
+        _, values = case_values(setup, case, t, z, reference, plant)
+        with np.errstate(invalid="ignore"):
+            return float(np.min(call(ctrl, case, name, values)))
+
+    return MonitorSet(blocks, margin, name)
 
 
 def simulate(
@@ -402,6 +449,7 @@ def simulate(
             atol=sim["atol"],
             samples=sim["samples"],
             monitor=mon,
+            fallback_dt=sim["rk4_dt"],
         )
     dt = sim["rk4_dt"]
     every = max(1, int(round(T / dt / (sim["samples"] - 1))))
@@ -411,30 +459,40 @@ def simulate(
 def evaluate_signals(
     setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
 ) -> dict[str, Any]:
-    """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the
-    eigenvalues of every monitored block and the tracking metrics along a trajectory."""
+    """u(t), the norm of every ``gain`` function (``gain_norm`` is the first one's), the
+    eigenvalues of every monitored block, the tracking metrics (for a case that tracks the
+    reference) and the samples a :class:`~modelgen.controllers.base.CaseRun` carries."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
     x = z[:, :n]
-    us, kn, xrs = [], [], []
-    gain = case.gain_function
+    us, xrs = [], []
+    gains = case.gain_functions
+    norms: dict[str, list[float]] = {g: [] for g in gains}
     for k in range(len(t)):
         by_role, values = case_values(setup, case, t[k], z[k], plant=plant)
         xrs.append(by_role[Role.REFERENCE])
         us.append(call(ctrl, case, CONTROL_FUNCTION, values))
-        if gain is not None:
-            K = call(ctrl, case, gain, values)
+        for g in gains:
+            K = call(ctrl, case, g, values)
             K = K.reshape(m, -1) if K.size % m == 0 else K
-            kn.append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
+            norms[g].append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
     u, xr = np.array(us), np.array(xrs)
+    kn = np.array(norms[gains[0]]) if gains else np.array([])
     sc = setup.scenario
     claim_states = sc.section("claims").get("states") or []
     names = [s.name for s in setup.model.states]
     idx = [names.index(s) for s in claim_states]
+    err = x - xr if case.controller.tracks_reference else np.zeros_like(x)
     metrics = tracking_metrics(
-        t, x - xr, u, np.array(kn), sc.section("checks")["settling_band"], idx or None
+        t, err, u, kn, sc.section("checks")["settling_band"], idx or None
     )
-    out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": np.array(kn), "metrics": metrics}
+    if not case.controller.tracks_reference:
+        metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end")}
+    for g in gains[1:]:
+        metrics[f"max_norm_{g}"] = float(np.max(norms[g])) if norms[g] else None
+    out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": kn, "metrics": metrics,
+           "gain_norms": {g: np.array(v) for g, v in norms.items()}}
+    out["blocks"] = {name: z[:, o : o + size] for name, o, size in case.block_slices}
     if case.monitor is not None:
         for name, mon in case.monitor.blocks:
             out[f"eig_{name}"] = mon.eig(z)

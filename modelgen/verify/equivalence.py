@@ -123,7 +123,7 @@ def reference_evaluator(fn, model=None):
         out = {}
         for name, lam in lams.items():
             try:
-                out[name] = list(lam(*ins))
+                out[name] = [_real_or_nan(v) for v in lam(*ins)]
             except ZeroDivisionError:  # a singular point: the reference is undefined
                 out[name] = [mpmath.nan] * len(exprs[name])
         return out
@@ -167,6 +167,17 @@ def reference_evaluator(fn, model=None):
 
     ref.condition = condition  # type: ignore[attr-defined]
     return ref
+
+
+def _real_or_nan(v):
+    """A reference value off the real domain (sqrt of a negative number) is undefined there,
+    like a singular point: NaN, which the comparison skips as it does for the generated code's
+    NaN."""
+    import mpmath
+
+    if isinstance(v, mpmath.mpc):
+        return v.real if v.imag == 0 else mpmath.nan
+    return v
 
 
 def _angle_flags(arg, units: dict[str, str]) -> list[bool]:

@@ -86,10 +86,10 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
             status = m["status"] + (f" at t = {_f(m['t_event'])} s"
                                     if m.get("t_event") is not None else "")
             lines.append(
-                f"| {cn} | {cases[cn]['kind']} | {status} | {_f(m['settling_time_s'])} | "
-                f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m['iae'])} | "
-                f"{_f(m['final_error'])} | {_f(m['control_energy'])} | "
-                f"{_f(m['max_gain_norm'])} | {dev} |")
+                f"| {cn} | {cases[cn]['kind']} | {status} | {_f(m.get('settling_time_s'))} | "
+                f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m.get('iae'))} | "
+                f"{_f(m.get('final_error'))} | {_f(m.get('control_energy'))} | "
+                f"{_f(m.get('max_gain_norm'))} | {dev} |")
         lines.append("")
     for cn, c in cases.items():
         if "skipped" in c:
@@ -105,6 +105,30 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
         lines += [f"![{Path(p).stem}]({p})" for p in sc["plots"]]
     lines.append("")
     return lines
+
+
+def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
+                    plt) -> list[str]:
+    """For each case with an observer (a state block ``xhat``): states against estimates."""
+    paths = []
+    for cn, sig in signals.items():
+        xh = sig.get("blocks", {}).get("xhat")
+        if xh is None or len(sig["t"]) < 2:
+            continue
+        fig, axes = plt.subplots(len(names), 1, figsize=(8, 2.2 * len(names)), sharex=True)
+        for k, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(sig["t"], sig["x"][:, k], label=names[k])
+            ax.plot(sig["t"], xh[:, k], "--", label=f"{names[k]} estimate")
+            ax.set_ylabel(names[k])
+            ax.legend(fontsize=8, loc="upper right")
+        np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+        fig.suptitle(f"{name}: {cn}, states and their estimates")
+        fig.tight_layout()
+        p = f"{name}-estimates-{cn}.png"
+        fig.savefig(out_dir / p, dpi=80)
+        plt.close(fig)
+        paths.append(p)
+    return paths
 
 
 def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> list[str]:
@@ -152,14 +176,17 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
         plt.close(fig)
         paths.append(p)
 
+    paths += _estimate_plots(name, names, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
     if gains:
         fig, ax = plt.subplots(figsize=(8, 3))
         for cn, sig in gains.items():
             ax.plot(sig["t"], sig["gain_norm"], label=cn)
+            for g, norms in list(sig.get("gain_norms", {}).items())[1:]:
+                ax.plot(sig["t"], norms, "--", label=f"{cn}: ||{g}||")
         ax.set_yscale("log")
         ax.set_xlabel("t [s]")
-        ax.set_ylabel("||K(t)||_2")
+        ax.set_ylabel("||K(t)||_2 (dashed: other gains)")
         ax.legend(fontsize=8)
         ax.set_title(f"{name}: gain norm")
         fig.tight_layout()

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
+from modelgen.controllers.scenario import CLAIM_TYPES
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
 
@@ -507,11 +508,11 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
 
     sc = setup.scenario
     tol = sc.section("checks")["codegen_deviation_tol"]
-    e0 = float(np.linalg.norm(setup.x0 - setup.xr0))
     signals: dict[str, Any] = {}
     checks: list[Check] = []
     for case in setup.cases:
         if case.name in setup.skipped:
+            _add_entries(out, case, None)
             continue
         env.say(f"{env.name}: simulating {case.name}")
         ref = backends["reference"][case.name]
@@ -523,8 +524,9 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
         for b in case.controller.state_blocks:
             if f"eig_{b.name}" in sig:
                 e = sig[f"eig_{b.name}"]
-                metrics[f"min_eig_{b.name}"] = float(np.nanmin(e[:, 0]))
-                metrics[f"max_eig_{b.name}"] = float(np.nanmax(e[:, -1]))
+                finite = np.isfinite(e[:, 0])
+                metrics[f"min_eig_{b.name}"] = float(e[finite, 0].min()) if finite.any() else None
+                metrics[f"max_eig_{b.name}"] = float(e[finite, -1].max()) if finite.any() else None
         rk_ref = cl.simulate(setup, case, plants["reference"], ref, "rk4")
         devs = {}
         for label in ("numpy", "c"):
@@ -534,27 +536,79 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
                              plants["references"][label])
             dev, how = _deviation(rk, rk_ref)
             devs[label] = dev
+            ok, extra = dev <= tol, ""
+            growth = _growth(setup, rk_ref)
+            if not ok and growth > DIVERGENCE_FACTOR:
+                local = _local_deviation(setup, case, plants, backends, label, rk_ref)
+                ok = local <= tol
+                extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so "
+                         f"rounding differences grow with it: at every sample of the symbolic "
+                         f"RK4 run the generated right-hand side agrees to {local:.2e}")
             checks.append(env.check(
                 f"{case.name}/codegen_{label}", f"{case.name} closed loop, generated {label} vs "
-                f"symbolic reference", dev <= tol,
+                f"symbolic reference", ok,
                 f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {how} of RK4 "
-                f"dt={sc.section('simulation')['rk4_dt']:g}, status {rk.status}"))
+                f"dt={sc.section('simulation')['rk4_dt']:g}, status {rk.status}{extra}"))
         metrics["codegen_deviation"] = devs
         if not env.compilers:
             env.report.setdefault("not_checked", []).append(
                 f"{env.name}/{case.name}: closed loop with generated C (no C compiler)")
+        x0 = setup.x0 if case.x0 is None else case.x0
+        samples = {"t": sig["t"], "x": sig["x"], "xr": sig["xr"], "u": sig["u"], **sig["blocks"]}
+        run = CaseRun(metrics, traj.event, float(np.linalg.norm(x0 - setup.xr0)), samples)
+        metrics.update(case.controller.run_metrics(run))
         out["cases"][case.name]["metrics"] = metrics
-        run = CaseRun(metrics, traj.event, e0)
+        _add_entries(out, case, run)
         for c in case.controller.checks(run):
             checks.append(env.check(f"{case.name}/{c.id}", f"{case.name}: {c.title or c.id}",
                                     c.passed, c.detail))
     return signals, checks
 
 
+#: A closed loop whose state norm grows more than this factor over its run diverges: its
+#: generated-code check then also accepts agreement of the right-hand side at every sample.
+DIVERGENCE_FACTOR = 100.0
+
+
+def _growth(setup, traj) -> float:
+    """max_k ||x_k|| / max(1, ||x_0||) over the finite samples of a run."""
+    n = setup.model.n_states
+    x = traj.z[:, :n]
+    norms = np.linalg.norm(x[np.all(np.isfinite(x), axis=1)], axis=1)
+    return float(norms.max() / max(1.0, norms[0])) if len(norms) else 0.0
+
+
+def _local_deviation(setup, case, plants, backends, label: str, traj) -> float:
+    """max over the finite samples of ``traj`` of the generated closed-loop right-hand side
+    against the symbolic one at the same (t, z), relative to max(1, |f|)."""
+    from modelgen.verify import closed_loop as cl
+
+    f_gen = cl.closed_loop(setup, case, plants[label], backends[label][case.name],
+                           plants["references"][label])[0]
+    f_ref = cl.closed_loop(setup, case, plants["reference"], backends["reference"][case.name])[0]
+    worst = 0.0
+    for t, z in zip(traj.t, traj.z, strict=True):
+        if not np.all(np.isfinite(z)):
+            continue
+        a, b = f_gen(t, z), f_ref(t, z)
+        worst = max(worst, float(np.max(np.abs(a - b)) / max(1.0, float(np.abs(b).max()))))
+    return worst
+
+
+def _add_entries(out: dict, case, run) -> None:
+    """A case's top-level entries of its scenario's report (a JSON contract)."""
+    for key, value in case.controller.scenario_entries(run).items():
+        if key in ("cases", "claim", "claims", "notes", "seconds", "plots", "local_models"):
+            raise ModelgenError(f"case {case.name}: report entry {key!r} is reserved")
+        if key in out:
+            raise ModelgenError(f"case {case.name}: report entry {key!r} is already taken")
+        out[key] = value
+
+
 def _phase_claims(env: _Env, setup, out: dict) -> list[Check]:
     """The scenario's settling-time claims, read on the cases' metrics."""
     claims = setup.scenario.section("claims")
-    if not claims.get("settling"):
+    if not any(claims.get(kind) for kind in CLAIM_TYPES):
         return []
     metrics = {n: c["metrics"] for n, c in out["cases"].items() if "metrics" in c}
     out["claim"] = claim_verdict(claims, metrics, setup.skipped)
@@ -591,13 +645,21 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
         out["plots"] = scenario_plots(sc.name, setup, signals, report_dir)
 
 
+def _not_simulated(part: dict, named: Sequence[str], metrics: dict, skipped: dict) -> str | None:
+    """The NOT CHECKED prose of a claim naming a case that was not simulated, else None."""
+    missing = [c for c in named if c not in metrics]
+    if not missing:
+        return None
+    why = "; ".join(f"{c}: {skipped.get(c, 'not simulated')}" for c in missing)
+    return f"'{part['text']}': NOT CHECKED ({why})"
+
+
 def _claim_part(part: dict, metrics: dict, key: str, skipped: dict) -> tuple[bool | None, str]:
     """One settling claim: (holds, prose); None when a named case was not simulated."""
     times = {c: metrics[c].get(key) for c in part["cases"] if c in metrics}
-    missing = [c for c in part["cases"] if c not in metrics]
+    missing = _not_simulated(part, part["cases"], metrics, skipped)
     if missing:
-        why = "; ".join(f"{c}: {skipped.get(c, 'not simulated')}" for c in missing)
-        return None, f"'{part['text']}': NOT CHECKED ({why})"
+        return None, missing
     if part["about_s"] is not None:
         lim = part["about_s"]
         ok = all(v is not None and v <= lim * ABOUT_FACTOR for v in times.values())
@@ -610,19 +672,67 @@ def _claim_part(part: dict, metrics: dict, key: str, skipped: dict) -> tuple[boo
     return ok, f"{said}: " + ("consistent with" if ok else "does not support") + f" {reading}"
 
 
+def _metric_value(metrics: dict, case: str, metric: str) -> float | None:
+    v = metrics[case].get(metric)
+    return float(v) if isinstance(v, (int, float)) and v is not None else None
+
+
+def _metric_part(part: dict, metrics: dict, skipped: dict) -> tuple[bool | None, str]:
+    """A metric claim: every named case's metric below (or above) the scenario's reading of
+    the claim; None when a case was not simulated or lacks the metric."""
+    missing = _not_simulated(part, part["cases"], metrics, skipped)
+    if missing:
+        return None, missing
+    vals = {c: _metric_value(metrics, c, part["metric"]) for c in part["cases"]}
+    if any(v is None for v in vals.values()):
+        return None, f"'{part['text']}': NOT CHECKED (no {part['metric']} for " + ", ".join(
+            c for c, v in vals.items() if v is None) + ")"
+    below = part["below"] is not None
+    lim = part["below"] if below else part["above"]
+    ok = all((v <= lim) if below else (v >= lim) for v in vals.values())
+    said = "; ".join(f"{c} {part['metric']} = {_fmt(v, 4)}" for c, v in vals.items())
+    reading = f"{part['metric']} {'<=' if below else '>='} {lim:g}"
+    return ok, f"{said}: " + ("consistent with" if ok else "does not support") + \
+        f" '{part['text']}' (read as {reading})"
+
+
+def _compare_part(part: dict, metrics: dict, skipped: dict) -> tuple[bool | None, str]:
+    """A comparison claim: ``better``'s metric is lower than each of ``than``'s."""
+    named = [part["better"], *part["than"]]
+    missing = _not_simulated(part, named, metrics, skipped)
+    if missing:
+        return None, missing
+    vals = {c: _metric_value(metrics, c, part["metric"]) for c in named}
+    if any(v is None for v in vals.values()):
+        return None, f"'{part['text']}': NOT CHECKED (no {part['metric']} for " + ", ".join(
+            c for c, v in vals.items() if v is None) + ")"
+    best = vals[part["better"]]
+    ok = all(best < vals[c] for c in part["than"])
+    said = "; ".join(f"{c} {part['metric']} = {_fmt(v, 4)}" for c, v in vals.items())
+    return ok, f"{said}: " + ("consistent with" if ok else "does not support") + \
+        f" '{part['text']}' (read as {part['better']} lower than " + ", ".join(part["than"]) + ")"
+
+
 def claim_verdict(claims: dict, metrics: dict, skipped: dict | None = None) -> dict[str, Any]:
-    """The verdict on a scenario's settling-time claims from the cases' metrics.
+    """The verdict on a scenario's claims from the cases' metrics.
 
     Each ``[claims] settling`` part holds when every case it names settles (2 % band, on the
     claim's states) within :data:`ABOUT_FACTOR` x ``about_s`` (modelgen's reading of
-    "about"), or needs more than ``more_than_s`` (or never settles). ``established`` is False,
+    "about"), or needs more than ``more_than_s`` (or never settles). A ``metric`` part holds
+    when every named case's metric is ``below`` (or ``above``) the scenario's documented
+    reading of the claim; a ``compare`` part when ``better``'s metric is lower than each of
+    ``than``'s. ``established`` is False,
     and the verdict says ``NOT CHECKED``, when a named case was not simulated: verification
     reports what it could not check instead of passing it.
     """
     key = "settling_time_claim_states_s" if claims.get("states") else "settling_time_s"
     states = ", ".join(claims.get("states") or ["all states"])
-    results = [(part, *_claim_part(part, metrics, key, skipped or {}))
-               for part in claims["settling"]]
+    skipped = skipped or {}
+    results = [(part, *_claim_part(part, metrics, key, skipped))
+               for part in claims.get("settling", [])]
+    results += [(part, *_metric_part(part, metrics, skipped)) for part in claims.get("metric", [])]
+    results += [(part, *_compare_part(part, metrics, skipped))
+                for part in claims.get("compare", [])]
     held = [p["text"] for p, ok, _ in results if ok]
     failed = [p["text"] for p, ok, _ in results if ok is False]
     unchecked = [p["text"] for p, ok, _ in results if ok is None]
@@ -641,19 +751,24 @@ def claim_verdict(claims: dict, metrics: dict, skipped: dict | None = None) -> d
         parts.append("looser bands (settling time in s per band): " + "; ".join(
             f"{k} " + ", ".join(f"{b} {_fmt(v)}" for b, v in bb.items())
             for k, bb in bands.items()))
-    finals = {k: m.get("final_error") for k, m in metrics.items()}
+    finals = {k: m.get("final_error") for k, m in metrics.items() if "final_error" in m}
     if finals:
         parts.append("final ||Delta||: " + ", ".join(f"{k} {_fmt(v)}" for k, v in
                                                       finals.items()))
     return {"verdict": f"{overall}: " + "; ".join(parts), "overall": overall,
-            "parts": [{"text": p["text"], "cases": p["cases"], "holds": ok}
-                      for p, ok, _ in results],
+            "parts": [{"text": p["text"], "cases": p.get("cases") or [p["better"], *p["than"]],
+                       "holds": ok, "evidence": why} for p, ok, why in results],
             "settling_s": {k: m.get(key) for k, m in metrics.items()}, "states":
             claims.get("states"), "settling_by_band_s": bands, "final_error": finals,
             "established": not unchecked}
 
 
 # ----------------------------------------------------------------------------- entry point
+
+
+def _label(name: str) -> str:
+    """A scenario's check prefix: its name, or a .toml file's stem."""
+    return Path(name).stem if name.endswith(".toml") else name
 
 
 def _crash(err: Exception) -> str:
@@ -724,10 +839,10 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
                     _run_scenario(n, work, gen_dir, compilers, options.float_builds, checks,
                                   report, say, options.report_dir)
                 except ModelgenError as err:
-                    checks.append(Check(f"{Path(n).stem}/scenario", f"{n}: scenario", False,
+                    checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
                                         str(err)))
                 except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
-                    checks.append(Check(f"{Path(n).stem}/scenario", f"{n}: scenario", False,
+                    checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
                                         f"could not run: {_crash(err)}"))
                 timing[f"scenario {n}_s"] = time.perf_counter() - t
     timing["total_s"] = time.perf_counter() - t0

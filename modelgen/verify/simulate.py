@@ -29,6 +29,16 @@ __all__ = [
 #: ||P||_2 above which the Riccati state is declared to have escaped (finite escape time).
 ESCAPE_NORM = 1e6
 
+#: solve_ivp has stalled when :data:`STALL_WINDOW` right-hand side evaluations advance t by less
+#: than ``STALL_FRACTION * horizon`` (a solution running into a singularity shrinks the step
+#: size without end); the fixed-step fallback then takes over.
+STALL_WINDOW = 2000
+STALL_FRACTION = 1e-6
+
+
+class _Budget(Exception):
+    """solve_ivp stalled (see :data:`STALL_WINDOW`)."""
+
 
 @dataclass(frozen=True)
 class PMonitor:
@@ -73,34 +83,53 @@ class PMonitor:
 
 @dataclass(frozen=True)
 class MonitorSet:
-    """The positive definite state blocks of a closed loop, each a :class:`PMonitor` by name:
-    the simulation stops when any leaves the cone or escapes (the first one reported)."""
+    """The positive definite state blocks of a closed loop, each a :class:`PMonitor` by name,
+    and optionally a *domain* margin ``domain(t, z)`` (the smallest margin of the controller's
+    ``domain`` function, named ``domain_name``): the simulation stops when any block leaves the
+    cone or escapes, or the margin crosses zero (the first one reported)."""
 
     blocks: tuple[tuple[str, PMonitor], ...]
+    domain: Callable[[float, np.ndarray], float] | None = None
+    domain_name: str = ""
 
     def min_eig(self, z: np.ndarray) -> float:
-        """The smallest eigenvalue over the blocks (NaN when one is not finite)."""
-        return min(float(m.eig(z)[0]) for _, m in self.blocks)
+        """The smallest eigenvalue over the blocks (NaN when one is not finite; inf when there
+        are none)."""
+        return min((float(m.eig(z)[0]) for _, m in self.blocks), default=np.inf)
 
     def max_eig(self, z: np.ndarray) -> float:
         """The largest eigenvalue over the blocks (NaN when one is not finite)."""
-        return max(float(m.eig(z)[-1]) for _, m in self.blocks)
+        return max((float(m.eig(z)[-1]) for _, m in self.blocks), default=0.0)
 
-    def classify(self, z: np.ndarray) -> str | None:
-        """'lost_positive_definiteness', 'finite_escape' or None for one state."""
+    def margin(self, t: float, z: np.ndarray) -> float:
+        """The domain margin at (t, z) (inf without a domain; -1 when not finite)."""
+        if self.domain is None:
+            return np.inf
+        v = float(self.domain(t, z))
+        return v if np.isfinite(v) else -1.0
+
+    def classify(self, z: np.ndarray, t: float | None = None) -> str | None:
+        """'lost_positive_definiteness', 'finite_escape', 'left_domain' or None for one
+        state (the domain is checked when ``t`` is given)."""
         for _, m in self.blocks:
             bad = m.classify(z)
             if bad is not None:
                 return bad
+        if t is not None and self.margin(t, z) <= 0.0:
+            return "left_domain"
         return None
 
     def detail(self, t: float, z: np.ndarray) -> dict[str, Any]:
-        """The values at an event: per block B, ``eig_B`` and the matrix ``B``."""
+        """The values at an event: per block B, ``eig_B`` and the matrix ``B``; the domain
+        margin."""
         out: dict[str, Any] = {"t": float(t)}
         for name, m in self.blocks:
             e = m.eig(z)
             out[f"eig_{name}"] = [float(v) for v in e]
             out[name] = m.matrix(z).tolist() if np.all(np.isfinite(e)) else None
+        if self.domain is not None:
+            out["domain"] = self.domain_name
+            out["domain_margin"] = self.margin(t, z)
         return out
 
 
@@ -108,7 +137,9 @@ def as_monitor_set(monitor: PMonitor | MonitorSet | None) -> MonitorSet | None:
     """A MonitorSet from one PMonitor (named P), a MonitorSet, or None (no blocks: None)."""
     if isinstance(monitor, PMonitor):
         return MonitorSet((("P", monitor),))
-    return monitor if monitor is not None and monitor.blocks else None
+    if monitor is None or (not monitor.blocks and monitor.domain is None):
+        return None
+    return monitor
 
 
 @dataclass
@@ -141,15 +172,24 @@ def integrate_ivp(
     atol: float = 1e-10,
     samples: int = 2001,
     monitor: PMonitor | MonitorSet | None = None,
+    fallback_dt: float | None = None,
 ) -> Trajectory:
-    """solve_ivp (LSODA/Radau/BDF are stiff-capable) with terminal P events and dense samples."""
+    """solve_ivp (LSODA/Radau/BDF are stiff-capable) with terminal P events and dense samples;
+    when the events' root bracketing fails, fixed RK4 steps of ``fallback_dt`` locate them."""
     from scipy.integrate import solve_ivp
 
     monitor = as_monitor_set(monitor)
     t_eval = np.linspace(0.0, horizon, samples)
     events = []
+    z0 = np.asarray(z0, dtype=float)
+    bad = monitor.classify(z0, 0.0) if monitor is not None else None
+    if bad is not None:  # outside the domain (or cone) already: no crossing to detect
+        return Trajectory(np.array([0.0]), z0[None, :], bad, 0.0, monitor.detail(0.0, z0),
+                          method=method)
     if monitor is not None:
         def lost_pd(t, z):
+            if not monitor.blocks:
+                return 1.0
             e = monitor.min_eig(z)
             return e if np.isfinite(e) else -1.0
 
@@ -157,16 +197,44 @@ def integrate_ivp(
             e = monitor.max_eig(z)
             return float(ESCAPE_NORM - e) if np.isfinite(e) else -1.0
 
-        for ev in (lost_pd, escape):
+        def left_domain(t, z):
+            return monitor.margin(t, z) if monitor.domain is not None else 1.0
+
+        for ev in (lost_pd, escape, left_domain):
             ev.terminal = True
             ev.direction = -1
             events.append(ev)
     with np.errstate(over="ignore", invalid="ignore"):
-        sol = solve_ivp(f, (0.0, horizon), np.asarray(z0, dtype=float), method=method,
-                        t_eval=t_eval, rtol=rtol, atol=atol, events=events or None)
+        progress = {"calls": 0, "t": 0.0}
+
+        def counted(t, z):
+            progress["calls"] += 1
+            if fallback_dt is not None and progress["calls"] % STALL_WINDOW == 0:
+                if t - progress["t"] < STALL_FRACTION * horizon:
+                    raise _Budget(f"the step size vanished near t = {t:.6g} ({STALL_WINDOW} "
+                                  "right-hand side evaluations without progress)")
+                progress["t"] = t
+            return f(t, z)
+
+        try:
+            sol = solve_ivp(counted, (0.0, horizon), np.asarray(z0, dtype=float), method=method,
+                            t_eval=t_eval, rtol=rtol, atol=atol, events=events or None)
+        except (ValueError, _Budget) as err:
+            if fallback_dt is None or not (isinstance(err, _Budget) or "different signs" in
+                                           str(err)):
+                raise
+            # an event function that jumps (a matrix turning singular inside one step) defeats
+            # the root bracketing, and a solution running into a singularity makes the step
+            # size vanish: locate the event with fixed steps instead, and say so
+            traj = integrate_rk4(f, z0, horizon, fallback_dt, monitor=monitor,
+                                 sample_every=max(1, int(round(horizon / fallback_dt
+                                                               / (samples - 1)))))
+            traj.message = (f"{method} event location failed ({err}); the event was located "
+                            f"by {traj.method} instead")
+            return traj
     traj = Trajectory(sol.t, sol.y.T, method=method, nfev=int(sol.nfev), message=sol.message)
     if monitor is not None and sol.status == 1:
-        for k, name in enumerate(("lost_positive_definiteness", "finite_escape")):
+        for k, name in enumerate(("lost_positive_definiteness", "finite_escape", "left_domain")):
             if len(sol.t_events[k]):
                 te, ze = float(sol.t_events[k][0]), sol.y_events[k][0]
                 traj.status, traj.t_event = name, te
@@ -207,7 +275,7 @@ def integrate_rk4(
             k4 = f(t + dt, z + dt * k3)
             z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             tn = (k + 1) * dt
-            bad = monitor.classify(z) if monitor is not None else None
+            bad = monitor.classify(z, tn) if monitor is not None else None
             if bad is None and not np.all(np.isfinite(z)):
                 bad = "integration_failed"
             if bad is not None:
@@ -247,13 +315,15 @@ def tracking_metrics(
     claim_index: list[int] | None = None,
 ) -> dict[str, Any]:
     """Settling time (2 % band of ||e(0)||), IAE = int ||e||_2 dt, final error norm,
-    control energy int ||u||^2 dt, max ||K(t)||_2; settling also on the claim's states."""
+    control energy int ||u||^2 dt, max ||K(t)||_2, the mean-square error (1/T) int ||e||^2 dt;
+    settling also on the claim's states."""
     en = np.linalg.norm(err, axis=1)
     band = band_fraction * float(en[0]) if en[0] > 0 else band_fraction
     out: dict[str, Any] = {
         "settling_time_s": settling_time(t, en, band),
         "settling_band": band,
         "iae": _trapz(en, t),
+        "mse": _trapz(en ** 2, t) / float(t[-1] - t[0]) if len(t) > 1 else float(en[0] ** 2),
         "final_error": float(en[-1]),
         "final_error_vector": [float(v) for v in err[-1]],
         "control_energy": _trapz((u ** 2).sum(axis=1), t),

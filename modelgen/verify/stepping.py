@@ -31,9 +31,9 @@ _DT = 1e-3
 _POINTS = 4
 
 
-def _spd_packed(n: int, rng) -> np.ndarray:
+def _spd_packed(n: int, rng, scale: float = 1.0) -> np.ndarray:
     M = rng.uniform(-1.0, 1.0, (n, n))
-    S = M @ M.T + n * np.eye(n)
+    S = scale * (M @ M.T + n * np.eye(n))
     return np.array([S[i, j] for i in range(n) for j in range(i, n)])
 
 
@@ -45,7 +45,7 @@ def step_points(ctrl, seed: int = 0) -> list[dict[str, Any]]:
         state = {}
         for b in ctrl.state_blocks:
             state[b.name] = (
-                _spd_packed(b.arg.matrix.rows, rng)
+                _spd_packed(b.arg.matrix.rows, rng, ctrl.step_point_scale)
                 if b.arg.layout == "symmetric"
                 else rng.uniform(-1.0, 1.0, b.size)
             )
