@@ -78,6 +78,9 @@ __all__ = [
     "plan_build",
     "run_build",
     "check_build",
+    "stale_files",
+    "write_tree",
+    "integrator_context",
     "default_out_dir",
     "default_cache_dir",
 ]
@@ -343,9 +346,6 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     kinds.update({b.name: "state" for b in blocks})
     kinds.update({a.name: "param" for a in ctrl.parameters})
     args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
-    stages = [{"index": k + 1,
-               "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
-              for k, row in enumerate(method.a)]
     return {
         "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
         "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc,
@@ -356,9 +356,21 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
         "control_args": args,
         "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args,
                  "size": b.size, "matrix": b.arg.layout == "matrix"} for b in blocks],
+        "suffix": suffix,
+        **integrator_context(method),
+    }
+
+
+def integrator_context(method) -> dict:
+    """A tableau as data for the templates: ``stages`` (index, nonzero ``a`` terms), ``final``
+    (the nonzero ``b`` terms) and ``integrator`` (name, title, order, stage count);
+    coefficients as shortest round-trip decimals."""
+    stages = [{"index": k + 1,
+               "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
+              for k, row in enumerate(method.a)]
+    return {
         "stages": stages,
         "final": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(method.b) if c],
-        "suffix": suffix,
         "integrator": {"name": method.name, "title": method.title, "order": method.order,
                        "stages": method.stages},
     }
@@ -738,6 +750,13 @@ def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildR
 def _write_build(options: BuildOptions, out_dir: Path, progress: Progress | None) -> BuildResult:
     result = BuildResult(out_dir)
     tree, result.cached = plan_build(options, progress, result.seconds)
+    return write_tree(tree, out_dir, result)
+
+
+def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> BuildResult:
+    """Make ``out_dir`` hold exactly ``tree`` (``{relative path: bytes}``): nothing is written
+    when nothing differs, else a temporary sibling is filled (unchanged files hard-linked) and
+    swapped in. The caller holds :func:`.outdir.lock` and has called :func:`.outdir.claim`."""
     existing = _disk_files(out_dir)
     changed = []
     for rel, data in tree.items():

@@ -50,8 +50,11 @@ def compile_shared(
     include_dirs: Sequence[str | Path] = (),
     precision: str = "double",
     extra_flags: Sequence[str] = ("-O2",),
+    cwd: str | Path | None = None,
 ) -> Path:
-    """Compile ``sources`` into the shared library ``output`` with the strict flags.
+    """Compile ``sources`` into the shared library ``output`` with the strict flags (paths
+    relative to ``cwd`` when given: the FMU build compiles with relative paths, so that no
+    temporary folder name lands in the binary).
 
     Raises ModelgenError with the compiler's diagnostics on any warning or error.
     """
@@ -61,7 +64,7 @@ def compile_shared(
     flags = [*STRICT_FLAGS, *(FLOAT_FLAGS if precision == "float" else ()), *extra_flags]
     cmd = [exe, *flags, "-fPIC", "-shared", *(f"-I{d}" for d in include_dirs)]
     cmd += [str(s) for s in sources] + ["-o", str(output), "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
     if proc.returncode != 0:
         raise ModelgenError(
             f"{compiler} failed on {', '.join(str(s) for s in sources)}:\n{proc.stderr}"

@@ -43,6 +43,7 @@ __all__ = [
     "controller_functions",
     "functions_hash",
     "module_input_hash",
+    "reference_functions",
 ]
 
 #: Subfolder of the build output holding one folder per controller module.
@@ -165,3 +166,30 @@ def module_input_hash(functions: Sequence[SymbolicFunction], controller, integra
     """The input hash of a controller module: its functions, and the integrator of its
     ``*_step`` when the controller has state blocks (a stateless one has no step)."""
     return functions_hash(functions, integrator if controller.state_blocks else "")
+
+
+def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:
+    """The reference signals of a scenario as SymbolicFunctions of ``xr``: for a reference ODE
+    xr' = s(xr), ``reference_rhs`` (s) and ``reference_ddot`` (J_s s); for functions of t,
+    ``reference_0``, ``reference_1``, ``reference_2`` (r and its derivatives) of ``t``."""
+    from modelgen.controllers.signals import TIME
+
+    if scenario.reference_t is None:
+        states = scenario.reference_states
+        s = sp.ImmutableMatrix(list(scenario.reference_rhs))
+        ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
+        xr = Argument.vector("xr", states, "reference state")
+        return (
+            SymbolicFunction("reference_rhs", (xr,), (Output("xrdot", s, doc="s(xr)"),),
+                             "Reference model xr' = s(xr) (eq. 3.8)."),
+            SymbolicFunction("reference_ddot", (xr,), (Output("xrddot", ddot),),
+                             "Second derivative J_s(xr) s(xr)."),
+        )  # fmt: skip
+    sig = scenario.reference_t
+    targ = Argument.vector("t", [TIME], "time")
+    return tuple(
+        SymbolicFunction(f"reference_{k}", (targ,),
+                         (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
+                         f"d^{k}/dt^{k} r(t)")
+        for k in range(3)
+    )  # fmt: skip

@@ -24,8 +24,12 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from modelgen.codegen.controllers import ControllerRecipe, controller_functions
-from modelgen.codegen.function import Argument, Output, SymbolicFunction, storage_positions
+from modelgen.codegen.controllers import (
+    ControllerRecipe,
+    controller_functions,
+    reference_functions,
+)
+from modelgen.codegen.function import storage_positions
 from modelgen.controllers.base import (
     CONTROL_FUNCTION,
     GAIN_ROLE,
@@ -114,37 +118,7 @@ class ReferenceSignals:
     def __init__(self, scenario: Scenario, n: int) -> None:
         self.n = n
         self.is_ode = scenario.reference_t is None
-        if self.is_ode:
-            states = scenario.reference_states
-            s = sp.ImmutableMatrix(list(scenario.reference_rhs))
-            ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
-            xr = Argument.vector("xr", states, "reference state")
-            self.functions = (
-                SymbolicFunction(
-                    "reference_rhs",
-                    (xr,),
-                    (Output("xrdot", s, doc="s(xr)"),),
-                    "Reference model xr' = s(xr) (eq. 3.8).",
-                ),
-                SymbolicFunction(
-                    "reference_ddot",
-                    (xr,),
-                    (Output("xrddot", ddot),),
-                    "Second derivative J_s(xr) s(xr).",
-                ),
-            )
-        else:
-            sig = scenario.reference_t
-            targ = Argument.vector("t", [TIME], "time")
-            self.functions = tuple(
-                SymbolicFunction(
-                    f"reference_{k}",
-                    (targ,),
-                    (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
-                    f"d^{k}/dt^{k} r(t)",
-                )
-                for k in range(3)
-            )
+        self.functions = reference_functions(scenario)
         self._eval = ReferenceBackend(self.functions)
 
     @property
