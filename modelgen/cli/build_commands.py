@@ -11,6 +11,7 @@ from rich.console import Console
 
 from modelgen.cli.app import main, require_spec_files
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+from modelgen.errors import ModelgenError
 
 
 @main.command("build")
@@ -64,9 +65,15 @@ from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
     help="a Python file registering controller case kinds that the shipped scenarios use "
     "(trusted code, see docs/controllers.md); repeatable",
 )
+@click.option(
+    "--fmu",
+    is_flag=True,
+    help="write FMI 2.0 FMUs (Model Exchange + Co-Simulation) of the models and the controllers "
+    "in closed loop instead, into --out (default: build/fmu/; see docs/fmu.md)",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-def build(out_dir, models, controllers, precision, templates, integrator, plugins, check,
+def build(out_dir, models, controllers, precision, templates, integrator, plugins, fmu, check,
           no_cache) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
@@ -77,6 +84,7 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
       modelgen build --model auv_body_3dof --controller thesis_3_5_pdc --out /tmp/gen
       modelgen build --integrator heun --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
+      modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
     from modelgen.controllers.registry import load_plugin
@@ -86,6 +94,11 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
 
     require_spec_files(models)
     console = Console(stderr=True)
+    if fmu:
+        if precision != "double":
+            raise ModelgenError("--fmu builds double precision only (fmi2Real is a double)")
+        _build_fmus(console, out_dir, models, controllers, templates, integrator, check)
+        return
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),
         models=tuple(models),
@@ -121,3 +134,48 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
         f"({elapsed:.1f} s)",
         err=True,
     )
+
+
+def _build_fmus(console: Console, out_dir, models, controllers, templates, integrator,
+                check: bool) -> None:
+    """``modelgen build --fmu``: write (or ``--check``) the FMU folder."""
+    import warnings
+
+    from modelgen.codegen.fmu import (
+        FmuOptions,
+        FmuWarning,
+        check_fmu_build,
+        default_fmu_dir,
+        run_fmu_build,
+    )
+
+    options = FmuOptions(out_dir=out_dir or default_fmu_dir(), models=tuple(models),
+                         controllers=tuple(controllers) or None, integrator=integrator,
+                         templates=templates)  # fmt: skip
+
+    def warn(message: str) -> None:
+        warnings.warn(message, FmuWarning, stacklevel=2)
+
+    t0 = time.perf_counter()
+    with console.status("modelgen build --fmu", spinner="dots") as status:
+
+        def progress(name: str, stage: str) -> None:
+            status.update(f"modelgen build --fmu: {name}: {stage}")
+
+        if check:
+            stale = check_fmu_build(options, warn)
+        else:
+            result = run_fmu_build(options, warn, progress)
+    elapsed = time.perf_counter() - t0
+    if check:
+        if stale:
+            click.echo(f"modelgen: {len(stale)} stale file(s) in {options.out_dir}:", err=True)
+            for rel in stale:
+                click.echo(f"  {rel}", err=True)
+            sys.exit(1)
+        click.echo(f"{options.out_dir} is up to date ({elapsed:.1f} s)", err=True)
+        return
+    fmus = sorted(r for r in result.written + result.unchanged if r.endswith(".fmu"))
+    click.echo(f"{options.out_dir}: {len(fmus)} FMU(s), {len(result.written)} file(s) written, "
+               f"{len(result.unchanged)} unchanged, {len(result.removed)} removed "
+               f"({elapsed:.1f} s)", err=True)  # fmt: skip

@@ -73,7 +73,7 @@ __all__ = [
     "FmuOptions",
     "FmuVariable",
     "FmuSource",
-    "CompilerWarning",
+    "FmuWarning",
     "fmi2_headers_dir",
     "fmi_name",
     "default_fmu_dir",
@@ -98,8 +98,8 @@ _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-class CompilerWarning(UserWarning):
-    """No C compiler was found: the FMUs are written as source-only FMUs."""
+class FmuWarning(UserWarning):
+    """Something an FMU build did not do: no compiler (source-only FMUs), a model skipped."""
 
 
 def fmi2_headers_dir() -> Path:
