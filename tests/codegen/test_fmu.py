@@ -1,0 +1,253 @@
+"""FMI 2.0 export (issue 17): FMPy validates every FMU and simulates it as Model Exchange (CVode)
+and as Co-Simulation; the results match modelgen's numpy reference, and the thesis-3.5 RDE
+closed loop run as an FMU gives `modelgen verify`'s metrics.
+
+FMPy is a test dependency (the ``test`` extra): a missing FMPy fails here, it is not skipped.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description, simulate_fmu
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from modelgen.codegen.controllers import build_targets, controller_structure, reference_functions
+from modelgen.codegen.fmu import FmuOptions, fmi_name, plan_fmus, run_fmu_build
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, reference_step, tableau
+from modelgen.codegen.numpy import load_numpy_module
+from modelgen.controllers.base import CONTROL_FUNCTION, Role, derivative_function
+from modelgen.model.catalog import get_model, model_names
+from modelgen.resources import repository_root
+
+GENERATED = repository_root() / "generated"
+MODELS = [m for m in model_names() if m != "fossen_6dof"]  # fossen_6dof has no parameter values
+LOOPS = sorted(build_targets())
+DT = 0.01  # the Co-Simulation communication step of the comparisons
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> tuple[Path, list[str]]:
+    """The whole FMU build (catalog and closed loops), once, with its warnings."""
+    out = tmp_path_factory.mktemp("fmu") / "fmu"
+    warnings: list[str] = []
+    run_fmu_build(FmuOptions(out_dir=out), warn=warnings.append)
+    return out, warnings
+
+
+def _values(md, causality: str) -> dict[str, float]:
+    return {v.name: float(v.start) for v in md.modelVariables if v.causality == causality}
+
+
+def test_one_fmu_per_model_and_closed_loop_and_a_warning_for_the_skipped_model(fmus):
+    out, warnings = fmus
+    assert sorted(p.stem for p in out.glob("*.fmu")) == sorted(
+        MODELS + [f"{c}_loop" for c in LOOPS]
+    )
+    assert any(w.startswith("fossen_6dof: no FMU") for w in warnings)
+
+
+@pytest.mark.parametrize("name", MODELS + [f"{c}_loop" for c in LOOPS])
+def test_fmpy_validate_finds_no_problem_and_the_binary_is_there(fmus, name):
+    path = fmus[0] / f"{name}.fmu"
+    assert validate_fmu(str(path)) == []
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    assert f"binaries/linux64/{name}.so" in names and f"sources/{name}_fmi2.c" in names
+    assert not any(n.endswith("fmi2Functions.h") for n in names)  # the importer brings them
+
+
+def test_a_rebuild_is_byte_identical(fmus):
+    tree = plan_fmus(FmuOptions(out_dir=fmus[0], models=("auv_lateral_2dof",), controllers=()))
+    assert tree["auv_lateral_2dof.fmu"] == (fmus[0] / "auv_lateral_2dof.fmu").read_bytes()
+
+
+def test_parameters_carry_units_and_the_parameter_set_values(fmus):
+    md = read_model_description(str(fmus[0] / "auv_lateral_2dof.fmu"))
+    params = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
+    assert float(params["m"].start) == 4.28 and params["m"].unit == "kg"
+    assert md.guid.startswith("{") and len(md.guid) == 38
+
+
+def test_the_name_rule_keeps_identifiers_and_maps_the_rest():
+    assert fmi_name("X_udot") == "X_udot"
+    assert fmi_name("tau-E 1") == "tau_E_1"
+    assert fmi_name("2nd") == "_2nd"
+
+
+# -- models: ME and CS against the generated numpy module ------------------------------------
+def _model_case(name: str, md):
+    model = get_model(name)
+    mod = load_numpy_module(GENERATED / name / f"{name}.py")
+    inputs = {v: 0.3 + 0.1 * k for k, v in enumerate(_values(md, "input"))}
+    x0 = {s.name: 0.1 + 0.05 * k for k, s in enumerate(model.states)}
+    u = np.array([inputs[s.name] for s in model.inputs])
+    d = np.array([inputs[s.name] for s in model.disturbances])
+    p = np.array([_values(md, "parameter")[s.name] for s in model.parameters])
+    args = [a for a, group in ((u, model.inputs), (d, model.disturbances), (p, model.parameters))
+            if group]  # fmt: skip
+    return model, mod, {**inputs, **x0}, np.array(list(x0.values())), args
+
+
+def _outputs(result, names) -> np.ndarray:
+    return np.column_stack([result[n] for n in names])
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_model_exchange_matches_the_numpy_reference_to_1e_6(fmus, name):
+    path = str(fmus[0] / f"{name}.fmu")
+    md = read_model_description(path)
+    model, mod, start, x0, args = _model_case(name, md)
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", start_values=start,
+                       stop_time=1.0, output_interval=DT, relative_tolerance=1e-10)  # fmt: skip
+    ref = solve_ivp(lambda t, x: mod.rhs(x, *args), (0.0, 1.0), x0, method="DOP853",
+                    t_eval=res["time"], rtol=1e-12, atol=1e-12)  # fmt: skip
+    y_ref = np.array([mod.output(x, *args) for x in ref.y.T])
+    assert np.max(np.abs(_outputs(res, model.outputs) - y_ref)) < 1e-6
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_co_simulation_is_the_integrator_step_to_1e_9(fmus, name):
+    path = str(fmus[0] / f"{name}.fmu")
+    md = read_model_description(path)
+    model, mod, start, x0, args = _model_case(name, md)
+    res = simulate_fmu(path, fmi_type="CoSimulation", start_values=start, stop_time=1.0,
+                       output_interval=DT)  # fmt: skip
+    method, x, ys = tableau(DEFAULT_INTEGRATOR), x0, [mod.output(x0, *args)]
+    for _ in range(len(res) - 1):
+        x = reference_step(method, lambda b: {"x": mod.rhs(b["x"], *args)}, {"x": x}, DT)["x"]
+        ys.append(mod.output(x, *args))
+    assert np.max(np.abs(_outputs(res, model.outputs) - np.array(ys))) < 1e-9
+
+
+# -- closed loops: the same comparisons, with the generated controller and plant ------------
+def _loop_rhs(module: str, md):
+    """The closed loop f(z) from the generated numpy plant and controller, the reference from
+    its symbolic definition; parameters and z0 are the FMU's start values."""
+    from modelgen.verify.closed_loop import ReferenceBackend
+
+    recipe = build_targets()[module]
+    ctrl = controller_structure(recipe)
+    from modelgen.controllers.scenario import load_scenario
+
+    sc = load_scenario(recipe.scenario)
+    model = sc.model()
+    n = model.n_states
+    plant = load_numpy_module(GENERATED / model.name / f"{model.name}.py")
+    cmod = load_numpy_module(GENERATED / "controllers" / module / f"{module}.py")
+    ref = ReferenceBackend(reference_functions(sc))
+    starts = _values(md, "parameter")
+    params, off = {}, 0
+    for a in ctrl.parameters:
+        params[a.name] = np.array([starts[f"controller.{s.name}"] for s in a.stored()])
+    blocks, off = [], 2 * n
+    for b in ctrl.state_blocks:
+        blocks.append((b.name, off, b.size))
+        off += b.size
+    fns = {f.name: f for f in ctrl.functions()}
+
+    def f(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        by_role = {Role.PLANT_STATE: z[:n], Role.REFERENCE: z[n : 2 * n],
+                   Role.REFERENCE_DOT: ref("reference_rhs", z[n : 2 * n])}  # fmt: skip
+        values = {s.arg.name: by_role[s.role] for s in ctrl.signals} | params
+        values |= {b: z[o : o + size] for b, o, size in blocks}
+
+        def call(name):
+            return np.asarray(getattr(cmod, name)(*[values[a.name] for a in fns[name].inputs]))
+
+        u = call(CONTROL_FUNCTION).reshape(-1)
+        parts = [plant.rhs(z[:n], u, np.zeros(model.n_disturbances)), by_role[Role.REFERENCE_DOT]]
+        parts += [call(derivative_function(b)).reshape(-1) for b, _, _ in blocks]
+        return np.concatenate(parts), u
+
+    states = [v for v in md.modelVariables if v.causality == "local" and v.start is not None]
+    z0 = np.array([float(v.start) for v in states])
+    y = [f"plant.{o}" for o in model.outputs] + [f"control.{s.name}" for s in model.inputs]
+    return f, z0, n, y
+
+
+def _loop_outputs(f, z: np.ndarray, n: int) -> np.ndarray:
+    return np.concatenate([z[:n], f(z)[1]])  # y = x for the body-frame plant, then u
+
+
+@pytest.mark.parametrize("module", LOOPS)
+def test_closed_loop_model_exchange_matches_the_reference_to_1e_6(fmus, module):
+    path = str(fmus[0] / f"{module}_loop.fmu")
+    md = read_model_description(path)
+    f, z0, n, names = _loop_rhs(module, md)
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=1.0,
+                       output_interval=DT, relative_tolerance=1e-10)  # fmt: skip
+    ref = solve_ivp(lambda t, z: f(z)[0], (0.0, 1.0), z0, method="DOP853", t_eval=res["time"],
+                    rtol=1e-12, atol=1e-12)  # fmt: skip
+    expect = np.array([_loop_outputs(f, z, n) for z in ref.y.T])
+    assert np.max(np.abs(_outputs(res, names) - expect)) < 1e-6
+
+
+@pytest.mark.parametrize("module", LOOPS)
+def test_closed_loop_co_simulation_is_the_integrator_step_to_1e_9(fmus, module):
+    path = str(fmus[0] / f"{module}_loop.fmu")
+    md = read_model_description(path)
+    f, z0, n, names = _loop_rhs(module, md)
+    res = simulate_fmu(path, fmi_type="CoSimulation", stop_time=1.0, output_interval=DT)
+    method, z, expect = tableau(DEFAULT_INTEGRATOR), z0, [_loop_outputs(f, z0, n)]
+    for _ in range(len(res) - 1):
+        z = reference_step(method, lambda b: {"z": f(b["z"])[0]}, {"z": z}, DT)["z"]
+        expect.append(_loop_outputs(f, z, n))
+    assert np.max(np.abs(_outputs(res, names) - np.array(expect))) < 1e-9
+
+
+def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
+    """The RDE closed loop over 3 s: FMPy (ME, CVode) against `modelgen verify`'s own design,
+    simulation (its solver settings) and metrics functions."""
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.closed_loop import (
+        ReferenceBackend,
+        ReferenceSignals,
+        ScenarioSetup,
+        closed_loop,
+        design_case,
+        evaluate_signals,
+    )
+    from modelgen.verify.simulate import integrate_ivp, tracking_metrics
+
+    horizon = 3.0
+    sc = load_scenario("thesis-3.5")
+    model = sc.model()
+    n = model.n_states
+    setup = ScenarioSetup(sc, model, sc.x0, sc.xr0, None, ReferenceSignals(sc, n),
+                          lambda t: np.zeros(model.n_disturbances), [],
+                          context=sc.design_context())  # fmt: skip
+    case, reason = design_case(sc.case("rde_stable"), sc, setup.context, 2 * n)
+    assert reason is None
+    from modelgen.codegen.standard import model_functions
+
+    plant = ReferenceBackend(model_functions(model, ("rhs", "output")))
+    ctrl = ReferenceBackend(case.functions)
+    rhs, z0, mon = closed_loop(setup, case, plant, ctrl)
+    sim = sc.section("simulation")
+    traj = integrate_ivp(rhs, z0, horizon, method=sim["method"], rtol=sim["rtol"],
+                         atol=sim["atol"], samples=301, monitor=mon)  # fmt: skip
+    verify = evaluate_signals(setup, case, traj, ctrl, plant)["metrics"]
+
+    path = str(fmus[0] / "thesis_3_5_rde_stable_loop.fmu")
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=horizon,
+                       output_interval=horizon / 300, relative_tolerance=1e-10,
+                       output=[f"plant.{s.name}" for s in model.states]
+                       + [f"reference.{s.name}" for s in sc.reference_states]
+                       + [f"control.{s.name}" for s in model.inputs])  # fmt: skip
+    x = np.column_stack([res[f"plant.{s.name}"] for s in model.states])
+    xr = np.column_stack([res[f"reference.{s.name}"] for s in sc.reference_states])
+    u = np.column_stack([res[f"control.{s.name}"] for s in model.inputs])
+    idx = [[s.name for s in model.states].index(s) for s in sc.section("claims")["states"]]
+    ours = tracking_metrics(res["time"], x - xr, u, np.array([]),
+                            sc.section("checks")["settling_band"], idx)  # fmt: skip
+    for key in ("final_error", "iae", "control_energy"):
+        assert ours[key] == pytest.approx(verify[key], rel=1e-5), key
+    for key in ("settling_time_s", "settling_time_claim_states_s"):
+        assert (ours[key] is None) == (verify[key] is None), key
+        if ours[key] is not None:
+            assert abs(ours[key] - verify[key]) <= horizon / 300, key
