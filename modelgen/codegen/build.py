@@ -89,6 +89,8 @@ MANIFEST = "manifest.json"
 CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
 MAKE_TEMPLATE = "c/modelgen.mk.jinja"
 CONTROLLER_MAIN_TEMPLATE = "c/controller_main.c.jinja"
+#: The template folders a build of ``generated/`` renders from (its manifest's templates hash).
+BUILD_TEMPLATE_FOLDERS = ("c", "numpy")
 _PACKAGE = Path(__file__).resolve().parents[1]
 
 Progress = Callable[[str, str], None]  # (model, stage) -> None
@@ -574,7 +576,7 @@ def plan_build(
     tableau(options.integrator)
     specs = _resolve_models(options.models)
     cache = _Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
-    tmpl_hash = templates_hash(options.templates)
+    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
     gen_hash, model_hash = _generator_hash(), _model_layer_hash()
     outputs: dict[str, ModelOutput] = {}
     cached = []

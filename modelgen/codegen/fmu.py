@@ -438,7 +438,7 @@ def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
     ``sources/*``."""
     method = tableau(integrator)
     variables = _variables(src)
-    tmpl_hash = templates_hash(templates)
+    tmpl_hash = templates_hash(templates)  # every folder: an FMU renders c/, numpy/ and fmu/
     guid = _guid(src, variables, method.name, tmpl_hash)
     n = len(src.states)
     layout = {"z": 0, "dz": n, "inputs": 2 * n, "outputs": 2 * n + len(src.inputs),

@@ -223,15 +223,19 @@ def render(template: str, context: dict, user_dir: str | Path | None = None) -> 
         raise ModelgenError(f"template {template!r}: {type(err).__name__}: {err}") from None
 
 
-def templates_hash(user_dir: str | Path | None = None) -> str:
-    """SHA-256 over every template file that can be picked up (names and contents)."""
+def templates_hash(
+    user_dir: str | Path | None = None, folders: tuple[str, ...] | None = None
+) -> str:
+    """SHA-256 over every template file that can be picked up (names and contents); with
+    ``folders``, only those under these top-level folders (``("c", "numpy")``: the templates
+    of ``generated/``, so a new backend's templates leave its manifest unchanged)."""
     h = hashlib.sha256()
     seen: set[str] = set()
     for root in template_search_path(user_dir):
         for f in sorted(root.rglob("*.jinja")):
             rel = f.relative_to(root).as_posix()
-            if rel in seen:  # shadowed by a higher-priority folder
-                continue
+            if rel in seen or (folders is not None and rel.split("/")[0] not in folders):
+                continue  # shadowed by a higher-priority folder, or not asked for
             seen.add(rel)
             h.update(rel.encode() + b"\0" + f.read_bytes() + b"\0")
     return h.hexdigest()
