@@ -468,14 +468,14 @@ def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
         "initial_unknowns": sorted([index[id(v)] for v in src.outputs]
                                    + [n + i + 1 for i in range(n)]),
     }, templates)  # fmt: skip
-    start = [repr(float(v.start)) if v.start is not None else "0.0" for v in variables]
     c_text = render(C_TEMPLATE, {
         "identifier": src.identifier, "origin": src.origin, "template": C_TEMPLATE,
         "input_hash": input_hash, "guid": guid,
         "includes": sorted(k for k in src.modules if k.endswith(".h")),
         "n_states": n, "n_inputs": len(src.inputs), "n_outputs": len(src.outputs),
         "n_parameters": len(src.parameters), "n_variables": len(variables), "layout": layout,
-        "start_table": [Code(s) for s in start],
+        "start_table": [{"value": Code(repr(float(v.start)) if v.start is not None else "0.0"),
+                         "name": v.name} for v in variables],
         "derivatives_body": [Code(s) for s in src.derivatives_body],
         "outputs_body": [Code(s) for s in src.outputs_body],
         **integrator_context(method),

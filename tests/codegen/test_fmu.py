@@ -7,6 +7,7 @@ FMPy is a test dependency (the ``test`` extra): a missing FMPy fails here, it is
 
 from __future__ import annotations
 
+import json
 import zipfile
 from pathlib import Path
 
@@ -251,3 +252,51 @@ def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
         assert (ours[key] is None) == (verify[key] is None), key
         if ours[key] is not None:
             assert abs(ours[key] - verify[key]) <= horizon / 300, key
+
+
+# -- bad input ---------------------------------------------------------------------------------
+def test_without_a_compiler_the_fmu_is_source_only_and_a_warning_names_the_compiler(tmp_path):
+    warnings: list[str] = []
+    options = FmuOptions(out_dir=tmp_path, models=("auv_lateral_2dof",), controllers=(),
+                         compiler="modelgen-no-such-cc")  # fmt: skip
+    tree = plan_fmus(options, warn=warnings.append)
+    assert len(warnings) == 1 and "modelgen-no-such-cc" in warnings[0]
+    (tmp_path / "m.fmu").write_bytes(tree["auv_lateral_2dof.fmu"])
+    with zipfile.ZipFile(tmp_path / "m.fmu") as zf:
+        assert not [n for n in zf.namelist() if n.startswith("binaries/")]
+    assert validate_fmu(str(tmp_path / "m.fmu")) == []
+
+
+def test_without_fmpy_build_fmu_says_so_in_one_line(tmp_path, monkeypatch):
+    import importlib.util
+
+    from click.testing import CliRunner
+
+    from modelgen.cli import main
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "fmpy" else real(name, *a))  # fmt: skip
+    res = CliRunner().invoke(main, ["build", "--fmu", "--out", str(tmp_path / "o"),
+                                    "--model", "auv_lateral_2dof"])  # fmt: skip
+    assert res.exit_code == 1
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert lines == ["modelgen: error: modelgen build --fmu needs the FMI 2.0 headers that FMPy "
+                     "ships: pip install fmpy"]  # fmt: skip
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_model_named_explicitly_without_parameter_values_is_an_error(tmp_path):
+    from modelgen.errors import ModelgenError
+
+    with pytest.raises(ModelgenError, match="fossen_6dof.*no value for m"):
+        plan_fmus(FmuOptions(out_dir=tmp_path, models=("fossen_6dof",), controllers=()))
+
+
+def test_the_fmu_folder_is_modelgen_s_own(fmus, tmp_path):
+    from modelgen.errors import ModelgenError
+
+    (tmp_path / "mine.txt").write_text("a user's file")
+    with pytest.raises(ModelgenError, match="refusing to replace"):
+        run_fmu_build(FmuOptions(out_dir=tmp_path, models=("auv_lateral_2dof",), controllers=()))
+    assert "auv_lateral_2dof.fmu" in json.loads((fmus[0] / "manifest.json").read_text())["files"]
