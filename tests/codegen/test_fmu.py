@@ -26,17 +26,19 @@ from modelgen.model.catalog import get_model, model_names
 from modelgen.resources import repository_root
 
 GENERATED = repository_root() / "generated"
-MODELS = [m for m in model_names() if m != "fossen_6dof"]  # fossen_6dof has no parameter values
+MODELS = [m for m in model_names() if m != "fossen_6dof"]  # no parameter values: no FMU
 LOOPS = sorted(build_targets())
 DT = 0.01  # the Co-Simulation communication step of the comparisons
 
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> tuple[Path, list[str]]:
-    """The whole FMU build (catalog and closed loops), once, with its warnings."""
+    """The FMUs of the catalog (but fossen_6dof, whose derivation alone takes half a minute to
+    find it has no parameter values) and of every closed loop, built once, with its warnings."""
     out = tmp_path_factory.mktemp("fmu") / "fmu"
     warnings: list[str] = []
-    run_fmu_build(FmuOptions(out_dir=out), warn=warnings.append)
+    run_fmu_build(FmuOptions(out_dir=out, models=tuple(MODELS), controllers=tuple(LOOPS)),
+                  warn=warnings.append)  # fmt: skip
     return out, warnings
 
 
@@ -44,12 +46,12 @@ def _values(md, causality: str) -> dict[str, float]:
     return {v.name: float(v.start) for v in md.modelVariables if v.causality == causality}
 
 
-def test_one_fmu_per_model_and_closed_loop_and_a_warning_for_the_skipped_model(fmus):
+def test_one_fmu_per_model_and_closed_loop_and_no_warning(fmus):
     out, warnings = fmus
     assert sorted(p.stem for p in out.glob("*.fmu")) == sorted(
         MODELS + [f"{c}_loop" for c in LOOPS]
     )
-    assert any(w.startswith("fossen_6dof: no FMU") for w in warnings)
+    assert warnings == []
 
 
 @pytest.mark.parametrize("name", MODELS + [f"{c}_loop" for c in LOOPS])
@@ -202,20 +204,21 @@ def test_closed_loop_co_simulation_is_the_integrator_step_to_1e_9(fmus, module):
 
 
 def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
-    """The RDE closed loop over 3 s: FMPy (ME, CVode) against `modelgen verify`'s own design,
-    simulation (its solver settings) and metrics functions."""
+    """The RDE closed loop over the scenario's horizon: FMPy (ME, CVode) against
+    `modelgen verify`'s own design, simulation (``simulate``: its solver and samples) and
+    metric functions."""
+    from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify.closed_loop import (
         ReferenceBackend,
         ReferenceSignals,
         ScenarioSetup,
-        closed_loop,
         design_case,
         evaluate_signals,
+        simulate,
     )
-    from modelgen.verify.simulate import integrate_ivp, tracking_metrics
+    from modelgen.verify.simulate import tracking_metrics
 
-    horizon = 3.0
     sc = load_scenario("thesis-3.5")
     model = sc.model()
     n = model.n_states
@@ -224,34 +227,30 @@ def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
                           context=sc.design_context())  # fmt: skip
     case, reason = design_case(sc.case("rde_stable"), sc, setup.context, 2 * n)
     assert reason is None
-    from modelgen.codegen.standard import model_functions
-
     plant = ReferenceBackend(model_functions(model, ("rhs", "output")))
     ctrl = ReferenceBackend(case.functions)
-    rhs, z0, mon = closed_loop(setup, case, plant, ctrl)
-    sim = sc.section("simulation")
-    traj = integrate_ivp(rhs, z0, horizon, method=sim["method"], rtol=sim["rtol"],
-                         atol=sim["atol"], samples=301, monitor=mon)  # fmt: skip
+    traj = simulate(setup, case, plant, ctrl)
     verify = evaluate_signals(setup, case, traj, ctrl, plant)["metrics"]
 
     path = str(fmus[0] / "thesis_3_5_rde_stable_loop.fmu")
-    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=horizon,
-                       output_interval=horizon / 300, relative_tolerance=1e-10,
-                       output=[f"plant.{s.name}" for s in model.states]
-                       + [f"reference.{s.name}" for s in sc.reference_states]
-                       + [f"control.{s.name}" for s in model.inputs])  # fmt: skip
-    x = np.column_stack([res[f"plant.{s.name}"] for s in model.states])
-    xr = np.column_stack([res[f"reference.{s.name}"] for s in sc.reference_states])
-    u = np.column_stack([res[f"control.{s.name}"] for s in model.inputs])
+    x_names = [f"plant.{s.name}" for s in model.states]
+    r_names = [f"reference.{s.name}" for s in sc.reference_states]
+    u_names = [f"control.{s.name}" for s in model.inputs]
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=sc.horizon,
+                       output_interval=sc.horizon / (len(traj.t) - 1), relative_tolerance=1e-10,
+                       output=x_names + r_names + u_names)  # fmt: skip
+    assert np.allclose(res["time"], traj.t)
+    x, xr, u = (np.column_stack([res[k] for k in ks]) for ks in (x_names, r_names, u_names))
     idx = [[s.name for s in model.states].index(s) for s in sc.section("claims")["states"]]
     ours = tracking_metrics(res["time"], x - xr, u, np.array([]),
                             sc.section("checks")["settling_band"], idx)  # fmt: skip
     for key in ("final_error", "iae", "control_energy"):
         assert ours[key] == pytest.approx(verify[key], rel=1e-5), key
+    step = sc.horizon / (len(traj.t) - 1)
     for key in ("settling_time_s", "settling_time_claim_states_s"):
         assert (ours[key] is None) == (verify[key] is None), key
         if ours[key] is not None:
-            assert abs(ours[key] - verify[key]) <= horizon / 300, key
+            assert abs(ours[key] - verify[key]) <= step, key
 
 
 # -- bad input ---------------------------------------------------------------------------------
@@ -286,11 +285,41 @@ def test_without_fmpy_build_fmu_says_so_in_one_line(tmp_path, monkeypatch):
     assert not (tmp_path / "o").exists()
 
 
-def test_a_model_named_explicitly_without_parameter_values_is_an_error(tmp_path):
+def _no_values_model():
+    import sympy as sp
+
+    from modelgen.model.model import Model
+
+    z, k = sp.symbols("z k", real=True)
+    return Model("no_values", (z,), (), (), (k,), sp.Matrix([-k * z]), sp.zeros(1, 0),
+                 sp.zeros(1, 0), sp.zeros(0, 1), ())  # fmt: skip
+
+
+def test_a_model_without_parameter_values_is_skipped_with_a_warning_in_a_catalog_build(
+    tmp_path, monkeypatch
+):
+    import modelgen.model.catalog as catalog
+
+    real = catalog.load_model
+    monkeypatch.setattr(catalog, "model_names", lambda: ("no_values", "auv_lateral_2dof"))
+    monkeypatch.setattr(
+        catalog,
+        "load_model",
+        lambda name: _no_values_model() if name == "no_values" else real(name),
+    )
+    warnings: list[str] = []
+    tree = plan_fmus(FmuOptions(out_dir=tmp_path, controllers=()), warn=warnings.append)
+    assert sorted(k for k in tree if k.endswith(".fmu")) == ["auv_lateral_2dof.fmu"]
+    assert len(warnings) == 1 and warnings[0].startswith("no_values: no FMU")
+    assert "no value for k" in warnings[0]
+
+
+def test_a_model_without_parameter_values_is_an_error_when_named():
+    from modelgen.codegen.fmu import model_fmu_source
     from modelgen.errors import ModelgenError
 
-    with pytest.raises(ModelgenError, match="fossen_6dof.*no value for m"):
-        plan_fmus(FmuOptions(out_dir=tmp_path, models=("fossen_6dof",), controllers=()))
+    with pytest.raises(ModelgenError, match="'no_values' has no value for k"):
+        model_fmu_source(_no_values_model())
 
 
 def test_the_fmu_folder_is_modelgen_s_own(fmus, tmp_path):
@@ -300,3 +329,20 @@ def test_the_fmu_folder_is_modelgen_s_own(fmus, tmp_path):
     with pytest.raises(ModelgenError, match="refusing to replace"):
         run_fmu_build(FmuOptions(out_dir=tmp_path, models=("auv_lateral_2dof",), controllers=()))
     assert "auv_lateral_2dof.fmu" in json.loads((fmus[0] / "manifest.json").read_text())["files"]
+
+
+def test_the_cli_writes_the_folder_and_check_finds_it_up_to_date(tmp_path):
+    from click.testing import CliRunner
+
+    from modelgen.cli import main
+
+    args = ["build", "--fmu", "--out", str(tmp_path / "o"), "--model", "auv_lateral_2dof"]
+    first = CliRunner().invoke(main, args)
+    assert first.exit_code == 0, first.output
+    assert "1 FMU(s)" in first.output
+    assert CliRunner().invoke(main, [*args, "--check"]).exit_code == 0
+    (tmp_path / "o" / "auv_lateral_2dof.fmu").write_bytes(b"stale")
+    stale = CliRunner().invoke(main, [*args, "--check"])
+    assert stale.exit_code == 1 and "auv_lateral_2dof.fmu" in stale.output
+    float_build = CliRunner().invoke(main, [*args, "--precision", "float"])
+    assert float_build.exit_code == 1 and "double precision only" in float_build.output
