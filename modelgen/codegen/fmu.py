@@ -73,6 +73,7 @@ __all__ = [
     "FmuOptions",
     "FmuVariable",
     "FmuSource",
+    "SampledLoop",
     "FmuWarning",
     "fmi2_headers_dir",
     "fmi_name",
@@ -180,6 +181,21 @@ class FmuSource:
     stop_time: float
     step_size: float
     renamed: dict[str, str] = field(default_factory=dict)
+    sampled: SampledLoop | None = None
+
+
+@dataclass(frozen=True)
+class SampledLoop:
+    """The Co-Simulation step of a closed loop: ``sample_body`` computes the held control
+    ``u_`` (and advances the controller's state with its generated ``*_step``), the tableau
+    then integrates the first ``plant_states`` entries of z with ``plant_body``, and
+    ``after_body`` writes the controller's new state back into z."""
+
+    plant_states: int
+    n_controls: int
+    sample_body: list[str]
+    plant_body: list[str]
+    after_body: list[str]
 
 
 class _Names:
@@ -289,7 +305,12 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
                     templates: Path | None = None) -> FmuSource:  # fmt: skip
     """The FMU of a controller in closed loop with its plant and the scenario's reference
     ODE: z = [plant x, reference xr, controller blocks]; inputs d; outputs y and u."""
-    from modelgen.controllers.base import CONTROL_FUNCTION, Role, derivative_function
+    from modelgen.controllers.base import (
+        CONTROL_FUNCTION,
+        Role,
+        derivative_function,
+        initial_value_field,
+    )
 
     sc = recipe_scenario(recipe)
     if sc.reference_t is not None:
@@ -381,6 +402,26 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
     outs = [*pre, ctrl_call(CONTROL_FUNCTION, u_out),
             _call(f"{model.name}_output", [*out_args, "v + MG_OUT"])]  # fmt: skip
 
+    if ctrl.state_blocks:  # the generated *_step advances the controller's state
+        mod = recipe.module
+        sample = [*pre, f"{mod}_state_t state_;", f"{mod}_params_t params_;"]
+        for b in ctrl.state_blocks:
+            o, init_field = offsets[b.name], initial_value_field(b.name)
+            sample += [f"memcpy(state_.{b.name}, z + {o}, sizeof state_.{b.name});",
+                       f"memcpy(params_.{init_field}, z + {o}, sizeof params_.{init_field});"]
+        sample += [f"memcpy(params_.{a.name}, {where[a.name]}, sizeof params_.{a.name});"
+                   for a in ctrl.parameters]
+        sample.append(_call(f"{mod}_step", ["&state_", "&params_",
+                                            *[where[s.arg.name] for s in ctrl.signals], "dt",
+                                            "u_"]))
+        after = [f"memcpy(z + {offsets[b.name]}, state_.{b.name}, sizeof state_.{b.name});"
+                 for b in ctrl.state_blocks]
+    else:
+        sample, after = [*pre, ctrl_call(CONTROL_FUNCTION, "u_")], []
+    plant_body = [pre[0], pre[1], _call(f"{model.name}_rhs", [*plant_args, "dz"]),
+                  f"memcpy(dz + {n}, xrdot_, sizeof xrdot_);"]
+    sampled = SampledLoop(2 * n, m, sample, plant_body, after)
+
     ctrl_files = render_controller_module(recipe.module, controller_structure_of(recipe),
                                           controller_functions(recipe), recipe.origin,
                                           "double", templates, integrator).files  # fmt: skip
@@ -396,7 +437,7 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
         ident, recipe.origin + ", in closed loop with " + f"model {model.name}",
         f"{recipe.module} in closed loop with {model.name} and the reference of {sc.name}",
         states, inputs, outputs, params, modules, deriv, outs, sc.horizon,
-        float(sim.get("rk4_dt", 1e-3)), names.renamed,
+        float(sim.get("rk4_dt", 1e-3)), names.renamed, sampled,
     )  # fmt: skip
 
 
@@ -427,6 +468,7 @@ def _guid(src: FmuSource, variables: list[FmuVariable], integrator: str, tmpl_ha
         "modules": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in src.modules.items()},
         "variables": [vars(v) for v in variables],
         "derivatives": src.derivatives_body, "outputs": src.outputs_body,
+        "sampled": None if src.sampled is None else vars(src.sampled),
         "integrator": integrator, "templates": tmpl_hash,
     }, sort_keys=True)  # fmt: skip
     return "{" + str(uuid.UUID(bytes=hashlib.sha256(data.encode()).digest()[:16])) + "}"
@@ -478,6 +520,11 @@ def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
                          "name": v.name} for v in variables],
         "derivatives_body": [Code(s) for s in src.derivatives_body],
         "outputs_body": [Code(s) for s in src.outputs_body],
+        "sampled": None if src.sampled is None else {
+            "plant_states": src.sampled.plant_states, "n_controls": src.sampled.n_controls,
+            **{k: [Code(s) for s in getattr(src.sampled, k)]
+               for k in ("sample_body", "plant_body", "after_body")},
+        },
         **integrator_context(method),
     }, templates)  # fmt: skip
     files = {"modelDescription.xml": xml, f"sources/{wrapper}": c_text}

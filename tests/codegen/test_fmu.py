@@ -21,7 +21,12 @@ from modelgen.codegen.controllers import build_targets, controller_structure, re
 from modelgen.codegen.fmu import FmuOptions, fmi_name, plan_fmus, run_fmu_build
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, reference_step, tableau
 from modelgen.codegen.numpy import load_numpy_module
-from modelgen.controllers.base import CONTROL_FUNCTION, Role, derivative_function
+from modelgen.controllers.base import (
+    CONTROL_FUNCTION,
+    Role,
+    derivative_function,
+    initial_value_field,
+)
 from modelgen.model.catalog import get_model, model_names
 from modelgen.resources import repository_root
 
@@ -152,21 +157,42 @@ def _loop_rhs(module: str, md):
         blocks.append((b.name, off, b.size))
         off += b.size
     fns = {f.name: f for f in ctrl.functions()}
+    d0 = np.zeros(model.n_disturbances)
 
-    def f(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        by_role = {Role.PLANT_STATE: z[:n], Role.REFERENCE: z[n : 2 * n],
-                   Role.REFERENCE_DOT: ref("reference_rhs", z[n : 2 * n])}  # fmt: skip
+    def signals(z: np.ndarray) -> dict[Role, np.ndarray]:
+        xr = z[n : 2 * n]
+        return {Role.PLANT_STATE: z[:n], Role.REFERENCE: xr,
+                Role.REFERENCE_DOT: ref("reference_rhs", xr)}  # fmt: skip
+
+    def call(name: str, z: np.ndarray) -> np.ndarray:
+        by_role = signals(z)
         values = {s.arg.name: by_role[s.role] for s in ctrl.signals} | params
         values |= {b: z[o : o + size] for b, o, size in blocks}
+        args = [values[a.name] for a in fns[name].inputs]
+        return np.asarray(getattr(cmod, name)(*args)).reshape(-1)
 
-        def call(name):
-            return np.asarray(getattr(cmod, name)(*[values[a.name] for a in fns[name].inputs]))
-
-        u = call(CONTROL_FUNCTION).reshape(-1)
-        parts = [plant.rhs(z[:n], u, np.zeros(model.n_disturbances)), by_role[Role.REFERENCE_DOT]]
-        parts += [call(derivative_function(b)).reshape(-1) for b, _, _ in blocks]
+    def f(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The continuous closed loop's derivative, and u."""
+        u = call(CONTROL_FUNCTION, z)
+        parts = [plant.rhs(z[:n], u, d0), signals(z)[Role.REFERENCE_DOT]]
+        parts += [call(derivative_function(b), z) for b, _, _ in blocks]
         return np.concatenate(parts), u
 
+    def sample(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One controller sample with the generated numpy ``step`` (or the output law): the
+        held u and the controller's next state."""
+        if not blocks:
+            return call(CONTROL_FUNCTION, z), z[2 * n :]
+        state = {b: z[o : o + size].copy() for b, o, size in blocks}
+        prm = params | {initial_value_field(b): z[o : o + size] for b, o, size in blocks}
+        by_role = signals(z)
+        u = cmod.step(state, prm, *[by_role[s.role] for s in ctrl.signals], DT)
+        return np.asarray(u).reshape(-1), np.concatenate([state[b] for b, _, _ in blocks])
+
+    def plant_rhs(zp: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return np.concatenate([plant.rhs(zp[:n], u, d0), ref("reference_rhs", zp[n:])])
+
+    f.sample, f.plant_rhs = sample, plant_rhs
     states = [v for v in md.modelVariables if v.causality == "local" and v.start is not None]
     z0 = np.array([float(v.start) for v in states])
     y = [f"plant.{o}" for o in model.outputs] + [f"control.{s.name}" for s in model.inputs]
@@ -191,14 +217,19 @@ def test_closed_loop_model_exchange_matches_the_reference_to_1e_6(fmus, module):
 
 
 @pytest.mark.parametrize("module", LOOPS)
-def test_closed_loop_co_simulation_is_the_integrator_step_to_1e_9(fmus, module):
+def test_closed_loop_co_simulation_is_the_sampled_loop_to_1e_9(fmus, module):
+    """Each communication step: the generated numpy ``step`` (or output law) samples the
+    controller, then RK4 moves the plant and reference with u held."""
     path = str(fmus[0] / f"{module}_loop.fmu")
     md = read_model_description(path)
     f, z0, n, names = _loop_rhs(module, md)
     res = simulate_fmu(path, fmi_type="CoSimulation", stop_time=1.0, output_interval=DT)
     method, z, expect = tableau(DEFAULT_INTEGRATOR), z0, [_loop_outputs(f, z0, n)]
-    for _ in range(len(res) - 1):
-        z = reference_step(method, lambda b: {"z": f(b["z"])[0]}, {"z": z}, DT)["z"]
+    for _ in range(len(res) - 1):  # sample the controller, then the plant with u held
+        u, ctrl_next = f.sample(z)
+        zp = reference_step(method, lambda b, u=u: {"p": f.plant_rhs(b["p"], u)},
+                            {"p": z[: 2 * n]}, DT)["p"]  # fmt: skip
+        z = np.concatenate([zp, ctrl_next])
         expect.append(_loop_outputs(f, z, n))
     assert np.max(np.abs(_outputs(res, names) - np.array(expect))) < 1e-9
 
