@@ -40,6 +40,8 @@ __all__ = [
     "recipe_for",
     "build_targets",
     "controller_structure",
+    "designed_controller",
+    "recipe_scenario",
     "controller_functions",
     "functions_hash",
     "module_input_hash",
@@ -135,18 +137,33 @@ def build_targets() -> dict[str, ControllerRecipe]:
     return dict(sorted(out.items()))
 
 
-@lru_cache(maxsize=32)
-def controller_structure(recipe: ControllerRecipe):
-    """The case's Controller, structure only (no design numbers)."""
+def _controller(recipe: ControllerRecipe, design: bool):
     from modelgen.controllers.registry import case_kind
 
     sc = _scenario(recipe.scenario)
     spec = sc.case(recipe.case)
     context = sc.design_context()
     try:
-        return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=False)
+        return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=design)
     except ModelgenError as err:
         raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name}: {err}") from None
+
+
+@lru_cache(maxsize=32)
+def controller_structure(recipe: ControllerRecipe):
+    """The case's Controller, structure only (no design numbers)."""
+    return _controller(recipe, design=False)
+
+
+def designed_controller(recipe: ControllerRecipe):
+    """The case's Controller with its design numbers (the FMU export's start values); slow
+    (a sector bound LP, an LMI bisection) and solver-dependent in the last bits."""
+    return _controller(recipe, design=True)
+
+
+def recipe_scenario(recipe: ControllerRecipe):
+    """The loaded scenario of a recipe."""
+    return _scenario(recipe.scenario)
 
 
 @lru_cache(maxsize=32)

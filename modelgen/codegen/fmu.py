@@ -60,6 +60,9 @@ from modelgen.codegen.controllers import (
     ControllerRecipe,
     build_targets,
     controller_functions,
+    controller_structure,
+    designed_controller,
+    recipe_scenario,
     reference_functions,
 )
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
@@ -278,27 +281,12 @@ def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
 
 
 def _design(recipe: ControllerRecipe):
-    """The case's Controller with its design numbers (its parameters' values)."""
-    from modelgen.controllers.registry import case_kind
-
-    sc = recipe_scenario(recipe)
-    spec = sc.case(recipe.case)
-    try:
-        ctrl = case_kind(spec.kind).from_case(spec.name, spec.fields, sc.design_context(),
-                                              design=True)  # fmt: skip
-    except ModelgenError as err:
-        raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name}: {err}") from None
+    """The case's Controller with its design numbers; a ModelgenError when it cannot run."""
+    ctrl = designed_controller(recipe)
     reason = ctrl.not_runnable()
     if reason is not None:
         raise ModelgenError(f"controller {recipe.module!r}: no closed-loop FMU: {reason}")
     return ctrl
-
-
-def recipe_scenario(recipe: ControllerRecipe):
-    """The loaded scenario of a recipe."""
-    from modelgen.controllers.scenario import load_scenario
-
-    return load_scenario(recipe.scenario)
 
 
 def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRATOR,
@@ -422,7 +410,7 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
                   f"memcpy(dz + {n}, xrdot_, sizeof xrdot_);"]
     sampled = SampledLoop(2 * n, m, sample, plant_body, after)
 
-    ctrl_files = render_controller_module(recipe.module, controller_structure_of(recipe),
+    ctrl_files = render_controller_module(recipe.module, controller_structure(recipe),
                                           controller_functions(recipe), recipe.origin,
                                           "double", templates, integrator).files  # fmt: skip
     modules = {
@@ -439,13 +427,6 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
         states, inputs, outputs, params, modules, deriv, outs, sc.horizon,
         float(sim.get("rk4_dt", 1e-3)), names.renamed, sampled,
     )  # fmt: skip
-
-
-def controller_structure_of(recipe: ControllerRecipe):
-    """The recipe's Controller structure (no design numbers), as the build generates it."""
-    from modelgen.codegen.controllers import controller_structure
-
-    return controller_structure(recipe)
 
 
 def render_c_only(name: str, functions, origin: str, templates: Path | None) -> dict[str, str]:
