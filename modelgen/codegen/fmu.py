@@ -23,9 +23,11 @@ Variables (FMI structured names; a symbol name that is not an FMI identifier is 
   entries, started at the design's initial value, and the tunable design constants, started
   at the design's values), and ``control.*`` outputs (the control input u).
 
-Co-Simulation advances every state by one step of the build's fixed-step integrator (the
-tableau of :mod:`modelgen.codegen.integrators` that the controller's ``*_step`` uses) per
-communication step, with the inputs held.
+Model Exchange gives the continuous system (a closed loop as ``modelgen verify`` simulates
+it). Co-Simulation takes one step of the build's fixed-step integrator (the tableaus of
+:mod:`modelgen.codegen.integrators`) per communication step, the inputs held; a closed loop is
+the sampled-data loop: the controller's generated ``*_step`` (or output law, when it has no
+state) samples u and advances the controller, then the plant and reference move with u held.
 """
 
 from __future__ import annotations
@@ -78,6 +80,7 @@ __all__ = [
     "FmuSource",
     "SampledLoop",
     "FmuWarning",
+    "MissingParameterValues",
     "fmi2_headers_dir",
     "fmi_name",
     "default_fmu_dir",
@@ -100,6 +103,10 @@ PLATFORM = "linux64"
 #: Zip members' timestamp: the earliest a zip can hold, the same on every build.
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+class MissingParameterValues(ModelgenError):
+    """A model without values for all of its parameters: no FMU (a parameter needs a start)."""
 
 
 class FmuWarning(UserWarning):
@@ -238,7 +245,7 @@ def _param_values(model) -> dict[str, float]:
         values = parameters_for(model, None, allow_unphysical=True) if model.parameters else {}
     missing = [k for k, v in values.items() if v is None]
     if missing:
-        raise ModelgenError(f"model {model.name!r} has no value for {', '.join(missing)} "
+        raise MissingParameterValues(f"model {model.name!r} has no value for {', '.join(missing)} "
                             "(no complete default parameter set): an FMU needs start values; "
                             "give the model as a spec or vehicle file with its values")  # fmt: skip
     return {k: float(v) for k, v in values.items()}
@@ -604,8 +611,8 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
             progress(label, "generating")
         try:
             src = make()
-        except ModelgenError as err:
-            if explicit or "no complete default parameter set" not in str(err):
+        except MissingParameterValues as err:
+            if explicit:
                 raise
             say(f"{label}: no FMU: {err}")
             continue
