@@ -69,6 +69,16 @@ def test_fmpy_validate_finds_no_problem_and_the_binary_is_there(fmus, name):
     assert not any(n.endswith("fmi2Functions.h") for n in names)  # the importer brings them
 
 
+def test_the_fmpy_command_line_validates_them_all(fmus):
+    import subprocess
+    import sys
+
+    fmpy = str(Path(sys.executable).with_name("fmpy"))  # the console script of the venv
+    for path in sorted(str(p) for p in fmus[0].glob("*.fmu")):
+        proc = subprocess.run([fmpy, "validate", path], capture_output=True, text=True)
+        assert proc.returncode == 0 and "No problems found." in proc.stdout, (path, proc.stdout)
+
+
 def test_a_rebuild_is_byte_identical(fmus):
     tree = plan_fmus(FmuOptions(out_dir=fmus[0], models=("auv_lateral_2dof",), controllers=()))
     assert tree["auv_lateral_2dof.fmu"] == (fmus[0] / "auv_lateral_2dof.fmu").read_bytes()
