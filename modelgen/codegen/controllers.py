@@ -40,9 +40,12 @@ __all__ = [
     "recipe_for",
     "build_targets",
     "controller_structure",
+    "designed_controller",
+    "recipe_scenario",
     "controller_functions",
     "functions_hash",
     "module_input_hash",
+    "reference_functions",
 ]
 
 #: Subfolder of the build output holding one folder per controller module.
@@ -134,18 +137,33 @@ def build_targets() -> dict[str, ControllerRecipe]:
     return dict(sorted(out.items()))
 
 
-@lru_cache(maxsize=32)
-def controller_structure(recipe: ControllerRecipe):
-    """The case's Controller, structure only (no design numbers)."""
+def _controller(recipe: ControllerRecipe, design: bool):
     from modelgen.controllers.registry import case_kind
 
     sc = _scenario(recipe.scenario)
     spec = sc.case(recipe.case)
     context = sc.design_context()
     try:
-        return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=False)
+        return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=design)
     except ModelgenError as err:
         raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name}: {err}") from None
+
+
+@lru_cache(maxsize=32)
+def controller_structure(recipe: ControllerRecipe):
+    """The case's Controller, structure only (no design numbers)."""
+    return _controller(recipe, design=False)
+
+
+def designed_controller(recipe: ControllerRecipe):
+    """The case's Controller with its design numbers (the FMU export's start values); slow
+    (a sector bound LP, an LMI bisection) and solver-dependent in the last bits."""
+    return _controller(recipe, design=True)
+
+
+def recipe_scenario(recipe: ControllerRecipe):
+    """The loaded scenario of a recipe."""
+    return _scenario(recipe.scenario)
 
 
 @lru_cache(maxsize=32)
@@ -165,3 +183,30 @@ def module_input_hash(functions: Sequence[SymbolicFunction], controller, integra
     """The input hash of a controller module: its functions, and the integrator of its
     ``*_step`` when the controller has state blocks (a stateless one has no step)."""
     return functions_hash(functions, integrator if controller.state_blocks else "")
+
+
+def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:
+    """The reference signals of a scenario as SymbolicFunctions of ``xr``: for a reference ODE
+    xr' = s(xr), ``reference_rhs`` (s) and ``reference_ddot`` (J_s s); for functions of t,
+    ``reference_0``, ``reference_1``, ``reference_2`` (r and its derivatives) of ``t``."""
+    from modelgen.controllers.signals import TIME
+
+    if scenario.reference_t is None:
+        states = scenario.reference_states
+        s = sp.ImmutableMatrix(list(scenario.reference_rhs))
+        ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
+        xr = Argument.vector("xr", states, "reference state")
+        return (
+            SymbolicFunction("reference_rhs", (xr,), (Output("xrdot", s, doc="s(xr)"),),
+                             "Reference model xr' = s(xr) (eq. 3.8)."),
+            SymbolicFunction("reference_ddot", (xr,), (Output("xrddot", ddot),),
+                             "Second derivative J_s(xr) s(xr)."),
+        )  # fmt: skip
+    sig = scenario.reference_t
+    targ = Argument.vector("t", [TIME], "time")
+    return tuple(
+        SymbolicFunction(f"reference_{k}", (targ,),
+                         (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
+                         f"d^{k}/dt^{k} r(t)")
+        for k in range(3)
+    )  # fmt: skip
