@@ -41,6 +41,7 @@ __all__ = [
     "LAYOUTS",
     "CONTROL_FUNCTION",
     "GAIN_ROLE",
+    "MONITOR_ROLE",
     "ArgSpec",
     "FunctionSpec",
     "Role",
@@ -64,6 +65,10 @@ CONTROL_FUNCTION = "control"
 
 #: The role of an extra function whose output is a gain matrix (its norm is a run metric).
 GAIN_ROLE = "gain"
+
+#: The role of an extra function whose outputs the verifier records along a run (peak and final
+#: absolute value of each entry, in the run's metrics under ``monitor``).
+MONITOR_ROLE = "monitor"
 
 
 def derivative_function(block: str) -> str:
@@ -133,6 +138,7 @@ class Role(StrEnum):
     REFERENCE = "reference"
     REFERENCE_DOT = "reference_dot"
     REFERENCE_DDOT = "reference_ddot"
+    REFERENCE_DDDOT = "reference_dddot"
 
 
 @dataclass(frozen=True)
@@ -214,7 +220,9 @@ class DesignContext:
     the reference and initial state, the other cases' fields, and a shared cache.
 
     ``fuzzy`` is a callable giving the scenario's T-S model (None when the scenario names none);
-    ``case_fields(name)`` gives another case's validated fields.
+    ``case_fields(name)`` gives another case's validated fields; ``reference_t`` is the
+    reference as functions of t (a :class:`~modelgen.controllers.signals.TimeSignal`, None for
+    a reference ODE).
     """
 
     def __init__(
@@ -230,6 +238,7 @@ class DesignContext:
         xr0: np.ndarray | None = None,
         case_fields: Callable[[str], dict[str, Any]] | None = None,
         progress: Callable[[str], None] | None = None,
+        reference_t: Any = None,
     ) -> None:
         self.model = model
         self.parameter_values = dict(parameter_values or {})
@@ -238,6 +247,7 @@ class DesignContext:
         self.reference_states = tuple(reference_states) if reference_states else None
         self.reference_rhs = tuple(reference_rhs) if reference_rhs else None
         self.x0, self.xr0 = x0, xr0
+        self.reference_t = reference_t
         self._case_fields = case_fields
         self.say = progress or (lambda _m: None)
         self._cache: dict[Any, Any] = {}
@@ -377,6 +387,7 @@ class Controller(ABC):
             Role.REFERENCE: (0.0, 0.0),
             Role.REFERENCE_DOT: (2.0, -1.0),
             Role.REFERENCE_DDOT: (0.0, 0.0),
+            Role.REFERENCE_DDDOT: (0.0, 0.0),
         }
         out = {s.arg.name: _ramp(s.arg.size, *ramps[s.role]) for s in self.signals}
         for b in self.state_blocks:

@@ -26,7 +26,9 @@ _KINDS: dict[str, type] = {}
 #: Modules of this package that are infrastructure, not controllers: every other module of
 #: ``modelgen.controllers`` is imported on first use, and its ``@register_kind`` classes are the
 #: built-in case kinds (so a new controller is one new module, with no list to edit).
-_INFRASTRUCTURE = frozenset({"base", "registry", "schema", "signals", "scenario", "tracking"})
+_INFRASTRUCTURE = frozenset(
+    {"base", "registry", "schema", "signals", "scenario", "tracking", "sta"}
+)
 
 
 #: The T-S model names a scenario's ``fuzzy_model`` can take (the analysis layer's data).

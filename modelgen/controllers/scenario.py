@@ -15,8 +15,10 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
     fuzzy_model (a T-S model name, for the cases that need one), horizon\\* (s), source.
 ``[plant]``\\*  x0\\* (one value per state), disturbance (numbers or expressions in ``t``).
 ``[reference_model]``  states, rhs (expressions over the states), x0: x_ref' = s(x_ref); or
-``[reference]``  x (numbers or expressions in ``t``, one per plant state): x_ref(t), whose
-    derivatives are taken symbolically. Exactly one of the two.
+``[reference]``  x (numbers or expressions in ``t``, one per plant state, or one per entry of
+    ``states``): x_ref(t), whose derivatives are taken symbolically; states (optional: the
+    plant states the reference covers, e.g. positions only; tracking metrics are then read on
+    these states). Exactly one of the two.
 ``[local_models]``  A, B: printed local matrices the T-S model must reproduce.
 ``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples.
 ``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol.
@@ -83,7 +85,7 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "rhs": Names(required=True),
         "x0": Vector(required=True),
     },
-    "reference": {"x": Expressions(required=True)},
+    "reference": {"x": Expressions(required=True), "states": Names()},
     "local_models": {"A": Matrices(required=True), "B": Matrices(required=True, one_or_many=True)},
     "simulation": {
         "method": Choice(default="LSODA", choices=_IVP_METHODS),
@@ -135,6 +137,7 @@ class Scenario:
     reference_rhs: tuple[sp.Expr, ...] | None = None
     reference_t: TimeSignal | None = None
     disturbance: TimeSignal | None = None
+    tracked: tuple[int, ...] | None = None
 
     def section(self, name: str) -> dict[str, Any]:
         """One section with defaults filled in (empty when an optional section is absent)."""
@@ -201,7 +204,14 @@ class Scenario:
             xr0=self.xr0,
             case_fields=lambda name: self.case(name).fields,
             progress=progress,
+            reference_t=self.reference_t,
         )
+
+    def tracked_states(self, x: np.ndarray) -> np.ndarray:
+        """The entries of plant state(s) ``x`` (last axis) the reference covers: all, or those
+        of ``[reference] states``."""
+        x = np.asarray(x)
+        return x if self.tracked is None else x[..., list(self.tracked)]
 
     def parameter_vector(self, model) -> np.ndarray:
         """The scenario's parameter values in the order of ``model.parameters``."""
@@ -386,8 +396,15 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
     if dist is not None and len(dist) != model.n_disturbances:
         raise SchemaError("[plant] disturbance", f"expected {model.n_disturbances} entries")
     ref_sec = "reference_model" if "reference_model" in data else "reference"
+    covered = data.get("reference", {}).get("states")
+    if covered is not None:
+        _check_covered(covered, model)
     for key in ("states", "rhs", "x0") if ref_sec == "reference_model" else ("x",):
-        if len(data[ref_sec][key]) != n:
+        if covered is not None and key == "x":
+            if len(data[ref_sec][key]) != len(covered):
+                raise SchemaError("[reference] x", f"expected {len(covered)} entries (one per "
+                                  "entry of [reference] states)")  # fmt: skip
+        elif len(data[ref_sec][key]) != n:
             raise SchemaError(f"[{ref_sec}] {key}", f"expected {n} entries (one per state)")
     lm = data.get("local_models")
     if lm:
@@ -407,6 +424,8 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
                 )
     states = [s.name for s in model.states]
     for s in data["claims"].get("states") or []:
+        if covered is not None and s not in covered:
+            raise SchemaError("[claims] states", f"state {s!r} is not in [reference] states")
         if s not in states:
             raise SchemaError(
                 "[claims] states", f"unknown state {s!r} (model states: {', '.join(states)})"
@@ -416,6 +435,17 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
         for c in part["cases"]:
             if c not in names:
                 raise SchemaError(f"[claims] settling[{k + 1}] cases", f"no case {c!r}")
+
+
+def _check_covered(covered: list[str], model) -> None:
+    states = [s.name for s in model.states]
+    for s in covered:
+        if s not in states:
+            raise SchemaError(
+                "[reference] states", f"unknown state {s!r} (model states: {', '.join(states)})"
+            )
+    if len(set(covered)) != len(covered):
+        raise SchemaError("[reference] states", "a state is named twice")
 
 
 def _check_fuzzy(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> None:
@@ -481,7 +511,13 @@ def _signals(data: dict[str, Any], model) -> dict[str, Any]:
     )
     ref = data.get("reference_model")
     if ref is None:
-        out["reference_states"] = tuple(sp.Symbol(f"{s.name}_ref", real=True) for s in model.states)
+        covered = data["reference"].get("states")
+        states = list(model.states)
+        if covered is not None:
+            names = [s.name for s in states]
+            out["tracked"] = tuple(names.index(c) for c in covered)
+            states = [states[k] for k in out["tracked"]]
+        out["reference_states"] = tuple(sp.Symbol(f"{s.name}_ref", real=True) for s in states)
         out["reference_t"] = time_signal(data["reference"]["x"], "[reference] x")
         return out
     names = {nm: sp.Symbol(nm, real=True) for nm in ref["states"]}

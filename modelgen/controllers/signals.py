@@ -3,8 +3,8 @@
 A scenario may give its reference as expressions in ``t`` (sums of sines and cosines, sigmoids,
 polynomials: eqs. 5.35 and 6.2, the wave profile of section 5.7) instead of a reference ODE, and
 its disturbance likewise. They are parsed with the spec grammar (never evaluated as Python),
-and their first and second derivatives are taken symbolically (appendix D's eq. 8.60 needs the
-reference's second derivative).
+and their first to third derivatives are taken symbolically (appendix D's eq. 8.60 needs the
+reference's third derivative, through V1').
 """
 
 from __future__ import annotations
@@ -17,10 +17,13 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["TIME", "TimeSignal", "time_signal"]
+__all__ = ["TIME", "MAX_ORDER", "TimeSignal", "time_signal"]
 
 #: The time symbol of every time signal.
 TIME = sp.Symbol("t", real=True)
+
+#: The highest derivative order a time signal provides.
+MAX_ORDER = 3
 
 
 @dataclass(frozen=True)
@@ -39,11 +42,18 @@ class TimeSignal:
         """d^2/dt^2 of every entry."""
         return tuple(sp.diff(e, TIME) for e in self.first)
 
+    @cached_property
+    def third(self) -> tuple[sp.Expr, ...]:
+        """d^3/dt^3 of every entry (appendix D's V1' reads the reference's third derivative)."""
+        return tuple(sp.diff(e, TIME) for e in self.second)
+
     def derivative(self, order: int) -> tuple[sp.Expr, ...]:
-        """The entries differentiated ``order`` times (0, 1 or 2)."""
-        if order not in (0, 1, 2):
-            raise ModelgenError(f"time signals have derivatives up to order 2, not {order}")
-        return (self.exprs, self.first, self.second)[order]
+        """The entries differentiated ``order`` times (0 to :data:`MAX_ORDER`)."""
+        if order not in range(MAX_ORDER + 1):
+            raise ModelgenError(
+                f"time signals have derivatives up to order {MAX_ORDER}, not {order}"
+            )
+        return (self.exprs, self.first, self.second, self.third)[order]
 
     def __len__(self) -> int:
         return len(self.exprs)

@@ -29,13 +29,14 @@ from modelgen.codegen.function import Argument, Output, SymbolicFunction, storag
 from modelgen.controllers.base import (
     CONTROL_FUNCTION,
     GAIN_ROLE,
+    MONITOR_ROLE,
     Controller,
     Role,
     derivative_function,
 )
 from modelgen.controllers.registry import case_kind
 from modelgen.controllers.scenario import CaseSpec, Scenario
-from modelgen.controllers.signals import TIME
+from modelgen.controllers.signals import MAX_ORDER, TIME
 from modelgen.errors import ModelgenError
 from modelgen.verify.simulate import (
     MonitorSet,
@@ -108,8 +109,8 @@ class ReferenceSignals:
     """The reference and its derivatives by :class:`Role`, at (t, z).
 
     For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
-    J_s(x_ref) s(x_ref); for functions of t: r(t), r'(t), r''(t). All from the symbolic
-    definitions (lambdified through :class:`ReferenceBackend`)."""
+    J_s(x_ref) s(x_ref); for functions of t: r(t) and its derivatives up to the third. All
+    from the symbolic definitions (lambdified through :class:`ReferenceBackend`)."""
 
     def __init__(self, scenario: Scenario, n: int) -> None:
         self.n = n
@@ -143,7 +144,7 @@ class ReferenceSignals:
                     (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
                     f"d^{k}/dt^{k} r(t)",
                 )
-                for k in range(3)
+                for k in range(MAX_ORDER + 1)
             )
         self._eval = ReferenceBackend(self.functions)
 
@@ -153,12 +154,20 @@ class ReferenceSignals:
         return self.n if self.is_ode else 0
 
     def at(
-        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None
+        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None,
+        need_dddot: bool = False,
     ) -> dict[Role, np.ndarray]:
         """The reference signals at time t and closed-loop state z (one sample), evaluated
         with ``backend`` (default: the symbolic reference; the verifier also passes the
-        generated reference module)."""
+        generated reference module). The third derivative exists for functions of t only."""
         ev = backend or self._eval
+        if need_dddot:
+            if self.is_ode:
+                raise ModelgenError("a reference ODE gives derivatives up to the second: a "
+                                    "controller reading the third needs [reference] x(t)")
+            out = self.at(t, z, True, backend)
+            out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
+            return out
         if self.is_ode:
             xr = z[self.n : 2 * self.n]
             out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
@@ -341,7 +350,8 @@ def case_values(
     roles = case.roles
     by_role = {
         Role.PLANT_STATE: z[:n],
-        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),
+        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference,
+                             need_dddot=Role.REFERENCE_DDDOT in roles),
     }
     if Role.PLANT_OUTPUT in roles:
         if plant is None:
@@ -411,17 +421,23 @@ def simulate(
 def evaluate_signals(
     setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
 ) -> dict[str, Any]:
-    """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the
-    eigenvalues of every monitored block and the tracking metrics along a trajectory."""
+    """u(t), the gain norm ||K(t)|| (when the controller has a ``gain`` function), the outputs
+    of its ``monitor`` functions, the eigenvalues of every monitored block and the tracking
+    metrics along a trajectory. A reference that covers some states only (``[reference]
+    states``) is compared with those; ``xr`` has NaN in the columns of the others."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
     x = z[:, :n]
     us, kn, xrs = [], [], []
     gain = case.gain_function
+    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
+    mon: dict[str, list] = {name: [] for name in monitors}
     for k in range(len(t)):
         by_role, values = case_values(setup, case, t[k], z[k], plant=plant)
         xrs.append(by_role[Role.REFERENCE])
         us.append(call(ctrl, case, CONTROL_FUNCTION, values))
+        for name in monitors:
+            mon[name].append(call(ctrl, case, name, values))
         if gain is not None:
             K = call(ctrl, case, gain, values)
             K = K.reshape(m, -1) if K.size % m == 0 else K
@@ -429,12 +445,23 @@ def evaluate_signals(
     u, xr = np.array(us), np.array(xrs)
     sc = setup.scenario
     claim_states = sc.section("claims").get("states") or []
-    names = [s.name for s in setup.model.states]
+    names = list(sc.tracked_states(np.array([s.name for s in setup.model.states])))
     idx = [names.index(s) for s in claim_states]
     metrics = tracking_metrics(
-        t, x - xr, u, np.array(kn), sc.section("checks")["settling_band"], idx or None
+        t, sc.tracked_states(x) - xr, u, np.array(kn), sc.section("checks")["settling_band"],
+        idx or None,
     )
+    if sc.tracked is not None:
+        full = np.full_like(x, np.nan)
+        full[:, list(sc.tracked)] = xr
+        xr = full
     out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": np.array(kn), "metrics": metrics}
+    if monitors:
+        values = {name: np.array(v) for name, v in mon.items()}
+        out["monitor"] = values
+        metrics["monitor"] = {name: {"peak_abs": np.abs(v).max(axis=0).tolist(),
+                                     "final_abs": np.abs(v[-1]).tolist()}
+                              for name, v in values.items()}  # fmt: skip
     if case.monitor is not None:
         for name, mon in case.monitor.blocks:
             out[f"eig_{name}"] = mon.eig(z)

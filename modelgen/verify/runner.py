@@ -507,7 +507,7 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
 
     sc = setup.scenario
     tol = sc.section("checks")["codegen_deviation_tol"]
-    e0 = float(np.linalg.norm(setup.x0 - setup.xr0))
+    e0 = float(np.linalg.norm(sc.tracked_states(setup.x0) - setup.xr0))
     signals: dict[str, Any] = {}
     checks: list[Check] = []
     for case in setup.cases:

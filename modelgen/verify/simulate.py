@@ -246,8 +246,9 @@ def tracking_metrics(
     band_fraction: float,
     claim_index: list[int] | None = None,
 ) -> dict[str, Any]:
-    """Settling time (2 % band of ||e(0)||), IAE = int ||e||_2 dt, final error norm,
-    control energy int ||u||^2 dt, max ||K(t)||_2; settling also on the claim's states."""
+    """Settling time (2 % band of ||e(0)||), IAE = int ||e||_2 dt (and per entry, int |e_i|
+    dt), final error norm, control energy int ||u||^2 dt, max ||K(t)||_2; settling also on the
+    claim's states."""
     en = np.linalg.norm(err, axis=1)
     band = band_fraction * float(en[0]) if en[0] > 0 else band_fraction
     out: dict[str, Any] = {
@@ -256,6 +257,7 @@ def tracking_metrics(
         "iae": _trapz(en, t),
         "final_error": float(en[-1]),
         "final_error_vector": [float(v) for v in err[-1]],
+        "iae_vector": [_trapz(np.abs(err[:, i]), t) for i in range(err.shape[1])],
         "control_energy": _trapz((u ** 2).sum(axis=1), t),
         "max_gain_norm": float(np.max(gain_norm)) if len(gain_norm) else None,
         "t_end": float(t[-1]),

@@ -27,6 +27,8 @@ def test_an_unknown_function_or_symbol_names_the_entry():
         time_signal(["t + s"], "x")
 
 
-def test_derivatives_stop_at_the_second():
-    with pytest.raises(ModelgenError, match="up to order 2"):
-        time_signal(["t"], "x").derivative(3)
+def test_derivatives_stop_at_the_third():
+    sig = time_signal(["t**4"], "x")
+    assert sig.derivative(3) == (24 * TIME,)
+    with pytest.raises(ModelgenError, match="up to order 3"):
+        sig.derivative(4)
