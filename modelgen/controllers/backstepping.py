@@ -373,20 +373,43 @@ class Backstepping(Controller):
         return out
 
     def checks(self, run: CaseRun) -> list[CaseCheck]:
-        """The run finished; e_V1 -> 0 (the thesis' claim after eq. 8.60) read on the final
-        |e_V1| against |e_V1| peak; singular moments (|det G| below eps |g_X|^2 ...) reported."""
-        out = super().checks(run)
-        m = run.metrics.get("monitor", {}).get(MONITOR_FUNCTION)
-        if m is None:
-            return out
-        peak, final = m["peak_abs"][2], m["final_abs"][2]
-        ok = final <= 0.01 * peak if peak > 0 else True
-        out.append(CaseCheck(
-            "claim_eV1", run.metrics["status"] == "ok",
-            f"'e_V1 -> 0': {'CONFIRMED' if ok else 'NOT CONFIRMED'}: final |e_V1| = {final:.3g} "
-            f"rad/s, peak {peak:.3g} rad/s (rule: final <= 1 % of peak); V1 peak "
-            f"{m['peak_abs'][0]:.4g} rad/s", "claim 'e_V1 -> 0' verdict recorded"))  # fmt: skip
+        """The run's outcome and the appendix's claims, each a recorded verdict (a finding
+        passes when the run established it): "the tracking errors converge near the origin"
+        (rule: the final position error within 1 % of ||e(0)||), "robust under the
+        disturbances" (the same, with tau_E acting: every run here has it), "e_V1 -> 0"
+        (final |e_V1| within 1 % of its peak). A run that breaks down refutes all three."""
+        m = run.metrics
+        ok = m["status"] == "ok"
+        mon = m.get("monitor", {}).get(MONITOR_FUNCTION, {})
+        peak = mon.get("peak_abs") or [float("nan")] * 4
+        final = mon.get("final_abs") or [float("nan")] * 4
+        min_det = (mon.get("min_abs") or [float("nan")] * 4)[3]
+        how = (f"status {m['status']}" + ("" if ok else f" at t = {m['t_event']:.4g} s")
+               + f"; over [0, {m['t_end']:.4g}] s: peak |V1| = {peak[0]:.4g} rad/s, peak "
+               f"|V1'| = {peak[1]:.4g} rad/s^2, min |det G| = {min_det:.3g}, "
+               f"last |det G| = {final[3]:.3g}")  # fmt: skip
+        out = [CaseCheck("outcome_reported", m["status"] in ("ok", "integration_failed"),
+                         how, "closed-loop outcome reported (finding when it breaks down)")]
+        near = ok and m["final_error"] <= 0.01 * run.initial_error
+        verdict = "CONFIRMED" if near else "REFUTED"
+        detail = (f"final ||e_xyz|| = {m['final_error']:.4g} m vs 1 % of ||e(0)|| = "
+                  f"{0.01 * run.initial_error:.4g} m; per-axis IAE {_fmt(m.get('iae_vector'))}"
+                  f"; {how}")  # fmt: skip
+        out.append(CaseCheck("claim_near_origin", True, f"'the tracking errors converge near "
+                             f"the origin': {verdict}: {detail}", "claim verdict recorded"))
+        out.append(CaseCheck("claim_robust", True, f"'robust under the disturbances' (tau_E = "
+                             f"0.001 sin(0.1 t) on all channels in this run): {verdict}: {detail}",
+                             "claim verdict recorded"))  # fmt: skip
+        ev_ok = ok and final[2] <= 0.01 * peak[2]
+        out.append(CaseCheck("claim_eV1", True,
+                             f"'e_V1 -> 0': {'CONFIRMED' if ev_ok else 'REFUTED'}: final |e_V1| "
+                             f"= {final[2]:.3g} rad/s, peak {peak[2]:.3g} rad/s (rule: final <= "
+                             f"1 % of peak); {how}", "claim verdict recorded"))  # fmt: skip
         return out
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(f"{v:.4g}" for v in values) + "]" if values else "n/a"
 
 
 def singular_set(parts: PlaneDecomposition) -> list[str]:

@@ -459,9 +459,15 @@ def evaluate_signals(
     if monitors:
         values = {name: np.array(v) for name, v in mon.items()}
         out["monitor"] = values
-        metrics["monitor"] = {name: {"peak_abs": np.abs(v).max(axis=0).tolist(),
-                                     "final_abs": np.abs(v[-1]).tolist()}
-                              for name, v in values.items()}  # fmt: skip
+        # over the finite samples (a run that breaks down ends in a non-finite one)
+        metrics["monitor"] = {}
+        for name, v in values.items():
+            fin = v[np.all(np.isfinite(v), axis=1)]
+            metrics["monitor"][name] = {
+                "peak_abs": np.abs(fin).max(axis=0).tolist() if len(fin) else [],
+                "min_abs": np.abs(fin).min(axis=0).tolist() if len(fin) else [],
+                "final_abs": np.abs(fin[-1]).tolist() if len(fin) else [],
+            }
     if case.monitor is not None:
         for name, mon in case.monitor.blocks:
             out[f"eig_{name}"] = mon.eig(z)

@@ -284,9 +284,16 @@ def _deviation(a, b) -> tuple[float, str]:
     if k == 0 or not np.allclose(a.t[:k], b.t[:k]):
         return math.inf, "sample times differ"
     za, zb = a.z[:k], b.z[:k]
+    # a run that breaks down ends in non-finite samples: compare the finite ones, and say so
+    fin = np.all(np.isfinite(za), axis=1) & np.all(np.isfinite(zb), axis=1)
+    if not np.array_equal(np.isfinite(za), np.isfinite(zb)):
+        return math.inf, "non-finite at different samples"
+    za, zb = za[fin], zb[fin]
     scale = np.maximum(1.0, np.abs(zb).max(axis=1))
     dev = float(np.max(np.abs(za - zb).max(axis=1) / scale))
-    return dev, f"{k} samples"
+    dropped = int((~fin).sum())
+    return dev, f"{len(za)} samples" + (f" ({dropped} non-finite on both sides, up to "
+                                        f"t = {a.t[k - 1]:.4g} s)" if dropped else "")
 
 
 @dataclass
