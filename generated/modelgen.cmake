@@ -13,6 +13,8 @@ set(MODELGEN_SOURCES
     "${CMAKE_CURRENT_LIST_DIR}/fossen_6dof/fossen_6dof.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_pdc/thesis_3_5_pdc.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.c"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.c"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.c"
 )
 set(MODELGEN_INCLUDE_DIRS
     "${CMAKE_CURRENT_LIST_DIR}/auv_body_3dof"
@@ -23,6 +25,8 @@ set(MODELGEN_INCLUDE_DIRS
     "${CMAKE_CURRENT_LIST_DIR}/fossen_6dof"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_pdc"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity"
 )
 if(NOT TARGET modelgen_generated)
     add_library(modelgen_generated STATIC ${MODELGEN_SOURCES})

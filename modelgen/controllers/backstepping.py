@@ -32,20 +32,20 @@ import numpy as np
 import sympy as sp
 
 from modelgen.controllers.base import (
+    MONITOR_ROLE,
     ArgSpec,
     CaseCheck,
     CaseRun,
     Controller,
     DesignContext,
     FunctionSpec,
-    MONITOR_ROLE,
     Role,
     Signal,
     StateBlock,
     signal_vector,
 )
 from modelgen.controllers.registry import register_kind
-from modelgen.controllers.schema import Choice, Number, Vector
+from modelgen.controllers.schema import Choice, Number, Text, Vector
 from modelgen.controllers.sta import levant_gains, sigmoid_slope, sta_block
 from modelgen.errors import ModelgenError
 
@@ -53,6 +53,8 @@ __all__ = ["PlaneDecomposition", "decompose", "Backstepping", "MONITOR_FUNCTION"
 
 #: The extra function that returns V1, V1', e_V1 and det G along a run (role ``monitor``).
 MONITOR_FUNCTION = "appd_signals"
+#: "after 10 seconds [the errors] converge to an acceptable region near the origin" (fig. 8.3).
+CLAIM_TIME_S = 10.0
 #: The run-time gains, in the order of the ``k`` argument.
 GAIN_NAMES = ("kp_xy", "kd_xy", "k_v1", "kp_z", "kd_z", "eps")
 _POSITIONS = ("x", "y", "z", "psi")
@@ -91,11 +93,13 @@ def _fail(model, what: str) -> ModelgenError:
 def _second_order_states(model) -> tuple[tuple[sp.Symbol, ...], tuple[sp.Symbol, ...]]:
     by = {s.name: s for s in model.states}
     rhs = dict(zip(model.states, model.rhs, strict=True))
+    missing = [n for n in ("psi", "x", "y", "z") if n not in by]  # yaw first: the design's core
+    if missing:
+        what = "a yaw state 'psi'" if missing[0] == "psi" else f"a position state {missing[0]!r}"
+        raise _fail(model, what)
     pos, vel = [], []
     for name in _POSITIONS:
         label = "a yaw state 'psi'" if name == "psi" else f"a position state {name!r}"
-        if name not in by:
-            raise _fail(model, label)
         v = rhs[by[name]]
         if not (isinstance(v, sp.Symbol) and v in rhs):
             raise _fail(model, f"{label} whose derivative is a state (its rate)")
@@ -166,30 +170,47 @@ class Backstepping(Controller):
         "regularisation": Number(default=0.01, positive=True),
         "sta_x0": Vector(length=3),
         "sta_resolution": Number(default=1e-3, positive=True),
+        # why the verifier does not simulate this case (a finding established elsewhere, e.g.
+        # by a test); empty: simulated
+        "not_simulated": Text(default=""),
     }
     structural = ("velocities",)
 
-    def __init__(self, name: str, model, parts: PlaneDecomposition, velocities: str,
-                 fields: dict[str, Any] | None, context: DesignContext | None) -> None:  # fmt: skip
+    def __init__(
+        self,
+        name: str,
+        model,
+        parts: PlaneDecomposition,
+        velocities: str,
+        fields: dict[str, Any] | None,
+        context: DesignContext | None,
+    ) -> None:
         self.name, self.model, self.parts, self.velocities = name, model, parts, velocities
         self.values, self.context = fields, context
         self.description = f"appendix D backstepping, velocities: {velocities}"
         names = [s.name for s in parts.pos[:3]]
-        self.r = [_syms(names, "_ref"), _syms(names, "_ref_dot"), _syms(names, "_ref_ddot"),
-                  _syms(names, "_ref_dddot")]  # fmt: skip
+        self.r = [
+            _syms(names, "_ref"),
+            _syms(names, "_ref_dot"),
+            _syms(names, "_ref_ddot"),
+            _syms(names, "_ref_dddot"),
+        ]
         self.k = _syms(GAIN_NAMES)
         self.p = list(model.parameters)
         if velocities == "sta":
             self.gamma = [sp.Symbol(f"gamma{j}_{n}", real=True) for n in names for j in (1, 2)]
-            self.sta_k = [sp.Symbol(f"{g}_{n}", real=True) for n in names for g in ("k1", "k2", "b")]
+            self.sta_k = [
+                sp.Symbol(f"{g}_{n}", real=True) for n in names for g in ("k1", "k2", "b")
+            ]
             self.vhat = [self.gamma[1], self.gamma[3], self.gamma[5]]
         else:
             self.gamma, self.sta_k, self.vhat = [], [], list(parts.vel[:3])
         self._law = self._derive()
 
     @classmethod
-    def from_case(cls, name: str, fields: dict[str, Any], context: DesignContext,
-                  design: bool = True) -> Backstepping:  # fmt: skip
+    def from_case(
+        cls, name: str, fields: dict[str, Any], context: DesignContext, design: bool = True
+    ) -> Backstepping:
         """The controller of one case, derived from the scenario's model."""
         model = context.model
         parts = context.cached(
@@ -232,15 +253,16 @@ class Backstepping(Controller):
             return sum(sp.diff(expr, q) * dq for q, dq in rates.items())
 
         Gd = {G[i, j]: let(f"G{i + 1}{j + 1}_dot", dot(Gx[i][j])) for i in (0, 1) for j in (0, 1)}
-        wd = {w[i]: let(f"w{i + 1}_dot", rddd[i] - dot(fx[i]) - kp * ed[i] - kd * (acc[i] - rdd[i]))
-              for i in (0, 1)}  # fmt: skip
+        wd = {
+            w[i]: let(f"w{i + 1}_dot", rddd[i] - dot(fx[i]) - kp * ed[i] - kd * (acc[i] - rdd[i]))
+            for i in (0, 1)
+        }
         V1dot = let("V1_dot", sum(sp.diff(Vx[0], q) * dq for q, dq in {**Gd, **wd}.items()))
         eV1 = psid - V1
         N = (V1dot - fx[3] - kv1 * eV1) / P.g4N
         Z = (rdd[2] - fx[2] - kpz * (z - r[2]) - kdz * (vz - rd[2])) / P.g3Z
         self._defs = tuple(defs)
-        return {"X": X, "Z": Z, "N": N, "V1": V1, "V1dot": V1dot, "eV1": eV1,
-                "detG": G.det()}  # fmt: skip
+        return {"X": X, "Z": Z, "N": N, "V1": V1, "V1dot": V1dot, "eV1": eV1, "detG": G.det()}
 
     @property
     def intermediates(self) -> tuple[tuple[sp.Symbol, sp.Expr], ...]:
@@ -249,23 +271,42 @@ class Backstepping(Controller):
     # -- declared structure -----------------------------------------------------------------
     @property
     def signals(self) -> tuple[Signal, ...]:
-        what = "plant state (the STA variant reads only x, y, z, psi, psi')" if self.gamma else "plant state"
+        what = (
+            "plant state (the STA variant reads only x, y, z, psi, psi')"
+            if self.gamma
+            else "plant state"
+        )
         roles = (Role.REFERENCE, Role.REFERENCE_DOT, Role.REFERENCE_DDOT, Role.REFERENCE_DDDOT)
         labels = ("reference positions", "their first derivative", "second", "third")
         args = ("r", "rd", "rdd", "rddd")
         return (
             signal_vector("x", self.model.states, Role.PLANT_STATE, what),
-            *(signal_vector(a, s, role, lab) for a, s, role, lab in zip(args, self.r, roles, labels, strict=True)),
-        )  # fmt: skip
+            *(
+                signal_vector(a, s, role, lab)
+                for a, s, role, lab in zip(args, self.r, roles, labels, strict=True)
+            ),
+        )
 
     @property
     def parameters(self) -> tuple[ArgSpec, ...]:
-        out = [ArgSpec("k", sp.ImmutableMatrix(self.k), "vector", "gains: " + ", ".join(GAIN_NAMES)),
-               ArgSpec("p", sp.ImmutableMatrix(self.p), "vector",
-                       "model parameters: " + ", ".join(s.name for s in self.p))]  # fmt: skip
+        out = [
+            ArgSpec("k", sp.ImmutableMatrix(self.k), "vector", "gains: " + ", ".join(GAIN_NAMES)),
+            ArgSpec(
+                "p",
+                sp.ImmutableMatrix(self.p),
+                "vector",
+                "model parameters: " + ", ".join(s.name for s in self.p),
+            ),
+        ]
         if self.sta_k:
-            out.append(ArgSpec("sta_k", sp.ImmutableMatrix(self.sta_k), "vector",
-                               "STA gains per channel: k1, k2, b"))  # fmt: skip
+            out.append(
+                ArgSpec(
+                    "sta_k",
+                    sp.ImmutableMatrix(self.sta_k),
+                    "vector",
+                    "STA gains per channel: k1, k2, b",
+                )
+            )
         return tuple(out)
 
     @property
@@ -278,26 +319,47 @@ class Backstepping(Controller):
     def output(self) -> ArgSpec:
         law = self._law
         u = [law[s.name] for s in self.model.inputs]
-        return ArgSpec("u", sp.ImmutableMatrix(u), "vector",
-                       "control input: " + ", ".join(s.name for s in self.model.inputs))  # fmt: skip
+        return ArgSpec(
+            "u",
+            sp.ImmutableMatrix(u),
+            "vector",
+            "control input: " + ", ".join(s.name for s in self.model.inputs),
+        )
 
     @property
     def output_doc(self) -> str:
-        return ("Backstepping with feedback linearisation (appendix D, eqs. 8.58, 8.60, 8.62), "
-                f"velocities {'from STA differentiators (eq. 8.63)' if self.gamma else 'measured'}.")  # fmt: skip
+        return (
+            "Backstepping with feedback linearisation (appendix D, eqs. 8.58, 8.60, 8.62), "
+            f"velocities {'from STA differentiators (eq. 8.63)' if self.gamma else 'measured'}."
+        )
 
     def extra_functions(self) -> tuple[FunctionSpec, ...]:
         """``appd_signals``: V1 (eq. 8.58), V1' (exact), e_V1 and det G (role ``monitor``)."""
         law = self._law
-        out = ArgSpec("s", sp.ImmutableMatrix([law[k] for k in ("V1", "V1dot", "eV1", "detG")]),
-                      "vector", "V1, dV1/dt, e_V1 = psi' - V1, det G")  # fmt: skip
-        return (FunctionSpec(MONITOR_FUNCTION, self.arguments(), (out,),
-                             "Virtual control V1, its exact time derivative along the closed "
-                             "loop, e_V1 and det G (appendix D).", self.intermediates,
-                             role=MONITOR_ROLE),)  # fmt: skip
+        out = ArgSpec(
+            "s",
+            sp.ImmutableMatrix([law[k] for k in ("V1", "V1dot", "eV1", "detG")]),
+            "vector",
+            "V1, dV1/dt, e_V1 = psi' - V1, det G",
+        )
+        return (
+            FunctionSpec(
+                MONITOR_FUNCTION,
+                self.arguments(),
+                (out,),
+                "Virtual control V1, its exact time derivative along the closed "
+                "loop, e_V1 and det G (appendix D).",
+                self.intermediates,
+                role=MONITOR_ROLE,
+            ),
+        )
 
     def structure(self) -> dict[str, Any]:
         return {"velocities": self.velocities}
+
+    def not_runnable(self) -> str | None:
+        """The case's ``not_simulated`` reason, if it gives one."""
+        return (self.values or {}).get("not_simulated") or None
 
     # -- numbers from the design ------------------------------------------------------------
     def _need(self) -> dict[str, Any]:
@@ -384,27 +446,58 @@ class Backstepping(Controller):
         peak = mon.get("peak_abs") or [float("nan")] * 4
         final = mon.get("final_abs") or [float("nan")] * 4
         min_det = (mon.get("min_abs") or [float("nan")] * 4)[3]
-        how = (f"status {m['status']}" + ("" if ok else f" at t = {m['t_event']:.4g} s")
-               + f"; over [0, {m['t_end']:.4g}] s: peak |V1| = {peak[0]:.4g} rad/s, peak "
-               f"|V1'| = {peak[1]:.4g} rad/s^2, min |det G| = {min_det:.3g}, "
-               f"last |det G| = {final[3]:.3g}")  # fmt: skip
-        out = [CaseCheck("outcome_reported", m["status"] in ("ok", "integration_failed"),
-                         how, "closed-loop outcome reported (finding when it breaks down)")]
+        how = (
+            f"status {m['status']}"
+            + ("" if ok else f" at t = {m['t_event']:.4g} s")
+            + f"; over [0, {m['t_end']:.4g}] s: peak |V1| = {peak[0]:.4g} rad/s, peak "
+            f"|V1'| = {peak[1]:.4g} rad/s^2, min |det G| = {min_det:.3g}, "
+            f"last |det G| = {final[3]:.3g}"
+        )
+        out = [
+            CaseCheck(
+                "outcome_reported",
+                m["status"] in ("ok", "integration_failed"),
+                how,
+                "closed-loop outcome reported (finding when it breaks down)",
+            )
+        ]
         near = ok and m["final_error"] <= 0.01 * run.initial_error
         verdict = "CONFIRMED" if near else "REFUTED"
-        detail = (f"final ||e_xyz|| = {m['final_error']:.4g} m vs 1 % of ||e(0)|| = "
-                  f"{0.01 * run.initial_error:.4g} m; per-axis IAE {_fmt(m.get('iae_vector'))}"
-                  f"; {how}")  # fmt: skip
-        out.append(CaseCheck("claim_near_origin", True, f"'the tracking errors converge near "
-                             f"the origin': {verdict}: {detail}", "claim verdict recorded"))
-        out.append(CaseCheck("claim_robust", True, f"'robust under the disturbances' (tau_E = "
-                             f"0.001 sin(0.1 t) on all channels in this run): {verdict}: {detail}",
-                             "claim verdict recorded"))  # fmt: skip
+        if ok and m["t_end"] < CLAIM_TIME_S:
+            verdict = f"NOT CHECKED (the run ends at {m['t_end']:.4g} s < {CLAIM_TIME_S:g} s)"
+        detail = (
+            f"final ||e_xyz|| = {m['final_error']:.4g} m vs 1 % of ||e(0)|| = "
+            f"{0.01 * run.initial_error:.4g} m; per-axis IAE {_fmt(m.get('iae_vector'))}"
+            f"; {how}"
+        )
+        out.append(
+            CaseCheck(
+                "claim_near_origin",
+                True,
+                f"'the tracking errors converge near the origin': {verdict}: {detail}",
+                "claim verdict recorded",
+            )
+        )
+        out.append(
+            CaseCheck(
+                "claim_robust",
+                True,
+                f"'robust under the disturbances' (tau_E = "
+                f"0.001 sin(0.1 t) on all channels in this run): {verdict}: {detail}",
+                "claim verdict recorded",
+            )
+        )
         ev_ok = ok and final[2] <= 0.01 * peak[2]
-        out.append(CaseCheck("claim_eV1", True,
-                             f"'e_V1 -> 0': {'CONFIRMED' if ev_ok else 'REFUTED'}: final |e_V1| "
-                             f"= {final[2]:.3g} rad/s, peak {peak[2]:.3g} rad/s (rule: final <= "
-                             f"1 % of peak); {how}", "claim verdict recorded"))  # fmt: skip
+        out.append(
+            CaseCheck(
+                "claim_eV1",
+                True,
+                f"'e_V1 -> 0': {'CONFIRMED' if ev_ok else 'REFUTED'}: final |e_V1| "
+                f"= {final[2]:.3g} rad/s, peak {peak[2]:.3g} rad/s (rule: final <= "
+                f"1 % of peak); {how}",
+                "claim verdict recorded",
+            )
+        )
         return out
 
 
