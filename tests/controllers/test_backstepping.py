@@ -281,3 +281,54 @@ def test_finding_the_sta_closed_loop_diverges_from_the_printed_estimator_states(
     assert runs["backstepping_true_velocity"].status == "ok"
     sta = runs["backstepping_sta"]
     assert sta.status == "integration_failed" and sta.t_event <= 1e-3
+
+
+def test_finding_the_start_from_rest_demands_a_huge_yaw_torque(model, values):
+    """At the printed start (at rest, on the singular set of G) the damped inverse keeps V1
+    finite (0) but V1' and hence N are enormous (docs/verification.md, appendix D)."""
+    ctx = DesignContext(model=model, parameter_values=values)
+    ctrl = Backstepping.from_case("bs", {"velocities": "true", **GAINS}, ctx, design=False)
+    fns, p = _numeric(ctrl, model, values)
+    x0 = np.array([1.5, 1.2, 0.0, math.pi / 2, 0.0, 0.0, 0.0, 0.0])
+    k = np.array([15.0, 16.0, 1000.0, 20.0, 16.0, 0.01])
+    u = fns["control"](x0, *_reference(0.0), k, p)
+    v1, v1dot, _, det = fns[MONITOR_FUNCTION](x0, *_reference(0.0), k, p)
+    assert det == pytest.approx(0.0, abs=1e-15) and v1 == pytest.approx(0.0, abs=1e-12)
+    assert abs(v1dot) > 1e7 and abs(u[2]) > 1e7
+
+
+LATERAL = """
+[scenario]
+name = "lateral-bs"
+description = "backstepping on a model without yaw"
+model = "auv_lateral_2dof"
+params = "thesis-5.7"
+horizon = 1.0
+[plant]
+x0 = [0.0, 0.0, 0.0, 0.0]
+[reference]
+states = ["x", "z"]
+x = ["sin(t)", 1.0]
+[[case]]
+name = "bs"
+kind = "backstepping"
+kp_xy = 1.0
+kd_xy = 1.0
+k_v1 = 1.0
+kp_z = 1.0
+kd_z = 1.0
+"""
+
+
+def test_a_scenario_putting_the_kind_on_a_model_without_yaw_is_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from modelgen.cli import main
+
+    path = tmp_path / "lateral-bs.toml"
+    path.write_text(LATERAL)
+    result = CliRunner().invoke(main, ["verify", "--scenario", str(path), "--scenarios-only"])
+    assert result.exit_code == 1
+    lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
+    assert len(lines) == 1 and "needs a yaw state 'psi'" in lines[0], lines
+    assert "Traceback" not in result.output

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from modelgen.errors import ModelgenError
@@ -43,7 +44,7 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("x0 = [2.0, -2.0, 4.0]", "x0 = [2.0, -2.0]", r"\[plant\] x0: has 2 entries"),
         ('model = "auv_body_3dof"', 'model = "nope"', r"\[scenario\] model: unknown model"),
         ('kind = "pdc"', 'kind = "magic"', r"\[\[case\]\] lmi_pdc kind: unknown case kind 'magic' "
-         r"\(known: pdc, rde_tracking\)"),
+         r"\(known: backstepping, pdc, rde_tracking\)"),
         ('mode = "as-printed"', 'mode = "as-printed"\nmdoe = 1',
          r"\[\[case\]\] rde_as_printed mdoe: unknown key"),
         ('A2 = [-1.0, -1.0, -1.0]         # eq. 3.26\n', '',
@@ -127,3 +128,38 @@ def test_erratum_reference_is_unbounded_and_leaves_the_premise_range():
     leave = t[np.argmax(np.abs(w) > THESIS_PREMISE_RANGE)]
     assert leave == pytest.approx(3.0, abs=2e-3)
     assert w[-1] == pytest.approx(20.0, rel=1e-9)
+
+
+def _appd_variant(tmp_path: Path, old: str, new: str) -> Path:
+    text = (scenarios_dir() / "thesis-appD.toml").read_text()
+    assert old in text
+    path = tmp_path / "thesis-appD.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+def test_a_reference_over_some_states_is_compared_on_those():
+    s = load_scenario("thesis-appD")
+    assert s.tracked == (0, 1, 2)
+    assert [r.name for r in s.reference_states] == ["x_ref", "y_ref", "z_ref"]
+    np.testing.assert_allclose(s.xr0, [0.0, 50.0, 2.5])
+    np.testing.assert_allclose(s.tracked_states(s.x0), [1.5, 1.2, 0.0])
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ('states = ["x", "y", "z"]  ', 'states = ["x", "y", "w"]  ',
+         r"\[reference\] states: unknown state 'w'"),
+        ('states = ["x", "y", "z"]  ', 'states = ["x", "x", "z"]  ',
+         r"\[reference\] states: a state is named twice"),
+        ('x = ["50*sin(0.1*t)", "50*cos(0.1*t)", 2.5]', 'x = ["50*sin(0.1*t)", 2.5]',
+         r"\[reference\] x: expected 3 entries \(one per entry of \[reference\] states\)"),
+        ('states = ["x", "y", "z"]\n', 'states = ["x", "psi"]\n',
+         r"\[claims\] states: state 'psi' is not in \[reference\] states"),
+    ],
+)
+def test_a_bad_reference_state_list_names_the_field(tmp_path, old, new, message):
+    path = _appd_variant(tmp_path, old, new)
+    with pytest.raises(ModelgenError, match="thesis-appD.toml: " + message):
+        load_scenario(path)
