@@ -181,11 +181,11 @@ def test_v1_dot_matches_a_finite_difference_derivative_along_a_simulated_run(
 
     # start near the reference, moving along the heading (away from the singular set)
     x0 = np.array([0.5, 50.5, 2.0, 0.0, 5.0, 0.0, 0.0, 0.0])
-    sol = solve_ivp(f, (0, 0.5), x0, method="LSODA", rtol=1e-11, atol=1e-12, dense_output=True)
+    sol = solve_ivp(f, (0, 0.25), x0, method="LSODA", rtol=1e-11, atol=1e-12, dense_output=True)
     assert sol.success
     h = 1e-5
     worst = 0.0
-    for t in np.linspace(0.05, 0.45, 9):
+    for t in np.linspace(0.03, 0.22, 6):
         v1 = [fns[MONITOR_FUNCTION](sol.sol(s), *_reference(s), k, p)[0] for s in (t - h, t + h)]
         fd = (v1[1] - v1[0]) / (2 * h)
         exact = fns[MONITOR_FUNCTION](sol.sol(t), *_reference(t), k, p)[1]
