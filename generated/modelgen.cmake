@@ -14,6 +14,8 @@ set(MODELGEN_SOURCES
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_pdc/thesis_3_5_pdc.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_4_5_rde_output_stable/thesis_4_5_rde_output_stable.c"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.c"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.c"
 )
 set(MODELGEN_INCLUDE_DIRS
     "${CMAKE_CURRENT_LIST_DIR}/auv_body_3dof"
@@ -25,6 +27,8 @@ set(MODELGEN_INCLUDE_DIRS
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_pdc"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_4_5_rde_output_stable"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity"
 )
 if(NOT TARGET modelgen_generated)
     add_library(modelgen_generated STATIC ${MODELGEN_SOURCES})

@@ -188,8 +188,8 @@ def module_input_hash(functions: Sequence[SymbolicFunction], controller, integra
 def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:
     """The reference signals of a scenario as SymbolicFunctions of ``xr``: for a reference ODE
     xr' = s(xr), ``reference_rhs`` (s) and ``reference_ddot`` (J_s s); for functions of t,
-    ``reference_0``, ``reference_1``, ``reference_2`` (r and its derivatives) of ``t``."""
-    from modelgen.controllers.signals import TIME
+    ``reference_0`` .. ``reference_<MAX_ORDER>`` (r and its derivatives) of ``t``."""
+    from modelgen.controllers.signals import MAX_ORDER, TIME
 
     if scenario.reference_t is None:
         states = scenario.reference_states
@@ -208,5 +208,5 @@ def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:
         SymbolicFunction(f"reference_{k}", (targ,),
                          (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
                          f"d^{k}/dt^{k} r(t)")
-        for k in range(3)
+        for k in range(MAX_ORDER + 1)
     )  # fmt: skip

@@ -42,6 +42,7 @@ __all__ = [
     "CONTROL_FUNCTION",
     "GAIN_ROLE",
     "DOMAIN_ROLE",
+    "MONITOR_ROLE",
     "ArgSpec",
     "FunctionSpec",
     "Role",
@@ -70,6 +71,9 @@ GAIN_ROLE = "gain"
 #: controller's definitions exist (e.g. the fixed point of an implicit gain). A simulation stops
 #: when one crosses zero and reports it as a finding (status ``left_domain``).
 DOMAIN_ROLE = "domain"
+#: The role of an extra function whose outputs the verifier records along a run (peak and final
+#: absolute value of each entry, in the run's metrics under ``monitor``).
+MONITOR_ROLE = "monitor"
 
 
 def derivative_function(block: str) -> str:
@@ -141,6 +145,7 @@ class Role(StrEnum):
     REFERENCE_DDOT = "reference_ddot"
     #: the time t (a 1-vector), for open-loop inputs and time-varying laws; held over a step
     TIME = "time"
+    REFERENCE_DDDOT = "reference_dddot"
 
 
 @dataclass(frozen=True)
@@ -224,7 +229,9 @@ class DesignContext:
     the reference and initial state, the other cases' fields, and a shared cache.
 
     ``fuzzy`` is a callable giving the scenario's T-S model (None when the scenario names none);
-    ``case_fields(name)`` gives another case's validated fields.
+    ``case_fields(name)`` gives another case's validated fields; ``reference_t`` is the
+    reference as functions of t (a :class:`~modelgen.controllers.signals.TimeSignal`, None for
+    a reference ODE).
     """
 
     def __init__(
@@ -241,6 +248,7 @@ class DesignContext:
         case_fields: Callable[[str], dict[str, Any]] | None = None,
         progress: Callable[[str], None] | None = None,
         case_x0: Callable[[str], np.ndarray] | None = None,
+        reference_t: Any = None,
     ) -> None:
         self.model = model
         self.parameter_values = dict(parameter_values or {})
@@ -249,6 +257,7 @@ class DesignContext:
         self.reference_states = tuple(reference_states) if reference_states else None
         self.reference_rhs = tuple(reference_rhs) if reference_rhs else None
         self.x0, self.xr0 = x0, xr0
+        self.reference_t = reference_t
         self._case_fields = case_fields
         self._case_x0 = case_x0
         self.say = progress or (lambda _m: None)
@@ -396,6 +405,7 @@ class Controller(ABC):
             Role.REFERENCE_DOT: (2.0, -1.0),
             Role.REFERENCE_DDOT: (0.0, 0.0),
             Role.TIME: (0.5, 0.0),
+            Role.REFERENCE_DDDOT: (0.0, 0.0),
         }
         out = {s.arg.name: _ramp(s.arg.size, *ramps[s.role]) for s in self.signals}
         for b in self.state_blocks:

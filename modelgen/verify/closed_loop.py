@@ -34,6 +34,7 @@ from modelgen.controllers.base import (
     CONTROL_FUNCTION,
     DOMAIN_ROLE,
     GAIN_ROLE,
+    MONITOR_ROLE,
     Controller,
     Role,
     derivative_function,
@@ -124,8 +125,8 @@ class ReferenceSignals:
     """The reference and its derivatives by :class:`Role`, at (t, z).
 
     For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
-    J_s(x_ref) s(x_ref); for functions of t: r(t), r'(t), r''(t). All from the symbolic
-    definitions (lambdified through :class:`ReferenceBackend`)."""
+    J_s(x_ref) s(x_ref); for functions of t: r(t) and its derivatives up to the third. All
+    from the symbolic definitions (lambdified through :class:`ReferenceBackend`)."""
 
     def __init__(self, scenario: Scenario, n: int) -> None:
         self.n = n
@@ -139,12 +140,20 @@ class ReferenceSignals:
         return self.n if self.is_ode else 0
 
     def at(
-        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None
+        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None,
+        need_dddot: bool = False,
     ) -> dict[Role, np.ndarray]:
         """The reference signals at time t and closed-loop state z (one sample), evaluated
         with ``backend`` (default: the symbolic reference; the verifier also passes the
-        generated reference module)."""
+        generated reference module). The third derivative exists for functions of t only."""
         ev = backend or self._eval
+        if need_dddot:
+            if self.is_ode:
+                raise ModelgenError("a reference ODE gives derivatives up to the second: a "
+                                    "controller reading the third needs [reference] x(t)")
+            out = self.at(t, z, True, backend)
+            out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
+            return out
         if self.is_ode:
             xr = z[self.n : 2 * self.n]
             out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
@@ -346,7 +355,8 @@ def case_values(
     by_role = {
         Role.PLANT_STATE: z[:n],
         Role.TIME: np.array([t], dtype=float),
-        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference),
+        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference,
+                             need_dddot=Role.REFERENCE_DDDOT in roles),
     }
     if Role.PLANT_OUTPUT in roles:
         if plant is None:
@@ -434,18 +444,25 @@ def evaluate_signals(
     setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
 ) -> dict[str, Any]:
     """u(t), the norm of every ``gain`` function (``gain_norm`` is the first one's), the
-    eigenvalues of every monitored block, the tracking metrics (for a case that tracks the
-    reference) and the samples a :class:`~modelgen.controllers.base.CaseRun` carries."""
+    outputs of its ``monitor`` functions, the eigenvalues of every monitored block, the tracking
+    metrics (for a case that tracks the reference) and the samples a
+    :class:`~modelgen.controllers.base.CaseRun` carries. A reference that covers some states
+    only (``[reference] states``) is compared with those; ``xr`` has NaN in the columns of the
+    others."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
     x = z[:, :n]
     us, xrs = [], []
     gains = case.gain_functions
     norms: dict[str, list[float]] = {g: [] for g in gains}
+    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
+    mon: dict[str, list] = {name: [] for name in monitors}
     for k in range(len(t)):
         by_role, values = case_values(setup, case, t[k], z[k], plant=plant)
         xrs.append(by_role[Role.REFERENCE])
         us.append(call(ctrl, case, CONTROL_FUNCTION, values))
+        for name in monitors:
+            mon[name].append(call(ctrl, case, name, values))
         for g in gains:
             K = call(ctrl, case, g, values)
             K = K.reshape(m, -1) if K.size % m == 0 else K
@@ -454,9 +471,10 @@ def evaluate_signals(
     kn = np.array(norms[gains[0]]) if gains else np.array([])
     sc = setup.scenario
     claim_states = sc.section("claims").get("states") or []
-    names = [s.name for s in setup.model.states]
+    names = list(sc.tracked_states(np.array([s.name for s in setup.model.states])))
     idx = [names.index(s) for s in claim_states]
-    err = x - xr if case.controller.tracks_reference else np.zeros_like(x)
+    tracked = sc.tracked_states(x)
+    err = tracked - xr if case.controller.tracks_reference else np.zeros_like(tracked)
     metrics = tracking_metrics(
         t, err, u, kn, sc.section("checks")["settling_band"], idx or None
     )
@@ -464,9 +482,25 @@ def evaluate_signals(
         metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end")}
     for g in gains[1:]:
         metrics[f"max_norm_{g}"] = float(np.max(norms[g])) if norms[g] else None
+    if sc.tracked is not None:
+        full = np.full_like(x, np.nan)
+        full[:, list(sc.tracked)] = xr
+        xr = full
     out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": kn, "metrics": metrics,
            "gain_norms": {g: np.array(v) for g, v in norms.items()}}
     out["blocks"] = {name: z[:, o : o + size] for name, o, size in case.block_slices}
+    if monitors:
+        values = {name: np.array(v) for name, v in mon.items()}
+        out["monitor"] = values
+        # over the finite samples (a run that breaks down ends in a non-finite one)
+        metrics["monitor"] = {}
+        for name, v in values.items():
+            fin = v[np.all(np.isfinite(v), axis=1)]
+            metrics["monitor"][name] = {
+                "peak_abs": np.abs(fin).max(axis=0).tolist() if len(fin) else [],
+                "min_abs": np.abs(fin).min(axis=0).tolist() if len(fin) else [],
+                "final_abs": np.abs(fin[-1]).tolist() if len(fin) else [],
+            }
     if case.monitor is not None:
         for name, mon in case.monitor.blocks:
             out[f"eig_{name}"] = mon.eig(z)
