@@ -149,7 +149,13 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     kind = pdc.PDCController.kind
     spec = next((c for c in sc.cases if c.kind == kind and c.fields["gains"] == "lmi"), None)
     if spec is None:
-        raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' with gains = 'lmi'")
+        observer = next((c for c in sc.cases if c.kind == "pdc_observer"
+                         and c.fields["gains"] == "lmi"), None)
+        if observer is None:
+            raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' or 'pdc_observer' "
+                                "with gains = 'lmi'")
+        _controller_observer_lmi(sc, observer, relaxation, gain_bound, decay_rate, as_json)
+        return
     context = sc.design_context()
     loc = context.ts_model.numeric_locals()
     A, B = list(loc["A"]), list(loc["B"])
@@ -182,3 +188,39 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
         else:
             console.print(res.message)
     sys.exit(0 if res.feasible else 1)
+
+
+def _controller_observer_lmi(sc, spec, relaxation, gain_bound, decay_rate, as_json) -> None:
+    """``modelgen lmi pdc`` on a controller-observer scenario (chapter 4): the PDC gains and
+    the observer gains of the dual conditions, each with its largest decay rate."""
+    import numpy as np
+
+    from modelgen.controllers import pdc
+    from modelgen.controllers.pdc_observer import PDCObserverController
+    from modelgen.errors import ModelgenError
+
+    if decay_rate is not None:
+        raise ModelgenError("--decay-rate: the controller-observer design maximises both rates")
+    context = sc.design_context()
+    ctrl = PDCObserverController(context.ts_model, spec.name, context.reference_states)
+    A, B, C = ctrl._locals()
+    rel = relaxation or spec.fields["relaxation"]
+    kb, lb = ctrl._bounds(spec.fields, context)
+    if gain_bound is not None:
+        if gain_bound <= 0:
+            raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
+        kb = gain_bound
+    if kb is None or lb is None:
+        raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name} needs gain_bound_from")
+    res = pdc.max_decay_pdc(A, B, gain_bound=kb, relaxation=rel)
+    obs = pdc.max_decay_observer(A, C, gain_bound=lb, relaxation=rel)
+    if as_json:
+        _write_json({"controller": res.to_dict(), "observer": obs.to_dict()}, "-")
+    else:
+        console = Console()
+        for label, r, sym in (("controller", res, "K"), ("observer", obs, "L")):
+            console.print(f"[bold]{sc.name}[/] {label}: {r.method} ({r.relaxation}) -> "
+                          f"{r.status} with {r.solver}, decay rate {r.decay_rate}")
+            for i, G in enumerate(r.gains or []):
+                console.print(f"{sym}_{i + 1} = {np.array2string(G, precision=4)}")
+    sys.exit(0 if res.feasible and obs.feasible else 1)

@@ -566,6 +566,8 @@ def _phase_simulate(env: _Env, setup, plants, backends, out: dict
         run = CaseRun(metrics, traj.event, e0, samples)
         metrics.update(case.controller.run_metrics(run))
         out["cases"][case.name]["metrics"] = metrics
+        if case.controller.tracks_reference:
+            out.setdefault("controllers", {})[case.name] = metrics
         _add_entries(out, case, run)
         for c in case.controller.checks(run):
             checks.append(env.check(f"{case.name}/{c.id}", f"{case.name}: {c.title or c.id}",
@@ -606,7 +608,8 @@ def _local_deviation(setup, case, plants, backends, label: str, traj) -> float:
 def _add_entries(out: dict, case, run) -> None:
     """A case's top-level entries of its scenario's report (a JSON contract)."""
     for key, value in case.controller.scenario_entries(run).items():
-        if key in ("cases", "claim", "claims", "notes", "seconds", "plots", "local_models"):
+        if key in ("cases", "controllers", "claim", "claims", "notes", "seconds", "plots",
+                   "local_models"):
             raise ModelgenError(f"case {case.name}: report entry {key!r} is reserved")
         if key in out:
             raise ModelgenError(f"case {case.name}: report entry {key!r} is already taken")
@@ -620,6 +623,7 @@ def _phase_claims(env: _Env, setup, out: dict) -> list[Check]:
         return []
     metrics = {n: c["metrics"] for n, c in out["cases"].items() if "metrics" in c}
     out["claim"] = claim_verdict(claims, metrics, setup.skipped)
+    out["claims"] = out["claim"]  # the name of the chapter 4+ report contracts
     return [env.check("claim", "thesis claim verdict recorded", out["claim"]["established"],
                       out["claim"]["verdict"])]
 
