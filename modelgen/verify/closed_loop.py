@@ -281,10 +281,10 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
 class ReferenceBackend:
     """Evaluates SymbolicFunctions straight from their sympy definition (lambdify, float64).
 
-    The intermediates are evaluated one after another, each with its own lambdified
-    definition, then the outputs from them: no CSE or printer of the code generator is used,
-    and a function whose outputs would be large with the intermediates substituted back (the
-    chapter 4 observer's implicit gain) stays cheap to evaluate.
+    No CSE or printer of the code generator is used: sympy's lambdify with its own CSE. Chained
+    intermediates (each defined through earlier ones) are evaluated in their order inside the
+    lambdified function, so a function whose outputs would be large with them substituted back
+    (the chapter 4 observer's implicit gain) stays cheap to evaluate.
     """
 
     def __init__(self, functions: Sequence) -> None:
@@ -295,20 +295,36 @@ class ReferenceBackend:
     @staticmethod
     def _compile(f) -> Callable:
         args = [list(a.flat) for a in f.inputs]
-        steps, defined = [], []
-        for sym, expr in f.intermediates:
-            steps.append(sp.lambdify([*args, list(defined)], expr, modules="numpy"))
-            defined.append(sym)
+        inter = list(f.intermediates)
+        defined = {s for s, _ in inter}
+        chained = any(e.free_symbols & defined for _, e in inter)
+        # one layer of intermediates (the T-S weights): substitute them back, so that sympy's
+        # CSE shares the membership functions among the weights; chained ones (an implicit
+        # gain built from an inverse built from a determinant) stay in order, substituted
+        # back they would grow without bound
+        outs = [o.exprs for o in f.outputs] if chained else f.expanded_outputs()
         exprs = []
-        for o in f.outputs:
-            exprs += [o.exprs[i, j] for i, j in storage_positions(o.shape, o.layout)]
-        out = sp.lambdify([*args, list(defined)], exprs, modules="numpy", cse=True)
+        for o, full in zip(f.outputs, outs, strict=True):
+            exprs += [full[i, j] for i, j in storage_positions(o.shape, o.layout)]
+
+        def in_order(outputs):
+            rep, red = sp.cse(outputs)
+            return inter + rep, red
+
+        if not chained:
+            lam = sp.lambdify(args, exprs, modules="numpy", cse=True)
+            return lambda *a: np.asarray(lam(*a), dtype=float).ravel()
+        # scalar math (the arguments are unpacked into floats): Piecewise becomes a conditional
+        # expression instead of numpy's select, eight times faster on the chapter 4 functions;
+        # a value off the real domain (math.sqrt of a negative number) is NaN, as in numpy
+        lam = sp.lambdify(args, exprs, modules="math", cse=in_order)
+        size = len(exprs)
 
         def evaluate(*a):
-            vals: list = []
-            for step in steps:
-                vals.append(step(*a, vals))
-            return np.asarray(out(*a, vals), dtype=float).ravel()
+            try:
+                return np.asarray(lam(*a), dtype=float).ravel()
+            except (ValueError, ZeroDivisionError, OverflowError):
+                return np.full(size, np.nan)
 
         return evaluate
 

@@ -107,6 +107,35 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _control_and_error_plots(name: str, signals: dict[str, Any], out_dir: Path,
+                             plt) -> list[str]:
+    """The control signals u(t) of every case, and the tracking error norm of the cases that
+    track the reference (finite samples only)."""
+    ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 1}
+    if not ran:
+        return []
+    fig, (au, ae) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for cn, sig in ran.items():
+        for k in range(sig["u"].shape[1]):
+            au.plot(sig["t"], sig["u"][:, k], label=f"{cn}: u{k + 1}")
+        err = sig["x"] - sig["xr"]
+        cols = np.all(np.isfinite(sig["xr"]), axis=0)
+        if cols.any() and "iae" in sig["metrics"]:
+            ae.semilogy(sig["t"], np.linalg.norm(err[:, cols], axis=1) + 1e-300, label=cn)
+    au.set_ylabel("u(t)")
+    au.legend(fontsize=7, ncol=2)
+    ae.set_ylabel("||x - x_ref||")
+    ae.set_xlabel("t [s]")
+    if ae.lines:
+        ae.legend(fontsize=7)
+    fig.suptitle(f"{name}: control signals and tracking error")
+    fig.tight_layout()
+    p = f"{name}-control.png"
+    fig.savefig(out_dir / p, dpi=80)
+    plt.close(fig)
+    return [p]
+
+
 def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
                     plt) -> list[str]:
     """For each case with an observer (a state block ``xhat``): states against estimates."""
@@ -177,6 +206,7 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
         paths.append(p)
 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
+    paths += _control_and_error_plots(name, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
     if gains:
         fig, ax = plt.subplots(figsize=(8, 3))

@@ -253,6 +253,7 @@ def test_scenario_report_follows_the_json_contract(tmp_path):
     assert (rep_dir / "thesis-3.5-gain.png").is_file()
     assert (rep_dir / "thesis-3.5-states-thesis_pdc.png").is_file()
     assert (rep_dir / "thesis-3.5-eigP.png").is_file()
+    assert (rep_dir / "thesis-3.5-control.png").is_file()
 
 
 def test_lmi_pdc_command_prints_certified_gains_as_json():
