@@ -286,9 +286,10 @@ def _deviation(a, b) -> tuple[float, str]:
         return math.inf, "sample times differ"
     za, zb = a.z[:k], b.z[:k]
     # a run that breaks down ends in non-finite samples: compare the finite ones, and say so
-    fin = np.all(np.isfinite(za), axis=1) & np.all(np.isfinite(zb), axis=1)
-    if not np.array_equal(np.isfinite(za), np.isfinite(zb)):
+    fin_a, fin_b = np.all(np.isfinite(za), axis=1), np.all(np.isfinite(zb), axis=1)
+    if not np.array_equal(fin_a, fin_b):
         return math.inf, "non-finite at different samples"
+    fin = fin_a
     za, zb = za[fin], zb[fin]
     scale = np.maximum(1.0, np.abs(zb).max(axis=1))
     dev = float(np.max(np.abs(za - zb).max(axis=1) / scale))
