@@ -81,6 +81,7 @@ __all__ = [
     "SampledLoop",
     "FmuWarning",
     "MissingParameterValues",
+    "UnsupportedLoop",
     "fmi2_headers_dir",
     "fmi_name",
     "default_fmu_dir",
@@ -107,6 +108,10 @@ _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 class MissingParameterValues(ModelgenError):
     """A model without values for all of its parameters: no FMU (a parameter needs a start)."""
+
+
+class UnsupportedLoop(ModelgenError):
+    """A closed loop the FMU backend cannot express yet (a reference given as functions of t)."""
 
 
 class FmuWarning(UserWarning):
@@ -309,7 +314,7 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
 
     sc = recipe_scenario(recipe)
     if sc.reference_t is not None:
-        raise ModelgenError(f"controller {recipe.module!r}: a closed-loop FMU needs a reference "
+        raise UnsupportedLoop(f"controller {recipe.module!r}: a closed-loop FMU needs a reference "
                             "ODE ([reference_model]); this scenario's reference is a function "
                             "of t")  # fmt: skip
     ctrl = _design(recipe)
@@ -611,8 +616,8 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
             progress(label, "generating")
         try:
             src = make()
-        except MissingParameterValues as err:
-            if explicit:
+        except (MissingParameterValues, UnsupportedLoop) as err:
+            if explicit or (isinstance(err, UnsupportedLoop) and options.controllers):
                 raise
             say(f"{label}: no FMU: {err}")
             continue

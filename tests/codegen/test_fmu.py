@@ -32,7 +32,10 @@ from modelgen.resources import repository_root
 
 GENERATED = repository_root() / "generated"
 MODELS = [m for m in model_names() if m != "fossen_6dof"]  # no parameter values: no FMU
-LOOPS = sorted(build_targets())
+# the closed loops the FMU backend expresses: a reference ODE (appendix D's functions of t are
+# refused, see test_a_loop_with_a_reference_of_t_is_refused_in_one_line)
+LOOPS = sorted(m for m, r in build_targets().items()
+               if m.startswith(("thesis_3_5", "thesis_4_5")))
 DT = 0.01  # the Co-Simulation communication step of the comparisons
 
 
@@ -171,8 +174,12 @@ def _loop_rhs(module: str, md):
 
     def signals(z: np.ndarray) -> dict[Role, np.ndarray]:
         xr = z[n : 2 * n]
-        return {Role.PLANT_STATE: z[:n], Role.REFERENCE: xr,
-                Role.REFERENCE_DOT: ref("reference_rhs", xr)}  # fmt: skip
+        out = {Role.PLANT_STATE: z[:n], Role.REFERENCE: xr,
+               Role.REFERENCE_DOT: ref("reference_rhs", xr)}  # fmt: skip
+        if model.outputs:  # y = h(x), independent of u
+            u0 = np.zeros(model.n_inputs)
+            out[Role.PLANT_OUTPUT] = np.asarray(plant.output(z[:n], u0, d0)).reshape(-1)
+        return out
 
     def call(name: str, z: np.ndarray) -> np.ndarray:
         by_role = signals(z)
@@ -202,7 +209,10 @@ def _loop_rhs(module: str, md):
     def plant_rhs(zp: np.ndarray, u: np.ndarray) -> np.ndarray:
         return np.concatenate([plant.rhs(zp[:n], u, d0), ref("reference_rhs", zp[n:])])
 
-    f.sample, f.plant_rhs = sample, plant_rhs
+    def measured(z: np.ndarray) -> np.ndarray:
+        return np.asarray(plant.output(z[:n], np.zeros(model.n_inputs), d0)).reshape(-1)
+
+    f.sample, f.plant_rhs, f.measured = sample, plant_rhs, measured
     states = [v for v in md.modelVariables if v.causality == "local" and v.start is not None]
     z0 = np.array([float(v.start) for v in states])
     y = [f"plant.{o}" for o in model.outputs] + [f"control.{s.name}" for s in model.inputs]
@@ -210,7 +220,7 @@ def _loop_rhs(module: str, md):
 
 
 def _loop_outputs(f, z: np.ndarray, n: int) -> np.ndarray:
-    return np.concatenate([z[:n], f(z)[1]])  # y = x for the body-frame plant, then u
+    return np.concatenate([f.measured(z), f(z)[1]])  # the plant's y = h(x), then u
 
 
 @pytest.mark.parametrize("module", LOOPS)
@@ -241,7 +251,9 @@ def test_closed_loop_co_simulation_is_the_sampled_loop_to_1e_9(fmus, module):
                             {"p": z[: 2 * n]}, DT)["p"]  # fmt: skip
         z = np.concatenate([zp, ctrl_next])
         expect.append(_loop_outputs(f, z, n))
-    assert np.max(np.abs(_outputs(res, names) - np.array(expect))) < 1e-9
+    expect = np.array(expect)
+    # 1e-9 relative to the output's size (the chapter 4 loop's u reaches 2e3)
+    assert np.max(np.abs(_outputs(res, names) - expect) / np.maximum(1.0, np.abs(expect))) < 1e-9
 
 
 def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
@@ -387,3 +399,11 @@ def test_the_cli_writes_the_folder_and_check_finds_it_up_to_date(tmp_path):
     assert stale.exit_code == 1 and "auv_lateral_2dof.fmu" in stale.output
     float_build = CliRunner().invoke(main, [*args, "--precision", "float"])
     assert float_build.exit_code == 1 and "double precision only" in float_build.output
+
+
+def test_a_loop_with_a_reference_of_t_is_refused_in_one_line():
+    from modelgen.codegen.fmu import UnsupportedLoop, loop_fmu_source
+
+    recipe = build_targets()["thesis_appD_backstepping_true_velocity"]
+    with pytest.raises(UnsupportedLoop, match="needs a reference ODE"):
+        loop_fmu_source(recipe)
