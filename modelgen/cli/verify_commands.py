@@ -149,7 +149,9 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
     kind = pdc.PDCController.kind
     spec = next((c for c in sc.cases if c.kind == kind and c.fields["gains"] == "lmi"), None)
     if spec is None:
-        observer = next((c for c in sc.cases if c.kind == "pdc_observer"
+        from modelgen.controllers.pdc_observer import PDCObserverController
+
+        observer = next((c for c in sc.cases if c.kind == PDCObserverController.kind
                          and c.fields["gains"] == "lmi"), None)
         if observer is None:
             raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' or 'pdc_observer' "
@@ -203,9 +205,9 @@ def _controller_observer_lmi(sc, spec, relaxation, gain_bound, decay_rate, as_js
         raise ModelgenError("--decay-rate: the controller-observer design maximises both rates")
     context = sc.design_context()
     ctrl = PDCObserverController(context.ts_model, spec.name, context.reference_states)
-    A, B, C = ctrl._locals()
+    A, B, C = ctrl.local_matrices()
     rel = relaxation or spec.fields["relaxation"]
-    kb, lb = ctrl._bounds(spec.fields, context)
+    kb, lb = ctrl.gain_bounds(spec.fields, context)
     if gain_bound is not None:
         if gain_bound <= 0:
             raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")

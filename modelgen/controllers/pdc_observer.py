@@ -105,12 +105,14 @@ class PDCObserverController(Controller):
         return ctrl
 
     # -- design -------------------------------------------------------------------------------
-    def _locals(self):
+    def local_matrices(self):
+        """The local A^i, B^i, C^i as float arrays."""
         loc = self.ts.numeric_locals()
         return ([np.asarray(a, float) for a in loc["A"]], [np.asarray(b, float) for b in
                 loc["B"]], [np.asarray(c, float) for c in loc["C"]])  # fmt: skip
 
-    def _bounds(self, fields, context) -> tuple[float | None, float | None]:
+    def gain_bounds(self, fields, context) -> tuple[float | None, float | None]:
+        """(||K_i|| bound, ||L_i|| bound) from the printed case ``gain_bound_from`` names."""
         src = fields["gain_bound_from"]
         if src is None:
             return None, None
@@ -124,9 +126,9 @@ class PDCObserverController(Controller):
         )
 
     def _design(self, fields: dict[str, Any], context: DesignContext) -> None:
-        A, B, C = self._locals()
+        A, B, C = self.local_matrices()
         rel = fields["relaxation"]
-        kb, lb = self._bounds(fields, context)
+        kb, lb = self.gain_bounds(fields, context)
         if isinstance(fields["gains"], str):
             if kb is None:
                 raise ModelgenError(f"case {self.name}: an LMI design needs gain_bound_from")

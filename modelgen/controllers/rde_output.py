@@ -89,6 +89,7 @@ from modelgen.controllers.base import (
 )
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Expressions, Flag, Number, Vector, WordOrNumber
+from modelgen.controllers.signals import TIME
 from modelgen.controllers.tracking import reference_symbols
 from modelgen.errors import ModelgenError
 
@@ -242,7 +243,7 @@ class RDEOutputController(Controller):
         self.P1 = _sym_symbols("P1", self.n)
         self.P2 = _sym_symbols("P2", self.n)
         self.c = sp.ImmutableMatrix([sp.Symbol(nm, real=True) for nm in CONSTANT_NAMES])
-        self.t = sp.Symbol("t", real=True)
+        self.t = TIME
         self.xhat0 = np.zeros(self.n) if xhat0 is None else np.asarray(xhat0, dtype=float)
 
     @property
@@ -438,7 +439,7 @@ class RDEOutputController(Controller):
     def u_expr(self) -> sp.Matrix:
         """u = -K Δ2 (+ B+ xrdot), or the open-loop input u(t)."""
         if self.open_loop is not None:
-            return sp.Matrix(list(self.open_loop)).xreplace({sp.Symbol("t", real=True): self.t})
+            return sp.Matrix(list(self.open_loop))
         u = -sp.Matrix(self.K_sym) * (sp.Matrix(self.x_hat) - sp.Matrix(self.xr))
         if self.feedforward:
             u += sp.Matrix(self.decomposition.B_plus) * sp.Matrix(self.xrdot)
