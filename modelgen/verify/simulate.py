@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from modelgen.analysis.metrics import integral as _trapz
+from modelgen.analysis.metrics import settling_time
+
 __all__ = [
     "ESCAPE_NORM",
     "PMonitor",
@@ -291,21 +294,6 @@ def integrate_rk4(
                       nfev=4 * len(ts))
 
 
-def settling_time(t: np.ndarray, err_norm: np.ndarray, band: float) -> float | None:
-    """First time after which err_norm stays <= band until the end; None if it never does."""
-    outside = np.nonzero(err_norm > band)[0]
-    if len(outside) == 0:
-        return float(t[0])
-    last = outside[-1]
-    if last == len(t) - 1:
-        return None
-    return float(t[last + 1])
-
-
-def _trapz(y: np.ndarray, t: np.ndarray) -> float:
-    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t))) if len(t) > 1 else 0.0
-
-
 def tracking_metrics(
     t: np.ndarray,
     err: np.ndarray,
@@ -328,6 +316,10 @@ def tracking_metrics(
         "final_error_vector": [float(v) for v in err[-1]],
         "iae_vector": [_trapz(np.abs(err[:, i]), t) for i in range(err.shape[1])],
         "control_energy": _trapz((u ** 2).sum(axis=1), t),
+        # oscillation of the error: its total variation sum_k |e_i(t_k+1) - e_i(t_k)|
+        "total_variation_vector": [float(np.abs(np.diff(err[:, i])).sum())
+                                   for i in range(err.shape[1])],
+        "control_energy_vector": [_trapz(u[:, j] ** 2, t) for j in range(u.shape[1])],
         "max_gain_norm": float(np.max(gain_norm)) if len(gain_norm) else None,
         "t_end": float(t[-1]),
     }
@@ -336,6 +328,8 @@ def tracking_metrics(
         bc = band_fraction * float(ec[0]) if ec[0] > 0 else band_fraction
         out["settling_time_claim_states_s"] = settling_time(t, ec, bc)
         out["settling_band_claim_states"] = bc
+        out["total_variation_claim_states"] = float(
+            sum(np.abs(np.diff(err[:, i])).sum() for i in claim_index))
         # looser bands, reported beside the 2 % figure (never used to pass a check)
         out["settling_claim_states_by_band_s"] = {
             f"{int(round(100 * f))}%": settling_time(t, ec, f * float(ec[0]))

@@ -104,7 +104,13 @@ class RuleBase:
 
     def firing_exprs(self, symbols: Mapping[str, sp.Expr]) -> list[sp.Expr]:
         """Product-inference firing strengths w_k(z) as SymPy expressions."""
-        mus = [p.exprs(symbols[p.variable]) for p in self.partitions]
+        return self.firing_from({p.variable: p.exprs(symbols[p.variable])
+                                 for p in self.partitions})  # fmt: skip
+
+    def firing_from(self, memberships: Mapping[str, Sequence[sp.Expr]]) -> list[sp.Expr]:
+        """Firing strengths from given membership values (one per set label, by premise
+        variable): a caller may pass symbols it defines once, e.g. generated intermediates."""
+        mus = [memberships[p.variable] for p in self.partitions]
         return [
             sp.Mul(
                 *(
@@ -117,7 +123,10 @@ class RuleBase:
 
     def alpha_exprs(self, symbols: Mapping[str, sp.Expr]) -> list[sp.Expr]:
         """Normalised local-model weights alpha_i(z) as SymPy expressions (centre average)."""
-        w = self.firing_exprs(symbols)
+        return self.alpha_from(self.firing_exprs(symbols))
+
+    def alpha_from(self, w: Sequence[sp.Expr]) -> list[sp.Expr]:
+        """Normalised local-model weights from the firing strengths ``w`` (centre average)."""
         total = sp.Add(*w)
         grouped = [
             sp.Add(*(w[k] for k in range(self.n_rules) if self.mapping[k] == i))

@@ -1,4 +1,4 @@
-"""The thesis' T-S models (sections 3.5 and 4.5) as data, and the registry that names them."""
+"""The thesis' T-S models (sections 3.5, 4.5 and 5.7) as data, and the registry that names them."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
-from modelgen.analysis.fuzzy.partition import Partition, nzp_partition
+from modelgen.analysis.fuzzy.partition import Partition, nzp_partition, two_set_partition
 from modelgen.analysis.fuzzy.ts_model import TSModel, jacobian_ts_model
 
 #: Operating points (p, q, w) read off the local matrices of section 3.5: the Jacobian of eq. 2.1
@@ -60,18 +60,33 @@ class ThesisFuzzyModel:
     operating_points: Mapping[str, Mapping[str, float]]
     mapping: tuple[str, ...]
     description: str
+    #: the premise partitions; None: the triangular N/Z/P ones of :func:`thesis_partitions`
+    partitions: tuple[Partition, ...] | None = None
+    #: the parameter set the local models are linearised with (None: the model has no
+    #: parameters left)
+    parameter_set: str | None = None
 
     def build(self) -> TSModel:
         """The T-S model (uncached; the ``thesis_*_fuzzy_model`` functions cache it)."""
+        import warnings
+
         from modelgen.model.catalog import get_model
+        from modelgen.model.params import PhysicalityWarning, load_parameter_set
+
+        values = None
+        if self.parameter_set is not None:
+            with warnings.catch_warnings():  # documented in docs/errata.md (E2)
+                warnings.simplefilter("ignore", PhysicalityWarning)
+                values = load_parameter_set(self.parameter_set).values
 
         names = list(self.operating_points)
         seq = [names.index(m) for m in self.mapping]
         return jacobian_ts_model(
             get_model(self.model),
-            thesis_partitions(self.premise_variables),
+            self.partitions or thesis_partitions(self.premise_variables),
             self.operating_points,
             seq,
+            parameters=values,
             description=self.description,
         )
 
@@ -89,6 +104,49 @@ THESIS_4_5 = ThesisFuzzyModel(
     operating_points=THESIS_4_5_OPERATING_POINTS,
     mapping=THESIS_4_5_MAPPING,
     description="thesis section 4.5: 9 rules, 6 local models",
+)
+
+
+#: Section 5.7's movement space: "a cube of 2 meters" split into eight cubes (Fig. 5.2, no
+#: coordinates printed). modelgen rule: the cube of side 2 m centred on the centre of the
+#: reference path's bounding box (eq. 5.35: x, y in [-1, 1], z in [0, 0.5], so (0, 0, 0.25)),
+#: so that the planes splitting it pass through the path's centre and every sub-cube is visited.
+THESIS_5_7_CUBE: dict[str, tuple[float, float]] = {
+    "x": (-1.0, 1.0),
+    "y": (-1.0, 1.0),
+    "z": (-0.75, 1.25),
+}
+
+
+def thesis_5_7_partitions() -> tuple[Partition, ...]:
+    """POS1/POS2 of x1, x2, x3 on :data:`THESIS_5_7_CUBE` (Fig. 5.3's shapes are not printed;
+    modelgen rule: complementary sigmoids crossing at the cube's middle plane with the default
+    slope 10 / side, i.e. 5 per metre: 0.12 / 0.88 at a quarter side from the plane)."""
+    return tuple(two_set_partition(v, lo, hi) for v, (lo, hi) in THESIS_5_7_CUBE.items())
+
+
+def _cube_centres() -> dict[str, dict[str, float]]:
+    """The centre of each sub-cube, in rule order (x slowest, POS1 before POS2), at rest and
+    at heading 0: where the PDC's local models of eq. 5.40 are linearised (B^[j] at x4 = 0)."""
+    import itertools
+
+    halves = [((lo + hi) / 2 - (hi - lo) / 4, (lo + hi) / 2 + (hi - lo) / 4)
+              for lo, hi in THESIS_5_7_CUBE.values()]  # fmt: skip
+    out = {}
+    for k, (x, y, z) in enumerate(itertools.product(*halves)):
+        out[str(k + 1)] = {"x": x, "y": y, "z": z, "psi": 0.0, "xdot": 0.0, "ydot": 0.0,
+                           "zdot": 0.0, "psidot": 0.0}  # fmt: skip
+    return out
+
+
+THESIS_5_7 = ThesisFuzzyModel(
+    model="auv_earth_4dof_full",
+    premise_variables=("x", "y", "z"),
+    operating_points=_cube_centres(),
+    mapping=tuple(str(k + 1) for k in range(8)),
+    description="thesis section 5.7: 8 rules (POS1/POS2 of x, y, z), one local model per cube",
+    partitions=thesis_5_7_partitions(),
+    parameter_set="thesis-5.7",
 )
 
 
@@ -113,8 +171,18 @@ def thesis_4_5_fuzzy_model() -> TSModel:
     return THESIS_4_5.build()
 
 
+@lru_cache(maxsize=1)
+def thesis_5_7_fuzzy_model() -> TSModel:
+    """The section 5.7 T-S model of the fully-actuated earth-frame AUV (eq. 5.33): 8 rules over
+    POS1/POS2 of x, y, z (eq. 5.34), one Jacobian local model per sub-cube at its centre, at
+    rest and psi = 0 (the PDC baseline's local models, eq. 5.40); the neuro-fuzzy identifier
+    uses its rule weights."""
+    return THESIS_5_7.build()
+
+
 #: The thesis' T-S models by the name scenarios and the build use (``fuzzy_model = "..."``).
 THESIS_FUZZY_MODELS: dict[str, Callable[[], TSModel]] = {
     "thesis-3.5": thesis_3_5_fuzzy_model,
     "thesis-4.5": thesis_4_5_fuzzy_model,
+    "thesis-5.7": thesis_5_7_fuzzy_model,
 }
