@@ -39,6 +39,7 @@ problem is a reported result (``status="infeasible"``), never an exception.
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -63,9 +64,15 @@ from modelgen.controllers.schema import (
     Number,
     SchemaError,
     Text,
+    Vector,
     WordOrNumber,
 )
-from modelgen.controllers.tracking import reference_symbols, tracking_signals, weights_function
+from modelgen.controllers.tracking import (
+    reference_symbols,
+    tracking_signals,
+    tracking_target,
+    weights_function,
+)
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -638,7 +645,7 @@ class GainFamily(Field):
     """``"lmi"`` (design the gains by LMIs) or a list of printed gain matrices K_i."""
 
     def parse(self, value: Any, where: str) -> str | list[np.ndarray]:
-        if value == "lmi":
+        if value in ("lmi", "place"):
             return value
         if not isinstance(value, list):
             raise SchemaError(where, f"expected 'lmi' or a list of gain matrices, got {value!r}")
@@ -647,7 +654,9 @@ class GainFamily(Field):
 
 #: The fields of a ``pdc`` case.
 CASE_FIELDS = {
-    "gains": GainFamily(required=True, doc="'lmi' (designed) or the printed K_i"),
+    "gains": GainFamily(required=True,
+                        doc="'lmi' (designed), 'place' (pole placement) or the printed K_i"),
+    "poles": Vector(doc="gains = 'place': the closed-loop poles of every local model"),
     "relaxation": Choice(default="tanaka-wang", choices=_RELAXATIONS,
                          doc="LMI conditions for the design or the certificate"),
     "decay_rate": WordOrNumber(default="max", word="max",
@@ -717,7 +726,8 @@ class PDCController(Controller):
         for k, a in enumerate(self.alpha_symbols):
             Kx += a * sp.Matrix(self.G[k * m:(k + 1) * m, :])
         self.K = sp.ImmutableMatrix(Kx)
-        delta = sp.Matrix(self.x) - sp.Matrix(self.xr)
+        delta = sp.Matrix(self.x) - tracking_target(self.model, self.xr, self.xrdot)
+        self.partial_reference = len(self.xr) < n
         u = -sp.Matrix(self.K) * delta
         if feedforward:
             Bs = _local_family(ts_model)[1]
@@ -741,7 +751,9 @@ class PDCController(Controller):
                    feedforward=fields["feedforward"])
         if not design:
             return ctrl
-        if isinstance(fields["gains"], str):
+        if fields["gains"] == "place":
+            ctrl._design_place(fields, context)
+        elif isinstance(fields["gains"], str):
             ctrl._design_lmi(fields, context)
         else:
             ctrl._certify_printed(fields, context)
@@ -772,6 +784,40 @@ class PDCController(Controller):
         self.design_result = out
         self._design_checks = [CaseCheck("printed_gains_certified", answered, detail,
                                          "printed K_i certified by a common P (finding)")]
+
+    def _design_place(self, fields: dict[str, Any], context: DesignContext) -> None:
+        # pole placement per local model (scipy's place_poles), as section 5.7's PDC baseline
+        from scipy.signal import place_poles
+
+        poles = fields["poles"]
+        A, B = _local_family(self.ts)
+        if poles is None or len(poles) != A[0].shape[0]:
+            raise ModelgenError(f"case {self.name}: gains = 'place' needs poles, one per state "
+                                f"({A[0].shape[0]})")  # fmt: skip
+        context.say(f"{self.name}: pole placement per local model")
+        self.gains, placed = [], []
+        for a, b in zip(A, B, strict=True):
+            try:
+                with warnings.catch_warnings():
+                    # the robustness iteration's tolerance, not the placement: checked below
+                    warnings.simplefilter("ignore", UserWarning)
+                    res = place_poles(a, b, np.asarray(poles, dtype=float))
+            except ValueError as err:
+                raise ModelgenError(f"case {self.name}: pole placement failed: {err}") from None
+            self.gains.append(np.asarray(res.gain_matrix, dtype=float))
+            placed.append(np.sort_complex(np.linalg.eigvals(a - b @ self.gains[-1])))
+        worst = max(float(np.abs(np.sort_complex(np.asarray(poles, dtype=complex)) - p).max())
+                    for p in placed)  # fmt: skip
+        self.design_result = {"method": "scipy.signal.place_poles per local model",
+                              "poles": list(poles), "gains": [k.tolist() for k in self.gains],
+                              "gain_norms": printed_gain_norms(self.gains),
+                              "max_pole_error": worst}  # fmt: skip
+        stab = max(float(np.linalg.eigvals(a - b @ k).real.max())
+                   for a, b, k in zip(A, B, self.gains, strict=True))  # fmt: skip
+        self._design_checks = [CaseCheck(
+            "poles_placed", worst <= 1e-6 * max(1.0, float(np.abs(poles).max())) and stab < 0,
+            f"eig(A_i - B_i K_i) at the requested poles to {worst:.2e}; max Re {stab:.4g}",
+            "pole-placement gains place the poles of every local model")]
 
     def _design_lmi(self, fields: dict[str, Any], context: DesignContext) -> None:
         A, B = _local_family(self.ts)
@@ -843,7 +889,8 @@ class PDCController(Controller):
     def signals(self) -> tuple[Signal, ...]:
         """x, xr and, with feed-forward, xrdot."""
         return tracking_signals(self.model.states, self.xr,
-                                self.xrdot if self.feedforward else None)
+                                self.xrdot if self.feedforward or self.partial_reference
+                                else None)
 
     @property
     def parameters(self) -> tuple[ArgSpec, ...]:

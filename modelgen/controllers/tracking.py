@@ -7,8 +7,9 @@ from collections.abc import Sequence
 import sympy as sp
 
 from modelgen.controllers.base import ArgSpec, FunctionSpec, Role, Signal, signal_vector
+from modelgen.errors import ModelgenError
 
-__all__ = ["reference_symbols", "tracking_signals", "weights_function"]
+__all__ = ["reference_symbols", "tracking_signals", "tracking_target", "weights_function"]
 
 
 def reference_symbols(
@@ -20,6 +21,28 @@ def reference_symbols(
         reference_states = [sp.Symbol(f"{s.name}_ref", real=True) for s in states]
     xr = sp.ImmutableMatrix(list(reference_states))
     return xr, sp.ImmutableMatrix([sp.Symbol(f"{s.name}_dot", real=True) for s in xr])
+
+
+def tracking_target(model, xr: sp.MatrixBase, xrdot: sp.MatrixBase) -> sp.Matrix:
+    """What each plant state tracks: x_ref for a reference over every state; for a reference
+    over some states (``[reference] states``, e.g. positions) each covered state tracks its
+    reference and each state that is a covered state's rate tracks that reference's
+    derivative (eq. 5.24: x_ref,b = d/dt x_ref,a). Any other state: a ModelgenError."""
+    states = list(model.states)
+    if len(xr) == len(states):
+        return sp.Matrix(xr)
+    by_name = {s.name: k for k, s in enumerate(xr)}
+    rate_of = {sp.sympify(r): q for q, r in zip(states, model.rhs, strict=True)}
+    out = []
+    for s in states:
+        if f"{s.name}_ref" in by_name:
+            out.append(xr[by_name[f"{s.name}_ref"]])
+        elif s in rate_of and f"{rate_of[s].name}_ref" in by_name:
+            out.append(xrdot[by_name[f"{rate_of[s].name}_ref"]])
+        else:
+            raise ModelgenError(f"the reference covers neither state {s.name!r} nor a state "
+                                "whose rate it is")  # fmt: skip
+    return sp.Matrix(out)
 
 
 def tracking_signals(
