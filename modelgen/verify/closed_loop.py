@@ -456,6 +456,11 @@ def simulate(
     return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
 
 
+def _by_name(names: list[str], count: int, metrics: dict, *keys: str) -> dict[str, dict]:
+    """Per-state entries of the ``<key>_vector`` metrics, by state name."""
+    return {names[k]: {key: metrics[f"{key}_vector"][k] for key in keys} for k in range(count)}
+
+
 def evaluate_signals(
     setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
 ) -> dict[str, Any]:
@@ -494,8 +499,18 @@ def evaluate_signals(
     metrics = tracking_metrics(
         t, err, u, kn, sc.section("checks")["settling_band"], idx or None
     )
-    if not case.controller.tracks_reference:
-        metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end")}
+    if case.controller.tracks_reference:
+        metrics["by_state"] = _by_name(names, tracked.shape[1], metrics, "iae", "final_error",
+                                       "total_variation")
+        rms = np.sqrt(np.mean(err ** 2, axis=0))
+        for k, nm in enumerate(names):
+            metrics["by_state"][nm]["rms_error"] = float(rms[k])
+    else:
+        metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end",
+                                           "control_energy_vector")}
+    inputs = [s.name for s in setup.model.inputs]
+    metrics["by_input"] = {nm: {"control_energy": metrics["control_energy_vector"][j]}
+                           for j, nm in enumerate(inputs)}
     for g in gains[1:]:
         metrics[f"max_norm_{g}"] = float(np.max(norms[g])) if norms[g] else None
     if sc.tracked is not None:

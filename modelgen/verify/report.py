@@ -160,6 +160,63 @@ def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_di
     return paths
 
 
+def _path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
+               plt) -> list[str]:
+    """For a model with states x, y, z: the 3-D path of every case against the reference."""
+    if not {"x", "y", "z"} <= set(names):
+        return []
+    ix = [names.index(v) for v in ("x", "y", "z")]
+    ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 10}
+    if not ran:
+        return []
+    fig = plt.figure(figsize=(7, 6))
+    ax = fig.add_subplot(projection="3d")
+    ref = next(iter(ran.values()))["xr"][:, ix]
+    if np.all(np.isfinite(ref)):
+        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", label="reference")
+    lim = 3.0 * max(1.0, float(np.abs(ref[np.isfinite(ref)]).max(initial=1.0)))
+    for cn, sig in ran.items():
+        p = sig["x"][:, ix]
+        inside = np.all(np.isfinite(p) & (np.abs(p) <= lim), axis=1)  # a diverging run is cut
+        ax.plot(p[inside, 0], p[inside, 1], p[inside, 2], label=cn)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_zlabel("z [m] (down)")
+    ax.invert_zaxis()
+    ax.legend(fontsize=7)
+    ax.set_title(f"{name}: path (clipped at {lim:g} m)")
+    fig.tight_layout()
+    out = f"{name}-path.png"
+    fig.savefig(out_dir / out, dpi=80)
+    plt.close(fig)
+    return [out]
+
+
+def _weight_plots(name: str, setup, signals: dict[str, Any], out_dir: Path, plt) -> list[str]:
+    """Norms over time of the learned weights of controllers that have them (their
+    ``weight_norms`` method: label -> series), e.g. ||W^[j]||_F of chapter 5 (Fig. 5.8)."""
+    paths = []
+    for case in setup.cases:
+        sig = signals.get(case.name)
+        norms = getattr(case.controller, "weight_norms", None)
+        if sig is None or norms is None or len(sig["t"]) < 2:
+            continue
+        series = norms(sig["blocks"])
+        fig, ax = plt.subplots(figsize=(8, 3))
+        for label, v in series.items():
+            ax.plot(sig["t"], v, label=label)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("Frobenius norm")
+        ax.legend(fontsize=7, ncol=4)
+        ax.set_title(f"{name}: {case.name}, learned weights")
+        fig.tight_layout()
+        out = f"{name}-weights-{case.name}.png"
+        fig.savefig(out_dir / out, dpi=80)
+        plt.close(fig)
+        paths.append(out)
+    return paths
+
+
 def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> list[str]:
     """States vs reference per case, ||K(t)|| (cases with a gain function), the eigenvalues of
     every monitored state block; returns relative PNG paths."""
@@ -206,6 +263,8 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
         paths.append(p)
 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
+    paths += _path_plot(name, names, signals, out_dir, plt)
+    paths += _weight_plots(name, setup, signals, out_dir, plt)
     paths += _control_and_error_plots(name, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
     if gains:

@@ -686,7 +686,10 @@ def _claim_part(part: dict, metrics: dict, key: str, skipped: dict) -> tuple[boo
 
 
 def _metric_value(metrics: dict, case: str, metric: str) -> float | None:
-    v = metrics[case].get(metric)
+    """A case's metric by name; a dotted name reads nested entries (``by_state.z.iae``)."""
+    v: Any = metrics[case]
+    for key in metric.split("."):
+        v = v.get(key) if isinstance(v, dict) else None
     return float(v) if isinstance(v, (int, float)) and v is not None else None
 
 
