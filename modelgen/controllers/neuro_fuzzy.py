@@ -73,7 +73,7 @@ from modelgen.controllers.base import (
     signal_vector,
 )
 from modelgen.controllers.registry import register_kind
-from modelgen.controllers.schema import Choice, Matrix, Number, Vector, WordOrNumber
+from modelgen.controllers.schema import Choice, Flag, Matrix, Number, Vector, WordOrNumber
 from modelgen.controllers.tracking import weights_function
 from modelgen.errors import ModelgenError
 
@@ -293,6 +293,8 @@ CASE_FIELDS = {
     "lambda": Vector(default=[1.0] * 9, length=9, doc="Lambda_i = lambda_i I, i = 1..9"),
     "alpha_B": WordOrNumber(default="rule", doc="alpha_B of Theorem 15, or 'rule'"),
     "xhat0": Vector(doc="identifier initial state (default 0)"),
+    "report_entries": Flag(default=False, doc="this case's riccati and bounds are the "
+                           "scenario's top-level report entries (the chapter 5 JSON contract)"),
 }
 
 
@@ -748,9 +750,16 @@ class NeuroFuzzyController(Controller):
             {p.variable: x[:, names.index(p.variable)] for p in self.ts.rule_base.partitions}),
             dtype=float)  # fmt: skip
         N = 2 * self.n
-        P0 = attracting_equilibrium(*self.p2_matrices(alpha[:, 0]))
+        A0, R0, Q0 = self.p2_matrices(alpha[:, 0])
+        P0 = attracting_equilibrium(A0, R0, Q0)
         if P0 is None:
-            return {"status": "no_equilibrium_at_t0"}
+            H = np.block([[A0, R0], [-Q0, -A0.T]])
+            return {"status": "no_equilibrium_at_t0",
+                    "hamiltonian_min_abs_real": float(np.abs(np.linalg.eigvals(H).real).min()),
+                    "why": "eq. 5.28's equilibrium equation has no positive definite solution "
+                           "at the initial weights (its Hamiltonian has eigenvalues on the "
+                           "imaginary axis), so there is no P2 to start from and eq. 5.31 has "
+                           "no value"}
 
         def rhs(tt, p):
             w = [np.interp(tt, t, a) for a in alpha]
@@ -788,8 +797,8 @@ class NeuroFuzzyController(Controller):
 
     def scenario_entries(self, run: CaseRun | None) -> dict[str, Any]:
         """``riccati`` (status, t_event, eig range of P1) and ``bounds`` (eqs. 5.30-5.31) of
-        the well-posed case: the JSON contract of the chapter 5 report."""
-        if self.mode != "well-posed" or run is None:
+        the case with ``report_entries``: the JSON contract of the chapter 5 report."""
+        if not (self.values or {}).get("report_entries") or run is None:
             return {}
         m = run.metrics
         b = m.get("bounds", {})

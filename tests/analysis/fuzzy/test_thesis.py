@@ -1,4 +1,4 @@
-"""The thesis' section 3.5 and 4.5 T-S models and their registry."""
+"""The thesis' section 3.5, 4.5 and 5.7 T-S models and their registry."""
 
 import pytest
 
@@ -8,10 +8,12 @@ from modelgen.analysis.fuzzy.thesis import (
     THESIS_3_5_MAPPING,
     THESIS_4_5,
     THESIS_4_5_MAPPING,
+    THESIS_5_7,
     THESIS_FUZZY_MODELS,
     ThesisFuzzyModel,
     thesis_3_5_fuzzy_model,
     thesis_4_5_fuzzy_model,
+    thesis_5_7_fuzzy_model,
 )
 
 
@@ -51,12 +53,14 @@ def test_frozen_thesis_mappings_are_what_the_documented_algorithm_gives(build):
 def test_thesis_fuzzy_models_are_registered_by_their_scenario_names():
     assert THESIS_FUZZY_MODELS["thesis-3.5"] is thesis_3_5_fuzzy_model
     assert THESIS_FUZZY_MODELS["thesis-4.5"] is thesis_4_5_fuzzy_model
+    assert THESIS_FUZZY_MODELS["thesis-5.7"] is thesis_5_7_fuzzy_model
     for build in THESIS_FUZZY_MODELS.values():
         assert build() is build()  # cached
 
 
 @pytest.mark.parametrize(
-    ("data", "build"), [(THESIS_3_5, thesis_3_5_fuzzy_model), (THESIS_4_5, thesis_4_5_fuzzy_model)]
+    ("data", "build"), [(THESIS_3_5, thesis_3_5_fuzzy_model), (THESIS_4_5, thesis_4_5_fuzzy_model),
+                        (THESIS_5_7, thesis_5_7_fuzzy_model)]
 )
 def test_the_thesis_models_are_data_that_builds_them(data, build):
     assert isinstance(data, ThesisFuzzyModel)
