@@ -413,7 +413,7 @@ def _controller_main(name: str, ctrl, functions, stateful: dict | None, origin: 
     for fn in functions:
         for a in fn.inputs:
             inputs.setdefault(a.name, {"name": a.name, "size": a.size,
-                                       "init": [f"{v!r}{suffix}" for v in examples[a.name]]})
+                                       "init": [f"{float(v)!r}{suffix}" for v in examples[a.name]]})
     fn_ctx = [{"name": fn.name, "c_name": f"{name}_{fn.name}",
                "inputs": [a.name for a in fn.inputs], "out_var": f"{fn.name}_out",
                "out_size": fn.outputs[0].size} for fn in functions]

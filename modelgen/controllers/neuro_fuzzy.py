@@ -610,7 +610,7 @@ class NeuroFuzzyController(Controller):
         out["c"] = [0.3, 1e4, 1.0, 1.0, 1.0, 1.0, 1e-6, 1e-6, -1.0]
         out["gains"] = [100.0] * n + [10.0] * n + [5.0] * n + [5.0] * n
         out["k"] = [50.0] * self.rules
-        out["W"] = list(np.concatenate([np.eye(n).ravel()] * self.rules))
+        out["W"] = np.concatenate([np.eye(n).ravel()] * self.rules).tolist()
         if self.context is not None:
             pv = self.context.parameter_values
             out["p"] = [pv[s.name] for s in self.p]
