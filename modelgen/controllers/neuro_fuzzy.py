@@ -159,7 +159,8 @@ def right_inverse(g: sp.MatrixBase, model_name: str = "") -> tuple[sp.ImmutableM
     if m < n:
         raise ModelgenError(
             f"model {model_name}: eq. 5.29's g^T (g g^T)^-1 needs at least as many inputs as "
-            f"positions (m = {m} < n = {n}: g g^T is singular everywhere, docs/errata.md E25)")
+            f"positions (m = {m} < n = {n}: g g^T is singular everywhere, docs/errata.md E25)"
+        )
     G = sp.Matrix(g)
     if m == n:
         det = sp.factor(sp.simplify(G.det()))
@@ -259,7 +260,7 @@ class NeuroFuzzyDesign:
             "constants": dict(self.constants),
             "P1_0_eig": np.linalg.eigvalsh(self.P1_0).tolist(),
             "P1_0_rule": "the attracting equilibrium of eq. 5.27 (well-posed constants) at the "
-                         "initial weights alpha(x_a(0))",
+            "initial weights alpha(x_a(0))",
             "notes": list(self.notes),
         }
 
@@ -280,21 +281,29 @@ CASE_FIELDS = {
     "A2": Matrix(required=True, doc="one row per rule: the diagonal of A2^[j]"),
     "W_to": Matrix(required=True, doc="off-line weights W_to^[j] (n x p, the same for every rule)"),
     "k": Vector(required=True, doc="learning gains k_j, one per rule (eq. 5.32)"),
-    "Kp_tr": Vector(required=True), "Kd_tr": Vector(required=True),
-    "Kp_id": Vector(required=True), "Kd_id": Vector(required=True),
+    "Kp_tr": Vector(required=True),
+    "Kd_tr": Vector(required=True),
+    "Kp_id": Vector(required=True),
+    "Kd_id": Vector(required=True),
     "L_sigma": Number(required=True, nonnegative=True, doc="eq. 5.36"),
     "f1": Number(required=True, nonnegative=True, doc="f~1 of eq. 5.36"),
     "eps1": Number(default=1.0, positive=True, doc="epsilon_1 of eq. 5.39"),
     "L_sigma_bar": Number(default=1e-6, nonnegative=True, doc="L-bar_sigma of eq. 5.39"),
     "gamma_ref_a": Number(required=True, positive=True, doc="eq. 5.37"),
     "L_sb": Number(default=0.0, nonnegative=True, doc="L_s,b of eq. 5.37"),
-    "disturbance_bound": Number(default=0.0, nonnegative=True,
-                                doc="a bound on |tau_E| per channel, for gamma_xi of eq. 5.23"),
+    "disturbance_bound": Number(
+        default=0.0,
+        nonnegative=True,
+        doc="a bound on |tau_E| per channel, for gamma_xi of eq. 5.23",
+    ),
     "lambda": Vector(default=[1.0] * 9, length=9, doc="Lambda_i = lambda_i I, i = 1..9"),
     "alpha_B": WordOrNumber(default="rule", doc="alpha_B of Theorem 15, or 'rule'"),
     "xhat0": Vector(doc="identifier initial state (default 0)"),
-    "report_entries": Flag(default=False, doc="this case's riccati and bounds are the "
-                           "scenario's top-level report entries (the chapter 5 JSON contract)"),
+    "report_entries": Flag(
+        default=False,
+        doc="this case's riccati and bounds are the "
+        "scenario's top-level report entries (the chapter 5 JSON contract)",
+    ),
 }
 
 
@@ -343,8 +352,9 @@ class NeuroFuzzyController(Controller):
                                                                        real=True))
                   for r in range(self.rules)]  # fmt: skip
         N = 2 * n
-        self.P = sp.ImmutableMatrix(N, N, lambda i, j: sp.Symbol(
-            f"P1_{min(i, j)}_{max(i, j)}", real=True))
+        self.P = sp.ImmutableMatrix(
+            N, N, lambda i, j: sp.Symbol(f"P1_{min(i, j)}_{max(i, j)}", real=True)
+        )
         self.c = sp.ImmutableMatrix([sp.Symbol(nm, real=True) for nm in CONSTANT_NAMES])
         self.gain_syms = {k: sp.ImmutableMatrix([sp.Symbol(f"{k}_{i + 1}", real=True)
                                                  for i in range(n)])
@@ -355,8 +365,9 @@ class NeuroFuzzyController(Controller):
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_case(cls, name: str, fields: dict[str, Any], context: DesignContext,
-                  design: bool = True) -> NeuroFuzzyController:
+    def from_case(
+        cls, name: str, fields: dict[str, Any], context: DesignContext, design: bool = True
+    ) -> NeuroFuzzyController:
         """The controller of one case; the design numbers by the module's rules."""
         ts = context.ts_model
         n = len(second_order_split(context.model)[0])
@@ -398,32 +409,53 @@ class NeuroFuzzyController(Controller):
         def vertices(lam1: float, weights=None):
             ls = (lam1, *lam[1:5])
             rows = np.eye(R) if weights is None else [weights]
-            return [self.riccati_matrices(w, alpha_b, ls, consts["L_sigma"], consts["f1"], gains)
-                    for w in rows]
+            return [
+                self.riccati_matrices(w, alpha_b, ls, consts["L_sigma"], consts["f1"], gains)
+                for w in rows
+            ]
 
         lam1 = solvable_lambda_1(vertices)
         notes = []
         if self.mode == "well-posed":
             lam_used = (lam1, *lam[1:])
-            l1_rule = (f"lambda_1 = {LAMBDA_1_MARGIN:g} x the smallest value for which every "
-                       f"vertex of eq. 5.27 has a positive definite equilibrium")
+            l1_rule = (
+                f"lambda_1 = {LAMBDA_1_MARGIN:g} x the smallest value for which every "
+                f"vertex of eq. 5.27 has a positive definite equilibrium"
+            )
         else:
             lam_used = lam
             l1_rule = "as printed: no Lambda_i is printed, Lambda_i = I"
             if any(attracting_equilibrium(*m) is None for m in vertices(lam[0])):
-                notes.append(f"with lambda_1 = {lam[0]:g} eq. 5.27 has no positive definite "
-                             f"equilibrium at some vertex (well-posed needs {lam1 / 2:.4g})")
+                notes.append(
+                    f"with lambda_1 = {lam[0]:g} eq. 5.27 has no positive definite "
+                    f"equilibrium at some vertex (well-posed needs {lam1 / 2:.4g})"
+                )
         P0 = attracting_equilibrium(*vertices(lam1, a0)[0])
         if P0 is None:
             raise ModelgenError(f"case {self.name}: eq. 5.27 has no equilibrium at the initial "
                                 "weights to start P1 from")  # fmt: skip
-        det0 = float(sp.lambdify(self.xa + tuple(self.p), self.det_g)(
-            *x0[:n], *[context.parameter_values[s.name] for s in self.p]))
+        det0 = float(
+            sp.lambdify(self.xa + tuple(self.p), self.det_g)(
+                *x0[:n], *[context.parameter_values[s.name] for s in self.p]
+            )
+        )
         if det0 == 0:
             raise ModelgenError(f"case {self.name}: g(x_a(0)) is singular")
         consts["g_sign"] = 1.0 if det0 > 0 else -1.0
-        return NeuroFuzzyDesign(self.a1, self.a2, self.w_to, gains, k, lam_used, alpha_b, rule,
-                                l1_rule, consts, P0, tuple(notes))
+        return NeuroFuzzyDesign(
+            self.a1,
+            self.a2,
+            self.w_to,
+            gains,
+            k,
+            lam_used,
+            alpha_b,
+            rule,
+            l1_rule,
+            consts,
+            P0,
+            tuple(notes),
+        )
 
     def riccati_matrices(self, weights, alpha_b, lambdas, L_sigma, f1, gains):
         """(Abar1, R1, Q1) of eq. 5.27 at rule weights ``weights`` (numeric)."""
@@ -477,16 +509,27 @@ class NeuroFuzzyController(Controller):
         a1 = [_blend(alpha, [float(a[i, i]) for a in self.a1]) for i in range(n)]
         a2 = [_blend(alpha, [float(a[i, i]) for a in self.a2]) for i in range(n)]
         dxhat = [xh[n + i] for i in range(n)] + [
-            a1[i] * xh[i] + a2[i] * xh[n + i] + Wsig[i] + gu[i] for i in range(n)]
+            a1[i] * xh[i] + a2[i] * xh[n + i] + Wsig[i] + gu[i] for i in range(n)
+        ]
         # B1^T P1 Delta_id: the velocity rows of P1 times the identification error
         pd = [let(f"P1delta_{i + 1}", sum(self.P[n + i, k] * delta_id[k] for k in range(2 * n)))
               for i in range(n)]  # fmt: skip
         aB, l1, l2, l3, l4, l5, Ls, f1 = self.c[:8]
+        # the learning law's factors, named so that each product is formed once
+        gain_j = [let(f"learn_{j + 1}", sp.Rational(1, 2) * self.k[j] * alpha[j]) for j in range(R)]
+        leak = let("leak", aB / 2)
         dW = []
         for j in range(R):
-            dW.append(sp.ImmutableMatrix(n, n, lambda i, l, j=j: (
-                sp.Rational(1, 2) * self.k[j] * alpha[j] * pd[i] * sig[l]
-                + aB / 2 * (float(self.w_to[i, l]) - self.W[j][i, l]))))
+            row = [let(f"learn_{j + 1}_{i + 1}", gain_j[j] * pd[i]) for i in range(n)]
+            dW.append(
+                sp.ImmutableMatrix(
+                    n,
+                    n,
+                    lambda i, l, j=j, row=row: (
+                        row[i] * sig[l] + leak * (_num(self.w_to[i, l]) - self.W[j][i, l])
+                    ),
+                )
+            )
         N2 = 2 * n
         Abar = sp.zeros(N2, N2)
         for i in range(n):
@@ -521,8 +564,12 @@ class NeuroFuzzyController(Controller):
         return (
             signal_vector("x", self.model.states, Role.PLANT_STATE, "plant state"),
             signal_vector("r", list(self.r), Role.REFERENCE, "reference positions x_ref,a"),
-            signal_vector("rd", list(self.rd), Role.REFERENCE_DOT,
-                          "reference velocities x_ref,b = d/dt x_ref,a"),
+            signal_vector(
+                "rd",
+                list(self.rd),
+                Role.REFERENCE_DOT,
+                "reference velocities x_ref,b = d/dt x_ref,a",
+            ),
         )
 
     @property
@@ -531,11 +578,19 @@ class NeuroFuzzyController(Controller):
         gains = [s for key in ("Kp_tr", "Kd_tr", "Kp_id", "Kd_id") for s in self.gain_syms[key]]
         return (
             ArgSpec("c", self.c, "vector", "constants: " + ", ".join(CONSTANT_NAMES)),
-            ArgSpec("gains", sp.ImmutableMatrix(gains), "vector",
-                    "diagonals of K_p,tr, K_d,tr, K_p,id, K_d,id (eq. 5.29)"),
+            ArgSpec(
+                "gains",
+                sp.ImmutableMatrix(gains),
+                "vector",
+                "diagonals of K_p,tr, K_d,tr, K_p,id, K_d,id (eq. 5.29)",
+            ),
             ArgSpec("k", self.k, "vector", "learning gains k_j (eq. 5.32)"),
-            ArgSpec("p", sp.ImmutableMatrix(self.p), "vector",
-                    "model parameters: " + ", ".join(s.name for s in self.p)),
+            ArgSpec(
+                "p",
+                sp.ImmutableMatrix(self.p),
+                "vector",
+                "model parameters: " + ", ".join(s.name for s in self.p),
+            ),
         )
 
     @property
@@ -545,37 +600,69 @@ class NeuroFuzzyController(Controller):
         Wstack = sp.ImmutableMatrix(sp.Matrix.vstack(*[sp.Matrix(w) for w in self.W]))
         dWstack = sp.ImmutableMatrix(sp.Matrix.vstack(*[sp.Matrix(w) for w in law["dW"]]))
         return (
-            StateBlock(ArgSpec("xhat", self.xhat, "vector", "identifier state xhat = [xhat_a; "
-                               "xhat_b]"), sp.ImmutableMatrix(law["dxhat"]),
-                       derivative_doc="Neuro-fuzzy identifier (eq. 5.20)."),
-            StateBlock(ArgSpec("W", Wstack, "matrix", f"DNN weights W^[1]..W^[{R}] stacked "
-                               f"({n} x {n} each, row-major)"), dWstack,
-                       derivative_doc="Learning law (eq. 5.32)."),
-            StateBlock(ArgSpec("P1", self.P, "symmetric", f"Riccati state P1, {2 * n} x "
-                               f"{2 * n} symmetric, packed"), law["dP"], positive_definite=True,
-                       derivative_doc="Riccati differential equation of eq. 5.27 as printed, "
-                                      "integrated forward."),
+            StateBlock(
+                ArgSpec("xhat", self.xhat, "vector", "identifier state xhat = [xhat_a; xhat_b]"),
+                sp.ImmutableMatrix(law["dxhat"]),
+                derivative_doc="Neuro-fuzzy identifier (eq. 5.20).",
+            ),
+            StateBlock(
+                ArgSpec(
+                    "W",
+                    Wstack,
+                    "matrix",
+                    f"DNN weights W^[1]..W^[{R}] stacked ({n} x {n} each, row-major)",
+                ),
+                dWstack,
+                derivative_doc="Learning law (eq. 5.32).",
+            ),
+            StateBlock(
+                ArgSpec(
+                    "P1",
+                    self.P,
+                    "symmetric",
+                    f"Riccati state P1, {2 * n} x {2 * n} symmetric, packed",
+                ),
+                law["dP"],
+                positive_definite=True,
+                derivative_doc="Riccati differential equation of eq. 5.27 as printed, "
+                "integrated forward.",
+            ),
         )
 
     @property
     def output(self) -> ArgSpec:
-        return ArgSpec("u", sp.ImmutableMatrix(self._law["u"]), "vector", "control input: "
-                       + ", ".join(s.name for s in self.model.inputs))
+        return ArgSpec(
+            "u",
+            sp.ImmutableMatrix(self._law["u"]),
+            "vector",
+            "control input: " + ", ".join(s.name for s in self.model.inputs),
+        )
 
     @property
     def output_doc(self) -> str:
-        return ("Neuro-fuzzy control u = g^+ (-sum_j alpha_j W^j sigma(xhat) - K_id Delta_id "
-                "- K_tr Delta_tr) (eq. 5.29).")
+        return (
+            "Neuro-fuzzy control u = g^+ (-sum_j alpha_j W^j sigma(xhat) - K_id Delta_id "
+            "- K_tr Delta_tr) (eq. 5.29)."
+        )
 
     def extra_functions(self) -> tuple[FunctionSpec, ...]:
         """``alpha(x)`` and the domain margin of g^+ (role ``domain``)."""
-        out = ArgSpec("margin", sp.ImmutableMatrix([self._law["margin"]]), "vector",
-                      "sgn(det g(x_a(0))) det g(x_a)")
+        out = ArgSpec(
+            "margin",
+            sp.ImmutableMatrix([self._law["margin"]]),
+            "vector",
+            "sgn(det g(x_a(0))) det g(x_a)",
+        )
         return (
             weights_function(self.ts, self.signals[0].arg),
-            FunctionSpec(DOMAIN_FUNCTION, self.arguments(), (out,),
-                         f"Where g^+ of eq. 5.29 exists: det g = {self.det_g} keeps its sign.",
-                         self.intermediates, role=DOMAIN_ROLE),
+            FunctionSpec(
+                DOMAIN_FUNCTION,
+                self.arguments(),
+                (out,),
+                f"Where g^+ of eq. 5.29 exists: det g = {self.det_g} keeps its sign.",
+                self.intermediates,
+                role=DOMAIN_ROLE,
+            ),
         )
 
     # ------------------------------------------------------------------ numbers
@@ -586,12 +673,21 @@ class NeuroFuzzyController(Controller):
 
     def parameter_values(self) -> dict[str, np.ndarray]:
         d = self._need()
-        c = [d.alpha_b, *d.lambdas[:5], d.constants["L_sigma"], d.constants["f1"],
-             d.constants["g_sign"]]
+        c = [
+            d.alpha_b,
+            *d.lambdas[:5],
+            d.constants["L_sigma"],
+            d.constants["f1"],
+            d.constants["g_sign"],
+        ]
         gains = np.concatenate([d.gains[k] for k in ("Kp_tr", "Kd_tr", "Kp_id", "Kd_id")])
         pv = self.context.parameter_values
-        return {"c": np.array(c), "gains": gains, "k": d.k,
-                "p": np.array([pv[s.name] for s in self.p], dtype=float)}
+        return {
+            "c": np.array(c),
+            "gains": gains,
+            "k": d.k,
+            "p": np.array([pv[s.name] for s in self.p], dtype=float),
+        }
 
     def initial_state(self) -> dict[str, np.ndarray]:
         d = self._need()
@@ -617,8 +713,12 @@ class NeuroFuzzyController(Controller):
         return out
 
     def structure(self) -> dict[str, Any]:
-        return {"rules": self.rules, "A1": [np.diag(a).tolist() for a in self.a1],
-                "A2": [np.diag(a).tolist() for a in self.a2], "W_to": self.w_to.tolist()}
+        return {
+            "rules": self.rules,
+            "A1": [np.diag(a).tolist() for a in self.a1],
+            "A2": [np.diag(a).tolist() for a in self.a2],
+            "W_to": self.w_to.tolist(),
+        }
 
     # ------------------------------------------------------------------ verification hooks
     def run_metrics(self, run: CaseRun) -> dict[str, Any]:
@@ -636,17 +736,25 @@ class NeuroFuzzyController(Controller):
         out: dict[str, Any] = {
             "identification_error_peak": peak,
             "identification_error_final": float(did[-1]) if len(did) else None,
-            "identification_error_at_7s": (float(np.interp(7.0, t, did))
-                                           if len(t) and t[-1] >= 7.0 else None),
+            "identification_error_at_7s": (
+                float(np.interp(7.0, t, did)) if len(t) and t[-1] >= 7.0 else None
+            ),
             "t_identification_converged": settling_time(t, did, IDENTIFICATION_BAND * peak)
-            if len(t) else None,
+            if len(t)
+            else None,
             "identification_band": IDENTIFICATION_BAND * peak,
             # the claim's reading: max ||Delta_id|| / peak from 1.25 x 7 s on
             "identification_error_relative_after_7s": (
                 float(did[t >= CLAIM_TIME_S * 1.25].max() / peak)
-                if peak > 0 and t[-1] >= CLAIM_TIME_S * 1.25 else None),
-            "weight_norms": {f"W{j + 1}": {"final": float(wn[-1, j]), "max": float(wn[:, j].max())}
-                             for j in range(self.rules)} if len(t) else {},
+                if peak > 0 and t[-1] >= CLAIM_TIME_S * 1.25
+                else None
+            ),
+            "weight_norms": {
+                f"W{j + 1}": {"final": float(wn[-1, j]), "max": float(wn[:, j].max())}
+                for j in range(self.rules)
+            }
+            if len(t)
+            else {},
         }
         ref = self._reference_at(t)
         if ref is not None:
@@ -686,8 +794,13 @@ class NeuroFuzzyController(Controller):
         B2 = np.vstack([np.eye(n), np.zeros((n, n))])
         l1, _l2, l3, l4, _l5, l6, l7, l8, l9 = d.lambdas
         Abar = identifier_matrix(a1, a2) - B1 @ Ktr + d.alpha_b / 2 * np.eye(2 * n)
-        R = (l1 * np.eye(2 * n) + (l6 + l7) * B2 @ B2.T + l8 * B1 @ a1 @ a1.T @ B1.T
-             + l8 * B1 @ a2 @ a2.T @ B1.T + l9 * B1 @ B1.T)
+        R = (
+            l1 * np.eye(2 * n)
+            + (l6 + l7) * B2 @ B2.T
+            + l8 * B1 @ a1 @ a1.T @ B1.T
+            + l8 * B1 @ a2 @ a2.T @ B1.T
+            + l9 * B1 @ B1.T
+        )
         Q = (2 * v["eps1"] * v["L_sigma_bar"] / l3 + 4 * d.constants["f1"] / l4) * np.eye(2 * n)
         return Abar, R, Q
 
@@ -710,13 +823,18 @@ class NeuroFuzzyController(Controller):
         d, v = self._need(), self.values
         l = d.lambdas
         ref = self._reference_at(t)
-        gref_b = float(np.max(np.sum(ref[:, self.n:] ** 2, axis=1))) if ref is not None else 0.0
+        gref_b = float(np.max(np.sum(ref[:, self.n :] ** 2, axis=1))) if ref is not None else 0.0
         gref_a = float(v["gamma_ref_a"])
         gxi = self.gamma_xi()
-        beta = (2 * v["eps1"] * v["L_sigma_bar"] * gref_a / l[2]
-                + 4 * (d.constants["f1"] * gref_a / l[3] + gxi / l[4])
-                + gref_b / l[5] + gref_b / l[6] + gref_a / l[7] + gref_b / l[7]
-                + v["L_sb"] * gref_b / l[8])
+        beta = (
+            2 * v["eps1"] * v["L_sigma_bar"] * gref_a / l[2]
+            + 4 * (d.constants["f1"] * gref_a / l[3] + gxi / l[4])
+            + gref_b / l[5]
+            + gref_b / l[6]
+            + gref_a / l[7]
+            + gref_b / l[7]
+            + v["L_sb"] * gref_b / l[8]
+        )
         delta = 2 * float(np.sum(v["eps1"] / d.k)) + beta / d.alpha_b
         P1 = run.samples["P1"][ok]
         N = 2 * self.n
@@ -729,13 +847,18 @@ class NeuroFuzzyController(Controller):
             mins.append(float(np.linalg.eigvalsh(M)[0]))
         p1_min = min(mins) if mins else None
         p2 = self.integrate_p2(t, run.samples["x"][ok])
-        out = {"delta": delta, "beta": beta, "gamma_xi": gxi, "gamma_ref_b": gref_b,
-               "min_eig_P1": p1_min, "P2": p2,
-               "eq_5_30": delta / p1_min if p1_min and p1_min > 0 else None,
-               "eq_5_31": (delta / p2["min_eig"] if p2.get("min_eig") and p2["min_eig"] > 0
-                           else None),
-               "rule": "eps = eps1, f~0 = 0, gamma_ref = gamma_ref,a, gamma_ref,b = max "
-                       "||x_ref,b(t)||^2 on the run, gamma_xi from disturbance_bound"}
+        out = {
+            "delta": delta,
+            "beta": beta,
+            "gamma_xi": gxi,
+            "gamma_ref_b": gref_b,
+            "min_eig_P1": p1_min,
+            "P2": p2,
+            "eq_5_30": delta / p1_min if p1_min and p1_min > 0 else None,
+            "eq_5_31": (delta / p2["min_eig"] if p2.get("min_eig") and p2["min_eig"] > 0 else None),
+            "rule": "eps = eps1, f~0 = 0, gamma_ref = gamma_ref,a, gamma_ref,b = max "
+            "||x_ref,b(t)||^2 on the run, gamma_xi from disturbance_bound",
+        }
         return out
 
     def integrate_p2(self, t: np.ndarray, x: np.ndarray) -> dict[str, Any]:
@@ -754,12 +877,14 @@ class NeuroFuzzyController(Controller):
         P0 = attracting_equilibrium(A0, R0, Q0)
         if P0 is None:
             H = np.block([[A0, R0], [-Q0, -A0.T]])
-            return {"status": "no_equilibrium_at_t0",
-                    "hamiltonian_min_abs_real": float(np.abs(np.linalg.eigvals(H).real).min()),
-                    "why": "eq. 5.28's equilibrium equation has no positive definite solution "
-                           "at the initial weights (its Hamiltonian has eigenvalues on the "
-                           "imaginary axis), so there is no P2 to start from and eq. 5.31 has "
-                           "no value"}
+            return {
+                "status": "no_equilibrium_at_t0",
+                "hamiltonian_min_abs_real": float(np.abs(np.linalg.eigvals(H).real).min()),
+                "why": "eq. 5.28's equilibrium equation has no positive definite solution "
+                "at the initial weights (its Hamiltonian has eigenvalues on the "
+                "imaginary axis), so there is no P2 to start from and eq. 5.31 has "
+                "no value",
+            }
 
         def rhs(tt, p):
             w = [np.interp(tt, t, a) for a in alpha]
@@ -771,10 +896,12 @@ class NeuroFuzzyController(Controller):
                         rtol=1e-8, atol=1e-14)  # fmt: skip
         eig = [np.linalg.eigvalsh(0.5 * (c.reshape(N, N) + c.reshape(N, N).T))
                for c in sol.y.T]  # fmt: skip
-        return {"status": "ok" if sol.success else "integration_failed",
-                "min_eig": float(min(e[0] for e in eig)) if eig else None,
-                "max_eig": float(max(e[-1] for e in eig)) if eig else None,
-                "P2_0_eig": np.linalg.eigvalsh(P0).tolist()}
+        return {
+            "status": "ok" if sol.success else "integration_failed",
+            "min_eig": float(min(e[0] for e in eig)) if eig else None,
+            "max_eig": float(max(e[-1] for e in eig)) if eig else None,
+            "P2_0_eig": np.linalg.eigvalsh(P0).tolist(),
+        }
 
     def checks(self, run: CaseRun) -> list[CaseCheck]:
         """As printed: eq. 5.27's behaviour is established and reported (a finding).
@@ -783,17 +910,29 @@ class NeuroFuzzyController(Controller):
         if self.mode == "as-printed":
             established = m["status"] in ("ok", "finite_escape", "lost_positive_definiteness",
                                           "left_domain")  # fmt: skip
-            what = ("P1 stays positive definite and bounded" if m["status"] == "ok" else
-                    f"{m['status'].replace('_', ' ')} at t = {m['t_event']:.4g} s")
-            return [CaseCheck("behaviour_reported", established,
-                              f"eq. 5.27 with Lambda_i = I: {what}",
-                              "as-printed RDE behaviour reported (finding)")]
+            what = (
+                "P1 stays positive definite and bounded"
+                if m["status"] == "ok"
+                else f"{m['status'].replace('_', ' ')} at t = {m['t_event']:.4g} s"
+            )
+            return [
+                CaseCheck(
+                    "behaviour_reported",
+                    established,
+                    f"eq. 5.27 with Lambda_i = I: {what}",
+                    "as-printed RDE behaviour reported (finding)",
+                )
+            ]
         ok = m["status"] == "ok" and (m.get("min_eig_P1") or 0) > 0
-        return [CaseCheck(
-            "positive_definite_bounded", ok,
-            f"status {m['status']}; eig P1 in [{_g(m.get('min_eig_P1'))}, "
-            f"{_g(m.get('max_eig_P1'))}] with lambda_1 = {self._need().lambdas[0]:.4g}",
-            "well-posed eq. 5.27 keeps P1 positive definite and bounded")]
+        return [
+            CaseCheck(
+                "positive_definite_bounded",
+                ok,
+                f"status {m['status']}; eig P1 in [{_g(m.get('min_eig_P1'))}, "
+                f"{_g(m.get('max_eig_P1'))}] with lambda_1 = {self._need().lambdas[0]:.4g}",
+                "well-posed eq. 5.27 keeps P1 positive definite and bounded",
+            )
+        ]
 
     def scenario_entries(self, run: CaseRun | None) -> dict[str, Any]:
         """``riccati`` (status, t_event, eig range of P1) and ``bounds`` (eqs. 5.30-5.31) of
@@ -802,14 +941,21 @@ class NeuroFuzzyController(Controller):
             return {}
         m = run.metrics
         b = m.get("bounds", {})
-        return {"riccati": {"status": m["status"], "t_event": m.get("t_event"),
-                            "eig_min": m.get("min_eig_P1"), "eig_max": m.get("max_eig_P1")},
-                "bounds": {"eq_5_30": b.get("eq_5_30"), "eq_5_31": b.get("eq_5_31"),
-                           "delta": b.get("delta"),
-                           "measured_identification_limsup_sq":
-                               m.get("identification_error_limsup_sq"),
-                           "measured_tracking_limsup_sq":
-                               m.get("identifier_tracking_error_limsup_sq")}}
+        return {
+            "riccati": {
+                "status": m["status"],
+                "t_event": m.get("t_event"),
+                "eig_min": m.get("min_eig_P1"),
+                "eig_max": m.get("max_eig_P1"),
+            },
+            "bounds": {
+                "eq_5_30": b.get("eq_5_30"),
+                "eq_5_31": b.get("eq_5_31"),
+                "delta": b.get("delta"),
+                "measured_identification_limsup_sq": m.get("identification_error_limsup_sq"),
+                "measured_tracking_limsup_sq": m.get("identifier_tracking_error_limsup_sq"),
+            },
+        }
 
     def report(self) -> dict[str, Any]:
         out = self._need().to_dict()
@@ -832,4 +978,3 @@ def _blend(alpha: Sequence[sp.Symbol], values: Sequence[float]) -> sp.Expr:
     if all(v == values[0] for v in values):
         return _num(values[0])
     return sum(a * _num(v) for a, v in zip(alpha, values, strict=True))
-

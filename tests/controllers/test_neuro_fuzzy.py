@@ -100,8 +100,9 @@ def test_alpha_b_rule_is_the_slowest_decay_rate(scenario):
 def test_attracting_equilibrium_is_where_the_forward_flow_goes(controllers):
     ctrl = controllers["neuro_fuzzy"]
     d = ctrl.design
-    A, R, Q = ctrl.riccati_matrices(np.eye(8)[0], d.alpha_b, d.lambdas[:5],
-                                    d.constants["L_sigma"], d.constants["f1"], d.gains)
+    A, R, Q = ctrl.riccati_matrices(
+        np.eye(8)[0], d.alpha_b, d.lambdas[:5], d.constants["L_sigma"], d.constants["f1"], d.gains
+    )
     P = attracting_equilibrium(A, R, Q)
     assert P is not None and np.linalg.eigvalsh(P).min() > 0
     assert np.abs(A.T @ P + P @ A + P @ R @ P + Q).max() < 1e-6 * np.abs(Q).max()
@@ -120,8 +121,9 @@ def test_as_printed_lambdas_admit_no_equilibrium(controllers):
     ctrl = controllers["neuro_fuzzy_as_printed"]
     d = ctrl.design
     for j in range(8):
-        A, R, Q = ctrl.riccati_matrices(np.eye(8)[j], d.alpha_b, (1.0,) * 5,
-                                        d.constants["L_sigma"], d.constants["f1"], d.gains)
+        A, R, Q = ctrl.riccati_matrices(
+            np.eye(8)[j], d.alpha_b, (1.0,) * 5, d.constants["L_sigma"], d.constants["f1"], d.gains
+        )
         H = np.block([[A, R], [-Q, -A.T]])
         assert np.abs(np.linalg.eigvals(H).real).min() < 1e-6
         assert attracting_equilibrium(A, R, Q) is None
@@ -133,9 +135,20 @@ def test_well_posed_lambda_1_rule(controllers):
     lam1 = d.lambdas[0]
 
     def solvable(lam: float) -> bool:
-        return all(attracting_equilibrium(*ctrl.riccati_matrices(
-            np.eye(8)[j], d.alpha_b, (lam, *d.lambdas[1:5]), d.constants["L_sigma"],
-            d.constants["f1"], d.gains)) is not None for j in range(8))
+        return all(
+            attracting_equilibrium(
+                *ctrl.riccati_matrices(
+                    np.eye(8)[j],
+                    d.alpha_b,
+                    (lam, *d.lambdas[1:5]),
+                    d.constants["L_sigma"],
+                    d.constants["f1"],
+                    d.gains,
+                )
+            )
+            is not None
+            for j in range(8)
+        )
 
     assert solvable(lam1) and solvable(lam1 / 2 * 1.01)
     assert not solvable(lam1 / 2 * 0.98)
@@ -162,8 +175,9 @@ def test_pdc_poles_follow_the_documented_rule(scenario):
 def test_corrected_gains_follow_the_documented_rule(scenario):
     printed = scenario.case("neuro_fuzzy").fields
     fixed = scenario.case("neuro_fuzzy_corrected").fields
-    for i, (kp, a1, a2) in enumerate(zip(printed["Kp_tr"], printed["A1"][0], printed["A2"][0],
-                                         strict=True)):
+    for i, (kp, a1, a2) in enumerate(
+        zip(printed["Kp_tr"], printed["A1"][0], printed["A2"][0], strict=True)
+    ):
         critical = 2 * np.sqrt(kp - a1) + a2
         want = critical if printed["Kd_tr"][i] - a2 < critical - a2 else printed["Kd_tr"][i]
         assert np.isclose(fixed["Kd_tr"][i], want, atol=1e-3)
@@ -177,12 +191,15 @@ def test_shipped_mapping_one_identifier_per_rule():
     assert np.isclose(float(np.sum(w)), 1.0)
 
 
-@pytest.mark.parametrize("field, value, message", [
-    ("A1", "drop", "8 diagonals"),
-    ("W_to", [[1.0, 0.0], [0.0, 1.0]], "W_to must be 4 x 4"),
-    ("k", [50.0] * 7, "8 positive learning gains"),
-    ("Kp_tr", [1.0, 2.0], "Kp_tr needs 4 entries"),
-])
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("A1", "drop", "8 diagonals"),
+        ("W_to", [[1.0, 0.0], [0.0, 1.0]], "W_to must be 4 x 4"),
+        ("k", [50.0] * 7, "8 positive learning gains"),
+        ("Kp_tr", [1.0, 2.0], "Kp_tr needs 4 entries"),
+    ],
+)
 def test_bad_input_is_one_clear_error(scenario, field, value, message):
     fields = copy.deepcopy(scenario.case("neuro_fuzzy").fields)
     fields[field] = np.asarray(fields[field])[:-1] if value == "drop" else value
@@ -209,8 +226,12 @@ x1 = "x2"
 x2 = "-x2 + cos(x1)*u"
 """)
     spec = load_spec(path)
-    ts = jacobian_ts_model(spec, [two_set_partition("x1", -2.0, 2.0)],
-                           [{"x1": -1.0, "x2": 0.0}, {"x1": 1.0, "x2": 0.0}], [0, 1])
+    ts = jacobian_ts_model(
+        spec,
+        [two_set_partition("x1", -2.0, 2.0)],
+        [{"x1": -1.0, "x2": 0.0}, {"x1": 1.0, "x2": 0.0}],
+        [0, 1],
+    )
     ctrl = NeuroFuzzyController("t", ts, [np.diag([-1.0])] * 2, [np.diag([-2.0])] * 2,
                                 np.eye(1))  # fmt: skip
     margin = ctrl._law["margin"].subs(ctrl.c[8], 1)
