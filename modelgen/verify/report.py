@@ -202,13 +202,17 @@ def _weight_plots(name: str, setup, signals: dict[str, Any], out_dir: Path, plt)
         if sig is None or norms is None or len(sig["t"]) < 2:
             continue
         series = norms(sig["blocks"])
-        fig, ax = plt.subplots(figsize=(8, 3))
+        fig, (ai, ax) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+        xh = sig["blocks"].get("xhat")
+        if xh is not None:  # an identifier's error ||x - xhat|| (Fig. 5.6, top)
+            ai.semilogy(sig["t"], np.linalg.norm(sig["x"] - xh, axis=1) + 1e-300)
+        ai.set_ylabel("||x - xhat||")
         for label, v in series.items():
             ax.plot(sig["t"], v, label=label)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("Frobenius norm")
         ax.legend(fontsize=7, ncol=4)
-        ax.set_title(f"{name}: {case.name}, learned weights")
+        ai.set_title(f"{name}: {case.name}, identification error and learned weights")
         fig.tight_layout()
         out = f"{name}-weights-{case.name}.png"
         fig.savefig(out_dir / out, dpi=80)
