@@ -59,6 +59,38 @@ def _inputs(fn, example: dict[str, list[float]]) -> list[tuple[str, list[float]]
     return [(f"in_{a.name}", [float(v) for v in example[a.name]]) for a in fn.inputs]
 
 
+def closed_loop_seconds() -> float:
+    """Wall time of the scenario's fixed-step closed loop (plant, reference, controller) with
+    the generated C of the plant and the controller, as the verifier runs it."""
+    import time
+
+    from modelgen.codegen.compile import compile_c_module
+    from modelgen.codegen.standard import model_functions
+    from modelgen.verify import closed_loop as cl
+    from modelgen.verify.scenario import load_scenario
+
+    setup = cl.build_setup(load_scenario(SCENARIO))
+    case = next(c for c in setup.cases if c.name == CASE)
+    model = setup.model
+    with tempfile.TemporaryDirectory(prefix="modelgen-bench-nf-loop-") as tmp:
+        plant = cl.CBackend(
+            compile_c_module(
+                ROOT / "generated" / model.name,
+                model.name,
+                model_functions(model, ("rhs",)),
+                Path(tmp) / "p",
+            )
+        )
+        ctrl = cl.CBackend(
+            compile_c_module(
+                ROOT / "generated" / "controllers" / MODULE, MODULE, case.functions, Path(tmp) / "c"
+            )
+        )
+        start = time.perf_counter()
+        cl.simulate(setup, case, plant, ctrl, "rk4")
+        return time.perf_counter() - start
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
@@ -99,16 +131,27 @@ def main() -> int:
                 f"{name:10s} modelgen {np.median(mg):9.1f} ns  casadi {np.median(cs):9.1f} ns  "
                 f"ratio {rows[name]['ratio']:.3f}  ops {ops}"
             )
+    loop_s = closed_loop_seconds()
     ratio = float(np.median(totals["modelgen"] / totals["casadi"]))
     met = ratio <= TARGET
     print(
         f"step right-hand side (sum of the four, paired rounds): ratio {ratio:.3f} "
         f"(target <= {TARGET}: {'met' if met else 'NOT MET'})"
     )
+    print(
+        f"closed loop, 40 s at the scenario's RK4 step with the generated C: {loop_s:.1f} s "
+        f"(target < 60 s: {'met' if loop_s < 60 else 'NOT MET'})"
+    )
     if args.json:
         args.json.write_text(
             json.dumps(
-                {"rows": rows, "step_rhs_ratio": ratio, "target": TARGET, "met": met},
+                {
+                    "rows": rows,
+                    "step_rhs_ratio": ratio,
+                    "target": TARGET,
+                    "met": met,
+                    "closed_loop_c_s": loop_s,
+                },
                 indent=2,
                 allow_nan=False,
             )

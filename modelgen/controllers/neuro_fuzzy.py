@@ -251,7 +251,7 @@ class NeuroFuzzyDesign:
             "A1_diagonals": [np.diag(a).tolist() for a in self.a1],
             "A2_diagonals": [np.diag(a).tolist() for a in self.a2],
             "W_to": self.w_to.tolist(),
-            "gains": {k: v.tolist() for k, v in self.gains.items()},
+            "gain_diagonals": {k: v.tolist() for k, v in self.gains.items()},
             "learning_gains": self.k.tolist(),
             "lambda": list(self.lambdas),
             "alpha_B": self.alpha_b,
