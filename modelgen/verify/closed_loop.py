@@ -13,6 +13,10 @@ the *roles* of its signals (plant state, reference and its derivatives), never b
 names. A reference ODE x_ref' = s(x_ref) is evaluated from its symbolic definition (it is the
 test signal, not generated code), its derivatives too (s(x_ref), J_s s); a reference given as
 functions of t is evaluated with its symbolic derivatives.
+
+z may carry leading batch axes (``z[..., k]``): with backends that keep them (the generated
+numpy modules are vectorised over leading axes) one call of the closed loop evaluates a batch of
+samples, which is how :mod:`modelgen.verify.sweep` runs a campaign.
 """
 
 from __future__ import annotations
@@ -155,7 +159,7 @@ class ReferenceSignals:
             out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
             return out
         if self.is_ode:
-            xr = z[self.n : 2 * self.n]
+            xr = z[..., self.n : 2 * self.n]
             out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
             if need_ddot:
                 out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
@@ -246,8 +250,13 @@ def design_case(
     return case, None
 
 
-def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = None) -> ScenarioSetup:
-    """Design every case of the scenario (through its kind) and prepare the plant signals."""
+def build_setup(
+    scenario: Scenario,
+    progress: Callable[[str], None] | None = None,
+    only: Sequence[str] | None = None,
+) -> ScenarioSetup:
+    """Design every case of the scenario (through its kind), or the cases named in ``only``,
+    and prepare the plant signals."""
     say = progress or (lambda _msg: None)
     model = scenario.model()
     context = scenario.design_context(progress=say)
@@ -267,6 +276,8 @@ def build_setup(scenario: Scenario, progress: Callable[[str], None] | None = Non
     setup.notes += list(scenario.notes)
     base = model.n_states + reference.size
     for spec in scenario.cases:
+        if only is not None and spec.name not in only:
+            continue
         case, reason = design_case(spec, scenario, context, base)
         if reason is not None:
             setup.skipped[spec.name] = reason
@@ -369,7 +380,7 @@ def case_values(
     n = setup.model.n_states
     roles = case.roles
     by_role = {
-        Role.PLANT_STATE: z[:n],
+        Role.PLANT_STATE: z[..., :n],
         Role.TIME: np.array([t], dtype=float),
         **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference,
                              need_dddot=Role.REFERENCE_DDDOT in roles),
@@ -379,11 +390,11 @@ def case_values(
             raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
         p = () if setup.p is None else (setup.p,)
         by_role[Role.PLANT_OUTPUT] = plant(
-            "output", z[:n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
+            "output", z[..., :n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
         )
     values = {name: by_role[role] for name, role in case.signal_roles}
     for name, o, size in case.block_slices:
-        values[name] = z[o : o + size]
+        values[name] = z[..., o : o + size]
     values.update(case.params)
     return by_role, values
 
@@ -406,11 +417,11 @@ def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, referen
     def f(t, z):
         by_role, values = case_values(setup, case, t, z, reference, plant)
         u = call(ctrl, case, CONTROL_FUNCTION, values)
-        parts = [plant("rhs", z[:n], u, setup.disturbance(t), *p)]
+        parts = [plant("rhs", z[..., :n], u, setup.disturbance(t), *p)]
         if ode_ref:
             parts.append(by_role[Role.REFERENCE_DOT])
         parts += [call(ctrl, case, r, values) for r in rhs_names]
-        return np.concatenate(parts)
+        return np.concatenate(parts, axis=-1)
 
     x0 = setup.x0 if case.x0 is None else case.x0
     z0 = [x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
