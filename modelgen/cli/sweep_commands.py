@@ -1,0 +1,226 @@
+"""CLI command `modelgen sweep`: Monte-Carlo closed-loop campaigns (modelgen.verify.sweep)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from modelgen.cli.app import main, require_spec_files, strict_json
+
+
+class _Progress:
+    """A rich progress bar with ETA on a terminal; plain lines (every ``every`` s, and at the
+    end) otherwise."""
+
+    def __init__(self, console: Console, every: float = 10.0) -> None:
+        self.console, self.every = console, every
+        self.bar = self.task = None
+        self.t0 = self.last = time.perf_counter()
+
+    def __enter__(self):
+        if self.console.is_terminal:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self.bar = Progress(
+                "sweep",
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                "ETA",
+                TimeRemainingColumn(),
+                console=self.console,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("sweep", total=None)
+        return self
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done, total=total)
+            return
+        now = time.perf_counter()
+        if now - self.last >= self.every or done == total:
+            self.last = now
+            rate = done / (now - self.t0) if now > self.t0 else 0.0
+            eta = f", ETA {(total - done) / rate:.0f} s" if 0 < rate and done < total else ""
+            click.echo(
+                f"modelgen: sweep: {done}/{total} samples, {now - self.t0:.0f} s{eta}", err=True
+            )
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+@main.command("sweep")
+@click.argument("scenario")
+@click.option("--case", "case", required=True, metavar="NAME", help="the [[case]] to sweep")
+@click.option(
+    "--samples", type=int, required=True, help="number of samples (1 .. 100000; more with --force)"
+)
+@click.option(
+    "--vary",
+    multiple=True,
+    metavar="NAME=SPREAD",
+    help="vary a plant parameter: NAME=+-20%, NAME=+-0.5, NAME=uniform(a,b) or "
+    "NAME=normal(mu,sigma); repeatable",
+)
+@click.option(
+    "--vary-x0",
+    "vary_x0",
+    multiple=True,
+    metavar="STATE=SPREAD",
+    help="vary a plant initial state, same spreads; repeatable",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="campaign seed")
+@click.option(
+    "--json",
+    "json_file",
+    metavar="FILE",
+    default=None,
+    help="write the summary JSON to FILE ('-' for stdout)",
+)
+@click.option(
+    "--table",
+    "table_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="write the per-sample table to FILE",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["parquet", "csv"]),
+    default="parquet",
+    show_default=True,
+    help="format of --table",
+)
+@click.option(
+    "--chunk", type=int, default=None, help="samples per chunk (one Dask task; default 250)"
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="worker processes of the local Dask cluster (default: this machine's "
+    "cores); 0 runs the chunks in this process without Dask",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    default=None,
+    help="run the chunks on an existing Dask cluster (tcp://host:8786)",
+)
+@click.option(
+    "--connect-timeout",
+    "connect_timeout",
+    type=click.FloatRange(min=0.1, max=600),
+    default=10.0,
+    show_default=True,
+    help="seconds to wait for --scheduler",
+)
+@click.option(
+    "--store",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path(".modelgen-sweep"),
+    show_default=True,
+    help="folder of finished chunks; a rerun of the same campaign skips them",
+)
+@click.option("--force", is_flag=True, help="allow more than 100000 samples")
+def sweep(
+    scenario,
+    case,
+    samples,
+    vary,
+    vary_x0,
+    seed,
+    json_file,
+    table_file,
+    fmt,
+    chunk,
+    workers,
+    scheduler,
+    connect_timeout,
+    store,
+    force,
+) -> None:
+    """Monte-Carlo closed loops of one scenario case on the generated code.
+
+    Each sample is the case's closed loop (plant, reference, controller) with fixed RK4 steps
+    as in the scenario, its plant parameters and initial state drawn from the spreads given.
+    Samples with an unphysical parameter set are skipped and counted by reason.
+
+    \b
+    Examples:
+      modelgen sweep thesis-3.5 --case rde_stable --samples 2000 --vary-x0 p=+-0.5 \\
+          --json sweep.json
+      modelgen sweep thesis-appD-corrected --case sta --samples 500 --vary X_udot=+-20% \\
+          --table samples.parquet --scheduler tcp://cluster:8786
+    """
+    from modelgen.errors import ModelgenError
+    from modelgen.verify.report import json_safe
+    from modelgen.verify.sweep.campaign import (
+        DEFAULT_CHUNK,
+        RULES,
+        SweepSpec,
+        dask_client,
+        resolve,
+        run_campaign,
+        summary,
+        write_table,
+    )
+
+    require_spec_files([scenario], "scenario file")
+    if workers is not None and workers < 0:
+        raise ModelgenError(f"--workers must be >= 0, got {workers}")
+    if workers == 0 and scheduler is not None:
+        raise ModelgenError("--workers 0 runs without Dask: it cannot be combined with --scheduler")
+    spec = SweepSpec(
+        scenario,
+        case,
+        samples,
+        seed,
+        tuple(vary),
+        tuple(vary_x0),
+        chunk if chunk is not None else DEFAULT_CHUNK,
+        force,
+    )
+    resolve(spec)  # bad input fails before a cluster starts
+    console = Console(stderr=True)
+    for rule in RULES:
+        click.echo(f"modelgen: sweep: rule: {rule}", err=True)
+    with _Progress(console) as bar:
+        if workers == 0:
+            result = run_campaign(spec, store=store, progress=bar)
+        else:
+            with dask_client(scheduler, workers, connect_timeout) as client:
+                result = run_campaign(spec, client=client, store=store, progress=bar)
+    out = summary(result)
+    if result.chunks_loaded:
+        click.echo(
+            f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}", err=True
+        )
+    if table_file is not None:
+        write_table(result, table_file, fmt)
+    text = strict_json(json_safe(out), indent=2) + "\n"
+    if json_file == "-":
+        click.echo(text, nl=False)
+    elif json_file:
+        Path(json_file).write_text(text)
+    skipped = sum(out["skipped"].values())
+    console.print(
+        f"modelgen sweep: {out['scenario']}/{out['case']}: {out['completed']} of "
+        f"{out['samples']} samples simulated ({skipped} skipped) in "
+        f"{out['seconds']:.1f} s; status: {out['riccati']}"
+    )
+    sys.exit(0)

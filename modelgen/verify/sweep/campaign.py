@@ -1,0 +1,501 @@
+"""A campaign: resolve what varies, cut the samples into chunks, run them, summarise.
+
+Rules (the choices the issue leaves open; ``modelgen sweep`` prints them):
+
+- The controller is designed and initialised once, at the scenario's nominal values; only the
+  plant (its parameters, its initial state) varies. That is the robustness question: one
+  controller, many vehicles.
+- A sample is skipped as unphysical when its parameter set fails a check of the model layer
+  that the nominal set passes (:func:`~modelgen.verify.sweep.sampling.unphysical_reason`);
+  it is counted by reason, never clamped.
+- A sample is *completed* when it was simulated; its metrics count in the percentiles only when
+  it ran to the horizon (``riccati`` status ``ok``); the others are counted by status.
+- Percentiles are sample values (numpy's ``inverted_cdf``), so a settling time that never comes
+  (inf) stays inf instead of being interpolated.
+- ``samples_per_second`` is completed samples over the campaign's wall time.
+- Chunk ``[a, b)`` holds samples a..b-1. Finished chunks are stored as JSON in the store folder
+  under the campaign's key (scenario file, case, seed, variations, chunk size); a rerun with
+  the same key loads them instead of running them again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from modelgen.errors import ModelgenError
+from modelgen.verify.sweep.sampling import Variation, draw, parse_variation, unphysical_reason
+
+__all__ = [
+    "MAX_SAMPLES",
+    "DEFAULT_CHUNK",
+    "SweepSpec",
+    "Campaign",
+    "CampaignResult",
+    "resolve",
+    "run_chunk",
+    "run_campaign",
+    "summary",
+    "write_table",
+    "RULES",
+]
+
+#: The largest campaign run without ``--force`` (a typo of a few zeros should not occupy a
+#: cluster for a day).
+MAX_SAMPLES = 100_000
+
+#: Samples per chunk (one Dask task) unless ``--chunk`` says otherwise.
+DEFAULT_CHUNK = 250
+
+#: The rules of the module docstring, one line each, as the CLI reports them.
+RULES = (
+    "controller designed and initialised at the nominal values; only the plant varies",
+    "unphysical = fails a model-layer parameter check the nominal set passes; skipped, counted",
+    "percentiles over samples that reached the horizon; p5/p50/p95 are sample values "
+    "(inverted_cdf); never settling = inf",
+    "sample i draws from SeedSequence(seed, spawn_key=(i,)): independent of chunks and workers",
+)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """What the user asked for (picklable: this is what each Dask task receives)."""
+
+    scenario: str
+    case: str
+    samples: int
+    seed: int = 0
+    vary: tuple[str, ...] = ()
+    vary_x0: tuple[str, ...] = ()
+    chunk: int = DEFAULT_CHUNK
+    force: bool = False
+
+
+@dataclass(frozen=True)
+class Campaign:
+    """A resolved spec: the scenario, its variations, nominal values and the campaign key."""
+
+    spec: SweepSpec
+    scenario: Any
+    variations: tuple[Variation, ...]
+    params: dict[str, float]
+    param_order: tuple[str, ...]
+    x0: np.ndarray
+    states: tuple[str, ...]
+    key: str
+    scenario_hash: str
+
+
+@dataclass
+class CampaignResult:
+    """The per-sample rows (sorted by sample), the wall time and how many chunks were
+    loaded from the store."""
+
+    campaign: Campaign
+    rows: list[dict[str, Any]]
+    seconds: float
+    chunks_run: int = 0
+    chunks_loaded: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def resolve(spec: SweepSpec) -> Campaign:
+    """Check the spec against its scenario and case (one-line ModelgenErrors)."""
+    from modelgen.controllers.scenario import load_scenario
+
+    if spec.samples < 1:
+        raise ModelgenError(f"--samples must be >= 1, got {spec.samples}")
+    if spec.samples > MAX_SAMPLES and not spec.force:
+        raise ModelgenError(
+            f"--samples {spec.samples} is more than {MAX_SAMPLES}: give --force "
+            "to run a campaign that large"
+        )
+    if spec.chunk < 1:
+        raise ModelgenError(f"--chunk must be >= 1, got {spec.chunk}")
+    if spec.seed < 0:
+        raise ModelgenError(f"--seed must be >= 0, got {spec.seed}")
+    sc = load_scenario(spec.scenario)
+    case = sc.case(spec.case)
+    model = sc.model()
+    params = dict(sc.parameter_values)
+    x0 = np.array(case.x0 if case.x0 is not None else sc.x0, dtype=float)
+    states = tuple(s.name for s in model.states)
+    what_p = f"parameter of model {model.name}" + ("" if params else " (it has none)")
+    variations = [parse_variation(v, "param", params, what_p) for v in spec.vary]
+    variations += [
+        parse_variation(v, "x0", dict(zip(states, x0, strict=True)), f"state of model {model.name}")
+        for v in spec.vary_x0
+    ]
+    seen = Counter(v.column for v in variations)
+    twice = [c for c, k in seen.items() if k > 1]
+    if twice:
+        raise ModelgenError(f"varied twice: {', '.join(twice)}")
+    digest = hashlib.sha256(Path(sc.path).read_bytes()).hexdigest()
+    ident = {
+        "scenario": digest,
+        "case": spec.case,
+        "seed": spec.seed,
+        "variations": [asdict(v) for v in variations],
+        "chunk": spec.chunk,
+    }
+    key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:16]
+    return Campaign(
+        spec,
+        sc,
+        tuple(variations),
+        params,
+        tuple(s.name for s in model.parameters),
+        x0,
+        states,
+        key,
+        digest,
+    )
+
+
+def _sample(
+    campaign: Campaign, nominal_bad: set[str], index: int
+) -> tuple[dict[str, float], np.ndarray, dict[str, float], str | None]:
+    """Sample ``index``: its varied values by column, x0, parameter set, skip reason."""
+    values = draw(campaign.variations, campaign.spec.seed, index)
+    params, x0 = dict(campaign.params), campaign.x0.copy()
+    for v, value in zip(campaign.variations, values, strict=True):
+        if v.target == "param":
+            params[v.name] = value
+        else:
+            x0[campaign.states.index(v.name)] = value
+    reason = (
+        unphysical_reason(params, nominal_bad)
+        if any(v.target == "param" for v in campaign.variations)
+        else None
+    )
+    if reason is None and not np.all(np.isfinite(x0)):
+        reason = "non-finite initial state"
+    cols = {v.column: value for v, value in zip(campaign.variations, values, strict=True)}
+    return cols, x0, params, reason
+
+
+def _nominal_bad(campaign: Campaign) -> set[str]:
+    from modelgen.model.params import physical_violations
+
+    return set(physical_violations(campaign.params))
+
+
+def skip_reasons(campaign: Campaign) -> list[str | None]:
+    """The skip reason of every sample (None: it runs), drawn without simulating."""
+    bad = _nominal_bad(campaign)
+    return [_sample(campaign, bad, i)[3] for i in range(campaign.spec.samples)]
+
+
+# ----------------------------------------------------------------------------- one chunk
+
+_CONTEXT: dict[tuple, Any] = {}
+_LOCK = threading.Lock()
+
+
+def _context(campaign: Campaign):
+    """The designed case and its generated code, once per process and scenario file content
+    (Dask workers run many chunks; threads of one worker share it)."""
+    from modelgen.verify.closed_loop import build_setup
+    from modelgen.verify.sweep.batch import load_case_code
+
+    spec = campaign.spec
+    key = (str(campaign.scenario.path), spec.case, campaign.scenario_hash)
+    with _LOCK:
+        if key not in _CONTEXT:
+            setup = build_setup(campaign.scenario, only=[spec.case])
+            case = next(c for c in setup.cases if c.name == spec.case)
+            if spec.case in setup.skipped:
+                raise ModelgenError(
+                    f"case {spec.case} cannot be simulated: {setup.skipped[spec.case]}"
+                )
+            _CONTEXT[key] = (setup, case, load_case_code(setup, case))
+        return _CONTEXT[key]
+
+
+def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
+    """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
+    (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
+    from modelgen.verify.sweep.batch import run_batch
+
+    campaign = resolve(spec)
+    setup, case, code = _context(campaign)
+    bad = _nominal_bad(campaign)
+    rows, runnable, x0s, ps = [], [], [], []
+    for i in range(start, stop):
+        cols, x0, params, reason = _sample(campaign, bad, i)
+        rows.append({"sample": i, **cols, "skipped": reason or "", "riccati": ""})
+        if reason is None:
+            runnable.append(len(rows) - 1)
+            x0s.append(x0)
+            ps.append([params[n] for n in campaign.param_order])
+    if runnable:
+        p = np.array(ps, dtype=float) if campaign.param_order else None
+        for k, res in zip(runnable, run_batch(setup, case, code, np.array(x0s), p), strict=True):
+            status = res.pop("status")
+            rows[k].update(riccati=status, **res)
+    return rows
+
+
+# ----------------------------------------------------------------------------- the store
+
+
+class ChunkStore:
+    """Finished chunks of one campaign, ``<root>/<key>/chunk-<start>-<stop>.json``, written
+    atomically (a rename), so a chunk is either there whole or not at all."""
+
+    def __init__(self, root: Path, key: str) -> None:
+        self.dir = Path(root) / key
+
+    def _path(self, start: int, stop: int) -> Path:
+        return self.dir / f"chunk-{start:09d}-{stop:09d}.json"
+
+    def load(self, start: int, stop: int) -> list[dict[str, Any]] | None:
+        """The rows of a stored chunk, or None."""
+        path = self._path(start, stop)
+        if not path.is_file():
+            return None
+        try:
+            return json.loads(path.read_text(), parse_constant=float)
+        except (OSError, ValueError):
+            return None  # a damaged chunk is run again
+
+    def save(self, start: int, stop: int, rows: list[dict[str, Any]]) -> None:
+        """Store a finished chunk."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        path = self._path(start, stop)
+        tmp = path.with_suffix(f".tmp{os.getpid()}")
+        tmp.write_text(json.dumps(rows))  # Python's JSON keeps inf/nan as Infinity/NaN
+        os.replace(tmp, path)
+
+
+# ----------------------------------------------------------------------------- running
+
+
+Progress = Callable[[int, int], None]
+
+
+def chunks(samples: int, size: int) -> list[tuple[int, int]]:
+    """The chunks [a, b) of a campaign."""
+    return [(a, min(a + size, samples)) for a in range(0, samples, size)]
+
+
+def run_campaign(
+    spec: SweepSpec,
+    *,
+    client=None,
+    store: Path | None = None,
+    progress: Progress | None = None,
+) -> CampaignResult:
+    """Run every chunk not in the store: on the Dask ``client`` (chunks as tasks, retried
+    when a worker dies), or in this process when ``client`` is None."""
+    campaign = resolve(spec)
+    reasons = skip_reasons(campaign)
+    if all(r is not None for r in reasons):
+        common = Counter(reasons).most_common(1)[0][0]
+        raise ModelgenError(
+            f"every one of the {spec.samples} samples is unphysical (most "
+            f"often: {common}): narrow the spread"
+        )
+    t0 = time.perf_counter()
+    st = ChunkStore(store, campaign.key) if store is not None else None
+    results: dict[int, list[dict[str, Any]]] = {}
+    todo = []
+    for a, b in chunks(spec.samples, spec.chunk):
+        rows = st.load(a, b) if st is not None else None
+        if rows is not None:
+            results[a] = rows
+        else:
+            todo.append((a, b))
+    done = sum(len(r) for r in results.values())
+    say = progress or (lambda _d, _t: None)
+    say(done, spec.samples)
+
+    def finished(a: int, b: int, rows: list[dict[str, Any]]) -> None:
+        nonlocal done
+        results[a] = rows
+        if st is not None:
+            st.save(a, b, rows)
+        done += len(rows)
+        say(done, spec.samples)
+
+    if client is None:
+        for a, b in todo:
+            finished(a, b, run_chunk(spec, a, b))
+    else:
+        _run_dask(client, spec, todo, finished)
+    rows = [r for a in sorted(results) for r in results[a]]
+    return CampaignResult(
+        campaign, rows, time.perf_counter() - t0, len(todo), len(results) - len(todo)
+    )
+
+
+def _run_dask(client, spec: SweepSpec, todo, finished) -> None:
+    from distributed import as_completed
+
+    futures = {}
+    for a, b in todo:
+        fut = client.submit(
+            run_chunk,
+            spec,
+            a,
+            b,
+            pure=False,
+            retries=2,
+            key=f"modelgen-sweep-{a}-{b}-{time.monotonic_ns()}",
+        )
+        futures[fut] = (a, b)
+    try:
+        for fut in as_completed(futures):
+            a, b = futures[fut]
+            try:
+                rows = fut.result()
+            except ModelgenError:
+                raise
+            except Exception as err:  # a task that failed on every retry
+                raise ModelgenError(
+                    f"chunk [{a}, {b}) failed: {type(err).__name__}: {err}"
+                ) from None
+            finished(a, b, rows)
+    finally:
+        for fut in futures:
+            fut.release()
+
+
+# ----------------------------------------------------------------------------- summary
+
+
+def _percentiles(values: np.ndarray) -> dict[str, float | None]:
+    if not len(values):
+        return {"p5": None, "p50": None, "p95": None, "max": None}
+    q = np.percentile(values, [5, 50, 95], method="inverted_cdf")
+    return {"p5": float(q[0]), "p50": float(q[1]), "p95": float(q[2]), "max": float(np.max(values))}
+
+
+def metric_columns(rows: list[dict[str, Any]], campaign: Campaign) -> list[str]:
+    """The metric columns of the rows (everything after the fixed and the varied ones)."""
+    fixed = {"sample", "skipped", "riccati", "t_end", *(v.column for v in campaign.variations)}
+    out: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in fixed and k not in out:
+                out.append(k)
+    return out
+
+
+def summary(result: CampaignResult) -> dict[str, Any]:
+    """The summary of the issue: scenario, case, samples, completed, skipped by reason, metric
+    percentiles, runs by Riccati status, seconds, samples per second."""
+    rows, c = result.rows, result.campaign
+    ran = [r for r in rows if not r["skipped"]]
+    ok = [r for r in ran if r["riccati"] == "ok"]
+    metrics = {
+        name: _percentiles(np.array([r[name] for r in ok if not math.isnan(r[name])]))
+        for name in metric_columns(rows, c)
+    }
+    return {
+        "scenario": c.scenario.name,
+        "case": c.spec.case,
+        "samples": len(rows),
+        "completed": len(ran),
+        "skipped": dict(sorted(Counter(r["skipped"] for r in rows if r["skipped"]).items())),
+        "metrics": metrics,
+        "riccati": dict(sorted(Counter(r["riccati"] for r in ran).items())),
+        "seconds": result.seconds,
+        "samples_per_second": len(ran) / result.seconds if result.seconds > 0 else None,
+    }
+
+
+def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> None:
+    """The per-sample table as Parquet (the campaign's seed, variations and rules in its
+    metadata) or CSV; columns: sample, the varied values (``param:NAME``, ``x0:NAME``),
+    skipped (reason or empty), riccati (run status or empty), t_end, the metrics."""
+    import pyarrow as pa
+
+    c = result.campaign
+    cols = [
+        "sample",
+        *(v.column for v in c.variations),
+        "skipped",
+        "riccati",
+        "t_end",
+        *metric_columns(result.rows, c),
+    ]
+    data = {k: [r.get(k) for r in result.rows] for k in cols}
+    for k in cols:
+        if k not in ("sample", "skipped", "riccati"):
+            data[k] = [math.nan if v is None else float(v) for v in data[k]]
+    meta = {
+        "scenario": c.scenario.name,
+        "case": c.spec.case,
+        "seed": str(c.spec.seed),
+        "variations": json.dumps({v.column: v.describe() for v in c.variations}),
+        "rules": json.dumps(list(RULES)),
+    }
+    table = pa.table(data).replace_schema_metadata(meta)
+    path = Path(path)
+    if fmt == "csv":
+        import pyarrow.csv as pcsv
+
+        pcsv.write_csv(table, path)
+    else:
+        import pyarrow.parquet as pq
+
+        pq.write_table(table, path)
+
+
+class dask_client:  # noqa: N801 (a context manager, used as a function)
+    """A Dask client on the cluster at ``scheduler``, or on a new LocalCluster of
+    ``workers`` single-threaded worker processes (default: this machine's cores); closed on
+    exit. An unreachable scheduler is a one-line ModelgenError."""
+
+    def __init__(
+        self, scheduler: str | None = None, workers: int | None = None, timeout: float = 10.0
+    ) -> None:
+        self.scheduler, self.workers, self.timeout = scheduler, workers, timeout
+        self.cluster = self.client = None
+
+    def __enter__(self):
+        import logging
+
+        from distributed import Client, LocalCluster
+
+        if self.scheduler is not None:
+            try:
+                self.client = Client(self.scheduler, timeout=self.timeout)
+            except (OSError, TimeoutError, ValueError) as err:
+                raise ModelgenError(
+                    f"--scheduler {self.scheduler!r}: cannot reach the Dask "
+                    f"scheduler ({_one_line(err)})"
+                ) from None
+            return self.client
+        n = self.workers or os.cpu_count() or 1
+        self.cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+        self.client = Client(self.cluster)
+        return self.client
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__

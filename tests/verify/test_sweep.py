@@ -1,0 +1,279 @@
+"""`modelgen sweep`: seeded samples, batched closed loops equal to the verifier's, Dask chunks.
+
+The campaigns run thesis-3.5's well-posed RDE case over a short horizon (the conftest variant),
+so each test takes seconds; the full horizon is the benchmark's (bench/sweep.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from modelgen.cli import main
+from modelgen.errors import ModelgenError
+from modelgen.verify import closed_loop as cl
+from modelgen.verify.sweep import campaign as cp
+from modelgen.verify.sweep.batch import load_case_code, run_batch
+from modelgen.verify.sweep.sampling import draw, parse_variation
+from tests.verify.conftest import scenario_variant
+
+CASE = "rde_stable"
+HORIZON = 0.2  # 100 RK4 steps of 2 ms
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory) -> str:
+    """thesis-3.5 with the RDE cases over 0.2 s."""
+    return str(scenario_variant(tmp_path_factory.mktemp("sweep"), [CASE], HORIZON))
+
+
+def spec(short: str, **kw) -> cp.SweepSpec:
+    base = {"samples": 6, "seed": 7, "vary_x0": ("p=+-0.5", "w=normal(4,0.3)"), "chunk": 4}
+    return cp.SweepSpec(short, CASE, **{**base, **kw})
+
+
+# ----------------------------------------------------------------------------- sampling
+
+
+def test_a_relative_spread_stays_within_its_band_around_the_nominal():
+    v = parse_variation("m=+-20%", "param", {"m": 4.0}, "parameter")
+    draws = [v.sample(np.random.default_rng(k)) for k in range(500)]
+    assert 3.2 <= min(draws) < 3.3 and 4.7 < max(draws) <= 4.8
+
+
+def test_each_spread_form_parses_to_its_distribution():
+    nominal = {"a": 2.0}
+    assert parse_variation("a=+-0.5", "x0", nominal, "s").distribution == "absolute"
+    u = parse_variation("a=uniform(1, 3)", "x0", nominal, "s")
+    assert (u.distribution, u.a, u.b) == ("uniform", 1.0, 3.0)
+    n = parse_variation("a=normal(2,0.1)", "x0", nominal, "s")
+    assert (n.distribution, n.a, n.b) == ("normal", 2.0, 0.1)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("nope=+-1", "unknown parameter 'nope'"),
+        ("a", "expected NAME=SPREAD"),
+        ("a=+-0%", "must be > 0"),
+        ("a=uniform(3,1)", "a < b"),
+        ("a=normal(1,0)", "sigma > 0"),
+        ("a=gamma(1,2)", "unknown spread"),
+        ("z=+-10%", "nominal 0 varies nothing"),
+    ],
+)
+def test_a_bad_variation_is_one_clear_error(text, message):
+    with pytest.raises(ModelgenError, match=message.replace("(", r"\(")):
+        parse_variation(text, "param", {"a": 1.0, "z": 0.0}, "parameter")
+
+
+def test_a_samples_values_depend_on_the_seed_and_its_index_only():
+    vs = (parse_variation("a=normal(0,1)", "x0", {"a": 0.0}, "s"),)
+    assert draw(vs, 3, 10) == draw(vs, 3, 10)
+    assert draw(vs, 3, 10) != draw(vs, 3, 11)
+    assert draw(vs, 3, 10) != draw(vs, 4, 10)
+
+
+def test_unphysical_samples_are_counted_by_reason_and_never_clamped():
+    # thesis-appD-corrected's nominal set is physical; a mass below 0, or below an added mass
+    # (m - X_udot <= 0: no effective inertia), is not
+    s = cp.SweepSpec(
+        "thesis-appD-corrected",
+        "backstepping_true_velocity",
+        400,
+        seed=1,
+        vary=("m=uniform(-1,40)",),
+    )
+    c = cp.resolve(s)
+    reasons = cp.skip_reasons(c)
+    floor = max(0.0, *(c.params[k] for k in ("X_udot", "Y_vdot", "Z_wdot")))
+    masses = [draw(c.variations, 1, i)[0] for i in range(400)]
+    assert [r is not None for r in reasons] == [m <= floor for m in masses]
+    assert all(r.startswith("unphysical m") for r in reasons if r)
+    assert 0 < sum(r is not None for r in reasons) < 400
+    assert c.params["m"] == 4.28  # the nominal set is not touched
+
+
+def test_a_spread_that_makes_every_sample_unphysical_is_refused_before_running():
+    s = cp.SweepSpec(
+        "thesis-appD-corrected", "backstepping_true_velocity", 50, vary=("m=uniform(-2,-1)",)
+    )
+    with pytest.raises(ModelgenError, match="every one of the 50 samples is unphysical"):
+        cp.run_campaign(s)
+
+
+def test_thesis_3_5_has_no_parameters_to_vary():
+    with pytest.raises(
+        ModelgenError,
+        match="unknown parameter of model auv_body_3dof "
+        r"\(it has none\) 'X_udot'",
+    ):
+        cp.resolve(cp.SweepSpec("thesis-3.5", CASE, 10, vary=("X_udot=+-20%",)))
+
+
+@pytest.mark.parametrize(
+    "samples, force, ok",
+    [
+        (0, False, False),
+        (cp.MAX_SAMPLES, False, True),
+        (cp.MAX_SAMPLES + 1, False, False),
+        (cp.MAX_SAMPLES + 1, True, True),
+    ],
+)
+def test_the_sample_count_is_bounded_unless_forced(samples, force, ok):
+    s = cp.SweepSpec("thesis-3.5", CASE, samples, vary_x0=("p=+-0.5",), force=force)
+    if ok:
+        assert cp.resolve(s).spec.samples == samples
+    else:
+        with pytest.raises(ModelgenError, match="--samples"):
+            cp.resolve(s)
+
+
+# ----------------------------------------------------------------------------- the batch
+
+
+def test_a_batch_gives_each_sample_the_verifiers_own_closed_loop_metrics(short):
+    from modelgen.controllers.scenario import load_scenario
+
+    setup = cl.build_setup(load_scenario(short), only=[CASE])
+    case = setup.cases[0]
+    code = load_case_code(setup, case)
+    x0 = setup.x0 + np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.5, 0.1, -0.4]])
+    rows = run_batch(setup, case, code, x0, None)
+    for row, start in zip(rows, x0, strict=True):
+        one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
+        np_ = {
+            k: cl.NumpyBackend(getattr(code, k).module)
+            for k in ("plant", "controller", "reference")
+        }
+        traj = cl.simulate(one, case, np_["plant"], np_["controller"], "rk4", np_["reference"])
+        ref = cl.evaluate_signals(one, case, traj, np_["controller"])["metrics"]
+        assert row["status"] == traj.status == "ok"
+        for name in ("iae", "mse", "final_error", "control_energy", "max_gain_norm"):
+            assert row[name] == pytest.approx(ref[name], rel=1e-12), name
+        settle = ref["settling_time_s"]
+        assert row["settling_time_s"] == (math.inf if settle is None else settle)
+
+
+# ----------------------------------------------------------------------------- campaigns
+
+
+def _numbers(rows):
+    return json.dumps(rows, sort_keys=True)
+
+
+def test_a_campaign_on_a_two_worker_local_cluster_equals_the_plain_loop_whatever_the_chunks(short):
+    from distributed import Client, LocalCluster
+
+    plain = cp.run_campaign(spec(short, chunk=6))
+    with (
+        LocalCluster(n_workers=2, processes=False, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        dask = cp.run_campaign(spec(short, chunk=2), client=client)
+        assert len(dask.campaign.key) == 16 and dask.chunks_run == 3
+    assert [r["sample"] for r in dask.rows] == list(range(6))
+    assert _numbers(dask.rows) == _numbers(plain.rows)
+    assert {r["riccati"] for r in plain.rows} == {"ok"}
+
+
+def test_a_rerun_loads_the_finished_chunks_and_runs_only_the_missing_one(short, tmp_path):
+    first = cp.run_campaign(spec(short), store=tmp_path)
+    assert (first.chunks_run, first.chunks_loaded) == (2, 0)
+    stored = sorted((tmp_path / first.campaign.key).glob("chunk-*.json"))
+    assert len(stored) == 2
+    stored[1].unlink()
+    again = cp.run_campaign(spec(short), store=tmp_path)
+    assert (again.chunks_run, again.chunks_loaded) == (1, 1)
+    assert _numbers(again.rows) == _numbers(first.rows)
+    other = cp.run_campaign(spec(short, seed=8), store=tmp_path)
+    assert other.chunks_loaded == 0 and _numbers(other.rows) != _numbers(first.rows)
+
+
+def test_the_summary_has_the_issues_fields_computed_from_the_rows(short):
+    res = cp.run_campaign(spec(short))
+    out = cp.summary(res)
+    assert list(out) == [
+        "scenario",
+        "case",
+        "samples",
+        "completed",
+        "skipped",
+        "metrics",
+        "riccati",
+        "seconds",
+        "samples_per_second",
+    ]
+    assert (out["scenario"], out["case"], out["samples"], out["completed"]) == (
+        "thesis-3.5",
+        CASE,
+        6,
+        6,
+    )
+    iae = sorted(r["iae"] for r in res.rows)
+    # inverted_cdf: the smallest sample value with at least q of the samples at or below it
+    assert out["metrics"]["iae"] == {"p5": iae[0], "p50": iae[2], "p95": iae[5], "max": iae[5]}
+    assert out["riccati"] == {"ok": 6} and out["skipped"] == {}
+
+
+# ----------------------------------------------------------------------------- the CLI
+
+
+def test_the_cli_writes_the_summary_and_the_per_sample_table(short, tmp_path):
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    args = [
+        "sweep",
+        short,
+        "--case",
+        CASE,
+        "--samples",
+        "5",
+        "--vary-x0",
+        "p=+-0.5",
+        "--seed",
+        "3",
+        "--workers",
+        "0",
+        "--store",
+        str(tmp_path / "store"),
+    ]
+    r = CliRunner().invoke(
+        main, [*args, "--json", str(tmp_path / "s.json"), "--table", str(tmp_path / "t.parquet")]
+    )
+    assert r.exit_code == 0, r.output
+    out = json.loads((tmp_path / "s.json").read_text())
+    table = pq.read_table(tmp_path / "t.parquet")
+    assert table.num_rows == out["samples"] == 5
+    assert table.column("iae").to_pylist() == [
+        row["iae"]
+        for row in cp.run_campaign(
+            spec(short, samples=5, seed=3, chunk=250, vary_x0=("p=+-0.5",))
+        ).rows
+    ]
+    assert table.schema.metadata[b"seed"] == b"3"
+    r = CliRunner().invoke(main, [*args, "--table", str(tmp_path / "t.csv"), "--format", "csv"])
+    assert r.exit_code == 0 and "loaded from" in r.output
+    assert pcsv.read_csv(tmp_path / "t.csv").column("sample").to_pylist() == list(range(5))
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--vary", "X_udot=+-20%"], "unknown parameter"),
+        (["--vary-x0", "nope=+-1"], "unknown state of model auv_body_3dof 'nope'"),
+        (["--samples", "0"], "--samples must be >= 1"),
+        (["--samples", "100001"], "give --force"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.5"], "cannot reach"),
+    ],
+)
+def test_bad_campaign_input_is_one_line_and_exit_1(extra, message):
+    args = ["sweep", "thesis-3.5", "--case", CASE, "--samples", "3", "--vary-x0", "p=+-0.5"]
+    r = CliRunner().invoke(main, [*args, *extra])
+    lines = [ln for ln in r.output.splitlines() if ln.startswith("modelgen: error")]
+    assert r.exit_code == 1 and len(lines) == 1 and message in lines[0], r.output
