@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import main, require_spec_files, strict_json
+from modelgen.cli.app import FINITE, main, require_spec_files, strict_json
 
 
 class _Progress:
@@ -60,6 +60,19 @@ class _Progress:
     def __exit__(self, *exc) -> None:
         if self.bar is not None:
             self.bar.__exit__(*exc)
+
+
+def _writable(option: str, path: str | Path | None) -> None:
+    """Refuse an output file that cannot be written, before the campaign runs."""
+    from modelgen.errors import ModelgenError
+
+    if path is None or str(path) == "-":
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} is a folder")
+    if not path.parent.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
 
 
 @main.command("sweep")
@@ -124,7 +137,7 @@ class _Progress:
 @click.option(
     "--connect-timeout",
     "connect_timeout",
-    type=click.FloatRange(min=0.1, max=600),
+    type=FINITE,
     default=10.0,
     show_default=True,
     help="seconds to wait for --scheduler",
@@ -181,6 +194,8 @@ def sweep(
     )
 
     require_spec_files([scenario], "scenario file")
+    if not 0 < connect_timeout <= 600:
+        raise ModelgenError(f"--connect-timeout must be in (0, 600] s, got {connect_timeout}")
     if workers is not None and workers < 0:
         raise ModelgenError(f"--workers must be >= 0, got {workers}")
     if workers == 0 and scheduler is not None:
@@ -196,9 +211,10 @@ def sweep(
         force,
     )
     resolve(spec)  # bad input fails before a cluster starts
+    for option, path in (("--table", table_file), ("--json", json_file)):
+        _writable(option, path)
+    store.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
-    for rule in RULES:
-        click.echo(f"modelgen: sweep: rule: {rule}", err=True)
     with _Progress(console) as bar:
         if workers == 0:
             result = run_campaign(spec, store=store, progress=bar)
@@ -206,6 +222,8 @@ def sweep(
             with dask_client(scheduler, workers, connect_timeout) as client:
                 result = run_campaign(spec, client=client, store=store, progress=bar)
     out = summary(result)
+    for rule in RULES:  # after the run: a campaign that cannot start prints its error only
+        click.echo(f"modelgen: sweep: rule: {rule}", err=True)
     if result.chunks_loaded:
         click.echo(
             f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}", err=True

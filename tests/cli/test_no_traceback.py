@@ -23,6 +23,7 @@ def table(tmp: str) -> list[list[str]]:
     file, folder, dir_toml, out = f"{tmp}/file.txt", f"{tmp}/folder", f"{tmp}/dir.toml", f"{tmp}/o"
     m = "auv_body_3dof"
     lmi = ["lmi", "pdc", "--scenario", "thesis-3.5"]
+    sw = ["sweep", "thesis-3.5", "--case", "rde_stable", "--samples", "3", "--vary-x0", "p=+-1"]
     return [
         ["nope"], ["list", "--bogus"], ["list", "extra"],
         ["show"], ["show", "no_such"], ["show", ""], ["show", HUGE], ["show", HUGE + ".toml"],
@@ -59,6 +60,23 @@ def table(tmp: str) -> list[list[str]]:
         ["lmi", "pdc"], ["lmi", "nope"], ["lmi", "pdc", "--scenario", ""],
         ["lmi", "pdc", "--scenario", "/"], ["lmi", "pdc", "--scenario", "/dev/null"],
         ["lmi", "pdc", "--scenario", dir_toml], ["lmi", "pdc", "--scenario", HUGE],
+        ["sweep"], ["sweep", "thesis-3.5"], ["sweep", "thesis-3.5", "--case", "rde_stable"],
+        ["sweep", "nope", "--case", "x", "--samples", "1"], ["sweep", "/", "--case", "x",
+        "--samples", "1"], ["sweep", dir_toml, "--case", "x", "--samples", "1"],
+        ["sweep", HUGE, "--case", "x", "--samples", "1"],
+        ["sweep", "thesis-3.5", "--case", "nope", "--samples", "1", "--vary-x0", "p=+-1"],
+        ["sweep", "thesis-3.5", "--case", "rde_stable", "--samples", "3"],
+        [*sw, "--samples", "0"], [*sw, "--samples", "-1"], [*sw, "--samples", "nan"],
+        [*sw, "--samples", "100001"], [*sw, "--samples", "9" * 5000],
+        [*sw, "--vary", "X_udot=+-20%"], [*sw, "--vary-x0", "nope=+-1"],
+        [*sw, "--vary-x0", "="], [*sw, "--vary-x0", HUGE], [*sw, "--vary-x0", "p=+-nan"],
+        [*sw, "--vary-x0", "p=+-inf"], [*sw, "--vary-x0", "p=normal(1,-1)"],
+        [*sw, "--vary-x0", "p=+-2"], [*sw, "--chunk", "0"], [*sw, "--workers", "-1"],
+        [*sw, "--seed", "-1"], [*sw, "--workers", "0", "--scheduler", "tcp://x:1"],
+        [*sw, "--table", "/"], [*sw, "--table", f"{tmp}/missing/t.parquet"],
+        [*sw, "--json", folder], [*sw, "--store", "/dev/null"], [*sw, "--store", file],
+        [*sw, "--format", "xlsx"], [*sw, "--connect-timeout", "nan"],
+        [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
     ]  # fmt: skip
 
 

@@ -137,6 +137,8 @@ def resolve(spec: SweepSpec) -> Campaign:
         parse_variation(v, "x0", dict(zip(states, x0, strict=True)), f"state of model {model.name}")
         for v in spec.vary_x0
     ]
+    if not variations:
+        raise ModelgenError("nothing varies: give --vary NAME=SPREAD or --vary-x0 STATE=SPREAD")
     seen = Counter(v.column for v in variations)
     twice = [c for c, k in seen.items() if k > 1]
     if twice:
