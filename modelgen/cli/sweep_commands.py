@@ -149,6 +149,14 @@ def _writable(option: str, path: str | Path | None) -> None:
     show_default=True,
     help="folder of finished chunks; a rerun of the same campaign skips them",
 )
+@click.option(
+    "--backend",
+    type=click.Choice(["auto", "c", "numpy"]),
+    default="auto",
+    show_default=True,
+    help="the compiled C driver, the vectorised numpy loop, or C "
+    "when a compiler is found (numpy otherwise)",
+)
 @click.option("--force", is_flag=True, help="allow more than 100000 samples")
 def sweep(
     scenario,
@@ -165,19 +173,22 @@ def sweep(
     scheduler,
     connect_timeout,
     store,
+    backend,
     force,
 ) -> None:
     """Monte-Carlo closed loops of one scenario case on the generated code.
 
-    Each sample is the case's closed loop (plant, reference, controller) with fixed RK4 steps
-    as in the scenario, its plant parameters and initial state drawn from the spreads given.
+    Each sample is the case's sampled-data closed loop (the controller's generated step every
+    rk4_dt, plant and reference by one RK4 step with u held), its plant parameters and initial
+    state drawn from the spreads given; on the compiled C driver, or numpy without a compiler.
     Samples with an unphysical parameter set are skipped and counted by reason.
 
     \b
     Examples:
       modelgen sweep thesis-3.5 --case rde_stable --samples 2000 --vary-x0 p=+-0.5 \\
           --json sweep.json
-      modelgen sweep thesis-appD-corrected --case sta --samples 500 --vary X_udot=+-20% \\
+      modelgen sweep thesis-appD-corrected --case backstepping_true_velocity --samples 500 \\
+          --vary X_udot=+-20% --vary-x0 x=+-1 \\
           --table samples.parquet --scheduler tcp://cluster:8786
     """
     from modelgen.errors import ModelgenError
@@ -186,8 +197,8 @@ def sweep(
         DEFAULT_CHUNK,
         RULES,
         SweepSpec,
+        choose_backend,
         dask_client,
-        resolve,
         run_campaign,
         summary,
         write_table,
@@ -209,8 +220,9 @@ def sweep(
         tuple(vary_x0),
         chunk if chunk is not None else DEFAULT_CHUNK,
         force,
+        backend,
     )
-    resolve(spec)  # bad input fails before a cluster starts
+    spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):
         _writable(option, path)
     store.mkdir(parents=True, exist_ok=True)
@@ -222,6 +234,7 @@ def sweep(
             with dask_client(scheduler, workers, connect_timeout) as client:
                 result = run_campaign(spec, client=client, store=store, progress=bar)
     out = summary(result)
+    click.echo(f"modelgen: sweep: backend: {chosen}", err=True)
     for rule in RULES:  # after the run: a campaign that cannot start prints its error only
         click.echo(f"modelgen: sweep: rule: {rule}", err=True)
     if result.chunks_loaded:

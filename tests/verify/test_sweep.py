@@ -19,6 +19,7 @@ from modelgen.verify import closed_loop as cl
 from modelgen.verify.sweep import campaign as cp
 from modelgen.verify.sweep.batch import load_case_code, run_batch
 from modelgen.verify.sweep.sampling import draw, parse_variation
+from tests.codegen.conftest import require_compiler
 from tests.verify.conftest import scenario_variant
 
 CASE = "rde_stable"
@@ -136,27 +137,78 @@ def test_the_sample_count_is_bounded_unless_forced(samples, force, ok):
 # ----------------------------------------------------------------------------- the batch
 
 
-def test_a_batch_gives_each_sample_the_verifiers_own_closed_loop_metrics(short):
+@pytest.fixture(scope="module")
+def designed(short):
     from modelgen.controllers.scenario import load_scenario
 
-    setup = cl.build_setup(load_scenario(short), only=[CASE])
-    case = setup.cases[0]
-    code = load_case_code(setup, case)
-    x0 = setup.x0 + np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.5, 0.1, -0.4]])
-    rows = run_batch(setup, case, code, x0, None)
+    setup = cl.build_setup(load_scenario(short), only=["rde_as_printed", CASE])
+    cases = {c.name: c for c in setup.cases}
+    return setup, cases, {name: load_case_code(setup, c) for name, c in cases.items()}
+
+
+X0_OFFSETS = np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.5, 0.1, -0.4]])
+
+
+def test_a_sample_gives_the_same_numbers_in_a_batch_as_alone(designed):
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    together = run_batch(setup, cases[CASE], code[CASE], x0, None)
+    alone = [run_batch(setup, cases[CASE], code[CASE], x0[i : i + 1], None)[0] for i in range(3)]
+    assert _numbers(together) == _numbers(alone)
+
+
+def _verifier(setup, case, code, start):
+    """The verifier's own closed loop (one RK4 over plant and controller) from ``start``."""
+    one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
+    b = {k: cl.NumpyBackend(getattr(code, k).module) for k in ("plant", "controller", "reference")}
+    traj = cl.simulate(one, case, b["plant"], b["controller"], "rk4", b["reference"])
+    return traj, cl.evaluate_signals(one, case, traj, b["controller"])["metrics"]
+
+
+def test_the_sampled_data_loop_agrees_with_the_verifiers_closed_loop_to_order_dt(designed):
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    rows = run_batch(setup, cases[CASE], code[CASE], x0, None)
+    dt = setup.scenario.section("simulation")["rk4_dt"]
     for row, start in zip(rows, x0, strict=True):
-        one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
-        np_ = {
-            k: cl.NumpyBackend(getattr(code, k).module)
-            for k in ("plant", "controller", "reference")
-        }
-        traj = cl.simulate(one, case, np_["plant"], np_["controller"], "rk4", np_["reference"])
-        ref = cl.evaluate_signals(one, case, traj, np_["controller"])["metrics"]
+        traj, ref = _verifier(setup, cases[CASE], code[CASE], start)
         assert row["status"] == traj.status == "ok"
+        # u held over a step instead of moving with the state: an O(dt) difference, scaled by
+        # the gain (||K|| ~ 20 here) -- a loose but failing bound, 50 dt relative
         for name in ("iae", "mse", "final_error", "control_energy", "max_gain_norm"):
-            assert row[name] == pytest.approx(ref[name], rel=1e-12), name
-        settle = ref["settling_time_s"]
-        assert row["settling_time_s"] == (math.inf if settle is None else settle)
+            assert row[name] == pytest.approx(ref[name], rel=50 * dt), name
+            assert row[name] != ref[name]  # it is not the same loop
+
+
+def test_a_sample_stops_alone_at_the_verifiers_finding(designed):
+    setup, cases, code = designed
+    case = cases["rde_as_printed"]
+    x0 = setup.x0 + X0_OFFSETS
+    rows = run_batch(setup, case, code["rde_as_printed"], x0, None)
+    dt = setup.scenario.section("simulation")["rk4_dt"]
+    for row, start in zip(rows, x0, strict=True):
+        traj, _ = _verifier(setup, case, code["rde_as_printed"], start)
+        assert row["status"] == traj.status
+        assert traj.status == "lost_positive_definiteness"
+        assert abs(row["t_end"] - traj.t_event) <= dt
+        assert math.isnan(row["iae"])
+
+
+@pytest.mark.parametrize("name", [CASE, "rde_as_printed"])
+def test_the_c_driver_gives_the_numpy_loops_numbers(designed, name):
+    from modelgen.verify.sweep.batch import sampled_rows
+    from modelgen.verify.sweep.cdriver import build_driver
+
+    require_compiler("gcc")
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    c_rows = sampled_rows(setup, cases[name], build_driver(setup, cases[name], "gcc").run(x0, None))
+    np_rows = run_batch(setup, cases[name], code[name], x0, None)
+    for a, b in zip(c_rows, np_rows, strict=True):
+        assert a["status"] == b["status"] and a["t_end"] == b["t_end"]
+        for k in a:
+            if k not in ("status", "t_end") and not (math.isnan(a[k]) and math.isnan(b[k])):
+                assert a[k] == pytest.approx(b[k], rel=1e-12, abs=0), k
 
 
 # ----------------------------------------------------------------------------- campaigns

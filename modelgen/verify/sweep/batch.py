@@ -1,15 +1,22 @@
-"""A batch of closed loops in one vectorised RK4 run on the generated numpy code.
+"""A batch of sampled-data closed loops, vectorised on the generated numpy code.
 
-The closed loop is :func:`modelgen.verify.closed_loop.closed_loop` itself, evaluated on a
-state with a leading batch axis (``z`` of shape ``(B, nz)``) through backends that keep that
-axis. The integration is the verifier's fixed-step RK4 (:func:`~modelgen.verify.simulate.
-integrate_rk4`: same steps, same monitor after every step, same sampling for the metrics),
-with one difference a batch needs: a sample that leaves the positive definite cone, escapes,
-leaves the controller's domain or turns non-finite stops *alone* (its state is kept at the
-event, as the verifier's trajectory ends there) while the others go on.
+Each sample runs the loop the firmware runs, at the scenario's fixed step dt (``rk4_dt``):
 
-The metrics of a sample are :func:`~modelgen.verify.simulate.tracking_metrics` on its samples,
-exactly as the verifier computes them for one closed loop.
+1. at t_k the controller's signals are taken by role (plant state, reference and its
+   derivatives, :func:`~modelgen.verify.closed_loop.case_values`);
+2. the controller's generated ``step`` returns u_k and advances its state by dt (a stateless
+   controller: its ``control`` law);
+3. the plant moves from t_k to t_k + dt by one classical RK4 step with u_k held (zero-order
+   hold), the reference ODE by one RK4 step;
+4. the verifier's monitor runs on the new state: a block leaving the positive definite cone or
+   escaping (||P|| > :data:`~modelgen.verify.simulate.ESCAPE_NORM`), the controller's domain,
+   non-finite values. A sample that stops there stops *alone*, the others go on.
+
+This differs from the verifier's code-level closed loop (one RK4 over plant and controller
+together) by O(dt): the controller state sees the plant state held over the step, as on the
+vehicle. The C driver (:mod:`modelgen.verify.sweep.cdriver`) runs the same loop; the metrics
+of a sample are :func:`~modelgen.verify.simulate.tracking_metrics` on its samples (at the
+verifier's sample times), the same for both.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from modelgen.controllers.base import CONTROL_FUNCTION, Role
+from modelgen.controllers.base import CONTROL_FUNCTION, Role, initial_value_field
 from modelgen.verify.closed_loop import (
     ControllerCase,
     ScenarioSetup,
@@ -36,9 +43,12 @@ __all__ = [
     "STATUSES",
     "BatchBackend",
     "CaseCode",
+    "Sampled",
     "load_case_code",
     "metric_names",
+    "sample_steps",
     "run_batch",
+    "sampled_rows",
 ]
 
 #: A sample's run status (the ``riccati`` column and summary): it ran to the horizon, or the
@@ -156,34 +166,55 @@ def _classify(setup, case, roles: _Roles, code: CaseCode, t: float, z: np.ndarra
         lost = ~escape & (e[:, 0] <= 0.0)
         out[(out == 0) & escape] = STATUSES.index("finite_escape")
         out[(out == 0) & lost] = STATUSES.index("lost_positive_definiteness")
-    name = roles.domain
-    if name is not None:
+    if roles.domain is not None:
         _, values = case_values(setup, case, t, z, code.reference, code.plant)
-        margin = np.min(call(code.controller, case, name, values), axis=-1)
+        margin = np.min(call(code.controller, case, roles.domain, values), axis=-1)
         out[(out == 0) & ~(margin > 0.0)] = STATUSES.index("left_domain")
     bad = ~np.all(np.isfinite(z), axis=-1)
     out[(out == 0) & bad] = STATUSES.index("integration_failed")
     return out
 
 
-def _observe(setup, case, roles: _Roles, code: CaseCode, t: float, z: np.ndarray):
-    """Tracking error, control and gain norm of each row at (t, z), as the verifier's
-    :func:`~modelgen.verify.closed_loop.evaluate_signals` takes them."""
-    by_role, values = case_values(setup, case, t, z, code.reference, code.plant)
-    u = call(code.controller, case, CONTROL_FUNCTION, values)
-    m = setup.model.n_inputs
-    if roles.gain is not None:
-        K = call(code.controller, case, roles.gain, values)
-        K = K.reshape(K.shape[:-1] + (m, -1)) if K.shape[-1] % m == 0 else K[..., None, :]
-        fin = np.all(np.isfinite(K), axis=(-2, -1))
-        kn = np.full(len(z), np.inf)
-        if fin.any():
-            kn[fin] = np.linalg.norm(K[fin], 2, axis=(-2, -1))
-    else:
-        kn = np.zeros(len(z))
-    tracked = setup.scenario.tracked_states(z[..., : setup.model.n_states])
-    err = tracked - by_role[Role.REFERENCE] if roles.tracks else tracked * 0
-    return err, np.broadcast_to(u, (len(z), u.shape[-1])), kn
+def sample_steps(setup: ScenarioSetup) -> tuple[float, int, np.ndarray]:
+    """dt, the number of steps and the steps k whose time k dt is a metric sample: the
+    verifier's (every ``horizon / dt / (samples - 1)`` steps, and the last)."""
+    sim = setup.scenario.section("simulation")
+    horizon, dt = setup.scenario.horizon, sim["rk4_dt"]
+    steps = int(round(horizon / dt))
+    every = max(1, int(round(horizon / dt / (sim["samples"] - 1))))
+    ks = sorted({0, *range(every, steps + 1, every), steps})
+    return dt, steps, np.array(ks)
+
+
+@dataclass
+class Sampled:
+    """What a driver records for a batch at the metric samples: plant state ``x`` (S, B, n),
+    reference ``xr`` (S, B, n_ref), control ``u`` (S, B, m) (the u held over the next step;
+    at the horizon the law at the final state), gain ``K`` (S, B, size) or None; and per
+    sample its status index and the time it stopped."""
+
+    t: np.ndarray
+    x: np.ndarray
+    xr: np.ndarray
+    u: np.ndarray
+    K: np.ndarray | None
+    status: np.ndarray
+    t_end: np.ndarray
+
+
+def _rk4(f, y: np.ndarray, t: float, dt: float) -> np.ndarray:
+    k1 = f(t, y)
+    k2 = f(t + dt / 2, y + dt / 2 * k1)
+    k3 = f(t + dt / 2, y + dt / 2 * k2)
+    k4 = f(t + dt, y + dt * k3)
+    return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def _plant_step(setup, code: CaseCode, x, u, t: float, dt: float, p) -> np.ndarray:
+    """The one place the sweep calls the generated plant: x' = rhs(x, u, d(t)[, p]) over one
+    step with u held."""
+    extra = () if p is None else (p,)
+    return _rk4(lambda tt, xx: code.plant("rhs", xx, u, setup.disturbance(tt), *extra), x, t, dt)
 
 
 def run_batch(
@@ -193,86 +224,115 @@ def run_batch(
     x0: np.ndarray,
     p: np.ndarray | None,
 ) -> list[dict[str, Any]]:
-    """Simulate one closed loop per row of ``x0`` (plant initial states, ``(B, n)``) and
-    ``p`` (plant parameter vectors ``(B, n_p)``, or None for the scenario's), and return per
-    sample ``{"status", "t_end", metric: value}`` (metrics NaN unless the run reached the
-    horizon; a settling time that never comes is inf)."""
-    batch = len(x0)
-    sim = setup.scenario.section("simulation")
-    horizon, dt = setup.scenario.horizon, sim["rk4_dt"]
-    every = max(1, int(round(horizon / dt / (sim["samples"] - 1))))
-    run_setup = replace(setup, p=p) if p is not None else setup
-    f, z_nominal, _ = closed_loop(run_setup, case, code.plant, code.controller, code.reference)
+    """Simulate one sampled-data closed loop per row of ``x0`` (plant initial states,
+    ``(B, n)``) and ``p`` (plant parameter vectors ``(B, n_p)``, or None for the scenario's)
+    on the generated numpy code; per sample ``{"status", "t_end", metric: value}``."""
+    return sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, p))
+
+
+def simulate_numpy(setup, case, code: CaseCode, x0: np.ndarray, p: np.ndarray | None) -> Sampled:
+    """The batch on the generated numpy code (see the module docstring)."""
+    batch, n = len(x0), setup.model.n_states
+    dt, steps, ks = sample_steps(setup)
+    record = {int(k): j for j, k in enumerate(ks)}
+    _, z_nominal, _ = closed_loop(setup, case, code.plant, code.controller, code.reference)
     z = np.tile(z_nominal, (batch, 1))
-    z[:, : setup.model.n_states] = x0
-    steps = int(round(horizon / dt))
-    status = np.zeros(batch, dtype=np.int8)
-    t_end = np.full(batch, horizon)
+    z[:, :n] = x0
     roles = _Roles.of(case)
-    ts, obs = [0.0], [_observe(run_setup, case, roles, code, 0.0, z)]
-    sub = {}
+    ode, nr = setup.reference.is_ode, setup.reference.n
+    names = [name for name, _ in case.signal_roles]
+    params = {**case.params, **{initial_value_field(b): v for b, v in case.init.items()}}
+    step = getattr(code.controller.module, "step", None) if case.block_slices else None
+    S, m = len(ks), setup.model.n_inputs
+    X, U = np.full((S, batch, n), np.nan), np.full((S, batch, m), np.nan)
+    XR = np.full((S, batch, len(setup.xr0)), np.nan)
+    K = None
+    status = np.zeros(batch, dtype=np.int8)
+    t_end = np.full(batch, steps * dt)
     with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for k in range(steps):
+        for k in range(steps + 1):
             act = np.nonzero(status == 0)[0]
             if not len(act):
                 break
-            full = len(act) == batch
-            # a stopped sample drops out of the evaluations: the others' numbers do not depend
-            # on it, and its parameters must follow its rows
-            if full:
-                fa, za = f, z
-            else:
-                key = len(act)
-                if key not in sub:
-                    sub.clear()
-                    sub[key] = _sub_loop(run_setup, case, code, act, p)
-                fa, za = sub[key], z[act]
             t = k * dt
-            k1 = fa(t, za)
-            k2 = fa(t + dt / 2, za + dt / 2 * k1)
-            k3 = fa(t + dt / 2, za + dt / 2 * k2)
-            k4 = fa(t + dt, za + dt * k3)
-            zn = za + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            tn = (k + 1) * dt
-            found = _classify(
-                run_setup if full else _rows(run_setup, act, p), case, roles, code, tn, zn
+            # a stopped sample drops out: the others' numbers never depend on it
+            rows = replace(setup, p=p[act]) if p is not None else setup
+            za = z[act]
+            by_role, values = case_values(rows, case, t, za, code.reference, code.plant)
+            last = k == steps
+            if step is not None and not last:
+                state = {b: za[:, o : o + size].copy() for b, o, size in case.block_slices}
+                u = step(state, params, *[values[nm] for nm in names], dt)
+            else:
+                u = call(code.controller, case, CONTROL_FUNCTION, values)
+            u = np.broadcast_to(u, (len(act), m))
+            if k in record:
+                j = record[k]
+                X[j, act], U[j, act] = za[:, :n], u
+                XR[j, act] = np.broadcast_to(by_role[Role.REFERENCE], (len(act), XR.shape[-1]))
+                if roles.gain is not None:
+                    g = call(code.controller, case, roles.gain, values)
+                    if K is None:
+                        K = np.full((S, batch, g.shape[-1]), np.nan)
+                    K[j, act] = g
+            if last:
+                break
+            zn = za.copy()
+            zn[:, :n] = _plant_step(
+                rows, code, za[:, :n], u, t, dt, p[act] if p is not None else None
             )
+            if ode:
+                zn[:, n : n + nr] = _rk4(
+                    lambda _t, xr: code.reference("reference_rhs", xr), za[:, n : n + nr], t, dt
+                )
+            for b, o, size in case.block_slices:
+                zn[:, o : o + size] = state[b]
+            found = _classify(rows, case, roles, code, t + dt, zn)
             z[act] = zn
             stopped = act[found != 0]
             status[stopped] = found[found != 0]
-            t_end[stopped] = tn
-            if (k + 1) % every == 0 or k + 1 == steps:
-                ts.append(tn)
-                obs.append(_observe(run_setup, case, roles, code, tn, z))
-    return _rows_metrics(setup, case, np.array(ts), obs, status, t_end)
+            t_end[stopped] = t + dt
+    return Sampled(ks * dt, X, XR, U, K, status, t_end)
 
 
-def _rows(setup: ScenarioSetup, act: np.ndarray, p: np.ndarray | None) -> ScenarioSetup:
-    return replace(setup, p=p[act]) if p is not None else setup
-
-
-def _sub_loop(setup, case, code, act, p):
-    f, _, _ = closed_loop(_rows(setup, act, p), case, code.plant, code.controller, code.reference)
-    return f
-
-
-def _rows_metrics(setup, case, t, obs, status, t_end) -> list[dict[str, Any]]:
-    err = np.stack([o[0] for o in obs])  # (S, B, n_tracked)
-    u = np.stack([o[1] for o in obs])
-    kn = np.stack([o[2] for o in obs])
-    names = metric_names(setup, case)
+def sampled_rows(setup: ScenarioSetup, case: ControllerCase, s: Sampled) -> list[dict[str, Any]]:
+    """Per sample ``{"status", "t_end", metric: value}`` from what a driver recorded: the
+    tracking error on the tracked states, the spectral norm of the gain (inf when not
+    finite), :func:`~modelgen.verify.simulate.tracking_metrics` (metrics NaN unless the run
+    reached the horizon; a settling time that never comes is inf)."""
+    roles = _Roles.of(case)
     sc = setup.scenario
+    m = setup.model.n_inputs
+    tracked = sc.tracked_states(s.x)
+    err = tracked - s.xr if roles.tracks else np.zeros_like(tracked)
+    if s.K is not None:
+        Km = s.K.reshape(s.K.shape[:-1] + (m, -1)) if s.K.shape[-1] % m == 0 else s.K[..., None, :]
+        fin = np.all(np.isfinite(Km), axis=(-2, -1))
+        kn = np.full(fin.shape, np.inf)
+        if fin.any():
+            # ||K||_2 = sqrt(lambda_max) of the smaller Gram matrix: eigvalsh of m x m
+            # matrices is ten times faster than the SVD behind np.linalg.norm(K, 2)
+            G = Km[fin]
+            G = (
+                G @ np.swapaxes(G, -1, -2)
+                if G.shape[-2] <= G.shape[-1]
+                else (np.swapaxes(G, -1, -2) @ G)
+            )
+            kn[fin] = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
+    else:
+        kn = np.zeros(s.x.shape[:2])
+    names = metric_names(setup, case)
     claim_states = sc.section("claims").get("states") or []
-    states = list(sc.tracked_states(np.array([s.name for s in setup.model.states])))
-    idx = [states.index(s) for s in claim_states] or None
+    states = list(sc.tracked_states(np.array([st.name for st in setup.model.states])))
+    idx = [states.index(st) for st in claim_states] or None
     band = sc.section("checks")["settling_band"]
     rows = []
-    for b in range(err.shape[1]):
-        row: dict[str, Any] = {"status": STATUSES[status[b]], "t_end": float(t_end[b])}
-        if status[b] == 0:
-            m = tracking_metrics(t, err[:, b], u[:, b], kn[:, b], band, idx)
+    for b in range(s.x.shape[1]):
+        row: dict[str, Any] = {"status": STATUSES[s.status[b]], "t_end": float(s.t_end[b])}
+        if s.status[b] == 0:
+            met = tracking_metrics(s.t, err[:, b], s.u[:, b], kn[:, b], band, idx)
             for name in names:
-                v = m.get(name)
+                v = met.get(name)
                 row[name] = math.inf if v is None else float(v)
         else:
             row.update({name: math.nan for name in names})

@@ -28,7 +28,7 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,8 @@ __all__ = [
     "resolve",
     "run_chunk",
     "run_campaign",
+    "choose_backend",
+    "BACKENDS",
     "summary",
     "write_table",
     "RULES",
@@ -58,6 +60,10 @@ MAX_SAMPLES = 100_000
 #: Samples per chunk (one Dask task) unless ``--chunk`` says otherwise.
 DEFAULT_CHUNK = 250
 
+#: The execution backends: the compiled C driver, the vectorised numpy loop, or the first
+#: that works here (C when a compiler is found and the scenario allows it).
+BACKENDS = ("auto", "c", "numpy")
+
 #: The rules of the module docstring, one line each, as the CLI reports them.
 RULES = (
     "controller designed and initialised at the nominal values; only the plant varies",
@@ -65,6 +71,8 @@ RULES = (
     "percentiles over samples that reached the horizon; p5/p50/p95 are sample values "
     "(inverted_cdf); never settling = inf",
     "sample i draws from SeedSequence(seed, spawn_key=(i,)): independent of chunks and workers",
+    "each sample is the firmware loop: controller *_step every rk4_dt, plant and reference by "
+    "one RK4 step with u held (zero-order hold)",
 )
 
 
@@ -80,6 +88,7 @@ class SweepSpec:
     vary_x0: tuple[str, ...] = ()
     chunk: int = DEFAULT_CHUNK
     force: bool = False
+    backend: str = "auto"  # "auto", "c" or "numpy"; see choose_backend
 
 
 @dataclass(frozen=True)
@@ -108,6 +117,7 @@ class CampaignResult:
     chunks_run: int = 0
     chunks_loaded: int = 0
     notes: list[str] = field(default_factory=list)
+    backend: str = ""  # the backend that ran, and why (choose_backend)
 
 
 def resolve(spec: SweepSpec) -> Campaign:
@@ -123,6 +133,8 @@ def resolve(spec: SweepSpec) -> Campaign:
         )
     if spec.chunk < 1:
         raise ModelgenError(f"--chunk must be >= 1, got {spec.chunk}")
+    if spec.backend not in BACKENDS:
+        raise ModelgenError(f"--backend must be one of {', '.join(BACKENDS)}, got {spec.backend!r}")
     if spec.seed < 0:
         raise ModelgenError(f"--seed must be >= 0, got {spec.seed}")
     sc = load_scenario(spec.scenario)
@@ -150,6 +162,7 @@ def resolve(spec: SweepSpec) -> Campaign:
         "seed": spec.seed,
         "variations": [asdict(v) for v in variations],
         "chunk": spec.chunk,
+        "backend": spec.backend,
     }
     key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:16]
     return Campaign(
@@ -163,6 +176,29 @@ def resolve(spec: SweepSpec) -> Campaign:
         key,
         digest,
     )
+
+
+def choose_backend(spec: SweepSpec) -> tuple[SweepSpec, str]:
+    """The spec with a concrete backend, and why: ``auto`` is C when a compiler is found and
+    the scenario allows it (:func:`~modelgen.verify.sweep.cdriver.unsupported`), else numpy."""
+    from modelgen.verify.sweep.cdriver import find_driver_compiler, unsupported
+
+    campaign = resolve(spec)
+    if spec.backend == "numpy":
+        return spec, "numpy (asked for)"
+    why = unsupported(campaign.scenario)
+    cc = find_driver_compiler()
+    if spec.backend == "c":
+        if why is not None:
+            raise ModelgenError(f"--backend c: {why}")
+        if cc is None:
+            raise ModelgenError("--backend c: no C compiler (gcc, clang) on this machine")
+        return spec, f"c ({cc})"
+    if why is not None:
+        return replace(spec, backend="numpy"), f"numpy ({why})"
+    if cc is None:
+        return replace(spec, backend="numpy"), "numpy (no C compiler found)"
+    return replace(spec, backend="c"), f"c ({cc})"
 
 
 def _sample(
@@ -212,7 +248,7 @@ def _context(campaign: Campaign):
     from modelgen.verify.sweep.batch import load_case_code
 
     spec = campaign.spec
-    key = (str(campaign.scenario.path), spec.case, campaign.scenario_hash)
+    key = (str(campaign.scenario.path), spec.case, campaign.scenario_hash, spec.backend)
     with _LOCK:
         if key not in _CONTEXT:
             setup = build_setup(campaign.scenario, only=[spec.case])
@@ -221,17 +257,28 @@ def _context(campaign: Campaign):
                 raise ModelgenError(
                     f"case {spec.case} cannot be simulated: {setup.skipped[spec.case]}"
                 )
-            _CONTEXT[key] = (setup, case, load_case_code(setup, case))
+            if spec.backend == "c":
+                from modelgen.verify.sweep.cdriver import build_driver, find_driver_compiler
+
+                cc = find_driver_compiler()
+                if cc is None:
+                    raise ModelgenError("--backend c: no C compiler (gcc, clang) on this machine")
+                runner = build_driver(setup, case, cc)
+            else:
+                runner = load_case_code(setup, case)
+            _CONTEXT[key] = (setup, case, runner)
         return _CONTEXT[key]
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
     (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
-    from modelgen.verify.sweep.batch import run_batch
+    from modelgen.verify.sweep.batch import run_batch, sampled_rows
 
+    if spec.backend not in ("c", "numpy"):
+        raise ModelgenError("run_chunk needs a concrete backend (see choose_backend)")
     campaign = resolve(spec)
-    setup, case, code = _context(campaign)
+    setup, case, runner = _context(campaign)
     bad = _nominal_bad(campaign)
     rows, runnable, x0s, ps = [], [], [], []
     for i in range(start, stop):
@@ -243,7 +290,11 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
             ps.append([params[n] for n in campaign.param_order])
     if runnable:
         p = np.array(ps, dtype=float) if campaign.param_order else None
-        for k, res in zip(runnable, run_batch(setup, case, code, np.array(x0s), p), strict=True):
+        if spec.backend == "c":
+            results = sampled_rows(setup, case, runner.run(np.array(x0s), p))
+        else:
+            results = run_batch(setup, case, runner, np.array(x0s), p)
+        for k, res in zip(runnable, results, strict=True):
             status = res.pop("status")
             rows[k].update(riccati=status, **res)
     return rows
@@ -300,7 +351,9 @@ def run_campaign(
     progress: Progress | None = None,
 ) -> CampaignResult:
     """Run every chunk not in the store: on the Dask ``client`` (chunks as tasks, retried
-    when a worker dies), or in this process when ``client`` is None."""
+    when a worker dies), or in this process when ``client`` is None. An ``auto`` backend is
+    made concrete here (:func:`choose_backend`), so every worker runs the same one."""
+    spec, backend = choose_backend(spec)
     campaign = resolve(spec)
     reasons = skip_reasons(campaign)
     if all(r is not None for r in reasons):
@@ -338,7 +391,12 @@ def run_campaign(
         _run_dask(client, spec, todo, finished)
     rows = [r for a in sorted(results) for r in results[a]]
     return CampaignResult(
-        campaign, rows, time.perf_counter() - t0, len(todo), len(results) - len(todo)
+        campaign,
+        rows,
+        time.perf_counter() - t0,
+        len(todo),
+        len(results) - len(todo),
+        backend=backend,
     )
 
 
