@@ -1,0 +1,180 @@
+"""Benchmark: `modelgen sweep` campaigns on the C driver and numpy, plain loop and Dask.
+
+    python bench/sweep.py [--json FILE] [--samples N] [--quick]
+
+The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon, RK4 at 2 ms,
+5000 steps per sample), x0 varied by ``p=+-0.5``, no chunk store (nothing is loaded).
+
+- target: ``--samples`` (default 10,000) runs on the C driver over a LocalCluster of 2
+  single-threaded worker processes, wall time from starting the cluster to the last chunk
+  (workers design the controller and compile the driver once each: included); the issue's
+  target is < 60 s on this 2-core machine;
+- samples per second for 1 and 2 workers (C), measured on a warm cluster (the design and the
+  compile done), and for the numpy path on 1 worker;
+- the Dask overhead: the same campaign as a plain in-process loop and as Dask tasks on one
+  warm worker, for several chunk sizes; ``overhead_per_task_ms`` = (Dask - plain) / tasks, and
+  the chunk size at which it stops mattering is the smallest one whose Dask time is within
+  OVERHEAD_TOLERANCE of the plain loop's.
+
+The machine is shared: each number is one run (the best of REPS for the overhead table).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modelgen.verify.sweep import campaign as cp  # noqa: E402
+
+TARGET_S = 60.0
+OVERHEAD_TOLERANCE = 0.05
+REPS = 2
+CHUNKS = (5, 25, 125)
+
+
+def _spec(samples: int, chunk: int, backend: str = "c") -> cp.SweepSpec:
+    return cp.SweepSpec(
+        "thesis-3.5",
+        "rde_stable",
+        samples,
+        seed=0,
+        vary_x0=("p=+-0.5",),
+        chunk=chunk,
+        backend=backend,
+    )
+
+
+def _timed(spec: cp.SweepSpec, client=None) -> tuple[float, cp.CampaignResult]:
+    t0 = time.perf_counter()
+    res = cp.run_campaign(spec, client=client)
+    return time.perf_counter() - t0, res
+
+
+def _cluster(workers: int):
+    import logging
+
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    return cluster, Client(cluster)
+
+
+def target(samples: int) -> dict:
+    """The issue's campaign, cold: cluster start, per-worker design and compile included."""
+    t0 = time.perf_counter()
+    cluster, client = _cluster(2)
+    try:
+        started = time.perf_counter() - t0
+        seconds, res = _timed(_spec(samples, cp.DEFAULT_CHUNK), client)
+    finally:
+        client.close()
+        cluster.close()
+    total = time.perf_counter() - t0
+    out = cp.summary(res)
+    return {
+        "samples": samples,
+        "completed": out["completed"],
+        "riccati": out["riccati"],
+        "cluster_start_s": started,
+        "campaign_s": seconds,
+        "wall_s": total,
+        "target_s": TARGET_S,
+        "met": total < TARGET_S,
+    }
+
+
+def rates(samples: int) -> dict:
+    """Samples per second on a warm cluster of 1 and 2 workers (C), and numpy on 1."""
+    out = {}
+    for workers in (1, 2):
+        cluster, client = _cluster(workers)
+        try:
+            _timed(_spec(2 * workers, 1), client)  # every worker designs and compiles once
+            backends = ("c", "numpy") if workers == 1 else ("c",)
+            for backend in backends:
+                # numpy runs one batch of n (its speed comes from the batch axis)
+                n = samples if backend == "c" else max(20, samples // 5)
+                chunk = max(1, n // (4 * workers)) if backend == "c" else n
+                if backend == "numpy":
+                    _timed(_spec(2, 1, "numpy"), client)
+                s, res = _timed(_spec(n, chunk, backend), client)
+                out[f"{backend}_{workers}_worker"] = {
+                    "samples": n,
+                    "seconds": s,
+                    "samples_per_second": n / s,
+                }
+        finally:
+            client.close()
+            cluster.close()
+    return out
+
+
+def overhead(samples: int) -> dict:
+    """Plain loop against Dask on one warm worker, per chunk size."""
+    cluster, client = _cluster(1)
+    rows = {}
+    try:
+        _timed(_spec(2, 1), client)
+        _timed(_spec(2, 1))  # this process designs and compiles once too
+        for chunk in CHUNKS:
+            plain = min(_timed(_spec(samples, chunk))[0] for _ in range(REPS))
+            dask = min(_timed(_spec(samples, chunk), client)[0] for _ in range(REPS))
+            tasks = len(cp.chunks(samples, chunk))
+            rows[str(chunk)] = {
+                "tasks": tasks,
+                "plain_s": plain,
+                "dask_s": dask,
+                "ratio": dask / plain,
+                "overhead_per_task_ms": 1e3 * (dask - plain) / tasks,
+            }
+    finally:
+        client.close()
+        cluster.close()
+    fine = [int(c) for c, r in rows.items() if r["ratio"] <= 1 + OVERHEAD_TOLERANCE]
+    return {
+        "samples": samples,
+        "chunks": rows,
+        "chunk_where_overhead_stops_mattering": min(fine) if fine else None,
+        "tolerance": OVERHEAD_TOLERANCE,
+    }
+
+
+def main() -> None:
+    """Run the benchmark and print (and optionally write) its JSON."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--samples", type=int, default=10_000)
+    ap.add_argument("--quick", action="store_true", help="small campaigns (a smoke run)")
+    args = ap.parse_args()
+    small = 40 if args.quick else 1000
+    result = {
+        "target": target(args.samples if not args.quick else 50),
+        "rates": rates(small),
+        "overhead": overhead(small // 4 if args.quick else 250),
+    }
+    text = json.dumps(result, indent=2)
+    print(text)
+    t = result["target"]
+    print(
+        f"target: {t['samples']} runs in {t['wall_s']:.1f} s (cluster start "
+        f"{t['cluster_start_s']:.1f} s) < {TARGET_S:.0f} s: {'met' if t['met'] else 'NOT MET'}",
+        file=sys.stderr,
+    )
+    if args.json:
+        Path(args.json).write_text(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
