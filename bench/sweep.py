@@ -12,9 +12,10 @@ The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon
 - samples per second for 1 and 2 workers (C), measured on a warm cluster (the design and the
   compile done), and for the numpy path on 1 worker;
 - the Dask overhead: the same campaign as a plain in-process loop and as Dask tasks on one
-  warm worker, for several chunk sizes; ``overhead_per_task_ms`` = (Dask - plain) / tasks, and
-  the chunk size at which it stops mattering is the smallest one whose Dask time is within
-  OVERHEAD_TOLERANCE of the plain loop's.
+  warm worker, for several chunk sizes; the extra time of Dask is fitted as a fixed cost per
+  campaign plus ``overhead_per_task_ms`` per task, and the chunk size at which it stops
+  mattering is the one whose per-task overhead is OVERHEAD_TOLERANCE of its compute time
+  (``per_task / (OVERHEAD_TOLERANCE * plain time per sample)``).
 
 The machine is shared: each number is one run (the best of REPS for the overhead table).
 """
@@ -35,7 +36,7 @@ from modelgen.verify.sweep import campaign as cp  # noqa: E402
 TARGET_S = 60.0
 OVERHEAD_TOLERANCE = 0.05
 REPS = 2
-CHUNKS = (5, 25, 125)
+CHUNKS = (5, 10, 25, 50, 125)
 
 
 def _spec(samples: int, chunk: int, backend: str = "c") -> cp.SweepSpec:
@@ -122,7 +123,10 @@ def rates(samples: int) -> dict:
 
 
 def overhead(samples: int) -> dict:
-    """Plain loop against Dask on one warm worker, per chunk size."""
+    """Plain loop against Dask on one warm worker, per chunk size; the extra time is fitted as
+    ``fixed + per_task * tasks`` (least squares over the chunk sizes)."""
+    import numpy as np
+
     cluster, client = _cluster(1)
     rows = {}
     try:
@@ -137,16 +141,23 @@ def overhead(samples: int) -> dict:
                 "plain_s": plain,
                 "dask_s": dask,
                 "ratio": dask / plain,
-                "overhead_per_task_ms": 1e3 * (dask - plain) / tasks,
             }
     finally:
         client.close()
         cluster.close()
-    fine = [int(c) for c, r in rows.items() if r["ratio"] <= 1 + OVERHEAD_TOLERANCE]
+    tasks = np.array([r["tasks"] for r in rows.values()], dtype=float)
+    extra = np.array([r["dask_s"] - r["plain_s"] for r in rows.values()])
+    per_task, fixed = np.polyfit(tasks, extra, 1)
+    per_sample = min(r["plain_s"] for r in rows.values()) / samples
+    # the chunk whose task overhead is OVERHEAD_TOLERANCE of its own compute time
+    stops = max(per_task, 0.0) / (OVERHEAD_TOLERANCE * per_sample)
     return {
         "samples": samples,
         "chunks": rows,
-        "chunk_where_overhead_stops_mattering": min(fine) if fine else None,
+        "overhead_per_task_ms": 1e3 * per_task,
+        "overhead_per_campaign_ms": 1e3 * fixed,
+        "plain_ms_per_sample": 1e3 * per_sample,
+        "chunk_where_overhead_stops_mattering": int(np.ceil(stops)),
         "tolerance": OVERHEAD_TOLERANCE,
     }
 
@@ -157,23 +168,29 @@ def main() -> None:
     ap.add_argument("--json", default=None)
     ap.add_argument("--samples", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true", help="small campaigns (a smoke run)")
+    ap.add_argument(
+        "--only", choices=("target", "rates", "overhead"), default=None, help="run one part"
+    )
     args = ap.parse_args()
     small = 40 if args.quick else 1000
-    result = {
-        "target": target(args.samples if not args.quick else 50),
-        "rates": rates(small),
-        "overhead": overhead(small // 4 if args.quick else 250),
+    parts = {
+        "target": lambda: target(args.samples if not args.quick else 50),
+        "rates": lambda: rates(small),
+        "overhead": lambda: overhead(small // 4 if args.quick else 250),
     }
+    result = {k: f() for k, f in parts.items() if args.only in (None, k)}
     text = json.dumps(result, indent=2)
     print(text)
-    t = result["target"]
-    print(
-        f"target: {t['samples']} runs in {t['wall_s']:.1f} s (cluster start "
-        f"{t['cluster_start_s']:.1f} s) < {TARGET_S:.0f} s: {'met' if t['met'] else 'NOT MET'}",
-        file=sys.stderr,
-    )
     if args.json:
         Path(args.json).write_text(text + "\n")
+    t = result.get("target")
+    if t is not None:
+        print(
+            f"target: {t['samples']} runs in {t['wall_s']:.1f} s (cluster start "
+            f"{t['cluster_start_s']:.1f} s) < {TARGET_S:.0f} s: "
+            f"{'met' if t['met'] else 'NOT MET'}",
+            file=sys.stderr,
+        )
 
 
 if __name__ == "__main__":

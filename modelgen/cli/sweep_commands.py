@@ -111,6 +111,13 @@ def _writable(option: str, path: str | Path | None) -> None:
     help="write the per-sample table to FILE",
 )
 @click.option(
+    "--report",
+    "report_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="write envelope, histogram, sensitivity and failure-map plots and sweep.md here",
+)
+@click.option(
     "--format",
     "fmt",
     type=click.Choice(["parquet", "csv"]),
@@ -167,6 +174,7 @@ def sweep(
     seed,
     json_file,
     table_file,
+    report_dir,
     fmt,
     chunk,
     workers,
@@ -226,6 +234,8 @@ def sweep(
     for option, path in (("--table", table_file), ("--json", json_file)):
         _writable(option, path)
     store.mkdir(parents=True, exist_ok=True)
+    if report_dir is not None:
+        report_dir.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
     with _Progress(console) as bar:
         if workers == 0:
@@ -243,6 +253,10 @@ def sweep(
         )
     if table_file is not None:
         write_table(result, table_file, fmt)
+    if report_dir is not None:
+        from modelgen.verify.sweep.report import write_report
+
+        write_report(result, report_dir)
     text = strict_json(json_safe(out), indent=2) + "\n"
     if json_file == "-":
         click.echo(text, nl=False)

@@ -75,7 +75,8 @@ def table(tmp: str) -> list[list[str]]:
         [*sw, "--seed", "-1"], [*sw, "--workers", "0", "--scheduler", "tcp://x:1"],
         [*sw, "--table", "/"], [*sw, "--table", f"{tmp}/missing/t.parquet"],
         [*sw, "--json", folder], [*sw, "--store", "/dev/null"], [*sw, "--store", file],
-        [*sw, "--format", "xlsx"], [*sw, "--connect-timeout", "nan"],
+        [*sw, "--format", "xlsx"], [*sw, "--connect-timeout", "nan"], [*sw, "--report", file],
+        [*sw, "--backend", "fortran"],
         [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
     ]  # fmt: skip
 

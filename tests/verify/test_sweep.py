@@ -329,3 +329,22 @@ def test_bad_campaign_input_is_one_line_and_exit_1(extra, message):
     r = CliRunner().invoke(main, [*args, *extra])
     lines = [ln for ln in r.output.splitlines() if ln.startswith("modelgen: error")]
     assert r.exit_code == 1 and len(lines) == 1 and message in lines[0], r.output
+
+
+def test_the_report_draws_its_four_plots_and_tabulates_the_summary(short, tmp_path):
+    from modelgen.verify.sweep.report import write_report
+
+    res = cp.run_campaign(spec(short, samples=8))
+    files = write_report(res, tmp_path)
+    assert files == [
+        "envelope.png",
+        "histograms.png",
+        "sensitivity.png",
+        "failure_map.png",
+        "sweep.md",
+    ]
+    for f in files[:-1]:
+        assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (tmp_path / "sweep.md").read_text()
+    p50 = cp.summary(res)["metrics"]["iae"]["p50"]
+    assert "| iae | " in md and f"{p50:.4g}" in md.split("| iae |")[1].split("\n")[0]

@@ -270,13 +270,13 @@ def _context(campaign: Campaign):
         return _CONTEXT[key]
 
 
-def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
-    """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
-    (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
-    from modelgen.verify.sweep.batch import run_batch, sampled_rows
+def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
+    """The rows of samples start..stop-1 before simulation, which of them run, and what the
+    backend recorded for those (None when none runs)."""
+    from modelgen.verify.sweep.batch import simulate_numpy
 
     if spec.backend not in ("c", "numpy"):
-        raise ModelgenError("run_chunk needs a concrete backend (see choose_backend)")
+        raise ModelgenError("a chunk needs a concrete backend (see choose_backend)")
     campaign = resolve(spec)
     setup, case, runner = _context(campaign)
     bad = _nominal_bad(campaign)
@@ -288,16 +288,35 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
             runnable.append(len(rows) - 1)
             x0s.append(x0)
             ps.append([params[n] for n in campaign.param_order])
+    sampled = None
     if runnable:
         p = np.array(ps, dtype=float) if campaign.param_order else None
         if spec.backend == "c":
-            results = sampled_rows(setup, case, runner.run(np.array(x0s), p))
+            sampled = runner.run(np.array(x0s), p)
         else:
-            results = run_batch(setup, case, runner, np.array(x0s), p)
-        for k, res in zip(runnable, results, strict=True):
+            sampled = simulate_numpy(setup, case, runner, np.array(x0s), p)
+    return setup, case, rows, runnable, sampled
+
+
+def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
+    """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
+    (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
+    from modelgen.verify.sweep.batch import sampled_rows
+
+    setup, case, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
+    if sampled is not None:
+        for k, res in zip(runnable, sampled_rows(setup, case, sampled), strict=True):
             status = res.pop("status")
             rows[k].update(riccati=status, **res)
     return rows
+
+
+def chunk_trajectories(spec: SweepSpec, start: int, stop: int):
+    """What the backend records for samples start..stop-1 (the report's envelope): the
+    setup, the sample indices that ran, and the :class:`~modelgen.verify.sweep.batch.Sampled`
+    (None when none ran)."""
+    setup, _, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
+    return setup, [rows[k]["sample"] for k in runnable], sampled
 
 
 # ----------------------------------------------------------------------------- the store
