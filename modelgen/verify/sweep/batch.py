@@ -233,6 +233,8 @@ def run_batch(
 def simulate_numpy(setup, case, code: CaseCode, x0: np.ndarray, p: np.ndarray | None) -> Sampled:
     """The batch on the generated numpy code (see the module docstring)."""
     batch, n = len(x0), setup.model.n_states
+    if p is None and setup.p is not None:
+        p = np.tile(setup.p, (batch, 1))
     dt, steps, ks = sample_steps(setup)
     record = {int(k): j for j, k in enumerate(ks)}
     _, z_nominal, _ = closed_loop(setup, case, code.plant, code.controller, code.reference)
