@@ -95,6 +95,14 @@ def _writable(option: str, path: str | Path | None) -> None:
     metavar="STATE=SPREAD",
     help="vary a plant initial state, same spreads; repeatable",
 )
+@click.option(
+    "--vary-disturbance",
+    "vary_disturbance",
+    multiple=True,
+    metavar="KNOB=SPREAD",
+    help="vary the scenario's disturbance: amplitude=SPREAD scales it, phase=SPREAD shifts it "
+    "in time by that many seconds; numpy backend",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="campaign seed")
 @click.option(
     "--json",
@@ -171,6 +179,7 @@ def sweep(
     samples,
     vary,
     vary_x0,
+    vary_disturbance,
     seed,
     json_file,
     table_file,
@@ -229,6 +238,7 @@ def sweep(
         chunk if chunk is not None else DEFAULT_CHUNK,
         force,
         backend,
+        tuple(vary_disturbance),
     )
     spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):

@@ -76,7 +76,8 @@ def table(tmp: str) -> list[list[str]]:
         [*sw, "--table", "/"], [*sw, "--table", f"{tmp}/missing/t.parquet"],
         [*sw, "--json", folder], [*sw, "--store", "/dev/null"], [*sw, "--store", file],
         [*sw, "--format", "xlsx"], [*sw, "--connect-timeout", "nan"], [*sw, "--report", file],
-        [*sw, "--backend", "fortran"],
+        [*sw, "--backend", "fortran"], [*sw, "--vary-disturbance", "amplitude=+-10%"],
+        [*sw, "--vary-disturbance", "nope=+-1"], [*sw, "--vary-disturbance", "phase"],
         [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
     ]  # fmt: skip
 

@@ -348,3 +348,46 @@ def test_the_report_draws_its_four_plots_and_tabulates_the_summary(short, tmp_pa
     md = (tmp_path / "sweep.md").read_text()
     p50 = cp.summary(res)["metrics"]["iae"]["p50"]
     assert "| iae | " in md and f"{p50:.4g}" in md.split("| iae |")[1].split("\n")[0]
+
+
+@pytest.fixture(scope="module")
+def disturbed(tmp_path_factory):
+    """The short variant with a disturbance xi(t) = 0.5 sin(4 t), and the same with xi = 0."""
+    out = {}
+    for label, text in (("sin", '"0.5*sin(4*t)"'), ("zero", "0.0")):
+        path = scenario_variant(tmp_path_factory.mktemp(label), [CASE], HORIZON)
+        path.write_text(path.read_text().replace("disturbance = [0.0]", f"disturbance = [{text}]"))
+        out[label] = str(path)
+    return out
+
+
+def test_a_disturbance_knob_scales_and_shifts_the_scenarios_disturbance(disturbed):
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.sweep.batch import batched_disturbance, sampled_rows, simulate_numpy
+
+    setup = cl.build_setup(load_scenario(disturbed["sin"]), only=[CASE])
+    knobs = np.array([[1.0, 2.0, 0.0], [0.0, 0.3, 0.0]])
+    d = batched_disturbance(setup, knobs)(1.5)
+    assert d.shape == (3, 1)
+    assert d[:, 0] == pytest.approx([0.5 * np.sin(6.0), np.sin(4 * 1.8), 0.0], rel=1e-14)
+    case = setup.cases[0]
+    code = load_case_code(setup, case)
+    x0 = np.tile(setup.x0, (3, 1))
+    knobbed = sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, None, knobs))
+    nominal = run_batch(setup, case, code, x0[:1], None)
+    zero = cl.build_setup(load_scenario(disturbed["zero"]), only=[CASE])
+    undisturbed = run_batch(zero, zero.cases[0], load_case_code(zero, zero.cases[0]), x0[:1], None)
+    assert _numbers(knobbed[0]) == _numbers(nominal[0])  # amplitude 1, phase 0: the scenario's
+    assert _numbers(knobbed[2]) == _numbers(undisturbed[0])  # amplitude 0: no disturbance
+    assert knobbed[1]["iae"] != nominal[0]["iae"]
+
+
+def test_a_disturbance_campaign_runs_on_numpy_and_refuses_a_zero_disturbance(disturbed, short):
+    s = spec(disturbed["sin"], vary_x0=(), vary_disturbance=("amplitude=+-50%", "phase=+-0.2"))
+    chosen, why = cp.choose_backend(s)
+    assert chosen.backend == "numpy" and "C driver" in why
+    res = cp.run_campaign(s)
+    assert [set(r) >= {"d:amplitude", "d:phase"} for r in res.rows] == [True] * 6
+    assert {r["riccati"] for r in res.rows} == {"ok"}
+    with pytest.raises(ModelgenError, match="is zero: nothing to vary"):
+        cp.resolve(spec(short, vary_disturbance=("amplitude=+-50%",)))

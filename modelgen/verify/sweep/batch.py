@@ -21,6 +21,7 @@ verifier's sample times), the same for both.
 
 from __future__ import annotations
 
+import functools
 import math
 import tempfile
 from dataclasses import dataclass, replace
@@ -49,6 +50,8 @@ __all__ = [
     "sample_steps",
     "run_batch",
     "sampled_rows",
+    "simulate_numpy",
+    "batched_disturbance",
 ]
 
 #: A sample's run status (the ``riccati`` column and summary): it ran to the horizon, or the
@@ -202,6 +205,32 @@ class Sampled:
     t_end: np.ndarray
 
 
+@functools.lru_cache(maxsize=16)
+def _lambdified(exprs: tuple, t):
+    import sympy as sp
+
+    return sp.lambdify([t], list(exprs), modules="numpy")
+
+
+def batched_disturbance(setup: ScenarioSetup, knobs: np.ndarray):
+    """d(t) per sample, ``amplitude * d_scenario(t + phase)`` (``knobs`` = (amplitude,
+    phase) rows of shape (2, B)): a function of t returning (B, n_d)."""
+    import sympy as sp
+
+    from modelgen.controllers.signals import TIME
+
+    amplitude, phase = knobs
+    f = _lambdified(tuple(sp.sympify(e) for e in setup.scenario.disturbance.exprs), TIME)
+
+    def d(t: float) -> np.ndarray:
+        vals = f(t + phase)
+        return amplitude[:, None] * np.stack(
+            [np.broadcast_to(v, phase.shape) for v in vals], axis=-1
+        )
+
+    return d
+
+
 def _rk4(f, y: np.ndarray, t: float, dt: float) -> np.ndarray:
     k1 = f(t, y)
     k2 = f(t + dt / 2, y + dt / 2 * k1)
@@ -230,8 +259,17 @@ def run_batch(
     return sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, p))
 
 
-def simulate_numpy(setup, case, code: CaseCode, x0: np.ndarray, p: np.ndarray | None) -> Sampled:
-    """The batch on the generated numpy code (see the module docstring)."""
+def simulate_numpy(
+    setup,
+    case,
+    code: CaseCode,
+    x0: np.ndarray,
+    p: np.ndarray | None,
+    knobs: np.ndarray | None = None,
+) -> Sampled:
+    """The batch on the generated numpy code (see the module docstring); ``knobs`` (2, B):
+    per sample the disturbance's amplitude and phase (:data:`~modelgen.verify.sweep.sampling.
+    DISTURBANCE_KNOBS`), or None for the scenario's disturbance."""
     batch, n = len(x0), setup.model.n_states
     if p is None and setup.p is not None:
         p = np.tile(setup.p, (batch, 1))
@@ -259,6 +297,8 @@ def simulate_numpy(setup, case, code: CaseCode, x0: np.ndarray, p: np.ndarray | 
             t = k * dt
             # a stopped sample drops out: the others' numbers never depend on it
             rows = replace(setup, p=p[act]) if p is not None else setup
+            if knobs is not None:
+                rows = replace(rows, disturbance=batched_disturbance(setup, knobs[:, act]))
             za = z[act]
             by_role, values = case_values(rows, case, t, za, code.reference, code.plant)
             last = k == steps

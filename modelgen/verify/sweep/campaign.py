@@ -35,7 +35,13 @@ from typing import Any
 import numpy as np
 
 from modelgen.errors import ModelgenError
-from modelgen.verify.sweep.sampling import Variation, draw, parse_variation, unphysical_reason
+from modelgen.verify.sweep.sampling import (
+    DISTURBANCE_KNOBS,
+    Variation,
+    draw,
+    parse_variation,
+    unphysical_reason,
+)
 
 __all__ = [
     "MAX_SAMPLES",
@@ -89,6 +95,7 @@ class SweepSpec:
     chunk: int = DEFAULT_CHUNK
     force: bool = False
     backend: str = "auto"  # "auto", "c" or "numpy"; see choose_backend
+    vary_disturbance: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -149,8 +156,12 @@ def resolve(spec: SweepSpec) -> Campaign:
         parse_variation(v, "x0", dict(zip(states, x0, strict=True)), f"state of model {model.name}")
         for v in spec.vary_x0
     ]
+    variations += [_disturbance_variation(v, sc) for v in spec.vary_disturbance]
     if not variations:
-        raise ModelgenError("nothing varies: give --vary NAME=SPREAD or --vary-x0 STATE=SPREAD")
+        raise ModelgenError(
+            "nothing varies: give --vary NAME=SPREAD, --vary-x0 STATE=SPREAD "
+            "or --vary-disturbance amplitude|phase=SPREAD"
+        )
     seen = Counter(v.column for v in variations)
     twice = [c for c, k in seen.items() if k > 1]
     if twice:
@@ -178,6 +189,25 @@ def resolve(spec: SweepSpec) -> Campaign:
     )
 
 
+def _disturbance_variation(text: str, scenario) -> Variation:
+    """A ``--vary-disturbance`` knob, refused where it cannot change the disturbance."""
+    import sympy as sp
+
+    v = parse_variation(text, "d", DISTURBANCE_KNOBS, "disturbance knob")
+    exprs = list(scenario.disturbance.exprs) if scenario.disturbance is not None else []
+    if all(sp.sympify(e) == 0 for e in exprs):
+        raise ModelgenError(
+            f"--vary-disturbance {text!r}: the disturbance of "
+            f"{scenario.path.name} is zero: nothing to vary"
+        )
+    if v.name == "phase" and not any(sp.sympify(e).free_symbols for e in exprs):
+        raise ModelgenError(
+            f"--vary-disturbance {text!r}: the disturbance of "
+            f"{scenario.path.name} is constant: a phase changes nothing"
+        )
+    return v
+
+
 def choose_backend(spec: SweepSpec) -> tuple[SweepSpec, str]:
     """The spec with a concrete backend, and why: ``auto`` is C when a compiler is found and
     the scenario allows it (:func:`~modelgen.verify.sweep.cdriver.unsupported`), else numpy."""
@@ -187,6 +217,8 @@ def choose_backend(spec: SweepSpec) -> tuple[SweepSpec, str]:
     if spec.backend == "numpy":
         return spec, "numpy (asked for)"
     why = unsupported(campaign.scenario)
+    if why is None and any(v.target == "d" for v in campaign.variations):
+        why = "--vary-disturbance: the C driver takes the scenario's disturbance as it is"
     cc = find_driver_compiler()
     if spec.backend == "c":
         if why is not None:
@@ -207,9 +239,12 @@ def _sample(
     """Sample ``index``: its varied values by column, x0, parameter set, skip reason."""
     values = draw(campaign.variations, campaign.spec.seed, index)
     params, x0 = dict(campaign.params), campaign.x0.copy()
+    knobs = dict(DISTURBANCE_KNOBS)
     for v, value in zip(campaign.variations, values, strict=True):
         if v.target == "param":
             params[v.name] = value
+        elif v.target == "d":
+            knobs[v.name] = value
         else:
             x0[campaign.states.index(v.name)] = value
     reason = (
@@ -220,7 +255,7 @@ def _sample(
     if reason is None and not np.all(np.isfinite(x0)):
         reason = "non-finite initial state"
     cols = {v.column: value for v, value in zip(campaign.variations, values, strict=True)}
-    return cols, x0, params, reason
+    return cols, x0, {**params, **{f"d:{k}": val for k, val in knobs.items()}}, reason
 
 
 def _nominal_bad(campaign: Campaign) -> set[str]:
@@ -280,7 +315,7 @@ def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
     campaign = resolve(spec)
     setup, case, runner = _context(campaign)
     bad = _nominal_bad(campaign)
-    rows, runnable, x0s, ps = [], [], [], []
+    rows, runnable, x0s, ps, knobs = [], [], [], [], []
     for i in range(start, stop):
         cols, x0, params, reason = _sample(campaign, bad, i)
         rows.append({"sample": i, **cols, "skipped": reason or "", "riccati": ""})
@@ -288,13 +323,21 @@ def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
             runnable.append(len(rows) - 1)
             x0s.append(x0)
             ps.append([params[n] for n in campaign.param_order])
+            knobs.append([params[f"d:{k}"] for k in DISTURBANCE_KNOBS])
     sampled = None
     if runnable:
         p = np.array(ps, dtype=float) if campaign.param_order else None
+        varies_d = any(v.target == "d" for v in campaign.variations)
         if spec.backend == "c":
+            if varies_d:
+                raise ModelgenError(
+                    "the C driver takes the scenario's disturbance as it is: "
+                    "--vary-disturbance runs on numpy"
+                )
             sampled = runner.run(np.array(x0s), p)
         else:
-            sampled = simulate_numpy(setup, case, runner, np.array(x0s), p)
+            d = np.array(knobs, dtype=float).T if varies_d else None
+            sampled = simulate_numpy(setup, case, runner, np.array(x0s), p, d)
     return setup, case, rows, runnable, sampled
 
 

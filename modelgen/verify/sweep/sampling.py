@@ -1,6 +1,7 @@
 """What a campaign varies (``--vary``, ``--vary-x0``) and the seeded draw of each sample.
 
-A variation is ``NAME=SPREAD`` with SPREAD one of
+A variation is ``NAME=SPREAD`` (a plant parameter, an initial state, or a disturbance knob of
+:data:`DISTURBANCE_KNOBS`) with SPREAD one of
 
 - ``+-20%``: uniform in [nominal (1 - 0.2), nominal (1 + 0.2)] (relative; a nominal of 0 gives
   no spread, which is refused as a variation that varies nothing);
@@ -10,8 +11,9 @@ A variation is ``NAME=SPREAD`` with SPREAD one of
 
 Determinism rule: sample ``i`` of seed ``S`` draws its values from
 ``numpy.random.default_rng(SeedSequence(S, spawn_key=(i,)))``, one value per variation in the
-order the options were given (parameters first, then initial states). A sample's values depend
-on (S, i, the variations) only, never on the chunking or the worker that runs it.
+order the options were given (parameters first, then initial states, then the disturbance). A
+sample's values depend on (S, i, the variations) only, never on the chunking or the worker that
+runs it.
 """
 
 from __future__ import annotations
@@ -24,7 +26,19 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["Variation", "parse_variation", "draw", "unphysical_reason", "DISTRIBUTIONS"]
+__all__ = [
+    "Variation",
+    "parse_variation",
+    "draw",
+    "unphysical_reason",
+    "DISTRIBUTIONS",
+    "DISTURBANCE_KNOBS",
+]
+
+#: What ``--vary-disturbance`` varies, with its nominal value: ``amplitude`` scales every entry
+#: of the scenario's disturbance d(t), ``phase`` shifts it in time (seconds: d(t + phase); the
+#: disturbance is any expression in t, so a shift is the one phase every expression has).
+DISTURBANCE_KNOBS = {"amplitude": 1.0, "phase": 0.0}
 
 #: The spreads a variation may have (see the module docstring).
 DISTRIBUTIONS = ("relative", "absolute", "uniform", "normal")
@@ -40,7 +54,8 @@ _FORMS = (
 
 @dataclass(frozen=True)
 class Variation:
-    """One varied quantity: ``target`` ("param" or "x0"), its name, nominal value and spread."""
+    """One varied quantity: ``target`` ("param", "x0" or "d", the disturbance's
+    :data:`DISTURBANCE_KNOBS`), its name, nominal value and spread."""
 
     target: str
     name: str
@@ -51,7 +66,7 @@ class Variation:
 
     @property
     def column(self) -> str:
-        """The per-sample table's column: ``param:NAME`` or ``x0:NAME``."""
+        """The per-sample table's column: ``param:NAME``, ``x0:NAME`` or ``d:KNOB``."""
         return f"{self.target}:{self.name}"
 
     def sample(self, rng: np.random.Generator) -> float:
@@ -77,7 +92,7 @@ class Variation:
 def parse_variation(text: str, target: str, nominal: dict[str, float], what: str) -> Variation:
     """``NAME=SPREAD`` against the known names (``nominal``: name -> nominal value);
     ``what`` names them in errors ("parameter of model m", "state of model m")."""
-    option = "--vary" if target == "param" else "--vary-x0"
+    option = {"param": "--vary", "x0": "--vary-x0", "d": "--vary-disturbance"}[target]
     name, sep, spread = text.partition("=")
     name, spread = name.strip(), spread.replace(" ", "")
     if not sep or not name or not spread:
