@@ -228,6 +228,8 @@ def sweep(
         raise ModelgenError(f"--workers must be >= 0, got {workers}")
     if workers == 0 and scheduler is not None:
         raise ModelgenError("--workers 0 runs without Dask: it cannot be combined with --scheduler")
+    if scenario.endswith(".toml"):  # workers (other processes, other machines) read it too
+        scenario = str(Path(scenario).resolve())
     spec = SweepSpec(
         scenario,
         case,
