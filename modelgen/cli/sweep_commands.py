@@ -245,7 +245,6 @@ def sweep(
     spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):
         _writable(option, path)
-    store.mkdir(parents=True, exist_ok=True)
     if report_dir is not None:
         report_dir.mkdir(parents=True, exist_ok=True)
     console = Console(stderr=True)
