@@ -1,0 +1,282 @@
+"""CLI command `modelgen sweep`: Monte-Carlo closed-loop campaigns (modelgen.verify.sweep)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+
+from modelgen.cli.app import FINITE, main, require_spec_files, strict_json
+
+
+class _Progress:
+    """A rich progress bar with ETA on a terminal; plain lines (every ``every`` s, and at the
+    end) otherwise."""
+
+    def __init__(self, console: Console, every: float = 10.0) -> None:
+        self.console, self.every = console, every
+        self.bar = self.task = None
+        self.t0 = self.last = time.perf_counter()
+
+    def __enter__(self):
+        if self.console.is_terminal:
+            from rich.progress import (
+                BarColumn,
+                MofNCompleteColumn,
+                Progress,
+                TimeElapsedColumn,
+                TimeRemainingColumn,
+            )
+
+            self.bar = Progress(
+                "sweep",
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                "ETA",
+                TimeRemainingColumn(),
+                console=self.console,
+            )
+            self.bar.__enter__()
+            self.task = self.bar.add_task("sweep", total=None)
+        return self
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.bar is not None:
+            self.bar.update(self.task, completed=done, total=total)
+            return
+        now = time.perf_counter()
+        if now - self.last >= self.every or done == total:
+            self.last = now
+            rate = done / (now - self.t0) if now > self.t0 else 0.0
+            eta = f", ETA {(total - done) / rate:.0f} s" if 0 < rate and done < total else ""
+            click.echo(
+                f"modelgen: sweep: {done}/{total} samples, {now - self.t0:.0f} s{eta}", err=True
+            )
+
+    def __exit__(self, *exc) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+def _writable(option: str, path: str | Path | None) -> None:
+    """Refuse an output file that cannot be written, before the campaign runs."""
+    from modelgen.errors import ModelgenError
+
+    if path is None or str(path) == "-":
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} is a folder")
+    if not path.parent.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
+
+
+@main.command("sweep")
+@click.argument("scenario")
+@click.option("--case", "case", required=True, metavar="NAME", help="the [[case]] to sweep")
+@click.option(
+    "--samples", type=int, required=True, help="number of samples (1 .. 100000; more with --force)"
+)
+@click.option(
+    "--vary",
+    multiple=True,
+    metavar="NAME=SPREAD",
+    help="vary a plant parameter: NAME=+-20%, NAME=+-0.5, NAME=uniform(a,b) or "
+    "NAME=normal(mu,sigma); repeatable",
+)
+@click.option(
+    "--vary-x0",
+    "vary_x0",
+    multiple=True,
+    metavar="STATE=SPREAD",
+    help="vary a plant initial state, same spreads; repeatable",
+)
+@click.option(
+    "--vary-disturbance",
+    "vary_disturbance",
+    multiple=True,
+    metavar="KNOB=SPREAD",
+    help="vary the scenario's disturbance: amplitude=SPREAD scales it, phase=SPREAD shifts it "
+    "in time by that many seconds; numpy backend",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="campaign seed")
+@click.option(
+    "--json",
+    "json_file",
+    metavar="FILE",
+    default=None,
+    help="write the summary JSON to FILE ('-' for stdout)",
+)
+@click.option(
+    "--table",
+    "table_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="write the per-sample table to FILE",
+)
+@click.option(
+    "--report",
+    "report_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="write envelope, histogram, sensitivity and failure-map plots and sweep.md here",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["parquet", "csv"]),
+    default="parquet",
+    show_default=True,
+    help="format of --table",
+)
+@click.option(
+    "--chunk", type=int, default=None, help="samples per chunk (one Dask task; default 250)"
+)
+@click.option(
+    "--workers",
+    type=int,
+    default=None,
+    help="worker processes of the local Dask cluster (default: this machine's "
+    "cores); 0 runs the chunks in this process without Dask",
+)
+@click.option(
+    "--scheduler",
+    metavar="ADDRESS",
+    default=None,
+    help="run the chunks on an existing Dask cluster (tcp://host:8786)",
+)
+@click.option(
+    "--connect-timeout",
+    "connect_timeout",
+    type=FINITE,
+    default=10.0,
+    show_default=True,
+    help="seconds to wait for --scheduler",
+)
+@click.option(
+    "--store",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=Path(".modelgen-sweep"),
+    show_default=True,
+    help="folder of finished chunks; a rerun of the same campaign skips them",
+)
+@click.option(
+    "--backend",
+    type=click.Choice(["auto", "c", "numpy"]),
+    default="auto",
+    show_default=True,
+    help="the compiled C driver, the vectorised numpy loop, or C "
+    "when a compiler is found (numpy otherwise)",
+)
+@click.option("--force", is_flag=True, help="allow more than 100000 samples")
+def sweep(
+    scenario,
+    case,
+    samples,
+    vary,
+    vary_x0,
+    vary_disturbance,
+    seed,
+    json_file,
+    table_file,
+    report_dir,
+    fmt,
+    chunk,
+    workers,
+    scheduler,
+    connect_timeout,
+    store,
+    backend,
+    force,
+) -> None:
+    """Monte-Carlo closed loops of one scenario case on the generated code.
+
+    Each sample is the case's sampled-data closed loop (the controller's generated step every
+    rk4_dt, plant and reference by one RK4 step with u held), its plant parameters and initial
+    state drawn from the spreads given; on the compiled C driver, or numpy without a compiler.
+    Samples with an unphysical parameter set are skipped and counted by reason.
+
+    \b
+    Examples:
+      modelgen sweep thesis-3.5 --case rde_stable --samples 2000 --vary-x0 p=+-0.5 \\
+          --json sweep.json
+      modelgen sweep thesis-appD-corrected --case backstepping_true_velocity --samples 500 \\
+          --vary X_udot=+-20% --vary-x0 x=+-1 \\
+          --table samples.parquet --scheduler tcp://cluster:8786
+    """
+    from modelgen.errors import ModelgenError
+    from modelgen.verify.report import json_safe
+    from modelgen.verify.sweep.campaign import (
+        DEFAULT_CHUNK,
+        RULES,
+        SweepSpec,
+        choose_backend,
+        dask_client,
+        run_campaign,
+        summary,
+        write_table,
+    )
+
+    require_spec_files([scenario], "scenario file")
+    if not 0 < connect_timeout <= 600:
+        raise ModelgenError(f"--connect-timeout must be in (0, 600] s, got {connect_timeout}")
+    if workers is not None and workers < 0:
+        raise ModelgenError(f"--workers must be >= 0, got {workers}")
+    if workers == 0 and scheduler is not None:
+        raise ModelgenError("--workers 0 runs without Dask: it cannot be combined with --scheduler")
+    if scenario.endswith(".toml"):  # workers (other processes, other machines) read it too
+        scenario = str(Path(scenario).resolve())
+    spec = SweepSpec(
+        scenario,
+        case,
+        samples,
+        seed,
+        tuple(vary),
+        tuple(vary_x0),
+        chunk if chunk is not None else DEFAULT_CHUNK,
+        force,
+        backend,
+        tuple(vary_disturbance),
+    )
+    spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
+    for option, path in (("--table", table_file), ("--json", json_file)):
+        _writable(option, path)
+    if report_dir is not None:
+        report_dir.mkdir(parents=True, exist_ok=True)
+    console = Console(stderr=True)
+    with _Progress(console) as bar:
+        if workers == 0:
+            result = run_campaign(spec, store=store, progress=bar)
+        else:
+            with dask_client(scheduler, workers, connect_timeout) as client:
+                result = run_campaign(spec, client=client, store=store, progress=bar)
+    out = summary(result)
+    click.echo(f"modelgen: sweep: backend: {chosen}", err=True)
+    for rule in RULES:  # after the run: a campaign that cannot start prints its error only
+        click.echo(f"modelgen: sweep: rule: {rule}", err=True)
+    if result.chunks_loaded:
+        click.echo(
+            f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}", err=True
+        )
+    if table_file is not None:
+        write_table(result, table_file, fmt)
+    if report_dir is not None:
+        from modelgen.verify.sweep.report import write_report
+
+        write_report(result, report_dir)
+    text = strict_json(json_safe(out), indent=2) + "\n"
+    if json_file == "-":
+        click.echo(text, nl=False)
+    elif json_file:
+        Path(json_file).write_text(text)
+    skipped = sum(out["skipped"].values())
+    console.print(
+        f"modelgen sweep: {out['scenario']}/{out['case']}: {out['completed']} of "
+        f"{out['samples']} samples simulated ({skipped} skipped) in "
+        f"{out['seconds']:.1f} s; status: {out['riccati']}"
+    )
+    sys.exit(0)

@@ -1,0 +1,393 @@
+"""`modelgen sweep`: seeded samples, batched closed loops equal to the verifier's, Dask chunks.
+
+The campaigns run thesis-3.5's well-posed RDE case over a short horizon (the conftest variant),
+so each test takes seconds; the full horizon is the benchmark's (bench/sweep.py).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from modelgen.cli import main
+from modelgen.errors import ModelgenError
+from modelgen.verify import closed_loop as cl
+from modelgen.verify.sweep import campaign as cp
+from modelgen.verify.sweep.batch import load_case_code, run_batch
+from modelgen.verify.sweep.sampling import draw, parse_variation
+from tests.codegen.conftest import require_compiler
+from tests.verify.conftest import scenario_variant
+
+CASE = "rde_stable"
+HORIZON = 0.2  # 100 RK4 steps of 2 ms
+
+
+@pytest.fixture(scope="module")
+def short(tmp_path_factory) -> str:
+    """thesis-3.5 with the RDE cases over 0.2 s."""
+    return str(scenario_variant(tmp_path_factory.mktemp("sweep"), [CASE], HORIZON))
+
+
+def spec(short: str, **kw) -> cp.SweepSpec:
+    base = {"samples": 6, "seed": 7, "vary_x0": ("p=+-0.5", "w=normal(4,0.3)"), "chunk": 4}
+    return cp.SweepSpec(short, CASE, **{**base, **kw})
+
+
+# ----------------------------------------------------------------------------- sampling
+
+
+def test_a_relative_spread_stays_within_its_band_around_the_nominal():
+    v = parse_variation("m=+-20%", "param", {"m": 4.0}, "parameter")
+    draws = [v.sample(np.random.default_rng(k)) for k in range(500)]
+    assert 3.2 <= min(draws) < 3.3 and 4.7 < max(draws) <= 4.8
+
+
+def test_each_spread_form_parses_to_its_distribution():
+    nominal = {"a": 2.0}
+    assert parse_variation("a=+-0.5", "x0", nominal, "s").distribution == "absolute"
+    u = parse_variation("a=uniform(1, 3)", "x0", nominal, "s")
+    assert (u.distribution, u.a, u.b) == ("uniform", 1.0, 3.0)
+    n = parse_variation("a=normal(2,0.1)", "x0", nominal, "s")
+    assert (n.distribution, n.a, n.b) == ("normal", 2.0, 0.1)
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("nope=+-1", "unknown parameter 'nope'"),
+        ("a", "expected NAME=SPREAD"),
+        ("a=+-0%", "must be > 0"),
+        ("a=uniform(3,1)", "a < b"),
+        ("a=normal(1,0)", "sigma > 0"),
+        ("a=gamma(1,2)", "unknown spread"),
+        ("z=+-10%", "nominal 0 varies nothing"),
+    ],
+)
+def test_a_bad_variation_is_one_clear_error(text, message):
+    with pytest.raises(ModelgenError, match=message.replace("(", r"\(")):
+        parse_variation(text, "param", {"a": 1.0, "z": 0.0}, "parameter")
+
+
+def test_a_samples_values_depend_on_the_seed_and_its_index_only():
+    vs = (parse_variation("a=normal(0,1)", "x0", {"a": 0.0}, "s"),)
+    assert draw(vs, 3, 10) == draw(vs, 3, 10)
+    assert draw(vs, 3, 10) != draw(vs, 3, 11)
+    assert draw(vs, 3, 10) != draw(vs, 4, 10)
+
+
+def test_unphysical_samples_are_counted_by_reason_and_never_clamped():
+    # thesis-appD-corrected's nominal set is physical; a mass below 0, or below an added mass
+    # (m - X_udot <= 0: no effective inertia), is not
+    s = cp.SweepSpec(
+        "thesis-appD-corrected",
+        "backstepping_true_velocity",
+        400,
+        seed=1,
+        vary=("m=uniform(-1,40)",),
+    )
+    c = cp.resolve(s)
+    reasons = cp.skip_reasons(c)
+    floor = max(0.0, *(c.params[k] for k in ("X_udot", "Y_vdot", "Z_wdot")))
+    masses = [draw(c.variations, 1, i)[0] for i in range(400)]
+    assert [r is not None for r in reasons] == [m <= floor for m in masses]
+    assert all(r.startswith("unphysical m") for r in reasons if r)
+    assert 0 < sum(r is not None for r in reasons) < 400
+    assert c.params["m"] == 4.28  # the nominal set is not touched
+
+
+def test_a_spread_that_makes_every_sample_unphysical_is_refused_before_running():
+    s = cp.SweepSpec(
+        "thesis-appD-corrected", "backstepping_true_velocity", 50, vary=("m=uniform(-2,-1)",)
+    )
+    with pytest.raises(ModelgenError, match="every one of the 50 samples is unphysical"):
+        cp.run_campaign(s)
+
+
+def test_thesis_3_5_has_no_parameters_to_vary():
+    with pytest.raises(
+        ModelgenError,
+        match="unknown parameter of model auv_body_3dof "
+        r"\(it has none\) 'X_udot'",
+    ):
+        cp.resolve(cp.SweepSpec("thesis-3.5", CASE, 10, vary=("X_udot=+-20%",)))
+
+
+@pytest.mark.parametrize(
+    "samples, force, ok",
+    [
+        (0, False, False),
+        (cp.MAX_SAMPLES, False, True),
+        (cp.MAX_SAMPLES + 1, False, False),
+        (cp.MAX_SAMPLES + 1, True, True),
+    ],
+)
+def test_the_sample_count_is_bounded_unless_forced(samples, force, ok):
+    s = cp.SweepSpec("thesis-3.5", CASE, samples, vary_x0=("p=+-0.5",), force=force)
+    if ok:
+        assert cp.resolve(s).spec.samples == samples
+    else:
+        with pytest.raises(ModelgenError, match="--samples"):
+            cp.resolve(s)
+
+
+# ----------------------------------------------------------------------------- the batch
+
+
+@pytest.fixture(scope="module")
+def designed(short):
+    from modelgen.controllers.scenario import load_scenario
+
+    setup = cl.build_setup(load_scenario(short), only=["rde_as_printed", CASE])
+    cases = {c.name: c for c in setup.cases}
+    return setup, cases, {name: load_case_code(setup, c) for name, c in cases.items()}
+
+
+X0_OFFSETS = np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.5, 0.1, -0.4]])
+
+
+def test_a_sample_gives_the_same_numbers_in_a_batch_as_alone(designed):
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    together = run_batch(setup, cases[CASE], code[CASE], x0, None)
+    alone = [run_batch(setup, cases[CASE], code[CASE], x0[i : i + 1], None)[0] for i in range(3)]
+    assert _numbers(together) == _numbers(alone)
+
+
+def _verifier(setup, case, code, start):
+    """The verifier's own closed loop (one RK4 over plant and controller) from ``start``."""
+    one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
+    b = {k: cl.NumpyBackend(getattr(code, k).module) for k in ("plant", "controller", "reference")}
+    traj = cl.simulate(one, case, b["plant"], b["controller"], "rk4", b["reference"])
+    return traj, cl.evaluate_signals(one, case, traj, b["controller"])["metrics"]
+
+
+def test_the_sampled_data_loop_agrees_with_the_verifiers_closed_loop_to_order_dt(designed):
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    rows = run_batch(setup, cases[CASE], code[CASE], x0, None)
+    dt = setup.scenario.section("simulation")["rk4_dt"]
+    for row, start in zip(rows, x0, strict=True):
+        traj, ref = _verifier(setup, cases[CASE], code[CASE], start)
+        assert row["status"] == traj.status == "ok"
+        # u held over a step instead of moving with the state: an O(dt) difference, scaled by
+        # the gain (||K|| ~ 20 here) -- a loose but failing bound, 50 dt relative
+        for name in ("iae", "mse", "final_error", "control_energy", "max_gain_norm"):
+            assert row[name] == pytest.approx(ref[name], rel=50 * dt), name
+            assert row[name] != ref[name]  # it is not the same loop
+
+
+def test_a_sample_stops_alone_at_the_verifiers_finding(designed):
+    setup, cases, code = designed
+    case = cases["rde_as_printed"]
+    x0 = setup.x0 + X0_OFFSETS
+    rows = run_batch(setup, case, code["rde_as_printed"], x0, None)
+    dt = setup.scenario.section("simulation")["rk4_dt"]
+    for row, start in zip(rows, x0, strict=True):
+        traj, _ = _verifier(setup, case, code["rde_as_printed"], start)
+        assert row["status"] == traj.status
+        assert traj.status == "lost_positive_definiteness"
+        assert abs(row["t_end"] - traj.t_event) <= dt
+        assert math.isnan(row["iae"])
+
+
+@pytest.mark.parametrize("name", [CASE, "rde_as_printed"])
+def test_the_c_driver_gives_the_numpy_loops_numbers(designed, name):
+    from modelgen.verify.sweep.batch import sampled_rows
+    from modelgen.verify.sweep.cdriver import build_driver
+
+    require_compiler("gcc")
+    setup, cases, code = designed
+    x0 = setup.x0 + X0_OFFSETS
+    c_rows = sampled_rows(setup, cases[name], build_driver(setup, cases[name], "gcc").run(x0, None))
+    np_rows = run_batch(setup, cases[name], code[name], x0, None)
+    for a, b in zip(c_rows, np_rows, strict=True):
+        assert a["status"] == b["status"] and a["t_end"] == b["t_end"]
+        for k in a:
+            if k not in ("status", "t_end") and not (math.isnan(a[k]) and math.isnan(b[k])):
+                assert a[k] == pytest.approx(b[k], rel=1e-12, abs=0), k
+
+
+# ----------------------------------------------------------------------------- campaigns
+
+
+def _numbers(rows):
+    return json.dumps(rows, sort_keys=True)
+
+
+def test_a_campaign_on_a_two_worker_local_cluster_equals_the_plain_loop_whatever_the_chunks(short):
+    from distributed import Client, LocalCluster
+
+    plain = cp.run_campaign(spec(short, chunk=6))
+    with (
+        LocalCluster(n_workers=2, processes=False, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        dask = cp.run_campaign(spec(short, chunk=2), client=client)
+        assert len(dask.campaign.key) == 16 and dask.chunks_run == 3
+    assert [r["sample"] for r in dask.rows] == list(range(6))
+    assert _numbers(dask.rows) == _numbers(plain.rows)
+    assert {r["riccati"] for r in plain.rows} == {"ok"}
+
+
+def test_a_rerun_loads_the_finished_chunks_and_runs_only_the_missing_one(short, tmp_path):
+    first = cp.run_campaign(spec(short), store=tmp_path)
+    assert (first.chunks_run, first.chunks_loaded) == (2, 0)
+    stored = sorted((tmp_path / first.campaign.key).glob("chunk-*.json"))
+    assert len(stored) == 2
+    stored[1].unlink()
+    again = cp.run_campaign(spec(short), store=tmp_path)
+    assert (again.chunks_run, again.chunks_loaded) == (1, 1)
+    assert _numbers(again.rows) == _numbers(first.rows)
+    other = cp.run_campaign(spec(short, seed=8), store=tmp_path)
+    assert other.chunks_loaded == 0 and _numbers(other.rows) != _numbers(first.rows)
+
+
+def test_the_summary_has_the_issues_fields_computed_from_the_rows(short):
+    res = cp.run_campaign(spec(short))
+    out = cp.summary(res)
+    assert list(out) == [
+        "scenario",
+        "case",
+        "samples",
+        "completed",
+        "skipped",
+        "metrics",
+        "riccati",
+        "seconds",
+        "samples_per_second",
+    ]
+    assert (out["scenario"], out["case"], out["samples"], out["completed"]) == (
+        "thesis-3.5",
+        CASE,
+        6,
+        6,
+    )
+    iae = sorted(r["iae"] for r in res.rows)
+    # inverted_cdf: the smallest sample value with at least q of the samples at or below it
+    assert out["metrics"]["iae"] == {"p5": iae[0], "p50": iae[2], "p95": iae[5], "max": iae[5]}
+    assert out["riccati"] == {"ok": 6} and out["skipped"] == {}
+
+
+# ----------------------------------------------------------------------------- the CLI
+
+
+def test_the_cli_writes_the_summary_and_the_per_sample_table(short, tmp_path):
+    import pyarrow.csv as pcsv
+    import pyarrow.parquet as pq
+
+    args = [
+        "sweep",
+        short,
+        "--case",
+        CASE,
+        "--samples",
+        "5",
+        "--vary-x0",
+        "p=+-0.5",
+        "--seed",
+        "3",
+        "--workers",
+        "0",
+        "--store",
+        str(tmp_path / "store"),
+    ]
+    r = CliRunner().invoke(
+        main, [*args, "--json", str(tmp_path / "s.json"), "--table", str(tmp_path / "t.parquet")]
+    )
+    assert r.exit_code == 0, r.output
+    out = json.loads((tmp_path / "s.json").read_text())
+    table = pq.read_table(tmp_path / "t.parquet")
+    assert table.num_rows == out["samples"] == 5
+    assert table.column("iae").to_pylist() == [
+        row["iae"]
+        for row in cp.run_campaign(
+            spec(short, samples=5, seed=3, chunk=250, vary_x0=("p=+-0.5",))
+        ).rows
+    ]
+    assert table.schema.metadata[b"seed"] == b"3"
+    r = CliRunner().invoke(main, [*args, "--table", str(tmp_path / "t.csv"), "--format", "csv"])
+    assert r.exit_code == 0 and "loaded from" in r.output
+    assert pcsv.read_csv(tmp_path / "t.csv").column("sample").to_pylist() == list(range(5))
+
+
+@pytest.mark.parametrize(
+    "extra, message",
+    [
+        (["--vary", "X_udot=+-20%"], "unknown parameter"),
+        (["--vary-x0", "nope=+-1"], "unknown state of model auv_body_3dof 'nope'"),
+        (["--samples", "0"], "--samples must be >= 1"),
+        (["--samples", "100001"], "give --force"),
+        (["--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.5"], "cannot reach"),
+    ],
+)
+def test_bad_campaign_input_is_one_line_and_exit_1(extra, message):
+    args = ["sweep", "thesis-3.5", "--case", CASE, "--samples", "3", "--vary-x0", "p=+-0.5"]
+    r = CliRunner().invoke(main, [*args, *extra])
+    lines = [ln for ln in r.output.splitlines() if ln.startswith("modelgen: error")]
+    assert r.exit_code == 1 and len(lines) == 1 and message in lines[0], r.output
+
+
+def test_the_report_draws_its_four_plots_and_tabulates_the_summary(short, tmp_path):
+    from modelgen.verify.sweep.report import write_report
+
+    res = cp.run_campaign(spec(short, samples=8))
+    files = write_report(res, tmp_path)
+    assert files == [
+        "envelope.png",
+        "histograms.png",
+        "sensitivity.png",
+        "failure_map.png",
+        "sweep.md",
+    ]
+    for f in files[:-1]:
+        assert (tmp_path / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    md = (tmp_path / "sweep.md").read_text()
+    p50 = cp.summary(res)["metrics"]["iae"]["p50"]
+    assert "| iae | " in md and f"{p50:.4g}" in md.split("| iae |")[1].split("\n")[0]
+
+
+@pytest.fixture(scope="module")
+def disturbed(tmp_path_factory):
+    """The short variant with a disturbance xi(t) = 0.5 sin(4 t), and the same with xi = 0."""
+    out = {}
+    for label, text in (("sin", '"0.5*sin(4*t)"'), ("zero", "0.0")):
+        path = scenario_variant(tmp_path_factory.mktemp(label), [CASE], HORIZON)
+        path.write_text(path.read_text().replace("disturbance = [0.0]", f"disturbance = [{text}]"))
+        out[label] = str(path)
+    return out
+
+
+def test_a_disturbance_knob_scales_and_shifts_the_scenarios_disturbance(disturbed):
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.sweep.batch import batched_disturbance, sampled_rows, simulate_numpy
+
+    setup = cl.build_setup(load_scenario(disturbed["sin"]), only=[CASE])
+    knobs = np.array([[1.0, 2.0, 0.0], [0.0, 0.3, 0.0]])
+    d = batched_disturbance(setup, knobs)(1.5)
+    assert d.shape == (3, 1)
+    assert d[:, 0] == pytest.approx([0.5 * np.sin(6.0), np.sin(4 * 1.8), 0.0], rel=1e-14)
+    case = setup.cases[0]
+    code = load_case_code(setup, case)
+    x0 = np.tile(setup.x0, (3, 1))
+    knobbed = sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, None, knobs))
+    nominal = run_batch(setup, case, code, x0[:1], None)
+    zero = cl.build_setup(load_scenario(disturbed["zero"]), only=[CASE])
+    undisturbed = run_batch(zero, zero.cases[0], load_case_code(zero, zero.cases[0]), x0[:1], None)
+    assert _numbers(knobbed[0]) == _numbers(nominal[0])  # amplitude 1, phase 0: the scenario's
+    assert _numbers(knobbed[2]) == _numbers(undisturbed[0])  # amplitude 0: no disturbance
+    assert knobbed[1]["iae"] != nominal[0]["iae"]
+
+
+def test_a_disturbance_campaign_runs_on_numpy_and_refuses_a_zero_disturbance(disturbed, short):
+    s = spec(disturbed["sin"], vary_x0=(), vary_disturbance=("amplitude=+-50%", "phase=+-0.2"))
+    chosen, why = cp.choose_backend(s)
+    assert chosen.backend == "numpy" and "C driver" in why
+    res = cp.run_campaign(s)
+    assert [set(r) >= {"d:amplitude", "d:phase"} for r in res.rows] == [True] * 6
+    assert {r["riccati"] for r in res.rows} == {"ok"}
+    with pytest.raises(ModelgenError, match="is zero: nothing to vary"):
+        cp.resolve(spec(short, vary_disturbance=("amplitude=+-50%",)))
