@@ -43,8 +43,10 @@ def _write_json(data, path: str) -> None:
 @click.option("--plugin", "plugins", multiple=True, metavar="FILE.py",
               help="a Python file registering controller case kinds (trusted code, see "
                    "docs/controllers.md); repeatable")
+@click.option("--robustness", is_flag=True,
+              help="also run the scenarios' robustness claims (small modelgen sweep campaigns)")
 def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
-           equivalence_only, scenarios_only, plugins) -> None:
+           equivalence_only, scenarios_only, plugins, robustness) -> None:
     """Verify generated code against the symbolic reference, then run the scenarios.
 
     Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
@@ -56,6 +58,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify --scenario thesis-3.5 --report out/ --json out/report.json
       modelgen verify --generated /tmp/gen --equivalence-only
       modelgen verify --plugin my_controller.py --scenario my-scenario.toml
+      modelgen verify --scenario thesis-3.5 --robustness
     """
     from modelgen.controllers.registry import load_plugin
     from modelgen.verify.runner import VerifyOptions, run_verify
@@ -75,6 +78,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         float_builds=not no_float,
         skip_equivalence=scenarios_only,
         skip_scenarios=equivalence_only,
+        robustness=robustness,
     )
     t0 = time.perf_counter()
     with console.status("modelgen verify", spinner="dots") as status:

@@ -119,9 +119,28 @@ _COMPARE_CLAIM: dict[str, Field] = {
     "than": Names(required=True),
     "metric": Text(required=True, max_len=60),
 }
+#: A robustness claim: a case's metric within a bound for a fraction of a small campaign
+#: (``modelgen sweep``'s variations), checked by ``modelgen verify --robustness``.
+_ROBUSTNESS_CLAIM: dict[str, Field] = {
+    "text": Text(required=True),
+    "case": Text(required=True, max_len=60),
+    "samples": Integer(required=True, minimum=1),
+    "seed": Integer(default=0),
+    "vary": Names(),
+    "vary_x0": Names(),
+    "vary_disturbance": Names(),
+    "metric": Text(required=True, max_len=60),
+    "fraction": Number(default=0.95, positive=True),
+    "below": Number(),
+    "above": Number(),
+}
+#: The largest campaign a robustness claim may ask for (verify runs it in-process).
+MAX_ROBUSTNESS_SAMPLES = 2000
 #: The claim lists of ``[claims]``: settling times, a metric against a threshold, and one case's
-#: metric against others' (lower is better).
+#: metric against others' (lower is better). Robustness claims (``robustness``) are checked
+#: apart, on request.
 CLAIM_TYPES = ("settling", "metric", "compare")
+ROBUSTNESS_CLAIMS = "robustness"
 _CASE_COMMON: dict[str, Field] = {
     "build": Flag(default=False),
     "module": Text(max_len=60),
@@ -311,9 +330,10 @@ def _sections(raw: dict[str, Any]) -> dict[str, Any]:
 def _claims(table: Any) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise SchemaError("[claims]", "expected a table")
-    rest = {k: v for k, v in table.items() if k not in CLAIM_TYPES}
+    rest = {k: v for k, v in table.items() if k not in (*CLAIM_TYPES, ROBUSTNESS_CLAIMS)}
     out = validate_table(rest, _CLAIMS, "[claims]")
-    schemas = {"settling": _SETTLING_CLAIM, "metric": _METRIC_CLAIM, "compare": _COMPARE_CLAIM}
+    schemas = {"settling": _SETTLING_CLAIM, "metric": _METRIC_CLAIM, "compare": _COMPARE_CLAIM,
+               ROBUSTNESS_CLAIMS: _ROBUSTNESS_CLAIM}
     for kind, schema in schemas.items():
         parts = table.get(kind, [])
         if not isinstance(parts, list):
@@ -322,11 +342,24 @@ def _claims(table: Any) -> dict[str, Any]:
         for k, part in enumerate(parts):
             where = f"[claims] {kind}[{k + 1}]"
             claim = validate_table(part, schema, where)
-            pair = {"settling": ("about_s", "more_than_s"), "metric": ("below", "above")}
+            pair = {"settling": ("about_s", "more_than_s"), "metric": ("below", "above"),
+                    ROBUSTNESS_CLAIMS: ("below", "above")}
+            if kind == ROBUSTNESS_CLAIMS:
+                _check_robustness(claim, where)
             if kind in pair and (claim[pair[kind][0]] is None) == (claim[pair[kind][1]] is None):
                 raise SchemaError(where, f"give exactly one of {' and '.join(pair[kind])}")
             out[kind].append(claim)
     return out
+
+
+def _check_robustness(claim: dict[str, Any], where: str) -> None:
+    if claim["samples"] > MAX_ROBUSTNESS_SAMPLES:
+        raise SchemaError(f"{where} samples", f"at most {MAX_ROBUSTNESS_SAMPLES} (a campaign "
+                          "that verify runs; larger ones belong to modelgen sweep)")  # fmt: skip
+    if claim["fraction"] > 1:
+        raise SchemaError(f"{where} fraction", "a fraction of the samples: at most 1")
+    if not (claim["vary"] or claim["vary_x0"] or claim["vary_disturbance"]):
+        raise SchemaError(where, "nothing varies: give vary, vary_x0 or vary_disturbance")
 
 
 def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
@@ -465,6 +498,9 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
                 "[claims] states", f"unknown state {s!r} (model states: {', '.join(states)})"
             )
     names = {c.name for c in cases}
+    for k, part in enumerate(data["claims"][ROBUSTNESS_CLAIMS]):
+        if part["case"] not in names:
+            raise SchemaError(f"[claims] robustness[{k + 1}] case", f"no case {part['case']!r}")
     for kind in CLAIM_TYPES:
         for k, part in enumerate(data["claims"][kind]):
             field_ = "cases" if "cases" in part else "better/than"

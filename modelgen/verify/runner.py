@@ -13,6 +13,7 @@ import json
 import math
 import tempfile
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,6 +48,7 @@ class VerifyOptions:
     float_builds: bool = True
     skip_equivalence: bool = False
     skip_scenarios: bool = False
+    robustness: bool = False  # run the scenarios' robustness claims (small campaigns)
 
 
 Progress = Callable[[str], None]
@@ -310,6 +312,7 @@ class _Env:
     report: dict
     say: Progress
     report_dir: Path | None
+    robustness: bool = False
 
     def check(self, suffix: str, title: str, passed: bool, detail: str) -> Check:
         """A scenario check ``<scenario>/<suffix>``."""
@@ -629,15 +632,75 @@ def _phase_claims(env: _Env, setup, out: dict) -> list[Check]:
                       out["claim"]["verdict"])]
 
 
+def _robustness_part(part: dict, scenario, say: Progress) -> dict[str, Any]:
+    """Run one robustness claim's campaign (in this process) and judge it: the fraction of
+    the samples that ran whose metric is within the bound (a NaN metric, e.g. a run that broke
+    down, is outside) against the claim's ``fraction``; unphysical samples are left out and
+    counted."""
+    from modelgen.verify.sweep.campaign import SweepSpec, run_campaign, summary
+
+    spec = SweepSpec(str(scenario.path), part["case"], part["samples"], part["seed"],
+                     tuple(part["vary"] or ()), tuple(part["vary_x0"] or ()),
+                     vary_disturbance=tuple(part["vary_disturbance"] or ()))  # fmt: skip
+    say(f"{scenario.name}: robustness campaign for {part['case']} ({part['samples']} samples)")
+    res = run_campaign(spec)
+    ran = [r for r in res.rows if not r["skipped"]]
+    metric = part["metric"]
+    if ran and metric not in ran[0]:
+        raise ModelgenError(f"[claims] robustness: case {part['case']} has no metric {metric!r} "
+                            f"(known: {', '.join(k for k in ran[0] if k not in ('sample',))})")
+    below = part["below"] is not None
+    lim = part["below"] if below else part["above"]
+    vals = np.array([float(r[metric]) for r in ran], dtype=float)
+    with np.errstate(invalid="ignore"):
+        inside = (vals <= lim) if below else (vals >= lim)
+    share = float(inside.mean()) if len(vals) else 0.0
+    holds = bool(len(vals)) and share >= part["fraction"]
+    reading = f"{metric} {'<=' if below else '>='} {lim:g} for >= {part['fraction']:.0%}"
+    status = Counter(r["riccati"] for r in ran)
+    ends = [float(r["t_end"]) for r in ran if r["riccati"] != "ok" and "t_end" in r]
+    evidence = (f"{int(inside.sum())} of {len(vals)} samples ({share:.1%}) have {metric} "
+                f"{'<=' if below else '>='} {lim:g}; status {dict(sorted(status.items()))}"
+                + (f" (runs end at t = {min(ends):.3g} .. {max(ends):.3g} s)" if ends else "")
+                + f"; {len(res.rows) - len(ran)} unphysical skipped; varied: "
+                + ", ".join([*spec.vary, *spec.vary_x0, *spec.vary_disturbance]))
+    return {"text": part["text"], "case": part["case"], "holds": holds, "reading": reading,
+            "evidence": evidence, "summary": summary(res), "backend": res.backend}
+
+
+def _phase_robustness(env: _Env, setup, out: dict) -> list[Check]:
+    """The scenario's robustness claims: run with ``--robustness``, else listed as not
+    checked (they are campaigns, kept out of the default run's time)."""
+    from modelgen.controllers.scenario import ROBUSTNESS_CLAIMS
+
+    parts = setup.scenario.section("claims").get(ROBUSTNESS_CLAIMS) or []
+    if not parts:
+        return []
+    if not env.robustness:
+        out["robustness"] = [{"text": p["text"], "case": p["case"], "holds": None,
+                              "evidence": "NOT CHECKED (run modelgen verify --robustness)"}
+                             for p in parts]  # fmt: skip
+        env.report.setdefault("not_checked", []).extend(
+            f"{env.name}: robustness claim '{p['text']}' (modelgen verify --robustness)"
+            for p in parts)
+        return []
+    out["robustness"] = [_robustness_part(p, setup.scenario, env.say) for p in parts]
+    verdicts = "; ".join(f"'{r['text']}': {'holds' if r['holds'] else 'does not hold'} "
+                         f"({r['evidence']})" for r in out["robustness"])  # fmt: skip
+    return [env.check("robustness", "robustness claims checked (verdicts recorded)", True,
+                      verdicts)]
+
+
 def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
                   float_builds: bool, checks: list[Check], report: dict, say: Progress,
-                  report_dir: Path | None) -> None:
+                  report_dir: Path | None, robustness: bool = False) -> None:
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify import closed_loop as cl
 
     t0 = time.perf_counter()
     sc = load_scenario(name)
-    env = _Env(sc.name, workdir, gen_dir, compilers, float_builds, report, say, report_dir)
+    env = _Env(sc.name, workdir, gen_dir, compilers, float_builds, report, say, report_dir,
+               robustness)
     say(f"{sc.name}: design")
     setup = cl.build_setup(sc, progress=lambda m: say(f"{sc.name}: {m}"))
     out: dict[str, Any] = {"cases": {}}
@@ -649,6 +712,7 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     signals, more = _phase_simulate(env, setup, plants, backends, out)
     checks += more
     checks += _phase_claims(env, setup, out)
+    checks += _phase_robustness(env, setup, out)
     out["notes"] = setup.notes + [n for c in out["cases"].values()
                                   for n in c.get("design", {}).get("notes", [])]
     out["seconds"] = time.perf_counter() - t0
@@ -853,7 +917,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
                 t = time.perf_counter()
                 try:
                     _run_scenario(n, work, gen_dir, compilers, options.float_builds, checks,
-                                  report, say, options.report_dir)
+                                  report, say, options.report_dir, options.robustness)
                 except ModelgenError as err:
                     checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
                                         str(err)))
