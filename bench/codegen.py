@@ -62,6 +62,7 @@ from modelgen.codegen.build import render_model  # noqa: E402
 from modelgen.codegen.c import c_function_context  # noqa: E402
 from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
 from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
+from modelgen.codegen.prepared import prepare_functions  # noqa: E402
 from modelgen.codegen.standard import model_functions, model_inputs, riccati_function  # noqa: E402
 from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
@@ -235,9 +236,15 @@ def _modelgen_exe(workdir: Path, module: str, fn_name: str, inputs, out_size: in
     with ``-DMODELGEN_NO_STATUS_CHECK``."""
     c_name = f"{module}_{fn_name}"
     decls = f'#include "{module}.h"'
-    args = ", ".join(name for name, _ in inputs) + ", out0"
-    harness = HARNESS.format(decls=decls, setup=_setup(inputs, out_size),
-                             perturb=f"{inputs[0][0]}[0]", call=f"{c_name}({args})")  # fmt: skip
+    setup = _setup(inputs, out_size)
+    prepared = f"int {module}_prepare(" in (workdir / f"{module}.h").read_text()
+    if prepared:
+        # parameters prepared once per set, outside the timed loop (the C contract)
+        setup += (f"\n    {module}_params_t prm;\n"
+                  f"    if ({module}_prepare(p, &prm) != 0) return 1;")  # fmt: skip
+    args = ", ".join("&prm" if prepared and name == "p" else name for name, _ in inputs)
+    harness = HARNESS.format(decls=decls, setup=setup, perturb=f"{inputs[0][0]}[0]",
+                             call=f"{c_name}({args}, out0)")  # fmt: skip
     tag, flags = (f"mg_{c_name}", ()) if status_check else (
         f"mgnc_{c_name}", ("-DMODELGEN_NO_STATUS_CHECK",))  # fmt: skip
     exes = compile_case(workdir, tag, harness, workdir / f"{module}.c", workdir, flags,
@@ -331,6 +338,17 @@ def _c_context(fn) -> dict:
     return c_function_context("m", build_program(fn))
 
 
+def _model_c_contexts(fns: dict) -> dict[str, dict]:
+    """:func:`_c_context` of a model's functions as the C backend emits them: rewritten to
+    read the prepared parameters (their per-call operations and checks)."""
+    found = prepare_functions(list(fns.values()))
+    if found is None:
+        return {name: _c_context(fn) for name, fn in fns.items()}
+    prepared, rewritten = found
+    return {fn.name: c_function_context("m", build_program(fn), prepared=prepared)
+            for fn in rewritten}  # fmt: skip
+
+
 def _check_same_output(fn, cas_fn: ca.Function, inputs) -> None:
     """The CasADi baseline computes what modelgen's function stores, in the same order."""
     point = dict(inputs)
@@ -362,6 +380,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
             if model.parameters:
                 inputs.append(("p", _param_values([s.name for s in model.parameters])))
             cas, cas_sparse = _casadi_model_functions(model, fns)
+            contexts = _model_c_contexts(fns)
             for fn_name, fn in fns.items():
                 size = fn.outputs[0].size
                 _check_same_output(fn, cas[fn_name], inputs)
@@ -369,7 +388,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
                          "casadi": _casadi_exe(work, cas[fn_name], inputs, size)}  # fmt: skip
                 if fn_name in cas_sparse:
                     cases["sparse"] = _casadi_exe(work, cas_sparse[fn_name], inputs, size)
-                context = _c_context(fn)
+                context = contexts[fn_name]
                 if context["check_finite"]:
                     cases["nocheck"] = _modelgen_exe(work, name, fn_name, inputs, size, False)
                 row = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
@@ -548,6 +567,7 @@ def bench_build() -> dict:
 
 
 RICCATI = "auv_earth_4dof_full_riccati"
+FOSSEN_RHS = "fossen_6dof_rhs"
 
 
 def targets(result: dict) -> dict[str, dict]:
@@ -580,6 +600,19 @@ def targets(result: dict) -> dict[str, dict]:
             # not one of the issue's targets: our own stricter check (Ir is steady, time is not)
             out["ours:c_ir_vs_casadi<=1"] = {
                 "met": not more_ir, "detail": "more Ir: " + (", ".join(more_ir) or "none")}
+    every = result["functions"]
+    if every:
+        gm = float(np.exp(np.mean([np.log(v["ratio"]) for v in every.values()])))
+        out["c_time_geometric_mean<=0.65"] = {
+            "met": gm <= 0.65, "detail": f"{gm:.3f} over {len(every)} functions"}
+    six = every.get(FOSSEN_RHS)
+    if six:
+        # judged like the Riccati RHS: above 0.3 of CasADi's time only if significantly
+        p_above = _slower(six["modelgen_rounds_ns"], [0.3 * t for t in six["casadi_rounds_ns"]])
+        out["fossen_6dof_rhs_time_vs_casadi<=0.3"] = {
+            "met": six["ratio"] <= 0.3 or p_above >= ALPHA,
+            "detail": f"ratio {six['ratio']} (p of being above 0.3: {p_above:.4f})",
+        }  # fmt: skip
     ric = result["functions"].get(RICCATI)
     if ric:
         # judged like the other functions: above half CasADi's time only if significantly
@@ -598,7 +631,7 @@ def targets(result: dict) -> dict[str, dict]:
     build = result["build_s"]
     if build:
         cold, warm = build["catalog_cold_total"], build["catalog_no_change_rebuild"]
-        out["catalog_build<30s"] = {"met": cold < 30, "detail": f"{cold} s"}
+        out["catalog_build<15s"] = {"met": cold < 15, "detail": f"{cold} s"}
         out["no_change_rebuild<3s"] = {"met": warm < 3, "detail": f"{warm} s"}
     return out
 

@@ -4,6 +4,9 @@
 # CMake compiles it in the build folder (cmake -B build): keep that outside this folder, which the
 # next `modelgen build` replaces.
 set(MODELGEN_GENERATED_DIR "${CMAKE_CURRENT_LIST_DIR}")
+# The build's target (host).
+set(MODELGEN_TARGET "host")
+set(MODELGEN_TARGET_C_FLAGS)
 set(MODELGEN_SOURCES
     "${CMAKE_CURRENT_LIST_DIR}/auv_body_3dof/auv_body_3dof.c"
     "${CMAKE_CURRENT_LIST_DIR}/auv_body_3dof_output/auv_body_3dof_output.c"
@@ -34,6 +37,9 @@ if(NOT TARGET modelgen_generated)
     add_library(modelgen_generated STATIC ${MODELGEN_SOURCES})
     target_include_directories(modelgen_generated PUBLIC ${MODELGEN_INCLUDE_DIRS})
     set_target_properties(modelgen_generated PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON)
+    if(MODELGEN_TARGET_C_FLAGS)
+        target_compile_options(modelgen_generated PRIVATE ${MODELGEN_TARGET_C_FLAGS})
+    endif()
     find_library(MODELGEN_LIBM m)
     if(MODELGEN_LIBM)
         target_link_libraries(modelgen_generated PUBLIC ${MODELGEN_LIBM})

@@ -14,9 +14,13 @@ MODELGEN_MODULE_DIRS := auv_body_3dof auv_body_3dof_output auv_earth_4dof auv_ea
 MODELGEN_SOURCES := $(MODELGEN_DIR)/auv_body_3dof/auv_body_3dof.c $(MODELGEN_DIR)/auv_body_3dof_output/auv_body_3dof_output.c $(MODELGEN_DIR)/auv_earth_4dof/auv_earth_4dof.c $(MODELGEN_DIR)/auv_earth_4dof_full/auv_earth_4dof_full.c $(MODELGEN_DIR)/auv_lateral_2dof/auv_lateral_2dof.c $(MODELGEN_DIR)/fossen_6dof/fossen_6dof.c $(MODELGEN_DIR)/controllers/thesis_3_5_pdc/thesis_3_5_pdc.c $(MODELGEN_DIR)/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.c $(MODELGEN_DIR)/controllers/thesis_4_5_rde_output_stable/thesis_4_5_rde_output_stable.c $(MODELGEN_DIR)/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.c $(MODELGEN_DIR)/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.c
 MODELGEN_HEADERS := $(MODELGEN_DIR)/auv_body_3dof/auv_body_3dof.h $(MODELGEN_DIR)/auv_body_3dof_output/auv_body_3dof_output.h $(MODELGEN_DIR)/auv_earth_4dof/auv_earth_4dof.h $(MODELGEN_DIR)/auv_earth_4dof_full/auv_earth_4dof_full.h $(MODELGEN_DIR)/auv_lateral_2dof/auv_lateral_2dof.h $(MODELGEN_DIR)/fossen_6dof/fossen_6dof.h $(MODELGEN_DIR)/controllers/thesis_3_5_pdc/thesis_3_5_pdc.h $(MODELGEN_DIR)/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.h $(MODELGEN_DIR)/controllers/thesis_4_5_rde_output_stable/thesis_4_5_rde_output_stable.h $(MODELGEN_DIR)/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.h $(MODELGEN_DIR)/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.h
 MODELGEN_OBJECTS := $(MODELGEN_OBJDIR)/auv_body_3dof/auv_body_3dof.o $(MODELGEN_OBJDIR)/auv_body_3dof_output/auv_body_3dof_output.o $(MODELGEN_OBJDIR)/auv_earth_4dof/auv_earth_4dof.o $(MODELGEN_OBJDIR)/auv_earth_4dof_full/auv_earth_4dof_full.o $(MODELGEN_OBJDIR)/auv_lateral_2dof/auv_lateral_2dof.o $(MODELGEN_OBJDIR)/fossen_6dof/fossen_6dof.o $(MODELGEN_OBJDIR)/controllers/thesis_3_5_pdc/thesis_3_5_pdc.o $(MODELGEN_OBJDIR)/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.o $(MODELGEN_OBJDIR)/controllers/thesis_4_5_rde_output_stable/thesis_4_5_rde_output_stable.o $(MODELGEN_OBJDIR)/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.o $(MODELGEN_OBJDIR)/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.o
-MODELGEN_CFLAGS := -std=c99 $(foreach d,$(MODELGEN_MODULE_DIRS),-I$(MODELGEN_DIR)/$(d))
+# The build's target (host): its compiler and flags.
+MODELGEN_TARGET := host
+MODELGEN_CC ?= $(CC)
+MODELGEN_TARGET_CFLAGS :=
+MODELGEN_CFLAGS := -std=c99 $(MODELGEN_TARGET_CFLAGS) $(foreach d,$(MODELGEN_MODULE_DIRS),-I$(MODELGEN_DIR)/$(d))
 MODELGEN_LDLIBS := -lm
 
 $(MODELGEN_OBJDIR)/%.o: $(MODELGEN_DIR)/%.c $(MODELGEN_HEADERS)
 	@mkdir -p $(@D)
-	$(CC) $(CFLAGS) $(MODELGEN_CFLAGS) -c -o $@ $<
+	$(MODELGEN_CC) $(CFLAGS) $(MODELGEN_CFLAGS) -c -o $@ $<

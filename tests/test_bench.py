@@ -59,7 +59,16 @@ def test_targets_follow_the_documented_rules():
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
     assert t["riccati_ir_vs_casadi<=0.5"]["met"] is True
     assert t["numpy_10k_vs_lambdify<=1"]["met"] is False
-    assert t["catalog_build<30s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
+    assert t["catalog_build<15s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
+    # geometric mean of 1.2, ~1, 1/1.2 and 0.45: below 1, above 0.65
+    gm = t["c_time_geometric_mean<=0.65"]
+    assert gm["met"] is False and gm["detail"].endswith("over 4 functions")
+    result["functions"]["fossen_6dof_rhs"] = _row(bench, [t * 0.25 for t in steady], steady)
+    t = bench.targets(result)
+    assert t["fossen_6dof_rhs_time_vs_casadi<=0.3"]["met"] is True
+    result["functions"]["fossen_6dof_rhs"] = _row(bench, [t * 0.4 for t in steady], steady)
+    t = bench.targets(result)
+    assert t["fossen_6dof_rhs_time_vs_casadi<=0.3"]["met"] is False
     result["functions"][bench.RICCATI] = _row(bench, [t * 0.55 for t in steady], steady, 55, 100)
     t = bench.targets(result)
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is False

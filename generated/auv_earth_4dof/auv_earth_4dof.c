@@ -7,54 +7,116 @@
 
 #include <math.h>
 
-int auv_earth_4dof_rhs(
-    const auv_earth_4dof_real *MODELGEN_RESTRICT x,
-    const auv_earth_4dof_real *MODELGEN_RESTRICT u,
-    const auv_earth_4dof_real *MODELGEN_RESTRICT d,
+int auv_earth_4dof_prepare(
     const auv_earth_4dof_real *MODELGEN_RESTRICT p,
-    auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
+    auv_earth_4dof_params_t *MODELGEN_RESTRICT prm)
 {
-    /* 89 operations after CSE (40 add, 43 mul, 4 div, 2 calls); 24 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_real t0 = cos(x[3]);
-    const auv_earth_4dof_real t1 = sin(x[3]);
-    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_real t3 = t0*t2;
-    const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
-    const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = t0*t0;
-    const auv_earth_4dof_real t7 = p[6]*t2;
-    const auv_earth_4dof_real t8 = t1*t1;
-    const auv_earth_4dof_real t9 = p[7]*t4;
-    const auv_earth_4dof_real t10 = t0*t1;
-    const auv_earth_4dof_real t11 = t10*(t7 - t9);
-    const auv_earth_4dof_real t12 = p[0]*t2;
-    const auv_earth_4dof_real t13 = p[3]*t2;
-    const auv_earth_4dof_real t14 = u[0] + d[0];
-    const auv_earth_4dof_real t15 = p[2]*t4;
-    const auv_earth_4dof_real t16 = p[0]*t4;
-    const auv_earth_4dof_real t17 = t12 + t15 - t13 - t16;
-    const auv_earth_4dof_real t18 = x[7]*t10;
-    const auv_earth_4dof_real t19 = t17*t18;
-    const auv_earth_4dof_real t20 = t15 - t16;
-    const auv_earth_4dof_real t21 = t1*t2;
-    const auv_earth_4dof_real t22 = p[2] - p[3];
-    const auv_earth_4dof_real t23 = t6 - t8;
-    xdot[0] = x[4];
-    auv_earth_4dof_real check_sum_ = xdot[0];
-    xdot[1] = x[5];
-    check_sum_ += xdot[1];
-    xdot[2] = x[6];
-    check_sum_ += xdot[2];
-    xdot[3] = x[7];
-    check_sum_ += xdot[3];
-    xdot[4] = t14*t3 + x[4]*(-t19 + t6*t7 + t8*t9) + x[5]*(t11 + x[7]*(-1.0 + t6*(t12 - t13) - t20*t8)) - t1*t5;
-    check_sum_ += xdot[4];
-    xdot[5] = t0*t5 + t14*t21 + x[4]*(t11 + x[7]*(1.0 + t20*t6 + t8*(t13 - t12))) + x[5]*(t19 + t6*t9 + t7*t8);
-    check_sum_ += xdot[5];
-    xdot[6] = (p[10] + u[1] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
-    check_sum_ += xdot[6];
-    xdot[7] = (u[2] + d[3] + p[9]*x[7] + t10*t22*((x[4]*x[4]) - (x[5]*x[5])) + x[4]*x[5]*(p[3]*t23 - p[2]*t23))/(p[1] - p[5]);
-    check_sum_ += xdot[7];
+    /* 28 operations after CSE (5 add, 19 mul, 4 div, 0 calls); 23 temporaries; 0 structural zeros written as constants */
+    prm->p[0] = p[0];
+    prm->p[1] = p[1];
+    prm->p[2] = p[2];
+    prm->p[3] = p[3];
+    prm->p[4] = p[4];
+    prm->p[5] = p[5];
+    prm->p[6] = p[6];
+    prm->p[7] = p[7];
+    prm->p[8] = p[8];
+    prm->p[9] = p[9];
+    prm->p[10] = p[10];
+    prm->p[11] = p[11];
+    const auv_earth_4dof_real t0 = 1.0/(p[0] - p[2]);
+    const auv_earth_4dof_real t1 = p[6]*t0;
+    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[3]);
+    const auv_earth_4dof_real t3 = p[7]*t2;
+    const auv_earth_4dof_real t4 = p[3]*t0;
+    const auv_earth_4dof_real t5 = p[0]*t2;
+    const auv_earth_4dof_real t6 = p[2]*t2;
+    const auv_earth_4dof_real t7 = p[0]*t0;
+    const auv_earth_4dof_real t8 = 1.0/(p[0] - p[4]);
+    const auv_earth_4dof_real t9 = p[8]*t8;
+    const auv_earth_4dof_real t10 = t8*(p[10] - p[11]);
+    const auv_earth_4dof_real t11 = 1.0/(p[1] - p[5]);
+    const auv_earth_4dof_real t12 = p[2]*t11;
+    const auv_earth_4dof_real t13 = p[3]*t11;
+    const auv_earth_4dof_real t14 = p[9]*t11;
+    const auv_earth_4dof_real t15 = 2.0*t1;
+    const auv_earth_4dof_real t16 = 2.0*t3;
+    const auv_earth_4dof_real t17 = -2.0*t6;
+    const auv_earth_4dof_real t18 = -2.0*t7;
+    const auv_earth_4dof_real t19 = 2.0*t4;
+    const auv_earth_4dof_real t20 = 2.0*t5;
+    const auv_earth_4dof_real t21 = -4.0*t13;
+    const auv_earth_4dof_real t22 = 4.0*t12;
+    prm->k[0] = t1;
+    auv_earth_4dof_real check_sum_ = prm->k[0];
+    prm->k[1] = t3;
+    check_sum_ += prm->k[1];
+    prm->k[2] = t4;
+    check_sum_ += prm->k[2];
+    prm->k[3] = t5;
+    check_sum_ += prm->k[3];
+    prm->k[4] = -t6;
+    check_sum_ += prm->k[4];
+    prm->k[5] = -t7;
+    check_sum_ += prm->k[5];
+    prm->k[6] = t7;
+    check_sum_ += prm->k[6];
+    prm->k[7] = -t3;
+    check_sum_ += prm->k[7];
+    prm->k[8] = -t4;
+    check_sum_ += prm->k[8];
+    prm->k[9] = t0;
+    check_sum_ += prm->k[9];
+    prm->k[10] = -t2;
+    check_sum_ += prm->k[10];
+    prm->k[11] = t6;
+    check_sum_ += prm->k[11];
+    prm->k[12] = -t5;
+    check_sum_ += prm->k[12];
+    prm->k[13] = t2;
+    check_sum_ += prm->k[13];
+    prm->k[14] = t8;
+    check_sum_ += prm->k[14];
+    prm->k[15] = t9;
+    check_sum_ += prm->k[15];
+    prm->k[16] = t10;
+    check_sum_ += prm->k[16];
+    prm->k[17] = t11;
+    check_sum_ += prm->k[17];
+    prm->k[18] = t12;
+    check_sum_ += prm->k[18];
+    prm->k[19] = t13;
+    check_sum_ += prm->k[19];
+    prm->k[20] = -t12;
+    check_sum_ += prm->k[20];
+    prm->k[21] = -t13;
+    check_sum_ += prm->k[21];
+    prm->k[22] = t14;
+    check_sum_ += prm->k[22];
+    prm->k[23] = -t15;
+    check_sum_ += prm->k[23];
+    prm->k[24] = t16;
+    check_sum_ += prm->k[24];
+    prm->k[25] = -t1;
+    check_sum_ += prm->k[25];
+    prm->k[26] = t17;
+    check_sum_ += prm->k[26];
+    prm->k[27] = t18;
+    check_sum_ += prm->k[27];
+    prm->k[28] = t19;
+    check_sum_ += prm->k[28];
+    prm->k[29] = t20;
+    check_sum_ += prm->k[29];
+    prm->k[30] = -t0;
+    check_sum_ += prm->k[30];
+    prm->k[31] = -t16;
+    check_sum_ += prm->k[31];
+    prm->k[32] = t15;
+    check_sum_ += prm->k[32];
+    prm->k[33] = t21;
+    check_sum_ += prm->k[33];
+    prm->k[34] = t22;
+    check_sum_ += prm->k[34];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
@@ -66,59 +128,80 @@ int auv_earth_4dof_rhs(
     return 0;
 }
 
+int auv_earth_4dof_rhs(
+    const auv_earth_4dof_real *MODELGEN_RESTRICT x,
+    const auv_earth_4dof_real *MODELGEN_RESTRICT u,
+    const auv_earth_4dof_real *MODELGEN_RESTRICT d,
+    const auv_earth_4dof_params_t *MODELGEN_RESTRICT prm,
+    auv_earth_4dof_real *MODELGEN_RESTRICT xdot)
+{
+    /* 79 operations after CSE (35 add, 42 mul, 0 div, 2 calls); 18 temporaries; 0 structural zeros written as constants */
+    const auv_earth_4dof_real t0 = cos(x[3]);
+    const auv_earth_4dof_real t1 = sin(x[3]);
+    const auv_earth_4dof_real t2 = prm->k[9]*t0;
+    const auv_earth_4dof_real t3 = t0*t0;
+    const auv_earth_4dof_real t4 = t1*t1;
+    const auv_earth_4dof_real t5 = t0*t1;
+    const auv_earth_4dof_real t6 = x[7]*t5;
+    const auv_earth_4dof_real t7 = x[7]*t4;
+    const auv_earth_4dof_real t8 = x[7]*t3;
+    const auv_earth_4dof_real t9 = t5*(prm->k[0] + prm->k[7]);
+    const auv_earth_4dof_real t10 = u[0] + d[0];
+    const auv_earth_4dof_real t11 = prm->k[3] + prm->k[4];
+    const auv_earth_4dof_real t12 = prm->k[2] + prm->k[5];
+    const auv_earth_4dof_real t13 = prm->k[6] + prm->k[8];
+    const auv_earth_4dof_real t14 = prm->k[9]*t1;
+    const auv_earth_4dof_real t15 = prm->k[11] + prm->k[12];
+    const auv_earth_4dof_real t16 = prm->k[19] + prm->k[20];
+    const auv_earth_4dof_real t17 = prm->k[18] + prm->k[21];
+    xdot[0] = x[4];
+    xdot[1] = x[5];
+    xdot[2] = x[6];
+    xdot[3] = x[7];
+    xdot[4] = t10*t2 + x[4]*(prm->k[0]*t3 + prm->k[1]*t4 + t6*(t11 + t12)) + x[5]*(t9 - x[7] + t11*t7 + t13*t8) + prm->k[10]*t1*d[1];
+    xdot[5] = t10*t14 + x[4]*(x[7] + t9 + t12*t7 + t15*t8) + x[5]*(prm->k[0]*t4 + prm->k[1]*t3 + t6*(t13 + t15)) + prm->k[13]*t0*d[1];
+    xdot[6] = prm->k[16] + prm->k[14]*(u[1] + d[2]) + prm->k[15]*x[6];
+    xdot[7] = prm->k[17]*(u[2] + d[3]) + prm->k[22]*x[7] + t5*(t16*(x[5]*x[5]) + t17*(x[4]*x[4])) + x[4]*x[5]*(t16*t3 + t17*t4);
+    return 0;
+}
+
 int auv_earth_4dof_rhs_jac_x(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 115 operations after CSE (46 add, 63 mul, 4 div, 2 calls); 45 temporaries; 47 structural zeros written as constants */
+    /* 106 operations after CSE (47 add, 57 mul, 0 div, 2 calls); 29 temporaries; 47 structural zeros written as constants */
     const auv_earth_4dof_real t0 = sin(x[3]);
     const auv_earth_4dof_real t1 = cos(x[3]);
-    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_real t3 = t0*t2;
-    const auv_earth_4dof_real t4 = 1.0/(p[0] - p[3]);
-    const auv_earth_4dof_real t5 = t4*d[1];
-    const auv_earth_4dof_real t6 = p[2]*t4;
-    const auv_earth_4dof_real t7 = p[0]*t2;
-    const auv_earth_4dof_real t8 = p[3]*t2;
-    const auv_earth_4dof_real t9 = p[0]*t4;
-    const auv_earth_4dof_real t10 = t6 + t7 - t8 - t9;
-    const auv_earth_4dof_real t11 = t0*t1;
-    const auv_earth_4dof_real t12 = t10*t11;
-    const auv_earth_4dof_real t13 = -x[7]*t12;
-    const auv_earth_4dof_real t14 = t0*t0;
-    const auv_earth_4dof_real t15 = p[6]*t2;
-    const auv_earth_4dof_real t16 = t1*t1;
-    const auv_earth_4dof_real t17 = p[7]*t4;
-    const auv_earth_4dof_real t18 = t14*t17 + t15*t16;
-    const auv_earth_4dof_real t19 = t14*t15;
-    const auv_earth_4dof_real t20 = t16*t17;
-    const auv_earth_4dof_real t21 = t19 + t20;
-    const auv_earth_4dof_real t22 = t18 - t21 + 2.0*t13;
-    const auv_earth_4dof_real t23 = u[0] + d[0];
-    const auv_earth_4dof_real t24 = t11*t15;
-    const auv_earth_4dof_real t25 = 2.0*t24;
-    const auv_earth_4dof_real t26 = t11*t17;
-    const auv_earth_4dof_real t27 = 2.0*t26;
-    const auv_earth_4dof_real t28 = t14*t7;
-    const auv_earth_4dof_real t29 = t16*t9;
-    const auv_earth_4dof_real t30 = t16*t6;
-    const auv_earth_4dof_real t31 = t14*t8;
-    const auv_earth_4dof_real t32 = t14*(t6 - t9) + t16*(t8 - t7);
-    const auv_earth_4dof_real t33 = t28 + t29 + t32 - t30 - t31;
-    const auv_earth_4dof_real t34 = t27 - t25 + x[7]*t33;
-    const auv_earth_4dof_real t35 = -1.0 - t32;
-    const auv_earth_4dof_real t36 = t24 - t26;
-    const auv_earth_4dof_real t37 = t1*t2;
-    const auv_earth_4dof_real t38 = 1.0 + t30 + t31 - t28 - t29;
-    const auv_earth_4dof_real t39 = 1.0/(p[1] - p[5]);
-    const auv_earth_4dof_real t40 = p[2] - p[3];
-    const auv_earth_4dof_real t41 = t40*x[4];
-    const auv_earth_4dof_real t42 = t16 - t14;
-    const auv_earth_4dof_real t43 = p[3]*t42 - p[2]*t42;
-    const auv_earth_4dof_real t44 = 2.0*t11;
+    const auv_earth_4dof_real t2 = prm->k[30]*t0;
+    const auv_earth_4dof_real t3 = prm->k[10]*d[1];
+    const auv_earth_4dof_real t4 = t0*t0;
+    const auv_earth_4dof_real t5 = t1*t1;
+    const auv_earth_4dof_real t6 = t0*t1;
+    const auv_earth_4dof_real t7 = x[7]*t6;
+    const auv_earth_4dof_real t8 = prm->k[0]*t5 + prm->k[1]*t4;
+    const auv_earth_4dof_real t9 = t8 + prm->k[25]*t4 + prm->k[7]*t5 + t7*(prm->k[26] + prm->k[27] + prm->k[28] + prm->k[29]);
+    const auv_earth_4dof_real t10 = prm->k[3] + prm->k[4];
+    const auv_earth_4dof_real t11 = prm->k[2] + prm->k[5];
+    const auv_earth_4dof_real t12 = t10 + t11;
+    const auv_earth_4dof_real t13 = prm->k[6] + prm->k[8];
+    const auv_earth_4dof_real t14 = prm->k[11] + prm->k[12];
+    const auv_earth_4dof_real t15 = t13 + t14;
+    const auv_earth_4dof_real t16 = u[0] + d[0];
+    const auv_earth_4dof_real t17 = t10*t4 + t13*t5;
+    const auv_earth_4dof_real t18 = -1.0 + t17;
+    const auv_earth_4dof_real t19 = t6*(prm->k[0] + prm->k[7]);
+    const auv_earth_4dof_real t20 = t6*x[4];
+    const auv_earth_4dof_real t21 = prm->k[9]*t1;
+    const auv_earth_4dof_real t22 = t11*t4 + t14*t5;
+    const auv_earth_4dof_real t23 = 1.0 + t22;
+    const auv_earth_4dof_real t24 = t6*x[5];
+    const auv_earth_4dof_real t25 = prm->k[18] + prm->k[21];
+    const auv_earth_4dof_real t26 = prm->k[19] + prm->k[20];
+    const auv_earth_4dof_real t27 = t25*t4 + t26*t5;
+    const auv_earth_4dof_real t28 = t27*x[5];
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -154,56 +237,35 @@ int auv_earth_4dof_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t22*x[5] + t34*x[4] - t1*t5 - t23*t3;
-    auv_earth_4dof_real check_sum_ = jac[35];
-    jac[36] = t13 + t18;
-    check_sum_ += jac[36];
-    jac[37] = t36 + x[7]*t35;
-    check_sum_ += jac[37];
+    jac[35] = t1*t3 + t16*t2 + t9*x[5] + x[4]*(x[7]*(t12*t5 + t15*t4) + t6*(prm->k[23] + prm->k[24]));
+    jac[36] = t8 + t12*t7;
+    jac[37] = t19 + x[7]*t18;
     jac[38] = 0.0;
-    jac[39] = t35*x[5] - t12*x[4];
-    check_sum_ += jac[39];
+    jac[39] = t12*t20 + t18*x[5];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = t22*x[4] + t23*t37 - t0*t5 - t34*x[5];
-    check_sum_ += jac[43];
-    jac[44] = t36 + x[7]*t38;
-    check_sum_ += jac[44];
-    jac[45] = t21 - t13;
-    check_sum_ += jac[45];
+    jac[43] = t0*t3 + t16*t21 + t9*x[4] + x[5]*(x[7]*(t17 + t22) + t6*(prm->k[31] + prm->k[32]));
+    jac[44] = t19 + x[7]*t23;
+    jac[45] = prm->k[0]*t4 + prm->k[1]*t5 + t15*t7;
     jac[46] = 0.0;
-    jac[47] = t12*x[5] + t38*x[4];
-    check_sum_ += jac[47];
+    jac[47] = t15*t24 + t23*x[4];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
     jac[51] = 0.0;
     jac[52] = 0.0;
     jac[53] = 0.0;
-    jac[54] = p[8]/(p[0] - p[4]);
-    check_sum_ += jac[54];
+    jac[54] = prm->k[15];
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t39*(t43*((x[5]*x[5]) - (x[4]*x[4])) + 4.0*t11*t41*x[5]);
-    check_sum_ += jac[59];
-    jac[60] = t39*(t41*t44 + t43*x[5]);
-    check_sum_ += jac[60];
-    jac[61] = t39*(t43*x[4] - t40*t44*x[5]);
-    check_sum_ += jac[61];
+    jac[59] = x[5]*(t28 + t20*(prm->k[33] + prm->k[34])) + (x[4]*x[4])*(t25*t5 + t26*t4);
+    jac[60] = t28 + 2.0*t20*t25;
+    jac[61] = t27*x[4] + 2.0*t24*t26;
     jac[62] = 0.0;
-    jac[63] = p[9]*t39;
-    check_sum_ += jac[63];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[63] = prm->k[22];
     return 0;
 }
 
@@ -211,15 +273,14 @@ int auv_earth_4dof_rhs_jac_u(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 10 operations after CSE (3 add, 2 mul, 3 div, 2 calls); 3 temporaries; 20 structural zeros written as constants */
+    /* 4 operations after CSE (0 add, 2 mul, 0 div, 2 calls); 2 temporaries; 20 structural zeros written as constants */
     (void)u;
     (void)d;
     const auv_earth_4dof_real t0 = cos(x[3]);
     const auv_earth_4dof_real t1 = sin(x[3]);
-    const auv_earth_4dof_real t2 = 1.0/(p[0] - p[2]);
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -232,30 +293,18 @@ int auv_earth_4dof_rhs_jac_u(
     jac[9] = 0.0;
     jac[10] = 0.0;
     jac[11] = 0.0;
-    jac[12] = t0*t2;
-    auv_earth_4dof_real check_sum_ = jac[12];
+    jac[12] = prm->k[9]*t0;
     jac[13] = 0.0;
     jac[14] = 0.0;
-    jac[15] = t1*t2;
-    check_sum_ += jac[15];
+    jac[15] = prm->k[9]*t1;
     jac[16] = 0.0;
     jac[17] = 0.0;
     jac[18] = 0.0;
-    jac[19] = 1.0/(p[0] - p[4]);
-    check_sum_ += jac[19];
+    jac[19] = prm->k[14];
     jac[20] = 0.0;
     jac[21] = 0.0;
     jac[22] = 0.0;
-    jac[23] = 1.0/(p[1] - p[5]);
-    check_sum_ += jac[23];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[23] = prm->k[17];
     return 0;
 }
 
@@ -263,13 +312,13 @@ int auv_earth_4dof_output(
     const auv_earth_4dof_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_real *MODELGEN_RESTRICT y)
 {
     /* 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     (void)u;
     (void)d;
-    (void)p;
+    (void)prm;
     y[0] = x[0];
     y[1] = x[1];
     y[2] = x[2];

@@ -7,56 +7,116 @@
 
 #include <math.h>
 
-int auv_earth_4dof_full_rhs(
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
+int auv_earth_4dof_full_prepare(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
-    auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot)
+    auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm)
 {
-    /* 91 operations after CSE (41 add, 44 mul, 4 div, 2 calls); 26 temporaries; 0 structural zeros written as constants */
-    const auv_earth_4dof_full_real t0 = cos(x[3]);
-    const auv_earth_4dof_full_real t1 = sin(x[3]);
-    const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_full_real t3 = t0*t2;
-    const auv_earth_4dof_full_real t4 = 1.0/(p[0] - p[3]);
-    const auv_earth_4dof_full_real t5 = t1*t4;
-    const auv_earth_4dof_full_real t6 = t0*t0;
-    const auv_earth_4dof_full_real t7 = p[6]*t2;
-    const auv_earth_4dof_full_real t8 = t1*t1;
-    const auv_earth_4dof_full_real t9 = p[7]*t4;
-    const auv_earth_4dof_full_real t10 = t0*t1;
-    const auv_earth_4dof_full_real t11 = t10*(t7 - t9);
-    const auv_earth_4dof_full_real t12 = p[0]*t2;
-    const auv_earth_4dof_full_real t13 = p[3]*t2;
-    const auv_earth_4dof_full_real t14 = u[0] + d[0];
-    const auv_earth_4dof_full_real t15 = u[1] + d[1];
-    const auv_earth_4dof_full_real t16 = p[2]*t4;
-    const auv_earth_4dof_full_real t17 = p[0]*t4;
-    const auv_earth_4dof_full_real t18 = t12 + t16 - t13 - t17;
-    const auv_earth_4dof_full_real t19 = x[7]*t10;
-    const auv_earth_4dof_full_real t20 = t18*t19;
-    const auv_earth_4dof_full_real t21 = t16 - t17;
-    const auv_earth_4dof_full_real t22 = t1*t2;
-    const auv_earth_4dof_full_real t23 = t0*t4;
-    const auv_earth_4dof_full_real t24 = p[2] - p[3];
-    const auv_earth_4dof_full_real t25 = t6 - t8;
-    xdot[0] = x[4];
-    auv_earth_4dof_full_real check_sum_ = xdot[0];
-    xdot[1] = x[5];
-    check_sum_ += xdot[1];
-    xdot[2] = x[6];
-    check_sum_ += xdot[2];
-    xdot[3] = x[7];
-    check_sum_ += xdot[3];
-    xdot[4] = t14*t3 + x[4]*(-t20 + t6*t7 + t8*t9) + x[5]*(t11 + x[7]*(-1.0 + t6*(t12 - t13) - t21*t8)) - t15*t5;
-    check_sum_ += xdot[4];
-    xdot[5] = t14*t22 + t15*t23 + x[4]*(t11 + x[7]*(1.0 + t21*t6 + t8*(t13 - t12))) + x[5]*(t20 + t6*t9 + t7*t8);
-    check_sum_ += xdot[5];
-    xdot[6] = (p[10] + u[2] + d[2] - p[11] + p[8]*x[6])/(p[0] - p[4]);
-    check_sum_ += xdot[6];
-    xdot[7] = (u[3] + d[3] + p[9]*x[7] + t10*t24*((x[4]*x[4]) - (x[5]*x[5])) + x[4]*x[5]*(p[3]*t25 - p[2]*t25))/(p[1] - p[5]);
-    check_sum_ += xdot[7];
+    /* 28 operations after CSE (5 add, 19 mul, 4 div, 0 calls); 23 temporaries; 0 structural zeros written as constants */
+    prm->p[0] = p[0];
+    prm->p[1] = p[1];
+    prm->p[2] = p[2];
+    prm->p[3] = p[3];
+    prm->p[4] = p[4];
+    prm->p[5] = p[5];
+    prm->p[6] = p[6];
+    prm->p[7] = p[7];
+    prm->p[8] = p[8];
+    prm->p[9] = p[9];
+    prm->p[10] = p[10];
+    prm->p[11] = p[11];
+    const auv_earth_4dof_full_real t0 = 1.0/(p[0] - p[2]);
+    const auv_earth_4dof_full_real t1 = p[6]*t0;
+    const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[3]);
+    const auv_earth_4dof_full_real t3 = p[7]*t2;
+    const auv_earth_4dof_full_real t4 = p[3]*t0;
+    const auv_earth_4dof_full_real t5 = p[0]*t2;
+    const auv_earth_4dof_full_real t6 = p[2]*t2;
+    const auv_earth_4dof_full_real t7 = p[0]*t0;
+    const auv_earth_4dof_full_real t8 = 1.0/(p[0] - p[4]);
+    const auv_earth_4dof_full_real t9 = p[8]*t8;
+    const auv_earth_4dof_full_real t10 = t8*(p[10] - p[11]);
+    const auv_earth_4dof_full_real t11 = 1.0/(p[1] - p[5]);
+    const auv_earth_4dof_full_real t12 = p[2]*t11;
+    const auv_earth_4dof_full_real t13 = p[3]*t11;
+    const auv_earth_4dof_full_real t14 = p[9]*t11;
+    const auv_earth_4dof_full_real t15 = 2.0*t1;
+    const auv_earth_4dof_full_real t16 = 2.0*t3;
+    const auv_earth_4dof_full_real t17 = -2.0*t6;
+    const auv_earth_4dof_full_real t18 = -2.0*t7;
+    const auv_earth_4dof_full_real t19 = 2.0*t4;
+    const auv_earth_4dof_full_real t20 = 2.0*t5;
+    const auv_earth_4dof_full_real t21 = -4.0*t13;
+    const auv_earth_4dof_full_real t22 = 4.0*t12;
+    prm->k[0] = t1;
+    auv_earth_4dof_full_real check_sum_ = prm->k[0];
+    prm->k[1] = t3;
+    check_sum_ += prm->k[1];
+    prm->k[2] = t4;
+    check_sum_ += prm->k[2];
+    prm->k[3] = t5;
+    check_sum_ += prm->k[3];
+    prm->k[4] = -t6;
+    check_sum_ += prm->k[4];
+    prm->k[5] = -t7;
+    check_sum_ += prm->k[5];
+    prm->k[6] = t7;
+    check_sum_ += prm->k[6];
+    prm->k[7] = -t3;
+    check_sum_ += prm->k[7];
+    prm->k[8] = -t4;
+    check_sum_ += prm->k[8];
+    prm->k[9] = t0;
+    check_sum_ += prm->k[9];
+    prm->k[10] = -t2;
+    check_sum_ += prm->k[10];
+    prm->k[11] = t6;
+    check_sum_ += prm->k[11];
+    prm->k[12] = -t5;
+    check_sum_ += prm->k[12];
+    prm->k[13] = t2;
+    check_sum_ += prm->k[13];
+    prm->k[14] = t8;
+    check_sum_ += prm->k[14];
+    prm->k[15] = t9;
+    check_sum_ += prm->k[15];
+    prm->k[16] = t10;
+    check_sum_ += prm->k[16];
+    prm->k[17] = t11;
+    check_sum_ += prm->k[17];
+    prm->k[18] = t12;
+    check_sum_ += prm->k[18];
+    prm->k[19] = t13;
+    check_sum_ += prm->k[19];
+    prm->k[20] = -t12;
+    check_sum_ += prm->k[20];
+    prm->k[21] = -t13;
+    check_sum_ += prm->k[21];
+    prm->k[22] = t14;
+    check_sum_ += prm->k[22];
+    prm->k[23] = -t15;
+    check_sum_ += prm->k[23];
+    prm->k[24] = t16;
+    check_sum_ += prm->k[24];
+    prm->k[25] = -t1;
+    check_sum_ += prm->k[25];
+    prm->k[26] = t17;
+    check_sum_ += prm->k[26];
+    prm->k[27] = t18;
+    check_sum_ += prm->k[27];
+    prm->k[28] = t19;
+    check_sum_ += prm->k[28];
+    prm->k[29] = t20;
+    check_sum_ += prm->k[29];
+    prm->k[30] = -t0;
+    check_sum_ += prm->k[30];
+    prm->k[31] = -t16;
+    check_sum_ += prm->k[31];
+    prm->k[32] = t15;
+    check_sum_ += prm->k[32];
+    prm->k[33] = t21;
+    check_sum_ += prm->k[33];
+    prm->k[34] = t22;
+    check_sum_ += prm->k[34];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
@@ -68,61 +128,85 @@ int auv_earth_4dof_full_rhs(
     return 0;
 }
 
+int auv_earth_4dof_full_rhs(
+    const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
+    const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
+    const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
+    auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot)
+{
+    /* 80 operations after CSE (36 add, 42 mul, 0 div, 2 calls); 21 temporaries; 0 structural zeros written as constants */
+    const auv_earth_4dof_full_real t0 = cos(x[3]);
+    const auv_earth_4dof_full_real t1 = sin(x[3]);
+    const auv_earth_4dof_full_real t2 = prm->k[9]*t0;
+    const auv_earth_4dof_full_real t3 = prm->k[10]*t1;
+    const auv_earth_4dof_full_real t4 = t0*t0;
+    const auv_earth_4dof_full_real t5 = t1*t1;
+    const auv_earth_4dof_full_real t6 = t0*t1;
+    const auv_earth_4dof_full_real t7 = x[7]*t6;
+    const auv_earth_4dof_full_real t8 = x[7]*t5;
+    const auv_earth_4dof_full_real t9 = x[7]*t4;
+    const auv_earth_4dof_full_real t10 = t6*(prm->k[0] + prm->k[7]);
+    const auv_earth_4dof_full_real t11 = u[0] + d[0];
+    const auv_earth_4dof_full_real t12 = u[1] + d[1];
+    const auv_earth_4dof_full_real t13 = prm->k[3] + prm->k[4];
+    const auv_earth_4dof_full_real t14 = prm->k[2] + prm->k[5];
+    const auv_earth_4dof_full_real t15 = prm->k[6] + prm->k[8];
+    const auv_earth_4dof_full_real t16 = prm->k[9]*t1;
+    const auv_earth_4dof_full_real t17 = prm->k[13]*t0;
+    const auv_earth_4dof_full_real t18 = prm->k[11] + prm->k[12];
+    const auv_earth_4dof_full_real t19 = prm->k[19] + prm->k[20];
+    const auv_earth_4dof_full_real t20 = prm->k[18] + prm->k[21];
+    xdot[0] = x[4];
+    xdot[1] = x[5];
+    xdot[2] = x[6];
+    xdot[3] = x[7];
+    xdot[4] = t11*t2 + t12*t3 + x[4]*(prm->k[0]*t4 + prm->k[1]*t5 + t7*(t13 + t14)) + x[5]*(t10 - x[7] + t13*t8 + t15*t9);
+    xdot[5] = t11*t16 + t12*t17 + x[4]*(x[7] + t10 + t14*t8 + t18*t9) + x[5]*(prm->k[0]*t5 + prm->k[1]*t4 + t7*(t15 + t18));
+    xdot[6] = prm->k[16] + prm->k[14]*(u[2] + d[2]) + prm->k[15]*x[6];
+    xdot[7] = prm->k[17]*(u[3] + d[3]) + prm->k[22]*x[7] + t6*(t19*(x[5]*x[5]) + t20*(x[4]*x[4])) + x[4]*x[5]*(t19*t4 + t20*t5);
+    return 0;
+}
+
 int auv_earth_4dof_full_rhs_jac_x(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
-    /* 117 operations after CSE (47 add, 64 mul, 4 div, 2 calls); 47 temporaries; 47 structural zeros written as constants */
+    /* 108 operations after CSE (48 add, 58 mul, 0 div, 2 calls); 31 temporaries; 47 structural zeros written as constants */
     const auv_earth_4dof_full_real t0 = sin(x[3]);
     const auv_earth_4dof_full_real t1 = cos(x[3]);
-    const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_full_real t3 = t0*t2;
-    const auv_earth_4dof_full_real t4 = 1.0/(p[0] - p[3]);
-    const auv_earth_4dof_full_real t5 = t1*t4;
-    const auv_earth_4dof_full_real t6 = p[2]*t4;
-    const auv_earth_4dof_full_real t7 = p[0]*t2;
-    const auv_earth_4dof_full_real t8 = p[3]*t2;
-    const auv_earth_4dof_full_real t9 = p[0]*t4;
-    const auv_earth_4dof_full_real t10 = t6 + t7 - t8 - t9;
-    const auv_earth_4dof_full_real t11 = t0*t1;
-    const auv_earth_4dof_full_real t12 = t10*t11;
-    const auv_earth_4dof_full_real t13 = -x[7]*t12;
-    const auv_earth_4dof_full_real t14 = t0*t0;
-    const auv_earth_4dof_full_real t15 = p[6]*t2;
-    const auv_earth_4dof_full_real t16 = t1*t1;
-    const auv_earth_4dof_full_real t17 = p[7]*t4;
-    const auv_earth_4dof_full_real t18 = t14*t17 + t15*t16;
-    const auv_earth_4dof_full_real t19 = t14*t15;
-    const auv_earth_4dof_full_real t20 = t16*t17;
-    const auv_earth_4dof_full_real t21 = t19 + t20;
-    const auv_earth_4dof_full_real t22 = t18 - t21 + 2.0*t13;
-    const auv_earth_4dof_full_real t23 = u[0] + d[0];
-    const auv_earth_4dof_full_real t24 = -u[1] - d[1];
-    const auv_earth_4dof_full_real t25 = t11*t15;
-    const auv_earth_4dof_full_real t26 = 2.0*t25;
-    const auv_earth_4dof_full_real t27 = t11*t17;
-    const auv_earth_4dof_full_real t28 = 2.0*t27;
-    const auv_earth_4dof_full_real t29 = t14*t7;
-    const auv_earth_4dof_full_real t30 = t16*t9;
-    const auv_earth_4dof_full_real t31 = t16*t6;
-    const auv_earth_4dof_full_real t32 = t14*t8;
-    const auv_earth_4dof_full_real t33 = t14*(t6 - t9) + t16*(t8 - t7);
-    const auv_earth_4dof_full_real t34 = t29 + t30 + t33 - t31 - t32;
-    const auv_earth_4dof_full_real t35 = t28 - t26 + x[7]*t34;
-    const auv_earth_4dof_full_real t36 = -1.0 - t33;
-    const auv_earth_4dof_full_real t37 = t25 - t27;
-    const auv_earth_4dof_full_real t38 = t1*t2;
-    const auv_earth_4dof_full_real t39 = t0*t4;
-    const auv_earth_4dof_full_real t40 = 1.0 + t31 + t32 - t29 - t30;
-    const auv_earth_4dof_full_real t41 = 1.0/(p[1] - p[5]);
-    const auv_earth_4dof_full_real t42 = p[2] - p[3];
-    const auv_earth_4dof_full_real t43 = t42*x[4];
-    const auv_earth_4dof_full_real t44 = t16 - t14;
-    const auv_earth_4dof_full_real t45 = p[3]*t44 - p[2]*t44;
-    const auv_earth_4dof_full_real t46 = 2.0*t11;
+    const auv_earth_4dof_full_real t2 = prm->k[30]*t0;
+    const auv_earth_4dof_full_real t3 = prm->k[10]*t1;
+    const auv_earth_4dof_full_real t4 = t0*t0;
+    const auv_earth_4dof_full_real t5 = t1*t1;
+    const auv_earth_4dof_full_real t6 = t0*t1;
+    const auv_earth_4dof_full_real t7 = x[7]*t6;
+    const auv_earth_4dof_full_real t8 = prm->k[0]*t5 + prm->k[1]*t4;
+    const auv_earth_4dof_full_real t9 = t8 + prm->k[25]*t4 + prm->k[7]*t5 + t7*(prm->k[26] + prm->k[27] + prm->k[28] + prm->k[29]);
+    const auv_earth_4dof_full_real t10 = prm->k[3] + prm->k[4];
+    const auv_earth_4dof_full_real t11 = prm->k[2] + prm->k[5];
+    const auv_earth_4dof_full_real t12 = t10 + t11;
+    const auv_earth_4dof_full_real t13 = prm->k[6] + prm->k[8];
+    const auv_earth_4dof_full_real t14 = prm->k[11] + prm->k[12];
+    const auv_earth_4dof_full_real t15 = t13 + t14;
+    const auv_earth_4dof_full_real t16 = u[0] + d[0];
+    const auv_earth_4dof_full_real t17 = u[1] + d[1];
+    const auv_earth_4dof_full_real t18 = t10*t4 + t13*t5;
+    const auv_earth_4dof_full_real t19 = -1.0 + t18;
+    const auv_earth_4dof_full_real t20 = t6*(prm->k[0] + prm->k[7]);
+    const auv_earth_4dof_full_real t21 = t6*x[4];
+    const auv_earth_4dof_full_real t22 = prm->k[9]*t1;
+    const auv_earth_4dof_full_real t23 = prm->k[10]*t0;
+    const auv_earth_4dof_full_real t24 = t11*t4 + t14*t5;
+    const auv_earth_4dof_full_real t25 = 1.0 + t24;
+    const auv_earth_4dof_full_real t26 = t6*x[5];
+    const auv_earth_4dof_full_real t27 = prm->k[18] + prm->k[21];
+    const auv_earth_4dof_full_real t28 = prm->k[19] + prm->k[20];
+    const auv_earth_4dof_full_real t29 = t27*t4 + t28*t5;
+    const auv_earth_4dof_full_real t30 = t29*x[5];
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -158,56 +242,35 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[32] = 0.0;
     jac[33] = 0.0;
     jac[34] = 0.0;
-    jac[35] = t22*x[5] + t24*t5 + t35*x[4] - t23*t3;
-    auv_earth_4dof_full_real check_sum_ = jac[35];
-    jac[36] = t13 + t18;
-    check_sum_ += jac[36];
-    jac[37] = t37 + x[7]*t36;
-    check_sum_ += jac[37];
+    jac[35] = t16*t2 + t17*t3 + t9*x[5] + x[4]*(x[7]*(t12*t5 + t15*t4) + t6*(prm->k[23] + prm->k[24]));
+    jac[36] = t8 + t12*t7;
+    jac[37] = t20 + x[7]*t19;
     jac[38] = 0.0;
-    jac[39] = t36*x[5] - t12*x[4];
-    check_sum_ += jac[39];
+    jac[39] = t12*t21 + t19*x[5];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
-    jac[43] = t22*x[4] + t23*t38 + t24*t39 - t35*x[5];
-    check_sum_ += jac[43];
-    jac[44] = t37 + x[7]*t40;
-    check_sum_ += jac[44];
-    jac[45] = t21 - t13;
-    check_sum_ += jac[45];
+    jac[43] = t16*t22 + t17*t23 + t9*x[4] + x[5]*(x[7]*(t18 + t24) + t6*(prm->k[31] + prm->k[32]));
+    jac[44] = t20 + x[7]*t25;
+    jac[45] = prm->k[0]*t4 + prm->k[1]*t5 + t15*t7;
     jac[46] = 0.0;
-    jac[47] = t12*x[5] + t40*x[4];
-    check_sum_ += jac[47];
+    jac[47] = t15*t26 + t25*x[4];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
     jac[51] = 0.0;
     jac[52] = 0.0;
     jac[53] = 0.0;
-    jac[54] = p[8]/(p[0] - p[4]);
-    check_sum_ += jac[54];
+    jac[54] = prm->k[15];
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
-    jac[59] = t41*(t45*((x[5]*x[5]) - (x[4]*x[4])) + 4.0*t11*t43*x[5]);
-    check_sum_ += jac[59];
-    jac[60] = t41*(t43*t46 + t45*x[5]);
-    check_sum_ += jac[60];
-    jac[61] = t41*(t45*x[4] - t42*t46*x[5]);
-    check_sum_ += jac[61];
+    jac[59] = x[5]*(t30 + t21*(prm->k[33] + prm->k[34])) + (x[4]*x[4])*(t27*t5 + t28*t4);
+    jac[60] = t30 + 2.0*t21*t27;
+    jac[61] = t29*x[4] + 2.0*t26*t28;
     jac[62] = 0.0;
-    jac[63] = p[9]*t41;
-    check_sum_ += jac[63];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[63] = prm->k[22];
     return 0;
 }
 
@@ -215,16 +278,14 @@ int auv_earth_4dof_full_rhs_jac_u(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac)
 {
-    /* 14 operations after CSE (4 add, 4 mul, 4 div, 2 calls); 4 temporaries; 26 structural zeros written as constants */
+    /* 6 operations after CSE (0 add, 4 mul, 0 div, 2 calls); 2 temporaries; 26 structural zeros written as constants */
     (void)u;
     (void)d;
     const auv_earth_4dof_full_real t0 = cos(x[3]);
     const auv_earth_4dof_full_real t1 = sin(x[3]);
-    const auv_earth_4dof_full_real t2 = 1.0/(p[0] - p[2]);
-    const auv_earth_4dof_full_real t3 = 1.0/(p[0] - p[3]);
     jac[0] = 0.0;
     jac[1] = 0.0;
     jac[2] = 0.0;
@@ -241,36 +302,22 @@ int auv_earth_4dof_full_rhs_jac_u(
     jac[13] = 0.0;
     jac[14] = 0.0;
     jac[15] = 0.0;
-    jac[16] = t0*t2;
-    auv_earth_4dof_full_real check_sum_ = jac[16];
-    jac[17] = -t1*t3;
-    check_sum_ += jac[17];
+    jac[16] = prm->k[9]*t0;
+    jac[17] = prm->k[10]*t1;
     jac[18] = 0.0;
     jac[19] = 0.0;
-    jac[20] = t1*t2;
-    check_sum_ += jac[20];
-    jac[21] = t0*t3;
-    check_sum_ += jac[21];
+    jac[20] = prm->k[9]*t1;
+    jac[21] = prm->k[13]*t0;
     jac[22] = 0.0;
     jac[23] = 0.0;
     jac[24] = 0.0;
     jac[25] = 0.0;
-    jac[26] = 1.0/(p[0] - p[4]);
-    check_sum_ += jac[26];
+    jac[26] = prm->k[14];
     jac[27] = 0.0;
     jac[28] = 0.0;
     jac[29] = 0.0;
     jac[30] = 0.0;
-    jac[31] = 1.0/(p[1] - p[5]);
-    check_sum_ += jac[31];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[31] = prm->k[17];
     return 0;
 }
 
@@ -278,13 +325,13 @@ int auv_earth_4dof_full_output(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT y)
 {
     /* 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     (void)u;
     (void)d;
-    (void)p;
+    (void)prm;
     y[0] = x[0];
     y[1] = x[1];
     y[2] = x[2];

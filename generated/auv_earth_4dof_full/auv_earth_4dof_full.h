@@ -34,6 +34,70 @@ typedef double auv_earth_4dof_full_real;
 #define AUV_EARTH_4DOF_FULL_N_OUTPUTS 8
 
 /*
+ * Prepared parameters: everything that depends on the parameters alone, computed once per
+ * parameter set by auv_earth_4dof_full_prepare and read by every function below through prm.
+ * Fill it again whenever p changes.
+ * p: the parameter vector as given, 12 values:
+ *   p[0] = m, p[1] = Iz, p[2] = X_udot, p[3] = Y_vdot, p[4] = Z_wdot, p[5] = N_rdot, p[6] = X_u,
+ *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
+ * k: 35 derived entries:
+ *   k[0] = X_u/(-X_udot + m)
+ *   k[1] = Y_v/(-Y_vdot + m)
+ *   k[2] = Y_vdot/(-X_udot + m)
+ *   k[3] = m/(-Y_vdot + m)
+ *   k[4] = -X_udot/(-Y_vdot + m)
+ *   k[5] = -m/(-X_udot + m)
+ *   k[6] = m/(-X_udot + m)
+ *   k[7] = -Y_v/(-Y_vdot + m)
+ *   k[8] = -Y_vdot/(-X_udot + m)
+ *   k[9] = 1/(-X_udot + m)
+ *   k[10] = -1/(-Y_vdot + m)
+ *   k[11] = X_udot/(-Y_vdot + m)
+ *   k[12] = -m/(-Y_vdot + m)
+ *   k[13] = 1/(-Y_vdot + m)
+ *   k[14] = 1/(-Z_wdot + m)
+ *   k[15] = Z_w/(-Z_wdot + m)
+ *   k[16] = -B/(-Z_wdot + m) + W/(-Z_wdot + m)
+ *   k[17] = 1/(Iz - N_rdot)
+ *   k[18] = X_udot/(Iz - N_rdot)
+ *   k[19] = Y_vdot/(Iz - N_rdot)
+ *   k[20] = -X_udot/(Iz - N_rdot)
+ *   k[21] = -Y_vdot/(Iz - N_rdot)
+ *   k[22] = N_r/(Iz - N_rdot)
+ *   k[23] = -2*X_u/(-X_udot + m)
+ *   k[24] = 2*Y_v/(-Y_vdot + m)
+ *   k[25] = -X_u/(-X_udot + m)
+ *   k[26] = -2*X_udot/(-Y_vdot + m)
+ *   k[27] = -2*m/(-X_udot + m)
+ *   k[28] = 2*Y_vdot/(-X_udot + m)
+ *   k[29] = 2*m/(-Y_vdot + m)
+ *   k[30] = -1/(-X_udot + m)
+ *   k[31] = -2*Y_v/(-Y_vdot + m)
+ *   k[32] = 2*X_u/(-X_udot + m)
+ *   k[33] = -4*Y_vdot/(Iz - N_rdot)
+ *   k[34] = 4*X_udot/(Iz - N_rdot)
+ */
+typedef struct {
+    auv_earth_4dof_full_real p[12];
+    auv_earth_4dof_full_real k[35];
+} auv_earth_4dof_full_params_t;
+
+/*
+ * Fills *prm from the parameter vector p (the only function that reads p).
+ * Returns 1 on a parameter-only singularity (an entry of k not finite), which is when
+ *   -X_udot + m = 0,
+ *   -Y_vdot + m = 0,
+ *   -Z_wdot + m = 0,
+ *   Iz - N_rdot = 0;
+ * then prm must not be used. Otherwise returns 0.
+ *
+ * Cost: 28 operations after CSE (5 add, 19 mul, 4 div, 0 calls); 23 temporaries; 0 structural zeros written as constants.
+ */
+int auv_earth_4dof_full_prepare(
+    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm);
+
+/*
  * State derivative xdot = f(x) + G(x) u + E(x) d of model auv_earth_4dof_full (thesis eqs.
  * 2.8-2.11).
  *
@@ -44,20 +108,18 @@ typedef double auv_earth_4dof_full_real;
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = N
  * d: vector of 4; disturbance: tau_E1, tau_E2, tau_E3, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E6
- * p: vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
- *   p[0] = m, p[1] = Iz, p[2] = X_udot, p[3] = Y_vdot, p[4] = Z_wdot, p[5] = N_rdot, p[6] = X_u,
- *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
+ * prm: the prepared parameters, filled by auv_earth_4dof_full_prepare (see auv_earth_4dof_full_params_t)
  * xdot (output): vector of 8; state derivative dx/dt
  *   xdot[0] = dx/dt, xdot[1] = dy/dt, xdot[2] = dz/dt, xdot[3] = dpsi/dt, xdot[4] = dxdot/dt,
  *   xdot[5] = dydot/dt, xdot[6] = dzdot/dt, xdot[7] = dpsidot/dt
  *
- * Cost: 91 operations after CSE (41 add, 44 mul, 4 div, 2 calls); 26 temporaries; 0 structural zeros written as constants.
+ * Cost: 80 operations after CSE (36 add, 42 mul, 0 div, 2 calls); 21 temporaries; 0 structural zeros written as constants.
  */
 int auv_earth_4dof_full_rhs(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT xdot);
 
 /*
@@ -71,18 +133,16 @@ int auv_earth_4dof_full_rhs(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = N
  * d: vector of 4; disturbance: tau_E1, tau_E2, tau_E3, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E6
- * p: vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
- *   p[0] = m, p[1] = Iz, p[2] = X_udot, p[3] = Y_vdot, p[4] = Z_wdot, p[5] = N_rdot, p[6] = X_u,
- *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
+ * prm: the prepared parameters, filled by auv_earth_4dof_full_prepare (see auv_earth_4dof_full_params_t)
  * jac (output): 8 x 8 matrix, row-major (64 values, element (i, j) at [i*8 + j]); d xdot / d x, 8 x 8: row i = state derivative i, column j = state j
  *
- * Cost: 117 operations after CSE (47 add, 64 mul, 4 div, 2 calls); 47 temporaries; 47 structural zeros written as constants.
+ * Cost: 108 operations after CSE (48 add, 58 mul, 0 div, 2 calls); 31 temporaries; 47 structural zeros written as constants.
  */
 int auv_earth_4dof_full_rhs_jac_x(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -96,18 +156,16 @@ int auv_earth_4dof_full_rhs_jac_x(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = N
  * d: vector of 4; disturbance: tau_E1, tau_E2, tau_E3, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E6
- * p: vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
- *   p[0] = m, p[1] = Iz, p[2] = X_udot, p[3] = Y_vdot, p[4] = Z_wdot, p[5] = N_rdot, p[6] = X_u,
- *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
+ * prm: the prepared parameters, filled by auv_earth_4dof_full_prepare (see auv_earth_4dof_full_params_t)
  * jac (output): 8 x 4 matrix, row-major (32 values, element (i, j) at [i*4 + j]); d xdot / d u = G(x), 8 x 4: row i = state derivative i, column j = input j
  *
- * Cost: 14 operations after CSE (4 add, 4 mul, 4 div, 2 calls); 4 temporaries; 26 structural zeros written as constants.
+ * Cost: 6 operations after CSE (0 add, 4 mul, 0 div, 2 calls); 2 temporaries; 26 structural zeros written as constants.
  */
 int auv_earth_4dof_full_rhs_jac_u(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -120,9 +178,7 @@ int auv_earth_4dof_full_rhs_jac_u(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = N
  * d: vector of 4; disturbance: tau_E1, tau_E2, tau_E3, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E6
- * p: vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
- *   p[0] = m, p[1] = Iz, p[2] = X_udot, p[3] = Y_vdot, p[4] = Z_wdot, p[5] = N_rdot, p[6] = X_u,
- *   p[7] = Y_v, p[8] = Z_w, p[9] = N_r, p[10] = W, p[11] = B
+ * prm: the prepared parameters, filled by auv_earth_4dof_full_prepare (see auv_earth_4dof_full_params_t)
  * y (output): vector of 8; measured output: y_x, y_y, y_z, y_psi, y_xdot, y_ydot, y_zdot, y_psidot
  *   y[0] = y_x, y[1] = y_y, y[2] = y_z, y[3] = y_psi, y[4] = y_xdot, y[5] = y_ydot, y[6] =
  *   y_zdot, y[7] = y_psidot
@@ -133,7 +189,7 @@ int auv_earth_4dof_full_output(
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT x,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT u,
     const auv_earth_4dof_full_real *MODELGEN_RESTRICT d,
-    const auv_earth_4dof_full_real *MODELGEN_RESTRICT p,
+    const auv_earth_4dof_full_params_t *MODELGEN_RESTRICT prm,
     auv_earth_4dof_full_real *MODELGEN_RESTRICT y);
 
 #ifdef __cplusplus

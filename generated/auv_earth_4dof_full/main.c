@@ -22,23 +22,30 @@ int main(void)
     auv_earth_4dof_full_real output_out[8];
     int status = 0;
     int i;
+    auv_earth_4dof_full_params_t prm;
 
-    status |= auv_earth_4dof_full_rhs(x, u, d, p, rhs_out);
+    /* once per parameter set: everything that depends on p alone */
+    if (auv_earth_4dof_full_prepare(p, &prm) != 0) {
+        fprintf(stderr, "auv_earth_4dof_full_prepare: singular parameter set\n");
+        return 1;
+    }
+
+    status |= auv_earth_4dof_full_rhs(x, u, d, &prm, rhs_out);
     for (i = 0; i < 8; ++i) {
         printf("rhs[%d] = %.17g\n", i, (double)rhs_out[i]);
     }
 
-    status |= auv_earth_4dof_full_rhs_jac_x(x, u, d, p, rhs_jac_x_out);
+    status |= auv_earth_4dof_full_rhs_jac_x(x, u, d, &prm, rhs_jac_x_out);
     for (i = 0; i < 64; ++i) {
         printf("rhs_jac_x[%d] = %.17g\n", i, (double)rhs_jac_x_out[i]);
     }
 
-    status |= auv_earth_4dof_full_rhs_jac_u(x, u, d, p, rhs_jac_u_out);
+    status |= auv_earth_4dof_full_rhs_jac_u(x, u, d, &prm, rhs_jac_u_out);
     for (i = 0; i < 32; ++i) {
         printf("rhs_jac_u[%d] = %.17g\n", i, (double)rhs_jac_u_out[i]);
     }
 
-    status |= auv_earth_4dof_full_output(x, u, d, p, output_out);
+    status |= auv_earth_4dof_full_output(x, u, d, &prm, output_out);
     for (i = 0; i < 8; ++i) {
         printf("output[%d] = %.17g\n", i, (double)output_out[i]);
     }

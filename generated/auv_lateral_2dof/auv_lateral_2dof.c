@@ -7,22 +7,33 @@
 
 #include <math.h>
 
-int auv_lateral_2dof_rhs(
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
+int auv_lateral_2dof_prepare(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
-    auv_lateral_2dof_real *MODELGEN_RESTRICT xdot)
+    auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm)
 {
-    /* 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
-    xdot[0] = x[2];
-    auv_lateral_2dof_real check_sum_ = xdot[0];
-    xdot[1] = x[3];
-    check_sum_ += xdot[1];
-    xdot[2] = (u[0] + d[0] + p[3]*x[2])/(p[0] - p[1]);
-    check_sum_ += xdot[2];
-    xdot[3] = (p[5] + u[1] + d[1] - p[6] + p[4]*x[3])/(p[0] - p[2]);
-    check_sum_ += xdot[3];
+    /* 8 operations after CSE (3 add, 3 mul, 2 div, 0 calls); 5 temporaries; 0 structural zeros written as constants */
+    prm->p[0] = p[0];
+    prm->p[1] = p[1];
+    prm->p[2] = p[2];
+    prm->p[3] = p[3];
+    prm->p[4] = p[4];
+    prm->p[5] = p[5];
+    prm->p[6] = p[6];
+    const auv_lateral_2dof_real t0 = 1.0/(p[0] - p[1]);
+    const auv_lateral_2dof_real t1 = p[3]*t0;
+    const auv_lateral_2dof_real t2 = 1.0/(p[0] - p[2]);
+    const auv_lateral_2dof_real t3 = p[4]*t2;
+    const auv_lateral_2dof_real t4 = t2*(p[5] - p[6]);
+    prm->k[0] = t0;
+    auv_lateral_2dof_real check_sum_ = prm->k[0];
+    prm->k[1] = t1;
+    check_sum_ += prm->k[1];
+    prm->k[2] = t2;
+    check_sum_ += prm->k[2];
+    prm->k[3] = t3;
+    check_sum_ += prm->k[3];
+    prm->k[4] = t4;
+    check_sum_ += prm->k[4];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
@@ -34,14 +45,29 @@ int auv_lateral_2dof_rhs(
     return 0;
 }
 
+int auv_lateral_2dof_rhs(
+    const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
+    const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
+    const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
+    auv_lateral_2dof_real *MODELGEN_RESTRICT xdot)
+{
+    /* 9 operations after CSE (5 add, 4 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
+    xdot[0] = x[2];
+    xdot[1] = x[3];
+    xdot[2] = prm->k[0]*(u[0] + d[0]) + prm->k[1]*x[2];
+    xdot[3] = prm->k[4] + prm->k[2]*(u[1] + d[1]) + prm->k[3]*x[3];
+    return 0;
+}
+
 int auv_lateral_2dof_rhs_jac_x(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 12 structural zeros written as constants */
+    /* 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 12 structural zeros written as constants */
     (void)x;
     (void)u;
     (void)d;
@@ -55,22 +81,12 @@ int auv_lateral_2dof_rhs_jac_x(
     jac[7] = 1.0;
     jac[8] = 0.0;
     jac[9] = 0.0;
-    jac[10] = p[3]/(p[0] - p[1]);
-    auv_lateral_2dof_real check_sum_ = jac[10];
+    jac[10] = prm->k[1];
     jac[11] = 0.0;
     jac[12] = 0.0;
     jac[13] = 0.0;
     jac[14] = 0.0;
-    jac[15] = p[4]/(p[0] - p[2]);
-    check_sum_ += jac[15];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[15] = prm->k[3];
     return 0;
 }
 
@@ -78,10 +94,10 @@ int auv_lateral_2dof_rhs_jac_u(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac)
 {
-    /* 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 6 structural zeros written as constants */
+    /* 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 6 structural zeros written as constants */
     (void)x;
     (void)u;
     (void)d;
@@ -89,20 +105,10 @@ int auv_lateral_2dof_rhs_jac_u(
     jac[1] = 0.0;
     jac[2] = 0.0;
     jac[3] = 0.0;
-    jac[4] = 1.0/(p[0] - p[1]);
-    auv_lateral_2dof_real check_sum_ = jac[4];
+    jac[4] = prm->k[0];
     jac[5] = 0.0;
     jac[6] = 0.0;
-    jac[7] = 1.0/(p[0] - p[2]);
-    check_sum_ += jac[7];
-#ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
-    if (!isfinite(check_sum_)) {
-        return 1;
-    }
-#else
-    (void)check_sum_;
-#endif
+    jac[7] = prm->k[2];
     return 0;
 }
 
@@ -110,13 +116,13 @@ int auv_lateral_2dof_output(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT y)
 {
     /* 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     (void)u;
     (void)d;
-    (void)p;
+    (void)prm;
     y[0] = x[0];
     y[1] = x[1];
     y[2] = x[2];

@@ -34,6 +34,37 @@ typedef double auv_lateral_2dof_real;
 #define AUV_LATERAL_2DOF_N_OUTPUTS 4
 
 /*
+ * Prepared parameters: everything that depends on the parameters alone, computed once per
+ * parameter set by auv_lateral_2dof_prepare and read by every function below through prm.
+ * Fill it again whenever p changes.
+ * p: the parameter vector as given, 7 values:
+ *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
+ * k: 5 derived entries:
+ *   k[0] = 1/(-X_udot + m)
+ *   k[1] = X_u/(-X_udot + m)
+ *   k[2] = 1/(-Z_wdot + m)
+ *   k[3] = Z_w/(-Z_wdot + m)
+ *   k[4] = -B/(-Z_wdot + m) + W/(-Z_wdot + m)
+ */
+typedef struct {
+    auv_lateral_2dof_real p[7];
+    auv_lateral_2dof_real k[5];
+} auv_lateral_2dof_params_t;
+
+/*
+ * Fills *prm from the parameter vector p (the only function that reads p).
+ * Returns 1 on a parameter-only singularity (an entry of k not finite), which is when
+ *   -X_udot + m = 0,
+ *   -Z_wdot + m = 0;
+ * then prm must not be used. Otherwise returns 0.
+ *
+ * Cost: 8 operations after CSE (3 add, 3 mul, 2 div, 0 calls); 5 temporaries; 0 structural zeros written as constants.
+ */
+int auv_lateral_2dof_prepare(
+    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm);
+
+/*
  * State derivative xdot = f(x) + G(x) u + E(x) d of model auv_lateral_2dof (thesis eqs.
  * 2.12-2.13).
  *
@@ -43,18 +74,17 @@ typedef double auv_lateral_2dof_real;
  *   u[0] = X, u[1] = Z
  * d: vector of 2; disturbance: tau_E1, tau_E3
  *   d[0] = tau_E1, d[1] = tau_E3
- * p: vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
- *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
+ * prm: the prepared parameters, filled by auv_lateral_2dof_prepare (see auv_lateral_2dof_params_t)
  * xdot (output): vector of 4; state derivative dx/dt
  *   xdot[0] = dx/dt, xdot[1] = dz/dt, xdot[2] = dxdot/dt, xdot[3] = dzdot/dt
  *
- * Cost: 12 operations after CSE (8 add, 2 mul, 2 div, 0 calls); 0 temporaries; 0 structural zeros written as constants.
+ * Cost: 9 operations after CSE (5 add, 4 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT xdot);
 
 /*
@@ -67,17 +97,16 @@ int auv_lateral_2dof_rhs(
  *   u[0] = X, u[1] = Z
  * d: vector of 2; disturbance: tau_E1, tau_E3
  *   d[0] = tau_E1, d[1] = tau_E3
- * p: vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
- *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
+ * prm: the prepared parameters, filled by auv_lateral_2dof_prepare (see auv_lateral_2dof_params_t)
  * jac (output): 4 x 4 matrix, row-major (16 values, element (i, j) at [i*4 + j]); d xdot / d x, 4 x 4: row i = state derivative i, column j = state j
  *
- * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 12 structural zeros written as constants.
+ * Cost: 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 12 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs_jac_x(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -90,17 +119,16 @@ int auv_lateral_2dof_rhs_jac_x(
  *   u[0] = X, u[1] = Z
  * d: vector of 2; disturbance: tau_E1, tau_E3
  *   d[0] = tau_E1, d[1] = tau_E3
- * p: vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
- *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
+ * prm: the prepared parameters, filled by auv_lateral_2dof_prepare (see auv_lateral_2dof_params_t)
  * jac (output): 4 x 2 matrix, row-major (8 values, element (i, j) at [i*2 + j]); d xdot / d u = G(x), 4 x 2: row i = state derivative i, column j = input j
  *
- * Cost: 4 operations after CSE (2 add, 0 mul, 2 div, 0 calls); 0 temporaries; 6 structural zeros written as constants.
+ * Cost: 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 6 structural zeros written as constants.
  */
 int auv_lateral_2dof_rhs_jac_u(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -112,8 +140,7 @@ int auv_lateral_2dof_rhs_jac_u(
  *   u[0] = X, u[1] = Z
  * d: vector of 2; disturbance: tau_E1, tau_E3
  *   d[0] = tau_E1, d[1] = tau_E3
- * p: vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
- *   p[0] = m, p[1] = X_udot, p[2] = Z_wdot, p[3] = X_u, p[4] = Z_w, p[5] = W, p[6] = B
+ * prm: the prepared parameters, filled by auv_lateral_2dof_prepare (see auv_lateral_2dof_params_t)
  * y (output): vector of 4; measured output: y_x, y_z, y_xdot, y_zdot
  *   y[0] = y_x, y[1] = y_z, y[2] = y_xdot, y[3] = y_zdot
  *
@@ -123,7 +150,7 @@ int auv_lateral_2dof_output(
     const auv_lateral_2dof_real *MODELGEN_RESTRICT x,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT u,
     const auv_lateral_2dof_real *MODELGEN_RESTRICT d,
-    const auv_lateral_2dof_real *MODELGEN_RESTRICT p,
+    const auv_lateral_2dof_params_t *MODELGEN_RESTRICT prm,
     auv_lateral_2dof_real *MODELGEN_RESTRICT y);
 
 #ifdef __cplusplus

@@ -34,6 +34,462 @@ typedef double fossen_6dof_real;
 #define FOSSEN_6DOF_N_OUTPUTS 12
 
 /*
+ * Prepared parameters: everything that depends on the parameters alone, computed once per
+ * parameter set by fossen_6dof_prepare and read by every function below through prm.
+ * Fill it again whenever p changes.
+ * p: the parameter vector as given, 27 values:
+ *   p[0] = m, p[1] = xg, p[2] = yg, p[3] = zg, p[4] = Ix, p[5] = Iy, p[6] = Iz, p[7] = Ixy, p[8]
+ *   = Ixz, p[9] = Iyz, p[10] = X_udot, p[11] = Y_vdot, p[12] = Z_wdot, p[13] = K_pdot, p[14] =
+ *   M_qdot, p[15] = N_rdot, p[16] = X_u, p[17] = Y_v, p[18] = Z_w, p[19] = K_p, p[20] = M_q,
+ *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
+ * k: 421 derived entries:
+ *   k[0] = an expression of 5055 operations of p (see prepare)
+ *   k[1] = an expression of 5210 operations of p (see prepare)
+ *   k[2] = an expression of 5209 operations of p (see prepare)
+ *   k[3] = an expression of 10431 operations of p (see prepare)
+ *   k[4] = an expression of 10273 operations of p (see prepare)
+ *   k[5] = an expression of 10274 operations of p (see prepare)
+ *   k[6] = -Z_wdot
+ *   k[7] = m*yg
+ *   k[8] = -m*xg
+ *   k[9] = -m
+ *   k[10] = m*zg
+ *   k[11] = B - W
+ *   k[12] = 1/(-X_udot + m)
+ *   k[13] = -Ixz
+ *   k[14] = -Iyz
+ *   k[15] = -N_rdot
+ *   k[16] = m*xg
+ *   k[17] = -m*yg
+ *   k[18] = -Iy
+ *   k[19] = -m*zg
+ *   k[20] = -B*yb + W*yg
+ *   k[21] = B*zb - W*zg
+ *   k[22] = -X_udot
+ *   k[23] = -B + W
+ *   k[24] = m*zg/(-Y_vdot + m)
+ *   k[25] = -Y_vdot
+ *   k[26] = -m*yg/(-Z_wdot + m)
+ *   k[27] = an expression of 2523 operations of p (see prepare)
+ *   k[28] = -Ixy
+ *   k[29] = -M_qdot
+ *   k[30] = -Ix
+ *   k[31] = -B*xb + W*xg
+ *   k[32] = m*yg/(-X_udot + m)
+ *   k[33] = -m*xg/(-Y_vdot + m)
+ *   k[34] = an expression of 2677 operations of p (see prepare)
+ *   k[35] = -Iz
+ *   k[36] = -K_pdot
+ *   k[37] = B*xb - W*xg
+ *   k[38] = m*xg/(-Z_wdot + m)
+ *   k[39] = -m*zg/(-X_udot + m)
+ *   k[40] = an expression of 2524 operations of p (see prepare)
+ *   k[41] = an expression of 2677 operations of p (see prepare)
+ *   k[42] = an expression of 2524 operations of p (see prepare)
+ *   k[43] = an expression of 5209 operations of p (see prepare)
+ *   k[44] = an expression of 5055 operations of p (see prepare)
+ *   k[45] = an expression of 5209 operations of p (see prepare)
+ *   k[46] = an expression of 10273 operations of p (see prepare)
+ *   k[47] = an expression of 10430 operations of p (see prepare)
+ *   k[48] = an expression of 10275 operations of p (see prepare)
+ *   k[49] = 1/(-Y_vdot + m)
+ *   k[50] = an expression of 2677 operations of p (see prepare)
+ *   k[51] = an expression of 5210 operations of p (see prepare)
+ *   k[52] = an expression of 5209 operations of p (see prepare)
+ *   k[53] = an expression of 5056 operations of p (see prepare)
+ *   k[54] = an expression of 10274 operations of p (see prepare)
+ *   k[55] = an expression of 10273 operations of p (see prepare)
+ *   k[56] = an expression of 10431 operations of p (see prepare)
+ *   k[57] = 1/(-Z_wdot + m)
+ *   k[58] = 1/(-X_udot - k[9])
+ *   k[59] = Z_wdot - m
+ *   k[60] = -k[59]
+ *   k[61] = -k[17]
+ *   k[62] = -k[16]
+ *   k[63] = Y_vdot - m
+ *   k[64] = -k[63]
+ *   k[65] = -k[60]
+ *   k[66] = -k[61]
+ *   k[67] = -k[10]
+ *   k[68] = -k[62]
+ *   k[69] = -k[62]
+ *   k[70] = X_u*k[58]
+ *   k[71] = m**3
+ *   k[72] = Ix*k[71]
+ *   k[73] = N_rdot*k[72]
+ *   k[74] = K_pdot*k[71]
+ *   k[75] = Iz*k[74]
+ *   k[76] = Ix*Iz
+ *   k[77] = X_udot*Y_vdot
+ *   k[78] = Z_wdot*k[77]
+ *   k[79] = k[76]*k[78]
+ *   k[80] = Ix*N_rdot
+ *   k[81] = k[77]*m
+ *   k[82] = k[80]*k[81]
+ *   k[83] = Z_wdot*m
+ *   k[84] = k[80]*k[83]
+ *   k[85] = X_udot*k[84]
+ *   k[86] = Y_vdot*k[84]
+ *   k[87] = k[76]*k[83]
+ *   k[88] = Iz*K_pdot
+ *   k[89] = k[81]*k[88]
+ *   k[90] = k[83]*k[88]
+ *   k[91] = X_udot*k[90]
+ *   k[92] = Y_vdot*k[90]
+ *   k[93] = K_pdot*N_rdot
+ *   k[94] = k[78]*k[93]
+ *   k[95] = k[83]*k[93]
+ *   k[96] = Iyz**2
+ *   k[97] = k[71]*k[96]
+ *   k[98] = Ixy**2
+ *   k[99] = k[71]*k[98]
+ *   k[100] = Ixz**2
+ *   k[101] = k[100]*k[71]
+ *   k[102] = m**5
+ *   k[103] = xg**4
+ *   k[104] = yg**4
+ *   k[105] = zg**4
+ *   k[106] = Ixy*k[71]
+ *   k[107] = Iyz*k[106]
+ *   k[108] = 2*Ixz
+ *   k[109] = m**2
+ *   k[110] = X_udot*k[109]
+ *   k[111] = k[110]*k[76]
+ *   k[112] = k[109]*k[76]
+ *   k[113] = Y_vdot*k[112]
+ *   k[114] = Z_wdot*k[112]
+ *   k[115] = k[77]*k[96]
+ *   k[116] = k[115]*m
+ *   k[117] = k[83]*k[96]
+ *   k[118] = X_udot*k[117]
+ *   k[119] = Y_vdot*k[117]
+ *   k[120] = k[109]*k[80]
+ *   k[121] = k[77]*k[98]
+ *   k[122] = k[121]*m
+ *   k[123] = k[83]*k[98]
+ *   k[124] = X_udot*k[123]
+ *   k[125] = Y_vdot*k[123]
+ *   k[126] = k[100]*k[77]
+ *   k[127] = k[126]*m
+ *   k[128] = k[100]*k[83]
+ *   k[129] = X_udot*k[128]
+ *   k[130] = Y_vdot*k[128]
+ *   k[131] = k[110]*k[93]
+ *   k[132] = k[109]*k[93]
+ *   k[133] = Y_vdot*k[132]
+ *   k[134] = Z_wdot*k[132]
+ *   k[135] = k[109]*k[88]
+ *   k[136] = Ixy*Iyz
+ *   k[137] = k[136]*k[83]
+ *   k[138] = xg**2
+ *   k[139] = m**4
+ *   k[140] = Ix*k[139]
+ *   k[141] = k[138]*k[140]
+ *   k[142] = yg**2
+ *   k[143] = k[140]*k[142]
+ *   k[144] = zg**2
+ *   k[145] = k[140]*k[144]
+ *   k[146] = X_udot*k[103]
+ *   k[147] = k[109]*k[98]
+ *   k[148] = k[100]*k[109]
+ *   k[149] = Iz*k[139]
+ *   k[150] = k[142]*k[149]
+ *   k[151] = k[144]*k[149]
+ *   k[152] = Y_vdot*k[139]
+ *   k[153] = k[104]*k[152]
+ *   k[154] = k[109]*k[96]
+ *   k[155] = Z_wdot*k[105]
+ *   k[156] = K_pdot*k[139]
+ *   k[157] = k[138]*k[156]
+ *   k[158] = N_rdot*k[139]
+ *   k[159] = xg*yg
+ *   k[160] = Ixy*k[139]
+ *   k[161] = xg*zg
+ *   k[162] = Ixz*k[139]
+ *   k[163] = yg*zg
+ *   k[164] = Iyz*k[139]
+ *   k[165] = yg**3
+ *   k[166] = k[102]*xg
+ *   k[167] = k[165]*k[166]
+ *   k[168] = 2*Ixy
+ *   k[169] = xg**3
+ *   k[170] = k[102]*k[169]
+ *   k[171] = k[170]*yg
+ *   k[172] = zg**3
+ *   k[173] = k[172]*yg
+ *   k[174] = k[102]*k[173]
+ *   k[175] = 2*Iyz
+ *   k[176] = k[165]*zg
+ *   k[177] = k[102]*k[176]
+ *   k[178] = M_qdot*k[72]
+ *   k[179] = X_udot*k[138]
+ *   k[180] = Y_vdot*k[142]
+ *   k[181] = Z_wdot*k[138]
+ *   k[182] = Z_wdot*k[142]
+ *   k[183] = Y_vdot*k[138]
+ *   k[184] = Y_vdot*k[144]
+ *   k[185] = Z_wdot*k[144]
+ *   k[186] = Iy*k[74]
+ *   k[187] = Iy*N_rdot*k[71]
+ *   k[188] = X_udot*k[142]
+ *   k[189] = X_udot*k[144]
+ *   k[190] = M_qdot*k[71]
+ *   k[191] = Iz*k[190]
+ *   k[192] = Y_vdot*k[163]
+ *   k[193] = Iyz*k[71]
+ *   k[194] = Ix*k[193]
+ *   k[195] = 2*k[194]
+ *   k[196] = Z_wdot*k[163]
+ *   k[197] = Ixz*k[106]
+ *   k[198] = 2*k[197]
+ *   k[199] = X_udot*k[161]
+ *   k[200] = 2*k[199]
+ *   k[201] = Z_wdot*k[161]
+ *   k[202] = 2*k[201]
+ *   k[203] = X_udot*k[159]
+ *   k[204] = Iz*k[106]
+ *   k[205] = 2*k[204]
+ *   k[206] = Y_vdot*k[159]
+ *   k[207] = Ixz*k[71]
+ *   k[208] = Iy*k[207]
+ *   k[209] = Iyz*k[207]
+ *   k[210] = 2*k[209]
+ *   k[211] = Z_wdot*k[99]
+ *   k[212] = Y_vdot*k[101]
+ *   k[213] = X_udot*k[97]
+ *   k[214] = k[102]*k[142]
+ *   k[215] = k[138]*k[214]
+ *   k[216] = k[102]*k[138]
+ *   k[217] = k[144]*k[216]
+ *   k[218] = k[144]*k[214]
+ *   k[219] = k[144]*k[166]*yg
+ *   k[220] = k[163]*k[216]
+ *   k[221] = Ix*Iy
+ *   k[222] = k[109]*k[221]
+ *   k[223] = Z_wdot*k[222]
+ *   k[224] = Iy*Iz
+ *   k[225] = k[110]*k[224]
+ *   k[226] = K_pdot*M_qdot
+ *   k[227] = k[109]*k[226]
+ *   k[228] = Z_wdot*k[227]
+ *   k[229] = M_qdot*N_rdot
+ *   k[230] = k[110]*k[229]
+ *   k[231] = Ixy*N_rdot
+ *   k[232] = k[110]*k[231]
+ *   k[233] = Ixz*M_qdot
+ *   k[234] = Iyz*K_pdot
+ *   k[235] = k[109]*k[234]
+ *   k[236] = Y_vdot*k[235]
+ *   k[237] = Iy*k[139]
+ *   k[238] = k[142]*k[237]
+ *   k[239] = an expression of 1229 operations of p (see prepare)
+ *   k[240] = Ixz*Iy
+ *   k[241] = k[233]*k[83]
+ *   k[242] = k[109]*k[136]
+ *   k[243] = k[109]*k[240]
+ *   k[244] = Z_wdot*k[190]
+ *   k[245] = X_udot*k[139]*k[169]
+ *   k[246] = Z_wdot*k[139]
+ *   k[247] = Ixy*Z_wdot
+ *   k[248] = k[109]*k[192]
+ *   k[249] = Iy*k[110]
+ *   k[250] = Iyz*k[110]
+ *   k[251] = k[109]*k[179]
+ *   k[252] = Ixz*Y_vdot
+ *   k[253] = k[109]*k[185]
+ *   k[254] = k[142]*k[152]
+ *   k[255] = an expression of 173 operations of p (see prepare)
+ *   k[256] = k[239]*k[255]
+ *   k[257] = k[58]*k[7]
+ *   k[258] = Ixy*Iz
+ *   k[259] = k[231]*k[83]
+ *   k[260] = Ixz*Iyz
+ *   k[261] = k[109]*k[258]
+ *   k[262] = k[109]*k[260]
+ *   k[263] = k[258]*k[83]
+ *   k[264] = k[260]*k[83]
+ *   k[265] = k[109]*k[231]
+ *   k[266] = N_rdot*k[71]
+ *   k[267] = Y_vdot*k[266]
+ *   k[268] = Y_vdot*k[207]
+ *   k[269] = Z_wdot*k[207]
+ *   k[270] = X_udot*k[193]
+ *   k[271] = Iz*k[71]
+ *   k[272] = Iz*k[110]
+ *   k[273] = Z_wdot*k[106]
+ *   k[274] = k[109]*k[180]
+ *   k[275] = k[139]*k[185]
+ *   k[276] = an expression of 105 operations of p (see prepare)
+ *   k[277] = k[239]*k[276]
+ *   k[278] = k[10]*k[58]
+ *   k[279] = k[256]*k[257] + k[277]*k[278]
+ *   k[280] = Ix*Iyz
+ *   k[281] = Ixy*Ixz
+ *   k[282] = k[234]*k[83]
+ *   k[283] = k[109]*k[280]
+ *   k[284] = k[109]*k[281]
+ *   k[285] = k[280]*k[83]
+ *   k[286] = k[281]*k[83]
+ *   k[287] = Y_vdot*k[74]
+ *   k[288] = Z_wdot*k[74]
+ *   k[289] = Ix*Z_wdot
+ *   k[290] = k[139]*k[179]
+ *   k[291] = an expression of 106 operations of p (see prepare)
+ *   k[292] = k[239]*k[291]
+ *   k[293] = Ix*M_qdot
+ *   k[294] = k[293]*k[83]
+ *   k[295] = Ix*Y_vdot
+ *   k[296] = Iy*K_pdot
+ *   k[297] = k[296]*k[83]
+ *   k[298] = 2*k[106]
+ *   k[299] = -Ix*X_udot*k[138]*k[71] - K_pdot*k[138]*k[139] - k[102]*k[142]*k[144] + k[141] + k[179]*k[74]
+ *   k[300] = -Iy*Y_vdot*k[142]*k[71] - M_qdot*k[139]*k[142] - k[102]*k[138]*k[144] + k[180]*k[190] + k[238]
+ *   k[301] = an expression of 213 operations of p (see prepare)
+ *   k[302] = k[239]*k[301]
+ *   k[303] = k[257]*k[302] + k[278]*k[292]
+ *   k[304] = k[139]*k[142]
+ *   k[305] = -Iz*Z_wdot*k[144]*k[71] - N_rdot*k[139]*k[144] - k[102]*k[138]*k[142] + k[151] + k[185]*k[266]
+ *   k[306] = an expression of 200 operations of p (see prepare)
+ *   k[307] = k[239]*k[306]
+ *   k[308] = -k[257]*k[292] - k[278]*k[307]
+ *   k[309] = -B*zb + W*zg
+ *   k[310] = X_udot - m
+ *   k[311] = -k[310]
+ *   k[312] = -k[19]
+ *   k[313] = -k[7]
+ *   k[314] = -Iz + N_rdot
+ *   k[315] = -yg
+ *   k[316] = -Ix + K_pdot
+ *   k[317] = 1/(-Z_wdot - k[9])
+ *   k[318] = -k[11]
+ *   k[319] = -k[64]
+ *   k[320] = -k[67]
+ *   k[321] = -k[69]
+ *   k[322] = -k[10]
+ *   k[323] = -k[309]
+ *   k[324] = k[317]*m*xg
+ *   k[325] = -k[311]
+ *   k[326] = -k[7]
+ *   k[327] = -k[10]*k[70]
+ *   k[328] = -k[8]
+ *   k[329] = Z_w*k[317]*m*xg
+ *   k[330] = -k[312]
+ *   k[331] = -k[313]
+ *   k[332] = -k[314]
+ *   k[333] = B*yb - W*yg
+ *   k[334] = -zg
+ *   k[335] = -Iy + M_qdot
+ *   k[336] = Z_w*k[317]
+ *   k[337] = 1/(-Y_vdot - k[9])
+ *   k[338] = -k[333]
+ *   k[339] = k[337]*m*zg
+ *   k[340] = -k[239]*k[309]
+ *   k[341] = -k[239]*k[333]
+ *   k[342] = -k[239]*k[7]
+ *   k[343] = k[239]*k[337]*m*zg
+ *   k[344] = k[239]*k[7]
+ *   k[345] = -k[19]*k[239]
+ *   k[346] = -k[239]
+ *   k[347] = k[239]*k[8]
+ *   k[348] = -k[239]*k[63]
+ *   k[349] = Y_v*k[239]*k[337]*m*zg
+ *   k[350] = -k[239]*k[60]
+ *   k[351] = -k[16]*k[239]
+ *   k[352] = -k[239]*k[336]*k[7]
+ *   k[353] = Ixz*k[239]
+ *   k[354] = -Ixy*k[239]
+ *   k[355] = -k[239]*k[61]
+ *   k[356] = -k[10]*k[239]
+ *   k[357] = K_p*k[239]
+ *   k[358] = Iyz*k[239]
+ *   k[359] = -k[239]*k[62]
+ *   k[360] = -k[239]*k[335]
+ *   k[361] = k[239]*k[314]
+ *   k[362] = -Iyz*k[239]
+ *   k[363] = -k[239]*k[62]
+ *   k[364] = Y_v*k[337]
+ *   k[365] = -k[37]
+ *   k[366] = k[58]*m*yg
+ *   k[367] = -k[16]*k[239]
+ *   k[368] = -k[239]*k[37]
+ *   k[369] = k[239]*k[58]*m*yg
+ *   k[370] = k[19]*k[239]
+ *   k[371] = -k[239]*k[310]
+ *   k[372] = X_u*k[239]*k[58]*m*yg
+ *   k[373] = -k[10]*k[239]
+ *   k[374] = -k[239]*k[64]
+ *   k[375] = -k[16]*k[239]*k[364]
+ *   k[376] = k[16]*k[239]
+ *   k[377] = -k[17]*k[239]
+ *   k[378] = Ixy*k[239]
+ *   k[379] = -k[239]*k[316]
+ *   k[380] = -k[239]*k[67]
+ *   k[381] = k[239]*k[335]
+ *   k[382] = -k[19]*k[239]
+ *   k[383] = -Ixz*k[239]
+ *   k[384] = -k[239]*k[69]
+ *   k[385] = N_r*k[239]
+ *   k[386] = -k[291]
+ *   k[387] = k[16]*k[337]
+ *   k[388] = k[10]*k[337]
+ *   k[389] = -k[277]*k[388] + k[292]*k[387]
+ *   k[390] = k[239]*k[255]*k[337]*m*zg - k[302]*k[387]
+ *   k[391] = k[257]*k[390] - k[278]*k[389]
+ *   k[392] = k[16]*k[317]
+ *   k[393] = k[317]*k[7]
+ *   k[394] = -k[256]*k[393] - k[292]*k[392]
+ *   k[395] = k[277]*k[393] + k[307]*k[392]
+ *   k[396] = k[257]*k[394] - k[278]*k[395]
+ *   k[397] = k[257]*k[303] - k[278]*k[308] + k[58]
+ *   k[398] = k[109]*k[224]
+ *   k[399] = k[109]*k[229]
+ *   k[400] = Iy*N_rdot
+ *   k[401] = k[400]*k[83]
+ *   k[402] = Iy*Z_wdot
+ *   k[403] = Iz*M_qdot
+ *   k[404] = k[403]*k[83]
+ *   k[405] = Iz*Y_vdot
+ *   k[406] = 2*k[193]
+ *   k[407] = an expression of 214 operations of p (see prepare)
+ *   k[408] = k[239]*k[337]*k[407]*m*zg - k[256]*k[387]
+ *   k[409] = -k[276]
+ *   k[410] = k[279]*k[337]*m*zg - k[303]*k[387]
+ *   k[411] = k[239]*k[407]
+ *   k[412] = -k[277]*k[392] - k[393]*k[411]
+ *   k[413] = k[337]*k[412]*m*zg - k[387]*k[394]
+ *   k[414] = k[337] - k[387]*k[390] + k[388]*k[408]
+ *   k[415] = -k[279]*k[393] + k[308]*k[392]
+ *   k[416] = k[389]*k[392] - k[393]*k[408]
+ *   k[417] = k[317] + k[392]*k[395] - k[393]*k[412]
+ *   k[418] = -k[278]
+ *   k[419] = -k[387]
+ *   k[420] = -k[393]
+ */
+typedef struct {
+    fossen_6dof_real p[27];
+    fossen_6dof_real k[421];
+} fossen_6dof_params_t;
+
+/*
+ * Fills *prm from the parameter vector p (the only function that reads p).
+ * Returns 1 on a parameter-only singularity (an entry of k not finite), which is when
+ *   -X_udot + m = 0,
+ *   a denominator of 2227 operations = 0,
+ *   -Y_vdot + m = 0,
+ *   -Z_wdot + m = 0,
+ *   -X_udot - k[9] = 0,
+ *   a denominator of 1228 operations = 0,
+ *   -Z_wdot - k[9] = 0,
+ *   -Y_vdot - k[9] = 0;
+ * then prm must not be used. Otherwise returns 0.
+ *
+ * Cost: 2274 operations after CSE (1083 add, 1183 mul, 8 div, 0 calls); 691 temporaries; 0 structural zeros written as constants.
+ */
+int fossen_6dof_prepare(
+    const fossen_6dof_real *MODELGEN_RESTRICT p,
+    fossen_6dof_params_t *MODELGEN_RESTRICT prm);
+
+/*
  * State derivative xdot = f(x) + G(x) u + E(x) d of model fossen_6dof (thesis eq. 2.5; Fossen
  * (2002)).
  *
@@ -44,23 +500,19 @@ typedef double fossen_6dof_real;
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = K, u[4] = M, u[5] = N
  * d: vector of 6; disturbance: tau_E1, tau_E2, tau_E3, tau_E4, tau_E5, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E4, d[4] = tau_E5, d[5] = tau_E6
- * p: vector of 27; parameters: m, xg, yg, zg, Ix, Iy, Iz, Ixy, Ixz, Iyz, X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot, X_u, Y_v, Z_w, K_p, M_q, N_r, W, B, xb, yb, zb
- *   p[0] = m, p[1] = xg, p[2] = yg, p[3] = zg, p[4] = Ix, p[5] = Iy, p[6] = Iz, p[7] = Ixy, p[8]
- *   = Ixz, p[9] = Iyz, p[10] = X_udot, p[11] = Y_vdot, p[12] = Z_wdot, p[13] = K_pdot, p[14] =
- *   M_qdot, p[15] = N_rdot, p[16] = X_u, p[17] = Y_v, p[18] = Z_w, p[19] = K_p, p[20] = M_q,
- *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
+ * prm: the prepared parameters, filled by fossen_6dof_prepare (see fossen_6dof_params_t)
  * xdot (output): vector of 12; state derivative dx/dt
  *   xdot[0] = dx/dt, xdot[1] = dy/dt, xdot[2] = dz/dt, xdot[3] = dphi/dt, xdot[4] = dtheta/dt,
  *   xdot[5] = dpsi/dt, xdot[6] = du/dt, xdot[7] = dv/dt, xdot[8] = dw/dt, xdot[9] = dp/dt,
  *   xdot[10] = dq/dt, xdot[11] = dr/dt
  *
- * Cost: 1623 operations after CSE (730 add, 881 mul, 5 div, 7 calls); 422 temporaries; 0 structural zeros written as constants.
+ * Cost: 322 operations after CSE (148 add, 166 mul, 1 div, 7 calls); 38 temporaries; 0 structural zeros written as constants.
  */
 int fossen_6dof_rhs(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
     const fossen_6dof_real *MODELGEN_RESTRICT u,
     const fossen_6dof_real *MODELGEN_RESTRICT d,
-    const fossen_6dof_real *MODELGEN_RESTRICT p,
+    const fossen_6dof_params_t *MODELGEN_RESTRICT prm,
     fossen_6dof_real *MODELGEN_RESTRICT xdot);
 
 /*
@@ -74,20 +526,16 @@ int fossen_6dof_rhs(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = K, u[4] = M, u[5] = N
  * d: vector of 6; disturbance: tau_E1, tau_E2, tau_E3, tau_E4, tau_E5, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E4, d[4] = tau_E5, d[5] = tau_E6
- * p: vector of 27; parameters: m, xg, yg, zg, Ix, Iy, Iz, Ixy, Ixz, Iyz, X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot, X_u, Y_v, Z_w, K_p, M_q, N_r, W, B, xb, yb, zb
- *   p[0] = m, p[1] = xg, p[2] = yg, p[3] = zg, p[4] = Ix, p[5] = Iy, p[6] = Iz, p[7] = Ixy, p[8]
- *   = Ixz, p[9] = Iyz, p[10] = X_udot, p[11] = Y_vdot, p[12] = Z_wdot, p[13] = K_pdot, p[14] =
- *   M_qdot, p[15] = N_rdot, p[16] = X_u, p[17] = Y_v, p[18] = Z_w, p[19] = K_p, p[20] = M_q,
- *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
+ * prm: the prepared parameters, filled by fossen_6dof_prepare (see fossen_6dof_params_t)
  * jac (output): 12 x 12 matrix, row-major (144 values, element (i, j) at [i*12 + j]); d xdot / d x, 12 x 12: row i = state derivative i, column j = state j
  *
- * Cost: 1865 operations after CSE (831 add, 1021 mul, 6 div, 7 calls); 599 temporaries; 67 structural zeros written as constants.
+ * Cost: 640 operations after CSE (259 add, 372 mul, 2 div, 7 calls); 159 temporaries; 67 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_x(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
     const fossen_6dof_real *MODELGEN_RESTRICT u,
     const fossen_6dof_real *MODELGEN_RESTRICT d,
-    const fossen_6dof_real *MODELGEN_RESTRICT p,
+    const fossen_6dof_params_t *MODELGEN_RESTRICT prm,
     fossen_6dof_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -101,20 +549,16 @@ int fossen_6dof_rhs_jac_x(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = K, u[4] = M, u[5] = N
  * d: vector of 6; disturbance: tau_E1, tau_E2, tau_E3, tau_E4, tau_E5, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E4, d[4] = tau_E5, d[5] = tau_E6
- * p: vector of 27; parameters: m, xg, yg, zg, Ix, Iy, Iz, Ixy, Ixz, Iyz, X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot, X_u, Y_v, Z_w, K_p, M_q, N_r, W, B, xb, yb, zb
- *   p[0] = m, p[1] = xg, p[2] = yg, p[3] = zg, p[4] = Ix, p[5] = Iy, p[6] = Iz, p[7] = Ixy, p[8]
- *   = Ixz, p[9] = Iyz, p[10] = X_udot, p[11] = Y_vdot, p[12] = Z_wdot, p[13] = K_pdot, p[14] =
- *   M_qdot, p[15] = N_rdot, p[16] = X_u, p[17] = Y_v, p[18] = Z_w, p[19] = K_p, p[20] = M_q,
- *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
+ * prm: the prepared parameters, filled by fossen_6dof_prepare (see fossen_6dof_params_t)
  * jac (output): 12 x 6 matrix, row-major (72 values, element (i, j) at [i*6 + j]); d xdot / d u = G(x), 12 x 6: row i = state derivative i, column j = input j
  *
- * Cost: 1325 operations after CSE (593 add, 728 mul, 4 div, 0 calls); 360 temporaries; 36 structural zeros written as constants.
+ * Cost: 0 operations after CSE (0 add, 0 mul, 0 div, 0 calls); 0 temporaries; 36 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_u(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
     const fossen_6dof_real *MODELGEN_RESTRICT u,
     const fossen_6dof_real *MODELGEN_RESTRICT d,
-    const fossen_6dof_real *MODELGEN_RESTRICT p,
+    const fossen_6dof_params_t *MODELGEN_RESTRICT prm,
     fossen_6dof_real *MODELGEN_RESTRICT jac);
 
 /*
@@ -127,11 +571,7 @@ int fossen_6dof_rhs_jac_u(
  *   u[0] = X, u[1] = Y, u[2] = Z, u[3] = K, u[4] = M, u[5] = N
  * d: vector of 6; disturbance: tau_E1, tau_E2, tau_E3, tau_E4, tau_E5, tau_E6
  *   d[0] = tau_E1, d[1] = tau_E2, d[2] = tau_E3, d[3] = tau_E4, d[4] = tau_E5, d[5] = tau_E6
- * p: vector of 27; parameters: m, xg, yg, zg, Ix, Iy, Iz, Ixy, Ixz, Iyz, X_udot, Y_vdot, Z_wdot, K_pdot, M_qdot, N_rdot, X_u, Y_v, Z_w, K_p, M_q, N_r, W, B, xb, yb, zb
- *   p[0] = m, p[1] = xg, p[2] = yg, p[3] = zg, p[4] = Ix, p[5] = Iy, p[6] = Iz, p[7] = Ixy, p[8]
- *   = Ixz, p[9] = Iyz, p[10] = X_udot, p[11] = Y_vdot, p[12] = Z_wdot, p[13] = K_pdot, p[14] =
- *   M_qdot, p[15] = N_rdot, p[16] = X_u, p[17] = Y_v, p[18] = Z_w, p[19] = K_p, p[20] = M_q,
- *   p[21] = N_r, p[22] = W, p[23] = B, p[24] = xb, p[25] = yb, p[26] = zb
+ * prm: the prepared parameters, filled by fossen_6dof_prepare (see fossen_6dof_params_t)
  * y (output): vector of 12; measured output: y_x, y_y, y_z, y_phi, y_theta, y_psi, y_u, y_v, y_w, y_p, y_q, y_r
  *   y[0] = y_x, y[1] = y_y, y[2] = y_z, y[3] = y_phi, y[4] = y_theta, y[5] = y_psi, y[6] = y_u,
  *   y[7] = y_v, y[8] = y_w, y[9] = y_p, y[10] = y_q, y[11] = y_r
@@ -142,7 +582,7 @@ int fossen_6dof_output(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
     const fossen_6dof_real *MODELGEN_RESTRICT u,
     const fossen_6dof_real *MODELGEN_RESTRICT d,
-    const fossen_6dof_real *MODELGEN_RESTRICT p,
+    const fossen_6dof_params_t *MODELGEN_RESTRICT prm,
     fossen_6dof_real *MODELGEN_RESTRICT y);
 
 #ifdef __cplusplus

@@ -11,6 +11,7 @@ from rich.console import Console
 
 from modelgen.cli.app import main, require_spec_files
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
+from modelgen.codegen.targets import DEFAULT_TARGET, TARGETS
 from modelgen.errors import ModelgenError
 
 
@@ -40,9 +41,17 @@ from modelgen.errors import ModelgenError
 @click.option(
     "--precision",
     type=click.Choice(["double", "float"]),
-    default="double",
+    default=None,
+    help="the generated C real type (default: the target's: double on the host, float on "
+    "atmega2560 and cortex-m4f)",
+)
+@click.option(
+    "--target",
+    type=click.Choice(list(TARGETS)),
+    default=DEFAULT_TARGET,
     show_default=True,
-    help="the generated C real type",
+    help="the machine the code is for: a cross target's build is compiled with its compiler "
+    "(avr-gcc, arm-none-eabi-gcc) and the manifest records each function's flash and stack",
 )
 @click.option(
     "--templates",
@@ -71,10 +80,23 @@ from modelgen.errors import ModelgenError
     help="write FMI 2.0 FMUs (Model Exchange + Co-Simulation) of the models and the controllers "
     "in closed loop instead, into --out (default: build/fmu/; see docs/fmu.md)",
 )
+@click.option(
+    "--bake-params",
+    "bake_params",
+    metavar="SET",
+    default=None,
+    help="fold this parameter set (a name such as thesis-5.7, or a TOML file) into each --model "
+    "as constants, written as <model>_<set>/ beside the runtime-parameter models",
+)
+@click.option(
+    "--allow-unphysical",
+    is_flag=True,
+    help="with --bake-params: accept a user parameter set that fails the physical sanity checks",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-def build(out_dir, models, controllers, precision, templates, integrator, plugins, fmu, check,
-          no_cache) -> None:
+def build(out_dir, models, controllers, precision, target, templates, integrator, plugins, fmu,
+          bake_params, allow_unphysical, check, no_cache) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
     \b
@@ -85,6 +107,8 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
       modelgen build --integrator heun --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
       modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
+      modelgen build --model auv_lateral_2dof --bake-params thesis-5.7  # -> M_thesis_5_7/
+      modelgen build --target atmega2560 --out /tmp/avr   # float, sizes in the manifest
     """
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
     from modelgen.controllers.registry import load_plugin
@@ -93,8 +117,16 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
         load_plugin(plugin)
 
     require_spec_files(models)
+    if bake_params is not None and not models:
+        raise click.UsageError("--bake-params needs --model: the models to bake the set into")
+    if bake_params is not None and (fmu or controllers):
+        raise click.UsageError("--bake-params bakes models only (no --fmu, no --controller)")
     console = Console(stderr=True)
+    if precision is None:
+        precision = TARGETS[target].precision
     if fmu:
+        if target != DEFAULT_TARGET:
+            raise click.UsageError("--fmu builds for the host only (no --target)")
         if precision != "double":
             raise ModelgenError("--fmu builds double precision only (fmi2Real is a double)")
         _build_fmus(console, out_dir, models, controllers, templates, integrator, check)
@@ -107,6 +139,9 @@ def build(out_dir, models, controllers, precision, templates, integrator, plugin
         templates=templates,
         use_cache=not no_cache,
         integrator=integrator,
+        bake_params=bake_params,
+        allow_unphysical=allow_unphysical,
+        target=target,
     )
     t0 = time.perf_counter()
     with console.status("modelgen build", spinner="dots") as status:

@@ -39,6 +39,7 @@ import hashlib
 import json
 import os
 import platform
+import re
 import shutil
 import sys
 from collections.abc import Callable, Sequence
@@ -61,8 +62,10 @@ from modelgen.codegen.controllers import (
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
 from modelgen.codegen.names import check_module_name
 from modelgen.codegen.numpy import generate_numpy
+from modelgen.codegen.prepared import prepare_functions
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
+from modelgen.codegen.targets import DEFAULT_TARGET, get_target, measure_module
 from modelgen.codegen.templating import render, templates_hash
 from modelgen.errors import ModelgenError
 from modelgen.resources import repository_root
@@ -72,6 +75,8 @@ __all__ = [
     "BuildResult",
     "ModelOutput",
     "render_model",
+    "bake_parameters",
+    "baked_name",
     "render_controller",
     "render_functions",
     "render_controller_module",
@@ -122,7 +127,12 @@ class BuildOptions:
     :func:`~modelgen.codegen.controllers.build_targets`; None means all of them in a whole
     build (no ``models``) and none in a partial one (which keeps those already in the folder).
     ``integrator`` is the fixed-step method of every controller's ``*_step``
-    (:mod:`modelgen.codegen.integrators`).
+    (:mod:`modelgen.codegen.integrators`). ``bake_params`` (a parameter set's name or file)
+    folds that set into each model as constants, written as ``<model>_<set>/`` (the
+    :func:`baked_name`) beside the runtime-parameter models, which stay in the folder; it
+    builds no controllers (``allow_unphysical`` as for every parameter set). ``target``
+    (:mod:`modelgen.codegen.targets`): a cross target's build is compiled with its compiler
+    and the manifest records each function's flash and stack.
     """
 
     out_dir: Path
@@ -133,6 +143,9 @@ class BuildOptions:
     use_cache: bool = True
     cache_dir: Path | None = None
     integrator: str = DEFAULT_INTEGRATOR
+    bake_params: str | None = None
+    allow_unphysical: bool = False
+    target: str = DEFAULT_TARGET
 
 
 @dataclass
@@ -253,8 +266,33 @@ def _default_parameters(model) -> tuple[str | None, list[str] | None]:
     return source, [repr(float(v)) for v in values.values()]
 
 
-def render_model(model, precision: str = "double", templates: Path | None = None) -> ModelOutput:
-    """Generate every file of one model in memory. Errors name the model and the function."""
+def baked_name(model_name: str, parameter_set: str) -> str:
+    """``<model>_<set>``: the module of a model with a parameter set baked in (the set's name,
+    or its file's stem, with every character that is not a letter or digit made ``_``)."""
+    stem = Path(parameter_set).stem if parameter_set.endswith(".toml") else parameter_set
+    return f"{model_name}_{re.sub(r'[^A-Za-z0-9]', '_', stem)}"
+
+
+def bake_parameters(model, parameter_set: str, allow_unphysical: bool = False):
+    """The model with every parameter replaced by its value in ``parameter_set``, renamed
+    :func:`baked_name`. A ModelgenError when the model has no parameters, the set is
+    unknown, unphysical (unless ``allow_unphysical``) or lacks one of them."""
+    from modelgen.model.params import parameters_for
+
+    if not model.parameters:
+        raise ModelgenError(f"model {model.name!r} has no parameters to bake")
+    values = parameters_for(model, parameter_set, allow_unphysical)  # every one, or an error
+    name = baked_name(model.name, parameter_set)
+    check_module_name(name)
+    baked = model.substitute_parameters(values)
+    return baked.replace(name=name, default_parameter_set=None,
+                         description=f"{model.description} (parameters: {parameter_set})")
+
+
+def render_model(model, precision: str = "double", templates: Path | None = None,
+                 target: str = DEFAULT_TARGET) -> ModelOutput:
+    """Generate every file of one model in memory. Errors name the model and the function.
+    ``target`` (:mod:`modelgen.codegen.targets`) is stated in a cross target's header."""
     name = model.name
     check_module_name(name)
     origin = f"model {name}"
@@ -274,6 +312,11 @@ def render_model(model, precision: str = "double", templates: Path | None = None
                 f"model {name!r}, function {fn_name!r}: {type(err).__name__}: {err}"
             ) from None
     try:
+        # The C functions take the prepared struct; numpy keeps p (and the original programs).
+        prepared = prepare_functions(functions)
+        c_programs = programs
+        if prepared is not None:
+            c_programs = [build_program(f) for f in prepared[1]]
         defines = [
             ("N_STATES", model.n_states),
             ("N_INPUTS", model.n_inputs),
@@ -282,8 +325,10 @@ def render_model(model, precision: str = "double", templates: Path | None = None
             ("N_OUTPUTS", model.n_outputs),
         ]
         c_files = generate_c(
-            name, programs, precision=precision, origin=origin, input_hash=content_hash,
+            name, c_programs, precision=precision, origin=origin, input_hash=content_hash,
             templates=templates, defines=defines,
+            prepared=prepared[0] if prepared is not None else None,
+            target_note=get_target(target).header_note(precision),
         )  # fmt: skip
         py_files = generate_numpy(
             name, programs, origin=origin, input_hash=content_hash, templates=templates
@@ -306,7 +351,8 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         (o,) = fn.outputs
         var = f"{fn.name}_out"
         outs.append({"var": var, "size": o.size})
-        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}", "inputs": inputs_ctx,
+        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}",
+                       "args": ["&prm" if a["name"] == "p" else a["name"] for a in inputs_ctx],
                        "out_var": var, "out_size": o.size})  # fmt: skip
     main_c = render(
         MAIN_TEMPLATE,
@@ -318,14 +364,18 @@ def render_model(model, precision: str = "double", templates: Path | None = None
         templates,
     )  # fmt: skip
     files = {f"{name}/{k}": v for k, v in {**c_files, **py_files, "main.c": main_c}.items()}
+    # The C programs' counts: what a call costs (numpy's are in its module's docstrings).
     meta = {
         p.name: {
             "ops": p.op_count.as_dict(),
             "temporaries": len(p.assignments),
             "structural_zeros": p.structural_zeros,
         }
-        for p in programs
+        for p in c_programs
     }
+    if prepared is not None:
+        meta["prepare"] = {"ops": prepared[0].program.op_count.as_dict(),
+                           "entries": prepared[0].n_entries}
     return ModelOutput(name, content_hash, files, meta)
 
 
@@ -441,7 +491,8 @@ def render_functions(name: str, functions, origin: str, precision: str = "double
 
 def render_controller(recipe: ControllerRecipe, precision: str = "double",
                       templates: Path | None = None,
-                      integrator: str = DEFAULT_INTEGRATOR) -> ModelOutput:
+                      integrator: str = DEFAULT_INTEGRATOR,
+                      target: str = DEFAULT_TARGET) -> ModelOutput:
     """Generate every file of one controller module in memory (paths under
     ``controllers/<module>/``). Errors name the module and the function."""
     name = recipe.module
@@ -451,12 +502,13 @@ def render_controller(recipe: ControllerRecipe, precision: str = "double",
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
     return render_controller_module(name, ctrl, functions, recipe.origin, precision, templates,
-                                    integrator)
+                                    integrator, target)
 
 
 def render_controller_module(name: str, ctrl, functions, origin: str,
                              precision: str = "double", templates: Path | None = None,
-                             integrator: str = DEFAULT_INTEGRATOR) -> ModelOutput:
+                             integrator: str = DEFAULT_INTEGRATOR,
+                             target: str = DEFAULT_TARGET) -> ModelOutput:
     """The files of controller module ``name`` from a Controller (its structure) and its
     SymbolicFunctions: header, source, numpy module, example ``main.c``."""
     method = tableau(integrator)
@@ -468,7 +520,8 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
     try:
         c_files = generate_c(name, programs, precision=precision, origin=origin,
                              input_hash=input_hash, templates=templates,
-                             defines=_controller_defines(ctrl, functions), stateful=stateful)
+                             defines=_controller_defines(ctrl, functions), stateful=stateful,
+                             target_note=get_target(target).header_note(precision))
         py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
                                   templates=templates, stateful=stateful)
     except ModelgenError as err:
@@ -510,12 +563,24 @@ def _model_output(
     source = spec if path is None else _sha(path.read_bytes())
     if path is not None and str(path) != spec:
         source = json.dumps([source, spec])
-    recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__]))
+    bake = None
+    if options.bake_params is not None:
+        import warnings
+
+        from modelgen.model.params import PhysicalityWarning, load_parameter_set
+
+        # the set's values, not its name, key the cache (a user's file may change); its
+        # warning, if any, comes once, from the baking
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", PhysicalityWarning)
+            pset = load_parameter_set(options.bake_params, options.allow_unphysical)
+        bake = [options.bake_params, options.allow_unphysical, repr(pset)]
+    recipe_key = _sha(json.dumps([source, model_hash, versions["sympy"], __version__, bake]))
 
     def output_key(content_hash: str) -> str:
         # The recipe key too: the example main.c holds the model's parameter values.
         return _sha(json.dumps([content_hash, recipe_key, gen_hash, tmpl_hash, options.precision,
-                                versions["sympy"], __version__]))  # fmt: skip
+                                options.target, versions["sympy"], __version__]))  # fmt: skip
 
     recipe = cache.get("recipe", recipe_key)
     if recipe is not None:
@@ -525,6 +590,8 @@ def _model_output(
     if progress:
         progress(spec, "deriving")
     model = load_model(spec)
+    if options.bake_params is not None:
+        model = bake_parameters(model, options.bake_params, options.allow_unphysical)
     content_hash = model.content_hash
     cache.put("recipe", recipe_key, {"input_hash": content_hash})
     key = output_key(content_hash)
@@ -533,7 +600,7 @@ def _model_output(
         return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
     if progress:
         progress(spec, "generating")
-    out = render_model(model, options.precision, options.templates)
+    out = render_model(model, options.precision, options.templates, options.target)
     cache.put("output", key, {"name": out.name, "input_hash": out.input_hash,
                               "files": out.files, "functions": out.functions})  # fmt: skip
     return out
@@ -545,14 +612,16 @@ def _controller_output(
 ) -> ModelOutput:  # fmt: skip
     versions = _versions()
     key = _sha(json.dumps([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
-                           gen_hash, tmpl_hash, options.precision, options.integrator,
+                           gen_hash, tmpl_hash, options.precision, options.target,
+                           options.integrator,
                            versions["sympy"], __version__]))  # fmt: skip
     hit = cache.get("controller", key)
     if hit is not None:
         return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
     if progress:
         progress(recipe.module, "generating")
-    out = render_controller(recipe, options.precision, options.templates, options.integrator)
+    out = render_controller(recipe, options.precision, options.templates, options.integrator,
+                            options.target)
     cache.put("controller", key, {"name": out.name, "input_hash": out.input_hash,
                                   "files": out.files, "functions": out.functions})  # fmt: skip
     return out
@@ -598,7 +667,7 @@ def plan_build(
     wanted = options.controllers
     targets = build_targets()
     if wanted is None:
-        wanted = () if options.models else tuple(targets)
+        wanted = () if options.models or options.bake_params is not None else tuple(targets)
     for module in wanted:
         if module not in targets:
             raise ModelgenError(f"unknown controller {module!r}; known controllers: "
@@ -622,8 +691,8 @@ def plan_build(
     manifest_models: dict[str, dict] = {}
     manifest_ctrls: dict[str, dict] = {}
     # A partial build (--model) keeps the other models (and the controllers) in the folder.
-    previous = (_read_manifest(options.out_dir)
-                if options.models or options.controllers is not None else None)
+    partial = options.models or options.controllers is not None or options.bake_params
+    previous = _read_manifest(options.out_dir) if partial else None
     if previous:
         for section, done, target in (("models", outputs, manifest_models),
                                       ("controllers", ctrl_outputs, manifest_ctrls)):
@@ -653,7 +722,10 @@ def plan_build(
     ctrls = sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]
                + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])
-    ctx = {"models": models, "controllers": ctrls, "modules": modules}
+    target = get_target(options.target)
+    ctx = {"models": models, "controllers": ctrls, "modules": modules,
+           "target": {"name": target.name, "cc": target.compiler,
+                      "flags": " ".join(target.flags) if target.cross else ""}}  # fmt: skip
     top = {
         "modelgen.cmake": render(CMAKE_TEMPLATE, {**ctx, "template": CMAKE_TEMPLATE},
                                  options.templates),  # fmt: skip
@@ -668,10 +740,31 @@ def plan_build(
         "models": {m: manifest_models[m] for m in models},
         "controllers": {c: manifest_ctrls[c] for c in ctrls},
         "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
+        "target": {"name": target.name, "compiler": target.compiler, "flags": list(target.flags)},
     }
+    if target.cross:
+        manifest["sizes"] = _measure_sizes(target, tree, modules, options.precision)
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     tree[outdir.MARKER] = outdir.marker_bytes()
     return tree, cached
+
+
+def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precision: str
+                   ) -> dict[str, dict]:  # fmt: skip
+    """Flash and stack per function of every module, compiled for a cross target (they depend
+    on the compiler's version, so ``--check`` leaves them out, as the tool versions)."""
+    import tempfile
+
+    sizes = {}
+    with tempfile.TemporaryDirectory(prefix="modelgen-target-") as tmp:
+        for m in modules:
+            folder = Path(tmp) / m["dir"]
+            folder.mkdir(parents=True, exist_ok=True)
+            for ext in (".c", ".h"):
+                rel = f"{m['dir']}/{m['name']}{ext}"
+                (folder / f"{m['name']}{ext}").write_bytes(tree[rel])
+            sizes[m["name"]] = measure_module(target, folder, m["name"], precision)
+    return sizes
 
 
 def _disk_files(out_dir: Path) -> set[str]:
@@ -690,6 +783,7 @@ def _comparable_manifest(data: bytes) -> dict | None:
     except ValueError:
         return None
     m.pop("tools", None)  # versions may legitimately differ between machines
+    m.pop("sizes", None)  # and so do the code sizes their compilers give
     return m
 
 

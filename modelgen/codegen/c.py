@@ -22,6 +22,7 @@ from pathlib import Path
 import sympy as sp
 
 from modelgen.codegen.function import Layout, Output, SymbolicFunction
+from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
 from modelgen.codegen.printers import CPrinter
 from modelgen.codegen.program import OpCount, Program, build_program
 from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
@@ -72,9 +73,14 @@ def _element_docs(names: Sequence[str], arg: str) -> list[str]:
 
 
 def c_function_context(
-    module: str, program: Program, precision: str = "double"
-) -> dict:
-    """The template context for one function (names, declarations, documented body lines)."""
+    module: str, program: Program, precision: str = "double",
+    prepared: PreparedParams | None = None, fills_prepared: bool = False,
+) -> dict:  # fmt: skip
+    """The template context for one function (names, declarations, documented body lines).
+
+    With ``prepared``, an input named ``prm`` is the module's prepared-parameter struct
+    (``prm->p[i]``, ``prm->k[j]``); ``fills_prepared`` marks the ``prepare`` function itself,
+    whose output is stored into that struct."""
     fn = program.function
     if isinstance(fn.c_kernel, RiccatiKernel):
         return _kernel_context(module, program, fn.c_kernel, precision)
@@ -84,17 +90,27 @@ def c_function_context(
     for a in fn.inputs:
         for k, s in enumerate(a.flat):
             names[s] = f"{a.name}[{k}]"
+    if prepared is not None and not fills_prepared:
+        names.update(prepared.c_names())
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
     printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
     body: list[str] = []
+    stores = list(program.stores)
+    lvalue = {o.name: o.name for o in fn.outputs}
+    if fills_prepared:
+        assert prepared is not None
+        body += [f"{PREPARED_ARG}->p[{i}] = {prepared.arg.name}[{i}];"
+                 for i in range(prepared.n_parameters)]  # fmt: skip
+        lvalue = {fn.outputs[0].name: f"{PREPARED_ARG}->k"}
+        stores = stores if prepared.n_entries else []
     for asg in program.assignments:
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
-    checked = [f"{st.output}[{st.index}]" for st in program.stores if not st.is_constant]
+    checked = [f"{lvalue[st.output]}[{st.index}]" for st in stores if not st.is_constant]
     check = program.has_division and bool(checked)
-    for st in program.stores:
-        entry = f"{st.output}[{st.index}]"
+    for st in stores:
+        entry = f"{lvalue[st.output]}[{st.index}]"
         body.append(f"{entry} = {printer.doprint(st.expr)};")
         # The check's sum is accumulated as the entries are stored, so that no entry stays
         # live in a register until the end (a sum after the last store made GCC keep them all
@@ -110,16 +126,25 @@ def c_function_context(
         f"{ops.call} calls); {len(program.assignments)} temporaries; "
         f"{program.structural_zeros} structural zeros written as constants"
     )
-    used = {a.name for a in fn.inputs if program.used_inputs.get(a.name)}
-    return _context(module, fn, body, check, used, ops, ops_text)
+    used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
+    return _context(module, fn, body, check, used, ops, ops_text,
+                    prepared=prepared is not None, fills_prepared=fills_prepared)
 
 
 def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, used: set[str],
-             ops: OpCount, ops_text: str, uses_memcpy: bool = False) -> dict:  # fmt: skip
+             ops: OpCount, ops_text: str, uses_memcpy: bool = False, prepared: bool = False,
+             fills_prepared: bool = False) -> dict:  # fmt: skip
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
+    struct = f"{module}_params_t"
     args = []
     for a in fn.inputs:
+        if prepared and a.name == PREPARED_ARG and not fills_prepared:
+            args.append({"name": a.name, "decl": f"const {struct} *MODELGEN_RESTRICT {a.name}",
+                         "size": a.size, "used": a.name in used,
+                         "doc": [f"{a.name}: the prepared parameters, filled by "
+                                 f"{module}_{PREPARE_FUNCTION} (see {struct})"]})  # fmt: skip
+            continue
         doc = [f"{a.name}: {a.layout_description}" + (f"; {a.doc}" if a.doc else "")]
         if a.layout is Layout.VECTOR:
             doc += _element_docs([s.name for s in a.flat], a.name)
@@ -132,7 +157,11 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
                 "used": a.name in used,
             }
         )
-    for o in fn.outputs:
+    if fills_prepared:
+        args.append({"name": PREPARED_ARG, "decl": f"{struct} *MODELGEN_RESTRICT {PREPARED_ARG}",
+                     "size": 0, "used": True,
+                     "doc": [f"{PREPARED_ARG} (output): the prepared parameters ({struct})"]})
+    for o in fn.outputs if not fills_prepared else ():
         doc = [f"{o.name} (output): {o.layout_description}" + (f"; {o.doc}" if o.doc else "")]
         if o.element_names:
             doc += _element_docs(list(o.element_names), o.name)
@@ -151,7 +180,7 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
         "doc": _wrap(fn.doc or fn.name),
         "args": args,
         "inputs": [a for a in args if a["decl"].startswith("const")],
-        "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs],
+        "outputs": [{"name": o.name, "size": o.size} for o in fn.outputs if not fills_prepared],
         "signature": Code(f"int {c_name}(\n    " + ",\n    ".join(a["decl"] for a in args) + ")"),
         "body": [Code(line) for line in body],
         "check_finite": check,
@@ -229,6 +258,8 @@ def generate_c(
     templates: str | Path | None = None,
     defines: Sequence[tuple[str, int | str]] = (),
     stateful: dict | None = None,
+    prepared: PreparedParams | None = None,
+    target_note: str = "",
 ) -> dict[str, str]:
     """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
 
@@ -236,8 +267,12 @@ def generate_c(
     ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. ``stateful``
     (a controller with internal state; see :func:`modelgen.codegen.build.render_controller`)
     adds ``{module}_state_t`` / ``{module}_params_t`` structs and ``{module}_init`` /
-    ``{module}_step`` functions that call the generated functions. Returns
-    ``{filename: text}``. Errors name the function being generated.
+    ``{module}_step`` functions that call the generated functions. ``prepared``
+    (:func:`modelgen.codegen.prepared.prepare_functions`; the functions then take ``prm``) adds
+    the ``{module}_params_t`` struct and ``{module}_prepare``. ``target_note`` (a cross
+    target's, :meth:`modelgen.codegen.targets.Target.header_note`) goes into the header's
+    banner. Returns ``{filename: text}``.
+    Errors name the function being generated.
     """
     if precision not in ("double", "float"):
         raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
@@ -251,13 +286,27 @@ def generate_c(
         try:
             if program is None:
                 program = build_program(f)
-            contexts.append(c_function_context(module, program, precision))
+            contexts.append(c_function_context(module, program, precision, prepared))
         except ModelgenError as err:
             raise ModelgenError(f"function {name!r}: {err}") from None
+    prepared_ctx = None
+    if prepared is not None:
+        prepare = c_function_context(module, prepared.program, precision, prepared,
+                                     fills_prepared=True)
+        prepared_ctx = {
+            "struct": f"{module}_params_t",
+            "n_p": prepared.n_parameters,
+            "n_k": prepared.n_entries,
+            "p_docs": _element_docs([s.name for s in prepared.arg.flat], "p"),
+            "k_docs": prepared.entry_docs(),
+            "singularities": prepared.singularities(),
+            "function": prepare,
+        }
     banner = {
         "origin": origin or f"module {module}",
         "input_hash": input_hash,
         "precision": precision,
+        "target_note": target_note,
     }
     ctx = {
         "module": module,
@@ -271,6 +320,7 @@ def generate_c(
         # identifiers, numbers and prose only (the C syntax is in the templates): escaped as
         # every other value
         "stateful": stateful,
+        "prepared": prepared_ctx,
     }
     header = render(HEADER_TEMPLATE, {**ctx, "template": HEADER_TEMPLATE}, templates)
     source = render(SOURCE_TEMPLATE, {**ctx, "template": SOURCE_TEMPLATE}, templates)

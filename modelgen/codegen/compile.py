@@ -14,13 +14,14 @@ from __future__ import annotations
 import ctypes
 import shutil
 import subprocess
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from modelgen.codegen.function import SymbolicFunction
+from modelgen.codegen.prepared import PREPARE_FUNCTION, prepare_functions
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -32,6 +33,9 @@ __all__ = [
     "CModule",
     "compile_c_module",
 ]
+
+#: The input a module's ``prepare`` turns into its prepared struct (the parameter vector).
+PREPARE_FROM = "p"
 
 STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-Wall", "-Wextra", "-Wpedantic", "-Werror")
 FLOAT_FLAGS: tuple[str, ...] = ("-Wdouble-promotion", "-Wconversion")
@@ -78,11 +82,14 @@ class CFunction:
 
     Calling it with the inputs (positionally, in the function's order, or by name) returns
     ``(status, outputs)`` where ``outputs`` is a tuple of 1-D arrays in storage order.
+    For a module with prepared parameters the caller still passes ``p``: it is prepared
+    (``<module>_prepare``) before the call, and a singular set gives status 1 (outputs zero).
     """
 
     function: SymbolicFunction
     c_function: ctypes._CFuncPtr
     dtype: type
+    prepare: Callable[[np.ndarray], tuple[int, np.ndarray]] | None = None
 
     def __call__(self, *args, **kwargs) -> tuple[int, tuple[np.ndarray, ...]]:
         fn = self.function
@@ -96,6 +103,12 @@ class CFunction:
                 raise ModelgenError(f"{fn.name}: input {a.name} needs {a.size} values")
             ins.append(arr)
         outs = [np.zeros(o.size, dtype=self.dtype) for o in fn.outputs]
+        if self.prepare is not None:
+            k = [i for i, a in enumerate(fn.inputs) if a.name == PREPARE_FROM]
+            if k:
+                bad, ins[k[0]] = self.prepare(ins[k[0]])
+                if bad:
+                    return 1, tuple(outs)
         ptr = ctypes.POINTER(ctypes.c_double if self.dtype is np.float64 else ctypes.c_float)
         status = self.c_function(*(a.ctypes.data_as(ptr) for a in ins + outs))
         return int(status), tuple(outs)
@@ -111,11 +124,33 @@ class CModule:
         self.dtype = np.float64 if precision == "double" else np.float32
         ctype = ctypes.c_double if precision == "double" else ctypes.c_float
         self.functions: dict[str, CFunction] = {}
+        self.prepare = self._prepare_function(module, functions, ctype)
         for f in functions:
             c_fn = getattr(self.lib, f"{module}_{f.name}")
             c_fn.restype = ctypes.c_int
             c_fn.argtypes = [ctypes.POINTER(ctype)] * (len(f.inputs) + len(f.outputs))
-            self.functions[f.name] = CFunction(f, c_fn, self.dtype)
+            self.functions[f.name] = CFunction(f, c_fn, self.dtype, self.prepare)
+
+    def _prepare_function(self, module: str, functions: Sequence[SymbolicFunction], ctype
+                          ) -> Callable[[np.ndarray], tuple[int, np.ndarray]] | None:  # fmt: skip
+        """``p -> (status, struct)`` when the module has prepared parameters, else None.
+        The struct ``{real p[n_p]; real k[n_k];}`` has no padding (one type throughout), so
+        it is passed as one array of n_p + n_k reals."""
+        c_prepare = getattr(self.lib, f"{module}_{PREPARE_FUNCTION}", None)
+        found = prepare_functions(functions, PREPARE_FROM) if c_prepare is not None else None
+        if found is None:
+            return None
+        size = found[0].n_parameters + found[0].n_entries
+        c_prepare.restype = ctypes.c_int
+        c_prepare.argtypes = [ctypes.POINTER(ctype)] * 2
+        ptr = ctypes.POINTER(ctype)
+
+        def prepare(p: np.ndarray) -> tuple[int, np.ndarray]:
+            struct = np.zeros(size, dtype=self.dtype)
+            status = c_prepare(p.ctypes.data_as(ptr), struct.ctypes.data_as(ptr))
+            return int(status), struct
+
+        return prepare
 
     def __getitem__(self, name: str) -> CFunction:
         return self.functions[name]

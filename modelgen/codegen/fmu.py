@@ -241,6 +241,16 @@ def _call(function: str, args: Sequence[str]) -> str:
     return f"status |= {function}({', '.join(args)});"
 
 
+def _prepared_plant(model, parameters: str) -> tuple[list[str], str | None]:
+    """The statements that prepare the model's parameters from ``parameters`` (a C pointer
+    expression) and the argument its functions then take (None for a model without any).
+    Prepared on every evaluation: the FMU's parameters are tunable between calls."""
+    if not model.parameters:
+        return [], None
+    return [f"{model.name}_params_t prm_;",
+            _call(f"{model.name}_prepare", [parameters, "&prm_"])], "&prm_"
+
+
 def _param_values(model) -> dict[str, float]:
     """The model's default parameter set's values; a ModelgenError naming the missing ones."""
     from modelgen.model.params import PhysicalityWarning, parameters_for
@@ -283,12 +293,13 @@ def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
     ]
     files = _module_c(render_model(model, "double", templates).files)
     m, k = model.n_inputs, model.n_disturbances
-    where = {"x": "z", "u": "v + MG_IN", "d": f"v + MG_IN + {m}", "p": "v + MG_PAR"}
+    prep, prm = _prepared_plant(model, "v + MG_PAR")
+    where = {"x": "z", "u": "v + MG_IN", "d": f"v + MG_IN + {m}", "p": prm}
     args = [where[a] for a, size in (("x", 1), ("u", m), ("d", k), ("p", len(params))) if size]
     return FmuSource(
         name, f"model {name}", model.description or f"model {name}", states, inputs, outputs,
-        params, files, [_call(f"{name}_rhs", [*args, "dz"])],
-        [_call(f"{name}_output", [*args, "v + MG_OUT"])], 1.0, 1e-3, names.renamed,
+        params, files, [*prep, _call(f"{name}_rhs", [*args, "dz"])],
+        [*prep, _call(f"{name}_output", [*args, "v + MG_OUT"])], 1.0, 1e-3, names.renamed,
     )  # fmt: skip
 
 
@@ -367,11 +378,12 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
         ]
         poff += a.size
 
+    prep, prm = _prepared_plant(model, "v + MG_PAR")
     plant_args = ["z", "u_"] if m else ["z"]
-    plant_args += [a for a, size in (("v + MG_IN", k), ("v + MG_PAR", len(model.parameters)))
-                   if size]  # fmt: skip
+    plant_args += [a for a in (("v + MG_IN" if k else None), prm) if a]
     roles = {s.role for s in ctrl.signals}
-    pre = [f"fmi2Real xrdot_[{n}];", _call(f"{ref}_reference_rhs", ["z + " + str(n), "xrdot_"])]
+    pre = [*prep, f"fmi2Real xrdot_[{n}];",
+           _call(f"{ref}_reference_rhs", ["z + " + str(n), "xrdot_"])]  # fmt: skip
     by_role = {Role.PLANT_STATE: "z", Role.REFERENCE: f"z + {n}", Role.REFERENCE_DOT: "xrdot_",
                Role.REFERENCE_DDOT: "xrddot_", Role.PLANT_OUTPUT: "yp_"}  # fmt: skip
     if Role.REFERENCE_DDOT in roles:
@@ -418,7 +430,7 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
                  for b in ctrl.state_blocks]
     else:
         sample, after = [*pre, ctrl_call(CONTROL_FUNCTION, "u_")], []
-    plant_body = [pre[0], pre[1], _call(f"{model.name}_rhs", [*plant_args, "dz"]),
+    plant_body = [*pre[:len(prep) + 2], _call(f"{model.name}_rhs", [*plant_args, "dz"]),
                   f"memcpy(dz + {n}, xrdot_, sizeof xrdot_);"]
     sampled = SampledLoop(2 * n, m, sample, plant_body, after)
 

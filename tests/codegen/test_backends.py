@@ -146,17 +146,29 @@ def test_c_text_contract(model, builds, functions):
     fsource = (builds["float"] / model / f"{model}.c").read_text()
     assert 'extern "C" {' in header and f"typedef double {model}_real;" in header
     assert f"typedef float {model}_real;" in (builds["float"] / model / f"{model}.h").read_text()
-    assert len(re.findall(r"^typedef ", header, re.M)) == 1
+    has_p = any(a.name == "p" for fn in functions[model].values() for a in fn.inputs)
+    # the real type, and the prepared-parameter struct of a model with parameters
+    assert len(re.findall(r"^typedef ", header, re.M)) == 1 + has_p
+    assert ("} " + f"{model}_params_t;" in header) == has_p
     for name, fn in functions[model].items():
         decl = re.search(rf"int {model}_{name}\((.*?)\);", header, re.S)
         assert decl, f"{model}_{name} not declared"
         params = [p.strip() for p in decl.group(1).split(",")]
-        assert [p.split()[-1] for p in params] == [a.name for a in fn.inputs] + ["xdot" if
+        names = ["prm" if a.name == "p" else a.name for a in fn.inputs]
+        assert [p.split()[-1] for p in params] == names + ["xdot" if
                name == "rhs" else "y" if name == "output" else "jac"]  # fmt: skip
-        assert all(p.startswith(f"const {model}_real *MODELGEN_RESTRICT") for p in params[:-1])
+        for p, nm in zip(params[:-1], names, strict=True):
+            kind = f"{model}_params_t" if nm == "prm" else f"{model}_real"
+            assert p.startswith(f"const {kind} *MODELGEN_RESTRICT"), p
         assert params[-1].startswith(f"{model}_real *MODELGEN_RESTRICT")
         for a in fn.inputs:
-            assert f" * {a.name}: vector of {a.size}" in header
+            if a.name != "p":
+                assert f" * {a.name}: vector of {a.size}" in header
+    if has_p:
+        assert f" * prm: the prepared parameters, filled by {model}_prepare" in header
+        assert f" * p: the parameter vector as given, {fn.input('p').size} values:" in header
+        decl = re.search(rf"int {model}_prepare\((.*?)\);", header, re.S).group(1)
+        assert [p.split()[-1] for p in decl.split(",")] == ["p", "prm"]
     for banned in ("malloc", "static ", "pow(", "powf("):
         assert banned not in source and banned not in fsource
     for fn_name in ("sin", "cos", "sqrt", "fabs", "tan"):
@@ -188,9 +200,10 @@ def test_generated_files_carry_no_versions_or_timestamps(builds):
 @pytest.mark.parametrize("compiler", COMPILERS)
 def test_status_reports_nonfinite_entries_unless_compiled_out(builds, functions, compiler,
                                                               tmp_path):  # fmt: skip
-    """Every C function returns 1 when a computed entry is NaN or infinite (a zero divisor, a
-    NaN input) and 0 otherwise; -DMODELGEN_NO_STATUS_CHECK compiles the check out, warning-free
-    under the strict flags."""
+    """A singular parameter set (a zero mass difference) makes prepare return 1 (the ctypes
+    wrapper prepares p before the call); a function whose only divisions were by parameters
+    keeps no per-call check, so a NaN state gives status 0 there; -DMODELGEN_NO_STATUS_CHECK
+    compiles the checks out, warning-free under the strict flags."""
     require_compiler(compiler)
     model = "auv_lateral_2dof"  # divides by the masses m - X_udot and m - Z_wdot
     fns = list(functions[model].values())
@@ -205,6 +218,6 @@ def test_status_reports_nonfinite_entries_unless_compiled_out(builds, functions,
     for name in ("rhs", "rhs_jac_x", "rhs_jac_u"):
         assert checked[name](**point)[0] == 0
         assert checked[name](**singular)[0] == 1, name
-        assert checked[name](**with_nan)[0] == (1 if name == "rhs" else 0), name  # jac: no x
+        assert checked[name](**with_nan)[0] == 0, name  # only p divides: no per-call check
         status, (got,) = unchecked[name](**singular)
         assert status == 0 and not np.all(np.isfinite(got)), name

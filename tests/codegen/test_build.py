@@ -262,8 +262,10 @@ def test_makefile_fragment_builds_every_model(builds, tmp_path):
     (tmp_path / "app.c").write_text(
         "#include \"auv_earth_4dof.h\"\n#include \"fossen_6dof.h\"\n"
         "int main(void) { double x[8] = {0}, u[3] = {0}, d[4] = {0}, p[12], out[8]; int i;\n"
+        "auv_earth_4dof_params_t prm;\n"
         "for (i = 0; i < 12; ++i) p[i] = 2.0 + i;\n"
-        "return auv_earth_4dof_rhs(x, u, d, p, out); }\n"
+        "if (auv_earth_4dof_prepare(p, &prm) != 0) return 2;\n"
+        "return auv_earth_4dof_rhs(x, u, d, &prm, out); }\n"
     )
     (tmp_path / "Makefile").write_text(
         f"include {gen}/modelgen.mk\n"

@@ -1,0 +1,247 @@
+"""Prepared parameters: the work that depends on the parameters alone, done once per set.
+
+A model's functions take a parameter vector ``p``. Much of their arithmetic depends on ``p``
+alone: reciprocals of effective inertias, products of parameter differences, the entries of the
+inverse (Schur complement) of a parameter-only mass matrix. :func:`prepare_functions` moves
+every such subexpression out of the functions into one ``prepare`` function, whose outputs are
+stored in a ``params`` struct (``p`` as given, then the derived entries ``k``); the functions
+then read ``prm->p[i]`` and ``prm->k[j]`` instead of recomputing them per call.
+
+The pass is generic (it knows nothing about vehicles): walking each expression, a subtree whose
+free symbols are all parameters becomes one entry; in a sum or a product, the parameter-only
+terms or factors (with the numeric coefficient of a product) are grouped into one entry, so
+``2*m*u*r/(m - X_udot)`` becomes ``k_j*u*r`` with ``k_j = 2*m/(m - X_udot)``. Intermediates
+(``SymbolicFunction.intermediates``) that depend on the parameters alone become entries too.
+Equal subexpressions share one entry; entries are numbered in the order first met, outputs
+walked in order, so equal inputs give equal entries (deterministic files).
+
+A division in ``prepare`` is a parameter-only singularity: ``prepare`` returns 1 when one of
+its entries is not finite, and the functions no longer check what ``prepare`` checked.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import cached_property
+
+import sympy as sp
+
+from modelgen.codegen.function import (
+    INTERMEDIATE_PREFIX,
+    Argument,
+    Layout,
+    Output,
+    SymbolicFunction,
+)
+from modelgen.errors import ModelgenError
+
+__all__ = ["PreparedParams", "prepare_functions", "PREPARED_ARG", "PREPARE_FUNCTION"]
+
+#: The name of the prepared-parameter argument of the functions (the C struct pointer).
+PREPARED_ARG = "prm"
+#: The name of the function that fills the struct.
+PREPARE_FUNCTION = "prepare"
+_ENTRY_PREFIX = "prm_k"
+#: Entries longer than this (characters of their sympy form) are documented by size only.
+_DOC_LIMIT = 160
+
+
+@dataclass(frozen=True)
+class PreparedParams:
+    """The prepared struct of a module: the raw parameters ``p`` and the derived ``entries``.
+
+    ``entries`` holds ``(symbol, expr)`` in computation order; ``expr`` uses parameters and the
+    symbols of earlier entries. ``prepare`` is the SymbolicFunction ``p -> k``.
+    """
+
+    arg: Argument
+    entries: tuple[tuple[sp.Symbol, sp.Expr], ...]
+    prepare: SymbolicFunction
+
+    @cached_property
+    def program(self):  # -> Program (a cycle-free import kept local)
+        """The straight-line program of ``prepare`` (built once: fossen_6dof's takes seconds)."""
+        from modelgen.codegen.program import build_program
+
+        return build_program(self.prepare)
+
+    @property
+    def n_parameters(self) -> int:
+        """Size of ``p``."""
+        return self.arg.size
+
+    @property
+    def n_entries(self) -> int:
+        """Number of derived entries ``k``."""
+        return len(self.entries)
+
+    @property
+    def struct_argument(self) -> Argument:
+        """The functions' ``prm`` argument: ``p``'s symbols, then the entries' symbols."""
+        symbols = [*self.arg.flat, *(s for s, _ in self.entries)]
+        return Argument.vector(PREPARED_ARG, symbols, f"prepared parameters (from {self.arg.name})")
+
+    def c_names(self, pointer: str = PREPARED_ARG) -> dict[sp.Symbol, str]:
+        """How C code reads each struct symbol: ``prm->p[i]``, ``prm->k[j]``."""
+        names = {s: f"{pointer}->p[{i}]" for i, s in enumerate(self.arg.flat)}
+        names.update({s: f"{pointer}->k[{j}]" for j, (s, _) in enumerate(self.entries)})
+        return names
+
+    def entry_docs(self) -> list[str]:
+        """One line per entry, ``k[j] = expr`` in the parameters' names (long ones by size)."""
+        names = {s: sp.Symbol(f"k[{j}]") for j, (s, _) in enumerate(self.entries)}
+        out = []
+        for j, (_, e) in enumerate(self.entries):
+            text = sp.sstr(e.xreplace(names))
+            if len(text) > _DOC_LIMIT:
+                text = f"an expression of {sp.count_ops(e)} operations of p (see prepare)"
+            out.append(f"k[{j}] = {text}")
+        return out
+
+    def singularities(self) -> list[str]:
+        """The parameter-only denominators (and restricted-domain calls) prepare checks."""
+        names = {s: sp.Symbol(f"k[{j}]") for j, (s, _) in enumerate(self.entries)}
+        found: dict[str, None] = {}
+        for _, e in self.entries:
+            for node in sp.preorder_traversal(e):
+                if isinstance(node, sp.Pow) and node.exp.is_negative:
+                    text = sp.sstr(node.base.xreplace(names))
+                    found.setdefault(f"{text} = 0" if len(text) <= _DOC_LIMIT
+                                     else f"a denominator of {sp.count_ops(node.base)} "
+                                          "operations = 0", None)  # fmt: skip
+                elif isinstance(node, (sp.log, sp.asin, sp.acos)) or (
+                    isinstance(node, sp.Pow) and not node.exp.is_Integer
+                ):
+                    found.setdefault(f"{sp.sstr(node.xreplace(names))} off its domain", None)
+        return list(found)
+
+
+class _Hoister:
+    """The shared state of one module's pass: parameter symbols and the entries found."""
+
+    def __init__(self, params: Sequence[sp.Symbol]) -> None:
+        self.params = set(params)
+        self.entries: dict[sp.Expr, sp.Symbol] = {}  # expr -> entry symbol
+        self.order: list[tuple[sp.Symbol, sp.Expr]] = []
+        self.memo: dict[sp.Expr, sp.Expr] = {}
+        self.fixed: dict[sp.Expr, bool] = {}
+
+    def _param_only(self, e: sp.Expr) -> bool:
+        """Whether ``e`` depends on parameters (or entries) and nothing else (memoised: the
+        trees are DAGs with much sharing, and ``free_symbols`` walks them whole)."""
+        if e.is_Atom:
+            return isinstance(e, sp.Symbol) and e in self.params
+        hit = self.fixed.get(e)
+        if hit is None:
+            flags = [a.is_Number or self._param_only(a) for a in e.args]
+            hit = all(flags) and any(not a.is_Number for a in e.args)
+            self.fixed[e] = hit
+        return hit
+
+    def entry(self, e: sp.Expr) -> sp.Expr:
+        if isinstance(e, sp.Symbol) and e in self.params:
+            return e
+        sym = self.entries.get(e)
+        if sym is None:
+            sym = sp.Symbol(f"{_ENTRY_PREFIX}{len(self.order)}", real=True)
+            self.entries[e] = sym
+            self.order.append((sym, e))
+            self.params.add(sym)  # later entries and expressions may build on it
+        return sym
+
+    def visit(self, e: sp.Expr) -> sp.Expr:
+        hit = self.memo.get(e)
+        if hit is not None:
+            return hit
+        if e.is_Atom:
+            out = e
+        elif self._param_only(e):
+            out = self.entry(self._rebuild(e))
+        elif isinstance(e, (sp.Add, sp.Mul)):
+            fixed = [a for a in e.args if self._param_only(a)]
+            numbers = [a for a in e.args if a.is_Number]
+            rest = [self.visit(a) for a in e.args if not a.is_Number and not self._param_only(a)]
+            if fixed:
+                group = e.func(*numbers, *(self._rebuild(a) for a in fixed))
+                out = e.func(self.entry(group), *rest)
+            else:
+                out = e.func(*numbers, *rest)
+        else:
+            out = e.func(*(self.visit(a) for a in e.args))
+        self.memo[e] = out
+        return out
+
+    def _rebuild(self, e: sp.Expr) -> sp.Expr:
+        """A parameter-only expression with its parameter-only intermediates' entries in."""
+        return e if e.is_Atom else e.func(*(self._rebuild(a) for a in e.args))
+
+
+def prepare_functions(
+    functions: Sequence[SymbolicFunction], param_arg: str = "p"
+) -> tuple[PreparedParams, tuple[SymbolicFunction, ...]] | None:
+    """The prepared struct and the functions rewritten to take it (argument ``prm`` in place of
+    ``param_arg``), or None when no function has a ``param_arg`` input.
+
+    Every function having that input must have the same one (one struct per module).
+    """
+    args = [a for f in functions for a in f.inputs if a.name == param_arg]
+    if not args:
+        return None
+    arg = args[0]
+    if any(a != arg for a in args):
+        raise ModelgenError(f"functions disagree on their {param_arg!r} argument")
+    hoist = _Hoister(arg.flat)
+    rewritten: list[tuple[SymbolicFunction, tuple, tuple]] = []
+    for fn in functions:
+        if param_arg not in {a.name for a in fn.inputs}:
+            rewritten.append((fn, (), ()))
+            continue
+        inters = []
+        for s, e in fn.intermediates:
+            new = hoist.visit(e)
+            if isinstance(new, sp.Symbol) and new in hoist.params:
+                # a parameter-only intermediate: its uses read the entry (or parameter) instead
+                hoist.params.add(s)
+                hoist.memo[s] = new
+                hoist.entries.setdefault(s, new)
+                continue
+            inters.append((s, new))
+        outs = tuple(
+            Output(o.name, o.exprs.applyfunc(hoist.visit), o.layout, o.doc, o.element_names)
+            for o in fn.outputs
+        )  # fmt: skip
+        rewritten.append((fn, tuple(inters), outs))
+    # Intermediate symbols folded into entries: replace them by what they stand for.
+    alias = {s: v for s, v in hoist.entries.items() if isinstance(s, sp.Symbol)
+             and s.name.startswith(INTERMEDIATE_PREFIX)}  # fmt: skip
+    order = [(s, e.xreplace(alias)) for s, e in hoist.order]
+    prepared = _prepared(arg, tuple(order))
+    struct = prepared.struct_argument
+    out = []
+    for fn, inters, outs in rewritten:
+        if not outs:
+            out.append(fn)
+            continue
+        inputs = tuple(struct if a.name == param_arg else a for a in fn.inputs)
+        out.append(SymbolicFunction(
+            fn.name, inputs,
+            tuple(Output(o.name, o.exprs.xreplace(alias), o.layout, o.doc, o.element_names)
+                  for o in outs),
+            fn.doc, tuple((s, e.xreplace(alias)) for s, e in inters), fn.c_kernel,
+        ))  # fmt: skip
+    return prepared, tuple(out)
+
+
+def _prepared(arg: Argument, entries: tuple[tuple[sp.Symbol, sp.Expr], ...]) -> PreparedParams:
+    """The struct description and its ``prepare`` function (entries as intermediates)."""
+    inter = {s: sp.Symbol(f"{INTERMEDIATE_PREFIX}prm{j}", real=True)
+             for j, (s, _) in enumerate(entries)}  # fmt: skip
+    defs = tuple((inter[s], e.xreplace(inter)) for s, e in entries)
+    values = [inter[s] for s, _ in entries] or [sp.Integer(0)]
+    fn = SymbolicFunction(
+        PREPARE_FUNCTION, (arg,),
+        (Output("k", sp.Matrix(values), Layout.VECTOR, "derived parameter entries"),),
+        "Fills the prepared parameters from the parameter vector p.", defs,
+    )  # fmt: skip
+    return PreparedParams(arg, entries, fn)
