@@ -272,11 +272,26 @@ def _solve_mass(M: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
         if A.is_diagonal():
             Ainv = sp.diag(*(1 / A[i, i] for i in range(3)))
             S = Dm - Cm * Ainv * Bm
-            Sinv = S.adjugate() / S.det()
+            Sinv = _inverse_3x3(S)
             top = Ainv * b[:3, :] - Ainv * Bm * (Sinv * (b[3:, :] - Cm * (Ainv * b[:3, :])))
             bottom = Sinv * (b[3:, :] - Cm * (Ainv * b[:3, :]))
             return sp.Matrix.vstack(top, bottom)
     return M.LUsolve(b)
+
+
+def _inverse_3x3(S: sp.Matrix) -> sp.Matrix:
+    """S^-1 as adjugate / determinant by cofactors, left unsimplified. Exact; sympy's own
+    ``det``/``adjugate`` cancel through polynomial arithmetic, which took 20 s of the 22 s
+    derivation of fossen_6dof and left its generated prepare at 2,274 operations (312 now)."""
+
+    def cofactor(i: int, j: int) -> sp.Expr:
+        (r0, r1), (c0, c1) = ([k for k in range(3) if k != i], [k for k in range(3) if k != j])
+        minor = S[r0, c0] * S[r1, c1] - S[r0, c1] * S[r1, c0]
+        return minor if (i + j) % 2 == 0 else -minor
+
+    adj = sp.Matrix(3, 3, lambda i, j: cofactor(j, i))
+    det = sum(S[0, j] * adj[j, 0] for j in range(3))
+    return adj / det
 
 
 def equations_from_matrices(
