@@ -8,7 +8,7 @@ Matrices are row-major; symmetric matrices are packed upper triangles, row by ro
 
 import numpy as np
 
-__all__ = ["rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+__all__ = ["prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
 
 
 def _input(a, n, name):
@@ -27,6 +27,92 @@ def _entries(a, contiguous):
     return np.ascontiguousarray(e) if contiguous else e
 
 
+def prepare(p):
+    """Fills the prepared parameters from the parameter vector p.
+
+    p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
+    returns k: batch + (35,) vector of 35; derived parameter entries
+
+    28 operations after CSE.
+    """
+    p = _input(p, 12, "p")
+    batch_ = np.broadcast_shapes(p.shape[:-1])
+    dtype_ = np.result_type(p, 1.0)
+    p_ = _entries(p, False)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
+    p_6 = p_[6]
+    p_7 = p_[7]
+    p_8 = p_[8]
+    p_9 = p_[9]
+    p_10 = p_[10]
+    p_11 = p_[11]
+    t0 = 1.0/(p_0 - p_2)
+    t1 = p_6*t0
+    t2 = 1.0/(p_0 - p_3)
+    t3 = p_7*t2
+    t4 = p_3*t0
+    t5 = p_0*t2
+    t6 = p_2*t2
+    t7 = p_0*t0
+    t8 = 1.0/(p_0 - p_4)
+    t9 = p_8*t8
+    t10 = t8*(p_10 - p_11)
+    t11 = 1.0/(p_1 - p_5)
+    t12 = p_2*t11
+    t13 = p_3*t11
+    t14 = p_9*t11
+    t15 = 2.0*t1
+    t16 = 2.0*t3
+    t17 = -2.0*t6
+    t18 = -2.0*t7
+    t19 = 2.0*t4
+    t20 = 2.0*t5
+    t21 = -4.0*t13
+    t22 = 4.0*t12
+    k = np.empty(batch_ + (35,), dtype=dtype_)
+    k[..., 0] = t1
+    k[..., 1] = t3
+    k[..., 2] = t4
+    k[..., 3] = t5
+    k[..., 4] = -t6
+    k[..., 5] = -t7
+    k[..., 6] = t7
+    k[..., 7] = -t3
+    k[..., 8] = -t4
+    k[..., 9] = t0
+    k[..., 10] = -t2
+    k[..., 11] = t6
+    k[..., 12] = -t5
+    k[..., 13] = t2
+    k[..., 14] = t8
+    k[..., 15] = t9
+    k[..., 16] = t10
+    k[..., 17] = t11
+    k[..., 18] = t12
+    k[..., 19] = t13
+    k[..., 20] = -t12
+    k[..., 21] = -t13
+    k[..., 22] = t14
+    k[..., 23] = -t15
+    k[..., 24] = t16
+    k[..., 25] = -t1
+    k[..., 26] = t17
+    k[..., 27] = t18
+    k[..., 28] = t19
+    k[..., 29] = t20
+    k[..., 30] = -t0
+    k[..., 31] = -t16
+    k[..., 32] = t15
+    k[..., 33] = t21
+    k[..., 34] = t22
+    return k
+
+
 def rhs(x, u, d, p):
     """State derivative xdot = f(x) + G(x) u + E(x) d of model auv_earth_4dof_full (thesis eqs. 2.8-2.11).
 
@@ -36,7 +122,7 @@ def rhs(x, u, d, p):
     p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
     returns xdot: batch + (8,) vector of 8; state derivative dx/dt
 
-    91 operations after CSE.
+    80 operations after CSE.
     """
     x = _input(x, 8, "x")
     u = _input(u, 4, "u")
@@ -60,54 +146,60 @@ def rhs(x, u, d, p):
     d_1 = d_[1]
     d_2 = d_[2]
     d_3 = d_[3]
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
-    p_3 = p_[3]
-    p_4 = p_[4]
-    p_5 = p_[5]
-    p_6 = p_[6]
-    p_7 = p_[7]
-    p_8 = p_[8]
-    p_9 = p_[9]
-    p_10 = p_[10]
-    p_11 = p_[11]
+    k_ = _entries(prepare(p), False)
+    k_0 = k_[0]
+    k_1 = k_[1]
+    k_2 = k_[2]
+    k_3 = k_[3]
+    k_4 = k_[4]
+    k_5 = k_[5]
+    k_6 = k_[6]
+    k_7 = k_[7]
+    k_8 = k_[8]
+    k_9 = k_[9]
+    k_10 = k_[10]
+    k_11 = k_[11]
+    k_12 = k_[12]
+    k_13 = k_[13]
+    k_14 = k_[14]
+    k_15 = k_[15]
+    k_16 = k_[16]
+    k_17 = k_[17]
+    k_18 = k_[18]
+    k_19 = k_[19]
+    k_20 = k_[20]
+    k_21 = k_[21]
+    k_22 = k_[22]
     t0 = np.cos(x_3)
     t1 = np.sin(x_3)
-    t2 = 1.0/(p_0 - p_2)
-    t3 = t0*t2
-    t4 = 1.0/(p_0 - p_3)
-    t5 = t1*t4
-    t6 = t0*t0
-    t7 = p_6*t2
-    t8 = t1*t1
-    t9 = p_7*t4
-    t10 = t0*t1
-    t11 = t10*(t7 - t9)
-    t12 = p_0*t2
-    t13 = p_3*t2
-    t14 = u_0 + d_0
-    t15 = u_1 + d_1
-    t16 = p_2*t4
-    t17 = p_0*t4
-    t18 = t12 + t16 - t13 - t17
-    t19 = x_7*t10
-    t20 = t18*t19
-    t21 = t16 - t17
-    t22 = t1*t2
-    t23 = t0*t4
-    t24 = p_2 - p_3
-    t25 = t6 - t8
+    t2 = k_9*t0
+    t3 = k_10*t1
+    t4 = t0*t0
+    t5 = t1*t1
+    t6 = t0*t1
+    t7 = x_7*t6
+    t8 = x_7*t5
+    t9 = x_7*t4
+    t10 = t6*(k_0 + k_7)
+    t11 = u_0 + d_0
+    t12 = u_1 + d_1
+    t13 = k_3 + k_4
+    t14 = k_2 + k_5
+    t15 = k_6 + k_8
+    t16 = k_9*t1
+    t17 = k_13*t0
+    t18 = k_11 + k_12
+    t19 = k_19 + k_20
+    t20 = k_18 + k_21
     xdot = np.empty(batch_ + (8,), dtype=dtype_)
     xdot[..., 0] = x_4
     xdot[..., 1] = x_5
     xdot[..., 2] = x_6
     xdot[..., 3] = x_7
-    xdot[..., 4] = t14*t3 + x_4*(-t20 + t6*t7 + t8*t9) + x_5*(t11 + x_7*(-1.0 + t6*(t12 - t13) - t21*t8)) - t15*t5
-    xdot[..., 5] = t14*t22 + t15*t23 + x_4*(t11 + x_7*(1.0 + t21*t6 + t8*(t13 - t12))) + x_5*(t20 + t6*t9 + t7*t8)
-    xdot[..., 6] = (p_10 + u_2 + d_2 - p_11 + p_8*x_6)/(p_0 - p_4)
-    xdot[..., 7] = (u_3 + d_3 + p_9*x_7 + t10*t24*((x_4*x_4) - (x_5*x_5)) + x_4*x_5*(p_3*t25 - p_2*t25))/(p_1 - p_5)
+    xdot[..., 4] = t11*t2 + t12*t3 + x_4*(k_0*t4 + k_1*t5 + t7*(t13 + t14)) + x_5*(t10 - x_7 + t13*t8 + t15*t9)
+    xdot[..., 5] = t11*t16 + t12*t17 + x_4*(x_7 + t10 + t14*t8 + t18*t9) + x_5*(k_0*t5 + k_1*t4 + t7*(t15 + t18))
+    xdot[..., 6] = k_16 + k_14*(u_2 + d_2) + k_15*x_6
+    xdot[..., 7] = k_17*(u_3 + d_3) + k_22*x_7 + t6*(t19*(x_5*x_5) + t20*(x_4*x_4)) + x_4*x_5*(t19*t4 + t20*t5)
     return xdot
 
 
@@ -120,7 +212,7 @@ def rhs_jac_x(x, u, d, p):
     p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
     returns jac: batch + (8, 8) 8 x 8 matrix, row-major (64 values, element (i, j) at [i*8 + j]); d xdot / d x, 8 x 8: row i = state derivative i, column j = state j
 
-    117 operations after CSE.
+    108 operations after CSE.
     """
     x = _input(x, 8, "x")
     u = _input(u, 4, "u")
@@ -139,64 +231,69 @@ def rhs_jac_x(x, u, d, p):
     d_ = _entries(d, False)
     d_0 = d_[0]
     d_1 = d_[1]
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
-    p_3 = p_[3]
-    p_4 = p_[4]
-    p_5 = p_[5]
-    p_6 = p_[6]
-    p_7 = p_[7]
-    p_8 = p_[8]
-    p_9 = p_[9]
+    k_ = _entries(prepare(p), False)
+    k_0 = k_[0]
+    k_1 = k_[1]
+    k_2 = k_[2]
+    k_3 = k_[3]
+    k_4 = k_[4]
+    k_5 = k_[5]
+    k_6 = k_[6]
+    k_7 = k_[7]
+    k_8 = k_[8]
+    k_9 = k_[9]
+    k_10 = k_[10]
+    k_11 = k_[11]
+    k_12 = k_[12]
+    k_15 = k_[15]
+    k_18 = k_[18]
+    k_19 = k_[19]
+    k_20 = k_[20]
+    k_21 = k_[21]
+    k_22 = k_[22]
+    k_23 = k_[23]
+    k_24 = k_[24]
+    k_25 = k_[25]
+    k_26 = k_[26]
+    k_27 = k_[27]
+    k_28 = k_[28]
+    k_29 = k_[29]
+    k_30 = k_[30]
+    k_31 = k_[31]
+    k_32 = k_[32]
+    k_33 = k_[33]
+    k_34 = k_[34]
     t0 = np.sin(x_3)
     t1 = np.cos(x_3)
-    t2 = 1.0/(p_0 - p_2)
-    t3 = t0*t2
-    t4 = 1.0/(p_0 - p_3)
-    t5 = t1*t4
-    t6 = p_2*t4
-    t7 = p_0*t2
-    t8 = p_3*t2
-    t9 = p_0*t4
-    t10 = t6 + t7 - t8 - t9
-    t11 = t0*t1
-    t12 = t10*t11
-    t13 = -x_7*t12
-    t14 = t0*t0
-    t15 = p_6*t2
-    t16 = t1*t1
-    t17 = p_7*t4
-    t18 = t14*t17 + t15*t16
-    t19 = t14*t15
-    t20 = t16*t17
-    t21 = t19 + t20
-    t22 = t18 - t21 + 2.0*t13
-    t23 = u_0 + d_0
-    t24 = -u_1 - d_1
-    t25 = t11*t15
-    t26 = 2.0*t25
-    t27 = t11*t17
-    t28 = 2.0*t27
-    t29 = t14*t7
-    t30 = t16*t9
-    t31 = t16*t6
-    t32 = t14*t8
-    t33 = t14*(t6 - t9) + t16*(t8 - t7)
-    t34 = t29 + t30 + t33 - t31 - t32
-    t35 = t28 - t26 + x_7*t34
-    t36 = -1.0 - t33
-    t37 = t25 - t27
-    t38 = t1*t2
-    t39 = t0*t4
-    t40 = 1.0 + t31 + t32 - t29 - t30
-    t41 = 1.0/(p_1 - p_5)
-    t42 = p_2 - p_3
-    t43 = t42*x_4
-    t44 = t16 - t14
-    t45 = p_3*t44 - p_2*t44
-    t46 = 2.0*t11
+    t2 = k_30*t0
+    t3 = k_10*t1
+    t4 = t0*t0
+    t5 = t1*t1
+    t6 = t0*t1
+    t7 = x_7*t6
+    t8 = k_0*t5 + k_1*t4
+    t9 = t8 + k_25*t4 + k_7*t5 + t7*(k_26 + k_27 + k_28 + k_29)
+    t10 = k_3 + k_4
+    t11 = k_2 + k_5
+    t12 = t10 + t11
+    t13 = k_6 + k_8
+    t14 = k_11 + k_12
+    t15 = t13 + t14
+    t16 = u_0 + d_0
+    t17 = u_1 + d_1
+    t18 = t10*t4 + t13*t5
+    t19 = -1.0 + t18
+    t20 = t6*(k_0 + k_7)
+    t21 = t6*x_4
+    t22 = k_9*t1
+    t23 = k_10*t0
+    t24 = t11*t4 + t14*t5
+    t25 = 1.0 + t24
+    t26 = t6*x_5
+    t27 = k_18 + k_21
+    t28 = k_19 + k_20
+    t29 = t27*t4 + t28*t5
+    t30 = t29*x_5
     jac = np.empty(batch_ + (8, 8), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -233,35 +330,35 @@ def rhs_jac_x(x, u, d, p):
     jac[..., 4, 0] = 0.0
     jac[..., 4, 1] = 0.0
     jac[..., 4, 2] = 0.0
-    jac[..., 4, 3] = t22*x_5 + t24*t5 + t35*x_4 - t23*t3
-    jac[..., 4, 4] = t13 + t18
-    jac[..., 4, 5] = t37 + x_7*t36
+    jac[..., 4, 3] = t16*t2 + t17*t3 + t9*x_5 + x_4*(x_7*(t12*t5 + t15*t4) + t6*(k_23 + k_24))
+    jac[..., 4, 4] = t8 + t12*t7
+    jac[..., 4, 5] = t20 + x_7*t19
     jac[..., 4, 6] = 0.0
-    jac[..., 4, 7] = t36*x_5 - t12*x_4
+    jac[..., 4, 7] = t12*t21 + t19*x_5
     jac[..., 5, 0] = 0.0
     jac[..., 5, 1] = 0.0
     jac[..., 5, 2] = 0.0
-    jac[..., 5, 3] = t22*x_4 + t23*t38 + t24*t39 - t35*x_5
-    jac[..., 5, 4] = t37 + x_7*t40
-    jac[..., 5, 5] = t21 - t13
+    jac[..., 5, 3] = t16*t22 + t17*t23 + t9*x_4 + x_5*(x_7*(t18 + t24) + t6*(k_31 + k_32))
+    jac[..., 5, 4] = t20 + x_7*t25
+    jac[..., 5, 5] = k_0*t4 + k_1*t5 + t15*t7
     jac[..., 5, 6] = 0.0
-    jac[..., 5, 7] = t12*x_5 + t40*x_4
+    jac[..., 5, 7] = t15*t26 + t25*x_4
     jac[..., 6, 0] = 0.0
     jac[..., 6, 1] = 0.0
     jac[..., 6, 2] = 0.0
     jac[..., 6, 3] = 0.0
     jac[..., 6, 4] = 0.0
     jac[..., 6, 5] = 0.0
-    jac[..., 6, 6] = p_8/(p_0 - p_4)
+    jac[..., 6, 6] = k_15
     jac[..., 6, 7] = 0.0
     jac[..., 7, 0] = 0.0
     jac[..., 7, 1] = 0.0
     jac[..., 7, 2] = 0.0
-    jac[..., 7, 3] = t41*(t45*((x_5*x_5) - (x_4*x_4)) + 4.0*t11*t43*x_5)
-    jac[..., 7, 4] = t41*(t43*t46 + t45*x_5)
-    jac[..., 7, 5] = t41*(t45*x_4 - t42*t46*x_5)
+    jac[..., 7, 3] = x_5*(t30 + t21*(k_33 + k_34)) + (x_4*x_4)*(t27*t5 + t28*t4)
+    jac[..., 7, 4] = t30 + 2.0*t21*t27
+    jac[..., 7, 5] = t29*x_4 + 2.0*t26*t28
     jac[..., 7, 6] = 0.0
-    jac[..., 7, 7] = p_9*t41
+    jac[..., 7, 7] = k_22
     return jac
 
 
@@ -274,7 +371,7 @@ def rhs_jac_u(x, u, d, p):
     p: (..., 12) vector of 12; parameters: m, Iz, X_udot, Y_vdot, Z_wdot, N_rdot, X_u, Y_v, Z_w, N_r, W, B
     returns jac: batch + (8, 4) 8 x 4 matrix, row-major (32 values, element (i, j) at [i*4 + j]); d xdot / d u = G(x), 8 x 4: row i = state derivative i, column j = input j
 
-    14 operations after CSE.
+    6 operations after CSE.
     """
     x = _input(x, 8, "x")
     u = _input(u, 4, "u")
@@ -284,17 +381,14 @@ def rhs_jac_u(x, u, d, p):
     dtype_ = np.result_type(x, u, d, p, 1.0)
     x_ = _entries(x, False)
     x_3 = x_[3]
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
-    p_3 = p_[3]
-    p_4 = p_[4]
-    p_5 = p_[5]
+    k_ = _entries(prepare(p), False)
+    k_9 = k_[9]
+    k_10 = k_[10]
+    k_13 = k_[13]
+    k_14 = k_[14]
+    k_17 = k_[17]
     t0 = np.cos(x_3)
     t1 = np.sin(x_3)
-    t2 = 1.0/(p_0 - p_2)
-    t3 = 1.0/(p_0 - p_3)
     jac = np.empty(batch_ + (8, 4), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -312,22 +406,22 @@ def rhs_jac_u(x, u, d, p):
     jac[..., 3, 1] = 0.0
     jac[..., 3, 2] = 0.0
     jac[..., 3, 3] = 0.0
-    jac[..., 4, 0] = t0*t2
-    jac[..., 4, 1] = -t1*t3
+    jac[..., 4, 0] = k_9*t0
+    jac[..., 4, 1] = k_10*t1
     jac[..., 4, 2] = 0.0
     jac[..., 4, 3] = 0.0
-    jac[..., 5, 0] = t1*t2
-    jac[..., 5, 1] = t0*t3
+    jac[..., 5, 0] = k_9*t1
+    jac[..., 5, 1] = k_13*t0
     jac[..., 5, 2] = 0.0
     jac[..., 5, 3] = 0.0
     jac[..., 6, 0] = 0.0
     jac[..., 6, 1] = 0.0
-    jac[..., 6, 2] = 1.0/(p_0 - p_4)
+    jac[..., 6, 2] = k_14
     jac[..., 6, 3] = 0.0
     jac[..., 7, 0] = 0.0
     jac[..., 7, 1] = 0.0
     jac[..., 7, 2] = 0.0
-    jac[..., 7, 3] = 1.0/(p_1 - p_5)
+    jac[..., 7, 3] = k_17
     return jac
 
 

@@ -8,7 +8,7 @@ Matrices are row-major; symmetric matrices are packed upper triangles, row by ro
 
 import numpy as np
 
-__all__ = ["rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+__all__ = ["prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
 
 
 def _input(a, n, name):
@@ -27,6 +27,39 @@ def _entries(a, contiguous):
     return np.ascontiguousarray(e) if contiguous else e
 
 
+def prepare(p):
+    """Fills the prepared parameters from the parameter vector p.
+
+    p: (..., 7) vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
+    returns k: batch + (5,) vector of 5; derived parameter entries
+
+    8 operations after CSE.
+    """
+    p = _input(p, 7, "p")
+    batch_ = np.broadcast_shapes(p.shape[:-1])
+    dtype_ = np.result_type(p, 1.0)
+    p_ = _entries(p, False)
+    p_0 = p_[0]
+    p_1 = p_[1]
+    p_2 = p_[2]
+    p_3 = p_[3]
+    p_4 = p_[4]
+    p_5 = p_[5]
+    p_6 = p_[6]
+    t0 = 1.0/(p_0 - p_1)
+    t1 = p_3*t0
+    t2 = 1.0/(p_0 - p_2)
+    t3 = p_4*t2
+    t4 = t2*(p_5 - p_6)
+    k = np.empty(batch_ + (5,), dtype=dtype_)
+    k[..., 0] = t0
+    k[..., 1] = t1
+    k[..., 2] = t2
+    k[..., 3] = t3
+    k[..., 4] = t4
+    return k
+
+
 def rhs(x, u, d, p):
     """State derivative xdot = f(x) + G(x) u + E(x) d of model auv_lateral_2dof (thesis eqs. 2.12-2.13).
 
@@ -36,7 +69,7 @@ def rhs(x, u, d, p):
     p: (..., 7) vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
     returns xdot: batch + (4,) vector of 4; state derivative dx/dt
 
-    12 operations after CSE.
+    9 operations after CSE.
     """
     x = _input(x, 4, "x")
     u = _input(u, 2, "u")
@@ -53,19 +86,17 @@ def rhs(x, u, d, p):
     d_ = _entries(d, False)
     d_0 = d_[0]
     d_1 = d_[1]
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
-    p_3 = p_[3]
-    p_4 = p_[4]
-    p_5 = p_[5]
-    p_6 = p_[6]
+    k_ = _entries(prepare(p), False)
+    k_0 = k_[0]
+    k_1 = k_[1]
+    k_2 = k_[2]
+    k_3 = k_[3]
+    k_4 = k_[4]
     xdot = np.empty(batch_ + (4,), dtype=dtype_)
     xdot[..., 0] = x_2
     xdot[..., 1] = x_3
-    xdot[..., 2] = (u_0 + d_0 + p_3*x_2)/(p_0 - p_1)
-    xdot[..., 3] = (p_5 + u_1 + d_1 - p_6 + p_4*x_3)/(p_0 - p_2)
+    xdot[..., 2] = k_0*(u_0 + d_0) + k_1*x_2
+    xdot[..., 3] = k_4 + k_2*(u_1 + d_1) + k_3*x_3
     return xdot
 
 
@@ -78,7 +109,7 @@ def rhs_jac_x(x, u, d, p):
     p: (..., 7) vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
     returns jac: batch + (4, 4) 4 x 4 matrix, row-major (16 values, element (i, j) at [i*4 + j]); d xdot / d x, 4 x 4: row i = state derivative i, column j = state j
 
-    4 operations after CSE.
+    0 operations after CSE.
     """
     x = _input(x, 4, "x")
     u = _input(u, 2, "u")
@@ -86,12 +117,9 @@ def rhs_jac_x(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
-    p_3 = p_[3]
-    p_4 = p_[4]
+    k_ = _entries(prepare(p), False)
+    k_1 = k_[1]
+    k_3 = k_[3]
     jac = np.empty(batch_ + (4, 4), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
@@ -103,12 +131,12 @@ def rhs_jac_x(x, u, d, p):
     jac[..., 1, 3] = 1.0
     jac[..., 2, 0] = 0.0
     jac[..., 2, 1] = 0.0
-    jac[..., 2, 2] = p_3/(p_0 - p_1)
+    jac[..., 2, 2] = k_1
     jac[..., 2, 3] = 0.0
     jac[..., 3, 0] = 0.0
     jac[..., 3, 1] = 0.0
     jac[..., 3, 2] = 0.0
-    jac[..., 3, 3] = p_4/(p_0 - p_2)
+    jac[..., 3, 3] = k_3
     return jac
 
 
@@ -121,7 +149,7 @@ def rhs_jac_u(x, u, d, p):
     p: (..., 7) vector of 7; parameters: m, X_udot, Z_wdot, X_u, Z_w, W, B
     returns jac: batch + (4, 2) 4 x 2 matrix, row-major (8 values, element (i, j) at [i*2 + j]); d xdot / d u = G(x), 4 x 2: row i = state derivative i, column j = input j
 
-    4 operations after CSE.
+    0 operations after CSE.
     """
     x = _input(x, 4, "x")
     u = _input(u, 2, "u")
@@ -129,19 +157,18 @@ def rhs_jac_u(x, u, d, p):
     p = _input(p, 7, "p")
     batch_ = np.broadcast_shapes(x.shape[:-1], u.shape[:-1], d.shape[:-1], p.shape[:-1])
     dtype_ = np.result_type(x, u, d, p, 1.0)
-    p_ = _entries(p, False)
-    p_0 = p_[0]
-    p_1 = p_[1]
-    p_2 = p_[2]
+    k_ = _entries(prepare(p), False)
+    k_0 = k_[0]
+    k_2 = k_[2]
     jac = np.empty(batch_ + (4, 2), dtype=dtype_)
     jac[..., 0, 0] = 0.0
     jac[..., 0, 1] = 0.0
     jac[..., 1, 0] = 0.0
     jac[..., 1, 1] = 0.0
-    jac[..., 2, 0] = 1.0/(p_0 - p_1)
+    jac[..., 2, 0] = k_0
     jac[..., 2, 1] = 0.0
     jac[..., 3, 0] = 0.0
-    jac[..., 3, 1] = 1.0/(p_0 - p_2)
+    jac[..., 3, 1] = k_2
     return jac
 
 

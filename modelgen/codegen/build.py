@@ -298,12 +298,10 @@ def render_model(model, precision: str = "double", templates: Path | None = None
     origin = f"model {name}"
     content_hash = model.content_hash
     functions = []
-    programs = []
     names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
     for fn_name in names:
         try:
             (fn,) = model_functions(model, (fn_name,))
-            programs.append(build_program(fn))
             functions.append(fn)
         except ModelgenError as err:
             raise ModelgenError(f"model {name!r}, function {fn_name!r}: {err}") from None
@@ -312,11 +310,18 @@ def render_model(model, precision: str = "double", templates: Path | None = None
                 f"model {name!r}, function {fn_name!r}: {type(err).__name__}: {err}"
             ) from None
     try:
-        # The C functions take the prepared struct; numpy keeps p (and the original programs).
+        # The C functions take the prepared struct; numpy's call prepare(p) and keep taking p.
         prepared = prepare_functions(functions)
-        c_programs = programs
-        if prepared is not None:
-            c_programs = [build_program(f) for f in prepared[1]]
+        rewritten = prepared[1] if prepared is not None else functions
+        c_programs = []
+        for fn in rewritten:
+            try:
+                c_programs.append(build_program(fn))
+            except ModelgenError as err:
+                raise ModelgenError(f"function {fn.name!r}: {err}") from None
+            except Exception as err:  # a sympy failure deep inside: still name the culprit
+                raise ModelgenError(f"function {fn.name!r}: {type(err).__name__}: {err}"
+                                    ) from None  # fmt: skip
         defines = [
             ("N_STATES", model.n_states),
             ("N_INPUTS", model.n_inputs),
@@ -331,7 +336,8 @@ def render_model(model, precision: str = "double", templates: Path | None = None
             target_note=get_target(target).header_note(precision),
         )  # fmt: skip
         py_files = generate_numpy(
-            name, programs, origin=origin, input_hash=content_hash, templates=templates
+            name, c_programs, origin=origin, input_hash=content_hash, templates=templates,
+            prepared=prepared[0] if prepared is not None else None,
         )
     except ModelgenError as err:
         raise ModelgenError(f"model {name!r}, {err}") from None

@@ -18,6 +18,7 @@ from pathlib import Path
 import sympy as sp
 
 from modelgen.codegen.function import Layout, SymbolicFunction
+from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
 from modelgen.codegen.printers import NumpyPrinter
 from modelgen.codegen.program import Program, build_program
 from modelgen.codegen.templating import Code, render
@@ -28,13 +29,29 @@ __all__ = ["generate_numpy", "load_numpy_module", "MODULE_TEMPLATE"]
 MODULE_TEMPLATE = "numpy/module.py.jinja"
 
 
-def _function_context(program: Program) -> dict:
+def _function_context(program: Program, prepared: PreparedParams | None = None) -> dict:
     fn = program.function
     names: dict[sp.Symbol, str] = {}
     loads = []
     uses = _symbol_uses(program)
+    inputs = list(fn.inputs)
     for a in fn.inputs:
         used = program.used_inputs.get(a.name, ())
+        if prepared is not None and a.name == PREPARED_ARG:
+            # the module's functions take p; the entries prepare(p) gives are read like an input
+            n_p = prepared.n_parameters
+            inputs[inputs.index(a)] = prepared.arg
+            for k, s in enumerate(a.flat[:n_p]):
+                names[s] = f"p_{k}"
+            for j, s in enumerate(a.flat[n_p:]):
+                names[s] = f"k_{j}"
+            if any(k < n_p for k in used):
+                loads.append("p_ = _entries(p, False)")
+            if any(k >= n_p for k in used):
+                loads.append(f"k_ = _entries({PREPARE_FUNCTION}(p), False)")
+            loads += [f"p_{k} = p_[{k}]" if k < n_p else f"k_{k - n_p} = k_[{k - n_p}]"
+                      for k in used]  # fmt: skip
+            continue
         if used:
             # Entry k is read as e[k] of _entries(a): a numpy scalar for an unbatched input (not
             # the 0-d array a[..., k] is), and for a batch a contiguous copy when its entries are
@@ -49,8 +66,10 @@ def _function_context(program: Program) -> dict:
                 loads.append(f"{local} = {a.name}_[{k}]")
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
-    locals_ = set(names.values()) | {f"{a.name}_" for a in fn.inputs}
-    clash = locals_ & ({a.name for a in fn.inputs} | {fn.name})
+    locals_ = set(names.values()) | {f"{a.name}_" for a in inputs}
+    if prepared is not None:
+        locals_ |= {"k_", "p_"}
+    clash = locals_ & ({a.name for a in inputs} | {fn.name})
     if clash:
         raise ModelgenError(f"function {fn.name!r}: local name {sorted(clash)[0]!r} clashes")
     printer = NumpyPrinter(names, context=f"function {fn.name!r}")
@@ -75,7 +94,7 @@ def _function_context(program: Program) -> dict:
         "doc": fn.doc or fn.name,
         "inputs": [
             {"name": a.name, "size": a.size, "doc": a.layout_description, "what": a.doc}
-            for a in fn.inputs
+            for a in inputs
         ],
         "loads": [Code(line) for line in loads],
         "body": [Code(line) for line in body],
@@ -103,15 +122,21 @@ def generate_numpy(
     input_hash: str = "",
     templates: str | Path | None = None,
     stateful: dict | None = None,
+    prepared: PreparedParams | None = None,
 ) -> dict[str, str]:
     """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``. ``stateful`` (a
     controller with state blocks, see :func:`modelgen.codegen.build.render_controller`) adds
-    ``init(params)`` and ``step(state, params, *signals, dt)``."""
+    ``init(params)`` and ``step(state, params, *signals, dt)``. With ``prepared``
+    (:func:`modelgen.codegen.prepared.prepare_functions`, the functions taking ``prm``) the
+    module's functions still take ``p``: they call the module's ``prepare(p)``, which returns
+    the derived entries ``k`` the C struct holds, and read those."""
     contexts = []
+    if prepared is not None:
+        contexts.append(_function_context(prepared.program))
     for f in functions:
         try:
             program = f if isinstance(f, Program) else build_program(f)
-            contexts.append(_function_context(program))
+            contexts.append(_function_context(program, prepared))
         except ModelgenError as err:
             raise ModelgenError(f"function {f.name!r}: {err}") from None
     ctx = {
