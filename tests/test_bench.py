@@ -106,3 +106,36 @@ def test_riccati_kernel_bench_runs(tmp_path):
                           check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
     lines = proc.stdout.strip().splitlines()
     assert lines[1].split()[-1] == "straight-line" and lines[2].split()[-1] == "kernel"
+
+
+def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
+    """bench/avr.py on one small function, twice: the simulator's cycle counts are the same in
+    both runs, and the ATmega2560's float results agree with the double reference to 1e-5."""
+    if not all(shutil.which(t) for t in ("avr-gcc", "pkg-config", "simavr")):
+        pytest.skip("needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)")
+    rows = []
+    for k in range(2):
+        out = tmp_path / f"avr{k}.json"
+        subprocess.run([sys.executable, str(ROOT / "bench" / "avr.py"), "--models",
+                        "auv_lateral_2dof", "--functions", "rhs", "--controllers", "--json",
+                        str(out)], check=True, capture_output=True, text=True)  # fmt: skip
+        rows.append(json.loads(out.read_text())["rows"])
+    (row,) = rows[0].values()
+    assert rows[0] == rows[1]
+    assert row["cycles"] > 100 and row["status"] == 0
+    assert row["rel_err_vs_double"] <= 1e-5
+
+
+def test_avr_budgets_follow_the_issue():
+    spec = importlib.util.spec_from_file_location("bench_avr", ROOT / "bench" / "avr.py")
+    avr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(avr)
+    rows = {f"{avr.LATERAL}_step_rk4": {"cycles": 90_000},
+            "other_step_rk4": {"cycles": 150_000},
+            f"{avr.RICCATI[0]}_rhs_P": {"cycles": 26_107}}  # fmt: skip
+    b = avr.budgets(rows)
+    assert b["every_rk4_step<=160000"]["met"] is True
+    assert b["lateral_rk4_step<=80000"]["met"] is False
+    assert b["ch3_riccati_rhs<=26107"]["met"] is True
+    rows["other_step_rk4"]["cycles"] = 160_001
+    assert avr.budgets(rows)["every_rk4_step<=160000"]["met"] is False

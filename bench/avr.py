@@ -1,0 +1,409 @@
+"""Benchmark: exact ATmega2560 cycle counts of the generated C, on simavr.
+
+    python bench/avr.py [--json FILE] [--models NAME ...] [--controllers NAME ...]
+                        [--functions NAME ...]
+
+Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
+prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
+Euler, plus the chapter 3 controller's Riccati right-hand side (``rhs_P``), each in a firmware
+of its own: the firmware writes 1 to GPIOR0, calls the function once, writes 2, then sends
+its outputs' bytes through GPIOR1 and sleeps with interrupts off. A small C harness on
+libsimavr runs it and reports the cycle counter at both marker writes; the simulator is
+deterministic, so the count (between the two marker writes: the call with its argument set-up
+and return) is exact and repeatable. The outputs are compared with the double-precision
+numpy module on the same inputs (relative to the output's size, target 1e-5) and with the same
+function compiled for the host in float (``-O2 -ffp-contract=off``): the number of entries
+that differ and the largest difference in units in the last place (avr-libc's sin and cos are
+not glibc's, so entries computed through them may differ by a few ulp).
+
+Budgets (issue 20, float, -Os, 16 MHz): every controller's RK4 ``step`` <= 160,000 cycles
+(a 100 Hz loop), the appendix D lateral controller's step <= 80,000, the chapter 3 Riccati
+right-hand side <= 26,107 (the hand-written figure).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from modelgen.codegen.build import (  # noqa: E402
+    _default_parameters,
+    _stateful_context,
+    render_controller,
+    render_model,
+)
+from modelgen.codegen.controllers import (  # noqa: E402
+    build_targets,
+    controller_functions,
+    controller_structure,
+)
+from modelgen.codegen.integrators import tableau  # noqa: E402
+from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
+from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_inputs  # noqa: E402
+from modelgen.model.catalog import get_model, model_names  # noqa: E402
+
+MCU = "atmega2560"
+AVR_FLAGS = ("-std=c99", "-Os", f"-mmcu={MCU}", "-Wall", "-Wextra", "-Werror")
+CYCLE_LIMIT = 50_000_000
+BUDGETS = {"step_rk4": 160_000, "lateral_step": 80_000, "riccati_rhs": 26_107}
+LATERAL = "thesis_appD_backstepping_sta"  # the appendix D (chapter 6) lateral controller
+RICCATI = ("thesis_3_5_rde_stable", "rhs_P")
+
+HARNESS = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <simavr/sim_avr.h>
+#include <simavr/sim_elf.h>
+
+static avr_cycle_count_t marks[2];
+static int n_marks = 0;
+
+static void on_mark(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    (void)addr; (void)param;
+    if (n_marks < 2 && v == n_marks + 1) marks[n_marks++] = avr->cycle;
+}
+
+static void on_byte(struct avr_t *avr, avr_io_addr_t addr, uint8_t v, void *param)
+{
+    (void)avr; (void)addr; (void)param;
+    printf("%02x", v);
+}
+
+int main(int argc, char **argv)
+{
+    elf_firmware_t fw = {0};
+    avr_t *avr;
+    int state;
+    if (argc != 2 || elf_read_firmware(argv[1], &fw) != 0) return 2;
+    avr = avr_make_mcu_by_name("atmega2560");
+    if (!avr) return 2;
+    avr_init(avr);
+    avr->log = 0;
+    avr_load_firmware(avr, &fw);
+    avr_register_io_write(avr, 0x3E, on_mark, NULL);   /* GPIOR0 */
+    avr_register_io_write(avr, 0x4A, on_byte, NULL);   /* GPIOR1 */
+    printf("bytes ");
+    do {
+        state = avr_run(avr);
+    } while (state != cpu_Done && state != cpu_Crashed && avr->cycle < CYCLE_LIMIT);
+    printf("\n");
+    if (state == cpu_Crashed || n_marks != 2) return 3;
+    printf("cycles %llu\n", (unsigned long long)(marks[1] - marks[0]));
+    return 0;
+}
+"""
+
+FIRMWARE = r"""
+#include <string.h>
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include "{module}.h"
+
+{decls}
+
+static void send(const void *data, unsigned n)
+{{
+    const unsigned char *b = (const unsigned char *)data;
+    unsigned i;
+    for (i = 0; i < n; ++i) GPIOR1 = b[i];
+}}
+
+int main(void)
+{{
+    int status;
+{setup}
+    GPIOR0 = 1;
+    status = {call};
+    GPIOR0 = 2;
+{send}
+    send(&status, sizeof status);
+    cli();
+    sleep_enable();
+    sleep_cpu();
+    return 0;
+}}
+"""
+
+HOST_MAIN = r"""
+#include <stdio.h>
+#include <string.h>
+#include "{module}.h"
+
+{decls}
+
+static void send(const void *data, unsigned n)
+{{
+    const unsigned char *b = (const unsigned char *)data;
+    unsigned i;
+    for (i = 0; i < n; ++i) printf("%02x", b[i]);
+}}
+
+int main(void)
+{{
+    int status;
+{setup}
+    status = {call};
+    printf("bytes ");
+{send}
+    send(&status, sizeof status);
+    printf("\n");
+    return 0;
+}}
+"""
+
+
+def _floats(values) -> str:
+    return ", ".join(f"{float(np.float32(v))!r}f" for v in values) or "0.0f"
+
+
+def _run(cmd, **kw) -> subprocess.CompletedProcess:
+    return subprocess.run(cmd, capture_output=True, text=True, **kw)
+
+
+def build_harness(work: Path) -> Path:
+    """The libsimavr harness (host executable)."""
+    src = work / "harness.c"
+    src.write_text(HARNESS.replace("CYCLE_LIMIT", str(CYCLE_LIMIT)))
+    exe = work / "harness"
+    flags = _run(["pkg-config", "--cflags", "--libs", "simavr"]).stdout.split() or ["-lsimavr"]
+    proc = _run(["cc", "-O2", str(src), "-o", str(exe), *flags, "-lelf"])
+    if proc.returncode != 0:
+        raise SystemExit(f"bench/avr.py: cannot build the simavr harness: {proc.stderr.strip()}")
+    return exe
+
+
+class Case:
+    """One measured call: the module's files, C declarations, set-up, the call and its
+    outputs (name, size), and the double-precision reference of the outputs."""
+
+    def __init__(
+        self, name: str, module: str, files: dict[str, str], decls: str, setup: str, call: str,
+        outputs: list[tuple[str, int]], reference: np.ndarray,
+    ) -> None:  # fmt: skip
+        self.name, self.module, self.files = name, module, files
+        self.decls, self.setup, self.call = decls, setup, call
+        self.outputs, self.reference = outputs, reference
+
+    def write(self, folder: Path, template: str) -> Path:
+        folder.mkdir(parents=True, exist_ok=True)
+        for rel, text in self.files.items():
+            if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
+                (folder / Path(rel).name).write_text(text)
+        send = "\n".join(f"    send({o}, sizeof {o});" for o, _ in self.outputs)
+        main = folder / "bench_main.c"
+        main.write_text(template.format(module=self.module, decls=self.decls, setup=self.setup,
+                                        call=self.call, send=send))  # fmt: skip
+        return main
+
+
+def _decode(hex_bytes: str, outputs: list[tuple[str, int]]) -> tuple[np.ndarray, int]:
+    raw = bytes.fromhex(hex_bytes)
+    n = sum(size for _, size in outputs)
+    vals = np.frombuffer(raw[: 4 * n], dtype="<f4").astype(np.float64)
+    status = int.from_bytes(raw[4 * n :], "little", signed=True)
+    return vals, status
+
+
+def _ulps(a: np.ndarray, b: np.ndarray) -> int:
+    ia = np.frombuffer(a.astype("<f4").tobytes(), dtype="<i4").astype(np.int64)
+    ib = np.frombuffer(b.astype("<f4").tobytes(), dtype="<i4").astype(np.int64)
+    return int(np.max(np.abs(ia - ib))) if ia.size else 0
+
+
+def measure(case: Case, work: Path, harness: Path) -> dict:
+    """Cycles on the simulated ATmega2560, and the outputs against the references."""
+    folder = work / case.name
+    main = case.write(folder / "avr", FIRMWARE)
+    elf = folder / "fw.elf"
+    proc = _run(["avr-gcc", *AVR_FLAGS, f"-I{main.parent}", str(main),
+                 str(main.parent / f"{case.module}.c"), "-o", str(elf), "-lm"])  # fmt: skip
+    if proc.returncode != 0:
+        raise SystemExit(f"bench/avr.py: avr-gcc failed on {case.name}:\n{proc.stderr}")
+    run = _run([str(harness), str(elf)])
+    if run.returncode != 0:
+        raise SystemExit(f"bench/avr.py: {case.name}: simulation failed ({run.returncode})")
+    lines = dict(line.split(" ", 1) for line in run.stdout.strip().splitlines())
+    avr_out, avr_status = _decode(lines["bytes"].strip(), case.outputs)
+    host_main = case.write(folder / "host", HOST_MAIN)
+    exe = folder / "host_exe"
+    proc = _run(["cc", "-std=c99", "-O2", "-ffp-contract=off", f"-I{host_main.parent}",
+                 str(host_main), str(host_main.parent / f"{case.module}.c"), "-o", str(exe),
+                 "-lm"])  # fmt: skip
+    if proc.returncode != 0:
+        raise SystemExit(f"bench/avr.py: host build failed on {case.name}:\n{proc.stderr}")
+    host = _run([str(exe)], check=True).stdout.split(" ", 1)[1].strip()
+    host_out, _ = _decode(host, case.outputs)
+    scale = max(1.0, float(np.max(np.abs(case.reference)))) if case.reference.size else 1.0
+    err = float(np.max(np.abs(avr_out - case.reference))) / scale if avr_out.size else 0.0
+    return {
+        "cycles": int(lines["cycles"]),
+        "status": avr_status,
+        "rel_err_vs_double": err,
+        "host_float_entries_differing": int(np.sum(avr_out != host_out)),
+        "host_float_max_ulp": _ulps(avr_out, host_out),
+    }
+
+
+def model_cases(name: str, functions) -> list[Case]:
+    """The model's functions, parameters prepared before the measured call."""
+    model = get_model(name)
+    out = render_model(model, "float", target=MCU)
+    mod = _numpy(out.files, name)
+    _, p_values = _default_parameters(model)
+    args = {}
+    for a in model_inputs(model):
+        start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
+        vals = [start + step * k for k in range(a.size)]
+        if a.name == "p" and p_values is not None:
+            vals = [float(v) for v in p_values]
+        args[a.name] = np.array(vals, dtype=np.float32).astype(np.float64)
+    cases = []
+    real = f"{name}_real"
+    for fn in STANDARD_FUNCTIONS:
+        if (fn == "rhs_jac_u" and not model.inputs) or (functions and fn not in functions):
+            continue
+        ref = np.asarray(getattr(mod, fn)(*args.values()), dtype=float).reshape(-1)
+        decls = "\n".join(f"static {real} {k}[{len(v)}] = {{{_floats(v)}}};"
+                          for k, v in args.items())  # fmt: skip
+        decls += f"\nstatic {real} out[{ref.size}];"
+        setup, call_args = "", [k for k in args]
+        if "p" in args:
+            decls += f"\nstatic {name}_params_t prm;"
+            setup = f"    if ({name}_prepare(p, &prm) != 0) return 1;"
+            call_args = ["&prm" if k == "p" else k for k in call_args]
+        call = f"{name}_{fn}({', '.join([*call_args, 'out'])})"
+        cases.append(Case(f"{name}_{fn}", name, out.files, decls, setup, call,
+                          [("out", ref.size)], ref))  # fmt: skip
+    return cases
+
+
+def _numpy(files: dict[str, str], module: str):
+    tmp = Path(tempfile.mkdtemp(prefix="mg-avr-np-"))
+    path = tmp / f"{module}.py"
+    path.write_text(next(t for r, t in files.items() if r.endswith(f"{module}.py")))
+    return load_numpy_module(path)
+
+
+def controller_cases(module: str, integrators=("rk4", "euler"), with_riccati=True) -> list[Case]:
+    """The controller's ``step`` per integrator (and the chapter 3 ``rhs_P``)."""
+    recipe = build_targets()[module]
+    ctrl = controller_structure(recipe)
+    examples = {k: np.array(v, dtype=np.float32).astype(np.float64)
+                for k, v in ctrl.example_inputs().items()}  # fmt: skip
+    cases = []
+    real = f"{module}_real"
+    for integ in integrators:
+        out = render_controller(recipe, "float", integrator=integ, target=MCU)
+        st = _stateful_context(ctrl, tableau(integ), "f")
+        if st is None:
+            continue
+        mod = _numpy(out.files, module)
+        params = {p["name"]: examples[p["name"]] for p in st["params"]}
+        params.update({b["initial"]: examples[b["name"]] for b in st["blocks"]})
+        signals = {s["name"]: examples[s["name"]] for s in st["signals"]}
+        dt = 0.01
+        state = mod.init(params)
+        u = np.asarray(mod.step(state, params, *signals.values(), dt), dtype=float).reshape(-1)
+        ref = np.concatenate([u] + [np.asarray(state[b["name"]], dtype=float).reshape(-1)
+                                    for b in st["blocks"]])  # fmt: skip
+        decls = "\n".join(f"static const {real} {k}[{len(v)}] = {{{_floats(v)}}};"
+                          for k, v in signals.items())  # fmt: skip
+        decls += f"\nstatic {module}_state_t state;\nstatic {module}_params_t params;"
+        decls += f"\nstatic {real} u[{st['output']['size']}];"
+        setup = "\n".join(
+            f"    {{ static const {real} v[] = {{{_floats(v)}}}; "
+            f"memcpy(params.{k}, v, sizeof v); }}"
+            for k, v in params.items()
+        )
+        setup += f"\n    {module}_init(&state, &params);"
+        call = (f"{module}_step(&state, &params, {', '.join(signals)}, "
+                f"{float(np.float32(dt))!r}f, u)")  # fmt: skip
+        outs = [("u", st["output"]["size"])] + [(f"state.{b['name']}", b["size"])
+                                                for b in st["blocks"]]  # fmt: skip
+        cases.append(Case(f"{module}_step_{integ}", module, out.files, decls, setup, call,
+                          outs, ref))  # fmt: skip
+        if with_riccati and (module, "rhs_P") == RICCATI and integ == integrators[0]:
+            fn = next(f for f in controller_functions(recipe) if f.name == "rhs_P")
+            vals = {a.name: examples[a.name] for a in fn.inputs}
+            r = np.asarray(mod.rhs_P(*vals.values()), dtype=float).reshape(-1)
+            d2 = "\n".join(f"static const {real} {k}[{len(v)}] = {{{_floats(v)}}};"
+                           for k, v in vals.items())  # fmt: skip
+            d2 += f"\nstatic {real} out[{r.size}];"
+            cases.append(Case(f"{module}_rhs_P", module, out.files, d2, "",
+                              f"{module}_rhs_P({', '.join([*vals, 'out'])})", [("out", r.size)],
+                              r))  # fmt: skip
+    return cases
+
+
+def budgets(rows: dict[str, dict]) -> dict[str, dict]:
+    """Each budget of the issue, met or not, from this run's counts."""
+    out = {}
+    rk4 = {k: v["cycles"] for k, v in rows.items() if k.endswith("_step_rk4")}
+    if rk4:
+        over = sorted(f"{k} {c}" for k, c in rk4.items() if c > BUDGETS["step_rk4"])
+        out["every_rk4_step<=160000"] = {
+            "met": not over,
+            "detail": "over: " + (", ".join(over) or "none"),
+        }
+    lat = rows.get(f"{LATERAL}_step_rk4")
+    if lat:
+        out["lateral_rk4_step<=80000"] = {"met": lat["cycles"] <= BUDGETS["lateral_step"],
+                                          "detail": f"{lat['cycles']} cycles"}  # fmt: skip
+    ric = rows.get(f"{RICCATI[0]}_rhs_P")
+    if ric:
+        out["ch3_riccati_rhs<=26107"] = {"met": ric["cycles"] <= BUDGETS["riccati_rhs"],
+                                         "detail": f"{ric['cycles']} cycles"}  # fmt: skip
+    return out
+
+
+def main() -> int:
+    """Measure, print the table and the budgets, optionally write --json."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--models", nargs="*", default=None, help="default: the catalog")
+    ap.add_argument("--controllers", nargs="*", default=None, help="default: every shipped one")
+    ap.add_argument("--functions", nargs="*", default=None, help="model functions (default all)")
+    args = ap.parse_args()
+    for tool in ("avr-gcc", "pkg-config", "cc"):
+        if shutil.which(tool) is None:
+            raise SystemExit(f"bench/avr.py needs {tool} (Debian: gcc-avr avr-libc simavr "
+                             "libsimavr-dev libelf-dev pkg-config)")  # fmt: skip
+    models = model_names() if args.models is None else args.models
+    ctrls = list(build_targets()) if args.controllers is None else args.controllers
+    rows: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory(prefix="mg-avr-") as tmp:
+        work = Path(tmp)
+        harness = build_harness(work)
+        cases = [c for m in models for c in model_cases(m, args.functions)]
+        cases += [c for m in ctrls for c in controller_cases(m)]
+        for case in cases:
+            rows[case.name] = measure(case, work, harness)
+            print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
+    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows)}
+    print(f"{'function':48s} {'cycles':>9s} {'ms@16MHz':>8s} {'rel.err':>8s} "
+          f"{'!=host':>6s} {'ulp':>5s}")  # fmt: skip
+    for name, r in rows.items():
+        print(f"{name:48s} {r['cycles']:9d} {r['cycles'] / 16e3:8.3f} "
+              f"{r['rel_err_vs_double']:8.1e} {r['host_float_entries_differing']:6d} "
+              f"{r['host_float_max_ulp']:5d}")  # fmt: skip
+    for key, b in result["budgets"].items():
+        print(f"budget {key:34s} {'met' if b['met'] else 'NOT MET':8s} {b['detail']}")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
