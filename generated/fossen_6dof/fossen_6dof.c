@@ -619,7 +619,7 @@ int fossen_6dof_rhs(
     const fossen_6dof_params_t *MODELGEN_RESTRICT prm,
     fossen_6dof_real *MODELGEN_RESTRICT xdot)
 {
-    /* 322 operations after CSE (148 add, 166 mul, 1 div, 7 calls); 38 temporaries; 0 structural zeros written as constants */
+    /* 323 operations after CSE (148 add, 167 mul, 1 div, 7 calls); 39 temporaries; 0 structural zeros written as constants */
     const fossen_6dof_real t0 = cos(x[5]);
     const fossen_6dof_real t1 = cos(x[4]);
     const fossen_6dof_real t2 = sin(x[3]);
@@ -637,27 +637,28 @@ int fossen_6dof_rhs(
     const fossen_6dof_real t14 = x[10]*t2;
     const fossen_6dof_real t15 = x[11]*t5;
     const fossen_6dof_real t16 = t14 + t15;
-    const fossen_6dof_real t17 = x[9]*prm->k[7] + prm->k[8]*x[10] + x[8]*(prm->p[0] + prm->k[6]);
-    const fossen_6dof_real t18 = x[9]*prm->k[10] + prm->k[8]*x[11] + x[7]*(prm->p[11] + prm->k[9]);
-    const fossen_6dof_real t19 = prm->p[16]*x[6] + prm->k[11]*t4 - x[10]*t17 - x[11]*t18;
-    const fossen_6dof_real t20 = x[9]*prm->k[21] + prm->k[20]*x[11] + x[7]*(prm->p[0] + prm->k[19]);
-    const fossen_6dof_real t21 = prm->k[21]*x[10] + prm->k[7]*x[11] + x[6]*(prm->p[10] + prm->k[9]);
-    const fossen_6dof_real t22 = x[9]*prm->k[18] + prm->k[20]*x[10] + x[8]*(prm->p[12] + prm->k[9]);
-    const fossen_6dof_real t23 = prm->k[10]*x[10] + prm->k[18]*x[11] + x[6]*(prm->p[0] + prm->k[24]);
-    const fossen_6dof_real t24 = prm->p[17]*x[7] + prm->k[25]*t12 - x[9]*t22 - x[11]*t23;
-    const fossen_6dof_real t25 = prm->p[21]*x[11] + prm->k[13]*t4 + prm->k[22]*t12 + prm->k[23]*t19 + prm->k[26]*t24 - x[9]*(x[9]*prm->k[14] + prm->k[10]*x[6] + prm->k[15]*x[11] + prm->k[8]*x[8] + x[10]*(prm->p[5] + prm->k[16])) - x[10]*(prm->p[7]*x[10] + prm->p[8]*x[11] + x[9]*(prm->p[13] + prm->k[17]) + prm->k[10]*x[7] + prm->k[18]*x[8]) - t20*x[6] - t21*x[7];
-    const fossen_6dof_real t26 = prm->p[18]*x[8] + prm->k[25]*t13 - x[9]*t20 - x[10]*t21;
-    const fossen_6dof_real t27 = prm->p[20]*x[10] + prm->k[31]*t4 + prm->k[32]*t13 + prm->k[33]*t26 + prm->k[34]*t19 - x[9]*(prm->p[8]*x[9] + prm->p[9]*x[10] + prm->k[7]*x[6] + prm->k[8]*x[7] + x[11]*(prm->p[15] + prm->k[28])) - x[11]*(x[9]*(prm->p[4] + prm->k[30]) + prm->k[14]*x[10] + prm->k[21]*x[7] + prm->k[29]*x[11] + prm->k[7]*x[8]) - t22*x[6] - t23*x[8];
-    const fossen_6dof_real t28 = prm->p[19]*x[9] + prm->k[13]*t13 + prm->k[31]*t12 + prm->k[38]*t24 + prm->k[39]*t26 - x[10]*(x[9]*prm->k[29] + prm->k[15]*x[10] + prm->k[18]*x[6] + prm->k[20]*x[7] + x[11]*(prm->p[6] + prm->k[36])) - x[11]*(prm->p[7]*x[9] + prm->p[9]*x[11] + prm->k[20]*x[8] + prm->k[21]*x[6] + x[10]*(prm->p[14] + prm->k[37])) - t17*x[7] - t18*x[8];
-    const fossen_6dof_real t29 = prm->k[27]*t25 + prm->k[35]*t27 + prm->k[40]*t28;
-    const fossen_6dof_real t30 = prm->k[35]*t25 + prm->k[41]*t27 + prm->k[42]*t28;
-    const fossen_6dof_real t31 = u[3] + d[3];
-    const fossen_6dof_real t32 = u[4] + d[4];
-    const fossen_6dof_real t33 = u[5] + d[5];
-    const fossen_6dof_real t34 = u[0] + d[0];
-    const fossen_6dof_real t35 = u[1] + d[1];
-    const fossen_6dof_real t36 = u[2] + d[2];
-    const fossen_6dof_real t37 = prm->k[40]*t25 + prm->k[42]*t27 + prm->k[50]*t28;
+    const fossen_6dof_real t17 = 1.0/t1;
+    const fossen_6dof_real t18 = x[9]*prm->k[7] + prm->k[8]*x[10] + x[8]*(prm->p[0] + prm->k[6]);
+    const fossen_6dof_real t19 = x[9]*prm->k[10] + prm->k[8]*x[11] + x[7]*(prm->p[11] + prm->k[9]);
+    const fossen_6dof_real t20 = prm->p[16]*x[6] + prm->k[11]*t4 - x[10]*t18 - x[11]*t19;
+    const fossen_6dof_real t21 = x[9]*prm->k[21] + prm->k[20]*x[11] + x[7]*(prm->p[0] + prm->k[19]);
+    const fossen_6dof_real t22 = prm->k[21]*x[10] + prm->k[7]*x[11] + x[6]*(prm->p[10] + prm->k[9]);
+    const fossen_6dof_real t23 = x[9]*prm->k[18] + prm->k[20]*x[10] + x[8]*(prm->p[12] + prm->k[9]);
+    const fossen_6dof_real t24 = prm->k[10]*x[10] + prm->k[18]*x[11] + x[6]*(prm->p[0] + prm->k[24]);
+    const fossen_6dof_real t25 = prm->p[17]*x[7] + prm->k[25]*t12 - x[9]*t23 - x[11]*t24;
+    const fossen_6dof_real t26 = prm->p[21]*x[11] + prm->k[13]*t4 + prm->k[22]*t12 + prm->k[23]*t20 + prm->k[26]*t25 - x[9]*(x[9]*prm->k[14] + prm->k[10]*x[6] + prm->k[15]*x[11] + prm->k[8]*x[8] + x[10]*(prm->p[5] + prm->k[16])) - x[10]*(prm->p[7]*x[10] + prm->p[8]*x[11] + x[9]*(prm->p[13] + prm->k[17]) + prm->k[10]*x[7] + prm->k[18]*x[8]) - t21*x[6] - t22*x[7];
+    const fossen_6dof_real t27 = prm->p[18]*x[8] + prm->k[25]*t13 - x[9]*t21 - x[10]*t22;
+    const fossen_6dof_real t28 = prm->p[20]*x[10] + prm->k[31]*t4 + prm->k[32]*t13 + prm->k[33]*t27 + prm->k[34]*t20 - x[9]*(prm->p[8]*x[9] + prm->p[9]*x[10] + prm->k[7]*x[6] + prm->k[8]*x[7] + x[11]*(prm->p[15] + prm->k[28])) - x[11]*(x[9]*(prm->p[4] + prm->k[30]) + prm->k[14]*x[10] + prm->k[21]*x[7] + prm->k[29]*x[11] + prm->k[7]*x[8]) - t23*x[6] - t24*x[8];
+    const fossen_6dof_real t29 = prm->p[19]*x[9] + prm->k[13]*t13 + prm->k[31]*t12 + prm->k[38]*t25 + prm->k[39]*t27 - x[10]*(x[9]*prm->k[29] + prm->k[15]*x[10] + prm->k[18]*x[6] + prm->k[20]*x[7] + x[11]*(prm->p[6] + prm->k[36])) - x[11]*(prm->p[7]*x[9] + prm->p[9]*x[11] + prm->k[20]*x[8] + prm->k[21]*x[6] + x[10]*(prm->p[14] + prm->k[37])) - t18*x[7] - t19*x[8];
+    const fossen_6dof_real t30 = prm->k[27]*t26 + prm->k[35]*t28 + prm->k[40]*t29;
+    const fossen_6dof_real t31 = prm->k[35]*t26 + prm->k[41]*t28 + prm->k[42]*t29;
+    const fossen_6dof_real t32 = u[3] + d[3];
+    const fossen_6dof_real t33 = u[4] + d[4];
+    const fossen_6dof_real t34 = u[5] + d[5];
+    const fossen_6dof_real t35 = u[0] + d[0];
+    const fossen_6dof_real t36 = u[1] + d[1];
+    const fossen_6dof_real t37 = u[2] + d[2];
+    const fossen_6dof_real t38 = prm->k[40]*t26 + prm->k[42]*t28 + prm->k[50]*t29;
     xdot[0] = t0*t7 + x[7]*(-t11 + t10*t4) + x[8]*(t8 + t4*t9);
     fossen_6dof_real check_sum_ = xdot[0];
     xdot[1] = t3*t7 + x[7]*(t9 + t4*t8) + x[8]*(-t10 + t11*t4);
@@ -668,19 +669,19 @@ int fossen_6dof_rhs(
     check_sum_ += xdot[3];
     xdot[4] = x[10]*t5 - x[11]*t2;
     check_sum_ += xdot[4];
-    xdot[5] = t16/t1;
+    xdot[5] = t16*t17;
     check_sum_ += xdot[5];
-    xdot[6] = prm->k[0]*t31 + prm->k[1]*t32 + prm->k[12]*t19 + prm->k[2]*t33 + prm->k[23]*t29 + prm->k[3]*t34 + prm->k[34]*t30 + prm->k[4]*t35 + prm->k[5]*t36;
+    xdot[6] = prm->k[0]*t32 + prm->k[1]*t33 + prm->k[12]*t20 + prm->k[2]*t34 + prm->k[23]*t30 + prm->k[3]*t35 + prm->k[34]*t31 + prm->k[4]*t36 + prm->k[5]*t37;
     check_sum_ += xdot[6];
-    xdot[7] = prm->k[26]*t29 + prm->k[38]*t37 + prm->k[43]*t31 + prm->k[44]*t32 + prm->k[45]*t33 + prm->k[46]*t34 + prm->k[47]*t35 + prm->k[48]*t36 + prm->k[49]*t24;
+    xdot[7] = prm->k[26]*t30 + prm->k[38]*t38 + prm->k[43]*t32 + prm->k[44]*t33 + prm->k[45]*t34 + prm->k[46]*t35 + prm->k[47]*t36 + prm->k[48]*t37 + prm->k[49]*t25;
     check_sum_ += xdot[7];
-    xdot[8] = prm->k[33]*t30 + prm->k[39]*t37 + prm->k[51]*t31 + prm->k[52]*t32 + prm->k[53]*t33 + prm->k[54]*t34 + prm->k[55]*t35 + prm->k[56]*t36 + prm->k[57]*t26;
+    xdot[8] = prm->k[33]*t31 + prm->k[39]*t38 + prm->k[51]*t32 + prm->k[52]*t33 + prm->k[53]*t34 + prm->k[54]*t35 + prm->k[55]*t36 + prm->k[56]*t37 + prm->k[57]*t27;
     check_sum_ += xdot[8];
-    xdot[9] = t37 + prm->k[0]*t34 + prm->k[40]*t33 + prm->k[42]*t32 + prm->k[43]*t35 + prm->k[50]*t31 + prm->k[51]*t36;
+    xdot[9] = t38 + prm->k[0]*t35 + prm->k[40]*t34 + prm->k[42]*t33 + prm->k[43]*t36 + prm->k[50]*t32 + prm->k[51]*t37;
     check_sum_ += xdot[9];
-    xdot[10] = t30 + prm->k[1]*t34 + prm->k[35]*t33 + prm->k[41]*t32 + prm->k[42]*t31 + prm->k[44]*t35 + prm->k[52]*t36;
+    xdot[10] = t31 + prm->k[1]*t35 + prm->k[35]*t34 + prm->k[41]*t33 + prm->k[42]*t32 + prm->k[44]*t36 + prm->k[52]*t37;
     check_sum_ += xdot[10];
-    xdot[11] = t29 + prm->k[2]*t34 + prm->k[27]*t33 + prm->k[35]*t32 + prm->k[40]*t31 + prm->k[45]*t35 + prm->k[53]*t36;
+    xdot[11] = t30 + prm->k[2]*t35 + prm->k[27]*t34 + prm->k[35]*t33 + prm->k[40]*t32 + prm->k[45]*t36 + prm->k[53]*t37;
     check_sum_ += xdot[11];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */

@@ -296,7 +296,7 @@ int fossen_6dof_prepare(
  *   xdot[5] = dpsi/dt, xdot[6] = du/dt, xdot[7] = dv/dt, xdot[8] = dw/dt, xdot[9] = dp/dt,
  *   xdot[10] = dq/dt, xdot[11] = dr/dt
  *
- * Cost: 322 operations after CSE (148 add, 166 mul, 1 div, 7 calls); 38 temporaries; 0 structural zeros written as constants.
+ * Cost: 323 operations after CSE (148 add, 167 mul, 1 div, 7 calls); 39 temporaries; 0 structural zeros written as constants.
  */
 int fossen_6dof_rhs(
     const fossen_6dof_real *MODELGEN_RESTRICT x,

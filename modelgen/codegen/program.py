@@ -406,8 +406,10 @@ def tree_size(expr: sp.Basic, _memo: dict | None = None) -> int:
     return memo[expr]
 
 
-#: Outputs whose trees together exceed this many nodes are not rewritten before CSE.
-REWRITE_LIMIT = 20_000
+#: Outputs whose trees together exceed this many nodes are not rewritten before CSE. With
+#: prepared parameters fossen_6dof's rhs (5,347 nodes) is the only catalog function above it:
+#: its rewrite search took 3.2 s of a 16 s cold build and saved one operation (323 -> 322).
+REWRITE_LIMIT = 5_000
 
 
 def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
