@@ -32,6 +32,7 @@ typedef double auv_earth_4dof_real;
 #define AUV_EARTH_4DOF_N_DISTURBANCES 4
 #define AUV_EARTH_4DOF_N_PARAMETERS 12
 #define AUV_EARTH_4DOF_N_OUTPUTS 8
+#define AUV_EARTH_4DOF_N_PREPARED 35
 
 /*
  * Prepared parameters: everything that depends on the parameters alone, computed once per

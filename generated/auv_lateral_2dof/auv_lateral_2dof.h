@@ -32,6 +32,7 @@ typedef double auv_lateral_2dof_real;
 #define AUV_LATERAL_2DOF_N_DISTURBANCES 2
 #define AUV_LATERAL_2DOF_N_PARAMETERS 7
 #define AUV_LATERAL_2DOF_N_OUTPUTS 4
+#define AUV_LATERAL_2DOF_N_PREPARED 5
 
 /*
  * Prepared parameters: everything that depends on the parameters alone, computed once per

@@ -32,6 +32,7 @@ typedef double fossen_6dof_real;
 #define FOSSEN_6DOF_N_DISTURBANCES 6
 #define FOSSEN_6DOF_N_PARAMETERS 27
 #define FOSSEN_6DOF_N_OUTPUTS 12
+#define FOSSEN_6DOF_N_PREPARED 211
 
 /*
  * Prepared parameters: everything that depends on the parameters alone, computed once per

@@ -316,7 +316,8 @@ def generate_c(
         "functions": contexts,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
         "banner": banner,
-        "defines": [(f"{module.upper()}_{k}", v) for k, v in defines],
+        "defines": [(f"{module.upper()}_{k}", v) for k, v in [
+            *defines, *((("N_PREPARED", prepared.n_entries),) if prepared is not None else ())]],
         # identifiers, numbers and prose only (the C syntax is in the templates): escaped as
         # every other value
         "stateful": stateful,

@@ -12,6 +12,7 @@ warning is a failure.
 from __future__ import annotations
 
 import ctypes
+import re
 import shutil
 import subprocess
 from collections.abc import Callable, Sequence
@@ -21,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.codegen.function import SymbolicFunction
-from modelgen.codegen.prepared import PREPARE_FUNCTION, prepare_functions
+from modelgen.codegen.prepared import PREPARE_FUNCTION
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -118,29 +119,36 @@ class CModule:
     """A loaded shared library of one generated module; ``module["rhs"]`` is a CFunction."""
 
     def __init__(self, path: Path, module: str, functions: Sequence[SymbolicFunction],
-                 precision: str) -> None:  # fmt: skip
+                 precision: str, header: Path | None = None) -> None:  # fmt: skip
         self.path = Path(path)
         self.lib = ctypes.CDLL(str(self.path))
         self.dtype = np.float64 if precision == "double" else np.float32
         ctype = ctypes.c_double if precision == "double" else ctypes.c_float
         self.functions: dict[str, CFunction] = {}
-        self.prepare = self._prepare_function(module, functions, ctype)
+        self.prepare = self._prepare_function(module, header, ctype)
         for f in functions:
             c_fn = getattr(self.lib, f"{module}_{f.name}")
             c_fn.restype = ctypes.c_int
             c_fn.argtypes = [ctypes.POINTER(ctype)] * (len(f.inputs) + len(f.outputs))
             self.functions[f.name] = CFunction(f, c_fn, self.dtype, self.prepare)
 
-    def _prepare_function(self, module: str, functions: Sequence[SymbolicFunction], ctype
+    def _prepare_function(self, module: str, header: Path | None, ctype
                           ) -> Callable[[np.ndarray], tuple[int, np.ndarray]] | None:  # fmt: skip
         """``p -> (status, struct)`` when the module has prepared parameters, else None.
         The struct ``{real p[n_p]; real k[n_k];}`` has no padding (one type throughout), so
-        it is passed as one array of n_p + n_k reals."""
+        it is passed as one array of n_p + n_k reals; both sizes are read from the header's
+        ``<MODULE>_N_PARAMETERS`` and ``<MODULE>_N_PREPARED`` (the module's own, whatever
+        subset of its functions the caller loads)."""
         c_prepare = getattr(self.lib, f"{module}_{PREPARE_FUNCTION}", None)
-        found = prepare_functions(functions, PREPARE_FROM) if c_prepare is not None else None
-        if found is None:
+        if c_prepare is None:
             return None
-        size = found[0].n_parameters + found[0].n_entries
+        text = header.read_text() if header is not None and header.is_file() else ""
+        sizes = [re.search(rf"^#define {module.upper()}_{k} (\d+)$", text, re.M)
+                 for k in ("N_PARAMETERS", "N_PREPARED")]  # fmt: skip
+        if not all(sizes):
+            raise ModelgenError(f"{module}: has {module}_{PREPARE_FUNCTION} but its header "
+                                f"does not give {module.upper()}_N_PREPARED")  # fmt: skip
+        size = sum(int(m.group(1)) for m in sizes)
         c_prepare.restype = ctypes.c_int
         c_prepare.argtypes = [ctypes.POINTER(ctype)] * 2
         ptr = ctypes.POINTER(ctype)
@@ -178,4 +186,4 @@ def compile_c_module(
         precision=precision,
         extra_flags=extra_flags,
     )
-    return CModule(lib, module, functions, precision)
+    return CModule(lib, module, functions, precision, source_dir / f"{module}.h")

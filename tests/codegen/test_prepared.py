@@ -151,3 +151,22 @@ def test_bake_params_unphysical_user_set_needs_the_flag(tmp_path):
     base = ("build", "--out", str(tmp_path / "gen"), "--model", "auv_lateral_2dof")
     refused = _cli(tmp_path, *base, "--bake-params", str(bad))
     assert refused.returncode == 1 and "--allow-unphysical" in refused.stderr, refused.stderr
+
+
+def test_a_subset_of_functions_reads_the_modules_own_struct(builds, functions, tmp_path):
+    """Loading only rhs (as the verifier's plant does) still sizes the struct as the module
+    declares it (N_PARAMETERS + N_PREPARED from the header, not from the subset's entries)."""
+    from modelgen.codegen.compile import compile_c_module
+
+    model = "auv_earth_4dof"
+    every = list(functions[model].values())
+    prepared, _ = prepare_functions(every)
+    only = [functions[model]["rhs"]]
+    assert prepare_functions(only)[0].n_entries < prepared.n_entries  # the trap
+    lib = compile_c_module(builds["double"] / model, model, only, tmp_path)
+    point = random_inputs(model, random.Random(4))
+    status, struct = lib.prepare(np.asarray(point["p"], dtype=float))
+    assert status == 0 and struct.size == prepared.n_parameters + prepared.n_entries
+    (ref,) = only[0].evaluate(point, dps=30).values()
+    status, (got,) = lib["rhs"](**point)
+    assert status == 0 and np.allclose(got, np.array(ref, dtype=float), rtol=1e-12, atol=1e-14)
