@@ -59,7 +59,16 @@ def test_targets_follow_the_documented_rules():
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
     assert t["riccati_ir_vs_casadi<=0.5"]["met"] is True
     assert t["numpy_10k_vs_lambdify<=1"]["met"] is False
-    assert t["catalog_build<30s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
+    assert t["catalog_build<15s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
+    # geometric mean of 1.2, ~1, 1/1.2 and 0.45: below 1, above 0.65
+    gm = t["c_time_geometric_mean<=0.65"]
+    assert gm["met"] is False and gm["detail"].endswith("over 4 functions")
+    result["functions"]["fossen_6dof_rhs"] = _row(bench, [t * 0.25 for t in steady], steady)
+    t = bench.targets(result)
+    assert t["fossen_6dof_rhs_time_vs_casadi<=0.3"]["met"] is True
+    result["functions"]["fossen_6dof_rhs"] = _row(bench, [t * 0.4 for t in steady], steady)
+    t = bench.targets(result)
+    assert t["fossen_6dof_rhs_time_vs_casadi<=0.3"]["met"] is False
     result["functions"][bench.RICCATI] = _row(bench, [t * 0.55 for t in steady], steady, 55, 100)
     t = bench.targets(result)
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is False
@@ -97,3 +106,36 @@ def test_riccati_kernel_bench_runs(tmp_path):
                           check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
     lines = proc.stdout.strip().splitlines()
     assert lines[1].split()[-1] == "straight-line" and lines[2].split()[-1] == "kernel"
+
+
+def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
+    """bench/avr.py on one small function, twice: the simulator's cycle counts are the same in
+    both runs, and the ATmega2560's float results agree with the double reference to 1e-5."""
+    if not all(shutil.which(t) for t in ("avr-gcc", "pkg-config", "simavr")):
+        pytest.skip("needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)")
+    rows = []
+    for k in range(2):
+        out = tmp_path / f"avr{k}.json"
+        subprocess.run([sys.executable, str(ROOT / "bench" / "avr.py"), "--models",
+                        "auv_lateral_2dof", "--functions", "rhs", "--controllers", "--json",
+                        str(out)], check=True, capture_output=True, text=True)  # fmt: skip
+        rows.append(json.loads(out.read_text())["rows"])
+    (row,) = rows[0].values()
+    assert rows[0] == rows[1]
+    assert row["cycles"] > 100 and row["status"] == 0
+    assert row["rel_err_vs_double"] <= 1e-5
+
+
+def test_avr_budgets_follow_the_issue():
+    spec = importlib.util.spec_from_file_location("bench_avr", ROOT / "bench" / "avr.py")
+    avr = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(avr)
+    rows = {f"{avr.LATERAL}_step_rk4": {"cycles": 90_000},
+            "other_step_rk4": {"cycles": 150_000},
+            f"{avr.RICCATI[0]}_rhs_P": {"cycles": 26_107}}  # fmt: skip
+    b = avr.budgets(rows)
+    assert b["every_rk4_step<=160000"]["met"] is True
+    assert b["lateral_rk4_step<=80000"]["met"] is False
+    assert b["ch3_riccati_rhs<=26107"]["met"] is True
+    rows["other_step_rk4"]["cycles"] = 160_001
+    assert avr.budgets(rows)["every_rk4_step<=160000"]["met"] is False
