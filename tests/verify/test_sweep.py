@@ -391,3 +391,32 @@ def test_a_disturbance_campaign_runs_on_numpy_and_refuses_a_zero_disturbance(dis
     assert {r["riccati"] for r in res.rows} == {"ok"}
     with pytest.raises(ModelgenError, match="is zero: nothing to vary"):
         cp.resolve(spec(short, vary_disturbance=("amplitude=+-50%",)))
+
+
+def test_c_driver_prepares_a_models_parameters_and_agrees_with_numpy(tmp_path):
+    # a model with parameters (the generated plant takes them prepared, <model>_prepare) and a
+    # case without a gain function, under a varied parameter: C driver and numpy agree
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "verify" / "scenarios" / "thesis-appD-corrected.toml").read_text()
+    lines = [("disturbance = [0.0, 0.0, 0.0, 0.0]" if ln.startswith("disturbance =") else ln)
+             for ln in text.splitlines()]  # fmt: skip
+    path = tmp_path / "thesis-appD-corrected.toml"
+    path.write_text("\n".join(lines) + "\n")
+    rows = {}
+    for backend in ("c", "numpy"):
+        table = tmp_path / f"{backend}.csv"
+        subprocess.run([sys.executable, "-m", "modelgen", "sweep", str(path), "--case",
+                        "backstepping_true_velocity", "--samples", "3", "--vary", "X_udot=+-10%",
+                        "--workers", "0", "--backend", backend, "--store",
+                        str(tmp_path / f"store-{backend}"), "--table", str(table), "--format",
+                        "csv"], check=True, capture_output=True)  # fmt: skip
+        rows[backend] = list(csv.DictReader(table.open()))
+    assert len(rows["c"]) == 3
+    for a, b in zip(rows["c"], rows["numpy"], strict=True):
+        assert a["param:X_udot"] == b["param:X_udot"]
+        assert float(a["iae"]) == pytest.approx(float(b["iae"]), rel=1e-9)

@@ -88,6 +88,8 @@ def _source(
     rhs = next(f for f in plant_fns if f.name == "rhs")
     has_p = any(a.name == "p" for a in rhs.inputs)
     np_ = len(model.parameters)
+    # the generated plant takes its parameters prepared (<model>_prepare fills the struct)
+    prm_t = f"{plant}_params_t" if has_p else "real"
     lines = [
         "/* modelgen sweep driver for case " + case.name + ": GENERATED, do not edit. */",
         "#include <math.h>",
@@ -99,7 +101,7 @@ def _source(
         f"typedef {ctrl}_real real;",
         "",
         "/* The one place the driver calls the generated plant. */",
-        "static void plant_rhs(const real *x, const real *u, const real *d, const real *p, "
+        f"static void plant_rhs(const real *x, const real *u, const real *d, const {prm_t} *p, "
         "real *xdot)",
         "{",
         "    (void)p;" if not has_p else "",
@@ -112,7 +114,7 @@ def _source(
         args = ", ".join({"x": "x", "u": "u", "d": "d", "p": "p"}[a.name] for a in out.inputs)
         lines += [
             "static void plant_output(const real *x, const real *u, const real *d, "
-            "const real *p, real *y)",
+            f"const {prm_t} *p, real *y)",
             "{",
             "    (void)p;" if not has_p else "",
             f"    (void){plant}_output({args}, y);",
@@ -212,22 +214,26 @@ def _source(
                 f"int i; for (i = 0; i < {len(vals)}; ++i) prm.{fld}[i] = v[i]; }}"
             )
     body += [
-        "    (void)u_zero; (void)xr_init; (void)p;",
+        "    (void)u_zero; (void)xr_init; (void)p; (void)K;",
         "    for (b = 0; b < batch; ++b) {",
         f"        real x[{n}], xr[{max(nr, 1)}], xrd[{max(nr, 1)}], xrdd[{max(nr, 1)}], "
         f"xrddd[{max(nr, 1)}], y[{max(len(model.outputs), 1)}], tt[1];",
         f"        real u[{m}], k1[{n}], k2[{n}], k3[{n}], k4[{n}], tmp[{n}];",
         f"        real r1[{max(nr, 1)}], r2[{max(nr, 1)}], r3[{max(nr, 1)}], r4[{max(nr, 1)}], "
         f"rt[{max(nr, 1)}];",
-        f"        const real *pb = {'p + (size_t)b * ' + str(np_) if np_ else 'NULL'};",
+        f"        const real *praw = {'p + (size_t)b * ' + str(np_) if np_ else 'NULL'};",
+        f"        {plant}_params_t prm_b;" if has_p else "",
+        f"        const {prm_t} *pb = {'&prm_b' if has_p else 'praw'};",
         f"        {ctrl}_state_t st;" if blocks else "",
         "        int k, i, j = 0, code = 0;",
-        "        (void)pb; (void)y; (void)xrd; (void)xrdd; (void)xrddd; (void)tt;",
+        "        (void)pb; (void)praw; (void)y; (void)xrd; (void)xrdd; (void)xrddd; (void)tt;",
         "        (void)r1; (void)r2; (void)r3; (void)r4; (void)rt;",
         f"        for (i = 0; i < {n}; ++i) x[i] = x0[(size_t)b * {n} + i];",
         f"        for (i = 0; i < {nr}; ++i) xr[i] = xr_init[i];",
         f"        {ctrl}_init(&st, &prm);" if blocks else "",
         "        status[b] = 0;",
+        (f"        if ({plant}_prepare(praw, &prm_b)) {{ status[b] = "
+         f"{STATUSES.index('integration_failed')}; continue; }}") if has_p else "",
         "        t_end[b] = steps * dt;",
         "        for (k = 0; k <= steps; ++k) {",
         "            const real t = k * dt;",
