@@ -50,7 +50,7 @@ that the ultimate bounds of eqs. 5.30-5.31 have values (:meth:`NeuroFuzzyControl
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -207,7 +207,7 @@ def attracting_equilibrium(Abar: np.ndarray, R: np.ndarray, Q: np.ndarray) -> np
     return P if np.linalg.eigvalsh(P).min() > 0 else None
 
 
-def solvable_lambda_1(vertex: callable, lo: float = 1.0, hi: float = 1e12) -> float:
+def solvable_lambda_1(vertex: Callable, lo: float = 1.0, hi: float = 1e12) -> float:
     """The lambda_1 rule of the well-posed mode: :data:`LAMBDA_1_MARGIN` times the smallest
     lambda_1 (bisection in log scale) for which ``vertex(lambda_1)`` (every rule's
     (Abar1, R1, Q1)) has an attracting positive definite equilibrium at every vertex."""
@@ -762,7 +762,7 @@ class NeuroFuzzyController(Controller):
             out["identifier_tracking_error_final"] = float(dtr[-1])
             out["identifier_tracking_error_limsup_sq"] = float(np.max(dtr[t >= 0.75 * t[-1]] ** 2))
         out["identification_error_limsup_sq"] = float(np.max(did[t >= 0.75 * t[-1]] ** 2))
-        out["bounds"] = self.ultimate_bounds(run, t, ok)
+        out["bounds"] = self.ultimate_bounds(run, t, ok, ref)
         return out
 
     def weight_norms(self, blocks: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -816,13 +816,14 @@ class NeuroFuzzyController(Controller):
         pts = zip(*[gr.ravel() for gr in grids], strict=True) if deps else [()]
         return b * b * max(float(np.sum(np.asarray(f(*p), dtype=float) ** 2)) for p in pts)
 
-    def ultimate_bounds(self, run: CaseRun, t: np.ndarray, ok: np.ndarray) -> dict[str, Any]:
+    def ultimate_bounds(
+        self, run: CaseRun, t: np.ndarray, ok: np.ndarray, ref: np.ndarray | None
+    ) -> dict[str, Any]:
         """eqs. 5.30-5.31: delta / min_t lambda_min(P_i), delta = 2 sum_j eps / k_j +
         beta / alpha_B (eps = eps1: modelgen's reading of the unnamed bound on W0 - W_to;
         f~0 = 0, so the bounds are lower estimates of the printed ones)."""
         d, v = self._need(), self.values
         l = d.lambdas
-        ref = self._reference_at(t)
         gref_b = float(np.max(np.sum(ref[:, self.n :] ** 2, axis=1))) if ref is not None else 0.0
         gref_a = float(v["gamma_ref_a"])
         gxi = self.gamma_xi()
@@ -836,16 +837,8 @@ class NeuroFuzzyController(Controller):
             + v["L_sb"] * gref_b / l[8]
         )
         delta = 2 * float(np.sum(v["eps1"] / d.k)) + beta / d.alpha_b
-        P1 = run.samples["P1"][ok]
-        N = 2 * self.n
-        iu = np.triu_indices(N)
-        mins = []
-        for row in P1:
-            M = np.zeros((N, N))
-            M[iu] = row
-            M = M + np.triu(M, 1).T
-            mins.append(float(np.linalg.eigvalsh(M)[0]))
-        p1_min = min(mins) if mins else None
+        # min_t lambda_min(P1): the verifier's monitor of the block, over the same samples
+        p1_min = run.metrics.get("min_eig_P1")
         p2 = self.integrate_p2(t, run.samples["x"][ok])
         out = {
             "delta": delta,

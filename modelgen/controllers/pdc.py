@@ -812,8 +812,7 @@ class PDCController(Controller):
                               "poles": list(poles), "gains": [k.tolist() for k in self.gains],
                               "gain_norms": printed_gain_norms(self.gains),
                               "max_pole_error": worst}  # fmt: skip
-        stab = max(float(np.linalg.eigvals(a - b @ k).real.max())
-                   for a, b, k in zip(A, B, self.gains, strict=True))  # fmt: skip
+        stab = max(float(p.real.max()) for p in placed)
         self._design_checks = [CaseCheck(
             "poles_placed", worst <= 1e-6 * max(1.0, float(np.abs(poles).max())) and stab < 0,
             f"eig(A_i - B_i K_i) at the requested poles to {worst:.2e}; max Re {stab:.4g}",
