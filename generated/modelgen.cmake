@@ -18,6 +18,7 @@ set(MODELGEN_SOURCES
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable/thesis_3_5_rde_stable.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_4_5_rde_output_stable/thesis_4_5_rde_output_stable.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_5_7_neuro_fuzzy/thesis_5_7_neuro_fuzzy.c"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_6_5_neuro_fuzzy/thesis_6_5_neuro_fuzzy.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta/thesis_appD_backstepping_sta.c"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity/thesis_appD_backstepping_true_velocity.c"
 )
@@ -32,6 +33,7 @@ set(MODELGEN_INCLUDE_DIRS
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_3_5_rde_stable"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_4_5_rde_output_stable"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_5_7_neuro_fuzzy"
+    "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_6_5_neuro_fuzzy"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_sta"
     "${CMAKE_CURRENT_LIST_DIR}/controllers/thesis_appD_backstepping_true_velocity"
 )

@@ -74,6 +74,7 @@ from modelgen.controllers.base import (
 )
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Flag, Matrix, Number, Vector, WordOrNumber
+from modelgen.controllers.sta import sigmoid_slope, sta_block
 from modelgen.controllers.tracking import weights_function
 from modelgen.errors import ModelgenError
 
@@ -112,6 +113,14 @@ CLAIM_TIME_S = 7.0
 
 #: The margin factor of the lambda_1 rule (:func:`solvable_lambda_1`).
 LAMBDA_1_MARGIN = 2.0
+
+#: Where velocities come from: the plant (measured) or super-twisting differentiators of the
+#: measured positions (eq. 6.3, section 6.4).
+VELOCITY_SOURCES = ("true", "sta")
+
+#: An STA velocity estimate has "converged" once |gamma2 - x_b| stays within this fraction of
+#: the channel's peak |x_b| over the run (modelgen's reading, docs/verification.md).
+STA_BAND = 0.02
 
 _PREFIX = "_mg_"  # the code generator's reserved prefix for intermediates (layer rule)
 
@@ -299,6 +308,21 @@ CASE_FIELDS = {
     "lambda": Vector(default=[1.0] * 9, length=9, doc="Lambda_i = lambda_i I, i = 1..9"),
     "alpha_B": WordOrNumber(default="rule", doc="alpha_B of Theorem 15, or 'rule'"),
     "xhat0": Vector(doc="identifier initial state (default 0)"),
+    "W0": Matrix(doc="initial weights W^[j](0), the same for every rule (default W_to)"),
+    "velocities": Choice(
+        default="true",
+        choices=VELOCITY_SOURCES,
+        doc="the controller's velocities: the plant's (true) or STA estimates from the "
+        "measured positions (sta, eq. 6.3)",
+    ),
+    "sta_k1": Vector(doc="STA gain k1 per position channel (eq. 6.3)"),
+    "sta_k2": Vector(doc="STA gain k2 per position channel (eq. 6.3)"),
+    "sta_resolution": Number(
+        default=1e-3,
+        positive=True,
+        doc="the position resolution delta the sigmoid slope b is set from: s(delta) = 0.99",
+    ),
+    "sta_x0": Vector(doc="STA position estimates gamma1(0) (default x_a(0); gamma2(0) = 0)"),
     "report_entries": Flag(
         default=False,
         doc="this case's riccati and bounds are the "
@@ -316,12 +340,13 @@ class NeuroFuzzyController(Controller):
 
     kind = "neuro_fuzzy"
     fields = CASE_FIELDS
-    structural = ()
+    structural = ("velocities",)
     needs_fuzzy_model = True
 
     def __init__(self, name: str, ts_model, a1, a2, w_to, mode: str = "well-posed",
                  design: NeuroFuzzyDesign | None = None, context: DesignContext | None = None,
-                 values: dict[str, Any] | None = None) -> None:  # fmt: skip
+                 values: dict[str, Any] | None = None,
+                 velocities: str = "true") -> None:  # fmt: skip
         self.name, self.ts, self.mode = name, ts_model, mode
         self.model = ts_model.model
         self.design, self.context, self.values = design, context, values
@@ -361,6 +386,17 @@ class NeuroFuzzyController(Controller):
                           for k in ("Kp_tr", "Kd_tr", "Kp_id", "Kd_id")}  # fmt: skip
         self.k = sp.ImmutableMatrix([sp.Symbol(f"k_{j + 1}", real=True) for j in range(self.rules)])
         self.p = list(self.model.parameters)
+        if velocities not in VELOCITY_SOURCES:
+            raise ModelgenError(f"case {name}: velocities must be one of {VELOCITY_SOURCES}")
+        self.velocities = velocities
+        if velocities == "sta":
+            self.gamma = [sp.Symbol(f"gamma{j}_{s.name}", real=True) for s in self.xa
+                          for j in (1, 2)]  # fmt: skip
+            self.sta_k = [sp.Symbol(f"{g}_{s.name}", real=True) for s in self.xa
+                          for g in ("k1", "k2", "b")]  # fmt: skip
+            self.vmeas = self.gamma[1::2]
+        else:
+            self.gamma, self.sta_k, self.vmeas = [], [], list(self.xb)
         self._law = self._derive()
 
     # ------------------------------------------------------------------ construction
@@ -374,7 +410,8 @@ class NeuroFuzzyController(Controller):
         rules = len(ts.local_models)
         a1 = _diag_rows(fields["A1"], rules, n, f"case {name}: A1")
         a2 = _diag_rows(fields["A2"], rules, n, f"case {name}: A2")
-        ctrl = cls(name, ts, a1, a2, fields["W_to"], fields["mode"], None, context, fields)
+        ctrl = cls(name, ts, a1, a2, fields["W_to"], fields["mode"], None, context, fields,
+                   fields.get("velocities") or "true")  # fmt: skip
         if design:
             context.say(f"{name}: neuro-fuzzy design constants")
             ctrl.design = ctrl._design(fields, context)
@@ -491,7 +528,8 @@ class NeuroFuzzyController(Controller):
         alpha = [let(f"alpha_{j + 1}", a) for j, a in enumerate(rb.alpha_from(w))]
         xh = list(self.xhat)
         sig = [let(f"sigma_{i + 1}", sigma(xh[n + i])) for i in range(n)]
-        x = list(self.model.states)
+        # the measured state: positions, and velocities from the plant or the STA (eq. 6.3)
+        x = list(self.xa) + list(self.vmeas)
         delta_id = [x[i] - xh[i] for i in range(2 * n)]
         ref = list(self.r) + list(self.rd)
         delta_tr = [xh[i] - ref[i] for i in range(2 * n)]
@@ -560,9 +598,11 @@ class NeuroFuzzyController(Controller):
     # ------------------------------------------------------------------ the Controller protocol
     @property
     def signals(self) -> tuple[Signal, ...]:
-        """x (plant state), r (reference positions x_ref,a) and rd = r' (x_ref,b, eq. 5.24)."""
+        """x (plant state), r (reference positions x_ref,a) and rd = r' (x_ref,b, eq. 5.24).
+        With STA velocities the controller reads only the positions of x."""
+        what = "plant state" + (" (only the positions are read)" if self.gamma else "")
         return (
-            signal_vector("x", self.model.states, Role.PLANT_STATE, "plant state"),
+            signal_vector("x", self.model.states, Role.PLANT_STATE, what),
             signal_vector("r", list(self.r), Role.REFERENCE, "reference positions x_ref,a"),
             signal_vector(
                 "rd",
@@ -576,6 +616,18 @@ class NeuroFuzzyController(Controller):
     def parameters(self) -> tuple[ArgSpec, ...]:
         """c (constants), gains (K_p,tr, K_d,tr, K_p,id, K_d,id diagonals), k, p (model)."""
         gains = [s for key in ("Kp_tr", "Kd_tr", "Kp_id", "Kd_id") for s in self.gain_syms[key]]
+        sta = (
+            (
+                ArgSpec(
+                    "sta_k",
+                    sp.ImmutableMatrix(self.sta_k),
+                    "vector",
+                    "STA gains per position channel: k1, k2, b (eq. 6.3)",
+                ),
+            )
+            if self.sta_k
+            else ()
+        )
         return (
             ArgSpec("c", self.c, "vector", "constants: " + ", ".join(CONSTANT_NAMES)),
             ArgSpec(
@@ -591,6 +643,7 @@ class NeuroFuzzyController(Controller):
                 "vector",
                 "model parameters: " + ", ".join(s.name for s in self.p),
             ),
+            *sta,
         )
 
     @property
@@ -627,6 +680,7 @@ class NeuroFuzzyController(Controller):
                 derivative_doc="Riccati differential equation of eq. 5.27 as printed, "
                 "integrated forward.",
             ),
+            *((sta_block("sta", self.xa, self.gamma, self.sta_k),) if self.gamma else ()),
         )
 
     @property
@@ -682,23 +736,59 @@ class NeuroFuzzyController(Controller):
         ]
         gains = np.concatenate([d.gains[k] for k in ("Kp_tr", "Kd_tr", "Kp_id", "Kd_id")])
         pv = self.context.parameter_values
-        return {
+        out = {
             "c": np.array(c),
             "gains": gains,
             "k": d.k,
             "p": np.array([pv[s.name] for s in self.p], dtype=float),
         }
+        if self.sta_k:
+            out["sta_k"] = np.array([[g["k1"], g["k2"], g["b"]] for g in self.sta_gains()]).ravel()
+        return out
+
+    def sta_gains(self) -> list[dict[str, float]]:
+        """Per position channel: k1, k2 as given, b from ``sta_resolution`` (s(delta) = 0.99,
+        :func:`modelgen.controllers.sta.sigmoid_slope`: the thesis prints no b)."""
+        v, n = self.values or {}, self.n
+        k1, k2 = v.get("sta_k1"), v.get("sta_k2")
+        if k1 is None or k2 is None or len(k1) != n or len(k2) != n:
+            raise ModelgenError(f"case {self.name}: velocities = 'sta' needs sta_k1 and sta_k2, "
+                                f"{n} entries each (one per position)")  # fmt: skip
+        if min(k1) <= 0 or min(k2) <= 0:
+            raise ModelgenError(f"case {self.name}: the STA gains k1, k2 must be positive")
+        b = sigmoid_slope(v.get("sta_resolution") or 1e-3)
+        return [{"k1": a, "k2": c, "b": b} for a, c in zip(k1, k2, strict=True)]
 
     def initial_state(self) -> dict[str, np.ndarray]:
         d = self._need()
         x0 = (self.values or {}).get("xhat0")
         if x0 is not None and len(x0) != 2 * self.n:
             raise ModelgenError(f"case {self.name}: xhat0 needs {2 * self.n} entries")
-        return {
+        out = {
             "xhat": np.zeros(2 * self.n) if x0 is None else np.array(x0, dtype=float),
-            "W": np.concatenate([self.w_to.ravel()] * self.rules),
+            "W": np.concatenate([self.initial_weights().ravel()] * self.rules),
             "P1": np.array(pack(d.P1_0), dtype=float),
         }
+        if self.gamma:
+            g1 = (self.values or {}).get("sta_x0")
+            if g1 is None:
+                g1 = self.context.case_x0(self.name)[: self.n]
+            if len(g1) != self.n:
+                raise ModelgenError(f"case {self.name}: sta_x0 needs {self.n} entries")
+            out["sta"] = np.array([[g, 0.0] for g in g1], dtype=float).ravel()
+        return out
+
+    def initial_weights(self) -> np.ndarray:
+        """W^[j](0): ``W0`` when given (section 6.5 prints W_o^[i] apart from W_to^[i]),
+        else W_to (section 5.7)."""
+        w0 = (self.values or {}).get("W0")
+        if w0 is None:
+            return self.w_to
+        w0 = np.asarray(w0, dtype=float)
+        if w0.shape != self.w_to.shape:
+            raise ModelgenError(f"case {self.name}: W0 must be {self.n} x {self.n}, got "
+                                f"{w0.shape[0]} x {w0.shape[1]}")  # fmt: skip
+        return w0
 
     def example_inputs(self) -> dict[str, list[float]]:
         out = super().example_inputs()
@@ -710,6 +800,9 @@ class NeuroFuzzyController(Controller):
         if self.context is not None:
             pv = self.context.parameter_values
             out["p"] = [pv[s.name] for s in self.p]
+        if self.sta_k:
+            out["sta_k"] = [40.0, 60.0, 100.0] * n
+            out["sta"] = [0.1, 0.05] * n
         return out
 
     def structure(self) -> dict[str, Any]:
@@ -763,6 +856,37 @@ class NeuroFuzzyController(Controller):
             out["identifier_tracking_error_limsup_sq"] = float(np.max(dtr[t >= 0.75 * t[-1]] ** 2))
         out["identification_error_limsup_sq"] = float(np.max(did[t >= 0.75 * t[-1]] ** 2))
         out["bounds"] = self.ultimate_bounds(run, t, ok, ref)
+        if self.gamma and len(t):
+            out["sta"] = self.sta_metrics(t, x, np.asarray(s["sta"])[ok])
+            out["sta_t_converged_max"] = out["sta"]["t_converged_max"]
+        return out
+
+    def sta_metrics(self, t: np.ndarray, x: np.ndarray, gamma: np.ndarray) -> dict[str, Any]:
+        """Per position channel: the time from which the velocity estimate gamma2 stays within
+        :data:`STA_BAND` of the channel's peak |x_b| (``t_converged``), the RMS estimate error
+        from then on (``chattering_rms``) and the peak estimate error."""
+        n, out = self.n, {"t_converged": {}, "chattering_rms": {}, "peak_error": {},
+                          "band": {}, "max_acceleration": {}}  # fmt: skip
+        for i, s in enumerate(self.xa):
+            v, err = x[:, n + i], np.abs(gamma[:, 2 * i + 1] - x[:, n + i])
+            band = STA_BAND * float(np.abs(v).max()) if np.abs(v).max() > 0 else STA_BAND
+            tc = settling_time(t, err, band)
+            after = err[t >= tc] if tc is not None else err[-1:]
+            out["t_converged"][s.name] = tc
+            out["chattering_rms"][s.name] = float(np.sqrt(np.mean(after**2)))
+            out["peak_error"][s.name] = float(err.max())
+            out["band"][s.name] = band
+            # eq. 6.3 bounds |gamma2'| by k2: an estimate cannot follow a faster acceleration
+            # (sampled, so a lower estimate of the peak)
+            acc = np.abs(np.gradient(v, t)) if len(t) > 1 else np.zeros(1)
+            out["max_acceleration"][s.name] = float(acc.max())
+        tcs = list(out["t_converged"].values())
+        out["t_converged_max"] = None if None in tcs else float(max(tcs))
+        out["rule"] = (f"converged: |gamma2 - x_b| within {STA_BAND:g} x max |x_b| for good; "
+                       "chattering_rms: the RMS of gamma2 - x_b from then on; "
+                       "max_acceleration: max |x_b'| on the samples, against |gamma2'| <= k2 "
+                       "(eq. 6.3)")  # fmt: skip
+        out["gains"] = dict(zip((s.name for s in self.xa), self.sta_gains(), strict=True))
         return out
 
     def weight_norms(self, blocks: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
@@ -934,7 +1058,9 @@ class NeuroFuzzyController(Controller):
             return {}
         m = run.metrics
         b = m.get("bounds", {})
+        sta = {"sta": m["sta"]} if "sta" in m else {}
         return {
+            **sta,
             "riccati": {
                 "status": m["status"],
                 "t_event": m.get("t_event"),

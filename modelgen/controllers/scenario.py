@@ -92,6 +92,9 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "rtol": Number(default=1e-8, positive=True),
         "atol": Number(default=1e-10, positive=True),
         "rk4_dt": Number(default=1e-3, positive=True),
+        # the span of the fixed-step runs that compare generated code with the symbolic
+        # reference (default: the horizon); the reference run always covers the horizon
+        "rk4_horizon": Number(positive=True),
         "samples": Integer(default=2001, minimum=2),
     },
     "checks": {

@@ -53,6 +53,7 @@ from modelgen.verify.simulate import (
     Trajectory,
     integrate_ivp,
     integrate_rk4,
+    state_settling,
     tracking_metrics,
 )
 
@@ -464,6 +465,7 @@ def simulate(
         )
     dt = sim["rk4_dt"]
     every = max(1, int(round(T / dt / (sim["samples"] - 1))))
+    T = min(T, sim.get("rk4_horizon") or T)
     return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
 
 
@@ -507,15 +509,15 @@ def evaluate_signals(
     idx = [names.index(s) for s in claim_states]
     tracked = sc.tracked_states(x)
     err = tracked - xr if case.controller.tracks_reference else np.zeros_like(tracked)
-    metrics = tracking_metrics(
-        t, err, u, kn, sc.section("checks")["settling_band"], idx or None
-    )
+    band_fraction = sc.section("checks")["settling_band"]
+    metrics = tracking_metrics(t, err, u, kn, band_fraction, idx or None)
     if case.controller.tracks_reference:
         metrics["by_state"] = _by_name(names, tracked.shape[1], metrics, "iae", "final_error",
                                        "total_variation")
         rms = np.sqrt(np.mean(err ** 2, axis=0))
         for k, nm in enumerate(names):
             metrics["by_state"][nm]["rms_error"] = float(rms[k])
+            metrics["by_state"][nm].update(state_settling(t, err[:, k], xr[:, k], band_fraction))
     else:
         metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end",
                                            "control_energy_vector")}

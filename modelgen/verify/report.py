@@ -160,11 +160,70 @@ def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_di
     return paths
 
 
+def _sta_plots(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
+               plt) -> list[str]:
+    """For each case with super-twisting differentiators (a state block ``sta`` of (gamma1,
+    gamma2) per channel, channel i measuring state i of a second-order model): the velocity
+    estimates gamma2 against the plant's velocities (Figs. 6.17-6.18, 8.1)."""
+    paths = []
+    half = len(names) // 2
+    for cn, sig in signals.items():
+        g = sig.get("blocks", {}).get("sta")
+        if g is None or len(sig["t"]) < 2:
+            continue
+        ch = g.shape[1] // 2
+        fig, axes = plt.subplots(ch, 1, figsize=(8, 2.2 * ch), sharex=True)
+        for i, ax in enumerate(np.atleast_1d(axes)):
+            ax.plot(sig["t"], sig["x"][:, half + i], label=names[half + i])
+            ax.plot(sig["t"], g[:, 2 * i + 1], "--", label=f"{names[half + i]} (STA)")
+            ax.set_ylabel(names[half + i])
+            ax.legend(fontsize=8, loc="upper right")
+        np.atleast_1d(axes)[-1].set_xlabel("t [s]")
+        fig.suptitle(f"{name}: {cn}, STA velocity estimates")
+        fig.tight_layout()
+        p = f"{name}-sta-{cn}.png"
+        fig.savefig(out_dir / p, dpi=80)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def _plane_path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
+                     plt) -> list[str]:
+    """For a model with states x, z and no y (the lateral vehicle): the x-z path of every case
+    against the reference, depth down (Fig. 6.13)."""
+    if not {"x", "z"} <= set(names) or "y" in names:
+        return []
+    ix = [names.index(v) for v in ("x", "z")]
+    ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 10}
+    if not ran:
+        return []
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ref = next(iter(ran.values()))["xr"][:, ix]
+    if np.all(np.isfinite(ref)):
+        ax.plot(ref[:, 0], ref[:, 1], "k--", label="reference")
+    lim = 3.0 * max(1.0, float(np.abs(ref[np.isfinite(ref)]).max(initial=1.0)))
+    for cn, sig in ran.items():
+        p = sig["x"][:, ix]
+        inside = np.all(np.isfinite(p) & (np.abs(p) <= lim), axis=1)
+        ax.plot(*np.where(inside[:, None], p, np.nan).T, label=cn)  # gaps where clipped
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m] (down)")
+    ax.invert_yaxis()
+    ax.legend(fontsize=7)
+    ax.set_title(f"{name}: x-z path (clipped at {lim:g} m)")
+    fig.tight_layout()
+    out = f"{name}-path.png"
+    fig.savefig(out_dir / out, dpi=80)
+    plt.close(fig)
+    return [out]
+
+
 def _path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
                plt) -> list[str]:
     """For a model with states x, y, z: the 3-D path of every case against the reference."""
     if not {"x", "y", "z"} <= set(names):
-        return []
+        return _plane_path_plot(name, names, signals, out_dir, plt)
     ix = [names.index(v) for v in ("x", "y", "z")]
     ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 10}
     if not ran:
@@ -268,6 +327,7 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
     paths += _path_plot(name, names, signals, out_dir, plt)
+    paths += _sta_plots(name, names, signals, out_dir, plt)
     paths += _weight_plots(name, setup, signals, out_dir, plt)
     paths += _control_and_error_plots(name, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}

@@ -59,7 +59,7 @@ def _settles(v: float | None) -> str:
 
 
 def _fmt(v: float | None, digits: int = 3) -> str:
-    if v is None:
+    if v is None or v == math.inf:
         return "never"
     return f"{v:.{digits}g}"
 
@@ -749,11 +749,22 @@ def _claim_part(part: dict, metrics: dict, key: str, skipped: dict) -> tuple[boo
     return ok, f"{said}: " + ("consistent with" if ok else "does not support") + f" {reading}"
 
 
+#: Metrics whose recorded None means "not within the horizon" (a settling or convergence
+#: time that never came): a claim reads them as infinite instead of as missing.
+NEVER_METRICS = ("settling_time", "t_converged", "sta_t_converged")
+
+
 def _metric_value(metrics: dict, case: str, metric: str) -> float | None:
-    """A case's metric by name; a dotted name reads nested entries (``by_state.z.iae``)."""
+    """A case's metric by name; a dotted name reads nested entries (``by_state.z.iae``). A
+    recorded None of a :data:`NEVER_METRICS` time is infinite (it never settled)."""
     v: Any = metrics[case]
-    for key in metric.split("."):
+    keys = metric.split(".")
+    for key in keys[:-1]:
         v = v.get(key) if isinstance(v, dict) else None
+    if isinstance(v, dict) and keys[-1] in v and v[keys[-1]] is None and \
+            keys[-1].startswith(NEVER_METRICS):
+        return math.inf
+    v = v.get(keys[-1]) if isinstance(v, dict) else None
     return float(v) if isinstance(v, (int, float)) and v is not None else None
 
 

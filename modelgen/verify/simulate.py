@@ -26,6 +26,7 @@ __all__ = [
     "integrate_ivp",
     "integrate_rk4",
     "tracking_metrics",
+    "state_settling",
     "settling_time",
 ]
 
@@ -335,3 +336,14 @@ def tracking_metrics(
             f"{int(round(100 * f))}%": settling_time(t, ec, f * float(ec[0]))
             for f in (0.02, 0.05, 0.10, 0.20)} if ec[0] > 0 else {}
     return out
+
+
+def state_settling(
+    t: np.ndarray, err: np.ndarray, ref: np.ndarray, band_fraction: float
+) -> dict[str, Any]:
+    """One tracked state's settling time: the first time from which |e| stays within
+    ``band_fraction`` x max(|e(0)|, the reference's range) (a state whose reference starts on
+    the state, like a dive from the surface, is judged against the manoeuvre, not a zero error)."""
+    scale = max(abs(float(err[0])), float(np.ptp(ref)) if len(ref) else 0.0)
+    band = band_fraction * scale if scale > 0 else band_fraction
+    return {"settling_time_s": settling_time(t, np.abs(err), band), "settling_band": band}

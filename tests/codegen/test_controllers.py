@@ -49,9 +49,11 @@ def test_the_default_suite_controllers_are_built():
     # the cases marked build = true in thesis-3.5: the well-posed RDE and the PDC law (whose
     # module the printed-gains case shares: the gains are a run-time parameter); in thesis-4.5
     # the well-posed output-feedback controller; in thesis-5.7 the well-posed neuro-fuzzy
-    # controller; in thesis-appD both backstepping variants
+    # controller; in thesis-6.5 the same fed STA velocity estimates; in thesis-appD both
+    # backstepping variants
     assert set(MODULES) == {"thesis_3_5_rde_stable", "thesis_3_5_pdc",
                             "thesis_4_5_rde_output_stable", "thesis_5_7_neuro_fuzzy",
+                            "thesis_6_5_neuro_fuzzy",
                             "thesis_appD_backstepping_true_velocity",
                             "thesis_appD_backstepping_sta"}
     assert TARGETS["thesis_3_5_rde_stable"] == recipe_for("thesis-3.5", "rde_stable")

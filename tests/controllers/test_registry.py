@@ -22,7 +22,7 @@ def test_the_built_in_kinds_are_found_without_a_list():
 
 
 def test_fuzzy_models_come_from_the_analysis_layer_by_name():
-    assert FUZZY_MODELS == ("thesis-3.5", "thesis-4.5", "thesis-5.7")
+    assert FUZZY_MODELS == ("thesis-3.5", "thesis-4.5", "thesis-5.7", "thesis-6.5")
     assert fuzzy_model("thesis-3.5").rule_base.n_rules == 27
     with pytest.raises(ModelgenError, match="unknown fuzzy model 'x'"):
         fuzzy_model("x")

@@ -51,3 +51,18 @@ def test_every_case_of_a_part_must_agree():
     claims = {"states": None, "settling": [{**SLOW, "cases": ["fast", "slow"]}]}
     metrics = {"fast": {"settling_time_s": 3.0}, "slow": {"settling_time_s": 9.0}}
     assert _holds(claim_verdict(claims, metrics)) == [False]
+
+
+def test_a_time_that_never_came_is_read_as_infinite_not_as_missing():
+    # a per-state settling time or an STA convergence time of None means "not within the
+    # horizon": a "below" reading of it is refuted, not left unchecked
+    claims = {"metric": [{"text": "x settles in about 5 s", "cases": ["nf"],
+                          "metric": "by_state.x.settling_time_s", "below": 6.25, "above": None},
+                         {"text": "the STA converges", "cases": ["nf"],
+                          "metric": "sta_t_converged_max", "below": 0.0125, "above": None}]}
+    metrics = {"nf": {"by_state": {"x": {"settling_time_s": None}}, "sta_t_converged_max": None}}
+    v = claim_verdict(claims, metrics)
+    assert v["overall"] == "REFUTED"
+    # an absent metric is still not checked
+    v = claim_verdict(claims, {"nf": {"by_state": {"x": {}}}})
+    assert v["overall"].startswith("NOT CHECKED")

@@ -1,4 +1,4 @@
-"""The thesis' T-S models (sections 3.5, 4.5 and 5.7) as data, and the registry that names them."""
+"""The thesis' T-S models (sections 3.5, 4.5, 5.7, 6.5) as data, and the registry naming them."""
 
 from __future__ import annotations
 
@@ -79,10 +79,14 @@ class ThesisFuzzyModel:
                 warnings.simplefilter("ignore", PhysicalityWarning)
                 values = load_parameter_set(self.parameter_set).values
 
+        model = get_model(self.model)
+        if values is not None:  # a set may name parameters a reduced model no longer has
+            have = {s.name for s in model.parameters}
+            values = {k: v for k, v in values.items() if k in have}
         names = list(self.operating_points)
         seq = [names.index(m) for m in self.mapping]
         return jacobian_ts_model(
-            get_model(self.model),
+            model,
             self.partitions or thesis_partitions(self.premise_variables),
             self.operating_points,
             seq,
@@ -150,6 +154,46 @@ THESIS_5_7 = ThesisFuzzyModel(
 )
 
 
+#: Section 6.3's movement space in the tank: 132 cm (x) by 52 cm (z), "partitioned in four
+#: squares" (Figs. 6.8-6.9, no coordinates printed). modelgen rule (the section 5.7 rule): the
+#: rectangle centred on the centre of the reference path's bounding box (eq. 6.2: x in
+#: [-1.2, 0], z in [0, 0.4], so (-0.6, 0.2)), so that the lines splitting it pass through the
+#: path's centre and every square is visited.
+THESIS_6_5_TANK: dict[str, tuple[float, float]] = {
+    "x": (-1.26, 0.06),
+    "z": (-0.06, 0.46),
+}
+
+
+def thesis_6_5_partitions() -> tuple[Partition, ...]:
+    """POS1/POS2 of x1 = x and x2 = z on :data:`THESIS_6_5_TANK` (Fig. 6.10's shapes were
+    "selected by trial and error" and are not printed; modelgen rule, as for section 5.7:
+    complementary sigmoids crossing at the middle line with the default slope 10 / side)."""
+    return tuple(two_set_partition(v, lo, hi) for v, (lo, hi) in THESIS_6_5_TANK.items())
+
+
+def _square_centres() -> dict[str, dict[str, float]]:
+    """The centre of each square, in rule order (x slowest, POS1 before POS2), at rest."""
+    import itertools
+
+    halves = [((lo + hi) / 2 - (hi - lo) / 4, (lo + hi) / 2 + (hi - lo) / 4)
+              for lo, hi in THESIS_6_5_TANK.values()]  # fmt: skip
+    return {str(k + 1): {"x": x, "z": z, "xdot": 0.0, "zdot": 0.0}
+            for k, (x, z) in enumerate(itertools.product(*halves))}  # fmt: skip
+
+
+THESIS_6_5 = ThesisFuzzyModel(
+    model="auv_lateral_2dof",
+    premise_variables=("x", "z"),
+    operating_points=_square_centres(),
+    mapping=tuple(str(k + 1) for k in range(4)),
+    description="thesis section 6.5: 4 rules (POS1/POS2 of x, z), one local model per square "
+    "of the tank",
+    partitions=thesis_6_5_partitions(),
+    parameter_set="thesis-5.7",
+)
+
+
 @lru_cache(maxsize=1)
 def thesis_3_5_fuzzy_model() -> TSModel:
     """The section 3.5 T-S model of eq. 2.1: 27 rules over the signs of p, q, w (N/Z/P,
@@ -180,9 +224,18 @@ def thesis_5_7_fuzzy_model() -> TSModel:
     return THESIS_5_7.build()
 
 
+@lru_cache(maxsize=1)
+def thesis_6_5_fuzzy_model() -> TSModel:
+    """The section 6.5 T-S model of the lateral 2-DOF AUV (eqs. 2.12-2.13, section 6.3): 4
+    rules over POS1/POS2 of x and z (eq. 6.1, Fig. 6.9), one Jacobian local model per square
+    at its centre, at rest; the neuro-fuzzy identifier uses its rule weights."""
+    return THESIS_6_5.build()
+
+
 #: The thesis' T-S models by the name scenarios and the build use (``fuzzy_model = "..."``).
 THESIS_FUZZY_MODELS: dict[str, Callable[[], TSModel]] = {
     "thesis-3.5": thesis_3_5_fuzzy_model,
     "thesis-4.5": thesis_4_5_fuzzy_model,
     "thesis-5.7": thesis_5_7_fuzzy_model,
+    "thesis-6.5": thesis_6_5_fuzzy_model,
 }
