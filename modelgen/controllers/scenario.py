@@ -22,6 +22,8 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
 ``[local_models]``  A, B: printed local matrices the T-S model must reproduce.
 ``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples.
 ``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol.
+``[experiment]``  a sampled-data experiment (loop rate, instruments, thruster curve; see
+    :mod:`modelgen.verify.experiment`): its cases are simulated there.
 ``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
     about_s | more_than_s}`` tables: the named cases settle within about T s, or need more).
 ``[[case]]``\\*  name\\*, kind\\*, like (copy the fields of an earlier case, then override),
@@ -97,6 +99,22 @@ _SECTIONS: dict[str, dict[str, Field]] = {
     "checks": {
         "settling_band": Number(default=0.02, positive=True),
         "codegen_deviation_tol": Number(default=1e-6, positive=True),
+    },
+    # a sampled-data experiment (thesis-6.6): the cases run in modelgen.verify.experiment's
+    # loop (instruments, link delay, STA, thruster chain) instead of the continuous closed loop
+    "experiment": {
+        "loop_hz": Number(required=True, positive=True),
+        "plant_substeps": Integer(default=4, minimum=1),
+        "link_delay_samples": Integer(default=0, minimum=0),
+        "seed": Integer(default=0),
+        "camera_fps": Number(required=True, positive=True),
+        "camera_pixels": Integer(required=True, minimum=2),
+        "camera_span_m": Number(required=True, positive=True),
+        "camera_jitter_px": Number(default=0.0),
+        "pressure_rms_mbar": Number(required=True, positive=True),
+        "pressure_step_mbar": Number(required=True, positive=True),
+        "thruster_curve": Text(default="t100", max_len=300),
+        "near_zero_from_s": Number(default=0.0),
     },
 }
 _CLAIMS: dict[str, Field] = {"states": Names()}

@@ -701,6 +701,9 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
     sc = load_scenario(name)
     env = _Env(sc.name, workdir, gen_dir, compilers, float_builds, report, say, report_dir,
                robustness)
+    if sc.section("experiment"):  # a sampled-data experiment (thesis-6.6)
+        _run_experiment(sc, env, checks, say, report_dir, t0)
+        return
     say(f"{sc.name}: design")
     setup = cl.build_setup(sc, progress=lambda m: say(f"{sc.name}: {m}"))
     out: dict[str, Any] = {"cases": {}}
@@ -720,6 +723,20 @@ def _run_scenario(name: str, workdir: Path, gen_dir: Path, compilers: list[str],
         from modelgen.verify.report import scenario_plots
 
         out["plots"] = scenario_plots(sc.name, setup, signals, report_dir)
+
+
+def _run_experiment(sc, env: _Env, checks: list[Check], say: Progress,
+                    report_dir: Path | None, t0: float) -> None:
+    """A scenario with an ``[experiment]`` section: modelgen.verify.experiment's loop."""
+    from modelgen.verify import experiment
+
+    out: dict[str, Any] = {"cases": {}, "notes": []}
+    env.report["scenarios"][sc.name] = out
+    more, runs = experiment.run_scenario(sc, env, say)
+    checks += more
+    out["seconds"] = time.perf_counter() - t0
+    if report_dir is not None:
+        out["plots"] = experiment.plots(sc.name, runs, report_dir)
 
 
 def _not_simulated(part: dict, named: Sequence[str], metrics: dict, skipped: dict) -> str | None:

@@ -1,0 +1,187 @@
+"""The PD law of the chapter 6 experiments (eqs. 6.4-6.5) with STA velocities: case kind
+``pd_deadzone``.
+
+    X = K_p,x Delta_x + K_d,x d/dt Delta_x,      Z = K_p,z Delta_z + K_d,z d/dt Delta_z,
+
+with Delta = r - p (p the measured position) and d/dt Delta = r' - gamma2 (the STA's
+derivative estimate of the measured position, eq. 6.3, k1 = c, k2 = 1.5 c^(1/2), section
+6.6.1). The thesis prints K_p in both terms of eqs. 6.4-6.5; the derivative gain is K_d (its
+own gain lists print K_d; errata E33).
+
+The symbolic controller below is the continuous-time law (forces, STA state blocks): what the
+Controller protocol generates and checks. The experiments ran it sampled, through the thruster
+chain (:mod:`modelgen.model.thrusters`: dead-zone compensation c1, c2, saturation, integer
+pulse widths): the verifier's sampled-data simulation (:mod:`modelgen.verify.experiment`) and
+the firmware pieces (:mod:`modelgen.codegen.firmware`) read the same case fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from modelgen.controllers.base import ArgSpec, Controller, Role, Signal, signal_vector
+from modelgen.controllers.registry import register_kind
+from modelgen.controllers.schema import Choice, Number
+from modelgen.controllers.sta import sigmoid_slope, sta_block
+from modelgen.controllers.sta_discrete import sta_step, substeps
+from modelgen.model.thrusters import STOP_US, DeadZoneCompensation
+
+__all__ = ["PDDeadZone", "sta_gains", "AXES", "COMMANDS", "PULSE_US_PER_M", "SampledLaw"]
+
+#: Which PD loops run: x alone, z alone (section 6.6.1) or both (6.6.2).
+AXES = ("x", "z", "xz")
+#: What the PD's output is (docs/thrusters.md, errata E34): a force in N (the model's input,
+#: section 6.3), through the secant gains of the curve, X shared by port and starboard; or a
+#: pulse offset in us per cm of error ("the controller provides a duty cycle in
+#: microseconds", section 6.6.1), the same pulse to both horizontal thrusters (fig. 6.24).
+COMMANDS = ("force", "pulse")
+#: us of pulse per metre of PD output in the ``pulse`` reading (Delta in cm: 1 us per cm).
+PULSE_US_PER_M = 100.0
+
+
+def sta_gains(c: float) -> tuple[float, float]:
+    """(k1, k2) = (c, 1.5 c^(1/2)) (section 6.6.1)."""
+    return c, 1.5 * math.sqrt(c)
+
+
+@register_kind
+class PDDeadZone(Controller):
+    """PD on the x, z positions with STA velocities; forces through the thruster chain."""
+
+    kind = "pd_deadzone"
+    fields = {
+        "axes": Choice(required=True, choices=AXES),
+        "kp_x": Number(required=True),
+        "kd_x": Number(required=True),
+        "kp_z": Number(required=True),
+        "kd_z": Number(required=True),
+        "c1_x": Number(required=True),
+        "c2_x": Number(required=True),
+        "c1_z": Number(required=True),
+        "c2_z": Number(required=True),
+        "sta_c": Number(required=True, positive=True),
+        "command": Choice(default="force", choices=COMMANDS),
+    }
+    structural = ()
+
+    def __init__(self, name: str, model, fields: dict | None, resolution: dict | None) -> None:
+        self.name, self.values = name, fields
+        by = {s.name: s for s in model.states}
+        missing = [s for s in ("x", "z", "xdot", "zdot") if s not in by]
+        if missing or model.n_inputs != 2:
+            raise ValueError(
+                "pd_deadzone needs states x, z, xdot, zdot and inputs X, Z "
+                f"(auv_lateral_2dof); missing {missing or 'the two inputs'}"
+            )
+        self.states = tuple(model.states)
+        self.pos = (by["x"], by["z"])
+        self.r = sp.ImmutableMatrix(sp.symbols("x_ref z_ref", real=True))
+        self.rd = sp.ImmutableMatrix(sp.symbols("x_ref_dot z_ref_dot", real=True))
+        self.gamma = sp.symbols("gamma1_x gamma2_x gamma1_z gamma2_z", real=True)
+        self.sta_k = sp.symbols("k1_x k2_x b_x k1_z k2_z b_z", real=True)
+        self.k = sp.symbols("kp_x kd_x kp_z kd_z", real=True)
+        self.resolution = resolution or {"x": 1e-3, "z": 1e-3}
+
+    @classmethod
+    def from_case(cls, name, fields, context, design=True):
+        return cls(name, context.model, fields if design else None, None)
+
+    @property
+    def signals(self):
+        return (
+            signal_vector("x", self.states, Role.PLANT_STATE, "plant state"),
+            Signal(ArgSpec("r", self.r, "vector", "reference positions x, z"), Role.REFERENCE),
+            Signal(ArgSpec("rd", self.rd, "vector", "their derivatives"), Role.REFERENCE_DOT),
+        )
+
+    @property
+    def parameters(self):
+        return (
+            ArgSpec("k", sp.ImmutableMatrix(self.k), "vector", "K_p,x, K_d,x, K_p,z, K_d,z"),
+            ArgSpec("sta_k", sp.ImmutableMatrix(self.sta_k), "vector", "k1, k2, b per channel"),
+        )
+
+    @property
+    def state_blocks(self):
+        return (sta_block("sta", self.pos, self.gamma, self.sta_k),)
+
+    @property
+    def output(self):
+        kp_x, kd_x, kp_z, kd_z = self.k
+        g2 = (self.gamma[1], self.gamma[3])
+        force = [
+            kp * (self.r[c] - self.pos[c]) + kd * (self.rd[c] - g2[c])  # eqs. 6.4-6.5, E33
+            for c, (kp, kd) in enumerate(((kp_x, kd_x), (kp_z, kd_z)))
+        ]
+        return ArgSpec("u", sp.ImmutableMatrix(force), "vector", "forces X, Z (N)")
+
+    def parameter_values(self):
+        v = self.values
+        k1, k2 = sta_gains(v["sta_c"])
+        bx, bz = (sigmoid_slope(self.resolution[a]) for a in ("x", "z"))
+        return {
+            "k": [v["kp_x"], v["kd_x"], v["kp_z"], v["kd_z"]],
+            "sta_k": [k1, k2, bx, k1, k2, bz],
+        }
+
+    def initial_state(self):
+        return {"sta": [0.0, 0.0, 0.0, 0.0]}  # section 6.5: zero initial conditions
+
+
+@dataclass(frozen=True)
+class SampledLaw:
+    """The firmware's sample step (numpy reference of :mod:`modelgen.codegen.firmware`): the
+    STA of each channel stepped with the held measurement, the PD forces of eqs. 6.4-6.5
+    (E33), and the pulses [port, starboard, vertical] through the dead-zone compensation
+    (port and starboard share X). An axis that is off commands no force and 1500 us."""
+
+    axes: str
+    kp: tuple[float, float]
+    kd: tuple[float, float]
+    k1: float
+    k2: float
+    b: tuple[float, float]
+    dt: float
+    comp_x: DeadZoneCompensation
+    comp_z: DeadZoneCompensation
+    share_x: float = 0.5
+
+    @classmethod
+    def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve):
+        """The law of a ``pd_deadzone`` case's fields at loop period ``dt`` on a thruster
+        ``curve`` (the ``command`` reading picks the compensation's gains and X's share)."""
+        k1, k2 = sta_gains(fields["sta_c"])
+        kp = (fields["kp_x"], fields["kp_z"])
+        kd = (fields["kd_x"], fields["kd_z"])
+        comps = []
+        for axis in "xz":
+            comp = DeadZoneCompensation.for_curve(curve, fields[f"c1_{axis}"], fields[f"c2_{axis}"])
+            if fields["command"] == "pulse":
+                k = 1.0 / PULSE_US_PER_M
+                comp = DeadZoneCompensation(comp.c1, comp.c2, k, k, comp.esc_range)
+            comps.append(comp)
+        share = 0.5 if fields["command"] == "force" else 1.0
+        return cls(fields["axes"], kp, kd, k1, k2, b, dt, comps[0], comps[1], share)
+
+    @property
+    def substeps(self) -> tuple[int, int]:
+        """RK4 sub-steps per sample of each channel (:func:`substeps`)."""
+        return tuple(substeps(self.k1, self.k2, b, self.dt) for b in self.b)
+
+    def step(self, gamma: np.ndarray, meas: np.ndarray, r: np.ndarray, rd: np.ndarray):
+        """(gamma, forces [X, Z], pulses [port, starboard, vertical]) after one sample."""
+        gamma = np.array(
+            [sta_step(gamma[c], meas[c], self.k1, self.k2, self.b[c], self.dt, n)
+             for c, n in enumerate(self.substeps)]
+        )  # fmt: skip
+        on = np.array(["x" in self.axes, "z" in self.axes])
+        force = np.where(
+            on, np.multiply(self.kp, r - meas) + np.multiply(self.kd, rd - gamma[:, 1]), 0.0
+        )
+        px = self.comp_x.pulse(self.share_x * force[0]) if on[0] else int(STOP_US)
+        pz = self.comp_z.pulse(force[1]) if on[1] else int(STOP_US)
+        return gamma, force, np.array([px, px, pz], dtype=np.int64)
