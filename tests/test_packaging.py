@@ -40,6 +40,7 @@ def test_wheel_ships_data_files(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     assert "modelgen/model/params/thesis-5.7.toml" in names
     assert "modelgen/model/params/thesis-appD.toml" in names
+    assert "modelgen/model/thruster_curves/t100.csv" in names
     assert any(n.startswith("modelgen/_data/templates/c/") for n in names)
     assert any(n.startswith("modelgen/_data/templates/numpy/") for n in names)
     assert any(n.startswith("modelgen/_data/scenarios/") and n.endswith(".toml") for n in names)

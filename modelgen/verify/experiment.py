@@ -191,7 +191,7 @@ def case_metrics(run: ExperimentRun, rig_: Rig, axes: str) -> dict[str, Any]:
         err = run.r[:, c] - run.x[:, c]
         out[f"rms_error_{axis}"] = float(np.sqrt(np.mean(err**2)))
         out[f"peak_error_{axis}"] = float(np.max(np.abs(err)))
-        out[f"peak_error_{axis}_late"] = float(np.max(np.abs(err[late])))
+        out[f"peak_error_{axis}_late"] = float(np.max(np.abs(err[late]))) if late.any() else None
     lo, hi = rig_.curve.dead_zone
     commanded = np.abs(run.force[:, [0, 0, 1]]) > 0
     for j, name in enumerate(THRUSTERS):

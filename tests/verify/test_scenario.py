@@ -44,7 +44,8 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("x0 = [2.0, -2.0, 4.0]", "x0 = [2.0, -2.0]", r"\[plant\] x0: has 2 entries"),
         ('model = "auv_body_3dof"', 'model = "nope"', r"\[scenario\] model: unknown model"),
         ('kind = "pdc"', 'kind = "magic"', r"\[\[case\]\] lmi_pdc kind: unknown case kind 'magic' "
-         r"\(known: backstepping, neuro_fuzzy, pdc, pdc_observer, rde_output, rde_tracking\)"),
+         r"\(known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, rde_output, "
+         r"rde_tracking\)"),
         ('mode = "as-printed"', 'mode = "as-printed"\nmdoe = 1',
          r"\[\[case\]\] rde_as_printed mdoe: unknown key"),
         ('A2 = [-1.0, -1.0, -1.0]         # eq. 3.26\n', '',
