@@ -724,6 +724,7 @@ def plan_build(
             if target is manifest_ctrls:
                 target[name]["recipe"] = targets[name].to_dict()
                 target[name]["integrator"] = options.integrator
+    manifest_fw = _firmware(options, bool(partial), previous, tree)
     models = sorted(manifest_models)
     ctrls = sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]
@@ -745,6 +746,7 @@ def plan_build(
         "tools": _versions(),
         "models": {m: manifest_models[m] for m in models},
         "controllers": {c: manifest_ctrls[c] for c in ctrls},
+        **({"firmware": manifest_fw} if manifest_fw else {}),
         "files": {rel: _sha(tree[rel]) for rel in sorted(top)},
         "target": {"name": target.name, "compiler": target.compiler, "flags": list(target.flags)},
     }
@@ -753,6 +755,26 @@ def plan_build(
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     tree[outdir.MARKER] = outdir.marker_bytes()
     return tree, cached
+
+
+def _firmware(options: BuildOptions, partial: bool, previous: dict | None,
+              tree: dict[str, bytes]) -> dict:  # fmt: skip
+    """The firmware modules (:mod:`modelgen.codegen.firmware`, always float) into ``tree``: a
+    whole build renders them, a partial one keeps those on disk. Returns their manifest."""
+    from modelgen.codegen.firmware import FIRMWARE_MODULE, firmware_hash, render_firmware
+
+    if partial:
+        kept = (previous or {}).get("firmware", {})
+        for entry in kept.values():
+            for rel in entry.get("files", {}):
+                path = options.out_dir / rel
+                if path.is_file():
+                    tree[rel] = path.read_bytes()
+        return kept
+    files = {rel: text.encode() for rel, text in render_firmware(options.templates).items()}
+    tree.update(files)
+    return {FIRMWARE_MODULE: {"input_hash": firmware_hash(), "precision": "float",
+                              "files": {rel: _sha(d) for rel, d in sorted(files.items())}}}
 
 
 def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precision: str

@@ -67,7 +67,7 @@ def _manifest(out_dir: Path) -> dict:
 def _listed(manifest: dict) -> set[str]:
     """The files ``manifest`` lists, plus the manifest and the marker."""
     listed = {_MANIFEST, MARKER, *manifest.get("files", {})}
-    for section in ("models", "controllers"):
+    for section in ("models", "controllers", "firmware"):
         for entry in manifest.get(section, {}).values():
             listed.update(entry.get("files", {}))
     return listed

@@ -169,19 +169,21 @@ class DeadZoneCompensation:
         k_pos, k_neg = curve.slopes()
         return cls(c1, c2, k_pos, k_neg, curve.esc_range)
 
-    def pulse_real(self, force: np.ndarray | float) -> np.ndarray:
-        """The pulse before saturation and rounding (us)."""
-        f = np.asarray(force, dtype=float)
-        return np.where(
-            f > 0,
-            STOP_US + self.c1 + f / self.k_pos,
-            np.where(f < 0, STOP_US - self.c2 + f / self.k_neg, STOP_US),
-        )
+    def pulse_real(self, force: np.ndarray | float, dtype=np.float64) -> np.ndarray:
+        """The pulse before saturation and rounding (us), computed in ``dtype`` (float32
+        mirrors the firmware's arithmetic operation by operation)."""
+        f = np.asarray(force, dtype=dtype)
+        stop, c1, c2, kp, kn = (dtype(v) for v in (STOP_US, self.c1, self.c2, self.k_pos,
+                                                    self.k_neg))  # fmt: skip
+        with np.errstate(invalid="ignore"):
+            pos, neg = stop + c1 + f / kp, stop - c2 + f / kn
+        return np.where(f > 0, pos, np.where(f < 0, neg, stop))
 
-    def pulse(self, force: np.ndarray | float) -> np.ndarray:
+    def pulse(self, force: np.ndarray | float, dtype=np.float64) -> np.ndarray:
         """The integer pulse (us) the firmware writes: saturated, then rounded half up."""
-        lo, hi = self.esc_range
-        return np.floor(np.clip(self.pulse_real(force), lo, hi) + 0.5).astype(np.int64)
+        lo, hi = (dtype(v) for v in self.esc_range)
+        p = np.clip(self.pulse_real(force, dtype), lo, hi)
+        return np.floor(p + dtype(0.5)).astype(np.int64)
 
     def saturated(self, force: np.ndarray | float) -> np.ndarray:
         """True where the command lies outside the ESC range (it is clipped)."""

@@ -1,0 +1,217 @@
+"""The generated chapter 6 firmware (float C): the STA step and the PD + dead-zone law against
+the numpy reference (1e-5 in float) and the integer pulses exactly; the example main.c builds
+and runs; avr-gcc builds it for the ATmega2560 when installed."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from modelgen.codegen.firmware import FIRMWARE_DIR, FIRMWARE_MODULE, render_firmware
+from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
+from modelgen.controllers.pd_deadzone import SampledLaw
+from modelgen.controllers.sta_discrete import sta_step, substeps
+from modelgen.model.thrusters import DeadZoneCompensation, t100_curve
+
+M = FIRMWARE_MODULE
+F32 = ctypes.c_float
+
+
+class StaParams(ctypes.Structure):
+    _fields_ = [("k1", F32), ("k2", F32), ("b", F32), ("dt", F32), ("substeps", ctypes.c_uint16)]
+
+
+class Sta(ctypes.Structure):
+    _fields_ = [("gamma1", F32), ("gamma2", F32)]
+
+
+class Esc(ctypes.Structure):
+    _fields_ = [("c1", F32), ("c2", F32), ("k_pos", F32), ("k_neg", F32),
+                ("lo", ctypes.c_uint16), ("hi", ctypes.c_uint16)]  # fmt: skip
+
+
+class Params(ctypes.Structure):
+    _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", F32 * 2), ("kd", F32 * 2),
+                ("share_x", F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
+
+
+class State(ctypes.Structure):
+    _fields_ = [("sta", Sta * 2)]
+
+
+@pytest.fixture(scope="module")
+def source(tmp_path_factory):
+    root = tmp_path_factory.mktemp("fw")
+    for rel, text in render_firmware().items():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(text)
+    return root / FIRMWARE_DIR / M
+
+
+@pytest.fixture(scope="module")
+def lib(source):
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    so = source / f"{M}.so"
+    cmd = ["gcc", *WARNING_FLAGS, "-Wpedantic", "-Wconversion", "-O2", "-shared", "-fPIC",
+           str(source / f"{M}.c"), "-o", str(so), "-lm"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    dll = ctypes.CDLL(str(so))
+    getattr(dll, f"{M}_pulse").restype = ctypes.c_uint16
+    getattr(dll, f"{M}_pulse").argtypes = [ctypes.POINTER(Esc), F32]
+    getattr(dll, f"{M}_sta_substeps").restype = ctypes.c_uint16
+    getattr(dll, f"{M}_sta_substeps").argtypes = [F32, F32, F32, F32]
+    getattr(dll, f"{M}_sta_step").argtypes = [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), F32]
+    return dll
+
+
+def _esc(comp: DeadZoneCompensation) -> Esc:
+    lo, hi = comp.esc_range
+    return Esc(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
+
+
+def _f32(comp: DeadZoneCompensation) -> DeadZoneCompensation:
+    """The compensation with its constants rounded to float, as the firmware holds them."""
+    return DeadZoneCompensation(
+        *(float(np.float32(v)) for v in (comp.c1, comp.c2, comp.k_pos, comp.k_neg)), comp.esc_range
+    )
+
+
+def _forces(comp: DeadZoneCompensation, rng) -> np.ndarray:
+    """Random forces over the whole range, the dead-zone edges, the saturation limits and
+    the forces that land exactly on a half microsecond."""
+    lo, hi = comp.esc_range
+    edges = [0.0, 1e-30, -1e-30, 1e-7, -1e-7]
+    sat = [(hi - 1500 - comp.c1) * comp.k_pos, (lo - 1500 + comp.c2) * comp.k_neg]
+    ties = [(p + 0.5 - 1500 - comp.c1) * comp.k_pos for p in range(1552, 1600)]
+    ties += [(p + 0.5 - 1500 + comp.c2) * comp.k_neg for p in range(1400, 1497)]
+    near = [s * (1 + d) for s in sat for d in (-1e-6, 0, 1e-6)]
+    return np.concatenate([rng.uniform(-40, 40, 3000), rng.normal(0, 0.3, 2000), edges, sat,
+                           near, ties, [1e6, -1e6]]).astype(np.float32)  # fmt: skip
+
+
+@pytest.mark.parametrize(("c1", "c2"), [(51.0, 12.0), (55.0, 2.0)])
+def test_pulse_is_exactly_the_reference_integer(lib, c1, c2):
+    comp = _f32(DeadZoneCompensation.for_curve(t100_curve(), c1, c2))
+    esc = _esc(comp)
+    forces = _forces(comp, np.random.default_rng(int(c1)))
+    got = np.array([getattr(lib, f"{M}_pulse")(ctypes.byref(esc), F32(f)) for f in forces])
+    assert np.array_equal(got, comp.pulse(forces, dtype=np.float32))
+    assert got.min() == 1100 and got.max() == 1900 and 1500 in got
+    assert not np.any((got > 1500 - c2) & (got < 1500 + c1) & (got != 1500))
+    # the double-precision reference agrees except on a float rounding of a half-microsecond tie
+    exact = comp.pulse(forces.astype(float))
+    p64 = np.clip(comp.pulse_real(forces.astype(float)), 1100, 1900)
+    tie = np.abs(p64 - np.floor(p64) - 0.5) < 1e-3
+    assert np.array_equal(got[~tie], exact[~tie]) and tie.sum() < 200
+
+
+def test_a_nan_force_stops_the_thruster(lib):
+    esc = _esc(DeadZoneCompensation.for_curve(t100_curve(), 51.0, 12.0))
+    assert getattr(lib, f"{M}_pulse")(ctypes.byref(esc), F32(math.nan)) == 1500
+
+
+def test_substep_rule_matches_the_reference(lib):
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        k1, k2, dt, b = (
+            float(np.float32(v))
+            for v in (
+                rng.uniform(0.1, 100),
+                rng.uniform(0.1, 100),
+                rng.uniform(1e-3, 0.1),
+                10 ** rng.uniform(0, 4),
+            )
+        )
+        rate = max(math.sqrt(k2 * b / 2), k1 * math.sqrt(b) * 0.6351247)
+        if abs(dt * rate - round(dt * rate)) < 1e-3:  # a float rounding away from the ceiling
+            continue
+        assert getattr(lib, f"{M}_sta_substeps")(k1, k2, b, dt) == substeps(k1, k2, b, dt)
+
+
+def test_sta_step_matches_the_reference_to_1e_5(lib):
+    rng = np.random.default_rng(4)
+    for _ in range(400):
+        k1, k2 = rng.uniform(0.5, 90), rng.uniform(0.5, 60)
+        b, dt = 10 ** rng.uniform(1, 3.5), rng.choice([0.01, 0.02, 1 / 30, 0.05])
+        g, y = rng.normal(0, 0.3, 2), rng.normal(0, 0.3)
+        vals = [float(np.float32(v)) for v in (k1, k2, b, dt, g[0], g[1], y)]
+        k1, k2, b, dt, g0, g1, y = vals
+        n = substeps(k1, k2, b, dt)
+        st = Sta(g0, g1)
+        getattr(lib, f"{M}_sta_step")(
+            ctypes.byref(st), ctypes.byref(StaParams(k1, k2, b, dt, n)), y
+        )
+        ref = sta_step(np.array([g0, g1]), y, k1, k2, b, dt, n)
+        got = np.array([st.gamma1, st.gamma2])
+        assert np.all(np.abs(got - ref) <= 1e-5 * np.maximum(1.0, np.abs(ref))), (vals, got, ref)
+
+
+def _params(law: SampledLaw) -> Params:
+    p = Params()
+    for c in range(2):
+        p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
+        p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
+        p.on[c] = int("xz"[c] in law.axes)
+    p.esc[0], p.esc[1] = _esc(law.comp_x), _esc(law.comp_z)
+    p.share_x = law.share_x
+    return p
+
+
+@pytest.mark.parametrize("command", ["force", "pulse"])
+def test_whole_step_matches_the_sampled_law(lib, command):
+    from modelgen.controllers.scenario import load_scenario
+
+    fields = {**load_scenario("thesis-6.6").case("pd_2d").fields, "command": command}
+    law = SampledLaw.from_fields(fields, (1882.0, 2596.0), 0.02, t100_curve())
+    law = SampledLaw(law.axes, law.kp, law.kd, law.k1, law.k2, law.b, law.dt, _f32(law.comp_x),
+                     _f32(law.comp_z), law.share_x)  # fmt: skip
+    params, state, gamma = _params(law), State(), np.zeros((2, 2))
+    getattr(lib, f"{M}_init")(ctypes.byref(state))
+    rng = np.random.default_rng(5)
+    force, pwm = (F32 * 2)(), (ctypes.c_uint16 * 3)()
+    for k in range(300):
+        meas = np.float32(rng.normal(0, 0.5, 2))
+        r, rd = np.float32(rng.normal(0, 0.5, 2)), np.float32(rng.normal(0, 0.1, 2))
+        getattr(lib, f"{M}_step")(ctypes.byref(state), ctypes.byref(params), (F32 * 2)(*meas),
+                         (F32 * 2)(*r), (F32 * 2)(*rd), force, pwm)  # fmt: skip
+        gamma, f_ref, _ = law.step(gamma, meas.astype(float), r.astype(float), rd.astype(float))
+        got = np.array(force[:])
+        assert np.all(np.abs(got - f_ref) <= 1e-5 * np.maximum(1.0, np.abs(f_ref))), k
+        # the pulses are exactly the reference's integer map of the firmware's own force
+        share = np.float32(law.share_x) * np.float32(got[0])
+        expect = [law.comp_x.pulse(share, dtype=np.float32)] * 2
+        expect.append(law.comp_z.pulse(np.float32(got[1]), dtype=np.float32))
+        assert list(pwm) == [int(v) for v in expect], k
+
+
+def test_example_main_builds_warning_free_and_runs(source):
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    exe = source / "main"
+    cmd = ["gcc", *WARNING_FLAGS, "-Wpedantic", f"-I{source}", str(source / "main.c"),
+           str(source / f"{M}.c"), "-o", str(exe), "-lm"]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    assert out.count("pwm = ") == 5
+
+
+def test_atmega2560_build_when_avr_gcc_is_installed(source, tmp_path):
+    t = TARGETS["atmega2560"]
+    if shutil.which(t.compiler) is None:
+        pytest.skip(f"{t.compiler} is not installed")
+    cmd = [t.compiler, *WARNING_FLAGS, *t.flags, f"-I{source}", "-c", str(source / f"{M}.c"),
+           "-o", str(tmp_path / "fw.o")]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_generation_is_deterministic():
+    assert render_firmware() == render_firmware()
