@@ -20,8 +20,11 @@ The real type is float whatever the build's precision (the ATmega2560's avr-gcc 
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
+from pathlib import Path
 
+import numpy as np
 import sympy as sp
 
 from modelgen.codegen.printers import CPrinter
@@ -30,12 +33,21 @@ from modelgen.controllers.sta import sta_rhs
 from modelgen.controllers.sta_discrete import SLOPE_CONSTANT
 from modelgen.model.thrusters import STOP_US
 
-__all__ = ["FIRMWARE_DIR", "FIRMWARE_MODULE", "TEMPLATES", "render_firmware", "firmware_hash"]
+__all__ = [
+    "FIRMWARE_DIR",
+    "FIRMWARE_MODULE",
+    "TEMPLATES",
+    "render_firmware",
+    "firmware_hash",
+    "FirmwareLib",
+    "compile_firmware",
+]
 
 #: Subfolder of the build output holding the firmware modules.
 FIRMWARE_DIR = "firmware"
 #: The chapter 6 firmware module.
 FIRMWARE_MODULE = "thesis_6_6_pd"
+_F32 = ctypes.c_float
 TEMPLATES = ("c/firmware.h.jinja", "c/firmware.c.jinja", "c/firmware_main.c.jinja")
 ORIGIN = ("the chapter 6 firmware pieces (modelgen.codegen.firmware: eq. 6.3 STA, eqs. 6.4-6.5 "
           "PD with dead-zone compensation)")  # fmt: skip
@@ -103,3 +115,99 @@ def render_firmware(templates=None) -> dict[str, str]:
     names = (f"{FIRMWARE_MODULE}.h", f"{FIRMWARE_MODULE}.c", "main.c")
     return {f"{FIRMWARE_DIR}/{FIRMWARE_MODULE}/{n}": render(t, {**ctx, "template": t}, templates)
             for n, t in zip(names, TEMPLATES, strict=True)}  # fmt: skip
+
+
+# -- loading the compiled module (the verifier's replay and the tests) -------------------------
+class StaParams(ctypes.Structure):
+    """``*_sta_params_t``."""
+
+    _fields_ = [("k1", _F32), ("k2", _F32), ("b", _F32), ("dt", _F32),
+                ("substeps", ctypes.c_uint16)]  # fmt: skip
+
+
+class Sta(ctypes.Structure):
+    """``*_sta_t``."""
+
+    _fields_ = [("gamma1", _F32), ("gamma2", _F32)]
+
+
+class Esc(ctypes.Structure):
+    """``*_esc_t``."""
+
+    _fields_ = [("c1", _F32), ("c2", _F32), ("k_pos", _F32), ("k_neg", _F32),
+                ("lo", ctypes.c_uint16), ("hi", ctypes.c_uint16)]  # fmt: skip
+
+    @classmethod
+    def of(cls, comp) -> Esc:
+        """From a :class:`modelgen.model.thrusters.DeadZoneCompensation`."""
+        lo, hi = comp.esc_range
+        return cls(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
+
+
+class Params(ctypes.Structure):
+    """``*_params_t``."""
+
+    _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", _F32 * 2), ("kd", _F32 * 2),
+                ("share_x", _F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
+
+    @classmethod
+    def of(cls, law) -> Params:
+        """From a :class:`modelgen.controllers.pd_deadzone.SampledLaw`."""
+        p = cls()
+        for c in range(2):
+            p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
+            p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
+            p.on[c] = int("xz"[c] in law.axes)
+        p.esc[0], p.esc[1] = Esc.of(law.comp_x), Esc.of(law.comp_z)
+        p.share_x = law.share_x
+        return p
+
+
+class State(ctypes.Structure):
+    """``*_state_t``."""
+
+    _fields_ = [("sta", Sta * 2)]
+
+
+class FirmwareLib:
+    """The compiled firmware module (a shared library) with typed entry points."""
+
+    def __init__(self, path: Path, module: str = FIRMWARE_MODULE) -> None:
+        self.dll = ctypes.CDLL(str(path))
+        sig = {
+            "pulse": (ctypes.c_uint16, [ctypes.POINTER(Esc), _F32]),
+            "sta_substeps": (ctypes.c_uint16, [_F32, _F32, _F32, _F32]),
+            "sta_step": (None, [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), _F32]),
+            "init": (None, [ctypes.POINTER(State)]),
+            "step": (None, [ctypes.POINTER(State), ctypes.POINTER(Params), _F32 * 2, _F32 * 2,
+                            _F32 * 2, _F32 * 2, ctypes.c_uint16 * 3]),
+        }  # fmt: skip
+        for name, (res, args) in sig.items():
+            fn = getattr(self.dll, f"{module}_{name}")
+            fn.restype, fn.argtypes = res, args
+            setattr(self, name, fn)
+
+    def replay(self, law, meas, r, rd) -> tuple[np.ndarray, np.ndarray]:
+        """Forces and pulses of ``*_step`` fed sample by sample with ``meas``, ``r``, ``rd``
+        (one row per sample), from ``*_init``."""
+        params, state = Params.of(law), State()
+        self.init(ctypes.byref(state))
+        force, pwm = (_F32 * 2)(), (ctypes.c_uint16 * 3)()
+        forces, pulses = np.empty((len(meas), 2)), np.empty((len(meas), 3), dtype=np.int64)
+        vec = _F32 * 2
+        for k in range(len(meas)):
+            self.step(ctypes.byref(state), ctypes.byref(params), vec(*meas[k]), vec(*r[k]),
+                      vec(*rd[k]), force, pwm)  # fmt: skip
+            forces[k], pulses[k] = force[:], pwm[:]
+        return forces, pulses
+
+
+def compile_firmware(source_dir: Path, workdir: Path, compiler: str = "gcc") -> FirmwareLib:
+    """Compile ``source_dir/<module>.c`` strictly (float flags) and load it."""
+    from modelgen.codegen.compile import compile_shared
+
+    workdir.mkdir(parents=True, exist_ok=True)
+    lib = workdir / f"lib{FIRMWARE_MODULE}_{compiler}.so"
+    compile_shared([source_dir / f"{FIRMWARE_MODULE}.c"], lib, compiler=compiler,
+                   include_dirs=[source_dir], precision="float")  # fmt: skip
+    return FirmwareLib(lib)

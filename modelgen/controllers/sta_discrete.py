@@ -45,6 +45,9 @@ __all__ = [
     "chattering",
     "judge",
     "performance",
+    "performance_table",
+    "TABLE_DTS",
+    "TABLE_B_FACTORS",
 ]
 
 #: max over u > 0 of d/du [u^(1/2) tanh(u / 2)]: the steepest slope of |e|^(1/2) s(e) per
@@ -181,3 +184,24 @@ def performance(
         est[k] = gamma[1]
     tc, rms = judge(t, est, amplitude * omega * np.cos(omega * t))
     return Performance(dt, b, n, tc, rms)
+
+
+#: The sample periods (s) of :func:`performance_table`: 100 Hz, the 50 Hz loop, a 30 Hz camera,
+#: a 20 Hz sensor.
+TABLE_DTS = (0.01, 0.02, 1 / 30, 0.05)
+#: The multiples of the documented b (s(resolution) = 0.99) in :func:`performance_table`.
+TABLE_B_FACTORS = (0.1, 1.0, 10.0)
+
+
+def performance_table(
+    k1: float, k2: float, b_rule: float, quantum: float,
+    dts: tuple[float, ...] = TABLE_DTS, factors: tuple[float, ...] = TABLE_B_FACTORS,
+) -> list[dict]:  # fmt: skip
+    """:func:`performance` over sample periods x multiples of b (rows as plain dicts)."""
+    rows = []
+    for dt in dts:
+        for f in factors:
+            p = performance(k1, k2, b_rule * f, dt, quantum=quantum)
+            row = {"dt": dt, "b_factor": f, "b": p.b, "substeps": p.substeps}
+            rows.append({**row, "t_converged": p.t_converged, "chattering_rms": p.chattering_rms})
+    return rows

@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from modelgen.controllers.pd_deadzone import SampledLaw
+from modelgen.controllers.pd_deadzone import SampledLaw, sta_gains
 from modelgen.controllers.signals import TIME
 from modelgen.controllers.sta import sigmoid_slope
-from modelgen.controllers.sta_discrete import convergence_warning, judge
+from modelgen.controllers.sta_discrete import convergence_warning, judge, performance_table
 from modelgen.model.instruments import Instrument, LinkDelay, camera_x, pressure_depth
 from modelgen.model.thrusters import (
     T100_CURVE,
@@ -275,6 +275,15 @@ def run_scenario(scenario, env, say) -> tuple[list, dict[str, ExperimentRun]]:
                 f"{run.status}, {len(run.t)} samples",
             )
         )
+    checks += firmware_checks(scenario, env, rig_, runs, out)
+    out["sta_table"] = sta_table(scenario, rig_)
+    out["notes"] += [
+        f"discrete STA, {out['sta_table']['channel']}, dt = {r['dt']:.4g} s, b = "
+        f"{r['b_factor']:g} x rule ({r['substeps']} sub-steps): t_converged "
+        f"{r['t_converged'] if r['t_converged'] is None else round(r['t_converged'], 3)} s, "
+        f"chattering RMS {r['chattering_rms']:.3g} m/s"
+        for r in out["sta_table"]["rows"]
+    ]
     out["claim"] = claim_verdict(scenario.section("claims"), metrics, {})
     out["claims"] = out["claim"]
     checks.append(
@@ -288,9 +297,89 @@ def run_scenario(scenario, env, say) -> tuple[list, dict[str, ExperimentRun]]:
     return checks, runs
 
 
-def plots(name: str, runs: dict[str, ExperimentRun], out_dir: Path) -> list[str]:
+def sta_table(scenario, rig_: Rig) -> dict[str, Any]:
+    """The discrete STA's convergence time and chattering against the sample period and b
+    (:func:`performance_table`) with the scenario's gains, on the depth channel (its b and its
+    quantum): the table of docs/thrusters.md."""
+    k1, k2 = sta_gains(scenario.cases[0].fields["sta_c"])
+    rows = performance_table(k1, k2, rig_.b[1], rig_.depth.quantum)
+    return {"signal": "y = 0.1 sin(t) m, 20 s, gamma(0) = 0", "channel": "z (depth)",
+            "k1": k1, "k2": k2, "b_rule": rig_.b[1], "rows": rows}  # fmt: skip
+
+
+#: The float firmware's forces against the double reference along a replayed run (relative to
+#: max(1, |F|)): the contract of issue 14 ("to 1e-5 in float").
+FIRMWARE_TOL = 1e-5
+
+
+def _replay(lib, scenario, rig_: Rig, run: ExperimentRun, fields: dict) -> tuple[bool, str]:
+    """One case's run replayed through the compiled ``*_step``: (passed, detail)."""
+    law_ = law(rig_, fields)
+    forces, pulses = lib.replay(law_, run.meas, run.r, run.rd)
+    dev = float(np.max(np.abs(forces - run.force) / np.maximum(1.0, np.abs(run.force))))
+    share = np.float32(law_.share_x) * forces[:, 0].astype(np.float32)
+    own = np.stack(
+        [law_.comp_x.pulse(share, np.float32)] * 2
+        + [law_.comp_z.pulse(forces[:, 1].astype(np.float32), np.float32)],
+        axis=1,
+    )
+    on = np.array(["x" in law_.axes] * 2 + ["z" in law_.axes])
+    own = np.where(on, own, 1500)
+    exact = bool(np.array_equal(pulses, own))
+    diff = np.abs(pulses - run.pulses)
+    ok = dev <= FIRMWARE_TOL and exact and int(diff.max()) <= 1
+    return ok, (
+        f"max force deviation {dev:.2e} (tol {FIRMWARE_TOL:g}); pulses "
+        f"{'equal' if exact else 'NOT equal'} to the integer map of the firmware's "
+        f"forces; {int(np.count_nonzero(diff))} of {diff.size} differ from the double "
+        f"reference's (by at most {int(diff.max())} us: a half-microsecond tie)"
+    )
+
+
+def firmware_checks(scenario, env, rig_: Rig, runs: dict, out: dict) -> list:
+    """Every case's run replayed through the generated firmware (``generated/firmware/``),
+    compiled with gcc: forces to :data:`FIRMWARE_TOL`, pulses exactly."""
+    from modelgen.codegen.firmware import FIRMWARE_DIR, FIRMWARE_MODULE, compile_firmware
+
+    src = Path(env.gen_dir) / FIRMWARE_DIR / FIRMWARE_MODULE
+    if "gcc" not in env.compilers or not (src / f"{FIRMWARE_MODULE}.c").is_file():
+        why = "gcc not found" if "gcc" not in env.compilers else f"{src} missing"
+        env.report.setdefault("not_checked", []).append(f"{scenario.name} firmware replay ({why})")
+        return []
+    lib = compile_firmware(src, Path(env.workdir) / "firmware")
+    checks, out["firmware"] = [], {}
+    for spec in scenario.cases:
+        ok, detail = _replay(lib, scenario, rig_, runs[spec.name], spec.fields)
+        out["firmware"][spec.name] = {"passed": ok, "detail": detail}
+        checks.append(env.check(f"{spec.name}/firmware", f"{spec.name}: generated firmware "
+                                "replay", ok, detail))  # fmt: skip
+    return checks
+
+
+def _table_plot(name: str, table: dict, out_dir: Path, plt) -> str:
+    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    for f in sorted({r["b_factor"] for r in table["rows"]}):
+        rows = [r for r in table["rows"] if r["b_factor"] == f]
+        dts = [r["dt"] for r in rows]
+        ax[0].plot(dts, [r["t_converged"] for r in rows], "o-", label=f"b = {f:g} x rule")
+        ax[1].plot(dts, [r["chattering_rms"] for r in rows], "o-", label=f"b = {f:g} x rule")
+    ax[0].set_ylabel("t_converged [s]")
+    ax[1].set_ylabel("chattering RMS [m/s]")
+    for a in ax:
+        a.set_xlabel("sample period dt [s]")
+        a.legend(fontsize=7)
+    fig.suptitle(f"{name}: discrete STA ({table['channel']}, {table['signal']})")
+    fig.tight_layout()
+    p = f"{name}-sta-table.png"
+    fig.savefig(out_dir / p, dpi=80)
+    plt.close(fig)
+    return p
+
+
+def plots(name: str, runs: dict[str, ExperimentRun], out_dir: Path,
+          table: dict | None = None) -> list[str]:  # fmt: skip
     """Figs. 6.22-6.29 alike per case: tracking, errors, PWM, STA estimates against the true
-    velocities; returns relative PNG paths."""
+    velocities; the STA table's plot; returns relative PNG paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -324,4 +413,6 @@ def plots(name: str, runs: dict[str, ExperimentRun], out_dir: Path) -> list[str]
         fig.savefig(out_dir / p, dpi=80)
         plt.close(fig)
         paths.append(p)
+    if table is not None:
+        paths.append(_table_plot(name, table, out_dir, plt))
     return paths

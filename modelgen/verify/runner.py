@@ -736,7 +736,7 @@ def _run_experiment(sc, env: _Env, checks: list[Check], say: Progress,
     checks += more
     out["seconds"] = time.perf_counter() - t0
     if report_dir is not None:
-        out["plots"] = experiment.plots(sc.name, runs, report_dir)
+        out["plots"] = experiment.plots(sc.name, runs, report_dir, out.get("sta_table"))
 
 
 def _not_simulated(part: dict, named: Sequence[str], metrics: dict, skipped: dict) -> str | None:

@@ -102,3 +102,12 @@ def test_levant_condition_warns_by_name():
     msg = sd.convergence_warning(0.5, K2, 1.0, "x")
     assert msg.startswith("x: k1^2") and "Levant" in msg
     assert "positive" in sd.convergence_warning(-1.0, K2, 0.1)
+
+
+def test_performance_table_rows_follow_the_sub_step_rule():
+    rows = sd.performance_table(K1, K2, B, 0.001, dts=(0.02, 0.05), factors=(1.0, 10.0))
+    assert [(r["dt"], r["b_factor"]) for r in rows] == [(0.02, 1.0), (0.02, 10.0), (0.05, 1.0),
+                                                        (0.05, 10.0)]  # fmt: skip
+    for r in rows:
+        assert r["substeps"] == sd.substeps(K1, K2, r["b"], r["dt"])
+        assert r["chattering_rms"] is not None and r["chattering_rms"] > 0
