@@ -174,10 +174,12 @@ class SampledLaw:
 
     def step(self, gamma: np.ndarray, meas: np.ndarray, r: np.ndarray, rd: np.ndarray):
         """(gamma, forces [X, Z], pulses [port, starboard, vertical]) after one sample."""
-        gamma = np.array(
-            [sta_step(gamma[c], meas[c], self.k1, self.k2, self.b[c], self.dt, n)
-             for c, n in enumerate(self.substeps)]
-        )  # fmt: skip
+        n = self.substeps
+        if n[0] == n[1]:  # both channels in one call: the same elementwise arithmetic, faster
+            gamma = sta_step(gamma, meas, self.k1, self.k2, np.array(self.b), self.dt, n[0])
+        else:
+            gamma = np.array([sta_step(gamma[c], meas[c], self.k1, self.k2, self.b[c], self.dt,
+                                       n[c]) for c in range(2)])  # fmt: skip
         on = np.array(["x" in self.axes, "z" in self.axes])
         force = np.where(
             on, np.multiply(self.kp, r - meas) + np.multiply(self.kd, rd - gamma[:, 1]), 0.0

@@ -100,3 +100,17 @@ def test_scenario_json_contract(short, tmp_path):
     assert set(out["sta"]["pd_2d"]["chattering_rms"]) == {"x", "z"}
     assert out["claims"]["overall"] and all(c.passed for c in checks if "simulated" in c.id)
     assert ex.plots(short.name, {"pd_2d": runs["pd_2d"]}, tmp_path) == ["thesis-6.6-pd_2d.png"]
+
+
+def test_sta_slope_follows_each_instruments_resolution_erratum_e37():
+    from modelgen.controllers.sta import sigmoid_slope
+
+    rig = ex.rig(load_scenario("thesis-6.6"))
+    assert rig.b == (sigmoid_slope(1.8 / 640), sigmoid_slope(0.2 * 100 / 9810))
+    assert rig.camera.resolution == pytest.approx(1.8 / 640)  # the step beats the 0.5 px jitter
+
+
+def test_thesis_6_6_models_no_disturbance_erratum_e39():
+    sc = load_scenario("thesis-6.6")
+    assert [float(e) for e in sc.disturbance.exprs] == [0.0, 0.0]
+    assert sc.parameter_values["X_u"] == sc.parameter_values["Z_w"] == -0.05
