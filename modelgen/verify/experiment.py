@@ -339,15 +339,33 @@ def _replay(lib, scenario, rig_: Rig, run: ExperimentRun, fields: dict) -> tuple
 def firmware_checks(scenario, env, rig_: Rig, runs: dict, out: dict) -> list:
     """Every case's run replayed through the generated firmware (``generated/firmware/``),
     compiled with gcc: forces to :data:`FIRMWARE_TOL`, pulses exactly."""
-    from modelgen.codegen.firmware import FIRMWARE_DIR, FIRMWARE_MODULE, compile_firmware
+    from modelgen.codegen.firmware import (
+        FIRMWARE_DIR,
+        FIRMWARE_MODULE,
+        compile_firmware,
+        render_firmware,
+    )
 
     src = Path(env.gen_dir) / FIRMWARE_DIR / FIRMWARE_MODULE
     if "gcc" not in env.compilers or not (src / f"{FIRMWARE_MODULE}.c").is_file():
         why = "gcc not found" if "gcc" not in env.compilers else f"{src} missing"
         env.report.setdefault("not_checked", []).append(f"{scenario.name} firmware replay ({why})")
         return []
+    stale = [rel for rel, text in render_firmware().items()
+             if not (Path(env.gen_dir) / rel).is_file()
+             or (Path(env.gen_dir) / rel).read_text() != text]  # fmt: skip
+    checks = [
+        env.check(
+            "firmware/up_to_date",
+            "generated firmware up to date",
+            not stale,
+            f"stale: {', '.join(stale)} (run modelgen build)"
+            if stale
+            else f"{FIRMWARE_DIR}/{FIRMWARE_MODULE} matches what modelgen build renders",
+        )
+    ]
     lib = compile_firmware(src, Path(env.workdir) / "firmware")
-    checks, out["firmware"] = [], {}
+    out["firmware"] = {}
     for spec in scenario.cases:
         ok, detail = _replay(lib, scenario, rig_, runs[spec.name], spec.fields)
         out["firmware"][spec.name] = {"passed": ok, "detail": detail}
