@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import json
 from pathlib import Path
 
 import numpy as np
@@ -103,9 +104,12 @@ def _context(input_hash: str) -> dict:
 
 
 def firmware_hash() -> str:
-    """The input hash of the firmware module: its printed right-hand side and constants."""
+    """The input hash of the firmware module: its printed right-hand side, constants and the
+    example's numbers (main.c)."""
     d1, d2 = _sta_rhs_c()
-    return hashlib.sha256(f"{d1}|{d2}|{SLOPE_CONSTANT!r}|{STOP_US!r}".encode()).hexdigest()[:16]
+    example = json.dumps(_example(), sort_keys=True)
+    text = f"{d1}|{d2}|{SLOPE_CONSTANT!r}|{STOP_US!r}|{example}"
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def render_firmware(templates=None) -> dict[str, str]:
