@@ -215,3 +215,19 @@ def test_atmega2560_build_when_avr_gcc_is_installed(source, tmp_path):
 
 def test_generation_is_deterministic():
     assert render_firmware() == render_firmware()
+
+
+def test_a_whole_build_renders_the_firmware_and_a_partial_one_keeps_it(tmp_path):
+    from modelgen.codegen.build import BuildOptions, _firmware
+
+    tree: dict[str, bytes] = {}
+    entry = _firmware(BuildOptions(out_dir=tmp_path), False, None, tree)
+    assert set(entry[M]["files"]) == set(render_firmware()) == set(tree)
+    assert entry[M]["precision"] == "float"
+    for rel, data in tree.items():
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_bytes(data)
+    kept: dict[str, bytes] = {}
+    again = _firmware(BuildOptions(out_dir=tmp_path), True, {"firmware": entry}, kept)
+    assert again == entry and kept == tree
+    assert _firmware(BuildOptions(out_dir=tmp_path), True, None, {}) == {}
