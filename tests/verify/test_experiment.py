@@ -114,3 +114,15 @@ def test_thesis_6_6_models_no_disturbance_erratum_e39():
     sc = load_scenario("thesis-6.6")
     assert [float(e) for e in sc.disturbance.exprs] == [0.0, 0.0]
     assert sc.parameter_values["X_u"] == sc.parameter_values["Z_w"] == -0.05
+
+
+def test_a_scenario_with_a_non_monotonic_curve_file_is_refused_naming_file_and_row(tmp_path):
+    from modelgen.errors import ModelgenError
+    from modelgen.resources import scenarios_dir
+
+    (tmp_path / "bad.csv").write_text("pulse_us,thrust_N\n1100,-5\n1200,-6\n1500,0\n1900,5\n")
+    text = (scenarios_dir() / "thesis-6.6.toml").read_text()
+    path = tmp_path / "thesis-6.6.toml"
+    path.write_text(text.replace('thruster_curve = "t100"', 'thruster_curve = "bad.csv"'))
+    with pytest.raises(ModelgenError, match=r"bad.csv:3: thrust -6 N at 1200 us"):
+        ex.rig(load_scenario(path))
