@@ -12,7 +12,17 @@ import subprocess
 import numpy as np
 import pytest
 
-from modelgen.codegen.firmware import FIRMWARE_DIR, FIRMWARE_MODULE, render_firmware
+from modelgen.codegen.firmware import (
+    FIRMWARE_DIR,
+    FIRMWARE_MODULE,
+    Esc,
+    FirmwareLib,
+    Params,
+    Sta,
+    StaParams,
+    State,
+    render_firmware,
+)
 from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
 from modelgen.controllers.pd_deadzone import SampledLaw
 from modelgen.controllers.sta_discrete import sta_step, substeps
@@ -20,28 +30,6 @@ from modelgen.model.thrusters import DeadZoneCompensation, t100_curve
 
 M = FIRMWARE_MODULE
 F32 = ctypes.c_float
-
-
-class StaParams(ctypes.Structure):
-    _fields_ = [("k1", F32), ("k2", F32), ("b", F32), ("dt", F32), ("substeps", ctypes.c_uint16)]
-
-
-class Sta(ctypes.Structure):
-    _fields_ = [("gamma1", F32), ("gamma2", F32)]
-
-
-class Esc(ctypes.Structure):
-    _fields_ = [("c1", F32), ("c2", F32), ("k_pos", F32), ("k_neg", F32),
-                ("lo", ctypes.c_uint16), ("hi", ctypes.c_uint16)]  # fmt: skip
-
-
-class Params(ctypes.Structure):
-    _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", F32 * 2), ("kd", F32 * 2),
-                ("share_x", F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
-
-
-class State(ctypes.Structure):
-    _fields_ = [("sta", Sta * 2)]
 
 
 @pytest.fixture(scope="module")
@@ -62,18 +50,7 @@ def lib(source):
            str(source / f"{M}.c"), "-o", str(so), "-lm"]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    dll = ctypes.CDLL(str(so))
-    getattr(dll, f"{M}_pulse").restype = ctypes.c_uint16
-    getattr(dll, f"{M}_pulse").argtypes = [ctypes.POINTER(Esc), F32]
-    getattr(dll, f"{M}_sta_substeps").restype = ctypes.c_uint16
-    getattr(dll, f"{M}_sta_substeps").argtypes = [F32, F32, F32, F32]
-    getattr(dll, f"{M}_sta_step").argtypes = [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), F32]
-    return dll
-
-
-def _esc(comp: DeadZoneCompensation) -> Esc:
-    lo, hi = comp.esc_range
-    return Esc(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
+    return FirmwareLib(so)
 
 
 def _f32(comp: DeadZoneCompensation) -> DeadZoneCompensation:
@@ -99,9 +76,9 @@ def _forces(comp: DeadZoneCompensation, rng) -> np.ndarray:
 @pytest.mark.parametrize(("c1", "c2"), [(51.0, 12.0), (55.0, 2.0)])
 def test_pulse_is_exactly_the_reference_integer(lib, c1, c2):
     comp = _f32(DeadZoneCompensation.for_curve(t100_curve(), c1, c2))
-    esc = _esc(comp)
+    esc = Esc.of(comp)
     forces = _forces(comp, np.random.default_rng(int(c1)))
-    got = np.array([getattr(lib, f"{M}_pulse")(ctypes.byref(esc), F32(f)) for f in forces])
+    got = np.array([lib.pulse(ctypes.byref(esc), F32(f)) for f in forces])
     assert np.array_equal(got, comp.pulse(forces, dtype=np.float32))
     assert got.min() == 1100 and got.max() == 1900 and 1500 in got
     assert not np.any((got > 1500 - c2) & (got < 1500 + c1) & (got != 1500))
@@ -113,8 +90,8 @@ def test_pulse_is_exactly_the_reference_integer(lib, c1, c2):
 
 
 def test_a_nan_force_stops_the_thruster(lib):
-    esc = _esc(DeadZoneCompensation.for_curve(t100_curve(), 51.0, 12.0))
-    assert getattr(lib, f"{M}_pulse")(ctypes.byref(esc), F32(math.nan)) == 1500
+    esc = Esc.of(DeadZoneCompensation.for_curve(t100_curve(), 51.0, 12.0))
+    assert lib.pulse(ctypes.byref(esc), F32(math.nan)) == 1500
 
 
 def test_substep_rule_matches_the_reference(lib):
@@ -132,7 +109,7 @@ def test_substep_rule_matches_the_reference(lib):
         rate = max(math.sqrt(k2 * b / 2), k1 * math.sqrt(b) * 0.6351247)
         if abs(dt * rate - round(dt * rate)) < 1e-3:  # a float rounding away from the ceiling
             continue
-        assert getattr(lib, f"{M}_sta_substeps")(k1, k2, b, dt) == substeps(k1, k2, b, dt)
+        assert lib.sta_substeps(k1, k2, b, dt) == substeps(k1, k2, b, dt)
 
 
 def test_sta_step_matches_the_reference_to_1e_5(lib):
@@ -145,23 +122,10 @@ def test_sta_step_matches_the_reference_to_1e_5(lib):
         k1, k2, b, dt, g0, g1, y = vals
         n = substeps(k1, k2, b, dt)
         st = Sta(g0, g1)
-        getattr(lib, f"{M}_sta_step")(
-            ctypes.byref(st), ctypes.byref(StaParams(k1, k2, b, dt, n)), y
-        )
+        lib.sta_step(ctypes.byref(st), ctypes.byref(StaParams(k1, k2, b, dt, n)), y)
         ref = sta_step(np.array([g0, g1]), y, k1, k2, b, dt, n)
         got = np.array([st.gamma1, st.gamma2])
         assert np.all(np.abs(got - ref) <= 1e-5 * np.maximum(1.0, np.abs(ref))), (vals, got, ref)
-
-
-def _params(law: SampledLaw) -> Params:
-    p = Params()
-    for c in range(2):
-        p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
-        p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
-        p.on[c] = int("xz"[c] in law.axes)
-    p.esc[0], p.esc[1] = _esc(law.comp_x), _esc(law.comp_z)
-    p.share_x = law.share_x
-    return p
 
 
 @pytest.mark.parametrize("command", ["force", "pulse"])
@@ -172,14 +136,14 @@ def test_whole_step_matches_the_sampled_law(lib, command):
     law = SampledLaw.from_fields(fields, (1882.0, 2596.0), 0.02, t100_curve())
     law = SampledLaw(law.axes, law.kp, law.kd, law.k1, law.k2, law.b, law.dt, _f32(law.comp_x),
                      _f32(law.comp_z), law.share_x)  # fmt: skip
-    params, state, gamma = _params(law), State(), np.zeros((2, 2))
-    getattr(lib, f"{M}_init")(ctypes.byref(state))
+    params, state, gamma = Params.of(law), State(), np.zeros((2, 2))
+    lib.init(ctypes.byref(state))
     rng = np.random.default_rng(5)
     force, pwm = (F32 * 2)(), (ctypes.c_uint16 * 3)()
     for k in range(300):
         meas = np.float32(rng.normal(0, 0.5, 2))
         r, rd = np.float32(rng.normal(0, 0.5, 2)), np.float32(rng.normal(0, 0.1, 2))
-        getattr(lib, f"{M}_step")(ctypes.byref(state), ctypes.byref(params), (F32 * 2)(*meas),
+        lib.step(ctypes.byref(state), ctypes.byref(params), (F32 * 2)(*meas),
                          (F32 * 2)(*r), (F32 * 2)(*rd), force, pwm)  # fmt: skip
         gamma, f_ref, _ = law.step(gamma, meas.astype(float), r.astype(float), rd.astype(float))
         got = np.array(force[:])
