@@ -83,6 +83,65 @@ UNITS.update({damping_name(i, j): _block_unit(i, j, DAMPING_UNITS)
               for i in range(6) for j in range(6)})  # fmt: skip
 
 
+def quadratic_name(i: int, j: int, k: int, absolute: bool = True) -> str:
+    """The parameter name of force i's coefficient of nu_j |nu_k| (``absolute``) or nu_j nu_k.
+
+    SNAME writes them Y_{v|v|}, Y_{v|r|}, Y_{uv}; identifiers cannot hold bars, so
+    nu_j |nu_j| is ``Y_vv`` (the catalog's X_uu, ..., N_rr), nu_j |nu_k| is ``Y_vabsr`` and the
+    product nu_j nu_k (j != k, a lift term such as Prestero's Y_uv) is named in velocity order.
+    """
+    force, a, b = FORCE_NAMES[i], VELOCITY_NAMES[j], VELOCITY_NAMES[k]
+    if absolute:
+        return f"{force}_{a}{a}" if j == k else f"{force}_{a}abs{b}"
+    if j == k:
+        raise ValueError("a product nu_j nu_j is not a quadratic-damping term (use nu_j |nu_j|)")
+    first, second = sorted((j, k))
+    return f"{force}_{VELOCITY_NAMES[first]}{VELOCITY_NAMES[second]}"
+
+
+#: The unit of a force (row i: N or N m) per velocity (column j: m/s or rad/s), in kg, m, s.
+_FORCE_DIM = ((1, 1, -2),) * 3 + ((1, 2, -2),) * 3
+_VELOCITY_DIM = ((0, 1, -1),) * 3 + ((0, 0, -1),) * 3
+
+
+def _unit_text(dim: tuple[int, ...]) -> str:
+    parts = [(n, e) for n, e in zip(("kg", "m", "s"), dim, strict=True) if e]
+    up = " ".join(n if e == 1 else f"{n}^{e}" for n, e in parts if e > 0) or "1"
+    down = " ".join(n if e == -1 else f"{n}^{-e}" for n, e in parts if e < 0)
+    return f"{up}/{down}" if down else up
+
+
+def derivative_unit(i: int, *over: int, acceleration: bool = False) -> str:
+    """The SI unit of force i per the product of the velocities ``over`` (per an acceleration of
+    ``over[0]`` with ``acceleration``): kg/m for Y_{v|v|}, kg m for N_{rdot}, ... (rad = 1)."""
+    dim = list(_FORCE_DIM[i])
+    for j in over:
+        for n in range(3):
+            dim[n] -= _VELOCITY_DIM[j][n]
+    if acceleration:
+        dim[2] += 1
+    return _unit_text(tuple(dim))
+
+
+#: Quadratic terms other than the six nu_i |nu_i| of force i: cross-flow cross terms (N_vv),
+#: |nu_k| factors (Y_vabsr) and lift products (Y_uv).  A1 removes them with the quadratic
+#: damping, A2 with the cross terms.
+QUADRATIC_CROSS_NAMES = tuple(
+    sorted(
+        (
+            {quadratic_name(i, j, k) for i in range(6) for j in range(6) for k in range(6)}
+            | {quadratic_name(i, j, k, False) for i in range(6) for j in range(6)
+               for k in range(6) if j != k}
+        )
+        - set(QUADRATIC_DAMPING_NAMES)
+    )
+)  # fmt: skip
+UNITS.update({quadratic_name(i, j, k): derivative_unit(i, j, k)
+              for i in range(6) for j in range(6) for k in range(6)})  # fmt: skip
+UNITS.update({quadratic_name(i, j, k, False): derivative_unit(i, j, k)
+              for i in range(6) for j in range(6) for k in range(6) if j != k})  # fmt: skip
+
+
 def _symbols(names: tuple[str, ...]) -> tuple[sp.Symbol, ...]:
     return tuple(sp.Symbol(n, real=True) for n in names)
 
@@ -99,7 +158,8 @@ TAU_E = _symbols(ENVIRONMENT_NAMES)
 SNAME = _symbols(SNAME_PARAMETER_NAMES)
 QUADRATIC = _symbols(QUADRATIC_DAMPING_NAMES)
 CROSS_TERMS = _symbols(CROSS_TERM_NAMES)
-P = {s.name: s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS)}
+QUADRATIC_CROSS_TERMS = _symbols(QUADRATIC_CROSS_NAMES)
+P = {s.name: s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS)}
 
 
 # -- kinematics (thesis section 2.3) -----------------------------------------------------------

@@ -21,6 +21,7 @@ from modelgen.model.fossen import (
     FORCE_NAMES,
     NU,
     QUADRATIC,
+    QUADRATIC_CROSS_TERMS,
     SNAME,
     TAU,
     TAU_E,
@@ -43,18 +44,23 @@ def apply(eq: VehicleEquations, *reductions: Reduction) -> VehicleEquations:
 
 
 def low_speed(eq: VehicleEquations) -> VehicleEquations:
-    """A1, relative low speed: quadratic damping is negligible, D(nu) is linear."""
-    return eq.substitute({s: 0 for s in QUADRATIC}, "A1 low speed: linear damping")
+    """A1, relative low speed: quadratic damping is negligible, D(nu) is linear.
+
+    Every term of second order in nu goes, the cross-flow and lift terms of a vehicle file too.
+    """
+    subs = {s: 0 for s in (*QUADRATIC, *QUADRATIC_CROSS_TERMS)}
+    return eq.substitute(subs, "A1 low speed: linear damping")
 
 
 def three_plane_symmetry(eq: VehicleEquations) -> VehicleEquations:
     """A2, symmetry about the three planes: the products of inertia vanish, M and D diagonal.
 
-    The cross added-mass and damping derivatives (Y_rdot, N_v, ...) vanish too; the catalog's
+    The cross added-mass and damping derivatives (Y_rdot, N_v, ...) vanish too, and so does
+    every quadratic term but the six nu_i |nu_i| of force i (N_vv, Y_uv, ...); the catalog's
     model has none, a vehicle file's may.
     """
     subs = {P["Ixy"]: 0, P["Ixz"]: 0, P["Iyz"]: 0}
-    subs.update({s: 0 for s in CROSS_TERMS})
+    subs.update({s: 0 for s in (*CROSS_TERMS, *QUADRATIC_CROSS_TERMS)})
     return eq.substitute(subs, "A2 symmetry about three planes: diagonal M and D")
 
 
@@ -136,7 +142,7 @@ def disturb(names: Iterable[str]) -> Reduction:
 # -- from equations to a Model -----------------------------------------------------------------
 def _ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
     used = set().union(*(m.free_symbols for m in mats))
-    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS) if s in used)
+    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS) if s in used)
 
 
 def _units(*names: str) -> tuple[tuple[str, str], ...]:

@@ -32,13 +32,14 @@ from modelgen.model.fossen import (
     DAMPING_UNITS,
     ENVIRONMENT_NAMES,
     FORCE_NAMES,
-    QUADRATIC_DAMPING_NAMES,
     UNITS,
     VELOCITY_NAMES,
     VehicleEquations,
     added_mass_name,
     damping_name,
+    derivative_unit,
     equations_from_matrices,
+    quadratic_name,
     rigid_body_mass,
     skew,
     symbol,
@@ -50,8 +51,8 @@ from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "vehicle": ("name", "description", "reference"),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
-    "added_mass": ("M_A",),
-    "damping": ("D_l", "quadratic"),
+    "added_mass": ("M_A", "derivatives"),
+    "damping": ("D_l", "quadratic", "derivatives"),
     "thrusters": (),  # one sub-table per thruster, any name
     "models": (),  # one sub-table per model, any name
 }
@@ -59,8 +60,8 @@ _THRUSTER_KEYS = ("position", "direction", "note")
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "vehicle": ("name",),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
-    "added_mass": ("M_A",),
-    "damping": ("D_l",),
+    "added_mass": (),  # M_A or derivatives, checked by the reader
+    "damping": (),  # D_l or derivatives
 }
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
@@ -83,7 +84,18 @@ _REMOVES = {"A3": ("p", "q")}
 FRAMES = ("position-velocity", "body", "earth")
 
 # -- units: (kg, m, s) exponents, so that "N s/m" and "kg/s" are the same unit -------------------
-_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2)}
+#: rad is 1: SNAME tables write N_rdot in kg m^2/rad, and an angle has no dimension.
+_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2), "rad": (0, 0, 0)}
+
+# -- SNAME derivative names (Fossen 2011, section 6.4; SNAME 1950) --------------------------------
+_F, _V = "([XYZKMN])", "([uvwpqr])"
+_ADDED_MASS_RE = re.compile(rf"{_F}_{_V}dot")  # X_udot: force X per u_dot
+_LINEAR_RE = re.compile(rf"{_F}_{_V}")  # X_u: force X per u
+_ABS_RE = re.compile(rf"{_F}_{_V}\|{_V}\|")  # Y_v|r|: force Y per v |r|
+_ABS_FIRST_RE = re.compile(rf"{_F}_\|{_V}\|{_V}")  # Y_|r|v, the same term
+_PRODUCT_RE = re.compile(rf"{_F}_{_V}{_V}")  # Y_uv: force Y per u v (lift)
+#: A quadratic term: (force i, velocity j, velocity k, |nu_k| or nu_k) -> its SNAME coefficient.
+Quadratic = dict[tuple[int, int, int, bool], float]
 
 
 def dimension(unit: str) -> tuple[int, int, int] | None:
@@ -434,11 +446,22 @@ class _Reader:
             raise at.error("the inertia tensor must be positive definite")
         return inertia
 
+    def one_of(self, section: str, keys: tuple[str, str]) -> str:
+        """The one of ``keys`` that ``section`` gives (a matrix or its SNAME derivatives)."""
+        given = [k for k in keys if k in self.table(section)]
+        if len(given) != 1:
+            what = "gives both" if given else "needs one of"
+            raise self.at(section).error(f"{what} {keys[0]} and {keys[1]}")
+        return given[0]
+
     def added_mass(self, values: dict[str, float]) -> sp.Matrix:
         """M_A: diagonal entries always parameters, off-diagonal ones when non-zero."""
         at = self.at("added_mass", "M_A")
-        MA = self.quantity("added_mass", "M_A", (6, 6), ADDED_MASS_UNITS)
-        self.check_symmetric(MA, at)
+        if self.one_of("added_mass", ("M_A", "derivatives")) == "M_A":
+            MA = self.quantity("added_mass", "M_A", (6, 6), ADDED_MASS_UNITS)
+            self.check_symmetric(MA, at)
+        else:
+            MA = self.added_mass_derivatives()
         out = sp.zeros(6, 6)
         for i in range(6):
             for j in range(i, 6):
@@ -448,9 +471,50 @@ class _Reader:
                     out[i, j] = out[j, i] = -symbol(name)
         return out
 
+    def derivatives(self, section: str) -> dict[str, Any]:
+        table = self.table(section).get("derivatives")
+        if not isinstance(table, dict) or not table:
+            raise self.at(section, "derivatives").error("must be a table of SNAME derivatives")
+        return table
+
+    def added_mass_derivatives(self) -> np.ndarray:
+        """M_A from ``[added_mass.derivatives]``: M_A[i][j] = -(force i)_(velocity j dot).
+
+        M_A is symmetric, so Y_rdot also gives M_A[5][1]; N_vdot, if given too, must equal it.
+        """
+        key = ("added_mass", "derivatives")
+        MA, given = np.zeros((6, 6)), {}
+        for name in self.derivatives("added_mass"):
+            match = _ADDED_MASS_RE.fullmatch(name)
+            if not match:
+                raise self.at(*key, name).error(
+                    "not an added-mass derivative: write force (X Y Z K M N), '_', velocity "
+                    "(u v w p q r) and 'dot', e.g. X_udot or Y_rdot"
+                )
+            i, j = FORCE_NAMES.index(match[1]), VELOCITY_NAMES.index(match[2])
+            unit = derivative_unit(i, j, acceleration=True)
+            value = float(self.quantity(key, name, (), unit))
+            other = f"{FORCE_NAMES[j]}_{VELOCITY_NAMES[i]}dot"
+            if other in given and abs(given[other] - value) > 1e-12 * max(1, abs(value)):
+                raise self.at(*key, name).error(
+                    f"M_A must be symmetric: {name} = {value:g} but {other} = {given[other]:g}"
+                )
+            given[name] = value
+            MA[i, j] = MA[j, i] = -value
+        return MA
+
     def damping(self, values: dict[str, float]) -> sp.Matrix:
-        """D(nu) = D_l + diag(quadratic) |nu| (Fossen 2011, eq. 6.62 without cross terms)."""
-        DL = self.quantity("damping", "D_l", (6, 6), DAMPING_UNITS)
+        """D(nu) = D_l + the quadratic terms (Fossen 2011, eqs. 6.59-6.62), from the matrices or
+        from ``[damping.derivatives]``; D(nu) nu is then minus the hydrodynamic force."""
+        table = self.table("damping")
+        if "D_l" not in table and "derivatives" not in table:
+            raise self.at("damping").error("needs D_l or derivatives")
+        DL = np.zeros((6, 6))
+        if "D_l" in table:
+            DL = self.quantity("damping", "D_l", (6, 6), DAMPING_UNITS)
+        quadratic = self.quadratic_matrix() if "quadratic" in table else {}
+        if "derivatives" in table:
+            self.damping_derivatives(DL, quadratic, linear_given="D_l" in table)
         out = sp.zeros(6, 6)
         for i in range(6):
             for j in range(6):
@@ -458,15 +522,75 @@ class _Reader:
                     name = damping_name(i, j)
                     values[name] = -float(DL[i, j])
                     out[i, j] = -symbol(name)
-        if "quadratic" in self.table("damping"):
-            units = ("kg/m",) * 3 + ("kg m^2",) * 3
-            quad = self.quantity("damping", "quadratic", (6,), units)
-            for k, (name, nu) in enumerate(
-                zip(QUADRATIC_DAMPING_NAMES, VELOCITY_NAMES, strict=True)
-            ):
-                values[name] = -float(quad[k])
-                out[k, k] -= symbol(name) * sp.Abs(symbol(nu))
+        for (i, j, k, absolute), coefficient in quadratic.items():
+            name = quadratic_name(i, j, k, absolute)
+            values[name] = coefficient
+            if absolute:  # coefficient * nu_j |nu_k|
+                out[i, j] -= symbol(name) * sp.Abs(symbol(VELOCITY_NAMES[k]))
+            else:  # coefficient * nu_j nu_k, put in the column of the later velocity
+                first, second = sorted((j, k))
+                out[i, second] -= symbol(name) * symbol(VELOCITY_NAMES[first])
         return out
+
+    def quadratic_matrix(self) -> Quadratic:
+        """``quadratic``: 6 coefficients d_i of d_i |nu_i| nu_i, or a 6x6 table whose [i][j] is
+        minus force i's coefficient of nu_j |nu_j| (its diagonal always kept)."""
+        raw = self.table("damping")["quadratic"]
+        value = raw.get("value") if isinstance(raw, dict) else None
+        if isinstance(value, list) and value and isinstance(value[0], list):
+            units = ("kg/m", "kg m", "kg", "kg m^2")  # the blocks tt, tr, rt, rr
+            Q = self.quantity("damping", "quadratic", (6, 6), units)
+            return {(i, j, j, True): -float(Q[i, j])
+                    for i in range(6) for j in range(6) if i == j or Q[i, j] != 0}  # fmt: skip
+        units = ("kg/m",) * 3 + ("kg m^2",) * 3
+        quad = self.quantity("damping", "quadratic", (6,), units)
+        return {(k, k, k, True): -float(quad[k]) for k in range(6)}
+
+    def damping_derivatives(self, DL: np.ndarray, quadratic: Quadratic, linear_given: bool):
+        """Fill D_l (D_l[i][j] = -X_u, ...) and the quadratic terms from the SNAME derivatives
+        X_u (linear), X_u|u| or Y_v|r| or Y_|r|v (nu_j |nu_k|), and Y_uv (the product u v)."""
+        key = ("damping", "derivatives")
+        seen: dict[str, str] = {}
+        for name in self.derivatives("damping"):
+            term, unit = self.damping_term(name)
+            value = float(self.quantity(key, name, (), unit))
+            i, j, k, absolute = term
+            canonical = damping_name(i, j) if k < 0 else quadratic_name(i, j, k, absolute)
+            if canonical in seen:
+                raise self.at(*key, name).error(f"the same term as {seen[canonical]}")
+            seen[canonical] = name
+            if k < 0:
+                if linear_given:
+                    raise self.at(*key, name).error(
+                        "a linear derivative besides damping.D_l: give D_l one way"
+                    )
+                DL[i, j] = -value
+            elif (i, j, k, absolute) in quadratic or (i, k, j, absolute) in quadratic:
+                raise self.at(*key, name).error("also given by damping.quadratic")
+            else:
+                quadratic[(i, j, k, absolute)] = value
+
+    def damping_term(self, name: str) -> tuple[tuple[int, int, int, bool], str]:
+        """(force i, velocity j, velocity k or -1 if linear, |nu_k|?) of a derivative, its unit."""
+        force, vel = FORCE_NAMES.index, VELOCITY_NAMES.index
+        if match := _LINEAR_RE.fullmatch(name):
+            i, j = force(match[1]), vel(match[2])
+            return (i, j, -1, False), derivative_unit(i, j)
+        if (match := _ABS_RE.fullmatch(name)) or (match := _ABS_FIRST_RE.fullmatch(name)):
+            i, a, b = force(match[1]), vel(match[2]), vel(match[3])
+            j, k = (a, b) if _ABS_RE.fullmatch(name) else (b, a)
+            return (i, j, k, True), derivative_unit(i, j, k)
+        if (match := _PRODUCT_RE.fullmatch(name)) and match[2] != match[3]:
+            i, j, k = force(match[1]), vel(match[2]), vel(match[3])
+            return (i, j, k, False), derivative_unit(i, j, k)
+        at = self.at("damping", "derivatives", name)
+        if match:
+            raise at.error(f"{name} would be a square; write {match[1]}_{match[2]}|{match[2]}| "
+                           f"for {match[2]}|{match[2]}|")  # fmt: skip
+        raise at.error(
+            "not a damping derivative: write force (X Y Z K M N), '_' and velocity (u v w p q r) "
+            "as in X_u, X_u|u|, Y_v|r| or Y_uv"
+        )
 
     def check_symmetric(self, A: np.ndarray, at: _Where) -> None:
         i, j = np.unravel_index(np.argmax(np.abs(A - A.T)), A.shape)
