@@ -110,3 +110,14 @@ def test_build_writes_strict_c99_for_the_bluerov(tmp_path, name):
     src = tmp_path / name / f"{name}.c"
     cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]
     subprocess.run(cmd, check=True, capture_output=True)
+
+
+@pytest.mark.parametrize("name", ["remus100_6dof", "remus100_horizontal"])
+def test_build_writes_strict_c99_for_the_remus(tmp_path, name):
+    require_compiler("gcc")
+    remus = EXAMPLE.parent / "remus100.toml"
+    result = run("build", "--model", f"{remus}#{name}", "--out", str(tmp_path))
+    assert result.exit_code == 0, result.output
+    src = tmp_path / name / f"{name}.c"
+    cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]
+    subprocess.run(cmd, check=True, capture_output=True)
