@@ -9,7 +9,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.errors import ModelgenError
-from modelgen.model.fossen import QUADRATIC_DAMPING_NAMES, SNAME_PARAMETER_NAMES
+from modelgen.model.fossen import (
+    CROSS_TERM_NAMES,
+    QUADRATIC_CROSS_NAMES,
+    QUADRATIC_DAMPING_NAMES,
+    SNAME_PARAMETER_NAMES,
+)
 from modelgen.model.model import Model
 from modelgen.model.validate import (
     MAX_UNIT_CHARS,
@@ -19,8 +24,11 @@ from modelgen.model.validate import (
     check_text,
 )
 
-#: Every parameter name of Fossen's model (SNAME notation): a set may give any of them.
-FOSSEN_PARAMETER_NAMES = (*SNAME_PARAMETER_NAMES, *QUADRATIC_DAMPING_NAMES)
+#: Every parameter name of Fossen's model (SNAME notation): a set may give any of them.  The
+#: cross and quadratic cross terms are there for vehicle files, whose reduced models drop some.
+FOSSEN_PARAMETER_NAMES = (
+    *SNAME_PARAMETER_NAMES, *QUADRATIC_DAMPING_NAMES, *CROSS_TERM_NAMES, *QUADRATIC_CROSS_NAMES,
+)  # fmt: skip
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
 
 _ALLOWED_TOP = {"name", "source", "parameters", "documented_unphysical"}

@@ -5,11 +5,13 @@ import subprocess
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from modelgen.cli import main
 from tests.codegen.conftest import STRICT_FLAGS, require_compiler
+from tests.model.test_remus100 import CRUISE, prestero_horizontal
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
 LATERAL = f"{EXAMPLE}#thesis_lateral_2dof"
@@ -121,3 +123,12 @@ def test_build_writes_strict_c99_for_the_remus(tmp_path, name):
     src = tmp_path / name / f"{name}.c"
     cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]
     subprocess.run(cmd, check=True, capture_output=True)
+
+
+def test_linearize_takes_a_reduced_model_whose_file_has_cross_terms():
+    """The REMUS file gives Z_qdot, N_v|v|, ... that its horizontal model drops: still valid."""
+    remus = EXAMPLE.parent / "remus100.toml"
+    result = run("linearize", f"{remus}#remus100_horizontal", "--at", f"u={CRUISE}", "--json")
+    assert result.exit_code == 0, result.output
+    A = np.array(json.loads(result.stdout)["A"], float)
+    np.testing.assert_allclose(A, prestero_horizontal(CRUISE), atol=1e-12)
