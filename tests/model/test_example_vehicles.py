@@ -85,3 +85,55 @@ def test_bluerov_sway_yaw_is_marginal_in_hover_and_a_munk_saddle_at_cruise(bluer
 def test_bluerov_models_take_the_eight_thruster_forces(bluerov, body_4dof):
     assert [s.name for s in body_4dof.inputs] == [f"T{i}" for i in range(1, 9)]
     assert sp.Matrix(body_4dof.G).shape == (4, 8)
+
+
+# -- BlueROV2 with Wu's (2018) coefficients: linear damping in every DOF -------------------------
+WU = BLUEROV.parent / "bluerov2_wu2018.toml"
+WU_DATA = tomllib.loads(WU.read_text())
+
+
+@pytest.fixture(scope="module")
+def wu():
+    vehicle = read_vehicle(WU)
+    return vehicle, vehicle.model("bluerov2_wu_body_4dof")
+
+
+def wu_coefficients():
+    """m, Iz and per DOF u, v, w, r: added mass A = -X_udot, ..., damping d = -X_u, ...,
+    quadratic d2 = -X_u|u|, ..., straight from the file."""
+    rb, am = WU_DATA["rigid_body"], WU_DATA["added_mass"]["derivatives"]
+    dm = WU_DATA["damping"]["derivatives"]
+    pick = lambda table, names: np.array([-table[n]["value"] for n in names])  # noqa: E731
+    A = pick(am, ["X_udot", "Y_vdot", "Z_wdot", "N_rdot"])
+    d = pick(dm, ["X_u", "Y_v", "Z_w", "N_r"])
+    d2 = pick(dm, ["X_u|u|", "Y_v|v|", "Z_w|w|", "N_r|r|"])
+    return rb["m"]["value"], rb["inertia"]["value"][2][2], A, d, d2
+
+
+def test_wu_bluerov_hover_modes_are_all_damped(wu):
+    vehicle, model = wu
+    values = {s: vehicle.values[s.name] for s in model.parameters}
+    m, Iz, A, d, _ = wu_coefficients()
+    want = -d / (np.array([m, m, m, Iz]) + A)  # each DOF on its own: -d_i / (m_i + A_i)
+    got = eigenvalues(model, values, 0.0)
+    np.testing.assert_allclose(np.sort(got.real), np.sort(want), rtol=1e-12)
+    assert np.all(want < 0) and np.allclose(got.imag, 0)
+
+
+def test_wu_bluerov_sway_yaw_turns_into_a_munk_saddle_above_a_few_cm_per_s(wu):
+    """Linear damping holds the Munk moment (A22 - A11) u v only while
+    d_v d_r > u^2 (m + A11)(A22 - A11): up to u_c = 6 cm/s with N_r = -0.07 N m s."""
+    vehicle, model = wu
+    values = {s: vehicle.values[s.name] for s in model.parameters}
+    m, Iz, A, d, d2 = wu_coefficients()
+    u_c = np.sqrt(d[1] * d[3] / ((m + A[0]) * (A[1] - A[0])))
+    assert 0.05 < u_c < 0.07
+    for u0, stable in ((0.5 * u_c, True), (2 * u_c, False), (0.5, False)):
+        M = np.diag([m + A[1], Iz + A[3]])
+        K = np.array([[-d[1], -(m + A[0]) * u0], [-(A[1] - A[0]) * u0, -d[3]]])
+        sway_yaw = np.linalg.eigvals(np.linalg.solve(M, K))
+        surge = -(d[0] + 2 * d2[0] * u0) / (m + A[0])
+        got = eigenvalues(model, values, u0)
+        for want in (*sway_yaw, surge):
+            assert np.min(np.abs(got - want)) < 1e-9
+        assert (np.max(got.real) < 0) == stable
