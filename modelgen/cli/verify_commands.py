@@ -11,7 +11,14 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from modelgen.cli.app import FINITE, main, require_folder, require_spec_files, strict_json
+from modelgen.cli.app import (
+    FINITE,
+    main,
+    require_folder,
+    require_spec_files,
+    resolve_model,
+    strict_json,
+)
 
 
 def _write_json(data, path: str) -> None:
@@ -45,8 +52,11 @@ def _write_json(data, path: str) -> None:
                    "docs/controllers.md); repeatable")
 @click.option("--robustness", is_flag=True,
               help="also run the scenarios' robustness claims (small modelgen sweep campaigns)")
+@click.option("--model", "models", multiple=True, metavar="FILE.toml[#MODEL]",
+              help="a spec or vehicle file model whose generated code (same name) to check "
+                   "against its symbolic reference; repeatable")
 def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
-           equivalence_only, scenarios_only, plugins, robustness) -> None:
+           equivalence_only, scenarios_only, plugins, robustness, models) -> None:
     """Verify generated code against the symbolic reference, then run the scenarios.
 
     Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
@@ -59,6 +69,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify --generated /tmp/gen --equivalence-only
       modelgen verify --plugin my_controller.py --scenario my-scenario.toml
       modelgen verify --scenario thesis-3.5 --robustness
+      modelgen verify --generated /tmp/gen --equivalence-only --model remus100.toml#remus100_6dof
     """
     from modelgen.controllers.registry import load_plugin
     from modelgen.verify.runner import VerifyOptions, run_verify
@@ -69,6 +80,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     require_spec_files(scenarios, "scenario file")
     if generated_dir is not None:
         require_folder(generated_dir, "--generated")
+    references = tuple(resolve_model(m) for m in models)
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,
@@ -79,6 +91,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         skip_equivalence=scenarios_only,
         skip_scenarios=equivalence_only,
         robustness=robustness,
+        references=references,
     )
     t0 = time.perf_counter()
     with console.status("modelgen verify", spinner="dots") as status:

@@ -136,7 +136,12 @@ def reference_evaluator(fn, model=None):
             (name,) = lams
             xi = [a.name for a in fn.inputs].index("x")
             n = len(ins[xi])
-            h = mpmath.mpf("1e-12")
+            # At 40 digits a step of 1e-20 leaves a rounding error of 1e-20 and, for a smooth
+            # rhs, a truncation error of 1e-40.  Where the rhs has a kink in its derivative
+            # (u|u| of quadratic damping at u = 0) central differences are only first order,
+            # off by h times the coefficient: with 1e-12 that was 1.8e-11 on a vehicle file's
+            # model (REMUS 100, Y_v|v| = -1310), with 1e-20 it is below 1e-16.
+            h = mpmath.mpf("1e-20")
             cols = []
             for j in range(n):
                 plus = [list(v) for v in ins]

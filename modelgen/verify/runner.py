@@ -16,6 +16,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,9 @@ class VerifyOptions:
     skip_equivalence: bool = False
     skip_scenarios: bool = False
     robustness: bool = False  # run the scenarios' robustness claims (small campaigns)
+    #: Models (from spec or vehicle files) that are the symbolic references of the generated
+    #: modules of their names, which are not in the catalog.
+    references: tuple = ()
 
 
 Progress = Callable[[str], None]
@@ -112,7 +116,8 @@ def _summarise(results, label: str, checks: list[Check]) -> None:
 
 
 def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_builds: bool,
-                      checks: list[Check], report: dict, say: Progress) -> None:
+                      checks: list[Check], report: dict, say: Progress,
+                      references: Sequence = ()) -> None:
     from modelgen.codegen.build import MANIFEST, render_model
     from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
     from modelgen.model.catalog import get_model, model_names
@@ -133,18 +138,24 @@ def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_
     models = manifest.get("models", {})
     checks.append(Check("generated/present", "generated code present", bool(models),
                         f"{len(models)} model(s) in {manifest_path}"))
+    named = {m.name: m for m in references}
+    for name in sorted(set(named) - set(models)):
+        checks.append(Check(f"generated/{name}/present", f"generated {name}: present", False,
+                            f"--model {name} is not among the generated models of "
+                            f"{manifest_path}"))
     results_json = report.setdefault("equivalence", [])
     for name, entry in sorted(models.items()):
         say(f"equivalence: {name}")
         # 1. the files are those the manifest lists (a hand edit changes the hash)
         checks.append(_manifest_check(gen_dir, name, entry))
-        if name not in model_names():
+        if name not in named and name not in model_names():
             checks.append(Check(f"generated/{name}/reference", f"generated {name}: symbolic "
                                 "reference", False,
-                                f"model {name!r} is not in the catalog: its generated code "
-                                "cannot be checked against a symbolic reference"))
+                                f"model {name!r} is not in the catalog: give its spec or vehicle "
+                                "file with --model FILE.toml[#MODEL] to check it against its "
+                                "symbolic reference"))
             continue
-        model = get_model(name)
+        model = named[name] if name in named else get_model(name)
         if entry.get("input_hash") != model.content_hash:
             checks.append(Check(f"generated/{name}/up_to_date", f"generated {name}: up to date",
                                 False,
@@ -905,11 +916,12 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
         compilers = _available_compilers(options.compilers, checks, not_checked)
         if not options.skip_equivalence:
             t = time.perf_counter()
-            for phase in (_verify_generated, _verify_controllers):
+            generated = partial(_verify_generated, references=options.references)
+            for label, phase in (("verify_generated", generated),
+                                 ("verify_controllers", _verify_controllers)):
                 try:
                     phase(gen_dir, work, compilers, options.float_builds, checks, report, say)
                 except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
-                    label = phase.__name__.lstrip("_")
                     checks.append(Check(label, label, False, f"could not run: {_crash(err)}"))
             timing["equivalence_s"] = time.perf_counter() - t
         if not options.skip_scenarios:

@@ -1,0 +1,80 @@
+"""`modelgen verify --model FILE.toml#MODEL`: a vehicle model's generated code against its
+symbolic reference, as catalog models are checked."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from modelgen.codegen.build import BuildOptions, run_build
+from modelgen.model.vehicle import load_vehicle
+from modelgen.verify.runner import VerifyOptions, run_verify
+from tests.codegen.conftest import require_compiler
+
+REMUS = Path(__file__).resolve().parents[2] / "examples" / "remus100.toml"
+NAME = "remus100_horizontal"
+
+
+def numeric_remus(tmp_path: Path, text: str | None = None) -> Path:
+    """The REMUS file with its horizontal model's values baked in (small and quick to build)."""
+    text = text or REMUS.read_text()
+    header = f"[models.{NAME}]\n"
+    path = tmp_path / "remus.toml"
+    path.write_text(text.replace(header, header + 'parameters = "numeric"\n'))
+    return path
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory) -> tuple[Path, Path]:
+    require_compiler("gcc")
+    tmp = tmp_path_factory.mktemp("remus")
+    vehicle = numeric_remus(tmp)
+    out = tmp / "generated"
+    run_build(BuildOptions(out_dir=out, models=(f"{vehicle}#{NAME}",), use_cache=False))
+    return out, vehicle
+
+
+def verify(gen: Path, *references) -> dict:
+    options = VerifyOptions(generated_dir=gen, compilers=("gcc",), float_builds=False,
+                            skip_scenarios=True, references=references)  # fmt: skip
+    return run_verify(options)
+
+
+def test_a_vehicle_model_passes_against_its_symbolic_reference(built):
+    gen, vehicle = built
+    report = verify(gen, load_vehicle(vehicle, NAME))
+    checks = {c["id"]: c for c in report["checks"]}
+    assert report["passed"], [c for c in checks.values() if not c["passed"]]
+    for fn in ("rhs", "rhs_jac_x", "rhs_jac_u", "output"):
+        for impl in ("c:gcc", "numpy"):
+            assert checks[f"equivalence/generated/{NAME}.{fn}/{impl}/double"]["passed"]
+    # rhs_jac_x at x = 0 sits on the kink of u|u|, where the reference's central differences
+    # are first order: their step must be small enough (1e-12 erred by 2e-11 here).
+    jac = [e for e in report["equivalence"] if e["function"] == "rhs_jac_x"]
+    assert jac and max(e["worst_error"] for e in jac) <= 1e-12
+
+
+def test_without_its_file_the_vehicle_model_has_no_reference_and_fails(built):
+    gen, _ = built
+    report = verify(gen)
+    (check,) = [c for c in report["checks"] if c["id"] == f"generated/{NAME}/reference"]
+    assert not report["passed"] and not check["passed"]
+    assert "--model FILE.toml[#MODEL]" in check["detail"]
+
+
+def test_a_reference_with_another_lift_coefficient_refutes_the_code(built, tmp_path):
+    gen, vehicle = built
+    other = numeric_remus(tmp_path, REMUS.read_text().replace("value = 10.57", "value = 1.0", 1))
+    report = verify(gen, load_vehicle(other, NAME))
+    checks = {c["id"]: c["passed"] for c in report["checks"]}
+    assert not report["passed"]
+    assert checks[f"generated/{NAME}/up_to_date"] is False
+    assert checks[f"equivalence/generated/{NAME}.rhs/c:gcc/double"] is False
+
+
+def test_a_named_model_that_was_not_generated_is_a_failure(built):
+    gen, _ = built
+    report = verify(gen, load_vehicle(REMUS, "remus100_vertical"))
+    (check,) = [c for c in report["checks"] if c["id"] == "generated/remus100_vertical/present"]
+    assert not check["passed"] and "not among the generated models" in check["detail"]
