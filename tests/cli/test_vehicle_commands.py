@@ -103,22 +103,18 @@ def test_a_thruster_direction_that_is_not_a_unit_vector_exits_non_zero(tmp_path)
     assert str(path) in line and "thrusters.aft.direction: must be a unit vector" in line
 
 
-@pytest.mark.parametrize("name", ["bluerov2_6dof", "bluerov2_body_4dof"])
-def test_build_writes_strict_c99_for_the_bluerov(tmp_path, name):
+@pytest.mark.parametrize(
+    "vehicle, name",
+    [
+        ("bluerov2_heavy.toml", "bluerov2_6dof"),
+        ("bluerov2_heavy.toml", "bluerov2_body_4dof"),
+        ("remus100.toml", "remus100_6dof"),
+        ("remus100.toml", "remus100_horizontal"),
+    ],
+)
+def test_build_writes_strict_c99_for_the_published_vehicles(tmp_path, vehicle, name):
     require_compiler("gcc")
-    bluerov = EXAMPLE.parent / "bluerov2_heavy.toml"
-    result = run("build", "--model", f"{bluerov}#{name}", "--out", str(tmp_path))
-    assert result.exit_code == 0, result.output
-    src = tmp_path / name / f"{name}.c"
-    cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]
-    subprocess.run(cmd, check=True, capture_output=True)
-
-
-@pytest.mark.parametrize("name", ["remus100_6dof", "remus100_horizontal"])
-def test_build_writes_strict_c99_for_the_remus(tmp_path, name):
-    require_compiler("gcc")
-    remus = EXAMPLE.parent / "remus100.toml"
-    result = run("build", "--model", f"{remus}#{name}", "--out", str(tmp_path))
+    result = run("build", "--model", f"{EXAMPLE.parent / vehicle}#{name}", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
     src = tmp_path / name / f"{name}.c"
     cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]

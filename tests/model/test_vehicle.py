@@ -108,17 +108,26 @@ def test_full_matrix_vehicle_file_matches_kirchhoff_construction(tmp_path):
         MA = (MA + MA.T) / 2  # exactly symmetric in floating point
         path.write_text(full_vehicle_text(P, MA, D))
         model = load_vehicle(path)
-        args = [*model.states, *model.inputs, *model.disturbances]
-        rhs = sp.lambdify(args, list(model.rhs), modules="numpy", cse=True)
-        for _ in range(5):
-            state = np.concatenate(
-                [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
-            )
-            tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
-            got = np.array(rhs(*state, *tau, *tau_e), float)
-            want = numeric_rhs(state, tau, tau_e, P, MA, D)
-            worst = max(worst, np.max(np.abs(got - want) / (1 + np.abs(want))))
+        want = lambda x, tau, tau_e: numeric_rhs(x, tau, tau_e, P, MA, D)  # noqa: B023, E731
+        worst = max(worst, worst_error(model, want, rng, 5))
     assert worst < 1e-12
+
+
+def worst_error(model, want, rng, points: int) -> float:
+    """The worst relative error of the 6-DOF ``model``'s rhs against ``want(x, tau, tau_E)`` at
+    random states, forces and disturbances."""
+    args = [*model.states, *model.inputs, *model.disturbances]
+    rhs = sp.lambdify(args, list(model.rhs), modules="numpy", cse=True)
+    worst = 0.0
+    for _ in range(points):
+        state = np.concatenate(
+            [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
+        )
+        tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
+        got = np.array(rhs(*state, *tau, *tau_e), float)
+        expected = want(state, tau, tau_e)
+        worst = max(worst, np.max(np.abs(got - expected) / (1 + np.abs(expected))))
+    return worst
 
 
 def test_inertia_about_the_cg_is_moved_to_the_origin(tmp_path):

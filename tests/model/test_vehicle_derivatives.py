@@ -18,6 +18,7 @@ from tests.model.test_vehicle import (
     REPRODUCES,
     THESIS_TEXT,
     full_vehicle_text,
+    worst_error,
 )
 
 #: The thesis file's [added_mass] and [damping] sections, written as SNAME derivatives
@@ -124,17 +125,11 @@ def test_full_sname_vehicle_with_quadratic_terms_matches_numpy_construction(tmp_
         terms = random_quadratic_terms(rng)
         text = with_sections(full_vehicle_text(P, MA, D), derivative_sections(MA, D, terms))
         model = load_vehicle(write(tmp_path, text, f"full{trial}.toml"))
-        args = [*model.states, *model.inputs, *model.disturbances]
-        rhs = sp.lambdify(args, list(model.rhs), modules="numpy", cse=True)
-        for _ in range(4):
-            state = np.concatenate(
-                [rng.uniform(-5, 5, 3), rng.uniform(-1.2, 1.2, 3), rng.normal(0, 2, 6)]
-            )
-            tau, tau_e = rng.normal(0, 50, 6), rng.normal(0, 5, 6)
-            got = np.array(rhs(*state, *tau, *tau_e), float)
-            hydro = quadratic_force(state[6:], terms)
-            want = numeric_rhs(state, tau + hydro, tau_e, P, MA, D)
-            worst = max(worst, np.max(np.abs(got - want) / (1 + np.abs(want))))
+
+        def want(x, tau, tau_e):  # the quadratic terms' force enters beside tau
+            return numeric_rhs(x, tau + quadratic_force(x[6:], terms), tau_e, P, MA, D)  # noqa: B023
+
+        worst = max(worst, worst_error(model, want, rng, 4))
     assert worst < 1e-12
 
 
