@@ -467,7 +467,7 @@ class _Reader:
             for j in range(i, 6):
                 if i == j or MA[i, j] != 0:
                     name = added_mass_name(i, j)
-                    values[name] = -float(MA[i, j])  # SNAME: M_A[i, j] = -X_udot, ...
+                    values[name] = -float(MA[i, j]) + 0.0  # SNAME: -X_udot, ...; no -0.0
                     out[i, j] = out[j, i] = -symbol(name)
         return out
 
@@ -520,7 +520,7 @@ class _Reader:
             for j in range(6):
                 if i == j or DL[i, j] != 0:
                     name = damping_name(i, j)
-                    values[name] = -float(DL[i, j])
+                    values[name] = -float(DL[i, j]) + 0.0  # no -0.0
                     out[i, j] = -symbol(name)
         for (i, j, k, absolute), coefficient in quadratic.items():
             name = quadratic_name(i, j, k, absolute)
@@ -540,11 +540,11 @@ class _Reader:
         if isinstance(value, list) and value and isinstance(value[0], list):
             units = ("kg/m", "kg m", "kg", "kg m^2")  # the blocks tt, tr, rt, rr
             Q = self.quantity("damping", "quadratic", (6, 6), units)
-            return {(i, j, j, True): -float(Q[i, j])
+            return {(i, j, j, True): -float(Q[i, j]) + 0.0
                     for i in range(6) for j in range(6) if i == j or Q[i, j] != 0}  # fmt: skip
         units = ("kg/m",) * 3 + ("kg m^2",) * 3
         quad = self.quantity("damping", "quadratic", (6,), units)
-        return {(k, k, k, True): -float(quad[k]) for k in range(6)}
+        return {(k, k, k, True): -float(quad[k]) + 0.0 for k in range(6)}
 
     def damping_derivatives(self, DL: np.ndarray, quadratic: Quadratic, linear_given: bool):
         """Fill D_l (D_l[i][j] = -X_u, ...) and the quadratic terms from the SNAME derivatives
