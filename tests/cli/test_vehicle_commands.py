@@ -108,8 +108,7 @@ def test_a_thruster_direction_that_is_not_a_unit_vector_exits_non_zero(tmp_path)
     [
         ("bluerov2_heavy.toml", "bluerov2_6dof"),
         ("bluerov2_heavy.toml", "bluerov2_body_4dof"),
-        ("remus100.toml", "remus100_6dof"),
-        ("remus100.toml", "remus100_horizontal"),
+        ("remus100.toml", "remus100_6dof"),  # its horizontal model: tests/verify/
     ],
 )
 def test_build_writes_strict_c99_for_the_published_vehicles(tmp_path, vehicle, name):
