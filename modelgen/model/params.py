@@ -63,12 +63,14 @@ class ParameterSet:
     notes: dict[str, str] = field(default_factory=dict)
     documented_unphysical: dict[str, str] = field(default_factory=dict)
     path: Path | None = None
+    #: Names the set may give that a model need not have (a vehicle file's fin coefficients).
+    optional: frozenset[str] = frozenset()
 
     def vector_for(self, model: Model) -> list[float]:
         """The values in the order of ``model.parameters``; every parameter must be given, and
         every name the set gives must be the model's or an SNAME name of Fossen's model (a
         shipped set serves several catalog models)."""
-        known = {s.name for s in model.parameters} | set(FOSSEN_PARAMETER_NAMES)
+        known = {s.name for s in model.parameters} | set(FOSSEN_PARAMETER_NAMES) | self.optional
         unknown = [k for k in self.values if k not in known]
         if unknown:
             close = difflib.get_close_matches(unknown[0], sorted(known), n=1)

@@ -140,7 +140,8 @@ def disturb(names: Iterable[str]) -> Reduction:
 
 
 # -- from equations to a Model -----------------------------------------------------------------
-def _ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
+def ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
+    """The Fossen parameters the matrices use, in the catalog's order."""
     used = set().union(*(m.free_symbols for m in mats))
     return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS) if s in used)
 
@@ -161,7 +162,7 @@ def _model_from_rhs(
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
     f, G, E = affine_split(rhs, states, inputs, dist)
-    params = _ordered_parameters(f, G, E)
+    params = ordered_parameters(f, G, E)
     units = dict(_units(*(s.name for s in (*states, *inputs, *dist, *params))))
     units.update(extra_units or {})
     return Model(

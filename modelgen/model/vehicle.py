@@ -19,6 +19,7 @@ import tomllib
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from dataclasses import replace as dc_replace
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +33,7 @@ from modelgen.model.fossen import (
     DAMPING_UNITS,
     ENVIRONMENT_NAMES,
     FORCE_NAMES,
+    POSITION_NAMES,
     UNITS,
     VELOCITY_NAMES,
     VehicleEquations,
@@ -54,9 +56,11 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "added_mass": ("M_A", "derivatives"),
     "damping": ("D_l", "quadratic", "derivatives"),
     "thrusters": (),  # one sub-table per thruster, any name
+    "fins": (),  # one sub-table per control surface, any name
     "models": (),  # one sub-table per model, any name
 }
 _THRUSTER_KEYS = ("position", "direction", "note")
+_FIN_KEYS = (*FORCE_NAMES, "note")
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "vehicle": ("name",),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
@@ -66,7 +70,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
-    "thrusters",
+    "thrusters", "fins",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -126,6 +130,16 @@ class ModelChoice:
     disturbances: tuple[str, ...] | None = None
     parameters: str = "symbolic"
     thrusters: bool = False
+    fins: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Fin:
+    """A control surface: deflection ``name`` (rad) gives the force c_i u^2 delta in row i
+    (SNAME Y_uudr: ``coefficients`` maps a force index to the name of its parameter)."""
+
+    name: str
+    coefficients: tuple[tuple[int, str], ...]
 
 
 @dataclass(frozen=True)
@@ -152,6 +166,7 @@ class Vehicle:
     units: dict[str, str]
     models: tuple[ModelChoice, ...] = field(default=())
     thrusters: tuple[Thruster, ...] = field(default=())
+    fins: tuple[Fin, ...] = field(default=())
 
     def allocation_matrix(self) -> sp.Matrix:
         """T (6 x thrusters), tau = T f: column i is [d_i; r_i x d_i] (Fossen 2011, eq. 11.11).
@@ -177,14 +192,65 @@ class Vehicle:
             "body": reduce.body_frame_model,
             "earth": reduce.earth_frame_model,
         }[choice.frame]
-        model = build(
+        if choice.fins:
+            return self._fin_model(choice, build)
+        model = self._derive(choice, build)
+        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def _derive(self, choice: ModelChoice, build) -> Model:
+        return build(
             self.reduced_equations(choice),
             choice.name,
             description=choice.description or self.description,
             reference=self.reference,
             default_parameter_set=str(self.path),
         )
-        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def _fin_model(self, choice: ModelChoice, build) -> Model:
+        """The model with the fin deflections as further inputs: G gets M^-1 c u^2 per fin.
+
+        Derived once with every kept force as an input, whose columns of G then give the chosen
+        inputs (or the thrusters, through T) and the fins' forces c u^2 (rows of kept DOFs).
+        """
+        kept = tuple(FORCE_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs)
+        full = self._derive(dc_replace(choice, inputs=kept, thrusters=False, fins=()), build)
+        G = sp.Matrix(full.G)
+        dropped = set(kept)
+        if choice.thrusters:
+            T = self.allocation_matrix()
+            rows = [FORCE_NAMES.index(f) for f in kept]
+            columns = G * T.extract(rows, list(range(T.cols)))
+            inputs = [symbol(t.name) for t in self.thrusters]
+            units = {t.name: "N" for t in self.thrusters}
+        else:
+            chosen = choice.inputs if choice.inputs is not None else kept
+            columns = G.extract(list(range(G.rows)), [kept.index(f) for f in chosen])
+            inputs = [symbol(f) for f in chosen]
+            units = {}
+            dropped -= set(chosen)
+        numeric = choice.parameters == "numeric"
+        fin_parameters = []
+        by_name = {fin.name: fin for fin in self.fins}
+        for name in choice.fins:
+            coefficients = dict(by_name[name].coefficients)
+            force = sp.zeros(len(kept), 1)
+            for row, f in enumerate(kept):
+                if (i := FORCE_NAMES.index(f)) in coefficients:
+                    c = coefficients[i]
+                    value = sp.Rational(repr(self.values[c])) if numeric else symbol(c)
+                    force[row] = value * symbol("u") ** 2
+                    fin_parameters += [] if numeric else [symbol(c)]
+            columns = columns.row_join(G * force)
+            inputs.append(symbol(name))
+            units[name] = "rad"
+        units.update({c.name: self.units[c.name] for c in fin_parameters})
+        G_new = sp.ImmutableMatrix(columns)
+        parameters = reduce.ordered_parameters(full.f, G_new, full.E) + tuple(fin_parameters)
+        kept_units = tuple((k, v) for k, v in full.units if k not in dropped)
+        return full.replace(
+            inputs=tuple(inputs), G=G_new, parameters=parameters,
+            units=kept_units + tuple(units.items()),
+        )  # fmt: skip
 
     def reduced_equations(self, choice: ModelChoice) -> VehicleEquations:
         """Fossen's equations under the choice's assumptions, DOFs, inputs and disturbances."""
@@ -226,9 +292,10 @@ class Vehicle:
 
     def parameter_set(self) -> ParameterSet:
         """The file's values as a parameter set (what ``--params FILE`` gives)."""
+        fins = frozenset(c for fin in self.fins for _, c in fin.coefficients)
         return ParameterSet(
             name=self.name, source=str(self.path), values=dict(self.values),
-            units=dict(self.units), path=self.path,
+            units=dict(self.units), path=self.path, optional=fins,
         )  # fmt: skip
 
     def _choice(self, name: str | None) -> ModelChoice:
@@ -319,6 +386,9 @@ class _Reader:
         M_A = self.added_mass(values)
         D = self.damping(values)
         self.check_positive_definite(M_RB, M_A, values, allow_unphysical)
+        units = {n: UNITS[n] for n in values}
+        thrusters = self.thrusters()
+        fins = self.fins(values, units, {t.name for t in thrusters})
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
         if not name.isidentifier():
@@ -333,9 +403,10 @@ class _Reader:
             M_A=sp.ImmutableMatrix(M_A),
             D=sp.ImmutableMatrix(D),
             values=values,
-            units={n: UNITS[n] for n in values},
+            units=units,
             models=self.models(name),
-            thrusters=self.thrusters(),
+            thrusters=thrusters,
+            fins=fins,
         )
 
     def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
@@ -616,6 +687,35 @@ class _Reader:
         loc = self.at("added_mass", "M_A")
         warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
 
+    def fins(self, values: dict[str, float], units: dict[str, str], taken: set[str]):
+        """``[fins.NAME]``: a control surface with deflection NAME (rad) whose force in row i
+        is c_i u^2 NAME (Prestero's Y_uudr); each c_i becomes the parameter ``Y_uuNAME``."""
+        tables = self.data.get("fins", {})
+        if not isinstance(tables, dict):
+            raise self.at("fins").error("must hold [fins.NAME] tables")
+        reserved = {*POSITION_NAMES, *VELOCITY_NAMES, *FORCE_NAMES, *ENVIRONMENT_NAMES, *UNITS}
+        out = []
+        for name in tables:
+            key = ("fins", name)
+            self.check_keys(key, _FIN_KEYS)
+            if not name.isidentifier() or name in reserved | taken or re.fullmatch(r"t\d+", name):
+                raise self.at(*key).error(
+                    f"fin name {name!r} must be an identifier that names no state, force, "
+                    "parameter or thruster (nor t1, t2, ...: the generated code's temporaries)"
+                )
+            coefficients = []
+            for i, force in enumerate(FORCE_NAMES):
+                if force in self.table(*key):
+                    parameter = f"{force}_uu{name}"
+                    unit = derivative_unit(i, 0, 0)  # force per u^2 rad (rad = 1)
+                    values[parameter] = float(self.quantity(key, force, (), unit))
+                    units[parameter] = unit
+                    coefficients.append((i, parameter))
+            if not coefficients:
+                raise self.at(*key).error("gives no force (X, Y, Z, K, M or N)")
+            out.append(Fin(name, tuple(coefficients)))
+        return tuple(out)
+
     def thrusters(self) -> tuple[Thruster, ...]:
         tables = self.data.get("thrusters", {})
         if not isinstance(tables, dict):
@@ -679,7 +779,17 @@ class _Reader:
             disturbances=self.names(key, "disturbances", kept_env, None),
             parameters=self.choose(key, "parameters", PARAMETER_MODES),
             thrusters=self.thruster_flag(key),
+            fins=self.fin_choice(key, dofs, frame),
         )
+
+    def fin_choice(self, key: tuple[str, ...], dofs, frame: str) -> tuple[str, ...]:
+        names = self.names(key, "fins", tuple(self.data.get("fins", {})), ())
+        if names and "u" not in dofs:
+            raise self.at(*key, "fins").error("a fin's force needs the surge speed u: keep u")
+        if names and frame == "earth":
+            raise self.at(*key, "fins").error("fins need u as a state: frame body or "
+                                              "position-velocity")  # fmt: skip
+        return names
 
     def thruster_flag(self, key: tuple[str, ...]) -> bool:
         table = self.table(*key)

@@ -126,3 +126,31 @@ def test_vertical_plane_is_stable_slowly_and_an_unstable_oscillation_at_cruise(r
     nonzero = lambda e: e[np.abs(e) > 1e-9]  # noqa: E731 (x and z are integrators)
     assert np.all(nonzero(slow).real < 0)
     assert np.max(nonzero(fast).real) > 0 and np.max(np.abs(nonzero(fast).imag)) > 0
+
+
+def input_jacobian_at_cruise(vehicle, name: str, u0: float = CRUISE) -> np.ndarray:
+    model = vehicle.model(name)
+    values = {s: vehicle.values[s.name] for s in model.parameters}
+    point = {s: 0 for s in (*model.states, *model.inputs, *model.disturbances)}
+    point[sp.Symbol("u", real=True)] = u0
+    return np.array(model.rhs.jacobian(list(model.inputs)).xreplace(values).xreplace(point), float)
+
+
+def test_the_inputs_are_the_propeller_force_and_the_fins_as_prestero_gives_them(remus):
+    """B = M^-1 [e_X, (Y_uudr, N_uudr) u0^2] with Prestero's fin coefficients 9.64 and -6.15."""
+    P = PRESTERO
+    M = np.array(
+        [
+            [P["m"] - P["X_udot"], 0, 0],
+            [0, P["m"] - P["Y_vdot"], -P["Y_rdot"]],
+            [0, -P["N_vdot"], P["Iz"] - P["N_rdot"]],
+        ]
+    )
+    fin = np.array([0, 9.64, -6.15]) * CRUISE**2
+    want = np.linalg.solve(M, np.column_stack([[1, 0, 0], fin]))
+    model = remus.model("remus100_horizontal")
+    assert [s.name for s in model.inputs] == ["X", "dr"]
+    np.testing.assert_allclose(input_jacobian_at_cruise(remus, "remus100_horizontal"), want,
+                               atol=1e-14)  # fmt: skip
+    # positive rudder: the tail is pushed to starboard and the nose turns to port (r_dot < 0)
+    assert want[2, 1] < 0
