@@ -1,10 +1,12 @@
 """Fossen-form vehicle files (TOML) -> derived, reduced models (format: ``docs/vehicle.md``).
 
 A vehicle file holds a vehicle's physical data: m, the inertia tensor, r_G, r_B, W, B, a full
-added-mass matrix M_A and a linear damping matrix D_l (optionally diagonal quadratic damping),
-each with its unit.  The model is derived by the catalog's own code, Fossen's equations
-(thesis eq. 2.5) through :func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by
-the assumptions A1-A4 of thesis section 2.3 and the DOF selection of :mod:`reduce`.
+added-mass matrix M_A and a linear damping matrix D_l (optionally quadratic damping, diagonal or
+a 6x6 table), or the same as SNAME derivatives (X_udot, X_u, X_u|u|, Y_uv, ...), thrusters and
+control surfaces, each with its unit.  The model is derived by the catalog's own code,
+Fossen's equations (thesis eq. 2.5) through
+:func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by the assumptions A1-A4
+of thesis section 2.3 and the DOF selection of :mod:`reduce`.
 
 Every number in the file becomes a named SNAME parameter with that value, so that the model
 stays symbolic in the vehicle's data exactly as the catalog models are; an off-diagonal added-mass
