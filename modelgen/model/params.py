@@ -9,7 +9,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.errors import ModelgenError
-from modelgen.model.fossen import QUADRATIC_DAMPING_NAMES, SNAME_PARAMETER_NAMES
+from modelgen.model.fossen import (
+    CROSS_TERM_NAMES,
+    QUADRATIC_CROSS_NAMES,
+    QUADRATIC_DAMPING_NAMES,
+    SNAME_PARAMETER_NAMES,
+)
 from modelgen.model.model import Model
 from modelgen.model.validate import (
     MAX_UNIT_CHARS,
@@ -19,8 +24,11 @@ from modelgen.model.validate import (
     check_text,
 )
 
-#: Every parameter name of Fossen's model (SNAME notation): a set may give any of them.
-FOSSEN_PARAMETER_NAMES = (*SNAME_PARAMETER_NAMES, *QUADRATIC_DAMPING_NAMES)
+#: Every parameter name of Fossen's model (SNAME notation): a set may give any of them.  The
+#: cross and quadratic cross terms are there for vehicle files, whose reduced models drop some.
+FOSSEN_PARAMETER_NAMES = (
+    *SNAME_PARAMETER_NAMES, *QUADRATIC_DAMPING_NAMES, *CROSS_TERM_NAMES, *QUADRATIC_CROSS_NAMES,
+)  # fmt: skip
 PARAMS_DIR = Path(__file__).resolve().parent / "params"
 
 _ALLOWED_TOP = {"name", "source", "parameters", "documented_unphysical"}
@@ -55,12 +63,14 @@ class ParameterSet:
     notes: dict[str, str] = field(default_factory=dict)
     documented_unphysical: dict[str, str] = field(default_factory=dict)
     path: Path | None = None
+    #: Names the set may give that a model need not have (a vehicle file's fin coefficients).
+    optional: frozenset[str] = frozenset()
 
     def vector_for(self, model: Model) -> list[float]:
         """The values in the order of ``model.parameters``; every parameter must be given, and
         every name the set gives must be the model's or an SNAME name of Fossen's model (a
         shipped set serves several catalog models)."""
-        known = {s.name for s in model.parameters} | set(FOSSEN_PARAMETER_NAMES)
+        known = {s.name for s in model.parameters} | set(FOSSEN_PARAMETER_NAMES) | self.optional
         unknown = [k for k in self.values if k not in known]
         if unknown:
             close = difflib.get_close_matches(unknown[0], sorted(known), n=1)

@@ -21,6 +21,7 @@ from modelgen.model.fossen import (
     FORCE_NAMES,
     NU,
     QUADRATIC,
+    QUADRATIC_CROSS_TERMS,
     SNAME,
     TAU,
     TAU_E,
@@ -43,18 +44,23 @@ def apply(eq: VehicleEquations, *reductions: Reduction) -> VehicleEquations:
 
 
 def low_speed(eq: VehicleEquations) -> VehicleEquations:
-    """A1, relative low speed: quadratic damping is negligible, D(nu) is linear."""
-    return eq.substitute({s: 0 for s in QUADRATIC}, "A1 low speed: linear damping")
+    """A1, relative low speed: quadratic damping is negligible, D(nu) is linear.
+
+    Every term of second order in nu goes, the cross-flow and lift terms of a vehicle file too.
+    """
+    subs = {s: 0 for s in (*QUADRATIC, *QUADRATIC_CROSS_TERMS)}
+    return eq.substitute(subs, "A1 low speed: linear damping")
 
 
 def three_plane_symmetry(eq: VehicleEquations) -> VehicleEquations:
     """A2, symmetry about the three planes: the products of inertia vanish, M and D diagonal.
 
-    The cross added-mass and damping derivatives (Y_rdot, N_v, ...) vanish too; the catalog's
+    The cross added-mass and damping derivatives (Y_rdot, N_v, ...) vanish too, and so does
+    every quadratic term but the six nu_i |nu_i| of force i (N_vv, Y_uv, ...); the catalog's
     model has none, a vehicle file's may.
     """
     subs = {P["Ixy"]: 0, P["Ixz"]: 0, P["Iyz"]: 0}
-    subs.update({s: 0 for s in CROSS_TERMS})
+    subs.update({s: 0 for s in (*CROSS_TERMS, *QUADRATIC_CROSS_TERMS)})
     return eq.substitute(subs, "A2 symmetry about three planes: diagonal M and D")
 
 
@@ -134,9 +140,10 @@ def disturb(names: Iterable[str]) -> Reduction:
 
 
 # -- from equations to a Model -----------------------------------------------------------------
-def _ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
+def ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
+    """The Fossen parameters the matrices use, in the catalog's order."""
     used = set().union(*(m.free_symbols for m in mats))
-    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS) if s in used)
+    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS) if s in used)
 
 
 def _units(*names: str) -> tuple[tuple[str, str], ...]:
@@ -155,7 +162,7 @@ def _model_from_rhs(
     inputs = tuple(TAU[i] for i in eq.inputs if i in eq.dofs)
     dist = tuple(TAU_E[i] for i in eq.disturbances if i in eq.dofs)
     f, G, E = affine_split(rhs, states, inputs, dist)
-    params = _ordered_parameters(f, G, E)
+    params = ordered_parameters(f, G, E)
     units = dict(_units(*(s.name for s in (*states, *inputs, *dist, *params))))
     units.update(extra_units or {})
     return Model(

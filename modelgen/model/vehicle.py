@@ -1,10 +1,12 @@
 """Fossen-form vehicle files (TOML) -> derived, reduced models (format: ``docs/vehicle.md``).
 
 A vehicle file holds a vehicle's physical data: m, the inertia tensor, r_G, r_B, W, B, a full
-added-mass matrix M_A and a linear damping matrix D_l (optionally diagonal quadratic damping),
-each with its unit.  The model is derived by the catalog's own code, Fossen's equations
-(thesis eq. 2.5) through :func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by
-the assumptions A1-A4 of thesis section 2.3 and the DOF selection of :mod:`reduce`.
+added-mass matrix M_A and a linear damping matrix D_l (optionally quadratic damping, diagonal or
+a 6x6 table), or the same as SNAME derivatives (X_udot, X_u, X_u|u|, Y_uv, ...), thrusters and
+control surfaces, each with its unit.  The model is derived by the catalog's own code,
+Fossen's equations (thesis eq. 2.5) through
+:func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by the assumptions A1-A4
+of thesis section 2.3 and the DOF selection of :mod:`reduce`.
 
 Every number in the file becomes a named SNAME parameter with that value, so that the model
 stays symbolic in the vehicle's data exactly as the catalog models are; an off-diagonal added-mass
@@ -19,6 +21,7 @@ import tomllib
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from dataclasses import replace as dc_replace
 from pathlib import Path
 from typing import Any
 
@@ -32,13 +35,15 @@ from modelgen.model.fossen import (
     DAMPING_UNITS,
     ENVIRONMENT_NAMES,
     FORCE_NAMES,
-    QUADRATIC_DAMPING_NAMES,
+    POSITION_NAMES,
     UNITS,
     VELOCITY_NAMES,
     VehicleEquations,
     added_mass_name,
     damping_name,
+    derivative_unit,
     equations_from_matrices,
+    quadratic_name,
     rigid_body_mass,
     skew,
     symbol,
@@ -50,22 +55,24 @@ from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "vehicle": ("name", "description", "reference"),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
-    "added_mass": ("M_A",),
-    "damping": ("D_l", "quadratic"),
+    "added_mass": ("M_A", "derivatives"),
+    "damping": ("D_l", "quadratic", "derivatives"),
     "thrusters": (),  # one sub-table per thruster, any name
+    "fins": (),  # one sub-table per control surface, any name
     "models": (),  # one sub-table per model, any name
 }
 _THRUSTER_KEYS = ("position", "direction", "note")
+_FIN_KEYS = (*FORCE_NAMES, "note")
 _REQUIRED: dict[str, tuple[str, ...]] = {
     "vehicle": ("name",),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
-    "added_mass": ("M_A",),
-    "damping": ("D_l",),
+    "added_mass": (),  # M_A or derivatives, checked by the reader
+    "damping": (),  # D_l or derivatives
 }
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
-    "thrusters",
+    "thrusters", "fins",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -83,7 +90,18 @@ _REMOVES = {"A3": ("p", "q")}
 FRAMES = ("position-velocity", "body", "earth")
 
 # -- units: (kg, m, s) exponents, so that "N s/m" and "kg/s" are the same unit -------------------
-_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2)}
+#: rad is 1: SNAME tables write N_rdot in kg m^2/rad, and an angle has no dimension.
+_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2), "rad": (0, 0, 0)}
+
+# -- SNAME derivative names (Fossen 2011, section 6.4; SNAME 1950) --------------------------------
+_F, _V = "([XYZKMN])", "([uvwpqr])"
+_ADDED_MASS_RE = re.compile(rf"{_F}_{_V}dot")  # X_udot: force X per u_dot
+_LINEAR_RE = re.compile(rf"{_F}_{_V}")  # X_u: force X per u
+_ABS_RE = re.compile(rf"{_F}_{_V}\|{_V}\|")  # Y_v|r|: force Y per v |r|
+_ABS_FIRST_RE = re.compile(rf"{_F}_\|{_V}\|{_V}")  # Y_|r|v, the same term
+_PRODUCT_RE = re.compile(rf"{_F}_{_V}{_V}")  # Y_uv: force Y per u v (lift)
+#: A quadratic term: (force i, velocity j, velocity k, |nu_k| or nu_k) -> its SNAME coefficient.
+Quadratic = dict[tuple[int, int, int, bool], float]
 
 
 def dimension(unit: str) -> tuple[int, int, int] | None:
@@ -114,6 +132,16 @@ class ModelChoice:
     disturbances: tuple[str, ...] | None = None
     parameters: str = "symbolic"
     thrusters: bool = False
+    fins: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Fin:
+    """A control surface: deflection ``name`` (rad) gives the force c_i u^2 delta in row i
+    (SNAME Y_uudr: ``coefficients`` maps a force index to the name of its parameter)."""
+
+    name: str
+    coefficients: tuple[tuple[int, str], ...]
 
 
 @dataclass(frozen=True)
@@ -140,6 +168,7 @@ class Vehicle:
     units: dict[str, str]
     models: tuple[ModelChoice, ...] = field(default=())
     thrusters: tuple[Thruster, ...] = field(default=())
+    fins: tuple[Fin, ...] = field(default=())
 
     def allocation_matrix(self) -> sp.Matrix:
         """T (6 x thrusters), tau = T f: column i is [d_i; r_i x d_i] (Fossen 2011, eq. 11.11).
@@ -165,14 +194,65 @@ class Vehicle:
             "body": reduce.body_frame_model,
             "earth": reduce.earth_frame_model,
         }[choice.frame]
-        model = build(
+        if choice.fins:
+            return self._fin_model(choice, build)
+        model = self._derive(choice, build)
+        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def _derive(self, choice: ModelChoice, build) -> Model:
+        return build(
             self.reduced_equations(choice),
             choice.name,
             description=choice.description or self.description,
             reference=self.reference,
             default_parameter_set=str(self.path),
         )
-        return self._thruster_inputs(model) if choice.thrusters else model
+
+    def _fin_model(self, choice: ModelChoice, build) -> Model:
+        """The model with the fin deflections as further inputs: G gets M^-1 c u^2 per fin.
+
+        Derived once with every kept force as an input, whose columns of G then give the chosen
+        inputs (or the thrusters, through T) and the fins' forces c u^2 (rows of kept DOFs).
+        """
+        kept = tuple(FORCE_NAMES[VELOCITY_NAMES.index(d)] for d in choice.dofs)
+        full = self._derive(dc_replace(choice, inputs=kept, thrusters=False, fins=()), build)
+        G = sp.Matrix(full.G)
+        dropped = set(kept)
+        if choice.thrusters:
+            T = self.allocation_matrix()
+            rows = [FORCE_NAMES.index(f) for f in kept]
+            columns = G * T.extract(rows, list(range(T.cols)))
+            inputs = [symbol(t.name) for t in self.thrusters]
+            units = {t.name: "N" for t in self.thrusters}
+        else:
+            chosen = choice.inputs if choice.inputs is not None else kept
+            columns = G.extract(list(range(G.rows)), [kept.index(f) for f in chosen])
+            inputs = [symbol(f) for f in chosen]
+            units = {}
+            dropped -= set(chosen)
+        numeric = choice.parameters == "numeric"
+        fin_parameters = []
+        by_name = {fin.name: fin for fin in self.fins}
+        for name in choice.fins:
+            coefficients = dict(by_name[name].coefficients)
+            force = sp.zeros(len(kept), 1)
+            for row, f in enumerate(kept):
+                if (i := FORCE_NAMES.index(f)) in coefficients:
+                    c = coefficients[i]
+                    value = sp.Rational(repr(self.values[c])) if numeric else symbol(c)
+                    force[row] = value * symbol("u") ** 2
+                    fin_parameters += [] if numeric else [symbol(c)]
+            columns = columns.row_join(G * force)
+            inputs.append(symbol(name))
+            units[name] = "rad"
+        units.update({c.name: self.units[c.name] for c in fin_parameters})
+        G_new = sp.ImmutableMatrix(columns)
+        parameters = reduce.ordered_parameters(full.f, G_new, full.E) + tuple(fin_parameters)
+        kept_units = tuple((k, v) for k, v in full.units if k not in dropped)
+        return full.replace(
+            inputs=tuple(inputs), G=G_new, parameters=parameters,
+            units=kept_units + tuple(units.items()),
+        )  # fmt: skip
 
     def reduced_equations(self, choice: ModelChoice) -> VehicleEquations:
         """Fossen's equations under the choice's assumptions, DOFs, inputs and disturbances."""
@@ -214,9 +294,10 @@ class Vehicle:
 
     def parameter_set(self) -> ParameterSet:
         """The file's values as a parameter set (what ``--params FILE`` gives)."""
+        fins = frozenset(c for fin in self.fins for _, c in fin.coefficients)
         return ParameterSet(
             name=self.name, source=str(self.path), values=dict(self.values),
-            units=dict(self.units), path=self.path,
+            units=dict(self.units), path=self.path, optional=fins,
         )  # fmt: skip
 
     def _choice(self, name: str | None) -> ModelChoice:
@@ -307,6 +388,9 @@ class _Reader:
         M_A = self.added_mass(values)
         D = self.damping(values)
         self.check_positive_definite(M_RB, M_A, values, allow_unphysical)
+        units = {n: UNITS[n] for n in values}
+        thrusters = self.thrusters()
+        fins = self.fins(values, units, {t.name for t in thrusters})
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
         if not name.isidentifier():
@@ -321,9 +405,10 @@ class _Reader:
             M_A=sp.ImmutableMatrix(M_A),
             D=sp.ImmutableMatrix(D),
             values=values,
-            units={n: UNITS[n] for n in values},
+            units=units,
             models=self.models(name),
-            thrusters=self.thrusters(),
+            thrusters=thrusters,
+            fins=fins,
         )
 
     def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
@@ -434,39 +519,151 @@ class _Reader:
             raise at.error("the inertia tensor must be positive definite")
         return inertia
 
+    def one_of(self, section: str, keys: tuple[str, str]) -> str:
+        """The one of ``keys`` that ``section`` gives (a matrix or its SNAME derivatives)."""
+        given = [k for k in keys if k in self.table(section)]
+        if len(given) != 1:
+            what = "gives both" if given else "needs one of"
+            raise self.at(section).error(f"{what} {keys[0]} and {keys[1]}")
+        return given[0]
+
     def added_mass(self, values: dict[str, float]) -> sp.Matrix:
         """M_A: diagonal entries always parameters, off-diagonal ones when non-zero."""
         at = self.at("added_mass", "M_A")
-        MA = self.quantity("added_mass", "M_A", (6, 6), ADDED_MASS_UNITS)
-        self.check_symmetric(MA, at)
+        if self.one_of("added_mass", ("M_A", "derivatives")) == "M_A":
+            MA = self.quantity("added_mass", "M_A", (6, 6), ADDED_MASS_UNITS)
+            self.check_symmetric(MA, at)
+        else:
+            MA = self.added_mass_derivatives()
         out = sp.zeros(6, 6)
         for i in range(6):
             for j in range(i, 6):
                 if i == j or MA[i, j] != 0:
                     name = added_mass_name(i, j)
-                    values[name] = -float(MA[i, j])  # SNAME: M_A[i, j] = -X_udot, ...
+                    values[name] = -float(MA[i, j]) + 0.0  # SNAME: -X_udot, ...; no -0.0
                     out[i, j] = out[j, i] = -symbol(name)
         return out
 
+    def derivatives(self, section: str) -> dict[str, Any]:
+        table = self.table(section).get("derivatives")
+        if not isinstance(table, dict) or not table:
+            raise self.at(section, "derivatives").error("must be a table of SNAME derivatives")
+        return table
+
+    def added_mass_derivatives(self) -> np.ndarray:
+        """M_A from ``[added_mass.derivatives]``: M_A[i][j] = -(force i)_(velocity j dot).
+
+        M_A is symmetric, so Y_rdot also gives M_A[5][1]; N_vdot, if given too, must equal it.
+        """
+        key = ("added_mass", "derivatives")
+        MA, given = np.zeros((6, 6)), {}
+        for name in self.derivatives("added_mass"):
+            match = _ADDED_MASS_RE.fullmatch(name)
+            if not match:
+                raise self.at(*key, name).error(
+                    "not an added-mass derivative: write force (X Y Z K M N), '_', velocity "
+                    "(u v w p q r) and 'dot', e.g. X_udot or Y_rdot"
+                )
+            i, j = FORCE_NAMES.index(match[1]), VELOCITY_NAMES.index(match[2])
+            unit = derivative_unit(i, j, acceleration=True)
+            value = float(self.quantity(key, name, (), unit))
+            other = f"{FORCE_NAMES[j]}_{VELOCITY_NAMES[i]}dot"
+            if other in given and abs(given[other] - value) > 1e-12 * max(1, abs(value)):
+                raise self.at(*key, name).error(
+                    f"M_A must be symmetric: {name} = {value:g} but {other} = {given[other]:g}"
+                )
+            given[name] = value
+            MA[i, j] = MA[j, i] = -value
+        return MA
+
     def damping(self, values: dict[str, float]) -> sp.Matrix:
-        """D(nu) = D_l + diag(quadratic) |nu| (Fossen 2011, eq. 6.62 without cross terms)."""
-        DL = self.quantity("damping", "D_l", (6, 6), DAMPING_UNITS)
+        """D(nu) = D_l + the quadratic terms (Fossen 2011, eqs. 6.59-6.62), from the matrices or
+        from ``[damping.derivatives]``; D(nu) nu is then minus the hydrodynamic force."""
+        table = self.table("damping")
+        if "D_l" not in table and "derivatives" not in table:
+            raise self.at("damping").error("needs D_l or derivatives")
+        DL = np.zeros((6, 6))
+        if "D_l" in table:
+            DL = self.quantity("damping", "D_l", (6, 6), DAMPING_UNITS)
+        quadratic = self.quadratic_matrix() if "quadratic" in table else {}
+        if "derivatives" in table:
+            self.damping_derivatives(DL, quadratic, linear_given="D_l" in table)
         out = sp.zeros(6, 6)
         for i in range(6):
             for j in range(6):
                 if i == j or DL[i, j] != 0:
                     name = damping_name(i, j)
-                    values[name] = -float(DL[i, j])
+                    values[name] = -float(DL[i, j]) + 0.0  # no -0.0
                     out[i, j] = -symbol(name)
-        if "quadratic" in self.table("damping"):
-            units = ("kg/m",) * 3 + ("kg m^2",) * 3
-            quad = self.quantity("damping", "quadratic", (6,), units)
-            for k, (name, nu) in enumerate(
-                zip(QUADRATIC_DAMPING_NAMES, VELOCITY_NAMES, strict=True)
-            ):
-                values[name] = -float(quad[k])
-                out[k, k] -= symbol(name) * sp.Abs(symbol(nu))
+        for (i, j, k, absolute), coefficient in quadratic.items():
+            name = quadratic_name(i, j, k, absolute)
+            values[name] = coefficient
+            if absolute:  # coefficient * nu_j |nu_k|
+                out[i, j] -= symbol(name) * sp.Abs(symbol(VELOCITY_NAMES[k]))
+            else:  # coefficient * nu_j nu_k, put in the column of the later velocity
+                first, second = sorted((j, k))
+                out[i, second] -= symbol(name) * symbol(VELOCITY_NAMES[first])
         return out
+
+    def quadratic_matrix(self) -> Quadratic:
+        """``quadratic``: 6 coefficients d_i of d_i |nu_i| nu_i, or a 6x6 table whose [i][j] is
+        minus force i's coefficient of nu_j |nu_j| (its diagonal always kept)."""
+        raw = self.table("damping")["quadratic"]
+        value = raw.get("value") if isinstance(raw, dict) else None
+        if isinstance(value, list) and value and isinstance(value[0], list):
+            units = ("kg/m", "kg m", "kg", "kg m^2")  # the blocks tt, tr, rt, rr
+            Q = self.quantity("damping", "quadratic", (6, 6), units)
+            return {(i, j, j, True): -float(Q[i, j]) + 0.0
+                    for i in range(6) for j in range(6) if i == j or Q[i, j] != 0}  # fmt: skip
+        units = ("kg/m",) * 3 + ("kg m^2",) * 3
+        quad = self.quantity("damping", "quadratic", (6,), units)
+        return {(k, k, k, True): -float(quad[k]) + 0.0 for k in range(6)}
+
+    def damping_derivatives(self, DL: np.ndarray, quadratic: Quadratic, linear_given: bool):
+        """Fill D_l (D_l[i][j] = -X_u, ...) and the quadratic terms from the SNAME derivatives
+        X_u (linear), X_u|u| or Y_v|r| or Y_|r|v (nu_j |nu_k|), and Y_uv (the product u v)."""
+        key = ("damping", "derivatives")
+        seen: dict[str, str] = {}
+        for name in self.derivatives("damping"):
+            term, unit = self.damping_term(name)
+            value = float(self.quantity(key, name, (), unit))
+            i, j, k, absolute = term
+            canonical = damping_name(i, j) if k < 0 else quadratic_name(i, j, k, absolute)
+            if canonical in seen:
+                raise self.at(*key, name).error(f"the same term as {seen[canonical]}")
+            seen[canonical] = name
+            if k < 0:
+                if linear_given:
+                    raise self.at(*key, name).error(
+                        "a linear derivative besides damping.D_l: give D_l one way"
+                    )
+                DL[i, j] = -value
+            elif (i, j, k, absolute) in quadratic or (i, k, j, absolute) in quadratic:
+                raise self.at(*key, name).error("also given by damping.quadratic")
+            else:
+                quadratic[(i, j, k, absolute)] = value
+
+    def damping_term(self, name: str) -> tuple[tuple[int, int, int, bool], str]:
+        """(force i, velocity j, velocity k or -1 if linear, |nu_k|?) of a derivative, its unit."""
+        force, vel = FORCE_NAMES.index, VELOCITY_NAMES.index
+        if match := _LINEAR_RE.fullmatch(name):
+            i, j = force(match[1]), vel(match[2])
+            return (i, j, -1, False), derivative_unit(i, j)
+        if (match := _ABS_RE.fullmatch(name)) or (match := _ABS_FIRST_RE.fullmatch(name)):
+            i, a, b = force(match[1]), vel(match[2]), vel(match[3])
+            j, k = (a, b) if _ABS_RE.fullmatch(name) else (b, a)
+            return (i, j, k, True), derivative_unit(i, j, k)
+        if (match := _PRODUCT_RE.fullmatch(name)) and match[2] != match[3]:
+            i, j, k = force(match[1]), vel(match[2]), vel(match[3])
+            return (i, j, k, False), derivative_unit(i, j, k)
+        at = self.at("damping", "derivatives", name)
+        if match:
+            raise at.error(f"{name} would be a square; write {match[1]}_{match[2]}|{match[2]}| "
+                           f"for {match[2]}|{match[2]}|")  # fmt: skip
+        raise at.error(
+            "not a damping derivative: write force (X Y Z K M N), '_' and velocity (u v w p q r) "
+            "as in X_u, X_u|u|, Y_v|r| or Y_uv"
+        )
 
     def check_symmetric(self, A: np.ndarray, at: _Where) -> None:
         i, j = np.unravel_index(np.argmax(np.abs(A - A.T)), A.shape)
@@ -491,6 +688,35 @@ class _Reader:
             )
         loc = self.at("added_mass", "M_A")
         warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
+
+    def fins(self, values: dict[str, float], units: dict[str, str], taken: set[str]):
+        """``[fins.NAME]``: a control surface with deflection NAME (rad) whose force in row i
+        is c_i u^2 NAME (Prestero's Y_uudr); each c_i becomes the parameter ``Y_uuNAME``."""
+        tables = self.data.get("fins", {})
+        if not isinstance(tables, dict):
+            raise self.at("fins").error("must hold [fins.NAME] tables")
+        reserved = {*POSITION_NAMES, *VELOCITY_NAMES, *FORCE_NAMES, *ENVIRONMENT_NAMES, *UNITS}
+        out = []
+        for name in tables:
+            key = ("fins", name)
+            self.check_keys(key, _FIN_KEYS)
+            if not name.isidentifier() or name in reserved | taken or re.fullmatch(r"t\d+", name):
+                raise self.at(*key).error(
+                    f"fin name {name!r} must be an identifier that names no state, force, "
+                    "parameter or thruster (nor t1, t2, ...: the generated code's temporaries)"
+                )
+            coefficients = []
+            for i, force in enumerate(FORCE_NAMES):
+                if force in self.table(*key):
+                    parameter = f"{force}_uu{name}"
+                    unit = derivative_unit(i, 0, 0)  # force per u^2 rad (rad = 1)
+                    values[parameter] = float(self.quantity(key, force, (), unit))
+                    units[parameter] = unit
+                    coefficients.append((i, parameter))
+            if not coefficients:
+                raise self.at(*key).error("gives no force (X, Y, Z, K, M or N)")
+            out.append(Fin(name, tuple(coefficients)))
+        return tuple(out)
 
     def thrusters(self) -> tuple[Thruster, ...]:
         tables = self.data.get("thrusters", {})
@@ -555,7 +781,17 @@ class _Reader:
             disturbances=self.names(key, "disturbances", kept_env, None),
             parameters=self.choose(key, "parameters", PARAMETER_MODES),
             thrusters=self.thruster_flag(key),
+            fins=self.fin_choice(key, dofs, frame),
         )
+
+    def fin_choice(self, key: tuple[str, ...], dofs, frame: str) -> tuple[str, ...]:
+        names = self.names(key, "fins", tuple(self.data.get("fins", {})), ())
+        if names and "u" not in dofs:
+            raise self.at(*key, "fins").error("a fin's force needs the surge speed u: keep u")
+        if names and frame == "earth":
+            raise self.at(*key, "fins").error("fins need u as a state: frame body or "
+                                              "position-velocity")  # fmt: skip
+        return names
 
     def thruster_flag(self, key: tuple[str, ...]) -> bool:
         table = self.table(*key)

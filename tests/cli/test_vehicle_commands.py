@@ -5,11 +5,13 @@ import subprocess
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
 from modelgen.cli import main
 from tests.codegen.conftest import STRICT_FLAGS, require_compiler
+from tests.model.test_remus100 import CRUISE, prestero_horizontal
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
 LATERAL = f"{EXAMPLE}#thesis_lateral_2dof"
@@ -101,12 +103,27 @@ def test_a_thruster_direction_that_is_not_a_unit_vector_exits_non_zero(tmp_path)
     assert str(path) in line and "thrusters.aft.direction: must be a unit vector" in line
 
 
-@pytest.mark.parametrize("name", ["bluerov2_6dof", "bluerov2_body_4dof"])
-def test_build_writes_strict_c99_for_the_bluerov(tmp_path, name):
+@pytest.mark.parametrize(
+    "vehicle, name",
+    [
+        ("bluerov2_heavy.toml", "bluerov2_6dof"),
+        ("bluerov2_heavy.toml", "bluerov2_body_4dof"),
+        ("remus100.toml", "remus100_6dof"),  # its horizontal model: tests/verify/
+    ],
+)
+def test_build_writes_strict_c99_for_the_published_vehicles(tmp_path, vehicle, name):
     require_compiler("gcc")
-    bluerov = EXAMPLE.parent / "bluerov2_heavy.toml"
-    result = run("build", "--model", f"{bluerov}#{name}", "--out", str(tmp_path))
+    result = run("build", "--model", f"{EXAMPLE.parent / vehicle}#{name}", "--out", str(tmp_path))
     assert result.exit_code == 0, result.output
     src = tmp_path / name / f"{name}.c"
     cmd = ["gcc", *STRICT_FLAGS, "-c", str(src), "-o", str(tmp_path / "m.o")]
     subprocess.run(cmd, check=True, capture_output=True)
+
+
+def test_linearize_takes_a_reduced_model_whose_file_has_cross_terms():
+    """The REMUS file gives Z_qdot, N_v|v|, ... that its horizontal model drops: still valid."""
+    remus = EXAMPLE.parent / "remus100.toml"
+    result = run("linearize", f"{remus}#remus100_horizontal", "--at", f"u={CRUISE}", "--json")
+    assert result.exit_code == 0, result.output
+    A = np.array(json.loads(result.stdout)["A"], float)
+    np.testing.assert_allclose(A, prestero_horizontal(CRUISE), atol=1e-12)
