@@ -75,6 +75,7 @@ from modelgen.controllers.base import (
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Flag, Matrix, Number, Vector, WordOrNumber
 from modelgen.controllers.sta import sigmoid_slope, sta_block
+from modelgen.controllers.sta_discrete import chattering, converged_at, settle_band
 from modelgen.controllers.tracking import weights_function
 from modelgen.errors import ModelgenError
 
@@ -118,9 +119,6 @@ LAMBDA_1_MARGIN = 2.0
 #: measured positions (eq. 6.3, section 6.4).
 VELOCITY_SOURCES = ("true", "sta")
 
-#: An STA velocity estimate has "converged" once |gamma2 - x_b| stays within this fraction of
-#: the channel's peak |x_b| over the run (modelgen's reading, docs/verification.md).
-STA_BAND = 0.02
 
 _PREFIX = "_mg_"  # the code generator's reserved prefix for intermediates (layer rule)
 
@@ -862,19 +860,20 @@ class NeuroFuzzyController(Controller):
         return out
 
     def sta_metrics(self, t: np.ndarray, x: np.ndarray, gamma: np.ndarray) -> dict[str, Any]:
-        """Per position channel: the time from which the velocity estimate gamma2 stays within
-        :data:`STA_BAND` of the channel's peak |x_b| (``t_converged``), the RMS estimate error
-        from then on (``chattering_rms``) and the peak estimate error."""
+        """Per position channel, by the chapter 6 rule of
+        :func:`modelgen.controllers.sta_discrete.judge`: the time from which the velocity
+        estimate gamma2 stays within max(10 % of the peak |x_b|, 4 x the error's RMS over the
+        run's second half) (``t_converged``), the RMS estimate error from then on
+        (``chattering_rms``), the peak estimate error and the peak acceleration."""
         n, out = self.n, {"t_converged": {}, "chattering_rms": {}, "peak_error": {},
                           "band": {}, "max_acceleration": {}}  # fmt: skip
         for i, s in enumerate(self.xa):
-            v, err = x[:, n + i], np.abs(gamma[:, 2 * i + 1] - x[:, n + i])
-            band = STA_BAND * float(np.abs(v).max()) if np.abs(v).max() > 0 else STA_BAND
-            tc = settling_time(t, err, band)
-            after = err[t >= tc] if tc is not None else err[-1:]
+            v, err = x[:, n + i], gamma[:, 2 * i + 1] - x[:, n + i]
+            band = settle_band(err, float(np.abs(v).max()))
+            tc = converged_at(t, err, band)
             out["t_converged"][s.name] = tc
-            out["chattering_rms"][s.name] = float(np.sqrt(np.mean(after**2)))
-            out["peak_error"][s.name] = float(err.max())
+            out["chattering_rms"][s.name] = chattering(t, err, tc)
+            out["peak_error"][s.name] = float(np.abs(err).max())
             out["band"][s.name] = band
             # eq. 6.3 bounds |gamma2'| by k2: an estimate cannot follow a faster acceleration
             # (sampled, so a lower estimate of the peak)
@@ -882,10 +881,10 @@ class NeuroFuzzyController(Controller):
             out["max_acceleration"][s.name] = float(acc.max())
         tcs = list(out["t_converged"].values())
         out["t_converged_max"] = None if None in tcs else float(max(tcs))
-        out["rule"] = (f"converged: |gamma2 - x_b| within {STA_BAND:g} x max |x_b| for good; "
-                       "chattering_rms: the RMS of gamma2 - x_b from then on; "
-                       "max_acceleration: max |x_b'| on the samples, against |gamma2'| <= k2 "
-                       "(eq. 6.3)")  # fmt: skip
+        out["rule"] = ("converged: |gamma2 - x_b| within max(10 % of max |x_b|, 4 x its RMS over "
+                       "the second half) for good (sta_discrete.settle_band); chattering_rms: the "
+                       "RMS of gamma2 - x_b from then on; max_acceleration: max |x_b'| on the "
+                       "samples, against |gamma2'| <= k2 (eq. 6.3)")  # fmt: skip
         out["gains"] = dict(zip((s.name for s in self.xa), self.sta_gains(), strict=True))
         return out
 

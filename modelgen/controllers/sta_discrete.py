@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from modelgen.analysis.metrics import settling_time
+
 __all__ = [
     "SLOPE_CONSTANT",
     "linear_frequency",
@@ -133,11 +135,7 @@ def settle_band(error: np.ndarray, peak: float, rel: float = 0.1, spread: float 
 
 def converged_at(t: np.ndarray, error: np.ndarray, band: float) -> float | None:
     """The first time after which |error| stays within ``band`` to the end (None: never)."""
-    outside = np.nonzero(np.abs(error) > band)[0]
-    if len(outside) == 0:
-        return float(t[0])
-    k = outside[-1] + 1
-    return float(t[k]) if k < len(t) else None
+    return settling_time(t, np.abs(error), band)
 
 
 def chattering(t: np.ndarray, error: np.ndarray, t_conv: float | None) -> float | None:

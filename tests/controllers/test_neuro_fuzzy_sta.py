@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from modelgen.codegen.controllers import symbolic_functions
-from modelgen.controllers.neuro_fuzzy import STA_BAND, NeuroFuzzyController
+from modelgen.controllers.neuro_fuzzy import NeuroFuzzyController
 from modelgen.controllers.scenario import load_scenario
 from modelgen.errors import ModelgenError
 from modelgen.verify.closed_loop import ReferenceBackend
@@ -95,18 +95,23 @@ def test_initial_weights_and_estimates_are_the_printed_ones(controllers):
 
 
 def test_sta_metrics_read_convergence_and_chattering(controllers):
+    # the chapter 6 rule: the band is max(10 % of the peak velocity, 4 x the error's RMS over
+    # the second half of the run); converged once the error stays inside it
     ctrl = controllers["neuro_fuzzy"]
     t = np.linspace(0.0, 1.0, 1001)
-    v = np.sin(t)  # a velocity whose peak on [0, 1] is sin(1)
+    v = np.sin(t)
     err = np.where(t < 0.25, 0.5, 1e-3 * np.cos(400 * t))
     x = np.column_stack([np.zeros_like(t), np.zeros_like(t), v, v])
     gamma = np.column_stack([np.zeros_like(t), v + err, np.zeros_like(t), v])
     m = ctrl.sta_metrics(t, x, gamma)
-    assert STA_BAND * math.sin(1.0) > 1e-3  # the chattering lies inside the band
+    band = max(0.1 * math.sin(1.0), 4 * math.sqrt(np.mean(err[500:] ** 2)))
+    assert m["band"]["x"] == pytest.approx(band)
+    assert 1e-3 < band < 0.5
     assert m["t_converged"] == {"x": 0.25, "z": 0.0}
     after = err[t >= 0.25]
     assert m["chattering_rms"]["x"] == pytest.approx(math.sqrt(np.mean(after**2)))
     assert m["t_converged_max"] == 0.25
+    assert m["max_acceleration"]["x"] == pytest.approx(1.0, abs=1e-3)  # max |cos t| on [0, 1]
 
 
 def test_sta_needs_its_gains(scenario):
