@@ -49,7 +49,15 @@ from modelgen.controllers.schema import Choice, Number, Text, Vector
 from modelgen.controllers.sta import levant_gains, sigmoid_slope, sta_block
 from modelgen.errors import ModelgenError
 
-__all__ = ["PlaneDecomposition", "decompose", "Backstepping", "MONITOR_FUNCTION", "GAIN_NAMES"]
+__all__ = [
+    "PlaneDecomposition",
+    "decompose",
+    "Backstepping",
+    "MONITOR_FUNCTION",
+    "GAIN_NAMES",
+    "CLAIMS",
+    "claim_verdicts",
+]
 
 #: The extra function that returns V1, V1', e_V1 and det G along a run (role ``monitor``).
 MONITOR_FUNCTION = "appd_signals"
@@ -230,11 +238,15 @@ class Backstepping(Controller):
         vx, vy, vz = self.vhat
         sub = {xd: vx, yd: vy, zd: vz}
         defs: list[tuple[sp.Symbol, sp.Expr]] = []
+        trig: dict[sp.Expr, sp.Symbol] = {}
 
         def let(name: str, expr: sp.Expr) -> sp.Symbol:
             sym = sp.Symbol(f"{_PREFIX}{name}", real=True)
-            defs.append((sym, sp.sympify(expr)))
+            defs.append((sym, sp.sympify(expr).subs(trig)))
             return sym
+
+        # cos psi and sin psi once: every piece below is full of them
+        trig = {sp.cos(psi): let("cpsi", sp.cos(psi)), sp.sin(psi): let("spsi", sp.sin(psi))}
 
         Gx = [[sp.sympify(P.G[i, j]).subs(sub) for j in (0, 1)] for i in (0, 1)]
         fx = [sp.sympify(e).subs(sub) for e in P.f]
@@ -242,9 +254,18 @@ class Backstepping(Controller):
         f = [let(f"f{i + 1}", fx[i]) for i in (0, 1)]
         e, ed = [x - r[0], y - r[1]], [vx - rd[0], vy - rd[1]]
         w = [let(f"w{i + 1}", rdd[i] - f[i] - kp * e[i] - kd * ed[i]) for i in (0, 1)]
-        M = G.T * G + eps**2 * (G[0, 1] ** 2 + G[1, 1] ** 2) * sp.eye(2)
-        Vx = M.adjugate() * G.T * sp.Matrix(w) / M.det()
-        V1, X = let("V1", Vx[0]), let("X", Vx[1])
+        # the damped normal equations M V = G^T w, M = G^T G + eps^2 |g_X|^2 I, solved in
+        # intermediates (Cramer's rule), and V1' from their derivative M V' = (G^T w)' - M' V:
+        # the same exact V1' as differentiating M^-1 G^T w, at a fraction of the cost
+        c = G[0, 1] ** 2 + G[1, 1] ** 2
+        m11 = let("M11", G[0, 0] ** 2 + G[1, 0] ** 2 + eps**2 * c)
+        m12 = let("M12", G[0, 0] * G[0, 1] + G[1, 0] * G[1, 1])
+        m22 = let("M22", c * (1 + eps**2))
+        det_m = let("detM", m11 * m22 - m12**2)
+        b1 = let("b1", G[0, 0] * w[0] + G[1, 0] * w[1])
+        b2 = let("b2", G[0, 1] * w[0] + G[1, 1] * w[1])
+        V1 = let("V1", (m22 * b1 - m12 * b2) / det_m)
+        X = let("X", (m11 * b2 - m12 * b1) / det_m)
         # the closed-loop rates: psi' measured, x'' = f1 + G11 psi' + G12 X (eq. 8.56, X = V2)
         acc = [let(f"a{i + 1}", f[i] + G[i, 0] * psid + G[i, 1] * X) for i in (0, 1)]
         rates = {psi: psid, vx: acc[0], vy: acc[1]}
@@ -252,15 +273,23 @@ class Backstepping(Controller):
         def dot(expr: sp.Expr) -> sp.Expr:
             return sum(sp.diff(expr, q) * dq for q, dq in rates.items())
 
-        Gd = {G[i, j]: let(f"G{i + 1}{j + 1}_dot", dot(Gx[i][j])) for i in (0, 1) for j in (0, 1)}
-        wd = {
-            w[i]: let(f"w{i + 1}_dot", rddd[i] - dot(fx[i]) - kp * ed[i] - kd * (acc[i] - rdd[i]))
+        Gd = sp.Matrix(2, 2, lambda i, j: let(f"G{i + 1}{j + 1}_dot", dot(Gx[i][j])))
+        wd = [
+            let(f"w{i + 1}_dot", rddd[i] - dot(fx[i]) - kp * ed[i] - kd * (acc[i] - rdd[i]))
             for i in (0, 1)
-        }
-        V1dot = let("V1_dot", sum(sp.diff(Vx[0], q) * dq for q, dq in {**Gd, **wd}.items()))
+        ]
+        cd = 2 * (G[0, 1] * Gd[0, 1] + G[1, 1] * Gd[1, 1])
+        m11d = 2 * (G[0, 0] * Gd[0, 0] + G[1, 0] * Gd[1, 0]) + eps**2 * cd
+        m12d = Gd[0, 0] * G[0, 1] + G[0, 0] * Gd[0, 1] + Gd[1, 0] * G[1, 1] + G[1, 0] * Gd[1, 1]
+        m22d = cd * (1 + eps**2)
+        res1 = let("r1", Gd[0, 0] * w[0] + Gd[1, 0] * w[1] + G[0, 0] * wd[0] + G[1, 0] * wd[1]
+                   - m11d * V1 - m12d * X)  # fmt: skip
+        res2 = let("r2", Gd[0, 1] * w[0] + Gd[1, 1] * w[1] + G[0, 1] * wd[0] + G[1, 1] * wd[1]
+                   - m12d * V1 - m22d * X)  # fmt: skip
+        V1dot = let("V1_dot", (m22 * res1 - m12 * res2) / det_m)
         eV1 = psid - V1
-        N = (V1dot - fx[3] - kv1 * eV1) / P.g4N
-        Z = (rdd[2] - fx[2] - kpz * (z - r[2]) - kdz * (vz - rd[2])) / P.g3Z
+        N = ((V1dot - fx[3] - kv1 * eV1) / P.g4N).subs(trig)
+        Z = ((rdd[2] - fx[2] - kpz * (z - r[2]) - kdz * (vz - rd[2])) / P.g3Z).subs(trig)
         self._defs = tuple(defs)
         return {"X": X, "Z": Z, "N": N, "V1": V1, "V1dot": V1dot, "eV1": eV1, "detG": G.det()}
 
@@ -434,71 +463,149 @@ class Backstepping(Controller):
                 out["sta"] = {n: c for n, c in zip("xyz", self.sta_gains(), strict=True)}
         return out
 
+    def run_metrics(self, run: CaseRun) -> dict[str, Any]:
+        """Peaks of |V1| and of each input (|N| above all: K_V1 = 1000 is aggressive), and the
+        verdicts on the appendix's claims (:func:`claim_verdicts`) under ``claims``."""
+        mon = run.metrics.get("monitor", {}).get(MONITOR_FUNCTION, {})
+        u = np.asarray(run.samples.get("u", np.zeros((0, len(_INPUTS)))), dtype=float)
+        fin = u[np.all(np.isfinite(u), axis=1)]
+        names = [s.name for s in self.model.inputs]
+        peaks = {n: float(np.abs(fin[:, j]).max()) if len(fin) else None
+                 for j, n in enumerate(names)}  # fmt: skip
+        return {
+            "peak_abs_V1": (mon.get("peak_abs") or [None])[0],
+            "peak_abs_input": peaks,
+            "claims": claim_verdicts(run),
+        }
+
+    def figures(self, sig: dict[str, Any]) -> list[dict[str, Any]]:
+        """Figures 8.1-8.5 as data (drawn by the verifier's report): the STA estimates against
+        the true velocities, the x-y path against the reference, the tracking errors, and V1,
+        X, N, Z. ``sig``: a run's samples (``t``, ``x``, ``xr``, ``u``, ``blocks``,
+        ``monitor``)."""
+        t, x, xr, u = (np.asarray(sig[k], dtype=float) for k in ("t", "x", "xr", "u"))
+        idx = [list(self.model.states).index(p) for p in self.parts.pos]
+        pos, vel = x[:, idx[:3]], x[:, [list(self.model.states).index(v) for v in
+                                        self.parts.vel[:3]]]  # fmt: skip
+        ref = xr[:, idx[:3]]
+        out = []
+        if self.gamma and "sta" in sig.get("blocks", {}):
+            est = np.asarray(sig["blocks"]["sta"], dtype=float)[:, 1::2]
+            out.append({"file": "sta", "title": "STA velocity estimates (fig. 8.1)", "panels": [
+                {"ylabel": f"{n}' [m/s]", "series": [("true", t, vel[:, i], "-"),
+                                                     ("STA estimate", t, est[:, i], "--")]}
+                for i, n in enumerate("xyz")]})  # fmt: skip
+        out.append({"file": "path", "title": "x-y path (figs. 8.2, 8.5)", "xlabel": "x [m]",
+                    "panels": [{"ylabel": "y [m]", "series": [
+                        ("reference", ref[:, 0], ref[:, 1], "k--"),
+                        ("vehicle", pos[:, 0], pos[:, 1], "-")]}]})  # fmt: skip
+        out.append({"file": "errors", "title": "tracking errors (fig. 8.3)", "panels": [
+            {"ylabel": f"e_{n} [m]", "series": [(f"e_{n}", t, pos[:, i] - ref[:, i], "-")]}
+            for i, n in enumerate("xyz")]})  # fmt: skip
+        v1 = np.asarray(sig.get("monitor", {}).get(MONITOR_FUNCTION, np.full((len(t), 4),
+                                                                             np.nan)))  # fmt: skip
+        names = [s.name for s in self.model.inputs]
+        panels = [{"ylabel": "V1 [rad/s]", "series": [("V1", t, v1[:, 0], "-")]}]
+        panels += [{"ylabel": n, "series": [(n, t, u[:, names.index(n)], "-")]}
+                   for n in ("X", "N", "Z")]  # fmt: skip
+        out.append({"file": "controls", "title": "V1, X, N, Z (fig. 8.4)", "panels": panels})
+        return out
+
     def checks(self, run: CaseRun) -> list[CaseCheck]:
-        """The run's outcome and the appendix's claims, each a recorded verdict (a finding
-        passes when the run established it): "the tracking errors converge near the origin"
-        (rule: the final position error within 1 % of ||e(0)||), "robust under the
-        disturbances" (the same, with tau_E acting: every run here has it), "e_V1 -> 0"
-        (final |e_V1| within 1 % of its peak). A run that breaks down refutes all three."""
+        """The run's outcome, and each claim's verdict recorded (:func:`claim_verdicts`; a
+        finding passes when the run established it)."""
         m = run.metrics
-        ok = m["status"] == "ok"
-        mon = m.get("monitor", {}).get(MONITOR_FUNCTION, {})
-        peak = mon.get("peak_abs") or [float("nan")] * 4
-        final = mon.get("final_abs") or [float("nan")] * 4
-        min_det = (mon.get("min_abs") or [float("nan")] * 4)[3]
-        how = (
-            f"status {m['status']}"
-            + ("" if ok else f" at t = {m['t_event']:.4g} s")
-            + f"; over [0, {m['t_end']:.4g}] s: peak |V1| = {peak[0]:.4g} rad/s, peak "
-            f"|V1'| = {peak[1]:.4g} rad/s^2, min |det G| = {min_det:.3g}, "
-            f"last |det G| = {final[3]:.3g}"
-        )
         out = [
             CaseCheck(
                 "outcome_reported",
                 m["status"] in ("ok", "integration_failed"),
-                how,
+                _how(m),
                 "closed-loop outcome reported (finding when it breaks down)",
             )
         ]
-        near = ok and m["final_error"] <= 0.01 * run.initial_error
-        verdict = "CONFIRMED" if near else "REFUTED"
-        if ok and m["t_end"] < CLAIM_TIME_S:
-            verdict = f"NOT CHECKED (the run ends at {m['t_end']:.4g} s < {CLAIM_TIME_S:g} s)"
-        detail = (
-            f"final ||e_xyz|| = {m['final_error']:.4g} m vs 1 % of ||e(0)|| = "
-            f"{0.01 * run.initial_error:.4g} m; per-axis IAE {_fmt(m.get('iae_vector'))}"
-            f"; {how}"
-        )
-        out.append(
-            CaseCheck(
-                "claim_near_origin",
-                True,
-                f"'the tracking errors converge near the origin': {verdict}: {detail}",
-                "claim verdict recorded",
+        claims = m.get("claims") or claim_verdicts(run)
+        for cid, c in claims.items():
+            out.append(
+                CaseCheck(
+                    f"claim_{cid}",
+                    True,
+                    f"'{c['text']}': {c['verdict']}: {c['evidence']}",
+                    "claim verdict recorded",
+                )
             )
-        )
-        out.append(
-            CaseCheck(
-                "claim_robust",
-                True,
-                f"'robust under the disturbances' (tau_E = "
-                f"0.001 sin(0.1 t) on all channels in this run): {verdict}: {detail}",
-                "claim verdict recorded",
-            )
-        )
-        ev_ok = ok and final[2] <= 0.01 * peak[2]
-        out.append(
-            CaseCheck(
-                "claim_eV1",
-                True,
-                f"'e_V1 -> 0': {'CONFIRMED' if ev_ok else 'REFUTED'}: final |e_V1| "
-                f"= {final[2]:.3g} rad/s, peak {peak[2]:.3g} rad/s (rule: final <= "
-                f"1 % of peak); {how}",
-                "claim verdict recorded",
-            )
-        )
         return out
+
+
+def _how(m: dict[str, Any]) -> str:
+    mon = m.get("monitor", {}).get(MONITOR_FUNCTION, {})
+    peak = mon.get("peak_abs") or [float("nan")] * 4
+    final = mon.get("final_abs") or [float("nan")] * 4
+    min_det = (mon.get("min_abs") or [float("nan")] * 4)[3]
+    return (
+        f"status {m['status']}"
+        + ("" if m["status"] == "ok" else f" at t = {m['t_event']:.4g} s")
+        + f"; over [0, {m['t_end']:.4g}] s: peak |V1| = {peak[0]:.4g} rad/s, peak "
+        f"|V1'| = {peak[1]:.4g} rad/s^2, min |det G| = {min_det:.3g}, "
+        f"last |det G| = {final[3]:.3g}"
+    )
+
+
+#: The claims of appendix D's "Simulation Results", by id.
+CLAIMS = {
+    "near_origin": "the tracking errors converge near the origin",
+    "robust": "robust under the disturbances",
+    "eV1": "e_V1 -> 0",
+}
+
+
+def claim_verdicts(run: CaseRun) -> dict[str, dict[str, str]]:
+    """Each claim's verdict (CONFIRMED, REFUTED or NOT CHECKED) and evidence, by the
+    documented rules (docs/verification.md, appendix D):
+
+    * "the tracking errors converge near the origin" (fig. 8.3: "after 10 seconds"): every
+      sample of ||e_xyz|| from :data:`CLAIM_TIME_S` to the end of the run within 1 % of
+      ||e(0)||; NOT CHECKED when the run ends before :data:`CLAIM_TIME_S`;
+    * "robust under the disturbances": the same rule, on a run with tau_E acting (every
+      scenario of the appendix has it);
+    * "e_V1 -> 0": the final |e_V1| within 1 % of its peak over the run.
+
+    A run that breaks down (non-finite, or the solver's step size vanishing) refutes all
+    three."""
+    m, smp = run.metrics, run.samples
+    ok = m["status"] == "ok"
+    t = np.asarray(smp.get("t", []), dtype=float)
+    err = np.asarray(smp.get("x", np.zeros((0, 3))), dtype=float)[:, :3] - np.asarray(
+        smp.get("xr", np.zeros((0, 3))), dtype=float
+    )[:, :3]
+    late = t >= CLAIM_TIME_S
+    band = 0.01 * run.initial_error
+    worst = float(np.linalg.norm(err[late], axis=1).max()) if late.any() else float("nan")
+    if not ok:
+        verdict = "REFUTED"
+    elif m["t_end"] < CLAIM_TIME_S:
+        verdict = f"NOT CHECKED (the run ends at {m['t_end']:.4g} s < {CLAIM_TIME_S:g} s)"
+    else:
+        verdict = "CONFIRMED" if worst <= band else "REFUTED"
+    detail = (
+        f"max ||e_xyz|| over [{CLAIM_TIME_S:g}, {m['t_end']:.4g}] s = {worst:.4g} m vs 1 % of "
+        f"||e(0)|| = {band:.4g} m; final error {_fmt(m.get('final_error_vector'))} m; "
+        f"per-axis IAE {_fmt(m.get('iae_vector'))}; {_how(m)}"
+    )
+    mon = m.get("monitor", {}).get(MONITOR_FUNCTION, {})
+    peak = (mon.get("peak_abs") or [float("nan")] * 4)[2]
+    final = (mon.get("final_abs") or [float("nan")] * 4)[2]
+    ev = "CONFIRMED" if ok and final <= 0.01 * peak else "REFUTED"
+    tau = " (tau_E = 0.001 sin(0.1 t) on all four channels in this run)"
+    return {
+        "near_origin": {"text": CLAIMS["near_origin"], "verdict": verdict, "evidence": detail},
+        "robust": {"text": CLAIMS["robust"], "verdict": verdict, "evidence": detail + tau},
+        "eV1": {
+            "text": CLAIMS["eV1"],
+            "verdict": ev,
+            "evidence": f"final |e_V1| = {final:.3g} rad/s, peak {peak:.3g} rad/s (rule: final "
+            f"<= 1 % of peak); {_how(m)}",
+        },
+    }
 
 
 def _fmt(values) -> str:

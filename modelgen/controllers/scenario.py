@@ -12,7 +12,9 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
 
 ``[scenario]``\\*  name\\* (the file's stem), description\\*, model\\* (catalog name),
     params (a parameter set name, or a table: ``base`` set plus values by SNAME name),
-    fuzzy_model (a T-S model name, for the cases that need one), horizon\\* (s), source.
+    fuzzy_model (a T-S model name, for the cases that need one), horizon\\* (s), source,
+    reference_name, part_of, variant (several references of one experiment: this file's
+    results are reported inside scenario ``part_of``, see :mod:`modelgen.verify.parts`).
 ``[plant]``\\*  x0\\* (one value per state), disturbance (numbers or expressions in ``t``).
 ``[reference_model]``  states, rhs (expressions over the states), x0: x_ref' = s(x_ref); or
 ``[reference]``  x (numbers or expressions in ``t``, one per plant state, or one per entry of
@@ -20,7 +22,8 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
     plant states the reference covers, e.g. positions only; tracking metrics are then read on
     these states). Exactly one of the two.
 ``[local_models]``  A, B: printed local matrices the T-S model must reproduce.
-``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples.
+``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples, rk4_horizon (the
+    fixed-step runs that compare generated code with the symbolic loop cover only this much).
 ``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol.
 ``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
     about_s | more_than_s}`` tables: the named cases settle within about T s, or need more).
@@ -78,6 +81,12 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "fuzzy_model": Text(max_len=100),
         "horizon": Number(required=True, positive=True),
         "source": Text(default=""),
+        # several references (or parameter variants) of one experiment: this file's run is
+        # reported inside scenario ``part_of`` under its ``reference_name`` (and ``variant``)
+        # (modelgen.verify.parts)
+        "part_of": Text(default="", max_len=100),
+        "reference_name": Text(default="", max_len=60),
+        "variant": Text(default="", max_len=60),
     },
     "plant": {"x0": Vector(required=True), "disturbance": Expressions()},
     "reference_model": {
@@ -93,6 +102,8 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "atol": Number(default=1e-10, positive=True),
         "rk4_dt": Number(default=1e-3, positive=True),
         "samples": Integer(default=2001, minimum=2),
+        # the fixed-step (generated code vs symbolic) runs over this much of the horizon only
+        "rk4_horizon": Number(positive=True),
     },
     "checks": {
         "settling_band": Number(default=0.02, positive=True),

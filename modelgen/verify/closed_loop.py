@@ -446,7 +446,8 @@ def _with_domain(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, refere
 def simulate(
     setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp", reference=None
 ) -> Trajectory:
-    """Simulate one case over the scenario horizon with solve_ivp or RK4."""
+    """Simulate one case over the scenario horizon with solve_ivp, or with RK4 over
+    ``[simulation] rk4_horizon`` (default: the horizon)."""
     sim = setup.scenario.section("simulation")
     f, z0, mon = closed_loop(setup, case, plant, ctrl, reference)
     T = setup.scenario.horizon
@@ -463,6 +464,7 @@ def simulate(
             fallback_dt=sim["rk4_dt"],
         )
     dt = sim["rk4_dt"]
+    T = min(T, sim.get("rk4_horizon") or T)  # a stiff long run: compare code over its start
     every = max(1, int(round(T / dt / (sim["samples"] - 1))))
     return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
 

@@ -221,6 +221,36 @@ def _weight_plots(name: str, setup, signals: dict[str, Any], out_dir: Path, plt)
     return paths
 
 
+def _kind_figures(name: str, setup, signals: dict[str, Any], out_dir: Path, plt) -> list[str]:
+    """The figures a controller kind describes as data (its ``figures(samples)`` method: a
+    list of ``{file, title, xlabel?, panels: [{ylabel, series: [(label, x, y, style)]}]}``),
+    e.g. appendix D's figs. 8.1-8.5; one PNG per figure and case."""
+    paths = []
+    for case in setup.cases:
+        describe = getattr(case.controller, "figures", None)
+        sig = signals.get(case.name)
+        if describe is None or sig is None or len(sig["t"]) < 2:
+            continue
+        for spec in describe(sig):
+            panels = spec["panels"]
+            fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels) + 0.6),
+                                     sharex=len(panels) > 1, squeeze=False)
+            for ax, panel in zip(axes[:, 0], panels, strict=True):
+                for label, xs, ys, style in panel["series"]:
+                    ax.plot(xs, ys, style, label=label)
+                ax.set_ylabel(panel["ylabel"])
+                if len(panel["series"]) > 1:
+                    ax.legend(fontsize=7, loc="upper right")
+            axes[-1, 0].set_xlabel(spec.get("xlabel", "t [s]"))
+            fig.suptitle(f"{name}: {case.name}, {spec['title']}")
+            fig.tight_layout()
+            p = f"{name}-{spec['file']}-{case.name}.png"
+            fig.savefig(out_dir / p, dpi=80)
+            plt.close(fig)
+            paths.append(p)
+    return paths
+
+
 def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> list[str]:
     """States vs reference per case, ||K(t)|| (cases with a gain function), the eigenvalues of
     every monitored state block; returns relative PNG paths."""
@@ -269,6 +299,7 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
     paths += _path_plot(name, names, signals, out_dir, plt)
     paths += _weight_plots(name, setup, signals, out_dir, plt)
+    paths += _kind_figures(name, setup, signals, out_dir, plt)
     paths += _control_and_error_plots(name, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
     if gains:

@@ -420,6 +420,11 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
 
     module, checks = case.module, []
     stateful = bool(case.controller.state_blocks)
+    twin = None if module in committed else _committed_twin(case, committed)
+    if twin is not None:  # another scenario's committed module generates these functions
+        setup.notes.append(f"{case.name}: runs committed module {twin} (the same functions, "
+                           "checked by the equivalence phase)")
+        module = twin
     if module in committed:
         bad = _manifest_check(env.gen_dir, f"{CONTROLLERS_DIR}/{module}", committed[module])
         if not bad.passed:
@@ -451,6 +456,19 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                            env.workdir / "float" / module, env.compilers,
                            "controller float build", checks, env.report["equivalence"])
     return src, checks
+
+
+def _committed_twin(case, committed: dict) -> str | None:
+    """A committed module whose input hash equals the case's functions' (an on-the-fly
+    copy of it would be generated and checked again for nothing), else None."""
+    from modelgen.codegen.controllers import module_input_hash
+
+    for name, entry in sorted(committed.items()):
+        integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
+        if entry.get("input_hash") == module_input_hash(case.functions, case.controller,
+                                                        integrator):
+            return name
+    return None
 
 
 def _module_matches(env: _Env, case, entry: dict) -> Check:
@@ -490,17 +508,18 @@ def _phase_backends(env: _Env, setup, out: dict) -> tuple[dict, dict, list[Check
         if case.module not in loaded:
             src, more = _module_source(env, setup, case, srcdir, committed)
             checks += more
-            npb = cl.NumpyBackend(load_numpy_module(src / f"{case.module}.py"))
+            name = src.name  # the module's folder: its own, or a committed twin's
+            npb = cl.NumpyBackend(load_numpy_module(src / f"{name}.py"))
             cb = None
             if env.compilers:
-                cb = cl.CBackend(compile_c_module(src, case.module, case.functions,
-                                                  env.workdir / "sim" / case.module,
+                cb = cl.CBackend(compile_c_module(src, name, case.functions,
+                                                  env.workdir / "sim" / name,
                                                   compiler=env.compilers[0]))
             loaded[case.module] = (npb, cb, src)
         npb, cb, src = loaded[case.module]
         if case.module in committed:
             checks.append(_module_matches(env, case, committed[case.module]))
-        out["cases"][case.name]["source"] = {"module": case.module,
+        out["cases"][case.name]["source"] = {"module": src.name,
                                              "committed": case.module in committed,
                                              "path": str(src)}
         backends["reference"][case.name] = cl.ReferenceBackend(case.functions)
@@ -883,6 +902,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
     """Run the verification and return the JSON report (also written when report_dir is set)."""
     from modelgen.codegen.build import default_out_dir
     from modelgen.controllers.scenario import scenario_names
+    from modelgen.verify.parts import merge_parts, with_parts
 
     say = progress or (lambda _m: None)
     t0 = time.perf_counter()
@@ -890,6 +910,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
     report: dict[str, Any] = {"passed": False, "checks": [], "scenarios": {}, "equivalence": []}
     gen_dir = Path(options.generated_dir) if options.generated_dir else default_out_dir()
     names = options.scenarios if options.scenarios is not None else scenario_names()
+    names = with_parts(names)  # a scenario's parts run with it (modelgen.verify.parts)
     known = scenario_names()
     for n in names:
         if not n.endswith(".toml") and n not in known:
@@ -925,6 +946,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
                     checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
                                         f"could not run: {_crash(err)}"))
                 timing[f"scenario {n}_s"] = time.perf_counter() - t
+    merge_parts(report)
     timing["total_s"] = time.perf_counter() - t0
     report["checks"] = [c.to_dict() for c in checks]
     report["passed"] = bool(checks) and all(c.passed for c in checks)

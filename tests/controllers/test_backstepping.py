@@ -279,7 +279,7 @@ def test_finding_the_sta_closed_loop_diverges_from_the_printed_estimator_states(
         f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
         runs[case.name] = integrate_rk4(f, z0, 1e-3, 1e-5)
     assert runs["backstepping_true_velocity"].status == "ok"
-    sta = runs["backstepping_sta"]
+    sta = runs["backstepping_sta_as_printed"]
     assert sta.status == "integration_failed" and sta.t_event <= 1e-3
 
 
@@ -332,3 +332,60 @@ def test_a_scenario_putting_the_kind_on_a_model_without_yaw_is_one_line(tmp_path
     lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
     assert len(lines) == 1 and "needs a yaw state 'psi'" in lines[0], lines
     assert "Traceback" not in result.output
+
+
+def _sta_channel():
+    y_, g1, g2, k1, k2, b = sp.symbols("y g1 g2 k1 k2 b", real=True)
+    return sp.lambdify([y_, g1, g2, k1, k2, b], list(sta_rhs(y_, g1, g2, k1, k2, b)), "math")
+
+
+def test_finding_the_sta_alone_converges_from_the_printed_offsets_after_a_large_peak():
+    """Why the printed STA start breaks the loop (docs/verification.md, appendix D): the
+    differentiator itself is sound. Each channel, with the scenario's gains (Levant's rule on
+    the design's L, b from 1 mm), measuring the plant at rest from the printed x_p(0), y_p(0),
+    z_p(0): its velocity estimate converges to 0 within 0.5 s, but on the way it peaks at
+    tens of m/s (y: gamma1(0) - y(0) = 1.8 m), far longer than the 1 ms the closed loop
+    survives."""
+    from modelgen.controllers.scenario import load_scenario
+
+    sc = load_scenario("thesis-appD")
+    ctrl = Backstepping.from_case("sta", sc.case("backstepping_sta_as_printed").fields,
+                                  sc.design_context())
+    f = _sta_channel()
+    ts = np.linspace(0.0, 1.0, 4001)
+    for i, gain in enumerate(ctrl.sta_gains()):
+        y0, g0 = sc.x0[i], sc.case("backstepping_sta_as_printed").fields["sta_x0"][i]
+        sol = solve_ivp(
+            lambda t, g, y0=y0, c=gain: f(y0, g[0], g[1], c["k1"], c["k2"], c["b"]),
+            (0, 1.0), [g0, 0.0], method="LSODA", rtol=1e-9, atol=1e-11, dense_output=True,
+            max_step=1e-3,
+        )  # fmt: skip
+        err = np.abs(sol.sol(ts)[1])  # the true velocity is 0
+        assert sol.success and err[ts >= 0.5].max() < 0.05, "xyz"[i]
+        assert err.max() > 2.0 * abs(g0 - y0), "xyz"[i]  # peaks above 2 |offset| m/s
+        if i == 1:
+            assert err.max() > 20.0 and ts[err.argmax()] > 1e-3
+
+
+def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first_measurement(
+    tmp_path,
+):
+    """The documented start-up rule (gamma1(0) = the measured position, gamma2(0) = 0): the
+    same STA closed loop that is non-finite within 1 ms from the printed x_p(0) runs, and its
+    estimates follow the true velocities (within 2 % of the speed after 10 ms)."""
+    from modelgen.codegen.standard import model_functions
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify import closed_loop as cl
+    from modelgen.verify.simulate import integrate_rk4
+
+    setup = cl.build_setup(load_scenario("thesis-appD"), only=["backstepping_sta"])
+    case = setup.cases[0]
+    assert list(case.init["sta"][::2]) == list(setup.x0[:3])
+    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
+    f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
+    run = integrate_rk4(f, z0, 1e-2, 1e-5)
+    assert run.status == "ok"
+    z = run.z[-1]
+    o = case.offsets["sta"]
+    v, vhat = z[4:7], z[o : o + 6][1::2]
+    assert np.linalg.norm(vhat - v) < 0.02 * np.linalg.norm(v)
