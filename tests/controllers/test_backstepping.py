@@ -389,3 +389,29 @@ def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first
     o = case.offsets["sta"]
     v, vhat = z[4:7], z[o : o + 6][1::2]
     assert np.linalg.norm(vhat - v) < 0.02 * np.linalg.norm(v)
+
+
+def test_finding_e41_the_closed_loop_reaches_the_singular_set_it_calls_unreachable():
+    """Appendix D: a singular G 'only occurs when the AUV stops completely which is not a
+    reachable situation'. From the printed start (corrected parameters, true velocities), the
+    accurately integrated loop first leaves the singular set, then is back near it within
+    0.5 s: |det G| falls below 1e-4 of its peak, with the vehicle moving at > 10 m/s."""
+    from modelgen.codegen.standard import model_functions
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify import closed_loop as cl
+
+    setup = cl.build_setup(load_scenario("thesis-appD-corrected"))
+    case = setup.cases[0]
+    ref = cl.ReferenceBackend(case.functions)
+    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
+    f, z0, _ = cl.closed_loop(setup, case, plant, ref)
+    sol = solve_ivp(f, (0, 0.5), z0, method="Radau", rtol=1e-6, atol=1e-9, dense_output=True)
+    assert sol.success
+    dets, speeds = [], []
+    for t in np.linspace(0.0, 0.5, 101):
+        z = sol.sol(t)
+        _, values = cl.case_values(setup, case, t, z)
+        dets.append(abs(cl.call(ref, case, MONITOR_FUNCTION, values)[3]))
+        speeds.append(float(np.hypot(z[4], z[5])))
+    assert max(dets) > 0.5  # away from it first (|det G| ~ 0.73 near t = 0.2 s)
+    assert dets[-1] < 1e-4 * max(dets) and speeds[-1] > 10.0
