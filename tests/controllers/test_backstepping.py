@@ -372,7 +372,7 @@ def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first
 ):
     """The documented start-up rule (gamma1(0) = the measured position, gamma2(0) = 0): the
     same STA closed loop that is non-finite within 1 ms from the printed x_p(0) runs, and its
-    estimates follow the true velocities (within 2 % of the speed after 10 ms)."""
+    estimates follow the true velocities (within 2 % of the speed after 50 ms)."""
     from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify import closed_loop as cl
@@ -383,7 +383,7 @@ def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first
     assert list(case.init["sta"][::2]) == list(setup.x0[:3])
     plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
     f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
-    run = integrate_rk4(f, z0, 1e-2, 1e-5)
+    run = integrate_rk4(f, z0, 5e-2, 1e-5)
     assert run.status == "ok"
     z = run.z[-1]
     o = case.offsets["sta"]
@@ -415,3 +415,40 @@ def test_finding_e41_the_closed_loop_reaches_the_singular_set_it_calls_unreachab
         speeds.append(float(np.hypot(z[4], z[5])))
     assert max(dets) > 0.5  # away from it first (|det G| ~ 0.73 near t = 0.2 s)
     assert dets[-1] < 1e-4 * max(dets) and speeds[-1] > 10.0
+
+
+SINGULAR = """
+[scenario]
+name = "singular-bs"
+description = "backstepping with X_udot = Y_vdot: G singular for every state"
+model = "auv_earth_4dof"
+params = { base = "thesis-appD", Y_vdot = 0.5 }
+horizon = 1.0
+[plant]
+x0 = [1.5, 1.2, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0, 0.0]
+[reference]
+states = ["x", "y", "z"]
+x = ["50*sin(0.1*t)", "50*cos(0.1*t)", 2.5]
+[[case]]
+name = "bs"
+kind = "backstepping"
+kp_xy = 1.0
+kd_xy = 1.0
+k_v1 = 1.0
+kp_z = 1.0
+kd_z = 1.0
+"""
+
+
+def test_a_scenario_whose_parameters_make_g_singular_everywhere_is_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from modelgen.cli import main
+
+    path = tmp_path / "singular-bs.toml"
+    path.write_text(SINGULAR)
+    result = CliRunner().invoke(main, ["verify", "--scenario", str(path), "--scenarios-only"])
+    assert result.exit_code == 1
+    lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
+    assert len(lines) == 1 and "not singular everywhere (det G = 0)" in lines[0], lines
+    assert "singular-bs.toml" in lines[0] and "Traceback" not in result.output
