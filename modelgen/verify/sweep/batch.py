@@ -180,9 +180,11 @@ def _classify(setup, case, roles: _Roles, code: CaseCode, t: float, z: np.ndarra
 
 def sample_steps(setup: ScenarioSetup) -> tuple[float, int, np.ndarray]:
     """dt, the number of steps and the steps k whose time k dt is a metric sample: the
-    verifier's (every ``horizon / dt / (samples - 1)`` steps, and the last)."""
+    verifier's (every ``horizon / dt / (samples - 1)`` steps, and the last). The fixed-step
+    horizon is ``[simulation] rk4_horizon`` when the scenario sets one, as in the verifier."""
     sim = setup.scenario.section("simulation")
     horizon, dt = setup.scenario.horizon, sim["rk4_dt"]
+    horizon = min(horizon, sim.get("rk4_horizon") or horizon)
     steps = int(round(horizon / dt))
     every = max(1, int(round(horizon / dt / (sim["samples"] - 1))))
     ks = sorted({0, *range(every, steps + 1, every), steps})
