@@ -75,6 +75,14 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
     lines = [f"## Scenario {name}", ""]
     if "claim" in sc:
         lines += [f"**Thesis claim verdict:** {sc['claim']['verdict']}", ""]
+    if sc.get("references"):  # a scenario with parts (modelgen.verify.parts)
+        lines += [f"References: {', '.join(sc['references'])}", "",
+                  "| claim | run | case | verdict |", "|---|---|---|---|"]
+        for claim in sc.get("claims", {}).values():
+            for run, by_case in claim.get("runs", {}).items():
+                lines += [f"| {claim['text']} | {run} | {cn} | {v['verdict']} |"
+                          for cn, v in by_case.items()]
+        lines.append("")
     cases = sc.get("cases", {})
     ran = {cn: c["metrics"] for cn, c in cases.items() if "metrics" in c}
     if ran:

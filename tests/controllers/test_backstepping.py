@@ -452,3 +452,43 @@ def test_a_scenario_whose_parameters_make_g_singular_everywhere_is_one_line(tmp_
     lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
     assert len(lines) == 1 and "not singular everywhere (det G = 0)" in lines[0], lines
     assert "singular-bs.toml" in lines[0] and "Traceback" not in result.output
+
+
+def test_the_report_draws_figures_8_1_to_8_5_from_the_kinds_description(model, values, tmp_path):
+    """figures(samples) describes figs. 8.1 (STA case only), 8.2/8.5, 8.3 and 8.4 as data; the
+    verifier's report draws one PNG per figure and case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from modelgen.verify.report import _kind_figures
+
+    ctx = DesignContext(model=model, parameter_values=values)
+    cases = {
+        v: Backstepping.from_case(f"bs_{v}", {"velocities": v, **GAINS}, ctx, design=False)
+        for v in ("true", "sta")
+    }
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.tile(np.arange(8.0), (11, 1)) * t[:, None]
+    sig = {"t": t, "x": x, "xr": x + 1.0, "u": np.ones((11, 3)),
+           "blocks": {"sta": np.zeros((11, 6))}, "monitor": {MONITOR_FUNCTION: np.ones((11, 4))}}
+    figs = {v: c.figures(sig) for v, c in cases.items()}
+    assert [f["file"] for f in figs["sta"]] == ["sta", "path", "errors", "controls"]
+    assert [f["file"] for f in figs["true"]] == ["path", "errors", "controls"]
+    errors = figs["true"][1]["panels"]
+    np.testing.assert_allclose(errors[1]["series"][0][2], -1.0)  # e_y = y - y_d
+    path = figs["true"][0]["panels"][0]["series"]
+    np.testing.assert_allclose(path[1][1], x[:, 0])  # the vehicle's x against ...
+    np.testing.assert_allclose(path[1][2], x[:, 1])  # ... its y
+
+    class _Case:
+        def __init__(self, name, controller):
+            self.name, self.controller = name, controller
+
+    class _Setup:
+        cases = [_Case(c.name, c) for c in cases.values()]
+
+    signals = {c.name: sig for c in cases.values()}
+    paths = _kind_figures("appD", _Setup(), signals, tmp_path, plt)
+    assert len(paths) == 7 and all((tmp_path / p).stat().st_size > 0 for p in paths)
