@@ -482,13 +482,11 @@ def test_the_report_draws_figures_8_1_to_8_5_from_the_kinds_description(model, v
     np.testing.assert_allclose(path[1][1], x[:, 0])  # the vehicle's x against ...
     np.testing.assert_allclose(path[1][2], x[:, 1])  # ... its y
 
-    class _Case:
-        def __init__(self, name, controller):
-            self.name, self.controller = name, controller
+    from types import SimpleNamespace
 
-    class _Setup:
-        cases = [_Case(c.name, c) for c in cases.values()]
-
+    setup = SimpleNamespace(
+        cases=[SimpleNamespace(name=c.name, controller=c) for c in cases.values()]
+    )
     signals = {c.name: sig for c in cases.values()}
-    paths = _kind_figures("appD", _Setup(), signals, tmp_path, plt)
+    paths = _kind_figures("appD", setup, signals, tmp_path, plt)
     assert len(paths) == 7 and all((tmp_path / p).stat().st_size > 0 for p in paths)
