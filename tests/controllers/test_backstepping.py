@@ -279,7 +279,7 @@ def test_finding_the_sta_closed_loop_diverges_from_the_printed_estimator_states(
         f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
         runs[case.name] = integrate_rk4(f, z0, 1e-3, 1e-5)
     assert runs["backstepping_true_velocity"].status == "ok"
-    sta = runs["backstepping_sta"]
+    sta = runs["backstepping_sta_as_printed"]
     assert sta.status == "integration_failed" and sta.t_event <= 1e-3
 
 
@@ -332,3 +332,161 @@ def test_a_scenario_putting_the_kind_on_a_model_without_yaw_is_one_line(tmp_path
     lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
     assert len(lines) == 1 and "needs a yaw state 'psi'" in lines[0], lines
     assert "Traceback" not in result.output
+
+
+def _sta_channel():
+    y_, g1, g2, k1, k2, b = sp.symbols("y g1 g2 k1 k2 b", real=True)
+    return sp.lambdify([y_, g1, g2, k1, k2, b], list(sta_rhs(y_, g1, g2, k1, k2, b)), "math")
+
+
+def test_finding_the_sta_alone_converges_from_the_printed_offsets_after_a_large_peak():
+    """Why the printed STA start breaks the loop (docs/verification.md, appendix D): the
+    differentiator itself is sound. Each channel, with the scenario's gains (Levant's rule on
+    the design's L, b from 1 mm), measuring the plant at rest from the printed x_p(0), y_p(0),
+    z_p(0): its velocity estimate converges to 0 within 0.5 s, but on the way it peaks at
+    tens of m/s (y: gamma1(0) - y(0) = 1.8 m), far longer than the 1 ms the closed loop
+    survives."""
+    from modelgen.controllers.scenario import load_scenario
+
+    sc = load_scenario("thesis-appD")
+    ctrl = Backstepping.from_case("sta", sc.case("backstepping_sta_as_printed").fields,
+                                  sc.design_context())
+    f = _sta_channel()
+    ts = np.linspace(0.0, 1.0, 4001)
+    for i, gain in enumerate(ctrl.sta_gains()):
+        y0, g0 = sc.x0[i], sc.case("backstepping_sta_as_printed").fields["sta_x0"][i]
+        sol = solve_ivp(
+            lambda t, g, y0=y0, c=gain: f(y0, g[0], g[1], c["k1"], c["k2"], c["b"]),
+            (0, 1.0), [g0, 0.0], method="LSODA", rtol=1e-9, atol=1e-11, dense_output=True,
+            max_step=1e-3,
+        )  # fmt: skip
+        err = np.abs(sol.sol(ts)[1])  # the true velocity is 0
+        assert sol.success and err[ts >= 0.5].max() < 0.05, "xyz"[i]
+        assert err.max() > 2.0 * abs(g0 - y0), "xyz"[i]  # peaks above 2 |offset| m/s
+        if i == 1:
+            assert err.max() > 20.0 and ts[err.argmax()] > 1e-3
+
+
+def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first_measurement(
+    tmp_path,
+):
+    """The documented start-up rule (gamma1(0) = the measured position, gamma2(0) = 0): the
+    same STA closed loop that is non-finite within 1 ms from the printed x_p(0) runs, and its
+    estimates follow the true velocities (within 2 % of the speed after 50 ms)."""
+    from modelgen.codegen.standard import model_functions
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify import closed_loop as cl
+    from modelgen.verify.simulate import integrate_rk4
+
+    setup = cl.build_setup(load_scenario("thesis-appD"), only=["backstepping_sta"])
+    case = setup.cases[0]
+    assert list(case.init["sta"][::2]) == list(setup.x0[:3])
+    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
+    f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
+    run = integrate_rk4(f, z0, 5e-2, 1e-5)
+    assert run.status == "ok"
+    z = run.z[-1]
+    o = case.offsets["sta"]
+    v, vhat = z[4:7], z[o : o + 6][1::2]
+    assert np.linalg.norm(vhat - v) < 0.02 * np.linalg.norm(v)
+
+
+def test_finding_e41_the_closed_loop_reaches_the_singular_set_it_calls_unreachable():
+    """Appendix D: a singular G 'only occurs when the AUV stops completely which is not a
+    reachable situation'. From the printed start (corrected parameters, true velocities), the
+    accurately integrated loop first leaves the singular set, then is back near it within
+    0.5 s: |det G| falls below 1e-4 of its peak, with the vehicle moving at > 10 m/s."""
+    from modelgen.codegen.standard import model_functions
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify import closed_loop as cl
+
+    setup = cl.build_setup(load_scenario("thesis-appD-corrected"))
+    case = setup.cases[0]
+    ref = cl.ReferenceBackend(case.functions)
+    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
+    f, z0, _ = cl.closed_loop(setup, case, plant, ref)
+    sol = solve_ivp(f, (0, 0.5), z0, method="Radau", rtol=1e-6, atol=1e-9, dense_output=True)
+    assert sol.success
+    dets, speeds = [], []
+    for t in np.linspace(0.0, 0.5, 101):
+        z = sol.sol(t)
+        _, values = cl.case_values(setup, case, t, z)
+        dets.append(abs(cl.call(ref, case, MONITOR_FUNCTION, values)[3]))
+        speeds.append(float(np.hypot(z[4], z[5])))
+    assert max(dets) > 0.5  # away from it first (|det G| ~ 0.73 near t = 0.2 s)
+    assert dets[-1] < 1e-4 * max(dets) and speeds[-1] > 10.0
+
+
+SINGULAR = """
+[scenario]
+name = "singular-bs"
+description = "backstepping with X_udot = Y_vdot: G singular for every state"
+model = "auv_earth_4dof"
+params = { base = "thesis-appD", Y_vdot = 0.5 }
+horizon = 1.0
+[plant]
+x0 = [1.5, 1.2, 0.0, 1.5707963267948966, 0.0, 0.0, 0.0, 0.0]
+[reference]
+states = ["x", "y", "z"]
+x = ["50*sin(0.1*t)", "50*cos(0.1*t)", 2.5]
+[[case]]
+name = "bs"
+kind = "backstepping"
+kp_xy = 1.0
+kd_xy = 1.0
+k_v1 = 1.0
+kp_z = 1.0
+kd_z = 1.0
+"""
+
+
+def test_a_scenario_whose_parameters_make_g_singular_everywhere_is_one_line(tmp_path):
+    from click.testing import CliRunner
+
+    from modelgen.cli import main
+
+    path = tmp_path / "singular-bs.toml"
+    path.write_text(SINGULAR)
+    result = CliRunner().invoke(main, ["verify", "--scenario", str(path), "--scenarios-only"])
+    assert result.exit_code == 1
+    lines = [ln for ln in result.stderr.splitlines() if not ln.startswith("modelgen: warning")]
+    assert len(lines) == 1 and "not singular everywhere (det G = 0)" in lines[0], lines
+    assert "singular-bs.toml" in lines[0] and "Traceback" not in result.output
+
+
+def test_the_report_draws_figures_8_1_to_8_5_from_the_kinds_description(model, values, tmp_path):
+    """figures(samples) describes figs. 8.1 (STA case only), 8.2/8.5, 8.3 and 8.4 as data; the
+    verifier's report draws one PNG per figure and case."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from modelgen.verify.report import _kind_figures
+
+    ctx = DesignContext(model=model, parameter_values=values)
+    cases = {
+        v: Backstepping.from_case(f"bs_{v}", {"velocities": v, **GAINS}, ctx, design=False)
+        for v in ("true", "sta")
+    }
+    t = np.linspace(0.0, 1.0, 11)
+    x = np.tile(np.arange(8.0), (11, 1)) * t[:, None]
+    sig = {"t": t, "x": x, "xr": x + 1.0, "u": np.ones((11, 3)),
+           "blocks": {"sta": np.zeros((11, 6))}, "monitor": {MONITOR_FUNCTION: np.ones((11, 4))}}
+    figs = {v: c.figures(sig) for v, c in cases.items()}
+    assert [f["file"] for f in figs["sta"]] == ["sta", "path", "errors", "controls"]
+    assert [f["file"] for f in figs["true"]] == ["path", "errors", "controls"]
+    errors = figs["true"][1]["panels"]
+    np.testing.assert_allclose(errors[1]["series"][0][2], -1.0)  # e_y = y - y_d
+    path = figs["true"][0]["panels"][0]["series"]
+    np.testing.assert_allclose(path[1][1], x[:, 0])  # the vehicle's x against ...
+    np.testing.assert_allclose(path[1][2], x[:, 1])  # ... its y
+
+    from types import SimpleNamespace
+
+    setup = SimpleNamespace(
+        cases=[SimpleNamespace(name=c.name, controller=c) for c in cases.values()]
+    )
+    signals = {c.name: sig for c in cases.values()}
+    paths = _kind_figures("appD", setup, signals, tmp_path, plt)
+    assert len(paths) == 7 and all((tmp_path / p).stat().st_size > 0 for p in paths)

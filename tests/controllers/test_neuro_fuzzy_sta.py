@@ -123,7 +123,7 @@ def test_sta_needs_its_gains(scenario):
         ctrl.parameter_values()
 
 
-def test_the_printed_sta_cannot_follow_the_printed_start_erratum_e50(scenario, controllers):
+def test_the_printed_sta_cannot_follow_the_printed_start_erratum_e42(scenario, controllers):
     # |gamma2'| = k2 |s(e)| <= k2 for every error, while eq. 5.29 asks for K_p,tr |Delta_tr(0)|
     # at t = 0 (x_ref(0) from eq. 6.2, xhat(0) = 0)
     ctrl = controllers["neuro_fuzzy"]
@@ -139,7 +139,7 @@ def test_the_printed_sta_cannot_follow_the_printed_start_erratum_e50(scenario, c
     assert demand > 300 * k2
 
 
-def test_printed_initial_weights_push_a_vehicle_at_rest_erratum_e51(controllers):
+def test_printed_initial_weights_push_a_vehicle_at_rest_erratum_e43(controllers):
     # at rest, on the reference, with xhat = x: u = -g^-1 W_o sigma(0), sigma(0) = 1/2
     ctrl = controllers["neuro_fuzzy"]
     fns = ReferenceBackend(symbolic_functions(ctrl.functions()))
