@@ -168,16 +168,18 @@ def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_di
     return paths
 
 
-def _sta_plots(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
+def _sta_plots(name: str, setup, names: list[str], signals: dict[str, Any], out_dir: Path,
                plt) -> list[str]:
     """For each case with super-twisting differentiators (a state block ``sta`` of (gamma1,
-    gamma2) per channel, channel i measuring state i of a second-order model): the velocity
-    estimates gamma2 against the plant's velocities (Figs. 6.17-6.18, 8.1)."""
+    gamma2) per channel, channel i measuring state i of a second-order model) whose kind draws
+    no figures of its own: the velocity estimates gamma2 against the plant's velocities
+    (Figs. 6.17-6.18)."""
     paths = []
     half = len(names) // 2
+    own = {c.name for c in setup.cases if getattr(c.controller, "figures", None) is not None}
     for cn, sig in signals.items():
         g = sig.get("blocks", {}).get("sta")
-        if g is None or len(sig["t"]) < 2:
+        if g is None or len(sig["t"]) < 2 or cn in own:
             continue
         ch = g.shape[1] // 2
         fig, axes = plt.subplots(ch, 1, figsize=(8, 2.2 * ch), sharex=True)
@@ -365,7 +367,7 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
     paths += _path_plot(name, names, signals, out_dir, plt)
-    paths += _sta_plots(name, names, signals, out_dir, plt)
+    paths += _sta_plots(name, setup, names, signals, out_dir, plt)
     paths += _weight_plots(name, setup, signals, out_dir, plt)
     paths += _kind_figures(name, setup, signals, out_dir, plt)
     paths += _control_and_error_plots(name, signals, out_dir, plt)
