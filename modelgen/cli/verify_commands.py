@@ -31,6 +31,21 @@ def _write_json(data, path: str) -> None:
         Path(path).write_text(text)
 
 
+def _jobs(value: str) -> int:
+    """--jobs: a positive number of worker processes, or 'auto' (one per core)."""
+    import os
+
+    if value == "auto":
+        return max(1, os.cpu_count() or 1)
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise click.UsageError(f"--jobs must be a positive integer or 'auto', got {value!r}")
+    return n
+
+
 @main.command("verify")
 @click.option("--scenario", "scenarios", multiple=True, metavar="NAME",
               help="run only this scenario (name in verify/scenarios/ or a .toml); repeatable")
@@ -55,8 +70,11 @@ def _write_json(data, path: str) -> None:
 @click.option("--model", "models", multiple=True, metavar="FILE.toml[#MODEL]",
               help="a spec or vehicle file model whose generated code (same name) to check "
                    "against its symbolic reference; repeatable")
+@click.option("--jobs", default="1", metavar="N|auto", show_default=True,
+              help="worker processes: the equivalence phase and each scenario run as separate "
+                   "jobs ('auto': one per core); the progress line then reports finished jobs")
 def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
-           equivalence_only, scenarios_only, plugins, robustness, models) -> None:
+           equivalence_only, scenarios_only, plugins, robustness, models, jobs) -> None:
     """Verify generated code against the symbolic reference, then run the scenarios.
 
     Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
@@ -69,6 +87,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify --generated /tmp/gen --equivalence-only
       modelgen verify --plugin my_controller.py --scenario my-scenario.toml
       modelgen verify --scenario thesis-3.5 --robustness
+      modelgen verify --jobs auto --report report
       modelgen verify --generated /tmp/gen --equivalence-only --model remus100.toml#remus100_6dof
     """
     from modelgen.controllers.registry import load_plugin
@@ -81,6 +100,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     if generated_dir is not None:
         require_folder(generated_dir, "--generated")
     references = tuple(resolve_model(m) for m in models)
+    workers = _jobs(jobs)
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,
@@ -92,6 +112,8 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         skip_scenarios=equivalence_only,
         robustness=robustness,
         references=references,
+        jobs=workers,
+        plugins=tuple(plugins),
     )
     t0 = time.perf_counter()
     with console.status("modelgen verify", spinner="dots") as status:

@@ -53,6 +53,10 @@ class VerifyOptions:
     #: Models (from spec or vehicle files) that are the symbolic references of the generated
     #: modules of their names, which are not in the catalog.
     references: tuple = ()
+    #: Worker processes: the equivalence phase and each scenario are independent jobs.
+    jobs: int = 1
+    #: Plug-in files registering case kinds (loaded again in every worker process).
+    plugins: tuple[str, ...] = ()
 
 
 Progress = Callable[[str], None]
@@ -937,6 +941,82 @@ def _preflight(names: Sequence[str], say: Progress) -> None:
                                     f"{sc.path.name}: [[case]] {spec.name}: {text}") from None
 
 
+def _run_job(kind: str, name: str | None, options: VerifyOptions, gen_dir: Path, work: Path,
+             compilers: list[str], say: Progress) -> tuple[list[Check], dict, dict]:
+    """One independent job of a verify run, the equivalence phase or one scenario: its checks,
+    its part of the report and its timing. A crash is a failed check, reported."""
+    checks: list[Check] = []
+    report: dict[str, Any] = {"scenarios": {}, "equivalence": []}
+    t = time.perf_counter()
+    if kind == "equivalence":
+        generated = partial(_verify_generated, references=options.references)
+        for label, phase in (("verify_generated", generated),
+                             ("verify_controllers", _verify_controllers)):
+            try:
+                phase(gen_dir, work, compilers, options.float_builds, checks, report, say)
+            except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
+                checks.append(Check(label, label, False, f"could not run: {_crash(err)}"))
+        return checks, report, {"equivalence_s": time.perf_counter() - t}
+    try:
+        _run_scenario(name, work, gen_dir, compilers, options.float_builds, checks, report, say,
+                      options.report_dir, options.robustness)
+    except ModelgenError as err:
+        checks.append(Check(f"{_label(name)}/scenario", f"{name}: scenario", False, str(err)))
+    except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
+        checks.append(Check(f"{_label(name)}/scenario", f"{name}: scenario", False,
+                            f"could not run: {_crash(err)}"))
+    return checks, report, {f"scenario {name}_s": time.perf_counter() - t}
+
+
+def _worker_job(kind: str, name: str | None, options: VerifyOptions, gen_dir: Path, work: Path,
+                compilers: list[str]) -> tuple[list[Check], dict, dict]:
+    """:func:`_run_job` in a worker process: its own work folder, the plug-ins loaded again
+    (a spawned process starts with the built-in kinds only), no progress display."""
+    from modelgen.controllers.registry import load_plugin
+
+    for plugin in options.plugins:
+        load_plugin(plugin)
+    work.mkdir(parents=True, exist_ok=True)
+    return _run_job(kind, name, options, gen_dir, work, compilers, lambda _m: None)
+
+
+def _run_jobs_in_parallel(jobs: list[tuple[str, str | None]], options: VerifyOptions,
+                          gen_dir: Path, work: Path, compilers: list[str], say: Progress):
+    """The jobs on ``options.jobs`` worker processes (spawned: no state is shared); results
+    in the jobs' order, so the report and the check list do not depend on which finished
+    first."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    workers = min(options.jobs, len(jobs))
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {pool.submit(_worker_job, kind, arg, options, gen_dir,
+                               work / f"job-{k}", compilers): k
+                   for k, (kind, arg) in enumerate(jobs)}  # fmt: skip
+        label = [arg or kind for kind, arg in jobs]
+        done: dict[int, Any] = {}
+        say(f"{len(jobs)} jobs on {workers} processes: " + ", ".join(label))
+        for fut in as_completed(futures):
+            k = futures[fut]
+            done[k] = fut.result()
+            running = [label[j] for j in range(len(jobs)) if j not in done]
+            say(f"{label[k]} done ({len(done)}/{len(jobs)})"
+                + (f"; running: {', '.join(running)}" if running else ""))
+    return [done[k] for k in range(len(jobs))]
+
+
+def _merge_report(report: dict[str, Any], part: dict[str, Any]) -> None:
+    """One job's part of the report into the whole (scenarios by name, lists extended)."""
+    for key, value in part.items():
+        if key == "scenarios":
+            report["scenarios"].update(value)
+        elif isinstance(value, list):
+            have = report.setdefault(key, [])
+            have += [v for v in value if key != "not_checked" or v not in have]
+        else:
+            report[key] = value
+
+
 def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict[str, Any]:
     """Run the verification and return the JSON report (also written when report_dir is set)."""
     from modelgen.codegen.build import default_out_dir
@@ -963,29 +1043,17 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
         work = Path(tmp)
         not_checked: list[str] = report.setdefault("not_checked", [])
         compilers = _available_compilers(options.compilers, checks, not_checked)
-        if not options.skip_equivalence:
-            t = time.perf_counter()
-            generated = partial(_verify_generated, references=options.references)
-            for label, phase in (("verify_generated", generated),
-                                 ("verify_controllers", _verify_controllers)):
-                try:
-                    phase(gen_dir, work, compilers, options.float_builds, checks, report, say)
-                except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
-                    checks.append(Check(label, label, False, f"could not run: {_crash(err)}"))
-            timing["equivalence_s"] = time.perf_counter() - t
-        if not options.skip_scenarios:
-            for n in names:
-                t = time.perf_counter()
-                try:
-                    _run_scenario(n, work, gen_dir, compilers, options.float_builds, checks,
-                                  report, say, options.report_dir, options.robustness)
-                except ModelgenError as err:
-                    checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
-                                        str(err)))
-                except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
-                    checks.append(Check(f"{_label(n)}/scenario", f"{n}: scenario", False,
-                                        f"could not run: {_crash(err)}"))
-                timing[f"scenario {n}_s"] = time.perf_counter() - t
+        jobs = ([("equivalence", None)] if not options.skip_equivalence else []) + \
+            ([("scenario", n) for n in names] if not options.skip_scenarios else [])
+        if options.jobs > 1 and len(jobs) > 1:
+            results = _run_jobs_in_parallel(jobs, options, gen_dir, work, compilers, say)
+        else:
+            results = (_run_job(kind, arg, options, gen_dir, work, compilers, say)
+                       for kind, arg in jobs)
+        for more_checks, part, seconds in results:
+            checks += more_checks
+            _merge_report(report, part)
+            timing.update(seconds)
     merge_parts(report)
     timing["total_s"] = time.perf_counter() - t0
     report["checks"] = [c.to_dict() for c in checks]

@@ -286,3 +286,30 @@ def test_a_build_with_another_integrator_is_verified_with_it(tmp_path):
     step = {c["id"]: c for c in rep["checks"]}[
         "generated/controllers/thesis_3_5_rde_stable/step/c-gcc"]
     assert step["passed"] and "heun" in step["name"]
+
+
+def test_jobs_run_the_same_checks_in_the_same_order(built, tmp_path):
+    # --jobs 2: the equivalence phase and the scenario in separate processes; the report and
+    # the check list are those of the sequential run (merged in the jobs' order)
+    sc = scenario_variant(tmp_path, ["lmi_pdc", "thesis_pdc"], 0.5)
+    reports = {}
+    for jobs in ("1", "2"):
+        out = tmp_path / f"r{jobs}.json"
+        proc = _run("verify", "--generated", str(built), "--scenario", str(sc), "--no-float",
+                    "--compiler", "gcc", "--jobs", jobs, "--json", str(out))
+        assert out.is_file(), proc.stderr[-2000:]
+        reports[jobs] = json.loads(out.read_text())
+    # (the scenario's shipped controller is not in this small build: the same failed check
+    # in both runs)
+    ids = {j: [(c["id"], c["passed"]) for c in r["checks"]] for j, r in reports.items()}
+    assert ids["1"] == ids["2"] and len(ids["1"]) > 10
+    assert set(reports["2"]["scenarios"]) == {"thesis-3.5"}
+    assert len(reports["2"]["equivalence"]) == len(reports["1"]["equivalence"])
+    m1 = reports["1"]["scenarios"]["thesis-3.5"]["cases"]["lmi_pdc"]["metrics"]
+    m2 = reports["2"]["scenarios"]["thesis-3.5"]["cases"]["lmi_pdc"]["metrics"]
+    assert m1["iae"] == m2["iae"]
+
+
+def test_jobs_must_be_a_positive_count_or_auto():
+    proc = _run("verify", "--jobs", "zero")
+    assert proc.returncode != 0 and "--jobs must be a positive integer or 'auto'" in proc.stderr
