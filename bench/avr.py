@@ -56,7 +56,13 @@ MCU = "atmega2560"
 AVR_FLAGS = ("-std=c99", "-Os", f"-mmcu={MCU}", "-Wall", "-Wextra", "-Werror")
 CYCLE_LIMIT = 50_000_000
 BUDGETS = {"step_rk4": 160_000, "lateral_step": 80_000, "riccati_rhs": 26_107}
-LATERAL = "thesis_appD_backstepping_sta"  # the appendix D (chapter 6) lateral controller
+#: The chapter 6 lateral-vehicle steps held to the 80,000-cycle budget: section 6.6's firmware
+#: (the PD the thesis ran on the vehicle), section 6.5's neuro-fuzzy controller (simulation
+#: only in the thesis) and the appendix D backstepping controller (a stand-in).
+LATERAL = ("thesis_6_6_pd_step", "thesis_6_5_neuro_fuzzy_step_rk4",
+           "thesis_appD_backstepping_sta_step_rk4")
+FIRMWARE_MODULE = "thesis_6_6_pd"
+FIRMWARE_CASE = ("thesis-6.6", "pd_2d")
 RICCATI = ("thesis_3_5_rde_stable", "rhs_P")
 
 HARNESS = r"""
@@ -195,13 +201,14 @@ class Case:
         self.name, self.module, self.files = name, module, files
         self.decls, self.setup, self.call = decls, setup, call
         self.outputs, self.reference = outputs, reference
+        self.post = ""  # C run after the second marker, before the outputs are sent
 
     def write(self, folder: Path, template: str) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
         for rel, text in self.files.items():
             if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
                 (folder / Path(rel).name).write_text(text)
-        send = "\n".join(f"    send({o}, sizeof {o});" for o, _ in self.outputs)
+        send = self.post + "\n".join(f"    send({o}, sizeof {o});" for o, _ in self.outputs)
         main = folder / "bench_main.c"
         main.write_text(template.format(module=self.module, decls=self.decls, setup=self.setup,
                                         call=self.call, send=send))  # fmt: skip
@@ -347,6 +354,70 @@ def controller_cases(module: str, integrators=("rk4", "euler"), with_riccati=Tru
     return cases
 
 
+def _f32_law(law):
+    """The sampled law with every number rounded to float, as the firmware holds them."""
+    from dataclasses import replace
+
+    f = lambda v: float(np.float32(v))  # noqa: E731
+    comp = lambda c: replace(c, c1=f(c.c1), c2=f(c.c2), k_pos=f(c.k_pos), k_neg=f(c.k_neg))  # noqa: E731
+    return replace(law, kp=tuple(map(f, law.kp)), kd=tuple(map(f, law.kd)), k1=f(law.k1),
+                   k2=f(law.k2), b=tuple(map(f, law.b)), dt=f(law.dt), comp_x=comp(law.comp_x),
+                   comp_z=comp(law.comp_z), share_x=f(law.share_x))  # fmt: skip
+
+
+def firmware_cases() -> list[Case]:
+    """Section 6.6's firmware ``*_step`` (the law the thesis ran on the vehicle): both STA
+    channels over one sample (RK4 sub-steps by the documented rule), the PD forces and the
+    integer pulses, with the numbers of thesis-6.6 case ``pd_2d`` on its rig (loop rate,
+    instruments' sigmoid slopes, thruster curve). The STA state is mid-run (gamma1 near the
+    measurement, gamma2 a velocity), not the zeros of ``*_init``; the reference is
+    :class:`~modelgen.controllers.pd_deadzone.SampledLaw` in double on the float numbers."""
+    from modelgen.codegen.firmware import FIRMWARE_DIR, render_firmware
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.experiment import law, rig
+
+    sc = load_scenario(FIRMWARE_CASE[0])
+    lw = _f32_law(law(rig(sc), sc.case(FIRMWARE_CASE[1]).fields))
+    m = FIRMWARE_MODULE
+    meas, r, rd = (np.float32(v).astype(float) for v in ([-0.42, 0.31], [-1.14, 0.5], [0.0, 0.0]))
+    gamma = np.float32([[-0.415, 0.06], [0.305, -0.04]]).astype(float)
+    g, force, pwm = lw.step(gamma.copy(), meas, r, rd)
+    ref = np.concatenate([force, pwm.astype(float), g.reshape(-1)])
+    files = {k: v for k, v in render_firmware().items() if k.startswith(f"{FIRMWARE_DIR}/{m}/")}
+    real = f"{m}_real"
+    decls = (f"static const {real} meas[2] = {{{_floats(meas)}}};\n"
+             f"static const {real} r[2] = {{{_floats(r)}}};\n"
+             f"static const {real} rd[2] = {{{_floats(rd)}}};\n"
+             f"static {m}_state_t state;\nstatic {m}_params_t params;\n"
+             f"static {real} force[2];\nstatic uint16_t pwm[3];\n"
+             f"static {real} pwmf[3];")  # fmt: skip
+    lines = []
+    comps = (lw.comp_x, lw.comp_z)
+    for c in range(2):
+        sp_ = f"params.sta[{c}]"
+        lines += [f"{sp_}.k1 = {_floats([lw.k1])}; {sp_}.k2 = {_floats([lw.k2])};",
+                  f"{sp_}.b = {_floats([lw.b[c]])}; {sp_}.dt = {_floats([lw.dt])};",
+                  f"{sp_}.substeps = {m}_sta_substeps({sp_}.k1, {sp_}.k2, {sp_}.b, {sp_}.dt);",
+                  f"if ({sp_}.substeps != {lw.substeps[c]}u) return 1;",
+                  f"params.esc[{c}].c1 = {_floats([comps[c].c1])}; "
+                  f"params.esc[{c}].c2 = {_floats([comps[c].c2])};",
+                  f"params.esc[{c}].k_pos = {_floats([comps[c].k_pos])}; "
+                  f"params.esc[{c}].k_neg = {_floats([comps[c].k_neg])};",
+                  f"params.esc[{c}].lo = {int(comps[c].esc_range[0])}u; "
+                  f"params.esc[{c}].hi = {int(comps[c].esc_range[1])}u;",
+                  f"params.kp[{c}] = {_floats([lw.kp[c]])}; "
+                  f"params.kd[{c}] = {_floats([lw.kd[c]])};",
+                  f"params.on[{c}] = {int('xz'[c] in lw.axes)}u;",
+                  f"{m}_sta_init(&state.sta[{c}], {_floats(gamma[c])});"]  # fmt: skip
+    lines.append(f"params.share_x = {_floats([lw.share_x])};")
+    setup = "\n".join(f"    {line}" for line in lines)
+    call = f"({m}_step(&state, &params, meas, r, rd, force, pwm), 0)"
+    case = Case(f"{m}_step", m, files, decls, setup, call,
+                [("force", 2), ("pwmf", 3), ("state.sta", 4)], ref)  # fmt: skip
+    case.post = "    { int i; for (i = 0; i < 3; ++i) pwmf[i] = (" + real + ")pwm[i]; }\n"
+    return [case]
+
+
 def budgets(rows: dict[str, dict]) -> dict[str, dict]:
     """Each budget of the issue, met or not, from this run's counts."""
     out = {}
@@ -357,10 +428,10 @@ def budgets(rows: dict[str, dict]) -> dict[str, dict]:
             "met": not over,
             "detail": "over: " + (", ".join(over) or "none"),
         }
-    lat = rows.get(f"{LATERAL}_step_rk4")
-    if lat:
-        out["lateral_rk4_step<=80000"] = {"met": lat["cycles"] <= BUDGETS["lateral_step"],
-                                          "detail": f"{lat['cycles']} cycles"}  # fmt: skip
+    for name in LATERAL:
+        if name in rows:
+            c = rows[name]["cycles"]
+            out[f"{name}<=80000"] = {"met": c <= BUDGETS["lateral_step"], "detail": f"{c} cycles"}
     ric = rows.get(f"{RICCATI[0]}_rhs_P")
     if ric:
         out["ch3_riccati_rhs<=26107"] = {"met": ric["cycles"] <= BUDGETS["riccati_rhs"],
@@ -375,6 +446,7 @@ def main() -> int:
     ap.add_argument("--models", nargs="*", default=None, help="default: the catalog")
     ap.add_argument("--controllers", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--functions", nargs="*", default=None, help="model functions (default all)")
+    ap.add_argument("--no-firmware", action="store_true", help="skip section 6.6's firmware step")
     args = ap.parse_args()
     for tool in ("avr-gcc", "pkg-config", "cc"):
         if shutil.which(tool) is None:
@@ -388,6 +460,8 @@ def main() -> int:
         harness = build_harness(work)
         cases = [c for m in models for c in model_cases(m, args.functions)]
         cases += [c for m in ctrls for c in controller_cases(m)]
+        if not args.no_firmware:
+            cases += firmware_cases()
         for case in cases:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
