@@ -418,6 +418,54 @@ def firmware_cases() -> list[Case]:
     return [case]
 
 
+OP_FIRMWARE = r"""
+#include <math.h>
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+
+volatile float a = {a}f, b = {b}f, r;
+
+int main(void)
+{{
+    float x = a, y = b, z;
+    GPIOR0 = 1;
+    __asm__ __volatile__("" : "+r"(x), "+r"(y));
+    z = {expr};
+    __asm__ __volatile__("" : "+r"(z));
+    GPIOR0 = 2;
+    r = z;
+    cli();
+    sleep_enable();
+    sleep_cpu();
+    return 0;
+}}
+"""
+
+#: One soft-float operation each, on operands of a typical size (a = 0.7391, b = 1.2345):
+#: the floor arguments of docs/codegen.md. "copy" is the markers' own cost, subtracted.
+OPS = {"copy": "x", "fadd": "x + y", "fmul": "x * y", "fdiv": "x / y", "sqrtf": "sqrtf(x)",
+       "expf": "expf(x)", "tanhf": "tanhf(x)", "sinf": "sinf(x)", "cosf": "cosf(x)",
+       "fabsf": "fabsf(x)", "fminf": "fminf(x, y)", "fmaxf": "fmaxf(x, y)"}  # fmt: skip
+
+
+def op_costs(work: Path, harness: Path) -> dict[str, int]:
+    """Cycles of each float operation of :data:`OPS` on the simulated ATmega2560 (avr-gcc -Os,
+    avr-libc), the markers' cost subtracted."""
+    raw = {}
+    for name, expr in OPS.items():
+        src = work / f"op_{name}.c"
+        src.write_text(OP_FIRMWARE.format(a="0.7391", b="1.2345", expr=expr))
+        elf = work / f"op_{name}.elf"
+        proc = _run(["avr-gcc", *AVR_FLAGS, str(src), "-o", str(elf), "-lm"])
+        if proc.returncode != 0:
+            raise SystemExit(f"bench/avr.py: avr-gcc failed on the {name} probe:\n{proc.stderr}")
+        run = _run([str(harness), str(elf)])
+        lines = dict(line.split(" ", 1) for line in run.stdout.strip().splitlines())
+        raw[name] = int(lines["cycles"])
+    return {k: v - raw["copy"] for k, v in raw.items() if k != "copy"}
+
+
 def budgets(rows: dict[str, dict]) -> dict[str, dict]:
     """Each budget of the issue, met or not, from this run's counts."""
     out = {}
@@ -465,7 +513,10 @@ def main() -> int:
         for case in cases:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
-    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows)}
+        ops = op_costs(work, harness)
+    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows),
+              "op_cycles": ops}  # fmt: skip
+    print("float operation cycles: " + ", ".join(f"{k} {v}" for k, v in ops.items()))
     print(f"{'function':48s} {'cycles':>9s} {'ms@16MHz':>8s} {'rel.err':>8s} "
           f"{'!=host':>6s} {'ulp':>5s}")  # fmt: skip
     for name, r in rows.items():

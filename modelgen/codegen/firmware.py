@@ -54,12 +54,18 @@ ORIGIN = ("the chapter 6 firmware pieces (modelgen.codegen.firmware: eq. 6.3 STA
           "PD with dead-zone compensation)")  # fmt: skip
 
 
-def _sta_rhs_c() -> tuple[Code, Code]:
-    """The two right-hand sides of eq. 6.3 as float C over y, g1, g2 and p->k1, p->k2, p->b."""
+def _sta_rhs_c() -> tuple[tuple[Code, ...], Code, Code]:
+    """The two right-hand sides of eq. 6.3 as float C over y, g1, g2 and p->k1, p->k2, p->b:
+    the shared subexpressions as ``s0, s1, ...`` declarations (the sigmoid is computed once:
+    tanhf is ~3,400 cycles on the ATmega2560, docs/codegen.md), then d1 and d2 in them."""
     y, g1, g2, k1, k2, b = sp.symbols("y g1 g2 k1 k2 b", real=True)
     names = {y: "y", g1: "g1", g2: "g2", k1: "p->k1", k2: "p->k2", b: "p->b"}
+    temps, (d1, d2) = sp.cse(list(sta_rhs(y, g1, g2, k1, k2, b)), order="canonical",
+                             symbols=sp.numbered_symbols("s", real=True))  # fmt: skip
+    names.update({t: t.name for t, _ in temps})
     printer = CPrinter(names, precision="float", context="STA right-hand side")
-    return tuple(Code(printer.doprint(e)) for e in sta_rhs(y, g1, g2, k1, k2, b))
+    decls = tuple(Code(f"{t.name} = {printer.doprint(e)}") for t, e in temps)
+    return decls, Code(printer.doprint(d1)), Code(printer.doprint(d2))
 
 
 def _f(v: float) -> Code:
@@ -93,12 +99,12 @@ def _example() -> dict:
 
 
 def _context(input_hash: str) -> dict:
-    d1, d2 = _sta_rhs_c()
+    temps, d1, d2 = _sta_rhs_c()
     return {
         "module": FIRMWARE_MODULE, "guard": FIRMWARE_MODULE.upper() + "_H",
         "real": f"{FIRMWARE_MODULE}_real",
         "banner": {"origin": ORIGIN, "input_hash": input_hash},
-        "rhs": {"d1": d1, "d2": d2}, "slope": Code(f"{SLOPE_CONSTANT!r}f"),
+        "rhs": {"temps": temps, "d1": d1, "d2": d2}, "slope": Code(f"{SLOPE_CONSTANT!r}f"),
         "stop": int(STOP_US), "example": _example(),
     }  # fmt: skip
 
@@ -106,9 +112,9 @@ def _context(input_hash: str) -> dict:
 def firmware_hash() -> str:
     """The input hash of the firmware module: its printed right-hand side, constants and the
     example's numbers (main.c)."""
-    d1, d2 = _sta_rhs_c()
+    temps, d1, d2 = _sta_rhs_c()
     example = json.dumps(_example(), sort_keys=True)
-    text = f"{d1}|{d2}|{SLOPE_CONSTANT!r}|{STOP_US!r}|{example}"
+    text = f"{'|'.join(temps)}|{d1}|{d2}|{SLOPE_CONSTANT!r}|{STOP_US!r}|{example}"
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
