@@ -415,8 +415,32 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
         "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args,
                  "size": b.size, "matrix": b.arg.layout == "matrix"} for b in blocks],
         "suffix": suffix,
+        "staged": None,  # filled by render_controller_module (modelgen.codegen.staged)
         **integrator_context(method),
     }
+
+
+def _staged(ctrl, functions, stateful: dict | None, method):
+    """The staged form of ``*_step`` (:mod:`modelgen.codegen.staged`) and its template data,
+    or (None, None): for a step of one stage over one block there is nothing to share."""
+    from modelgen.codegen.staged import staged_step
+
+    if stateful is None or (method.stages == 1 and len(stateful["blocks"]) == 1):
+        return None, None
+    blocks = [b["name"] for b in stateful["blocks"]]
+    staged = staged_step(functions, blocks, [r["function"] for r in stateful["rhs"]])
+    if staged is None:
+        return None, None
+    kinds = {a["name"]: a["kind"] for a in stateful["control_args"]}
+    data = {
+        "n_inv": staged.n_invariants,
+        "invariants": staged.invariants.name,
+        "stage": staged.stage.name,
+        "invariant_args": [{"name": n, "kind": kinds[n]} for n in staged.invariant_inputs],
+        "args": [{"name": n, "kind": kinds[n]} for n in staged.stage_inputs],
+        "outputs": list(staged.outputs),
+    }
+    return staged, data
 
 
 def integrator_context(method) -> dict:
@@ -524,10 +548,13 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
     input_hash = module_input_hash(functions, ctrl, method.name)
     origin = origin + (f"; *_step: {method.title}" if stateful else "")
     try:
+        staged, staged_data = _staged(ctrl, functions, stateful, method)
+        c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
         c_files = generate_c(name, programs, precision=precision, origin=origin,
                              input_hash=input_hash, templates=templates,
-                             defines=_controller_defines(ctrl, functions), stateful=stateful,
-                             target_note=get_target(target).header_note(precision))
+                             defines=_controller_defines(ctrl, functions), stateful=c_stateful,
+                             target_note=get_target(target).header_note(precision),
+                             staged=staged)
         py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
                                   templates=templates, stateful=stateful)
     except ModelgenError as err:

@@ -260,6 +260,7 @@ def generate_c(
     stateful: dict | None = None,
     prepared: PreparedParams | None = None,
     target_note: str = "",
+    staged=None,
 ) -> dict[str, str]:
     """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
 
@@ -271,7 +272,9 @@ def generate_c(
     (:func:`modelgen.codegen.prepared.prepare_functions`; the functions then take ``prm``) adds
     the ``{module}_params_t`` struct and ``{module}_prepare``. ``target_note`` (a cross
     target's, :meth:`modelgen.codegen.targets.Target.header_note`) goes into the header's
-    banner. Returns ``{filename: text}``.
+    banner. ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
+    its two private (static) functions, the stage invariants and one stage. Returns
+    ``{filename: text}``.
     Errors name the function being generated.
     """
     if precision not in ("double", "float"):
@@ -302,6 +305,12 @@ def generate_c(
             "singularities": prepared.singularities(),
             "function": prepare,
         }
+    private = []
+    if staged is not None:
+        for program in (staged.invariants, staged.stage):
+            fctx = c_function_context(module, program, precision)
+            fctx["signature"] = Code("static " + fctx["signature"])
+            private.append(fctx)
     banner = {
         "origin": origin or f"module {module}",
         "input_hash": input_hash,
@@ -314,6 +323,7 @@ def generate_c(
         "real": f"{module}_real",
         "real_type": precision,
         "functions": contexts,
+        "private_functions": private,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
         "banner": banner,
         "defines": [(f"{module.upper()}_{k}", v) for k, v in [

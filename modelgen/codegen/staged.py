@@ -1,0 +1,159 @@
+"""A controller's ``*_step`` without repeated work: the stage invariants, computed once a step.
+
+Over one sample the signals are held (a zero-order hold) and the parameters are fixed, so in
+every Runge-Kutta stage of ``*_step`` only the state blocks change. Calling each block's
+``rhs_B`` in every stage recomputes everything that depends on the signals and parameters
+alone, in every stage and in every function: the T-S memberships and weights, the
+parameter-only products and reciprocals (chapter 3's ``rhs_P`` is 232 operations, of which
+the weights take about 60 and a division). :func:`staged_step` instead
+
+* fuses the right-hand sides of all blocks into one function (one CSE over all of them, so
+  the weights that ``rhs_xhat``, ``rhs_W`` and ``rhs_P1`` all need are computed once);
+* splits its straight-line program into the *invariant* assignments (no state block among
+  their inputs) and the *variant* rest;
+* gives ``*_step`` two private functions: ``<module>_step_invariants`` (once a step; it
+  stores the invariant temporaries the variant part reads into ``inv``) and
+  ``<module>_step_stage`` (once a stage: the variant assignments, every block's derivative,
+  the status check of the fused function).
+
+The arithmetic of each entry is the fused program's own, only not repeated, so the step's
+results are those of one straight-line evaluation per stage. The public ``rhs_B`` functions,
+the numpy module and the verifier's reference are untouched; the verifier checks the C step
+against the tableau applied to the symbolic right-hand sides, as before.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import sympy as sp
+
+from modelgen.codegen.function import Argument, Output, SymbolicFunction
+from modelgen.codegen.program import OpCount, Program, Store, build_program, count_ops
+from modelgen.errors import ModelgenError
+
+__all__ = ["INVARIANTS_FUNCTION", "STAGE_FUNCTION", "INVARIANTS_ARG", "StagedStep",
+           "staged_step"]  # fmt: skip
+
+#: The private functions' names (C: ``<module>_<name>``, static) and the invariants' array.
+INVARIANTS_FUNCTION = "step_invariants"
+STAGE_FUNCTION = "step_stage"
+INVARIANTS_ARG = "inv"
+
+
+@dataclass(frozen=True)
+class _Split(Program):
+    """A part of the fused program; ``divides`` is the whole fused program's
+    :attr:`Program.has_division`, so the stage keeps the check of the function it replaces."""
+
+    divides: bool = False
+
+    @property
+    def has_division(self) -> bool:
+        """Whether the fused right-hand side divides (its status check is kept)."""
+        return self.divides
+
+
+@dataclass(frozen=True)
+class StagedStep:
+    """The two private functions of ``*_step``, their argument order and the fused program.
+
+    ``stage_inputs`` are the stage function's inputs after ``inv`` (the controller's declared
+    arguments, blocks included), ``outputs`` the block names in the order of its outputs,
+    ``invariant_inputs`` the invariants function's inputs (signals and parameters)."""
+
+    fused: Program
+    invariants: Program
+    stage: Program
+    invariant_inputs: tuple[str, ...]
+    stage_inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+
+    @property
+    def n_invariants(self) -> int:
+        """Reals of the ``inv`` array (on the step's stack)."""
+        return self.invariants.function.outputs[0].size
+
+
+def _fused(functions: Sequence[SymbolicFunction]) -> SymbolicFunction:
+    """One function with every block's derivative as an output (the functions share their
+    inputs: a controller's right-hand sides take every declared argument)."""
+    first = functions[0]
+    inter: dict[sp.Symbol, sp.Expr] = {}
+    for fn in functions:
+        if [a.name for a in fn.inputs] != [a.name for a in first.inputs] or any(
+            a.matrix != b.matrix for a, b in zip(fn.inputs, first.inputs, strict=True)
+        ):
+            raise ModelgenError(f"{fn.name!r} and {first.name!r} take different arguments")
+        for s, e in fn.intermediates:
+            if inter.setdefault(s, e) != e:
+                raise ModelgenError(f"intermediate {s.name} differs between the right-hand sides")
+    outputs = tuple(o for fn in functions for o in fn.outputs)
+    return SymbolicFunction("step_rhs", first.inputs, outputs,
+                            "every block's derivative", tuple(inter.items()))  # fmt: skip
+
+
+def staged_step(
+    functions: Sequence[SymbolicFunction], blocks: Sequence[str], rhs_names: Sequence[str]
+) -> StagedStep | None:
+    """The staged form of a step over ``blocks`` whose derivatives are the functions named
+    ``rhs_names`` (same order); None when there is nothing to hoist (no invariant temporary)
+    or a right-hand side has a structured C kernel of its own."""
+    by_name = {f.name: f for f in functions}
+    rhs = [by_name[n] for n in rhs_names]
+    if any(f.c_kernel is not None for f in rhs):
+        return None
+    fused = build_program(_fused(rhs))
+    fn = fused.function
+    block_syms = {s for a in fn.inputs if a.name in blocks for s in a.flat}
+    variant: set[sp.Symbol] = set()
+    inv_asg, var_asg = [], []
+    for asg in fused.assignments:
+        if asg.expr.free_symbols & (block_syms | variant):
+            variant.add(asg.symbol)
+            var_asg.append(asg)
+        else:
+            inv_asg.append(asg)
+    read = set().union(set(), *(a.expr.free_symbols for a in var_asg),
+                       *(s.expr.free_symbols for s in fused.stores))  # fmt: skip
+    shared = [a.symbol for a in inv_asg if a.symbol in read]
+    if not shared:
+        return None
+    fixed = tuple(a for a in fn.inputs if a.name not in blocks)
+    # The split functions carry their programs' shapes only (their entries are the programs'
+    # stores, in temporaries that are no inputs): zero matrices of the right shape.
+    inv_out = Output(INVARIANTS_ARG, sp.zeros(len(shared), 1), doc="the stage invariants")
+    inv_fn = SymbolicFunction(INVARIANTS_FUNCTION, fixed, (inv_out,), "stage invariants")
+    invariants = _Split(
+        inv_fn, tuple(inv_asg), tuple(Store(INVARIANTS_ARG, j, s) for j, s in enumerate(shared)),
+        _used(fixed, inv_asg, shared), _ops(inv_asg, []), 0, divides=False,
+    )  # fmt: skip
+    inv_arg = Argument.vector(INVARIANTS_ARG, shared, "the stage invariants")
+    outs = tuple(Output(o.name, sp.zeros(*o.shape), o.layout, o.doc) for o in fn.outputs)
+    stage_fn = SymbolicFunction(STAGE_FUNCTION, (inv_arg, *fn.inputs), outs,
+                                "one stage: every block's derivative")  # fmt: skip
+    stage = _Split(
+        stage_fn, tuple(var_asg), fused.stores,
+        _used((inv_arg, *fn.inputs), var_asg, [s.expr for s in fused.stores]),
+        _ops(var_asg, fused.stores), fused.structural_zeros, divides=fused.has_division,
+    )  # fmt: skip
+    return StagedStep(fused, invariants, stage, tuple(a.name for a in fixed),
+                      tuple(a.name for a in fn.inputs), tuple(blocks))  # fmt: skip
+
+
+def _used(inputs, assignments, exprs) -> dict[str, tuple[int, ...]]:
+    """Storage indices of each input that the assignments and ``exprs`` read."""
+    index = {s: (a.name, k) for a in inputs for k, s in enumerate(a.flat)}
+    used: dict[str, set[int]] = {a.name: set() for a in inputs}
+    for e in [a.expr for a in assignments] + list(exprs):
+        for sym in e.free_symbols:
+            if sym in index:
+                name, k = index[sym]
+                used[name].add(k)
+    return {k: tuple(sorted(v)) for k, v in used.items()}
+
+
+def _ops(assignments, stores) -> OpCount:
+    ops = sum((count_ops(a.expr) for a in assignments), OpCount())
+    return sum((count_ops(s.expr) for s in stores), ops)
