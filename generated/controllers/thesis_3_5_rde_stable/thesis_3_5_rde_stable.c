@@ -327,6 +327,131 @@ int thesis_3_5_rde_stable_gain(
     return 0;
 }
 
+static int thesis_3_5_rde_stable_step_invariants(
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xrdot,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT inv)
+{
+    /* 162 operations after CSE (67 add, 93 mul, 2 div, 0 calls); 62 temporaries; 0 structural zeros written as constants */
+    (void)xr;
+    (void)xrdot;
+    const thesis_3_5_rde_stable_real t0 = 3.0*c[2] + 3.0*c[3];
+    const thesis_3_5_rde_stable_real t1 = (1.0/6.0)*x[0];
+    const thesis_3_5_rde_stable_real t2 = fmax(0.0, fmin(1.0, t1));
+    const thesis_3_5_rde_stable_real t3 = (1.0/6.0)*x[1];
+    const thesis_3_5_rde_stable_real t4 = fmax(0.0, fmin(1.0, -t3));
+    const thesis_3_5_rde_stable_real t5 = (1.0/6.0)*x[2];
+    const thesis_3_5_rde_stable_real t6 = fmax(0.0, fmin(1.0, -t5));
+    const thesis_3_5_rde_stable_real t7 = t4*t6;
+    const thesis_3_5_rde_stable_real t8 = fmax(0.0, fmin(1.0, t3));
+    const thesis_3_5_rde_stable_real t9 = t2*t6;
+    const thesis_3_5_rde_stable_real t10 = fmax(0.0, fmin(1.0 + t5, 1.0 - t5));
+    const thesis_3_5_rde_stable_real t11 = fmax(0.0, fmin(1.0 + t3, 1.0 - t3));
+    const thesis_3_5_rde_stable_real t12 = fmax(0.0, fmin(1.0 + t1, 1.0 - t1));
+    const thesis_3_5_rde_stable_real t13 = t12*t6;
+    const thesis_3_5_rde_stable_real t14 = t2*t4;
+    const thesis_3_5_rde_stable_real t15 = t2*t8;
+    const thesis_3_5_rde_stable_real t16 = t11*t2;
+    const thesis_3_5_rde_stable_real t17 = t12*t8;
+    const thesis_3_5_rde_stable_real t18 = t14 + t15 + t16 + t17;
+    const thesis_3_5_rde_stable_real t19 = t10*t18 + t11*t9 + t2*t7 + t8*(t13 + t9);
+    const thesis_3_5_rde_stable_real t20 = fmax(0.0, fmin(1.0, t5));
+    const thesis_3_5_rde_stable_real t21 = fmax(0.0, fmin(1.0, -t1));
+    const thesis_3_5_rde_stable_real t22 = t21*t4;
+    const thesis_3_5_rde_stable_real t23 = t21*t8;
+    const thesis_3_5_rde_stable_real t24 = t11*t21;
+    const thesis_3_5_rde_stable_real t25 = t23 + t24;
+    const thesis_3_5_rde_stable_real t26 = t10*t25 + t20*(t22 + t25);
+    const thesis_3_5_rde_stable_real t27 = t12*t4;
+    const thesis_3_5_rde_stable_real t28 = t11*t12;
+    const thesis_3_5_rde_stable_real t29 = t27 + t28;
+    const thesis_3_5_rde_stable_real t30 = t20*(t18 + t29);
+    const thesis_3_5_rde_stable_real t31 = t21*t6;
+    const thesis_3_5_rde_stable_real t32 = t10*(t22 + t29) + t11*(t13 + t31) + t12*t7 + t22*t6 + t31*t8;
+    const thesis_3_5_rde_stable_real t33 = 1.0/(t19 + t26 + t30 + t32);
+    const thesis_3_5_rde_stable_real t34 = t19*t33;
+    const thesis_3_5_rde_stable_real t35 = t32*t33;
+    const thesis_3_5_rde_stable_real t36 = t26*t33;
+    const thesis_3_5_rde_stable_real t37 = t30*t33;
+    const thesis_3_5_rde_stable_real t38 = t34 + t35 + 2.0*t36 + (53.0/10.0)*t37;
+    const thesis_3_5_rde_stable_real t39 = t34*t34;
+    const thesis_3_5_rde_stable_real t40 = 6.0*c[1];
+    const thesis_3_5_rde_stable_real t41 = t39*t40;
+    const thesis_3_5_rde_stable_real t42 = t35*t35;
+    const thesis_3_5_rde_stable_real t43 = c[1]*t42;
+    const thesis_3_5_rde_stable_real t44 = c[1]*(t36*t36);
+    const thesis_3_5_rde_stable_real t45 = c[1]*(t37*t37);
+    const thesis_3_5_rde_stable_real t46 = c[1]*t34;
+    const thesis_3_5_rde_stable_real t47 = t35*t46;
+    const thesis_3_5_rde_stable_real t48 = t37*t46;
+    const thesis_3_5_rde_stable_real t49 = c[1]*t35;
+    const thesis_3_5_rde_stable_real t50 = t36*t49;
+    const thesis_3_5_rde_stable_real t51 = t36*t46;
+    const thesis_3_5_rde_stable_real t52 = t37*t49;
+    const thesis_3_5_rde_stable_real t53 = c[1]*t36*t37;
+    const thesis_3_5_rde_stable_real t54 = t0 + t41 + 9.0*t47 + 39.0*t48 + (15.0/4.0)*t43 + (72.0/5.0)*t50 + (84.0/5.0)*t51 + (177.0/5.0)*t52 + (348.0/25.0)*t44 + (1734.0/25.0)*t53 + (8859.0/100.0)*t45;
+    const thesis_3_5_rde_stable_real t55 = -t41 - (177.0/10.0)*t48 - (177.0/20.0)*t52 - (63.0/5.0)*t45 - (63.0/10.0)*t51 - (63.0/20.0)*t50 - (51.0/5.0)*t53 - (6.0/5.0)*t44 - (3.0/2.0)*t43 - t34*t35*t40;
+    const thesis_3_5_rde_stable_real t58 = 15.0*c[1];
+    const thesis_3_5_rde_stable_real t59 = t0 + 3.0*c[4] + 18.0*t47 + 18.0*t51 + (51.0/4.0)*t44 + (264.0/5.0)*t52 + (369.0/5.0)*t48 + (741.0/10.0)*t53 + (6051.0/50.0)*t45 + t40*t42 + t58*(t39 + t35*t36);
+    const thesis_3_5_rde_stable_real t61 = 1.0/c[2];
+    const thesis_3_5_rde_stable_real t62 = 2.0*c[5]*t61;
+    const thesis_3_5_rde_stable_real t64 = t34 + (1.0/2.0)*t35 + (4.0/5.0)*t36 + (6.0/5.0)*t37;
+    const thesis_3_5_rde_stable_real t66 = t35 + (1.0/2.0)*t36 + 2.0*t34 + (7.0/2.0)*t37;
+    inv[0] = t0;
+    inv[1] = t38;
+    inv[2] = t54;
+    inv[3] = t55;
+    inv[4] = t59;
+    inv[5] = t62;
+    inv[6] = t64;
+    inv[7] = t66;
+    return 0;
+}
+
+static int thesis_3_5_rde_stable_step_stage(
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT inv,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xrdot,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT P,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT dP)
+{
+    /* 70 operations after CSE (33 add, 37 mul, 0 div, 0 calls); 6 temporaries; 0 structural zeros written as constants */
+    (void)x;
+    (void)xr;
+    (void)xrdot;
+    const thesis_3_5_rde_stable_real t56 = -c[0] + P[1]*inv[3];
+    const thesis_3_5_rde_stable_real t57 = t56 + P[0]*inv[2];
+    const thesis_3_5_rde_stable_real t60 = inv[1] + P[0]*inv[3] + P[1]*inv[4];
+    const thesis_3_5_rde_stable_real t63 = -c[0] + P[5]*inv[0];
+    const thesis_3_5_rde_stable_real t65 = -inv[6] + P[2]*inv[2] + P[4]*inv[3];
+    const thesis_3_5_rde_stable_real t67 = inv[7] + P[2]*inv[3] + P[4]*inv[4];
+    dP[0] = inv[5] + P[1]*(-inv[1] - t60) - P[0]*t57 - inv[0]*(P[2]*P[2]);
+    thesis_3_5_rde_stable_real check_sum_ = dP[0];
+    dP[1] = P[0]*inv[1] - P[1]*t57 - P[3]*t60 - P[2]*P[4]*inv[0];
+    check_sum_ += dP[1];
+    dP[2] = -P[0]*t65 - P[1]*t67 - P[2]*t63 - P[4]*inv[1];
+    check_sum_ += dP[2];
+    dP[3] = inv[5] + P[1]*(2.0*inv[1] - P[1]*inv[2] - P[3]*inv[3]) - P[3]*(t56 + P[3]*inv[4]) - inv[0]*(P[4]*P[4]);
+    check_sum_ += dP[3];
+    dP[4] = P[2]*inv[1] - P[1]*t65 - P[3]*t67 - P[4]*t63;
+    check_sum_ += dP[4];
+    dP[5] = inv[5] + P[2]*(inv[6] - t65) + P[4]*(-inv[7] - t67) - P[5]*t63;
+    check_sum_ += dP[5];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
+    return 0;
+}
+
 void thesis_3_5_rde_stable_init(thesis_3_5_rde_stable_state_t *state, const thesis_3_5_rde_stable_params_t *params)
 {
     int i;
@@ -351,28 +476,31 @@ int thesis_3_5_rde_stable_step(
     thesis_3_5_rde_stable_real k4_P[6];
     thesis_3_5_rde_stable_real y_P[6];
     int i;
+    /* the stage invariants: the signals are held and the parameters fixed over the step */
+    thesis_3_5_rde_stable_real inv[8];
     int status = thesis_3_5_rde_stable_control(x, xr, xrdot, state->P, params->c, u);
+    thesis_3_5_rde_stable_step_invariants(x, xr, xrdot, params->c, inv);
 
     /* stage 1 */
-    status |= thesis_3_5_rde_stable_rhs_P(x, xr, xrdot, state->P, params->c, k1_P);
+    status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, state->P, params->c, k1_P);
 
     /* stage 2 */
     for (i = 0; i < 6; ++i) {
         y_P[i] = state->P[i] + dt * (0.5 * k1_P[i]);
     }
-    status |= thesis_3_5_rde_stable_rhs_P(x, xr, xrdot, y_P, params->c, k2_P);
+    status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, y_P, params->c, k2_P);
 
     /* stage 3 */
     for (i = 0; i < 6; ++i) {
         y_P[i] = state->P[i] + dt * (0.5 * k2_P[i]);
     }
-    status |= thesis_3_5_rde_stable_rhs_P(x, xr, xrdot, y_P, params->c, k3_P);
+    status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, y_P, params->c, k3_P);
 
     /* stage 4 */
     for (i = 0; i < 6; ++i) {
         y_P[i] = state->P[i] + dt * (1.0 * k3_P[i]);
     }
-    status |= thesis_3_5_rde_stable_rhs_P(x, xr, xrdot, y_P, params->c, k4_P);
+    status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, y_P, params->c, k4_P);
 
     /* the step */
     for (i = 0; i < 6; ++i) {
