@@ -420,21 +420,44 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     }
 
 
-def _staged(ctrl, functions, stateful: dict | None, method):
+#: On a target with little RAM, a step whose stage arrays ((stages + 1) x the blocks' reals)
+#: take more than this part of it keeps its per-function calls: the fused stage's frame comes
+#: on top of the arrays (thesis_5_7_neuro_fuzzy, 172 reals of blocks: 3.4 KB of arrays, and
+#: its staged RK4 step overran the ATmega2560's 8 KB in bench/avr.py's firmware).
+STAGED_RAM_SHARE = 0.25
+
+
+def _staged(functions, programs, stateful: dict | None, method, target: str = DEFAULT_TARGET,
+            precision: str = "double"):  # fmt: skip
     """The staged form of ``*_step`` (:mod:`modelgen.codegen.staged`) and its template data,
-    or (None, None): for a step of one stage over one block there is nothing to share."""
+    or (None, None): when it has nothing to hoist, when it would not save operations per step
+    over the per-function calls, or when its stage arrays take too much of a small target's
+    RAM (:data:`STAGED_RAM_SHARE`)."""
     from modelgen.codegen.staged import staged_step
 
-    if stateful is None or (method.stages == 1 and len(stateful["blocks"]) == 1):
+    if stateful is None:
+        return None, None
+    tgt = get_target(target)
+    reals = (method.stages + 1) * sum(b["size"] for b in stateful["blocks"])
+    real_bytes = 4 if precision == "float" or tgt.double_bits == 32 else 8
+    if tgt.ram_bytes is not None and reals * real_bytes > STAGED_RAM_SHARE * tgt.ram_bytes:
         return None, None
     blocks = [b["name"] for b in stateful["blocks"]]
-    staged = staged_step(functions, blocks, [r["function"] for r in stateful["rhs"]])
+    staged = staged_step(functions, blocks, [r["function"] for r in stateful["rhs"]],
+                         stateful["control"])
     if staged is None:
+        return None, None
+    ops = {p.name: p.op_count.total for p in programs}
+    plain = ops[stateful["control"]] + method.stages * sum(ops[r["function"]]
+                                                           for r in stateful["rhs"])
+    later = staged.stage.op_count.total * (method.stages - 1)
+    if staged.invariants.op_count.total + staged.first.op_count.total + later >= plain:
         return None, None
     kinds = {a["name"]: a["kind"] for a in stateful["control_args"]}
     data = {
         "n_inv": staged.n_invariants,
         "invariants": staged.invariants.name,
+        "first": staged.first.name,
         "stage": staged.stage.name,
         "invariant_args": [{"name": n, "kind": kinds[n]} for n in staged.invariant_inputs],
         "args": [{"name": n, "kind": kinds[n]} for n in staged.stage_inputs],
@@ -548,7 +571,7 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
     input_hash = module_input_hash(functions, ctrl, method.name)
     origin = origin + (f"; *_step: {method.title}" if stateful else "")
     try:
-        staged, staged_data = _staged(ctrl, functions, stateful, method)
+        staged, staged_data = _staged(functions, programs, stateful, method, target, precision)
         c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
         c_files = generate_c(name, programs, precision=precision, origin=origin,
                              input_hash=input_hash, templates=templates,

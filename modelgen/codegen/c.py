@@ -273,7 +273,8 @@ def generate_c(
     the ``{module}_params_t`` struct and ``{module}_prepare``. ``target_note`` (a cross
     target's, :meth:`modelgen.codegen.targets.Target.header_note`) goes into the header's
     banner. ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
-    its two private (static) functions, the stage invariants and one stage. Returns
+    its private (static) functions: the stage invariants, the output law with the first
+    stage, one later stage. Returns
     ``{filename: text}``.
     Errors name the function being generated.
     """
@@ -307,7 +308,8 @@ def generate_c(
         }
     private = []
     if staged is not None:
-        for program in (staged.invariants, staged.stage):
+        later = stateful is not None and len(stateful["stages"]) > 1  # Euler has none
+        for program in (staged.invariants, staged.first, *((staged.stage,) if later else ())):
             fctx = c_function_context(module, program, precision)
             fctx["signature"] = Code("static " + fctx["signature"])
             private.append(fctx)

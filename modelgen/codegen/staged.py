@@ -33,11 +33,12 @@ from modelgen.codegen.function import Argument, Output, SymbolicFunction
 from modelgen.codegen.program import OpCount, Program, Store, build_program, count_ops
 from modelgen.errors import ModelgenError
 
-__all__ = ["INVARIANTS_FUNCTION", "STAGE_FUNCTION", "INVARIANTS_ARG", "StagedStep",
-           "staged_step"]  # fmt: skip
+__all__ = ["INVARIANTS_FUNCTION", "FIRST_FUNCTION", "STAGE_FUNCTION", "INVARIANTS_ARG",
+           "StagedStep", "staged_step"]  # fmt: skip
 
 #: The private functions' names (C: ``<module>_<name>``, static) and the invariants' array.
 INVARIANTS_FUNCTION = "step_invariants"
+FIRST_FUNCTION = "step_first"
 STAGE_FUNCTION = "step_stage"
 INVARIANTS_ARG = "inv"
 
@@ -59,12 +60,14 @@ class _Split(Program):
 class StagedStep:
     """The two private functions of ``*_step``, their argument order and the fused program.
 
-    ``stage_inputs`` are the stage function's inputs after ``inv`` (the controller's declared
-    arguments, blocks included), ``outputs`` the block names in the order of its outputs,
+    ``first`` computes the output law and the first stage (both at the state), ``stage`` a
+    later stage. ``stage_inputs`` are their inputs after ``inv`` (the controller's declared
+    arguments, blocks included), ``outputs`` the block names in the order of their outputs,
     ``invariant_inputs`` the invariants function's inputs (signals and parameters)."""
 
     fused: Program
     invariants: Program
+    first: Program
     stage: Program
     invariant_inputs: tuple[str, ...]
     stage_inputs: tuple[str, ...]
@@ -95,16 +98,19 @@ def _fused(functions: Sequence[SymbolicFunction]) -> SymbolicFunction:
 
 
 def staged_step(
-    functions: Sequence[SymbolicFunction], blocks: Sequence[str], rhs_names: Sequence[str]
+    functions: Sequence[SymbolicFunction],
+    blocks: Sequence[str],
+    rhs_names: Sequence[str],
+    control: str,
 ) -> StagedStep | None:
     """The staged form of a step over ``blocks`` whose derivatives are the functions named
-    ``rhs_names`` (same order); None when there is nothing to hoist (no invariant temporary)
-    or a right-hand side has a structured C kernel of its own."""
+    ``rhs_names`` (same order) and whose output law is ``control``; None when there is nothing
+    to hoist (no invariant temporary) or a right-hand side has a structured C kernel."""
     by_name = {f.name: f for f in functions}
     rhs = [by_name[n] for n in rhs_names]
-    if any(f.c_kernel is not None for f in rhs):
+    if any(f.c_kernel is not None for f in [*rhs, by_name[control]]):
         return None
-    fused = build_program(_fused(rhs))
+    fused = build_program(_fused([by_name[control], *rhs]))
     fn = fused.function
     block_syms = {s for a in fn.inputs if a.name in blocks for s in a.flat}
     variant: set[sp.Symbol] = set()
@@ -130,16 +136,31 @@ def staged_step(
         _used(fixed, inv_asg, shared), _ops(inv_asg, []), 0, divides=False,
     )  # fmt: skip
     inv_arg = Argument.vector(INVARIANTS_ARG, shared, "the stage invariants")
-    outs = tuple(Output(o.name, sp.zeros(*o.shape), o.layout, o.doc) for o in fn.outputs)
-    stage_fn = SymbolicFunction(STAGE_FUNCTION, (inv_arg, *fn.inputs), outs,
-                                "one stage: every block's derivative")  # fmt: skip
-    stage = _Split(
-        stage_fn, tuple(var_asg), fused.stores,
-        _used((inv_arg, *fn.inputs), var_asg, [s.expr for s in fused.stores]),
-        _ops(var_asg, fused.stores), fused.structural_zeros, divides=fused.has_division,
-    )  # fmt: skip
-    return StagedStep(fused, invariants, stage, tuple(a.name for a in fixed),
+    law = by_name[control].outputs[0].name
+    first = _part(FIRST_FUNCTION, inv_arg, fn, fused, var_asg, lambda o: True)
+    stage = _part(STAGE_FUNCTION, inv_arg, fn, fused, var_asg, lambda o: o != law)
+    return StagedStep(fused, invariants, first, stage, tuple(a.name for a in fixed),
                       tuple(a.name for a in fn.inputs), tuple(blocks))  # fmt: skip
+
+
+def _part(name: str, inv_arg: Argument, fn: SymbolicFunction, fused: Program, var_asg,
+          keep) -> _Split:  # fmt: skip
+    """The variant part of ``fused`` that computes the outputs ``keep`` selects."""
+    stores = tuple(s for s in fused.stores if keep(s.output))
+    need = set().union(set(), *(s.expr.free_symbols for s in stores))
+    asg = []
+    for a in reversed(var_asg):
+        if a.symbol in need:
+            asg.append(a)
+            need |= a.expr.free_symbols
+    asg.reverse()
+    outs = tuple(Output(o.name, sp.zeros(*o.shape), o.layout, o.doc) for o in fn.outputs
+                 if keep(o.name))  # fmt: skip
+    part = SymbolicFunction(name, (inv_arg, *fn.inputs), outs, name)
+    zeros = sum(int(s.expr == 0) for s in stores)
+    return _Split(part, tuple(asg), stores, _used((inv_arg, *fn.inputs), asg,
+                                                  [s.expr for s in stores]),
+                  _ops(asg, stores), zeros, divides=fused.has_division)  # fmt: skip
 
 
 def _used(inputs, assignments, exprs) -> dict[str, tuple[int, ...]]:

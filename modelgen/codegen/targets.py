@@ -38,6 +38,8 @@ class Target:
     double_bits: int
     packages: str
     description: str
+    #: bytes of RAM (stack included) of a microcontroller; None for no fixed limit
+    ram_bytes: int | None = None
 
     @property
     def cross(self) -> bool:
@@ -63,7 +65,7 @@ TARGETS: dict[str, Target] = {
     for t in (
         Target("host", "cc", ("-O2",), "double", 64, "gcc", "the build machine"),
         Target("atmega2560", "avr-gcc", ("-mmcu=atmega2560", "-Os"), "float", 32,
-               "gcc-avr avr-libc binutils-avr", "8-bit AVR, 16 MHz, soft float"),
+               "gcc-avr avr-libc binutils-avr", "8-bit AVR, 16 MHz, soft float", 8192),
         Target("cortex-m4f", "arm-none-eabi-gcc",
                ("-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-O2"),
                "float", 64, "gcc-arm-none-eabi libnewlib-arm-none-eabi",

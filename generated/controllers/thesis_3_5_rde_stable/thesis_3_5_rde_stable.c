@@ -334,79 +334,135 @@ static int thesis_3_5_rde_stable_step_invariants(
     const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
     thesis_3_5_rde_stable_real *MODELGEN_RESTRICT inv)
 {
-    /* 162 operations after CSE (67 add, 93 mul, 2 div, 0 calls); 62 temporaries; 0 structural zeros written as constants */
-    (void)xr;
+    /* 203 operations after CSE (90 add, 111 mul, 2 div, 0 calls); 67 temporaries; 0 structural zeros written as constants */
     (void)xrdot;
-    const thesis_3_5_rde_stable_real t0 = 3.0*c[2] + 3.0*c[3];
-    const thesis_3_5_rde_stable_real t1 = (1.0/6.0)*x[0];
-    const thesis_3_5_rde_stable_real t2 = fmax(0.0, fmin(1.0, t1));
+    const thesis_3_5_rde_stable_real t0 = x[0] - xr[0];
+    const thesis_3_5_rde_stable_real t1 = (1.0/6.0)*x[2];
+    const thesis_3_5_rde_stable_real t2 = fmax(0.0, fmin(1.0, -t1));
     const thesis_3_5_rde_stable_real t3 = (1.0/6.0)*x[1];
     const thesis_3_5_rde_stable_real t4 = fmax(0.0, fmin(1.0, -t3));
-    const thesis_3_5_rde_stable_real t5 = (1.0/6.0)*x[2];
-    const thesis_3_5_rde_stable_real t6 = fmax(0.0, fmin(1.0, -t5));
-    const thesis_3_5_rde_stable_real t7 = t4*t6;
-    const thesis_3_5_rde_stable_real t8 = fmax(0.0, fmin(1.0, t3));
-    const thesis_3_5_rde_stable_real t9 = t2*t6;
-    const thesis_3_5_rde_stable_real t10 = fmax(0.0, fmin(1.0 + t5, 1.0 - t5));
-    const thesis_3_5_rde_stable_real t11 = fmax(0.0, fmin(1.0 + t3, 1.0 - t3));
-    const thesis_3_5_rde_stable_real t12 = fmax(0.0, fmin(1.0 + t1, 1.0 - t1));
-    const thesis_3_5_rde_stable_real t13 = t12*t6;
-    const thesis_3_5_rde_stable_real t14 = t2*t4;
-    const thesis_3_5_rde_stable_real t15 = t2*t8;
-    const thesis_3_5_rde_stable_real t16 = t11*t2;
-    const thesis_3_5_rde_stable_real t17 = t12*t8;
-    const thesis_3_5_rde_stable_real t18 = t14 + t15 + t16 + t17;
-    const thesis_3_5_rde_stable_real t19 = t10*t18 + t11*t9 + t2*t7 + t8*(t13 + t9);
-    const thesis_3_5_rde_stable_real t20 = fmax(0.0, fmin(1.0, t5));
-    const thesis_3_5_rde_stable_real t21 = fmax(0.0, fmin(1.0, -t1));
-    const thesis_3_5_rde_stable_real t22 = t21*t4;
-    const thesis_3_5_rde_stable_real t23 = t21*t8;
-    const thesis_3_5_rde_stable_real t24 = t11*t21;
-    const thesis_3_5_rde_stable_real t25 = t23 + t24;
-    const thesis_3_5_rde_stable_real t26 = t10*t25 + t20*(t22 + t25);
-    const thesis_3_5_rde_stable_real t27 = t12*t4;
-    const thesis_3_5_rde_stable_real t28 = t11*t12;
-    const thesis_3_5_rde_stable_real t29 = t27 + t28;
-    const thesis_3_5_rde_stable_real t30 = t20*(t18 + t29);
-    const thesis_3_5_rde_stable_real t31 = t21*t6;
-    const thesis_3_5_rde_stable_real t32 = t10*(t22 + t29) + t11*(t13 + t31) + t12*t7 + t22*t6 + t31*t8;
-    const thesis_3_5_rde_stable_real t33 = 1.0/(t19 + t26 + t30 + t32);
-    const thesis_3_5_rde_stable_real t34 = t19*t33;
-    const thesis_3_5_rde_stable_real t35 = t32*t33;
-    const thesis_3_5_rde_stable_real t36 = t26*t33;
-    const thesis_3_5_rde_stable_real t37 = t30*t33;
-    const thesis_3_5_rde_stable_real t38 = t34 + t35 + 2.0*t36 + (53.0/10.0)*t37;
-    const thesis_3_5_rde_stable_real t39 = t34*t34;
-    const thesis_3_5_rde_stable_real t40 = 6.0*c[1];
-    const thesis_3_5_rde_stable_real t41 = t39*t40;
-    const thesis_3_5_rde_stable_real t42 = t35*t35;
-    const thesis_3_5_rde_stable_real t43 = c[1]*t42;
-    const thesis_3_5_rde_stable_real t44 = c[1]*(t36*t36);
-    const thesis_3_5_rde_stable_real t45 = c[1]*(t37*t37);
-    const thesis_3_5_rde_stable_real t46 = c[1]*t34;
-    const thesis_3_5_rde_stable_real t47 = t35*t46;
-    const thesis_3_5_rde_stable_real t48 = t37*t46;
-    const thesis_3_5_rde_stable_real t49 = c[1]*t35;
-    const thesis_3_5_rde_stable_real t50 = t36*t49;
-    const thesis_3_5_rde_stable_real t51 = t36*t46;
-    const thesis_3_5_rde_stable_real t52 = t37*t49;
-    const thesis_3_5_rde_stable_real t53 = c[1]*t36*t37;
-    const thesis_3_5_rde_stable_real t54 = t0 + t41 + 9.0*t47 + 39.0*t48 + (15.0/4.0)*t43 + (72.0/5.0)*t50 + (84.0/5.0)*t51 + (177.0/5.0)*t52 + (348.0/25.0)*t44 + (1734.0/25.0)*t53 + (8859.0/100.0)*t45;
-    const thesis_3_5_rde_stable_real t55 = -t41 - (177.0/10.0)*t48 - (177.0/20.0)*t52 - (63.0/5.0)*t45 - (63.0/10.0)*t51 - (63.0/20.0)*t50 - (51.0/5.0)*t53 - (6.0/5.0)*t44 - (3.0/2.0)*t43 - t34*t35*t40;
-    const thesis_3_5_rde_stable_real t58 = 15.0*c[1];
-    const thesis_3_5_rde_stable_real t59 = t0 + 3.0*c[4] + 18.0*t47 + 18.0*t51 + (51.0/4.0)*t44 + (264.0/5.0)*t52 + (369.0/5.0)*t48 + (741.0/10.0)*t53 + (6051.0/50.0)*t45 + t40*t42 + t58*(t39 + t35*t36);
-    const thesis_3_5_rde_stable_real t61 = 1.0/c[2];
-    const thesis_3_5_rde_stable_real t62 = 2.0*c[5]*t61;
-    const thesis_3_5_rde_stable_real t64 = t34 + (1.0/2.0)*t35 + (4.0/5.0)*t36 + (6.0/5.0)*t37;
-    const thesis_3_5_rde_stable_real t66 = t35 + (1.0/2.0)*t36 + 2.0*t34 + (7.0/2.0)*t37;
+    const thesis_3_5_rde_stable_real t5 = t2*t4;
+    const thesis_3_5_rde_stable_real t6 = fmax(0.0, fmin(1.0, t3));
+    const thesis_3_5_rde_stable_real t7 = fmax(0.0, fmin(1.0 + t1, 1.0 - t1));
+    const thesis_3_5_rde_stable_real t8 = fmax(0.0, fmin(1.0 + t3, 1.0 - t3));
+    const thesis_3_5_rde_stable_real t9 = (1.0/6.0)*x[0];
+    const thesis_3_5_rde_stable_real t10 = fmax(0.0, fmin(1.0 + t9, 1.0 - t9));
+    const thesis_3_5_rde_stable_real t11 = t10*t2;
+    const thesis_3_5_rde_stable_real t12 = fmax(0.0, fmin(1.0, -t9));
+    const thesis_3_5_rde_stable_real t13 = t12*t4;
+    const thesis_3_5_rde_stable_real t14 = t12*t2;
+    const thesis_3_5_rde_stable_real t15 = t10*t4;
+    const thesis_3_5_rde_stable_real t16 = t10*t8;
+    const thesis_3_5_rde_stable_real t17 = t15 + t16;
+    const thesis_3_5_rde_stable_real t18 = t10*t5 + t13*t2 + t14*t6 + t7*(t13 + t17) + t8*(t11 + t14);
+    const thesis_3_5_rde_stable_real t19 = fmax(0.0, fmin(1.0, t9));
+    const thesis_3_5_rde_stable_real t20 = t19*t2;
+    const thesis_3_5_rde_stable_real t21 = t19*t4;
+    const thesis_3_5_rde_stable_real t22 = t19*t6;
+    const thesis_3_5_rde_stable_real t23 = t19*t8;
+    const thesis_3_5_rde_stable_real t24 = t10*t6;
+    const thesis_3_5_rde_stable_real t25 = t21 + t22 + t23 + t24;
+    const thesis_3_5_rde_stable_real t26 = t19*t5 + t20*t8 + t25*t7 + t6*(t11 + t20);
+    const thesis_3_5_rde_stable_real t27 = fmax(0.0, fmin(1.0, t1));
+    const thesis_3_5_rde_stable_real t28 = t12*t6;
+    const thesis_3_5_rde_stable_real t29 = t12*t8;
+    const thesis_3_5_rde_stable_real t30 = t28 + t29;
+    const thesis_3_5_rde_stable_real t31 = t27*(t13 + t30) + t30*t7;
+    const thesis_3_5_rde_stable_real t32 = t27*(t17 + t25);
+    const thesis_3_5_rde_stable_real t33 = 1.0/(t18 + t26 + t31 + t32);
+    const thesis_3_5_rde_stable_real t34 = t18*t33;
+    const thesis_3_5_rde_stable_real t35 = t26*t33;
+    const thesis_3_5_rde_stable_real t36 = c[1]*t35;
+    const thesis_3_5_rde_stable_real t37 = t34*t36;
+    const thesis_3_5_rde_stable_real t38 = t31*t33;
+    const thesis_3_5_rde_stable_real t39 = t36*t38;
+    const thesis_3_5_rde_stable_real t40 = t32*t33;
+    const thesis_3_5_rde_stable_real t41 = t36*t40;
+    const thesis_3_5_rde_stable_real t42 = c[1]*t34;
+    const thesis_3_5_rde_stable_real t43 = t38*t42;
+    const thesis_3_5_rde_stable_real t44 = t40*t42;
+    const thesis_3_5_rde_stable_real t45 = c[1]*t38*t40;
+    const thesis_3_5_rde_stable_real t46 = c[1]*(t35*t35);
+    const thesis_3_5_rde_stable_real t47 = 12.0*t46;
+    const thesis_3_5_rde_stable_real t48 = c[1]*(t34*t34);
+    const thesis_3_5_rde_stable_real t49 = c[1]*(t38*t38);
+    const thesis_3_5_rde_stable_real t50 = c[1]*(t40*t40);
+    const thesis_3_5_rde_stable_real t51 = -t47 - 12.0*t37 - 3.0*t48 - (177.0/5.0)*t41 - (177.0/10.0)*t44 - (126.0/5.0)*t50 - (102.0/5.0)*t45 - (63.0/5.0)*t39 - (63.0/10.0)*t43 - (12.0/5.0)*t49;
+    const thesis_3_5_rde_stable_real t52 = 18.0*t37;
+    const thesis_3_5_rde_stable_real t53 = 6.0*c[2] + 6.0*c[3];
+    const thesis_3_5_rde_stable_real t54 = t47 + t52 + t53 + 78.0*t41 + (15.0/2.0)*t48 + (144.0/5.0)*t43 + (168.0/5.0)*t39 + (354.0/5.0)*t44 + (696.0/25.0)*t49 + (3468.0/25.0)*t45 + (8859.0/50.0)*t50;
+    const thesis_3_5_rde_stable_real t55 = x[1] - xr[1];
+    const thesis_3_5_rde_stable_real t56 = x[2] - xr[2];
+    const thesis_3_5_rde_stable_real t57 = 3.0*c[2] + 3.0*c[3];
+    const thesis_3_5_rde_stable_real t58 = t34 + t35 + 2.0*t38 + (53.0/10.0)*t40;
+    const thesis_3_5_rde_stable_real t59 = 6.0*t46;
+    const thesis_3_5_rde_stable_real t60 = t57 + t59 + 9.0*t37 + 39.0*t41 + (15.0/4.0)*t48 + (72.0/5.0)*t43 + (84.0/5.0)*t39 + (177.0/5.0)*t44 + (348.0/25.0)*t49 + (1734.0/25.0)*t45 + (8859.0/100.0)*t50;
+    const thesis_3_5_rde_stable_real t61 = -t59 - 6.0*t37 - (177.0/10.0)*t41 - (177.0/20.0)*t44 - (63.0/5.0)*t50 - (63.0/10.0)*t39 - (63.0/20.0)*t43 - (51.0/5.0)*t45 - (6.0/5.0)*t49 - (3.0/2.0)*t48;
+    const thesis_3_5_rde_stable_real t64 = t52 + t57 + 3.0*c[4] + 6.0*t48 + 15.0*t43 + 15.0*t46 + 18.0*t39 + (51.0/4.0)*t49 + (264.0/5.0)*t44 + (369.0/5.0)*t41 + (741.0/10.0)*t45 + (6051.0/50.0)*t50;
+    const thesis_3_5_rde_stable_real t66 = 1.0/c[2];
+    const thesis_3_5_rde_stable_real t67 = 2.0*c[5]*t66;
+    const thesis_3_5_rde_stable_real t69 = t35 + (1.0/2.0)*t34 + (4.0/5.0)*t38 + (6.0/5.0)*t40;
+    const thesis_3_5_rde_stable_real t71 = t34 + (1.0/2.0)*t38 + 2.0*t35 + (7.0/2.0)*t40;
     inv[0] = t0;
-    inv[1] = t38;
-    inv[2] = t54;
-    inv[3] = t55;
-    inv[4] = t59;
-    inv[5] = t62;
-    inv[6] = t64;
-    inv[7] = t66;
+    inv[1] = t51;
+    inv[2] = t53;
+    inv[3] = t54;
+    inv[4] = t55;
+    inv[5] = t56;
+    inv[6] = t57;
+    inv[7] = t58;
+    inv[8] = t60;
+    inv[9] = t61;
+    inv[10] = t64;
+    inv[11] = t67;
+    inv[12] = t69;
+    inv[13] = t71;
+    return 0;
+}
+
+static int thesis_3_5_rde_stable_step_first(
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT inv,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT x,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT xrdot,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT P,
+    const thesis_3_5_rde_stable_real *MODELGEN_RESTRICT c,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT u,
+    thesis_3_5_rde_stable_real *MODELGEN_RESTRICT dP)
+{
+    /* 92 operations after CSE (42 add, 50 mul, 0 div, 0 calls); 6 temporaries; 0 structural zeros written as constants */
+    (void)x;
+    (void)xr;
+    const thesis_3_5_rde_stable_real t62 = -c[0] + P[1]*inv[9];
+    const thesis_3_5_rde_stable_real t63 = t62 + P[0]*inv[8];
+    const thesis_3_5_rde_stable_real t65 = inv[7] + P[0]*inv[9] + P[1]*inv[10];
+    const thesis_3_5_rde_stable_real t68 = -c[0] + P[5]*inv[6];
+    const thesis_3_5_rde_stable_real t70 = -inv[12] + P[2]*inv[8] + P[4]*inv[9];
+    const thesis_3_5_rde_stable_real t72 = inv[13] + P[2]*inv[9] + P[4]*inv[10];
+    u[0] = xrdot[0] + inv[0]*(-P[0]*inv[3] - P[1]*inv[1]) + inv[4]*(-P[1]*inv[3] - P[3]*inv[1]) + inv[5]*(-P[2]*inv[3] - P[4]*inv[1]);
+    thesis_3_5_rde_stable_real check_sum_ = u[0];
+    u[1] = xrdot[2] + inv[2]*(-P[2]*inv[0] - P[4]*inv[4] - P[5]*inv[5]);
+    check_sum_ += u[1];
+    dP[0] = inv[11] + P[1]*(-inv[7] - t65) - P[0]*t63 - inv[6]*(P[2]*P[2]);
+    check_sum_ += dP[0];
+    dP[1] = P[0]*inv[7] - P[1]*t63 - P[3]*t65 - P[2]*P[4]*inv[6];
+    check_sum_ += dP[1];
+    dP[2] = -P[0]*t70 - P[1]*t72 - P[2]*t68 - P[4]*inv[7];
+    check_sum_ += dP[2];
+    dP[3] = inv[11] + P[1]*(2.0*inv[7] - P[1]*inv[8] - P[3]*inv[9]) - P[3]*(t62 + P[3]*inv[10]) - inv[6]*(P[4]*P[4]);
+    check_sum_ += dP[3];
+    dP[4] = P[2]*inv[7] - P[1]*t70 - P[3]*t72 - P[4]*t68;
+    check_sum_ += dP[4];
+    dP[5] = inv[11] + P[2]*(inv[12] - t70) + P[4]*(-inv[13] - t72) - P[5]*t68;
+    check_sum_ += dP[5];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -423,23 +479,23 @@ static int thesis_3_5_rde_stable_step_stage(
     (void)x;
     (void)xr;
     (void)xrdot;
-    const thesis_3_5_rde_stable_real t56 = -c[0] + P[1]*inv[3];
-    const thesis_3_5_rde_stable_real t57 = t56 + P[0]*inv[2];
-    const thesis_3_5_rde_stable_real t60 = inv[1] + P[0]*inv[3] + P[1]*inv[4];
-    const thesis_3_5_rde_stable_real t63 = -c[0] + P[5]*inv[0];
-    const thesis_3_5_rde_stable_real t65 = -inv[6] + P[2]*inv[2] + P[4]*inv[3];
-    const thesis_3_5_rde_stable_real t67 = inv[7] + P[2]*inv[3] + P[4]*inv[4];
-    dP[0] = inv[5] + P[1]*(-inv[1] - t60) - P[0]*t57 - inv[0]*(P[2]*P[2]);
+    const thesis_3_5_rde_stable_real t62 = -c[0] + P[1]*inv[9];
+    const thesis_3_5_rde_stable_real t63 = t62 + P[0]*inv[8];
+    const thesis_3_5_rde_stable_real t65 = inv[7] + P[0]*inv[9] + P[1]*inv[10];
+    const thesis_3_5_rde_stable_real t68 = -c[0] + P[5]*inv[6];
+    const thesis_3_5_rde_stable_real t70 = -inv[12] + P[2]*inv[8] + P[4]*inv[9];
+    const thesis_3_5_rde_stable_real t72 = inv[13] + P[2]*inv[9] + P[4]*inv[10];
+    dP[0] = inv[11] + P[1]*(-inv[7] - t65) - P[0]*t63 - inv[6]*(P[2]*P[2]);
     thesis_3_5_rde_stable_real check_sum_ = dP[0];
-    dP[1] = P[0]*inv[1] - P[1]*t57 - P[3]*t60 - P[2]*P[4]*inv[0];
+    dP[1] = P[0]*inv[7] - P[1]*t63 - P[3]*t65 - P[2]*P[4]*inv[6];
     check_sum_ += dP[1];
-    dP[2] = -P[0]*t65 - P[1]*t67 - P[2]*t63 - P[4]*inv[1];
+    dP[2] = -P[0]*t70 - P[1]*t72 - P[2]*t68 - P[4]*inv[7];
     check_sum_ += dP[2];
-    dP[3] = inv[5] + P[1]*(2.0*inv[1] - P[1]*inv[2] - P[3]*inv[3]) - P[3]*(t56 + P[3]*inv[4]) - inv[0]*(P[4]*P[4]);
+    dP[3] = inv[11] + P[1]*(2.0*inv[7] - P[1]*inv[8] - P[3]*inv[9]) - P[3]*(t62 + P[3]*inv[10]) - inv[6]*(P[4]*P[4]);
     check_sum_ += dP[3];
-    dP[4] = P[2]*inv[1] - P[1]*t65 - P[3]*t67 - P[4]*t63;
+    dP[4] = P[2]*inv[7] - P[1]*t70 - P[3]*t72 - P[4]*t68;
     check_sum_ += dP[4];
-    dP[5] = inv[5] + P[2]*(inv[6] - t65) + P[4]*(-inv[7] - t67) - P[5]*t63;
+    dP[5] = inv[11] + P[2]*(inv[12] - t70) + P[4]*(-inv[13] - t72) - P[5]*t68;
     check_sum_ += dP[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -477,12 +533,13 @@ int thesis_3_5_rde_stable_step(
     thesis_3_5_rde_stable_real y_P[6];
     int i;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
-    thesis_3_5_rde_stable_real inv[8];
-    int status = thesis_3_5_rde_stable_control(x, xr, xrdot, state->P, params->c, u);
+    thesis_3_5_rde_stable_real inv[14];
+    int status;
     thesis_3_5_rde_stable_step_invariants(x, xr, xrdot, params->c, inv);
 
     /* stage 1 */
-    status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, state->P, params->c, k1_P);
+    /* with the output law: both at the state */
+    status = thesis_3_5_rde_stable_step_first(inv, x, xr, xrdot, state->P, params->c, u, k1_P);
 
     /* stage 2 */
     for (i = 0; i < 6; ++i) {

@@ -572,17 +572,17 @@ static int thesis_4_5_rde_output_stable_step_invariants(
     const thesis_4_5_rde_output_stable_real t52 = t45 + t49 + 2.0*t46 + 3.0*t44 + 3.0*t48 + (13.0/10.0)*t47;
     const thesis_4_5_rde_output_stable_real t53 = t52*t52;
     const thesis_4_5_rde_output_stable_real t54 = t51 + t53;
-    const thesis_4_5_rde_output_stable_real t66 = -t45 - 4.0*t48 - 2.0*t44 - (9.0/2.0)*t47 - (1.0/2.0)*t46 + (3.0/10.0)*t49;
-    const thesis_4_5_rde_output_stable_real t74 = c[10]*(3.0/c[4] + 3.0/c[5]) + 3.0*c[9]/c[6];
-    const thesis_4_5_rde_output_stable_real t75 = -t74 - 1.0/c[1];
-    const thesis_4_5_rde_output_stable_real t81 = 2.0*t50;
-    const thesis_4_5_rde_output_stable_real t82 = 2.0*t66;
-    const thesis_4_5_rde_output_stable_real t83 = 3.0*c[1];
-    const thesis_4_5_rde_output_stable_real t84 = 3.0*c[5];
-    const thesis_4_5_rde_output_stable_real t85 = t83 + t84;
-    const thesis_4_5_rde_output_stable_real t90 = c[1] + c[5];
-    const thesis_4_5_rde_output_stable_real t93 = 3.0*c[7];
-    const thesis_4_5_rde_output_stable_real t94 = 3.0*c[2];
+    const thesis_4_5_rde_output_stable_real t77 = -t45 - 4.0*t48 - 2.0*t44 - (9.0/2.0)*t47 - (1.0/2.0)*t46 + (3.0/10.0)*t49;
+    const thesis_4_5_rde_output_stable_real t78 = c[10]*(3.0/c[4] + 3.0/c[5]) + 3.0*c[9]/c[6];
+    const thesis_4_5_rde_output_stable_real t79 = -t78 - 1.0/c[1];
+    const thesis_4_5_rde_output_stable_real t85 = 2.0*t50;
+    const thesis_4_5_rde_output_stable_real t86 = 2.0*t77;
+    const thesis_4_5_rde_output_stable_real t87 = 3.0*c[1];
+    const thesis_4_5_rde_output_stable_real t88 = 3.0*c[5];
+    const thesis_4_5_rde_output_stable_real t89 = t87 + t88;
+    const thesis_4_5_rde_output_stable_real t94 = c[1] + c[5];
+    const thesis_4_5_rde_output_stable_real t97 = 3.0*c[7];
+    const thesis_4_5_rde_output_stable_real t98 = 3.0*c[2];
     inv[0] = t0;
     inv[1] = t1;
     inv[2] = t10;
@@ -592,19 +592,19 @@ static int thesis_4_5_rde_output_stable_step_invariants(
     inv[6] = t52;
     inv[7] = t53;
     inv[8] = t54;
-    inv[9] = t66;
-    inv[10] = t74;
-    inv[11] = t75;
-    inv[12] = t81;
-    inv[13] = t82;
-    inv[14] = t85;
-    inv[15] = t90;
-    inv[16] = t93;
-    inv[17] = t94;
+    inv[9] = t77;
+    inv[10] = t78;
+    inv[11] = t79;
+    inv[12] = t85;
+    inv[13] = t86;
+    inv[14] = t89;
+    inv[15] = t94;
+    inv[16] = t97;
+    inv[17] = t98;
     return 0;
 }
 
-static int thesis_4_5_rde_output_stable_step_stage(
+static int thesis_4_5_rde_output_stable_step_first(
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT inv,
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT y,
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT xr,
@@ -612,11 +612,12 @@ static int thesis_4_5_rde_output_stable_step_stage(
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT P1,
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT P2,
     const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT c,
+    thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT u,
     thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dxhat,
     thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dP1,
     thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dP2)
 {
-    /* 331 operations after CSE (145 add, 185 mul, 1 div, 0 calls); 78 temporaries; 0 structural zeros written as constants */
+    /* 333 operations after CSE (147 add, 185 mul, 1 div, 0 calls); 82 temporaries; 0 structural zeros written as constants */
     const thesis_4_5_rde_output_stable_real t2 = P1[4]*P1[4];
     const thesis_4_5_rde_output_stable_real t3 = P1[1]*P1[1];
     const thesis_4_5_rde_output_stable_real t4 = P1[2]*P1[2];
@@ -642,88 +643,232 @@ static int thesis_4_5_rde_output_stable_step_stage(
     const thesis_4_5_rde_output_stable_real t27 = t25 + t26;
     const thesis_4_5_rde_output_stable_real t55 = inv[3] + inv[0]*t27 + inv[1]*t27 + inv[4]*inv[8];
     const thesis_4_5_rde_output_stable_real t56 = t22 + P2[0]*t55;
-    const thesis_4_5_rde_output_stable_real t57 = P2[1]*t55 + P2[4]*t21;
-    const thesis_4_5_rde_output_stable_real t58 = P2[2]*t55 + P2[5]*t21;
-    const thesis_4_5_rde_output_stable_real t59 = y[0] - xhat[1];
-    const thesis_4_5_rde_output_stable_real t60 = y[1] - xhat[2];
-    const thesis_4_5_rde_output_stable_real t61 = xhat[0] - xr[0];
-    const thesis_4_5_rde_output_stable_real t62 = xhat[1] - xr[1];
+    const thesis_4_5_rde_output_stable_real t57 = xhat[0] - xr[0];
+    const thesis_4_5_rde_output_stable_real t58 = t56*t57;
+    const thesis_4_5_rde_output_stable_real t59 = P2[1]*t55 + P2[4]*t21;
+    const thesis_4_5_rde_output_stable_real t60 = xhat[1] - xr[1];
+    const thesis_4_5_rde_output_stable_real t61 = t59*t60;
+    const thesis_4_5_rde_output_stable_real t62 = P2[2]*t55 + P2[5]*t21;
     const thesis_4_5_rde_output_stable_real t63 = xhat[2] - xr[2];
-    const thesis_4_5_rde_output_stable_real t64 = t8*(-t4 + P1[0]*P1[5]);
-    const thesis_4_5_rde_output_stable_real t65 = inv[2]*t64;
-    const thesis_4_5_rde_output_stable_real t67 = t18*t18;
-    const thesis_4_5_rde_output_stable_real t68 = t13*t13;
-    const thesis_4_5_rde_output_stable_real t69 = t67 + t68;
-    const thesis_4_5_rde_output_stable_real t70 = inv[3] + inv[0]*t69 + inv[1]*t69;
-    const thesis_4_5_rde_output_stable_real t71 = P2[0]*t21 + P2[2]*t70;
-    const thesis_4_5_rde_output_stable_real t72 = P2[1]*t21 + P2[4]*t70;
-    const thesis_4_5_rde_output_stable_real t73 = t22 + P2[5]*t70;
-    const thesis_4_5_rde_output_stable_real t76 = t3*inv[11];
-    const thesis_4_5_rde_output_stable_real t77 = t4*inv[11];
-    const thesis_4_5_rde_output_stable_real t78 = inv[6]*t6;
-    const thesis_4_5_rde_output_stable_real t79 = P1[1]*inv[11];
-    const thesis_4_5_rde_output_stable_real t80 = inv[2] + t2*inv[11];
-    const thesis_4_5_rde_output_stable_real t86 = t14*inv[14] + t19*inv[14];
-    const thesis_4_5_rde_output_stable_real t87 = P2[2]*t86;
-    const thesis_4_5_rde_output_stable_real t88 = t11*t65;
-    const thesis_4_5_rde_output_stable_real t89 = t13*t16;
-    const thesis_4_5_rde_output_stable_real t91 = t88*inv[15] + t89*inv[15] + c[2]*inv[5]*inv[9];
-    const thesis_4_5_rde_output_stable_real t92 = P2[1]*t91;
-    const thesis_4_5_rde_output_stable_real t95 = inv[16] + t25*inv[14] + t26*inv[14] + inv[8]*inv[17];
-    const thesis_4_5_rde_output_stable_real t96 = t87 + t92 + P2[0]*t95;
-    const thesis_4_5_rde_output_stable_real t97 = t13*t65;
-    const thesis_4_5_rde_output_stable_real t98 = t13*t18;
-    const thesis_4_5_rde_output_stable_real t99 = inv[15]*t97 + inv[15]*t98;
-    const thesis_4_5_rde_output_stable_real t100 = t65*t65;
-    const thesis_4_5_rde_output_stable_real t101 = c[8] + c[2]*(inv[7] + (inv[9]*inv[9])) + t100*inv[15] + t68*inv[15];
-    const thesis_4_5_rde_output_stable_real t102 = P2[0]*t91 + P2[1]*t101 + P2[2]*t99;
-    const thesis_4_5_rde_output_stable_real t103 = inv[16] + t67*inv[14] + t68*inv[14];
-    const thesis_4_5_rde_output_stable_real t104 = P2[0]*t86 + P2[1]*t99 + P2[2]*t103;
-    const thesis_4_5_rde_output_stable_real t105 = 2.0*P2[1];
-    const thesis_4_5_rde_output_stable_real t106 = t105*inv[6];
-    const thesis_4_5_rde_output_stable_real t107 = P2[1]*t86 + P2[3]*t99 + P2[4]*t103;
-    const thesis_4_5_rde_output_stable_real t108 = (1.0/2.0)*P2[2];
-    const thesis_4_5_rde_output_stable_real t109 = (1.0/2.0)*t104;
-    const thesis_4_5_rde_output_stable_real t110 = P2[4]*t99;
-    const thesis_4_5_rde_output_stable_real t111 = t110 + t92 + P2[3]*t101;
-    const thesis_4_5_rde_output_stable_real t112 = (1.0/2.0)*P2[1];
-    const thesis_4_5_rde_output_stable_real t113 = P2[1]*t95 + P2[3]*t91 + P2[4]*t86;
-    const thesis_4_5_rde_output_stable_real t114 = (1.0/2.0)*P2[0];
-    const thesis_4_5_rde_output_stable_real t115 = (1.0/2.0)*t102;
-    const thesis_4_5_rde_output_stable_real t116 = -t115 - inv[6];
-    const thesis_4_5_rde_output_stable_real t117 = t110 + t87 + P2[5]*t103;
-    const thesis_4_5_rde_output_stable_real t118 = P2[2]*t91 + P2[4]*t101 + P2[5]*t99;
-    const thesis_4_5_rde_output_stable_real t119 = P2[2]*t95 + P2[4]*t91 + P2[5]*t86;
-    const thesis_4_5_rde_output_stable_real t120 = (1.0/2.0)*P2[4];
-    dxhat[0] = xhat[1]*inv[6] + t11*t59 + t16*t60 + inv[5]*xhat[2] - t56*t61 - t57*t62 - t58*t63;
-    thesis_4_5_rde_output_stable_real check_sum_ = dxhat[0];
-    dxhat[1] = t13*t60 + t59*t65 + inv[9]*xhat[2] - xhat[0]*inv[6];
+    const thesis_4_5_rde_output_stable_real t64 = t62*t63;
+    const thesis_4_5_rde_output_stable_real t65 = t18*t18;
+    const thesis_4_5_rde_output_stable_real t66 = t13*t13;
+    const thesis_4_5_rde_output_stable_real t67 = t65 + t66;
+    const thesis_4_5_rde_output_stable_real t68 = inv[3] + inv[0]*t67 + inv[1]*t67;
+    const thesis_4_5_rde_output_stable_real t69 = P2[0]*t21 + P2[2]*t68;
+    const thesis_4_5_rde_output_stable_real t70 = P2[1]*t21 + P2[4]*t68;
+    const thesis_4_5_rde_output_stable_real t71 = t22 + P2[5]*t68;
+    const thesis_4_5_rde_output_stable_real t72 = t57*t69 + t60*t70 + t63*t71;
+    const thesis_4_5_rde_output_stable_real t73 = y[0] - xhat[1];
+    const thesis_4_5_rde_output_stable_real t74 = y[1] - xhat[2];
+    const thesis_4_5_rde_output_stable_real t75 = t8*(-t4 + P1[0]*P1[5]);
+    const thesis_4_5_rde_output_stable_real t76 = inv[2]*t75;
+    const thesis_4_5_rde_output_stable_real t80 = t3*inv[11];
+    const thesis_4_5_rde_output_stable_real t81 = t4*inv[11];
+    const thesis_4_5_rde_output_stable_real t82 = inv[6]*t6;
+    const thesis_4_5_rde_output_stable_real t83 = P1[1]*inv[11];
+    const thesis_4_5_rde_output_stable_real t84 = inv[2] + t2*inv[11];
+    const thesis_4_5_rde_output_stable_real t90 = t14*inv[14] + t19*inv[14];
+    const thesis_4_5_rde_output_stable_real t91 = P2[2]*t90;
+    const thesis_4_5_rde_output_stable_real t92 = t11*t76;
+    const thesis_4_5_rde_output_stable_real t93 = t13*t16;
+    const thesis_4_5_rde_output_stable_real t95 = t92*inv[15] + t93*inv[15] + c[2]*inv[5]*inv[9];
+    const thesis_4_5_rde_output_stable_real t96 = P2[1]*t95;
+    const thesis_4_5_rde_output_stable_real t99 = inv[16] + t25*inv[14] + t26*inv[14] + inv[8]*inv[17];
+    const thesis_4_5_rde_output_stable_real t100 = t91 + t96 + P2[0]*t99;
+    const thesis_4_5_rde_output_stable_real t101 = t13*t76;
+    const thesis_4_5_rde_output_stable_real t102 = t13*t18;
+    const thesis_4_5_rde_output_stable_real t103 = t101*inv[15] + t102*inv[15];
+    const thesis_4_5_rde_output_stable_real t104 = t76*t76;
+    const thesis_4_5_rde_output_stable_real t105 = c[8] + c[2]*(inv[7] + (inv[9]*inv[9])) + t104*inv[15] + t66*inv[15];
+    const thesis_4_5_rde_output_stable_real t106 = P2[0]*t95 + P2[1]*t105 + P2[2]*t103;
+    const thesis_4_5_rde_output_stable_real t107 = inv[16] + t65*inv[14] + t66*inv[14];
+    const thesis_4_5_rde_output_stable_real t108 = P2[0]*t90 + P2[1]*t103 + P2[2]*t107;
+    const thesis_4_5_rde_output_stable_real t109 = 2.0*P2[1];
+    const thesis_4_5_rde_output_stable_real t110 = t109*inv[6];
+    const thesis_4_5_rde_output_stable_real t111 = P2[1]*t90 + P2[3]*t103 + P2[4]*t107;
+    const thesis_4_5_rde_output_stable_real t112 = (1.0/2.0)*P2[2];
+    const thesis_4_5_rde_output_stable_real t113 = (1.0/2.0)*t108;
+    const thesis_4_5_rde_output_stable_real t114 = P2[4]*t103;
+    const thesis_4_5_rde_output_stable_real t115 = t114 + t96 + P2[3]*t105;
+    const thesis_4_5_rde_output_stable_real t116 = (1.0/2.0)*P2[1];
+    const thesis_4_5_rde_output_stable_real t117 = P2[1]*t99 + P2[3]*t95 + P2[4]*t90;
+    const thesis_4_5_rde_output_stable_real t118 = (1.0/2.0)*P2[0];
+    const thesis_4_5_rde_output_stable_real t119 = (1.0/2.0)*t106;
+    const thesis_4_5_rde_output_stable_real t120 = -t119 - inv[6];
+    const thesis_4_5_rde_output_stable_real t121 = t114 + t91 + P2[5]*t107;
+    const thesis_4_5_rde_output_stable_real t122 = P2[2]*t95 + P2[4]*t105 + P2[5]*t103;
+    const thesis_4_5_rde_output_stable_real t123 = P2[2]*t99 + P2[4]*t95 + P2[5]*t90;
+    const thesis_4_5_rde_output_stable_real t124 = (1.0/2.0)*P2[4];
+    u[0] = -t58 - t61 - t64;
+    thesis_4_5_rde_output_stable_real check_sum_ = u[0];
+    u[1] = -t72;
+    check_sum_ += u[1];
+    dxhat[0] = -t58 - t61 - t64 + xhat[1]*inv[6] + t11*t73 + t16*t74 + inv[5]*xhat[2];
+    check_sum_ += dxhat[0];
+    dxhat[1] = t13*t74 + t73*t76 + inv[9]*xhat[2] - xhat[0]*inv[6];
     check_sum_ += dxhat[1];
-    dxhat[2] = t13*t59 + t18*t60 - t61*t71 - t62*t72 - t63*t73;
+    dxhat[2] = -t72 + t13*t73 + t18*t74;
     check_sum_ += dxhat[2];
-    dP1[0] = t76 + t77 + t78 + P1[0]*(-c[0] + P1[0]*inv[11]);
+    dP1[0] = t80 + t81 + t82 + P1[0]*(-c[0] + P1[0]*inv[11]);
     check_sum_ += dP1[0];
-    dP1[1] = P1[0]*(t79 - inv[6]) + P1[3]*(inv[6] + t79) + t5*inv[11] - P1[1]*c[0];
+    dP1[1] = P1[0]*(t83 - inv[6]) + P1[3]*(inv[6] + t83) + t5*inv[11] - P1[1]*c[0];
     check_sum_ += dP1[1];
     dP1[2] = P1[1]*(-inv[9] + P1[4]*inv[11]) + P1[2]*(-c[0] + inv[11]*(P1[0] + P1[5])) + P1[4]*inv[6] - P1[0]*inv[5];
     check_sum_ += dP1[2];
-    dP1[3] = t76 + t80 - t78 + P1[3]*(-c[0] + P1[3]*inv[11]);
+    dP1[3] = t80 + t84 - t82 + P1[3]*(-c[0] + P1[3]*inv[11]);
     check_sum_ += dP1[3];
     dP1[4] = P1[1]*(-inv[5] + P1[2]*inv[11]) + P1[4]*(-c[0] + inv[11]*(P1[3] + P1[5])) - P1[2]*inv[6] - P1[3]*inv[9];
     check_sum_ += dP1[4];
-    dP1[5] = t77 + t80 + P1[5]*(-c[0] + P1[5]*inv[11]) - P1[2]*inv[12] - P1[4]*inv[13];
+    dP1[5] = t81 + t84 + P1[5]*(-c[0] + P1[5]*inv[11]) - P1[2]*inv[12] - P1[4]*inv[13];
     check_sum_ += dP1[5];
-    dP2[0] = inv[10] - t106 + P2[0]*(c[0] - t96) - P2[1]*t102 - P2[2]*t104;
+    dP2[0] = inv[10] - t110 + P2[0]*(c[0] - t100) - P2[1]*t106 - P2[2]*t108;
     check_sum_ += dP2[0];
-    dP2[1] = P2[0]*inv[6] + P2[1]*c[0] + P2[3]*t116 + t112*(-t111 - t96) - P2[4]*t109 - t107*t108 - t113*t114;
+    dP2[1] = P2[0]*inv[6] + P2[1]*c[0] + P2[3]*t120 + t116*(-t100 - t115) - P2[4]*t113 - t111*t112 - t117*t118;
     check_sum_ += dP2[1];
-    dP2[2] = P2[0]*inv[5] + P2[1]*inv[9] + P2[2]*c[0] + P2[4]*t116 + t108*(-t117 - t96) - P2[5]*t109 - t112*t118 - t114*t119;
+    dP2[2] = P2[0]*inv[5] + P2[1]*inv[9] + P2[2]*c[0] + P2[4]*t120 + t112*(-t100 - t121) - P2[5]*t113 - t116*t122 - t118*t123;
     check_sum_ += dP2[2];
-    dP2[3] = t106 + inv[10] + P2[3]*(c[0] - t111) - P2[1]*t113 - P2[4]*t107;
+    dP2[3] = t110 + inv[10] + P2[3]*(c[0] - t115) - P2[1]*t117 - P2[4]*t111;
     check_sum_ += dP2[3];
-    dP2[4] = P2[1]*inv[5] + P2[2]*inv[6] + P2[3]*(inv[9] - (1.0/2.0)*t118) + P2[4]*c[0] + t120*(-t111 - t117) - t108*t113 - t112*t119 - (1.0/2.0)*P2[5]*t107;
+    dP2[4] = P2[1]*inv[5] + P2[2]*inv[6] + P2[3]*(inv[9] - (1.0/2.0)*t122) + P2[4]*c[0] + t124*(-t115 - t121) - t112*t117 - t116*t123 - (1.0/2.0)*P2[5]*t111;
     check_sum_ += dP2[4];
-    dP2[5] = inv[10] + P2[2]*(inv[12] - t119) + P2[4]*(inv[13] - t118) + P2[5]*(c[0] - t117);
+    dP2[5] = inv[10] + P2[2]*(inv[12] - t123) + P2[4]*(inv[13] - t122) + P2[5]*(c[0] - t121);
+    check_sum_ += dP2[5];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
+    return 0;
+}
+
+static int thesis_4_5_rde_output_stable_step_stage(
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT inv,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT y,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT xr,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT xhat,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT P1,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT P2,
+    const thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT c,
+    thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dxhat,
+    thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dP1,
+    thesis_4_5_rde_output_stable_real *MODELGEN_RESTRICT dP2)
+{
+    /* 331 operations after CSE (145 add, 185 mul, 1 div, 0 calls); 82 temporaries; 0 structural zeros written as constants */
+    const thesis_4_5_rde_output_stable_real t2 = P1[4]*P1[4];
+    const thesis_4_5_rde_output_stable_real t3 = P1[1]*P1[1];
+    const thesis_4_5_rde_output_stable_real t4 = P1[2]*P1[2];
+    const thesis_4_5_rde_output_stable_real t5 = P1[2]*P1[4];
+    const thesis_4_5_rde_output_stable_real t6 = 2.0*P1[1];
+    const thesis_4_5_rde_output_stable_real t7 = P1[0]*(-t2 + P1[3]*P1[5]) + t5*t6 - P1[3]*t4 - P1[5]*t3;
+    const thesis_4_5_rde_output_stable_real t8 = 1.0/t7;
+    const thesis_4_5_rde_output_stable_real t9 = t8*(P1[2]*P1[4] - P1[1]*P1[5]);
+    const thesis_4_5_rde_output_stable_real t11 = inv[2]*t9;
+    const thesis_4_5_rde_output_stable_real t12 = t8*(P1[1]*P1[2] - P1[0]*P1[4]);
+    const thesis_4_5_rde_output_stable_real t13 = inv[2]*t12;
+    const thesis_4_5_rde_output_stable_real t14 = t11*t13;
+    const thesis_4_5_rde_output_stable_real t15 = t8*(P1[1]*P1[4] - P1[2]*P1[3]);
+    const thesis_4_5_rde_output_stable_real t16 = inv[2]*t15;
+    const thesis_4_5_rde_output_stable_real t17 = t8*(-t3 + P1[0]*P1[3]);
+    const thesis_4_5_rde_output_stable_real t18 = inv[2]*t17;
+    const thesis_4_5_rde_output_stable_real t19 = t16*t18;
+    const thesis_4_5_rde_output_stable_real t20 = t14 + t19;
+    const thesis_4_5_rde_output_stable_real t21 = inv[0]*t20 + inv[1]*t20;
+    const thesis_4_5_rde_output_stable_real t22 = P2[2]*t21;
+    const thesis_4_5_rde_output_stable_real t25 = t11*t11;
+    const thesis_4_5_rde_output_stable_real t26 = t16*t16;
+    const thesis_4_5_rde_output_stable_real t27 = t25 + t26;
+    const thesis_4_5_rde_output_stable_real t55 = inv[3] + inv[0]*t27 + inv[1]*t27 + inv[4]*inv[8];
+    const thesis_4_5_rde_output_stable_real t56 = t22 + P2[0]*t55;
+    const thesis_4_5_rde_output_stable_real t57 = xhat[0] - xr[0];
+    const thesis_4_5_rde_output_stable_real t58 = t56*t57;
+    const thesis_4_5_rde_output_stable_real t59 = P2[1]*t55 + P2[4]*t21;
+    const thesis_4_5_rde_output_stable_real t60 = xhat[1] - xr[1];
+    const thesis_4_5_rde_output_stable_real t61 = t59*t60;
+    const thesis_4_5_rde_output_stable_real t62 = P2[2]*t55 + P2[5]*t21;
+    const thesis_4_5_rde_output_stable_real t63 = xhat[2] - xr[2];
+    const thesis_4_5_rde_output_stable_real t64 = t62*t63;
+    const thesis_4_5_rde_output_stable_real t65 = t18*t18;
+    const thesis_4_5_rde_output_stable_real t66 = t13*t13;
+    const thesis_4_5_rde_output_stable_real t67 = t65 + t66;
+    const thesis_4_5_rde_output_stable_real t68 = inv[3] + inv[0]*t67 + inv[1]*t67;
+    const thesis_4_5_rde_output_stable_real t69 = P2[0]*t21 + P2[2]*t68;
+    const thesis_4_5_rde_output_stable_real t70 = P2[1]*t21 + P2[4]*t68;
+    const thesis_4_5_rde_output_stable_real t71 = t22 + P2[5]*t68;
+    const thesis_4_5_rde_output_stable_real t72 = t57*t69 + t60*t70 + t63*t71;
+    const thesis_4_5_rde_output_stable_real t73 = y[0] - xhat[1];
+    const thesis_4_5_rde_output_stable_real t74 = y[1] - xhat[2];
+    const thesis_4_5_rde_output_stable_real t75 = t8*(-t4 + P1[0]*P1[5]);
+    const thesis_4_5_rde_output_stable_real t76 = inv[2]*t75;
+    const thesis_4_5_rde_output_stable_real t80 = t3*inv[11];
+    const thesis_4_5_rde_output_stable_real t81 = t4*inv[11];
+    const thesis_4_5_rde_output_stable_real t82 = inv[6]*t6;
+    const thesis_4_5_rde_output_stable_real t83 = P1[1]*inv[11];
+    const thesis_4_5_rde_output_stable_real t84 = inv[2] + t2*inv[11];
+    const thesis_4_5_rde_output_stable_real t90 = t14*inv[14] + t19*inv[14];
+    const thesis_4_5_rde_output_stable_real t91 = P2[2]*t90;
+    const thesis_4_5_rde_output_stable_real t92 = t11*t76;
+    const thesis_4_5_rde_output_stable_real t93 = t13*t16;
+    const thesis_4_5_rde_output_stable_real t95 = t92*inv[15] + t93*inv[15] + c[2]*inv[5]*inv[9];
+    const thesis_4_5_rde_output_stable_real t96 = P2[1]*t95;
+    const thesis_4_5_rde_output_stable_real t99 = inv[16] + t25*inv[14] + t26*inv[14] + inv[8]*inv[17];
+    const thesis_4_5_rde_output_stable_real t100 = t91 + t96 + P2[0]*t99;
+    const thesis_4_5_rde_output_stable_real t101 = t13*t76;
+    const thesis_4_5_rde_output_stable_real t102 = t13*t18;
+    const thesis_4_5_rde_output_stable_real t103 = t101*inv[15] + t102*inv[15];
+    const thesis_4_5_rde_output_stable_real t104 = t76*t76;
+    const thesis_4_5_rde_output_stable_real t105 = c[8] + c[2]*(inv[7] + (inv[9]*inv[9])) + t104*inv[15] + t66*inv[15];
+    const thesis_4_5_rde_output_stable_real t106 = P2[0]*t95 + P2[1]*t105 + P2[2]*t103;
+    const thesis_4_5_rde_output_stable_real t107 = inv[16] + t65*inv[14] + t66*inv[14];
+    const thesis_4_5_rde_output_stable_real t108 = P2[0]*t90 + P2[1]*t103 + P2[2]*t107;
+    const thesis_4_5_rde_output_stable_real t109 = 2.0*P2[1];
+    const thesis_4_5_rde_output_stable_real t110 = t109*inv[6];
+    const thesis_4_5_rde_output_stable_real t111 = P2[1]*t90 + P2[3]*t103 + P2[4]*t107;
+    const thesis_4_5_rde_output_stable_real t112 = (1.0/2.0)*P2[2];
+    const thesis_4_5_rde_output_stable_real t113 = (1.0/2.0)*t108;
+    const thesis_4_5_rde_output_stable_real t114 = P2[4]*t103;
+    const thesis_4_5_rde_output_stable_real t115 = t114 + t96 + P2[3]*t105;
+    const thesis_4_5_rde_output_stable_real t116 = (1.0/2.0)*P2[1];
+    const thesis_4_5_rde_output_stable_real t117 = P2[1]*t99 + P2[3]*t95 + P2[4]*t90;
+    const thesis_4_5_rde_output_stable_real t118 = (1.0/2.0)*P2[0];
+    const thesis_4_5_rde_output_stable_real t119 = (1.0/2.0)*t106;
+    const thesis_4_5_rde_output_stable_real t120 = -t119 - inv[6];
+    const thesis_4_5_rde_output_stable_real t121 = t114 + t91 + P2[5]*t107;
+    const thesis_4_5_rde_output_stable_real t122 = P2[2]*t95 + P2[4]*t105 + P2[5]*t103;
+    const thesis_4_5_rde_output_stable_real t123 = P2[2]*t99 + P2[4]*t95 + P2[5]*t90;
+    const thesis_4_5_rde_output_stable_real t124 = (1.0/2.0)*P2[4];
+    dxhat[0] = -t58 - t61 - t64 + xhat[1]*inv[6] + t11*t73 + t16*t74 + inv[5]*xhat[2];
+    thesis_4_5_rde_output_stable_real check_sum_ = dxhat[0];
+    dxhat[1] = t13*t74 + t73*t76 + inv[9]*xhat[2] - xhat[0]*inv[6];
+    check_sum_ += dxhat[1];
+    dxhat[2] = -t72 + t13*t73 + t18*t74;
+    check_sum_ += dxhat[2];
+    dP1[0] = t80 + t81 + t82 + P1[0]*(-c[0] + P1[0]*inv[11]);
+    check_sum_ += dP1[0];
+    dP1[1] = P1[0]*(t83 - inv[6]) + P1[3]*(inv[6] + t83) + t5*inv[11] - P1[1]*c[0];
+    check_sum_ += dP1[1];
+    dP1[2] = P1[1]*(-inv[9] + P1[4]*inv[11]) + P1[2]*(-c[0] + inv[11]*(P1[0] + P1[5])) + P1[4]*inv[6] - P1[0]*inv[5];
+    check_sum_ += dP1[2];
+    dP1[3] = t80 + t84 - t82 + P1[3]*(-c[0] + P1[3]*inv[11]);
+    check_sum_ += dP1[3];
+    dP1[4] = P1[1]*(-inv[5] + P1[2]*inv[11]) + P1[4]*(-c[0] + inv[11]*(P1[3] + P1[5])) - P1[2]*inv[6] - P1[3]*inv[9];
+    check_sum_ += dP1[4];
+    dP1[5] = t81 + t84 + P1[5]*(-c[0] + P1[5]*inv[11]) - P1[2]*inv[12] - P1[4]*inv[13];
+    check_sum_ += dP1[5];
+    dP2[0] = inv[10] - t110 + P2[0]*(c[0] - t100) - P2[1]*t106 - P2[2]*t108;
+    check_sum_ += dP2[0];
+    dP2[1] = P2[0]*inv[6] + P2[1]*c[0] + P2[3]*t120 + t116*(-t100 - t115) - P2[4]*t113 - t111*t112 - t117*t118;
+    check_sum_ += dP2[1];
+    dP2[2] = P2[0]*inv[5] + P2[1]*inv[9] + P2[2]*c[0] + P2[4]*t120 + t112*(-t100 - t121) - P2[5]*t113 - t116*t122 - t118*t123;
+    check_sum_ += dP2[2];
+    dP2[3] = t110 + inv[10] + P2[3]*(c[0] - t115) - P2[1]*t117 - P2[4]*t111;
+    check_sum_ += dP2[3];
+    dP2[4] = P2[1]*inv[5] + P2[2]*inv[6] + P2[3]*(inv[9] - (1.0/2.0)*t122) + P2[4]*c[0] + t124*(-t115 - t121) - t112*t117 - t116*t123 - (1.0/2.0)*P2[5]*t111;
+    check_sum_ += dP2[4];
+    dP2[5] = inv[10] + P2[2]*(inv[12] - t123) + P2[4]*(inv[13] - t122) + P2[5]*(c[0] - t121);
     check_sum_ += dP2[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
     /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
@@ -777,11 +922,12 @@ int thesis_4_5_rde_output_stable_step(
     int i;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_4_5_rde_output_stable_real inv[18];
-    int status = thesis_4_5_rde_output_stable_control(y, xr, state->xhat, state->P1, state->P2, params->c, u);
+    int status;
     thesis_4_5_rde_output_stable_step_invariants(y, xr, params->c, inv);
 
     /* stage 1 */
-    status |= thesis_4_5_rde_output_stable_step_stage(inv, y, xr, state->xhat, state->P1, state->P2, params->c, k1_xhat, k1_P1, k1_P2);
+    /* with the output law: both at the state */
+    status = thesis_4_5_rde_output_stable_step_first(inv, y, xr, state->xhat, state->P1, state->P2, params->c, u, k1_xhat, k1_P1, k1_P2);
 
     /* stage 2 */
     for (i = 0; i < 3; ++i) {

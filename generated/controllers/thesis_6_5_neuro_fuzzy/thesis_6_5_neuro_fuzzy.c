@@ -539,10 +539,10 @@ static int thesis_6_5_neuro_fuzzy_step_invariants(
     const thesis_6_5_neuro_fuzzy_real t23 = t18*t20;
     const thesis_6_5_neuro_fuzzy_real t24 = t19*t20;
     const thesis_6_5_neuro_fuzzy_real t28 = p[0] - p[1];
-    const thesis_6_5_neuro_fuzzy_real t32 = 50.0*t21 + 75.0*t22 + 100.0*t23 + 100.0*t24;
-    const thesis_6_5_neuro_fuzzy_real t33 = 150.0*t21;
-    const thesis_6_5_neuro_fuzzy_real t34 = t33 + 100.0*t22 + 150.0*t23 + 150.0*t24;
-    const thesis_6_5_neuro_fuzzy_real t36 = p[0] - p[2];
+    const thesis_6_5_neuro_fuzzy_real t33 = p[0] - p[2];
+    const thesis_6_5_neuro_fuzzy_real t37 = 50.0*t21 + 75.0*t22 + 100.0*t23 + 100.0*t24;
+    const thesis_6_5_neuro_fuzzy_real t38 = 150.0*t21;
+    const thesis_6_5_neuro_fuzzy_real t39 = t38 + 100.0*t22 + 150.0*t23 + 150.0*t24;
     const thesis_6_5_neuro_fuzzy_real t40 = 125.0*t22;
     const thesis_6_5_neuro_fuzzy_real t41 = 25.0*t24 + 65.0*t23 + 75.0*t21;
     const thesis_6_5_neuro_fuzzy_real t42 = t40 + t41;
@@ -560,17 +560,17 @@ static int thesis_6_5_neuro_fuzzy_step_invariants(
     const thesis_6_5_neuro_fuzzy_real t69 = 900.0*c[2];
     const thesis_6_5_neuro_fuzzy_real t70 = c[4] + c[5] + t69;
     const thesis_6_5_neuro_fuzzy_real t74 = c[3] + t70;
-    const thesis_6_5_neuro_fuzzy_real t79 = t34 - c[0];
+    const thesis_6_5_neuro_fuzzy_real t79 = t39 - c[0];
     const thesis_6_5_neuro_fuzzy_real t84 = t44 - c[0];
     inv[0] = t21;
     inv[1] = t22;
     inv[2] = t23;
     inv[3] = t24;
     inv[4] = t28;
-    inv[5] = t32;
-    inv[6] = t33;
-    inv[7] = t34;
-    inv[8] = t36;
+    inv[5] = t33;
+    inv[6] = t37;
+    inv[7] = t38;
+    inv[8] = t39;
     inv[9] = t40;
     inv[10] = t41;
     inv[11] = t42;
@@ -587,6 +587,173 @@ static int thesis_6_5_neuro_fuzzy_step_invariants(
     inv[22] = t74;
     inv[23] = t79;
     inv[24] = t84;
+    return 0;
+}
+
+static int thesis_6_5_neuro_fuzzy_step_first(
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT inv,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT x,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT r,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT rd,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT xhat,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT W,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT P1,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT sta,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT c,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT gains,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT k,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT p,
+    const thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT sta_k,
+    thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT u,
+    thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT dxhat,
+    thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT dW,
+    thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT dP1,
+    thesis_6_5_neuro_fuzzy_real *MODELGEN_RESTRICT dsta)
+{
+    /* 388 operations after CSE (165 add, 211 mul, 4 div, 8 calls); 61 temporaries; 0 structural zeros written as constants */
+    (void)k;
+    (void)p;
+    const thesis_6_5_neuro_fuzzy_real t6 = exp(-2.0*xhat[2]);
+    const thesis_6_5_neuro_fuzzy_real t7 = exp(-2.0*xhat[3]);
+    const thesis_6_5_neuro_fuzzy_real t8 = sta[0] - x[0];
+    const thesis_6_5_neuro_fuzzy_real t9 = tanh((1.0/2.0)*sta_k[2]*t8);
+    const thesis_6_5_neuro_fuzzy_real t10 = sta[2] - x[1];
+    const thesis_6_5_neuro_fuzzy_real t11 = tanh((1.0/2.0)*sta_k[5]*t10);
+    const thesis_6_5_neuro_fuzzy_real t25 = (-1.0/2.0) + 2.0/(1.0 + t6);
+    const thesis_6_5_neuro_fuzzy_real t26 = (-1.0/2.0) + 2.0/(1.0 + t7);
+    const thesis_6_5_neuro_fuzzy_real t27 = inv[0]*(W[0]*t25 + W[1]*t26) + inv[1]*(W[4]*t25 + W[5]*t26) + inv[2]*(W[8]*t25 + W[9]*t26) + inv[3]*(W[12]*t25 + W[13]*t26);
+    const thesis_6_5_neuro_fuzzy_real t29 = sta[1] - xhat[2];
+    const thesis_6_5_neuro_fuzzy_real t30 = x[0] - xhat[0];
+    const thesis_6_5_neuro_fuzzy_real t31 = inv[4]*(-t27 - gains[6]*t29 - gains[2]*(xhat[2] - rd[0]) - gains[4]*t30 - gains[0]*(xhat[0] - r[0]));
+    const thesis_6_5_neuro_fuzzy_real t32 = inv[0]*(W[2]*t25 + W[3]*t26) + inv[1]*(W[6]*t25 + W[7]*t26) + inv[2]*(W[10]*t25 + W[11]*t26) + inv[3]*(W[14]*t25 + W[15]*t26);
+    const thesis_6_5_neuro_fuzzy_real t34 = sta[3] - xhat[3];
+    const thesis_6_5_neuro_fuzzy_real t35 = x[1] - xhat[1];
+    const thesis_6_5_neuro_fuzzy_real t36 = inv[5]*(-t32 - gains[7]*t34 - gains[3]*(xhat[3] - rd[1]) - gains[5]*t35 - gains[1]*(xhat[1] - r[1]));
+    const thesis_6_5_neuro_fuzzy_real t46 = P1[2]*t30 + P1[5]*t35 + P1[7]*t29 + P1[8]*t34;
+    const thesis_6_5_neuro_fuzzy_real t48 = t46*inv[15];
+    const thesis_6_5_neuro_fuzzy_real t49 = P1[3]*t30 + P1[6]*t35 + P1[8]*t29 + P1[9]*t34;
+    const thesis_6_5_neuro_fuzzy_real t50 = inv[15]*t49;
+    const thesis_6_5_neuro_fuzzy_real t52 = t46*inv[16];
+    const thesis_6_5_neuro_fuzzy_real t53 = t49*inv[16];
+    const thesis_6_5_neuro_fuzzy_real t55 = t46*inv[17];
+    const thesis_6_5_neuro_fuzzy_real t56 = t49*inv[17];
+    const thesis_6_5_neuro_fuzzy_real t58 = t46*inv[18];
+    const thesis_6_5_neuro_fuzzy_real t59 = t49*inv[18];
+    const thesis_6_5_neuro_fuzzy_real t60 = P1[2]*P1[2];
+    const thesis_6_5_neuro_fuzzy_real t61 = c[3]*t60;
+    const thesis_6_5_neuro_fuzzy_real t62 = P1[3]*P1[3];
+    const thesis_6_5_neuro_fuzzy_real t63 = c[3]*t62;
+    const thesis_6_5_neuro_fuzzy_real t68 = inv[20] + c[3]*(P1[1]*P1[1]);
+    const thesis_6_5_neuro_fuzzy_real t71 = P1[1]*c[3];
+    const thesis_6_5_neuro_fuzzy_real t72 = P1[2]*P1[5];
+    const thesis_6_5_neuro_fuzzy_real t73 = P1[3]*P1[6];
+    const thesis_6_5_neuro_fuzzy_real t75 = P1[2]*P1[7];
+    const thesis_6_5_neuro_fuzzy_real t76 = P1[3]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t77 = P1[2]*c[3];
+    const thesis_6_5_neuro_fuzzy_real t78 = -1.0 - t77;
+    const thesis_6_5_neuro_fuzzy_real t80 = inv[6] - t77;
+    const thesis_6_5_neuro_fuzzy_real t81 = P1[3]*c[3];
+    const thesis_6_5_neuro_fuzzy_real t82 = P1[2]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t83 = P1[3]*P1[9];
+    const thesis_6_5_neuro_fuzzy_real t85 = P1[5]*P1[5];
+    const thesis_6_5_neuro_fuzzy_real t86 = c[3]*t85;
+    const thesis_6_5_neuro_fuzzy_real t87 = P1[6]*P1[6];
+    const thesis_6_5_neuro_fuzzy_real t88 = c[3]*t87;
+    const thesis_6_5_neuro_fuzzy_real t89 = -P1[8]*inv[9];
+    const thesis_6_5_neuro_fuzzy_real t90 = P1[5]*c[3];
+    const thesis_6_5_neuro_fuzzy_real t91 = P1[5]*P1[7];
+    const thesis_6_5_neuro_fuzzy_real t92 = P1[6]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t93 = P1[6]*c[3];
+    const thesis_6_5_neuro_fuzzy_real t94 = P1[5]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t95 = P1[6]*P1[9];
+    const thesis_6_5_neuro_fuzzy_real t96 = P1[7]*P1[7];
+    const thesis_6_5_neuro_fuzzy_real t97 = P1[8]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t98 = inv[20] + inv[22]*t97;
+    const thesis_6_5_neuro_fuzzy_real t99 = P1[7]*P1[8];
+    const thesis_6_5_neuro_fuzzy_real t100 = P1[8]*P1[9];
+    const thesis_6_5_neuro_fuzzy_real t101 = P1[9]*P1[9];
+    const thesis_6_5_neuro_fuzzy_real t102 = -t9;
+    const thesis_6_5_neuro_fuzzy_real t103 = -t11;
+    u[0] = t31;
+    thesis_6_5_neuro_fuzzy_real check_sum_ = u[0];
+    u[1] = t36;
+    check_sum_ += u[1];
+    dxhat[0] = xhat[2];
+    check_sum_ += dxhat[0];
+    dxhat[1] = xhat[3];
+    check_sum_ += dxhat[1];
+    dxhat[2] = t27 + t31/inv[4] - inv[6]*xhat[0] - inv[8]*xhat[2];
+    check_sum_ += dxhat[2];
+    dxhat[3] = t32 + t36/inv[5] - inv[11]*xhat[1] - inv[13]*xhat[3];
+    check_sum_ += dxhat[3];
+    dW[0] = t25*t48 + inv[14]*(30.0 - W[0]);
+    check_sum_ += dW[0];
+    dW[1] = t26*t48 - W[1]*inv[14];
+    check_sum_ += dW[1];
+    dW[2] = t25*t50 - W[2]*inv[14];
+    check_sum_ += dW[2];
+    dW[3] = t26*t50 + inv[14]*(30.0 - W[3]);
+    check_sum_ += dW[3];
+    dW[4] = t25*t52 + inv[14]*(30.0 - W[4]);
+    check_sum_ += dW[4];
+    dW[5] = t26*t52 - W[5]*inv[14];
+    check_sum_ += dW[5];
+    dW[6] = t25*t53 - W[6]*inv[14];
+    check_sum_ += dW[6];
+    dW[7] = t26*t53 + inv[14]*(30.0 - W[7]);
+    check_sum_ += dW[7];
+    dW[8] = t25*t55 + inv[14]*(30.0 - W[8]);
+    check_sum_ += dW[8];
+    dW[9] = t26*t55 - W[9]*inv[14];
+    check_sum_ += dW[9];
+    dW[10] = t25*t56 - W[10]*inv[14];
+    check_sum_ += dW[10];
+    dW[11] = t26*t56 + inv[14]*(30.0 - W[11]);
+    check_sum_ += dW[11];
+    dW[12] = t25*t58 + inv[14]*(30.0 - W[12]);
+    check_sum_ += dW[12];
+    dW[13] = t26*t58 - W[13]*inv[14];
+    check_sum_ += dW[13];
+    dW[14] = t25*t59 - W[14]*inv[14];
+    check_sum_ += dW[14];
+    dW[15] = t26*t59 + inv[14]*(30.0 - W[15]);
+    check_sum_ += dW[15];
+    dP1[0] = -t61 - t63 - t68 + P1[0]*(-c[0] - P1[0]*c[3]) + P1[2]*(inv[12] + 150.0*inv[1] + 200.0*inv[2] + 200.0*inv[3]) - t60*inv[21] - t62*inv[21] - inv[19]*(gains[4]*gains[4]);
+    check_sum_ += dP1[0];
+    dP1[1] = P1[3]*inv[11] + P1[5]*inv[6] + t71*(-P1[0] - P1[4]) - P1[1]*c[0] - t72*inv[22] - t73*inv[22];
+    check_sum_ += dP1[1];
+    dP1[2] = P1[0]*t78 + P1[2]*inv[23] + P1[7]*t80 - P1[5]*t71 - inv[21]*t75 - inv[22]*t76 - gains[6]*gains[4]*inv[19];
+    check_sum_ += dP1[2];
+    dP1[3] = -P1[1] + P1[3]*inv[24] + P1[8]*t80 + t81*(-P1[0] - P1[9]) - P1[6]*t71 - inv[21]*t82 - inv[21]*t83;
+    check_sum_ += dP1[3];
+    dP1[4] = -t68 - t86 - t88 + P1[4]*(-c[0] - P1[4]*c[3]) + P1[6]*(inv[7] + 50.0*inv[3] + 130.0*inv[2] + 250.0*inv[1]) - inv[19]*(gains[5]*gains[5]) - inv[21]*t85 - inv[21]*t87;
+    check_sum_ += dP1[4];
+    dP1[5] = -P1[1] - t89 + P1[5]*inv[23] + P1[8]*inv[10] + t90*(-P1[4] - P1[7]) - P1[2]*t71 - inv[21]*t91 - inv[22]*t92;
+    check_sum_ += dP1[5];
+    dP1[6] = P1[4]*(-1.0 - t93) + P1[6]*inv[24] + P1[9]*(inv[11] - t93) - P1[3]*t71 - P1[8]*t90 - inv[21]*t94 - inv[21]*t95 - gains[7]*gains[5]*inv[19];
+    check_sum_ += dP1[6];
+    dP1[7] = -t61 - t86 - t98 - 2.0*P1[2] + P1[7]*(-c[0] + 200.0*inv[1] + 300.0*inv[0] + 300.0*inv[2] + 300.0*inv[3]) - inv[19]*(gains[6]*gains[6]) - inv[22]*t96;
+    check_sum_ += dP1[7];
+    dP1[8] = -P1[5] - t89 + P1[3]*t78 + P1[8]*(-c[0] + 250.0*inv[0] + 260.0*inv[2] + 260.0*inv[3]) - P1[6]*t90 - t100*inv[22] - inv[22]*t99;
+    check_sum_ += dP1[8];
+    dP1[9] = -t63 - t88 - t98 - 2.0*P1[6] + P1[9]*(-c[0] + 50.0*inv[1] + 200.0*inv[0] + 220.0*inv[2] + 220.0*inv[3]) - t101*inv[22] - inv[19]*(gains[7]*gains[7]);
+    check_sum_ += dP1[9];
+    dsta[0] = sta[1] + sta_k[0]*t102*sqrt(fabs(t8));
+    check_sum_ += dsta[0];
+    dsta[1] = sta_k[1]*t102;
+    check_sum_ += dsta[1];
+    dsta[2] = sta[3] + sta_k[3]*t103*sqrt(fabs(t10));
+    check_sum_ += dsta[2];
+    dsta[3] = sta_k[4]*t103;
+    check_sum_ += dsta[3];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -624,13 +791,13 @@ static int thesis_6_5_neuro_fuzzy_step_stage(
     const thesis_6_5_neuro_fuzzy_real t29 = sta[1] - xhat[2];
     const thesis_6_5_neuro_fuzzy_real t30 = x[0] - xhat[0];
     const thesis_6_5_neuro_fuzzy_real t31 = inv[4]*(-t27 - gains[6]*t29 - gains[2]*(xhat[2] - rd[0]) - gains[4]*t30 - gains[0]*(xhat[0] - r[0]));
-    const thesis_6_5_neuro_fuzzy_real t35 = inv[0]*(W[2]*t25 + W[3]*t26) + inv[1]*(W[6]*t25 + W[7]*t26) + inv[2]*(W[10]*t25 + W[11]*t26) + inv[3]*(W[14]*t25 + W[15]*t26);
-    const thesis_6_5_neuro_fuzzy_real t37 = sta[3] - xhat[3];
-    const thesis_6_5_neuro_fuzzy_real t38 = x[1] - xhat[1];
-    const thesis_6_5_neuro_fuzzy_real t39 = inv[8]*(-t35 - gains[7]*t37 - gains[3]*(xhat[3] - rd[1]) - gains[5]*t38 - gains[1]*(xhat[1] - r[1]));
-    const thesis_6_5_neuro_fuzzy_real t46 = P1[2]*t30 + P1[5]*t38 + P1[7]*t29 + P1[8]*t37;
+    const thesis_6_5_neuro_fuzzy_real t32 = inv[0]*(W[2]*t25 + W[3]*t26) + inv[1]*(W[6]*t25 + W[7]*t26) + inv[2]*(W[10]*t25 + W[11]*t26) + inv[3]*(W[14]*t25 + W[15]*t26);
+    const thesis_6_5_neuro_fuzzy_real t34 = sta[3] - xhat[3];
+    const thesis_6_5_neuro_fuzzy_real t35 = x[1] - xhat[1];
+    const thesis_6_5_neuro_fuzzy_real t36 = inv[5]*(-t32 - gains[7]*t34 - gains[3]*(xhat[3] - rd[1]) - gains[5]*t35 - gains[1]*(xhat[1] - r[1]));
+    const thesis_6_5_neuro_fuzzy_real t46 = P1[2]*t30 + P1[5]*t35 + P1[7]*t29 + P1[8]*t34;
     const thesis_6_5_neuro_fuzzy_real t48 = t46*inv[15];
-    const thesis_6_5_neuro_fuzzy_real t49 = P1[3]*t30 + P1[6]*t38 + P1[8]*t29 + P1[9]*t37;
+    const thesis_6_5_neuro_fuzzy_real t49 = P1[3]*t30 + P1[6]*t35 + P1[8]*t29 + P1[9]*t34;
     const thesis_6_5_neuro_fuzzy_real t50 = inv[15]*t49;
     const thesis_6_5_neuro_fuzzy_real t52 = t46*inv[16];
     const thesis_6_5_neuro_fuzzy_real t53 = t49*inv[16];
@@ -650,7 +817,7 @@ static int thesis_6_5_neuro_fuzzy_step_stage(
     const thesis_6_5_neuro_fuzzy_real t76 = P1[3]*P1[8];
     const thesis_6_5_neuro_fuzzy_real t77 = P1[2]*c[3];
     const thesis_6_5_neuro_fuzzy_real t78 = -1.0 - t77;
-    const thesis_6_5_neuro_fuzzy_real t80 = inv[5] - t77;
+    const thesis_6_5_neuro_fuzzy_real t80 = inv[6] - t77;
     const thesis_6_5_neuro_fuzzy_real t81 = P1[3]*c[3];
     const thesis_6_5_neuro_fuzzy_real t82 = P1[2]*P1[8];
     const thesis_6_5_neuro_fuzzy_real t83 = P1[3]*P1[9];
@@ -677,9 +844,9 @@ static int thesis_6_5_neuro_fuzzy_step_stage(
     thesis_6_5_neuro_fuzzy_real check_sum_ = dxhat[0];
     dxhat[1] = xhat[3];
     check_sum_ += dxhat[1];
-    dxhat[2] = t27 + t31/inv[4] - inv[5]*xhat[0] - inv[7]*xhat[2];
+    dxhat[2] = t27 + t31/inv[4] - inv[6]*xhat[0] - inv[8]*xhat[2];
     check_sum_ += dxhat[2];
-    dxhat[3] = t35 + t39/inv[8] - inv[11]*xhat[1] - inv[13]*xhat[3];
+    dxhat[3] = t32 + t36/inv[5] - inv[11]*xhat[1] - inv[13]*xhat[3];
     check_sum_ += dxhat[3];
     dW[0] = t25*t48 + inv[14]*(30.0 - W[0]);
     check_sum_ += dW[0];
@@ -715,13 +882,13 @@ static int thesis_6_5_neuro_fuzzy_step_stage(
     check_sum_ += dW[15];
     dP1[0] = -t61 - t63 - t68 + P1[0]*(-c[0] - P1[0]*c[3]) + P1[2]*(inv[12] + 150.0*inv[1] + 200.0*inv[2] + 200.0*inv[3]) - t60*inv[21] - t62*inv[21] - inv[19]*(gains[4]*gains[4]);
     check_sum_ += dP1[0];
-    dP1[1] = P1[3]*inv[11] + P1[5]*inv[5] + t71*(-P1[0] - P1[4]) - P1[1]*c[0] - t72*inv[22] - t73*inv[22];
+    dP1[1] = P1[3]*inv[11] + P1[5]*inv[6] + t71*(-P1[0] - P1[4]) - P1[1]*c[0] - t72*inv[22] - t73*inv[22];
     check_sum_ += dP1[1];
     dP1[2] = P1[0]*t78 + P1[2]*inv[23] + P1[7]*t80 - P1[5]*t71 - inv[21]*t75 - inv[22]*t76 - gains[6]*gains[4]*inv[19];
     check_sum_ += dP1[2];
     dP1[3] = -P1[1] + P1[3]*inv[24] + P1[8]*t80 + t81*(-P1[0] - P1[9]) - P1[6]*t71 - inv[21]*t82 - inv[21]*t83;
     check_sum_ += dP1[3];
-    dP1[4] = -t68 - t86 - t88 + P1[4]*(-c[0] - P1[4]*c[3]) + P1[6]*(inv[6] + 50.0*inv[3] + 130.0*inv[2] + 250.0*inv[1]) - inv[19]*(gains[5]*gains[5]) - inv[21]*t85 - inv[21]*t87;
+    dP1[4] = -t68 - t86 - t88 + P1[4]*(-c[0] - P1[4]*c[3]) + P1[6]*(inv[7] + 50.0*inv[3] + 130.0*inv[2] + 250.0*inv[1]) - inv[19]*(gains[5]*gains[5]) - inv[21]*t85 - inv[21]*t87;
     check_sum_ += dP1[4];
     dP1[5] = -P1[1] - t89 + P1[5]*inv[23] + P1[8]*inv[10] + t90*(-P1[4] - P1[7]) - P1[2]*t71 - inv[21]*t91 - inv[22]*t92;
     check_sum_ += dP1[5];
@@ -802,11 +969,12 @@ int thesis_6_5_neuro_fuzzy_step(
     int i;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_6_5_neuro_fuzzy_real inv[25];
-    int status = thesis_6_5_neuro_fuzzy_control(x, r, rd, state->xhat, state->W, state->P1, state->sta, params->c, params->gains, params->k, params->p, params->sta_k, u);
+    int status;
     thesis_6_5_neuro_fuzzy_step_invariants(x, r, rd, params->c, params->gains, params->k, params->p, params->sta_k, inv);
 
     /* stage 1 */
-    status |= thesis_6_5_neuro_fuzzy_step_stage(inv, x, r, rd, state->xhat, state->W, state->P1, state->sta, params->c, params->gains, params->k, params->p, params->sta_k, k1_xhat, k1_W, k1_P1, k1_sta);
+    /* with the output law: both at the state */
+    status = thesis_6_5_neuro_fuzzy_step_first(inv, x, r, rd, state->xhat, state->W, state->P1, state->sta, params->c, params->gains, params->k, params->p, params->sta_k, u, k1_xhat, k1_W, k1_P1, k1_sta);
 
     /* stage 2 */
     for (i = 0; i < 4; ++i) {
