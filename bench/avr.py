@@ -466,6 +466,65 @@ def op_costs(work: Path, harness: Path) -> dict[str, int]:
     return {k: v - raw["copy"] for k, v in raw.items() if k != "copy"}
 
 
+_CALLS = {sp_name: probe for sp_name, probe in (("sqrt", "sqrtf"), ("exp", "expf"),
+          ("tanh", "tanhf"), ("sin", "sinf"), ("cos", "cosf"), ("Abs", "fabsf"),
+          ("Min", "fminf"), ("Max", "fmaxf"))}  # fmt: skip
+
+
+def _kinds(programs) -> dict[str, int]:
+    """Additions, multiplications, divisions and each elementary call of ``programs``, as
+    the op counts of :mod:`modelgen.codegen.program` count them (``x**k`` as k-1 products);
+    a sqrt printed as ``sqrtf`` and its division as ``1/sqrtf``."""
+    import sympy as sp
+
+    from modelgen.codegen.program import count_ops
+
+    out = {"fadd": 0, "fmul": 0, "fdiv": 0}
+    for prog in programs:
+        exprs = [a.expr for a in prog.assignments] + [st.expr for st in prog.stores]
+        for e in exprs:
+            c = count_ops(e)
+            out["fadd"] += c.add
+            out["fmul"] += c.mul
+            out["fdiv"] += c.div
+            for node in sp.preorder_traversal(e):
+                name = type(node).__name__
+                if isinstance(node, sp.Pow) and abs(node.exp) == sp.S.Half:
+                    name = "sqrt"
+                if name in _CALLS:
+                    out[_CALLS[name]] = out.get(_CALLS[name], 0) + 1
+    return out
+
+
+def step_floors(modules, ops: dict[str, int], integrator: str = "rk4") -> dict[str, dict]:
+    """Per controller ``step``: the operations it executes (the staged programs once or once
+    per stage, or the functions it calls), and the floor they imply at this harness' cost of
+    each float operation (no loads, stores, calls or stage updates counted)."""
+    from modelgen.codegen.build import _programs, _staged
+
+    out = {}
+    method = tableau(integrator)
+    for module in modules:
+        recipe = build_targets()[module]
+        ctrl = controller_structure(recipe)
+        st = _stateful_context(ctrl, method, "f")
+        if st is None:
+            continue
+        fns = controller_functions(recipe)
+        progs = {p.name: p for p in _programs(module, fns)}
+        staged, _ = _staged(fns, list(progs.values()), st, method, MCU, "float")
+        if staged is not None:
+            runs = [staged.invariants, staged.first] + [staged.stage] * (method.stages - 1)
+        else:
+            runs = [progs[st["control"]]] + [progs[r["function"]] for r in st["rhs"]] * (
+                method.stages)
+        kinds = _kinds(runs)
+        floor = sum(n * ops.get(k, 0) for k, n in kinds.items())
+        out[f"{module}_step_{integrator}"] = {"staged": staged is not None, "ops": kinds,
+                                              "floor_cycles": floor}  # fmt: skip
+    return out
+
+
 def budgets(rows: dict[str, dict]) -> dict[str, dict]:
     """Each budget of the issue, met or not, from this run's counts."""
     out = {}
@@ -514,9 +573,14 @@ def main() -> int:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
         ops = op_costs(work, harness)
+    floors = step_floors(ctrls, ops)
     result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows),
-              "op_cycles": ops}  # fmt: skip
+              "op_cycles": ops, "step_floors": floors}  # fmt: skip
     print("float operation cycles: " + ", ".join(f"{k} {v}" for k, v in ops.items()))
+    for name, f in floors.items():
+        kinds = ", ".join(f"{n} {k}" for k, n in f["ops"].items() if n)
+        print(f"floor {name}: {f['floor_cycles']} cycles from {kinds}"
+              f"{' (staged)' if f['staged'] else ''}")  # fmt: skip
     print(f"{'function':48s} {'cycles':>9s} {'ms@16MHz':>8s} {'rel.err':>8s} "
           f"{'!=host':>6s} {'ulp':>5s}")  # fmt: skip
     for name, r in rows.items():
