@@ -1,12 +1,13 @@
 """Benchmark: exact ATmega2560 cycle counts of the generated C, on simavr.
 
     python bench/avr.py [--json FILE] [--models NAME ...] [--controllers NAME ...]
-                        [--functions NAME ...]
+                        [--functions NAME ...] [--no-firmware]
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
-Euler, plus the chapter 3 controller's Riccati right-hand side (``rhs_P``), each in a firmware
-of its own: the firmware writes 1 to GPIOR0, calls the function once, writes 2, then sends
+Euler, plus the chapter 3 controller's Riccati right-hand side (``rhs_P``) and section 6.6's
+firmware step (``thesis_6_6_pd_step``: both STA channels, the PD, the pulses), each in a
+firmware of its own: the firmware writes 1 to GPIOR0, calls the function once, writes 2, then sends
 its outputs' bytes through GPIOR1 and sleeps with interrupts off. A small C harness on
 libsimavr runs it and reports the cycle counter at both marker writes; the simulator is
 deterministic, so the count (between the two marker writes: the call with its argument set-up
@@ -16,9 +17,15 @@ function compiled for the host in float (``-O2 -ffp-contract=off``): the number 
 that differ and the largest difference in units in the last place (avr-libc's sin and cos are
 not glibc's, so entries computed through them may differ by a few ulp).
 
+Then the cycles of each float operation in the same harness (:func:`op_costs`) and, per
+controller step, the operations it executes and the cycles they alone imply
+(:func:`step_floors`).
+
 Budgets (issue 20, float, -Os, 16 MHz): every controller's RK4 ``step`` <= 160,000 cycles
-(a 100 Hz loop), the appendix D lateral controller's step <= 80,000, the chapter 3 Riccati
-right-hand side <= 26,107 (the hand-written figure).
+(a 100 Hz loop); the chapter 6 lateral vehicle's step <= 80,000, checked for section 6.6's
+firmware (the PD the thesis ran), section 6.5's neuro-fuzzy RK4 step and appendix D's
+backstepping RK4 step; the chapter 3 Riccati right-hand side <= 26,107 (the hand-written
+figure).
 """
 
 from __future__ import annotations
