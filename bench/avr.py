@@ -209,6 +209,7 @@ class Case:
         self.decls, self.setup, self.call = decls, setup, call
         self.outputs, self.reference = outputs, reference
         self.post = ""  # C run after the second marker, before the outputs are sent
+        self.per_output = False  # the error relative to each output's size, not the whole's
 
     def write(self, folder: Path, template: str) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
@@ -259,8 +260,14 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
         raise SystemExit(f"bench/avr.py: host build failed on {case.name}:\n{proc.stderr}")
     host = _run([str(exe)], check=True).stdout.split(" ", 1)[1].strip()
     host_out, _ = _decode(host, case.outputs)
-    scale = max(1.0, float(np.max(np.abs(case.reference)))) if case.reference.size else 1.0
-    err = float(np.max(np.abs(avr_out - case.reference))) / scale if avr_out.size else 0.0
+    err = 0.0
+    start = 0
+    for _, size in case.outputs if case.per_output else [("all", case.reference.size)]:
+        ref, got = case.reference[start:start + size], avr_out[start:start + size]
+        start += size
+        if size:
+            scale = max(1.0, float(np.max(np.abs(ref))))
+            err = max(err, float(np.max(np.abs(got - ref))) / scale)
     return {
         "cycles": int(lines["cycles"]),
         "status": avr_status,
@@ -422,6 +429,7 @@ def firmware_cases() -> list[Case]:
     case = Case(f"{m}_step", m, files, decls, setup, call,
                 [("force", 2), ("pwmf", 3), ("state.sta", 4)], ref)  # fmt: skip
     case.post = "    { int i; for (i = 0; i < 3; ++i) pwmf[i] = (" + real + ")pwm[i]; }\n"
+    case.per_output = True  # pulses of ~1500 us would hide a force error
     return [case]
 
 

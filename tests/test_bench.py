@@ -117,8 +117,9 @@ def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
     for k in range(2):
         out = tmp_path / f"avr{k}.json"
         subprocess.run([sys.executable, str(ROOT / "bench" / "avr.py"), "--models",
-                        "auv_lateral_2dof", "--functions", "rhs", "--controllers", "--json",
-                        str(out)], check=True, capture_output=True, text=True)  # fmt: skip
+                        "auv_lateral_2dof", "--functions", "rhs", "--controllers",
+                        "--no-firmware", "--json", str(out)], check=True, capture_output=True,
+                       text=True)  # fmt: skip
         rows.append(json.loads(out.read_text())["rows"])
     (row,) = rows[0].values()
     assert rows[0] == rows[1]
@@ -126,16 +127,36 @@ def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
     assert row["rel_err_vs_double"] <= 1e-5
 
 
+def test_avr_bench_runs_the_section_6_6_firmware_step(tmp_path):
+    """The firmware step (STA channels, PD, pulses) on the simulated ATmega2560 agrees with
+    the double SampledLaw, pulses included; each float operation has a positive cost."""
+    if not all(shutil.which(t) for t in ("avr-gcc", "pkg-config", "simavr")):
+        pytest.skip("needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)")
+    out = tmp_path / "fw.json"
+    subprocess.run([sys.executable, str(ROOT / "bench" / "avr.py"), "--models", "--controllers",
+                    "--json", str(out)], check=True, capture_output=True, text=True)  # fmt: skip
+    result = json.loads(out.read_text())
+    row = result["rows"]["thesis_6_6_pd_step"]
+    assert row["status"] == 0 and row["rel_err_vs_double"] <= 1e-5
+    assert "thesis_6_6_pd_step<=80000" in result["budgets"]
+    assert all(v > 0 for k, v in result["op_cycles"].items() if k != "fabsf")
+
+
 def test_avr_budgets_follow_the_issue():
     spec = importlib.util.spec_from_file_location("bench_avr", ROOT / "bench" / "avr.py")
     avr = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(avr)
-    rows = {f"{avr.LATERAL}_step_rk4": {"cycles": 90_000},
+    firmware, neuro_fuzzy, backstepping = avr.LATERAL
+    rows = {backstepping: {"cycles": 90_000}, neuro_fuzzy: {"cycles": 80_000},
+            firmware: {"cycles": 80_001},
             "other_step_rk4": {"cycles": 150_000},
             f"{avr.RICCATI[0]}_rhs_P": {"cycles": 26_107}}  # fmt: skip
     b = avr.budgets(rows)
+    assert firmware == "thesis_6_6_pd_step"  # section 6.6: the controller the thesis ran
     assert b["every_rk4_step<=160000"]["met"] is True
-    assert b["lateral_rk4_step<=80000"]["met"] is False
+    assert b[f"{backstepping}<=80000"]["met"] is False
+    assert b[f"{neuro_fuzzy}<=80000"]["met"] is True
+    assert b[f"{firmware}<=80000"]["met"] is False  # the firmware step is no RK4 step
     assert b["ch3_riccati_rhs<=26107"]["met"] is True
     rows["other_step_rk4"]["cycles"] = 160_001
     assert avr.budgets(rows)["every_rk4_step<=160000"]["met"] is False
