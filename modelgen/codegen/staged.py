@@ -1,25 +1,27 @@
 """A controller's ``*_step`` without repeated work: the stage invariants, computed once a step.
 
 Over one sample the signals are held (a zero-order hold) and the parameters are fixed, so in
-every Runge-Kutta stage of ``*_step`` only the state blocks change. Calling each block's
-``rhs_B`` in every stage recomputes everything that depends on the signals and parameters
-alone, in every stage and in every function: the T-S memberships and weights, the
-parameter-only products and reciprocals (chapter 3's ``rhs_P`` is 232 operations, of which
-the weights take about 60 and a division). :func:`staged_step` instead
+every Runge-Kutta stage of ``*_step`` only the state blocks change. Calling the output law and
+each block's ``rhs_B`` recomputes everything that depends on the signals and parameters
+alone, in every stage and in every function: the T-S memberships and weights (with their
+normalising division), the parameter-only products and reciprocals. :func:`staged_step`
+instead
 
-* fuses the right-hand sides of all blocks into one function (one CSE over all of them, so
-  the weights that ``rhs_xhat``, ``rhs_W`` and ``rhs_P1`` all need are computed once);
+* fuses the output law and the right-hand sides of all blocks into one function (one CSE over
+  all of them, so the weights that ``control``, ``rhs_xhat``, ``rhs_W`` and ``rhs_P1`` all
+  need are computed once);
 * splits its straight-line program into the *invariant* assignments (no state block among
   their inputs) and the *variant* rest;
-* gives ``*_step`` two private functions: ``<module>_step_invariants`` (once a step; it
-  stores the invariant temporaries the variant part reads into ``inv``) and
-  ``<module>_step_stage`` (once a stage: the variant assignments, every block's derivative,
-  the status check of the fused function).
+* gives ``*_step`` three private functions: ``<module>_step_invariants`` (once a step; it
+  stores the invariant temporaries the variant part reads into ``inv``),
+  ``<module>_step_first`` (the output law and the first stage, both at the state) and
+  ``<module>_step_stage`` (a later stage: the variant assignments the derivatives need);
+  the first and later stages keep the fused function's status check.
 
-The arithmetic of each entry is the fused program's own, only not repeated, so the step's
-results are those of one straight-line evaluation per stage. The public ``rhs_B`` functions,
-the numpy module and the verifier's reference are untouched; the verifier checks the C step
-against the tableau applied to the symbolic right-hand sides, as before.
+The arithmetic of each entry is the fused program's own, only not repeated. The public
+functions, the numpy module and the verifier's reference are untouched; the verifier checks
+the C step against the tableau applied to the symbolic right-hand sides, as before. Whether a
+step is staged is decided in :func:`modelgen.codegen.build._staged`.
 """
 
 from __future__ import annotations
