@@ -1,12 +1,13 @@
 """Benchmark: exact ATmega2560 cycle counts of the generated C, on simavr.
 
     python bench/avr.py [--json FILE] [--models NAME ...] [--controllers NAME ...]
-                        [--functions NAME ...]
+                        [--functions NAME ...] [--no-firmware]
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
-Euler, plus the chapter 3 controller's Riccati right-hand side (``rhs_P``), each in a firmware
-of its own: the firmware writes 1 to GPIOR0, calls the function once, writes 2, then sends
+Euler, plus the chapter 3 controller's Riccati right-hand side (``rhs_P``) and section 6.6's
+firmware step (``thesis_6_6_pd_step``: both STA channels, the PD, the pulses), each in a
+firmware of its own: the firmware writes 1 to GPIOR0, calls the function once, writes 2, then sends
 its outputs' bytes through GPIOR1 and sleeps with interrupts off. A small C harness on
 libsimavr runs it and reports the cycle counter at both marker writes; the simulator is
 deterministic, so the count (between the two marker writes: the call with its argument set-up
@@ -16,9 +17,15 @@ function compiled for the host in float (``-O2 -ffp-contract=off``): the number 
 that differ and the largest difference in units in the last place (avr-libc's sin and cos are
 not glibc's, so entries computed through them may differ by a few ulp).
 
+Then the cycles of each float operation in the same harness (:func:`op_costs`) and, per
+controller step, the operations it executes and the cycles they alone imply
+(:func:`step_floors`).
+
 Budgets (issue 20, float, -Os, 16 MHz): every controller's RK4 ``step`` <= 160,000 cycles
-(a 100 Hz loop), the appendix D lateral controller's step <= 80,000, the chapter 3 Riccati
-right-hand side <= 26,107 (the hand-written figure).
+(a 100 Hz loop); the chapter 6 lateral vehicle's step <= 80,000, checked for section 6.6's
+firmware (the PD the thesis ran), section 6.5's neuro-fuzzy RK4 step and appendix D's
+backstepping RK4 step; the chapter 3 Riccati right-hand side <= 26,107 (the hand-written
+figure).
 """
 
 from __future__ import annotations
@@ -56,7 +63,13 @@ MCU = "atmega2560"
 AVR_FLAGS = ("-std=c99", "-Os", f"-mmcu={MCU}", "-Wall", "-Wextra", "-Werror")
 CYCLE_LIMIT = 50_000_000
 BUDGETS = {"step_rk4": 160_000, "lateral_step": 80_000, "riccati_rhs": 26_107}
-LATERAL = "thesis_appD_backstepping_sta"  # the appendix D (chapter 6) lateral controller
+#: The chapter 6 lateral-vehicle steps held to the 80,000-cycle budget: section 6.6's firmware
+#: (the PD the thesis ran on the vehicle), section 6.5's neuro-fuzzy controller (simulation
+#: only in the thesis) and the appendix D backstepping controller (a stand-in).
+LATERAL = ("thesis_6_6_pd_step", "thesis_6_5_neuro_fuzzy_step_rk4",
+           "thesis_appD_backstepping_sta_step_rk4")
+FIRMWARE_MODULE = "thesis_6_6_pd"
+FIRMWARE_CASE = ("thesis-6.6", "pd_2d")
 RICCATI = ("thesis_3_5_rde_stable", "rhs_P")
 
 HARNESS = r"""
@@ -195,13 +208,15 @@ class Case:
         self.name, self.module, self.files = name, module, files
         self.decls, self.setup, self.call = decls, setup, call
         self.outputs, self.reference = outputs, reference
+        self.post = ""  # C run after the second marker, before the outputs are sent
+        self.per_output = False  # the error relative to each output's size, not the whole's
 
     def write(self, folder: Path, template: str) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
         for rel, text in self.files.items():
             if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
                 (folder / Path(rel).name).write_text(text)
-        send = "\n".join(f"    send({o}, sizeof {o});" for o, _ in self.outputs)
+        send = self.post + "\n".join(f"    send({o}, sizeof {o});" for o, _ in self.outputs)
         main = folder / "bench_main.c"
         main.write_text(template.format(module=self.module, decls=self.decls, setup=self.setup,
                                         call=self.call, send=send))  # fmt: skip
@@ -245,8 +260,14 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
         raise SystemExit(f"bench/avr.py: host build failed on {case.name}:\n{proc.stderr}")
     host = _run([str(exe)], check=True).stdout.split(" ", 1)[1].strip()
     host_out, _ = _decode(host, case.outputs)
-    scale = max(1.0, float(np.max(np.abs(case.reference)))) if case.reference.size else 1.0
-    err = float(np.max(np.abs(avr_out - case.reference))) / scale if avr_out.size else 0.0
+    err = 0.0
+    start = 0
+    for _, size in case.outputs if case.per_output else [("all", case.reference.size)]:
+        ref, got = case.reference[start:start + size], avr_out[start:start + size]
+        start += size
+        if size:
+            scale = max(1.0, float(np.max(np.abs(ref))))
+            err = max(err, float(np.max(np.abs(got - ref))) / scale)
     return {
         "cycles": int(lines["cycles"]),
         "status": avr_status,
@@ -347,6 +368,178 @@ def controller_cases(module: str, integrators=("rk4", "euler"), with_riccati=Tru
     return cases
 
 
+def _f32_law(law):
+    """The sampled law with every number rounded to float, as the firmware holds them."""
+    from dataclasses import replace
+
+    f = lambda v: float(np.float32(v))  # noqa: E731
+    comp = lambda c: replace(c, c1=f(c.c1), c2=f(c.c2), k_pos=f(c.k_pos), k_neg=f(c.k_neg))  # noqa: E731
+    return replace(law, kp=tuple(map(f, law.kp)), kd=tuple(map(f, law.kd)), k1=f(law.k1),
+                   k2=f(law.k2), b=tuple(map(f, law.b)), dt=f(law.dt), comp_x=comp(law.comp_x),
+                   comp_z=comp(law.comp_z), share_x=f(law.share_x))  # fmt: skip
+
+
+def firmware_cases() -> list[Case]:
+    """Section 6.6's firmware ``*_step`` (the law the thesis ran on the vehicle): both STA
+    channels over one sample (RK4 sub-steps by the documented rule), the PD forces and the
+    integer pulses, with the numbers of thesis-6.6 case ``pd_2d`` on its rig (loop rate,
+    instruments' sigmoid slopes, thruster curve). The STA state is mid-run (gamma1 near the
+    measurement, gamma2 a velocity), not the zeros of ``*_init``; the reference is
+    :class:`~modelgen.controllers.pd_deadzone.SampledLaw` in double on the float numbers."""
+    from modelgen.codegen.firmware import FIRMWARE_DIR, render_firmware
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.verify.experiment import law, rig
+
+    sc = load_scenario(FIRMWARE_CASE[0])
+    lw = _f32_law(law(rig(sc), sc.case(FIRMWARE_CASE[1]).fields))
+    m = FIRMWARE_MODULE
+    meas, r, rd = (np.float32(v).astype(float) for v in ([-0.42, 0.31], [-1.14, 0.5], [0.0, 0.0]))
+    gamma = np.float32([[-0.415, 0.06], [0.305, -0.04]]).astype(float)
+    g, force, pwm = lw.step(gamma.copy(), meas, r, rd)
+    ref = np.concatenate([force, pwm.astype(float), g.reshape(-1)])
+    files = {k: v for k, v in render_firmware().items() if k.startswith(f"{FIRMWARE_DIR}/{m}/")}
+    real = f"{m}_real"
+    decls = (f"static const {real} meas[2] = {{{_floats(meas)}}};\n"
+             f"static const {real} r[2] = {{{_floats(r)}}};\n"
+             f"static const {real} rd[2] = {{{_floats(rd)}}};\n"
+             f"static {m}_state_t state;\nstatic {m}_params_t params;\n"
+             f"static {real} force[2];\nstatic uint16_t pwm[3];\n"
+             f"static {real} pwmf[3];")  # fmt: skip
+    lines = []
+    comps = (lw.comp_x, lw.comp_z)
+    for c in range(2):
+        sp_ = f"params.sta[{c}]"
+        lines += [f"{sp_}.k1 = {_floats([lw.k1])}; {sp_}.k2 = {_floats([lw.k2])};",
+                  f"{sp_}.b = {_floats([lw.b[c]])}; {sp_}.dt = {_floats([lw.dt])};",
+                  f"{sp_}.substeps = {m}_sta_substeps({sp_}.k1, {sp_}.k2, {sp_}.b, {sp_}.dt);",
+                  f"if ({sp_}.substeps != {lw.substeps[c]}u) return 1;",
+                  f"params.esc[{c}].c1 = {_floats([comps[c].c1])}; "
+                  f"params.esc[{c}].c2 = {_floats([comps[c].c2])};",
+                  f"params.esc[{c}].k_pos = {_floats([comps[c].k_pos])}; "
+                  f"params.esc[{c}].k_neg = {_floats([comps[c].k_neg])};",
+                  f"params.esc[{c}].lo = {int(comps[c].esc_range[0])}u; "
+                  f"params.esc[{c}].hi = {int(comps[c].esc_range[1])}u;",
+                  f"params.kp[{c}] = {_floats([lw.kp[c]])}; "
+                  f"params.kd[{c}] = {_floats([lw.kd[c]])};",
+                  f"params.on[{c}] = {int('xz'[c] in lw.axes)}u;",
+                  f"{m}_sta_init(&state.sta[{c}], {_floats(gamma[c])});"]  # fmt: skip
+    lines.append(f"params.share_x = {_floats([lw.share_x])};")
+    setup = "\n".join(f"    {line}" for line in lines)
+    call = f"({m}_step(&state, &params, meas, r, rd, force, pwm), 0)"
+    case = Case(f"{m}_step", m, files, decls, setup, call,
+                [("force", 2), ("pwmf", 3), ("state.sta", 4)], ref)  # fmt: skip
+    case.post = "    { int i; for (i = 0; i < 3; ++i) pwmf[i] = (" + real + ")pwm[i]; }\n"
+    case.per_output = True  # pulses of ~1500 us would hide a force error
+    return [case]
+
+
+OP_FIRMWARE = r"""
+#include <math.h>
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+
+volatile float a = {a}f, b = {b}f, r;
+
+int main(void)
+{{
+    float x = a, y = b, z;
+    GPIOR0 = 1;
+    __asm__ __volatile__("" : "+r"(x), "+r"(y));
+    z = {expr};
+    __asm__ __volatile__("" : "+r"(z));
+    GPIOR0 = 2;
+    r = z;
+    cli();
+    sleep_enable();
+    sleep_cpu();
+    return 0;
+}}
+"""
+
+#: One soft-float operation each, on operands of a typical size (a = 0.7391, b = 1.2345):
+#: the floor arguments of docs/codegen.md. "copy" is the markers' own cost, subtracted.
+OPS = {"copy": "x", "fadd": "x + y", "fmul": "x * y", "fdiv": "x / y", "sqrtf": "sqrtf(x)",
+       "expf": "expf(x)", "tanhf": "tanhf(x)", "sinf": "sinf(x)", "cosf": "cosf(x)",
+       "fabsf": "fabsf(x)", "fminf": "fminf(x, y)", "fmaxf": "fmaxf(x, y)"}  # fmt: skip
+
+
+def op_costs(work: Path, harness: Path) -> dict[str, int]:
+    """Cycles of each float operation of :data:`OPS` on the simulated ATmega2560 (avr-gcc -Os,
+    avr-libc), the markers' cost subtracted."""
+    raw = {}
+    for name, expr in OPS.items():
+        src = work / f"op_{name}.c"
+        src.write_text(OP_FIRMWARE.format(a="0.7391", b="1.2345", expr=expr))
+        elf = work / f"op_{name}.elf"
+        proc = _run(["avr-gcc", *AVR_FLAGS, str(src), "-o", str(elf), "-lm"])
+        if proc.returncode != 0:
+            raise SystemExit(f"bench/avr.py: avr-gcc failed on the {name} probe:\n{proc.stderr}")
+        run = _run([str(harness), str(elf)])
+        lines = dict(line.split(" ", 1) for line in run.stdout.strip().splitlines())
+        raw[name] = int(lines["cycles"])
+    return {k: v - raw["copy"] for k, v in raw.items() if k != "copy"}
+
+
+_CALLS = {sp_name: probe for sp_name, probe in (("sqrt", "sqrtf"), ("exp", "expf"),
+          ("tanh", "tanhf"), ("sin", "sinf"), ("cos", "cosf"), ("Abs", "fabsf"),
+          ("Min", "fminf"), ("Max", "fmaxf"))}  # fmt: skip
+
+
+def _kinds(programs) -> dict[str, int]:
+    """Additions, multiplications, divisions and each elementary call of ``programs``, as
+    the op counts of :mod:`modelgen.codegen.program` count them (``x**k`` as k-1 products);
+    a sqrt printed as ``sqrtf`` and its division as ``1/sqrtf``."""
+    import sympy as sp
+
+    from modelgen.codegen.program import count_ops
+
+    out = {"fadd": 0, "fmul": 0, "fdiv": 0}
+    for prog in programs:
+        exprs = [a.expr for a in prog.assignments] + [st.expr for st in prog.stores]
+        for e in exprs:
+            c = count_ops(e)
+            out["fadd"] += c.add
+            out["fmul"] += c.mul
+            out["fdiv"] += c.div
+            for node in sp.preorder_traversal(e):
+                name = type(node).__name__
+                if isinstance(node, sp.Pow) and abs(node.exp) == sp.S.Half:
+                    name = "sqrt"
+                if name in _CALLS:
+                    out[_CALLS[name]] = out.get(_CALLS[name], 0) + 1
+    return out
+
+
+def step_floors(modules, ops: dict[str, int], integrator: str = "rk4") -> dict[str, dict]:
+    """Per controller ``step``: the operations it executes (the staged programs once or once
+    per stage, or the functions it calls), and the floor they imply at this harness' cost of
+    each float operation (no loads, stores, calls or stage updates counted)."""
+    from modelgen.codegen.build import _programs, _staged
+
+    out = {}
+    method = tableau(integrator)
+    for module in modules:
+        recipe = build_targets()[module]
+        ctrl = controller_structure(recipe)
+        st = _stateful_context(ctrl, method, "f")
+        if st is None:
+            continue
+        fns = controller_functions(recipe)
+        progs = {p.name: p for p in _programs(module, fns)}
+        staged, _ = _staged(fns, list(progs.values()), st, method, MCU, "float")
+        if staged is not None:
+            runs = [staged.invariants, staged.first] + [staged.stage] * (method.stages - 1)
+        else:
+            runs = [progs[st["control"]]] + [progs[r["function"]] for r in st["rhs"]] * (
+                method.stages)
+        kinds = _kinds(runs)
+        floor = sum(n * ops.get(k, 0) for k, n in kinds.items())
+        out[f"{module}_step_{integrator}"] = {"staged": staged is not None, "ops": kinds,
+                                              "floor_cycles": floor}  # fmt: skip
+    return out
+
+
 def budgets(rows: dict[str, dict]) -> dict[str, dict]:
     """Each budget of the issue, met or not, from this run's counts."""
     out = {}
@@ -357,10 +550,10 @@ def budgets(rows: dict[str, dict]) -> dict[str, dict]:
             "met": not over,
             "detail": "over: " + (", ".join(over) or "none"),
         }
-    lat = rows.get(f"{LATERAL}_step_rk4")
-    if lat:
-        out["lateral_rk4_step<=80000"] = {"met": lat["cycles"] <= BUDGETS["lateral_step"],
-                                          "detail": f"{lat['cycles']} cycles"}  # fmt: skip
+    for name in LATERAL:
+        if name in rows:
+            c = rows[name]["cycles"]
+            out[f"{name}<=80000"] = {"met": c <= BUDGETS["lateral_step"], "detail": f"{c} cycles"}
     ric = rows.get(f"{RICCATI[0]}_rhs_P")
     if ric:
         out["ch3_riccati_rhs<=26107"] = {"met": ric["cycles"] <= BUDGETS["riccati_rhs"],
@@ -375,6 +568,7 @@ def main() -> int:
     ap.add_argument("--models", nargs="*", default=None, help="default: the catalog")
     ap.add_argument("--controllers", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--functions", nargs="*", default=None, help="model functions (default all)")
+    ap.add_argument("--no-firmware", action="store_true", help="skip section 6.6's firmware step")
     args = ap.parse_args()
     for tool in ("avr-gcc", "pkg-config", "cc"):
         if shutil.which(tool) is None:
@@ -388,10 +582,20 @@ def main() -> int:
         harness = build_harness(work)
         cases = [c for m in models for c in model_cases(m, args.functions)]
         cases += [c for m in ctrls for c in controller_cases(m)]
+        if not args.no_firmware:
+            cases += firmware_cases()
         for case in cases:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
-    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows)}
+        ops = op_costs(work, harness)
+    floors = step_floors(ctrls, ops)
+    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows),
+              "op_cycles": ops, "step_floors": floors}  # fmt: skip
+    print("float operation cycles: " + ", ".join(f"{k} {v}" for k, v in ops.items()))
+    for name, f in floors.items():
+        kinds = ", ".join(f"{n} {k}" for k, n in f["ops"].items() if n)
+        print(f"floor {name}: {f['floor_cycles']} cycles from {kinds}"
+              f"{' (staged)' if f['staged'] else ''}")  # fmt: skip
     print(f"{'function':48s} {'cycles':>9s} {'ms@16MHz':>8s} {'rel.err':>8s} "
           f"{'!=host':>6s} {'ulp':>5s}")  # fmt: skip
     for name, r in rows.items():
