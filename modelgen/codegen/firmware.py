@@ -54,6 +54,21 @@ ORIGIN = ("the chapter 6 firmware pieces (modelgen.codegen.firmware: eq. 6.3 STA
           "PD with dead-zone compensation)")  # fmt: skip
 
 
+class _FirmwarePrinter(CPrinter):
+    """Float C whose libm calls are cast back to the real type: avr-libc defines ``tanhf``,
+    ``sqrtf``, ... as their double names (double is 32-bit there), so an uncast call would
+    promote the surrounding float arithmetic to double (-Wdouble-promotion); on the host the
+    cast is a no-op."""
+
+    def _call(self, name: str, args) -> str:
+        return f"({FIRMWARE_MODULE}_real){super()._call(name, args)}"
+
+    def _print_Pow(self, expr):  # noqa: N802 (sympy dispatch name)
+        text = super()._print_Pow(expr)
+        # sqrtf is printed by the base class's power rule, not through _call
+        return f"({FIRMWARE_MODULE}_real){text}" if text.startswith("sqrtf(") else text
+
+
 def _sta_rhs_c() -> tuple[tuple[Code, ...], Code, Code]:
     """The two right-hand sides of eq. 6.3 as float C over y, g1, g2 and p->k1, p->k2, p->b:
     the shared subexpressions as ``s0, s1, ...`` declarations (the sigmoid is computed once:
@@ -63,7 +78,7 @@ def _sta_rhs_c() -> tuple[tuple[Code, ...], Code, Code]:
     temps, (d1, d2) = sp.cse(list(sta_rhs(y, g1, g2, k1, k2, b)), order="canonical",
                              symbols=sp.numbered_symbols("s", real=True))  # fmt: skip
     names.update({t: t.name for t, _ in temps})
-    printer = CPrinter(names, precision="float", context="STA right-hand side")
+    printer = _FirmwarePrinter(names, precision="float", context="STA right-hand side")
     decls = tuple(Code(f"{t.name} = {printer.doprint(e)}") for t, e in temps)
     return decls, Code(printer.doprint(d1)), Code(printer.doprint(d2))
 
