@@ -107,7 +107,8 @@ def test_an_unknown_case_kind_is_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     assert proc.stderr.strip().splitlines() == [
         "modelgen: error: toy-pd.toml: [[case]] pd kind: unknown case kind 'toy_filtered_pd' "
-        "(known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, rde_output, rde_tracking)"
+        "(known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, rde_output, "
+        "rde_tracking)"
     ]
     assert not report.exists()
 
