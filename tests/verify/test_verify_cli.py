@@ -99,7 +99,7 @@ def built_with_controllers(tmp_path_factory) -> Path:
 
 
 def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old: str,
-                        new: str) -> Path:
+                        new: str, count: int = 1) -> Path:
     import shutil
 
     gen = tmp / "generated"
@@ -107,7 +107,7 @@ def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old:
     path = gen / "controllers" / module / filename
     text = path.read_text()
     assert old in text
-    path.write_text(text.replace(old, new, 1))
+    path.write_text(text.replace(old, new, count))
     return gen
 
 
@@ -126,9 +126,11 @@ def test_verify_checks_the_committed_controllers(built_with_controllers, tmp_pat
 
 
 def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controllers, tmp_path):
+    # every copy of the line: the staged step (modelgen.codegen.staged) carries its own copy
+    # of the output law, so an edit of `control` alone leaves `step` right
     gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_rde_stable",
                               "thesis_3_5_rde_stable.c", "u[1] = xrdot[2]",
-                              "u[1] = xrdot[1]")
+                              "u[1] = xrdot[1]", count=-1)
     proc, rep = _verify_equivalence(gen, tmp_path)
     assert proc.returncode == 1
     failed = {c["id"] for c in rep["checks"] if not c["passed"]}
