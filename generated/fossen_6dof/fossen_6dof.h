@@ -297,7 +297,7 @@ int fossen_6dof_prepare(
  *   xdot[5] = dpsi/dt, xdot[6] = du/dt, xdot[7] = dv/dt, xdot[8] = dw/dt, xdot[9] = dp/dt,
  *   xdot[10] = dq/dt, xdot[11] = dr/dt
  *
- * Cost: 323 operations after CSE (148 add, 167 mul, 1 div, 7 calls); 39 temporaries; 0 structural zeros written as constants.
+ * Cost: 323 operations after CSE (148 add, 168 mul, 1 div, 6 calls); 38 temporaries; 0 structural zeros written as constants.
  */
 int fossen_6dof_rhs(
     const fossen_6dof_real *MODELGEN_RESTRICT x,
@@ -320,7 +320,7 @@ int fossen_6dof_rhs(
  * prm: the prepared parameters, filled by fossen_6dof_prepare (see fossen_6dof_params_t)
  * jac (output): 12 x 12 matrix, row-major (144 values, element (i, j) at [i*12 + j]); d xdot / d x, 12 x 12: row i = state derivative i, column j = state j
  *
- * Cost: 619 operations after CSE (251 add, 359 mul, 2 div, 7 calls); 128 temporaries; 67 structural zeros written as constants.
+ * Cost: 621 operations after CSE (251 add, 362 mul, 2 div, 6 calls); 129 temporaries; 67 structural zeros written as constants.
  */
 int fossen_6dof_rhs_jac_x(
     const fossen_6dof_real *MODELGEN_RESTRICT x,

@@ -9,6 +9,8 @@ intermediate of a function at once, then emits, in a fixed depth-first order fro
   when it saves operations (cse only matches whole subtrees);
 * a sum or product that is a temporary and also occurs negated is reused as ``-t`` (sympy
   writes ``-(a - b)`` as ``b - a`` and ``-(a*b)`` as ``Mul(-1, a, b)``);
+* ``tan(a)`` as ``sin(a)/cos(a)`` when ``sin(a)`` and ``cos(a)`` are computed anyway (the pair
+  is one ``sincos`` call);
 * every libm call (sin, cos, exp, ...) as its own temporary, the calls and what they need
   first: a call clobbers every floating-point register, so a value computed before it is
   spilled to the stack and reloaded after it;
@@ -218,6 +220,22 @@ LIBM_CALLS = (sp.sin, sp.cos, sp.tan, sp.asin, sp.acos, sp.atan, sp.atan2, sp.si
 
 def _is_call(e: sp.Expr) -> bool:
     return isinstance(e, LIBM_CALLS)
+
+
+def _tan_as_sin_cos(exprs: list[sp.Expr]) -> list[sp.Expr]:
+    """``tan(a)`` written ``sin(a)/cos(a)`` where ``sin(a)`` and ``cos(a)`` are both computed
+    anyway: compilers fuse the pair into one ``sincos`` call, so the tangent costs a division
+    (or a multiplication by a ``1/cos(a)`` already there) instead of a call of its own (glibc:
+    ~12 ns; avr-libc: ~3,000 cycles, against a 481-cycle division). Exact; the result differs
+    from libm's tan by a few ulp. A tangent without both companions is left alone: making it
+    one would add a call."""
+    tans = {t for e in exprs for t in e.atoms(sp.tan)}
+    if not tans:
+        return exprs
+    present = {(type(f), f.args[0]) for e in exprs for f in e.atoms(sp.sin, sp.cos)}
+    table = {t: sp.sin(t.args[0]) / sp.cos(t.args[0]) for t in tans
+             if (sp.sin, t.args[0]) in present and (sp.cos, t.args[0]) in present}  # fmt: skip
+    return [e.xreplace(table) for e in exprs] if table else exprs
 
 
 def _reuse_negations(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -> list[sp.Expr]:
@@ -492,7 +510,7 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
                 computed.append((out.name, k, e))
 
     inter_syms = [s for s, _ in fn.intermediates]
-    exprs = [e for _, e in fn.intermediates] + [e for _, _, e in computed]
+    exprs = _tan_as_sin_cos([e for _, e in fn.intermediates] + [e for _, _, e in computed])
     cse_syms = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}c", real=True)
     replacements, reduced = sp.cse(exprs, symbols=cse_syms, order="canonical")
     defs: dict[sp.Symbol, sp.Expr] = dict(replacements)

@@ -385,3 +385,18 @@ def test_riccati_kernel_loops_have_two_lanes_per_iteration_and_store_every_entry
                 continue
             assert owner[idx] == row_start[i] - i, (i, idx)
     assert set(owner) | stored == set(range(n_packed))
+
+
+def test_a_tangent_beside_its_sine_and_cosine_is_their_quotient(tmp_path):
+    """tan(a) next to sin(a) and cos(a) (one fused sincos call) costs a division, not a call of
+    its own; a tangent without both companions stays a call (making it one would add a call)."""
+    both = _fn(sp.tan(a) * b + sp.sin(a) + sp.cos(a) * c)
+    src = generate_c("m", [build_program(both)])["m.c"]
+    assert "tan(" not in src and src.count("sin(") == 1 and src.count("cos(") == 1
+    alone = _fn(sp.tan(a) * b + sp.sin(a))
+    assert "tan(" in generate_c("m", [build_program(alone)])["m.c"]
+    write_module("m", [both], tmp_path, backends=("numpy",))
+    mod = load_numpy_module(tmp_path / "m.py")
+    v = np.array([0.7, -1.3, 2.1])
+    expected = np.tan(v[0]) * v[1] + np.sin(v[0]) + np.cos(v[0]) * v[2]
+    assert np.isclose(mod.f(v)[0], expected, rtol=1e-14)
