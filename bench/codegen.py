@@ -58,7 +58,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modelgen.codegen import Argument, build_program, to_casadi, write_module  # noqa: E402
-from modelgen.codegen.build import render_model  # noqa: E402
+from modelgen.codegen.build import bake_values, render_model  # noqa: E402
 from modelgen.codegen.c import c_function_context  # noqa: E402
 from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
 from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
@@ -358,8 +358,93 @@ def _check_same_output(fn, cas_fn: ca.Function, inputs) -> None:
         raise AssertionError(f"CasADi baseline {cas_fn.name()} differs from {fn.name}")
 
 
-def bench_c(models, use_callgrind: bool) -> dict:
-    """Rows ``{function: _row(...)}``: each model's rhs and Jacobians and the Riccati RHS."""
+FLOOR_TU = r"""
+/* the harness floor: a call with the same arguments that only writes out[0] */
+int bench_floor({params}, double *out);
+int bench_floor({params}, double *out)
+{{
+    out[0] = {first}[0];
+    return 0;
+}}
+"""
+
+
+def _harness_floor_exe(workdir: Path, tag: str, inputs, out_size: int,
+                       ) -> tuple[list[Path], str]:  # fmt: skip
+    """The harness around a function of the same arguments that does nothing: the time no
+    implementation can go below in this harness (the call, the perturbation, the loop)."""
+    names = [n for n, _ in inputs]
+    src = workdir / f"floor_{tag}.c"
+    src.write_text(FLOOR_TU.format(params=", ".join(f"const double *{n}" for n in names),
+                                   first=names[0]))  # fmt: skip
+    harness = HARNESS.format(decls=f"int bench_floor({', '.join('const double *' for _ in names)}"
+                                   ", double *);",
+                             setup=_setup(inputs, out_size), perturb=f"{names[0]}[0]",
+                             call=f"bench_floor({', '.join(names)}, out0)")  # fmt: skip
+    return compile_case(workdir, f"floor_{tag}", harness, src, None, (), LAYOUT_PADS), "bench_floor"
+
+
+def libm_floor_function(fn):
+    """The function's libm calls alone (summed into one output, so none is dead code), with the
+    arguments they need: a floor for any implementation of ``fn`` that makes the same calls
+    (the tangent rule of the program included). None when ``fn`` makes no call."""
+    from modelgen.codegen.function import Output, SymbolicFunction
+    from modelgen.codegen.program import LIBM_CALLS
+
+    exprs = [e for o in fn.outputs for e in o.flat] + [e for _, e in fn.intermediates]
+    calls: dict = {}
+    for e in exprs:
+        calls.update(dict.fromkeys(sorted(e.atoms(*LIBM_CALLS), key=sp.default_sort_key)))
+    if not calls:
+        return None
+    inter = dict(fn.intermediates)
+    total = sp.Add(*calls).xreplace(inter) if inter else sp.Add(*calls)
+    return SymbolicFunction("libm_floor", fn.inputs, (Output("out", sp.Matrix([total])),))
+
+
+def _floor_cases(workdir: Path, tag: str, fn, inputs, out_size: int) -> dict:
+    """The ``harness`` and, when ``fn`` calls libm, ``libm`` floor cases of :func:`_timed_row`."""
+    cases = {"harness": _harness_floor_exe(workdir, tag, inputs, out_size)}
+    floor = libm_floor_function(fn)
+    if floor is not None:
+        module = f"floor_{tag}"
+        write_module(module, [floor], workdir, backends=("c",))
+        cases["libm"] = _modelgen_exe(workdir, module, "libm_floor", inputs, 1)
+    return cases
+
+
+def _baked_model(model):
+    """The model with the benchmark's parameter values folded in as constants (the baked build
+    of ``modelgen build --bake-params``, with the values the runtime rows use)."""
+    values = dict(zip((s.name for s in model.parameters),
+                      _param_values([s.name for s in model.parameters]), strict=True))  # fmt: skip
+    return bake_values(model, values, f"{model.name}_baked", "the benchmark's values")
+
+
+def _bench_baked(work: Path, model, names, inputs, use_callgrind: bool) -> dict:
+    """``{function: row}`` of the baked build against CasADi on the same baked expressions."""
+    baked = _baked_model(model)
+    for rel, text in render_model(baked).files.items():
+        if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
+            (work / Path(rel).name).write_text(text)
+    fns = {f.name: f for f in model_functions(baked, names)}
+    cas, _ = _casadi_model_functions(baked, fns)
+    contexts = _model_c_contexts(fns)
+    no_p = [(k, v) for k, v in inputs if k != "p"]
+    rows = {}
+    for fn_name, fn in fns.items():
+        size = fn.outputs[0].size
+        _check_same_output(fn, cas[fn_name], no_p)
+        cases = {"modelgen": _modelgen_exe(work, baked.name, fn_name, no_p, size),
+                 "casadi": _casadi_exe(work, cas[fn_name], no_p, size)}  # fmt: skip
+        rows[fn_name] = _timed_row(work, cases, use_callgrind, contexts[fn_name]["ops"]["total"])
+    return rows
+
+
+def bench_c(models, use_callgrind: bool, baked: bool = True) -> dict:
+    """Rows ``{function: _row(...)}``: each model's rhs and Jacobians and the Riccati RHS; with
+    ``baked``, a model's rows carry ``"baked"``: the same function of the baked build against
+    CasADi on the same constants."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -391,10 +476,17 @@ def bench_c(models, use_callgrind: bool) -> dict:
                 context = contexts[fn_name]
                 if context["check_finite"]:
                     cases["nocheck"] = _modelgen_exe(work, name, fn_name, inputs, size, False)
+                cases.update(_floor_cases(work, f"{name}_{fn_name}", fn, inputs, size))
                 row = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
                 results[f"{name}_{fn_name}"] = row
                 print(f"  {name}_{fn_name}: {row['modelgen_ns']:.1f} ns vs "
                       f"{row['casadi_ns']:.1f} ns", file=sys.stderr)  # fmt: skip
+            if baked and model.parameters:
+                for fn_name, row in _bench_baked(work, model, list(fns), inputs,
+                                                 use_callgrind).items():  # fmt: skip
+                    results[f"{name}_{fn_name}"]["baked"] = row
+                    print(f"  {name}_{fn_name} baked: {row['modelgen_ns']:.1f} ns vs "
+                          f"{row['casadi_ns']:.1f} ns", file=sys.stderr)  # fmt: skip
         model = get_model("auv_earth_4dof_full")
         fn, cfun = _riccati(model)
         module = "ric_auv_earth_4dof_full"
@@ -410,6 +502,7 @@ def bench_c(models, use_callgrind: bool) -> dict:
         context = _c_context(fn)
         if context["check_finite"]:
             cases["nocheck"] = _modelgen_exe(work, module, "riccati", inputs, len(packed), False)
+        cases.update(_floor_cases(work, "riccati", fn, inputs, len(packed)))
         results[RICCATI] = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
     return results
 
@@ -426,6 +519,8 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
     row = _row(mg, cs, mg_ir, cs_ir, ops)
     if "nocheck" in timed:
         row.update(_nocheck_fields(*timed["nocheck"], cs))
+    if "harness" in timed:
+        row.update(_floor_fields(timed, cs))
     if "sparse" in timed:
         sp_rounds, sp_ir = timed["sparse"]
         sp_ns = float(np.median(sp_rounds))
@@ -433,6 +528,20 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
         row["sparse_ratio"] = round(row["modelgen_ns"] / sp_ns, 3)
         row["sparse_ir_ratio"] = round(mg_ir / sp_ir, 3) if mg_ir and sp_ir else None
     return row
+
+
+def _floor_fields(timed: dict, cs: list[float]) -> dict:
+    """``harness_floor_ns`` (a call that does nothing), ``libm_floor_ns`` (the function's libm
+    calls alone; the harness floor when it makes none) and ``floor_ratio``: the libm floor
+    against CasADi's time in the same rounds, the ratio no implementation making those calls
+    can beat in this harness."""
+    harness = timed["harness"][0]
+    libm = timed["libm"][0] if "libm" in timed else harness
+    return {
+        "harness_floor_ns": round(float(np.median(harness)), 2),
+        "libm_floor_ns": round(float(np.median(libm)), 2),
+        "floor_ratio": _median_ratio(libm, cs),
+    }
 
 
 def _row(mg: list[float], cs: list[float], mg_ir, cs_ir, ops) -> dict:
@@ -570,6 +679,10 @@ RICCATI = "auv_earth_4dof_full_riccati"
 FOSSEN_RHS = "fossen_6dof_rhs"
 
 
+def _geomean(values) -> float:
+    return float(np.exp(np.mean(np.log(np.asarray(values, dtype=float)))))
+
+
 def targets(result: dict) -> dict[str, dict]:
     """The issue's speed targets, each ``{"met": bool | None, "detail": str}`` computed from
     this run's numbers (``None``: not measured in this run). C functions are judged by time
@@ -602,17 +715,34 @@ def targets(result: dict) -> dict[str, dict]:
                 "met": not more_ir, "detail": "more Ir: " + (", ".join(more_ir) or "none")}
     every = result["functions"]
     if every:
-        gm = float(np.exp(np.mean([np.log(v["ratio"]) for v in every.values()])))
-        out["c_time_geometric_mean<=0.65"] = {
-            "met": gm <= 0.65, "detail": f"{gm:.3f} over {len(every)} functions"}
+        gm = _geomean([v["ratio"] for v in every.values()])
+        detail = f"{gm:.3f} over {len(every)} functions"
+        floors = [v["floor_ratio"] for v in every.values() if "floor_ratio" in v]
+        if len(floors) == len(every):
+            # what the target asks of the arithmetic: the best any code making the same libm
+            # calls could reach in this harness (its arithmetic free) is the floors' mean
+            at_floor = sorted(k for k, v in every.items() if v["floor_ratio"] >= 0.8)
+            detail += (f"; floor (libm calls and harness alone) {_geomean(floors):.3f}; "
+                       f"{len(at_floor)} functions within 20 % of their floor: "
+                       + ", ".join(at_floor))
+        out["c_time_geometric_mean<=0.65"] = {"met": gm <= 0.65, "detail": detail}
+        baked = [v["baked"]["ratio"] for v in every.values() if "baked" in v]
+        if baked:
+            # not one of the issue's targets: the baked build's second column, for information
+            out["ours:baked_c_time_geometric_mean"] = {
+                "met": None, "detail": f"{_geomean(baked):.3f} over {len(baked)} functions"}
     six = every.get(FOSSEN_RHS)
     if six:
         # judged like the Riccati RHS: above 0.3 of CasADi's time only if significantly
         p_above = _slower(six["modelgen_rounds_ns"], [0.3 * t for t in six["casadi_rounds_ns"]])
+        detail = f"ratio {six['ratio']} (p of being above 0.3: {p_above:.4f})"
+        if "floor_ratio" in six:
+            budget = 0.3 * six["casadi_ns"] - six["libm_floor_ns"]
+            detail += (f"; its libm calls and the harness alone take {six['libm_floor_ns']} ns "
+                       f"= {six['floor_ratio']} of CasADi's time, leaving {budget:.1f} ns for "
+                       f"its {six['modelgen_ops']} arithmetic operations")
         out["fossen_6dof_rhs_time_vs_casadi<=0.3"] = {
-            "met": six["ratio"] <= 0.3 or p_above >= ALPHA,
-            "detail": f"ratio {six['ratio']} (p of being above 0.3: {p_above:.4f})",
-        }  # fmt: skip
+            "met": six["ratio"] <= 0.3 or p_above >= ALPHA, "detail": detail}
     ric = result["functions"].get(RICCATI)
     if ric:
         # judged like the other functions: above half CasADi's time only if significantly
@@ -643,12 +773,13 @@ def main() -> int:
     ap.add_argument("--models", nargs="*", default=None, help="models (default: the catalog)")
     ap.add_argument("--no-callgrind", action="store_true", help="skip the valgrind counts")
     ap.add_argument("--no-build", action="store_true", help="skip the build timings")
+    ap.add_argument("--no-baked", action="store_true", help="skip the baked-build rows")
     ap.add_argument("--riccati-only", action="store_true",
                     help="only the packed 8x8 Riccati RHS (no model functions, numpy or build)")
     args = ap.parse_args()
     models = [] if args.riccati_only else (args.models or list(model_names()))
     print("C functions ...", file=sys.stderr)
-    functions = bench_c(models, not args.no_callgrind)
+    functions = bench_c(models, not args.no_callgrind, not args.no_baked)
     print("numpy ...", file=sys.stderr)
     numpy_results = bench_numpy(models)
     build = {} if args.no_build or args.riccati_only else bench_build()
@@ -668,6 +799,16 @@ def main() -> int:
               f"{mir:>11s} {cir:>10s} {irr:>8s} {r['modelgen_ops']:6d} "
               f"{ncn:>11s} {ncr:>6s} {nci:>6s}")  # fmt: skip
     print()
+    print(f"{'floors and the baked build':40s} {'harness ns':>10s} {'libm ns':>8s} "
+          f"{'floor ratio':>11s} {'baked ns':>9s} {'casadi ns':>10s} {'ratio':>6s}")  # fmt: skip
+    for name, r in functions.items():
+        b = r.get("baked")
+        tail = (f"{b['modelgen_ns']:9.1f} {b['casadi_ns']:10.1f} {b['ratio']:6.3f}" if b
+                else f"{'-':>9s} {'-':>10s} {'-':>6s}")  # fmt: skip
+        if "harness_floor_ns" in r:
+            print(f"{name:40s} {r['harness_floor_ns']:10.1f} {r['libm_floor_ns']:8.1f} "
+                  f"{r['floor_ratio']:11.3f} {tail}")  # fmt: skip
+    print()
     print(f"{'numpy rhs':40s} {'gen us':>8s} {'lamb us':>8s} {'gen 10k ms':>10s} "
           f"{'lamb 10k ms':>11s} {'ratio':>6s} {'unstacked ms':>12s}")  # fmt: skip
     for name, r in numpy_results.items():
@@ -680,7 +821,8 @@ def main() -> int:
             print(f"build {name:34s} {s:8.2f} s")
     print()
     for name, t in result["targets"].items():
-        print(f"target {name:34s} {'met' if t['met'] else 'NOT MET':8s} {t['detail']}")
+        verdict = "info" if t["met"] is None else "met" if t["met"] else "NOT MET"
+        print(f"target {name:34s} {verdict:8s} {t['detail']}")
     if args.json:
         args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     return 0

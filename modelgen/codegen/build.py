@@ -47,6 +47,8 @@ from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 
+from sympy.core.parameters import distribute
+
 from modelgen import __version__
 from modelgen.codegen import outdir
 from modelgen.codegen.c import MAIN_TEMPLATE, generate_c
@@ -76,6 +78,7 @@ __all__ = [
     "ModelOutput",
     "render_model",
     "bake_parameters",
+    "bake_values",
     "baked_name",
     "render_controller",
     "render_functions",
@@ -282,11 +285,20 @@ def bake_parameters(model, parameter_set: str, allow_unphysical: bool = False):
     if not model.parameters:
         raise ModelgenError(f"model {model.name!r} has no parameters to bake")
     values = parameters_for(model, parameter_set, allow_unphysical)  # every one, or an error
-    name = baked_name(model.name, parameter_set)
+    return bake_values(model, values, baked_name(model.name, parameter_set), parameter_set)
+
+
+def bake_values(model, values, name: str, source: str):
+    """The model with ``values`` (parameter name -> number) folded in as constants, named
+    ``name``; ``source`` says where the values come from (in the description)."""
     check_module_name(name)
-    baked = model.substitute_parameters(values)
+    # sympy distributes a number over a sum (2*(a + b) -> 2*a + 2*b): with the parameters
+    # numbers, every M^-1 entry times a force would be spread over the force's terms
+    # (fossen_6dof's rhs: 565 operations instead of 318)
+    with distribute(False):
+        baked = model.substitute_parameters(values)
     return baked.replace(name=name, default_parameter_set=None,
-                         description=f"{model.description} (parameters: {parameter_set})")
+                         description=f"{model.description} (parameters: {source})")
 
 
 def render_model(model, precision: str = "double", templates: Path | None = None,

@@ -258,12 +258,14 @@ class Model:
                 raise ModelgenError(f"model {self.name!r} has no parameter {name!r}")
             subs[by_name[name]] = sp.nsimplify(value) if isinstance(value, int) else sp.Float(value)
         check_denominators((*self.f, *self.G, *self.E, *self.h), subs, f"model {self.name!r}")
+        # xreplace, not subs: symbols for numbers is all this is, and subs' pattern search made
+        # fossen_6dof's substitution take minutes (the same rebuilt expressions come out)
         return self.replace(
             parameters=tuple(s for s in self.parameters if s not in subs),
-            f=self.f.subs(subs),
-            G=self.G.subs(subs),
-            E=self.E.subs(subs),
-            h=self.h.subs(subs),
+            f=self.f.xreplace(subs),
+            G=self.G.xreplace(subs),
+            E=self.E.xreplace(subs),
+            h=self.h.xreplace(subs),
         )
 
     def replace(self, **changes) -> Model:
