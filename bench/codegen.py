@@ -721,10 +721,11 @@ def targets(result: dict) -> dict[str, dict]:
         if len(floors) == len(every):
             # what the target asks of the arithmetic: the best any code making the same libm
             # calls could reach in this harness (its arithmetic free) is the floors' mean
-            at_floor = sorted(k for k, v in every.items() if v["floor_ratio"] >= 0.8)
+            at_floor = sorted(k for k, v in every.items()
+                              if v["modelgen_ns"] <= 1.2 * v["libm_floor_ns"])  # fmt: skip
             detail += (f"; floor (libm calls and harness alone) {_geomean(floors):.3f}; "
                        f"{len(at_floor)} functions within 20 % of their floor: "
-                       + ", ".join(at_floor))
+                       + (", ".join(at_floor) or "none"))
         out["c_time_geometric_mean<=0.65"] = {"met": gm <= 0.65, "detail": detail}
         baked = [v["baked"]["ratio"] for v in every.values() if "baked" in v]
         if baked:
