@@ -81,7 +81,8 @@ def test_codegen_bench_runs_and_writes_its_json(tmp_path):
         pytest.skip("gcc is not installed")
     out = tmp_path / "bench.json"
     subprocess.run([sys.executable, str(ROOT / "bench" / "codegen.py"), "--models",
-                    "auv_body_3dof", "--no-callgrind", "--no-build", "--json", str(out)],
+                    "auv_body_3dof", "auv_lateral_2dof", "--no-callgrind", "--no-build",
+                    "--json", str(out)],
                    check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
     result = json.loads(out.read_text())
     fns = result["functions"]
@@ -90,13 +91,35 @@ def test_codegen_bench_runs_and_writes_its_json(tmp_path):
     for row in fns.values():
         assert len(row["modelgen_rounds_ns"]) == len(row["casadi_rounds_ns"]) > 1
         assert row["modelgen_ns"] > 0 and row["casadi_ns"] > 0 and row["modelgen_ops"] >= 0
+        # the floors were timed in the same rounds; libm_floor is the harness floor without calls
+        assert row["harness_floor_ns"] > 0 and row["libm_floor_ns"] > 0 and row["floor_ratio"] > 0
     assert "casadi_sparse_ns" in fns["auv_body_3dof_rhs_jac_u"]  # G has structural zeros
+    # a model with parameters is timed baked too, against CasADi on the same constants
+    baked = fns["auv_lateral_2dof_rhs"]["baked"]
+    assert baked["modelgen_ns"] > 0 and baked["casadi_ns"] > 0
+    assert "baked" not in fns["auv_body_3dof_rhs"]  # no parameters to bake
     # the Riccati RHS divides, so it carries the status check and is timed without it too
     ric = fns["auv_earth_4dof_full_riccati"]
     assert len(ric["nocheck_rounds_ns"]) == len(ric["casadi_rounds_ns"]) and ric["nocheck_ns"] > 0
     assert result["numpy"]["auv_body_3dof_rhs"]["batch_ratio"] > 0
     assert set(result["targets"]) >= {"c_time_vs_casadi<=1", "riccati_time_vs_casadi<=0.5",
                                       "numpy_10k_vs_lambdify<=1"}  # fmt: skip
+
+
+def test_libm_floor_is_the_calls_of_the_function_alone():
+    import sympy as sp
+
+    from modelgen.codegen import Argument, Output, SymbolicFunction
+
+    bench = _bench_module()
+    a, b = sp.symbols("a b", real=True)
+    fn = SymbolicFunction("f", (Argument.vector("x", (a, b)),),
+                          (Output("o", sp.Matrix([a * sp.sin(b) + sp.exp(a) * b, b**2])),))
+    floor = bench.libm_floor_function(fn)
+    (expr,) = floor.outputs[0].flat
+    assert expr == sp.sin(b) + sp.exp(a)  # the calls, none of the arithmetic around them
+    assert bench.libm_floor_function(SymbolicFunction(
+        "g", (Argument.vector("x", (a, b)),), (Output("o", sp.Matrix([a * b])),))) is None
 
 
 def test_riccati_kernel_bench_runs(tmp_path):
