@@ -7,7 +7,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modelgen"
 ORDER = ["model", "analysis", "controllers", "codegen", "verify", "cli"]
-BASE = {"errors", "resources", "__init__", "__main__"}  # importable from every layer
+BASE = {"errors", "resources", "parallel", "__init__", "__main__"}  # importable from every layer
 
 
 def layer_of(module: str) -> int | None:

@@ -33,10 +33,10 @@ def _write_json(data, path: str) -> None:
 
 def _jobs(value: str) -> int:
     """--jobs: a positive number of worker processes, or 'auto' (one per core)."""
-    import os
+    from modelgen.parallel import cpu_jobs
 
     if value == "auto":
-        return max(1, os.cpu_count() or 1)
+        return cpu_jobs()
     try:
         n = int(value)
     except ValueError:

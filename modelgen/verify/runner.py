@@ -982,27 +982,14 @@ def _worker_job(kind: str, name: str | None, options: VerifyOptions, gen_dir: Pa
 
 def _run_jobs_in_parallel(jobs: list[tuple[str, str | None]], options: VerifyOptions,
                           gen_dir: Path, work: Path, compilers: list[str], say: Progress):
-    """The jobs on ``options.jobs`` worker processes (spawned: no state is shared); results
-    in the jobs' order, so the report and the check list do not depend on which finished
-    first."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """The jobs on ``options.jobs`` worker processes (:func:`modelgen.parallel.run_in_processes`:
+    spawned, results in the jobs' order, so the report and the check list do not depend on
+    which finished first)."""
+    from modelgen.parallel import run_in_processes
 
-    workers = min(options.jobs, len(jobs))
-    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-        futures = {pool.submit(_worker_job, kind, arg, options, gen_dir,
-                               work / f"job-{k}", compilers): k
-                   for k, (kind, arg) in enumerate(jobs)}  # fmt: skip
-        label = [arg or kind for kind, arg in jobs]
-        done: dict[int, Any] = {}
-        say(f"{len(jobs)} jobs on {workers} processes: " + ", ".join(label))
-        for fut in as_completed(futures):
-            k = futures[fut]
-            done[k] = fut.result()
-            running = [label[j] for j in range(len(jobs)) if j not in done]
-            say(f"{label[k]} done ({len(done)}/{len(jobs)})"
-                + (f"; running: {', '.join(running)}" if running else ""))
-    return [done[k] for k in range(len(jobs))]
+    calls = [(_worker_job, (kind, arg, options, gen_dir, work / f"job-{k}", compilers))
+             for k, (kind, arg) in enumerate(jobs)]  # fmt: skip
+    return run_in_processes(calls, options.jobs, [arg or kind for kind, arg in jobs], say)
 
 
 def _merge_report(report: dict[str, Any], part: dict[str, Any]) -> None:
