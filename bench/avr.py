@@ -43,19 +43,20 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from modelgen.codegen.build import (  # noqa: E402
-    _default_parameters,
-    _stateful_context,
-    render_controller,
-    render_model,
-)
+from modelgen.codegen.backends.c import CConfig  # noqa: E402
+from modelgen.codegen.backends.numpy import load_numpy_module  # noqa: E402
 from modelgen.codegen.controllers import (  # noqa: E402
     build_targets,
     controller_functions,
     controller_structure,
 )
 from modelgen.codegen.integrators import tableau  # noqa: E402
-from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
+from modelgen.codegen.render import (  # noqa: E402
+    _default_parameters,
+    _stateful_context,
+    render_controller,
+    render_model,
+)
 from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_inputs  # noqa: E402
 from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
@@ -280,7 +281,7 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
 def model_cases(name: str, functions) -> list[Case]:
     """The model's functions, parameters prepared before the measured call."""
     model = get_model(name)
-    out = render_model(model, "float", target=MCU)
+    out = render_model(model, CConfig(precision="float", target=MCU))
     mod = _numpy(out.files, name)
     _, p_values = _default_parameters(model)
     args = {}
@@ -326,7 +327,7 @@ def controller_cases(module: str, integrators=("rk4", "euler"), with_riccati=Tru
     cases = []
     real = f"{module}_real"
     for integ in integrators:
-        out = render_controller(recipe, "float", integrator=integ, target=MCU)
+        out = render_controller(recipe, CConfig(precision="float", target=MCU, integrator=integ))
         st = _stateful_context(ctrl, tableau(integ), "f")
         if st is None:
             continue
@@ -515,7 +516,7 @@ def step_floors(modules, ops: dict[str, int], integrator: str = "rk4") -> dict[s
     """Per controller ``step``: the operations it executes (the staged programs once or once
     per stage, or the functions it calls), and the floor they imply at this harness' cost of
     each float operation (no loads, stores, calls or stage updates counted)."""
-    from modelgen.codegen.build import _programs, _staged
+    from modelgen.codegen.render import _programs, _staged
 
     out = {}
     method = tableau(integrator)
@@ -527,7 +528,8 @@ def step_floors(modules, ops: dict[str, int], integrator: str = "rk4") -> dict[s
             continue
         fns = controller_functions(recipe)
         progs = {p.name: p for p in _programs(module, fns)}
-        staged, _ = _staged(fns, list(progs.values()), st, method, MCU, "float")
+        staged, _ = _staged(fns, list(progs.values()), st, method,
+                            CConfig(precision="float", target=MCU, integrator=integrator))
         if staged is not None:
             runs = [staged.invariants, staged.first] + [staged.stage] * (method.stages - 1)
         else:

@@ -58,10 +58,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from modelgen.codegen import Argument, build_program, to_casadi, write_module  # noqa: E402
+from modelgen.codegen.backends.c import c_function_context  # noqa: E402
+from modelgen.codegen.backends.numpy import load_numpy_module  # noqa: E402
 from modelgen.codegen.build import render_model  # noqa: E402
-from modelgen.codegen.c import c_function_context  # noqa: E402
 from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
-from modelgen.codegen.numpy import load_numpy_module  # noqa: E402
 from modelgen.codegen.prepared import prepare_functions  # noqa: E402
 from modelgen.codegen.standard import model_functions, model_inputs, riccati_function  # noqa: E402
 from modelgen.model.catalog import get_model, model_names  # noqa: E402

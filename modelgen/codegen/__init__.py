@@ -18,11 +18,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from modelgen.codegen.c import generate_c
+from modelgen.codegen.backends.c import CConfig, generate_c
+from modelgen.codegen.backends.numpy import generate_numpy, load_numpy_module
 from modelgen.codegen.compile import CModule, compile_c_module, compile_shared
 from modelgen.codegen.derivatives import dag_jacobian
 from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
-from modelgen.codegen.numpy import generate_numpy, load_numpy_module
 from modelgen.codegen.program import OpCount, Program, build_program
 from modelgen.codegen.standard import (
     STANDARD_FUNCTIONS,
@@ -68,8 +68,9 @@ def write_module(
         programs.append(build_program(f))
     files: dict[str, str] = {}
     if "c" in backends:
-        files.update(generate_c(module, programs, precision=precision, origin=origin,
-                                input_hash=input_hash, templates=templates))  # fmt: skip
+        files.update(generate_c(module, programs, config=CConfig(precision=precision),
+                                origin=origin, input_hash=input_hash,
+                                templates=templates))  # fmt: skip
     if "numpy" in backends:
         files.update(generate_numpy(module, programs, origin=origin, input_hash=input_hash,
                                     templates=templates))  # fmt: skip

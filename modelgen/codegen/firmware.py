@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from modelgen.codegen.printers import CPrinter
+from modelgen.codegen.backends.c import CPrinter
 from modelgen.codegen.templating import Code, render
 from modelgen.controllers.sta import sta_rhs
 from modelgen.controllers.sta_discrete import SLOPE_CONSTANT

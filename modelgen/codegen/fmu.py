@@ -48,15 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.codegen import outdir
-from modelgen.codegen.build import (
-    BuildResult,
-    integrator_context,
-    render_controller_module,
-    render_functions,
-    render_model,
-    stale_files,
-    write_tree,
-)
+from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.compile import compile_shared, find_compiler
 from modelgen.codegen.controllers import (
     ControllerRecipe,
@@ -68,6 +60,14 @@ from modelgen.codegen.controllers import (
     reference_functions,
 )
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
+from modelgen.codegen.manifest import stale_files
+from modelgen.codegen.outdir import BuildResult, write_tree
+from modelgen.codegen.render import (
+    integrator_context,
+    render_controller_module,
+    render_functions,
+    render_model,
+)
 from modelgen.codegen.templating import Code, render, templates_hash
 from modelgen.errors import ModelgenError
 from modelgen.resources import repository_root
@@ -291,7 +291,7 @@ def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
         )
         for s in model.parameters
     ]
-    files = _module_c(render_model(model, "double", templates).files)
+    files = _module_c(render_model(model, templates=templates).files)
     m, k = model.n_inputs, model.n_disturbances
     prep, prm = _prepared_plant(model, "v + MG_PAR")
     where = {"x": "z", "u": "v + MG_IN", "d": f"v + MG_IN + {m}", "p": prm}
@@ -436,9 +436,10 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
 
     ctrl_files = render_controller_module(recipe.module, controller_structure(recipe),
                                           controller_functions(recipe), recipe.origin,
-                                          "double", templates, integrator).files  # fmt: skip
+                                          CConfig(integrator=integrator),
+                                          templates).files  # fmt: skip
     modules = {
-        **_module_c(render_model(model, "double", templates).files),
+        **_module_c(render_model(model, templates=templates).files),
         **_module_c(ctrl_files),
         **render_c_only(
             ref, reference_functions(sc), f"the reference model of {sc.name}", templates
@@ -455,7 +456,7 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
 
 def render_c_only(name: str, functions, origin: str, templates: Path | None) -> dict[str, str]:
     """The C header and source of a module of any SymbolicFunctions."""
-    files = render_functions(name, functions, origin, "double", templates)
+    files = render_functions(name, functions, origin, templates=templates)
     return {k: v for k, v in files.items() if k.endswith((".h", ".c"))}
 
 
@@ -586,11 +587,11 @@ def zip_fmu(members: dict[str, bytes]) -> bytes:
 
 def _sources(options: FmuOptions) -> list[tuple[str, Callable[[], FmuSource]]]:
     """(FMU identifier or model spec, a function giving its FmuSource) for what to build."""
-    from modelgen.codegen.build import _resolve_models
+    from modelgen.codegen.plan import resolve_models
     from modelgen.model.catalog import load_model
 
     out: list[tuple[str, Callable[[], FmuSource]]] = []
-    for spec in _resolve_models(options.models):
+    for spec in resolve_models(options.models):
         out.append((spec, lambda s=spec: model_fmu_source(load_model(s), options.templates)))
     targets = build_targets()
     wanted = options.controllers
@@ -610,7 +611,7 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
     """The output folder in memory: ``<identifier>.fmu`` per FMU, ``manifest.json`` and the
     marker. ``warn`` receives one line per model skipped (no parameter values) and for a
     missing compiler (source-only FMUs)."""
-    from modelgen.codegen.build import _versions
+    from modelgen.codegen.cache import versions as tool_versions
 
     say = warn or (lambda _m: None)
     tableau(options.integrator)
@@ -651,7 +652,7 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
             "sha256": hashlib.sha256(data).hexdigest(),
             "renamed": src.renamed,
         }
-    versions = _versions()
+    versions = tool_versions()
     versions["compiler"] = _compiler_version(compiler)
     manifest = {
         "generator": GENERATOR, "tools": versions, "integrator": options.integrator,

@@ -1,7 +1,7 @@
-"""Ownership of the output folder: modelgen replaces only a folder it wrote, and deletes only
-files its own manifest lists.
+"""The output folder: its ownership (modelgen replaces only a folder it wrote, and deletes only
+files its own manifest lists) and the atomic swap that writes it (:func:`write_tree`).
 
-A build swaps a whole new folder in for the old one (:mod:`modelgen.codegen.build`), so whatever
+A build swaps a whole new folder in for the old one (:func:`write_tree`), so whatever
 the old folder holds is deleted. Before that can happen, :func:`claim` checks that the folder is
 
 - absent or empty, or
@@ -17,6 +17,13 @@ first foreign file. Concurrent builds into one folder are serialised by an exclu
 ``flock`` on :func:`lock_path`, a file beside the folder (inside it, it would be swapped away
 with the folder). The temporary folder a build writes gets the permissions of a folder made
 under the current umask (``mkdtemp`` would leave 0700).
+
+:func:`write_tree` writes nothing if nothing differs from the folder on disk. Otherwise the new
+tree is written into a temporary sibling folder (unchanged files are hard-linked, so they keep
+their inode and time stamp) and swapped in: one atomic exchange of the two folders on Linux
+(``renameat2`` with ``RENAME_EXCHANGE``, :func:`exchange`), elsewhere (or on a file system
+without it) two renames with a short window in which the folder is absent. A failure before
+the swap leaves the previous folder untouched.
 """
 
 from __future__ import annotations
@@ -25,14 +32,18 @@ import contextlib
 import fcntl
 import json
 import os
+import shutil
+import sys
 import tempfile
 from collections.abc import Iterator
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.errors import ModelgenError
 
 __all__ = ["MARKER", "MARKER_FORMAT", "claim", "check_target", "lock", "lock_path",
-           "marker_bytes", "make_temp_dir"]  # fmt: skip
+           "marker_bytes", "make_temp_dir", "BuildResult", "disk_files", "exchange",
+           "write_tree"]  # fmt: skip
 
 #: The marker file that says "modelgen wrote this folder".
 MARKER = ".modelgen-output"
@@ -152,3 +163,101 @@ def make_temp_dir(out_dir: Path) -> Path:
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     os.chmod(tmp, 0o777 & ~_umask())
     return tmp
+
+
+# -- the atomic swap --------------------------------------------------------------------------
+@dataclass
+class BuildResult:
+    """What a build did: files written, files unchanged, files removed, per-model seconds."""
+
+    out_dir: Path
+    written: list[str] = field(default_factory=list)
+    unchanged: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    seconds: dict[str, float] = field(default_factory=dict)
+    cached: list[str] = field(default_factory=list)
+
+
+def disk_files(out_dir: Path) -> set[str]:
+    """The files under ``out_dir`` (relative POSIX paths), Python caches left out."""
+    if not out_dir.is_dir():
+        return set()
+    return {
+        p.relative_to(out_dir).as_posix()
+        for p in out_dir.rglob("*")
+        if p.is_file() and "__pycache__" not in p.parts
+    }
+
+
+def exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two existing paths (Linux ``renameat2(RENAME_EXCHANGE)``); False when
+    the platform, libc or file system does not offer it (nothing was changed then)."""
+    if not sys.platform.startswith("linux"):
+        return False
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        renameat2 = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p,
+                          ctypes.c_uint]  # fmt: skip
+    renameat2.restype = ctypes.c_int
+    return renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0
+
+
+def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> BuildResult:
+    """Make ``out_dir`` hold exactly ``tree`` (``{relative path: bytes}``): nothing is written
+    when nothing differs, else a temporary sibling is filled (unchanged files hard-linked) and
+    swapped in. The caller holds :func:`lock` and has called :func:`claim`."""
+    existing = disk_files(out_dir)
+    changed = []
+    for rel, data in tree.items():
+        path = out_dir / rel
+        try:
+            same = path.read_bytes() == data
+        except OSError:
+            same = False
+        (result.unchanged if same else changed).append(rel)
+    result.removed = sorted(existing - set(tree))
+    result.written = sorted(changed)
+    if not changed and not result.removed:
+        return result
+    parent = out_dir.parent
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = make_temp_dir(out_dir)
+    except OSError as err:
+        raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
+    try:
+        for rel, data in tree.items():
+            target = tmp / rel
+            target.parent.mkdir(parents=True, exist_ok=True)
+            if rel in result.unchanged:
+                try:
+                    os.link(out_dir / rel, target)
+                    continue
+                except OSError:
+                    pass
+            target.write_bytes(data)
+        if out_dir.exists() and exchange(tmp, out_dir):
+            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous output
+            return result
+        old = None
+        if out_dir.exists():
+            old = parent / f".{out_dir.name}.old-{os.getpid()}"
+            os.rename(out_dir, old)
+        try:
+            os.rename(tmp, out_dir)
+        except OSError:
+            if old is not None:
+                os.rename(old, out_dir)
+            raise
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError as err:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
+    return result

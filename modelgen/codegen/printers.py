@@ -1,4 +1,6 @@
-"""Expression printers for the C99 and numpy backends.
+"""What the C99 and numpy expression printers share (the printers themselves are
+``modelgen.codegen.backends.c.printer.CPrinter`` and
+``modelgen.codegen.backends.numpy.printer.NumpyPrinter``).
 
 Both subclass SymPy's printers for the operator precedence logic only; every leaf (symbols,
 numbers), power and function call is printed by us:
@@ -16,12 +18,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import sympy as sp
-from sympy.printing.c import C99CodePrinter
-from sympy.printing.numpy import NumPyPrinter
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["CPrinter", "NumpyPrinter", "C_FUNCTIONS", "NUMPY_FUNCTIONS"]
+__all__ = ["C_FUNCTIONS", "NUMPY_FUNCTIONS"]
 
 #: sympy function -> C99 libm name (the float variant appends "f").
 C_FUNCTIONS: dict[type, str] = {
@@ -167,55 +167,3 @@ class _Common:
 
     def emptyPrinter(self, expr):  # noqa: N802
         return self._unsupported(expr)
-
-
-class CPrinter(_Common, C99CodePrinter):
-    """C99 expressions for one real type: ``"double"`` or ``"float"``."""
-
-    backend = "C"
-    functions = C_FUNCTIONS
-    sqrt_name, pow_name = "sqrt", "pow"
-
-    def __init__(self, names: Mapping[sp.Symbol, str], *, precision: str = "double",
-                 context: str = "expression") -> None:  # fmt: skip
-        if precision not in ("double", "float"):
-            raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
-        super().__init__({"strict": False, "order": "none"})
-        self._init_names(names, context)
-        self.precision = precision
-        self._suffix = "f" if precision == "float" else ""
-
-    def literal(self, value: float) -> str:
-        """A C real literal, ``f``-suffixed in the float build."""
-        return _float_literal(value) + self._suffix
-
-    def _call(self, name: str, args) -> str:
-        # sinf, cosf, sqrtf, ... in the float build: no silent promotion to double
-        return f"{name}{self._suffix}(" + ", ".join(self._print(a) for a in args) + ")"
-
-    def _print_sign(self, expr):  # noqa: N802
-        a = self._print(expr.args[0])
-        one, zero = self.literal(1), self.literal(0)
-        return f"(({a}) > {zero} ? {one} : (({a}) < {zero} ? -{one} : {zero}))"
-
-
-for _fn in C_FUNCTIONS:
-    setattr(CPrinter, f"_print_{_fn.__name__}", CPrinter._print_Function)
-for _name in ("AppliedUndef", "Derivative", "Integral", "Indexed", "MatrixBase", "Mod", "re",
-              "im", "conjugate"):  # fmt: skip
-    setattr(CPrinter, f"_print_{_name}", CPrinter._unsupported)
-
-class NumpyPrinter(_Common, NumPyPrinter):
-    """numpy expressions (elementwise, so they broadcast over leading batch axes)."""
-
-    backend = "numpy"
-    functions = NUMPY_FUNCTIONS
-    sqrt_name, pow_name = "np.sqrt", "np.power"
-
-    def __init__(self, names: Mapping[sp.Symbol, str], *, context: str = "expression") -> None:
-        super().__init__({"fully_qualified_modules": False, "strict": False, "order": "none"})
-        self._init_names(names, context)
-
-
-for _fn in NUMPY_FUNCTIONS:
-    setattr(NumpyPrinter, f"_print_{_fn.__name__}", NumpyPrinter._print_Function)

@@ -21,7 +21,7 @@ instead
 The arithmetic of each entry is the fused program's own, only not repeated. The public
 functions, the numpy module and the verifier's reference are untouched; the verifier checks
 the C step against the tableau applied to the symbolic right-hand sides, as before. Whether a
-step is staged is decided in :func:`modelgen.codegen.build._staged`.
+step is staged is decided in :func:`modelgen.codegen.render._staged`.
 """
 
 from __future__ import annotations

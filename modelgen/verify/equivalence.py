@@ -307,8 +307,8 @@ def check_module(
     Compile or import failures become failed results naming the implementation (never a
     silent pass); a missing compiler is a failed result saying so.
     """
+    from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.compile import compile_c_module, find_compiler
-    from modelgen.codegen.numpy import load_numpy_module
 
     tol = TOLERANCE[precision]
     impls: dict[str, Any] = {}

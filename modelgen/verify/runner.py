@@ -122,6 +122,7 @@ def _summarise(results, label: str, checks: list[Check]) -> None:
 def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_builds: bool,
                       checks: list[Check], report: dict, say: Progress,
                       references: Sequence = ()) -> None:
+    from modelgen.codegen.backends.c import CConfig
     from modelgen.codegen.build import MANIFEST, render_model
     from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
     from modelgen.model.catalog import get_model, model_names
@@ -175,7 +176,8 @@ def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_
         _summarise(res, "generated", checks)
         results_json += [r.to_dict() for r in res]
         if float_builds and precision == "double" and compilers:
-            _float_build_check(render_model(model, "float").files, workdir / "float" / name,
+            _float_build_check(render_model(model, CConfig(precision="float")).files,
+                               workdir / "float" / name,
                                name, fns, workdir / "float-build" / name, compilers,
                                "float build", checks, results_json, model=model,
                                parameter_values=pvals)
@@ -227,6 +229,7 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
                         checks: list[Check], report: dict, say: Progress) -> None:
     """The committed controller modules: manifest hashes, up to date, C and numpy against the
     symbolic reference (double, and a float build rendered in memory), and their ``*_step``."""
+    from modelgen.codegen.backends.c import CConfig
     from modelgen.codegen.build import render_controller
     from modelgen.codegen.controllers import (
         CONTROLLERS_DIR,
@@ -272,7 +275,8 @@ def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], floa
                                   workdir / "generated" / CONTROLLERS_DIR / name, f"{cid}/step",
                                   precision)
         if float_builds and precision == "double" and compilers:
-            _float_build_check(render_controller(recipe, "float", integrator=integrator).files,
+            float_config = CConfig(precision="float", integrator=integrator)
+            _float_build_check(render_controller(recipe, float_config).files,
                                workdir / "float" / CONTROLLERS_DIR / name, name, fns,
                                workdir / "float-build" / CONTROLLERS_DIR / name, compilers,
                                "controller float build", checks, results_json)
@@ -369,9 +373,9 @@ def _phase_designs(env: _Env, setup, out: dict) -> list[Check]:
 
 
 def _plant_backends(env: _Env, setup, srcdir: Path) -> dict[str, Any]:
+    from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.build import render_model
     from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.numpy import load_numpy_module
     from modelgen.codegen.standard import model_functions
     from modelgen.verify import closed_loop as cl
 
@@ -398,9 +402,9 @@ def _reference_backends(env: _Env, setup, srcdir: Path) -> tuple[dict[str, Any],
     """The scenario's reference generator (x_ref' = s(x_ref), or r(t) with its derivatives)
     generated like everything else, checked against its symbolic definition; the closed loops
     of generated code run it."""
+    from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.build import render_functions
     from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.numpy import load_numpy_module
     from modelgen.controllers.scenario import module_name
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.equivalence import check_module
@@ -428,6 +432,7 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                    ) -> tuple[Path, list[Check]]:
     """Where the case's generated module is: the committed one (its hash must match the
     case's functions) or one rendered here and checked against the symbolic reference."""
+    from modelgen.codegen.backends.c import CConfig
     from modelgen.codegen.build import render_controller
     from modelgen.codegen.controllers import CONTROLLERS_DIR, build_targets
     from modelgen.verify.equivalence import check_module
@@ -466,7 +471,7 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                               env.compilers, env.workdir / module,
                               f"{env.name}/{case.name}/step")
     if env.float_builds and env.compilers:
-        _float_build_check(render_controller(case.recipe, "float").files,
+        _float_build_check(render_controller(case.recipe, CConfig(precision="float")).files,
                            env.workdir / "float-src" / module, module, case.functions,
                            env.workdir / "float" / module, env.compilers,
                            "controller float build", checks, env.report["equivalence"])
@@ -503,8 +508,8 @@ def _module_matches(env: _Env, case, entry: dict) -> Check:
 def _phase_backends(env: _Env, setup, out: dict) -> tuple[dict, dict, list[Check]]:
     """The plant, the reference generator and every case in three forms: the symbolic
     reference, generated numpy, generated C."""
+    from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.numpy import load_numpy_module
     from modelgen.verify import closed_loop as cl
 
     env.say(f"{env.name}: generating controller code")

@@ -87,7 +87,7 @@ def _scaled(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _numpy_step(path: Path, ctrl, point) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    from modelgen.codegen.numpy import load_numpy_module
+    from modelgen.codegen.backends.numpy import load_numpy_module
 
     mod = load_numpy_module(path)
     params = {**point["params"], **{initial_value_field(k): v for k, v in point["state"].items()}}

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from modelgen.codegen.backends.numpy import load_numpy_module
 from modelgen.codegen.build import BuildOptions, run_build
 from modelgen.codegen.compile import compile_c_module
-from modelgen.codegen.numpy import load_numpy_module
 from modelgen.codegen.standard import model_functions
 from modelgen.model.catalog import get_model, model_names
 

@@ -142,12 +142,12 @@ def test_failed_build_leaves_previous_output_untouched(tmp_path):
 def test_rebuild_swaps_the_folder_in_and_leaves_no_temporaries(tmp_path):
     """A changed rebuild replaces the folder (an atomic exchange where Linux offers it) and
     leaves no temporary or old sibling behind."""
-    from modelgen.codegen.build import _exchange
+    from modelgen.codegen.outdir import exchange
 
     a, b = tmp_path / "a", tmp_path / "b"
     a.mkdir(), b.mkdir()
     (a / "f").write_text("A"), (b / "f").write_text("B")
-    if _exchange(a, b):
+    if exchange(a, b):
         assert ((a / "f").read_text(), (b / "f").read_text()) == ("B", "A")
     out = tmp_path / "gen"
     run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), use_cache=False))

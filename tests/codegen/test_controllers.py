@@ -13,6 +13,8 @@ import shutil
 import numpy as np
 import pytest
 
+from modelgen.codegen.backends.c import CConfig
+from modelgen.codegen.backends.numpy import load_numpy_module
 from modelgen.codegen.build import BuildOptions, check_build, render_controller, run_build
 from modelgen.codegen.compile import compile_c_module
 from modelgen.codegen.controllers import (
@@ -23,7 +25,6 @@ from modelgen.codegen.controllers import (
     recipe_for,
 )
 from modelgen.codegen.integrators import INTEGRATORS, reference_step, tableau
-from modelgen.codegen.numpy import load_numpy_module
 from modelgen.errors import ModelgenError
 from tests.codegen.conftest import example_inputs, require_compiler, run_example
 
@@ -166,7 +167,7 @@ def test_c_agrees_with_numpy_and_the_symbolic_definition(built, module, precisio
     if precision == "float":
         src = tmp_path / "float"
         src.mkdir()
-        for rel, text in render_controller(recipe, "float").files.items():
+        for rel, text in render_controller(recipe, CConfig(precision="float")).files.items():
             (src / rel.rsplit("/", 1)[1]).write_text(text)
     mod = load_numpy_module(built / "controllers" / module / f"{module}.py")
     rng = np.random.default_rng(11)
@@ -231,7 +232,7 @@ def test_step_integrates_with_the_chosen_tableau(integrator, tmp_path):
     """The numpy step of every integrator equals the tableau applied to the module's own
     right-hand side; the header and the manifest name the integrator."""
     recipe = TARGETS["thesis_3_5_rde_stable"]
-    out = render_controller(recipe, integrator=integrator)
+    out = render_controller(recipe, CConfig(integrator=integrator))
     files = {rel.rsplit("/", 1)[1]: text for rel, text in out.files.items()}
     method = tableau(integrator)
     assert f"with {method.title} ({integrator}, order {method.order}" in files[

@@ -12,8 +12,8 @@ import sys
 
 import pytest
 
+from modelgen.codegen.backends.numpy import load_numpy_module
 from modelgen.codegen.build import render_model
-from modelgen.codegen.numpy import load_numpy_module
 from modelgen.codegen.templating import (
     Code,
     escape_c,

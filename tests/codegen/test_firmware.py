@@ -182,7 +182,7 @@ def test_generation_is_deterministic():
 
 
 def test_a_whole_build_renders_the_firmware_and_a_partial_one_keeps_it(tmp_path):
-    from modelgen.codegen.build import BuildOptions, _firmware
+    from modelgen.codegen.plan import BuildOptions, _firmware
 
     tree: dict[str, bytes] = {}
     entry = _firmware(BuildOptions(out_dir=tmp_path), False, None, tree)

@@ -17,10 +17,10 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
+from modelgen.codegen.backends.numpy import load_numpy_module
 from modelgen.codegen.controllers import build_targets, controller_structure, reference_functions
 from modelgen.codegen.fmu import FmuOptions, fmi_name, plan_fmus, run_fmu_build
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, reference_step, tableau
-from modelgen.codegen.numpy import load_numpy_module
 from modelgen.controllers.base import (
     CONTROL_FUNCTION,
     Role,

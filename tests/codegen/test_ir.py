@@ -331,7 +331,7 @@ def test_shared_factors_are_pulled_out_of_sums():
 
 
 def test_kernel_check_sum_is_two_chains_of_stored_entries():
-    from modelgen.codegen.c import _two_chain_sum
+    from modelgen.codegen.backends.c.generate import _two_chain_sum
 
     assert _two_chain_sum(["a", "b", "c", "d", "e"]) == "(a + b + c) + (d + e)"
     assert _two_chain_sum(["a", "b"]) == "a + b"

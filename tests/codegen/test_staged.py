@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from modelgen.codegen.build import _staged, _stateful_context, render_controller
+from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.controllers import build_targets, controller_functions, controller_structure
 from modelgen.codegen.integrators import tableau
 from modelgen.codegen.program import build_program
+from modelgen.codegen.render import _staged, _stateful_context, render_controller
 from modelgen.codegen.staged import INVARIANTS_ARG, staged_step
 
 MODULE = "thesis_3_5_rde_stable"
@@ -68,14 +69,15 @@ def test_a_step_is_staged_only_where_it_saves_operations(case):
 
 
 def test_the_generated_step_calls_the_private_functions(case):
-    src = render_controller(build_targets()[MODULE], "float").files[
+    src = render_controller(build_targets()[MODULE], CConfig(precision="float")).files[
         f"controllers/{MODULE}/{MODULE}.c"
     ]
     step = src.split(f"int {MODULE}_step(")[1]
     assert step.count(f"{MODULE}_step_invariants(") == 1
     assert step.count(f"{MODULE}_step_first(") == 1 and step.count(f"{MODULE}_step_stage(") == 3
     assert f"static int {MODULE}_step_stage(" in src and f"{MODULE}_rhs_P(" not in step
-    euler = render_controller(build_targets()[MODULE], "float", integrator="euler").files[
+    euler = render_controller(build_targets()[MODULE],
+                              CConfig(precision="float", integrator="euler")).files[
         f"controllers/{MODULE}/{MODULE}.c"
     ]
     assert f"{MODULE}_step_stage(" not in euler  # no later stage: no unused static function

@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import sympy as sp
 
+from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.build import render_controller_module
 from modelgen.codegen.controllers import symbolic_functions
 from modelgen.codegen.integrators import INTEGRATORS
@@ -75,7 +76,8 @@ class ThreeBlocks(Controller):
 def _render(tmp_path: Path, integrator: str, precision: str = "double") -> tuple[Path, tuple]:
     ctrl = ThreeBlocks()
     fns = symbolic_functions(ctrl.functions())
-    out = render_controller_module("three", ctrl, fns, "a test", precision, integrator=integrator)
+    out = render_controller_module("three", ctrl, fns, "a test",
+                                   CConfig(precision=precision, integrator=integrator))
     src = tmp_path / f"{integrator}-{precision}"
     src.mkdir()
     for rel, text in out.files.items():

@@ -93,8 +93,8 @@ class CaseCode:
 def load_case_code(setup: ScenarioSetup, case: ControllerCase) -> CaseCode:
     """Render the plant's, the reference generator's and the case's numpy modules with the
     build's templates (what ``modelgen build`` writes for them) and import them."""
+    from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.build import render_controller_module, render_functions, render_model
-    from modelgen.codegen.numpy import load_numpy_module
     from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import module_name
 

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import sympy as sp
 
+from modelgen.codegen.backends.numpy.printer import NumpyPrinter
 from modelgen.codegen.function import Layout, SymbolicFunction
 from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
-from modelgen.codegen.printers import NumpyPrinter
 from modelgen.codegen.program import Program, build_program
 from modelgen.codegen.templating import Code, render
 from modelgen.errors import ModelgenError
@@ -125,7 +125,7 @@ def generate_numpy(
     prepared: PreparedParams | None = None,
 ) -> dict[str, str]:
     """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``. ``stateful`` (a
-    controller with state blocks, see :func:`modelgen.codegen.build.render_controller`) adds
+    controller with state blocks, see :func:`modelgen.codegen.render.render_controller`) adds
     ``init(params)`` and ``step(state, params, *signals, dt)``. With ``prepared``
     (:func:`modelgen.codegen.prepared.prepare_functions`, the functions taking ``prm``) the
     module's functions still take ``p``: they call the module's ``prepare(p)``, which returns

@@ -10,7 +10,8 @@ globals and no statics (re-entrant). They return 0, or 1 when a function that di
 function with a restricted domain) hit a singularity: the sum of its computed (non-constant)
 output entries is not finite, i.e. an entry is NaN or infinite (or the entries are so large that
 their sum overflows). One addition per entry and one test: cheaper than testing every entry.
-Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out.
+Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out, or generate without it
+(``CConfig(status_check=False)``, :mod:`.config`).
 """
 
 from __future__ import annotations
@@ -21,9 +22,10 @@ from pathlib import Path
 
 import sympy as sp
 
+from modelgen.codegen.backends.c.config import DEFAULT_CONFIG, CConfig
+from modelgen.codegen.backends.c.printer import CPrinter
 from modelgen.codegen.function import Layout, Output, SymbolicFunction
 from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
-from modelgen.codegen.printers import CPrinter
 from modelgen.codegen.program import OpCount, Program, build_program
 from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
 from modelgen.codegen.templating import Code, render
@@ -73,17 +75,18 @@ def _element_docs(names: Sequence[str], arg: str) -> list[str]:
 
 
 def c_function_context(
-    module: str, program: Program, precision: str = "double",
+    module: str, program: Program, config: CConfig = DEFAULT_CONFIG,
     prepared: PreparedParams | None = None, fills_prepared: bool = False,
 ) -> dict:  # fmt: skip
-    """The template context for one function (names, declarations, documented body lines).
+    """The template context for one function (names, declarations, documented body lines),
+    in ``config``'s real type, with the status check unless ``config.status_check`` is False.
 
     With ``prepared``, an input named ``prm`` is the module's prepared-parameter struct
     (``prm->p[i]``, ``prm->k[j]``); ``fills_prepared`` marks the ``prepare`` function itself,
     whose output is stored into that struct."""
     fn = program.function
     if isinstance(fn.c_kernel, RiccatiKernel):
-        return _kernel_context(module, program, fn.c_kernel, precision)
+        return _kernel_context(module, program, fn.c_kernel, config)
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     names: dict[sp.Symbol, str] = {}
@@ -94,7 +97,7 @@ def c_function_context(
         names.update(prepared.c_names())
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
-    printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
+    printer = CPrinter(names, precision=config.precision, context=f"function {c_name!r}")
     body: list[str] = []
     stores = list(program.stores)
     lvalue = {o.name: o.name for o in fn.outputs}
@@ -108,7 +111,7 @@ def c_function_context(
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
     checked = [f"{lvalue[st.output]}[{st.index}]" for st in stores if not st.is_constant]
-    check = program.has_division and bool(checked)
+    check = program.has_division and bool(checked) and config.status_check
     for st in stores:
         entry = f"{lvalue[st.output]}[{st.index}]"
         body.append(f"{entry} = {printer.doprint(st.expr)};")
@@ -192,7 +195,7 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
 
 
 def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
-                    precision: str) -> dict:  # fmt: skip
+                    config: CConfig) -> dict:  # fmt: skip
     """A packed Riccati right-hand side as the loop-shaped kernel of
     :mod:`modelgen.codegen.riccati_kernel`: the P-independent coefficients as one CSE'd block
     (the usual straight-line program, calls first), then the kernel's statements."""
@@ -219,18 +222,18 @@ def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
         clash = temps & kernel.local_names
         if clash:
             raise ModelgenError(f"kernel local {sorted(clash)[0]!r} clashes with a temporary")
-        printer = CPrinter(names, precision=precision, context=f"function {fn.name!r}")
+        printer = CPrinter(names, precision=config.precision, context=f"function {fn.name!r}")
         body += [f"const {real} {a.symbol.name} = {printer.doprint(a.expr)};"
                  for a in coef.assignments]  # fmt: skip
         body += [f"const {real} {kernel.coefficients[st.index][0]} = {printer.doprint(st.expr)};"
                  for st in coef.stores]  # fmt: skip
         ops, n_temps = coef.op_count, len(coef.assignments)
         used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
-    literal = CPrinter({}, precision=precision).doprint
+    literal = CPrinter({}, precision=config.precision).doprint
     lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
     body += lines
     entries = [f"{out.name}[{k}]" for k in range(out.size)]
-    check = program.has_division
+    check = program.has_division and config.status_check
     if check:
         first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
         body += [first] + [f"        {line}" for line in more]
@@ -252,34 +255,32 @@ def generate_c(
     module: str,
     functions: Sequence[SymbolicFunction] | Sequence[Program],
     *,
-    precision: str = "double",
+    config: CConfig = DEFAULT_CONFIG,
     origin: str = "",
     input_hash: str = "",
     templates: str | Path | None = None,
     defines: Sequence[tuple[str, int | str]] = (),
     stateful: dict | None = None,
     prepared: PreparedParams | None = None,
-    target_note: str = "",
     staged=None,
 ) -> dict[str, str]:
-    """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
+    """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs)
+    as ``config`` (:class:`.config.CConfig`: real type, target, status check) says.
 
     ``origin`` (e.g. ``"model auv_earth_4dof"``) and ``input_hash`` go into the banner;
     ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. ``stateful``
-    (a controller with internal state; see :func:`modelgen.codegen.build.render_controller`)
+    (a controller with internal state; see :func:`modelgen.codegen.render.render_controller`)
     adds ``{module}_state_t`` / ``{module}_params_t`` structs and ``{module}_init`` /
     ``{module}_step`` functions that call the generated functions. ``prepared``
     (:func:`modelgen.codegen.prepared.prepare_functions`; the functions then take ``prm``) adds
-    the ``{module}_params_t`` struct and ``{module}_prepare``. ``target_note`` (a cross
-    target's, :meth:`modelgen.codegen.targets.Target.header_note`) goes into the header's
-    banner. ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
+    the ``{module}_params_t`` struct and ``{module}_prepare``. A cross target's
+    :meth:`modelgen.codegen.targets.Target.header_note` goes into the header's banner.
+    ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
     its private (static) functions: the stage invariants, the output law with the first
     stage, one later stage. Returns
     ``{filename: text}``.
     Errors name the function being generated.
     """
-    if precision not in ("double", "float"):
-        raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
     from modelgen.codegen.function import check_identifier
 
     check_identifier(module, "module name")
@@ -290,12 +291,12 @@ def generate_c(
         try:
             if program is None:
                 program = build_program(f)
-            contexts.append(c_function_context(module, program, precision, prepared))
+            contexts.append(c_function_context(module, program, config, prepared))
         except ModelgenError as err:
             raise ModelgenError(f"function {name!r}: {err}") from None
     prepared_ctx = None
     if prepared is not None:
-        prepare = c_function_context(module, prepared.program, precision, prepared,
+        prepare = c_function_context(module, prepared.program, config, prepared,
                                      fills_prepared=True)
         prepared_ctx = {
             "struct": f"{module}_params_t",
@@ -310,20 +311,20 @@ def generate_c(
     if staged is not None:
         later = stateful is not None and len(stateful["stages"]) > 1  # Euler has none
         for program in (staged.invariants, staged.first, *((staged.stage,) if later else ())):
-            fctx = c_function_context(module, program, precision)
+            fctx = c_function_context(module, program, config)
             fctx["signature"] = Code("static " + fctx["signature"])
             private.append(fctx)
     banner = {
         "origin": origin or f"module {module}",
         "input_hash": input_hash,
-        "precision": precision,
-        "target_note": target_note,
+        "precision": config.precision,
+        "target_note": config.header_note(),
     }
     ctx = {
         "module": module,
         "guard": _guard(module),
         "real": f"{module}_real",
-        "real_type": precision,
+        "real_type": config.precision,
         "functions": contexts,
         "private_functions": private,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),

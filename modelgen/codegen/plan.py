@@ -1,0 +1,373 @@
+"""The build plan: every module's files rendered (or read from the cache) into one tree in memory.
+
+The output folder (``generated/`` by default) holds, per model ``M``::
+
+    M/M.h  M/M.c      C99 header and source (the standard functions, see codegen.standard)
+    M/M.py            the numpy module
+    M/main.c          an example calling every function
+
+per controller module ``C`` of :func:`modelgen.codegen.controllers.build_targets`
+(only in a whole build; a ``--model`` build keeps the controllers already in the folder)::
+
+    controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
+
+the firmware modules (:mod:`modelgen.codegen.firmware`), and at the top ``modelgen.cmake`` and
+``modelgen.mk`` (build fragments listing the sources) and ``manifest.json``
+(:mod:`modelgen.codegen.manifest`). No generated file except the manifest contains a version or
+a timestamp, so equal inputs give byte-identical files. The cache is
+:mod:`modelgen.codegen.cache`; the tree is written by :func:`modelgen.codegen.outdir.write_tree`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from modelgen import __version__
+from modelgen.codegen import outdir
+from modelgen.codegen.backends.c import CConfig
+from modelgen.codegen.cache import (
+    Cache,
+    controller_layer_hash,
+    default_cache_dir,
+    generator_hash,
+    model_layer_hash,
+    sha,
+    versions,
+)
+from modelgen.codegen.controllers import CONTROLLERS_DIR, ControllerRecipe, build_targets
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
+from modelgen.codegen.manifest import (
+    MANIFEST,
+    keep_previous,
+    manifest_bytes,
+    module_entry,
+    read_manifest,
+)
+from modelgen.codegen.render import (
+    ModelOutput,
+    bake_parameters,
+    render_controller,
+    render_model,
+)
+from modelgen.codegen.targets import DEFAULT_TARGET, measure_module
+from modelgen.codegen.templating import render, templates_hash
+from modelgen.errors import ModelgenError
+
+__all__ = ["BuildOptions", "Progress", "plan_build", "resolve_models", "BUILD_TEMPLATE_FOLDERS"]
+
+CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
+MAKE_TEMPLATE = "c/modelgen.mk.jinja"
+#: The template folders a build of ``generated/`` renders from (its manifest's templates hash).
+BUILD_TEMPLATE_FOLDERS = ("c", "numpy")
+
+Progress = Callable[[str, str], None]  # (model, stage) -> None
+
+
+@dataclass(frozen=True)
+class BuildOptions:
+    """What to build. ``models`` holds catalog names or spec paths (empty: the whole catalog).
+
+    ``controllers`` holds controller module names of
+    :func:`~modelgen.codegen.controllers.build_targets`; None means all of them in a whole
+    build (no ``models``) and none in a partial one (which keeps those already in the folder).
+    ``integrator`` is the fixed-step method of every controller's ``*_step``
+    (:mod:`modelgen.codegen.integrators`). ``bake_params`` (a parameter set's name or file)
+    folds that set into each model as constants, written as ``<model>_<set>/`` (the
+    :func:`baked_name`) beside the runtime-parameter models, which stay in the folder; it
+    builds no controllers (``allow_unphysical`` as for every parameter set). ``target``
+    (:mod:`modelgen.codegen.targets`): a cross target's build is compiled with its compiler
+    and the manifest records each function's flash and stack.
+    """
+
+    out_dir: Path
+    models: tuple[str, ...] = ()
+    controllers: tuple[str, ...] | None = None
+    precision: str = "double"
+    templates: Path | None = None
+    use_cache: bool = True
+    cache_dir: Path | None = None
+    integrator: str = DEFAULT_INTEGRATOR
+    bake_params: str | None = None
+    allow_unphysical: bool = False
+    target: str = DEFAULT_TARGET
+
+    def c_config(self) -> CConfig:
+        """The C backend's configuration of every module of this build (refused when invalid:
+        an unknown precision, target or integrator)."""
+        return CConfig(precision=self.precision, target=self.target, integrator=self.integrator,
+                       parameters="prepared" if self.bake_params is None else "baked")
+
+
+def resolve_models(models: Sequence[str]) -> list[str]:
+    """The requested catalog names and spec paths, checked, without repeats (none: all)."""
+    from modelgen.model.catalog import model_file, model_names
+
+    if not models:
+        return list(model_names())
+    known = set(model_names())
+    for m in models:
+        path = model_file(m)
+        if path is None and m not in known:
+            raise ModelgenError(f"unknown model {m!r}; known models: {', '.join(model_names())}")
+        if path is not None and not path.is_file():
+            raise ModelgenError(f"spec file {str(path)!r} does not exist")
+    return list(dict.fromkeys(models))
+
+
+@dataclass(frozen=True)
+class _Context:
+    """What every module of one build shares: its options and C configuration, the cache and
+    the hashes that key it."""
+
+    options: BuildOptions
+    config: CConfig
+    cache: Cache
+    tmpl_hash: str
+    gen_hash: str
+    progress: Progress | None
+
+    def cached(self, kind: str, key: str) -> ModelOutput | None:
+        hit = self.cache.get(kind, key)
+        if hit is None:
+            return None
+        return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
+
+    def store(self, kind: str, key: str, out: ModelOutput) -> ModelOutput:
+        self.cache.put(kind, key, {"name": out.name, "input_hash": out.input_hash,
+                                   "files": out.files, "functions": out.functions})  # fmt: skip
+        return out
+
+
+def _bake_key(options: BuildOptions) -> list | None:
+    """The baked set's values, not its name, key the cache (a user's file may change); its
+    warning, if any, comes once, from the baking."""
+    if options.bake_params is None:
+        return None
+    import warnings
+
+    from modelgen.model.params import PhysicalityWarning, load_parameter_set
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", PhysicalityWarning)
+        pset = load_parameter_set(options.bake_params, options.allow_unphysical)
+    return [options.bake_params, options.allow_unphysical, repr(pset)]
+
+
+def _model_output(spec: str, ctx: _Context, model_hash: str) -> ModelOutput:
+    """One model's files: from the cache when its recipe and output keys hit, else derived
+    (and baked) and rendered."""
+    from modelgen.model.catalog import load_model, model_file
+
+    options, tools = ctx.options, versions()
+    path = model_file(spec)
+    # A file's content, not its name, keys the cache; "#model" picks one of a vehicle's models.
+    source = spec if path is None else sha(path.read_bytes())
+    if path is not None and str(path) != spec:
+        source = json.dumps([source, spec])
+    recipe_key = sha(json.dumps([source, model_hash, tools["sympy"], __version__,
+                                 _bake_key(options)]))  # fmt: skip
+
+    def output_key(content_hash: str) -> str:
+        # The recipe key too: the example main.c holds the model's parameter values.
+        return sha(json.dumps([content_hash, recipe_key, ctx.gen_hash, ctx.tmpl_hash,
+                               ctx.config.key(), tools["sympy"], __version__]))  # fmt: skip
+
+    recipe = ctx.cache.get("recipe", recipe_key)
+    if recipe is not None:
+        hit = ctx.cached("output", output_key(recipe["input_hash"]))
+        if hit is not None:
+            return hit
+    if ctx.progress:
+        ctx.progress(spec, "deriving")
+    model = load_model(spec)
+    if options.bake_params is not None:
+        model = bake_parameters(model, options.bake_params, options.allow_unphysical)
+    ctx.cache.put("recipe", recipe_key, {"input_hash": model.content_hash})
+    key = output_key(model.content_hash)
+    hit = ctx.cached("output", key)
+    if hit is not None:
+        return hit
+    if ctx.progress:
+        ctx.progress(spec, "generating")
+    return ctx.store("output", key, render_model(model, ctx.config, options.templates))
+
+
+def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str) -> ModelOutput:
+    """One controller module's files, from the cache or rendered."""
+    key = sha(json.dumps([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
+                          ctx.gen_hash, ctx.tmpl_hash, ctx.config.key(), versions()["sympy"],
+                          __version__]))  # fmt: skip
+    hit = ctx.cached("controller", key)
+    if hit is not None:
+        return hit
+    if ctx.progress:
+        ctx.progress(recipe.module, "generating")
+    return ctx.store("controller", key, render_controller(recipe, ctx.config,
+                                                          ctx.options.templates))
+
+
+def _wanted_controllers(options: BuildOptions, targets: dict) -> tuple[str, ...]:
+    """The controller modules to render: all in a whole build, none in a partial one (unless
+    named); an unknown one is an error listing the known ones."""
+    wanted = options.controllers
+    if wanted is None:
+        wanted = () if options.models or options.bake_params is not None else tuple(targets)
+    for module in wanted:
+        if module not in targets:
+            raise ModelgenError(f"unknown controller {module!r}; known controllers: "
+                                + ", ".join(targets))
+    return tuple(dict.fromkeys(wanted))
+
+
+_Outputs = dict[str, ModelOutput]
+
+
+def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
+                ) -> tuple[_Outputs, _Outputs, list[str], dict]:  # fmt: skip
+    """Every requested model and controller module, the names of those from the cache and
+    the controllers' recipes (:func:`~modelgen.codegen.controllers.build_targets`)."""
+    import time
+
+    progress = ctx.progress
+    outputs: dict[str, ModelOutput] = {}
+    cached = []
+    model_hash = model_layer_hash()
+    for spec in resolve_models(options.models):
+        t0 = time.perf_counter()
+        out = _model_output(spec, ctx, model_hash)
+        if seconds is not None:
+            seconds[out.name] = time.perf_counter() - t0
+        if out.name in outputs:
+            raise ModelgenError(f"two of the requested models are named {out.name!r}")
+        outputs[out.name] = out
+        if out.from_cache:
+            cached.append(out.name)
+        if progress:
+            progress(spec, "done")
+    # Controllers are part of a whole build; a partial build (--model) keeps the ones on disk.
+    ctrl_outputs: dict[str, ModelOutput] = {}
+    targets = build_targets()
+    wanted = _wanted_controllers(options, targets)
+    layer_hash = controller_layer_hash() if wanted else ""
+    for module in wanted:
+        t0 = time.perf_counter()
+        out = _controller_output(targets[module], ctx, layer_hash)
+        if seconds is not None:
+            seconds[f"{CONTROLLERS_DIR}/{module}"] = time.perf_counter() - t0
+        ctrl_outputs[module] = out
+        if out.from_cache:
+            cached.append(f"{CONTROLLERS_DIR}/{module}")
+        if progress:
+            progress(module, "done")
+    return outputs, ctrl_outputs, cached, targets
+
+
+def plan_build(
+    options: BuildOptions, progress: Progress | None = None, seconds: dict | None = None
+) -> tuple[dict[str, bytes], list[str]]:
+    """The complete output tree in memory, ``{relative path: bytes}``, and the cached models."""
+    config = options.c_config()
+    cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
+    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
+    ctx = _Context(options, config, cache, tmpl_hash, generator_hash(), progress)
+    outputs, ctrl_outputs, cached, targets = _render_all(options, ctx, seconds)
+
+    tree: dict[str, bytes] = {}
+    manifest_models: dict[str, dict] = {}
+    manifest_ctrls: dict[str, dict] = {}
+    # A partial build (--model) keeps the other models (and the controllers) in the folder.
+    partial = options.models or options.controllers is not None or options.bake_params
+    previous = read_manifest(options.out_dir) if partial else None
+    if previous:
+        keep_previous(previous.get("models", {}), outputs, options.out_dir, tree, manifest_models)
+        keep_previous(previous.get("controllers", {}), ctrl_outputs, options.out_dir, tree,
+                      manifest_ctrls)  # fmt: skip
+    for done, section in ((outputs, manifest_models), (ctrl_outputs, manifest_ctrls)):
+        for name, out in done.items():
+            files = {rel: text.encode() for rel, text in out.files.items()}
+            tree.update(files)
+            section[name] = module_entry(out, options.precision, tmpl_hash, files)
+            if section is manifest_ctrls:
+                section[name]["recipe"] = targets[name].to_dict()
+                section[name]["integrator"] = options.integrator
+    manifest_fw = _firmware(options, bool(partial), previous, tree)
+    models, ctrls = sorted(manifest_models), sorted(manifest_ctrls)
+    modules = ([{"dir": m, "name": m} for m in models]
+               + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])  # fmt: skip
+    target = config.platform
+    top = _fragments(options, models, ctrls, modules)
+    for rel, text in top.items():
+        tree[rel] = text.encode()
+    manifest = {
+        "generator": "modelgen build",
+        "tools": versions(),
+        "models": {m: manifest_models[m] for m in models},
+        "controllers": {c: manifest_ctrls[c] for c in ctrls},
+        **({"firmware": manifest_fw} if manifest_fw else {}),
+        "files": {rel: sha(tree[rel]) for rel in sorted(top)},
+        "target": {"name": target.name, "compiler": target.compiler, "flags": list(target.flags)},
+    }
+    if target.cross:
+        manifest["sizes"] = _measure_sizes(target, tree, modules, options.precision)
+    tree[MANIFEST] = manifest_bytes(manifest)
+    tree[outdir.MARKER] = outdir.marker_bytes()
+    return tree, cached
+
+
+def _fragments(options: BuildOptions, models: list[str], ctrls: list[str],
+               modules: list[dict]) -> dict[str, str]:  # fmt: skip
+    """``modelgen.cmake`` and ``modelgen.mk``: the sources of every module and the target's
+    compiler and flags."""
+    target = options.c_config().platform
+    ctx = {"models": models, "controllers": ctrls, "modules": modules,
+           "target": {"name": target.name, "cc": target.compiler,
+                      "flags": " ".join(target.flags) if target.cross else ""}}  # fmt: skip
+    return {
+        "modelgen.cmake": render(CMAKE_TEMPLATE, {**ctx, "template": CMAKE_TEMPLATE},
+                                 options.templates),  # fmt: skip
+        "modelgen.mk": render(MAKE_TEMPLATE, {**ctx, "template": MAKE_TEMPLATE},
+                              options.templates),  # fmt: skip
+    }
+
+
+def _firmware(options: BuildOptions, partial: bool, previous: dict | None,
+              tree: dict[str, bytes]) -> dict:  # fmt: skip
+    """The firmware modules (:mod:`modelgen.codegen.firmware`, always float) into ``tree``: a
+    whole build renders them, a partial one keeps those on disk. Returns their manifest."""
+    from modelgen.codegen.firmware import FIRMWARE_MODULE, firmware_hash, render_firmware
+
+    if partial:
+        kept = (previous or {}).get("firmware", {})
+        for entry in kept.values():
+            for rel in entry.get("files", {}):
+                path = options.out_dir / rel
+                if path.is_file():
+                    tree[rel] = path.read_bytes()
+        return kept
+    files = {rel: text.encode() for rel, text in render_firmware(options.templates).items()}
+    tree.update(files)
+    return {FIRMWARE_MODULE: {"input_hash": firmware_hash(), "precision": "float",
+                              "files": {rel: sha(d) for rel, d in sorted(files.items())}}}
+
+
+def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precision: str
+                   ) -> dict[str, dict]:  # fmt: skip
+    """Flash and stack per function of every module, compiled for a cross target (they depend
+    on the compiler's version, so ``--check`` leaves them out, as the tool versions)."""
+    import tempfile
+
+    sizes = {}
+    with tempfile.TemporaryDirectory(prefix="modelgen-target-") as tmp:
+        for m in modules:
+            folder = Path(tmp) / m["dir"]
+            folder.mkdir(parents=True, exist_ok=True)
+            for ext in (".c", ".h"):
+                rel = f"{m['dir']}/{m['name']}{ext}"
+                (folder / f"{m['name']}{ext}").write_bytes(tree[rel])
+            sizes[m["name"]] = measure_module(target, folder, m["name"], precision)
+    return sizes
+
+

@@ -1,0 +1,423 @@
+"""Rendering one module's files in memory: a model's, a controller's, any functions'.
+
+A module is a C header and source (:mod:`modelgen.codegen.backends.c`), a numpy module
+(:mod:`modelgen.codegen.backends.numpy`) and, for models and controllers, an example
+``main.c``; :func:`render_module` renders them alike for both, from the programs, the
+:class:`~modelgen.codegen.backends.c.CConfig` and what differs (sizes, state, main.c).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from modelgen.codegen.backends.c import DEFAULT_CONFIG, MAIN_TEMPLATE, CConfig, generate_c
+from modelgen.codegen.backends.numpy import generate_numpy
+from modelgen.codegen.controllers import (
+    CONTROLLERS_DIR,
+    ControllerRecipe,
+    controller_functions,
+    controller_structure,
+    functions_hash,
+    module_input_hash,
+)
+from modelgen.codegen.integrators import tableau
+from modelgen.codegen.names import check_module_name
+from modelgen.codegen.prepared import prepare_functions
+from modelgen.codegen.program import build_program
+from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
+from modelgen.codegen.templating import render
+from modelgen.errors import ModelgenError
+
+__all__ = [
+    "ModelOutput",
+    "render_module",
+    "render_model",
+    "bake_parameters",
+    "baked_name",
+    "render_controller",
+    "render_functions",
+    "render_controller_module",
+    "integrator_context",
+    "STAGED_RAM_SHARE",
+]
+
+CONTROLLER_MAIN_TEMPLATE = "c/controller_main.c.jinja"
+
+
+@dataclass
+class ModelOutput:
+    """The rendered files of one model (paths relative to the output folder) and its metadata."""
+
+    name: str
+    input_hash: str
+    files: dict[str, str]
+    functions: dict[str, dict]
+    from_cache: bool = False
+
+
+def _example_values(n: int, start: float, step: float) -> list[str]:
+    return [repr(round(start + step * k, 6)) for k in range(n)]
+
+
+def _default_parameters(model) -> tuple[str | None, list[str] | None]:
+    """The model's own parameter values for the example main.c (its default set, for a spec
+    the spec's values), with their source's name; (None, None) without a complete set."""
+    import warnings
+
+    from modelgen.model.params import PhysicalityWarning, parameters_for
+
+    if not model.parameters or model.default_parameter_set is None:
+        return None, None
+    with warnings.catch_warnings():  # a thesis set as printed: documented, not news here
+        warnings.simplefilter("ignore", PhysicalityWarning)
+        try:
+            values = parameters_for(model, None, allow_unphysical=True)
+        except ModelgenError:
+            return None, None
+    if any(v is None for v in values.values()):
+        return None, None
+    source = Path(model.default_parameter_set).name
+    return source, [repr(float(v)) for v in values.values()]
+
+
+def baked_name(model_name: str, parameter_set: str) -> str:
+    """``<model>_<set>``: the module of a model with a parameter set baked in (the set's name,
+    or its file's stem, with every character that is not a letter or digit made ``_``)."""
+    stem = Path(parameter_set).stem if parameter_set.endswith(".toml") else parameter_set
+    return f"{model_name}_{re.sub(r'[^A-Za-z0-9]', '_', stem)}"
+
+
+def bake_parameters(model, parameter_set: str, allow_unphysical: bool = False):
+    """The model with every parameter replaced by its value in ``parameter_set``, renamed
+    :func:`baked_name`. A ModelgenError when the model has no parameters, the set is
+    unknown, unphysical (unless ``allow_unphysical``) or lacks one of them."""
+    from modelgen.model.params import parameters_for
+
+    if not model.parameters:
+        raise ModelgenError(f"model {model.name!r} has no parameters to bake")
+    values = parameters_for(model, parameter_set, allow_unphysical)  # every one, or an error
+    name = baked_name(model.name, parameter_set)
+    check_module_name(name)
+    baked = model.substitute_parameters(values)
+    return baked.replace(name=name, default_parameter_set=None,
+                         description=f"{model.description} (parameters: {parameter_set})")
+
+
+def render_module(kind: str, name: str, programs, *, config: CConfig, origin: str,
+                  input_hash: str, templates: Path | None = None, folder: str | None = None,
+                  defines=(), main_c: str | None = None, stateful: dict | None = None,
+                  staged=None, staged_data: dict | None = None,
+                  prepared=None) -> ModelOutput:  # fmt: skip
+    """The files of one module (a ``kind`` ``"model"``, ``"controller"``, ...) from its
+    programs: header and source as ``config`` says, the numpy module, ``main_c`` as
+    ``main.c``, paths under ``folder`` (None: bare file names). ``stateful`` (a controller's
+    :func:`_stateful_context`) adds the state, init and step, ``staged``/``staged_data``
+    (:func:`_staged`) the C step's private functions, ``prepared`` (a model's
+    :func:`~modelgen.codegen.prepared.prepare_functions`) the prepared struct. The
+    functions' metadata are the C programs' counts: what a call costs (numpy's are in its
+    module's docstrings). Errors name the module."""
+    c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
+    try:
+        c_files = generate_c(name, programs, config=config, origin=origin, input_hash=input_hash,
+                             templates=templates, defines=defines, stateful=c_stateful,
+                             prepared=prepared, staged=staged)  # fmt: skip
+        py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
+                                  templates=templates, stateful=stateful, prepared=prepared)
+    except ModelgenError as err:
+        raise ModelgenError(f"{kind} {name!r}, {err}") from None
+    files = {**c_files, **py_files, **({"main.c": main_c} if main_c is not None else {})}
+    if folder is not None:
+        files = {f"{folder}/{k}": v for k, v in files.items()}
+    meta = {p.name: {"ops": p.op_count.as_dict(), "temporaries": len(p.assignments),
+                     "structural_zeros": p.structural_zeros} for p in programs}  # fmt: skip
+    if prepared is not None:
+        meta["prepare"] = {"ops": prepared.program.op_count.as_dict(),
+                           "entries": prepared.n_entries}  # fmt: skip
+    return ModelOutput(name, input_hash, files, meta)
+
+
+def _model_functions(model) -> list:
+    """The model's standard functions (``rhs_jac_u`` only with inputs), errors naming them."""
+    functions = []
+    names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
+    for fn_name in names:
+        try:
+            (fn,) = model_functions(model, (fn_name,))
+            functions.append(fn)
+        except ModelgenError as err:
+            raise ModelgenError(f"model {model.name!r}, function {fn_name!r}: {err}") from None
+        except Exception as err:  # a sympy failure deep inside: still name the culprit
+            raise ModelgenError(
+                f"model {model.name!r}, function {fn_name!r}: {type(err).__name__}: {err}"
+            ) from None
+    return functions
+
+
+def _model_programs(name: str, functions) -> tuple:
+    """The prepared parameters (or None) and the C programs of a model's functions: the C
+    functions take the prepared struct; numpy's call prepare(p) and keep taking p."""
+    try:
+        prepared = prepare_functions(functions)
+        rewritten = prepared[1] if prepared is not None else functions
+        c_programs = []
+        for fn in rewritten:
+            try:
+                c_programs.append(build_program(fn))
+            except ModelgenError as err:
+                raise ModelgenError(f"function {fn.name!r}: {err}") from None
+            except Exception as err:  # a sympy failure deep inside: still name the culprit
+                raise ModelgenError(f"function {fn.name!r}: {type(err).__name__}: {err}"
+                                    ) from None  # fmt: skip
+    except ModelgenError as err:
+        raise ModelgenError(f"model {name!r}, {err}") from None
+    return (prepared[0] if prepared is not None else None), c_programs
+
+
+def _model_main(model, functions, origin: str, config: CConfig,
+                templates: Path | None) -> str:  # fmt: skip
+    """The example ``main.c`` of a model: every function on example inputs and, when the
+    model has a complete default set, its parameter values."""
+    name = model.name
+    inputs_ctx = []
+    p_source, p_values = _default_parameters(model)
+    for a in functions[0].inputs:
+        start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
+        values = _example_values(a.size, start, step)
+        if a.name == "p" and p_values is not None:
+            values = p_values
+        values = [v + config.suffix for v in values]
+        inputs_ctx.append({"name": a.name, "size": a.size, "init": values})
+    fn_ctx, outs = [], []
+    for fn in functions:
+        (o,) = fn.outputs
+        var = f"{fn.name}_out"
+        outs.append({"var": var, "size": o.size})
+        fn_ctx.append({"name": fn.name, "c_name": f"{name}_{fn.name}",
+                       "args": ["&prm" if a["name"] == "p" else a["name"] for a in inputs_ctx],
+                       "out_var": var, "out_size": o.size})  # fmt: skip
+    return render(
+        MAIN_TEMPLATE,
+        {
+            "module": name, "banner": {"origin": origin, "input_hash": model.content_hash},
+            "template": MAIN_TEMPLATE, "inputs": inputs_ctx, "outputs": outs, "functions": fn_ctx,
+            "real": f"{name}_real", "has_p": bool(model.parameters), "p_source": p_source,
+        },
+        templates,
+    )  # fmt: skip
+
+
+def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None
+                 ) -> ModelOutput:  # fmt: skip
+    """Generate every file of one model in memory (paths under ``<model>/``), as ``config``
+    says. Errors name the model and the function. A ``"baked"`` config takes a model whose
+    parameters :func:`bake_parameters` substituted."""
+    name = model.name
+    check_module_name(name)
+    if config.parameters == "baked" and model.parameters:
+        raise ModelgenError(f"model {name!r} still has {len(model.parameters)} parameter(s): "
+                            "a baked build takes the model bake_parameters made")  # fmt: skip
+    origin = f"model {name}"
+    functions = _model_functions(model)
+    prepared, c_programs = _model_programs(name, functions)
+    defines = [
+        ("N_STATES", model.n_states),
+        ("N_INPUTS", model.n_inputs),
+        ("N_DISTURBANCES", model.n_disturbances),
+        ("N_PARAMETERS", len(model.parameters)),
+        ("N_OUTPUTS", model.n_outputs),
+    ]
+    main_c = _model_main(model, functions, origin, config, templates)
+    return render_module("model", name, c_programs, config=config, origin=origin,
+                         input_hash=model.content_hash, templates=templates, folder=name,
+                         defines=defines, main_c=main_c, prepared=prepared)  # fmt: skip
+
+
+def _stateful_context(ctrl, method, suffix: str) -> dict | None:
+    """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` of a controller with state
+    blocks, as data for the templates (which hold the C and Python syntax): its signals,
+    blocks, parameters, the argument sources of the output law and of every block's
+    right-hand side, and the integrator's stages (coefficients as shortest round-trip
+    decimals; ``suffix`` is the C literal suffix of the real type)."""
+    from modelgen.controllers.base import (
+        CONTROL_FUNCTION,
+        derivative_function,
+        initial_value_field,
+    )
+
+    blocks = ctrl.state_blocks
+    if not blocks:
+        return None
+    kinds = {s.arg.name: "signal" for s in ctrl.signals}
+    kinds.update({b.name: "state" for b in blocks})
+    kinds.update({a.name: "param" for a in ctrl.parameters})
+    args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
+    return {
+        "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
+        "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc,
+                    "initial": initial_value_field(b.name)} for b in blocks],
+        "params": [{"name": a.name, "size": a.size, "doc": a.doc} for a in ctrl.parameters],
+        "output": {"name": ctrl.output.name, "size": ctrl.output.size},
+        "control": CONTROL_FUNCTION,
+        "control_args": args,
+        "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args,
+                 "size": b.size, "matrix": b.arg.layout == "matrix"} for b in blocks],
+        "suffix": suffix,
+        "staged": None,  # filled by render_controller_module (modelgen.codegen.staged)
+        **integrator_context(method),
+    }
+
+
+#: On a target with little RAM, a step whose stage arrays ((stages + 1) x the blocks' reals)
+#: take more than this part of it keeps its per-function calls: the fused stage's frame comes
+#: on top of the arrays (thesis_5_7_neuro_fuzzy, 172 reals of blocks: 3.4 KB of arrays, and
+#: its staged RK4 step overran the ATmega2560's 8 KB in bench/avr.py's firmware).
+STAGED_RAM_SHARE = 0.25
+
+
+def _staged(functions, programs, stateful: dict | None, method,
+            config: CConfig = DEFAULT_CONFIG):  # fmt: skip
+    """The staged form of ``*_step`` (:mod:`modelgen.codegen.staged`) and its template data,
+    or (None, None): when it has nothing to hoist, when it would not save operations per step
+    over the per-function calls, or when its stage arrays take too much of a small target's
+    RAM (:data:`STAGED_RAM_SHARE`, ``config``'s target and real type)."""
+    from modelgen.codegen.staged import staged_step
+
+    if stateful is None:
+        return None, None
+    ram = config.platform.ram_bytes
+    reals = (method.stages + 1) * sum(b["size"] for b in stateful["blocks"])
+    if ram is not None and reals * config.real_bytes > STAGED_RAM_SHARE * ram:
+        return None, None
+    blocks = [b["name"] for b in stateful["blocks"]]
+    staged = staged_step(functions, blocks, [r["function"] for r in stateful["rhs"]],
+                         stateful["control"])
+    if staged is None:
+        return None, None
+    ops = {p.name: p.op_count.total for p in programs}
+    plain = ops[stateful["control"]] + method.stages * sum(ops[r["function"]]
+                                                           for r in stateful["rhs"])
+    later = staged.stage.op_count.total * (method.stages - 1)
+    if staged.invariants.op_count.total + staged.first.op_count.total + later >= plain:
+        return None, None
+    kinds = {a["name"]: a["kind"] for a in stateful["control_args"]}
+    data = {
+        "n_inv": staged.n_invariants,
+        "invariants": staged.invariants.name,
+        "first": staged.first.name,
+        "stage": staged.stage.name,
+        "invariant_args": [{"name": n, "kind": kinds[n]} for n in staged.invariant_inputs],
+        "args": [{"name": n, "kind": kinds[n]} for n in staged.stage_inputs],
+        "outputs": list(staged.outputs),
+    }
+    return staged, data
+
+
+def integrator_context(method) -> dict:
+    """A tableau as data for the templates: ``stages`` (index, nonzero ``a`` terms), ``final``
+    (the nonzero ``b`` terms) and ``integrator`` (name, title, order, stage count);
+    coefficients as shortest round-trip decimals."""
+    stages = [{"index": k + 1,
+               "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
+              for k, row in enumerate(method.a)]
+    return {
+        "stages": stages,
+        "final": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(method.b) if c],
+        "integrator": {"name": method.name, "title": method.title, "order": method.order,
+                       "stages": method.stages},
+    }
+
+
+def _programs(name: str, functions) -> list:
+    programs = []
+    for fn in functions:
+        try:
+            programs.append(build_program(fn))
+        except ModelgenError as err:
+            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: {err}") from None
+        except Exception as err:  # a sympy failure deep inside: still name the culprit
+            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: "
+                                f"{type(err).__name__}: {err}") from None
+    return programs
+
+
+def _controller_defines(ctrl, functions) -> list[tuple[str, int]]:
+    from modelgen.controllers.base import Role
+
+    defines = []
+    plant = [s for s in ctrl.signals if s.role is Role.PLANT_STATE]
+    if plant:
+        defines.append(("N_STATES", plant[0].arg.size))
+    defines.append(("N_INPUTS", ctrl.output.size))
+    sizes: dict[str, int] = {}
+    for fn in functions:
+        for a in fn.inputs:
+            sizes.setdefault(a.name, a.size)
+    return defines + [(f"{nm.upper()}_SIZE", size) for nm, size in sizes.items()]
+
+
+def _controller_main(name: str, ctrl, functions, stateful: dict | None, origin: str,
+                     input_hash: str, suffix: str, templates: Path | None) -> str:
+    examples = ctrl.example_inputs()
+    inputs: dict[str, dict] = {}
+    for fn in functions:
+        for a in fn.inputs:
+            inputs.setdefault(a.name, {"name": a.name, "size": a.size,
+                                       "init": [f"{float(v)!r}{suffix}" for v in examples[a.name]]})
+    fn_ctx = [{"name": fn.name, "c_name": f"{name}_{fn.name}",
+               "inputs": [a.name for a in fn.inputs], "out_var": f"{fn.name}_out",
+               "out_size": fn.outputs[0].size} for fn in functions]
+    return render(CONTROLLER_MAIN_TEMPLATE, {
+        "module": name, "banner": {"origin": origin, "input_hash": input_hash},
+        "template": CONTROLLER_MAIN_TEMPLATE, "inputs": list(inputs.values()),
+        "functions": fn_ctx, "real": f"{name}_real", "stateful": stateful,
+        "dt": "0.001" + suffix, "signals": [s.arg.name for s in ctrl.signals],
+        "parameters": [a.name for a in ctrl.parameters],
+    }, templates)
+
+
+def render_functions(name: str, functions, origin: str, config: CConfig = DEFAULT_CONFIG,
+                     templates: Path | None = None) -> dict[str, str]:
+    """The C header and source and the numpy module of any SymbolicFunctions (e.g. a
+    scenario's reference generator), ``{file name: text}``."""
+    programs = _programs(name, functions)
+    return render_module("module", name, programs, config=config, origin=origin,
+                         input_hash=functions_hash(functions), templates=templates).files
+
+
+def render_controller(recipe: ControllerRecipe, config: CConfig = DEFAULT_CONFIG,
+                      templates: Path | None = None) -> ModelOutput:
+    """Generate every file of one controller module in memory (paths under
+    ``controllers/<module>/``), as ``config`` says (its integrator gives ``*_step``). Errors
+    name the module and the function."""
+    name = recipe.module
+    try:
+        ctrl = controller_structure(recipe)
+        functions = controller_functions(recipe)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}: {err}") from None
+    return render_controller_module(name, ctrl, functions, recipe.origin, config, templates)
+
+
+def render_controller_module(name: str, ctrl, functions, origin: str,
+                             config: CConfig = DEFAULT_CONFIG,
+                             templates: Path | None = None) -> ModelOutput:  # fmt: skip
+    """The files of controller module ``name`` from a Controller (its structure) and its
+    SymbolicFunctions: header, source, numpy module, example ``main.c``."""
+    method = tableau(config.integrator)
+    programs = _programs(name, functions)
+    stateful = _stateful_context(ctrl, method, config.suffix)
+    input_hash = module_input_hash(functions, ctrl, method.name)
+    origin = origin + (f"; *_step: {method.title}" if stateful else "")
+    try:
+        staged, staged_data = _staged(functions, programs, stateful, method, config)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}, {err}") from None
+    main_c = _controller_main(name, ctrl, functions, stateful, origin, input_hash, config.suffix,
+                              templates)  # fmt: skip
+    return render_module("controller", name, programs, config=config, origin=origin,
+                         input_hash=input_hash, templates=templates,
+                         folder=f"{CONTROLLERS_DIR}/{name}",
+                         defines=_controller_defines(ctrl, functions), main_c=main_c,
+                         stateful=stateful, staged=staged, staged_data=staged_data)  # fmt: skip
