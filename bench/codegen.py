@@ -56,6 +56,9 @@ import sympy as sp
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
+
+from riccati_loops import with_kernel  # noqa: E402  (bench/riccati_loops.py)
 
 from modelgen.codegen import Argument, build_program, to_casadi, write_module  # noqa: E402
 from modelgen.codegen.backends.c import c_function_context  # noqa: E402
@@ -306,7 +309,8 @@ def _riccati(model):
     A = model.rhs.jacobian(model.x).xreplace(no_d) + sp.Rational(1, 4) * sp.eye(n)
     R = model.G * model.G.T + sp.eye(n)
     Q = sp.eye(n) / 10
-    fn = riccati_function("riccati", A, R, Q, inputs)
+    # the loop-shaped kernel of bench/riccati_loops.py, as the rows in docs/codegen.md measured
+    fn = with_kernel(riccati_function("riccati", A, R, Q, inputs), A, R, Q, inputs)
     # CasADi: the same mathematics written the CasADi way, dense matrix products.
     Pp = ca.SX.sym("P", n * (n + 1) // 2)
     P = ca.SX(n, n)

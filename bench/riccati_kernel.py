@@ -6,7 +6,7 @@ For each n, a vehicle-like n x n system (A = [[0, I], [A21, A22]] with trigonome
 and a symbolic diagonal shift, R = B B^T + I with B acting on the velocities, Q = 0.1 I) is
 generated both ways, compiled with gcc -O2 (each function in its own translation unit) and
 measured with callgrind (instructions per call, the sin/cos calls included). The C backend uses
-the kernel from n = KERNEL_MIN_N (modelgen/codegen/riccati_kernel.py) on; this run shows why.
+the kernel (bench/riccati_loops.py) from n = KERNEL_MIN_N on; this run shows why.
 """
 
 from __future__ import annotations
@@ -25,10 +25,10 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from codegen import compile_case, instructions_per_call  # noqa: E402  (bench/codegen.py)
+from riccati_loops import KERNEL_MIN_N, riccati_c_kernel  # noqa: E402  (bench/riccati_loops.py)
 
 from modelgen.codegen import Argument, write_module  # noqa: E402
-from modelgen.codegen.riccati_kernel import KERNEL_MIN_N  # noqa: E402
-from modelgen.codegen.standard import riccati_c_kernel, riccati_function  # noqa: E402
+from modelgen.codegen.standard import riccati_function  # noqa: E402
 
 HARNESS = """#include <stdio.h>
 #include <stdlib.h>

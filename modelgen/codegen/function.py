@@ -222,8 +222,10 @@ class SymbolicFunction:
     backend renames them to its own temporaries).
 
     ``c_kernel`` (optional) is a structured evaluation the C backend emits instead of the
-    straight-line program (:class:`modelgen.codegen.riccati_kernel.RiccatiKernel`); the
-    outputs stay the definition (numpy, the reference evaluation, the verifier).
+    straight-line program: an object whose ``c_context(module, program, config)`` returns the
+    function's template context (the benchmarks' loop-shaped Riccati kernel,
+    ``bench/riccati_loops.py``, is one; no library function attaches one); the outputs stay
+    the definition (numpy, the reference evaluation, the verifier).
     """
 
     name: str

@@ -97,8 +97,12 @@ class BuildOptions:
     def c_config(self) -> CConfig:
         """The C backend's configuration of every module of this build (refused when invalid:
         an unknown precision, target or integrator)."""
-        return CConfig(precision=self.precision, target=self.target, integrator=self.integrator,
-                       parameters="prepared" if self.bake_params is None else "baked")
+        return CConfig(
+            precision=self.precision,
+            target=self.target,
+            integrator=self.integrator,
+            parameters="prepared" if self.bake_params is None else "baked",
+        )
 
 
 def resolve_models(models: Sequence[str]) -> list[str]:
@@ -205,8 +209,9 @@ def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str)
         return hit
     if ctx.progress:
         ctx.progress(recipe.module, "generating")
-    return ctx.store("controller", key, render_controller(recipe, ctx.config,
-                                                          ctx.options.templates))
+    return ctx.store(
+        "controller", key, render_controller(recipe, ctx.config, ctx.options.templates)
+    )
 
 
 def _wanted_controllers(options: BuildOptions, targets: dict) -> tuple[str, ...]:
@@ -217,8 +222,9 @@ def _wanted_controllers(options: BuildOptions, targets: dict) -> tuple[str, ...]
         wanted = () if options.models or options.bake_params is not None else tuple(targets)
     for module in wanted:
         if module not in targets:
-            raise ModelgenError(f"unknown controller {module!r}; known controllers: "
-                                + ", ".join(targets))
+            raise ModelgenError(
+                f"unknown controller {module!r}; known controllers: " + ", ".join(targets)
+            )
     return tuple(dict.fromkeys(wanted))
 
 
@@ -326,10 +332,12 @@ def _fragments(options: BuildOptions, models: list[str], ctrls: list[str],
            "target": {"name": target.name, "cc": target.compiler,
                       "flags": " ".join(target.flags) if target.cross else ""}}  # fmt: skip
     return {
-        "modelgen.cmake": render(CMAKE_TEMPLATE, {**ctx, "template": CMAKE_TEMPLATE},
-                                 options.templates),  # fmt: skip
-        "modelgen.mk": render(MAKE_TEMPLATE, {**ctx, "template": MAKE_TEMPLATE},
-                              options.templates),  # fmt: skip
+        "modelgen.cmake": render(
+            CMAKE_TEMPLATE, {**ctx, "template": CMAKE_TEMPLATE}, options.templates
+        ),  # fmt: skip
+        "modelgen.mk": render(
+            MAKE_TEMPLATE, {**ctx, "template": MAKE_TEMPLATE}, options.templates
+        ),  # fmt: skip
     }
 
 
@@ -349,8 +357,13 @@ def _firmware(options: BuildOptions, partial: bool, previous: dict | None,
         return kept
     files = {rel: text.encode() for rel, text in render_firmware(options.templates).items()}
     tree.update(files)
-    return {FIRMWARE_MODULE: {"input_hash": firmware_hash(), "precision": "float",
-                              "files": {rel: sha(d) for rel, d in sorted(files.items())}}}
+    return {
+        FIRMWARE_MODULE: {
+            "input_hash": firmware_hash(),
+            "precision": "float",
+            "files": {rel: sha(d) for rel, d in sorted(files.items())},
+        }
+    }
 
 
 def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precision: str
@@ -369,5 +382,3 @@ def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precisio
                 (folder / f"{m['name']}{ext}").write_bytes(tree[rel])
             sizes[m["name"]] = measure_module(target, folder, m["name"], precision)
     return sizes
-
-

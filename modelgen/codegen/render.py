@@ -101,8 +101,11 @@ def bake_parameters(model, parameter_set: str, allow_unphysical: bool = False):
     name = baked_name(model.name, parameter_set)
     check_module_name(name)
     baked = model.substitute_parameters(values)
-    return baked.replace(name=name, default_parameter_set=None,
-                         description=f"{model.description} (parameters: {parameter_set})")
+    return baked.replace(
+        name=name,
+        default_parameter_set=None,
+        description=f"{model.description} (parameters: {parameter_set})",
+    )
 
 
 def render_module(kind: str, name: str, programs, *, config: CConfig, origin: str,
@@ -123,8 +126,15 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
         c_files = generate_c(name, programs, config=config, origin=origin, input_hash=input_hash,
                              templates=templates, defines=defines, stateful=c_stateful,
                              prepared=prepared, staged=staged)  # fmt: skip
-        py_files = generate_numpy(name, programs, origin=origin, input_hash=input_hash,
-                                  templates=templates, stateful=stateful, prepared=prepared)
+        py_files = generate_numpy(
+            name,
+            programs,
+            origin=origin,
+            input_hash=input_hash,
+            templates=templates,
+            stateful=stateful,
+            prepared=prepared,
+        )
     except ModelgenError as err:
         raise ModelgenError(f"{kind} {name!r}, {err}") from None
     files = {**c_files, **py_files, **({"main.c": main_c} if main_c is not None else {})}
@@ -255,14 +265,29 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
     args = [{"name": a.name, "kind": kinds[a.name]} for a in ctrl.arguments()]
     return {
         "signals": [{"name": s.arg.name, "size": s.arg.size} for s in ctrl.signals],
-        "blocks": [{"name": b.name, "size": b.size, "doc": b.arg.doc,
-                    "initial": initial_value_field(b.name)} for b in blocks],
+        "blocks": [
+            {
+                "name": b.name,
+                "size": b.size,
+                "doc": b.arg.doc,
+                "initial": initial_value_field(b.name),
+            }
+            for b in blocks
+        ],
         "params": [{"name": a.name, "size": a.size, "doc": a.doc} for a in ctrl.parameters],
         "output": {"name": ctrl.output.name, "size": ctrl.output.size},
         "control": CONTROL_FUNCTION,
         "control_args": args,
-        "rhs": [{"function": derivative_function(b.name), "block": b.name, "args": args,
-                 "size": b.size, "matrix": b.arg.layout == "matrix"} for b in blocks],
+        "rhs": [
+            {
+                "function": derivative_function(b.name),
+                "block": b.name,
+                "args": args,
+                "size": b.size,
+                "matrix": b.arg.layout == "matrix",
+            }
+            for b in blocks
+        ],
         "suffix": suffix,
         "staged": None,  # filled by render_controller_module (modelgen.codegen.staged)
         **integrator_context(method),
@@ -291,13 +316,15 @@ def _staged(functions, programs, stateful: dict | None, method,
     if ram is not None and reals * config.real_bytes > STAGED_RAM_SHARE * ram:
         return None, None
     blocks = [b["name"] for b in stateful["blocks"]]
-    staged = staged_step(functions, blocks, [r["function"] for r in stateful["rhs"]],
-                         stateful["control"])
+    staged = staged_step(
+        functions, blocks, [r["function"] for r in stateful["rhs"]], stateful["control"]
+    )
     if staged is None:
         return None, None
     ops = {p.name: p.op_count.total for p in programs}
-    plain = ops[stateful["control"]] + method.stages * sum(ops[r["function"]]
-                                                           for r in stateful["rhs"])
+    plain = ops[stateful["control"]] + method.stages * sum(
+        ops[r["function"]] for r in stateful["rhs"]
+    )
     later = staged.stage.op_count.total * (method.stages - 1)
     if staged.invariants.op_count.total + staged.first.op_count.total + later >= plain:
         return None, None
@@ -318,14 +345,22 @@ def integrator_context(method) -> dict:
     """A tableau as data for the templates: ``stages`` (index, nonzero ``a`` terms), ``final``
     (the nonzero ``b`` terms) and ``integrator`` (name, title, order, stage count);
     coefficients as shortest round-trip decimals."""
-    stages = [{"index": k + 1,
-               "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c]}
-              for k, row in enumerate(method.a)]
+    stages = [
+        {
+            "index": k + 1,
+            "terms": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(row) if c],
+        }
+        for k, row in enumerate(method.a)
+    ]
     return {
         "stages": stages,
         "final": [{"k": j + 1, "coef": repr(float(c))} for j, c in enumerate(method.b) if c],
-        "integrator": {"name": method.name, "title": method.title, "order": method.order,
-                       "stages": method.stages},
+        "integrator": {
+            "name": method.name,
+            "title": method.title,
+            "order": method.order,
+            "stages": method.stages,
+        },
     }
 
 
@@ -337,8 +372,9 @@ def _programs(name: str, functions) -> list:
         except ModelgenError as err:
             raise ModelgenError(f"controller {name!r}, function {fn.name!r}: {err}") from None
         except Exception as err:  # a sympy failure deep inside: still name the culprit
-            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: "
-                                f"{type(err).__name__}: {err}") from None
+            raise ModelgenError(
+                f"controller {name!r}, function {fn.name!r}: {type(err).__name__}: {err}"
+            ) from None
     return programs
 
 
@@ -357,37 +393,80 @@ def _controller_defines(ctrl, functions) -> list[tuple[str, int]]:
     return defines + [(f"{nm.upper()}_SIZE", size) for nm, size in sizes.items()]
 
 
-def _controller_main(name: str, ctrl, functions, stateful: dict | None, origin: str,
-                     input_hash: str, suffix: str, templates: Path | None) -> str:
+def _controller_main(
+    name: str,
+    ctrl,
+    functions,
+    stateful: dict | None,
+    origin: str,
+    input_hash: str,
+    suffix: str,
+    templates: Path | None,
+) -> str:
     examples = ctrl.example_inputs()
     inputs: dict[str, dict] = {}
     for fn in functions:
         for a in fn.inputs:
-            inputs.setdefault(a.name, {"name": a.name, "size": a.size,
-                                       "init": [f"{float(v)!r}{suffix}" for v in examples[a.name]]})
-    fn_ctx = [{"name": fn.name, "c_name": f"{name}_{fn.name}",
-               "inputs": [a.name for a in fn.inputs], "out_var": f"{fn.name}_out",
-               "out_size": fn.outputs[0].size} for fn in functions]
-    return render(CONTROLLER_MAIN_TEMPLATE, {
-        "module": name, "banner": {"origin": origin, "input_hash": input_hash},
-        "template": CONTROLLER_MAIN_TEMPLATE, "inputs": list(inputs.values()),
-        "functions": fn_ctx, "real": f"{name}_real", "stateful": stateful,
-        "dt": "0.001" + suffix, "signals": [s.arg.name for s in ctrl.signals],
-        "parameters": [a.name for a in ctrl.parameters],
-    }, templates)
+            inputs.setdefault(
+                a.name,
+                {
+                    "name": a.name,
+                    "size": a.size,
+                    "init": [f"{float(v)!r}{suffix}" for v in examples[a.name]],
+                },
+            )
+    fn_ctx = [
+        {
+            "name": fn.name,
+            "c_name": f"{name}_{fn.name}",
+            "inputs": [a.name for a in fn.inputs],
+            "out_var": f"{fn.name}_out",
+            "out_size": fn.outputs[0].size,
+        }
+        for fn in functions
+    ]
+    return render(
+        CONTROLLER_MAIN_TEMPLATE,
+        {
+            "module": name,
+            "banner": {"origin": origin, "input_hash": input_hash},
+            "template": CONTROLLER_MAIN_TEMPLATE,
+            "inputs": list(inputs.values()),
+            "functions": fn_ctx,
+            "real": f"{name}_real",
+            "stateful": stateful,
+            "dt": "0.001" + suffix,
+            "signals": [s.arg.name for s in ctrl.signals],
+            "parameters": [a.name for a in ctrl.parameters],
+        },
+        templates,
+    )
 
 
-def render_functions(name: str, functions, origin: str, config: CConfig = DEFAULT_CONFIG,
-                     templates: Path | None = None) -> dict[str, str]:
+def render_functions(
+    name: str,
+    functions,
+    origin: str,
+    config: CConfig = DEFAULT_CONFIG,
+    templates: Path | None = None,
+) -> dict[str, str]:
     """The C header and source and the numpy module of any SymbolicFunctions (e.g. a
     scenario's reference generator), ``{file name: text}``."""
     programs = _programs(name, functions)
-    return render_module("module", name, programs, config=config, origin=origin,
-                         input_hash=functions_hash(functions), templates=templates).files
+    return render_module(
+        "module",
+        name,
+        programs,
+        config=config,
+        origin=origin,
+        input_hash=functions_hash(functions),
+        templates=templates,
+    ).files
 
 
-def render_controller(recipe: ControllerRecipe, config: CConfig = DEFAULT_CONFIG,
-                      templates: Path | None = None) -> ModelOutput:
+def render_controller(
+    recipe: ControllerRecipe, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None
+) -> ModelOutput:
     """Generate every file of one controller module in memory (paths under
     ``controllers/<module>/``), as ``config`` says (its integrator gives ``*_step``). Errors
     name the module and the function."""

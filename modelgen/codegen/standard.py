@@ -32,12 +32,11 @@ from modelgen.codegen.function import (
     SymbolicFunction,
 )
 from modelgen.codegen.program import REWRITE_LIMIT, build_program, count_ops, tree_size
-from modelgen.codegen.riccati_kernel import KERNEL_MIN_N, RiccatiKernel, riccati_kernel
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
 __all__ = ["STANDARD_FUNCTIONS", "model_inputs", "model_functions", "riccati_function",
-           "riccati_c_kernel"]
+           "cheapest_form"]
 
 STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
 
@@ -162,24 +161,14 @@ def riccati_function(
     names = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}ric", real=True)
     prog = riccati_program(
         P.symbols, A, R, Q, forward=forward, symbols=names,
-        rewrite=lambda exprs: _cheapest_form(exprs, args),
+        rewrite=lambda exprs: cheapest_form(exprs, args),
     )  # fmt: skip
     form = "P A + A^T P - P R P + Q" if forward else "P R P - P A - A^T P - Q"
     sym = sp.ImmutableMatrix(n, n, lambda i, j: prog.packed[packed_index(i, j, n)])
     out = Output(out_name, sym, Layout.SYMMETRIC, f"dP/dt = {form}, {n} x {n} symmetric")
-    kernel = riccati_c_kernel(A, R, Q, inputs, forward=forward) if n >= KERNEL_MIN_N else None
     return SymbolicFunction(
         name, args, (out,), doc or f"Riccati right-hand side dP/dt = {form}.", prog.intermediates,
-        c_kernel=kernel,
     )  # fmt: skip
-
-
-def riccati_c_kernel(A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
-                     inputs: Sequence[Argument], *, forward: bool = False) -> RiccatiKernel:
-    """The loop-shaped C kernel of a packed Riccati right-hand side
-    (:mod:`modelgen.codegen.riccati_kernel`), its coefficients in the cheapest exact form."""
-    return riccati_kernel(A, R, Q, forward=forward,
-                          rewrite=lambda exprs: _cheapest_form(exprs, inputs))  # fmt: skip
 
 
 def _sin_squared_as_cos(e: sp.Expr) -> sp.Expr | None:
@@ -191,7 +180,7 @@ def _sin_squared_as_cos(e: sp.Expr) -> sp.Expr | None:
     return sp.expand(e.xreplace(squares))
 
 
-def _cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:
+def cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp.Expr]:
     """``exprs`` as given, with common factors pulled out, collected on the symbols of every
     argument but the last (the parameters) first, or each entry in the shortest of these forms
     and of its expansion collected on those symbols with coefficients collected on its function

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import random
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,6 +29,8 @@ from modelgen.codegen.program import LIBM_CALLS, count_ops
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
 from tests.codegen.conftest import MODELS, random_inputs, require_compiler
+
+BENCH = Path(__file__).resolve().parents[2] / "bench"
 
 a, b, c = sp.symbols("a b c", real=True)
 
@@ -180,8 +184,19 @@ def test_layouts_round_trip_through_c_and_numpy(tmp_path):
     np.testing.assert_allclose(g_np, g_c, rtol=1e-14)
 
 
-def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
-    """The benchmark's packed 8x8 Riccati RHS: C and numpy equal the dense numpy formula."""
+def _with_loops(fn, A, R, Q, inputs, forward=False):
+    """``fn`` with the benchmarks' loop-shaped C kernel (bench/riccati_loops.py) from
+    n = KERNEL_MIN_N on: the library never attaches it, the benchmark rows do."""
+    spec = importlib.util.spec_from_file_location("riccati_loops", BENCH / "riccati_loops.py")
+    loops = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(loops)
+    return loops.with_kernel(fn, A, R, Q, inputs, forward=forward), loops.KERNEL_MIN_N
+
+
+@pytest.mark.parametrize("loops", [False, True], ids=["straight-line", "loop kernel"])
+def test_riccati_function_for_auv_earth_4dof_full(tmp_path, loops):
+    """The benchmark's packed 8x8 Riccati RHS: C and numpy equal the dense numpy formula, as
+    the library's straight-line program and with the benchmarks' loop kernel."""
     require_compiler("gcc")
     model = get_model("auv_earth_4dof_full")
     n = model.n_states
@@ -194,6 +209,10 @@ def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
     R = B * B.T + sp.eye(n)
     Q = sp.eye(n) / 10
     fn = riccati_function("riccati", A, R, Q, inputs)
+    assert fn.c_kernel is None  # the library's C is the straight-line program
+    if loops:
+        fn, _ = _with_loops(fn, A, R, Q, inputs)
+        assert fn.c_kernel is not None  # n = 8: the loop-shaped kernel
     fn.check_numerically()
     write_module("ric", [fn], tmp_path)
     lib = compile_c_module(tmp_path, "ric", [fn], tmp_path)
@@ -214,7 +233,6 @@ def test_riccati_function_for_auv_earth_4dof_full(tmp_path):
     np.testing.assert_allclose(mod.riccati(packed, point["x"], point["u"], point["p"]), got,
                                rtol=1e-12, atol=1e-12 * np.abs(want).max())  # fmt: skip
     assert len(got) == 36 and packed_index(7, 7, n) == 35
-    assert fn.c_kernel is not None  # n = 8: the loop-shaped kernel
     # the status check: a NaN anywhere in P reaches some entry; compiled out, status is 0
     for k in (0, 17, 35):
         bad = list(packed)
@@ -232,9 +250,9 @@ def test_riccati_function_dense_system_c_and_numpy_equal_the_dense_formula(tmp_p
     """A dense A(x) with a symbolic diagonal shift, R(x) with a zero row, a Q with a symbolic
     off-diagonal entry: the generated C and numpy equal P R P - P A - A^T P - Q (or its
     negation) evaluated densely in numpy. n = 4 is the straight-line program; n = 7 and 8 (odd
-    and even packed rows) the loop-shaped kernel, compiled with gcc and clang, double and
+    and even packed rows) the benchmarks' loop-shaped kernel (the library's straight-line
+    program is the n = 8 case of the 4-DOF test above), compiled with gcc and clang, double and
     float."""
-    from modelgen.codegen.riccati_kernel import KERNEL_MIN_N
 
     xs = sp.symbols("x0:3", real=True)
     alpha = sp.Symbol("alpha", real=True)
@@ -247,8 +265,9 @@ def test_riccati_function_dense_system_c_and_numpy_equal_the_dense_formula(tmp_p
     R = B * B.T + sp.diag(*range(n))
     Q = sp.diag(*range(1, n + 1)) / 10
     Q[0, 1] = Q[1, 0] = alpha / 7
-    fn = riccati_function("ric", A, R, Q, (x, q), forward=forward)
-    assert (fn.c_kernel is not None) == (n >= KERNEL_MIN_N)
+    fn, kernel_min_n = _with_loops(riccati_function("ric", A, R, Q, (x, q), forward=forward),
+                                   A, R, Q, (x, q), forward)  # fmt: skip
+    assert (fn.c_kernel is not None) == (n >= kernel_min_n)
     fn.check_numerically()
     mod = load_numpy_module(write_module("ricd", [fn], tmp_path)["ricd.py"])
     rng = np.random.default_rng(7)
@@ -294,16 +313,6 @@ def test_casadi_export_matches_numpy(model, functions, numpy_modules):
                                    atol=1e-13)  # fmt: skip
 
 
-def test_riccati_kernel_rejects_what_the_definition_rejects():
-    from modelgen.codegen.riccati_kernel import riccati_kernel
-
-    asym = sp.eye(6) + sp.Matrix(6, 6, lambda i, j: i)
-    with pytest.raises(ModelgenError, match="R is not symmetric"):
-        riccati_kernel(sp.eye(6), asym, sp.eye(6))
-    with pytest.raises(ModelgenError, match=r"Q has shape \(5, 5\)"):
-        riccati_kernel(sp.eye(6), sp.eye(6), sp.eye(5))
-
-
 def test_a_definition_holding_its_own_negation_is_not_rewritten_into_a_cycle():
     """t = -1/a contains 1/a, the negation it is looked up by: t must not become -(-t)."""
     from modelgen.codegen.program import _reuse_negations
@@ -328,60 +337,3 @@ def test_shared_factors_are_pulled_out_of_sums():
     # the new inner sums go through cse again: (b + c) is computed once
     prog = build_program(_fn(sp.sin(a * b + a * c) + sp.cos(b * c + c**2)))
     assert prog.op_count.add == 2 and prog.op_count.mul == 2
-
-
-def test_kernel_check_sum_is_two_chains_of_stored_entries():
-    from modelgen.codegen.backends.c.generate import _two_chain_sum
-
-    assert _two_chain_sum(["a", "b", "c", "d", "e"]) == "(a + b + c) + (d + e)"
-    assert _two_chain_sum(["a", "b"]) == "a + b"
-
-
-@pytest.mark.parametrize("n", [7, 8])
-def test_riccati_kernel_loops_have_two_lanes_per_iteration_and_store_every_entry(n):
-    """Every loop runs an even number of lanes two at a time; a row of odd packed length starts
-    one lane early and the row before it (same loop, later statement) stores over that lane;
-    only for odd n is row 0's diagonal straight-line code."""
-    from modelgen.codegen.riccati_kernel import kernel_c_lines, riccati_kernel
-
-    xs = sp.symbols("x0:2", real=True)
-    A = sp.Matrix(n, n, lambda i, j: xs[(i + j) % 2] if (i + j) % 3 else 0)
-    k = riccati_kernel(A, sp.eye(n) + sp.diag(*xs, *([0] * (n - 2))), sp.eye(n))
-    lines, _, _ = kernel_c_lines(k, "P", "dP", "double", lambda e: f"{float(e)!r}")
-    loops = [ln for ln in lines if ln.lstrip().startswith("for (j = ")]
-    body_loops = [ln for ln in loops if "j += 2" in ln]
-    assert len(body_loops) == n // 2
-    for ln in body_loops:
-        lo, hi = map(int, re.search(r"j = (\d+); j < (\d+)", ln).groups())
-        assert (hi - lo) % 2 == 0
-    # straight-line stores (not the Q corrections, which are "-=" or "+=")
-    stored = {int(m.group(1)) for ln in lines if (m := re.match(r"dP\[(\d+)\] = ", ln))}
-    assert len(stored) == n % 2  # odd n: dP(0, 0)
-    # simulate the loops' stores in program order: the last write of every entry is the one
-    # of its own packed row
-    n_packed = n * (n + 1) // 2
-    owner: dict[int, int] = {}
-    row_start = [sum(n - r for r in range(i)) for i in range(n + 1)]
-    block = None
-    for ln in lines:
-        m = re.search(r"j = (\d+); j < (\d+); j \+= 2", ln)
-        if m:
-            block = (int(m.group(1)), int(m.group(2)), [])
-            continue
-        m = re.match(r"\s+dP\[(\d+) \+ j\] = ", ln)
-        if m and block is not None:
-            block[2].append(int(m.group(1)))
-            continue
-        if ln.strip() == "}" and block is not None and block[2]:
-            lo, hi, offsets = block
-            for j in range(lo, hi, 2):
-                for off in offsets:
-                    for lane in (j, j + 1):
-                        owner[off + lane] = off
-            block = None
-    for i in range(n):
-        for idx in range(row_start[i], row_start[i + 1]):
-            if idx in stored:
-                continue
-            assert owner[idx] == row_start[i] - i, (i, idx)
-    assert set(owner) | stored == set(range(n_packed))

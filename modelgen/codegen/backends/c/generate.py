@@ -24,15 +24,14 @@ import sympy as sp
 
 from modelgen.codegen.backends.c.config import DEFAULT_CONFIG, CConfig
 from modelgen.codegen.backends.c.printer import CPrinter
-from modelgen.codegen.function import Layout, Output, SymbolicFunction
+from modelgen.codegen.function import Layout, SymbolicFunction
 from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
 from modelgen.codegen.program import OpCount, Program, build_program
-from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
 from modelgen.codegen.templating import Code, render
 from modelgen.errors import ModelgenError
 
-__all__ = ["generate_c", "c_function_context", "HEADER_TEMPLATE", "SOURCE_TEMPLATE",
-           "MAIN_TEMPLATE"]  # fmt: skip
+__all__ = ["generate_c", "c_function_context", "function_context", "CHECK_SUM",
+           "HEADER_TEMPLATE", "SOURCE_TEMPLATE", "MAIN_TEMPLATE"]  # fmt: skip
 
 HEADER_TEMPLATE = "c/header.h.jinja"
 SOURCE_TEMPLATE = "c/source.c.jinja"
@@ -56,19 +55,6 @@ def _wrap(text: str, width: int = 92) -> list[str]:
     return lines
 
 
-def _two_chain_sum(terms: Sequence[str]) -> str:
-    """``a + b + c + d`` as ``(a + b) + (c + d)``: two flat halves. C adds left to right and the
-    compiler may not reassociate, so a flat sum of the kernel's outputs is a chain of
-    len(terms) - 1 dependent additions after the last store (about 140 cycles for 36 entries);
-    two independent chains halve that, and, unlike a balanced tree, each term is added straight
-    from memory (one instruction, no register to hold it: 11 fewer instructions for 36
-    entries)."""
-    if len(terms) <= 2:
-        return " + ".join(terms)
-    half = (len(terms) + 1) // 2
-    return f"({' + '.join(terms[:half])}) + ({' + '.join(terms[half:])})"
-
-
 def _element_docs(names: Sequence[str], arg: str) -> list[str]:
     items = [f"{arg}[{k}] = {n}" for k, n in enumerate(names)]
     return _wrap(", ".join(items))
@@ -85,8 +71,8 @@ def c_function_context(
     (``prm->p[i]``, ``prm->k[j]``); ``fills_prepared`` marks the ``prepare`` function itself,
     whose output is stored into that struct."""
     fn = program.function
-    if isinstance(fn.c_kernel, RiccatiKernel):
-        return _kernel_context(module, program, fn.c_kernel, config)
+    if fn.c_kernel is not None:  # its own C body (SymbolicFunction.c_kernel)
+        return fn.c_kernel.c_context(module, program, config)
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     names: dict[sp.Symbol, str] = {}
@@ -130,13 +116,17 @@ def c_function_context(
         f"{program.structural_zeros} structural zeros written as constants"
     )
     used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
-    return _context(module, fn, body, check, used, ops, ops_text,
-                    prepared=prepared is not None, fills_prepared=fills_prepared)
+    return function_context(module, fn, body, check, used, ops, ops_text,
+                            prepared=prepared is not None,
+                            fills_prepared=fills_prepared)  # fmt: skip
 
 
-def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, used: set[str],
-             ops: OpCount, ops_text: str, uses_memcpy: bool = False, prepared: bool = False,
-             fills_prepared: bool = False) -> dict:  # fmt: skip
+def function_context(module: str, fn: SymbolicFunction, body: list[str], check: bool,
+                     used: set[str], ops: OpCount, ops_text: str, uses_memcpy: bool = False,
+                     prepared: bool = False, fills_prepared: bool = False) -> dict:  # fmt: skip
+    """The template context of a C function from its body lines: its declarations and
+    documentation; ``check`` adds the status test of :data:`CHECK_SUM`, ``used`` names the
+    inputs the body reads (the others are cast to void)."""
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     struct = f"{module}_params_t"
@@ -192,59 +182,6 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
         "ops_text": ops_text,
         "uses_memcpy": uses_memcpy,
     }
-
-
-def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
-                    config: CConfig) -> dict:  # fmt: skip
-    """A packed Riccati right-hand side as the loop-shaped kernel of
-    :mod:`modelgen.codegen.riccati_kernel`: the P-independent coefficients as one CSE'd block
-    (the usual straight-line program, calls first), then the kernel's statements."""
-    fn = program.function
-    real = f"{module}_real"
-    P, rest = fn.inputs[0], fn.inputs[1:]
-    (out,) = fn.outputs
-    clash = kernel.local_names & ({a.name for a in fn.inputs} | {out.name, CHECK_SUM})
-    if clash:
-        raise ModelgenError(f"argument name {sorted(clash)[0]!r} clashes with a kernel local")
-    body: list[str] = []
-    ops = OpCount()
-    n_temps = 0
-    used = {P.name}
-    if kernel.coefficients:
-        coef_fn = SymbolicFunction(
-            f"{fn.name}_coefficients", rest,
-            (Output("c", sp.Matrix([e for _, e in kernel.coefficients]), Layout.VECTOR),),
-        )  # fmt: skip
-        coef = build_program(coef_fn, rewrite=False)
-        names = {s: f"{a.name}[{k}]" for a in rest for k, s in enumerate(a.flat)}
-        names.update({asg.symbol: asg.symbol.name for asg in coef.assignments})
-        temps = {asg.symbol.name for asg in coef.assignments}
-        clash = temps & kernel.local_names
-        if clash:
-            raise ModelgenError(f"kernel local {sorted(clash)[0]!r} clashes with a temporary")
-        printer = CPrinter(names, precision=config.precision, context=f"function {fn.name!r}")
-        body += [f"const {real} {a.symbol.name} = {printer.doprint(a.expr)};"
-                 for a in coef.assignments]  # fmt: skip
-        body += [f"const {real} {kernel.coefficients[st.index][0]} = {printer.doprint(st.expr)};"
-                 for st in coef.stores]  # fmt: skip
-        ops, n_temps = coef.op_count, len(coef.assignments)
-        used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
-    literal = CPrinter({}, precision=config.precision).doprint
-    lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
-    body += lines
-    entries = [f"{out.name}[{k}]" for k in range(out.size)]
-    check = program.has_division and config.status_check
-    if check:
-        first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
-        body += [first] + [f"        {line}" for line in more]
-    total = ops + kops
-    ops_text = (
-        f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
-        f"({n_temps} temporaries), {kops.total} in the loop-shaped P-dependent part "
-        f"(modelgen.codegen.riccati_kernel); {stack_reals} reals of local arrays on the "
-        f"stack"
-    )
-    return _context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)
 
 
 def _guard(module: str) -> str:

@@ -1,5 +1,11 @@
 """A loop-shaped C evaluation of the packed Riccati right-hand side that compilers vectorise.
 
+Benchmark code (``bench/riccati_kernel.py``, the packed 8x8 row of ``bench/codegen.py``): no
+model or controller that ``modelgen build`` generates uses it, so it lives here, not in the
+library. :func:`with_kernel` attaches it to a :func:`modelgen.codegen.standard.riccati_function`
+as its ``c_kernel``, which the C backend then emits instead of the straight-line program
+(:meth:`RiccatiKernel.c_context`).
+
 The straight-line program of :func:`modelgen.analysis.riccati.riccati_program` (one inner
 product per packed entry) spills heavily in C: for the issue's 8 x 8 benchmark GCC -O2 spends
 about 2 instructions per operation. This kernel computes the same entries,
@@ -25,25 +31,30 @@ turn into two-lane SSE2 arithmetic:
   unpacked into ``Pf`` (``memcpy`` of the stored part, scalar copies of the rest).
 
 Structural zeros of A', R and Q never become operations, unit entries no multiplications. The
-kernel is exact (the same sums as the straight-line program, in another order). It is used for
-n >= :data:`KERNEL_MIN_N`; smaller Riccati equations keep the straight-line program, whose
-loops would have one or two lanes.
+kernel is exact (the same sums as the straight-line program, in another order). The benchmarks
+use it for n >= :data:`KERNEL_MIN_N`; smaller Riccati equations keep the straight-line program,
+whose loops would have one or two lanes.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
 from modelgen.analysis.riccati import checked_riccati_matrices, packed_index, split_shift
-from modelgen.codegen.program import OpCount
+from modelgen.codegen.backends.c import CConfig, CPrinter
+from modelgen.codegen.backends.c.generate import CHECK_SUM, _wrap, function_context
+from modelgen.codegen.function import Argument, Layout, Output, SymbolicFunction
+from modelgen.codegen.program import OpCount, Program, build_program
+from modelgen.codegen.standard import cheapest_form
 from modelgen.errors import ModelgenError
 
-__all__ = ["RiccatiKernel", "riccati_kernel", "kernel_c_lines", "KERNEL_MIN_N"]
+__all__ = ["RiccatiKernel", "riccati_kernel", "kernel_c_lines", "KERNEL_MIN_N",
+           "riccati_c_kernel", "with_kernel"]  # fmt: skip
 
-#: The smallest n for which riccati_function attaches the kernel: bench/riccati_kernel.py measures
+#: The smallest n for which the benchmarks attach the kernel: bench/riccati_kernel.py measures
 #: 8-19 % fewer instructions from n = 6 on (n = 6, 8, 10) and 3-7 % more below (n = 3, 4, 5).
 KERNEL_MIN_N = 6
 
@@ -75,6 +86,10 @@ class RiccatiKernel:
         names = {"Pf", "Nc", "j"} | {c for c, _ in self.coefficients}
         names |= {f"b{i}_{k}" for i in range(n) for k in range(n)}
         return frozenset(names)
+
+    def c_context(self, module: str, program: Program, config: CConfig) -> dict:
+        """The C backend's template context of the function (``SymbolicFunction.c_kernel``)."""
+        return kernel_context(module, program, self, config)
 
 
 def riccati_kernel(
@@ -279,3 +294,88 @@ def kernel_c_lines(
                 lines.append(f"{dP}[{idx(i, j)}] {'+=' if k.forward else '-='} "
                              f"{text_of(k.Q[i][j])};")  # fmt: skip
     return lines, ops, stack_reals
+
+
+def riccati_c_kernel(A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
+                     inputs: Sequence[Argument], *, forward: bool = False) -> RiccatiKernel:
+    """The loop-shaped C kernel of a packed Riccati right-hand side, its coefficients in the
+    cheapest exact form (:func:`modelgen.codegen.standard.cheapest_form`)."""
+    return riccati_kernel(A, R, Q, forward=forward,
+                          rewrite=lambda exprs: cheapest_form(exprs, inputs))  # fmt: skip
+
+
+def with_kernel(fn: SymbolicFunction, A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
+                inputs: Sequence[Argument], *, forward: bool = False) -> SymbolicFunction:
+    """``fn`` (a :func:`~modelgen.codegen.standard.riccati_function` of the same A, R, Q,
+    inputs and direction) with the kernel as its C body when n >= :data:`KERNEL_MIN_N`."""
+    if sp.Matrix(A).rows < KERNEL_MIN_N:
+        return fn
+    return replace(fn, c_kernel=riccati_c_kernel(A, R, Q, inputs, forward=forward))
+
+
+def _two_chain_sum(terms: Sequence[str]) -> str:
+    """``a + b + c + d`` as ``(a + b) + (c + d)``: two flat halves. C adds left to right and the
+    compiler may not reassociate, so a flat sum of the kernel's outputs is a chain of
+    len(terms) - 1 dependent additions after the last store (about 140 cycles for 36 entries);
+    two independent chains halve that, and, unlike a balanced tree, each term is added straight
+    from memory (one instruction, no register to hold it: 11 fewer instructions for 36
+    entries)."""
+    if len(terms) <= 2:
+        return " + ".join(terms)
+    half = (len(terms) + 1) // 2
+    return f"({' + '.join(terms[:half])}) + ({' + '.join(terms[half:])})"
+
+
+
+
+def kernel_context(module: str, program: Program, kernel: RiccatiKernel,
+                    config: CConfig) -> dict:  # fmt: skip
+    """A packed Riccati right-hand side as the loop-shaped kernel of
+    :mod:`riccati_loops`: the P-independent coefficients as one CSE'd block
+    (the usual straight-line program, calls first), then the kernel's statements."""
+    fn = program.function
+    real = f"{module}_real"
+    P, rest = fn.inputs[0], fn.inputs[1:]
+    (out,) = fn.outputs
+    clash = kernel.local_names & ({a.name for a in fn.inputs} | {out.name, CHECK_SUM})
+    if clash:
+        raise ModelgenError(f"argument name {sorted(clash)[0]!r} clashes with a kernel local")
+    body: list[str] = []
+    ops = OpCount()
+    n_temps = 0
+    used = {P.name}
+    if kernel.coefficients:
+        coef_fn = SymbolicFunction(
+            f"{fn.name}_coefficients", rest,
+            (Output("c", sp.Matrix([e for _, e in kernel.coefficients]), Layout.VECTOR),),
+        )  # fmt: skip
+        coef = build_program(coef_fn, rewrite=False)
+        names = {s: f"{a.name}[{k}]" for a in rest for k, s in enumerate(a.flat)}
+        names.update({asg.symbol: asg.symbol.name for asg in coef.assignments})
+        temps = {asg.symbol.name for asg in coef.assignments}
+        clash = temps & kernel.local_names
+        if clash:
+            raise ModelgenError(f"kernel local {sorted(clash)[0]!r} clashes with a temporary")
+        printer = CPrinter(names, precision=config.precision, context=f"function {fn.name!r}")
+        body += [f"const {real} {a.symbol.name} = {printer.doprint(a.expr)};"
+                 for a in coef.assignments]  # fmt: skip
+        body += [f"const {real} {kernel.coefficients[st.index][0]} = {printer.doprint(st.expr)};"
+                 for st in coef.stores]  # fmt: skip
+        ops, n_temps = coef.op_count, len(coef.assignments)
+        used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
+    literal = CPrinter({}, precision=config.precision).doprint
+    lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
+    body += lines
+    entries = [f"{out.name}[{k}]" for k in range(out.size)]
+    check = program.has_division and config.status_check
+    if check:
+        first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
+        body += [first] + [f"        {line}" for line in more]
+    total = ops + kops
+    ops_text = (
+        f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
+        f"({n_temps} temporaries), {kops.total} in the loop-shaped P-dependent part "
+        f"(bench/riccati_loops.py); {stack_reals} reals of local arrays on the "
+        f"stack"
+    )
+    return function_context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)
