@@ -9,8 +9,10 @@ A module is a C header and source (:mod:`modelgen.codegen.backends.c`), a numpy 
 from __future__ import annotations
 
 import re
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TypeVar
 
 from modelgen.codegen.backends.c import DEFAULT_CONFIG, MAIN_TEMPLATE, CConfig, generate_c
 from modelgen.codegen.backends.numpy import generate_numpy
@@ -44,6 +46,7 @@ __all__ = [
 ]
 
 CONTROLLER_MAIN_TEMPLATE = "c/controller_main.c.jinja"
+T = TypeVar("T")
 
 
 @dataclass
@@ -148,21 +151,22 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
     return ModelOutput(name, input_hash, files, meta)
 
 
+def _named(where: str, make: Callable[[], T]) -> T:
+    """``make()``, a failure raised as a ModelgenError that starts with ``where``."""
+    try:
+        return make()
+    except ModelgenError as err:
+        raise ModelgenError(f"{where}: {err}") from None
+    except Exception as err:  # a sympy failure deep inside: still name the culprit
+        raise ModelgenError(f"{where}: {type(err).__name__}: {err}") from None
+
+
 def _model_functions(model) -> list:
     """The model's standard functions (``rhs_jac_u`` only with inputs), errors naming them."""
-    functions = []
     names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
-    for fn_name in names:
-        try:
-            (fn,) = model_functions(model, (fn_name,))
-            functions.append(fn)
-        except ModelgenError as err:
-            raise ModelgenError(f"model {model.name!r}, function {fn_name!r}: {err}") from None
-        except Exception as err:  # a sympy failure deep inside: still name the culprit
-            raise ModelgenError(
-                f"model {model.name!r}, function {fn_name!r}: {type(err).__name__}: {err}"
-            ) from None
-    return functions
+    return [_named(f"model {model.name!r}, function {fn_name!r}",
+                   lambda n=fn_name: model_functions(model, (n,))[0])
+            for fn_name in names]  # fmt: skip
 
 
 def _model_programs(name: str, functions) -> tuple:
@@ -171,15 +175,8 @@ def _model_programs(name: str, functions) -> tuple:
     try:
         prepared = prepare_functions(functions)
         rewritten = prepared[1] if prepared is not None else functions
-        c_programs = []
-        for fn in rewritten:
-            try:
-                c_programs.append(build_program(fn))
-            except ModelgenError as err:
-                raise ModelgenError(f"function {fn.name!r}: {err}") from None
-            except Exception as err:  # a sympy failure deep inside: still name the culprit
-                raise ModelgenError(f"function {fn.name!r}: {type(err).__name__}: {err}"
-                                    ) from None  # fmt: skip
+        c_programs = [_named(f"function {fn.name!r}", lambda f=fn: build_program(f))
+                      for fn in rewritten]  # fmt: skip
     except ModelgenError as err:
         raise ModelgenError(f"model {name!r}, {err}") from None
     return (prepared[0] if prepared is not None else None), c_programs
@@ -365,17 +362,9 @@ def integrator_context(method) -> dict:
 
 
 def _programs(name: str, functions) -> list:
-    programs = []
-    for fn in functions:
-        try:
-            programs.append(build_program(fn))
-        except ModelgenError as err:
-            raise ModelgenError(f"controller {name!r}, function {fn.name!r}: {err}") from None
-        except Exception as err:  # a sympy failure deep inside: still name the culprit
-            raise ModelgenError(
-                f"controller {name!r}, function {fn.name!r}: {type(err).__name__}: {err}"
-            ) from None
-    return programs
+    """The programs of a controller's (or any) functions, errors naming the function."""
+    return [_named(f"controller {name!r}, function {fn.name!r}", lambda f=fn: build_program(f))
+            for fn in functions]  # fmt: skip
 
 
 def _controller_defines(ctrl, functions) -> list[tuple[str, int]]:

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
+import importlib
 import random
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -187,9 +188,9 @@ def test_layouts_round_trip_through_c_and_numpy(tmp_path):
 def _with_loops(fn, A, R, Q, inputs, forward=False):
     """``fn`` with the benchmarks' loop-shaped C kernel (bench/riccati_loops.py) from
     n = KERNEL_MIN_N on: the library never attaches it, the benchmark rows do."""
-    spec = importlib.util.spec_from_file_location("riccati_loops", BENCH / "riccati_loops.py")
-    loops = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(loops)
+    if str(BENCH) not in sys.path:
+        sys.path.insert(0, str(BENCH))
+    loops = importlib.import_module("riccati_loops")
     return loops.with_kernel(fn, A, R, Q, inputs, forward=forward), loops.KERNEL_MIN_N
 
 
