@@ -48,7 +48,7 @@ def test_without_the_status_check_a_dividing_function_has_no_check():
 
 
 def test_a_baked_config_refuses_a_model_that_still_has_parameters():
-    model = get_model("auv_body_3dof")
+    model = get_model("auv_lateral_2dof")
     assert model.parameters
     with pytest.raises(ModelgenError, match="still has .* parameter"):
         render_model(model, CConfig(parameters="baked"))
