@@ -10,7 +10,8 @@ globals and no statics (re-entrant). They return 0, or 1 when a function that di
 function with a restricted domain) hit a singularity: the sum of its computed (non-constant)
 output entries is not finite, i.e. an entry is NaN or infinite (or the entries are so large that
 their sum overflows). One addition per entry and one test: cheaper than testing every entry.
-Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out.
+Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out, or generate without it
+(``CConfig(status_check=False)``, :mod:`.config`).
 """
 
 from __future__ import annotations
@@ -21,16 +22,16 @@ from pathlib import Path
 
 import sympy as sp
 
-from modelgen.codegen.function import Layout, Output, SymbolicFunction
+from modelgen.codegen.backends.c.config import DEFAULT_CONFIG, CConfig
+from modelgen.codegen.backends.c.printer import CPrinter
+from modelgen.codegen.function import Layout, SymbolicFunction
 from modelgen.codegen.prepared import PREPARE_FUNCTION, PREPARED_ARG, PreparedParams
-from modelgen.codegen.printers import CPrinter
 from modelgen.codegen.program import OpCount, Program, build_program
-from modelgen.codegen.riccati_kernel import RiccatiKernel, kernel_c_lines
 from modelgen.codegen.templating import Code, render
 from modelgen.errors import ModelgenError
 
-__all__ = ["generate_c", "c_function_context", "HEADER_TEMPLATE", "SOURCE_TEMPLATE",
-           "MAIN_TEMPLATE"]  # fmt: skip
+__all__ = ["generate_c", "c_function_context", "function_context", "CHECK_SUM",
+           "HEADER_TEMPLATE", "SOURCE_TEMPLATE", "MAIN_TEMPLATE"]  # fmt: skip
 
 HEADER_TEMPLATE = "c/header.h.jinja"
 SOURCE_TEMPLATE = "c/source.c.jinja"
@@ -54,36 +55,24 @@ def _wrap(text: str, width: int = 92) -> list[str]:
     return lines
 
 
-def _two_chain_sum(terms: Sequence[str]) -> str:
-    """``a + b + c + d`` as ``(a + b) + (c + d)``: two flat halves. C adds left to right and the
-    compiler may not reassociate, so a flat sum of the kernel's outputs is a chain of
-    len(terms) - 1 dependent additions after the last store (about 140 cycles for 36 entries);
-    two independent chains halve that, and, unlike a balanced tree, each term is added straight
-    from memory (one instruction, no register to hold it: 11 fewer instructions for 36
-    entries)."""
-    if len(terms) <= 2:
-        return " + ".join(terms)
-    half = (len(terms) + 1) // 2
-    return f"({' + '.join(terms[:half])}) + ({' + '.join(terms[half:])})"
-
-
 def _element_docs(names: Sequence[str], arg: str) -> list[str]:
     items = [f"{arg}[{k}] = {n}" for k, n in enumerate(names)]
     return _wrap(", ".join(items))
 
 
 def c_function_context(
-    module: str, program: Program, precision: str = "double",
+    module: str, program: Program, config: CConfig = DEFAULT_CONFIG,
     prepared: PreparedParams | None = None, fills_prepared: bool = False,
 ) -> dict:  # fmt: skip
-    """The template context for one function (names, declarations, documented body lines).
+    """The template context for one function (names, declarations, documented body lines),
+    in ``config``'s real type, with the status check unless ``config.status_check`` is False.
 
     With ``prepared``, an input named ``prm`` is the module's prepared-parameter struct
     (``prm->p[i]``, ``prm->k[j]``); ``fills_prepared`` marks the ``prepare`` function itself,
     whose output is stored into that struct."""
     fn = program.function
-    if isinstance(fn.c_kernel, RiccatiKernel):
-        return _kernel_context(module, program, fn.c_kernel, precision)
+    if fn.c_kernel is not None:  # its own C body (SymbolicFunction.c_kernel)
+        return fn.c_kernel.c_context(module, program, config)
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     names: dict[sp.Symbol, str] = {}
@@ -94,7 +83,7 @@ def c_function_context(
         names.update(prepared.c_names())
     for asg in program.assignments:
         names[asg.symbol] = asg.symbol.name
-    printer = CPrinter(names, precision=precision, context=f"function {c_name!r}")
+    printer = CPrinter(names, precision=config.precision, context=f"function {c_name!r}")
     body: list[str] = []
     stores = list(program.stores)
     lvalue = {o.name: o.name for o in fn.outputs}
@@ -108,7 +97,7 @@ def c_function_context(
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
     checked = [f"{lvalue[st.output]}[{st.index}]" for st in stores if not st.is_constant]
-    check = program.has_division and bool(checked)
+    check = program.has_division and bool(checked) and config.status_check
     for st in stores:
         entry = f"{lvalue[st.output]}[{st.index}]"
         body.append(f"{entry} = {printer.doprint(st.expr)};")
@@ -127,13 +116,17 @@ def c_function_context(
         f"{program.structural_zeros} structural zeros written as constants"
     )
     used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
-    return _context(module, fn, body, check, used, ops, ops_text,
-                    prepared=prepared is not None, fills_prepared=fills_prepared)
+    return function_context(module, fn, body, check, used, ops, ops_text,
+                            prepared=prepared is not None,
+                            fills_prepared=fills_prepared)  # fmt: skip
 
 
-def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, used: set[str],
-             ops: OpCount, ops_text: str, uses_memcpy: bool = False, prepared: bool = False,
-             fills_prepared: bool = False) -> dict:  # fmt: skip
+def function_context(module: str, fn: SymbolicFunction, body: list[str], check: bool,
+                     used: set[str], ops: OpCount, ops_text: str, uses_memcpy: bool = False,
+                     prepared: bool = False, fills_prepared: bool = False) -> dict:  # fmt: skip
+    """The template context of a C function from its body lines: its declarations and
+    documentation; ``check`` adds the status test of :data:`CHECK_SUM`, ``used`` names the
+    inputs the body reads (the others are cast to void)."""
     real = f"{module}_real"
     c_name = f"{module}_{fn.name}"
     struct = f"{module}_params_t"
@@ -191,59 +184,6 @@ def _context(module: str, fn: SymbolicFunction, body: list[str], check: bool, us
     }
 
 
-def _kernel_context(module: str, program: Program, kernel: RiccatiKernel,
-                    precision: str) -> dict:  # fmt: skip
-    """A packed Riccati right-hand side as the loop-shaped kernel of
-    :mod:`modelgen.codegen.riccati_kernel`: the P-independent coefficients as one CSE'd block
-    (the usual straight-line program, calls first), then the kernel's statements."""
-    fn = program.function
-    real = f"{module}_real"
-    P, rest = fn.inputs[0], fn.inputs[1:]
-    (out,) = fn.outputs
-    clash = kernel.local_names & ({a.name for a in fn.inputs} | {out.name, CHECK_SUM})
-    if clash:
-        raise ModelgenError(f"argument name {sorted(clash)[0]!r} clashes with a kernel local")
-    body: list[str] = []
-    ops = OpCount()
-    n_temps = 0
-    used = {P.name}
-    if kernel.coefficients:
-        coef_fn = SymbolicFunction(
-            f"{fn.name}_coefficients", rest,
-            (Output("c", sp.Matrix([e for _, e in kernel.coefficients]), Layout.VECTOR),),
-        )  # fmt: skip
-        coef = build_program(coef_fn, rewrite=False)
-        names = {s: f"{a.name}[{k}]" for a in rest for k, s in enumerate(a.flat)}
-        names.update({asg.symbol: asg.symbol.name for asg in coef.assignments})
-        temps = {asg.symbol.name for asg in coef.assignments}
-        clash = temps & kernel.local_names
-        if clash:
-            raise ModelgenError(f"kernel local {sorted(clash)[0]!r} clashes with a temporary")
-        printer = CPrinter(names, precision=precision, context=f"function {fn.name!r}")
-        body += [f"const {real} {a.symbol.name} = {printer.doprint(a.expr)};"
-                 for a in coef.assignments]  # fmt: skip
-        body += [f"const {real} {kernel.coefficients[st.index][0]} = {printer.doprint(st.expr)};"
-                 for st in coef.stores]  # fmt: skip
-        ops, n_temps = coef.op_count, len(coef.assignments)
-        used |= {a.name for a in rest if coef.used_inputs.get(a.name)}
-    literal = CPrinter({}, precision=precision).doprint
-    lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
-    body += lines
-    entries = [f"{out.name}[{k}]" for k in range(out.size)]
-    check = program.has_division
-    if check:
-        first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
-        body += [first] + [f"        {line}" for line in more]
-    total = ops + kops
-    ops_text = (
-        f"{total.total} operations: {ops.total} for the P-independent coefficients after CSE "
-        f"({n_temps} temporaries), {kops.total} in the loop-shaped P-dependent part "
-        f"(modelgen.codegen.riccati_kernel); {stack_reals} reals of local arrays on the "
-        f"stack"
-    )
-    return _context(module, fn, body, check, used, total, ops_text, uses_memcpy=True)
-
-
 def _guard(module: str) -> str:
     return re.sub(r"[^A-Z0-9_]", "_", module.upper()) + "_H"
 
@@ -252,34 +192,32 @@ def generate_c(
     module: str,
     functions: Sequence[SymbolicFunction] | Sequence[Program],
     *,
-    precision: str = "double",
+    config: CConfig = DEFAULT_CONFIG,
     origin: str = "",
     input_hash: str = "",
     templates: str | Path | None = None,
     defines: Sequence[tuple[str, int | str]] = (),
     stateful: dict | None = None,
     prepared: PreparedParams | None = None,
-    target_note: str = "",
     staged=None,
 ) -> dict[str, str]:
-    """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs).
+    """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs)
+    as ``config`` (:class:`.config.CConfig`: real type, target, status check) says.
 
     ``origin`` (e.g. ``"model auv_earth_4dof"``) and ``input_hash`` go into the banner;
     ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. ``stateful``
-    (a controller with internal state; see :func:`modelgen.codegen.build.render_controller`)
+    (a controller with internal state; see :func:`modelgen.codegen.render.render_controller`)
     adds ``{module}_state_t`` / ``{module}_params_t`` structs and ``{module}_init`` /
     ``{module}_step`` functions that call the generated functions. ``prepared``
     (:func:`modelgen.codegen.prepared.prepare_functions`; the functions then take ``prm``) adds
-    the ``{module}_params_t`` struct and ``{module}_prepare``. ``target_note`` (a cross
-    target's, :meth:`modelgen.codegen.targets.Target.header_note`) goes into the header's
-    banner. ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
+    the ``{module}_params_t`` struct and ``{module}_prepare``. A cross target's
+    :meth:`modelgen.codegen.targets.Target.header_note` goes into the header's banner.
+    ``staged`` (:class:`modelgen.codegen.staged.StagedStep`) gives ``{module}_step``
     its private (static) functions: the stage invariants, the output law with the first
     stage, one later stage. Returns
     ``{filename: text}``.
     Errors name the function being generated.
     """
-    if precision not in ("double", "float"):
-        raise ModelgenError(f"precision must be 'double' or 'float', got {precision!r}")
     from modelgen.codegen.function import check_identifier
 
     check_identifier(module, "module name")
@@ -290,12 +228,12 @@ def generate_c(
         try:
             if program is None:
                 program = build_program(f)
-            contexts.append(c_function_context(module, program, precision, prepared))
+            contexts.append(c_function_context(module, program, config, prepared))
         except ModelgenError as err:
             raise ModelgenError(f"function {name!r}: {err}") from None
     prepared_ctx = None
     if prepared is not None:
-        prepare = c_function_context(module, prepared.program, precision, prepared,
+        prepare = c_function_context(module, prepared.program, config, prepared,
                                      fills_prepared=True)
         prepared_ctx = {
             "struct": f"{module}_params_t",
@@ -310,20 +248,20 @@ def generate_c(
     if staged is not None:
         later = stateful is not None and len(stateful["stages"]) > 1  # Euler has none
         for program in (staged.invariants, staged.first, *((staged.stage,) if later else ())):
-            fctx = c_function_context(module, program, precision)
+            fctx = c_function_context(module, program, config)
             fctx["signature"] = Code("static " + fctx["signature"])
             private.append(fctx)
     banner = {
         "origin": origin or f"module {module}",
         "input_hash": input_hash,
-        "precision": precision,
-        "target_note": target_note,
+        "precision": config.precision,
+        "target_note": config.header_note(),
     }
     ctx = {
         "module": module,
         "guard": _guard(module),
         "real": f"{module}_real",
-        "real_type": precision,
+        "real_type": config.precision,
         "functions": contexts,
         "private_functions": private,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
