@@ -207,6 +207,21 @@ def _toml_path(name: str) -> Path | None:
     return Path(head) if head.endswith(".toml") else None
 
 
+def parse_jobs(value: str) -> int:
+    """--jobs: a positive number of worker processes, or 'auto' (one per core)."""
+    from modelgen.parallel import cpu_jobs
+
+    if value == "auto":
+        return cpu_jobs()
+    try:
+        n = int(value)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise click.UsageError(f"--jobs must be a positive integer or 'auto', got {value!r}")
+    return n
+
+
 def require_spec_files(names, what: str = "spec file") -> None:
     """Refuse a ``.toml`` argument that is not a readable file, before any work is done."""
     for name in names:

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import main, require_spec_files
+from modelgen.cli.app import main, parse_jobs, require_spec_files
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 from modelgen.codegen.targets import DEFAULT_TARGET, TARGETS
 from modelgen.errors import ModelgenError
@@ -95,8 +95,11 @@ from modelgen.errors import ModelgenError
 )
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
+@click.option("--jobs", default="auto", metavar="N|auto", show_default=True,
+              help="worker processes for the modules the cache does not hold ('auto': one per "
+                   "core; the files are the same whatever the number)")
 def build(out_dir, models, controllers, precision, target, templates, integrator, plugins, fmu,
-          bake_params, allow_unphysical, check, no_cache) -> None:
+          bake_params, allow_unphysical, check, no_cache, jobs) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
     \b
@@ -142,6 +145,8 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
         bake_params=bake_params,
         allow_unphysical=allow_unphysical,
         target=target,
+        jobs=parse_jobs(jobs),
+        plugins=tuple(plugins),
     )
     t0 = time.perf_counter()
     with console.status("modelgen build", spinner="dots") as status:

@@ -14,6 +14,7 @@ from rich.table import Table
 from modelgen.cli.app import (
     FINITE,
     main,
+    parse_jobs,
     require_folder,
     require_spec_files,
     resolve_model,
@@ -29,21 +30,6 @@ def _write_json(data, path: str) -> None:
         click.echo(text, nl=False)
     else:
         Path(path).write_text(text)
-
-
-def _jobs(value: str) -> int:
-    """--jobs: a positive number of worker processes, or 'auto' (one per core)."""
-    from modelgen.parallel import cpu_jobs
-
-    if value == "auto":
-        return cpu_jobs()
-    try:
-        n = int(value)
-    except ValueError:
-        n = 0
-    if n < 1:
-        raise click.UsageError(f"--jobs must be a positive integer or 'auto', got {value!r}")
-    return n
 
 
 @main.command("verify")
@@ -100,7 +86,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     if generated_dir is not None:
         require_folder(generated_dir, "--generated")
     references = tuple(resolve_model(m) for m in models)
-    workers = _jobs(jobs)
+    workers = parse_jobs(jobs)
     console = Console(stderr=True)
     options = VerifyOptions(
         scenarios=tuple(scenarios) if scenarios else None,

@@ -79,7 +79,9 @@ class BuildOptions:
     :func:`baked_name`) beside the runtime-parameter models, which stay in the folder; it
     builds no controllers (``allow_unphysical`` as for every parameter set). ``target``
     (:mod:`modelgen.codegen.targets`): a cross target's build is compiled with its compiler
-    and the manifest records each function's flash and stack.
+    and the manifest records each function's flash and stack. ``jobs``: modules rendered on
+    that many worker processes (those the cache does not hold; the files do not depend on it);
+    ``plugins``: the controller plug-in files the workers load (the caller has loaded them).
     """
 
     out_dir: Path
@@ -93,6 +95,8 @@ class BuildOptions:
     bake_params: str | None = None
     allow_unphysical: bool = False
     target: str = DEFAULT_TARGET
+    jobs: int = 1
+    plugins: tuple[str, ...] = ()
 
     def c_config(self) -> CConfig:
         """The C backend's configuration of every module of this build (refused when invalid:
@@ -160,9 +164,10 @@ def _bake_key(options: BuildOptions) -> list | None:
     return [options.bake_params, options.allow_unphysical, repr(pset)]
 
 
-def _model_output(spec: str, ctx: _Context, model_hash: str) -> ModelOutput:
+def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool = False
+                  ) -> ModelOutput | None:  # fmt: skip
     """One model's files: from the cache when its recipe and output keys hit, else derived
-    (and baked) and rendered."""
+    (and baked) and rendered (``lookup_only``: None instead)."""
     from modelgen.model.catalog import load_model, model_file
 
     options, tools = ctx.options, versions()
@@ -182,8 +187,10 @@ def _model_output(spec: str, ctx: _Context, model_hash: str) -> ModelOutput:
     recipe = ctx.cache.get("recipe", recipe_key)
     if recipe is not None:
         hit = ctx.cached("output", output_key(recipe["input_hash"]))
-        if hit is not None:
+        if hit is not None or lookup_only:
             return hit
+    if lookup_only:
+        return None
     if ctx.progress:
         ctx.progress(spec, "deriving")
     model = load_model(spec)
@@ -199,13 +206,14 @@ def _model_output(spec: str, ctx: _Context, model_hash: str) -> ModelOutput:
     return ctx.store("output", key, render_model(model, ctx.config, options.templates))
 
 
-def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str) -> ModelOutput:
-    """One controller module's files, from the cache or rendered."""
+def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str,
+                       lookup_only: bool = False) -> ModelOutput | None:  # fmt: skip
+    """One controller module's files, from the cache or rendered (``lookup_only``: None)."""
     key = sha(json.dumps([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
                           ctx.gen_hash, ctx.tmpl_hash, ctx.config.key(), versions()["sympy"],
                           __version__]))  # fmt: skip
     hit = ctx.cached("controller", key)
-    if hit is not None:
+    if hit is not None or lookup_only:
         return hit
     if ctx.progress:
         ctx.progress(recipe.module, "generating")
@@ -231,54 +239,110 @@ def _wanted_controllers(options: BuildOptions, targets: dict) -> tuple[str, ...]
 _Outputs = dict[str, ModelOutput]
 
 
+def _module_output(kind: str, arg: str, ctx: _Context, layer_hash: str, targets: dict,
+                   lookup_only: bool = False) -> ModelOutput | None:  # fmt: skip
+    """A model's (``kind`` "model", ``arg`` its spec) or a controller module's output."""
+    if kind == "model":
+        return _model_output(arg, ctx, layer_hash, lookup_only)
+    return _controller_output(targets[arg], ctx, layer_hash, lookup_only)
+
+
+def _worker_module(kind: str, arg: str, options: BuildOptions, layer_hash: str
+                   ) -> tuple[ModelOutput, float]:  # fmt: skip
+    """:func:`_module_output` in a worker process (spawned: the plug-ins loaded again, its own
+    context, no progress display), with its seconds."""
+    import time
+
+    from modelgen.controllers.registry import load_plugin
+
+    for plugin in options.plugins:
+        load_plugin(plugin)
+    t0 = time.perf_counter()
+    out = _module_output(kind, arg, _context(options, None), layer_hash,
+                         build_targets() if kind == "controller" else {})  # fmt: skip
+    return out, time.perf_counter() - t0
+
+
+def _render_jobs(jobs: list[tuple[str, str, str]], ctx: _Context, targets: dict,
+                 seconds: dict | None) -> list[ModelOutput]:  # fmt: skip
+    """Every job's output, in the jobs' order: the cache's first (looked up here), then the
+    others on ``options.jobs`` processes (controller modules submitted first: the longest) or,
+    with one job or one process, here, one after the other."""
+    import time
+
+    from modelgen.parallel import run_in_processes
+
+    results: dict[int, ModelOutput] = {}
+    for k, (kind, arg, layer) in enumerate(jobs):
+        hit = _module_output(kind, arg, ctx, layer, targets, lookup_only=True)
+        if hit is not None:
+            results[k] = hit
+    todo = sorted((k for k in range(len(jobs)) if k not in results),
+                  key=lambda k: jobs[k][0] != "controller")  # fmt: skip
+    workers = min(ctx.options.jobs, len(todo))
+    if workers > 1:
+        say = (lambda m: ctx.progress("build", m)) if ctx.progress else None
+        calls = [(_worker_module, (jobs[k][0], jobs[k][1], ctx.options, jobs[k][2]))
+                 for k in todo]  # fmt: skip
+        done = run_in_processes(calls, workers, [jobs[k][1] for k in todo], say)
+        for k, (out, secs) in zip(todo, done, strict=True):
+            results[k] = out
+            if seconds is not None:
+                seconds[_label(*jobs[k][:2], out)] = secs
+        return [results[k] for k in range(len(jobs))]
+    for k in sorted(todo):
+        t0 = time.perf_counter()
+        kind, arg, layer = jobs[k]
+        results[k] = _module_output(kind, arg, ctx, layer, targets)
+        if seconds is not None:
+            seconds[_label(kind, arg, results[k])] = time.perf_counter() - t0
+        if ctx.progress:
+            ctx.progress(arg, "done")
+    return [results[k] for k in range(len(jobs))]
+
+
+def _label(kind: str, arg: str, out: ModelOutput) -> str:
+    return out.name if kind == "model" else f"{CONTROLLERS_DIR}/{arg}"
+
+
 def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
                 ) -> tuple[_Outputs, _Outputs, list[str], dict]:  # fmt: skip
     """Every requested model and controller module, the names of those from the cache and
     the controllers' recipes (:func:`~modelgen.codegen.controllers.build_targets`)."""
-    import time
-
-    progress = ctx.progress
-    outputs: dict[str, ModelOutput] = {}
-    cached = []
-    model_hash = model_layer_hash()
-    for spec in resolve_models(options.models):
-        t0 = time.perf_counter()
-        out = _model_output(spec, ctx, model_hash)
-        if seconds is not None:
-            seconds[out.name] = time.perf_counter() - t0
-        if out.name in outputs:
-            raise ModelgenError(f"two of the requested models are named {out.name!r}")
-        outputs[out.name] = out
-        if out.from_cache:
-            cached.append(out.name)
-        if progress:
-            progress(spec, "done")
+    specs = resolve_models(options.models)
     # Controllers are part of a whole build; a partial build (--model) keeps the ones on disk.
-    ctrl_outputs: dict[str, ModelOutput] = {}
     targets = build_targets()
     wanted = _wanted_controllers(options, targets)
+    model_hash = model_layer_hash()
     layer_hash = controller_layer_hash() if wanted else ""
-    for module in wanted:
-        t0 = time.perf_counter()
-        out = _controller_output(targets[module], ctx, layer_hash)
-        if seconds is not None:
-            seconds[f"{CONTROLLERS_DIR}/{module}"] = time.perf_counter() - t0
-        ctrl_outputs[module] = out
+    jobs = [("model", spec, model_hash) for spec in specs] + \
+        [("controller", module, layer_hash) for module in wanted]
+    outs = _render_jobs(jobs, ctx, targets, seconds)
+    outputs: dict[str, ModelOutput] = {}
+    ctrl_outputs: dict[str, ModelOutput] = {}
+    cached = []
+    for (kind, arg, _), out in zip(jobs, outs, strict=True):
+        if kind == "model" and out.name in outputs:
+            raise ModelgenError(f"two of the requested models are named {out.name!r}")
+        (outputs if kind == "model" else ctrl_outputs)[out.name if kind == "model" else arg] = out
         if out.from_cache:
-            cached.append(f"{CONTROLLERS_DIR}/{module}")
-        if progress:
-            progress(module, "done")
+            cached.append(_label(kind, arg, out))
     return outputs, ctrl_outputs, cached, targets
+
+
+def _context(options: BuildOptions, progress: Progress | None) -> _Context:
+    """The shared context of one build's modules (see :class:`_Context`)."""
+    cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
+    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
+    return _Context(options, options.c_config(), cache, tmpl_hash, generator_hash(), progress)
 
 
 def plan_build(
     options: BuildOptions, progress: Progress | None = None, seconds: dict | None = None
 ) -> tuple[dict[str, bytes], list[str]]:
     """The complete output tree in memory, ``{relative path: bytes}``, and the cached models."""
-    config = options.c_config()
-    cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
-    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
-    ctx = _Context(options, config, cache, tmpl_hash, generator_hash(), progress)
+    ctx = _context(options, progress)
+    config, tmpl_hash = ctx.config, ctx.tmpl_hash
     outputs, ctrl_outputs, cached, targets = _render_all(options, ctx, seconds)
 
     tree: dict[str, bytes] = {}

@@ -114,6 +114,31 @@ def test_no_change_rebuild_uses_the_cache_and_rewrites_nothing(tmp_path):
     assert third.written == []
 
 
+def test_worker_processes_render_the_same_files_and_skip_what_the_cache_holds(tmp_path,
+                                                                             monkeypatch):
+    """--jobs changes where modules are rendered, never what: the tree of a two-process build
+    equals the one-process build's, and a rebuild the cache holds starts no worker."""
+    import modelgen.parallel
+    from modelgen.codegen.plan import plan_build
+
+    models = ("auv_body_3dof", "auv_lateral_2dof")
+    one = BuildOptions(out_dir=tmp_path / "a", models=models, controllers=("thesis_3_5_pdc",),
+                       use_cache=False)  # fmt: skip
+    two = BuildOptions(out_dir=tmp_path / "b", models=models, controllers=("thesis_3_5_pdc",),
+                       cache_dir=tmp_path / "cache", jobs=2)  # fmt: skip
+    seconds: dict = {}
+    tree_two, cached = plan_build(two, seconds=seconds)
+    assert cached == [] and set(seconds) == {*models, "controllers/thesis_3_5_pdc"}
+    assert plan_build(one)[0] == tree_two
+
+    def no_workers(*_args, **_kw):
+        raise AssertionError("a cached module was sent to a worker")
+
+    monkeypatch.setattr(modelgen.parallel, "run_in_processes", no_workers)
+    tree_again, cached = plan_build(two)
+    assert tree_again == tree_two and len(cached) == 3
+
+
 def test_partial_build_keeps_other_models(tmp_path):
     out = tmp_path / "gen"
     run_build(BuildOptions(out_dir=out, models=SMALL, use_cache=False))
@@ -191,6 +216,14 @@ def test_bad_input_is_one_line_and_exit_1(args, message, tmp_path):
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"modelgen: error: {message}")
+    assert not (tmp_path / "gen").exists()
+
+
+@pytest.mark.parametrize("jobs", ["0", "two"])
+def test_a_bad_number_of_jobs_is_a_usage_error(jobs, tmp_path):
+    proc = _cli("build", "--out", str(tmp_path / "gen"), "--jobs", jobs)
+    assert proc.returncode == 2
+    assert f"--jobs must be a positive integer or 'auto', got {jobs!r}" in proc.stderr
     assert not (tmp_path / "gen").exists()
 
 
