@@ -30,8 +30,13 @@ numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` o
 outputs, per call (one state) and over a batch of 10,000 states (best of 9); the baseline returns
 the same thing as the generated function, one array of shape batch + (n,) (``np.stack`` of
 lambdify's list; the unstacked time is recorded too). build_s: per-model seconds of a cold build
-(derivation included), the whole catalog cold (one process, no cache) and a no-change rebuild
-(a fresh process, ``modelgen build`` with its cache).
+(derivation included), the whole catalog cold as ``modelgen build`` runs it (``--jobs auto``:
+one worker process per core; the target's number) and in one process (``--jobs 1``), each with
+an empty cache, and a no-change rebuild (a fresh process, ``modelgen build`` with its cache).
+C rows also carry floors timed in the same rounds: ``harness_floor_ns`` (a call that does
+nothing), ``libm_floor_ns`` (the function's libm calls alone) and ``floor_ratio``; and, for a
+model with parameters, ``baked``: the baked build (the benchmark's values folded in, as
+``--bake-params`` does) against CasADi on the same constants.
 
 The run ends with the issue's speed targets, each marked met or NOT MET from this run's
 numbers (:func:`targets`; also under ``"targets"`` in the JSON).
@@ -664,18 +669,20 @@ def bench_build() -> dict:
                             str(Path(tmp) / f"m_{name}"), "--model", name], check=True,
                            capture_output=True, env=env)  # fmt: skip
             results[name] = round(time.perf_counter() - t0, 2)
-        prog = (
-            "import sys, time; from pathlib import Path;"
-            "from modelgen.codegen.build import BuildOptions, run_build;"
-            f"t0 = time.perf_counter(); run_build(BuildOptions(out_dir=Path({str(out)!r}),"
-            f" cache_dir=Path({str(cache)!r}))); print(time.perf_counter() - t0)"
-        )
+        # the whole catalog as `modelgen build` runs it (--jobs auto: one worker per core) and
+        # in one process (--jobs 1); each cold, with its own empty cache
+        for key, jobs in (("catalog_cold_total", "auto"), ("catalog_cold_one_process", "1")):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code, "build", "--out", str(out / key),
+                            "--jobs", jobs], check=True, capture_output=True,
+                           env={**env, "MODELGEN_CACHE_DIR": str(cache / key)})  # fmt: skip
+            results[key] = round(time.perf_counter() - t0, 2)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", prog], check=True, capture_output=True, env=env)
-        results["catalog_cold_total"] = round(time.perf_counter() - t0, 2)
-        t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", prog], check=True, capture_output=True, env=env)
+        subprocess.run([sys.executable, "-c", code, "build", "--out",
+                        str(out / "catalog_cold_total")], check=True, capture_output=True,
+                       env={**env, "MODELGEN_CACHE_DIR": str(cache / "catalog_cold_total")})
         results["catalog_no_change_rebuild"] = round(time.perf_counter() - t0, 2)
+        results["cores"] = os.cpu_count() or 1
     return results
 
 
@@ -766,7 +773,12 @@ def targets(result: dict) -> dict[str, dict]:
     build = result["build_s"]
     if build:
         cold, warm = build["catalog_cold_total"], build["catalog_no_change_rebuild"]
-        out["catalog_build<15s"] = {"met": cold < 15, "detail": f"{cold} s"}
+        one = build.get("catalog_cold_one_process")
+        out["catalog_build<15s"] = {
+            "met": cold < 15,
+            "detail": f"{cold} s (`modelgen build`, {build.get('cores', '?')} worker processes)"
+            + (f"; {one} s in one process" if one is not None else ""),
+        }
         out["no_change_rebuild<3s"] = {"met": warm < 3, "detail": f"{warm} s"}
     return out
 
@@ -823,7 +835,8 @@ def main() -> int:
     if build:
         print()
         for name, s in build.items():
-            print(f"build {name:34s} {s:8.2f} s")
+            if name != "cores":
+                print(f"build {name:34s} {s:8.2f} s")
     print()
     for name, t in result["targets"].items():
         verdict = "info" if t["met"] is None else "met" if t["met"] else "NOT MET"
