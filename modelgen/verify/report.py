@@ -198,62 +198,42 @@ def _sta_plots(name: str, setup, names: list[str], signals: dict[str, Any], out_
     return paths
 
 
-def _plane_path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
-                     plt) -> list[str]:
-    """For a model with states x, z and no y (the lateral vehicle): the x-z path of every case
-    against the reference, depth down (Fig. 6.13)."""
-    if not {"x", "z"} <= set(names) or "y" in names:
-        return []
-    ix = [names.index(v) for v in ("x", "z")]
-    ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 10}
-    if not ran:
-        return []
-    fig, ax = plt.subplots(figsize=(8, 4))
+def _draw_paths(ax, axes: list[str], ix: list[int], ran: dict[str, Any]) -> float:
+    """Draw on ``ax`` (a 2-D axes for ``axes`` x, z; a 3-D one for x, y, z) the reference
+    and every case's path, depth down; a diverging run is cut (gaps where it leaves the box).
+    Returns the clipping limit: 3 x the reference's largest coordinate (at least 3 m)."""
     ref = next(iter(ran.values()))["xr"][:, ix]
     if np.all(np.isfinite(ref)):
-        ax.plot(ref[:, 0], ref[:, 1], "k--", label="reference")
+        ax.plot(*ref.T, "k--", label="reference")
     lim = 3.0 * max(1.0, float(np.abs(ref[np.isfinite(ref)]).max(initial=1.0)))
     for cn, sig in ran.items():
         p = sig["x"][:, ix]
         inside = np.all(np.isfinite(p) & (np.abs(p) <= lim), axis=1)
         ax.plot(*np.where(inside[:, None], p, np.nan).T, label=cn)  # gaps where clipped
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m] (down)")
-    ax.invert_yaxis()
+    setters = (ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None))
+    for setter, v in zip(setters, axes, strict=False):
+        setter(f"{v} [m]" + (" (down)" if v == "z" else ""))
+    (ax.invert_zaxis if len(axes) == 3 else ax.invert_yaxis)()
     ax.legend(fontsize=7)
-    ax.set_title(f"{name}: x-z path (clipped at {lim:g} m)")
-    fig.tight_layout()
-    out = f"{name}-path.png"
-    fig.savefig(out_dir / out, dpi=80)
-    plt.close(fig)
-    return [out]
+    return lim
 
 
 def _path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
                plt) -> list[str]:
-    """For a model with states x, y, z: the 3-D path of every case against the reference."""
-    if not {"x", "y", "z"} <= set(names):
-        return _plane_path_plot(name, names, signals, out_dir, plt)
-    ix = [names.index(v) for v in ("x", "y", "z")]
+    """The path of every case against the reference: in 3-D for a model with states x, y, z;
+    in the x-z plane for one with x, z and no y (the lateral vehicle, Fig. 6.13)."""
+    axes = [v for v in ("x", "y", "z") if v in names]
     ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 10}
-    if not ran:
+    if axes not in (["x", "y", "z"], ["x", "z"]) or not ran:
         return []
-    fig = plt.figure(figsize=(7, 6))
-    ax = fig.add_subplot(projection="3d")
-    ref = next(iter(ran.values()))["xr"][:, ix]
-    if np.all(np.isfinite(ref)):
-        ax.plot(ref[:, 0], ref[:, 1], ref[:, 2], "k--", label="reference")
-    lim = 3.0 * max(1.0, float(np.abs(ref[np.isfinite(ref)]).max(initial=1.0)))
-    for cn, sig in ran.items():
-        p = sig["x"][:, ix]
-        inside = np.all(np.isfinite(p) & (np.abs(p) <= lim), axis=1)  # a diverging run is cut
-        ax.plot(p[inside, 0], p[inside, 1], p[inside, 2], label=cn)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.set_zlabel("z [m] (down)")
-    ax.invert_zaxis()
-    ax.legend(fontsize=7)
-    ax.set_title(f"{name}: path (clipped at {lim:g} m)")
+    if len(axes) == 3:
+        fig = plt.figure(figsize=(7, 6))
+        ax = fig.add_subplot(projection="3d")
+    else:
+        fig, ax = plt.subplots(figsize=(8, 4))
+    lim = _draw_paths(ax, axes, [names.index(v) for v in axes], ran)
+    plane = "" if len(axes) == 3 else "-".join(axes) + " "
+    ax.set_title(f"{name}: {plane}path (clipped at {lim:g} m)")
     fig.tight_layout()
     out = f"{name}-path.png"
     fig.savefig(out_dir / out, dpi=80)
