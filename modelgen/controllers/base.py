@@ -458,6 +458,14 @@ class Controller(ABC):
         was not simulated. Two cases may not add the same key."""
         return {}
 
+    def figures(self, sig: dict[str, Any]) -> list[dict[str, Any]]:
+        """The kind's own report figures of one run, as data the verifier's report draws: a
+        list of ``{file, title, xlabel?, panels: [{ylabel, series: [(label, x, y, style)]}]}``.
+        ``sig``: the run's samples (``t``, ``x``, ``xr``, ``u``, ``blocks``, ``monitor``).
+        Default: none (the report's generic plots only); a case that draws its own gets no
+        generic STA plot."""
+        return []
+
     def not_runnable(self) -> str | None:
         """Why this case cannot be simulated (e.g. its LMIs are infeasible), or None."""
         return None

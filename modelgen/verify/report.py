@@ -168,15 +168,14 @@ def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_di
     return paths
 
 
-def _sta_plots(name: str, setup, names: list[str], signals: dict[str, Any], out_dir: Path,
-               plt) -> list[str]:
+def _sta_plots(name: str, own: set[str], names: list[str], signals: dict[str, Any],
+               out_dir: Path, plt) -> list[str]:
     """For each case with super-twisting differentiators (a state block ``sta`` of (gamma1,
-    gamma2) per channel, channel i measuring state i of a second-order model) whose kind draws
-    no figures of its own: the velocity estimates gamma2 against the plant's velocities
-    (Figs. 6.17-6.18)."""
+    gamma2) per channel, channel i measuring state i of a second-order model) not in ``own``
+    (the cases whose kind draws figures of its own): the velocity estimates gamma2 against
+    the plant's velocities (Figs. 6.17-6.18)."""
     paths = []
     half = len(names) // 2
-    own = {c.name for c in setup.cases if getattr(c.controller, "figures", None) is not None}
     for cn, sig in signals.items():
         g = sig.get("blocks", {}).get("sta")
         if g is None or len(sig["t"]) < 2 or cn in own:
@@ -270,17 +269,24 @@ def _weight_plots(name: str, setup, signals: dict[str, Any], out_dir: Path, plt)
     return paths
 
 
-def _kind_figures(name: str, setup, signals: dict[str, Any], out_dir: Path, plt) -> list[str]:
-    """The figures a controller kind describes as data (its ``figures(samples)`` method: a
-    list of ``{file, title, xlabel?, panels: [{ylabel, series: [(label, x, y, style)]}]}``),
-    e.g. appendix D's figs. 8.1-8.5; one PNG per figure and case."""
-    paths = []
+def kind_figures(setup, signals: dict[str, Any]) -> dict[str, list[dict[str, Any]]]:
+    """Each simulated case's own figures as data (:meth:`Controller.figures`), by case name;
+    cases whose kind draws none are left out."""
+    specs = {}
     for case in setup.cases:
-        describe = getattr(case.controller, "figures", None)
         sig = signals.get(case.name)
-        if describe is None or sig is None or len(sig["t"]) < 2:
-            continue
-        for spec in describe(sig):
+        if sig is not None and len(sig["t"]) >= 2:
+            specs[case.name] = case.controller.figures(sig)
+    return {cn: figs for cn, figs in specs.items() if figs}
+
+
+def _kind_figures(name: str, specs: dict[str, list[dict[str, Any]]], out_dir: Path,
+                  plt) -> list[str]:
+    """Draw the figures the controller kinds describe (:func:`kind_figures`), e.g. appendix
+    D's figs. 8.1-8.5; one PNG per figure and case."""
+    paths = []
+    for cn, figs in specs.items():
+        for spec in figs:
             panels = spec["panels"]
             fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels) + 0.6),
                                      sharex=len(panels) > 1, squeeze=False)
@@ -291,9 +297,9 @@ def _kind_figures(name: str, setup, signals: dict[str, Any], out_dir: Path, plt)
                 if len(panel["series"]) > 1:
                     ax.legend(fontsize=7, loc="upper right")
             axes[-1, 0].set_xlabel(spec.get("xlabel", "t [s]"))
-            fig.suptitle(f"{name}: {case.name}, {spec['title']}")
+            fig.suptitle(f"{name}: {cn}, {spec['title']}")
             fig.tight_layout()
-            p = f"{name}-{spec['file']}-{case.name}.png"
+            p = f"{name}-{spec['file']}-{cn}.png"
             fig.savefig(out_dir / p, dpi=80)
             plt.close(fig)
             paths.append(p)
@@ -347,9 +353,10 @@ def scenario_plots(name: str, setup, signals: dict[str, Any], out_dir: Path) -> 
 
     paths += _estimate_plots(name, names, signals, out_dir, plt)
     paths += _path_plot(name, names, signals, out_dir, plt)
-    paths += _sta_plots(name, setup, names, signals, out_dir, plt)
+    own = kind_figures(setup, signals)
+    paths += _sta_plots(name, set(own), names, signals, out_dir, plt)
     paths += _weight_plots(name, setup, signals, out_dir, plt)
-    paths += _kind_figures(name, setup, signals, out_dir, plt)
+    paths += _kind_figures(name, own, out_dir, plt)
     paths += _control_and_error_plots(name, signals, out_dir, plt)
     gains = {cn: sig for cn, sig in signals.items() if len(sig["gain_norm"])}
     if gains:

@@ -462,7 +462,7 @@ def test_the_report_draws_figures_8_1_to_8_5_from_the_kinds_description(model, v
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from modelgen.verify.report import _kind_figures
+    from modelgen.verify.report import _kind_figures, kind_figures
 
     ctx = DesignContext(model=model, parameter_values=values)
     cases = {
@@ -488,5 +488,5 @@ def test_the_report_draws_figures_8_1_to_8_5_from_the_kinds_description(model, v
         cases=[SimpleNamespace(name=c.name, controller=c) for c in cases.values()]
     )
     signals = {c.name: sig for c in cases.values()}
-    paths = _kind_figures("appD", setup, signals, tmp_path, plt)
+    paths = _kind_figures("appD", kind_figures(setup, signals), tmp_path, plt)
     assert len(paths) == 7 and all((tmp_path / p).stat().st_size > 0 for p in paths)

@@ -50,6 +50,10 @@ class _Toy(Controller):
         return ArgSpec("u", sp.ImmutableMatrix([x[0] + f[0]]), "vector")
 
 
+def test_a_kind_draws_no_report_figures_of_its_own_by_default():
+    assert _Toy().figures({"t": [0.0, 1.0], "x": [[0.0, 0.0]] * 2}) == []
+
+
 def test_functions_are_the_output_law_one_rhs_per_block_and_the_extras():
     fns = {fn.name: fn for fn in _Toy().functions()}
     assert set(fns) == {"control", "rhs_f"}

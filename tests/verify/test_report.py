@@ -51,3 +51,34 @@ def test_a_diverging_run_is_cut_at_three_times_the_reference_with_a_gap():
     np.testing.assert_array_equal(drawn[30:], run[30:])  # joined again after the gap
     assert [ln.get_label() for ln in ax.lines] == ["reference", "run"]
     plt.close(fig)
+
+
+def test_a_case_whose_kind_draws_its_own_figures_gets_no_generic_sta_plot(tmp_path):
+    """Controller.figures is the one declaration: a kind drawing none (the default) gets the
+    generic STA plot of its sta block; a kind drawing its own gets only those."""
+    from types import SimpleNamespace
+
+    from modelgen.verify.report import _kind_figures, _sta_plots, kind_figures
+
+    own = {
+        "file": "mine",
+        "title": "own",
+        "panels": [{"ylabel": "y", "series": [("a", T, T, "-")]}],
+    }
+    setup = SimpleNamespace(
+        cases=[
+            SimpleNamespace(name="plain", controller=SimpleNamespace(figures=lambda sig: [])),
+            SimpleNamespace(name="drawn", controller=SimpleNamespace(figures=lambda sig: [own])),
+        ]
+    )
+    run = {
+        "t": T,
+        "x": np.zeros((len(T), 2)),
+        "xr": np.zeros((len(T), 2)),
+        "blocks": {"sta": np.zeros((len(T), 2))},
+    }
+    signals = {"plain": run, "drawn": run}
+    specs = kind_figures(setup, signals)
+    assert specs == {"drawn": [own]}
+    assert _sta_plots("s", set(specs), ["x", "xd"], signals, tmp_path, plt) == ["s-sta-plain.png"]
+    assert _kind_figures("s", specs, tmp_path, plt) == ["s-mine-drawn.png"]
