@@ -82,6 +82,7 @@ from modelgen.errors import ModelgenError
 __all__ = [
     "MODES",
     "CONSTANT_NAMES",
+    "NEVER_CONVERGED",
     "NeuroFuzzyDesign",
     "NeuroFuzzyController",
     "second_order_split",
@@ -111,6 +112,12 @@ IDENTIFICATION_BAND = 0.02
 
 #: "the identification error converges almost to the origin in approximately 7 seconds"
 CLAIM_TIME_S = 7.0
+
+#: The times of :meth:`NeuroFuzzyController.run_metrics` and its ``sta_metrics``
+#: (``t_converged`` holds one per channel) that are None when they never came within the
+#: horizon: a claim reads them as infinite, not as missing.
+NEVER_CONVERGED = ("t_identification_converged", "sta_t_converged_max", "t_converged",
+                   "t_converged_max")
 
 #: The margin factor of the lambda_1 rule (:func:`solvable_lambda_1`).
 LAMBDA_1_MARGIN = 2.0

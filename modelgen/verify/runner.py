@@ -23,9 +23,11 @@ from typing import Any
 import numpy as np
 
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
+from modelgen.controllers.neuro_fuzzy import NEVER_CONVERGED
 from modelgen.controllers.scenario import CLAIM_TYPES
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
+from modelgen.verify.simulate import NEVER_SETTLED
 
 __all__ = ["Check", "VerifyOptions", "run_verify", "claim_verdict", "DEFAULT_COMPILERS",
            "ABOUT_FACTOR"]
@@ -801,19 +803,21 @@ def _claim_part(part: dict, metrics: dict, key: str, skipped: dict) -> tuple[boo
 
 
 #: Metrics whose recorded None means "not within the horizon" (a settling or convergence
-#: time that never came): a claim reads them as infinite instead of as missing.
-NEVER_METRICS = ("settling_time", "t_converged", "sta_t_converged")
+#: time that never came), as their producers declare them: a claim reads them as infinite
+#: instead of as missing.
+NEVER_METRICS = frozenset((*NEVER_SETTLED, *NEVER_CONVERGED))
 
 
 def _metric_value(metrics: dict, case: str, metric: str) -> float | None:
     """A case's metric by name; a dotted name reads nested entries (``by_state.z.iae``). A
-    recorded None of a :data:`NEVER_METRICS` time is infinite (it never settled)."""
+    recorded None of a :data:`NEVER_METRICS` time (or of an entry of a table of them, such as
+    ``sta.t_converged.x``) is infinite (it never came)."""
     v: Any = metrics[case]
     keys = metric.split(".")
     for key in keys[:-1]:
         v = v.get(key) if isinstance(v, dict) else None
     if isinstance(v, dict) and keys[-1] in v and v[keys[-1]] is None and \
-            keys[-1].startswith(NEVER_METRICS):
+            NEVER_METRICS.intersection(keys[-2:]):
         return math.inf
     v = v.get(keys[-1]) if isinstance(v, dict) else None
     return float(v) if isinstance(v, (int, float)) and v is not None else None

@@ -28,6 +28,7 @@ __all__ = [
     "tracking_metrics",
     "state_settling",
     "settling_time",
+    "NEVER_SETTLED",
 ]
 
 #: ||P||_2 above which the Riccati state is declared to have escaped (finite escape time).
@@ -293,6 +294,11 @@ def integrate_rk4(
                 zs.append(z.copy())
     return Trajectory(np.array(ts), np.array(zs), status, t_event, event, method=f"RK4 dt={dt:g}",
                       nfev=4 * len(ts))
+
+
+#: The metrics of :func:`tracking_metrics` and :func:`state_settling` that are None when the
+#: error never settled within the horizon (a claim reads them as infinite, not as missing).
+NEVER_SETTLED = ("settling_time_s", "settling_time_claim_states_s")
 
 
 def tracking_metrics(

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from modelgen.codegen.controllers import symbolic_functions
-from modelgen.controllers.neuro_fuzzy import NeuroFuzzyController
+from modelgen.controllers.neuro_fuzzy import NEVER_CONVERGED, NeuroFuzzyController
 from modelgen.controllers.scenario import load_scenario
 from modelgen.errors import ModelgenError
 from modelgen.verify.closed_loop import ReferenceBackend
@@ -111,6 +111,7 @@ def test_sta_metrics_read_convergence_and_chattering(controllers):
     after = err[t >= 0.25]
     assert m["chattering_rms"]["x"] == pytest.approx(math.sqrt(np.mean(after**2)))
     assert m["t_converged_max"] == 0.25
+    assert set(m) & set(NEVER_CONVERGED) == {"t_converged", "t_converged_max"}  # declared
     assert m["max_acceleration"]["x"] == pytest.approx(1.0, abs=1e-3)  # max |cos t| on [0, 1]
 
 

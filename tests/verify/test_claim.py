@@ -3,7 +3,11 @@ read on is reported as not checked (a failed check), never passed silently."""
 
 from __future__ import annotations
 
-from modelgen.verify.runner import ABOUT_FACTOR, claim_verdict
+import numpy as np
+
+from modelgen.controllers.neuro_fuzzy import NEVER_CONVERGED
+from modelgen.verify.runner import ABOUT_FACTOR, NEVER_METRICS, claim_verdict
+from modelgen.verify.simulate import NEVER_SETTLED, state_settling, tracking_metrics
 
 FAST = {"text": "A needs about 2 s", "cases": ["fast"], "about_s": 2.0, "more_than_s": None}
 SLOW = {"text": "B needs more than 7 s", "cases": ["slow"], "about_s": None, "more_than_s": 7.0}
@@ -66,3 +70,24 @@ def test_a_time_that_never_came_is_read_as_infinite_not_as_missing():
     # an absent metric is still not checked
     v = claim_verdict(claims, {"nf": {"by_state": {"x": {}}}})
     assert v["overall"].startswith("NOT CHECKED")
+
+
+def test_a_never_time_in_a_per_channel_table_is_read_as_infinite_too():
+    claims = {"metric": [{"text": "the x estimate converges", "cases": ["nf"],
+                          "metric": "sta.t_converged.x", "below": 0.0125, "above": None}]}
+    v = claim_verdict(claims, {"nf": {"sta": {"t_converged": {"x": None}}}})
+    assert v["overall"] == "REFUTED" and "sta.t_converged.x = never" in v["verdict"]
+    # a None of a metric that is not a time is missing, not infinite
+    claims["metric"][0]["metric"] = "sta.chattering_rms.x"
+    v = claim_verdict(claims, {"nf": {"sta": {"chattering_rms": {"x": None}}}})
+    assert v["overall"].startswith("NOT CHECKED")
+
+
+def test_the_never_settled_declaration_names_what_the_settling_metrics_record():
+    t = np.linspace(0.0, 1.0, 11)
+    err = np.ones((11, 2))  # never settles
+    recorded = {**tracking_metrics(t, err, np.zeros((11, 1)), np.zeros(0), 0.02, [0]),
+                **state_settling(t, err[:, 0], np.zeros(11), 0.02)}
+    assert set(NEVER_SETTLED) <= set(recorded)
+    assert all(recorded[k] is None for k in NEVER_SETTLED)
+    assert NEVER_METRICS >= set(NEVER_SETTLED) | set(NEVER_CONVERGED)
