@@ -869,7 +869,8 @@ def claim_verdict(claims: dict, metrics: dict, skipped: dict | None = None) -> d
     reading of the claim; a ``compare`` part when ``better``'s metric is lower than each of
     ``than``'s. ``established`` is False,
     and the verdict says ``NOT CHECKED``, when a named case was not simulated: verification
-    reports what it could not check instead of passing it.
+    reports what it could not check instead of passing it. The prose names the states and the
+    band (and the looser bands' settling times) only when there are settling parts.
     """
     key = "settling_time_claim_states_s" if claims.get("states") else "settling_time_s"
     states = ", ".join(claims.get("states") or ["all states"])
@@ -890,10 +891,12 @@ def claim_verdict(claims: dict, metrics: dict, skipped: dict | None = None) -> d
         overall = f"NOT CONFIRMED (holds: {'; '.join(held)}; does not hold: {'; '.join(failed)})"
     else:
         overall = "REFUTED"
-    parts = [f"on {states}, 2 % band"] + [text for _, _, text in results]
+    # the band and the states are those of the settling parts: say them only for those
+    settles = bool(claims.get("settling"))
+    parts = [f"on {states}, 2 % band"] * settles + [text for _, _, text in results]
     bands = {k: m.get("settling_claim_states_by_band_s") for k, m in metrics.items()
              if m.get("settling_claim_states_by_band_s")}
-    if bands:
+    if bands and settles:
         parts.append("looser bands (settling time in s per band): " + "; ".join(
             f"{k} " + ", ".join(f"{b} {_fmt(v)}" for b, v in bb.items())
             for k, bb in bands.items()))

@@ -91,3 +91,17 @@ def test_the_never_settled_declaration_names_what_the_settling_metrics_record():
     assert set(NEVER_SETTLED) <= set(recorded)
     assert all(recorded[k] is None for k in NEVER_SETTLED)
     assert NEVER_METRICS >= set(NEVER_SETTLED) | set(NEVER_CONVERGED)
+
+
+def test_the_band_and_states_phrase_goes_with_settling_claims_only():
+    settling = claim_verdict(CLAIMS, _metrics(1.9, 8.0))["verdict"]
+    assert "on p, q, 2 % band" in settling
+    metric_only = {"states": ["x", "z"], "metric": [
+        {"text": "x is near zero", "cases": ["fast"], "metric": "peak_error_x_late", "below": 0.1,
+         "above": None}]}  # fmt: skip
+    fast = {"peak_error_x_late": 0.05, "final_error": 0.1,
+            "settling_claim_states_by_band_s": {"2%": None, "5%": 1.0}}  # fmt: skip
+    v = claim_verdict(metric_only, {"fast": fast})
+    assert v["overall"] == "CONFIRMED"
+    assert "band" not in v["verdict"] and "on x, z" not in v["verdict"]
+    assert "final ||Delta||: fast 0.1" in v["verdict"]
