@@ -151,9 +151,25 @@ def _point(fn, rng):
     return pt
 
 
+@pytest.fixture(scope="module")
+def references():
+    """``references(module, fns)``: each function's :func:`_reference` by name, built once
+    per module (the slow part: substituting and lambdifying the definitions) and shared by
+    the double and the float test of that module."""
+    cache: dict[str, dict] = {}
+
+    def get(module: str, fns) -> dict:
+        if module not in cache:
+            cache[module] = {fn.name: _reference(fn) for fn in fns}
+        return cache[module]
+
+    return get
+
+
 @pytest.mark.parametrize("precision", ["double", "float"])
 @pytest.mark.parametrize("module", MODULES)
-def test_c_agrees_with_numpy_and_the_symbolic_definition(built, module, precision, tmp_path):
+def test_c_agrees_with_numpy_and_the_symbolic_definition(built, references, module, precision,
+                                                         tmp_path):
     """Both compilers at the strict flags (float: plus -Wdouble-promotion -Wconversion)."""
     if precision == "float" and module.startswith("thesis_appD_"):
         # appendix D divides by det(G^T G + eps^2 |g_X|^2 I), ill-conditioned near the singular
@@ -171,7 +187,7 @@ def test_c_agrees_with_numpy_and_the_symbolic_definition(built, module, precisio
     mod = load_numpy_module(built / "controllers" / module / f"{module}.py")
     rng = np.random.default_rng(11)
     tol = 1e-12 if precision == "double" else 1e-5
-    refs = {fn.name: _reference(fn) for fn in fns}
+    refs = references(module, fns)
     for cc in ("gcc", "clang"):
         require_compiler(cc)
         lib = compile_c_module(src, module, fns, tmp_path / cc, compiler=cc, precision=precision)
