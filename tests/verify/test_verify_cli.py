@@ -41,15 +41,17 @@ def _verify_equivalence(gen: Path, tmp: Path) -> tuple[subprocess.CompletedProce
     return proc, json.loads(report.read_text())
 
 
-def test_verify_passes_on_freshly_generated_code(built, tmp_path):
-    proc, rep = _verify_equivalence(built, tmp_path)
+def test_verify_passes_on_freshly_generated_code(clean_run):
+    # the fresh build of the model and two controllers: one verify run serves this test and
+    # the committed controllers' one (the model's checks are the same in either build)
+    proc, rep = clean_run
     assert proc.returncode == 0, proc.stderr
     assert rep["passed"] is True
     ids = [c["id"] for c in rep["checks"]]
     for fn in ("rhs", "rhs_jac_x", "rhs_jac_u", "output"):
         assert f"equivalence/generated/auv_body_3dof.{fn}/c:gcc/double" in ids
         assert f"equivalence/generated/auv_body_3dof.{fn}/numpy/double" in ids
-    worst = max(e["worst_error"] for e in rep["equivalence"])
+    worst = max(e["worst_error"] for e in rep["equivalence"] if e["module"] == "auv_body_3dof")
     assert worst <= 1e-12
 
 
@@ -98,6 +100,12 @@ def built_with_controllers(tmp_path_factory) -> Path:
     return out
 
 
+@pytest.fixture(scope="module")
+def clean_run(built_with_controllers, tmp_path_factory):
+    """verify's equivalence phase on the untouched fresh build with controllers."""
+    return _verify_equivalence(built_with_controllers, tmp_path_factory.mktemp("clean"))
+
+
 def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old: str,
                         new: str, count: int = 1) -> Path:
     import shutil
@@ -111,8 +119,8 @@ def _corrupt_controller(built: Path, tmp: Path, module: str, filename: str, old:
     return gen
 
 
-def test_verify_checks_the_committed_controllers(built_with_controllers, tmp_path):
-    proc, rep = _verify_equivalence(built_with_controllers, tmp_path)
+def test_verify_checks_the_committed_controllers(clean_run):
+    proc, rep = clean_run
     assert proc.returncode == 0, proc.stderr
     ids = {c["id"] for c in rep["checks"]}
     for module in CONTROLLERS:
