@@ -465,7 +465,14 @@ def build_program(
     size = sum(tree_size(e, memo) for o in fn.outputs for e in o.flat)
     if size > REWRITE_LIMIT:
         return best
+    # A rewrite that left every output as it was (or as an earlier rewrite made it) compiles
+    # to the same program, which is never strictly better: it is not compiled again.
+    seen = [tuple(o.exprs for o in fn.outputs)]
     for candidate in _rewrites(fn):
+        key = tuple(o.exprs for o in candidate.outputs)
+        if key in seen:
+            continue
+        seen.append(key)
         prog = _build_program(candidate, reserved)
         if prog.op_count.total < best.op_count.total:
             best = Program(fn, prog.assignments, prog.stores, prog.used_inputs, prog.op_count,
