@@ -137,12 +137,20 @@ def build_targets() -> dict[str, ControllerRecipe]:
     return dict(sorted(out.items()))
 
 
+@lru_cache(maxsize=32)
+def _structure_context(scenario: str):
+    """One design context per scenario for the structure-only derivations, so that its cases
+    share what the context caches by content (appendix D's decomposition of the model, derived
+    once for both backstepping cases; the T-S model)."""
+    return _scenario(scenario).design_context()
+
+
 def _controller(recipe: ControllerRecipe, design: bool):
     from modelgen.controllers.registry import case_kind
 
     sc = _scenario(recipe.scenario)
     spec = sc.case(recipe.case)
-    context = sc.design_context()
+    context = sc.design_context() if design else _structure_context(recipe.scenario)
     try:
         return case_kind(spec.kind).from_case(spec.name, spec.fields, context, design=design)
     except ModelgenError as err:
