@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 from enum import StrEnum
 
 import sympy as sp
-from sympy.printing.repr import ReprPrinter
 
 from modelgen.errors import ModelgenError
+from modelgen.model.model import MemoisedRepr
 
 __all__ = ["Layout", "Argument", "Output", "SymbolicFunction", "INTERMEDIATE_PREFIX"]
 
@@ -37,24 +37,6 @@ __all__ = ["Layout", "Argument", "Output", "SymbolicFunction", "INTERMEDIATE_PRE
 INTERMEDIATE_PREFIX = "_mg"
 
 _IDENT = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-
-
-class _SharedRepr(ReprPrinter):
-    """``sympy.srepr`` with every distinct compound subexpression printed once: the same text,
-    but a walk of the expression DAG instead of its tree (a Jacobian repeats its subtrees, and
-    sorting the terms of every occurrence of a sum took seconds of a cold build)."""
-
-    def __init__(self) -> None:
-        super().__init__()
-        self._memo: dict[sp.Basic, str] = {}
-
-    def _print(self, expr, **kwargs) -> str:
-        if kwargs or not isinstance(expr, sp.Basic) or expr.is_Atom:
-            return super()._print(expr, **kwargs)
-        text = self._memo.get(expr)
-        if text is None:
-            text = self._memo[expr] = super()._print(expr)
-        return text
 
 
 def check_identifier(name: str, what: str) -> None:
@@ -337,7 +319,9 @@ class SymbolicFunction:
     @property
     def content_hash(self) -> str:
         """SHA-256 of the function's complete definition (names, layouts, expressions, doc)."""
-        srepr = _SharedRepr().doprint  # one memo: the outputs share the intermediates' terms
+        # srepr's text, each distinct subexpression printed once (a Jacobian repeats subtrees;
+        # sorting the terms of every occurrence took seconds of a cold build); one memo for all
+        srepr = MemoisedRepr().doprint
         parts = [self.name, self.doc]
         for a in self.inputs:
             parts += [a.name, a.layout.value, repr(a.shape), srepr(a.symbols), a.doc]

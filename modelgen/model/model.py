@@ -98,7 +98,7 @@ def affine_split(
     return sp.ImmutableMatrix(f), G, E
 
 
-class _MemoisedRepr(ReprPrinter):
+class MemoisedRepr(ReprPrinter):
     """``sympy.srepr`` in time linear in the expression DAG rather than the tree.
 
     fossen_6dof's tree repeats large shared subexpressions: plain srepr takes seconds there.
@@ -236,7 +236,7 @@ class Model:
     @cached_property
     def content_hash(self) -> str:
         """A SHA-256 of the model's mathematics and ordering (stable across runs and machines)."""
-        printer = _MemoisedRepr()
+        printer = MemoisedRepr()
         parts = [
             self.name,
             repr([s.name for s in self.states]),

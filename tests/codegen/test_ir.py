@@ -385,3 +385,17 @@ def test_riccati_kernel_loops_have_two_lanes_per_iteration_and_store_every_entry
                 continue
             assert owner[idx] == row_start[i] - i, (i, idx)
     assert set(owner) | stored == set(range(n_packed))
+
+
+@pytest.mark.parametrize("expr", [a * b + a * c, a * (b + c) ** 2 - a * b, sp.sin(a) * b + c])
+def test_build_program_keeps_the_fewest_operations_of_the_rewrites(expr):
+    """The rewrite search compiles the unrewritten function and every distinct rewrite and
+    keeps the first with the fewest operations: skipping rewrites that changed nothing never
+    changes which program that is."""
+    from modelgen.codegen.program import RESERVED, _build_program, _rewrites
+
+    fn = _fn(expr)
+    progs = [_build_program(f, RESERVED) for f in [fn, *_rewrites(fn)]]
+    best = min(progs, key=lambda p: p.op_count.total)  # min keeps the first of equals
+    prog = build_program(fn)
+    assert (prog.assignments, prog.stores) == (best.assignments, best.stores)

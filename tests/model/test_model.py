@@ -79,3 +79,22 @@ def test_inputs_may_not_appear_in_f():
             sp.Matrix([x]),
             ("y",),
         )
+
+
+def test_memoised_repr_prints_what_srepr_prints():
+    """The content hashes (written into every generated header) print expressions with
+    MemoisedRepr: its text must be srepr's, also where equal-looking leaves differ (an Integer
+    and a Float, a real and a plain symbol, two precisions) and subtrees repeat."""
+    from modelgen.model.model import MemoisedRepr
+
+    x, y = sp.symbols("x y", real=True)
+    shared = sp.sin(x * y + 2) / (x - sp.Rational(1, 3))
+    exprs = [
+        shared**2 + shared * sp.cos(shared) + x,
+        sp.Float(2.0) * x + 2 * y + sp.Float("2.0", 30) * x * y,
+        sp.Symbol("x") + x,
+        sp.ImmutableMatrix([[shared, shared + 1], [x, sp.Integer(0)]]),
+    ]
+    printer = MemoisedRepr()  # one memo across all of them, as content_hash uses it
+    for e in exprs:
+        assert printer.doprint(e) == sp.srepr(e)
