@@ -54,6 +54,48 @@ def check_denominators(
             raise ModelgenError(f"{what}: the denominator {den} is zero at {shown}")
 
 
+def _free_symbols(e: sp.Basic, memo: dict[sp.Basic, frozenset]) -> frozenset:
+    """``e.free_symbols``, each distinct sum, product and power visited once (those three do not
+    override Basic's union over the arguments)."""
+    found = memo.get(e)
+    if found is None:
+        if isinstance(e, (sp.Add, sp.Mul, sp.Pow)):
+            found = frozenset().union(*(_free_symbols(a, memo) for a in e.args))
+        else:
+            found = frozenset(e.free_symbols)
+        memo[e] = found
+    return found
+
+
+def _derivative(e: sp.Expr, v: sp.Symbol, memo: dict, free: dict) -> sp.Expr:
+    """``e.diff(v)``, built as sympy builds it (a zero where ``v`` does not occur, the sum rule
+    of ``Add._eval_derivative``, the Leibniz rule of ``Mul._eval_derivative_n_times``, sympy's
+    own ``diff`` at every other node), without sympy's walk over the whole subtree's free
+    symbols at every level: fossen_6dof's acceleration trees made that the slowest step of
+    deriving the model. ``memo`` is per ``v``; ``free`` is shared."""
+    from sympy.ntheory.multinomial import multinomial_coefficients_iterator
+
+    found = memo.get(e)
+    if found is not None:
+        return found
+    if v not in _free_symbols(e, free):
+        found = sp.S.Zero
+    elif isinstance(e, sp.Add):
+        found = e.func(*[_derivative(a, v, memo, free) for a in e.args])
+    elif isinstance(e, sp.Mul):
+        args = e.args
+        terms = []
+        for kvals, c in multinomial_coefficients_iterator(len(args), 1):
+            factors = [_derivative(a, v, memo, free) if k else a
+                       for k, a in zip(kvals, args, strict=False)]  # as sympy zips them
+            terms.append(c * sp.Mul(*factors))
+        found = sp.Add(*terms)
+    else:
+        found = e.diff(v)
+    memo[e] = found
+    return found
+
+
 def affine_split(
     rhs: sp.MatrixBase,
     states: Sequence[sp.Symbol],
@@ -68,6 +110,7 @@ def affine_split(
     """
     n = len(states)
     acting = set(inputs) | set(disturbances)
+    free: dict[sp.Basic, frozenset] = {}
 
     def error(i: int, reason: str) -> Exception:
         if fail is not None:
@@ -77,7 +120,9 @@ def affine_split(
     def jacobian(variables: Sequence[sp.Symbol], label: str) -> sp.ImmutableMatrix:
         if not variables:
             return sp.ImmutableMatrix.zeros(n, 0)
-        J = sp.Matrix(rhs.jacobian(list(variables)))
+        memos: dict[sp.Symbol, dict] = {v: {} for v in variables}  # rows share subtrees
+        J = sp.Matrix(n, len(variables), [_derivative(rhs[i], v, memos[v], free)
+                                          for i in range(n) for v in variables])
         for i in range(n):
             for j, var in enumerate(variables):
                 entry = J[i, j]

@@ -98,3 +98,25 @@ def test_memoised_repr_prints_what_srepr_prints():
     printer = MemoisedRepr()  # one memo across all of them, as content_hash uses it
     for e in exprs:
         assert printer.doprint(e) == sp.srepr(e)
+
+
+def test_affine_split_derivative_is_sympys_diff():
+    """affine_split differentiates with its own walk (sympy's re-walks every subtree's free
+    symbols at every level): the result must be sympy's diff, expression for expression, on
+    shared subtrees, float coefficients, products of several factors, powers and functions,
+    also where the variable sits inside a function (a non-affine entry)."""
+    from modelgen.model.model import _derivative
+
+    x, y, u, w = sp.symbols("x y u w", real=True)
+    shared = sp.cos(x) * (y + sp.Float(0.25)) / (x**2 + 1)
+    exprs = [
+        shared * u + shared * (2 * u - w) + sp.sin(y) * shared**2 * w,
+        sp.Float(1.5) * x * y * u * w + 3 * (u + x) * (w - y) * (u - 2),
+        sp.Abs(u) * x + sp.sqrt(u**2 + y) + sp.exp(u * x) * sp.tanh(w),
+        (u + w) ** 3 / (x - sp.Rational(1, 3)) + x,
+    ]
+    free: dict = {}
+    for v in (u, w, x):
+        memo: dict = {}
+        for e in exprs:
+            assert sp.srepr(_derivative(e, v, memo, free)) == sp.srepr(e.diff(v))
