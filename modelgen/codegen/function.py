@@ -29,6 +29,7 @@ from enum import StrEnum
 import sympy as sp
 
 from modelgen.errors import ModelgenError
+from modelgen.model.model import MemoisedRepr
 
 __all__ = ["Layout", "Argument", "Output", "SymbolicFunction", "INTERMEDIATE_PREFIX"]
 
@@ -320,13 +321,16 @@ class SymbolicFunction:
     @property
     def content_hash(self) -> str:
         """SHA-256 of the function's complete definition (names, layouts, expressions, doc)."""
+        # srepr's text, each distinct subexpression printed once (a Jacobian repeats subtrees;
+        # sorting the terms of every occurrence took seconds of a cold build); one memo for all
+        srepr = MemoisedRepr().doprint
         parts = [self.name, self.doc]
         for a in self.inputs:
-            parts += [a.name, a.layout.value, repr(a.shape), sp.srepr(a.symbols), a.doc]
+            parts += [a.name, a.layout.value, repr(a.shape), srepr(a.symbols), a.doc]
         for s, e in self.intermediates:
-            parts += [s.name, sp.srepr(e)]
+            parts += [s.name, srepr(e)]
         for o in self.outputs:
-            parts += [o.name, o.layout.value, repr(o.shape), sp.srepr(o.exprs), o.doc]
+            parts += [o.name, o.layout.value, repr(o.shape), srepr(o.exprs), o.doc]
             parts += list(o.element_names)
         return hashlib.sha256("\n".join(parts).encode()).hexdigest()
 

@@ -353,3 +353,17 @@ def test_a_tangent_beside_its_sine_and_cosine_is_their_quotient(tmp_path):
     v = np.array([0.7, -1.3, 2.1])
     expected = np.tan(v[0]) * v[1] + np.sin(v[0]) + np.cos(v[0]) * v[2]
     assert np.isclose(mod.f(v)[0], expected, rtol=1e-14)
+
+
+@pytest.mark.parametrize("expr", [a * b + a * c, a * (b + c) ** 2 - a * b, sp.sin(a) * b + c])
+def test_build_program_keeps_the_fewest_operations_of_the_rewrites(expr):
+    """The rewrite search compiles the unrewritten function and every distinct rewrite and
+    keeps the first with the fewest operations: skipping rewrites that changed nothing never
+    changes which program that is."""
+    from modelgen.codegen.program import RESERVED, _build_program, _rewrites
+
+    fn = _fn(expr)
+    progs = [_build_program(f, RESERVED) for f in [fn, *_rewrites(fn)]]
+    best = min(progs, key=lambda p: p.op_count.total)  # min keeps the first of equals
+    prog = build_program(fn)
+    assert (prog.assignments, prog.stores) == (best.assignments, best.stores)
