@@ -93,8 +93,8 @@ class PreparedParams:
         names = {s: sp.Symbol(f"k[{j}]") for j, (s, _) in enumerate(self.entries)}
         out = []
         for j, (_, e) in enumerate(self.entries):
-            text = sp.sstr(e.xreplace(names))
-            if len(text) > _DOC_LIMIT:
+            text = _short_text(e.xreplace(names))
+            if text is None:
                 text = f"an expression of {sp.count_ops(e)} operations of p (see prepare)"
             out.append(f"k[{j}] = {text}")
         return out
@@ -106,8 +106,8 @@ class PreparedParams:
         for _, e in self.entries:
             for node in sp.preorder_traversal(e):
                 if isinstance(node, sp.Pow) and node.exp.is_negative:
-                    text = sp.sstr(node.base.xreplace(names))
-                    found.setdefault(f"{text} = 0" if len(text) <= _DOC_LIMIT
+                    text = _short_text(node.base.xreplace(names))
+                    found.setdefault(f"{text} = 0" if text is not None
                                      else f"a denominator of {sp.count_ops(node.base)} "
                                           "operations = 0", None)  # fmt: skip
                 elif isinstance(node, (sp.log, sp.asin, sp.acos)) or (
@@ -115,6 +115,26 @@ class PreparedParams:
                 ):
                     found.setdefault(f"{sp.sstr(node.xreplace(names))} off its domain", None)
         return list(found)
+
+
+def _short_text(e: sp.Expr) -> str | None:
+    """``sstr(e)`` when it has at most :data:`_DOC_LIMIT` characters, else None. Every leaf of
+    the tree prints at least one character, so a tree of more leaves than that is long without
+    printing it (fossen_6dof's entries have thousands)."""
+    if _leaves(e, {}) > _DOC_LIMIT:
+        return None
+    text = sp.sstr(e)
+    return text if len(text) <= _DOC_LIMIT else None
+
+
+def _leaves(e: sp.Basic, memo: dict) -> int:
+    """The number of leaves of ``e`` as a tree, counted on its DAG."""
+    if not e.args:
+        return 1
+    hit = memo.get(e)
+    if hit is None:
+        hit = memo[e] = sum(_leaves(a, memo) for a in e.args)
+    return hit
 
 
 class _Hoister:
