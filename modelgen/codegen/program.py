@@ -442,8 +442,16 @@ def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
     args = [list(a.flat) for a in fn.inputs]
     order = [s for a in (args[:-1] if len(args) > 1 else args) for s in a]
 
+    factored: dict[sp.Expr, sp.Expr] = {}  # shared: collect often leaves an entry as it is
+
+    def factor(e: sp.Expr) -> sp.Expr:
+        hit = factored.get(e)
+        if hit is None:
+            hit = factored[e] = sp.factor_terms(e)
+        return hit
+
     def collect_factor(e: sp.Expr) -> sp.Expr:
-        return sp.factor_terms(sp.collect(e, order))
+        return factor(sp.collect(e, order))
 
     def rewrite(transform) -> SymbolicFunction:
         memo: dict[sp.Expr, sp.Expr] = {}
@@ -460,7 +468,7 @@ def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
             outs.append(Output(o.name, M, o.layout, o.doc, o.element_names))
         return replace(fn, outputs=tuple(outs))
 
-    return [rewrite(sp.factor_terms), rewrite(collect_factor)]
+    return [rewrite(factor), rewrite(collect_factor)]
 
 
 def build_program(
