@@ -89,9 +89,11 @@ class ControllerRecipe:
         """The module name: ``<scenario>_<case module or name>`` in C identifier form."""
         from modelgen.controllers.scenario import module_name
 
-        sc = _scenario(self.scenario)
-        spec = sc.case(self.case)
-        return module_name(sc.name, spec.module or spec.name)
+        title, cases = _scenario_cases(self.scenario)
+        spec = next((c for c in cases if c.name == self.case), None)
+        if spec is None:  # the full load names the known cases
+            spec = self.spec()
+        return module_name(title, spec.module or spec.name)
 
     @property
     def origin(self) -> str:
@@ -106,7 +108,16 @@ class ControllerRecipe:
 
     def scenario_hash(self) -> str:
         """SHA-256 of the scenario file (part of a build's cache key)."""
-        return hashlib.sha256(_scenario(self.scenario).path.read_bytes()).hexdigest()
+        from modelgen.controllers.scenario import scenario_path
+
+        return hashlib.sha256(scenario_path(self.scenario).read_bytes()).hexdigest()
+
+
+@lru_cache(maxsize=32)
+def _scenario_cases(name: str):
+    from modelgen.controllers.scenario import scenario_cases
+
+    return scenario_cases(name)
 
 
 @lru_cache(maxsize=32)
@@ -126,14 +137,17 @@ def recipe_for(scenario: str, case: str) -> ControllerRecipe:
 def build_targets() -> dict[str, ControllerRecipe]:
     """The controller modules ``modelgen build`` generates: module name -> recipe of the first
     ``build = true`` case that uses it, over the shipped scenarios."""
-    from modelgen.controllers.scenario import scenario_names
+    from modelgen.controllers.scenario import module_name, scenario_names
 
     out: dict[str, ControllerRecipe] = {}
     for name in scenario_names():
-        for spec in _scenario(name).cases:
+        # the cases only: deriving every scenario's model here would cost a no-change rebuild
+        # most of its time (a module rendered loads its scenario in full)
+        title, cases = _scenario_cases(name)
+        for spec in cases:
             if spec.build:
-                recipe = ControllerRecipe(name, spec.name)
-                out.setdefault(recipe.module, recipe)
+                module = module_name(title, spec.module or spec.name)
+                out.setdefault(module, ControllerRecipe(name, spec.name))
     return dict(sorted(out.items()))
 
 

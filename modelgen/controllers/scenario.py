@@ -567,6 +567,18 @@ def _check_fuzzy(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> No
             )
 
 
+def scenario_cases(name_or_path: str | Path) -> tuple[str, tuple[CaseSpec, ...]]:
+    """A scenario's name and its cases, validated as :func:`load_scenario` validates them, without
+    deriving its model or checking the rest (what a build needs to list its modules; a case
+    rendered is loaded in full)."""
+    path = scenario_path(name_or_path)
+    raw = _read(path)
+    try:
+        return _sections(raw)["scenario"]["name"], _cases(raw["case"])
+    except (SchemaError, ModelgenError) as err:
+        raise ModelgenError(f"{path.name}: {err}") from None
+
+
 def load_scenario(name_or_path: str | Path) -> Scenario:
     """Load and strictly validate a scenario by shipped name or path."""
     from modelgen.model.catalog import get_model, model_names

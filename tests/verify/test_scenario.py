@@ -164,3 +164,24 @@ def test_a_bad_reference_state_list_names_the_field(tmp_path, old, new, message)
     path = _appd_variant(tmp_path, old, new)
     with pytest.raises(ModelgenError, match="thesis-appD.toml: " + message):
         load_scenario(path)
+
+
+def test_a_build_lists_the_cases_without_deriving_the_model(monkeypatch):
+    """scenario_cases validates the cases as load_scenario does (the same CaseSpec values) and
+    derives no model: a no-change rebuild lists its controller modules from it."""
+    import modelgen.model.catalog as catalog
+    from modelgen.controllers.scenario import scenario_cases
+
+    full = {n: load_scenario(n) for n in scenario_names()}
+
+    def no_model(*_args, **_kw):
+        raise AssertionError("scenario_cases derived a model")
+
+    monkeypatch.setattr(catalog, "get_model", no_model)
+    for name, sc in full.items():
+        title, cases = scenario_cases(name)
+        assert title == sc.name and len(cases) == len(sc.cases)
+        for got, want in zip(cases, sc.cases, strict=True):
+            assert (got.name, got.kind, got.build, got.module) == \
+                (want.name, want.kind, want.build, want.module)
+            assert repr(got.fields) == repr(want.fields)
