@@ -589,6 +589,18 @@ def _nocheck_fields(nc: list[float], nc_ir, cs: list[float]) -> dict:
     }
 
 
+def _paired_rounds(a, b, rounds: int = 9) -> tuple[list[float], list[float]]:
+    """Seconds of ``a()`` and ``b()`` in ``rounds`` rounds, the two back to back in each (as
+    the C rows: the load that drifts between rounds falls on both)."""
+    ta, tb = [], []
+    for _ in range(rounds):
+        for fn, out in ((a, ta), (b, tb)):
+            t0 = time.perf_counter()
+            fn()
+            out.append(time.perf_counter() - t0)
+    return ta, tb
+
+
 def _best(fn, repeat: int = 9) -> float:
     times = []
     for _ in range(repeat):
@@ -631,8 +643,8 @@ def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
     n_single = 200
     single_gen = _best(lambda: [gen_call(**point) for _ in range(n_single)]) / n_single
     single_lam = _best(lambda: [lam_call(point) for _ in range(n_single)]) / n_single
-    batch_gen = _best(lambda: gen_call(**batch))
-    batch_lam = _best(lambda: lam_call(batch))
+    gen_rounds, lam_rounds = _paired_rounds(lambda: gen_call(**batch), lambda: lam_call(batch))
+    batch_gen, batch_lam = min(gen_rounds), min(lam_rounds)
     batch_raw = _best(lambda: lam_raw(batch))
     print(f"  numpy {name}: batch {batch_gen*1e3:.2f} ms vs {batch_lam*1e3:.2f} ms",
           file=sys.stderr)  # fmt: skip
@@ -641,7 +653,8 @@ def _numpy_case(name: str, tmp: Path, rng: np.random.Generator) -> dict:
         "lambdify_call_us": round(single_lam * 1e6, 2),
         "generated_batch_ms": round(batch_gen * 1e3, 3),
         "lambdify_batch_ms": round(batch_lam * 1e3, 3),
-        "batch_ratio": round(batch_gen / batch_lam, 3),
+        "batch_ratio": _median_ratio(gen_rounds, lam_rounds),
+        "batch_p_slower": round(_slower(gen_rounds, lam_rounds), 4),
         "lambdify_unstacked_batch_ms": round(batch_raw * 1e3, 3),
         "lambdify_setup_s": round(lam_setup, 3),
     }
@@ -767,7 +780,10 @@ def targets(result: dict) -> dict[str, dict]:
             out["riccati_ir_vs_casadi<=0.5"] = {"met": ric["ir_ratio"] <= 0.5,
                                                 "detail": f"Ir ratio {ric['ir_ratio']}"}
     if result["numpy"]:
-        slow = sorted(k for k, v in result["numpy"].items() if v["batch_ratio"] > 1.0)
+        # the C rows' rule: slower only when the median paired ratio is above 1 and
+        # significantly so (a 0.1 ms batch scatters by a few per cent)
+        slow = sorted(k for k, v in result["numpy"].items() if v["batch_ratio"] > 1.0
+                      and v.get("batch_p_slower", 0.0) < ALPHA)  # fmt: skip
         out["numpy_10k_vs_lambdify<=1"] = {"met": not slow,
                                            "detail": "slower: " + (", ".join(slow) or "none")}
     build = result["build_s"]

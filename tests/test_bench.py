@@ -59,6 +59,10 @@ def test_targets_follow_the_documented_rules():
     assert t["riccati_time_vs_casadi<=0.5"]["met"] is True
     assert t["riccati_ir_vs_casadi<=0.5"]["met"] is True
     assert t["numpy_10k_vs_lambdify<=1"]["met"] is False
+    # the C rows' rule: a numpy batch above 1 but not significantly so is not slower
+    result["numpy"]["b_rhs"]["batch_p_slower"] = 0.3
+    assert bench.targets(result)["numpy_10k_vs_lambdify<=1"]["met"] is True
+    result["numpy"]["b_rhs"]["batch_p_slower"] = 0.01
     assert t["catalog_build<15s"]["met"] is False and t["no_change_rebuild<3s"]["met"] is True
     # geometric mean of 1.2, ~1, 1/1.2 and 0.45: below 1, above 0.65
     gm = t["c_time_geometric_mean<=0.65"]
