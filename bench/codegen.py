@@ -751,11 +751,16 @@ def targets(result: dict) -> dict[str, dict]:
                        f"{len(at_floor)} functions within 20 % of their floor: "
                        + (", ".join(at_floor) or "none"))
         out["c_time_geometric_mean<=0.65"] = {"met": gm <= 0.65, "detail": detail}
-        baked = [v["baked"]["ratio"] for v in every.values() if "baked" in v]
+        baked = {k: v["baked"] for k, v in every.items() if "baked" in v}
         if baked:
-            # not one of the targets: the baked build's second column, for information
-            out["ours:baked_c_time_geometric_mean"] = {
-                "met": None, "detail": f"{_geomean(baked):.3f} over {len(baked)} functions"}
+            # the second column: the baked build against CasADi on the same constants,
+            # by the first column's rule
+            slow = sorted(k for k, b in baked.items() if b["ratio"] > 1 and b["p_slower"] < ALPHA)
+            gmb = _geomean([b["ratio"] for b in baked.values()])
+            out["baked_c_time_vs_casadi<=1"] = {
+                "met": not slow,
+                "detail": "slower: " + (", ".join(slow) or "none")
+                + f"; geometric mean {gmb:.3f} over {len(baked)} functions"}
     six = every.get(FOSSEN_RHS)
     if six:
         # judged like the Riccati RHS: above 0.3 of CasADi's time only if significantly
