@@ -406,9 +406,10 @@ def libm_floor_function(fn):
         calls.update(dict.fromkeys(sorted(e.atoms(*LIBM_CALLS), key=sp.default_sort_key)))
     if not calls:
         return None
-    inter = dict(fn.intermediates)
-    total = sp.Add(*calls).xreplace(inter) if inter else sp.Add(*calls)
-    return SymbolicFunction("libm_floor", fn.inputs, (Output("out", sp.Matrix([total])),))
+    # the intermediates kept as definitions (a call's argument may name one, which may name an
+    # earlier one); the program computes only those the calls need
+    return SymbolicFunction("libm_floor", fn.inputs, (Output("out", sp.Matrix([sp.Add(*calls)])),),
+                            intermediates=fn.intermediates)
 
 
 def _floor_cases(workdir: Path, tag: str, fn, inputs, out_size: int) -> dict:
@@ -422,6 +423,14 @@ def _floor_cases(workdir: Path, tag: str, fn, inputs, out_size: int) -> dict:
     return cases
 
 
+def _write_c_sources(work: Path, model) -> None:
+    """The model's generated C header and source (as ``modelgen build`` renders them) in
+    ``work``, beside the harnesses."""
+    for rel, text in render_model(model).files.items():
+        if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
+            (work / Path(rel).name).write_text(text)
+
+
 def _baked_model(model):
     """The model with the benchmark's parameter values folded in as constants (the baked build
     of ``modelgen build --bake-params``, with the values the runtime rows use)."""
@@ -433,9 +442,7 @@ def _baked_model(model):
 def _bench_baked(work: Path, model, names, inputs, use_callgrind: bool) -> dict:
     """``{function: row}`` of the baked build against CasADi on the same baked expressions."""
     baked = _baked_model(model)
-    for rel, text in render_model(baked).files.items():
-        if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
-            (work / Path(rel).name).write_text(text)
+    _write_c_sources(work, baked)
     fns = {f.name: f for f in model_functions(baked, names)}
     cas, _ = _casadi_model_functions(baked, fns)
     contexts = _model_c_contexts(fns)
@@ -459,10 +466,7 @@ def bench_c(models, use_callgrind: bool, baked: bool = True) -> dict:
         work = Path(tmp)
         for name in models:  # an empty list: the Riccati RHS only
             model = get_model(name)
-            out = render_model(model)
-            for rel, text in out.files.items():
-                if rel.endswith((".c", ".h")) and not rel.endswith("main.c"):
-                    (work / Path(rel).name).write_text(text)
+            _write_c_sources(work, model)
             fns = {f.name: f for f in model_functions(
                 model, [f for f in ("rhs", "rhs_jac_x", "rhs_jac_u") if f != "rhs_jac_u"
                         or model.inputs])}  # fmt: skip

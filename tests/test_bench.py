@@ -124,6 +124,18 @@ def test_libm_floor_is_the_calls_of_the_function_alone():
     assert expr == sp.sin(b) + sp.exp(a)  # the calls, none of the arithmetic around them
     assert bench.libm_floor_function(SymbolicFunction(
         "g", (Argument.vector("x", (a, b)),), (Output("o", sp.Matrix([a * b])),))) is None
+    # a call whose argument is an intermediate defined through an earlier one
+    from modelgen.codegen import build_program
+    from modelgen.codegen.function import INTERMEDIATE_PREFIX
+
+    i1, i2 = sp.symbols(f"{INTERMEDIATE_PREFIX}i1 {INTERMEDIATE_PREFIX}i2", real=True)
+    chained = SymbolicFunction("h", (Argument.vector("x", (a, b)),),
+                               (Output("o", sp.Matrix([sp.cos(i2) * a])),),
+                               intermediates=((i1, a * b), (i2, i1 + 1)))
+    floor = bench.libm_floor_function(chained)
+    build_program(floor)  # every symbol defined
+    (value,) = floor.evaluate({"x": [0.3, 2.0]}, dps=20).values()
+    assert abs(float(value[0]) - float(sp.cos(sp.Float(0.3) * 2 + 1))) < 1e-15
 
 
 def test_riccati_kernel_bench_runs(tmp_path):

@@ -322,9 +322,12 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
     ctrl_outputs: dict[str, ModelOutput] = {}
     cached = []
     for (kind, arg, _), out in zip(jobs, outs, strict=True):
-        if kind == "model" and out.name in outputs:
+        if kind == "controller":
+            ctrl_outputs[arg] = out
+        elif out.name in outputs:
             raise ModelgenError(f"two of the requested models are named {out.name!r}")
-        (outputs if kind == "model" else ctrl_outputs)[out.name if kind == "model" else arg] = out
+        else:
+            outputs[out.name] = out
         if out.from_cache:
             cached.append(_label(kind, arg, out))
     return outputs, ctrl_outputs, cached, targets
