@@ -157,6 +157,7 @@ class Program:
     @property
     def has_division(self) -> bool:
         """True if the program divides or calls a function with a restricted domain."""
+
         def risky(e: sp.Expr) -> bool:
             for node in sp.preorder_traversal(e):
                 if isinstance(node, sp.Pow) and not (node.exp.is_Integer and node.exp > 0):
@@ -170,9 +171,7 @@ class Program:
         )
 
 
-def _emission_order(
-    roots: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]
-) -> list[sp.Symbol]:
+def _emission_order(roots: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -> list[sp.Symbol]:
     """Defined symbols needed by ``roots``, dependencies first, in deterministic DFS order."""
     order: list[sp.Symbol] = []
     done: set[sp.Symbol] = set()
@@ -249,7 +248,9 @@ def _reuse_negations(out_exprs: list[sp.Expr], defs: dict[sp.Symbol, sp.Expr]) -
     negated: dict[sp.Expr, sp.Expr] = {}
     for s in order:
         e = defs[s]
-        if isinstance(e, (sp.Add, sp.Mul)) and e not in negated:  # not the later of a pair
+        # not the later of a pair; and not ``s = -a`` (a symbol or number): ``s`` is an alias,
+        # inlined below, so ``a`` looked up as ``-s`` would name a deleted definition
+        if isinstance(e, (sp.Add, sp.Mul)) and e not in negated and not _is_negated_atom(e):
             negated.setdefault(-e, -s)
     if not negated:
         return out_exprs
@@ -333,7 +334,7 @@ def _factored(
     replacements, reduced = sp.cse(exprs, symbols=names, order="canonical")
     new_defs = dict(replacements)
     new_defs.update(zip(order, reduced[: len(order)], strict=True))
-    outs = list(reduced[len(order):])
+    outs = list(reduced[len(order) :])
     return _inline_trivial(outs, new_defs)
 
 
@@ -531,7 +532,7 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
     defs: dict[sp.Symbol, sp.Expr] = dict(replacements)
     for s, e in zip(inter_syms, reduced[: len(inter_syms)], strict=True):
         defs[s] = e
-    out_exprs = list(reduced[len(inter_syms):])
+    out_exprs = list(reduced[len(inter_syms) :])
 
     out_exprs, defs = _inline_trivial(out_exprs, defs)
     f_outs, f_defs = _factored(out_exprs, defs)
@@ -553,8 +554,9 @@ def _build_program(fn: SymbolicFunction, reserved: frozenset[str]) -> Program:
     assignments = tuple(Assignment(rename[s], defs[s].xreplace(rename)) for s in order)
 
     stores: list[Store] = []
-    computed_map = {(o, k): e.xreplace(rename) for (o, k, _), e in zip(computed, out_exprs,
-                                                                     strict=True)}
+    computed_map = {
+        (o, k): e.xreplace(rename) for (o, k, _), e in zip(computed, out_exprs, strict=True)
+    }
     for out in fn.outputs:
         for k in range(out.size):
             key = (out.name, k)

@@ -367,3 +367,24 @@ def test_build_program_keeps_the_fewest_operations_of_the_rewrites(expr):
     best = min(progs, key=lambda p: p.op_count.total)  # min keeps the first of equals
     prog = build_program(fn)
     assert (prog.assignments, prog.stores) == (best.assignments, best.stores)
+
+
+def test_an_unused_intermediate_negating_a_used_call_keeps_every_definition():
+    """A function's intermediates need not all be used (a Jacobian's, reused by a floor that
+    sums its calls): one that is only the negation of a call the outputs use (``d = -sin(a)``,
+    which cse writes ``-t`` for ``t = sin(a)``) is an alias; the call must not be rewritten as
+    ``-d`` once ``d`` is inlined away (the bench's libm floor of fossen_6dof_rhs_jac_x did)."""
+    d = sp.Symbol("_mgtestd0", real=True)
+    fn = SymbolicFunction(
+        "f",
+        (Argument.vector("v", (a, b, c)),),
+        (Output("out", sp.Matrix([sp.sin(a) + sp.cos(b) * c])),),
+        intermediates=((d, -sp.sin(a)),),
+    )
+    prog = build_program(fn)
+    values: dict = {}
+    for step in prog.assignments:  # each defined before use, from the inputs alone
+        assert step.expr.free_symbols <= {a, b, c} | set(values)
+        values[step.symbol] = step.expr.xreplace(values)
+    (store,) = prog.stores
+    assert sp.simplify(store.expr.xreplace(values) - fn.outputs[0].flat[0]) == 0
