@@ -1,7 +1,9 @@
 """Benchmark: exact ATmega2560 cycle counts of the generated C, on simavr.
 
     python bench/avr.py [--json FILE] [--models NAME ...] [--controllers NAME ...]
-                        [--functions NAME ...] [--no-firmware]
+                        [--functions NAME ...] [--no-firmware] [--quick]
+
+``--quick`` counts a few rows (:data:`QUICK_ROWS` and the firmware step), a smoke run for CI.
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
@@ -67,11 +69,17 @@ BUDGETS = {"step_rk4": 160_000, "lateral_step": 80_000, "riccati_rhs": 26_107}
 #: The chapter 6 lateral-vehicle steps held to the 80,000-cycle budget: section 6.6's firmware
 #: (the PD the thesis ran on the vehicle), section 6.5's neuro-fuzzy controller (simulation
 #: only in the thesis) and the appendix D backstepping controller (a stand-in).
-LATERAL = ("thesis_6_6_pd_step", "thesis_6_5_neuro_fuzzy_step_rk4",
-           "thesis_appD_backstepping_sta_step_rk4")
+LATERAL = (
+    "thesis_6_6_pd_step",
+    "thesis_6_5_neuro_fuzzy_step_rk4",
+    "thesis_appD_backstepping_sta_step_rk4",
+)
 FIRMWARE_MODULE = "thesis_6_6_pd"
 FIRMWARE_CASE = ("thesis-6.6", "pd_2d")
 RICCATI = ("thesis_3_5_rde_stable", "rhs_P")
+#: ``--quick``: these models, functions and controllers (and the firmware step), each counted
+#: exactly as in a full run.
+QUICK_ROWS = (["auv_lateral_2dof"], ["rhs"], ["thesis_3_5_rde_stable"])
 
 HARNESS = r"""
 #include <stdio.h>
@@ -264,7 +272,7 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
     err = 0.0
     start = 0
     for _, size in case.outputs if case.per_output else [("all", case.reference.size)]:
-        ref, got = case.reference[start:start + size], avr_out[start:start + size]
+        ref, got = case.reference[start : start + size], avr_out[start : start + size]
         start += size
         if size:
             scale = max(1.0, float(np.max(np.abs(ref))))
@@ -528,13 +536,19 @@ def step_floors(modules, ops: dict[str, int], integrator: str = "rk4") -> dict[s
             continue
         fns = controller_functions(recipe)
         progs = {p.name: p for p in _programs(module, fns)}
-        staged, _ = _staged(fns, list(progs.values()), st, method,
-                            CConfig(precision="float", target=MCU, integrator=integrator))
+        staged, _ = _staged(
+            fns,
+            list(progs.values()),
+            st,
+            method,
+            CConfig(precision="float", target=MCU, integrator=integrator),
+        )
         if staged is not None:
             runs = [staged.invariants, staged.first] + [staged.stage] * (method.stages - 1)
         else:
             runs = [progs[st["control"]]] + [progs[r["function"]] for r in st["rhs"]] * (
-                method.stages)
+                method.stages
+            )
         kinds = _kinds(runs)
         floor = sum(n * ops.get(k, 0) for k, n in kinds.items())
         out[f"{module}_step_{integrator}"] = {"staged": staged is not None, "ops": kinds,
@@ -571,7 +585,14 @@ def main() -> int:
     ap.add_argument("--controllers", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--functions", nargs="*", default=None, help="model functions (default all)")
     ap.add_argument("--no-firmware", action="store_true", help="skip section 6.6's firmware step")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="a few rows (QUICK_ROWS) and the firmware step: a smoke run",
+    )
     args = ap.parse_args()
+    if args.quick:
+        args.models, args.functions, args.controllers = QUICK_ROWS
     for tool in ("avr-gcc", "pkg-config", "cc"):
         if shutil.which(tool) is None:
             raise SystemExit(f"bench/avr.py needs {tool} (Debian: gcc-avr avr-libc simavr "

@@ -1,7 +1,11 @@
 """Benchmark: modelgen's generated C and numpy against CasADi's C generator and sympy.lambdify.
 
     python bench/codegen.py [--json FILE] [--models NAME ...] [--no-callgrind] [--no-build]
-                            [--riccati-only]
+                            [--riccati-only] [--quick]
+
+``--quick`` runs every row (every model, function, floor, baked row and numpy batch) timed
+briefly (:data:`QUICK_TIMING`), without callgrind or the cold build: a check that the benchmark
+runs, whose figures are not measurements (``tests/test_bench.py`` runs it in CI).
 
 For every catalog model: rhs, rhs_jac_x, rhs_jac_u; plus the packed 8x8 Riccati RHS
 ``dP = P R P - P Abar - Abar^T P - Q`` with ``Abar = A(x, u) + 0.25 I`` (A = d rhs/dx at d = 0),
@@ -10,9 +14,9 @@ that row, no numpy or build timings).
 
 C timing: each function in its own translation unit, a harness in another, both ``-O2``; the
 harness perturbs an input before every call and reports the mean ns per call over ~20 ms. Each
-executable is linked in three code layouts (LAYOUT_PADS bytes of padding code in front), since
+executable is linked in three code layouts (``Timing.pads`` bytes of padding code in front), since
 where straight-line code lands can change its time by half; a round's time is the median over
-the layouts. The modelgen and CasADi executables of one function are run in turns, REPS rounds,
+the layouts. The modelgen and CasADi executables of one function are run in turns, 7 rounds,
 and compared by the median of the per-round ratios; a function counts as slower only when that
 is above 1 and a one-sided Wilcoxon signed-rank test on the paired rounds gives p < ALPHA
 (functions of a few nanoseconds sit at the harness's floor, where the ratios scatter around 1 by
@@ -53,6 +57,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -75,11 +80,28 @@ from modelgen.codegen.standard import model_functions, model_inputs, riccati_fun
 from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
 CFLAGS = ["-O2", "-std=c99"]
-REPS = 7
-#: Bytes of padding code linked before each benchmark's code: every executable is timed in
-#: these layouts. Where a function's code lands can change its time by half with the same
-#: instructions (fossen_6dof's rhs_jac_x: 240 ns in one layout, 390 ns in another).
-LAYOUT_PADS = (0, 1344, 2752)
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How long the benchmark times each case: ``reps`` paired rounds, each executable linked
+    in the code layouts ``pads`` (bytes of padding code in front: where a function's code lands
+    can change its time by half with the same instructions, fossen_6dof's rhs_jac_x: 240 ns in
+    one layout, 390 ns in another), ``repetition_ns`` of calls per repetition, and the numpy
+    rows' rounds."""
+
+    reps: int = 7
+    pads: tuple[int, ...] = (0, 1344, 2752)
+    repetition_ns: float = 2e7
+    numpy_rounds: int = 9
+
+
+#: ``--quick``: every row, timed just enough to run end to end (a smoke run: no figure of it
+#: is a measurement).
+QUICK_TIMING = Timing(reps=3, pads=(0,), repetition_ns=1e6, numpy_rounds=3)
+
+#: The timing of this run (``main`` sets :data:`QUICK_TIMING` for ``--quick``).
+TIMING = Timing()
 #: A C function counts as slower than CasADi's when its median ratio is above 1 and the
 #: one-sided Wilcoxon signed-rank test over the paired rounds gives p below this (the usual 5 %).
 ALPHA = 0.05
@@ -208,15 +230,16 @@ def instructions_per_call(workdir: Path, exe: Path, function: str) -> float | No
 def _measure(workdir: Path, cases: list[tuple[list[Path], str]], use_callgrind: bool,
              ) -> list[tuple[list[float], float | None]]:  # fmt: skip
     """``(ns per call in each round, Ir per call)`` for each ``(executables, function)``, the
-    executables being one function's code layouts (:data:`LAYOUT_PADS`). Every layout of every
-    case is timed in turns (one repetition each, REPS rounds), so that load from other users
-    of the machine falls on all of them alike; a round's time is the median over the layouts.
-    Ir is the first layout's (it does not depend on the layout)."""
-    # calibrate each to ~20 ms per repetition
-    calls = [int(max(2000, min(5_000_000, 2e7 / max(_ns_per_call(exes[0], 2000, 1), 1.0))))
+    executables being one function's code layouts (``TIMING.pads``). Every layout of every
+    case is timed in turns (one repetition each, ``TIMING.reps`` rounds), so that load from
+    other users of the machine falls on all of them alike; a round's time is the median over
+    the layouts. Ir is the first layout's (it does not depend on the layout)."""
+    # calibrate each to TIMING.repetition_ns per repetition (~20 ms)
+    budget = TIMING.repetition_ns
+    calls = [int(max(200, min(5_000_000, budget / max(_ns_per_call(exes[0], 2000, 1), 1.0))))
              for exes, _ in cases]  # fmt: skip
     rounds: list[list[float]] = [[] for _ in cases]
-    for _ in range(REPS):
+    for _ in range(TIMING.reps):
         for k, ((exes, _), n) in enumerate(zip(cases, calls, strict=True)):
             rounds[k].append(float(np.median([_ns_per_call(exe, n, 1) for exe in exes])))
     out = []
@@ -256,7 +279,7 @@ def _modelgen_exe(workdir: Path, module: str, fn_name: str, inputs, out_size: in
     tag, flags = (f"mg_{c_name}", ()) if status_check else (
         f"mgnc_{c_name}", ("-DMODELGEN_NO_STATUS_CHECK",))  # fmt: skip
     exes = compile_case(workdir, tag, harness, workdir / f"{module}.c", workdir, flags,
-                        LAYOUT_PADS)  # fmt: skip
+                        TIMING.pads)  # fmt: skip
     return exes, c_name
 
 
@@ -272,12 +295,19 @@ def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int,
         f"static double w_[{sz_w}]; static long long int iw_[{sz_iw}];"
     )
     setup = _setup(inputs, out_size)
-    setup += "\n    const double *arg_[" + str(max(fun.sz_arg(), 1)) + "] = {" + ", ".join(
-        n for n, _ in inputs) + "};\n    double *res_[" + str(max(fun.sz_res(), 1)) + "] = {out0};"
+    setup += (
+        "\n    const double *arg_["
+        + str(max(fun.sz_arg(), 1))
+        + "] = {"
+        + ", ".join(n for n, _ in inputs)
+        + "};\n    double *res_["
+        + str(max(fun.sz_res(), 1))
+        + "] = {out0};"
+    )
     harness = HARNESS.format(decls=decls, setup=setup, perturb=f"{inputs[0][0]}[0]",
                              call=f"{name}(arg_, res_, iw_, w_, 0)")  # fmt: skip
     exes = compile_case(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None, (),
-                        LAYOUT_PADS)  # fmt: skip
+                        TIMING.pads)  # fmt: skip
     return exes, name
 
 
@@ -390,7 +420,7 @@ def _harness_floor_exe(workdir: Path, tag: str, inputs, out_size: int,
                                    ", double *);",
                              setup=_setup(inputs, out_size), perturb=f"{names[0]}[0]",
                              call=f"bench_floor({', '.join(names)}, out0)")  # fmt: skip
-    return compile_case(workdir, f"floor_{tag}", harness, src, None, (), LAYOUT_PADS), "bench_floor"
+    return compile_case(workdir, f"floor_{tag}", harness, src, None, (), TIMING.pads), "bench_floor"
 
 
 def libm_floor_function(fn):
@@ -408,8 +438,12 @@ def libm_floor_function(fn):
         return None
     # the intermediates kept as definitions (a call's argument may name one, which may name an
     # earlier one); the program computes only those the calls need
-    return SymbolicFunction("libm_floor", fn.inputs, (Output("out", sp.Matrix([sp.Add(*calls)])),),
-                            intermediates=fn.intermediates)
+    return SymbolicFunction(
+        "libm_floor",
+        fn.inputs,
+        (Output("out", sp.Matrix([sp.Add(*calls)])),),
+        intermediates=fn.intermediates,
+    )
 
 
 def _floor_cases(workdir: Path, tag: str, fn, inputs, out_size: int) -> dict:
@@ -593,11 +627,11 @@ def _nocheck_fields(nc: list[float], nc_ir, cs: list[float]) -> dict:
     }
 
 
-def _paired_rounds(a, b, rounds: int = 9) -> tuple[list[float], list[float]]:
-    """Seconds of ``a()`` and ``b()`` in ``rounds`` rounds, the two back to back in each (as
-    the C rows: the load that drifts between rounds falls on both)."""
+def _paired_rounds(a, b) -> tuple[list[float], list[float]]:
+    """Seconds of ``a()`` and ``b()`` in ``TIMING.numpy_rounds`` rounds, the two back to back
+    in each (as the C rows: the load that drifts between rounds falls on both)."""
     ta, tb = [], []
-    for _ in range(rounds):
+    for _ in range(TIMING.numpy_rounds):
         for fn, out in ((a, ta), (b, tb)):
             t0 = time.perf_counter()
             fn()
@@ -605,9 +639,9 @@ def _paired_rounds(a, b, rounds: int = 9) -> tuple[list[float], list[float]]:
     return ta, tb
 
 
-def _best(fn, repeat: int = 9) -> float:
+def _best(fn) -> float:
     times = []
-    for _ in range(repeat):
+    for _ in range(TIMING.numpy_rounds):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
@@ -695,9 +729,12 @@ def bench_build() -> dict:
                            env={**env, "MODELGEN_CACHE_DIR": str(cache / key)})  # fmt: skip
             results[key] = round(time.perf_counter() - t0, 2)
         t0 = time.perf_counter()
-        subprocess.run([sys.executable, "-c", code, "build", "--out",
-                        str(out / "catalog_cold_total")], check=True, capture_output=True,
-                       env={**env, "MODELGEN_CACHE_DIR": str(cache / "catalog_cold_total")})
+        subprocess.run(
+            [sys.executable, "-c", code, "build", "--out", str(out / "catalog_cold_total")],
+            check=True,
+            capture_output=True,
+            env={**env, "MODELGEN_CACHE_DIR": str(cache / "catalog_cold_total")},
+        )
         results["catalog_no_change_rebuild"] = round(time.perf_counter() - t0, 2)
         results["cores"] = os.cpu_count() or 1
     return results
@@ -734,13 +771,17 @@ def targets(result: dict) -> dict[str, dict]:
               else (v["ratio"], v["p_slower"]) for k, v in fns.items()}  # fmt: skip
         nc_slow = sorted(k for k, (r, p) in nc.items() if r > 1.0 and p < ALPHA)
         out["ours:c_time_vs_casadi<=1_without_status_check"] = {
-            "met": not nc_slow, "detail": "slower: " + (", ".join(nc_slow) or "none")}
+            "met": not nc_slow,
+            "detail": "slower: " + (", ".join(nc_slow) or "none"),
+        }
         more_ir = sorted(f"{k} {v['ir_ratio']}" for k, v in fns.items()
                          if v["ir_ratio"] and v["ir_ratio"] > 1.0)  # fmt: skip
         if any(v["ir_ratio"] for v in fns.values()):
             # not one of the issue's targets: our own stricter check (Ir is steady, time is not)
             out["ours:c_ir_vs_casadi<=1"] = {
-                "met": not more_ir, "detail": "more Ir: " + (", ".join(more_ir) or "none")}
+                "met": not more_ir,
+                "detail": "more Ir: " + (", ".join(more_ir) or "none"),
+            }
     every = result["functions"]
     if every:
         gm = _geomean([v["ratio"] for v in every.values()])
@@ -751,9 +792,11 @@ def targets(result: dict) -> dict[str, dict]:
             # calls could reach in this harness (its arithmetic free) is the floors' mean
             at_floor = sorted(k for k, v in every.items()
                               if v["modelgen_ns"] <= 1.2 * v["libm_floor_ns"])  # fmt: skip
-            detail += (f"; floor (libm calls and harness alone) {_geomean(floors):.3f}; "
-                       f"{len(at_floor)} functions within 20 % of their floor: "
-                       + (", ".join(at_floor) or "none"))
+            detail += (
+                f"; floor (libm calls and harness alone) {_geomean(floors):.3f}; "
+                f"{len(at_floor)} functions within 20 % of their floor: "
+                + (", ".join(at_floor) or "none")
+            )
         out["c_time_geometric_mean<=0.65"] = {"met": gm <= 0.65, "detail": detail}
         baked = {k: v["baked"] for k, v in every.items() if "baked" in v}
         if baked:
@@ -763,8 +806,10 @@ def targets(result: dict) -> dict[str, dict]:
             gmb = _geomean([b["ratio"] for b in baked.values()])
             out["baked_c_time_vs_casadi<=1"] = {
                 "met": not slow,
-                "detail": "slower: " + (", ".join(slow) or "none")
-                + f"; geometric mean {gmb:.3f} over {len(baked)} functions"}
+                "detail": "slower: "
+                + (", ".join(slow) or "none")
+                + f"; geometric mean {gmb:.3f} over {len(baked)} functions",
+            }
     six = every.get(FOSSEN_RHS)
     if six:
         # judged like the Riccati RHS: above 0.3 of CasADi's time only if significantly
@@ -772,11 +817,15 @@ def targets(result: dict) -> dict[str, dict]:
         detail = f"ratio {six['ratio']} (p of being above 0.3: {p_above:.4f})"
         if "floor_ratio" in six:
             budget = 0.3 * six["casadi_ns"] - six["libm_floor_ns"]
-            detail += (f"; its libm calls and the harness alone take {six['libm_floor_ns']} ns "
-                       f"= {six['floor_ratio']} of CasADi's time, leaving {budget:.1f} ns for "
-                       f"its {six['modelgen_ops']} arithmetic operations")
+            detail += (
+                f"; its libm calls and the harness alone take {six['libm_floor_ns']} ns "
+                f"= {six['floor_ratio']} of CasADi's time, leaving {budget:.1f} ns for "
+                f"its {six['modelgen_ops']} arithmetic operations"
+            )
         out["fossen_6dof_rhs_time_vs_casadi<=0.3"] = {
-            "met": six["ratio"] <= 0.3 or p_above >= ALPHA, "detail": detail}
+            "met": six["ratio"] <= 0.3 or p_above >= ALPHA,
+            "detail": detail,
+        }
     ric = result["functions"].get(RICCATI)
     if ric:
         # judged like the other functions: above half CasADi's time only if significantly
@@ -786,15 +835,19 @@ def targets(result: dict) -> dict[str, dict]:
             "detail": f"ratio {ric['ratio']} (p of being above 0.5: {p_half:.4f})",
         }  # fmt: skip
         if ric["ir_ratio"]:
-            out["riccati_ir_vs_casadi<=0.5"] = {"met": ric["ir_ratio"] <= 0.5,
-                                                "detail": f"Ir ratio {ric['ir_ratio']}"}
+            out["riccati_ir_vs_casadi<=0.5"] = {
+                "met": ric["ir_ratio"] <= 0.5,
+                "detail": f"Ir ratio {ric['ir_ratio']}",
+            }
     if result["numpy"]:
         # the C rows' rule: slower only when the median paired ratio is above 1 and
         # significantly so (a 0.1 ms batch scatters by a few per cent)
         slow = sorted(k for k, v in result["numpy"].items() if v["batch_ratio"] > 1.0
                       and v.get("batch_p_slower", 0.0) < ALPHA)  # fmt: skip
-        out["numpy_10k_vs_lambdify<=1"] = {"met": not slow,
-                                           "detail": "slower: " + (", ".join(slow) or "none")}
+        out["numpy_10k_vs_lambdify<=1"] = {
+            "met": not slow,
+            "detail": "slower: " + (", ".join(slow) or "none"),
+        }
     build = result["build_s"]
     if build:
         cold, warm = build["catalog_cold_total"], build["catalog_no_change_rebuild"]
@@ -816,17 +869,32 @@ def main() -> int:
     ap.add_argument("--no-callgrind", action="store_true", help="skip the valgrind counts")
     ap.add_argument("--no-build", action="store_true", help="skip the build timings")
     ap.add_argument("--no-baked", action="store_true", help="skip the baked-build rows")
-    ap.add_argument("--riccati-only", action="store_true",
-                    help="only the packed 8x8 Riccati RHS (no model functions, numpy or build)")
+    ap.add_argument(
+        "--riccati-only",
+        action="store_true",
+        help="only the packed 8x8 Riccati RHS (no model functions, numpy or build)",
+    )
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="every row timed briefly, no callgrind, no cold build (a smoke run)",
+    )
     args = ap.parse_args()
+    if args.quick:
+        global TIMING
+        TIMING = QUICK_TIMING
+        args.no_callgrind = args.no_build = True
     models = [] if args.riccati_only else (args.models or list(model_names()))
     print("C functions ...", file=sys.stderr)
     functions = bench_c(models, not args.no_callgrind, not args.no_baked)
     print("numpy ...", file=sys.stderr)
     numpy_results = bench_numpy(models)
     build = {} if args.no_build or args.riccati_only else bench_build()
-    result = {"functions": functions, "numpy": numpy_results, "build_s": build}
+    result = {"functions": functions, "numpy": numpy_results, "build_s": build, "quick": args.quick}
     result["targets"] = targets(result)
+    if args.quick:  # three rounds cannot make a Wilcoxon test significant: nothing is judged
+        result["targets"] = {k: {"met": None, "detail": f"not judged (--quick): {t['detail']}"}
+                             for k, t in result["targets"].items()}  # fmt: skip
     print(f"{'function':40s} {'modelgen ns':>11s} {'casadi ns':>10s} {'ratio':>6s} "
           f"{'modelgen Ir':>11s} {'casadi Ir':>10s} {'Ir ratio':>8s} {'ops':>6s} "
           f"{'no-check ns':>11s} {'ratio':>6s} {'Ir':>6s}")  # fmt: skip

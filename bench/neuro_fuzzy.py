@@ -1,6 +1,6 @@
 """Benchmark: the chapter 5 neuro-fuzzy controller's generated C against CasADi's C.
 
-    python bench/neuro_fuzzy.py [--json FILE] [--no-callgrind]
+    python bench/neuro_fuzzy.py [--json FILE] [--no-callgrind] [--quick]
 
 The controller of ``thesis-5.7``'s well-posed case (8 rules, 8x8 packed P1, 8 weight matrices):
 the four functions one ``*_step`` stage evaluates (``control``, ``rhs_xhat``, ``rhs_W``,
@@ -95,7 +95,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", type=Path)
     ap.add_argument("--no-callgrind", action="store_true")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help="every row timed briefly, no callgrind (a smoke run, nothing judged)",
+    )
     args = ap.parse_args()
+    if args.quick:
+        cg.TIMING = cg.QUICK_TIMING
+        args.no_callgrind = True
     src = ROOT / "generated" / "controllers" / MODULE
     if not (src / f"{MODULE}.c").is_file():
         print(f"bench: {src} is missing: run modelgen build first", file=sys.stderr)
@@ -133,10 +141,11 @@ def main() -> int:
             )
     loop_s = closed_loop_seconds()
     ratio = float(np.median(totals["modelgen"] / totals["casadi"]))
-    met = ratio <= TARGET
+    met = None if args.quick else ratio <= TARGET
+    verdict = "not judged (--quick)" if met is None else "met" if met else "NOT MET"
     print(
         f"step right-hand side (sum of the four, paired rounds): ratio {ratio:.3f} "
-        f"(target <= {TARGET}: {'met' if met else 'NOT MET'})"
+        f"(target <= {TARGET}: {verdict})"
     )
     print(
         f"closed loop, 40 s at the scenario's RK4 step with the generated C: {loop_s:.1f} s "
@@ -151,6 +160,7 @@ def main() -> int:
                     "target": TARGET,
                     "met": met,
                     "closed_loop_c_s": loop_s,
+                    "quick": args.quick,
                 },
                 indent=2,
                 allow_nan=False,

@@ -1,6 +1,8 @@
 """Benchmark: the loop-shaped Riccati kernel against the straight-line program, by size.
 
-    python bench/riccati_kernel.py [N ...]      (default: 3 4 5 6 8 10)
+    python bench/riccati_kernel.py [N ...] [--json FILE] [--quick]     (default N: 3 4 5 6 8 10)
+
+``--quick`` measures n = 3 and n = 8 only (one size on each side of KERNEL_MIN_N): a smoke run.
 
 For each n, a vehicle-like n x n system (A = [[0, I], [A21, A22]] with trigonometric entries
 and a symbolic diagonal shift, R = B B^T + I with B acting on the velocities, Q = 0.1 I) is
@@ -12,6 +14,7 @@ the kernel (bench/riccati_loops.py) from n = KERNEL_MIN_N on; this run shows why
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import sys
 import tempfile
@@ -43,6 +46,10 @@ int main(int argc, char **argv) {{
     return 0;
 }}
 """
+
+
+SIZES = (3, 4, 5, 6, 8, 10)
+QUICK_SIZES = (3, 8)
 
 
 def system(n: int, kernel: bool):
@@ -78,21 +85,43 @@ def instructions(fn, n: int, work: Path) -> float:
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("sizes", nargs="*", type=int, default=[3, 4, 5, 6, 8, 10])
+    ap.add_argument(
+        "sizes",
+        nargs="*",
+        type=int,
+        default=None,
+        help=f"sizes n (default: {' '.join(map(str, SIZES))})",
+    )
+    ap.add_argument("--json", type=Path, default=None, help="write the rows as JSON here")
+    ap.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"sizes {' '.join(map(str, QUICK_SIZES))} only (a smoke run)",
+    )
     args = ap.parse_args()
+    sizes = args.sizes or (QUICK_SIZES if args.quick else SIZES)
     if not shutil.which("valgrind"):
         print("valgrind is not installed", file=sys.stderr)
         return 1
     print(f"{'n':>3s} {'straight Ir':>12s} {'kernel Ir':>10s} {'ratio':>6s}  used")
+    rows = {}
     with tempfile.TemporaryDirectory() as tmp:
-        for n in args.sizes:
+        for n in sizes:
             ir = {}
             for kernel in (False, True):
                 work = Path(tmp) / f"{n}_{kernel}"
                 work.mkdir()
                 ir[kernel] = instructions(system(n, kernel), n, work)
             used = "kernel" if n >= KERNEL_MIN_N else "straight-line"
+            rows[str(n)] = {
+                "straight_ir": ir[False],
+                "kernel_ir": ir[True],
+                "ratio": round(ir[True] / ir[False], 3),
+                "used": used,
+            }
             print(f"{n:3d} {ir[False]:12.0f} {ir[True]:10.0f} {ir[True] / ir[False]:6.3f}  {used}")
+    if args.json:
+        args.json.write_text(json.dumps({"sizes": rows}, indent=2) + "\n")
     return 0
 
 

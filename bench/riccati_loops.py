@@ -296,16 +296,29 @@ def kernel_c_lines(
     return lines, ops, stack_reals
 
 
-def riccati_c_kernel(A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
-                     inputs: Sequence[Argument], *, forward: bool = False) -> RiccatiKernel:
+def riccati_c_kernel(
+    A: sp.MatrixBase,
+    R: sp.MatrixBase,
+    Q: sp.MatrixBase,
+    inputs: Sequence[Argument],
+    *,
+    forward: bool = False,
+) -> RiccatiKernel:
     """The loop-shaped C kernel of a packed Riccati right-hand side, its coefficients in the
     cheapest exact form (:func:`modelgen.codegen.standard.cheapest_form`)."""
     return riccati_kernel(A, R, Q, forward=forward,
                           rewrite=lambda exprs: cheapest_form(exprs, inputs))  # fmt: skip
 
 
-def with_kernel(fn: SymbolicFunction, A: sp.MatrixBase, R: sp.MatrixBase, Q: sp.MatrixBase,
-                inputs: Sequence[Argument], *, forward: bool = False) -> SymbolicFunction:
+def with_kernel(
+    fn: SymbolicFunction,
+    A: sp.MatrixBase,
+    R: sp.MatrixBase,
+    Q: sp.MatrixBase,
+    inputs: Sequence[Argument],
+    *,
+    forward: bool = False,
+) -> SymbolicFunction:
     """``fn`` (a :func:`~modelgen.codegen.standard.riccati_function` of the same A, R, Q,
     inputs and direction) with the kernel as its C body when n >= :data:`KERNEL_MIN_N`."""
     if sp.Matrix(A).rows < KERNEL_MIN_N:
@@ -324,8 +337,6 @@ def _two_chain_sum(terms: Sequence[str]) -> str:
         return " + ".join(terms)
     half = (len(terms) + 1) // 2
     return f"({' + '.join(terms[:half])}) + ({' + '.join(terms[half:])})"
-
-
 
 
 def kernel_context(module: str, program: Program, kernel: RiccatiKernel,

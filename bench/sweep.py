@@ -10,7 +10,8 @@ The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon
   (workers design the controller and compile the driver once each: included); the issue's
   target is < 60 s on this 2-core machine;
 - samples per second for 1 and 2 workers (C), measured on a warm cluster (the design and the
-  compile done), and for the numpy path on 1 worker;
+  compile done; the 2-worker rate on the target's cluster once it has run), and for the numpy
+  path on 1 worker;
 - the Dask overhead: the same campaign as a plain in-process loop and as Dask tasks on one
   warm worker, for several chunk sizes; the extra time of Dask is fitted as a fixed cost per
   campaign plus ``overhead_per_task_ms`` per task, and the chunk size at which it stops
@@ -18,6 +19,7 @@ The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon
   (``per_task / (OVERHEAD_TOLERANCE * plain time per sample)``).
 
 The machine is shared: each number is one run (the best of REPS for the overhead table).
+``--quick`` runs every part on small campaigns (20 runs, numpy 4, two chunk sizes): a smoke run.
 """
 
 from __future__ import annotations
@@ -72,16 +74,10 @@ def _cluster(workers: int):
     return cluster, Client(cluster)
 
 
-def target(samples: int) -> dict:
-    """The issue's campaign, cold: cluster start, per-worker design and compile included."""
-    t0 = time.perf_counter()
-    cluster, client = _cluster(2)
-    try:
-        started = time.perf_counter() - t0
-        seconds, res = _timed(_spec(samples, cp.DEFAULT_CHUNK), client)
-    finally:
-        client.close()
-        cluster.close()
+def target(client, samples: int, started: float, t0: float) -> dict:
+    """The issue's campaign, cold: the cluster's start (``started`` s, from ``t0``) and the
+    per-worker design and compile included."""
+    seconds, res = _timed(_spec(samples, cp.DEFAULT_CHUNK), client)
     total = time.perf_counter() - t0
     out = cp.summary(res)
     return {
@@ -96,55 +92,34 @@ def target(samples: int) -> dict:
     }
 
 
-def rates(samples: int) -> dict:
-    """Samples per second on a warm cluster of 1 and 2 workers (C), and numpy on 1."""
-    out = {}
-    for workers in (1, 2):
-        cluster, client = _cluster(workers)
-        try:
-            _timed(_spec(2 * workers, 1), client)  # every worker designs and compiles once
-            backends = ("c", "numpy") if workers == 1 else ("c",)
-            for backend in backends:
-                # numpy runs one batch of n (its speed comes from the batch axis)
-                n = samples if backend == "c" else max(20, samples // 5)
-                chunk = max(1, n // (4 * workers)) if backend == "c" else n
-                if backend == "numpy":
-                    _timed(_spec(2, 1, "numpy"), client)
-                s, res = _timed(_spec(n, chunk, backend), client)
-                out[f"{backend}_{workers}_worker"] = {
-                    "samples": n,
-                    "seconds": s,
-                    "samples_per_second": n / s,
-                }
-        finally:
-            client.close()
-            cluster.close()
-    return out
+def rate(client, workers: int, samples: int, backend: str = "c") -> dict:
+    """Samples per second of ``backend`` on a warm cluster of ``workers`` (every worker has
+    designed the controller and compiled once); numpy runs one batch of ``samples`` (its speed
+    comes from the batch axis)."""
+    _timed(_spec(2 * workers, 1, backend), client)  # warm: every worker designs and compiles
+    chunk = max(1, samples // (4 * workers)) if backend == "c" else samples
+    s, _ = _timed(_spec(samples, chunk, backend), client)
+    return {"samples": samples, "seconds": s, "samples_per_second": samples / s}
 
 
-def overhead(samples: int) -> dict:
+def overhead(client, samples: int, chunk_sizes: tuple[int, ...] = CHUNKS) -> dict:
     """Plain loop against Dask on one warm worker, per chunk size; the extra time is fitted as
     ``fixed + per_task * tasks`` (least squares over the chunk sizes)."""
     import numpy as np
 
-    cluster, client = _cluster(1)
     rows = {}
-    try:
-        _timed(_spec(2, 1), client)
-        _timed(_spec(2, 1))  # this process designs and compiles once too
-        for chunk in CHUNKS:
-            plain = min(_timed(_spec(samples, chunk))[0] for _ in range(REPS))
-            dask = min(_timed(_spec(samples, chunk), client)[0] for _ in range(REPS))
-            tasks = len(cp.chunks(samples, chunk))
-            rows[str(chunk)] = {
-                "tasks": tasks,
-                "plain_s": plain,
-                "dask_s": dask,
-                "ratio": dask / plain,
-            }
-    finally:
-        client.close()
-        cluster.close()
+    _timed(_spec(2, 1), client)
+    _timed(_spec(2, 1))  # this process designs and compiles once too
+    for chunk in chunk_sizes:
+        plain = min(_timed(_spec(samples, chunk))[0] for _ in range(REPS))
+        dask = min(_timed(_spec(samples, chunk), client)[0] for _ in range(REPS))
+        tasks = len(cp.chunks(samples, chunk))
+        rows[str(chunk)] = {
+            "tasks": tasks,
+            "plain_s": plain,
+            "dask_s": dask,
+            "ratio": dask / plain,
+        }
     tasks = np.array([r["tasks"] for r in rows.values()], dtype=float)
     extra = np.array([r["dask_s"] - r["plain_s"] for r in rows.values()])
     per_task, fixed = np.polyfit(tasks, extra, 1)
@@ -162,6 +137,38 @@ def overhead(samples: int) -> dict:
     }
 
 
+def run(parts: set[str], quick: bool, samples: int) -> dict:
+    """The parts asked for, on two clusters: 2 workers (the cold target, then its warm rate)
+    and 1 worker (the warm rates of C and numpy, the overhead table)."""
+    result: dict = {}
+    if parts & {"target", "rates"}:
+        t0 = time.perf_counter()
+        cluster, client = _cluster(2)
+        try:
+            started = time.perf_counter() - t0
+            if "target" in parts:
+                result["target"] = target(client, 20 if quick else samples, started, t0)
+            if "rates" in parts:
+                result["rates"] = {"c_2_worker": rate(client, 2, 20 if quick else 1000)}
+        finally:
+            client.close()
+            cluster.close()
+    if parts & {"rates", "overhead"}:
+        cluster, client = _cluster(1)
+        try:
+            if "rates" in parts:
+                result["rates"]["c_1_worker"] = rate(client, 1, 20 if quick else 1000)
+                result["rates"]["numpy_1_worker"] = rate(client, 1, 4 if quick else 200, "numpy")
+            if "overhead" in parts:
+                result["overhead"] = (
+                    overhead(client, 10, CHUNKS[:2]) if quick else overhead(client, 250)
+                )
+        finally:
+            client.close()
+            cluster.close()
+    return result
+
+
 def main() -> None:
     """Run the benchmark and print (and optionally write) its JSON."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -172,13 +179,9 @@ def main() -> None:
         "--only", choices=("target", "rates", "overhead"), default=None, help="run one part"
     )
     args = ap.parse_args()
-    small = 40 if args.quick else 1000
-    parts = {
-        "target": lambda: target(args.samples if not args.quick else 50),
-        "rates": lambda: rates(small),
-        "overhead": lambda: overhead(small // 4 if args.quick else 250),
-    }
-    result = {k: f() for k, f in parts.items() if args.only in (None, k)}
+    parts = {"target", "rates", "overhead"} if args.only is None else {args.only}
+    result = run(parts, args.quick, args.samples)
+    result["quick"] = args.quick
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:

@@ -1,4 +1,5 @@
-"""The benchmarks run end to end and judge their targets by the rules they document.
+"""The benchmarks judge their targets by the rules they document (their --quick runs are in
+tests/bench/).
 
 Nothing here checks a speed (the machines are shared): the benchmark's own run does that.
 """
@@ -20,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _bench_module():
     spec = importlib.util.spec_from_file_location("bench_codegen", ROOT / "bench" / "codegen.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
     spec.loader.exec_module(module)
     return module
 
@@ -79,37 +81,6 @@ def test_targets_follow_the_documented_rules():
     assert t["riccati_ir_vs_casadi<=0.5"]["met"] is False
 
 
-def test_codegen_bench_runs_and_writes_its_json(tmp_path):
-    """A small run (one tiny model, no callgrind, no build timings) produces every section."""
-    if shutil.which("gcc") is None:
-        pytest.skip("gcc is not installed")
-    out = tmp_path / "bench.json"
-    subprocess.run([sys.executable, str(ROOT / "bench" / "codegen.py"), "--models",
-                    "auv_body_3dof", "auv_lateral_2dof", "--no-callgrind", "--no-build",
-                    "--json", str(out)],
-                   check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
-    result = json.loads(out.read_text())
-    fns = result["functions"]
-    assert {"auv_body_3dof_rhs", "auv_body_3dof_rhs_jac_x", "auv_body_3dof_rhs_jac_u",
-            "auv_earth_4dof_full_riccati"} <= set(fns)  # fmt: skip
-    for row in fns.values():
-        assert len(row["modelgen_rounds_ns"]) == len(row["casadi_rounds_ns"]) > 1
-        assert row["modelgen_ns"] > 0 and row["casadi_ns"] > 0 and row["modelgen_ops"] >= 0
-        # the floors were timed in the same rounds; libm_floor is the harness floor without calls
-        assert row["harness_floor_ns"] > 0 and row["libm_floor_ns"] > 0 and row["floor_ratio"] > 0
-    assert "casadi_sparse_ns" in fns["auv_body_3dof_rhs_jac_u"]  # G has structural zeros
-    # a model with parameters is timed baked too, against CasADi on the same constants
-    baked = fns["auv_lateral_2dof_rhs"]["baked"]
-    assert baked["modelgen_ns"] > 0 and baked["casadi_ns"] > 0
-    assert "baked" not in fns["auv_body_3dof_rhs"]  # no parameters to bake
-    # the Riccati RHS divides, so it carries the status check and is timed without it too
-    ric = fns["auv_earth_4dof_full_riccati"]
-    assert len(ric["nocheck_rounds_ns"]) == len(ric["casadi_rounds_ns"]) and ric["nocheck_ns"] > 0
-    assert result["numpy"]["auv_body_3dof_rhs"]["batch_ratio"] > 0
-    assert set(result["targets"]) >= {"c_time_vs_casadi<=1", "riccati_time_vs_casadi<=0.5",
-                                      "numpy_10k_vs_lambdify<=1"}  # fmt: skip
-
-
 def test_libm_floor_is_the_calls_of_the_function_alone():
     import sympy as sp
 
@@ -117,34 +88,37 @@ def test_libm_floor_is_the_calls_of_the_function_alone():
 
     bench = _bench_module()
     a, b = sp.symbols("a b", real=True)
-    fn = SymbolicFunction("f", (Argument.vector("x", (a, b)),),
-                          (Output("o", sp.Matrix([a * sp.sin(b) + sp.exp(a) * b, b**2])),))
+    fn = SymbolicFunction(
+        "f",
+        (Argument.vector("x", (a, b)),),
+        (Output("o", sp.Matrix([a * sp.sin(b) + sp.exp(a) * b, b**2])),),
+    )
     floor = bench.libm_floor_function(fn)
     (expr,) = floor.outputs[0].flat
     assert expr == sp.sin(b) + sp.exp(a)  # the calls, none of the arithmetic around them
-    assert bench.libm_floor_function(SymbolicFunction(
-        "g", (Argument.vector("x", (a, b)),), (Output("o", sp.Matrix([a * b])),))) is None
+    assert (
+        bench.libm_floor_function(
+            SymbolicFunction(
+                "g", (Argument.vector("x", (a, b)),), (Output("o", sp.Matrix([a * b])),)
+            )
+        )
+        is None
+    )
     # a call whose argument is an intermediate defined through an earlier one
     from modelgen.codegen import build_program
     from modelgen.codegen.function import INTERMEDIATE_PREFIX
 
     i1, i2 = sp.symbols(f"{INTERMEDIATE_PREFIX}i1 {INTERMEDIATE_PREFIX}i2", real=True)
-    chained = SymbolicFunction("h", (Argument.vector("x", (a, b)),),
-                               (Output("o", sp.Matrix([sp.cos(i2) * a])),),
-                               intermediates=((i1, a * b), (i2, i1 + 1)))
+    chained = SymbolicFunction(
+        "h",
+        (Argument.vector("x", (a, b)),),
+        (Output("o", sp.Matrix([sp.cos(i2) * a])),),
+        intermediates=((i1, a * b), (i2, i1 + 1)),
+    )
     floor = bench.libm_floor_function(chained)
     build_program(floor)  # every symbol defined
     (value,) = floor.evaluate({"x": [0.3, 2.0]}, dps=20).values()
     assert abs(float(value[0]) - float(sp.cos(sp.Float(0.3) * 2 + 1))) < 1e-15
-
-
-def test_riccati_kernel_bench_runs(tmp_path):
-    if shutil.which("valgrind") is None or shutil.which("gcc") is None:
-        pytest.skip("needs gcc and valgrind")
-    proc = subprocess.run([sys.executable, str(ROOT / "bench" / "riccati_kernel.py"), "3", "6"],
-                          check=True, capture_output=True, text=True, cwd=tmp_path)  # fmt: skip
-    lines = proc.stdout.strip().splitlines()
-    assert lines[1].split()[-1] == "straight-line" and lines[2].split()[-1] == "kernel"
 
 
 def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
@@ -164,21 +138,6 @@ def test_avr_bench_counts_are_exact_and_outputs_agree(tmp_path):
     assert rows[0] == rows[1]
     assert row["cycles"] > 100 and row["status"] == 0
     assert row["rel_err_vs_double"] <= 1e-5
-
-
-def test_avr_bench_runs_the_section_6_6_firmware_step(tmp_path):
-    """The firmware step (STA channels, PD, pulses) on the simulated ATmega2560 agrees with
-    the double SampledLaw, pulses included; each float operation has a positive cost."""
-    if not all(shutil.which(t) for t in ("avr-gcc", "pkg-config", "simavr")):
-        pytest.skip("needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)")
-    out = tmp_path / "fw.json"
-    subprocess.run([sys.executable, str(ROOT / "bench" / "avr.py"), "--models", "--controllers",
-                    "--json", str(out)], check=True, capture_output=True, text=True)  # fmt: skip
-    result = json.loads(out.read_text())
-    row = result["rows"]["thesis_6_6_pd_step"]
-    assert row["status"] == 0 and row["rel_err_vs_double"] <= 1e-5
-    assert "thesis_6_6_pd_step<=80000" in result["budgets"]
-    assert all(v > 0 for k, v in result["op_cycles"].items() if k != "fabsf")
 
 
 def test_avr_budgets_follow_the_issue():

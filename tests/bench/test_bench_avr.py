@@ -1,0 +1,27 @@
+"""bench/avr.py --quick: a few exact cycle counts on the simulated ATmega2560."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+pytestmark = pytest.mark.skipif(
+    not all(shutil.which(t) for t in ("avr-gcc", "pkg-config", "simavr")),
+    reason="needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)",
+)
+
+
+def test_avr_quick_counts_its_rows_and_the_firmware_step(run_quick):
+    result = run_quick("avr.py")
+    rows = result["rows"]
+    assert set(rows) == {"auv_lateral_2dof_rhs", "thesis_3_5_rde_stable_rhs_P",
+                         "thesis_3_5_rde_stable_step_euler", "thesis_3_5_rde_stable_step_rk4",
+                         "thesis_6_6_pd_step"}  # fmt: skip
+    for name, row in rows.items():
+        assert row["status"] == 0 and row["cycles"] > 100, name
+        assert row["rel_err_vs_double"] <= 1e-5, name
+    assert {"every_rk4_step<=160000", "thesis_6_6_pd_step<=80000",
+            "ch3_riccati_rhs<=26107"} <= set(result["budgets"])  # fmt: skip
+    assert set(result["step_floors"]) == {"thesis_3_5_rde_stable_step_rk4"}
+    assert all(v > 0 for k, v in result["op_cycles"].items() if k != "fabsf")

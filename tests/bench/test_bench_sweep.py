@@ -1,0 +1,17 @@
+"""bench/sweep.py --quick: the target campaign, the rates and the Dask overhead, small."""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+
+
+def test_sweep_quick_runs_every_part(run_quick):
+    result = run_quick("sweep.py")
+    assert result["target"]["completed"] == result["target"]["samples"] == 20
+    assert set(result["rates"]) == {"c_1_worker", "c_2_worker", "numpy_1_worker"}
+    assert all(r["samples_per_second"] > 0 for r in result["rates"].values())
+    assert set(result["overhead"]["chunks"]) == {"5", "10"}
