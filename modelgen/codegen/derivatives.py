@@ -21,7 +21,7 @@ import sympy as sp
 
 from modelgen.codegen.function import INTERMEDIATE_PREFIX
 
-__all__ = ["dag_jacobian"]
+__all__ = ["dag_jacobian", "chain_jacobian"]
 
 
 def dag_jacobian(
@@ -37,10 +37,24 @@ def dag_jacobian(
     to :class:`~modelgen.codegen.function.SymbolicFunction`. ``tag`` keeps the symbols of two
     Jacobians in one function apart.
     """
-    wrt = list(wrt)
-    index = {v: j for j, v in enumerate(wrt)}
     value_syms = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}{tag}v", real=True)
     replacements, reduced = sp.cse(list(exprs), symbols=value_syms, order="canonical")
+    return chain_jacobian(replacements, reduced, wrt, tag=tag)
+
+
+def chain_jacobian(
+    chain: Sequence[tuple[sp.Symbol, sp.Expr]],
+    exprs: Sequence[sp.Expr],
+    wrt: Sequence[sp.Symbol],
+    *,
+    tag: str = "j",
+) -> tuple[list[tuple[sp.Symbol, sp.Expr]], sp.ImmutableMatrix]:
+    """The Jacobian d exprs / d wrt of expressions that use the ordered definitions ``chain``
+    (each ``(symbol, expr)`` using ``wrt``, other inputs and earlier definitions): forward
+    mode along the chain, each definition's gradient entry a new intermediate
+    ``_mg<tag>d<k>`` unless it is an atom. Returns ``(chain + gradients, J)``."""
+    wrt = list(wrt)
+    index = {v: j for j, v in enumerate(wrt)}
     deriv_names = sp.numbered_symbols(f"{INTERMEDIATE_PREFIX}{tag}d", real=True)
 
     intermediates: list[tuple[sp.Symbol, sp.Expr]] = []
@@ -49,9 +63,7 @@ def dag_jacobian(
 
     def gradient_of(e: sp.Expr) -> dict[int, sp.Expr]:
         result: dict[int, sp.Expr] = {}
-        active = sorted(
-            (s for s in e.free_symbols if grad.get(s)), key=lambda s: s.name
-        )
+        active = sorted((s for s in e.free_symbols if grad.get(s)), key=lambda s: s.name)
         for s in active:
             partial = sp.diff(e, s)
             if partial == 0:
@@ -61,7 +73,7 @@ def dag_jacobian(
                 result[j] = result[j] + term if j in result else term
         return {j: g for j, g in result.items() if g != 0}
 
-    for sym, e in replacements:
+    for sym, e in chain:
         intermediates.append((sym, e))
         g = gradient_of(e)
         named: dict[int, sp.Expr] = {}
@@ -76,7 +88,7 @@ def dag_jacobian(
             grad[sym] = named
 
     rows = []
-    for e in reduced:
+    for e in exprs:
         g = gradient_of(e)
         rows.append([g.get(j, sp.Integer(0)) for j in range(len(wrt))])
     J = sp.ImmutableMatrix(len(rows), len(wrt), [x for r in rows for x in r])
