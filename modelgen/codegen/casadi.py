@@ -52,12 +52,56 @@ def sympy_to_sx(expr: sp.Basic, memo: dict) -> ca.SX:
                 value = args[0] ** args[1]
         elif isinstance(expr, sp.atan2):
             value = ca.atan2(args[0], args[1])
+        elif isinstance(expr, (sp.Min, sp.Max)):
+            pick = ca.fmin if isinstance(expr, sp.Min) else ca.fmax
+            value = args[0]
+            for a in args[1:]:
+                value = pick(value, a)
+        elif isinstance(expr, sp.Piecewise):
+            value = _piecewise(expr, memo)
         elif expr.func in _FUNCTIONS:
             value = _FUNCTIONS[expr.func](*args)
         else:
             raise ModelgenError(f"CasADi export cannot translate {type(expr).__name__!r}")
     memo[expr] = value
     return value
+
+
+def _piecewise(expr: sp.Piecewise, memo: dict) -> ca.SX:
+    """``Piecewise((e1, c1), (e2, c2), ...)`` as nested ``if_else`` (the first true condition
+    wins, as in sympy)."""
+    value = None
+    for e, c in reversed(expr.args):
+        branch = sympy_to_sx(e, memo)
+        if c == sp.true:
+            value = branch
+            continue
+        cond = _condition(c, memo)
+        value = ca.if_else(cond, branch, value if value is not None else ca.SX(float("nan")))
+    return value
+
+
+def _condition(c: sp.Basic, memo: dict) -> ca.SX:
+    """A sympy relational or boolean combination as an SX truth value."""
+    if isinstance(c, sp.And):
+        out = _condition(c.args[0], memo)
+        for a in c.args[1:]:
+            out = ca.logic_and(out, _condition(a, memo))
+        return out
+    if isinstance(c, sp.Or):
+        out = _condition(c.args[0], memo)
+        for a in c.args[1:]:
+            out = ca.logic_or(out, _condition(a, memo))
+        return out
+    if isinstance(c, sp.Not):
+        return ca.logic_not(_condition(c.args[0], memo))
+    ops = {sp.StrictLessThan: lambda a, b: a < b, sp.LessThan: lambda a, b: a <= b,
+           sp.StrictGreaterThan: lambda a, b: a > b, sp.GreaterThan: lambda a, b: a >= b,
+           sp.Eq: lambda a, b: a == b, sp.Ne: lambda a, b: a != b}  # fmt: skip
+    for kind, op in ops.items():
+        if isinstance(c, kind):
+            return op(sympy_to_sx(c.lhs, memo), sympy_to_sx(c.rhs, memo))
+    raise ModelgenError(f"CasADi export cannot translate the condition {type(c).__name__!r}")
 
 
 def _sx_argument(name: str, shape: tuple[int, int], layout: Layout) -> ca.SX:

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -69,6 +70,12 @@ __all__ = [
     "closed_loop",
     "simulate",
     "evaluate_signals",
+    "case_loop",
+    "loop_parameters",
+    "loop_initial_state",
+    "loop_module_name",
+    "loop_files",
+    "compiled_loop",
 ]
 
 
@@ -92,6 +99,7 @@ class ControllerCase:
     block_slices: tuple[tuple[str, int, int], ...] = ()
     arguments: dict[str, tuple[str, ...]] = field(default_factory=dict)
     x0: np.ndarray | None = None  # the case's own plant initial state ([[case]] x0)
+    _loop: Any = None  # its LoopFunctions, wired on first use (case_loop)
 
     @property
     def name(self) -> str:
@@ -550,3 +558,87 @@ def evaluate_signals(
         for name, mon in case.monitor.blocks:
             out[f"eig_{name}"] = mon.eig(z)
     return out
+
+
+# ----------------------------------------------------------------------------- the generated loop
+
+#: The scenario integration methods whose loop also generates ``loop_jac`` (implicit ones).
+IMPLICIT_METHODS = ("Radau", "BDF")
+
+
+def case_loop(setup: ScenarioSetup, case: ControllerCase):
+    """The case's closed loop as SymbolicFunctions (:func:`modelgen.codegen.loop.
+    closed_loop_functions`), wired once per case; with ``loop_jac`` when the scenario's method
+    is implicit."""
+    if case._loop is None:
+        from modelgen.codegen.loop import closed_loop_functions
+
+        method = setup.scenario.section("simulation").get("method")
+        case._loop = closed_loop_functions(setup.scenario, case.controller,
+                                           jacobian=method in IMPLICIT_METHODS)  # fmt: skip
+    return case._loop
+
+
+def loop_parameters(setup: ScenarioSetup, case: ControllerCase, p: np.ndarray | None = None,
+                    knobs: tuple[float, float] = (1.0, 0.0)) -> np.ndarray:  # fmt: skip
+    """The loop's parameter vector: the plant's (``p``, default the scenario's), the design's
+    run-time parameters, the disturbance knobs (amplitude, phase; 1 and 0: the scenario's)."""
+    L = case_loop(setup, case).layout
+    plant = setup.p if p is None else np.asarray(p, dtype=float)
+    parts = [np.asarray(plant, dtype=float).reshape(-1)] if L.n_plant_parameters else []
+    parts += [np.asarray(case.params[name], dtype=float).reshape(-1)[:size]
+              for name, _, size in L.parameters]  # fmt: skip
+    if L.knobs is not None:
+        parts.append(np.asarray(knobs, dtype=float))
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def loop_initial_state(setup: ScenarioSetup, case: ControllerCase,
+                       x0: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+    """z0 of the case's loop: the plant's initial state (``x0``, default the case's or the
+    scenario's), the reference model's, each block's initial value."""
+    L = case_loop(setup, case).layout
+    x0 = (setup.x0 if case.x0 is None else case.x0) if x0 is None else x0
+    parts = [np.asarray(x0, dtype=float)]
+    if L.n_reference:
+        parts.append(np.asarray(setup.xr0, dtype=float))
+    parts += [np.asarray(case.init[b.name], dtype=float).reshape(-1) for b in L.blocks]
+    return np.concatenate(parts)
+
+
+def loop_module_name(case: ControllerCase) -> str:
+    """The generated loop module of a case (``<controller module>_loop``)."""
+    from modelgen.codegen.loop.module import loop_module_name as name
+
+    return name(case.module)
+
+
+def loop_files(setup: ScenarioSetup, case: ControllerCase) -> dict[str, str]:
+    """The rendered files of the case's loop module (header, source, numpy module, driver),
+    from the build cache when its inputs are unchanged."""
+    from modelgen.codegen.cache import Cache, default_cache_dir, generator_hash, sha
+    from modelgen.codegen.controllers import functions_hash
+    from modelgen.codegen.loop.module import render_loop
+    from modelgen.codegen.templating import templates_hash
+
+    loop, name = case_loop(setup, case), loop_module_name(case)
+    key = sha("\n".join((functions_hash(loop.functions), name, generator_hash(),
+                         templates_hash(None, ("c", "numpy")))))  # fmt: skip
+    cache = Cache(default_cache_dir())
+    hit = cache.get("loop", key)
+    if hit is not None:
+        return hit["files"]
+    origin = f"the closed loop of {case.recipe.origin}"
+    files = render_loop(loop, name, origin).files
+    cache.put("loop", key, {"files": files})
+    return files
+
+
+def compiled_loop(setup: ScenarioSetup, case: ControllerCase, workdir: Path, compiler: str = "gcc"):
+    """The case's loop module compiled (strict flags) and loaded:
+    :class:`~modelgen.codegen.loop.runtime.CompiledLoop`."""
+    from modelgen.codegen.loop.runtime import compile_loop
+
+    name = loop_module_name(case)
+    return compile_loop(loop_files(setup, case), name, case_loop(setup, case),
+                        Path(workdir) / name, compiler=compiler)  # fmt: skip

@@ -444,10 +444,22 @@ def _plant_rhs(w: _Wiring, inputs, xdot, xrdot, u, d) -> SymbolicFunction:
                             "with the control input held.", tuple(dist))  # fmt: skip
 
 
+def _almost_everywhere(e: sp.Expr) -> sp.Expr:
+    """A derivative's distributions as the functions they equal almost everywhere (the
+    derivative of |x| or of a min/max: Heaviside(x) = (1 + sign(x)) / 2, DiracDelta = 0), which
+    every backend prints; an implicit integrator's Jacobian needs no more."""
+    if not e.has(sp.Heaviside, sp.DiracDelta):
+        return e
+    e = e.replace(sp.DiracDelta, lambda *args: sp.S.Zero)
+    return e.replace(sp.Heaviside, lambda x, *args: (1 + sp.sign(x)) / 2)
+
+
 def _jacobian(rhs: SymbolicFunction, w: _Wiring) -> SymbolicFunction:
     """``loop_jac(t, z, p)``: d zdot / d z through the loop's intermediates."""
     (out,) = rhs.outputs
     inter, J = chain_jacobian(list(rhs.intermediates), list(out.flat), w.z, tag="loopj")
+    inter = [(s, _almost_everywhere(e)) for s, e in inter]
+    J = J.applyfunc(_almost_everywhere)
     return SymbolicFunction(
         LOOP_JAC,
         rhs.inputs,
