@@ -22,9 +22,12 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
     plant states the reference covers, e.g. positions only; tracking metrics are then read on
     these states). Exactly one of the two.
 ``[local_models]``  A, B: printed local matrices the T-S model must reproduce.
-``[simulation]``  method (solve_ivp), rtol, atol, rk4_dt, samples, rk4_horizon (the
-    fixed-step runs that compare generated code with the symbolic loop cover only this much).
-``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol.
+``[simulation]``  method (a solve_ivp method on the symbolic loop, or one of
+    :data:`DRIVER_METHODS`: the generated driver), rtol, atol, rk4_dt, samples, rk4_horizon (the
+    fixed-step runs that compare generated code with the symbolic loop cover only this much),
+    max_steps (the driver's step budget).
+``[checks]``  settling_band (fraction of ||Delta(0)||), codegen_deviation_tol,
+    reference_deviation_tol (a driver method's run against CVODES on the symbolic loop).
 ``[experiment]``  a sampled-data experiment (loop rate, instruments, thruster curve; see
     :mod:`modelgen.verify.experiment`): its cases are simulated there.
 ``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
@@ -74,6 +77,9 @@ __all__ = [
 
 # solve_ivp's method names (scipy keeps its table private).
 _IVP_METHODS = ("RK23", "RK45", "DOP853", "Radau", "BDF", "LSODA")
+#: The generated loop driver's adaptive methods (modelgen.codegen.loop): a scenario naming one
+#: is integrated by the generated C, checked against CVODES on the symbolic loop.
+DRIVER_METHODS = ("dopri5", "rosenbrock")
 
 _SECTIONS: dict[str, dict[str, Field]] = {
     "scenario": {
@@ -99,17 +105,21 @@ _SECTIONS: dict[str, dict[str, Field]] = {
     "reference": {"x": Expressions(required=True), "states": Names()},
     "local_models": {"A": Matrices(required=True), "B": Matrices(required=True, one_or_many=True)},
     "simulation": {
-        "method": Choice(default="LSODA", choices=_IVP_METHODS),
+        "method": Choice(default="LSODA", choices=_IVP_METHODS + DRIVER_METHODS),
         "rtol": Number(default=1e-8, positive=True),
         "atol": Number(default=1e-10, positive=True),
         "rk4_dt": Number(default=1e-3, positive=True),
         "samples": Integer(default=2001, minimum=2),
         # the fixed-step (generated code vs symbolic) runs over this much of the horizon only
         "rk4_horizon": Number(positive=True),
+        # the generated driver's step budget (a driver method only; none: unlimited)
+        "max_steps": Integer(minimum=1),
     },
     "checks": {
         "settling_band": Number(default=0.02, positive=True),
         "codegen_deviation_tol": Number(default=1e-6, positive=True),
+        # a driver method's run against CVODES on the symbolic loop, relative to max(1, |z|)
+        "reference_deviation_tol": Number(default=1e-3, positive=True),
     },
     # a sampled-data experiment (thesis-6.6): the cases run in modelgen.verify.experiment's
     # loop (instruments, link delay, STA, thruster chain) instead of the continuous closed loop

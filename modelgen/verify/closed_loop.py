@@ -45,7 +45,7 @@ from modelgen.controllers.base import (
     derivative_function,
 )
 from modelgen.controllers.registry import case_kind
-from modelgen.controllers.scenario import CaseSpec, Scenario
+from modelgen.controllers.scenario import DRIVER_METHODS, CaseSpec, Scenario
 from modelgen.controllers.signals import TIME
 from modelgen.errors import ModelgenError
 from modelgen.verify.simulate import (
@@ -76,6 +76,18 @@ __all__ = [
     "loop_module_name",
     "loop_files",
     "compiled_loop",
+    "run_signals",
+    "LoopBackend",
+    "ReferenceLoop",
+    "NumpyLoop",
+    "CLoop",
+    "loop_monitor",
+    "simulate_loop",
+    "loop_signals",
+    "loop_backends",
+    "DRIVER_METHODS",
+    "simulate_driver",
+    "cvodes_trajectory",
 ]
 
 
@@ -486,31 +498,42 @@ def _by_name(names: list[str], count: int, metrics: dict, *keys: str) -> dict[st
 def evaluate_signals(
     setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
 ) -> dict[str, Any]:
+    """:func:`run_signals` of a run, the outputs evaluated through the case's functions on
+    ``ctrl`` (a backend of the controller module) and ``plant``."""
+    gains = case.gain_functions
+    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
+    rows: dict[str, list] = {name: [] for name in ("u", "xr", *gains, *monitors)}
+    for k in range(len(traj.t)):
+        by_role, values = case_values(setup, case, traj.t[k], traj.z[k], plant=plant)
+        rows["xr"].append(by_role[Role.REFERENCE])
+        rows["u"].append(call(ctrl, case, CONTROL_FUNCTION, values))
+        for name in (*gains, *monitors):
+            rows[name].append(call(ctrl, case, name, values))
+    outs = {name: np.array(v).reshape(len(traj.t), -1) for name, v in rows.items()}
+    return run_signals(setup, case, traj, outs)
+
+
+def run_signals(
+    setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, outs: dict[str, np.ndarray]
+) -> dict[str, Any]:
     """u(t), the norm of every ``gain`` function (``gain_norm`` is the first one's), the
     outputs of its ``monitor`` functions, the eigenvalues of every monitored block, the tracking
     metrics (for a case that tracks the reference) and the samples a
-    :class:`~modelgen.controllers.base.CaseRun` carries. A reference that covers some states
-    only (``[reference] states``) is compared with those; ``xr`` has NaN in the columns of the
-    others."""
+    :class:`~modelgen.controllers.base.CaseRun` carries, from the loop's outputs at the run's
+    samples (``outs``: ``u``, ``xr`` and each gain and monitor function, one row per sample).
+    A reference that covers some states only (``[reference] states``) is compared with those;
+    ``xr`` has NaN in the columns of the others."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
     x = z[:, :n]
-    us, xrs = [], []
     gains = case.gain_functions
-    norms: dict[str, list[float]] = {g: [] for g in gains}
     monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
-    mon: dict[str, list] = {name: [] for name in monitors}
-    for k in range(len(t)):
-        by_role, values = case_values(setup, case, t[k], z[k], plant=plant)
-        xrs.append(by_role[Role.REFERENCE])
-        us.append(call(ctrl, case, CONTROL_FUNCTION, values))
-        for name in monitors:
-            mon[name].append(call(ctrl, case, name, values))
-        for g in gains:
-            K = call(ctrl, case, g, values)
+    norms: dict[str, list[float]] = {g: [] for g in gains}
+    for g in gains:
+        for K in outs[g]:
             K = K.reshape(m, -1) if K.size % m == 0 else K
             norms[g].append(np.linalg.norm(K, 2) if np.all(np.isfinite(K)) else np.inf)
-    u, xr = np.array(us), np.array(xrs)
+    u, xr = outs["u"], outs["xr"]
     kn = np.array(norms[gains[0]]) if gains else np.array([])
     sc = setup.scenario
     claim_states = sc.section("claims").get("states") or []
@@ -543,7 +566,7 @@ def evaluate_signals(
            "gain_norms": {g: np.array(v) for g, v in norms.items()}}
     out["blocks"] = {name: z[:, o : o + size] for name, o, size in case.block_slices}
     if monitors:
-        values = {name: np.array(v) for name, v in mon.items()}
+        values = {name: np.asarray(outs[name]) for name in monitors}
         out["monitor"] = values
         # over the finite samples (a run that breaks down ends in a non-finite one)
         metrics["monitor"] = {}
@@ -563,7 +586,7 @@ def evaluate_signals(
 # ----------------------------------------------------------------------------- the generated loop
 
 #: The scenario integration methods whose loop also generates ``loop_jac`` (implicit ones).
-IMPLICIT_METHODS = ("Radau", "BDF")
+IMPLICIT_METHODS = ("Radau", "BDF", "rosenbrock")
 
 
 def case_loop(setup: ScenarioSetup, case: ControllerCase):
@@ -642,3 +665,269 @@ def compiled_loop(setup: ScenarioSetup, case: ControllerCase, workdir: Path, com
     name = loop_module_name(case)
     return compile_loop(loop_files(setup, case), name, case_loop(setup, case),
                         Path(workdir) / name, compiler=compiler)  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- loop backends
+
+
+class LoopBackend:
+    """Evaluates one case's loop functions (``loop_rhs``, ``loop_outputs``) at the loop
+    parameters ``p`` by one path; ``label`` names it in checks. Subclasses give :meth:`rhs`
+    (one point) and :meth:`outputs` (many samples)."""
+
+    label = ""
+
+    def __init__(self, loop, p: np.ndarray) -> None:
+        self.loop = loop
+        self.p = np.ascontiguousarray(p, dtype=float)
+
+    def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
+        """dz/dt at (t, z)."""
+        raise NotImplementedError
+
+    def outputs(self, t: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Every loop output at the samples (t[k], z[k]), one row per sample, by name."""
+        raise NotImplementedError
+
+    def _args(self, *first):
+        return (*first, self.p) if self.p.size else first
+
+
+class ReferenceLoop(LoopBackend):
+    """The symbolic loop evaluated by CasADi (the SX graph of the SymbolicFunctions, CasADi's
+    own virtual machine): no code of modelgen's generators runs, so it is the mathematics the
+    generated loops are compared with."""
+
+    label = "reference"
+
+    def __init__(self, loop, p: np.ndarray) -> None:
+        from modelgen.codegen.casadi import to_casadi
+
+        super().__init__(loop, p)
+        self._rhs_fn = to_casadi(loop.rhs)
+        self._out_fn = to_casadi(loop.outputs)
+        self._names = [o.name for o in loop.outputs.outputs]
+        # the buffer interface: a call is ~25 us instead of ~100 us through numpy conversions
+        self._t = np.zeros(1)
+        self._z = np.zeros(loop.layout.n_z)
+        self._zdot = np.zeros(loop.layout.n_z)
+        buf, self._trigger = self._rhs_fn.buffer()
+        for k, a in enumerate(self._args(self._t, self._z)):
+            buf.set_arg(k, memoryview(a))
+        buf.set_res(0, memoryview(self._zdot))
+        self._buf = buf
+
+    def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
+        self._t[0] = t
+        self._z[:] = z
+        self._trigger()
+        return self._zdot.copy()
+
+    def outputs(self, t: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        n = len(t)
+        if n == 0:
+            return {name: np.zeros((0, o.size)) for name, o in
+                    zip(self._names, self.loop.outputs.outputs, strict=True)}  # fmt: skip
+        mapped = self._out_fn.map(n)
+        args = [np.asarray(t, dtype=float)[None, :], np.asarray(z, dtype=float).T]
+        if self.p.size:
+            args.append(np.repeat(self.p[:, None], n, axis=1))
+        res = mapped(*args)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        return {name: np.array(r).T for name, r in zip(self._names, res, strict=True)}
+
+
+class NumpyLoop(LoopBackend):
+    """The loop's generated numpy module (vectorised over the samples)."""
+
+    label = "numpy"
+
+    def __init__(self, loop, p: np.ndarray, module) -> None:
+        super().__init__(loop, p)
+        self.module = module
+        self._names = [o.name for o in loop.outputs.outputs]
+
+    def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
+        return np.asarray(self.module.loop_rhs(*self._args(np.array([t]), z)), dtype=float)
+
+    def outputs(self, t: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        res = self.module.loop_outputs(*self._args(np.asarray(t, dtype=float)[:, None], z))
+        res = res if isinstance(res, tuple) else (res,)
+        return {name: np.asarray(r, dtype=float).reshape(len(t), -1)
+                for name, r in zip(self._names, res, strict=True)}  # fmt: skip
+
+
+class CLoop(LoopBackend):
+    """The loop's generated C (one shared library with its driver): :meth:`rhs` and
+    :meth:`outputs` through ctypes, fixed-step runs entirely in the driver."""
+
+    label = "c"
+
+    def __init__(self, loop, p: np.ndarray, compiled) -> None:
+        super().__init__(loop, p)
+        self.compiled = compiled
+        self._rhs_fn = compiled.functions["loop_rhs"]
+        self._out_fn = compiled.functions["loop_outputs"]
+        self._names = [o.name for o in loop.outputs.outputs]
+
+    def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
+        status, (zdot,) = self._rhs_fn(*self._args(np.array([t]), z))
+        return zdot if status == 0 else np.full(zdot.shape, np.nan)
+
+    def outputs(self, t: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
+        rows: dict[str, list] = {name: [] for name in self._names}
+        for tk, zk in zip(t, z, strict=True):
+            status, outs = self._out_fn(*self._args(np.array([tk]), zk))
+            for name, o in zip(self._names, outs, strict=True):
+                rows[name].append(o if status == 0 else np.full(o.shape, np.nan))
+        return {name: np.array(v).reshape(len(t), -1) for name, v in rows.items()}
+
+
+def loop_monitor(case: ControllerCase, backend: LoopBackend) -> MonitorSet | None:
+    """The runs' monitor from the loop's layout: every positive definite block, and the
+    smallest margin of the controller's ``domain`` function through ``backend``."""
+    from modelgen.codegen.loop.wiring import DOMAIN_ROLE as DOMAIN
+
+    L = backend.loop.layout
+    blocks = tuple((b.name, PMonitor(b.offset, b.rows)) for b in L.blocks if b.positive_definite)
+    domains = L.extra(DOMAIN)
+    if not domains:
+        return MonitorSet(blocks) if blocks else None
+    name = domains[0]
+
+    def margin(t: float, z: np.ndarray) -> float:
+        with np.errstate(invalid="ignore"):
+            return float(np.min(backend.outputs(np.array([t]), z[None, :])[name]))
+
+    return MonitorSet(blocks, margin, name)
+
+
+def _samples(setup: ScenarioSetup, horizon: float, dt: float) -> np.ndarray:
+    """The fixed-step sample times of a run over ``horizon`` (every ``horizon / dt /
+    (samples - 1)`` steps, and the last): those of :func:`~modelgen.verify.simulate.
+    integrate_rk4`."""
+    steps = int(round(horizon / dt))
+    every = max(1, int(round(horizon / dt / (setup.scenario.section("simulation")["samples"]
+                                             - 1))))  # fmt: skip
+    return np.array(sorted({0, *range(every, steps + 1, every), steps})) * dt
+
+
+def simulate_loop(setup: ScenarioSetup, case: ControllerCase, backend: LoopBackend,
+                  integrator: str = "ivp") -> Trajectory:  # fmt: skip
+    """Simulate the case's loop through ``backend`` over the scenario horizon with solve_ivp
+    (the scenario's method and tolerances), or with RK4 over ``[simulation] rk4_horizon``
+    (default: the horizon); a :class:`CLoop` runs RK4 in its generated driver."""
+    sim = setup.scenario.section("simulation")
+    z0 = loop_initial_state(setup, case)
+    mon = loop_monitor(case, backend)
+    T = setup.scenario.horizon
+    if integrator == "ivp":
+        return integrate_ivp(backend.rhs, z0, T, method=sim["method"], rtol=sim["rtol"],
+                             atol=sim["atol"], samples=sim["samples"], monitor=mon,
+                             fallback_dt=sim["rk4_dt"])  # fmt: skip
+    dt = sim["rk4_dt"]
+    T = min(T, sim.get("rk4_horizon") or T)
+    if isinstance(backend, CLoop):
+        return _driver_rk4(backend, z0, _samples(setup, T, dt), dt, mon)
+    every = max(1, int(round(T / dt / (sim["samples"] - 1))))
+    return integrate_rk4(backend.rhs, z0, T, dt, monitor=mon, sample_every=every)
+
+
+#: The driver's stops by the verifier's names (a non-finite state: the integration failed).
+_DRIVER_STATUS = {"non_finite": "integration_failed", "step_too_small": "integration_failed",
+                  "step_budget": "integration_failed"}  # fmt: skip
+
+
+def _driver_rk4(backend: CLoop, z0, t_out, dt: float, mon) -> Trajectory:
+    run = backend.compiled.simulate(backend.p, z0, t_out, method="rk4", dt=dt, outputs=False)
+    if run.status in ("singular_parameters", "bad_options"):
+        raise ModelgenError(f"{backend.compiled.module}: the driver refused the run "
+                            f"({run.status})")  # fmt: skip
+    status = _DRIVER_STATUS.get(run.status, run.status)
+    traj = Trajectory(run.t, run.z, status, method=f"RK4 dt={dt:g} (generated driver)",
+                      nfev=run.stats["rhs_evals"])  # fmt: skip
+    if status != "ok":
+        traj.t_event = run.t_end
+        traj.event = mon.detail(run.t_end, run.z[-1]) if mon is not None else {}
+        if run.status == "non_finite":
+            traj.message = f"non-finite {run.what} at t = {run.t_end:.6g} s"
+    return traj
+
+
+def loop_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory,
+                 backend: LoopBackend) -> dict[str, Any]:  # fmt: skip
+    """:func:`run_signals` of a run, the loop's outputs evaluated through ``backend``."""
+    with np.errstate(all="ignore"):
+        return run_signals(setup, case, traj, backend.outputs(traj.t, traj.z))
+
+
+def loop_backends(setup: ScenarioSetup, case: ControllerCase, workdir: Path,
+                  compiler: str | None) -> dict[str, LoopBackend]:  # fmt: skip
+    """The case's loop by every path: the symbolic reference (CasADi), the generated numpy
+    module and, with a compiler, the generated C with its driver."""
+    from modelgen.codegen.backends.numpy import load_numpy_module
+
+    loop, p = case_loop(setup, case), loop_parameters(setup, case)
+    name = loop_module_name(case)
+    files = loop_files(setup, case)
+    folder = Path(workdir) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / f"{name}.py").write_text(files[f"{name}.py"])
+    out: dict[str, LoopBackend] = {
+        "reference": ReferenceLoop(loop, p),
+        "numpy": NumpyLoop(loop, p, load_numpy_module(folder / f"{name}.py")),
+    }
+    if compiler is not None:
+        out["c"] = CLoop(loop, p, compiled_loop(setup, case, workdir, compiler))
+    return out
+
+
+
+
+def simulate_driver(setup: ScenarioSetup, case: ControllerCase, backend: CLoop) -> Trajectory:
+    """The case over the scenario horizon in the generated driver with the scenario's adaptive
+    method (:data:`DRIVER_METHODS`) and tolerances, at ``samples`` evenly spaced times."""
+    sim = setup.scenario.section("simulation")
+    z0 = loop_initial_state(setup, case)
+    t_out = np.linspace(0.0, setup.scenario.horizon, sim["samples"])
+    run = backend.compiled.simulate(backend.p, z0, t_out, method=sim["method"],
+                                    rtol=sim["rtol"], atol=sim["atol"],
+                                    max_steps=sim.get("max_steps") or 0, outputs=False)  # fmt: skip
+    if run.status in ("singular_parameters", "bad_options"):
+        raise ModelgenError(f"{backend.compiled.module}: the driver refused the run "
+                            f"({run.status})")  # fmt: skip
+    status = _DRIVER_STATUS.get(run.status, run.status)
+    stats = ", ".join(f"{v} {k.replace('_', ' ')}" for k, v in run.stats.items())
+    traj = Trajectory(run.t, run.z, status, method=f"{sim['method']} (generated driver)",
+                      nfev=run.stats["rhs_evals"], message=stats)  # fmt: skip
+    if status != "ok":
+        mon = loop_monitor(case, backend)
+        traj.t_event = run.t_end
+        traj.event = mon.detail(run.t_end, run.z[-1]) if mon is not None else {}
+        if run.status != "ok" and run.what:
+            traj.message = f"{run.status} ({run.what}) at t = {run.t_end:.6g} s; {stats}"
+    return traj
+
+
+def cvodes_trajectory(backend: ReferenceLoop, z0: np.ndarray, t_out: np.ndarray,
+                      rtol: float, atol: float) -> Trajectory:  # fmt: skip
+    """The symbolic loop integrated by CasADi's CVODES (BDF, its own step control and Newton
+    solver on the SX graph: no code of modelgen's) at the sample times ``t_out``; a CVODES
+    failure ends the trajectory at the last time it reached, status ``integration_failed``."""
+    import casadi as ca
+
+    f = backend._rhs_fn
+    t = ca.SX.sym("t")
+    z = ca.SX.sym("z", backend.loop.layout.n_z)
+    ode = {"t": t, "x": z, "ode": f(*backend._args(t, z))}
+    grid = [float(v) for v in t_out[1:]]
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10**8, "error_on_fail": False}
+    integ = ca.integrator("cvodes_loop", "cvodes", ode, float(t_out[0]), grid, opts)
+    res = integ(x0=np.asarray(z0, dtype=float))
+    zs = np.vstack([np.asarray(z0, dtype=float)[None, :], np.array(res["xf"]).T])
+    ok = integ.stats().get("success", True)
+    fin = np.all(np.isfinite(zs), axis=1)
+    last = len(zs) if ok and fin.all() else int(np.argmin(fin)) if not fin.all() else len(zs)
+    status = "ok" if ok and fin.all() else "integration_failed"
+    return Trajectory(np.asarray(t_out)[:last], zs[:last], status, method="CVODES (CasADi)",
+                      message=str(integ.stats().get("return_status", "")))  # fmt: skip

@@ -25,7 +25,7 @@ error and kappa.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -91,6 +91,39 @@ def _storage(out, matrix) -> list[sp.Expr]:
     return [matrix[i, j] for i, j in storage_positions(out.shape, out.layout)]
 
 
+def _lambdified(args, exprs: dict[str, list], intermediates) -> Callable[[list], dict[str, list]]:
+    """``ins -> {output: [mpf]}`` of every output's entries, one mpmath lambdify for all.
+    A function's ``intermediates`` are evaluated first, in their order (substituted back, a
+    closed loop's chain of signals, controller definitions and inputs would be rebuilt and
+    grow: appendix D's and the T-S memberships' Min/Max simplify on every rebuild); then the
+    outputs' own common subexpressions."""
+    import mpmath
+
+    names = list(exprs)
+    flat = [e for name in names for e in exprs[name]]
+    sizes = [len(exprs[name]) for name in names]
+    inter = list(intermediates)
+
+    def in_order(outputs):
+        rep, red = sp.cse(outputs)
+        return inter + rep, red
+
+    lam = sp.lambdify(args, flat, modules="mpmath", cse=in_order if inter else True)
+
+    def raw(ins) -> dict[str, list]:
+        try:
+            vals = [_real_or_nan(v) for v in lam(*ins)]
+        except ZeroDivisionError:  # a singular point: the reference is undefined
+            vals = [mpmath.nan] * len(flat)
+        out, k = {}, 0
+        for name, size in zip(names, sizes, strict=True):
+            out[name] = vals[k : k + size]
+            k += size
+        return out
+
+    return raw
+
+
 def reference_evaluator(fn, model=None):
     """A callable ``ref(values) -> {output: [mpf]}`` evaluating at REFERENCE_DPS digits.
 
@@ -112,28 +145,22 @@ def reference_evaluator(fn, model=None):
             source = {"rhs": model.rhs, "rhs_jac_u": model.G, "output": model.h}[fn.name]
             source = sp.Matrix(source)
         exprs[out.name] = list(source) if jac_of_rhs else _storage(out, source)
+    elif fn.intermediates:
+        for out in fn.outputs:
+            exprs[out.name] = _storage(out, out.exprs)
     else:
         for out, full in zip(fn.outputs, fn.expanded_outputs(), strict=True):
             exprs[out.name] = _storage(out, full)
     args = [list(a.flat) for a in fn.inputs]
-    lams = {name: sp.lambdify(args, es, modules="mpmath", cse=True)
-            for name, es in exprs.items()}
-
-    def raw(ins) -> dict[str, list]:
-        out = {}
-        for name, lam in lams.items():
-            try:
-                out[name] = [_real_or_nan(v) for v in lam(*ins)]
-            except ZeroDivisionError:  # a singular point: the reference is undefined
-                out[name] = [mpmath.nan] * len(exprs[name])
-        return out
+    raw = _lambdified(args, exprs, () if jac_of_rhs or model is not None and fn.name in
+                      ("rhs", "rhs_jac_u", "output") else fn.intermediates)  # fmt: skip
 
     def ref(values: dict[str, Sequence[float]]) -> dict[str, list]:
         with mpmath.workdps(REFERENCE_DPS):
             ins = [[mpmath.mpf(float(v)) for v in values[a.name]] for a in fn.inputs]
             if not jac_of_rhs:
                 return raw(ins)
-            (name,) = lams
+            (name,) = exprs
             xi = [a.name for a in fn.inputs].index("x")
             n = len(ins[xi])
             # At 40 digits a step of 1e-20 leaves a rounding error of 1e-20 and, for a smooth

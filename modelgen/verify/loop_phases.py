@@ -1,0 +1,239 @@
+"""The scenario phases that run each case's generated closed loop, and the evidence on it.
+
+Per case (``modelgen.verify.closed_loop``):
+
+* **backends**: the loop module rendered (:mod:`modelgen.codegen.loop`), checked pointwise
+  against the symbolic loop like every generated module (C with each compiler, numpy), and
+  loaded three ways: the symbolic loop on CasADi (the mathematics), the generated numpy, the
+  generated C with its driver;
+* **simulate**: the metrics run (solve_ivp with the scenario's method on the symbolic loop, or
+  the generated driver for a driver method, then checked against CVODES on the symbolic loop
+  over the whole horizon), and the fixed-step RK4 runs of the generated C (in its driver) and
+  numpy against the symbolic loop on identical steps.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from modelgen.errors import ModelgenError
+from modelgen.verify import closed_loop as cl
+from modelgen.verify.checks import Check
+
+__all__ = ["phase_loop_backends", "phase_loop_simulate", "DIVERGENCE_FACTOR"]
+
+#: A closed loop whose state norm grows more than this factor over its run diverges: its
+#: generated-code check then also accepts agreement of the right-hand side at every sample.
+DIVERGENCE_FACTOR = 100.0
+
+
+def phase_loop_backends(env, setup, out: dict) -> tuple[dict[str, dict], list[Check]]:
+    """Each case's controller module (the committed one, or one rendered and checked here)
+    and each simulated case's loop by every path, after the loop module's pointwise check."""
+    from modelgen.verify.equivalence import check_module
+    from modelgen.verify.runner import (
+        _module_matches,
+        _module_source,
+        _summarise,
+        committed_controllers,
+    )
+
+    checks: list[Check] = []
+    backends: dict[str, dict] = {}
+    compiler = env.compilers[0] if env.compilers else None
+    workdir = Path(env.workdir) / "loops"
+    srcdir = (env.report_dir / "generated" if env.report_dir else
+              env.workdir / "scenario-src") / env.name  # fmt: skip
+    committed = committed_controllers(env.gen_dir)
+    sources: dict[str, Path] = {}
+    for case in setup.cases:
+        if case.name in setup.skipped:
+            continue
+        if case.module not in sources:
+            sources[case.module], more = _module_source(env, setup, case, srcdir, committed)
+            checks += more
+        if case.module in committed:
+            checks.append(_module_matches(env, case, committed[case.module]))
+        out["cases"][case.name]["source"] = {"module": sources[case.module].name,
+                                             "committed": case.module in committed,
+                                             "path": str(sources[case.module])}  # fmt: skip
+        env.say(f"{env.name}: generating the closed loop of {case.name}")
+        backends[case.name] = cl.loop_backends(setup, case, workdir, compiler)
+        name = cl.loop_module_name(case)
+        src = workdir / name
+        loop = cl.case_loop(setup, case)
+        res = check_module(src, name, loop.functions, workdir / "check" / name,
+                           compilers=env.compilers, numpy_module=src / f"{name}.py")  # fmt: skip
+        _summarise(res, "loop", checks)
+        env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
+        out["cases"][case.name]["loop"] = {"module": name, "z": list(loop.layout.z_names),
+                                           "p": list(loop.layout.p_names)}  # fmt: skip
+    return backends, checks
+
+
+def _deviation(a, b) -> tuple[float, str]:
+    """max over common samples of ||z_a - z_b||_inf / max(1, ||z_b||_inf)."""
+    if a.status != b.status:
+        return np.inf, f"statuses differ ({a.status} vs {b.status})"
+    k = min(len(a.t), len(b.t))
+    if k == 0 or not np.allclose(a.t[:k], b.t[:k]):
+        return np.inf, "sample times differ"
+    za, zb = a.z[:k], b.z[:k]
+    # a run that breaks down ends in non-finite samples: compare the finite ones, and say so
+    fin_a, fin_b = np.all(np.isfinite(za), axis=1), np.all(np.isfinite(zb), axis=1)
+    if not np.array_equal(fin_a, fin_b):
+        return np.inf, "non-finite at different samples"
+    za, zb = za[fin_a], zb[fin_a]
+    scale = np.maximum(1.0, np.abs(zb).max(axis=1))
+    dev = float(np.max(np.abs(za - zb).max(axis=1) / scale))
+    dropped = int((~fin_a).sum())
+    return dev, f"{len(za)} samples" + (f" ({dropped} non-finite on both sides, up to "
+                                        f"t = {a.t[k - 1]:.4g} s)" if dropped else "")  # fmt: skip
+
+
+def _growth(setup, traj) -> float:
+    """max_k ||x_k|| / max(1, ||x_0||) over the finite samples of a run."""
+    x = traj.z[:, : setup.model.n_states]
+    norms = np.linalg.norm(x[np.all(np.isfinite(x), axis=1)], axis=1)
+    return float(norms.max() / max(1.0, norms[0])) if len(norms) else 0.0
+
+
+def _local_deviation(gen: cl.LoopBackend, ref: cl.LoopBackend, traj) -> float:
+    """max over the finite samples of ``traj`` of the generated loop's right-hand side against
+    the symbolic one at the same (t, z), relative to max(1, |f|)."""
+    worst = 0.0
+    with np.errstate(all="ignore"):
+        for t, z in zip(traj.t, traj.z, strict=True):
+            if not np.all(np.isfinite(z)):
+                continue
+            a, b = gen.rhs(t, z), ref.rhs(t, z)
+            worst = max(worst, float(np.max(np.abs(a - b)) / max(1.0, float(np.abs(b).max()))))
+    return worst
+
+
+def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Check, float]:
+    """The generated ``label`` loop against the symbolic one on identical RK4 steps."""
+    sc = setup.scenario
+    tol = sc.section("checks")["codegen_deviation_tol"]
+    rk = cl.simulate_loop(setup, case, bk[label], "rk4")
+    dev, how = _deviation(rk, rk_ref)
+    ok, extra = dev <= tol, ""
+    growth = _growth(setup, rk_ref)
+    if not ok and growth > DIVERGENCE_FACTOR:
+        local = _local_deviation(bk[label], bk["reference"], rk_ref)
+        ok = local <= tol
+        extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so rounding "
+                 f"differences grow with it: at every sample of the symbolic RK4 run the "
+                 f"generated right-hand side agrees to {local:.2e}")  # fmt: skip
+    where = "in the generated driver" if label == "c" else "stepped from Python"
+    check = env.check(
+        f"{case.name}/codegen_{label}",
+        f"{case.name} closed loop, generated {label} vs symbolic reference", ok,
+        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {how} of RK4 "
+        f"dt={sc.section('simulation')['rk4_dt']:g} ({where}; the symbolic loop on CasADi), "
+        f"status {rk.status}{extra}",
+    )  # fmt: skip
+    return check, dev
+
+
+def _reference_check(env, setup, case, bk: dict, traj) -> Check:
+    """A driver method's run against CVODES on the symbolic loop, over the run."""
+    sc = setup.scenario
+    tol = sc.section("checks")["reference_deviation_tol"]
+    sim = sc.section("simulation")
+    z0 = cl.loop_initial_state(setup, case)
+    ends = traj.t[-1] if traj.status != "ok" else sc.horizon
+    grid = traj.t if traj.status == "ok" else traj.t[:-1]
+    ref = cl.cvodes_trajectory(bk["reference"], z0, grid, rtol=sim["rtol"] * 1e-4,
+                               atol=sim["atol"] * 1e-2)  # fmt: skip
+    k = min(len(ref.t), len(grid))
+    za, zb = traj.z[:k], ref.z[:k]
+    scale = np.maximum(1.0, np.abs(zb).max(axis=1))
+    dev = float(np.max(np.abs(za - zb).max(axis=1) / scale)) if k else np.inf
+    ok, extra = dev <= tol, ""
+    growth = _growth(setup, ref)
+    if not ok and growth > DIVERGENCE_FACTOR:
+        local = _local_deviation(bk["c"], bk["reference"], ref)
+        ok = local <= sc.section("checks")["codegen_deviation_tol"]
+        extra = (
+            f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "
+            f"of the CVODES run the generated right-hand side agrees to {local:.2e}"
+        )
+    reached = f"t = {ref.t[k - 1]:.4g} s" if k else "nothing"
+    return env.check(
+        f"{case.name}/codegen_driver_vs_cvodes",
+        f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop", ok,
+        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {k} samples up to "
+        f"{reached} of {ends:.4g} s; the generated {sim['method']} at rtol {sim['rtol']:g} "
+        f"against CVODES at rtol {sim['rtol'] * 1e-4:g} (CVODES: {ref.status}){extra}",
+    )  # fmt: skip
+
+
+def _metrics_run(env, setup, case, bk: dict) -> tuple[Any, list[Check]]:
+    """The run the metrics are read on: solve_ivp on the symbolic loop, or the generated
+    driver for a driver method (then checked against CVODES)."""
+    method = setup.scenario.section("simulation")["method"]
+    if method not in cl.DRIVER_METHODS:
+        return cl.simulate_loop(setup, case, bk["reference"], "ivp"), []
+    if "c" not in bk:
+        raise ModelgenError(f"case {case.name}: [simulation] method {method!r} runs in the "
+                               "generated driver, which needs a C compiler")  # fmt: skip
+    traj = cl.simulate_driver(setup, case, bk["c"])
+    return traj, [_reference_check(env, setup, case, bk, traj)]
+
+
+def phase_loop_simulate(env, setup, backends: dict, out: dict
+                        ) -> tuple[dict[str, Any], list[Check]]:  # fmt: skip
+    """Each case: the metrics run and the kind's own checks on it, and the generated loops
+    against the symbolic one on identical RK4 steps."""
+    from modelgen.controllers.base import CaseRun
+    from modelgen.verify.runner import _add_entries
+
+    sc = setup.scenario
+    signals: dict[str, Any] = {}
+    checks: list[Check] = []
+    for case in setup.cases:
+        if case.name in setup.skipped:
+            _add_entries(out, case, None)
+            continue
+        env.say(f"{env.name}: simulating {case.name}")
+        bk = backends[case.name]
+        traj, more = _metrics_run(env, setup, case, bk)
+        checks += more
+        sig = cl.loop_signals(setup, case, traj, bk["reference"])
+        signals[case.name] = sig
+        metrics = dict(sig["metrics"], status=traj.status, t_event=traj.t_event,
+                       integrator=traj.to_dict())  # fmt: skip
+        for b in case.controller.state_blocks:
+            if f"eig_{b.name}" in sig:
+                e = sig[f"eig_{b.name}"]
+                finite = np.isfinite(e[:, 0])
+                metrics[f"min_eig_{b.name}"] = float(e[finite, 0].min()) if finite.any() else None
+                metrics[f"max_eig_{b.name}"] = float(e[finite, -1].max()) if finite.any() else None
+        rk_ref = cl.simulate_loop(setup, case, bk["reference"], "rk4")
+        devs = {}
+        for label in ("numpy", "c"):
+            if label in bk:
+                check, devs[label] = _codegen_check(env, setup, case, label, bk, rk_ref)
+                checks.append(check)
+        metrics["codegen_deviation"] = devs
+        if not env.compilers:
+            env.report.setdefault("not_checked", []).append(
+                f"{env.name}/{case.name}: closed loop with generated C (no C compiler)"
+            )
+        x0 = setup.x0 if case.x0 is None else case.x0
+        samples = {"t": sig["t"], "x": sig["x"], "xr": sig["xr"], "u": sig["u"], **sig["blocks"]}
+        e0 = float(np.linalg.norm(sc.tracked_states(x0) - setup.xr0))
+        run = CaseRun(metrics, traj.event, e0, samples)
+        metrics.update(case.controller.run_metrics(run))
+        out["cases"][case.name]["metrics"] = metrics
+        if case.controller.tracks_reference:
+            out.setdefault("controllers", {})[case.name] = metrics
+        _add_entries(out, case, run)
+        for c in case.controller.checks(run):
+            checks.append(env.check(f"{case.name}/{c.id}", f"{case.name}: {c.title or c.id}",
+                                    c.passed, c.detail))  # fmt: skip
+    return signals, checks
