@@ -914,25 +914,41 @@ class NeuroFuzzyController(Controller):
         """(Abar2, R2, Q2) of eq. 5.28 at rule weights ``weights``: Abar2 = A - B1 K_tr +
         alpha_B / 2 I, R2 = Lambda_1 + B2 (Lambda_6 + Lambda_7) B2^T + B1 A1 Lambda_8 A1^T B1^T
         + B1 A2 Lambda_8 A2^T B1^T + B1 Lambda_9 B1^T, Q2 = (2 eps1 L-bar_sigma / lambda_3
-        + 4 f1 / lambda_4) I (Lambda_i = lambda_i I)."""
-        d, v, n = self._need(), self.values, self.n
+        + 4 f1 / lambda_4) I (Lambda_i = lambda_i I). With B1 = [0; I] the B1 X B1^T terms are
+        X in the lower right block, which is how they are formed (the P2 run calls this at every
+        right-hand side evaluation)."""
+        c = self._p2_constants()
+        n = self.n
         w = np.asarray(weights, dtype=float)
-        a1 = sum(wj * a for wj, a in zip(w, self.a1, strict=True))
-        a2 = sum(wj * a for wj, a in zip(w, self.a2, strict=True))
-        Ktr = np.hstack([np.diag(d.gains["Kp_tr"]), np.diag(d.gains["Kd_tr"])])
-        B1 = np.vstack([np.zeros((n, n)), np.eye(n)])
-        B2 = np.vstack([np.eye(n), np.zeros((n, n))])
-        l1, _l2, l3, l4, _l5, l6, l7, l8, l9 = d.lambdas
-        Abar = identifier_matrix(a1, a2) - B1 @ Ktr + d.alpha_b / 2 * np.eye(2 * n)
-        R = (
-            l1 * np.eye(2 * n)
-            + (l6 + l7) * B2 @ B2.T
-            + l8 * B1 @ a1 @ a1.T @ B1.T
-            + l8 * B1 @ a2 @ a2.T @ B1.T
-            + l9 * B1 @ B1.T
-        )
-        Q = (2 * v["eps1"] * v["L_sigma_bar"] / l3 + 4 * d.constants["f1"] / l4) * np.eye(2 * n)
-        return Abar, R, Q
+        a1 = np.tensordot(w, c["A1"], axes=1)
+        a2 = np.tensordot(w, c["A2"], axes=1)
+        Abar = c["Abar_fixed"].copy()
+        Abar[n:, :n] += a1
+        Abar[n:, n:] += a2
+        R = c["R_fixed"].copy()
+        R[n:, n:] += c["l8"] * (a1 @ a1.T + a2 @ a2.T)
+        return Abar, R, c["Q"]
+
+    def _p2_constants(self) -> dict[str, Any]:
+        """The weight-independent parts of :meth:`p2_matrices`, computed once."""
+        if getattr(self, "_p2_cache", None) is None:
+            d, v, n = self._need(), self.values, self.n
+            Ktr = np.hstack([np.diag(d.gains["Kp_tr"]), np.diag(d.gains["Kd_tr"])])
+            B1 = np.vstack([np.zeros((n, n)), np.eye(n)])
+            B2 = np.vstack([np.eye(n), np.zeros((n, n))])
+            l1, _l2, l3, l4, _l5, l6, l7, l8, l9 = d.lambdas
+            top = np.hstack([np.zeros((n, n)), np.eye(n)])  # the identifier's [0, I] rows
+            fixed = np.vstack([top, np.zeros((n, 2 * n))])
+            self._p2_cache = {
+                "A1": np.asarray(self.a1, dtype=float),
+                "A2": np.asarray(self.a2, dtype=float),
+                "Abar_fixed": fixed - B1 @ Ktr + d.alpha_b / 2 * np.eye(2 * n),
+                "R_fixed": l1 * np.eye(2 * n) + (l6 + l7) * B2 @ B2.T + l9 * B1 @ B1.T,
+                "l8": l8,
+                "Q": (2 * v["eps1"] * v["L_sigma_bar"] / l3 + 4 * d.constants["f1"] / l4)
+                * np.eye(2 * n),
+            }
+        return self._p2_cache
 
     def gamma_xi(self) -> float:
         """gamma_xi of eq. 5.23 for xi = g(x_a) tau_E with |tau_E,k| <= disturbance_bound:
@@ -1009,9 +1025,30 @@ class NeuroFuzzyController(Controller):
                 "no value",
             }
 
+        # A1, A2 of eq. 5.28 at every sample; the weights are linear between samples, and so
+        # are A1 and A2 (linear in the weights): the solver's calls (one every few ms of the
+        # run, the weights' kinks at every sample keep LSODA's steps short) only interpolate
+        c = self._p2_constants()
+        n = self.n
+        a1s = np.tensordot(alpha.T, c["A1"], axes=1)
+        a2s = np.tensordot(alpha.T, c["A2"], axes=1)
+        abars = np.repeat(c["Abar_fixed"][None], len(t), axis=0)
+        abars[:, n:, :n] += a1s
+        abars[:, n:, n:] += a2s
+        da1, da2, dabar = np.diff(a1s, axis=0), np.diff(a2s, axis=0), np.diff(abars, axis=0)
+        last = len(t) - 1
+
+        def matrices(tt):
+            k = min(max(int(np.searchsorted(t, tt, side="right")), 1), last)
+            f = min(max((tt - t[k - 1]) / (t[k] - t[k - 1]), 0.0), 1.0)
+            a1 = a1s[k - 1] + f * da1[k - 1]
+            a2 = a2s[k - 1] + f * da2[k - 1]
+            R = c["R_fixed"].copy()
+            R[n:, n:] += c["l8"] * (a1 @ a1.T + a2 @ a2.T)
+            return abars[k - 1] + f * dabar[k - 1], R, c["Q"]
+
         def rhs(tt, p):
-            w = [np.interp(tt, t, a) for a in alpha]
-            A, R, Q = self.p2_matrices(w)
+            A, R, Q = matrices(tt)
             P = p.reshape(N, N)
             return (-(P @ A + A.T @ P + P @ R @ P + Q)).ravel()
 

@@ -689,6 +689,14 @@ class LoopBackend:
         """Every loop output at the samples (t[k], z[k]), one row per sample, by name."""
         raise NotImplementedError
 
+    def rhs_many(self, t: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """dz/dt at the samples (t[k], z[k]), one row per sample."""
+        return np.array([self.rhs(tk, zk) for tk, zk in zip(t, z, strict=True)])
+
+    def outputs_at(self, t: float, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Every loop output at one point (t, z), by name."""
+        return {k: v[0] for k, v in self.outputs(np.array([t]), np.asarray(z)[None, :]).items()}
+
     def _args(self, *first):
         return (*first, self.p) if self.p.size else first
 
@@ -716,6 +724,14 @@ class ReferenceLoop(LoopBackend):
             buf.set_arg(k, memoryview(a))
         buf.set_res(0, memoryview(self._zdot))
         self._buf = buf
+        self._maps: dict[int, Any] = {}
+        self._one = {o.name: np.zeros(o.size) for o in loop.outputs.outputs}
+        obuf, self._out_trigger = self._out_fn.buffer()
+        for k, a in enumerate(self._args(self._t, self._z)):
+            obuf.set_arg(k, memoryview(a))
+        for k, name in enumerate(self._names):
+            obuf.set_res(k, memoryview(self._one[name]))
+        self._obuf = obuf
 
     def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
         self._t[0] = t
@@ -728,13 +744,33 @@ class ReferenceLoop(LoopBackend):
         if n == 0:
             return {name: np.zeros((0, o.size)) for name, o in
                     zip(self._names, self.loop.outputs.outputs, strict=True)}  # fmt: skip
-        mapped = self._out_fn.map(n)
+        mapped = self._maps.get(n)
+        if mapped is None:
+            mapped = self._maps[n] = self._out_fn.map(n)
         args = [np.asarray(t, dtype=float)[None, :], np.asarray(z, dtype=float).T]
         if self.p.size:
             args.append(np.repeat(self.p[:, None], n, axis=1))
         res = mapped(*args)
         res = res if isinstance(res, (list, tuple)) else [res]
         return {name: np.array(r).T for name, r in zip(self._names, res, strict=True)}
+
+
+    def rhs_many(self, t: np.ndarray, z: np.ndarray) -> np.ndarray:
+        n = len(t)
+        key = ("rhs", n)
+        mapped = self._maps.get(key)
+        if mapped is None:
+            mapped = self._maps[key] = self._rhs_fn.map(n)
+        args = [np.asarray(t, dtype=float)[None, :], np.asarray(z, dtype=float).T]
+        if self.p.size:
+            args.append(np.repeat(self.p[:, None], n, axis=1))
+        return np.array(mapped(*args)).T
+
+    def outputs_at(self, t: float, z: np.ndarray) -> dict[str, np.ndarray]:
+        self._t[0] = t
+        self._z[:] = z
+        self._out_trigger()
+        return {name: v.copy() for name, v in self._one.items()}
 
 
 class NumpyLoop(LoopBackend):
@@ -749,6 +785,10 @@ class NumpyLoop(LoopBackend):
 
     def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
         return np.asarray(self.module.loop_rhs(*self._args(np.array([t]), z)), dtype=float)
+
+    def rhs_many(self, t: np.ndarray, z: np.ndarray) -> np.ndarray:
+        out = self.module.loop_rhs(*self._args(np.asarray(t, dtype=float)[:, None], z))
+        return np.asarray(out, dtype=float).reshape(len(t), -1)
 
     def outputs(self, t: np.ndarray, z: np.ndarray) -> dict[str, np.ndarray]:
         res = self.module.loop_outputs(*self._args(np.asarray(t, dtype=float)[:, None], z))
@@ -797,7 +837,7 @@ def loop_monitor(case: ControllerCase, backend: LoopBackend) -> MonitorSet | Non
 
     def margin(t: float, z: np.ndarray) -> float:
         with np.errstate(invalid="ignore"):
-            return float(np.min(backend.outputs(np.array([t]), z[None, :])[name]))
+            return float(np.min(backend.outputs_at(t, z)[name]))
 
     return MonitorSet(blocks, margin, name)
 

@@ -101,40 +101,61 @@ def _growth(setup, traj) -> float:
     return float(norms.max() / max(1.0, norms[0])) if len(norms) else 0.0
 
 
-def _local_deviation(gen: cl.LoopBackend, ref: cl.LoopBackend, traj) -> float:
-    """max over the finite samples of ``traj`` of the generated loop's right-hand side against
-    the symbolic one at the same (t, z), relative to max(1, |f|)."""
-    worst = 0.0
+def _pointwise(gen: cl.LoopBackend, ref: cl.LoopBackend, traj) -> float:
+    """The largest deviation of the generated loop's right-hand side and outputs from the
+    symbolic loop's over the finite samples of ``traj`` (all at once), each relative to
+    max(1, |value|)."""
+    fin = np.all(np.isfinite(traj.z), axis=1)
+    t, z = traj.t[fin], traj.z[fin]
+    if not len(t):
+        return 0.0
     with np.errstate(all="ignore"):
-        for t, z in zip(traj.t, traj.z, strict=True):
-            if not np.all(np.isfinite(z)):
-                continue
-            a, b = gen.rhs(t, z), ref.rhs(t, z)
-            worst = max(worst, float(np.max(np.abs(a - b)) / max(1.0, float(np.abs(b).max()))))
+        pairs = [(gen.rhs_many(t, z), ref.rhs_many(t, z))]
+        go, ro = gen.outputs(t, z), ref.outputs(t, z)
+        pairs += [(go[k], ro[k]) for k in ro]
+    worst = 0.0
+    for a, b in pairs:
+        ok = np.all(np.isfinite(b), axis=1)
+        if ok.any():
+            scale = np.maximum(1.0, np.abs(b[ok]).max(axis=1))
+            worst = max(worst, float(np.max(np.abs(a[ok] - b[ok]).max(axis=1) / scale)))
     return worst
 
 
 def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Check, float]:
-    """The generated ``label`` loop against the symbolic one on identical RK4 steps."""
+    """The generated ``label`` loop against the symbolic one: the C on identical RK4 steps in
+    its driver; the numpy right-hand side and outputs at every sample of the symbolic run
+    (vectorised; a numpy RK4 stepped from Python would cost more than the rest of the
+    scenario)."""
     sc = setup.scenario
     tol = sc.section("checks")["codegen_deviation_tol"]
+    dt = sc.section("simulation")["rk4_dt"]
+    if label == "numpy":
+        dev = _pointwise(bk[label], bk["reference"], rk_ref)
+        return env.check(
+            f"{case.name}/codegen_numpy",
+            f"{case.name} closed loop, generated numpy vs symbolic reference", dev <= tol,
+            f"max relative deviation {dev:.2e} (tolerance {tol:.0e}) of the generated numpy "
+            f"loop_rhs and loop_outputs from the symbolic loop (CasADi) at every one of the "
+            f"{len(rk_ref.t)} samples of the symbolic RK4 run (dt={dt:g}, status "
+            f"{rk_ref.status})",
+        ), dev  # fmt: skip
     rk = cl.simulate_loop(setup, case, bk[label], "rk4")
     dev, how = _deviation(rk, rk_ref)
     ok, extra = dev <= tol, ""
     growth = _growth(setup, rk_ref)
     if not ok and growth > DIVERGENCE_FACTOR:
-        local = _local_deviation(bk[label], bk["reference"], rk_ref)
+        local = _pointwise(bk[label], bk["reference"], rk_ref)
         ok = local <= tol
         extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so rounding "
                  f"differences grow with it: at every sample of the symbolic RK4 run the "
-                 f"generated right-hand side agrees to {local:.2e}")  # fmt: skip
-    where = "in the generated driver" if label == "c" else "stepped from Python"
+                 f"generated right-hand side and outputs agree to {local:.2e}")  # fmt: skip
     check = env.check(
         f"{case.name}/codegen_{label}",
         f"{case.name} closed loop, generated {label} vs symbolic reference", ok,
         f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {how} of RK4 "
-        f"dt={sc.section('simulation')['rk4_dt']:g} ({where}; the symbolic loop on CasADi), "
-        f"status {rk.status}{extra}",
+        f"dt={dt:g} in the generated driver against the symbolic loop (CasADi) stepped "
+        f"alike, status {rk.status}{extra}",
     )  # fmt: skip
     return check, dev
 
@@ -156,7 +177,7 @@ def _reference_check(env, setup, case, bk: dict, traj) -> Check:
     ok, extra = dev <= tol, ""
     growth = _growth(setup, ref)
     if not ok and growth > DIVERGENCE_FACTOR:
-        local = _local_deviation(bk["c"], bk["reference"], ref)
+        local = _pointwise(bk["c"], bk["reference"], ref)
         ok = local <= sc.section("checks")["codegen_deviation_tol"]
         extra = (
             f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "

@@ -162,6 +162,12 @@ class LoopFunctions:
         return tuple(f for f in fns if f is not None)
 
 
+def _entry(vector: str, k: int) -> sp.Symbol:
+    """Entry ``k`` of a loop input: every plant and controller symbol is replaced by these, so
+    no other symbol can share their names (identifiers, so that lambdify need not rename)."""
+    return sp.Symbol(f"{vector}_{k}", real=True)
+
+
 def _stored(arg: ArgSpec, M: sp.MatrixBase | None = None) -> list:
     return list(arg.stored(M))
 
@@ -193,20 +199,20 @@ class _Wiring:
     def _z_layout(self) -> None:
         m = self.model
         names = [s.name for s in m.states]
-        self.x = [sp.Symbol(f"z[{k}]", real=True) for k in range(m.n_states)]
+        self.x = [_entry("z", k) for k in range(m.n_states)]
         self.plant_subs.update(zip(m.states, self.x, strict=True))
         self.xr: list[sp.Symbol] = []
         if self.ode:
             start = len(self.x)
             states = self.scenario.reference_states
-            self.xr = [sp.Symbol(f"z[{start + k}]", real=True) for k in range(len(states))]
+            self.xr = [_entry("z", start + k) for k in range(len(states))]
             names += [s.name for s in states]
         self.blocks: list[LoopBlock] = []
         block_syms: list[sp.Symbol] = []
         offset = len(self.x) + len(self.xr)
         for b in self.state_blocks:
             own = _stored(b.arg)
-            syms = [sp.Symbol(f"z[{offset + k}]", real=True) for k in range(len(own))]
+            syms = [_entry("z", offset + k) for k in range(len(own))]
             self.ctrl_subs.update(zip(own, syms, strict=True))
             block_syms += syms
             rows = b.arg.matrix.rows
@@ -225,7 +231,7 @@ class _Wiring:
 
         def take(own: Sequence[sp.Symbol], label: Sequence[str], subs: dict) -> int:
             start = len(self.p)
-            fresh = [sp.Symbol(f"p[{start + k}]", real=True) for k in range(len(own))]
+            fresh = [_entry("p", start + k) for k in range(len(own))]
             subs.update(zip(own, fresh, strict=True))
             self.p += fresh
             names.extend(label)
@@ -241,7 +247,7 @@ class _Wiring:
         self.knobs = None
         if dist is not None and len(dist) and any(e != 0 for e in dist.exprs):
             self.knobs = len(self.p)
-            self.amplitude, self.phase = (sp.Symbol(f"p[{self.knobs + k}]", real=True)
+            self.amplitude, self.phase = (_entry("p", self.knobs + k)
                                           for k in range(2))  # fmt: skip
             self.p += [self.amplitude, self.phase]
             names += list(KNOBS)
@@ -433,7 +439,7 @@ def _outputs(w: _Wiring, inputs, u) -> tuple[SymbolicFunction, tuple, int]:
 def _plant_rhs(w: _Wiring, inputs, xdot, xrdot, u, d) -> SymbolicFunction:
     """``loop_plant_rhs(t, z, u, p)``: the plant (and reference model) with u an input."""
     m = w.model
-    u_in = [sp.Symbol(f"u[{j}]", real=True) for j in range(m.n_inputs)]
+    u_in = [_entry("u", j) for j in range(m.n_inputs)]
     held = dict(zip(u, u_in, strict=True))
     dist = [(s, e) for s, e in w.intermediates if s in set(d)]
     exprs = [e.xreplace(held) for e in xdot] + list(xrdot)
