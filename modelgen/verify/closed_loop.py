@@ -330,21 +330,19 @@ class ReferenceBackend:
         inter = list(f.intermediates)
         defined = {s for s, _ in inter}
         chained = any(e.free_symbols & defined for _, e in inter)
-        # one layer of intermediates (the T-S weights): substitute them back, so that sympy's
-        # CSE shares the membership functions among the weights; chained ones (an implicit
-        # gain built from an inverse built from a determinant) stay in order, substituted
-        # back they would grow without bound
-        outs = [o.exprs for o in f.outputs] if chained else f.expanded_outputs()
+        # the intermediates stay in order (each computed once): substituted back, an implicit
+        # gain built from an inverse built from a determinant grows without bound, and the
+        # T-S memberships' Min/Max simplify again on every rebuild
         exprs = []
-        for o, full in zip(f.outputs, outs, strict=True):
-            exprs += [full[i, j] for i, j in storage_positions(o.shape, o.layout)]
+        for o in f.outputs:
+            exprs += [o.exprs[i, j] for i, j in storage_positions(o.shape, o.layout)]
 
         def in_order(outputs):
             rep, red = sp.cse(outputs)
             return inter + rep, red
 
         if not chained:
-            lam = sp.lambdify(args, exprs, modules="numpy", cse=True)
+            lam = sp.lambdify(args, exprs, modules="numpy", cse=in_order if inter else True)
             return lambda *a: np.asarray(lam(*a), dtype=float).ravel()
         # scalar math (the arguments are unpacked into floats): Piecewise becomes a conditional
         # expression instead of numpy's select, eight times faster on the chapter 4 functions;

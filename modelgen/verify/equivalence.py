@@ -328,11 +328,15 @@ def check_module(
     n_random: int = 6,
     seed: int = 0,
     numpy_module: Path | None = None,
+    points: Sequence[dict[str, Sequence[float]]] | None = None,
 ) -> list[FunctionResult]:
     """Compare every function of one generated module (C with each compiler, and numpy).
 
-    Compile or import failures become failed results naming the implementation (never a
-    silent pass); a missing compiler is a failed result saying so.
+    ``points`` (input values by argument name; an argument a function lacks is ignored) are
+    compared instead of :func:`test_points` (a closed loop is defined where its runs go,
+    not at random states: an implicit gain needs a positive definite block). Compile or
+    import failures become failed results naming the implementation (never a silent pass);
+    a missing compiler is a failed result saying so.
     """
     from modelgen.codegen.backends.numpy import load_numpy_module
     from modelgen.codegen.compile import compile_c_module, find_compiler
@@ -362,8 +366,11 @@ def check_module(
     dtype = np.float64 if precision == "double" else np.float32
     for fn in functions:
         ref = reference_evaluator(fn, model)
-        pts = test_points(fn, model, n_random=n_random, seed=seed,
-                          parameter_values=parameter_values)
+        if points is None:
+            pts = test_points(fn, model, n_random=n_random, seed=seed,
+                              parameter_values=parameter_values)  # fmt: skip
+        else:
+            pts = [{a.name: list(pt[a.name]) for a in fn.inputs} for pt in points]
         # round inputs to the implementation's precision, then evaluate the reference there
         pts = [{k: [float(dtype(v)) for v in vals] for k, vals in pt.items()} for pt in pts]
         refs = [ref(pt) for pt in pts]

@@ -33,13 +33,7 @@ DIVERGENCE_FACTOR = 100.0
 def phase_loop_backends(env, setup, out: dict) -> tuple[dict[str, dict], list[Check]]:
     """Each case's controller module (the committed one, or one rendered and checked here)
     and each simulated case's loop by every path, after the loop module's pointwise check."""
-    from modelgen.verify.equivalence import check_module
-    from modelgen.verify.runner import (
-        _module_matches,
-        _module_source,
-        _summarise,
-        committed_controllers,
-    )
+    from modelgen.verify.runner import _module_matches, _module_source, committed_controllers
 
     checks: list[Check] = []
     backends: dict[str, dict] = {}
@@ -62,16 +56,43 @@ def phase_loop_backends(env, setup, out: dict) -> tuple[dict[str, dict], list[Ch
                                              "path": str(sources[case.module])}  # fmt: skip
         env.say(f"{env.name}: generating the closed loop of {case.name}")
         backends[case.name] = cl.loop_backends(setup, case, workdir, compiler)
-        name = cl.loop_module_name(case)
-        src = workdir / name
         loop = cl.case_loop(setup, case)
-        res = check_module(src, name, loop.functions, workdir / "check" / name,
-                           compilers=env.compilers, numpy_module=src / f"{name}.py")  # fmt: skip
-        _summarise(res, "loop", checks)
-        env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
-        out["cases"][case.name]["loop"] = {"module": name, "z": list(loop.layout.z_names),
+        out["cases"][case.name]["loop"] = {"module": cl.loop_module_name(case),
+                                           "z": list(loop.layout.z_names),
                                            "p": list(loop.layout.p_names)}  # fmt: skip
     return backends, checks
+
+
+#: How many samples of a case's metrics run the loop module is checked at, pointwise.
+POINTWISE_SAMPLES = 8
+
+
+def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
+    """The case's loop module (every function, C with the first compiler and numpy) against
+    the symbolic loop at 40 digits, pointwise at evenly spaced finite states of ``traj`` (the
+    states the loop visits: where it is defined)."""
+    from modelgen.verify.equivalence import check_module
+    from modelgen.verify.runner import _summarise
+
+    name = cl.loop_module_name(case)
+    src = Path(env.workdir) / "loops" / name
+    loop = cl.case_loop(setup, case)
+    fin = np.nonzero(np.all(np.isfinite(traj.z), axis=1))[0]
+    picks = fin[np.unique(np.linspace(0, len(fin) - 1, POINTWISE_SAMPLES).round().astype(int))]
+    ref = bk["reference"]
+    points = []
+    for k in picks:
+        u = ref.outputs_at(traj.t[k], traj.z[k])["u"]
+        points.append({"t": [traj.t[k]], "z": list(traj.z[k]), "p": list(ref.p), "u": list(u)})
+    # the first compiler only: the loop is the verifier's own simulation (the committed
+    # modules, which ship, are checked with every compiler)
+    res = check_module(src, name, loop.functions, Path(env.workdir) / "check" / name,
+                       compilers=env.compilers[:1], numpy_module=src / f"{name}.py",
+                       points=points)  # fmt: skip
+    checks: list[Check] = []
+    _summarise(res, "loop", checks)
+    env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
+    return checks
 
 
 def _deviation(a, b) -> tuple[float, str]:
@@ -223,7 +244,7 @@ def phase_loop_simulate(env, setup, backends: dict, out: dict
         env.say(f"{env.name}: simulating {case.name}")
         bk = backends[case.name]
         traj, more = _metrics_run(env, setup, case, bk)
-        checks += more
+        checks += more + _loop_equivalence(env, setup, case, bk, traj)
         sig = cl.loop_signals(setup, case, traj, bk["reference"])
         signals[case.name] = sig
         metrics = dict(sig["metrics"], status=traj.status, t_event=traj.t_event,

@@ -187,6 +187,7 @@ class _Wiring:
         self.signals = tuple(controller.signals)
         self.state_blocks = tuple(controller.state_blocks)
         self.ctrl_parameters = tuple(controller.parameters)
+        self.ctrl_intermediates = tuple(controller.intermediates)
         self.intermediates: list[tuple[sp.Symbol, sp.Expr]] = []
         self.plant_subs: dict[sp.Symbol, sp.Expr] = {}
         self.ctrl_subs: dict[sp.Symbol, sp.Expr] = {}
@@ -358,7 +359,7 @@ def _extras(w: _Wiring) -> list[tuple[str, str, list[sp.Expr]]]:
     """The role-tagged extra functions as ``(name, role, outputs)``; their own definitions
     (beyond the controller's shared ones) become loop intermediates."""
     out = []
-    shared = {s for s, _ in w.ctrl.intermediates}
+    shared = {s for s, _ in w.ctrl_intermediates}
     for f in w.ctrl.extra_functions():
         if f.role not in EXTRA_ROLES:
             continue
@@ -380,7 +381,7 @@ def closed_loop_functions(
     w = _Wiring(scenario, controller)
     m = w.model
     w.feed_signals()
-    w.controller_intermediates(controller.intermediates, "c")
+    w.controller_intermediates(w.ctrl_intermediates, "c")
     u = w.control()
     d = w.disturbance()
     to_plant = {**dict(zip(m.inputs, u, strict=True)), **dict(zip(m.disturbances, d, strict=True))}
