@@ -440,6 +440,11 @@ class Controller(ABC):
     #: runs get no tracking metrics and no settling claims.
     tracks_reference: ClassVar[bool] = True
 
+    #: The metrics of :meth:`run_metrics` (a key, or the key of a table of them, one per
+    #: channel) that are None when they never came within the horizon, such as a convergence
+    #: time: a claim reads them as infinite, not as missing.
+    never_metrics: ClassVar[tuple[str, ...]] = ()
+
     @property
     def step_point_scale(self) -> float:
         """The scale of the random positive definite blocks the step check starts from (their
@@ -533,7 +538,6 @@ class Controller(ABC):
         bad = [nm for nm in names if not nm.isidentifier() or names.count(nm) > 1]
         if bad:
             raise ModelgenError(
-                f"controller {self.name}: function name {bad[0]!r} is not an identifier or "
-                "repeats"
+                f"controller {self.name}: function name {bad[0]!r} is not an identifier or repeats"
             )
         return out

@@ -116,8 +116,12 @@ CLAIM_TIME_S = 7.0
 #: The times of :meth:`NeuroFuzzyController.run_metrics` and its ``sta_metrics``
 #: (``t_converged`` holds one per channel) that are None when they never came within the
 #: horizon: a claim reads them as infinite, not as missing.
-NEVER_CONVERGED = ("t_identification_converged", "sta_t_converged_max", "t_converged",
-                   "t_converged_max")
+NEVER_CONVERGED = (
+    "t_identification_converged",
+    "sta_t_converged_max",
+    "t_converged",
+    "t_converged_max",
+)
 
 #: The margin factor of the lambda_1 rule (:func:`solvable_lambda_1`).
 LAMBDA_1_MARGIN = 2.0
@@ -347,6 +351,7 @@ class NeuroFuzzyController(Controller):
     fields = CASE_FIELDS
     structural = ("velocities",)
     needs_fuzzy_model = True
+    never_metrics = NEVER_CONVERGED
 
     def __init__(self, name: str, ts_model, a1, a2, w_to, mode: str = "well-posed",
                  design: NeuroFuzzyDesign | None = None, context: DesignContext | None = None,

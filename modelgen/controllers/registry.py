@@ -20,7 +20,15 @@ from pathlib import Path
 from modelgen.analysis.fuzzy.thesis import THESIS_FUZZY_MODELS
 from modelgen.errors import ModelgenError
 
-__all__ = ["register_kind", "case_kind", "case_kinds", "load_plugin", "FUZZY_MODELS", "fuzzy_model"]
+__all__ = [
+    "register_kind",
+    "case_kind",
+    "case_kinds",
+    "never_metrics",
+    "load_plugin",
+    "FUZZY_MODELS",
+    "fuzzy_model",
+]
 
 _KINDS: dict[str, type] = {}
 #: Modules of this package that are infrastructure, not controllers: every other module of
@@ -76,6 +84,12 @@ def case_kind(kind: str) -> type:
     if kind not in kinds:
         raise ModelgenError(f"unknown case kind {kind!r} (known: {', '.join(kinds)})")
     return kinds[kind]
+
+
+def never_metrics() -> frozenset[str]:
+    """The ``never_metrics`` every registered case kind declares (metrics that are None when
+    they never came within the horizon)."""
+    return frozenset(m for cls in case_kinds().values() for m in getattr(cls, "never_metrics", ()))
 
 
 def load_plugin(path: str | Path) -> list[str]:
