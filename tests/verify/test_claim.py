@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from modelgen.controllers.neuro_fuzzy import NEVER_CONVERGED
-from modelgen.verify.runner import ABOUT_FACTOR, NEVER_METRICS, claim_verdict
+from modelgen.controllers.neuro_fuzzy import NEVER_CONVERGED, NeuroFuzzyController
+from modelgen.controllers.registry import case_kinds
+from modelgen.verify.claims import never_metrics
+from modelgen.verify.runner import ABOUT_FACTOR, claim_verdict
 from modelgen.verify.simulate import NEVER_SETTLED, state_settling, tracking_metrics
 
 FAST = {"text": "A needs about 2 s", "cases": ["fast"], "about_s": 2.0, "more_than_s": None}
@@ -90,7 +92,14 @@ def test_the_never_settled_declaration_names_what_the_settling_metrics_record():
                 **state_settling(t, err[:, 0], np.zeros(11), 0.02)}
     assert set(NEVER_SETTLED) <= set(recorded)
     assert all(recorded[k] is None for k in NEVER_SETTLED)
-    assert NEVER_METRICS >= set(NEVER_SETTLED) | set(NEVER_CONVERGED)
+    assert never_metrics() >= set(NEVER_SETTLED) | set(NEVER_CONVERGED)
+
+
+def test_never_metrics_are_the_kinds_declarations_gathered_from_the_registry():
+    # the verifier names no kind: each kind declares its own "never" times on the protocol
+    assert NeuroFuzzyController.never_metrics == NEVER_CONVERGED
+    declared = {m for cls in case_kinds().values() for m in cls.never_metrics}
+    assert never_metrics() == set(NEVER_SETTLED) | declared
 
 
 def test_the_band_and_states_phrase_goes_with_settling_claims_only():
