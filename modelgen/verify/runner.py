@@ -9,12 +9,11 @@ establish it (integration failure, solver error, missing compiler...).
 
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -27,258 +26,20 @@ from modelgen.controllers.scenario import CLAIM_TYPES
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
 from modelgen.verify.claims import ABOUT_FACTOR, claim_verdict
+from modelgen.verify.equivalence_phase import (
+    DEFAULT_COMPILERS,
+    available_compilers,
+    committed_controllers,
+    float_build_check,
+    manifest_check,
+    summarise,
+    verify_controllers,
+    verify_generated,
+)
+from modelgen.verify.options import Progress, VerifyOptions
 
 __all__ = ["Check", "VerifyOptions", "run_verify", "claim_verdict", "DEFAULT_COMPILERS",
            "ABOUT_FACTOR"]
-
-DEFAULT_COMPILERS = ("gcc", "clang")
-
-
-@dataclass
-class VerifyOptions:
-    """What to verify and where to write the report."""
-
-    scenarios: tuple[str, ...] | None = None  # None: every shipped scenario
-    generated_dir: Path | None = None  # None: the repository's generated/
-    report_dir: Path | None = None
-    compilers: tuple[str, ...] | None = None  # None: DEFAULT_COMPILERS, those found
-    float_builds: bool = True
-    skip_equivalence: bool = False
-    skip_scenarios: bool = False
-    robustness: bool = False  # run the scenarios' robustness claims (small campaigns)
-    #: Models (from spec or vehicle files) that are the symbolic references of the generated
-    #: modules of their names, which are not in the catalog.
-    references: tuple = ()
-    #: Worker processes: the equivalence phase and each scenario are independent jobs.
-    jobs: int = 1
-    #: Plug-in files registering case kinds (loaded again in every worker process).
-    plugins: tuple[str, ...] = ()
-
-
-Progress = Callable[[str], None]
-
-
-# ----------------------------------------------------------------------------- equivalence
-
-
-def _available_compilers(names: Sequence[str] | None, checks: list[Check],
-                          not_checked: list[str]) -> list[str]:
-    """The compilers found. A default one that is missing is listed as "not checked"; a
-    missing compiler the user named, or none found at all, is a failed check."""
-    from modelgen.codegen.compile import find_compiler
-
-    explicit = names is not None
-    found = []
-    for cc in names if explicit else DEFAULT_COMPILERS:
-        if find_compiler(cc) is not None:
-            found.append(cc)
-        elif explicit:
-            checks.append(Check(f"compiler/{cc}", f"compiler {cc}", False,
-                                f"C compiler {cc!r} (named with --compiler) not found on this "
-                                "machine: generated C not checked with it"))
-        else:
-            not_checked.append(f"generated C with {cc} (compiler not found)")
-    if not found and not explicit:
-        checks.append(Check("compiler/any", "a C compiler", False,
-                            f"none of {', '.join(DEFAULT_COMPILERS)} found: generated C not "
-                            "checked at all"))
-    return found
-
-
-def _summarise(results, label: str, checks: list[Check]) -> None:
-    """One check per (module, function, implementation) result."""
-    for r in results:
-        name = f"equivalence {label} {r.module}.{r.function} [{r.implementation}, {r.precision}]"
-        cid = (f"equivalence/{label.replace(' ', '_')}/{r.module}.{r.function}/"
-               f"{r.implementation}/{r.precision}")
-        if r.message:
-            checks.append(Check(cid, name, False, r.message))
-            continue
-        detail = (f"worst scaled error {r.worst_error:.2e} <= {r.tolerance:.0e} over {r.points} "
-                  f"output-points" if r.passed else
-                  f"worst scaled error {r.worst_error:.2e} > {r.tolerance:.0e}")
-        if r.worst_input:
-            detail += (f" (raw {r.worst_raw_error:.2e}, kappa {r.worst_condition:.3g}, output "
-                       f"{r.worst_output}, at {json.dumps(r.worst_input)})")
-        if r.singular_points:
-            detail += f"; {r.singular_points} singular point(s) skipped"
-        checks.append(Check(cid, name, r.passed, detail))
-
-
-def _verify_generated(gen_dir: Path, workdir: Path, compilers: list[str], float_builds: bool,
-                      checks: list[Check], report: dict, say: Progress,
-                      references: Sequence = ()) -> None:
-    from modelgen.codegen.backends.c import CConfig
-    from modelgen.codegen.build import MANIFEST, render_model
-    from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
-    from modelgen.model.catalog import get_model, model_names
-    from modelgen.verify.equivalence import check_module
-
-    manifest_path = gen_dir / MANIFEST
-    if not manifest_path.is_file():
-        checks.append(Check("generated/present", "generated code present", False,
-                            f"no {MANIFEST} in {gen_dir}: nothing generated to verify (run "
-                            "`modelgen build`)"))
-        return
-    try:
-        manifest = json.loads(manifest_path.read_text())
-    except ValueError as err:
-        checks.append(Check("generated/present", "generated code present", False,
-                            f"{manifest_path}: invalid JSON ({err})"))
-        return
-    models = manifest.get("models", {})
-    checks.append(Check("generated/present", "generated code present", bool(models),
-                        f"{len(models)} model(s) in {manifest_path}"))
-    named = {m.name: m for m in references}
-    for name in sorted(set(named) - set(models)):
-        checks.append(Check(f"generated/{name}/present", f"generated {name}: present", False,
-                            f"--model {name} is not among the generated models of "
-                            f"{manifest_path}"))
-    results_json = report.setdefault("equivalence", [])
-    for name, entry in sorted(models.items()):
-        say(f"equivalence: {name}")
-        # 1. the files are those the manifest lists (a hand edit changes the hash)
-        checks.append(_manifest_check(gen_dir, name, entry))
-        if name not in named and name not in model_names():
-            checks.append(Check(f"generated/{name}/reference", f"generated {name}: symbolic "
-                                "reference", False,
-                                f"model {name!r} is not in the catalog: give its spec or vehicle "
-                                "file with --model FILE.toml[#MODEL] to check it against its "
-                                "symbolic reference"))
-            continue
-        model = named[name] if name in named else get_model(name)
-        if entry.get("input_hash") != model.content_hash:
-            checks.append(Check(f"generated/{name}/up_to_date", f"generated {name}: up to date",
-                                False,
-                                "input hash in the manifest differs from the model's "
-                                "content hash: generated/ is stale (run `modelgen build`)"))
-        precision = entry.get("precision", "double")
-        names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
-        fns = model_functions(model, names)
-        pvals = _parameter_values(model)
-        res = check_module(gen_dir / name, name, fns, workdir / "generated" / name, model=model,
-                           precision=precision, compilers=compilers, parameter_values=pvals,
-                           numpy_module=gen_dir / name / f"{name}.py")
-        _summarise(res, "generated", checks)
-        results_json += [r.to_dict() for r in res]
-        if float_builds and precision == "double" and compilers:
-            _float_build_check(render_model(model, CConfig(precision="float")).files,
-                               workdir / "float" / name,
-                               name, fns, workdir / "float-build" / name, compilers,
-                               "float build", checks, results_json, model=model,
-                               parameter_values=pvals)
-
-
-def _float_build_check(files: dict[str, str], fdir: Path, module: str, fns, workdir: Path,
-                       compilers: list[str], label: str, checks: list[Check],
-                       results_json: list, **reference) -> None:
-    """Write the C files of a float rendering into ``fdir`` and check them with the first
-    compiler (float builds exist only as C; their numpy twin is the double module)."""
-    from modelgen.verify.equivalence import check_module
-
-    fdir.mkdir(parents=True, exist_ok=True)
-    for rel, text in files.items():
-        if rel.endswith((".c", ".h")):
-            (fdir / Path(rel).name).write_text(text)
-    res = check_module(fdir, module, fns, workdir, precision="float", compilers=compilers[:1],
-                       **reference)
-    _summarise(res, label, checks)
-    results_json += [r.to_dict() for r in res]
-
-
-def _manifest_check(gen_dir: Path, name: str, entry: dict) -> Check:
-    """The files of one manifest entry exist and carry the manifest's SHA-256."""
-    import hashlib
-
-    bad = []
-    for rel, sha in entry.get("files", {}).items():
-        path = gen_dir / rel
-        if not path.is_file():
-            bad.append(f"{rel} missing")
-        elif hashlib.sha256(path.read_bytes()).hexdigest() != sha:
-            bad.append(f"{rel} differs from the manifest hash (edited by hand?)")
-    return Check(f"generated/{name}/files", f"generated {name}: files match manifest", not bad,
-                 "; ".join(bad) or f"{len(entry.get('files', {}))} files")
-
-
-def committed_controllers(gen_dir: Path) -> dict[str, dict]:
-    """The ``controllers`` section of ``gen_dir/manifest.json`` (empty when absent)."""
-    from modelgen.codegen.build import MANIFEST
-
-    try:
-        return dict(json.loads((gen_dir / MANIFEST).read_text()).get("controllers", {}))
-    except (OSError, ValueError, AttributeError):
-        return {}
-
-
-def _verify_controllers(gen_dir: Path, workdir: Path, compilers: list[str], float_builds: bool,
-                        checks: list[Check], report: dict, say: Progress) -> None:
-    """The committed controller modules: manifest hashes, up to date, C and numpy against the
-    symbolic reference (double, and a float build rendered in memory), and their ``*_step``."""
-    from modelgen.codegen.backends.c import CConfig
-    from modelgen.codegen.build import render_controller
-    from modelgen.codegen.controllers import (
-        CONTROLLERS_DIR,
-        controller_functions,
-        controller_structure,
-        module_input_hash,
-        recipe_for,
-    )
-    from modelgen.verify.equivalence import check_module
-    from modelgen.verify.stepping import check_steps
-
-    results_json = report.setdefault("equivalence", [])
-    for name, entry in sorted(committed_controllers(gen_dir).items()):
-        say(f"equivalence: controller {name}")
-        label = f"{CONTROLLERS_DIR}/{name}"
-        checks.append(_manifest_check(gen_dir, label, entry))
-        cid = f"generated/{label}"
-        try:
-            recipe = recipe_for(**entry.get("recipe", {}))
-            if recipe.module != name:
-                raise ModelgenError(f"it names module {recipe.module!r}")
-            fns = controller_functions(recipe)
-        except (ModelgenError, TypeError) as err:
-            checks.append(Check(f"{cid}/reference", f"generated {label}: symbolic reference",
-                                False, f"manifest recipe {entry.get('recipe')!r} unusable: {err}"))
-            continue
-        integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
-        ctrl = controller_structure(recipe)
-        fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator)
-        checks.append(Check(f"{cid}/up_to_date", f"generated {label}: up to date", fresh,
-                            "input hash matches the controller's functions" if fresh else
-                            "input hash in the manifest differs from the controller's functions:"
-                            " generated/ is stale (run `modelgen build`)"))
-        precision = entry.get("precision", "double")
-        src = gen_dir / CONTROLLERS_DIR / name
-        res = check_module(src, name, fns, workdir / "generated" / CONTROLLERS_DIR / name,
-                           precision=precision, compilers=compilers,
-                           numpy_module=src / f"{name}.py")
-        _summarise(res, "generated controller", checks)
-        results_json += [r.to_dict() for r in res]
-        if ctrl.state_blocks:
-            checks += check_steps(src, name, ctrl, fns, integrator, compilers,
-                                  workdir / "generated" / CONTROLLERS_DIR / name, f"{cid}/step",
-                                  precision)
-        if float_builds and precision == "double" and compilers:
-            float_config = CConfig(precision="float", integrator=integrator)
-            _float_build_check(render_controller(recipe, float_config).files,
-                               workdir / "float" / CONTROLLERS_DIR / name, name, fns,
-                               workdir / "float-build" / CONTROLLERS_DIR / name, compilers,
-                               "controller float build", checks, results_json)
-
-
-def _parameter_values(model) -> dict[str, float] | None:
-    if not model.parameters or not model.default_parameter_set:
-        return None
-    import warnings
-
-    from modelgen.model.params import load_parameter_set
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        values = load_parameter_set(model.default_parameter_set).values
-    return {str(k): float(v) for k, v in values.items()}
 
 
 # ----------------------------------------------------------------------------- scenarios
@@ -405,7 +166,7 @@ def _reference_backends(env: _Env, setup, srcdir: Path) -> tuple[dict[str, Any],
     checks: list[Check] = []
     res = check_module(src, module, fns, env.workdir / module, compilers=env.compilers,
                        numpy_module=src / f"{module}.py")
-    _summarise(res, "reference", checks)
+    summarise(res, "reference", checks)
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
     out: dict[str, Any] = {"numpy": cl.NumpyBackend(load_numpy_module(src / f"{module}.py"))}
     if env.compilers:
@@ -432,7 +193,7 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                            "checked by the equivalence phase)")
         module = twin
     if module in committed:
-        bad = _manifest_check(env.gen_dir, f"{CONTROLLERS_DIR}/{module}", committed[module])
+        bad = manifest_check(env.gen_dir, f"{CONTROLLERS_DIR}/{module}", committed[module])
         if not bad.passed:
             checks.append(env.check(f"{case.name}/module_files", bad.name, False, bad.detail))
         return env.gen_dir / CONTROLLERS_DIR / module, checks
@@ -450,14 +211,14 @@ def _module_source(env: _Env, setup, case, srcdir: Path, committed: dict
                        f"into {src} and checked there")
     res = check_module(src, module, case.functions, env.workdir / module,
                        compilers=env.compilers, numpy_module=src / f"{module}.py")
-    _summarise(res, "controller", checks)
+    summarise(res, "controller", checks)
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
     if stateful:
         checks += check_steps(src, module, case.controller, case.functions, DEFAULT_INTEGRATOR,
                               env.compilers, env.workdir / module,
                               f"{env.name}/{case.name}/step")
     if env.float_builds and env.compilers:
-        _float_build_check(render_controller(case.recipe, CConfig(precision="float")).files,
+        float_build_check(render_controller(case.recipe, CConfig(precision="float")).files,
                            env.workdir / "float-src" / module, module, case.functions,
                            env.workdir / "float" / module, env.compilers,
                            "controller float build", checks, env.report["equivalence"])
@@ -808,9 +569,9 @@ def _run_job(kind: str, name: str | None, options: VerifyOptions, gen_dir: Path,
     report: dict[str, Any] = {"scenarios": {}, "equivalence": []}
     t = time.perf_counter()
     if kind == "equivalence":
-        generated = partial(_verify_generated, references=options.references)
+        generated = partial(verify_generated, references=options.references)
         for label, phase in (("verify_generated", generated),
-                             ("verify_controllers", _verify_controllers)):
+                             ("verify_controllers", verify_controllers)):
             try:
                 phase(gen_dir, work, compilers, options.float_builds, checks, report, say)
             except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
@@ -888,7 +649,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
     with tempfile.TemporaryDirectory(prefix="modelgen-verify-") as tmp:
         work = Path(tmp)
         not_checked: list[str] = report.setdefault("not_checked", [])
-        compilers = _available_compilers(options.compilers, checks, not_checked)
+        compilers = available_compilers(options.compilers, checks, not_checked)
         jobs = ([("equivalence", None)] if not options.skip_equivalence else []) + \
             ([("scenario", n) for n in names] if not options.skip_scenarios else [])
         if options.jobs > 1 and len(jobs) > 1:
