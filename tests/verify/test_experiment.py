@@ -85,10 +85,10 @@ def test_ideal_rig_follows_the_continuous_pd_closed_loop(short):
 
 
 def test_scenario_json_contract(short, tmp_path):
-    from modelgen.verify.runner import _Env
+    from modelgen.verify.phases import ScenarioEnv
 
     report = {"scenarios": {short.name: {"cases": {}, "notes": []}}}
-    env = _Env(short.name, tmp_path, tmp_path, [], False, report, lambda _m: None, None)
+    env = ScenarioEnv(short.name, tmp_path, tmp_path, [], False, report, lambda _m: None, None)
     checks, runs = ex.run_scenario(short, env, lambda _m: None)
     out = report["scenarios"][short.name]
     assert set(out["controllers"]) == {c.name for c in short.cases}

@@ -11,7 +11,7 @@ import pytest
 
 from modelgen.controllers.scenario import load_scenario
 from modelgen.errors import ModelgenError
-from modelgen.verify.runner import _robustness_part
+from modelgen.verify.phases.claims import robustness_part
 
 ROOT = Path(__file__).resolve().parents[2]
 CLAIM = ('robustness = [{ text = "converges from nearby starts", case = "rde_stable", '
@@ -39,7 +39,7 @@ def test_verdict_is_the_share_of_samples_within_the_bound(tmp_path):
     for limit, want in ((finals[-1] * 1.01, True), (finals[0] * 0.99, False)):
         sc = load_scenario(_scenario(tmp_path, CLAIM.replace("LIMIT", repr(limit))))
         part = sc.section("claims")["robustness"][0]
-        got = _robustness_part(part, sc, lambda _m: None)
+        got = robustness_part(part, sc, lambda _m: None)
         assert got["holds"] is want
         assert f"of {len(finals)} samples" in got["evidence"]
 
@@ -57,14 +57,16 @@ def test_bad_robustness_claims_are_one_clear_error(tmp_path, claim, message):
 
 def test_without_the_flag_the_claims_are_listed_as_not_checked():
     from modelgen.verify import closed_loop as cl
-    from modelgen.verify.runner import VerifyOptions, _Env, _phase_robustness
+    from modelgen.verify.phases import ScenarioEnv
+    from modelgen.verify.phases.claims import Robustness
+    from modelgen.verify.runner import VerifyOptions
 
     sc = load_scenario("thesis-5.7")
     report: dict = {}
-    env = _Env(sc.name, Path("."), Path("."), [], False, report, lambda _m: None, None, False)
+    env = ScenarioEnv(sc.name, Path("."), Path("."), [], False, report, lambda _m: None, None,
+                      False)  # fmt: skip
     setup = cl.build_setup(sc, only=("pdc",))
-    out: dict = {}
-    assert _phase_robustness(env, setup, out) == []
-    assert [r["holds"] for r in out["robustness"]] == [None, None]
+    assert Robustness().run(env, setup) == []
+    assert [r["holds"] for r in env.out["robustness"]] == [None, None]
     assert all("robustness" in line for line in report["not_checked"])
     assert VerifyOptions().robustness is False
