@@ -164,90 +164,34 @@ def pdc_gains(scenario, decay_rate, relaxation, gain_bound, as_json) -> None:
       modelgen lmi pdc --scenario thesis-3.5
       modelgen lmi pdc --scenario thesis-3.5 --decay-rate 0.5 --json
     """
-    import numpy as np
-
-    from modelgen.controllers import pdc
     from modelgen.controllers.scenario import load_scenario
-    from modelgen.errors import ModelgenError
 
-    sc = load_scenario(scenario)
-    kind = pdc.PDCController.kind
-    spec = next((c for c in sc.cases if c.kind == kind and c.fields["gains"] == "lmi"), None)
-    if spec is None:
-        from modelgen.controllers.pdc_observer import PDCObserverController
-
-        observer = next((c for c in sc.cases if c.kind == PDCObserverController.kind
-                         and c.fields["gains"] == "lmi"), None)
-        if observer is None:
-            raise ModelgenError(f"{sc.path.name}: no [[case]] of kind 'pdc' or 'pdc_observer' "
-                                "with gains = 'lmi'")
-        _controller_observer_lmi(sc, observer, relaxation, gain_bound, decay_rate, as_json)
-        return
-    context = sc.design_context()
-    loc = context.ts_model.numeric_locals()
-    A, B = list(loc["A"]), list(loc["B"])
-    rel = relaxation or spec.fields["relaxation"]
-    if gain_bound is not None and gain_bound <= 0:
-        raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
-    bound = gain_bound if gain_bound is not None else pdc.case_gain_bound(
-        spec.name, spec.fields, context)
-    if decay_rate is None and spec.fields["decay_rate"] == "max":
-        res = pdc.max_decay_pdc(A, B, gain_bound=bound, relaxation=rel)
-    else:
-        a = decay_rate if decay_rate is not None else spec.fields["decay_rate"]
-        if a < 0:
-            raise ModelgenError(f"--decay-rate must be >= 0, got {a}")
-        res = pdc.solve_pdc(A, B, decay_rate=a, relaxation=rel, gain_bound=bound)
+    step = _lmi_step(load_scenario(scenario), scenario, decay_rate, relaxation, gain_bound)
     if as_json:
-        _write_json(res.to_dict(), "-")
+        _write_json(step.data, "-")
     else:
         console = Console()
-        console.print(f"[bold]{scenario}[/]: {res.method} ({res.relaxation}) -> "
-                      f"[{'green' if res.feasible else 'red'}]{res.status}[/] with {res.solver} "
-                      f"in {res.solve_time_s:.3f} s ({res.solves} solve(s))")
-        if res.feasible:
-            console.print(f"decay rate {res.decay_rate:.4g} (requested "
-                          f"{res.requested_decay_rate:.4g}), ||K_i|| <= {bound:.4g}, worst LMI "
-                          f"eigenvalue {res.max_eigenvalue:.3g}")
-            for i, K in enumerate(res.gains):
-                console.print(f"K_{i + 1} = {np.array2string(K, precision=4)}")
-            console.print(f"P = {np.array2string(res.lyapunov, precision=4)}")
-        else:
-            console.print(res.message)
-    sys.exit(0 if res.feasible else 1)
+        for line in step.describe():
+            console.print(line)
+    sys.exit(0 if step.feasible else 1)
 
 
-def _controller_observer_lmi(sc, spec, relaxation, gain_bound, decay_rate, as_json) -> None:
-    """``modelgen lmi pdc`` on a controller-observer scenario (chapter 4): the PDC gains and
-    the observer gains of the dual conditions, each with its largest decay rate."""
-    import numpy as np
-
-    from modelgen.controllers import pdc
-    from modelgen.controllers.pdc_observer import PDCObserverController
+def _lmi_step(sc, title: str, decay_rate, relaxation, gain_bound):
+    """The LMI design step of the scenario's first case with LMI gains, asked of the kinds
+    that have one (:meth:`~modelgen.controllers.base.Controller.lmi_step`; the kinds in name
+    order, each kind's cases in file order)."""
+    from modelgen.controllers.registry import case_kinds
     from modelgen.errors import ModelgenError
 
-    if decay_rate is not None:
-        raise ModelgenError("--decay-rate: the controller-observer design maximises both rates")
-    context = sc.design_context()
-    ctrl = PDCObserverController(context.ts_model, spec.name, context.reference_states)
-    A, B, C = ctrl.local_matrices()
-    rel = relaxation or spec.fields["relaxation"]
-    kb, lb = ctrl.gain_bounds(spec.fields, context)
-    if gain_bound is not None:
-        if gain_bound <= 0:
-            raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
-        kb = gain_bound
-    if kb is None or lb is None:
-        raise ModelgenError(f"{sc.path.name}: [[case]] {spec.name} needs gain_bound_from")
-    res = pdc.max_decay_pdc(A, B, gain_bound=kb, relaxation=rel)
-    obs = pdc.max_decay_observer(A, C, gain_bound=lb, relaxation=rel)
-    if as_json:
-        _write_json({"controller": res.to_dict(), "observer": obs.to_dict()}, "-")
-    else:
-        console = Console()
-        for label, r, sym in (("controller", res, "K"), ("observer", obs, "L")):
-            console.print(f"[bold]{sc.name}[/] {label}: {r.method} ({r.relaxation}) -> "
-                          f"{r.status} with {r.solver}, decay rate {r.decay_rate}")
-            for i, G in enumerate(r.gains or []):
-                console.print(f"{sym}_{i + 1} = {np.array2string(G, precision=4)}")
-    sys.exit(0 if res.feasible and obs.feasible else 1)
+    kinds = [cls for cls in case_kinds().values() if cls.lmi_design]
+    for cls in kinds:
+        for spec in (c for c in sc.cases if c.kind == cls.kind):
+            step = cls.lmi_step(sc, spec, title, decay_rate=decay_rate, relaxation=relaxation,
+                                gain_bound=gain_bound)  # fmt: skip
+            if step is not None:
+                return step
+    raise ModelgenError(
+        f"{sc.path.name}: no [[case]] of kind "
+        + " or ".join(repr(cls.kind) for cls in kinds)
+        + " with gains = 'lmi'"
+    )

@@ -51,6 +51,7 @@ __all__ = [
     "CaseCheck",
     "CaseRun",
     "DesignContext",
+    "LMIStep",
     "Controller",
     "derivative_function",
     "initial_value_field",
@@ -222,6 +223,17 @@ class CaseRun:
     event: dict[str, Any]
     initial_error: float
     samples: dict[str, np.ndarray] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LMIStep:
+    """A case's LMI gain design run on its own (``modelgen lmi pdc``): the result as JSON
+    data, whether every LMI problem was feasible, and ``describe()``, the lines that tell it
+    on a terminal (Rich markup; formed only when shown)."""
+
+    data: dict[str, Any]
+    feasible: bool
+    describe: Callable[[], tuple[str, ...]]
 
 
 class DesignContext:
@@ -473,6 +485,27 @@ class Controller(ABC):
 
     def not_runnable(self) -> str | None:
         """Why this case cannot be simulated (e.g. its LMIs are infeasible), or None."""
+        return None
+
+    #: Whether the kind designs gains from LMIs, a step ``modelgen lmi pdc`` runs on its own
+    #: (:meth:`lmi_step`).
+    lmi_design: ClassVar[bool] = False
+
+    @classmethod
+    def lmi_step(
+        cls,
+        scenario: Any,
+        spec: Any,
+        title: str,
+        *,
+        decay_rate: float | None = None,
+        relaxation: str | None = None,
+        gain_bound: float | None = None,
+    ) -> LMIStep | None:
+        """The LMI gain design of case ``spec`` of ``scenario`` run on its own, with the
+        command line's overrides (None: the case's own values); ``title`` is the scenario as
+        the command line named it. None when this case's gains are not designed from LMIs
+        (default: no kind's are)."""
         return None
 
     def design_checks(self) -> list[CaseCheck]:

@@ -53,6 +53,7 @@ from modelgen.controllers.base import (
     Controller,
     DesignContext,
     FunctionSpec,
+    LMIStep,
     Signal,
 )
 from modelgen.controllers.registry import register_kind
@@ -931,6 +932,59 @@ class PDCController(Controller):
 
     def structure(self) -> dict[str, Any]:
         return {"feedforward": self.feedforward}
+
+    lmi_design = True
+
+    @classmethod
+    def lmi_step(
+        cls,
+        scenario,
+        spec,
+        title: str,
+        *,
+        decay_rate: float | None = None,
+        relaxation: str | None = None,
+        gain_bound: float | None = None,
+    ) -> LMIStep | None:
+        """``modelgen lmi pdc``: the Tanaka-Wang / Tuan et al. gains of an LMI case, at the
+        requested decay rate or the largest one (``decay_rate = "max"``)."""
+        if spec.fields["gains"] != "lmi":
+            return None
+        context = scenario.design_context()
+        loc = context.ts_model.numeric_locals()
+        A, B = list(loc["A"]), list(loc["B"])
+        rel = relaxation or spec.fields["relaxation"]
+        if gain_bound is not None and gain_bound <= 0:
+            raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
+        bound = gain_bound
+        if bound is None:
+            bound = case_gain_bound(spec.name, spec.fields, context)
+        if decay_rate is None and spec.fields["decay_rate"] == "max":
+            res = max_decay_pdc(A, B, gain_bound=bound, relaxation=rel)
+        else:
+            a = decay_rate if decay_rate is not None else spec.fields["decay_rate"]
+            if a < 0:
+                raise ModelgenError(f"--decay-rate must be >= 0, got {a}")
+            res = solve_pdc(A, B, decay_rate=a, relaxation=rel, gain_bound=bound)
+        return LMIStep(res.to_dict(), res.feasible, lambda: _lmi_lines(title, res, bound))
+
+
+def _lmi_lines(title: str, res: LMIResult, bound: float | None) -> tuple[str, ...]:
+    """What ``modelgen lmi pdc`` prints of a PDC design (Rich markup)."""
+    colour = "green" if res.feasible else "red"
+    lines = [
+        f"[bold]{title}[/]: {res.method} ({res.relaxation}) -> [{colour}]{res.status}[/] "
+        f"with {res.solver} in {res.solve_time_s:.3f} s ({res.solves} solve(s))"
+    ]
+    if not res.feasible:
+        return (*lines, res.message)
+    lines.append(
+        f"decay rate {res.decay_rate:.4g} (requested {res.requested_decay_rate:.4g}), "
+        f"||K_i|| <= {bound:.4g}, worst LMI eigenvalue {res.max_eigenvalue:.3g}"
+    )
+    lines += [f"K_{i + 1} = {np.array2string(K, precision=4)}" for i, K in enumerate(res.gains)]
+    lines.append(f"P = {np.array2string(res.lyapunov, precision=4)}")
+    return tuple(lines)
 
 
 def case_gain_bound(name: str, fields: dict[str, Any], context: DesignContext) -> float | None:

@@ -27,6 +27,7 @@ from modelgen.controllers.base import (
     Controller,
     DesignContext,
     FunctionSpec,
+    LMIStep,
     Role,
     Signal,
     StateBlock,
@@ -340,6 +341,56 @@ class PDCObserverController(Controller):
         from modelgen.controllers.rde_output import estimation_metrics
 
         return estimation_metrics(self.model, self.premises, run)
+
+    lmi_design = True
+
+    @classmethod
+    def lmi_step(
+        cls,
+        scenario,
+        spec,
+        title: str,
+        *,
+        decay_rate: float | None = None,
+        relaxation: str | None = None,
+        gain_bound: float | None = None,
+    ) -> LMIStep | None:
+        """``modelgen lmi pdc`` on a controller-observer case with LMI gains (chapter 4): the
+        PDC gains and the observer gains of the dual conditions, each with its largest decay
+        rate."""
+        if spec.fields["gains"] != "lmi":
+            return None
+        if decay_rate is not None:
+            raise ModelgenError("--decay-rate: the controller-observer design maximises both rates")
+        context = scenario.design_context()
+        ctrl = cls(context.ts_model, spec.name, context.reference_states)
+        A, B, C = ctrl.local_matrices()
+        rel = relaxation or spec.fields["relaxation"]
+        kb, lb = ctrl.gain_bounds(spec.fields, context)
+        if gain_bound is not None:
+            if gain_bound <= 0:
+                raise ModelgenError(f"--gain-bound must be > 0, got {gain_bound}")
+            kb = gain_bound
+        if kb is None or lb is None:
+            raise ModelgenError(f"{scenario.path.name}: [[case]] {spec.name} needs gain_bound_from")
+        res = max_decay_pdc(A, B, gain_bound=kb, relaxation=rel)
+        obs = max_decay_observer(A, C, gain_bound=lb, relaxation=rel)
+        data = {"controller": res.to_dict(), "observer": obs.to_dict()}
+        return LMIStep(data, res.feasible and obs.feasible,
+                       lambda: _lmi_lines(scenario.name, res, obs))  # fmt: skip
+
+
+def _lmi_lines(name: str, res, obs) -> tuple[str, ...]:
+    """What ``modelgen lmi pdc`` prints of a controller-observer design (Rich markup)."""
+    lines = []
+    for label, r, sym in (("controller", res, "K"), ("observer", obs, "L")):
+        lines.append(
+            f"[bold]{name}[/] {label}: {r.method} ({r.relaxation}) -> "
+            f"{r.status} with {r.solver}, decay rate {r.decay_rate}"
+        )
+        lines += [f"{sym}_{i + 1} = {np.array2string(G, precision=4)}"
+                  for i, G in enumerate(r.gains or [])]  # fmt: skip
+    return tuple(lines)
 
 
 def _complex_list(e: np.ndarray) -> list[list[float]]:
