@@ -164,6 +164,39 @@ def _manifest_models(gen_dir: Path, manifest_path: Path, checks: list[Check]) ->
     return models
 
 
+def _model_reference(gen_dir: Path, name: str, entry: dict, named: dict, checks: list[Check]):
+    """A generated model's files against the manifest, then its symbolic reference (None,
+    and a failed check, when there is none) and whether the generated code is up to date."""
+    from modelgen.model.catalog import get_model, model_names
+
+    # 1. the files are those the manifest lists (a hand edit changes the hash)
+    checks.append(manifest_check(gen_dir, name, entry))
+    if name not in named and name not in model_names():
+        checks.append(
+            Check(
+                f"generated/{name}/reference",
+                f"generated {name}: symbolic reference",
+                False,
+                f"model {name!r} is not in the catalog: give its spec or vehicle "
+                "file with --model FILE.toml[#MODEL] to check it against its "
+                "symbolic reference",
+            )
+        )
+        return None
+    model = named[name] if name in named else get_model(name)
+    if entry.get("input_hash") != model.content_hash:
+        checks.append(
+            Check(
+                f"generated/{name}/up_to_date",
+                f"generated {name}: up to date",
+                False,
+                "input hash in the manifest differs from the model's "
+                "content hash: generated/ is stale (run `modelgen build`)",
+            )
+        )
+    return model
+
+
 def _verify_model(
     gen_dir: Path,
     workdir: Path,
@@ -179,34 +212,11 @@ def _verify_model(
     from modelgen.codegen.backends.c import CConfig
     from modelgen.codegen.build import render_model
     from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
-    from modelgen.model.catalog import get_model, model_names
     from modelgen.verify.equivalence import check_module
 
-    # 1. the files are those the manifest lists (a hand edit changes the hash)
-    checks.append(manifest_check(gen_dir, name, entry))
-    if name not in named and name not in model_names():
-        checks.append(
-            Check(
-                f"generated/{name}/reference",
-                f"generated {name}: symbolic reference",
-                False,
-                f"model {name!r} is not in the catalog: give its spec or vehicle "
-                "file with --model FILE.toml[#MODEL] to check it against its "
-                "symbolic reference",
-            )
-        )
+    model = _model_reference(gen_dir, name, entry, named, checks)
+    if model is None:
         return
-    model = named[name] if name in named else get_model(name)
-    if entry.get("input_hash") != model.content_hash:
-        checks.append(
-            Check(
-                f"generated/{name}/up_to_date",
-                f"generated {name}: up to date",
-                False,
-                "input hash in the manifest differs from the model's "
-                "content hash: generated/ is stale (run `modelgen build`)",
-            )
-        )
     precision = entry.get("precision", "double")
     names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
     fns = model_functions(model, names)
@@ -337,6 +347,22 @@ def _controller_reference(name: str, entry: dict, label: str, checks: list[Check
         return None
 
 
+def _up_to_date(entry: dict, label: str, fns, ctrl, integrator: str) -> Check:
+    """A committed controller's manifest input hash against its functions'."""
+    from modelgen.codegen.controllers import module_input_hash
+
+    fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator)
+    return Check(
+        f"generated/{label}/up_to_date",
+        f"generated {label}: up to date",
+        fresh,
+        "input hash matches the controller's functions"
+        if fresh
+        else "input hash in the manifest differs from the controller's functions:"
+        " generated/ is stale (run `modelgen build`)",
+    )
+
+
 def _verify_controller(
     gen_dir: Path,
     workdir: Path,
@@ -348,13 +374,7 @@ def _verify_controller(
     results_json: list,
 ) -> None:
     """One committed controller module (see :func:`verify_controllers`)."""
-    from modelgen.codegen.backends.c import CConfig
-    from modelgen.codegen.build import render_controller
-    from modelgen.codegen.controllers import (
-        CONTROLLERS_DIR,
-        controller_structure,
-        module_input_hash,
-    )
+    from modelgen.codegen.controllers import CONTROLLERS_DIR, controller_structure
     from modelgen.verify.equivalence import check_module
     from modelgen.verify.stepping import check_steps
 
@@ -367,18 +387,7 @@ def _verify_controller(
     recipe, fns = reference
     integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
     ctrl = controller_structure(recipe)
-    fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator)
-    checks.append(
-        Check(
-            f"{cid}/up_to_date",
-            f"generated {label}: up to date",
-            fresh,
-            "input hash matches the controller's functions"
-            if fresh
-            else "input hash in the manifest differs from the controller's functions:"
-            " generated/ is stale (run `modelgen build`)",
-        )
-    )
+    checks.append(_up_to_date(entry, label, fns, ctrl, integrator))
     precision = entry.get("precision", "double")
     src = gen_dir / CONTROLLERS_DIR / name
     res = check_module(
@@ -405,18 +414,30 @@ def _verify_controller(
             precision,
         )
     if float_builds and precision == "double" and compilers:
-        float_config = CConfig(precision="float", integrator=integrator)
-        float_build_check(
-            render_controller(recipe, float_config).files,
-            workdir / "float" / CONTROLLERS_DIR / name,
-            name,
-            fns,
-            workdir / "float-build" / CONTROLLERS_DIR / name,
-            compilers,
-            "controller float build",
-            checks,
-            results_json,
-        )
+        _controller_float_build(recipe, integrator, name, fns, workdir, compilers, checks,
+                                results_json)  # fmt: skip
+
+
+def _controller_float_build(recipe, integrator: str, name: str, fns, workdir: Path,
+                            compilers: list[str], checks: list[Check],
+                            results_json: list) -> None:  # fmt: skip
+    """A committed controller's float build, rendered in memory and checked."""
+    from modelgen.codegen.backends.c import CConfig
+    from modelgen.codegen.build import render_controller
+    from modelgen.codegen.controllers import CONTROLLERS_DIR
+
+    float_config = CConfig(precision="float", integrator=integrator)
+    float_build_check(
+        render_controller(recipe, float_config).files,
+        workdir / "float" / CONTROLLERS_DIR / name,
+        name,
+        fns,
+        workdir / "float-build" / CONTROLLERS_DIR / name,
+        compilers,
+        "controller float build",
+        checks,
+        results_json,
+    )
 
 
 def _parameter_values(model) -> dict[str, float] | None:
