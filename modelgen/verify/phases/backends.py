@@ -19,14 +19,16 @@ __all__ = ["Backends"]
 
 
 class Backends:
-    """The plant, the reference generator and every case in three forms: the symbolic
-    reference, generated numpy, generated C. Leaves ``env.made["plants"]`` (``reference``,
-    ``numpy``, ``c`` and ``references``, the reference generator's) and
-    ``env.made["backends"]`` (``{form: {case: backend}}``) for the simulation."""
+    """Every case's controller module (the committed one, or one rendered here and checked like
+    a committed one) and every simulated case's closed loop, generated once
+    (:mod:`modelgen.codegen.loop`) and loaded three ways: the symbolic loop on CasADi (the
+    mathematics), the generated numpy module, the generated C with its driver. Leaves
+    ``env.made["loops"]`` (``{case: {"reference" | "numpy" | "c": LoopBackend}}``) for the
+    simulation."""
 
     def run(self, env: ScenarioEnv, setup) -> list[Check]:
-        """The checks of the code rendered here (reference generator, uncommitted modules) and
-        of the committed modules the cases run."""
+        """The checks of the modules the cases use (their files, up to date, or rendered and
+        checked here)."""
         from modelgen.verify import closed_loop as cl
 
         env.say(f"{env.name}: generating controller code")
@@ -34,127 +36,35 @@ class Backends:
             env.report_dir / "generated" if env.report_dir else env.workdir / "scenario-src"
         ) / env.name
         srcdir.mkdir(parents=True, exist_ok=True)
-        plants = _plant_backends(env, setup, srcdir)
-        references, checks = _reference_backends(env, setup, srcdir)
-        plants["references"] = references
         committed = committed_controllers(env.gen_dir)
-        backends: dict[str, dict[str, Any]] = {"reference": {}, "numpy": {}, "c": {}}
-        loaded: dict[str, tuple[Any, Any, Path]] = {}
+        checks: list[Check] = []
+        sources: dict[str, Path] = {}
+        loops: dict[str, dict[str, Any]] = {}
+        compiler = env.compilers[0] if env.compilers else None
         for case in setup.cases:
             if case.name in setup.skipped:
                 continue
-            if case.module not in loaded:
-                loaded[case.module], more = _load_module(env, setup, case, srcdir, committed)
+            if case.module not in sources:
+                sources[case.module], more = _module_source(env, setup, case, srcdir, committed)
                 checks += more
-            npb, cb, src = loaded[case.module]
             if case.module in committed:
                 checks.append(_module_matches(env, case, committed[case.module]))
+            src = sources[case.module]
             env.out["cases"][case.name]["source"] = {
                 "module": src.name,
                 "committed": case.module in committed,
                 "path": str(src),
             }
-            backends["reference"][case.name] = cl.ReferenceBackend(case.functions)
-            backends["numpy"][case.name] = npb
-            if cb is not None:
-                backends["c"][case.name] = cb
-        env.made["plants"], env.made["backends"] = plants, backends
+            env.say(f"{env.name}: generating the closed loop of {case.name}")
+            loops[case.name] = cl.loop_backends(setup, case, env.workdir / "loops", compiler)
+            layout = cl.case_loop(setup, case).layout
+            env.out["cases"][case.name]["loop"] = {
+                "module": cl.loop_module_name(case),
+                "z": list(layout.z_names),
+                "p": list(layout.p_names),
+            }
+        env.made["loops"] = loops
         return checks
-
-
-def _load_module(
-    env: ScenarioEnv, setup, case, srcdir: Path, committed: dict
-) -> tuple[tuple[Any, Any, Path], list[Check]]:
-    """A case's module as (numpy backend, C backend or None, its folder), and the checks of
-    finding it."""
-    from modelgen.codegen.backends.numpy import load_numpy_module
-    from modelgen.codegen.compile import compile_c_module
-    from modelgen.verify import closed_loop as cl
-
-    src, checks = _module_source(env, setup, case, srcdir, committed)
-    name = src.name  # the module's folder: its own, or a committed twin's
-    npb = cl.NumpyBackend(load_numpy_module(src / f"{name}.py"))
-    cb = None
-    if env.compilers:
-        cb = cl.CBackend(
-            compile_c_module(
-                src, name, case.functions, env.workdir / "sim" / name, compiler=env.compilers[0]
-            )
-        )
-    return (npb, cb, src), checks
-
-
-def _plant_backends(env: ScenarioEnv, setup, srcdir: Path) -> dict[str, Any]:
-    """The plant's reference, numpy and (with a compiler) C backends: the committed module,
-    else one rendered here."""
-    from modelgen.codegen.backends.numpy import load_numpy_module
-    from modelgen.codegen.build import render_model
-    from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.standard import model_functions
-    from modelgen.verify import closed_loop as cl
-
-    model = setup.model
-    # the output function only where the model measures something (controllers may read y)
-    plant_fns = model_functions(model, ("rhs", "output") if model.outputs else ("rhs",))
-    plant_dir = env.gen_dir / model.name
-    if not (plant_dir / f"{model.name}.c").is_file():
-        plant_dir = srcdir / "plant"
-        plant_dir.mkdir(parents=True, exist_ok=True)
-        for rel, text in render_model(model).files.items():
-            (plant_dir / Path(rel).name).write_text(text)
-        setup.notes.append(f"plant code rendered on the fly (no {model.name} in {env.gen_dir})")
-    plants = {
-        "reference": cl.ReferenceBackend(plant_fns),
-        "numpy": cl.NumpyBackend(load_numpy_module(plant_dir / f"{model.name}.py")),
-    }
-    if env.compilers:
-        plants["c"] = cl.CBackend(
-            compile_c_module(
-                plant_dir, model.name, plant_fns, env.workdir / "plant", compiler=env.compilers[0]
-            )
-        )
-    return plants
-
-
-def _reference_backends(
-    env: ScenarioEnv, setup, srcdir: Path
-) -> tuple[dict[str, Any], list[Check]]:
-    """The scenario's reference generator (x_ref' = s(x_ref), or r(t) with its derivatives)
-    generated like everything else, checked against its symbolic definition; the closed loops
-    of generated code run it."""
-    from modelgen.codegen.backends.numpy import load_numpy_module
-    from modelgen.codegen.build import render_functions
-    from modelgen.codegen.compile import compile_c_module
-    from modelgen.controllers.scenario import module_name
-    from modelgen.verify import closed_loop as cl
-    from modelgen.verify.equivalence import check_module
-
-    fns = setup.reference.functions
-    module = module_name(env.name, "reference")
-    src = srcdir / module
-    src.mkdir(parents=True, exist_ok=True)
-    origin = f"the reference of scenario {env.name}"
-    for fname, text in render_functions(module, fns, origin).items():
-        (src / fname).write_text(text)
-    checks: list[Check] = []
-    res = check_module(
-        src,
-        module,
-        fns,
-        env.workdir / module,
-        compilers=env.compilers,
-        numpy_module=src / f"{module}.py",
-    )
-    summarise(res, "reference", checks)
-    env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
-    out: dict[str, Any] = {"numpy": cl.NumpyBackend(load_numpy_module(src / f"{module}.py"))}
-    if env.compilers:
-        out["c"] = cl.CBackend(
-            compile_c_module(
-                src, module, fns, env.workdir / "sim" / module, compiler=env.compilers[0]
-            )
-        )
-    return out, checks
 
 
 def _module_source(

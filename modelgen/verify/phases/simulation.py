@@ -1,17 +1,25 @@
-"""The simulation phase: each case's reference closed loop, and the generated code's against it."""
+"""The simulation phase: each case's closed loop run, and the evidence on the generated loop.
+
+Per case (its loops from the backends phase): the metrics run (solve_ivp with the scenario's
+method on the symbolic loop, or, for a driver method, the generated driver checked against
+CVODES on the symbolic loop over the whole run); the loop module checked pointwise at states of
+that run; the generated C on identical RK4 steps in its driver against the symbolic loop
+stepped alike; the generated numpy at every sample of that symbolic run.
+"""
 
 from __future__ import annotations
 
-import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from modelgen.errors import ModelgenError
+from modelgen.verify import closed_loop as cl
 from modelgen.verify.checks import Check
 from modelgen.verify.phases.base import ScenarioEnv
 
-__all__ = ["Simulate", "DIVERGENCE_FACTOR"]
+__all__ = ["Simulate", "DIVERGENCE_FACTOR", "POINTWISE_SAMPLES"]
 
 #: A closed loop whose state norm grows more than this factor over its run diverges: its
 #: generated-code check then also accepts agreement of the right-hand side at every sample.
@@ -19,9 +27,8 @@ DIVERGENCE_FACTOR = 100.0
 
 
 class Simulate:
-    """Each case: the reference closed loop (solve_ivp) for its metrics and its own checks,
-    and the generated code's closed loops against the reference on identical RK4 steps. Reads
-    the backends phase's ``env.made["plants"]`` and ``["backends"]``; leaves the cases'
+    """Each case: its metrics run and its own checks on it, and the generated loops against
+    the symbolic one. Reads the backends phase's ``env.made["loops"]``; leaves the cases'
     signals in ``env.made["signals"]`` for the figures."""
 
     def run(self, env: ScenarioEnv, setup) -> list[Check]:
@@ -41,19 +48,18 @@ class Simulate:
 def _simulate_case(env: ScenarioEnv, setup, case) -> tuple[dict[str, Any], list[Check]]:
     """One case's runs: its signals and its checks; its metrics into the report."""
     from modelgen.controllers.base import CaseRun
-    from modelgen.verify import closed_loop as cl
 
-    plants, backends, out = env.made["plants"], env.made["backends"], env.out
-    sc = setup.scenario
+    out, bk, sc = env.out, env.made["loops"][case.name], setup.scenario
     env.say(f"{env.name}: simulating {case.name}")
-    ref = backends["reference"][case.name]
-    traj = cl.simulate(setup, case, plants["reference"], ref, "ivp")
-    sig = cl.evaluate_signals(setup, case, traj, ref, plants["reference"])
+    traj, checks = _metrics_run(env, setup, case, bk)
+    checks += _loop_equivalence(env, setup, case, bk, traj)
+    sig = cl.loop_signals(setup, case, traj, bk["reference"])
     metrics = dict(
         sig["metrics"], status=traj.status, t_event=traj.t_event, integrator=traj.to_dict()
     )
     metrics.update(_eigenvalue_metrics(case, sig))
-    devs, checks = _codegen_checks(env, setup, case)
+    devs, more = _codegen_checks(env, setup, case, bk)
+    checks += more
     metrics["codegen_deviation"] = devs
     if not env.compilers:
         env.report.setdefault("not_checked", []).append(
@@ -87,97 +93,182 @@ def _eigenvalue_metrics(case, sig: dict[str, Any]) -> dict[str, float | None]:
     return metrics
 
 
-def _codegen_checks(env: ScenarioEnv, setup, case) -> tuple[dict[str, float], list[Check]]:
-    """The generated numpy and C closed loops against the symbolic one on identical RK4
-    steps: the deviation per form and its check."""
-    from modelgen.verify import closed_loop as cl
-
-    plants, backends = env.made["plants"], env.made["backends"]
-    sc = setup.scenario
-    tol = sc.section("checks")["codegen_deviation_tol"]
-    rk_ref = cl.simulate(setup, case, plants["reference"], backends["reference"][case.name], "rk4")
+def _codegen_checks(
+    env: ScenarioEnv, setup, case, bk: dict
+) -> tuple[dict[str, float], list[Check]]:
+    """The generated numpy and C loops against the symbolic one (:func:`_codegen_check`):
+    the deviation per form and its check."""
+    rk_ref = cl.simulate_loop(setup, case, bk["reference"], "rk4")
     devs, checks = {}, []
     for label in ("numpy", "c"):
-        if case.name not in backends[label]:
-            continue
-        rk = cl.simulate(
-            setup,
-            case,
-            plants[label],
-            backends[label][case.name],
-            "rk4",
-            plants["references"][label],
-        )
-        dev, how = _deviation(rk, rk_ref)
-        devs[label] = dev
-        ok, extra = dev <= tol, ""
-        growth = _growth(setup, rk_ref)
-        if not ok and growth > DIVERGENCE_FACTOR:
-            local = _local_deviation(setup, case, plants, backends, label, rk_ref)
-            ok = local <= tol
-            extra = (
-                f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so "
-                f"rounding differences grow with it: at every sample of the symbolic "
-                f"RK4 run the generated right-hand side agrees to {local:.2e}"
-            )
-        checks.append(
-            env.check(
-                f"{case.name}/codegen_{label}",
-                f"{case.name} closed loop, generated {label} vs symbolic reference",
-                ok,
-                f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {how} of RK4 "
-                f"dt={sc.section('simulation')['rk4_dt']:g}, status {rk.status}{extra}",
-            )
-        )
+        if label in bk:
+            check, devs[label] = _codegen_check(env, setup, case, label, bk, rk_ref)
+            checks.append(check)
     return devs, checks
+
+
+#: How many samples of a case's metrics run the loop module is checked at, pointwise.
+POINTWISE_SAMPLES = 8
+
+
+def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
+    """The case's loop module (every function, C with the first compiler and numpy) against
+    the symbolic loop at 40 digits, pointwise at evenly spaced finite states of ``traj`` (the
+    states the loop visits: where it is defined)."""
+    from modelgen.verify.equivalence import check_module
+    from modelgen.verify.equivalence_phase import summarise
+
+    name = cl.loop_module_name(case)
+    src = Path(env.workdir) / "loops" / name
+    loop = cl.case_loop(setup, case)
+    fin = np.nonzero(np.all(np.isfinite(traj.z), axis=1))[0]
+    picks = fin[np.unique(np.linspace(0, len(fin) - 1, POINTWISE_SAMPLES).round().astype(int))]
+    ref = bk["reference"]
+    points = []
+    for k in picks:
+        u = ref.outputs_at(traj.t[k], traj.z[k])["u"]
+        points.append({"t": [traj.t[k]], "z": list(traj.z[k]), "p": list(ref.p), "u": list(u)})
+    # the first compiler only: the loop is the verifier's own simulation (the committed
+    # modules, which ship, are checked with every compiler)
+    res = check_module(src, name, loop.functions, Path(env.workdir) / "check" / name,
+                       compilers=env.compilers[:1], numpy_module=src / f"{name}.py",
+                       points=points)  # fmt: skip
+    checks: list[Check] = []
+    summarise(res, "loop", checks)
+    env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
+    return checks
 
 
 def _deviation(a, b) -> tuple[float, str]:
     """max over common samples of ||z_a - z_b||_inf / max(1, ||z_b||_inf)."""
     if a.status != b.status:
-        return math.inf, f"statuses differ ({a.status} vs {b.status})"
+        return np.inf, f"statuses differ ({a.status} vs {b.status})"
     k = min(len(a.t), len(b.t))
     if k == 0 or not np.allclose(a.t[:k], b.t[:k]):
-        return math.inf, "sample times differ"
+        return np.inf, "sample times differ"
     za, zb = a.z[:k], b.z[:k]
     # a run that breaks down ends in non-finite samples: compare the finite ones, and say so
     fin_a, fin_b = np.all(np.isfinite(za), axis=1), np.all(np.isfinite(zb), axis=1)
     if not np.array_equal(fin_a, fin_b):
-        return math.inf, "non-finite at different samples"
-    fin = fin_a
-    za, zb = za[fin], zb[fin]
+        return np.inf, "non-finite at different samples"
+    za, zb = za[fin_a], zb[fin_a]
     scale = np.maximum(1.0, np.abs(zb).max(axis=1))
     dev = float(np.max(np.abs(za - zb).max(axis=1) / scale))
-    dropped = int((~fin).sum())
-    return dev, f"{len(za)} samples" + (
-        f" ({dropped} non-finite on both sides, up to t = {a.t[k - 1]:.4g} s)" if dropped else ""
-    )
+    dropped = int((~fin_a).sum())
+    return dev, f"{len(za)} samples" + (f" ({dropped} non-finite on both sides, up to "
+                                        f"t = {a.t[k - 1]:.4g} s)" if dropped else "")  # fmt: skip
 
 
 def _growth(setup, traj) -> float:
     """max_k ||x_k|| / max(1, ||x_0||) over the finite samples of a run."""
-    n = setup.model.n_states
-    x = traj.z[:, :n]
+    x = traj.z[:, : setup.model.n_states]
     norms = np.linalg.norm(x[np.all(np.isfinite(x), axis=1)], axis=1)
     return float(norms.max() / max(1.0, norms[0])) if len(norms) else 0.0
 
 
-def _local_deviation(setup, case, plants, backends, label: str, traj) -> float:
-    """max over the finite samples of ``traj`` of the generated closed-loop right-hand side
-    against the symbolic one at the same (t, z), relative to max(1, |f|)."""
-    from modelgen.verify import closed_loop as cl
-
-    f_gen = cl.closed_loop(
-        setup, case, plants[label], backends[label][case.name], plants["references"][label]
-    )[0]
-    f_ref = cl.closed_loop(setup, case, plants["reference"], backends["reference"][case.name])[0]
+def _pointwise(gen: cl.LoopBackend, ref: cl.LoopBackend, traj) -> float:
+    """The largest deviation of the generated loop's right-hand side and outputs from the
+    symbolic loop's over the finite samples of ``traj`` (all at once), each relative to
+    max(1, |value|)."""
+    fin = np.all(np.isfinite(traj.z), axis=1)
+    t, z = traj.t[fin], traj.z[fin]
+    if not len(t):
+        return 0.0
+    with np.errstate(all="ignore"):
+        pairs = [(gen.rhs_many(t, z), ref.rhs_many(t, z))]
+        go, ro = gen.outputs(t, z), ref.outputs(t, z)
+        pairs += [(go[k], ro[k]) for k in ro]
     worst = 0.0
-    for t, z in zip(traj.t, traj.z, strict=True):
-        if not np.all(np.isfinite(z)):
-            continue
-        a, b = f_gen(t, z), f_ref(t, z)
-        worst = max(worst, float(np.max(np.abs(a - b)) / max(1.0, float(np.abs(b).max()))))
+    for a, b in pairs:
+        ok = np.all(np.isfinite(b), axis=1)
+        if ok.any():
+            scale = np.maximum(1.0, np.abs(b[ok]).max(axis=1))
+            worst = max(worst, float(np.max(np.abs(a[ok] - b[ok]).max(axis=1) / scale)))
     return worst
+
+
+def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Check, float]:
+    """The generated ``label`` loop against the symbolic one: the C on identical RK4 steps in
+    its driver; the numpy right-hand side and outputs at every sample of the symbolic run
+    (vectorised; a numpy RK4 stepped from Python would cost more than the rest of the
+    scenario)."""
+    sc = setup.scenario
+    tol = sc.section("checks")["codegen_deviation_tol"]
+    dt = sc.section("simulation")["rk4_dt"]
+    if label == "numpy":
+        dev = _pointwise(bk[label], bk["reference"], rk_ref)
+        return env.check(
+            f"{case.name}/codegen_numpy",
+            f"{case.name} closed loop, generated numpy vs symbolic reference", dev <= tol,
+            f"max relative deviation {dev:.2e} (tolerance {tol:.0e}) of the generated numpy "
+            f"loop_rhs and loop_outputs from the symbolic loop (CasADi) at every one of the "
+            f"{len(rk_ref.t)} samples of the symbolic RK4 run (dt={dt:g}, status "
+            f"{rk_ref.status})",
+        ), dev  # fmt: skip
+    rk = cl.simulate_loop(setup, case, bk[label], "rk4")
+    dev, how = _deviation(rk, rk_ref)
+    ok, extra = dev <= tol, ""
+    growth = _growth(setup, rk_ref)
+    if not ok and growth > DIVERGENCE_FACTOR:
+        local = _pointwise(bk[label], bk["reference"], rk_ref)
+        ok = local <= tol
+        extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so rounding "
+                 f"differences grow with it: at every sample of the symbolic RK4 run the "
+                 f"generated right-hand side and outputs agree to {local:.2e}")  # fmt: skip
+    check = env.check(
+        f"{case.name}/codegen_{label}",
+        f"{case.name} closed loop, generated {label} vs symbolic reference", ok,
+        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {how} of RK4 "
+        f"dt={dt:g} in the generated driver against the symbolic loop (CasADi) stepped "
+        f"alike, status {rk.status}{extra}",
+    )  # fmt: skip
+    return check, dev
+
+
+def _reference_check(env, setup, case, bk: dict, traj) -> Check:
+    """A driver method's run against CVODES on the symbolic loop, over the run."""
+    sc = setup.scenario
+    tol = sc.section("checks")["reference_deviation_tol"]
+    sim = sc.section("simulation")
+    z0 = cl.loop_initial_state(setup, case)
+    ends = traj.t[-1] if traj.status != "ok" else sc.horizon
+    grid = traj.t if traj.status == "ok" else traj.t[:-1]
+    ref = cl.cvodes_trajectory(bk["reference"], z0, grid, rtol=sim["rtol"] * 1e-4,
+                               atol=sim["atol"] * 1e-2)  # fmt: skip
+    k = min(len(ref.t), len(grid))
+    za, zb = traj.z[:k], ref.z[:k]
+    scale = np.maximum(1.0, np.abs(zb).max(axis=1))
+    dev = float(np.max(np.abs(za - zb).max(axis=1) / scale)) if k else np.inf
+    ok, extra = dev <= tol, ""
+    growth = _growth(setup, ref)
+    if not ok and growth > DIVERGENCE_FACTOR:
+        local = _pointwise(bk["c"], bk["reference"], ref)
+        ok = local <= sc.section("checks")["codegen_deviation_tol"]
+        extra = (
+            f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "
+            f"of the CVODES run the generated right-hand side agrees to {local:.2e}"
+        )
+    reached = f"t = {ref.t[k - 1]:.4g} s" if k else "nothing"
+    return env.check(
+        f"{case.name}/codegen_driver_vs_cvodes",
+        f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop", ok,
+        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {k} samples up to "
+        f"{reached} of {ends:.4g} s; the generated {sim['method']} at rtol {sim['rtol']:g} "
+        f"against CVODES at rtol {sim['rtol'] * 1e-4:g} (CVODES: {ref.status}){extra}",
+    )  # fmt: skip
+
+
+def _metrics_run(env, setup, case, bk: dict) -> tuple[Any, list[Check]]:
+    """The run the metrics are read on: solve_ivp on the symbolic loop, or the generated
+    driver for a driver method (then checked against CVODES)."""
+    method = setup.scenario.section("simulation")["method"]
+    if method not in cl.DRIVER_METHODS:
+        return cl.simulate_loop(setup, case, bk["reference"], "ivp"), []
+    if "c" not in bk:
+        raise ModelgenError(f"case {case.name}: [simulation] method {method!r} runs in the "
+                               "generated driver, which needs a C compiler")  # fmt: skip
+    traj = cl.simulate_driver(setup, case, bk["c"])
+    return traj, [_reference_check(env, setup, case, bk, traj)]
 
 
 def _add_entries(out: dict, case, run) -> None:
