@@ -49,10 +49,11 @@ def test_a_plugin_controller_passes_verify_with_no_library_edit(tmp_path):
         "toy-pd/pd/step/c-gcc",
     ):
         assert ids[cid] is True, cid
-    # the reference r(t) and its symbolic first and second derivatives, generated and checked
-    for k in range(3):
+    # the closed loop (with r(t) and its symbolic derivatives inside), generated and checked
+    # pointwise at states of the case's run
+    for fn in ("loop_rhs", "loop_outputs", "loop_plant_rhs"):
         for impl in ("numpy", "c:gcc"):
-            assert ids[f"equivalence/reference/toy_pd_reference.reference_{k}/{impl}/double"]
+            assert ids[f"equivalence/loop_pd/toy_pd_pd_loop.{fn}/{impl}/double"], (fn, impl)
     case = rep["scenarios"]["toy-pd"]["cases"]["pd"]
     assert case["metrics"]["status"] == "ok" and case["source"]["committed"] is False
     # the model measures its whole state (y = x): the case reading the output runs the same loop

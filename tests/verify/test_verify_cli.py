@@ -150,9 +150,11 @@ def test_verify_fails_on_a_hand_edited_committed_controller(built_with_controlle
     assert "generated/controllers/thesis_3_5_rde_stable/step/numpy" not in failed
 
 
-def test_scenario_closed_loop_runs_the_committed_controller(built_with_controllers, tmp_path):
-    """The scenario simulates with the committed files: a hand edit of the committed numpy PDC
-    module shows up as a failed closed-loop check (and a manifest mismatch)."""
+def test_scenario_reports_a_hand_edited_committed_controller(built_with_controllers, tmp_path):
+    """The scenario's cases name the committed module they use and check its files: a hand
+    edit of the committed numpy PDC module fails the run as a manifest mismatch. The closed
+    loop itself is generated from the case (modelgen.codegen.loop), so its checks are
+    unaffected: the edited module's numbers are the equivalence phase's to catch."""
     gen = _corrupt_controller(built_with_controllers, tmp_path, "thesis_3_5_pdc",
                               "thesis_3_5_pdc.py", "u[..., 1] = ", "u[..., 1] = 1.001*")
     sc = _short_scenario(tmp_path, ["thesis_pdc"])
@@ -163,7 +165,7 @@ def test_scenario_closed_loop_runs_the_committed_controller(built_with_controlle
     src = rep["scenarios"]["thesis-3.5"]["cases"]["thesis_pdc"]["source"]
     assert src["committed"] and src["path"] == str(gen / "controllers" / "thesis_3_5_pdc")
     checks = {c["id"]: c["passed"] for c in rep["checks"]}
-    assert checks["thesis-3.5/thesis_pdc/codegen_numpy"] is False
+    assert checks["thesis-3.5/thesis_pdc/codegen_numpy"] is True
     assert checks["thesis-3.5/thesis_pdc/codegen_c"] is True
     assert checks["thesis-3.5/thesis_pdc/module_files"] is False
     assert checks["thesis-3.5/thesis_pdc/module"] is True

@@ -134,7 +134,7 @@ def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
                        compilers=env.compilers[:1], numpy_module=src / f"{name}.py",
                        points=points)  # fmt: skip
     checks: list[Check] = []
-    summarise(res, "loop", checks)
+    summarise(res, f"loop {case.name}", checks)  # cases sharing a module: one loop each
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)
     return checks
 
