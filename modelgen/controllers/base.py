@@ -10,7 +10,9 @@ A controller is a class with a scenario *case kind* (``kind``), the schema of it
   generated code so that a re-design needs no regeneration), with their values from the design;
 * its **internal state** as named :class:`StateBlock` s, each with a layout (vector, row-major
   matrix, packed symmetric), an initial value and a derivative expression;
-* its **output law** and any extra functions it wants generated (weights, gains...).
+* its **output law** and any extra functions it wants generated (weights, gains...);
+* optionally its **sampled-data law** (:meth:`Controller.sampled_law`): the step a firmware
+  runs every loop sample through instruments and actuators (:mod:`modelgen.controllers.sampled`).
 
 From these, :meth:`Controller.functions` forms the generated functions: the output law
 (:data:`CONTROL_FUNCTION`), one right-hand side per state block (:func:`derivative_function`)
@@ -474,6 +476,14 @@ class Controller(ABC):
         """Verdicts on the design itself (e.g. an LMI certificate), before any simulation."""
         return []
 
+    # -- a sampled-data law (optional) --------------------------------------------------------
+    def sampled_law(self, rig: Any) -> Any:
+        """The kind's law as stepped once per loop sample on an experiment rig (a
+        :class:`~modelgen.controllers.sampled.Rig`): a :class:`~modelgen.controllers.sampled.
+        SampledDataLaw` with its firmware, its numpy reference and its actuator chain; None
+        (the default) for a kind that has only the continuous law."""
+        return None
+
     # -- the generated functions (final) ------------------------------------------------------
     def arguments(self) -> tuple[ArgSpec, ...]:
         """Every input of the generated functions: signals, state blocks, parameters."""
@@ -533,7 +543,6 @@ class Controller(ABC):
         bad = [nm for nm in names if not nm.isidentifier() or names.count(nm) > 1]
         if bad:
             raise ModelgenError(
-                f"controller {self.name}: function name {bad[0]!r} is not an identifier or "
-                "repeats"
+                f"controller {self.name}: function name {bad[0]!r} is not an identifier or repeats"
             )
         return out

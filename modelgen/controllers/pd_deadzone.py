@@ -11,8 +11,11 @@ own gain lists print K_d; errata E33).
 The symbolic controller below is the continuous-time law (forces, STA state blocks): what the
 Controller protocol generates and checks. The experiments ran it sampled, through the thruster
 chain (:mod:`modelgen.model.thrusters`: dead-zone compensation c1, c2, saturation, integer
-pulse widths): the verifier's sampled-data simulation (:mod:`modelgen.verify.experiment`) and
-the firmware pieces (:mod:`modelgen.codegen.firmware`) read the same case fields.
+pulse widths): :meth:`PDDeadZone.sampled_law` gives that law (:class:`SampledLaw`, a
+:class:`~modelgen.controllers.sampled.SampledDataLaw`): its firmware (``templates/c/
+firmware*.jinja``, rendered by :mod:`modelgen.codegen.firmware`), its numpy reference step, its
+thrusters and their allocation, which the sampled-data experiment (:mod:`modelgen.verify.
+experiment`) runs.
 """
 
 from __future__ import annotations
@@ -25,12 +28,15 @@ import sympy as sp
 
 from modelgen.controllers.base import ArgSpec, Controller, Role, Signal, signal_vector
 from modelgen.controllers.registry import register_kind
+from modelgen.controllers.sampled import FirmwareExpressions, FirmwareSpec, SampledDataLaw
 from modelgen.controllers.schema import Choice, Number
-from modelgen.controllers.sta import sigmoid_slope, sta_block
-from modelgen.controllers.sta_discrete import sta_step, substeps
+from modelgen.controllers.sta import sigmoid_slope, sta_block, sta_rhs
+from modelgen.controllers.sta_discrete import SLOPE_CONSTANT, DiscreteSta, sta_step, substeps
+from modelgen.errors import ModelgenError
 from modelgen.model.thrusters import STOP_US, DeadZoneCompensation
 
-__all__ = ["PDDeadZone", "sta_gains", "AXES", "COMMANDS", "PULSE_US_PER_M", "SampledLaw"]
+__all__ = ["PDDeadZone", "sta_gains", "AXES", "COMMANDS", "PULSE_US_PER_M", "MEASURED",
+           "THRUSTERS", "ALLOCATION", "FIRMWARE_ORIGIN", "SampledLaw"]  # fmt: skip
 
 #: Which PD loops run: x alone, z alone (section 6.6.1) or both (6.6.2).
 AXES = ("x", "z", "xz")
@@ -41,6 +47,13 @@ AXES = ("x", "z", "xz")
 COMMANDS = ("force", "pulse")
 #: us of pulse per metre of PD output in the ``pulse`` reading (Delta in cm: 1 us per cm).
 PULSE_US_PER_M = 100.0
+#: The measured positions, one STA channel each: x by the camera, z by the pressure sensor.
+MEASURED = ("x", "z")
+#: The thrusters (section 6.1): port and starboard give X, the vertical one Z.
+THRUSTERS = ("port", "starboard", "vertical")
+#: Their allocation: X = T_port + T_starboard, Z = T_vertical (:func:`~modelgen.model.
+#: thrusters.body_forces`).
+ALLOCATION = ((1.0, 1.0, 0.0), (0.0, 0.0, 1.0))
 
 
 def sta_gains(c: float) -> tuple[float, float]:
@@ -131,11 +144,47 @@ class PDDeadZone(Controller):
     def initial_state(self):
         return {"sta": [0.0, 0.0, 0.0, 0.0]}  # section 6.5: zero initial conditions
 
+    def sampled_law(self, rig) -> SampledLaw:
+        """The firmware's law on ``rig``: each channel's b from its instrument's resolution
+        (:func:`~modelgen.controllers.sta.sigmoid_slope`), the compensation on its curve."""
+        if self.values is None:
+            raise ModelgenError(f"{self.name}: the sampled law needs the case's fields")
+        b = tuple(sigmoid_slope(rig.instrument(a).resolution) for a in MEASURED)
+        return SampledLaw.from_fields(self.values, b, rig.dt, rig.curve)
+
+
+#: The firmware banner's provenance.
+FIRMWARE_ORIGIN = ("the chapter 6 firmware pieces (modelgen.codegen.firmware: eq. 6.3 STA, "
+                   "eqs. 6.4-6.5 PD with dead-zone compensation)")  # fmt: skip
+_FIRMWARE_TEMPLATES = (("{module}.h", "c/firmware.h.jinja"), ("{module}.c", "c/firmware.c.jinja"),
+                       ("main.c", "c/firmware_main.c.jinja"))  # fmt: skip
+
+
+def _firmware_fields() -> tuple[tuple[str, str], ...]:
+    """``*_params_t`` of templates/c/firmware.h.jinja, member by member."""
+    out: list[tuple[str, str]] = []
+    for c in range(2):
+        out += [(f"sta[{c}].{m}", "real") for m in ("k1", "k2", "b", "dt")]
+        out.append((f"sta[{c}].substeps", "uint16_t"))
+    for c in range(2):
+        out += [(f"esc[{c}].{m}", "real") for m in ("c1", "c2", "k_pos", "k_neg")]
+        out += [(f"esc[{c}].lo", "uint16_t"), (f"esc[{c}].hi", "uint16_t")]
+    out += [(f"{g}[{c}]", "real") for g in ("kp", "kd") for c in range(2)]
+    return (*out, ("share_x", "real"), ("on[0]", "uint8_t"), ("on[1]", "uint8_t"))
+
+
+def _sta_expressions() -> FirmwareExpressions:
+    """Eq. 6.3's right-hand side over y, g1, g2 and the channel's parameters ``p->``."""
+    y, g1, g2, k1, k2, b = sp.symbols("y g1 g2 k1 k2 b", real=True)
+    d1, d2 = sta_rhs(y, g1, g2, k1, k2, b)
+    names = {y: "y", g1: "g1", g2: "g2", k1: "p->k1", k2: "p->k2", b: "p->b"}
+    return FirmwareExpressions((("d1", d1), ("d2", d2)), names, "s", "STA right-hand side")
+
 
 @dataclass(frozen=True)
-class SampledLaw:
-    """The firmware's sample step (numpy reference of :mod:`modelgen.codegen.firmware`): the
-    STA of each channel stepped with the held measurement, the PD forces of eqs. 6.4-6.5
+class SampledLaw(SampledDataLaw):
+    """The firmware's sample step (numpy reference of ``*_step``, templates/c/firmware.c.jinja):
+    the STA of each channel stepped with the held measurement, the PD forces of eqs. 6.4-6.5
     (E33), and the pulses [port, starboard, vertical] through the dead-zone compensation
     (port and starboard share X). An axis that is off commands no force and 1500 us."""
 
@@ -149,9 +198,10 @@ class SampledLaw:
     comp_x: DeadZoneCompensation
     comp_z: DeadZoneCompensation
     share_x: float = 0.5
+    command: str = "force"
 
     @classmethod
-    def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve):
+    def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve) -> SampledLaw:
         """The law of a ``pd_deadzone`` case's fields at loop period ``dt`` on a thruster
         ``curve`` (the ``command`` reading picks the compensation's gains and X's share)."""
         k1, k2 = sta_gains(fields["sta_c"])
@@ -165,12 +215,35 @@ class SampledLaw:
                 comp = DeadZoneCompensation(comp.c1, comp.c2, k, k, comp.esc_range)
             comps.append(comp)
         share = 0.5 if fields["command"] == "force" else 1.0
-        return cls(fields["axes"], kp, kd, k1, k2, b, dt, comps[0], comps[1], share)
+        return cls(fields["axes"], kp, kd, k1, k2, tuple(b), dt, comps[0], comps[1], share,
+                   fields["command"])  # fmt: skip
+
+    # -- declared structure (SampledDataLaw) ------------------------------------------------
+    measured = MEASURED
+    signals = (Role.REFERENCE, Role.REFERENCE_DOT)
+    actuators = THRUSTERS
+    drives = (0, 0, 1)
+    allocation = ALLOCATION
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        """The axes whose PD loop is on."""
+        return tuple(a for a in MEASURED if a in self.axes)
 
     @property
     def substeps(self) -> tuple[int, int]:
         """RK4 sub-steps per sample of each channel (:func:`substeps`)."""
         return tuple(substeps(self.k1, self.k2, b, self.dt) for b in self.b)
+
+    @property
+    def estimator(self) -> DiscreteSta:
+        """The two STA channels; gamma2 of channel c is entry 2 c + 1 of :meth:`record`."""
+        return DiscreteSta(self.k1, self.k2, self.b, self.substeps, ("xdot", "zdot"), (1, 3))
+
+    # -- the numpy reference ----------------------------------------------------------------
+    def init(self) -> np.ndarray:
+        """Both STA channels at zero (section 6.5)."""
+        return np.zeros((2, 2))
 
     def step(self, gamma: np.ndarray, meas: np.ndarray, r: np.ndarray, rd: np.ndarray):
         """(gamma, forces [X, Z], pulses [port, starboard, vertical]) after one sample."""
@@ -187,3 +260,57 @@ class SampledLaw:
         px = self.comp_x.pulse(self.share_x * force[0]) if on[0] else int(STOP_US)
         pz = self.comp_z.pulse(force[1]) if on[1] else int(STOP_US)
         return gamma, force, np.array([px, px, pz], dtype=np.int64)
+
+    def record(self, gamma: np.ndarray) -> np.ndarray:
+        """[gamma1_x, gamma2_x, gamma1_z, gamma2_z] (``*_state_t``'s order)."""
+        return np.asarray(gamma, dtype=float).reshape(-1)
+
+    def actuator_commands(self, force: np.ndarray, dtype=np.float64) -> np.ndarray:
+        """The pulses of forces ``force`` (rows [X, Z]) in ``dtype`` arithmetic, 1500 us on an
+        axis that is off."""
+        f = np.asarray(force)
+        px = self.comp_x.pulse(dtype(self.share_x) * f[..., 0].astype(dtype), dtype)
+        pz = self.comp_z.pulse(f[..., 1].astype(dtype), dtype)
+        out = np.stack([px, px, pz], axis=-1)
+        on = np.array(["x" in self.axes] * 2 + ["z" in self.axes])
+        return np.where(on, out, int(STOP_US))
+
+    def saturated(self, force: np.ndarray) -> np.ndarray:
+        """Per thruster, whether its compensated pulse lies beyond the ESC range."""
+        f = np.asarray(force, dtype=float)
+        sx = self.comp_x.saturated(self.share_x * f[..., 0])
+        return np.stack([sx, sx, self.comp_z.saturated(f[..., 1])], axis=-1)
+
+    # -- generated code and report ----------------------------------------------------------
+    def firmware(self) -> FirmwareSpec:
+        """The chapter 6 firmware module ``<scenario>_pd`` (templates/c/firmware*.jinja)."""
+        return FirmwareSpec(
+            "pd", FIRMWARE_ORIGIN, _FIRMWARE_TEMPLATES, {"rhs": _sta_expressions()},
+            (("slope", SLOPE_CONSTANT, "real"), ("stop", STOP_US, "int")), self._example(),
+            _firmware_fields(), ("sta[0].gamma1", "sta[0].gamma2", "sta[1].gamma1",
+                                 "sta[1].gamma2"), 2, (2, 2), 2, 3,
+        )  # fmt: skip
+
+    def _example(self) -> dict:
+        """main.c's numbers: this law's (the ESC map of the x channel for both loops)."""
+        c = self.comp_x
+        return {
+            "dt": self.dt, "k1": self.k1, "k2": self.k2, "b": list(self.b), "k_pos": c.k_pos,
+            "k_neg": c.k_neg, "lo": int(c.esc_range[0]), "hi": int(c.esc_range[1]),
+            "c": [c.c1, c.c2, self.comp_z.c1, self.comp_z.c2], "kp": list(self.kp),
+            "kd": list(self.kd),
+        }  # fmt: skip
+
+    def firmware_values(self) -> tuple[float, ...]:
+        """``*_params_t``'s values in :func:`_firmware_fields` order."""
+        out: list[float] = []
+        for c in range(2):
+            out += [self.k1, self.k2, self.b[c], self.dt, float(self.substeps[c])]
+        for comp in (self.comp_x, self.comp_z):
+            out += [comp.c1, comp.c2, comp.k_pos, comp.k_neg, *comp.esc_range]
+        out += [*self.kp, *self.kd, self.share_x]
+        return tuple(float(v) for v in (*out, "x" in self.axes, "z" in self.axes))
+
+    def report(self) -> dict:
+        """The case's axes and command reading."""
+        return {"axes": self.axes, "command": self.command}

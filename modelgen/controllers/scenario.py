@@ -126,6 +126,10 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         "pressure_step_mbar": Number(required=True, positive=True),
         "thruster_curve": Text(default="t100", max_len=300),
         "near_zero_from_s": Number(default=0.0),
+        # the case whose firmware modelgen build ships (generated/firmware/), the numbers of
+        # its example main.c, and their description (modelgen.codegen.firmware)
+        "firmware_case": Text(default="", max_len=100),
+        "firmware_about": Text(default="", max_len=200),
     },
 }
 _CLAIMS: dict[str, Field] = {"states": Names()}

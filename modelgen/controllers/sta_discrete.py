@@ -50,6 +50,7 @@ __all__ = [
     "performance_table",
     "TABLE_DTS",
     "TABLE_B_FACTORS",
+    "DiscreteSta",
 ]
 
 #: max over u > 0 of d/du [u^(1/2) tanh(u / 2)]: the steepest slope of |e|^(1/2) s(e) per
@@ -203,3 +204,17 @@ def performance_table(
             row = {"dt": dt, "b_factor": f, "b": p.b, "substeps": p.substeps}
             rows.append({**row, "t_converged": p.t_converged, "chattering_rms": p.chattering_rms})
     return rows
+
+
+@dataclass(frozen=True)
+class DiscreteSta:
+    """The discrete STA inside a sampled-data law, as the report reads it: the gains, each
+    channel's sigmoid slope and RK4 sub-steps, the plant state each channel estimates and the
+    entry of the law's recorded state holding that estimate (gamma2)."""
+
+    k1: float
+    k2: float
+    b: tuple[float, ...]
+    substeps: tuple[int, ...]
+    estimates: tuple[str, ...]
+    index: tuple[int, ...]
