@@ -27,7 +27,11 @@ kind's argument names. The loop is a function of three flat inputs:
   (``loop_controller_rhs(t, z, p) -> block derivatives``): the two halves, for the
   sampled-data loop, where the controller's step holds its signals over a sample;
 * ``jac`` (``loop_jac(t, z, p) -> d zdot / d z``, dense row-major), on request, for implicit
-  integrators.
+  integrators;
+* ``signals`` (``loop_signals(t, z, p) -> one output per role``), on request: the values of
+  the given signal roles (the reference and its derivatives, the plant output...), for a
+  sampled-data law whose step reads them at each sample (:mod:`~modelgen.codegen.loop.
+  experiment`).
 
 The signals a controller reads are intermediates of the loop (``_mgloop_*``): the plant
 output h(x), the reference and its derivatives (s(x_ref) and J_s s for a reference ODE, the
@@ -67,6 +71,7 @@ __all__ = [
     "LOOP_PLANT_RHS",
     "LOOP_CONTROLLER_RHS",
     "LOOP_JAC",
+    "LOOP_SIGNALS",
     "EXTRA_ROLES",
     "LoopBlock",
     "LoopLayout",
@@ -79,6 +84,7 @@ LOOP_OUTPUTS = "loop_outputs"
 LOOP_PLANT_RHS = "loop_plant_rhs"
 LOOP_CONTROLLER_RHS = "loop_controller_rhs"
 LOOP_JAC = "loop_jac"
+LOOP_SIGNALS = "loop_signals"
 
 #: The roles of the controller's extra functions that the loop's outputs carry.
 EXTRA_ROLES = (GAIN_ROLE, DOMAIN_ROLE, MONITOR_ROLE)
@@ -154,11 +160,13 @@ class LoopFunctions:
     controller_rhs: SymbolicFunction | None
     jac: SymbolicFunction | None
     layout: LoopLayout
+    signals: SymbolicFunction | None = None
 
     @property
     def functions(self) -> tuple[SymbolicFunction, ...]:
         """Every function of the loop, in module order."""
-        fns = (self.rhs, self.outputs, self.plant_rhs, self.controller_rhs, self.jac)
+        fns = (self.rhs, self.outputs, self.plant_rhs, self.controller_rhs, self.jac,
+               self.signals)  # fmt: skip
         return tuple(f for f in fns if f is not None)
 
 
@@ -366,11 +374,12 @@ def _extras(w: _Wiring) -> list[tuple[str, str, list[sp.Expr]]]:
 
 
 def closed_loop_functions(
-    scenario, controller: Controller, *, jacobian: bool = False
+    scenario, controller: Controller, *, jacobian: bool = False, signals: Sequence[Role] = ()
 ) -> LoopFunctions:
     """The closed loop of ``controller`` (a case of ``scenario``) as SymbolicFunctions (see the
-    module docstring). ``jacobian`` adds ``loop_jac``. Raises ModelgenError, naming the
-    controller, when a signal's role cannot be fed or sizes disagree."""
+    module docstring). ``jacobian`` adds ``loop_jac``, ``signals`` (roles) ``loop_signals``.
+    Raises ModelgenError, naming the controller, when a signal's role cannot be fed or sizes
+    disagree."""
     w = _Wiring(scenario, controller)
     m = w.model
     w.feed_signals()
@@ -402,13 +411,28 @@ def closed_loop_functions(
             f"The controller state blocks' derivatives of {name}.", base,
         )  # fmt: skip
     jac = _jacobian(rhs, w) if jacobian else None
+    sig = _signals(w, inputs, signals) if signals else None
     layout = LoopLayout(
         n_states=m.n_states, n_reference=len(w.xr), blocks=tuple(w.blocks),
         n_plant_parameters=len(m.parameters), parameters=tuple(w.parameters), knobs=w.knobs,
         n_inputs=m.n_inputs, n_outputs=m.n_outputs, n_xr=n_xr, extras=extras,
         z_names=w.z_names, p_names=w.p_names,
     )  # fmt: skip
-    return LoopFunctions(rhs, outputs, plant_rhs, ctrl_rhs, jac, layout)
+    return LoopFunctions(rhs, outputs, plant_rhs, ctrl_rhs, jac, layout, sig)
+
+
+def _signals(w: _Wiring, inputs, roles: Sequence[Role]) -> SymbolicFunction:
+    """``loop_signals(t, z, p)``: one output per role (named by it), the value the loop feeds
+    a signal of that role."""
+    roles = tuple(Role(r) for r in roles)
+    if len(set(roles)) != len(roles):
+        raise ModelgenError(f"controller {w.ctrl.name}: loop_signals asks a role twice: "
+                            f"{', '.join(roles)}")  # fmt: skip
+    outs = tuple(Output(r.value, sp.ImmutableMatrix(w.role_values(r)), doc=f"the {r.value}")
+                 for r in roles)  # fmt: skip
+    return SymbolicFunction(LOOP_SIGNALS, inputs, outs, "The loop's signals by role, "
+                            f"as the controller of {w.ctrl.name} reads them.",
+                            tuple(w.intermediates))  # fmt: skip
 
 
 def _outputs(w: _Wiring, inputs, u) -> tuple[SymbolicFunction, tuple, int]:
