@@ -397,10 +397,10 @@ def firmware_cases() -> list[Case]:
     :class:`~modelgen.controllers.pd_deadzone.SampledLaw` in double on the float numbers."""
     from modelgen.codegen.firmware import FIRMWARE_DIR, render_firmware
     from modelgen.controllers.scenario import load_scenario
-    from modelgen.verify.experiment import law, rig
+    from modelgen.verify.experiment import case_law, rig
 
     sc = load_scenario(FIRMWARE_CASE[0])
-    lw = _f32_law(law(rig(sc), sc.case(FIRMWARE_CASE[1]).fields))
+    lw = _f32_law(case_law(sc, sc.case(FIRMWARE_CASE[1]), rig(sc)))
     m = FIRMWARE_MODULE
     meas, r, rd = (np.float32(v).astype(float) for v in ([-0.42, 0.31], [-1.14, 0.5], [0.0, 0.0]))
     gamma = np.float32([[-0.415, 0.06], [0.305, -0.04]]).astype(float)

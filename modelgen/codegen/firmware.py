@@ -1,238 +1,215 @@
-"""Firmware pieces of the chapter 6 vehicle: the discrete STA and the PD with dead-zone
-compensation, as float C for the ATmega2560 (``generated/firmware/<module>/``).
+"""Firmware modules of sampled-data laws, rendered from their kinds' templates
+(``generated/firmware/<module>/``).
 
-The module (:data:`FIRMWARE_MODULE`) has
+A shipped scenario whose ``[experiment]`` names a ``firmware_case`` ships that case's firmware.
+The case's kind gives its sampled-data law through the Controller protocol
+(:meth:`~modelgen.controllers.base.Controller.sampled_law`), and the law a
+:class:`~modelgen.controllers.sampled.FirmwareSpec`: the templates, the expressions they print,
+typed constants, the example ``main.c``'s numbers. This module prints and renders that, knowing
+no kind and no scenario:
 
-* ``*_sta_init`` / ``*_sta_step``: one STA channel (eq. 6.3) integrated over a sample with the
-  measurement held, RK4 in ``substeps`` equal sub-steps; ``*_sta_substeps`` is the documented
-  rule n = ceil(dt max(sqrt(k2 b / 2), k1 sqrt(b) C)) of
-  :mod:`modelgen.controllers.sta_discrete`; the right-hand side is printed from the symbolic
-  definition (:func:`modelgen.controllers.sta.sta_rhs`);
-* ``*_pulse``: a force (or pulse offset) -> the integer ESC pulse: dead-zone compensation,
-  saturation, rounding half up (:class:`modelgen.model.thrusters.DeadZoneCompensation`);
-* ``*_init`` / ``*_step``: the sample step of the whole law (two STA channels, the PD of eqs.
-  6.4-6.5 with K_d (E33), the pulses [port, starboard, vertical]):
-  :class:`modelgen.controllers.pd_deadzone.SampledLaw` is its numpy reference.
-
-The real type is float whatever the build's precision (the ATmega2560's avr-gcc double is
-32-bit anyway). All numbers are run-time parameters (``*_params_t``): the code holds none.
+* the module is ``<scenario>_<spec.name>`` (today one: thesis-6.6's ``thesis_6_6_pd``, the
+  discrete STA and the PD with dead-zone compensation of docs/thrusters.md);
+* ``real="float"`` is what ``modelgen build`` ships (always float, whatever ``--precision``:
+  the ATmega2560's avr-gcc double is 32-bit anyway); ``real="double"`` renders the header and
+  source of the same templates and printed expressions in double, the build the sampled-data
+  experiment compiles into its loop (:mod:`modelgen.codegen.loop.experiment`) so that it
+  matches the numpy reference to rounding;
+* all numbers are run-time parameters (``*_params_t``): the code holds only the constants.
 """
 
 from __future__ import annotations
 
-import ctypes
 import hashlib
 import json
+from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
-import numpy as np
 import sympy as sp
 
 from modelgen.codegen.backends.c import CPrinter
 from modelgen.codegen.templating import Code, render
-from modelgen.controllers.sta import sta_rhs
-from modelgen.controllers.sta_discrete import SLOPE_CONSTANT
-from modelgen.model.thrusters import STOP_US
+from modelgen.errors import ModelgenError
 
 __all__ = [
     "FIRMWARE_DIR",
-    "FIRMWARE_MODULE",
-    "TEMPLATES",
-    "render_firmware",
+    "REALS",
+    "FirmwareBuild",
+    "firmware_builds",
+    "firmware_build",
     "firmware_hash",
-    "FirmwareLib",
-    "compile_firmware",
+    "render_firmware",
+    "render_firmware_module",
 ]
 
 #: Subfolder of the build output holding the firmware modules.
 FIRMWARE_DIR = "firmware"
-#: The chapter 6 firmware module.
-FIRMWARE_MODULE = "thesis_6_6_pd"
-_F32 = ctypes.c_float
-TEMPLATES = ("c/firmware.h.jinja", "c/firmware.c.jinja", "c/firmware_main.c.jinja")
-ORIGIN = ("the chapter 6 firmware pieces (modelgen.codegen.firmware: eq. 6.3 STA, eqs. 6.4-6.5 "
-          "PD with dead-zone compensation)")  # fmt: skip
+#: The real types a firmware module renders in: its C type, literal suffix and header note.
+REALS = {
+    "float": ("float", "f", "float (the ATmega2560 firmware; avr-gcc's double is 32-bit too)"),
+    "double": ("double", "", "double (the host build the sampled-data experiment runs in its "
+               "loop; the firmware that ships is the float one)"),
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class FirmwareBuild:
+    """One shipped firmware: its module name, the scenario and case it comes from, the case's
+    sampled-data law and the example's description (``[experiment] firmware_about``)."""
+
+    module: str
+    scenario: str
+    case: str
+    law: Any
+    about: str
+
+    @property
+    def spec(self):
+        """The law's :class:`~modelgen.controllers.sampled.FirmwareSpec`."""
+        return self.law.firmware()
+
+
+def firmware_build(scenario) -> FirmwareBuild | None:
+    """The firmware a scenario ships (its ``[experiment] firmware_case``), or None."""
+    from modelgen.controllers.sampled import rig, sampled_law
+    from modelgen.controllers.scenario import module_name
+
+    e = scenario.section("experiment")
+    if not e or not e.get("firmware_case"):
+        return None
+    law = sampled_law(scenario, scenario.case(e["firmware_case"]), rig(scenario))
+    module = module_name(scenario.name, law.firmware().name)
+    about = e.get("firmware_about") or f"{scenario.name} case {e['firmware_case']}"
+    return FirmwareBuild(module, scenario.name, e["firmware_case"], law, about)
+
+
+@lru_cache(maxsize=1)
+def firmware_builds() -> tuple[FirmwareBuild, ...]:
+    """Every shipped firmware, over the shipped scenarios (sorted by module)."""
+    from modelgen.controllers.scenario import load_scenario, scenario_names
+
+    out = {}
+    for name in scenario_names():
+        build = firmware_build(load_scenario(name))
+        if build is not None:
+            if build.module in out:
+                raise ModelgenError(f"firmware module {build.module!r} is shipped twice")
+            out[build.module] = build
+    return tuple(out[m] for m in sorted(out))
 
 
 class _FirmwarePrinter(CPrinter):
-    """Float C whose libm calls are cast back to the real type: avr-libc defines ``tanhf``,
+    """C whose libm calls are cast back to the real type: avr-libc defines ``tanhf``,
     ``sqrtf``, ... as their double names (double is 32-bit there), so an uncast call would
     promote the surrounding float arithmetic to double (-Wdouble-promotion); on the host the
     cast is a no-op."""
 
+    def __init__(self, names, real: str, **kwargs) -> None:
+        super().__init__(names, **kwargs)
+        self._real = real
+
     def _call(self, name: str, args) -> str:
-        return f"({FIRMWARE_MODULE}_real){super()._call(name, args)}"
+        return f"({self._real}){super()._call(name, args)}"
 
     def _print_Pow(self, expr):  # noqa: N802 (sympy dispatch name)
         text = super()._print_Pow(expr)
-        # sqrtf is printed by the base class's power rule, not through _call
-        return f"({FIRMWARE_MODULE}_real){text}" if text.startswith("sqrtf(") else text
+        # sqrt is printed by the base class's power rule, not through _call
+        return f"({self._real}){text}" if text.startswith(("sqrt(", "sqrtf(")) else text
 
 
-def _sta_rhs_c() -> tuple[tuple[Code, ...], Code, Code]:
-    """The two right-hand sides of eq. 6.3 as float C over y, g1, g2 and p->k1, p->k2, p->b:
-    the shared subexpressions as ``s0, s1, ...`` declarations (the sigmoid is computed once:
-    tanhf is ~3,400 cycles on the ATmega2560, docs/codegen.md), then d1 and d2 in them."""
-    y, g1, g2, k1, k2, b = sp.symbols("y g1 g2 k1 k2 b", real=True)
-    names = {y: "y", g1: "g1", g2: "g2", k1: "p->k1", k2: "p->k2", b: "p->b"}
-    temps, (d1, d2) = sp.cse(list(sta_rhs(y, g1, g2, k1, k2, b)), order="canonical",
-                             symbols=sp.numbered_symbols("s", real=True))  # fmt: skip
-    names.update({t: t.name for t, _ in temps})
-    printer = _FirmwarePrinter(names, precision="float", context="STA right-hand side")
-    decls = tuple(Code(f"{t.name} = {printer.doprint(e)}") for t, e in temps)
-    return decls, Code(printer.doprint(d1)), Code(printer.doprint(d2))
+def _printed(spec, real: str, precision: str) -> dict[str, dict[str, Any]]:
+    """Each of the spec's expressions as C: the shared subexpressions as declarations
+    ``<prefix>0 = ...`` under ``temps``, then each output under its name."""
+    out = {}
+    for key, ex in spec.expressions.items():
+        names = [e for _, e in ex.outputs]
+        temps, outs = sp.cse(names, order="canonical",
+                             symbols=sp.numbered_symbols(ex.temp_prefix, real=True))  # fmt: skip
+        table = {**ex.names, **{t: t.name for t, _ in temps}}
+        printer = _FirmwarePrinter(table, real, precision=precision, context=ex.context)
+        entry: dict[str, Any] = {"temps": tuple(Code(f"{t.name} = {printer.doprint(e)}")
+                                                for t, e in temps)}  # fmt: skip
+        entry.update({n: Code(printer.doprint(e)) for (n, _), e in zip(ex.outputs, outs,
+                                                                       strict=True)})  # fmt: skip
+        out[key] = entry
+    return out
 
 
-def _f(v: float) -> Code:
-    text = repr(float(v))
-    return Code(text + ("f" if "." in text or "e" in text else ".0f"))
+def _literal(value: Any, suffix: str) -> Any:
+    """A float as a real literal (``0.5f`` / ``0.5``), ints and text as they are, lists by
+    entry."""
+    if isinstance(value, list | tuple):
+        return [_literal(v, suffix) for v in value]
+    if isinstance(value, bool | int | str):
+        return value
+    text = repr(float(value))
+    return Code(text + (suffix if "." in text or "e" in text else ".0" + suffix))
 
 
-def _example() -> dict:
-    """main.c's numbers: thesis-6.6's 2-D case (section 6.6.2, the force reading) on the T100
-    curve, the STA's b from the default instruments (modelgen.model.instruments)."""
-    from modelgen.controllers.pd_deadzone import sta_gains
-    from modelgen.controllers.scenario import load_scenario
-    from modelgen.controllers.sta import sigmoid_slope
-    from modelgen.model.instruments import camera_x, pressure_depth
-    from modelgen.model.thrusters import t100_curve
+def _literal_dict(example: dict, suffix: str) -> dict:
+    return {k: _literal(v, suffix) for k, v in example.items()}
 
-    sc = load_scenario("thesis-6.6")
-    f, e = sc.case("pd_2d").fields, sc.section("experiment")
-    k1, k2 = sta_gains(f["sta_c"])
-    curve = t100_curve()
-    k_pos, k_neg = curve.slopes()
-    lo, hi = curve.esc_range
-    b = (sigmoid_slope(camera_x().resolution), sigmoid_slope(pressure_depth().resolution))
-    return {
-        "source": "thesis-6.6 case pd_2d (section 6.6.2) on the T100 curve",
-        "dt": _f(1.0 / e["loop_hz"]), "k1": _f(k1), "k2": _f(k2), "b": [_f(v) for v in b],
-        "k_pos": _f(k_pos), "k_neg": _f(k_neg), "lo": int(lo), "hi": int(hi),
-        "c": [_f(f[k]) for k in ("c1_x", "c2_x", "c1_z", "c2_z")],
-        "kp": [_f(f["kp_x"]), _f(f["kp_z"])], "kd": [_f(f["kd_x"]), _f(f["kd_z"])],
+
+def _context(build: FirmwareBuild, real_type: str, module: str) -> dict[str, Any]:
+    """The templates' context without the banner's input hash."""
+    spec = build.spec
+    c_type, suffix, note = REALS[real_type]
+    real = f"{module}_real"
+    ctx: dict[str, Any] = {
+        "module": module, "guard": module.upper() + "_H", "real": real, "c_type": c_type,
+        "f": suffix, "real_note": note,
+        "example": {"source": build.about, **_literal_dict(dict(spec.example), suffix)},
     }  # fmt: skip
+    ctx.update(_printed(spec, real, c_type))
+    for key, value, kind in spec.constants:
+        ctx[key] = int(value) if kind == "int" else _literal(float(value), suffix)
+    return ctx
 
 
-def _context(input_hash: str) -> dict:
-    temps, d1, d2 = _sta_rhs_c()
-    return {
-        "module": FIRMWARE_MODULE, "guard": FIRMWARE_MODULE.upper() + "_H",
-        "real": f"{FIRMWARE_MODULE}_real",
-        "banner": {"origin": ORIGIN, "input_hash": input_hash},
-        "rhs": {"temps": temps, "d1": d1, "d2": d2}, "slope": Code(f"{SLOPE_CONSTANT!r}f"),
-        "stop": int(STOP_US), "example": _example(),
-    }  # fmt: skip
+def _hash(ctx: dict[str, Any], spec, example: bool = True) -> str:
+    """The module's input hash: the printed expressions, the constants and, when the module
+    has its example ``main.c``, the example's numbers."""
+    parts: list[str] = []
+    for key in spec.expressions:
+        entry = ctx[key]
+        parts += [*entry["temps"], *(entry[n] for n, _ in spec.expressions[key].outputs)]
+    parts += [repr(value) for _, value, _ in spec.constants]
+    if example:
+        parts.append(json.dumps(ctx["example"], sort_keys=True))
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
 
 
-def firmware_hash() -> str:
-    """The input hash of the firmware module: its printed right-hand side, constants and the
-    example's numbers (main.c)."""
-    temps, d1, d2 = _sta_rhs_c()
-    example = json.dumps(_example(), sort_keys=True)
-    text = f"{'|'.join(temps)}|{d1}|{d2}|{SLOPE_CONSTANT!r}|{STOP_US!r}|{example}"
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+def firmware_hash(build: FirmwareBuild, real: str = "float") -> str:
+    """The input hash of a firmware module (its banner and the manifest's entry)."""
+    return _hash(_context(build, real, build.module), build.spec, real == "float")
 
 
-def render_firmware(templates=None) -> dict[str, str]:
-    """``{path under the build output: text}`` of the firmware module (header, source,
-    example ``main.c``)."""
-    ctx = _context(firmware_hash())
-    names = (f"{FIRMWARE_MODULE}.h", f"{FIRMWARE_MODULE}.c", "main.c")
-    return {f"{FIRMWARE_DIR}/{FIRMWARE_MODULE}/{n}": render(t, {**ctx, "template": t}, templates)
-            for n, t in zip(names, TEMPLATES, strict=True)}  # fmt: skip
+def render_firmware_module(build: FirmwareBuild, real: str = "float", module: str | None = None,
+                           templates: Path | None = None) -> dict[str, str]:  # fmt: skip
+    """``{file name: text}`` of one firmware module in real type ``real`` (named ``module``,
+    default the build's): every template for float, the header and source for double."""
+    if real not in REALS:
+        raise ModelgenError(f"firmware real type must be one of {', '.join(REALS)}, got {real!r}")
+    module = module or build.module
+    spec = build.spec
+    ctx = _context(build, real, module)
+    # a double module has no main.c: its files, and so its hash, hold no case's numbers
+    ctx["banner"] = {"origin": spec.origin, "input_hash": _hash(ctx, spec, real == "float")}
+    out = {}
+    for pattern, template in spec.templates:
+        if real != "float" and "{module}" not in pattern:
+            continue  # the example main.c is the shipped (float) build's
+        out[pattern.format(module=module)] = render(template, {**ctx, "template": template},
+                                                    templates)  # fmt: skip
+    return out
 
 
-# -- loading the compiled module (the verifier's replay and the tests) -------------------------
-class StaParams(ctypes.Structure):
-    """``*_sta_params_t``."""
-
-    _fields_ = [("k1", _F32), ("k2", _F32), ("b", _F32), ("dt", _F32),
-                ("substeps", ctypes.c_uint16)]  # fmt: skip
-
-
-class Sta(ctypes.Structure):
-    """``*_sta_t``."""
-
-    _fields_ = [("gamma1", _F32), ("gamma2", _F32)]
-
-
-class Esc(ctypes.Structure):
-    """``*_esc_t``."""
-
-    _fields_ = [("c1", _F32), ("c2", _F32), ("k_pos", _F32), ("k_neg", _F32),
-                ("lo", ctypes.c_uint16), ("hi", ctypes.c_uint16)]  # fmt: skip
-
-    @classmethod
-    def of(cls, comp) -> Esc:
-        """From a :class:`modelgen.model.thrusters.DeadZoneCompensation`."""
-        lo, hi = comp.esc_range
-        return cls(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
-
-
-class Params(ctypes.Structure):
-    """``*_params_t``."""
-
-    _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", _F32 * 2), ("kd", _F32 * 2),
-                ("share_x", _F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
-
-    @classmethod
-    def of(cls, law) -> Params:
-        """From a :class:`modelgen.controllers.pd_deadzone.SampledLaw`."""
-        p = cls()
-        for c in range(2):
-            p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
-            p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
-            p.on[c] = int("xz"[c] in law.axes)
-        p.esc[0], p.esc[1] = Esc.of(law.comp_x), Esc.of(law.comp_z)
-        p.share_x = law.share_x
-        return p
-
-
-class State(ctypes.Structure):
-    """``*_state_t``."""
-
-    _fields_ = [("sta", Sta * 2)]
-
-
-class FirmwareLib:
-    """The compiled firmware module (a shared library) with typed entry points."""
-
-    def __init__(self, path: Path, module: str = FIRMWARE_MODULE) -> None:
-        self.dll = ctypes.CDLL(str(path))
-        sig = {
-            "pulse": (ctypes.c_uint16, [ctypes.POINTER(Esc), _F32]),
-            "sta_substeps": (ctypes.c_uint16, [_F32, _F32, _F32, _F32]),
-            "sta_step": (None, [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), _F32]),
-            "init": (None, [ctypes.POINTER(State)]),
-            "step": (None, [ctypes.POINTER(State), ctypes.POINTER(Params), _F32 * 2, _F32 * 2,
-                            _F32 * 2, _F32 * 2, ctypes.c_uint16 * 3]),
-        }  # fmt: skip
-        for name, (res, args) in sig.items():
-            fn = getattr(self.dll, f"{module}_{name}")
-            fn.restype, fn.argtypes = res, args
-            setattr(self, name, fn)
-
-    def replay(self, law, meas, r, rd) -> tuple[np.ndarray, np.ndarray]:
-        """Forces and pulses of ``*_step`` fed sample by sample with ``meas``, ``r``, ``rd``
-        (one row per sample), from ``*_init``."""
-        params, state = Params.of(law), State()
-        self.init(ctypes.byref(state))
-        force, pwm = (_F32 * 2)(), (ctypes.c_uint16 * 3)()
-        forces, pulses = np.empty((len(meas), 2)), np.empty((len(meas), 3), dtype=np.int64)
-        vec = _F32 * 2
-        for k in range(len(meas)):
-            self.step(ctypes.byref(state), ctypes.byref(params), vec(*meas[k]), vec(*r[k]),
-                      vec(*rd[k]), force, pwm)  # fmt: skip
-            forces[k], pulses[k] = force[:], pwm[:]
-        return forces, pulses
-
-
-def compile_firmware(source_dir: Path, workdir: Path, compiler: str = "gcc") -> FirmwareLib:
-    """Compile ``source_dir/<module>.c`` strictly (float flags) and load it."""
-    from modelgen.codegen.compile import compile_shared
-
-    workdir.mkdir(parents=True, exist_ok=True)
-    lib = workdir / f"lib{FIRMWARE_MODULE}_{compiler}.so"
-    compile_shared([source_dir / f"{FIRMWARE_MODULE}.c"], lib, compiler=compiler,
-                   include_dirs=[source_dir], precision="float")  # fmt: skip
-    return FirmwareLib(lib)
+def render_firmware(templates: Path | None = None) -> dict[str, str]:
+    """``{path under the build output: text}`` of every shipped firmware module (float)."""
+    out = {}
+    for build in firmware_builds():
+        for name, text in render_firmware_module(build, templates=templates).items():
+            out[f"{FIRMWARE_DIR}/{build.module}/{name}"] = text
+    return out

@@ -315,8 +315,9 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
     wanted = _wanted_controllers(options, targets)
     model_hash = model_layer_hash()
     layer_hash = controller_layer_hash() if wanted else ""
-    jobs = [("model", spec, model_hash) for spec in specs] + \
-        [("controller", module, layer_hash) for module in wanted]
+    jobs = [("model", spec, model_hash) for spec in specs] + [
+        ("controller", module, layer_hash) for module in wanted
+    ]
     outs = _render_jobs(jobs, ctx, targets, seconds)
     outputs: dict[str, ModelOutput] = {}
     ctrl_outputs: dict[str, ModelOutput] = {}
@@ -412,7 +413,7 @@ def _firmware(options: BuildOptions, partial: bool, previous: dict | None,
               tree: dict[str, bytes]) -> dict:  # fmt: skip
     """The firmware modules (:mod:`modelgen.codegen.firmware`, always float) into ``tree``: a
     whole build renders them, a partial one keeps those on disk. Returns their manifest."""
-    from modelgen.codegen.firmware import FIRMWARE_MODULE, firmware_hash, render_firmware
+    from modelgen.codegen.firmware import FIRMWARE_DIR, firmware_builds, firmware_hash
 
     if partial:
         kept = (previous or {}).get("firmware", {})
@@ -422,15 +423,20 @@ def _firmware(options: BuildOptions, partial: bool, previous: dict | None,
                 if path.is_file():
                     tree[rel] = path.read_bytes()
         return kept
-    files = {rel: text.encode() for rel, text in render_firmware(options.templates).items()}
-    tree.update(files)
-    return {
-        FIRMWARE_MODULE: {
-            "input_hash": firmware_hash(),
+    from modelgen.codegen.firmware import render_firmware_module
+
+    out = {}
+    for build in firmware_builds():
+        rendered = render_firmware_module(build, templates=options.templates)
+        files = {f"{FIRMWARE_DIR}/{build.module}/{name}": text.encode()
+                 for name, text in rendered.items()}  # fmt: skip
+        tree.update(files)
+        out[build.module] = {
+            "input_hash": firmware_hash(build),
             "precision": "float",
             "files": {rel: sha(d) for rel, d in sorted(files.items())},
         }
-    }
+    return out
 
 
 def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precision: str

@@ -1,18 +1,28 @@
-"""Sampled-data experiments (thesis-6.6): instruments, link delay, STA, PD and thruster chain.
+"""Sampled-data experiments (thesis-6.6): instruments, link delay, the kind's sampled law, the
+actuator chain; the Python reference loop, the metrics and the scenario's report.
 
-A scenario with an ``[experiment]`` section is simulated here instead of the continuous closed
-loop. Every loop sample k (period dt = 1 / loop_hz):
+A scenario with an ``[experiment]`` section is simulated as its sampled-data experiment, never
+as the continuous closed loop. Every loop sample k (period dt = 1 / loop_hz):
 
 1. the instruments read the true positions at t_k: depth every sample (the MS5803's conversion
    is shorter than the loop), x when a new camera frame has arrived since the last sample
    (its exposure taken at that loop sample), otherwise the last frame is held; both quantised,
-   with seeded noise (:mod:`modelgen.model.instruments`);
+   with seeded noise (:mod:`modelgen.model.instruments`, the generator of
+   :mod:`modelgen.model.noise`);
 2. the reading reaches the controller ``link_delay_samples`` samples later (the round trip of
    the Simulink-in-the-loop link, section 6.2);
-3. the controller (:class:`modelgen.controllers.pd_deadzone.SampledLaw`, the numpy reference of
-   the generated firmware) steps the STA with the held reading and commands integer pulses;
-4. the thrusters give the curve's thrust at those pulses (:mod:`modelgen.model.thrusters`),
-   held over the sample while RK4 integrates the plant (``plant_substeps`` steps).
+3. the case's sampled-data law (its kind's, through :meth:`Controller.sampled_law
+   <modelgen.controllers.base.Controller.sampled_law>`; thesis-6.6's: the STA stepped with
+   the held reading, the PD, integer pulses) steps;
+4. the actuators give the curve's thrust at those commands (:mod:`modelgen.model.thrusters`),
+   the law's allocation the plant's inputs, held over the sample while RK4 integrates the
+   plant (``plant_substeps`` steps; a disturbance is evaluated at the stage times).
+
+Two paths run that loop. The compiled C loop (:mod:`modelgen.verify.experiment_compiled`:
+the firmware step, the loop module's ``loop_plant_rhs``, the instruments in C) gives the
+verdicts; :func:`simulate` here is its independent reference: the law's numpy step, the
+model's right-hand side through SymPy's lambdify, numpy's interpolation of the curve, the same
+noise generator in Python. ``<case>/c_loop`` compares them sample by sample.
 
 Metrics per case: RMS and peak tracking error per active axis (true position against eq. 6.2),
 the peak from ``near_zero_from_s`` on, PWM activity (mean |change| per sample, us), the time a
@@ -24,86 +34,45 @@ run's peak |acceleration|.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
-from modelgen.controllers.pd_deadzone import SampledLaw, sta_gains
+from modelgen.controllers.base import Role
+from modelgen.controllers.sampled import Rig, rig, sampled_law
 from modelgen.controllers.signals import TIME
-from modelgen.controllers.sta import sigmoid_slope
 from modelgen.controllers.sta_discrete import convergence_warning, judge, performance_table
-from modelgen.model.instruments import Instrument, LinkDelay, camera_x, pressure_depth
-from modelgen.model.thrusters import (
-    T100_CURVE,
-    ThrusterCurve,
-    body_forces,
-    load_curve,
-)
+from modelgen.errors import ModelgenError
+from modelgen.model.noise import NoiseStream
 
-__all__ = ["Rig", "ExperimentRun", "rig", "simulate", "case_metrics", "sta_report"]
-
-THRUSTERS = ("port", "starboard", "vertical")
-AXIS = {"x": 0, "z": 1}
+__all__ = ["Rig", "ExperimentRun", "rig", "case_law", "simulate", "case_metrics", "sta_report",
+           "run_scenario", "plots", "allocate"]  # fmt: skip
 
 
-@dataclass(frozen=True)
-class Rig:
-    """The experiment's fixed parts: loop, instruments, link, thruster curve."""
-
-    dt: float
-    horizon: float
-    plant_substeps: int
-    delay: LinkDelay
-    seed: int
-    camera: Instrument
-    depth: Instrument
-    curve: ThrusterCurve
-    near_zero_from: float
-
-    @property
-    def b(self) -> tuple[float, float]:
-        """The STA's sigmoid slope per channel (x, z): s(resolution) = 0.99."""
-        return sigmoid_slope(self.camera.resolution), sigmoid_slope(self.depth.resolution)
+def case_law(scenario, spec, rig_: Rig):
+    """The sampled-data law of case ``spec`` on ``rig_`` (its kind's, through the protocol)."""
+    return sampled_law(scenario, spec, rig_)
 
 
-def _curve(name: str, scenario_dir: Path) -> ThrusterCurve:
-    if name == "t100":
-        return load_curve(T100_CURVE)
-    path = Path(name)
-    return load_curve(path if path.is_absolute() else scenario_dir / path)
-
-
-def rig(scenario) -> Rig:
-    """The rig of a scenario's ``[experiment]`` section."""
-    e = scenario.section("experiment")
-    cam = camera_x(e["camera_fps"], e["camera_span_m"], e["camera_pixels"], e["camera_jitter_px"])
-    depth = pressure_depth(e["pressure_rms_mbar"], e["pressure_step_mbar"])
-    return Rig(
-        1.0 / e["loop_hz"], scenario.horizon, e["plant_substeps"],
-        LinkDelay(e["link_delay_samples"]), e["seed"], cam, depth,
-        _curve(e["thruster_curve"], scenario.path.parent), e["near_zero_from_s"],
-    )  # fmt: skip
-
-
-def law(rig_: Rig, fields: dict) -> SampledLaw:
-    """The case's sampled law on this rig (compensation on the rig's curve)."""
-    return SampledLaw.from_fields(fields, rig_.b, rig_.dt, rig_.curve)
-
-
-def _plant(scenario):
-    """f(x, u, d) of the scenario's model with its parameter values, as numpy."""
-    m = scenario.model()
-    values = {s: scenario.parameter_values[s.name] for s in m.parameters}
-    rhs = [sp.sympify(r).xreplace(values) for r in m.rhs]
-    return sp.lambdify((list(m.states), list(m.inputs), list(m.disturbances)), rhs, "numpy")
+@lru_cache(maxsize=8)
+def _plant_of(model):
+    """f(x, u, d, p) of a model's right-hand side, as numpy (the reference path's plant)."""
+    rhs = [sp.sympify(r) for r in model.rhs]
+    args = (list(model.states), list(model.inputs), list(model.disturbances),
+            list(model.parameters))  # fmt: skip
+    return sp.lambdify(args, rhs, "numpy")
 
 
 def _reference(scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(r, r') on the grid ``t``: one column per tracked position."""
     sig = scenario.reference_t
+    if sig is None:
+        raise ModelgenError(f"{scenario.path.name}: an [experiment] needs [reference] x(t)")
     out = []
     for exprs in (sig.exprs, sig.first):
         f = sp.lambdify(TIME, list(exprs), "numpy")
@@ -113,88 +82,169 @@ def _reference(scenario, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class ExperimentRun:
-    """One sampled-data run, one row per loop sample."""
+    """One sampled-data run, one row per loop sample. ``x``'s columns are the plant's
+    ``states``, ``r``/``rd``'s the reference's ``tracked`` states, ``meas``'s the law's
+    ``measured`` ones; ``estimate`` holds the estimator's values of the ``estimated`` states
+    (the STA's gamma2), one column each."""
 
     t: np.ndarray
     x: np.ndarray  # true plant state at t_k
+    xdot: np.ndarray  # its derivative at t_k (the sample's thrust applied)
     r: np.ndarray  # reference positions
     rd: np.ndarray
     meas: np.ndarray  # what the controller used (delayed, held, quantised, noisy)
-    gamma: np.ndarray  # STA states after the step, [channel, (gamma1, gamma2)]
-    force: np.ndarray  # commanded X, Z
-    pulses: np.ndarray  # integer us per thruster
+    ctrl: np.ndarray  # the law's recorded state after the step
+    force: np.ndarray  # its command (X, Z)
+    pulses: np.ndarray  # integer actuator commands (us)
     saturated: np.ndarray
-    thrust: np.ndarray  # realised thrust per thruster
-    accel: np.ndarray  # true accelerations x'', z'' over each sample (its start)
+    thrust: np.ndarray  # realised thrust per actuator
     status: str
+    states: tuple[str, ...] = ()
+    tracked: tuple[str, ...] = ()
+    estimated: tuple[str, ...] = ()
+    estimate: np.ndarray | None = None
+
+    def column(self, state: str) -> np.ndarray:
+        """The true plant state ``state`` per sample."""
+        return self.x[:, self.states.index(state)]
+
+    def error(self, state: str) -> np.ndarray:
+        """Reference minus true value of the tracked state ``state``."""
+        return self.r[:, self.tracked.index(state)] - self.column(state)
 
 
-def _readings(rig_: Rig, x_true: np.ndarray, k: int, last: dict, rng) -> np.ndarray:
-    """The instruments' readings at loop sample k (camera held between frames)."""
-    frame = int(np.floor(k * rig_.dt * rig_.camera.rate_hz + 1e-9))
-    if frame != last.get("frame"):
-        last["frame"] = frame
-        last["x"] = float(rig_.camera.measure(np.array([x_true[0]]), rng)[0])
-    z = float(rig_.depth.measure(np.array([x_true[1]]), rng)[0])
-    return np.array([last["x"], z])
+def finish_run(scenario, law, t, x, xdot, sig: dict, meas, ctrl, force, pulses, thrust,
+               status: str) -> ExperimentRun:  # fmt: skip
+    """An :class:`ExperimentRun` from either path's rows: saturation and the estimator's
+    columns from the law, names from the scenario."""
+    est = law.estimator
+    names = tuple(s.name for s in scenario.model().states)
+    tracked = names if scenario.tracked is None else tuple(names[i] for i in scenario.tracked)
+    pulses = np.asarray(pulses).astype(np.int64)
+    return ExperimentRun(
+        t, x, xdot, sig[Role.REFERENCE], sig[Role.REFERENCE_DOT], meas, ctrl, force, pulses,
+        law.saturated(force) if len(force) else np.zeros((0, len(law.actuators)), bool),
+        thrust, status, names, tracked,
+        tuple(est.estimates) if est is not None else (),
+        ctrl[:, list(est.index)] if est is not None else None,
+    )  # fmt: skip
 
 
-def _rk4(f, x, u, d, h: float, n: int) -> np.ndarray:
-    for _ in range(n):
-        k1 = np.asarray(f(x, u, d))
-        k2 = np.asarray(f(x + h / 2 * k1, u, d))
-        k3 = np.asarray(f(x + h / 2 * k2, u, d))
-        k4 = np.asarray(f(x + h * k3, u, d))
+def allocate(allocation, thrust: np.ndarray) -> np.ndarray:
+    """The plant's inputs from the thrusts, term by term as the generated C adds them (a unit
+    coefficient unwritten, zeros skipped, left to right)."""
+    out = []
+    for coeffs in allocation:
+        acc = None
+        for a, c in enumerate(coeffs):
+            if c != 0.0:
+                term = thrust[a] if c == 1.0 else float(c) * thrust[a]
+                acc = term if acc is None else acc + term
+        out.append(0.0 if acc is None else acc)
+    return np.array(out, dtype=float)
+
+
+class _Instruments:
+    """The rig's channels for the law's measured states: a reading when the channel's sample
+    count changes (every sample at rate 0), held otherwise; the link delay's line."""
+
+    def __init__(self, rig_: Rig, law, states: tuple[str, ...], seed: int) -> None:
+        chans = {s: (inst, rate) for s, inst, rate in rig_.sampling()}
+        self.chans = [(states.index(s), *chans[s]) for s in law.measured]
+        self.rng, self.dt, self.delay = NoiseStream(seed), rig_.dt, rig_.delay.samples
+        self.frames: list = [None] * len(self.chans)
+        self.held = np.zeros(len(self.chans))
+        self.line: list[np.ndarray] = []
+
+    def read(self, x: np.ndarray, k: int) -> np.ndarray:
+        """The reading the controller gets at sample k (the one taken ``delay`` before)."""
+        for c, (i, inst, rate) in enumerate(self.chans):
+            frame = int(math.floor(k * self.dt * rate + 1e-9)) if rate > 0 else k
+            if frame != self.frames[c]:
+                self.frames[c] = frame
+                self.held[c] = float(inst.measure(np.array([x[i]]), self.rng)[0])
+        self.line.append(self.held.copy())
+        return self.line.pop(0) if len(self.line) > self.delay else self.line[0]
+
+
+def _rk4(f, x, u, dist, p, t: float, h: float, n: int) -> np.ndarray:
+    """``n`` classic RK4 steps of ``h`` from (t, x) with u held, d(t) at the stage times."""
+    for m in range(n):
+        ts = t + m * h
+        k1 = np.asarray(f(x, u, dist(ts), p), dtype=float)
+        k2 = np.asarray(f(x + h / 2 * k1, u, dist(ts + h / 2), p), dtype=float)
+        k3 = np.asarray(f(x + h / 2 * k2, u, dist(ts + h / 2), p), dtype=float)
+        k4 = np.asarray(f(x + h * k3, u, dist(ts + h), p), dtype=float)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return x
 
 
-def simulate(scenario, rig_: Rig, fields: dict, x0: np.ndarray) -> ExperimentRun:
-    """The sampled-data loop of the module docstring for one case."""
-    f, law_ = _plant(scenario), law(rig_, fields)
-    n = int(round(rig_.horizon / rig_.dt)) + 1
-    t = np.arange(n) * rig_.dt
+def _disturbance(scenario):
+    """d(t) of the scenario as a numpy vector function."""
+    nd = len(scenario.model().disturbances)
+    exprs = list(scenario.disturbance.exprs) if scenario.disturbance is not None else []
+    f = sp.lambdify(TIME, exprs or [0.0] * nd, "numpy")
+    return lambda t: np.asarray(f(t), dtype=float) * np.ones(nd)
+
+
+def simulate(scenario, rig_: Rig, law, x0: np.ndarray, *, seed: int | None = None,
+             params: np.ndarray | None = None) -> ExperimentRun:  # fmt: skip
+    """The Python reference loop of the module docstring for one law: noise seed ``seed``
+    (default the rig's), plant parameters ``params`` (the model's order; default the
+    scenario's)."""
+    model = scenario.model()
+    f = _plant_of(model)
+    p = scenario.parameter_vector(model) if params is None else np.asarray(params, float)
+    t = np.arange(rig_.n_samples) * rig_.dt
     r, rd = _reference(scenario, t)
-    rng = np.random.default_rng(rig_.seed)
-    dist = sp.lambdify(TIME, list(scenario.disturbance.exprs), "numpy")
-    rows = {k: [] for k in ("x", "meas", "gamma", "force", "pulses", "thrust", "accel", "sat")}
-    x, gamma, last, queue = np.array(x0, dtype=float), np.zeros((2, 2)), {}, []
-    status = "ok"
-    for k in range(n):
-        queue.append(_readings(rig_, x, k, last, rng))
-        meas = queue.pop(0) if len(queue) > rig_.delay.samples else queue[0]
-        gamma, force, pulses = law_.step(gamma, meas, r[k], rd[k])
-        sat = np.array([law_.comp_x.saturated(law_.share_x * force[0])] * 2
-                       + [law_.comp_z.saturated(force[1])])  # fmt: skip
-        thrust = rig_.curve.thrust(pulses.astype(float))
-        u = body_forces(thrust)
-        d = np.asarray(dist(t[k]), dtype=float) * np.ones(len(scenario.model().disturbances))
-        accel = np.asarray(f(x, u, d))[2:]
-        for key, v in zip(rows, (x, meas, gamma, force, pulses, thrust, accel, sat), strict=True):
+    feed = {Role.REFERENCE: r, Role.REFERENCE_DOT: rd}
+    if any(role not in feed for role in law.signals):
+        raise ModelgenError(f"the reference loop feeds {', '.join(feed)}, not {law.signals}")
+    dist, names = _disturbance(scenario), tuple(s.name for s in model.states)
+    inst = _Instruments(rig_, law, names, rig_.seed if seed is None else seed)
+    x, state, status = np.array(x0, dtype=float), law.init(), "ok"
+    rows: dict[str, list] = {k: [] for k in ("x", "xdot", "meas", "ctrl", "cmd", "act", "thr")}
+    for k in range(len(t)):
+        meas = inst.read(x, k)
+        state, cmd, act = law.step(state, meas, *(feed[role][k] for role in law.signals))
+        thrust = rig_.curve.thrust(np.asarray(act, dtype=float))
+        u = allocate(law.allocation, thrust)
+        xdot = np.asarray(f(x, u, dist(t[k]), p), dtype=float)
+        for key, v in zip(rows, (x, xdot, meas, law.record(state), cmd, act, thrust), strict=True):
             rows[key].append(np.array(v))
-        x = _rk4(f, x, u, d, rig_.dt / rig_.plant_substeps, rig_.plant_substeps)
+        x = _rk4(f, x, u, dist, p, t[k], rig_.dt / rig_.plant_substeps, rig_.plant_substeps)
         if not np.all(np.isfinite(x)):
-            status = f"non-finite plant state at t = {t[k]:.3g} s"
+            bad = names[int(np.flatnonzero(~np.isfinite(x))[0])]
+            status = f"non-finite plant state {bad} at t = {t[k] + rig_.dt:.3g} s"
             break
     a = {key: np.array(v) for key, v in rows.items()}
     m = len(a["x"])
-    return ExperimentRun(t[:m], a["x"], r[:m], rd[:m], a["meas"], a["gamma"], a["force"],
-                         a["pulses"], a["sat"], a["thrust"], a["accel"], status)  # fmt: skip
+    return finish_run(scenario, law, t[:m], a["x"], a["xdot"],
+                      {Role.REFERENCE: r[:m], Role.REFERENCE_DOT: rd[:m]}, a["meas"],
+                      a["ctrl"], a["cmd"], a["act"], a["thr"], status)  # fmt: skip
 
 
-def case_metrics(run: ExperimentRun, rig_: Rig, axes: str) -> dict[str, Any]:
-    """The metrics of the module docstring, by name (per active axis and per thruster)."""
+def _lead_actuators(law) -> list[int]:
+    """The first actuator of each command entry (port for X, vertical for Z): the ones the
+    summary and the figures show."""
+    out: dict[int, int] = {}
+    for j, d in enumerate(law.drives):
+        out.setdefault(d, j)
+    return [out[d] for d in sorted(out)]
+
+
+def case_metrics(run: ExperimentRun, rig_: Rig, law) -> dict[str, Any]:
+    """The metrics of the module docstring, by name (per active axis and per actuator)."""
     out: dict[str, Any] = {"status": run.status, "samples": len(run.t)}
     late = run.t >= rig_.near_zero_from
-    for axis in axes:
-        c = AXIS[axis]
-        err = run.r[:, c] - run.x[:, c]
+    for axis in law.active:
+        err = run.error(axis)
         out[f"rms_error_{axis}"] = float(np.sqrt(np.mean(err**2)))
         out[f"peak_error_{axis}"] = float(np.max(np.abs(err)))
         out[f"peak_error_{axis}_late"] = float(np.max(np.abs(err[late]))) if late.any() else None
     lo, hi = rig_.curve.dead_zone
-    commanded = np.abs(run.force[:, [0, 0, 1]]) > 0
-    for j, name in enumerate(THRUSTERS):
+    commanded = np.abs(run.force[:, list(law.drives)]) > 0
+    for j, name in enumerate(law.actuators):
         p = run.pulses[:, j].astype(float)
         out[f"pwm_activity_{name}_us"] = float(np.mean(np.abs(np.diff(p)))) if len(p) > 1 else 0.0
         out[f"pwm_min_{name}_us"], out[f"pwm_max_{name}_us"] = int(p.min()), int(p.max())
@@ -205,78 +255,91 @@ def case_metrics(run: ExperimentRun, rig_: Rig, axes: str) -> dict[str, Any]:
     return out
 
 
-def sta_report(run: ExperimentRun, law_: SampledLaw) -> dict[str, Any]:
-    """t_converged and chattering RMS per channel; the Levant (1998) check for L = the run's
-    peak |acceleration| of that channel (a warning line, or None)."""
+def sta_report(run: ExperimentRun, law) -> dict[str, Any]:
+    """t_converged and chattering RMS per estimator channel (named by its measured state);
+    the Levant (1998) check for L = the run's peak |acceleration| of that channel (a warning
+    line, or None). Empty for a law without an estimator."""
     out: dict[str, Any] = {"t_converged": {}, "chattering_rms": {}, "warnings": [],
                            "lipschitz": {}, "substeps": {}, "b": {}}  # fmt: skip
-    for axis, c in AXIS.items():
-        tc, rms = judge(run.t, run.gamma[:, c, 1], run.x[:, 2 + c])
-        L = float(np.max(np.abs(run.accel[:, c])))
+    sta = law.estimator
+    if sta is None:
+        return out
+    for c, (axis, vel) in enumerate(zip(law.measured, sta.estimates, strict=True)):
+        i = run.states.index(vel)
+        tc, rms = judge(run.t, run.estimate[:, c], run.x[:, i])
+        L = float(np.max(np.abs(run.xdot[:, i])))
         out["t_converged"][axis], out["chattering_rms"][axis] = tc, rms
-        out["lipschitz"][axis], out["b"][axis] = L, law_.b[c]
-        out["substeps"][axis] = law_.substeps[c]
+        out["lipschitz"][axis], out["b"][axis] = L, sta.b[c]
+        out["substeps"][axis] = sta.substeps[c]
         if L > 0:
-            w = convergence_warning(law_.k1, law_.k2, L, f"STA {axis}")
+            w = convergence_warning(sta.k1, sta.k2, L, f"STA {axis}")
             if w:
                 out["warnings"].append(w)
     return out
 
 
-def _summary(name: str, m: dict[str, Any], sta: dict[str, Any]) -> str:
+def _summary(name: str, m: dict[str, Any], sta: dict[str, Any], law) -> str:
     errs = ", ".join(f"{a} RMS {m[f'rms_error_{a}']:.3g} m, peak {m[f'peak_error_{a}']:.3g} m"
-                     for a in "xz" if f"rms_error_{a}" in m)  # fmt: skip
-    pwm = ", ".join(f"{th} {m[f'pwm_min_{th}_us']}-{m[f'pwm_max_{th}_us']} us"
-                    for th in ("port", "vertical"))  # fmt: skip
-    dz = ", ".join(f"{th} {m[f'dead_zone_s_{th}']:.3g} s" for th in ("port", "vertical"))
+                     for a in law.measured if f"rms_error_{a}" in m)  # fmt: skip
+    lead = [law.actuators[j] for j in _lead_actuators(law)]
+    pwm = ", ".join(f"{th} {m[f'pwm_min_{th}_us']}-{m[f'pwm_max_{th}_us']} us" for th in lead)
+    dz = ", ".join(f"{th} {m[f'dead_zone_s_{th}']:.3g} s" for th in lead)
     chat = ", ".join(f"{a} {v:.3g} m/s" for a, v in sta["chattering_rms"].items() if v is not None)
     return (f"{name}: {errs}; PWM {pwm}; dead zone {dz}; saturated commands "
             f"{m['saturated_commands']}; STA chattering RMS {chat}")  # fmt: skip
 
 
+def _record_case(env, out: dict, name: str, spec, law, run: ExperimentRun, rig_: Rig, say):
+    """One case's metrics, STA report, notes and ``<case>/simulated`` check."""
+    m = case_metrics(run, rig_, law)
+    sta = sta_report(run, law)
+    out["controllers"][name] = {"kind": spec.kind, **law.report(), "metrics": m}
+    out["sta"][name] = sta
+    for w in sta["warnings"]:
+        out["warnings"].append(f"{name}: {w}")
+        say(f"{env.name}: warning: {name}: {w}")
+    out["notes"].append(_summary(name, m, sta, law))
+    check = env.check(f"{name}/simulated", f"{name}: sampled-data run", run.status == "ok",
+                      f"{run.status}, {len(run.t)} samples ({out['loop']})")  # fmt: skip
+    return m, check
+
+
+def _rig_report(rig_: Rig) -> dict[str, Any]:
+    return {
+        "dt": rig_.dt, "link_delay_s": rig_.delay.seconds(rig_.dt),
+        "camera": rig_.camera.source, "depth": rig_.depth.source, "curve": rig_.curve.source,
+        "dead_zone_us": list(rig_.curve.dead_zone), "b": dict(zip("xz", rig_.b, strict=True)),
+        "seed": rig_.seed, "noise": "xoshiro256** (SplitMix64 seeding), polar-method normals",
+    }  # fmt: skip
+
+
 def run_scenario(scenario, env, say) -> tuple[list, dict[str, ExperimentRun]]:
-    """Simulate every case, fill the scenario's JSON section (``controllers``, ``sta``,
-    ``claims``), return the checks and the runs (for the plots)."""
+    """Simulate every case on the compiled C loop (the reference loop where no compiler is
+    found), check it against the Python reference loop, fill the scenario's JSON section
+    (``controllers``, ``sta``, ``c_loop``, ``firmware``, ``claims``), return the checks and the
+    runs (for the plots)."""
+    from modelgen.verify import experiment_compiled as ec
     from modelgen.verify.runner import claim_verdict
 
     out = env.report["scenarios"][scenario.name]
     rig_ = rig(scenario)
-    out["experiment"] = {
-        "dt": rig_.dt, "link_delay_s": rig_.delay.seconds(rig_.dt),
-        "camera": rig_.camera.source, "depth": rig_.depth.source, "curve": rig_.curve.source,
-        "dead_zone_us": list(rig_.curve.dead_zone), "b": dict(zip("xz", rig_.b, strict=True)),
-    }  # fmt: skip
-    checks, runs, metrics = [], {}, {}
-    out["controllers"], out["sta"], out["warnings"] = {}, {}, []
+    out["experiment"] = _rig_report(rig_)
+    checks, runs, metrics, laws = [], {}, {}, {}
+    out["controllers"], out["sta"], out["warnings"], out["c_loop"] = {}, {}, [], {}
+    loops = ec.ExperimentBuilds(scenario, rig_, Path(env.workdir) / "experiment", env.compilers)
+    out["loop"] = loops.describe()
     for spec in scenario.cases:
-        say(f"{scenario.name}: sampled-data run of {spec.name}")
+        say(f"{scenario.name}: sampled-data run of {spec.name} ({loops.describe()})")
+        law = laws[spec.name] = case_law(scenario, spec, rig_)
         x0 = np.array(spec.x0) if spec.x0 is not None else scenario.x0
-        run = simulate(scenario, rig_, spec.fields, x0)
+        ref = simulate(scenario, rig_, law, x0)
+        run = loops.run(spec, law, x0) if loops.available else ref
         runs[spec.name] = run
-        m = case_metrics(run, rig_, spec.fields["axes"])
-        sta = sta_report(run, law(rig_, spec.fields))
-        metrics[spec.name] = m
-        out["controllers"][spec.name] = {
-            "kind": spec.kind,
-            "axes": spec.fields["axes"],
-            "command": spec.fields["command"],
-            "metrics": m,
-        }
-        out["sta"][spec.name] = sta
-        for w in sta["warnings"]:
-            out["warnings"].append(f"{spec.name}: {w}")
-            say(f"{scenario.name}: warning: {spec.name}: {w}")
-        out["notes"].append(_summary(spec.name, m, sta))
-        checks.append(
-            env.check(
-                f"{spec.name}/simulated",
-                f"{spec.name}: sampled-data run",
-                run.status == "ok",
-                f"{run.status}, {len(run.t)} samples",
-            )
-        )
-    checks += firmware_checks(scenario, env, rig_, runs, out)
-    out["sta_table"] = sta_table(scenario, rig_)
+        metrics[spec.name], check = _record_case(env, out, spec.name, spec, law, run, rig_, say)
+        checks.append(check)
+        checks += ec.compare_check(env, out, spec.name, run, ref, loops)
+    checks += ec.firmware_checks(scenario, env, rig_, runs, laws, out, loops)
+    out["sta_table"] = sta_table(laws[scenario.cases[0].name], rig_)
     out["notes"] += [
         f"discrete STA, {out['sta_table']['channel']}, dt = {r['dt']:.4g} s, b = "
         f"{r['b_factor']:g} x rule ({r['substeps']} sub-steps): t_converged "
@@ -286,92 +349,19 @@ def run_scenario(scenario, env, say) -> tuple[list, dict[str, ExperimentRun]]:
     ]
     out["claim"] = claim_verdict(scenario.section("claims"), metrics, {})
     out["claims"] = out["claim"]
-    checks.append(
-        env.check(
-            "claim",
-            "thesis claim verdict recorded",
-            out["claim"]["established"],
-            out["claim"]["verdict"],
-        )
-    )
+    checks.append(env.check("claim", "thesis claim verdict recorded",
+                            out["claim"]["established"], out["claim"]["verdict"]))  # fmt: skip
     return checks, runs
 
 
-def sta_table(scenario, rig_: Rig) -> dict[str, Any]:
+def sta_table(law, rig_: Rig) -> dict[str, Any]:
     """The discrete STA's convergence time and chattering against the sample period and b
-    (:func:`performance_table`) with the scenario's gains, on the depth channel (its b and its
+    (:func:`performance_table`) with the law's gains, on the depth channel (its b and its
     quantum): the table of docs/thrusters.md."""
-    k1, k2 = sta_gains(scenario.cases[0].fields["sta_c"])
-    rows = performance_table(k1, k2, rig_.b[1], rig_.depth.quantum)
+    sta = law.estimator
+    rows = performance_table(sta.k1, sta.k2, rig_.b[1], rig_.depth.quantum)
     return {"signal": "y = 0.1 sin(t) m, 20 s, gamma(0) = 0", "channel": "z (depth)",
-            "k1": k1, "k2": k2, "b_rule": rig_.b[1], "rows": rows}  # fmt: skip
-
-
-#: The float firmware's forces against the double reference along a replayed run (relative to
-#: max(1, |F|)): the contract of issue 14 ("to 1e-5 in float").
-FIRMWARE_TOL = 1e-5
-
-
-def _replay(lib, scenario, rig_: Rig, run: ExperimentRun, fields: dict) -> tuple[bool, str]:
-    """One case's run replayed through the compiled ``*_step``: (passed, detail)."""
-    law_ = law(rig_, fields)
-    forces, pulses = lib.replay(law_, run.meas, run.r, run.rd)
-    dev = float(np.max(np.abs(forces - run.force) / np.maximum(1.0, np.abs(run.force))))
-    share = np.float32(law_.share_x) * forces[:, 0].astype(np.float32)
-    own = np.stack(
-        [law_.comp_x.pulse(share, np.float32)] * 2
-        + [law_.comp_z.pulse(forces[:, 1].astype(np.float32), np.float32)],
-        axis=1,
-    )
-    on = np.array(["x" in law_.axes] * 2 + ["z" in law_.axes])
-    own = np.where(on, own, 1500)
-    exact = bool(np.array_equal(pulses, own))
-    diff = np.abs(pulses - run.pulses)
-    ok = dev <= FIRMWARE_TOL and exact and int(diff.max()) <= 1
-    return ok, (
-        f"max force deviation {dev:.2e} (tol {FIRMWARE_TOL:g}); pulses "
-        f"{'equal' if exact else 'NOT equal'} to the integer map of the firmware's "
-        f"forces; {int(np.count_nonzero(diff))} of {diff.size} differ from the double "
-        f"reference's (by at most {int(diff.max())} us: a half-microsecond tie)"
-    )
-
-
-def firmware_checks(scenario, env, rig_: Rig, runs: dict, out: dict) -> list:
-    """Every case's run replayed through the generated firmware (``generated/firmware/``),
-    compiled with gcc: forces to :data:`FIRMWARE_TOL`, pulses exactly."""
-    from modelgen.codegen.firmware import (
-        FIRMWARE_DIR,
-        FIRMWARE_MODULE,
-        compile_firmware,
-        render_firmware,
-    )
-
-    src = Path(env.gen_dir) / FIRMWARE_DIR / FIRMWARE_MODULE
-    if "gcc" not in env.compilers or not (src / f"{FIRMWARE_MODULE}.c").is_file():
-        why = "gcc not found" if "gcc" not in env.compilers else f"{src} missing"
-        env.report.setdefault("not_checked", []).append(f"{scenario.name} firmware replay ({why})")
-        return []
-    stale = [rel for rel, text in render_firmware().items()
-             if not (Path(env.gen_dir) / rel).is_file()
-             or (Path(env.gen_dir) / rel).read_text() != text]  # fmt: skip
-    checks = [
-        env.check(
-            "firmware/up_to_date",
-            "generated firmware up to date",
-            not stale,
-            f"stale: {', '.join(stale)} (run modelgen build)"
-            if stale
-            else f"{FIRMWARE_DIR}/{FIRMWARE_MODULE} matches what modelgen build renders",
-        )
-    ]
-    lib = compile_firmware(src, Path(env.workdir) / "firmware")
-    out["firmware"] = {}
-    for spec in scenario.cases:
-        ok, detail = _replay(lib, scenario, rig_, runs[spec.name], spec.fields)
-        out["firmware"][spec.name] = {"passed": ok, "detail": detail}
-        checks.append(env.check(f"{spec.name}/firmware", f"{spec.name}: generated firmware "
-                                "replay", ok, detail))  # fmt: skip
-    return checks
+            "k1": sta.k1, "k2": sta.k2, "b_rule": rig_.b[1], "rows": rows}  # fmt: skip
 
 
 def _table_plot(name: str, table: dict, out_dir: Path, plt) -> str:
@@ -407,19 +397,20 @@ def plots(name: str, runs: dict[str, ExperimentRun], out_dir: Path,
     paths = []
     for cn, run in runs.items():
         fig, ax = plt.subplots(4, 2, figsize=(11, 10), sharex=True)
-        for c, axis in enumerate("xz"):
+        for c, axis in enumerate(run.tracked[:2]):
             ax[0, c].plot(run.t, run.r[:, c], "k--", label="reference (eq. 6.2)")
-            ax[0, c].plot(run.t, run.x[:, c], label="true")
+            ax[0, c].plot(run.t, run.column(axis), label="true")
             ax[0, c].plot(run.t, run.meas[:, c], lw=0.5, alpha=0.6, label="measured")
             ax[0, c].set_ylabel(f"{axis} [m]")
-            ax[1, c].plot(run.t, run.r[:, c] - run.x[:, c])
+            ax[1, c].plot(run.t, run.error(axis))
             ax[1, c].set_ylabel(f"Delta_{axis} [m]")
-            ax[3, c].plot(run.t, run.x[:, 2 + c], "k", label="true")
-            ax[3, c].plot(run.t, run.gamma[:, c, 1], lw=0.6, label="STA gamma2")
+            if run.estimate is not None:
+                ax[3, c].plot(run.t, run.column(run.estimated[c]), "k", label="true")
+                ax[3, c].plot(run.t, run.estimate[:, c], lw=0.6, label="STA gamma2")
             ax[3, c].set_ylabel(f"d{axis}/dt [m/s]")
         ax[2, 0].step(run.t, run.pulses[:, 0], where="post")
         ax[2, 0].set_ylabel("horizontal PWM [us]")
-        ax[2, 1].step(run.t, run.pulses[:, 2], where="post")
+        ax[2, 1].step(run.t, run.pulses[:, -1], where="post")
         ax[2, 1].set_ylabel("vertical PWM [us]")
         ax[0, 0].legend(fontsize=7)
         ax[3, 0].legend(fontsize=7)

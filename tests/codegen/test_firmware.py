@@ -5,6 +5,7 @@ and runs; avr-gcc builds it for the ATmega2560 when installed."""
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import math
 import shutil
 import subprocess
@@ -14,22 +15,76 @@ import pytest
 
 from modelgen.codegen.firmware import (
     FIRMWARE_DIR,
-    FIRMWARE_MODULE,
-    Esc,
-    FirmwareLib,
-    Params,
-    Sta,
-    StaParams,
-    State,
+    firmware_builds,
+    firmware_hash,
     render_firmware,
+    render_firmware_module,
 )
 from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
 from modelgen.controllers.pd_deadzone import SampledLaw
 from modelgen.controllers.sta_discrete import sta_step, substeps
 from modelgen.model.thrusters import DeadZoneCompensation, t100_curve
 
-M = FIRMWARE_MODULE
+M = "thesis_6_6_pd"
 F32 = ctypes.c_float
+
+
+# -- the float module's ABI (firmware.h.jinja), for calling its pieces one by one -------------
+class StaParams(ctypes.Structure):
+    _fields_ = [("k1", F32), ("k2", F32), ("b", F32), ("dt", F32), ("substeps", ctypes.c_uint16)]
+
+
+class Sta(ctypes.Structure):
+    _fields_ = [("gamma1", F32), ("gamma2", F32)]
+
+
+class Esc(ctypes.Structure):
+    _fields_ = [("c1", F32), ("c2", F32), ("k_pos", F32), ("k_neg", F32),
+                ("lo", ctypes.c_uint16), ("hi", ctypes.c_uint16)]  # fmt: skip
+
+    @classmethod
+    def of(cls, comp) -> Esc:
+        lo, hi = comp.esc_range
+        return cls(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
+
+
+class Params(ctypes.Structure):
+    _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", F32 * 2), ("kd", F32 * 2),
+                ("share_x", F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
+
+    @classmethod
+    def of(cls, law) -> Params:
+        p = cls()
+        for c in range(2):
+            p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
+            p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
+            p.on[c] = int("xz"[c] in law.axes)
+        p.esc[0], p.esc[1] = Esc.of(law.comp_x), Esc.of(law.comp_z)
+        p.share_x = law.share_x
+        return p
+
+
+class State(ctypes.Structure):
+    _fields_ = [("sta", Sta * 2)]
+
+
+class FirmwareLib:
+    """The compiled float module with typed entry points."""
+
+    def __init__(self, path) -> None:
+        self.dll = ctypes.CDLL(str(path))
+        sig = {
+            "pulse": (ctypes.c_uint16, [ctypes.POINTER(Esc), F32]),
+            "sta_substeps": (ctypes.c_uint16, [F32, F32, F32, F32]),
+            "sta_step": (None, [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), F32]),
+            "init": (None, [ctypes.POINTER(State)]),
+            "step": (None, [ctypes.POINTER(State), ctypes.POINTER(Params), F32 * 2, F32 * 2,
+                            F32 * 2, F32 * 2, ctypes.c_uint16 * 3]),
+        }  # fmt: skip
+        for name, (res, args) in sig.items():
+            fn = getattr(self.dll, f"{M}_{name}")
+            fn.restype, fn.argtypes = res, args
+            setattr(self, name, fn)
 
 
 @pytest.fixture(scope="module")
@@ -134,8 +189,7 @@ def test_whole_step_matches_the_sampled_law(lib, command):
 
     fields = {**load_scenario("thesis-6.6").case("pd_2d").fields, "command": command}
     law = SampledLaw.from_fields(fields, (1882.0, 2596.0), 0.02, t100_curve())
-    law = SampledLaw(law.axes, law.kp, law.kd, law.k1, law.k2, law.b, law.dt, _f32(law.comp_x),
-                     _f32(law.comp_z), law.share_x)  # fmt: skip
+    law = dataclasses.replace(law, comp_x=_f32(law.comp_x), comp_z=_f32(law.comp_z))
     params, state, gamma = Params.of(law), State(), np.zeros((2, 2))
     lib.init(ctypes.byref(state))
     rng = np.random.default_rng(5)
@@ -188,6 +242,7 @@ def test_a_whole_build_renders_the_firmware_and_a_partial_one_keeps_it(tmp_path)
     entry = _firmware(BuildOptions(out_dir=tmp_path), False, None, tree)
     assert set(entry[M]["files"]) == set(render_firmware()) == set(tree)
     assert entry[M]["precision"] == "float"
+    assert entry[M]["input_hash"] == firmware_hash(firmware_builds()[0])
     for rel, data in tree.items():
         (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / rel).write_bytes(data)
@@ -195,3 +250,35 @@ def test_a_whole_build_renders_the_firmware_and_a_partial_one_keeps_it(tmp_path)
     again = _firmware(BuildOptions(out_dir=tmp_path), True, {"firmware": entry}, kept)
     assert again == entry and kept == tree
     assert _firmware(BuildOptions(out_dir=tmp_path), True, None, {}) == {}
+
+
+def test_the_shipped_firmware_is_the_scenarios_firmware_case_through_the_protocol():
+    """thesis-6.6 names the case (``[experiment] firmware_case``); its kind's sampled law
+    gives the module's name, templates and the example's numbers."""
+    (build,) = firmware_builds()
+    assert (build.module, build.scenario, build.case) == (M, "thesis-6.6", "pd_2d")
+    assert build.law.kp == (0.1, 3.5) and build.law.kd == (0.5, 0.05)  # section 6.6.2
+    main = render_firmware()[f"{FIRMWARE_DIR}/{M}/main.c"]
+    assert "thesis-6.6 case pd_2d (section 6.6.2) on the T100 curve" in main
+    assert "params.kp[1] = 3.5f;" in main and "params.kd[0] = 0.5f;" in main
+
+
+def test_the_double_rendering_is_the_same_templates_in_double_and_builds_strictly(tmp_path):
+    (build,) = firmware_builds()
+    files = render_firmware_module(build, "double", "fw64")
+    assert set(files) == {"fw64.h", "fw64.c"}
+    src = files["fw64.c"]
+    assert "typedef double fw64_real;" in files["fw64.h"]
+    assert "tanh(" in src and "tanhf" not in src and "0.5f" not in src
+    # the same printed right-hand side, suffixes aside
+    flt = render_firmware_module(build)[f"{M}.c"]
+    strip = lambda t: t.replace(M, "m").replace("fw64", "m").replace("f(", "(")  # noqa: E731
+    assert strip(flt).count("tanh(") == strip(src).count("tanh(")
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc is not installed")
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    cmd = ["gcc", *WARNING_FLAGS, "-Wpedantic", "-Wconversion", "-c", str(tmp_path / "fw64.c"),
+           "-o", str(tmp_path / "fw64.o")]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

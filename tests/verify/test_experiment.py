@@ -24,9 +24,13 @@ def short(tmp_path_factory):
     return load_scenario(path)
 
 
+def _law(sc, case: str, rig=None):
+    return ex.case_law(sc, sc.case(case), rig or ex.rig(sc))
+
+
 def test_camera_is_held_between_frames_and_depth_read_every_sample(short):
     rig = dataclasses.replace(ex.rig(short), delay=LinkDelay(0))
-    run = ex.simulate(short, rig, short.case("pd_2d").fields, short.x0)
+    run = ex.simulate(short, rig, _law(short, "pd_2d"), short.x0)
     changes_x = np.count_nonzero(np.diff(run.meas[:, 0]))
     assert changes_x <= 6 * 30  # at most one new x per camera frame (30 frames/s)
     assert np.count_nonzero(np.diff(run.meas[:, 1])) > 6 * 30  # depth: every 20 ms sample
@@ -36,20 +40,21 @@ def test_camera_is_held_between_frames_and_depth_read_every_sample(short):
 
 def test_link_delay_shifts_what_the_controller_sees(short):
     base = ex.rig(short)
-    fields = short.case("pd_1d_z").fields
-    a = ex.simulate(short, dataclasses.replace(base, delay=LinkDelay(0)), fields, short.x0)
-    b = ex.simulate(short, dataclasses.replace(base, delay=LinkDelay(3)), fields, short.x0)
+    law = _law(short, "pd_1d_z")
+    a = ex.simulate(short, dataclasses.replace(base, delay=LinkDelay(0)), law, short.x0)
+    b = ex.simulate(short, dataclasses.replace(base, delay=LinkDelay(3)), law, short.x0)
     # the same seed and, until the delayed command acts, the same trajectory: the delayed
     # controller reads at k what the undelayed one read at k - 3
     assert np.array_equal(b.meas[3:10, 1], a.meas[0:7, 1])
 
 
 def test_runs_are_reproducible_from_the_seed(short):
-    rig, fields = ex.rig(short), short.case("pd_2d").fields
-    a, b = (ex.simulate(short, rig, fields, short.x0) for _ in range(2))
+    rig, law = ex.rig(short), _law(short, "pd_2d")
+    a, b = (ex.simulate(short, rig, law, short.x0) for _ in range(2))
     assert np.array_equal(a.pulses, b.pulses) and np.array_equal(a.x, b.x)
-    c = ex.simulate(short, dataclasses.replace(rig, seed=rig.seed + 1), fields, short.x0)
+    c = ex.simulate(short, dataclasses.replace(rig, seed=rig.seed + 1), law, short.x0)
     assert not np.array_equal(a.meas, c.meas)
+    assert np.array_equal(ex.simulate(short, rig, law, short.x0, seed=rig.seed + 1).meas, c.meas)
 
 
 def test_ideal_rig_follows_the_continuous_pd_closed_loop(short):
@@ -57,6 +62,7 @@ def test_ideal_rig_follows_the_continuous_pd_closed_loop(short):
     must approach the continuous plant + PD (true velocities), integrated by solve_ivp."""
     from scipy.integrate import solve_ivp
 
+    from modelgen.controllers.pd_deadzone import SampledLaw
     from modelgen.model.instruments import Instrument
     from modelgen.model.thrusters import ThrusterCurve
 
@@ -65,7 +71,7 @@ def test_ideal_rig_follows_the_continuous_pd_closed_loop(short):
     rig = dataclasses.replace(ex.rig(short), dt=2e-3, delay=LinkDelay(0), camera=fine,
                               depth=fine, curve=lin)  # fmt: skip
     fields = {**short.case("pd_2d").fields, "c1_x": 0.0, "c2_x": 0.0, "c1_z": 0.0, "c2_z": 0.0}
-    run = ex.simulate(short, rig, fields, short.x0)
+    run = ex.simulate(short, rig, SampledLaw.from_fields(fields, rig.b, rig.dt, lin), short.x0)
     mx, mz = 3.78, 3.98  # m - X_udot, m - Z_wdot of section 5.7 (E2)
 
     def ref(t):
