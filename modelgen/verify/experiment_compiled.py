@@ -47,9 +47,10 @@ C_LOOP_TOL = 1e-9
 FIRMWARE_TOL = 1e-5
 
 
-def loop_vector(layout, plant: np.ndarray, controller) -> np.ndarray:
+def loop_vector(layout, plant, controller, knobs: tuple[float, float] = (1.0, 0.0)) -> np.ndarray:
     """The loop's parameter vector: the plant's values, the controller's run-time parameters
-    (unused by the plant, present for the prepared struct), the disturbance knobs at 1, 0."""
+    (unused by the plant, present for the prepared struct), the disturbance knobs (amplitude,
+    phase; 1, 0: the scenario's disturbance)."""
     values = controller.parameter_values()
     parts = [np.asarray(plant, dtype=float).reshape(-1)]
     parts += [
@@ -57,7 +58,7 @@ def loop_vector(layout, plant: np.ndarray, controller) -> np.ndarray:
         for name, _, size in layout.parameters
     ]
     if layout.knobs is not None:
-        parts.append(np.array([1.0, 0.0]))
+        parts.append(np.asarray(knobs, dtype=float))
     return np.concatenate(parts)
 
 

@@ -79,6 +79,8 @@ RULES = (
     "sample i draws from SeedSequence(seed, spawn_key=(i,)): independent of chunks and workers",
     "each sample is the firmware loop: controller *_step every rk4_dt, plant and reference by "
     "one RK4 step with u held (zero-order hold)",
+    "an [experiment] scenario: each sample is its sampled-data loop (instruments, link delay, "
+    "firmware step, thruster chain), its noise seeded from SeedSequence(seed, spawn_key=(i, 1))",
 )
 
 
@@ -214,6 +216,10 @@ def choose_backend(spec: SweepSpec) -> tuple[SweepSpec, str]:
     from modelgen.verify.sweep.cdriver import find_driver_compiler, unsupported
 
     campaign = resolve(spec)
+    if campaign.scenario.section("experiment"):  # swept as its sampled-data loop, never generic
+        from modelgen.verify.sweep.experiment import experiment_backend
+
+        return experiment_backend(spec)
     if spec.backend == "numpy":
         return spec, "numpy (asked for)"
     why = unsupported(campaign.scenario)
@@ -345,7 +351,10 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
     (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
     from modelgen.verify.sweep.batch import sampled_rows
+    from modelgen.verify.sweep.experiment import is_experiment, run_experiment_chunk
 
+    if is_experiment(resolve(spec).scenario):
+        return run_experiment_chunk(spec, start, stop)
     setup, case, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
     if sampled is not None:
         for k, res in zip(runnable, sampled_rows(setup, case, sampled), strict=True):
@@ -358,6 +367,11 @@ def chunk_trajectories(spec: SweepSpec, start: int, stop: int):
     """What the backend records for samples start..stop-1 (the report's envelope): the
     setup, the sample indices that ran, and the :class:`~modelgen.verify.sweep.batch.Sampled`
     (None when none ran)."""
+    from modelgen.verify.sweep.experiment import is_experiment
+
+    if is_experiment(resolve(spec).scenario):
+        raise ModelgenError("--report: an [experiment] campaign draws no trajectory envelope "
+                            "yet (--json and --table hold its metrics)")  # fmt: skip
     setup, _, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
     return setup, [rows[k]["sample"] for k in runnable], sampled
 
