@@ -2,7 +2,8 @@
 
 Each instrument turns the true position sampled at its own rate into what the controller
 receives: held between its samples (zero-order hold), quantised to its resolution, with seeded
-Gaussian noise (:class:`numpy.random.Generator` from a seed, so runs are reproducible). The
+Gaussian noise (any generator with numpy's ``normal(loc, scale, size)``; the experiments use
+:class:`modelgen.model.noise.NoiseStream`, which their generated C reproduces bit for bit). The
 numbers and their sources are in docs/thrusters.md ("Instruments"); the defaults:
 
 * depth (section 6.1: MS5803-14BA pressure sensor): output steps of 0.1 mbar, RMS resolution
@@ -43,8 +44,11 @@ class Instrument:
         n = int(math.floor(horizon * self.rate_hz + 1e-9))
         return np.arange(n + 1) / self.rate_hz
 
-    def measure(self, true: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-        """Quantised noisy readings of the true positions ``true`` (one per sample)."""
+    def measure(self, true: np.ndarray, rng) -> np.ndarray:
+        """Quantised noisy readings of the true positions ``true`` (one per sample): ``true +
+        rng.normal(0, noise_std)`` rounded to the step, half to even (numpy's round, C's
+        ``rint``); ``rng`` a :class:`numpy.random.Generator` or a
+        :class:`~modelgen.model.noise.NoiseStream`."""
         noisy = np.asarray(true, dtype=float) + rng.normal(0.0, self.noise_std, np.shape(true))
         return np.round(noisy / self.quantum) * self.quantum
 

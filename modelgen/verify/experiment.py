@@ -50,8 +50,8 @@ from modelgen.controllers.sta_discrete import convergence_warning, judge, perfor
 from modelgen.errors import ModelgenError
 from modelgen.model.noise import NoiseStream
 
-__all__ = ["Rig", "ExperimentRun", "rig", "case_law", "simulate", "case_metrics", "sta_report",
-           "run_scenario", "plots", "allocate"]  # fmt: skip
+__all__ = ["Rig", "ExperimentRun", "rig", "case_law", "simulate", "finish_run", "case_metrics",
+           "sta_report", "sta_table", "run_scenario", "plots", "allocate"]  # fmt: skip
 
 
 def case_law(scenario, spec, rig_: Rig):
