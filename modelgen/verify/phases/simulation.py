@@ -232,7 +232,15 @@ def _reference_check(env, setup, case, bk: dict, traj) -> Check:
     sim = sc.section("simulation")
     z0 = cl.loop_initial_state(setup, case)
     ends = traj.t[-1] if traj.status != "ok" else sc.horizon
-    grid = traj.t if traj.status == "ok" else traj.t[:-1]
+    grid = traj.t  # an early stop's last row is the event's time: CVODES goes there too
+    if len(grid) < 2:
+        return env.check(
+            f"{case.name}/codegen_driver_vs_cvodes",
+            f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop",
+            traj.status != "ok",
+            f"the run stopped at t = {ends:.4g} s ({traj.status}) before a second sample: "
+            "nothing to integrate",
+        )
     ref = cl.cvodes_trajectory(bk["reference"], z0, grid, rtol=sim["rtol"] * 1e-4,
                                atol=sim["atol"] * 1e-2)  # fmt: skip
     k = min(len(ref.t), len(grid))
