@@ -22,7 +22,8 @@ from modelgen.codegen.loop.module import output_offsets
 from modelgen.codegen.loop.wiring import LoopFunctions
 from modelgen.errors import ModelgenError
 
-__all__ = ["METHODS", "STATUS_NAMES", "LoopRun", "CompiledLoop", "compile_loop"]
+__all__ = ["METHODS", "STATUS_NAMES", "EVENT_STATUSES", "LoopRun", "BatchRun", "CompiledLoop",
+           "compile_loop", "event_what", "grid_steps"]  # fmt: skip
 
 #: The driver's methods by name (``<module>_sim_options_t.method``).
 METHODS = {"euler": 0, "heun": 1, "rk4": 2, "dopri5": 10, "rosenbrock": 11, "sampled": 20}
@@ -41,6 +42,36 @@ STATUS_NAMES = {
     7: "singular_parameters",
     8: "bad_options",
 }
+_CODES = {name: code for code, name in STATUS_NAMES.items()}
+#: The status codes of an event: the run stopped at it and wrote the event's row last.
+EVENT_STATUSES = (1, 2, 3, 4)
+
+
+def event_what(layout, status: int, index: int) -> str:
+    """What an event of ``status`` at ``index`` names: the monitored block (1, 2), the domain
+    margin (3), the loop state entry (4); "" for the other statuses."""
+    if status in (1, 2):
+        blocks = [b.name for b in layout.blocks if b.positive_definite]
+        return blocks[index] if index < len(blocks) else ""
+    if status == 3:
+        domains = layout.extra("domain")
+        return f"{domains[0]}[{index}]" if domains else ""
+    if status == 4:
+        return layout.z_names[index] if index < layout.n_z else ""
+    return ""
+
+
+def grid_steps(t_out: Sequence[float], dt: float) -> list[int]:
+    """The steps of dt from ``t_out[0]`` to each sample time (the driver's rule: within 1e-6
+    of a step); a ModelgenError when one is off the grid or they go back."""
+    t0, out = float(t_out[0]), []
+    for t in t_out:
+        q = (float(t) - t0) / dt
+        k = int(np.floor(q + 0.5))
+        if abs(q - k) > 1e-6 or (out and k < out[-1]):
+            raise ModelgenError(f"sample time {float(t)!r} is not on the grid {t0!r} + k {dt!r}")
+        out.append(k)
+    return out
 
 
 class _Options(ctypes.Structure):
@@ -77,6 +108,37 @@ class LoopRun:
         return self.status != "ok"
 
 
+@dataclass
+class BatchRun:
+    """Runs of one loop from a batch of starts at the same sample times: per sample time and
+    run the recorded loop state entries ``z`` (S, B, k) and ``outputs`` by name (S, B, size),
+    NaN from the sample a run did not reach; per run its driver ``status`` code, ``index``,
+    ``t_end`` and ``what`` (:func:`event_what`). An event's own row is not kept: ``z`` holds
+    the sample times only."""
+
+    t: np.ndarray
+    z: np.ndarray
+    outputs: dict[str, np.ndarray]
+    status: np.ndarray
+    index: np.ndarray
+    t_end: np.ndarray
+    what: tuple[str, ...]
+
+    @property
+    def status_names(self) -> tuple[str, ...]:
+        """The status of each run by name (:data:`STATUS_NAMES`)."""
+        return tuple(STATUS_NAMES.get(int(s), f"status {int(s)}") for s in self.status)
+
+
+def empty_batch(t_out: np.ndarray, batch: int, entries: int, sizes: dict[str, int]) -> BatchRun:
+    """A :class:`BatchRun` of ``batch`` runs with nothing recorded yet (status ok)."""
+    S = len(t_out)
+    return BatchRun(np.asarray(t_out, dtype=float), np.full((S, batch, entries), np.nan),
+                    {k: np.full((S, batch, n), np.nan) for k, n in sizes.items()},
+                    np.zeros(batch, dtype=int), np.zeros(batch, dtype=int),
+                    np.full(batch, float(t_out[0])), ("",) * batch)  # fmt: skip
+
+
 class CompiledLoop:
     """A loop module's shared library: ``simulate`` runs its driver, ``functions`` holds the
     loop functions (``functions["loop_rhs"](t, z, p)``)."""
@@ -93,7 +155,32 @@ class CompiledLoop:
         offsets = output_offsets(loop)
         self._offsets = offsets
         self.n_out = sum(size for _, size in offsets.values())
-        self.work = np.zeros(14 * L.n_z + self.n_out + self._ch_size() + 2 * L.n_z * L.n_z)
+        self.n_work = 14 * L.n_z + self.n_out + self._ch_size() + 2 * L.n_z * L.n_z
+
+    def simulate_batch(self, p: np.ndarray, z0: np.ndarray, t_out: Sequence[float], *,
+                       entries: int | None = None, outputs: Sequence[str] | None = None,
+                       **options) -> BatchRun:  # fmt: skip
+        """One driver run per row of ``p`` (B, n_p) and ``z0`` (B, n_z) at the sample times
+        ``t_out`` (``options`` as for :meth:`simulate`), gathered into a :class:`BatchRun`
+        that keeps the first ``entries`` entries of z (default all) and the ``outputs`` named
+        (default all)."""
+        L = self.loop.layout
+        t_out = np.ascontiguousarray(t_out, dtype=float).reshape(-1)
+        k = L.n_z if entries is None else entries
+        names = list(self._offsets) if outputs is None else list(outputs)
+        out = empty_batch(t_out, len(z0), k, {n: self._offsets[n][1] for n in names})
+        what = []
+        for b in range(len(z0)):
+            run = self.simulate(p[b], z0[b], t_out, outputs=bool(names), **options)
+            code = _CODES[run.status]
+            rows = len(run.z) - (1 if code in EVENT_STATUSES else 0)
+            out.z[:rows, b] = run.z[:rows, :k]
+            for n in names:
+                out.outputs[n][:rows, b] = run.outputs[n][:rows]
+            out.status[b], out.index[b], out.t_end[b] = code, run.index, run.t_end
+            what.append(run.what)
+        out.what = tuple(what)
+        return out
 
     def _ch_size(self) -> int:
         rows = max((b.rows for b in self.loop.layout.blocks if b.positive_definite), default=0)
@@ -129,18 +216,23 @@ class CompiledLoop:
             int(max_steps),
         )
         res = _Result()
+        # a workspace per call: ctypes lets other threads run meanwhile (one shared array
+        # made concurrent runs of one library overwrite each other's stages)
+        work = np.zeros(self.n_work)
         self._simulate(p.ctypes.data_as(dbl) if p.size else None, z0.ctypes.data_as(dbl),
                        t_out.size, t_out.ctypes.data_as(dbl), ctypes.byref(opt),
-                       self.work.ctypes.data_as(dbl), z_out.ctypes.data_as(dbl),
+                       work.ctypes.data_as(dbl), z_out.ctypes.data_as(dbl),
                        o_out.ctypes.data_as(dbl) if o_out is not None else None,
                        ctypes.byref(res))  # fmt: skip
         return self._run(res, t_out, z_out, o_out)
 
     def _run(self, res: _Result, t_out: np.ndarray, z_out, o_out) -> LoopRun:
         n = int(res.n_written)
-        status = STATUS_NAMES.get(res.status, f"status {res.status}")
+        if res.status not in STATUS_NAMES:
+            raise ModelgenError(f"{self.module}_simulate returned an unknown status {res.status}")
+        status = STATUS_NAMES[res.status]
         times = t_out[: min(n, t_out.size)]
-        if res.status != 0 and n > 0:
+        if res.status in EVENT_STATUSES and n > 0:  # the event's row is the last
             times = np.append(t_out[: n - 1], res.t_end)
         outs = {}
         if o_out is not None:
@@ -150,16 +242,7 @@ class CompiledLoop:
                        self._what(res.status, res.index), stats)  # fmt: skip
 
     def _what(self, status: int, index: int) -> str:
-        L = self.loop.layout
-        if status in (1, 2):
-            blocks = [b.name for b in L.blocks if b.positive_definite]
-            return blocks[index] if index < len(blocks) else ""
-        if status == 3:
-            domains = L.extra("domain")
-            return f"{domains[0]}[{index}]" if domains else ""
-        if status == 4:
-            return L.z_names[index] if index < L.n_z else ""
-        return ""
+        return event_what(self.loop.layout, status, index)
 
 
 def compile_loop(

@@ -1,0 +1,125 @@
+"""The loop module's runs: the compiled driver and the numpy sampled-data loop, side by side.
+
+The loop is the plug-in recipe's toy (tests/verify/toy): a model with parameters (prepared),
+a disturbance and a reference as functions of t, a controller with one state block.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from modelgen.codegen.loop.runtime import grid_steps
+from modelgen.codegen.loop.vectorised import load_numpy_loop
+from modelgen.errors import ModelgenError
+from modelgen.verify import closed_loop as cl
+from tests.codegen.conftest import require_compiler
+
+TOY = Path(__file__).resolve().parents[2] / "verify" / "toy"
+DT = 1e-3
+
+
+@pytest.fixture(scope="module")
+def toy(tmp_path_factory):
+    """The toy case's setup, its loop compiled and its numpy loop."""
+    from modelgen.controllers.registry import load_plugin
+    from modelgen.controllers.scenario import load_scenario
+
+    require_compiler("gcc")
+    load_plugin(TOY / "filtered_pd.py")
+    setup = cl.build_setup(load_scenario(TOY / "toy-pd.toml"), only=["pd"])
+    case = setup.cases[0]
+    compiled = cl.compiled_loop(setup, case, tmp_path_factory.mktemp("toy-loop"))
+    numpy_loop = load_numpy_loop(cl.loop_files(setup, case), cl.loop_module_name(case),
+                                 cl.case_loop(setup, case))  # fmt: skip
+    return setup, case, compiled, numpy_loop
+
+
+def _starts(setup, case, k: int = 3):
+    """k starts: the case's, and two with moved plant states and disturbance knobs."""
+    z0 = cl.loop_initial_state(setup, case)
+    Z = np.tile(z0, (k, 1))
+    Z[:, 0] += np.linspace(0.0, 0.3, k)
+    knobs = [(1.0, 0.0), (1.7, 0.2), (0.4, -0.5)][:k]
+    P = np.array([cl.loop_parameters(setup, case, knobs=kn) for kn in knobs])
+    return P, Z
+
+
+@pytest.mark.parametrize("tableau, substeps", [("rk4", 1), ("heun", 3)])
+def test_the_numpy_loop_runs_the_drivers_sampled_method(toy, tableau, substeps):
+    setup, case, compiled, numpy_loop = toy
+    P, Z = _starts(setup, case)
+    t_out = np.arange(0, 201, 4) * DT
+    opts = {"method": "sampled", "dt": DT, "substeps": substeps, "tableau": tableau}
+    c, n = (
+        compiled.simulate_batch(P, Z, t_out, **opts),
+        numpy_loop.simulate_batch(P, Z, t_out, **opts),
+    )
+    assert list(c.status) == list(n.status) == [0, 0, 0]
+    assert np.all(np.isfinite(c.z)) and c.z.shape == (len(t_out), 3, Z.shape[1])
+    np.testing.assert_allclose(n.z, c.z, rtol=1e-12, atol=1e-14)
+    for name in c.outputs:
+        np.testing.assert_allclose(n.outputs[name], c.outputs[name], rtol=1e-12, atol=1e-14)
+    assert not np.allclose(c.z[-1, 0], c.z[-1, 1])  # the knobs and starts do change the runs
+
+
+def test_a_samples_row_reused_as_the_next_steps_u_changes_no_number(toy):
+    # the driver takes u from the row it has just written; without rows it computes it anew
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 1)
+    t_out = np.arange(0, 101, 2) * DT
+    with_rows = compiled.simulate(P[0], Z[0], t_out, method="sampled", dt=DT)
+    without = compiled.simulate(P[0], Z[0], t_out, method="sampled", dt=DT, outputs=False)
+    assert np.array_equal(with_rows.z, without.z) and with_rows.outputs and not without.outputs
+
+
+def test_concurrent_runs_of_one_library_keep_their_own_workspace(toy):
+    # ctypes lets threads run side by side in the driver: each call needs its own workspace
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case)
+    t_out = np.arange(0, 200_001, 1000) * DT  # long enough for the threads to overlap
+    alone = [compiled.simulate(P[k], Z[k], t_out, method="sampled", dt=DT).z for k in range(3)]
+    together: dict[int, np.ndarray] = {}
+
+    def run(k: int) -> None:
+        for _ in range(2):
+            together[k] = compiled.simulate(P[k], Z[k], t_out, method="sampled", dt=DT).z
+
+    threads = [threading.Thread(target=run, args=(k,)) for k in range(3)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert all(np.array_equal(together[k], alone[k]) for k in range(3))
+
+
+def test_a_run_stopped_by_its_budget_keeps_its_rows_at_their_sample_times(toy):
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 1)
+    t_out = np.arange(0, 21, 2) * DT
+    run = compiled.simulate(P[0], Z[0], t_out, method="rk4", dt=DT, max_steps=5)
+    assert run.status == "step_budget" and run.t_end == pytest.approx(5 * DT)
+    assert list(run.t) == list(t_out[:3])  # the rows at 0, 2 and 4 steps: no event row
+
+
+def test_an_event_at_the_start_stops_every_backend_at_t0_naming_the_state(toy):
+    setup, case, compiled, numpy_loop = toy
+    P, Z = _starts(setup, case, 2)
+    Z[1, 2] = np.nan
+    t_out = np.arange(0, 11) * DT
+    for engine in (compiled, numpy_loop):
+        run = engine.simulate_batch(P, Z, t_out, method="sampled", dt=DT)
+        assert run.status_names == ("ok", "non_finite")
+        assert run.t_end[1] == 0.0 and run.what[1] == cl.case_loop(setup, case).layout.z_names[2]
+        assert np.all(np.isnan(run.z[:, 1])) and np.all(np.isfinite(run.z[:, 0]))
+
+
+def test_a_sample_time_off_the_grid_is_refused():
+    assert grid_steps([0.0, 0.002, 0.004], 1e-3) == [0, 2, 4]
+    with pytest.raises(ModelgenError, match="not on the grid"):
+        grid_steps([0.0, 0.0015], 1e-3)
+    with pytest.raises(ModelgenError, match="not on the grid"):
+        grid_steps([0.0, 0.002, 0.001], 1e-3)
