@@ -101,7 +101,7 @@ def _writable(option: str, path: str | Path | None) -> None:
     multiple=True,
     metavar="KNOB=SPREAD",
     help="vary the scenario's disturbance: amplitude=SPREAD scales it, phase=SPREAD shifts it "
-    "in time by that many seconds; numpy backend",
+    "in time by that many seconds",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="campaign seed")
 @click.option(
@@ -169,8 +169,8 @@ def _writable(option: str, path: str | Path | None) -> None:
     type=click.Choice(["auto", "c", "numpy"]),
     default="auto",
     show_default=True,
-    help="the compiled C driver, the vectorised numpy loop, or C "
-    "when a compiler is found (numpy otherwise)",
+    help="the case's generated loop on its compiled C driver, on its numpy module "
+    "(vectorised), or C when a compiler is found (numpy otherwise)",
 )
 @click.option("--force", is_flag=True, help="allow more than 100000 samples")
 def sweep(
@@ -195,10 +195,12 @@ def sweep(
 ) -> None:
     """Monte-Carlo closed loops of one scenario case on the generated code.
 
-    Each sample is the case's sampled-data closed loop (the controller's generated step every
-    rk4_dt, plant and reference by one RK4 step with u held), its plant parameters and initial
-    state drawn from the spreads given; on the compiled C driver, or numpy without a compiler.
-    Samples with an unphysical parameter set are skipped and counted by reason.
+    Each sample is the case's generated sampled-data closed loop (the controller's blocks
+    stepped every rk4_dt with the build's tableau, plant and reference by one RK4 step with u
+    held), its plant parameters, initial state and disturbance drawn from the spreads given; on
+    the loop's compiled C driver, or its numpy module without a compiler. Samples with an
+    unphysical parameter set are skipped and counted by reason. A scenario with an
+    [experiment] section is refused (its cases need the experiment loop).
 
     \b
     Examples:
@@ -245,8 +247,8 @@ def sweep(
     spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):
         _writable(option, path)
-    if report_dir is not None:
-        report_dir.mkdir(parents=True, exist_ok=True)
+    if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
+        raise ModelgenError(f"--report {str(report_dir)!r} is a file")
     console = Console(stderr=True)
     with _Progress(console) as bar:
         if workers == 0:
@@ -255,9 +257,15 @@ def sweep(
             with dask_client(scheduler, workers, connect_timeout) as client:
                 result = run_campaign(spec, client=client, store=store, progress=bar)
     out = summary(result)
-    click.echo(f"modelgen: sweep: backend: {chosen}", err=True)
+    click.echo(f"modelgen: sweep: loop: {out['loop']}; backend: {chosen}", err=True)
     for rule in RULES:  # after the run: a campaign that cannot start prints its error only
         click.echo(f"modelgen: sweep: rule: {rule}", err=True)
+    if out["chunks_retried"]:
+        click.echo(
+            f"modelgen: sweep: {out['chunks_retried']} chunk(s) retried ({out['retries']} extra "
+            "attempt(s): a worker died or a task raised)",
+            err=True,
+        )
     if result.chunks_loaded:
         click.echo(
             f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}", err=True

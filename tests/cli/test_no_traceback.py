@@ -79,6 +79,7 @@ def table(tmp: str) -> list[list[str]]:
         [*sw, "--backend", "fortran"], [*sw, "--vary-disturbance", "amplitude=+-10%"],
         [*sw, "--vary-disturbance", "nope=+-1"], [*sw, "--vary-disturbance", "phase"],
         [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
+        ["sweep", "thesis-6.6", "--case", "pd_2d", "--samples", "2", "--vary-x0", "x=+-0.1"],
     ]  # fmt: skip
 
 

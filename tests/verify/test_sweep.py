@@ -8,16 +8,18 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from distributed.diagnostics.plugin import WorkerPlugin
 
 from modelgen.cli import main
 from modelgen.errors import ModelgenError
 from modelgen.verify import closed_loop as cl
 from modelgen.verify.sweep import campaign as cp
-from modelgen.verify.sweep.batch import load_case_code, run_batch
+from modelgen.verify.sweep.batch import STATUSES, load_runner, sampled_rows
 from modelgen.verify.sweep.sampling import draw, parse_variation
 from tests.codegen.conftest import require_compiler
 from tests.verify.conftest import scenario_variant
@@ -139,39 +141,48 @@ def test_the_sample_count_is_bounded_unless_forced(samples, force, ok):
 
 @pytest.fixture(scope="module")
 def designed(short):
+    """The short variant's two RDE cases with their numpy loop runners (and C ones, lazily)."""
     from modelgen.controllers.scenario import load_scenario
 
     setup = cl.build_setup(load_scenario(short), only=["rde_as_printed", CASE])
     cases = {c.name: c for c in setup.cases}
-    return setup, cases, {name: load_case_code(setup, c) for name, c in cases.items()}
+    return setup, cases, {name: load_runner(setup, c, "numpy") for name, c in cases.items()}
 
 
 X0_OFFSETS = np.array([[0.0, 0.0, 0.0], [0.4, -0.3, 0.2], [-0.5, 0.1, -0.4]])
 
 
+def _rows(setup, case, runner, x0, p=None, knobs=None):
+    return sampled_rows(setup, case, runner.run(x0, p, knobs))
+
+
 def test_a_sample_gives_the_same_numbers_in_a_batch_as_alone(designed):
-    setup, cases, code = designed
+    setup, cases, run = designed
     x0 = setup.x0 + X0_OFFSETS
-    together = run_batch(setup, cases[CASE], code[CASE], x0, None)
-    alone = [run_batch(setup, cases[CASE], code[CASE], x0[i : i + 1], None)[0] for i in range(3)]
+    together = _rows(setup, cases[CASE], run[CASE], x0)
+    alone = [_rows(setup, cases[CASE], run[CASE], x0[i : i + 1])[0] for i in range(3)]
     assert _numbers(together) == _numbers(alone)
 
 
-def _verifier(setup, case, code, start):
-    """The verifier's own closed loop (one RK4 over plant and controller) from ``start``."""
+def _verifier(setup, case, start):
+    """The verifier's own closed loop (one RK4 over plant and controller) from ``start``, on
+    the symbolic functions (lambdified: no generated code shared with the sweep)."""
+    from modelgen.codegen.standard import model_functions
+
     one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
-    b = {k: cl.NumpyBackend(getattr(code, k).module) for k in ("plant", "controller", "reference")}
-    traj = cl.simulate(one, case, b["plant"], b["controller"], "rk4", b["reference"])
-    return traj, cl.evaluate_signals(one, case, traj, b["controller"])["metrics"]
+    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
+    ctrl = cl.ReferenceBackend(case.functions)
+    traj = cl.simulate(one, case, plant, ctrl, "rk4")
+    return traj, cl.evaluate_signals(one, case, traj, ctrl)["metrics"]
 
 
 def test_the_sampled_data_loop_agrees_with_the_verifiers_closed_loop_to_order_dt(designed):
-    setup, cases, code = designed
+    setup, cases, run = designed
     x0 = setup.x0 + X0_OFFSETS
-    rows = run_batch(setup, cases[CASE], code[CASE], x0, None)
+    rows = _rows(setup, cases[CASE], run[CASE], x0)
     dt = setup.scenario.section("simulation")["rk4_dt"]
     for row, start in zip(rows, x0, strict=True):
-        traj, ref = _verifier(setup, cases[CASE], code[CASE], start)
+        traj, ref = _verifier(setup, cases[CASE], start)
         assert row["status"] == traj.status == "ok"
         # u held over a step instead of moving with the state: an O(dt) difference, scaled by
         # the gain (||K|| ~ 20 here) -- a loose but failing bound, 50 dt relative
@@ -181,34 +192,51 @@ def test_the_sampled_data_loop_agrees_with_the_verifiers_closed_loop_to_order_dt
 
 
 def test_a_sample_stops_alone_at_the_verifiers_finding(designed):
-    setup, cases, code = designed
+    setup, cases, run = designed
     case = cases["rde_as_printed"]
     x0 = setup.x0 + X0_OFFSETS
-    rows = run_batch(setup, case, code["rde_as_printed"], x0, None)
+    rows = _rows(setup, case, run["rde_as_printed"], x0)
     dt = setup.scenario.section("simulation")["rk4_dt"]
     for row, start in zip(rows, x0, strict=True):
-        traj, _ = _verifier(setup, case, code["rde_as_printed"], start)
+        traj, _ = _verifier(setup, case, start)
         assert row["status"] == traj.status
         assert traj.status == "lost_positive_definiteness"
+        assert row["event"] == "P"  # the block that left the cone
         assert abs(row["t_end"] - traj.t_event) <= dt
         assert math.isnan(row["iae"])
 
 
+def _same(c_rows, np_rows, rel=1e-12):
+    for a, b in zip(c_rows, np_rows, strict=True):
+        assert (a["status"], a["t_end"], a["event"]) == (b["status"], b["t_end"], b["event"])
+        for k in a:
+            if k not in ("status", "t_end", "event") and not (
+                math.isnan(a[k]) and math.isnan(b[k])
+            ):
+                assert a[k] == pytest.approx(b[k], rel=rel, abs=0), k
+
+
 @pytest.mark.parametrize("name", [CASE, "rde_as_printed"])
 def test_the_c_driver_gives_the_numpy_loops_numbers(designed, name):
-    from modelgen.verify.sweep.batch import sampled_rows
-    from modelgen.verify.sweep.cdriver import build_driver
-
     require_compiler("gcc")
-    setup, cases, code = designed
+    setup, cases, run = designed
     x0 = setup.x0 + X0_OFFSETS
-    c_rows = sampled_rows(setup, cases[name], build_driver(setup, cases[name], "gcc").run(x0, None))
-    np_rows = run_batch(setup, cases[name], code[name], x0, None)
-    for a, b in zip(c_rows, np_rows, strict=True):
-        assert a["status"] == b["status"] and a["t_end"] == b["t_end"]
-        for k in a:
-            if k not in ("status", "t_end") and not (math.isnan(a[k]) and math.isnan(b[k])):
-                assert a[k] == pytest.approx(b[k], rel=1e-12, abs=0), k
+    c_rows = _rows(setup, cases[name], load_runner(setup, cases[name], "c"), x0)
+    _same(c_rows, _rows(setup, cases[name], run[name], x0))
+
+
+def test_a_non_finite_state_stops_the_run_at_that_sample_with_the_states_name(designed):
+    # a start at 1e154: w^2 overflows in the first step (p' = u1 + q w); the run stops there,
+    # on C and numpy alike, naming the first state entry that is not finite
+    require_compiler("gcc")
+    setup, cases, run = designed
+    x0 = np.array([setup.x0, [0.0, 1e154, 1e154]])
+    for runner in (run[CASE], load_runner(setup, cases[CASE], "c")):
+        s = runner.run(x0)
+        dt = setup.scenario.section("simulation")["rk4_dt"]
+        assert [STATUSES[k] for k in s.status] == ["ok", "integration_failed"]
+        assert s.t_end[1] == pytest.approx(dt) and s.event[1] in ("p", "q", "w")
+        assert np.all(np.isnan(s.x[1:, 1])) and np.all(np.isfinite(s.x[0, 1]))
 
 
 # ----------------------------------------------------------------------------- campaigns
@@ -259,7 +287,18 @@ def test_the_summary_has_the_issues_fields_computed_from_the_rows(short):
         "riccati",
         "seconds",
         "samples_per_second",
+        "loop",
+        "backend",
+        "events",
+        "chunks_retried",
+        "retries",
     ]
+    assert (out["loop"], out["events"], out["chunks_retried"], out["retries"]) == (
+        cp.LOOP,
+        {},
+        0,
+        0,
+    )
     assert (out["scenario"], out["case"], out["samples"], out["completed"]) == (
         "thesis-3.5",
         CASE,
@@ -300,6 +339,8 @@ def test_the_cli_writes_the_summary_and_the_per_sample_table(short, tmp_path):
     )
     assert r.exit_code == 0, r.output
     out = json.loads((tmp_path / "s.json").read_text())
+    assert (out["loop"], out["chunks_retried"]) == ("sampled-data (generic)", 0)
+    assert f"loop: {cp.LOOP}; backend: " in r.stderr
     table = pq.read_table(tmp_path / "t.parquet")
     assert table.num_rows == out["samples"] == 5
     assert table.column("iae").to_pylist() == [
@@ -350,6 +391,143 @@ def test_the_report_draws_its_four_plots_and_tabulates_the_summary(short, tmp_pa
     assert "| iae | " in md and f"{p50:.4g}" in md.split("| iae |")[1].split("\n")[0]
 
 
+def test_a_scenario_with_an_experiment_is_refused_by_name_before_anything_runs(tmp_path):
+    # thesis-6.6's cases need the sampled-data experiment loop (instruments, link delay, T100
+    # chain): sweeping them as the generic loop would silently ignore all of it
+    args = ["sweep", "thesis-6.6", "--case", "pd_2d", "--samples", "2", "--vary-x0", "x=+-0.1",
+            "--workers", "0", "--store", str(tmp_path / "store")]  # fmt: skip
+    r = CliRunner().invoke(main, args)
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("modelgen: error")]
+    assert r.exit_code == 1 and len(lines) == 1, r.output
+    assert "thesis-6.6" in lines[0] and "experiment loop" in lines[0]
+    assert not (tmp_path / "store").exists()
+
+
+# A controller kind reading the reference's third derivative: thesis-3.5's reference is an ODE,
+# which gives two, so no signal feeds that role.
+JERK_PLUGIN = """
+import sympy as sp
+from modelgen.controllers import ArgSpec, Controller, Role, Signal, register_kind
+
+
+@register_kind
+class JerkFeedForward(Controller):
+    kind = "test_jerk_feedforward"
+    fields = {}
+
+    def __init__(self, name, model):
+        self.name = name
+        self.x = sp.ImmutableMatrix(model.states)
+        self.j = sp.ImmutableMatrix(sp.symbols("j0:3", real=True))
+
+    @classmethod
+    def from_case(cls, name, fields, context, design=True):
+        return cls(name, context.model)
+
+    @property
+    def signals(self):
+        return (Signal(ArgSpec("x", self.x, "vector", "plant state"), Role.PLANT_STATE),
+                Signal(ArgSpec("j", self.j, "vector", "reference jerk"), Role.REFERENCE_DDDOT))
+
+    @property
+    def output(self):
+        u = [self.j[0] - self.x[0], self.j[2] - self.x[2]]
+        return ArgSpec("u", sp.ImmutableMatrix(u), "vector", "control input")
+"""
+
+
+def test_a_case_whose_loop_cannot_be_wired_is_one_line_naming_it_and_stores_nothing(tmp_path):
+    from modelgen.controllers.registry import load_plugin
+
+    plugin = tmp_path / "jerk_plugin.py"
+    plugin.write_text(JERK_PLUGIN)
+    load_plugin(plugin)
+    path = scenario_variant(tmp_path, [CASE], HORIZON)
+    path.write_text(
+        path.read_text() + '\n[[case]]\nname = "jerk"\nkind = "test_jerk_feedforward"\n'
+    )
+    s = cp.SweepSpec(str(path), "jerk", 3, vary_x0=("p=+-0.5",), backend="numpy")
+    with pytest.raises(ModelgenError) as err:
+        cp.run_campaign(s, store=tmp_path / "store")
+    msg = str(err.value)
+    assert "\n" not in msg and "case jerk: its closed loop cannot be wired" in msg
+    assert "reference_dddot" in msg or "third" in msg
+    assert not (tmp_path / "store").exists()
+
+
+def test_a_loop_that_does_not_compile_is_one_line_naming_the_case_and_stores_nothing(
+    short, tmp_path, monkeypatch
+):
+    import modelgen.codegen.loop.runtime as runtime
+
+    def broken(files, module, *args, **kwargs):
+        raise ModelgenError(f"gcc failed on {module}.c:\n{module}.c:1:2: error: boom\nnote: x")
+
+    monkeypatch.setattr(runtime, "compile_loop", broken)
+    monkeypatch.setattr(cp, "_CONTEXT", {})  # a failure is remembered per process
+    with pytest.raises(ModelgenError) as err:
+        cp.run_campaign(spec(short, backend="c"), store=tmp_path / "store")
+    msg = str(err.value)
+    assert msg.startswith(f"thesis-3.5: case {CASE}: its loop cannot be compiled: gcc failed")
+    assert "\n" not in msg and msg.endswith("error: boom")
+    assert not (tmp_path / "store").exists()
+    monkeypatch.setattr("modelgen.verify.sweep.batch.find_driver_compiler", lambda: None)
+    with pytest.raises(
+        ModelgenError, match=f"case {CASE}: --backend c: its loop cannot be compiled"
+    ):
+        cp.run_campaign(spec(short, backend="c"), store=tmp_path / "store")
+    assert cp.choose_backend(spec(short))[1] == "numpy (no C compiler found)"
+
+
+class _KillOnce(WorkerPlugin):
+    """A Dask worker plugin that kills its own worker process (SIGKILL) as the first sweep
+    chunk starts executing on any worker: the marker file makes it once per campaign."""
+
+    def __init__(self, marker: str) -> None:
+        self.marker = marker
+
+    def transition(self, key, start, finish, **kwargs) -> None:
+        import os
+        import signal
+
+        if finish != "executing" or not str(key).startswith("modelgen-sweep-"):
+            return
+        try:
+            os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def test_a_chunk_whose_worker_is_killed_is_retried_counted_and_gives_the_same_rows(short, tmp_path):
+    import logging
+    import sys
+
+    import cloudpickle
+    from distributed import Client, LocalCluster
+
+    plain = cp.run_campaign(spec(short, samples=8, chunk=8))
+    marker = tmp_path / "killed"
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers import no tests
+    try:
+        with (
+            LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                         dashboard_address=None, silence_logs=logging.ERROR) as cluster,
+            Client(cluster) as client,
+        ):  # fmt: skip
+            client.register_plugin(_KillOnce(str(marker)), name="kill-once")
+            res = cp.run_campaign(spec(short, samples=8, chunk=2), client=client,
+                                  store=tmp_path / "store")  # fmt: skip
+    finally:
+        cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
+    assert marker.exists()  # a worker died running a chunk
+    assert res.chunks_run == 4 and len(res.retried) >= 1
+    out = cp.summary(res)
+    assert out["chunks_retried"] == len(res.retried) and out["retries"] >= 1
+    assert _numbers(res.rows) == _numbers(plain.rows)
+    assert len(list((tmp_path / "store" / res.campaign.key).glob("chunk-*.json"))) == 4
+
+
 @pytest.fixture(scope="module")
 def disturbed(tmp_path_factory):
     """The short variant with a disturbance xi(t) = 0.5 sin(4 t), and the same with xi = 0."""
@@ -363,32 +541,51 @@ def disturbed(tmp_path_factory):
 
 def test_a_disturbance_knob_scales_and_shifts_the_scenarios_disturbance(disturbed):
     from modelgen.controllers.scenario import load_scenario
-    from modelgen.verify.sweep.batch import batched_disturbance, sampled_rows, simulate_numpy
 
     setup = cl.build_setup(load_scenario(disturbed["sin"]), only=[CASE])
-    knobs = np.array([[1.0, 2.0, 0.0], [0.0, 0.3, 0.0]])
-    d = batched_disturbance(setup, knobs)(1.5)
-    assert d.shape == (3, 1)
-    assert d[:, 0] == pytest.approx([0.5 * np.sin(6.0), np.sin(4 * 1.8), 0.0], rel=1e-14)
     case = setup.cases[0]
-    code = load_case_code(setup, case)
+    runner = load_runner(setup, case, "numpy")
+    z, u = cl.loop_initial_state(setup, case), np.array([0.3, -0.2])
+
+    def rhs(t, knobs):  # the loop's plant half, where d(t) enters
+        p = cl.loop_parameters(setup, case, knobs=knobs)
+        return runner.engine.module.loop_plant_rhs(np.array([t]), z, u, p)
+
+    # d enters linearly: amplitude 2 and phase 0.3 at t = 1.5 is twice the scenario's d at 1.8
+    effect = rhs(1.5, (2.0, 0.3)) - rhs(1.5, (0.0, 0.0))
+    assert np.any(effect != 0)
+    assert effect == pytest.approx(2 * (rhs(1.8, (1.0, 0.0)) - rhs(1.8, (0.0, 0.0))), rel=1e-12)
     x0 = np.tile(setup.x0, (3, 1))
-    knobbed = sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, None, knobs))
-    nominal = run_batch(setup, case, code, x0[:1], None)
+    knobs = np.array([[1.0, 0.0], [2.0, 0.3], [0.0, 0.0]])
+    knobbed = _rows(setup, case, runner, x0, None, knobs)
+    nominal = _rows(setup, case, runner, x0[:1])
     zero = cl.build_setup(load_scenario(disturbed["zero"]), only=[CASE])
-    undisturbed = run_batch(zero, zero.cases[0], load_case_code(zero, zero.cases[0]), x0[:1], None)
+    undisturbed = _rows(zero, zero.cases[0], load_runner(zero, zero.cases[0], "numpy"), x0[:1])
     assert _numbers(knobbed[0]) == _numbers(nominal[0])  # amplitude 1, phase 0: the scenario's
     assert _numbers(knobbed[2]) == _numbers(undisturbed[0])  # amplitude 0: no disturbance
     assert knobbed[1]["iae"] != nominal[0]["iae"]
 
 
-def test_a_disturbance_campaign_runs_on_numpy_and_refuses_a_zero_disturbance(disturbed, short):
+def _same_campaign(a_rows, b_rows, rel=1e-12):
+    for a, b in zip(a_rows, b_rows, strict=True):
+        assert {k: v for k, v in a.items() if isinstance(v, str)} == {
+            k: v for k, v in b.items() if isinstance(v, str)
+        }
+        for k, v in a.items():
+            if not isinstance(v, str) and not (math.isnan(v) and math.isnan(b[k])):
+                assert v == pytest.approx(b[k], rel=rel, abs=0), k
+
+
+def test_a_disturbance_campaign_runs_on_the_c_driver_as_on_numpy(disturbed, short):
+    # a time-varying disturbance, varied in amplitude and phase, is loop parameters: C runs it
+    require_compiler("gcc")
     s = spec(disturbed["sin"], vary_x0=(), vary_disturbance=("amplitude=+-50%", "phase=+-0.2"))
     chosen, why = cp.choose_backend(s)
-    assert chosen.backend == "numpy" and "C driver" in why
-    res = cp.run_campaign(s)
-    assert [set(r) >= {"d:amplitude", "d:phase"} for r in res.rows] == [True] * 6
-    assert {r["riccati"] for r in res.rows} == {"ok"}
+    assert chosen.backend == "c" and why.startswith("c (")
+    on_c = cp.run_campaign(chosen)
+    assert [set(r) >= {"d:amplitude", "d:phase"} for r in on_c.rows] == [True] * 6
+    assert {r["riccati"] for r in on_c.rows} == {"ok"}
+    _same_campaign(on_c.rows, cp.run_campaign(replace(s, backend="numpy")).rows)
     with pytest.raises(ModelgenError, match="is zero: nothing to vary"):
         cp.resolve(spec(short, vary_disturbance=("amplitude=+-50%",)))
 

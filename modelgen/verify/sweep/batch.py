@@ -1,57 +1,52 @@
-"""A batch of sampled-data closed loops, vectorised on the generated numpy code.
+"""A batch of sampled-data closed loops on the case's generated loop module (C or numpy).
 
-Each sample runs the loop the firmware runs, at the scenario's fixed step dt (``rk4_dt``):
-
-1. at t_k the controller's signals are taken by role (plant state, reference and its
-   derivatives, :func:`~modelgen.verify.closed_loop.case_values`);
-2. the controller's generated ``step`` returns u_k and advances its state by dt (a stateless
-   controller: its ``control`` law);
-3. the plant moves from t_k to t_k + dt by one classical RK4 step with u_k held (zero-order
-   hold), the reference ODE by one RK4 step;
-4. the verifier's monitor runs on the new state: a block leaving the positive definite cone or
-   escaping (||P|| > :data:`~modelgen.verify.simulate.ESCAPE_NORM`), the controller's domain,
-   non-finite values. A sample that stops there stops *alone*, the others go on.
+Each sample runs the case's loop (:func:`~modelgen.verify.closed_loop.case_loop`, wired once by
+role) with the driver's sampled-data method at the scenario's fixed step dt (``rk4_dt``), the
+controller's state blocks stepped with the build's tableau (:data:`~modelgen.codegen.
+integrators.DEFAULT_INTEGRATOR`, as the generated ``*_step``), the plant and the reference by
+one classic RK4 step with u held, the monitor after every step (``templates/c/
+loop_driver.h.jinja``, ``SIM_SAMPLED``). The C runs it in the compiled driver, one call per
+sample; without a compiler :class:`~modelgen.codegen.loop.vectorised.NumpyLoop` runs the same
+arithmetic on the loop's numpy module, vectorised over the batch.
 
 This differs from the verifier's code-level closed loop (one RK4 over plant and controller
-together) by O(dt): the controller state sees the plant state held over the step, as on the
-vehicle. The C driver (:mod:`modelgen.verify.sweep.cdriver`) runs the same loop; the metrics
-of a sample are :func:`~modelgen.verify.simulate.tracking_metrics` on its samples (at the
-verifier's sample times), the same for both.
+together) by O(dt): the controller sees the plant state held over the step, as on the vehicle.
+The metrics of a sample are :func:`~modelgen.verify.simulate.tracking_metrics` on its samples at
+the verifier's sample times, the same for both backends.
 """
 
 from __future__ import annotations
 
-import functools
 import math
 import tempfile
-from dataclasses import dataclass, replace
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from modelgen.controllers.base import CONTROL_FUNCTION, Role, initial_value_field
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
+from modelgen.errors import ModelgenError
 from modelgen.verify.closed_loop import (
     ControllerCase,
     ScenarioSetup,
-    call,
-    case_values,
-    closed_loop,
+    case_loop,
+    loop_files,
+    loop_initial_state,
+    loop_module_name,
+    loop_parameters,
 )
-from modelgen.verify.simulate import ESCAPE_NORM, tracking_metrics
+from modelgen.verify.simulate import tracking_metrics
 
 __all__ = [
     "STATUSES",
-    "BatchBackend",
-    "CaseCode",
+    "DRIVER_COMPILERS",
+    "LoopRunner",
     "Sampled",
-    "load_case_code",
+    "find_driver_compiler",
+    "load_runner",
     "metric_names",
     "sample_steps",
-    "run_batch",
     "sampled_rows",
-    "simulate_numpy",
-    "batched_disturbance",
 ]
 
 #: A sample's run status (the ``riccati`` column and summary): it ran to the horizon, or the
@@ -64,66 +59,26 @@ STATUSES = (
     "integration_failed",
 )
 
+#: The driver's statuses (:data:`~modelgen.codegen.loop.runtime.STATUS_NAMES`) as a sample's:
+#: a non-finite state, or a parameter set the loop cannot prepare, is a failed integration.
+_STATUS_OF = {
+    "ok": "ok",
+    "finite_escape": "finite_escape",
+    "lost_positive_definiteness": "lost_positive_definiteness",
+    "left_domain": "left_domain",
+    "non_finite": "integration_failed",
+    "singular_parameters": "integration_failed",
+}
 
-class BatchBackend:
-    """Calls a generated numpy module's functions, keeping the leading batch axes of the
-    result and flattening each sample's output in storage order (dense matrices come back
-    as ``batch + (r, c)``, vectors and packed symmetric matrices as ``batch + (size,)``)."""
-
-    def __init__(self, module, functions) -> None:
-        from modelgen.codegen.function import Layout
-
-        self.module = module
-        self._core = {f.name: 2 if f.outputs[0].layout is Layout.MATRIX else 1 for f in functions}
-
-    def __call__(self, name: str, *args) -> np.ndarray:
-        out = np.asarray(getattr(self.module, name)(*args), dtype=float)
-        return out.reshape(out.shape[: out.ndim - self._core[name]] + (-1,))
+#: The compilers tried, in order, for the driver.
+DRIVER_COMPILERS = ("gcc", "clang")
 
 
-@dataclass
-class CaseCode:
-    """The generated numpy code one case's closed loop runs: plant, reference, controller."""
+def find_driver_compiler() -> str | None:
+    """The first of :data:`DRIVER_COMPILERS` on this machine, or None."""
+    from modelgen.codegen.compile import find_compiler
 
-    plant: BatchBackend
-    reference: BatchBackend
-    controller: BatchBackend
-
-
-def load_case_code(setup: ScenarioSetup, case: ControllerCase) -> CaseCode:
-    """Render the plant's, the reference generator's and the case's numpy modules with the
-    build's templates (what ``modelgen build`` writes for them) and import them."""
-    from modelgen.codegen.backends.numpy import load_numpy_module
-    from modelgen.codegen.build import render_controller_module, render_functions, render_model
-    from modelgen.codegen.standard import model_functions
-    from modelgen.controllers.scenario import module_name
-
-    model = setup.model
-    plant_fns = model_functions(model, ("rhs", "output") if model.outputs else ("rhs",))
-    ref_fns = setup.reference.functions
-    ref_name = module_name(setup.scenario.name, "reference")
-    with tempfile.TemporaryDirectory(prefix="modelgen-sweep-") as tmp:
-        root = Path(tmp)
-        files = {
-            model.name: render_model(model).files,
-            ref_name: render_functions(
-                ref_name, ref_fns, f"the reference of scenario {setup.scenario.name}"
-            ),
-            case.module: render_controller_module(
-                case.module, case.controller, case.functions, case.recipe.origin
-            ).files,
-        }
-        mods = {}
-        for name, rendered in files.items():
-            text = next(t for rel, t in rendered.items() if Path(rel).name == f"{name}.py")
-            path = root / f"{name}.py"
-            path.write_text(text)
-            mods[name] = load_numpy_module(path)
-    return CaseCode(
-        BatchBackend(mods[model.name], plant_fns),
-        BatchBackend(mods[ref_name], ref_fns),
-        BatchBackend(mods[case.module], case.functions),
-    )
+    return next((cc for cc in DRIVER_COMPILERS if find_compiler(cc) is not None), None)
 
 
 def metric_names(setup: ScenarioSetup, case: ControllerCase) -> tuple[str, ...]:
@@ -138,44 +93,6 @@ def metric_names(setup: ScenarioSetup, case: ControllerCase) -> tuple[str, ...]:
     if case.gain_function is None:
         names.remove("max_gain_norm")
     return tuple(names)
-
-
-@dataclass(frozen=True)
-class _Roles:
-    """What the loop reads of a case on every step, taken once (a controller builds its
-    extra functions anew on each access)."""
-
-    gain: str | None
-    domain: str | None
-    tracks: bool
-
-    @classmethod
-    def of(cls, case: ControllerCase) -> _Roles:
-        return cls(case.gain_function, case.domain_function, case.controller.tracks_reference)
-
-
-def _classify(setup, case, roles: _Roles, code: CaseCode, t: float, z: np.ndarray) -> np.ndarray:
-    """The status index (into :data:`STATUSES`) of each row of z, in the verifier's order:
-    each monitored block (escape, then lost definiteness), the domain, non-finite states."""
-    out = np.zeros(len(z), dtype=np.int8)
-    blocks = case.monitor.blocks if case.monitor is not None else ()
-    for _, mon in blocks:
-        P = mon.matrix(z)
-        fin = np.all(np.isfinite(P), axis=(-2, -1))
-        e = np.full(P.shape[:-1], np.nan)
-        if fin.any():
-            e[fin] = np.linalg.eigvalsh(P[fin])
-        escape = ~fin | (e[:, -1] > ESCAPE_NORM)
-        lost = ~escape & (e[:, 0] <= 0.0)
-        out[(out == 0) & escape] = STATUSES.index("finite_escape")
-        out[(out == 0) & lost] = STATUSES.index("lost_positive_definiteness")
-    if roles.domain is not None:
-        _, values = case_values(setup, case, t, z, code.reference, code.plant)
-        margin = np.min(call(code.controller, case, roles.domain, values), axis=-1)
-        out[(out == 0) & ~(margin > 0.0)] = STATUSES.index("left_domain")
-    bad = ~np.all(np.isfinite(z), axis=-1)
-    out[(out == 0) & bad] = STATUSES.index("integration_failed")
-    return out
 
 
 def sample_steps(setup: ScenarioSetup) -> tuple[float, int, np.ndarray]:
@@ -193,10 +110,11 @@ def sample_steps(setup: ScenarioSetup) -> tuple[float, int, np.ndarray]:
 
 @dataclass
 class Sampled:
-    """What a driver records for a batch at the metric samples: plant state ``x`` (S, B, n),
-    reference ``xr`` (S, B, n_ref), control ``u`` (S, B, m) (the u held over the next step;
-    at the horizon the law at the final state), gain ``K`` (S, B, size) or None; and per
-    sample its status index and the time it stopped."""
+    """What a batch recorded at the metric samples: plant state ``x`` (S, B, n), reference
+    ``xr`` (S, B, n_ref), control ``u`` (S, B, m) (the u held over the next step; at the
+    horizon the law at the final state), gain ``K`` (S, B, size) or None, NaN from the sample a
+    run did not reach; per sample its status index (:data:`STATUSES`), the time it stopped and
+    what stopped it (``event``: the driver's block, domain margin or state entry; "" for ok)."""
 
     t: np.ndarray
     x: np.ndarray
@@ -205,174 +123,121 @@ class Sampled:
     K: np.ndarray | None
     status: np.ndarray
     t_end: np.ndarray
+    event: tuple[str, ...] = ()
 
 
-@functools.lru_cache(maxsize=16)
-def _lambdified(exprs: tuple, t):
-    import sympy as sp
+@dataclass
+class LoopRunner:
+    """One case's generated loop as a sweep runs it: ``engine`` is the compiled driver
+    (:class:`~modelgen.codegen.loop.runtime.CompiledLoop`) or the numpy loop
+    (:class:`~modelgen.codegen.loop.vectorised.NumpyLoop`); ``workdir`` keeps the compiled
+    library's folder alive as long as the runner."""
 
-    return sp.lambdify([t], list(exprs), modules="numpy")
+    setup: ScenarioSetup
+    case: ControllerCase
+    backend: str
+    engine: Any
+    workdir: Any = None
 
-
-def batched_disturbance(setup: ScenarioSetup, knobs: np.ndarray):
-    """d(t) per sample, ``amplitude * d_scenario(t + phase)`` (``knobs`` = (amplitude,
-    phase) rows of shape (2, B)): a function of t returning (B, n_d)."""
-    import sympy as sp
-
-    from modelgen.controllers.signals import TIME
-
-    amplitude, phase = knobs
-    f = _lambdified(tuple(sp.sympify(e) for e in setup.scenario.disturbance.exprs), TIME)
-
-    def d(t: float) -> np.ndarray:
-        vals = f(t + phase)
-        return amplitude[:, None] * np.stack(
-            [np.broadcast_to(v, phase.shape) for v in vals], axis=-1
-        )
-
-    return d
-
-
-def _rk4(f, y: np.ndarray, t: float, dt: float) -> np.ndarray:
-    k1 = f(t, y)
-    k2 = f(t + dt / 2, y + dt / 2 * k1)
-    k3 = f(t + dt / 2, y + dt / 2 * k2)
-    k4 = f(t + dt, y + dt * k3)
-    return y + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-
-
-def _plant_step(setup, code: CaseCode, x, u, t: float, dt: float, p) -> np.ndarray:
-    """The one place the sweep calls the generated plant: x' = rhs(x, u, d(t)[, p]) over one
-    step with u held."""
-    extra = () if p is None else (p,)
-    return _rk4(lambda tt, xx: code.plant("rhs", xx, u, setup.disturbance(tt), *extra), x, t, dt)
-
-
-def run_batch(
-    setup: ScenarioSetup,
-    case: ControllerCase,
-    code: CaseCode,
-    x0: np.ndarray,
-    p: np.ndarray | None,
-) -> list[dict[str, Any]]:
-    """Simulate one sampled-data closed loop per row of ``x0`` (plant initial states,
-    ``(B, n)``) and ``p`` (plant parameter vectors ``(B, n_p)``, or None for the scenario's)
-    on the generated numpy code; per sample ``{"status", "t_end", metric: value}``."""
-    return sampled_rows(setup, case, simulate_numpy(setup, case, code, x0, p))
+    def run(
+        self, x0: np.ndarray, p: np.ndarray | None = None, knobs: np.ndarray | None = None
+    ) -> Sampled:
+        """One sampled-data loop per row of ``x0`` (plant initial states, (B, n)), with the
+        plant parameters ``p`` (B, n_p; None: the scenario's) and the disturbance knobs
+        ``knobs`` (B, 2: amplitude, phase; None: the scenario's disturbance)."""
+        setup, case = self.setup, self.case
+        dt, _, ks = sample_steps(setup)
+        P = np.array([loop_parameters(setup, case, None if p is None else p[b],
+                                      (1.0, 0.0) if knobs is None else tuple(knobs[b]))
+                      for b in range(len(x0))])  # fmt: skip
+        Z0 = np.array([loop_initial_state(setup, case, x0[b]) for b in range(len(x0))])
+        gain = case.gain_function
+        run = self.engine.simulate_batch(
+            P, Z0, ks * dt, method="sampled", dt=dt, substeps=1, tableau=DEFAULT_INTEGRATOR,
+            entries=setup.model.n_states, outputs=["u", "xr", *([gain] if gain else [])],
+        )  # fmt: skip
+        names = run.status_names
+        unknown = sorted({n for n in names if n not in _STATUS_OF})
+        if unknown:
+            raise ModelgenError(f"case {case.name}: the loop driver stopped with {unknown[0]}")
+        status = np.array([STATUSES.index(_STATUS_OF[n]) for n in names], dtype=np.int8)
+        event = tuple(w or ("" if n == "ok" else n) for w, n in zip(run.what, names, strict=True))
+        K = run.outputs[gain] if gain else None
+        return Sampled(run.t, run.z, run.outputs["xr"], run.outputs["u"], K, status, run.t_end,
+                       event)  # fmt: skip
 
 
-def simulate_numpy(
-    setup,
-    case,
-    code: CaseCode,
-    x0: np.ndarray,
-    p: np.ndarray | None,
-    knobs: np.ndarray | None = None,
-) -> Sampled:
-    """The batch on the generated numpy code (see the module docstring); ``knobs`` (2, B):
-    per sample the disturbance's amplitude and phase (:data:`~modelgen.verify.sweep.sampling.
-    DISTURBANCE_KNOBS`), or None for the scenario's disturbance."""
-    batch, n = len(x0), setup.model.n_states
-    if p is None and setup.p is not None:
-        p = np.tile(setup.p, (batch, 1))
-    dt, steps, ks = sample_steps(setup)
-    record = {int(k): j for j, k in enumerate(ks)}
-    _, z_nominal, _ = closed_loop(setup, case, code.plant, code.controller, code.reference)
-    z = np.tile(z_nominal, (batch, 1))
-    z[:, :n] = x0
-    roles = _Roles.of(case)
-    ode, nr = setup.reference.is_ode, setup.reference.n
-    names = [name for name, _ in case.signal_roles]
-    params = {**case.params, **{initial_value_field(b): v for b, v in case.init.items()}}
-    step = getattr(code.controller.module, "step", None) if case.block_slices else None
-    S, m = len(ks), setup.model.n_inputs
-    X, U = np.full((S, batch, n), np.nan), np.full((S, batch, m), np.nan)
-    XR = np.full((S, batch, len(setup.xr0)), np.nan)
-    K = None
-    status = np.zeros(batch, dtype=np.int8)
-    t_end = np.full(batch, steps * dt)
-    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-        for k in range(steps + 1):
-            act = np.nonzero(status == 0)[0]
-            if not len(act):
-                break
-            t = k * dt
-            # a stopped sample drops out: the others' numbers never depend on it
-            rows = replace(setup, p=p[act]) if p is not None else setup
-            if knobs is not None:
-                rows = replace(rows, disturbance=batched_disturbance(setup, knobs[:, act]))
-            za = z[act]
-            by_role, values = case_values(rows, case, t, za, code.reference, code.plant)
-            last = k == steps
-            if step is not None and not last:
-                state = {b: za[:, o : o + size].copy() for b, o, size in case.block_slices}
-                u = step(state, params, *[values[nm] for nm in names], dt)
-            else:
-                u = call(code.controller, case, CONTROL_FUNCTION, values)
-            u = np.broadcast_to(u, (len(act), m))
-            if k in record:
-                j = record[k]
-                X[j, act], U[j, act] = za[:, :n], u
-                XR[j, act] = np.broadcast_to(by_role[Role.REFERENCE], (len(act), XR.shape[-1]))
-                if roles.gain is not None:
-                    g = call(code.controller, case, roles.gain, values)
-                    if K is None:
-                        K = np.full((S, batch, g.shape[-1]), np.nan)
-                    K[j, act] = g
-            if last:
-                break
-            zn = za.copy()
-            zn[:, :n] = _plant_step(
-                rows, code, za[:, :n], u, t, dt, p[act] if p is not None else None
-            )
-            if ode:
-                zn[:, n : n + nr] = _rk4(
-                    lambda _t, xr: code.reference("reference_rhs", xr), za[:, n : n + nr], t, dt
-                )
-            for b, o, size in case.block_slices:
-                zn[:, o : o + size] = state[b]
-            found = _classify(rows, case, roles, code, t + dt, zn)
-            z[act] = zn
-            stopped = act[found != 0]
-            status[stopped] = found[found != 0]
-            t_end[stopped] = t + dt
-    return Sampled(ks * dt, X, XR, U, K, status, t_end)
+def _one_line(err: BaseException) -> str:
+    """An error's first line, with the compiler's first diagnostic when it has one."""
+    lines = [ln.strip() for ln in str(err).splitlines() if ln.strip()]
+    first = lines[0] if lines else type(err).__name__
+    diag = next((ln for ln in lines[1:] if "error" in ln), None)
+    return f"{first.rstrip(':')}: {diag}" if diag else first
+
+
+def load_runner(setup: ScenarioSetup, case: ControllerCase, backend: str) -> LoopRunner:
+    """The case's loop, wired and rendered (build-cached), compiled with the first of
+    :data:`DRIVER_COMPILERS` (``backend`` "c") or imported as numpy ("numpy"). A loop that
+    cannot be built or compiled is one ModelgenError line naming the case and the reason."""
+    from modelgen.codegen.loop.runtime import compile_loop
+    from modelgen.codegen.loop.vectorised import load_numpy_loop
+
+    where = f"{setup.scenario.name}: case {case.name}"
+    try:
+        loop, files = case_loop(setup, case), loop_files(setup, case)
+    except ModelgenError as err:
+        raise ModelgenError(f"{where}: its closed loop cannot be wired: {_one_line(err)}") from None
+    name = loop_module_name(case)
+    if backend == "numpy":
+        return LoopRunner(setup, case, backend, load_numpy_loop(files, name, loop))
+    cc = find_driver_compiler()
+    if cc is None:
+        raise ModelgenError(f"{where}: its loop cannot be compiled: no C compiler "
+                            f"({', '.join(DRIVER_COMPILERS)}) on this machine")  # fmt: skip
+    tmp = tempfile.TemporaryDirectory(prefix="modelgen-sweep-")
+    try:
+        engine = compile_loop(files, name, loop, tmp.name, compiler=cc)
+    except ModelgenError as err:
+        tmp.cleanup()
+        raise ModelgenError(f"{where}: its loop cannot be compiled: {_one_line(err)}") from None
+    return LoopRunner(setup, case, backend, engine, tmp)
+
+
+def _gain_norms(s: Sampled, m: int) -> np.ndarray:
+    """||K||_2 per sample time and run (inf when not finite; zeros without a gain)."""
+    if s.K is None:
+        return np.zeros(s.x.shape[:2])
+    Km = s.K.reshape(s.K.shape[:-1] + (m, -1)) if s.K.shape[-1] % m == 0 else s.K[..., None, :]
+    fin = np.all(np.isfinite(Km), axis=(-2, -1))
+    kn = np.full(fin.shape, np.inf)
+    if fin.any():
+        # ||K||_2 = sqrt(lambda_max) of the smaller Gram matrix: eigvalsh of m x m
+        # matrices is ten times faster than the SVD behind np.linalg.norm(K, 2)
+        G = Km[fin]
+        G = G @ np.swapaxes(G, -1, -2) if G.shape[-2] <= G.shape[-1] else np.swapaxes(G, -1, -2) @ G
+        kn[fin] = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
+    return kn
 
 
 def sampled_rows(setup: ScenarioSetup, case: ControllerCase, s: Sampled) -> list[dict[str, Any]]:
-    """Per sample ``{"status", "t_end", metric: value}`` from what a driver recorded: the
-    tracking error on the tracked states, the spectral norm of the gain (inf when not
+    """Per sample ``{"status", "t_end", "event", metric: value}`` from what a batch recorded:
+    the tracking error on the tracked states, the spectral norm of the gain (inf when not
     finite), :func:`~modelgen.verify.simulate.tracking_metrics` (metrics NaN unless the run
     reached the horizon; a settling time that never comes is inf)."""
-    roles = _Roles.of(case)
     sc = setup.scenario
-    m = setup.model.n_inputs
     tracked = sc.tracked_states(s.x)
-    err = tracked - s.xr if roles.tracks else np.zeros_like(tracked)
-    if s.K is not None:
-        Km = s.K.reshape(s.K.shape[:-1] + (m, -1)) if s.K.shape[-1] % m == 0 else s.K[..., None, :]
-        fin = np.all(np.isfinite(Km), axis=(-2, -1))
-        kn = np.full(fin.shape, np.inf)
-        if fin.any():
-            # ||K||_2 = sqrt(lambda_max) of the smaller Gram matrix: eigvalsh of m x m
-            # matrices is ten times faster than the SVD behind np.linalg.norm(K, 2)
-            G = Km[fin]
-            G = (
-                G @ np.swapaxes(G, -1, -2)
-                if G.shape[-2] <= G.shape[-1]
-                else (np.swapaxes(G, -1, -2) @ G)
-            )
-            kn[fin] = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
-    else:
-        kn = np.zeros(s.x.shape[:2])
+    err = tracked - s.xr if case.controller.tracks_reference else np.zeros_like(tracked)
+    kn = _gain_norms(s, setup.model.n_inputs)
     names = metric_names(setup, case)
     claim_states = sc.section("claims").get("states") or []
     states = list(sc.tracked_states(np.array([st.name for st in setup.model.states])))
     idx = [states.index(st) for st in claim_states] or None
     band = sc.section("checks")["settling_band"]
+    events = s.event or ("",) * s.x.shape[1]
     rows = []
     for b in range(s.x.shape[1]):
-        row: dict[str, Any] = {"status": STATUSES[s.status[b]], "t_end": float(s.t_end[b])}
+        row: dict[str, Any] = {"status": STATUSES[s.status[b]], "t_end": float(s.t_end[b]),
+                               "event": events[b]}  # fmt: skip
         if s.status[b] == 0:
             met = tracking_metrics(s.t, err[:, b], s.u[:, b], kn[:, b], band, idx)
             for name in names:

@@ -13,6 +13,9 @@ Rules (the choices the issue leaves open; ``modelgen sweep`` prints them):
 - Percentiles are sample values (numpy's ``inverted_cdf``), so a settling time that never comes
   (inf) stays inf instead of being interpolated.
 - ``samples_per_second`` is completed samples over the campaign's wall time.
+- Every sample runs the case's generated closed loop (:data:`LOOP`); a scenario with an
+  ``[experiment]`` section is refused (its cases run in the sampled-data experiment loop).
+- A chunk whose worker dies is run again by Dask; the summary counts the retried chunks.
 - Chunk ``[a, b)`` holds samples a..b-1. Finished chunks are stored as JSON in the store folder
   under the campaign's key (scenario file, case, seed, variations, chunk size); a rerun with
   the same key loads them instead of running them again.
@@ -57,6 +60,7 @@ __all__ = [
     "summary",
     "write_table",
     "RULES",
+    "LOOP",
 ]
 
 #: The largest campaign run without ``--force`` (a typo of a few zeros should not occupy a
@@ -70,6 +74,11 @@ DEFAULT_CHUNK = 250
 #: that works here (C when a compiler is found and the scenario allows it).
 BACKENDS = ("auto", "c", "numpy")
 
+#: The loop every sample runs (the summary's ``loop``): the case's closed loop generated once
+#: (:mod:`modelgen.codegen.loop`), sampled-data as on the vehicle, without a scenario's
+#: ``[experiment]`` parts (instruments, link delay, thruster chain).
+LOOP = "sampled-data (generic)"
+
 #: The rules of the module docstring, one line each, as the CLI reports them.
 RULES = (
     "controller designed and initialised at the nominal values; only the plant varies",
@@ -77,8 +86,9 @@ RULES = (
     "percentiles over samples that reached the horizon; p5/p50/p95 are sample values "
     "(inverted_cdf); never settling = inf",
     "sample i draws from SeedSequence(seed, spawn_key=(i,)): independent of chunks and workers",
-    "each sample is the firmware loop: controller *_step every rk4_dt, plant and reference by "
-    "one RK4 step with u held (zero-order hold)",
+    "each sample is the case's generated sampled-data loop: controller blocks stepped every "
+    "rk4_dt with the build's tableau, plant and reference by one RK4 step with u held "
+    "(zero-order hold)",
 )
 
 
@@ -125,6 +135,7 @@ class CampaignResult:
     chunks_loaded: int = 0
     notes: list[str] = field(default_factory=list)
     backend: str = ""  # the backend that ran, and why (choose_backend)
+    retried: dict[str, int] = field(default_factory=dict)  # chunk "a-b" -> extra attempts
 
 
 def resolve(spec: SweepSpec) -> Campaign:
@@ -145,6 +156,12 @@ def resolve(spec: SweepSpec) -> Campaign:
     if spec.seed < 0:
         raise ModelgenError(f"--seed must be >= 0, got {spec.seed}")
     sc = load_scenario(spec.scenario)
+    if sc.section("experiment"):
+        raise ModelgenError(
+            f"{sc.name}: the scenario has an [experiment] section: its cases need the "
+            "sampled-data experiment loop (instruments, link delay, thruster chain), which "
+            f"sweeps do not run yet; the generic loop ({LOOP}) would ignore them"
+        )
     case = sc.case(spec.case)
     model = sc.model()
     params = dict(sc.parameter_values)
@@ -174,6 +191,8 @@ def resolve(spec: SweepSpec) -> Campaign:
         "variations": [asdict(v) for v in variations],
         "chunk": spec.chunk,
         "backend": spec.backend,
+        "loop": LOOP,
+        "rows": 2,  # the rows' format: 2 has the event column
     }
     key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:16]
     return Campaign(
@@ -209,26 +228,21 @@ def _disturbance_variation(text: str, scenario) -> Variation:
 
 
 def choose_backend(spec: SweepSpec) -> tuple[SweepSpec, str]:
-    """The spec with a concrete backend, and why: ``auto`` is C when a compiler is found and
-    the scenario allows it (:func:`~modelgen.verify.sweep.cdriver.unsupported`), else numpy."""
-    from modelgen.verify.sweep.cdriver import find_driver_compiler, unsupported
+    """The spec with a concrete backend, and why: ``auto`` is C when a compiler is found
+    (:func:`~modelgen.verify.sweep.batch.find_driver_compiler`), else numpy. Both run the same
+    generated loop (:data:`LOOP`); any case, any disturbance."""
+    from modelgen.verify.sweep.batch import DRIVER_COMPILERS, find_driver_compiler
 
     campaign = resolve(spec)
     if spec.backend == "numpy":
         return spec, "numpy (asked for)"
-    why = unsupported(campaign.scenario)
-    if why is None and any(v.target == "d" for v in campaign.variations):
-        why = "--vary-disturbance: the C driver takes the scenario's disturbance as it is"
     cc = find_driver_compiler()
-    if spec.backend == "c":
-        if why is not None:
-            raise ModelgenError(f"--backend c: {why}")
-        if cc is None:
-            raise ModelgenError("--backend c: no C compiler (gcc, clang) on this machine")
-        return spec, f"c ({cc})"
-    if why is not None:
-        return replace(spec, backend="numpy"), f"numpy ({why})"
     if cc is None:
+        if spec.backend == "c":
+            raise ModelgenError(
+                f"{campaign.scenario.name}: case {spec.case}: --backend c: its loop cannot be "
+                f"compiled: no C compiler ({', '.join(DRIVER_COMPILERS)}) on this machine"
+            )
         return replace(spec, backend="numpy"), "numpy (no C compiler found)"
     return replace(spec, backend="c"), f"c ({cc})"
 
@@ -277,43 +291,38 @@ _LOCK = threading.Lock()
 
 
 def _context(campaign: Campaign):
-    """The designed case and its generated code, once per process and scenario file content
-    (Dask workers run many chunks; threads of one worker share it)."""
+    """The designed case and its loop runner (compiled or imported), once per process and
+    scenario file content (Dask workers run many chunks; threads of one worker share it). A
+    case that cannot run is remembered too, so that every chunk fails at once with its line."""
     from modelgen.verify.closed_loop import build_setup
-    from modelgen.verify.sweep.batch import load_case_code
+    from modelgen.verify.sweep.batch import load_runner
 
     spec = campaign.spec
     key = (str(campaign.scenario.path), spec.case, campaign.scenario_hash, spec.backend)
     with _LOCK:
         if key not in _CONTEXT:
-            setup = build_setup(campaign.scenario, only=[spec.case])
-            case = next(c for c in setup.cases if c.name == spec.case)
-            if spec.case in setup.skipped:
-                raise ModelgenError(
-                    f"case {spec.case} cannot be simulated: {setup.skipped[spec.case]}"
-                )
-            if spec.backend == "c":
-                from modelgen.verify.sweep.cdriver import build_driver, find_driver_compiler
-
-                cc = find_driver_compiler()
-                if cc is None:
-                    raise ModelgenError("--backend c: no C compiler (gcc, clang) on this machine")
-                runner = build_driver(setup, case, cc)
-            else:
-                runner = load_case_code(setup, case)
-            _CONTEXT[key] = (setup, case, runner)
-        return _CONTEXT[key]
+            try:
+                setup = build_setup(campaign.scenario, only=[spec.case])
+                if spec.case in setup.skipped:
+                    raise ModelgenError(f"{campaign.scenario.name}: case {spec.case} cannot be "
+                                        f"simulated: {setup.skipped[spec.case]}")  # fmt: skip
+                case = next(c for c in setup.cases if c.name == spec.case)
+                _CONTEXT[key] = load_runner(setup, case, spec.backend)
+            except ModelgenError as err:
+                _CONTEXT[key] = err
+        found = _CONTEXT[key]
+    if isinstance(found, ModelgenError):
+        raise ModelgenError(str(found))
+    return found
 
 
 def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
     """The rows of samples start..stop-1 before simulation, which of them run, and what the
-    backend recorded for those (None when none runs)."""
-    from modelgen.verify.sweep.batch import simulate_numpy
-
+    loop recorded for those (None when none runs)."""
     if spec.backend not in ("c", "numpy"):
         raise ModelgenError("a chunk needs a concrete backend (see choose_backend)")
     campaign = resolve(spec)
-    setup, case, runner = _context(campaign)
+    runner = _context(campaign)
     bad = _nominal_bad(campaign)
     rows, runnable, x0s, ps, knobs = [], [], [], [], []
     for i in range(start, stop):
@@ -327,18 +336,8 @@ def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
     sampled = None
     if runnable:
         p = np.array(ps, dtype=float) if campaign.param_order else None
-        varies_d = any(v.target == "d" for v in campaign.variations)
-        if spec.backend == "c":
-            if varies_d:
-                raise ModelgenError(
-                    "the C driver takes the scenario's disturbance as it is: "
-                    "--vary-disturbance runs on numpy"
-                )
-            sampled = runner.run(np.array(x0s), p)
-        else:
-            d = np.array(knobs, dtype=float).T if varies_d else None
-            sampled = simulate_numpy(setup, case, runner, np.array(x0s), p, d)
-    return setup, case, rows, runnable, sampled
+        sampled = runner.run(np.array(x0s), p, np.array(knobs, dtype=float))
+    return runner.setup, runner.case, rows, runnable, sampled
 
 
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
@@ -446,11 +445,12 @@ def run_campaign(
         done += len(rows)
         say(done, spec.samples)
 
+    retried: dict[str, int] = {}
     if client is None:
         for a, b in todo:
             finished(a, b, run_chunk(spec, a, b))
     else:
-        _run_dask(client, spec, todo, finished)
+        retried = _run_dask(client, spec, todo, finished)
     rows = [r for a in sorted(results) for r in results[a]]
     return CampaignResult(
         campaign,
@@ -459,36 +459,73 @@ def run_campaign(
         len(todo),
         len(results) - len(todo),
         backend=backend,
+        retried=retried,
     )
 
 
-def _run_dask(client, spec: SweepSpec, todo, finished) -> None:
+@dataclass(frozen=True)
+class _Refused:
+    """A chunk's one-line ModelgenError, returned instead of raised: Dask retries a task that
+    raises, and bad input fails the same way every time."""
+
+    message: str
+
+
+def _chunk_task(spec: SweepSpec, start: int, stop: int):
+    """A chunk as a Dask task: its rows, or the ModelgenError that refused it."""
+    try:
+        return run_chunk(spec, start, stop)
+    except ModelgenError as err:
+        return _Refused(str(err))
+
+
+#: Retries of a chunk task that raises (a worker that dies is Dask's own rescheduling, up to
+#: ``distributed.scheduler.allowed-failures`` deaths).
+TASK_RETRIES = 2
+
+
+def _attempts(keys: list[str], retries: int):
+    """A scheduler-side function (a closure, so pickled by value: the scheduler need not
+    import modelgen) giving per task key how many workers died running it (the scheduler's
+    ``suspicious`` count) and how many of its ``retries`` on an exception it used."""
+
+    def attempts(dask_scheduler=None) -> dict[str, tuple[int, int]]:
+        out = {}
+        for key in keys:
+            ts = dask_scheduler.tasks.get(key)
+            if ts is not None:
+                left = getattr(ts, "retries", retries) or 0
+                out[key] = (int(getattr(ts, "suspicious", 0) or 0), retries - int(left))
+        return out
+
+    return attempts
+
+
+def _run_dask(client, spec: SweepSpec, todo, finished) -> dict[str, int]:
+    """Run the chunks ``todo`` as Dask tasks; the chunks that needed more than one attempt
+    (``"a-b"``: the extra attempts: a dead worker or a retried exception)."""
     from distributed import as_completed
 
     futures = {}
     for a, b in todo:
-        fut = client.submit(
-            run_chunk,
-            spec,
-            a,
-            b,
-            pure=False,
-            retries=2,
-            key=f"modelgen-sweep-{a}-{b}-{time.monotonic_ns()}",
-        )
+        fut = client.submit(_chunk_task, spec, a, b, pure=False, retries=TASK_RETRIES,
+                            key=f"modelgen-sweep-{a}-{b}-{time.monotonic_ns()}")  # fmt: skip
         futures[fut] = (a, b)
     try:
         for fut in as_completed(futures):
             a, b = futures[fut]
             try:
                 rows = fut.result()
-            except ModelgenError:
-                raise
-            except Exception as err:  # a task that failed on every retry
+            except Exception as err:  # a task that failed on every retry, or lost its worker
                 raise ModelgenError(
-                    f"chunk [{a}, {b}) failed: {type(err).__name__}: {err}"
+                    f"chunk [{a}, {b}) failed: {type(err).__name__}: {_one_line(err)}"
                 ) from None
+            if isinstance(rows, _Refused):
+                raise ModelgenError(rows.message)
             finished(a, b, rows)
+        found = client.run_on_scheduler(_attempts([f.key for f in futures], TASK_RETRIES))
+        return {f"{a}-{b}": sum(found[f.key]) for f, (a, b) in futures.items()
+                if sum(found.get(f.key, (0, 0)))}  # fmt: skip
     finally:
         for fut in futures:
             fut.release()
@@ -506,7 +543,8 @@ def _percentiles(values: np.ndarray) -> dict[str, float | None]:
 
 def metric_columns(rows: list[dict[str, Any]], campaign: Campaign) -> list[str]:
     """The metric columns of the rows (everything after the fixed and the varied ones)."""
-    fixed = {"sample", "skipped", "riccati", "t_end", *(v.column for v in campaign.variations)}
+    fixed = {"sample", "skipped", "riccati", "t_end", "event",
+             *(v.column for v in campaign.variations)}  # fmt: skip
     out: list[str] = []
     for r in rows:
         for k in r:
@@ -517,7 +555,9 @@ def metric_columns(rows: list[dict[str, Any]], campaign: Campaign) -> list[str]:
 
 def summary(result: CampaignResult) -> dict[str, Any]:
     """The summary of the issue: scenario, case, samples, completed, skipped by reason, metric
-    percentiles, runs by Riccati status, seconds, samples per second."""
+    percentiles, runs by Riccati status, seconds, samples per second; then the loop that ran
+    (:data:`LOOP`), the backend, the stopped runs by status and event (``"integration_failed:
+    w"``), the chunks that were retried and their extra attempts."""
     rows, c = result.rows, result.campaign
     ran = [r for r in rows if not r["skipped"]]
     ok = [r for r in ran if r["riccati"] == "ok"]
@@ -535,13 +575,25 @@ def summary(result: CampaignResult) -> dict[str, Any]:
         "riccati": dict(sorted(Counter(r["riccati"] for r in ran).items())),
         "seconds": result.seconds,
         "samples_per_second": len(ran) / result.seconds if result.seconds > 0 else None,
+        "loop": LOOP,
+        "backend": result.backend,
+        "events": dict(
+            sorted(
+                Counter(
+                    f"{r['riccati']}: {r['event']}" for r in ran if r["riccati"] != "ok"
+                ).items()
+            )
+        ),
+        "chunks_retried": len(result.retried),
+        "retries": sum(result.retried.values()),
     }
 
 
 def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> None:
     """The per-sample table as Parquet (the campaign's seed, variations and rules in its
     metadata) or CSV; columns: sample, the varied values (``param:NAME``, ``x0:NAME``),
-    skipped (reason or empty), riccati (run status or empty), t_end, the metrics."""
+    skipped (reason or empty), riccati (run status or empty), t_end, event (what stopped the
+    run: a block, a domain margin, a state entry; or empty), the metrics."""
     import pyarrow as pa
 
     c = result.campaign
@@ -551,11 +603,12 @@ def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> Non
         "skipped",
         "riccati",
         "t_end",
+        "event",
         *metric_columns(result.rows, c),
     ]
     data = {k: [r.get(k) for r in result.rows] for k in cols}
     for k in cols:
-        if k not in ("sample", "skipped", "riccati"):
+        if k not in ("sample", "skipped", "riccati", "event"):
             data[k] = [math.nan if v is None else float(v) for v in data[k]]
     meta = {
         "scenario": c.scenario.name,
@@ -563,6 +616,7 @@ def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> Non
         "seed": str(c.spec.seed),
         "variations": json.dumps({v.column: v.describe() for v in c.variations}),
         "rules": json.dumps(list(RULES)),
+        "loop": LOOP,
     }
     table = pa.table(data).replace_schema_metadata(meta)
     path = Path(path)
