@@ -1,9 +1,11 @@
-"""Benchmark: `modelgen sweep` campaigns on the C driver and numpy, plain loop and Dask.
+"""Benchmark: `modelgen sweep` campaigns on the generated loop, C and numpy, plain and Dask.
 
-    python bench/sweep.py [--json FILE] [--samples N] [--quick]
+    python bench/sweep.py [--json FILE] [--samples N] [--quick] [--only PART]
 
-The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon, RK4 at 2 ms,
-5000 steps per sample), x0 varied by ``p=+-0.5``, no chunk store (nothing is loaded).
+Every sample runs the case's generated loop (the driver's sampled-data method, compiled once
+per worker; numpy: the loop's numpy module, vectorised). The case of the first three parts is
+thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon, RK4 at 2 ms, 5000 steps
+per sample), x0 varied by ``p=+-0.5``, no chunk store (nothing is loaded).
 
 - target: ``--samples`` (default 10,000) runs on the C driver over a LocalCluster of 2
   single-threaded worker processes, wall time from starting the cluster to the last chunk
@@ -16,10 +18,17 @@ The case is thesis-3.5's well-posed RDE controller (``rde_stable``: 10 s horizon
   warm worker, for several chunk sizes; the extra time of Dask is fitted as a fixed cost per
   campaign plus ``overhead_per_task_ms`` per task, and the chunk size at which it stops
   mattering is the one whose per-task overhead is OVERHEAD_TOLERANCE of its compute time
-  (``per_task / (OVERHEAD_TOLERANCE * plain time per sample)``).
+  (``per_task / (OVERHEAD_TOLERANCE * plain time per sample)``);
+- per_core: for each campaign of PER_CORE, the runs per second per core of a campaign on one
+  warm worker (completed runs over its wall time) against the single-run C time (one nominal
+  run of the driver alone, CPU time, best of REPS, on that worker): ``ratio`` is the campaign's
+  rate over the bare driver's (1: the campaign costs nothing beyond the driver; the rest is
+  the metrics, the Python around each run and Dask). thesis-6.6 joins the list (its 60 s
+  sampled-data experiment, 10,000 runs) once the experiment loop runs sweeps.
 
 The machine is shared: each number is one run (the best of REPS for the overhead table).
-``--quick`` runs every part on small campaigns (20 runs, numpy 4, two chunk sizes): a smoke run.
+``--quick`` runs every part on small campaigns (20 runs, numpy 4, two chunk sizes, per_core 4
+runs each): a smoke run.
 """
 
 from __future__ import annotations
@@ -39,6 +48,11 @@ TARGET_S = 60.0
 OVERHEAD_TOLERANCE = 0.05
 REPS = 2
 CHUNKS = (5, 10, 25, 50, 125)
+#: The per-core campaigns: scenario, case and what varies (SweepSpec fields).
+PER_CORE = (
+    ("thesis-3.5", "rde_stable", {"vary_x0": ("p=+-0.5",)}),
+    ("thesis-5.7", "pdc", {"vary_disturbance": ("amplitude=+-50%",)}),
+)
 
 
 def _spec(samples: int, chunk: int, backend: str = "c") -> cp.SweepSpec:
@@ -137,6 +151,48 @@ def overhead(client, samples: int, chunk_sizes: tuple[int, ...] = CHUNKS) -> dic
     }
 
 
+def _single_run_s(spec: cp.SweepSpec) -> float:
+    """On a worker: the driver's CPU time for one nominal run of the spec's case (best of
+    REPS; the worker's compiled loop, as its chunks use it)."""
+    from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
+    from modelgen.verify.closed_loop import loop_initial_state, loop_parameters
+    from modelgen.verify.sweep.batch import sample_steps
+
+    runner = cp._context(cp.resolve(spec))
+    setup, case = runner.setup, runner.case
+    dt, _, ks = sample_steps(setup)
+    p, z0 = loop_parameters(setup, case), loop_initial_state(setup, case)
+    best = float("inf")
+    for _ in range(REPS + 1):  # the first one warms the caches
+        t0 = time.process_time()
+        runner.engine.simulate(p, z0, ks * dt, method="sampled", dt=dt,
+                               tableau=DEFAULT_INTEGRATOR)  # fmt: skip
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def per_core(client, samples: int) -> dict:
+    """Runs per second per core of each PER_CORE campaign on one warm worker, against the
+    single-run C time on that worker."""
+    out = {}
+    for scenario, case, vary in PER_CORE:
+        spec = cp.SweepSpec(scenario, case, samples, chunk=max(1, samples // 4), backend="c",
+                            **vary)  # fmt: skip
+        _timed(cp.SweepSpec(scenario, case, 2, chunk=1, backend="c", **vary), client)  # warm
+        single = client.submit(_single_run_s, spec, pure=False).result()
+        seconds, res = _timed(spec, client)
+        rate = cp.summary(res)["completed"] / seconds
+        out[f"{scenario}/{case}"] = {
+            "samples": samples,
+            "status": cp.summary(res)["riccati"],
+            "single_run_c_s": single,
+            "single_run_c_runs_per_s": 1.0 / single,
+            "runs_per_s_per_core": rate,
+            "ratio": rate * single,
+        }
+    return out
+
+
 def run(parts: set[str], quick: bool, samples: int) -> dict:
     """The parts asked for, on two clusters: 2 workers (the cold target, then its warm rate)
     and 1 worker (the warm rates of C and numpy, the overhead table)."""
@@ -153,7 +209,7 @@ def run(parts: set[str], quick: bool, samples: int) -> dict:
         finally:
             client.close()
             cluster.close()
-    if parts & {"rates", "overhead"}:
+    if parts & {"rates", "overhead", "per_core"}:
         cluster, client = _cluster(1)
         try:
             if "rates" in parts:
@@ -163,6 +219,8 @@ def run(parts: set[str], quick: bool, samples: int) -> dict:
                 result["overhead"] = (
                     overhead(client, 10, CHUNKS[:2]) if quick else overhead(client, 250)
                 )
+            if "per_core" in parts:
+                result["per_core"] = per_core(client, 4 if quick else 200)
         finally:
             client.close()
             cluster.close()
@@ -176,10 +234,13 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=10_000)
     ap.add_argument("--quick", action="store_true", help="small campaigns (a smoke run)")
     ap.add_argument(
-        "--only", choices=("target", "rates", "overhead"), default=None, help="run one part"
+        "--only",
+        choices=("target", "rates", "overhead", "per_core"),
+        default=None,
+        help="run one part",
     )
     args = ap.parse_args()
-    parts = {"target", "rates", "overhead"} if args.only is None else {args.only}
+    parts = {"target", "rates", "overhead", "per_core"} if args.only is None else {args.only}
     result = run(parts, args.quick, args.samples)
     result["quick"] = args.quick
     text = json.dumps(result, indent=2)
@@ -192,6 +253,13 @@ def main() -> None:
             f"target: {t['samples']} runs in {t['wall_s']:.1f} s (cluster start "
             f"{t['cluster_start_s']:.1f} s) < {TARGET_S:.0f} s: "
             f"{'met' if t['met'] else 'NOT MET'}",
+            file=sys.stderr,
+        )
+    for name, r in result.get("per_core", {}).items():
+        print(
+            f"{name}: {r['runs_per_s_per_core']:.0f} runs/s/core in a campaign against "
+            f"{r['single_run_c_runs_per_s']:.0f} for the driver alone (one run on C: "
+            f"{1e3 * r['single_run_c_s']:.2f} ms): ratio {r['ratio']:.2f}",
             file=sys.stderr,
         )
 

@@ -216,6 +216,24 @@ def _same(c_rows, np_rows, rel=1e-12):
                 assert a[k] == pytest.approx(b[k], rel=rel, abs=0), k
 
 
+@pytest.mark.parametrize("shape", [(1, 4), (2, 3), (3, 1), (3, 2), (2, 2), (3, 4)])
+def test_the_gain_norm_is_the_spectral_norm_and_inf_when_not_finite(shape):
+    from modelgen.verify.sweep.batch import Sampled, _gain_norms
+
+    m = shape[0]
+    K = np.random.default_rng(1).normal(size=(5, 4, *shape))
+    K[2, 1, 0, 0] = np.nan
+    K[3, 3, -1, -1] = np.inf
+    flat = K.reshape(5, 4, -1)
+    s = Sampled(np.zeros(5), np.zeros((5, 4, 1)), np.zeros((5, 4, 1)), np.zeros((5, 4, m)),
+                flat, np.zeros(4, dtype=np.int8), np.zeros(4))  # fmt: skip
+    kn = _gain_norms(s, m)
+    want = np.array([[np.linalg.norm(k, 2) if np.all(np.isfinite(k)) else np.inf for k in row]
+                     for row in K])  # fmt: skip
+    assert kn[2, 1] == kn[3, 3] == np.inf
+    np.testing.assert_allclose(kn, want, rtol=1e-13)
+
+
 @pytest.mark.parametrize("name", [CASE, "rde_as_printed"])
 def test_the_c_driver_gives_the_numpy_loops_numbers(designed, name):
     require_compiler("gcc")

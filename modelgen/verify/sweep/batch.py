@@ -203,19 +203,40 @@ def load_runner(setup: ScenarioSetup, case: ControllerCase, backend: str) -> Loo
     return LoopRunner(setup, case, backend, engine, tmp)
 
 
+def _dot(K: np.ndarray, i: int, j: int) -> np.ndarray:
+    """Row i of each matrix K (..., r, c) times its row j (numpy's reductions over an axis of
+    two or three entries cost more than the products themselves)."""
+    out = K[..., i, 0] * K[..., j, 0]
+    for k in range(1, K.shape[-1]):
+        out = out + K[..., i, k] * K[..., j, k]
+    return out
+
+
+def _largest_gram_eigenvalue(K: np.ndarray) -> np.ndarray:
+    """lambda_max of the smaller Gram matrix of each matrix K (..., r, c): ||K||_2 squared. A
+    1 x 1 or 2 x 2 Gram matrix in closed form (eigvalsh of a hundred thousand 2 x 2 matrices
+    cost a campaign more than its C runs); larger ones by eigvalsh (ten times faster than the
+    SVD behind np.linalg.norm(K, 2))."""
+    rows = K if K.shape[-2] <= K.shape[-1] else np.swapaxes(K, -1, -2)
+    if rows.shape[-2] == 1:
+        return _dot(rows, 0, 0)
+    if rows.shape[-2] == 2:
+        a, d, b = _dot(rows, 0, 0), _dot(rows, 1, 1), _dot(rows, 0, 1)
+        return 0.5 * (a + d) + np.hypot(0.5 * (a - d), b)
+    return np.linalg.eigvalsh(rows @ np.swapaxes(rows, -1, -2))[..., -1]
+
+
 def _gain_norms(s: Sampled, m: int) -> np.ndarray:
     """||K||_2 per sample time and run (inf when not finite; zeros without a gain)."""
     if s.K is None:
         return np.zeros(s.x.shape[:2])
     Km = s.K.reshape(s.K.shape[:-1] + (m, -1)) if s.K.shape[-1] % m == 0 else s.K[..., None, :]
-    fin = np.all(np.isfinite(Km), axis=(-2, -1))
-    kn = np.full(fin.shape, np.inf)
-    if fin.any():
-        # ||K||_2 = sqrt(lambda_max) of the smaller Gram matrix: eigvalsh of m x m
-        # matrices is ten times faster than the SVD behind np.linalg.norm(K, 2)
-        G = Km[fin]
-        G = G @ np.swapaxes(G, -1, -2) if G.shape[-2] <= G.shape[-1] else np.swapaxes(G, -1, -2) @ G
-        kn[fin] = np.sqrt(np.maximum(np.linalg.eigvalsh(G)[..., -1], 0.0))
+    fin = np.all(np.isfinite(s.K), axis=-1)
+    if Km.shape[-2] > 2 and Km.shape[-1] > 2:  # eigvalsh refuses non-finite matrices
+        Km = np.where(fin[..., None, None], Km, 0.0)
+    with np.errstate(invalid="ignore", over="ignore"):
+        kn = np.sqrt(np.maximum(_largest_gram_eigenvalue(Km), 0.0))
+    kn[~fin] = np.inf
     return kn
 
 
