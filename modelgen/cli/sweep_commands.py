@@ -172,6 +172,13 @@ def _writable(option: str, path: str | Path | None) -> None:
     help="the case's generated loop on its compiled C driver, on its numpy module "
     "(vectorised), or C when a compiler is found (numpy otherwise)",
 )
+@click.option(
+    "--plugin",
+    "plugins",
+    multiple=True,
+    metavar="FILE.py",
+    help="load a plug-in file defining case kinds (as modelgen verify --plugin); repeatable",
+)
 @click.option("--force", is_flag=True, help="allow more than 100000 samples")
 def sweep(
     scenario,
@@ -191,6 +198,7 @@ def sweep(
     connect_timeout,
     store,
     backend,
+    plugins,
     force,
 ) -> None:
     """Monte-Carlo closed loops of one scenario case on the generated code.
@@ -243,6 +251,7 @@ def sweep(
         force,
         backend,
         tuple(vary_disturbance),
+        tuple(str(Path(f).resolve()) for f in plugins),
     )
     spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -419,6 +420,23 @@ def test_a_scenario_with_an_experiment_is_refused_by_name_before_anything_runs(t
     assert r.exit_code == 1 and len(lines) == 1, r.output
     assert "thesis-6.6" in lines[0] and "experiment loop" in lines[0]
     assert not (tmp_path / "store").exists()
+
+
+def test_a_plugin_case_sweeps_on_the_c_driver_reading_the_plant_output_too(tmp_path):
+    # the plug-in recipe's toy: a model with parameters, d(t) and r(t) functions of t, a state
+    # block; its second case reads the measured output y = h(x) (= x here): the same numbers
+    toy = Path(__file__).parent / "toy"
+    out = {}
+    for case in ("pd", "pd_output"):
+        args = ["sweep", str(toy / "toy-pd.toml"), "--plugin", str(toy / "filtered_pd.py"),
+                "--case", case, "--samples", "3", "--vary-disturbance", "amplitude=+-50%",
+                "--vary-x0", "x=+-0.1", "--workers", "0", "--backend", "c", "--store",
+                str(tmp_path / "store"), "--json", str(tmp_path / f"{case}.json")]  # fmt: skip
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 0, r.output
+        out[case] = json.loads((tmp_path / f"{case}.json").read_text())
+        assert out[case]["riccati"] == {"ok": 3} and out[case]["backend"].startswith("c (")
+    assert out["pd"]["metrics"] == out["pd_output"]["metrics"]
 
 
 # A controller kind reading the reference's third derivative: thesis-3.5's reference is an ODE,

@@ -106,6 +106,7 @@ class SweepSpec:
     force: bool = False
     backend: str = "auto"  # "auto", "c" or "numpy"; see choose_backend
     vary_disturbance: tuple[str, ...] = ()
+    plugins: tuple[str, ...] = ()  # plug-in files defining case kinds (absolute paths)
 
 
 @dataclass(frozen=True)
@@ -155,6 +156,7 @@ def resolve(spec: SweepSpec) -> Campaign:
         raise ModelgenError(f"--backend must be one of {', '.join(BACKENDS)}, got {spec.backend!r}")
     if spec.seed < 0:
         raise ModelgenError(f"--seed must be >= 0, got {spec.seed}")
+    plugins = _load_plugins(spec.plugins)
     sc = load_scenario(spec.scenario)
     if sc.section("experiment"):
         raise ModelgenError(
@@ -193,6 +195,7 @@ def resolve(spec: SweepSpec) -> Campaign:
         "backend": spec.backend,
         "loop": LOOP,
         "rows": 2,  # the rows' format: 2 has the event column
+        **({"plugins": plugins} if plugins else {}),
     }
     key = hashlib.sha256(json.dumps(ident, sort_keys=True).encode()).hexdigest()[:16]
     return Campaign(
@@ -206,6 +209,24 @@ def resolve(spec: SweepSpec) -> Campaign:
         key,
         digest,
     )
+
+
+_PLUGINS: dict[str, str] = {}
+
+
+def _load_plugins(paths: tuple[str, ...]) -> list[str]:
+    """Load each plug-in file once per process (every worker resolves the spec); the
+    content hashes of the files, for the campaign key."""
+    from modelgen.controllers.registry import load_plugin
+
+    digests = []
+    for path in paths:
+        key = str(Path(path).resolve())
+        if key not in _PLUGINS:
+            load_plugin(key)
+            _PLUGINS[key] = hashlib.sha256(Path(key).read_bytes()).hexdigest()
+        digests.append(_PLUGINS[key])
+    return digests
 
 
 def _disturbance_variation(text: str, scenario) -> Variation:
