@@ -23,8 +23,9 @@ per sample), x0 varied by ``p=+-0.5``, no chunk store (nothing is loaded).
   warm worker (completed runs over its wall time) against the single-run C time (one nominal
   run of the driver alone, CPU time, best of REPS, on that worker): ``ratio`` is the campaign's
   rate over the bare driver's (1: the campaign costs nothing beyond the driver; the rest is
-  the metrics, the Python around each run and Dask). thesis-6.6 joins the list (its 60 s
-  sampled-data experiment, 10,000 runs) once the experiment loop runs sweeps.
+  the metrics, the Python around each run and Dask); the same by the worker's CPU time
+  (``runs_per_cpu_s``, ``ratio_cpu``: what a free core would do). thesis-6.6 joins the list
+  (its 60 s sampled-data experiment, 10,000 runs) once the experiment loop runs sweeps.
 
 The machine is shared: each number is one run (the best of REPS for the overhead table).
 ``--quick`` runs every part on small campaigns (20 runs, numpy 4, two chunk sizes, per_core 4
@@ -171,17 +172,26 @@ def _single_run_s(spec: cp.SweepSpec) -> float:
     return best
 
 
+def _cpu_s() -> float:
+    """On a worker: its process's CPU time so far."""
+    return time.process_time()
+
+
 def per_core(client, samples: int) -> dict:
     """Runs per second per core of each PER_CORE campaign on one warm worker, against the
-    single-run C time on that worker."""
+    single-run C time on that worker: by wall time (what a user waits for; on a shared machine
+    the worker gets less than a core) and by the worker process's CPU time (``per_cpu_s``)."""
     out = {}
     for scenario, case, vary in PER_CORE:
         spec = cp.SweepSpec(scenario, case, samples, chunk=max(1, samples // 4), backend="c",
                             **vary)  # fmt: skip
         _timed(cp.SweepSpec(scenario, case, 2, chunk=1, backend="c", **vary), client)  # warm
         single = client.submit(_single_run_s, spec, pure=False).result()
+        before = sum(client.run(_cpu_s).values())
         seconds, res = _timed(spec, client)
-        rate = cp.summary(res)["completed"] / seconds
+        cpu = sum(client.run(_cpu_s).values()) - before
+        done = cp.summary(res)["completed"]
+        rate = done / seconds
         out[f"{scenario}/{case}"] = {
             "samples": samples,
             "status": cp.summary(res)["riccati"],
@@ -189,6 +199,8 @@ def per_core(client, samples: int) -> dict:
             "single_run_c_runs_per_s": 1.0 / single,
             "runs_per_s_per_core": rate,
             "ratio": rate * single,
+            "runs_per_cpu_s": done / cpu,
+            "ratio_cpu": done / cpu * single,
         }
     return out
 
@@ -259,7 +271,9 @@ def main() -> None:
         print(
             f"{name}: {r['runs_per_s_per_core']:.0f} runs/s/core in a campaign against "
             f"{r['single_run_c_runs_per_s']:.0f} for the driver alone (one run on C: "
-            f"{1e3 * r['single_run_c_s']:.2f} ms): ratio {r['ratio']:.2f}",
+            f"{1e3 * r['single_run_c_s']:.2f} ms): ratio {r['ratio']:.2f} "
+            f"({r['runs_per_cpu_s']:.0f} runs per CPU second of the worker: "
+            f"{r['ratio_cpu']:.2f})",
             file=sys.stderr,
         )
 

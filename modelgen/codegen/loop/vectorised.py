@@ -87,7 +87,9 @@ class NumpyLoop:
             for n, v in zip(self.names, vals, strict=True)
         }
 
-    def classify(self, t: float, z: np.ndarray, p: np.ndarray | None):
+    def classify(
+        self, t: float, z: np.ndarray, p: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The driver's event at (t, z) per row: (status codes, index), 0 where none."""
         status, index = np.zeros(len(z), dtype=int), np.zeros(len(z), dtype=int)
 

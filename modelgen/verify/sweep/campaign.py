@@ -70,8 +70,8 @@ MAX_SAMPLES = 100_000
 #: Samples per chunk (one Dask task) unless ``--chunk`` says otherwise.
 DEFAULT_CHUNK = 250
 
-#: The execution backends: the compiled C driver, the vectorised numpy loop, or the first
-#: that works here (C when a compiler is found and the scenario allows it).
+#: The execution backends of the generated loop: its compiled C driver, its numpy module
+#: (vectorised), or the first that works here (C when a compiler is found).
 BACKENDS = ("auto", "c", "numpy")
 
 #: The loop every sample runs (the summary's ``loop``): the case's closed loop generated once
@@ -162,7 +162,7 @@ def resolve(spec: SweepSpec) -> Campaign:
         raise ModelgenError(
             f"{sc.name}: the scenario has an [experiment] section: its cases need the "
             "sampled-data experiment loop (instruments, link delay, thruster chain), which "
-            f"sweeps do not run yet; the generic loop ({LOOP}) would ignore them"
+            "modelgen sweep does not run yet; the generic loop would leave those parts out"
         )
     case = sc.case(spec.case)
     model = sc.model()
@@ -545,8 +545,8 @@ def _run_dask(client, spec: SweepSpec, todo, finished) -> dict[str, int]:
                 raise ModelgenError(rows.message)
             finished(a, b, rows)
         found = client.run_on_scheduler(_attempts([f.key for f in futures], TASK_RETRIES))
-        return {f"{a}-{b}": sum(found[f.key]) for f, (a, b) in futures.items()
-                if sum(found.get(f.key, (0, 0)))}  # fmt: skip
+        extra = {f"{a}-{b}": sum(found.get(f.key, (0, 0))) for f, (a, b) in futures.items()}
+        return {chunk: n for chunk, n in extra.items() if n}
     finally:
         for fut in futures:
             fut.release()
@@ -598,16 +598,16 @@ def summary(result: CampaignResult) -> dict[str, Any]:
         "samples_per_second": len(ran) / result.seconds if result.seconds > 0 else None,
         "loop": LOOP,
         "backend": result.backend,
-        "events": dict(
-            sorted(
-                Counter(
-                    f"{r['riccati']}: {r['event']}" for r in ran if r["riccati"] != "ok"
-                ).items()
-            )
-        ),
+        "events": _events(ran),
         "chunks_retried": len(result.retried),
         "retries": sum(result.retried.values()),
     }
+
+
+def _events(ran: list[dict[str, Any]]) -> dict[str, int]:
+    """The samples that stopped, by status and what stopped them: ``"left_domain: m[0]"``."""
+    stopped = Counter(f"{r['riccati']}: {r['event']}" for r in ran if r["riccati"] != "ok")
+    return dict(sorted(stopped.items()))
 
 
 def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> None:
