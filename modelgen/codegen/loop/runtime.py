@@ -23,7 +23,7 @@ from modelgen.codegen.loop.wiring import LoopFunctions
 from modelgen.errors import ModelgenError
 
 __all__ = ["METHODS", "STATUS_NAMES", "EVENT_STATUSES", "LoopRun", "BatchRun", "CompiledLoop",
-           "compile_loop", "event_what", "grid_steps"]  # fmt: skip
+           "compile_loop", "empty_batch", "event_what", "grid_steps"]  # fmt: skip
 
 #: The driver's methods by name (``<module>_sim_options_t.method``).
 METHODS = {"euler": 0, "heun": 1, "rk4": 2, "dopri5": 10, "rosenbrock": 11, "sampled": 20}
