@@ -410,16 +410,17 @@ def test_the_report_draws_its_four_plots_and_tabulates_the_summary(short, tmp_pa
     assert "| iae | " in md and f"{p50:.4g}" in md.split("| iae |")[1].split("\n")[0]
 
 
-def test_a_scenario_with_an_experiment_is_refused_by_name_before_anything_runs(tmp_path):
-    # thesis-6.6's cases need the sampled-data experiment loop (instruments, link delay, T100
-    # chain): sweeping them as the generic loop would silently ignore all of it
+def test_a_scenario_with_an_experiment_is_swept_as_its_experiment_and_says_so(tmp_path):
+    # thesis-6.6's cases are a sampled-data experiment (instruments, link delay, T100 chain):
+    # swept as the generic loop they would silently lose all of it; the summary names the loop
     args = ["sweep", "thesis-6.6", "--case", "pd_2d", "--samples", "2", "--vary-x0", "x=+-0.1",
-            "--workers", "0", "--store", str(tmp_path / "store")]  # fmt: skip
+            "--workers", "0", "--store", str(tmp_path / "store"),
+            "--json", str(tmp_path / "s.json")]  # fmt: skip
     r = CliRunner().invoke(main, args)
-    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("modelgen: error")]
-    assert r.exit_code == 1 and len(lines) == 1, r.output
-    assert "thesis-6.6" in lines[0] and "experiment loop" in lines[0]
-    assert not (tmp_path / "store").exists()
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "s.json").read_text())
+    assert summary["loop"] == cp.EXPERIMENT_LOOP != cp.LOOP
+    assert summary["completed"] == 2
 
 
 def test_a_plugin_case_sweeps_on_the_c_driver_reading_the_plant_output_too(tmp_path):
