@@ -1,6 +1,6 @@
 """The driver's sampled-data method on a loop's numpy module, vectorised over a batch of runs.
 
-:class:`NumpyLoop` runs ``<module>_SIM_SAMPLED`` of ``templates/c/loop_driver.c.jinja`` for
+:class:`NumpySampledLoop` runs ``<module>_SIM_SAMPLED`` of ``templates/c/loop_driver.c.jinja`` for
 machines without a C compiler, on the loop module's generated numpy functions (vectorised over
 leading axes), every run of a batch in one array. Step for step it is the C's arithmetic:
 
@@ -31,7 +31,7 @@ from modelgen.codegen.loop.runtime import BatchRun, empty_batch, event_what, gri
 from modelgen.codegen.loop.wiring import DOMAIN_ROLE, LoopBlock, LoopFunctions
 from modelgen.errors import ModelgenError
 
-__all__ = ["NumpyLoop", "load_numpy_loop"]
+__all__ = ["NumpySampledLoop", "load_numpy_loop"]
 
 # the driver's status codes (templates/c/loop_driver.h.jinja)
 _LOST, _ESCAPE, _DOMAIN, _NON_FINITE, _SINGULAR = 1, 2, 3, 4, 7
@@ -40,7 +40,7 @@ _C4 = (0.0, 0.5, 0.5, 1.0)
 _B4 = (1.0 / 6.0, 1.0 / 3.0, 1.0 / 3.0, 1.0 / 6.0)
 
 
-def load_numpy_loop(files: dict[str, str], module: str, loop: LoopFunctions) -> NumpyLoop:
+def load_numpy_loop(files: dict[str, str], module: str, loop: LoopFunctions) -> NumpySampledLoop:
     """Import the numpy module of a rendered loop module (``render_loop(...).files``)."""
     from modelgen.codegen.backends.numpy import load_numpy_module
 
@@ -50,7 +50,7 @@ def load_numpy_loop(files: dict[str, str], module: str, loop: LoopFunctions) -> 
     with tempfile.TemporaryDirectory(prefix="modelgen-loop-") as tmp:
         path = Path(tmp) / f"{module}.py"
         path.write_text(text)
-        return NumpyLoop(load_numpy_module(path), loop)
+        return NumpySampledLoop(load_numpy_module(path), loop)
 
 
 def _unpack(packed: np.ndarray, n: int) -> np.ndarray:
@@ -62,7 +62,7 @@ def _unpack(packed: np.ndarray, n: int) -> np.ndarray:
     return full
 
 
-class NumpyLoop:
+class NumpySampledLoop:
     """A loop module's numpy functions and the sampled-data loop on them (see the module)."""
 
     def __init__(self, module, loop: LoopFunctions) -> None:

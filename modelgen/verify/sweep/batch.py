@@ -6,7 +6,7 @@ controller's state blocks stepped with the build's tableau (:data:`~modelgen.cod
 integrators.DEFAULT_INTEGRATOR`, as the generated ``*_step``), the plant and the reference by
 one classic RK4 step with u held, the monitor after every step (``templates/c/
 loop_driver.h.jinja``, ``SIM_SAMPLED``). The C runs it in the compiled driver, one call per
-sample; without a compiler :class:`~modelgen.codegen.loop.vectorised.NumpyLoop` runs the same
+sample; without a compiler :class:`~modelgen.codegen.loop.vectorised.NumpySampledLoop` runs the same
 arithmetic on the loop's numpy module, vectorised over the batch.
 
 This differs from the verifier's code-level closed loop (one RK4 over plant and controller
@@ -130,7 +130,7 @@ class Sampled:
 class LoopRunner:
     """One case's generated loop as a sweep runs it: ``engine`` is the compiled driver
     (:class:`~modelgen.codegen.loop.runtime.CompiledLoop`) or the numpy loop
-    (:class:`~modelgen.codegen.loop.vectorised.NumpyLoop`); ``workdir`` keeps the compiled
+    (:class:`~modelgen.codegen.loop.vectorised.NumpySampledLoop`); ``workdir`` keeps the compiled
     library's folder alive as long as the runner."""
 
     setup: ScenarioSetup
