@@ -88,6 +88,8 @@ __all__ = [
     "DRIVER_METHODS",
     "simulate_driver",
     "cvodes_trajectory",
+    "cvodes_reference",
+    "CVODES_STARTS",
 ]
 
 
@@ -950,8 +952,9 @@ def simulate_driver(setup: ScenarioSetup, case: ControllerCase, backend: CLoop) 
 def cvodes_trajectory(backend: ReferenceLoop, z0: np.ndarray, t_out: np.ndarray,
                       rtol: float, atol: float) -> Trajectory:  # fmt: skip
     """The symbolic loop integrated by CasADi's CVODES (BDF, its own step control and Newton
-    solver on the SX graph: no code of modelgen's) at the sample times ``t_out``; a CVODES
-    failure ends the trajectory at the last time it reached, status ``integration_failed``."""
+    solver on the SX graph: no code of modelgen's) at the sample times ``t_out``; a failure
+    is status ``integration_failed`` with CVODES's message (the samples before it are lost:
+    :func:`cvodes_reference` starts later instead)."""
     import casadi as ca
 
     f = backend._rhs_fn
@@ -959,13 +962,37 @@ def cvodes_trajectory(backend: ReferenceLoop, z0: np.ndarray, t_out: np.ndarray,
     z = ca.SX.sym("z", backend.loop.layout.n_z)
     ode = {"t": t, "x": z, "ode": f(*backend._args(t, z))}
     grid = [float(v) for v in t_out[1:]]
-    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10**8, "error_on_fail": False}
+    opts = {"abstol": atol, "reltol": rtol, "max_num_steps": 10**8}
     integ = ca.integrator("cvodes_loop", "cvodes", ode, float(t_out[0]), grid, opts)
-    res = integ(x0=np.asarray(z0, dtype=float))
+    try:
+        res = integ(x0=np.asarray(z0, dtype=float))
+    except RuntimeError as err:
+        why = str(err).strip().splitlines()[-1]
+        return Trajectory(np.asarray(t_out)[:1], np.asarray(z0, dtype=float)[None, :],
+                          "integration_failed", method="CVODES (CasADi)", message=why)
     zs = np.vstack([np.asarray(z0, dtype=float)[None, :], np.array(res["xf"]).T])
-    ok = integ.stats().get("success", True)
     fin = np.all(np.isfinite(zs), axis=1)
-    last = len(zs) if ok and fin.all() else int(np.argmin(fin)) if not fin.all() else len(zs)
-    status = "ok" if ok and fin.all() else "integration_failed"
-    return Trajectory(np.asarray(t_out)[:last], zs[:last], status, method="CVODES (CasADi)",
-                      message=str(integ.stats().get("return_status", "")))  # fmt: skip
+    last = len(zs) if fin.all() else int(np.argmin(fin))
+    status = "ok" if fin.all() else "integration_failed"
+    return Trajectory(np.asarray(t_out)[:last], zs[:last], status, method="CVODES (CasADi)")
+
+
+#: The samples of a generated run a CVODES reference may start from, in order: where its
+#: Jacobian is not finite at the start (a super-twisting differentiator started on its
+#: measurement: d/de sqrt|e| at e = 0), it starts from the run's state a little later.
+CVODES_STARTS = (0, 1, 2, 5, 10, 20, 50)
+
+
+def cvodes_reference(backend: ReferenceLoop, run: Trajectory, rtol: float, atol: float
+                     ) -> tuple[Trajectory, int]:  # fmt: skip
+    """CVODES on the symbolic loop over the samples of the generated ``run``, from the first
+    of :data:`CVODES_STARTS` at which it integrates to the end: the trajectory and that
+    sample's index (0: from the run's initial state)."""
+    ref = None
+    for k in CVODES_STARTS:
+        if k >= len(run.t) - 1:
+            break
+        ref = cvodes_trajectory(backend, run.z[k], run.t[k:], rtol, atol)
+        if ref.status == "ok":
+            return ref, k
+    return ref, 0

@@ -226,43 +226,41 @@ def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Chec
 
 
 def _reference_check(env, setup, case, bk: dict, traj) -> Check:
-    """A driver method's run against CVODES on the symbolic loop, over the run."""
+    """A driver method's run against CVODES on the symbolic loop, over the run (from a later
+    sample where CVODES cannot start: :data:`~modelgen.verify.closed_loop.CVODES_STARTS`)."""
     sc = setup.scenario
     tol = sc.section("checks")["reference_deviation_tol"]
     sim = sc.section("simulation")
-    z0 = cl.loop_initial_state(setup, case)
     ends = traj.t[-1] if traj.status != "ok" else sc.horizon
-    grid = traj.t  # an early stop's last row is the event's time: CVODES goes there too
-    if len(grid) < 2:
-        return env.check(
-            f"{case.name}/codegen_driver_vs_cvodes",
-            f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop",
-            traj.status != "ok",
-            f"the run stopped at t = {ends:.4g} s ({traj.status}) before a second sample: "
-            "nothing to integrate",
-        )
-    ref = cl.cvodes_trajectory(bk["reference"], z0, grid, rtol=sim["rtol"] * 1e-4,
-                               atol=sim["atol"] * 1e-2)  # fmt: skip
-    k = min(len(ref.t), len(grid))
-    za, zb = traj.z[:k], ref.z[:k]
+    cid = f"{case.name}/codegen_driver_vs_cvodes"
+    title = f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop"
+    if len(traj.t) < 2:  # an early stop's last row is the event's time: CVODES goes there too
+        return env.check(cid, title, traj.status != "ok",
+                         f"the run stopped at t = {ends:.4g} s ({traj.status}) before a second "
+                         "sample: nothing to integrate")  # fmt: skip
+    rtol, atol = sim["rtol"] * 1e-4, sim["atol"] * 1e-2
+    ref, start = cl.cvodes_reference(bk["reference"], traj, rtol, atol)
+    if ref.status != "ok":
+        return env.check(cid, title, False, f"CVODES (rtol {rtol:g}) could not integrate the "
+                         f"symbolic loop from any of samples {cl.CVODES_STARTS}: {ref.message}")
+    za, zb = traj.z[start : start + len(ref.t)], ref.z
     scale = np.maximum(1.0, np.abs(zb).max(axis=1))
-    dev = float(np.max(np.abs(za - zb).max(axis=1) / scale)) if k else np.inf
+    dev = float(np.max(np.abs(za - zb).max(axis=1) / scale))
     ok, extra = dev <= tol, ""
     growth = _growth(setup, ref)
     if not ok and growth > DIVERGENCE_FACTOR:
         local = _pointwise(bk["c"], bk["reference"], ref)
         ok = local <= sc.section("checks")["codegen_deviation_tol"]
-        extra = (
-            f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "
-            f"of the CVODES run the generated right-hand side agrees to {local:.2e}"
-        )
-    reached = f"t = {ref.t[k - 1]:.4g} s" if k else "nothing"
+        extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "
+                 f"of the CVODES run the generated right-hand side agrees to {local:.2e}")
+    began = ("from the initial state" if start == 0 else
+             f"from the run's state at t = {traj.t[start]:.4g} s (sample {start}: CVODES "
+             "cannot start before, its Jacobian is not finite there)")  # fmt: skip
     return env.check(
-        f"{case.name}/codegen_driver_vs_cvodes",
-        f"{case.name} closed loop, generated driver vs CVODES on the symbolic loop", ok,
-        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {k} samples up to "
-        f"{reached} of {ends:.4g} s; the generated {sim['method']} at rtol {sim['rtol']:g} "
-        f"against CVODES at rtol {sim['rtol'] * 1e-4:g} (CVODES: {ref.status}){extra}",
+        cid, title, ok,
+        f"max relative state deviation {dev:.2e} (tolerance {tol:.0e}) over {len(ref.t)} "
+        f"samples {began} to t = {ref.t[-1]:.4g} s of {ends:.4g} s; the generated "
+        f"{sim['method']} at rtol {sim['rtol']:g} against CVODES at rtol {rtol:g}{extra}",
     )  # fmt: skip
 
 
