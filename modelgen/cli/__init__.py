@@ -3,6 +3,7 @@
 from modelgen.cli import (  # noqa: F401
     analysis_commands,
     build_commands,
+    fuzz_commands,
     model_commands,
     sweep_commands,
     verify_commands,
