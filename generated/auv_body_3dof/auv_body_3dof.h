@@ -5,10 +5,11 @@
  *
  * Storage: vectors are contiguous; matrices are row-major (element (i, j) at [i*cols + j]);
  * symmetric matrices are packed upper triangles, row by row.
- * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if it
- * hit a singularity: a computed output entry is NaN or infinite (detected as a non-finite sum
- * of the computed entries, so entries near the largest real also report 1). Defining
- * MODELGEN_NO_STATUS_CHECK when compiling the source removes the check (always returns 0).
+ * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if a
+ * computed output entry is NaN or infinite: a singularity, an overflow or a non-finite input
+ * (detected as a non-finite sum of the computed entries, so entries near the largest real also
+ * report 1); status 0 means every output entry is finite. Defining MODELGEN_NO_STATUS_CHECK
+ * when compiling the source removes the check (always returns 0).
  */
 #ifndef AUV_BODY_3DOF_H
 #define AUV_BODY_3DOF_H

@@ -15,8 +15,19 @@ int auv_body_3dof_output_rhs(
 {
     /* 4 operations after CSE (2 add, 2 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     xdot[0] = u[0] + d[0] + x[1]*x[2];
+    auv_body_3dof_output_real check_sum_ = xdot[0];
     xdot[1] = -x[0]*x[2];
+    check_sum_ += xdot[1];
     xdot[2] = u[1];
+    check_sum_ += xdot[2];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -31,13 +42,25 @@ int auv_body_3dof_output_rhs_jac_x(
     (void)d;
     jac[0] = 0.0;
     jac[1] = x[2];
+    auv_body_3dof_output_real check_sum_ = jac[1];
     jac[2] = x[1];
+    check_sum_ += jac[2];
     jac[3] = -x[2];
+    check_sum_ += jac[3];
     jac[4] = 0.0;
     jac[5] = -x[0];
+    check_sum_ += jac[5];
     jac[6] = 0.0;
     jac[7] = 0.0;
     jac[8] = 0.0;
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -70,6 +93,16 @@ int auv_body_3dof_output_output(
     (void)u;
     (void)d;
     y[0] = x[1];
+    auv_body_3dof_output_real check_sum_ = y[0];
     y[1] = x[2];
+    check_sum_ += y[1];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }

@@ -118,7 +118,7 @@ int auv_earth_4dof_prepare(
     prm->k[34] = t22;
     check_sum_ += prm->k[34];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -155,13 +155,29 @@ int auv_earth_4dof_rhs(
     const auv_earth_4dof_real t16 = prm->k[19] + prm->k[20];
     const auv_earth_4dof_real t17 = prm->k[18] + prm->k[21];
     xdot[0] = x[4];
+    auv_earth_4dof_real check_sum_ = xdot[0];
     xdot[1] = x[5];
+    check_sum_ += xdot[1];
     xdot[2] = x[6];
+    check_sum_ += xdot[2];
     xdot[3] = x[7];
+    check_sum_ += xdot[3];
     xdot[4] = t10*t2 + x[4]*(prm->k[0]*t3 + prm->k[1]*t4 + t6*(t11 + t12)) + x[5]*(t9 - x[7] + t11*t7 + t13*t8) + prm->k[10]*t1*d[1];
+    check_sum_ += xdot[4];
     xdot[5] = t10*t14 + x[4]*(x[7] + t9 + t12*t7 + t15*t8) + x[5]*(prm->k[0]*t4 + prm->k[1]*t3 + t6*(t13 + t15)) + prm->k[13]*t0*d[1];
+    check_sum_ += xdot[5];
     xdot[6] = prm->k[16] + prm->k[14]*(u[1] + d[2]) + prm->k[15]*x[6];
+    check_sum_ += xdot[6];
     xdot[7] = prm->k[17]*(u[2] + d[3]) + prm->k[22]*x[7] + t5*(t16*(x[5]*x[5]) + t17*(x[4]*x[4])) + x[4]*x[5]*(t16*t3 + t17*t4);
+    check_sum_ += xdot[7];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -238,18 +254,26 @@ int auv_earth_4dof_rhs_jac_x(
     jac[33] = 0.0;
     jac[34] = 0.0;
     jac[35] = t1*t3 + t16*t2 + t9*x[5] + x[4]*(x[7]*(t12*t5 + t15*t4) + t6*(prm->k[23] + prm->k[24]));
+    auv_earth_4dof_real check_sum_ = jac[35];
     jac[36] = t8 + t12*t7;
+    check_sum_ += jac[36];
     jac[37] = t19 + x[7]*t18;
+    check_sum_ += jac[37];
     jac[38] = 0.0;
     jac[39] = t12*t20 + t18*x[5];
+    check_sum_ += jac[39];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
     jac[43] = t0*t3 + t16*t21 + t9*x[4] + x[5]*(x[7]*(t17 + t22) + t6*(prm->k[31] + prm->k[32]));
+    check_sum_ += jac[43];
     jac[44] = t19 + x[7]*t23;
+    check_sum_ += jac[44];
     jac[45] = prm->k[0]*t4 + prm->k[1]*t5 + t15*t7;
+    check_sum_ += jac[45];
     jac[46] = 0.0;
     jac[47] = t15*t24 + t23*x[4];
+    check_sum_ += jac[47];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
@@ -257,15 +281,28 @@ int auv_earth_4dof_rhs_jac_x(
     jac[52] = 0.0;
     jac[53] = 0.0;
     jac[54] = prm->k[15];
+    check_sum_ += jac[54];
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
     jac[59] = x[5]*(t28 + t20*(prm->k[33] + prm->k[34])) + (x[4]*x[4])*(t25*t5 + t26*t4);
+    check_sum_ += jac[59];
     jac[60] = t28 + 2.0*t20*t25;
+    check_sum_ += jac[60];
     jac[61] = t27*x[4] + 2.0*t24*t26;
+    check_sum_ += jac[61];
     jac[62] = 0.0;
     jac[63] = prm->k[22];
+    check_sum_ += jac[63];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -294,17 +331,29 @@ int auv_earth_4dof_rhs_jac_u(
     jac[10] = 0.0;
     jac[11] = 0.0;
     jac[12] = prm->k[9]*t0;
+    auv_earth_4dof_real check_sum_ = jac[12];
     jac[13] = 0.0;
     jac[14] = 0.0;
     jac[15] = prm->k[9]*t1;
+    check_sum_ += jac[15];
     jac[16] = 0.0;
     jac[17] = 0.0;
     jac[18] = 0.0;
     jac[19] = prm->k[14];
+    check_sum_ += jac[19];
     jac[20] = 0.0;
     jac[21] = 0.0;
     jac[22] = 0.0;
     jac[23] = prm->k[17];
+    check_sum_ += jac[23];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -320,12 +369,28 @@ int auv_earth_4dof_output(
     (void)d;
     (void)prm;
     y[0] = x[0];
+    auv_earth_4dof_real check_sum_ = y[0];
     y[1] = x[1];
+    check_sum_ += y[1];
     y[2] = x[2];
+    check_sum_ += y[2];
     y[3] = x[3];
+    check_sum_ += y[3];
     y[4] = x[4];
+    check_sum_ += y[4];
     y[5] = x[5];
+    check_sum_ += y[5];
     y[6] = x[6];
+    check_sum_ += y[6];
     y[7] = x[7];
+    check_sum_ += y[7];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }

@@ -118,7 +118,7 @@ int auv_earth_4dof_full_prepare(
     prm->k[34] = t22;
     check_sum_ += prm->k[34];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -158,13 +158,29 @@ int auv_earth_4dof_full_rhs(
     const auv_earth_4dof_full_real t19 = prm->k[19] + prm->k[20];
     const auv_earth_4dof_full_real t20 = prm->k[18] + prm->k[21];
     xdot[0] = x[4];
+    auv_earth_4dof_full_real check_sum_ = xdot[0];
     xdot[1] = x[5];
+    check_sum_ += xdot[1];
     xdot[2] = x[6];
+    check_sum_ += xdot[2];
     xdot[3] = x[7];
+    check_sum_ += xdot[3];
     xdot[4] = t11*t2 + t12*t3 + x[4]*(prm->k[0]*t4 + prm->k[1]*t5 + t7*(t13 + t14)) + x[5]*(t10 - x[7] + t13*t8 + t15*t9);
+    check_sum_ += xdot[4];
     xdot[5] = t11*t16 + t12*t17 + x[4]*(x[7] + t10 + t14*t8 + t18*t9) + x[5]*(prm->k[0]*t5 + prm->k[1]*t4 + t7*(t15 + t18));
+    check_sum_ += xdot[5];
     xdot[6] = prm->k[16] + prm->k[14]*(u[2] + d[2]) + prm->k[15]*x[6];
+    check_sum_ += xdot[6];
     xdot[7] = prm->k[17]*(u[3] + d[3]) + prm->k[22]*x[7] + t6*(t19*(x[5]*x[5]) + t20*(x[4]*x[4])) + x[4]*x[5]*(t19*t4 + t20*t5);
+    check_sum_ += xdot[7];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -243,18 +259,26 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[33] = 0.0;
     jac[34] = 0.0;
     jac[35] = t16*t2 + t17*t3 + t9*x[5] + x[4]*(x[7]*(t12*t5 + t15*t4) + t6*(prm->k[23] + prm->k[24]));
+    auv_earth_4dof_full_real check_sum_ = jac[35];
     jac[36] = t8 + t12*t7;
+    check_sum_ += jac[36];
     jac[37] = t20 + x[7]*t19;
+    check_sum_ += jac[37];
     jac[38] = 0.0;
     jac[39] = t12*t21 + t19*x[5];
+    check_sum_ += jac[39];
     jac[40] = 0.0;
     jac[41] = 0.0;
     jac[42] = 0.0;
     jac[43] = t16*t22 + t17*t23 + t9*x[4] + x[5]*(x[7]*(t18 + t24) + t6*(prm->k[31] + prm->k[32]));
+    check_sum_ += jac[43];
     jac[44] = t20 + x[7]*t25;
+    check_sum_ += jac[44];
     jac[45] = prm->k[0]*t4 + prm->k[1]*t5 + t15*t7;
+    check_sum_ += jac[45];
     jac[46] = 0.0;
     jac[47] = t15*t26 + t25*x[4];
+    check_sum_ += jac[47];
     jac[48] = 0.0;
     jac[49] = 0.0;
     jac[50] = 0.0;
@@ -262,15 +286,28 @@ int auv_earth_4dof_full_rhs_jac_x(
     jac[52] = 0.0;
     jac[53] = 0.0;
     jac[54] = prm->k[15];
+    check_sum_ += jac[54];
     jac[55] = 0.0;
     jac[56] = 0.0;
     jac[57] = 0.0;
     jac[58] = 0.0;
     jac[59] = x[5]*(t30 + t21*(prm->k[33] + prm->k[34])) + (x[4]*x[4])*(t27*t5 + t28*t4);
+    check_sum_ += jac[59];
     jac[60] = t30 + 2.0*t21*t27;
+    check_sum_ += jac[60];
     jac[61] = t29*x[4] + 2.0*t26*t28;
+    check_sum_ += jac[61];
     jac[62] = 0.0;
     jac[63] = prm->k[22];
+    check_sum_ += jac[63];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -303,21 +340,35 @@ int auv_earth_4dof_full_rhs_jac_u(
     jac[14] = 0.0;
     jac[15] = 0.0;
     jac[16] = prm->k[9]*t0;
+    auv_earth_4dof_full_real check_sum_ = jac[16];
     jac[17] = prm->k[10]*t1;
+    check_sum_ += jac[17];
     jac[18] = 0.0;
     jac[19] = 0.0;
     jac[20] = prm->k[9]*t1;
+    check_sum_ += jac[20];
     jac[21] = prm->k[13]*t0;
+    check_sum_ += jac[21];
     jac[22] = 0.0;
     jac[23] = 0.0;
     jac[24] = 0.0;
     jac[25] = 0.0;
     jac[26] = prm->k[14];
+    check_sum_ += jac[26];
     jac[27] = 0.0;
     jac[28] = 0.0;
     jac[29] = 0.0;
     jac[30] = 0.0;
     jac[31] = prm->k[17];
+    check_sum_ += jac[31];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -333,12 +384,28 @@ int auv_earth_4dof_full_output(
     (void)d;
     (void)prm;
     y[0] = x[0];
+    auv_earth_4dof_full_real check_sum_ = y[0];
     y[1] = x[1];
+    check_sum_ += y[1];
     y[2] = x[2];
+    check_sum_ += y[2];
     y[3] = x[3];
+    check_sum_ += y[3];
     y[4] = x[4];
+    check_sum_ += y[4];
     y[5] = x[5];
+    check_sum_ += y[5];
     y[6] = x[6];
+    check_sum_ += y[6];
     y[7] = x[7];
+    check_sum_ += y[7];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }

@@ -35,7 +35,7 @@ int auv_lateral_2dof_prepare(
     prm->k[4] = t4;
     check_sum_ += prm->k[4];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -54,9 +54,21 @@ int auv_lateral_2dof_rhs(
 {
     /* 9 operations after CSE (5 add, 4 mul, 0 div, 0 calls); 0 temporaries; 0 structural zeros written as constants */
     xdot[0] = x[2];
+    auv_lateral_2dof_real check_sum_ = xdot[0];
     xdot[1] = x[3];
+    check_sum_ += xdot[1];
     xdot[2] = prm->k[0]*(u[0] + d[0]) + prm->k[1]*x[2];
+    check_sum_ += xdot[2];
     xdot[3] = prm->k[4] + prm->k[2]*(u[1] + d[1]) + prm->k[3]*x[3];
+    check_sum_ += xdot[3];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -82,11 +94,21 @@ int auv_lateral_2dof_rhs_jac_x(
     jac[8] = 0.0;
     jac[9] = 0.0;
     jac[10] = prm->k[1];
+    auv_lateral_2dof_real check_sum_ = jac[10];
     jac[11] = 0.0;
     jac[12] = 0.0;
     jac[13] = 0.0;
     jac[14] = 0.0;
     jac[15] = prm->k[3];
+    check_sum_ += jac[15];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -106,9 +128,19 @@ int auv_lateral_2dof_rhs_jac_u(
     jac[2] = 0.0;
     jac[3] = 0.0;
     jac[4] = prm->k[0];
+    auv_lateral_2dof_real check_sum_ = jac[4];
     jac[5] = 0.0;
     jac[6] = 0.0;
     jac[7] = prm->k[2];
+    check_sum_ += jac[7];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -124,8 +156,20 @@ int auv_lateral_2dof_output(
     (void)d;
     (void)prm;
     y[0] = x[0];
+    auv_lateral_2dof_real check_sum_ = y[0];
     y[1] = x[1];
+    check_sum_ += y[1];
     y[2] = x[2];
+    check_sum_ += y[2];
     y[3] = x[3];
+    check_sum_ += y[3];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }

@@ -5,10 +5,11 @@
  *
  * Storage: vectors are contiguous; matrices are row-major (element (i, j) at [i*cols + j]);
  * symmetric matrices are packed upper triangles, row by row.
- * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if it
- * hit a singularity: a computed output entry is NaN or infinite (detected as a non-finite sum
- * of the computed entries, so entries near the largest real also report 1). Defining
- * MODELGEN_NO_STATUS_CHECK when compiling the source removes the check (always returns 0).
+ * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if a
+ * computed output entry is NaN or infinite: a singularity, an overflow or a non-finite input
+ * (detected as a non-finite sum of the computed entries, so entries near the largest real also
+ * report 1); status 0 means every output entry is finite. Defining MODELGEN_NO_STATUS_CHECK
+ * when compiling the source removes the check (always returns 0).
  */
 #ifndef AUV_LATERAL_2DOF_H
 #define AUV_LATERAL_2DOF_H
@@ -54,10 +55,10 @@ typedef struct {
 
 /*
  * Fills *prm from the parameter vector p (the only function that reads p).
- * Returns 1 on a parameter-only singularity (an entry of k not finite), which is when
+ * Returns 1 when an entry of k is not finite: a parameter-only singularity, which is when
  *   -X_udot + m = 0,
  *   -Z_wdot + m = 0;
- * then prm must not be used. Otherwise returns 0.
+ * or a non-finite or overflowing parameter; then prm must not be used. Otherwise returns 0.
  *
  * Cost: 8 operations after CSE (3 add, 3 mul, 2 div, 0 calls); 5 temporaries; 0 structural zeros written as constants.
  */

@@ -602,7 +602,7 @@ int fossen_6dof_prepare(
     prm->k[210] = -t96;
     check_sum_ += prm->k[210];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -683,7 +683,7 @@ int fossen_6dof_rhs(
     xdot[11] = t29 + prm->k[2]*t34 + prm->k[27]*t33 + prm->k[35]*t32 + prm->k[40]*t31 + prm->k[45]*t35 + prm->k[53]*t36;
     check_sum_ += xdot[11];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -1053,7 +1053,7 @@ int fossen_6dof_rhs_jac_x(
     jac[143] = t119;
     check_sum_ += jac[143];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -1111,41 +1111,85 @@ int fossen_6dof_rhs_jac_u(
     jac[34] = 0.0;
     jac[35] = 0.0;
     jac[36] = prm->k[3];
+    fossen_6dof_real check_sum_ = jac[36];
     jac[37] = prm->k[4];
+    check_sum_ += jac[37];
     jac[38] = prm->k[5];
+    check_sum_ += jac[38];
     jac[39] = prm->k[0];
+    check_sum_ += jac[39];
     jac[40] = prm->k[1];
+    check_sum_ += jac[40];
     jac[41] = prm->k[2];
+    check_sum_ += jac[41];
     jac[42] = prm->k[46];
+    check_sum_ += jac[42];
     jac[43] = prm->k[47];
+    check_sum_ += jac[43];
     jac[44] = prm->k[48];
+    check_sum_ += jac[44];
     jac[45] = prm->k[43];
+    check_sum_ += jac[45];
     jac[46] = prm->k[44];
+    check_sum_ += jac[46];
     jac[47] = prm->k[45];
+    check_sum_ += jac[47];
     jac[48] = prm->k[54];
+    check_sum_ += jac[48];
     jac[49] = prm->k[55];
+    check_sum_ += jac[49];
     jac[50] = prm->k[56];
+    check_sum_ += jac[50];
     jac[51] = prm->k[51];
+    check_sum_ += jac[51];
     jac[52] = prm->k[52];
+    check_sum_ += jac[52];
     jac[53] = prm->k[53];
+    check_sum_ += jac[53];
     jac[54] = prm->k[0];
+    check_sum_ += jac[54];
     jac[55] = prm->k[43];
+    check_sum_ += jac[55];
     jac[56] = prm->k[51];
+    check_sum_ += jac[56];
     jac[57] = prm->k[50];
+    check_sum_ += jac[57];
     jac[58] = prm->k[42];
+    check_sum_ += jac[58];
     jac[59] = prm->k[40];
+    check_sum_ += jac[59];
     jac[60] = prm->k[1];
+    check_sum_ += jac[60];
     jac[61] = prm->k[44];
+    check_sum_ += jac[61];
     jac[62] = prm->k[52];
+    check_sum_ += jac[62];
     jac[63] = prm->k[42];
+    check_sum_ += jac[63];
     jac[64] = prm->k[41];
+    check_sum_ += jac[64];
     jac[65] = prm->k[35];
+    check_sum_ += jac[65];
     jac[66] = prm->k[2];
+    check_sum_ += jac[66];
     jac[67] = prm->k[45];
+    check_sum_ += jac[67];
     jac[68] = prm->k[53];
+    check_sum_ += jac[68];
     jac[69] = prm->k[40];
+    check_sum_ += jac[69];
     jac[70] = prm->k[35];
+    check_sum_ += jac[70];
     jac[71] = prm->k[27];
+    check_sum_ += jac[71];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -1161,16 +1205,36 @@ int fossen_6dof_output(
     (void)d;
     (void)prm;
     y[0] = x[0];
+    fossen_6dof_real check_sum_ = y[0];
     y[1] = x[1];
+    check_sum_ += y[1];
     y[2] = x[2];
+    check_sum_ += y[2];
     y[3] = x[3];
+    check_sum_ += y[3];
     y[4] = x[4];
+    check_sum_ += y[4];
     y[5] = x[5];
+    check_sum_ += y[5];
     y[6] = x[6];
+    check_sum_ += y[6];
     y[7] = x[7];
+    check_sum_ += y[7];
     y[8] = x[8];
+    check_sum_ += y[8];
     y[9] = x[9];
+    check_sum_ += y[9];
     y[10] = x[10];
+    check_sum_ += y[10];
     y[11] = x[11];
+    check_sum_ += y[11];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }

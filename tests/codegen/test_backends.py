@@ -202,8 +202,9 @@ def test_status_reports_nonfinite_entries_unless_compiled_out(builds, functions,
                                                               tmp_path):  # fmt: skip
     """A singular parameter set (a zero mass difference) makes prepare return 1 (the ctypes
     wrapper prepares p before the call); a function whose only divisions were by parameters
-    keeps no per-call check, so a NaN state gives status 0 there; -DMODELGEN_NO_STATUS_CHECK
-    compiles the checks out, warning-free under the strict flags."""
+    still checks its outputs, so a NaN state gives status 1 there (it gave a silent 0 until the
+    fuzz harness found it); -DMODELGEN_NO_STATUS_CHECK compiles the checks out, warning-free
+    under the strict flags."""
     require_compiler(compiler)
     model = "auv_lateral_2dof"  # divides by the masses m - X_udot and m - Z_wdot
     fns = list(functions[model].values())
@@ -218,6 +219,33 @@ def test_status_reports_nonfinite_entries_unless_compiled_out(builds, functions,
     for name in ("rhs", "rhs_jac_x", "rhs_jac_u"):
         assert checked[name](**point)[0] == 0
         assert checked[name](**singular)[0] == 1, name
-        assert checked[name](**with_nan)[0] == 0, name  # only p divides: no per-call check
+        # only p divides, yet the outputs are checked: 1 unless they do not read x
+        status, (got,) = checked[name](**with_nan)
+        assert status == (0 if np.all(np.isfinite(got)) else 1), name
         status, (got,) = unchecked[name](**singular)
         assert status == 0 and not np.all(np.isfinite(got)), name
+    assert checked["rhs"](**with_nan)[0] == 1
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_a_function_that_does_not_divide_reports_a_nan_input_and_an_overflow(
+    model, builds, functions, tmp_path
+):
+    """Status 0 means finite outputs in every function, not only in those that divide: a NaN
+    state gives 1, and so do finite states whose products overflow (found by the fuzz
+    harness: auv_earth_4dof_output returned 0 with y = NaN, auv_earth_4dof_full_rhs 0 with
+    xdot = inf)."""
+    require_compiler("gcc")
+    fns = list(functions[model].values())
+    lib = compile_c_module(builds["double"] / model, model, fns, tmp_path, compiler="gcc")
+    point = random_inputs(model, random.Random(5))
+    huge = {**point, "x": [1e200] * len(point["x"])}
+    for name in functions[model]:
+        assert lib[name](**point)[0] == 0, name
+        nan = {**point, "x": [float("nan")] + point["x"][1:]}
+        status, outs = lib[name](**nan)
+        assert status == 1 or all(np.all(np.isfinite(o)) for o in outs), name
+        status, outs = lib[name](**huge)
+        assert status == 1 or all(np.all(np.isfinite(o)) for o in outs), name
+    status, (y,) = lib["output"](**{**point, "x": [float("nan")] * len(point["x"])})
+    assert status == 1 and not np.all(np.isfinite(y))

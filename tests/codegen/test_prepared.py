@@ -65,14 +65,16 @@ def test_model_without_parameters_is_not_prepared(functions):
 
 
 def test_generated_prepare_names_its_singularities(builds):
-    """The header documents the struct and the singular sets; rhs reads the struct and keeps no
-    per-call check (its only divisions were by parameters); prepare checks."""
+    """The header documents the struct and the singular sets; rhs reads the struct and no
+    longer divides (its only divisions were by parameters), yet keeps the status check of its
+    outputs (a NaN or overflowing state); prepare checks."""
     model = "auv_lateral_2dof"
     header = (builds["double"] / model / f"{model}.h").read_text()
     source = (builds["double"] / model / f"{model}.c").read_text()
     assert "-X_udot + m = 0" in header and "-Z_wdot + m = 0" in header
     rhs = source.split(f"int {model}_rhs(")[1].split("return 0;")[0]
-    assert "prm->k[" in rhs and "isfinite" not in rhs and "/" not in rhs.split("*/", 1)[1]
+    assert "prm->k[" in rhs and "isfinite(check_sum_)" in rhs
+    assert "/" not in rhs.split("*/", 1)[1].split("/* status check")[0]
     prepare = source.split(f"int {model}_prepare(")[1].split("return 0;")[0]
     assert "isfinite" in prepare
     assert re.search(r"prm->p\[0\] = p\[0\];", prepare)

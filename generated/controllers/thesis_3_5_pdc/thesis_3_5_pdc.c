@@ -59,7 +59,7 @@ int thesis_3_5_pdc_control(
     u[1] = t37*(-gains[3]*t33 - gains[9]*t34 - gains[15]*t35 - gains[21]*t36) + t38*(-gains[4]*t33 - gains[10]*t34 - gains[16]*t35 - gains[22]*t36) + t39*(-gains[5]*t33 - gains[11]*t34 - gains[17]*t35 - gains[23]*t36);
     check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -116,7 +116,7 @@ int thesis_3_5_pdc_alpha(
     alpha[3] = t29*t32;
     check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -182,7 +182,7 @@ int thesis_3_5_pdc_gain(
     K[5] = gains[5]*t33 + gains[11]*t34 + gains[17]*t35 + gains[23]*t36;
     check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }

@@ -76,7 +76,7 @@ int thesis_3_5_rde_stable_control(
     u[1] = xrdot[2] + t51*(-P[2]*t0 - P[4]*t53 - P[5]*t54);
     check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -178,7 +178,7 @@ int thesis_3_5_rde_stable_rhs_P(
     dP[5] = t62 + P[2]*(t64 - t65) + P[4]*(-t66 - t67) - P[5]*t63;
     check_sum_ += dP[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -235,7 +235,7 @@ int thesis_3_5_rde_stable_alpha(
     alpha[3] = t29*t32;
     check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -317,7 +317,7 @@ int thesis_3_5_rde_stable_gain(
     K[5] = P[5]*t50;
     check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -404,19 +404,41 @@ static int thesis_3_5_rde_stable_step_invariants(
     const thesis_3_5_rde_stable_real t69 = t35 + (1.0/2.0)*t34 + (4.0/5.0)*t38 + (6.0/5.0)*t40;
     const thesis_3_5_rde_stable_real t71 = t34 + (1.0/2.0)*t38 + 2.0*t35 + (7.0/2.0)*t40;
     inv[0] = t0;
+    thesis_3_5_rde_stable_real check_sum_ = inv[0];
     inv[1] = t51;
+    check_sum_ += inv[1];
     inv[2] = t53;
+    check_sum_ += inv[2];
     inv[3] = t54;
+    check_sum_ += inv[3];
     inv[4] = t55;
+    check_sum_ += inv[4];
     inv[5] = t56;
+    check_sum_ += inv[5];
     inv[6] = t57;
+    check_sum_ += inv[6];
     inv[7] = t58;
+    check_sum_ += inv[7];
     inv[8] = t60;
+    check_sum_ += inv[8];
     inv[9] = t61;
+    check_sum_ += inv[9];
     inv[10] = t64;
+    check_sum_ += inv[10];
     inv[11] = t67;
+    check_sum_ += inv[11];
     inv[12] = t69;
+    check_sum_ += inv[12];
     inv[13] = t71;
+    check_sum_ += inv[13];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -456,7 +478,7 @@ static int thesis_3_5_rde_stable_step_first(
     dP[5] = inv[11] + P[2]*(inv[12] - t70) + P[4]*(-inv[13] - t72) - P[5]*t68;
     check_sum_ += dP[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -498,7 +520,7 @@ static int thesis_3_5_rde_stable_step_stage(
     dP[5] = inv[11] + P[2]*(inv[12] - t70) + P[4]*(-inv[13] - t72) - P[5]*t68;
     check_sum_ += dP[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -532,6 +554,7 @@ int thesis_3_5_rde_stable_step(
     thesis_3_5_rde_stable_real k4_P[6];
     thesis_3_5_rde_stable_real y_P[6];
     int i;
+    thesis_3_5_rde_stable_real check_sum_;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_3_5_rde_stable_real inv[14];
     int status;
@@ -559,9 +582,19 @@ int thesis_3_5_rde_stable_step(
     }
     status |= thesis_3_5_rde_stable_step_stage(inv, x, xr, xrdot, y_P, params->c, k4_P);
 
-    /* the step */
+    /* the step, and the sum of the new state for the status check */
+    check_sum_ = (thesis_3_5_rde_stable_real)0;
     for (i = 0; i < 6; ++i) {
         state->P[i] += dt * (0.16666666666666666 * k1_P[i] + 0.3333333333333333 * k2_P[i] + 0.3333333333333333 * k3_P[i] + 0.16666666666666666 * k4_P[i]);
+        check_sum_ += state->P[i];
     }
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* a non-finite dt or an overflow in the update: the new state is not finite */
+    if (!isfinite(check_sum_)) {
+        status = 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return status;
 }

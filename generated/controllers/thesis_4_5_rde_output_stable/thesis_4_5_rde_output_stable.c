@@ -84,7 +84,7 @@ int thesis_4_5_rde_output_stable_control(
     u[1] = -t52*t59 - t53*t60 - t54*t61;
     check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -179,7 +179,7 @@ int thesis_4_5_rde_output_stable_rhs_xhat(
     dxhat[2] = t11*t54 + t16*t55 - t56*t65 - t57*t66 - t58*t67;
     check_sum_ += dxhat[2];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -252,7 +252,7 @@ int thesis_4_5_rde_output_stable_rhs_P1(
     dP1[5] = t36 + t4 + P1[5]*(-c[0] + P1[5]*t0) - 2.0*P1[2]*t32 - 2.0*P1[4]*t33;
     check_sum_ += dP1[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -375,7 +375,7 @@ int thesis_4_5_rde_output_stable_rhs_P2(
     dP2[5] = t71 + P2[2]*(-t86 + 2.0*t43) + P2[4]*(-t85 + 2.0*t48) + P2[5]*(c[0] - t84);
     check_sum_ += dP2[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -469,7 +469,7 @@ int thesis_4_5_rde_output_stable_gain(
     K[5] = t58;
     check_sum_ += K[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -522,7 +522,7 @@ int thesis_4_5_rde_output_stable_observer_gain(
     L[5] = t15;
     check_sum_ += L[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -584,23 +584,49 @@ static int thesis_4_5_rde_output_stable_step_invariants(
     const thesis_4_5_rde_output_stable_real t97 = 3.0*c[7];
     const thesis_4_5_rde_output_stable_real t98 = 3.0*c[2];
     inv[0] = t0;
+    thesis_4_5_rde_output_stable_real check_sum_ = inv[0];
     inv[1] = t1;
+    check_sum_ += inv[1];
     inv[2] = t10;
+    check_sum_ += inv[2];
     inv[3] = t23;
+    check_sum_ += inv[3];
     inv[4] = t24;
+    check_sum_ += inv[4];
     inv[5] = t50;
+    check_sum_ += inv[5];
     inv[6] = t52;
+    check_sum_ += inv[6];
     inv[7] = t53;
+    check_sum_ += inv[7];
     inv[8] = t54;
+    check_sum_ += inv[8];
     inv[9] = t77;
+    check_sum_ += inv[9];
     inv[10] = t78;
+    check_sum_ += inv[10];
     inv[11] = t79;
+    check_sum_ += inv[11];
     inv[12] = t85;
+    check_sum_ += inv[12];
     inv[13] = t86;
+    check_sum_ += inv[13];
     inv[14] = t89;
+    check_sum_ += inv[14];
     inv[15] = t94;
+    check_sum_ += inv[15];
     inv[16] = t97;
+    check_sum_ += inv[16];
     inv[17] = t98;
+    check_sum_ += inv[17];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -735,7 +761,7 @@ static int thesis_4_5_rde_output_stable_step_first(
     dP2[5] = inv[10] + P2[2]*(inv[12] - t123) + P2[4]*(inv[13] - t122) + P2[5]*(c[0] - t121);
     check_sum_ += dP2[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -871,7 +897,7 @@ static int thesis_4_5_rde_output_stable_step_stage(
     dP2[5] = inv[10] + P2[2]*(inv[12] - t123) + P2[4]*(inv[13] - t122) + P2[5]*(c[0] - t121);
     check_sum_ += dP2[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -920,6 +946,7 @@ int thesis_4_5_rde_output_stable_step(
     thesis_4_5_rde_output_stable_real y_P1[6];
     thesis_4_5_rde_output_stable_real y_P2[6];
     int i;
+    thesis_4_5_rde_output_stable_real check_sum_;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_4_5_rde_output_stable_real inv[18];
     int status;
@@ -965,15 +992,27 @@ int thesis_4_5_rde_output_stable_step(
     }
     status |= thesis_4_5_rde_output_stable_step_stage(inv, y, xr, y_xhat, y_P1, y_P2, params->c, k4_xhat, k4_P1, k4_P2);
 
-    /* the step */
+    /* the step, and the sum of the new state for the status check */
+    check_sum_ = (thesis_4_5_rde_output_stable_real)0;
     for (i = 0; i < 3; ++i) {
         state->xhat[i] += dt * (0.16666666666666666 * k1_xhat[i] + 0.3333333333333333 * k2_xhat[i] + 0.3333333333333333 * k3_xhat[i] + 0.16666666666666666 * k4_xhat[i]);
+        check_sum_ += state->xhat[i];
     }
     for (i = 0; i < 6; ++i) {
         state->P1[i] += dt * (0.16666666666666666 * k1_P1[i] + 0.3333333333333333 * k2_P1[i] + 0.3333333333333333 * k3_P1[i] + 0.16666666666666666 * k4_P1[i]);
+        check_sum_ += state->P1[i];
     }
     for (i = 0; i < 6; ++i) {
         state->P2[i] += dt * (0.16666666666666666 * k1_P2[i] + 0.3333333333333333 * k2_P2[i] + 0.3333333333333333 * k3_P2[i] + 0.16666666666666666 * k4_P2[i]);
+        check_sum_ += state->P2[i];
     }
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* a non-finite dt or an overflow in the update: the new state is not finite */
+    if (!isfinite(check_sum_)) {
+        status = 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return status;
 }

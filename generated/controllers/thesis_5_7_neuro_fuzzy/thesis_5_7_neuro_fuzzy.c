@@ -99,7 +99,7 @@ int thesis_5_7_neuro_fuzzy_control(
     u[3] = t65;
     check_sum_ += u[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -213,7 +213,7 @@ int thesis_5_7_neuro_fuzzy_rhs_xhat(
     dxhat[7] = t65 + xhat[3]*(-200.0*t35 - 200.0*t38 - 200.0*t41 - 150.0*t34 - 150.0*t37 - 150.0*t40 - 125.0*t36 - 125.0*t39) + xhat[7]*(-225.0*t35 - 225.0*t38 - 225.0*t41 - 125.0*t34 - 125.0*t37 - 125.0*t40 - 65.0*t36 - 65.0*t39) + t69/t66;
     check_sum_ += dxhat[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -595,7 +595,7 @@ int thesis_5_7_neuro_fuzzy_rhs_W(
     dW[127] = t13*(1.0 - W[127]) + t48*t96;
     check_sum_ += dW[127];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -948,7 +948,7 @@ int thesis_5_7_neuro_fuzzy_rhs_P1(
     dP1[35] = -t106 - t147 - t18 - t184 - t215 - t233 - t244 - 2.0*P1[25] + P1[35]*(-c[0] + 130.0*t63 + 130.0*t66 + 250.0*t61 + 250.0*t64 + 250.0*t67 + 450.0*t62 + 450.0*t65 + 450.0*t68) - t19*(gains[15]*gains[15]) - t249*t33;
     check_sum_ += dP1[35];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -1008,7 +1008,7 @@ int thesis_5_7_neuro_fuzzy_alpha(
     alpha[7] = t18*t27;
     check_sum_ += alpha[7];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -1047,7 +1047,7 @@ int thesis_5_7_neuro_fuzzy_input_matrix_margin(
     margin[0] = -c[8]/(t0*t1*t2*t3);
     thesis_5_7_neuro_fuzzy_real check_sum_ = margin[0];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -1136,39 +1136,81 @@ static int thesis_5_7_neuro_fuzzy_step_invariants(
     const thesis_5_7_neuro_fuzzy_real t176 = t71 - c[0];
     const thesis_5_7_neuro_fuzzy_real t304 = 200.0 - c[0];
     inv[0] = t0;
+    thesis_5_7_neuro_fuzzy_real check_sum_ = inv[0];
     inv[1] = t14;
+    check_sum_ += inv[1];
     inv[2] = t15;
+    check_sum_ += inv[2];
     inv[3] = t35;
+    check_sum_ += inv[3];
     inv[4] = t36;
+    check_sum_ += inv[4];
     inv[5] = t37;
+    check_sum_ += inv[5];
     inv[6] = t38;
+    check_sum_ += inv[6];
     inv[7] = t39;
+    check_sum_ += inv[7];
     inv[8] = t40;
+    check_sum_ += inv[8];
     inv[9] = t41;
+    check_sum_ += inv[9];
     inv[10] = t42;
+    check_sum_ += inv[10];
     inv[11] = t56;
+    check_sum_ += inv[11];
     inv[12] = t59;
+    check_sum_ += inv[12];
     inv[13] = t64;
+    check_sum_ += inv[13];
     inv[14] = t70;
+    check_sum_ += inv[14];
     inv[15] = t71;
+    check_sum_ += inv[15];
     inv[16] = t72;
+    check_sum_ += inv[16];
     inv[17] = t74;
+    check_sum_ += inv[17];
     inv[18] = t82;
+    check_sum_ += inv[18];
     inv[19] = t87;
+    check_sum_ += inv[19];
     inv[20] = t92;
+    check_sum_ += inv[20];
     inv[21] = t97;
+    check_sum_ += inv[21];
     inv[22] = t102;
+    check_sum_ += inv[22];
     inv[23] = t107;
+    check_sum_ += inv[23];
     inv[24] = t112;
+    check_sum_ += inv[24];
     inv[25] = t127;
+    check_sum_ += inv[25];
     inv[26] = t130;
+    check_sum_ += inv[26];
     inv[27] = t140;
+    check_sum_ += inv[27];
     inv[28] = t141;
+    check_sum_ += inv[28];
     inv[29] = t156;
+    check_sum_ += inv[29];
     inv[30] = t163;
+    check_sum_ += inv[30];
     inv[31] = t169;
+    check_sum_ += inv[31];
     inv[32] = t176;
+    check_sum_ += inv[32];
     inv[33] = t304;
+    check_sum_ += inv[33];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -1811,7 +1853,7 @@ static int thesis_5_7_neuro_fuzzy_step_first(
     dP1[35] = -t126 - t186 - t227 - t264 - t295 - t313 - t324 - 2.0*P1[25] + P1[35]*(-c[0] + 130.0*inv[5] + 130.0*inv[8] + 250.0*inv[3] + 250.0*inv[6] + 250.0*inv[9] + 450.0*inv[4] + 450.0*inv[7] + 450.0*inv[10]) - inv[25]*(gains[15]*gains[15]) - inv[28]*t329;
     check_sum_ += dP1[35];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -2451,7 +2493,7 @@ static int thesis_5_7_neuro_fuzzy_step_stage(
     dP1[35] = -t126 - t186 - t227 - t264 - t295 - t313 - t324 - 2.0*P1[25] + P1[35]*(-c[0] + 130.0*inv[5] + 130.0*inv[8] + 250.0*inv[3] + 250.0*inv[6] + 250.0*inv[9] + 450.0*inv[4] + 450.0*inv[7] + 450.0*inv[10]) - inv[25]*(gains[15]*gains[15]) - inv[28]*t329;
     check_sum_ += dP1[35];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -2501,6 +2543,7 @@ int thesis_5_7_neuro_fuzzy_step(
     thesis_5_7_neuro_fuzzy_real y_W[128];
     thesis_5_7_neuro_fuzzy_real y_P1[36];
     int i;
+    thesis_5_7_neuro_fuzzy_real check_sum_;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_5_7_neuro_fuzzy_real inv[34];
     int status;
@@ -2546,15 +2589,27 @@ int thesis_5_7_neuro_fuzzy_step(
     }
     status |= thesis_5_7_neuro_fuzzy_step_stage(inv, x, r, rd, y_xhat, y_W, y_P1, params->c, params->gains, params->k, params->p, k4_xhat, k4_W, k4_P1);
 
-    /* the step */
+    /* the step, and the sum of the new state for the status check */
+    check_sum_ = (thesis_5_7_neuro_fuzzy_real)0;
     for (i = 0; i < 8; ++i) {
         state->xhat[i] += dt * (0.16666666666666666 * k1_xhat[i] + 0.3333333333333333 * k2_xhat[i] + 0.3333333333333333 * k3_xhat[i] + 0.16666666666666666 * k4_xhat[i]);
+        check_sum_ += state->xhat[i];
     }
     for (i = 0; i < 128; ++i) {
         state->W[i] += dt * (0.16666666666666666 * k1_W[i] + 0.3333333333333333 * k2_W[i] + 0.3333333333333333 * k3_W[i] + 0.16666666666666666 * k4_W[i]);
+        check_sum_ += state->W[i];
     }
     for (i = 0; i < 36; ++i) {
         state->P1[i] += dt * (0.16666666666666666 * k1_P1[i] + 0.3333333333333333 * k2_P1[i] + 0.3333333333333333 * k3_P1[i] + 0.16666666666666666 * k4_P1[i]);
+        check_sum_ += state->P1[i];
     }
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* a non-finite dt or an overflow in the update: the new state is not finite */
+    if (!isfinite(check_sum_)) {
+        status = 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return status;
 }

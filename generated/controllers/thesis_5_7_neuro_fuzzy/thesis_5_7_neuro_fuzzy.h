@@ -5,10 +5,11 @@
  *
  * Storage: vectors are contiguous; matrices are row-major (element (i, j) at [i*cols + j]);
  * symmetric matrices are packed upper triangles, row by row.
- * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if it
- * hit a singularity: a computed output entry is NaN or infinite (detected as a non-finite sum
- * of the computed entries, so entries near the largest real also report 1). Defining
- * MODELGEN_NO_STATUS_CHECK when compiling the source removes the check (always returns 0).
+ * Every function is re-entrant (no heap, no globals, no statics). It returns 0, or 1 if a
+ * computed output entry is NaN or infinite: a singularity, an overflow or a non-finite input
+ * (detected as a non-finite sum of the computed entries, so entries near the largest real also
+ * report 1); status 0 means every output entry is finite. Defining MODELGEN_NO_STATUS_CHECK
+ * when compiling the source removes the check (always returns 0).
  */
 #ifndef THESIS_5_7_NEURO_FUZZY_H
 #define THESIS_5_7_NEURO_FUZZY_H
@@ -316,7 +317,8 @@ void thesis_5_7_neuro_fuzzy_init(thesis_5_7_neuro_fuzzy_state_t *state, const th
  * of every block's right-hand side per step), the signals held over the sample. Pick dt small
  * against the controller's own dynamics.
  * Signals: x (8), r (4), rd (4); u (output, 4).
- * Returns the OR of the statuses of the calls (0: every computed value finite).
+ * Returns 1 when a call returned 1 or an entry of the new state is not finite (a non-finite
+ * dt, an overflow; detected as a non-finite sum), else 0: every computed value finite.
  */
 int thesis_5_7_neuro_fuzzy_step(
     thesis_5_7_neuro_fuzzy_state_t *state,

@@ -63,7 +63,7 @@ int thesis_6_5_neuro_fuzzy_control(
     u[1] = t30;
     check_sum_ += u[1];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -135,7 +135,7 @@ int thesis_6_5_neuro_fuzzy_rhs_xhat(
     dxhat[3] = t28 + t32/t29 + xhat[1]*(-125.0*t18 - 75.0*t17 - 65.0*t19 - 25.0*t20) + xhat[3]*(-110.0*t19 - 110.0*t20 - 100.0*t17 - 25.0*t18);
     check_sum_ += dxhat[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -241,7 +241,7 @@ int thesis_6_5_neuro_fuzzy_rhs_W(
     dW[15] = t27*t41 + t8*(30.0 - W[15]);
     check_sum_ += dW[15];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -363,7 +363,7 @@ int thesis_6_5_neuro_fuzzy_rhs_P1(
     dP1[9] = -t21 - t53 - t63 - 2.0*P1[6] + P1[9]*(-c[0] + 50.0*t15 + 200.0*t29 + 220.0*t16 + 220.0*t17) - t22*(gains[7]*gains[7]) - t34*t66;
     check_sum_ += dP1[9];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -413,7 +413,7 @@ int thesis_6_5_neuro_fuzzy_rhs_sta(
     dsta[3] = sta_k[4]*t5;
     check_sum_ += dsta[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -452,7 +452,7 @@ int thesis_6_5_neuro_fuzzy_alpha(
     alpha[3] = t11*t14;
     check_sum_ += alpha[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -493,7 +493,7 @@ int thesis_6_5_neuro_fuzzy_input_matrix_margin(
     margin[0] = c[8]/(t0*t1);
     thesis_6_5_neuro_fuzzy_real check_sum_ = margin[0];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -563,30 +563,63 @@ static int thesis_6_5_neuro_fuzzy_step_invariants(
     const thesis_6_5_neuro_fuzzy_real t79 = t39 - c[0];
     const thesis_6_5_neuro_fuzzy_real t84 = t44 - c[0];
     inv[0] = t21;
+    thesis_6_5_neuro_fuzzy_real check_sum_ = inv[0];
     inv[1] = t22;
+    check_sum_ += inv[1];
     inv[2] = t23;
+    check_sum_ += inv[2];
     inv[3] = t24;
+    check_sum_ += inv[3];
     inv[4] = t28;
+    check_sum_ += inv[4];
     inv[5] = t33;
+    check_sum_ += inv[5];
     inv[6] = t37;
+    check_sum_ += inv[6];
     inv[7] = t38;
+    check_sum_ += inv[7];
     inv[8] = t39;
+    check_sum_ += inv[8];
     inv[9] = t40;
+    check_sum_ += inv[9];
     inv[10] = t41;
+    check_sum_ += inv[10];
     inv[11] = t42;
+    check_sum_ += inv[11];
     inv[12] = t43;
+    check_sum_ += inv[12];
     inv[13] = t44;
+    check_sum_ += inv[13];
     inv[14] = t45;
+    check_sum_ += inv[14];
     inv[15] = t47;
+    check_sum_ += inv[15];
     inv[16] = t51;
+    check_sum_ += inv[16];
     inv[17] = t54;
+    check_sum_ += inv[17];
     inv[18] = t57;
+    check_sum_ += inv[18];
     inv[19] = t64;
+    check_sum_ += inv[19];
     inv[20] = t67;
+    check_sum_ += inv[20];
     inv[21] = t70;
+    check_sum_ += inv[21];
     inv[22] = t74;
+    check_sum_ += inv[22];
     inv[23] = t79;
+    check_sum_ += inv[23];
     inv[24] = t84;
+    check_sum_ += inv[24];
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
+    if (!isfinite(check_sum_)) {
+        return 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return 0;
 }
 
@@ -747,7 +780,7 @@ static int thesis_6_5_neuro_fuzzy_step_first(
     dsta[3] = sta_k[4]*t103;
     check_sum_ += dsta[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -909,7 +942,7 @@ static int thesis_6_5_neuro_fuzzy_step_stage(
     dsta[3] = sta_k[4]*t103;
     check_sum_ += dsta[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -967,6 +1000,7 @@ int thesis_6_5_neuro_fuzzy_step(
     thesis_6_5_neuro_fuzzy_real y_P1[10];
     thesis_6_5_neuro_fuzzy_real y_sta[4];
     int i;
+    thesis_6_5_neuro_fuzzy_real check_sum_;
     /* the stage invariants: the signals are held and the parameters fixed over the step */
     thesis_6_5_neuro_fuzzy_real inv[25];
     int status;
@@ -1021,18 +1055,31 @@ int thesis_6_5_neuro_fuzzy_step(
     }
     status |= thesis_6_5_neuro_fuzzy_step_stage(inv, x, r, rd, y_xhat, y_W, y_P1, y_sta, params->c, params->gains, params->k, params->p, params->sta_k, k4_xhat, k4_W, k4_P1, k4_sta);
 
-    /* the step */
+    /* the step, and the sum of the new state for the status check */
+    check_sum_ = (thesis_6_5_neuro_fuzzy_real)0;
     for (i = 0; i < 4; ++i) {
         state->xhat[i] += dt * (0.16666666666666666 * k1_xhat[i] + 0.3333333333333333 * k2_xhat[i] + 0.3333333333333333 * k3_xhat[i] + 0.16666666666666666 * k4_xhat[i]);
+        check_sum_ += state->xhat[i];
     }
     for (i = 0; i < 16; ++i) {
         state->W[i] += dt * (0.16666666666666666 * k1_W[i] + 0.3333333333333333 * k2_W[i] + 0.3333333333333333 * k3_W[i] + 0.16666666666666666 * k4_W[i]);
+        check_sum_ += state->W[i];
     }
     for (i = 0; i < 10; ++i) {
         state->P1[i] += dt * (0.16666666666666666 * k1_P1[i] + 0.3333333333333333 * k2_P1[i] + 0.3333333333333333 * k3_P1[i] + 0.16666666666666666 * k4_P1[i]);
+        check_sum_ += state->P1[i];
     }
     for (i = 0; i < 4; ++i) {
         state->sta[i] += dt * (0.16666666666666666 * k1_sta[i] + 0.3333333333333333 * k2_sta[i] + 0.3333333333333333 * k3_sta[i] + 0.16666666666666666 * k4_sta[i]);
+        check_sum_ += state->sta[i];
     }
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* a non-finite dt or an overflow in the update: the new state is not finite */
+    if (!isfinite(check_sum_)) {
+        status = 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return status;
 }

@@ -128,7 +128,7 @@ int thesis_appD_backstepping_sta_control(
     u[2] = t93*(t92 + t3*(-t95*t96 - t97*t98) + t94*(p[2]*(t14*t99 + t3*t97) + p[3]*(t12*t99 + t3*t95) - p[9]*x[7]) + t99*(-t12*t96 - t14*t98) - k[2]*(x[7] - t74));
     check_sum_ += u[2];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -179,7 +179,7 @@ int thesis_appD_backstepping_sta_rhs_sta(
     dsta[5] = sta_k[7]*t8;
     check_sum_ += dsta[5];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -303,7 +303,7 @@ int thesis_appD_backstepping_sta_appd_signals(
     s[3] = t25*t39 - t38*t8;
     check_sum_ += s[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -339,6 +339,7 @@ int thesis_appD_backstepping_sta_step(
     thesis_appD_backstepping_sta_real k4_sta[6];
     thesis_appD_backstepping_sta_real y_sta[6];
     int i;
+    thesis_appD_backstepping_sta_real check_sum_;
     int status = thesis_appD_backstepping_sta_control(x, r, rd, rdd, rddd, state->sta, params->k, params->p, params->sta_k, u);
 
     /* stage 1 */
@@ -362,9 +363,19 @@ int thesis_appD_backstepping_sta_step(
     }
     status |= thesis_appD_backstepping_sta_rhs_sta(x, r, rd, rdd, rddd, y_sta, params->k, params->p, params->sta_k, k4_sta);
 
-    /* the step */
+    /* the step, and the sum of the new state for the status check */
+    check_sum_ = (thesis_appD_backstepping_sta_real)0;
     for (i = 0; i < 6; ++i) {
         state->sta[i] += dt * (0.16666666666666666 * k1_sta[i] + 0.3333333333333333 * k2_sta[i] + 0.3333333333333333 * k3_sta[i] + 0.16666666666666666 * k4_sta[i]);
+        check_sum_ += state->sta[i];
     }
+#ifndef MODELGEN_NO_STATUS_CHECK
+    /* a non-finite dt or an overflow in the update: the new state is not finite */
+    if (!isfinite(check_sum_)) {
+        status = 1;
+    }
+#else
+    (void)check_sum_;
+#endif
     return status;
 }

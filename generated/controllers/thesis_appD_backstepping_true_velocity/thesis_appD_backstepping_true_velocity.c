@@ -124,7 +124,7 @@ int thesis_appD_backstepping_true_velocity_control(
     u[2] = t92*(t91 + t3*(-t94*t95 - t96*t97) + t93*(p[2]*(t12*t98 + t3*t96) + p[3]*(t15*x[4] + t3*t94) - p[9]*x[7]) + t98*(-t12*t97 - t14*t95) - k[2]*(x[7] - t71));
     check_sum_ += u[2];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }
@@ -243,7 +243,7 @@ int thesis_appD_backstepping_true_velocity_appd_signals(
     s[3] = t21*t35 - t34*t8;
     check_sum_ += s[3];
 #ifndef MODELGEN_NO_STATUS_CHECK
-    /* singularity check: NaN or infinity in any computed entry makes their sum non-finite */
+    /* status check: NaN or infinity in any computed entry makes their sum non-finite */
     if (!isfinite(check_sum_)) {
         return 1;
     }

@@ -6,10 +6,12 @@ Each function ``f`` of a module ``name`` becomes ::
 
 inputs first (``const``), outputs last, every pointer ``restrict``; ``name_real`` is the module's
 one real type (``double`` or ``float``, fixed at generation time). The functions use no heap, no
-globals and no statics (re-entrant). They return 0, or 1 when a function that divides (or calls a
-function with a restricted domain) hit a singularity: the sum of its computed (non-constant)
-output entries is not finite, i.e. an entry is NaN or infinite (or the entries are so large that
-their sum overflows). One addition per entry and one test: cheaper than testing every entry.
+globals and no statics (re-entrant). They return 0, or 1 when the sum of the computed
+(non-constant) output entries is not finite, i.e. an entry is NaN or infinite (or the entries are
+so large that their sum overflows): a singularity (a division by zero, a call off its domain), an
+overflow (``exp``, a product of large numbers) or a non-finite input. Every function with a
+computed entry checks, whether or not it divides: status 0 means every output is finite. One
+addition per entry and one test: cheaper than testing every entry.
 Define ``MODELGEN_NO_STATUS_CHECK`` to compile the check out, or generate without it
 (``CConfig(status_check=False)``, :mod:`.config`).
 """
@@ -96,8 +98,11 @@ def c_function_context(
     for asg in program.assignments:
         body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
+    # Every function with one checks, not only those that divide: a NaN input, exp() or a
+    # product overflowing makes a non-finite output too, and status 0 promises finite outputs
+    # (the fuzz harness found auv_earth_4dof_output returning 0 with y = NaN).
     checked = [f"{lvalue[st.output]}[{st.index}]" for st in stores if not st.is_constant]
-    check = program.has_division and bool(checked) and config.status_check
+    check = bool(checked) and config.status_check
     for st in stores:
         entry = f"{lvalue[st.output]}[{st.index}]"
         body.append(f"{entry} = {printer.doprint(st.expr)};")
@@ -272,6 +277,8 @@ def generate_c(
         # every other value
         "stateful": stateful,
         "prepared": prepared_ctx,
+        "status_check": config.status_check,
+        "check_sum": CHECK_SUM,
     }
     header = render(HEADER_TEMPLATE, {**ctx, "template": HEADER_TEMPLATE}, templates)
     source = render(SOURCE_TEMPLATE, {**ctx, "template": SOURCE_TEMPLATE}, templates)
