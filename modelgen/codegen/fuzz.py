@@ -31,6 +31,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+import numpy as np
+
 from modelgen.codegen.compile import FLOAT_FLAGS, PREPARE_FROM, STRICT_FLAGS
 from modelgen.codegen.function import SymbolicFunction
 from modelgen.codegen.prepared import PREPARE_FUNCTION
@@ -496,10 +498,14 @@ def merge_corpus(exe: Path, corpus: Path, new: Sequence[Path]) -> int:
     return sum(1 for _ in corpus.iterdir()) - before
 
 
-def replay(exe: Path, inputs: Sequence[Path] = ()) -> subprocess.CompletedProcess:
-    """Run a replay build on its built-in inputs and on the files ``inputs``."""
+def replay(
+    exe: Path, inputs: Sequence[Path] = (), builtin: bool = True
+) -> subprocess.CompletedProcess:
+    """Run a replay build on its built-in inputs (unless not ``builtin``) and the files
+    ``inputs``."""
+    flag = [] if builtin else ["--no-builtin"]
     return subprocess.run(
-        [str(exe), *(str(p) for p in inputs)], capture_output=True, text=True, env=_env()
+        [str(exe), *flag, *(str(p) for p in inputs)], capture_output=True, text=True, env=_env()
     )
 
 
@@ -537,13 +543,16 @@ def fuzz_module(
     return run
 
 
-def replay_module(build: HarnessBuild, inputs: Sequence[Path] = ()) -> str | None:
-    """Run ``build``'s replay on its built-in inputs and on ``inputs`` (files, or folders of
-    them): None when every one kept the contract, else the one-line reason."""
+def replay_module(
+    build: HarnessBuild, inputs: Sequence[Path] = (), builtin: bool = True
+) -> str | None:
+    """Run ``build``'s replay on its built-in inputs (unless not ``builtin``) and on
+    ``inputs`` (files, or folders of them): None when every one kept the contract, else the
+    one-line reason."""
     files = []
     for p in map(Path, inputs):
         files += sorted(f for f in p.iterdir() if f.is_file()) if p.is_dir() else [p]
-    proc = replay(build.replay, files)
+    proc = replay(build.replay, files, builtin)
     if proc.returncode == 0 and "modelgen fuzz:" not in proc.stderr:
         return None
     return _failure_line(proc.stderr)
@@ -570,12 +579,20 @@ def encode_input(
     return bytes(out)
 
 
+def _take(values: Mapping[str, Sequence[float]], name: str, size: int) -> list[float]:
+    """``values[name]``, which must have the argument's ``size`` entries."""
+    got = list(values[name])
+    if len(got) != size:
+        raise ModelgenError(f"seed value {name!r} has {len(got)} entries, the argument {size}")
+    return got
+
+
 def _step_reals(target: FuzzTarget, values: Mapping[str, Sequence[float]], dt: float) -> list:
     """A step sequence's reals: the parameters, the initial states, dt, one measurement."""
     st = target.stateful
-    reals = [v for p in st["params"] for v in values[p["name"]]]
-    reals += [v for b in st["blocks"] for v in values[b["initial"]]]
-    return reals + [dt] + [v for s in st["signals"] for v in values[s["name"]]]
+    reals = [v for p in st["params"] for v in _take(values, p["name"], p["size"])]
+    reals += [v for b in st["blocks"] for v in _take(values, b["initial"], b["size"])]
+    return reals + [dt] + [v for s in st["signals"] for v in _take(values, s["name"], s["size"])]
 
 
 def seed_inputs(
@@ -606,7 +623,7 @@ def seed_inputs(
                 )
             else:
                 fn = target.functions[op]
-                reals = [v for a in fn.inputs for v in values[a.name]]
+                reals = [v for a in fn.inputs for v in _take(values, a.name, a.size)]
                 data = encode_input(op, reals, precision=precision)
             out[f"{label}-{name}"] = data
     return out
@@ -620,10 +637,12 @@ def controller_design(recipe) -> tuple[dict[str, tuple[float, ...]], float]:
     from modelgen.controllers.base import initial_value_field
 
     ctrl = designed_controller(recipe)
-    values = {k: tuple(map(float, v)) for k, v in ctrl.parameter_values().items()}
-    values.update(
-        {initial_value_field(k): tuple(map(float, v)) for k, v in ctrl.initial_state().items()}
-    )
+
+    def flat(v) -> tuple[float, ...]:  # a matrix block's initial value comes as a matrix
+        return tuple(float(x) for x in np.asarray(v, dtype=float).reshape(-1))
+
+    values = {k: flat(v) for k, v in ctrl.parameter_values().items()}
+    values.update({initial_value_field(k): flat(v) for k, v in ctrl.initial_state().items()})
     dt = float(recipe_scenario(recipe).section("simulation").get("rk4_dt", DEFAULT_DT))
     return values, dt
 

@@ -79,6 +79,15 @@ def table(tmp: str) -> list[list[str]]:
         [*sw, "--backend", "fortran"], [*sw, "--vary-disturbance", "amplitude=+-10%"],
         [*sw, "--vary-disturbance", "nope=+-1"], [*sw, "--vary-disturbance", "phase"],
         [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
+        ["fuzz", "--runs", "0"], ["fuzz", "--runs", "-1"], ["fuzz", "--runs", "nan"],
+        ["fuzz", "--seconds", "nan"], ["fuzz", "--seconds", "-1"], ["fuzz", "--seconds", "inf"],
+        ["fuzz", "--runs", "1", "--seconds", "1"], ["fuzz", "--merge"],
+        ["fuzz", "--generated", file], ["fuzz", "--generated", "/dev/null"],
+        ["fuzz", "--generated", f"{tmp}/missing", "--replay-only"],
+        ["fuzz", "--corpus", file, "--replay-only"],
+        ["fuzz", "--controller", "nope", "--replay-only"],
+        ["fuzz", "--model", HUGE + ".toml", "--replay-only"], ["fuzz", "--model", "nope"],
+        ["fuzz", "--json", folder, "--model", "nope"],
     ]  # fmt: skip
 
 

@@ -127,8 +127,9 @@ def example_inputs(main_c: str) -> dict[str, np.ndarray]:
     return {n: np.array([float(v.rstrip("f")) for v in vals.split(", ")]) for n, vals in found}
 
 
-def run_example(compiler: str, src: Path, module: str, exe: Path,
-                extra_flags: tuple[str, ...] = ()) -> dict[str, list[float]]:
+def run_example(
+    compiler: str, src: Path, module: str, exe: Path, extra_flags: tuple[str, ...] = ()
+) -> dict[str, list[float]]:
     """Compile ``src/main.c`` with ``src/<module>.c`` at the strict flags (plus ``extra_flags``),
     run it, require exit status 0 and return what it printed, ``{name: [values...]}``."""
     cmd = [compiler, *STRICT_FLAGS, *extra_flags, "-O1", f"-I{src}", str(src / "main.c"),
@@ -141,3 +142,35 @@ def run_example(compiler: str, src: Path, module: str, exe: Path,
         name, value = re.match(r"(\w+)\[\d+\] = (\S+)", line).groups()
         printed.setdefault(name, []).append(float(value))
     return printed
+
+
+GENERATED = Path(__file__).resolve().parents[2] / "generated"
+
+
+@pytest.fixture(scope="session")
+def harness(tmp_path_factory):
+    """``harness(module)`` -> (target, precision, build): the fuzz harness of a module of the
+    committed generated/ (modelgen.codegen.fuzz), built once per session for test_memory.py and
+    test_fuzz.py alike: with libFuzzer (clang) when it links here, else its replay build
+    alone (gcc, else clang)."""
+    from modelgen.codegen.fuzz import build_harness, libfuzzer_missing, targets_in_build
+
+    work = tmp_path_factory.mktemp("harness")
+    targets: dict = {}
+    built: dict = {}
+
+    def get(module: str):
+        if not targets:
+            targets.update({t.module: (t, p) for t, p in targets_in_build(GENERATED)})
+        if module not in built:
+            target, precision = targets[module]
+            fuzzer = libfuzzer_missing() is None
+            cc = "clang" if fuzzer or shutil.which("gcc") is None else "gcc"
+            if shutil.which(cc) is None:
+                pytest.skip("no C compiler")
+            built[module] = (target, precision, build_harness(
+                target, GENERATED, work / module, precision=precision, compiler=cc,
+                fuzzer=fuzzer))  # fmt: skip
+        return built[module]
+
+    return get

@@ -1,29 +1,43 @@
-"""Memory safety of the generated C: AddressSanitizer + UBSan on random and edge inputs, and the
-example main.c programs under valgrind memcheck. Every model and every shipped controller.
+"""Memory safety and the status contract of the generated C under AddressSanitizer and UBSan:
+every model and every shipped controller, on the replay build of its fuzz harness
+(modelgen/codegen/fuzz.py), and the example main.c programs under valgrind memcheck.
 
-The sanitizer driver is written here from the functions' declared inputs and outputs: each
-array is exactly its declared size (so a read or write past it is an ASan error), filled from
-seeded random values and from edge values (zeros, +-1e30, NaN, infinities, subnormals); a
-model's parameters go through ``<model>_prepare`` first, and its functions are called even when
-prepare reported a singular set (their code must stay in bounds whatever the numbers are).
+The replay build is the libFuzzer harness without libFuzzer: its ``main`` runs every
+operation (each function, a controller's sequence of steps) on edge values (zeros, +-1,
+infinities, NaN, the largest and smallest reals, subnormals, +-1e30), alternating pairs of
+them, and seeded random inputs, with the parameters from the defaults and from the input, then
+every file of the module's corpus (tests/fuzz/corpus/<module>/). Every array is exactly its
+declared size (an access past it is an ASan error); a status other than 0 or 1, or 0 with a
+non-finite output or state, aborts. The build is the one test_fuzz.py fuzzes (the ``harness``
+fixture: clang's, linked twice from one object), or gcc's where libFuzzer is missing; the
+harness's own checks are tested on gcc's build.
 """
 
 from __future__ import annotations
 
-import random
+import json
+import math
+import re
 import shutil
 import subprocess
-from pathlib import Path
 
 import pytest
 
-from modelgen.codegen.controllers import build_targets, controller_functions
-from tests.codegen.conftest import MODELS
+from modelgen.codegen.build import BuildOptions, run_build
+from modelgen.codegen.fuzz import build_harness, encode_input, replay_module, targets_in_build
+from modelgen.resources import repository_root
 
+ROOT = repository_root()
+GENERATED = ROOT / "generated"
+CORPUS = ROOT / "tests" / "fuzz" / "corpus"
+_MANIFEST = json.loads((GENERATED / "manifest.json").read_text())
+MODULES = sorted([*_MANIFEST["models"], *_MANIFEST["controllers"]])
 SANITIZE = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer")
 FLAGS = ("-std=c99", "-Wall", "-Wextra", "-Werror", "-g", "-O1")
-EDGES = ("0.0", "-0.0", "1e30", "-1e30", "NAN", "INFINITY", "-INFINITY", "4.9e-324", "1.0")
-CONTROLLERS = tuple(build_targets())
+#: A float build of a model and of a controller with state: the harness decodes 4-byte reals
+#: and compiles under the float flags (-Wdouble-promotion -Wconversion).
+FLOAT_MODULES = ("auv_lateral_2dof", "thesis_6_5_neuro_fuzzy")
+NO_CHECK = ("MODELGEN_NO_STATUS_CHECK",)
 
 
 def _compiler() -> str:
@@ -33,100 +47,125 @@ def _compiler() -> str:
     pytest.skip("no C compiler")
 
 
-def _driver(module: str, functions, prepared: bool, real: str, points: int = 6,
-            short: int = 0) -> str:  # fmt: skip
-    """A C program calling every function at ``points`` random points and at every edge
-    (``short``: every output array that many entries too small, to see the check fail)."""
-    rng = random.Random(20)
-    lines = ["#include <math.h>", "#include <stdio.h>", f'#include "{module}.h"', "",
-             f"static void fill({real} *a, int n, int set, int salt)", "{",
-             f"    static const double edges[] = {{{', '.join(EDGES)}}};",
-             f"    static const double rnd[] = {{{', '.join(repr(rng.uniform(-3, 3)) for _ in range(97))}}};",  # noqa: E501
-             f"    const int ne = {len(EDGES)};",
-             "    int i;",
-             "    for (i = 0; i < n; ++i) {",
-             f"        a[i] = ({real})(set < ne ? edges[(set + i * salt) % ne]"
-             " : rnd[(set * 31 + i * 7 + salt) % 97]);",
-             "    }", "}", "", "int main(void)", "{", "    int set, status = 0;",
-             f"    for (set = 0; set < {len(EDGES) + points}; ++set) {{"]  # fmt: skip
-    for k, fn in enumerate(functions):
-        lines.append("        {")
-        args = []
-        for j, a in enumerate(fn.inputs):
-            lines.append(f"            {real} {a.name}[{a.size}];")
-            lines.append(f"            fill({a.name}, {a.size}, set, {k * 5 + j + 1});")
-            args.append(a.name)
-        if prepared and "p" in args:
-            lines.append(f"            {module}_params_t prm;")
-            lines.append(f"            status |= {module}_prepare(p, &prm);")
-            args = ["&prm" if a == "p" else a for a in args]
-        for o in fn.outputs:
-            lines.append(f"            {real} {o.name}[{max(o.size - short, 1)}];")
-            args.append(o.name)
-        lines.append(f"            status |= {module}_{fn.name}({', '.join(args)});")
-        lines.append("        }")
-    lines += ["    }", '    printf("status %d\\n", status);', "    return 0;", "}", ""]
-    return "\n".join(lines)
-
-
-def _modules(builds) -> list[tuple[str, Path, tuple, bool]]:
-    from modelgen.codegen.standard import model_functions
-    from modelgen.model.catalog import get_model
-
-    out = []
-    for m in MODELS:
-        model = get_model(m)
-        names = [n for n in ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
-                 if n != "rhs_jac_u" or model.inputs]  # fmt: skip
-        out.append((m, builds["double"] / m, model_functions(model, names),
-                    bool(model.parameters)))  # fmt: skip
-    for c in CONTROLLERS:
-        out.append((c, builds["double"] / "controllers" / c,
-                    controller_functions(build_targets()[c]), False))  # fmt: skip
-    return out
+@pytest.fixture(scope="module")
+def targets() -> dict:
+    return {t.module: (t, p) for t, p in targets_in_build(GENERATED)}
 
 
 def _run(cmd, **kw) -> subprocess.CompletedProcess:
     return subprocess.run(cmd, capture_output=True, text=True, **kw)
 
 
-def test_sanitizers_are_clean_on_random_and_edge_inputs(builds, tmp_path):
-    cc = _compiler()
-    for module, src, functions, prepared in _modules(builds):
-        driver = tmp_path / f"drive_{module}.c"
-        driver.write_text(_driver(module, functions, prepared, f"{module}_real"))
-        exe = tmp_path / f"drive_{module}"
-        proc = _run([cc, *FLAGS, *SANITIZE, f"-I{src}", str(driver), str(src / f"{module}.c"),
-                     "-o", str(exe), "-lm"])  # fmt: skip
-        assert proc.returncode == 0, proc.stderr
-        run = _run([str(exe)], env={"ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
-                                    "UBSAN_OPTIONS": "print_stacktrace=1"})  # fmt: skip
-        assert run.returncode == 0 and "runtime error" not in run.stderr, (module, run.stderr)
-        assert run.stdout.startswith("status "), module
+@pytest.mark.parametrize("module", MODULES)
+def test_sanitizers_and_the_status_contract_hold_on_edge_random_and_corpus_inputs(module, harness):
+    target, _, build = harness(module)
+    corpus = CORPUS / module
+    assert replay_module(build, [corpus] if corpus.is_dir() else []) is None
+    proc = _run([str(build.replay)])
+    count = int(re.match(r"modelgen fuzz replay: (\d+) built-in inputs", proc.stdout).group(1))
+    assert count == len(target.operations) * 2 * (16 * 4 + 16)
 
 
-def test_sanitizer_driver_catches_an_output_one_entry_short(builds, tmp_path):
-    """The driver's check can fail: with every output array one entry short, ASan stops it."""
-    cc = _compiler()
-    module, src, functions, prepared = _modules(builds)[MODELS.index("auv_lateral_2dof")]
-    driver = tmp_path / "short.c"
-    driver.write_text(_driver(module, functions, prepared, f"{module}_real", short=1))
-    exe = tmp_path / "short"
-    proc = _run([cc, *FLAGS, *SANITIZE, f"-I{src}", str(driver), str(src / f"{module}.c"),
-                 "-o", str(exe), "-lm"])  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
-    run = _run([str(exe)])
-    assert run.returncode != 0 and "AddressSanitizer" in run.stderr
+def test_a_float_build_keeps_the_contract_too(tmp_path):
+    out = tmp_path / "float"
+    run_build(BuildOptions(out_dir=out, precision="float", models=FLOAT_MODULES[:1],
+                           controllers=FLOAT_MODULES[1:], use_cache=False))  # fmt: skip
+    for target, precision in targets_in_build(out):
+        assert precision == "float"
+        build = build_harness(target, out, tmp_path / target.module, precision=precision,
+                              compiler=_compiler(), fuzzer=False)  # fmt: skip
+        assert replay_module(build) is None, target.module
 
 
-def test_example_programs_are_clean_under_asan_and_valgrind(builds, tmp_path):
+def test_the_replay_catches_an_output_written_one_entry_past_its_end(targets, tmp_path):
+    """The harness's arrays are exactly their declared size: a function that writes one entry
+    further (here rhs's last store moved past xdot) is stopped by AddressSanitizer."""
+    target, precision = targets["auv_lateral_2dof"]
+    broken = tmp_path / "generated"
+    shutil.copytree(GENERATED / target.folder, broken / target.folder)
+    source = broken / target.folder / f"{target.module}.c"
+    text = source.read_text()
+    assert "    xdot[3] = " in text
+    source.write_text(text.replace("    xdot[3] = ", "    xdot[4] = ", 1))
+    build = build_harness(target, broken, tmp_path / "work", precision=precision,
+                          compiler=_compiler(), fuzzer=False)  # fmt: skip
+    failure = replay_module(build)
+    assert failure is not None and "stack-buffer-overflow" in failure, failure
+
+
+def test_the_replay_catches_a_status_0_with_a_nan(targets, tmp_path):
+    target, precision = targets["auv_earth_4dof"]
+    build = build_harness(target, GENERATED, tmp_path, precision=precision,
+                          compiler=_compiler(), fuzzer=False,
+                          defines=NO_CHECK)  # fmt: skip
+    failure = replay_module(build)
+    assert failure is not None and re.fullmatch(
+        r"modelgen fuzz: auv_earth_4dof_\w+ returned 0 with [\w>-]+\[\d+\] = -?(nan|inf) "
+        r"\(step -1\)",
+        failure,
+    ), failure
+
+
+#: The inputs of the fuzzer's findings, kept in the corpus: what the generated code did with
+#: each before its fix (tests/codegen/test_backends.py pins the function checks).
+FINDINGS = {
+    "auv_earth_4dof/finding-output-nan-state": "auv_earth_4dof_output returned 0 with y[0] = -nan",
+    "auv_earth_4dof_full/finding-rhs-overflowing-state":
+        "auv_earth_4dof_full_rhs returned 0 with xdot[4] = -inf",
+    "thesis_appD_backstepping_sta/finding-step-update-overflows":
+        "thesis_appD_backstepping_sta_step returned 0 with state->sta[0] = inf (step 1)",
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("finding", sorted(FINDINGS))
+def test_the_inputs_of_the_findings_keep_the_contract(finding, harness):
+    _, _, build = harness(finding.split("/")[0])
+    assert replay_module(build, [CORPUS / finding], builtin=False) is None
+
+
+def test_without_its_state_check_the_step_returns_0_with_an_infinite_state(targets, tmp_path):
+    """The step's check of its new state is what the finding needs: with it removed from the
+    generated source, the fuzzer's input (finite stages, an update that overflows at step 1)
+    fails again."""
+    target, precision = targets["thesis_appD_backstepping_sta"]
+    broken = tmp_path / "generated"
+    shutil.copytree(GENERATED / target.folder, broken / target.folder)
+    source = broken / target.folder / f"{target.module}.c"
+    text = source.read_text()
+    assert text.count("        status = 1;\n") == 1  # the state check, in *_step only
+    source.write_text(text.replace("        status = 1;\n", ""))
+    build = build_harness(target, broken, tmp_path / "work", precision=precision,
+                          compiler=_compiler(), fuzzer=False)  # fmt: skip
+    finding = "thesis_appD_backstepping_sta/finding-step-update-overflows"
+    failure = replay_module(build, [CORPUS / finding], builtin=False)
+    assert failure == "modelgen fuzz: " + FINDINGS[finding]
+
+
+def test_an_input_puts_its_reals_into_the_arguments_in_order(targets, tmp_path):
+    """Raw reals fill x, u, d in argument order: a NaN in x[1] is y[1] of the output (body
+    3-DOF: y = x), reported when the status check is compiled out, and not otherwise."""
+    target, precision = targets["auv_body_3dof"]
+    data = encode_input(target.operations.index("output"), [1.0, math.nan, 3.0, 0.5, 0.5, 0.25])
+    (tmp_path / "in").write_bytes(data)
+    off = build_harness(target, GENERATED, tmp_path / "off", precision=precision,
+                        compiler=_compiler(), defines=NO_CHECK, fuzzer=False)  # fmt: skip
+    assert replay_module(off, [tmp_path / "in"], builtin=False) == (
+        "modelgen fuzz: auv_body_3dof_output returned 0 with y[1] = nan (step -1)"
+    )
+    on = build_harness(target, GENERATED, tmp_path / "on", precision=precision,
+                       compiler=_compiler(), fuzzer=False)  # fmt: skip
+    assert replay_module(on, [tmp_path / "in"]) is None
+
+
+def test_example_programs_are_clean_under_asan_and_valgrind(tmp_path):
     """Each example main.c (models: prepare then every function; controllers: every function,
     then init and one step) under ASan+UBSan and, built plainly, under valgrind memcheck."""
     cc = _compiler()
     valgrind = shutil.which("valgrind")
     if valgrind is None:
         pytest.skip("valgrind is not installed (.ci/run installs Debian's valgrind)")
-    for module, src, _, _ in _modules(builds):
+    for module in MODULES:
+        src = GENERATED / (module if module in _MANIFEST["models"] else f"controllers/{module}")
         sources = [str(src / "main.c"), str(src / f"{module}.c")]
         for tag, extra in (("asan", SANITIZE), ("plain", ())):
             exe = tmp_path / f"main_{module}_{tag}"
