@@ -36,6 +36,7 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
 
 from __future__ import annotations
 
+import re
 import tomllib
 import warnings
 from dataclasses import dataclass, field
@@ -322,8 +323,50 @@ def _read(path: Path) -> dict[str, Any]:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise ModelgenError(f"{path.name}: invalid TOML: {err}") from None
-    except (OSError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError as err:
+        raise ModelgenError(f"{path.name}: not UTF-8 text ({err.reason} at byte {err.start})"
+                            ) from None  # fmt: skip
+    except OSError as err:
         raise ModelgenError(f"{path.name}: cannot read: {err}") from None
+
+
+def _located(path: Path, raw: dict[str, Any], err: ModelgenError) -> ModelgenError:
+    """``err`` as the file's one-line error: ``NAME.toml:LINE: where: message``, the line of
+    the key a SchemaError names (else of its nearest table; none when the file has neither)."""
+    line = 0
+    if isinstance(err, SchemaError):
+        from modelgen.model.spec import _key_lines  # the shared scanner of TOML key lines
+
+        line = _line_of(err.where, raw, _key_lines(path.read_text(encoding="utf-8")))
+    return ModelgenError(f"{path.name}:{line}: {err}" if line else f"{path.name}: {err}")
+
+
+def _line_of(where: str, raw: dict[str, Any], lines: dict[tuple[str, ...], int]) -> int:
+    """The line of ``where`` (``[plant] x0``, ``[[case]] rde_stable A2``, ``[claims]
+    settling[2] cases``): the longest key path of it that ``lines`` knows."""
+    head = re.match(r"(\[\[?)(.+?)\]\]? ?(.*)$", where)  # a section's name may hold spaces
+    if head is None:
+        return 0
+    key = [head.group(2)]
+    rest = head.group(3).split()
+    if head.group(1) == "[[" and key == ["case"] and rest:
+        cases = raw.get("case") if isinstance(raw.get("case"), list) else []
+        names = [c.get("name") if isinstance(c, dict) else None for c in cases]
+        if rest[0].isdigit():  # a case without a usable name is named by its position
+            k = int(rest[0])
+        else:
+            k = names.index(rest[0]) + 1 if rest[0] in names else 0
+        key.append(f"#{k}")
+        rest = rest[1:]
+    for word in rest:
+        name, _, index = word.partition("[")
+        key.append(name)
+        if index.rstrip("]").isdigit():
+            key.append(f"#{index.rstrip(']')}")
+    for depth in range(len(key), 0, -1):
+        if tuple(key[:depth]) in lines:
+            return lines[tuple(key[:depth])]
+    return 0
 
 
 def _sections(raw: dict[str, Any]) -> dict[str, Any]:
@@ -410,11 +453,15 @@ def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
         table = dict(table)
         like = table.get("like")
         if like is not None:
+            # a list here is a schema error, not a TypeError of the lookup below
+            like = Text(max_len=60).parse(like, f"{where} like")
             if like not in seen:
                 raise SchemaError(f"{where} like", f"no earlier case {like!r}")
             table = {**seen[like], **table}
         if "kind" not in table:
             raise SchemaError(f"{where} kind", "missing field")
+        # a kind that is not a string (a list: unhashable) is a schema error, not a TypeError
+        Text(max_len=100).parse(table["kind"], f"{where} kind")
         try:
             cls = case_kind(table["kind"])
         except ModelgenError as err:
@@ -576,7 +623,7 @@ def scenario_cases(name_or_path: str | Path) -> tuple[str, tuple[CaseSpec, ...]]
     try:
         return _sections(raw)["scenario"]["name"], _cases(raw["case"])
     except (SchemaError, ModelgenError) as err:
-        raise ModelgenError(f"{path.name}: {err}") from None
+        raise _located(path, raw, err) from None
 
 
 def load_scenario(name_or_path: str | Path) -> Scenario:
@@ -605,7 +652,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         _check_shapes(data, model, cases)
         signals = _signals(data, model)
     except (SchemaError, ModelgenError) as err:
-        raise ModelgenError(f"{path.name}: {err}") from None
+        raise _located(path, raw, err) from None
     lm = data.get("local_models") or {}
     A = tuple(lm.get("A", ()))
     B = tuple(lm.get("B", ()))

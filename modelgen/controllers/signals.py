@@ -61,6 +61,7 @@ class TimeSignal:
 
 def time_signal(entries: Sequence[float | str], where: str) -> TimeSignal:
     """A TimeSignal from numbers and expression strings over ``t`` (``where`` names the field)."""
+    from modelgen.controllers.schema import SchemaError
     from modelgen.model.spec import parse_expression
 
     out = []
@@ -69,7 +70,8 @@ def time_signal(entries: Sequence[float | str], where: str) -> TimeSignal:
             try:
                 expr = parse_expression(entry, {"t": TIME})
             except ModelgenError as err:
-                raise ModelgenError(f"{where}[{k + 1}]: {err}") from None
+                # a SchemaError names the field, so that the scenario reader gives its line
+                raise SchemaError(f"{where}[{k + 1}]", str(err)) from None
         else:
             expr = sp.Float(entry) if entry != int(entry) else sp.Integer(int(entry))
         out.append(sp.sympify(expr))

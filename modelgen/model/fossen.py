@@ -206,7 +206,9 @@ def rigid_body_mass() -> sp.Matrix:
     """M_RB = [[m I, -m S(r_G)], [m S(r_G), I_o]]."""
     m = P["m"]
     S = skew((P["xg"], P["yg"], P["zg"]))
-    return sp.Matrix(sp.BlockMatrix([[m * sp.eye(3), -m * S], [m * S, inertia_tensor()]]))
+    # joined directly: the same matrix as sp.BlockMatrix(...).as_explicit(), which took 20 ms of
+    # every vehicle file read (the parser fuzz tests read thousands)
+    return (m * sp.eye(3)).row_join(-m * S).col_join((m * S).row_join(inertia_tensor()))
 
 
 def added_mass() -> sp.Matrix:

@@ -17,6 +17,7 @@ from modelgen.model.fossen import (
 )
 from modelgen.model.model import Model
 from modelgen.model.validate import (
+    MAX_TEXT_CHARS,
     MAX_UNIT_CHARS,
     InvalidValue,
     check_keys,
@@ -133,8 +134,25 @@ def _read_toml(path: Path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as err:
         raise ModelgenError(f"{path}: invalid TOML: {err}") from None
-    except (OSError, UnicodeDecodeError) as err:
+    except UnicodeDecodeError as err:
+        raise ModelgenError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
+    except OSError as err:
         raise ModelgenError(f"{path}: cannot read parameter file: {err}") from None
+
+
+def _at(path: Path, *key: str) -> str:
+    """``path:line`` of ``key`` in the set's file (else of its nearest parent), or ``path``:
+    where an error message starts. Read again only for the error."""
+    from modelgen.model.spec import _key_lines  # spec imports this module
+
+    try:
+        lines = _key_lines(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError):
+        lines = {}
+    for depth in range(len(key), 0, -1):
+        if key[:depth] in lines:
+            return f"{path}:{lines[key[:depth]]}"
+    return str(path)
 
 
 def _entry(name: str, entry: object) -> tuple[float, str, str | None]:
@@ -157,10 +175,12 @@ def _parse(path: Path) -> ParameterSet:
     try:
         check_keys(data, sorted(_ALLOWED_TOP), "top-level key")
     except InvalidValue as err:
-        raise ModelgenError(f"{path}: {err}") from None
+        bad = next(k for k in data if k not in _ALLOWED_TOP)
+        raise ModelgenError(f"{_at(path, bad)}: {err}") from None
     entries = data.get("parameters")
     if not isinstance(entries, dict) or not entries:
-        raise ModelgenError(f"{path}: a [parameters] table with at least one entry is required")
+        where = _at(path, "parameters") if "parameters" in data else str(path)
+        raise ModelgenError(f"{where}: a [parameters] table with at least one entry is required")
     values: dict[str, float] = {}
     units: dict[str, str] = {}
     notes: dict[str, str] = {}
@@ -168,18 +188,23 @@ def _parse(path: Path) -> ParameterSet:
         try:
             values[name], units[name], note = _entry(name, entry)
         except InvalidValue as err:
-            raise ModelgenError(f"{path}: parameters.{name}: {err}") from None
+            raise ModelgenError(f"{_at(path, 'parameters', name)}: parameters.{name}: {err}"
+                                ) from None  # fmt: skip
         if note is not None:
             notes[name] = note
     documented = data.get("documented_unphysical", {})
     if not isinstance(documented, dict):
-        raise ModelgenError(f"{path}: documented_unphysical must be a table")
-    try:
-        name = check_text(data.get("name", path.stem))
-        source = check_text(data.get("source", str(path)), 10 * len(str(path)) + 500)
-        documented = {str(k): check_text(v) for k, v in documented.items()}
-    except InvalidValue as err:
-        raise ModelgenError(f"{path}: {err}") from None
+        raise ModelgenError(f"{_at(path, 'documented_unphysical')}: documented_unphysical must "
+                            "be a table")  # fmt: skip
+    texts = {"name": (data.get("name", path.stem),), "source": (data.get("source", str(path)),),
+             **{f"documented_unphysical.{k}": (v,) for k, v in documented.items()}}  # fmt: skip
+    for key, (value,) in texts.items():
+        try:
+            check_text(value, 10 * len(str(path)) + 500 if key == "source" else MAX_TEXT_CHARS)
+        except InvalidValue as err:
+            raise ModelgenError(f"{_at(path, *key.split('.', 1))}: {key}: {err}") from None
+    name, source = texts["name"][0], texts["source"][0]
+    documented = {str(k): v for k, v in documented.items()}
     return ParameterSet(name=name, source=source, values=values, units=units, notes=notes,
                         documented_unphysical=documented, path=path)  # fmt: skip
 
@@ -239,9 +264,13 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
     if violations:
         detail = "; ".join(violations.values())
         if not allow_unphysical:
+            # the file and the line of the first offending value (an added mass for an
+            # effective inertia), where the file has it
+            first = next(iter(violations))
+            added = {label: a for label, _, a in EFFECTIVE_INERTIAS}.get(first, first)
             raise ModelgenError(
-                f"parameter set {pset.name!r} is unphysical: {detail} (pass --allow-unphysical "
-                "to use it anyway)"
+                f"{_at(path, 'parameters', added)}: parameter set {pset.name!r} is unphysical: "
+                f"{detail} (pass --allow-unphysical to use it anyway)"
             )
         warnings.warn(f"parameter set {pset.name!r} is unphysical: {detail}", PhysicalityWarning,
                       stacklevel=2)  # fmt: skip

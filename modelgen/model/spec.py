@@ -223,6 +223,7 @@ def _parse_toml(path: Path, text: str) -> dict[str, Any]:
 _BARE_OR_QUOTED = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
 _DOTTED = rf"{_BARE_OR_QUOTED}(?:\s*\.\s*{_BARE_OR_QUOTED})*"
 _HEADER_RE = re.compile(rf"\s*\[\s*({_DOTTED})\s*\]")
+_ARRAY_HEADER_RE = re.compile(rf"\s*\[\[\s*({_DOTTED})\s*\]\]")
 _KEY_RE = re.compile(rf"\s*({_DOTTED})\s*=")
 _PART_RE = re.compile(_BARE_OR_QUOTED)
 
@@ -241,29 +242,46 @@ def _key_lines(text: str) -> dict[tuple[str, ...], int]:
 
     A small scanner, not a TOML parser (tomllib has already checked the syntax): it follows
     ``[table]`` headers and ``key = value`` lines, and skips over the rest of each value,
-    including strings, comments and arrays or inline tables that continue on later lines.
+    including strings, comments and arrays or inline tables that continue on later lines. The
+    n-th ``[[name]]`` table is the key ``(name, "#n")`` (1-based), its keys below it.
     """
     found: dict[tuple[str, ...], int] = {}
     table: tuple[str, ...] = ()
+    entries: dict[tuple[str, ...], int] = {}
     depth, delim = 0, None
     for number, line in enumerate(text.splitlines(), start=1):
         start = 0
         if depth == 0 and delim is None:
+            array = _ARRAY_HEADER_RE.match(line)
+            if array:
+                # [[case]]: the n-th table of the array is ("case", "#n"); its keys follow it
+                path = _split_key(array.group(1))
+                entries[path] = entries.get(path, 0) + 1
+                table = (*path, f"#{entries[path]}")
+                _record(found, table, number)
+                continue
             if line.lstrip().startswith("[["):
-                table = ("[[array of tables]]",)  # not part of the format: keys go nowhere
+                table = ("[[array of tables]]",)  # unreadable header: keys go nowhere
                 continue
             header = _HEADER_RE.match(line)
             if header:
                 table = _split_key(header.group(1))
-                found.setdefault(table, number)
+                _record(found, table, number)
                 continue
             key = _KEY_RE.match(line)
             if not key:
                 continue
-            found.setdefault(table + _split_key(key.group(1)), number)
+            _record(found, table + _split_key(key.group(1)), number)
             start = key.end()
         depth, delim = _skip_value(line, start, depth, delim)
     return found
+
+
+def _record(found: dict[tuple[str, ...], int], key: tuple[str, ...], number: int) -> None:
+    """``key`` and each of its parents (``[a.b]`` also defines ``a``) at line ``number``,
+    unless an earlier line has them."""
+    for depth in range(1, len(key) + 1):
+        found.setdefault(key[:depth], number)
 
 
 def _skip_value(line: str, i: int, depth: int, delim: str | None) -> tuple[int, str | None]:

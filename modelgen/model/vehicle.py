@@ -16,6 +16,7 @@ The file is read as data only: nothing in it is evaluated.
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 import warnings
@@ -51,6 +52,7 @@ from modelgen.model.fossen import (
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
 from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where
+from modelgen.model.validate import InvalidValue, check_number
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "vehicle": ("name", "description", "reference"),
@@ -346,6 +348,23 @@ def split_model_reference(text: str) -> tuple[str, str | None]:
 
 
 # -- reading --------------------------------------------------------------------------------------
+def _smallest_eigenvalue(A: np.ndarray, at: _Where, what: str) -> float:
+    """The smallest eigenvalue of the symmetric part of ``A``; an error naming ``what`` when
+    the values overflow it (entries near the largest double: LAPACK does not converge on
+    infinities)."""
+    with np.errstate(all="ignore"):
+        S = A / 2 + A.T / 2
+        if np.all(np.isfinite(S)):
+            try:
+                smallest = float(np.min(np.linalg.eigvalsh(S)))
+            except np.linalg.LinAlgError:
+                smallest = math.nan
+            if math.isfinite(smallest):
+                return smallest
+    raise at.error(f"{what} overflows at these values (an entry or an eigenvalue is beyond "
+                   "the largest double): use smaller units")  # fmt: skip
+
+
 class _Reader:
     """Walks the parsed TOML, checking every key, shape, unit and physical property."""
 
@@ -411,13 +430,17 @@ class _Reader:
             fins=fins,
         )
 
-    def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
+    def string(self, table: dict, section: str | tuple[str, ...], key: str,
+               default: str | None = None) -> str:  # fmt: skip
+        """``table[key]`` as a string; ``section`` is the table's name or key path (its line
+        is the error's)."""
+        path = (section,) if isinstance(section, str) else section
         if key not in table:
             if default is None:
-                raise self.at(section).error(f"missing required key {key!r}")
+                raise self.at(*path).error(f"missing required key {key!r}")
             return default
         if not isinstance(table[key], str):
-            raise self.at(section, key).error("must be a string")
+            raise self.at(*path, key).error("must be a string")
         return table[key]
 
     # -- quantities: { value = ..., unit = "..." } --------------------------------------------
@@ -456,7 +479,10 @@ class _Reader:
         if not shape:
             if isinstance(raw, bool) or not isinstance(raw, int | float):
                 raise bad(type(raw).__name__)
-            out = np.array(float(raw))
+            try:  # the shared rule: an integer too large for a double is refused, not raised
+                out = np.array(check_number(raw))
+            except InvalidValue as err:
+                raise at.error(str(err)) from None
         else:
             if not isinstance(raw, list) or len(raw) != shape[0]:
                 raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
@@ -514,8 +540,9 @@ class _Reader:
         self.check_symmetric(inertia, at)
         if about == "cg":
             S = np.array(skew(rG).tolist(), dtype=float)
-            inertia = inertia - m * S @ S
-        if np.min(np.linalg.eigvalsh(inertia)) <= 0:
+            with np.errstate(over="ignore", invalid="ignore"):  # an overflow is refused below
+                inertia = inertia - m * S @ S
+        if _smallest_eigenvalue(inertia, at, "the inertia tensor about the origin") <= 0:
             raise at.error("the inertia tensor must be positive definite")
         return inertia
 
@@ -678,7 +705,7 @@ class _Reader:
         """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion)."""
         subs = {symbol(k): v for k, v in values.items()}
         M = np.array((M_RB + M_A).xreplace(subs).tolist(), dtype=float)
-        smallest = float(np.min(np.linalg.eigvalsh((M + M.T) / 2)))
+        smallest = _smallest_eigenvalue(M, self.at("added_mass", "M_A"), "M = M_RB + M_A")
         if smallest > 0:
             return
         message = f"M = M_RB + M_A is not positive definite (smallest eigenvalue {smallest:.6g})"
@@ -773,7 +800,7 @@ class _Reader:
         kept_env = [ENVIRONMENT_NAMES[VELOCITY_NAMES.index(d)] for d in dofs]
         return ModelChoice(
             name=name,
-            description=self.string(table, f"models.{name}", "description", ""),
+            description=self.string(table, key, "description", ""),
             dofs=tuple(d for d in VELOCITY_NAMES if d in dofs),
             assumptions=assumptions,
             frame=frame,

@@ -57,5 +57,5 @@ def test_a_table_overrides_its_base_set(tmp_path):
     ('"no-such-set"', r"params: .*no-such-set"),
 ])
 def test_bad_parameters_name_the_file_and_key(tmp_path, table, message):
-    with pytest.raises(ModelgenError, match=r"toy-pd.toml: \[scenario\] " + message):
+    with pytest.raises(ModelgenError, match=r"toy-pd.toml:\d+: \[scenario\] " + message):
         load_scenario(_with_params(tmp_path, table))

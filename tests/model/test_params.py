@@ -121,3 +121,36 @@ def test_a_set_whose_unit_disagrees_with_the_models_is_refused(tmp_path):
     body += 'm = { value = 4280.0, unit = "g" }\n'
     with pytest.raises(ModelgenError, match=r"gives m in 'g', but model .* has it in 'kg'"):
         parameters_for(model, str(write_set(tmp_path, body)), allow_unphysical=True)
+
+
+@pytest.mark.parametrize(
+    "text, line, message",
+    [
+        ('name = "mine"\n[parameters]\nm = 1.0\nX_udot = "heavy"\n', 4,
+         "parameters.X_udot: needs a numeric 'value'"),
+        ('name = "mine"\n[parameters]\nm = 1.0\nX_udot = 2.0\n', 4,
+         "parameter set 'mine' is unphysical: m - X_udot = 1 - 2 = -1 must be > 0"),
+        ('name = "mine"\ncolour = "red"\n[parameters]\nm = 1.0\n', 2,
+         "unknown top-level key 'colour'"),
+        ('name = "mine"\ndocumented_unphysical = 1\n[parameters]\nm = 1.0\n', 2,
+         "documented_unphysical must be a table"),
+        ('name = "mine"\n[parameters]\nm = { value = 1.0, note = "a\\tb" }\n', 3, "printable"),
+        ('name = 7\n[parameters]\nm = 1.0\n', 1, "name: must be a string"),
+    ],
+)  # fmt: skip
+def test_a_rejection_names_the_file_and_the_line(tmp_path, text, line, message):
+    """Until the parser fuzz test (tests/model/test_parser_fuzz.py), a set's rejections named
+    the file but never the line, and an unphysical set not even the file."""
+    path = tmp_path / "mine.toml"
+    path.write_text(text)
+    with pytest.raises(ModelgenError) as err:
+        load_parameter_set(path)
+    assert str(err.value).startswith(f"{path}:{line}: "), str(err.value)
+    assert message in str(err.value)
+
+
+def test_a_set_that_is_not_utf8_says_so_in_one_line(tmp_path):
+    path = tmp_path / "mine.toml"
+    path.write_bytes(b'name = "mine"\n[parameters]\nm = 1.0 # \xff\n')
+    with pytest.raises(ModelgenError, match=r"mine.toml: not UTF-8 text \(invalid start byte"):
+        load_parameter_set(path)

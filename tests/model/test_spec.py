@@ -602,3 +602,11 @@ def test_show_rejects_a_hostile_spec_with_one_line_and_no_traceback(tmp_path):
     assert f"{path}:{line}: [equations] v:" in lines[0] and "__import__" in lines[0]
     assert list(run_dir.iterdir()) == []  # nothing written, nothing touched
     assert not (tmp_path / SENTINEL).exists()
+
+
+def test_an_array_of_tables_is_located_too(tmp_path):
+    """A ``[[name]]`` table (no spec has one) was skipped by the line scanner, so the unknown
+    key it makes had no line (found by tests/model/test_parser_fuzz.py)."""
+    path = write(tmp_path, BASE + '\n[[claims.settling]]\ntext = "x"\n')
+    line = len(BASE.splitlines()) + 2
+    assert_rejected(path, "claims: unknown top-level key", line=line)

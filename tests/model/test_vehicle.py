@@ -323,3 +323,52 @@ def test_bad_thruster_input_is_one_line_naming_file_and_key(tmp_path, old, new, 
     text = str(err.value)
     assert "\n" not in text and text.startswith(f"{path}:")
     assert f" {key}: " in text and message in text
+
+
+#: Found by tests/model/test_parser_fuzz.py: each escaped the reader as another exception, or
+#: was rejected without its line. (old, new) text, the key, the message, the reported line's
+#: start.
+FUZZ_FINDINGS = {
+    "an integer too large for a double (OverflowError)": (
+        ('m = { value = 4.28, unit = "kg" }', 'm = { value = ' + "9" * 400 + ', unit = "kg" }'),
+        "rigid_body.m", "value must be finite, got an integer of 1329 bits", "m = ",
+    ),
+    # with r_G off the origin and the inertia given about the CG, Huygens-Steiner moves it
+    "an inertia moved from the CG that overflows (LinAlgError: no convergence)": (
+        ('m = { value = 4.28, unit = "kg" }', 'm = { value = 1e308, unit = "kg" }'),
+        ('r_G = { value = [0.0, 0.0, 0.0]', 'r_G = { value = [1e200, 0.0, 0.0]'),
+        ('about = "origin"', 'about = "cg"'),
+        "rigid_body.inertia", "the inertia tensor about the origin overflows at these values",
+        "inertia = ",
+    ),
+    "a model's description of the wrong type (no line)": (
+        ('description = "Earth-frame 2-DOF lateral model (x, z) (thesis eqs. 2.12-2.13)"',
+         "description = 1"),
+        "models.thesis_lateral_2dof.description", "must be a string", "description = 1",
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", FUZZ_FINDINGS)
+def test_the_readers_fuzz_findings_are_one_line_with_the_line(tmp_path, case):
+    *edits, key, message, start = FUZZ_FINDINGS[case]
+    text = THESIS_TEXT
+    for old, new in edits:
+        assert old in text
+        text = text.replace(old, new, 1)
+    path = _write(tmp_path, text)
+    with pytest.raises(ModelgenError) as err:
+        read_vehicle(path, allow_unphysical=True)
+    number = 1 + next(k for k, ln in enumerate(text.splitlines()) if ln.startswith(start))
+    line = re.match(rf"{re.escape(str(path))}:(\d+): {re.escape(key)}: (.*)$", str(err.value))
+    assert line, str(err.value)
+    assert message in line.group(2) and int(line.group(1)) == number
+
+
+def test_a_mass_near_the_largest_double_is_read(tmp_path):
+    """m = 1e308 made (M + M^T) / 2 infinite and LAPACK raise LinAlgError (found by the fuzz
+    test); the symmetric part is now taken without overflowing, and M is positive definite."""
+    text = THESIS_TEXT.replace(
+        'm = { value = 4.28, unit = "kg" }', 'm = { value = 1e308, unit = "kg" }'
+    )
+    assert read_vehicle(_write(tmp_path, text)).values["m"] == 1e308

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -105,11 +106,13 @@ def test_an_unknown_case_kind_is_one_line_and_writes_nothing(tmp_path):
     report = tmp_path / "report"
     proc = _verify("--scenario", str(scenario), "--scenarios-only", "--report", str(report))
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
-    assert proc.stderr.strip().splitlines() == [
-        "modelgen: error: toy-pd.toml: [[case]] pd kind: unknown case kind 'toy_filtered_pd' "
-        "(known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, rde_output, "
-        "rde_tracking)"
-    ]
+    (line,) = proc.stderr.strip().splitlines()
+    kind = 1 + (TOY / "toy-pd.toml").read_text().splitlines().index('kind = "toy_filtered_pd"')
+    assert line == (
+        f"modelgen: error: toy-pd.toml:{kind}: [[case]] pd kind: unknown case kind "
+        "'toy_filtered_pd' (known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, "
+        "rde_output, rde_tracking)"
+    )
     assert not report.exists()
 
 
@@ -123,7 +126,7 @@ def test_a_reference_with_an_unknown_function_is_one_line(tmp_path):
     )
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
     (line,) = proc.stderr.strip().splitlines()
-    assert line.startswith("modelgen: error: toy-pd.toml: [reference] x[1]: ")
+    assert re.match(r"modelgen: error: toy-pd.toml:\d+: \[reference\] x\[1\]: ", line), line
     assert "wobble" in line
 
 
@@ -135,4 +138,5 @@ def test_a_missing_parameter_set_is_one_line(tmp_path):
     )
     assert proc.returncode == 1
     (line,) = proc.stderr.strip().splitlines()
-    assert line.startswith("modelgen: error: toy-pd.toml: [scenario] params: ") and "nope" in line
+    assert re.match(r"modelgen: error: toy-pd.toml:\d+: \[scenario\] params: ", line), line
+    assert "nope" in line

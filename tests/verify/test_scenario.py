@@ -74,7 +74,8 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
 )
 def test_malformed_scenarios_name_file_and_field(tmp_path, old, new, message):
     path = _variant(tmp_path, old, new)
-    with pytest.raises(ModelgenError, match="thesis-3.5.toml: " + message):
+    # the file and the line of the key (a missing one: its table's)
+    with pytest.raises(ModelgenError, match=r"thesis-3.5.toml:\d+: " + message):
         load_scenario(path)
 
 
@@ -162,7 +163,7 @@ def test_a_reference_over_some_states_is_compared_on_those():
 )
 def test_a_bad_reference_state_list_names_the_field(tmp_path, old, new, message):
     path = _appd_variant(tmp_path, old, new)
-    with pytest.raises(ModelgenError, match="thesis-appD.toml: " + message):
+    with pytest.raises(ModelgenError, match=r"thesis-appD.toml:\d+: " + message):
         load_scenario(path)
 
 

@@ -281,7 +281,8 @@ def test_malformed_scenario_fails_naming_file_and_field(tmp_path):
     sc.write_text(text.replace("horizon = 10.0", "horizn = 10.0", 1))
     proc = _run("verify", "--scenario", str(sc), "--scenarios-only", "--compiler", "gcc")
     assert proc.returncode == 1 and "Traceback" not in proc.stderr
-    assert "thesis-3.5.toml: [scenario] horizn: unknown key" in proc.stderr
+    line = 1 + text.splitlines().index("horizon = 10.0                  # s")
+    assert f"thesis-3.5.toml:{line}: [scenario] horizn: unknown key" in proc.stderr
 
 
 def test_a_build_with_another_integrator_is_verified_with_it(tmp_path):
