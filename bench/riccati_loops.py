@@ -378,7 +378,9 @@ def kernel_context(module: str, program: Program, kernel: RiccatiKernel,
     lines, kops, stack_reals = kernel_c_lines(kernel, P.name, out.name, real, literal)
     body += lines
     entries = [f"{out.name}[{k}]" for k in range(out.size)]
-    check = program.has_division and config.status_check
+    # every generated function with computed entries checks them (status 0: finite outputs),
+    # whether or not it divides: the kernel keeps the contract of the function it stands for
+    check = config.status_check
     if check:
         first, *more = _wrap(f"{real} {CHECK_SUM} = {_two_chain_sum(entries)};", 88)
         body += [first] + [f"        {line}" for line in more]

@@ -47,15 +47,16 @@ def targets() -> dict:
     return {t.module: (t, p) for t, p in targets_in_build(GENERATED)}
 
 
-@pytest.fixture(autouse=True)
-def _libfuzzer():
+@pytest.fixture
+def libfuzzer():
+    """Skip without clang's libFuzzer runtime (.ci/run installs Debian's libclang-rt-N-dev)."""
     why = libfuzzer_missing()
     if why:
         pytest.skip(why)
 
 
 @pytest.mark.parametrize("module", MODULES)
-def test_every_harness_survives_its_fuzz_runs(module, harness, tmp_path):
+def test_every_harness_survives_its_fuzz_runs(module, harness, tmp_path, libfuzzer):
     target, precision, build = harness(module)
     runs = RUNS["steps" if target.stateful else "calls"]
     corpus = CORPUS / module
@@ -73,7 +74,9 @@ def test_every_module_has_a_corpus_and_every_corpus_a_module():
         assert any((CORPUS / module).iterdir()), module
 
 
-def test_the_fuzzer_finds_a_status_0_with_a_nan_once_the_check_is_compiled_out(targets, tmp_path):
+def test_the_fuzzer_finds_a_status_0_with_a_nan_once_the_check_is_compiled_out(
+    targets, tmp_path, libfuzzer
+):
     """From nothing, libFuzzer reaches a NaN output in a few thousand inputs; the input it
     saves replays to the same failure."""
     target, precision = targets["auv_lateral_2dof"]
@@ -93,7 +96,7 @@ def test_seed_inputs_cover_every_operation_and_a_longest_sequence(targets):
     assert (step[2] << 8 | step[3]) + 1 == MAX_STEPS
 
 
-def test_the_fuzz_command_runs_the_named_modules_and_writes_json(tmp_path):
+def test_the_fuzz_command_runs_the_named_modules_and_writes_json(tmp_path, libfuzzer):
     out = tmp_path / "fuzz.json"
     result = CliRunner().invoke(
         main,
@@ -117,3 +120,24 @@ def test_the_fuzz_command_runs_the_named_modules_and_writes_json(tmp_path):
     assert [r["failure"] for r in rows] == [None, None]
     result = CliRunner().invoke(main, ["fuzz", "--model", "auv_body_3dof", "--replay-only"])
     assert result.exit_code == 0 and result.stdout == "auv_body_3dof: replay ok\n"
+
+
+def test_the_harness_is_rendered_from_the_declared_arguments_and_deterministic(targets):
+    """The same text twice, no version or time in it; every input array at its declared size,
+    the prepared struct for a model with parameters, the state structs for a step."""
+    from modelgen import __version__
+    from modelgen.codegen.fuzz import render_harness
+
+    target, precision = targets["auv_earth_4dof"]
+    text = render_harness(target, precision)
+    assert text == render_harness(target, precision) and __version__ not in text
+    assert f"Input hash: {target.input_hash}." in text
+    for fn in target.functions:
+        for a in fn.inputs:
+            assert f"auv_earth_4dof_real in_{a.name}[{a.size}];" in text
+    assert "auv_earth_4dof_params_t prm;" in text and "auv_earth_4dof_prepare(p, prm)" in text
+    target, precision = targets["thesis_6_5_neuro_fuzzy"]
+    text = render_harness(target, precision)
+    assert "thesis_6_5_neuro_fuzzy_state_t state;" in text
+    assert "thesis_6_5_neuro_fuzzy_init(&state, &params);" in text
+    assert f"% {MAX_STEPS}u" in text
