@@ -13,13 +13,14 @@ banner). One harness, two builds:
 A failure is a crash, a sanitizer report, or a function breaking its status contract: a status
 other than 0 or 1, or status 0 with a non-finite output (for ``*_step``, a non-finite output or
 state). Seed inputs (:func:`seed_inputs`) start a corpus at the example values of the
-module's ``main.c`` and, for a controller, at its design (``design=True``: slow, it solves the
-design's LMIs).
+module's ``main.c`` and, for a controller, at its design (:func:`controller_design`: slow, it
+solves the design's LMIs).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 import shutil
 import struct
@@ -440,7 +441,7 @@ def run_fuzzer(
 ) -> FuzzRun:
     """Run the libFuzzer harness ``exe`` for ``runs`` executions (or ``seconds``) from the
     inputs in the ``corpus`` folders (read only: new inputs go to ``workdir/new``), with a
-    fixed ``seed`` so that a run repeats. A failure's input is copied into ``workdir``."""
+    fixed ``seed`` so that a run repeats. A failure's input is kept in ``workdir/artifacts``."""
     if (runs is None) == (seconds is None):
         raise ModelgenError("give the fuzzer exactly one of runs and seconds")
     workdir = Path(workdir)
@@ -476,8 +477,6 @@ def run_fuzzer(
 
 
 def _env() -> dict[str, str]:
-    import os
-
     return {**os.environ, **SANITIZER_ENV}
 
 
