@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
@@ -168,7 +169,10 @@ class Model:
     ``rhs = f + G u + E d`` gives the state derivative, ``h`` the measured outputs.
     ``parameters`` is the ordered parameter vector (the order generated code expects);
     ``units`` maps symbol names to SI units, ``reference`` names the thesis equations.
-    Instances are immutable and hashable; ``content_hash`` identifies the mathematics.
+    ``ranges`` holds ``(name, low, high)`` for states, inputs or disturbances: the operating
+    box a file's optional ``[ranges]`` table gives (the float build's accuracy report samples
+    it, :mod:`modelgen.codegen.accuracy`). Instances are immutable and hashable;
+    ``content_hash`` identifies the mathematics (units and ranges are not part of it).
     """
 
     name: str
@@ -185,6 +189,7 @@ class Model:
     reference: str = ""
     default_parameter_set: str | None = None
     units: tuple[tuple[str, str], ...] = field(default=())
+    ranges: tuple[tuple[str, float, float], ...] = field(default=())
 
     def __post_init__(self) -> None:
         n, m, q = len(self.states), len(self.inputs), len(self.disturbances)
@@ -218,6 +223,20 @@ class Model:
                 raise ModelgenError(
                     f"model {self.name!r}: {label} uses undeclared or forbidden symbols: {names}"
                 )
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        """Each range names a state, input or disturbance once, with finite low <= high."""
+        signals = {s.name for s in (*self.states, *self.inputs, *self.disturbances)}
+        seen: set[str] = set()
+        for name, low, high in self.ranges:
+            if name not in signals or name in seen:
+                what = "twice" if name in seen else "but it is no state, input or disturbance"
+                raise ModelgenError(f"model {self.name!r}: a range is given for {name!r} {what}")
+            if not (math.isfinite(low) and math.isfinite(high) and low <= high):
+                raise ModelgenError(f"model {self.name!r}: the range of {name!r} must be finite "
+                                    f"with low <= high, got [{low!r}, {high!r}]")  # fmt: skip
+            seen.add(name)
 
     # -- sizes -----------------------------------------------------------------------------
     @property

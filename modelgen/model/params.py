@@ -65,6 +65,16 @@ class ParameterSet:
     path: Path | None = None
     #: Names the set may give that a model need not have (a vehicle file's fin coefficients).
     optional: frozenset[str] = frozenset()
+    #: Where each value is written: name -> (line, dotted TOML key); line 0 when unknown.
+    lines: dict[str, tuple[int, str]] = field(default_factory=dict)
+
+    def where(self, name: str) -> str:
+        """``file:line: key`` of the value ``name`` (what one-line errors start with), as far as
+        the set knows it: without a file, the set's name."""
+        line, key = self.lines.get(name, (0, f"parameters.{name}"))
+        if self.path is None:
+            return f"parameter set {self.name!r}: {key}"
+        return f"{self.path}:{line}: {key}" if line else f"{self.path}: {key}"
 
     def vector_for(self, model: Model) -> list[float]:
         """The values in the order of ``model.parameters``; every parameter must be given, and
@@ -180,8 +190,12 @@ def _parse(path: Path) -> ParameterSet:
         documented = {str(k): check_text(v) for k, v in documented.items()}
     except InvalidValue as err:
         raise ModelgenError(f"{path}: {err}") from None
+    from modelgen.model.spec import _key_lines  # spec imports this module
+
+    found = _key_lines(path.read_text(encoding="utf-8"))
+    lines = {n: (found.get(("parameters", n), 0), f"parameters.{n}") for n in values}
     return ParameterSet(name=name, source=source, values=values, units=units, notes=notes,
-                        documented_unphysical=documented, path=path)  # fmt: skip
+                        documented_unphysical=documented, path=path, lines=lines)  # fmt: skip
 
 
 def _is_file(path: Path) -> bool:

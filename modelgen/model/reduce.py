@@ -269,6 +269,7 @@ def rename(model: Model, mapping: dict[str, str], **changes) -> Model:
             "y_" + mapping.get(o[2:], o[2:]) if o.startswith("y_") else o for o in model.outputs
         ),
         units=units,
+        ranges=tuple((mapping.get(n, n), low, high) for n, low, high in model.ranges),
     )
     fields.update(changes)
     return model.replace(**fields)

@@ -36,7 +36,13 @@ from modelgen.model.fossen import symbol
 from modelgen.model.limits import check_expression
 from modelgen.model.model import Model, affine_split
 from modelgen.model.params import ParameterSet
-from modelgen.model.validate import MAX_UNIT_CHARS, InvalidValue, check_number, check_text
+from modelgen.model.validate import (
+    MAX_UNIT_CHARS,
+    InvalidValue,
+    check_number,
+    check_range,
+    check_text,
+)
 
 #: The functions an expression may call: name -> (SymPy function, number of arguments).
 FUNCTIONS: dict[str, tuple[Callable[..., sp.Expr], int]] = {
@@ -63,7 +69,7 @@ CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi}
 #: The top-level keys a spec may have; the first three are required.
 TOP_LEVEL_KEYS = (
     "name", "states", "equations",
-    "description", "reference", "inputs", "disturbances", "parameters", "outputs",
+    "description", "reference", "inputs", "disturbances", "parameters", "outputs", "ranges",
 )  # fmt: skip
 _REQUIRED_KEYS = ("name", "states", "equations")
 
@@ -175,9 +181,12 @@ def spec_parameter_set(path: Path) -> ParameterSet:
     model's ``default_parameter_set`` (its own path) works wherever a set is looked up.
     """
     model, values, units = load_spec_with_values(path)
+    lines = _key_lines(_read(Path(path)))
+    where = {n: (lines.get(("parameters", n), 0), f"parameters.{n}") for n in values}
     return ParameterSet(
-        name=model.name, source=str(path), values=values, units=units, path=Path(path)
-    )
+        name=model.name, source=str(path), values=values, units=units, path=Path(path),
+        lines=where,
+    )  # fmt: skip
 
 
 def is_model_spec(path: str | Path) -> bool:
@@ -427,6 +436,9 @@ def _build(
     else:
         outputs, h = tuple(f"y_{s.name}" for s in states), sp.ImmutableMatrix(states)
 
+    signals = [s.name for s in (*states, *inputs, *disturbances)]
+    ranges = read_ranges(_table(data.get("ranges", {}), where("ranges")), signals,
+                         lambda key: where("ranges", key))  # fmt: skip
     model = Model(
         name=name,
         states=states,
@@ -442,8 +454,27 @@ def _build(
         reference=reference or f"user spec {path.name}",
         default_parameter_set=str(path),
         units=tuple(units.items()),
+        ranges=ranges,
     )
     return model, values, parameter_units
+
+
+def read_ranges(table: Mapping[str, object], allowed: Mapping[str, object] | Sequence[str],
+                where: Callable[[str], _Where]) -> tuple[tuple[str, float, float], ...]:  # fmt: skip
+    """A ``[ranges]`` table (``name = [low, high]``) as ``(name, low, high)`` in file order; a
+    name not in ``allowed`` (the signals it may bound) or a bad range is an error at
+    ``where(name)``. Shared by spec and vehicle files."""
+    out = []
+    for key, value in table.items():
+        if key not in allowed:
+            raise where(key).error(f"{key!r} is not a state, input or disturbance"
+                                   f"{_suggest(key, list(allowed))}")  # fmt: skip
+        try:
+            low, high = check_range(value)
+        except InvalidValue as err:
+            raise where(key).error(str(err)) from None
+        out.append((key, low, high))
+    return tuple(out)
 
 
 # -- value checks --------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ import math
 from collections.abc import Iterable
 
 __all__ = ["InvalidValue", "MAX_TEXT_CHARS", "MAX_UNIT_CHARS", "check_keys", "check_number",
-           "check_text"]  # fmt: skip
+           "check_range", "check_text"]  # fmt: skip
 
 #: Longest free-text field (description, reference, source, note), in characters.
 MAX_TEXT_CHARS = 500
@@ -55,6 +55,18 @@ def check_number(value: object) -> float:
     if not math.isfinite(out):
         raise InvalidValue(f"value must be finite, got {value}")
     return out
+
+
+def check_range(value: object) -> tuple[float, float]:
+    """``value`` as ``(low, high)`` if it is a list of two finite numbers with low <= high (an
+    entry of a ``[ranges]`` table: the operating box of one state, input or disturbance)."""
+    if not isinstance(value, list) or len(value) != 2:
+        got = f"{len(value)} values" if isinstance(value, list) else _type_name(value)
+        raise InvalidValue(f"a range must be [low, high], got {got}")
+    low, high = (check_number(v) for v in value)
+    if low > high:
+        raise InvalidValue(f"a range must be [low, high] with low <= high, got [{low}, {high}]")
+    return low, high
 
 
 def check_text(value: object, limit: int = MAX_TEXT_CHARS) -> str:

@@ -50,7 +50,7 @@ from modelgen.model.fossen import (
 )
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
-from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where
+from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ranges
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "vehicle": ("name", "description", "reference"),
@@ -60,6 +60,7 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "thrusters": (),  # one sub-table per thruster, any name
     "fins": (),  # one sub-table per control surface, any name
     "models": (),  # one sub-table per model, any name
+    "ranges": (),  # name = [low, high] per state, input or disturbance (the operating box)
 }
 _THRUSTER_KEYS = ("position", "direction", "note")
 _FIN_KEYS = (*FORCE_NAMES, "note")
@@ -169,6 +170,10 @@ class Vehicle:
     models: tuple[ModelChoice, ...] = field(default=())
     thrusters: tuple[Thruster, ...] = field(default=())
     fins: tuple[Fin, ...] = field(default=())
+    #: ``[ranges]``: (name, low, high); each model keeps those of its own signals.
+    ranges: tuple[tuple[str, float, float], ...] = field(default=())
+    #: Where each value is written: parameter name -> (line, dotted TOML key).
+    lines: dict[str, tuple[int, str]] = field(default_factory=dict)
 
     def allocation_matrix(self) -> sp.Matrix:
         """T (6 x thrusters), tau = T f: column i is [d_i; r_i x d_i] (Fossen 2011, eq. 11.11).
@@ -195,9 +200,14 @@ class Vehicle:
             "earth": reduce.earth_frame_model,
         }[choice.frame]
         if choice.fins:
-            return self._fin_model(choice, build)
+            return self._with_ranges(self._fin_model(choice, build))
         model = self._derive(choice, build)
-        return self._thruster_inputs(model) if choice.thrusters else model
+        return self._with_ranges(self._thruster_inputs(model) if choice.thrusters else model)
+
+    def _with_ranges(self, model: Model) -> Model:
+        """The model with the file's ranges of its own states, inputs and disturbances."""
+        own = {s.name for s in (*model.states, *model.inputs, *model.disturbances)}
+        return model.replace(ranges=tuple(r for r in self.ranges if r[0] in own))
 
     def _derive(self, choice: ModelChoice, build) -> Model:
         return build(
@@ -297,7 +307,7 @@ class Vehicle:
         fins = frozenset(c for fin in self.fins for _, c in fin.coefficients)
         return ParameterSet(
             name=self.name, source=str(self.path), values=dict(self.values),
-            units=dict(self.units), path=self.path, optional=fins,
+            units=dict(self.units), path=self.path, optional=fins, lines=dict(self.lines),
         )  # fmt: skip
 
     def _choice(self, name: str | None) -> ModelChoice:
@@ -351,6 +361,8 @@ class _Reader:
 
     def __init__(self, path: Path, data: dict[str, Any], lines: dict[tuple[str, ...], int]):
         self.path, self.data, self.lines = path, data, lines
+        #: parameter name -> the key that gives its value (for build errors naming the line)
+        self.origins: dict[str, tuple[str, ...]] = {}
 
     def at(self, *key: str) -> _Where:
         line = 0
@@ -391,6 +403,7 @@ class _Reader:
         units = {n: UNITS[n] for n in values}
         thrusters = self.thrusters()
         fins = self.fins(values, units, {t.name for t in thrusters})
+        ranges = self.ranges({t.name for t in thrusters} | {f.name for f in fins})
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
         if not name.isidentifier():
@@ -409,7 +422,23 @@ class _Reader:
             models=self.models(name),
             thrusters=thrusters,
             fins=fins,
+            ranges=ranges,
+            lines={n: self.line_of(n) for n in values},
         )
+
+    def line_of(self, name: str) -> tuple[int, str]:
+        """(line, dotted key) of the entry that gives parameter ``name``."""
+        where = self.at(*self.origins.get(name, ()))
+        return where.line, where.key
+
+    def ranges(self, actuators: set[str]) -> tuple[tuple[str, float, float], ...]:
+        """``[ranges]``: a state (in any frame), force, disturbance, thruster or fin name."""
+        if "ranges" not in self.data:
+            return ()
+        rates = [f"{n}dot" for n in POSITION_NAMES]
+        allowed = [*POSITION_NAMES, *rates, *VELOCITY_NAMES, *FORCE_NAMES, *ENVIRONMENT_NAMES,
+                   *sorted(actuators)]  # fmt: skip
+        return read_ranges(self.table("ranges"), allowed, lambda key: self.at("ranges", key))
 
     def string(self, table: dict, section: str, key: str, default: str | None = None) -> str:
         if key not in table:
@@ -501,6 +530,10 @@ class _Reader:
         # Fossen's convention: I_o = [[Ix, -Ixy, -Ixz], [-Ixy, Iy, -Iyz], [-Ixz, -Iyz, Iz]].
         values.update(Ixy=-I_o[0, 1], Ixz=-I_o[0, 2], Iyz=-I_o[1, 2])
         values.update({k: float(v) + 0.0 for k, v in values.items()})  # + 0.0: no -0.0
+        for keys, names in ((("m",), ("m",)), (("r_G",), ("xg", "yg", "zg")),
+                            (("r_B",), ("xb", "yb", "zb")), (("W",), ("W",)), (("B",), ("B",)),
+                            (("inertia",), ("Ix", "Iy", "Iz", "Ixy", "Ixz", "Iyz"))):  # fmt: skip
+            self.origins.update({n: ("rigid_body", *keys) for n in names})
         return rigid_body_mass()
 
     def inertia_about_origin(self, m: float, rG: np.ndarray) -> np.ndarray:
@@ -536,10 +569,12 @@ class _Reader:
         else:
             MA = self.added_mass_derivatives()
         out = sp.zeros(6, 6)
+        given_by = ("added_mass", "M_A" if "M_A" in self.table("added_mass") else "derivatives")
         for i in range(6):
             for j in range(i, 6):
                 if i == j or MA[i, j] != 0:
                     name = added_mass_name(i, j)
+                    self.origins.setdefault(name, given_by)
                     values[name] = -float(MA[i, j]) + 0.0  # SNAME: -X_udot, ...; no -0.0
                     out[i, j] = out[j, i] = -symbol(name)
         return out
@@ -574,6 +609,7 @@ class _Reader:
                 )
             given[name] = value
             MA[i, j] = MA[j, i] = -value
+            self.origins.setdefault(added_mass_name(min(i, j), max(i, j)), (*key, name))
         return MA
 
     def damping(self, values: dict[str, float]) -> sp.Matrix:
@@ -593,10 +629,13 @@ class _Reader:
             for j in range(6):
                 if i == j or DL[i, j] != 0:
                     name = damping_name(i, j)
+                    self.origins.setdefault(name, ("damping", "D_l") if "D_l" in table
+                                            else ("damping", "derivatives"))  # fmt: skip
                     values[name] = -float(DL[i, j]) + 0.0  # no -0.0
                     out[i, j] = -symbol(name)
         for (i, j, k, absolute), coefficient in quadratic.items():
             name = quadratic_name(i, j, k, absolute)
+            self.origins.setdefault(name, ("damping", "quadratic"))
             values[name] = coefficient
             if absolute:  # coefficient * nu_j |nu_k|
                 out[i, j] -= symbol(name) * sp.Abs(symbol(VELOCITY_NAMES[k]))
@@ -632,6 +671,7 @@ class _Reader:
             if canonical in seen:
                 raise self.at(*key, name).error(f"the same term as {seen[canonical]}")
             seen[canonical] = name
+            self.origins[canonical] = (*key, name)
             if k < 0:
                 if linear_given:
                     raise self.at(*key, name).error(
@@ -711,6 +751,7 @@ class _Reader:
                     parameter = f"{force}_uu{name}"
                     unit = derivative_unit(i, 0, 0)  # force per u^2 rad (rad = 1)
                     values[parameter] = float(self.quantity(key, force, (), unit))
+                    self.origins[parameter] = (*key, force)
                     units[parameter] = unit
                     coefficients.append((i, parameter))
             if not coefficients:
