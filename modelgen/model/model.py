@@ -87,8 +87,9 @@ def _derivative(e: sp.Expr, v: sp.Symbol, memo: dict, free: dict) -> sp.Expr:
         args = e.args
         terms = []
         for kvals, c in multinomial_coefficients_iterator(len(args), 1):
-            factors = [_derivative(a, v, memo, free) if k else a
-                       for k, a in zip(kvals, args, strict=False)]  # as sympy zips them
+            factors = [
+                _derivative(a, v, memo, free) if k else a for k, a in zip(kvals, args, strict=False)
+            ]  # as sympy zips them
             terms.append(c * sp.Mul(*factors))
         found = sp.Add(*terms)
     else:
@@ -122,8 +123,11 @@ def affine_split(
         if not variables:
             return sp.ImmutableMatrix.zeros(n, 0)
         memos: dict[sp.Symbol, dict] = {v: {} for v in variables}  # rows share subtrees
-        J = sp.Matrix(n, len(variables), [_derivative(rhs[i], v, memos[v], free)
-                                          for i in range(n) for v in variables])
+        J = sp.Matrix(
+            n,
+            len(variables),
+            [_derivative(rhs[i], v, memos[v], free) for i in range(n) for v in variables],
+        )
         for i in range(n):
             for j, var in enumerate(variables):
                 entry = J[i, j]

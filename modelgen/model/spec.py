@@ -459,8 +459,9 @@ def _build(
     return model, values, parameter_units
 
 
-def read_ranges(table: Mapping[str, object], allowed: Mapping[str, object] | Sequence[str],
-                where: Callable[[str], _Where]) -> tuple[tuple[str, float, float], ...]:  # fmt: skip
+def read_ranges(
+    table: Mapping[str, object], allowed: Sequence[str], where: Callable[[str], _Where]
+) -> tuple[tuple[str, float, float], ...]:
     """A ``[ranges]`` table (``name = [low, high]``) as ``(name, low, high)`` in file order; a
     name not in ``allowed`` (the signals it may bound) or a bad range is an error at
     ``where(name)``. Shared by spec and vehicle files."""
