@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import main, parse_jobs, require_spec_files
+from modelgen.cli.app import FINITE, main, parse_jobs, require_spec_files
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 from modelgen.codegen.targets import DEFAULT_TARGET, TARGETS
 from modelgen.errors import ModelgenError
@@ -93,13 +93,49 @@ from modelgen.errors import ModelgenError
     is_flag=True,
     help="with --bake-params: accept a user parameter set that fails the physical sanity checks",
 )
+@click.option(
+    "--combine-coefficients",
+    is_flag=True,
+    help="sum the parameter-only coefficients of each monomial of a model's functions into one "
+    "prepared entry, computed in double inside *_prepare: a combination of large parameters "
+    "that nearly cancels keeps its digits in a float build (see docs/codegen.md)",
+)
+@click.option(
+    "--precision-tolerance",
+    type=FINITE,
+    default=None,
+    metavar="BITS",
+    help="a float build fails (writing nothing) when an output entry loses more than BITS of "
+    "float's 24 significand bits over the sampled box (the manifest's accuracy section)",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
-@click.option("--jobs", default="auto", metavar="N|auto", show_default=True,
-              help="worker processes for the modules the cache does not hold ('auto': one per "
-                   "core; the files are the same whatever the number)")
-def build(out_dir, models, controllers, precision, target, templates, integrator, plugins, fmu,
-          bake_params, allow_unphysical, check, no_cache, jobs) -> None:
+@click.option(
+    "--jobs",
+    default="auto",
+    metavar="N|auto",
+    show_default=True,
+    help="worker processes for the modules the cache does not hold ('auto': one per "
+    "core; the files are the same whatever the number)",
+)
+def build(
+    out_dir,
+    models,
+    controllers,
+    precision,
+    target,
+    templates,
+    integrator,
+    plugins,
+    fmu,
+    bake_params,
+    allow_unphysical,
+    combine_coefficients,
+    precision_tolerance,
+    check,
+    no_cache,
+    jobs,
+) -> None:
     """Generate C and numpy code for the catalog models and controllers into generated/.
 
     \b
@@ -112,7 +148,10 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
       modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
       modelgen build --model auv_lateral_2dof --bake-params thesis-5.7  # -> M_thesis_5_7/
       modelgen build --target atmega2560 --out /tmp/avr   # float, sizes in the manifest
+      modelgen build --model examples/remus100_scaled.toml --precision float \
+          --combine-coefficients --precision-tolerance 12 --out /tmp/gen
     """
+    from modelgen.codegen.accuracy import PrecisionToleranceError
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
     from modelgen.controllers.registry import load_plugin
 
@@ -127,6 +166,13 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
     console = Console(stderr=True)
     if precision is None:
         precision = TARGETS[target].precision
+    if precision_tolerance is not None and (precision != "float" or fmu):
+        raise click.UsageError("--precision-tolerance needs a float build (--precision float, "
+                               "or a float target), whose accuracy the build measures")  # fmt: skip
+    if precision_tolerance is not None and precision_tolerance < 0:
+        raise click.UsageError("--precision-tolerance must be >= 0 bits")
+    if fmu and combine_coefficients:
+        raise click.UsageError("--combine-coefficients applies to C builds, not --fmu")
     if fmu:
         if target != DEFAULT_TARGET:
             raise click.UsageError("--fmu builds for the host only (no --target)")
@@ -147,6 +193,8 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
         target=target,
         jobs=parse_jobs(jobs),
         plugins=tuple(plugins),
+        combine_coefficients=combine_coefficients,
+        precision_tolerance=precision_tolerance,
     )
     t0 = time.perf_counter()
     with console.status("modelgen build", spinner="dots") as status:
@@ -157,7 +205,12 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
         if check:
             stale = check_build(options, progress)
         else:
-            result = run_build(options, progress)
+            try:
+                result = run_build(options, progress)
+            except PrecisionToleranceError as err:
+                status.stop()
+                _report_accuracy(err.accuracy, precision_tolerance)
+                raise
     elapsed = time.perf_counter() - t0
     if check:
         if stale:
@@ -174,10 +227,26 @@ def build(out_dir, models, controllers, precision, target, templates, integrator
         f"({elapsed:.1f} s)",
         err=True,
     )
+    _report_accuracy(result.accuracy, precision_tolerance)
 
 
-def _build_fmus(console: Console, out_dir, models, controllers, templates, integrator,
-                check: bool) -> None:
+def _report_accuracy(accuracy: dict[str, dict], tolerance: float | None) -> None:
+    """A float build's precision: one line per module, then every entry that loses more than
+    the documented number of bits (or than ``tolerance``, if lower) named on a line of its
+    own."""
+    from modelgen.codegen.accuracy import LOSS_BITS, entry_line, lossy_entries, summary_line
+
+    bits = LOSS_BITS if tolerance is None else min(LOSS_BITS, tolerance)
+    for module in sorted(accuracy):
+        click.echo(f"modelgen: accuracy: {summary_line(module, accuracy[module])}", err=True)
+    for module in sorted(accuracy):
+        for entry in lossy_entries(accuracy[module], bits):
+            click.echo(f"modelgen: precision: {entry_line(module, entry)}", err=True)
+
+
+def _build_fmus(
+    console: Console, out_dir, models, controllers, templates, integrator, check: bool
+) -> None:
     """``modelgen build --fmu``: write (or ``--check``) the FMU folder."""
     import warnings
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from modelgen.codegen import outdir
+from modelgen.codegen.accuracy import check_tolerance
 from modelgen.codegen.cache import default_cache_dir
 from modelgen.codegen.manifest import MANIFEST, stale_files
 from modelgen.codegen.outdir import BuildResult, write_tree
@@ -78,11 +79,14 @@ def check_build(options: BuildOptions, progress: Progress | None = None) -> list
 def run_build(options: BuildOptions, progress: Progress | None = None) -> BuildResult:
     """Build into ``options.out_dir`` atomically (:func:`~modelgen.codegen.outdir.write_tree`),
     only if the folder is modelgen's (:func:`.outdir.claim`), one build at a time
-    (:func:`.outdir.lock`)."""
+    (:func:`.outdir.lock`). A float build that breaks ``options.precision_tolerance`` raises
+    :class:`~modelgen.codegen.accuracy.PrecisionToleranceError` before writing anything."""
     out_dir = Path(options.out_dir)
     outdir.check_target(out_dir)
     with outdir.lock(out_dir):
         outdir.claim(out_dir)
         result = BuildResult(out_dir)
-        tree, result.cached = plan_build(options, progress, result.seconds)
+        tree, result.cached = plan_build(options, progress, result.seconds, result.accuracy)
+        if options.precision_tolerance is not None:
+            check_tolerance(result.accuracy, options.precision_tolerance)
         return write_tree(tree, out_dir, result)

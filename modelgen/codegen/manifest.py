@@ -1,9 +1,10 @@
 """``manifest.json`` of a build: its entries, reading the previous one, comparing trees (--check).
 
 The manifest records the tool and library versions, per module its input hash, real type,
-templates hash, op counts and per-file SHA-256, and for a cross target the flash and stack per
-function. ``--check`` compares everything but the versions and the sizes, which legitimately
-differ between machines and compilers.
+templates hash, op counts and per-file SHA-256 (a float build's module also its ``accuracy``,
+:mod:`modelgen.codegen.accuracy`), and for a cross target the flash and stack per function.
+``--check`` compares everything but the versions, the sizes and the accuracy sections, which
+legitimately differ between machines, compilers and their libm.
 """
 
 from __future__ import annotations
@@ -67,6 +68,10 @@ def _comparable_manifest(data: bytes) -> dict | None:
         return None
     m.pop("tools", None)  # versions may legitimately differ between machines
     m.pop("sizes", None)  # and so do the code sizes their compilers give
+    for section in ("models", "controllers"):  # and a float build's measured errors (libm)
+        for entry in (m.get(section) or {}).values():
+            if isinstance(entry, dict):
+                entry.pop("accuracy", None)
     return m
 
 

@@ -176,6 +176,8 @@ class BuildResult:
     removed: list[str] = field(default_factory=list)
     seconds: dict[str, float] = field(default_factory=dict)
     cached: list[str] = field(default_factory=list)
+    #: a float build's precision report of each module it built, by module name
+    accuracy: dict[str, dict] = field(default_factory=dict)
 
 
 def disk_files(out_dir: Path) -> set[str]:

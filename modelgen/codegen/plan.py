@@ -27,6 +27,7 @@ from pathlib import Path
 
 from modelgen import __version__
 from modelgen.codegen import outdir
+from modelgen.codegen.accuracy import check_report
 from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.cache import (
     Cache,
@@ -82,6 +83,9 @@ class BuildOptions:
     and the manifest records each function's flash and stack. ``jobs``: modules rendered on
     that many worker processes (those the cache does not hold; the files do not depend on it);
     ``plugins``: the controller plug-in files the workers load (the caller has loaded them).
+    ``combine_coefficients``: see :class:`~modelgen.codegen.backends.c.CConfig`.
+    ``precision_tolerance``: a float build fails (before anything is written) when an output
+    entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`).
     """
 
     out_dir: Path
@@ -97,6 +101,8 @@ class BuildOptions:
     target: str = DEFAULT_TARGET
     jobs: int = 1
     plugins: tuple[str, ...] = ()
+    combine_coefficients: bool = False
+    precision_tolerance: float | None = None
 
     def c_config(self) -> CConfig:
         """The C backend's configuration of every module of this build (refused when invalid:
@@ -106,6 +112,7 @@ class BuildOptions:
             target=self.target,
             integrator=self.integrator,
             parameters="prepared" if self.bake_params is None else "baked",
+            combine_coefficients=self.combine_coefficients,
         )
 
 
@@ -136,16 +143,31 @@ class _Context:
     tmpl_hash: str
     gen_hash: str
     progress: Progress | None
+    #: a float build measures its precision; what the report depends on keys the cache
+    accuracy_key: list | None = None
+
+    @property
+    def measure(self) -> bool:
+        return self.accuracy_key is not None
+
+    def keyed(self, parts: list) -> str:
+        """The cache key of ``parts``, with the precision report's dependencies when measured
+        (a double build's keys stay as they were)."""
+        return sha(json.dumps(parts + ([self.accuracy_key] if self.measure else [])))
 
     def cached(self, kind: str, key: str) -> ModelOutput | None:
         hit = self.cache.get(kind, key)
         if hit is None:
             return None
-        return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True)
+        return ModelOutput(hit["name"], hit["input_hash"], hit["files"], hit["functions"], True,
+                           hit.get("accuracy"))  # fmt: skip
 
     def store(self, kind: str, key: str, out: ModelOutput) -> ModelOutput:
-        self.cache.put(kind, key, {"name": out.name, "input_hash": out.input_hash,
-                                   "files": out.files, "functions": out.functions})  # fmt: skip
+        entry = {"name": out.name, "input_hash": out.input_hash, "files": out.files,
+                 "functions": out.functions}  # fmt: skip
+        if out.accuracy is not None:
+            entry["accuracy"] = out.accuracy
+        self.cache.put(kind, key, entry)
         return out
 
 
@@ -181,8 +203,8 @@ def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool =
 
     def output_key(content_hash: str) -> str:
         # The recipe key too: the example main.c holds the model's parameter values.
-        return sha(json.dumps([content_hash, recipe_key, ctx.gen_hash, ctx.tmpl_hash,
-                               ctx.config.key(), tools["sympy"], __version__]))  # fmt: skip
+        return ctx.keyed([content_hash, recipe_key, ctx.gen_hash, ctx.tmpl_hash,
+                          ctx.config.key(), tools["sympy"], __version__])  # fmt: skip
 
     recipe = ctx.cache.get("recipe", recipe_key)
     if recipe is not None:
@@ -195,6 +217,8 @@ def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool =
         ctx.progress(spec, "deriving")
     model = load_model(spec)
     if options.bake_params is not None:
+        if ctx.config.real_bytes == 4:
+            _check_baked_values(model, options)
         model = bake_parameters(model, options.bake_params, options.allow_unphysical)
     ctx.cache.put("recipe", recipe_key, {"input_hash": model.content_hash})
     key = output_key(model.content_hash)
@@ -203,23 +227,40 @@ def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool =
         return hit
     if ctx.progress:
         ctx.progress(spec, "generating")
-    return ctx.store("output", key, render_model(model, ctx.config, options.templates))
+    return ctx.store("output", key,
+                     render_model(model, ctx.config, options.templates, ctx.measure))  # fmt: skip
+
+
+def _check_baked_values(model, options: BuildOptions) -> None:
+    """The set a 32-bit build bakes in must be floats: an error names the value's file and line
+    (:mod:`modelgen.codegen.floatrange`)."""
+    import warnings
+
+    from modelgen.codegen.floatrange import check_values
+    from modelgen.model.params import PhysicalityWarning, load_parameter_set
+
+    with warnings.catch_warnings():  # its warning comes once, from the baking
+        warnings.simplefilter("ignore", PhysicalityWarning)
+        pset = load_parameter_set(options.bake_params, options.allow_unphysical)
+    values = {s.name: pset.values[s.name] for s in model.parameters if s.name in pset.values}
+    check_values(model.name, values, pset.where)
 
 
 def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str,
                        lookup_only: bool = False) -> ModelOutput | None:  # fmt: skip
     """One controller module's files, from the cache or rendered (``lookup_only``: None)."""
-    key = sha(json.dumps([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
-                          ctx.gen_hash, ctx.tmpl_hash, ctx.config.key(), versions()["sympy"],
-                          __version__]))  # fmt: skip
+    key = ctx.keyed([recipe.module, recipe.to_dict(), recipe.scenario_hash(), layer_hash,
+                     ctx.gen_hash, ctx.tmpl_hash, ctx.config.key(), versions()["sympy"],
+                     __version__])  # fmt: skip
     hit = ctx.cached("controller", key)
     if hit is not None or lookup_only:
         return hit
     if ctx.progress:
         ctx.progress(recipe.module, "generating")
     return ctx.store(
-        "controller", key, render_controller(recipe, ctx.config, ctx.options.templates)
-    )
+        "controller", key,
+        render_controller(recipe, ctx.config, ctx.options.templates, ctx.measure),
+    )  # fmt: skip
 
 
 def _wanted_controllers(options: BuildOptions, targets: dict) -> tuple[str, ...]:
@@ -315,8 +356,9 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
     wanted = _wanted_controllers(options, targets)
     model_hash = model_layer_hash()
     layer_hash = controller_layer_hash() if wanted else ""
-    jobs = [("model", spec, model_hash) for spec in specs] + \
-        [("controller", module, layer_hash) for module in wanted]
+    jobs = [("model", spec, model_hash) for spec in specs] + [
+        ("controller", module, layer_hash) for module in wanted
+    ]
     outs = _render_jobs(jobs, ctx, targets, seconds)
     outputs: dict[str, ModelOutput] = {}
     ctrl_outputs: dict[str, ModelOutput] = {}
@@ -335,15 +377,24 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
 
 def _context(options: BuildOptions, progress: Progress | None) -> _Context:
     """The shared context of one build's modules (see :class:`_Context`)."""
+    from modelgen.codegen.accuracy import accuracy_key
+
     cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
     tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
-    return _Context(options, options.c_config(), cache, tmpl_hash, generator_hash(), progress)
+    config = options.c_config()
+    measured = accuracy_key() if config.precision == "float" else None
+    return _Context(options, config, cache, tmpl_hash, generator_hash(), progress, measured)
 
 
 def plan_build(
-    options: BuildOptions, progress: Progress | None = None, seconds: dict | None = None
+    options: BuildOptions,
+    progress: Progress | None = None,
+    seconds: dict | None = None,
+    accuracy: dict | None = None,
 ) -> tuple[dict[str, bytes], list[str]]:
-    """The complete output tree in memory, ``{relative path: bytes}``, and the cached models."""
+    """The complete output tree in memory, ``{relative path: bytes}``, and the cached models;
+    ``accuracy`` (a float build) receives the precision report of every module rendered (or
+    read from the cache) in this build, by module name."""
     ctx = _context(options, progress)
     config, tmpl_hash = ctx.config, ctx.tmpl_hash
     outputs, ctrl_outputs, cached, targets = _render_all(options, ctx, seconds)
@@ -363,6 +414,11 @@ def plan_build(
             files = {rel: text.encode() for rel, text in out.files.items()}
             tree.update(files)
             section[name] = module_entry(out, options.precision, tmpl_hash, files)
+            if out.accuracy is not None:
+                check_report(out.accuracy, name)
+                section[name]["accuracy"] = out.accuracy
+                if accuracy is not None:
+                    accuracy[name] = out.accuracy
             if section is manifest_ctrls:
                 section[name]["recipe"] = targets[name].to_dict()
                 section[name]["integrator"] = options.integrator

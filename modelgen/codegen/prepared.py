@@ -17,6 +17,16 @@ walked in order, so equal inputs give equal entries (deterministic files).
 
 A division in ``prepare`` is a parameter-only singularity: ``prepare`` returns 1 when one of
 its entries is not finite, and the functions no longer check what ``prepare`` checked.
+
+With ``collect`` (``modelgen build --combine-coefficients``), each non-parameter-only sum or
+product is first expanded into monomials of what is not a parameter (states, inputs, calls such
+as ``sin(phi)`` or ``Abs(r)``), and the parameter-only coefficients of each monomial are summed
+into one entry: ``-p*(Iy*q + ...) - q*(-Ix*p + ...)`` becomes ``k_j*p*q + ...`` with
+``k_j = Iy - Ix + ...``. Terms that cancel exactly (``m*zg*p*u - m*zg*p*u``) disappear, and a
+combination that nearly cancels (``Ix - Iy`` of a vehicle with ``Ix = Iy = 1.2e10``) is
+computed once in ``prepare`` instead of at run time as the difference of two large products,
+whose rounding errors survive it (docs/codegen.md, the float precision report). A product whose
+expansion would exceed :data:`MAX_MONOMIALS` monomials is left as it is.
 """
 
 from __future__ import annotations
@@ -45,6 +55,10 @@ PREPARE_FUNCTION = "prepare"
 _ENTRY_PREFIX = "prm_k"
 #: Entries longer than this (characters of their sympy form) are documented by size only.
 _DOC_LIMIT = 160
+#: ``collect``: a product expanding into more monomials than this is kept unexpanded.
+MAX_MONOMIALS = 512
+#: ``collect``: integer powers up to this exponent are expanded as products.
+_MAX_EXPANDED_POWER = 4
 
 
 @dataclass(frozen=True)
@@ -103,8 +117,9 @@ class PreparedParams:
         """The parameter-only denominators (and restricted-domain calls) prepare checks."""
         names = {s: sp.Symbol(f"k[{j}]") for j, (s, _) in enumerate(self.entries)}
         found: dict[str, None] = {}
+        seen: set[sp.Basic] = set()
         for _, e in self.entries:
-            for node in sp.preorder_traversal(e):
+            for node in _first_visits(e, seen):
                 if isinstance(node, sp.Pow) and node.exp.is_negative:
                     text = _short_text(node.base.xreplace(names))
                     found.setdefault(f"{text} = 0" if text is not None
@@ -115,6 +130,20 @@ class PreparedParams:
                 ):
                     found.setdefault(f"{sp.sstr(node.xreplace(names))} off its domain", None)
         return list(found)
+
+
+def _first_visits(e: sp.Basic, seen: set[sp.Basic]):
+    """The nodes of ``e`` in preorder, each shared subtree once (``seen`` carries over between
+    calls): the order in which ``sp.preorder_traversal`` first meets them, without walking a
+    repeated subtree again (combined coefficients share large subtrees many times)."""
+    stack = [e]
+    while stack:
+        node = stack.pop()
+        if node in seen:
+            continue
+        seen.add(node)
+        yield node
+        stack.extend(reversed(node.args))
 
 
 def _short_text(e: sp.Expr) -> str | None:
@@ -140,7 +169,9 @@ def _leaves(e: sp.Basic, memo: dict) -> int:
 class _Hoister:
     """The shared state of one module's pass: parameter symbols and the entries found."""
 
-    def __init__(self, params: Sequence[sp.Symbol]) -> None:
+    def __init__(self, params: Sequence[sp.Symbol], collect: bool = False) -> None:
+        self.collect = collect
+        self.monomials: dict[sp.Expr, dict | None] = {}
         self.params = set(params)
         self.entries: dict[sp.Expr, sp.Symbol] = {}  # expr -> entry symbol
         self.order: list[tuple[sp.Symbol, sp.Expr]] = []
@@ -174,6 +205,17 @@ class _Hoister:
         hit = self.memo.get(e)
         if hit is not None:
             return hit
+        if self.collect and isinstance(e, (sp.Add, sp.Mul)) and not self._param_only(e):
+            out = self._collected(e)
+            self.memo[e] = out
+            return out
+        return self._visit(e)
+
+    def _visit(self, e: sp.Expr) -> sp.Expr:
+        """:meth:`visit` without the monomial collection (memoised alike)."""
+        hit = self.memo.get(e)
+        if hit is not None:
+            return hit
         if e.is_Atom:
             out = e
         elif self._param_only(e):
@@ -192,16 +234,70 @@ class _Hoister:
         self.memo[e] = out
         return out
 
+    def _collected(self, e: sp.Expr) -> sp.Expr:
+        """``e`` as a sum of (one entry or number) x (a monomial), monomials in a fixed order."""
+        parts = []
+        terms = self._terms(e)
+        for key in sorted(terms, key=lambda k: sp.default_sort_key(sp.Mul(*k))):
+            c = terms[key]
+            if c == 0:
+                continue
+            coefficient = c if c.is_Number else self.entry(self._rebuild(c))
+            parts.append(coefficient * sp.Mul(*key))
+        return sp.Add(*parts)
+
+    def _terms(self, e: sp.Expr) -> dict[tuple[sp.Expr, ...], sp.Expr]:
+        """``e`` as ``{monomial: coefficient}``: a monomial is a sorted tuple of non-parameter
+        factors (repeated for powers), its coefficient an expression of the parameters."""
+        hit = self.monomials.get(e)
+        if hit is None:
+            hit = self.monomials[e] = self._expand(e)
+        return hit
+
+    def _expand(self, e: sp.Expr) -> dict[tuple[sp.Expr, ...], sp.Expr]:
+        if e.is_Number:
+            return {(): e}
+        if self._param_only(e):
+            # not an entry of its own: only the monomial's whole coefficient is stored, so that
+            # no factor of it (a**2 of a**2/(a + b)) has to fit the real type
+            return {(): self._rebuild(e)}
+        if isinstance(e, sp.Add):
+            acc: dict[tuple[sp.Expr, ...], sp.Expr] = {}
+            for a in e.args:
+                for key, c in self._terms(a).items():
+                    acc[key] = acc.get(key, sp.S.Zero) + c
+            return acc
+        if isinstance(e, sp.Pow) and e.exp.is_Integer and 1 < e.exp <= _MAX_EXPANDED_POWER:
+            return self._product(e, [e.base] * int(e.exp))
+        if isinstance(e, sp.Mul):
+            return self._product(e, e.args)
+        return {(self._visit(e),): sp.S.One}  # a symbol, a call, a reciprocal: one factor
+
+    def _product(self, e: sp.Expr, factors) -> dict[tuple[sp.Expr, ...], sp.Expr]:
+        acc: dict[tuple[sp.Expr, ...], sp.Expr] = {(): sp.S.One}
+        for f in factors:
+            terms = self._terms(f)
+            if len(acc) * len(terms) > MAX_MONOMIALS:
+                return {(self._visit(e),): sp.S.One}  # too many: the product stays one factor
+            out: dict[tuple[sp.Expr, ...], sp.Expr] = {}
+            for k1, c1 in acc.items():
+                for k2, c2 in terms.items():
+                    key = tuple(sorted(k1 + k2, key=sp.default_sort_key))
+                    out[key] = out.get(key, sp.S.Zero) + c1 * c2
+            acc = out
+        return acc
+
     def _rebuild(self, e: sp.Expr) -> sp.Expr:
         """A parameter-only expression with its parameter-only intermediates' entries in."""
         return e if e.is_Atom else e.func(*(self._rebuild(a) for a in e.args))
 
 
 def prepare_functions(
-    functions: Sequence[SymbolicFunction], param_arg: str = "p"
+    functions: Sequence[SymbolicFunction], param_arg: str = "p", collect: bool = False
 ) -> tuple[PreparedParams, tuple[SymbolicFunction, ...]] | None:
     """The prepared struct and the functions rewritten to take it (argument ``prm`` in place of
-    ``param_arg``), or None when no function has a ``param_arg`` input.
+    ``param_arg``), or None when no function has a ``param_arg`` input. ``collect`` sums the
+    parameter-only coefficients of each monomial into one entry (see the module docstring).
 
     Every function having that input must have the same one (one struct per module).
     """
@@ -211,7 +307,7 @@ def prepare_functions(
     arg = args[0]
     if any(a != arg for a in args):
         raise ModelgenError(f"functions disagree on their {param_arg!r} argument")
-    hoist = _Hoister(arg.flat)
+    hoist = _Hoister(arg.flat, collect)
     rewritten: list[tuple[SymbolicFunction, tuple, tuple]] = []
     for fn in functions:
         if param_arg not in {a.name for a in fn.inputs}:

@@ -16,6 +16,7 @@ from typing import TypeVar
 
 from sympy.core.parameters import distribute
 
+from modelgen.codegen.accuracy import controller_box, measure_module, model_box, not_measured
 from modelgen.codegen.backends.c import DEFAULT_CONFIG, MAIN_TEMPLATE, CConfig, generate_c
 from modelgen.codegen.backends.numpy import generate_numpy
 from modelgen.codegen.controllers import (
@@ -26,11 +27,17 @@ from modelgen.codegen.controllers import (
     functions_hash,
     module_input_hash,
 )
+from modelgen.codegen.floatrange import check_constants, check_model
 from modelgen.codegen.integrators import tableau
 from modelgen.codegen.names import check_module_name
 from modelgen.codegen.prepared import prepare_functions
 from modelgen.codegen.program import build_program
-from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
+from modelgen.codegen.standard import (
+    JACOBIANS,
+    STANDARD_FUNCTIONS,
+    jacobian_of_rhs,
+    model_functions,
+)
 from modelgen.codegen.templating import render
 from modelgen.errors import ModelgenError
 
@@ -61,31 +68,40 @@ class ModelOutput:
     files: dict[str, str]
     functions: dict[str, dict]
     from_cache: bool = False
+    #: a float build's precision report (:mod:`modelgen.codegen.accuracy`), else None
+    accuracy: dict | None = None
 
 
 def _example_values(n: int, start: float, step: float) -> list[str]:
     return [repr(round(start + step * k, 6)) for k in range(n)]
 
 
-def _default_parameters(model) -> tuple[str | None, list[str] | None]:
-    """The model's own parameter values for the example main.c (its default set, for a spec
-    the spec's values), with their source's name; (None, None) without a complete set."""
+def _default_set(model):
+    """The model's default parameter set (for a spec or a vehicle file, the file's values) when
+    it gives every parameter, else None."""
     import warnings
 
-    from modelgen.model.params import PhysicalityWarning, parameters_for
+    from modelgen.model.params import PhysicalityWarning, load_parameter_set
 
     if not model.parameters or model.default_parameter_set is None:
-        return None, None
+        return None
     with warnings.catch_warnings():  # a thesis set as printed: documented, not news here
         warnings.simplefilter("ignore", PhysicalityWarning)
         try:
-            values = parameters_for(model, None, allow_unphysical=True)
+            pset = load_parameter_set(model.default_parameter_set, allow_unphysical=True)
+            pset.vector_for(model)
         except ModelgenError:
-            return None, None
-    if any(v is None for v in values.values()):
+            return None
+    return pset
+
+
+def _default_parameters(model, pset) -> tuple[str | None, list[str] | None]:
+    """The model's own parameter values for the example main.c (``pset``, its default set),
+    with their source's name; (None, None) without a complete set."""
+    if pset is None:
         return None, None
     source = Path(model.default_parameter_set).name
-    return source, [repr(float(v)) for v in values.values()]
+    return source, [repr(float(v)) for v in pset.vector_for(model)]
 
 
 def baked_name(model_name: str, parameter_set: str) -> str:
@@ -181,11 +197,13 @@ def _model_functions(model) -> list:
             for fn_name in names]  # fmt: skip
 
 
-def _model_programs(name: str, functions) -> tuple:
+def _model_programs(name: str, functions, collect: bool = False) -> tuple:
     """The prepared parameters (or None) and the C programs of a model's functions: the C
-    functions take the prepared struct; numpy's call prepare(p) and keep taking p."""
+    functions take the prepared struct; numpy's call prepare(p) and keep taking p. ``collect``
+    combines each monomial's coefficients into one entry (``CConfig.combine_coefficients``)."""
     try:
-        prepared = prepare_functions(functions)
+        prepared = (_combined(functions) if collect
+                    else prepare_functions(functions))  # fmt: skip
         rewritten = prepared[1] if prepared is not None else functions
         c_programs = [_named(f"function {fn.name!r}", lambda f=fn: build_program(f))
                       for fn in rewritten]  # fmt: skip
@@ -194,13 +212,29 @@ def _model_programs(name: str, functions) -> tuple:
     return (prepared[0] if prepared is not None else None), c_programs
 
 
+def _combined(functions):
+    """:func:`prepare_functions` with ``collect`` over the functions that are not Jacobians of
+    ``rhs``; the Jacobians then differentiate the collected ``rhs``, so that their entries use
+    its combined coefficients (a Jacobian derived on the rhs's CSE DAG would keep the
+    cancellation spread over its intermediates)."""
+    base = [f for f in functions if f.name not in JACOBIANS]
+    result = prepare_functions(base, collect=True)
+    if result is None:
+        return None
+    prepared, rewritten = result
+    by_name = {f.name: f for f in rewritten}
+    out = tuple(jacobian_of_rhs(by_name["rhs"], f) if f.name in JACOBIANS else by_name[f.name]
+                for f in functions)  # fmt: skip
+    return prepared, out
+
+
 def _model_main(model, functions, origin: str, config: CConfig,
-                templates: Path | None) -> str:  # fmt: skip
+                templates: Path | None, pset=None) -> str:  # fmt: skip
     """The example ``main.c`` of a model: every function on example inputs and, when the
-    model has a complete default set, its parameter values."""
+    model has a complete default set ``pset``, its parameter values."""
     name = model.name
     inputs_ctx = []
-    p_source, p_values = _default_parameters(model)
+    p_source, p_values = _default_parameters(model, pset)
     for a in functions[0].inputs:
         start, step = {"x": (0.1, 0.05), "u": (1.0, 0.5), "d": (0.0, 0.0)}.get(a.name, (1.5, 0.25))
         values = _example_values(a.size, start, step)
@@ -227,11 +261,13 @@ def _model_main(model, functions, origin: str, config: CConfig,
     )  # fmt: skip
 
 
-def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None
-                 ) -> ModelOutput:  # fmt: skip
+def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None,
+                 measure: bool = False) -> ModelOutput:  # fmt: skip
     """Generate every file of one model in memory (paths under ``<model>/``), as ``config``
     says. Errors name the model and the function. A ``"baked"`` config takes a model whose
-    parameters :func:`bake_parameters` substituted."""
+    parameters :func:`bake_parameters` substituted. Where the real type has 32 bits, a value
+    outside its range is an error (:mod:`modelgen.codegen.floatrange`); ``measure`` adds a
+    float build's precision report (:mod:`modelgen.codegen.accuracy`)."""
     name = model.name
     check_module_name(name)
     if config.parameters == "baked" and model.parameters:
@@ -239,7 +275,10 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
                             "a baked build takes the model bake_parameters made")  # fmt: skip
     origin = f"model {name}"
     functions = _model_functions(model)
-    prepared, c_programs = _model_programs(name, functions)
+    prepared, c_programs = _model_programs(name, functions, config.combine_coefficients)
+    pset = _default_set(model)
+    if config.real_bytes == 4:
+        check_model(model, prepared, c_programs, pset, wide_prepare=config.wide_prepare)
     defines = [
         ("N_STATES", model.n_states),
         ("N_INPUTS", model.n_inputs),
@@ -247,10 +286,27 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
         ("N_PARAMETERS", len(model.parameters)),
         ("N_OUTPUTS", model.n_outputs),
     ]
-    main_c = _model_main(model, functions, origin, config, templates)
-    return render_module("model", name, c_programs, config=config, origin=origin,
-                         input_hash=model.content_hash, templates=templates, folder=name,
-                         defines=defines, main_c=main_c, prepared=prepared)  # fmt: skip
+    main_c = _model_main(model, functions, origin, config, templates, pset)
+    out = render_module("model", name, c_programs, config=config, origin=origin,
+                        input_hash=model.content_hash, templates=templates, folder=name,
+                        defines=defines, main_c=main_c, prepared=prepared)  # fmt: skip
+    if measure and config.precision == "float":
+        out.accuracy = _model_accuracy(model, functions, pset, out)
+    return out
+
+
+def _model_accuracy(model, functions, pset, out: ModelOutput) -> dict:
+    """The float precision report of a rendered model, at its default parameter values."""
+    values = pset.vector_for(model) if pset is not None else None
+    source = Path(model.default_parameter_set or "").name
+    box = model_box(model, functions, values, source)
+    if box is None:
+        return not_measured(f"model {model.name!r} has {len(model.parameters)} parameters and "
+                            "no complete default parameter set to measure at")  # fmt: skip
+    return _named(
+        f"model {model.name!r}, accuracy",
+        lambda: measure_module(model.name, out.files, functions, box),
+    )
 
 
 def _stateful_context(ctrl, method, suffix: str) -> dict | None:
@@ -466,27 +522,34 @@ def render_functions(
 
 
 def render_controller(
-    recipe: ControllerRecipe, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None
+    recipe: ControllerRecipe,
+    config: CConfig = DEFAULT_CONFIG,
+    templates: Path | None = None,
+    measure: bool = False,
 ) -> ModelOutput:
     """Generate every file of one controller module in memory (paths under
     ``controllers/<module>/``), as ``config`` says (its integrator gives ``*_step``). Errors
-    name the module and the function."""
+    name the module and the function. ``measure`` adds a float build's precision report."""
     name = recipe.module
     try:
         ctrl = controller_structure(recipe)
         functions = controller_functions(recipe)
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
-    return render_controller_module(name, ctrl, functions, recipe.origin, config, templates)
+    return render_controller_module(name, ctrl, functions, recipe.origin, config, templates,
+                                    measure)  # fmt: skip
 
 
 def render_controller_module(name: str, ctrl, functions, origin: str,
-                             config: CConfig = DEFAULT_CONFIG,
-                             templates: Path | None = None) -> ModelOutput:  # fmt: skip
+                             config: CConfig = DEFAULT_CONFIG, templates: Path | None = None,
+                             measure: bool = False) -> ModelOutput:  # fmt: skip
     """The files of controller module ``name`` from a Controller (its structure) and its
-    SymbolicFunctions: header, source, numpy module, example ``main.c``."""
+    SymbolicFunctions: header, source, numpy module, example ``main.c``; ``measure``: with a
+    float build's precision report, sampled around the example inputs."""
     method = tableau(config.integrator)
     programs = _programs(name, functions)
+    if config.real_bytes == 4:
+        check_constants(f"controller {name!r}", programs)
     stateful = _stateful_context(ctrl, method, config.suffix)
     input_hash = module_input_hash(functions, ctrl, method.name)
     origin = origin + (f"; *_step: {method.title}" if stateful else "")
@@ -496,8 +559,15 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
         raise ModelgenError(f"controller {name!r}, {err}") from None
     main_c = _controller_main(name, ctrl, functions, stateful, origin, input_hash, config.suffix,
                               templates)  # fmt: skip
-    return render_module("controller", name, programs, config=config, origin=origin,
-                         input_hash=input_hash, templates=templates,
-                         folder=f"{CONTROLLERS_DIR}/{name}",
-                         defines=_controller_defines(ctrl, functions), main_c=main_c,
-                         stateful=stateful, staged=staged, staged_data=staged_data)  # fmt: skip
+    out = render_module("controller", name, programs, config=config, origin=origin,
+                        input_hash=input_hash, templates=templates,
+                        folder=f"{CONTROLLERS_DIR}/{name}",
+                        defines=_controller_defines(ctrl, functions), main_c=main_c,
+                        stateful=stateful, staged=staged, staged_data=staged_data)  # fmt: skip
+    if measure and config.precision == "float":
+        box = controller_box(ctrl.example_inputs())
+        out.accuracy = _named(
+            f"controller {name!r}, accuracy",
+            lambda: measure_module(name, out.files, functions, box),
+        )
+    return out

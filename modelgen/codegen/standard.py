@@ -35,8 +35,15 @@ from modelgen.codegen.program import REWRITE_LIMIT, build_program, count_ops, tr
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
-__all__ = ["STANDARD_FUNCTIONS", "model_inputs", "model_functions", "riccati_function",
-           "cheapest_form"]
+__all__ = [
+    "STANDARD_FUNCTIONS",
+    "model_inputs",
+    "model_functions",
+    "riccati_function",
+    "cheapest_form",
+    "JACOBIANS",
+    "jacobian_of_rhs",
+]
 
 STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
 
@@ -60,9 +67,9 @@ def _names(symbols: Sequence[sp.Symbol]) -> list[str]:
     return [s.name for s in symbols]
 
 
-def model_functions(model: Model, names: Sequence[str] = STANDARD_FUNCTIONS) -> tuple[
-    SymbolicFunction, ...
-]:
+def model_functions(
+    model: Model, names: Sequence[str] = STANDARD_FUNCTIONS
+) -> tuple[SymbolicFunction, ...]:
     """The model's standard functions (see the module docstring), in the order of ``names``."""
     inputs = model_inputs(model)
     where = f"model {model.name}" + (f" ({model.reference})" if model.reference else "")
@@ -119,7 +126,10 @@ def model_functions(model: Model, names: Sequence[str] = STANDARD_FUNCTIONS) -> 
             )
         elif name == "output":
             out = Output(
-                "y", model.h, Layout.VECTOR, "measured output: " + ", ".join(model.outputs),
+                "y",
+                model.h,
+                Layout.VECTOR,
+                "measured output: " + ", ".join(model.outputs),
                 tuple(model.outputs),
             )
             fn = SymbolicFunction("output", inputs, (out,), f"Measured output y = h(x) of {where}.")
@@ -129,6 +139,21 @@ def model_functions(model: Model, names: Sequence[str] = STANDARD_FUNCTIONS) -> 
             )
         result.append(fn)
     return tuple(result)
+
+
+#: The standard functions that are Jacobians of ``rhs``, and the argument each differentiates by.
+JACOBIANS = {"rhs_jac_x": "x", "rhs_jac_u": "u"}
+
+
+def jacobian_of_rhs(rhs: SymbolicFunction, like: SymbolicFunction) -> SymbolicFunction:
+    """The Jacobian ``like`` (``rhs_jac_x`` or ``rhs_jac_u`` of :func:`model_functions`) as the
+    exact Jacobian of ``rhs``'s own output, e.g. of an rhs whose monomials' coefficients the
+    prepared pass combined (so that the Jacobian's entries use the combined coefficients too),
+    with ``rhs``'s inputs and ``like``'s names and documentation."""
+    (xdot,), (jac,) = rhs.outputs, like.outputs
+    J = sp.Matrix(xdot.exprs).jacobian(list(rhs.input(JACOBIANS[like.name]).flat))
+    out = Output(jac.name, J, jac.layout, jac.doc, jac.element_names)
+    return SymbolicFunction(like.name, rhs.inputs, (out,), like.doc)
 
 
 def riccati_function(
@@ -221,4 +246,3 @@ def cheapest_form(exprs: Sequence[sp.Expr], args: Sequence[Argument]) -> list[sp
         if best_ops is None or ops < best_ops:
             best, best_ops = cand, ops
     return best
-

@@ -189,6 +189,12 @@ def spec_parameter_set(path: Path) -> ParameterSet:
     )  # fmt: skip
 
 
+def key_lines(path: str | Path) -> dict[tuple[str, ...], int]:
+    """The 1-based line of each key and table header of the TOML file at ``path`` (so that a
+    later step, such as a float build's range check, can name where a value is written)."""
+    return _key_lines(_read(Path(path)))
+
+
 def is_model_spec(path: str | Path) -> bool:
     """Whether ``path`` is a TOML file that reads as a model spec (it has states and equations),
     as opposed to a plain parameter-set file; False for anything unreadable."""

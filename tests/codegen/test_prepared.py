@@ -170,3 +170,124 @@ def test_a_subset_of_functions_reads_the_modules_own_struct(builds, functions, t
     (ref,) = only[0].evaluate(point, dps=30).values()
     status, (got,) = lib["rhs"](**point)
     assert status == 0 and np.allclose(got, np.array(ref, dtype=float), rtol=1e-12, atol=1e-14)
+
+
+# -- collect: each monomial's parameter-only coefficients summed into one entry ----------------
+def _coriolis() -> tuple[SymbolicFunction, dict[str, sp.Symbol]]:
+    """A yaw moment shaped as Fossen's C(nu) nu gives it: the p q coefficient Ix - Iy sits in
+    two different products, and m zg p u cancels exactly across two others."""
+    names = "p q r s u Ix Iy m zg"
+    S = dict(zip(names.split(), sp.symbols(names, real=True), strict=True))
+    p, q, r, s, u, Ix, Iy, m, zg = S.values()
+    e = -p * (Iy * q + m * zg * u + r) - q * (-Ix * p + s) - u * (-m * zg * p) + sp.sin(r) * Ix
+    xs = Argument.vector("x", (p, q, r, s, u))
+    ps = Argument.vector("p", (Ix, Iy, m, zg))
+    return SymbolicFunction("f", (xs, ps), (Output("y", sp.Matrix([e]), Layout.VECTOR),)), S
+
+
+def test_collect_sums_the_coefficients_of_each_monomial_into_one_entry():
+    fn, S = _coriolis()
+    prepared, (new,) = prepare_functions([fn], collect=True)
+    entries = dict(prepared.entries)
+    (y,) = new.outputs[0].exprs
+    (term,) = [t for t in sp.Add.make_args(y) if t.has(S["p"]) and t.has(S["q"])]
+    assert entries[term / (S["p"] * S["q"])] == S["Ix"] - S["Iy"]  # one entry, in prepare
+    assert not any(t.has(S["u"]) for t in sp.Add.make_args(y))  # m zg p u - m zg p u = 0
+    assert y.has(sp.sin(S["r"]))
+    # without collect the two halves of Ix - Iy stay in their products
+    _, (plain,) = prepare_functions([fn])
+    assert plain.outputs[0].exprs[0].has(S["u"])
+
+
+def _assert_equal(fn, new, prepared, points: int = 5, seed: int = 3) -> None:
+    rng = random.Random(seed)
+    for _ in range(points):
+        values = {a.name: [rng.uniform(0.5, 2) for _ in range(a.size)] for a in fn.inputs}
+        (k,) = prepared.prepare.evaluate({"p": values["p"]}, dps=30).values()
+        ref = fn.evaluate(values, dps=30)
+        got = new.evaluate({**values, "prm": [*values["p"], *k[: prepared.n_entries]]}, dps=30)
+        for name in ref:
+            for a, b in zip(ref[name], got[name], strict=True):
+                assert abs(mpmath.mpf(a) - mpmath.mpf(b)) < mpmath.mpf(10) ** -24
+
+
+@pytest.mark.parametrize("make", [_toy, _coriolis])
+def test_collected_functions_equal_the_original(make):
+    fn = make()[0]
+    prepared, (new,) = prepare_functions([fn], collect=True)
+    _assert_equal(fn, new, prepared)
+
+
+def test_a_product_with_too_many_monomials_stays_a_product(monkeypatch):
+    from modelgen.codegen import prepared as module
+
+    x, y, a, b = sp.symbols("x y a b", real=True)
+    e = (x + y + a) * (x - y + b) * (x + 2 * y)
+    fn = SymbolicFunction("f", (Argument.vector("x", (x, y)), Argument.vector("p", (a, b))),
+                          (Output("y", sp.Matrix([e]), Layout.VECTOR),))  # fmt: skip
+    monkeypatch.setattr(module, "MAX_MONOMIALS", 4)
+    prepared, (new,) = prepare_functions([fn], collect=True)
+    assert isinstance(new.outputs[0].exprs[0], sp.Mul)  # not expanded
+    _assert_equal(fn, new, prepared)
+    monkeypatch.setattr(module, "MAX_MONOMIALS", 512)
+    prepared, (new,) = prepare_functions([fn], collect=True)
+    assert isinstance(new.outputs[0].exprs[0], sp.Add)
+    _assert_equal(fn, new, prepared)
+
+
+def test_combined_model_functions_equal_the_standard_ones():
+    """auv_earth_4dof's functions with combined coefficients (the Jacobians differentiated from
+    the collected rhs) give the standard functions' values, at its own parameter values."""
+    from modelgen.codegen.render import _combined
+    from modelgen.model.params import parameters_for
+
+    model = get_model("auv_earth_4dof")
+    functions = model_functions(model)
+    prepared, new = _combined(functions)
+    p = [float(v) for v in parameters_for(model, None, allow_unphysical=True).values()]
+    (k,) = prepared.prepare.evaluate({"p": p}, dps=30).values()
+    rng = random.Random(11)
+    for fn, got_fn in zip(functions, new, strict=True):
+        assert got_fn.name == fn.name and [a.name for a in got_fn.inputs][-1] == "prm"
+        for _ in range(3):
+            values = {a.name: [rng.uniform(-1, 1) for _ in range(a.size)]
+                      for a in fn.inputs if a.name != "p"}  # fmt: skip
+            (ref,) = fn.evaluate({**values, "p": p}, dps=30).values()
+            (got,) = got_fn.evaluate({**values, "prm": p + list(k)}, dps=30).values()
+            for a, b in zip(ref, got, strict=True):
+                assert abs(mpmath.mpf(a) - mpmath.mpf(b)) < mpmath.mpf(10) ** -20
+
+
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+def test_a_float_prepare_in_double_keeps_a_cancelling_combination(tmp_path, compiler):
+    """(a^2 - b^2 - c) x with a = 2^24, b = 2^24 - 1, c = 2^25 is -x: in float b^2 rounds by 1
+    whatever the order, so a float prepare loses the -1; computed in double it is exact. The
+    generated C passes the strict float flags (-Wdouble-promotion -Wconversion)."""
+    from modelgen.codegen.backends.c import CConfig
+    from modelgen.codegen.compile import compile_c_module
+    from modelgen.codegen.render import render_model
+    from modelgen.model.spec import load_spec
+    from tests.codegen.conftest import require_compiler
+
+    require_compiler(compiler)
+    spec = tmp_path / "wide.toml"
+    spec.write_text(
+        'name = "wide"\nstates = ["x"]\n[parameters]\na = 16777216.0\n'
+        'b = 16777215.0\nc = 33554432.0\n[equations]\nx = "(a**2 - b**2 - c)*x"\n'
+    )
+    model = load_spec(spec)
+    functions = model_functions(model, ("rhs",))
+    p = np.array([16777216.0, 16777215.0, 33554432.0], dtype=np.float32)
+    got = {}
+    for combine in (False, True):
+        out = render_model(model, CConfig(precision="float", combine_coefficients=combine))
+        folder = tmp_path / f"c{int(combine)}"
+        folder.mkdir()
+        for rel in ("wide/wide.c", "wide/wide.h"):
+            (folder / rel.split("/")[1]).write_text(out.files[rel])
+        lib = compile_c_module(folder, "wide", functions, folder / "so", compiler=compiler,
+                               precision="float")  # fmt: skip
+        status, struct = lib.prepare(p)
+        got[combine] = (status, struct[3], lib["rhs"](np.ones(1), p)[1][0][0])
+    assert got[True] == (0, -1.0, -1.0)
+    assert got[False][1] != -1.0  # the float prepare's answer (0 or -2^25, by its order)

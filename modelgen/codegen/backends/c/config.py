@@ -28,6 +28,11 @@ class CConfig:
     fixed-step method of a controller's ``*_step`` (:mod:`modelgen.codegen.integrators`);
     ``parameters`` is ``"prepared"`` or ``"baked"`` (the model's parameters were substituted
     by :func:`modelgen.codegen.render.bake_parameters`, so it must have none left).
+    ``combine_coefficients`` (``modelgen build --combine-coefficients``) sums the parameter-only
+    coefficients of each monomial of a model's functions into one prepared entry
+    (:func:`modelgen.codegen.prepared.prepare_functions` with ``collect``; the numpy module runs
+    the same programs) and, in a float build, computes ``*_prepare`` in double, each entry
+    rounded to float once when it is stored.
     """
 
     precision: str = "double"
@@ -35,6 +40,7 @@ class CConfig:
     status_check: bool = True
     integrator: str = DEFAULT_INTEGRATOR
     parameters: str = "prepared"
+    combine_coefficients: bool = False
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -49,6 +55,11 @@ class CConfig:
     def platform(self) -> Target:
         """The :class:`~modelgen.codegen.targets.Target` named by ``target``."""
         return get_target(self.target)
+
+    @property
+    def wide_prepare(self) -> bool:
+        """Whether ``*_prepare`` computes in double in a module whose real is float."""
+        return self.combine_coefficients and self.precision == "float"
 
     @property
     def suffix(self) -> str:

@@ -109,16 +109,47 @@ def c_function_context(
                 body.append(f"{real} {CHECK_SUM} = {entry};")
             else:
                 body.append(f"{CHECK_SUM} += {entry};")
+    used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
+    return function_context(module, fn, body, check, used, program.op_count, _ops_text(program),
+                            prepared=prepared is not None,
+                            fills_prepared=fills_prepared)  # fmt: skip
+
+
+def _ops_text(program: Program) -> str:
+    """The cost line of a function's comment."""
     ops = program.op_count
-    ops_text = (
+    return (
         f"{ops.total} operations after CSE ({ops.add} add, {ops.mul} mul, {ops.div} div, "
         f"{ops.call} calls); {len(program.assignments)} temporaries; "
         f"{program.structural_zeros} structural zeros written as constants"
     )
-    used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
-    return function_context(module, fn, body, check, used, ops, ops_text,
-                            prepared=prepared is not None,
-                            fills_prepared=fills_prepared)  # fmt: skip
+
+
+#: The double copy of ``p`` in a float module's ``prepare`` computed in double.
+WIDE_PARAMETERS = "p_wide_"
+
+
+def wide_prepare_context(module: str, prepared: PreparedParams, config: CConfig) -> dict:
+    """The template context of a float module's ``prepare`` computed in double
+    (``CConfig.wide_prepare``): expressions printed in double over a double copy of ``p``;
+    the template declares the copy and the temporaries and rounds each entry to the real type
+    once, as it is stored. Its status is 1 when an entry is not finite as a real (a singular
+    set, or one whose entry overflows the real type)."""
+    program = prepared.program
+    names = {s: f"{WIDE_PARAMETERS}[{k}]" for k, s in enumerate(prepared.arg.flat)}
+    names.update({a.symbol: a.symbol.name for a in program.assignments})
+    printer = CPrinter(names, precision="double", context=f"function {module}_prepare")
+    temps = [{"name": a.symbol.name, "expr": Code(printer.doprint(a.expr))}
+             for a in program.assignments]  # fmt: skip
+    stores = [{"index": st.index, "expr": Code(printer.doprint(st.expr))}
+              for st in (program.stores if prepared.n_entries else ())]  # fmt: skip
+    ctx = function_context(module, program.function, [], config.status_check and bool(stores),
+                           {prepared.arg.name}, program.op_count, _ops_text(program),
+                           prepared=True, fills_prepared=True)  # fmt: skip
+    ctx["wide"] = {"p": WIDE_PARAMETERS, "n_p": prepared.n_parameters, "temps": temps,
+                   "stores": stores, "source": prepared.arg.name,
+                   "struct": PREPARED_ARG}  # fmt: skip
+    return ctx
 
 
 def function_context(module: str, fn: SymbolicFunction, body: list[str], check: bool,
@@ -151,9 +182,15 @@ def function_context(module: str, fn: SymbolicFunction, body: list[str], check: 
             }
         )
     if fills_prepared:
-        args.append({"name": PREPARED_ARG, "decl": f"{struct} *MODELGEN_RESTRICT {PREPARED_ARG}",
-                     "size": 0, "used": True,
-                     "doc": [f"{PREPARED_ARG} (output): the prepared parameters ({struct})"]})
+        args.append(
+            {
+                "name": PREPARED_ARG,
+                "decl": f"{struct} *MODELGEN_RESTRICT {PREPARED_ARG}",
+                "size": 0,
+                "used": True,
+                "doc": [f"{PREPARED_ARG} (output): the prepared parameters ({struct})"],
+            }
+        )
     for o in fn.outputs if not fills_prepared else ():
         doc = [f"{o.name} (output): {o.layout_description}" + (f"; {o.doc}" if o.doc else "")]
         if o.element_names:
@@ -181,6 +218,7 @@ def function_context(module: str, fn: SymbolicFunction, body: list[str], check: 
         "ops": ops.as_dict(),
         "ops_text": ops_text,
         "uses_memcpy": uses_memcpy,
+        "wide": None,  # a float module's prepare computed in double: wide_prepare_context
     }
 
 
@@ -233,8 +271,9 @@ def generate_c(
             raise ModelgenError(f"function {name!r}: {err}") from None
     prepared_ctx = None
     if prepared is not None:
-        prepare = c_function_context(module, prepared.program, config, prepared,
-                                     fills_prepared=True)
+        prepare = (wide_prepare_context(module, prepared, config) if config.wide_prepare
+                   else c_function_context(module, prepared.program, config, prepared,
+                                           fills_prepared=True))  # fmt: skip
         prepared_ctx = {
             "struct": f"{module}_params_t",
             "n_p": prepared.n_parameters,
@@ -266,8 +305,13 @@ def generate_c(
         "private_functions": private,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
         "banner": banner,
-        "defines": [(f"{module.upper()}_{k}", v) for k, v in [
-            *defines, *((("N_PREPARED", prepared.n_entries),) if prepared is not None else ())]],
+        "defines": [
+            (f"{module.upper()}_{k}", v)
+            for k, v in [
+                *defines,
+                *((("N_PREPARED", prepared.n_entries),) if prepared is not None else ()),
+            ]
+        ],
         # identifiers, numbers and prose only (the C syntax is in the templates): escaped as
         # every other value
         "stateful": stateful,
