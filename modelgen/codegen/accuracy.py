@@ -1,7 +1,7 @@
 """The precision report of a float build: every output entry's float error, entry by entry.
 
 For each generated function of a float module and each entry of its outputs, the float C code
-(compiled once per module on the host, ``-O2 -ffp-contract=off``, the strict flags) is compared
+(compiled once per module on the host, :data:`COMPILE_FLAGS` and the strict flags) is compared
 with the double code (the module's numpy functions in float64, which run the same straight-line
 programs) at the same inputs: :data:`SAMPLES` points of a box, drawn with the fixed seed
 :data:`SEED` and rounded to float, so the difference is the float evaluation's error and not the
@@ -70,8 +70,11 @@ DEFAULT_RANGE = (-1.0, 1.0)
 #: (in [-s, s] where v = 0).
 CONTROLLER_SPREAD = 0.25
 #: The host compiler's flags of the measured float code: FMA contraction off, so that a host
-#: that fuses (aarch64) measures the same arithmetic as one that does not (x86-64).
-COMPILE_FLAGS = ("-O2", "-ffp-contract=off")
+#: that fuses (aarch64) measures the same arithmetic as one that does not (x86-64); -O0 because
+#: IEEE arithmetic without -ffast-math gives the same results at every optimisation level (the
+#: catalog's reports are identical at -O0 and -O2) and compiles 3-5 times faster (the 5.7
+#: neuro-fuzzy controller: 0.34 s against 1.6 s), which is most of what the report costs.
+COMPILE_FLAGS = ("-O0", "-ffp-contract=off")
 #: The host compiler the float code is measured with.
 HOST_COMPILER = "cc"
 _FLT_MAX = float(np.finfo(np.float32).max)
