@@ -10,7 +10,8 @@ rounding of the inputs, and a rebuild gives the same numbers. Per entry:
 * ``magnitude``: the largest |value| of the entry over the box (the double code's);
 * ``max_error``: the largest |float - double| over the box;
 * ``ulps``: ``max_error`` in units in the last place of a float of that magnitude;
-* ``relative``: ``max_error / magnitude`` (null for an entry that is zero over the whole box);
+* ``relative``: ``max_error / magnitude`` (0 for an entry that is 0 in both codes over the
+  whole box, null where only the float code is nonzero there);
 * ``bits_lost``: ``log2(ulps)``, from 0 (within one ulp) to 24 (float keeps 24 significand bits:
   from 24 on, no digit is right at the scale of the entry's own values; ``ulps`` and
   ``relative`` say by how much). An entry that is not finite in float where it is in double
@@ -50,7 +51,7 @@ from modelgen.errors import ModelgenError
 
 __all__ = ["SAMPLES", "SEED", "LOSS_BITS", "SIGNIFICAND_BITS", "DEFAULT_RANGE",
            "CONTROLLER_SPREAD", "COMPILE_FLAGS", "Box", "model_box", "controller_box",
-           "measure_module", "not_measured", "accuracy_key", "lossy_entries",
+           "measure_module", "not_measured", "accuracy_key", "entry_statistics", "lossy_entries",
            "summary_line", "entry_line", "check_report", "check_tolerance",
            "PrecisionToleranceError"]  # fmt: skip
 
@@ -184,13 +185,29 @@ def _entry_labels(fn: SymbolicFunction) -> tuple[list[str], list[str]]:
 
 def _float_outputs(lib, fn: SymbolicFunction, points: dict[str, np.ndarray], n: int
                    ) -> np.ndarray:  # fmt: skip
-    """The float C function at every point, as float64, entries of all outputs side by side."""
-    rows = []
-    cfn = lib[fn.name]
+    """The float C function at every point, as float64, entries of all outputs side by side.
+
+    The ctypes function is called directly on rows of contiguous float arrays: the parameters
+    are fixed over the box, so the prepared struct is filled once (``CFunction`` would prepare
+    it at every call, and convert every argument again)."""
+    import ctypes
+
+    from modelgen.codegen.compile import PREPARE_FROM
+
+    ins = []
+    for a in fn.inputs:
+        values = np.ascontiguousarray(points[a.name], dtype=np.float32)
+        if a.name == PREPARE_FROM and lib.prepare is not None:
+            _, struct = lib.prepare(np.ascontiguousarray(values[0]))
+            values = struct[np.newaxis, :]  # the same row for every point
+        ins.append(values)
+    outs = [np.zeros((n, o.size), dtype=np.float32) for o in fn.outputs]
+    ptr = ctypes.POINTER(ctypes.c_float)
+    c_function = lib[fn.name].c_function
     for k in range(n):
-        _, outs = cfn(*(points[a.name][k] for a in fn.inputs))
-        rows.append(np.concatenate([np.asarray(o, dtype=np.float64) for o in outs]))
-    return np.array(rows)
+        rows = [x[k if len(x) > 1 else 0] for x in ins] + [o[k] for o in outs]
+        c_function(*(r.ctypes.data_as(ptr) for r in rows))
+    return np.concatenate(outs, axis=1).astype(np.float64)
 
 
 def _double_outputs(mod, fn: SymbolicFunction, points: dict[str, np.ndarray], n: int

@@ -95,9 +95,10 @@ def _default_set(model):
     return pset
 
 
-def _default_parameters(model, pset) -> tuple[str | None, list[str] | None]:
-    """The model's own parameter values for the example main.c (``pset``, its default set),
-    with their source's name; (None, None) without a complete set."""
+def _default_parameters(model, pset=None) -> tuple[str | None, list[str] | None]:
+    """The model's own parameter values for the example main.c (``pset``, its default set,
+    looked up when not given), with their source's name; (None, None) without a complete set."""
+    pset = _default_set(model) if pset is None else pset
     if pset is None:
         return None, None
     source = Path(model.default_parameter_set).name
