@@ -51,8 +51,10 @@ def _write_json(data, path: str) -> None:
 @click.option("--plugin", "plugins", multiple=True, metavar="FILE.py",
               help="a Python file registering controller case kinds (trusted code, see "
                    "docs/controllers.md); repeatable")
-@click.option("--robustness", is_flag=True,
-              help="also run the scenarios' robustness claims (small modelgen sweep campaigns)")
+@click.option("--robustness/--no-robustness", default=True,
+              help="run the scenarios' robustness claims (small modelgen sweep campaigns on the "
+                   "generated loop; the default: --robustness is kept for scripts) or list "
+                   "them as not checked")
 @click.option("--model", "models", multiple=True, metavar="FILE.toml[#MODEL]",
               help="a spec or vehicle file model whose generated code (same name) to check "
                    "against its symbolic reference; repeatable")
@@ -72,7 +74,7 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify --scenario thesis-3.5 --report out/ --json out/report.json
       modelgen verify --generated /tmp/gen --equivalence-only
       modelgen verify --plugin my_controller.py --scenario my-scenario.toml
-      modelgen verify --scenario thesis-3.5 --robustness
+      modelgen verify --scenario thesis-5.7 --no-robustness
       modelgen verify --jobs auto --report report
       modelgen verify --generated /tmp/gen --equivalence-only --model remus100.toml#remus100_6dof
     """

@@ -26,6 +26,7 @@ a function call are spelled.
 
 from __future__ import annotations
 
+import functools
 import keyword
 from dataclasses import dataclass
 
@@ -475,7 +476,9 @@ def _rewrites(fn: SymbolicFunction) -> list[SymbolicFunction]:
 def build_program(
     fn: SymbolicFunction, *, reserved: frozenset[str] = RESERVED, rewrite: bool = True
 ) -> Program:
-    """CSE ``fn`` into a :class:`Program` (see the module docstring).
+    """CSE ``fn`` into a :class:`Program` (see the module docstring). Memoised per process
+    (:func:`_cached_program`): a module rendered in double and in float, or a verifier's copy
+    of a module, compiles each function once.
 
     With ``rewrite`` (for functions without intermediates whose outputs are of moderate size,
     see :data:`REWRITE_LIMIT`) a few exact
@@ -485,6 +488,11 @@ def build_program(
     Raises ModelgenError when an argument or the function is named like a reserved word or a
     generated temporary.
     """
+    return _cached_program(fn, reserved, rewrite)
+
+
+@functools.lru_cache(maxsize=512)
+def _cached_program(fn: SymbolicFunction, reserved: frozenset[str], rewrite: bool) -> Program:
     best = _build_program(fn, reserved)
     if not rewrite or fn.intermediates:  # program-shaped definitions are left as they are
         return best

@@ -34,7 +34,6 @@ from modelgen.codegen.controllers import (
     controller_functions,
     reference_functions,
 )
-from modelgen.codegen.function import storage_positions
 from modelgen.controllers.base import (
     CONTROL_FUNCTION,
     DOMAIN_ROLE,
@@ -313,55 +312,28 @@ def build_setup(
 
 
 class ReferenceBackend:
-    """Evaluates SymbolicFunctions straight from their sympy definition (lambdify, float64).
-
-    No CSE or printer of the code generator is used: sympy's lambdify with its own CSE. Chained
-    intermediates (each defined through earlier ones) are evaluated in their order inside the
-    lambdified function, so a function whose outputs would be large with them substituted back
-    (the chapter 4 observer's implicit gain) stays cheap to evaluate.
-    """
+    """Evaluates SymbolicFunctions straight from their definition, on CasADi (float64): each
+    function's SX graph (its intermediates in order, as defined) run by CasADi's virtual
+    machine. No CSE, printer or compiler of modelgen's code generators is involved, so the
+    generated code is checked against mathematics; a value off the real domain (the square
+    root of a negative number) is NaN."""
 
     def __init__(self, functions: Sequence) -> None:
-        self._fns: dict[str, Callable] = {}
-        for f in functions:
-            self._fns[f.name] = self._compile(f)
+        from modelgen.codegen.casadi import to_casadi
+        from modelgen.codegen.function import Layout
 
-    @staticmethod
-    def _compile(f) -> Callable:
-        args = [list(a.flat) for a in f.inputs]
-        inter = list(f.intermediates)
-        defined = {s for s, _ in inter}
-        chained = any(e.free_symbols & defined for _, e in inter)
-        # the intermediates stay in order (each computed once): substituted back, an implicit
-        # gain built from an inverse built from a determinant grows without bound, and the
-        # T-S memberships' Min/Max simplify again on every rebuild
-        exprs = []
-        for o in f.outputs:
-            exprs += [o.exprs[i, j] for i, j in storage_positions(o.shape, o.layout)]
-
-        def in_order(outputs):
-            rep, red = sp.cse(outputs)
-            return inter + rep, red
-
-        if not chained:
-            lam = sp.lambdify(args, exprs, modules="numpy", cse=in_order if inter else True)
-            return lambda *a: np.asarray(lam(*a), dtype=float).ravel()
-        # scalar math (the arguments are unpacked into floats): Piecewise becomes a conditional
-        # expression instead of numpy's select, eight times faster on the chapter 4 functions;
-        # a value off the real domain (math.sqrt of a negative number) is NaN, as in numpy
-        lam = sp.lambdify(args, exprs, modules="math", cse=in_order)
-        size = len(exprs)
-
-        def evaluate(*a):
-            try:
-                return np.asarray(lam(*a), dtype=float).ravel()
-            except (ValueError, ZeroDivisionError, OverflowError):
-                return np.full(size, np.nan)
-
-        return evaluate
+        self._fns = {f.name: to_casadi(f) for f in functions}
+        # a matrix argument is an (r, c) SX in CasADi; its values come row-major
+        self._shapes = {f.name: [a.shape if a.layout is Layout.MATRIX else (-1,)
+                                 for a in f.inputs] for f in functions}  # fmt: skip
 
     def __call__(self, name: str, *args) -> np.ndarray:
-        return self._fns[name](*args)
+        shapes = self._shapes[name]
+        ins = [np.asarray(a, dtype=float).reshape(s) for a, s in zip(args, shapes, strict=True)]
+        outs = self._fns[name](*ins)
+        outs = outs if isinstance(outs, (list, tuple)) else [outs]
+        # an (r, c) result as a numpy array reads row-major, as modelgen stores it
+        return np.concatenate([np.array(o, dtype=float).reshape(-1) for o in outs])
 
 
 class NumpyBackend:

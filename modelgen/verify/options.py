@@ -23,7 +23,7 @@ class VerifyOptions:
     float_builds: bool = True
     skip_equivalence: bool = False
     skip_scenarios: bool = False
-    robustness: bool = False  # run the scenarios' robustness claims (small campaigns)
+    robustness: bool = True  # run the scenarios' robustness claims (small campaigns)
     #: Models (from spec or vehicle files) that are the symbolic references of the generated
     #: modules of their names, which are not in the catalog.
     references: tuple = ()

@@ -59,10 +59,7 @@ def step_points(ctrl, seed: int = 0) -> list[dict[str, Any]]:
     return out
 
 
-def _reference(ctrl, fns, method, point) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    from modelgen.verify.closed_loop import ReferenceBackend
-
-    ref = ReferenceBackend(fns)
+def _reference(ref, ctrl, fns, method, point) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     by_name = {f.name: f for f in fns}
 
     def values(state):
@@ -157,7 +154,10 @@ def check_steps(
 
     method = tableau(integrator)
     points = step_points(ctrl)
-    refs = [_reference(ctrl, fns, method, p) for p in points]
+    from modelgen.verify.closed_loop import ReferenceBackend
+
+    ref = ReferenceBackend(fns)  # once for every point
+    refs = [_reference(ref, ctrl, fns, method, p) for p in points]
     impls: list[tuple[str, Any]] = [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl, p))]
     for cc in compilers:
         # the library check_module builds from the same source and flags (equivalence.py:

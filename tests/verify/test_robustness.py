@@ -55,7 +55,7 @@ def test_bad_robustness_claims_are_one_clear_error(tmp_path, claim, message):
         load_scenario(_scenario(tmp_path, claim))
 
 
-def test_without_the_flag_the_claims_are_listed_as_not_checked():
+def test_with_no_robustness_the_claims_are_listed_as_not_checked():
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.phases import ScenarioEnv
     from modelgen.verify.phases.claims import Robustness
@@ -69,4 +69,4 @@ def test_without_the_flag_the_claims_are_listed_as_not_checked():
     assert Robustness().run(env, setup) == []
     assert [r["holds"] for r in env.out["robustness"]] == [None, None]
     assert all("robustness" in line for line in report["not_checked"])
-    assert VerifyOptions().robustness is False
+    assert VerifyOptions().robustness is True  # run by default

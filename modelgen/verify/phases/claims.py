@@ -41,8 +41,8 @@ class Claims:
 
 
 class Robustness:
-    """The scenario's robustness claims: run with ``--robustness``, else listed as not
-    checked (they are campaigns, kept out of the default run's time)."""
+    """The scenario's robustness claims: campaigns on the generated loop, run by default;
+    with ``--no-robustness`` listed as not checked."""
 
     def run(self, env: ScenarioEnv, setup) -> list[Check]:
         """The robustness verdicts' check (none when not run or when there are no such claims)."""
@@ -54,10 +54,10 @@ class Robustness:
         out = env.out
         if not env.robustness:
             out["robustness"] = [{"text": p["text"], "case": p["case"], "holds": None,
-                                  "evidence": "NOT CHECKED (run modelgen verify --robustness)"}
+                                  "evidence": "NOT CHECKED (modelgen verify --no-robustness)"}
                                  for p in parts]  # fmt: skip
             env.report.setdefault("not_checked", []).extend(
-                f"{env.name}: robustness claim '{p['text']}' (modelgen verify --robustness)"
+                f"{env.name}: robustness claim '{p['text']}' (modelgen verify --no-robustness)"
                 for p in parts
             )
             return []
