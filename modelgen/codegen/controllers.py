@@ -45,6 +45,7 @@ __all__ = [
     "controller_functions",
     "functions_hash",
     "module_input_hash",
+    "recipe_policy",
     "reference_functions",
 ]
 
@@ -201,10 +202,23 @@ def functions_hash(functions: Sequence[SymbolicFunction], integrator: str = "") 
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def module_input_hash(functions: Sequence[SymbolicFunction], controller, integrator: str) -> str:
-    """The input hash of a controller module: its functions, and the integrator of its
-    ``*_step`` when the controller has state blocks (a stateless one has no step)."""
-    return functions_hash(functions, integrator if controller.state_blocks else "")
+def module_input_hash(functions: Sequence[SymbolicFunction], controller, integrator: str,
+                      policy=None) -> str:  # fmt: skip
+    """The input hash of a controller module: its functions, and the integrator and fault
+    policy of its ``*_step`` when the controller has state blocks (a stateless one has no
+    step); ``policy`` None: the kind's default (:meth:`~modelgen.controllers.base.Controller.
+    fault_policy`)."""
+    if not controller.state_blocks:
+        return functions_hash(functions, "")
+    policy = controller.fault_policy() if policy is None else policy
+    return functions_hash(functions, f"{integrator}\nfaults {policy.content_hash()}")
+
+
+@lru_cache(maxsize=32)
+def recipe_policy(recipe: ControllerRecipe):
+    """The fault policy of a recipe's step: its kind's, with the numbers of its scenario's
+    ``[faults]`` table (:mod:`modelgen.controllers.faults`)."""
+    return controller_structure(recipe).fault_policy(_scenario(recipe.scenario).faults)
 
 
 def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:

@@ -138,10 +138,12 @@ def _printed(spec, real: str, precision: str) -> dict[str, dict[str, Any]]:
 
 
 def _literal(value: Any, suffix: str) -> Any:
-    """A float as a real literal (``0.5f`` / ``0.5``), ints and text as they are, lists by
-    entry."""
+    """A float as a real literal (``0.5f`` / ``0.5``), ints and text as they are, lists and
+    tables by entry."""
     if isinstance(value, list | tuple):
         return [_literal(v, suffix) for v in value]
+    if isinstance(value, dict):
+        return {k: _literal(v, suffix) for k, v in value.items()}
     if isinstance(value, bool | int | str):
         return value
     text = repr(float(value))

@@ -419,10 +419,12 @@ def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRAT
         sample = [*pre, f"{mod}_state_t state_;", f"{mod}_params_t params_;"]
         for b in ctrl.state_blocks:
             o, init_field = offsets[b.name], initial_value_field(b.name)
-            sample += [f"memcpy(state_.{b.name}, z + {o}, sizeof state_.{b.name});",
-                       f"memcpy(params_.{init_field}, z + {o}, sizeof params_.{init_field});"]
+            sample.append(f"memcpy(params_.{init_field}, z + {o}, sizeof params_.{init_field});")
         sample += [f"memcpy(params_.{a.name}, {where[a.name]}, sizeof params_.{a.name});"
                    for a in ctrl.parameters]
+        # the blocks from z through *_init, which also empties the fault policy's memory: the
+        # FMU keeps the blocks in its state z, not that memory, so each sample starts afresh
+        sample.append(f"{mod}_init(&state_, &params_);")
         sample.append(_call(f"{mod}_step", ["&state_", "&params_",
                                             *[where[s.arg.name] for s in ctrl.signals], "dt",
                                             "u_"]))

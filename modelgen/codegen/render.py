@@ -26,6 +26,7 @@ from modelgen.codegen.controllers import (
     controller_structure,
     functions_hash,
     module_input_hash,
+    recipe_policy,
 )
 from modelgen.codegen.floatrange import check_constants, check_model
 from modelgen.codegen.integrators import tableau
@@ -52,6 +53,7 @@ __all__ = [
     "render_controller_module",
     "integrator_context",
     "STAGED_RAM_SHARE",
+    "STATELESS_NOTE",
     "bake_values",
 ]
 
@@ -144,20 +146,21 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
                   input_hash: str, templates: Path | None = None, folder: str | None = None,
                   defines=(), main_c: str | None = None, stateful: dict | None = None,
                   staged=None, staged_data: dict | None = None,
-                  prepared=None) -> ModelOutput:  # fmt: skip
+                  prepared=None, notes=()) -> ModelOutput:  # fmt: skip
     """The files of one module (a ``kind`` ``"model"``, ``"controller"``, ...) from its
     programs: header and source as ``config`` says, the numpy module, ``main_c`` as
     ``main.c``, paths under ``folder`` (None: bare file names). ``stateful`` (a controller's
     :func:`_stateful_context`) adds the state, init and step, ``staged``/``staged_data``
     (:func:`_staged`) the C step's private functions, ``prepared`` (a model's
-    :func:`~modelgen.codegen.prepared.prepare_functions`) the prepared struct. The
+    :func:`~modelgen.codegen.prepared.prepare_functions`) the prepared struct, ``notes``
+    lines of the C header's banner. The
     functions' metadata are the C programs' counts: what a call costs (numpy's are in its
     module's docstrings). Errors name the module."""
     c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
     try:
         c_files = generate_c(name, programs, config=config, origin=origin, input_hash=input_hash,
                              templates=templates, defines=defines, stateful=c_stateful,
-                             prepared=prepared, staged=staged)  # fmt: skip
+                             prepared=prepared, staged=staged, notes=notes)  # fmt: skip
         py_files = generate_numpy(
             name,
             programs,
@@ -310,12 +313,14 @@ def _model_accuracy(model, functions, pset, out: ModelOutput) -> dict:
     )
 
 
-def _stateful_context(ctrl, method, suffix: str) -> dict | None:
+def _stateful_context(ctrl, method, suffix: str, policy=None) -> dict | None:
     """The ``*_state_t`` / ``*_params_t`` / ``*_init`` / ``*_step`` of a controller with state
     blocks, as data for the templates (which hold the C and Python syntax): its signals,
     blocks, parameters, the argument sources of the output law and of every block's
-    right-hand side, and the integrator's stages (coefficients as shortest round-trip
-    decimals; ``suffix`` is the C literal suffix of the real type)."""
+    right-hand side, the integrator's stages (coefficients as shortest round-trip decimals;
+    ``suffix`` is the C literal suffix of the real type) and the step's fault policy
+    (:func:`~modelgen.codegen.faults.policy_context`; ``policy`` None: the kind's default)."""
+    from modelgen.codegen.faults import policy_context
     from modelgen.controllers.base import (
         CONTROL_FUNCTION,
         derivative_function,
@@ -355,6 +360,8 @@ def _stateful_context(ctrl, method, suffix: str) -> dict | None:
             for b in blocks
         ],
         "suffix": suffix,
+        "faults": policy_context(ctrl, policy if policy is not None else ctrl.fault_policy(),
+                                 suffix),
         "staged": None,  # filled by render_controller_module (modelgen.codegen.staged)
         **integrator_context(method),
     }
@@ -535,24 +542,41 @@ def render_controller(
     try:
         ctrl = controller_structure(recipe)
         functions = controller_functions(recipe)
+        policy = recipe_policy(recipe)
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
     return render_controller_module(name, ctrl, functions, recipe.origin, config, templates,
-                                    measure)  # fmt: skip
+                                    measure, policy)  # fmt: skip
+
+
+#: The header note of a controller without state (lines): where its fault policy lives.
+STATELESS_NOTE = (
+    "Fault policy: none in this module. The law has no state, so no memory to hold an output",
+    "in: its functions are pure (status 1 for a non-finite input or output, as every",
+    "function's). The loop that calls it holds the fault policy (docs/security.md, \"Faults\"):",
+    "the loop driver's sampled-data method does; a firmware that calls *_control must validate",
+    "the measurement and hold the last good output itself.",
+)
 
 
 def render_controller_module(name: str, ctrl, functions, origin: str,
                              config: CConfig = DEFAULT_CONFIG, templates: Path | None = None,
-                             measure: bool = False) -> ModelOutput:  # fmt: skip
+                             measure: bool = False, policy=None) -> ModelOutput:  # fmt: skip
     """The files of controller module ``name`` from a Controller (its structure) and its
     SymbolicFunctions: header, source, numpy module, example ``main.c``; ``measure``: with a
-    float build's precision report, sampled around the example inputs."""
+    float build's precision report, sampled around the example inputs; ``policy``: its
+    step's fault policy (None: the kind's default, :meth:`~modelgen.controllers.base.
+    Controller.fault_policy`)."""
     method = tableau(config.integrator)
     programs = _programs(name, functions)
     if config.real_bytes == 4:
         check_constants(f"controller {name!r}", programs)
-    stateful = _stateful_context(ctrl, method, config.suffix)
-    input_hash = module_input_hash(functions, ctrl, method.name)
+    policy = ctrl.fault_policy() if policy is None else policy
+    try:
+        stateful = _stateful_context(ctrl, method, config.suffix, policy)
+    except ModelgenError as err:
+        raise ModelgenError(f"controller {name!r}, {err}") from None
+    input_hash = module_input_hash(functions, ctrl, method.name, policy)
     origin = origin + (f"; *_step: {method.title}" if stateful else "")
     try:
         staged, staged_data = _staged(functions, programs, stateful, method, config)
@@ -564,7 +588,8 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
                         input_hash=input_hash, templates=templates,
                         folder=f"{CONTROLLERS_DIR}/{name}",
                         defines=_controller_defines(ctrl, functions), main_c=main_c,
-                        stateful=stateful, staged=staged, staged_data=staged_data)  # fmt: skip
+                        stateful=stateful, staged=staged, staged_data=staged_data,
+                        notes=() if stateful else STATELESS_NOTE)  # fmt: skip
     if measure and config.precision == "float":
         box = controller_box(ctrl.example_inputs())
         out.accuracy = _named(

@@ -11,6 +11,8 @@ A controller is a class with a scenario *case kind* (``kind``), the schema of it
 * its **internal state** as named :class:`StateBlock` s, each with a layout (vector, row-major
   matrix, packed symmetric), an initial value and a derivative expression;
 * its **output law** and any extra functions it wants generated (weights, gains...);
+* its **fault policy** (:meth:`Controller.fault_policy`): what its generated step does with a
+  bad measurement (:mod:`modelgen.controllers.faults`);
 * optionally its **sampled-data law** (:meth:`Controller.sampled_law`): the step a firmware
   runs every loop sample through instruments and actuators (:mod:`modelgen.controllers.sampled`).
 
@@ -36,6 +38,7 @@ from typing import Any, ClassVar
 import numpy as np
 import sympy as sp
 
+from modelgen.controllers.faults import FaultPolicy, policy_for
 from modelgen.controllers.schema import Field
 from modelgen.errors import ModelgenError
 
@@ -45,6 +48,7 @@ __all__ = [
     "GAIN_ROLE",
     "DOMAIN_ROLE",
     "MONITOR_ROLE",
+    "MEASURED_ROLES",
     "ArgSpec",
     "FunctionSpec",
     "Role",
@@ -149,6 +153,11 @@ class Role(StrEnum):
     #: the time t (a 1-vector), for open-loop inputs and time-varying laws; held over a step
     TIME = "time"
     REFERENCE_DDDOT = "reference_dddot"
+
+
+#: The roles of the signals a fault policy validates as measurements (range and rate); the
+#: other signals (the reference, the time) are checked to be finite only.
+MEASURED_ROLES = (Role.PLANT_STATE, Role.PLANT_OUTPUT)
 
 
 @dataclass(frozen=True)
@@ -513,6 +522,17 @@ class Controller(ABC):
     def design_checks(self) -> list[CaseCheck]:
         """Verdicts on the design itself (e.g. an LMI certificate), before any simulation."""
         return []
+
+    # -- the fault policy ---------------------------------------------------------------------
+    def fault_policy(self, table: Any = None) -> FaultPolicy:
+        """The fault policy of this controller's generated step (:mod:`modelgen.controllers.
+        faults`): its plant-state and plant-output signals are the measurements, each entry
+        named by its symbol, with the numbers of ``table`` (a scenario's ``[faults]``, a
+        :class:`~modelgen.controllers.faults.FaultsTable`; None: the default policy). A kind
+        may override it (e.g. to measure fewer entries)."""
+        measured = [(s.arg.name, [getattr(e, "name", str(e)) for e in s.arg.stored()])
+                    for s in self.signals if s.role in MEASURED_ROLES]  # fmt: skip
+        return policy_for(measured, self.output.size, table, f"controller {self.name}")
 
     # -- a sampled-data law (optional) --------------------------------------------------------
     def sampled_law(self, rig: Any) -> Any:

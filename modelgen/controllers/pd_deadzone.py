@@ -21,12 +21,13 @@ experiment`) runs.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import sympy as sp
 
 from modelgen.controllers.base import ArgSpec, Controller, Role, Signal, signal_vector
+from modelgen.controllers.faults import FaultPolicy, policy_for
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.sampled import FirmwareExpressions, FirmwareSpec, SampledDataLaw
 from modelgen.controllers.schema import Choice, Number
@@ -36,7 +37,8 @@ from modelgen.errors import ModelgenError
 from modelgen.model.thrusters import STOP_US, DeadZoneCompensation
 
 __all__ = ["PDDeadZone", "sta_gains", "AXES", "COMMANDS", "PULSE_US_PER_M", "MEASURED",
-           "THRUSTERS", "ALLOCATION", "FIRMWARE_ORIGIN", "SampledLaw"]  # fmt: skip
+           "THRUSTERS", "ALLOCATION", "FIRMWARE_ORIGIN", "STATE_FIELDS", "FirmwareState",
+           "SampledLaw"]  # fmt: skip
 
 #: Which PD loops run: x alone, z alone (section 6.6.1) or both (6.6.2).
 AXES = ("x", "z", "xz")
@@ -150,7 +152,9 @@ class PDDeadZone(Controller):
         if self.values is None:
             raise ModelgenError(f"{self.name}: the sampled law needs the case's fields")
         b = tuple(sigmoid_slope(rig.instrument(a).resolution) for a in MEASURED)
-        return SampledLaw.from_fields(self.values, b, rig.dt, rig.curve)
+        policy = policy_for([("meas", MEASURED)], len(AXES[-1]), rig.faults,
+                            f"case {self.name}")  # fmt: skip
+        return SampledLaw.from_fields(self.values, b, rig.dt, rig.curve, policy)
 
 
 #: The firmware banner's provenance.
@@ -170,7 +174,15 @@ def _firmware_fields() -> tuple[tuple[str, str], ...]:
         out += [(f"esc[{c}].{m}", "real") for m in ("c1", "c2", "k_pos", "k_neg")]
         out += [(f"esc[{c}].lo", "uint16_t"), (f"esc[{c}].hi", "uint16_t")]
     out += [(f"{g}[{c}]", "real") for g in ("kp", "kd") for c in range(2)]
-    return (*out, ("share_x", "real"), ("on[0]", "uint8_t"), ("on[1]", "uint8_t"))
+    out += [("share_x", "real"), ("on[0]", "uint8_t"), ("on[1]", "uint8_t")]
+    out += [(f"fault.{m}[{c}]", "real") for m in ("lo", "hi", "rate", "safe") for c in range(2)]
+    return (*out, ("fault.hold", "uint16_t"), ("fault.use_safe", "uint8_t"))
+
+
+#: The firmware state the experiment records (``*_state_t`` members): each STA channel, then
+#: each channel's bad samples in a row (the fault policy's memory).
+STATE_FIELDS = ("sta[0].gamma1", "sta[0].gamma2", "sta[1].gamma1", "sta[1].gamma2",
+                "fault.missed[0]", "fault.missed[1]")  # fmt: skip
 
 
 def _sta_expressions() -> FirmwareExpressions:
@@ -179,6 +191,35 @@ def _sta_expressions() -> FirmwareExpressions:
     d1, d2 = sta_rhs(y, g1, g2, k1, k2, b)
     names = {y: "y", g1: "g1", g2: "g2", k1: "p->k1", k2: "p->k2", b: "p->b"}
     return FirmwareExpressions((("d1", d1), ("d2", d2)), names, "s", "STA right-hand side")
+
+
+@dataclass
+class FirmwareState:
+    """The firmware's ``*_state_t`` in numpy: the STA channels (``gamma``, rows (gamma1,
+    gamma2) per channel) and the fault policy's memory per channel (the last good reading and
+    force, bad samples in a row, why the last was bad, whether a good reading exists); the
+    last step's status."""
+
+    gamma: np.ndarray
+    good: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    held: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    missed: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=np.int64))
+    flags: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=np.int64))
+    have: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=bool))
+    status: int = 0
+
+
+def _channel_flags(law: SampledLaw, st: FirmwareState, meas, r, rd) -> np.ndarray:
+    """Per channel, why its reading is bad (templates/c/firmware.c.jinja's order of checks)."""
+    p = law.policy_values()
+    lo, hi, rate = p["lo"], p["hi"], p["rate"]
+    flags = np.where(np.isfinite(meas) & np.isfinite(r) & np.isfinite(rd), 0, 1)
+    with np.errstate(invalid="ignore"):
+        flags |= np.where((lo < hi) & ((meas < lo) | (meas > hi)), 2, 0)
+        elapsed = law.dt * (st.missed + 1)
+        jump = np.abs(meas - st.good) > rate * elapsed
+        flags |= np.where(st.have & (rate > 0) & jump, 4, 0)
+    return flags
 
 
 @dataclass(frozen=True)
@@ -199,11 +240,14 @@ class SampledLaw(SampledDataLaw):
     comp_z: DeadZoneCompensation
     share_x: float = 0.5
     command: str = "force"
+    policy: FaultPolicy | None = None
 
     @classmethod
-    def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve) -> SampledLaw:
+    def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve,
+                    policy: FaultPolicy | None = None) -> SampledLaw:  # fmt: skip
         """The law of a ``pd_deadzone`` case's fields at loop period ``dt`` on a thruster
-        ``curve`` (the ``command`` reading picks the compensation's gains and X's share)."""
+        ``curve`` (the ``command`` reading picks the compensation's gains and X's share), with
+        the fault policy ``policy`` of its channels (None: the default policy)."""
         k1, k2 = sta_gains(fields["sta_c"])
         kp = (fields["kp_x"], fields["kp_z"])
         kd = (fields["kd_x"], fields["kd_z"])
@@ -216,7 +260,7 @@ class SampledLaw(SampledDataLaw):
             comps.append(comp)
         share = 0.5 if fields["command"] == "force" else 1.0
         return cls(fields["axes"], kp, kd, k1, k2, tuple(b), dt, comps[0], comps[1], share,
-                   fields["command"])  # fmt: skip
+                   fields["command"], policy)  # fmt: skip
 
     # -- declared structure (SampledDataLaw) ------------------------------------------------
     measured = MEASURED
@@ -240,13 +284,52 @@ class SampledLaw(SampledDataLaw):
         """The two STA channels; gamma2 of channel c is entry 2 c + 1 of :meth:`record`."""
         return DiscreteSta(self.k1, self.k2, self.b, self.substeps, ("xdot", "zdot"), (1, 3))
 
-    # -- the numpy reference ----------------------------------------------------------------
-    def init(self) -> np.ndarray:
-        """Both STA channels at zero (section 6.5)."""
-        return np.zeros((2, 2))
+    # -- the fault policy -------------------------------------------------------------------
+    def policy_values(self) -> dict[str, np.ndarray]:
+        """The firmware's ``*_fault_params_t`` per channel: ``lo``, ``hi`` (0, 0: no range),
+        ``rate`` (0: no bound), ``safe``, ``hold`` and ``use_safe``."""
+        pol = self.policy or policy_for([("meas", MEASURED)], 2, None, "pd_deadzone")
+        lim = pol.entries
+        # a declared range has both ends (a [faults] range is [lo, hi]); an absent one is 0, 0
+        out = {
+            "lo": np.array([e.lo if e.has_range else 0.0 for e in lim]),
+            "hi": np.array([e.hi if e.has_range else 0.0 for e in lim]),
+            "rate": np.array([e.rate if e.has_rate else 0.0 for e in lim]),
+            "safe": np.array(pol.safe_output if pol.safe_output is not None else (0.0, 0.0)),
+        }
+        return {**out, "hold": pol.hold_samples, "use_safe": pol.safe_output is not None}
 
-    def step(self, gamma: np.ndarray, meas: np.ndarray, r: np.ndarray, rd: np.ndarray):
-        """(gamma, forces [X, Z], pulses [port, starboard, vertical]) after one sample."""
+    # -- the numpy reference ----------------------------------------------------------------
+    def init(self) -> FirmwareState:
+        """Both STA channels at zero (section 6.5), the fault memory empty."""
+        return FirmwareState(np.zeros((2, 2)))
+
+    def step(self, state, meas: np.ndarray, r: np.ndarray, rd: np.ndarray):
+        """(state, forces [X, Z], pulses [port, starboard, vertical]) after one sample, each
+        channel under the fault policy (templates/c/firmware.h.jinja); ``state.status`` the
+        step's status. A bare gamma array (rows (gamma1, gamma2)) is a state with an empty
+        fault memory, and gamma alone comes back."""
+        st = state if isinstance(state, FirmwareState) else FirmwareState(np.asarray(state))
+        meas, r, rd = (np.asarray(v, dtype=float) for v in (meas, r, rd))
+        flags = _channel_flags(self, st, meas, r, rd)
+        with np.errstate(invalid="ignore", over="ignore"):
+            gamma, force = self._law(st.gamma, meas, r, rd)
+        ok = (flags == 0) & np.all(np.isfinite(gamma), axis=1) & np.isfinite(force)
+        flags = np.where(flags != 0, flags, np.where(ok, 0, 8))
+        p = self.policy_values()
+        force = np.where(ok, force, p["safe"] if p["use_safe"] else st.held)
+        missed = np.where(ok, 0, np.minimum(st.missed + 1, 65535))
+        new = FirmwareState(np.where(ok[:, None], gamma, st.gamma), np.where(ok, meas, st.good),
+                            np.where(ok, force, st.held), missed, flags, st.have | ok,
+                            2 if np.any(missed > p["hold"]) else 0)  # fmt: skip
+        on = np.array(["x" in self.axes, "z" in self.axes])
+        px = self.comp_x.pulse(self.share_x * force[0]) if on[0] else int(STOP_US)
+        pz = self.comp_z.pulse(force[1]) if on[1] else int(STOP_US)
+        pulses = np.array([px, px, pz], dtype=np.int64)
+        return (new if isinstance(state, FirmwareState) else new.gamma), force, pulses
+
+    def _law(self, gamma: np.ndarray, meas, r, rd) -> tuple[np.ndarray, np.ndarray]:
+        """Both channels' new STA state and PD force, as if every reading were good."""
         n = self.substeps
         if n[0] == n[1]:  # both channels in one call: the same elementwise arithmetic, faster
             gamma = sta_step(gamma, meas, self.k1, self.k2, np.array(self.b), self.dt, n[0])
@@ -257,13 +340,15 @@ class SampledLaw(SampledDataLaw):
         force = np.where(
             on, np.multiply(self.kp, r - meas) + np.multiply(self.kd, rd - gamma[:, 1]), 0.0
         )
-        px = self.comp_x.pulse(self.share_x * force[0]) if on[0] else int(STOP_US)
-        pz = self.comp_z.pulse(force[1]) if on[1] else int(STOP_US)
-        return gamma, force, np.array([px, px, pz], dtype=np.int64)
+        return gamma, force
 
-    def record(self, gamma: np.ndarray) -> np.ndarray:
-        """[gamma1_x, gamma2_x, gamma1_z, gamma2_z] (``*_state_t``'s order)."""
-        return np.asarray(gamma, dtype=float).reshape(-1)
+    def record(self, state) -> np.ndarray:
+        """[gamma1_x, gamma2_x, gamma1_z, gamma2_z, missed_x, missed_z] (:data:`STATE_FIELDS`;
+        a bare gamma array: no sample missed)."""
+        if not isinstance(state, FirmwareState):
+            state = FirmwareState(np.asarray(state))
+        return np.concatenate([np.asarray(state.gamma, dtype=float).reshape(-1),
+                               np.asarray(state.missed, dtype=float)])  # fmt: skip
 
     def actuator_commands(self, force: np.ndarray, dtype=np.float64) -> np.ndarray:
         """The pulses of forces ``force`` (rows [X, Z]) in ``dtype`` arithmetic, 1500 us on an
@@ -287,8 +372,7 @@ class SampledLaw(SampledDataLaw):
         return FirmwareSpec(
             "pd", FIRMWARE_ORIGIN, _FIRMWARE_TEMPLATES, {"rhs": _sta_expressions()},
             (("slope", SLOPE_CONSTANT, "real"), ("stop", STOP_US, "int")), self._example(),
-            _firmware_fields(), ("sta[0].gamma1", "sta[0].gamma2", "sta[1].gamma1",
-                                 "sta[1].gamma2"), 2, (2, 2), 2, 3,
+            _firmware_fields(), STATE_FIELDS, 2, (2, 2), 2, 3,
         )  # fmt: skip
 
     def _example(self) -> dict:
@@ -298,8 +382,15 @@ class SampledLaw(SampledDataLaw):
             "dt": self.dt, "k1": self.k1, "k2": self.k2, "b": list(self.b), "k_pos": c.k_pos,
             "k_neg": c.k_neg, "lo": int(c.esc_range[0]), "hi": int(c.esc_range[1]),
             "c": [c.c1, c.c2, self.comp_z.c1, self.comp_z.c2], "kp": list(self.kp),
-            "kd": list(self.kd),
+            "kd": list(self.kd), "fault": self._fault_example(),
         }  # fmt: skip
+
+    def _fault_example(self) -> dict:
+        """main.c's fault policy: this law's numbers (floats become real literals)."""
+        p = self.policy_values()
+        return {"lo": [float(v) for v in p["lo"]], "hi": [float(v) for v in p["hi"]],
+                "rate": [float(v) for v in p["rate"]], "safe": [float(v) for v in p["safe"]],
+                "hold": int(p["hold"]), "use_safe": int(p["use_safe"])}  # fmt: skip
 
     def firmware_values(self) -> tuple[float, ...]:
         """``*_params_t``'s values in :func:`_firmware_fields` order."""
@@ -308,8 +399,10 @@ class SampledLaw(SampledDataLaw):
             out += [self.k1, self.k2, self.b[c], self.dt, float(self.substeps[c])]
         for comp in (self.comp_x, self.comp_z):
             out += [comp.c1, comp.c2, comp.k_pos, comp.k_neg, *comp.esc_range]
-        out += [*self.kp, *self.kd, self.share_x]
-        return tuple(float(v) for v in (*out, "x" in self.axes, "z" in self.axes))
+        out += [*self.kp, *self.kd, self.share_x, "x" in self.axes, "z" in self.axes]
+        p = self.policy_values()
+        out += [*p["lo"], *p["hi"], *p["rate"], *p["safe"], p["hold"], p["use_safe"]]
+        return tuple(float(v) for v in out)
 
     def report(self) -> dict:
         """The case's axes and command reading."""

@@ -36,6 +36,7 @@ import numpy as np
 import sympy as sp
 
 from modelgen.controllers.base import Role
+from modelgen.controllers.faults import FaultsTable
 from modelgen.controllers.sta import sigmoid_slope
 from modelgen.errors import ModelgenError
 from modelgen.model.instruments import Instrument, LinkDelay, camera_x, pressure_depth
@@ -55,8 +56,9 @@ __all__ = [
 @dataclass(frozen=True)
 class Rig:
     """The experiment's fixed parts: loop period, horizon, plant sub-steps, link delay, noise
-    seed, the camera (x) and the pressure sensor (depth z), the thruster curve, and the time
-    from which "near zero" is read."""
+    seed, the camera (x) and the pressure sensor (depth z), the thruster curve, the time
+    from which "near zero" is read, and the scenario's ``[faults]`` table (the fault policy's
+    numbers for the law's step, the injected faults; None without one)."""
 
     dt: float
     horizon: float
@@ -67,6 +69,7 @@ class Rig:
     depth: Instrument
     curve: ThrusterCurve
     near_zero_from: float
+    faults: FaultsTable | None = None
 
     @property
     def channels(self) -> tuple[tuple[str, Instrument], ...]:
@@ -118,6 +121,7 @@ def rig(scenario) -> Rig:
         1.0 / e["loop_hz"], scenario.horizon, e["plant_substeps"],
         LinkDelay(e["link_delay_samples"]), e["seed"], cam, depth,
         _curve(e["thruster_curve"], scenario.path.parent), e["near_zero_from_s"],
+        scenario.faults,
     )  # fmt: skip
 
 

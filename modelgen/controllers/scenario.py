@@ -32,6 +32,10 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
     :mod:`modelgen.verify.experiment`): its cases are simulated there.
 ``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
     about_s | more_than_s}`` tables: the named cases settle within about T s, or need more).
+``[faults]``  the fault policy's numbers (hold_samples, safe_output, range and rate tables by
+    measured entry) and the faults a ``modelgen verify`` run injects (``inject``: name, kind,
+    signal, start, duration, factor), the cases they run on and the recovery rule
+    (:mod:`modelgen.controllers.faults`).
 ``[[case]]``\\*  name\\*, kind\\*, like (copy the fields of an earlier case, then override),
     build (``modelgen build`` ships it as firmware), module (the generated module's name
     inside ``<scenario>_``; cases with the same module must generate the same functions).
@@ -49,6 +53,7 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from modelgen.controllers.faults import FaultsTable, parse_faults
 from modelgen.controllers.schema import (
     Choice,
     Expressions,
@@ -223,6 +228,11 @@ class Scenario:
     disturbance: TimeSignal | None = None
     tracked: tuple[int, ...] | None = None
 
+    @property
+    def faults(self) -> FaultsTable | None:
+        """The ``[faults]`` table (the fault policy's numbers, the injected faults), or None."""
+        return self.data.get("faults")
+
     def section(self, name: str) -> dict[str, Any]:
         """One section with defaults filled in (empty when an optional section is absent)."""
         return self.data.get(name) or {}
@@ -384,7 +394,7 @@ def _line_of(where: str, raw: dict[str, Any], lines: dict[tuple[str, ...], int])
 
 
 def _sections(raw: dict[str, Any]) -> dict[str, Any]:
-    known = {*_SECTIONS, "claims", "case"}
+    known = {*_SECTIONS, "claims", "case", "faults"}
     for key in raw:
         if key not in known:
             raise SchemaError(f"[{key}]", f"unknown section (known: {', '.join(sorted(known))})")
@@ -410,6 +420,8 @@ def _sections(raw: dict[str, Any]) -> dict[str, Any]:
         elif sec in ("simulation", "checks"):
             data[sec] = validate_table({}, fields, f"[{sec}]")
     data["claims"] = _claims(raw.get("claims", {}))
+    if "faults" in raw:
+        data["faults"] = parse_faults(raw["faults"])
     return data
 
 
@@ -588,6 +600,8 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
                 "[claims] states", f"unknown state {s!r} (model states: {', '.join(states)})"
             )
     names = {c.name for c in cases}
+    if data.get("faults") is not None:
+        _check_faults(data, model, names)
     for k, part in enumerate(data["claims"][ROBUSTNESS_CLAIMS]):
         if part["case"] not in names:
             raise SchemaError(f"[claims] robustness[{k + 1}] case", f"no case {part['case']!r}")
@@ -598,6 +612,25 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
             for c in named:
                 if c not in names:
                     raise SchemaError(f"[claims] {kind}[{k + 1}] {field_}", f"no case {c!r}")
+
+
+def _check_faults(data: dict[str, Any], model, names: set[str]) -> None:
+    """The ``[faults]`` cases exist; a sensor fault names a plant state, an actuator fault an
+    input of the model (an experiment's actuators are checked where its law is known)."""
+    faults = data["faults"]
+    for c in faults.cases or ():
+        if c not in names:
+            raise SchemaError("[faults] cases", f"no case {c!r}")
+    states = [s.name for s in model.states]
+    inputs = [s.name for s in model.inputs]
+    for k, w in enumerate(faults.inject):
+        where = f"[faults] inject[{k + 1}] signal"
+        if w.on_sensor and w.signal not in states:
+            raise SchemaError(where, f"a {w.kind} fault needs a plant state (model states: "
+                              f"{', '.join(states)}), got {w.signal!r}")  # fmt: skip
+        if not w.on_sensor and "experiment" not in data and w.signal not in inputs:
+            raise SchemaError(where, f"a drop fault needs an input (model inputs: "
+                              f"{', '.join(inputs)}), got {w.signal!r}")  # fmt: skip
 
 
 def _check_covered(covered: list[str], model) -> None:

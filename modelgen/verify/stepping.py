@@ -102,8 +102,10 @@ def _c_step(
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     real = ctypes.c_double if precision == "double" else ctypes.c_float
     dtype = np.float64 if precision == "double" else np.float32
+    from modelgen.codegen.faults import state_struct
+
     blocks = [(b.name, b.size) for b in ctrl.state_blocks]
-    State = _struct("State", blocks, real)
+    State = state_struct(ctrl, real)  # the blocks, then the fault policy's memory
     Params = _struct(
         "Params",
         [(a.name, a.size) for a in ctrl.parameters]

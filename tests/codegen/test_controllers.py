@@ -22,7 +22,9 @@ from modelgen.codegen.controllers import (
     controller_functions,
     controller_structure,
     functions_hash,
+    module_input_hash,
     recipe_for,
+    recipe_policy,
 )
 from modelgen.codegen.integrators import INTEGRATORS, reference_step, tableau
 from modelgen.errors import ModelgenError
@@ -71,10 +73,13 @@ def test_files_manifest_and_banner(built, module):
     manifest = json.loads((built / "manifest.json").read_text())
     entry = manifest["controllers"][module]
     assert entry["recipe"] == TARGETS[module].to_dict()
-    stateful = bool(controller_structure(TARGETS[module]).state_blocks)
+    ctrl = controller_structure(TARGETS[module])
     assert entry["integrator"] == "rk4"
-    assert entry["input_hash"] == functions_hash(controller_functions(TARGETS[module]),
-                                                 "rk4" if stateful else "")
+    # a step's hash covers its integrator and its fault policy; a stateless module has neither
+    assert entry["input_hash"] == module_input_hash(controller_functions(TARGETS[module]), ctrl,
+                                                    "rk4", recipe_policy(TARGETS[module]))
+    if not ctrl.state_blocks:
+        assert entry["input_hash"] == functions_hash(controller_functions(TARGETS[module]))
     for rel, digest in entry["files"].items():
         assert hashlib.sha256((built / rel).read_bytes()).hexdigest() == digest
     header = (folder / f"{module}.h").read_text()

@@ -48,9 +48,14 @@ class Esc(ctypes.Structure):
         return cls(comp.c1, comp.c2, comp.k_pos, comp.k_neg, int(lo), int(hi))
 
 
+class FaultParams(ctypes.Structure):
+    _fields_ = [("lo", F32 * 2), ("hi", F32 * 2), ("rate", F32 * 2), ("safe", F32 * 2),
+                ("hold", ctypes.c_uint16), ("use_safe", ctypes.c_uint8)]  # fmt: skip
+
+
 class Params(ctypes.Structure):
     _fields_ = [("sta", StaParams * 2), ("esc", Esc * 2), ("kp", F32 * 2), ("kd", F32 * 2),
-                ("share_x", F32), ("on", ctypes.c_uint8 * 2)]  # fmt: skip
+                ("share_x", F32), ("on", ctypes.c_uint8 * 2), ("fault", FaultParams)]  # fmt: skip
 
     @classmethod
     def of(cls, law) -> Params:
@@ -61,11 +66,20 @@ class Params(ctypes.Structure):
             p.on[c] = int("xz"[c] in law.axes)
         p.esc[0], p.esc[1] = Esc.of(law.comp_x), Esc.of(law.comp_z)
         p.share_x = law.share_x
+        pol = law.policy_values()
+        for key in ("lo", "hi", "rate", "safe"):
+            getattr(p.fault, key)[:] = [float(v) for v in pol[key]]
+        p.fault.hold, p.fault.use_safe = int(pol["hold"]), int(pol["use_safe"])
         return p
 
 
+class Fault(ctypes.Structure):
+    _fields_ = [("good", F32 * 2), ("held", F32 * 2), ("missed", ctypes.c_uint16 * 2),
+                ("flags", ctypes.c_uint8 * 2), ("have", ctypes.c_uint8 * 2)]  # fmt: skip
+
+
 class State(ctypes.Structure):
-    _fields_ = [("sta", Sta * 2)]
+    _fields_ = [("sta", Sta * 2), ("fault", Fault)]
 
 
 class FirmwareLib:
@@ -78,8 +92,8 @@ class FirmwareLib:
             "sta_substeps": (ctypes.c_uint16, [F32, F32, F32, F32]),
             "sta_step": (None, [ctypes.POINTER(Sta), ctypes.POINTER(StaParams), F32]),
             "init": (None, [ctypes.POINTER(State)]),
-            "step": (None, [ctypes.POINTER(State), ctypes.POINTER(Params), F32 * 2, F32 * 2,
-                            F32 * 2, F32 * 2, ctypes.c_uint16 * 3]),
+            "step": (ctypes.c_int, [ctypes.POINTER(State), ctypes.POINTER(Params), F32 * 2,
+                                    F32 * 2, F32 * 2, F32 * 2, ctypes.c_uint16 * 3]),
         }  # fmt: skip
         for name, (res, args) in sig.items():
             fn = getattr(self.dll, f"{M}_{name}")

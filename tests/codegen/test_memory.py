@@ -8,9 +8,10 @@ infinities, NaN, the largest and smallest reals, subnormals, +-1e30), alternatin
 them, and seeded random inputs, with the parameters from the defaults and from the input, then
 every file of the module's corpus (tests/fuzz/corpus/<module>/). Every array is exactly its
 declared size (an access past it is an ASan error); a status other than 0 or 1, or 0 with a
-non-finite output or state, aborts. The build is the one test_fuzz.py fuzzes (the ``harness``
-fixture: clang's, linked twice from one object), or gcc's where libFuzzer is missing; the
-harness's own checks are tested on gcc's build.
+non-finite output, aborts; for a controller's step, its fault policy (status 0, 1 or 2, the
+output finite whatever the status, a finite state staying finite). The build is the one
+test_fuzz.py fuzzes (the ``harness`` fixture: clang's, linked twice from one object), or
+gcc's where libFuzzer is missing; the harness's own checks are tested on gcc's build.
 """
 
 from __future__ import annotations
@@ -113,7 +114,8 @@ FINDINGS = {
     "auv_earth_4dof_full/finding-rhs-overflowing-state":
         "auv_earth_4dof_full_rhs returned 0 with xdot[4] = -inf",
     "thesis_appD_backstepping_sta/finding-step-update-overflows":
-        "thesis_appD_backstepping_sta_step returned 0 with state->sta[0] = inf (step 1)",
+        "thesis_appD_backstepping_sta_step returned 0 with state->sta[0] = inf, finite before "
+        "(step 1)",
 }  # fmt: skip
 
 

@@ -243,9 +243,11 @@ def generate_c(
     stateful: dict | None = None,
     prepared: PreparedParams | None = None,
     staged=None,
+    notes: Sequence[str] = (),
 ) -> dict[str, str]:
     """Render ``{module}.h`` and ``{module}.c`` for ``functions`` (SymbolicFunctions or Programs)
-    as ``config`` (:class:`.config.CConfig`: real type, target, status check) says.
+    as ``config`` (:class:`.config.CConfig`: real type, target, status check) says; ``notes``
+    are lines of prose for the header's banner.
 
     ``origin`` (e.g. ``"model auv_earth_4dof"``) and ``input_hash`` go into the banner;
     ``defines`` adds ``#define MODULE_NAME value`` lines (sizes) to the header. ``stateful``
@@ -300,6 +302,7 @@ def generate_c(
         "input_hash": input_hash,
         "precision": config.precision,
         "target_note": config.header_note(),
+        "notes": list(notes),
     }
     ctx = {
         "module": module,
