@@ -9,8 +9,10 @@ driver's sampled-data method do each sample (docs/security.md, "Faults"):
    role plant state or plant output, named by its symbol) within its declared range
    ``[lo, hi]`` and, once a good reading exists, within its rate bound:
    ``|y - y_good| <= rate * dt * (missed + 1)``, with ``y_good`` the last good reading and
-   ``missed`` the bad samples since (the allowance grows while a fault lasts, so a sensor that
-   comes back after a jump is taken again);
+   ``missed`` the bad samples since. The allowance grows while a fault lasts, and the bound
+   applies only while ``missed < hold_samples``: after that a finite reading within its range
+   is taken again (a sensor that jumped for good, one released after being stuck, is
+   believed rather than held against forever while the held output drives the vehicle away);
 2. a sample that passes runs the law as without the policy; if it computes a non-finite output
    or new state (status 1), the state is not advanced and the sample counts as bad;
 3. a **bad sample** returns the held output (the last good output, or the declared

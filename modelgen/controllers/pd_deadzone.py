@@ -218,7 +218,7 @@ def _channel_flags(law: SampledLaw, st: FirmwareState, meas, r, rd) -> np.ndarra
         flags |= np.where((lo < hi) & ((meas < lo) | (meas > hi)), 2, 0)
         elapsed = law.dt * (st.missed + 1)
         jump = np.abs(meas - st.good) > rate * elapsed
-        flags |= np.where(st.have & (rate > 0) & jump, 4, 0)
+        flags |= np.where(st.have & (rate > 0) & (st.missed < p["hold"]) & jump, 4, 0)
     return flags
 
 
@@ -285,10 +285,15 @@ class SampledLaw(SampledDataLaw):
         return DiscreteSta(self.k1, self.k2, self.b, self.substeps, ("xdot", "zdot"), (1, 3))
 
     # -- the fault policy -------------------------------------------------------------------
+    @property
+    def fault_policy(self) -> FaultPolicy:
+        """The firmware step's policy per channel (the default one when none was given)."""
+        return self.policy or policy_for([("meas", MEASURED)], 2, None, "pd_deadzone")
+
     def policy_values(self) -> dict[str, np.ndarray]:
         """The firmware's ``*_fault_params_t`` per channel: ``lo``, ``hi`` (0, 0: no range),
         ``rate`` (0: no bound), ``safe``, ``hold`` and ``use_safe``."""
-        pol = self.policy or policy_for([("meas", MEASURED)], 2, None, "pd_deadzone")
+        pol = self.fault_policy
         lim = pol.entries
         # a declared range has both ends (a [faults] range is [lo, hi]); an absent one is 0, 0
         out = {

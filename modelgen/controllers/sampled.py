@@ -17,7 +17,9 @@ experiment loop and the firmware generator read, so that neither knows the kind:
   print, the example's numbers, and the step's ABI, which the generic experiment harness
   (``templates/c/experiment.c.jinja``) calls;
 * its **estimator** (the discrete STA, :class:`~modelgen.controllers.sta_discrete.DiscreteSta`)
-  for the report's convergence and chattering, or None.
+  for the report's convergence and chattering, or None;
+* its **fault policy** (:attr:`SampledDataLaw.fault_policy`): what its firmware step does with a
+  bad reading, with the numbers of the scenario's ``[faults]`` table (:attr:`Rig.faults`).
 
 :func:`rig` reads a scenario's ``[experiment]`` section into a :class:`Rig`;
 :func:`sampled_law` asks a case's kind for its law on that rig (a one-line error when the kind
@@ -36,7 +38,7 @@ import numpy as np
 import sympy as sp
 
 from modelgen.controllers.base import Role
-from modelgen.controllers.faults import FaultsTable
+from modelgen.controllers.faults import FaultPolicy, FaultsTable
 from modelgen.controllers.sta import sigmoid_slope
 from modelgen.errors import ModelgenError
 from modelgen.model.instruments import Instrument, LinkDelay, camera_x, pressure_depth
@@ -213,6 +215,14 @@ class SampledDataLaw(ABC):
     def estimator(self) -> Any:
         """The law's derivative estimator (a :class:`~modelgen.controllers.sta_discrete.
         DiscreteSta`), or None."""
+        return None
+
+    @property
+    def fault_policy(self) -> FaultPolicy | None:
+        """The fault policy of the law's firmware step (:mod:`modelgen.controllers.faults`;
+        its numbers are among :meth:`firmware_values`), or None for a step without one. The
+        recorded state fields ``fault.missed[c]`` are then each measured channel's bad samples
+        in a row (:attr:`FirmwareSpec.state_fields`)."""
         return None
 
     # -- the numpy reference ----------------------------------------------------------------

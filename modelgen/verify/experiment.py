@@ -148,13 +148,18 @@ class _Instruments:
     """The rig's channels for the law's measured states: a reading when the channel's sample
     count changes (every sample at rate 0), held otherwise; the link delay's line."""
 
-    def __init__(self, rig_: Rig, law, states: tuple[str, ...], seed: int) -> None:
+    def __init__(self, rig_: Rig, law, states: tuple[str, ...], seed: int,
+                 faults=()) -> None:  # fmt: skip
         chans = {s: (inst, rate) for s, inst, rate in rig_.sampling()}
         self.chans = [(states.index(s), *chans[s]) for s in law.measured]
         self.rng, self.dt, self.delay = NoiseStream(seed), rig_.dt, rig_.delay.samples
         self.frames: list = [None] * len(self.chans)
         self.held = np.zeros(len(self.chans))
         self.line: list[np.ndarray] = []
+        # the sensor faults by channel (the generated loop's sensor_faults), and what each
+        # channel sent last (a stuck sensor keeps it)
+        self.faults = [(law.measured.index(w.signal), w) for w in faults if w.on_sensor]
+        self.last = np.zeros(len(self.chans))
 
     def read(self, x: np.ndarray, k: int) -> np.ndarray:
         """The reading the controller gets at sample k (the one taken ``delay`` before)."""
@@ -163,8 +168,26 @@ class _Instruments:
             if frame != self.frames[c]:
                 self.frames[c] = frame
                 self.held[c] = float(inst.measure(np.array([x[i]]), self.rng)[0])
-        self.line.append(self.held.copy())
+        sent = self.held.copy()
+        if self.faults:
+            sent = self._faulty(sent, k * self.dt)
+        self.line.append(sent)
         return self.line.pop(0) if len(self.line) > self.delay else self.line[0]
+
+    def _faulty(self, sent: np.ndarray, t: float) -> np.ndarray:
+        """The readings through the sensor windows active at t, in order."""
+        for c, w in self.faults:
+            if window_on(w, t, self.dt):
+                sent[c] = {"nan": math.nan, "stuck": self.last[c],
+                           "scale": w.factor * sent[c]}[w.kind]  # fmt: skip
+        self.last = sent.copy()
+        return sent
+
+
+def window_on(w, t: float, dt: float) -> bool:
+    """Whether fault window ``w`` covers the sample at t (the generated loops' rule:
+    start - dt/2 <= t < start + duration - dt/2)."""
+    return w.start - 0.5 * dt <= t < w.start + w.duration - 0.5 * dt
 
 
 def _rk4(f, x, u, dist, p, t: float, h: float, n: int) -> np.ndarray:
@@ -188,10 +211,11 @@ def _disturbance(scenario):
 
 
 def simulate(scenario, rig_: Rig, law, x0: np.ndarray, *, seed: int | None = None,
-             params: np.ndarray | None = None) -> ExperimentRun:  # fmt: skip
+             params: np.ndarray | None = None, faults=()) -> ExperimentRun:  # fmt: skip
     """The Python reference loop of the module docstring for one law: noise seed ``seed``
     (default the rig's), plant parameters ``params`` (the model's order; default the
-    scenario's)."""
+    scenario's), injected ``faults`` (:class:`~modelgen.controllers.faults.FaultWindow` s:
+    the generated loop's rules, templates/c/experiment.h.jinja)."""
     model = scenario.model()
     f = _plant_of(model)
     p = scenario.parameter_vector(model) if params is None else np.asarray(params, float)
@@ -201,13 +225,17 @@ def simulate(scenario, rig_: Rig, law, x0: np.ndarray, *, seed: int | None = Non
     if any(role not in feed for role in law.signals):
         raise ModelgenError(f"the reference loop feeds {', '.join(feed)}, not {law.signals}")
     dist, names = _disturbance(scenario), tuple(s.name for s in model.states)
-    inst = _Instruments(rig_, law, names, rig_.seed if seed is None else seed)
+    inst = _Instruments(rig_, law, names, rig_.seed if seed is None else seed, faults)
+    drops = [(law.actuators.index(w.signal), w) for w in faults if not w.on_sensor]
     x, state, status = np.array(x0, dtype=float), law.init(), "ok"
     rows: dict[str, list] = {k: [] for k in ("x", "xdot", "meas", "ctrl", "cmd", "act", "thr")}
     for k in range(len(t)):
         meas = inst.read(x, k)
         state, cmd, act = law.step(state, meas, *(feed[role][k] for role in law.signals))
         thrust = rig_.curve.thrust(np.asarray(act, dtype=float))
+        for a, w in drops:  # a dropped actuator delivers no thrust
+            if window_on(w, t[k], rig_.dt):
+                thrust[a] = 0.0
         u = allocate(law.allocation, thrust)
         xdot = np.asarray(f(x, u, dist(t[k]), p), dtype=float)
         for key, v in zip(rows, (x, xdot, meas, law.record(state), cmd, act, thrust), strict=True):

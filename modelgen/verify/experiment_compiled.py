@@ -36,6 +36,7 @@ __all__ = [
     "ExperimentBuilds",
     "loop_vector",
     "compare_check",
+    "compare_runs",
     "firmware_checks",
 ]
 
@@ -123,10 +124,13 @@ class ExperimentBuilds:
         params=None,
         real: str = "double",
         firmware_dir: Path | None = None,
+        faults=(),
     ) -> ExperimentRun:
         """One case's run on the C loop: noise seed ``seed`` (default the rig's), plant
-        parameters ``params`` (default the scenario's)."""
-        from modelgen.codegen.loop.experiment_runtime import ExperimentRig
+        parameters ``params`` (default the scenario's), injected ``faults``
+        (:class:`~modelgen.controllers.faults.FaultWindow` s on the law's measured states and
+        actuators)."""
+        from modelgen.codegen.loop.experiment_runtime import ExperimentRig, fault_windows
 
         lib, loop, ctrl = self.compiled(spec, law, real, firmware_dir)
         model = self.scenario.model()
@@ -138,6 +142,7 @@ class ExperimentBuilds:
             law.firmware_values(),
             x0,
             self.rig.seed if seed is None else seed,
+            faults=fault_windows(faults, law.measured, law.actuators),
         )
         return run_of(self.scenario, law, lib.source, out, self.rig.dt)
 
@@ -180,19 +185,20 @@ def _rel(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(np.abs(a - b) / scale))
 
 
-def compare_check(env, out: dict, name: str, run: ExperimentRun, ref: ExperimentRun, builds):
-    """``<case>/c_loop``: the C run against the Python reference run (module docstring)."""
-    if not builds.available:
-        env.report.setdefault("not_checked", []).append(
-            f"{env.name} {name}: C loop against the reference loop (no C compiler)"
-        )
-        return []
+def _differ(a: np.ndarray, b: np.ndarray) -> int:
+    """Entries that differ, NaN equal to NaN (a sensor fault's readings)."""
+    return int(np.count_nonzero(~((a == b) | (np.isnan(a) & np.isnan(b)))))
+
+
+def compare_runs(run: ExperimentRun, ref: ExperimentRun, dt: float) -> tuple[bool, str, dict]:
+    """The C run against the Python reference run (module docstring): (passed, detail, the
+    numbers for the report)."""
     same_n = len(run.t) == len(ref.t)
     m = min(len(run.t), len(ref.t))
     dev = {
         k: _rel(getattr(run, k)[:m], getattr(ref, k)[:m]) for k in ("x", "ctrl", "force", "thrust")
     }
-    meas_diff = int(np.count_nonzero(run.meas[:m] != ref.meas[:m]))
+    meas_diff = _differ(run.meas[:m], ref.meas[:m].astype(float))
     act_diff = int(np.count_nonzero(run.pulses[:m] != ref.pulses[:m]))
     ok = (
         same_n
@@ -203,19 +209,25 @@ def compare_check(env, out: dict, name: str, run: ExperimentRun, ref: Experiment
     )
     detail = (
         f"compiled C loop vs the Python reference loop over {m} samples "
-        f"({m * builds.rig.dt:.4g} s; status {run.status} / {ref.status}): max relative "
+        f"({m * dt:.4g} s; status {run.status} / {ref.status}): max relative "
         f"deviation of the plant state {dev['x']:.2e}, the law's state {dev['ctrl']:.2e}, its "
         f"command {dev['force']:.2e}, the thrust {dev['thrust']:.2e} (tol {C_LOOP_TOL:g}); "
         f"readings equal in {run.meas[:m].size - meas_diff} of {run.meas[:m].size}, actuator "
         f"commands equal in {run.pulses[:m].size - act_diff} of {run.pulses[:m].size}"
     )
-    out["c_loop"][name] = {
-        "passed": ok,
-        "detail": detail,
-        "deviation": dev,
-        "readings_differing": meas_diff,
-        "commands_differing": act_diff,
-    }
+    numbers = {"deviation": dev, "readings_differing": meas_diff, "commands_differing": act_diff}
+    return ok, detail, numbers
+
+
+def compare_check(env, out: dict, name: str, run: ExperimentRun, ref: ExperimentRun, builds):
+    """``<case>/c_loop``: the C run against the Python reference run (module docstring)."""
+    if not builds.available:
+        env.report.setdefault("not_checked", []).append(
+            f"{env.name} {name}: C loop against the reference loop (no C compiler)"
+        )
+        return []
+    ok, detail, numbers = compare_runs(run, ref, builds.rig.dt)
+    out["c_loop"][name] = {"passed": ok, "detail": detail, **numbers}
     return [env.check(f"{name}/c_loop", f"{name}: C loop against the reference loop", ok, detail)]
 
 

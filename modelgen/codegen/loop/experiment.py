@@ -11,7 +11,9 @@
   float (the shipped module's arithmetic);
 * the experiment driver from ``templates/c/experiment.{h,c}.jinja``: the instruments with the
   seeded generator of :mod:`modelgen.model.noise`, the link delay, the firmware step, the
-  curve table and allocation of the law's actuators, RK4 sub-steps of the plant.
+  curve table and allocation of the law's actuators, RK4 sub-steps of the plant, and the
+  injected faults (sensor and actuator windows as data, ``*_simulate_faults``; the fault
+  policy is the firmware's own).
 
 The driver knows no kind: the law (:class:`~modelgen.controllers.sampled.SampledDataLaw`)
 gives the measured states, the signal roles, the firmware's ABI (its parameter members, its
@@ -31,6 +33,7 @@ from modelgen.codegen.loop.wiring import LoopFunctions, closed_loop_functions
 from modelgen.codegen.names import check_module_name
 from modelgen.codegen.render import _model_programs, render_module
 from modelgen.codegen.templating import Code, render
+from modelgen.controllers.faults import FAULT_KINDS
 
 __all__ = [
     "EXPERIMENT_HEADER_TEMPLATE",
@@ -168,6 +171,7 @@ def _driver_context(loop: LoopFunctions, law, curve, names, has_prm: bool) -> di
         "curve_x": [Code(repr(float(v))) for v in curve.pulse_us],
         "curve_y": [Code(repr(float(v))) for v in curve.thrust_n],
         "allocation": _allocation(law),
+        "fault_kinds": dict(FAULT_KINDS),
     }
 
 

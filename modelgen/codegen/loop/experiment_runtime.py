@@ -5,7 +5,7 @@ ExperimentSource` into a folder, compiles it strictly into one shared library an
 a :class:`CompiledExperiment`:
 
 * :meth:`CompiledExperiment.simulate`: one run (a noise seed, an initial state, the plant's
-  and the firmware's parameters), every row recorded;
+  and the firmware's parameters, injected faults), every row recorded;
 * :meth:`CompiledExperiment.simulate_batch`: many runs in one call (seeds, initial states,
   plant parameters per run), the rows the caller asks for;
 * :meth:`CompiledExperiment.replay`: the firmware step on given readings (and, given states,
@@ -29,6 +29,7 @@ from modelgen.codegen.loop.experiment import ExperimentSource
 from modelgen.errors import ModelgenError
 
 __all__ = [
+    "fault_windows",
     "ROWS",
     "STATUS",
     "ExperimentRig",
@@ -92,6 +93,34 @@ class ExperimentRows:
     index: int
     n_written: int
     t_end: float
+
+
+class _Window(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("index", ctypes.c_int), ("start", ctypes.c_double),
+                ("duration", ctypes.c_double), ("factor", ctypes.c_double)]  # fmt: skip
+
+
+#: One C fault window: kind code, channel or actuator index, start, duration, factor.
+Window = tuple[int, int, float, float, float]
+
+
+def fault_windows(windows: Sequence, measured: Sequence[str],
+                  actuators: Sequence[str]) -> list[Window]:  # fmt: skip
+    """The driver's windows of :class:`~modelgen.controllers.faults.FaultWindow` s: a sensor
+    fault's channel is its plant state's place in ``measured``, a drop's its actuator's in
+    ``actuators``; a name that is neither is a ModelgenError."""
+    from modelgen.controllers.faults import FAULT_KINDS
+
+    out = []
+    for w in windows:
+        names = list(measured if w.on_sensor else actuators)
+        if w.signal not in names:
+            what = "measured state" if w.on_sensor else "actuator"
+            raise ModelgenError(f"fault {w.name!r}: {w.signal!r} is no {what} of the "
+                                f"experiment ({', '.join(names)})")  # fmt: skip
+        out.append((FAULT_KINDS[w.kind], names.index(w.signal), float(w.start),
+                    float(w.duration), float(w.factor)))  # fmt: skip
+    return out
 
 
 def _structs(n_meas: int):
@@ -158,6 +187,9 @@ class CompiledExperiment:
             ctypes.POINTER(self._Rows),
             ctypes.POINTER(self._Result),
         ]
+        self._faults = getattr(self.lib, f"{m}_simulate_faults")
+        self._faults.argtypes = [*self._simulate.argtypes, ctypes.POINTER(_Window), ctypes.c_int]
+        self._faults.restype = ctypes.c_int
         self._replay = getattr(self.lib, f"{m}_replay")
         self._replay.argtypes = [
             ctypes.POINTER(self._Rig),
@@ -213,17 +245,20 @@ class CompiledExperiment:
         x0,
         seed: int,
         record: Sequence[str] = tuple(n for n, _ in ROWS),
+        faults: Sequence[Window] = (),
     ) -> ExperimentRows:
         """One run (see ``*_simulate`` in the header): ``p`` the loop's parameter vector,
         ``fw`` the firmware's values, ``x0`` the plant's initial state (plant and reference
-        model), ``seed`` the noise seed; the rows named in ``record``."""
+        model), ``seed`` the noise seed; the rows named in ``record``; ``faults``: injected
+        fault windows (kind code, channel or actuator index, start, duration, factor:
+        ``*_simulate_faults``, :func:`fault_windows`)."""
         s = self.source
         p, fw = self._vec(p, s.n_p, "p"), self._vec(fw, s.n_fw, "fw")
         z0 = self._z0(x0)
         rows = {n: np.full((rig.n_samples, getattr(s, w)), np.nan) for n, w in ROWS if n in record}
         work = np.zeros(max(1, (rig.delay + 1) * s.n_meas))
         res = self._Result()
-        self._simulate(
+        args = [
             ctypes.byref(self._rig(rig)),
             _ptr(p),
             _ptr(fw),
@@ -232,7 +267,12 @@ class CompiledExperiment:
             _ptr(work),
             ctypes.byref(self._Rows(*(_ptr(rows.get(n)) for n, _ in ROWS))),
             ctypes.byref(res),
-        )
+        ]
+        if faults:
+            wins = (_Window * len(faults))(*(_Window(*w) for w in faults))
+            self._faults(*args, wins, len(faults))
+        else:
+            self._simulate(*args)
         n = int(res.n_written)
         return ExperimentRows(
             {k: v[:n] for k, v in rows.items()},
