@@ -5,8 +5,10 @@ like any model's (the parameter vector ``p`` prepared once per set by ``<name>_p
 the simulation driver ``<name>_driver.c``/``.h`` from ``templates/c/loop_driver.*.jinja``:
 fixed-step explicit Runge-Kutta (the tableaus of :mod:`modelgen.codegen.integrators`), an
 adaptive Dormand-Prince 5(4) with dense output and event location, a Rosenbrock method on
-``loop_jac`` for stiff loops, and the sampled-data loop. The driver's C takes caller-owned
-arrays and allocates nothing (docs/codegen.md, "The closed-loop driver").
+``loop_jac`` for stiff loops, and the sampled-data loop, which also runs with injected faults
+and the fault policy (``<name>_simulate_faults``: the policy's numbers and the fault windows
+are data the caller passes, :mod:`modelgen.controllers.faults`). The driver's C takes
+caller-owned arrays and allocates nothing (docs/codegen.md, "The closed-loop driver").
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from modelgen.codegen.loop.wiring import DOMAIN_ROLE, LoopFunctions
 from modelgen.codegen.names import check_module_name
 from modelgen.codegen.render import ModelOutput, _model_programs, integrator_context, render_module
 from modelgen.codegen.templating import Code, render
+from modelgen.controllers.faults import FAULT_KINDS, FAULT_STATUS, FLAGS
 
 __all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "render_loop",
            "loop_module_name", "output_offsets"]  # fmt: skip
@@ -73,6 +76,11 @@ def _driver_context(loop: LoopFunctions, name: str, config: CConfig, has_prm: bo
         "n_z": n_z,
         "n_p": L.n_p,
         "n_plant": L.n_states + L.n_reference,
+        "n_states": L.n_states,
+        "n_inputs": L.n_inputs,
+        "fault_kinds": dict(FAULT_KINDS),
+        "fault_flags": dict(FLAGS),
+        "fault_status": FAULT_STATUS,
         "n_out": n_out,
         "u_offset": offsets["u"][0],
         "output_offsets": [o for o, _ in offsets.values()],

@@ -13,6 +13,7 @@ import ctypes
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -87,6 +88,25 @@ class _Result(ctypes.Structure):
                 ("jac_evals", ctypes.c_long)]  # fmt: skip
 
 
+class _Window(ctypes.Structure):
+    _fields_ = [("kind", ctypes.c_int), ("index", ctypes.c_int), ("start", ctypes.c_double),
+                ("duration", ctypes.c_double), ("factor", ctypes.c_double)]  # fmt: skip
+
+
+class _Record(ctypes.Structure):
+    _fields_ = [("bad", ctypes.c_long), ("at_fault", ctypes.c_long), ("longest", ctypes.c_long),
+                ("first_bad", ctypes.c_double), ("last_bad", ctypes.c_double),
+                ("flags", ctypes.c_uint)]  # fmt: skip
+
+
+def _policy_struct(n_states: int, n_inputs: int) -> type[ctypes.Structure]:
+    """``<module>_fault_policy_t`` of a loop with these sizes."""
+    dbl = ctypes.c_double
+    fields = [("lo", dbl * n_states), ("hi", dbl * n_states), ("rate", dbl * n_states),
+              ("safe_u", dbl * n_inputs), ("use_safe", ctypes.c_int), ("hold", ctypes.c_long)]
+    return type("FaultPolicy", (ctypes.Structure,), {"_fields_": fields})
+
+
 @dataclass
 class LoopRun:
     """A driver run: the rows written (``t``, ``z``, the loop ``outputs`` by name) and how
@@ -101,6 +121,8 @@ class LoopRun:
     t_end: float
     what: str = ""
     stats: dict[str, int] = field(default_factory=dict)
+    #: a run with faults (:meth:`CompiledLoop.simulate_faults`): the fault policy's counts
+    faults: dict[str, Any] | None = None
 
     @property
     def stopped_early(self) -> bool:
@@ -156,6 +178,13 @@ class CompiledLoop:
         self._offsets = offsets
         self.n_out = sum(size for _, size in offsets.values())
         self.n_work = 14 * L.n_z + self.n_out + self._ch_size() + 2 * L.n_z * L.n_z
+        self._Policy = _policy_struct(L.n_states, L.n_inputs)
+        self._faults = getattr(self.functions.lib, f"{module}_simulate_faults")
+        self._faults.restype = ctypes.c_int
+        self._faults.argtypes = [dbl, dbl, ctypes.c_long, dbl, ctypes.POINTER(_Options),
+                                 ctypes.POINTER(self._Policy), ctypes.POINTER(_Window),
+                                 ctypes.c_int, dbl, dbl, dbl, ctypes.POINTER(_Result),
+                                 ctypes.POINTER(_Record)]  # fmt: skip
 
     def simulate_batch(self, p: np.ndarray, z0: np.ndarray, t_out: Sequence[float], *,
                        entries: int | None = None, outputs: Sequence[str] | None = None,
@@ -225,6 +254,75 @@ class CompiledLoop:
                        o_out.ctypes.data_as(dbl) if o_out is not None else None,
                        ctypes.byref(res))  # fmt: skip
         return self._run(res, t_out, z_out, o_out)
+
+    def simulate_faults(self, p: Sequence[float], z0: Sequence[float], t_out: Sequence[float],
+                        *, windows: Sequence[Any] = (), policy: Any = None,
+                        input_names: Sequence[str] = (), dt: float, substeps: int = 1,
+                        tableau: str = "rk4", outputs: bool = True) -> LoopRun:  # fmt: skip
+        """The sampled-data method with injected faults (``windows``: :class:`~modelgen.
+        controllers.faults.FaultWindow` s, a sensor one naming a plant state, a drop one an
+        input of ``input_names``) under the fault ``policy`` (a :class:`~modelgen.
+        controllers.faults.FaultPolicy` over the plant states; None: the law without one);
+        the run's ``faults`` holds the policy's counts (``<module>_fault_record_t``)."""
+        L = self.loop.layout
+        dbl = ctypes.POINTER(ctypes.c_double)
+        p, z0, t_out = (np.ascontiguousarray(v, dtype=float).reshape(-1) for v in (p, z0, t_out))
+        if p.size != L.n_p or z0.size != L.n_z or t_out.size < 1:
+            raise ModelgenError(f"{self.module}: p needs {L.n_p} values, z0 {L.n_z}, t_out one "
+                                f"or more (got {p.size}, {z0.size}, {t_out.size})")  # fmt: skip
+        wins = (_Window * max(1, len(windows)))(*self._windows(windows, input_names))
+        pol = self._policy(policy) if policy is not None else None
+        z_out = np.full((t_out.size + 1, L.n_z), np.nan)
+        o_out = np.full((t_out.size + 1, self.n_out), np.nan) if outputs else None
+        opt = _Options(METHODS["sampled"], list(INTEGRATORS).index(tableau), int(substeps),
+                       float(dt), 0.0, 0.0, 0.0, 0)  # fmt: skip
+        res, rec, work = _Result(), _Record(), np.zeros(self.n_work)
+        self._faults(p.ctypes.data_as(dbl) if p.size else None, z0.ctypes.data_as(dbl),
+                     t_out.size, t_out.ctypes.data_as(dbl), ctypes.byref(opt),
+                     ctypes.byref(pol) if pol is not None else None, wins, len(windows),
+                     work.ctypes.data_as(dbl), z_out.ctypes.data_as(dbl),
+                     o_out.ctypes.data_as(dbl) if o_out is not None else None,
+                     ctypes.byref(res), ctypes.byref(rec))  # fmt: skip
+        run = self._run(res, t_out, z_out, o_out)
+        run.faults = {k: (rec.flags if k == "flags" else getattr(rec, k)) for k, _ in
+                      _Record._fields_}  # fmt: skip
+        return run
+
+    def _windows(self, windows: Sequence[Any], input_names: Sequence[str]) -> list[_Window]:
+        """The C windows of fault windows: a sensor's plant state, a drop's input, by index."""
+        from modelgen.controllers.faults import FAULT_KINDS
+
+        states = list(self.loop.layout.z_names[: self.loop.layout.n_states])
+        out = []
+        for w in windows:
+            names = states if w.on_sensor else list(input_names)
+            if w.signal not in names:
+                what = "plant state" if w.on_sensor else "input"
+                raise ModelgenError(f"{self.module}: fault {w.name!r}: {w.signal!r} is no "
+                                    f"{what} of the loop ({', '.join(names) or 'none'})")
+            out.append(_Window(FAULT_KINDS[w.kind], names.index(w.signal), float(w.start),
+                               float(w.duration), float(w.factor)))  # fmt: skip
+        return out
+
+    def _policy(self, policy: Any):
+        """The C policy of a FaultPolicy over the plant states (no range: lo = hi = 0; no
+        rate bound: 0; no safe output: the last good input)."""
+        L = self.loop.layout
+        if policy.n_measured != L.n_states:
+            raise ModelgenError(f"{self.module}: the fault policy measures {policy.n_measured} "
+                                f"entries, the loop's plant has {L.n_states} states")
+        es = policy.entries
+        safe = policy.safe_output
+        if safe is not None and len(safe) != L.n_inputs:
+            raise ModelgenError(f"{self.module}: safe_output needs {L.n_inputs} entries")
+        vec = ctypes.c_double * L.n_states
+        return self._Policy(
+            vec(*[e.lo if e.has_range else 0.0 for e in es]),
+            vec(*[e.hi if e.has_range else 0.0 for e in es]),
+            vec(*[e.rate if e.has_rate else 0.0 for e in es]),
+            (ctypes.c_double * L.n_inputs)(*(safe or [0.0] * L.n_inputs)),
+            int(safe is not None), int(policy.hold_samples),
+        )  # fmt: skip
 
     def _run(self, res: _Result, t_out: np.ndarray, z_out, o_out) -> LoopRun:
         n = int(res.n_written)

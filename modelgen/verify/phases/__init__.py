@@ -15,6 +15,7 @@ from modelgen.verify.phases.base import Phase, ScenarioEnv
 from modelgen.verify.phases.claims import Claims, Robustness
 from modelgen.verify.phases.design import Designs, LocalModels
 from modelgen.verify.phases.experiment import ExperimentFigures, SampledData
+from modelgen.verify.phases.faults import ExperimentFaults, LoopFaults
 from modelgen.verify.phases.record import Figures, Notes, Seconds
 from modelgen.verify.phases.simulation import Simulate
 
@@ -23,9 +24,13 @@ __all__ = [
     "ScenarioEnv",
     "PHASES",
     "EXPERIMENT_PHASES",
+    "EXPERIMENT_FAULT_PHASES",
+    "LOOP_FAULT_PHASES",
     "Plan",
     "CLOSED_LOOP",
     "SAMPLED_DATA",
+    "EXPERIMENT_FAULTS",
+    "LOOP_FAULTS",
     "plan_for",
     "run_scenario",
 ]
@@ -50,6 +55,11 @@ PHASES: list[Phase] = [
 #: The phases of a sampled-data experiment (a scenario with an ``[experiment]`` section).
 EXPERIMENT_PHASES: list[Phase] = [SampledData(), Seconds(), ExperimentFigures()]
 
+#: The phases of a scenario that injects faults (``[faults] inject``): the faults on its
+#: generated loop (modelgen.verify.faults), an experiment's or a closed loop's.
+EXPERIMENT_FAULT_PHASES: list[Phase] = [ExperimentFaults(), Seconds()]
+LOOP_FAULT_PHASES: list[Phase] = [LoopFaults(), Seconds()]
+
 
 @dataclass(frozen=True)
 class Plan:
@@ -73,14 +83,30 @@ def _experiment_setup(env: ScenarioEnv, scenario) -> Any:
     return scenario
 
 
+def _fault_setup(env: ScenarioEnv, scenario) -> Any:
+    """The cases the faults run on, designed (the others are not)."""
+    from modelgen.verify import closed_loop as cl
+    from modelgen.verify.faults import fault_cases
+
+    env.say(f"{scenario.name}: design")
+    return cl.build_setup(scenario, progress=lambda m: env.say(f"{scenario.name}: {m}"),
+                          only=fault_cases(scenario))  # fmt: skip
+
+
 CLOSED_LOOP = Plan(_closed_loop_setup, PHASES)
 SAMPLED_DATA = Plan(_experiment_setup, EXPERIMENT_PHASES)
+EXPERIMENT_FAULTS = Plan(_experiment_setup, EXPERIMENT_FAULT_PHASES)
+LOOP_FAULTS = Plan(_fault_setup, LOOP_FAULT_PHASES)
 
 
 def plan_for(scenario) -> Plan:
-    """The plan of a scenario: the sampled-data experiment's with an ``[experiment]``
-    section, else the continuous closed loop's."""
-    return SAMPLED_DATA if scenario.section("experiment") else CLOSED_LOOP
+    """The plan of a scenario: with injected faults (``[faults] inject``) the fault phases on
+    its loop; else the sampled-data experiment's with an ``[experiment]`` section, else the
+    continuous closed loop's."""
+    experiment = bool(scenario.section("experiment"))
+    if scenario.faults is not None and scenario.faults.inject:
+        return EXPERIMENT_FAULTS if experiment else LOOP_FAULTS
+    return SAMPLED_DATA if experiment else CLOSED_LOOP
 
 
 def run_scenario(

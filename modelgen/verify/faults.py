@@ -1,0 +1,156 @@
+"""Injected faults: each fault of a scenario's ``[faults] inject`` list on the generated loop.
+
+A scenario with injected faults (``thesis-6.6-faults``, ``thesis-5.7-faults``) runs, for each
+case of ``[faults] cases`` (default: all), its fault-free run and one run per fault on the
+generated loop's sampled-data path, the fault windows passed to it as data
+(:mod:`modelgen.controllers.faults`):
+
+* a scenario with an ``[experiment]`` (6.6): the generated experiment in C
+  (``*_simulate_faults``: the instruments, the link delay, the firmware step with its fault
+  policy, the thruster chain); each faulted run is also run by the Python reference loop
+  (:func:`modelgen.verify.experiment.simulate`, the law's numpy step: no generated code) and
+  compared sample by sample;
+* a closed loop (5.7): the loop driver's sampled-data method (``*_simulate_faults``) with the
+  scenario's fault policy over the plant states, and once without the policy (what the law
+  does with the fault itself: reported, not judged).
+
+Per fault (:func:`fault_metrics`): the peak tracking error (the largest |reference - position|
+over the tracked positions) during the fault and over the recovery span after it, faulted and
+fault-free; the largest deviation of the tracked positions from the fault-free run; the
+recovery time; the policy's counts (bad samples, samples at the fault status, the longest run).
+
+**Recovery rule** (``[faults] recovery_band``, ``recovery_s``): the run recovered when, from
+some time within ``recovery_s`` after the fault clears to the end of the run, every tracked
+position stays within ``recovery_band`` of the fault-free run's.
+
+Checks: ``<case>/faults/fault_free`` (no sample of the fault-free run is flagged bad: the
+bounds let the healthy loop through; on the driver, the run equals the one without the policy
+bit for bit), ``<case>/faults/<fault>/finite`` (the run finished and every controller state
+stayed finite), ``<case>/faults/<fault>/recovered`` and, on the experiment,
+``<case>/faults/<fault>/c_loop``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from modelgen.errors import ModelgenError
+
+__all__ = ["Trace", "fault_metrics", "recovery_time", "record_faults"]
+
+
+@dataclass
+class Trace:
+    """One run as the fault report reads it: sample times, the tracked positions and their
+    tracking error (rows), the controller's internal states (rows), how it ended and the fault
+    policy's counts (``bad``, ``at_fault``, ``longest``)."""
+
+    t: np.ndarray
+    pos: np.ndarray
+    err: np.ndarray
+    ctrl: np.ndarray
+    status: str
+    counts: dict[str, Any] = field(default_factory=dict)
+
+
+def _peak(values: np.ndarray, mask: np.ndarray) -> float | None:
+    """max over the masked rows of max |entry|, None when no row is selected."""
+    return float(np.max(np.abs(values[mask]))) if np.any(mask) else None
+
+
+def recovery_time(run: Trace, free: Trace, end: float, band: float) -> float | None:
+    """Seconds after ``end`` from which every tracked position stays within ``band`` of the
+    fault-free run to the run's last sample (0: it never left); None when it is still out at
+    the end, or the runs' samples differ."""
+    k = min(len(run.t), len(free.t))
+    if k == 0 or not np.allclose(run.t[:k], free.t[:k]):
+        return None
+    dev = np.max(np.abs(run.pos[:k] - free.pos[:k]), axis=1)
+    after = run.t[:k] >= end - 1e-9
+    out = np.nonzero(after & ~(dev <= band))[0]  # a NaN position is out
+    if len(out) == 0:
+        return 0.0
+    last = out[-1]
+    return None if last + 1 >= k else float(run.t[last + 1] - end)
+
+
+def fault_metrics(run: Trace, free: Trace, window, band: float, span: float) -> dict[str, Any]:
+    """The fault's effect on one case (module docstring), JSON-ready."""
+    k = min(len(run.t), len(free.t))
+    t = run.t[:k]
+    during = (t >= window.start - 1e-9) & (t < window.end - 1e-9)
+    after = (t >= window.end - 1e-9) & (t <= window.end + span + 1e-9)
+    late = t >= window.start - 1e-9
+    rec = recovery_time(run, free, window.end, band)
+    return {
+        "kind": window.kind, "signal": window.signal, "start_s": window.start,
+        "duration_s": window.duration, "factor": window.factor if window.kind == "scale" else None,
+        "status": run.status,
+        "peak_error_during": _peak(run.err[:k], during),
+        "peak_error_during_fault_free": _peak(free.err[:k], during),
+        "peak_error_after": _peak(run.err[:k], after),
+        "peak_error_after_fault_free": _peak(free.err[:k], after),
+        "peak_deviation": _peak(run.pos[:k] - free.pos[:k], late),
+        "recovery_s": rec,
+        "recovered": rec is not None and rec <= span and run.status == "ok",
+        "states_finite": bool(np.all(np.isfinite(run.ctrl))),
+        **{f"policy_{key}": value for key, value in run.counts.items()},
+    }  # fmt: skip
+
+
+def _fmt(v: float | None, unit: str = " m") -> str:
+    return "-" if v is None else f"{v:.3g}{unit}"
+
+
+def _summary(case: str, name: str, m: dict[str, Any], band: float, span: float) -> str:
+    """One line of a fault's effect (the report's notes, docs/verification.md's table)."""
+    rec = ("not within " + f"{span:g} s" if not m["recovered"]
+           else f"{m['recovery_s']:.3g} s after it cleared")  # fmt: skip
+    policy = ", ".join(f"{k.removeprefix('policy_').replace('_', ' ')} {v}" for k, v in m.items()
+                       if k.startswith("policy_") and k != "policy_flags")  # fmt: skip
+    return (f"{case}, {name} ({m['kind']} on {m['signal']} at {m['start_s']:g} s for "
+            f"{m['duration_s']:g} s): peak error during {_fmt(m['peak_error_during'])} "
+            f"(fault-free {_fmt(m['peak_error_during_fault_free'])}), after "
+            f"{_fmt(m['peak_error_after'])} (fault-free {_fmt(m['peak_error_after_fault_free'])}"
+            f"), largest deviation {_fmt(m['peak_deviation'])}; back within {band:g} m "
+            f"{rec}; policy: {policy or 'none'}")  # fmt: skip
+
+
+def record_faults(env, case: str, free: Trace, runs: dict[str, Trace], table) -> list:
+    """The faults' metrics of one case into ``env.out["faults"]``, their notes and their
+    ``finite`` and ``recovered`` checks (the fault-free run's check is the loop's own)."""
+    band, span = table.recovery_band, table.recovery_s
+    section = env.out.setdefault("faults", {}).setdefault("cases", {})
+    entry = section.setdefault(case, {"fault_free": {"status": free.status, **free.counts},
+                                      "faults": {}})  # fmt: skip
+    checks = []
+    for name, run in runs.items():
+        m = fault_metrics(run, free, table.window(name), band, span)
+        entry["faults"][name] = m
+        env.out.setdefault("notes", []).append(_summary(case, name, m, band, span))
+        checks.append(env.check(
+            f"{case}/faults/{name}/finite", f"{case}: {name}: the run finishes, states finite",
+            run.status == "ok" and m["states_finite"],
+            f"status {run.status}; every controller state finite: {m['states_finite']}",
+        ))  # fmt: skip
+        checks.append(env.check(
+            f"{case}/faults/{name}/recovered",
+            f"{case}: {name}: back within {band:g} m of the fault-free run within {span:g} s",
+            m["recovered"],
+            f"recovery {_fmt(m['recovery_s'], ' s')} after the fault cleared at "
+            f"{table.window(name).end:g} s (rule: within {span:g} s, then within {band:g} m "
+            f"of the fault-free positions to the end); largest deviation "
+            f"{_fmt(m['peak_deviation'])}",
+        ))  # fmt: skip
+    return checks
+
+
+def fault_cases(scenario) -> list[str]:
+    """The cases the scenario's faults run on (``[faults] cases``, default every case)."""
+    table = scenario.faults
+    if table is None or not table.inject:
+        raise ModelgenError(f"{scenario.path.name}: no [faults] inject list")
+    return list(table.cases or scenario.controllers)
