@@ -23,8 +23,9 @@
 # controller whose gains come from LMIs. It claims the RDE controller converges in about 2 s and
 # the LMI one in more than 7 s. This notebook rebuilds the comparison from the scenario file
 # `verify/scenarios/thesis-3.5.toml`, the analysis layer's T-S model and modelgen's controllers,
-# simulating the symbolic reference (no generated code: `modelgen verify` checks that the
-# generated C and numpy reproduce these trajectories).
+# simulating each case's closed loop as SymbolicFunctions evaluated by CasADi (the reference
+# path, no generated code: `modelgen verify` checks that the generated C and numpy reproduce
+# these trajectories).
 
 # %%
 import os
@@ -37,7 +38,6 @@ matplotlib.use(os.environ.get("MPLBACKEND", "Agg"))
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from modelgen.codegen.standard import model_functions  # noqa: E402
 from modelgen.verify import closed_loop as cl  # noqa: E402
 from modelgen.verify.runner import claim_verdict  # noqa: E402
 from modelgen.verify.scenario import load_scenario  # noqa: E402
@@ -58,7 +58,7 @@ scenario = load_scenario("thesis-3.5")
 setup = cl.build_setup(scenario)
 loc = setup.ts.numeric_locals()
 print("local models reproduce the printed A^i:",
-      all(np.allclose(a, p) for a, p in zip(loc["A"], scenario.local_A)))
+      all(np.allclose(a, p) for a, p in zip(loc["A"], scenario.local_A, strict=True)))
 cases = {case.name: case for case in setup.cases}
 lmi = cases["lmi_pdc"].controller.report()
 print(f"LMI PDC: {lmi['status']} ({lmi['solver']}), decay rate {lmi['decay_rate']:.4f}, "
@@ -73,17 +73,16 @@ print(f"alpha = {d.alpha:.4f} ({d.alpha_rule}); f1 = {d.f1:.3f}; P2 = {d.P2[0, 0
       f"P(0) = {d.P0[0, 0]:.5f} I")
 
 # %% [markdown]
-# ## 2. Closed loops (solve_ivp, LSODA) with the symbolic reference
+# ## 2. Closed loops (solve_ivp, LSODA) on the symbolic loop
 # Every RDE simulation monitors $P$: a loss of positive definiteness or a finite escape stops
 # the integration and is reported with its time.
 
 # %%
-plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
 signals, metrics = {}, {}
 for case in setup.cases:
-    ctrl = cl.ReferenceBackend(case.functions)
-    traj = cl.simulate(setup, case, plant, ctrl, "ivp")
-    sig = cl.evaluate_signals(setup, case, traj, ctrl)
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    traj = cl.simulate_loop(setup, case, loop, "ivp")
+    sig = cl.loop_signals(setup, case, traj, loop)
     signals[case.name] = sig
     metrics[case.name] = {**sig["metrics"], "status": traj.status, "t_event": traj.t_event}
     print(f"{case.name:15s} {traj.status:28s} t_end {sig['t'][-1]:6.3f} s  "

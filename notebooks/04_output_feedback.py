@@ -21,7 +21,8 @@
 # $\bar R_1$ define each other (eqs. 4.19, 4.22). This notebook derives the closed form of that
 # fixed point, checks it against the printed definitions, and runs the observer alone
 # (experiment (a) of section 4.5) from the scenario `verify/scenarios/thesis-4.5.toml`, with
-# the symbolic reference (`modelgen verify` checks the generated C and numpy against it).
+# the case's symbolic closed loop evaluated by CasADi (`modelgen verify` checks the generated C
+# and numpy against it).
 
 # %%
 import os
@@ -35,7 +36,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import sympy as sp  # noqa: E402
 
-from modelgen.codegen.standard import model_functions  # noqa: E402
 from modelgen.verify import closed_loop as cl  # noqa: E402
 from modelgen.verify.scenario import load_scenario  # noqa: E402
 
@@ -88,13 +88,12 @@ for k, v in design["rules"].items():
 # well-posed mode (the information form of the Kalman-Bucy equation) keeps it positive definite.
 
 # %%
-plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs", "output")))
 runs = {}
 for name in ("observer_alone", "observer_as_printed"):
     case = cases[name]
-    ref = cl.ReferenceBackend(case.functions)
-    traj = cl.simulate(setup, case, plant, ref, "ivp")
-    runs[name] = (traj, cl.evaluate_signals(setup, case, traj, ref, plant))
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    traj = cl.simulate_loop(setup, case, loop, "ivp")
+    runs[name] = (traj, cl.loop_signals(setup, case, traj, loop))
     print(f"{name}: status {traj.status}, t_end {traj.t[-1]:.4g} s {traj.message[:80]}")
 
 traj, sig = runs["observer_alone"]

@@ -35,7 +35,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import sympy as sp  # noqa: E402
 
-from modelgen.codegen.standard import model_functions  # noqa: E402
 from modelgen.controllers.neuro_fuzzy import attracting_equilibrium  # noqa: E402
 from modelgen.verify import closed_loop as cl  # noqa: E402
 from modelgen.verify.scenario import load_scenario  # noqa: E402
@@ -87,17 +86,17 @@ print("alpha_B =", round(d.alpha_b, 4), "(", d.alpha_b_rule, ")")
 
 # %% [markdown]
 # ## 3. The first seconds of the experiment
-# RK4 with the scenario's step on the symbolic reference, as-printed and well-posed: the
+# RK4 with the scenario's step on the symbolic loop (CasADi), as-printed and well-posed: the
 # identification error $\|\Delta_{id}\| = \|x - \hat x\|$ and the weight norms of Fig. 5.8.
 
 # %%
-plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
 horizon = float(os.environ.get("MODELGEN_NB05_HORIZON", "6.0"))
 setup.scenario.data["scenario"]["horizon"] = horizon
 runs = {}
 for name in ("neuro_fuzzy_as_printed", "neuro_fuzzy"):
     case = cases[name]
-    traj = cl.simulate(setup, case, plant, cl.ReferenceBackend(case.functions), "rk4")
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    traj = cl.simulate_loop(setup, case, loop, "rk4")
     runs[name] = traj
     print(f"{name}: status {traj.status}, t_end {traj.t[-1]:.4g} s")
 

@@ -20,8 +20,9 @@
 # differentiators with a sigmoid (eq. 6.3). This notebook derives the lateral model's $f$ and
 # $g$, shows what the STA's sigmoid changes near $e = 0$, and why the printed STA gains cannot
 # follow the accelerations the printed controller gains demand at $t = 0$; then it runs the
-# first second of `verify/scenarios/thesis-6.5.toml` on the symbolic reference
-# (`modelgen verify --scenario thesis-6.5` runs the scenario and checks the generated code).
+# first second of `verify/scenarios/thesis-6.5.toml` on the symbolic closed loop, evaluated by
+# CasADi (`modelgen verify --scenario thesis-6.5` runs the scenario and checks the generated
+# code).
 
 # %%
 import os
@@ -35,7 +36,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import sympy as sp  # noqa: E402
 
-from modelgen.codegen.standard import model_functions  # noqa: E402
 from modelgen.controllers.sta import sta_rhs  # noqa: E402
 from modelgen.verify import closed_loop as cl  # noqa: E402
 from modelgen.verify.scenario import load_scenario  # noqa: E402
@@ -86,11 +86,9 @@ print(f"largest acceleration the estimate can follow: k2 = {sta['k2']:g} m/s^2")
 # an acceleration of about $17712 \times 1.14$ m/s$^2$, far above $k_2 = 60$.
 
 # %%
-setup_x0 = setup.x0
-r0 = setup.reference.at(0.0, np.concatenate([setup_x0, np.zeros(1)]), False)
-from modelgen.controllers.base import Role  # noqa: E402
-
-xr0 = r0[Role.REFERENCE]
+case = cases["neuro_fuzzy"]
+loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+xr0 = loop.outputs_at(0.0, cl.loop_initial_state(setup, case))["xr"]  # the loop's reference
 d = ctrl.design
 acc0 = d.gains["Kp_tr"] * np.abs(0.0 - xr0)
 print("x_ref(0) =", np.round(xr0, 4).tolist(), "; K_p,tr |Delta_tr(0)| =", acc0.round(1).tolist())
@@ -98,24 +96,24 @@ print("ratio to k2:", (acc0 / sta["k2"]).round(0).tolist())
 
 # %% [markdown]
 # ## 4. The first second of the experiment
-# RK4 with the scenario's step on the symbolic reference, the STA-fed controller against the
+# RK4 with the scenario's step on the symbolic loop, the STA-fed controller against the
 # same controller fed the plant's velocities: positions, and the STA's velocity estimates.
 
 # %%
-plant = cl.ReferenceBackend(model_functions(model, ("rhs",)))
 horizon = float(os.environ.get("MODELGEN_NB06_HORIZON", "1.0"))
 setup.scenario.data["scenario"]["horizon"] = horizon
 setup.scenario.data["simulation"]["rk4_horizon"] = horizon
 runs = {}
 for name in ("neuro_fuzzy", "neuro_fuzzy_true_velocity"):
     case = cases[name]
-    traj = cl.simulate(setup, case, plant, cl.ReferenceBackend(case.functions), "rk4")
-    runs[name] = (case, traj)
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    traj = cl.simulate_loop(setup, case, loop, "rk4")
+    runs[name] = (loop, traj)
     print(f"{name}: status {traj.status}, t_end {traj.t[-1]:.4g} s, "
           f"max |x| {np.abs(traj.z[:, 0]).max():.3g} m")  # fmt: skip
 
-case, traj = runs["neuro_fuzzy"]
-off = {name: o for name, o, _ in case.block_slices}["sta"]
+loop, traj = runs["neuro_fuzzy"]
+off = loop.loop.layout.block("sta").offset
 fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
 for name, (_, tr) in runs.items():
     axes[0].plot(tr.t, tr.z[:, 0], label=f"x, {name}")

@@ -35,7 +35,6 @@ import numpy as np  # noqa: E402
 import sympy as sp  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from modelgen.codegen.standard import model_functions  # noqa: E402
 from modelgen.controllers.backstepping import MONITOR_FUNCTION, singular_set  # noqa: E402
 from modelgen.verify import closed_loop as cl  # noqa: E402
 from modelgen.verify.scenario import load_scenario  # noqa: E402
@@ -72,19 +71,16 @@ print("det G moving sideways at 1 m/s:", sideways)
 # add its own, unmodelled, share to the true derivative).
 
 # %%
-plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
 case = cases["backstepping_true_velocity"]
-ref = cl.ReferenceBackend(case.functions)
-disturbance = setup.disturbance
-setup.disturbance = lambda t: np.zeros(setup.model.n_disturbances)
-f, _, _ = cl.closed_loop(setup, case, plant, ref)
+# the disturbance knobs (amplitude, phase) at (0, 0): d(t) = 0 * d_scenario(t)
+calm = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case, knobs=(0, 0)))
 x0 = np.array([0.5, 50.5, 2.0, 0.0, 5.0, 0.0, 0.0, 0.0])
-sol = solve_ivp(f, (0, 0.25), x0, method="LSODA", rtol=1e-11, atol=1e-12, dense_output=True)
+sol = solve_ivp(calm.rhs, (0, 0.25), x0, method="LSODA", rtol=1e-11, atol=1e-12, dense_output=True)
 
 
 def v1(t: float) -> np.ndarray:
-    _, values = cl.case_values(setup, case, t, sol.sol(t))
-    return cl.call(ref, case, MONITOR_FUNCTION, values)
+    """The monitor function's outputs (V1, V1', ...) along the run, as the loop gives them."""
+    return calm.outputs_at(t, sol.sol(t))[MONITOR_FUNCTION]
 
 
 h, worst = 1e-5, 0.0
@@ -93,7 +89,6 @@ for t in np.linspace(0.03, 0.22, 6):
     exact = v1(t)[1]
     worst = max(worst, abs(fd - exact) / max(1.0, abs(exact)))
 print(f"V1' exact vs central difference: worst relative gap {worst:.2e}")
-setup.disturbance = disturbance
 
 # %% [markdown]
 # ## 3. The first milliseconds from the printed start
@@ -108,12 +103,12 @@ horizon = float(os.environ.get("MODELGEN_NB07_HORIZON", "0.02"))
 runs = {}
 for name in ("backstepping_true_velocity", "backstepping_sta"):
     c = cases[name]
-    fc, z0, _ = cl.closed_loop(setup, c, plant, cl.ReferenceBackend(c.functions))
-    runs[name] = integrate_rk4(fc, z0, horizon, 1e-5, sample_every=10)
+    loop = cl.ReferenceLoop(cl.case_loop(setup, c), cl.loop_parameters(setup, c))
+    runs[name] = integrate_rk4(loop.rhs, cl.loop_initial_state(setup, c), horizon, 1e-5,
+                               sample_every=10)  # fmt: skip
     print(f"{name}: status {runs[name].status}, t_end {runs[name].t[-1]:.4g} s")
-sta = cases["backstepping_sta"]
 traj = runs["backstepping_sta"]
-o = sta.offsets["sta"]
+o = cl.case_loop(setup, cases["backstepping_sta"]).layout.block("sta").offset
 fig, axes = plt.subplots(3, 1, figsize=(8, 6), sharex=True)
 for i, n in enumerate("xyz"):
     axes[i].plot(traj.t, traj.z[:, 4 + i], label=f"{n}' true")
