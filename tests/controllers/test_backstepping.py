@@ -263,7 +263,6 @@ def test_finding_the_sta_closed_loop_diverges_from_the_printed_estimator_states(
     """thesis-appD's STA case is not simulated by the verifier: this is why. From x_p(0) = 2,
     y_p(0) = 3, z_p(0) = 4 (gamma2(0) = 0) the closed loop is non-finite within 1 ms at RK4
     dt = 1e-5, while the true-velocity case runs (its first 20 ms are in the scenario)."""
-    from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import load_scenario
     from modelgen.resources import scenarios_dir
     from modelgen.verify import closed_loop as cl
@@ -273,11 +272,10 @@ def test_finding_the_sta_closed_loop_diverges_from_the_printed_estimator_states(
     lines = [ln for ln in text.splitlines() if not ln.startswith("not_simulated")]
     (tmp_path / "thesis-appD.toml").write_text("\n".join(lines) + "\n")
     setup = cl.build_setup(load_scenario(tmp_path / "thesis-appD.toml"))
-    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
     runs = {}
     for case in setup.cases:
-        f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
-        runs[case.name] = integrate_rk4(f, z0, 1e-3, 1e-5)
+        loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+        runs[case.name] = integrate_rk4(loop.rhs, cl.loop_initial_state(setup, case), 1e-3, 1e-5)
     assert runs["backstepping_true_velocity"].status == "ok"
     sta = runs["backstepping_sta_as_printed"]
     assert sta.status == "integration_failed" and sta.t_event <= 1e-3
@@ -373,7 +371,6 @@ def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first
     """The documented start-up rule (gamma1(0) = the measured position, gamma2(0) = 0): the
     same STA closed loop that is non-finite within 1 ms from the printed x_p(0) runs, and its
     estimates follow the true velocities (within 2 % of the speed after 50 ms)."""
-    from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.simulate import integrate_rk4
@@ -381,12 +378,11 @@ def test_finding_the_sta_closed_loop_runs_when_the_estimator_starts_at_the_first
     setup = cl.build_setup(load_scenario("thesis-appD"), only=["backstepping_sta"])
     case = setup.cases[0]
     assert list(case.init["sta"][::2]) == list(setup.x0[:3])
-    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
-    f, z0, _ = cl.closed_loop(setup, case, plant, cl.ReferenceBackend(case.functions))
-    run = integrate_rk4(f, z0, 5e-2, 1e-5)
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    run = integrate_rk4(loop.rhs, cl.loop_initial_state(setup, case), 5e-2, 1e-5)
     assert run.status == "ok"
     z = run.z[-1]
-    o = case.offsets["sta"]
+    o = loop.loop.layout.block("sta").offset
     v, vhat = z[4:7], z[o : o + 6][1::2]
     assert np.linalg.norm(vhat - v) < 0.02 * np.linalg.norm(v)
 
@@ -396,22 +392,20 @@ def test_finding_e41_the_closed_loop_reaches_the_singular_set_it_calls_unreachab
     reachable situation'. From the printed start (corrected parameters, true velocities), the
     accurately integrated loop first leaves the singular set, then is back near it within
     0.5 s: |det G| falls below 1e-4 of its peak, with the vehicle moving at > 10 m/s."""
-    from modelgen.codegen.standard import model_functions
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify import closed_loop as cl
 
     setup = cl.build_setup(load_scenario("thesis-appD-corrected"))
     case = setup.cases[0]
-    ref = cl.ReferenceBackend(case.functions)
-    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
-    f, z0, _ = cl.closed_loop(setup, case, plant, ref)
-    sol = solve_ivp(f, (0, 0.5), z0, method="Radau", rtol=1e-6, atol=1e-9, dense_output=True)
+    loop = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    z0 = cl.loop_initial_state(setup, case)
+    sol = solve_ivp(loop.rhs, (0, 0.5), z0, method="Radau", rtol=1e-6, atol=1e-9,
+                    dense_output=True)  # fmt: skip
     assert sol.success
     dets, speeds = [], []
     for t in np.linspace(0.0, 0.5, 101):
         z = sol.sol(t)
-        _, values = cl.case_values(setup, case, t, z)
-        dets.append(abs(cl.call(ref, case, MONITOR_FUNCTION, values)[3]))
+        dets.append(abs(loop.outputs_at(t, z)[MONITOR_FUNCTION][3]))
         speeds.append(float(np.hypot(z[4], z[5])))
     assert max(dets) > 0.5  # away from it first (|det G| ~ 0.73 near t = 0.2 s)
     assert dets[-1] < 1e-4 * max(dets) and speeds[-1] > 10.0

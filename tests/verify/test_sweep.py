@@ -166,15 +166,12 @@ def test_a_sample_gives_the_same_numbers_in_a_batch_as_alone(designed):
 
 
 def _verifier(setup, case, start):
-    """The verifier's own closed loop (one RK4 over plant and controller) from ``start``, on
-    the symbolic functions (lambdified: no generated code shared with the sweep)."""
-    from modelgen.codegen.standard import model_functions
-
+    """The verifier's own closed loop (one RK4 over the continuous loop) from ``start``, on
+    the symbolic loop evaluated by CasADi (no generated code shared with the sweep)."""
     one = cl.ScenarioSetup(**{**setup.__dict__, "x0": start})
-    plant = cl.ReferenceBackend(model_functions(setup.model, ("rhs",)))
-    ctrl = cl.ReferenceBackend(case.functions)
-    traj = cl.simulate(one, case, plant, ctrl, "rk4")
-    return traj, cl.evaluate_signals(one, case, traj, ctrl)["metrics"]
+    loop = cl.ReferenceLoop(cl.case_loop(one, case), cl.loop_parameters(one, case))
+    traj = cl.simulate_loop(one, case, loop, "rk4")
+    return traj, cl.loop_signals(one, case, traj, loop)["metrics"]
 
 
 def test_the_sampled_data_loop_agrees_with_the_verifiers_closed_loop_to_order_dt(designed):
