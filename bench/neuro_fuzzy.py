@@ -59,36 +59,33 @@ def _inputs(fn, example: dict[str, list[float]]) -> list[tuple[str, list[float]]
     return [(f"in_{a.name}", [float(v) for v in example[a.name]]) for a in fn.inputs]
 
 
-def closed_loop_seconds() -> float:
-    """Wall time of the scenario's fixed-step closed loop (plant, reference, controller) with
-    the generated C of the plant and the controller, as the verifier runs it."""
+def closed_loop_run() -> tuple[float, float, str]:
+    """The scenario's fixed-step closed loop (plant, reference, controller) over its 40 s
+    horizon, run entirely in the case's generated loop driver as the verifier runs it (C, RK4
+    at ``rk4_dt``, the verifier's sample count, compilation excluded): its wall time, the time
+    it reached and its status. The run stops where the driver's monitor does (the well-posed
+    case's P1 leaves the cone under RK4 at 5 ms before 40 s), so the time it reached is part of
+    the result."""
     import time
 
-    from modelgen.codegen.compile import compile_c_module
-    from modelgen.codegen.standard import model_functions
     from modelgen.verify import closed_loop as cl
     from modelgen.verify.scenario import load_scenario
 
-    setup = cl.build_setup(load_scenario(SCENARIO))
-    case = next(c for c in setup.cases if c.name == CASE)
-    model = setup.model
+    setup = cl.build_setup(load_scenario(SCENARIO), only=[CASE])
+    case = setup.cases[0]
+    sim = setup.scenario.section("simulation")
+    dt, horizon = sim["rk4_dt"], setup.scenario.horizon
+    steps = int(round(horizon / dt))
+    # the sample times on the step grid, as many as the verifier's run records
+    t_out = dt * np.unique(np.round(np.linspace(0, steps, sim["samples"])))
+    p, z0 = cl.loop_parameters(setup, case), cl.loop_initial_state(setup, case)
     with tempfile.TemporaryDirectory(prefix="modelgen-bench-nf-loop-") as tmp:
-        plant = cl.CBackend(
-            compile_c_module(
-                ROOT / "generated" / model.name,
-                model.name,
-                model_functions(model, ("rhs",)),
-                Path(tmp) / "p",
-            )
-        )
-        ctrl = cl.CBackend(
-            compile_c_module(
-                ROOT / "generated" / "controllers" / MODULE, MODULE, case.functions, Path(tmp) / "c"
-            )
-        )
+        compiled = cl.compiled_loop(setup, case, Path(tmp))
         start = time.perf_counter()
-        cl.simulate(setup, case, plant, ctrl, "rk4")
-        return time.perf_counter() - start
+        run = compiled.simulate(p, z0, t_out, method="rk4", dt=dt, outputs=False)
+        seconds = time.perf_counter() - start
+    status = run.status + (f" ({run.what})" if run.what else "")
+    return seconds, float(run.t_end), status
 
 
 def main() -> int:
@@ -139,7 +136,7 @@ def main() -> int:
                 f"{name:10s} modelgen {np.median(mg):9.1f} ns  casadi {np.median(cs):9.1f} ns  "
                 f"ratio {rows[name]['ratio']:.3f}  ops {ops}"
             )
-    loop_s = closed_loop_seconds()
+    loop_s, loop_t_end, loop_status = closed_loop_run()
     ratio = float(np.median(totals["modelgen"] / totals["casadi"]))
     met = None if args.quick else ratio <= TARGET
     verdict = "not judged (--quick)" if met is None else "met" if met else "NOT MET"
@@ -148,8 +145,9 @@ def main() -> int:
         f"(target <= {TARGET}: {verdict})"
     )
     print(
-        f"closed loop, 40 s at the scenario's RK4 step with the generated C: {loop_s:.1f} s "
-        f"(target < 60 s: {'met' if loop_s < 60 else 'NOT MET'})"
+        f"closed loop (40 s horizon) at the scenario's RK4 step in the generated C driver: "
+        f"{loop_s:.2f} s (target < 60 s: {'met' if loop_s < 60 else 'NOT MET'}); the run "
+        f"reached t = {loop_t_end:g} s: {loop_status}"
     )
     if args.json:
         args.json.write_text(
@@ -160,6 +158,8 @@ def main() -> int:
                     "target": TARGET,
                     "met": met,
                     "closed_loop_c_s": loop_s,
+                    "closed_loop_t_end": loop_t_end,
+                    "closed_loop_status": loop_status,
                     "quick": args.quick,
                 },
                 indent=2,
