@@ -165,7 +165,11 @@ class ReferenceSignals:
         return self.n if self.is_ode else 0
 
     def at(
-        self, t: float, z: np.ndarray, need_ddot: bool = False, backend=None,
+        self,
+        t: float,
+        z: np.ndarray,
+        need_ddot: bool = False,
+        backend=None,
         need_dddot: bool = False,
     ) -> dict[Role, np.ndarray]:
         """The reference signals at time t and closed-loop state z (one sample), evaluated
@@ -174,8 +178,10 @@ class ReferenceSignals:
         ev = backend or self._eval
         if need_dddot:
             if self.is_ode:
-                raise ModelgenError("a reference ODE gives derivatives up to the second: a "
-                                    "controller reading the third needs [reference] x(t)")
+                raise ModelgenError(
+                    "a reference ODE gives derivatives up to the second: a "
+                    "controller reading the third needs [reference] x(t)"
+                )
             out = self.at(t, z, True, backend)
             out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
             return out
@@ -401,8 +407,9 @@ def case_values(
     by_role = {
         Role.PLANT_STATE: z[..., :n],
         Role.TIME: np.array([t], dtype=float),
-        **setup.reference.at(t, z, Role.REFERENCE_DDOT in roles, reference,
-                             need_dddot=Role.REFERENCE_DDDOT in roles),
+        **setup.reference.at(
+            t, z, Role.REFERENCE_DDOT in roles, reference, need_dddot=Role.REFERENCE_DDDOT in roles
+        ),
     }
     if Role.PLANT_OUTPUT in roles:
         if plant is None:
@@ -542,26 +549,37 @@ def run_signals(
     band_fraction = sc.section("checks")["settling_band"]
     metrics = tracking_metrics(t, err, u, kn, band_fraction, idx or None)
     if case.controller.tracks_reference:
-        metrics["by_state"] = _by_name(names, tracked.shape[1], metrics, "iae", "final_error",
-                                       "total_variation")
-        rms = np.sqrt(np.mean(err ** 2, axis=0))
+        metrics["by_state"] = _by_name(
+            names, tracked.shape[1], metrics, "iae", "final_error", "total_variation"
+        )
+        rms = np.sqrt(np.mean(err**2, axis=0))
         for k, nm in enumerate(names):
             metrics["by_state"][nm]["rms_error"] = float(rms[k])
             metrics["by_state"][nm].update(state_settling(t, err[:, k], xr[:, k], band_fraction))
     else:
-        metrics = {k: metrics[k] for k in ("control_energy", "max_gain_norm", "t_end",
-                                           "control_energy_vector")}
+        metrics = {
+            k: metrics[k]
+            for k in ("control_energy", "max_gain_norm", "t_end", "control_energy_vector")
+        }
     inputs = [s.name for s in setup.model.inputs]
-    metrics["by_input"] = {nm: {"control_energy": metrics["control_energy_vector"][j]}
-                           for j, nm in enumerate(inputs)}
+    metrics["by_input"] = {
+        nm: {"control_energy": metrics["control_energy_vector"][j]} for j, nm in enumerate(inputs)
+    }
     for g in gains[1:]:
         metrics[f"max_norm_{g}"] = float(np.max(norms[g])) if norms[g] else None
     if sc.tracked is not None:
         full = np.full_like(x, np.nan)
         full[:, list(sc.tracked)] = xr
         xr = full
-    out = {"t": t, "x": x, "xr": xr, "u": u, "gain_norm": kn, "metrics": metrics,
-           "gain_norms": {g: np.array(v) for g, v in norms.items()}}
+    out = {
+        "t": t,
+        "x": x,
+        "xr": xr,
+        "u": u,
+        "gain_norm": kn,
+        "metrics": metrics,
+        "gain_norms": {g: np.array(v) for g, v in norms.items()},
+    }
     out["blocks"] = {name: z[:, o : o + size] for name, o, size in case.block_slices}
     if monitors:
         values = {name: np.asarray(outs[name]) for name in monitors}
@@ -752,7 +770,6 @@ class ReferenceLoop(LoopBackend):
         res = res if isinstance(res, (list, tuple)) else [res]
         return {name: np.array(r).T for name, r in zip(self._names, res, strict=True)}
 
-
     def rhs_many(self, t: np.ndarray, z: np.ndarray) -> np.ndarray:
         n = len(t)
         key = ("rhs", n)
@@ -918,8 +935,6 @@ def loop_backends(setup: ScenarioSetup, case: ControllerCase, workdir: Path,
     if compiler is not None:
         out["c"] = CLoop(loop, p, compiled_loop(setup, case, workdir, compiler))
     return out
-
-
 
 
 def simulate_driver(setup: ScenarioSetup, case: ControllerCase, backend: CLoop) -> Trajectory:
