@@ -1,22 +1,32 @@
-"""Scenario closed loops: cases from a scenario, three evaluation backends, simulation.
+"""The scenario setup, its designed cases, each case's generated closed loop, its runs.
 
-A *case* is one ``[[case]]`` of a scenario: its Controller (designed, from the case kind's
-registry entry), the SymbolicFunctions of its generated module (exactly what ``modelgen build``
-generates) and the design's run-time parameters and initial state. A *backend* evaluates the
-functions: ``ReferenceBackend`` (sympy.lambdify of the symbolic definition, no code generator
-involved), ``NumpyBackend`` (the generated numpy module) or ``CBackend`` (the generated C,
-compiled and loaded with ctypes). The plant is the model's ``rhs`` in the same three forms.
+* :func:`build_setup` gives a :class:`ScenarioSetup`: the plant (model, parameter vector,
+  initial states) and every ``[[case]]`` designed through its kind (:class:`ControllerCase`:
+  the Controller, the recipe and SymbolicFunctions of its generated module, exactly what
+  ``modelgen build`` generates, and the design's run-time parameters and initial state), with
+  the cases the design says cannot be simulated and why.
+* The case's loop: :func:`case_loop` wires it once (:func:`modelgen.codegen.loop.
+  closed_loop_functions`: ``loop_rhs(t, z, p)``, ``loop_outputs(t, z, p)``, ... and the
+  :class:`~modelgen.codegen.loop.wiring.LoopLayout` of z, p and the outputs);
+  :func:`loop_parameters` and :func:`loop_initial_state` give its p and z0;
+  :func:`loop_files` renders its module (cached) and :func:`compiled_loop` builds its C with
+  the simulation driver.
+* Three backends of that one loop (:class:`LoopBackend`, all from :func:`loop_backends`):
+  :class:`ReferenceLoop`, the symbolic loop evaluated by CasADi (no code of modelgen's
+  generators: the mathematics the others are compared with); :class:`NumpyLoop`, the
+  generated numpy module; :class:`CLoop`, the generated C and its driver.
+* The runs: :func:`simulate_loop` (solve_ivp with the scenario's method, or RK4, in the
+  driver for a :class:`CLoop`), :func:`simulate_driver` (the driver's adaptive methods) and
+  :func:`cvodes_trajectory` (CasADi's CVODES on the symbolic loop, the long runs' evidence);
+  :func:`loop_monitor` stops them at their events; :func:`loop_signals` gives what a run
+  shows (u, the reference, gain norms, monitor values, eigenvalues, the tracking metrics).
 
-The closed-loop state is ``z = [x, x_ref (reference ODE only), block_1, block_2, ...]``: the
-controller's state blocks in declaration order, in storage layout. The controller is fed by
-the *roles* of its signals (plant state, reference and its derivatives), never by argument
-names. A reference ODE x_ref' = s(x_ref) is evaluated from its symbolic definition (it is the
-test signal, not generated code), its derivatives too (s(x_ref), J_s s); a reference given as
-functions of t is evaluated with its symbolic derivatives.
+:class:`ReferenceBackend` (sympy.lambdify of SymbolicFunctions) evaluates one set of functions
+alone: :mod:`modelgen.verify.stepping` checks the controller's generated step with it.
 
-z may carry leading batch axes (``z[..., k]``): with backends that keep them (the generated
-numpy modules are vectorised over leading axes) one call of the closed loop evaluates a batch of
-samples, which is how :mod:`modelgen.verify.sweep` runs a campaign.
+The end of the module keeps the old hand-written Python loop (:class:`ReferenceSignals`,
+:func:`simulate`, :func:`evaluate_signals` and their private helpers) for
+``tests/codegen/test_fmu.py`` alone, until the FMU runs on the generated loop too.
 """
 
 from __future__ import annotations
@@ -46,7 +56,6 @@ from modelgen.controllers.base import (
 )
 from modelgen.controllers.registry import case_kind
 from modelgen.controllers.scenario import DRIVER_METHODS, CaseSpec, Scenario
-from modelgen.controllers.signals import TIME
 from modelgen.errors import ModelgenError
 from modelgen.verify.simulate import (
     MonitorSet,
@@ -61,40 +70,44 @@ from modelgen.verify.simulate import (
 __all__ = [
     "ControllerCase",
     "ScenarioSetup",
-    "ReferenceSignals",
     "build_setup",
     "design_case",
+    "recipe_source",
     "ReferenceBackend",
-    "NumpyBackend",
-    "CBackend",
-    "closed_loop",
-    "simulate",
-    "evaluate_signals",
+    "run_signals",
     "case_loop",
     "loop_parameters",
     "loop_initial_state",
     "loop_module_name",
     "loop_files",
     "compiled_loop",
-    "run_signals",
     "LoopBackend",
     "ReferenceLoop",
     "NumpyLoop",
     "CLoop",
+    "loop_backends",
     "loop_monitor",
     "simulate_loop",
     "loop_signals",
-    "loop_backends",
     "DRIVER_METHODS",
     "simulate_driver",
     "cvodes_trajectory",
+    # the old Python loop, for tests/codegen/test_fmu.py until the FMU runs on the loop
+    "ReferenceSignals",
+    "simulate",
+    "evaluate_signals",
 ]
 
 
 @dataclass
 class ControllerCase:
     """One case of a scenario: its spec, designed Controller, generated module's recipe and
-    functions, run-time parameters, initial state and where each state block sits in z."""
+    functions, the design's run-time parameters and initial state, the case's own plant
+    initial state if it has one, and its loop (:func:`case_loop`, wired on first use).
+
+    ``monitor``, ``signal_roles``, ``roles``, ``block_slices`` and ``arguments`` (and
+    :attr:`domain_function`) are read by the old Python loop at the end of this module only,
+    and go with it; the generated loop takes all of that from its layout."""
 
     spec: CaseSpec
     controller: Controller
@@ -102,9 +115,8 @@ class ControllerCase:
     functions: tuple
     params: dict[str, np.ndarray] = field(default_factory=dict)
     init: dict[str, np.ndarray] = field(default_factory=dict)
-    offsets: dict[str, int] = field(default_factory=dict)
     monitor: MonitorSet | None = None
-    # the declarations the closed loop reads every evaluation, taken once (a controller may
+    # the declarations the old loop reads every evaluation, taken once (a controller may
     # build its properties anew on each access: the RDE's P block checks its symmetry)
     signal_roles: tuple[tuple[str, Role], ...] = ()
     roles: frozenset[Role] = frozenset()
@@ -146,69 +158,23 @@ class ControllerCase:
         )
 
 
-class ReferenceSignals:
-    """The reference and its derivatives by :class:`Role`, at (t, z).
-
-    For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
-    J_s(x_ref) s(x_ref); for functions of t: r(t) and its derivatives up to the third. All
-    from the symbolic definitions (lambdified through :class:`ReferenceBackend`)."""
-
-    def __init__(self, scenario: Scenario, n: int) -> None:
-        self.n = n
-        self.is_ode = scenario.reference_t is None
-        self.functions = reference_functions(scenario)
-        self._eval = ReferenceBackend(self.functions)
-
-    @property
-    def size(self) -> int:
-        """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
-        return self.n if self.is_ode else 0
-
-    def at(
-        self,
-        t: float,
-        z: np.ndarray,
-        need_ddot: bool = False,
-        backend=None,
-        need_dddot: bool = False,
-    ) -> dict[Role, np.ndarray]:
-        """The reference signals at time t and closed-loop state z (one sample), evaluated
-        with ``backend`` (default: the symbolic reference; the verifier also passes the
-        generated reference module). The third derivative exists for functions of t only."""
-        ev = backend or self._eval
-        if need_dddot:
-            if self.is_ode:
-                raise ModelgenError(
-                    "a reference ODE gives derivatives up to the second: a "
-                    "controller reading the third needs [reference] x(t)"
-                )
-            out = self.at(t, z, True, backend)
-            out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
-            return out
-        if self.is_ode:
-            xr = z[..., self.n : 2 * self.n]
-            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
-            if need_ddot:
-                out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
-            return out
-        tt = np.array([t], dtype=float)
-        out = {Role.REFERENCE: ev("reference_0", tt), Role.REFERENCE_DOT: ev("reference_1", tt)}
-        if need_ddot:
-            out[Role.REFERENCE_DDOT] = ev("reference_2", tt)
-        return out
-
-
 @dataclass
 class ScenarioSetup:
-    """Everything a scenario needs before simulating: the plant, the reference, the cases."""
+    """Everything a scenario needs before its runs: the plant (model, initial state, the
+    reference model's initial state, parameter vector), the designed cases, the cases not
+    simulated (and why), notes for the report, and the design context (its T-S model...).
+
+    ``reference`` and ``disturbance`` feed the old Python loop at the end of this module only
+    (``tests/codegen/test_fmu.py`` builds a setup with them); :func:`build_setup` leaves them
+    None: the generated loop wires the reference and the disturbance itself."""
 
     scenario: Scenario
     model: Any
     x0: np.ndarray
     xr0: np.ndarray
     p: np.ndarray | None
-    reference: ReferenceSignals
-    disturbance: Callable[[float], np.ndarray]
+    reference: ReferenceSignals | None
+    disturbance: Callable[[float], np.ndarray] | None
     cases: list[ControllerCase]
     skipped: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -218,19 +184,6 @@ class ScenarioSetup:
     def ts(self):
         """The scenario's T-S model (a ModelgenError when it names none)."""
         return self.context.ts_model
-
-
-def _disturbance(scenario: Scenario, model) -> Callable[[float], np.ndarray]:
-    sig = scenario.disturbance
-    if sig is None or not len(sig):
-        zero = np.zeros(model.n_disturbances)
-        return lambda t: zero
-    exprs = list(sig.exprs)
-    if not any(sp.sympify(e).free_symbols for e in exprs):
-        d = np.array([float(e) for e in exprs], dtype=float)
-        return lambda t: d
-    f = sp.lambdify([TIME], exprs, modules="numpy")
-    return lambda t: np.asarray(f(t), dtype=float).ravel()
 
 
 def recipe_source(scenario: Scenario) -> str:
@@ -244,8 +197,10 @@ def recipe_source(scenario: Scenario) -> str:
 
 def design_case(
     spec: CaseSpec, scenario: Scenario, context, offset: int
-) -> tuple[ControllerCase | None, str | None]:
-    """Design one case; (None, reason) when the design says it cannot be simulated."""
+) -> tuple[ControllerCase, str | None]:
+    """Design one case: ``(case, None)``, or ``(case, reason)`` without its run-time
+    parameters and initial state when the design says it cannot be simulated. ``offset`` is
+    where its first state block sits in the old loop's z (``block_slices``, ``monitor``)."""
     cls = case_kind(spec.kind)
     try:
         ctrl = cls.from_case(spec.name, spec.fields, context, design=True)
@@ -264,7 +219,6 @@ def design_case(
     case.init = {k: np.asarray(v, dtype=float).reshape(-1) for k, v in ctrl.initial_state().items()}
     monitors, slices = [], []
     for b in ctrl.state_blocks:
-        case.offsets[b.name] = offset
         slices.append((b.name, offset, b.size))
         if b.positive_definite:
             monitors.append((b.name, PMonitor(offset, b.arg.matrix.rows)))
@@ -283,25 +237,26 @@ def build_setup(
     only: Sequence[str] | None = None,
 ) -> ScenarioSetup:
     """Design every case of the scenario (through its kind), or the cases named in ``only``,
-    and prepare the plant signals."""
+    with the plant's parameters and initial states."""
     say = progress or (lambda _msg: None)
     model = scenario.model()
     context = scenario.design_context(progress=say)
-    reference = ReferenceSignals(scenario, model.n_states)
     p = scenario.parameter_vector(model) if model.parameters else None
     setup = ScenarioSetup(
-        scenario,
-        model,
-        scenario.x0,
-        scenario.xr0,
-        p,
-        reference,
-        _disturbance(scenario, model),
-        [],
+        scenario=scenario,
+        model=model,
+        x0=scenario.x0,
+        xr0=scenario.xr0,
+        p=p,
+        reference=None,
+        disturbance=None,
+        cases=[],
         context=context,
     )
     setup.notes += list(scenario.notes)
-    base = model.n_states + reference.size
+    # the first state block follows x and a reference ODE's state, as in the loop's z
+    ode = scenario.reference_t is None
+    base = model.n_states + (len(scenario.reference_states) if ode else 0)
     for spec in scenario.cases:
         if only is not None and spec.name not in only:
             continue
@@ -368,154 +323,12 @@ class ReferenceBackend:
         return self._fns[name](*args)
 
 
-class NumpyBackend:
-    """Evaluates the generated numpy module's functions (outputs flattened in storage order)."""
-
-    def __init__(self, module) -> None:
-        self.module = module
-
-    def __call__(self, name: str, *args) -> np.ndarray:
-        return np.asarray(getattr(self.module, name)(*args), dtype=float).reshape(-1)
-
-
-class CBackend:
-    """Evaluates the generated C through ctypes. A non-zero status (a non-finite result, e.g.
-    outside the controller's domain) gives NaN outputs, as numpy gives NaN there: a closed
-    loop then stops as ``integration_failed`` or at its monitor, like the reference does."""
-
-    def __init__(self, cmodule) -> None:
-        self.cmodule = cmodule
-
-    def __call__(self, name: str, *args) -> np.ndarray:
-        status, outs = self.cmodule[name](*args)
-        out = np.asarray(outs[0], dtype=float)
-        return out if status == 0 else np.full(out.shape, np.nan)
-
-
-# ----------------------------------------------------------------------------- simulation
-
-
-def case_values(
-    setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray, reference=None, plant=None
-) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
-    """The signals by role, and every argument of the case's functions by name, at (t, z):
-    signals by role, the state blocks from z, the run-time parameters. A plant output signal
-    is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
-    u, so the loop has no algebraic part)."""
-    n = setup.model.n_states
-    roles = case.roles
-    by_role = {
-        Role.PLANT_STATE: z[..., :n],
-        Role.TIME: np.array([t], dtype=float),
-        **setup.reference.at(
-            t, z, Role.REFERENCE_DDOT in roles, reference, need_dddot=Role.REFERENCE_DDDOT in roles
-        ),
-    }
-    if Role.PLANT_OUTPUT in roles:
-        if plant is None:
-            raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
-        p = () if setup.p is None else (setup.p,)
-        by_role[Role.PLANT_OUTPUT] = plant(
-            "output", z[..., :n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
-        )
-    values = {name: by_role[role] for name, role in case.signal_roles}
-    for name, o, size in case.block_slices:
-        values[name] = z[..., o : o + size]
-    values.update(case.params)
-    return by_role, values
-
-
-def call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
-    """Call function ``name`` of a case through ``backend``, arguments by name from
-    ``values``."""
-    return backend(name, *[values[a] for a in case.arguments[name]])
-
-
-def closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference=None):
-    """``f(t, z)`` of the closed loop, plus z0 and the block monitor; ``reference`` evaluates
-    the reference functions (default: their symbolic definition)."""
-    n = setup.model.n_states
-    blocks = [name for name, _, _ in case.block_slices]
-    rhs_names = [derivative_function(b) for b in blocks]
-    p = () if setup.p is None else (setup.p,)
-    ode_ref = setup.reference.is_ode
-
-    def f(t, z):
-        by_role, values = case_values(setup, case, t, z, reference, plant)
-        u = call(ctrl, case, CONTROL_FUNCTION, values)
-        parts = [plant("rhs", z[..., :n], u, setup.disturbance(t), *p)]
-        if ode_ref:
-            parts.append(by_role[Role.REFERENCE_DOT])
-        parts += [call(ctrl, case, r, values) for r in rhs_names]
-        return np.concatenate(parts, axis=-1)
-
-    x0 = setup.x0 if case.x0 is None else case.x0
-    z0 = [x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
-    return f, np.concatenate(z0), _with_domain(setup, case, plant, ctrl, reference)
-
-
-def _with_domain(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference):
-    """The case's block monitor, plus its ``domain`` function's smallest margin, if any."""
-    name = case.domain_function
-    if name is None:
-        return case.monitor
-    blocks = case.monitor.blocks if case.monitor is not None else ()
-
-    def margin(t: float, z: np.ndarray) -> float:
-        _, values = case_values(setup, case, t, z, reference, plant)
-        with np.errstate(invalid="ignore"):
-            return float(np.min(call(ctrl, case, name, values)))
-
-    return MonitorSet(blocks, margin, name)
-
-
-def simulate(
-    setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp", reference=None
-) -> Trajectory:
-    """Simulate one case over the scenario horizon with solve_ivp, or with RK4 over
-    ``[simulation] rk4_horizon`` (default: the horizon)."""
-    sim = setup.scenario.section("simulation")
-    f, z0, mon = closed_loop(setup, case, plant, ctrl, reference)
-    T = setup.scenario.horizon
-    if integrator == "ivp":
-        return integrate_ivp(
-            f,
-            z0,
-            T,
-            method=sim["method"],
-            rtol=sim["rtol"],
-            atol=sim["atol"],
-            samples=sim["samples"],
-            monitor=mon,
-            fallback_dt=sim["rk4_dt"],
-        )
-    dt = sim["rk4_dt"]
-    T = min(T, sim.get("rk4_horizon") or T)  # a stiff long run: compare code over its start
-    every = max(1, int(round(T / dt / (sim["samples"] - 1))))
-    return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
+# ----------------------------------------------------------------------------- signals
 
 
 def _by_name(names: list[str], count: int, metrics: dict, *keys: str) -> dict[str, dict]:
     """Per-state entries of the ``<key>_vector`` metrics, by state name."""
     return {names[k]: {key: metrics[f"{key}_vector"][k] for key in keys} for k in range(count)}
-
-
-def evaluate_signals(
-    setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
-) -> dict[str, Any]:
-    """:func:`run_signals` of a run, the outputs evaluated through the case's functions on
-    ``ctrl`` (a backend of the controller module) and ``plant``."""
-    gains = case.gain_functions
-    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
-    rows: dict[str, list] = {name: [] for name in ("u", "xr", *gains, *monitors)}
-    for k in range(len(traj.t)):
-        by_role, values = case_values(setup, case, traj.t[k], traj.z[k], plant=plant)
-        rows["xr"].append(by_role[Role.REFERENCE])
-        rows["u"].append(call(ctrl, case, CONTROL_FUNCTION, values))
-        for name in (*gains, *monitors):
-            rows[name].append(call(ctrl, case, name, values))
-    outs = {name: np.array(v).reshape(len(traj.t), -1) for name, v in rows.items()}
-    return run_signals(setup, case, traj, outs)
 
 
 def run_signals(
@@ -525,8 +338,9 @@ def run_signals(
     outputs of its ``monitor`` functions, the eigenvalues of every monitored block, the tracking
     metrics (for a case that tracks the reference) and the samples a
     :class:`~modelgen.controllers.base.CaseRun` carries, from the loop's outputs at the run's
-    samples (``outs``: ``u``, ``xr`` and each gain and monitor function, one row per sample).
-    A reference that covers some states only (``[reference] states``) is compared with those;
+    samples (``outs``: ``u``, ``xr`` and each gain and monitor function, one row per sample),
+    the state blocks where the case's loop layout puts them in z. A reference that covers
+    some states only (``[reference] states``) is compared with those;
     ``xr`` has NaN in the columns of the others."""
     n, m = setup.model.n_states, setup.model.n_inputs
     t, z = traj.t, traj.z
@@ -580,7 +394,8 @@ def run_signals(
         "metrics": metrics,
         "gain_norms": {g: np.array(v) for g, v in norms.items()},
     }
-    out["blocks"] = {name: z[:, o : o + size] for name, o, size in case.block_slices}
+    blocks = case_loop(setup, case).layout.blocks
+    out["blocks"] = {b.name: z[:, b.offset : b.offset + b.size] for b in blocks}
     if monitors:
         values = {name: np.asarray(outs[name]) for name in monitors}
         out["monitor"] = values
@@ -593,9 +408,9 @@ def run_signals(
                 "min_abs": np.abs(fin).min(axis=0).tolist() if len(fin) else [],
                 "final_abs": np.abs(fin[-1]).tolist() if len(fin) else [],
             }
-    if case.monitor is not None:
-        for name, mon in case.monitor.blocks:
-            out[f"eig_{name}"] = mon.eig(z)
+    for b in blocks:
+        if b.positive_definite:
+            out[f"eig_{b.name}"] = PMonitor(b.offset, b.rows).eig(z)
     return out
 
 
@@ -984,3 +799,181 @@ def cvodes_trajectory(backend: ReferenceLoop, z0: np.ndarray, t_out: np.ndarray,
     status = "ok" if ok and fin.all() else "integration_failed"
     return Trajectory(np.asarray(t_out)[:last], zs[:last], status, method="CVODES (CasADi)",
                       message=str(integ.stats().get("return_status", "")))  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- the old loop
+# The hand-written Python loop that the generated one replaces. It stays only because
+# tests/codegen/test_fmu.py compares the FMU's thesis-3.5 metrics with it (importing
+# ReferenceSignals, ScenarioSetup's reference and disturbance, simulate, evaluate_signals);
+# it goes when the FMU runs on the generated loop. Nothing else may use it.
+
+
+class ReferenceSignals:
+    """The reference and its derivatives by :class:`Role`, at (t, z).
+
+    For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
+    J_s(x_ref) s(x_ref); for functions of t: r(t) and its derivatives up to the third. All
+    from the symbolic definitions (lambdified through :class:`ReferenceBackend`)."""
+
+    def __init__(self, scenario: Scenario, n: int) -> None:
+        self.n = n
+        self.is_ode = scenario.reference_t is None
+        self.functions = reference_functions(scenario)
+        self._eval = ReferenceBackend(self.functions)
+
+    @property
+    def size(self) -> int:
+        """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
+        return self.n if self.is_ode else 0
+
+    def at(
+        self,
+        t: float,
+        z: np.ndarray,
+        need_ddot: bool = False,
+        backend=None,
+        need_dddot: bool = False,
+    ) -> dict[Role, np.ndarray]:
+        """The reference signals at time t and closed-loop state z (one sample), evaluated
+        with ``backend`` (default: the symbolic reference; the verifier also passes the
+        generated reference module). The third derivative exists for functions of t only."""
+        ev = backend or self._eval
+        if need_dddot:
+            if self.is_ode:
+                raise ModelgenError(
+                    "a reference ODE gives derivatives up to the second: a "
+                    "controller reading the third needs [reference] x(t)"
+                )
+            out = self.at(t, z, True, backend)
+            out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
+            return out
+        if self.is_ode:
+            xr = z[..., self.n : 2 * self.n]
+            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
+            if need_ddot:
+                out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
+            return out
+        tt = np.array([t], dtype=float)
+        out = {Role.REFERENCE: ev("reference_0", tt), Role.REFERENCE_DOT: ev("reference_1", tt)}
+        if need_ddot:
+            out[Role.REFERENCE_DDOT] = ev("reference_2", tt)
+        return out
+
+
+def _case_values(
+    setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray, reference=None, plant=None
+) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
+    """The signals by role, and every argument of the case's functions by name, at (t, z):
+    signals by role, the state blocks from z, the run-time parameters. A plant output signal
+    is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
+    u, so the loop has no algebraic part)."""
+    n = setup.model.n_states
+    roles = case.roles
+    by_role = {
+        Role.PLANT_STATE: z[..., :n],
+        Role.TIME: np.array([t], dtype=float),
+        **setup.reference.at(
+            t, z, Role.REFERENCE_DDOT in roles, reference, need_dddot=Role.REFERENCE_DDDOT in roles
+        ),
+    }
+    if Role.PLANT_OUTPUT in roles:
+        if plant is None:
+            raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
+        p = () if setup.p is None else (setup.p,)
+        by_role[Role.PLANT_OUTPUT] = plant(
+            "output", z[..., :n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
+        )
+    values = {name: by_role[role] for name, role in case.signal_roles}
+    for name, o, size in case.block_slices:
+        values[name] = z[..., o : o + size]
+    values.update(case.params)
+    return by_role, values
+
+
+def _call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
+    """Call function ``name`` of a case through ``backend``, arguments by name from
+    ``values``."""
+    return backend(name, *[values[a] for a in case.arguments[name]])
+
+
+def _closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference=None):
+    """``f(t, z)`` of the closed loop, plus z0 and the block monitor; ``reference`` evaluates
+    the reference functions (default: their symbolic definition)."""
+    n = setup.model.n_states
+    blocks = [name for name, _, _ in case.block_slices]
+    rhs_names = [derivative_function(b) for b in blocks]
+    p = () if setup.p is None else (setup.p,)
+    ode_ref = setup.reference.is_ode
+
+    def f(t, z):
+        by_role, values = _case_values(setup, case, t, z, reference, plant)
+        u = _call(ctrl, case, CONTROL_FUNCTION, values)
+        parts = [plant("rhs", z[..., :n], u, setup.disturbance(t), *p)]
+        if ode_ref:
+            parts.append(by_role[Role.REFERENCE_DOT])
+        parts += [_call(ctrl, case, r, values) for r in rhs_names]
+        return np.concatenate(parts, axis=-1)
+
+    x0 = setup.x0 if case.x0 is None else case.x0
+    z0 = [x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
+    return f, np.concatenate(z0), _with_domain(setup, case, plant, ctrl, reference)
+
+
+def _with_domain(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference):
+    """The case's block monitor, plus its ``domain`` function's smallest margin, if any."""
+    name = case.domain_function
+    if name is None:
+        return case.monitor
+    blocks = case.monitor.blocks if case.monitor is not None else ()
+
+    def margin(t: float, z: np.ndarray) -> float:
+        _, values = _case_values(setup, case, t, z, reference, plant)
+        with np.errstate(invalid="ignore"):
+            return float(np.min(_call(ctrl, case, name, values)))
+
+    return MonitorSet(blocks, margin, name)
+
+
+def simulate(
+    setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp", reference=None
+) -> Trajectory:
+    """Simulate one case on the old Python loop (``plant`` and ``ctrl`` evaluate the model's
+    and the controller's functions) over the scenario horizon with solve_ivp, or with RK4
+    over ``[simulation] rk4_horizon`` (default: the horizon)."""
+    sim = setup.scenario.section("simulation")
+    f, z0, mon = _closed_loop(setup, case, plant, ctrl, reference)
+    T = setup.scenario.horizon
+    if integrator == "ivp":
+        return integrate_ivp(
+            f,
+            z0,
+            T,
+            method=sim["method"],
+            rtol=sim["rtol"],
+            atol=sim["atol"],
+            samples=sim["samples"],
+            monitor=mon,
+            fallback_dt=sim["rk4_dt"],
+        )
+    dt = sim["rk4_dt"]
+    T = min(T, sim.get("rk4_horizon") or T)  # a stiff long run: compare code over its start
+    every = max(1, int(round(T / dt / (sim["samples"] - 1))))
+    return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
+
+
+def evaluate_signals(
+    setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
+) -> dict[str, Any]:
+    """:func:`run_signals` of a run of the old loop, the outputs evaluated through the case's
+    functions on ``ctrl`` (a backend of the controller module) and ``plant``."""
+    gains = case.gain_functions
+    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
+    rows: dict[str, list] = {name: [] for name in ("u", "xr", *gains, *monitors)}
+    for k in range(len(traj.t)):
+        by_role, values = _case_values(setup, case, traj.t[k], traj.z[k], plant=plant)
+        rows["xr"].append(by_role[Role.REFERENCE])
+        rows["u"].append(_call(ctrl, case, CONTROL_FUNCTION, values))
+        for name in (*gains, *monitors):
+            rows[name].append(_call(ctrl, case, name, values))
+    outs = {name: np.array(v).reshape(len(traj.t), -1) for name, v in rows.items()}
+    return run_signals(setup, case, traj, outs)
