@@ -15,6 +15,7 @@ norm (the separation principle: each is designed alone).
 
 from __future__ import annotations
 
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -226,7 +227,7 @@ class PDCObserverController(Controller):
         return self.design_result.get("controller", {}).get("method") == "certify"
 
     # -- the Controller protocol -------------------------------------------------------------
-    @property
+    @cached_property  # built once: the weights' and blocks' sympy work takes a second
     def intermediates(self):
         """alpha_i(y): the weights on the measured premises."""
         sub = {self.ts.premise_symbols[v]: y for v, y in self.premises.items()}
@@ -270,7 +271,7 @@ class PDCObserverController(Controller):
             ArgSpec("observer_gains", self.H, "matrix", f"L_1..L_{r} stacked ({n} x {p} each)"),
         )
 
-    @property
+    @cached_property  # built once: the weights' and blocks' sympy work takes a second
     def state_blocks(self) -> tuple[StateBlock, ...]:
         loc = self.ts.numeric_locals()
         xh, y = sp.Matrix(self.x_hat), sp.Matrix(self.y)

@@ -416,7 +416,7 @@ class RDEOutputController(Controller):
         """K = 2 R̄2 B^T P2 (eq. 4.21)."""
         return 2 * self.Rbar2 * self.B.T * sp.Matrix(self.P2)
 
-    @property
+    @cached_property  # built once: the weights' and blocks' sympy work takes a second
     def intermediates(self) -> tuple[tuple[sp.Symbol, sp.Expr], ...]:
         """alpha_i(y), P1^-1 (adjugate over determinant), L, then K (controller only)."""
         out = list(zip(self.alpha_symbols, self.alpha_exprs, strict=True))
@@ -511,7 +511,7 @@ class RDEOutputController(Controller):
             ),
         )
 
-    @property
+    @cached_property  # built once: the weights' and blocks' sympy work takes a second
     def state_blocks(self) -> tuple[StateBlock, ...]:
         """xhat (the observer), P1 and, for the controller, P2 (packed symmetric)."""
         n = self.n
