@@ -9,7 +9,6 @@ from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.verify.checks import Check
 from modelgen.verify.equivalence_phase import (
     committed_controllers,
-    float_build_check,
     manifest_check,
     summarise,
 )
@@ -104,9 +103,11 @@ def _module_source(
 
 
 def _render_module(env: ScenarioEnv, setup, case, module: str, src: Path) -> list[Check]:
-    """A case's module rendered into ``src`` and checked there like a committed one: C and
-    numpy against the symbolic reference, its ``*_step``, its float build."""
-    from modelgen.codegen.backends.c import CConfig
+    """A case's module rendered into ``src`` and checked there: C and numpy against the
+    symbolic reference and its ``*_step``, with the first compiler. It is not shipped (the
+    build does not generate it) nor simulated (the case's closed loop is its generated loop):
+    what the build ships is checked with every compiler and in float by the equivalence
+    phase."""
     from modelgen.codegen.build import render_controller
     from modelgen.verify.equivalence import check_module
     from modelgen.verify.stepping import check_steps
@@ -124,7 +125,7 @@ def _render_module(env: ScenarioEnv, setup, case, module: str, src: Path) -> lis
         module,
         case.functions,
         env.workdir / module,
-        compilers=env.compilers,
+        compilers=env.compilers[:1],
         numpy_module=src / f"{module}.py",
     )
     summarise(res, "controller", checks)
@@ -136,21 +137,9 @@ def _render_module(env: ScenarioEnv, setup, case, module: str, src: Path) -> lis
             case.controller,
             case.functions,
             DEFAULT_INTEGRATOR,
-            env.compilers,
+            env.compilers[:1],
             env.workdir / module,
             f"{env.name}/{case.name}/step",
-        )
-    if env.float_builds and env.compilers:
-        float_build_check(
-            render_controller(case.recipe, CConfig(precision="float")).files,
-            env.workdir / "float-src" / module,
-            module,
-            case.functions,
-            env.workdir / "float" / module,
-            env.compilers,
-            "controller float build",
-            checks,
-            env.report["equivalence"],
         )
     return checks
 
