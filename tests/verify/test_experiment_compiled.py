@@ -54,11 +54,12 @@ def test_campaign_knobs_seed_and_plant_parameters_reach_both_paths(tmp_path, sho
 
 
 def _env(sc, tmp_path, compilers, gen_dir=None):
-    from modelgen.verify.runner import _Env
+    from modelgen.verify.phases import ScenarioEnv
 
     report = {"scenarios": {sc.name: {"cases": {}, "notes": []}}}
-    env = _Env(sc.name, tmp_path, gen_dir or tmp_path, compilers, False, report,
-               lambda _m: None, None)  # fmt: skip
+    env = ScenarioEnv(sc.name, tmp_path, gen_dir or tmp_path, compilers, False, report,
+                      lambda _m: None, None)  # fmt: skip
+    env.out = report["scenarios"][sc.name]
     return env, report
 
 
