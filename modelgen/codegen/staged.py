@@ -22,11 +22,16 @@ The arithmetic of each entry is the fused program's own, only not repeated. The 
 functions, the numpy module and the verifier's reference are untouched; the verifier checks
 the C step against the tableau applied to the symbolic right-hand sides, as before. Whether a
 step is staged is decided in :func:`modelgen.codegen.render._staged`.
+
+:func:`stage_split` is the pass itself, for any step whose stages change only some entries of
+its arguments: a controller's step (:func:`staged_step`: the block arguments change) and the
+closed loop's sampled-data step (:mod:`modelgen.codegen.loop.module`: the blocks are a part of
+the loop state ``z``, whose plant and reference entries are held over the sample).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import sympy as sp
@@ -36,13 +41,30 @@ from modelgen.codegen.program import OpCount, Program, Store, build_program, cou
 from modelgen.errors import ModelgenError
 
 __all__ = ["INVARIANTS_FUNCTION", "FIRST_FUNCTION", "STAGE_FUNCTION", "INVARIANTS_ARG",
-           "StagedStep", "staged_step"]  # fmt: skip
+           "STEP_NAMES", "StageNames", "StagedStep", "staged_step", "stage_split"]  # fmt: skip
 
 #: The private functions' names (C: ``<module>_<name>``, static) and the invariants' array.
 INVARIANTS_FUNCTION = "step_invariants"
 FIRST_FUNCTION = "step_first"
 STAGE_FUNCTION = "step_stage"
 INVARIANTS_ARG = "inv"
+
+
+@dataclass(frozen=True)
+class StageNames:
+    """The names of a staged step's three functions and their one-line docs (a header
+    documents them when they are public)."""
+
+    invariants: str
+    first: str
+    stage: str
+    invariants_doc: str = "The stage invariants (once a step)."
+    first_doc: str = "The output law and the first stage, both at the state."
+    stage_doc: str = "A later stage's derivatives."
+
+
+#: A controller's ``*_step`` (its private functions).
+STEP_NAMES = StageNames(INVARIANTS_FUNCTION, FIRST_FUNCTION, STAGE_FUNCTION)
 
 
 @dataclass(frozen=True)
@@ -64,8 +86,9 @@ class StagedStep:
 
     ``first`` computes the output law and the first stage (both at the state), ``stage`` a
     later stage. ``stage_inputs`` are their inputs after ``inv`` (the controller's declared
-    arguments, blocks included), ``outputs`` the block names in the order of their outputs,
-    ``invariant_inputs`` the invariants function's inputs (signals and parameters)."""
+    arguments, blocks included), ``outputs`` the labels of the derivatives in the order of
+    their outputs (a controller's block names), ``invariant_inputs`` the invariants function's
+    inputs (signals and parameters; the loop's ``t``, ``z`` and ``prm``)."""
 
     fused: Program
     invariants: Program
@@ -79,6 +102,12 @@ class StagedStep:
     def n_invariants(self) -> int:
         """Reals of the ``inv`` array (on the step's stack)."""
         return self.invariants.function.outputs[0].size
+
+    def derivative_operations(self, stages: int) -> int:
+        """Operations of the derivatives of a step of ``stages`` stages, staged: the
+        invariants once, the stage's variant part every stage (the first stage computes the
+        output law on top of it)."""
+        return self.invariants.op_count.total + stages * self.stage.op_count.total
 
 
 def _fused(functions: Sequence[SymbolicFunction]) -> SymbolicFunction:
@@ -108,45 +137,82 @@ def staged_step(
     """The staged form of a step over ``blocks`` whose derivatives are the functions named
     ``rhs_names`` (same order) and whose output law is ``control``; None when there is nothing
     to hoist (no invariant temporary) or a right-hand side has a structured C kernel."""
+    return stage_split(functions, rhs_names, control, {b: None for b in blocks}, STEP_NAMES,
+                       tuple(blocks))  # fmt: skip
+
+
+def stage_split(
+    functions: Sequence[SymbolicFunction],
+    rhs_names: Sequence[str],
+    control: str,
+    variant: Mapping[str, Sequence[int] | None],
+    names: StageNames,
+    labels: Sequence[str],
+) -> StagedStep | None:
+    """The staged form of a step whose stages change the entries ``variant`` names (argument
+    name -> its storage indices that change, None: all of them) and nothing else; the
+    derivatives are the functions ``rhs_names`` (their outputs labelled ``labels``), the
+    output law ``control``; the three functions are named as ``names`` says. The invariants
+    function takes every argument that is not wholly variant. None when there is nothing to
+    hoist or a function has a structured C kernel."""
     by_name = {f.name: f for f in functions}
     rhs = [by_name[n] for n in rhs_names]
     if any(f.c_kernel is not None for f in [*rhs, by_name[control]]):
         return None
     fused = build_program(_fused([by_name[control], *rhs]))
     fn = fused.function
-    block_syms = {s for a in fn.inputs if a.name in blocks for s in a.flat}
-    variant: set[sp.Symbol] = set()
-    inv_asg, var_asg = [], []
-    for asg in fused.assignments:
-        if asg.expr.free_symbols & (block_syms | variant):
-            variant.add(asg.symbol)
-            var_asg.append(asg)
-        else:
-            inv_asg.append(asg)
+    changing = _variant_symbols(fn.inputs, variant)
+    inv_asg, var_asg = _split(fused, changing)
     read = set().union(set(), *(a.expr.free_symbols for a in var_asg),
                        *(s.expr.free_symbols for s in fused.stores))  # fmt: skip
     shared = [a.symbol for a in inv_asg if a.symbol in read]
     if not shared:
         return None
-    fixed = tuple(a for a in fn.inputs if a.name not in blocks)
+    fixed = tuple(a for a in fn.inputs if not set(a.flat) <= changing)
     # The split functions carry their programs' shapes only (their entries are the programs'
     # stores, in temporaries that are no inputs): zero matrices of the right shape.
     inv_out = Output(INVARIANTS_ARG, sp.zeros(len(shared), 1), doc="the stage invariants")
-    inv_fn = SymbolicFunction(INVARIANTS_FUNCTION, fixed, (inv_out,), "stage invariants")
+    inv_fn = SymbolicFunction(names.invariants, fixed, (inv_out,), names.invariants_doc)
     invariants = _Split(
         inv_fn, tuple(inv_asg), tuple(Store(INVARIANTS_ARG, j, s) for j, s in enumerate(shared)),
         _used(fixed, inv_asg, shared), _ops(inv_asg, []), 0, divides=False,
     )  # fmt: skip
     inv_arg = Argument.vector(INVARIANTS_ARG, shared, "the stage invariants")
     law = by_name[control].outputs[0].name
-    first = _part(FIRST_FUNCTION, inv_arg, fn, fused, var_asg, lambda o: True)
-    stage = _part(STAGE_FUNCTION, inv_arg, fn, fused, var_asg, lambda o: o != law)
+    first = _part(names.first, names.first_doc, inv_arg, fn, fused, var_asg, lambda o: True)
+    stage = _part(names.stage, names.stage_doc, inv_arg, fn, fused, var_asg, lambda o: o != law)
     return StagedStep(fused, invariants, first, stage, tuple(a.name for a in fixed),
-                      tuple(a.name for a in fn.inputs), tuple(blocks))  # fmt: skip
+                      tuple(a.name for a in fn.inputs), tuple(labels))  # fmt: skip
 
 
-def _part(name: str, inv_arg: Argument, fn: SymbolicFunction, fused: Program, var_asg,
-          keep) -> _Split:  # fmt: skip
+def _variant_symbols(inputs: Sequence[Argument],
+                     variant: Mapping[str, Sequence[int] | None]) -> set[sp.Symbol]:  # fmt: skip
+    """The input symbols that change from stage to stage."""
+    out: set[sp.Symbol] = set()
+    for a in inputs:
+        if a.name in variant:
+            idx = variant[a.name]
+            flat = list(a.flat)
+            out.update(flat if idx is None else (flat[k] for k in idx))
+    return out
+
+
+def _split(fused: Program, changing: set[sp.Symbol]) -> tuple[list, list]:
+    """The invariant assignments (reading nothing that changes, directly or through another
+    assignment) and the variant rest, each in program order."""
+    variant: set[sp.Symbol] = set()
+    inv_asg, var_asg = [], []
+    for asg in fused.assignments:
+        if asg.expr.free_symbols & (changing | variant):
+            variant.add(asg.symbol)
+            var_asg.append(asg)
+        else:
+            inv_asg.append(asg)
+    return inv_asg, var_asg
+
+
+def _part(name: str, doc: str, inv_arg: Argument, fn: SymbolicFunction, fused: Program,
+          var_asg, keep) -> _Split:  # fmt: skip
     """The variant part of ``fused`` that computes the outputs ``keep`` selects."""
     stores = tuple(s for s in fused.stores if keep(s.output))
     need = set().union(set(), *(s.expr.free_symbols for s in stores))
@@ -158,7 +224,7 @@ def _part(name: str, inv_arg: Argument, fn: SymbolicFunction, fused: Program, va
     asg.reverse()
     outs = tuple(Output(o.name, sp.zeros(*o.shape), o.layout, o.doc) for o in fn.outputs
                  if keep(o.name))  # fmt: skip
-    part = SymbolicFunction(name, (inv_arg, *fn.inputs), outs, name)
+    part = SymbolicFunction(name, (inv_arg, *fn.inputs), outs, doc)
     zeros = sum(int(s.expr == 0) for s in stores)
     return _Split(part, tuple(asg), stores, _used((inv_arg, *fn.inputs), asg,
                                                   [s.expr for s in stores]),
