@@ -7,6 +7,17 @@ fixed-step explicit Runge-Kutta (the tableaus of :mod:`modelgen.codegen.integrat
 adaptive Dormand-Prince 5(4) with dense output and event location, a Rosenbrock method on
 ``loop_jac`` for stiff loops, and the sampled-data loop. The driver's C takes caller-owned
 arrays and allocates nothing (docs/codegen.md, "The closed-loop driver").
+
+The sampled-data method holds the controller's signals (t, the plant and reference part of
+``z``) over a sample, so its controller step is *staged* as a controller's ``*_step`` is
+(:func:`~modelgen.codegen.staged.stage_split` over u and ``loop_controller_rhs``, the block
+entries of ``z`` changing): ``loop_controller_invariants`` once a sample (the T-S memberships
+and weights, everything that reads no block), ``loop_controller_first`` (u and the first
+stage, both at the sample's state) and ``loop_controller_stage`` (a later stage). They are
+public functions of the loop module (the driver is another translation unit; the numpy loop
+calls the same three). The continuous methods are not staged: there the plant moves within a
+step, so what the controller reads changes at every stage and nothing is invariant but what
+``<name>_prepare`` already hoists.
 """
 
 from __future__ import annotations
@@ -15,14 +26,23 @@ from pathlib import Path
 
 from modelgen.codegen.backends.c import DEFAULT_CONFIG, CConfig
 from modelgen.codegen.controllers import functions_hash
+from modelgen.codegen.function import SymbolicFunction
 from modelgen.codegen.integrators import INTEGRATORS
-from modelgen.codegen.loop.wiring import DOMAIN_ROLE, LoopFunctions
+from modelgen.codegen.loop.wiring import (
+    DOMAIN_ROLE,
+    LOOP_CONTROLLER_RHS,
+    LOOP_OUTPUTS,
+    LoopFunctions,
+)
 from modelgen.codegen.names import check_module_name
+from modelgen.codegen.program import Program
 from modelgen.codegen.render import ModelOutput, _model_programs, integrator_context, render_module
+from modelgen.codegen.staged import StagedStep, StageNames, stage_split
 from modelgen.codegen.templating import Code, render
 
-__all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "render_loop",
-           "loop_module_name", "output_offsets"]  # fmt: skip
+__all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "LOOP_STAGED",
+           "render_loop", "loop_module_name", "output_offsets",
+           "staged_controller"]  # fmt: skip
 
 DRIVER_HEADER_TEMPLATE = "c/loop_driver.h.jinja"
 DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
@@ -30,6 +50,24 @@ DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
 #: ||P||_2 above which a monitored block has escaped (a finite escape time): the verifier's
 #: threshold, written into the driver.
 ESCAPE_NORM = 1e6
+
+#: The sampled-data method's staged controller step: its three public functions.
+LOOP_STAGED = StageNames(
+    "loop_controller_invariants",
+    "loop_controller_first",
+    "loop_controller_stage",
+    "The sampled-data step's stage invariants: everything of u and loop_controller_rhs that "
+    "reads no controller block (t, the plant and reference entries of z and p are held over "
+    "the sample), once a sample.",
+    "u and the block derivatives at the sample's state (the first stage), from the stage "
+    "invariants at that sample.",
+    "The block derivatives at a later stage of the sample (z's blocks at the stage, its plant "
+    "and reference entries those of the sample), from the stage invariants at that sample.",
+)
+#: The law function fused into the staged step (internal: u is ``loop_outputs``' first output).
+_LAW = "loop_control"
+#: The sampled method's default tableau (the sweep's), whose stages decide whether staging pays.
+_STAGES = 4
 
 
 def loop_module_name(controller_module: str) -> str:
@@ -52,6 +90,37 @@ def _tableau_rows(method) -> dict:
     n = method.stages
     rows = [[repr(float(row[j])) if j < len(row) else "0.0" for j in range(n)] for row in method.a]
     return {"a_rows": rows, "b_row": [repr(float(b)) for b in method.b]}
+
+
+def staged_controller(loop: LoopFunctions, programs: list[Program]) -> StagedStep | None:
+    """The sampled-data step's controller half, staged (the module docstring), from the loop
+    module's C programs (``loop_outputs``' u and ``loop_controller_rhs``, in their prepared
+    form); None for a loop without controller blocks, when nothing reads only held entries, or
+    when staging saves no operation on the derivatives of an RK4 step."""
+    if loop.controller_rhs is None:
+        return None
+    by_name = {p.name: p for p in programs}
+    rhs, outs = by_name[LOOP_CONTROLLER_RHS], by_name[LOOP_OUTPUTS].function
+    law = SymbolicFunction(_LAW, outs.inputs, outs.outputs[:1], "the output law",
+                           outs.intermediates)  # fmt: skip
+    blocks = [k for b in loop.layout.blocks for k in range(b.offset, b.offset + b.size)]
+    staged = stage_split([law, rhs.function], [LOOP_CONTROLLER_RHS], _LAW, {"z": blocks},
+                         LOOP_STAGED, [o.name for o in rhs.function.outputs])  # fmt: skip
+    if staged is None or staged.derivative_operations(_STAGES) >= _STAGES * rhs.op_count.total:
+        return None
+    return staged
+
+
+def _staged_context(module: str, staged: StagedStep | None) -> dict | None:
+    """The driver's calls of the staged step: C names and the invariants' size."""
+    if staged is None:
+        return None
+    return {
+        "invariants": f"{module}_{staged.invariants.name}",
+        "first": f"{module}_{staged.first.name}",
+        "stage": f"{module}_{staged.stage.name}",
+        "n_inv": staged.n_invariants,
+    }
 
 
 def _driver_context(loop: LoopFunctions, name: str, config: CConfig, has_prm: bool) -> dict:
@@ -97,13 +166,19 @@ def render_loop(
     origin: str,
     config: CConfig = DEFAULT_CONFIG,
     templates: Path | None = None,
+    staged: bool = True,
 ) -> ModelOutput:
     """Every file of the loop module ``name`` in memory (bare file names): header, source and
     numpy module of the loop functions, and the driver's header and source. ``origin`` is the
-    banner's provenance (the scenario case)."""
+    banner's provenance (the scenario case). ``staged=False`` keeps the sampled-data method on
+    whole ``loop_outputs`` and ``loop_controller_rhs`` calls (the reference the staged step is
+    compared with)."""
     check_module_name(name)
     functions = list(loop.functions)
     prepared, programs = _model_programs(name, functions)
+    step = staged_controller(loop, programs) if staged else None
+    if step is not None:
+        programs = [*programs, step.invariants, step.first, step.stage]
     L = loop.layout
     defines = [("N_Z", L.n_z), ("N_P", L.n_p), ("N_STATES", L.n_states),
                ("N_REFERENCE", L.n_reference), ("N_INPUTS", L.n_inputs),
@@ -114,6 +189,7 @@ def render_loop(
                         prepared=prepared)  # fmt: skip
     context = _driver_context(loop, name, config, prepared is not None)
     context["banner"] = {"origin": origin, "input_hash": input_hash}
+    context["staged"] = _staged_context(name, step)
     for rel, template in ((f"{name}_driver.h", DRIVER_HEADER_TEMPLATE),
                           (f"{name}_driver.c", DRIVER_SOURCE_TEMPLATE)):  # fmt: skip
         out.files[rel] = render(template, {**context, "template": template}, templates)

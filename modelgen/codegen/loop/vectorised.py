@@ -6,6 +6,8 @@ leading axes), every run of a batch in one array. Step for step it is the C's ar
 
 1. at the sample t_k, u from ``loop_outputs`` at (t_k, z_k), held over the sample;
 2. the controller's blocks over dt by the tableau, its signals (plant, reference, t) held;
+   where the module has the staged step (:data:`~modelgen.codegen.loop.module.LOOP_STAGED`),
+   as the C: its invariants once a sample, u with the first stage, the later stages;
 3. the plant and the reference model by ``substeps`` classic RK4 steps with u held;
 4. the events at (t_k + dt, z_k+1), in the driver's order: per monitored block its escape
    (not finite, or lambda_max >= :data:`~modelgen.codegen.loop.module.ESCAPE_NORM`), then its
@@ -26,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from modelgen.codegen.integrators import INTEGRATORS
-from modelgen.codegen.loop.module import ESCAPE_NORM
+from modelgen.codegen.loop.module import ESCAPE_NORM, LOOP_STAGED
 from modelgen.codegen.loop.runtime import BatchRun, empty_batch, event_what, grid_steps
 from modelgen.codegen.loop.wiring import DOMAIN_ROLE, LoopBlock, LoopFunctions
 from modelgen.errors import ModelgenError
@@ -74,6 +76,7 @@ class NumpySampledLoop:
         self._monitored: tuple[LoopBlock, ...] = tuple(b for b in L.blocks if b.positive_definite)
         self._domain = L.extra(DOMAIN_ROLE)
         self._has_p = L.n_p > 0
+        self._staged = hasattr(module, LOOP_STAGED.invariants)
 
     def _args(self, t: float, z: np.ndarray, p: np.ndarray | None, *mid) -> tuple:
         return (np.array([t]), z, *mid, *((p,) if self._has_p else ()))
@@ -115,25 +118,38 @@ class NumpySampledLoop:
         mark(bad.any(axis=-1), _NON_FINITE, np.argmax(bad, axis=-1))
         return status, index
 
-    def _controller(self, t: float, z: np.ndarray, p, dt: float, method) -> np.ndarray:
+    def _controller(self, t: float, z: np.ndarray, p, dt: float,
+                    method) -> tuple[np.ndarray, np.ndarray | None]:  # fmt: skip
         """The blocks after one step of ``method`` over dt, the signals held (the driver's
-        stage arithmetic: z + dt * sum_j a_sj k_j, the zero coefficients skipped)."""
+        stage arithmetic: z + dt * sum_j a_sj k_j, the zero coefficients skipped), and u when
+        the staged step computed it (None: u is ``loop_outputs``')."""
         n = self.n_plant
         if self.loop.controller_rhs is None:  # a stateless controller
-            return z[:, n:]
-        ks: list[np.ndarray] = []
-        for s in range(method.stages):
+            return z[:, n:], None
+        u, ks, rhs = self._first_stage(t, z, p)
+        for s in range(len(ks), method.stages):
             acc = 0.0
             for j, a in enumerate(method.a[s][:s]):
                 if a != 0.0:
                     acc = acc + a * ks[j]
             y = z.copy()
             y[:, n:] = z[:, n:] + dt * acc
-            ks.append(np.asarray(self.module.loop_controller_rhs(*self._args(t, y, p))))
+            ks.append(np.asarray(rhs(y)))
         acc = 0.0
         for b, k in zip(method.b, ks, strict=True):
             acc = acc + b * k
-        return z[:, n:] + dt * acc
+        return z[:, n:] + dt * acc, u
+
+    def _first_stage(self, t: float, z: np.ndarray, p):
+        """u and the first stage's derivatives when staged (else None and none), and the
+        derivatives at a later stage's y."""
+        m = self.module
+        if not self._staged:
+            return None, [], lambda y: m.loop_controller_rhs(*self._args(t, y, p))
+        inv = np.asarray(getattr(m, LOOP_STAGED.invariants)(*self._args(t, z, p)))
+        u, k1 = getattr(m, LOOP_STAGED.first)(inv, *self._args(t, z, p))
+        stage = getattr(m, LOOP_STAGED.stage)
+        return np.asarray(u), [np.asarray(k1)], lambda y: stage(inv, *self._args(t, y, p))
 
     def _plant(self, t: float, z: np.ndarray, u: np.ndarray, p, dt: float, substeps: int):
         """The plant and reference model after ``substeps`` RK4 steps over dt, u held."""
@@ -200,9 +216,11 @@ class NumpySampledLoop:
                 if not len(act):
                     return
                 t, za, pa = t0 + step * dt, z[act], p[act] if p is not None else None
-                u = held["u"] if held is not None else self.outputs(t, za, pa)["u"]
                 zn = za.copy()
-                zn[:, self.n_plant :] = self._controller(t, za, pa, dt, method)
+                zn[:, self.n_plant :], u = self._controller(t, za, pa, dt, method)
+                if u is None:
+                    u = held["u"] if held is not None else self.outputs(t, za, pa)["u"]
+                u = np.broadcast_to(u, (len(za), self.sizes["u"]))
                 zn[:, : self.n_plant] = self._plant(t, za, np.ascontiguousarray(u), pa, dt,
                                                     substeps)  # fmt: skip
                 z[act] = zn
