@@ -85,11 +85,18 @@ def output_offsets(loop: LoopFunctions) -> dict[str, tuple[int, int]]:
     return out
 
 
-def _tableau_rows(method) -> dict:
-    """A tableau as full rows for a C array initialiser."""
-    n = method.stages
-    rows = [[repr(float(row[j])) if j < len(row) else "0.0" for j in range(n)] for row in method.a]
-    return {"a_rows": rows, "b_row": [repr(float(b)) for b in method.b]}
+def _tableau_sums(method) -> dict:
+    """What the driver's unrolled steps print of a tableau beyond its nonzero ``a`` terms:
+    each stage's time ``c_s`` (the sum of its row, in order, in double: the C's) and every
+    ``b`` (the zero ones too: the weighted sum adds every stage)."""
+    times = []
+    for row in method.a:
+        c = 0.0
+        for a in row:
+            c += float(a)
+        times.append(repr(c))
+    return {"c": times,
+            "b_all": [{"k": j + 1, "coef": repr(float(b))} for j, b in enumerate(method.b)]}
 
 
 def staged_controller(loop: LoopFunctions, programs: list[Program]) -> StagedStep | None:
@@ -154,7 +161,7 @@ def _driver_context(loop: LoopFunctions, name: str, config: CConfig, has_prm: bo
         "has_jac": loop.jac is not None,
         "escape_norm": Code(repr(ESCAPE_NORM)),
         "tableaus": [
-            {"id": k, **integrator_context(t), **_tableau_rows(t)}
+            {"id": k, **integrator_context(t), **_tableau_sums(t)}
             for k, t in enumerate(INTEGRATORS.values())
         ],  # fmt: skip
     }

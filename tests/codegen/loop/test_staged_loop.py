@@ -11,55 +11,14 @@ as functions of t.
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 import sympy as sp
 
-from modelgen.codegen.loop.module import LOOP_STAGED, render_loop, staged_controller
-from modelgen.codegen.loop.runtime import compile_loop
-from modelgen.codegen.loop.vectorised import load_numpy_loop
+from modelgen.codegen.loop.module import LOOP_STAGED, staged_controller
 from modelgen.codegen.render import _model_programs
 from modelgen.verify import closed_loop as cl
-from tests.codegen.conftest import require_compiler
-
-TOY = Path(__file__).resolve().parents[2] / "verify" / "toy"
-
-
-def _builds(setup, case, workdir: Path) -> dict:
-    """Per rendering (True: staged) its files, compiled loop and numpy loop."""
-    loop, name = cl.case_loop(setup, case), cl.loop_module_name(case)
-    out = {}
-    for staged in (True, False):
-        files = render_loop(loop, name, "test", staged=staged).files
-        out[staged] = (files, compile_loop(files, name, loop, workdir / f"staged_{staged}"),
-                       load_numpy_loop(files, name, loop))  # fmt: skip
-    return out
-
-
-@pytest.fixture(scope="module")
-def thesis_3_5(tmp_path_factory):
-    """thesis-3.5's rde_stable: setup, case and both builds."""
-    from modelgen.controllers.scenario import load_scenario
-
-    require_compiler("gcc")
-    setup = cl.build_setup(load_scenario("thesis-3.5"), only=["rde_stable"])
-    case = setup.cases[0]
-    return setup, case, _builds(setup, case, tmp_path_factory.mktemp("staged-3.5"))
-
-
-@pytest.fixture(scope="module")
-def toy(tmp_path_factory):
-    """The plug-in toy's pd case: setup, case and both builds."""
-    from modelgen.controllers.registry import load_plugin
-    from modelgen.controllers.scenario import load_scenario
-
-    require_compiler("gcc")
-    load_plugin(TOY / "filtered_pd.py")
-    setup = cl.build_setup(load_scenario(TOY / "toy-pd.toml"), only=["pd"])
-    case = setup.cases[0]
-    return setup, case, _builds(setup, case, tmp_path_factory.mktemp("staged-toy"))
 
 
 def _assert_same(a, b, rtol: float = 1e-14) -> None:
@@ -70,8 +29,8 @@ def _assert_same(a, b, rtol: float = 1e-14) -> None:
         assert np.all(np.abs(got - want) <= rtol * scale), np.max(np.abs(got - want) / scale)
 
 
-def test_the_staged_sampled_step_gives_the_whole_calls_numbers(thesis_3_5):
-    setup, case, builds = thesis_3_5
+def test_the_staged_sampled_step_gives_the_whole_calls_numbers(thesis_3_5_builds):
+    setup, case, builds = thesis_3_5_builds
     p, z0 = cl.loop_parameters(setup, case), cl.loop_initial_state(setup, case)
     dt = setup.scenario.section("simulation")["rk4_dt"]
     t_out = np.arange(0, 5001, 2) * dt  # the scenario's 10 s
@@ -85,8 +44,8 @@ def test_the_staged_sampled_step_gives_the_whole_calls_numbers(thesis_3_5):
 
 
 @pytest.mark.parametrize("tableau, substeps", [("rk4", 1), ("heun", 3), ("euler", 2)])
-def test_every_tableau_staged_agrees_with_the_whole_calls_and_numpy(toy, tableau, substeps):
-    setup, case, builds = toy
+def test_every_tableau_staged_agrees_with_the_whole_calls_and_numpy(toy_builds, tableau, substeps):
+    setup, case, builds = toy_builds
     P = np.array([cl.loop_parameters(setup, case, knobs=k) for k in [(1.0, 0.0), (1.7, 0.2)]])
     Z = np.tile(cl.loop_initial_state(setup, case), (2, 1))
     Z[:, 0] += [0.0, 0.3]
@@ -101,26 +60,30 @@ def test_every_tableau_staged_agrees_with_the_whole_calls_and_numpy(toy, tableau
             np.testing.assert_allclose(got_v, want_v, rtol=1e-13, atol=1e-15)
 
 
-def _sampled_body(driver_c: str) -> str:
-    return driver_c.split("static int run_sampled(")[1].split("\n}\n")[0]
+def _function(source: str, name: str) -> str:
+    """The body of the C function ``name`` of a generated source."""
+    return source.split(f" {name}(")[1].split("\n}\n")[0]
 
 
-def test_the_driver_computes_the_invariants_once_a_sample(thesis_3_5):
-    _, case, builds = thesis_3_5
+def test_the_driver_computes_the_invariants_once_a_sample(thesis_3_5_builds):
+    _, case, builds = thesis_3_5_builds
     name = cl.loop_module_name(case)
-    body = _sampled_body(builds[True][0][f"{name}_driver.c"])
-    stage_loop = body.split("for (s = 1; s < stages; ++s)")[1].split("\n            }\n")[0]
     inv, first, stage = (f"{name}_{n}(" for n in (LOOP_STAGED.invariants, LOOP_STAGED.first,
                                                   LOOP_STAGED.stage))  # fmt: skip
-    assert body.count(inv) == body.count(first) == 1 and inv not in stage_loop
-    assert stage in stage_loop and "loop_controller_rhs(" not in body
-    assert "outputs(r, t, z, row)" not in body  # u comes with the first stage
-    plain = _sampled_body(builds[False][0][f"{name}_driver.c"])
-    assert inv not in plain and plain.count("loop_controller_rhs(") == 1
+    driver = builds[True][0][f"{name}_driver.c"]
+    for tb_id, stages in enumerate((1, 2, 4)):  # euler, heun, rk4
+        body = _function(driver, f"blocks_{tb_id}")
+        assert body.count(inv) == body.count(first) == 1 and body.count(stage) == stages - 1
+        assert body.index(inv) < body.index(first) and "loop_controller_rhs(" not in body
+    sampled = _function(driver, "run_sampled")
+    assert "blocks(r, opt->tableau" in sampled and "outputs(r, t, z, row)" not in sampled
+    plain = builds[False][0][f"{name}_driver.c"]
+    assert inv not in plain and _function(plain, "blocks_2").count("loop_controller_rhs(") == 4
+    assert "outputs(r, t, z, row)" in _function(plain, "run_sampled")
 
 
-def test_the_invariants_hold_the_memberships_and_read_no_block(thesis_3_5):
-    setup, case, _ = thesis_3_5
+def test_the_invariants_hold_the_memberships_and_read_no_block(thesis_3_5_builds):
+    setup, case, _ = thesis_3_5_builds
     loop = cl.case_loop(setup, case)
     _, programs = _model_programs("m", list(loop.functions))
     staged = staged_controller(loop, programs)
@@ -134,8 +97,8 @@ def test_the_invariants_hold_the_memberships_and_read_no_block(thesis_3_5):
     assert staged.derivative_operations(4) < 4 * rhs.op_count.total
 
 
-def test_the_staged_functions_are_the_loop_modules_documented_api(thesis_3_5):
-    _, case, builds = thesis_3_5
+def test_the_staged_functions_are_the_loop_modules_documented_api(thesis_3_5_builds):
+    _, case, builds = thesis_3_5_builds
     name = cl.loop_module_name(case)
     files = builds[True][0]
     for fn in (LOOP_STAGED.invariants, LOOP_STAGED.first, LOOP_STAGED.stage):
