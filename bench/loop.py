@@ -34,8 +34,7 @@ The C parts run every executable (each linked in ``Timing.pads`` code layouts, a
 ``bench/codegen.py``) once per round, in turns, over ``Timing.reps`` rounds, each timing its
 runs in CPU time of its process (``CLOCK_PROCESS_CPUTIME_ID``: the machine is shared, and a
 40 ms run's wall time counts the other processes' turns); a ratio is the median of the
-per-round ratios, and a target counts as missed only when that median misses it
-and a one-sided Wilcoxon test on the paired rounds gives p < ALPHA (the machine is shared).
+per-round ratios, and a target is judged by that median.
 ``--quick`` runs every part on 200 steps (the Python part on 1 s), briefly timed: a smoke run
 that judges nothing.
 """
@@ -60,7 +59,6 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "bench"))
 
 from codegen import (  # noqa: E402  (bench/codegen.py)
-    ALPHA,
     CFLAGS,
     QUICK_TIMING,
     Timing,
@@ -292,11 +290,13 @@ def paired_rounds(cases: dict[str, Timed]) -> dict[str, list[float]]:
 
 
 def judged(a: list[float], b: list[float], target: float, quick: bool) -> dict:
-    """The ratio a / b (median of the paired rounds) against ``target`` (at most): missed only
-    when the median is above it and significantly so (p < ALPHA); not judged with --quick."""
+    """The ratio a / b (median of the paired rounds) against ``target`` (at most), judged by
+    that median (runs of milliseconds in CPU time: one disturbed round moves the median little
+    but a signed-rank test much); ``p_above``, the one-sided Wilcoxon p of being above the
+    target, for information. Not judged with --quick."""
     ratio = _median_ratio(a, b)
     p_above = _slower(a, [target * t for t in b])
-    met = None if quick else bool(ratio <= target or p_above >= ALPHA)
+    met = None if quick else bool(ratio <= target)
     return {"ratio": ratio, "target": f"<= {target}", "met": met, "p_above": round(p_above, 4),
             "modelgen_ms": round(float(np.median(a)) / 1e6, 4),
             "against_ms": round(float(np.median(b)) / 1e6, 4)}  # fmt: skip
