@@ -141,8 +141,9 @@ class NumpySampledLoop:
         return z[:, n:] + dt * acc, u
 
     def _first_stage(self, t: float, z: np.ndarray, p):
-        """u and the first stage's derivatives when staged (else None and none), and the
-        derivatives at a later stage's y."""
+        """``(u, ks, rhs)``: staged, u and ``[k_1]`` from the invariants at the sample (the C's
+        ``loop_controller_first``), unstaged None and no stage yet; ``rhs(y)`` the derivatives
+        at a later stage's y."""
         m = self.module
         if not self._staged:
             return None, [], lambda y: m.loop_controller_rhs(*self._args(t, y, p))

@@ -38,6 +38,9 @@ def test_the_staged_sampled_step_gives_the_whole_calls_numbers(thesis_3_5_builds
     assert runs[True].status == "ok" and len(runs[True].t) == len(t_out)
     _assert_same(runs[True], runs[False])
     assert runs[True].stats == runs[False].stats
+    # numpy's staged loop is the C's arithmetic (a second, at the sweep's rows)
+    n = builds[True][2].simulate_batch(p[None], z0[None], t_out[:251], method="sampled", dt=dt)
+    np.testing.assert_allclose(n.z[:, 0], runs[True].z[:251], rtol=1e-13, atol=1e-15)
     # the controller did move its blocks (a staged step that left them would not agree either)
     P = cl.case_loop(setup, case).layout.block("P")
     assert not np.allclose(runs[True].z[-1, P.offset :], z0[P.offset :])
