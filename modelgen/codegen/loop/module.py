@@ -21,8 +21,8 @@ from modelgen.codegen.names import check_module_name
 from modelgen.codegen.render import ModelOutput, _model_programs, integrator_context, render_module
 from modelgen.codegen.templating import Code, render
 
-__all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "render_loop",
-           "loop_module_name", "output_offsets"]  # fmt: skip
+__all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "SAMPLE_WORK_ROWS",
+           "render_loop", "loop_module_name", "output_offsets"]  # fmt: skip
 
 DRIVER_HEADER_TEMPLATE = "c/loop_driver.h.jinja"
 DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
@@ -30,6 +30,8 @@ DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
 #: ||P||_2 above which a monitored block has escaped (a finite escape time): the verifier's
 #: threshold, written into the driver.
 ESCAPE_NORM = 1e6
+#: Rows of n_z reals that one sample of the sampled-data loop (``<name>_sample``) works in.
+SAMPLE_WORK_ROWS = 14
 
 
 def loop_module_name(controller_module: str) -> str:
@@ -80,6 +82,8 @@ def _driver_context(loop: LoopFunctions, name: str, config: CConfig, has_prm: bo
         "ch_size": ch_size,
         # k (7), y, z_new, z_old, e, f (3) rows; the outputs; the Cholesky buffer; J and W
         "work": 14 * n_z + n_out + ch_size + 2 * n_z * n_z,
+        # one sample (<name>_sample) uses the stage rows only: the k, y, z_old, e and f rows
+        "sample_work": SAMPLE_WORK_ROWS * n_z,
         "domain": [{"offset": o, "size": s} for o, s in domain],
         "has_controller_rhs": loop.controller_rhs is not None,
         "has_jac": loop.jac is not None,

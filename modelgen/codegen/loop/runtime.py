@@ -3,7 +3,8 @@
 :func:`compile_loop` compiles a loop module's C (:func:`~modelgen.codegen.loop.module.
 render_loop`) strictly into one shared library; :class:`CompiledLoop` runs its driver
 (``<module>_simulate``) on numpy arrays it owns (the trajectory is written by the C into
-them, nothing is allocated per step) and exposes the loop functions themselves as a
+them, nothing is allocated per step), takes single samples of the sampled-data loop
+(``<module>_sample``) and exposes the loop functions themselves as a
 :class:`~modelgen.codegen.compile.CModule` (for the pointwise checks).
 """
 
@@ -18,7 +19,7 @@ import numpy as np
 
 from modelgen.codegen.compile import CModule, compile_shared
 from modelgen.codegen.integrators import INTEGRATORS
-from modelgen.codegen.loop.module import output_offsets
+from modelgen.codegen.loop.module import SAMPLE_WORK_ROWS, output_offsets
 from modelgen.codegen.loop.wiring import LoopFunctions
 from modelgen.errors import ModelgenError
 
@@ -151,6 +152,11 @@ class CompiledLoop:
         self._simulate.restype = ctypes.c_int
         self._simulate.argtypes = [dbl, dbl, ctypes.c_long, dbl, ctypes.POINTER(_Options), dbl,
                                    dbl, dbl, ctypes.POINTER(_Result)]  # fmt: skip
+        self._sample = getattr(self.functions.lib, f"{module}_sample")
+        self._sample.restype = ctypes.c_int
+        self._sample.argtypes = ([dbl] if loop.layout.n_p else []) + [
+            ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_int, ctypes.c_int,
+            dbl, dbl, dbl]  # fmt: skip
         L = loop.layout
         offsets = output_offsets(loop)
         self._offsets = offsets
@@ -181,6 +187,35 @@ class CompiledLoop:
             what.append(run.what)
         out.what = tuple(what)
         return out
+
+    def sample(self, p: Sequence[float], t: float, z: Sequence[float], dt: float, *,
+               tableau: str = "rk4", substeps: int = 1
+               ) -> tuple[str, np.ndarray, dict[str, np.ndarray]]:  # fmt: skip
+        """One sample of the sampled-data loop in the driver (``<module>_sample``, the step of
+        method ``sampled``) from (t, z) at the loop parameters ``p``: its status
+        (:data:`STATUS_NAMES`), the loop state at t + dt and the loop outputs at the sample
+        by name."""
+        L = self.loop.layout
+        p = np.ascontiguousarray(p, dtype=float).reshape(-1)
+        z_new = np.array(z, dtype=float).reshape(-1)
+        if p.size != L.n_p or z_new.size != L.n_z:
+            raise ModelgenError(f"{self.module}: p needs {L.n_p} values, z {L.n_z} "
+                                f"(got {p.size}, {z_new.size})")  # fmt: skip
+        if tableau not in INTEGRATORS:
+            raise ModelgenError(f"unknown tableau {tableau!r} (known: {', '.join(INTEGRATORS)})")
+        prm = p
+        if self.functions.prepare is not None:
+            bad, prm = self.functions.prepare(p)
+            if bad:
+                return "singular_parameters", z_new, {}
+        dbl = ctypes.POINTER(ctypes.c_double)
+        row, work = np.zeros(self.n_out), np.zeros(SAMPLE_WORK_ROWS * L.n_z)
+        head = [prm.ctypes.data_as(dbl)] if L.n_p else []
+        code = self._sample(*head, float(t), float(dt), list(INTEGRATORS).index(tableau),
+                            int(substeps), 0, z_new.ctypes.data_as(dbl), row.ctypes.data_as(dbl),
+                            work.ctypes.data_as(dbl))  # fmt: skip
+        outs = {name: row[o : o + size].copy() for name, (o, size) in self._offsets.items()}
+        return STATUS_NAMES[int(code)], z_new, outs
 
     def _ch_size(self) -> int:
         rows = max((b.rows for b in self.loop.layout.blocks if b.positive_definite), default=0)

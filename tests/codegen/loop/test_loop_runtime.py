@@ -76,6 +76,35 @@ def test_a_samples_row_reused_as_the_next_steps_u_changes_no_number(toy):
     assert np.array_equal(with_rows.z, without.z) and with_rows.outputs and not without.outputs
 
 
+@pytest.mark.parametrize("tableau, substeps", [("rk4", 1), ("heun", 3)])
+def test_stepping_the_exported_sample_is_the_sampled_method_bit_for_bit(toy, tableau, substeps):
+    # <module>_sample is the step run_sampled takes (a co-simulation master, the FMU, steps it)
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 2)
+    t_out = np.arange(0, 31) * DT
+    opts = {"dt": DT, "tableau": tableau, "substeps": substeps}
+    for p, z in zip(P, Z, strict=True):  # the second start has other disturbance knobs
+        run = compiled.simulate(p, z, t_out, method="sampled", **opts)
+        zs, u = [z], []
+        for t in t_out[:-1]:
+            status, z_next, outs = compiled.sample(p, t, zs[-1], **opts)
+            assert status == "ok"
+            zs.append(z_next)
+            u.append(outs["u"])
+        assert np.array_equal(np.array(zs), run.z)
+        assert np.array_equal(np.array(u), run.outputs["u"][:-1])
+
+
+def test_the_exported_sample_refuses_bad_options_and_names_a_singularity(toy):
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 1)
+    assert compiled.sample(P[0], 0.0, Z[0], 0.0)[0] == "bad_options"
+    assert compiled.sample(P[0], 0.0, Z[0], DT, substeps=0)[0] == "bad_options"
+    bad = Z[0].copy()
+    bad[0] = np.inf
+    assert compiled.sample(P[0], 0.0, bad, DT)[0] == "non_finite"
+
+
 def test_concurrent_runs_of_one_library_keep_their_own_workspace(toy):
     # ctypes lets threads run side by side in the driver: each call needs its own workspace
     setup, case, compiled, _ = toy
