@@ -13,9 +13,11 @@ kind's argument names. The loop is a function of three flat inputs:
   plant model's parameters (in the model's order), every run-time parameter argument of the
   controller (storage order), and, for a scenario with a disturbance, the campaign knobs
   ``d_amplitude`` and ``d_phase`` (d(t) = amplitude * d_scenario(t + phase); 1 and 0 are the
-  scenario's own disturbance). The plant's and the controller's parameters are separate
-  entries even where the controller copies the model's, so a campaign can vary the plant
-  alone.
+  scenario's own disturbance), and, on request (``disturbance_inputs``), one entry per model
+  disturbance added to d(t): a disturbance from outside the loop (an FMU's input), held as a
+  parameter wherever the caller holds it. The plant's and the controller's parameters are
+  separate entries even where the controller copies the model's, so a campaign can vary the
+  plant alone.
 
 :func:`closed_loop_functions` returns :class:`LoopFunctions`:
 
@@ -116,7 +118,9 @@ class LoopLayout:
     ``parameters`` lists ``(name, offset, size)`` of the controller's run-time parameter
     arguments inside ``p`` (after the ``n_plant_parameters`` plant entries); ``knobs`` the
     offset of the disturbance knobs (None without a disturbance); ``extras`` the ``(function,
-    role, size)`` of the outputs after ``u``, ``y`` and ``xr``."""
+    role, size)`` of the outputs after ``u``, ``y`` and ``xr``; ``disturbance_inputs`` the
+    offset of the external disturbance's entries in ``p`` (one per model disturbance, the
+    last entries; None unless requested)."""
 
     n_states: int
     n_reference: int
@@ -130,6 +134,7 @@ class LoopLayout:
     extras: tuple[tuple[str, str, int], ...]
     z_names: tuple[str, ...]
     p_names: tuple[str, ...]
+    disturbance_inputs: int | None = None
 
     @property
     def n_z(self) -> int:
@@ -187,8 +192,9 @@ class _Wiring:
     ``p``) and the controller's (its signals, blocks and parameters), because a controller may
     hold its own copy of the model's parameters under the same symbols."""
 
-    def __init__(self, scenario, controller: Controller) -> None:
+    def __init__(self, scenario, controller: Controller, disturbance_inputs: bool = False) -> None:
         self.scenario, self.ctrl = scenario, controller
+        self.external = disturbance_inputs
         self.model = scenario.model()
         self.ode = scenario.reference_t is None
         # a controller may build its declarations anew on each access: take them once
@@ -260,6 +266,12 @@ class _Wiring:
                                           for k in range(2))  # fmt: skip
             self.p += [self.amplitude, self.phase]
             names += list(KNOBS)
+        self.d_inputs = None
+        if self.external and m.n_disturbances:
+            self.d_inputs = len(self.p)
+            self.d_in = [_entry("p", self.d_inputs + k) for k in range(m.n_disturbances)]
+            self.p += self.d_in
+            names += [s.name for s in m.disturbances]
         self.p_names = tuple(names)
 
     # -- the signals --------------------------------------------------------------------------
@@ -277,10 +289,11 @@ class _Wiring:
         return [sp.sympify(e).xreplace(self.plant_subs) for e in exprs]
 
     def disturbance(self) -> list[sp.Expr]:
-        """d(t) for the plant: ``amplitude * d(t + phase)``, or zeros."""
+        """d(t) for the plant: ``amplitude * d(t + phase)``, or zeros; plus the external
+        disturbance's entries of ``p`` when requested."""
         m = self.model
         if self.knobs is None:
-            return [sp.S.Zero] * m.n_disturbances
+            return list(self.d_in) if self.d_inputs is not None else [sp.S.Zero] * m.n_disturbances
         exprs = [sp.sympify(e) for e in self.scenario.disturbance.exprs]
         if len(exprs) != m.n_disturbances:
             raise ModelgenError(
@@ -288,7 +301,10 @@ class _Wiring:
                 f"model {m.n_disturbances}"
             )
         shifted = {TIME: TIME + self.phase}
-        return [self.define("d", self.amplitude * e.xreplace(shifted)) for e in exprs]
+        d = [self.amplitude * e.xreplace(shifted) for e in exprs]
+        if self.d_inputs is not None:
+            d = [e + w for e, w in zip(d, self.d_in, strict=True)]
+        return [self.define("d", e) for e in d]
 
     def reference(self, order: int) -> list[sp.Expr]:
         """The reference's ``order``-th time derivative in the loop's symbols."""
@@ -381,13 +397,19 @@ def _extras(w: _Wiring) -> list[tuple[str, str, list[sp.Expr]]]:
 
 
 def closed_loop_functions(
-    scenario, controller: Controller, *, jacobian: bool = False, signals: Sequence[Role] = ()
+    scenario,
+    controller: Controller,
+    *,
+    jacobian: bool = False,
+    signals: Sequence[Role] = (),
+    disturbance_inputs: bool = False,
 ) -> LoopFunctions:
     """The closed loop of ``controller`` (a case of ``scenario``) as SymbolicFunctions (see the
-    module docstring). ``jacobian`` adds ``loop_jac``, ``signals`` (roles) ``loop_signals``.
-    Raises ModelgenError, naming the controller, when a signal's role cannot be fed or sizes
+    module docstring). ``jacobian`` adds ``loop_jac``, ``signals`` (roles) ``loop_signals``,
+    ``disturbance_inputs`` an external disturbance as the last entries of ``p``. Raises
+    ModelgenError, naming the controller, when a signal's role cannot be fed or sizes
     disagree."""
-    w = _Wiring(scenario, controller)
+    w = _Wiring(scenario, controller, disturbance_inputs)
     m = w.model
     w.feed_signals()
     w.controller_intermediates(w.ctrl_intermediates, "c")
@@ -423,7 +445,7 @@ def closed_loop_functions(
         n_states=m.n_states, n_reference=len(w.xr), blocks=tuple(w.blocks),
         n_plant_parameters=len(m.parameters), parameters=tuple(w.parameters), knobs=w.knobs,
         n_inputs=m.n_inputs, n_outputs=m.n_outputs, n_xr=n_xr, extras=extras,
-        z_names=w.z_names, p_names=w.p_names,
+        z_names=w.z_names, p_names=w.p_names, disturbance_inputs=w.d_inputs,
     )  # fmt: skip
     return LoopFunctions(rhs, outputs, plant_rhs, ctrl_rhs, jac, layout, sig)
 

@@ -146,6 +146,34 @@ def test_an_event_at_the_start_stops_every_backend_at_t0_naming_the_state(toy):
         assert np.all(np.isnan(run.z[:, 1])) and np.all(np.isfinite(run.z[:, 0]))
 
 
+def test_an_external_disturbance_is_added_to_d_of_t_as_the_last_entries_of_p(toy):
+    # the FMU's disturbance inputs: d = amplitude d(t + phase) + w, w the last p entries
+    from modelgen.codegen.loop import closed_loop_functions
+
+    setup, case, _, _ = toy
+    plain = cl.case_loop(setup, case)
+    loop = closed_loop_functions(setup.scenario, case.controller, disturbance_inputs=True)
+    L, model = loop.layout, setup.model
+    assert plain.layout.disturbance_inputs is None
+    assert L.disturbance_inputs == plain.layout.n_p == L.knobs + 2
+    assert L.p_names == plain.layout.p_names + tuple(s.name for s in model.disturbances)
+    p = cl.loop_parameters(setup, case, knobs=(1.3, 0.1))
+    z, t, w = cl.loop_initial_state(setup, case), [0.4], [0.7, -0.2]
+
+    def zdot(fn, p) -> np.ndarray:
+        return np.array(fn.evaluate({"t": t, "z": z, "p": p})["zdot"], dtype=float).ravel()
+
+    base = zdot(plain.rhs, p)
+    assert np.array_equal(zdot(loop.rhs, [*p, 0.0, 0.0]), base)
+    n = model.n_states
+    values = {s: setup.scenario.parameter_values[s.name] for s in model.parameters}
+    values |= dict(zip(model.states, z[:n], strict=True))
+    E = np.array(model.E.subs(values), dtype=float)
+    moved = zdot(loop.rhs, [*p, *w]) - base
+    np.testing.assert_allclose(moved[:n], E @ w, rtol=1e-12, atol=1e-15)
+    assert np.array_equal(moved[n:], np.zeros(L.n_z - n))
+
+
 def test_a_sample_time_off_the_grid_is_refused():
     assert grid_steps([0.0, 0.002, 0.004], 1e-3) == [0, 2, 4]
     with pytest.raises(ModelgenError, match="not on the grid"):
