@@ -174,6 +174,20 @@ def test_an_external_disturbance_is_added_to_d_of_t_as_the_last_entries_of_p(toy
     assert np.array_equal(moved[n:], np.zeros(L.n_z - n))
 
 
+def test_the_driver_compiles_with_clang_under_double_promotion_warnings(toy, tmp_path):
+    # the strict flags and -Wdouble-promotion (INFINITY is a float: the driver says HUGE_VAL)
+    from modelgen.codegen.loop.runtime import compile_loop
+
+    require_compiler("clang")
+    setup, case, _, _ = toy
+    name = cl.loop_module_name(case)
+    compiled = compile_loop(cl.loop_files(setup, case), name, cl.case_loop(setup, case),
+                            tmp_path, compiler="clang",
+                            extra_flags=("-O2", "-Wdouble-promotion"))  # fmt: skip
+    P, Z = _starts(setup, case, 1)
+    assert compiled.simulate(P[0], Z[0], [0.0, 0.01], method="dopri5").status == "ok"
+
+
 def test_a_sample_time_off_the_grid_is_refused():
     assert grid_steps([0.0, 0.002, 0.004], 1e-3) == [0, 2, 4]
     with pytest.raises(ModelgenError, match="not on the grid"):
