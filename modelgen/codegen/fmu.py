@@ -3,14 +3,16 @@
 ``modelgen build --fmu`` writes, per catalog model ``M`` and per controller module ``C`` of
 :func:`~modelgen.codegen.controllers.build_targets`, a Model Exchange + Co-Simulation FMI 2.0
 FMU (``M.fmu``, ``C_loop.fmu``): ``modelDescription.xml``, ``sources/`` (the generated C of the
-model, controller and reference, and the FMI wrapper rendered from ``templates/fmu/``) and,
-when a C compiler is found, ``binaries/linux64/<identifier>.so`` compiled with the strict flags.
+model, or of the closed loop's loop module and its driver, and the FMI wrapper rendered from
+``templates/fmu/``) and, when a C compiler is found, ``binaries/linux64/<identifier>.so``
+compiled with the strict flags. Python passes the wrapper data (sizes, value references, which
+functions exist); every C statement is in the templates.
 
 The FMI headers come from FMPy's package data (located without importing FMPy); they are only
 needed to compile the binary and are not copied into the FMU (an importer brings its own).
-The GUID is a hash of the inputs (the generated sources, the variable table and the
-integrator), and the zip archive has fixed timestamps, modes and member order, so equal
-inputs give byte-identical FMUs on one machine (the binary depends on the compiler).
+The GUID is a hash of the inputs (the generated sources, the variable table, what the wrapper
+calls and the integrator), and the zip archive has fixed timestamps, modes and member order,
+so equal inputs give byte-identical FMUs on one machine (the binary depends on the compiler).
 
 Variables (FMI structured names; a symbol name that is not an FMI identifier is mapped by
 :func:`fmi_name` and the FMU's description lists every renamed symbol):
@@ -18,16 +20,21 @@ Variables (FMI structured names; a symbol name that is not an FMI identifier is 
 * a model FMU: states ``x_i`` with ``der(x_i)``, inputs ``u`` and ``d`` by symbol name,
   outputs ``y`` by output name, parameters with their units and the default parameter set's
   values as start values;
-* a closed-loop FMU: ``plant.*`` (states, disturbance inputs, outputs, parameters),
-  ``reference.*`` (the scenario's reference ODE states), ``controller.*`` (the state blocks'
-  entries, started at the design's initial value, and the tunable design constants, started
-  at the design's values), and ``control.*`` outputs (the control input u).
+* a closed-loop FMU: the loop module's state z and parameter vector p
+  (:mod:`modelgen.codegen.loop.wiring`) by name: ``plant.*`` (states, parameters, and the
+  disturbance inputs that the loop adds to the scenario's d(t)), ``reference.*`` (a reference
+  ODE's states, or, for a reference given as functions of t, outputs), ``controller.*`` (the
+  state blocks' entries, started at the design's initial value, and the tunable design
+  constants, started at the design's values), ``disturbance.amplitude``/``.phase`` (the
+  knobs of a scenario disturbance) and ``control.*`` outputs (the control input u).
 
-Model Exchange gives the continuous system (a closed loop as ``modelgen verify`` simulates
-it). Co-Simulation takes one step of the build's fixed-step integrator (the tableaus of
-:mod:`modelgen.codegen.integrators`) per communication step, the inputs held; a closed loop is
-the sampled-data loop: the controller's generated ``*_step`` (or output law, when it has no
-state) samples u and advances the controller, then the plant and reference move with u held.
+Model Exchange gives the continuous system (a closed loop: ``<loop>_loop_rhs`` and
+``<loop>_loop_outputs``, as ``modelgen verify`` simulates it). Co-Simulation takes, for a model,
+one step of the build's fixed-step integrator (the tableaus of
+:mod:`modelgen.codegen.integrators`) per communication step, the inputs held; for a closed loop
+one sample of the loop driver's sampled-data method (``<loop>_sample``): u from the output law,
+the controller's blocks over the step by the integrator's tableau, the plant and reference by
+RK4 with u held.
 """
 
 from __future__ import annotations
@@ -43,31 +50,26 @@ import tempfile
 import uuid
 import warnings
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
+
 from modelgen.codegen import outdir
-from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.compile import compile_shared, find_compiler
 from modelgen.codegen.controllers import (
     ControllerRecipe,
     build_targets,
-    controller_functions,
-    controller_structure,
     designed_controller,
     recipe_scenario,
-    reference_functions,
 )
-from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, tableau
+from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS, tableau
+from modelgen.codegen.loop import closed_loop_functions
+from modelgen.codegen.loop.module import loop_module_name, output_offsets, render_loop
 from modelgen.codegen.manifest import stale_files
 from modelgen.codegen.outdir import BuildResult, write_tree
-from modelgen.codegen.render import (
-    integrator_context,
-    render_controller_module,
-    render_functions,
-    render_model,
-)
+from modelgen.codegen.render import integrator_context, render_model
 from modelgen.codegen.templating import Code, render, templates_hash
 from modelgen.errors import ModelgenError
 from modelgen.resources import repository_root
@@ -78,10 +80,10 @@ __all__ = [
     "FmuOptions",
     "FmuVariable",
     "FmuSource",
-    "SampledLoop",
+    "ModelCalls",
+    "LoopCalls",
     "FmuWarning",
     "MissingParameterValues",
-    "UnsupportedLoop",
     "fmi2_headers_dir",
     "fmi_name",
     "default_fmu_dir",
@@ -108,10 +110,6 @@ _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 class MissingParameterValues(ModelgenError):
     """A model without values for all of its parameters: no FMU (a parameter needs a start)."""
-
-
-class UnsupportedLoop(ModelgenError):
-    """A closed loop the FMU backend cannot express yet (a reference given as functions of t)."""
 
 
 class FmuWarning(UserWarning):
@@ -177,11 +175,44 @@ class FmuVariable:
     derivative: int = 0
 
 
+@dataclass(frozen=True)
+class ModelCalls:
+    """What the wrapper of a model FMU calls: ``<name>_rhs`` and ``<name>_output`` of the
+    generated model on the states, the inputs u (``n_inputs``) and d (``n_disturbances``) and,
+    for a model with parameters, its prepared parameters (``<name>_prepare``)."""
+
+    name: str
+    n_inputs: int
+    n_disturbances: int
+    has_parameters: bool
+
+
+@dataclass(frozen=True)
+class LoopCalls:
+    """What the wrapper of a closed-loop FMU calls: the loop module ``module``
+    (:func:`~modelgen.codegen.loop.module.render_loop`): ``<module>_loop_rhs`` and
+    ``<module>_loop_outputs`` for Model Exchange, the driver's ``<module>_sample`` for
+    Co-Simulation (the plant by ``substeps`` RK4 steps per communication step).
+
+    ``p_sources`` gives, per entry of the loop parameter vector p, the FMU variable it is read
+    from: ``("parameters", i)`` or ``("inputs", i)``, the i-th of that group.
+    ``output_offsets`` is where each of ``<module>_loop_outputs``'s outputs starts in one row
+    of ``n_row`` values, ``output_rows`` the entry of that row each FMU output shows."""
+
+    module: str
+    p_sources: tuple[tuple[str, int], ...]
+    output_offsets: tuple[int, ...]
+    n_row: int
+    output_rows: tuple[int, ...]
+    substeps: int = 1
+
+
 @dataclass
 class FmuSource:
     """Everything an FMU is rendered from: variables by group (in value-reference order:
-    states, derivatives, inputs, outputs, parameters), the generated modules' sources, the C
-    statements of the derivatives and outputs, the default experiment and the renamings."""
+    states, derivatives, inputs, outputs, parameters), the generated modules' sources, what the
+    wrapper calls (``model`` for a model FMU, ``loop`` for a closed loop), the default
+    experiment and the renamings."""
 
     identifier: str
     origin: str
@@ -191,26 +222,11 @@ class FmuSource:
     outputs: list[FmuVariable]
     parameters: list[FmuVariable]
     modules: dict[str, str]
-    derivatives_body: list[str]
-    outputs_body: list[str]
     stop_time: float
     step_size: float
     renamed: dict[str, str] = field(default_factory=dict)
-    sampled: SampledLoop | None = None
-
-
-@dataclass(frozen=True)
-class SampledLoop:
-    """The Co-Simulation step of a closed loop: ``sample_body`` computes the held control
-    ``u_`` (and advances the controller's state with its generated ``*_step``), the tableau
-    then integrates the first ``plant_states`` entries of z with ``plant_body``, and
-    ``after_body`` writes the controller's new state back into z."""
-
-    plant_states: int
-    n_controls: int
-    sample_body: list[str]
-    plant_body: list[str]
-    after_body: list[str]
+    model: ModelCalls | None = None
+    loop: LoopCalls | None = None
 
 
 class _Names:
@@ -232,23 +248,9 @@ class _Names:
 
 
 def _module_c(files: dict[str, str]) -> dict[str, str]:
-    """The C header and source among a module's rendered files, by file name."""
+    """The C headers and sources among a module's rendered files, by file name."""
     return {Path(rel).name: text for rel, text in files.items() if rel.endswith((".h", ".c"))
             and Path(rel).name != "main.c"}  # fmt: skip
-
-
-def _call(function: str, args: Sequence[str]) -> str:
-    return f"status |= {function}({', '.join(args)});"
-
-
-def _prepared_plant(model, parameters: str) -> tuple[list[str], str | None]:
-    """The statements that prepare the model's parameters from ``parameters`` (a C pointer
-    expression) and the argument its functions then take (None for a model without any).
-    Prepared on every evaluation: the FMU's parameters are tunable between calls."""
-    if not model.parameters:
-        return [], None
-    return [f"{model.name}_params_t prm_;",
-            _call(f"{model.name}_prepare", [parameters, "&prm_"])], "&prm_"
 
 
 def _param_values(model) -> dict[str, float]:
@@ -292,14 +294,10 @@ def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
         for s in model.parameters
     ]
     files = _module_c(render_model(model, templates=templates).files)
-    m, k = model.n_inputs, model.n_disturbances
-    prep, prm = _prepared_plant(model, "v + MG_PAR")
-    where = {"x": "z", "u": "v + MG_IN", "d": f"v + MG_IN + {m}", "p": prm}
-    args = [where[a] for a, size in (("x", 1), ("u", m), ("d", k), ("p", len(params))) if size]
+    calls = ModelCalls(name, model.n_inputs, model.n_disturbances, bool(model.parameters))
     return FmuSource(
         name, f"model {name}", model.description or f"model {name}", states, inputs, outputs,
-        params, files, [*prep, _call(f"{name}_rhs", [*args, "dz"])],
-        [*prep, _call(f"{name}_output", [*args, "v + MG_OUT"])], 1.0, 1e-3, names.renamed,
+        params, files, 1.0, 1e-3, names.renamed, model=calls,
     )  # fmt: skip
 
 
@@ -312,152 +310,132 @@ def _design(recipe: ControllerRecipe):
     return ctrl
 
 
-def loop_fmu_source(recipe: ControllerRecipe, integrator: str = DEFAULT_INTEGRATOR,
-                    templates: Path | None = None) -> FmuSource:  # fmt: skip
-    """The FMU of a controller in closed loop with its plant and the scenario's reference
-    ODE: z = [plant x, reference xr, controller blocks]; inputs d; outputs y and u."""
-    from modelgen.controllers.base import (
-        CONTROL_FUNCTION,
-        Role,
-        derivative_function,
-        initial_value_field,
-    )
+def _stored_values(what: str, args, values: dict, sizes: dict[str, int]) -> dict:
+    """``{name: [(stored symbol, value), ...]}`` of the controller's state blocks or run-time
+    parameters (``args``: (name, ArgSpec) pairs, ``values`` by name, in storage order),
+    checked against the entries the loop gives each (``sizes``)."""
+    out = {}
+    for name, arg in args:
+        vals = np.asarray(values[name], dtype=float).reshape(-1)
+        stored = list(arg.stored())
+        if len(stored) != sizes[name] or len(vals) < len(stored):
+            raise ModelgenError(f"{what} {name!r}: {len(stored)} entries, the loop holds "
+                                f"{sizes[name]} and the design gives {len(vals)}")  # fmt: skip
+        out[name] = list(zip(stored, (float(v) for v in vals[: len(stored)]), strict=True))
+    return out
 
-    sc = recipe_scenario(recipe)
-    if sc.reference_t is not None:
-        raise UnsupportedLoop(f"controller {recipe.module!r}: a closed-loop FMU needs a reference "
-                            "ODE ([reference_model]); this scenario's reference is a function "
-                            "of t")  # fmt: skip
-    ctrl = _design(recipe)
+
+def _loop_states(sc, case, ctrl, layout, names: _Names, units) -> list[FmuVariable]:
+    """The continuous states in the loop's z order: ``plant.*`` (the case's x0, else the
+    scenario's), ``reference.*`` (a reference ODE's, from xr0), ``controller.*`` (each state
+    block's stored entries, from the design's initial value)."""
     model = sc.model()
-    plant_values = {s.name: float(sc.parameter_values[s.name]) for s in model.parameters}
-    ident = f"{recipe.module}_loop"
-    ref = f"{ident}_ref"
-    n, m, k = model.n_states, model.n_inputs, model.n_disturbances
-    units = model.unit_map
-    names = _Names()
+    x0 = sc.x0 if case.x0 is None else case.x0
     states = [FmuVariable(names(s.name, "plant."), "local", "continuous",
                           f"plant state {s.name}", float(v), units.get(s.name, ""), "exact")
-              for s, v in zip(model.states, sc.x0, strict=True)]  # fmt: skip
-    states += [FmuVariable(names(s.name, "reference."), "local", "continuous",
-                           f"reference state {s.name}", float(v), "", "exact")
-               for s, v in zip(sc.reference_states, sc.xr0, strict=True)]  # fmt: skip
-    init = ctrl.initial_state()
-    offsets, off = {}, 2 * n
-    for b in ctrl.state_blocks:
-        offsets[b.name] = off
+              for s, v in zip(model.states, x0, strict=True)]  # fmt: skip
+    if layout.n_reference:
+        states += [FmuVariable(names(s.name, "reference."), "local", "continuous",
+                               f"reference state {s.name}", float(v), "", "exact")
+                   for s, v in zip(sc.reference_states, sc.xr0, strict=True)]  # fmt: skip
+    blocks = [(b.name, b.arg) for b in ctrl.state_blocks]
+    sizes = {b.name: b.size for b in layout.blocks}
+    init = _stored_values("state block", blocks, ctrl.initial_state(), sizes)
+    for b in layout.blocks:
         states += [FmuVariable(names(s.name, "controller."), "local", "continuous",
-                               f"controller state {b.name}: {s.name}", float(v), "", "exact")
-                   for s, v in zip(b.arg.stored(), init[b.name], strict=True)]  # fmt: skip
-        off += b.size
-    inputs = [FmuVariable(names(s.name, "plant."), "input", "continuous",
-                          f"plant disturbance {s.name}", 0.0, units.get(s.name, ""))
-              for s in model.disturbances]  # fmt: skip
-    outputs = [FmuVariable(names(o, "plant."), "output", "continuous", f"plant output {o}")
-               for o in model.outputs]  # fmt: skip
+                               f"controller state {b.name}: {s.name}", v, "", "exact")
+                   for s, v in init[b.name]]  # fmt: skip
+    return states
+
+
+def _loop_outputs(sc, loop, names: _Names, units) -> tuple[list[FmuVariable], tuple[int, ...]]:
+    """``plant.<y>``, ``control.<u>`` and, for a reference given as functions of t,
+    ``reference.<state>`` (a reference ODE's values are its states); with the entry of the
+    loop outputs' row each one shows."""
+    model = sc.model()
+    offsets = output_offsets(loop)
+    outputs, rows = [], []
+    if "y" in offsets:
+        outputs += [FmuVariable(names(o, "plant."), "output", "continuous", f"plant output {o}")
+                    for o in model.outputs]  # fmt: skip
+        rows += range(offsets["y"][0], offsets["y"][0] + offsets["y"][1])
     outputs += [FmuVariable(names(s.name, "control."), "output", "continuous",
                             f"control input {s.name}", None, units.get(s.name, ""))
                 for s in model.inputs]  # fmt: skip
+    rows += range(offsets["u"][0], offsets["u"][0] + offsets["u"][1])
+    if not loop.layout.n_reference:
+        outputs += [FmuVariable(names(s.name, "reference."), "output", "continuous",
+                                f"reference {s.name} (a function of t)")
+                    for s in sc.reference_states]  # fmt: skip
+        rows += range(offsets["xr"][0], offsets["xr"][0] + offsets["xr"][1])
+    return outputs, tuple(rows)
+
+
+def _loop_parameters(sc, ctrl, layout, names: _Names, units) -> list[FmuVariable]:
+    """The FMU parameters in the loop's p order: ``plant.*`` (the scenario's values),
+    ``controller.*`` (the tunable design constants, the design's values) and
+    ``disturbance.amplitude``/``.phase`` (the disturbance knobs: 1 and 0 are the scenario's
+    d(t))."""
+    model = sc.model()
     params = [FmuVariable(names(s.name, "plant."), "parameter", "tunable",
-                          f"plant parameter {s.name}", plant_values[s.name],
+                          f"plant parameter {s.name}", float(sc.parameter_values[s.name]),
                           units.get(s.name, "")) for s in model.parameters]  # fmt: skip
-    design = ctrl.parameter_values()
-    where: dict[str, str] = {}
-    poff = len(params)
-    for a in ctrl.parameters:
-        where[a.name] = f"v + MG_PAR + {poff}"
-        params += [
-            FmuVariable(
-                names(s.name, "controller."),
-                "parameter",
-                "tunable",
-                f"controller constant {a.name}: {s.name}",
-                float(v),
-            )
-            for s, v in zip(a.stored(), design[a.name].reshape(-1), strict=True)
-        ]
-        poff += a.size
+    sizes = {name: size for name, _, size in layout.parameters}
+    args = [(a.name, a) for a in ctrl.parameters]
+    design = _stored_values("controller parameter", args, ctrl.parameter_values(), sizes)
+    for name, _, _ in layout.parameters:
+        params += [FmuVariable(names(s.name, "controller."), "parameter", "tunable",
+                               f"controller constant {name}: {s.name}", v)
+                   for s, v in design[name]]  # fmt: skip
+    if layout.knobs is not None:
+        params += [FmuVariable(names(k, "disturbance."), "parameter", "tunable", what, start)
+                   for k, what, start in _KNOBS]  # fmt: skip
+    return params
 
-    prep, prm = _prepared_plant(model, "v + MG_PAR")
-    plant_args = ["z", "u_"] if m else ["z"]
-    plant_args += [a for a in (("v + MG_IN" if k else None), prm) if a]
-    roles = {s.role for s in ctrl.signals}
-    pre = [*prep, f"fmi2Real xrdot_[{n}];",
-           _call(f"{ref}_reference_rhs", ["z + " + str(n), "xrdot_"])]  # fmt: skip
-    by_role = {Role.PLANT_STATE: "z", Role.REFERENCE: f"z + {n}", Role.REFERENCE_DOT: "xrdot_",
-               Role.REFERENCE_DDOT: "xrddot_", Role.PLANT_OUTPUT: "yp_"}  # fmt: skip
-    if Role.REFERENCE_DDOT in roles:
-        pre += [f"fmi2Real xrddot_[{n}];",
-                _call(f"{ref}_reference_ddot", [f"z + {n}", "xrddot_"])]  # fmt: skip
-    if Role.PLANT_OUTPUT in roles:  # h(x) does not depend on u: evaluated with u = 0
-        pre += [
-            f"fmi2Real yp_[{model.n_outputs}];",
-            f"fmi2Real u0_[{m}] = {{0.0}};",
-            _call(f"{model.name}_output", ["z", "u0_", *plant_args[2 if m else 1 :], "yp_"]),
-        ]
-    where.update({s.arg.name: by_role[s.role] for s in ctrl.signals})
-    where.update({b: f"z + {o}" for b, o in offsets.items()})
-    functions = {f.name: f for f in controller_functions(recipe)}
 
-    def ctrl_call(fname: str, out: str) -> str:
-        return _call(f"{recipe.module}_{fname}",
-                     [where[a.name] for a in functions[fname].inputs] + [out])  # fmt: skip
+#: The disturbance knobs as FMU parameters (the loop's ``d_amplitude``, ``d_phase``).
+_KNOBS = (("amplitude", "disturbance amplitude: d = amplitude d_scenario(t + phase) + plant "
+           "disturbance inputs", 1.0),
+          ("phase", "disturbance phase shift in s (see disturbance.amplitude)", 0.0))  # fmt: skip
 
-    deriv = [*pre, f"fmi2Real u_[{m}];", ctrl_call(CONTROL_FUNCTION, "u_"),
-             _call(f"{model.name}_rhs", [*plant_args, "dz"]),
-             f"memcpy(dz + {n}, xrdot_, sizeof xrdot_);"]  # fmt: skip
-    deriv += [
-        ctrl_call(derivative_function(b.name), f"dz + {offsets[b.name]}") for b in ctrl.state_blocks
-    ]
-    u_out = f"v + MG_OUT + {model.n_outputs}"
-    out_args = ["z", u_out] + plant_args[2 if m else 1 :]
-    outs = [*pre, ctrl_call(CONTROL_FUNCTION, u_out),
-            _call(f"{model.name}_output", [*out_args, "v + MG_OUT"])]  # fmt: skip
 
-    if ctrl.state_blocks:  # the generated *_step advances the controller's state
-        mod = recipe.module
-        sample = [*pre, f"{mod}_state_t state_;", f"{mod}_params_t params_;"]
-        for b in ctrl.state_blocks:
-            o, init_field = offsets[b.name], initial_value_field(b.name)
-            sample += [f"memcpy(state_.{b.name}, z + {o}, sizeof state_.{b.name});",
-                       f"memcpy(params_.{init_field}, z + {o}, sizeof params_.{init_field});"]
-        sample += [f"memcpy(params_.{a.name}, {where[a.name]}, sizeof params_.{a.name});"
-                   for a in ctrl.parameters]
-        sample.append(_call(f"{mod}_step", ["&state_", "&params_",
-                                            *[where[s.arg.name] for s in ctrl.signals], "dt",
-                                            "u_"]))
-        after = [f"memcpy(z + {offsets[b.name]}, state_.{b.name}, sizeof state_.{b.name});"
-                 for b in ctrl.state_blocks]
-    else:
-        sample, after = [*pre, ctrl_call(CONTROL_FUNCTION, "u_")], []
-    plant_body = [*pre[:len(prep) + 2], _call(f"{model.name}_rhs", [*plant_args, "dz"]),
-                  f"memcpy(dz + {n}, xrdot_, sizeof xrdot_);"]
-    sampled = SampledLoop(2 * n, m, sample, plant_body, after)
-
-    ctrl_files = render_controller_module(recipe.module, controller_structure(recipe),
-                                          controller_functions(recipe), recipe.origin,
-                                          CConfig(integrator=integrator),
-                                          templates).files  # fmt: skip
-    modules = {
-        **_module_c(render_model(model, templates=templates).files),
-        **_module_c(ctrl_files),
-        **render_c_only(
-            ref, reference_functions(sc), f"the reference model of {sc.name}", templates
-        ),
-    }
+def loop_fmu_source(recipe: ControllerRecipe, templates: Path | None = None) -> FmuSource:
+    """The FMU of a controller in closed loop with its plant, the scenario's reference and
+    disturbance: the generated loop module (:func:`~modelgen.codegen.loop.
+    closed_loop_functions`, with the model's disturbances as inputs added to d(t)) and its
+    driver. States are the loop's z, parameters its p (inputs: the disturbance entries of p),
+    outputs y, u (and a reference of t) from ``loop_outputs``."""
+    sc = recipe_scenario(recipe)
+    ctrl = _design(recipe)
+    loop = closed_loop_functions(sc, ctrl, disturbance_inputs=True)
+    L = loop.layout
+    model = sc.model()
+    ident = loop_module_name(recipe.module)
+    units = model.unit_map
+    names = _Names()
+    states = _loop_states(sc, sc.case(recipe.case), ctrl, L, names, units)
+    inputs = [FmuVariable(names(s.name, "plant."), "input", "continuous",
+                          f"plant disturbance {s.name} (added to the scenario's d(t))", 0.0,
+                          units.get(s.name, "")) for s in model.disturbances]  # fmt: skip
+    outputs, rows = _loop_outputs(sc, loop, names, units)
+    params = _loop_parameters(sc, ctrl, L, names, units)
+    n_params = L.n_p - len(inputs)
+    if len(params) != n_params or len(states) != L.n_z:
+        raise ModelgenError(f"{ident}: the FMU's variables do not cover the loop's z and p")
+    sources = tuple(("parameters", k) for k in range(n_params))
+    sources += tuple(("inputs", k) for k in range(len(inputs)))
+    offsets = output_offsets(loop)
+    calls = LoopCalls(ident, sources, tuple(o for o, _ in offsets.values()),
+                      sum(size for _, size in offsets.values()), rows)  # fmt: skip
+    origin = f"the closed loop of {recipe.origin}"
+    files = render_loop(loop, ident, origin, templates=templates).files
     sim = sc.section("simulation")
     return FmuSource(
         ident, recipe.origin + ", in closed loop with " + f"model {model.name}",
         f"{recipe.module} in closed loop with {model.name} and the reference of {sc.name}",
-        states, inputs, outputs, params, modules, deriv, outs, sc.horizon,
-        float(sim.get("rk4_dt", 1e-3)), names.renamed, sampled,
+        states, inputs, outputs, params, _module_c(files), sc.horizon,
+        float(sim.get("rk4_dt", 1e-3)), names.renamed, loop=calls,
     )  # fmt: skip
-
-
-def render_c_only(name: str, functions, origin: str, templates: Path | None) -> dict[str, str]:
-    """The C header and source of a module of any SymbolicFunctions."""
-    files = render_functions(name, functions, origin, templates=templates)
-    return {k: v for k, v in files.items() if k.endswith((".h", ".c"))}
 
 
 def _variables(src: FmuSource) -> list[FmuVariable]:
@@ -468,44 +446,60 @@ def _variables(src: FmuSource) -> list[FmuVariable]:
 
 
 def _guid(src: FmuSource, variables: list[FmuVariable], integrator: str, tmpl_hash: str) -> str:
-    """A hash of the inputs as a GUID: sources, variables, integrator and templates."""
+    """A hash of the inputs as a GUID: sources, variables, calls, integrator and templates."""
     data = json.dumps({
         "identifier": src.identifier,
         "modules": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in src.modules.items()},
         "variables": [vars(v) for v in variables],
-        "derivatives": src.derivatives_body, "outputs": src.outputs_body,
-        "sampled": None if src.sampled is None else vars(src.sampled),
+        "model": None if src.model is None else vars(src.model),
+        "loop": None if src.loop is None else vars(src.loop),
         "integrator": integrator, "templates": tmpl_hash,
     }, sort_keys=True)  # fmt: skip
     return "{" + str(uuid.UUID(bytes=hashlib.sha256(data.encode()).digest()[:16])) + "}"
 
 
-def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
-               templates: Path | None = None) -> dict[str, str]:  # fmt: skip
-    """The text files of an FMU, ``{path in the archive: text}``: modelDescription.xml and
-    ``sources/*``."""
-    method = tableau(integrator)
-    variables = _variables(src)
-    tmpl_hash = templates_hash(templates)  # every folder: an FMU renders c/, numpy/ and fmu/
-    guid = _guid(src, variables, method.name, tmpl_hash)
+def _layout(src: FmuSource) -> dict[str, int]:
+    """Where each group of variables starts in the value references (and the wrapper's v[])."""
     n = len(src.states)
-    layout = {"z": 0, "dz": n, "inputs": 2 * n, "outputs": 2 * n + len(src.inputs),
-              "parameters": 2 * n + len(src.inputs) + len(src.outputs)}  # fmt: skip
+    return {"z": 0, "dz": n, "inputs": 2 * n, "outputs": 2 * n + len(src.inputs),
+            "parameters": 2 * n + len(src.inputs) + len(src.outputs)}  # fmt: skip
+
+
+def _calls_context(src: FmuSource, method, layout: dict[str, int]) -> dict:
+    """What the wrapper template calls, as data: ``model`` or ``loop`` (the other None), the
+    value reference from which a change needs the parameters prepared anew, the tableau."""
+    if src.model is not None:
+        m = src.model
+        model = {"name": m.name, "n_u": m.n_inputs, "n_d": m.n_disturbances,
+                 "has_p": m.has_parameters}  # fmt: skip
+        return {"model": model, "closed": None, "prepare_from": layout["parameters"],
+                **integrator_context(method)}  # fmt: skip
+    c = src.loop
+    loop = {
+        "module": c.module, "MOD": Code(c.module.upper()), "n_p": len(c.p_sources),
+        "p_refs": [layout[group] + k for group, k in c.p_sources], "n_row": c.n_row,
+        "output_offsets": list(c.output_offsets), "output_rows": list(c.output_rows),
+        "tableau": list(INTEGRATORS).index(method.name), "substeps": c.substeps,
+    }  # fmt: skip
+    return {"model": None, "closed": loop, "prepare_from": layout["inputs"],
+            **integrator_context(method)}  # fmt: skip
+
+
+def _xml(src: FmuSource, variables, ids: dict, templates: Path | None) -> str:
+    """modelDescription.xml (``ids``: identifier, origin, guid, input hash)."""
+    n = len(src.states)
     index = {id(v): i + 1 for i, v in enumerate(variables)}
     wrapper = f"{src.identifier}_fmi2.c"
-    sources = sorted([k for k in src.modules if k.endswith(".c")] + [wrapper])
     description = src.description
     if src.renamed:
         description += "; renamed (fmi_name rule): " + ", ".join(
             f"{a} -> {b}" for a, b in sorted(src.renamed.items())
         )
-    input_hash = hashlib.sha256(guid.encode()).hexdigest()
-    units = sorted({v.unit for v in variables if v.unit})
-    xml = render(XML_TEMPLATE, {
-        "identifier": src.identifier, "origin": src.origin, "template": XML_TEMPLATE,
-        "input_hash": input_hash, "guid": guid, "description": description,
-        "sources": sources, "units": units, "stop_time": repr(float(src.stop_time)),
-        "step_size": repr(float(src.step_size)),
+    return render(XML_TEMPLATE, {
+        **ids, "template": XML_TEMPLATE, "description": description,
+        "sources": sorted([k for k in src.modules if k.endswith(".c")] + [wrapper]),
+        "units": sorted({v.unit for v in variables if v.unit}),
+        "stop_time": repr(float(src.stop_time)), "step_size": repr(float(src.step_size)),
         "variables": [{"name": v.name, "vr": i, "description": v.description,
                        "causality": v.causality, "variability": v.variability,
                        "initial": v.initial, "start": None if v.start is None else repr(v.start),
@@ -516,24 +510,32 @@ def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
         "initial_unknowns": sorted([index[id(v)] for v in src.outputs]
                                    + [n + i + 1 for i in range(n)]),
     }, templates)  # fmt: skip
+
+
+def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
+               templates: Path | None = None) -> dict[str, str]:  # fmt: skip
+    """The text files of an FMU, ``{path in the archive: text}``: modelDescription.xml and
+    ``sources/*``. ``integrator`` is the Co-Simulation tableau: a model's whole step, a closed
+    loop's controller blocks (its plant takes RK4 steps, as the loop driver's sampled method)."""
+    method = tableau(integrator)
+    variables = _variables(src)
+    tmpl_hash = templates_hash(templates)  # every folder: an FMU renders c/, numpy/ and fmu/
+    guid = _guid(src, variables, method.name, tmpl_hash)
+    ids = {"identifier": src.identifier, "origin": src.origin, "guid": guid,
+           "input_hash": hashlib.sha256(guid.encode()).hexdigest()}  # fmt: skip
+    layout = _layout(src)
     c_text = render(C_TEMPLATE, {
-        "identifier": src.identifier, "origin": src.origin, "template": C_TEMPLATE,
-        "input_hash": input_hash, "guid": guid,
+        **ids, "template": C_TEMPLATE,
         "includes": sorted(k for k in src.modules if k.endswith(".h")),
-        "n_states": n, "n_inputs": len(src.inputs), "n_outputs": len(src.outputs),
-        "n_parameters": len(src.parameters), "n_variables": len(variables), "layout": layout,
+        "n_states": len(src.states), "n_inputs": len(src.inputs),
+        "n_outputs": len(src.outputs), "n_parameters": len(src.parameters),
+        "n_variables": len(variables), "layout": layout,
         "start_table": [{"value": Code(repr(float(v.start)) if v.start is not None else "0.0"),
                          "name": v.name} for v in variables],
-        "derivatives_body": [Code(s) for s in src.derivatives_body],
-        "outputs_body": [Code(s) for s in src.outputs_body],
-        "sampled": None if src.sampled is None else {
-            "plant_states": src.sampled.plant_states, "n_controls": src.sampled.n_controls,
-            **{k: [Code(s) for s in getattr(src.sampled, k)]
-               for k in ("sample_body", "plant_body", "after_body")},
-        },
-        **integrator_context(method),
+        **_calls_context(src, method, layout),
     }, templates)  # fmt: skip
-    files = {"modelDescription.xml": xml, f"sources/{wrapper}": c_text}
+    files = {"modelDescription.xml": _xml(src, variables, ids, templates),
+             f"sources/{src.identifier}_fmi2.c": c_text}  # fmt: skip
     files.update({f"sources/{k}": v for k, v in src.modules.items()})
     return dict(sorted(files.items()))
 
@@ -601,8 +603,8 @@ def _sources(options: FmuOptions) -> list[tuple[str, Callable[[], FmuSource]]]:
         if module not in targets:
             raise ModelgenError(f"unknown controller {module!r}; known controllers: "
                                 + ", ".join(targets))  # fmt: skip
-        out.append((f"{module}_loop", lambda r=targets[module]: loop_fmu_source(
-            r, options.integrator, options.templates)))  # fmt: skip
+        out.append((loop_module_name(module),
+                    lambda r=targets[module]: loop_fmu_source(r, options.templates)))  # fmt: skip
     return out
 
 
@@ -629,8 +631,8 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
             progress(label, "generating")
         try:
             src = make()
-        except (MissingParameterValues, UnsupportedLoop) as err:
-            if explicit or (isinstance(err, UnsupportedLoop) and options.controllers):
+        except MissingParameterValues as err:
+            if explicit:
                 raise
             say(f"{label}: no FMU: {err}")
             continue

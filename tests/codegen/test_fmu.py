@@ -1,12 +1,15 @@
-"""FMI 2.0 export (issue 17): FMPy validates every FMU and simulates it as Model Exchange (CVode)
-and as Co-Simulation; the results match modelgen's numpy reference, and the thesis-3.5 RDE
-closed loop run as an FMU gives `modelgen verify`'s metrics.
+"""FMI 2.0 export (issue 17; issue 27: the closed loops around the generated loop module): FMPy
+validates every FMU and simulates it as Model Exchange (CVode) and as Co-Simulation. A model FMU
+matches modelgen's numpy reference; a closed-loop FMU matches the verifier's symbolic loop
+(CasADi) pointwise and along trajectories, its Co-Simulation is the loop driver's sampled-data
+method, and the thesis-3.5 RDE loop run as an FMU gives `modelgen verify`'s metrics.
 
 FMPy is a test dependency (the ``test`` extra): a missing FMPy fails here, it is not skipped.
 """
 
 from __future__ import annotations
 
+import functools
 import json
 import zipfile
 from pathlib import Path
@@ -18,24 +21,17 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from modelgen.codegen.backends.numpy import load_numpy_module
-from modelgen.codegen.controllers import build_targets, controller_structure, reference_functions
+from modelgen.codegen.controllers import build_targets
 from modelgen.codegen.fmu import FmuOptions, fmi_name, plan_fmus, run_fmu_build
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, reference_step, tableau
-from modelgen.controllers.base import (
-    CONTROL_FUNCTION,
-    Role,
-    derivative_function,
-    initial_value_field,
-)
+from modelgen.controllers.scenario import load_scenario
 from modelgen.model.catalog import get_model, model_names
 from modelgen.resources import repository_root
+from modelgen.verify import closed_loop as cl
 
 GENERATED = repository_root() / "generated"
 MODELS = [m for m in model_names() if m != "fossen_6dof"]  # no parameter values: no FMU
-# the closed loops the FMU backend expresses: a reference ODE (appendix D's functions of t are
-# refused, see test_a_loop_with_a_reference_of_t_is_refused_in_one_line)
-LOOPS = sorted(m for m, r in build_targets().items()
-               if m.startswith(("thesis_3_5", "thesis_4_5")))
+LOOPS = sorted(build_targets())  # every closed loop of the build, references of t included
 DT = 0.01  # the Co-Simulation communication step of the comparisons
 
 
@@ -83,8 +79,10 @@ def test_the_fmpy_command_line_validates_them_all(fmus):
 
 
 def test_a_rebuild_is_byte_identical(fmus):
-    tree = plan_fmus(FmuOptions(out_dir=fmus[0], models=("auv_lateral_2dof",), controllers=()))
-    assert tree["auv_lateral_2dof.fmu"] == (fmus[0] / "auv_lateral_2dof.fmu").read_bytes()
+    tree = plan_fmus(FmuOptions(out_dir=fmus[0], models=("auv_lateral_2dof",),
+                                controllers=("thesis_3_5_rde_stable",)))  # fmt: skip
+    for name in ("auv_lateral_2dof.fmu", "thesis_3_5_rde_stable_loop.fmu"):
+        assert tree[name] == (fmus[0] / name).read_bytes(), name
 
 
 def test_parameters_carry_units_and_the_parameter_set_values(fmus):
@@ -145,145 +143,314 @@ def test_co_simulation_is_the_integrator_step_to_1e_9(fmus, name):
     assert np.max(np.abs(_outputs(res, model.outputs) - np.array(ys))) < 1e-9
 
 
-# -- closed loops: the same comparisons, with the generated controller and plant ------------
-def _loop_rhs(module: str, md):
-    """The closed loop f(z) from the generated numpy plant and controller, the reference from
-    its symbolic definition; parameters and z0 are the FMU's start values."""
-    from modelgen.verify.closed_loop import ReferenceBackend
-
+# -- closed loops: the generated loop module against the symbolic loop and the loop driver ------
+@functools.cache
+def _verifier_case(module: str):
+    """The verifier's own setup and case of a build target (its design and wiring, not the
+    FMU's): ``build_setup`` and the case's loop and parameters."""
     recipe = build_targets()[module]
-    ctrl = controller_structure(recipe)
-    from modelgen.controllers.scenario import load_scenario
+    setup = cl.build_setup(load_scenario(recipe.scenario), only=[recipe.case])
+    return setup, setup.cases[0]
 
-    sc = load_scenario(recipe.scenario)
+
+def _loop_starts(md, layout) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """z0 and the loop parameter vector p from the FMU's start values (its states; its
+    parameters, then its disturbance inputs, the loop's p order), and the value references."""
+    by_vr = sorted(md.modelVariables, key=lambda v: v.valueReference)
+    states = [v for v in by_vr if v.causality == "local" and not v.name.startswith("der(")]
+    p = [float(v.start) for c in ("parameter", "input") for v in by_vr if v.causality == c]
+    assert len(states) == layout.n_z and len(p) == layout.n_p
+    refs = {v.name: v.valueReference for v in by_vr}
+    return np.array([float(v.start) for v in states]), np.array(p), refs
+
+
+def _with_inputs(layout, model):
+    """The verifier's loop layout with the FMU's disturbance inputs counted in p."""
+    from dataclasses import replace
+
+    return replace(layout, p_names=(*layout.p_names, *(s.name for s in model.disturbances)))
+
+
+def _loop_columns(module: str, md) -> list[tuple[str, str, int]]:
+    """Each FMU output as ``(name, loop output, entry)``: ``plant.<y>``, ``control.<u>``
+    and, for a reference of t, ``reference.<state>``."""
+    sc = load_scenario(build_targets()[module].scenario)
     model = sc.model()
-    n = model.n_states
-    plant = load_numpy_module(GENERATED / model.name / f"{model.name}.py")
-    cmod = load_numpy_module(GENERATED / "controllers" / module / f"{module}.py")
-    ref = ReferenceBackend(reference_functions(sc))
-    starts = _values(md, "parameter")
-    params, off = {}, 0
-    for a in ctrl.parameters:
-        params[a.name] = np.array([starts[f"controller.{s.name}"] for s in a.stored()])
-    blocks, off = [], 2 * n
-    for b in ctrl.state_blocks:
-        blocks.append((b.name, off, b.size))
-        off += b.size
-    fns = {f.name: f for f in ctrl.functions()}
-    d0 = np.zeros(model.n_disturbances)
-
-    def signals(z: np.ndarray) -> dict[Role, np.ndarray]:
-        xr = z[n : 2 * n]
-        out = {Role.PLANT_STATE: z[:n], Role.REFERENCE: xr,
-               Role.REFERENCE_DOT: ref("reference_rhs", xr)}  # fmt: skip
-        if model.outputs:  # y = h(x), independent of u
-            u0 = np.zeros(model.n_inputs)
-            out[Role.PLANT_OUTPUT] = np.asarray(plant.output(z[:n], u0, d0)).reshape(-1)
-        return out
-
-    def call(name: str, z: np.ndarray) -> np.ndarray:
-        by_role = signals(z)
-        values = {s.arg.name: by_role[s.role] for s in ctrl.signals} | params
-        values |= {b: z[o : o + size] for b, o, size in blocks}
-        args = [values[a.name] for a in fns[name].inputs]
-        return np.asarray(getattr(cmod, name)(*args)).reshape(-1)
-
-    def f(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The continuous closed loop's derivative, and u."""
-        u = call(CONTROL_FUNCTION, z)
-        parts = [plant.rhs(z[:n], u, d0), signals(z)[Role.REFERENCE_DOT]]
-        parts += [call(derivative_function(b), z) for b, _, _ in blocks]
-        return np.concatenate(parts), u
-
-    def sample(z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One controller sample with the generated numpy ``step`` (or the output law): the
-        held u and the controller's next state."""
-        if not blocks:
-            return call(CONTROL_FUNCTION, z), z[2 * n :]
-        state = {b: z[o : o + size].copy() for b, o, size in blocks}
-        prm = params | {initial_value_field(b): z[o : o + size] for b, o, size in blocks}
-        by_role = signals(z)
-        u = cmod.step(state, prm, *[by_role[s.role] for s in ctrl.signals], DT)
-        return np.asarray(u).reshape(-1), np.concatenate([state[b] for b, _, _ in blocks])
-
-    def plant_rhs(zp: np.ndarray, u: np.ndarray) -> np.ndarray:
-        return np.concatenate([plant.rhs(zp[:n], u, d0), ref("reference_rhs", zp[n:])])
-
-    def measured(z: np.ndarray) -> np.ndarray:
-        return np.asarray(plant.output(z[:n], np.zeros(model.n_inputs), d0)).reshape(-1)
-
-    f.sample, f.plant_rhs, f.measured = sample, plant_rhs, measured
-    states = [v for v in md.modelVariables if v.causality == "local" and v.start is not None]
-    z0 = np.array([float(v.start) for v in states])
-    y = [f"plant.{o}" for o in model.outputs] + [f"control.{s.name}" for s in model.inputs]
-    return f, z0, n, y
+    cols = [(f"plant.{o}", "y", k) for k, o in enumerate(model.outputs)]
+    cols += [(f"control.{s.name}", "u", k) for k, s in enumerate(model.inputs)]
+    if sc.reference_t is not None:
+        cols += [(f"reference.{s.name}", "xr", k) for k, s in enumerate(sc.reference_states)]
+    assert sorted(c[0] for c in cols) == sorted(
+        v.name for v in md.modelVariables if v.causality == "output"
+    )
+    return cols
 
 
-def _loop_outputs(f, z: np.ndarray, n: int) -> np.ndarray:
-    return np.concatenate([f.measured(z), f(z)[1]])  # the plant's y = h(x), then u
+def _expected(cols, outs: dict[str, np.ndarray]) -> np.ndarray:
+    return np.column_stack([outs[o][:, k] for _, o, k in cols])
 
 
-@pytest.mark.parametrize("module", LOOPS)
-def test_closed_loop_model_exchange_matches_the_reference_to_1e_6(fmus, module):
-    path = str(fmus[0] / f"{module}_loop.fmu")
-    md = read_model_description(path)
-    f, z0, n, names = _loop_rhs(module, md)
-    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=1.0,
-                       output_interval=DT, relative_tolerance=1e-10)  # fmt: skip
-    ref = solve_ivp(lambda t, z: f(z)[0], (0.0, 1.0), z0, method="DOP853", t_eval=res["time"],
+def _rel(a: np.ndarray, b: np.ndarray) -> float:
+    """The largest deviation relative to the value's size (at least 1)."""
+    return float(np.max(np.abs(a - b) / np.maximum(1.0, np.abs(b))))
+
+
+def _symbolic_run(ref, z0: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """The symbolic loop (CasADi, ``ReferenceLoop``) integrated by SciPy's DOP853 at 1e-12: the
+    states at ``times`` (CVODES needs the loop's Jacobian, which the neuro-fuzzy loops' rules
+    leave NaN at their switching points)."""
+    run = solve_ivp(ref.rhs, (0.0, float(times[-1])), z0, method="DOP853", t_eval=times,
                     rtol=1e-12, atol=1e-12)  # fmt: skip
-    expect = np.array([_loop_outputs(f, z, n) for z in ref.y.T])
-    assert np.max(np.abs(_outputs(res, names) - expect)) < 1e-6
+    assert run.success and run.y.shape[1] == len(times)
+    return run.y.T
+
+
+def _stiff(module: str) -> bool:
+    method = load_scenario(build_targets()[module].scenario).section("simulation")["method"]
+    return method in cl.IMPLICIT_METHODS
+
+
+def _short_horizon(module: str) -> float:
+    """1 s, or the scenario's own shorter fixed-step horizon (appendix D: 20 ms)."""
+    sim = load_scenario(build_targets()[module].scenario).section("simulation")
+    return min(1.0, sim["rk4_horizon"] or 1.0)
+
+
+def test_a_closed_loop_fmu_keeps_the_variables_of_the_fmus_before_the_loop_module():
+    """The names and value references that users' models connect to (the FMU of thesis-3.5's
+    RDE loop as it was when the FMI template composed plant, controller and reference)."""
+    from modelgen.codegen.fmu import _variables, loop_fmu_source
+
+    src = loop_fmu_source(build_targets()["thesis_3_5_rde_stable"])
+    P = [f"controller.P_{i}_{j}" for i in range(3) for j in range(i, 3)]
+    states = ["plant.p", "plant.q", "plant.w", "reference.p_ref", "reference.q_ref",
+              "reference.w_ref", *P]  # fmt: skip
+    assert [v.name for v in _variables(src)] == [
+        *states, *[f"der({s})" for s in states], "plant.xi", "plant.y_p", "plant.y_q",
+        "plant.y_w", "control.tau_p", "control.tau_w", "controller.alpha",
+        *[f"controller.lambda_{k}" for k in range(1, 5)], "controller.f1",
+    ]  # fmt: skip
+    assert [v.causality for v in src.inputs] == ["input"]
 
 
 @pytest.mark.parametrize("module", LOOPS)
-def test_closed_loop_co_simulation_is_the_sampled_loop_to_1e_9(fmus, module):
-    """Each communication step: the generated numpy ``step`` (or output law) samples the
-    controller, then RK4 moves the plant and reference with u held."""
+def test_closed_loop_start_values_are_the_verifiers_design_and_scenario(fmus, module):
+    md = read_model_description(str(fmus[0] / f"{module}_loop.fmu"))
+    setup, case = _verifier_case(module)
+    layout = cl.case_loop(setup, case).layout
+    n_d = setup.model.n_disturbances
+    z0, p, _ = _loop_starts(md, _with_inputs(layout, setup.model))
+    np.testing.assert_array_equal(z0, cl.loop_initial_state(setup, case))
+    # the design runs twice (the FMU's, the verifier's): solver numbers, not bits
+    np.testing.assert_allclose(p[: layout.n_p], cl.loop_parameters(setup, case), rtol=1e-9)
+    assert np.array_equal(p[layout.n_p :], np.zeros(n_d))  # the disturbance inputs start at 0
+
+
+def _instance(path: Path, md, tmp_path: Path):
+    """The FMU instantiated for Model Exchange and in continuous-time mode (FMPy's wrapper)."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Model
+
+    fmu = FMU2Model(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "x")),
+                    modelIdentifier=md.modelExchange.modelIdentifier,
+                    instanceName="check")  # fmt: skip
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    return fmu
+
+
+def _derivatives(fmu, z: np.ndarray) -> np.ndarray:
+    import ctypes
+
+    dbl = ctypes.POINTER(ctypes.c_double)
+    z = np.ascontiguousarray(z, dtype=float)
+    fmu.setContinuousStates(z.ctypes.data_as(dbl), z.size)
+    dz = np.zeros(z.size)
+    fmu.getDerivatives(dz.ctypes.data_as(dbl), dz.size)
+    return dz
+
+
+@pytest.mark.parametrize("module", LOOPS)
+def test_closed_loop_derivatives_and_outputs_are_the_symbolic_loops_pointwise(
+    fmus, module, tmp_path
+):
+    """Model Exchange at moved states, times, tuned parameters and disturbance inputs against
+    the symbolic loop (CasADi): the time alone, and a parameter set while running, take
+    effect (the lazy update and the prepared parameters follow them)."""
+    from modelgen.codegen.loop import closed_loop_functions
+
+    path = fmus[0] / f"{module}_loop.fmu"
+    md = read_model_description(str(path))
+    setup, case = _verifier_case(module)
+    loop = closed_loop_functions(setup.scenario, case.controller, disturbance_inputs=True)
+    z0, p0, refs = _loop_starts(md, loop.layout)
+    p = p0 * (1.0 + 0.01 * np.cos(np.arange(p0.size)))  # every entry moved, none to 0
+    p[p0 == 0.0] = 0.1  # the disturbance inputs and zero knobs (a phase) too
+    by_vr = sorted(md.modelVariables, key=lambda v: v.valueReference)
+    names = [v.name for c in ("parameter", "input") for v in by_vr if v.causality == c]
+    fmu = _instance(path, md, tmp_path)
+    fmu.setReal([refs[n] for n in names], list(p))
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.enterContinuousTimeMode()
+    cols = _loop_columns(module, md)
+    ref = cl.ReferenceLoop(loop, p)
+    zs = [z0 * (1.0 + 0.05 * k) + 0.01 * k for k in range(3)]
+    for t, z in [(0.0, zs[0]), (0.0, zs[1]), (0.3, zs[1]), (0.7, zs[2])]:
+        fmu.setTime(t)
+        got = _derivatives(fmu, z)
+        assert _rel(got, ref.rhs(t, z)) < 1e-9, t
+        outs = {k: v[None, :] for k, v in ref.outputs_at(t, z).items()}
+        got = np.array(fmu.getReal([refs[c[0]] for c in cols]))
+        assert _rel(got, _expected(cols, outs)[0]) < 1e-9, t
+    fmu.setReal([refs[names[0]]], [p[0] * 1.5])  # while running: prepared anew
+    moved = p.copy()
+    moved[0] *= 1.5
+    assert _rel(_derivatives(fmu, zs[2]), cl.ReferenceLoop(loop, moved).rhs(0.7, zs[2])) < 1e-9
+    fmu.terminate()
+    fmu.freeInstance()
+
+
+def _state_names(md) -> list[str]:
+    by_vr = sorted(md.modelVariables, key=lambda v: v.valueReference)
+    return [v.name for v in by_vr if v.causality == "local" and not v.name.startswith("der(")]
+
+
+@pytest.mark.parametrize("module", [m for m in LOOPS if not _stiff(m)])
+def test_closed_loop_model_exchange_matches_the_symbolic_loop_to_1e_6(fmus, module):
+    """FMPy's CVode on the FMU against the verifier's symbolic loop (CasADi) integrated by
+    DOP853, from the FMU's start values: the loop state to 1e-6, and the outputs the symbolic
+    loop gives at the FMU's states to 1e-9 (the neuro-fuzzy loops' u amplifies the integrators'
+    1e-7 in the states a thousandfold). Appendix D's stiff loops are checked pointwise only:
+    FMPy's CVode at 1e-10 takes its step budget within 0.2 ms there."""
     path = str(fmus[0] / f"{module}_loop.fmu")
     md = read_model_description(path)
-    f, z0, n, names = _loop_rhs(module, md)
-    res = simulate_fmu(path, fmi_type="CoSimulation", stop_time=1.0, output_interval=DT)
-    method, z, expect = tableau(DEFAULT_INTEGRATOR), z0, [_loop_outputs(f, z0, n)]
-    for _ in range(len(res) - 1):  # sample the controller, then the plant with u held
-        u, ctrl_next = f.sample(z)
-        zp = reference_step(method, lambda b, u=u: {"p": f.plant_rhs(b["p"], u)},
-                            {"p": z[: 2 * n]}, DT)["p"]  # fmt: skip
-        z = np.concatenate([zp, ctrl_next])
-        expect.append(_loop_outputs(f, z, n))
-    expect = np.array(expect)
-    # 1e-9 relative to the output's size (the chapter 4 loop's u reaches 2e3)
-    assert np.max(np.abs(_outputs(res, names) - expect) / np.maximum(1.0, np.abs(expect))) < 1e-9
+    setup, case = _verifier_case(module)
+    loop = cl.case_loop(setup, case)
+    z0, p, _ = _loop_starts(md, _with_inputs(loop.layout, setup.model))
+    cols, states = _loop_columns(module, md), _state_names(md)
+    T = _short_horizon(module)
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=T,
+                       output_interval=T / 100, relative_tolerance=1e-10,
+                       output=states + [c[0] for c in cols])  # fmt: skip
+    ref = cl.ReferenceLoop(loop, p[: loop.layout.n_p])
+    z, z_ref = _outputs(res, states), _symbolic_run(ref, z0, res["time"])
+    # relative to each state's size over the run: a neuro-fuzzy weight crossing zero on its
+    # way to 500 is not resolved to 1e-6 of its value by CVode at 1e-10
+    assert np.max(np.abs(z - z_ref) / np.maximum(1.0, np.abs(z_ref).max(axis=0))) < 1e-6
+    expect = _expected(cols, ref.outputs(res["time"], z))
+    assert _rel(_outputs(res, [c[0] for c in cols]), expect) < 1e-9
+
+
+@pytest.mark.parametrize("module", LOOPS)
+def test_closed_loop_co_simulation_is_the_drivers_sampled_loop_to_1e_9(fmus, module, tmp_path):
+    """Each communication step is one sample of the loop driver's sampled-data method; the
+    FMU's sources are the loop module rendered from the loop functions, and its driver run with
+    method ``sampled`` (RK4 blocks, one RK4 plant step per sample) from the FMU's start values
+    gives the FMU's states and outputs."""
+    from modelgen.codegen.loop import closed_loop_functions
+    from modelgen.codegen.loop.module import render_loop
+    from modelgen.codegen.loop.runtime import compile_loop
+
+    path = fmus[0] / f"{module}_loop.fmu"
+    md = read_model_description(str(path))
+    recipe = build_targets()[module]
+    setup, case = _verifier_case(module)  # its wiring holds no design number: same functions
+    loop = closed_loop_functions(setup.scenario, case.controller, disturbance_inputs=True)
+    name = f"{module}_loop"
+    files = render_loop(loop, name, f"the closed loop of {recipe.origin}").files
+    with zipfile.ZipFile(path) as zf:
+        for rel in (f"{name}.c", f"{name}.h", f"{name}_driver.c", f"{name}_driver.h"):
+            assert zf.read(f"sources/{rel}").decode() == files[rel], rel
+    z0, p, refs = _loop_starts(md, loop.layout)
+    dt = min(DT, float(md.defaultExperiment.stepSize))
+    steps = int(round(min(1.0, 200 * dt) / dt))
+    cols, states = _loop_columns(module, md), _state_names(md)
+    names = states + [c[0] for c in cols]
+    got = _co_simulate(path, md, tmp_path, dt, steps, [refs[n] for n in names])
+    run = compile_loop(files, name, loop, tmp_path / name).simulate(
+        p, z0, np.arange(steps + 1) * dt, method="sampled", dt=dt, tableau=DEFAULT_INTEGRATOR
+    )
+    assert run.status == "ok"
+    n = len(states)
+    assert _rel(got[:, :n], run.z) < 1e-9
+    assert _rel(got[:, n:], _expected(cols, run.outputs)) < 1e-9
+    # FMPy's own master steps by differences of (k + 1) dt, a few ulp off dt: the same run
+    res = simulate_fmu(str(path), fmi_type="CoSimulation", stop_time=steps * dt,
+                       output_interval=dt, output=names)  # fmt: skip
+    assert len(res) == steps + 1 and _rel(_outputs(res, names), got) < 1e-6
+
+
+def _co_simulate(path: Path, md, tmp_path: Path, dt: float, steps: int, refs: list[int]):
+    """The FMU as Co-Simulation stepped by exactly dt from t_k = k dt (FMPy's wrapper), the
+    values of ``refs`` at every communication point, one row each."""
+    from fmpy import extract
+    from fmpy.fmi2 import FMU2Slave
+
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "cs")),
+                    modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="cs")  # fmt: skip
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    rows = [fmu.getReal(refs)]
+    for k in range(steps):
+        fmu.doStep(currentCommunicationPoint=k * dt, communicationStepSize=dt)
+        rows.append(fmu.getReal(refs))
+    fmu.terminate()
+    fmu.freeInstance()
+    return np.array(rows)
+
+
+def test_a_disturbance_input_is_added_to_the_loops_disturbance(fmus):
+    """plant.xi of the thesis-3.5 RDE loop (its scenario has no disturbance of its own) moves
+    the loop as the symbolic loop with that disturbance."""
+    from modelgen.codegen.loop import closed_loop_functions
+
+    module = "thesis_3_5_rde_stable"
+    path = str(fmus[0] / f"{module}_loop.fmu")
+    md = read_model_description(path)
+    setup, case = _verifier_case(module)
+    loop = closed_loop_functions(setup.scenario, case.controller, disturbance_inputs=True)
+    z0, p, _ = _loop_starts(md, loop.layout)
+    p[-1] = 0.2
+    cols = _loop_columns(module, md)
+    res = simulate_fmu(path, fmi_type="ModelExchange", solver="CVode", stop_time=1.0,
+                       output_interval=0.01, relative_tolerance=1e-10,
+                       start_values={"plant.xi": 0.2})  # fmt: skip
+    got, ts = _outputs(res, [c[0] for c in cols]), res["time"]
+    ref = cl.ReferenceLoop(loop, p)
+    assert _rel(got, _expected(cols, ref.outputs(ts, _symbolic_run(ref, z0, ts)))) < 1e-6
+    calm = cl.ReferenceLoop(loop, np.append(p[:-1], 0.0))
+    assert _rel(got, _expected(cols, calm.outputs(ts, _symbolic_run(calm, z0, ts)))) > 1e-3
+
+
+def test_a_loop_with_a_reference_of_t_has_its_reference_and_disturbance_knobs(fmus):
+    """thesis-6.5: the reference (functions of t) is an output, not a state; the scenario's
+    disturbance has its amplitude and phase as parameters, the model's disturbances as inputs."""
+    md = read_model_description(str(fmus[0] / "thesis_6_5_neuro_fuzzy_loop.fmu"))
+    by = {c: [v.name for v in md.modelVariables if v.causality == c]
+          for c in ("local", "input", "output", "parameter")}  # fmt: skip
+    assert not [n for n in by["local"] if n.startswith(("reference.", "der(reference."))]
+    assert {"reference.x_ref", "reference.z_ref"} <= set(by["output"])
+    assert by["input"] == ["plant.tau_E1", "plant.tau_E3"]
+    assert by["parameter"][-2:] == ["disturbance.amplitude", "disturbance.phase"]
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.causality == "parameter"}
+    assert (starts["disturbance.amplitude"], starts["disturbance.phase"]) == (1.0, 0.0)
 
 
 def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
     """The RDE closed loop over the scenario's horizon: FMPy (ME, CVode) against
-    `modelgen verify`'s own design, simulation (``simulate``: its solver and samples) and
-    metric functions."""
-    from modelgen.codegen.standard import model_functions
-    from modelgen.controllers.scenario import load_scenario
-    from modelgen.verify.closed_loop import (
-        ReferenceBackend,
-        ReferenceSignals,
-        ScenarioSetup,
-        design_case,
-        evaluate_signals,
-        simulate,
-    )
+    `modelgen verify`'s own design, simulation (the symbolic loop by solve_ivp with the
+    scenario's method, at its samples) and metric functions."""
     from modelgen.verify.simulate import tracking_metrics
 
-    sc = load_scenario("thesis-3.5")
-    model = sc.model()
-    n = model.n_states
-    setup = ScenarioSetup(sc, model, sc.x0, sc.xr0, None, ReferenceSignals(sc, n),
-                          lambda t: np.zeros(model.n_disturbances), [],
-                          context=sc.design_context())  # fmt: skip
-    case, reason = design_case(sc.case("rde_stable"), sc, setup.context, 2 * n)
-    assert reason is None
-    plant = ReferenceBackend(model_functions(model, ("rhs", "output")))
-    ctrl = ReferenceBackend(case.functions)
-    traj = simulate(setup, case, plant, ctrl)
-    verify = evaluate_signals(setup, case, traj, ctrl, plant)["metrics"]
+    setup, case = _verifier_case("thesis_3_5_rde_stable")
+    sc, model = setup.scenario, setup.model
+    ref = cl.ReferenceLoop(cl.case_loop(setup, case), cl.loop_parameters(setup, case))
+    traj = cl.simulate_loop(setup, case, ref, "ivp")
+    verify = cl.loop_signals(setup, case, traj, ref)["metrics"]
 
     path = str(fmus[0] / "thesis_3_5_rde_stable_loop.fmu")
     x_names = [f"plant.{s.name}" for s in model.states]
@@ -399,11 +566,3 @@ def test_the_cli_writes_the_folder_and_check_finds_it_up_to_date(tmp_path):
     assert stale.exit_code == 1 and "auv_lateral_2dof.fmu" in stale.output
     float_build = CliRunner().invoke(main, [*args, "--precision", "float"])
     assert float_build.exit_code == 1 and "double precision only" in float_build.output
-
-
-def test_a_loop_with_a_reference_of_t_is_refused_in_one_line():
-    from modelgen.codegen.fmu import UnsupportedLoop, loop_fmu_source
-
-    recipe = build_targets()["thesis_appD_backstepping_true_velocity"]
-    with pytest.raises(UnsupportedLoop, match="needs a reference ODE"):
-        loop_fmu_source(recipe)
