@@ -259,12 +259,15 @@ def _instance(path: Path, md, tmp_path: Path):
     return fmu
 
 
-def _derivatives(fmu, z: np.ndarray) -> np.ndarray:
+def _derivatives(fmu, z: np.ndarray, set_states: bool = True) -> np.ndarray:
+    """The FMU's derivatives at z: the states set first, or (``set_states`` False) as they
+    are, so that only what was set since counts."""
     import ctypes
 
     dbl = ctypes.POINTER(ctypes.c_double)
     z = np.ascontiguousarray(z, dtype=float)
-    fmu.setContinuousStates(z.ctypes.data_as(dbl), z.size)
+    if set_states:
+        fmu.setContinuousStates(z.ctypes.data_as(dbl), z.size)
     dz = np.zeros(z.size)
     fmu.getDerivatives(dz.ctypes.data_as(dbl), dz.size)
     return dz
@@ -296,9 +299,10 @@ def test_closed_loop_derivatives_and_outputs_are_the_symbolic_loops_pointwise(
     cols = _loop_columns(module, md)
     ref = cl.ReferenceLoop(loop, p)
     zs = [z0 * (1.0 + 0.05 * k) + 0.01 * k for k in range(3)]
-    for t, z in [(0.0, zs[0]), (0.0, zs[1]), (0.3, zs[1]), (0.7, zs[2])]:
+    # (0.3, zs[1]) after (0, zs[1]): the time alone changes (a reference or disturbance of t)
+    for k, (t, z) in enumerate([(0.0, zs[0]), (0.0, zs[1]), (0.3, zs[1]), (0.7, zs[2])]):
         fmu.setTime(t)
-        got = _derivatives(fmu, z)
+        got = _derivatives(fmu, z, set_states=k != 2)
         assert _rel(got, ref.rhs(t, z)) < 1e-9, t
         outs = {k: v[None, :] for k, v in ref.outputs_at(t, z).items()}
         got = np.array(fmu.getReal([refs[c[0]] for c in cols]))
