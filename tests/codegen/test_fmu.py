@@ -143,6 +143,30 @@ def test_co_simulation_is_the_integrator_step_to_1e_9(fmus, name):
     assert np.max(np.abs(_outputs(res, model.outputs) - np.array(ys))) < 1e-9
 
 
+def test_a_model_parameter_set_while_running_is_prepared_anew(fmus, tmp_path):
+    """The model FMU prepares its parameters once after they change: a parameter set between
+    two reads of the derivatives (the states unchanged) takes effect."""
+    name = "auv_lateral_2dof"
+    path = fmus[0] / f"{name}.fmu"
+    md = read_model_description(str(path))
+    model, mod, start, x0, args = _model_case(name, md)
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    fmu = _instance(path, md, tmp_path)
+    fmu.setReal([refs[k] for k in start], list(start.values()))
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    fmu.enterContinuousTimeMode()
+    np.testing.assert_allclose(_derivatives(fmu, x0), mod.rhs(x0, *args), rtol=1e-13)
+    k = [s.name for s in model.parameters].index("m")
+    fmu.setReal([refs["m"]], [args[-1][k] * 1.5])
+    args[-1] = args[-1].copy()
+    args[-1][k] *= 1.5
+    got = _derivatives(fmu, x0, set_states=False)
+    np.testing.assert_allclose(got, mod.rhs(x0, *args), rtol=1e-13)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 # -- closed loops: the generated loop module against the symbolic loop and the loop driver ------
 @functools.cache
 def _verifier_case(module: str):
@@ -478,6 +502,42 @@ def test_the_thesis_3_5_rde_loop_as_an_fmu_gives_the_verifier_metrics(fmus):
 
 
 # -- bad input ---------------------------------------------------------------------------------
+def test_a_singular_parameter_set_and_a_negative_step_are_errors_with_their_reason(
+    fmus, tmp_path, capfd
+):
+    """The thesis-3.5 RDE loop's prepared parameters divide by lambda_2: with lambda_2 = 0 the
+    FMU says so (fmi2Error and a logged reason) instead of returning NaN, and goes on once the
+    parameter is valid again; a negative communication step is refused likewise."""
+    from fmpy import extract
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Slave
+
+    path = fmus[0] / "thesis_3_5_rde_stable_loop.fmu"
+    md = read_model_description(str(path))
+    refs = {v.name: v.valueReference for v in md.modelVariables}
+    lambda_2 = next(float(v.start) for v in md.modelVariables if v.name == "controller.lambda_2")
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path), str(tmp_path / "x")),
+                    modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName="bad")  # fmt: skip
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    with pytest.raises(FMICallException):
+        fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=-0.01)
+    fmu.setReal([refs["controller.lambda_2"]], [0.0])
+    with pytest.raises(FMICallException):
+        fmu.getReal([refs["control.tau_p"]])
+    fmu.setReal([refs["controller.lambda_2"]], [lambda_2])
+    fmu.doStep(currentCommunicationPoint=0.0, communicationStepSize=0.01)  # prepared again
+    assert np.isfinite(fmu.getReal([refs["control.tau_p"]])).all()
+    fmu.terminate()
+    fmu.freeInstance()
+    logged = capfd.readouterr()
+    text = logged.out + logged.err
+    assert "communication step is negative" in text and "parameters hit a singularity" in text
+
+
 def test_without_a_compiler_the_fmu_is_source_only_and_a_warning_names_the_compiler(tmp_path):
     warnings: list[str] = []
     options = FmuOptions(out_dir=tmp_path, models=("auv_lateral_2dof",), controllers=(),
