@@ -41,7 +41,7 @@ from modelgen.codegen.staged import StagedStep, StageNames, stage_split
 from modelgen.codegen.templating import Code, render
 
 __all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "LOOP_STAGED",
-           "render_loop", "loop_module_name", "output_offsets",
+           "SAMPLE_WORK_ROWS", "render_loop", "loop_module_name", "output_offsets",
            "staged_controller"]  # fmt: skip
 
 DRIVER_HEADER_TEMPLATE = "c/loop_driver.h.jinja"
@@ -50,6 +50,8 @@ DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
 #: ||P||_2 above which a monitored block has escaped (a finite escape time): the verifier's
 #: threshold, written into the driver.
 ESCAPE_NORM = 1e6
+#: Rows of n_z reals that one sample of the sampled-data loop (``<name>_sample``) works in.
+SAMPLE_WORK_ROWS = 14
 
 #: The sampled-data method's staged controller step: its three public functions.
 LOOP_STAGED = StageNames(
@@ -156,6 +158,8 @@ def _driver_context(loop: LoopFunctions, name: str, config: CConfig, has_prm: bo
         "ch_size": ch_size,
         # k (7), y, z_new, z_old, e, f (3) rows; the outputs; the Cholesky buffer; J and W
         "work": 14 * n_z + n_out + ch_size + 2 * n_z * n_z,
+        # one sample (<name>_sample) uses the stage rows only: the k, y, z_old, e and f rows
+        "sample_work": SAMPLE_WORK_ROWS * n_z,
         "domain": [{"offset": o, "size": s} for o, s in domain],
         "has_controller_rhs": loop.controller_rhs is not None,
         "has_jac": loop.jac is not None,

@@ -78,11 +78,11 @@ def test_the_driver_computes_the_invariants_once_a_sample(thesis_3_5_builds):
         body = _function(driver, f"blocks_{tb_id}")
         assert body.count(inv) == body.count(first) == 1 and body.count(stage) == stages - 1
         assert body.index(inv) < body.index(first) and "loop_controller_rhs(" not in body
-    sampled = _function(driver, "run_sampled")
-    assert "blocks(r, opt->tableau" in sampled and "outputs(r, t, z, row)" not in sampled
+    sampled = _function(driver, "sample_step")
+    assert "blocks(r, tableau" in sampled and "outputs(r, t, z, row)" not in sampled
     plain = builds[False][0][f"{name}_driver.c"]
     assert inv not in plain and _function(plain, "blocks_2").count("loop_controller_rhs(") == 4
-    assert "outputs(r, t, z, row)" in _function(plain, "run_sampled")
+    assert "outputs(r, t, z, row)" in _function(plain, "sample_step")
 
 
 def test_the_invariants_hold_the_memberships_and_read_no_block(thesis_3_5_builds):
