@@ -23,10 +23,6 @@
 
 :class:`ReferenceBackend` (sympy.lambdify of SymbolicFunctions) evaluates one set of functions
 alone: :mod:`modelgen.verify.stepping` checks the controller's generated step with it.
-
-The end of the module keeps the old hand-written Python loop (:class:`ReferenceSignals`,
-:func:`simulate`, :func:`evaluate_signals` and their private helpers) for
-``tests/codegen/test_fmu.py`` alone, until the FMU runs on the generated loop too.
 """
 
 from __future__ import annotations
@@ -41,16 +37,13 @@ import numpy as np
 from modelgen.codegen.controllers import (
     ControllerRecipe,
     controller_functions,
-    reference_functions,
 )
 from modelgen.controllers.base import (
-    CONTROL_FUNCTION,
     DOMAIN_ROLE,
     GAIN_ROLE,
     MONITOR_ROLE,
     Controller,
     Role,
-    derivative_function,
 )
 from modelgen.controllers.registry import case_kind
 from modelgen.controllers.scenario import DRIVER_METHODS, CaseSpec, Scenario
@@ -93,9 +86,6 @@ __all__ = [
     "cvodes_reference",
     "CVODES_STARTS",
     # the old Python loop, for tests/codegen/test_fmu.py until the FMU runs on the loop
-    "ReferenceSignals",
-    "simulate",
-    "evaluate_signals",
 ]
 
 
@@ -162,19 +152,13 @@ class ControllerCase:
 class ScenarioSetup:
     """Everything a scenario needs before its runs: the plant (model, initial state, the
     reference model's initial state, parameter vector), the designed cases, the cases not
-    simulated (and why), notes for the report, and the design context (its T-S model...).
-
-    ``reference`` and ``disturbance`` feed the old Python loop at the end of this module only
-    (``tests/codegen/test_fmu.py`` builds a setup with them); :func:`build_setup` leaves them
-    None: the generated loop wires the reference and the disturbance itself."""
+    simulated (and why), notes for the report, and the design context (its T-S model...)."""
 
     scenario: Scenario
     model: Any
     x0: np.ndarray
     xr0: np.ndarray
     p: np.ndarray | None
-    reference: ReferenceSignals | None
-    disturbance: Callable[[float], np.ndarray] | None
     cases: list[ControllerCase]
     skipped: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -248,8 +232,6 @@ def build_setup(
         x0=scenario.x0,
         xr0=scenario.xr0,
         p=p,
-        reference=None,
-        disturbance=None,
         cases=[],
         context=context,
     )
@@ -797,181 +779,3 @@ def cvodes_reference(backend: ReferenceLoop, run: Trajectory, rtol: float, atol:
         if ref.status == "ok":
             return ref, k
     return ref, 0
-
-
-# ----------------------------------------------------------------------------- the old loop
-# The hand-written Python loop that the generated one replaces. It stays only because
-# tests/codegen/test_fmu.py compares the FMU's thesis-3.5 metrics with it (importing
-# ReferenceSignals, ScenarioSetup's reference and disturbance, simulate, evaluate_signals);
-# it goes when the FMU runs on the generated loop. Nothing else may use it.
-
-
-class ReferenceSignals:
-    """The reference and its derivatives by :class:`Role`, at (t, z).
-
-    For a reference ODE x_ref' = s(x_ref) (states in z after x): x_ref, s(x_ref) and
-    J_s(x_ref) s(x_ref); for functions of t: r(t) and its derivatives up to the third. All
-    from the symbolic definitions (lambdified through :class:`ReferenceBackend`)."""
-
-    def __init__(self, scenario: Scenario, n: int) -> None:
-        self.n = n
-        self.is_ode = scenario.reference_t is None
-        self.functions = reference_functions(scenario)
-        self._eval = ReferenceBackend(self.functions)
-
-    @property
-    def size(self) -> int:
-        """Entries the reference adds to z (n for an ODE, 0 for functions of t)."""
-        return self.n if self.is_ode else 0
-
-    def at(
-        self,
-        t: float,
-        z: np.ndarray,
-        need_ddot: bool = False,
-        backend=None,
-        need_dddot: bool = False,
-    ) -> dict[Role, np.ndarray]:
-        """The reference signals at time t and closed-loop state z (one sample), evaluated
-        with ``backend`` (default: the symbolic reference; the verifier also passes the
-        generated reference module). The third derivative exists for functions of t only."""
-        ev = backend or self._eval
-        if need_dddot:
-            if self.is_ode:
-                raise ModelgenError(
-                    "a reference ODE gives derivatives up to the second: a "
-                    "controller reading the third needs [reference] x(t)"
-                )
-            out = self.at(t, z, True, backend)
-            out[Role.REFERENCE_DDDOT] = ev("reference_3", np.array([t], dtype=float))
-            return out
-        if self.is_ode:
-            xr = z[..., self.n : 2 * self.n]
-            out = {Role.REFERENCE: xr, Role.REFERENCE_DOT: ev("reference_rhs", xr)}
-            if need_ddot:
-                out[Role.REFERENCE_DDOT] = ev("reference_ddot", xr)
-            return out
-        tt = np.array([t], dtype=float)
-        out = {Role.REFERENCE: ev("reference_0", tt), Role.REFERENCE_DOT: ev("reference_1", tt)}
-        if need_ddot:
-            out[Role.REFERENCE_DDOT] = ev("reference_2", tt)
-        return out
-
-
-def _case_values(
-    setup: ScenarioSetup, case: ControllerCase, t: float, z: np.ndarray, reference=None, plant=None
-) -> tuple[dict[Role, np.ndarray], dict[str, np.ndarray]]:
-    """The signals by role, and every argument of the case's functions by name, at (t, z):
-    signals by role, the state blocks from z, the run-time parameters. A plant output signal
-    is the model's y = h(x) through ``plant`` (its ``output`` function; h does not depend on
-    u, so the loop has no algebraic part)."""
-    n = setup.model.n_states
-    roles = case.roles
-    by_role = {
-        Role.PLANT_STATE: z[..., :n],
-        Role.TIME: np.array([t], dtype=float),
-        **setup.reference.at(
-            t, z, Role.REFERENCE_DDOT in roles, reference, need_dddot=Role.REFERENCE_DDDOT in roles
-        ),
-    }
-    if Role.PLANT_OUTPUT in roles:
-        if plant is None:
-            raise ModelgenError(f"case {case.name}: a plant output signal needs the plant")
-        p = () if setup.p is None else (setup.p,)
-        by_role[Role.PLANT_OUTPUT] = plant(
-            "output", z[..., :n], np.zeros(setup.model.n_inputs), setup.disturbance(t), *p
-        )
-    values = {name: by_role[role] for name, role in case.signal_roles}
-    for name, o, size in case.block_slices:
-        values[name] = z[..., o : o + size]
-    values.update(case.params)
-    return by_role, values
-
-
-def _call(backend, case: ControllerCase, name: str, values: dict[str, np.ndarray]) -> np.ndarray:
-    """Call function ``name`` of a case through ``backend``, arguments by name from
-    ``values``."""
-    return backend(name, *[values[a] for a in case.arguments[name]])
-
-
-def _closed_loop(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference=None):
-    """``f(t, z)`` of the closed loop, plus z0 and the block monitor; ``reference`` evaluates
-    the reference functions (default: their symbolic definition)."""
-    n = setup.model.n_states
-    blocks = [name for name, _, _ in case.block_slices]
-    rhs_names = [derivative_function(b) for b in blocks]
-    p = () if setup.p is None else (setup.p,)
-    ode_ref = setup.reference.is_ode
-
-    def f(t, z):
-        by_role, values = _case_values(setup, case, t, z, reference, plant)
-        u = _call(ctrl, case, CONTROL_FUNCTION, values)
-        parts = [plant("rhs", z[..., :n], u, setup.disturbance(t), *p)]
-        if ode_ref:
-            parts.append(by_role[Role.REFERENCE_DOT])
-        parts += [_call(ctrl, case, r, values) for r in rhs_names]
-        return np.concatenate(parts, axis=-1)
-
-    x0 = setup.x0 if case.x0 is None else case.x0
-    z0 = [x0] + ([setup.xr0] if ode_ref else []) + [case.init[b] for b in blocks]
-    return f, np.concatenate(z0), _with_domain(setup, case, plant, ctrl, reference)
-
-
-def _with_domain(setup: ScenarioSetup, case: ControllerCase, plant, ctrl, reference):
-    """The case's block monitor, plus its ``domain`` function's smallest margin, if any."""
-    name = case.domain_function
-    if name is None:
-        return case.monitor
-    blocks = case.monitor.blocks if case.monitor is not None else ()
-
-    def margin(t: float, z: np.ndarray) -> float:
-        _, values = _case_values(setup, case, t, z, reference, plant)
-        with np.errstate(invalid="ignore"):
-            return float(np.min(_call(ctrl, case, name, values)))
-
-    return MonitorSet(blocks, margin, name)
-
-
-def simulate(
-    setup: ScenarioSetup, case: ControllerCase, plant, ctrl, integrator: str = "ivp", reference=None
-) -> Trajectory:
-    """Simulate one case on the old Python loop (``plant`` and ``ctrl`` evaluate the model's
-    and the controller's functions) over the scenario horizon with solve_ivp, or with RK4
-    over ``[simulation] rk4_horizon`` (default: the horizon)."""
-    sim = setup.scenario.section("simulation")
-    f, z0, mon = _closed_loop(setup, case, plant, ctrl, reference)
-    T = setup.scenario.horizon
-    if integrator == "ivp":
-        return integrate_ivp(
-            f,
-            z0,
-            T,
-            method=sim["method"],
-            rtol=sim["rtol"],
-            atol=sim["atol"],
-            samples=sim["samples"],
-            monitor=mon,
-            fallback_dt=sim["rk4_dt"],
-        )
-    dt = sim["rk4_dt"]
-    T = min(T, sim.get("rk4_horizon") or T)  # a stiff long run: compare code over its start
-    every = max(1, int(round(T / dt / (sim["samples"] - 1))))
-    return integrate_rk4(f, z0, T, dt, monitor=mon, sample_every=every)
-
-
-def evaluate_signals(
-    setup: ScenarioSetup, case: ControllerCase, traj: Trajectory, ctrl, plant=None
-) -> dict[str, Any]:
-    """:func:`run_signals` of a run of the old loop, the outputs evaluated through the case's
-    functions on ``ctrl`` (a backend of the controller module) and ``plant``."""
-    gains = case.gain_functions
-    monitors = [f.name for f in case.controller.extra_functions() if f.role == MONITOR_ROLE]
-    rows: dict[str, list] = {name: [] for name in ("u", "xr", *gains, *monitors)}
-    for k in range(len(traj.t)):
-        by_role, values = _case_values(setup, case, traj.t[k], traj.z[k], plant=plant)
-        rows["xr"].append(by_role[Role.REFERENCE])
-        rows["u"].append(_call(ctrl, case, CONTROL_FUNCTION, values))
-        for name in (*gains, *monitors):
-            rows[name].append(_call(ctrl, case, name, values))
-    outs = {name: np.array(v).reshape(len(traj.t), -1) for name, v in rows.items()}
-    return run_signals(setup, case, traj, outs)
