@@ -24,6 +24,14 @@ their inode and time stamp) and swapped in: one atomic exchange of the two folde
 (``renameat2`` with ``RENAME_EXCHANGE``, :func:`exchange`), elsewhere (or on a file system
 without it) two renames with a short window in which the folder is absent. A failure before
 the swap leaves the previous folder untouched.
+
+A build killed midway (SIGKILL, a power cut) leaves the folder old or new, and may leave its
+temporary sibling behind (``.NAME.tmp-XXXXXXXX``, or ``.NAME.old-PID`` between the two renames).
+The next build into the folder removes such leftovers while it holds the lock
+(:func:`remove_leftovers`), and puts an ``.old`` folder back first when the folder itself is
+missing. A leftover is recognised by its name and by the marker: a temporary folder gets
+:data:`MARKER` before any other file and loses it after all the others (:func:`_remove`), so
+one that holds anything holds the marker, and a folder of someone else's is never removed.
 """
 
 from __future__ import annotations
@@ -32,6 +40,7 @@ import contextlib
 import fcntl
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -43,7 +52,7 @@ from modelgen.errors import ModelgenError
 
 __all__ = ["MARKER", "MARKER_FORMAT", "claim", "check_target", "lock", "lock_path",
            "marker_bytes", "make_temp_dir", "BuildResult", "disk_files", "exchange",
-           "write_tree"]  # fmt: skip
+           "leftovers", "remove_leftovers", "write_tree"]  # fmt: skip
 
 #: The marker file that says "modelgen wrote this folder".
 MARKER = ".modelgen-output"
@@ -165,6 +174,75 @@ def make_temp_dir(out_dir: Path) -> Path:
     return tmp
 
 
+def _old_path(out_dir: Path) -> Path:
+    """Where the fallback swap parks the previous folder between its two renames."""
+    return out_dir.parent / f".{out_dir.name}.old-{os.getpid()}"
+
+
+def _leftover_kind(out_dir: Path, entry: Path) -> str | None:
+    """``"tmp"`` or ``"old"`` if ``entry`` is a temporary sibling of ``out_dir`` that a killed
+    build left: its exact name pattern (``mkdtemp``'s eight characters, or a pid), a real folder
+    (not a link), and empty or holding the marker (see the module docstring)."""
+    name = re.escape(out_dir.name)
+    found = re.fullmatch(rf"\.{name}\.(?:(tmp)-[a-z0-9_]{{8}}|(old)-\d+)", entry.name)
+    if found is None or entry.is_symlink() or not entry.is_dir():
+        return None
+    try:
+        names = os.listdir(entry)
+    except OSError:
+        return None
+    if names and MARKER not in names:
+        return None
+    return found.group(1) or found.group(2)
+
+
+def leftovers(out_dir: Path) -> list[Path]:
+    """The temporary siblings of ``out_dir`` that killed builds left behind, sorted."""
+    try:
+        entries = sorted(out_dir.parent.iterdir())
+    except OSError:
+        return []
+    return [e for e in entries if _leftover_kind(out_dir, e) is not None]
+
+
+def remove_leftovers(out_dir: Path) -> list[str]:
+    """Remove what killed builds left beside ``out_dir`` (the caller holds :func:`lock`, so no
+    build is writing them); when ``out_dir`` itself is missing, a previous folder that the
+    fallback swap had parked (``.old``) is put back first. Returns the names removed."""
+    found = leftovers(out_dir)
+    parked = [p for p in found if _leftover_kind(out_dir, p) == "old"]
+    if parked and not out_dir.exists():
+        try:
+            os.rename(parked[-1], out_dir)  # the complete previous build: the old state
+            found.remove(parked[-1])
+        except OSError:
+            pass
+    for path in found:
+        _remove(path)
+    return [p.name for p in found]
+
+
+def _remove(folder: Path) -> None:
+    """Delete a temporary folder with its marker last: killed midway, it still holds the
+    marker, so the next build still knows it as its own (errors ignored: only disk space)."""
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        if entry.name == MARKER:
+            continue
+        if entry.is_dir(follow_symlinks=False):
+            shutil.rmtree(entry.path, ignore_errors=True)
+        else:
+            with contextlib.suppress(OSError):
+                os.unlink(entry.path)
+    with contextlib.suppress(OSError):
+        os.unlink(folder / MARKER)
+    with contextlib.suppress(OSError):
+        os.rmdir(folder)
+
+
 # -- the atomic swap --------------------------------------------------------------------------
 @dataclass
 class BuildResult:
@@ -213,7 +291,9 @@ def exchange(a: Path, b: Path) -> bool:
 def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> BuildResult:
     """Make ``out_dir`` hold exactly ``tree`` (``{relative path: bytes}``): nothing is written
     when nothing differs, else a temporary sibling is filled (unchanged files hard-linked) and
-    swapped in. The caller holds :func:`lock` and has called :func:`claim`."""
+    swapped in. The caller holds :func:`lock` and has called :func:`claim`. What killed builds
+    left beside the folder goes first (:func:`remove_leftovers`)."""
+    remove_leftovers(out_dir)
     existing = disk_files(out_dir)
     changed = []
     for rel, data in tree.items():
@@ -234,7 +314,11 @@ def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> Bu
     except OSError as err:
         raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
     try:
+        if MARKER in tree:  # first: a killed build's folder is then known as modelgen's
+            (tmp / MARKER).write_bytes(tree[MARKER])
         for rel, data in tree.items():
+            if rel == MARKER:
+                continue
             target = tmp / rel
             target.parent.mkdir(parents=True, exist_ok=True)
             if rel in result.unchanged:
@@ -245,11 +329,11 @@ def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> Bu
                     pass
             target.write_bytes(data)
         if out_dir.exists() and exchange(tmp, out_dir):
-            shutil.rmtree(tmp, ignore_errors=True)  # tmp now holds the previous output
+            _remove(tmp)  # tmp now holds the previous output
             return result
         old = None
         if out_dir.exists():
-            old = parent / f".{out_dir.name}.old-{os.getpid()}"
+            old = _old_path(out_dir)
             os.rename(out_dir, old)
         try:
             os.rename(tmp, out_dir)
@@ -258,8 +342,8 @@ def write_tree(tree: dict[str, bytes], out_dir: Path, result: BuildResult) -> Bu
                 os.rename(old, out_dir)
             raise
         if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+            _remove(old)
     except OSError as err:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _remove(tmp)
         raise ModelgenError(f"cannot write the output folder {str(out_dir)!r}: {err}") from None
     return result

@@ -121,3 +121,50 @@ def test_concurrent_partial_builds_into_one_folder_lose_no_model(tmp_path):
         t.join()
     manifest = json.loads((out / "manifest.json").read_text())
     assert set(manifest["models"]) == {MODEL[0], "auv_body_3dof", "auv_earth_4dof"}
+
+
+def _leftover(parent: Path, name: str, files: dict[str, bytes]) -> Path:
+    """A folder as a build killed midway leaves it beside the output."""
+    folder = parent / name
+    folder.mkdir()
+    for rel, data in files.items():
+        (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+        (folder / rel).write_bytes(data)
+    return folder
+
+
+def test_what_killed_builds_left_beside_the_folder_goes_with_the_next_build(tmp_path):
+    out = tmp_path / "gen"
+    build(out)
+    marker = {outdir.MARKER: outdir.marker_bytes()}
+    partial = {**marker, f"{MODEL[0]}/{MODEL[0]}.c": b"/* half a file"}
+    ours = [
+        _leftover(tmp_path, ".gen.tmp-a1b2c3d_", partial),  # killed while writing
+        _leftover(tmp_path, ".gen.tmp-00000000", {}),  # killed right after mkdtemp
+        _leftover(tmp_path, ".gen.old-4242", marker),  # killed removing the previous build
+    ]
+    theirs = [
+        _leftover(tmp_path, ".gen.tmp-zzzzzzzz", {"notes.txt": b"no marker: not ours"}),
+        _leftover(tmp_path, ".gen.tmp-toolongname", marker),
+        _leftover(tmp_path, ".other.tmp-a1b2c3d_", marker),
+        _leftover(tmp_path, "gen.tmp-a1b2c3d_", marker),
+    ]
+    assert outdir.leftovers(out) == sorted(ours)
+    result = build(out)  # nothing to write: the leftovers go all the same
+    assert result.written == [] and result.removed == []
+    assert [p for p in ours if p.exists()] == [] and all(p.is_dir() for p in theirs)
+    assert (theirs[0] / "notes.txt").read_bytes() == b"no marker: not ours"
+
+
+def test_a_previous_build_parked_by_the_fallback_swap_comes_back_when_the_folder_is_gone(
+    tmp_path,
+):
+    # killed between the two renames of the swap without renameat2: the folder is missing and
+    # the complete previous build sits in .gen.old-PID; the next build puts it back first
+    out = tmp_path / "gen"
+    build(out)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    os.rename(out, tmp_path / ".gen.old-4242")
+    result = build(out)
+    assert result.written == [] and not (tmp_path / ".gen.old-4242").exists()
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
