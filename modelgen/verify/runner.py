@@ -14,7 +14,6 @@ fan-out over worker processes and the report merge). This module is the entry po
 
 from __future__ import annotations
 
-import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -25,6 +24,7 @@ from modelgen.verify.claims import ABOUT_FACTOR, claim_verdict
 from modelgen.verify.equivalence_phase import DEFAULT_COMPILERS, available_compilers
 from modelgen.verify.jobs import merge_report, preflight, run_job, run_jobs_in_parallel
 from modelgen.verify.options import Progress, VerifyOptions
+from modelgen.verify.workdir import work_folder
 
 __all__ = [
     "Check",
@@ -67,8 +67,7 @@ def run_verify(options: VerifyOptions, progress: Progress | None = None) -> dict
     if options.report_dir is not None:
         options.report_dir.mkdir(parents=True, exist_ok=True)
     timing: dict[str, float] = {}
-    with tempfile.TemporaryDirectory(prefix="modelgen-verify-") as tmp:
-        work = Path(tmp)
+    with work_folder() as work:  # a killed run's folder goes with the next run
         not_checked: list[str] = report.setdefault("not_checked", [])
         compilers = available_compilers(options.compilers, checks, not_checked)
         jobs = ([("equivalence", None)] if not options.skip_equivalence else []) + (
