@@ -275,9 +275,11 @@ def sweep(
             "attempt(s): a worker died or a task raised)",
             err=True,
         )
-    if result.chunks_loaded:
+    if result.chunks_loaded:  # a rerun: what it took from the store, and what it computed
         click.echo(
-            f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}", err=True
+            f"modelgen: sweep: {result.chunks_loaded} chunk(s) loaded from {store}, "
+            f"{result.chunks_run} run",
+            err=True,
         )
     if table_file is not None:
         write_table(result, table_file, fmt)

@@ -517,17 +517,26 @@ def test_a_loop_that_does_not_compile_is_one_line_naming_the_case_and_stores_not
 
 
 class _KillOnce(WorkerPlugin):
-    """A Dask worker plugin that kills its own worker process (SIGKILL) as the first sweep
-    chunk starts executing on any worker: the marker file makes it once per campaign."""
+    """A Dask worker plugin that kills its own worker process (SIGKILL) as the sweep chunk
+    number ``at`` (from 1) starts executing on any worker, once per campaign: chunk starts are
+    counted in the file ``count``, the kill marked by the file ``marker``."""
 
-    def __init__(self, marker: str) -> None:
-        self.marker = marker
+    def __init__(self, marker: str, count: str, at: int = 1) -> None:
+        self.marker, self.count, self.at = marker, count, at
 
     def transition(self, key, start, finish, **kwargs) -> None:
         import os
         import signal
 
         if finish != "executing" or not str(key).startswith("modelgen-sweep-"):
+            return
+        fd = os.open(self.count, os.O_CREAT | os.O_APPEND | os.O_WRONLY)
+        try:
+            os.write(fd, b".")
+            started = os.fstat(fd).st_size
+        finally:
+            os.close(fd)
+        if started < self.at:
             return
         try:
             os.close(os.open(self.marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY))
@@ -536,14 +545,22 @@ class _KillOnce(WorkerPlugin):
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def test_a_chunk_whose_worker_is_killed_is_retried_counted_and_gives_the_same_rows(short, tmp_path):
+def _toy_spec(**kw) -> cp.SweepSpec:
+    """The plug-in recipe's toy campaign (a filtered PD: no design to solve in each worker)."""
+    toy = Path(__file__).parent / "toy"
+    base = {"samples": 8, "seed": 7, "vary_x0": ("x=+-0.1",), "chunk": 2,
+            "plugins": (str(toy / "filtered_pd.py"),)}  # fmt: skip
+    return cp.SweepSpec(str(toy / "toy-pd.toml"), "pd", **{**base, **kw})
+
+
+def test_a_chunk_whose_worker_is_killed_is_retried_counted_and_gives_the_same_rows(tmp_path):
     import logging
     import sys
 
     import cloudpickle
     from distributed import Client, LocalCluster
 
-    plain = cp.run_campaign(spec(short, samples=8, chunk=8))
+    plain = cp.run_campaign(_toy_spec(chunk=8))
     marker = tmp_path / "killed"
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers import no tests
     try:
@@ -552,9 +569,10 @@ def test_a_chunk_whose_worker_is_killed_is_retried_counted_and_gives_the_same_ro
                          dashboard_address=None, silence_logs=logging.ERROR) as cluster,
             Client(cluster) as client,
         ):  # fmt: skip
-            client.register_plugin(_KillOnce(str(marker)), name="kill-once")
-            res = cp.run_campaign(spec(short, samples=8, chunk=2), client=client,
-                                  store=tmp_path / "store")  # fmt: skip
+            # mid-campaign: the worker dies as the third of the four chunks starts
+            kill = _KillOnce(str(marker), str(tmp_path / "started"), at=3)
+            client.register_plugin(kill, name="kill-once")
+            res = cp.run_campaign(_toy_spec(), client=client, store=tmp_path / "store")
     finally:
         cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
     assert marker.exists()  # a worker died running a chunk
@@ -563,6 +581,16 @@ def test_a_chunk_whose_worker_is_killed_is_retried_counted_and_gives_the_same_ro
     assert out["chunks_retried"] == len(res.retried) and out["retries"] >= 1
     assert _numbers(res.rows) == _numbers(plain.rows)
     assert len(list((tmp_path / "store" / res.campaign.key).glob("chunk-*.json"))) == 4
+    # the summary of an uninterrupted run, bit for bit, but for the wall time and the retries
+    same = ("seconds", "samples_per_second", "chunks_retried", "retries")
+    plain_out = cp.summary(plain)
+    assert {k: v for k, v in out.items() if k not in same} == {
+        k: v for k, v in plain_out.items() if k not in same
+    }
+    # and a rerun takes every chunk from the store
+    again = cp.run_campaign(_toy_spec(), store=tmp_path / "store")
+    assert (again.chunks_run, again.chunks_loaded) == (0, 4)
+    assert _numbers(again.rows) == _numbers(plain.rows)
 
 
 @pytest.fixture(scope="module")
