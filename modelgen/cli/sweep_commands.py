@@ -291,7 +291,9 @@ def sweep(
     if json_file == "-":
         click.echo(text, nl=False)
     elif json_file:
-        Path(json_file).write_text(text)
+        from modelgen.atomic import replace_text
+
+        replace_text(json_file, text)  # a run killed while writing leaves the previous file
     skipped = sum(out["skipped"].values())
     console.print(
         f"modelgen sweep: {out['scenario']}/{out['case']}: {out['completed']} of "

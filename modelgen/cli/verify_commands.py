@@ -29,7 +29,9 @@ def _write_json(data, path: str) -> None:
     if path == "-":
         click.echo(text, nl=False)
     else:
-        Path(path).write_text(text)
+        from modelgen.atomic import replace_text
+
+        replace_text(path, text)  # a run killed while writing leaves the previous file
 
 
 @main.command("verify")

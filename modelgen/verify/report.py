@@ -32,9 +32,12 @@ def json_safe(obj: Any) -> Any:
 
 def write_report(report: dict[str, Any], out_dir: Path) -> None:
     """Write report.json and report.md into ``out_dir``."""
+    from modelgen.atomic import replace_text
+
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / "report.json").write_text(json.dumps(json_safe(report), indent=2) + "\n")
-    (out_dir / "report.md").write_text(markdown(report))
+    # whole or not at all: a run killed while writing leaves the previous report
+    replace_text(out_dir / "report.json", json.dumps(json_safe(report), indent=2) + "\n")
+    replace_text(out_dir / "report.md", markdown(report))
 
 
 def _f(v: Any, digits: int = 4) -> str:
