@@ -86,7 +86,7 @@ def soak_target(recipe, integrator: str = "rk4", design: bool = False) -> SoakTa
     ``integrator``: the example values, or with ``design`` its design (slow)."""
     from modelgen.codegen.controllers import controller_structure
     from modelgen.codegen.fuzz import DEFAULT_DT, controller_design, controller_target
-    from modelgen.controllers.base import Role, initial_value_field
+    from modelgen.controllers.base import CONTROL_FUNCTION, Role, initial_value_field
 
     ctrl = controller_structure(recipe)
     fuzz = controller_target(recipe, integrator)
@@ -101,7 +101,7 @@ def soak_target(recipe, integrator: str = "rk4", design: bool = False) -> SoakTa
     kinds = {s.arg.name: "signal" for s in ctrl.signals}
     kinds.update({b.name: "state" for b in ctrl.state_blocks})
     kinds.update({a.name: "param" for a in ctrl.parameters})
-    control = next(f for f in fuzz.functions if f.name == "control")
+    control = next(f for f in fuzz.functions if f.name == CONTROL_FUNCTION)
     return SoakTarget(
         module=recipe.module,
         recipe=recipe,
