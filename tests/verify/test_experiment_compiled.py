@@ -54,7 +54,6 @@ def test_campaign_knobs_seed_and_plant_parameters_reach_both_paths(tmp_path, sho
 
 
 def _env(sc, tmp_path, compilers, gen_dir=None):
-    # the phases' environment (the runner's private _Env became verify.phases.ScenarioEnv)
     from modelgen.verify.phases import ScenarioEnv
 
     report = {"scenarios": {sc.name: {"cases": {}, "notes": []}}}

@@ -347,7 +347,9 @@ int thesis_6_5_neuro_fuzzy_input_matrix_margin(
  * the step writes the held output to u (the last good output; zeros before the first good sample)
  * and leaves every state block as it was, so no block takes a non-finite value from a sample.
  * The rate allowance grows while a fault lasts (missed counts the bad samples since the last
- * good one), so a sensor that comes back after a jump is taken again. After more than
+ * good one), and the rate bound applies only while missed < THESIS_6_5_NEURO_FUZZY_FAULT_HOLD_SAMPLES:
+ * after that a finite reading within its range is taken again (a sensor that jumped for good,
+ * one released after being stuck, is believed, not held against forever). After more than
  * THESIS_6_5_NEURO_FUZZY_FAULT_HOLD_SAMPLES bad samples in a row the step returns
  * THESIS_6_5_NEURO_FUZZY_STATUS_FAULT, still with the held output; the first good sample ends the
  * fault. A caller that ignores the status gets the held output. state->fault tells why the

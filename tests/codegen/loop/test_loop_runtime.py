@@ -76,6 +76,35 @@ def test_a_samples_row_reused_as_the_next_steps_u_changes_no_number(toy):
     assert np.array_equal(with_rows.z, without.z) and with_rows.outputs and not without.outputs
 
 
+@pytest.mark.parametrize("tableau, substeps", [("rk4", 1), ("heun", 3)])
+def test_stepping_the_exported_sample_is_the_sampled_method_bit_for_bit(toy, tableau, substeps):
+    # <module>_sample is the step run_sampled takes (a co-simulation master, the FMU, steps it)
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 2)
+    t_out = np.arange(0, 31) * DT
+    opts = {"dt": DT, "tableau": tableau, "substeps": substeps}
+    for p, z in zip(P, Z, strict=True):  # the second start has other disturbance knobs
+        run = compiled.simulate(p, z, t_out, method="sampled", **opts)
+        zs, u = [z], []
+        for t in t_out[:-1]:
+            status, z_next, outs = compiled.sample(p, t, zs[-1], **opts)
+            assert status == "ok"
+            zs.append(z_next)
+            u.append(outs["u"])
+        assert np.array_equal(np.array(zs), run.z)
+        assert np.array_equal(np.array(u), run.outputs["u"][:-1])
+
+
+def test_the_exported_sample_refuses_bad_options_and_names_a_singularity(toy):
+    setup, case, compiled, _ = toy
+    P, Z = _starts(setup, case, 1)
+    assert compiled.sample(P[0], 0.0, Z[0], 0.0)[0] == "bad_options"
+    assert compiled.sample(P[0], 0.0, Z[0], DT, substeps=0)[0] == "bad_options"
+    bad = Z[0].copy()
+    bad[0] = np.inf
+    assert compiled.sample(P[0], 0.0, bad, DT)[0] == "non_finite"
+
+
 def test_concurrent_runs_of_one_library_keep_their_own_workspace(toy):
     # ctypes lets threads run side by side in the driver: each call needs its own workspace
     setup, case, compiled, _ = toy
@@ -115,6 +144,48 @@ def test_an_event_at_the_start_stops_every_backend_at_t0_naming_the_state(toy):
         assert run.status_names == ("ok", "non_finite")
         assert run.t_end[1] == 0.0 and run.what[1] == cl.case_loop(setup, case).layout.z_names[2]
         assert np.all(np.isnan(run.z[:, 1])) and np.all(np.isfinite(run.z[:, 0]))
+
+
+def test_an_external_disturbance_is_added_to_d_of_t_as_the_last_entries_of_p(toy):
+    # the FMU's disturbance inputs: d = amplitude d(t + phase) + w, w the last p entries
+    from modelgen.codegen.loop import closed_loop_functions
+
+    setup, case, _, _ = toy
+    plain = cl.case_loop(setup, case)
+    loop = closed_loop_functions(setup.scenario, case.controller, disturbance_inputs=True)
+    L, model = loop.layout, setup.model
+    assert plain.layout.disturbance_inputs is None
+    assert L.disturbance_inputs == plain.layout.n_p == L.knobs + 2
+    assert L.p_names == plain.layout.p_names + tuple(s.name for s in model.disturbances)
+    p = cl.loop_parameters(setup, case, knobs=(1.3, 0.1))
+    z, t, w = cl.loop_initial_state(setup, case), [0.4], [0.7, -0.2]
+
+    def zdot(fn, p) -> np.ndarray:
+        return np.array(fn.evaluate({"t": t, "z": z, "p": p})["zdot"], dtype=float).ravel()
+
+    base = zdot(plain.rhs, p)
+    assert np.array_equal(zdot(loop.rhs, [*p, 0.0, 0.0]), base)
+    n = model.n_states
+    values = {s: setup.scenario.parameter_values[s.name] for s in model.parameters}
+    values |= dict(zip(model.states, z[:n], strict=True))
+    E = np.array(model.E.subs(values), dtype=float)
+    moved = zdot(loop.rhs, [*p, *w]) - base
+    np.testing.assert_allclose(moved[:n], E @ w, rtol=1e-12, atol=1e-15)
+    assert np.array_equal(moved[n:], np.zeros(L.n_z - n))
+
+
+def test_the_driver_compiles_with_clang_under_double_promotion_warnings(toy, tmp_path):
+    # the strict flags and -Wdouble-promotion (INFINITY is a float: the driver says HUGE_VAL)
+    from modelgen.codegen.loop.runtime import compile_loop
+
+    require_compiler("clang")
+    setup, case, _, _ = toy
+    name = cl.loop_module_name(case)
+    compiled = compile_loop(cl.loop_files(setup, case), name, cl.case_loop(setup, case),
+                            tmp_path, compiler="clang",
+                            extra_flags=("-O2", "-Wdouble-promotion"))  # fmt: skip
+    P, Z = _starts(setup, case, 1)
+    assert compiled.simulate(P[0], Z[0], [0.0, 0.01], method="dopri5").status == "ok"
 
 
 def test_a_sample_time_off_the_grid_is_refused():
