@@ -29,7 +29,9 @@ the loop around it (the loop driver's sampled-data method; a firmware must do th
 ``start - dt/2 <= t_k < start + duration - dt/2`` in which a sensor reads NaN (``nan``), keeps
 its last reading from before the window (``stuck``), reads ``factor`` times the truth
 (``scale``), or an actuator delivers nothing (``drop``). The generated loops apply them
-(templates); :func:`parse_faults` reads the table.
+(templates); :func:`parse_faults` reads the table. A window's ``does_not_recover`` names the
+cases in which the scenario documents that the loop does not recover from it (a finding,
+checked as such: modelgen.verify.faults).
 """
 
 from __future__ import annotations
@@ -139,8 +141,10 @@ class FaultPolicy:
             "hold_samples": self.hold_samples,
             "safe_output": None if self.safe_output is None else list(self.safe_output),
             "measured": {
-                s.signal: [{"name": e.name, "lo": num(e.lo), "hi": num(e.hi),
-                            "rate": num(e.rate)} for e in s.entries]
+                s.signal: [
+                    {"name": e.name, "lo": num(e.lo), "hi": num(e.hi), "rate": num(e.rate)}
+                    for e in s.entries
+                ]
                 for s in self.measured
             },  # fmt: skip
             "source": self.source,
@@ -163,6 +167,9 @@ class FaultWindow:
     start: float
     duration: float
     factor: float = 1.0
+    #: the cases in which the scenario documents that the loop does not recover from this
+    #: fault (a finding: the recovery check then passes when it does not recover)
+    does_not_recover: tuple[str, ...] = ()
 
     @property
     def end(self) -> float:
@@ -220,6 +227,7 @@ _WINDOW = {
     "start": Number(required=True, nonnegative=True),
     "duration": Number(required=True, positive=True),
     "factor": Number(),
+    "does_not_recover": Names(),
 }
 
 
@@ -252,11 +260,12 @@ def _windows(value: Any, where: str) -> tuple[FaultWindow, ...]:
             raise SchemaError(f"{at} kind", f"unknown fault kind {w['kind']!r} (known: "
                               f"{', '.join(FAULT_KINDS)})")  # fmt: skip
         if (w["factor"] is None) != (w["kind"] != "scale"):
-            raise SchemaError(f"{at} factor", "give factor for kind \"scale\" (and only there)")
+            raise SchemaError(f"{at} factor", 'give factor for kind "scale" (and only there)')
         if any(o.name == w["name"] for o in out):
             raise SchemaError(f"{at} name", "two injected faults have this name")
         out.append(FaultWindow(w["name"], w["kind"], w["signal"], w["start"], w["duration"],
-                               1.0 if w["factor"] is None else w["factor"]))  # fmt: skip
+                               1.0 if w["factor"] is None else w["factor"],
+                               tuple(w["does_not_recover"] or ())))  # fmt: skip
     return tuple(out)
 
 
@@ -297,8 +306,10 @@ def policy_for(
     for what, names in (("range", table.ranges), ("rate", table.rates)):
         bad = sorted(set(names) - set(known))
         if bad:
-            raise ModelgenError(f"{who}: [faults] {what} names {bad[0]!r}, which it does not "
-                                f"measure (it measures {', '.join(known) or 'nothing'})")
+            raise ModelgenError(
+                f"{who}: [faults] {what} names {bad[0]!r}, which it does not "
+                f"measure (it measures {', '.join(known) or 'nothing'})"
+            )
     if table.safe_output is not None and len(table.safe_output) != n_output:
         raise ModelgenError(f"{who}: [faults] safe_output has {len(table.safe_output)} "
                             f"entries, its output {n_output}")  # fmt: skip

@@ -21,7 +21,9 @@ recovery time; the policy's counts (bad samples, samples at the fault status, th
 
 **Recovery rule** (``[faults] recovery_band``, ``recovery_s``): the run recovered when, from
 some time within ``recovery_s`` after the fault clears to the end of the run, every tracked
-position stays within ``recovery_band`` of the fault-free run's.
+position stays within ``recovery_band`` of the fault-free run's, and the run finished. A fault
+is expected to recover unless its ``does_not_recover`` names the case: a finding the scenario
+documents, whose check passes while the loop does not recover (and fails if it starts to).
 
 Checks: ``<case>/faults/fault_free`` (no sample of the fault-free run is flagged bad: the
 bounds let the healthy loop through; on the driver, the run equals the one without the policy
@@ -107,28 +109,50 @@ def _fmt(v: float | None, unit: str = " m") -> str:
 
 def _summary(case: str, name: str, m: dict[str, Any], band: float, span: float) -> str:
     """One line of a fault's effect (the report's notes, docs/verification.md's table)."""
-    rec = ("not within " + f"{span:g} s" if not m["recovered"]
-           else f"{m['recovery_s']:.3g} s after it cleared")  # fmt: skip
+    rec = (f"recovered {m['recovery_s']:.3g} s after it cleared" if m["recovered"]
+           else f"DID NOT RECOVER within {span:g} s")  # fmt: skip
     policy = ", ".join(f"{k.removeprefix('policy_').replace('_', ' ')} {v}" for k, v in m.items()
                        if k.startswith("policy_") and k != "policy_flags")  # fmt: skip
+    bare = m.get("without_policy")
+    without = (
+        ""
+        if bare is None
+        else (
+            f"; without the policy: status {bare['status']}, largest deviation "
+            f"{_fmt(bare['peak_deviation'])}, {'recovered' if bare['recovered'] else 'not recovered'}"
+        )
+    )
     return (f"{case}, {name} ({m['kind']} on {m['signal']} at {m['start_s']:g} s for "
             f"{m['duration_s']:g} s): peak error during {_fmt(m['peak_error_during'])} "
             f"(fault-free {_fmt(m['peak_error_during_fault_free'])}), after "
             f"{_fmt(m['peak_error_after'])} (fault-free {_fmt(m['peak_error_after_fault_free'])}"
-            f"), largest deviation {_fmt(m['peak_deviation'])}; back within {band:g} m "
-            f"{rec}; policy: {policy or 'none'}")  # fmt: skip
+            f"), largest deviation {_fmt(m['peak_deviation'])}; {rec} (band {band:g} m); "
+            f"policy: {policy or 'none'}{without}")  # fmt: skip
 
 
-def record_faults(env, case: str, free: Trace, runs: dict[str, Trace], table) -> list:
+def record_faults(env, case: str, free: Trace, runs: dict[str, Trace], table,
+                  bare: dict[str, Trace] | None = None) -> list:  # fmt: skip
     """The faults' metrics of one case into ``env.out["faults"]``, their notes and their
-    ``finite`` and ``recovered`` checks (the fault-free run's check is the loop's own)."""
+    ``finite`` and ``recovered`` checks (the fault-free run's check is the loop's own).
+    ``bare``: the same faults run without the fault policy (reported, not judged).
+
+    The ``recovered`` check compares the measured verdict with the scenario's: a fault
+    recovers unless its ``does_not_recover`` names the case (a documented finding); either
+    way the verdict is stated plainly, and a change of it fails the check."""
     band, span = table.recovery_band, table.recovery_s
     section = env.out.setdefault("faults", {}).setdefault("cases", {})
     entry = section.setdefault(case, {"fault_free": {"status": free.status, **free.counts},
                                       "faults": {}})  # fmt: skip
     checks = []
     for name, run in runs.items():
-        m = fault_metrics(run, free, table.window(name), band, span)
+        window = table.window(name)
+        m = fault_metrics(run, free, window, band, span)
+        expected = case not in window.does_not_recover
+        m["recovery_expected"] = expected
+        if bare is not None and name in bare:
+            b = fault_metrics(bare[name], free, window, band, span)
+            m["without_policy"] = {k: b[k] for k in ("status", "peak_deviation", "recovery_s",
+                                                     "recovered", "states_finite")}  # fmt: skip
         entry["faults"][name] = m
         env.out.setdefault("notes", []).append(_summary(case, name, m, band, span))
         checks.append(env.check(
@@ -136,14 +160,17 @@ def record_faults(env, case: str, free: Trace, runs: dict[str, Trace], table) ->
             run.status == "ok" and m["states_finite"],
             f"status {run.status}; every controller state finite: {m['states_finite']}",
         ))  # fmt: skip
+        verdict = "recovers" if m["recovered"] else "DOES NOT RECOVER"
+        title = (f"back within {band:g} m of the fault-free run within {span:g} s" if expected
+                 else f"does not recover within {span:g} s (a documented finding)")  # fmt: skip
         checks.append(env.check(
-            f"{case}/faults/{name}/recovered",
-            f"{case}: {name}: back within {band:g} m of the fault-free run within {span:g} s",
-            m["recovered"],
-            f"recovery {_fmt(m['recovery_s'], ' s')} after the fault cleared at "
-            f"{table.window(name).end:g} s (rule: within {span:g} s, then within {band:g} m "
-            f"of the fault-free positions to the end); largest deviation "
-            f"{_fmt(m['peak_deviation'])}",
+            f"{case}/faults/{name}/recovered", f"{case}: {name}: {title}",
+            m["recovered"] == expected,
+            f"{verdict}: recovery {_fmt(m['recovery_s'], ' s')} after the fault cleared at "
+            f"{window.end:g} s (rule: within {span:g} s, then within {band:g} m of the "
+            f"fault-free positions to the end); largest deviation "
+            f"{_fmt(m['peak_deviation'])}; the scenario expects it to "
+            f"{'recover' if expected else 'not recover'}",
         ))  # fmt: skip
     return checks
 
@@ -153,4 +180,11 @@ def fault_cases(scenario) -> list[str]:
     table = scenario.faults
     if table is None or not table.inject:
         raise ModelgenError(f"{scenario.path.name}: no [faults] inject list")
-    return list(table.cases or scenario.controllers)
+    cases = list(table.cases or scenario.controllers)
+    for w in table.inject:
+        unknown = sorted(set(w.does_not_recover) - set(cases))
+        if unknown:
+            raise ModelgenError(f"{scenario.path.name}: [faults] inject {w.name!r}: "
+                                f"does_not_recover names {', '.join(unknown)}, not a case the "
+                                f"faults run on ({', '.join(cases)})")  # fmt: skip
+    return cases

@@ -21,9 +21,17 @@ def _header(env: ScenarioEnv, table, loop: str) -> None:
     env.out.setdefault("notes", [])
     env.out["faults"] = {
         "loop": loop,
-        "inject": [{"name": w.name, "kind": w.kind, "signal": w.signal, "start_s": w.start,
-                    "duration_s": w.duration, "factor": w.factor if w.kind == "scale" else None}
-                   for w in table.inject],  # fmt: skip
+        "inject": [
+            {
+                "name": w.name,
+                "kind": w.kind,
+                "signal": w.signal,
+                "start_s": w.start,
+                "duration_s": w.duration,
+                "factor": w.factor if w.kind == "scale" else None,
+            }
+            for w in table.inject
+        ],  # fmt: skip
         "recovery": {"band_m": table.recovery_band, "within_s": table.recovery_s},
         "policies": {},
         "cases": {},
@@ -165,12 +173,8 @@ def _loop_case(env: ScenarioEnv, setup, case, compiler: str) -> list[Check]:
     runs, bare = {}, {}
     for w in table.inject:
         runs[w.name] = _loop_trace(sc, run([w]), L)
-        b = run([w], None)
-        bare[w.name] = {"status": b.status, "what": b.what, "t_end": b.t_end}
-    out = record_faults(env, case.name, free, runs, table)
-    for name, b in bare.items():  # what the law does with the fault itself, for the report
-        env.out["faults"]["cases"][case.name]["faults"][name]["without_policy"] = b
-    return checks + out
+        bare[w.name] = _loop_trace(sc, run([w], None), L)  # what the law does with it alone
+    return checks + record_faults(env, case.name, free, runs, table, bare)
 
 
 def _loop_trace(sc, run, layout) -> Trace:
