@@ -41,7 +41,14 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["Trace", "fault_metrics", "recovery_time", "record_faults"]
+__all__ = [
+    "Trace",
+    "fault_metrics",
+    "recovery_time",
+    "record_faults",
+    "fault_cases",
+    "faults_markdown",
+]
 
 
 @dataclass
@@ -114,14 +121,11 @@ def _summary(case: str, name: str, m: dict[str, Any], band: float, span: float) 
     policy = ", ".join(f"{k.removeprefix('policy_').replace('_', ' ')} {v}" for k, v in m.items()
                        if k.startswith("policy_") and k != "policy_flags")  # fmt: skip
     bare = m.get("without_policy")
-    without = (
-        ""
-        if bare is None
-        else (
-            f"; without the policy: status {bare['status']}, largest deviation "
-            f"{_fmt(bare['peak_deviation'])}, {'recovered' if bare['recovered'] else 'not recovered'}"
-        )
-    )
+    without = ""
+    if bare is not None:
+        back = "recovered" if bare["recovered"] else "not recovered"
+        without = (f"; without the policy: status {bare['status']}, largest deviation "
+                   f"{_fmt(bare['peak_deviation'])}, {back}")  # fmt: skip
     return (f"{case}, {name} ({m['kind']} on {m['signal']} at {m['start_s']:g} s for "
             f"{m['duration_s']:g} s): peak error during {_fmt(m['peak_error_during'])} "
             f"(fault-free {_fmt(m['peak_error_during_fault_free'])}), after "
@@ -188,3 +192,41 @@ def fault_cases(scenario) -> list[str]:
                                 f"does_not_recover names {', '.join(unknown)}, not a case the "
                                 f"faults run on ({', '.join(cases)})")  # fmt: skip
     return cases
+
+
+def faults_markdown(section: dict[str, Any]) -> list[str]:
+    """The report's faults section (``env.out["faults"]``) as a Markdown table, one row per
+    case and fault (report.md; docs/verification.md pastes it)."""
+    rec = section.get("recovery", {})
+    lines = [f"Faults on {section.get('loop', 'the generated loop')}; recovery: back within "
+             f"{rec.get('band_m', '-')} m of the fault-free run within {rec.get('within_s', '-')}"
+             " s after the fault clears, and staying there.", "",
+             "| case | fault | injected | peak error during (fault-free) | largest deviation "
+             "from the fault-free run | verdict | policy: bad samples, at fault status | "
+             "without the policy |", "|---|---|---|---|---|---|---|---|"]  # fmt: skip
+    for case, entry in section.get("cases", {}).items():
+        for name, m in entry.get("faults", {}).items():
+            what = (
+                f"{m['kind']}{' x' + format(m['factor'], 'g') if m.get('factor') else ''}"
+                f" on {m['signal']}, {m['start_s']:g} s for {m['duration_s']:g} s"
+            )
+            verdict = (
+                f"recovered ({m['recovery_s']:.3g} s)" if m["recovered"] else "**does not recover**"
+            )
+            if m["recovered"] != m.get("recovery_expected", True):
+                verdict += " (unexpected)"
+            bare = m.get("without_policy")
+            without = (
+                "-"
+                if bare is None
+                else (
+                    f"{bare['status']}, {_fmt(bare['peak_deviation'])}, "
+                    f"{'recovered' if bare['recovered'] else 'does not recover'}"
+                )
+            )
+            lines.append(
+                f"| {case} | {name} | {what} | {_fmt(m['peak_error_during'])} "
+                f"({_fmt(m['peak_error_during_fault_free'])}) | {_fmt(m['peak_deviation'])} | "
+                f"{verdict} | {m.get('policy_bad', '-')}, {m.get('policy_at_fault', '-')} | "
+                f"{without} |")  # fmt: skip
+    return lines + [""]

@@ -53,9 +53,11 @@ def markdown(report: dict[str, Any]) -> str:
     checks = report.get("checks", [])
     failed = [c for c in checks if not c["passed"]]
     lines = ["# modelgen verify report", ""]
-    lines.append(f"**{'PASSED' if report.get('passed') else 'FAILED'}**: "
-                 f"{len(checks) - len(failed)} of {len(checks)} checks passed "
-                 f"({_f(report.get('timing', {}).get('total_s'), 3)} s).")
+    lines.append(
+        f"**{'PASSED' if report.get('passed') else 'FAILED'}**: "
+        f"{len(checks) - len(failed)} of {len(checks)} checks passed "
+        f"({_f(report.get('timing', {}).get('total_s'), 3)} s)."
+    )
     lines.append("")
     if failed:
         lines += ["## Failed checks", ""]
@@ -79,36 +81,54 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
     if "claim" in sc:
         lines += [f"**Thesis claim verdict:** {sc['claim']['verdict']}", ""]
     if sc.get("references"):  # a scenario with parts (modelgen.verify.parts)
-        lines += [f"References: {', '.join(sc['references'])}", "",
-                  "| claim | run | case | verdict |", "|---|---|---|---|"]
+        lines += [
+            f"References: {', '.join(sc['references'])}",
+            "",
+            "| claim | run | case | verdict |",
+            "|---|---|---|---|",
+        ]
         for claim in sc.get("claims", {}).values():
             for run, by_case in claim.get("runs", {}).items():
-                lines += [f"| {claim['text']} | {run} | {cn} | {v['verdict']} |"
-                          for cn, v in by_case.items()]
+                lines += [
+                    f"| {claim['text']} | {run} | {cn} | {v['verdict']} |"
+                    for cn, v in by_case.items()
+                ]
         lines.append("")
     cases = sc.get("cases", {})
     ran = {cn: c["metrics"] for cn, c in cases.items() if "metrics" in c}
     if ran:
-        lines += ["| case | kind | status | settling (2 %) s | settling (claim states) s | IAE | "
-                  "final error | control energy | max ||K|| | codegen deviation |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "| case | kind | status | settling (2 %) s | settling (claim states) s | IAE | "
+            "final error | control energy | max ||K|| | codegen deviation |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for cn, m in ran.items():
             dev = ", ".join(f"{k} {v:.1e}" for k, v in m.get("codegen_deviation", {}).items())
-            status = m["status"] + (f" at t = {_f(m['t_event'])} s"
-                                    if m.get("t_event") is not None else "")
+            status = m["status"] + (
+                f" at t = {_f(m['t_event'])} s" if m.get("t_event") is not None else ""
+            )
             lines.append(
                 f"| {cn} | {cases[cn]['kind']} | {status} | {_f(m.get('settling_time_s'))} | "
                 f"{_f(m.get('settling_time_claim_states_s'))} | {_f(m.get('iae'))} | "
                 f"{_f(m.get('final_error'))} | {_f(m.get('control_energy'))} | "
-                f"{_f(m.get('max_gain_norm'))} | {dev} |")
+                f"{_f(m.get('max_gain_norm'))} | {dev} |"
+            )
         lines.append("")
     for cn, c in cases.items():
         if "skipped" in c:
             lines.append(f"- {cn}: not simulated ({c['skipped']})")
         gains = c.get("design", {}).get("gains")
         if gains:
-            lines.append(f"- {cn} gains: " + "; ".join(
-                f"K_{i + 1} = {np.round(np.array(k), 4).tolist()}" for i, k in enumerate(gains)))
+            lines.append(
+                f"- {cn} gains: "
+                + "; ".join(
+                    f"K_{i + 1} = {np.round(np.array(k), 4).tolist()}" for i, k in enumerate(gains)
+                )
+            )
+    if sc.get("faults", {}).get("cases"):  # injected faults (modelgen.verify.faults)
+        from modelgen.verify.faults import faults_markdown
+
+        lines += faults_markdown(sc["faults"])
     for note in sc.get("notes", []):
         lines.append(f"- note: {note}")
     if sc.get("plots"):
@@ -118,8 +138,7 @@ def _scenario_lines(name: str, sc: dict[str, Any]) -> list[str]:
     return lines
 
 
-def _control_and_error_plots(name: str, signals: dict[str, Any], out_dir: Path,
-                             plt) -> list[str]:
+def _control_and_error_plots(name: str, signals: dict[str, Any], out_dir: Path, plt) -> list[str]:
     """The control signals u(t) of every case, and the tracking error norm of the cases that
     track the reference (finite samples only)."""
     ran = {cn: sig for cn, sig in signals.items() if len(sig["t"]) > 1}
@@ -147,8 +166,9 @@ def _control_and_error_plots(name: str, signals: dict[str, Any], out_dir: Path,
     return [p]
 
 
-def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
-                    plt) -> list[str]:
+def _estimate_plots(
+    name: str, names: list[str], signals: dict[str, Any], out_dir: Path, plt
+) -> list[str]:
     """For each case with an observer (a state block ``xhat``): states against estimates."""
     paths = []
     for cn, sig in signals.items():
@@ -171,8 +191,9 @@ def _estimate_plots(name: str, names: list[str], signals: dict[str, Any], out_di
     return paths
 
 
-def _sta_plots(name: str, own: set[str], names: list[str], signals: dict[str, Any],
-               out_dir: Path, plt) -> list[str]:
+def _sta_plots(
+    name: str, own: set[str], names: list[str], signals: dict[str, Any], out_dir: Path, plt
+) -> list[str]:
     """For each case with super-twisting differentiators (a state block ``sta`` of (gamma1,
     gamma2) per channel, channel i measuring state i of a second-order model) not in ``own``
     (the cases whose kind draws figures of its own): the velocity estimates gamma2 against
@@ -220,8 +241,9 @@ def _draw_paths(ax, axes: list[str], ix: list[int], ran: dict[str, Any]) -> floa
     return lim
 
 
-def _path_plot(name: str, names: list[str], signals: dict[str, Any], out_dir: Path,
-               plt) -> list[str]:
+def _path_plot(
+    name: str, names: list[str], signals: dict[str, Any], out_dir: Path, plt
+) -> list[str]:
     """The path of every case against the reference: in 3-D for a model with states x, y, z;
     in the x-z plane for one with x, z and no y (the lateral vehicle, Fig. 6.13)."""
     axes = [v for v in ("x", "y", "z") if v in names]
@@ -283,16 +305,22 @@ def kind_figures(setup, signals: dict[str, Any]) -> dict[str, list[dict[str, Any
     return {cn: figs for cn, figs in specs.items() if figs}
 
 
-def _kind_figures(name: str, specs: dict[str, list[dict[str, Any]]], out_dir: Path,
-                  plt) -> list[str]:
+def _kind_figures(
+    name: str, specs: dict[str, list[dict[str, Any]]], out_dir: Path, plt
+) -> list[str]:
     """Draw the figures the controller kinds describe (:func:`kind_figures`), e.g. appendix
     D's figs. 8.1-8.5; one PNG per figure and case."""
     paths = []
     for cn, figs in specs.items():
         for spec in figs:
             panels = spec["panels"]
-            fig, axes = plt.subplots(len(panels), 1, figsize=(8, 2.4 * len(panels) + 0.6),
-                                     sharex=len(panels) > 1, squeeze=False)
+            fig, axes = plt.subplots(
+                len(panels),
+                1,
+                figsize=(8, 2.4 * len(panels) + 0.6),
+                sharex=len(panels) > 1,
+                squeeze=False,
+            )
             for ax, panel in zip(axes[:, 0], panels, strict=True):
                 for label, xs, ys, style in panel["series"]:
                     ax.plot(xs, ys, style, label=label)
