@@ -111,7 +111,11 @@ def fault_metrics(run: Trace, free: Trace, window, band: float, span: float) -> 
 
 
 def _fmt(v: float | None, unit: str = " m") -> str:
-    return "-" if v is None else f"{v:.3g}{unit}"
+    """A number for the notes and the table: "-" for none, "non-finite" for NaN (a run that
+    went non-finite has no deviation to give)."""
+    if v is None:
+        return "-"
+    return "non-finite" if not np.isfinite(v) else f"{v:.3g}{unit}"
 
 
 def _summary(case: str, name: str, m: dict[str, Any], band: float, span: float) -> str:
@@ -210,9 +214,12 @@ def faults_markdown(section: dict[str, Any]) -> list[str]:
                 f"{m['kind']}{' x' + format(m['factor'], 'g') if m.get('factor') else ''}"
                 f" on {m['signal']}, {m['start_s']:g} s for {m['duration_s']:g} s"
             )
-            verdict = (
-                f"recovered ({m['recovery_s']:.3g} s)" if m["recovered"] else "**does not recover**"
-            )
+            if not m["recovered"]:
+                verdict = "**does not recover**"
+            elif m["recovery_s"] == 0:
+                verdict = "recovered (in the band as it cleared)"
+            else:
+                verdict = f"recovered ({m['recovery_s']:.3g} s after it cleared)"
             if m["recovered"] != m.get("recovery_expected", True):
                 verdict += " (unexpected)"
             bare = m.get("without_policy")
