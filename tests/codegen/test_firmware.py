@@ -296,3 +296,38 @@ def test_the_double_rendering_is_the_same_templates_in_double_and_builds_strictl
            "-o", str(tmp_path / "fw64.o")]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+def test_a_nan_depth_reading_holds_its_channel_and_reports_after_hold(lib):
+    """The firmware's fault policy, per channel (the header's "fault policy"): a NaN depth
+    reading holds the depth force and the depth STA, the x channel steps on, and after more
+    than ``hold`` bad samples in a row the step returns the fault status."""
+    from modelgen.controllers.faults import FAULT_STATUS, policy_for
+    from modelgen.controllers.pd_deadzone import MEASURED
+    from modelgen.controllers.scenario import load_scenario
+
+    sc = load_scenario("thesis-6.6")
+    policy = policy_for([("meas", MEASURED)], 2, sc.faults, "thesis-6.6 pd_2d")
+    law = SampledLaw.from_fields(sc.case("pd_2d").fields, (1882.0, 2596.0), 0.02, t100_curve(),
+                                 policy)  # fmt: skip
+    params, state = Params.of(law), State()
+    hold = int(law.policy_values()["hold"])
+    lib.init(ctypes.byref(state))
+    force, pwm = (F32 * 2)(), (ctypes.c_uint16 * 3)()
+    r, rd = (F32 * 2)(0.1, 0.2), (F32 * 2)(0.0, 0.0)
+
+    def step(x: float, z: float) -> int:
+        return lib.step(ctypes.byref(state), ctypes.byref(params), (F32 * 2)(x, z), r, rd,
+                        force, pwm)  # fmt: skip
+
+    assert step(0.0, 0.0) == 0
+    good_z, sta_z = force[1], (state.sta[1].gamma1, state.sta[1].gamma2)
+    statuses, fx = [], []
+    for k in range(hold + 3):
+        statuses.append(step(0.01 * (k + 1), math.nan))
+        fx.append(force[0])
+        assert force[1] == good_z and (state.sta[1].gamma1, state.sta[1].gamma2) == sta_z
+        assert math.isfinite(state.sta[1].gamma1) and math.isfinite(state.sta[1].gamma2)
+    assert statuses == [0] * hold + [FAULT_STATUS] * 3
+    assert len(set(fx)) > 1  # the x channel kept stepping on its own readings
+    assert step(0.0, 0.0) == 0 and state.fault.missed[1] == 0  # the fault ends

@@ -165,3 +165,22 @@ def test_does_not_recover_must_name_a_fault_case(tmp_path):
         fault_cases(load_scenario(path))
     table = parse_faults(_table("thesis-5.7-faults"))
     assert table.window("stuck_sensor").does_not_recover == ("neuro_fuzzy_corrected", "pdc")
+
+
+def test_the_report_table_says_plainly_which_fault_did_not_recover():
+    from modelgen.verify.faults import faults_markdown
+
+    free = _trace([0] * 9)
+    ok = fault_metrics(_trace([0] * 9), free, FaultWindow("ok", "nan", "x", 1.0, 0.5), 0.1, 3.0)
+    lost = _trace([0, 0, 1, 1, 1, 1, 1, 1, 1])
+    bad = fault_metrics(lost, free, FaultWindow("bad", "stuck", "x", 1.0, 0.5), 0.1, 3.0)
+
+    def rows(expected: bool) -> dict[str, str]:
+        bad["recovery_expected"] = expected
+        lines = faults_markdown({"cases": {"c": {"faults": {"ok": ok, "bad": bad}}}})
+        return {line.split("|")[2].strip(): line for line in lines if line.startswith("| c |")}
+
+    documented = rows(False)
+    assert "recovered (in the band as it cleared)" in documented["ok"]
+    assert "**does not recover**" in documented["bad"] and "unexpected" not in documented["bad"]
+    assert "**does not recover** (unexpected)" in rows(True)["bad"]
