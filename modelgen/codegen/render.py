@@ -360,8 +360,9 @@ def _stateful_context(ctrl, method, suffix: str, policy=None) -> dict | None:
             for b in blocks
         ],
         "suffix": suffix,
-        "faults": policy_context(ctrl, policy if policy is not None else ctrl.fault_policy(),
-                                 suffix),
+        "faults": policy_context(
+            ctrl, policy if policy is not None else ctrl.fault_policy(), suffix
+        ),
         "staged": None,  # filled by render_controller_module (modelgen.codegen.staged)
         **integrator_context(method),
     }
@@ -553,7 +554,7 @@ def render_controller(
 STATELESS_NOTE = (
     "Fault policy: none in this module. The law has no state, so no memory to hold an output",
     "in: its functions are pure (status 1 for a non-finite input or output, as every",
-    "function's). The loop that calls it holds the fault policy (docs/security.md, \"Faults\"):",
+    'function\'s). The loop that calls it holds the fault policy (docs/security.md, "Faults"):',
     "the loop driver's sampled-data method does; a firmware that calls *_control must validate",
     "the measurement and hold the last good output itself.",
 )

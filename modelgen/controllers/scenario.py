@@ -430,8 +430,12 @@ def _claims(table: Any) -> dict[str, Any]:
         raise SchemaError("[claims]", "expected a table")
     rest = {k: v for k, v in table.items() if k not in (*CLAIM_TYPES, ROBUSTNESS_CLAIMS)}
     out = validate_table(rest, _CLAIMS, "[claims]")
-    schemas = {"settling": _SETTLING_CLAIM, "metric": _METRIC_CLAIM, "compare": _COMPARE_CLAIM,
-               ROBUSTNESS_CLAIMS: _ROBUSTNESS_CLAIM}
+    schemas = {
+        "settling": _SETTLING_CLAIM,
+        "metric": _METRIC_CLAIM,
+        "compare": _COMPARE_CLAIM,
+        ROBUSTNESS_CLAIMS: _ROBUSTNESS_CLAIM,
+    }
     for kind, schema in schemas.items():
         parts = table.get(kind, [])
         if not isinstance(parts, list):
@@ -440,8 +444,11 @@ def _claims(table: Any) -> dict[str, Any]:
         for k, part in enumerate(parts):
             where = f"[claims] {kind}[{k + 1}]"
             claim = validate_table(part, schema, where)
-            pair = {"settling": ("about_s", "more_than_s"), "metric": ("below", "above"),
-                    ROBUSTNESS_CLAIMS: ("below", "above")}
+            pair = {
+                "settling": ("about_s", "more_than_s"),
+                "metric": ("below", "above"),
+                ROBUSTNESS_CLAIMS: ("below", "above"),
+            }
             if kind == ROBUSTNESS_CLAIMS:
                 _check_robustness(claim, where)
             if kind in pair and (claim[pair[kind][0]] is None) == (claim[pair[kind][1]] is None):

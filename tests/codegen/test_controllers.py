@@ -43,8 +43,9 @@ def _private_cache(tmp_path, monkeypatch):
 def built(tmp_path_factory):
     """One small model plus every controller module, from scratch."""
     out = tmp_path_factory.mktemp("ctrl") / "generated"
-    run_build(BuildOptions(out_dir=out, models=("auv_body_3dof",), controllers=MODULES,
-                           use_cache=False))
+    run_build(
+        BuildOptions(out_dir=out, models=("auv_body_3dof",), controllers=MODULES, use_cache=False)
+    )
     return out
 
 
@@ -54,30 +55,37 @@ def test_the_default_suite_controllers_are_built():
     # the well-posed output-feedback controller; in thesis-5.7 the well-posed neuro-fuzzy
     # controller; in thesis-6.5 the same fed STA velocity estimates; in thesis-appD both
     # backstepping variants
-    assert set(MODULES) == {"thesis_3_5_rde_stable", "thesis_3_5_pdc",
-                            "thesis_4_5_rde_output_stable", "thesis_5_7_neuro_fuzzy",
-                            "thesis_6_5_neuro_fuzzy",
-                            "thesis_appD_backstepping_true_velocity",
-                            "thesis_appD_backstepping_sta"}
+    assert set(MODULES) == {
+        "thesis_3_5_rde_stable",
+        "thesis_3_5_pdc",
+        "thesis_4_5_rde_output_stable",
+        "thesis_5_7_neuro_fuzzy",
+        "thesis_6_5_neuro_fuzzy",
+        "thesis_appD_backstepping_true_velocity",
+        "thesis_appD_backstepping_sta",
+    }
     assert TARGETS["thesis_3_5_rde_stable"] == recipe_for("thesis-3.5", "rde_stable")
     assert recipe_for("thesis-3.5", "thesis_pdc").module == "thesis_3_5_pdc"
-    assert functions_hash(controller_functions(recipe_for("thesis-3.5", "thesis_pdc"))) == \
-        functions_hash(controller_functions(TARGETS["thesis_3_5_pdc"]))
+    assert functions_hash(
+        controller_functions(recipe_for("thesis-3.5", "thesis_pdc"))
+    ) == functions_hash(controller_functions(TARGETS["thesis_3_5_pdc"]))
 
 
 @pytest.mark.parametrize("module", MODULES)
 def test_files_manifest_and_banner(built, module):
     folder = built / "controllers" / module
     assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [f"{module}.h", f"{module}.c", f"{module}.py", "main.c"])
+        [f"{module}.h", f"{module}.c", f"{module}.py", "main.c"]
+    )
     manifest = json.loads((built / "manifest.json").read_text())
     entry = manifest["controllers"][module]
     assert entry["recipe"] == TARGETS[module].to_dict()
     ctrl = controller_structure(TARGETS[module])
     assert entry["integrator"] == "rk4"
     # a step's hash covers its integrator and its fault policy; a stateless module has neither
-    assert entry["input_hash"] == module_input_hash(controller_functions(TARGETS[module]), ctrl,
-                                                    "rk4", recipe_policy(TARGETS[module]))
+    assert entry["input_hash"] == module_input_hash(
+        controller_functions(TARGETS[module]), ctrl, "rk4", recipe_policy(TARGETS[module])
+    )
     if not ctrl.state_blocks:
         assert entry["input_hash"] == functions_hash(controller_functions(TARGETS[module]))
     for rel, digest in entry["files"].items():
@@ -108,8 +116,9 @@ def test_check_names_a_hand_edited_controller_file(built, tmp_path):
     shutil.copytree(built, gen)
     path = gen / "controllers" / "thesis_3_5_pdc" / "thesis_3_5_pdc.c"
     path.write_text(path.read_text().replace("return 0;", "return 0; /* edited */", 1))
-    opts = BuildOptions(out_dir=gen, models=("auv_body_3dof",), controllers=MODULES,
-                        use_cache=False)
+    opts = BuildOptions(
+        out_dir=gen, models=("auv_body_3dof",), controllers=MODULES, use_cache=False
+    )
     assert check_build(opts) == ["controllers/thesis_3_5_pdc/thesis_3_5_pdc.c"]
 
 
@@ -124,13 +133,13 @@ def test_partial_build_keeps_the_controllers(built, tmp_path):
 
 def test_unknown_controller_is_a_modelgen_error(tmp_path):
     with pytest.raises(ModelgenError, match="unknown controller 'nope'"):
-        run_build(BuildOptions(out_dir=tmp_path / "g", models=("auv_body_3dof",),
-                               controllers=("nope",)))
+        run_build(
+            BuildOptions(out_dir=tmp_path / "g", models=("auv_body_3dof",), controllers=("nope",))
+        )
     with pytest.raises(ModelgenError, match="no case 'backwards'"):
         recipe_for("thesis-3.5", "backwards")
     with pytest.raises(ModelgenError, match="unknown integrator 'rk5'"):
-        run_build(BuildOptions(out_dir=tmp_path / "g", models=("auv_body_3dof",),
-                               integrator="rk5"))
+        run_build(BuildOptions(out_dir=tmp_path / "g", models=("auv_body_3dof",), integrator="rk5"))
 
 
 def _parameter(name: str, rng) -> float:
@@ -174,8 +183,9 @@ def references():
 
 @pytest.mark.parametrize("precision", ["double", "float"])
 @pytest.mark.parametrize("module", MODULES)
-def test_c_agrees_with_numpy_and_the_symbolic_definition(built, references, module, precision,
-                                                         tmp_path):
+def test_c_agrees_with_numpy_and_the_symbolic_definition(
+    built, references, module, precision, tmp_path
+):
     """Both compilers at the strict flags (float: plus -Wdouble-promotion -Wconversion)."""
     if precision == "float" and module.startswith("thesis_appD_"):
         # appendix D divides by det(G^T G + eps^2 |g_X|^2 I), ill-conditioned near the singular
@@ -218,8 +228,10 @@ def _reference(fn):
 
     (full,) = fn.expanded_outputs()
     o = fn.outputs[0]
-    f = sp.lambdify([list(a.flat) for a in fn.inputs],
-                    [full[i, j] for i, j in storage_positions(o.shape, o.layout)])
+    f = sp.lambdify(
+        [list(a.flat) for a in fn.inputs],
+        [full[i, j] for i, j in storage_positions(o.shape, o.layout)],
+    )
     return lambda *args: np.asarray(f(*args), dtype=float)
 
 
@@ -256,8 +268,10 @@ def test_step_integrates_with_the_chosen_tableau(integrator, tmp_path):
     out = render_controller(recipe, CConfig(integrator=integrator))
     files = {rel.rsplit("/", 1)[1]: text for rel, text in out.files.items()}
     method = tableau(integrator)
-    assert f"with {method.title} ({integrator}, order {method.order}" in files[
-        "thesis_3_5_rde_stable.h"]
+    assert (
+        f"with {method.title} ({integrator}, order {method.order}"
+        in files["thesis_3_5_rde_stable.h"]
+    )
     (tmp_path / "m.py").write_text(files["thesis_3_5_rde_stable.py"])
     mod = load_numpy_module(tmp_path / "m.py")
     rng = np.random.default_rng(2)
@@ -268,8 +282,9 @@ def test_step_integrates_with_the_chosen_tableau(integrator, tmp_path):
     state = mod.init(params)
     u = mod.step(state, params, x, xr, xrdot, 0.01)
     np.testing.assert_array_equal(u, mod.control(x, xr, xrdot, P0, c))
-    want = reference_step(method, lambda st: {"P": mod.rhs_P(x, xr, xrdot, st["P"], c)},
-                          {"P": P0}, 0.01)
+    want = reference_step(
+        method, lambda st: {"P": mod.rhs_P(x, xr, xrdot, st["P"], c)}, {"P": P0}, 0.01
+    )
     np.testing.assert_allclose(state["P"], want["P"], rtol=1e-14, atol=1e-15)
     if integrator != "euler":  # a higher order is a different (better) step than Euler's
         euler = P0 + 0.01 * mod.rhs_P(x, xr, xrdot, P0, c)

@@ -100,8 +100,10 @@ def _tableau_sums(method) -> dict:
         for a in row:
             c += float(a)
         times.append(repr(c))
-    return {"c": times,
-            "b_all": [{"k": j + 1, "coef": repr(float(b))} for j, b in enumerate(method.b)]}
+    return {
+        "c": times,
+        "b_all": [{"k": j + 1, "coef": repr(float(b))} for j, b in enumerate(method.b)],
+    }
 
 
 def staged_controller(loop: LoopFunctions, programs: list[Program]) -> StagedStep | None:

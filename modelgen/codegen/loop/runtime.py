@@ -103,8 +103,14 @@ class _Record(ctypes.Structure):
 def _policy_struct(n_states: int, n_inputs: int) -> type[ctypes.Structure]:
     """``<module>_fault_policy_t`` of a loop with these sizes."""
     dbl = ctypes.c_double
-    fields = [("lo", dbl * n_states), ("hi", dbl * n_states), ("rate", dbl * n_states),
-              ("safe_u", dbl * n_inputs), ("use_safe", ctypes.c_int), ("hold", ctypes.c_long)]
+    fields = [
+        ("lo", dbl * n_states),
+        ("hi", dbl * n_states),
+        ("rate", dbl * n_states),
+        ("safe_u", dbl * n_inputs),
+        ("use_safe", ctypes.c_int),
+        ("hold", ctypes.c_long),
+    ]
     return type("FaultPolicy", (ctypes.Structure,), {"_fields_": fields})
 
 
@@ -333,8 +339,10 @@ class CompiledLoop:
             names = states if w.on_sensor else list(input_names)
             if w.signal not in names:
                 what = "plant state" if w.on_sensor else "input"
-                raise ModelgenError(f"{self.module}: fault {w.name!r}: {w.signal!r} is no "
-                                    f"{what} of the loop ({', '.join(names) or 'none'})")
+                raise ModelgenError(
+                    f"{self.module}: fault {w.name!r}: {w.signal!r} is no "
+                    f"{what} of the loop ({', '.join(names) or 'none'})"
+                )
             out.append(_Window(FAULT_KINDS[w.kind], names.index(w.signal), float(w.start),
                                float(w.duration), float(w.factor)))  # fmt: skip
         return out
@@ -344,8 +352,10 @@ class CompiledLoop:
         rate bound: 0; no safe output: the last good input)."""
         L = self.loop.layout
         if policy.n_measured != L.n_states:
-            raise ModelgenError(f"{self.module}: the fault policy measures {policy.n_measured} "
-                                f"entries, the loop's plant has {L.n_states} states")
+            raise ModelgenError(
+                f"{self.module}: the fault policy measures {policy.n_measured} "
+                f"entries, the loop's plant has {L.n_states} states"
+            )
         es = policy.entries
         safe = policy.safe_output
         if safe is not None and len(safe) != L.n_inputs:
