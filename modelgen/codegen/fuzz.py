@@ -175,6 +175,7 @@ def controller_target(recipe, integrator: str) -> FuzzTarget:
         controller_functions,
         controller_structure,
         module_input_hash,
+        recipe_policy,
     )
     from modelgen.codegen.integrators import tableau
     from modelgen.codegen.render import _stateful_context
@@ -183,6 +184,7 @@ def controller_target(recipe, integrator: str) -> FuzzTarget:
     ctrl = controller_structure(recipe)
     functions = controller_functions(recipe)
     method = tableau(integrator)
+    policy = recipe_policy(recipe)  # the scenario's [faults] numbers, as the build's
     examples = ctrl.example_inputs()
     defaults = {a.name: tuple(map(float, examples[a.name])) for a in ctrl.parameters}
     defaults.update(
@@ -196,12 +198,12 @@ def controller_target(recipe, integrator: str) -> FuzzTarget:
         folder=f"{CONTROLLERS_DIR}/{recipe.module}",
         kind="controller",
         origin=recipe.origin,
-        input_hash=module_input_hash(functions, ctrl, method.name),
+        input_hash=module_input_hash(functions, ctrl, method.name, policy),
         functions=functions,
         defaults=defaults,
         examples={**{k: tuple(map(float, v)) for k, v in examples.items()}, **defaults},
         defaults_source="the example main.c's illustrative values",
-        stateful=_stateful_context(ctrl, method, ""),
+        stateful=_stateful_context(ctrl, method, "", policy),
         recipe=(recipe.scenario, recipe.case),
     )
 

@@ -347,11 +347,13 @@ def _controller_reference(name: str, entry: dict, label: str, checks: list[Check
         return None
 
 
-def _up_to_date(entry: dict, label: str, fns, ctrl, integrator: str) -> Check:
-    """A committed controller's manifest input hash against its functions'."""
-    from modelgen.codegen.controllers import module_input_hash
+def _up_to_date(entry: dict, label: str, recipe, fns, ctrl, integrator: str) -> Check:
+    """A committed controller's manifest input hash against its functions' and its step's
+    integrator and fault policy (the recipe's scenario's ``[faults]`` numbers)."""
+    from modelgen.codegen.controllers import module_input_hash, recipe_policy
 
-    fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator)
+    policy = recipe_policy(recipe)
+    fresh = entry.get("input_hash") == module_input_hash(fns, ctrl, integrator, policy)
     return Check(
         f"generated/{label}/up_to_date",
         f"generated {label}: up to date",
@@ -387,7 +389,7 @@ def _verify_controller(
     recipe, fns = reference
     integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
     ctrl = controller_structure(recipe)
-    checks.append(_up_to_date(entry, label, fns, ctrl, integrator))
+    checks.append(_up_to_date(entry, label, recipe, fns, ctrl, integrator))
     precision = entry.get("precision", "double")
     src = gen_dir / CONTROLLERS_DIR / name
     res = check_module(

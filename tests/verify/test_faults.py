@@ -184,3 +184,30 @@ def test_the_report_table_says_plainly_which_fault_did_not_recover():
     assert "recovered (in the band as it cleared)" in documented["ok"]
     assert "**does not recover**" in documented["bad"] and "unexpected" not in documented["bad"]
     assert "**does not recover** (unexpected)" in rows(True)["bad"]
+
+
+def test_a_committed_step_with_its_scenarios_policy_is_up_to_date_everywhere():
+    """The manifest's hash of a controller module covers its step's fault policy (the
+    scenario's [faults] numbers): the verifier's up-to-date check and the fuzzer's target
+    hash must count the same policy, or a fresh build reads as stale."""
+    import json
+
+    from modelgen.codegen.controllers import (
+        build_targets,
+        controller_functions,
+        controller_structure,
+        recipe_policy,
+    )
+    from modelgen.codegen.fuzz import controller_target
+    from modelgen.resources import repository_root
+    from modelgen.verify.equivalence_phase import _up_to_date
+
+    module = "thesis_5_7_neuro_fuzzy"
+    recipe = build_targets()[module]
+    ctrl = controller_structure(recipe)
+    assert recipe_policy(recipe) != ctrl.fault_policy()  # thesis-5.7 declares its own numbers
+    manifest = json.loads((repository_root() / "generated" / "manifest.json").read_text())
+    entry = manifest["controllers"][module]
+    fns = controller_functions(recipe)
+    assert _up_to_date(entry, module, recipe, fns, ctrl, "rk4").passed
+    assert controller_target(recipe, "rk4").input_hash == entry["input_hash"]

@@ -47,7 +47,7 @@ class Backends:
                 sources[case.module], more = _module_source(env, setup, case, srcdir, committed)
                 checks += more
             if case.module in committed:
-                checks.append(_module_matches(env, case, committed[case.module]))
+                checks.append(_module_matches(env, setup, case, committed[case.module]))
             src = sources[case.module]
             env.out["cases"][case.name]["source"] = {
                 "module": src.name,
@@ -74,7 +74,7 @@ def _module_source(
     from modelgen.codegen.controllers import CONTROLLERS_DIR, build_targets
 
     module, checks = case.module, []
-    twin = None if module in committed else _committed_twin(case, committed)
+    twin = None if module in committed else _committed_twin(setup, case, committed)
     if twin is not None:  # another scenario's committed module generates these functions
         setup.notes.append(
             f"{case.name}: runs committed module {twin} (the same functions, "
@@ -144,26 +144,31 @@ def _render_module(env: ScenarioEnv, setup, case, module: str, src: Path) -> lis
     return checks
 
 
-def _committed_twin(case, committed: dict) -> str | None:
-    """A committed module whose input hash equals the case's functions' (an on-the-fly
-    copy of it would be generated and checked again for nothing), else None."""
+def _case_hash(setup, case, integrator: str) -> str:
+    """The input hash a module generating this case has: its functions, and its step's
+    integrator and fault policy (the scenario's ``[faults]`` numbers)."""
     from modelgen.codegen.controllers import module_input_hash
 
+    policy = case.controller.fault_policy(setup.scenario.faults)
+    return module_input_hash(case.functions, case.controller, integrator, policy)
+
+
+def _committed_twin(setup, case, committed: dict) -> str | None:
+    """A committed module whose input hash equals the case's functions' (an on-the-fly
+    copy of it would be generated and checked again for nothing), else None."""
     for name, entry in sorted(committed.items()):
         integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
-        if entry.get("input_hash") == module_input_hash(
-            case.functions, case.controller, integrator
-        ):
+        if entry.get("input_hash") == _case_hash(setup, case, integrator):
             return name
     return None
 
 
-def _module_matches(env: ScenarioEnv, case, entry: dict) -> Check:
+def _module_matches(env: ScenarioEnv, setup, case, entry: dict) -> Check:
     """A committed module serves a case only if it generates the case's functions."""
-    from modelgen.codegen.controllers import CONTROLLERS_DIR, module_input_hash
+    from modelgen.codegen.controllers import CONTROLLERS_DIR
 
     integrator = entry.get("integrator", DEFAULT_INTEGRATOR)
-    same = entry.get("input_hash") == module_input_hash(case.functions, case.controller, integrator)
+    same = entry.get("input_hash") == _case_hash(setup, case, integrator)
     return env.check(
         f"{case.name}/module",
         f"{case.name}: committed module {CONTROLLERS_DIR}/{case.module} generates this case",
