@@ -369,12 +369,14 @@ class LoopCase:
             raise RuntimeError(f"{self.label}: the RK4 run stopped ({run.status} at {run.t_end})")
         n = self.setup.model.n_states
         names = [(s.arg.name, s.arg.size) for s in self.case.controller.signals]
+        signals_at = cl.case_signals(self.setup, self.case)
+        disturbance = self.setup.scenario.disturbance_function()
         rows = []
         for k in range(steps):
             t, z = k * self.dt, run.z[k]
-            _, values = cl.case_values(self.setup, self.case, t, z)
+            values = signals_at(t, z)
             parts = [np.asarray(values[nm], dtype=float).reshape(-1) for nm, _ in names]
-            rows.append(np.concatenate([*parts, z[:n], np.asarray(self.setup.disturbance(t))]))
+            rows.append(np.concatenate([*parts, z[:n], disturbance(t)]))
         data = np.ascontiguousarray(rows, dtype=np.float64)
         data.tofile(path)
         offsets = np.cumsum([0, *(size for _, size in names)])

@@ -36,11 +36,6 @@ def test_module_imports_only_earlier_layers(path):
         assert layer is None or layer <= own, f"{path.name} ({ORDER[own]}) imports {module}"
 
 
-#: Generic modules that still import a kind, pending the sampled-data loop's rework (issue 27:
-#: the kind's ``sampled_law()`` capability).
-KIND_IMPORTS_PENDING = {"codegen/firmware.py", "verify/experiment.py"}
-
-
 @pytest.mark.parametrize(
     "path",
     [p for p in SOURCES if p.relative_to(PACKAGE).parts[0] in ("codegen", "verify", "cli")],
@@ -50,8 +45,6 @@ def test_generic_modules_import_no_controller_kind(path):
     from modelgen.controllers.registry import case_kinds
 
     kinds = {cls.__module__ for cls in case_kinds().values()}
-    if str(path.relative_to(PACKAGE)) in KIND_IMPORTS_PENDING:
-        pytest.skip("pending: the sampled-data loop's rework")
     for node in ast.walk(ast.parse(path.read_text())):
         names = []
         if isinstance(node, ast.Import):

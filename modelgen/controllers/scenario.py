@@ -271,6 +271,17 @@ class Scenario:
 
         return np.array([float(e.subs(TIME, 0)) for e in self.reference_t.exprs], dtype=float)
 
+    def disturbance_function(self):
+        """d(t) of the plant (``[plant] disturbance``) as a numpy function of t, one entry per
+        model disturbance (zeros without one): what a harness outside the generated loop
+        feeds the plant, the loop itself wiring d(t) symbolically."""
+        from modelgen.controllers.signals import TIME
+
+        nd = len(self.model().disturbances)
+        exprs = list(self.disturbance.exprs) if self.disturbance is not None else []
+        f = sp.lambdify(TIME, exprs or [0.0] * nd, "numpy")
+        return lambda t: np.asarray(f(t), dtype=float) * np.ones(nd)
+
     def design_context(self, progress=None):
         """The :class:`~modelgen.controllers.base.DesignContext` its cases are designed in."""
         from modelgen.controllers.base import DesignContext

@@ -67,6 +67,7 @@ __all__ = [
     "ReferenceBackend",
     "run_signals",
     "case_loop",
+    "case_signals",
     "loop_parameters",
     "loop_initial_state",
     "loop_module_name",
@@ -386,6 +387,28 @@ def case_loop(setup: ScenarioSetup, case: ControllerCase):
         case._loop = closed_loop_functions(setup.scenario, case.controller,
                                            jacobian=method in IMPLICIT_METHODS)  # fmt: skip
     return case._loop
+
+
+def case_signals(setup: ScenarioSetup, case: ControllerCase
+                 ) -> Callable[[float, np.ndarray], dict[str, np.ndarray]]:  # fmt: skip
+    """The controller's signals by argument name at (t, z) of the case's loop: the loop's
+    ``loop_signals`` (one output per role the controller reads) evaluated by CasADi, what a
+    harness around the controller's own ``*_step`` feeds it."""
+    from modelgen.codegen.loop import closed_loop_functions
+
+    roles = tuple(dict.fromkeys(role for _, role in case.signal_roles))
+    fn = closed_loop_functions(setup.scenario, case.controller, signals=roles).signals
+    ev, p = ReferenceBackend([fn]), loop_parameters(setup, case)
+    sizes = [len(o.exprs) for o in fn.outputs]
+    cuts = np.cumsum([0, *sizes])
+
+    def at(t: float, z: np.ndarray) -> dict[str, np.ndarray]:
+        args = {"t": np.array([t], dtype=float), "z": np.asarray(z, dtype=float), "p": p}
+        flat = ev(fn.name, *(args[a.name] for a in fn.inputs))
+        by_role = {r: flat[cuts[k] : cuts[k + 1]] for k, r in enumerate(roles)}
+        return {name: by_role[role] for name, role in case.signal_roles}
+
+    return at
 
 
 def loop_parameters(setup: ScenarioSetup, case: ControllerCase, p: np.ndarray | None = None,

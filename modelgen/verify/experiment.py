@@ -179,14 +179,6 @@ def _rk4(f, x, u, dist, p, t: float, h: float, n: int) -> np.ndarray:
     return x
 
 
-def _disturbance(scenario):
-    """d(t) of the scenario as a numpy vector function."""
-    nd = len(scenario.model().disturbances)
-    exprs = list(scenario.disturbance.exprs) if scenario.disturbance is not None else []
-    f = sp.lambdify(TIME, exprs or [0.0] * nd, "numpy")
-    return lambda t: np.asarray(f(t), dtype=float) * np.ones(nd)
-
-
 def simulate(scenario, rig_: Rig, law, x0: np.ndarray, *, seed: int | None = None,
              params: np.ndarray | None = None) -> ExperimentRun:  # fmt: skip
     """The Python reference loop of the module docstring for one law: noise seed ``seed``
@@ -200,7 +192,7 @@ def simulate(scenario, rig_: Rig, law, x0: np.ndarray, *, seed: int | None = Non
     feed = {Role.REFERENCE: r, Role.REFERENCE_DOT: rd}
     if any(role not in feed for role in law.signals):
         raise ModelgenError(f"the reference loop feeds {', '.join(feed)}, not {law.signals}")
-    dist, names = _disturbance(scenario), tuple(s.name for s in model.states)
+    dist, names = scenario.disturbance_function(), tuple(s.name for s in model.states)
     inst = _Instruments(rig_, law, names, rig_.seed if seed is None else seed)
     x, state, status = np.array(x0, dtype=float), law.init(), "ok"
     rows: dict[str, list] = {k: [] for k in ("x", "xdot", "meas", "ctrl", "cmd", "act", "thr")}

@@ -72,7 +72,14 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
          r"\[\[case\]\] lmi_pdc feedforward: expected true or false"),
     ],
 )
-def test_malformed_scenarios_name_file_and_field(tmp_path, old, new, message):
+def test_malformed_scenarios_name_file_and_field(tmp_path, monkeypatch, old, new, message):
+    from modelgen.controllers import registry
+
+    # the registry is process-wide: a plug-in another test loaded in this worker is a known kind
+    # there, and the message lists the built-in kinds only without one
+    builtins = {k: c for k, c in registry.case_kinds().items()
+                if c.__module__.startswith("modelgen.controllers.")}  # fmt: skip
+    monkeypatch.setattr(registry, "_KINDS", builtins)
     path = _variant(tmp_path, old, new)
     # the file and the line of the key (a missing one: its table's)
     with pytest.raises(ModelgenError, match=r"thesis-3.5.toml:\d+: " + message):
