@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import click
 
 from modelgen.cli.app import (
@@ -14,6 +16,9 @@ from modelgen.cli.app import (
     strict_json,
 )
 from modelgen.errors import ModelgenError
+
+if TYPE_CHECKING:
+    from modelgen.analysis.modes import ModalAnalysis
 
 AT_HELP = "operating point as name=value,... (states, inputs, disturbances; others are 0)"
 
@@ -34,10 +39,18 @@ def _fmt_matrix(label: str, rows: list[list]) -> str:
 @model_argument
 @click.option("--at", "at", metavar="POINT", default=None, help=AT_HELP)
 @params_options
-@click.option("--json", "as_json", is_flag=True, help='print {"point", "A", "B", "E", "C"} as JSON')
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help='print {"point", "A", "B", "E", "C", "modes", "stable", "stability"} as JSON',
+)
 def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
-    """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point."""
+    """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point, and the modes
+    of A: eigenvalues, damping ratio, natural frequency, time constant, dominant states, and
+    the stability verdict (docs/analysis.md, "Modes")."""
     from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
+    from modelgen.analysis.modes import modes
 
     with progress(f"linearize {model}") as step:
         step("loading the model")
@@ -52,6 +65,8 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
             f"model {m.name!r} has parameters without values ({names}): pass --params SET"
         )
     data = local.to_json()
+    analysis = modes(local.numeric()["A"], [s.name for s in m.states])
+    data.update(analysis.to_json())
     if as_json:
         click.echo(strict_json(data))
         return
@@ -59,21 +74,72 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     click.echo(f"{m.name} linearised at {shown}")
     for key in ("A", "B", "E", "C"):
         click.echo(_fmt_matrix(key, data[key]))
+    click.echo(_fmt_modes(analysis))
+
+
+def _fmt_modes(analysis: ModalAnalysis) -> str:
+    """The modes as a table and the verdict, one line each (``-`` for an undefined value)."""
+
+    def num(value: float | None) -> str:
+        return "-" if value is None else f"{value:.4g}"
+
+    def eig(lam: complex) -> str:
+        return f"{lam.real:.4g}" if lam.imag == 0 else f"{lam.real:.4g} +/- {lam.imag:.4g}j"
+
+    rows = [("eigenvalue", "damping", "wn [rad/s]", "tau [s]", "dominant states")]
+    rows += [
+        (eig(md.eigenvalue), num(md.damping_ratio), num(md.natural_frequency),
+         num(md.time_constant), ", ".join(md.dominant_states))
+        for md in analysis.modes
+    ]  # fmt: skip
+    widths = [max(len(r[k]) for r in rows) for k in range(4)]
+    lines = ["modes of A (tau = -1/Re, damping = -Re/|lambda|; slowest first):"]
+    lines += ["  " + "  ".join(c.ljust(w) for c, w in zip(r, widths, strict=False)) + "  " + r[4]
+              for r in rows]  # fmt: skip
+    on_axis = sum(md.eigenvalue.real == 0 for md in analysis.modes)
+    verdict = {
+        "stable": "stable: every mode decays",
+        "unstable": "unstable: "
+        + f"{sum(md.eigenvalue.real > 0 for md in analysis.modes)} mode(s) grow",
+        "marginal": f"marginal: {on_axis} mode(s) on the imaginary axis, none growing "
+        "(the linearisation does not decide)",
+    }[analysis.stability]
+    return "\n".join([*(line.rstrip() for line in lines), verdict])
 
 
 @main.command("observability")
 @model_argument
-@click.option("--order", type=int, default=None,
-              help="highest Lie-derivative order K (rows h, L_f h, ..., L_f^K h); default n - 1")
-@click.option("--at", "at", metavar="POINT", default=None,
-              help=AT_HELP + "; without it the generic rank at random points")
-@click.option("--tol", type=FINITE, default=None,
-              help="singular-value threshold (default max(rows, cols) * eps * sigma_max)")
-@click.option("--input-fields", is_flag=True,
-              help="also differentiate along the input vector fields (columns of G)")
+@click.option(
+    "--order",
+    type=int,
+    default=None,
+    help="highest Lie-derivative order K (rows h, L_f h, ..., L_f^K h); default n - 1",
+)
+@click.option(
+    "--at",
+    "at",
+    metavar="POINT",
+    default=None,
+    help=AT_HELP + "; without it the generic rank at random points",
+)
+@click.option(
+    "--tol",
+    type=FINITE,
+    default=None,
+    help="singular-value threshold (default max(rows, cols) * eps * sigma_max)",
+)
+@click.option(
+    "--input-fields",
+    is_flag=True,
+    help="also differentiate along the input vector fields (columns of G)",
+)
 @params_options
-@click.option("--json", "as_json", is_flag=True,
-              help='print {"matrix", "rank", "n", "point", "singular_set"} as JSON')
+@click.option(
+    "--json",
+    "as_json",
+    is_flag=True,
+    help='print {"matrix", "rank", "n", "point", "singular_set"} as JSON',
+)
 def observability_command(
     model, order, at, tol, input_fields, params, allow_unphysical, as_json
 ) -> None:

@@ -132,7 +132,7 @@ def test_cli_linearize_json_contract():
     result = run("linearize", "auv_body_3dof", "--at", "p=3.5,q=1.2,w=5.3", "--json")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert list(data) == ["point", "A", "B", "E", "C"]
+    assert list(data) == ["point", "A", "B", "E", "C", "modes", "stable", "stability"]
     assert data["point"]["p"] == 3.5 and data["point"]["tau_p"] == 0.0
     np.testing.assert_allclose(data["A"], PRINTED_3_5["4"])
     assert data["B"] == PRINTED_B
