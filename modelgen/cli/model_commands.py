@@ -78,6 +78,8 @@ def _latex(model: Model, values: dict[str, float | None]) -> str:
     for out, expr in zip(model.outputs, model.h, strict=True):
         lines.append(f"  {latex_name(out)} &= {sp.latex(expr, symbol_names=names)} \\\\")
     lines.append("\\end{aligned}")
+    if inertia_about(model):
+        lines.append(f"% inertia: {esc(INERTIA_NOTE)}")
     if values:
         lines.append("% parameters:")
         units = model.unit_map
@@ -86,6 +88,20 @@ def _latex(model: Model, values: dict[str, float | None]) -> str:
             unit = esc(units.get(name, ""))
             lines.append(f"%   ${latex_name(name)}$ = {shown} {unit}".rstrip())
     return "\n".join(lines)
+
+
+_INERTIA = ("Ix", "Iy", "Iz", "Ixy", "Ixz", "Iyz")
+#: Which inertia `show` prints: Fossen's I_o, the one M_RB holds (modelgen/model/fossen.py).
+INERTIA_NOTE = (
+    "Ix, Iy, Iz, Ixy, Ixz, Iyz are about the body origin (I_o, the tensor in M_RB); a vehicle "
+    'file\'s inertia given about = "cg" is moved there by I_o = I_g - m S(r_G)^2'
+)
+
+
+def inertia_about(model: Model) -> str | None:
+    """``"origin"`` when the model has inertia parameters (always I_o, about the body origin),
+    else None."""
+    return "origin" if any(s.name in _INERTIA for s in model.parameters) else None
 
 
 def _text(model: Model, values: dict[str, float | None]) -> str:
@@ -110,8 +126,10 @@ def _text(model: Model, values: dict[str, float | None]) -> str:
             )
             or "-"
         ),
-        "  equations:",
     ]
+    if inertia_about(model):
+        lines.append(f"  inertia:      {INERTIA_NOTE}")
+    lines.append("  equations:")
     for state, expr in zip(model.states, model.rhs, strict=True):
         lines.append(f"    d/dt {state.name} = {expr}")
     for out, expr in zip(model.outputs, model.h, strict=True):
@@ -130,6 +148,7 @@ def model_json(model: Model, values: dict[str, float | None]) -> dict:
         "parameters": values,
         "rhs": [sp.sstr(e) for e in model.rhs],
         "output_map": [sp.sstr(e) for e in model.h],
+        "inertia_about": inertia_about(model),
     }
 
 

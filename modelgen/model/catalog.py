@@ -171,9 +171,11 @@ def load_model(name_or_spec: str | Path, allow_unphysical: bool = False) -> Mode
     _, choice = split_model_reference(str(name_or_spec))
     if is_vehicle_file(path):
         return load_vehicle(path, choice, allow_unphysical)
+    from modelgen.model.spec import _parse_toml, _read, load_spec
+
     if choice is not None:
+        _parse_toml(path, _read(path))  # a syntax error is one, whatever the #MODEL
         raise ModelgenError(f"{path}: a spec file defines one model; drop '#{choice}'")
-    from modelgen.model.spec import load_spec
 
     return load_spec(path)
 

@@ -228,11 +228,21 @@ def _read(path: Path) -> str:
         raise ModelgenError(f"{path}: cannot read spec file: {err.strerror}") from None
 
 
+_TOML_AT_RE = re.compile(r"\s*\(at line (\d+), column (\d+)\)$")
+
+
 def _parse_toml(path: Path, text: str) -> dict[str, Any]:
+    """The parsed TOML; a syntax error is ``FILE:LINE: invalid TOML (syntax error ...)``."""
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
-        raise ModelgenError(f"{path}: invalid TOML: {err}") from None
+        # tomllib (3.11) puts the place only in its message: "... (at line 3, column 5)"
+        reason = str(err)
+        if at := _TOML_AT_RE.search(reason):
+            line, column = at.groups()
+            raise ModelgenError(f"{path}:{line}: invalid TOML (syntax error at line {line}, "
+                                f"column {column}): {reason[: at.start()]}") from None  # fmt: skip
+        raise ModelgenError(f"{path}: invalid TOML (syntax error): {reason}") from None
 
 
 _BARE_OR_QUOTED = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'

@@ -34,7 +34,9 @@ def test_show_json_contract():
     data = json.loads(result.stdout)
     assert list(data) == [
         "name", "states", "inputs", "disturbances", "outputs", "parameters", "rhs", "output_map",
+        "inertia_about",
     ]  # fmt: skip
+    assert data["inertia_about"] == "origin"  # it has Iz: I_o, the tensor in M_RB
     model = get_model("auv_earth_4dof")
     assert list(data["parameters"]) == [s.name for s in model.parameters]
     assert data["parameters"]["m"] == 4.28
@@ -49,6 +51,18 @@ def test_show_json_shorthand_equals_format_json():
         run("show", "auv_lateral_2dof", "--json").stdout
         == run("show", "auv_lateral_2dof", "--format", "json").stdout
     )
+
+
+def test_show_says_which_inertia_it_prints():
+    assert "Iz" in run("show", "auv_earth_4dof").output
+    assert (
+        "inertia:      Ix, Iy, Iz, Ixy, Ixz, Iyz are about the body origin"
+        in run("show", "auv_earth_4dof").output
+    )
+    assert "% inertia: " in run("show", "auv_earth_4dof", "--format", "latex").stdout
+    lateral = run("show", "auv_lateral_2dof", "--json").stdout  # no inertia parameter in it
+    assert json.loads(lateral)["inertia_about"] is None
+    assert "inertia:" not in run("show", "auv_lateral_2dof").output
 
 
 def test_show_text_and_latex():

@@ -315,7 +315,7 @@ def test_the_base_spec_is_valid(tmp_path):
         ('v = "', 'v = "sin(w)"', ["state 'v' is not affine in the disturbances"]),
         ('v = "', 'v = "abs(F)"', ["not affine"]),
         ('v = "', 'v = "F*w"', ["not affine"]),
-        ('v = "', 'v = 3', ["[equations] v", "must be a string, got an integer"]),
+        ('v = "', "v = 3", ["[equations] v", "must be a string, got an integer"]),
         ('v = "', 'v = ""', ["empty expression"]),
         ('v = "', 'v = "x +"', ["syntax error in expression"]),
         ('v = "', 'v = "x ^ 2"', ["use ** for powers"]),
@@ -329,27 +329,27 @@ def test_the_base_spec_is_valid(tmp_path):
         ('v = "', 'v = "sin(x, v)"', ["sin takes 1 argument, got 2"]),
         ('v = "', 'v = "sin"', ["function 'sin' must be called"]),
         ('v = "', 'w = "x"', ["[equations] w", "not a state"]),
-        ('k = {', 'k = { value = "2", unit = "N/m" }', ["[parameters] k", "must be a number"]),
-        ('k = {', 'k = { value = true }', ["must be a number, got a boolean"]),
-        ('k = {', 'k = { value = nan }', ["must be finite"]),
-        ('k = {', 'k = { unit = "N/m" }', ["needs a value"]),
-        ('k = {', 'k = { value = 1, units = "N/m" }', ["unknown key"]),
-        ('k = {', 'x = 1.0', ["[parameters] x", "declared twice (as a state and a parameter)"]),
-        ('k = {', 'sin = 1.0', ["'sin' is the name of a built-in function"]),
-        ('k = {', 'pi = 3.0', ["'pi' is the name of a built-in function or constant"]),
-        ('k = {', '__k__ = 1.0', ["'__k__' is not a valid name"]),
-        ('states =', 'states = ["x", "v", "x"]', ["states", "'x' is declared twice"]),
-        ('states =', 'states = "x"', ["states", "must be a list of names, got a string"]),
-        ('states =', 'states = ["x", 3]', ["entry 2 must be a name"]),
-        ('states =', 'states = ["x", "v", "int"]', ["reserved word"]),
-        ('states =', 'states = ["x", "v", "lambda"]', ["reserved word"]),
-        ('states =', 'states = ["x", "v", "a b"]', ["not a valid name"]),
-        ('states =', 'states = []', ["at least one state"]),
-        ('inputs =', 'inputs = ["F", "sqrt"]', ["built-in function"]),
-        ('name =', 'name = 7', ["name", "must be a string, got an integer"]),
-        ('name =', 'name = "auv_body_3dof"', ["catalog model"]),
-        ('name =', 'name = "../escape"', ["model name"]),
-        ('name =', 'name = "toy"\nsolver = "rk4"', ["solver", "unknown top-level key"]),
+        ("k = {", 'k = { value = "2", unit = "N/m" }', ["[parameters] k", "must be a number"]),
+        ("k = {", "k = { value = true }", ["must be a number, got a boolean"]),
+        ("k = {", "k = { value = nan }", ["must be finite"]),
+        ("k = {", 'k = { unit = "N/m" }', ["needs a value"]),
+        ("k = {", 'k = { value = 1, units = "N/m" }', ["unknown key"]),
+        ("k = {", "x = 1.0", ["[parameters] x", "declared twice (as a state and a parameter)"]),
+        ("k = {", "sin = 1.0", ["'sin' is the name of a built-in function"]),
+        ("k = {", "pi = 3.0", ["'pi' is the name of a built-in function or constant"]),
+        ("k = {", "__k__ = 1.0", ["'__k__' is not a valid name"]),
+        ("states =", 'states = ["x", "v", "x"]', ["states", "'x' is declared twice"]),
+        ("states =", 'states = "x"', ["states", "must be a list of names, got a string"]),
+        ("states =", 'states = ["x", 3]', ["entry 2 must be a name"]),
+        ("states =", 'states = ["x", "v", "int"]', ["reserved word"]),
+        ("states =", 'states = ["x", "v", "lambda"]', ["reserved word"]),
+        ("states =", 'states = ["x", "v", "a b"]', ["not a valid name"]),
+        ("states =", "states = []", ["at least one state"]),
+        ("inputs =", 'inputs = ["F", "sqrt"]', ["built-in function"]),
+        ("name =", "name = 7", ["name", "must be a string, got an integer"]),
+        ("name =", 'name = "auv_body_3dof"', ["catalog model"]),
+        ("name =", 'name = "../escape"', ["model name"]),
+        ("name =", 'name = "toy"\nsolver = "rk4"', ["solver", "unknown top-level key"]),
     ],
 )
 def test_mistakes_are_reported_with_file_line_and_item(tmp_path, prefix, new, fragments):
@@ -393,6 +393,20 @@ def test_toml_syntax_error_gives_line_and_column(tmp_path):
     path = write(tmp_path, text)
     message = assert_rejected(path, "invalid TOML")
     assert re.search(rf"line {line_of(text, 'x = ')}, column \d+", message), message
+
+
+@pytest.mark.parametrize("suffix", ["", "#some_model"])
+def test_a_syntax_error_is_reported_as_one_with_its_line_whatever_the_model_suffix(
+    tmp_path, suffix
+):
+    """FILE#MODEL used to say "a spec file defines one model" when FILE did not parse."""
+    text = BASE.replace('x = "v"', 'x = "v')
+    path = write(tmp_path, text)
+    with pytest.raises(ModelgenError) as err:
+        load_model(f"{path}{suffix}")
+    line = line_of(text, "x = ")
+    assert str(err.value).startswith(f"{path}:{line}: invalid TOML (syntax error at line {line}")
+    assert "defines one model" not in str(err.value)
 
 
 def test_non_utf8_file(tmp_path):
@@ -460,7 +474,7 @@ PAYLOADS = [
     "x and v",
     "x < v",
     "(y := x)",
-    f"f'{{__import__(\"os\").system(\"touch {SENTINEL}\")}}'",
+    f'f\'{{__import__("os").system("touch {SENTINEL}")}}\'',
     "__builtins__",
     "sin.__call__(x)",
     "getattr(x, 'real')",

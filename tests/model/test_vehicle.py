@@ -372,3 +372,32 @@ def test_a_mass_near_the_largest_double_is_read(tmp_path):
         'm = { value = 4.28, unit = "kg" }', 'm = { value = 1e308, unit = "kg" }'
     )
     assert read_vehicle(_write(tmp_path, text)).values["m"] == 1e308
+
+
+def _documented_split():
+    """The ``split_rigid_body`` of docs/vehicle.md, run from the docs' own code block."""
+    doc = (EXAMPLE.parents[1] / "docs" / "vehicle.md").read_text()
+    section = doc.split("### From a 6x6 M_RB to m, r_G and inertia", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    scope: dict = {}
+    exec(code, scope)  # noqa: S102 (the repository's own documentation)
+    return scope["split_rigid_body"]
+
+
+def test_the_documented_split_of_a_6x6_M_RB_gives_back_m_r_G_and_the_inertia(tmp_path):
+    split = _documented_split()
+    P = random_parameters()
+    MA, D = random_full_matrices()
+    path = tmp_path / "full.toml"
+    path.write_text(full_vehicle_text(P, (MA + MA.T) / 2, D))
+    vehicle = read_vehicle(path)
+    subs = {sp.Symbol(k, real=True): v for k, v in vehicle.values.items()}
+    M_RB = np.array(vehicle.M_RB.xreplace(subs).tolist(), dtype=float)
+    m, r_G, I_o = split(M_RB)
+    assert m == pytest.approx(P["m"])
+    np.testing.assert_allclose(r_G, [P["xg"], P["yg"], P["zg"]], rtol=1e-12)
+    want = [[P["Ix"], -P["Ixy"], -P["Ixz"]], [-P["Ixy"], P["Iy"], -P["Iyz"]],
+            [-P["Ixz"], -P["Iyz"], P["Iz"]]]  # fmt: skip
+    np.testing.assert_allclose(I_o, want, rtol=1e-12)
+    with pytest.raises(ValueError, match="added mass"):
+        split(M_RB - np.diag([0.5, 0, 0, 0, 0, 0]))  # X_udot mixed into the rigid body
