@@ -55,7 +55,7 @@ from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ran
 from modelgen.model.validate import InvalidValue, check_number
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
-    "vehicle": ("name", "description", "reference"),
+    "vehicle": ("name", "description", "reference", "trimmed"),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
     "added_mass": ("M_A", "derivatives"),
     "damping": ("D_l", "quadratic", "derivatives"),
@@ -326,11 +326,73 @@ class Vehicle:
 def read_vehicle(path: str | Path, allow_unphysical: bool = False) -> Vehicle:
     """Read and check a vehicle file; any mistake is a one-line ModelgenError naming file and key.
 
-    ``allow_unphysical`` turns a mass matrix that is not positive definite into a warning.
+    ``allow_unphysical`` turns a mass matrix that is not positive definite into a warning. A
+    vehicle out of trim at rest (:func:`trim_findings`) is a :class:`TrimWarning` per finding,
+    or an error if the file declares ``[vehicle] trimmed = true``.
     """
     path = Path(path)
     text = _read(path)
-    return _Reader(path, _parse_toml(path, text), _key_lines(text)).vehicle(allow_unphysical)
+    reader = _Reader(path, _parse_toml(path, text), _key_lines(text))
+    vehicle = reader.vehicle(allow_unphysical)
+    reader.check_trim(vehicle)
+    return vehicle
+
+
+#: The trim warnings this process has given (each is given once).
+_TRIM_WARNED: set[str] = set()
+
+
+class TrimWarning(UserWarning):
+    """A vehicle file whose restoring forces are not zero at rest (see :func:`trim_findings`)."""
+
+
+@dataclass(frozen=True)
+class TrimFinding:
+    """A non-zero entry of g(0) at rest: which force, its formula, g(0)'s entry (the net force
+    on the vehicle is minus it), its unit, the key to look at and a hint."""
+
+    force: str
+    formula: str
+    g0: float
+    unit: str
+    key: str
+    hint: str
+
+    def message(self) -> str:
+        """The net force at rest and g(0)'s entry, with the hint."""
+        return (f"net {self.force} = {self.formula} = {-self.g0:.6g} {self.unit} "
+                f"(g(0) has {self.g0:.6g}; {self.hint})")  # fmt: skip
+
+
+def _differ(a: float, b: float) -> bool:
+    """Whether a and b differ beyond the rounding of the file's decimals (relative 1e-9)."""
+    return abs(a - b) > 1e-9 * max(abs(a), abs(b))
+
+
+def trim_findings(values: dict[str, float]) -> list[TrimFinding]:
+    """The net forces on the vehicle at rest (eta = 0, nu = 0, tau = 0): the non-zero entries of
+    -g(0) (Fossen's restoring forces, :func:`~modelgen.model.fossen.restoring_forces`), that is
+    the heave force W - B and the moments of W at r_G against B at r_B.
+
+    ``values`` are a vehicle's parameter values (m, W, B, xg, ..., zb). The signs are the force
+    on the vehicle (z down: a positive Z sinks it, a positive M pitches the nose up).
+    """
+    W, B = values["W"], values["B"]
+    xg, yg, xb, yb = (values[k] for k in ("xg", "yg", "xb", "yb"))
+    found = []
+    if _differ(W, B):
+        hint = "W != B: heavier than buoyant, it sinks" if W > B else "W != B: buoyant, it rises"
+        found.append(TrimFinding("Z (heave force)", "W - B", B - W, "N", "rigid_body.B", hint))
+    # g(0)[3] = -(y_G W - y_B B), g(0)[4] = x_G W - x_B B (phi = theta = 0)
+    moments = (("K (roll moment)", "y_G W - y_B B", yg, yb, -1),
+               ("M (pitch moment)", "x_B B - x_G W", xg, xb, 1))  # fmt: skip
+    for force, formula, g, b, sign in moments:
+        if _differ(g * W, b * B):
+            axis = formula[0]
+            hint = f"{axis}_B != {axis}_G" if _differ(g, b) else "W != B, CG off the origin"
+            g0 = sign * (g * W - b * B)
+            found.append(TrimFinding(force, formula, g0, "N m", "rigid_body.r_G", hint))
+    return found
 
 
 def load_vehicle(
@@ -444,6 +506,27 @@ class _Reader:
             ranges=ranges,
             lines={n: self.line_of(n) for n in values},
         )
+
+    def check_trim(self, vehicle: Vehicle) -> None:
+        """Warn (stderr, one line each) of every :func:`trim_findings` entry; with
+        ``[vehicle] trimmed = true`` the first is an error naming its key (all in one line)."""
+        trimmed = self.table("vehicle").get("trimmed", False)
+        if not isinstance(trimmed, bool):
+            raise self.at("vehicle", "trimmed").error("must be true or false")
+        found = trim_findings(vehicle.values)
+        if found and trimmed:
+            rest = "; ".join(f.message() for f in found)
+            raise self.at(*found[0].key.split(".")).error(
+                f"[vehicle] trimmed = true, but out of trim at rest: {rest}"
+            )
+        for f in found:
+            loc = self.at(*f.key.split("."))
+            text = f"{loc.path}:{loc.line}: {loc.key}: out of trim at rest: {f.message()}"
+            # once per process: a command reads its file more than once, and the registry that
+            # would deduplicate is reset whenever a catch_warnings block changes the filters
+            if text not in _TRIM_WARNED:
+                _TRIM_WARNED.add(text)
+                warnings.warn(text, TrimWarning, 2)
 
     def line_of(self, name: str) -> tuple[int, str]:
         """(line, dotted key) of the entry that gives parameter ``name``."""

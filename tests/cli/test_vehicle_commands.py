@@ -127,3 +127,28 @@ def test_linearize_takes_a_reduced_model_whose_file_has_cross_terms():
     assert result.exit_code == 0, result.output
     A = np.array(json.loads(result.stdout)["A"], float)
     np.testing.assert_allclose(A, prestero_horizontal(CRUISE), atol=1e-12)
+
+
+def test_show_of_a_vehicle_out_of_trim_warns_one_line_per_finding_and_still_shows(tmp_path):
+    path = tmp_path / "auv.toml"
+    path.write_text(EXAMPLE.read_text().replace("B = { value = 41.9868", "B = { value = 43.0"))
+    result = run("show", f"{path}#thesis_lateral_2dof")
+    assert result.exit_code == 0, result.output
+    line = next(n for n, t in enumerate(path.read_text().splitlines(), 1) if t.startswith("B ="))
+    assert result.stderr.splitlines() == [
+        f"modelgen: warning: {path}:{line}: rigid_body.B: out of trim at rest: net Z (heave force) "
+        "= W - B = -1.0132 N (g(0) has 1.0132; W != B: buoyant, it rises)"
+    ]
+    assert "thesis_lateral_2dof" in result.stdout
+
+
+def test_a_vehicle_declared_trimmed_but_out_of_trim_is_one_line_and_nothing_shown(tmp_path):
+    path = tmp_path / "auv.toml"
+    text = EXAMPLE.read_text().replace("B = { value = 41.9868", "B = { value = 43.0")
+    path.write_text(text.replace('name = "thesis_auv"', 'name = "thesis_auv"\ntrimmed = true'))
+    result = run("show", f"{path}#thesis_lateral_2dof")
+    assert result.exit_code == 1
+    assert result.stdout == ""
+    line = next(n for n, t in enumerate(path.read_text().splitlines(), 1) if t.startswith("B ="))
+    assert result.stderr.startswith(f"modelgen: error: {path}:{line}: rigid_body.B: [vehicle] trim")
+    assert result.stderr.count("\n") == 1
