@@ -8,6 +8,7 @@ import click
 
 from modelgen.cli.app import (
     FINITE,
+    format_matrix,
     main,
     model_argument,
     params_options,
@@ -21,16 +22,6 @@ if TYPE_CHECKING:
     from modelgen.analysis.modes import ModalAnalysis
 
 AT_HELP = "operating point as name=value,... (states, inputs, disturbances; others are 0)"
-
-
-def _fmt_matrix(label: str, rows: list[list]) -> str:
-    """``label =`` and the rows right-aligned to one column width (floats in %g)."""
-    if not rows or not rows[0]:
-        return f"{label} = [] (empty)"
-    cells = [[f"{v:g}" if isinstance(v, float) else str(v) for v in r] for r in rows]
-    width = max(len(c) for r in cells for c in r)
-    body = "\n".join("  [" + ", ".join(c.rjust(width) for c in r) + "]" for r in cells)
-    return f"{label} =\n{body}"
 
 
 # The command functions carry a _command suffix so that they do not shadow the analysis functions
@@ -73,7 +64,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     shown = ", ".join(f"{k}={v:g}" for k, v in data["point"].items())
     click.echo(f"{m.name} linearised at {shown}")
     for key in ("A", "B", "E", "C"):
-        click.echo(_fmt_matrix(key, data[key]))
+        click.echo(format_matrix(key, data[key]))
     click.echo(_fmt_modes(analysis))
 
 
@@ -166,7 +157,7 @@ def observability_command(
         else "generic (random points)"
     )
     click.echo(f"{m.name}: observability matrix of order {data['order']} ({where})")
-    click.echo(_fmt_matrix("O", data["matrix"]))
+    click.echo(format_matrix("O", data["matrix"]))
     click.echo(f"rank {data['rank']} of n = {data['n']} (SVD tolerance {data['tol']:.3g})")
     sing = data["singular_set"]
     click.echo("rank drops on: " + ("; ".join(sing) if sing else "nowhere"))

@@ -167,6 +167,16 @@ def _non_finite_path(data: object, path: str) -> str | None:
     return None
 
 
+def format_matrix(label: str, rows: list[list]) -> str:
+    """``label =`` and the rows right-aligned to one column width (floats in %g)."""
+    if not rows or not rows[0]:
+        return f"{label} = [] (empty)"
+    cells = [[f"{v:g}" if isinstance(v, float) else str(v) for v in r] for r in rows]
+    width = max(len(c) for r in cells for c in r)
+    body = "\n".join("  [" + ", ".join(c.rjust(width) for c in r) + "]" for r in cells)
+    return f"{label} =\n{body}"
+
+
 MODEL_HELP = (
     "a catalog model name (see `modelgen list`), a user spec file ending in .toml, or a vehicle "
     "file (FILE.toml#MODEL picks one of its models)"

@@ -161,11 +161,20 @@ def model_json(model: Model, values: dict[str, float | None]) -> dict:
     show_default=True, help="output format",
 )  # fmt: skip
 @click.option("--json", "as_json", is_flag=True, help="shorthand for --format json")
-def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
-    """Show a model's symbols, parameter values and equations.
+@click.option(
+    "--matrices",
+    is_flag=True,
+    help="print Fossen's M, C(nu), D(nu), g(eta), J(eta) and the allocation T instead",
+)
+@click.option("--at", "at", metavar="POINT", default=None,
+              help="with --matrices: evaluate them at positions and velocities name=value,... "
+              "(others 0) with the parameter values")  # fmt: skip
+def show(model, spec, params, allow_unphysical, fmt, as_json, matrices, at) -> None:
+    """Show a model's symbols, parameter values and equations (or, with --matrices, the
+    matrices of Fossen's equations it is derived from).
 
-    MODEL is a catalog name (see `modelgen list`) or a spec file ending in .toml; --spec FILE
-    names a spec explicitly.
+    MODEL is a catalog name (see `modelgen list`), a spec file ending in .toml or a vehicle
+    file (FILE.toml#MODEL); --spec FILE names a spec explicitly.
     """
     from modelgen.model.params import parameters_for
 
@@ -174,12 +183,108 @@ def show(model, spec, params, allow_unphysical, fmt, as_json) -> None:
     target = spec if spec is not None else model
     if spec is not None and not str(spec).endswith(".toml"):
         raise ModelgenError(f"spec file {spec!r} must end in .toml")
+    fmt = "json" if as_json else fmt
+    if at is not None and not matrices:
+        raise ModelgenError("--at evaluates the matrices: give --matrices too")
+    if matrices:
+        click.echo(_matrices_output(target, params, allow_unphysical, at, fmt))
+        return
     m = resolve_model(target, allow_unphysical)
     values = parameters_for(m, params, allow_unphysical)
-    fmt = "json" if as_json else fmt
     if fmt == "json":
         click.echo(strict_json(model_json(m, values), indent=2))
     elif fmt == "latex":
         click.echo(_latex(m, values))
     else:
         click.echo(_text(m, values))
+
+
+def _matrices_output(target: str, params, allow_unphysical: bool, at, fmt: str) -> str:
+    """`show --matrices`: the matrices of ``target``, symbolic, or numeric with ``at``."""
+    from modelgen.analysis.linearize import parse_assignments
+    from modelgen.cli.app import require_spec_files
+    from modelgen.model.catalog import model_matrices
+    from modelgen.model.params import load_parameter_set
+
+    require_spec_files([target])
+    fm = model_matrices(target, allow_unphysical)
+    point = None
+    if at is not None:
+        point = parse_assignments(at)
+        fm.check_point(point)  # before a parameter set is read (and warns)
+        source = params if params is not None else fm.parameter_set
+        values = {} if source is None else load_parameter_set(source, allow_unphysical).values
+        fm = fm.at(point, values)
+        fm.numeric()  # the error naming parameters without values, before anything is printed
+        point = {n: point.get(n, 0.0) for n in (*fm.positions, *fm.velocities)}
+    if fmt == "json":
+        return strict_json(_matrices_json(fm, point), indent=2)
+    if fmt == "latex":
+        return _matrices_latex(fm)
+    return _matrices_text(fm, point)
+
+
+def _entries(mat: sp.MatrixBase, numeric: bool) -> list[list]:
+    return [[float(mat[i, j]) if numeric else sp.sstr(mat[i, j]) for j in range(mat.cols)]
+            for i in range(mat.rows)]  # fmt: skip
+
+
+def _matrices_json(fm, point: dict[str, float] | None) -> dict:
+    """``{"name", "velocities", "positions", "inputs", "assumptions", "point", "matrices"}``:
+    each matrix a list of rows, SymPy strings or (with a point) numbers."""
+    from modelgen.model.matrices import MATRICES
+
+    return {
+        "name": fm.model,
+        "velocities": list(fm.velocities),
+        "positions": list(fm.positions),
+        "inputs": list(fm.inputs),
+        "assumptions": list(fm.assumptions),
+        "frame": fm.frame,
+        "point": point,
+        "matrices": {k: _entries(fm.get(k), point is not None) for k, _ in MATRICES},
+    }
+
+
+def _matrices_head(fm) -> list[str]:
+    return [
+        f"{fm.model}: Fossen's matrices, M nu_dot + C(nu) nu + D(nu) nu + g(eta) = T u + tau_E",
+        f"  DOFs (rows): {', '.join(fm.velocities)}; positions: {', '.join(fm.positions)}; "
+        f"inputs (columns of T): {', '.join(fm.inputs) or '-'}",
+        f"  reduced by: {'; '.join(fm.assumptions) or 'nothing (all six DOFs)'}",
+        f"  frame: {fm.frame}: {_FRAMES[fm.frame]}",
+    ]
+
+
+#: How each frame's model uses the matrices (which of them its equations hold).
+_FRAMES = {
+    "position-velocity": "states [eta, nu], eta_dot = J(eta) nu; all six matrices are in it",
+    "body": "states nu only: M, C, D, g and T are in it, J(eta) is not",
+    "earth": "states eta and eta_dot: nu = J^-1 eta_dot, eta_ddot = J nu_dot + J_dot nu",
+}
+
+
+def _matrices_text(fm, point: dict[str, float] | None) -> str:
+    from modelgen.cli.app import format_matrix
+    from modelgen.model.matrices import MATRICES
+
+    lines = _matrices_head(fm)
+    if point is not None:
+        lines.append("  at " + ", ".join(f"{k}={v:g}" for k, v in point.items()))
+    for key, what in MATRICES:
+        mat = fm.get(key)
+        label = f"{key}: {what}" + (" (zero)" if mat.is_zero_matrix else "")
+        lines.append(format_matrix(label, _entries(mat, point is not None)))
+    return "\n".join(lines)
+
+
+def _matrices_latex(fm) -> str:
+    from modelgen.codegen.templating import escape_latex as esc
+    from modelgen.model.matrices import MATRICES
+
+    names = {s: latex_name(s.name) for s in fm.symbols.values()}
+    lines = [f"% {line.strip()}" for line in map(esc, _matrices_head(fm))]
+    for key, what in MATRICES:
+        body = sp.latex(fm.get(key), symbol_names=names, mat_delim="[")
+        lines.append(f"% {esc(what)}\n{key} = {body}")
+    return "\n".join(lines)

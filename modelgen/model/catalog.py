@@ -9,10 +9,12 @@ from pathlib import Path
 import sympy as sp
 
 from modelgen.errors import ModelgenError
-from modelgen.model.fossen import P, fossen_equations
+from modelgen.model.fossen import P, VehicleEquations, fossen_equations
+from modelgen.model.matrices import FossenMatrices, from_equations
 from modelgen.model.model import Model
 from modelgen.model.reduce import (
     THESIS_ASSUMPTIONS,
+    UNIT_INERTIA_WITHOUT_DAMPING,
     actuate,
     apply,
     body_frame_model,
@@ -44,20 +46,27 @@ def fossen_6dof() -> Model:
     )
 
 
-@_register
-def auv_body_3dof() -> Model:
-    """Section 2.1, eq. 2.1: surge, sway, yaw in the body frame with M = I and no damping."""
-    eq = apply(
+def _body_3dof_equations() -> VehicleEquations:
+    return apply(
         fossen_equations(),
         *THESIS_ASSUMPTIONS,
         select_dofs(("u", "v", "r")),
         actuate(("X", "N")),
         disturb(("tau_E1",)),
     )
-    model = unit_inertia_without_damping(body_frame_model(eq, "auv_body_3dof"))
+
+
+#: The thesis' names in section 2.1: p surge, q sway, w yaw rate.
+_BODY_3DOF_NAMES = {"u": "p", "v": "q", "r": "w", "X": "tau_p", "N": "tau_w", "tau_E1": "xi"}
+
+
+@_register
+def auv_body_3dof() -> Model:
+    """Section 2.1, eq. 2.1: surge, sway, yaw in the body frame with M = I and no damping."""
+    model = unit_inertia_without_damping(body_frame_model(_body_3dof_equations(), "auv_body_3dof"))
     return rename(
         model,
-        {"u": "p", "v": "q", "r": "w", "X": "tau_p", "N": "tau_w", "tau_E1": "xi"},
+        _BODY_3DOF_NAMES,
         description="Body-frame 3-DOF AUV (p surge, q sway, w yaw rate), M = I, no damping",
         reference="thesis eq. 2.1",
     )
@@ -74,15 +83,18 @@ def auv_body_3dof_output() -> Model:
     )
 
 
-def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference: str) -> Model:
-    eq = apply(
+def _earth_4dof_equations(inputs: tuple[str, ...]) -> VehicleEquations:
+    return apply(
         fossen_equations(),
         *THESIS_ASSUMPTIONS,
         actuate(inputs),
         disturb(("tau_E1", "tau_E2", "tau_E3", "tau_E6")),
     )
+
+
+def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference: str) -> Model:
     return earth_frame_model(
-        eq,
+        _earth_4dof_equations(inputs),
         name,
         description=description,
         reference=reference,
@@ -112,23 +124,76 @@ def auv_earth_4dof_full() -> Model:
     )
 
 
-@_register
-def auv_lateral_2dof() -> Model:
-    """Section 2.5, eqs. 2.12-2.13: x-z motion at zero heading, inputs X and Z."""
-    eq = apply(
+def _lateral_2dof_equations() -> VehicleEquations:
+    return apply(
         fossen_equations(),
         *THESIS_ASSUMPTIONS,
         select_dofs(("u", "w"), "lateral motion: v = r = 0, psi = 0"),
         actuate(("X", "Z")),
         disturb(("tau_E1", "tau_E3")),
     )
+
+
+@_register
+def auv_lateral_2dof() -> Model:
+    """Section 2.5, eqs. 2.12-2.13: x-z motion at zero heading, inputs X and Z."""
     return earth_frame_model(
-        eq,
+        _lateral_2dof_equations(),
         "auv_lateral_2dof",
         description="Earth-frame 2-DOF lateral AUV model (x, z), inputs X, Z",
         reference="thesis eqs. 2.12-2.13",
         default_parameter_set="thesis-5.7",
     )
+
+
+def _body_3dof_matrices(name: str) -> FossenMatrices:
+    """Section 2.1's matrices: the thesis' normalisation M = I, D = 0, in its names."""
+    eq = _body_3dof_equations()
+    eq = eq.substitute({P[k]: sp.Integer(v) for k, v in UNIT_INERTIA_WITHOUT_DAMPING.items()
+                        if k in P}, "M = I, no damping (thesis section 2.1)")  # fmt: skip
+    return from_equations(eq, name, rename=_BODY_3DOF_NAMES, frame="body")
+
+
+#: Each catalog model's reduced equations, as its Fossen matrices (``show --matrices``).
+_MATRICES: dict[str, Callable[[], FossenMatrices]] = {
+    "fossen_6dof": lambda: from_equations(fossen_equations(), "fossen_6dof"),
+    "auv_body_3dof": lambda: _body_3dof_matrices("auv_body_3dof"),
+    "auv_body_3dof_output": lambda: _body_3dof_matrices("auv_body_3dof_output"),
+    "auv_earth_4dof": lambda: from_equations(_earth_4dof_equations(("X", "Z", "N")),
+                                             "auv_earth_4dof", parameter_set="thesis-5.7",
+                                             frame="earth"),
+    "auv_earth_4dof_full": lambda: from_equations(_earth_4dof_equations(("X", "Y", "Z", "N")),
+                                                  "auv_earth_4dof_full",
+                                                  parameter_set="thesis-5.7", frame="earth"),
+    "auv_lateral_2dof": lambda: from_equations(_lateral_2dof_equations(), "auv_lateral_2dof",
+                                               parameter_set="thesis-5.7", frame="earth"),
+}  # fmt: skip
+
+
+def catalog_matrices(name: str) -> FossenMatrices:
+    """A catalog model's M, C, D, g, J and allocation, without deriving the model."""
+    if name not in _MATRICES:
+        get_model(name)  # the unknown-model error, naming the known ones
+        raise ModelgenError(f"catalog model {name!r} has no Fossen matrices recorded")
+    return _MATRICES[name]()
+
+
+def model_matrices(reference: str | Path, allow_unphysical: bool = False) -> FossenMatrices:
+    """The Fossen matrices of a catalog model or a vehicle file's model (``FILE.toml#NAME``);
+    a spec file writes its equations directly and has none (a ModelgenError saying so)."""
+    from modelgen.model.vehicle import is_vehicle_file, read_vehicle, split_model_reference
+
+    path = model_file(reference)
+    if path is None:
+        return catalog_matrices(str(reference))
+    _, choice = split_model_reference(str(reference))
+    if is_vehicle_file(path):
+        return read_vehicle(path, allow_unphysical).matrices(choice)
+    from modelgen.model.spec import _parse_toml, _read
+
+    _parse_toml(path, _read(path))  # a syntax error is one, before what the file is
+    raise ModelgenError(f"{path}: a spec file writes its equations directly: it has no M, C, D, "
+                        "g, J or allocation (show it without --matrices)")  # fmt: skip
 
 
 def model_names() -> tuple[str, ...]:

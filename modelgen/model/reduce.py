@@ -225,16 +225,20 @@ def earth_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
     return _model_from_rhs(eq, name, (*eta, *rates), rhs, rate_units, **meta)
 
 
-def unit_inertia_without_damping(model: Model) -> Model:
-    """The thesis' normalisation of section 2.1: M = I and no hydrodynamic damping.
+#: The thesis' normalisation of section 2.1: m = 1, Ix = Iy = Iz = 1, every added-mass
+#: derivative and every damping coefficient 0.
+UNIT_INERTIA_WITHOUT_DAMPING: dict[str, int] = {
+    "m": 1, "Ix": 1, "Iy": 1, "Iz": 1,
+    **{n: 0 for n in ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")},
+    **{n: 0 for n in ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")},
+    **{s.name: 0 for s in QUADRATIC},
+}  # fmt: skip
 
-    Sets m = 1, Ix = Iy = Iz = 1, every added-mass derivative 0 and every damping coefficient 0,
-    which leaves a parameter-free model.
-    """
-    values = {"m": 1, "Ix": 1, "Iy": 1, "Iz": 1}
-    values.update({n: 0 for n in ("X_udot", "Y_vdot", "Z_wdot", "K_pdot", "M_qdot", "N_rdot")})
-    values.update({n: 0 for n in ("X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r")})
-    values.update({s.name: 0 for s in QUADRATIC})
+
+def unit_inertia_without_damping(model: Model) -> Model:
+    """The thesis' normalisation of section 2.1: M = I and no hydrodynamic damping
+    (:data:`UNIT_INERTIA_WITHOUT_DAMPING`), which leaves a parameter-free model."""
+    values = UNIT_INERTIA_WITHOUT_DAMPING
     by_name = {s.name: s for s in model.parameters}
     subs = {by_name[k]: sp.Integer(v) for k, v in values.items() if k in by_name}
     return model.replace(

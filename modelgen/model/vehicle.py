@@ -49,6 +49,7 @@ from modelgen.model.fossen import (
     skew,
     symbol,
 )
+from modelgen.model.matrices import FossenMatrices, from_equations, selection
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
 from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ranges
@@ -205,6 +206,27 @@ class Vehicle:
             return self._with_ranges(self._fin_model(choice, build))
         model = self._derive(choice, build)
         return self._with_ranges(self._thruster_inputs(model) if choice.thrusters else model)
+
+    def matrices(self, name: str | None = None) -> FossenMatrices:
+        """The chosen model's M, C, D, g, J and allocation T (tau = T u over the kept DOFs:
+        the chosen forces, the thrusters' rows, then a column c u^2 per fin), not derived."""
+        choice = self._choice(name)
+        eq = self.reduced_equations(choice)
+        T, inputs = selection(eq), tuple(FORCE_NAMES[i] for i in eq.inputs)
+        if choice.thrusters:  # the rows of the kept DOFs
+            T = self.allocation_matrix().extract(list(eq.dofs), list(range(len(self.thrusters))))
+            inputs = tuple(t.name for t in self.thrusters)
+        by_name = {fin.name: dict(fin.coefficients) for fin in self.fins}
+        for fin in choice.fins:
+            c = by_name[fin]
+            column = [
+                (sp.Rational(repr(self.values[c[i]])) if choice.parameters == "numeric"
+                 else symbol(c[i])) * symbol("u") ** 2 if i in c else 0
+                for i in eq.dofs
+            ]  # fmt: skip
+            T, inputs = sp.Matrix(T).row_join(sp.Matrix(column)), (*inputs, fin)
+        return from_equations(eq, choice.name, T, inputs, parameter_set=str(self.path),
+                              frame=choice.frame)  # fmt: skip
 
     def _with_ranges(self, model: Model) -> Model:
         """The model with the file's ranges of its own states, inputs and disturbances."""

@@ -114,3 +114,39 @@ def test_latex_keeps_hostile_free_text_inside_its_comment_line():
     head, second, *_ = _latex(model, {}).splitlines()
     assert second == "\\begin{aligned}"
     assert "\\input{" not in head and "\\end{aligned}" not in head
+
+
+def test_show_matrices_prints_each_matrix_on_its_own_in_every_format():
+    data = json.loads(run("show", "auv_lateral_2dof", "--matrices", "--json").stdout)
+    assert list(data["matrices"]) == ["M", "C", "D", "g", "J", "T"]
+    assert data["velocities"] == ["u", "w"] and data["frame"] == "earth"
+    assert data["matrices"]["M"] == [["-X_udot + m", "0"], ["0", "-Z_wdot + m"]]
+    assert data["point"] is None
+    text = run("show", "auv_lateral_2dof", "--matrices").stdout
+    assert "C: Coriolis-centripetal C(nu) = C_RB(nu) + C_A(nu) (zero) =" in text
+    latex = run("show", "auv_lateral_2dof", "--matrices", "--format", "latex").stdout
+    assert "M = \\left[" in latex
+
+
+def test_show_matrices_at_a_point_is_numeric_with_the_default_parameter_values():
+    from modelgen.model.params import load_parameter_set
+
+    result = run("show", "auv_lateral_2dof", "--matrices", "--at", "u=0.5", "--json")
+    assert result.exit_code == 0, result.output
+    data = json.loads(result.stdout)
+    p = load_parameter_set("thesis-5.7").values
+    assert data["matrices"]["M"] == [[p["m"] - p["X_udot"], 0.0], [0.0, p["m"] - p["Z_wdot"]]]
+    assert data["matrices"]["g"] == [[0.0], [-(p["W"] - p["B"])]]
+    assert data["point"] == {"x": 0.0, "z": 0.0, "u": 0.5, "w": 0.0}
+
+
+def test_show_matrices_mistakes_are_one_line():
+    for args, fragment in (
+        (["examples/planar_vehicle.toml", "--matrices"], "writes its equations directly"),
+        (["auv_lateral_2dof", "--at", "u=1"], "give --matrices too"),
+        (["auv_lateral_2dof", "--matrices", "--at", "tau=1"], "not a position or velocity"),
+        (["fossen_6dof", "--matrices", "--at", "u=1"], "give values (--params SET)"),
+    ):
+        result = run("show", *args)
+        assert result.exit_code == 1 and result.stdout == "", args
+        assert fragment in result.stderr and result.stderr.count("\n") == 1, result.stderr
