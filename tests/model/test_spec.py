@@ -395,6 +395,20 @@ def test_toml_syntax_error_gives_line_and_column(tmp_path):
     assert re.search(rf"line {line_of(text, 'x = ')}, column \d+", message), message
 
 
+@pytest.mark.parametrize("suffix", ["", "#some_model"])
+def test_a_syntax_error_is_reported_as_one_with_its_line_whatever_the_model_suffix(
+    tmp_path, suffix
+):
+    """FILE#MODEL used to say "a spec file defines one model" when FILE did not parse."""
+    text = BASE.replace('x = "v"', 'x = "v')
+    path = write(tmp_path, text)
+    with pytest.raises(ModelgenError) as err:
+        load_model(f"{path}{suffix}")
+    line = line_of(text, "x = ")
+    assert str(err.value).startswith(f"{path}:{line}: invalid TOML (syntax error at line {line}")
+    assert "defines one model" not in str(err.value)
+
+
 def test_non_utf8_file(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_bytes(b'name = "\xff"\n')
