@@ -16,6 +16,7 @@ The file is read as data only: nothing in it is evaluated.
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import tomllib
@@ -51,8 +52,9 @@ from modelgen.model.fossen import (
 )
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
+from modelgen.model.quantities import conversion, exact_value, finite, read_constants
 from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ranges
-from modelgen.model.validate import InvalidValue, check_number
+from modelgen.model.validate import InvalidValue
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
     "vehicle": ("name", "description", "reference"),
@@ -63,6 +65,7 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "fins": (),  # one sub-table per control surface, any name
     "models": (),  # one sub-table per model, any name
     "ranges": (),  # name = [low, high] per state, input or disturbance (the operating box)
+    "constants": (),  # name = number or expression: named numbers, not model parameters
 }
 _THRUSTER_KEYS = ("position", "direction", "note")
 _FIN_KEYS = (*FORCE_NAMES, "note")
@@ -75,7 +78,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
-    "thrusters", "fins",
+    "thrusters", "fins", "overrides",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -92,10 +95,6 @@ ASSUMPTIONS: dict[str, reduce.Reduction] = {
 _REMOVES = {"A3": ("p", "q")}
 FRAMES = ("position-velocity", "body", "earth")
 
-# -- units: (kg, m, s) exponents, so that "N s/m" and "kg/s" are the same unit -------------------
-#: rad is 1: SNAME tables write N_rdot in kg m^2/rad, and an angle has no dimension.
-_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2), "rad": (0, 0, 0)}
-
 # -- SNAME derivative names (Fossen 2011, section 6.4; SNAME 1950) --------------------------------
 _F, _V = "([XYZKMN])", "([uvwpqr])"
 _ADDED_MASS_RE = re.compile(rf"{_F}_{_V}dot")  # X_udot: force X per u_dot
@@ -107,18 +106,18 @@ _PRODUCT_RE = re.compile(rf"{_F}_{_V}{_V}")  # Y_uv: force Y per u v (lift)
 Quadratic = dict[tuple[int, int, int, bool], float]
 
 
-def dimension(unit: str) -> tuple[int, int, int] | None:
-    """The (kg, m, s) exponents of a unit such as 'kg m^2/s' or 'N s/m'; None if unreadable."""
-    total = [0, 0, 0]
-    numerator, *denominators = unit.split("/")
-    for sign, part in [(1, numerator)] + [(-1, d) for d in denominators]:
-        for token in part.split():
-            name, _, power = token.partition("^")
-            if name not in _BASE or (power and not power.lstrip("-").isdigit()):
-                return None
-            for k in range(3):
-                total[k] += sign * (int(power) if power else 1) * _BASE[name][k]
-    return (total[0], total[1], total[2])
+def _unit_slot(units: int, index: tuple[int, ...]) -> int:
+    """Which of a quantity's ``units`` an entry at ``index`` has: the only one; one per entry
+    of a vector; for a 6x6 matrix three (translation, coupling, rotation blocks) or four (tt,
+    tr, rt, rr)."""
+    if units == 1:
+        return 0
+    if len(index) == 1:
+        return index[0]
+    rotation_row, rotation_column = index[0] >= 3, index[1] >= 3
+    if units == 3:
+        return rotation_row + rotation_column
+    return 2 * rotation_row + rotation_column
 
 
 # -- the vehicle ----------------------------------------------------------------------------------
@@ -136,6 +135,19 @@ class ModelChoice:
     parameters: str = "symbolic"
     thrusters: bool = False
     fins: tuple[str, ...] = ()
+    #: ``[models.NAME.overrides]``: values for this model alone (0 drops a hydrodynamic term).
+    overrides: tuple[Override, ...] = ()
+
+
+@dataclass(frozen=True)
+class Override:
+    """One entry of ``[models.NAME.overrides]``: parameter ``name`` has ``value`` (SI) in this
+    model, written at ``line`` under the dotted ``key``."""
+
+    name: str
+    value: float
+    line: int
+    key: str
 
 
 @dataclass(frozen=True)
@@ -194,8 +206,32 @@ class Vehicle:
         return equations_from_matrices(self.M_RB, self.M_A, self.D)
 
     def model(self, name: str | None = None) -> Model:
-        """The chosen model ``name`` (default: the file's first), derived and reduced."""
+        """The chosen model ``name`` (default: the file's first), derived and reduced, with its
+        overrides; its default parameter set is then ``FILE#NAME`` (the file's values with them)."""
         choice = self._choice(name)
+        if not choice.overrides:
+            return self._model(choice)
+        model = self.overridden(choice)._model(choice)
+        return model.replace(default_parameter_set=f"{self.path}#{choice.name}")
+
+    def overridden(self, choice: ModelChoice) -> Vehicle:
+        """This vehicle with the values of ``choice.overrides``; an added-mass, damping or fin
+        coefficient overridden to 0 becomes a structural zero (its term is dropped), while the
+        rigid-body parameters (m, r_G, r_B, W, B, inertia) stay parameters whatever their value."""
+        values = {**self.values, **{o.name: o.value for o in choice.overrides}}
+        zero = {symbol(o.name): 0 for o in choice.overrides if o.value == 0}
+        zero = {s: 0 for s in zero if s not in self.M_RB.free_symbols}
+        fins = tuple(
+            dc_replace(f, coefficients=tuple(c for c in f.coefficients if symbol(c[1]) not in zero))
+            for f in self.fins
+        )
+        lines = {**self.lines, **{o.name: (o.line, o.key) for o in choice.overrides}}
+        return dc_replace(
+            self, values=values, M_A=self.M_A.xreplace(zero), D=self.D.xreplace(zero), fins=fins,
+            lines=lines,
+        )  # fmt: skip
+
+    def _model(self, choice: ModelChoice) -> Model:
         build = {
             "position-velocity": reduce.position_velocity_model,
             "body": reduce.body_frame_model,
@@ -304,9 +340,14 @@ class Vehicle:
             units=units + tuple(force_units.items()),
         )
 
-    def parameter_set(self) -> ParameterSet:
-        """The file's values as a parameter set (what ``--params FILE`` gives)."""
+    def parameter_set(self, model: str | None = None) -> ParameterSet:
+        """The file's values as a parameter set (what ``--params FILE`` gives); with ``model``,
+        that model's, its overrides applied (``--params FILE#MODEL``)."""
         fins = frozenset(c for fin in self.fins for _, c in fin.coefficients)
+        if model is not None and (choice := self._choice(model)).overrides:
+            pset = self.overridden(choice).parameter_set()  # a dropped fin term: still optional
+            return dc_replace(pset, name=f"{self.name}#{model}", source=f"{self.path}#{model}",
+                              optional=fins)  # fmt: skip
         return ParameterSet(
             name=self.name, source=str(self.path), values=dict(self.values),
             units=dict(self.units), path=self.path, optional=fins, lines=dict(self.lines),
@@ -382,6 +423,8 @@ class _Reader:
         self.path, self.data, self.lines = path, data, lines
         #: parameter name -> the key that gives its value (for build errors naming the line)
         self.origins: dict[str, tuple[str, ...]] = {}
+        #: ``[constants]``: name -> exact value, what the file's expressions may use
+        self.constants: dict[str, sp.Expr] = {}
 
     def at(self, *key: str) -> _Where:
         line = 0
@@ -414,6 +457,9 @@ class _Reader:
         for section, keys in _SECTIONS.items():
             if keys and section in self.data:  # (thrusters and models: one sub-table each)
                 self.check_keys((section,), keys, _REQUIRED.get(section, ()))
+        if "constants" in self.data:
+            self.constants = read_constants(self.table("constants"),
+                                            lambda key: self.at("constants", key))  # fmt: skip
         values: dict[str, float] = {}
         M_RB = self.rigid_body(values)
         M_A = self.added_mass(values)
@@ -425,6 +471,10 @@ class _Reader:
         ranges = self.ranges({t.name for t in thrusters} | {f.name for f in fins})
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
+        models = self.models(name, values, units)
+        for choice in models:
+            if choice.overrides:
+                self.check_overrides(choice, M_RB, M_A, values, allow_unphysical)
         if not name.isidentifier():
             raise self.at("vehicle", "name").error(f"{name!r} must be a letter followed by "
                                                    "letters, digits or underscores")  # fmt: skip
@@ -438,7 +488,7 @@ class _Reader:
             D=sp.ImmutableMatrix(D),
             values=values,
             units=units,
-            models=self.models(name),
+            models=models,
             thrusters=thrusters,
             fins=fins,
             ranges=ranges,
@@ -496,45 +546,48 @@ class _Reader:
         for k in entry:
             if k not in allowed:
                 raise self.at(*path, key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
-        value = self.array(entry["value"], shape, at)
-        self.check_units(entry["unit"], units, at)
-        return value
+        factors = self.check_units(entry["unit"], units, at)
+        return self.array(entry["value"], shape, at, factors)
 
-    def array(self, raw: object, shape: tuple[int, ...], at: _Where) -> np.ndarray:
+    def array(
+        self,
+        raw: object,
+        shape: tuple[int, ...],
+        at: _Where,
+        factors: Sequence[sp.Expr] = (sp.Integer(1),),
+        index: tuple[int, ...] = (),
+    ) -> np.ndarray:
+        """``raw`` as an array of ``shape``: each entry a number or an expression (of the file's
+        constants), times its unit's exact factor to SI (``factors``: one per unit given, see
+        :func:`_unit_slot`), rounded to a double once."""
+
         def bad(what: str) -> ModelgenError:
             want = "x".join(map(str, shape)) if shape else "a number"
             return at.error(f"must be {want}{' matrix' if len(shape) == 2 else ''}, got {what}")
 
         if not shape:
-            if isinstance(raw, bool) or not isinstance(raw, int | float):
+            if isinstance(raw, bool) or not isinstance(raw, int | float | str):
                 raise bad(type(raw).__name__)
-            try:  # the shared rule: an integer too large for a double is refused, not raised
-                out = np.array(check_number(raw))
-            except InvalidValue as err:
-                raise at.error(str(err)) from None
-        else:
-            if not isinstance(raw, list) or len(raw) != shape[0]:
-                raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
-            rows = [self.array(r, shape[1:], at) for r in raw] if len(shape) > 1 else None
-            if rows is None:
-                rows = [self.array(r, (), at) for r in raw]
-            out = np.array(rows, dtype=float)
-        if not np.all(np.isfinite(out)):
-            raise at.error("values must be finite")
-        return out
+            factor = factors[_unit_slot(len(factors), index)]
+            return np.array(finite(exact_value(raw, self.constants, at) * factor, at))
+        if not isinstance(raw, list) or len(raw) != shape[0]:
+            raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
+        return np.array([self.array(r, shape[1:], at, factors, (*index, i))
+                         for i, r in enumerate(raw)], dtype=float)  # fmt: skip
 
-    def check_units(self, given: object, expected, at: _Where) -> None:
+    def check_units(self, given: object, expected, at: _Where) -> list[sp.Expr]:
+        """The exact factors from the units ``given`` (one, or a list: per block or entry) to
+        the SI units ``expected``, each read by pint and checked by dimension."""
         expected = (expected,) if isinstance(expected, str) else tuple(expected)
         if len(expected) == 1 and isinstance(given, str):
             given = [given]
         if not isinstance(given, list) or len(given) != len(expected):
             want = f'"{expected[0]}"' if len(expected) == 1 else f"a list of {len(expected)}"
             raise at.error(f"unit must be {want}, got {given!r}")
-        for got, want in zip(given, expected, strict=True):
-            if not isinstance(got, str) or dimension(got) is None:
-                raise at.error(f"unreadable unit {got!r} (use kg, m, s, N with ^ and /)")
-            if dimension(got) != dimension(want):
-                raise at.error(f"unit {got!r} does not match the quantity (expected {want!r})")
+        try:
+            return [conversion(got, want) for got, want in zip(given, expected, strict=True)]
+        except InvalidValue as err:
+            raise at.error(str(err)) from None
 
     # -- the sections -------------------------------------------------------------------------
     def rigid_body(self, values: dict[str, float]) -> sp.Matrix:
@@ -740,20 +793,24 @@ class _Reader:
             )
 
     def check_positive_definite(
-        self, M_RB: sp.Matrix, M_A: sp.Matrix, values: dict[str, float], allow: bool
+        self,
+        M_RB: sp.Matrix,
+        M_A: sp.Matrix,
+        values: dict[str, float],
+        allow: bool,
+        at: _Where | None = None,
     ) -> None:
-        """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion)."""
+        """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion);
+        ``at`` is where a violation is reported (default: added_mass.M_A)."""
+        loc = at or self.at("added_mass", "M_A")
         subs = {symbol(k): v for k, v in values.items()}
         M = np.array((M_RB + M_A).xreplace(subs).tolist(), dtype=float)
-        smallest = _smallest_eigenvalue(M, self.at("added_mass", "M_A"), "M = M_RB + M_A")
+        smallest = _smallest_eigenvalue(M, loc, "M = M_RB + M_A")
         if smallest > 0:
             return
         message = f"M = M_RB + M_A is not positive definite (smallest eigenvalue {smallest:.6g})"
         if not allow:
-            raise self.at("added_mass", "M_A").error(
-                message + "; pass --allow-unphysical to use it"
-            )
-        loc = self.at("added_mass", "M_A")
+            raise loc.error(message + "; pass --allow-unphysical to use it")
         warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
 
     def fins(self, values: dict[str, float], units: dict[str, str], taken: set[str]):
@@ -812,15 +869,55 @@ class _Reader:
         return Thruster(name, tuple(map(float, position)), tuple(map(float, direction)))
 
     # -- the reductions -----------------------------------------------------------------------
-    def models(self, vehicle_name: str) -> tuple[ModelChoice, ...]:
+    def models(self, vehicle_name: str, values: dict[str, float], units: dict[str, str]
+               ) -> tuple[ModelChoice, ...]:  # fmt: skip
         tables = self.data.get("models")
         if tables is None:
             return (ModelChoice(name=vehicle_name),)
         if not isinstance(tables, dict) or not tables:
             raise self.at("models").error("must hold at least one [models.NAME] table")
-        return tuple(self.model_choice(name) for name in tables)
+        return tuple(self.model_choice(name, values, units) for name in tables)
 
-    def model_choice(self, name: str) -> ModelChoice:
+    def overrides(self, key: tuple[str, ...], values: dict[str, float], units: dict[str, str]
+                  ) -> tuple[Override, ...]:  # fmt: skip
+        """``[models.NAME.overrides]``: parameter = number, expression or ``{ value = ...,
+        unit = "..." }`` (a bare number is in the parameter's SI unit)."""
+        if "overrides" not in self.table(*key):
+            return ()
+        key = (*key, "overrides")
+        out = []
+        for name, raw in self.table(*key).items():
+            at = self.at(*key, name)
+            if name not in values:
+                close = difflib.get_close_matches(name, sorted(values), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise at.error(f"{name!r} is not a parameter of this vehicle{hint}; an override "
+                               "changes a value the file gives (a structural zero cannot be "
+                               "given one here)")  # fmt: skip
+            if isinstance(raw, dict):
+                value = float(self.quantity(key, name, (), units[name]))
+            else:
+                value = float(self.array(raw, (), at)) + 0.0  # no -0.0
+            out.append(Override(name, value, at.line, at.key))
+        return tuple(out)
+
+    def check_overrides(self, choice: ModelChoice, M_RB: sp.Matrix, M_A: sp.Matrix,
+                        values: dict[str, float], allow: bool) -> None:  # fmt: skip
+        """A model's overridden values pass the file's checks: m > 0, W and B >= 0, and
+        M = M_RB + M_A positive definite."""
+        new = {**values, **{o.name: o.value for o in choice.overrides}}
+        at = self.at("models", choice.name, "overrides")
+        for o in choice.overrides:
+            if o.name == "m" and o.value <= 0:
+                raise self.at("models", choice.name, "overrides", "m").error(
+                    f"mass must be > 0, got {o.value:g}")  # fmt: skip
+            if o.name in ("W", "B") and o.value < 0:
+                raise self.at("models", choice.name, "overrides", o.name).error(
+                    f"must be >= 0, got {o.value:g}")  # fmt: skip
+        self.check_positive_definite(M_RB, M_A, new, allow, at)
+
+    def model_choice(self, name: str, values: dict[str, float], units: dict[str, str]
+                     ) -> ModelChoice:  # fmt: skip
         key = ("models", name)
         self.check_keys(key, _MODEL_KEYS)
         table = self.table(*key)
@@ -850,6 +947,7 @@ class _Reader:
             parameters=self.choose(key, "parameters", PARAMETER_MODES),
             thrusters=self.thruster_flag(key),
             fins=self.fin_choice(key, dofs, frame),
+            overrides=self.overrides(key, values, units),
         )
 
     def fin_choice(self, key: tuple[str, ...], dofs, frame: str) -> tuple[str, ...]:

@@ -13,7 +13,7 @@ import sympy as sp
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
 from modelgen.model.params import PhysicalityWarning
-from modelgen.model.vehicle import dimension, load_vehicle, read_vehicle, split_model_reference
+from modelgen.model.vehicle import load_vehicle, read_vehicle, split_model_reference
 from tests.model.test_fossen import numeric_rhs, random_full_matrices, random_parameters
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
@@ -57,13 +57,6 @@ def test_first_model_is_the_default_and_a_hash_selects_another():
         "thesis_lateral_2dof",
     )
     assert split_model_reference("fossen_6dof") == ("fossen_6dof", None)
-
-
-def test_units_compare_by_dimension():
-    assert dimension("N s/m") == dimension("kg/s")
-    assert dimension("N m s^2") == dimension("kg m^2")
-    assert dimension("kg") != dimension("kg m^2")
-    assert dimension("furlong") is None
 
 
 # -- full matrices, against the independent construction of test_fossen -------------------------
