@@ -232,15 +232,20 @@ def _is_file(path: Path) -> bool:
 
 
 def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False) -> ParameterSet:
-    """A shipped set by name (``thesis-5.7``, ``thesis-appD``) or a user's TOML file.
+    """A shipped set by name (``thesis-5.7``, ``thesis-appD``) or a user's TOML file
+    (``FILE.toml#MODEL``: a vehicle file's values for that model, its overrides applied).
 
     Shipped thesis sets are reproduced exactly as printed: what they fail is documented in
     ``docs/errata.md`` and reported as a :class:`PhysicalityWarning`.  A user's set that fails a
     physical check is an error unless ``allow_unphysical`` (then it warns).
     """
+    from modelgen.model.spec import is_model_spec, spec_parameter_set  # spec imports params
+    from modelgen.model.vehicle import is_vehicle_file, read_vehicle, split_model_reference
+
     text = str(name_or_path)
     if not text.strip():
         raise ModelgenError("the parameter set name is empty")
+    text, model = split_model_reference(text)  # FILE.toml#MODEL: a vehicle model's own values
     shipped = PARAMS_DIR / f"{text}.toml"
     if "/" not in text and _is_file(shipped):
         path = shipped
@@ -253,11 +258,10 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
             f"unknown parameter set {text!r}; known sets: {', '.join(parameter_set_names())} "
             "(or give a path to a .toml file)"
         )
-    from modelgen.model.spec import is_model_spec, spec_parameter_set  # spec imports params
-    from modelgen.model.vehicle import is_vehicle_file, read_vehicle
-
     if is_vehicle_file(path):
-        pset = read_vehicle(path, allow_unphysical).parameter_set()
+        pset = read_vehicle(path, allow_unphysical).parameter_set(model)
+    elif model is not None:
+        raise ModelgenError(f"{path}: not a vehicle file, so '#{model}' names no model in it")
     else:
         pset = spec_parameter_set(path) if is_model_spec(path) else _parse(path)
     is_shipped = path.parent == PARAMS_DIR

@@ -127,3 +127,49 @@ def test_linearize_takes_a_reduced_model_whose_file_has_cross_terms():
     assert result.exit_code == 0, result.output
     A = np.array(json.loads(result.stdout)["A"], float)
     np.testing.assert_allclose(A, prestero_horizontal(CRUISE), atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "old, new, key, message",
+    [
+        ('m = { value = 4.28, unit = "kg" }', 'm = { value = 4.28, unit = "kgs" }',
+         "rigid_body.m", "unknown unit 'kgs'"),
+        ('W = { value = 41.9868, unit = "N" }', 'W = { value = 41.9868, unit = "kgf/s" }',
+         "rigid_body.W", "unit 'kgf/s' does not match the quantity (expected 'N')"),
+        ('m = { value = 4.28, unit = "kg" }', 'm = { value = "4.28*rho", unit = "kg" }',
+         "rigid_body.m", "undeclared name 'rho'"),
+        ('m = { value = 4.28, unit = "kg" }', 'm = { value = "4.28/0", unit = "kg" }',
+         "rigid_body.m", "is undefined (division by zero?)"),
+        ('W = { value = 41.9868, unit = "N" }', 'W = { value = "10**400", unit = "N" }',
+         "rigid_body.W", "is not finite"),
+    ],
+)  # fmt: skip
+def test_a_bad_unit_or_value_is_one_line_and_the_build_writes_nothing(
+    tmp_path, old, new, key, message
+):
+    path = tmp_path / "auv.toml"
+    path.write_text(EXAMPLE.read_text().replace(old, new))
+    line = next(i for i, t in enumerate(path.read_text().splitlines(), 1) if new in t)
+    out = tmp_path / "gen"
+    result = run("build", "--model", f"{path}#thesis_lateral_2dof", "--out", str(out))
+    assert result.exit_code == 1
+    (text,) = result.output.strip().splitlines()
+    assert f"{path}:{line}: {key}: " in text and message in text
+    assert not out.exists()
+
+
+def test_a_variant_of_one_file_linearizes_with_its_overrides(tmp_path):
+    """[models.NAME.overrides] X_u = ten times the file's: the surge mode is ten times faster."""
+    text = EXAMPLE.read_text()
+    lateral = text[text.index("[models.thesis_lateral_2dof]") :]
+    variant = lateral.replace("thesis_lateral_2dof]", "damped_lateral]")
+    path = tmp_path / "auv.toml"
+    path.write_text(f'{text}\n{variant}\n[models.damped_lateral.overrides]\nX_u = "10*-0.05"\n')
+    a_base, a_variant = (
+        json.loads(run("linearize", f"{path}#{m}", "--json").stdout)["A"]
+        for m in ("thesis_lateral_2dof", "damped_lateral")
+    )
+    surge = 2  # states x, z, xdot, zdot
+    assert a_variant[surge][surge] == pytest.approx(10 * a_base[surge][surge], rel=1e-12)
+    assert a_base[surge][surge] == pytest.approx(-0.05 / (4.28 + 0.5), rel=1e-12)
+    assert a_variant[3] == a_base[3]  # heave untouched
