@@ -3,9 +3,11 @@
 A document is a shipped example, parameter set or scenario with one to four edits of its
 lines: a line deleted, duplicated (a repeated key or table), swapped or truncated; a value
 replaced by one of the wrong type, a huge or tiny or non-finite number, odd Unicode, an empty
-or very long string; a key renamed or added; a number inside an array replaced; an
-expression replaced by a hostile one; sometimes the bytes themselves broken (not UTF-8, a
-NUL, CR line ends). :func:`check_rejection` is the property every parser must keep.
+or very long string; a key renamed or added; a number inside an array replaced (by another
+or by an expression in a vehicle file's grammar); a unit replaced (known to pint, unknown,
+of another dimension, malformed); an expression replaced by a hostile one; sometimes the
+bytes themselves broken (not UTF-8, a NUL, CR line ends). :func:`check_rejection` is the
+property every parser must keep.
 
 ``MODELGEN_FUZZ_SCALE`` (default 1) multiplies every test's number of documents; above 1 the
 documents are random rather than the same in every run (``docs/security.md``).
@@ -40,6 +42,19 @@ EXPRESSIONS = (
     "(" * 300 + "1" + ")" * 300, "1e400", "nan", "t", "sign(t)", "abs(", "9" * 5000, "",
     "x # comment", "α + β", "\u202ex",
 )  # fmt: skip
+#: Unit texts (a vehicle file's units go through pint's registry): known, unknown, offset,
+#: of another dimension, malformed, huge powers.
+UNITS = (
+    "g", "cm", "mm", "deg", "knot", "lbf", "kgf", "rpm", "kg/deg", "g cm^2", "N s/m", "1/s",
+    "kg*m**2", "flurg", "kg m2", "degC", "dB", "kg^x", "(kg)", "kg/", "/", "", " ", "kg^999",
+    "km^-999", "pi", "e", "__class__", "kg m^2/rad^2", "m/s^2", "kg/m^3", "kg" * 40,
+)  # fmt: skip
+#: Values in a vehicle file's grammar: expressions of constants, a division by zero, overflow.
+VALUE_TEXTS = (
+    "rho*2", "4/3*pi*rho*a*b**2", "L/2", "1/0", "0/0", "exp(1000)", "10**400", "sqrt(-1)",
+    "sin(pi)", "log(0)", "nope", "1e400", "-0.5", "2**2**2**2**2", "a.b", "(1", "x" * 300,
+)  # fmt: skip
+_UNIT = re.compile(r'unit\s*=\s*"[^"]*"')
 _KEY_LINE = re.compile(r"^(\s*)([A-Za-z0-9_\"'.|-]+)(\s*=\s*)(.*)$")
 _NUMBER = re.compile(r"(?<![\w.])-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?(?![\w.])")
 
@@ -54,11 +69,12 @@ def _toml_string(text: str) -> str:
 _N = st.integers(0, 2**16)
 _SEED = st.integers(0, 2**32 - 1)
 _KINDS = ("delete", "duplicate", "swap", "truncate", "value", "value", "value", "rename", "add",
-          "header", "number", "expression")  # fmt: skip
+          "header", "number", "expression", "unit", "unit", "number expression")  # fmt: skip
 _NAMES = ("X_udot", "m", "nope", "name", "kind", "value", "unit", "x0", "Name", "m ", "é", "a.b",
-          '"quoted key"', "extra", "description")  # fmt: skip
+          '"quoted key"', "extra", "description", "rho", "X_u", "pi", "L")  # fmt: skip
 _HEADERS = ("[parameters]", "[equations]", "[[case]]", "[extra]", "[vehicle]", "[rigid_body]",
-            "[models.x]", "[scenario]", "[claims]", "[[claims.settling]]", "[plant]")  # fmt: skip
+            "[models.x]", "[scenario]", "[claims]", "[[claims.settling]]", "[plant]",
+            "[constants]", "[models.x.overrides]")  # fmt: skip
 _DAMAGE = ("none",) * 12 + ("utf8", "nul", "crlf", "bom")
 
 
@@ -98,6 +114,14 @@ def _edit(rng: random.Random, lines: list[str]) -> list[str]:
     elif kind == "number" and _NUMBER.search(line):
         m = _pick(draw, list(_NUMBER.finditer(line)))
         lines[i] = line[: m.start()] + _pick(draw, VALUES[:18]) + line[m.end() :]
+    elif kind == "unit" and _UNIT.search(line):
+        m = _pick(draw, list(_UNIT.finditer(line)))
+        lines[i] = (
+            line[: m.start()] + f"unit = {_toml_string(_pick(draw, UNITS))}" + line[m.end() :]
+        )
+    elif kind == "number expression" and _NUMBER.search(line):
+        m = _pick(draw, list(_NUMBER.finditer(line)))
+        lines[i] = line[: m.start()] + _toml_string(_pick(draw, VALUE_TEXTS)) + line[m.end() :]
     elif kind == "expression" and key and '"' in key.group(4):
         text = _toml_string(_pick(draw, EXPRESSIONS))
         lines[i] = key.group(1) + key.group(2) + key.group(3) + text

@@ -35,6 +35,9 @@ _FACTOR = re.compile(r"(?P<name>[A-Za-z_][A-Za-z0-9_]*)(?:\^(?P<power>[-+]?\d{1,
 _GRAMMAR = "names of pint's registry joined by spaces or *, with ^ or ** integer powers, and /"
 #: Bits of an exact constant's numerator or denominator: a chain of products doubles them.
 _MAX_BITS = 4096
+#: An irrational constant of more operations than this is kept as a 40-digit number rather than a
+#: tree: every later use would evaluate the whole tree again (Lamb's k-factors: seconds).
+_MAX_EXACT_NODES, _DIGITS = 40, 40
 
 
 @cache
@@ -151,14 +154,16 @@ def exact_value(raw: object, constants: Mapping[str, sp.Expr], at: _Where) -> sp
     return sp.Integer(raw) if isinstance(raw, int) else sp.Rational(repr(raw))
 
 
-def finite(expr: sp.Expr, at: _Where, what: str = "value") -> float:
-    """The double nearest ``expr``, which must be real and finite."""
+def finite(expr: sp.Expr, at: _Where, what: object = None) -> float:
+    """The double nearest ``expr``, which must be real and finite; ``what`` is the text the
+    file wrote, for the message."""
+    shown = _short(str(expr if what is None else what), 60)
     try:
         value = float(expr) if expr.is_Rational else float(sp.N(expr, 30))
     except (TypeError, ValueError, ArithmeticError):
-        raise at.error(f"{what} {_short(str(expr), 60)} is not a real number") from None
+        raise at.error(f"{shown!r} is not a real number") from None
     if not math.isfinite(value):
-        raise at.error(f"{what} {_short(str(expr), 60)} is not finite (beyond the largest double)")
+        raise at.error(f"{shown!r} is not finite (beyond the largest double)")
     return value
 
 
@@ -179,15 +184,19 @@ def read_constants(
     table: Mapping[str, Any], where: Callable[[str], _Where], reserved: Sequence[str] = ()
 ) -> dict[str, sp.Expr]:
     """``[constants]``: name = number, expression of earlier constants, or ``{ value = ...,
-    unit = "..." }`` (converted to SI base units), each an exact sympy number by name."""
+    unit = "..." }`` (converted to SI base units), each a sympy number by name: exact, but for
+    a long irrational expression, which is kept to 40 digits."""
     out: dict[str, sp.Expr] = {}
     for name, raw in table.items():
         at = where(name)
         _check_name(name, at)
         if name in reserved:
             raise at.error(f"{name!r} is a name the file already uses; choose another")
-        out[name] = _bounded(_constant(raw, out, at), at)
-        finite(out[name], at, "constant")
+        value = _bounded(_constant(raw, out, at), at)
+        finite(value, at, raw.get("value") if isinstance(raw, dict) else raw)
+        if not value.is_Rational and sp.count_ops(value) > _MAX_EXACT_NODES:
+            value = sp.Float(sp.N(value, _DIGITS), _DIGITS)
+        out[name] = value
     return out
 
 

@@ -3,15 +3,16 @@
 A vehicle file holds a vehicle's physical data: m, the inertia tensor, r_G, r_B, W, B, a full
 added-mass matrix M_A and a linear damping matrix D_l (optionally quadratic damping, diagonal or
 a 6x6 table), or the same as SNAME derivatives (X_udot, X_u, X_u|u|, Y_uv, ...), thrusters and
-control surfaces, each with its unit.  The model is derived by the catalog's own code,
-Fossen's equations (thesis eq. 2.5) through
+control surfaces, each with its unit (converted to SI).  The model is derived by the catalog's
+own code, Fossen's equations (thesis eq. 2.5) through
 :func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by the assumptions A1-A4
 of thesis section 2.3 and the DOF selection of :mod:`reduce`.
 
 Every number in the file becomes a named SNAME parameter with that value, so that the model
 stays symbolic in the vehicle's data exactly as the catalog models are; an off-diagonal added-mass
 or damping entry that is exactly zero is a structural zero instead (no parameter, no code).
-The file is read as data only: nothing in it is evaluated.
+Values may be expressions of the file's ``[constants]`` in the spec grammar, and units any of
+pint's registry (:mod:`.quantities`); nothing in the file is evaluated as Python.
 """
 
 from __future__ import annotations
@@ -569,7 +570,7 @@ class _Reader:
             if isinstance(raw, bool) or not isinstance(raw, int | float | str):
                 raise bad(type(raw).__name__)
             factor = factors[_unit_slot(len(factors), index)]
-            return np.array(finite(exact_value(raw, self.constants, at) * factor, at))
+            return np.array(finite(exact_value(raw, self.constants, at) * factor, at, raw))
         if not isinstance(raw, list) or len(raw) != shape[0]:
             raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
         return np.array([self.array(r, shape[1:], at, factors, (*index, i))

@@ -117,8 +117,8 @@ def test_a_bad_value_is_one_line_with_file_line_and_key(raw, message):
 
 
 def test_a_value_beyond_the_largest_double_is_refused():
-    with pytest.raises(ModelgenError, match=r"v.toml:7: rigid_body.m: value .* is not finite"):
-        finite(exact_value("exp(1000)", {}, HERE), HERE)
+    with pytest.raises(ModelgenError, match=r"v.toml:7: rigid_body.m: 'exp\(1000\)' is not finite"):
+        finite(exact_value("exp(1000)", {}, HERE), HERE, "exp(1000)")
 
 
 def where(key: str) -> _Where:
@@ -143,7 +143,7 @@ def test_constants_build_on_earlier_ones_with_their_units_converted():
         ({"x": {"value": 1, "unit": "furlongz"}}, "unknown unit 'furlongz'"),
         ({"x": {"value": 1, "units": "m"}}, "a constant is a number, an expression or {"),
         ({"a": "0", "b": "1/a"}, "v.toml:3: constants.b: expression '1/a' is undefined"),
-        ({"a": "exp(800)"}, "constant exp(800) is not finite"),
+        ({"a": "exp(800)"}, "constants.a: 'exp(800)' is not finite"),
         (
             {"a": "3**1500/(3**1500 + 1)", "b": "a*a"},
             "constants.b: the exact value has more than 4096 bits",
