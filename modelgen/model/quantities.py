@@ -37,7 +37,7 @@ _GRAMMAR = "names of pint's registry joined by spaces or *, with ^ or ** integer
 _MAX_BITS = 4096
 #: An irrational constant of more operations than this is kept as a 40-digit number rather than a
 #: tree: every later use would evaluate the whole tree again (Lamb's k-factors: seconds).
-_MAX_EXACT_NODES, _DIGITS = 40, 40
+_MAX_EXACT_OPS, _DIGITS = 12, 40
 
 
 @cache
@@ -194,7 +194,7 @@ def read_constants(
             raise at.error(f"{name!r} is a name the file already uses; choose another")
         value = _bounded(_constant(raw, out, at), at)
         finite(value, at, raw.get("value") if isinstance(raw, dict) else raw)
-        if not value.is_Rational and sp.count_ops(value) > _MAX_EXACT_NODES:
+        if not value.is_Rational and sp.count_ops(value) > _MAX_EXACT_OPS:
             value = sp.Float(sp.N(value, _DIGITS), _DIGITS)
         out[name] = value
     return out

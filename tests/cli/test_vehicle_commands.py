@@ -173,3 +173,7 @@ def test_a_variant_of_one_file_linearizes_with_its_overrides(tmp_path):
     assert a_variant[surge][surge] == pytest.approx(10 * a_base[surge][surge], rel=1e-12)
     assert a_base[surge][surge] == pytest.approx(-0.05 / (4.28 + 0.5), rel=1e-12)
     assert a_variant[3] == a_base[3]  # heave untouched
+    # the variant's values are a parameter set of their own: FILE#MODEL
+    base, variant_set = f"{path}#thesis_lateral_2dof", f"{path}#damped_lateral"
+    by_params = run("linearize", base, "--params", variant_set, "--json")
+    assert json.loads(by_params.stdout)["A"] == a_variant
