@@ -15,7 +15,7 @@ import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from fractions import Fraction
-from functools import cache
+from functools import cache, lru_cache
 from typing import Any
 
 import sympy as sp
@@ -42,7 +42,7 @@ _MAX_EXACT_OPS, _DIGITS = 12, 40
 
 @cache
 def _registry():
-    """pint's shipped registry with exact (Fraction) factors, built on first use (about 0.7 s)."""
+    """pint's shipped registry with exact (Fraction) factors, built on first use (about 1 s)."""
     import pint
 
     return pint.UnitRegistry(non_int_type=Fraction)
@@ -64,19 +64,20 @@ def _exact(factor: Fraction) -> sp.Expr:
     return sp.Rational(factor.numerator, factor.denominator)
 
 
-@cache
+@lru_cache(maxsize=1024)
 def _name(name: str) -> tuple[sp.Expr, dict[str, Fraction]]:
     """(exact factor to SI base units, dimensionality) of one registry name, e.g. ``cm``."""
     import pint
 
     try:
-        quantity = _registry().Quantity(1, name)
+        one, two = (_registry().Quantity(k, name).to_base_units() for k in (1, 2))
     except (pint.PintError, AttributeError, ValueError):
         raise InvalidValue(f"unknown unit {name!r} (pint's registry has no such unit)") from None
-    if not quantity._is_multiplicative:  # degC, dB: an offset or a logarithm, not a factor
+    except (TypeError, ArithmeticError):  # a logarithmic unit in exact arithmetic
+        one, two = None, None
+    if one is None or two.magnitude != 2 * one.magnitude:  # degC, dB: an offset, a logarithm
         raise InvalidValue(f"unit {name!r} is not a multiple of an SI unit")
-    base = quantity.to_base_units()
-    return _exact(Fraction(base.magnitude)), dict(base.dimensionality)
+    return _exact(Fraction(one.magnitude)), dict(one.dimensionality)
 
 
 def _terms(text: str) -> list[tuple[str, int]]:
@@ -99,7 +100,7 @@ def _terms(text: str) -> list[tuple[str, int]]:
     return out
 
 
-@cache
+@lru_cache(maxsize=1024)
 def unit_factor(text: str) -> tuple[sp.Expr, Dimension]:
     """The exact factor of unit ``text`` to SI base units and its dimension (``deg`` ->
     (pi/180, ()), ``N s/m`` -> (1, kg/s)); InvalidValue for text pint cannot read."""
