@@ -12,15 +12,20 @@ import contextlib
 import os
 from pathlib import Path
 
-__all__ = ["replace_text"]
+__all__ = ["replace_text", "replace_bytes"]
 
 
 def replace_text(path: str | Path, text: str) -> None:
     """Make the file ``path`` hold ``text`` (UTF-8), atomically (see the module docstring)."""
+    replace_bytes(path, text.encode("utf-8"))
+
+
+def replace_bytes(path: str | Path, data: bytes) -> None:
+    """Make the file ``path`` hold ``data``, atomically (see the module docstring)."""
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        tmp.write_text(text, encoding="utf-8")
+        tmp.write_bytes(data)
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):

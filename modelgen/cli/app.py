@@ -237,6 +237,18 @@ def require_folder(path: Path, option: str) -> None:
         raise ModelgenError(f"{option} {str(path)!r} exists and is not a folder")
 
 
+def require_writable(option: str, path: str | Path | None) -> None:
+    """Refuse an output file that cannot be written (a folder, or in a folder that does not
+    exist), before any work is done; None and ``-`` (stdout) pass."""
+    if path is None or str(path) == "-":
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} is a folder")
+    if not path.parent.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
+
+
 def resolve_model(name_or_spec: str, allow_unphysical: bool = False):
     """Load a catalog model, a spec file or a vehicle file (``FILE.toml#MODEL`` picks one of its
     models), with a clear error for a missing file."""

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 from rich.console import Console
 
-from modelgen.cli.app import FINITE, main, require_spec_files, strict_json
+from modelgen.cli.app import FINITE, main, require_spec_files, require_writable, strict_json
 
 
 class _Progress:
@@ -60,19 +60,6 @@ class _Progress:
     def __exit__(self, *exc) -> None:
         if self.bar is not None:
             self.bar.__exit__(*exc)
-
-
-def _writable(option: str, path: str | Path | None) -> None:
-    """Refuse an output file that cannot be written, before the campaign runs."""
-    from modelgen.errors import ModelgenError
-
-    if path is None or str(path) == "-":
-        return
-    path = Path(path)
-    if path.is_dir():
-        raise ModelgenError(f"{option} {str(path)!r} is a folder")
-    if not path.parent.is_dir():
-        raise ModelgenError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
 
 
 @main.command("sweep")
@@ -255,7 +242,7 @@ def sweep(
     )
     spec, chosen = choose_backend(spec)  # bad input fails before a cluster starts
     for option, path in (("--table", table_file), ("--json", json_file)):
-        _writable(option, path)
+        require_writable(option, path)
     if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
         raise ModelgenError(f"--report {str(report_dir)!r} is a file")
     console = Console(stderr=True)

@@ -425,22 +425,10 @@ def loop_module_name(case: ControllerCase) -> str:
 def loop_files(setup: ScenarioSetup, case: ControllerCase) -> dict[str, str]:
     """The rendered files of the case's loop module (header, source, numpy module, driver),
     from the build cache when its inputs are unchanged."""
-    from modelgen.codegen.cache import Cache, default_cache_dir, generator_hash, sha
-    from modelgen.codegen.controllers import functions_hash
-    from modelgen.codegen.loop.module import render_loop
-    from modelgen.codegen.templating import templates_hash
+    from modelgen.codegen.loop.module import cached_loop_files
 
-    loop, name = case_loop(setup, case), loop_module_name(case)
-    key = sha("\n".join((functions_hash(loop.functions), name, generator_hash(),
-                         templates_hash(None, ("c", "numpy")))))  # fmt: skip
-    cache = Cache(default_cache_dir())
-    hit = cache.get("loop", key)
-    if hit is not None:
-        return hit["files"]
     origin = f"the closed loop of {case.recipe.origin}"
-    files = render_loop(loop, name, origin).files
-    cache.put("loop", key, {"files": files})
-    return files
+    return cached_loop_files(case_loop(setup, case), loop_module_name(case), origin)
 
 
 def compiled_loop(setup: ScenarioSetup, case: ControllerCase, workdir: Path, compiler: str = "gcc"):

@@ -41,8 +41,8 @@ from modelgen.codegen.staged import StagedStep, StageNames, stage_split
 from modelgen.codegen.templating import Code, render
 
 __all__ = ["DRIVER_HEADER_TEMPLATE", "DRIVER_SOURCE_TEMPLATE", "ESCAPE_NORM", "LOOP_STAGED",
-           "SAMPLE_WORK_ROWS", "render_loop", "loop_module_name", "output_offsets",
-           "staged_controller"]  # fmt: skip
+           "SAMPLE_WORK_ROWS", "render_loop", "cached_loop_files", "loop_module_name",
+           "output_offsets", "staged_controller"]  # fmt: skip
 
 DRIVER_HEADER_TEMPLATE = "c/loop_driver.h.jinja"
 DRIVER_SOURCE_TEMPLATE = "c/loop_driver.c.jinja"
@@ -205,3 +205,20 @@ def render_loop(
                           (f"{name}_driver.c", DRIVER_SOURCE_TEMPLATE)):  # fmt: skip
         out.files[rel] = render(template, {**context, "template": template}, templates)
     return out
+
+
+def cached_loop_files(loop: LoopFunctions, name: str, origin: str) -> dict[str, str]:
+    """The files of :func:`render_loop` (default configuration and templates), from the build
+    cache when the loop's functions, the name, the generator and the templates are unchanged."""
+    from modelgen.codegen.cache import Cache, default_cache_dir, generator_hash, sha
+    from modelgen.codegen.templating import templates_hash
+
+    key = sha("\n".join((functions_hash(loop.functions), name, generator_hash(),
+                         templates_hash(None, ("c", "numpy")))))  # fmt: skip
+    cache = Cache(default_cache_dir())
+    hit = cache.get("loop", key)
+    if hit is not None:
+        return hit["files"]
+    files = render_loop(loop, name, origin).files
+    cache.put("loop", key, {"files": files})
+    return files

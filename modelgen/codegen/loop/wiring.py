@@ -473,7 +473,8 @@ def _outputs(w: _Wiring, inputs, u) -> tuple[SymbolicFunction, tuple, int]:
         outs.append(Output("y", sp.ImmutableMatrix(w.role_values(Role.PLANT_OUTPUT)),
                            doc="plant output"))  # fmt: skip
     xr = w.role_values(Role.REFERENCE)
-    outs.append(Output("xr", sp.ImmutableMatrix(xr), doc="reference"))
+    if xr:  # an open loop (:mod:`~modelgen.codegen.loop.open_loop`) has no reference
+        outs.append(Output("xr", sp.ImmutableMatrix(xr), doc="reference"))
     extras = _extras(w)
     for fname, role, vals in extras:
         outs.append(Output(fname, sp.ImmutableMatrix(vals), doc=f"{role} function {fname}"))

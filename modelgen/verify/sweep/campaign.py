@@ -59,6 +59,7 @@ __all__ = [
     "BACKENDS",
     "summary",
     "write_table",
+    "write_columns",
     "RULES",
     "LOOP",
     "EXPERIMENT_LOOP",
@@ -624,11 +625,10 @@ def _events(ran: list[dict[str, Any]]) -> dict[str, int]:
 
 def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> None:
     """The per-sample table as Parquet (the campaign's seed, variations and rules in its
-    metadata) or CSV; columns: sample, the varied values (``param:NAME``, ``x0:NAME``),
-    skipped (reason or empty), riccati (run status or empty), t_end, event (what stopped the
-    run: a block, a domain margin, a state entry; or empty), the metrics."""
-    import pyarrow as pa
-
+    metadata) or CSV (:func:`write_columns`); columns: sample, the varied values
+    (``param:NAME``, ``x0:NAME``), skipped (reason or empty), riccati (run status or empty),
+    t_end, event (what stopped the run: a block, a domain margin, a state entry; or empty),
+    the metrics."""
     c = result.campaign
     cols = [
         "sample",
@@ -651,16 +651,28 @@ def write_table(result: CampaignResult, path: Path, fmt: str = "parquet") -> Non
         "rules": json.dumps(list(RULES)),
         "loop": EXPERIMENT_LOOP if c.scenario.section("experiment") else LOOP,
     }
+    write_columns(data, meta, path, fmt)
+
+
+def write_columns(data: dict[str, list], meta: dict[str, str], path: Path,
+                  fmt: str = "parquet") -> None:  # fmt: skip
+    """A table of named columns as Parquet (``meta`` in its schema metadata) or CSV, replacing
+    ``path`` whole (:func:`~modelgen.atomic.replace_bytes`: a killed run leaves the old file)."""
+    import pyarrow as pa
+
+    from modelgen.atomic import replace_bytes
+
     table = pa.table(data).replace_schema_metadata(meta)
-    path = Path(path)
+    sink = pa.BufferOutputStream()
     if fmt == "csv":
         import pyarrow.csv as pcsv
 
-        pcsv.write_csv(table, path)
+        pcsv.write_csv(table, sink)
     else:
         import pyarrow.parquet as pq
 
-        pq.write_table(table, path)
+        pq.write_table(table, sink)
+    replace_bytes(path, sink.getvalue().to_pybytes())
 
 
 class dask_client:  # noqa: N801 (a context manager, used as a function)
