@@ -58,17 +58,26 @@ def _write_json(data, path: str) -> None:
                    "generated loop; the default: --robustness is kept for scripts) or list "
                    "them as not checked")
 @click.option("--model", "models", multiple=True, metavar="FILE.toml[#MODEL]",
-              help="a spec or vehicle file model whose generated code (same name) to check "
-                   "against its symbolic reference; repeatable")
+              help="check this spec or vehicle file model alone: its generated code (same "
+                   "name) in --generated, or built into a temporary folder when it is not "
+                   "there, against its symbolic reference; repeatable")
+@click.option("--all", "check_all", is_flag=True,
+              help="with --model: check everything as well (every generated model and "
+                   "controller, every scenario)")
 @click.option("--jobs", default="1", metavar="N|auto", show_default=True,
               help="worker processes: the equivalence phase and each scenario run as separate "
                    "jobs ('auto': one per core); the progress line then reports finished jobs")
 def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
-           equivalence_only, scenarios_only, plugins, robustness, models, jobs) -> None:
+           equivalence_only, scenarios_only, plugins, robustness, models, check_all,
+           jobs) -> None:
     """Verify generated code against the symbolic reference, then run the scenarios.
 
     Exits 0 only if every check passes. A documented finding (e.g. the as-printed Riccati
     equation leaving the positive definite cone) is the expected outcome of its check.
+
+    With --model, only the models named are checked (and the scenarios named with
+    --scenario), unless --all is given. A model from a spec or vehicle file finds its
+    symbolic reference in the file the manifest records.
 
     \b
     Examples:
@@ -78,7 +87,8 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
       modelgen verify --plugin my_controller.py --scenario my-scenario.toml
       modelgen verify --scenario thesis-5.7 --no-robustness
       modelgen verify --jobs auto --report report
-      modelgen verify --generated /tmp/gen --equivalence-only --model remus100.toml#remus100_6dof
+      modelgen verify --model examples/remus100.toml#remus100_6dof
+      modelgen verify --generated /tmp/gen
     """
     from modelgen.controllers.registry import load_plugin
     from modelgen.verify.runner import VerifyOptions, run_verify
@@ -89,7 +99,10 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     require_spec_files(scenarios, "scenario file")
     if generated_dir is not None:
         require_folder(generated_dir, "--generated")
+    if check_all and not models:
+        raise click.UsageError("--all widens --model: give the models to check as well")
     references = tuple(resolve_model(m) for m in models)
+    named_only = bool(models) and not check_all
     workers = parse_jobs(jobs)
     console = Console(stderr=True)
     options = VerifyOptions(
@@ -99,9 +112,11 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         compilers=tuple(compilers) if compilers else None,
         float_builds=not no_float,
         skip_equivalence=scenarios_only,
-        skip_scenarios=equivalence_only,
+        skip_scenarios=equivalence_only or (named_only and not scenarios),
         robustness=robustness,
         references=references,
+        model_specs=tuple(_absolute(m) for m in models),
+        named_only=named_only,
         jobs=workers,
         plugins=tuple(plugins),
     )
@@ -132,6 +147,9 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
             console.print(f"[bold]{name} claim:[/] {escape(sc['claim']['verdict'])}")
     if json_file:
         _write_json(report, json_file)
+    if report.get("built"):
+        click.echo(f"modelgen: verify: built {', '.join(report['built'])} into a temporary "
+                   f"folder (not in {report['generated_dir']})", err=True)  # fmt: skip
     verdict = "PASSED" if report["passed"] else "FAILED"
     console.print(f"modelgen verify: {verdict}: {len(checks) - len(failed)}/{len(checks)} checks "
                   f"in {elapsed:.1f} s" + (f"; report in {report_dir}" if report_dir else ""))
@@ -140,6 +158,13 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
     for c in failed:
         click.echo(f"modelgen: verify: FAILED: {c['name']}: {c['detail']}", err=True)
     sys.exit(0 if report["passed"] else 1)
+
+
+def _absolute(spec: str) -> str:
+    """A ``FILE.toml[#MODEL]`` argument with the file made absolute (worker processes and the
+    build of a missing model read it from elsewhere)."""
+    head, sep, tail = spec.partition("#")
+    return str(Path(head).resolve()) + sep + tail
 
 
 @main.group("lmi")

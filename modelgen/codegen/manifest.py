@@ -2,7 +2,10 @@
 
 The manifest records the tool and library versions, per module its input hash, real type,
 templates hash, op counts and per-file SHA-256 (a float build's module also its ``accuracy``,
-:mod:`modelgen.codegen.accuracy`), and for a cross target the flash and stack per function.
+:mod:`modelgen.codegen.accuracy`), for a model from a spec or vehicle file that file
+(``source``, relative to the output folder, and ``source_sha256``: :func:`source_entry`, so
+that ``modelgen verify --generated DIR`` finds every model's symbolic reference by itself), and
+for a cross target the flash and stack per function.
 ``--check`` compares everything but the versions, the sizes and the accuracy sections, which
 legitimately differ between machines, compilers and their libm.
 """
@@ -15,8 +18,8 @@ from pathlib import Path
 from modelgen.codegen.cache import sha
 from modelgen.codegen.outdir import disk_files
 
-__all__ = ["MANIFEST", "read_manifest", "module_entry", "keep_previous", "stale_files",
-           "manifest_bytes"]  # fmt: skip
+__all__ = ["MANIFEST", "read_manifest", "module_entry", "source_entry", "source_path",
+           "keep_previous", "stale_files", "manifest_bytes"]  # fmt: skip
 
 MANIFEST = "manifest.json"
 
@@ -39,6 +42,37 @@ def module_entry(out, precision: str, tmpl_hash: str, files: dict[str, bytes]) -
         "functions": out.functions,
         "files": {rel: sha(data) for rel, data in sorted(files.items())},
     }
+
+
+def source_entry(spec: str, out_dir: Path) -> dict:
+    """The manifest keys naming the file a model came from: ``source``, the spec or vehicle
+    file as a POSIX path relative to ``out_dir`` (absolute when there is no relative path,
+    another drive), and ``source_sha256``, its content's hash; none for a catalog model.
+    Relative, so the entry is the same on any machine and survives moving the folder and the
+    file together."""
+    import os
+
+    from modelgen.model.catalog import model_file
+
+    path = model_file(spec)
+    if path is None:
+        return {}
+    file, base = path.resolve(), Path(out_dir).resolve()
+    try:
+        shown = Path(os.path.relpath(file, base)).as_posix()
+    except ValueError:
+        shown = file.as_posix()
+    return {"source": shown, "source_sha256": sha(file.read_bytes())}
+
+
+def source_path(out_dir: Path, entry: dict) -> Path | None:
+    """The file a manifest entry's ``source`` names (relative to ``out_dir``), or None."""
+    import os
+
+    source = entry.get("source")
+    if not isinstance(source, str) or not source:
+        return None
+    return Path(os.path.normpath(Path(out_dir) / source))
 
 
 def keep_previous(entries: dict, done, out_dir: Path, tree: dict[str, bytes],

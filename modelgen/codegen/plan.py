@@ -46,6 +46,7 @@ from modelgen.codegen.manifest import (
     manifest_bytes,
     module_entry,
     read_manifest,
+    source_entry,
 )
 from modelgen.codegen.render import (
     ModelOutput,
@@ -347,9 +348,10 @@ def _label(kind: str, arg: str, out: ModelOutput) -> str:
 
 
 def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
-                ) -> tuple[_Outputs, _Outputs, list[str], dict]:  # fmt: skip
-    """Every requested model and controller module, the names of those from the cache and
-    the controllers' recipes (:func:`~modelgen.codegen.controllers.build_targets`)."""
+                ) -> tuple[_Outputs, _Outputs, list[str], dict, dict[str, str]]:  # fmt: skip
+    """Every requested model and controller module, the names of those from the cache, the
+    controllers' recipes (:func:`~modelgen.codegen.controllers.build_targets`) and each
+    model's spec as requested (a catalog name or a file), by model name."""
     specs = resolve_models(options.models)
     # Controllers are part of a whole build; a partial build (--model) keeps the ones on disk.
     targets = build_targets()
@@ -362,6 +364,7 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
     outs = _render_jobs(jobs, ctx, targets, seconds)
     outputs: dict[str, ModelOutput] = {}
     ctrl_outputs: dict[str, ModelOutput] = {}
+    specs: dict[str, str] = {}
     cached = []
     for (kind, arg, _), out in zip(jobs, outs, strict=True):
         if kind == "controller":
@@ -369,10 +372,10 @@ def _render_all(options: BuildOptions, ctx: _Context, seconds: dict | None
         elif out.name in outputs:
             raise ModelgenError(f"two of the requested models are named {out.name!r}")
         else:
-            outputs[out.name] = out
+            outputs[out.name], specs[out.name] = out, arg
         if out.from_cache:
             cached.append(_label(kind, arg, out))
-    return outputs, ctrl_outputs, cached, targets
+    return outputs, ctrl_outputs, cached, targets, specs
 
 
 def _context(options: BuildOptions, progress: Progress | None) -> _Context:
@@ -397,7 +400,7 @@ def plan_build(
     read from the cache) in this build, by module name."""
     ctx = _context(options, progress)
     config, tmpl_hash = ctx.config, ctx.tmpl_hash
-    outputs, ctrl_outputs, cached, targets = _render_all(options, ctx, seconds)
+    outputs, ctrl_outputs, cached, targets, specs = _render_all(options, ctx, seconds)
 
     tree: dict[str, bytes] = {}
     manifest_models: dict[str, dict] = {}
@@ -422,6 +425,8 @@ def plan_build(
             if section is manifest_ctrls:
                 section[name]["recipe"] = targets[name].to_dict()
                 section[name]["integrator"] = options.integrator
+            else:
+                section[name].update(source_entry(specs[name], options.out_dir))
     manifest_fw = _firmware(options, bool(partial), previous, tree)
     models, ctrls = sorted(manifest_models), sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from pathlib import Path
 
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
@@ -16,6 +16,7 @@ __all__ = [
     "available_compilers",
     "summarise",
     "verify_generated",
+    "build_missing",
     "float_build_check",
     "manifest_check",
     "committed_controllers",
@@ -97,10 +98,12 @@ def verify_generated(
     report: dict,
     say: Progress,
     references: Sequence = (),
+    only: Collection[str] | None = None,
 ) -> None:
-    """The generated models of ``gen_dir``'s manifest: their files, up to date, C and numpy
-    against the symbolic reference (the catalog's model, or one of ``references`` by name),
-    and a float build rendered in memory."""
+    """The generated models of ``gen_dir``'s manifest (those named in ``only``, when given):
+    their files, up to date, C and numpy against the symbolic reference (one of
+    ``references`` by name, the catalog's model, or the file the manifest records), and a
+    float build rendered in memory."""
     from modelgen.codegen.build import MANIFEST
 
     manifest_path = gen_dir / MANIFEST
@@ -119,10 +122,37 @@ def verify_generated(
         )
     results_json = report.setdefault("equivalence", [])
     for name, entry in sorted(models.items()):
+        if only is not None and name not in only:
+            continue
         say(f"equivalence: {name}")
         _verify_model(
             gen_dir, workdir, name, entry, named, compilers, float_builds, checks, results_json
         )
+
+
+def build_missing(specs: Sequence[str], references: Sequence, gen_dir: Path, workdir: Path,
+                  say: Progress) -> tuple[Path | None, set[str]]:  # fmt: skip
+    """Build the named models (``specs``, the ``--model`` arguments, and their loaded
+    ``references``) that ``gen_dir``'s manifest does not hold into a folder of ``workdir``, as
+    ``modelgen build --model`` would: that folder (None when nothing was missing) and the
+    names built. Without ``specs`` (a caller that loaded the references itself) nothing is
+    built: a missing one is then a failed check of :func:`verify_generated`."""
+    from modelgen.codegen.build import BuildOptions, run_build
+    from modelgen.codegen.manifest import read_manifest
+
+    if not specs:
+        return None, set()
+    present = set((read_manifest(gen_dir) or {}).get("models", {}))
+    missing = [(spec, ref.name) for spec, ref in zip(specs, references, strict=True)
+               if ref.name not in present]  # fmt: skip
+    if not missing:
+        return None, set()
+    out = workdir / "built"
+    names = sorted({name for _, name in missing})
+    say(f"building {', '.join(names)} (not in {gen_dir})")
+    run_build(BuildOptions(out_dir=out, models=tuple(spec for spec, _ in missing), jobs=1),
+              lambda model, stage: say(f"building {model}: {stage}"))  # fmt: skip
+    return out, set(names)
 
 
 def _manifest_models(gen_dir: Path, manifest_path: Path, checks: list[Check]) -> dict | None:
@@ -166,24 +196,21 @@ def _manifest_models(gen_dir: Path, manifest_path: Path, checks: list[Check]) ->
 
 def _model_reference(gen_dir: Path, name: str, entry: dict, named: dict, checks: list[Check]):
     """A generated model's files against the manifest, then its symbolic reference (None,
-    and a failed check, when there is none) and whether the generated code is up to date."""
+    and a failed check, when there is none) and whether the generated code is up to date.
+    The reference is the one named with ``--model``, else the catalog's, else the file the
+    manifest's ``source`` records (:func:`_source_reference`)."""
     from modelgen.model.catalog import get_model, model_names
 
     # 1. the files are those the manifest lists (a hand edit changes the hash)
     checks.append(manifest_check(gen_dir, name, entry))
-    if name not in named and name not in model_names():
-        checks.append(
-            Check(
-                f"generated/{name}/reference",
-                f"generated {name}: symbolic reference",
-                False,
-                f"model {name!r} is not in the catalog: give its spec or vehicle "
-                "file with --model FILE.toml[#MODEL] to check it against its "
-                "symbolic reference",
-            )
-        )
-        return None
-    model = named[name] if name in named else get_model(name)
+    if name in named:
+        model = named[name]
+    elif name in model_names():
+        model = get_model(name)
+    else:
+        model = _source_reference(gen_dir, name, entry, checks)
+        if model is None:
+            return None
     if entry.get("input_hash") != model.content_hash:
         checks.append(
             Check(
@@ -195,6 +222,38 @@ def _model_reference(gen_dir: Path, name: str, entry: dict, named: dict, checks:
             )
         )
     return model
+
+
+def _source_reference(gen_dir: Path, name: str, entry: dict, checks: list[Check]):
+    """The model ``name`` of the spec or vehicle file the manifest entry records (``source``,
+    ``source_sha256``: :func:`~modelgen.codegen.manifest.source_entry`), with a check that the
+    file is the one it was built from; None and a failed check when there is no such file."""
+    import hashlib
+
+    from modelgen.codegen.manifest import source_path
+    from modelgen.model.catalog import load_model
+    from modelgen.model.vehicle import is_vehicle_file
+
+    cid, label = f"generated/{name}/reference", f"generated {name}: symbolic reference"
+    path = source_path(gen_dir, entry)
+    if path is None or not path.is_file():
+        why = ("its manifest entry names no source file" if path is None
+               else f"its source {entry['source']!r} (relative to {gen_dir}) is not a file")
+        checks.append(Check(cid, label, False, f"model {name!r} is not in the catalog and {why}:"
+                            " give its spec or vehicle file with --model FILE.toml[#MODEL]"))
+        return None
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    same = digest == entry.get("source_sha256")
+    checks.append(Check(f"generated/{name}/source", f"generated {name}: source file", same,
+                        f"{path}: " + ("the file it was built from" if same else
+                                       "changed since the build (its SHA-256 differs): "
+                                       "run `modelgen build` again")))
+    spec = f"{path}#{name}" if is_vehicle_file(path) else str(path)
+    try:
+        return load_model(spec)
+    except ModelgenError as err:
+        checks.append(Check(cid, label, False, f"{path}: {err}"))
+        return None
 
 
 def _verify_model(

@@ -10,7 +10,7 @@ from typing import Any
 
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
-from modelgen.verify.equivalence_phase import verify_controllers, verify_generated
+from modelgen.verify.equivalence_phase import build_missing, verify_controllers, verify_generated
 from modelgen.verify.options import Progress, VerifyOptions
 from modelgen.verify.phases import run_scenario
 
@@ -67,14 +67,32 @@ def _equivalence_job(
     report: dict,
     say: Progress,
 ) -> None:
-    """The equivalence phase's two parts; a crash of either is a failed check, reported."""
-    generated = partial(verify_generated, references=options.references)
-    for label, part in (
-        ("verify_generated", generated),
-        ("verify_controllers", verify_controllers),
-    ):
+    """The equivalence phase's parts: the generated models of ``gen_dir`` (only the named ones
+    with ``options.named_only``), its controllers (not with ``named_only``), and the named
+    models ``gen_dir`` does not hold, built into the work folder first
+    (:func:`~modelgen.verify.equivalence_phase.build_missing`); a crash of any is a failed
+    check, reported."""
+    refs, named = options.references, {r.name for r in options.references}
+    built, missing = None, set()
+    try:
+        built, missing = build_missing(options.model_specs, refs, gen_dir, work, say)
+    except ModelgenError as err:
+        checks.append(Check("generated/build", "build the named models", False, str(err)))
+    report["built"] = sorted(missing)
+    here = named - missing if options.named_only else None
+    refs_here = tuple(r for r in refs if r.name not in missing)
+    parts = []
+    if here is None or here:
+        parts.append(("verify_generated", gen_dir,
+                      partial(verify_generated, references=refs_here, only=here)))  # fmt: skip
+    if not options.named_only:
+        parts.append(("verify_controllers", gen_dir, verify_controllers))
+    if built is not None:
+        parts.append(("verify_built", built,
+                      partial(verify_generated, references=refs, only=missing)))  # fmt: skip
+    for label, folder, part in parts:
         try:
-            part(gen_dir, work, compilers, options.float_builds, checks, report, say)
+            part(folder, work, compilers, options.float_builds, checks, report, say)
         except Exception as err:  # noqa: BLE001 - a crash is a failed check, reported
             checks.append(Check(label, label, False, f"could not run: {_crash(err)}"))
 

@@ -27,6 +27,12 @@ class VerifyOptions:
     #: Models (from spec or vehicle files) that are the symbolic references of the generated
     #: modules of their names, which are not in the catalog.
     references: tuple = ()
+    #: The ``--model`` arguments those references were loaded from (a named model that the
+    #: generated folder does not hold is built from its one into the work folder).
+    model_specs: tuple[str, ...] = ()
+    #: Check the named models alone (``--model`` without ``--all``): no other generated
+    #: model, no controllers.
+    named_only: bool = False
     #: Worker processes: the equivalence phase and each scenario are independent jobs.
     jobs: int = 1
     #: Plug-in files registering case kinds (loaded again in every worker process).
