@@ -113,8 +113,11 @@ def test_verify_model_builds_a_missing_model_and_checks_it_alone(built, tmp_path
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["passed"] and report["built"] == [NAME] and report["scenarios"] == {}
     ids = [c["id"] for c in report["checks"]]
-    assert all(NAME in i for i in ids if i.startswith(("generated/", "equivalence/"))
-               and i != "generated/present"), ids
+    assert all(
+        NAME in i
+        for i in ids
+        if i.startswith(("generated/", "equivalence/")) and i != "generated/present"
+    ), ids
     assert not any("controllers" in i for i in ids)
     assert f"equivalence/generated/{NAME}.rhs/numpy/double" in ids
     assert f"built {NAME} into a temporary folder" in result.output
