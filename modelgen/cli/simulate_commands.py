@@ -171,7 +171,7 @@ def simulate(model, inputs, x0, params, allow_unphysical, seconds, dt, integrato
     Examples:
       modelgen simulate examples/remus100.toml --input X=10 --x0 u=1 --seconds 20 \\
           --plot remus.png --table remus.parquet --json -
-      modelgen simulate fossen_6dof --params thesis-appD --input "N=0.1*sin(0.5*t)" \\
+      modelgen simulate auv_earth_4dof --params thesis-5.7 --input X=1 --input "N=0.1*sin(0.5*t)" \\
           --integrator dopri5 --json summary.json
     """
     from modelgen.analysis.linearize import resolve_parameter_values
