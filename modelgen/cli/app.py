@@ -167,6 +167,16 @@ def _non_finite_path(data: object, path: str) -> str | None:
     return None
 
 
+def format_matrix(label: str, rows: list[list]) -> str:
+    """``label =`` and the rows right-aligned to one column width (floats in %g)."""
+    if not rows or not rows[0]:
+        return f"{label} = [] (empty)"
+    cells = [[f"{v:g}" if isinstance(v, float) else str(v) for v in r] for r in rows]
+    width = max(len(c) for r in cells for c in r)
+    body = "\n".join("  [" + ", ".join(c.rjust(width) for c in r) + "]" for r in cells)
+    return f"{label} =\n{body}"
+
+
 MODEL_HELP = (
     "a catalog model name (see `modelgen list`), a user spec file ending in .toml, or a vehicle "
     "file (FILE.toml#MODEL picks one of its models)"
@@ -235,6 +245,18 @@ def require_folder(path: Path, option: str) -> None:
     to report)."""
     if path.exists() and not path.is_dir():
         raise ModelgenError(f"{option} {str(path)!r} exists and is not a folder")
+
+
+def require_writable(option: str, path: str | Path | None) -> None:
+    """Refuse an output file that cannot be written (a folder, or in a folder that does not
+    exist), before any work is done; None and ``-`` (stdout) pass."""
+    if path is None or str(path) == "-":
+        return
+    path = Path(path)
+    if path.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r} is a folder")
+    if not path.parent.is_dir():
+        raise ModelgenError(f"{option} {str(path)!r}: folder {str(path.parent)!r} does not exist")
 
 
 def resolve_model(name_or_spec: str, allow_unphysical: bool = False):

@@ -3,19 +3,21 @@
 A vehicle file holds a vehicle's physical data: m, the inertia tensor, r_G, r_B, W, B, a full
 added-mass matrix M_A and a linear damping matrix D_l (optionally quadratic damping, diagonal or
 a 6x6 table), or the same as SNAME derivatives (X_udot, X_u, X_u|u|, Y_uv, ...), thrusters and
-control surfaces, each with its unit.  The model is derived by the catalog's own code,
-Fossen's equations (thesis eq. 2.5) through
+control surfaces, each with its unit (converted to SI).  The model is derived by the catalog's
+own code, Fossen's equations (thesis eq. 2.5) through
 :func:`~modelgen.model.fossen.equations_from_matrices`, then reduced by the assumptions A1-A4
 of thesis section 2.3 and the DOF selection of :mod:`reduce`.
 
 Every number in the file becomes a named SNAME parameter with that value, so that the model
 stays symbolic in the vehicle's data exactly as the catalog models are; an off-diagonal added-mass
 or damping entry that is exactly zero is a structural zero instead (no parameter, no code).
-The file is read as data only: nothing in it is evaluated.
+Values may be expressions of the file's ``[constants]`` in the spec grammar, and units any of
+pint's registry (:mod:`.quantities`); nothing in the file is evaluated as Python.
 """
 
 from __future__ import annotations
 
+import difflib
 import math
 import re
 import tomllib
@@ -49,13 +51,15 @@ from modelgen.model.fossen import (
     skew,
     symbol,
 )
+from modelgen.model.matrices import FossenMatrices, from_equations, selection
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
+from modelgen.model.quantities import conversion, exact_value, finite, read_constants
 from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ranges
-from modelgen.model.validate import InvalidValue, check_number
+from modelgen.model.validate import InvalidValue
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
-    "vehicle": ("name", "description", "reference"),
+    "vehicle": ("name", "description", "reference", "trimmed"),
     "rigid_body": ("m", "inertia", "r_G", "r_B", "W", "B"),
     "added_mass": ("M_A", "derivatives"),
     "damping": ("D_l", "quadratic", "derivatives"),
@@ -63,6 +67,7 @@ _SECTIONS: dict[str, tuple[str, ...]] = {
     "fins": (),  # one sub-table per control surface, any name
     "models": (),  # one sub-table per model, any name
     "ranges": (),  # name = [low, high] per state, input or disturbance (the operating box)
+    "constants": (),  # name = number or expression: named numbers, not model parameters
 }
 _THRUSTER_KEYS = ("position", "direction", "note")
 _FIN_KEYS = (*FORCE_NAMES, "note")
@@ -75,7 +80,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
-    "thrusters", "fins",
+    "thrusters", "fins", "overrides",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -92,10 +97,6 @@ ASSUMPTIONS: dict[str, reduce.Reduction] = {
 _REMOVES = {"A3": ("p", "q")}
 FRAMES = ("position-velocity", "body", "earth")
 
-# -- units: (kg, m, s) exponents, so that "N s/m" and "kg/s" are the same unit -------------------
-#: rad is 1: SNAME tables write N_rdot in kg m^2/rad, and an angle has no dimension.
-_BASE = {"kg": (1, 0, 0), "m": (0, 1, 0), "s": (0, 0, 1), "N": (1, 1, -2), "rad": (0, 0, 0)}
-
 # -- SNAME derivative names (Fossen 2011, section 6.4; SNAME 1950) --------------------------------
 _F, _V = "([XYZKMN])", "([uvwpqr])"
 _ADDED_MASS_RE = re.compile(rf"{_F}_{_V}dot")  # X_udot: force X per u_dot
@@ -107,18 +108,18 @@ _PRODUCT_RE = re.compile(rf"{_F}_{_V}{_V}")  # Y_uv: force Y per u v (lift)
 Quadratic = dict[tuple[int, int, int, bool], float]
 
 
-def dimension(unit: str) -> tuple[int, int, int] | None:
-    """The (kg, m, s) exponents of a unit such as 'kg m^2/s' or 'N s/m'; None if unreadable."""
-    total = [0, 0, 0]
-    numerator, *denominators = unit.split("/")
-    for sign, part in [(1, numerator)] + [(-1, d) for d in denominators]:
-        for token in part.split():
-            name, _, power = token.partition("^")
-            if name not in _BASE or (power and not power.lstrip("-").isdigit()):
-                return None
-            for k in range(3):
-                total[k] += sign * (int(power) if power else 1) * _BASE[name][k]
-    return (total[0], total[1], total[2])
+def _unit_slot(units: int, index: tuple[int, ...]) -> int:
+    """Which of a quantity's ``units`` an entry at ``index`` has: the only one; one per entry
+    of a vector; for a 6x6 matrix three (translation, coupling, rotation blocks) or four (tt,
+    tr, rt, rr)."""
+    if units == 1:
+        return 0
+    if len(index) == 1:
+        return index[0]
+    rotation_row, rotation_column = index[0] >= 3, index[1] >= 3
+    if units == 3:
+        return rotation_row + rotation_column
+    return 2 * rotation_row + rotation_column
 
 
 # -- the vehicle ----------------------------------------------------------------------------------
@@ -136,6 +137,19 @@ class ModelChoice:
     parameters: str = "symbolic"
     thrusters: bool = False
     fins: tuple[str, ...] = ()
+    #: ``[models.NAME.overrides]``: values for this model alone (0 drops a hydrodynamic term).
+    overrides: tuple[Override, ...] = ()
+
+
+@dataclass(frozen=True)
+class Override:
+    """One entry of ``[models.NAME.overrides]``: parameter ``name`` has ``value`` (SI) in this
+    model, written at ``line`` under the dotted ``key``."""
+
+    name: str
+    value: float
+    line: int
+    key: str
 
 
 @dataclass(frozen=True)
@@ -194,8 +208,32 @@ class Vehicle:
         return equations_from_matrices(self.M_RB, self.M_A, self.D)
 
     def model(self, name: str | None = None) -> Model:
-        """The chosen model ``name`` (default: the file's first), derived and reduced."""
+        """The chosen model ``name`` (default: the file's first), derived and reduced, with its
+        overrides; its default parameter set is then ``FILE#NAME`` (the file's values with them)."""
         choice = self._choice(name)
+        if not choice.overrides:
+            return self._model(choice)
+        model = self.overridden(choice)._model(choice)
+        return model.replace(default_parameter_set=f"{self.path}#{choice.name}")
+
+    def overridden(self, choice: ModelChoice) -> Vehicle:
+        """This vehicle with the values of ``choice.overrides``; an added-mass, damping or fin
+        coefficient overridden to 0 becomes a structural zero (its term is dropped), while the
+        rigid-body parameters (m, r_G, r_B, W, B, inertia) stay parameters whatever their value."""
+        values = {**self.values, **{o.name: o.value for o in choice.overrides}}
+        zero = {symbol(o.name): 0 for o in choice.overrides if o.value == 0}
+        zero = {s: 0 for s in zero if s not in self.M_RB.free_symbols}
+        fins = tuple(
+            dc_replace(f, coefficients=tuple(c for c in f.coefficients if symbol(c[1]) not in zero))
+            for f in self.fins
+        )
+        lines = {**self.lines, **{o.name: (o.line, o.key) for o in choice.overrides}}
+        return dc_replace(
+            self, values=values, M_A=self.M_A.xreplace(zero), D=self.D.xreplace(zero), fins=fins,
+            lines=lines,
+        )  # fmt: skip
+
+    def _model(self, choice: ModelChoice) -> Model:
         build = {
             "position-velocity": reduce.position_velocity_model,
             "body": reduce.body_frame_model,
@@ -205,6 +243,27 @@ class Vehicle:
             return self._with_ranges(self._fin_model(choice, build))
         model = self._derive(choice, build)
         return self._with_ranges(self._thruster_inputs(model) if choice.thrusters else model)
+
+    def matrices(self, name: str | None = None) -> FossenMatrices:
+        """The chosen model's M, C, D, g, J and allocation T (tau = T u over the kept DOFs:
+        the chosen forces, the thrusters' rows, then a column c u^2 per fin), not derived."""
+        choice = self._choice(name)
+        eq = self.reduced_equations(choice)
+        T, inputs = selection(eq), tuple(FORCE_NAMES[i] for i in eq.inputs)
+        if choice.thrusters:  # the rows of the kept DOFs
+            T = self.allocation_matrix().extract(list(eq.dofs), list(range(len(self.thrusters))))
+            inputs = tuple(t.name for t in self.thrusters)
+        by_name = {fin.name: dict(fin.coefficients) for fin in self.fins}
+        for fin in choice.fins:
+            c = by_name[fin]
+            column = [
+                (sp.Rational(repr(self.values[c[i]])) if choice.parameters == "numeric"
+                 else symbol(c[i])) * symbol("u") ** 2 if i in c else 0
+                for i in eq.dofs
+            ]  # fmt: skip
+            T, inputs = sp.Matrix(T).row_join(sp.Matrix(column)), (*inputs, fin)
+        return from_equations(eq, choice.name, T, inputs, parameter_set=str(self.path),
+                              frame=choice.frame)  # fmt: skip
 
     def _with_ranges(self, model: Model) -> Model:
         """The model with the file's ranges of its own states, inputs and disturbances."""
@@ -304,9 +363,14 @@ class Vehicle:
             units=units + tuple(force_units.items()),
         )
 
-    def parameter_set(self) -> ParameterSet:
-        """The file's values as a parameter set (what ``--params FILE`` gives)."""
+    def parameter_set(self, model: str | None = None) -> ParameterSet:
+        """The file's values as a parameter set (what ``--params FILE`` gives); with ``model``,
+        that model's, its overrides applied (``--params FILE#MODEL``)."""
         fins = frozenset(c for fin in self.fins for _, c in fin.coefficients)
+        if model is not None and (choice := self._choice(model)).overrides:
+            pset = self.overridden(choice).parameter_set()  # a dropped fin term: still optional
+            return dc_replace(pset, name=f"{self.name}#{model}", source=f"{self.path}#{model}",
+                              optional=fins)  # fmt: skip
         return ParameterSet(
             name=self.name, source=str(self.path), values=dict(self.values),
             units=dict(self.units), path=self.path, optional=fins, lines=dict(self.lines),
@@ -326,11 +390,73 @@ class Vehicle:
 def read_vehicle(path: str | Path, allow_unphysical: bool = False) -> Vehicle:
     """Read and check a vehicle file; any mistake is a one-line ModelgenError naming file and key.
 
-    ``allow_unphysical`` turns a mass matrix that is not positive definite into a warning.
+    ``allow_unphysical`` turns a mass matrix that is not positive definite into a warning. A
+    vehicle out of trim at rest (:func:`trim_findings`) is a :class:`TrimWarning` per finding,
+    or an error if the file declares ``[vehicle] trimmed = true``.
     """
     path = Path(path)
     text = _read(path)
-    return _Reader(path, _parse_toml(path, text), _key_lines(text)).vehicle(allow_unphysical)
+    reader = _Reader(path, _parse_toml(path, text), _key_lines(text))
+    vehicle = reader.vehicle(allow_unphysical)
+    reader.check_trim(vehicle)
+    return vehicle
+
+
+#: The trim warnings this process has given (each is given once).
+_TRIM_WARNED: set[str] = set()
+
+
+class TrimWarning(UserWarning):
+    """A vehicle file whose restoring forces are not zero at rest (see :func:`trim_findings`)."""
+
+
+@dataclass(frozen=True)
+class TrimFinding:
+    """A non-zero entry of g(0) at rest: which force, its formula, g(0)'s entry (the net force
+    on the vehicle is minus it), its unit, the key to look at and a hint."""
+
+    force: str
+    formula: str
+    g0: float
+    unit: str
+    key: str
+    hint: str
+
+    def message(self) -> str:
+        """The net force at rest and g(0)'s entry, with the hint."""
+        return (f"net {self.force} = {self.formula} = {-self.g0:.6g} {self.unit} "
+                f"(g(0) has {self.g0:.6g}; {self.hint})")  # fmt: skip
+
+
+def _differ(a: float, b: float) -> bool:
+    """Whether a and b differ beyond the rounding of the file's decimals (relative 1e-9)."""
+    return abs(a - b) > 1e-9 * max(abs(a), abs(b))
+
+
+def trim_findings(values: dict[str, float]) -> list[TrimFinding]:
+    """The net forces on the vehicle at rest (eta = 0, nu = 0, tau = 0): the non-zero entries of
+    -g(0) (Fossen's restoring forces, :func:`~modelgen.model.fossen.restoring_forces`), that is
+    the heave force W - B and the moments of W at r_G against B at r_B.
+
+    ``values`` are a vehicle's parameter values (m, W, B, xg, ..., zb). The signs are the force
+    on the vehicle (z down: a positive Z sinks it, a positive M pitches the nose up).
+    """
+    W, B = values["W"], values["B"]
+    xg, yg, xb, yb = (values[k] for k in ("xg", "yg", "xb", "yb"))
+    found = []
+    if _differ(W, B):
+        hint = "W != B: heavier than buoyant, it sinks" if W > B else "W != B: buoyant, it rises"
+        found.append(TrimFinding("Z (heave force)", "W - B", B - W, "N", "rigid_body.B", hint))
+    # g(0)[3] = -(y_G W - y_B B), g(0)[4] = x_G W - x_B B (phi = theta = 0)
+    moments = (("K (roll moment)", "y_G W - y_B B", yg, yb, -1),
+               ("M (pitch moment)", "x_B B - x_G W", xg, xb, 1))  # fmt: skip
+    for force, formula, g, b, sign in moments:
+        if _differ(g * W, b * B):
+            axis = formula[0]
+            hint = f"{axis}_B != {axis}_G" if _differ(g, b) else "W != B, CG off the origin"
+            g0 = sign * (g * W - b * B)
+            found.append(TrimFinding(force, formula, g0, "N m", "rigid_body.r_G", hint))
+    return found
 
 
 def load_vehicle(
@@ -382,6 +508,8 @@ class _Reader:
         self.path, self.data, self.lines = path, data, lines
         #: parameter name -> the key that gives its value (for build errors naming the line)
         self.origins: dict[str, tuple[str, ...]] = {}
+        #: ``[constants]``: name -> exact value, what the file's expressions may use
+        self.constants: dict[str, sp.Expr] = {}
 
     def at(self, *key: str) -> _Where:
         line = 0
@@ -414,6 +542,9 @@ class _Reader:
         for section, keys in _SECTIONS.items():
             if keys and section in self.data:  # (thrusters and models: one sub-table each)
                 self.check_keys((section,), keys, _REQUIRED.get(section, ()))
+        if "constants" in self.data:
+            self.constants = read_constants(self.table("constants"),
+                                            lambda key: self.at("constants", key))  # fmt: skip
         values: dict[str, float] = {}
         M_RB = self.rigid_body(values)
         M_A = self.added_mass(values)
@@ -425,6 +556,10 @@ class _Reader:
         ranges = self.ranges({t.name for t in thrusters} | {f.name for f in fins})
         info = self.table("vehicle")
         name = self.string(info, "vehicle", "name")
+        models = self.models(name, values, units)
+        for choice in models:
+            if choice.overrides:
+                self.check_overrides(choice, M_RB, M_A, values, allow_unphysical)
         if not name.isidentifier():
             raise self.at("vehicle", "name").error(f"{name!r} must be a letter followed by "
                                                    "letters, digits or underscores")  # fmt: skip
@@ -438,12 +573,33 @@ class _Reader:
             D=sp.ImmutableMatrix(D),
             values=values,
             units=units,
-            models=self.models(name),
+            models=models,
             thrusters=thrusters,
             fins=fins,
             ranges=ranges,
             lines={n: self.line_of(n) for n in values},
         )
+
+    def check_trim(self, vehicle: Vehicle) -> None:
+        """Warn (stderr, one line each) of every :func:`trim_findings` entry; with
+        ``[vehicle] trimmed = true`` the first is an error naming its key (all in one line)."""
+        trimmed = self.table("vehicle").get("trimmed", False)
+        if not isinstance(trimmed, bool):
+            raise self.at("vehicle", "trimmed").error("must be true or false")
+        found = trim_findings(vehicle.values)
+        if found and trimmed:
+            rest = "; ".join(f.message() for f in found)
+            raise self.at(*found[0].key.split(".")).error(
+                f"[vehicle] trimmed = true, but out of trim at rest: {rest}"
+            )
+        for f in found:
+            loc = self.at(*f.key.split("."))
+            text = f"{loc.path}:{loc.line}: {loc.key}: out of trim at rest: {f.message()}"
+            # once per process: a command reads its file more than once, and the registry that
+            # would deduplicate is reset whenever a catch_warnings block changes the filters
+            if text not in _TRIM_WARNED:
+                _TRIM_WARNED.add(text)
+                warnings.warn(text, TrimWarning, 2)
 
     def line_of(self, name: str) -> tuple[int, str]:
         """(line, dotted key) of the entry that gives parameter ``name``."""
@@ -496,45 +652,48 @@ class _Reader:
         for k in entry:
             if k not in allowed:
                 raise self.at(*path, key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
-        value = self.array(entry["value"], shape, at)
-        self.check_units(entry["unit"], units, at)
-        return value
+        factors = self.check_units(entry["unit"], units, at)
+        return self.array(entry["value"], shape, at, factors)
 
-    def array(self, raw: object, shape: tuple[int, ...], at: _Where) -> np.ndarray:
+    def array(
+        self,
+        raw: object,
+        shape: tuple[int, ...],
+        at: _Where,
+        factors: Sequence[sp.Expr] = (sp.Integer(1),),
+        index: tuple[int, ...] = (),
+    ) -> np.ndarray:
+        """``raw`` as an array of ``shape``: each entry a number or an expression (of the file's
+        constants), times its unit's exact factor to SI (``factors``: one per unit given, see
+        :func:`_unit_slot`), rounded to a double once."""
+
         def bad(what: str) -> ModelgenError:
             want = "x".join(map(str, shape)) if shape else "a number"
             return at.error(f"must be {want}{' matrix' if len(shape) == 2 else ''}, got {what}")
 
         if not shape:
-            if isinstance(raw, bool) or not isinstance(raw, int | float):
+            if isinstance(raw, bool) or not isinstance(raw, int | float | str):
                 raise bad(type(raw).__name__)
-            try:  # the shared rule: an integer too large for a double is refused, not raised
-                out = np.array(check_number(raw))
-            except InvalidValue as err:
-                raise at.error(str(err)) from None
-        else:
-            if not isinstance(raw, list) or len(raw) != shape[0]:
-                raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
-            rows = [self.array(r, shape[1:], at) for r in raw] if len(shape) > 1 else None
-            if rows is None:
-                rows = [self.array(r, (), at) for r in raw]
-            out = np.array(rows, dtype=float)
-        if not np.all(np.isfinite(out)):
-            raise at.error("values must be finite")
-        return out
+            factor = factors[_unit_slot(len(factors), index)]
+            return np.array(finite(exact_value(raw, self.constants, at) * factor, at, raw))
+        if not isinstance(raw, list) or len(raw) != shape[0]:
+            raise bad(f"{len(raw)} rows" if isinstance(raw, list) else type(raw).__name__)
+        return np.array([self.array(r, shape[1:], at, factors, (*index, i))
+                         for i, r in enumerate(raw)], dtype=float)  # fmt: skip
 
-    def check_units(self, given: object, expected, at: _Where) -> None:
+    def check_units(self, given: object, expected, at: _Where) -> list[sp.Expr]:
+        """The exact factors from the units ``given`` (one, or a list: per block or entry) to
+        the SI units ``expected``, each read by pint and checked by dimension."""
         expected = (expected,) if isinstance(expected, str) else tuple(expected)
         if len(expected) == 1 and isinstance(given, str):
             given = [given]
         if not isinstance(given, list) or len(given) != len(expected):
             want = f'"{expected[0]}"' if len(expected) == 1 else f"a list of {len(expected)}"
             raise at.error(f"unit must be {want}, got {given!r}")
-        for got, want in zip(given, expected, strict=True):
-            if not isinstance(got, str) or dimension(got) is None:
-                raise at.error(f"unreadable unit {got!r} (use kg, m, s, N with ^ and /)")
-            if dimension(got) != dimension(want):
-                raise at.error(f"unit {got!r} does not match the quantity (expected {want!r})")
+        try:
+            return [conversion(got, want) for got, want in zip(given, expected, strict=True)]
+        except InvalidValue as err:
+            raise at.error(str(err)) from None
 
     # -- the sections -------------------------------------------------------------------------
     def rigid_body(self, values: dict[str, float]) -> sp.Matrix:
@@ -740,20 +899,24 @@ class _Reader:
             )
 
     def check_positive_definite(
-        self, M_RB: sp.Matrix, M_A: sp.Matrix, values: dict[str, float], allow: bool
+        self,
+        M_RB: sp.Matrix,
+        M_A: sp.Matrix,
+        values: dict[str, float],
+        allow: bool,
+        at: _Where | None = None,
     ) -> None:
-        """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion)."""
+        """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion);
+        ``at`` is where a violation is reported (default: added_mass.M_A)."""
+        loc = at or self.at("added_mass", "M_A")
         subs = {symbol(k): v for k, v in values.items()}
         M = np.array((M_RB + M_A).xreplace(subs).tolist(), dtype=float)
-        smallest = _smallest_eigenvalue(M, self.at("added_mass", "M_A"), "M = M_RB + M_A")
+        smallest = _smallest_eigenvalue(M, loc, "M = M_RB + M_A")
         if smallest > 0:
             return
         message = f"M = M_RB + M_A is not positive definite (smallest eigenvalue {smallest:.6g})"
         if not allow:
-            raise self.at("added_mass", "M_A").error(
-                message + "; pass --allow-unphysical to use it"
-            )
-        loc = self.at("added_mass", "M_A")
+            raise loc.error(message + "; pass --allow-unphysical to use it")
         warnings.warn(f"{loc.path}:{loc.line}: {loc.key}: {message}", PhysicalityWarning, 2)
 
     def fins(self, values: dict[str, float], units: dict[str, str], taken: set[str]):
@@ -812,15 +975,55 @@ class _Reader:
         return Thruster(name, tuple(map(float, position)), tuple(map(float, direction)))
 
     # -- the reductions -----------------------------------------------------------------------
-    def models(self, vehicle_name: str) -> tuple[ModelChoice, ...]:
+    def models(self, vehicle_name: str, values: dict[str, float], units: dict[str, str]
+               ) -> tuple[ModelChoice, ...]:  # fmt: skip
         tables = self.data.get("models")
         if tables is None:
             return (ModelChoice(name=vehicle_name),)
         if not isinstance(tables, dict) or not tables:
             raise self.at("models").error("must hold at least one [models.NAME] table")
-        return tuple(self.model_choice(name) for name in tables)
+        return tuple(self.model_choice(name, values, units) for name in tables)
 
-    def model_choice(self, name: str) -> ModelChoice:
+    def overrides(self, key: tuple[str, ...], values: dict[str, float], units: dict[str, str]
+                  ) -> tuple[Override, ...]:  # fmt: skip
+        """``[models.NAME.overrides]``: parameter = number, expression or ``{ value = ...,
+        unit = "..." }`` (a bare number is in the parameter's SI unit)."""
+        if "overrides" not in self.table(*key):
+            return ()
+        key = (*key, "overrides")
+        out = []
+        for name, raw in self.table(*key).items():
+            at = self.at(*key, name)
+            if name not in values:
+                close = difflib.get_close_matches(name, sorted(values), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise at.error(f"{name!r} is not a parameter of this vehicle{hint}; an override "
+                               "changes a value the file gives (a structural zero cannot be "
+                               "given one here)")  # fmt: skip
+            if isinstance(raw, dict):
+                value = float(self.quantity(key, name, (), units[name]))
+            else:
+                value = float(self.array(raw, (), at)) + 0.0  # no -0.0
+            out.append(Override(name, value, at.line, at.key))
+        return tuple(out)
+
+    def check_overrides(self, choice: ModelChoice, M_RB: sp.Matrix, M_A: sp.Matrix,
+                        values: dict[str, float], allow: bool) -> None:  # fmt: skip
+        """A model's overridden values pass the file's checks: m > 0, W and B >= 0, and
+        M = M_RB + M_A positive definite."""
+        new = {**values, **{o.name: o.value for o in choice.overrides}}
+        at = self.at("models", choice.name, "overrides")
+        for o in choice.overrides:
+            if o.name == "m" and o.value <= 0:
+                raise self.at("models", choice.name, "overrides", "m").error(
+                    f"mass must be > 0, got {o.value:g}")  # fmt: skip
+            if o.name in ("W", "B") and o.value < 0:
+                raise self.at("models", choice.name, "overrides", o.name).error(
+                    f"must be >= 0, got {o.value:g}")  # fmt: skip
+        self.check_positive_definite(M_RB, M_A, new, allow, at)
+
+    def model_choice(self, name: str, values: dict[str, float], units: dict[str, str]
+                     ) -> ModelChoice:  # fmt: skip
         key = ("models", name)
         self.check_keys(key, _MODEL_KEYS)
         table = self.table(*key)
@@ -850,6 +1053,7 @@ class _Reader:
             parameters=self.choose(key, "parameters", PARAMETER_MODES),
             thrusters=self.thruster_flag(key),
             fins=self.fin_choice(key, dofs, frame),
+            overrides=self.overrides(key, values, units),
         )
 
     def fin_choice(self, key: tuple[str, ...], dofs, frame: str) -> tuple[str, ...]:

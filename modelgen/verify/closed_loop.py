@@ -67,6 +67,7 @@ __all__ = [
     "ReferenceBackend",
     "run_signals",
     "case_loop",
+    "case_signals",
     "loop_parameters",
     "loop_initial_state",
     "loop_module_name",
@@ -388,6 +389,28 @@ def case_loop(setup: ScenarioSetup, case: ControllerCase):
     return case._loop
 
 
+def case_signals(setup: ScenarioSetup, case: ControllerCase
+                 ) -> Callable[[float, np.ndarray], dict[str, np.ndarray]]:  # fmt: skip
+    """The controller's signals by argument name at (t, z) of the case's loop: the loop's
+    ``loop_signals`` (one output per role the controller reads) evaluated by CasADi, what a
+    harness around the controller's own ``*_step`` feeds it."""
+    from modelgen.codegen.loop import closed_loop_functions
+
+    roles = tuple(dict.fromkeys(role for _, role in case.signal_roles))
+    fn = closed_loop_functions(setup.scenario, case.controller, signals=roles).signals
+    ev, p = ReferenceBackend([fn]), loop_parameters(setup, case)
+    sizes = [len(o.exprs) for o in fn.outputs]
+    cuts = np.cumsum([0, *sizes])
+
+    def at(t: float, z: np.ndarray) -> dict[str, np.ndarray]:
+        args = {"t": np.array([t], dtype=float), "z": np.asarray(z, dtype=float), "p": p}
+        flat = ev(fn.name, *(args[a.name] for a in fn.inputs))
+        by_role = {r: flat[cuts[k] : cuts[k + 1]] for k, r in enumerate(roles)}
+        return {name: by_role[role] for name, role in case.signal_roles}
+
+    return at
+
+
 def loop_parameters(setup: ScenarioSetup, case: ControllerCase, p: np.ndarray | None = None,
                     knobs: tuple[float, float] = (1.0, 0.0)) -> np.ndarray:  # fmt: skip
     """The loop's parameter vector: the plant's (``p``, default the scenario's), the design's
@@ -425,22 +448,10 @@ def loop_module_name(case: ControllerCase) -> str:
 def loop_files(setup: ScenarioSetup, case: ControllerCase) -> dict[str, str]:
     """The rendered files of the case's loop module (header, source, numpy module, driver),
     from the build cache when its inputs are unchanged."""
-    from modelgen.codegen.cache import Cache, default_cache_dir, generator_hash, sha
-    from modelgen.codegen.controllers import functions_hash
-    from modelgen.codegen.loop.module import render_loop
-    from modelgen.codegen.templating import templates_hash
+    from modelgen.codegen.loop.module import cached_loop_files
 
-    loop, name = case_loop(setup, case), loop_module_name(case)
-    key = sha("\n".join((functions_hash(loop.functions), name, generator_hash(),
-                         templates_hash(None, ("c", "numpy")))))  # fmt: skip
-    cache = Cache(default_cache_dir())
-    hit = cache.get("loop", key)
-    if hit is not None:
-        return hit["files"]
     origin = f"the closed loop of {case.recipe.origin}"
-    files = render_loop(loop, name, origin).files
-    cache.put("loop", key, {"files": files})
-    return files
+    return cached_loop_files(case_loop(setup, case), loop_module_name(case), origin)
 
 
 def compiled_loop(setup: ScenarioSetup, case: ControllerCase, workdir: Path, compiler: str = "gcc"):
