@@ -12,10 +12,10 @@ from modelgen.cli.app import (
     main,
     model_argument,
     params_options,
-    progress,
     resolve_model,
     strict_json,
 )
+from modelgen.cli.progress import progress
 from modelgen.errors import ModelgenError
 
 if TYPE_CHECKING:

@@ -11,18 +11,17 @@ Every failure ends in one line on stderr and a non-zero exit, never a traceback:
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
 import sys
 import warnings
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import click
 
 from modelgen import __version__
+from modelgen.cli.progress import quiet_option
 from modelgen.errors import ModelgenError
 
 #: Exit code of an internal error (BSD's EX_SOFTWARE).
@@ -39,7 +38,19 @@ def _one_line(text: str) -> str:
 
 
 class _Group(click.Group):
-    """The top group: every error is one stderr line (see the module docstring)."""
+    """The top group: every error is one stderr line (see the module docstring); every command
+    takes ``--quiet`` (as the group does)."""
+
+    group_class = type  # a nested group (``lmi``) is one of these too
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.params.append(quiet_option())
+
+    def add_command(self, cmd: click.Command, name: str | None = None) -> None:
+        if not any(p.name == "quiet" for p in cmd.params):
+            cmd.params.append(quiet_option())
+        super().add_command(cmd, name)
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         try:
@@ -113,16 +124,6 @@ def main() -> None:
 
 def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
     click.echo(f"modelgen: warning: {_one_line(message)}", err=True)
-
-
-@contextlib.contextmanager
-def progress(task: str) -> Iterator[Callable[[str], None]]:
-    """A spinner on stderr naming the current step of ``task`` (shown on a terminal only), so a
-    slow step shows where it is; yields ``step(name)`` to move it on."""
-    from rich.console import Console
-
-    with Console(stderr=True).status(f"modelgen {task}", spinner="dots") as status:
-        yield lambda name: status.update(f"modelgen {task}: {name}")
 
 
 class FiniteFloat(click.ParamType):

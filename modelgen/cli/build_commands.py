@@ -7,9 +7,9 @@ import time
 from pathlib import Path
 
 import click
-from rich.console import Console
 
 from modelgen.cli.app import FINITE, main, parse_jobs, require_spec_files
+from modelgen.cli.progress import progress
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, INTEGRATORS
 from modelgen.codegen.targets import DEFAULT_TARGET, TARGETS
 from modelgen.errors import ModelgenError
@@ -163,7 +163,6 @@ def build(
         raise click.UsageError("--bake-params needs --model: the models to bake the set into")
     if bake_params is not None and (fmu or controllers):
         raise click.UsageError("--bake-params bakes models only (no --fmu, no --controller)")
-    console = Console(stderr=True)
     if precision is None:
         precision = TARGETS[target].precision
     if precision_tolerance is not None and (precision != "float" or fmu):
@@ -178,7 +177,7 @@ def build(
             raise click.UsageError("--fmu builds for the host only (no --target)")
         if precision != "double":
             raise ModelgenError("--fmu builds double precision only (fmi2Real is a double)")
-        _build_fmus(console, out_dir, models, controllers, templates, integrator, check)
+        _build_fmus(out_dir, models, controllers, templates, integrator, check)
         return
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),
@@ -197,20 +196,17 @@ def build(
         precision_tolerance=precision_tolerance,
     )
     t0 = time.perf_counter()
-    with console.status("modelgen build", spinner="dots") as status:
+    try:
+        with progress("build --check" if check else "build") as step:
 
-        def progress(model: str, stage: str) -> None:
-            status.update(f"modelgen build: {model}: {stage}")
+            def say(model: str, stage: str) -> None:
+                step(f"{model}: {stage}")
 
-        if check:
-            stale = check_build(options, progress)
-        else:
-            try:
-                result = run_build(options, progress)
-            except PrecisionToleranceError as err:
-                status.stop()
-                _report_accuracy(err.accuracy, precision_tolerance)
-                raise
+            stale = check_build(options, say) if check else None
+            result = None if check else run_build(options, say)
+    except PrecisionToleranceError as err:  # the progress is closed: the report reads cleanly
+        _report_accuracy(err.accuracy, precision_tolerance)
+        raise
     elapsed = time.perf_counter() - t0
     if check:
         if stale:
@@ -244,9 +240,7 @@ def _report_accuracy(accuracy: dict[str, dict], tolerance: float | None) -> None
             click.echo(f"modelgen: precision: {entry_line(module, entry)}", err=True)
 
 
-def _build_fmus(
-    console: Console, out_dir, models, controllers, templates, integrator, check: bool
-) -> None:
+def _build_fmus(out_dir, models, controllers, templates, integrator, check: bool) -> None:
     """``modelgen build --fmu``: write (or ``--check``) the FMU folder."""
     import warnings
 
@@ -266,15 +260,11 @@ def _build_fmus(
         warnings.warn(message, FmuWarning, stacklevel=2)
 
     t0 = time.perf_counter()
-    with console.status("modelgen build --fmu", spinner="dots") as status:
-
-        def progress(name: str, stage: str) -> None:
-            status.update(f"modelgen build --fmu: {name}: {stage}")
-
+    with progress("build --fmu --check" if check else "build --fmu") as step:
         if check:
             stale = check_fmu_build(options, warn)
         else:
-            result = run_fmu_build(options, warn, progress)
+            result = run_fmu_build(options, warn, lambda name, stage: step(f"{name}: {stage}"))
     elapsed = time.perf_counter() - t0
     if check:
         if stale:

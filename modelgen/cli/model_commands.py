@@ -8,6 +8,7 @@ import click
 import sympy as sp
 
 from modelgen.cli.app import main, params_options, resolve_model, strict_json
+from modelgen.cli.progress import progress
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
@@ -186,17 +187,23 @@ def show(model, spec, params, allow_unphysical, fmt, as_json, matrices, at) -> N
     fmt = "json" if as_json else fmt
     if at is not None and not matrices:
         raise ModelgenError("--at evaluates the matrices: give --matrices too")
-    if matrices:
-        click.echo(_matrices_output(target, params, allow_unphysical, at, fmt))
-        return
-    m = resolve_model(target, allow_unphysical)
-    values = parameters_for(m, params, allow_unphysical)
+    with progress("show") as step:
+        step(f"deriving {target}")
+        if matrices:
+            text = _matrices_output(target, params, allow_unphysical, at, fmt)
+        else:
+            m = resolve_model(target, allow_unphysical)
+            values = parameters_for(m, params, allow_unphysical)
+            step(f"printing the equations ({fmt})")
+            text = _equations(m, values, fmt)
+    click.echo(text)  # after the progress is closed: stdout carries only the result
+
+
+def _equations(model: Model, values: dict[str, float | None], fmt: str) -> str:
+    """`show`'s output in ``fmt`` (json, latex or text)."""
     if fmt == "json":
-        click.echo(strict_json(model_json(m, values), indent=2))
-    elif fmt == "latex":
-        click.echo(_latex(m, values))
-    else:
-        click.echo(_text(m, values))
+        return strict_json(model_json(model, values), indent=2)
+    return _latex(model, values) if fmt == "latex" else _text(model, values)
 
 
 def _matrices_output(target: str, params, allow_unphysical: bool, at, fmt: str) -> str:

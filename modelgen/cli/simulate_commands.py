@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import contextlib
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 import click
@@ -15,12 +14,12 @@ from modelgen.cli.app import (
     main,
     model_argument,
     params_options,
-    progress,
     require_spec_files,
     require_writable,
     resolve_model,
     strict_json,
 )
+from modelgen.cli.progress import progress
 from modelgen.codegen.integrators import INTEGRATORS
 from modelgen.errors import ModelgenError
 
@@ -62,17 +61,6 @@ def _check_outputs(plot: Path | None, table: Path | None, json_file: str | None)
         raise ModelgenError(f"--plot {str(plot)!r}: give a {' or '.join(PLOT_SUFFIXES)} file")
     for option, path in (("--plot", plot), ("--table", table), ("--json", json_file)):
         require_writable(option, path)
-
-
-@contextlib.contextmanager
-def _steps(task: str) -> Iterator[Callable[[str], None]]:
-    """The spinner of :func:`~modelgen.cli.app.progress` on a terminal; one line per step
-    otherwise (a pipe or CI sees where a long run is)."""
-    with progress(task) as step:
-        if sys.stderr.isatty():
-            yield step
-        else:
-            yield lambda name: click.echo(f"modelgen: {task}: {name}", err=True)
 
 
 def _backend(choice: str) -> str | None:
@@ -181,7 +169,7 @@ def simulate(model, inputs, x0, params, allow_unphysical, seconds, dt, integrato
     table_format = _table_format(table_file, fmt)
     _check_outputs(plot, table_file, json_file)
     t0 = time.perf_counter()
-    with _steps("simulate") as step:
+    with progress("simulate") as step:
         step(f"loading {model}")
         m = resolve_model(model, allow_unphysical)
         signal = _prefixed(

@@ -3,63 +3,20 @@
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 import click
 from rich.console import Console
 
-from modelgen.cli.app import FINITE, main, require_spec_files, require_writable, strict_json
-
-
-class _Progress:
-    """A rich progress bar with ETA on a terminal; plain lines (every ``every`` s, and at the
-    end) otherwise."""
-
-    def __init__(self, console: Console, every: float = 10.0) -> None:
-        self.console, self.every = console, every
-        self.bar = self.task = None
-        self.t0 = self.last = time.perf_counter()
-
-    def __enter__(self):
-        if self.console.is_terminal:
-            from rich.progress import (
-                BarColumn,
-                MofNCompleteColumn,
-                Progress,
-                TimeElapsedColumn,
-                TimeRemainingColumn,
-            )
-
-            self.bar = Progress(
-                "sweep",
-                BarColumn(),
-                MofNCompleteColumn(),
-                TimeElapsedColumn(),
-                "ETA",
-                TimeRemainingColumn(),
-                console=self.console,
-            )
-            self.bar.__enter__()
-            self.task = self.bar.add_task("sweep", total=None)
-        return self
-
-    def __call__(self, done: int, total: int) -> None:
-        if self.bar is not None:
-            self.bar.update(self.task, completed=done, total=total)
-            return
-        now = time.perf_counter()
-        if now - self.last >= self.every or done == total:
-            self.last = now
-            rate = done / (now - self.t0) if now > self.t0 else 0.0
-            eta = f", ETA {(total - done) / rate:.0f} s" if 0 < rate and done < total else ""
-            click.echo(
-                f"modelgen: sweep: {done}/{total} samples, {now - self.t0:.0f} s{eta}", err=True
-            )
-
-    def __exit__(self, *exc) -> None:
-        if self.bar is not None:
-            self.bar.__exit__(*exc)
+from modelgen.cli.app import (
+    FINITE,
+    main,
+    require_folder,
+    require_spec_files,
+    require_writable,
+    strict_json,
+)
+from modelgen.cli.progress import progress
 
 
 @main.command("sweep")
@@ -245,13 +202,20 @@ def sweep(
         require_writable(option, path)
     if report_dir is not None and report_dir.exists() and not report_dir.is_dir():
         raise ModelgenError(f"--report {str(report_dir)!r} is a file")
+    require_folder(store, "--store")  # before the samples run, not when the first is stored
     console = Console(stderr=True)
-    with _Progress(console) as bar:
+    with progress("sweep") as bar:
+        bar.step("preparing the loop")
+
+        def samples(done: int, total: int) -> None:
+            bar.step("samples")
+            bar.count(done, total)
+
         if workers == 0:
-            result = run_campaign(spec, store=store, progress=bar)
+            result = run_campaign(spec, store=store, progress=samples)
         else:
             with dask_client(scheduler, workers, connect_timeout) as client:
-                result = run_campaign(spec, client=client, store=store, progress=bar)
+                result = run_campaign(spec, client=client, store=store, progress=samples)
     out = summary(result)
     click.echo(f"modelgen: sweep: loop: {out['loop']}; backend: {chosen}", err=True)
     for rule in RULES:  # after the run: a campaign that cannot start prints its error only

@@ -20,6 +20,7 @@ from modelgen.cli.app import (
     resolve_model,
     strict_json,
 )
+from modelgen.cli.progress import progress
 
 
 def _write_json(data, path: str) -> None:
@@ -121,8 +122,8 @@ def verify(scenarios, json_file, report_dir, generated_dir, compilers, no_float,
         plugins=tuple(plugins),
     )
     t0 = time.perf_counter()
-    with console.status("modelgen verify", spinner="dots") as status:
-        report = run_verify(options, progress=lambda m: status.update(f"verify: {m}"))
+    with progress("verify") as step:
+        report = run_verify(options, progress=step)
     elapsed = time.perf_counter() - t0
     checks = report["checks"]
     failed = [c for c in checks if not c["passed"]]
