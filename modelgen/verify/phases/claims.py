@@ -61,7 +61,7 @@ class Robustness:
                 for p in parts
             )
             return []
-        out["robustness"] = [robustness_part(p, setup.scenario, env.say) for p in parts]
+        out["robustness"] = [robustness_part(p, setup.scenario, env.say, setup) for p in parts]
         verdicts = "; ".join(f"'{r['text']}': {'holds' if r['holds'] else 'does not hold'} "
                              f"({r['evidence']})" for r in out["robustness"])  # fmt: skip
         return [
@@ -69,18 +69,18 @@ class Robustness:
         ]
 
 
-def robustness_part(part: dict, scenario, say: Progress) -> dict[str, Any]:
+def robustness_part(part: dict, scenario, say: Progress, designed=None) -> dict[str, Any]:
     """Run one robustness claim's campaign (in this process) and judge it: the fraction of
     the samples that ran whose metric is within the bound (a NaN metric, e.g. a run that broke
     down, is outside) against the claim's ``fraction``; unphysical samples are left out and
-    counted."""
+    counted. ``designed``: the scenario's setup, whose designed case the campaign reuses."""
     from modelgen.verify.sweep.campaign import SweepSpec, run_campaign, summary
 
     spec = SweepSpec(str(scenario.path), part["case"], part["samples"], part["seed"],
                      tuple(part["vary"] or ()), tuple(part["vary_x0"] or ()),
                      vary_disturbance=tuple(part["vary_disturbance"] or ()))  # fmt: skip
     say(f"{scenario.name}: robustness campaign for {part['case']} ({part['samples']} samples)")
-    res = run_campaign(spec)
+    res = run_campaign(spec, designed=designed)
     ran = [r for r in res.rows if not r["skipped"]]
     metric = part["metric"]
     if ran and metric not in ran[0]:

@@ -316,10 +316,12 @@ _CONTEXT: dict[tuple, Any] = {}
 _LOCK = threading.Lock()
 
 
-def _context(campaign: Campaign):
+def _context(campaign: Campaign, designed=None):
     """The designed case and its loop runner (compiled or imported), once per process and
     scenario file content (Dask workers run many chunks; threads of one worker share it). A
-    case that cannot run is remembered too, so that every chunk fails at once with its line."""
+    case that cannot run is remembered too, so that every chunk fails at once with its line.
+    ``designed``: a ScenarioSetup of the same scenario file whose cases are designed already
+    (the verifier's), used instead of designing the case again."""
     from modelgen.verify.closed_loop import build_setup
     from modelgen.verify.sweep.batch import load_runner
 
@@ -328,7 +330,9 @@ def _context(campaign: Campaign):
     with _LOCK:
         if key not in _CONTEXT:
             try:
-                setup = build_setup(campaign.scenario, only=[spec.case])
+                setup = designed
+                if setup is None or all(c.name != spec.case for c in setup.cases):
+                    setup = build_setup(campaign.scenario, only=[spec.case])
                 if spec.case in setup.skipped:
                     raise ModelgenError(f"{campaign.scenario.name}: case {spec.case} cannot be "
                                         f"simulated: {setup.skipped[spec.case]}")  # fmt: skip
@@ -444,12 +448,17 @@ def run_campaign(
     client=None,
     store: Path | None = None,
     progress: Progress | None = None,
+    designed=None,
 ) -> CampaignResult:
     """Run every chunk not in the store: on the Dask ``client`` (chunks as tasks, retried
     when a worker dies), or in this process when ``client`` is None. An ``auto`` backend is
-    made concrete here (:func:`choose_backend`), so every worker runs the same one."""
+    made concrete here (:func:`choose_backend`), so every worker runs the same one.
+    ``designed``: the scenario's setup with its cases designed (the verifier's): this
+    process's chunks use its case instead of designing it again."""
     spec, backend = choose_backend(spec)
     campaign = resolve(spec)
+    if designed is not None and client is None:
+        _context(campaign, designed)
     reasons = skip_reasons(campaign)
     if all(r is not None for r in reasons):
         common = Counter(reasons).most_common(1)[0][0]
