@@ -56,6 +56,7 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
             f"model {m.name!r} has parameters without values ({names}): pass --params SET"
         )
     data = local.to_json()
+    strict_json(data)  # a non-finite Jacobian entry is an error naming it, before the modes
     analysis = modes(local.numeric()["A"], [s.name for s in m.states])
     data.update(analysis.to_json())
     if as_json:

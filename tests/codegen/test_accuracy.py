@@ -136,7 +136,8 @@ def test_a_double_build_has_no_report_and_a_float_build_has_one(spec, tmp_path):
     require_compiler("cc")
     run_build(BuildOptions(out_dir=tmp_path / "d", models=(str(spec),)))
     double = json.loads((tmp_path / "d" / "manifest.json").read_text())["models"]["cancel"]
-    assert set(double) == {"input_hash", "precision", "templates_hash", "functions", "files"}
+    assert set(double) == {"input_hash", "precision", "templates_hash", "functions", "files",
+                           "source", "source_sha256"}  # fmt: skip
     result = run_build(BuildOptions(out_dir=tmp_path / "f", models=(str(spec),),
                                     precision="float"))  # fmt: skip
     single = json.loads((tmp_path / "f" / "manifest.json").read_text())["models"]["cancel"]

@@ -69,8 +69,12 @@ def test_the_reported_norms_are_those_of_the_generated_steps(target, tmp_path):
     assert 0 <= got.max_state_step < STEPS
 
 
-def test_a_value_that_stops_being_finite_ends_the_run_at_its_step(target, tmp_path):
-    # measurements near the largest float: the law's gain times them overflows
+def test_steps_whose_values_overflow_say_so_and_the_fault_policy_keeps_the_run_finite(
+    target, tmp_path
+):
+    # measurements near the largest float: the law's gain times them overflows; the step's
+    # fault policy holds its last good output and leaves its state untouched (docs/security.md,
+    # "Bad measurements"), so the run goes on, finite, every such step with status 1
     got = run_host(target, tmp_path, STEPS, seed=7, bound=1e38)
-    assert not got.finite and got.steps == got.first_nonfinite + 1 < STEPS
-    assert got.status_1 >= 1  # that step said so: status 0 only with finite values
+    assert got.finite and got.steps == STEPS and got.first_nonfinite is None
+    assert got.status_1 >= 1  # those steps said so: status 0 only with finite values
