@@ -47,6 +47,7 @@ __all__ = [
     "FuzzRun",
     "model_target",
     "controller_target",
+    "loop_target",
     "render_harness",
     "HarnessBuild",
     "build_harness",
@@ -205,6 +206,34 @@ def controller_target(recipe, integrator: str) -> FuzzTarget:
         defaults_source="the example main.c's illustrative values",
         stateful=_stateful_context(ctrl, method, "", policy),
         recipe=(recipe.scenario, recipe.case),
+    )
+
+
+def loop_target(loop, name: str, p: Sequence[float], z0: Sequence[float], origin: str
+                ) -> FuzzTarget:  # fmt: skip
+    """The harness target of a closed loop's module (``modelgen.codegen.loop.render_loop``, in
+    folder ``name`` of a build folder): every loop function after ``*_prepare``, the loop
+    parameters ``p`` by default, the seeds at t = 0, z0 and u = 0 (the held input of
+    ``loop_plant_rhs``)."""
+    from modelgen.codegen.controllers import functions_hash
+    from modelgen.codegen.prepared import prepare_functions
+
+    functions = tuple(loop.functions)
+    prepared = prepare_functions(functions)
+    defaults = {PREPARE_FROM: tuple(map(float, p))} if len(p) else {}
+    examples = {a.name: (0.0,) * a.size for fn in functions for a in fn.inputs}
+    examples.update({"z": tuple(map(float, z0)), **defaults})
+    return FuzzTarget(
+        module=name,
+        folder=name,
+        kind="loop",
+        origin=origin,
+        input_hash=functions_hash(functions),
+        functions=functions,
+        defaults=defaults,
+        examples=examples,
+        defaults_source="the case's loop parameters" if defaults else "",
+        prepared_entries=None if prepared is None else prepared[0].n_entries,
     )
 
 
