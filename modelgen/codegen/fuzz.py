@@ -65,6 +65,8 @@ __all__ = [
 ]
 
 HARNESS_TEMPLATE = "fuzz/harness.c.jinja"
+#: The empty fuzz target that tells whether a compiler links libFuzzer with the sanitizers.
+PROBE_TEMPLATE = "fuzz/probe.c.jinja"
 #: The longest sequence of ``*_step`` calls one input drives.
 MAX_STEPS = 1000
 #: The replay build's seeded random inputs per operation and parameter source, and their
@@ -334,12 +336,7 @@ def libfuzzer_missing(compiler: str = "clang") -> str | None:
         return f"{compiler} is not installed (Debian: apt-get install clang)"
     with tempfile.TemporaryDirectory(prefix="modelgen-fuzz-") as tmp:
         src = Path(tmp) / "probe.c"
-        src.write_text(
-            "#include <stddef.h>\n#include <stdint.h>\n"
-            "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n);\n"
-            "int LLVMFuzzerTestOneInput(const uint8_t *d, size_t n)\n"
-            "{ (void)d; (void)n; return 0; }\n"
-        )
+        src.write_text(render(PROBE_TEMPLATE, {}))
         proc = subprocess.run(
             [
                 compiler,

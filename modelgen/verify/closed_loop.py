@@ -399,12 +399,11 @@ def case_signals(setup: ScenarioSetup, case: ControllerCase
     roles = tuple(dict.fromkeys(role for _, role in case.signal_roles))
     fn = closed_loop_functions(setup.scenario, case.controller, signals=roles).signals
     ev, p = ReferenceBackend([fn]), loop_parameters(setup, case)
-    sizes = [len(o.exprs) for o in fn.outputs]
-    cuts = np.cumsum([0, *sizes])
+    params = (p,) if p.size else ()  # the loop's arguments: (t, z, p), p only when it has some
+    cuts = np.cumsum([0, *(len(o.exprs) for o in fn.outputs)])
 
     def at(t: float, z: np.ndarray) -> dict[str, np.ndarray]:
-        args = {"t": np.array([t], dtype=float), "z": np.asarray(z, dtype=float), "p": p}
-        flat = ev(fn.name, *(args[a.name] for a in fn.inputs))
+        flat = ev(fn.name, np.array([t], dtype=float), np.asarray(z, dtype=float), *params)
         by_role = {r: flat[cuts[k] : cuts[k + 1]] for k, r in enumerate(roles)}
         return {name: by_role[role] for name, role in case.signal_roles}
 
