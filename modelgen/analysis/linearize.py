@@ -150,6 +150,11 @@ class LocalModel:
     C: sp.ImmutableMatrix
     offset: sp.ImmutableMatrix
     parameters: dict[str, float] = field(default_factory=dict)
+    #: signal names, in the order of the matrices' rows and columns (the model's)
+    states: tuple[str, ...] = ()
+    inputs: tuple[str, ...] = ()
+    disturbances: tuple[str, ...] = ()
+    outputs: tuple[str, ...] = ()
 
     @property
     def free_symbols(self) -> set[sp.Symbol]:
@@ -180,6 +185,17 @@ class LocalModel:
         """``{"point", "A", "B", "E", "C"}`` with float entries (requires numeric matrices)."""
         num = self.numeric()
         return {"point": dict(self.point), **{k: num[k].tolist() for k in ("A", "B", "E", "C")}}
+
+    def to_statespace(self, disturbances: bool = False):
+        """The local model as a python-control ``StateSpace`` (``pip install modelgen[control]``).
+
+        ``x' = A x + B u``, ``y = C x`` (D = 0) with the model's state, input and output names;
+        with ``disturbances`` the disturbances follow the inputs as further inputs (columns of
+        E). The affine offset is left out, as in the thesis' local models (eqs. 3.2, 4.8).
+        """
+        from modelgen.analysis.control_interop import statespace
+
+        return statespace(self, disturbances)
 
 
 def linearize(
@@ -231,4 +247,8 @@ def linearize(
         C=C,
         offset=sp.ImmutableMatrix(offset.applyfunc(sp.expand)),
         parameters={k: float(v) for k, v in (parameters or {}).items() if v is not None},
+        states=tuple(s.name for s in model.states),
+        inputs=tuple(s.name for s in model.inputs),
+        disturbances=tuple(s.name for s in model.disturbances),
+        outputs=tuple(model.outputs),
     )

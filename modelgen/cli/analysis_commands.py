@@ -31,18 +31,29 @@ AT_HELP = "operating point as name=value,... (states, inputs, disturbances; othe
 @click.option("--at", "at", metavar="POINT", default=None, help=AT_HELP)
 @params_options
 @click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["text", "json", "python-control"]),
+    default=None,
+    help="text (default); json; python-control: the Python that builds the control.StateSpace",
+)
+@click.option(
     "--json",
     "as_json",
     is_flag=True,
-    help='print {"point", "A", "B", "E", "C", "modes", "stable", "stability"} as JSON',
+    help='the same as --format json: {"point", "A", "B", "E", "C", "modes", "stable", "stability"}',
 )
-def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
+def linearize_command(model, at, params, allow_unphysical, fmt, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point, and the modes
     of A: eigenvalues, damping ratio, natural frequency, time constant, dominant states, and
-    the stability verdict (docs/analysis.md, "Modes")."""
+    the stability verdict (docs/analysis.md, "Modes"). ``--format python-control`` prints the
+    Python that builds it as a python-control StateSpace (``pip install 'modelgen[control]'``)."""
     from modelgen.analysis.linearize import linearize, parse_assignments, resolve_parameter_values
     from modelgen.analysis.modes import modes
 
+    if as_json and fmt not in (None, "json"):
+        raise ModelgenError(f"--json and --format {fmt} contradict each other: give one")
+    fmt = "json" if as_json else (fmt or "text")
     with progress(f"linearize {model}") as step:
         step("loading the model")
         m = resolve_model(model, allow_unphysical)
@@ -57,9 +68,15 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
         )
     data = local.to_json()
     strict_json(data)  # a non-finite Jacobian entry is an error naming it, before the modes
+    if fmt == "python-control":
+        from modelgen.analysis.control_interop import statespace_source
+
+        shown = ",".join(f"{k}={v!r}" for k, v in data["point"].items())
+        click.echo(statespace_source(local, f"modelgen linearize {model} at {shown}"))
+        return
     analysis = modes(local.numeric()["A"], [s.name for s in m.states])
     data.update(analysis.to_json())
-    if as_json:
+    if fmt == "json":
         click.echo(strict_json(data))
         return
     shown = ", ".join(f"{k}={v:g}" for k, v in data["point"].items())
