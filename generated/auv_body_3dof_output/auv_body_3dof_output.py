@@ -8,7 +8,12 @@ Matrices are row-major; symmetric matrices are packed upper triangles, row by ro
 
 import numpy as np
 
-__all__ = ["rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+__all__ = ["PARAMETERS", "DEFAULT_P", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+
+#: The model's parameter names, in the order of the parameter vector p.
+PARAMETERS = ()
+#: Its default parameter values: none needed, the model has no parameters.
+DEFAULT_P = ()
 
 
 def _input(a, n, name):

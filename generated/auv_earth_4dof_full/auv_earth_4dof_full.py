@@ -8,7 +8,38 @@ Matrices are row-major; symmetric matrices are packed upper triangles, row by ro
 
 import numpy as np
 
-__all__ = ["prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+__all__ = ["PARAMETERS", "DEFAULT_P", "prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+
+#: The model's parameter names, in the order of the parameter vector p.
+PARAMETERS = (
+    "m",
+    "Iz",
+    "X_udot",
+    "Y_vdot",
+    "Z_wdot",
+    "N_rdot",
+    "X_u",
+    "Y_v",
+    "Z_w",
+    "N_r",
+    "W",
+    "B",
+)
+#: Its default parameter values, in the order of PARAMETERS (from thesis-5.7).
+DEFAULT_P = (
+    4.28,
+    0.04,
+    0.5,
+    0.22,
+    0.3,
+    0.4,
+    -0.05,
+    -0.05,
+    -0.05,
+    -0.05,
+    41.9868,
+    41.9868,
+)
 
 
 def _input(a, n, name):

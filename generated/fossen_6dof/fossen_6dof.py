@@ -8,7 +8,40 @@ Matrices are row-major; symmetric matrices are packed upper triangles, row by ro
 
 import numpy as np
 
-__all__ = ["prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+__all__ = ["PARAMETERS", "DEFAULT_P", "prepare", "rhs", "rhs_jac_x", "rhs_jac_u", "output"]
+
+#: The model's parameter names, in the order of the parameter vector p.
+PARAMETERS = (
+    "m",
+    "xg",
+    "yg",
+    "zg",
+    "Ix",
+    "Iy",
+    "Iz",
+    "Ixy",
+    "Ixz",
+    "Iyz",
+    "X_udot",
+    "Y_vdot",
+    "Z_wdot",
+    "K_pdot",
+    "M_qdot",
+    "N_rdot",
+    "X_u",
+    "Y_v",
+    "Z_w",
+    "K_p",
+    "M_q",
+    "N_r",
+    "W",
+    "B",
+    "xb",
+    "yb",
+    "zb",
+)
+#: Its default parameter values: none, the model has no complete default parameter set.
+DEFAULT_P = None
 
 
 def _input(a, n, name):

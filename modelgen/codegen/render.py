@@ -107,6 +107,15 @@ def _default_parameters(model, pset=None) -> tuple[str | None, list[str] | None]
     return source, [repr(float(v)) for v in pset.vector_for(model)]
 
 
+def _parameter_context(model, pset) -> dict:
+    """The numpy module's ``PARAMETERS`` and ``DEFAULT_P`` as data: the parameter names, their
+    values in ``pset`` (the default set; None without a complete one) as round-trip decimals."""
+    source, values = _default_parameters(model, pset) if pset is not None else (None, None)
+    if not model.parameters:
+        values = []
+    return {"names": [s.name for s in model.parameters], "default": values, "source": source}
+
+
 def baked_name(model_name: str, parameter_set: str) -> str:
     """``<model>_<set>``: the module of a model with a parameter set baked in (the set's name,
     or its file's stem, with every character that is not a letter or digit made ``_``)."""
@@ -146,14 +155,16 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
                   input_hash: str, templates: Path | None = None, folder: str | None = None,
                   defines=(), main_c: str | None = None, stateful: dict | None = None,
                   staged=None, staged_data: dict | None = None,
-                  prepared=None, notes=()) -> ModelOutput:  # fmt: skip
+                  prepared=None, notes=(), parameters: dict | None = None,
+                  ) -> ModelOutput:  # fmt: skip
     """The files of one module (a ``kind`` ``"model"``, ``"controller"``, ...) from its
     programs: header and source as ``config`` says, the numpy module, ``main_c`` as
     ``main.c``, paths under ``folder`` (None: bare file names). ``stateful`` (a controller's
     :func:`_stateful_context`) adds the state, init and step, ``staged``/``staged_data``
     (:func:`_staged`) the C step's private functions, ``prepared`` (a model's
     :func:`~modelgen.codegen.prepared.prepare_functions`) the prepared struct, ``notes``
-    lines of the C header's banner. The
+    lines of the C header's banner, ``parameters`` (:func:`_parameter_context`) the numpy
+    module's ``PARAMETERS`` and ``DEFAULT_P``. The
     functions' metadata are the C programs' counts: what a call costs (numpy's are in its
     module's docstrings). Errors name the module."""
     c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
@@ -169,6 +180,7 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
             templates=templates,
             stateful=stateful,
             prepared=prepared,
+            parameters=parameters,
         )
     except ModelgenError as err:
         raise ModelgenError(f"{kind} {name!r}, {err}") from None
@@ -293,7 +305,8 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
     main_c = _model_main(model, functions, origin, config, templates, pset)
     out = render_module("model", name, c_programs, config=config, origin=origin,
                         input_hash=model.content_hash, templates=templates, folder=name,
-                        defines=defines, main_c=main_c, prepared=prepared)  # fmt: skip
+                        defines=defines, main_c=main_c, prepared=prepared,
+                        parameters=_parameter_context(model, pset))  # fmt: skip
     if measure and config.precision == "float":
         out.accuracy = _model_accuracy(model, functions, pset, out)
     return out

@@ -123,13 +123,16 @@ def generate_numpy(
     templates: str | Path | None = None,
     stateful: dict | None = None,
     prepared: PreparedParams | None = None,
+    parameters: dict | None = None,
 ) -> dict[str, str]:
     """Render ``{module}.py`` for ``functions``; returns ``{filename: text}``. ``stateful`` (a
     controller with state blocks, see :func:`modelgen.codegen.render.render_controller`) adds
     ``init(params)`` and ``step(state, params, *signals, dt)``. With ``prepared``
     (:func:`modelgen.codegen.prepared.prepare_functions`, the functions taking ``prm``) the
     module's functions still take ``p``: they call the module's ``prepare(p)``, which returns
-    the derived entries ``k`` the C struct holds, and read those."""
+    the derived entries ``k`` the C struct holds, and read those. ``parameters`` (a model's:
+    ``{"names", "default", "source"}``, default None for no complete default set) adds the
+    module's ``PARAMETERS`` and ``DEFAULT_P``."""
     contexts = []
     if prepared is not None:
         contexts.append(_function_context(prepared.program))
@@ -145,6 +148,7 @@ def generate_numpy(
         "banner": {"origin": origin or f"module {module}", "input_hash": input_hash},
         "template": MODULE_TEMPLATE,
         "stateful": stateful,
+        "parameters": parameters,
     }
     return {f"{module}.py": render(MODULE_TEMPLATE, ctx, templates)}
 
