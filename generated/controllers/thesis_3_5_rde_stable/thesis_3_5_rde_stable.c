@@ -571,10 +571,10 @@ static int thesis_3_5_rde_stable_fault_hold(
         u[i] = fault->held[i];
     }
     fault->flags = flags;
-    if (fault->missed < 4294967295ul) {
-        fault->missed += 1ul;
+    if (fault->missed < 4294967295UL) {
+        fault->missed += 1UL;
     }
-    if (fault->missed > 10ul) {
+    if (fault->missed > 10UL) {
         return THESIS_3_5_RDE_STABLE_STATUS_FAULT;
     }
     return (flags & THESIS_3_5_RDE_STABLE_FAULT_COMPUTED) != 0u ? 1 : 0;
@@ -593,7 +593,7 @@ static void thesis_3_5_rde_stable_fault_good(
     fault->good[0] = x[0];
     fault->good[1] = x[1];
     fault->good[2] = x[2];
-    fault->missed = 0ul;
+    fault->missed = 0UL;
     fault->flags = 0u;
     fault->have = 1;
 }
@@ -609,7 +609,7 @@ void thesis_3_5_rde_stable_init(thesis_3_5_rde_stable_state_t *state, const thes
     }
     state->fault.held[0] = (thesis_3_5_rde_stable_real)0;
     state->fault.held[1] = (thesis_3_5_rde_stable_real)0;
-    state->fault.missed = 0ul;
+    state->fault.missed = 0UL;
     state->fault.flags = 0u;
     state->fault.have = 0;
 }

@@ -942,10 +942,10 @@ static int thesis_4_5_rde_output_stable_fault_hold(
         u[i] = fault->held[i];
     }
     fault->flags = flags;
-    if (fault->missed < 4294967295ul) {
-        fault->missed += 1ul;
+    if (fault->missed < 4294967295UL) {
+        fault->missed += 1UL;
     }
-    if (fault->missed > 10ul) {
+    if (fault->missed > 10UL) {
         return THESIS_4_5_RDE_OUTPUT_STABLE_STATUS_FAULT;
     }
     return (flags & THESIS_4_5_RDE_OUTPUT_STABLE_FAULT_COMPUTED) != 0u ? 1 : 0;
@@ -963,7 +963,7 @@ static void thesis_4_5_rde_output_stable_fault_good(
     }
     fault->good[0] = y[0];
     fault->good[1] = y[1];
-    fault->missed = 0ul;
+    fault->missed = 0UL;
     fault->flags = 0u;
     fault->have = 1;
 }
@@ -985,7 +985,7 @@ void thesis_4_5_rde_output_stable_init(thesis_4_5_rde_output_stable_state_t *sta
     }
     state->fault.held[0] = (thesis_4_5_rde_output_stable_real)0;
     state->fault.held[1] = (thesis_4_5_rde_output_stable_real)0;
-    state->fault.missed = 0ul;
+    state->fault.missed = 0UL;
     state->fault.flags = 0u;
     state->fault.have = 0;
 }

@@ -2513,7 +2513,7 @@ static unsigned thesis_5_7_neuro_fuzzy_fault_check(
 {
     unsigned flags = 0u;
     int i;
-    const thesis_5_7_neuro_fuzzy_real elapsed = dt * (thesis_5_7_neuro_fuzzy_real)(fault->missed + 1ul);
+    const thesis_5_7_neuro_fuzzy_real elapsed = dt * (thesis_5_7_neuro_fuzzy_real)(fault->missed + 1UL);
     for (i = 0; i < 8; ++i) {
         if (!isfinite(x[i])) {
             flags |= THESIS_5_7_NEURO_FUZZY_FAULT_NON_FINITE;
@@ -2532,19 +2532,19 @@ static unsigned thesis_5_7_neuro_fuzzy_fault_check(
     if (x[0] < -2.5 || x[0] > 2.5) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RANGE;
     }
-    if (fault->have && fault->missed < 50ul && fabs(x[0] - fault->good[0]) > 130.0 * elapsed) {
+    if (fault->have && fault->missed < 50UL && fabs(x[0] - fault->good[0]) > 130.0 * elapsed) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RATE;
     }
     if (x[1] < -4.0 || x[1] > 5.5) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RANGE;
     }
-    if (fault->have && fault->missed < 50ul && fabs(x[1] - fault->good[1]) > 130.0 * elapsed) {
+    if (fault->have && fault->missed < 50UL && fabs(x[1] - fault->good[1]) > 130.0 * elapsed) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RATE;
     }
     if (x[2] < -1.5 || x[2] > 2.5) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RANGE;
     }
-    if (fault->have && fault->missed < 50ul && fabs(x[2] - fault->good[2]) > 130.0 * elapsed) {
+    if (fault->have && fault->missed < 50UL && fabs(x[2] - fault->good[2]) > 130.0 * elapsed) {
         flags |= THESIS_5_7_NEURO_FUZZY_FAULT_RATE;
     }
     return flags;
@@ -2561,10 +2561,10 @@ static int thesis_5_7_neuro_fuzzy_fault_hold(
         u[i] = fault->held[i];
     }
     fault->flags = flags;
-    if (fault->missed < 4294967295ul) {
-        fault->missed += 1ul;
+    if (fault->missed < 4294967295UL) {
+        fault->missed += 1UL;
     }
-    if (fault->missed > 50ul) {
+    if (fault->missed > 50UL) {
         return THESIS_5_7_NEURO_FUZZY_STATUS_FAULT;
     }
     return (flags & THESIS_5_7_NEURO_FUZZY_FAULT_COMPUTED) != 0u ? 1 : 0;
@@ -2588,7 +2588,7 @@ static void thesis_5_7_neuro_fuzzy_fault_good(
     fault->good[5] = x[5];
     fault->good[6] = x[6];
     fault->good[7] = x[7];
-    fault->missed = 0ul;
+    fault->missed = 0UL;
     fault->flags = 0u;
     fault->have = 1;
 }
@@ -2612,7 +2612,7 @@ void thesis_5_7_neuro_fuzzy_init(thesis_5_7_neuro_fuzzy_state_t *state, const th
     state->fault.held[1] = (thesis_5_7_neuro_fuzzy_real)0;
     state->fault.held[2] = (thesis_5_7_neuro_fuzzy_real)0;
     state->fault.held[3] = (thesis_5_7_neuro_fuzzy_real)0;
-    state->fault.missed = 0ul;
+    state->fault.missed = 0UL;
     state->fault.flags = 0u;
     state->fault.have = 0;
 }

@@ -993,10 +993,10 @@ static int thesis_6_5_neuro_fuzzy_fault_hold(
         u[i] = fault->held[i];
     }
     fault->flags = flags;
-    if (fault->missed < 4294967295ul) {
-        fault->missed += 1ul;
+    if (fault->missed < 4294967295UL) {
+        fault->missed += 1UL;
     }
-    if (fault->missed > 10ul) {
+    if (fault->missed > 10UL) {
         return THESIS_6_5_NEURO_FUZZY_STATUS_FAULT;
     }
     return (flags & THESIS_6_5_NEURO_FUZZY_FAULT_COMPUTED) != 0u ? 1 : 0;
@@ -1016,7 +1016,7 @@ static void thesis_6_5_neuro_fuzzy_fault_good(
     fault->good[1] = x[1];
     fault->good[2] = x[2];
     fault->good[3] = x[3];
-    fault->missed = 0ul;
+    fault->missed = 0UL;
     fault->flags = 0u;
     fault->have = 1;
 }
@@ -1041,7 +1041,7 @@ void thesis_6_5_neuro_fuzzy_init(thesis_6_5_neuro_fuzzy_state_t *state, const th
     }
     state->fault.held[0] = (thesis_6_5_neuro_fuzzy_real)0;
     state->fault.held[1] = (thesis_6_5_neuro_fuzzy_real)0;
-    state->fault.missed = 0ul;
+    state->fault.missed = 0UL;
     state->fault.flags = 0u;
     state->fault.have = 0;
 }

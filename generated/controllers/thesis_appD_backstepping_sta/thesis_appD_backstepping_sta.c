@@ -366,10 +366,10 @@ static int thesis_appD_backstepping_sta_fault_hold(
         u[i] = fault->held[i];
     }
     fault->flags = flags;
-    if (fault->missed < 4294967295ul) {
-        fault->missed += 1ul;
+    if (fault->missed < 4294967295UL) {
+        fault->missed += 1UL;
     }
-    if (fault->missed > 10ul) {
+    if (fault->missed > 10UL) {
         return THESIS_APPD_BACKSTEPPING_STA_STATUS_FAULT;
     }
     return (flags & THESIS_APPD_BACKSTEPPING_STA_FAULT_COMPUTED) != 0u ? 1 : 0;
@@ -393,7 +393,7 @@ static void thesis_appD_backstepping_sta_fault_good(
     fault->good[5] = x[5];
     fault->good[6] = x[6];
     fault->good[7] = x[7];
-    fault->missed = 0ul;
+    fault->missed = 0UL;
     fault->flags = 0u;
     fault->have = 1;
 }
@@ -410,7 +410,7 @@ void thesis_appD_backstepping_sta_init(thesis_appD_backstepping_sta_state_t *sta
     state->fault.held[0] = (thesis_appD_backstepping_sta_real)0;
     state->fault.held[1] = (thesis_appD_backstepping_sta_real)0;
     state->fault.held[2] = (thesis_appD_backstepping_sta_real)0;
-    state->fault.missed = 0ul;
+    state->fault.missed = 0UL;
     state->fault.flags = 0u;
     state->fault.have = 0;
 }
