@@ -1,7 +1,10 @@
-"""Cross targets: every generated file compiles for the ATmega2560 and the Cortex-M4F, warning-free.
+"""Cross targets: every generated file compiles for the ATmega2560 and the Cortex-M4F, warning-free,
+and meets the embedded profile there and on the host (no heap or stdio symbol; a float build
+on the Cortex-M4F needs no double soft-float routine).
 
 The compilers come from Debian's gcc-avr and gcc-arm-none-eabi (``.ci/run`` installs them); a
-test whose compiler is missing is skipped naming the package.
+test whose compiler is missing is skipped naming the package. Each generated source is compiled
+once per target and real type (the ``objects`` fixture) and every check reads those objects.
 """
 
 from __future__ import annotations
@@ -15,9 +18,11 @@ from pathlib import Path
 
 import pytest
 
+from modelgen.codegen.embedded import forbidden_symbols, soft_double_symbols, undefined_symbols
 from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
 
 CROSS = ("atmega2560", "cortex-m4f")
+PROBE = Path(__file__).parent / "data" / "embedded_probe.c"
 
 
 def _require(target: str) -> str:
@@ -39,30 +44,90 @@ def _compile(target: str, source: Path, obj: Path) -> None:
     assert proc.returncode == 0, f"{target}: {source.name}\n{proc.stderr}"
 
 
+@pytest.fixture(scope="module")
+def objects(builds, tmp_path_factory):
+    """``objects(target, precision)``: ``{source relative to the build: object}`` of every
+    generated source but the example main.c files, each compiled once (warning-free)."""
+    cache: dict = {}
+
+    def get(target: str, precision: str) -> dict[Path, Path]:
+        if (target, precision) not in cache:
+            _require(target)
+            work = tmp_path_factory.mktemp(f"obj-{target}-{precision}")
+            out = {}
+            for src in _sources(builds[precision]):
+                rel = src.relative_to(builds[precision])
+                out[rel] = work / f"{'_'.join(rel.parts[:-1])}_{src.stem}.o"
+                _compile(target, src, out[rel])
+            cache[target, precision] = out
+        return cache[target, precision]
+
+    return get
+
+
+def _nm(target: str) -> str:
+    nm = shutil.which(TARGETS[target].nm())
+    if nm is None:
+        pytest.skip(f"{TARGETS[target].nm()} is not installed (.ci/run installs "
+                    f"{TARGETS[target].packages})")  # fmt: skip
+    return nm
+
+
 @pytest.mark.parametrize("target", CROSS)
 @pytest.mark.parametrize("precision", ["float", "double"])
-def test_every_generated_file_cross_compiles(builds, target, precision, tmp_path):
+def test_every_generated_file_cross_compiles(builds, objects, target, precision):
     """Models and controllers, both real types (a double build on the Cortex-M4F is legal C,
     only slower), under -Wall -Wextra -Werror -Wdouble-promotion."""
-    sources = _sources(builds[precision])
+    sources = objects(target, precision)
     assert any("controllers" in p.parts for p in sources) and len(sources) >= 8
-    for src in sources:
-        _compile(target, src, tmp_path / f"{src.stem}.o")
+    assert all(obj.stat().st_size > 0 for obj in sources.values())
 
 
-def test_double_build_on_avr_is_the_float_build(builds, tmp_path):
+@pytest.mark.parametrize("target", ["host", *CROSS])
+@pytest.mark.parametrize("precision", ["float", "double"])
+def test_no_object_needs_the_heap_or_stdio(objects, target, precision):
+    """Embedded profile: no malloc/free/printf/stdio symbol among any object's undefined
+    symbols (nm -u); the example main.c files print by design and are not compiled here."""
+    nm = _nm(target)
+    found = {str(rel): bad for rel, obj in objects(target, precision).items()
+             if (bad := forbidden_symbols(undefined_symbols(nm, obj)))}  # fmt: skip
+    assert found == {}
+
+
+def test_float_build_on_the_cortex_m4f_needs_no_double_routine(objects):
+    """Embedded profile: every float object runs on the single-precision FPU alone: no
+    __aeabi_d*/__*df3 soft-float routine and no double math.h function (sin for sinf)."""
+    nm = _nm("cortex-m4f")
+    found = {str(rel): bad for rel, obj in objects("cortex-m4f", "float").items()
+             if (bad := soft_double_symbols(undefined_symbols(nm, obj)))}  # fmt: skip
+    assert found == {}
+
+
+def test_profile_checks_name_what_they_forbid(tmp_path):
+    """The checks above can fail: a probe with malloc, printf and a double expression in a
+    float function, compiled for the Cortex-M4F, shows each symbol they look for."""
+    nm = _nm("cortex-m4f")
+    obj = tmp_path / "probe.o"
+    cmd = [_require("cortex-m4f"), "-std=c99", *TARGETS["cortex-m4f"].flags, "-c", str(PROBE),
+           "-o", str(obj)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True)
+    symbols = undefined_symbols(nm, obj)
+    assert set(forbidden_symbols(symbols)) >= {"malloc", "free", "printf"}
+    soft = soft_double_symbols(symbols)
+    assert "sin" in soft and any(s.startswith("__aeabi_d") for s in soft), symbols
+
+
+def test_double_build_on_avr_is_the_float_build(objects):
     """avr-gcc's double is 32 bits and avr-libc's sinf is sin: the two builds give the same
     machine code, function by function (the objects' code sections are identical)."""
     objdump = shutil.which("avr-objdump")
-    _require("atmega2560")
+    floats, doubles = objects("atmega2560", "float"), objects("atmega2560", "double")
     if objdump is None:
         pytest.skip("avr-objdump is not installed (.ci/run installs binutils-avr)")
-    for src in _sources(builds["float"]):
-        rel = src.relative_to(builds["float"])
+    assert floats.keys() == doubles.keys()
+    for rel in floats:
         code = {}
-        for precision in ("float", "double"):
-            obj = tmp_path / f"{src.stem}_{precision}.o"
-            _compile("atmega2560", builds[precision] / rel, obj)
+        for precision, obj in (("float", floats[rel]), ("double", doubles[rel])):
             dump = subprocess.run([objdump, "-d", str(obj)], capture_output=True, text=True,
                                   check=True).stdout  # fmt: skip
             code[precision] = dump.split("\n", 3)[3]  # past the file name line
