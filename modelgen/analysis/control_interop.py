@@ -62,17 +62,20 @@ def statespace(local: LocalModel, disturbances: bool = False):
 
 
 def _array(values: np.ndarray) -> str:
+    if not values.size:
+        return f"np.zeros({values.shape})"
     # repr of a float round-trips exactly, so the printed system is the linearisation itself
     rows = ",\n".join("    [" + ", ".join(repr(float(v)) for v in row) + "]" for row in values)
-    shape = "" if values.size else f".reshape({values.shape[0]}, {values.shape[1]})"
-    return f"np.array([\n{rows}\n]{', dtype=float' if not values.size else ''}){shape}"
+    return f"np.array([\n{rows}\n])"
 
 
 def statespace_source(local: LocalModel, comment: str, disturbances: bool = False) -> str:
     """Python that builds the local model's ``control.StateSpace`` (``sys``), exact floats."""
     statespace(local, disturbances)  # python-control present and accepting the names
     parts = statespace_parts(local, disturbances)
-    lines = [f"# {comment}", "import control", "import numpy as np", ""]
+    left_out = "the affine offset" + ("" if disturbances else " and the disturbance input E")
+    lines = [f"# {comment}", f"# x' = A x + B u, y = C x ({left_out} left out)",
+             "import control", "import numpy as np", ""]  # fmt: skip
     for key in ("A", "B", "C", "D"):
         lines.append(f"{key} = {_array(parts[key])}")
     lines.append("sys = control.ss(")
