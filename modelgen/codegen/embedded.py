@@ -91,6 +91,8 @@ def _require_cppcheck() -> str:
 def misra_findings(root: Path, files: list[Path]) -> dict[str, dict[str, int]]:
     """``{file relative to root: {rule: count}}`` of cppcheck's MISRA C 2012 add-on on
     ``files`` (each checked with the headers of its own folder)."""
+    if not files:
+        return {}
     cppcheck = _require_cppcheck()
     out: dict[str, Counter] = {str(f.relative_to(root)): Counter() for f in files}
     with tempfile.TemporaryDirectory(prefix="modelgen-misra-") as tmp:
