@@ -370,9 +370,9 @@ def _located(path: Path, raw: dict[str, Any], err: ModelgenError) -> ModelgenErr
     the key a SchemaError names (else of its nearest table; none when the file has neither)."""
     line = 0
     if isinstance(err, SchemaError):
-        from modelgen.model.spec import _key_lines  # the shared scanner of TOML key lines
+        from modelgen.model.toml_reader import toml_key_lines
 
-        line = _line_of(err.where, raw, _key_lines(path.read_text(encoding="utf-8")))
+        line = _line_of(err.where, raw, toml_key_lines(path.read_text(encoding="utf-8")))
     return ModelgenError(f"{path.name}:{line}: {err}" if line else f"{path.name}: {err}")
 
 

@@ -9,6 +9,7 @@ from pathlib import Path
 import sympy as sp
 
 from modelgen.errors import ModelgenError
+from modelgen.model import sources
 from modelgen.model.fossen import P, VehicleEquations, fossen_equations
 from modelgen.model.matrices import FossenMatrices, from_equations
 from modelgen.model.model import Model
@@ -26,6 +27,7 @@ from modelgen.model.reduce import (
     unit_inertia_without_damping,
     with_outputs,
 )
+from modelgen.model.sources import LoadedModel, ModelSource, register_source
 
 _BUILDERS: dict[str, Callable[[], Model]] = {}
 
@@ -181,19 +183,7 @@ def catalog_matrices(name: str) -> FossenMatrices:
 def model_matrices(reference: str | Path, allow_unphysical: bool = False) -> FossenMatrices:
     """The Fossen matrices of a catalog model or a vehicle file's model (``FILE.toml#NAME``);
     a spec file writes its equations directly and has none (a ModelgenError saying so)."""
-    from modelgen.model.vehicle import is_vehicle_file, read_vehicle, split_model_reference
-
-    path = model_file(reference)
-    if path is None:
-        return catalog_matrices(str(reference))
-    _, choice = split_model_reference(str(reference))
-    if is_vehicle_file(path):
-        return read_vehicle(path, allow_unphysical).matrices(choice)
-    from modelgen.model.spec import _parse_toml, _read
-
-    _parse_toml(path, _read(path))  # a syntax error is one, before what the file is
-    raise ModelgenError(f"{path}: a spec file writes its equations directly: it has no M, C, D, "
-                        "g, J or allocation (show it without --matrices)")  # fmt: skip
+    return sources.matrices(reference, allow_unphysical)
 
 
 def model_names() -> tuple[str, ...]:
@@ -216,33 +206,33 @@ def get_model(name: str) -> Model:
 def model_file(name_or_file: str | Path) -> Path | None:
     """The file a model reference names (a spec, a vehicle file, ``vehicle.toml#model``), or None
     for a catalog name."""
-    from modelgen.model.vehicle import split_model_reference
-
-    path, _ = split_model_reference(str(name_or_file))
+    path, _ = sources.split_model_reference(str(name_or_file))
     return Path(path) if path.endswith(".toml") else None
 
 
 def load_model(name_or_spec: str | Path, allow_unphysical: bool = False) -> Model:
-    """A catalog model by name, a user model from a TOML spec file, or a vehicle file's model.
+    """A catalog model by name, a user model from a TOML spec file, or a vehicle file's model
+    (through the registered :mod:`~modelgen.model.sources`).
 
     A vehicle file (docs/vehicle.md) gives its first model, ``vehicle.toml#NAME`` the one named
     NAME; ``allow_unphysical`` lets a vehicle whose M is not positive definite through (warning).
     """
-    from modelgen.model.vehicle import is_vehicle_file, load_vehicle, split_model_reference
+    return sources.load(name_or_spec, allow_unphysical).model
 
-    path = model_file(name_or_spec)
-    if path is None:
-        return get_model(str(name_or_spec))
-    _, choice = split_model_reference(str(name_or_spec))
-    if is_vehicle_file(path):
-        return load_vehicle(path, choice, allow_unphysical)
-    from modelgen.model.spec import _parse_toml, _read, load_spec
 
-    if choice is not None:
-        _parse_toml(path, _read(path))  # a syntax error is one, whatever the #MODEL
-        raise ModelgenError(f"{path}: a spec file defines one model; drop '#{choice}'")
+def _load_catalog(name: str, choice: str | None, allow_unphysical: bool) -> LoadedModel:
+    # a catalog model's values are its default set, read on request (LoadedModel's docstring)
+    return LoadedModel(get_model(name), None)
 
-    return load_spec(path)
+
+register_source(
+    ModelSource(
+        "catalog",
+        accepts=lambda reference: not reference.endswith(".toml"),
+        load=_load_catalog,
+        matrices=lambda name, choice, allow: catalog_matrices(name),
+    )
+)
 
 
 def thesis_coefficients() -> dict[str, sp.Expr]:

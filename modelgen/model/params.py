@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from modelgen.errors import ModelgenError
+from modelgen.model import sources
 from modelgen.model.fossen import (
     CROSS_TERM_NAMES,
     QUADRATIC_CROSS_NAMES,
@@ -16,6 +17,8 @@ from modelgen.model.fossen import (
     SNAME_PARAMETER_NAMES,
 )
 from modelgen.model.model import Model
+from modelgen.model.sources import split_model_reference
+from modelgen.model.toml_reader import toml_key_lines
 from modelgen.model.validate import (
     MAX_TEXT_CHARS,
     MAX_UNIT_CHARS,
@@ -153,10 +156,8 @@ def _read_toml(path: Path) -> dict:
 def _at(path: Path, *key: str) -> str:
     """``path:line`` of ``key`` in the set's file (else of its nearest parent), or ``path``:
     where an error message starts. Read again only for the error."""
-    from modelgen.model.spec import _key_lines  # spec imports this module
-
     try:
-        lines = _key_lines(path.read_text(encoding="utf-8"))
+        lines = toml_key_lines(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError):
         lines = {}
     for depth in range(len(key), 0, -1):
@@ -215,9 +216,7 @@ def _parse(path: Path) -> ParameterSet:
             raise ModelgenError(f"{_at(path, *key.split('.', 1))}: {key}: {err}") from None
     name, source = texts["name"][0], texts["source"][0]
     documented = {str(k): v for k, v in documented.items()}
-    from modelgen.model.spec import _key_lines  # spec imports this module
-
-    found = _key_lines(path.read_text(encoding="utf-8"))
+    found = toml_key_lines(path.read_text(encoding="utf-8"))
     lines = {n: (found.get(("parameters", n), 0), f"parameters.{n}") for n in values}
     return ParameterSet(name=name, source=source, values=values, units=units, notes=notes,
                         documented_unphysical=documented, path=path, lines=lines)  # fmt: skip
@@ -239,9 +238,6 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
     ``docs/errata.md`` and reported as a :class:`PhysicalityWarning`.  A user's set that fails a
     physical check is an error unless ``allow_unphysical`` (then it warns).
     """
-    from modelgen.model.spec import is_model_spec, spec_parameter_set  # spec imports params
-    from modelgen.model.vehicle import is_vehicle_file, read_vehicle, split_model_reference
-
     text = str(name_or_path)
     if not text.strip():
         raise ModelgenError("the parameter set name is empty")
@@ -258,12 +254,12 @@ def load_parameter_set(name_or_path: str | Path, allow_unphysical: bool = False)
             f"unknown parameter set {text!r}; known sets: {', '.join(parameter_set_names())} "
             "(or give a path to a .toml file)"
         )
-    if is_vehicle_file(path):
-        pset = read_vehicle(path, allow_unphysical).parameter_set(model)
-    elif model is not None:
+    # a model file's own values come from its model source; anything else is a set file
+    pset = sources.parameter_set(path, model, allow_unphysical)
+    if pset is None and model is not None:
         raise ModelgenError(f"{path}: not a vehicle file, so '#{model}' names no model in it")
-    else:
-        pset = spec_parameter_set(path) if is_model_spec(path) else _parse(path)
+    if pset is None:
+        pset = _parse(path)
     is_shipped = path.parent == PARAMS_DIR
     if is_shipped and pset.documented_unphysical:
         listed = "; ".join(f"{k}: {v}" for k, v in pset.documented_unphysical.items())

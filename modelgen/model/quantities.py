@@ -22,7 +22,8 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 from modelgen.model.limits import check_expression
-from modelgen.model.spec import _check_name, _expression, _short, _Where
+from modelgen.model.spec import _check_name, _expression, _short
+from modelgen.model.toml_reader import Where
 from modelgen.model.validate import MAX_UNIT_CHARS, InvalidValue, check_number, check_text
 
 __all__ = ["Dimension", "conversion", "dimension", "exact_value", "finite", "read_constants",
@@ -137,7 +138,7 @@ def conversion(given: object, expected: str) -> sp.Expr:
 
 
 # -- values ---------------------------------------------------------------------------------------
-def exact_value(raw: object, constants: Mapping[str, sp.Expr], at: _Where) -> sp.Expr:
+def exact_value(raw: object, constants: Mapping[str, sp.Expr], at: Where) -> sp.Expr:
     """A number (the decimal written, exactly) or an expression in the spec grammar over ``pi``
     and ``constants``, as an exact sympy number; a one-line error at ``at`` otherwise."""
     if isinstance(raw, str):
@@ -155,7 +156,7 @@ def exact_value(raw: object, constants: Mapping[str, sp.Expr], at: _Where) -> sp
     return sp.Integer(raw) if isinstance(raw, int) else sp.Rational(repr(raw))
 
 
-def finite(expr: sp.Expr, at: _Where, what: object = None) -> float:
+def finite(expr: sp.Expr, at: Where, what: object = None) -> float:
     """The double nearest ``expr``, which must be real and finite; ``what`` is the text the
     file wrote, for the message."""
     shown = _short(str(expr if what is None else what), 60)
@@ -168,7 +169,7 @@ def finite(expr: sp.Expr, at: _Where, what: object = None) -> float:
     return value
 
 
-def _bounded(expr: sp.Expr, at: _Where) -> sp.Expr:
+def _bounded(expr: sp.Expr, at: Where) -> sp.Expr:
     """``expr`` if a later expression can build on it: not too many digits or nodes."""
     if expr.is_Rational:
         p, q = expr.as_numer_denom()
@@ -182,7 +183,7 @@ def _bounded(expr: sp.Expr, at: _Where) -> sp.Expr:
 
 
 def read_constants(
-    table: Mapping[str, Any], where: Callable[[str], _Where], reserved: Sequence[str] = ()
+    table: Mapping[str, Any], where: Callable[[str], Where], reserved: Sequence[str] = ()
 ) -> dict[str, sp.Expr]:
     """``[constants]``: name = number, expression of earlier constants, or ``{ value = ...,
     unit = "..." }`` (converted to SI base units), each a sympy number by name: exact, but for
@@ -201,7 +202,7 @@ def read_constants(
     return out
 
 
-def _constant(raw: object, constants: Mapping[str, sp.Expr], at: _Where) -> sp.Expr:
+def _constant(raw: object, constants: Mapping[str, sp.Expr], at: Where) -> sp.Expr:
     if not isinstance(raw, dict):
         return exact_value(raw, constants, at)
     extra = sorted(set(raw) - {"value", "unit", "note"})
@@ -221,7 +222,7 @@ def _constant(raw: object, constants: Mapping[str, sp.Expr], at: _Where) -> sp.E
         raise at.error(str(err)) from None
 
 
-def _checked_text(value: object, at: _Where) -> str:
+def _checked_text(value: object, at: Where) -> str:
     try:
         return check_text(value)
     except InvalidValue as err:

@@ -25,7 +25,6 @@ import sys
 import tomllib
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +35,8 @@ from modelgen.model.fossen import symbol
 from modelgen.model.limits import check_expression
 from modelgen.model.model import Model, affine_split
 from modelgen.model.params import ParameterSet
+from modelgen.model.sources import LoadedModel, ModelSource, register_source
+from modelgen.model.toml_reader import Where, parse_toml, read_text, toml_key_lines
 from modelgen.model.validate import (
     MAX_UNIT_CHARS,
     InvalidValue,
@@ -87,7 +88,6 @@ RESERVED_NAMES = frozenset(
 )  # fmt: skip
 
 _NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
-_MAX_FILE_BYTES = 10_000_000
 _MAX_EXPRESSION_CHARS = 100_000
 _RECURSION_LIMIT = 10_000
 _MAX_POWER_BITS = 4096  # bound on exact integer powers of numbers (9**9**9 would never finish)
@@ -132,19 +132,6 @@ _NODE_NAMES: dict[type, str] = {
 }
 
 
-@dataclass(frozen=True)
-class _Where:
-    """Where a value sits: the file, the dotted TOML key, and its line (0 when unknown)."""
-
-    path: Path
-    key: str
-    line: int
-
-    def error(self, message: str) -> ModelgenError:
-        loc = f"{self.path}:{self.line}" if self.line else str(self.path)
-        return ModelgenError(f"{loc}: {self.key}: {message}")
-
-
 # -- public API -----------------------------------------------------------------------------------
 def load_spec(path: Path) -> Model:
     """The user model described by the TOML spec at ``path`` (format: ``docs/spec.md``).
@@ -163,9 +150,9 @@ def load_spec_with_values(path: Path) -> tuple[Model, dict[str, float], dict[str
     disturbances, and ``model.default_parameter_set`` is the spec's own path.
     """
     path = Path(path)
-    text = _read(path)
-    data = _parse_toml(path, text)
-    lines = _key_lines(text)
+    text = read_text(path)
+    data = parse_toml(path, text)
+    lines = toml_key_lines(text)
     return _build(path, data, lines)
 
 
@@ -177,22 +164,53 @@ def spec_parameter_values(path: Path) -> dict[str, float]:
 def spec_parameter_set(path: Path) -> ParameterSet:
     """The spec's parameter values as a :class:`ParameterSet` named after the model.
 
-    This is what ``params.load_parameter_set`` can return for a model spec file, so that a spec
-    model's ``default_parameter_set`` (its own path) works wherever a set is looked up.
+    This is what ``params.load_parameter_set`` returns for a model spec file (through the
+    ``spec`` model source), so that a spec model's ``default_parameter_set`` (its own path)
+    works wherever a set is looked up.
     """
-    model, values, units = load_spec_with_values(path)
-    lines = _key_lines(_read(Path(path)))
+    return _loaded(Path(path)).parameter_set
+
+
+def _loaded(path: Path) -> LoadedModel:
+    """The spec's model and its values, the file read once."""
+    text = read_text(path)
+    lines = toml_key_lines(text)
+    model, values, units = _build(path, parse_toml(path, text), lines)
     where = {n: (lines.get(("parameters", n), 0), f"parameters.{n}") for n in values}
-    return ParameterSet(
-        name=model.name, source=str(path), values=values, units=units, path=Path(path),
-        lines=where,
+    pset = ParameterSet(
+        name=model.name, source=str(path), values=values, units=units, path=path, lines=where,
     )  # fmt: skip
+    return LoadedModel(model, pset)
+
+
+def _no_choice(path: Path, choice: str | None) -> None:
+    if choice is not None:
+        parse_toml(path, read_text(path))  # a syntax error is one, whatever the #MODEL
+        raise ModelgenError(f"{path}: a spec file defines one model; drop '#{choice}'")
+
+
+def _load_source(reference: str, choice: str | None, allow_unphysical: bool) -> LoadedModel:
+    _no_choice(Path(reference), choice)
+    return _loaded(Path(reference))
+
+
+def _source_parameter_set(path: Path, choice: str | None, allow: bool) -> ParameterSet:
+    if choice is not None:
+        raise ModelgenError(f"{path}: not a vehicle file, so '#{choice}' names no model in it")
+    return spec_parameter_set(path)
+
+
+def _source_matrices(reference: str, choice: str | None, allow: bool):
+    path = Path(reference)
+    parse_toml(path, read_text(path))  # a syntax error is one, before what the file is
+    raise ModelgenError(f"{path}: a spec file writes its equations directly: it has no M, C, D, "
+                        "g, J or allocation (show it without --matrices)")  # fmt: skip
 
 
 def key_lines(path: str | Path) -> dict[tuple[str, ...], int]:
     """The 1-based line of each key and table header of the TOML file at ``path`` (so that a
     later step, such as a float build's range check, can name where a value is written)."""
-    return _key_lines(_read(Path(path)))
+    return toml_key_lines(read_text(Path(path)))
 
 
 def is_model_spec(path: str | Path) -> bool:
@@ -210,153 +228,22 @@ def parse_expression(text: str, names: Mapping[str, sp.Symbol]) -> sp.Expr:
 
     Raises :class:`ModelgenError` (without file context) for anything outside the grammar.
     """
-    where = _Where(Path("<expression>"), "expression", 0)
+    where = Where(Path("<expression>"), "expression", 0)
     return _expression(text, names, where)
-
-
-# -- reading -------------------------------------------------------------------------------------
-def _read(path: Path) -> str:
-    if not path.is_file():
-        raise ModelgenError(f"spec file {str(path)!r} does not exist")
-    if path.stat().st_size > _MAX_FILE_BYTES:
-        raise ModelgenError(f"{path}: spec file larger than {_MAX_FILE_BYTES // 10**6} MB")
-    try:
-        return path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as err:
-        raise ModelgenError(f"{path}: not UTF-8 text ({err.reason} at byte {err.start})") from None
-    except OSError as err:
-        raise ModelgenError(f"{path}: cannot read spec file: {err.strerror}") from None
-
-
-_TOML_AT_RE = re.compile(r"\s*\(at line (\d+), column (\d+)\)$")
-
-
-def _parse_toml(path: Path, text: str) -> dict[str, Any]:
-    """The parsed TOML; a syntax error is ``FILE:LINE: invalid TOML (syntax error ...)``."""
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        # tomllib (3.11) puts the place only in its message: "... (at line 3, column 5)"
-        reason = str(err)
-        if at := _TOML_AT_RE.search(reason):
-            line, column = at.groups()
-            raise ModelgenError(f"{path}:{line}: invalid TOML (syntax error at line {line}, "
-                                f"column {column}): {reason[: at.start()]}") from None  # fmt: skip
-        raise ModelgenError(f"{path}: invalid TOML (syntax error): {reason}") from None
-
-
-_BARE_OR_QUOTED = r'(?:[A-Za-z0-9_-]+|"(?:[^"\\]|\\.)*"|\'[^\']*\')'
-_DOTTED = rf"{_BARE_OR_QUOTED}(?:\s*\.\s*{_BARE_OR_QUOTED})*"
-_HEADER_RE = re.compile(rf"\s*\[\s*({_DOTTED})\s*\]")
-_ARRAY_HEADER_RE = re.compile(rf"\s*\[\[\s*({_DOTTED})\s*\]\]")
-_KEY_RE = re.compile(rf"\s*({_DOTTED})\s*=")
-_PART_RE = re.compile(_BARE_OR_QUOTED)
-
-
-def _split_key(dotted: str) -> tuple[str, ...]:
-    parts = []
-    for raw in _PART_RE.findall(dotted):
-        if raw[0] in "\"'":
-            raw = raw[1:-1]
-        parts.append(raw)
-    return tuple(parts)
-
-
-def _key_lines(text: str) -> dict[tuple[str, ...], int]:
-    """The 1-based line of each key and table header in a TOML text (first occurrence).
-
-    A small scanner, not a TOML parser (tomllib has already checked the syntax): it follows
-    ``[table]`` headers and ``key = value`` lines, and skips over the rest of each value,
-    including strings, comments and arrays or inline tables that continue on later lines. The
-    n-th ``[[name]]`` table is the key ``(name, "#n")`` (1-based), its keys below it.
-    """
-    found: dict[tuple[str, ...], int] = {}
-    table: tuple[str, ...] = ()
-    entries: dict[tuple[str, ...], int] = {}
-    depth, delim = 0, None
-    for number, line in enumerate(text.splitlines(), start=1):
-        start = 0
-        if depth == 0 and delim is None:
-            array = _ARRAY_HEADER_RE.match(line)
-            if array:
-                # [[case]]: the n-th table of the array is ("case", "#n"); its keys follow it
-                path = _split_key(array.group(1))
-                entries[path] = entries.get(path, 0) + 1
-                table = (*path, f"#{entries[path]}")
-                _record(found, table, number)
-                continue
-            if line.lstrip().startswith("[["):
-                table = ("[[array of tables]]",)  # unreadable header: keys go nowhere
-                continue
-            header = _HEADER_RE.match(line)
-            if header:
-                table = _split_key(header.group(1))
-                _record(found, table, number)
-                continue
-            key = _KEY_RE.match(line)
-            if not key:
-                continue
-            _record(found, table + _split_key(key.group(1)), number)
-            start = key.end()
-        depth, delim = _skip_value(line, start, depth, delim)
-    return found
-
-
-def _record(found: dict[tuple[str, ...], int], key: tuple[str, ...], number: int) -> None:
-    """``key`` and each of its parents (``[a.b]`` also defines ``a``) at line ``number``,
-    unless an earlier line has them."""
-    for depth in range(1, len(key) + 1):
-        found.setdefault(key[:depth], number)
-
-
-def _skip_value(line: str, i: int, depth: int, delim: str | None) -> tuple[int, str | None]:
-    """Scan a TOML value's text on one line; return the bracket depth and open multi-line string
-    delimiter at its end."""
-    while i < len(line):
-        c = line[i]
-        if delim is not None:
-            if c == "\\" and delim in ('"', '"""'):
-                i += 2
-                continue
-            if line.startswith(delim, i):
-                i += len(delim)
-                if len(delim) == 3:  # up to two quotes may end the content: """a""""
-                    while i < len(line) and line[i] == delim[0]:
-                        i += 1
-                delim = None
-                continue
-            i += 1
-            continue
-        if c == "#":
-            break
-        if line.startswith('"""', i) or line.startswith("'''", i):
-            delim = line[i : i + 3]
-            i += 3
-            continue
-        if c in "\"'":
-            delim = c
-        elif c in "[{":
-            depth += 1
-        elif c in "]}":
-            depth -= 1
-        i += 1
-    if delim in ('"', "'"):
-        delim = None  # a one-line string cannot continue on the next line
-    return depth, delim
 
 
 # -- building the model -------------------------------------------------------------------------
 def _build(
     path: Path, data: dict[str, Any], lines: dict[tuple[str, ...], int]
 ) -> tuple[Model, dict[str, float], dict[str, str]]:
-    def where(*key: str) -> _Where:
+    def where(*key: str) -> Where:
         line = 0
         for depth in range(len(key), 0, -1):  # the key itself, else its nearest parent
             line = lines.get(tuple(key[:depth]), 0)
             if line:
                 break
         label = key[0] if len(key) == 1 else f"[{key[0]}] {'.'.join(key[1:])}"
-        return _Where(path, label, line)
+        return Where(path, label, line)
 
     unknown = [k for k in data if k not in TOP_LEVEL_KEYS]
     if unknown:
@@ -382,7 +269,7 @@ def _build(
     declared: dict[str, str] = {}  # name -> what it is, to report clashes
     units: dict[str, str] = {}
 
-    def declare(kind: str, entry_name: str, at: _Where) -> sp.Symbol:
+    def declare(kind: str, entry_name: str, at: Where) -> sp.Symbol:
         _check_name(entry_name, at)
         if entry_name in declared:
             raise at.error(
@@ -494,7 +381,7 @@ def _build(
 
 
 def read_ranges(
-    table: Mapping[str, object], allowed: Sequence[str], where: Callable[[str], _Where]
+    table: Mapping[str, object], allowed: Sequence[str], where: Callable[[str], Where]
 ) -> tuple[tuple[str, float, float], ...]:
     """A ``[ranges]`` table (``name = [low, high]``) as ``(name, low, high)`` in file order; a
     name not in ``allowed`` (the signals it may bound) or a bad range is an error at
@@ -520,13 +407,13 @@ def _type_name(value: object) -> str:
     }.get(type(value), type(value).__name__)  # fmt: skip
 
 
-def _string(value: object, at: _Where) -> str:
+def _string(value: object, at: Where) -> str:
     if not isinstance(value, str):
         raise at.error(f"must be a string, got {_type_name(value)}")
     return value
 
 
-def _text(value: object, at: _Where, limit: int | None = None) -> str:
+def _text(value: object, at: Where, limit: int | None = None) -> str:
     """Free text (description, reference, unit): the shared rule of :mod:`.validate`."""
     try:
         return check_text(value) if limit is None else check_text(value, limit)
@@ -534,13 +421,13 @@ def _text(value: object, at: _Where, limit: int | None = None) -> str:
         raise at.error(str(err)) from None
 
 
-def _table(value: object, at: _Where) -> dict[str, Any]:
+def _table(value: object, at: Where) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise at.error(f"must be a table, got {_type_name(value)}")
     return value
 
 
-def _check_name(name: str, at: _Where) -> None:
+def _check_name(name: str, at: Where) -> None:
     if not _NAME_RE.match(name):
         raise at.error(
             f"{name!r} is not a valid name: use a letter followed by letters, digits or underscores"
@@ -551,7 +438,7 @@ def _check_name(name: str, at: _Where) -> None:
         raise at.error(f"{name!r} is a reserved word in Python or C")
 
 
-def _list_entry(entry: object, index: int, at: _Where) -> tuple[str, str | None]:
+def _list_entry(entry: object, index: int, at: Where) -> tuple[str, str | None]:
     """A states/inputs/disturbances entry: "name" or { name = "...", unit = "..." }."""
     if isinstance(entry, str):
         return entry, None
@@ -570,14 +457,14 @@ def _list_entry(entry: object, index: int, at: _Where) -> tuple[str, str | None]
     raise at.error(f"entry {index + 1} must be a name (a string), got {_type_name(entry)}")
 
 
-def _number(value: object, at: _Where) -> float:
+def _number(value: object, at: Where) -> float:
     try:
         return check_number(value)
     except InvalidValue as err:
         raise at.error(str(err)) from None
 
 
-def _parameter_entry(entry: object, at: _Where) -> tuple[float, str]:
+def _parameter_entry(entry: object, at: Where) -> tuple[float, str]:
     """A parameter: a number, or { value = number, unit = "..." }."""
     if isinstance(entry, dict):
         extra = set(entry) - {"value", "unit"}
@@ -596,7 +483,7 @@ def _suggest(name: str, candidates: Sequence[str]) -> str:
 
 
 # -- expressions ----------------------------------------------------------------------------------
-def _expression(text: str, names: Mapping[str, sp.Symbol], at: _Where) -> sp.Expr:
+def _expression(text: str, names: Mapping[str, sp.Symbol], at: Where) -> sp.Expr:
     """Parse ``text`` with the whitelisted grammar into a real SymPy expression."""
     if len(text) > _MAX_EXPRESSION_CHARS:
         raise at.error(f"expression longer than {_MAX_EXPRESSION_CHARS} characters")
@@ -629,7 +516,7 @@ def _short(text: str, limit: int = 80) -> str:
     return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
-def _parse_and_build(text: str, source: str, names: Mapping[str, sp.Symbol], at: _Where) -> sp.Expr:
+def _parse_and_build(text: str, source: str, names: Mapping[str, sp.Symbol], at: Where) -> sp.Expr:
     try:
         tree = ast.parse(source, mode="eval")
     except SyntaxError as err:
@@ -669,7 +556,7 @@ def _has_non_real_constant(expr: sp.Expr) -> bool:
 class _Builder:
     """Walks an expression's syntax tree, building SymPy objects for whitelisted nodes only."""
 
-    def __init__(self, source: str, names: Mapping[str, sp.Symbol], at: _Where) -> None:
+    def __init__(self, source: str, names: Mapping[str, sp.Symbol], at: Where) -> None:
         self.source = source
         self.names = names
         self.at = at
@@ -797,3 +684,14 @@ class _Builder:
             bits = max(math.log2(abs(int(p))), math.log2(int(q)))
             if bits * abs(float(exponent)) > _MAX_POWER_BITS:
                 raise self.reject(node, "number too large")
+
+
+register_source(
+    ModelSource(
+        "spec",
+        accepts=is_model_spec,
+        load=_load_source,
+        parameter_set=_source_parameter_set,
+        matrices=_source_matrices,
+    )
+)

@@ -55,7 +55,9 @@ from modelgen.model.matrices import FossenMatrices, from_equations, selection
 from modelgen.model.model import Model
 from modelgen.model.params import ParameterSet, PhysicalityWarning
 from modelgen.model.quantities import conversion, exact_value, finite, read_constants
-from modelgen.model.spec import _key_lines, _parse_toml, _read, _Where, read_ranges
+from modelgen.model.sources import LoadedModel, ModelSource, register_source
+from modelgen.model.spec import read_ranges
+from modelgen.model.toml_reader import Where, parse_toml, read_text, toml_key_lines
 from modelgen.model.validate import InvalidValue
 
 _SECTIONS: dict[str, tuple[str, ...]] = {
@@ -395,8 +397,8 @@ def read_vehicle(path: str | Path, allow_unphysical: bool = False) -> Vehicle:
     or an error if the file declares ``[vehicle] trimmed = true``.
     """
     path = Path(path)
-    text = _read(path)
-    reader = _Reader(path, _parse_toml(path, text), _key_lines(text))
+    text = read_text(path)
+    reader = _Reader(path, parse_toml(path, text), toml_key_lines(text))
     vehicle = reader.vehicle(allow_unphysical)
     reader.check_trim(vehicle)
     return vehicle
@@ -475,16 +477,8 @@ def is_vehicle_file(path: str | Path) -> bool:
     return "rigid_body" in data
 
 
-def split_model_reference(text: str) -> tuple[str, str | None]:
-    """``file.toml#model`` -> (``file.toml``, ``model``); a plain path -> (path, None)."""
-    head, sep, tail = text.rpartition("#")
-    if sep and head.endswith(".toml") and tail:
-        return head, tail
-    return text, None
-
-
 # -- reading --------------------------------------------------------------------------------------
-def _smallest_eigenvalue(A: np.ndarray, at: _Where, what: str) -> float:
+def _smallest_eigenvalue(A: np.ndarray, at: Where, what: str) -> float:
     """The smallest eigenvalue of the symmetric part of ``A``; an error naming ``what`` when
     the values overflow it (entries near the largest double: LAPACK does not converge on
     infinities)."""
@@ -511,13 +505,13 @@ class _Reader:
         #: ``[constants]``: name -> exact value, what the file's expressions may use
         self.constants: dict[str, sp.Expr] = {}
 
-    def at(self, *key: str) -> _Where:
+    def at(self, *key: str) -> Where:
         line = 0
         for depth in range(len(key), 0, -1):  # the key itself, else its nearest parent
             line = self.lines.get(tuple(key[:depth]), 0)
             if line:
                 break
-        return _Where(self.path, ".".join(key), line)
+        return Where(self.path, ".".join(key), line)
 
     def table(self, *key: str) -> dict[str, Any]:
         value: Any = self.data
@@ -534,7 +528,7 @@ class _Reader:
                 raise self.at(*key, k).error(f"unknown key; allowed: {', '.join(allowed)}")
         for k in required:
             if k not in table:
-                where = self.at(*key) if key else _Where(self.path, k, 0)
+                where = self.at(*key) if key else Where(self.path, k, 0)
                 raise where.error(f"missing required key {k!r}")
 
     def vehicle(self, allow_unphysical: bool) -> Vehicle:
@@ -659,7 +653,7 @@ class _Reader:
         self,
         raw: object,
         shape: tuple[int, ...],
-        at: _Where,
+        at: Where,
         factors: Sequence[sp.Expr] = (sp.Integer(1),),
         index: tuple[int, ...] = (),
     ) -> np.ndarray:
@@ -681,7 +675,7 @@ class _Reader:
         return np.array([self.array(r, shape[1:], at, factors, (*index, i))
                          for i, r in enumerate(raw)], dtype=float)  # fmt: skip
 
-    def check_units(self, given: object, expected, at: _Where) -> list[sp.Expr]:
+    def check_units(self, given: object, expected, at: Where) -> list[sp.Expr]:
         """The exact factors from the units ``given`` (one, or a list: per block or entry) to
         the SI units ``expected``, each read by pint and checked by dimension."""
         expected = (expected,) if isinstance(expected, str) else tuple(expected)
@@ -891,7 +885,7 @@ class _Reader:
             "as in X_u, X_u|u|, Y_v|r| or Y_uv"
         )
 
-    def check_symmetric(self, A: np.ndarray, at: _Where) -> None:
+    def check_symmetric(self, A: np.ndarray, at: Where) -> None:
         i, j = np.unravel_index(np.argmax(np.abs(A - A.T)), A.shape)
         if abs(A[i, j] - A[j, i]) > 1e-12 * max(1.0, float(np.max(np.abs(A)))):
             raise at.error(
@@ -904,7 +898,7 @@ class _Reader:
         M_A: sp.Matrix,
         values: dict[str, float],
         allow: bool,
-        at: _Where | None = None,
+        at: Where | None = None,
     ) -> None:
         """M = M_RB + M_A must be positive definite (kinetic energy > 0 for every motion);
         ``at`` is where a violation is reported (default: added_mass.M_A)."""
@@ -1097,3 +1091,20 @@ class _Reader:
         if len(set(raw)) != len(raw):
             raise at.error("names a value twice")
         return tuple(raw)
+
+
+def _load_source(reference: str, choice: str | None, allow_unphysical: bool) -> LoadedModel:
+    vehicle = read_vehicle(reference, allow_unphysical)  # read once: the model and its values
+    return LoadedModel(vehicle.model(choice), vehicle.parameter_set(choice))
+
+
+register_source(
+    ModelSource(
+        "vehicle",
+        accepts=is_vehicle_file,
+        load=_load_source,
+        parameter_set=lambda path, choice, allow: read_vehicle(path, allow).parameter_set(choice),
+        matrices=lambda path, choice, allow: read_vehicle(path, allow).matrices(choice),
+        several_models=True,
+    )
+)

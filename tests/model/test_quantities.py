@@ -15,10 +15,10 @@ from modelgen.model.quantities import (
     read_constants,
     unit_factor,
 )
-from modelgen.model.spec import _Where
+from modelgen.model.toml_reader import Where
 from modelgen.model.validate import InvalidValue
 
-HERE = _Where(Path("v.toml"), "rigid_body.m", 7)
+HERE = Where(Path("v.toml"), "rigid_body.m", 7)
 
 #: Exact definitions, independent of pint: the international pound (1959), standard gravity
 #: (3rd CGPM, 1901), the nautical mile (1852 m, 1929) and the degree.
@@ -121,8 +121,8 @@ def test_a_value_beyond_the_largest_double_is_refused():
         finite(exact_value("exp(1000)", {}, HERE), HERE, "exp(1000)")
 
 
-def where(key: str) -> _Where:
-    return _Where(Path("v.toml"), f"constants.{key}", 3)
+def where(key: str) -> Where:
+    return Where(Path("v.toml"), f"constants.{key}", 3)
 
 
 def test_constants_build_on_earlier_ones_with_their_units_converted():

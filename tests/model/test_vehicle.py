@@ -13,7 +13,8 @@ import sympy as sp
 from modelgen.errors import ModelgenError
 from modelgen.model.catalog import get_model
 from modelgen.model.params import PhysicalityWarning
-from modelgen.model.vehicle import load_vehicle, read_vehicle, split_model_reference
+from modelgen.model.sources import split_model_reference
+from modelgen.model.vehicle import load_vehicle, read_vehicle
 from tests.model.test_fossen import numeric_rhs, random_full_matrices, random_parameters
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "thesis_auv.toml"
