@@ -5,8 +5,9 @@ A case kind is a :class:`~modelgen.controllers.base.Controller` subclass registe
 imported; :func:`case_kind` imports every controller module of the package on first use). A
 *plug-in* is a Python file the user names on the command line (``--plugin FILE``): it is
 executed like any Python module (it is trusted, as a ``--templates`` folder is) and registers
-its kinds with :func:`register_kind`.
-Scenario files can never load code.
+its kinds with :func:`register_kind` (or what a later layer's registry takes, such as a claim
+type with :func:`modelgen.verify.claims.register_claim`; such a registry calls
+:func:`note_registration`). Scenario files can never load code.
 """
 
 from __future__ import annotations
@@ -26,11 +27,15 @@ __all__ = [
     "case_kinds",
     "never_metrics",
     "load_plugin",
+    "note_registration",
     "FUZZY_MODELS",
     "fuzzy_model",
 ]
 
 _KINDS: dict[str, type] = {}
+#: The modules that registered something in a registry of a later layer (a claim type, ...):
+#: a plug-in that registers only those is not refused for registering no case kind.
+_REGISTRANTS: set[str] = set()
 #: Modules of this package that are infrastructure, not controllers: every other module of
 #: ``modelgen.controllers`` is imported on first use, and its ``@register_kind`` classes are the
 #: built-in case kinds (so a new controller is one new module, with no list to edit).
@@ -92,6 +97,11 @@ def never_metrics() -> frozenset[str]:
     return frozenset(m for cls in case_kinds().values() for m in getattr(cls, "never_metrics", ()))
 
 
+def note_registration(module: str) -> None:
+    """Record that ``module`` registered something in a registry of a later layer."""
+    _REGISTRANTS.add(module)
+
+
 def load_plugin(path: str | Path) -> list[str]:
     """Execute the plug-in file ``path`` and return the case kinds it registered."""
     path = Path(path)
@@ -111,9 +121,11 @@ def load_plugin(path: str | Path) -> list[str]:
     except Exception as err:
         raise ModelgenError(f"plug-in {path.name}: {type(err).__name__}: {err}") from None
     added = sorted(set(_KINDS) - before)
-    if not added and not any(getattr(c, "__module__", "") == name for c in _KINDS.values()):
+    own = any(getattr(c, "__module__", "") == name for c in _KINDS.values())
+    if not added and not own and name not in _REGISTRANTS:
         raise ModelgenError(
             f"plug-in {path.name} registers no case kind (decorate a "
-            "Controller subclass with @register_kind)"
+            "Controller subclass with @register_kind) and nothing else (a claim type: "
+            "modelgen.verify.claims.register_claim)"
         )
     return added

@@ -30,8 +30,10 @@ Sections (``*`` = required); the field classes are in :mod:`modelgen.controllers
     reference_deviation_tol (a driver method's run against CVODES on the symbolic loop).
 ``[experiment]``  a sampled-data experiment (loop rate, instruments, thruster curve; see
     :mod:`modelgen.verify.experiment`): its cases are simulated there.
-``[claims]``  states (names the claim is read on), settling (a list of ``{text, cases,
-    about_s | more_than_s}`` tables: the named cases settle within about T s, or need more).
+``[claims]``  states (names the claim is read on), and one list of tables per claim type
+    (``settling``, ``metric``, ``compare``, ``robustness``, a plug-in's): the types and their
+    schemas are the verifier's (:mod:`modelgen.verify.claims`), which registers the parser
+    of these lists with :func:`register_claims_parser`; without it they are kept as written.
 ``[faults]``  the fault policy's numbers (hold_samples, safe_output, range and rate tables by
     measured entry) and the faults a ``modelgen verify`` run injects (``inject``: name, kind,
     signal, start, duration, factor), the cases they run on and the recovery rule
@@ -46,6 +48,7 @@ from __future__ import annotations
 import re
 import tomllib
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -79,6 +82,7 @@ __all__ = [
     "scenario_names",
     "scenario_path",
     "module_name",
+    "register_claims_parser",
 ]
 
 # solve_ivp's method names (scipy keeps its table private).
@@ -149,47 +153,9 @@ _SECTIONS: dict[str, dict[str, Field]] = {
     },
 }
 _CLAIMS: dict[str, Field] = {"states": Names()}
-_SETTLING_CLAIM: dict[str, Field] = {
-    "text": Text(required=True),
-    "cases": Names(required=True),
-    "about_s": Number(positive=True),
-    "more_than_s": Number(positive=True),
-}
-_METRIC_CLAIM: dict[str, Field] = {
-    "text": Text(required=True),
-    "cases": Names(required=True),
-    "metric": Text(required=True, max_len=60),
-    "below": Number(),
-    "above": Number(),
-}
-_COMPARE_CLAIM: dict[str, Field] = {
-    "text": Text(required=True),
-    "better": Text(required=True, max_len=60),
-    "than": Names(required=True),
-    "metric": Text(required=True, max_len=60),
-}
-#: A robustness claim: a case's metric within a bound for a fraction of a small campaign
-#: (``modelgen sweep``'s variations), checked by ``modelgen verify --robustness``.
-_ROBUSTNESS_CLAIM: dict[str, Field] = {
-    "text": Text(required=True),
-    "case": Text(required=True, max_len=60),
-    "samples": Integer(required=True, minimum=1),
-    "seed": Integer(default=0),
-    "vary": Names(),
-    "vary_x0": Names(),
-    "vary_disturbance": Names(),
-    "metric": Text(required=True, max_len=60),
-    "fraction": Number(default=0.95, positive=True),
-    "below": Number(),
-    "above": Number(),
-}
-#: The largest campaign a robustness claim may ask for (verify runs it in-process).
-MAX_ROBUSTNESS_SAMPLES = 2000
-#: The claim lists of ``[claims]``: settling times, a metric against a threshold, and one case's
-#: metric against others' (lower is better). Robustness claims (``robustness``) are checked
-#: apart, on request.
-CLAIM_TYPES = ("settling", "metric", "compare")
-ROBUSTNESS_CLAIMS = "robustness"
+#: The parser of the claim lists of ``[claims]`` (every key but ``states``): the table and the
+#: case names -> the validated lists. The verifier, which judges claims, registers it.
+_CLAIMS_PARSER: list[Callable[[dict[str, Any], set[str]], dict[str, Any]]] = []
 _CASE_COMMON: dict[str, Field] = {
     "build": Flag(default=False),
     "module": Text(max_len=60),
@@ -436,46 +402,29 @@ def _sections(raw: dict[str, Any]) -> dict[str, Any]:
     return data
 
 
+def register_claims_parser(parse: Callable[[dict[str, Any], set[str]], dict[str, Any]]) -> None:
+    """Register the parser of ``[claims]``' claim lists (``modelgen.verify.claims`` does):
+    ``parse(lists, case_names)`` validates every list and returns them by type."""
+    _CLAIMS_PARSER[:] = [parse]
+
+
 def _claims(table: Any) -> dict[str, Any]:
+    """``[claims] states``, validated; the claim lists stay as written for :func:`_claim_lists`."""
     if not isinstance(table, dict):
         raise SchemaError("[claims]", "expected a table")
-    rest = {k: v for k, v in table.items() if k not in (*CLAIM_TYPES, ROBUSTNESS_CLAIMS)}
-    out = validate_table(rest, _CLAIMS, "[claims]")
-    schemas = {
-        "settling": _SETTLING_CLAIM,
-        "metric": _METRIC_CLAIM,
-        "compare": _COMPARE_CLAIM,
-        ROBUSTNESS_CLAIMS: _ROBUSTNESS_CLAIM,
-    }
-    for kind, schema in schemas.items():
-        parts = table.get(kind, [])
-        if not isinstance(parts, list):
-            raise SchemaError(f"[claims] {kind}", "expected a list of tables")
-        out[kind] = []
-        for k, part in enumerate(parts):
-            where = f"[claims] {kind}[{k + 1}]"
-            claim = validate_table(part, schema, where)
-            pair = {
-                "settling": ("about_s", "more_than_s"),
-                "metric": ("below", "above"),
-                ROBUSTNESS_CLAIMS: ("below", "above"),
-            }
-            if kind == ROBUSTNESS_CLAIMS:
-                _check_robustness(claim, where)
-            if kind in pair and (claim[pair[kind][0]] is None) == (claim[pair[kind][1]] is None):
-                raise SchemaError(where, f"give exactly one of {' and '.join(pair[kind])}")
-            out[kind].append(claim)
-    return out
+    lists = {k: v for k, v in table.items() if k not in _CLAIMS}
+    out = validate_table({k: v for k, v in table.items() if k in _CLAIMS}, _CLAIMS, "[claims]")
+    return {**out, **lists}
 
 
-def _check_robustness(claim: dict[str, Any], where: str) -> None:
-    if claim["samples"] > MAX_ROBUSTNESS_SAMPLES:
-        raise SchemaError(f"{where} samples", f"at most {MAX_ROBUSTNESS_SAMPLES} (a campaign "
-                          "that verify runs; larger ones belong to modelgen sweep)")  # fmt: skip
-    if claim["fraction"] > 1:
-        raise SchemaError(f"{where} fraction", "a fraction of the samples: at most 1")
-    if not (claim["vary"] or claim["vary_x0"] or claim["vary_disturbance"]):
-        raise SchemaError(where, "nothing varies: give vary, vary_x0 or vary_disturbance")
+def _claim_lists(claims: dict[str, Any], cases: tuple[CaseSpec, ...]) -> dict[str, Any]:
+    """``[claims]`` with its claim lists validated by the registered parser (as written
+    without one: only the verifier reads them)."""
+    if not _CLAIMS_PARSER:
+        return claims
+    lists = {k: v for k, v in claims.items() if k not in _CLAIMS}
+    rest = {k: v for k, v in claims.items() if k in _CLAIMS}
+    return {**rest, **_CLAIMS_PARSER[0](lists, {c.name for c in cases})}
 
 
 def _cases(raw_cases: Any) -> tuple[CaseSpec, ...]:
@@ -620,16 +569,6 @@ def _check_shapes(data: dict[str, Any], model, cases: tuple[CaseSpec, ...]) -> N
     names = {c.name for c in cases}
     if data.get("faults") is not None:
         _check_faults(data, model, names)
-    for k, part in enumerate(data["claims"][ROBUSTNESS_CLAIMS]):
-        if part["case"] not in names:
-            raise SchemaError(f"[claims] robustness[{k + 1}] case", f"no case {part['case']!r}")
-    for kind in CLAIM_TYPES:
-        for k, part in enumerate(data["claims"][kind]):
-            field_ = "cases" if "cases" in part else "better/than"
-            named = part.get("cases") or [part["better"], *part["than"]]
-            for c in named:
-                if c not in names:
-                    raise SchemaError(f"[claims] {kind}[{k + 1}] {field_}", f"no case {c!r}")
 
 
 def _check_faults(data: dict[str, Any], model, names: set[str]) -> None:
@@ -713,6 +652,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         model = get_model(model_name)
         values, notes = _parameters(data["scenario"]["params"], model)
         cases = _cases(raw["case"])
+        data["claims"] = _claim_lists(data["claims"], cases)
         _check_fuzzy(data, model, cases)
         _check_shapes(data, model, cases)
         signals = _signals(data, model)

@@ -11,7 +11,7 @@ import pytest
 
 from modelgen.controllers.scenario import load_scenario
 from modelgen.errors import ModelgenError
-from modelgen.verify.phases.claims import robustness_part
+from modelgen.verify.claims.robustness import robustness_part
 
 ROOT = Path(__file__).resolve().parents[2]
 CLAIM = ('robustness = [{ text = "converges from nearby starts", case = "rde_stable", '
