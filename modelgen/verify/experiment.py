@@ -51,7 +51,7 @@ from modelgen.errors import ModelgenError
 from modelgen.model.noise import NoiseStream
 
 __all__ = ["Rig", "ExperimentRun", "rig", "case_law", "simulate", "finish_run", "case_metrics",
-           "sta_report", "sta_table", "run_scenario", "plots", "allocate"]  # fmt: skip
+           "sta_report", "sta_table", "record_case", "rig_report", "plots", "allocate"]  # fmt: skip
 
 
 def case_law(scenario, spec, rig_: Rig):
@@ -309,8 +309,9 @@ def _summary(name: str, m: dict[str, Any], sta: dict[str, Any], law) -> str:
             f"{m['saturated_commands']}; STA chattering RMS {chat}")  # fmt: skip
 
 
-def _record_case(env, out: dict, name: str, spec, law, run: ExperimentRun, rig_: Rig, say):
-    """One case's metrics, STA report, notes and ``<case>/simulated`` check."""
+def record_case(env, out: dict, name: str, spec, law, run: ExperimentRun, rig_: Rig, say):
+    """One case's metrics, STA report, notes and ``<case>/simulated`` check (into the
+    scenario's JSON section ``out``)."""
     m = case_metrics(run, rig_, law)
     sta = sta_report(run, law)
     out["controllers"][name] = {"kind": spec.kind, **law.report(), "metrics": m}
@@ -324,54 +325,14 @@ def _record_case(env, out: dict, name: str, spec, law, run: ExperimentRun, rig_:
     return m, check
 
 
-def _rig_report(rig_: Rig) -> dict[str, Any]:
+def rig_report(rig_: Rig) -> dict[str, Any]:
+    """The rig's numbers for the report's ``experiment`` entry."""
     return {
         "dt": rig_.dt, "link_delay_s": rig_.delay.seconds(rig_.dt),
         "camera": rig_.camera.source, "depth": rig_.depth.source, "curve": rig_.curve.source,
         "dead_zone_us": list(rig_.curve.dead_zone), "b": dict(zip("xz", rig_.b, strict=True)),
         "seed": rig_.seed, "noise": "xoshiro256** (SplitMix64 seeding), polar-method normals",
     }  # fmt: skip
-
-
-def run_scenario(scenario, env, say) -> tuple[list, dict[str, ExperimentRun]]:
-    """Simulate every case on the compiled C loop (the reference loop where no compiler is
-    found), check it against the Python reference loop, fill the scenario's JSON section
-    (``controllers``, ``sta``, ``c_loop``, ``firmware``, ``claims``), return the checks and the
-    runs (for the plots)."""
-    from modelgen.verify import experiment_compiled as ec
-    from modelgen.verify.runner import claim_verdict
-
-    out = env.report["scenarios"][scenario.name]
-    rig_ = rig(scenario)
-    out["experiment"] = _rig_report(rig_)
-    checks, runs, metrics, laws = [], {}, {}, {}
-    out["controllers"], out["sta"], out["warnings"], out["c_loop"] = {}, {}, [], {}
-    loops = ec.ExperimentBuilds(scenario, rig_, Path(env.workdir) / "experiment", env.compilers)
-    out["loop"] = loops.describe()
-    for spec in scenario.cases:
-        say(f"{scenario.name}: sampled-data run of {spec.name} ({loops.describe()})")
-        law = laws[spec.name] = case_law(scenario, spec, rig_)
-        x0 = np.array(spec.x0) if spec.x0 is not None else scenario.x0
-        ref = simulate(scenario, rig_, law, x0)
-        run = loops.run(spec, law, x0) if loops.available else ref
-        runs[spec.name] = run
-        metrics[spec.name], check = _record_case(env, out, spec.name, spec, law, run, rig_, say)
-        checks.append(check)
-        checks += ec.compare_check(env, out, spec.name, run, ref, loops)
-    checks += ec.firmware_checks(scenario, env, rig_, runs, laws, out, loops)
-    out["sta_table"] = sta_table(laws[scenario.cases[0].name], rig_)
-    out["notes"] += [
-        f"discrete STA, {out['sta_table']['channel']}, dt = {r['dt']:.4g} s, b = "
-        f"{r['b_factor']:g} x rule ({r['substeps']} sub-steps): t_converged "
-        f"{r['t_converged'] if r['t_converged'] is None else round(r['t_converged'], 3)} s, "
-        f"chattering RMS {r['chattering_rms']:.3g} m/s"
-        for r in out["sta_table"]["rows"]
-    ]
-    out["claim"] = claim_verdict(scenario.section("claims"), metrics, {})
-    out["claims"] = out["claim"]
-    checks.append(env.check("claim", "thesis claim verdict recorded",
-                            out["claim"]["established"], out["claim"]["verdict"]))  # fmt: skip
-    return checks, runs
 
 
 def sta_table(law, rig_: Rig) -> dict[str, Any]:

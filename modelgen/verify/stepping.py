@@ -152,7 +152,7 @@ def check_steps(
     ``workdir`` is the one :func:`modelgen.verify.equivalence.check_module` compiled the
     module's functions in (its libraries are reused)."""
     from modelgen.codegen.compile import compile_shared
-    from modelgen.verify.runner import Check
+    from modelgen.verify.checks import Check
 
     method = tableau(integrator)
     points = step_points(ctrl)

@@ -11,6 +11,7 @@ import pytest
 from modelgen.controllers.scenario import load_scenario
 from modelgen.model.instruments import LinkDelay
 from modelgen.verify import experiment as ex
+from modelgen.verify.phases.experiment import run_scenario
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +96,7 @@ def test_scenario_json_contract(short, tmp_path):
 
     report = {"scenarios": {short.name: {"cases": {}, "notes": []}}}
     env = ScenarioEnv(short.name, tmp_path, tmp_path, [], False, report, lambda _m: None, None)
-    checks, runs = ex.run_scenario(short, env, lambda _m: None)
+    checks, runs = run_scenario(short, env, lambda _m: None)
     out = report["scenarios"][short.name]
     assert set(out["controllers"]) == {c.name for c in short.cases}
     m = out["controllers"]["pd_2d"]["metrics"]

@@ -11,6 +11,7 @@ import pytest
 from modelgen.controllers.scenario import load_scenario
 from modelgen.verify import experiment as ex
 from modelgen.verify import experiment_compiled as ec
+from modelgen.verify.phases.experiment import run_scenario
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -71,7 +72,7 @@ def test_verify_runs_the_c_loop_and_checks_it_and_the_shipped_firmware(short, tm
         (gen / rel).parent.mkdir(parents=True, exist_ok=True)
         (gen / rel).write_text(text)
     env, report = _env(short, tmp_path, ["gcc"], gen)
-    checks, runs = ex.run_scenario(short, env, lambda _m: None)
+    checks, runs = run_scenario(short, env, lambda _m: None)
     out = report["scenarios"][short.name]
     assert "compiled C loop" in out["loop"]
     ids = {c.id.split("/", 1)[1]: c for c in checks}
@@ -104,7 +105,7 @@ def test_without_a_compiler_the_reference_loop_runs_and_the_comparison_is_not_ch
     short, tmp_path
 ):
     env, report = _env(short, tmp_path, [])
-    checks, _ = ex.run_scenario(short, env, lambda _m: None)
+    checks, _ = run_scenario(short, env, lambda _m: None)
     out = report["scenarios"][short.name]
     assert "Python reference loop" in out["loop"]
     assert not any(c.id.endswith("/c_loop") for c in checks)

@@ -12,7 +12,7 @@ import pytest
 
 from modelgen.errors import ModelgenError
 from modelgen.verify.sweep import campaign as cp
-from modelgen.verify.sweep.experiment import noise_seed, run_experiment_chunk
+from modelgen.verify.sweep.experiment import noise_seed
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
@@ -34,7 +34,7 @@ def _spec(path: str, samples: int = 6, **kw) -> cp.SweepSpec:
 
 
 def test_a_chunk_has_the_campaign_columns_and_the_experiments_metrics(short):
-    rows = run_experiment_chunk(_spec(short), 0, 3)
+    rows = cp.run_chunk(_spec(short), 0, 3)
     assert [r["sample"] for r in rows] == [0, 1, 2]
     for r in rows:
         assert r["riccati"] == "ok" and r["skipped"] == "" and r["t_end"] == pytest.approx(4.0)
@@ -45,8 +45,8 @@ def test_a_chunk_has_the_campaign_columns_and_the_experiments_metrics(short):
 
 
 def test_rows_do_not_depend_on_the_chunks(short):
-    whole = run_experiment_chunk(_spec(short), 0, 6)
-    parts = run_experiment_chunk(_spec(short), 0, 4) + run_experiment_chunk(_spec(short), 4, 6)
+    whole = cp.run_chunk(_spec(short), 0, 6)
+    parts = cp.run_chunk(_spec(short), 0, 4) + cp.run_chunk(_spec(short), 4, 6)
     assert whole == parts
 
 
@@ -57,7 +57,7 @@ def test_a_campaign_sample_is_the_single_run_with_its_draws_and_noise_seed(short
 
     spec = _spec(short)
     campaign = cp.resolve(spec)
-    (row,) = run_experiment_chunk(spec, 2, 3)
+    (row,) = cp.run_chunk(spec, 2, 3)
     cols, x0, params, _ = cp._sample(campaign, cp._nominal_bad(campaign), 2)
     sc = load_scenario(short)
     rig = ex.rig(sc)

@@ -376,8 +376,11 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     from modelgen.verify.sweep.batch import sampled_rows
     from modelgen.verify.sweep.experiment import is_experiment, run_experiment_chunk
 
-    if is_experiment(resolve(spec).scenario):
-        return run_experiment_chunk(spec, start, stop)
+    campaign = resolve(spec)
+    if is_experiment(campaign.scenario):
+        bad = _nominal_bad(campaign)
+        drawn = [(i, *_sample(campaign, bad, i)) for i in range(start, stop)]
+        return run_experiment_chunk(campaign, drawn)
     setup, case, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
     if sampled is not None:
         for k, res in zip(runnable, sampled_rows(setup, case, sampled), strict=True):

@@ -4,7 +4,7 @@ A scenario with an ``[experiment]`` (thesis-6.6) is swept as its sampled-data lo
 (:mod:`modelgen.codegen.loop.experiment`: instruments, link delay, the firmware step, the
 thruster chain), never as the generic continuous loop. Sample i of a campaign draws its
 varied plant parameters and initial state as every campaign's samples do
-(:func:`modelgen.verify.sweep.campaign._sample`, ``SeedSequence(seed, spawn_key=(i,))``) and
+(``modelgen.verify.sweep.campaign``, ``SeedSequence(seed, spawn_key=(i,))``, handed in drawn) and
 its instrument noise from :func:`noise_seed` (``SeedSequence(seed, spawn_key=(i, 1))``): both
 depend on the campaign seed and the sample index alone, not on chunks or workers.
 
@@ -117,16 +117,13 @@ def _metrics(run, rig_, law) -> dict[str, float]:
     return out
 
 
-def _runnable(campaign, start: int, stop: int, loop, ctrl):
+def _runnable(campaign, drawn, loop, ctrl):
     """The chunk's rows before simulation, and (row, loop vector, x0, noise seed) of each
     sample that runs."""
     from modelgen.verify.experiment_compiled import loop_vector
-    from modelgen.verify.sweep.campaign import _nominal_bad, _sample
 
-    bad = _nominal_bad(campaign)
     rows, todo = [], []
-    for i in range(start, stop):
-        cols, x0, params, reason = _sample(campaign, bad, i)
+    for i, cols, x0, params, reason in drawn:
         rows.append({"sample": i, **cols, "skipped": reason or "", "riccati": ""})
         if reason is None:
             plant = [params[n] for n in campaign.param_order]
@@ -136,19 +133,18 @@ def _runnable(campaign, start: int, stop: int, loop, ctrl):
     return rows, todo
 
 
-def run_experiment_chunk(spec, start: int, stop: int) -> list[dict[str, Any]]:
-    """Samples start..stop-1 of an ``[experiment]`` campaign (a
-    :class:`~modelgen.verify.sweep.campaign.SweepSpec`) on the compiled C experiment, in
-    batches of :data:`BATCH` runs: a row each (module docstring)."""
+def run_experiment_chunk(campaign, drawn) -> list[dict[str, Any]]:
+    """The samples ``drawn`` of an ``[experiment]`` campaign (a resolved
+    :class:`~modelgen.verify.sweep.campaign.Campaign`; ``(index, columns, x0, parameters, skip
+    reason)`` each, as :func:`~modelgen.verify.sweep.campaign.run_chunk` draws them) on the
+    compiled C experiment, in batches of :data:`BATCH` runs: a row each (module docstring)."""
     from modelgen.codegen.loop.experiment_runtime import ROWS, ExperimentRows
     from modelgen.verify.experiment_compiled import run_of
-    from modelgen.verify.sweep.campaign import resolve
 
-    campaign = resolve(spec)
     if not is_experiment(campaign.scenario):
         raise ModelgenError(f"{campaign.scenario.path.name}: no [experiment] section")
     rig_, law, ctrl, loop, lib, er = _context(campaign)
-    rows, todo = _runnable(campaign, start, stop, loop, ctrl)
+    rows, todo = _runnable(campaign, drawn, loop, ctrl)
     fw = law.firmware_values()
     for a in range(0, len(todo), BATCH):
         part = todo[a : a + BATCH]
