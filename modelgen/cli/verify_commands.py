@@ -52,8 +52,8 @@ def _write_json(data, path: str) -> None:
 @click.option("--equivalence-only", is_flag=True, help="skip the scenarios")
 @click.option("--scenarios-only", is_flag=True, help="skip the generated/ equivalence")
 @click.option("--plugin", "plugins", multiple=True, metavar="FILE.py",
-              help="a Python file registering controller case kinds (trusted code, see "
-                   "docs/controllers.md); repeatable")
+              help="a Python file registering controller case kinds or claim types (trusted "
+                   "code, see docs/controllers.md); repeatable")
 @click.option("--robustness/--no-robustness", default=True,
               help="run the scenarios' robustness claims (small modelgen sweep campaigns on the "
                    "generated loop; the default: --robustness is kept for scripts) or list "
