@@ -56,10 +56,12 @@ def compile_shared(
     precision: str = "double",
     extra_flags: Sequence[str] = ("-O2",),
     cwd: str | Path | None = None,
+    libraries: Sequence[str] = (),
 ) -> Path:
     """Compile ``sources`` into the shared library ``output`` with the strict flags (paths
     relative to ``cwd`` when given: the FMU build compiles with relative paths, so that no
-    temporary folder name lands in the binary).
+    temporary folder name lands in the binary); ``libraries``: linker arguments after the
+    sources (``-lsimavr``).
 
     Raises ModelgenError with the compiler's diagnostics on any warning or error.
     """
@@ -68,7 +70,7 @@ def compile_shared(
         raise ModelgenError(f"C compiler {compiler!r} not found")
     flags = [*STRICT_FLAGS, *(FLOAT_FLAGS if precision == "float" else ()), *extra_flags]
     cmd = [exe, *flags, "-fPIC", "-shared", *(f"-I{d}" for d in include_dirs)]
-    cmd += [str(s) for s in sources] + ["-o", str(output), "-lm"]
+    cmd += [str(s) for s in sources] + ["-o", str(output), *libraries, "-lm"]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=cwd)
     if proc.returncode != 0:
         raise ModelgenError(

@@ -146,6 +146,10 @@ _SECTIONS: dict[str, dict[str, Field]] = {
         # its example main.c, and their description (modelgen.codegen.firmware)
         "firmware_case": Text(default="", max_len=100),
         "firmware_about": Text(default="", max_len=200),
+        # processor-in-the-loop (docs/pil.md): the serial link's baud rate, and the samples
+        # without a valid frame after which the firmware's watchdog sets the thrusters neutral
+        "baud": Integer(default=115200, minimum=300),
+        "watchdog_samples": Integer(default=5, minimum=1),
     },
 }
 _CLAIMS: dict[str, Field] = {"states": Names()}

@@ -50,7 +50,7 @@ ROWS = (
     ("sig", "n_sig"),
 )
 #: The driver's status codes.
-STATUS = {0: "ok", 4: "non_finite", 7: "singular_parameters", 8: "bad_options"}
+STATUS = {0: "ok", 4: "non_finite", 7: "singular_parameters", 8: "bad_options", 9: "stopped"}
 _DBL = ctypes.POINTER(ctypes.c_double)
 
 
