@@ -5,6 +5,7 @@ from modelgen.cli import (  # noqa: F401
     build_commands,
     fuzz_commands,
     model_commands,
+    rig_commands,
     simulate_commands,
     sweep_commands,
     verify_commands,

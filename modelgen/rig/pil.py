@@ -47,8 +47,8 @@ WALL_S_PER_SIM_S = 2.0
 SIMAVR_BITS = 11
 FIRMWARE_TEMPLATE = "pil/firmware.c.jinja"
 HARNESS_TEMPLATE = "pil/harness.c.jinja"
-#: The per-sample log's columns (the harness's LOG_WIDTH = 5 + actuators).
-LOG_COLUMNS = ("begin", "end", "seq", "status", "rise")
+#: The per-sample log's columns (the harness's LOG_WIDTH = 6 + actuators).
+LOG_COLUMNS = ("begin", "end", "seq", "status", "rise", "missed")
 #: pil_counts_t's fields, in order.
 COUNTS = ("received", "crc_errors", "length_errors", "stale", "applied", "dropped")
 
@@ -447,6 +447,8 @@ def run_pil(
         raise ModelgenError(f"{case.name}: the plant run ended with status {status}")
     host = lib.simulate(rig_, p, fw, x0, case.rig.seed, faults=windows)
     report = _report(case, n, wall_s, stats, log, rows, host.rows["x"], faults)
+    m = min(len(rows["act"]), len(host.rows["act"]))
+    report["pulse_mismatches"] = int(np.any(rows["act"][:m] != host.rows["act"][:m], axis=1).sum())
     report["cpu_s"] = float(cpu_s)
     return PilResult(report, rows, log, host.rows)
 

@@ -1,0 +1,160 @@
+"""modelgen pil: thesis-6.6 pd_2d as firmware on the simulated ATmega2560, 10 s with and
+without faults (the JSON contract of issue 29, the frame rules, the watchdog)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+
+import pytest
+from click.testing import CliRunner
+
+from modelgen.cli.app import main
+
+pytestmark = pytest.mark.skipif(
+    not all(shutil.which(t) for t in ("avr-gcc", "avr-nm", "pkg-config", "simavr")),
+    reason="needs gcc-avr, simavr, libsimavr-dev (.ci/run installs them)",
+)
+
+KEYS = {
+    "scenario",
+    "case",
+    "arch",
+    "samples",
+    "simulated_s",
+    "wall_s",
+    "period_cycles",
+    "cycles",
+    "cpu_load",
+    "deadline_misses",
+    "frames",
+    "telemetry_frames",
+    "watchdog_trips",
+    "deviation",
+    "log_sha256",
+    "faults",
+}
+FRAME_KEYS = {"sent", "received", "crc_errors", "dropped", "stale", "applied", "applied_corrupt"}
+FAULTS = "drop=0.05,corrupt=0.01,stuck=depth@6,late=0.1@8,brownout=4"
+WATCHDOG = 5  # thesis-6.6's [experiment] watchdog_samples
+STOP = 1500  # the neutral pulse
+
+
+def _pil(tmp_path, name, *args):
+    out = tmp_path / f"{name}.json"
+    report = tmp_path / name
+    result = CliRunner().invoke(
+        main,
+        [
+            "pil",
+            "thesis-6.6",
+            "--case",
+            "pd_2d",
+            "--seconds",
+            "10",
+            "--json",
+            str(out),
+            "--report",
+            str(report),
+            *args,
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    with open(report / "samples.csv") as f:
+        rows = list(csv.DictReader(f))
+    return json.loads(out.read_text()), rows, result.output
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("pil")
+    return {
+        name: _pil(tmp, name, *args)
+        for name, args in (("clean", ()), ("again", ()), ("faults", ("--faults", FAULTS)))
+    }
+
+
+def test_the_report_has_the_contract_keys_and_is_strict_json(runs):
+    report, _, output = runs["clean"]
+    assert KEYS <= set(report)
+    assert FRAME_KEYS <= set(report["frames"]) and FRAME_KEYS <= set(report["telemetry_frames"])
+    assert report["samples"] == 501 and report["period_cycles"] == 320_000
+    assert "Loaded" not in output  # simavr's own messages stay out of the output
+
+
+def test_the_onboard_run_fits_its_period_and_matches_the_host_run(runs):
+    report, _, _ = runs["clean"]
+    assert report["deadline_misses"] == 0 and 0 < report["cpu_load"] < 1
+    assert report["cycles"]["max"] <= report["deadline_cycles"]
+    f = report["frames"]
+    assert f["applied"] == f["sent"] == 501 and f["crc_errors"] == f["applied_corrupt"] == 0
+    # the same integer pulses as the host's float run give the same plant (docs/pil.md)
+    assert report["pulse_mismatches"] == 0
+    assert set(report["deviation"].values()) == {0.0}
+
+
+def test_two_runs_give_the_same_log(runs):
+    assert runs["clean"][0]["log_sha256"] == runs["again"][0]["log_sha256"]
+
+
+def test_under_faults_no_corrupt_frame_is_applied_and_the_watchdog_holds(runs):
+    report, rows, _ = runs["faults"]
+    assert report["faults"]["spec"] == FAULTS and report["brownouts"] == 1
+    for key in ("frames", "telemetry_frames"):
+        f = report[key]
+        assert f["applied_corrupt"] == 0, key
+        assert f["crc_errors"] > 0 and f["applied"] < f["sent"], key
+    assert report["watchdog_trips"] > 0
+    # a sample N or more samples after the last valid frame has every thruster neutral
+    tripped = [r for r in rows if float(r["missed"]) >= WATCHDOG]
+    assert tripped
+    for r in tripped:
+        assert {float(r[f"pulse_{j}"]) for j in range(3)} <= {STOP, -1.0}, r["k"]
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--faults", "drop=2"], "at most 1"),
+        (["--arch", "split"], "not built"),
+    ],
+)
+def test_bad_input_is_one_line(args, words):
+    result = CliRunner().invoke(main, ["pil", "thesis-6.6", "--case", "pd_2d", *args])
+    assert result.exit_code != 0 and words in result.output
+    assert len(result.output.strip().splitlines()) == 1
+
+
+def test_a_case_without_a_sample_period_is_one_line():
+    result = CliRunner().invoke(main, ["pil", "thesis-3.5", "--case", "rde_stable"])
+    assert result.exit_code != 0 and "no sample period" in result.output
+
+
+def _elf(tmp_path, mcu, body):
+    import subprocess
+
+    src = tmp_path / f"{mcu}.c"
+    src.write_text(
+        "#include <avr/interrupt.h>\n#include <avr/sleep.h>\n"
+        f"volatile unsigned char pil_record[64];\nint main(void) {{ {body} }}\n"
+    )
+    elf = tmp_path / f"{mcu}.elf"
+    subprocess.run(["avr-gcc", "-Os", f"-mmcu={mcu}", str(src), "-o", str(elf)], check=True)
+    return elf
+
+
+def test_an_elf_for_another_mcu_is_one_line(tmp_path):
+    elf = _elf(tmp_path, "atmega328p", "return 0;")
+    result = CliRunner().invoke(main, ["pil", "thesis-6.6", "--case", "pd_2d", "--elf", str(elf)])
+    assert result.exit_code != 0 and "another machine" in result.output
+
+
+def test_a_firmware_that_stops_is_reported_with_its_cycle_and_pc(tmp_path):
+    # sleeping with interrupts off: the core never wakes (simavr ends the run)
+    elf = _elf(tmp_path, "atmega2560", "cli(); sleep_enable(); sleep_cpu(); return 0;")
+    result = CliRunner().invoke(
+        main, ["pil", "thesis-6.6", "--case", "pd_2d", "--seconds", "1", "--elf", str(elf)]
+    )
+    assert result.exit_code != 0
+    assert "stopped (crashed) at cycle" in result.output and "PC 0x" in result.output
