@@ -108,6 +108,23 @@ from modelgen.errors import ModelgenError
     help="a float build fails (writing nothing) when an output entry loses more than BITS of "
     "float's 24 significand bits over the sampled box (the manifest's accuracy section)",
 )
+@click.option(
+    "--firmware",
+    "firmware_scenario",
+    metavar="SCENARIO",
+    default=None,
+    help="with --target atmega2560 and --case: write that case's complete firmware (C and ELF, "
+    "docs/pil.md) into --out (default: build/firmware/<name>/) instead",
+)
+@click.option("--case", "firmware_case", default=None, help="the --firmware scenario's case")
+@click.option(
+    "--arch",
+    "firmware_arch",
+    type=click.Choice(["onboard", "split"]),
+    default="onboard",
+    show_default=True,
+    help="the --firmware architecture (docs/pil.md; split is not built)",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
 @click.option(
@@ -132,6 +149,9 @@ def build(
     allow_unphysical,
     combine_coefficients,
     precision_tolerance,
+    firmware_scenario,
+    firmware_case,
+    firmware_arch,
     check,
     no_cache,
     jobs,
@@ -157,6 +177,9 @@ def build(
 
     for plugin in plugins:
         load_plugin(plugin)
+    if firmware_scenario is not None:
+        _build_firmware(firmware_scenario, firmware_case, firmware_arch, target, out_dir)
+        return
 
     require_spec_files(models)
     if bake_params is not None and not models:
@@ -278,3 +301,20 @@ def _build_fmus(out_dir, models, controllers, templates, integrator, check: bool
     click.echo(f"{options.out_dir}: {len(fmus)} FMU(s), {len(result.written)} file(s) written, "
                f"{len(result.unchanged)} unchanged, {len(result.removed)} removed "
                f"({elapsed:.1f} s)", err=True)  # fmt: skip
+
+
+def _build_firmware(scenario: str, case: str | None, arch: str, target: str, out_dir) -> None:
+    """``build --firmware``: the case's PIL firmware (modelgen.rig.pil) into ``out_dir``."""
+    from modelgen.cli.rig_commands import write_firmware
+
+    if target != "atmega2560":
+        raise click.UsageError("--firmware builds for --target atmega2560")
+    if case is None:
+        raise click.UsageError("--firmware needs --case")
+    if arch == "split":
+        raise ModelgenError("--arch split is not built yet (docs/pil.md)")
+    from modelgen.rig.pil import pil_case
+
+    name = pil_case(scenario, case, arch).name
+    elf = write_firmware(scenario, case, arch, out_dir or Path("build") / "firmware" / name)
+    click.echo(f"wrote {elf.parent}/ ({elf.name} and its sources)")

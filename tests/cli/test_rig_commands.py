@@ -158,3 +158,18 @@ def test_a_firmware_that_stops_is_reported_with_its_cycle_and_pc(tmp_path):
     )
     assert result.exit_code != 0
     assert "stopped (crashed) at cycle" in result.output and "PC 0x" in result.output
+
+
+def test_build_firmware_writes_the_sources_and_an_atmega2560_elf(tmp_path):
+    from modelgen.rig.pil import check_elf, pil_case, render_firmware
+
+    out = tmp_path / "fw"
+    args = ["build", "--target", "atmega2560", "--firmware", "thesis-6.6", "--case", "pd_2d"]
+    result = CliRunner().invoke(main, [*args, "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    case = pil_case("thesis-6.6", "pd_2d")
+    for name, text in render_firmware(case).items():
+        assert (out / name).read_text() == text, name
+    check_elf(out / f"{case.name}.elf")
+    wrong = CliRunner().invoke(main, ["build", "--firmware", "thesis-6.6", "--case", "pd_2d"])
+    assert wrong.exit_code != 0 and "--target atmega2560" in wrong.output
