@@ -123,9 +123,9 @@ def _schedule(scenario, law, rig_, baud: int) -> Schedule:
     # simavr 1.6 moves a byte in 11 bit times (it counts a parity bit for 8N1): the line runs
     # at the simulator's pace, 10 % slower than the hardware's (docs/pil.md)
     byte_s = SIMAVR_BITS * 8.0 * (ubrr + 1) / F_CPU
-    # the frame's bytes, and one more: the simulated USART raises RXC a byte time after a
-    # byte enters it
-    lead = (rx + 6 + 1) * byte_s + MARGIN_S
+    # the frame's bytes stuffed at worst (every byte after the start escaped), and one more:
+    # the simulated USART raises RXC a byte time after a byte enters it
+    lead = (1 + 2 * (rx + 5) + 1) * byte_s + MARGIN_S
     pulse_max = float(np.max(rig_.curve.pulse_us)) * 1e-6
     latch = rig_.dt - lead - pulse_max - MARGIN_S
     if latch <= 0.0:
