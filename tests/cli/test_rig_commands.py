@@ -71,7 +71,12 @@ def runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("pil")
     return {
         name: _pil(tmp, name, *args)
-        for name, args in (("clean", ()), ("again", ()), ("faults", ("--faults", FAULTS)))
+        for name, args in (
+            ("clean", ()),
+            ("again", ()),
+            ("faults", ("--faults", FAULTS)),
+            ("drop", ("--faults", "drop=0.05")),
+        )
     }
 
 
@@ -173,3 +178,15 @@ def test_build_firmware_writes_the_sources_and_an_atmega2560_elf(tmp_path):
     check_elf(out / f"{case.name}.elf")
     wrong = CliRunner().invoke(main, ["build", "--firmware", "thesis-6.6", "--case", "pd_2d"])
     assert wrong.exit_code != 0 and "--target atmega2560" in wrong.output
+
+
+def test_byte_loss_costs_frames_and_neutral_samples_as_docs_pil_derives(runs):
+    # docs/pil.md, section 5: a 30-byte frame survives with q = (1 - p)^30; the watchdog holds
+    # the thrusters neutral with probability (1 - q)^N
+    report, rows, _ = runs["drop"]
+    q = (1 - 0.05) ** 30
+    f = report["frames"]
+    assert f["applied_corrupt"] == 0
+    assert abs(f["applied"] / f["sent"] - q) < 0.05
+    neutral = sum(float(r["missed"]) >= WATCHDOG for r in rows) / len(rows)
+    assert abs(neutral - (1 - q) ** WATCHDOG) < 0.1
