@@ -98,7 +98,7 @@ class CFunction:
         fn = self.function
         if len(args) + len(kwargs) != len(fn.inputs):
             raise ModelgenError(f"{fn.name} takes {len(fn.inputs)} inputs")
-        values = list(args) + [kwargs[a.name] for a in fn.inputs[len(args):]]
+        values = list(args) + [kwargs[a.name] for a in fn.inputs[len(args) :]]
         ins = []
         for a, v in zip(fn.inputs, values, strict=True):
             arr = np.ascontiguousarray(np.asarray(v, dtype=self.dtype).reshape(-1))
