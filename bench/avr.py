@@ -4,6 +4,10 @@
                         [--functions NAME ...] [--no-firmware] [--quick]
 
 ``--quick`` counts a few rows (:data:`QUICK_ROWS` and the firmware step), a smoke run for CI.
+``--fastmath-only`` counts only the certified fast-math functions of
+``generated/modelgen_fastmath.c`` against avr-libc's (:func:`fastmath_cycles`; with
+``--quick`` at one argument each), ``--record-fastmath`` writes their counts into the committed
+table, which the generated header quotes.
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
@@ -490,6 +494,175 @@ def op_costs(work: Path, harness: Path) -> dict[str, int]:
     return {k: v - raw["copy"] for k, v in raw.items() if k != "copy"}
 
 
+FASTMATH_FIRMWARE = r"""
+#include <math.h>
+#include <stdint.h>
+#include <avr/io.h>
+#include <avr/interrupt.h>
+#include <avr/sleep.h>
+#include "modelgen_fastmath.h"
+
+volatile float a = {a}f, r;
+volatile uint8_t st;
+
+int main(void)
+{{
+    float x = a, z;
+    uint8_t status = 0;
+    GPIOR0 = 1;
+    __asm__ __volatile__("" : "+r"(x));
+    z = {expr};
+    __asm__ __volatile__("" : "+r"(z));
+    GPIOR0 = 2;
+    r = z;
+    st = status;
+    {{
+        const unsigned char *b = (const unsigned char *)&z;
+        unsigned i;
+        for (i = 0; i < sizeof z; ++i) GPIOR1 = b[i];
+        GPIOR1 = status;
+    }}
+    cli();
+    sleep_enable();
+    sleep_cpu();
+    return 0;
+}}
+"""
+
+#: Each generated fast-math function (generated/modelgen_fastmath.c) against avr-libc's at the
+#: same arguments (the reciprocal against a division 1.0f / x), and the issue's target:
+#: tanh <= 1,150 and exp <= 1,000 cycles, sqrt and the reciprocal no slower than avr-libc.
+FASTMATH = {
+    "tanh": ("tanhf(x)", (0.7391, 2.5, -0.05, 6.0), 1150),
+    "exp": ("expf(x)", (0.7391, -3.2, 10.5, 50.0), 1000),
+    "sin": ("sinf(x)", (0.7391, 2.5, -3.0), None),
+    "cos": ("cosf(x)", (0.7391, 2.5, -3.0), None),
+    "sqrt": ("sqrtf(x)", (0.7391, 2.5, 1234.5), "libm"),
+    "recip": ("1.0f / x", (0.7391, -2.5, 1234.5), "libm"),
+}
+
+
+def _probe_cycles(work: Path, harness: Path, name: str, source: str, extra=()) -> int:
+    """The cycles between the probe's markers."""
+    return _probe(work, harness, name, source, extra)[0]
+
+
+def _probe(work: Path, harness: Path, name: str, source: str, extra=()) -> tuple[int, str]:
+    """The cycles between the probe's markers and the bytes it sent (hex)."""
+    src = work / f"{name}.c"
+    src.write_text(source)
+    elf = work / f"{name}.elf"
+    proc = _run(["avr-gcc", *AVR_FLAGS, f"-I{work}", str(src), *map(str, extra), "-o", str(elf),
+                 "-lm"])  # fmt: skip
+    if proc.returncode != 0:
+        raise SystemExit(f"bench/avr.py: avr-gcc failed on {name}:\n{proc.stderr}")
+    run = _run([str(harness), str(elf)])
+    if run.returncode != 0:
+        raise SystemExit(f"bench/avr.py: {name}: simulation failed ({run.returncode})")
+    lines = dict(line.split(" ", 1) for line in run.stdout.strip().splitlines())
+    return int(lines["cycles"]), lines["bytes"].strip()
+
+
+def _host_fastmath(folder: Path):
+    """The same generated functions compiled for the host (a ctypes library)."""
+    import ctypes
+
+    from modelgen.codegen.compile import compile_shared
+
+    so = compile_shared([folder / "modelgen_fastmath.c"], folder / "libfm_host.so",
+                        precision="float", extra_flags=("-O2", "-ffp-contract=off"))  # fmt: skip
+    return ctypes.CDLL(str(so))
+
+
+def _host_bytes(lib, name: str, x: float) -> str:
+    import ctypes
+
+    fn = getattr(lib, f"modelgen_fm_{name}f")
+    fn.restype, fn.argtypes = ctypes.c_float, [ctypes.c_float, ctypes.POINTER(ctypes.c_uint8)]
+    st = ctypes.c_uint8(0)
+    y = fn(x, ctypes.byref(st))
+    return (np.float32(y).tobytes() + bytes([st.value])).hex()
+
+
+def fastmath_cycles(work: Path, harness: Path, names=None, quick: bool = False) -> dict[str, dict]:
+    """Per fast-math function: its cycles and avr-libc's at each argument of :data:`FASTMATH`
+    (the markers' cost subtracted), the largest of each, the target met or not, and whether
+    the simulated ATmega2560 returned the very bits (and status) of the host build. ``quick``:
+    the first argument of each only."""
+    from modelgen.codegen.fastmath.render import render_fastmath
+
+    fm = work / "fastmath"
+    fm.mkdir(exist_ok=True)
+    for rel, text in render_fastmath().items():
+        (fm / rel).write_text(text)
+    obj = fm / "modelgen_fastmath.o"
+    proc = _run(["avr-gcc", *AVR_FLAGS, "-c", str(fm / "modelgen_fastmath.c"), "-o", str(obj)])
+    if proc.returncode != 0:
+        raise SystemExit(f"bench/avr.py: avr-gcc failed on modelgen_fastmath.c:\n{proc.stderr}")
+    copy = _probe_cycles(fm, harness, "fm_copy", FASTMATH_FIRMWARE.format(a="0.7391", expr="x"))
+    host = _host_fastmath(fm)
+    out = {}
+    for name, (libm, args, target) in FASTMATH.items():
+        if names and name not in names:
+            continue
+        fast, lib, same = [], [], True
+        args = args[:1] if quick else args
+        for i, x in enumerate(args):
+            lit = repr(float(np.float32(x)))
+            call = f"modelgen_fm_{name}f(x, &status)"
+            cycles, sent = _probe(
+                fm, harness, f"fm_{name}_{i}", FASTMATH_FIRMWARE.format(a=lit, expr=call), [obj]
+            )
+            fast.append(cycles - copy)
+            same = same and sent == _host_bytes(host, name, float(np.float32(x)))
+            lib.append(
+                _probe_cycles(
+                    fm, harness, f"lm_{name}_{i}", FASTMATH_FIRMWARE.format(a=lit, expr=libm)
+                )
+                - copy
+            )
+        limit = max(lib) if target == "libm" else target
+        out[name] = {"args": list(args), "cycles": fast, "avr_libc": lib, "max": max(fast),
+                     "avr_libc_max": max(lib), "target": limit, "avr_equals_host": same,
+                     "met": None if limit is None else max(fast) <= limit}  # fmt: skip
+    return out
+
+
+def record_fastmath(rows: dict[str, dict]) -> None:
+    """Each function's largest cycle count (and its argument) into ``table.json``'s
+    ``avr_cycles``, with the compiler's version and flags."""
+    from modelgen.codegen.fastmath import TABLE_PATH
+    from modelgen.codegen.fastmath.derive import dump_table
+
+    table = json.loads(TABLE_PATH.read_text())
+    version = _run(["avr-gcc", "-dumpversion"]).stdout.strip()
+    table["avr_cycles"] = {
+        name: {"cycles": r["max"], "x": r["args"][r["cycles"].index(r["max"])],
+               "avr_libc": r["avr_libc_max"],
+               "compiler": f"avr-gcc {version} -Os"}
+        for name, r in rows.items()
+    }  # fmt: skip
+    TABLE_PATH.write_text(dump_table(table))
+
+
+def print_fastmath(rows: dict[str, dict]) -> None:
+    """The fast-math functions against avr-libc, side by side."""
+    print(f"{'fast-math':10s} {'cycles':>7s} {'avr-libc':>8s} {'ratio':>6s} {'target':>7s}  "
+          "per argument (fast/avr-libc)")  # fmt: skip
+    for name, r in rows.items():
+        per = ", ".join(
+            f"{x:g}: {c}/{lc}"
+            for x, c, lc in zip(r["args"], r["cycles"], r["avr_libc"], strict=True)
+        )
+        verdict = "" if r["met"] is None else ("met" if r["met"] else "NOT MET")
+        verdict += "" if r["avr_equals_host"] else " (AVR result differs from the host's)"
+        target = "-" if r["target"] is None else str(r["target"])
+        print(
+            f"{name:10s} {r['max']:7d} {r['avr_libc_max']:8d} "
+            f"{r['max'] / r['avr_libc_max']:6.2f} {target:>7s}  {per}  {verdict}"
+        )
+
+
 _CALLS = {sp_name: probe for sp_name, probe in (("sqrt", "sqrtf"), ("exp", "expf"),
           ("tanh", "tanhf"), ("sin", "sinf"), ("cos", "cosf"), ("Abs", "fabsf"),
           ("Min", "fminf"), ("Max", "fmaxf"))}  # fmt: skip
@@ -585,6 +758,13 @@ def main() -> int:
     ap.add_argument("--controllers", nargs="*", default=None, help="default: every shipped one")
     ap.add_argument("--functions", nargs="*", default=None, help="model functions (default all)")
     ap.add_argument("--no-firmware", action="store_true", help="skip section 6.6's firmware step")
+    ap.add_argument("--no-fastmath", action="store_true",
+                    help="skip the fast-math functions against avr-libc")  # fmt: skip
+    ap.add_argument("--fastmath-only", action="store_true",
+                    help="only the fast-math functions against avr-libc")  # fmt: skip
+    ap.add_argument("--record-fastmath", action="store_true",
+                    help="write the fast-math cycles into the committed table (the generated "
+                    "header quotes them; run `modelgen build` after)")  # fmt: skip
     ap.add_argument(
         "--quick",
         action="store_true",
@@ -593,6 +773,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.quick:
         args.models, args.functions, args.controllers = QUICK_ROWS
+    if args.fastmath_only:
+        args.models, args.controllers, args.no_firmware = [], [], True
     for tool in ("avr-gcc", "pkg-config", "cc"):
         if shutil.which(tool) is None:
             raise SystemExit(f"bench/avr.py needs {tool} (Debian: gcc-avr avr-libc simavr "
@@ -611,9 +793,10 @@ def main() -> int:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
         ops = op_costs(work, harness)
+        fastmath = {} if args.no_fastmath else fastmath_cycles(work, harness, quick=args.quick)
     floors = step_floors(ctrls, ops)
     result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows),
-              "op_cycles": ops, "step_floors": floors}  # fmt: skip
+              "op_cycles": ops, "step_floors": floors, "fastmath": fastmath}  # fmt: skip
     print("float operation cycles: " + ", ".join(f"{k} {v}" for k, v in ops.items()))
     for name, f in floors.items():
         kinds = ", ".join(f"{n} {k}" for k, n in f["ops"].items() if n)
@@ -627,6 +810,10 @@ def main() -> int:
               f"{r['host_float_max_ulp']:5d}")  # fmt: skip
     for key, b in result["budgets"].items():
         print(f"budget {key:34s} {'met' if b['met'] else 'NOT MET':8s} {b['detail']}")
+    if fastmath:
+        print_fastmath(fastmath)
+    if args.record_fastmath and fastmath:
+        record_fastmath(fastmath)
     if args.json:
         args.json.write_text(json.dumps(result, indent=2, sort_keys=True) + "\n")
     return 0

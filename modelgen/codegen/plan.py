@@ -12,7 +12,8 @@ per controller module ``C`` of :func:`modelgen.codegen.controllers.build_targets
     controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
 
 the firmware modules (:mod:`modelgen.codegen.firmware`), and at the top ``modelgen.cmake`` and
-``modelgen.mk`` (build fragments listing the sources) and ``manifest.json``
+``modelgen.mk`` (build fragments listing the sources), ``modelgen_fastmath.h/.c`` (the
+certified elementary functions, :mod:`modelgen.codegen.fastmath`) and ``manifest.json``
 (:mod:`modelgen.codegen.manifest`). No generated file except the manifest contains a version or
 a timestamp, so equal inputs give byte-identical files. The cache is
 :mod:`modelgen.codegen.cache`; the tree is written by :func:`modelgen.codegen.outdir.write_tree`.
@@ -433,6 +434,7 @@ def plan_build(
                + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])  # fmt: skip
     target = config.platform
     top = _fragments(options, models, ctrls, modules)
+    top.update(_fastmath(options, bool(partial)))
     for rel, text in top.items():
         tree[rel] = text.encode()
     manifest = {
@@ -467,6 +469,17 @@ def _fragments(options: BuildOptions, models: list[str], ctrls: list[str],
             MAKE_TEMPLATE, {**ctx, "template": MAKE_TEMPLATE}, options.templates
         ),  # fmt: skip
     }
+
+
+def _fastmath(options: BuildOptions, partial: bool) -> dict[str, str]:
+    """``modelgen_fastmath.h/.c`` (:mod:`modelgen.codegen.fastmath`, from the committed table):
+    a whole build renders them, a partial one keeps those on disk."""
+    from modelgen.codegen.fastmath.render import FASTMATH_FILES, render_fastmath
+
+    if partial:
+        paths = [Path(options.out_dir) / name for name in FASTMATH_FILES]
+        return {p.name: p.read_text() for p in paths if p.is_file()}
+    return render_fastmath(options.templates)
 
 
 def _firmware(options: BuildOptions, partial: bool, previous: dict | None,

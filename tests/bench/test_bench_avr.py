@@ -25,3 +25,16 @@ def test_avr_quick_counts_its_rows_and_the_firmware_step(run_quick):
             "ch3_riccati_rhs<=26107"} <= set(result["budgets"])  # fmt: skip
     assert set(result["step_floors"]) == {"thesis_3_5_rde_stable_step_rk4"}
     assert all(v > 0 for k, v in result["op_cycles"].items() if k != "fabsf")
+
+
+def test_avr_quick_fastmath_counts_each_function_and_matches_the_host_bits(run_quick):
+    from modelgen.codegen.fastmath import FUNCTIONS
+
+    rows = run_quick("avr.py", "--fastmath-only")["fastmath"]
+    assert set(rows) == {f.name for f in FUNCTIONS}
+    for name, r in rows.items():
+        assert len(r["cycles"]) == len(r["avr_libc"]) == 1, name
+        assert r["cycles"][0] > 50 and r["avr_libc"][0] > 50, name
+        assert r["avr_equals_host"], name
+        # the verdict is the comparison it names (not a speed assertion: it is printed)
+        assert r["met"] is None or r["met"] == (r["max"] <= r["target"]), name
