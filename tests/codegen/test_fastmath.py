@@ -180,3 +180,13 @@ def test_the_horner_rounding_bound_covers_float32_evaluations():
         assert abs(Fraction(float(p)) - exact) <= bound
         worst = max(worst, float(abs(Fraction(float(p)) - exact) / bound))
     assert worst > 0.05  # the bound is not orders of magnitude loose
+
+
+def test_a_partial_build_keeps_the_files_on_disk_and_a_whole_build_renders_them(tmp_path):
+    from modelgen.codegen.plan import BuildOptions, _fastmath
+
+    options = BuildOptions(out_dir=tmp_path)
+    assert _fastmath(options, partial=True) == {}  # nothing on disk: nothing to keep
+    (tmp_path / "modelgen_fastmath.h").write_text("kept\n")
+    assert _fastmath(options, partial=True) == {"modelgen_fastmath.h": "kept\n"}
+    assert _fastmath(options, partial=False) == render_fastmath()
