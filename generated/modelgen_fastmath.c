@@ -5765,13 +5765,13 @@ float modelgen_fm_expf(float x, uint8_t *status)
         *status |= MODELGEN_FM_OVERFLOW;
         return fm_float(FM_FLT_MAX);
     }
-    q = (ybits & 0x7FFFFFul) | 0x800000ul;
+    q = (ybits & 0x7FFFFFUL) | 0x800000UL;
     if (e >= 125u) {
         q <<= (uint8_t)(e - 125u);
     } else {
         n = (uint8_t)(125u - e); /* byte moves first, then at most 7 single shifts */
         if (n >= 24u) {
-            q = 0ul;
+            q = 0UL;
         } else {
             if (n >= 16u) { q >>= 16; n = (uint8_t)(n - 16u); }
             if (n >= 8u) { q >>= 8; n = (uint8_t)(n - 8u); }
@@ -5779,12 +5779,12 @@ float modelgen_fm_expf(float x, uint8_t *status)
         }
     }
     k = (int16_t)(fm_hi(q) >> 9);
-    f = q & 0x1FFFFFFul;
+    f = q & 0x1FFFFFFUL;
     if (ybits & FM_SIGN) {
         k = (int16_t)-k;
-        if (f != 0ul) {
+        if (f != 0UL) {
             k = (int16_t)(k - 1);
-            f = 0x2000000ul - f;
+            f = 0x2000000UL - f;
         }
     }
     if (k > 126) { /* y >= 127: the result may not be a finite float */
@@ -5797,7 +5797,7 @@ float modelgen_fm_expf(float x, uint8_t *status)
     }
     /* the piece's polynomial is in w = 1 + (f's low bits) 2^-23, in [1, 1 + 2^-4): exact */
     return fm_float(fm_scale(fm_bits(fm_poly2(&fm_exp_table[fm_hi(f) >> 3][0],
-                                                     fm_float(0x3F800000ul | (f & 0x7FFFFul)))), k));
+                                                     fm_float(0x3F800000UL | (f & 0x7FFFFUL)))), k));
 }
 
 float modelgen_fm_sinf(float x, uint8_t *status)
@@ -5841,7 +5841,7 @@ float modelgen_fm_sqrtf(float x, uint8_t *status)
     uint8_t e = fm_exponent(bits), odd;
     uint16_t offset;
     int16_t k;
-    if (bits == 0ul || bits == FM_SIGN) {
+    if (bits == 0UL || bits == FM_SIGN) {
         return x;
     }
     if (e < 1u || e > 254u || (bits & FM_SIGN)) { /* subnormal, negative, inf, NaN */
@@ -5850,7 +5850,7 @@ float modelgen_fm_sqrtf(float x, uint8_t *status)
     }
     odd = (uint8_t)(1u - (e & 1u)); /* the unbiased exponent is odd: m in [2, 4) */
     mbits = ((uint32_t)((fm_hi(bits) & 0x007Fu) | (odd ? 0x4000u : 0x3F80u)) << 16)
-            | (bits & 0xFFFFul);
+            | (bits & 0xFFFFUL);
     /* the row's byte offset straight from the mantissa bits (a row is 8 bytes) */
     offset = (uint16_t)((uint16_t)(odd ? 8192u : 0u)
                         | (((uint16_t)(bits >> 8) >> 2) & 8184u));
@@ -5864,14 +5864,14 @@ float modelgen_fm_recipf(float x, uint8_t *status)
     uint32_t bits = fm_bits(x), mbits;
     uint8_t e = fm_exponent(bits);
     uint16_t offset;
-    if (e < 1u || e > 253u || (e == 253u && (bits & 0x7FFFFFul))) { /* |x| < 2^-126 or > 2^126 */
+    if (e < 1u || e > 253u || (e == 253u && (bits & 0x7FFFFFUL))) { /* |x| < 2^-126 or > 2^126 */
         *status |= MODELGEN_FM_DOMAIN;
         if ((bits & ~FM_SIGN) > FM_INF) {
             return 0.0f;
         }
-        return fm_float((bits & FM_SIGN) | (e < 1u ? FM_FLT_MAX : 0ul));
+        return fm_float((bits & FM_SIGN) | (e < 1u ? FM_FLT_MAX : 0UL));
     }
-    mbits = ((uint32_t)((fm_hi(bits) & 0x007Fu) | 0x3F80u) << 16) | (bits & 0xFFFFul);
+    mbits = ((uint32_t)((fm_hi(bits) & 0x007Fu) | 0x3F80u) << 16) | (bits & 0xFFFFUL);
     offset = (uint16_t)(((uint16_t)(bits >> 8) >> 1) & 16376u);
     return fm_float((bits & FM_SIGN)
                     | fm_scale(fm_bits(fm_poly1(fm_row(fm_recip_table, offset), fm_float(mbits))),
