@@ -33,6 +33,8 @@ from modelgen.controllers.sampled import FirmwareExpressions, FirmwareSpec, Samp
 from modelgen.controllers.schema import Choice, Number
 from modelgen.controllers.sta import sigmoid_slope, sta_block, sta_rhs
 from modelgen.controllers.sta_discrete import SLOPE_CONSTANT, DiscreteSta, sta_step, substeps
+from modelgen.controllers.sta_implicit import (DISCRETISATIONS, FORMS, NEWTON_STEPS, implicit_step,
+                                               method_code)  # fmt: skip
 from modelgen.errors import ModelgenError
 from modelgen.model.thrusters import STOP_US, DeadZoneCompensation
 
@@ -80,6 +82,10 @@ class PDDeadZone(Controller):
         "c2_z": Number(required=True),
         "sta_c": Number(required=True, positive=True),
         "command": Choice(default="force", choices=COMMANDS),
+        # the firmware's STA update (docs/thrusters.md, "Implicit STA"): today's explicit RK4
+        # with sub-steps, or the implicit Euler update of modelgen.controllers.sta_implicit
+        "sta_discretisation": Choice(default="explicit", choices=DISCRETISATIONS),
+        "sta_form": Choice(default="sigmoid", choices=FORMS),
     }
     structural = ()
 
@@ -103,6 +109,12 @@ class PDDeadZone(Controller):
 
     @classmethod
     def from_case(cls, name, fields, context, design=True):
+        if fields:
+            try:
+                method_code(fields.get("sta_discretisation", "explicit"),
+                            fields.get("sta_form", "sigmoid"))
+            except ValueError as err:
+                raise ModelgenError(f"sta_form: {err}") from None
         return cls(name, context.model, fields if design else None, None)
 
     @property
@@ -169,7 +181,7 @@ def _firmware_fields() -> tuple[tuple[str, str], ...]:
     out: list[tuple[str, str]] = []
     for c in range(2):
         out += [(f"sta[{c}].{m}", "real") for m in ("k1", "k2", "b", "dt")]
-        out.append((f"sta[{c}].substeps", "uint16_t"))
+        out += [(f"sta[{c}].substeps", "uint16_t"), (f"sta[{c}].method", "uint8_t")]
     for c in range(2):
         out += [(f"esc[{c}].{m}", "real") for m in ("c1", "c2", "k_pos", "k_neg")]
         out += [(f"esc[{c}].lo", "uint16_t"), (f"esc[{c}].hi", "uint16_t")]
@@ -241,6 +253,8 @@ class SampledLaw(SampledDataLaw):
     share_x: float = 0.5
     command: str = "force"
     policy: FaultPolicy | None = None
+    discretisation: str = "explicit"
+    form: str = "sigmoid"
 
     @classmethod
     def from_fields(cls, fields: dict, b: tuple[float, float], dt: float, curve,
@@ -260,7 +274,8 @@ class SampledLaw(SampledDataLaw):
             comps.append(comp)
         share = 0.5 if fields["command"] == "force" else 1.0
         return cls(fields["axes"], kp, kd, k1, k2, tuple(b), dt, comps[0], comps[1], share,
-                   fields["command"], policy)  # fmt: skip
+                   fields["command"], policy, fields.get("sta_discretisation", "explicit"),
+                   fields.get("sta_form", "sigmoid"))  # fmt: skip
 
     # -- declared structure (SampledDataLaw) ------------------------------------------------
     measured = MEASURED
@@ -276,13 +291,23 @@ class SampledLaw(SampledDataLaw):
 
     @property
     def substeps(self) -> tuple[int, int]:
-        """RK4 sub-steps per sample of each channel (:func:`substeps`)."""
+        """RK4 sub-steps per sample of each channel (:func:`substeps`; 1, unused, for the
+        implicit update, which has none)."""
+        if self.discretisation == "implicit":
+            return (1, 1)
         return tuple(substeps(self.k1, self.k2, b, self.dt) for b in self.b)
+
+    @property
+    def method(self) -> int:
+        """The firmware's ``sta[c].method`` (:data:`~modelgen.controllers.sta_implicit.
+        METHODS`)."""
+        return method_code(self.discretisation, self.form)
 
     @property
     def estimator(self) -> DiscreteSta:
         """The two STA channels; gamma2 of channel c is entry 2 c + 1 of :meth:`record`."""
-        return DiscreteSta(self.k1, self.k2, self.b, self.substeps, ("xdot", "zdot"), (1, 3))
+        return DiscreteSta(self.k1, self.k2, self.b, self.substeps, ("xdot", "zdot"), (1, 3),
+                           self.discretisation, self.form)  # fmt: skip
 
     # -- the fault policy -------------------------------------------------------------------
     @property
@@ -335,17 +360,24 @@ class SampledLaw(SampledDataLaw):
 
     def _law(self, gamma: np.ndarray, meas, r, rd) -> tuple[np.ndarray, np.ndarray]:
         """Both channels' new STA state and PD force, as if every reading were good."""
+        if self.discretisation == "implicit":
+            gamma = implicit_step(gamma, meas, self.k1, self.k2, np.array(self.b), self.dt,
+                                  self.form)  # fmt: skip
+            return gamma, self._force(gamma, meas, r, rd)
         n = self.substeps
         if n[0] == n[1]:  # both channels in one call: the same elementwise arithmetic, faster
             gamma = sta_step(gamma, meas, self.k1, self.k2, np.array(self.b), self.dt, n[0])
         else:
             gamma = np.array([sta_step(gamma[c], meas[c], self.k1, self.k2, self.b[c], self.dt,
                                        n[c]) for c in range(2)])  # fmt: skip
+        return gamma, self._force(gamma, meas, r, rd)
+
+    def _force(self, gamma: np.ndarray, meas, r, rd) -> np.ndarray:
+        """The PD forces of eqs. 6.4-6.5 (E33) on the new STA state; 0 on an axis that is off."""
         on = np.array(["x" in self.axes, "z" in self.axes])
-        force = np.where(
+        return np.where(
             on, np.multiply(self.kp, r - meas) + np.multiply(self.kd, rd - gamma[:, 1]), 0.0
         )
-        return gamma, force
 
     def record(self, state) -> np.ndarray:
         """[gamma1_x, gamma2_x, gamma1_z, gamma2_z, missed_x, missed_z] (:data:`STATE_FIELDS`;
@@ -376,7 +408,8 @@ class SampledLaw(SampledDataLaw):
         """The chapter 6 firmware module ``<scenario>_pd`` (templates/c/firmware*.jinja)."""
         return FirmwareSpec(
             "pd", FIRMWARE_ORIGIN, _FIRMWARE_TEMPLATES, {"rhs": _sta_expressions()},
-            (("slope", SLOPE_CONSTANT, "real"), ("stop", STOP_US, "int")), self._example(),
+            (("slope", SLOPE_CONSTANT, "real"), ("stop", STOP_US, "int"),
+             ("newton", NEWTON_STEPS, "int")), self._example(),
             _firmware_fields(), STATE_FIELDS, 2, (2, 2), 2, 3,
         )  # fmt: skip
 
@@ -387,7 +420,7 @@ class SampledLaw(SampledDataLaw):
             "dt": self.dt, "k1": self.k1, "k2": self.k2, "b": list(self.b), "k_pos": c.k_pos,
             "k_neg": c.k_neg, "lo": int(c.esc_range[0]), "hi": int(c.esc_range[1]),
             "c": [c.c1, c.c2, self.comp_z.c1, self.comp_z.c2], "kp": list(self.kp),
-            "kd": list(self.kd), "fault": self._fault_example(),
+            "kd": list(self.kd), "fault": self._fault_example(), "method": self.method,
         }  # fmt: skip
 
     def _fault_example(self) -> dict:
@@ -401,7 +434,7 @@ class SampledLaw(SampledDataLaw):
         """``*_params_t``'s values in :func:`_firmware_fields` order."""
         out: list[float] = []
         for c in range(2):
-            out += [self.k1, self.k2, self.b[c], self.dt, float(self.substeps[c])]
+            out += [self.k1, self.k2, self.b[c], self.dt, float(self.substeps[c]), self.method]
         for comp in (self.comp_x, self.comp_z):
             out += [comp.c1, comp.c2, comp.k_pos, comp.k_neg, *comp.esc_range]
         out += [*self.kp, *self.kd, self.share_x, "x" in self.axes, "z" in self.axes]
@@ -411,4 +444,5 @@ class SampledLaw(SampledDataLaw):
 
     def report(self) -> dict:
         """The case's axes and command reading."""
-        return {"axes": self.axes, "command": self.command}
+        return {"axes": self.axes, "command": self.command,
+                "sta_discretisation": self.discretisation, "sta_form": self.form}  # fmt: skip

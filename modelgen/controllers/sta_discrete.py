@@ -46,6 +46,8 @@ __all__ = [
     "converged_at",
     "chattering",
     "judge",
+    "total_variation_ratio",
+    "rms_error",
     "performance",
     "performance_table",
     "TABLE_DTS",
@@ -147,6 +149,21 @@ def chattering(t: np.ndarray, error: np.ndarray, t_conv: float | None) -> float 
     return float(np.sqrt(np.mean(tail**2)))
 
 
+def total_variation_ratio(estimate: np.ndarray, true: np.ndarray) -> float | None:
+    """Chattering as the estimate's total variation sum |v_k+1 - v_k| over the true velocity's
+    on the same samples (1: no more movement than the signal; None when the true velocity is
+    constant)."""
+    tv_true = float(np.sum(np.abs(np.diff(np.asarray(true, dtype=float)))))
+    if tv_true == 0.0:
+        return None
+    return float(np.sum(np.abs(np.diff(np.asarray(estimate, dtype=float))))) / tv_true
+
+
+def rms_error(estimate: np.ndarray, true: np.ndarray) -> float:
+    """The RMS of estimate - true over the whole run (the transient included)."""
+    return float(np.sqrt(np.mean((np.asarray(estimate) - np.asarray(true)) ** 2)))
+
+
 def judge(
     t: np.ndarray, estimate: np.ndarray, true: np.ndarray
 ) -> tuple[float | None, float | None]:
@@ -209,8 +226,9 @@ def performance_table(
 @dataclass(frozen=True)
 class DiscreteSta:
     """The discrete STA inside a sampled-data law, as the report reads it: the gains, each
-    channel's sigmoid slope and RK4 sub-steps, the plant state each channel estimates and the
-    entry of the law's recorded state holding that estimate (gamma2)."""
+    channel's sigmoid slope and RK4 sub-steps, the plant state each channel estimates, the
+    entry of the law's recorded state holding that estimate (gamma2), and its discretisation
+    and form (:mod:`modelgen.controllers.sta_implicit`)."""
 
     k1: float
     k2: float
@@ -218,3 +236,5 @@ class DiscreteSta:
     substeps: tuple[int, ...]
     estimates: tuple[str, ...]
     index: tuple[int, ...]
+    discretisation: str = "explicit"
+    form: str = "sigmoid"

@@ -46,7 +46,8 @@ import sympy as sp
 from modelgen.controllers.base import Role
 from modelgen.controllers.sampled import Rig, rig, sampled_law
 from modelgen.controllers.signals import TIME
-from modelgen.controllers.sta_discrete import convergence_warning, judge, performance_table
+from modelgen.controllers.sta_discrete import (convergence_warning, judge, performance_table,
+                                               rms_error, total_variation_ratio)  # fmt: skip
 from modelgen.errors import ModelgenError
 from modelgen.model.noise import NoiseStream
 
@@ -280,15 +281,19 @@ def sta_report(run: ExperimentRun, law) -> dict[str, Any]:
     the Levant (1998) check for L = the run's peak |acceleration| of that channel (a warning
     line, or None). Empty for a law without an estimator."""
     out: dict[str, Any] = {"t_converged": {}, "chattering_rms": {}, "warnings": [],
-                           "lipschitz": {}, "substeps": {}, "b": {}}  # fmt: skip
+                           "lipschitz": {}, "substeps": {}, "b": {}, "rms_error": {},
+                           "tv_ratio": {}}  # fmt: skip
     sta = law.estimator
     if sta is None:
         return out
+    out["discretisation"], out["form"] = sta.discretisation, sta.form
     for c, (axis, vel) in enumerate(zip(law.measured, sta.estimates, strict=True)):
         i = run.states.index(vel)
         tc, rms = judge(run.t, run.estimate[:, c], run.x[:, i])
         L = float(np.max(np.abs(run.xdot[:, i])))
         out["t_converged"][axis], out["chattering_rms"][axis] = tc, rms
+        out["rms_error"][axis] = rms_error(run.estimate[:, c], run.x[:, i])
+        out["tv_ratio"][axis] = total_variation_ratio(run.estimate[:, c], run.x[:, i])
         out["lipschitz"][axis], out["b"][axis] = L, sta.b[c]
         out["substeps"][axis] = sta.substeps[c]
         if L > 0:

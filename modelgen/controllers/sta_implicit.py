@@ -1,0 +1,155 @@
+"""The implicit (backward) Euler discretisation of the STA differentiator (eq. 6.3): one update
+per sample, no sub-steps.
+
+With the measurement y held over the sample period h, the implicit Euler step of
+
+    gamma1' = gamma2 + k1 |e|^(1/2) s(e),    gamma2' = k2 s(e),    e = y - gamma1
+
+evaluates the right-hand side at the *new* error e+ = y - gamma1+:
+
+    gamma2+ = gamma2 + h k2 s(e+),    gamma1+ = gamma1 + h gamma2+ + h k1 |e+|^(1/2) s(e+).
+
+Eliminating gamma1+ and gamma2+ leaves one scalar equation in e+, with z = y - gamma1 - h gamma2
+the error the state would have if the sample moved it by its derivative estimate alone:
+
+    F(e+) = e+ + (h k1 |e+|^(1/2) + h^2 k2) s(e+) - z = 0.                           (*)
+
+**Sign form** (s = sign, set-valued at 0: the differentiator of Levant 1998): (*) has the closed
+form of the implicit super-twisting differentiator of Mojallizadeh, Brogliato and Acary (2021,
+"Time-discretizations of differentiators: design of implicit algorithms and comparative
+analysis", Int. J. Robust Nonlinear Control 31(16)), the backward Euler STA of Brogliato,
+Polyakov and Efimov (2020, IEEE TAC 65(8)) written for the differentiator. With q = h^2 k2,
+c = h k1:
+
+* |z| <= q: e+ = 0 (the estimate lands on the measurement; s = z / q in [-1, 1]);
+* |z| > q: s = sign(z) and r = |e+|^(1/2) solves r^2 + c r + q - |z| = 0:
+  r = (sqrt(c^2 + 4 (|z| - q)) - c) / 2, e+ = sign(z) r^2.
+
+One square root, no division by a state, no chattering from the discretisation: inside the band
+the update is exactly the linear map above. Their gains in Levant's notation
+(z0' = -lambda1 L^(1/2) |z0 - f|^(1/2) sign(z0 - f) + z1, z1' = -lambda0 L sign(z0 - f)) are
+lambda1 L^(1/2) = k1 and lambda0 L = k2 (the thesis' k1 multiplies the square-root term, k2
+the sign term).
+
+**Sigmoid form** (s(e) = tanh(b e / 2), the thesis' eq. 6.3): F is odd in (e, z), strictly
+increasing (F' >= 1) and F(0) = -z, so (*) has one root, in [min(0, z), max(0, z)]. It is solved
+by :data:`NEWTON_STEPS` safeguarded Newton steps from the sign form's root: a step that leaves
+the current bracket is replaced by the bracket's midpoint (bisection), so every step keeps the
+root bracketed. The derivative is F'(e) = 1 + c |t| / (2 r) + (c r + q) (b / 2) (1 - t^2) with
+t = s(e), r = |e|^(1/2) (the term |t| / (2 r) is 0 at e = 0, its limit).
+
+The C firmware (templates/c/firmware.c.jinja, ``*_sta_step`` with ``method`` 1 or 2) performs
+the same operations in the same order as :func:`implicit_sign_step` and
+:func:`implicit_sigmoid_step`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "NEWTON_STEPS",
+    "DISCRETISATIONS",
+    "FORMS",
+    "METHODS",
+    "method_code",
+    "newton_steps_needed",
+    "residual",
+    "implicit_sign_step",
+    "implicit_sigmoid_step",
+    "implicit_step",
+]
+
+#: Newton steps per sample of the sigmoid form: modelgen rule, the smallest count whose worst
+#: relative residual |F(e+)| / |z| is at double rounding (< 1e-13) for |z| from 1e-7 to 1 m
+#: with thesis-6.6's gains (k1 = 2.5, k2 = 1.5 sqrt(2.5)) and thesis-6.5's (85, 60), b from
+#: 1 mm and 2.8 mm, h = 20 ms and 1 ms (:func:`newton_steps_needed`; docs/thrusters.md).
+NEWTON_STEPS = 5
+
+#: ``sta_discretisation``: today's explicit RK4 with sub-steps, or the implicit Euler update.
+DISCRETISATIONS = ("explicit", "implicit")
+#: ``sta_form``: the thesis' sigmoid s(e) = tanh(b e / 2), or Levant's sign.
+FORMS = ("sigmoid", "sign")
+#: The firmware's ``method`` code of each (discretisation, form) it implements.
+METHODS = {("explicit", "sigmoid"): 0, ("implicit", "sigmoid"): 1, ("implicit", "sign"): 2}
+
+
+def method_code(discretisation: str, form: str) -> int:
+    """The firmware's ``sta[c].method`` of a (discretisation, form); ValueError for the
+    explicit sign form (its RK4 step would need unbounded sub-steps: sign has no slope)."""
+    try:
+        return METHODS[(discretisation, form)]
+    except KeyError:
+        raise ValueError(
+            f"sta_discretisation = {discretisation!r} with sta_form = {form!r} is not "
+            "implemented: the sign form is discretised implicitly only (sta_discretisation = "
+            "'implicit')"
+        ) from None
+
+
+def residual(e, z, k1, k2, b, h: float, form: str = "sigmoid"):
+    """F(e) of the implicit equation (*) (module docstring); for the sign form s(0) = 0."""
+    e = np.asarray(e, dtype=float)
+    s = np.sign(e) if form == "sign" else np.tanh(0.5 * b * e)
+    return e + (h * k1 * np.sqrt(np.abs(e)) + h * h * k2) * s - z
+
+
+def _sign_root(z, q, c):
+    """The sign form's e+ of (*) for z (q = h^2 k2, c = h k1)."""
+    a = np.abs(z) - q
+    r = 0.5 * (np.sqrt(c * c + 4.0 * np.maximum(a, 0.0)) - c)
+    return np.where(a > 0.0, np.copysign(r * r, z), 0.0)
+
+
+def implicit_sign_step(gamma: np.ndarray, y, k1, k2, h: float) -> np.ndarray:
+    """One implicit Euler sample of the sign-form STA: ``gamma`` [..., 2] = (gamma1, gamma2)
+    per channel, ``y`` the held measurement. Returns the new gamma (closed form)."""
+    g1, g2 = np.asarray(gamma[..., 0], dtype=float), np.asarray(gamma[..., 1], dtype=float)
+    q, c = h * h * k2, h * k1
+    z = y - g1 - h * g2
+    e = _sign_root(z, q, c)
+    s = np.where(np.abs(z) - q > 0.0, np.sign(z), z / q)
+    return np.stack([y - e, g2 + h * k2 * s], axis=-1)
+
+
+def implicit_sigmoid_step(gamma: np.ndarray, y, k1, k2, b, h: float,
+                          steps: int = NEWTON_STEPS) -> np.ndarray:  # fmt: skip
+    """One implicit Euler sample of the sigmoid-form STA (eq. 6.3): (*) by ``steps``
+    safeguarded Newton steps from the sign form's root (module docstring)."""
+    g1, g2 = np.asarray(gamma[..., 0], dtype=float), np.asarray(gamma[..., 1], dtype=float)
+    q, c = h * h * k2, h * k1
+    z = np.asarray(y - g1 - h * g2, dtype=float)
+    lo, hi = np.minimum(z, 0.0), np.maximum(z, 0.0)
+    e = _sign_root(z, q, c)
+    for _ in range(steps):
+        t = np.tanh(0.5 * b * e)
+        r = np.sqrt(np.abs(e))
+        f = e + (c * r + q) * t - z
+        lo, hi = np.where(f > 0.0, lo, e), np.where(f > 0.0, e, hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            cusp = np.where(r > 0.0, np.abs(t) / (2.0 * r), 0.0)
+        df = 1.0 + c * cusp + (c * r + q) * (0.5 * b) * (1.0 - t * t)
+        en = e - f / df
+        e = np.where((en >= lo) & (en <= hi), en, 0.5 * (lo + hi))
+    return np.stack([y - e, g2 + h * k2 * np.tanh(0.5 * b * e)], axis=-1)
+
+
+def newton_steps_needed(k1: float, k2: float, b: float, h: float, tol: float = 1e-13,
+                        most: int = 12, seed: int = 0) -> int:  # fmt: skip
+    """The fewest Newton steps of :func:`implicit_sigmoid_step` whose worst relative residual
+    |F(e+)| / |z| is below ``tol`` over 20,000 z log-spread from 1e-7 to 1 (both signs)."""
+    rng = np.random.default_rng(seed)
+    z = rng.choice([-1.0, 1.0], 20000) * 10.0 ** rng.uniform(-7.0, 0.0, 20000)
+    gamma = np.stack([-z, np.zeros_like(z)], axis=-1)  # y = 0, gamma2 = 0: z = -gamma1
+    for n in range(1, most + 1):
+        e = -implicit_sigmoid_step(gamma, 0.0, k1, k2, b, h, steps=n)[..., 0]
+        if np.max(np.abs(residual(e, z, k1, k2, b, h)) / np.abs(z)) < tol:
+            return n
+    raise ValueError(f"Newton on the implicit STA did not reach {tol:g} in {most} steps")
+
+
+def implicit_step(gamma: np.ndarray, y, k1, k2, b, h: float, form: str) -> np.ndarray:
+    """One implicit Euler sample of the STA in ``form`` (``"sigmoid"`` or ``"sign"``)."""
+    if form == "sign":
+        return implicit_sign_step(gamma, y, k1, k2, h)
+    return implicit_sigmoid_step(gamma, y, k1, k2, b, h)
