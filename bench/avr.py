@@ -38,6 +38,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -379,8 +380,6 @@ def controller_cases(module: str, integrators=("rk4", "euler"), with_riccati=Tru
 
 def _f32_law(law):
     """The sampled law with every number rounded to float, as the firmware holds them."""
-    from dataclasses import replace
-
     f = lambda v: float(np.float32(v))  # noqa: E731
     comp = lambda c: replace(c, c1=f(c.c1), c2=f(c.c2), k_pos=f(c.k_pos), k_neg=f(c.k_neg))  # noqa: E731
     return replace(law, kp=tuple(map(f, law.kp)), kd=tuple(map(f, law.kd)), k1=f(law.k1),
@@ -388,19 +387,22 @@ def _f32_law(law):
                    comp_z=comp(law.comp_z), share_x=f(law.share_x))  # fmt: skip
 
 
-def firmware_cases() -> list[Case]:
+def firmware_cases(sta: tuple[str, str] = ("explicit", "sigmoid")) -> list[Case]:
     """Section 6.6's firmware ``*_step`` (the law the thesis ran on the vehicle): both STA
     channels over one sample (RK4 sub-steps by the documented rule), the PD forces and the
     integer pulses, with the numbers of thesis-6.6 case ``pd_2d`` on its rig (loop rate,
     instruments' sigmoid slopes, thruster curve). The STA state is mid-run (gamma1 near the
     measurement, gamma2 a velocity), not the zeros of ``*_init``; the reference is
-    :class:`~modelgen.controllers.pd_deadzone.SampledLaw` in double on the float numbers."""
+    :class:`~modelgen.controllers.pd_deadzone.SampledLaw` in double on the float numbers.
+    ``sta`` is the STA's (sta_discretisation, sta_form); a case other than the explicit
+    default is named ``*_step_<discretisation>_<form>``."""
     from modelgen.codegen.firmware import FIRMWARE_DIR, render_firmware
     from modelgen.controllers.scenario import load_scenario
     from modelgen.verify.experiment import case_law, rig
 
     sc = load_scenario(FIRMWARE_CASE[0])
     lw = _f32_law(case_law(sc, sc.case(FIRMWARE_CASE[1]), rig(sc)))
+    lw = replace(lw, discretisation=sta[0], form=sta[1])
     m = FIRMWARE_MODULE
     meas, r, rd = (np.float32(v).astype(float) for v in ([-0.42, 0.31], [-1.14, 0.5], [0.0, 0.0]))
     gamma = np.float32([[-0.415, 0.06], [0.305, -0.04]]).astype(float)
@@ -421,7 +423,9 @@ def firmware_cases() -> list[Case]:
         lines += [f"{sp_}.k1 = {_floats([lw.k1])}; {sp_}.k2 = {_floats([lw.k2])};",
                   f"{sp_}.b = {_floats([lw.b[c]])}; {sp_}.dt = {_floats([lw.dt])};",
                   f"{sp_}.substeps = {m}_sta_substeps({sp_}.k1, {sp_}.k2, {sp_}.b, {sp_}.dt);",
-                  f"if ({sp_}.substeps != {lw.substeps[c]}u) return 1;",
+                  # the implicit update has no sub-steps: the rule's count is not its own
+                  f"if ({sp_}.substeps != {lw.substeps[c]}u) return 1;" if lw.method == 0 else "",
+                  f"{sp_}.method = {lw.method}u;",
                   f"params.esc[{c}].c1 = {_floats([comps[c].c1])}; "
                   f"params.esc[{c}].c2 = {_floats([comps[c].c2])};",
                   f"params.esc[{c}].k_pos = {_floats([comps[c].k_pos])}; "
@@ -435,7 +439,8 @@ def firmware_cases() -> list[Case]:
     lines.append(f"params.share_x = {_floats([lw.share_x])};")
     setup = "\n".join(f"    {line}" for line in lines)
     call = f"({m}_step(&state, &params, meas, r, rd, force, pwm), 0)"
-    case = Case(f"{m}_step", m, files, decls, setup, call,
+    tail = "" if sta == ("explicit", "sigmoid") else f"_{sta[0]}_{sta[1]}"
+    case = Case(f"{m}_step{tail}", m, files, decls, setup, call,
                 [("force", 2), ("pwmf", 3), ("state.sta", 4)], ref)  # fmt: skip
     case.post = "    { int i; for (i = 0; i < 3; ++i) pwmf[i] = (" + real + ")pwm[i]; }\n"
     case.per_output = True  # pulses of ~1500 us would hide a force error
@@ -577,6 +582,34 @@ def budgets(rows: dict[str, dict]) -> dict[str, dict]:
     return out
 
 
+#: The implicit STA rows (docs/thrusters.md, "Implicit STA"): (sta_discretisation, sta_form).
+STA_VARIANTS = (("implicit", "sigmoid"), ("implicit", "sign"))
+#: Issue 30's target for section 6.6's firmware step (with fast math and the implicit STA).
+FIRMWARE_TARGET = 40_000
+
+
+def implicit_sta_cases() -> list[Case]:
+    """Section 6.6's firmware step with each implicit STA of :data:`STA_VARIANTS`."""
+    return [c for v in STA_VARIANTS for c in firmware_cases(v)]
+
+
+def implicit_sta_budgets(rows: dict[str, dict]) -> dict[str, dict]:
+    """Each implicit firmware row against :data:`FIRMWARE_TARGET`, with its ratio to the
+    explicit row of the same run."""
+    base = rows.get(f"{FIRMWARE_MODULE}_step")
+    out = {}
+    for d, f in STA_VARIANTS:
+        r = rows.get(f"{FIRMWARE_MODULE}_step_{d}_{f}")
+        if r is None:
+            continue
+        ratio = f", {r['cycles'] / base['cycles']:.3f} x explicit" if base else ""
+        out[f"{FIRMWARE_MODULE}_step_{d}_{f}<={FIRMWARE_TARGET}"] = {
+            "met": r["cycles"] <= FIRMWARE_TARGET,
+            "detail": f"{r['cycles']} cycles{ratio}",
+        }
+    return out
+
+
 def main() -> int:
     """Measure, print the table and the budgets, optionally write --json."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -606,13 +639,14 @@ def main() -> int:
         cases = [c for m in models for c in model_cases(m, args.functions)]
         cases += [c for m in ctrls for c in controller_cases(m)]
         if not args.no_firmware:
-            cases += firmware_cases()
+            cases += firmware_cases() + implicit_sta_cases()
         for case in cases:
             rows[case.name] = measure(case, work, harness)
             print(f"  {case.name}: {rows[case.name]['cycles']} cycles", file=sys.stderr)
         ops = op_costs(work, harness)
     floors = step_floors(ctrls, ops)
-    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows, "budgets": budgets(rows),
+    result = {"mcu": MCU, "flags": list(AVR_FLAGS), "rows": rows,
+              "budgets": {**budgets(rows), **implicit_sta_budgets(rows)},
               "op_cycles": ops, "step_floors": floors}  # fmt: skip
     print("float operation cycles: " + ", ".join(f"{k} {v}" for k, v in ops.items()))
     for name, f in floors.items():

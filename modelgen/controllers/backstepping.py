@@ -47,6 +47,7 @@ from modelgen.controllers.base import (
 from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Number, Text, Vector
 from modelgen.controllers.sta import levant_gains, sigmoid_slope, sta_block
+from modelgen.controllers.sta_implicit import replay_channels
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -472,11 +473,25 @@ class Backstepping(Controller):
         names = [s.name for s in self.model.inputs]
         peaks = {n: float(np.abs(fin[:, j]).max()) if len(fin) else None
                  for j, n in enumerate(names)}  # fmt: skip
-        return {
+        out = {
             "peak_abs_V1": (mon.get("peak_abs") or [None])[0],
             "peak_abs_input": peaks,
             "claims": claim_verdicts(run),
         }
+        if self.gamma and len(run.samples.get("t", [])) > 2:
+            out["sta_discretisations"] = self._sta_replay(run.samples)
+        return out
+
+    def _sta_replay(self, smp: dict) -> dict | None:
+        """The run's x, y, z through the discrete STA, explicit and implicit (an open-loop
+        replay: :func:`~modelgen.controllers.sta_implicit.replay_channels`)."""
+        t, x = np.asarray(smp["t"], dtype=float), np.asarray(smp["x"], dtype=float)
+        names = list(self.model.states)
+        pos = x[:, [names.index(p) for p in self.parts.pos[:3]]]
+        vel = x[:, [names.index(v) for v in self.parts.vel[:3]]]
+        ok = np.all(np.isfinite(x), axis=1)
+        g0 = np.asarray(self.initial_state()["sta"], dtype=float).reshape(3, 2)
+        return replay_channels(t[ok], pos[ok], vel[ok], list("xyz"), self.sta_gains(), g0)
 
     def figures(self, sig: dict[str, Any]) -> list[dict[str, Any]]:
         """Figures 8.1-8.5 as data (drawn by the verifier's report): the STA estimates against
@@ -574,9 +589,10 @@ def claim_verdicts(run: CaseRun) -> dict[str, dict[str, str]]:
     m, smp = run.metrics, run.samples
     ok = m["status"] == "ok"
     t = np.asarray(smp.get("t", []), dtype=float)
-    err = np.asarray(smp.get("x", np.zeros((0, 3))), dtype=float)[:, :3] - np.asarray(
-        smp.get("xr", np.zeros((0, 3))), dtype=float
-    )[:, :3]
+    err = (
+        np.asarray(smp.get("x", np.zeros((0, 3))), dtype=float)[:, :3]
+        - np.asarray(smp.get("xr", np.zeros((0, 3))), dtype=float)[:, :3]
+    )
     late = t >= CLAIM_TIME_S
     band = 0.01 * run.initial_error
     worst = float(np.linalg.norm(err[late], axis=1).max()) if late.any() else float("nan")

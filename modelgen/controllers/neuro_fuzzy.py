@@ -76,6 +76,7 @@ from modelgen.controllers.registry import register_kind
 from modelgen.controllers.schema import Choice, Flag, Matrix, Number, Vector, WordOrNumber
 from modelgen.controllers.sta import sigmoid_slope, sta_block
 from modelgen.controllers.sta_discrete import chattering, converged_at, settle_band
+from modelgen.controllers.sta_implicit import replay_channels
 from modelgen.controllers.tracking import weights_function
 from modelgen.errors import ModelgenError
 
@@ -898,6 +899,11 @@ class NeuroFuzzyController(Controller):
                        "RMS of gamma2 - x_b from then on; max_acceleration: max |x_b'| on the "
                        "samples, against |gamma2'| <= k2 (eq. 6.3)")  # fmt: skip
         out["gains"] = dict(zip((s.name for s in self.xa), self.sta_gains(), strict=True))
+        # the same run's positions through the discrete STA, explicit and implicit
+        # (docs/thrusters.md, "Implicit STA")
+        out["discretisations"] = replay_channels(
+            t, x[:, :n], x[:, n : 2 * n], [s.name for s in self.xa], self.sta_gains(),
+            np.asarray(gamma[0], dtype=float).reshape(n, 2))  # fmt: skip
         return out
 
     def weight_norms(self, blocks: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -33,8 +33,13 @@ from modelgen.controllers.sampled import FirmwareExpressions, FirmwareSpec, Samp
 from modelgen.controllers.schema import Choice, Number
 from modelgen.controllers.sta import sigmoid_slope, sta_block, sta_rhs
 from modelgen.controllers.sta_discrete import SLOPE_CONSTANT, DiscreteSta, sta_step, substeps
-from modelgen.controllers.sta_implicit import (DISCRETISATIONS, FORMS, NEWTON_STEPS, implicit_step,
-                                               method_code)  # fmt: skip
+from modelgen.controllers.sta_implicit import (
+    DISCRETISATIONS,
+    FORMS,
+    NEWTON_STEPS,
+    implicit_step,
+    method_code,
+)
 from modelgen.errors import ModelgenError
 from modelgen.model.thrusters import STOP_US, DeadZoneCompensation
 
@@ -111,8 +116,9 @@ class PDDeadZone(Controller):
     def from_case(cls, name, fields, context, design=True):
         if fields:
             try:
-                method_code(fields.get("sta_discretisation", "explicit"),
-                            fields.get("sta_form", "sigmoid"))
+                method_code(
+                    fields.get("sta_discretisation", "explicit"), fields.get("sta_form", "sigmoid")
+                )
             except ValueError as err:
                 raise ModelgenError(f"sta_form: {err}") from None
         return cls(name, context.model, fields if design else None, None)

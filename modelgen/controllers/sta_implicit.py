@@ -47,6 +47,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from modelgen.controllers.sta_discrete import (
+    judge,
+    rms_error,
+    sta_step,
+    substeps,
+    total_variation_ratio,
+)
+
 __all__ = [
     "NEWTON_STEPS",
     "DISCRETISATIONS",
@@ -58,6 +66,11 @@ __all__ = [
     "implicit_sign_step",
     "implicit_sigmoid_step",
     "implicit_step",
+    "VARIANTS",
+    "discrete_step",
+    "replay",
+    "replay_channels",
+    "REPLAY_RULE",
 ]
 
 #: Newton steps per sample of the sigmoid form: modelgen rule, the smallest count whose worst
@@ -153,3 +166,77 @@ def implicit_step(gamma: np.ndarray, y, k1, k2, b, h: float, form: str) -> np.nd
     if form == "sign":
         return implicit_sign_step(gamma, y, k1, k2, h)
     return implicit_sigmoid_step(gamma, y, k1, k2, b, h)
+
+
+#: The discretisations a replay compares: name -> (sta_discretisation, sta_form).
+VARIANTS = {
+    "explicit": ("explicit", "sigmoid"),
+    "implicit_sigmoid": ("implicit", "sigmoid"),
+    "implicit_sign": ("implicit", "sign"),
+}
+
+
+def discrete_step(gamma: np.ndarray, y, k1: float, k2: float, b: float, dt: float,
+                  variant: str) -> np.ndarray:  # fmt: skip
+    """One sample of one channel in ``variant`` (:data:`VARIANTS`): RK4 with the sub-step rule
+    (:func:`~modelgen.controllers.sta_discrete.substeps`) or the implicit update."""
+    discretisation, form = VARIANTS[variant]
+    if discretisation == "implicit":
+        return implicit_step(gamma, y, k1, k2, b, dt, form)
+    return sta_step(gamma, y, k1, k2, b, dt, substeps(k1, k2, b, dt))
+
+
+def replay(t: np.ndarray, y: np.ndarray, true: np.ndarray, k1: float, k2: float, b: float,
+           gamma0) -> dict[str, dict[str, float | None]] | None:  # fmt: skip
+    """Each variant of :data:`VARIANTS` fed the samples ``y`` (one channel, held over each
+    sample period, from ``gamma0``) and judged against ``true``: the estimate's RMS error,
+    its total-variation ratio, t_converged and chattering RMS
+    (:func:`~modelgen.controllers.sta_discrete.judge`). None when ``t`` is not uniform (no
+    sample period to discretise over)."""
+    t = np.asarray(t, dtype=float)
+    if len(t) < 3:
+        return None
+    dt = float(t[1] - t[0])
+    if not dt > 0 or np.max(np.abs(np.diff(t) - dt)) > 1e-9 * dt:
+        return None
+    out = {}
+    for name in VARIANTS:
+        g, est = np.array(gamma0, dtype=float), np.empty(len(t))
+        for k in range(len(t)):
+            # the estimate used at t_k: gamma2 after the sample fed with y_k (as performance())
+            g = discrete_step(g, y[k], k1, k2, b, dt, name)
+            est[k] = g[1]
+        tc, chat = judge(t, est, true)
+        out[name] = {"rms_error": rms_error(est, true),
+                     "tv_ratio": total_variation_ratio(est, true),
+                     "t_converged": tc, "chattering_rms": chat}  # fmt: skip
+    return out
+
+
+#: How a continuous loop's run is replayed (the report's ``rule``).
+REPLAY_RULE = (
+    "open-loop replay: each channel's true position on the run's output samples, held over "
+    "each sample period, through the discrete STA in each discretisation (the case's gains, b "
+    "and gamma(0)), gamma2 against the true velocity; the loop itself ran the continuous STA, "
+    "so the closed-loop claims are the continuous form's"
+)
+
+
+def replay_channels(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, names, gains, gamma0
+                    ) -> dict | None:  # fmt: skip
+    """:func:`replay` per channel (columns of ``pos``, ``vel``; ``gains`` dicts with k1, k2, b;
+    ``gamma0`` rows (gamma1, gamma2)), grouped by variant, each with ``t_converged_max`` (None
+    when a channel never converges); None when the samples are not uniform."""
+    per = {}
+    for c, name in enumerate(names):
+        g = gains[c]
+        r = replay(t, pos[:, c], vel[:, c], g["k1"], g["k2"], g["b"], gamma0[c])
+        if r is None:
+            return None
+        per[name] = r
+    out: dict = {"dt": float(t[1] - t[0]), "rule": REPLAY_RULE}
+    for v in VARIANTS:
+        tcs = [per[n][v]["t_converged"] for n in names]
+        out[v] = {**{n: per[n][v] for n in names},
+                  "t_converged_max": None if None in tcs else float(max(tcs))}  # fmt: skip
+    return out

@@ -46,8 +46,13 @@ import sympy as sp
 from modelgen.controllers.base import Role
 from modelgen.controllers.sampled import Rig, rig, sampled_law
 from modelgen.controllers.signals import TIME
-from modelgen.controllers.sta_discrete import (convergence_warning, judge, performance_table,
-                                               rms_error, total_variation_ratio)  # fmt: skip
+from modelgen.controllers.sta_discrete import (
+    convergence_warning,
+    judge,
+    performance_table,
+    rms_error,
+    total_variation_ratio,
+)
 from modelgen.errors import ModelgenError
 from modelgen.model.noise import NoiseStream
 

@@ -38,6 +38,7 @@ __all__ = [
     "compare_check",
     "compare_runs",
     "firmware_checks",
+    "input_conditioning",
 ]
 
 #: The C loop against the Python reference, relative to each column's peak over the run: both
@@ -237,6 +238,21 @@ def _signals(run: ExperimentRun, source) -> np.ndarray:
     return np.concatenate([by_role[name] for name, _, _ in source.signals], axis=1)
 
 
+def input_conditioning(law, run: ExperimentRun) -> float:
+    """How far the double reference law's commands move when only its inputs (measurements and
+    signals) are rounded to float: the floor of any float firmware's deviation on this run
+    (relative to max(1, |F|), as :data:`FIRMWARE_TOL`). The implicit sign-form STA, whose
+    estimate is a difference quotient of the readings inside its band, has the largest."""
+    by_role = {Role.REFERENCE: run.r, Role.REFERENCE_DOT: run.rd}
+    f32 = lambda v: np.asarray(v, dtype=np.float32).astype(float)  # noqa: E731
+    a, b, worst = law.init(), law.init(), 0.0
+    for k in range(len(run.t)):
+        a, fa, _ = law.step(a, run.meas[k], *(by_role[r][k] for r in law.signals))
+        b, fb, _ = law.step(b, f32(run.meas[k]), *(f32(by_role[r][k]) for r in law.signals))
+        worst = max(worst, float(np.max(np.abs(fa - fb) / np.maximum(1.0, np.abs(fa)))))
+    return worst
+
+
 def _replay(lib, law, run: ExperimentRun, builds) -> tuple[bool, str, dict]:
     """One run replayed through the float firmware: (passed, detail, numbers)."""
     from modelgen.codegen.loop.experiment_runtime import ExperimentRig
@@ -249,14 +265,20 @@ def _replay(lib, law, run: ExperimentRun, builds) -> tuple[bool, str, dict]:
     own = law.actuator_commands(forces.astype(np.float32), np.float32)
     exact = bool(np.array_equal(pulses, own))
     diff = np.abs(pulses - run.pulses)
-    ok = dev <= FIRMWARE_TOL and exact and int(diff.max()) <= 1
+    # the contract, unless the law itself moves more under float-rounded inputs: then twice
+    # that floor (rounding inside the firmware's arithmetic adds about as much again)
+    floor = input_conditioning(law, run)
+    tol = max(FIRMWARE_TOL, 2.0 * floor)
+    ok = dev <= tol and exact and int(diff.max()) <= 1
     detail = (
-        f"max force deviation {dev:.2e} (tol {FIRMWARE_TOL:g}); pulses "
+        f"max force deviation {dev:.2e} (tol {tol:.3g}: max({FIRMWARE_TOL:g}, 2 x the double "
+        f"law's own deviation under float-rounded inputs, {floor:.2e})); pulses "
         f"{'equal' if exact else 'NOT equal'} to the integer map of the firmware's "
         f"forces; {int(np.count_nonzero(diff))} of {diff.size} differ from the double "
         f"reference's (by at most {int(diff.max())} us: a half-microsecond tie)"
     )
-    return ok, detail, {"deviation": dev, "pulses_differing": int(np.count_nonzero(diff))}
+    return ok, detail, {"deviation": dev, "input_floor": floor, "tolerance": tol,
+                        "pulses_differing": int(np.count_nonzero(diff))}  # fmt: skip
 
 
 def _stale(env) -> list[str]:

@@ -17,11 +17,17 @@ def test_avr_quick_counts_its_rows_and_the_firmware_step(run_quick):
     rows = result["rows"]
     assert set(rows) == {"auv_lateral_2dof_rhs", "thesis_3_5_rde_stable_rhs_P",
                          "thesis_3_5_rde_stable_step_euler", "thesis_3_5_rde_stable_step_rk4",
-                         "thesis_6_6_pd_step"}  # fmt: skip
+                         "thesis_6_6_pd_step", "thesis_6_6_pd_step_implicit_sigmoid",
+                         "thesis_6_6_pd_step_implicit_sign"}  # fmt: skip
     for name, row in rows.items():
         assert row["status"] == 0 and row["cycles"] > 100, name
         assert row["rel_err_vs_double"] <= 1e-5, name
     assert {"every_rk4_step<=160000", "thesis_6_6_pd_step<=80000",
             "ch3_riccati_rhs<=26107"} <= set(result["budgets"])  # fmt: skip
+    # the implicit STA rows against issue 30's 40,000-cycle target; the closed-form sign update
+    # has no sub-steps and one square root per channel, so it is cheaper than the RK4 step
+    assert {"thesis_6_6_pd_step_implicit_sign<=40000",
+            "thesis_6_6_pd_step_implicit_sigmoid<=40000"} <= set(result["budgets"])  # fmt: skip
+    assert rows["thesis_6_6_pd_step_implicit_sign"]["cycles"] < rows["thesis_6_6_pd_step"]["cycles"]
     assert set(result["step_floors"]) == {"thesis_3_5_rde_stable_step_rk4"}
     assert all(v > 0 for k, v in result["op_cycles"].items() if k != "fabsf")
