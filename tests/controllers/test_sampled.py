@@ -43,7 +43,8 @@ def test_the_pd_law_comes_through_the_protocol_with_its_signals_and_actuators(sc
     assert law.signals == (Role.REFERENCE, Role.REFERENCE_DOT)
     assert law.actuators == ("port", "starboard", "vertical") and law.drives == (0, 0, 1)
     assert law.allocation == ((1.0, 1.0, 0.0), (0.0, 0.0, 1.0))
-    assert law.report() == {"axes": "z", "command": "force"}
+    assert law.report() == {"axes": "z", "command": "force", "sta_discretisation": "explicit",
+                            "sta_form": "sigmoid"}  # fmt: skip
     assert law.estimator.estimates == ("xdot", "zdot") and law.estimator.substeps == (2, 2)
 
 

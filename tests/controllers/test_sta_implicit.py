@@ -173,3 +173,39 @@ def test_a_replay_judges_every_discretisation_on_the_same_samples():
 def test_a_replay_needs_a_sample_period():
     t = np.array([0.0, 0.01, 0.03, 0.04])
     assert replay(t, np.zeros(4), np.zeros(4), K1, K2, 100.0, (0.0, 0.0)) is None
+
+
+def _scenario_with(tmp_path, extra: str):
+    from modelgen.controllers.scenario import load_scenario
+    from modelgen.resources import scenarios_dir
+
+    text = (scenarios_dir() / "thesis-6.6.toml").read_text()
+    head = 'name = "pd_1d_z"\nlike = "pd_1d_x"\n'
+    text = text.replace(head, f"{head}{extra}\n")
+    path = tmp_path / "thesis-6.6.toml"
+    path.write_text(text)
+    return load_scenario(str(path))
+
+
+def test_thesis_6_6_runs_each_thesis_loop_in_both_implicit_forms():
+    from modelgen.controllers.sampled import rig, sampled_law
+    from modelgen.controllers.scenario import load_scenario
+
+    sc = load_scenario("thesis-6.6")
+    for base in ("pd_1d_x", "pd_1d_z", "pd_2d"):
+        for suffix, form in (("_implicit", "sigmoid"), ("_implicit_sign", "sign")):
+            law = sampled_law(sc, sc.case(base + suffix), rig(sc))
+            assert (law.discretisation, law.form) == ("implicit", form)
+        assert sampled_law(sc, sc.case(base), rig(sc)).discretisation == "explicit"
+
+
+def test_the_explicit_sign_form_in_a_scenario_is_a_one_line_error(tmp_path):
+    from modelgen.controllers.sampled import rig, sampled_law
+    from modelgen.errors import ModelgenError
+
+    sc = _scenario_with(tmp_path, 'sta_form = "sign"')
+    with pytest.raises(ModelgenError) as err:
+        sampled_law(sc, sc.case("pd_1d_z"), rig(sc))
+    msg = str(err.value)
+    assert "\n" not in msg and msg.startswith("thesis-6.6.toml: [[case]] pd_1d_z: sta_form:")
+    assert "implicitly only" in msg
