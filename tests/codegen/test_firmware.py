@@ -23,6 +23,7 @@ from modelgen.codegen.firmware import (
 from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
 from modelgen.controllers.pd_deadzone import SampledLaw
 from modelgen.controllers.sta_discrete import sta_step, substeps
+from modelgen.controllers.sta_implicit import implicit_step
 from modelgen.model.thrusters import DeadZoneCompensation, t100_curve
 
 M = "thesis_6_6_pd"
@@ -31,7 +32,8 @@ F32 = ctypes.c_float
 
 # -- the float module's ABI (firmware.h.jinja), for calling its pieces one by one -------------
 class StaParams(ctypes.Structure):
-    _fields_ = [("k1", F32), ("k2", F32), ("b", F32), ("dt", F32), ("substeps", ctypes.c_uint16)]
+    _fields_ = [("k1", F32), ("k2", F32), ("b", F32), ("dt", F32), ("substeps", ctypes.c_uint16),
+                ("method", ctypes.c_uint8)]  # fmt: skip
 
 
 class Sta(ctypes.Structure):
@@ -61,7 +63,7 @@ class Params(ctypes.Structure):
     def of(cls, law) -> Params:
         p = cls()
         for c in range(2):
-            p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c])
+            p.sta[c] = StaParams(law.k1, law.k2, law.b[c], law.dt, law.substeps[c], law.method)
             p.kp[c], p.kd[c] = law.kp[c], law.kd[c]
             p.on[c] = int("xz"[c] in law.axes)
         p.esc[0], p.esc[1] = Esc.of(law.comp_x), Esc.of(law.comp_z)
@@ -197,11 +199,38 @@ def test_sta_step_matches_the_reference_to_1e_5(lib):
         assert np.all(np.abs(got - ref) <= 1e-5 * np.maximum(1.0, np.abs(ref))), (vals, got, ref)
 
 
-@pytest.mark.parametrize("command", ["force", "pulse"])
-def test_whole_step_matches_the_sampled_law(lib, command):
+@pytest.mark.parametrize("method, form", [(1, "sigmoid"), (2, "sign")])
+def test_implicit_sta_step_matches_the_reference_to_1e_5(lib, method, form):
+    """The firmware's implicit updates (method 1: Newton, 2: the closed form) against
+    modelgen.controllers.sta_implicit in double on the same float numbers."""
+    rng = np.random.default_rng(6)
+    for _ in range(400):
+        k1, k2 = rng.uniform(0.5, 90), rng.uniform(0.5, 60)
+        b, dt = 10 ** rng.uniform(1, 3.5), rng.choice([0.01, 0.02, 1 / 30, 0.05])
+        g, y = rng.normal(0, 0.3, 2), rng.normal(0, 0.3)
+        vals = [float(np.float32(v)) for v in (k1, k2, b, dt, g[0], g[1], y)]
+        k1, k2, b, dt, g0, g1, y = vals
+        st = Sta(g0, g1)
+        lib.sta_step(ctypes.byref(st), ctypes.byref(StaParams(k1, k2, b, dt, 0, method)), y)
+        ref = implicit_step(np.array([g0, g1]), y, k1, k2, b, dt, form)
+        got = np.array([st.gamma1, st.gamma2])
+        assert np.all(np.abs(got - ref) <= 1e-5 * np.maximum(1.0, np.abs(ref))), (vals, got, ref)
+
+
+@pytest.mark.parametrize(
+    "command, sta",
+    [
+        ("force", "explicit"),
+        ("pulse", "explicit"),
+        ("force", "implicit"),
+        ("force", "implicit_sign"),
+    ],  # fmt: skip
+)
+def test_whole_step_matches_the_sampled_law(lib, command, sta):
     from modelgen.controllers.scenario import load_scenario
 
-    fields = {**load_scenario("thesis-6.6").case("pd_2d").fields, "command": command}
+    case = "pd_2d" if sta == "explicit" else f"pd_2d_{sta}"
+    fields = {**load_scenario("thesis-6.6").case(case).fields, "command": command}
     law = SampledLaw.from_fields(fields, (1882.0, 2596.0), 0.02, t100_curve())
     law = dataclasses.replace(law, comp_x=_f32(law.comp_x), comp_z=_f32(law.comp_z))
     params, state, gamma = Params.of(law), State(), np.zeros((2, 2))
