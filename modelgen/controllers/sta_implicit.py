@@ -45,12 +45,13 @@ the same operations in the same order as :func:`implicit_sign_step` and
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from modelgen.controllers.sta_discrete import (
     judge,
     rms_error,
-    sta_step,
     substeps,
     total_variation_ratio,
 )
@@ -176,24 +177,55 @@ VARIANTS = {
 }
 
 
-def discrete_step(gamma: np.ndarray, y, k1: float, k2: float, b: float, dt: float,
-                  variant: str) -> np.ndarray:  # fmt: skip
-    """One sample of one channel in ``variant`` (:data:`VARIANTS`): RK4 with the sub-step rule
-    (:func:`~modelgen.controllers.sta_discrete.substeps`) or the implicit update."""
+def discrete_step(gamma: np.ndarray, y, k1, k2, b, dt: float, variant: str) -> np.ndarray:
+    """One sample of every channel (``gamma`` rows (gamma1, gamma2); ``y``, ``k1``, ``k2``,
+    ``b`` per channel) in ``variant`` (:data:`VARIANTS`): RK4 with each channel's sub-step
+    rule (:func:`~modelgen.controllers.sta_discrete.substeps`; channels with the same count in
+    one call), or the implicit update."""
     discretisation, form = VARIANTS[variant]
+    y, k1, k2, b = (np.broadcast_to(np.asarray(v, dtype=float), gamma.shape[:1])
+                    for v in (y, k1, k2, b))  # fmt: skip
     if discretisation == "implicit":
         return implicit_step(gamma, y, k1, k2, b, dt, form)
-    return sta_step(gamma, y, k1, k2, b, dt, substeps(k1, k2, b, dt))
+    out = np.empty_like(gamma)
+    for c in range(len(y)):
+        n = substeps(k1[c], k2[c], b[c], dt)
+        args = (float(v) for v in (gamma[c, 0], gamma[c, 1], y[c], k1[c], k2[c], b[c]))
+        out[c] = _rk4_channel(*args, dt / n, n)
+    return out
 
 
-def replay(t: np.ndarray, y: np.ndarray, true: np.ndarray, k1: float, k2: float, b: float,
-           gamma0) -> dict[str, dict[str, float | None]] | None:  # fmt: skip
-    """Each variant of :data:`VARIANTS` fed the samples ``y`` (one channel, held over each
-    sample period, from ``gamma0``) and judged against ``true``: the estimate's RMS error,
-    its total-variation ratio, t_converged and chattering RMS
-    (:func:`~modelgen.controllers.sta_discrete.judge`). None when ``t`` is not uniform (no
-    sample period to discretise over)."""
+def _rk4_channel(g1: float, g2: float, y: float, k1: float, k2: float, b: float, h: float,
+                 n: int) -> tuple[float, float]:  # fmt: skip
+    """:func:`~modelgen.controllers.sta_discrete.sta_step` of one channel in Python floats:
+    the same arithmetic in the same order (a replay runs it 10^5-10^6 times, and numpy's
+    per-call cost on scalars is 20 x the arithmetic's; tests/controllers/test_sta_implicit.py
+    checks the two agree)."""
+
+    def rhs(a1: float, a2: float) -> tuple[float, float]:
+        e = y - a1
+        s = math.tanh(b * e / 2.0)
+        return a2 + k1 * math.sqrt(abs(e)) * s, k2 * s
+
+    for _ in range(n):
+        a1, a2 = rhs(g1, g2)
+        b1, b2 = rhs(g1 + h / 2 * a1, g2 + h / 2 * a2)
+        c1, c2 = rhs(g1 + h / 2 * b1, g2 + h / 2 * b2)
+        d1, d2 = rhs(g1 + h * c1, g2 + h * c2)
+        g1, g2 = g1 + h / 6 * (a1 + 2 * b1 + 2 * c1 + d1), g2 + h / 6 * (a2 + 2 * b2 + 2 * c2 + d2)
+    return g1, g2
+
+
+def replay(t: np.ndarray, y: np.ndarray, true: np.ndarray, k1, k2, b,
+           gamma0) -> dict[str, list[dict[str, float | None]]] | None:  # fmt: skip
+    """Each variant of :data:`VARIANTS` fed the samples ``y`` (columns: channels, each held
+    over its sample period, from ``gamma0`` rows (gamma1, gamma2)) and judged per channel
+    against ``true``: the estimate's RMS error, its total-variation ratio, t_converged and
+    chattering RMS (:func:`~modelgen.controllers.sta_discrete.judge`). None when ``t`` is not
+    uniform (no sample period to discretise over)."""
     t = np.asarray(t, dtype=float)
+    y, true = np.atleast_2d(np.asarray(y, dtype=float).T).T, np.asarray(true, dtype=float)
+    true = true.reshape(y.shape)
     if len(t) < 3:
         return None
     dt = float(t[1] - t[0])
@@ -201,15 +233,18 @@ def replay(t: np.ndarray, y: np.ndarray, true: np.ndarray, k1: float, k2: float,
         return None
     out = {}
     for name in VARIANTS:
-        g, est = np.array(gamma0, dtype=float), np.empty(len(t))
+        g, est = np.array(gamma0, dtype=float).reshape(-1, 2), np.empty(y.shape)
         for k in range(len(t)):
             # the estimate used at t_k: gamma2 after the sample fed with y_k (as performance())
             g = discrete_step(g, y[k], k1, k2, b, dt, name)
-            est[k] = g[1]
-        tc, chat = judge(t, est, true)
-        out[name] = {"rms_error": rms_error(est, true),
-                     "tv_ratio": total_variation_ratio(est, true),
-                     "t_converged": tc, "chattering_rms": chat}  # fmt: skip
+            est[k] = g[:, 1]
+        rows = []
+        for c in range(y.shape[1]):
+            tc, chat = judge(t, est[:, c], true[:, c])
+            rows.append({"rms_error": rms_error(est[:, c], true[:, c]),
+                         "tv_ratio": total_variation_ratio(est[:, c], true[:, c]),
+                         "t_converged": tc, "chattering_rms": chat})  # fmt: skip
+        out[name] = rows
     return out
 
 
@@ -224,19 +259,17 @@ REPLAY_RULE = (
 
 def replay_channels(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, names, gains, gamma0
                     ) -> dict | None:  # fmt: skip
-    """:func:`replay` per channel (columns of ``pos``, ``vel``; ``gains`` dicts with k1, k2, b;
-    ``gamma0`` rows (gamma1, gamma2)), grouped by variant, each with ``t_converged_max`` (None
-    when a channel never converges); None when the samples are not uniform."""
-    per = {}
-    for c, name in enumerate(names):
-        g = gains[c]
-        r = replay(t, pos[:, c], vel[:, c], g["k1"], g["k2"], g["b"], gamma0[c])
-        if r is None:
-            return None
-        per[name] = r
+    """:func:`replay` of the channels (columns of ``pos``, ``vel``; ``gains`` dicts with k1,
+    k2, b; ``gamma0`` rows (gamma1, gamma2)), by variant and channel name, each variant with
+    ``t_converged_max`` (None when a channel never converges); None when the samples are not
+    uniform."""
+    k1, k2, b = (np.array([g[key] for g in gains], dtype=float) for key in ("k1", "k2", "b"))
+    r = replay(t, pos, vel, k1, k2, b, gamma0)
+    if r is None:
+        return None
     out: dict = {"dt": float(t[1] - t[0]), "rule": REPLAY_RULE}
-    for v in VARIANTS:
-        tcs = [per[n][v]["t_converged"] for n in names]
-        out[v] = {**{n: per[n][v] for n in names},
+    for v, rows in r.items():
+        tcs = [row["t_converged"] for row in rows]
+        out[v] = {**dict(zip(names, rows, strict=True)),
                   "t_converged_max": None if None in tcs else float(max(tcs))}  # fmt: skip
     return out
