@@ -149,3 +149,24 @@ def test_printed_initial_weights_push_a_vehicle_at_rest_erratum_e43(controllers)
     p = dict(zip((s.name for s in ctrl.p), v["p"], strict=True))
     g = np.array([1 / (p["m"] - p["X_udot"]), 1 / (p["m"] - p["Z_wdot"])])
     assert np.allclose(_call(fns, ctrl, "control", v), -300 * 0.5 / g, rtol=1e-12)
+
+
+def test_sta_metrics_replay_the_run_through_each_discretisation(controllers):
+    """The positions of the run through the discrete STA (docs/thrusters.md, "Implicit STA"),
+    each variant judged by the same rule, from the run's first estimator state."""
+    from modelgen.controllers.sta_implicit import VARIANTS, replay_channels
+
+    ctrl = controllers["neuro_fuzzy"]
+    t = np.arange(401) * 5e-3
+    pos, vel = 0.1 * np.sin(t), 0.1 * np.cos(t)
+    x = np.column_stack([pos, 2 * pos, vel, 2 * vel])
+    gamma = np.column_stack([np.zeros_like(t), vel, np.zeros_like(t), 2 * vel])
+    got = ctrl.sta_metrics(t, x, gamma)["discretisations"]
+    want = replay_channels(t, x[:, :2], x[:, 2:], ["x", "z"], ctrl.sta_gains(),
+                           np.array([[0.0, vel[0]], [0.0, 2 * vel[0]]]))  # fmt: skip
+    assert set(VARIANTS) <= set(got) and got == want
+    assert got["implicit_sign"]["z"]["rms_error"] > 0
+    # a non-uniform output grid has no sample period: no replay
+    t2 = t.copy()
+    t2[7] += 1e-4
+    assert ctrl.sta_metrics(t2, x, gamma)["discretisations"] is None
