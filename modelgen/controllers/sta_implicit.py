@@ -1,5 +1,4 @@
-"""The implicit (backward) Euler discretisation of the STA differentiator (eq. 6.3): one update
-per sample, no sub-steps.
+"""The implicit (backward) Euler STA differentiator (eq. 6.3): one update per sample, no sub-steps.
 
 With the measurement y held over the sample period h, the implicit Euler step of
 
@@ -40,7 +39,8 @@ t = s(e), r = |e|^(1/2) (the term |t| / (2 r) is 0 at e = 0, its limit).
 
 The C firmware (templates/c/firmware.c.jinja, ``*_sta_step`` with ``method`` 1 or 2) performs
 the same operations in the same order as :func:`implicit_sign_step` and
-:func:`implicit_sigmoid_step`.
+:func:`implicit_sigmoid_step`. :func:`replay_channels` runs a continuous loop's recorded
+positions through every discretisation (:data:`VARIANTS`) for the report's comparison.
 """
 
 from __future__ import annotations

@@ -245,12 +245,13 @@ def input_conditioning(law, run: ExperimentRun) -> float:
     estimate is a difference quotient of the readings inside its band, has the largest."""
     by_role = {Role.REFERENCE: run.r, Role.REFERENCE_DOT: run.rd}
     f32 = lambda v: np.asarray(v, dtype=np.float32).astype(float)  # noqa: E731
-    a, b, worst = law.init(), law.init(), 0.0
+    # the run's own commands are the law's on the exact inputs (the C loop matches the
+    # reference loop to C_LOOP_TOL): only the rounded-input pass is stepped here
+    state, fb = law.init(), np.empty_like(run.force)
     for k in range(len(run.t)):
-        a, fa, _ = law.step(a, run.meas[k], *(by_role[r][k] for r in law.signals))
-        b, fb, _ = law.step(b, f32(run.meas[k]), *(f32(by_role[r][k]) for r in law.signals))
-        worst = max(worst, float(np.max(np.abs(fa - fb) / np.maximum(1.0, np.abs(fa)))))
-    return worst
+        state, fb[k], _ = law.step(state, f32(run.meas[k]),
+                                   *(f32(by_role[r][k]) for r in law.signals))  # fmt: skip
+    return float(np.max(np.abs(run.force - fb) / np.maximum(1.0, np.abs(run.force))))
 
 
 def _replay(lib, law, run: ExperimentRun, builds) -> tuple[bool, str, dict]:
