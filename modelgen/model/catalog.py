@@ -9,6 +9,7 @@ from pathlib import Path
 import sympy as sp
 
 from modelgen.errors import ModelgenError
+from modelgen.model.current import with_current
 from modelgen.model.fossen import P, VehicleEquations, fossen_equations
 from modelgen.model.matrices import FossenMatrices, from_equations
 from modelgen.model.model import Model
@@ -27,28 +28,35 @@ from modelgen.model.reduce import (
     with_outputs,
 )
 
-_BUILDERS: dict[str, Callable[[], Model]] = {}
+_BUILDERS: dict[str, Callable[..., Model]] = {}
 
 
-def _register(fn: Callable[[], Model]) -> Callable[[], Model]:
+def _register(fn: Callable[..., Model]) -> Callable[..., Model]:
     _BUILDERS[fn.__name__] = fn
     return fn
 
 
+def _fossen(current: str | None) -> VehicleEquations:
+    """Fossen's 6-DOF equations, in still water or (``current``: a form of
+    modelgen.model.current) in nu_r, before the reductions so that they act on the current too."""
+    eq = fossen_equations()
+    return eq if current is None else with_current(current)(eq)
+
+
 @_register
-def fossen_6dof() -> Model:
+def fossen_6dof(current: str | None = None) -> Model:
     """Fossen's 6-DOF model (eq. 2.5): states [eta, nu], all six forces and disturbances."""
     return position_velocity_model(
-        fossen_equations(),
+        _fossen(current),
         "fossen_6dof",
         description="Fossen's 6-DOF marine-vehicle model, linear diagonal damping",
         reference="thesis eq. 2.5; Fossen (2002)",
     )
 
 
-def _body_3dof_equations() -> VehicleEquations:
+def _body_3dof_equations(current: str | None = None) -> VehicleEquations:
     return apply(
-        fossen_equations(),
+        _fossen(current),
         *THESIS_ASSUMPTIONS,
         select_dofs(("u", "v", "r")),
         actuate(("X", "N")),
@@ -61,9 +69,10 @@ _BODY_3DOF_NAMES = {"u": "p", "v": "q", "r": "w", "X": "tau_p", "N": "tau_w", "t
 
 
 @_register
-def auv_body_3dof() -> Model:
+def auv_body_3dof(current: str | None = None) -> Model:
     """Section 2.1, eq. 2.1: surge, sway, yaw in the body frame with M = I and no damping."""
-    model = unit_inertia_without_damping(body_frame_model(_body_3dof_equations(), "auv_body_3dof"))
+    eq = _body_3dof_equations(current)
+    model = unit_inertia_without_damping(body_frame_model(eq, "auv_body_3dof"))
     return rename(
         model,
         _BODY_3DOF_NAMES,
@@ -73,9 +82,9 @@ def auv_body_3dof() -> Model:
 
 
 @_register
-def auv_body_3dof_output() -> Model:
+def auv_body_3dof_output(current: str | None = None) -> Model:
     """Section 2.2, eq. 2.3: the body-frame 3-DOF model measuring y = [q, w]."""
-    model = with_outputs(auv_body_3dof(), ("q", "w"))
+    model = with_outputs(auv_body_3dof(current), ("q", "w"))
     return model.replace(
         name="auv_body_3dof_output",
         description="Body-frame 3-DOF AUV with output y = [q, w]",
@@ -83,18 +92,20 @@ def auv_body_3dof_output() -> Model:
     )
 
 
-def _earth_4dof_equations(inputs: tuple[str, ...]) -> VehicleEquations:
+def _earth_4dof_equations(inputs: tuple[str, ...], current: str | None = None
+                          ) -> VehicleEquations:  # fmt: skip
     return apply(
-        fossen_equations(),
+        _fossen(current),
         *THESIS_ASSUMPTIONS,
         actuate(inputs),
         disturb(("tau_E1", "tau_E2", "tau_E3", "tau_E6")),
     )
 
 
-def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference: str) -> Model:
+def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference: str,
+                current: str | None) -> Model:  # fmt: skip
     return earth_frame_model(
-        _earth_4dof_equations(inputs),
+        _earth_4dof_equations(inputs, current),
         name,
         description=description,
         reference=reference,
@@ -103,30 +114,32 @@ def _earth_4dof(inputs: tuple[str, ...], name: str, description: str, reference:
 
 
 @_register
-def auv_earth_4dof() -> Model:
+def auv_earth_4dof(current: str | None = None) -> Model:
     """Section 2.3, eqs. 2.6-2.9: earth-frame x, y, z, psi, under-actuated (no sway thrust)."""
     return _earth_4dof(
         ("X", "Z", "N"),
         "auv_earth_4dof",
         "Earth-frame 4-DOF AUV (x, y, z, psi), under-actuated: inputs X, Z, N",
         "thesis eqs. 2.6-2.9",
+        current,
     )
 
 
 @_register
-def auv_earth_4dof_full() -> Model:
+def auv_earth_4dof_full(current: str | None = None) -> Model:
     """Section 2.4, eqs. 2.10-2.11 with 2.8-2.9: the fully-actuated earth-frame 4-DOF model."""
     return _earth_4dof(
         ("X", "Y", "Z", "N"),
         "auv_earth_4dof_full",
         "Earth-frame 4-DOF AUV (x, y, z, psi), fully actuated: inputs X, Y, Z, N",
         "thesis eqs. 2.8-2.11",
+        current,
     )
 
 
-def _lateral_2dof_equations() -> VehicleEquations:
+def _lateral_2dof_equations(current: str | None = None) -> VehicleEquations:
     return apply(
-        fossen_equations(),
+        _fossen(current),
         *THESIS_ASSUMPTIONS,
         select_dofs(("u", "w"), "lateral motion: v = r = 0, psi = 0"),
         actuate(("X", "Z")),
@@ -135,10 +148,10 @@ def _lateral_2dof_equations() -> VehicleEquations:
 
 
 @_register
-def auv_lateral_2dof() -> Model:
+def auv_lateral_2dof(current: str | None = None) -> Model:
     """Section 2.5, eqs. 2.12-2.13: x-z motion at zero heading, inputs X and Z."""
     return earth_frame_model(
-        _lateral_2dof_equations(),
+        _lateral_2dof_equations(current),
         "auv_lateral_2dof",
         description="Earth-frame 2-DOF lateral AUV model (x, z), inputs X, Z",
         reference="thesis eqs. 2.12-2.13",
@@ -211,6 +224,15 @@ def get_model(name: str) -> Model:
             f"unknown model {name!r}; known models: {', '.join(_BUILDERS)}"
         ) from None
     return builder()
+
+
+@cache
+def catalog_model_in_current(name: str, form: str) -> Model:
+    """A catalog model derived under a current of ``form`` (modelgen.model.current): the same
+    reductions acting on nu_r, with V_c, beta_c (, alpha_c) as further parameters.  The catalog's
+    own models stay in still water; a body-frame model that keeps the heading is refused."""
+    get_model(name)  # the unknown-model error
+    return _BUILDERS[name](current=form)
 
 
 def model_file(name_or_file: str | Path) -> Path | None:

@@ -31,6 +31,12 @@ SNAME_PARAMETER_NAMES = (
     "X_u", "Y_v", "Z_w", "K_p", "M_q", "N_r",
     "W", "B", "xb", "yb", "zb",
 )  # fmt: skip
+#: The ocean current's parameters (docs/vehicle.md, "Currents"): its speed V_c, the azimuth
+#: beta_c it flows toward and its vertical angle alpha_c (Fossen 2011 section 8.3).
+CURRENT_NAMES = ("V_c", "beta_c", "alpha_c")
+#: The current's body-frame linear velocity nu_c = [u_c, v_c, w_c]: symbols of their own in the
+#: equations, so that the reductions act on nu_r = nu - nu_c, replaced by R(eta)^T v_c^n last.
+CURRENT_VELOCITY_NAMES = ("u_c", "v_c", "w_c")
 #: Quadratic damping coefficients: X_uu multiplies u|u| (SNAME X_{u|u|}), and so on.
 QUADRATIC_DAMPING_NAMES = ("X_uu", "Y_vv", "Z_ww", "K_pp", "M_qq", "N_rr")
 
@@ -52,6 +58,10 @@ UNITS: dict[str, str] = {
     **{n: "kg m^2" for n in ("K_pp", "M_qq", "N_rr")},
     "W": "N",
     "B": "N",
+    "V_c": "m/s",
+    "beta_c": "rad",
+    "alpha_c": "rad",
+    **{n: "m/s" for n in CURRENT_VELOCITY_NAMES},
 }
 
 
@@ -159,7 +169,9 @@ SNAME = _symbols(SNAME_PARAMETER_NAMES)
 QUADRATIC = _symbols(QUADRATIC_DAMPING_NAMES)
 CROSS_TERMS = _symbols(CROSS_TERM_NAMES)
 QUADRATIC_CROSS_TERMS = _symbols(QUADRATIC_CROSS_NAMES)
-P = {s.name: s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS)}
+CURRENT = _symbols(CURRENT_NAMES)
+CURRENT_VELOCITY = _symbols(CURRENT_VELOCITY_NAMES)
+P = {s.name: s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS, *CURRENT)}
 
 
 # -- kinematics (thesis section 2.3) -----------------------------------------------------------
@@ -285,6 +297,12 @@ class VehicleEquations:
     inputs: tuple[int, ...]
     disturbances: tuple[int, ...]
     assumptions: tuple[str, ...] = ()
+    #: The current form ("general" or "horizontal", modelgen.model.current) or None (still
+    #: water).  With one, C and D are written in nu_r = nu - nu_c, ``nu_c`` is [u_c, v_c, w_c]
+    #: in eta and the current's parameters and ``nu_c_dot`` its body-frame rate (kept DOFs).
+    current: str | None = None
+    nu_c: sp.ImmutableMatrix | None = None
+    nu_c_dot: sp.ImmutableMatrix | None = None
 
     @property
     def eta(self) -> tuple[sp.Symbol, ...]:
@@ -309,17 +327,43 @@ class VehicleEquations:
         def s(mat):
             return sp.ImmutableMatrix(mat.xreplace(subs))
 
+        def maybe(mat):
+            return None if mat is None else s(mat)
+
         return replace(
             self,
             M=s(self.M), C=s(self.C), D=s(self.D), g=s(self.g), J=s(self.J),
+            nu_c=maybe(self.nu_c), nu_c_dot=maybe(self.nu_c_dot),
             assumptions=self.assumptions + ((assumption,) if assumption else ()),
         )  # fmt: skip
 
-    def nu_dot(self) -> sp.Matrix:
-        """Body-frame accelerations M^-1 (tau + tau_E - C(nu) nu - D(nu) nu - g(eta))."""
+    def relative_velocity(self) -> sp.Matrix:
+        """nu_r = nu - nu_c over the kept DOFs (nu itself in still water); the current has no
+        angular part (irrotational)."""
         nu = sp.Matrix(self.nu)
-        forcing = self.tau + self.tau_env - self.C * nu - self.D * nu - self.g
-        return _solve_mass(sp.Matrix(self.M), forcing)
+        if self.current is None:
+            return nu
+        return nu - sp.Matrix([CURRENT_VELOCITY[i] if i < 3 else 0 for i in self.dofs])
+
+    def current_values(self) -> dict[sp.Symbol, sp.Expr]:
+        """u_c, v_c, w_c -> their expressions in eta and the current's parameters ({} if none)."""
+        if self.nu_c is None:
+            return {}
+        return dict(zip(CURRENT_VELOCITY, self.nu_c, strict=True))
+
+    def nu_dot(self) -> sp.Matrix:
+        """Body-frame accelerations M^-1 (tau + tau_E - C(nu) nu - D(nu) nu - g(eta)).
+
+        Under a current, nu_dot = nu_c_dot + M^-1 (tau + tau_E - C(nu_r) nu_r - D(nu_r) nu_r - g):
+        Fossen's relative-velocity form with the rigid-body terms in nu_r (Property 10.1,
+        docs/vehicle.md "Currents").
+        """
+        nu_r = self.relative_velocity()
+        forcing = self.tau + self.tau_env - self.C * nu_r - self.D * nu_r - self.g
+        rates = _solve_mass(sp.Matrix(self.M), forcing)
+        if self.nu_c_dot is None:
+            return rates
+        return (rates + sp.Matrix(self.nu_c_dot)).xreplace(self.current_values())
 
 
 def _solve_mass(M: sp.Matrix, b: sp.Matrix) -> sp.Matrix:
@@ -356,25 +400,54 @@ def _inverse_3x3(S: sp.Matrix) -> sp.Matrix:
     return adj / det
 
 
+#: The ``coriolis`` choices besides a list of C_A entries to drop: C_RB + C_A, C_RB alone, none.
+CORIOLIS_CHOICES = ("full", "rigid-body", "none")
+#: A coriolis choice: one of CORIOLIS_CHOICES, or the (row, column) entries of C_A to zero
+#: (0-based, as numpy indexes; Fossen's simulator zeroes the Munk-moment entries this way).
+Coriolis = str | tuple[tuple[int, int], ...]
+
+
+def coriolis_matrix(M_RB: sp.MatrixBase, M_A: sp.MatrixBase, coriolis: Coriolis = "full"
+                    ) -> sp.Matrix:  # fmt: skip
+    """C(nu) = C_RB(nu) + C_A(nu) from :func:`coriolis_from_mass`, as ``coriolis`` chooses."""
+    C_RB, C_A = coriolis_from_mass(M_RB), coriolis_from_mass(M_A)
+    if coriolis == "full":
+        return C_RB + C_A
+    if coriolis == "rigid-body":
+        return C_RB
+    if coriolis == "none":
+        return sp.zeros(6, 6)
+    if isinstance(coriolis, str):
+        raise ModelgenError(f"coriolis must be one of {', '.join(CORIOLIS_CHOICES)} or a list "
+                            f"of C_A entries, got {coriolis!r}")  # fmt: skip
+    C_A = sp.Matrix(C_A)
+    for i, j in coriolis:
+        C_A[i, j] = 0
+    return C_RB + C_A
+
+
 def equations_from_matrices(
     M_RB: sp.MatrixBase,
     M_A: sp.MatrixBase,
     D: sp.MatrixBase,
     g: sp.MatrixBase | None = None,
     assumptions: tuple[str, ...] = (),
+    coriolis: Coriolis = "full",
 ) -> VehicleEquations:
     """The 6-DOF equations (thesis eq. 2.5) for full 6x6 M_RB, M_A and D(nu), all forces acting.
 
-    C = C_RB(nu) + C_A(nu) from :func:`coriolis_from_mass`; g defaults to Fossen's g(eta) of
-    :func:`restoring_forces`, J(eta) is :func:`velocity_transform`.
+    C = C_RB(nu) + C_A(nu) from :func:`coriolis_matrix` (``coriolis`` drops terms); g defaults
+    to Fossen's g(eta) of :func:`restoring_forces`, J(eta) is :func:`velocity_transform`.
     """
     for label, mat in (("M_RB", M_RB), ("M_A", M_A), ("D", D)):
         if mat.shape != (6, 6):
             raise ModelgenError(f"{label} must be 6x6, got {mat.shape[0]}x{mat.shape[1]}")
+    if coriolis != "full":
+        assumptions = (*assumptions, f"coriolis: {_coriolis_text(coriolis)}")
     return VehicleEquations(
         dofs=tuple(range(6)),
         M=sp.ImmutableMatrix(M_RB + M_A),
-        C=sp.ImmutableMatrix(coriolis_from_mass(M_RB) + coriolis_from_mass(M_A)),
+        C=sp.ImmutableMatrix(coriolis_matrix(M_RB, M_A, coriolis)),
         D=sp.ImmutableMatrix(D),
         g=sp.ImmutableMatrix(restoring_forces() if g is None else g),
         J=sp.ImmutableMatrix(velocity_transform()),
@@ -392,3 +465,9 @@ def fossen_equations(quadratic_damping: bool = False) -> VehicleEquations:
         damping(quadratic=quadratic_damping),
         assumptions=("quadratic damping",) if quadratic_damping else (),
     )
+
+
+def _coriolis_text(coriolis: Coriolis) -> str:
+    if isinstance(coriolis, str):
+        return {"rigid-body": "C_RB only", "none": "no Coriolis terms"}.get(coriolis, coriolis)
+    return "C_A entries " + ", ".join(f"[{i}, {j}]" for i, j in coriolis) + " dropped"

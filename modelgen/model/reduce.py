@@ -14,8 +14,10 @@ from dataclasses import replace
 import sympy as sp
 
 from modelgen.errors import ModelgenError
+from modelgen.model.current import current_needs
 from modelgen.model.fossen import (
     CROSS_TERMS,
+    CURRENT,
     ENVIRONMENT_NAMES,
     ETA,
     FORCE_NAMES,
@@ -96,6 +98,7 @@ def select_dofs(names: Sequence[str], assumption: str | None = None) -> Reductio
             D=reduced.D.extract(rows, rows),
             g=reduced.g.extract(rows, [0]),
             J=reduced.J.extract(rows, rows),
+            nu_c_dot=None if eq.nu_c_dot is None else reduced.nu_c_dot.extract(rows, [0]),
         )
 
     reduction.__name__ = f"select_dofs({', '.join(names)})"
@@ -143,7 +146,8 @@ def disturb(names: Iterable[str]) -> Reduction:
 def ordered_parameters(*mats: sp.MatrixBase) -> tuple[sp.Symbol, ...]:
     """The Fossen parameters the matrices use, in the catalog's order."""
     used = set().union(*(m.free_symbols for m in mats))
-    return tuple(s for s in (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS) if s in used)
+    order = (*SNAME, *QUADRATIC, *CROSS_TERMS, *QUADRATIC_CROSS_TERMS, *CURRENT)
+    return tuple(s for s in order if s in used)
 
 
 def _units(*names: str) -> tuple[tuple[str, str], ...]:
@@ -182,7 +186,16 @@ def _model_from_rhs(
 
 
 def body_frame_model(eq: VehicleEquations, name: str, **meta) -> Model:
-    """Body-frame model in the kept velocities: nu_dot = M^-1 (tau + tau_E - C nu - D nu - g)."""
+    """Body-frame model in the kept velocities: nu_dot = M^-1 (tau + tau_E - C nu - D nu - g).
+
+    Under a current, nu_c depends on the attitude: a body-frame model keeping an angle (a body
+    rate whose angle is not frozen) has none as a state, and is refused.
+    """
+    if needs := current_needs(eq):
+        raise ModelgenError(
+            f"{name}: the current's body-frame velocity depends on {', '.join(map(str, needs))}, "
+            "which a body-frame model has not as a state; use frame position-velocity or earth"
+        )
     return _model_from_rhs(eq, name, eq.nu, eq.nu_dot(), **meta)
 
 

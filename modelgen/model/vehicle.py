@@ -33,14 +33,18 @@ import sympy as sp
 
 from modelgen.errors import ModelgenError
 from modelgen.model import reduce
+from modelgen.model.current import CURRENT_MODELS, body_current, current_parameters, with_current
 from modelgen.model.fossen import (
     ADDED_MASS_UNITS,
+    CORIOLIS_CHOICES,
     DAMPING_UNITS,
     ENVIRONMENT_NAMES,
+    ETA,
     FORCE_NAMES,
     POSITION_NAMES,
     UNITS,
     VELOCITY_NAMES,
+    Coriolis,
     VehicleEquations,
     added_mass_name,
     damping_name,
@@ -80,7 +84,7 @@ _REQUIRED: dict[str, tuple[str, ...]] = {
 _QUANTITY_KEYS = ("value", "unit", "note")
 _MODEL_KEYS = (
     "description", "dofs", "assumptions", "frame", "inputs", "disturbances", "parameters",
-    "thrusters", "fins", "overrides",
+    "thrusters", "fins", "overrides", "current_model", "coriolis",
 )  # fmt: skip
 #: "symbolic": the model keeps the file's numbers as named parameters (as the catalog does);
 #: "numeric": they are substituted exactly, which a full M_A needs (its symbolic inverse is huge).
@@ -139,6 +143,10 @@ class ModelChoice:
     fins: tuple[str, ...] = ()
     #: ``[models.NAME.overrides]``: values for this model alone (0 drops a hydrodynamic term).
     overrides: tuple[Override, ...] = ()
+    #: ``current_model``: a current form of modelgen.model.current, or None (still water).
+    current: str | None = None
+    #: ``coriolis``: full, rigid-body, none, or the (row, column) entries of C_A to drop.
+    coriolis: Coriolis = "full"
 
 
 @dataclass(frozen=True)
@@ -203,9 +211,13 @@ class Vehicle:
             columns.append(sp.Matrix.vstack(d, r.cross(d)))
         return sp.Matrix.hstack(*columns)
 
-    def equations(self) -> VehicleEquations:
-        """Fossen's 6-DOF equations of this vehicle, in its named parameters."""
-        return equations_from_matrices(self.M_RB, self.M_A, self.D)
+    def equations(self, choice: ModelChoice | None = None) -> VehicleEquations:
+        """Fossen's 6-DOF equations of this vehicle, in its named parameters; with ``choice``,
+        its Coriolis terms and its current (in nu_r, before any reduction)."""
+        if choice is None:
+            return equations_from_matrices(self.M_RB, self.M_A, self.D)
+        eq = equations_from_matrices(self.M_RB, self.M_A, self.D, coriolis=choice.coriolis)
+        return eq if choice.current is None else with_current(choice.current)(eq)
 
     def model(self, name: str | None = None) -> Model:
         """The chosen model ``name`` (default: the file's first), derived and reduced, with its
@@ -327,7 +339,7 @@ class Vehicle:
 
     def reduced_equations(self, choice: ModelChoice) -> VehicleEquations:
         """Fossen's equations under the choice's assumptions, DOFs, inputs and disturbances."""
-        eq = self.equations()
+        eq = self.equations(choice)
         for key in ("A1", "A2", "A3", "A4"):
             if key in choice.assumptions:
                 eq = ASSUMPTIONS[key](eq)
@@ -371,9 +383,15 @@ class Vehicle:
             pset = self.overridden(choice).parameter_set()  # a dropped fin term: still optional
             return dc_replace(pset, name=f"{self.name}#{model}", source=f"{self.path}#{model}",
                               optional=fins)  # fmt: skip
+        values, units = dict(self.values), dict(self.units)
+        # A model in a current takes V_c, beta_c (, alpha_c) through p; the file's set gives
+        # still water, so that a value is known until --current or a scenario sets one.
+        current = {s.name for c in self.models if c.current for s in current_parameters(c.current)}
+        values.update({n: 0.0 for n in sorted(current)})
+        units.update({n: UNITS[n] for n in current})
         return ParameterSet(
-            name=self.name, source=str(self.path), values=dict(self.values),
-            units=dict(self.units), path=self.path, optional=fins, lines=dict(self.lines),
+            name=self.name, source=str(self.path), values=values, units=units,
+            path=self.path, optional=fins | current, lines=dict(self.lines),
         )  # fmt: skip
 
     def _choice(self, name: str | None) -> ModelChoice:
@@ -1054,7 +1072,48 @@ class _Reader:
             thrusters=self.thruster_flag(key),
             fins=self.fin_choice(key, dofs, frame),
             overrides=self.overrides(key, values, units),
+            current=self.current_choice(key, dofs, frame),
+            coriolis=self.coriolis_choice(key),
         )
+
+    def current_choice(self, key: tuple[str, ...], dofs, frame: str) -> str | None:
+        """``current_model``: general or horizontal (modelgen.model.current), or still water."""
+        table = self.table(*key)
+        if "current_model" not in table:
+            return None
+        form = self.choose(key, "current_model", CURRENT_MODELS)
+        at = self.at(*key, "current_model")
+        if self.table(*key).get("fins"):
+            raise at.error("fins under a current need the fin's relative speed, not modelled "
+                           "yet (issue 33, item 4): drop fins or the current")  # fmt: skip
+        frozen = {ETA[i]: 0 for i in range(3, 6) if VELOCITY_NAMES[i] not in dofs}
+        used = body_current(form).xreplace(frozen).free_symbols
+        if frame == "body" and (needs := [s for s in ETA[3:] if s in used]):
+            raise at.error(f"the current's body-frame velocity depends on "
+                           f"{', '.join(map(str, needs))}, which a body-frame model has not as "
+                           "a state: use frame position-velocity or earth")  # fmt: skip
+        return form
+
+    def coriolis_choice(self, key: tuple[str, ...]) -> Coriolis:
+        """``coriolis``: full, rigid-body, none, or a list of [row, column] C_A entries to drop."""
+        raw = self.table(*key).get("coriolis", "full")
+        at = self.at(*key, "coriolis")
+        if isinstance(raw, str):
+            if raw not in CORIOLIS_CHOICES:
+                raise at.error(f"must be one of {', '.join(CORIOLIS_CHOICES)} or a list of "
+                               f"[row, column] C_A entries, got {raw!r}")  # fmt: skip
+            return raw
+        ok = isinstance(raw, list) and raw and all(
+            isinstance(e, list) and len(e) == 2
+            and all(isinstance(k, int) and not isinstance(k, bool) and 0 <= k < 6 for k in e)
+            for e in raw
+        )  # fmt: skip
+        if not ok:
+            raise at.error("a list of C_A entries is [[row, column], ...], 0-based indices 0..5")
+        entries = tuple((i, j) for i, j in raw)
+        if len(set(entries)) != len(entries):
+            raise at.error("names an entry twice")
+        return entries
 
     def fin_choice(self, key: tuple[str, ...], dofs, frame: str) -> tuple[str, ...]:
         names = self.names(key, "fins", tuple(self.data.get("fins", {})), ())
