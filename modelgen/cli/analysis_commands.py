@@ -8,6 +8,9 @@ import click
 
 from modelgen.cli.app import (
     FINITE,
+    apply_current_option,
+    current_option,
+    current_report,
     format_matrix,
     main,
     model_argument,
@@ -30,13 +33,14 @@ AT_HELP = "operating point as name=value,... (states, inputs, disturbances; othe
 @model_argument
 @click.option("--at", "at", metavar="POINT", default=None, help=AT_HELP)
 @params_options
+@current_option
 @click.option(
     "--json",
     "as_json",
     is_flag=True,
     help='print {"point", "A", "B", "E", "C", "modes", "stable", "stability"} as JSON',
 )
-def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
+def linearize_command(model, at, params, allow_unphysical, current, as_json) -> None:
     """Jacobians A, B, E (of the rhs) and C (of h) of MODEL at an operating point, and the modes
     of A: eigenvalues, damping ratio, natural frequency, time constant, dominant states, and
     the stability verdict (docs/analysis.md, "Modes")."""
@@ -47,7 +51,9 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
         step("loading the model")
         m = resolve_model(model, allow_unphysical)
         point = parse_assignments(at)
-        values = resolve_parameter_values(m, params, allow_unphysical)
+        values = apply_current_option(
+            m, resolve_parameter_values(m, params, allow_unphysical), current
+        )
         step("Jacobians")
         local = linearize(m, point, values)
     if not local.is_numeric:
@@ -59,6 +65,8 @@ def linearize_command(model, at, params, allow_unphysical, as_json) -> None:
     strict_json(data)  # a non-finite Jacobian entry is an error naming it, before the modes
     analysis = modes(local.numeric()["A"], [s.name for s in m.states])
     data.update(analysis.to_json())
+    if (used := current_report(m, values)) is not None:
+        data["current"] = used
     if as_json:
         click.echo(strict_json(data))
         return

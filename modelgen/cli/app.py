@@ -205,6 +205,45 @@ def params_options(fn):
     )(fn)
 
 
+def current_option(fn):
+    """--current SPEED,DIR: a current of SPEED m/s toward DIR degrees (needs a model in one)."""
+    from modelgen.model.current import parse_current
+
+    def parse(ctx, param, value):
+        return None if value is None else parse_current(value)
+
+    return click.option(
+        "--current",
+        "current",
+        metavar="SPEED,DIR",
+        default=None,
+        callback=parse,
+        help="an ocean current of SPEED m/s flowing toward DIR degrees (NED azimuth), for a "
+        "model in a current (docs/vehicle.md, 'Currents'); default: the parameter set's",
+    )(fn)
+
+
+def apply_current_option(model, values: dict, current: tuple[float, float] | None) -> dict:
+    """The parameter values with --current's V_c and beta_c, if given."""
+    if current is None:
+        return values
+    from modelgen.model.current import apply_current
+
+    return apply_current(values, model.parameters, current, f"--current: model {model.name!r}")
+
+
+def current_report(model, values: dict) -> dict | None:
+    """The current a run used, for its JSON: speed (m/s), direction (deg), vertical angle."""
+    if values.get("V_c") is None:
+        return None
+    import math
+
+    out = {"speed": values["V_c"], "direction_deg": math.degrees(values["beta_c"])}
+    if "alpha_c" in values:
+        out["vertical_deg"] = math.degrees(values["alpha_c"])
+    return out
+
+
 def _is_file(path: Path) -> bool:
     try:
         return path.is_file()

@@ -11,6 +11,9 @@ import click
 
 from modelgen.cli.app import (
     FINITE,
+    apply_current_option,
+    current_option,
+    current_report,
     main,
     model_argument,
     params_options,
@@ -94,6 +97,7 @@ def _backend(choice: str) -> str | None:
     "states not given start at 0",
 )
 @params_options
+@current_option
 @click.option("--seconds", type=FINITE, default=10.0, show_default=True, help="the simulated time")
 @click.option(
     "--dt",
@@ -145,8 +149,8 @@ def _backend(choice: str) -> str | None:
     default=None,
     help="write the summary JSON to FILE ('-' for stdout)",
 )
-def simulate(model, inputs, x0, params, allow_unphysical, seconds, dt, integrator, backend,
-             plot, table_file, fmt, json_file) -> None:  # fmt: skip
+def simulate(model, inputs, x0, params, allow_unphysical, current, seconds, dt, integrator,
+             backend, plot, table_file, fmt, json_file) -> None:  # fmt: skip
     """Simulate MODEL open loop: u(t) given, from x0, on the generated C (or numpy).
 
     The model's loop is wired as a closed loop without a controller (u = the --input
@@ -180,7 +184,9 @@ def simulate(model, inputs, x0, params, allow_unphysical, seconds, dt, integrato
         )
         t_out = ol.time_grid(seconds, dt)
         _prefixed("--input", lambda: ol.check_finite(m, signal, t_out))
-        p = _parameter_vector(m, resolve_parameter_values(m, params, allow_unphysical))
+        values = resolve_parameter_values(m, params, allow_unphysical)
+        values = apply_current_option(m, values, current)
+        p = _parameter_vector(m, values)
         compiler = _backend(backend)
         step("wiring and rendering the open loop")
         loop = ol.build_open_loop(m, signal)
@@ -193,6 +199,8 @@ def simulate(model, inputs, x0, params, allow_unphysical, seconds, dt, integrato
     if compiler is None and backend == "auto":
         run.backend = "numpy (no C compiler found)"
     out = _summary(m, run, signal, start, integrator, dt, seconds, time.perf_counter() - t0)
+    if (used := current_report(m, values)) is not None:
+        out["current"] = used
     _write_outputs(m, run, out, plot, table_file, table_format, json_file)
     _report(m, run, out)
     sys.exit(0 if run.status == "ok" else 1)
