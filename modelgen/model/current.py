@@ -91,7 +91,11 @@ def with_current(form: str):
             current=form,
             nu_c=sp.ImmutableMatrix(body_current(form)),
             nu_c_dot=sp.ImmutableMatrix(current_rate(form)),
-            assumptions=(*eq.assumptions, f"{form} current: C, D in nu_r = nu - nu_c"),
+            assumptions=(
+                *eq.assumptions,
+                f"{form} current: C(nu_r) nu_r and D(nu_r) nu_r, "
+                "nu_r = nu - nu_c, nu_dot = nu_c_dot + M^-1 (...)",
+            ),  # fmt: skip
         )
 
     reduction.__name__ = f"with_current({form})"

@@ -112,7 +112,10 @@ def from_equations(
     forces; ``rename`` maps symbol names as :func:`~modelgen.model.reduce.rename` does."""
     T = selection(eq) if allocation is None else sp.ImmutableMatrix(allocation)
     names = inputs if inputs is not None else tuple(FORCE_NAMES[i] for i in eq.inputs)
-    mats = [("M", eq.M), ("C", eq.C), ("D", eq.D), ("g", eq.g), ("J", eq.J), ("T", T)]
+    # under a current, C and D are in nu_r: u_c, v_c, w_c shown as what they are in eta
+    nu_c = eq.current_values()
+    C, D = eq.C.xreplace(nu_c), eq.D.xreplace(nu_c)
+    mats = [("M", eq.M), ("C", C), ("D", D), ("g", eq.g), ("J", eq.J), ("T", T)]
     velocities = tuple(s.name for s in eq.nu)
     positions = tuple(s.name for s in eq.eta)
     if rename:

@@ -382,7 +382,7 @@ class Vehicle:
         if model is not None and (choice := self._choice(model)).overrides:
             pset = self.overridden(choice).parameter_set()  # a dropped fin term: still optional
             return dc_replace(pset, name=f"{self.name}#{model}", source=f"{self.path}#{model}",
-                              optional=fins)  # fmt: skip
+                              optional=fins | pset.optional)  # fmt: skip
         values, units = dict(self.values), dict(self.units)
         # A model in a current takes V_c, beta_c (, alpha_c) through p; the file's set gives
         # still water, so that a value is known until --current or a scenario sets one.

@@ -284,3 +284,84 @@ def test_current_values_convert_degrees_and_refuse_bad_input():
     for text in ("0.1", "0.1,2,3", "a,b", "-1,0", "1,nan"):
         with pytest.raises(ModelgenError, match="^--current"):
             parse_current(text)
+
+
+# -- the vehicle file: current_model and coriolis -------------------------------------------------
+THESIS = (EXAMPLES / "thesis_auv.toml").read_text()
+SIX_DOF = (
+    'description = "Fossen\'s 6-DOF model of the thesis AUV, states [eta, nu] (thesis eq. 2.5)"'
+)
+
+
+def vehicle_with(tmp_path, lines: str) -> Path:
+    """The thesis AUV with ``lines`` added to its first model's table (thesis_6dof)."""
+    assert SIX_DOF in THESIS
+    path = tmp_path / "v.toml"
+    path.write_text(THESIS.replace(SIX_DOF + "\n", SIX_DOF + "\n" + lines + "\n", 1))
+    return path
+
+
+def line_of(path: Path, needle: str) -> int:
+    return next(i for i, line in enumerate(path.read_text().splitlines(), 1) if needle in line)
+
+
+MUNK = [[4, 0], [0, 4], [4, 2], [2, 4], [5, 0], [0, 5], [5, 1], [1, 5]]
+
+
+@pytest.mark.filterwarnings("ignore::modelgen.model.vehicle.TrimWarning")
+@pytest.mark.parametrize(
+    ("choice", "drop"),
+    [("rigid-body", "all"), ("none", "C"), (MUNK, MUNK)],
+    ids=["rigid-body", "none", "munk-list"],
+)
+def test_coriolis_choice_drops_exactly_the_chosen_terms(tmp_path, choice, drop):
+    """The numeric C(nu) of the file's 6-DOF model against m2c written here: C_RB + C_A with
+    C_A zeroed entirely, everything zeroed, or the listed C_A entries zeroed."""
+    text = f"coriolis = {choice!r}".replace("'", '"') if isinstance(choice, str) else (
+        f"coriolis = {choice}"
+    )  # fmt: skip
+    vehicle = read_vehicle(vehicle_with(tmp_path, text))
+    fm = vehicle.matrices("thesis_6dof")
+    nu = rng.normal(0, 1, 6)
+    point = dict(zip(fossen.VELOCITY_NAMES, nu, strict=True))
+    got = fm.at(point, vehicle.values).numeric()["C"]
+    symbols = {fossen.symbol(k): sp.Rational(repr(v)) for k, v in vehicle.values.items()}
+    MRB = np.array(vehicle.M_RB.xreplace(symbols), float)
+    MA = np.array(vehicle.M_A.xreplace(symbols), float)
+    C_A = m2c(MA, nu)
+    if drop == "all":
+        C_A[:] = 0
+    elif drop != "C":
+        for i, j in drop:
+            C_A[i, j] = 0
+    want = np.zeros((6, 6)) if drop == "C" else m2c(MRB, nu) + C_A
+    assert np.max(np.abs(got - want)) < 1e-12
+    assert any("coriolis" in a for a in fm.assumptions)
+
+
+@pytest.mark.parametrize(
+    ("lines", "key", "message"),
+    [
+        ('current_model = "sideways"', "current_model", "must be one of general, horizontal"),
+        ('coriolis = "some"', "coriolis", "must be one of full, rigid-body, none"),
+        ("coriolis = [[6, 0]]", "coriolis", "0-based indices 0..5"),
+        ("coriolis = [[1, 2], [1, 2]]", "coriolis", "names an entry twice"),
+        ('dofs = ["u", "v", "r"]\nframe = "body"\ncurrent_model = "general"', "current_model",
+         "depends on psi"),
+    ],
+)  # fmt: skip
+def test_bad_current_or_coriolis_is_one_line_naming_file_line_and_key(tmp_path, lines, key,
+                                                                      message):  # fmt: skip
+    path = vehicle_with(tmp_path, lines)
+    with pytest.raises(ModelgenError) as err:
+        read_vehicle(path)
+    text = str(err.value)
+    assert "\n" not in text and message in text
+    assert text.startswith(f"{path}:{line_of(path, key + ' =')}: models.thesis_6dof.{key}:")
+
+
+def test_a_body_frame_model_without_an_angle_may_carry_a_current(tmp_path):
+    path = vehicle_with(tmp_path, 'dofs = ["u", "w"]\nframe = "body"\ncurrent_model = "general"')
+    model = read_vehicle(path).model("thesis_6dof")
+    assert [s.name for s in model.states] == ["u", "w"]
+    assert {"V_c", "beta_c", "alpha_c"} <= {s.name for s in model.parameters}
