@@ -227,6 +227,8 @@ class Scenario:
     reference_t: TimeSignal | None = None
     disturbance: TimeSignal | None = None
     tracked: tuple[int, ...] | None = None
+    #: ``[environment] current``: (form, V_c m/s, beta_c rad) of the plant's current, or None.
+    current: tuple[str, float, float] | None = None
 
     @property
     def faults(self) -> FaultsTable | None:
@@ -262,7 +264,17 @@ class Scenario:
         )
 
     def model(self):
-        """The plant model (its parameters stay symbols: see :meth:`parameter_vector`)."""
+        """The plant model (its parameters stay symbols: see :meth:`parameter_vector`); in an
+        ``[environment] current`` the catalog model derived in that current."""
+        from modelgen.model.catalog import catalog_model_in_current, get_model
+
+        if self.current is not None:
+            return catalog_model_in_current(self.model_name, self.current[0])
+        return get_model(self.model_name)
+
+    def design_model(self):
+        """The model the controllers are designed on: the catalog model, in still water (a
+        plant in a current is a disturbance the design does not know of)."""
         from modelgen.model.catalog import get_model
 
         return get_model(self.model_name)
@@ -298,9 +310,13 @@ class Scenario:
         from modelgen.controllers.registry import fuzzy_model
 
         fuzzy = self.data["scenario"].get("fuzzy_model")
+        from modelgen.model.fossen import CURRENT_NAMES
+
         return DesignContext(
-            model=self.model(),
-            parameter_values=self.parameter_values,
+            model=self.design_model(),
+            parameter_values={
+                k: v for k, v in self.parameter_values.items() if k not in CURRENT_NAMES
+            },  # fmt: skip
             fuzzy=(lambda: fuzzy_model(fuzzy)) if fuzzy else None,
             source=self.path.name,
             reference_states=self.reference_states,
@@ -405,7 +421,7 @@ def _line_of(where: str, raw: dict[str, Any], lines: dict[tuple[str, ...], int])
 
 
 def _sections(raw: dict[str, Any]) -> dict[str, Any]:
-    known = {*_SECTIONS, "claims", "case", "faults"}
+    known = {*_SECTIONS, "claims", "case", "faults", "environment"}
     for key in raw:
         if key not in known:
             raise SchemaError(f"[{key}]", f"unknown section (known: {', '.join(sorted(known))})")
@@ -712,6 +728,9 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
             )
         model = get_model(model_name)
         values, notes = _parameters(data["scenario"]["params"], model)
+        current = _environment(raw, model_name)
+        if current is not None:
+            values, notes = _with_current(values, notes, current)
         cases = _cases(raw["case"])
         _check_fuzzy(data, model, cases)
         _check_shapes(data, model, cases)
@@ -723,7 +742,66 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     B = tuple(lm.get("B", ()))
     if len(B) == 1:
         B = B * len(A)
-    return Scenario(name, path, data, cases, A, B, values, notes, **signals)
+    return Scenario(name, path, data, cases, A, B, values, notes, **signals, current=current)
+
+
+#: ``[environment] current``'s keys: speed (m/s), direction (toward which it flows), its unit
+#: (deg unless given) and the current form (modelgen.model.current; general unless given).
+_CURRENT_KEYS = ("speed", "direction", "unit", "model")
+
+
+def _environment(raw: dict[str, Any], model_name: str) -> tuple[str, float, float] | None:
+    """``[environment] current = { speed, direction, unit, model }``: (form, V_c, beta_c)."""
+    from modelgen.model.catalog import catalog_model_in_current
+    from modelgen.model.current import CURRENT_MODELS, current_values
+
+    env = raw.get("environment")
+    if env is None:
+        return None
+    if not isinstance(env, dict):
+        raise SchemaError("[environment]", "expected a table")
+    for key in env:
+        if key != "current":
+            raise SchemaError(f"[environment] {key}", "unknown key (known: current)")
+    table = env.get("current")
+    if not isinstance(table, dict):
+        raise SchemaError("[environment] current", "expected { speed = ..., direction = ..., "
+                          "unit = ... }")  # fmt: skip
+    for key in table:
+        if key not in _CURRENT_KEYS:
+            raise SchemaError(f"[environment] current {key}",
+                              f"unknown key (known: {', '.join(_CURRENT_KEYS)})")  # fmt: skip
+    for key in ("speed", "direction"):
+        if key not in table:
+            raise SchemaError(f"[environment] current {key}", "missing (m/s; degrees)")
+    form = table.get("model", "general")
+    if form not in CURRENT_MODELS:
+        raise SchemaError("[environment] current model",
+                          f"must be one of {', '.join(CURRENT_MODELS)}, got {form!r}")  # fmt: skip
+    try:
+        speed, direction = current_values(table["speed"], table["direction"],
+                                          table.get("unit", "deg"))  # fmt: skip
+    except ValueError as err:
+        raise SchemaError(f"[environment] current {str(err).split()[0]}", str(err)) from None
+    try:
+        catalog_model_in_current(model_name, form)
+    except ModelgenError as err:
+        raise SchemaError("[environment] current", str(err)) from None
+    return form, speed, direction
+
+
+def _with_current(
+    values: dict[str, float], notes: tuple[str, ...], current: tuple[str, float, float]
+) -> tuple[dict[str, float], tuple[str, ...]]:
+    """The plant's parameter values in the current, and the rule said in the notes."""
+    from modelgen.model.current import current_parameters
+
+    form, speed, direction = current
+    given = dict(zip(("V_c", "beta_c", "alpha_c"), (speed, direction, 0.0), strict=True))
+    values = {**values, **{s.name: given[s.name] for s in current_parameters(form)}}
+    note = (f"the plant is in a {form} current of {speed:g} m/s toward {np.degrees(direction):g} "
+            "deg ([environment] current); the controllers are designed in still water")  # fmt: skip
+    return values, (*notes, note)
 
 
 def _signals(data: dict[str, Any], model) -> dict[str, Any]:
