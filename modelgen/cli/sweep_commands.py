@@ -40,6 +40,14 @@ from modelgen.cli.progress import progress
     help="vary a plant initial state, same spreads; repeatable",
 )
 @click.option(
+    "--vary-current",
+    "vary_current",
+    multiple=True,
+    metavar="speed=SPREAD|direction=SPREAD",
+    help="vary the plant's ocean current ([environment] current): its speed in m/s or its "
+    "direction in degrees, same spreads (--vary on V_c, beta_c); repeatable",
+)
+@click.option(
     "--vary-disturbance",
     "vary_disturbance",
     multiple=True,
@@ -130,6 +138,7 @@ def sweep(
     samples,
     vary,
     vary_x0,
+    vary_current,
     vary_disturbance,
     seed,
     json_file,
@@ -174,6 +183,7 @@ def sweep(
         summary,
         write_table,
     )
+    from modelgen.verify.sweep.sampling import current_variations
 
     require_spec_files([scenario], "scenario file")
     if not 0 < connect_timeout <= 600:
@@ -189,7 +199,7 @@ def sweep(
         case,
         samples,
         seed,
-        tuple(vary),
+        (*vary, *current_variations(tuple(vary_current))),
         tuple(vary_x0),
         chunk if chunk is not None else DEFAULT_CHUNK,
         force,

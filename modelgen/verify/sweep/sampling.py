@@ -29,6 +29,7 @@ from modelgen.errors import ModelgenError
 __all__ = [
     "Variation",
     "parse_variation",
+    "current_variations",
     "draw",
     "unphysical_reason",
     "DISTRIBUTIONS",
@@ -128,6 +129,33 @@ def parse_variation(text: str, target: str, nominal: dict[str, float], what: str
         f"{option} {text!r}: unknown spread {spread!r} (give +-P%, +-VALUE, "
         "uniform(a,b) or normal(mu,sigma))"
     )
+
+
+#: ``--vary-current`` quantity -> (the plant parameter it varies, its factor to SI): the speed
+#: in m/s, the direction in degrees (toward which the water flows), as ``--current`` takes them.
+CURRENT_QUANTITIES = {"speed": ("V_c", 1.0), "direction": ("beta_c", math.pi / 180.0)}
+
+
+def current_variations(items: tuple[str, ...]) -> tuple[str, ...]:
+    """``--vary-current speed=SPREAD`` / ``direction=SPREAD`` (degrees) as ``--vary`` texts on
+    V_c and beta_c: a relative spread stays, the numbers of the others are scaled to SI."""
+    out = []
+    for text in items:
+        name, sep, spread = text.partition("=")
+        name, spread = name.strip(), spread.replace(" ", "")
+        if name not in CURRENT_QUANTITIES or not sep or not spread:
+            raise ModelgenError(f"--vary-current {text!r}: expected speed=SPREAD (m/s) or "
+                                "direction=SPREAD (degrees)")  # fmt: skip
+        parameter, factor = CURRENT_QUANTITIES[name]
+        for dist, pattern in _FORMS:
+            m = pattern.match(spread)
+            if m is None or dist == "relative" or factor == 1.0:
+                continue
+            scaled = [repr(float(g) * factor) for g in m.groups()]
+            spread = f"+-{scaled[0]}" if dist == "absolute" else f"{dist}({','.join(scaled)})"
+            break
+        out.append(f"{parameter}={spread}")
+    return tuple(out)
 
 
 def draw(variations: tuple[Variation, ...], seed: int, index: int) -> tuple[float, ...]:
