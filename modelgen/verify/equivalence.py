@@ -9,7 +9,8 @@ intermediates substituted back. The C source is compiled with the system compile
 strict flags (``modelgen.codegen.compile``), loaded with ctypes and called; the numpy module is
 imported from its file.
 
-Inputs: random points (uniform, or +-10 % around the model's default parameter set for ``p``)
+Inputs: random points (uniform, or +-10 % around the model's default parameter set for ``p``;
+an ocean current's V_c, beta_c, alpha_c over :data:`CURRENT_RANGES` whatever the set says)
 and edge cases: all zeros, large magnitudes (1e3), tiny magnitudes (1e-8), angles (unit ``rad``)
 at +-(pi - 1e-9) and near the Euler-angle singularity +-(pi/2 - 1e-6).
 
@@ -216,6 +217,11 @@ def _angle_flags(arg, units: dict[str, str]) -> list[bool]:
     return [units.get(s.name) == "rad" for s in arg.flat]
 
 
+#: An ocean current's parameters are sampled over these ranges (m/s, rad) whatever the
+#: parameter set says: a set's still water (V_c = 0) would leave every current term untested.
+CURRENT_RANGES = {"V_c": (0.0, 2.0), "beta_c": (-math.pi, math.pi), "alpha_c": (-0.5, 0.5)}
+
+
 def parameter_ranges(model) -> dict[str, tuple[float, float]]:
     """Sampling ranges for parameters without a parameter set (Fossen/SNAME naming).
 
@@ -230,7 +236,9 @@ def parameter_ranges(model) -> dict[str, tuple[float, float]]:
     out = {}
     for s in model.parameters:
         nm = s.name
-        if nm.endswith("dot") or re.fullmatch(r"[XYZKMN]_[a-z]", nm):
+        if nm in CURRENT_RANGES:
+            out[nm] = CURRENT_RANGES[nm]
+        elif nm.endswith("dot") or re.fullmatch(r"[XYZKMN]_[a-z]", nm):
             out[nm] = (-2.0, -0.5)
         elif nm in ("Ixy", "Ixz", "Iyz", "xg", "yg", "zg", "xb", "yb", "zb"):
             out[nm] = (-0.1, 0.1)
@@ -254,6 +262,9 @@ def test_points(fn, model=None, *, n_random: int = 6, seed: int = 0,
                 if parameter_values:
                     nominal = np.array([parameter_values.get(s.name, 1.0) for s in a.flat])
                     pt[a.name] = list(nominal * rng.uniform(0.9, 1.1, a.size))
+                    for k, s in enumerate(a.flat):
+                        if s.name in CURRENT_RANGES:
+                            pt[a.name][k] = float(rng.uniform(*CURRENT_RANGES[s.name]))
                 else:
                     pt[a.name] = [float(rng.uniform(*ranges.get(s.name, (0.5, 2.0))))
                                   for s in a.flat]

@@ -99,3 +99,19 @@ def test_bad_current_is_one_line_and_writes_nothing(tmp_path, model, value, mess
     lines = result.output.strip().splitlines()
     assert message in lines[-1] and "--current" in lines[-1] and "Traceback" not in result.output
     assert not summary.exists()
+
+
+def test_verify_model_checks_the_generated_code_in_a_current(tmp_path):
+    """The file's set is still water; the equivalence samples V_c, beta_c, alpha_c over their
+    documented ranges anyway, so the current's terms are compared too."""
+    require_compiler("gcc")
+    report = tmp_path / "r.json"
+    result = run("verify", "--model", CURRENT, "--no-float", "--compiler", "gcc",
+                 "--json", report)  # fmt: skip
+    assert result.exit_code == 0, result.output
+    data = json.loads(report.read_text())
+    assert data["passed"]
+    names = [s.name for s in load_model(CURRENT).parameters]
+    rhs = [e for e in data["equivalence"] if e["function"] == "rhs"]
+    assert rhs and all(e["points"] > 0 for e in rhs)
+    assert all(e["worst_input"]["p"][names.index("V_c")] > 0 for e in rhs)
