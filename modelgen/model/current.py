@@ -157,7 +157,7 @@ def apply_current(values: dict[str, float | None], parameters, current: tuple[fl
     names = {s.name for s in parameters}
     if V_C.name not in names:
         raise ModelgenError(
-            f"{where}: the model has no current; give its vehicle file's "
-            "model current_model = 'general' or 'horizontal' (docs/vehicle.md)"
+            f"{where}: the model has no current; derive one in it: current_model = 'general' "
+            "or 'horizontal' in a vehicle file's model (docs/vehicle.md, 'Currents')"
         )
     return {**values, V_C.name: current[0], BETA_C.name: current[1]}

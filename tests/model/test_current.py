@@ -249,21 +249,23 @@ def example_choices():
 @pytest.mark.filterwarnings("ignore::modelgen.model.vehicle.TrimWarning")
 @pytest.mark.parametrize(("path", "name"), list(example_choices()))
 def test_every_example_vehicle_model_in_still_water_is_todays(path, name):
+    """Each model of each example file, derived in a current, is at V_c = 0 the same model
+    derived without one (fins, refused under a current, left out of both)."""
     vehicle = read_vehicle(path)
-    base = vehicle.model(name)
     choice = next(c for c in vehicle.models if c.name == name)
-    in_current = dataclasses.replace(
-        vehicle, models=(dataclasses.replace(choice, current="general", fins=()),)
-    )
-    if choice.fins:  # fins are refused under a current; compare the model without them
-        base = dataclasses.replace(vehicle, models=(dataclasses.replace(choice, fins=()),))
-        base = base.model(name)
+
+    def derived(current):
+        chosen = dataclasses.replace(choice, current=current, fins=())
+        return dataclasses.replace(vehicle, models=(chosen,)).model(name)
+
     keeps_angle = any(d in choice.dofs for d in ("p", "q", "r"))
     if choice.frame == "body" and keeps_angle:
         with pytest.raises(ModelgenError, match="frame position-velocity or earth"):
-            in_current.model(name)
+            derived("general")
         return
-    assert same_model(in_current.model(name), base)
+    assert same_model(derived("general"), derived(None))
+    if not choice.fins and choice.current is None:  # today's model itself, as the file gives it
+        assert same_model(derived("general"), vehicle.model(name))
 
 
 # -- values and one-line errors ----------------------------------------------------------------
