@@ -27,7 +27,7 @@ def Smtrx(a):
 
 
 def Rzyx(phi, theta, psi):
-    """R_z(psi) R_y(theta) R_x(phi), written out (Fossen 2021, eq. 2.18)."""
+    """R_z(psi) R_y(theta) R_x(phi), written out (Fossen's Rzyx)."""
     cphi, sphi, cth, sth, cpsi, spsi = (np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta),
                                         np.cos(psi), np.sin(psi))  # fmt: skip
     return np.array([
@@ -54,7 +54,7 @@ def m2c(M, nu):
 
 
 def crb_linear_velocity_independent(m, r_g, I_o, nu):
-    """C_RB(nu) parametrised independently of the linear velocity (Fossen 2021, eq. 3.57): a
+    """C_RB(nu) parametrised independently of the linear velocity (Fossen 2011 section 3.3): a
     different matrix than m2c(M_RB), the same force, so the comparison tests Property 10.1."""
     w = nu[3:]
     return np.block([[m * Smtrx(w), -m * Smtrx(w) @ Smtrx(r_g)],
@@ -62,7 +62,7 @@ def crb_linear_velocity_independent(m, r_g, I_o, nu):
 
 
 def gvect(W, B, theta, phi, r_g, r_b):
-    """g(eta) for weight W at r_g and buoyancy B at r_b (Fossen 2021, eq. 4.6)."""
+    """g(eta) for weight W at r_g and buoyancy B at r_b (Fossen's gvect; Fossen 2002 eq. 4.6)."""
     sth, cth, sphi, cphi = np.sin(theta), np.cos(theta), np.sin(phi), np.cos(phi)
     return np.array([
         (W - B) * sth,
