@@ -1,4 +1,4 @@
-"""Code generation: one IR (SymbolicFunction), one program builder, C99/numpy/CasADi backends.
+"""Code generation: one IR (SymbolicFunction), one program builder, registered backends.
 
 Public API (see docs/codegen.md)::
 
@@ -8,6 +8,7 @@ Public API (see docs/codegen.md)::
         model_functions, riccati_function,              # ready-made functions
         dag_jacobian,                                   # Jacobians on the CSE DAG
         generate_c, generate_numpy, write_module,       # backends (text / files)
+        BACKENDS, Backend,                              # the backend registry
         to_casadi,                                      # casadi.Function export (lazy import)
         compile_c_module, load_numpy_module,            # compile + load for tests/verifier
     )
@@ -18,6 +19,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from modelgen.codegen.backends import (
+    BACKENDS,
+    Backend,
+    ModuleRequest,
+    get_backend,
+    loop_backends,
+    resolve_backends,
+)
 from modelgen.codegen.backends.c import CConfig, generate_c
 from modelgen.codegen.backends.numpy import generate_numpy, load_numpy_module
 from modelgen.codegen.compile import CModule, compile_c_module, compile_shared
@@ -35,7 +44,7 @@ __all__ = [
     "Argument", "Output", "Layout", "SymbolicFunction", "Program", "OpCount", "build_program",
     "model_functions", "model_inputs", "riccati_function", "STANDARD_FUNCTIONS", "dag_jacobian",
     "generate_c", "generate_numpy", "write_module", "to_casadi", "compile_c_module",
-    "compile_shared", "CModule", "load_numpy_module",
+    "compile_shared", "CModule", "load_numpy_module", "BACKENDS", "Backend",
 ]  # fmt: skip
 
 
@@ -55,9 +64,10 @@ def write_module(
     origin: str = "",
     input_hash: str = "",
     templates: str | Path | None = None,
-    backends: Sequence[str] = ("c", "numpy"),
+    backends: Sequence[str] | None = None,
 ) -> dict[str, Path]:
-    """Generate ``module.h``/``module.c`` and/or ``module.py`` for ``functions`` into ``out_dir``.
+    """Generate the files of ``backends`` (names of :data:`~modelgen.codegen.backends.
+    BACKENDS`; None: those that run loops, C and numpy) for ``functions`` into ``out_dir``.
 
     Each program is built once and shared by the backends. Returns ``{filename: path}``. This is
     the entry point for extra functions (controllers, verifier harnesses) outside ``modelgen
@@ -67,13 +77,17 @@ def write_module(
     for f in functions:
         programs.append(build_program(f))
     files: dict[str, str] = {}
-    if "c" in backends:
-        files.update(generate_c(module, programs, config=CConfig(precision=precision),
-                                origin=origin, input_hash=input_hash,
-                                templates=templates))  # fmt: skip
-    if "numpy" in backends:
-        files.update(generate_numpy(module, programs, origin=origin, input_hash=input_hash,
-                                    templates=templates))  # fmt: skip
+    request = ModuleRequest(
+        "module",
+        module,
+        programs,
+        CConfig(precision=precision),
+        origin,
+        input_hash,
+        None if templates is None else Path(templates),
+    )
+    for name in resolve_backends(loop_backends() if backends is None else backends):
+        files.update(get_backend(name).generate(request))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {}

@@ -28,7 +28,9 @@ from pathlib import Path
 from modelgen import __version__
 from modelgen.codegen import outdir
 from modelgen.codegen.accuracy import check_report
+from modelgen.codegen.backends import get_backend, resolve_backends
 from modelgen.codegen.backends.c import CConfig
+from modelgen.codegen.backends.c.backend import C_BACKEND
 from modelgen.codegen.cache import (
     Cache,
     controller_layer_hash,
@@ -58,12 +60,17 @@ from modelgen.codegen.targets import DEFAULT_TARGET, measure_module
 from modelgen.codegen.templating import render, templates_hash
 from modelgen.errors import ModelgenError
 
-__all__ = ["BuildOptions", "Progress", "plan_build", "resolve_models", "BUILD_TEMPLATE_FOLDERS"]
+__all__ = ["BuildOptions", "Progress", "plan_build", "resolve_models", "build_template_folders"]
 
 CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
 MAKE_TEMPLATE = "c/modelgen.mk.jinja"
-#: The template folders a build of ``generated/`` renders from (its manifest's templates hash).
-BUILD_TEMPLATE_FOLDERS = ("c", "numpy")
+
+
+def build_template_folders(backends: Sequence[str]) -> tuple[str, ...]:
+    """The template folders a build with these backends renders its modules from (its
+    manifest's templates hash): each backend's own (the C one also holds the fragments)."""
+    return tuple(get_backend(n).template_folder for n in backends)
+
 
 Progress = Callable[[str, str], None]  # (model, stage) -> None
 
@@ -86,7 +93,10 @@ class BuildOptions:
     ``plugins``: the controller plug-in files the workers load (the caller has loaded them).
     ``combine_coefficients``: see :class:`~modelgen.codegen.backends.c.CConfig`.
     ``precision_tolerance``: a float build fails (before anything is written) when an output
-    entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`).
+    entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`). ``backends``:
+    the :data:`~modelgen.codegen.backends.BACKENDS` whose files each module gets (empty:
+    every one whose generation needs no tool); the build fragments and the firmware are C's,
+    written only with the ``c`` backend.
     """
 
     out_dir: Path
@@ -104,6 +114,11 @@ class BuildOptions:
     plugins: tuple[str, ...] = ()
     combine_coefficients: bool = False
     precision_tolerance: float | None = None
+    backends: tuple[str, ...] = ()
+
+    def backend_names(self) -> tuple[str, ...]:
+        """The backends this build writes, in registry order (unknown ones refused)."""
+        return resolve_backends(self.backends)
 
     def c_config(self) -> CConfig:
         """The C backend's configuration of every module of this build (refused when invalid:
@@ -140,6 +155,7 @@ class _Context:
 
     options: BuildOptions
     config: CConfig
+    backends: tuple[str, ...]
     cache: Cache
     tmpl_hash: str
     gen_hash: str
@@ -154,6 +170,7 @@ class _Context:
     def keyed(self, parts: list) -> str:
         """The cache key of ``parts``, with the precision report's dependencies when measured
         (a double build's keys stay as they were)."""
+        parts = [*parts, list(self.backends)]
         return sha(json.dumps(parts + ([self.accuracy_key] if self.measure else [])))
 
     def cached(self, kind: str, key: str) -> ModelOutput | None:
@@ -229,7 +246,8 @@ def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool =
     if ctx.progress:
         ctx.progress(spec, "generating")
     return ctx.store("output", key,
-                     render_model(model, ctx.config, options.templates, ctx.measure))  # fmt: skip
+                     render_model(model, ctx.config, options.templates, ctx.measure,
+                                  ctx.backends))  # fmt: skip
 
 
 def _check_baked_values(model, options: BuildOptions) -> None:
@@ -260,7 +278,7 @@ def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str,
         ctx.progress(recipe.module, "generating")
     return ctx.store(
         "controller", key,
-        render_controller(recipe, ctx.config, ctx.options.templates, ctx.measure),
+        render_controller(recipe, ctx.config, ctx.options.templates, ctx.measure, ctx.backends),
     )  # fmt: skip
 
 
@@ -383,10 +401,12 @@ def _context(options: BuildOptions, progress: Progress | None) -> _Context:
     from modelgen.codegen.accuracy import accuracy_key
 
     cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
-    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
+    backends = options.backend_names()
+    tmpl_hash = templates_hash(options.templates, build_template_folders(backends))
     config = options.c_config()
     measured = accuracy_key() if config.precision == "float" else None
-    return _Context(options, config, cache, tmpl_hash, generator_hash(), progress, measured)
+    return _Context(options, config, backends, cache, tmpl_hash, generator_hash(), progress,
+                    measured)  # fmt: skip
 
 
 def plan_build(
@@ -427,12 +447,13 @@ def plan_build(
                 section[name]["integrator"] = options.integrator
             else:
                 section[name].update(source_entry(specs[name], options.out_dir))
-    manifest_fw = _firmware(options, bool(partial), previous, tree)
+    with_c = C_BACKEND.name in ctx.backends  # the fragments, firmware and sizes are C's
+    manifest_fw = _firmware(options, bool(partial), previous, tree) if with_c else {}
     models, ctrls = sorted(manifest_models), sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]
                + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])  # fmt: skip
     target = config.platform
-    top = _fragments(options, models, ctrls, modules)
+    top = _fragments(options, models, ctrls, modules) if with_c else {}
     for rel, text in top.items():
         tree[rel] = text.encode()
     manifest = {
@@ -444,7 +465,7 @@ def plan_build(
         "files": {rel: sha(tree[rel]) for rel in sorted(top)},
         "target": {"name": target.name, "compiler": target.compiler, "flags": list(target.flags)},
     }
-    if target.cross:
+    if target.cross and with_c:
         manifest["sizes"] = _measure_sizes(target, tree, modules, options.precision)
     tree[MANIFEST] = manifest_bytes(manifest)
     tree[outdir.MARKER] = outdir.marker_bytes()

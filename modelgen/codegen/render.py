@@ -9,7 +9,7 @@ A module is a C header and source (:mod:`modelgen.codegen.backends.c`), a numpy 
 from __future__ import annotations
 
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TypeVar
@@ -17,8 +17,8 @@ from typing import TypeVar
 from sympy.core.parameters import distribute
 
 from modelgen.codegen.accuracy import controller_box, measure_module, model_box, not_measured
-from modelgen.codegen.backends.c import DEFAULT_CONFIG, MAIN_TEMPLATE, CConfig, generate_c
-from modelgen.codegen.backends.numpy import generate_numpy
+from modelgen.codegen.backends import ModuleRequest, get_backend, resolve_backends
+from modelgen.codegen.backends.c import DEFAULT_CONFIG, MAIN_TEMPLATE, CConfig
 from modelgen.codegen.controllers import (
     CONTROLLERS_DIR,
     ControllerRecipe,
@@ -146,33 +146,28 @@ def render_module(kind: str, name: str, programs, *, config: CConfig, origin: st
                   input_hash: str, templates: Path | None = None, folder: str | None = None,
                   defines=(), main_c: str | None = None, stateful: dict | None = None,
                   staged=None, staged_data: dict | None = None,
-                  prepared=None, notes=()) -> ModelOutput:  # fmt: skip
+                  prepared=None, notes=(), backends: Sequence[str] | None = None
+                  ) -> ModelOutput:  # fmt: skip
     """The files of one module (a ``kind`` ``"model"``, ``"controller"``, ...) from its
-    programs: header and source as ``config`` says, the numpy module, ``main_c`` as
-    ``main.c``, paths under ``folder`` (None: bare file names). ``stateful`` (a controller's
+    programs: every backend's of ``backends`` (names of :data:`~modelgen.codegen.backends.
+    BACKENDS`, in registry order; None: :func:`~modelgen.codegen.backends.build_backends`),
+    the C header and source as ``config`` says (with ``main_c`` as ``main.c``), paths under
+    ``folder`` (None: bare file names). ``stateful`` (a controller's
     :func:`_stateful_context`) adds the state, init and step, ``staged``/``staged_data``
     (:func:`_staged`) the C step's private functions, ``prepared`` (a model's
     :func:`~modelgen.codegen.prepared.prepare_functions`) the prepared struct, ``notes``
     lines of the C header's banner. The
     functions' metadata are the C programs' counts: what a call costs (numpy's are in its
     module's docstrings). Errors name the module."""
-    c_stateful = stateful if stateful is None else {**stateful, "staged": staged_data}
+    request = ModuleRequest(kind, name, programs, config, origin, input_hash, templates,
+                            defines, stateful, staged, staged_data, prepared, notes,
+                            main_c)  # fmt: skip
+    files: dict[str, str] = {}
     try:
-        c_files = generate_c(name, programs, config=config, origin=origin, input_hash=input_hash,
-                             templates=templates, defines=defines, stateful=c_stateful,
-                             prepared=prepared, staged=staged, notes=notes)  # fmt: skip
-        py_files = generate_numpy(
-            name,
-            programs,
-            origin=origin,
-            input_hash=input_hash,
-            templates=templates,
-            stateful=stateful,
-            prepared=prepared,
-        )
+        for backend in resolve_backends(backends):
+            files.update(get_backend(backend).generate(request))
     except ModelgenError as err:
         raise ModelgenError(f"{kind} {name!r}, {err}") from None
-    files = {**c_files, **py_files, **({"main.c": main_c} if main_c is not None else {})}
     if folder is not None:
         files = {f"{folder}/{k}": v for k, v in files.items()}
     meta = {p.name: {"ops": p.op_count.as_dict(), "temporaries": len(p.assignments),
@@ -266,12 +261,14 @@ def _model_main(model, functions, origin: str, config: CConfig,
 
 
 def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None = None,
-                 measure: bool = False) -> ModelOutput:  # fmt: skip
+                 measure: bool = False, backends: Sequence[str] | None = None
+                 ) -> ModelOutput:  # fmt: skip
     """Generate every file of one model in memory (paths under ``<model>/``), as ``config``
     says. Errors name the model and the function. A ``"baked"`` config takes a model whose
     parameters :func:`bake_parameters` substituted. Where the real type has 32 bits, a value
     outside its range is an error (:mod:`modelgen.codegen.floatrange`); ``measure`` adds a
-    float build's precision report (:mod:`modelgen.codegen.accuracy`)."""
+    float build's precision report (:mod:`modelgen.codegen.accuracy`); ``backends`` as for
+    :func:`render_module`."""
     name = model.name
     check_module_name(name)
     if config.parameters == "baked" and model.parameters:
@@ -293,7 +290,8 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
     main_c = _model_main(model, functions, origin, config, templates, pset)
     out = render_module("model", name, c_programs, config=config, origin=origin,
                         input_hash=model.content_hash, templates=templates, folder=name,
-                        defines=defines, main_c=main_c, prepared=prepared)  # fmt: skip
+                        defines=defines, main_c=main_c, prepared=prepared,
+                        backends=backends)  # fmt: skip
     if measure and config.precision == "float":
         out.accuracy = _model_accuracy(model, functions, pset, out)
     return out
@@ -535,10 +533,12 @@ def render_controller(
     config: CConfig = DEFAULT_CONFIG,
     templates: Path | None = None,
     measure: bool = False,
+    backends: Sequence[str] | None = None,
 ) -> ModelOutput:
     """Generate every file of one controller module in memory (paths under
     ``controllers/<module>/``), as ``config`` says (its integrator gives ``*_step``). Errors
-    name the module and the function. ``measure`` adds a float build's precision report."""
+    name the module and the function. ``measure`` adds a float build's precision report;
+    ``backends`` as for :func:`render_module`."""
     name = recipe.module
     try:
         ctrl = controller_structure(recipe)
@@ -547,7 +547,7 @@ def render_controller(
     except ModelgenError as err:
         raise ModelgenError(f"controller {name!r}: {err}") from None
     return render_controller_module(name, ctrl, functions, recipe.origin, config, templates,
-                                    measure, policy)  # fmt: skip
+                                    measure, policy, backends)  # fmt: skip
 
 
 #: The header note of a controller without state (lines): where its fault policy lives.
@@ -562,12 +562,13 @@ STATELESS_NOTE = (
 
 def render_controller_module(name: str, ctrl, functions, origin: str,
                              config: CConfig = DEFAULT_CONFIG, templates: Path | None = None,
-                             measure: bool = False, policy=None) -> ModelOutput:  # fmt: skip
+                             measure: bool = False, policy=None,
+                             backends: Sequence[str] | None = None) -> ModelOutput:  # fmt: skip
     """The files of controller module ``name`` from a Controller (its structure) and its
     SymbolicFunctions: header, source, numpy module, example ``main.c``; ``measure``: with a
     float build's precision report, sampled around the example inputs; ``policy``: its
     step's fault policy (None: the kind's default, :meth:`~modelgen.controllers.base.
-    Controller.fault_policy`)."""
+    Controller.fault_policy`); ``backends`` as for :func:`render_module`."""
     method = tableau(config.integrator)
     programs = _programs(name, functions)
     if config.real_bytes == 4:
@@ -590,7 +591,8 @@ def render_controller_module(name: str, ctrl, functions, origin: str,
                         folder=f"{CONTROLLERS_DIR}/{name}",
                         defines=_controller_defines(ctrl, functions), main_c=main_c,
                         stateful=stateful, staged=staged, staged_data=staged_data,
-                        notes=() if stateful else STATELESS_NOTE)  # fmt: skip
+                        notes=() if stateful else STATELESS_NOTE,
+                        backends=backends)  # fmt: skip
     if measure and config.precision == "float":
         box = controller_box(ctrl.example_inputs())
         out.accuracy = _named(

@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import re
 import unicodedata
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from functools import lru_cache
 from pathlib import Path
 
@@ -41,6 +41,7 @@ __all__ = [
     "escape_python",
     "escape_xml",
     "language_of",
+    "register_language",
     "render",
     "templates_hash",
     "template_search_path",
@@ -158,6 +159,23 @@ ESCAPERS: dict[str, Callable[[str], str]] = {
 }
 _LANGUAGES = {".c": "c", ".h": "c", ".py": "python", ".mk": "make", ".cmake": "cmake",
               ".tex": "latex", ".xml": "xml"}  # fmt: skip
+
+
+def register_language(language: str, suffixes: Sequence[str], escaper: Callable[[str], str],
+                      origin: str = "") -> None:  # fmt: skip
+    """Add an output language (a backend's, :func:`modelgen.codegen.backends.register_backend`):
+    templates named ``*<suffix>.jinja`` are escaped with ``escaper``. Registering a language
+    again with the same escaper and suffixes is a no-op; a name or suffix already taken by
+    something else is refused, naming ``origin``."""
+    if ESCAPERS.get(language, escaper) is not escaper:
+        raise ModelgenError(f"{origin}: output language {language!r} already has an escaper")
+    for suffix in suffixes:
+        if _LANGUAGES.get(suffix, language) != language:
+            raise ModelgenError(f"{origin}: template suffix {suffix!r} is already the "
+                                f"{_LANGUAGES[suffix]!r} language's")  # fmt: skip
+    ESCAPERS[language] = escaper
+    for suffix in suffixes:
+        _LANGUAGES[suffix] = language
 
 
 def language_of(template: str) -> str:

@@ -33,8 +33,6 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
-from modelgen.errors import ModelgenError
-
 __all__ = [
     "REFERENCE_DPS",
     "TOLERANCE",
@@ -327,91 +325,101 @@ def check_module(
     parameter_values: dict[str, float] | None = None,
     n_random: int = 6,
     seed: int = 0,
-    numpy_module: Path | None = None,
+    backends: Sequence[str] = ("c",),
     points: Sequence[dict[str, Sequence[float]]] | None = None,
 ) -> list[FunctionResult]:
-    """Compare every function of one generated module (C with each compiler, and numpy).
+    """Compare every function of one generated module in ``source_dir`` in each of
+    ``backends`` (names of :data:`~modelgen.codegen.backends.BACKENDS`; C with each of
+    ``compilers``), every backend's calls made in one batch
+    (:class:`~modelgen.codegen.backends.Evaluator`).
 
     ``points`` (input values by argument name; an argument a function lacks is ignored) are
     compared instead of :func:`test_points` (a closed loop is defined where its runs go,
     not at random states: an implicit gain needs a positive definite block). Compile or
     import failures become failed results naming the implementation (never a silent pass);
-    a missing compiler is a failed result saying so.
+    a missing compiler or tool is a failed result saying so.
     """
-    from modelgen.codegen.backends.numpy import load_numpy_module
-    from modelgen.codegen.compile import compile_c_module, find_compiler
+    from modelgen.codegen.backends import Evaluator, get_backend
 
     tol = TOLERANCE[precision]
-    impls: dict[str, Any] = {}
-    failures: list[FunctionResult] = []
-    for cc in compilers:
-        label = f"c:{cc}"
-        if find_compiler(cc) is None:
-            failures.append(FunctionResult(module, "*", label, precision, 0, math.inf, tol,
-                                           message=f"C compiler {cc!r} not found: not checked"))
-            continue
-        try:
-            impls[label] = compile_c_module(source_dir, module, functions, workdir / cc,
-                                            compiler=cc, precision=precision)
-        except (ModelgenError, OSError, AttributeError) as err:
-            failures.append(FunctionResult(module, "*", label, precision, 0, math.inf, tol,
-                                           message=f"compile/load failed: {err}"))
-    if numpy_module is not None:
-        try:
-            impls["numpy"] = load_numpy_module(numpy_module)
-        except Exception as err:  # noqa: BLE001 - any import error is a verification failure
-            failures.append(FunctionResult(module, "*", "numpy", precision, 0, math.inf, tol,
-                                           message=f"import failed: {type(err).__name__}: {err}"))
-    results: list[FunctionResult] = list(failures)
+    impls: dict[str, Evaluator] = {}
+    results: list[FunctionResult] = []
+    for name in backends:
+        loaded = get_backend(name).load(source_dir, module, functions, workdir,
+                                        precision=precision, compilers=compilers)  # fmt: skip
+        for label, impl in loaded.items():
+            if isinstance(impl, str):
+                results.append(FunctionResult(module, "*", label, precision, 0, math.inf, tol,
+                                              message=impl))  # fmt: skip
+            else:
+                impls[label] = impl
     dtype = np.float64 if precision == "double" else np.float32
+    cases = {fn.name: _cases(fn, model, points, dtype, n_random, seed, parameter_values)
+             for fn in functions}  # fmt: skip
+    calls = {fn.name: [[np.asarray(pt[a.name], dtype=dtype) for a in fn.inputs]
+                       for pt in cases[fn.name][0]] for fn in functions}  # fmt: skip
+    got = {}
+    for label, impl in impls.items():
+        try:
+            got[label] = impl.run(calls)
+        except Exception as err:  # noqa: BLE001 - reported, not raised
+            got[label] = {fn.name: [err] * len(calls[fn.name]) for fn in functions}
     for fn in functions:
-        ref = reference_evaluator(fn, model)
-        if points is None:
-            pts = test_points(fn, model, n_random=n_random, seed=seed,
-                              parameter_values=parameter_values)  # fmt: skip
-        else:
-            pts = [{a.name: list(pt[a.name]) for a in fn.inputs} for pt in points]
-        # round inputs to the implementation's precision, then evaluate the reference there
-        pts = [{k: [float(dtype(v)) for v in vals] for k, vals in pt.items()} for pt in pts]
-        refs = [ref(pt) for pt in pts]
-        conds = [ref.condition(pt, rv) for pt, rv in zip(pts, refs, strict=True)]
-        singular = sum(1 for rv in refs if any(not _finite(v) for vs in rv.values() for v in vs))
-        for label, impl in impls.items():
-            res = FunctionResult(module, fn.name, label, precision, 0, 0.0, tol)
-            res.singular_points = singular
-            for pt, rv, kappa in zip(pts, refs, conds, strict=True):
-                args = [np.asarray(pt[a.name], dtype=dtype) for a in fn.inputs]
-                try:
-                    if label == "numpy":
-                        with np.errstate(all="ignore"):
-                            got = getattr(impl, fn.name)(*args)
-                        outs = got if isinstance(got, tuple) else (got,)
-                    else:
-                        status, outs = impl[fn.name](*args)
-                        if status != 0 and all(_finite(v) for vs in rv.values() for v in vs):
-                            res.message = f"returned status {status} at a regular point"
-                except Exception as err:  # noqa: BLE001 - reported, not raised
-                    res.message = f"call failed: {type(err).__name__}: {err}"
-                    break
-                if len(outs) != len(fn.outputs):
-                    res.message = (f"returned {len(outs)} output(s), expected "
-                                   f"{len(fn.outputs)}: the missing ones cannot be checked")
-                    break
-                for out, got_o in zip(fn.outputs, outs, strict=True):
-                    dev, counted = _deviation(np.asarray(got_o), rv[out.name])
-                    if counted:
-                        res.points += 1
-                    # forward error allowed: tol * max(1, kappa) (kappa: the exact function's
-                    # sensitivity to one-ulp input perturbations, from the reference)
-                    scaled = dev / max(1.0, kappa)
-                    if scaled > res.worst_error:
-                        res.worst_error = scaled
-                        res.worst_raw_error = dev
-                        res.worst_condition = kappa
-                        res.worst_input = {k: list(v) for k, v in pt.items()}
-                        res.worst_output = out.name
-            if not res.message and res.points == 0:
-                res.message = (f"the reference is undefined at all {len(pts)} test points: "
-                               "nothing was compared")
-            results.append(res)
+        for label in impls:
+            results.append(_compare(fn, module, label, precision, tol, cases[fn.name],
+                                    got[label][fn.name]))  # fmt: skip
     return results
+
+
+def _cases(fn, model, points, dtype, n_random: int, seed: int, parameter_values):
+    """The points of one function (rounded to the implementation's precision), the reference
+    there and its sensitivity at each, and how many points are singular."""
+    ref = reference_evaluator(fn, model)
+    if points is None:
+        pts = test_points(fn, model, n_random=n_random, seed=seed,
+                          parameter_values=parameter_values)  # fmt: skip
+    else:
+        pts = [{a.name: list(pt[a.name]) for a in fn.inputs} for pt in points]
+    # round inputs to the implementation's precision, then evaluate the reference there
+    pts = [{k: [float(dtype(v)) for v in vals] for k, vals in pt.items()} for pt in pts]
+    refs = [ref(pt) for pt in pts]
+    conds = [ref.condition(pt, rv) for pt, rv in zip(pts, refs, strict=True)]
+    singular = sum(1 for rv in refs if any(not _finite(v) for vs in rv.values() for v in vs))
+    return pts, refs, conds, singular
+
+
+def _compare(fn, module: str, label: str, precision: str, tol: float, case, got: list
+             ) -> FunctionResult:  # fmt: skip
+    """One function's result in one implementation, from its calls' ``(status, outputs)``
+    (or exception) at the case's points."""
+    pts, refs, conds, singular = case
+    res = FunctionResult(module, fn.name, label, precision, 0, 0.0, tol)
+    res.singular_points = singular
+    for pt, rv, kappa, call in zip(pts, refs, conds, got, strict=True):
+        if isinstance(call, Exception):
+            res.message = f"call failed: {type(call).__name__}: {call}"
+            break
+        status, outs = call
+        if status != 0 and all(_finite(v) for vs in rv.values() for v in vs):
+            res.message = f"returned status {status} at a regular point"
+        if len(outs) != len(fn.outputs):
+            res.message = (f"returned {len(outs)} output(s), expected "
+                           f"{len(fn.outputs)}: the missing ones cannot be checked")
+            break
+        for out, got_o in zip(fn.outputs, outs, strict=True):
+            dev, counted = _deviation(np.asarray(got_o), rv[out.name])
+            if counted:
+                res.points += 1
+            # forward error allowed: tol * max(1, kappa) (kappa: the exact function's
+            # sensitivity to one-ulp input perturbations, from the reference)
+            scaled = dev / max(1.0, kappa)
+            if scaled > res.worst_error:
+                res.worst_error = scaled
+                res.worst_raw_error = dev
+                res.worst_condition = kappa
+                res.worst_input = {k: list(v) for k, v in pt.items()}
+                res.worst_output = out.name
+    if not res.message and res.points == 0:
+        res.message = (f"the reference is undefined at all {len(pts)} test points: "
+                       "nothing was compared")
+    return res

@@ -6,6 +6,7 @@ import json
 from collections.abc import Collection, Sequence
 from pathlib import Path
 
+from modelgen.codegen.backends import written_backends
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
@@ -289,7 +290,7 @@ def _verify_model(
         precision=precision,
         compilers=compilers,
         parameter_values=pvals,
-        numpy_module=gen_dir / name / f"{name}.py",
+        backends=written_backends(gen_dir / name, name, [f.name for f in fns]),
     )
     summarise(res, "generated", checks)
     results_json += [r.to_dict() for r in res]
@@ -458,7 +459,7 @@ def _verify_controller(
         workdir / "generated" / CONTROLLERS_DIR / name,
         precision=precision,
         compilers=compilers,
-        numpy_module=src / f"{name}.py",
+        backends=written_backends(src, name, [f.name for f in fns]),
     )
     summarise(res, "generated controller", checks)
     results_json += [r.to_dict() for r in res]

@@ -18,7 +18,7 @@ def _check(tmp_path, body: str):
     path = tmp_path / "impl.py"
     path.write_text("import numpy as np\n\n\ndef f(x):\n" + body)
     (res,) = check_module(tmp_path, "impl", [FN], tmp_path / "work", compilers=(),
-                          numpy_module=path)
+                          backends=("numpy",))
     return res
 
 
@@ -49,5 +49,5 @@ def test_nothing_compared_is_not_a_pass(tmp_path):
     path = tmp_path / "impl.py"
     path.write_text("import numpy as np\n\n\ndef g(x):\n    return np.array([np.nan])\n")
     (res,) = check_module(tmp_path, "impl", [fn], tmp_path / "work", compilers=(),
-                          numpy_module=path)
+                          backends=("numpy",))
     assert not res.passed and res.points == 0

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from modelgen.codegen.backends.c import DEFAULT_CONFIG
+from modelgen.codegen.backends.c.backend import C_BACKEND
 from modelgen.codegen.controllers import functions_hash
 from modelgen.codegen.firmware import FirmwareBuild, render_firmware_module
 from modelgen.codegen.loop.wiring import LoopFunctions, closed_loop_functions
@@ -114,6 +115,7 @@ def _loop_files(loop: LoopFunctions, name: str, origin: str, templates) -> tuple
         templates=templates,
         defines=defines,
         prepared=prepared,
+        backends=(C_BACKEND.name,),
     )
     files = {k: v for k, v in out.files.items() if k.endswith((".c", ".h"))}
     return files, prepared is not None

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from modelgen.codegen.backends import loop_backends
 from modelgen.codegen.backends.c import DEFAULT_CONFIG, CConfig
 from modelgen.codegen.controllers import functions_hash
 from modelgen.codegen.function import SymbolicFunction
@@ -207,7 +208,7 @@ def render_loop(
     input_hash = functions_hash(functions)
     out = render_module("loop", name, programs, config=config, origin=origin,
                         input_hash=input_hash, templates=templates, defines=defines,
-                        prepared=prepared)  # fmt: skip
+                        prepared=prepared, backends=loop_backends())  # fmt: skip
     context = _driver_context(loop, name, config, prepared is not None)
     context["banner"] = {"origin": origin, "input_hash": input_hash}
     context["staged"] = _staged_context(name, step)

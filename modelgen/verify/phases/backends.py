@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from modelgen.codegen.backends import loop_backends
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.verify.checks import Check
 from modelgen.verify.equivalence_phase import (
@@ -126,7 +127,7 @@ def _render_module(env: ScenarioEnv, setup, case, module: str, src: Path) -> lis
         case.functions,
         env.workdir / module,
         compilers=env.compilers[:1],
-        numpy_module=src / f"{module}.py",
+        backends=loop_backends(),
     )
     summarise(res, "controller", checks)
     env.report.setdefault("equivalence", []).extend(r.to_dict() for r in res)

@@ -115,6 +115,7 @@ def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
     """The case's loop module (every function, C with the first compiler and numpy) against
     the symbolic loop at 40 digits, pointwise at evenly spaced finite states of ``traj`` (the
     states the loop visits: where it is defined)."""
+    from modelgen.codegen.backends import loop_backends
     from modelgen.verify.equivalence import check_module
     from modelgen.verify.equivalence_phase import summarise
 
@@ -131,7 +132,7 @@ def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
     # the first compiler only: the loop is the verifier's own simulation (the committed
     # modules, which ship, are checked with every compiler)
     res = check_module(src, name, loop.functions, Path(env.workdir) / "check" / name,
-                       compilers=env.compilers[:1], numpy_module=src / f"{name}.py",
+                       compilers=env.compilers[:1], backends=loop_backends(),
                        points=points)  # fmt: skip
     checks: list[Check] = []
     summarise(res, f"loop {case.name}", checks)  # cases sharing a module: one loop each
