@@ -7,7 +7,8 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modelgen"
 ORDER = ["model", "analysis", "controllers", "codegen", "verify", "cli"]
-BASE = {"errors", "resources", "parallel", "__init__", "__main__"}  # importable from every layer
+# importable from every layer
+BASE = {"errors", "resources", "parallel", "plugins", "__init__", "__main__"}
 
 
 def layer_of(module: str) -> int | None:

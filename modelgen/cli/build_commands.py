@@ -108,6 +108,15 @@ from modelgen.errors import ModelgenError
     help="a float build fails (writing nothing) when an output entry loses more than BITS of "
     "float's 24 significand bits over the sampled box (the manifest's accuracy section)",
 )
+@click.option(
+    "--backend",
+    "backends",
+    multiple=True,
+    metavar="NAME",
+    help="write only this code backend's files (c, numpy, matlab, or a plug-in's; the names "
+    "of modelgen sweep --backend); repeatable; default: every backend whose generation needs "
+    "no external tool",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
 @click.option(
@@ -132,11 +141,12 @@ def build(
     allow_unphysical,
     combine_coefficients,
     precision_tolerance,
+    backends,
     check,
     no_cache,
     jobs,
 ) -> None:
-    """Generate C and numpy code for the catalog models and controllers into generated/.
+    """Generate C, numpy and MATLAB code for the catalog models and controllers into generated/.
 
     \b
     Examples:
@@ -145,6 +155,7 @@ def build(
       modelgen build --model auv_body_3dof --controller thesis_3_5_pdc --out /tmp/gen
       modelgen build --integrator heun --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
+      modelgen build --backend matlab --model auv_body_3dof --out /tmp/m   # .m files only
       modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
       modelgen build --model auv_lateral_2dof --bake-params thesis-5.7  # -> M_thesis_5_7/
       modelgen build --target atmega2560 --out /tmp/avr   # float, sizes in the manifest
@@ -152,12 +163,13 @@ def build(
           --combine-coefficients --precision-tolerance 12 --out /tmp/gen
     """
     from modelgen.codegen.accuracy import PrecisionToleranceError
+    from modelgen.codegen.backends import resolve_backends
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
     from modelgen.controllers.registry import load_plugin
 
     for plugin in plugins:
         load_plugin(plugin)
-
+    resolve_backends(backends)  # an unknown name or a missing tool: one line, nothing written
     require_spec_files(models)
     if bake_params is not None and not models:
         raise click.UsageError("--bake-params needs --model: the models to bake the set into")
@@ -194,6 +206,7 @@ def build(
         plugins=tuple(plugins),
         combine_coefficients=combine_coefficients,
         precision_tolerance=precision_tolerance,
+        backends=tuple(backends),
     )
     t0 = time.perf_counter()
     try:

@@ -17,6 +17,7 @@ from modelgen.cli.app import (
     strict_json,
 )
 from modelgen.cli.progress import progress
+from modelgen.verify.sweep.campaign import BACKENDS as SWEEP_BACKENDS
 
 
 @main.command("sweep")
@@ -110,7 +111,7 @@ from modelgen.cli.progress import progress
 )
 @click.option(
     "--backend",
-    type=click.Choice(["auto", "c", "numpy"]),
+    type=click.Choice(list(SWEEP_BACKENDS)),
     default="auto",
     show_default=True,
     help="the case's generated loop on its compiled C driver, on its numpy module "

@@ -4,17 +4,21 @@ The output folder (``generated/`` by default) holds, per model ``M``::
 
     M/M.h  M/M.c      C99 header and source (the standard functions, see codegen.standard)
     M/M.py            the numpy module
+    M/M_<f>.m         the MATLAB/Octave functions, one file per function (and M_prepare.m)
     M/main.c          an example calling every function
 
 per controller module ``C`` of :func:`modelgen.codegen.controllers.build_targets`
 (only in a whole build; a ``--model`` build keeps the controllers already in the folder)::
 
     controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
+    controllers/C/C_<f>.m
 
 the firmware modules (:mod:`modelgen.codegen.firmware`), and at the top ``modelgen.cmake`` and
 ``modelgen.mk`` (build fragments listing the sources) and ``manifest.json``
-(:mod:`modelgen.codegen.manifest`). No generated file except the manifest contains a version or
-a timestamp, so equal inputs give byte-identical files. The cache is
+(:mod:`modelgen.codegen.manifest`). Each module file is a registered backend's
+(:data:`~modelgen.codegen.backends.BACKENDS`; ``--backend`` picks some). No generated file
+except the manifest contains a version or a timestamp, so equal inputs give byte-identical
+files. The cache is
 :mod:`modelgen.codegen.cache`; the tree is written by :func:`modelgen.codegen.outdir.write_tree`.
 """
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from modelgen.analysis.fuzzy.thesis import THESIS_FUZZY_MODELS
 from modelgen.errors import ModelgenError
+from modelgen.plugins import PLUGIN_REGISTRIES
 
 __all__ = [
     "register_kind",
@@ -111,9 +112,10 @@ def load_plugin(path: str | Path) -> list[str]:
     except Exception as err:
         raise ModelgenError(f"plug-in {path.name}: {type(err).__name__}: {err}") from None
     added = sorted(set(_KINDS) - before)
-    if not added and not any(getattr(c, "__module__", "") == name for c in _KINDS.values()):
+    if (not added and not any(getattr(c, "__module__", "") == name for c in _KINDS.values())
+            and not any(registered(name) for registered in PLUGIN_REGISTRIES)):  # fmt: skip
         raise ModelgenError(
             f"plug-in {path.name} registers no case kind (decorate a "
-            "Controller subclass with @register_kind)"
+            "Controller subclass with @register_kind) and nothing else"
         )
     return added

@@ -4,7 +4,8 @@ A backend is one package ``modelgen/codegen/backends/<lang>/`` (its config, prin
 function table, generation and loader) plus one :func:`register_backend` call; its templates
 live in the top-level ``templates/<lang>/`` (the project's layout keeps every template under
 ``templates/``; ``modelgen build --templates DIR`` overrides them file by file). The shipped
-backends are ``c`` (C99, with :class:`~.c.CConfig`) and ``numpy``. The recipe for a new one is in ``docs/codegen.md``.
+backends are ``c`` (C99, with :class:`~.c.CConfig`), ``numpy`` and ``matlab`` (vectorised
+MATLAB/Octave functions). The recipe for a new one is in ``docs/codegen.md``.
 
 Everything that renders or checks a module iterates this registry: :func:`~modelgen.codegen.
 render.render_module` (and so ``modelgen build``, its manifest and ``--check``), ``modelgen
@@ -22,6 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from modelgen.codegen.templating import register_language
 from modelgen.errors import ModelgenError
+from modelgen.plugins import PLUGIN_REGISTRIES
 
 __all__ = [
     "Backend",
@@ -249,10 +251,13 @@ def resolve_backends(names: Sequence[str] | None) -> tuple[str, ...]:
 
 def _register_shipped() -> None:
     from modelgen.codegen.backends.c.backend import C_BACKEND
+    from modelgen.codegen.backends.matlab.backend import MATLAB_BACKEND
     from modelgen.codegen.backends.numpy.backend import NUMPY_BACKEND
 
-    for b in (C_BACKEND, NUMPY_BACKEND):
+    for b in (C_BACKEND, NUMPY_BACKEND, MATLAB_BACKEND):
         register_backend(b)
 
 
 _register_shipped()
+# a plug-in file that registers only a backend is a plug-in (modelgen build --plugin FILE)
+PLUGIN_REGISTRIES.append(lambda module: any(w == module for w in _WHERE.values()))

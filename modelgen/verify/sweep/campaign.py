@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from modelgen.codegen.backends import loop_backends
 from modelgen.errors import ModelgenError
 from modelgen.verify.sweep.sampling import (
     DISTURBANCE_KNOBS,
@@ -72,9 +73,10 @@ MAX_SAMPLES = 100_000
 #: Samples per chunk (one Dask task) unless ``--chunk`` says otherwise.
 DEFAULT_CHUNK = 250
 
-#: The execution backends of the generated loop: its compiled C driver, its numpy module
-#: (vectorised), or the first that works here (C when a compiler is found).
-BACKENDS = ("auto", "c", "numpy")
+#: The execution backends of the generated loop: the registered code backends that run loops
+#: (:func:`~modelgen.codegen.backends.loop_backends`: its compiled C driver, its numpy module,
+#: vectorised), or the first that works here (C when a compiler is found).
+BACKENDS = ("auto", *loop_backends())
 
 #: The loop every sample runs (the summary's ``loop``): the case's closed loop generated once
 #: (:mod:`modelgen.codegen.loop`), sampled-data as on the vehicle, without a scenario's
