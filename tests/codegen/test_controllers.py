@@ -13,6 +13,7 @@ import shutil
 import numpy as np
 import pytest
 
+from modelgen.codegen.backends import build_backends, get_backend
 from modelgen.codegen.backends.c import CConfig
 from modelgen.codegen.backends.numpy import load_numpy_module
 from modelgen.codegen.build import BuildOptions, check_build, render_controller, run_build
@@ -74,11 +75,12 @@ def test_the_default_suite_controllers_are_built():
 @pytest.mark.parametrize("module", MODULES)
 def test_files_manifest_and_banner(built, module):
     folder = built / "controllers" / module
-    assert sorted(p.name for p in folder.iterdir()) == sorted(
-        [f"{module}.h", f"{module}.c", f"{module}.py", "main.c"]
-    )
     manifest = json.loads((built / "manifest.json").read_text())
     entry = manifest["controllers"][module]
+    # every build backend's files (the registry's, not a literal list) and C's example
+    names = list(entry["functions"])
+    expected = [f for b in build_backends() for f in get_backend(b).files(module, names)]
+    assert sorted(p.name for p in folder.iterdir()) == sorted([*expected, "main.c"])
     assert entry["recipe"] == TARGETS[module].to_dict()
     ctrl = controller_structure(TARGETS[module])
     assert entry["integrator"] == "rk4"

@@ -100,8 +100,9 @@ class Evaluator(Protocol):
     ``run({function: [args, ...]})`` (each ``args`` the function's inputs as arrays, in order)
     returns ``{function: [(status, outputs), ...]}``, one pair per call in the same order:
     ``status`` 0 for a regular result (the C functions' return value; a language without one
-    reports 0) and ``outputs`` a tuple of arrays, one per output. A backend whose language
-    runs in another process evaluates a whole batch in one run of it."""
+    reports 0) and ``outputs`` a tuple of arrays, one per output; a call that failed is its
+    exception instead of the pair, and ``run`` raising fails every call. A backend whose
+    language runs in another process evaluates a whole batch in one run of it."""
 
     def run(self, calls: Mapping[str, Sequence[Sequence]]) -> dict[str, list[tuple[int, tuple]]]:
         """Every call of every function, by function name."""
