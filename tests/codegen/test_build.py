@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 import subprocess
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from modelgen.codegen.backends import build_backends, get_backend
 from modelgen.codegen.build import (
     BuildOptions,
     check_build,
@@ -64,9 +66,13 @@ def test_builds_are_byte_identical_across_processes_and_hash_seeds(builds, tmp_p
         proc = _cli(*args, env={"PYTHONHASHSEED": seed})
         assert proc.returncode == 0, proc.stderr
         outs.append(out)
+    manifest = json.loads((builds["double"] / "manifest.json").read_text())
     for m in SMALL:
         a, b, ref = (_files(o / m) for o in (*outs, builds["double"]))
-        assert a == b == ref and len(a) == 4
+        names = [f for f in manifest["models"][m]["functions"] if f != "prepare"]
+        # every build backend's files (the registry's) and C's example main.c
+        expected = {f for n in build_backends() for f in get_backend(n).files(m, names)}
+        assert a == b == ref and expected | {"main.c"} <= set(a)
 
 
 def test_fossen_render_is_deterministic_in_process(builds):
