@@ -125,6 +125,15 @@ from modelgen.errors import ModelgenError
     show_default=True,
     help="the --firmware architecture (docs/pil.md; split is not built)",
 )
+@click.option(
+    "--backend",
+    "backends",
+    multiple=True,
+    metavar="NAME",
+    help="write only this code backend's files (c, numpy, matlab, or a plug-in's; the names "
+    "of modelgen sweep --backend); repeatable; default: every backend whose generation needs "
+    "no external tool",
+)
 @click.option("--check", is_flag=True, help="regenerate in memory; exit 1 listing stale files")
 @click.option("--no-cache", is_flag=True, help="derive and render everything from scratch")
 @click.option(
@@ -152,11 +161,12 @@ def build(
     firmware_scenario,
     firmware_case,
     firmware_arch,
+    backends,
     check,
     no_cache,
     jobs,
 ) -> None:
-    """Generate C and numpy code for the catalog models and controllers into generated/.
+    """Generate C, numpy and MATLAB code for the catalog models and controllers into generated/.
 
     \b
     Examples:
@@ -165,6 +175,7 @@ def build(
       modelgen build --model auv_body_3dof --controller thesis_3_5_pdc --out /tmp/gen
       modelgen build --integrator heun --out /tmp/gen
       modelgen build --check              # CI: fail if generated/ is stale
+      modelgen build --backend matlab --model auv_body_3dof --out /tmp/m   # .m files only
       modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
       modelgen build --model auv_lateral_2dof --bake-params thesis-5.7  # -> M_thesis_5_7/
       modelgen build --target atmega2560 --out /tmp/avr   # float, sizes in the manifest
@@ -172,11 +183,13 @@ def build(
           --combine-coefficients --precision-tolerance 12 --out /tmp/gen
     """
     from modelgen.codegen.accuracy import PrecisionToleranceError
+    from modelgen.codegen.backends import resolve_backends
     from modelgen.codegen.build import BuildOptions, check_build, default_out_dir, run_build
     from modelgen.controllers.registry import load_plugin
 
     for plugin in plugins:
         load_plugin(plugin)
+    resolve_backends(backends)  # an unknown name or a missing tool: one line, nothing written
     if firmware_scenario is not None:
         _build_firmware(firmware_scenario, firmware_case, firmware_arch, target, out_dir)
         return
@@ -217,6 +230,7 @@ def build(
         plugins=tuple(plugins),
         combine_coefficients=combine_coefficients,
         precision_tolerance=precision_tolerance,
+        backends=tuple(backends),
     )
     t0 = time.perf_counter()
     try:

@@ -4,18 +4,22 @@ The output folder (``generated/`` by default) holds, per model ``M``::
 
     M/M.h  M/M.c      C99 header and source (the standard functions, see codegen.standard)
     M/M.py            the numpy module
+    M/M_<f>.m         the MATLAB/Octave functions, one file per function (and M_prepare.m)
     M/main.c          an example calling every function
 
 per controller module ``C`` of :func:`modelgen.codegen.controllers.build_targets`
 (only in a whole build; a ``--model`` build keeps the controllers already in the folder)::
 
     controllers/C/C.h  controllers/C/C.c  controllers/C/C.py  controllers/C/main.c
+    controllers/C/C_<f>.m
 
 the firmware modules (:mod:`modelgen.codegen.firmware`), and at the top ``modelgen.cmake`` and
 ``modelgen.mk`` (build fragments listing the sources), ``modelgen_fastmath.h/.c`` (the
 certified elementary functions, :mod:`modelgen.codegen.fastmath`) and ``manifest.json``
-(:mod:`modelgen.codegen.manifest`). No generated file except the manifest contains a version or
-a timestamp, so equal inputs give byte-identical files. The cache is
+(:mod:`modelgen.codegen.manifest`). Each module file is a registered backend's
+(:data:`~modelgen.codegen.backends.BACKENDS`; ``--backend`` picks some). No generated file
+except the manifest contains a version or a timestamp, so equal inputs give byte-identical
+files. The cache is
 :mod:`modelgen.codegen.cache`; the tree is written by :func:`modelgen.codegen.outdir.write_tree`.
 """
 
@@ -29,7 +33,9 @@ from pathlib import Path
 from modelgen import __version__
 from modelgen.codegen import outdir
 from modelgen.codegen.accuracy import check_report
+from modelgen.codegen.backends import get_backend, resolve_backends
 from modelgen.codegen.backends.c import CConfig
+from modelgen.codegen.backends.c.backend import C_BACKEND
 from modelgen.codegen.cache import (
     Cache,
     controller_layer_hash,
@@ -59,12 +65,17 @@ from modelgen.codegen.targets import DEFAULT_TARGET, measure_module
 from modelgen.codegen.templating import render, templates_hash
 from modelgen.errors import ModelgenError
 
-__all__ = ["BuildOptions", "Progress", "plan_build", "resolve_models", "BUILD_TEMPLATE_FOLDERS"]
+__all__ = ["BuildOptions", "Progress", "plan_build", "resolve_models", "build_template_folders"]
 
 CMAKE_TEMPLATE = "c/modelgen.cmake.jinja"
 MAKE_TEMPLATE = "c/modelgen.mk.jinja"
-#: The template folders a build of ``generated/`` renders from (its manifest's templates hash).
-BUILD_TEMPLATE_FOLDERS = ("c", "numpy")
+
+
+def build_template_folders(backends: Sequence[str]) -> tuple[str, ...]:
+    """The template folders a build with these backends renders its modules from (its
+    manifest's templates hash): each backend's own (the C one also holds the fragments)."""
+    return tuple(get_backend(n).template_folder for n in backends)
+
 
 Progress = Callable[[str, str], None]  # (model, stage) -> None
 
@@ -87,7 +98,10 @@ class BuildOptions:
     ``plugins``: the controller plug-in files the workers load (the caller has loaded them).
     ``combine_coefficients``: see :class:`~modelgen.codegen.backends.c.CConfig`.
     ``precision_tolerance``: a float build fails (before anything is written) when an output
-    entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`).
+    entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`). ``backends``:
+    the :data:`~modelgen.codegen.backends.BACKENDS` whose files each module gets (empty:
+    every one whose generation needs no tool); the build fragments and the firmware are C's,
+    written only with the ``c`` backend.
     """
 
     out_dir: Path
@@ -105,6 +119,11 @@ class BuildOptions:
     plugins: tuple[str, ...] = ()
     combine_coefficients: bool = False
     precision_tolerance: float | None = None
+    backends: tuple[str, ...] = ()
+
+    def backend_names(self) -> tuple[str, ...]:
+        """The backends this build writes, in registry order (unknown ones refused)."""
+        return resolve_backends(self.backends)
 
     def c_config(self) -> CConfig:
         """The C backend's configuration of every module of this build (refused when invalid:
@@ -141,6 +160,7 @@ class _Context:
 
     options: BuildOptions
     config: CConfig
+    backends: tuple[str, ...]
     cache: Cache
     tmpl_hash: str
     gen_hash: str
@@ -155,6 +175,7 @@ class _Context:
     def keyed(self, parts: list) -> str:
         """The cache key of ``parts``, with the precision report's dependencies when measured
         (a double build's keys stay as they were)."""
+        parts = [*parts, list(self.backends)]
         return sha(json.dumps(parts + ([self.accuracy_key] if self.measure else [])))
 
     def cached(self, kind: str, key: str) -> ModelOutput | None:
@@ -230,7 +251,8 @@ def _model_output(spec: str, ctx: _Context, model_hash: str, lookup_only: bool =
     if ctx.progress:
         ctx.progress(spec, "generating")
     return ctx.store("output", key,
-                     render_model(model, ctx.config, options.templates, ctx.measure))  # fmt: skip
+                     render_model(model, ctx.config, options.templates, ctx.measure,
+                                  ctx.backends))  # fmt: skip
 
 
 def _check_baked_values(model, options: BuildOptions) -> None:
@@ -261,7 +283,7 @@ def _controller_output(recipe: ControllerRecipe, ctx: _Context, layer_hash: str,
         ctx.progress(recipe.module, "generating")
     return ctx.store(
         "controller", key,
-        render_controller(recipe, ctx.config, ctx.options.templates, ctx.measure),
+        render_controller(recipe, ctx.config, ctx.options.templates, ctx.measure, ctx.backends),
     )  # fmt: skip
 
 
@@ -384,10 +406,12 @@ def _context(options: BuildOptions, progress: Progress | None) -> _Context:
     from modelgen.codegen.accuracy import accuracy_key
 
     cache = Cache((options.cache_dir or default_cache_dir()) if options.use_cache else None)
-    tmpl_hash = templates_hash(options.templates, BUILD_TEMPLATE_FOLDERS)
+    backends = options.backend_names()
+    tmpl_hash = templates_hash(options.templates, build_template_folders(backends))
     config = options.c_config()
     measured = accuracy_key() if config.precision == "float" else None
-    return _Context(options, config, cache, tmpl_hash, generator_hash(), progress, measured)
+    return _Context(options, config, backends, cache, tmpl_hash, generator_hash(), progress,
+                    measured)  # fmt: skip
 
 
 def plan_build(
@@ -428,13 +452,15 @@ def plan_build(
                 section[name]["integrator"] = options.integrator
             else:
                 section[name].update(source_entry(specs[name], options.out_dir))
-    manifest_fw = _firmware(options, bool(partial), previous, tree)
+    with_c = C_BACKEND.name in ctx.backends  # the fragments, firmware and sizes are C's
+    manifest_fw = _firmware(options, bool(partial), previous, tree) if with_c else {}
     models, ctrls = sorted(manifest_models), sorted(manifest_ctrls)
     modules = ([{"dir": m, "name": m} for m in models]
                + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])  # fmt: skip
     target = config.platform
-    top = _fragments(options, models, ctrls, modules)
-    top.update(_fastmath(options, bool(partial)))
+    top = _fragments(options, models, ctrls, modules) if with_c else {}
+    if with_c:
+        top.update(_fastmath(options, bool(partial)))
     for rel, text in top.items():
         tree[rel] = text.encode()
     manifest = {
@@ -446,7 +472,7 @@ def plan_build(
         "files": {rel: sha(tree[rel]) for rel in sorted(top)},
         "target": {"name": target.name, "compiler": target.compiler, "flags": list(target.flags)},
     }
-    if target.cross:
+    if target.cross and with_c:
         manifest["sizes"] = _measure_sizes(target, tree, modules, options.precision)
     tree[MANIFEST] = manifest_bytes(manifest)
     tree[outdir.MARKER] = outdir.marker_bytes()

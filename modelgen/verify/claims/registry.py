@@ -12,9 +12,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from modelgen.controllers.registry import note_registration
 from modelgen.controllers.schema import Field, SchemaError, validate_table
 from modelgen.errors import ModelgenError
+from modelgen.plugins import PLUGIN_REGISTRIES
 
 __all__ = [
     "ClaimEvidence",
@@ -98,8 +98,11 @@ def register_claim(
         )
     entry = ClaimType(name, dict(schema), judge, check, cases, cases_key, campaign)
     _TYPES[name] = entry
-    note_registration(module)
     return entry
+
+
+# a plug-in file that registers only claim types is a plug-in (modelgen.plugins)
+PLUGIN_REGISTRIES.append(lambda module: any(t.judge.__module__ == module for t in _TYPES.values()))
 
 
 def claim_types() -> dict[str, ClaimType]:
