@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modelgen"
-ORDER = ["model", "analysis", "controllers", "codegen", "verify", "cli"]
+ORDER = ["model", "analysis", "controllers", "codegen", "verify", "tune", "cli"]
 BASE = {"errors", "resources", "parallel", "__init__", "__main__"}  # importable from every layer
 
 

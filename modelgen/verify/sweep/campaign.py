@@ -146,8 +146,10 @@ class CampaignResult:
     retried: dict[str, int] = field(default_factory=dict)  # chunk "a-b" -> extra attempts
 
 
-def resolve(spec: SweepSpec) -> Campaign:
-    """Check the spec against its scenario and case (one-line ModelgenErrors)."""
+def resolve(spec: SweepSpec, nominal_ok: bool = False) -> Campaign:
+    """Check the spec against its scenario and case (one-line ModelgenErrors). ``nominal_ok``:
+    a spec where nothing varies is every sample at the nominal values (``modelgen tune``
+    without a robust set), not an error."""
     from modelgen.controllers.scenario import load_scenario
 
     if spec.samples < 1:
@@ -177,7 +179,7 @@ def resolve(spec: SweepSpec) -> Campaign:
         for v in spec.vary_x0
     ]
     variations += [_disturbance_variation(v, sc) for v in spec.vary_disturbance]
-    if not variations:
+    if not variations and not nominal_ok:
         raise ModelgenError(
             "nothing varies: give --vary NAME=SPREAD, --vary-x0 STATE=SPREAD "
             "or --vary-disturbance amplitude|phase=SPREAD"

@@ -1,0 +1,345 @@
+"""CMA-ES over the ranges: a generation's candidates as Dask tasks, checkpointed after every
+generation, the best point judged again on a held-out seed set.
+
+Rules (``modelgen tune`` prints them):
+
+- The optimiser searches each range on [0, 1] (linear, or log with ``,log``), from the case's
+  own values, with CMA-ES's step 0.25 of that scale, its default population
+  4 + floor(3 ln n) and seed ``--seed + 1`` (cma reads seed 0 as "from the clock").
+- A sample is infeasible when its run does not reach the horizon (it diverged, left its
+  domain, the design failed) or its objective is not finite; its objective counts as +inf.
+- A candidate's robust objective and each constraint are the Q-quantile over its samples
+  (numpy's ``inverted_cdf``: a sample value, so an infeasible tail stays inf).
+- A candidate is feasible when its robust objective is finite and every constraint holds.
+  CMA-ES ranks candidates only: a generation's infeasible ones rank after its feasible ones,
+  by their count of infeasible samples, then by their constraint excess.
+- The best point is the feasible candidate of lowest training objective (the first one
+  among equals); without one, the case's own values stay the best.
+- ``generations = budget // population``; ``evaluations = generations * population``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import pickle
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from modelgen.errors import ModelgenError
+from modelgen.tune.evaluate import context, evaluate
+from modelgen.tune.problem import TuneSpec, check_ranges
+
+__all__ = ["RULES", "SIGMA0", "TuneResult", "population", "score", "run_tune", "summary"]
+
+#: CMA-ES's initial step on each range's [0, 1] scale.
+SIGMA0 = 0.25
+
+RULES = (
+    "CMA-ES on each range's [0, 1] scale (log with ,log), from the case's values, step "
+    f"{SIGMA0}, population 4 + floor(3 ln n), cma seed = --seed + 1",
+    "infeasible sample: did not reach the horizon (diverged, left its domain, not designed) "
+    "or a non-finite objective; it counts as +inf",
+    "robust objective and constraints: the Q-quantile over the samples (inverted_cdf)",
+    "feasible candidate: finite robust objective and every constraint holding; infeasible "
+    "ones rank after a generation's feasible ones (infeasible samples, then excess)",
+    "best point: the feasible candidate of lowest training objective; held-out judged after",
+)
+
+
+def population(n: int) -> int:
+    """CMA-ES's default population for ``n`` decision variables."""
+    return 4 + int(3 * math.log(n))
+
+
+def _quantile(values: list[float], q: float) -> float:
+    if not values:
+        return math.inf
+    return float(np.quantile(np.array(values, dtype=float), q, method="inverted_cdf"))
+
+
+def _value(expr, row: dict[str, Any]) -> float:
+    if row.get("status") != "ok":
+        return math.inf
+    v = expr(row)
+    return v if math.isfinite(v) else math.inf
+
+
+def score(spec: TuneSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """A candidate's robust judgement on its rows: objective, constraints (quantiles), the
+    infeasible and the skipped (unphysical) samples, whether it is feasible."""
+    ran = [r for r in rows if not r.get("skipped")]
+    obj = [_value(spec.objective, r) for r in ran]
+    cons = {c.text: _quantile([_value(c.expr, r) for r in ran], spec.quantile)
+            for c in spec.constraints}  # fmt: skip
+    objective = _quantile(obj, spec.quantile)
+    excess = sum(max(0.0, v - c.limit) for c, v in zip(spec.constraints, cons.values(),
+                                                       strict=True))  # fmt: skip
+    return {
+        "objective": objective,
+        "constraints": cons,
+        "infeasible": sum(not math.isfinite(v) for v in obj),
+        "skipped": len(rows) - len(ran),
+        "feasible": math.isfinite(objective) and excess == 0,
+        "excess": excess,
+    }
+
+
+def _fitness(scores: list[dict[str, Any]]) -> list[float]:
+    """Values CMA-ES ranks by (module docstring): the objective of a feasible candidate; after
+    the worst feasible one, an infeasible one by its infeasible count, then excess."""
+    worst = max([s["objective"] for s in scores if s["feasible"]], default=0.0)
+    out = []
+    for s in scores:
+        if s["feasible"]:
+            out.append(s["objective"])
+        else:
+            excess = s["excess"] if math.isfinite(s["excess"]) else 1e300
+            out.append(worst + 1.0 + s["infeasible"] + min(excess, 1e300))
+    return out
+
+
+@dataclass
+class TuneResult:
+    """A finished run: its judgements and history, what it cost."""
+
+    spec: TuneSpec
+    initial: dict[str, Any]
+    best: dict[str, Any]
+    history: list[dict[str, Any]]
+    evaluations: int
+    runs: int
+    generations: int
+    wall_s: float
+    population: int
+    stop: str
+    resumed_from: int = 0
+    notes: list[str] = field(default_factory=list)
+
+
+def _key(spec: TuneSpec, scenario_hash: str) -> str:
+    """The run's checkpoint key: everything but the budget (a larger budget continues it)."""
+    ident = {k: v for k, v in asdict(spec).items() if k not in ("budget", "scenario")}
+    ident["scenario"] = scenario_hash
+    return hashlib.sha256(json.dumps(ident, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _save(path: Path, state: dict[str, Any]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(f".tmp{os.getpid()}")
+    tmp.write_bytes(pickle.dumps(state))
+    os.replace(tmp, path)  # a run killed while saving keeps the previous generation's
+
+
+def _load(path: Path) -> dict[str, Any] | None:
+    try:
+        return pickle.loads(path.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
+        return None
+
+
+@dataclass(frozen=True)
+class _Refused:
+    message: str
+
+
+def _task(spec: TuneSpec, values: tuple[float, ...], start: int, stop: int):
+    """One candidate's samples as a Dask task (a ModelgenError returned, not retried)."""
+    try:
+        return evaluate(spec, values, start, stop)
+    except ModelgenError as err:
+        return _Refused(str(err))
+
+
+def _generation(spec: TuneSpec, client, candidates: list[tuple[float, ...]]):
+    """The training rows of each candidate, on the Dask ``client`` or in this process."""
+    n = spec.samples
+    if client is None:
+        return [evaluate(spec, v, 0, n) for v in candidates]
+    futures = [client.submit(_task, spec, v, 0, n, pure=False, retries=2) for v in candidates]
+    try:
+        out = client.gather(futures)
+    finally:
+        for f in futures:
+            f.release()
+    for rows in out:
+        if isinstance(rows, _Refused):
+            raise ModelgenError(rows.message)
+    return out
+
+
+def _judged(spec: TuneSpec, values, train: dict[str, Any], heldout: dict[str, Any]):
+    keep = ("objective", "constraints", "infeasible", "feasible")
+    fields = {r.name: float(v) for r, v in zip(spec.ranges, values, strict=True)}
+    return {"fields": fields, "train": {k: train[k] for k in keep},
+            "heldout": {k: heldout[k] for k in keep}}  # fmt: skip
+
+
+def check_metrics(spec: TuneSpec, rows: list[dict[str, Any]]) -> None:
+    """Refuse an objective or constraint naming a metric the case's runs do not report."""
+    fixed = {"sample", "skipped", "status", "event", "t_end"}
+    known = sorted({k for r in rows if r.get("status") == "ok" for k in r} - fixed)
+    if not known:
+        raise ModelgenError(f"case {spec.case}: its own values run no sample to the horizon: "
+                            "there is no metric to judge")  # fmt: skip
+    exprs = [("--objective", spec.objective)] + [("--constraint", c.expr) for c in spec.constraints]
+    for option, expr in exprs:
+        for name in expr.names:
+            if name not in known:
+                raise ModelgenError(f"{option} {expr.text!r}: unknown metric {name!r} "
+                                    f"(case {spec.case} reports: {', '.join(known)})")  # fmt: skip
+
+
+Progress = Callable[[int, int], None]
+
+
+def prepare(spec: TuneSpec) -> tuple[list[float], int, int, list[dict[str, Any]], float]:
+    """Everything checked before a run starts (nothing written): the case's values of the
+    ranges, the population, the generations, the initial point's training rows, the seconds
+    this took (part of the run's wall time)."""
+    t0 = time.perf_counter()
+    ctx = context(spec)
+    x0 = check_ranges(ctx.campaign.scenario.case(spec.case).fields, spec.ranges, spec.case)
+    pop = population(len(spec.ranges))
+    if spec.budget < pop:
+        raise ModelgenError(f"--budget {spec.budget} is below one generation ({pop} candidates "
+                            f"for {len(spec.ranges)} range(s))")  # fmt: skip
+    rows = evaluate(spec, tuple(x0), 0, spec.samples)
+    check_metrics(spec, rows)
+    return x0, pop, spec.budget // pop, rows, time.perf_counter() - t0
+
+
+def run_tune(spec: TuneSpec, *, client=None, store: Path | None = None,
+             progress: Progress | None = None, after_generation=None,
+             prepared=None) -> TuneResult:  # fmt: skip
+    """The whole run (module docstring); resumed from ``store``'s checkpoint of the same run
+    when there is one. ``after_generation(g)`` is called once each generation is saved."""
+    import cma
+
+    x0, pop, generations, init_rows, before = prepared or prepare(spec)
+    t0 = time.perf_counter() - before
+    ctx = context(spec)
+    path = Path(store) / f"{_key(spec, ctx.campaign.scenario_hash)}.pkl" if store else None
+    state = _load(path) if path is not None and path.is_file() else None
+    resumed = 0 if state is None else state["generation"]
+    if state is None:
+        saved = np.random.get_state()
+        u0 = [r.to_unit(v) for r, v in zip(spec.ranges, x0, strict=True)]
+        es = cma.CMAEvolutionStrategy(u0, SIGMA0, {"bounds": [0, 1], "seed": spec.seed + 1,
+                                                   "popsize": pop, "verbose": -9})  # fmt: skip
+        state = {"es": es, "rng": np.random.get_state(), "generation": 0, "history": [],
+                 "best": None, "runs": 0}  # fmt: skip
+        np.random.set_state(saved)
+    init = score(spec, init_rows)
+    say = progress or (lambda _d, _t: None)
+    stop = "budget"
+    while state["generation"] < generations:
+        state = _step(spec, client, state)
+        if path is not None:
+            _save(path, state)
+        say(state["generation"], generations)
+        if after_generation is not None:
+            after_generation(state["generation"])
+        if state["es"].stop():
+            stop = "cma: " + ", ".join(f"{k}" for k in state["es"].stop())
+            break
+    return _finish(spec, state, init, pop, stop, resumed, t0)
+
+
+def _step(spec: TuneSpec, client, state: dict[str, Any]) -> dict[str, Any]:
+    """One generation: ask (the optimiser's random state kept apart from numpy's global one),
+    evaluate, tell, record."""
+    es = state["es"]
+    saved = np.random.get_state()
+    np.random.set_state(state["rng"])
+    X = [np.clip(np.asarray(x, dtype=float), 0.0, 1.0) for x in es.ask()]
+    state["rng"] = np.random.get_state()
+    np.random.set_state(saved)
+    cands = [tuple(r.from_unit(u) for r, u in zip(spec.ranges, x, strict=True)) for x in X]
+    scores = [score(spec, rows) for rows in _generation(spec, client, cands)]
+    saved = np.random.get_state()
+    np.random.set_state(state["rng"])
+    es.tell(X, _fitness(scores))
+    state["rng"] = np.random.get_state()
+    np.random.set_state(saved)
+    best = state["best"]
+    for v, s in zip(cands, scores, strict=True):
+        if s["feasible"] and (best is None or s["objective"] < best[1]["objective"]):
+            best = (v, s)
+    objs = [s["objective"] for s in scores]
+    state["history"].append({
+        "generation": state["generation"] + 1,
+        "best": min(objs), "median": _quantile(objs, 0.5),
+        "best_so_far": best[1]["objective"] if best else None,
+        "infeasible": sum(s["infeasible"] for s in scores),
+        "infeasible_candidates": sum(not s["feasible"] for s in scores),
+    })  # fmt: skip
+    state.update(best=best, generation=state["generation"] + 1,
+                 runs=state["runs"] + len(cands) * spec.samples)  # fmt: skip
+    return state
+
+
+def _finish(spec, state, init, pop, stop, resumed, t0) -> TuneResult:
+    """Judge the initial and the best point on the held-out set too."""
+    x0 = tuple(check_ranges(context(spec).campaign.scenario.case(spec.case).fields,
+                            spec.ranges, spec.case))  # fmt: skip
+    n = spec.samples
+    init_held = score(spec, evaluate(spec, x0, n, 2 * n))
+    notes = []
+    if state["best"] is None:
+        notes.append("no feasible candidate: the best point is the case's own values")
+        best_v, best_train = x0, init
+    else:
+        best_v, best_train = state["best"]
+    best_held = score(spec, evaluate(spec, best_v, n, 2 * n))
+    done = state["generation"]
+    return TuneResult(spec, _judged(spec, x0, init, init_held),
+                      _judged(spec, best_v, best_train, best_held), state["history"],
+                      done * pop, state["runs"] + 3 * n, done, time.perf_counter() - t0, pop,
+                      stop, resumed, notes)  # fmt: skip
+
+
+def verdict(result: TuneResult) -> str:
+    """Whether the best point beats the initial one on the held-out set, and on training."""
+    i, b = result.initial, result.best
+    train = b["train"]["objective"] < i["train"]["objective"]
+    held = b["heldout"]["objective"] < i["heldout"]["objective"]
+    if held and train:
+        return "better on both sets"
+    if train:
+        return "better on the training set only: a win that does not carry to the held-out set"
+    if held:
+        return "better on the held-out set only"
+    return "not better than the case's own values on either set"
+
+
+def summary(result: TuneResult) -> dict[str, Any]:
+    """The JSON of ``--json`` (the issue's contract, then ``population``, ``robust``,
+    ``stop``, ``verdict``, ``resumed_from``, ``rules``, ``notes``)."""
+    from modelgen.tune.evaluate import RULES as EVAL_RULES
+    from modelgen.verify.report import json_safe
+
+    s = result.spec
+    c = context(s).campaign
+    return json_safe({
+        "scenario": c.scenario.name, "case": s.case, "seed": s.seed,
+        "evaluations": result.evaluations, "runs": result.runs,
+        "generations": result.generations, "wall_s": result.wall_s,
+        "fields": {r.name: {"lo": r.lo, "hi": r.hi, "scale": "log" if r.log else "linear"}
+                   for r in s.ranges},
+        "objective": s.objective.text,
+        "constraints": [k.text for k in s.constraints],
+        "initial": result.initial, "best": result.best, "history": result.history,
+        "population": result.population,
+        "robust": {"samples": s.samples, "quantile": s.quantile, "vary": list(s.vary),
+                   "vary_x0": list(s.vary_x0), "vary_disturbance": list(s.vary_disturbance)},
+        "stop": result.stop, "verdict": verdict(result), "resumed_from": result.resumed_from,
+        "rules": list(EVAL_RULES) + list(RULES), "notes": result.notes,
+    })  # fmt: skip
