@@ -7,6 +7,7 @@ from modelgen.cli import (  # noqa: F401
     model_commands,
     simulate_commands,
     sweep_commands,
+    tune_commands,
     verify_commands,
 )
 from modelgen.cli.app import main
