@@ -12,7 +12,8 @@ Rules (``modelgen tune`` prints them):
   (numpy's ``inverted_cdf``: a sample value, so an infeasible tail stays inf).
 - A candidate is feasible when its robust objective is finite and every constraint holds.
   CMA-ES ranks candidates only: a generation's infeasible ones rank after its feasible ones,
-  by their count of infeasible samples, then by their constraint excess.
+  by their count of infeasible samples, then of samples breaking a constraint, then by their
+  finite constraint excess, then by their objective.
 - The best point is the feasible candidate of lowest training objective (the first one
   among equals); without one, the case's own values stay the best.
 - ``generations = budget // population``; ``evaluations = generations * population``.
@@ -49,7 +50,8 @@ RULES = (
     "or a non-finite objective; it counts as +inf",
     "robust objective and constraints: the Q-quantile over the samples (inverted_cdf)",
     "feasible candidate: finite robust objective and every constraint holding; infeasible "
-    "ones rank after a generation's feasible ones (infeasible samples, then excess)",
+    "ones rank after a generation's feasible ones (by infeasible samples, samples breaking a "
+    "constraint, finite excess, objective)",
     "best point: the feasible candidate of lowest training objective; held-out judged after",
 )
 
@@ -74,36 +76,40 @@ def _value(expr, row: dict[str, Any]) -> float:
 
 def score(spec: TuneSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
     """A candidate's robust judgement on its rows: objective, constraints (quantiles), the
-    infeasible and the skipped (unphysical) samples, whether it is feasible."""
+    infeasible and the skipped (unphysical) samples, whether it is feasible, and for the
+    ranking of infeasible candidates the samples that break a constraint and the finite
+    excess of the constraints' quantiles over their limits."""
     ran = [r for r in rows if not r.get("skipped")]
     obj = [_value(spec.objective, r) for r in ran]
-    cons = {c.text: _quantile([_value(c.expr, r) for r in ran], spec.quantile)
-            for c in spec.constraints}  # fmt: skip
+    per = [[_value(c.expr, r) for r in ran] for c in spec.constraints]
+    cons = {c.text: _quantile(v, spec.quantile) for c, v in zip(spec.constraints, per, strict=True)}
     objective = _quantile(obj, spec.quantile)
-    excess = sum(max(0.0, v - c.limit) for c, v in zip(spec.constraints, cons.values(),
-                                                       strict=True))  # fmt: skip
+    over = [max(0.0, v - c.limit) for c, v in zip(spec.constraints, cons.values(), strict=True)]
     return {
         "objective": objective,
         "constraints": cons,
         "infeasible": sum(not math.isfinite(v) for v in obj),
         "skipped": len(rows) - len(ran),
-        "feasible": math.isfinite(objective) and excess == 0,
-        "excess": excess,
+        "feasible": math.isfinite(objective) and not any(over),
+        "violations": sum(
+            not v <= c.limit for c, vs in zip(spec.constraints, per, strict=True) for v in vs
+        ),
+        "excess": sum(e for e in over if math.isfinite(e)),
     }
 
 
 def _fitness(scores: list[dict[str, Any]]) -> list[float]:
     """Values CMA-ES ranks by (module docstring): the objective of a feasible candidate; after
-    the worst feasible one, an infeasible one by its infeasible count, then excess."""
+    the worst feasible one, the infeasible ones in the order of their infeasible samples, their
+    samples breaking a constraint, their finite constraint excess, their objective (equal
+    keys, equal values)."""
     worst = max([s["objective"] for s in scores if s["feasible"]], default=0.0)
-    out = []
-    for s in scores:
-        if s["feasible"]:
-            out.append(s["objective"])
-        else:
-            excess = s["excess"] if math.isfinite(s["excess"]) else 1e300
-            out.append(worst + 1.0 + s["infeasible"] + min(excess, 1e300))
-    return out
+    keys = [(s["infeasible"], s["violations"], s["excess"], s["objective"]) for s in scores]
+    order = sorted({k for k, s in zip(keys, scores, strict=True) if not s["feasible"]})
+    return [
+        s["objective"] if s["feasible"] else worst + 1.0 + order.index(k)
+        for k, s in zip(keys, scores, strict=True)
+    ]
 
 
 @dataclass

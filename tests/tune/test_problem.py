@@ -72,8 +72,10 @@ def test_an_infeasible_sample_counts_as_inf_and_ranks_last(toy_spec):
     # a broken constraint: infeasible, ranked after every feasible candidate
     broken = score(spec, [dict(ok, iae=3.0)] * 4)
     assert not broken["feasible"] and broken["excess"] == pytest.approx(2.0)
-    f = _fitness([s, bad, broken])
-    assert f[0] < f[2] < f[1]
+    assert broken["violations"] == 4
+    worse = score(spec, [dict(ok, iae=3.0, mse=1.0)] * 4)
+    f = _fitness([s, bad, worse, broken])
+    assert f[0] < f[3] < f[2] < f[1]  # the objective breaks the tie of equal violations
 
 
 def test_a_candidate_is_the_case_with_its_entries_replaced(toy_spec):
