@@ -24,8 +24,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import pickle
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -138,17 +136,42 @@ def _key(spec: TuneSpec, scenario_hash: str) -> str:
 
 
 def _save(path: Path, state: dict[str, Any]) -> None:
+    """The checkpoint: what every generation told CMA-ES and what it found (JSON; Python's
+    Infinity for a non-finite objective), replaced whole."""
+    from modelgen.atomic import replace_text
+
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(f".tmp{os.getpid()}")
-    tmp.write_bytes(pickle.dumps(state))
-    os.replace(tmp, path)  # a run killed while saving keeps the previous generation's
+    keep = {k: state[k] for k in ("generation", "history", "best", "runs", "told")}
+    replace_text(path, json.dumps(keep))  # a run killed while saving keeps the previous one
 
 
 def _load(path: Path) -> dict[str, Any] | None:
     try:
-        return pickle.loads(path.read_bytes())
-    except (OSError, pickle.UnpicklingError, EOFError, AttributeError):
-        return None
+        state = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None  # a damaged checkpoint: the run starts again
+    if state.get("best") is not None:
+        state["best"] = (tuple(state["best"][0]), state["best"][1])
+    return state
+
+
+def _optimiser(spec: TuneSpec, x0: list[float], pop: int, told: list):
+    """CMA-ES at the start, then fed the generations ``told`` again (the same asks, the same
+    tells: the state an uninterrupted run has; no evaluation repeated); and the random state
+    it draws from, kept apart from numpy's global one."""
+    import cma
+
+    saved = np.random.get_state()
+    u0 = [r.to_unit(v) for r, v in zip(spec.ranges, x0, strict=True)]
+    es = cma.CMAEvolutionStrategy(u0, SIGMA0, {"bounds": [0, 1], "seed": spec.seed + 1,
+                                               "popsize": pop, "verbose": -9})  # fmt: skip
+    for X, fitness in told:
+        es.ask()
+        es.tell([np.array(x, dtype=float) for x in X], fitness)
+        es.stop()
+    rng = np.random.get_state()
+    np.random.set_state(saved)
+    return es, rng
 
 
 @dataclass(frozen=True)
@@ -227,34 +250,28 @@ def run_tune(spec: TuneSpec, *, client=None, store: Path | None = None,
              prepared=None) -> TuneResult:  # fmt: skip
     """The whole run (module docstring); resumed from ``store``'s checkpoint of the same run
     when there is one. ``after_generation(g)`` is called once each generation is saved."""
-    import cma
-
     x0, pop, generations, init_rows, before = prepared or prepare(spec)
     t0 = time.perf_counter() - before
     ctx = context(spec)
-    path = Path(store) / f"{_key(spec, ctx.campaign.scenario_hash)}.pkl" if store else None
+    path = Path(store) / f"{_key(spec, ctx.campaign.scenario_hash)}.json" if store else None
     state = _load(path) if path is not None and path.is_file() else None
-    resumed = 0 if state is None else state["generation"]
     if state is None:
-        saved = np.random.get_state()
-        u0 = [r.to_unit(v) for r, v in zip(spec.ranges, x0, strict=True)]
-        es = cma.CMAEvolutionStrategy(u0, SIGMA0, {"bounds": [0, 1], "seed": spec.seed + 1,
-                                                   "popsize": pop, "verbose": -9})  # fmt: skip
-        state = {"es": es, "rng": np.random.get_state(), "generation": 0, "history": [],
-                 "best": None, "runs": 0}  # fmt: skip
-        np.random.set_state(saved)
+        state = {"generation": 0, "history": [], "best": None, "runs": 0, "told": []}
+    resumed = state["generation"]
+    state["es"], state["rng"] = _optimiser(spec, x0, pop, state["told"])
     init = score(spec, init_rows)
     say = progress or (lambda _d, _t: None)
     stop = "budget"
     while state["generation"] < generations:
         state = _step(spec, client, state)
+        ended = state["es"].stop()  # as the replay of a resumed run calls it
         if path is not None:
             _save(path, state)
         say(state["generation"], generations)
         if after_generation is not None:
             after_generation(state["generation"])
-        if state["es"].stop():
-            stop = "cma: " + ", ".join(f"{k}" for k in state["es"].stop())
+        if ended:
+            stop = "cma: " + ", ".join(map(str, ended))
             break
     return _finish(spec, state, init, pop, stop, resumed, t0)
 
@@ -272,8 +289,10 @@ def _step(spec: TuneSpec, client, state: dict[str, Any]) -> dict[str, Any]:
     scores = [score(spec, rows) for rows in _generation(spec, client, cands)]
     saved = np.random.get_state()
     np.random.set_state(state["rng"])
-    es.tell(X, _fitness(scores))
+    fitness = _fitness(scores)
+    es.tell(X, fitness)
     state["rng"] = np.random.get_state()
+    state["told"].append([[x.tolist() for x in X], fitness])
     np.random.set_state(saved)
     best = state["best"]
     for v, s in zip(cands, scores, strict=True):
