@@ -24,6 +24,16 @@ def table(tmp: str) -> list[list[str]]:
     m = "auv_body_3dof"
     lmi = ["lmi", "pdc", "--scenario", "thesis-3.5"]
     sw = ["sweep", "thesis-3.5", "--case", "rde_stable", "--samples", "3", "--vary-x0", "p=+-1"]
+    tu = [
+        "tune",
+        "thesis-6.6",
+        "--case",
+        "pd_2d",
+        "--objective",
+        "rms_error_x",
+        "--range",
+        "kp_x=0.01:1,log",
+    ]
     return [
         ["nope"], ["list", "--bogus"], ["list", "extra"],
         ["show"], ["show", "no_such"], ["show", ""], ["show", HUGE], ["show", HUGE + ".toml"],
@@ -79,6 +89,13 @@ def table(tmp: str) -> list[list[str]]:
         [*sw, "--backend", "fortran"], [*sw, "--vary-disturbance", "amplitude=+-10%"],
         [*sw, "--vary-disturbance", "nope=+-1"], [*sw, "--vary-disturbance", "phase"],
         [*sw, "--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "0.2"],
+        ["tune"], ["tune", "thesis-6.6"], ["tune", "thesis-6.6", "--case", "pd_2d"],
+        [*tu, "--range", "kp_x=1:0"], [*tu, "--range", "kp_x=0:1,log"], [*tu, "--range", HUGE],
+        [*tu, "--objective", "iae**2"], [*tu, "--objective", ""], [*tu, "--budget", "0"],
+        [*tu, "--robust", "samples=1"], [*tu, "--constraint", "iae<2"], [*tu, "--seed", "-1"],
+        [*tu, "--workers", "0", "--scheduler", "tcp://x:1"],
+        ["tune", "nope", "--case", "x", "--range", "k=0:1", "--objective", "iae"],
+        ["tune", dir_toml, "--case", "x", "--range", "k=0:1", "--objective", "iae"],
         ["fuzz", "--runs", "0"], ["fuzz", "--runs", "-1"], ["fuzz", "--runs", "nan"],
         ["fuzz", "--seconds", "nan"], ["fuzz", "--seconds", "-1"], ["fuzz", "--seconds", "inf"],
         ["fuzz", "--runs", "1", "--seconds", "1"], ["fuzz", "--merge"],
