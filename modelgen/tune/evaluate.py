@@ -204,7 +204,8 @@ def _experiment_rows(ctx: Context, sc, case: str, start: int, stop: int):
 def trajectory(spec: TuneSpec, values) -> dict[str, Any]:
     """The nominal closed loop of a candidate (no variation drawn; an experiment's noise from
     its own seed) for the report's overlay: ``t``, the plant ``states`` and ``x``, the
-    controls ``u`` (the law's command) and their names."""
+    controls ``u`` (the law's command) and their names, the ``reference`` of each tracked
+    state."""
     ctx = context(spec)
     sc = with_fields(ctx.campaign.scenario, spec.case, spec.ranges, values)
     if ctx.experiment:
@@ -212,9 +213,11 @@ def trajectory(spec: TuneSpec, values) -> dict[str, Any]:
     runner = _generic_setup(ctx, sc, spec.case)
     s = runner.run(np.array([ctx.campaign.x0]))
     model = runner.setup.model
-    return {"t": s.t, "x": s.x[:, 0], "u": s.u[:, 0],
-            "states": [st.name for st in model.states],
-            "inputs": [u.name for u in model.inputs]}  # fmt: skip
+    names = [st.name for st in model.states]
+    tracked = list(sc.tracked_states(np.array(names)))
+    ref = {str(n): s.xr[:, 0, k] for k, n in enumerate(tracked) if k < s.xr.shape[-1]}
+    return {"t": s.t, "x": s.x[:, 0], "u": s.u[:, 0], "states": names,
+            "inputs": [u.name for u in model.inputs], "reference": ref}  # fmt: skip
 
 
 def _experiment_trajectory(ctx: Context, sc, case: str) -> dict[str, Any]:
@@ -228,9 +231,10 @@ def _experiment_trajectory(ctx: Context, sc, case: str) -> dict[str, Any]:
     runs = _single_run(lib, ExperimentRig.of(rig_, law.measured), p, law, c.x0, rig_)
     run = _as_run(sc, law, lib, runs, rig_)
     model = sc.model()
+    ref = {n: run.r[:, k] for k, n in enumerate(run.tracked)}
     return {"t": run.t, "x": run.x, "u": run.force,
             "states": [st.name for st in model.states],
-            "inputs": [u.name for u in model.inputs]}  # fmt: skip
+            "inputs": [u.name for u in model.inputs], "reference": ref}  # fmt: skip
 
 
 def _single_run(lib, er, p, law, x0, rig_):

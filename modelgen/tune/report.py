@@ -76,6 +76,10 @@ def _trajectories(result: TuneResult, path: Path) -> None:
         for ax, name, y in zip(axes, names, cols, strict=True):
             ax.plot(tr["t"], y, label=label, lw=1)
             ax.set_ylabel(name)
+    for ax, name in zip(axes, names, strict=False):
+        if name in runs[0][1]["reference"]:
+            ax.plot(runs[0][1]["t"], runs[0][1]["reference"][name], "k--", lw=0.8,
+                    label="reference")  # fmt: skip
     axes[0].legend(fontsize=8)
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
