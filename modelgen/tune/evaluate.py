@@ -62,10 +62,14 @@ def context(spec: TuneSpec) -> Context:
     sweep = SweepSpec(spec.scenario, spec.case, 2 * spec.samples, spec.seed, spec.vary,
                       spec.vary_x0, backend="c", vary_disturbance=spec.vary_disturbance,
                       plugins=spec.plugins)  # fmt: skip
+    path = Path(spec.scenario)
+    # the file's state in the key: an edited scenario is resolved again, an unchanged one is
+    # not resolved once per candidate
+    stamp = path.stat().st_mtime_ns if path.suffix == ".toml" and path.is_file() else None
+    key = (sweep, stamp)
     with _LOCK:
-        campaign = resolve(sweep, nominal_ok=True)
-        key = (campaign.key, campaign.scenario_hash)
         if key not in _CONTEXTS:
+            campaign = resolve(sweep, nominal_ok=True)
             _CONTEXTS[key] = Context(campaign, is_experiment(campaign.scenario))
         return _CONTEXTS[key]
 
