@@ -317,7 +317,7 @@ def _finish(spec, state, init, pop, stop, resumed, t0) -> TuneResult:
                             spec.ranges, spec.case))  # fmt: skip
     n = spec.samples
     init_held = score(spec, evaluate(spec, x0, n, 2 * n))
-    notes = []
+    notes = _horizon_note(spec)
     if state["best"] is None:
         notes.append("no feasible candidate: the best point is the case's own values")
         best_v, best_train = x0, init
@@ -329,6 +329,18 @@ def _finish(spec, state, init, pop, stop, resumed, t0) -> TuneResult:
                       _judged(spec, best_v, best_train, best_held), state["history"],
                       done * pop, state["runs"] + 3 * n, done, time.perf_counter() - t0, pop,
                       stop, resumed, notes)  # fmt: skip
+
+
+def _horizon_note(spec: TuneSpec) -> list[str]:
+    """Say so when the generic loop runs a shorter horizon than the scenario's (``[simulation]
+    rk4_horizon``, as in modelgen sweep): the metrics judge that part of the run only."""
+    ctx = context(spec)
+    sc = ctx.campaign.scenario
+    short = sc.section("simulation").get("rk4_horizon")
+    if ctx.experiment or not short or short >= sc.horizon:
+        return []
+    return [f"the loop runs [simulation] rk4_horizon = {short:g} s of the {sc.horizon:g} s "
+            "horizon (as modelgen sweep): the metrics judge that part of the run only"]  # fmt: skip
 
 
 def verdict(result: TuneResult) -> str:
