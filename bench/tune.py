@@ -1,6 +1,7 @@
 """Benchmark: `modelgen tune` of thesis-6.6's 2-D PD (case pd_2d) over its four gains.
 
-    python bench/tune.py [--json FILE] [--report DIR] [--generations N] [--samples N] [--quick]
+    python bench/tune.py [--json FILE] [--report DIR] [--store DIR] [--generations N]
+                         [--samples N] [--quick]
 
 The issue's target: 30 generations of CMA-ES (population 8 for four gains: 240 candidates) at
 a 64-sample robust objective, on a LocalCluster of 2 single-threaded workers, in at most
@@ -78,8 +79,10 @@ def why_not(out: dict, s: TuneSpec) -> str:
     return "the win on the training set does not carry to the held-out set"
 
 
-def run(generations: int, samples: int, report: Path | None) -> dict:
-    """The target run on a fresh 2-worker cluster, then the single-run time here."""
+def run(generations: int, samples: int, store: Path | None) -> tuple[dict, object]:
+    """The target run on a fresh 2-worker cluster, then the single-run time here; with
+    ``store``, checkpointed there (a rerun after a crash resumes: ``resumed_from`` says so, and
+    its wall time is not the target's)."""
     from modelgen.verify.sweep.campaign import dask_client
 
     s = spec(generations, samples)
@@ -87,13 +90,9 @@ def run(generations: int, samples: int, report: Path | None) -> dict:
     t0 = time.perf_counter()
     with dask_client(None, WORKERS) as client:
         started = time.perf_counter() - t0
-        result = op.run_tune(s, client=client)
+        result = op.run_tune(s, client=client, store=store)
     wall = time.perf_counter() - t0
     out = op.summary(result)
-    if report is not None:
-        from modelgen.tune.report import write_report
-
-        write_report(result, report)
     single = single_run_s(s)
     loops = out["runs"] / wall
     held_best, held_printed = (out[p]["heldout"]["objective"] for p in ("best", "initial"))
@@ -113,8 +112,8 @@ def run(generations: int, samples: int, report: Path | None) -> dict:
         "printed": out["initial"], "best": out["best"], "beats_printed_heldout": beats,
         "why_not": None if beats else why_not(out, s), "verdict": out["verdict"],
         "history": out["history"], "load_before": list(load0), "load_after": list(os.getloadavg()),
-        "cpus": os.cpu_count(),
-    }  # fmt: skip
+        "cpus": os.cpu_count(), "resumed_from": out["resumed_from"],
+    }, result  # fmt: skip
 
 
 def main() -> None:
@@ -122,17 +121,22 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=None)
     ap.add_argument("--report", type=Path, default=None, help="write the tune report here")
+    ap.add_argument("--store", type=Path, default=None, help="checkpoint folder (resumable)")
     ap.add_argument("--generations", type=int, default=30)
     ap.add_argument("--samples", type=int, default=64)
     ap.add_argument("--quick", action="store_true", help="2 generations at 4 samples")
     args = ap.parse_args()
     gens, samples = (2, 4) if args.quick else (args.generations, args.samples)
-    result = run(gens, samples, args.report)
+    result, tuned = run(gens, samples, args.store)
     result["quick"] = args.quick
     text = json.dumps(result, indent=2)
     print(text)
     if args.json:
         Path(args.json).write_text(text + "\n")
+    if args.report is not None:  # after the JSON: a plot that fails loses no number
+        from modelgen.tune.report import write_report
+
+        write_report(tuned, args.report)
     r = result
     print(
         f"target: {r['generations']} generations x {r['population']} candidates x "
