@@ -214,10 +214,14 @@ def _judged(spec: TuneSpec, values, train: dict[str, Any], heldout: dict[str, An
 def check_metrics(spec: TuneSpec, rows: list[dict[str, Any]]) -> None:
     """Refuse an objective or constraint naming a metric the case's runs do not report."""
     fixed = {"sample", "skipped", "status", "event", "t_end"}
-    known = sorted({k for r in rows if r.get("status") == "ok" for k in r} - fixed)
+    # a run that stopped early has its metric columns too (NaN): a case whose own values
+    # diverge can be tuned; only one that cannot be designed or simulated at all names none
+    ran = [r for r in rows if r.get("status") not in (None, "", "not_designed")]
+    known = sorted({k for r in ran for k in r} - fixed)
     if not known:
-        raise ModelgenError(f"case {spec.case}: its own values run no sample to the horizon: "
-                            "there is no metric to judge")  # fmt: skip
+        reason = next((r["event"] for r in rows if r.get("status") == "not_designed"), "")
+        raise ModelgenError(f"case {spec.case}: its own values run no sample: there is no "
+                            f"metric to judge{': ' + reason if reason else ''}")  # fmt: skip
     exprs = [("--objective", spec.objective)] + [("--constraint", c.expr) for c in spec.constraints]
     for option, expr in exprs:
         for name in expr.names:

@@ -108,3 +108,9 @@ def test_a_diverging_candidate_is_infeasible_not_a_crash(toy_spec):
     assert rows[0]["status"] != "ok"
     s = score(spec, rows)
     assert (s["infeasible"], s["feasible"], s["objective"]) == (1, False, math.inf)
+    # a start that diverges can still be tuned: its run names its metrics (NaN)
+    from modelgen.tune.optimise import check_metrics
+
+    check_metrics(spec, rows)
+    with pytest.raises(ModelgenError, match="unknown metric 'nope'"):
+        check_metrics(toy_spec(objective="nope"), rows)
