@@ -13,7 +13,8 @@ Rules (``modelgen tune`` prints them):
 - A candidate is feasible when its robust objective is finite and every constraint holds.
   CMA-ES ranks candidates only: a generation's infeasible ones rank after its feasible ones,
   by their count of infeasible samples, then of samples breaking a constraint, then by their
-  finite constraint excess, then by their objective.
+  finite constraint excess, then by their objective, then by how long their samples ran
+  (diverging candidates are told apart by how far they get).
 - The best point is the feasible candidate of lowest training objective (the first one
   among equals); without one, the case's own values stay the best.
 - ``generations = budget // population``; ``evaluations = generations * population``.
@@ -49,7 +50,7 @@ RULES = (
     "robust objective and constraints: the Q-quantile over the samples (inverted_cdf)",
     "feasible candidate: finite robust objective and every constraint holding; infeasible "
     "ones rank after a generation's feasible ones (by infeasible samples, samples breaking a "
-    "constraint, finite excess, objective)",
+    "constraint, finite excess, objective, the longer their samples ran)",
     "best point: the feasible candidate of lowest training objective; held-out judged after",
 )
 
@@ -93,16 +94,19 @@ def score(spec: TuneSpec, rows: list[dict[str, Any]]) -> dict[str, Any]:
             not v <= c.limit for c, vs in zip(spec.constraints, per, strict=True) for v in vs
         ),
         "excess": sum(e for e in over if math.isfinite(e)),
+        # how far the samples got (s): among candidates whose runs all stop, longer is better
+        "survived": sum(float(r.get("t_end") or 0.0) for r in ran),
     }
 
 
 def _fitness(scores: list[dict[str, Any]]) -> list[float]:
     """Values CMA-ES ranks by (module docstring): the objective of a feasible candidate; after
     the worst feasible one, the infeasible ones in the order of their infeasible samples, their
-    samples breaking a constraint, their finite constraint excess, their objective (equal
-    keys, equal values)."""
+    samples breaking a constraint, their finite constraint excess, their objective, then the
+    longer their samples ran (equal keys, equal values)."""
     worst = max([s["objective"] for s in scores if s["feasible"]], default=0.0)
-    keys = [(s["infeasible"], s["violations"], s["excess"], s["objective"]) for s in scores]
+    keys = [(s["infeasible"], s["violations"], s["excess"], s["objective"], -s["survived"])
+            for s in scores]  # fmt: skip
     order = sorted({k for k, s in zip(keys, scores, strict=True) if not s["feasible"]})
     return [
         s["objective"] if s["feasible"] else worst + 1.0 + order.index(k)

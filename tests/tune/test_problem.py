@@ -76,6 +76,11 @@ def test_an_infeasible_sample_counts_as_inf_and_ranks_last(toy_spec):
     worse = score(spec, [dict(ok, iae=3.0, mse=1.0)] * 4)
     f = _fitness([s, bad, worse, broken])
     assert f[0] < f[3] < f[2] < f[1]  # the objective breaks the tie of equal violations
+    # candidates whose every sample stops: the one whose runs get further ranks first
+    stops = [{"status": "integration_failed", "skipped": "", "mse": math.nan, "t_end": t}
+             for t in (1.0, 5.0)]  # fmt: skip
+    early, late = score(spec, [stops[0]] * 4), score(spec, [stops[1]] * 4)
+    assert _fitness([early, late])[1] < _fitness([early, late])[0]
 
 
 def test_a_candidate_is_the_case_with_its_entries_replaced(toy_spec):
