@@ -14,7 +14,8 @@ TARGET_S on this 2-core machine; wall time from starting the cluster to the held
   +-50 % (section 5.7 prints them without a tolerance), the initial x +-0.1 m and z +-0.05 m,
   and every sample its own instrument noise seed (camera jitter, pressure noise);
 - evaluations (candidates) per second and closed loops per second, against the single-run C
-  time (one nominal run of the compiled experiment, CPU time, best of REPS, in this process):
+  time (one nominal run of the compiled experiment alone, the C call without the design, the
+  render or the metrics, CPU time, best of REPS, in this process):
   ``ratio`` = loops per second x single-run time / 2 workers (1: the tuner costs nothing
   beyond the C runs; the rest is the metrics, the redesign per candidate and Dask);
 - whether the held-out objective of the best point beats the printed gains', and if not,
@@ -56,13 +57,24 @@ def spec(generations: int, samples: int, seed: int = 0) -> TuneSpec:
 
 
 def single_run_s(s: TuneSpec) -> float:
-    """CPU time of one nominal run of the compiled experiment (best of REPS, after a warm-up)."""
-    from modelgen.tune.evaluate import trajectory
+    """CPU time of the compiled experiment alone for one nominal run at the printed gains
+    (the C call, without the design, the render and the metrics; best of REPS after a
+    warm-up)."""
+    from modelgen.codegen.loop.experiment_runtime import ExperimentRig
+    from modelgen.tune import evaluate as ev
+    from modelgen.tune.problem import with_fields
+    from modelgen.verify.experiment_compiled import loop_vector
 
+    ctx = ev.context(s)
+    sc = with_fields(ctx.campaign.scenario, s.case, s.ranges, tuple(PRINTED.values()))
+    rig_, law, ctrl, loop, lib = ev._experiment_setup(ctx, sc, s.case)
+    c = ctx.campaign
+    p = loop_vector(loop.layout, [c.params[n] for n in c.param_order], ctrl)
+    er = ExperimentRig.of(rig_, law.measured)
     best = float("inf")
     for _ in range(REPS + 1):
         t0 = time.process_time()
-        trajectory(s, tuple(PRINTED.values()))
+        ev._single_run(lib, er, p, law, c.x0, rig_)
         best = min(best, time.process_time() - t0)
     return best
 
