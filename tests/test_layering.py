@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "modelgen"
-ORDER = ["model", "analysis", "controllers", "codegen", "verify", "rig", "cli"]
+ORDER = ["model", "analysis", "controllers", "codegen", "verify", "rig", "tune", "cli"]
 # importable from every layer
 BASE = {"errors", "resources", "parallel", "plugins", "__init__", "__main__"}
 
