@@ -125,15 +125,13 @@ def _generic_setup(ctx: Context, sc, case: str):
 
 def _generic_rows(ctx: Context, sc, case: str, start: int, stop: int):
     from modelgen.verify.sweep.batch import sampled_rows
-    from modelgen.verify.sweep.campaign import _nominal_bad, _sample
+    from modelgen.verify.sweep.campaign import draw_samples
     from modelgen.verify.sweep.sampling import DISTURBANCE_KNOBS
 
     runner = _generic_setup(ctx, sc, case)
     c = ctx.campaign
-    bad = _nominal_bad(c)
     rows, runnable, x0s, ps, knobs = [], [], [], [], []
-    for i in range(start, stop):
-        _, x0, params, reason = _sample(c, bad, i)
+    for i, _, x0, params, reason in draw_samples(c, start, stop):
         rows.append({"sample": i, "skipped": reason or "", "status": "", "event": ""})
         if reason is None:
             runnable.append(len(rows) - 1)
@@ -173,10 +171,11 @@ def _experiment_runs(ctx: Context, sc, case: str, start: int, stop: int):
     """The rows before their metrics, and (row index, ExperimentRun) of each sample that ran."""
     from modelgen.codegen.loop.experiment_runtime import ROWS, ExperimentRig, ExperimentRows
     from modelgen.verify.experiment_compiled import run_of
+    from modelgen.verify.sweep.campaign import draw_samples
     from modelgen.verify.sweep.experiment import BATCH, _runnable
 
     rig_, law, ctrl, loop, lib = _experiment_setup(ctx, sc, case)
-    rows, todo = _runnable(ctx.campaign, start, stop, loop, ctrl)
+    rows, todo = _runnable(ctx.campaign, draw_samples(ctx.campaign, start, stop), loop, ctrl)
     er, fw, runs = ExperimentRig.of(rig_, law.measured), law.firmware_values(), []
     for a in range(0, len(todo), BATCH):
         part = todo[a : a + BATCH]

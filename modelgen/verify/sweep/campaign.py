@@ -374,6 +374,13 @@ def _simulate_chunk(spec: SweepSpec, start: int, stop: int):
     return runner.setup, runner.case, rows, runnable, sampled
 
 
+def draw_samples(campaign: Campaign, start: int, stop: int) -> list[tuple]:
+    """Samples start..stop-1 drawn without simulating: ``(index, columns, x0, parameters,
+    skip reason)`` each (the sweep's chunks and ``modelgen tune``'s candidates draw alike)."""
+    bad = _nominal_bad(campaign)
+    return [(i, *_sample(campaign, bad, i)) for i in range(start, stop)]
+
+
 def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
     """Samples start..stop-1 of the campaign: one batch run of the runnable ones, a row each
     (``sample``, the varied values, ``skipped`` reason or "", ``riccati`` status, metrics)."""
@@ -382,9 +389,7 @@ def run_chunk(spec: SweepSpec, start: int, stop: int) -> list[dict[str, Any]]:
 
     campaign = resolve(spec)
     if is_experiment(campaign.scenario):
-        bad = _nominal_bad(campaign)
-        drawn = [(i, *_sample(campaign, bad, i)) for i in range(start, stop)]
-        return run_experiment_chunk(campaign, drawn)
+        return run_experiment_chunk(campaign, draw_samples(campaign, start, stop))
     setup, case, rows, runnable, sampled = _simulate_chunk(spec, start, stop)
     if sampled is not None:
         for k, res in zip(runnable, sampled_rows(setup, case, sampled), strict=True):
