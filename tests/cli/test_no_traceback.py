@@ -117,6 +117,13 @@ def tmp(tmp_path_factory) -> str:
     return str(root)
 
 
+@pytest.fixture(autouse=True)
+def _no_heartbeat(monkeypatch):
+    # on a loaded machine a slow refusal outlives the 5 s progress heartbeat, whose line is
+    # not an error: these specs are about the error line alone
+    monkeypatch.setenv("MODELGEN_PROGRESS_EVERY", "1e9")
+
+
 def _errors(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if not line.startswith("modelgen: warning:")]
 
