@@ -81,6 +81,13 @@ from modelgen.errors import ModelgenError
     "in closed loop instead, into --out (default: build/fmu/; see docs/fmu.md)",
 )
 @click.option(
+    "--fmi-version",
+    "fmi_version",
+    metavar="2|3",
+    default=None,
+    help="with --fmu: the FMI version of the FMUs, 2 (FMI 2.0, the default) or 3 (FMI 3.0)",
+)
+@click.option(
     "--bake-params",
     "bake_params",
     metavar="SET",
@@ -154,6 +161,7 @@ def build(
     integrator,
     plugins,
     fmu,
+    fmi_version,
     bake_params,
     allow_unphysical,
     combine_coefficients,
@@ -177,6 +185,7 @@ def build(
       modelgen build --check              # CI: fail if generated/ is stale
       modelgen build --backend matlab --model auv_body_3dof --out /tmp/m   # .m files only
       modelgen build --fmu                # FMUs into build/fmu/ (needs FMPy's headers)
+      modelgen build --fmu --fmi-version 3 --model auv_body_3dof --out /tmp/fmu3  # FMI 3.0
       modelgen build --model auv_lateral_2dof --bake-params thesis-5.7  # -> M_thesis_5_7/
       modelgen build --target atmega2560 --out /tmp/avr   # float, sizes in the manifest
       modelgen build --model examples/remus100_scaled.toml --precision float \
@@ -206,6 +215,8 @@ def build(
                                "or a float target), whose accuracy the build measures")  # fmt: skip
     if precision_tolerance is not None and precision_tolerance < 0:
         raise click.UsageError("--precision-tolerance must be >= 0 bits")
+    if fmi_version is not None and not fmu:
+        raise click.UsageError("--fmi-version applies to --fmu builds")
     if fmu and combine_coefficients:
         raise click.UsageError("--combine-coefficients applies to C builds, not --fmu")
     if fmu:
@@ -213,7 +224,7 @@ def build(
             raise click.UsageError("--fmu builds for the host only (no --target)")
         if precision != "double":
             raise ModelgenError("--fmu builds double precision only (fmi2Real is a double)")
-        _build_fmus(out_dir, models, controllers, templates, integrator, check)
+        _build_fmus(out_dir, models, controllers, templates, integrator, check, fmi_version or "2")
         return
     options = BuildOptions(
         out_dir=out_dir or default_out_dir(),
@@ -277,8 +288,9 @@ def _report_accuracy(accuracy: dict[str, dict], tolerance: float | None) -> None
             click.echo(f"modelgen: precision: {entry_line(module, entry)}", err=True)
 
 
-def _build_fmus(out_dir, models, controllers, templates, integrator, check: bool) -> None:
-    """``modelgen build --fmu``: write (or ``--check``) the FMU folder."""
+def _build_fmus(out_dir, models, controllers, templates, integrator, check: bool,
+                fmi: str) -> None:  # fmt: skip
+    """``modelgen build --fmu``: write (or ``--check``) the FMU folder (FMI version ``fmi``)."""
     import warnings
 
     from modelgen.codegen.fmu import (
@@ -286,12 +298,15 @@ def _build_fmus(out_dir, models, controllers, templates, integrator, check: bool
         FmuWarning,
         check_fmu_build,
         default_fmu_dir,
+        fmi_version,
         run_fmu_build,
     )
 
+    fmi_version(fmi)  # an unknown version: one line, before anything is derived or written
+
     options = FmuOptions(out_dir=out_dir or default_fmu_dir(), models=tuple(models),
                          controllers=tuple(controllers) or None, integrator=integrator,
-                         templates=templates)  # fmt: skip
+                         templates=templates, fmi_version=fmi)  # fmt: skip
 
     def warn(message: str) -> None:
         warnings.warn(message, FmuWarning, stacklevel=2)

@@ -1,15 +1,19 @@
-"""FMI 2.0 export: each catalog model and each shipped controller in closed loop as an FMU.
+"""FMI 2.0 and 3.0 export: each catalog model and each shipped controller in closed loop as an FMU.
 
 ``modelgen build --fmu`` writes, per catalog model ``M`` and per controller module ``C`` of
 :func:`~modelgen.codegen.controllers.build_targets`, a Model Exchange + Co-Simulation FMI 2.0
-FMU (``M.fmu``, ``C_loop.fmu``): ``modelDescription.xml``, ``sources/`` (the generated C of the
-model, or of the closed loop's loop module and its driver, and the FMI wrapper rendered from
-``templates/fmu/``) and, when a C compiler is found, ``binaries/linux64/<identifier>.so``
-compiled with the strict flags. Python passes the wrapper data (sizes, value references, which
-functions exist); every C statement is in the templates.
+FMU (``M.fmu``, ``C_loop.fmu``); ``--fmi-version 3`` makes them FMI 3.0 FMUs with the same
+variables, value references and generated calls. An FMU holds ``modelDescription.xml``,
+``sources/`` (the generated C of the model, or of the closed loop's loop module and its driver,
+and the FMI wrapper rendered from ``templates/fmu/``; FMI 3.0 adds ``buildDescription.xml``)
+and, when a C compiler is found, ``binaries/<platform>/<identifier>.so`` compiled with the
+strict flags. Python passes the wrapper data (sizes, value references, which functions exist);
+every C statement is in the templates (the model and loop parts are shared by both versions).
 
 The FMI headers come from FMPy's package data (located without importing FMPy); they are only
 needed to compile the binary and are not copied into the FMU (an importer brings its own).
+An FMI 3.0 FMU also declares the independent variable ``time`` (the value reference after the
+last variable), which FMI 3.0 requires.
 The GUID is a hash of the inputs (the generated sources, the variable table, what the wrapper
 calls and the integrator), and the zip archive has fixed timestamps, modes and member order,
 so equal inputs give byte-identical FMUs on one machine (the binary depends on the compiler).
@@ -55,6 +59,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import sympy as sp
 
 from modelgen.codegen import outdir
 from modelgen.codegen.compile import compile_shared, find_compiler
@@ -84,8 +89,14 @@ __all__ = [
     "LoopCalls",
     "FmuWarning",
     "MissingParameterValues",
+    "FMI_VERSIONS",
+    "FmiVersion",
+    "fmi_version",
+    "fmi_headers_dir",
     "fmi2_headers_dir",
     "fmi_name",
+    "output_units",
+    "derivative_unit",
     "default_fmu_dir",
     "model_fmu_source",
     "loop_fmu_source",
@@ -95,14 +106,39 @@ __all__ = [
     "check_fmu_build",
 ]
 
-XML_TEMPLATE = "fmu/modelDescription.xml.jinja"
-C_TEMPLATE = "fmu/fmi2.c.jinja"
 MANIFEST = "manifest.json"
 GENERATOR = "modelgen build --fmu"
+
+
+@dataclass(frozen=True)
+class FmiVersion:
+    """What differs between the FMI versions: the templates, the headers the wrapper includes
+    (from FMPy's ``c-code`` folder), the binaries' platform folder and the build description."""
+
+    name: str
+    xml_template: str
+    c_template: str
+    headers: tuple[str, ...]
+    platform: str
+    build_template: str | None = None
+
+
+#: The FMI versions ``--fmi-version`` takes (``2``, the default, and ``3``; ``2.0``/``3.0``
+#: are accepted as the same).
+FMI_VERSIONS = {
+    "2": FmiVersion("2.0", "fmu/modelDescription.xml.jinja", "fmu/fmi2.c.jinja",
+                    ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+                    "linux64"),
+    "3": FmiVersion("3.0", "fmu/modelDescription3.xml.jinja", "fmu/fmi3.c.jinja",
+                    ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+                    "x86_64-linux", "fmu/buildDescription.xml.jinja"),
+}  # fmt: skip
+XML_TEMPLATE = FMI_VERSIONS["2"].xml_template
+C_TEMPLATE = FMI_VERSIONS["2"].c_template
 #: The FMI 2.0 headers the wrapper includes (from FMPy's ``c-code`` folder).
-FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
-#: The platform folder of the binary this build compiles.
-PLATFORM = "linux64"
+FMI_HEADERS = FMI_VERSIONS["2"].headers
+#: The platform folder of an FMI 2.0 binary this build compiles.
+PLATFORM = FMI_VERSIONS["2"].platform
 #: Zip members' timestamp: the earliest a zip can hold, the same on every build.
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -116,17 +152,32 @@ class FmuWarning(UserWarning):
     """Something an FMU build did not do: no compiler (source-only FMUs), a model skipped."""
 
 
-def fmi2_headers_dir() -> Path:
-    """The folder of FMPy's FMI 2.0 headers, found without importing FMPy; a ModelgenError
-    saying how to install it when it is absent."""
+def fmi_version(value: str) -> FmiVersion:
+    """The FmiVersion of ``--fmi-version``'s value (``2``, ``2.0``, ``3``, ``3.0``); a
+    ModelgenError in one line naming the known ones."""
+    key = value.strip().removesuffix(".0")
+    if key not in FMI_VERSIONS:
+        raise ModelgenError(f"--fmi-version {value!r}: unknown FMI version; known: 2, 3")
+    return FMI_VERSIONS[key]
+
+
+def fmi_headers_dir(version: FmiVersion | None = None) -> Path:
+    """The folder of FMPy's headers of ``version`` (default FMI 2.0), found without importing
+    FMPy; a ModelgenError saying how to install it when it is absent."""
+    version = version or FMI_VERSIONS["2"]
     spec = importlib.util.find_spec("fmpy")
     folders = list(spec.submodule_search_locations or ()) if spec is not None else []
     for folder in folders:
         path = Path(folder) / "c-code"
-        if all((path / h).is_file() for h in FMI_HEADERS):
+        if all((path / h).is_file() for h in version.headers):
             return path
-    raise ModelgenError("modelgen build --fmu needs the FMI 2.0 headers that FMPy ships: "
-                        "pip install fmpy")  # fmt: skip
+    raise ModelgenError(f"modelgen build --fmu needs the FMI {version.name} headers that FMPy "
+                        "ships: pip install fmpy")  # fmt: skip
+
+
+def fmi2_headers_dir() -> Path:
+    """The folder of FMPy's FMI 2.0 headers (:func:`fmi_headers_dir` of FMI 2.0)."""
+    return fmi_headers_dir(FMI_VERSIONS["2"])
 
 
 def fmi_name(name: str) -> str:
@@ -150,7 +201,7 @@ class FmuOptions:
     """What ``modelgen build --fmu`` builds: ``models`` (catalog names or spec paths; empty:
     the catalog) and ``controllers`` (module names; None: all of them unless ``models`` is
     given), the Co-Simulation ``integrator``, the C ``compiler`` (None: ``gcc``, else ``cc``;
-    absent: source-only FMUs) and a templates folder."""
+    absent: source-only FMUs), a templates folder and the FMI version (``2`` or ``3``)."""
 
     out_dir: Path
     models: tuple[str, ...] = ()
@@ -158,6 +209,7 @@ class FmuOptions:
     integrator: str = DEFAULT_INTEGRATOR
     templates: Path | None = None
     compiler: str | None = None
+    fmi_version: str = "2"
 
 
 @dataclass(frozen=True)
@@ -268,6 +320,32 @@ def _param_values(model) -> dict[str, float]:
     return {k: float(v) for k, v in values.items()}
 
 
+def output_units(model) -> list[str]:
+    """The unit of each output ``y_i = h_i`` (the rule of docs/fmu.md): when every term of
+    ``h_i`` is a number times one symbol and those symbols share one unit (a measured state,
+    scaled or summed), that unit; otherwise ``""`` (no unit is derived, none is claimed)."""
+    units = model.unit_map
+    out = []
+    for expr in model.h:
+        found: set[str] = set()
+        for term in sp.Add.make_args(sp.expand(expr)):
+            _, rest = term.as_coeff_Mul()
+            found.add(units.get(rest.name, "") if isinstance(rest, sp.Symbol) else "")
+        out.append(found.pop() if len(found) == 1 else "")
+    return out
+
+
+def derivative_unit(unit: str) -> str:
+    """The unit of the time derivative of a quantity in ``unit``: ``m`` -> ``m/s``,
+    ``m/s`` -> ``m/s^2``, ``rad/s^2`` -> ``rad/s^3``; ``""`` (no unit) stays ``""``."""
+    if not unit:
+        return ""
+    match = re.fullmatch(r"(.*)/s(?:\^(\d+))?", unit)
+    if match is None:
+        return f"{unit}/s"
+    return f"{match.group(1)}/s^{int(match.group(2) or 1) + 1}"
+
+
 def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
     """The FMU of one model: states, inputs u and d, outputs y, parameters with values."""
     name = model.name
@@ -280,8 +358,8 @@ def model_fmu_source(model, templates: Path | None = None) -> FmuSource:
                           units.get(s.name, ""))
               for what, group in (("input", model.inputs), ("disturbance", model.disturbances))
               for s in group]  # fmt: skip
-    outputs = [FmuVariable(names(o), "output", "continuous", f"output {o}")
-               for o in model.outputs]  # fmt: skip
+    outputs = [FmuVariable(names(o), "output", "continuous", f"output {o}", None, unit)
+               for o, unit in zip(model.outputs, output_units(model), strict=True)]  # fmt: skip
     params = [
         FmuVariable(
             names(s.name),
@@ -336,8 +414,9 @@ def _loop_states(sc, case, ctrl, layout, names: _Names, units) -> list[FmuVariab
               for s, v in zip(model.states, x0, strict=True)]  # fmt: skip
     if layout.n_reference:
         states += [FmuVariable(names(s.name, "reference."), "local", "continuous",
-                               f"reference state {s.name}", float(v), "", "exact")
-                   for s, v in zip(sc.reference_states, sc.xr0, strict=True)]  # fmt: skip
+                               f"reference state {s.name}", float(v), unit, "exact")
+                   for s, v, unit in zip(sc.reference_states, sc.xr0, _reference_units(sc),
+                                         strict=True)]  # fmt: skip
     blocks = [(b.name, b.arg) for b in ctrl.state_blocks]
     sizes = {b.name: b.size for b in layout.blocks}
     init = _stored_values("state block", blocks, ctrl.initial_state(), sizes)
@@ -348,6 +427,16 @@ def _loop_states(sc, case, ctrl, layout, names: _Names, units) -> list[FmuVariab
     return states
 
 
+def _reference_units(sc) -> list[str]:
+    """The unit of each reference entry: that of the plant state it is compared with (the k-th
+    of ``[reference] states``, else of all plant states, as the tracking metrics pair them);
+    ``""`` for all when the counts differ (a reference ODE that is not one per state)."""
+    model = sc.model()
+    tracked = list(sc.tracked) if sc.tracked is not None else range(model.n_states)
+    units = [model.unit_map.get(model.states[k].name, "") for k in tracked]
+    return units if len(units) == len(sc.reference_states) else [""] * len(sc.reference_states)
+
+
 def _loop_outputs(sc, loop, names: _Names, units) -> tuple[list[FmuVariable], tuple[int, ...]]:
     """``plant.<y>``, ``control.<u>`` and, for a reference given as functions of t,
     ``reference.<state>`` (a reference ODE's values are its states); with the entry of the
@@ -356,8 +445,10 @@ def _loop_outputs(sc, loop, names: _Names, units) -> tuple[list[FmuVariable], tu
     offsets = output_offsets(loop)
     outputs, rows = [], []
     if "y" in offsets:
-        outputs += [FmuVariable(names(o, "plant."), "output", "continuous", f"plant output {o}")
-                    for o in model.outputs]  # fmt: skip
+        outputs += [FmuVariable(names(o, "plant."), "output", "continuous", f"plant output {o}",
+                                None, unit)
+                    for o, unit in zip(model.outputs, output_units(model), strict=True)
+                    ]  # fmt: skip
         rows += range(offsets["y"][0], offsets["y"][0] + offsets["y"][1])
     outputs += [FmuVariable(names(s.name, "control."), "output", "continuous",
                             f"control input {s.name}", None, units.get(s.name, ""))
@@ -365,8 +456,9 @@ def _loop_outputs(sc, loop, names: _Names, units) -> tuple[list[FmuVariable], tu
     rows += range(offsets["u"][0], offsets["u"][0] + offsets["u"][1])
     if not loop.layout.n_reference:
         outputs += [FmuVariable(names(s.name, "reference."), "output", "continuous",
-                                f"reference {s.name} (a function of t)")
-                    for s in sc.reference_states]  # fmt: skip
+                                f"reference {s.name} (a function of t)", None, unit)
+                    for s, unit in zip(sc.reference_states, _reference_units(sc),
+                                       strict=True)]  # fmt: skip
         rows += range(offsets["xr"][0], offsets["xr"][0] + offsets["xr"][1])
     return outputs, tuple(rows)
 
@@ -381,11 +473,14 @@ def _loop_parameters(sc, ctrl, layout, names: _Names, units) -> list[FmuVariable
                           f"plant parameter {s.name}", float(sc.parameter_values[s.name]),
                           units.get(s.name, "")) for s in model.parameters]  # fmt: skip
     sizes = {name: size for name, _, size in layout.parameters}
+    plant_units = {s.name: units.get(s.name, "") for s in model.parameters}
     args = [(a.name, a) for a in ctrl.parameters]
     design = _stored_values("controller parameter", args, ctrl.parameter_values(), sizes)
     for name, _, _ in layout.parameters:
+        # a design constant named as a plant parameter is the design's copy of it (its unit)
         params += [FmuVariable(names(s.name, "controller."), "parameter", "tunable",
-                               f"controller constant {name}: {s.name}", v)
+                               f"controller constant {name}: {s.name}", v,
+                               plant_units.get(s.name, ""))
                    for s, v in design[name]]  # fmt: skip
     if layout.knobs is not None:
         params += [FmuVariable(names(k, "disturbance."), "parameter", "tunable", what, start)
@@ -441,12 +536,15 @@ def loop_fmu_source(recipe: ControllerRecipe, templates: Path | None = None) -> 
 def _variables(src: FmuSource) -> list[FmuVariable]:
     """Every variable in value-reference order: states, derivatives, inputs, outputs, params."""
     ders = [FmuVariable(f"der({s.name})", "local", "continuous", f"time derivative of {s.name}",
-                        derivative=i + 1) for i, s in enumerate(src.states)]  # fmt: skip
+                        unit=derivative_unit(s.unit), derivative=i + 1)
+            for i, s in enumerate(src.states)]  # fmt: skip
     return [*src.states, *ders, *src.inputs, *src.outputs, *src.parameters]
 
 
-def _guid(src: FmuSource, variables: list[FmuVariable], integrator: str, tmpl_hash: str) -> str:
-    """A hash of the inputs as a GUID: sources, variables, calls, integrator and templates."""
+def _guid(src: FmuSource, variables: list[FmuVariable], integrator: str, tmpl_hash: str,
+          version: str) -> str:  # fmt: skip
+    """A hash of the inputs as a GUID: sources, variables, calls, integrator, templates and
+    the FMI version (FMI 2.0's hash leaves the version out, as before FMI 3.0 was added)."""
     data = json.dumps({
         "identifier": src.identifier,
         "modules": {k: hashlib.sha256(v.encode()).hexdigest() for k, v in src.modules.items()},
@@ -454,6 +552,7 @@ def _guid(src: FmuSource, variables: list[FmuVariable], integrator: str, tmpl_ha
         "model": None if src.model is None else vars(src.model),
         "loop": None if src.loop is None else vars(src.loop),
         "integrator": integrator, "templates": tmpl_hash,
+        **({} if version == "2.0" else {"fmi_version": version}),
     }, sort_keys=True)  # fmt: skip
     return "{" + str(uuid.UUID(bytes=hashlib.sha256(data.encode()).digest()[:16])) + "}"
 
@@ -485,20 +584,32 @@ def _calls_context(src: FmuSource, method, layout: dict[str, int]) -> dict:
             **integrator_context(method)}  # fmt: skip
 
 
-def _xml(src: FmuSource, variables, ids: dict, templates: Path | None) -> str:
-    """modelDescription.xml (``ids``: identifier, origin, guid, input hash)."""
+def _wrapper_name(src: FmuSource, version: FmiVersion) -> str:
+    """The wrapper's file name in ``sources/``: ``<identifier>_fmi2.c`` or ``_fmi3.c``."""
+    return f"{src.identifier}_fmi{version.name[0]}.c"
+
+
+def _c_sources(src: FmuSource, version: FmiVersion) -> list[str]:
+    """The C files an importer compiles, sorted: the generated modules' and the wrapper."""
+    return sorted([k for k in src.modules if k.endswith(".c")] + [_wrapper_name(src, version)])
+
+
+def _xml(src: FmuSource, variables, ids: dict, templates: Path | None,
+         version: FmiVersion) -> str:  # fmt: skip
+    """modelDescription.xml (``ids``: identifier, origin, guid, input hash); FMI 3.0's
+    independent variable ``time`` is in seconds."""
     n = len(src.states)
     index = {id(v): i + 1 for i, v in enumerate(variables)}
-    wrapper = f"{src.identifier}_fmi2.c"
     description = src.description
     if src.renamed:
         description += "; renamed (fmi_name rule): " + ", ".join(
             f"{a} -> {b}" for a, b in sorted(src.renamed.items())
         )
-    return render(XML_TEMPLATE, {
-        **ids, "template": XML_TEMPLATE, "description": description,
-        "sources": sorted([k for k in src.modules if k.endswith(".c")] + [wrapper]),
-        "units": sorted({v.unit for v in variables if v.unit}),
+    units = {v.unit for v in variables if v.unit} | ({"s"} if version.name == "3.0" else set())
+    return render(version.xml_template, {
+        **ids, "template": version.xml_template, "description": description,
+        "sources": _c_sources(src, version),
+        "units": sorted(units),
         "stop_time": repr(float(src.stop_time)), "step_size": repr(float(src.step_size)),
         "variables": [{"name": v.name, "vr": i, "description": v.description,
                        "causality": v.causality, "variability": v.variability,
@@ -513,19 +624,21 @@ def _xml(src: FmuSource, variables, ids: dict, templates: Path | None) -> str:
 
 
 def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
-               templates: Path | None = None) -> dict[str, str]:  # fmt: skip
+               templates: Path | None = None, fmi: str = "2") -> dict[str, str]:  # fmt: skip
     """The text files of an FMU, ``{path in the archive: text}``: modelDescription.xml and
     ``sources/*``. ``integrator`` is the Co-Simulation tableau: a model's whole step, a closed
-    loop's controller blocks (its plant takes RK4 steps, as the loop driver's sampled method)."""
+    loop's controller blocks (its plant takes RK4 steps, as the loop driver's sampled method).
+    ``fmi`` is the FMI version (:func:`fmi_version`)."""
+    version = fmi_version(fmi)
     method = tableau(integrator)
     variables = _variables(src)
     tmpl_hash = templates_hash(templates)  # every folder: an FMU renders c/, numpy/ and fmu/
-    guid = _guid(src, variables, method.name, tmpl_hash)
+    guid = _guid(src, variables, method.name, tmpl_hash, version.name)
     ids = {"identifier": src.identifier, "origin": src.origin, "guid": guid,
            "input_hash": hashlib.sha256(guid.encode()).hexdigest()}  # fmt: skip
     layout = _layout(src)
-    c_text = render(C_TEMPLATE, {
-        **ids, "template": C_TEMPLATE,
+    c_text = render(version.c_template, {
+        **ids, "template": version.c_template,
         "includes": sorted(k for k in src.modules if k.endswith(".h")),
         "n_states": len(src.states), "n_inputs": len(src.inputs),
         "n_outputs": len(src.outputs), "n_parameters": len(src.parameters),
@@ -534,8 +647,12 @@ def render_fmu(src: FmuSource, integrator: str = DEFAULT_INTEGRATOR,
                          "name": v.name} for v in variables],
         **_calls_context(src, method, layout),
     }, templates)  # fmt: skip
-    files = {"modelDescription.xml": _xml(src, variables, ids, templates),
-             f"sources/{src.identifier}_fmi2.c": c_text}  # fmt: skip
+    files = {"modelDescription.xml": _xml(src, variables, ids, templates, version),
+             f"sources/{_wrapper_name(src, version)}": c_text}  # fmt: skip
+    if version.build_template is not None:
+        files["sources/buildDescription.xml"] = render(version.build_template, {
+            **ids, "template": version.build_template, "sources": _c_sources(src, version),
+        }, templates)  # fmt: skip
     files.update({f"sources/{k}": v for k, v in src.modules.items()})
     return dict(sorted(files.items()))
 
@@ -546,17 +663,19 @@ def _compiler(name: str | None) -> str | None:
     return next((c for c in ("gcc", "cc") if find_compiler(c)), None)
 
 
-def compile_fmu(identifier: str, files: dict[str, str], compiler: str) -> bytes:
-    """The linux64 shared library of an FMU's sources, compiled strictly (``-O2``, relative
-    paths in a temporary folder, so the binary does not depend on where it was built)."""
-    headers = fmi2_headers_dir()
+def compile_fmu(identifier: str, files: dict[str, str], compiler: str, fmi: str = "2") -> bytes:
+    """The Linux x86-64 shared library of an FMU's sources, compiled strictly (``-O2``,
+    relative paths in a temporary folder, so the binary does not depend on where it was
+    built), against the headers of FMI version ``fmi``."""
+    version = fmi_version(fmi)
+    headers = fmi_headers_dir(version)
     with tempfile.TemporaryDirectory(prefix="modelgen-fmu-") as tmp:
         root = Path(tmp)
         for rel, text in files.items():
             if rel.startswith("sources/"):
                 (root / rel).parent.mkdir(parents=True, exist_ok=True)
                 (root / rel).write_text(text)
-        for h in FMI_HEADERS:
+        for h in version.headers:
             shutil.copyfile(headers / h, root / "sources" / h)
         sources = sorted(f"sources/{Path(r).name}" for r in files if r.endswith(".c"))
         out = f"{identifier}.so"
@@ -616,13 +735,15 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
     from modelgen.codegen.cache import versions as tool_versions
 
     say = warn or (lambda _m: None)
+    version = fmi_version(options.fmi_version)
     tableau(options.integrator)
     compiler = _compiler(options.compiler)
     if compiler is None:
         wanted = options.compiler or "gcc or cc"
-        say(f"no C compiler ({wanted}) found: writing source-only FMUs (no binaries/{PLATFORM})")
+        say(f"no C compiler ({wanted}) found: writing source-only FMUs "
+            f"(no binaries/{version.platform})")  # fmt: skip
     else:
-        fmi2_headers_dir()  # fail before the slow part when FMPy is missing
+        fmi_headers_dir(version)  # fail before the slow part when FMPy is missing
     tree: dict[str, bytes] = {}
     entries: dict[str, dict] = {}
     explicit = bool(options.models)
@@ -636,17 +757,18 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
                 raise
             say(f"{label}: no FMU: {err}")
             continue
-        files = render_fmu(src, options.integrator, options.templates)
+        files = render_fmu(src, options.integrator, options.templates, options.fmi_version)
         members = {k: v.encode() for k, v in files.items()}
         if compiler is not None:
             if progress:
                 progress(label, "compiling")
-            members[f"binaries/{PLATFORM}/{src.identifier}.so"] = compile_fmu(
-                src.identifier, files, compiler)  # fmt: skip
+            members[f"binaries/{version.platform}/{src.identifier}.so"] = compile_fmu(
+                src.identifier, files, compiler, options.fmi_version)  # fmt: skip
         data = zip_fmu(members)
         rel = f"{src.identifier}.fmu"
         tree[rel] = data
-        guid = re.search(r'guid="([^"]+)"', files["modelDescription.xml"]).group(1)
+        guid = re.search(r'(?:guid|instantiationToken)="([^"]+)"',
+                         files["modelDescription.xml"]).group(1)  # fmt: skip
         entries[src.identifier] = {
             "guid": guid,
             "origin": src.origin,
@@ -658,7 +780,8 @@ def plan_fmus(options: FmuOptions, warn: Callable[[str], None] | None = None,
     versions["compiler"] = _compiler_version(compiler)
     manifest = {
         "generator": GENERATOR, "tools": versions, "integrator": options.integrator,
-        "fmus": entries, "files": {rel: hashlib.sha256(d).hexdigest() for rel, d in tree.items()},
+        "fmi_version": version.name, "fmus": entries,
+        "files": {rel: hashlib.sha256(d).hexdigest() for rel, d in tree.items()},
     }  # fmt: skip
     tree[MANIFEST] = (json.dumps(manifest, indent=2, sort_keys=True) + "\n").encode()
     tree[outdir.MARKER] = outdir.marker_bytes()
