@@ -20,7 +20,16 @@ from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
 from modelgen.cli import main
-from modelgen.codegen.fmu import FmuOptions, derivative_unit, run_fmu_build
+from modelgen.codegen.controllers import build_targets
+from modelgen.codegen.fmu import (
+    FMI_VERSIONS,
+    compile_fmu,
+    derivative_unit,
+    loop_fmu_source,
+    model_fmu_source,
+    render_fmu,
+    zip_fmu,
+)
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR, reference_step, tableau
 from modelgen.model.catalog import get_model
 from tests.codegen.test_fmu import DT, _model_case, _outputs
@@ -32,14 +41,21 @@ NAMES = (MODEL, f"{LOOP}_loop")
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> dict[str, Path]:
-    """The model's and the loop's FMUs in FMI 2.0 and 3.0, by version ("2", "3")."""
+    """The model's and the loop's FMUs in FMI 2.0 and 3.0, by version ("2", "3"): each
+    FmuSource made once (the loop's design is most of the time), rendered, compiled and zipped
+    as ``plan_fmus`` does for each version (the CLI test below runs the whole build)."""
+    recipe = build_targets()[LOOP]
+    sources = [model_fmu_source(get_model(MODEL)), loop_fmu_source(recipe)]
     out = {}
     for version in ("2", "3"):
-        folder = tmp_path_factory.mktemp(f"fmi{version}") / "fmu"
-        warnings: list[str] = []
-        run_fmu_build(FmuOptions(out_dir=folder, models=(MODEL,), controllers=(LOOP,),
-                                 fmi_version=version), warn=warnings.append)  # fmt: skip
-        assert warnings == []
+        folder = tmp_path_factory.mktemp(f"fmi{version}")
+        platform = FMI_VERSIONS[version].platform
+        for src in sources:
+            files = render_fmu(src, fmi=version)
+            members = {k: v.encode() for k, v in files.items()}
+            members[f"binaries/{platform}/{src.identifier}.so"] = compile_fmu(
+                src.identifier, files, "gcc", version)  # fmt: skip
+            (folder / f"{src.identifier}.fmu").write_bytes(zip_fmu(members))
         out[version] = folder
     return out
 
