@@ -234,3 +234,21 @@ def test_a_bad_fmi_version_is_one_line_and_nothing_is_written(tmp_path, args, me
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert res.exit_code != 0 and len(lines) == 1 and message in lines[0], res.output
     assert not out.exists()
+
+
+def test_a_source_only_fmi3_fmu_validates_with_its_build_description(tmp_path):
+    """Without a compiler: no binaries/, and FMPy's validation (which reads
+    sources/buildDescription.xml against the FMI 3.0 schema) finds no problem."""
+    from modelgen.codegen.fmu import FmuOptions, plan_fmus
+
+    warnings: list[str] = []
+    options = FmuOptions(out_dir=tmp_path / "o", models=(MODEL,), controllers=(),
+                         compiler="modelgen-no-such-cc", fmi_version="3")  # fmt: skip
+    tree = plan_fmus(options, warn=warnings.append)
+    assert len(warnings) == 1 and "binaries/x86_64-linux" in warnings[0]
+    (tmp_path / "m.fmu").write_bytes(tree[f"{MODEL}.fmu"])
+    with zipfile.ZipFile(tmp_path / "m.fmu") as zf:
+        members = zf.namelist()
+    assert "sources/buildDescription.xml" in members
+    assert not [n for n in members if n.startswith("binaries/")]
+    assert validate_fmu(str(tmp_path / "m.fmu")) == []
