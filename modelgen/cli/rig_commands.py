@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import shutil
+import sys
 import tempfile
 from pathlib import Path
 
@@ -11,7 +13,7 @@ import click
 from modelgen.cli.app import main, strict_json
 from modelgen.errors import ModelgenError
 
-#: --arch's choices: the issue's two; `split` is named, and refused until it is built.
+#: --arch's choices: the issue's two (docs/pil.md, "Architectures").
 ARCH_CHOICES = ("onboard", "split")
 
 
@@ -53,7 +55,7 @@ def _sample_log(result) -> str:
     type=click.Choice(ARCH_CHOICES),
     default="onboard",
     show_default=True,
-    help="onboard: the MCU runs the case's step; split: the host does (not built)",
+    help="onboard: the MCU runs the case's step; split: the host does (the thesis')",
 )
 @click.option(
     "--seconds",
@@ -89,7 +91,13 @@ def _sample_log(result) -> str:
     default=None,
     help="write pil.json, samples.csv and the firmware's sources here",
 )
-def pil(scenario, case_name, arch, seconds, faults_spec, elf, json_file, report_dir):
+@click.option(
+    "--pty",
+    is_flag=True,
+    help="split: bridge the MCU's USART0 to a pseudo-terminal (its path printed first), in real "
+    "time; the host is the program that opens it (modelgen rt)",
+)
+def pil(scenario, case_name, arch, seconds, faults_spec, elf, json_file, report_dir, pty):
     """Run SCENARIO's case --case as firmware on libsimavr's ATmega2560, in lockstep with the
     vehicle (the case's sampled-data experiment), and report cycles, deadline misses, frames,
     watchdog trips and the deviation from the host's own run.
@@ -103,11 +111,9 @@ def pil(scenario, case_name, arch, seconds, faults_spec, elf, json_file, report_
     from modelgen.rig.pil import build_elf, check_elf, pil_case, pil_missing, run_pil
 
     faults = parse_faults(faults_spec)
-    if arch == "split":
-        raise ModelgenError(
-            "--arch split is not built yet: the host side (modelgen rt) is missing (docs/pil.md)"
-        )
     case = pil_case(scenario, case_name, arch)
+    if pty and arch != "split":
+        raise ModelgenError("--pty needs --arch split: onboard's host is the harness itself")
     if elf is not None:
         check_elf(elf)
     why = pil_missing()
@@ -116,7 +122,9 @@ def pil(scenario, case_name, arch, seconds, faults_spec, elf, json_file, report_
     with tempfile.TemporaryDirectory(prefix="modelgen-pil-") as tmp:
         fw_dir = Path(tmp) / "firmware"
         built = build_elf(case, fw_dir)
-        result = run_pil(case, elf or built, Path(tmp), seconds=seconds, faults=faults)
+        with _pty_link(pty) as fd:
+            result = run_pil(case, elf or built, Path(tmp), seconds=seconds, faults=faults,
+                             link_fd=fd)  # fmt: skip
         text = strict_json(result.report, indent=2) + "\n"
         if report_dir is not None:
             _write_report(report_dir, text, _sample_log(result), fw_dir)
@@ -145,3 +153,89 @@ def _write_report(folder: Path, text: str, samples: str, fw_dir: Path) -> None:
     replace_text(folder / "samples.csv", samples)
     for f in sorted(fw_dir.glob("*.[ch]")):
         replace_text(folder / "firmware" / f.name, f.read_text())
+
+
+@contextlib.contextmanager
+def _pty_link(wanted: bool):
+    """A pseudo-terminal in raw mode whose path is printed (flushed) first: its master's
+    descriptor (non-blocking), or -1 when not ``wanted``; both ends closed at the end."""
+    if not wanted:
+        yield -1
+        return
+    import os
+    import tty
+
+    master, slave = os.openpty()
+    try:
+        tty.setraw(slave)
+        os.set_blocking(master, False)
+        click.echo(f"pty: {os.ttyname(slave)}")
+        sys.stdout.flush()
+        yield master
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+@main.command("rt")
+@click.argument("scenario")
+@click.option("--case", "case_name", required=True, help="the scenario case whose step runs")
+@click.option("--port", required=True, help="the MCU's serial port (a device or a pseudo-terminal)")
+@click.option(
+    "--seconds",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=10.0,
+    show_default=True,
+    help="wall-clock seconds to serve",
+)
+@click.option(
+    "--log",
+    "log_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=Path("rt.parquet"),
+    show_default=True,
+    help="the per-frame log with its timing jitter (Parquet; .csv: CSV)",
+)
+@click.option(
+    "--json",
+    "json_file",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="write the summary (strict JSON) here",
+)
+def rt(scenario, case_name, port, seconds, log_file, json_file):
+    """The split architecture's host side in real time: answer the MCU's sensor frames on
+    --port with SCENARIO's case step (its generated C, a shared library) and log each frame's
+    timing jitter (docs/pil.md).
+
+    \b
+    Examples:
+      modelgen rt thesis-6.6 --case pd_2d --port /dev/ttyACM0 --seconds 60
+      modelgen pil thesis-6.6 --case pd_2d --arch split --pty   # prints the port for rt
+    """
+    from modelgen.rig.pil import pil_case
+    from modelgen.rig.rt import run_rt
+    from modelgen.verify.sweep.campaign import write_columns
+
+    case = pil_case(scenario, case_name, "split")
+    with tempfile.TemporaryDirectory(prefix="modelgen-rt-") as tmp:
+        result = run_rt(case, port, seconds, Path(tmp))
+    r = result.report
+    text = strict_json(r, indent=2) + "\n"
+    meta = {"scenario": r["scenario"], "case": r["case"], "port": port, "summary": text}
+    write_columns(result.log, meta, log_file, "csv" if log_file.suffix == ".csv" else "parquet")
+    if json_file is not None:
+        from modelgen.atomic import replace_text
+
+        replace_text(json_file, text)
+    j = r["jitter_s"]
+    click.echo(
+        f"{r['scenario']} {r['case']} split on {port}: {r['samples']} frames answered in "
+        f"{r['periods']} periods ({r['periods_without_frame']} without a frame); jitter p99 "
+        f"{_ms(j['p99'])}, max |{_ms(j['max_abs'])}|; reply latency p99 "
+        f"{_ms(r['latency_s']['p99'])}; log {log_file}"
+    )
+
+
+def _ms(value: float | None) -> str:
+    return "n/a" if value is None else f"{value * 1e3:.3f} ms"

@@ -37,10 +37,12 @@ MCU = "atmega2560"
 F_CPU = 16_000_000
 #: Timer1 and Timer4 prescaler: 0.5 us per count, so a 20 ms period is 40,000 counts.
 PRESCALER = 8
-#: The architectures; ``split`` (the thesis' laptop in the loop) is not built yet (docs/pil.md).
-ARCHS = ("onboard",)
+#: The architectures (docs/pil.md): the MCU runs the step, or the host does (the thesis').
+ARCHS = ("onboard", "split")
 #: Margin after a frame's last byte before the tick, and after a pulse before the window ends.
 MARGIN_S = 500e-6
+#: split: the command must be in this long before the pulse starts (the OCR4x writes after it).
+WAIT_MARGIN_S = 200e-6
 #: Simulated cycles allowed per sample beyond the period (a run that needs more has hung).
 WALL_S_PER_SIM_S = 2.0
 #: Bit times simavr 1.6 charges per UART byte (8N1 is 10 on the hardware).
@@ -68,6 +70,8 @@ class Schedule:
     byte_s: float
     rx_length: int
     tx_length: int
+    cmd_length: int = 0
+    wait_counts: int = 0
 
     @property
     def period_cycles(self) -> int:
@@ -108,7 +112,7 @@ def pil_missing() -> str | None:
     return avr_missing()
 
 
-def _schedule(scenario, law, rig_, baud: int) -> Schedule:
+def _schedule(scenario, law, rig_, baud: int, arch: str = "onboard") -> Schedule:
     spec = law.firmware()
     rate = 1.0 / rig_.dt
     counts = F_CPU / PRESCALER / rate
@@ -118,7 +122,9 @@ def _schedule(scenario, law, rig_, baud: int) -> Schedule:
                             f"counts from 2 to 65536 at {F_CPU} Hz / {PRESCALER}")  # fmt: skip
     counts = int(round(counts))
     rx = 4 * (spec.n_meas + sum(spec.signal_sizes))
-    tx = 3 + 2 * spec.n_actuators + 2 * len(COUNTS) + 2
+    # onboard: the telemetry (docs/pil.md); split: the sensor frame repeats the readings
+    tx = rx if arch == "split" else 3 + 2 * spec.n_actuators + 2 * len(COUNTS) + 2
+    cmd = 2 * spec.n_actuators + 1 if arch == "split" else 0
     ubrr = int(round(F_CPU / (8.0 * baud))) - 1
     # simavr 1.6 moves a byte in 11 bit times (it counts a parity bit for 8N1): the line runs
     # at the simulator's pace, 10 % slower than the hardware's (docs/pil.md)
@@ -133,8 +139,17 @@ def _schedule(scenario, law, rig_, baud: int) -> Schedule:
                             f"baud) and a {pulse_max * 1e3:.2f} ms pulse do not fit the "
                             "period")  # fmt: skip
     latch_counts = int(math.floor(latch * F_CPU / PRESCALER))
+    wait = 0
+    if arch == "split":
+        # the sensor frame out and the command back, both stuffed at worst, before the wait ends
+        trip = (2 + 2 * (tx + 5) + 1 + 2 * (cmd + 5)) * byte_s
+        wait = latch_counts - int(math.ceil(WAIT_MARGIN_S * F_CPU / PRESCALER))
+        if trip >= wait * PRESCALER / F_CPU:
+            raise ModelgenError(f"{where} = {rate:g}: split's round trip ({trip * 1e3:.2f} ms at "
+                                f"{baud} baud) does not fit before the pulse")  # fmt: skip
     return Schedule(rate, counts, lead, latch_counts * PRESCALER / F_CPU,
-                    (counts - latch_counts) % counts, ubrr, byte_s, rx, tx)  # fmt: skip
+                    (counts - latch_counts) % counts, ubrr, byte_s, rx, tx, cmd,
+                    wait)  # fmt: skip
 
 
 def pil_case(scenario_name: str, case_name: str, arch: str = "onboard") -> PilCase:
@@ -159,7 +174,7 @@ def pil_case(scenario_name: str, case_name: str, arch: str = "onboard") -> PilCa
         raise ModelgenError(f"{scenario.path.name}: case {case_name}: PIL drives up to 3 "
                             "uint16_t pulse outputs (OC4A..OC4C)")  # fmt: skip
     build = FirmwareBuild(module_name(scenario.name, fw.name), scenario.name, case_name, law, "")
-    sched = _schedule(scenario, law, rig_, int(e["baud"]))
+    sched = _schedule(scenario, law, rig_, int(e["baud"]), arch)
     return PilCase(scenario, spec, rig_, law, arch, int(e["baud"]), int(e["watchdog_samples"]),
                    sched, build)  # fmt: skip
 
@@ -195,7 +210,9 @@ def _context(case: PilCase) -> dict:
         "arch": case.arch, "fw": case.build.module, "step": fw.step, "init": fw.init,
         "f_cpu": F_CPU, "rate_hz": f"{s.rate_hz:g}", "period_counts": s.period_counts,
         "baud": case.baud, "ubrr": s.ubrr, "actual_baud": f"{F_CPU / (8 * (s.ubrr + 1)):.0f}",
-        "rx_length": s.rx_length, "tx_length": s.tx_length,
+        "rx_length": s.rx_length, "tx_length": s.tx_length, "cmd_length": s.cmd_length,
+        "wait_counts": s.wait_counts, "latch_counts": (s.period_counts - s.timer4_start)
+        % s.period_counts,
         "watchdog": case.watchdog, "stop": _stop_us(case),
         "latch_us": f"{s.latch_s * 1e6:.1f}", "timer4_start": s.timer4_start,
         "n_meas": fw.n_meas, "n_sig": k, "n_cmd": fw.n_command, "n_act": fw.n_actuators,
@@ -276,7 +293,8 @@ class _Options(ctypes.Structure):
     _fields_ = [(n, ctypes.c_double) for n in ("f_cpu", "dt", "lead_s", "byte_s", "drop",
                 "corrupt", "late_s", "late_from_s", "brownout_s", "wall_limit_s")] + [
                 ("link_seed", ctypes.c_uint64), ("cycle_limit", ctypes.c_uint64),
-                ("record_addr", ctypes.c_uint32), ("record_size", ctypes.c_uint32)]  # fmt: skip
+                ("record_addr", ctypes.c_uint32), ("record_size", ctypes.c_uint32),
+                ("link_fd", ctypes.c_int)]  # fmt: skip
 
 
 class _Stats(ctypes.Structure):
@@ -395,10 +413,12 @@ def run_pil(
     seconds: float | None = None,
     faults: LinkFaults | None = None,
     wall_limit_s: float | None = None,
+    link_fd: int = -1,
 ) -> PilResult:
     """One PIL run of ``elf`` and the host's sampled-data run of the same case; the JSON
-    contract (docs/pil.md) in its ``report``. A crash or a limit is a one-line ModelgenError
-    with the cycle and the program counter."""
+    contract (docs/pil.md) in its ``report``. ``link_fd`` (split only): USART0 bridged to this
+    pseudo-terminal's master, in real time, the host being whatever opened its other end. A
+    crash or a limit is a one-line ModelgenError with the cycle and the program counter."""
     from modelgen.codegen.loop.experiment_runtime import ROWS, ExperimentRig, _ptr
     from modelgen.verify.experiment_compiled import loop_vector
 
@@ -427,7 +447,7 @@ def run_pil(
                    -1.0 if faults.late_from_s is None else faults.late_from_s,
                    -1.0 if faults.brownout_s is None else faults.brownout_s, wall,
                    (case.rig.seed * 0x9E3779B97F4A7C15 + 29) & ((1 << 64) - 1),
-                   int((n + 10) * s.period_cycles), addr, size)  # fmt: skip
+                   int((n + 10) * s.period_cycles), addr, size, link_fd)  # fmt: skip
     from modelgen.codegen.loop.experiment_runtime import _Window
 
     wins = (_Window * max(1, len(windows)))(*(_Window(*w) for w in windows))
@@ -450,6 +470,10 @@ def run_pil(
     m = min(len(rows["act"]), len(host.rows["act"]))
     report["pulse_mismatches"] = int(np.any(rows["act"][:m] != host.rows["act"][:m], axis=1).sum())
     report["cpu_s"] = float(cpu_s)
+    if link_fd >= 0:
+        # the host is outside (a pseudo-terminal): what it sent is its own report's (modelgen rt)
+        report["frames"].update(sent=None, applied_corrupt=None)
+        report["link"] = "pty"
     return PilResult(report, rows, log, host.rows)
 
 
