@@ -123,7 +123,7 @@ from modelgen.errors import ModelgenError
     type=click.Choice(["onboard", "split"]),
     default="onboard",
     show_default=True,
-    help="the --firmware architecture (docs/pil.md; split is not built)",
+    help="the --firmware architecture (docs/pil.md): the MCU runs the step, or the host does",
 )
 @click.option(
     "--backend",
@@ -325,8 +325,6 @@ def _build_firmware(scenario: str, case: str | None, arch: str, target: str, out
         raise click.UsageError("--firmware builds for --target atmega2560")
     if case is None:
         raise click.UsageError("--firmware needs --case")
-    if arch == "split":
-        raise ModelgenError("--arch split is not built yet (docs/pil.md)")
     from modelgen.rig.pil import pil_case
 
     name = pil_case(scenario, case, arch).name

@@ -122,9 +122,9 @@ def pil(scenario, case_name, arch, seconds, faults_spec, elf, json_file, report_
     with tempfile.TemporaryDirectory(prefix="modelgen-pil-") as tmp:
         fw_dir = Path(tmp) / "firmware"
         built = build_elf(case, fw_dir)
-        with _pty_link(pty) as fd:
+        with _pty_link(pty) as (fd, ready):
             result = run_pil(case, elf or built, Path(tmp), seconds=seconds, faults=faults,
-                             link_fd=fd)  # fmt: skip
+                             link_fd=fd, on_ready=ready)  # fmt: skip
         text = strict_json(result.report, indent=2) + "\n"
         if report_dir is not None:
             _write_report(report_dir, text, _sample_log(result), fw_dir)
@@ -157,10 +157,11 @@ def _write_report(folder: Path, text: str, samples: str, fw_dir: Path) -> None:
 
 @contextlib.contextmanager
 def _pty_link(wanted: bool):
-    """A pseudo-terminal in raw mode whose path is printed (flushed) first: its master's
-    descriptor (non-blocking), or -1 when not ``wanted``; both ends closed at the end."""
+    """A pseudo-terminal in raw mode: its master's descriptor (non-blocking; -1 when not
+    ``wanted``) and the call that prints its path (flushed) once the MCU is about to start;
+    both ends closed at the end."""
     if not wanted:
-        yield -1
+        yield -1, None
         return
     import os
     import tty
@@ -169,9 +170,13 @@ def _pty_link(wanted: bool):
     try:
         tty.setraw(slave)
         os.set_blocking(master, False)
-        click.echo(f"pty: {os.ttyname(slave)}")
-        sys.stdout.flush()
-        yield master
+        path = os.ttyname(slave)
+
+        def ready() -> None:
+            click.echo(f"pty: {path}")
+            sys.stdout.flush()
+
+        yield master, ready
     finally:
         os.close(master)
         os.close(slave)

@@ -414,10 +414,12 @@ def run_pil(
     faults: LinkFaults | None = None,
     wall_limit_s: float | None = None,
     link_fd: int = -1,
+    on_ready=None,
 ) -> PilResult:
     """One PIL run of ``elf`` and the host's sampled-data run of the same case; the JSON
     contract (docs/pil.md) in its ``report``. ``link_fd`` (split only): USART0 bridged to this
-    pseudo-terminal's master, in real time, the host being whatever opened its other end. A
+    pseudo-terminal's master, in real time, the host being whatever opened its other end;
+    ``on_ready()`` is called once everything is compiled, just before the MCU starts. A
     crash or a limit is a one-line ModelgenError with the cycle and the program counter."""
     from modelgen.codegen.loop.experiment_runtime import ROWS, ExperimentRig, _ptr
     from modelgen.verify.experiment_compiled import loop_vector
@@ -451,6 +453,8 @@ def run_pil(
     from modelgen.codegen.loop.experiment_runtime import _Window
 
     wins = (_Window * max(1, len(windows)))(*(_Window(*w) for w in windows))
+    if on_ready is not None:
+        on_ready()
     start = time.perf_counter()
     cpu0 = time.process_time()  # the wall time of a loaded machine says little alone
     status = entry(str(elf).encode(), ctypes.byref(lib._rig(rig_)), _ptr(p), _ptr(fw),

@@ -168,13 +168,13 @@ def run_rt(case: PilCase, port: str, seconds: float, workdir: Path) -> RtResult:
     summary: the frames, the periods without one, the jitter and the reply latency."""
     import serial
 
-    host = compile_host(case, Path(workdir) / "host")
     dt = case.rig.dt
     periods = max(1, int(round(seconds / dt)))
     n_act = case.law.firmware().n_actuators
-    ser = open_port(port, case.baud)
-    start = time.perf_counter()
+    ser = open_port(port, case.baud)  # first: a bad port is one line before any compiling
     try:
+        host = compile_host(case, Path(workdir) / "host")
+        start = time.perf_counter()
         log, missed = _serve(ser, host, dt, periods, n_act)
     except serial.SerialException as exc:
         raise ModelgenError(f"--port {port}: {str(exc).splitlines()[0]}") from None

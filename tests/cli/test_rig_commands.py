@@ -76,6 +76,8 @@ def runs(tmp_path_factory):
             ("again", ()),
             ("faults", ("--faults", FAULTS)),
             ("drop", ("--faults", "drop=0.05")),
+            ("split", ("--arch", "split")),
+            ("split_faults", ("--arch", "split", "--faults", FAULTS)),
         )
     }
 
@@ -97,6 +99,88 @@ def test_the_onboard_run_fits_its_period_and_matches_the_host_run(runs):
     # the same integer pulses as the host's float run give the same plant (docs/pil.md)
     assert report["pulse_mismatches"] == 0
     assert set(report["deviation"].values()) == {0.0}
+
+
+def test_the_split_run_fits_its_period_and_matches_the_host_run(runs):
+    # the host computes the same float step on the readings the MCU forwards: the same pulses
+    report, rows, _ = runs["split"]
+    assert KEYS <= set(report) and report["arch"] == "split"
+    assert report["deadline_misses"] == 0 and report["cycles"]["max"] <= report["deadline_cycles"]
+    f, tel = report["frames"], report["telemetry_frames"]
+    assert tel["applied"] == tel["sent"] and f["applied"] == f["sent"] == tel["applied"]
+    assert f["applied_corrupt"] == tel["applied_corrupt"] == 0
+    assert report["pulse_mismatches"] == 0 and set(report["deviation"].values()) == {0.0}
+    assert all(float(r["missed"]) == 0 for r in rows)
+
+
+def test_split_under_faults_applies_no_corrupt_command_and_the_watchdog_holds(runs):
+    report, rows, _ = runs["split_faults"]
+    assert report["brownouts"] == 1
+    for key in ("frames", "telemetry_frames"):
+        assert report[key]["applied_corrupt"] == 0, key
+        assert report[key]["crc_errors"] > 0, key
+    tripped = [r for r in rows if float(r["missed"]) >= WATCHDOG]
+    assert tripped and report["watchdog_trips"] > 0
+    for r in tripped:
+        assert {float(r[f"pulse_{j}"]) for j in range(3)} <= {STOP, -1.0}, r["k"]
+
+
+def _first_line(proc, timeout: float) -> str:
+    """The process's first stdout line, or a failure after ``timeout`` s (never a hang)."""
+    import selectors
+
+    sel = selectors.DefaultSelector()
+    sel.register(proc.stdout, selectors.EVENT_READ)
+    if not sel.select(timeout):
+        proc.kill()
+        pytest.fail(f"no line from {proc.args} in {timeout} s")
+    return proc.stdout.readline().decode()
+
+
+def test_rt_runs_the_split_loop_with_the_simulated_mcu_on_a_pseudo_terminal(tmp_path):
+    import subprocess
+    import sys
+
+    import pyarrow.parquet as pq
+
+    mcu = subprocess.Popen(
+        [sys.executable, "-m", "modelgen", "pil", "thesis-6.6", "--case", "pd_2d", "--arch",
+         "split", "--pty", "--seconds", "6", "--json", str(tmp_path / "mcu.json")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        line = _first_line(mcu, 60.0)
+        assert line.startswith("pty: "), line
+        port = line.split()[1]
+        log = tmp_path / "rt.parquet"
+        args = ["rt", "thesis-6.6", "--case", "pd_2d", "--port", port, "--seconds", "2"]
+        result = CliRunner().invoke(
+            main, [*args, "--log", str(log), "--json", str(tmp_path / "rt.json")]
+        )
+        assert result.exit_code == 0, result.output
+        _, err = mcu.communicate(timeout=60)
+    finally:
+        mcu.kill()
+    assert mcu.returncode == 0, err.decode()
+    rt = json.loads((tmp_path / "rt.json").read_text())
+    sim = json.loads((tmp_path / "mcu.json").read_text())
+    # 2 s at 50 Hz: the host answered most of the MCU's frames, every one intact
+    tel = rt["telemetry_frames"]
+    assert rt["samples"] >= 50 and tel["crc_errors"] == tel["length_errors"] == 0
+    assert rt["commands_sent"] == tel["applied"] == rt["samples"]
+    assert rt["jitter_s"]["max_abs"] is not None and rt["latency_s"]["p99"] < 0.02
+    # the MCU applied commands, none of them broken
+    f = sim["frames"]
+    assert f["applied"] > 0 and f["crc_errors"] == f["length_errors"] == 0
+    table = pq.read_table(log)
+    assert table.num_rows == rt["samples"] and "jitter_s" in table.column_names
+
+
+def test_rt_on_a_port_that_does_not_exist_is_one_line(tmp_path):
+    port = str(tmp_path / "ttyNONE")
+    result = CliRunner().invoke(main, ["rt", "thesis-6.6", "--case", "pd_2d", "--port", port])
+    assert result.exit_code != 0 and "cannot open it" in result.output
+    assert len(result.output.strip().splitlines()) == 1 and not (tmp_path / "rt.parquet").exists()
 
 
 def test_two_runs_give_the_same_log(runs):
@@ -122,7 +206,7 @@ def test_under_faults_no_corrupt_frame_is_applied_and_the_watchdog_holds(runs):
     "args, words",
     [
         (["--faults", "drop=2"], "at most 1"),
-        (["--arch", "split"], "not built"),
+        (["--pty"], "needs --arch split"),
     ],
 )
 def test_bad_input_is_one_line(args, words):
