@@ -132,6 +132,16 @@ def _log_frame(log: dict, host: HostLibrary, t_read: float, t_out: float, first,
         log[f"pulse_{a}"].append(int.from_bytes(cmd[2 * a : 2 * a + 2], "little"))
 
 
+def _read(ser, wait: float) -> bytes:
+    """The bytes waiting after at most ``wait`` s for the first. The port stays non-blocking
+    (timeout 0: setting pyserial's timeout reconfigures the port each time); ``select`` waits."""
+    import select
+
+    ready, _, _ = select.select([ser.fileno()], [], [], max(0.0, wait))
+    n = ser.in_waiting if ready else 0
+    return ser.read(n) if n else b""
+
+
 def _serve(ser, host: HostLibrary, dt: float, periods: int, n_act: int) -> tuple[dict, int]:
     """Answer the MCU for ``periods`` sample periods paced by the wall clock: in period j
     (from t0 + j dt) every byte read goes to the host, every command frame it completes is
@@ -143,8 +153,7 @@ def _serve(ser, host: HostLibrary, dt: float, periods: int, n_act: int) -> tuple
     for j in range(periods):
         end, got = t0 + (j + 1) * dt, False
         while (now := time.perf_counter()) < end:
-            ser.timeout = end - now
-            data = ser.read(max(1, ser.in_waiting))
+            data = _read(ser, end - now)
             t_read = time.perf_counter()
             if data:
                 last_byte = t_read
@@ -176,7 +185,8 @@ def run_rt(case: PilCase, port: str, seconds: float, workdir: Path) -> RtResult:
         host = compile_host(case, Path(workdir) / "host")
         start = time.perf_counter()
         log, missed = _serve(ser, host, dt, periods, n_act)
-    except serial.SerialException as exc:
+    except (serial.SerialException, OSError) as exc:
+        # the MCU's end went away (a pseudo-terminal's simulation ended: EIO)
         raise ModelgenError(f"--port {port}: {str(exc).splitlines()[0]}") from None
     finally:
         ser.close()

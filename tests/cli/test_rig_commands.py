@@ -145,7 +145,7 @@ def test_rt_runs_the_split_loop_with_the_simulated_mcu_on_a_pseudo_terminal(tmp_
 
     mcu = subprocess.Popen(
         [sys.executable, "-m", "modelgen", "pil", "thesis-6.6", "--case", "pd_2d", "--arch",
-         "split", "--pty", "--seconds", "6", "--json", str(tmp_path / "mcu.json")],
+         "split", "--pty", "--seconds", "10", "--json", str(tmp_path / "mcu.json")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
     )  # fmt: skip
     try:
