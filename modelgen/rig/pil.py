@@ -218,6 +218,8 @@ def _context(case: PilCase) -> dict:
         "n_meas": fw.n_meas, "n_sig": k, "n_cmd": fw.n_command, "n_act": fw.n_actuators,
         "signals": offsets, "fields": _fields(case),
         "pulse_registers": ["OCR4A", "OCR4B", "OCR4C"][: fw.n_actuators],
+        "pulse_min": int(np.ceil(np.min(case.rig.curve.pulse_us))),
+        "pulse_max": int(np.floor(np.max(case.rig.curve.pulse_us))),
     }  # fmt: skip
 
 
