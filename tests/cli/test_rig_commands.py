@@ -274,3 +274,51 @@ def test_byte_loss_costs_frames_and_neutral_samples_as_docs_pil_derives(runs):
     assert abs(f["applied"] / f["sent"] - q) < 0.05
     neutral = sum(float(r["missed"]) >= WATCHDOG for r in rows) / len(rows)
     assert abs(neutral - (1 - q) ** WATCHDOG) < 0.1
+
+
+def _command(seq: int, pulses: tuple[int, ...]) -> bytes:
+    """A command frame built here from docs/pil.md (CRC-16/CCITT-FALSE is crc_hqx from 0xFFFF)."""
+    import binascii
+    import struct
+
+    body = struct.pack("<BH", 2 * len(pulses) + 1, seq) + struct.pack(
+        f"<{len(pulses)}HB", *pulses, 0
+    )
+    body += struct.pack("<H", binascii.crc_hqx(body, 0xFFFF))
+    out = bytearray([0x7E])
+    for b in body:
+        out += bytes([0x7D, b ^ 0x20]) if b in (0x7E, 0x7D) else bytes([b])
+    return bytes(out)
+
+
+def test_split_firmware_keeps_a_hosts_pulses_within_the_curves_range(tmp_path):
+    # a host of our own on the pseudo-terminal asks for 0 us and 5000 us: valid frames, bad values
+    import os
+    import subprocess
+    import sys
+    import time
+
+    report = tmp_path / "rep"
+    mcu = subprocess.Popen(
+        [sys.executable, "-m", "modelgen", "pil", "thesis-6.6", "--case", "pd_2d", "--arch",
+         "split", "--pty", "--seconds", "3", "--report", str(report)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+    )  # fmt: skip
+    try:
+        port = _first_line(mcu, 60.0).split()[1]
+        fd = os.open(port, os.O_RDWR | os.O_NOCTTY | os.O_NONBLOCK)
+        try:
+            for seq in range(1, 101):  # 2 s at 50 Hz
+                os.write(fd, _command(seq, (0, 5000, 1500)))
+                time.sleep(0.02)
+        finally:
+            os.close(fd)
+        _, err = mcu.communicate(timeout=60)
+    finally:
+        mcu.kill()
+    assert mcu.returncode == 0, err.decode()
+    with open(report / "samples.csv") as f:
+        applied = [r for r in csv.DictReader(f) if float(r["missed"]) == 0 and float(r["seq"]) > 0]
+    pulses = [[float(r[f"pulse_{j}"]) for j in range(3)] for r in applied]
+    assert len(applied) >= 50 and pulses.count([1100, 1900, 1500]) >= 50
+    assert all(p in ([1100, 1900, 1500], [-1] * 3) for p in pulses)
