@@ -109,6 +109,16 @@ from modelgen.errors import ModelgenError
     "float's 24 significand bits over the sampled box (the manifest's accuracy section)",
 )
 @click.option(
+    "--fast-math",
+    "fast_math",
+    metavar="BUDGET",
+    default=None,
+    help="a float build: at each tanh/exp/sin/cos/sqrt call of the models' functions, use the "
+    "certified approximation (generated/modelgen_fastmath.c) where its error, propagated to "
+    "first order, keeps every output entry within BUDGET (a relative error, e.g. 1e-5); "
+    "each choice and its bound go into the manifest and the header (docs/codegen.md)",
+)
+@click.option(
     "--firmware",
     "firmware_scenario",
     metavar="SCENARIO",
@@ -158,6 +168,7 @@ def build(
     allow_unphysical,
     combine_coefficients,
     precision_tolerance,
+    fast_math,
     firmware_scenario,
     firmware_case,
     firmware_arch,
@@ -204,6 +215,14 @@ def build(
     if precision_tolerance is not None and (precision != "float" or fmu):
         raise click.UsageError("--precision-tolerance needs a float build (--precision float, "
                                "or a float target), whose accuracy the build measures")  # fmt: skip
+    budget = None
+    if fast_math is not None:
+        from modelgen.codegen.fastmath.budget import parse_budget
+
+        budget = parse_budget(fast_math)
+        if precision != "float" or fmu:
+            raise click.UsageError("--fast-math needs a float build (--precision float, or a "
+                                   "float target such as --target atmega2560)")  # fmt: skip
     if precision_tolerance is not None and precision_tolerance < 0:
         raise click.UsageError("--precision-tolerance must be >= 0 bits")
     if fmu and combine_coefficients:
@@ -231,6 +250,7 @@ def build(
         combine_coefficients=combine_coefficients,
         precision_tolerance=precision_tolerance,
         backends=tuple(backends),
+        fast_math=budget,
     )
     t0 = time.perf_counter()
     try:
@@ -261,6 +281,32 @@ def build(
         err=True,
     )
     _report_accuracy(result.accuracy, precision_tolerance)
+    if budget is not None:
+        _report_fast_math(options.out_dir)
+
+
+def _report_fast_math(out_dir: Path) -> None:
+    """One line per model function of the written manifest: its fast-math choices, and one
+    per call site that keeps libm, naming it and why."""
+    import json
+
+    from modelgen.codegen.fastmath.budget import refusal_line
+
+    manifest = json.loads((out_dir / "manifest.json").read_text())
+    for module, entry in sorted(manifest.get("models", {}).items()):
+        for fn_name, fn in entry.get("functions", {}).items():
+            fm = fn.get("fast_math")
+            if not (fm and fm["sites"]):
+                continue
+            fast = [s for s in fm["sites"] if s["choice"] != "libm"]
+            bound = sum(s["propagated_bound"] for s in fast)
+            click.echo(f"modelgen: fast-math: {module}_{fn_name}: {len(fast)} of "
+                       f"{len(fm['sites'])} call sites certified, first-order bound at most "
+                       f"{bound:.3g} on any output entry (budget {fm['budget']:g})",
+                       err=True)  # fmt: skip
+            for site in fm["sites"]:
+                if site["choice"] == "libm":
+                    click.echo(refusal_line(module, fn_name, site), err=True)
 
 
 def _report_accuracy(accuracy: dict[str, dict], tolerance: float | None) -> None:

@@ -156,6 +156,18 @@ def _compiler() -> tuple[str, str] | None:
     return exe, (proc.stdout.splitlines() or [""])[0]
 
 
+def _fastmath_sources(folder: Path, module: str) -> list[str]:
+    """A fast-math module's ``modelgen_fastmath.c`` (with its header) written into ``folder``:
+    its report then measures the certified functions it calls (none for other modules)."""
+    from modelgen.codegen.fastmath.render import FASTMATH_MODULE, render_fastmath
+
+    if f'#include "{FASTMATH_MODULE}.h"' not in (folder / f"{module}.c").read_text():
+        return []
+    for name, text in render_fastmath().items():
+        (folder / name).write_text(text)
+    return [f"{FASTMATH_MODULE}.c"]
+
+
 def accuracy_key() -> list:
     """What a measured report depends on besides the module (for the build cache's keys)."""
     return [SAMPLES, SEED, LOSS_BITS, list(COMPILE_FLAGS), list(_compiler() or ())]
@@ -288,7 +300,8 @@ def measure_module(module: str, files: Mapping[str, str], functions: Sequence[Sy
                 (folder / Path(rel).name).write_text(text)
         lib = compile_c_module(folder, module, functions, folder / "build",
                                compiler=HOST_COMPILER, precision="float",
-                               extra_flags=COMPILE_FLAGS)  # fmt: skip
+                               extra_flags=COMPILE_FLAGS,
+                               extra_sources=_fastmath_sources(folder, module))  # fmt: skip
         if "p" in box.fixed and lib.prepare is not None:
             status, _ = lib.prepare(box.fixed["p"].astype(np.float32))
             if status:

@@ -175,13 +175,16 @@ def compile_c_module(
     compiler: str = "gcc",
     precision: str = "double",
     extra_flags: Sequence[str] = ("-O2",),
+    extra_sources: Sequence[str] = (),
 ) -> CModule:
-    """Compile ``source_dir/{module}.c`` strictly and load it as a :class:`CModule`."""
+    """Compile ``source_dir/{module}.c`` strictly and load it as a :class:`CModule`;
+    ``extra_sources`` are more files of ``source_dir`` linked with it (a fast-math module's
+    ``modelgen_fastmath.c``)."""
     source_dir, workdir = Path(source_dir), Path(workdir)
     workdir.mkdir(parents=True, exist_ok=True)
     lib = workdir / f"lib{module}_{compiler}_{precision}.so"
     compile_shared(
-        [source_dir / f"{module}.c"],
+        [source_dir / f"{module}.c", *(source_dir / f for f in extra_sources)],
         lib,
         compiler=compiler,
         include_dirs=[source_dir],

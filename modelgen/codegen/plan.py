@@ -46,6 +46,7 @@ from modelgen.codegen.cache import (
     versions,
 )
 from modelgen.codegen.controllers import CONTROLLERS_DIR, ControllerRecipe, build_targets
+from modelgen.codegen.fastmath.render import FASTMATH_MODULE
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.codegen.manifest import (
     MANIFEST,
@@ -101,7 +102,8 @@ class BuildOptions:
     entry loses more than this many bits (:mod:`modelgen.codegen.accuracy`). ``backends``:
     the :data:`~modelgen.codegen.backends.BACKENDS` whose files each module gets (empty:
     every one whose generation needs no tool); the build fragments and the firmware are C's,
-    written only with the ``c`` backend.
+    written only with the ``c`` backend. ``fast_math``: the error budget of a float build's
+    call sites (:mod:`modelgen.codegen.fastmath.budget`; the models' functions only).
     """
 
     out_dir: Path
@@ -120,6 +122,7 @@ class BuildOptions:
     combine_coefficients: bool = False
     precision_tolerance: float | None = None
     backends: tuple[str, ...] = ()
+    fast_math: float | None = None
 
     def backend_names(self) -> tuple[str, ...]:
         """The backends this build writes, in registry order (unknown ones refused)."""
@@ -134,6 +137,7 @@ class BuildOptions:
             integrator=self.integrator,
             parameters="prepared" if self.bake_params is None else "baked",
             combine_coefficients=self.combine_coefficients,
+            fast_math=self.fast_math,
         )
 
 
@@ -458,7 +462,9 @@ def plan_build(
     modules = ([{"dir": m, "name": m} for m in models]
                + [{"dir": f"{CONTROLLERS_DIR}/{c}", "name": c} for c in ctrls])  # fmt: skip
     target = config.platform
-    top = _fragments(options, models, ctrls, modules) if with_c else {}
+    # A fast-math build's functions call modelgen_fastmath.c: the fragments compile it too.
+    fast = [{"dir": ".", "name": FASTMATH_MODULE}] if options.fast_math is not None else []
+    top = _fragments(options, models, ctrls, modules + fast) if with_c else {}
     if with_c:
         top.update(_fastmath(options, bool(partial)))
     for rel, text in top.items():
@@ -499,10 +505,11 @@ def _fragments(options: BuildOptions, models: list[str], ctrls: list[str],
 
 def _fastmath(options: BuildOptions, partial: bool) -> dict[str, str]:
     """``modelgen_fastmath.h/.c`` (:mod:`modelgen.codegen.fastmath`, from the committed table):
-    a whole build renders them, a partial one keeps those on disk."""
+    a whole build renders them, a partial one keeps those on disk (a fast-math build, whose
+    functions call them, renders them always)."""
     from modelgen.codegen.fastmath.render import FASTMATH_FILES, render_fastmath
 
-    if partial:
+    if partial and options.fast_math is None:
         paths = [Path(options.out_dir) / name for name in FASTMATH_FILES]
         return {p.name: p.read_text() for p in paths if p.is_file()}
     return render_fastmath(options.templates)
@@ -545,12 +552,16 @@ def _measure_sizes(target, tree: dict[str, bytes], modules: list[dict], precisio
     import tempfile
 
     sizes = {}
+    header = f"{FASTMATH_MODULE}.h"
     with tempfile.TemporaryDirectory(prefix="modelgen-target-") as tmp:
+        if header in tree:  # a fast-math module includes it from the folder's top
+            (Path(tmp) / header).write_bytes(tree[header])
         for m in modules:
             folder = Path(tmp) / m["dir"]
             folder.mkdir(parents=True, exist_ok=True)
             for ext in (".c", ".h"):
                 rel = f"{m['dir']}/{m['name']}{ext}"
                 (folder / f"{m['name']}{ext}").write_bytes(tree[rel])
-            sizes[m["name"]] = measure_module(target, folder, m["name"], precision)
+            sizes[m["name"]] = measure_module(target, folder, m["name"], precision,
+                                              include_dirs=(Path(tmp),))  # fmt: skip
     return sizes

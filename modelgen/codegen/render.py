@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TypeVar
 
@@ -298,15 +298,59 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
         ("N_PARAMETERS", len(model.parameters)),
         ("N_OUTPUTS", model.n_outputs),
     ]
+    fast = _fast_sites(model, functions, pset, config.fast_math)
+    if fast is not None:
+        config = replace(config, fast_calls=tuple((f, str(s.call)) for f, sites in fast.items()
+                                                  for s in sites if s.fast))  # fmt: skip
     main_c = _model_main(model, functions, origin, config, templates, pset)
     out = render_module("model", name, c_programs, config=config, origin=origin,
                         input_hash=model.content_hash, templates=templates, folder=name,
                         defines=defines, main_c=main_c, prepared=prepared,
                         parameters=_parameter_context(model, pset),
+                        notes=_fast_notes(fast, config.fast_math),
                         backends=backends)  # fmt: skip
+    for fn_name, sites in (fast or {}).items():
+        out.functions[fn_name]["fast_math"] = {
+            "budget": config.fast_math,
+            "sites": [s.as_dict() for s in sites],
+        }
     if measure and config.precision == "float":
         out.accuracy = _model_accuracy(model, functions, pset, out)
     return out
+
+
+def _fast_sites(model, functions, pset, budget: float | None) -> dict | None:
+    """Per function, its call sites with their fast-math choice (:mod:`modelgen.codegen.
+    fastmath.budget`), at the precision report's box; None without a budget."""
+    from modelgen.codegen.fastmath.budget import function_sites
+
+    if budget is None:
+        return None
+    values = pset.vector_for(model) if pset is not None else None
+    box = model_box(model, functions, values, Path(model.default_parameter_set or "").name)
+    if box is None:
+        raise ModelgenError(f"--fast-math: model {model.name!r} has no complete default "
+                            "parameter set to bound its derivatives at")  # fmt: skip
+    return {fn.name: _named(f"model {model.name!r}, function {fn.name!r}, fast math",
+                            lambda f=fn: function_sites(f, box, budget))
+            for fn in functions}  # fmt: skip
+
+
+def _fast_notes(fast: dict | None, budget: float | None) -> list[str]:
+    """The header banner's lines on the fast-math choices (none without a budget)."""
+    if fast is None:
+        return []
+    lines = [
+        f"Fast math, budget {budget:g}: a relative error of each output entry (to its",
+        "largest magnitude over the precision report's box); each call site's choice and its",
+        "first-order propagated bound. A function also returns 1 when a certified function's",
+        "argument left its domain (its result is then saturated, outside that bound):",
+    ]
+    for fn_name, sites in fast.items():
+        lines += [f"  {fn_name}: {s.call} -> "
+                  + (f"modelgen_fm_{s.function}f, bound {s.bound:.3g}" if s.fast
+                     else f"libm ({s.reason})") for s in sites]  # fmt: skip
+    return lines
 
 
 def _model_accuracy(model, functions, pset, out: ModelOutput) -> dict:

@@ -94,12 +94,13 @@ def require_compiler(target: Target) -> str:
     return exe
 
 
-def measure_module(target: Target, source_dir: Path, module: str, precision: str
-                   ) -> dict[str, dict[str, int]]:  # fmt: skip
+def measure_module(target: Target, source_dir: Path, module: str, precision: str,
+                   include_dirs: tuple[Path, ...] = ()) -> dict[str, dict[str, int]]:  # fmt: skip
     """``{function: {"flash": bytes, "stack": bytes}}`` of every function of
     ``source_dir/{module}.c`` compiled for ``target`` with :data:`WARNING_FLAGS` (a warning is
     an error). flash is the symbol's size in ``nm -S`` (its code); stack is its frame from
-    ``-fstack-usage``."""
+    ``-fstack-usage``; ``include_dirs`` are searched after ``source_dir`` (a fast-math module
+    includes ``modelgen_fastmath.h`` from the build folder's top)."""
     cc = require_compiler(target)
     nm = shutil.which(target.nm())
     if nm is None:
@@ -107,7 +108,8 @@ def measure_module(target: Target, source_dir: Path, module: str, precision: str
                             f"(Debian: apt-get install {target.packages})")  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="modelgen-size-") as tmp:
         obj = Path(tmp) / f"{module}.o"
-        cmd = [cc, *WARNING_FLAGS, *target.flags, "-fstack-usage", f"-I{source_dir}", "-c",
+        cmd = [cc, *WARNING_FLAGS, *target.flags, "-fstack-usage", f"-I{source_dir}",
+               *(f"-I{d}" for d in include_dirs), "-c",
                str(source_dir / f"{module}.c"), "-o", str(obj)]  # fmt: skip
         proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp)
         if proc.returncode != 0:

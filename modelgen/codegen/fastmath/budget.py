@@ -36,7 +36,18 @@ import sympy as sp
 from modelgen.codegen.fastmath import load_table, spec
 from modelgen.errors import ModelgenError
 
-__all__ = ["SAMPLES", "SITE_FUNCTIONS", "Site", "parse_budget", "call_sites", "choose_sites"]
+__all__ = [
+    "SAMPLES",
+    "SITE_FUNCTIONS",
+    "Site",
+    "parse_budget",
+    "site_function",
+    "call_sites",
+    "measure_sites",
+    "choose_sites",
+    "function_sites",
+    "refusal_line",
+]
 
 #: Points of the box the derivatives are sampled at (the precision report's count).
 SAMPLES = 256
@@ -86,7 +97,8 @@ def parse_budget(text: str) -> float:
     return value
 
 
-def _name_of(call: sp.Expr) -> str | None:
+def site_function(call: sp.Expr) -> str | None:
+    """The certified function a call may use (``tanh``, ..., ``sqrt``), None for others."""
     if isinstance(call, sp.Pow) and call.exp == sp.S.Half:
         return "sqrt"
     return SITE_FUNCTIONS.get(call.func)
@@ -97,7 +109,7 @@ def call_sites(exprs: Sequence[sp.Expr]) -> list[sp.Expr]:
     seen: dict[sp.Expr, None] = {}
     for e in exprs:
         for node in sp.preorder_traversal(e):
-            if _name_of(node) is not None:
+            if site_function(node) is not None:
                 seen.setdefault(node, None)
     return list(seen)
 
@@ -128,7 +140,7 @@ def measure_sites(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol], points
     hole = sp.Dummy("c")
     sites = []
     for call in call_sites(exprs):
-        name = _name_of(call)
+        name = site_function(call)
         arg = _evaluate(call.args[0], symbols, points)
         err = _site_error(name, arg, _evaluate(call, symbols, points))
         bounds = []
@@ -170,3 +182,27 @@ def choose_sites(sites: Sequence[Site], budget: float) -> list[Site]:
             )
         chosen[k] = Site(**{**s.__dict__, "reason": why})
     return [chosen[k] for k in range(len(sites))]
+
+
+def _entries(fn) -> list[sp.Expr]:
+    """Every output entry of ``fn`` over its inputs only (its intermediates substituted)."""
+    exprs = [e for o in fn.outputs for e in o.exprs]
+    for s, e in reversed(fn.intermediates):
+        exprs = [x.xreplace({s: e}) for x in exprs]
+    return exprs
+
+
+def function_sites(fn, box, budget: float) -> list[Site]:
+    """The sites of one SymbolicFunction with their choice, at :data:`SAMPLES` points of
+    ``box`` (a :class:`modelgen.codegen.accuracy.Box`)."""
+    names = [a.name for a in fn.inputs]
+    points = box.sample(names, SAMPLES)
+    symbols = [s for a in fn.inputs for s in a.flat]
+    grid = np.hstack([points[n] for n in names])
+    return choose_sites(measure_sites(_entries(fn), symbols, grid), budget)
+
+
+def refusal_line(module: str, function: str, site: dict) -> str:
+    """The build's line for a site (as :meth:`Site.as_dict` records it) that keeps libm."""
+    return (f"modelgen: fast-math: {module}_{function}: {site['call']} keeps libm: "
+            f"{site['reason']}")  # fmt: skip

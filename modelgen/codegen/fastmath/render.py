@@ -9,11 +9,20 @@ from pathlib import Path
 from modelgen.codegen.fastmath import FUNCTIONS, load_table
 from modelgen.codegen.templating import Code, render
 
-__all__ = ["FASTMATH_FILES", "TEMPLATES", "render_fastmath", "c_float", "bound_text"]
+__all__ = [
+    "FASTMATH_MODULE",
+    "FASTMATH_FILES",
+    "TEMPLATES",
+    "render_fastmath",
+    "c_float",
+    "bound_text",
+]
 
 TEMPLATES = {"modelgen_fastmath.h": "fastmath/modelgen_fastmath.h.jinja",
              "modelgen_fastmath.c": "fastmath/modelgen_fastmath.c.jinja"}  # fmt: skip
 FASTMATH_FILES = tuple(TEMPLATES)
+#: The files' stem: a fast-math build's fragments compile it as one more module.
+FASTMATH_MODULE = "modelgen_fastmath"
 
 
 def c_float(value: float) -> Code:

@@ -33,6 +33,10 @@ class CConfig:
     (:func:`modelgen.codegen.prepared.prepare_functions` with ``collect``; the numpy module runs
     the same programs) and, in a float build, computes ``*_prepare`` in double, each entry
     rounded to float once when it is stored.
+    ``fast_math`` (``modelgen build --fast-math BUDGET``) is the error budget of a float
+    build's call sites (:mod:`modelgen.codegen.fastmath.budget`); ``fast_calls`` the sites
+    chosen for the certified functions, ``(function name, call)`` pairs (the call as sympy
+    prints it), which the model's renderer fills from the budget.
     """
 
     precision: str = "double"
@@ -41,6 +45,8 @@ class CConfig:
     integrator: str = DEFAULT_INTEGRATOR
     parameters: str = "prepared"
     combine_coefficients: bool = False
+    fast_math: float | None = None
+    fast_calls: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self) -> None:
         if self.precision not in PRECISIONS:
@@ -50,6 +56,11 @@ class CConfig:
         if self.parameters not in PARAMETER_MODES:
             raise ModelgenError(f"parameters must be one of {', '.join(PARAMETER_MODES)}, "
                                 f"got {self.parameters!r}")  # fmt: skip
+        if self.fast_math is not None and self.precision != "float":
+            raise ModelgenError(
+                "--fast-math needs a float build (--precision float, or a "
+                "target whose real is float such as --target atmega2560)"
+            )
 
     @property
     def platform(self) -> Target:

@@ -42,6 +42,8 @@ MAIN_TEMPLATE = "c/main.c.jinja"
 
 #: The running sum of the computed entries that the status check tests (reserved name).
 CHECK_SUM = "check_sum_"
+#: The status the certified functions OR their domain flags into (reserved name).
+FM_STATUS = "fm_status_"
 
 
 def _wrap(text: str, width: int = 92) -> list[str]:
@@ -95,8 +97,16 @@ def c_function_context(
                  for i in range(prepared.n_parameters)]  # fmt: skip
         lvalue = {fn.outputs[0].name: f"{PREPARED_ARG}->k"}
         stores = stores if prepared.n_entries else []
+    fast = _fast_calls(program, config)
+    if fast:
+        body.append(f"uint8_t {FM_STATUS} = 0U;")
     for asg in program.assignments:
-        body.append(f"const {real} {asg.symbol.name} = {printer.doprint(asg.expr)};")
+        if asg.symbol in fast:
+            arg = printer.doprint(asg.expr.args[0])
+            expr = f"modelgen_fm_{fast[asg.symbol]}f({arg}, &{FM_STATUS})"
+        else:
+            expr = printer.doprint(asg.expr)
+        body.append(f"const {real} {asg.symbol.name} = {expr};")
     # Constants (structural zeros included) cannot be non-finite: check computed entries only.
     # Every function with one checks, not only those that divide: a NaN input, exp() or a
     # product overflowing makes a non-finite output too, and status 0 promises finite outputs
@@ -115,9 +125,34 @@ def c_function_context(
             else:
                 body.append(f"{CHECK_SUM} += {entry};")
     used = {a.name for a in fn.inputs if program.used_inputs.get(a.name) or fills_prepared}
-    return function_context(module, fn, body, check, used, program.op_count, _ops_text(program),
-                            prepared=prepared is not None,
-                            fills_prepared=fills_prepared)  # fmt: skip
+    ctx = function_context(module, fn, body, check, used, program.op_count, _ops_text(program),
+                           prepared=prepared is not None,
+                           fills_prepared=fills_prepared)  # fmt: skip
+    ctx["fm_status"] = FM_STATUS if fast else None
+    return ctx
+
+
+def _fast_calls(program: Program, config: CConfig) -> dict[sp.Symbol, str]:
+    """The program's temporaries whose call ``config.fast_calls`` gives the certified
+    function (:mod:`modelgen.codegen.fastmath.budget`), with that function's name: a call's
+    temporary is matched by its call over the inputs (earlier temporaries substituted)."""
+    from modelgen.codegen.fastmath.budget import site_function
+
+    wanted = {call for name, call in config.fast_calls if name == program.function.name}
+    if not wanted:
+        return {}
+    full: dict[sp.Symbol, sp.Expr] = {}
+    out = {}
+    for asg in program.assignments:
+        full[asg.symbol] = asg.expr.xreplace(full)
+        name = site_function(asg.expr)
+        if name is not None and str(full[asg.symbol]) in wanted:
+            out[asg.symbol] = name
+    missing = wanted - {str(full[s]) for s in out}
+    if missing:  # the budget's choice must be the C's: never record a call the C does not make
+        raise ModelgenError(f"fast math: the chosen call {sorted(missing)[0]} is not one "
+                            "temporary of the generated program")  # fmt: skip
+    return out
 
 
 def _ops_text(program: Program) -> str:
@@ -312,6 +347,7 @@ def generate_c(
         "functions": contexts,
         "private_functions": private,
         "uses_memcpy": any(c["uses_memcpy"] for c in contexts),
+        "uses_fastmath": any(c.get("fm_status") for c in contexts),
         "banner": banner,
         "defines": [
             (f"{module.upper()}_{k}", v)
