@@ -1,13 +1,14 @@
 """Benchmark: exact ATmega2560 cycle counts of the generated C, on simavr.
 
     python bench/avr.py [--json FILE] [--models NAME ...] [--controllers NAME ...]
-                        [--functions NAME ...] [--no-firmware] [--quick]
+                        [--functions NAME ...] [--no-firmware] [--fast-math BUDGET] [--quick]
 
 ``--quick`` counts a few rows (:data:`QUICK_ROWS` and the firmware step), a smoke run for CI.
 ``--fastmath-only`` counts only the certified fast-math functions of
 ``generated/modelgen_fastmath.c`` against avr-libc's (:func:`fastmath_cycles`; with
 ``--quick`` at one argument each), ``--record-fastmath`` writes their counts into the committed
-table, which the generated header quotes.
+table, which the generated header quotes. ``--fast-math BUDGET`` also counts every model
+function built as ``modelgen build --fast-math BUDGET`` builds it, printed beside its libm row.
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
@@ -256,8 +257,11 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
     folder = work / case.name
     main = case.write(folder / "avr", FIRMWARE)
     elf = folder / "fw.elf"
+    # a fast-math build's module calls modelgen_fastmath.c, which Case.write put beside it
+    extra = [str(p) for p in [main.parent / "modelgen_fastmath.c"] if p.is_file()]
     proc = _run(["avr-gcc", *AVR_FLAGS, f"-I{main.parent}", str(main),
-                 str(main.parent / f"{case.module}.c"), "-o", str(elf), "-lm"])  # fmt: skip
+                 str(main.parent / f"{case.module}.c"), *extra, "-o", str(elf),
+                 "-lm"])  # fmt: skip
     if proc.returncode != 0:
         raise SystemExit(f"bench/avr.py: avr-gcc failed on {case.name}:\n{proc.stderr}")
     run = _run([str(harness), str(elf)])
@@ -267,9 +271,10 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
     avr_out, avr_status = _decode(lines["bytes"].strip(), case.outputs)
     host_main = case.write(folder / "host", HOST_MAIN)
     exe = folder / "host_exe"
+    extra = [str(p) for p in [host_main.parent / "modelgen_fastmath.c"] if p.is_file()]
     proc = _run(["cc", "-std=c99", "-O2", "-ffp-contract=off", f"-I{host_main.parent}",
-                 str(host_main), str(host_main.parent / f"{case.module}.c"), "-o", str(exe),
-                 "-lm"])  # fmt: skip
+                 str(host_main), str(host_main.parent / f"{case.module}.c"), *extra, "-o",
+                 str(exe), "-lm"])  # fmt: skip
     if proc.returncode != 0:
         raise SystemExit(f"bench/avr.py: host build failed on {case.name}:\n{proc.stderr}")
     host = _run([str(exe)], check=True).stdout.split(" ", 1)[1].strip()
@@ -291,10 +296,16 @@ def measure(case: Case, work: Path, harness: Path) -> dict:
     }
 
 
-def model_cases(name: str, functions) -> list[Case]:
-    """The model's functions, parameters prepared before the measured call."""
+def model_cases(name: str, functions, fast_math: float | None = None) -> list[Case]:
+    """The model's functions, parameters prepared before the measured call; with
+    ``fast_math`` (a budget) built as ``modelgen build --fast-math`` builds them, each row's
+    name suffixed with :func:`fast_suffix`."""
+    from modelgen.codegen.fastmath.render import render_fastmath
+
     model = get_model(name)
-    out = render_model(model, CConfig(precision="float", target=MCU))
+    out = render_model(model, CConfig(precision="float", target=MCU, fast_math=fast_math))
+    if fast_math is not None:
+        out.files.update(render_fastmath())
     mod = _numpy(out.files, name)
     _, p_values = _default_parameters(model)
     args = {}
@@ -319,9 +330,29 @@ def model_cases(name: str, functions) -> list[Case]:
             setup = f"    if ({name}_prepare(p, &prm) != 0) return 1;"
             call_args = ["&prm" if k == "p" else k for k in call_args]
         call = f"{name}_{fn}({', '.join([*call_args, 'out'])})"
-        cases.append(Case(f"{name}_{fn}", name, out.files, decls, setup, call,
+        row = f"{name}_{fn}" + ("" if fast_math is None else fast_suffix(fast_math))
+        cases.append(Case(row, name, out.files, decls, setup, call,
                           [("out", ref.size)], ref))  # fmt: skip
     return cases
+
+
+def fast_suffix(budget: float) -> str:
+    """The suffix of a row built with ``--fast-math budget``."""
+    return f"_fast_math_{budget:g}"
+
+
+def print_fast_math(rows: dict[str, dict], budget: float) -> None:
+    """Each model function's cycles with libm and with ``--fast-math budget``, side by side."""
+    suffix = fast_suffix(budget)
+    print(f"{'function (--fast-math ' + format(budget, 'g') + ')':48s} {'libm':>9s} "
+          f"{'fast':>9s} {'ratio':>6s} {'rel.err':>8s}")  # fmt: skip
+    for name, r in rows.items():
+        base = rows.get(name[: -len(suffix)]) if name.endswith(suffix) else None
+        if base is not None:
+            print(
+                f"{name[: -len(suffix)]:48s} {base['cycles']:9d} {r['cycles']:9d} "
+                f"{r['cycles'] / base['cycles']:6.2f} {r['rel_err_vs_double']:8.1e}"
+            )
 
 
 def _numpy(files: dict[str, str], module: str):
@@ -798,6 +829,9 @@ def main() -> int:
     ap.add_argument("--record-fastmath", action="store_true",
                     help="write the fast-math cycles into the committed table (the generated "
                     "header quotes them; run `modelgen build` after)")  # fmt: skip
+    ap.add_argument("--fast-math", type=float, default=None, metavar="BUDGET",
+                    help="also count each model function built with `modelgen build "
+                    "--fast-math BUDGET`, beside its libm build")  # fmt: skip
     ap.add_argument(
         "--quick",
         action="store_true",
@@ -819,6 +853,8 @@ def main() -> int:
         work = Path(tmp)
         harness = build_harness(work)
         cases = [c for m in models for c in model_cases(m, args.functions)]
+        if args.fast_math is not None:
+            cases += [c for m in models for c in model_cases(m, args.functions, args.fast_math)]
         cases += [c for m in ctrls for c in controller_cases(m)]
         if not args.no_firmware:
             cases += firmware_cases() + implicit_sta_cases()
@@ -844,6 +880,8 @@ def main() -> int:
               f"{r['host_float_max_ulp']:5d}")  # fmt: skip
     for key, b in result["budgets"].items():
         print(f"budget {key:34s} {'met' if b['met'] else 'NOT MET':8s} {b['detail']}")
+    if args.fast_math is not None:
+        print_fast_math(rows, args.fast_math)
     if fastmath:
         print_fastmath(fastmath)
     if args.record_fastmath and fastmath:

@@ -299,7 +299,7 @@ def _report_fast_math(out_dir: Path) -> None:
             if not (fm and fm["sites"]):
                 continue
             fast = [s for s in fm["sites"] if s["choice"] != "libm"]
-            bound = sum(s["propagated_bound"] for s in fast)
+            bound = sum(s["propagated_bound"] for s in fast)  # a chosen site has a bound
             click.echo(f"modelgen: fast-math: {module}_{fn_name}: {len(fast)} of "
                        f"{len(fm['sites'])} call sites certified, first-order bound at most "
                        f"{bound:.3g} on any output entry (budget {fm['budget']:g})",

@@ -322,15 +322,15 @@ def render_model(model, config: CConfig = DEFAULT_CONFIG, templates: Path | None
 def _fast_sites(model, functions, pset, budget: float | None) -> dict | None:
     """Per function, its call sites with their fast-math choice (:mod:`modelgen.codegen.
     fastmath.budget`), at the precision report's box; None without a budget."""
-    from modelgen.codegen.fastmath.budget import function_sites
+    from modelgen.codegen.fastmath.budget import function_sites, unmeasured_sites
 
     if budget is None:
         return None
     values = pset.vector_for(model) if pset is not None else None
     box = model_box(model, functions, values, Path(model.default_parameter_set or "").name)
     if box is None:
-        raise ModelgenError(f"--fast-math: model {model.name!r} has no complete default "
-                            "parameter set to bound its derivatives at")  # fmt: skip
+        why = "the model has no complete default parameter set to bound the derivatives at"
+        return {fn.name: unmeasured_sites(fn, why) for fn in functions}
     return {fn.name: _named(f"model {model.name!r}, function {fn.name!r}, fast math",
                             lambda f=fn: function_sites(f, box, budget))
             for fn in functions}  # fmt: skip

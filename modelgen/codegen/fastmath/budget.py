@@ -78,9 +78,14 @@ class Site:
 
     def as_dict(self) -> dict:
         """The site as the manifest records it."""
+
+        def finite(v: float) -> float | None:  # JSON has no NaN or infinity: null
+            return v if math.isfinite(v) else None
+
         return {"call": str(self.call), "function": self.function,
                 "choice": f"modelgen_fm_{self.function}f" if self.fast else "libm",
-                "propagated_bound": self.bound, "argument_range": list(self.arg_range),
+                "propagated_bound": finite(self.bound) if self.bounds else None,
+                "argument_range": [finite(v) for v in self.arg_range],
                 "saved_cycles": self.saved_cycles if self.fast else 0,
                 "reason": self.reason}  # fmt: skip
 
@@ -200,6 +205,13 @@ def function_sites(fn, box, budget: float) -> list[Site]:
     symbols = [s for a in fn.inputs for s in a.flat]
     grid = np.hstack([points[n] for n in names])
     return choose_sites(measure_sites(_entries(fn), symbols, grid), budget)
+
+
+def unmeasured_sites(fn, reason: str) -> list[Site]:
+    """The sites of ``fn`` where no bound can be computed, each kept in libm for ``reason``."""
+    return [Site(call, site_function(call), (math.nan, math.nan), (), False,
+                 _saved(site_function(call)), reason=reason)
+            for call in call_sites(_entries(fn))]  # fmt: skip
 
 
 def refusal_line(module: str, function: str, site: dict) -> str:
