@@ -259,6 +259,7 @@ def function_context(module: str, fn: SymbolicFunction, body: list[str], check: 
         "ops_text": ops_text,
         "uses_memcpy": uses_memcpy,
         "wide": None,  # a float module's prepare computed in double: wide_prepare_context
+        "fm_status": None,  # a fast-math function's domain status: c_function_context
     }
 
 
