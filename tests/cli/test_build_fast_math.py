@@ -22,6 +22,22 @@ def _private_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("MODELGEN_CACHE_DIR", str(tmp_path / "modelgen-cache"))
 
 
+@pytest.fixture(scope="module")
+def builds(tmp_path_factory) -> dict:
+    """The model built in float with libm and with ``--fast-math 1e-5`` (once for the module:
+    each build is seconds): ``{"plain": (result, folder), "fast": (result, folder)}``."""
+    require_compiler("cc")
+    root = tmp_path_factory.mktemp("fast-math")
+    out = {}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MODELGEN_CACHE_DIR", str(root / "modelgen-cache"))
+        for label, extra in (("plain", ()), ("fast", ("--fast-math", "1e-5"))):
+            result = run("--precision", "float", *extra, "--out", str(root / label))
+            assert result.exit_code == 0, result.output
+            out[label] = (result, root / label)
+    return out
+
+
 def run(*args: str):
     return CliRunner().invoke(main, ["build", "--model", MODEL, *args])
 
@@ -48,11 +64,8 @@ def test_fast_math_needs_a_float_build(tmp_path):
     assert len(result.output.strip().splitlines()) == 1
 
 
-def test_each_site_within_the_budget_calls_the_certified_function_and_records_its_bound(tmp_path):
-    require_compiler("cc")
-    out = tmp_path / "gen"
-    result = run("--precision", "float", "--fast-math", "1e-5", "--out", str(out))
-    assert result.exit_code == 0, result.output
+def test_each_site_within_the_budget_calls_the_certified_function_and_records_its_bound(builds):
+    result, out = builds["fast"]
     source = (out / MODEL / f"{MODEL}.c").read_text()
     header = (out / MODEL / f"{MODEL}.h").read_text()
     assert '#include "modelgen_fastmath.h"' in source
@@ -70,14 +83,12 @@ def test_each_site_within_the_budget_calls_the_certified_function_and_records_it
     assert f"modelgen: fast-math: {MODEL}_rhs: 2 of 2 call sites certified" in result.stderr
 
 
-def test_the_measured_error_stays_within_the_float_error_plus_the_propagated_bound(tmp_path):
+def test_the_measured_error_stays_within_the_float_error_plus_the_propagated_bound(builds):
     # The precision report compares the float C (here calling the certified functions) with
     # the double code at the same points; the libm float build's error there plus the recorded
     # first-order bound (relative to the entry's magnitude) must cover the fast build's error.
-    require_compiler("cc")
-    plain, fast = tmp_path / "plain", tmp_path / "fast"
-    assert run("--precision", "float", "--out", str(plain)).exit_code == 0
-    assert run("--precision", "float", "--fast-math", "1e-5", "--out", str(fast)).exit_code == 0
+    plain, fast = builds["plain"][1], builds["fast"][1]
+    assert "modelgen_fm_" not in (plain / MODEL / f"{MODEL}.c").read_text()
     base, with_fm = _manifest(plain)["models"][MODEL], _manifest(fast)["models"][MODEL]
     checked = 0
     for name, after in with_fm["accuracy"]["functions"].items():
