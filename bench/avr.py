@@ -8,7 +8,8 @@
 ``generated/modelgen_fastmath.c`` against avr-libc's (:func:`fastmath_cycles`; with
 ``--quick`` at one argument each), ``--record-fastmath`` writes their counts into the committed
 table, which the generated header quotes. ``--fast-math BUDGET`` also counts every model
-function built as ``modelgen build --fast-math BUDGET`` builds it, printed beside its libm row.
+function built as ``modelgen build --fast-math BUDGET`` builds it, printed beside its libm row
+(with ``--quick``, only :data:`QUICK_FAST_MATH_ROWS`).
 
 Every model function (float build for ``--target atmega2560``, ``avr-gcc -Os``, parameters
 prepared before the measured call) and every shipped controller's ``step`` with RK4 and with
@@ -86,6 +87,8 @@ RICCATI = ("thesis_3_5_rde_stable", "rhs_P")
 #: ``--quick``: these models, functions and controllers (and the firmware step), each counted
 #: exactly as in a full run.
 QUICK_ROWS = (["auv_lateral_2dof"], ["rhs"], ["thesis_3_5_rde_stable"])
+#: ``--quick --fast-math BUDGET``: a model function with sin and cos calls, and no controller.
+QUICK_FAST_MATH_ROWS = (["auv_earth_4dof"], ["rhs_jac_u"], [])
 
 HARNESS = r"""
 #include <stdio.h>
@@ -840,6 +843,9 @@ def main() -> int:
     args = ap.parse_args()
     if args.quick:
         args.models, args.functions, args.controllers = QUICK_ROWS
+    if args.quick and args.fast_math is not None:  # one function with certified calls, both ways
+        args.models, args.functions, args.controllers = QUICK_FAST_MATH_ROWS
+        args.no_firmware = args.no_fastmath = True
     if args.fastmath_only:
         args.models, args.controllers, args.no_firmware = [], [], True
     for tool in ("avr-gcc", "pkg-config", "cc"):

@@ -44,3 +44,15 @@ def test_avr_quick_fastmath_counts_each_function_and_matches_the_host_bits(run_q
         assert r["avr_equals_host"], name
         # the verdict is the comparison it names (not a speed assertion: it is printed)
         assert r["met"] is None or r["met"] == (r["max"] <= r["target"]), name
+
+
+def test_avr_quick_fast_math_counts_the_function_both_ways_and_the_certified_build_is_cheaper(
+    run_quick,
+):
+    rows = run_quick("avr.py", "--fast-math", "1e-5")["rows"]
+    libm, fast = rows["auv_earth_4dof_rhs_jac_u"], rows["auv_earth_4dof_rhs_jac_u_fast_math_1e-05"]
+    assert set(rows) == {"auv_earth_4dof_rhs_jac_u", "auv_earth_4dof_rhs_jac_u_fast_math_1e-05"}
+    assert libm["status"] == 0 and fast["status"] == 0
+    # its sin and cos calls are the certified ones, each cheaper than avr-libc's (the table)
+    assert fast["cycles"] < libm["cycles"]
+    assert fast["rel_err_vs_double"] <= 1e-5
