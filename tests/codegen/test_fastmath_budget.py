@@ -75,3 +75,9 @@ def test_an_entry_that_cancels_over_the_box_keeps_its_call_in_libm():
     (site,) = measure_sites([sp.tanh(x) - math.tanh(1.0)], [x], np.array([[1.0]]))
     assert site.bound > 1.0
     assert not choose_sites([site], 1.0)[0].fast
+
+
+def test_sqrt_is_in_its_domain_at_zero_but_not_at_a_subnormal():
+    at_zero = measure_sites([sp.sqrt(x) + 1], [x], np.array([[0.0], [1.0]]))
+    subnormal = measure_sites([sp.sqrt(x) + 1], [x], np.array([[1e-40], [1.0]]))
+    assert at_zero[0].in_domain and not subnormal[0].in_domain

@@ -154,8 +154,8 @@ def measure_sites(exprs: Sequence[sp.Expr], symbols: Sequence[sp.Symbol], points
             prop = float(np.max(np.abs(_evaluate(d, symbols, points)) * err)) if d != 0 else 0.0
             bounds.append(prop / mag if mag > 0 else (math.inf if prop > 0 else 0.0))
         lo, hi = spec(name).domain
-        lo = max(lo, 0.0) if name == "sqrt" else lo
-        inside = bool(np.all((arg >= lo) & (arg <= hi)))
+        # sqrt is certified at 0 too (its domain's normal floats start at 2**-126)
+        inside = bool(np.all(((arg >= lo) & (arg <= hi)) | ((arg == 0) & (name == "sqrt"))))
         sites.append(Site(call, name, (float(arg.min()), float(arg.max())), tuple(bounds),
                           inside, _saved(name)))  # fmt: skip
     return sites
