@@ -31,6 +31,7 @@ from modelgen.codegen.function import (
     Output,
     SymbolicFunction,
 )
+from modelgen.codegen.names import REFERENCE_DDOT, REFERENCE_RHS, reference_function
 from modelgen.errors import ModelgenError
 
 __all__ = [
@@ -233,15 +234,15 @@ def reference_functions(scenario) -> tuple[SymbolicFunction, ...]:
         ddot = sp.ImmutableMatrix(s.jacobian(list(states)) * s)
         xr = Argument.vector("xr", states, "reference state")
         return (
-            SymbolicFunction("reference_rhs", (xr,), (Output("xrdot", s, doc="s(xr)"),),
+            SymbolicFunction(REFERENCE_RHS, (xr,), (Output("xrdot", s, doc="s(xr)"),),
                              "Reference model xr' = s(xr) (eq. 3.8)."),
-            SymbolicFunction("reference_ddot", (xr,), (Output("xrddot", ddot),),
+            SymbolicFunction(REFERENCE_DDOT, (xr,), (Output("xrddot", ddot),),
                              "Second derivative J_s(xr) s(xr)."),
         )  # fmt: skip
     sig = scenario.reference_t
     targ = Argument.vector("t", [TIME], "time")
     return tuple(
-        SymbolicFunction(f"reference_{k}", (targ,),
+        SymbolicFunction(reference_function(k), (targ,),
                          (Output("r", sp.ImmutableMatrix(list(sig.derivative(k)))),),
                          f"d^{k}/dt^{k} r(t)")
         for k in range(MAX_ORDER + 1)

@@ -1,9 +1,15 @@
-"""Model names that cannot be built: they collide with what a build writes or what the
-generated code includes or imports.
+"""Names in one place: the generated functions' names, and the model names that cannot be
+built because they collide with what a build writes or what the generated code includes or
+imports.
 
-A model ``M`` becomes the folder ``M/`` holding ``M.h``, ``M.c``, ``M.py`` and ``main.c``; the
-documented ``-I M/`` puts ``M.h`` before the system headers, and a ``sys.path`` entry for
-``M/`` puts ``M.py`` before the installed modules. So ``M`` may not be
+Generated functions. Every backend writes a module's functions under the names below (C:
+``<module>_<name>``, numpy: ``<name>``, MATLAB: ``<module>_<name>``), and the verifier calls
+them by these names; a name is spelled here and nowhere else. Backend names come from the
+registry (:data:`modelgen.codegen.backends.BACKENDS`), not from this module.
+
+Reserved model names. A model ``M`` becomes the folder ``M/`` holding ``M.h``, ``M.c``, ``M.py``
+and ``main.c``; the documented ``-I M/`` puts ``M.h`` before the system headers, and a
+``sys.path`` entry for ``M/`` puts ``M.py`` before the installed modules. So ``M`` may not be
 
 - a name modelgen itself writes in the output folder (``main``: ``M/main.c`` would be both the
   model's source and the example; ``controllers``: the controllers' folder; ``manifest``,
@@ -18,7 +24,44 @@ import sys
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["C_STANDARD_HEADERS", "OUTPUT_NAMES", "check_module_name", "reserved_reason"]
+__all__ = [
+    "RHS",
+    "RHS_JAC_X",
+    "RHS_JAC_U",
+    "OUTPUT",
+    "PREPARE",
+    "REFERENCE_RHS",
+    "REFERENCE_DDOT",
+    "LOOP_RHS",
+    "LOOP_OUTPUTS",
+    "reference_function",
+    "C_STANDARD_HEADERS",
+    "OUTPUT_NAMES",
+    "check_module_name",
+    "reserved_reason",
+]
+
+#: A model's state derivative xdot = f(x) + G(x) u + E(x) d.
+RHS = "rhs"
+#: The Jacobians of :data:`RHS` with respect to the state x and the input u.
+RHS_JAC_X = "rhs_jac_x"
+RHS_JAC_U = "rhs_jac_u"
+#: A model's measured output y = h(x).
+OUTPUT = "output"
+#: A model's parameter preparation (the prepared struct from the parameter vector p).
+PREPARE = "prepare"
+#: A reference ODE xr' = s(xr): s, and its second derivative J_s s.
+REFERENCE_RHS = "reference_rhs"
+REFERENCE_DDOT = "reference_ddot"
+#: A closed loop's right-hand side zdot and its outputs (u, the reference, monitors, ...).
+LOOP_RHS = "loop_rhs"
+LOOP_OUTPUTS = "loop_outputs"
+
+
+def reference_function(k: int) -> str:
+    """The name of the function giving the k-th time derivative of a reference r(t)."""
+    return f"reference_{k}"
+
 
 #: Names of files and folders a build writes at the top of the output folder or per model.
 OUTPUT_NAMES = frozenset({"main", "controllers", "manifest", "modelgen"})

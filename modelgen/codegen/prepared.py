@@ -44,6 +44,7 @@ from modelgen.codegen.function import (
     Output,
     SymbolicFunction,
 )
+from modelgen.codegen.names import PREPARE
 from modelgen.errors import ModelgenError
 
 __all__ = ["PreparedParams", "prepare_functions", "PREPARED_ARG", "PREPARE_FUNCTION"]
@@ -51,7 +52,7 @@ __all__ = ["PreparedParams", "prepare_functions", "PREPARED_ARG", "PREPARE_FUNCT
 #: The name of the prepared-parameter argument of the functions (the C struct pointer).
 PREPARED_ARG = "prm"
 #: The name of the function that fills the struct.
-PREPARE_FUNCTION = "prepare"
+PREPARE_FUNCTION = PREPARE
 _ENTRY_PREFIX = "prm_k"
 #: Entries longer than this (characters of their sympy form) are documented by size only.
 _DOC_LIMIT = 160

@@ -30,14 +30,14 @@ from modelgen.codegen.controllers import (
 )
 from modelgen.codegen.floatrange import check_constants, check_model
 from modelgen.codegen.integrators import tableau
-from modelgen.codegen.names import check_module_name
+from modelgen.codegen.names import RHS, check_module_name
 from modelgen.codegen.prepared import prepare_functions
 from modelgen.codegen.program import build_program
 from modelgen.codegen.standard import (
     JACOBIANS,
-    STANDARD_FUNCTIONS,
     jacobian_of_rhs,
     model_functions,
+    standard_function_names,
 )
 from modelgen.codegen.templating import render
 from modelgen.errors import ModelgenError
@@ -201,10 +201,9 @@ def _named(where: str, make: Callable[[], T]) -> T:
 
 def _model_functions(model) -> list:
     """The model's standard functions (``rhs_jac_u`` only with inputs), errors naming them."""
-    names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
     return [_named(f"model {model.name!r}, function {fn_name!r}",
                    lambda n=fn_name: model_functions(model, (n,))[0])
-            for fn_name in names]  # fmt: skip
+            for fn_name in standard_function_names(model)]  # fmt: skip
 
 
 def _model_programs(name: str, functions, collect: bool = False) -> tuple:
@@ -233,7 +232,7 @@ def _combined(functions):
         return None
     prepared, rewritten = result
     by_name = {f.name: f for f in rewritten}
-    out = tuple(jacobian_of_rhs(by_name["rhs"], f) if f.name in JACOBIANS else by_name[f.name]
+    out = tuple(jacobian_of_rhs(by_name[RHS], f) if f.name in JACOBIANS else by_name[f.name]
                 for f in functions)  # fmt: skip
     return prepared, out
 

@@ -31,12 +31,14 @@ from modelgen.codegen.function import (
     Output,
     SymbolicFunction,
 )
+from modelgen.codegen.names import OUTPUT, RHS, RHS_JAC_U, RHS_JAC_X
 from modelgen.codegen.program import REWRITE_LIMIT, build_program, count_ops, tree_size
 from modelgen.errors import ModelgenError
 from modelgen.model.model import Model
 
 __all__ = [
     "STANDARD_FUNCTIONS",
+    "standard_function_names",
     "model_inputs",
     "model_functions",
     "riccati_function",
@@ -45,7 +47,12 @@ __all__ = [
     "jacobian_of_rhs",
 ]
 
-STANDARD_FUNCTIONS = ("rhs", "rhs_jac_x", "rhs_jac_u", "output")
+STANDARD_FUNCTIONS = (RHS, RHS_JAC_X, RHS_JAC_U, OUTPUT)
+
+
+def standard_function_names(model: Model) -> tuple[str, ...]:
+    """The standard functions a model has: every one, ``rhs_jac_u`` only with inputs."""
+    return tuple(f for f in STANDARD_FUNCTIONS if f != RHS_JAC_U or model.inputs)
 
 
 def model_inputs(model: Model) -> tuple[Argument, ...]:
@@ -76,7 +83,7 @@ def model_functions(
     n = model.n_states
     result = []
     for name in names:
-        if name == "rhs":
+        if name == RHS:
             out = Output(
                 "xdot",
                 model.rhs,
@@ -85,9 +92,9 @@ def model_functions(
                 tuple(f"d{s}/dt" for s in _names(model.states)),
             )
             fn = SymbolicFunction(
-                "rhs", inputs, (out,), f"State derivative xdot = f(x) + G(x) u + E(x) d of {where}."
+                RHS, inputs, (out,), f"State derivative xdot = f(x) + G(x) u + E(x) d of {where}."
             )
-        elif name == "rhs_jac_x":
+        elif name == RHS_JAC_X:
             # Small trees: sympy's Jacobian (CSE then shares it well). Large trees (fossen_6dof):
             # differentiate the CSE DAG instead of multiplying the tree. Both are exact.
             memo: dict = {}
@@ -102,13 +109,13 @@ def model_functions(
                 f"d xdot / d x, {n} x {n}: row i = state derivative i, column j = state j",
             )
             fn = SymbolicFunction(
-                "rhs_jac_x",
+                RHS_JAC_X,
                 inputs,
                 (out,),
                 f"Jacobian of the state derivative with respect to the state x, {where}.",
                 tuple(inter),
             )
-        elif name == "rhs_jac_u":
+        elif name == RHS_JAC_U:
             if not model.inputs:
                 raise ModelgenError(f"model {model.name!r} has no inputs: no rhs_jac_u")
             out = Output(
@@ -119,12 +126,12 @@ def model_functions(
                 "column j = input j",
             )
             fn = SymbolicFunction(
-                "rhs_jac_u",
+                RHS_JAC_U,
                 inputs,
                 (out,),
                 f"Jacobian of the state derivative with respect to the input u, {where}.",
             )
-        elif name == "output":
+        elif name == OUTPUT:
             out = Output(
                 "y",
                 model.h,
@@ -132,7 +139,7 @@ def model_functions(
                 "measured output: " + ", ".join(model.outputs),
                 tuple(model.outputs),
             )
-            fn = SymbolicFunction("output", inputs, (out,), f"Measured output y = h(x) of {where}.")
+            fn = SymbolicFunction(OUTPUT, inputs, (out,), f"Measured output y = h(x) of {where}.")
         else:
             raise ModelgenError(
                 f"unknown standard function {name!r}; known: {', '.join(STANDARD_FUNCTIONS)}"
@@ -142,7 +149,7 @@ def model_functions(
 
 
 #: The standard functions that are Jacobians of ``rhs``, and the argument each differentiates by.
-JACOBIANS = {"rhs_jac_x": "x", "rhs_jac_u": "u"}
+JACOBIANS = {RHS_JAC_X: "x", RHS_JAC_U: "u"}
 
 
 def jacobian_of_rhs(rhs: SymbolicFunction, like: SymbolicFunction) -> SymbolicFunction:

@@ -34,6 +34,9 @@ from typing import Any
 import numpy as np
 import sympy as sp
 
+from modelgen.codegen.names import OUTPUT, RHS, RHS_JAC_U, RHS_JAC_X
+from modelgen.codegen.standard import STANDARD_FUNCTIONS
+
 __all__ = [
     "REFERENCE_DPS",
     "TOLERANCE",
@@ -133,15 +136,15 @@ def reference_evaluator(fn, model=None):
 
     exprs: dict[str, list[sp.Expr]] = {}
     jac_of_rhs = False
-    if model is not None and fn.name in ("rhs", "rhs_jac_x", "rhs_jac_u", "output"):
+    if model is not None and fn.name in STANDARD_FUNCTIONS:
         (out,) = fn.outputs
-        if fn.name == "rhs_jac_x":
+        if fn.name == RHS_JAC_X:
             # central differences of model.rhs at REFERENCE_DPS digits: independent of any
             # symbolic differentiation (truncation ~h^2 = 1e-24, rounding ~1e-40 / h)
             jac_of_rhs = True
             source = sp.Matrix(model.rhs)
         else:
-            source = {"rhs": model.rhs, "rhs_jac_u": model.G, "output": model.h}[fn.name]
+            source = {RHS: model.rhs, RHS_JAC_U: model.G, OUTPUT: model.h}[fn.name]
             source = sp.Matrix(source)
         exprs[out.name] = list(source) if jac_of_rhs else _storage(out, source)
     elif fn.intermediates:
@@ -151,8 +154,9 @@ def reference_evaluator(fn, model=None):
         for out, full in zip(fn.outputs, fn.expanded_outputs(), strict=True):
             exprs[out.name] = _storage(out, full)
     args = [list(a.flat) for a in fn.inputs]
-    raw = _lambdified(args, exprs, () if jac_of_rhs or model is not None and fn.name in
-                      ("rhs", "rhs_jac_u", "output") else fn.intermediates)  # fmt: skip
+    # the model's own expressions (and central differences of them) have no intermediates
+    raw = _lambdified(args, exprs, () if model is not None and fn.name in STANDARD_FUNCTIONS
+                      else fn.intermediates)  # fmt: skip
 
     def ref(values: dict[str, Sequence[float]]) -> dict[str, list]:
         with mpmath.workdps(REFERENCE_DPS):

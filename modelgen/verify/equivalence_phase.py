@@ -271,15 +271,14 @@ def _verify_model(
     """One generated model of the manifest (see :func:`verify_generated`)."""
     from modelgen.codegen.backends.c import CConfig
     from modelgen.codegen.build import render_model
-    from modelgen.codegen.standard import STANDARD_FUNCTIONS, model_functions
+    from modelgen.codegen.standard import model_functions, standard_function_names
     from modelgen.verify.equivalence import check_module
 
     model = _model_reference(gen_dir, name, entry, named, checks)
     if model is None:
         return
     precision = entry.get("precision", "double")
-    names = [f for f in STANDARD_FUNCTIONS if f != "rhs_jac_u" or model.inputs]
-    fns = model_functions(model, names)
+    fns = model_functions(model, standard_function_names(model))
     pvals = _parameter_values(model)
     res = check_module(
         gen_dir / name,

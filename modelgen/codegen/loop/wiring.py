@@ -56,6 +56,7 @@ from modelgen.codegen.function import (
     Output,
     SymbolicFunction,
 )
+from modelgen.codegen.names import LOOP_OUTPUTS, LOOP_RHS
 from modelgen.controllers.base import (
     DOMAIN_ROLE,
     GAIN_ROLE,
@@ -81,8 +82,6 @@ __all__ = [
     "closed_loop_functions",
 ]
 
-LOOP_RHS = "loop_rhs"
-LOOP_OUTPUTS = "loop_outputs"
 LOOP_PLANT_RHS = "loop_plant_rhs"
 LOOP_CONTROLLER_RHS = "loop_controller_rhs"
 LOOP_JAC = "loop_jac"
