@@ -11,10 +11,12 @@
   :func:`loop_parameters` and :func:`loop_initial_state` give its p and z0;
   :func:`loop_files` renders its module (cached) and :func:`compiled_loop` builds its C with
   the simulation driver.
-* Three backends of that one loop (:class:`LoopBackend`, all from :func:`loop_backends`):
+* The backends of that one loop (:class:`LoopBackend`, all from :func:`loop_backends`):
   :class:`ReferenceLoop`, the symbolic loop evaluated by CasADi (no code of modelgen's
-  generators: the mathematics the others are compared with); :class:`NumpyLoop`, the
-  generated numpy module; :class:`CLoop`, the generated C and its driver.
+  generators: the mathematics the others are compared with), and one per registered code
+  backend that runs closed loops (:func:`modelgen.codegen.backends.loop_backends`), by the
+  runner registered under its name (:data:`LOOP_RUNNERS`): :class:`NumpyLoop`, the generated
+  numpy module; :class:`CLoop`, the generated C and its driver.
 * The runs: :func:`simulate_loop` (solve_ivp with the scenario's method, or RK4, in the
   driver for a :class:`CLoop`), :func:`simulate_driver` (the driver's adaptive methods) and
   :func:`cvodes_trajectory` (CasADi's CVODES on the symbolic loop, the long runs' evidence);
@@ -38,6 +40,7 @@ from modelgen.codegen.controllers import (
     ControllerRecipe,
     controller_functions,
 )
+from modelgen.codegen.names import LOOP_OUTPUTS, LOOP_RHS
 from modelgen.controllers.base import (
     DOMAIN_ROLE,
     GAIN_ROLE,
@@ -74,6 +77,8 @@ __all__ = [
     "loop_files",
     "compiled_loop",
     "LoopBackend",
+    "LOOP_RUNNERS",
+    "register_loop_runner",
     "ReferenceLoop",
     "NumpyLoop",
     "CLoop",
@@ -468,10 +473,21 @@ def compiled_loop(setup: ScenarioSetup, case: ControllerCase, workdir: Path, com
 
 class LoopBackend:
     """Evaluates one case's loop functions (``loop_rhs``, ``loop_outputs``) at the loop
-    parameters ``p`` by one path; ``label`` names it in checks. Subclasses give :meth:`rhs`
-    (one point) and :meth:`outputs` (many samples)."""
+    parameters ``p`` by one path; ``label`` names it in checks (a generated one: the name of
+    its code backend). Subclasses give :meth:`rhs` (one point) and :meth:`outputs` (many
+    samples); a generated one also :meth:`open`."""
 
     label = ""
+    #: whether fixed-step runs go through the backend's own generated driver (the C one)
+    #: rather than RK4 stepped from Python over :meth:`rhs`
+    driver = False
+
+    @classmethod
+    def open(cls, setup: ScenarioSetup, case: ControllerCase, workdir: Path,
+             compiler: str | None) -> LoopBackend | None:  # fmt: skip
+        """The case's generated loop in this backend, written under ``workdir`` and loaded;
+        None when it cannot run here (the C one without a compiler)."""
+        raise NotImplementedError
 
     def __init__(self, loop, p: np.ndarray) -> None:
         self.loop = loop
@@ -552,7 +568,7 @@ class ReferenceLoop(LoopBackend):
 
     def rhs_many(self, t: np.ndarray, z: np.ndarray) -> np.ndarray:
         n = len(t)
-        key = ("rhs", n)
+        key = (LOOP_RHS, n)
         mapped = self._maps.get(key)
         if mapped is None:
             mapped = self._maps[key] = self._rhs_fn.map(n)
@@ -568,10 +584,46 @@ class ReferenceLoop(LoopBackend):
         return {name: v.copy() for name, v in self._one.items()}
 
 
+#: The runner of each code backend that runs closed loops, by backend name
+#: (:func:`register_loop_runner`); :func:`loop_backends` opens one per such backend.
+LOOP_RUNNERS: dict[str, type[LoopBackend]] = {}
+
+
+def register_loop_runner(runner: type[LoopBackend]) -> type[LoopBackend]:
+    """Add ``runner`` to :data:`LOOP_RUNNERS` under its ``label``, the name of a registered
+    code backend that declares ``loop``; a label already taken is refused, naming both."""
+    from modelgen.codegen.backends import get_backend
+
+    if not get_backend(runner.label).loop:
+        raise ModelgenError(f"loop runner {runner.__qualname__}: backend {runner.label!r} "
+                            "does not declare closed loops (its `loop` is False)")  # fmt: skip
+    taken = LOOP_RUNNERS.get(runner.label)
+    if taken is not None:
+        raise ModelgenError(f"loop runner {runner.__module__}.{runner.__qualname__} for "
+                            f"backend {runner.label!r}: already registered by "
+                            f"{taken.__module__}.{taken.__qualname__}")  # fmt: skip
+    LOOP_RUNNERS[runner.label] = runner
+    return runner
+
+
+@register_loop_runner
 class NumpyLoop(LoopBackend):
     """The loop's generated numpy module (vectorised over the samples)."""
 
     label = "numpy"
+
+    @classmethod
+    def open(cls, setup: ScenarioSetup, case: ControllerCase, workdir: Path,
+             compiler: str | None) -> NumpyLoop:  # fmt: skip
+        """The case's loop module written to ``workdir/<module>/`` and imported."""
+        from modelgen.codegen.backends.numpy import load_numpy_module
+
+        name = loop_module_name(case)
+        folder = Path(workdir) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / f"{name}.py").write_text(loop_files(setup, case)[f"{name}.py"])
+        return cls(case_loop(setup, case), loop_parameters(setup, case),
+                   load_numpy_module(folder / f"{name}.py"))  # fmt: skip
 
     def __init__(self, loop, p: np.ndarray, module) -> None:
         super().__init__(loop, p)
@@ -592,17 +644,28 @@ class NumpyLoop(LoopBackend):
                 for name, r in zip(self._names, res, strict=True)}  # fmt: skip
 
 
+@register_loop_runner
 class CLoop(LoopBackend):
     """The loop's generated C (one shared library with its driver): :meth:`rhs` and
     :meth:`outputs` through ctypes, fixed-step runs entirely in the driver."""
 
     label = "c"
+    driver = True
+
+    @classmethod
+    def open(cls, setup: ScenarioSetup, case: ControllerCase, workdir: Path,
+             compiler: str | None) -> CLoop | None:  # fmt: skip
+        """The case's loop compiled with ``compiler`` under ``workdir``; None without one."""
+        if compiler is None:
+            return None
+        return cls(case_loop(setup, case), loop_parameters(setup, case),
+                   compiled_loop(setup, case, workdir, compiler))  # fmt: skip
 
     def __init__(self, loop, p: np.ndarray, compiled) -> None:
         super().__init__(loop, p)
         self.compiled = compiled
-        self._rhs_fn = compiled.functions["loop_rhs"]
-        self._out_fn = compiled.functions["loop_outputs"]
+        self._rhs_fn = compiled.functions[LOOP_RHS]
+        self._out_fn = compiled.functions[LOOP_OUTPUTS]
         self._names = [o.name for o in loop.outputs.outputs]
 
     def rhs(self, t: float, z: np.ndarray) -> np.ndarray:
@@ -651,7 +714,7 @@ def simulate_loop(setup: ScenarioSetup, case: ControllerCase, backend: LoopBacke
                   integrator: str = "ivp") -> Trajectory:  # fmt: skip
     """Simulate the case's loop through ``backend`` over the scenario horizon with solve_ivp
     (the scenario's method and tolerances), or with RK4 over ``[simulation] rk4_horizon``
-    (default: the horizon); a :class:`CLoop` runs RK4 in its generated driver."""
+    (default: the horizon); a backend with a ``driver`` (:class:`CLoop`) runs RK4 in it."""
     sim = setup.scenario.section("simulation")
     z0 = loop_initial_state(setup, case)
     mon = loop_monitor(case, backend)
@@ -662,7 +725,7 @@ def simulate_loop(setup: ScenarioSetup, case: ControllerCase, backend: LoopBacke
                              fallback_dt=sim["rk4_dt"])  # fmt: skip
     dt = sim["rk4_dt"]
     T = min(T, sim.get("rk4_horizon") or T)
-    if isinstance(backend, CLoop):
+    if backend.driver:
         return _driver_rk4(backend, z0, _samples(setup, T, dt), dt, mon)
     every = max(1, int(round(T / dt / (sim["samples"] - 1))))
     return integrate_rk4(backend.rhs, z0, T, dt, monitor=mon, sample_every=every)
@@ -698,22 +761,23 @@ def loop_signals(setup: ScenarioSetup, case: ControllerCase, traj: Trajectory,
 
 def loop_backends(setup: ScenarioSetup, case: ControllerCase, workdir: Path,
                   compiler: str | None) -> dict[str, LoopBackend]:  # fmt: skip
-    """The case's loop by every path: the symbolic reference (CasADi), the generated numpy
-    module and, with a compiler, the generated C with its driver."""
-    from modelgen.codegen.backends.numpy import load_numpy_module
+    """The case's loop by every path: the symbolic reference (CasADi) under its label, then
+    each registered code backend that runs closed loops, in registry order, by its runner
+    (:data:`LOOP_RUNNERS`; the C one only with a compiler). A loop backend without a runner
+    is an error naming it, not a backend silently left unchecked."""
+    from modelgen.codegen.backends import loop_backends as generated
 
-    loop, p = case_loop(setup, case), loop_parameters(setup, case)
-    name = loop_module_name(case)
-    files = loop_files(setup, case)
-    folder = Path(workdir) / name
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / f"{name}.py").write_text(files[f"{name}.py"])
     out: dict[str, LoopBackend] = {
-        "reference": ReferenceLoop(loop, p),
-        "numpy": NumpyLoop(loop, p, load_numpy_module(folder / f"{name}.py")),
+        ReferenceLoop.label: ReferenceLoop(case_loop(setup, case), loop_parameters(setup, case))
     }
-    if compiler is not None:
-        out["c"] = CLoop(loop, p, compiled_loop(setup, case, workdir, compiler))
+    for name in generated():
+        runner = LOOP_RUNNERS.get(name)
+        if runner is None:
+            raise ModelgenError(f"backend {name!r} declares closed loops but no loop runner "
+                                "is registered for it (register_loop_runner)")  # fmt: skip
+        backend = runner.open(setup, case, workdir, compiler)
+        if backend is not None:
+            out[name] = backend
     return out
 
 

@@ -9,8 +9,9 @@ MATLAB/Octave functions). The recipe for a new one is in ``docs/codegen.md``.
 
 Everything that renders or checks a module iterates this registry: :func:`~modelgen.codegen.
 render.render_module` (and so ``modelgen build``, its manifest and ``--check``), ``modelgen
-build --backend NAME`` and the equivalence check of ``modelgen verify``
-(:func:`~modelgen.verify.equivalence.check_module`).
+build --backend NAME``, the equivalence check of ``modelgen verify``
+(:func:`~modelgen.verify.equivalence.check_module`) and its closed loops (one loop runner per
+backend that declares ``loop``, :func:`modelgen.verify.closed_loop.loop_backends`).
 """
 
 from __future__ import annotations

@@ -21,10 +21,10 @@ __all__ = ["Backends"]
 class Backends:
     """Every case's controller module (the committed one, or one rendered here and checked like
     a committed one) and every simulated case's closed loop, generated once
-    (:mod:`modelgen.codegen.loop`) and loaded three ways: the symbolic loop on CasADi (the
-    mathematics), the generated numpy module, the generated C with its driver. Leaves
-    ``env.made["loops"]`` (``{case: {"reference" | "numpy" | "c": LoopBackend}}``) for the
-    simulation."""
+    (:mod:`modelgen.codegen.loop`) and loaded every way: the symbolic loop on CasADi (the
+    mathematics) and each registered backend that runs closed loops (the generated numpy
+    module, the generated C with its driver). Leaves ``env.made["loops"]`` (``{case:
+    {"reference" | backend name: LoopBackend}}``) for the simulation."""
 
     def run(self, env: ScenarioEnv, setup) -> list[Check]:
         """The checks of the modules the cases use (their files, up to date, or rendered and

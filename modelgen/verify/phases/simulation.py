@@ -25,6 +25,9 @@ __all__ = ["Simulate", "DIVERGENCE_FACTOR", "POINTWISE_SAMPLES"]
 #: generated-code check then also accepts agreement of the right-hand side at every sample.
 DIVERGENCE_FACTOR = 100.0
 
+#: The symbolic loop's key among a case's loops (the backends phase's ``env.made["loops"]``).
+REFERENCE = cl.ReferenceLoop.label
+
 
 class Simulate:
     """Each case: its metrics run and its own checks on it, and the generated loops against
@@ -53,7 +56,7 @@ def _simulate_case(env: ScenarioEnv, setup, case) -> tuple[dict[str, Any], list[
     env.say(f"{env.name}: simulating {case.name}")
     traj, checks = _metrics_run(env, setup, case, bk)
     checks += _loop_equivalence(env, setup, case, bk, traj)
-    sig = cl.loop_signals(setup, case, traj, bk["reference"])
+    sig = cl.loop_signals(setup, case, traj, bk[REFERENCE])
     metrics = dict(
         sig["metrics"], status=traj.status, t_event=traj.t_event, integrator=traj.to_dict()
     )
@@ -96,12 +99,13 @@ def _eigenvalue_metrics(case, sig: dict[str, Any]) -> dict[str, float | None]:
 def _codegen_checks(
     env: ScenarioEnv, setup, case, bk: dict
 ) -> tuple[dict[str, float], list[Check]]:
-    """The generated numpy and C loops against the symbolic one (:func:`_codegen_check`):
-    the deviation per form and its check."""
-    rk_ref = cl.simulate_loop(setup, case, bk["reference"], "rk4")
+    """Every generated loop (each registered loop backend loaded, :func:`~modelgen.verify.
+    closed_loop.loop_backends`) against the symbolic one (:func:`_codegen_check`): the
+    deviation per backend and its check."""
+    rk_ref = cl.simulate_loop(setup, case, bk[REFERENCE], "rk4")
     devs, checks = {}, []
-    for label in ("numpy", "c"):
-        if label in bk:
+    for label in bk:
+        if label != REFERENCE:
             check, devs[label] = _codegen_check(env, setup, case, label, bk, rk_ref)
             checks.append(check)
     return devs, checks
@@ -124,7 +128,7 @@ def _loop_equivalence(env, setup, case, bk: dict, traj) -> list[Check]:
     loop = cl.case_loop(setup, case)
     fin = np.nonzero(np.all(np.isfinite(traj.z), axis=1))[0]
     picks = fin[np.unique(np.linspace(0, len(fin) - 1, POINTWISE_SAMPLES).round().astype(int))]
-    ref = bk["reference"]
+    ref = bk[REFERENCE]
     points = []
     for k in picks:
         u = ref.outputs_at(traj.t[k], traj.z[k])["u"]
@@ -189,19 +193,19 @@ def _pointwise(gen: cl.LoopBackend, ref: cl.LoopBackend, traj) -> float:
 
 
 def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Check, float]:
-    """The generated ``label`` loop against the symbolic one: the C on identical RK4 steps in
-    its driver; the numpy right-hand side and outputs at every sample of the symbolic run
-    (vectorised; a numpy RK4 stepped from Python would cost more than the rest of the
-    scenario)."""
+    """The generated ``label`` loop against the symbolic one: a backend with a generated
+    driver (C) on identical RK4 steps in its driver; another (numpy) by its right-hand side
+    and outputs at every sample of the symbolic run (vectorised; a numpy RK4 stepped from
+    Python would cost more than the rest of the scenario)."""
     sc = setup.scenario
     tol = sc.section("checks")["codegen_deviation_tol"]
     dt = sc.section("simulation")["rk4_dt"]
-    if label == "numpy":
-        dev = _pointwise(bk[label], bk["reference"], rk_ref)
+    if not bk[label].driver:
+        dev = _pointwise(bk[label], bk[REFERENCE], rk_ref)
         return env.check(
-            f"{case.name}/codegen_numpy",
-            f"{case.name} closed loop, generated numpy vs symbolic reference", dev <= tol,
-            f"max relative deviation {dev:.2e} (tolerance {tol:.0e}) of the generated numpy "
+            f"{case.name}/codegen_{label}",
+            f"{case.name} closed loop, generated {label} vs symbolic reference", dev <= tol,
+            f"max relative deviation {dev:.2e} (tolerance {tol:.0e}) of the generated {label} "
             f"loop_rhs and loop_outputs from the symbolic loop (CasADi) at every one of the "
             f"{len(rk_ref.t)} samples of the symbolic RK4 run (dt={dt:g}, status "
             f"{rk_ref.status})",
@@ -211,7 +215,7 @@ def _codegen_check(env, setup, case, label: str, bk: dict, rk_ref) -> tuple[Chec
     ok, extra = dev <= tol, ""
     growth = _growth(setup, rk_ref)
     if not ok and growth > DIVERGENCE_FACTOR:
-        local = _pointwise(bk[label], bk["reference"], rk_ref)
+        local = _pointwise(bk[label], bk[REFERENCE], rk_ref)
         ok = local <= tol
         extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold), so rounding "
                  f"differences grow with it: at every sample of the symbolic RK4 run the "
@@ -240,7 +244,7 @@ def _reference_check(env, setup, case, bk: dict, traj) -> Check:
                          f"the run stopped at t = {ends:.4g} s ({traj.status}) before a second "
                          "sample: nothing to integrate")  # fmt: skip
     rtol, atol = sim["rtol"] * 1e-4, sim["atol"] * 1e-2
-    ref, start = cl.cvodes_reference(bk["reference"], traj, rtol, atol)
+    ref, start = cl.cvodes_reference(bk[REFERENCE], traj, rtol, atol)
     if ref.status != "ok":
         return env.check(cid, title, False, f"CVODES (rtol {rtol:g}) could not integrate the "
                          f"symbolic loop from any of samples {cl.CVODES_STARTS}: {ref.message}")
@@ -250,7 +254,7 @@ def _reference_check(env, setup, case, bk: dict, traj) -> Check:
     ok, extra = dev <= tol, ""
     growth = _growth(setup, ref)
     if not ok and growth > DIVERGENCE_FACTOR:
-        local = _pointwise(bk["c"], bk["reference"], ref)
+        local = _pointwise(_driver(bk), bk[REFERENCE], ref)
         ok = local <= sc.section("checks")["codegen_deviation_tol"]
         extra = (f"; the closed loop diverges (||x|| grows {growth:.3g}-fold): at every sample "
                  f"of the CVODES run the generated right-hand side agrees to {local:.2e}")
@@ -270,12 +274,18 @@ def _metrics_run(env, setup, case, bk: dict) -> tuple[Any, list[Check]]:
     driver for a driver method (then checked against CVODES)."""
     method = setup.scenario.section("simulation")["method"]
     if method not in cl.DRIVER_METHODS:
-        return cl.simulate_loop(setup, case, bk["reference"], "ivp"), []
-    if "c" not in bk:
+        return cl.simulate_loop(setup, case, bk[REFERENCE], "ivp"), []
+    driver = _driver(bk)
+    if driver is None:
         raise ModelgenError(f"case {case.name}: [simulation] method {method!r} runs in the "
                                "generated driver, which needs a C compiler")  # fmt: skip
-    traj = cl.simulate_driver(setup, case, bk["c"])
+    traj = cl.simulate_driver(setup, case, driver)
     return traj, [_reference_check(env, setup, case, bk, traj)]
+
+
+def _driver(bk: dict) -> cl.LoopBackend | None:
+    """The first loaded generated loop with its own driver (the C one), or None."""
+    return next((b for b in bk.values() if b.driver), None)
 
 
 def _add_entries(out: dict, case, run) -> None:
