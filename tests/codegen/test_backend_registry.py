@@ -19,6 +19,7 @@ from modelgen.codegen.backends import (
     loop_backends,
     register_backend,
 )
+from modelgen.codegen.standard import STANDARD_FUNCTIONS
 from modelgen.errors import ModelgenError
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -76,7 +77,7 @@ def test_a_plugin_file_adds_a_backend_that_build_writes(tmp_path):
     run = _modelgen("build", *args, "--model", "auv_body_3dof", "--out", "out", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     text = (tmp_path / "out" / "auv_body_3dof" / "auv_body_3dof.toy").read_text()
-    assert text.strip() == "auv_body_3dof: rhs rhs_jac_x rhs_jac_u output"
+    assert text.strip() == "auv_body_3dof: " + " ".join(STANDARD_FUNCTIONS)
     files = json.loads((tmp_path / "out" / "manifest.json").read_text())["models"]
     assert list(files["auv_body_3dof"]["files"]) == ["auv_body_3dof/auv_body_3dof.toy"]
     assert not list((tmp_path / "out").rglob("*.c"))  # only the named backend's files

@@ -21,8 +21,14 @@ import pytest
 from modelgen.codegen.embedded import forbidden_symbols, soft_double_symbols, undefined_symbols
 from modelgen.codegen.targets import TARGETS, WARNING_FLAGS
 
-CROSS = ("atmega2560", "cortex-m4f")
+#: every cross target of the registry (a new one is tested with no edit here)
+CROSS = tuple(name for name, t in TARGETS.items() if t.cross)
 PROBE = Path(__file__).parent / "data" / "embedded_probe.c"
+
+
+def test_the_registry_has_the_host_and_a_cross_target():
+    """The parametrisations above read the registry: an empty one would test nothing."""
+    assert CROSS and set(TARGETS) - set(CROSS)
 
 
 def _require(target: str) -> str:
@@ -83,7 +89,7 @@ def test_every_generated_file_cross_compiles(builds, objects, target, precision)
     assert all(obj.stat().st_size > 0 for obj in sources.values())
 
 
-@pytest.mark.parametrize("target", ["host", *CROSS])
+@pytest.mark.parametrize("target", tuple(TARGETS))
 @pytest.mark.parametrize("precision", ["float", "double"])
 def test_no_object_needs_the_heap_or_stdio(objects, target, precision):
     """Embedded profile: no malloc/free/printf/stdio symbol among any object's undefined

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import tomllib
+
 import pytest
 
+from modelgen.analysis.fuzzy import THESIS_FUZZY_MODELS
 from modelgen.controllers.registry import (
     FUZZY_MODELS,
     case_kind,
@@ -12,6 +15,7 @@ from modelgen.controllers.registry import (
     load_plugin,
 )
 from modelgen.errors import ModelgenError
+from modelgen.resources import scenarios_dir
 
 
 def test_the_built_in_kinds_are_found_without_a_list():
@@ -22,7 +26,11 @@ def test_the_built_in_kinds_are_found_without_a_list():
 
 
 def test_fuzzy_models_come_from_the_analysis_layer_by_name():
-    assert FUZZY_MODELS == ("thesis-3.5", "thesis-4.5", "thesis-5.7", "thesis-6.5")
+    assert FUZZY_MODELS == tuple(THESIS_FUZZY_MODELS)
+    # every T-S model a shipped scenario names is there (the file, read as plain TOML)
+    named = {tomllib.loads(p.read_text())["scenario"].get("fuzzy_model")
+             for p in scenarios_dir().glob("*.toml")}  # fmt: skip
+    assert "thesis-3.5" in named and named - {None} <= set(FUZZY_MODELS)
     assert fuzzy_model("thesis-3.5").rule_base.n_rules == 27
     with pytest.raises(ModelgenError, match="unknown fuzzy model 'x'"):
         fuzzy_model("x")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +19,14 @@ def test_shipped_thesis_scenario_loads_with_printed_numbers():
     assert s.model_name == "auv_body_3dof" and s.horizon == 10.0
     assert len(s.local_A) == 4 and len(s.local_B) == 4
     assert s.local_A[3][0, 1] == 5.3 and s.section("plant")["x0"] == [2.0, -2.0, 4.0]
-    assert s.controllers == ("rde_as_printed", "rde_stable", "lmi_pdc", "thesis_pdc")
-    assert [c.kind for c in s.cases] == ["rde_tracking", "rde_tracking", "pdc", "pdc"]
-    # `like` copies the earlier case's fields, then overrides
+    # the cases and kinds the file gives (read as plain TOML), in its order
+    raw = tomllib.loads((scenarios_dir() / "thesis-3.5.toml").read_text())["case"]
+    assert s.controllers == tuple(c["name"] for c in raw)
+    assert all(s.case(c["name"]).kind == c["kind"] for c in raw if "kind" in c)
+    # `like` copies the earlier case's kind and fields, then overrides
     stable = s.case("rde_stable")
+    assert "kind" not in next(c for c in raw if c["name"] == "rde_stable")
+    assert stable.kind == s.case("rde_as_printed").kind == "rde_tracking"
     assert stable.fields["mode"] == "forward-flow" and stable.fields["A2"] == [-1.0] * 3
     assert stable.build and not s.case("rde_as_printed").build
     assert s.case("thesis_pdc").fields["gains"][3][1, 2] == 11.6351
@@ -35,6 +40,14 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
     return path
 
 
+def _builtin_kinds() -> dict[str, type]:
+    """The registry's built-in case kinds, by name (without a plug-in another test loaded)."""
+    from modelgen.controllers import registry
+
+    return {k: c for k, c in registry.case_kinds().items()
+            if c.__module__.startswith("modelgen.controllers.")}  # fmt: skip
+
+
 @pytest.mark.parametrize(
     ("old", "new", "message"),
     [
@@ -44,8 +57,7 @@ def _variant(tmp_path: Path, old: str, new: str) -> Path:
         ("x0 = [2.0, -2.0, 4.0]", "x0 = [2.0, -2.0]", r"\[plant\] x0: has 2 entries"),
         ('model = "auv_body_3dof"', 'model = "nope"', r"\[scenario\] model: unknown model"),
         ('kind = "pdc"', 'kind = "magic"', r"\[\[case\]\] lmi_pdc kind: unknown case kind 'magic' "
-         r"\(known: backstepping, neuro_fuzzy, pd_deadzone, pdc, pdc_observer, rde_output, "
-         r"rde_tracking\)"),
+         rf"\(known: {', '.join(_builtin_kinds())}\)"),
         ('mode = "as-printed"', 'mode = "as-printed"\nmdoe = 1',
          r"\[\[case\]\] rde_as_printed mdoe: unknown key"),
         ('A2 = [-1.0, -1.0, -1.0]         # eq. 3.26\n', '',
@@ -77,9 +89,7 @@ def test_malformed_scenarios_name_file_and_field(tmp_path, monkeypatch, old, new
 
     # the registry is process-wide: a plug-in another test loaded in this worker is a known kind
     # there, and the message lists the built-in kinds only without one
-    builtins = {k: c for k, c in registry.case_kinds().items()
-                if c.__module__.startswith("modelgen.controllers.")}  # fmt: skip
-    monkeypatch.setattr(registry, "_KINDS", builtins)
+    monkeypatch.setattr(registry, "_KINDS", _builtin_kinds())
     path = _variant(tmp_path, old, new)
     # the file and the line of the key (a missing one: its table's)
     with pytest.raises(ModelgenError, match=r"thesis-3.5.toml:\d+: " + message):
