@@ -4,12 +4,14 @@ The reference step is the build's Butcher tableau (:func:`modelgen.codegen.integ
 reference_step`) applied to the controller's symbolic right-hand sides (lambdified, no code
 generator involved), at seeded random points: signals and parameters uniform in [-1, 1] and
 [0.5, 1.5], symmetric blocks random positive definite. The check compares the output and every
-state block after one step.
+state block after one step. Each backend that runs closed loops is checked by its
+:data:`STEPPERS` entry.
 """
 
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +25,7 @@ from modelgen.controllers.base import (
 )
 from modelgen.errors import ModelgenError
 
-__all__ = ["check_steps", "step_points", "STEP_TOLERANCE"]
+__all__ = ["check_steps", "step_points", "STEP_TOLERANCE", "STEPPERS"]
 
 #: Largest scaled difference |impl - ref| / max(1, |ref|) accepted, per precision.
 STEP_TOLERANCE = {"double": 1e-10, "float": 1e-4}
@@ -137,30 +139,16 @@ def _c_step(
     return u.astype(float), {n: np.array(getattr(state, n)[:], dtype=float) for n, _ in blocks}
 
 
-def check_steps(
-    src: Path,
-    module: str,
-    ctrl,
-    fns,
-    integrator: str,
-    compilers: list[str],
-    workdir: Path,
-    cid: str,
-    precision: str = "double",
-) -> list:
-    """One check per implementation (numpy, and C per compiler) of the module's step;
-    ``workdir`` is the one :func:`modelgen.verify.equivalence.check_module` compiled the
-    module's functions in (its libraries are reused)."""
+def _numpy_steps(src: Path, module: str, ctrl, compilers, workdir, precision: str) -> list:
+    """The numpy module's step (in its inputs' dtype: double)."""
+    return [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl, p))]
+
+
+def _c_steps(src: Path, module: str, ctrl, compilers, workdir, precision: str) -> list:
+    """The C step compiled by each compiler, labelled ``c-<compiler>``."""
     from modelgen.codegen.compile import compile_shared
-    from modelgen.verify.checks import Check
 
-    method = tableau(integrator)
-    points = step_points(ctrl)
-    from modelgen.verify.closed_loop import ReferenceBackend
-
-    ref = ReferenceBackend(fns)  # once for every point
-    refs = [_reference(ref, ctrl, fns, method, p) for p in points]
-    impls: list[tuple[str, Any]] = [("numpy", lambda p: _numpy_step(src / f"{module}.py", ctrl, p))]
+    impls = []
     for cc in compilers:
         # the library check_module builds from the same source and flags (equivalence.py:
         # ``workdir / cc``), reused when it is there: one compile of a module per compiler
@@ -180,6 +168,46 @@ def check_steps(
             return _c_step(lib, module, ctrl, p, precision)
 
         impls.append((f"c-{cc}", run))
+    return impls
+
+
+#: Each backend's implementations of a stateful step, by backend name: ``(src, module, ctrl,
+#: compilers, workdir, precision) -> [(label, run(point) -> (u, state))]``; every backend that
+#: runs closed loops has one (:func:`check_steps` refuses one without).
+STEPPERS: dict[str, Callable[..., list[tuple[str, Any]]]] = {"c": _c_steps, "numpy": _numpy_steps}
+
+
+def check_steps(
+    src: Path,
+    module: str,
+    ctrl,
+    fns,
+    integrator: str,
+    compilers: list[str],
+    workdir: Path,
+    cid: str,
+    precision: str = "double",
+) -> list:
+    """One check per implementation of the module's step: each registered backend that runs
+    closed loops (:func:`modelgen.codegen.backends.loop_backends`; the one whose generated
+    code has a stateful init/step) by its :data:`STEPPERS` entry (numpy; C per compiler);
+    ``workdir`` is the one :func:`modelgen.verify.equivalence.check_module` compiled the
+    module's functions in (its libraries are reused)."""
+    from modelgen.codegen.backends import loop_backends
+    from modelgen.verify.checks import Check
+
+    method = tableau(integrator)
+    points = step_points(ctrl)
+    from modelgen.verify.closed_loop import ReferenceBackend
+
+    ref = ReferenceBackend(fns)  # once for every point
+    refs = [_reference(ref, ctrl, fns, method, p) for p in points]
+    impls: list[tuple[str, Any]] = []
+    for name in loop_backends():
+        if name not in STEPPERS:
+            raise ModelgenError(f"backend {name!r} runs closed loops but has no step check "
+                                "(modelgen.verify.stepping.STEPPERS)")  # fmt: skip
+        impls += STEPPERS[name](src, module, ctrl, compilers, workdir, precision)
     tol = STEP_TOLERANCE[precision]
     out = []
     for label, run in impls:

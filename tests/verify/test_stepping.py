@@ -103,7 +103,9 @@ def test_every_layout_and_integrator_steps_like_the_symbolic_tableau(tmp_path, i
         tmp_path / "work",
         "test/step",
     )
-    assert [c.id for c in checks] == ["test/step/numpy", "test/step/c-gcc", "test/step/c-clang"]
+    # one check per step implementation, in the backend registry's order
+    want = ["test/step/c-clang", "test/step/c-gcc", "test/step/numpy"]
+    assert sorted(c.id for c in checks) == want
     assert all(c.passed for c in checks), [c.detail for c in checks]
 
 
@@ -129,3 +131,11 @@ def test_a_wrong_step_is_caught(tmp_path):
     }
     assert checks["t/numpy"].passed and not checks["t/c-gcc"].passed
     assert "worst scaled difference" in checks["t/c-gcc"].detail
+
+
+def test_every_backend_that_runs_closed_loops_has_a_step_check():
+    """The step checks iterate the backend registry: no loop backend goes unchecked."""
+    from modelgen.codegen.backends import loop_backends
+    from modelgen.verify.stepping import STEPPERS
+
+    assert loop_backends() and set(STEPPERS) == set(loop_backends())
