@@ -1,7 +1,7 @@
-"""Benchmark: modelgen's generated C and numpy against CasADi's C generator and sympy.lambdify.
+"""Benchmark: modelgen's generated C and numpy against CasADi's and SymForce's C and lambdify.
 
     python bench/codegen.py [--json FILE] [--models NAME ...] [--no-callgrind] [--no-build]
-                            [--riccati-only] [--quick]
+                            [--no-baked] [--no-symforce] [--riccati-only] [--quick]
 
 ``--quick`` runs every row (every model, function, floor, baked row and numpy batch) timed
 briefly (:data:`QUICK_TIMING`), without callgrind or the cold build: a check that the benchmark
@@ -29,6 +29,14 @@ operations on a symmetric P and returns the full 8 x 8 dP. Instruction counts pe
 ``valgrind --tool=callgrind --toggle-collect=<function>``. A modelgen function that carries the
 NaN/inf status check (CasADi's have none) is also timed in the same rounds compiled with
 ``-DMODELGEN_NO_STATUS_CHECK`` (``nocheck_*``), so the table shows what the check costs.
+
+SymForce, the second peer (``pip install 'modelgen[bench]'`` and Eigen's headers; without them
+the column is one line saying why): each C row's function is handed to SymForce's SymPy API as
+the same expressions (modelgen's outputs with the intermediates substituted back, in storage
+order, so its ``res`` column holds what modelgen's buffer holds; SymForce runs its own CSE), its
+C++ (an explicit ``double`` instantiation in its own translation unit) compiled by the same GCC
+at ``-O2`` and timed in the same rounds as the modelgen and CasADi executables, by the same
+rule (``symforce_*``; a function SymForce cannot express gets ``symforce_cannot``: why).
 
 numpy: the generated module against ``sympy.lambdify(..., "numpy", cse=True)`` of the same
 outputs, per call (one state) and over a batch of 10,000 states (best of 9); the baseline returns
@@ -75,11 +83,14 @@ from modelgen.codegen.backends.c import c_function_context  # noqa: E402
 from modelgen.codegen.backends.numpy import load_numpy_module  # noqa: E402
 from modelgen.codegen.build import bake_values, render_model  # noqa: E402
 from modelgen.codegen.casadi import sympy_to_sx  # noqa: E402
+from modelgen.codegen.function import storage_positions  # noqa: E402
 from modelgen.codegen.prepared import prepare_functions  # noqa: E402
 from modelgen.codegen.standard import model_functions, model_inputs, riccati_function  # noqa: E402
 from modelgen.model.catalog import get_model, model_names  # noqa: E402
 
 CFLAGS = ["-O2", "-std=c99"]
+#: SymForce's C++ (header-only Eigen code): the same GCC (g++) at the same -O2.
+CXXFLAGS = ["-O2", "-std=c++17", "-I/usr/include/eigen3"]
 
 
 @dataclass(frozen=True)
@@ -173,24 +184,26 @@ def _setup(inputs: list[tuple[str, list[float]]], out_size: int) -> str:
 
 def compile_case(workdir: Path, tag: str, harness: str, impl: Path, include: Path | None,
                  impl_flags: tuple[str, ...] = (), pads: tuple[int, ...] = (0,),
-                 ) -> list[Path]:  # fmt: skip
+                 cxx: bool = False) -> list[Path]:  # fmt: skip
     """The harness and ``impl`` in separate translation units, ``-O2`` (``impl_flags`` added
     for ``impl`` only), linked once per entry of ``pads`` behind that many bytes of padding
-    code; returns the executables in the order of ``pads``."""
-    hfile = workdir / f"harness_{tag}.c"
+    code; returns the executables in the order of ``pads``. ``cxx``: both are C++ (g++, the
+    same GCC at ``-O2``, :data:`CXXFLAGS`), the harness included (SymForce's peer)."""
+    hfile = workdir / f"harness_{tag}.{'cc' if cxx else 'c'}"
     hfile.write_text(harness)
     inc = [f"-I{include}"] if include else []
+    compiler, flags = ("g++", CXXFLAGS) if cxx else ("gcc", CFLAGS)
     objs = []
     for src, extra in ((impl, impl_flags), (hfile, ())):
         obj = workdir / f"{src.stem}_{tag}.o"
-        subprocess.run(["gcc", *CFLAGS, *extra, *inc, "-c", str(src), "-o", str(obj)],
+        subprocess.run([compiler, *flags, *extra, *inc, "-c", str(src), "-o", str(obj)],
                        check=True, capture_output=True)  # fmt: skip
         objs.append(str(obj))
     exes = []
     for pad in pads:
         exe = workdir / (f"bench_{tag}" + (f"_pad{pad}" if pad else ""))
         first = [str(_padding_object(workdir, pad))] if pad else []
-        subprocess.run(["gcc", *first, *objs, "-o", str(exe), "-lm"], check=True,
+        subprocess.run([compiler, *first, *objs, "-o", str(exe), "-lm"], check=True,
                        capture_output=True)  # fmt: skip
         exes.append(exe)
     return exes
@@ -309,6 +322,92 @@ def _casadi_exe(workdir: Path, fun: ca.Function, inputs, out_size: int,
     exes = compile_case(workdir, f"cas_{name}", harness, workdir / f"cas_{name}.c", None, (),
                         TIMING.pads)  # fmt: skip
     return exes, name
+
+
+#: Where SymForce's C++ finds Eigen (its generated code is Eigen; Debian's libeigen3-dev).
+EIGEN_HEADER = Path("/usr/include/eigen3/Eigen/Core")
+
+
+def symforce_unavailable() -> str | None:
+    """Why the SymForce column cannot run here, in one line (None when it can): SymForce is
+    an optional extra and its C++ needs Eigen's headers."""
+    try:
+        import symforce  # noqa: F401
+    except ImportError:
+        return "symforce is not installed (pip install 'modelgen[bench]')"
+    if not EIGEN_HEADER.exists():
+        return f"Eigen's headers are missing ({EIGEN_HEADER}; Debian package libeigen3-dev)"
+    return None
+
+
+class SymforceCannot(Exception):
+    """SymForce cannot express (or generate) one benchmarked function; the message says why."""
+
+
+def _symforce_codegen(fn, workdir: Path, tag: str) -> tuple[Path, str]:
+    """SymForce's C++ for ``fn``: the same expressions (modelgen's outputs with the
+    intermediates substituted back, :meth:`SymbolicFunction.expanded_outputs`, in storage
+    order) handed to SymForce's SymPy API, one Eigen column per input and a column ``res`` of
+    the stored outputs (so ``res`` holds what modelgen's output buffer holds); SymForce runs
+    its own CSE. Returns the ``.cc`` of its explicit ``double`` instantiation and the
+    function's C++ name."""
+    import symforce
+
+    symforce.set_symbolic_api("sympy")  # before symforce.symbolic is first imported
+    symforce.set_log_level("error")  # its warning that epsilon is 0: we use no epsilon
+    import symforce.symbolic as sf
+    from symforce import codegen
+    from symforce.values import Values
+
+    (out,) = fn.outputs
+    (expanded,) = fn.expanded_outputs()
+    flat = [expanded[i, j] for i, j in storage_positions(out.shape, out.layout)]
+    inputs = Values(**{a.name: sf.Matrix(list(a.flat)) for a in fn.inputs})
+    config = codegen.CppConfig(explicit_template_instantiation_types=["double"])
+    try:
+        cg = codegen.Codegen(inputs, Values(res=sf.Matrix(flat)), config, name=f"sf_{tag}")
+        data = cg.generate_function(output_dir=workdir / "symforce", skip_directory_nesting=True)
+    except Exception as exc:  # SymForce's own refusal, whatever its type: reported per function
+        raise SymforceCannot(f"{type(exc).__name__}: {str(exc).splitlines()[0]}") from exc
+    (cc,) = [f for f in data.generated_files if f.suffix == ".cc"]
+    m = re.search(r"^void (\w+)\(", cc.with_suffix(".h").read_text(), re.M)
+    return cc, f"sym::{m.group(1)}"
+
+
+def _symforce_exe(workdir: Path, fn, tag: str, inputs, out_size: int,
+                  ) -> tuple[list[Path], str]:  # fmt: skip
+    """The harness (as C++: SymForce's arguments are Eigen matrices, the storage a SymForce
+    user holds) around SymForce's function for ``fn``, in its own translation unit (the
+    header's ``extern template`` keeps the harness from inlining it)."""
+    cc, cxx_name = _symforce_codegen(fn, workdir, tag)
+    setup = []
+    for name, vals in inputs:
+        setup.append(f"    Eigen::Matrix<double, {len(vals)}, 1> {name};")
+        setup.append(f"    {name} << {', '.join(map(repr, vals))};")
+    setup.append(f"    Eigen::Matrix<double, {out_size}, 1> res;")
+    setup.append("    const double *out0 = res.data();")
+    args = ", ".join(n for n, _ in inputs)
+    harness = HARNESS.format(decls=f'#include "{cc.with_suffix(".h").name}"',
+                             setup="\n".join(setup), perturb=f"{inputs[0][0]}(0)",
+                             call=f"{cxx_name}({args}, &res)")  # fmt: skip
+    try:
+        exes = compile_case(workdir, f"sf_{tag}", harness, cc, cc.parent, (), TIMING.pads, True)
+    except subprocess.CalledProcessError as exc:
+        first = next((ln for ln in exc.stderr.decode().splitlines() if "error" in ln), "")
+        raise SymforceCannot(f"g++ rejects its C++: {first.strip()}") from exc
+    # callgrind names C++ functions demangled, with return type and arguments: a pattern
+    return exes, f"*{cxx_name}<double>(*"
+
+
+def _add_symforce(cases: dict, row_notes: dict, workdir: Path, fn, tag: str, inputs,
+                  out_size: int) -> None:  # fmt: skip
+    """``cases["symforce"]`` for ``fn``, or, when SymForce cannot express it,
+    ``row_notes["symforce_cannot"]``: why (the table says so)."""
+    try:
+        cases["symforce"] = _symforce_exe(workdir, fn, tag, inputs, out_size)
+    except SymforceCannot as exc:
+        row_notes["symforce_cannot"] = str(exc)
+        print(f"  {tag}: SymForce cannot: {exc}", file=sys.stderr)
 
 
 def _casadi_model_functions(model, fns: dict) -> tuple[dict, dict]:
@@ -491,10 +590,11 @@ def _bench_baked(work: Path, model, names, inputs, use_callgrind: bool) -> dict:
     return rows
 
 
-def bench_c(models, use_callgrind: bool, baked: bool = True) -> dict:
+def bench_c(models, use_callgrind: bool, baked: bool = True, symforce: bool = False) -> dict:
     """Rows ``{function: _row(...)}``: each model's rhs and Jacobians and the Riccati RHS; with
     ``baked``, a model's rows carry ``"baked"``: the same function of the baked build against
-    CasADi on the same constants."""
+    CasADi on the same constants; with ``symforce``, SymForce's C++ of the same expressions is
+    timed in the same rounds (``symforce_*``, or ``symforce_cannot``: why not)."""
     results = {}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
@@ -524,7 +624,10 @@ def bench_c(models, use_callgrind: bool, baked: bool = True) -> dict:
                 if context["check_finite"]:
                     cases["nocheck"] = _modelgen_exe(work, name, fn_name, inputs, size, False)
                 cases.update(_floor_cases(work, f"{name}_{fn_name}", fn, inputs, size))
-                row = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
+                notes: dict = {}
+                if symforce:
+                    _add_symforce(cases, notes, work, fn, f"{name}_{fn_name}", inputs, size)
+                row = _timed_row(work, cases, use_callgrind, context["ops"]["total"]) | notes
                 results[f"{name}_{fn_name}"] = row
                 print(f"  {name}_{fn_name}: {row['modelgen_ns']:.1f} ns vs "
                       f"{row['casadi_ns']:.1f} ns", file=sys.stderr)  # fmt: skip
@@ -550,7 +653,10 @@ def bench_c(models, use_callgrind: bool, baked: bool = True) -> dict:
         if context["check_finite"]:
             cases["nocheck"] = _modelgen_exe(work, module, "riccati", inputs, len(packed), False)
         cases.update(_floor_cases(work, "riccati", fn, inputs, len(packed)))
-        results[RICCATI] = _timed_row(work, cases, use_callgrind, context["ops"]["total"])
+        notes = {}
+        if symforce:
+            _add_symforce(cases, notes, work, fn, RICCATI, inputs, len(packed))
+        results[RICCATI] = _timed_row(work, cases, use_callgrind, context["ops"]["total"]) | notes
     return results
 
 
@@ -568,6 +674,8 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
         row.update(_nocheck_fields(*timed["nocheck"], cs))
     if "harness" in timed:
         row.update(_floor_fields(timed, cs))
+    if "symforce" in timed:
+        row.update(_symforce_fields(timed, mg, mg_ir))
     if "sparse" in timed:
         sp_rounds, sp_ir = timed["sparse"]
         sp_ns = float(np.median(sp_rounds))
@@ -575,6 +683,27 @@ def _timed_row(workdir: Path, cases: dict[str, tuple[list[Path], str]], use_call
         row["sparse_ratio"] = round(row["modelgen_ns"] / sp_ns, 3)
         row["sparse_ir_ratio"] = round(mg_ir / sp_ir, 3) if mg_ir and sp_ir else None
     return row
+
+
+def _symforce_fields(timed: dict, mg: list[float], mg_ir) -> dict:
+    """The ``symforce_*`` entries of a row: SymForce's function timed in the same rounds as
+    modelgen's, by CasADi's column's rule (median of the per-round ratios, one-sided Wilcoxon
+    p of modelgen being slower), its callgrind count and the libm floor against it."""
+    sf_rounds, sf_ir = timed["symforce"]
+    out = {
+        "symforce_ns": round(float(np.median(sf_rounds)), 2),
+        "symforce_rounds_ns": [round(t, 2) for t in sf_rounds],
+        "symforce_ratio": _median_ratio(mg, sf_rounds),
+        "symforce_p_slower": round(_slower(mg, sf_rounds), 4),
+        "symforce_ir": sf_ir,
+        "symforce_ir_ratio": round(mg_ir / sf_ir, 3) if mg_ir and sf_ir else None,
+    }
+    if "harness" in timed:
+        libm = timed["libm"][0] if "libm" in timed else timed["harness"][0]
+        out["symforce_floor_ratio"] = _median_ratio(libm, sf_rounds)
+    if "nocheck" in timed:
+        out["nocheck_symforce_ratio"] = _median_ratio(timed["nocheck"][0], sf_rounds)
+    return out
 
 
 def _floor_fields(timed: dict, cs: list[float]) -> dict:
@@ -810,6 +939,7 @@ def targets(result: dict) -> dict[str, dict]:
                 + (", ".join(slow) or "none")
                 + f"; geometric mean {gmb:.3f} over {len(baked)} functions",
             }
+    out.update(_symforce_targets(result))
     six = every.get(FOSSEN_RHS)
     if six:
         # judged like the Riccati RHS: above 0.3 of CasADi's time only if significantly
@@ -861,6 +991,73 @@ def targets(result: dict) -> dict[str, dict]:
     return out
 
 
+def _symforce_targets(result: dict) -> dict[str, dict]:
+    """The SymForce column's targets, by CasADi's column's rule, over every function SymForce
+    expressed (the Riccati RHS included: it has no SymForce target of its own); the detail
+    names the functions SymForce could not express and, as for CasADi, the libm floor."""
+    peer = result.get("symforce", {})
+    keys = ("c_time_vs_symforce<=1", "c_time_geometric_mean_vs_symforce<=0.8")
+    if not peer.get("available"):
+        return {k: {"met": None, "detail": f"not run: {peer.get('reason', '?')}"} for k in keys}
+    every = result["functions"]
+    rows = {k: v for k, v in every.items() if "symforce_ratio" in v}
+    cannot = sorted(f"{k} ({v['symforce_cannot']})" for k, v in every.items()
+                    if "symforce_cannot" in v)  # fmt: skip
+    tail = "; SymForce cannot express: " + ", ".join(cannot) if cannot else ""
+    if not rows:
+        return {k: {"met": False, "detail": "no function timed" + tail} for k in keys}
+    slow = sorted(k for k, v in rows.items()
+                  if v["symforce_ratio"] > 1.0 and v["symforce_p_slower"] < ALPHA)  # fmt: skip
+    gm = _geomean([v["symforce_ratio"] for v in rows.values()])
+    detail = f"{gm:.3f} over {len(rows)} functions"
+    floors = [v["symforce_floor_ratio"] for v in rows.values() if "symforce_floor_ratio" in v]
+    if len(floors) == len(rows):
+        detail += f"; floor (libm calls and harness alone) {_geomean(floors):.3f}"
+    more_ir = sorted(f"{k} {v['symforce_ir_ratio']}" for k, v in rows.items()
+                     if v["symforce_ir_ratio"] and v["symforce_ir_ratio"] > 1.0)  # fmt: skip
+    if any(v["symforce_ir_ratio"] for v in rows.values()):
+        detail += "; more Ir than SymForce: " + (", ".join(more_ir) or "none")
+    return {
+        keys[0]: {"met": not slow and not cannot,
+                  "detail": "slower: " + (", ".join(slow) or "none") + tail},
+        keys[1]: {"met": gm <= 0.8, "detail": detail + tail},
+    }  # fmt: skip
+
+
+def _print_symforce(result: dict) -> None:
+    """The SymForce column: one line when it did not run, else a row per function."""
+    peer = result["symforce"]
+    if not peer["available"]:
+        print(f"SymForce column not run: {peer['reason']}")
+        return
+    print(f"{'against SymForce ' + peer['version']:40s} {'modelgen ns':>11s} "
+          f"{'symforce ns':>11s} {'ratio':>6s} {'p slower':>8s} {'modelgen Ir':>11s} "
+          f"{'symforce Ir':>11s} {'Ir ratio':>8s} {'floor':>6s}")  # fmt: skip
+    for name, r in result["functions"].items():
+        if "symforce_cannot" in r:
+            print(f"{name:40s} SymForce cannot express it: {r['symforce_cannot']}")
+            continue
+        mir = f"{r['modelgen_ir']:.0f}" if r["modelgen_ir"] else "-"
+        sir = f"{r['symforce_ir']:.0f}" if r["symforce_ir"] else "-"
+        irr = f"{r['symforce_ir_ratio']:.3f}" if r["symforce_ir_ratio"] else "-"
+        fl = f"{r['symforce_floor_ratio']:.3f}" if "symforce_floor_ratio" in r else "-"
+        print(f"{name:40s} {r['modelgen_ns']:11.1f} {r['symforce_ns']:11.1f} "
+              f"{r['symforce_ratio']:6.3f} {r['symforce_p_slower']:8.4f} {mir:>11s} "
+              f"{sir:>11s} {irr:>8s} {fl:>6s}")  # fmt: skip
+
+
+def _symforce_peer(skip: bool) -> dict:
+    """``{"available", "reason", "version"}`` of the SymForce column in this run."""
+    if skip:
+        return {"available": False, "reason": "--no-symforce", "version": None}
+    reason = symforce_unavailable()
+    if reason:
+        return {"available": False, "reason": reason, "version": None}
+    from importlib.metadata import version
+
+    return {"available": True, "reason": None, "version": version("symforce")}
+
+
 def main() -> int:
     """Run the benchmark, print the tables and the targets, optionally write --json."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -869,6 +1066,7 @@ def main() -> int:
     ap.add_argument("--no-callgrind", action="store_true", help="skip the valgrind counts")
     ap.add_argument("--no-build", action="store_true", help="skip the build timings")
     ap.add_argument("--no-baked", action="store_true", help="skip the baked-build rows")
+    ap.add_argument("--no-symforce", action="store_true", help="skip the SymForce column")
     ap.add_argument(
         "--riccati-only",
         action="store_true",
@@ -885,12 +1083,14 @@ def main() -> int:
         TIMING = QUICK_TIMING
         args.no_callgrind = args.no_build = True
     models = [] if args.riccati_only else (args.models or list(model_names()))
+    peer = _symforce_peer(args.no_symforce)
     print("C functions ...", file=sys.stderr)
-    functions = bench_c(models, not args.no_callgrind, not args.no_baked)
+    functions = bench_c(models, not args.no_callgrind, not args.no_baked, peer["available"])
     print("numpy ...", file=sys.stderr)
     numpy_results = bench_numpy(models)
     build = {} if args.no_build or args.riccati_only else bench_build()
-    result = {"functions": functions, "numpy": numpy_results, "build_s": build, "quick": args.quick}
+    result = {"functions": functions, "numpy": numpy_results, "build_s": build,
+              "quick": args.quick, "symforce": peer}  # fmt: skip
     result["targets"] = targets(result)
     if args.quick:  # three rounds cannot make a Wilcoxon test significant: nothing is judged
         result["targets"] = {k: {"met": None, "detail": f"not judged (--quick): {t['detail']}"}
@@ -918,6 +1118,8 @@ def main() -> int:
         if "harness_floor_ns" in r:
             print(f"{name:40s} {r['harness_floor_ns']:10.1f} {r['libm_floor_ns']:8.1f} "
                   f"{r['floor_ratio']:11.3f} {tail}")  # fmt: skip
+    print()
+    _print_symforce(result)
     print()
     print(f"{'numpy rhs':40s} {'gen us':>8s} {'lamb us':>8s} {'gen 10k ms':>10s} "
           f"{'lamb 10k ms':>11s} {'ratio':>6s} {'unstacked ms':>12s}")  # fmt: skip

@@ -1,11 +1,19 @@
-"""bench/codegen.py --quick: every model, function, floor, baked row and numpy batch."""
+"""bench/codegen.py --quick: every model, function, floor, baked row, numpy batch and the
+SymForce column."""
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
 
 import pytest
+import sympy as sp
 
+from modelgen.codegen.function import Argument, Output, SymbolicFunction
 from modelgen.model.catalog import get_model, model_names
 
 pytestmark = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
@@ -32,6 +40,14 @@ def test_codegen_quick_writes_every_row(run_quick):
             and get_model(name.rsplit("_rhs", 1)[0]).parameters
         )
         assert ("baked" in row) == bool(has_p), name
+    # SymForce (the test extra installs it, .ci/run Eigen) is timed in the same rounds on every
+    # row: the catalog holds nothing it cannot express
+    assert result["symforce"]["available"], result["symforce"]["reason"]
+    for name, row in fns.items():
+        assert "symforce_cannot" not in row, (name, row.get("symforce_cannot"))
+        assert len(row["symforce_rounds_ns"]) == len(row["modelgen_rounds_ns"]), name
+        assert row["symforce_ns"] > 0 and row["symforce_ir"] is None, name
+        assert row["symforce_floor_ratio"] > 0, name
     assert set(result["numpy"]) == {f"{m}_rhs" for m in model_names()}
     targets = result["targets"]
     assert {
@@ -39,6 +55,57 @@ def test_codegen_quick_writes_every_row(run_quick):
         "riccati_time_vs_casadi<=0.5",
         "fossen_6dof_rhs_time_vs_casadi<=0.3",
         "numpy_10k_vs_lambdify<=1",
+        "c_time_vs_symforce<=1",
+        "c_time_geometric_mean_vs_symforce<=0.8",
     } <= set(targets)
     # three rounds judge nothing: a quick run never claims a target met
     assert all(t["met"] is None and t["detail"].startswith("not judged") for t in targets.values())
+
+
+BENCH = Path(__file__).resolve().parents[2] / "bench"
+
+#: bench/codegen.py's SymForce column with symforce unimportable (as on a machine without the
+#: bench extra): what the run records, prints and judges.
+WITHOUT_SYMFORCE = f"""
+import sys
+sys.modules["symforce"] = None  # import symforce now raises ImportError
+sys.path.insert(0, {str(BENCH)!r})
+import codegen
+peer = codegen._symforce_peer(False)
+result = {{"symforce": peer, "functions": {{}}}}
+codegen._print_symforce(result)
+for key, t in codegen._symforce_targets(result).items():
+    assert t["met"] is None and peer["reason"] in t["detail"], (key, t)
+"""
+
+
+def test_without_symforce_the_column_says_so_in_one_line():
+    proc = subprocess.run([sys.executable, "-c", WITHOUT_SYMFORCE], capture_output=True,
+                          text=True, check=True)  # fmt: skip
+    assert proc.stdout.splitlines() == [
+        "SymForce column not run: symforce is not installed (pip install 'modelgen[bench]')"
+    ]
+
+
+def _bench_codegen():
+    spec = importlib.util.spec_from_file_location("bench_codegen", BENCH / "codegen.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up there
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_function_symforce_cannot_express_is_named_with_why():
+    """SymForce's C++ printer has no Riemann zeta: the row says so and the target names it."""
+    bench = _bench_codegen()
+    x = sp.symbols("x0:2", real=True)
+    fn = SymbolicFunction("zeta_rhs", (Argument.vector("x", x),),
+                          (Output("out", sp.Matrix([sp.zeta(x[0]) + x[1]])),))  # fmt: skip
+    cases: dict = {}
+    notes: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        bench._add_symforce(cases, notes, Path(tmp), fn, "zeta_rhs", [("x", [2.5, 0.1])], 1)
+    assert cases == {} and "zeta" in notes["symforce_cannot"]
+    result = {"symforce": {"available": True}, "functions": {"zeta_rhs": notes}}
+    met = bench._symforce_targets(result)["c_time_vs_symforce<=1"]
+    assert met["met"] is False and "zeta_rhs (" in met["detail"]
