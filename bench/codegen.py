@@ -374,6 +374,36 @@ def _symforce_codegen(fn, workdir: Path, tag: str) -> tuple[Path, str]:
     return cc, f"sym::{m.group(1)}"
 
 
+SYMFORCE_CHECK = r"""
+#include <cstdio>
+#include "{header}"
+int main() {{
+{setup}
+    {call};
+    for (int k = 0; k < {size}; ++k) std::printf("%.17g\n", out0[k]);
+    return 0;
+}}
+"""
+
+
+def _check_symforce_output(workdir: Path, fn, tag: str, impl_obj: Path, header: Path,
+                           setup: str, call: str, inputs) -> None:  # fmt: skip
+    """SymForce's compiled function computes what modelgen's stores (as the CasADi baseline is
+    checked): one call at the benchmark's point against ``fn.evaluate`` (mpmath, the
+    independent reference), the harness's setup and call as they are timed."""
+    src = workdir / f"check_sf_{tag}.cc"
+    exe = workdir / f"check_sf_{tag}"
+    src.write_text(SYMFORCE_CHECK.format(header=header.name, setup=setup, call=call,
+                                         size=fn.outputs[0].size))  # fmt: skip
+    subprocess.run(["g++", *CXXFLAGS, f"-I{header.parent}", str(src), str(impl_obj), "-o",
+                    str(exe), "-lm"], check=True, capture_output=True)  # fmt: skip
+    got = [float(v) for v in subprocess.run([str(exe)], capture_output=True, text=True,
+                                            check=True).stdout.split()]  # fmt: skip
+    (ref,) = fn.evaluate(dict(inputs), dps=20).values()
+    if not np.allclose(got, np.array(ref, dtype=float), rtol=1e-12, atol=1e-14):
+        raise AssertionError(f"SymForce's {tag} differs from modelgen's {fn.name}")
+
+
 def _symforce_exe(workdir: Path, fn, tag: str, inputs, out_size: int,
                   ) -> tuple[list[Path], str]:  # fmt: skip
     """The harness (as C++: SymForce's arguments are Eigen matrices, the storage a SymForce
@@ -395,6 +425,9 @@ def _symforce_exe(workdir: Path, fn, tag: str, inputs, out_size: int,
     except subprocess.CalledProcessError as exc:
         first = next((ln for ln in exc.stderr.decode().splitlines() if "error" in ln), "")
         raise SymforceCannot(f"g++ rejects its C++: {first.strip()}") from exc
+    call = f"{cxx_name}({args}, &res)"
+    _check_symforce_output(workdir, fn, tag, workdir / f"{cc.stem}_sf_{tag}.o",
+                           cc.with_suffix(".h"), "\n".join(setup), call, inputs)  # fmt: skip
     # callgrind names C++ functions demangled, with return type and arguments: a pattern
     return exes, f"*{cxx_name}<double>(*"
 
