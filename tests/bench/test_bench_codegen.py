@@ -24,8 +24,9 @@ def _functions(name: str) -> list[str]:
 
 
 def test_codegen_quick_writes_every_row(run_quick):
-    result = run_quick("codegen.py")
+    result = run_quick("codegen.py", "--no-symforce")  # the SymForce column: the tests below
     assert result["quick"] is True and result["build_s"] == {}  # no cold build
+    assert result["symforce"]["reason"] == "--no-symforce"
     expected = {f"{m}_{f}" for m in model_names() for f in _functions(m)}
     expected.add("auv_earth_4dof_full_riccati")
     fns = result["functions"]
@@ -40,14 +41,6 @@ def test_codegen_quick_writes_every_row(run_quick):
             and get_model(name.rsplit("_rhs", 1)[0]).parameters
         )
         assert ("baked" in row) == bool(has_p), name
-    # SymForce (the test extra installs it, .ci/run Eigen) is timed in the same rounds on every
-    # row: the catalog holds nothing it cannot express
-    assert result["symforce"]["available"], result["symforce"]["reason"]
-    for name, row in fns.items():
-        assert "symforce_cannot" not in row, (name, row.get("symforce_cannot"))
-        assert len(row["symforce_rounds_ns"]) == len(row["modelgen_rounds_ns"]), name
-        assert row["symforce_ns"] > 0 and row["symforce_ir"] is None, name
-        assert row["symforce_floor_ratio"] > 0, name
     assert set(result["numpy"]) == {f"{m}_rhs" for m in model_names()}
     targets = result["targets"]
     assert {
@@ -55,14 +48,32 @@ def test_codegen_quick_writes_every_row(run_quick):
         "riccati_time_vs_casadi<=0.5",
         "fossen_6dof_rhs_time_vs_casadi<=0.3",
         "numpy_10k_vs_lambdify<=1",
-        "c_time_vs_symforce<=1",
-        "c_time_geometric_mean_vs_symforce<=0.8",
     } <= set(targets)
     # three rounds judge nothing: a quick run never claims a target met
     assert all(t["met"] is None and t["detail"].startswith("not judged") for t in targets.values())
 
 
 BENCH = Path(__file__).resolve().parents[2] / "bench"
+
+
+def test_codegen_quick_times_symforce_in_the_same_rounds(run_quick):
+    """SymForce's column on one model's rows and the Riccati RHS (the test extra installs
+    SymForce, .ci/run Eigen: without them this fails with the column's one-line reason)."""
+    result = run_quick("codegen.py", "--models", "auv_lateral_2dof", "--no-baked")
+    assert result["symforce"]["available"], result["symforce"]["reason"]
+    fns = result["functions"]
+    assert set(fns) == {f"auv_lateral_2dof_{f}" for f in _functions("auv_lateral_2dof")} | {
+        "auv_earth_4dof_full_riccati"
+    }
+    for name, row in fns.items():
+        assert "symforce_cannot" not in row, (name, row.get("symforce_cannot"))
+        assert len(row["symforce_rounds_ns"]) == len(row["modelgen_rounds_ns"]) > 1, name
+        assert row["symforce_ns"] > 0 and row["symforce_ir"] is None, name
+        assert row["symforce_floor_ratio"] > 0, name
+    targets = result["targets"]
+    for key in ("c_time_vs_symforce<=1", "c_time_geometric_mean_vs_symforce<=0.8"):
+        assert targets[key]["met"] is None and targets[key]["detail"].startswith("not judged")
+
 
 #: bench/codegen.py's SymForce column with symforce unimportable (as on a machine without the
 #: bench extra): what the run records, prints and judges.
