@@ -205,6 +205,25 @@ def params_options(fn):
     )(fn)
 
 
+def dask_options(workers_help: str, scheduler_help: str):
+    """--workers, --scheduler and --connect-timeout: where a command's Dask tasks run (modelgen
+    sweep's chunks, modelgen tune's candidates); the helps say what runs there."""
+
+    def decorate(fn):
+        fn = click.option(
+            "--connect-timeout",
+            "connect_timeout",
+            type=FINITE,
+            default=10.0,
+            show_default=True,
+            help="seconds to wait for --scheduler",
+        )(fn)
+        fn = click.option("--scheduler", metavar="ADDRESS", default=None, help=scheduler_help)(fn)
+        return click.option("--workers", type=int, default=None, help=workers_help)(fn)
+
+    return decorate
+
+
 def current_option(fn):
     """--current SPEED,DIR: a current of SPEED m/s toward DIR degrees (needs a model in one)."""
     from modelgen.model.current import parse_current

@@ -9,7 +9,7 @@ import click
 from rich.console import Console
 
 from modelgen.cli.app import (
-    FINITE,
+    dask_options,
     main,
     require_folder,
     require_spec_files,
@@ -89,26 +89,10 @@ from modelgen.verify.sweep.campaign import BACKENDS as SWEEP_BACKENDS
 @click.option(
     "--chunk", type=int, default=None, help="samples per chunk (one Dask task; default 250)"
 )
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    help="worker processes of the local Dask cluster (default: this machine's "
+@dask_options(
+    "worker processes of the local Dask cluster (default: this machine's "
     "cores); 0 runs the chunks in this process without Dask",
-)
-@click.option(
-    "--scheduler",
-    metavar="ADDRESS",
-    default=None,
-    help="run the chunks on an existing Dask cluster (tcp://host:8786)",
-)
-@click.option(
-    "--connect-timeout",
-    "connect_timeout",
-    type=FINITE,
-    default=10.0,
-    show_default=True,
-    help="seconds to wait for --scheduler",
+    "run the chunks on an existing Dask cluster (tcp://host:8786)",
 )
 @click.option(
     "--store",

@@ -7,7 +7,13 @@ from pathlib import Path
 
 import click
 
-from modelgen.cli.app import FINITE, main, require_folder, require_spec_files, require_writable
+from modelgen.cli.app import (
+    dask_options,
+    main,
+    require_folder,
+    require_spec_files,
+    require_writable,
+)
 from modelgen.cli.progress import progress
 
 _VARY_HELP = "as in modelgen sweep: the robust set's uncertainty; repeatable"
@@ -67,26 +73,10 @@ def _parsed(parse, values):
     help="candidates evaluated (each costs the robust samples' closed loops)",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="run seed (>= 0)")
-@click.option(
-    "--workers",
-    type=int,
-    default=None,
-    help="worker processes of the local Dask cluster (default: the cores); 0 runs "
+@dask_options(
+    "worker processes of the local Dask cluster (default: the cores); 0 runs "
     "in this process without Dask",
-)
-@click.option(
-    "--scheduler",
-    metavar="ADDRESS",
-    default=None,
-    help="evaluate on an existing Dask cluster (tcp://host:8786)",
-)
-@click.option(
-    "--connect-timeout",
-    "connect_timeout",
-    type=FINITE,
-    default=10.0,
-    show_default=True,
-    help="seconds to wait for --scheduler",
+    "evaluate on an existing Dask cluster (tcp://host:8786)",
 )
 @click.option(
     "--json",
