@@ -210,6 +210,13 @@ def build(
     for plugin in plugins:
         load_plugin(plugin)
     resolve_backends(backends)  # an unknown name or a missing tool: one line, nothing written
+    if backends and out_dir is None and firmware_scenario is None:
+        # a module then holds only the named backends' files: into generated/ that would drop
+        # the others' (and leave the committed tree stale)
+        raise click.UsageError(
+            "--backend writes only the named backends' files, which would drop the others' "
+            "from generated/: give --out DIR"
+        )
     if firmware_scenario is not None:
         _build_firmware(firmware_scenario, firmware_case, firmware_arch, target, out_dir)
         return

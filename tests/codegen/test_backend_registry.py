@@ -91,6 +91,15 @@ def test_an_unknown_backend_is_one_line_and_writes_nothing(tmp_path):
     assert not (tmp_path / "out").exists()
 
 
+def test_a_backend_subset_into_generated_is_refused_in_one_line(tmp_path):
+    # generated/ holds every backend's files: a subset there would drop the others' (--check,
+    # so that a regression reports stale files instead of rewriting the repository's tree)
+    args = ["--backend", "matlab", "--model", "auv_body_3dof", "--check"]
+    run = _modelgen("build", *args, cwd=tmp_path)
+    assert run.returncode == 2
+    assert run.stderr.strip().count("\n") == 0 and "give --out DIR" in run.stderr
+
+
 def test_a_name_already_taken_is_refused_naming_both():
     c = get_backend("c")
     taken = r"backend 'c' from a plug-in is already registered by .*c\.backend"
