@@ -6,7 +6,7 @@ import json
 from collections.abc import Collection, Sequence
 from pathlib import Path
 
-from modelgen.codegen.backends import written_backends
+from modelgen.codegen.backends import get_backend, written_backends
 from modelgen.codegen.integrators import DEFAULT_INTEGRATOR
 from modelgen.errors import ModelgenError
 from modelgen.verify.checks import Check
@@ -61,6 +61,23 @@ def available_compilers(
             )
         )
     return found
+
+
+def checkable_backends(
+    folder: Path, module: str, functions: Sequence[str], not_checked: list[str]
+) -> tuple[str, ...]:
+    """The backends written for ``module`` that this machine can run. One whose tool is missing
+    (Octave, for the ``.m`` files) is listed as "not checked", as a missing default compiler
+    is: a plain ``modelgen verify`` does not demand every backend's tool."""
+    runnable = []
+    for name in written_backends(folder, module, functions):
+        tool = get_backend(name).tool
+        reason = tool.missing() if tool is not None else None
+        if reason is None:
+            runnable.append(name)
+        elif (note := f"generated {name} code: {reason}") not in not_checked:
+            not_checked.append(note)
+    return tuple(runnable)
 
 
 def summarise(results, label: str, checks: list[Check]) -> None:
@@ -127,7 +144,8 @@ def verify_generated(
             continue
         say(f"equivalence: {name}")
         _verify_model(
-            gen_dir, workdir, name, entry, named, compilers, float_builds, checks, results_json
+            gen_dir, workdir, name, entry, named, compilers, float_builds, checks, results_json,
+            report.setdefault("not_checked", []),
         )
 
 
@@ -267,6 +285,7 @@ def _verify_model(
     float_builds: bool,
     checks: list[Check],
     results_json: list,
+    not_checked: list[str],
 ) -> None:
     """One generated model of the manifest (see :func:`verify_generated`)."""
     from modelgen.codegen.backends.c import CConfig
@@ -289,7 +308,7 @@ def _verify_model(
         precision=precision,
         compilers=compilers,
         parameter_values=pvals,
-        backends=written_backends(gen_dir / name, name, [f.name for f in fns]),
+        backends=checkable_backends(gen_dir / name, name, [f.name for f in fns], not_checked),
     )
     summarise(res, "generated", checks)
     results_json += [r.to_dict() for r in res]
@@ -380,7 +399,8 @@ def verify_controllers(
     for name, entry in sorted(committed_controllers(gen_dir).items()):
         say(f"equivalence: controller {name}")
         _verify_controller(
-            gen_dir, workdir, name, entry, compilers, float_builds, checks, results_json
+            gen_dir, workdir, name, entry, compilers, float_builds, checks, results_json,
+            report.setdefault("not_checked", []),
         )
 
 
@@ -433,6 +453,7 @@ def _verify_controller(
     float_builds: bool,
     checks: list[Check],
     results_json: list,
+    not_checked: list[str],
 ) -> None:
     """One committed controller module (see :func:`verify_controllers`)."""
     from modelgen.codegen.controllers import CONTROLLERS_DIR, controller_structure
@@ -458,7 +479,7 @@ def _verify_controller(
         workdir / "generated" / CONTROLLERS_DIR / name,
         precision=precision,
         compilers=compilers,
-        backends=written_backends(src, name, [f.name for f in fns]),
+        backends=checkable_backends(src, name, [f.name for f in fns], not_checked),
     )
     summarise(res, "generated controller", checks)
     results_json += [r.to_dict() for r in res]

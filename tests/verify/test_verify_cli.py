@@ -197,7 +197,8 @@ def test_a_named_missing_compiler_is_a_failure(built, tmp_path):
 
 def test_a_missing_default_compiler_is_listed_as_not_checked(built, tmp_path):
     """Without --compiler, verify checks with the compilers it finds: on a PATH holding only
-    gcc, clang is reported "not checked" and the run still passes; with none, it fails."""
+    gcc, clang (and Octave, for the .m files) is reported "not checked" and the run still
+    passes; with no compiler, it fails."""
     import shutil
 
     bindir = tmp_path / "bin"
@@ -211,7 +212,11 @@ def test_a_missing_default_compiler_is_listed_as_not_checked(built, tmp_path):
                           text=True, env={**os.environ, "PATH": env_path}, timeout=600)
     rep = json.loads(rep_file.read_text())
     assert proc.returncode == 0, proc.stderr
-    assert rep["not_checked"] == ["generated C with clang (compiler not found)"]
+    assert rep["not_checked"] == [
+        "generated C with clang (compiler not found)",
+        # Octave is not on this PATH either: the .m files are not checked, and the run passes
+        "generated matlab code: octave-cli not found (Debian package octave)",
+    ]
     assert "not checked: generated C with clang" in proc.stderr
     (bindir / "gcc").unlink()
     proc = subprocess.run([*MODELGEN, "verify", "--generated", str(built), "--equivalence-only",
