@@ -20,9 +20,6 @@ import time
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
-
-from modelgen.cli import main
 
 TOY = Path(__file__).parent / "toy"
 CHUNKS = 6
@@ -68,8 +65,11 @@ def test_a_killed_campaign_reruns_only_its_missing_chunks_and_gives_the_same_sum
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     for d in (whole, killed):
         d.mkdir()
-    r = CliRunner().invoke(main, _args(whole / "store", whole))  # uninterrupted
-    assert r.exit_code == 0, r.output
+    # uninterrupted, in a process of its own as the killed run and its rerun are: a plug-in
+    # kind loaded into this pytest worker by an earlier test file was seen missing once here
+    r = subprocess.run([sys.executable, "-m", "modelgen", *_args(whole / "store", whole)],
+                       capture_output=True, text=True, env=os.environ)  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
     cmd = [sys.executable, "-m", "modelgen", *_args(killed / "store", killed)]
     _kill_after_two_chunks(cmd, killed / "store")
     before = _stored(killed / "store")
