@@ -172,10 +172,10 @@ def _experiment_runs(ctx: Context, sc, case: str, start: int, stop: int):
     from modelgen.codegen.loop.experiment_runtime import ROWS, ExperimentRig, ExperimentRows
     from modelgen.verify.experiment_compiled import run_of
     from modelgen.verify.sweep.campaign import draw_samples
-    from modelgen.verify.sweep.experiment import BATCH, _runnable
+    from modelgen.verify.sweep.experiment import BATCH, runnable_samples
 
     rig_, law, ctrl, loop, lib = _experiment_setup(ctx, sc, case)
-    rows, todo = _runnable(ctx.campaign, draw_samples(ctx.campaign, start, stop), loop, ctrl)
+    rows, todo = runnable_samples(ctx.campaign, draw_samples(ctx.campaign, start, stop), loop, ctrl)
     er, fw, runs = ExperimentRig.of(rig_, law.measured), law.firmware_values(), []
     for a in range(0, len(todo), BATCH):
         part = todo[a : a + BATCH]
@@ -192,7 +192,7 @@ def _experiment_runs(ctx: Context, sc, case: str, start: int, stop: int):
 
 
 def _experiment_rows(ctx: Context, sc, case: str, start: int, stop: int):
-    from modelgen.verify.sweep.experiment import _metrics
+    from modelgen.verify.sweep.experiment import experiment_run_metrics
 
     rows, runs, rig_, law = _experiment_runs(ctx, sc, case, start, stop)
     for row in rows:
@@ -200,7 +200,7 @@ def _experiment_rows(ctx: Context, sc, case: str, start: int, stop: int):
         row.setdefault("status", "")
         row.setdefault("event", "")
     for k, run, status, t_end in runs:
-        rows[k].update(status=status, t_end=t_end, **_metrics(run, rig_, law))
+        rows[k].update(status=status, t_end=t_end, **experiment_run_metrics(run, rig_, law))
     return rows
 
 

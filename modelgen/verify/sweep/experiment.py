@@ -26,7 +26,8 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["BACKEND", "BATCH", "noise_seed", "is_experiment", "run_experiment_chunk"]
+__all__ = ["BACKEND", "BATCH", "noise_seed", "is_experiment", "run_experiment_chunk",
+           "runnable_samples", "experiment_run_metrics"]
 
 #: What ``modelgen sweep`` reports as the loop that ran.
 BACKEND = ("c (the sampled-data experiment of [experiment]: instruments, link delay, the "
@@ -102,7 +103,7 @@ def _number(value, never: float = float("nan")) -> float:
     return never if value is None else float(value)
 
 
-def _metrics(run, rig_, law) -> dict[str, float]:
+def experiment_run_metrics(run, rig_, law) -> dict[str, float]:
     """The experiment's metrics of one run, flat: the case metrics, then the STA's
     ``sta_t_converged_<axis>`` (inf: never) and ``sta_chattering_rms_<axis>``."""
     from modelgen.verify.experiment import case_metrics, sta_report
@@ -117,7 +118,7 @@ def _metrics(run, rig_, law) -> dict[str, float]:
     return out
 
 
-def _runnable(campaign, drawn, loop, ctrl):
+def runnable_samples(campaign, drawn, loop, ctrl):
     """The chunk's rows before simulation, and (row, loop vector, x0, noise seed) of each
     sample that runs."""
     from modelgen.verify.experiment_compiled import loop_vector
@@ -144,7 +145,7 @@ def run_experiment_chunk(campaign, drawn) -> list[dict[str, Any]]:
     if not is_experiment(campaign.scenario):
         raise ModelgenError(f"{campaign.scenario.path.name}: no [experiment] section")
     rig_, law, ctrl, loop, lib, er = _context(campaign)
-    rows, todo = _runnable(campaign, drawn, loop, ctrl)
+    rows, todo = runnable_samples(campaign, drawn, loop, ctrl)
     fw = law.firmware_values()
     for a in range(0, len(todo), BATCH):
         part = todo[a : a + BATCH]
@@ -157,5 +158,5 @@ def run_experiment_chunk(campaign, drawn) -> list[dict[str, Any]]:
             out = ExperimentRows({name: v[j, :n] for name, v in recorded.items()}, status,
                                  index, n, t_end)  # fmt: skip
             run = run_of(campaign.scenario, law, lib.source, out, rig_.dt)
-            rows[k].update(riccati=status, t_end=t_end, **_metrics(run, rig_, law))
+            rows[k].update(riccati=status, t_end=t_end, **experiment_run_metrics(run, rig_, law))
     return rows
