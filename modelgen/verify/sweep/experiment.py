@@ -26,8 +26,15 @@ import numpy as np
 
 from modelgen.errors import ModelgenError
 
-__all__ = ["BACKEND", "BATCH", "noise_seed", "is_experiment", "run_experiment_chunk",
-           "runnable_samples", "experiment_run_metrics"]
+__all__ = [
+    "BACKEND",
+    "BATCH",
+    "noise_seed",
+    "is_experiment",
+    "run_experiment_chunk",
+    "runnable_samples",
+    "experiment_run_metrics",
+]
 
 #: What ``modelgen sweep`` reports as the loop that ran.
 BACKEND = ("c (the sampled-data experiment of [experiment]: instruments, link delay, the "
